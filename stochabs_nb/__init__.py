@@ -1,0 +1,37 @@
+"""stochabs_nb: symbolic control of stochastic systems via approximately bisimilar finite abstractions.
+
+Implements Zamani, Mohajerin Esfahani, Majumdar, Abate, Lygeros, "Symbolic control of
+stochastic systems via approximately bisimilar finite abstractions".  Every analysis
+function takes ``convention="sound"`` (default: what the proofs support, with the
+corrections of NOTES E1-E3) or ``convention="paper"`` (the formulas as printed).
+
+Data flows one way: System -> Certificate -> Design -> SymbolicModel -> Controller ->
+Simulation -> Guarantees.
+"""
+__version__ = "0.1.0"
+
+from .sets import Box, BoxUnion, FiniteSet  # noqa: F401
+from .systems import LinearSystem, NonlinearSystem  # noqa: F401
+from .grid import Grid  # noqa: F401
+from . import cases  # noqa: F401
+
+
+def __getattr__(name):  # lazy public API, so that importing the package stays cheap
+    import importlib
+
+    lazy = {
+        "certify": ("certificates", "certify"),
+        "Certificate": ("certificates", "Certificate"),
+        "moment_bound": ("bounds", "moment_bound"),
+        "design": ("design", "design"),
+        "Design": ("design", "Design"),
+        "abstract": ("abstraction", "abstract"),
+        "SymbolicModel": ("abstraction", "SymbolicModel"),
+        "synthesize": ("synthesis", "synthesize"),
+        "Controller": ("synthesis", "Controller"),
+        "simulate": ("simulation", "simulate"),
+    }
+    if name in lazy:
+        mod, attr = lazy[name]
+        return getattr(importlib.import_module(f".{mod}", __name__), attr)
+    raise AttributeError(f"module 'stochabs_nb' has no attribute {name!r}")

@@ -1,0 +1,554 @@
+"""Stochastic control systems ``d xi = f(xi, u) dt + sigma(xi) dW`` (Definition `Def_control_sys`).
+
+Two classes:
+
+* :class:`LinearSystem` -- ``f(x, u) = A x + B u`` and ``sigma(x) = [sigma_1 x ... sigma_p x]``
+  (Corollary `corollary`, Corollary `corollary1`);
+* :class:`NonlinearSystem` -- a user drift ``f(x, u)`` (a plain Python function on 1-D
+  arrays, compiled with Numba for the kernels), a diffusion that is either linear
+  (``sigmas``) or a callable, a Jacobian given or by central finite differences, and an
+  interval enclosure of the Jacobian over ``D x U`` for the contraction LMI (Remark after
+  Corollary `corollary`, eq `contraction`).
+
+Both carry the input set ``U`` and the domain of interest ``D`` (Section `existence`),
+and the Lipschitz constants ``L_x``, ``L_u`` and ``Z`` of Definition `Def_control_sys` with
+respect to the infinity norm (NOTES E8), computed over ``D x U``.  A system is immutable.
+"""
+from __future__ import annotations
+
+import hashlib
+import inspect
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from .sets import Box, BoxUnion, FiniteSet, SetLike, as_set
+
+__all__ = ["System", "LinearSystem", "NonlinearSystem", "inf_norm"]
+
+
+def inf_norm(M) -> float:
+    """Induced infinity norm of a matrix (max row sum), or the inf-norm of a vector (NOTES E8)."""
+    M = np.asarray(M, dtype=float)
+    if M.ndim == 1:
+        return float(np.max(np.abs(M))) if M.size else 0.0
+    return float(np.max(np.sum(np.abs(M), axis=1))) if M.size else 0.0
+
+
+def _matrix(M, name: str, shape=None) -> np.ndarray:
+    a = np.asarray(M, dtype=float)
+    if a.ndim == 1 and shape is not None and len(shape) == 2 and shape[1] == 1:
+        a = a[:, None]
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}.")
+    if shape is not None:
+        for k, (got, want) in enumerate(zip(a.shape, shape)):
+            if want is not None and got != want:
+                raise ValueError(f"{name} has shape {a.shape}, expected {tuple(s if s is not None else '*' for s in shape)}.")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} has non-finite entries.")
+    a = a.copy()
+    a.setflags(write=False)
+    return a
+
+
+def _sigmas(sigmas, n: int) -> np.ndarray:
+    if sigmas is None:
+        out = np.zeros((0, n, n))
+    else:
+        s = np.asarray(sigmas, dtype=float)
+        if s.ndim == 2:
+            s = s[None]
+        if s.ndim != 3 or s.shape[1:] != (n, n):
+            raise ValueError(
+                f"sigmas must be a list of p matrices of shape ({n}, {n}) (sigma(x) = [sigma_1 x ... sigma_p x]); "
+                f"got an array of shape {s.shape}.")
+        if not np.all(np.isfinite(s)):
+            raise ValueError("sigmas have non-finite entries.")
+        out = s.copy()
+    out.setflags(write=False)
+    return out
+
+
+def _inputs(U, m: int) -> SetLike:
+    Us = as_set(U, "U")
+    if Us.dim != m:
+        raise ValueError(f"U has dimension {Us.dim} but the system has m={m} inputs.")
+    return Us
+
+
+def _domain(D, n: int) -> SetLike:
+    Ds = as_set(D, "D")
+    if isinstance(Ds, FiniteSet):
+        raise ValueError("D must be a box or a union of boxes, not a finite set.")
+    if Ds.dim != n:
+        raise ValueError(f"D has dimension {Ds.dim} but the system has n={n} states.")
+    return Ds
+
+
+class System:
+    """Common interface of the stochastic control systems.
+
+    Attributes
+    ----------
+    n, m, p : int
+        State, input and Brownian-motion dimensions.
+    U : Box, BoxUnion or FiniteSet
+        Input set.
+    D : Box or BoxUnion
+        Compact domain of interest (Section `existence`).
+    sigmas : (p, n, n) array or None
+        Linear diffusion ``sigma(x) = [sigma_1 x ... sigma_p x]`` when known.
+    """
+
+    n: int
+    m: int
+    p: int
+    U: SetLike
+    D: SetLike
+    sigmas: Optional[np.ndarray]
+    name: str
+    is_linear: bool = False
+
+    # -- dynamics -----------------------------------------------------------
+    def f(self, x, u) -> np.ndarray:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def sigma(self, x) -> np.ndarray:
+        """Diffusion matrix ``sigma(x)`` of shape ``(n, p)``."""
+        x = np.asarray(x, dtype=float)
+        if self.sigmas is None:
+            raise NotImplementedError
+        return np.stack([s @ x for s in self.sigmas], axis=-1)
+
+    @property
+    def has_linear_diffusion(self) -> bool:
+        return self.sigmas is not None
+
+    @property
+    def S(self) -> np.ndarray:
+        """``sum_i sigma_i^T sigma_i`` building block (requires linear diffusion)."""
+        self._need_linear_diffusion("S")
+        return np.einsum("pki,pkj->ij", self.sigmas, self.sigmas)
+
+    def _need_linear_diffusion(self, what: str):
+        if self.sigmas is None:
+            raise ValueError(
+                f"{what} needs a linear diffusion sigma(x) = [sigma_1 x ... sigma_p x]; pass sigmas=[...] "
+                "when constructing the system.")
+
+    @property
+    def Z(self) -> float:
+        """Lipschitz constant of sigma in the inf-norm (Definition `Def_control_sys`)."""
+        if self._Z is not None:
+            return self._Z
+        self._need_linear_diffusion("Z")
+        # ||sigma(x)-sigma(x')||_inf = max_i sum_j |(sigma_j d)_i| <= (max_i sum_j ||row_i sigma_j||_1) ||d||_inf
+        return float(np.max(np.sum(np.abs(self.sigmas), axis=(0, 2)))) if self.p else 0.0
+
+    def check_origin(self, tol: float = 1e-12) -> None:
+        """Check the Section `existence` assumptions ``f(0, 0) = 0`` and ``sigma(0) = 0``.
+
+        Raises
+        ------
+        ValueError
+            If either fails (the moment bounds of Lemmas `lemma3`, `lem:moment est` and
+            Corollary `corollary1` need both).
+        """
+        z = np.zeros(self.n)
+        u0 = np.zeros(self.m)
+        f0 = np.asarray(self.f(z, u0), dtype=float)
+        if np.max(np.abs(f0)) > tol:
+            raise ValueError(
+                f"f(0, 0) = {f0.tolist()} != 0: the moment bounds of Section 3 need the origin to be an equilibrium "
+                "(shift the coordinates so that it is).")
+        if self.sigmas is None:
+            s0 = np.asarray(self.sigma(z))
+            if np.max(np.abs(s0)) > tol:
+                raise ValueError(f"sigma(0) != 0 ({s0.tolist()}): the moment bounds of Section 3 need sigma(0) = 0.")
+
+    def input_grid(self, mu: float) -> np.ndarray:
+        """The finite input set ``U_q``: ``[U]_mu`` for a box/union, ``U`` itself when finite.
+
+        Returns an array of shape ``(k, m)``.
+        """
+        from .grid import Grid
+
+        if isinstance(self.U, FiniteSet):
+            return np.array(self.U.points)
+        if mu is None or mu <= 0:
+            raise ValueError(
+                "The input set U is a box: give a positive input quantisation mu (U_q = [U]_mu), "
+                "or describe U as a FiniteSet (Remark remark5).")
+        return Grid(self.U, mu).points()
+
+    def fingerprint(self) -> str:
+        h = hashlib.sha256()
+        for part in self._fingerprint_parts():
+            h.update(part if isinstance(part, bytes) else repr(part).encode())
+        return h.hexdigest()[:16]
+
+    def _set_parts(self):
+        out = []
+        for S in (self.U, self.D):
+            if isinstance(S, FiniteSet):
+                out.append(S.points.tobytes())
+            else:
+                for b in S.boxes:
+                    out += [b.lo.tobytes(), b.hi.tobytes()]
+        return out
+
+    # vectorised drift for reference implementations
+    def drift_batch(self, X, u) -> np.ndarray:
+        """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``)."""
+        X = np.asarray(X, dtype=float)
+        u = np.broadcast_to(np.asarray(u, dtype=float), (X.shape[0], self.m))
+        return np.stack([np.asarray(self.f(x, uu), dtype=float) for x, uu in zip(X, u)]) if X.size else X.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class LinearSystem(System):
+    """Linear stochastic control system ``d xi = (A xi + B u) dt + sum_i sigma_i xi dW_i``.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like (a 1-D array is read as one input column)
+    sigmas : sequence of (n, n) arrays
+        ``sigma(x) = [sigma_1 x ... sigma_p x]`` (Corollary `corollary`).
+    U : Box, BoxUnion, FiniteSet or [[lo, hi], ...]
+        Input set.
+    D : Box, BoxUnion or [[lo, hi], ...]
+        Domain of interest.
+    name : str
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    sigmas: np.ndarray
+    U: SetLike
+    D: SetLike
+    name: str = "linear system"
+    is_linear: bool = True
+
+    def __init__(self, A, B, sigmas, U, D, name: str = "linear system"):
+        A = np.asarray(A, dtype=float)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"A must be a square (n, n) matrix, got shape {A.shape}.")
+        n = A.shape[0]
+        A = _matrix(A, "A", (n, n))
+        Bm = np.asarray(B, dtype=float)
+        if Bm.ndim == 1:
+            Bm = Bm[:, None]
+        if Bm.ndim != 2 or Bm.shape[0] != n:
+            raise ValueError(f"B must have {n} rows (one per state), got shape {Bm.shape}.")
+        Bm = _matrix(Bm, "B")
+        sig = _sigmas(sigmas, n)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", Bm)
+        object.__setattr__(self, "sigmas", sig)
+        object.__setattr__(self, "U", _inputs(U, Bm.shape[1]))
+        object.__setattr__(self, "D", _domain(D, n))
+        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "is_linear", True)
+
+    @property
+    def n(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def m(self) -> int:
+        return int(self.B.shape[1])
+
+    @property
+    def p(self) -> int:
+        return int(self.sigmas.shape[0])
+
+    _Z = None
+
+    def f(self, x, u) -> np.ndarray:
+        return self.A @ np.asarray(x, dtype=float) + self.B @ np.atleast_1d(np.asarray(u, dtype=float))
+
+    def drift_batch(self, X, u) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        u = np.asarray(u, dtype=float)
+        return X @ self.A.T + (np.atleast_2d(u) @ self.B.T if u.ndim > 1 else self.B @ np.atleast_1d(u))
+
+    def jacobian(self, x=None, u=None) -> np.ndarray:
+        return np.array(self.A)
+
+    def jacobian_vertices(self) -> np.ndarray:
+        """The Jacobian is constant: one vertex ``A``."""
+        return np.array(self.A)[None]
+
+    @property
+    def L_x(self) -> float:
+        return inf_norm(self.A)
+
+    @property
+    def L_u(self) -> float:
+        return inf_norm(self.B)
+
+    def _fingerprint_parts(self):
+        return ["linear", self.A.tobytes(), self.B.tobytes(), self.sigmas.tobytes(), *self._set_parts()]
+
+    def __repr__(self) -> str:
+        return f"LinearSystem({self.name!r}, n={self.n}, m={self.m}, p={self.p}, U={self.U!r}, D={self.D!r})"
+
+
+def _fd_jacobian(f, x, u, n, h=1e-6):
+    J = np.empty((n, x.size))
+    for j in range(x.size):
+        e = np.zeros(x.size)
+        step = h * max(1.0, abs(x[j]))
+        e[j] = step
+        J[:, j] = (np.asarray(f(x + e, u), dtype=float) - np.asarray(f(x - e, u), dtype=float)) / (2 * step)
+    return J
+
+
+@dataclass(frozen=True, eq=False)
+class NonlinearSystem(System):
+    """Nonlinear stochastic control system ``d xi = f(xi, u) dt + sigma(xi) dW``.
+
+    Parameters
+    ----------
+    f : callable
+        Drift ``f(x, u) -> (n,)`` on 1-D NumPy arrays, written with NumPy functions so that
+        Numba can compile it (``np.array([x[1], -np.sin(x[0]) + u[0]])``).
+    n, m : int
+        State and input dimensions.
+    U, D : sets
+        Input set and domain of interest.
+    sigmas : sequence of (n, n) arrays, optional
+        Linear diffusion ``sigma(x) = [sigma_1 x ... sigma_p x]`` (needed by the contraction LMI).
+    diffusion : callable, optional
+        General diffusion ``sigma(x) -> (n, p)`` (when ``sigmas`` is not given).
+    jacobian : callable, optional
+        ``df/dx (x, u) -> (n, n)``; central finite differences otherwise.
+    jacobian_bounds : (Jlo, Jhi), optional
+        A rigorous entrywise enclosure of ``df/dx`` over ``D x U``.  Without it the enclosure
+        is estimated by sampling (reported as *sampled*, not rigorous).
+    L_x, L_u, Z : float, optional
+        Lipschitz constants (inf-norm) over ``D x U``; computed from the Jacobian otherwise.
+    name : str
+    """
+
+    f_user: Callable
+    n_: int
+    m_: int
+    U: SetLike
+    D: SetLike
+    sigmas: Optional[np.ndarray]
+    diffusion: Optional[Callable]
+    jacobian_fn: Optional[Callable]
+    jacobian_bounds: Optional[tuple]
+    L_x_given: Optional[float]
+    L_u_given: Optional[float]
+    _Z: Optional[float]
+    name: str
+    is_linear: bool = False
+    params: dict = field(default_factory=dict)
+
+    def __init__(self, f, n: int, m: int, U, D, sigmas=None, diffusion=None, jacobian=None,
+                 jacobian_bounds=None, L_x=None, L_u=None, Z=None, name: str = "nonlinear system", params=None):
+        if not callable(f):
+            raise ValueError("f must be a callable f(x, u) returning the drift as an array of length n.")
+        n, m = int(n), int(m)
+        if n < 1 or m < 0:
+            raise ValueError(f"Need n >= 1 and m >= 0, got n={n}, m={m}.")
+        sig = _sigmas(sigmas, n) if sigmas is not None else None
+        if sig is None and diffusion is None:
+            sig = _sigmas(None, n)
+        object.__setattr__(self, "f_user", f)
+        object.__setattr__(self, "n_", n)
+        object.__setattr__(self, "m_", m)
+        object.__setattr__(self, "U", _inputs(U, m))
+        object.__setattr__(self, "D", _domain(D, n))
+        object.__setattr__(self, "sigmas", sig)
+        object.__setattr__(self, "diffusion", diffusion)
+        object.__setattr__(self, "jacobian_fn", jacobian)
+        if jacobian_bounds is not None:
+            jl, jh = (np.asarray(a, dtype=float) for a in jacobian_bounds)
+            if jl.shape != (n, n) or jh.shape != (n, n) or np.any(jl > jh):
+                raise ValueError(f"jacobian_bounds must be two ({n}, {n}) arrays with Jlo <= Jhi entrywise.")
+            jacobian_bounds = (jl, jh)
+        object.__setattr__(self, "jacobian_bounds", jacobian_bounds)
+        object.__setattr__(self, "L_x_given", None if L_x is None else float(L_x))
+        object.__setattr__(self, "L_u_given", None if L_u is None else float(L_u))
+        object.__setattr__(self, "_Z", None if Z is None else float(Z))
+        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "is_linear", False)
+        object.__setattr__(self, "params", dict(params or {}))
+        object.__setattr__(self, "_cache", {})
+        # validate the drift on the centre of D
+        x0 = self.D.center
+        u0 = self._u_sample()
+        try:
+            y = np.asarray(f(x0, u0), dtype=float)
+        except Exception as exc:  # noqa: BLE001 - report what the user function did
+            raise ValueError(f"Calling f(x, u) at x={x0.tolist()}, u={u0.tolist()} failed: {exc!r}") from exc
+        if y.shape != (n,):
+            raise ValueError(f"f(x, u) must return an array of shape ({n},), got shape {y.shape}.")
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"f(x, u) returned non-finite values {y.tolist()} at x={x0.tolist()}, u={u0.tolist()}.")
+
+    def _u_sample(self):
+        if isinstance(self.U, FiniteSet):
+            return np.array(self.U.points[0])
+        return np.array(self.U.bounding_box().center) if self.m else np.zeros(0)
+
+    @property
+    def n(self) -> int:
+        return self.n_
+
+    @property
+    def m(self) -> int:
+        return self.m_
+
+    @property
+    def p(self) -> int:
+        if self.sigmas is not None:
+            return int(self.sigmas.shape[0])
+        return int(np.asarray(self.diffusion(self.D.center)).shape[1])
+
+    def f(self, x, u) -> np.ndarray:
+        return np.asarray(self.f_user(np.asarray(x, dtype=float), np.atleast_1d(np.asarray(u, dtype=float))), dtype=float)
+
+    def drift_batch(self, X, u) -> np.ndarray:
+        """Vectorised drift: tries ``f(X.T, u.T)`` (NumPy broadcasting), falls back to a loop."""
+        X = np.asarray(X, dtype=float)
+        u = np.broadcast_to(np.atleast_1d(np.asarray(u, dtype=float)), (X.shape[0], self.m))
+        try:
+            Y = np.asarray(self.f_user(X.T, u.T), dtype=float)
+            if Y.shape == (self.n, X.shape[0]):
+                return Y.T
+        except Exception:  # noqa: BLE001
+            pass
+        return super().drift_batch(X, u)
+
+    def sigma(self, x) -> np.ndarray:
+        if self.sigmas is not None:
+            return super().sigma(x)
+        return np.asarray(self.diffusion(np.asarray(x, dtype=float)), dtype=float)
+
+    def jacobian(self, x, u) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        if self.jacobian_fn is not None:
+            return np.asarray(self.jacobian_fn(x, u), dtype=float)
+        return _fd_jacobian(self.f, x, u, self.n)
+
+    def _samples(self, k: int = 2000, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        X = np.concatenate([self.D.vertices(), self.D.sample(k, rng)])
+        if isinstance(self.U, FiniteSet):
+            Uv = self.U.points
+        elif self.m:
+            Uv = np.concatenate([self.U.vertices(), self.U.sample(16, rng)])
+        else:
+            Uv = np.zeros((1, 0))
+        return X, Uv
+
+    def jacobian_enclosure(self, samples: int = 2000):
+        """Entrywise interval enclosure ``(Jlo, Jhi, rigorous)`` of ``df/dx`` over ``D x U``.
+
+        Uses ``jacobian_bounds`` when given (``rigorous=True``); otherwise the min/max over
+        a seeded sample of ``D x U`` plus the vertices, widened by 1% of the entry range
+        (``rigorous=False``: a sampled enclosure can miss extremes).
+        """
+        if self.jacobian_bounds is not None:
+            return self.jacobian_bounds[0], self.jacobian_bounds[1], True
+        key = ("jenc", samples)
+        if key not in self._cache:
+            X, Uv = self._samples(samples)
+            Js = np.array([self.jacobian(x, Uv[i % len(Uv)]) for i, x in enumerate(X)])
+            lo, hi = Js.min(0), Js.max(0)
+            pad = 0.01 * (hi - lo)
+            self._cache[key] = (lo - pad, hi + pad, False)
+        return self._cache[key]
+
+    def jacobian_vertices(self, samples: int = 2000) -> np.ndarray:
+        """Vertices of the interval enclosure (one matrix per combination of non-constant entries)."""
+        lo, hi, _ = self.jacobian_enclosure(samples)
+        free = np.argwhere(hi - lo > 1e-14)
+        if len(free) > 12:
+            raise ValueError(
+                f"The Jacobian enclosure has {len(free)} non-constant entries: 2^{len(free)} LMI vertices is too many. "
+                "Give tighter jacobian_bounds (fewer varying entries).")
+        out = []
+        for bits in range(2 ** len(free)):
+            J = lo.copy()
+            for j, (a, b) in enumerate(free):
+                if (bits >> j) & 1:
+                    J[a, b] = hi[a, b]
+            out.append(J)
+        return np.array(out)
+
+    @property
+    def L_x(self) -> float:
+        if self.L_x_given is not None:
+            return self.L_x_given
+        lo, hi, _ = self.jacobian_enclosure()
+        return inf_norm(np.maximum(np.abs(lo), np.abs(hi)))
+
+    @property
+    def L_u(self) -> float:
+        """Lipschitz constant in ``u`` (inf-norm), by finite differences over a sample of ``D x U``."""
+        if self.L_u_given is not None:
+            return self.L_u_given
+        if "L_u" not in self._cache:
+            if self.m == 0 or isinstance(self.U, FiniteSet) and len(self.U) == 1:
+                self._cache["L_u"] = 0.0
+            else:
+                X, Uv = self._samples(500)
+                g = lambda uu, x: self.f(x, uu)  # noqa: E731
+                best = 0.0
+                for i, x in enumerate(X):
+                    Ju = _fd_jacobian(g, Uv[i % len(Uv)], x, self.n)
+                    best = max(best, inf_norm(Ju))
+                self._cache["L_u"] = best
+        return self._cache["L_u"]
+
+    def drift_numba(self):
+        """The drift compiled with Numba (``numba.njit``), cached on the system.
+
+        Raises
+        ------
+        ValueError
+            If Numba cannot compile ``f`` (the message says why and how to write it).
+        """
+        if "njit" not in self._cache:
+            import numba
+
+            try:
+                jf = numba.njit(cache=False)(self.f_user)
+                x0 = np.ascontiguousarray(self.D.center, dtype=np.float64)
+                u0 = np.ascontiguousarray(self._u_sample(), dtype=np.float64)
+                y = np.asarray(jf(x0, u0))
+                if y.shape != (self.n,):
+                    raise ValueError(f"compiled f returned shape {y.shape}")
+            except Exception as exc:  # noqa: BLE001
+                raise ValueError(
+                    "Numba could not compile the drift f(x, u): write it with NumPy operations on 1-D float arrays "
+                    "and return np.array([...]) of floats (no Python objects, no SciPy). "
+                    f"Numba said: {str(exc).splitlines()[0] if str(exc) else exc!r}") from exc
+            self._cache["njit"] = jf
+        return self._cache["njit"]
+
+    def _fingerprint_parts(self):
+        f = self.f_user
+        code = getattr(f, "__code__", None)
+        parts = ["nonlinear", self.n, self.m, getattr(f, "__qualname__", repr(f))]
+        if code is not None:
+            parts += [code.co_code, repr(code.co_consts), repr(code.co_names)]
+            cv = getattr(f, "__closure__", None)
+            if cv:
+                parts.append(repr([c.cell_contents for c in cv if isinstance(c.cell_contents, (int, float))]))
+        if self.sigmas is not None:
+            parts.append(self.sigmas.tobytes())
+        parts.append(repr(sorted(self.params.items())))
+        return parts + self._set_parts()
+
+    def __repr__(self) -> str:
+        return f"NonlinearSystem({self.name!r}, n={self.n}, m={self.m}, U={self.U!r}, D={self.D!r})"
