@@ -1,0 +1,336 @@
+"""Numba kernels for :mod:`stochabs_nb.simulation` (private).
+
+* A per-path pseudo-random generator: xoshiro256** seeded by splitmix64 from ``(seed, path index)``,
+  Gaussian variates by the Box--Muller transform.  Each path owns its stream, so results do not
+  depend on how ``prange`` distributes paths over threads (reproducible across thread counts).
+* One closed-loop kernel for Euler--Maruyama and Milstein (commuting linear diffusion
+  ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, in an
+  open-loop mode (one input sequence, the paper's "unique input signal") and a feedback mode
+  (quantise to ``[D]_eta`` at each sampling time, step the specification automaton, look up the
+  strategy).
+
+The kernels are compiled with explicit signatures so that the drift can be passed as a Numba
+first-class function and the compiled code can be cached on disk (``cache=True``).
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import types
+
+__all__ = []
+
+_U64 = np.uint64
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_PATH_MULT = np.uint64(0xD1B54A32D192ED03)
+_PATH_ADD = np.uint64(0x8CB92BA72F3D8DD7)
+_TWO53_INV = 1.0 / 9007199254740992.0
+_TWO_PI = 2.0 * np.pi
+
+#: the drift signature every drift function must have (1-D contiguous float64 in and out)
+DRIFT_TYPE = types.FunctionType(types.float64[::1](types.float64[::1], types.float64[::1]))
+
+
+@nb.njit(types.uint64(types.uint64), cache=True, inline="always")
+def _mix64(z):
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@nb.njit(types.UniTuple(types.uint64, 4)(types.uint64, types.int64), cache=True)
+def _path_state(seed, path):
+    """xoshiro256** state of path ``path`` for the run seed ``seed`` (splitmix64 seeding)."""
+    key = _mix64(seed + _GAMMA)
+    sm = _mix64(key ^ (np.uint64(path) * _PATH_MULT + _PATH_ADD))
+    sm = sm + _GAMMA
+    s0 = _mix64(sm)
+    sm = sm + _GAMMA
+    s1 = _mix64(sm)
+    sm = sm + _GAMMA
+    s2 = _mix64(sm)
+    sm = sm + _GAMMA
+    s3 = _mix64(sm)
+    if (s0 | s1 | s2 | s3) == np.uint64(0):  # the all-zero state is forbidden (never happens in practice)
+        s0 = _GAMMA
+    return s0, s1, s2, s3
+
+
+@nb.njit(inline="always")
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@nb.njit(inline="always")
+def _xoshiro(s0, s1, s2, s3):
+    r = _rotl(s1 * np.uint64(5), 7) * np.uint64(9)
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, 45)
+    return r, s0, s1, s2, s3
+
+
+@nb.njit(types.void(types.uint64, types.int64, types.float64[:, ::1]), cache=True)
+def _fill_normals_one(seed, path, out):
+    """Standard normals of one path's stream, in stream order, written row by row into ``out``."""
+    s0, s1, s2, s3 = _path_state(seed, path)
+    have = False
+    spare = 0.0
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            if have:
+                out[i, j] = spare
+                have = False
+            else:
+                r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+                u1 = ((r >> np.uint64(11)) + np.uint64(1)) * _TWO53_INV  # (0, 1]
+                r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+                u2 = (r >> np.uint64(11)) * _TWO53_INV  # [0, 1)
+                rad = np.sqrt(-2.0 * np.log(u1))
+                out[i, j] = rad * np.cos(_TWO_PI * u2)
+                spare = rad * np.sin(_TWO_PI * u2)
+                have = True
+
+
+@nb.njit(types.void(types.uint64, types.int64, types.float64[:, :, ::1]), parallel=True, cache=True)
+def normals_kernel(seed, first_path, out):
+    """Fill ``out[i]`` (shape ``(n_steps, p)``) with the normals of path ``first_path + i``."""
+    for i in nb.prange(out.shape[0]):
+        _fill_normals_one(seed, first_path + i, out[i])
+
+
+@nb.njit(types.uint64(types.uint64, types.int64, types.int64), cache=True)
+def raw_output(seed, path, k):
+    """The ``k``-th raw 64-bit output of a path's xoshiro256** stream (k >= 0), for tests."""
+    s0, s1, s2, s3 = _path_state(seed, path)
+    r = np.uint64(0)
+    for _ in range(k + 1):
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+    return r
+
+
+@nb.njit(types.float64[::1](types.float64[::1], types.float64[::1]), cache=True)
+def zero_drift(x, u):
+    """Placeholder drift for linear systems (the kernel uses ``A`` and ``B`` instead)."""
+    return np.zeros(x.size)
+
+
+@nb.njit(inline="always")
+def _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map):
+    lat = 0
+    for i in range(x.size):
+        q = x[i] / eta
+        if q >= 0.0:
+            k = int(np.floor(q + 0.5))
+        else:
+            k = -int(np.floor(-q + 0.5))
+        k -= k_lo[i]
+        if k < 0 or k >= shape[i]:
+            return -1
+        lat += k * strides[i]
+    if use_map:
+        return l2s[lat]
+    return lat
+
+
+_KERNEL_SIG = types.void(
+    DRIFT_TYPE,                       # f
+    types.boolean,                    # linear
+    types.float64[:, ::1],            # A (n, n)
+    types.float64[:, ::1],            # B (n, m)
+    types.float64[:, :, ::1],         # sigmas (p, n, n)
+    types.float64[:, ::1],            # sigma_sq_sum = sum_i sigma_i @ sigma_i (n, n) (Milstein)
+    types.int64,                      # scheme: 0 Euler-Maruyama, 1 Milstein
+    types.float64[:, ::1],            # x0s (n_paths, n)
+    types.int64,                      # n_samples N
+    types.int64,                      # n_sub (fine steps per sampling interval)
+    types.float64,                    # dt
+    types.uint64,                     # seed
+    types.int64,                      # first path index (stream offset)
+    types.boolean,                    # use_given_dw
+    types.float64[:, :, ::1],         # given_dw (n_paths, N*n_sub, p), standard normals * sqrt(dt)
+    types.int64,                      # mode: 0 open loop, 1 feedback
+    types.float64[:, ::1],            # u_seq (N, m) open-loop inputs
+    types.float64[:, ::1],            # inputs (k, m) U_q for feedback
+    types.float64,                    # eta
+    types.int64[::1],                 # k_lo
+    types.int64[::1],                 # shape
+    types.int64[::1],                 # strides
+    types.int64[::1],                 # lattice_to_state (empty for a box)
+    types.boolean,                    # use_map
+    types.int64[::1],                 # letter_of_state
+    types.int64[:, ::1],              # aut_delta
+    types.int64[:, ::1],              # strategy
+    types.int64,                      # aut_init
+    types.float64[::1],               # dom_lo (bounding box of D, for the domain flag)
+    types.float64[::1],               # dom_hi
+    types.boolean,                    # store_fine
+    types.float64[:, :, ::1],         # fine_out (n_paths, N*n_sub+1, n) or (0, 0, 0)
+    types.float64[:, :, ::1],         # samples_out (n_paths, N+1, n)
+    types.float64[:, :, ::1],         # inputs_out (n_paths, N, m)
+    types.int64[:, ::1],              # uidx_out (n_paths, N)   (feedback; -1 otherwise)
+    types.int64[:, ::1],              # state_out (n_paths, N+1) (feedback; -1 otherwise)
+    types.int64[:, ::1],              # aut_out (n_paths, N+1)   (feedback; -1 otherwise)
+    types.int64[::1],                 # flag_step (n_paths,)
+    types.int64[::1],                 # flag_code (n_paths,)
+)
+
+
+@nb.njit(_KERNEL_SIG, parallel=True, cache=True)
+def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, scheme, x0s, N, n_sub, dt, seed, first_path,
+                       use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
+                       letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
+                       inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code):
+    """Simulate ``x0s.shape[0]`` paths over ``N`` sampling intervals of ``n_sub`` fine steps.
+
+    Flag codes (first event per path, at sampling index ``flag_step``): 1 = the state left the
+    domain (outside the bounding box of D / off the grid), 2 = outside the winning region
+    (strategy -1), 3 = the specification automaton rejected (aut_delta -1).  After a flag the
+    last input is held.
+    """
+    n_paths = x0s.shape[0]
+    n = x0s.shape[1]
+    m = B.shape[1]
+    p = sigmas.shape[0]
+    sqdt = np.sqrt(dt)
+    for ip in nb.prange(n_paths):
+        x = x0s[ip].copy()
+        y = np.empty(n)
+        gy = np.empty(n)
+        dx = np.empty(n)
+        u = np.zeros(m)
+        dw = np.empty(max(p, 1))
+        s0, s1, s2, s3 = _path_state(seed, first_path + ip)
+        have = False
+        spare = 0.0
+        q_aut = aut_init
+        flagged = False
+        flag_step[ip] = -1
+        flag_code[ip] = 0
+        if store_fine:
+            for j in range(n):
+                fine_out[ip, 0, j] = x[j]
+        fine_idx = 0
+        for k in range(N + 1):
+            for j in range(n):
+                samples_out[ip, k, j] = x[j]
+            # domain flag
+            if not flagged:
+                for j in range(n):
+                    if x[j] < dom_lo[j] or x[j] > dom_hi[j]:
+                        flagged = True
+                        flag_step[ip] = k
+                        flag_code[ip] = 1
+                        break
+            if mode == 1:
+                s = _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map)
+                state_out[ip, k] = s
+                if s < 0:
+                    if not flagged:
+                        flagged = True
+                        flag_step[ip] = k
+                        flag_code[ip] = 1
+                    aut_out[ip, k] = -1
+                else:
+                    if q_aut >= 0:
+                        q_aut = aut_delta[q_aut, letter[s]]
+                    aut_out[ip, k] = q_aut
+                    if q_aut < 0:
+                        if not flagged:
+                            flagged = True
+                            flag_step[ip] = k
+                            flag_code[ip] = 3
+                    elif k < N:
+                        ui = strategy[q_aut, s]
+                        if ui < 0:
+                            if not flagged:
+                                flagged = True
+                                flag_step[ip] = k
+                                flag_code[ip] = 2
+                        else:
+                            uidx_out[ip, k] = ui
+                            for j in range(m):
+                                u[j] = inputs[ui, j]
+                if k < N and uidx_out[ip, k] < 0 and k > 0:
+                    uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
+            else:
+                if k < N:
+                    for j in range(m):
+                        u[j] = u_seq[k, j]
+            if k == N:
+                break
+            for j in range(m):
+                inputs_out[ip, k, j] = u[j]
+            for it in range(n_sub):
+                # drift
+                if linear:
+                    for r in range(n):
+                        acc = 0.0
+                        for c in range(n):
+                            acc += A[r, c] * x[c]
+                        for c in range(m):
+                            acc += B[r, c] * u[c]
+                        dx[r] = acc * dt
+                else:
+                    fx = f(x, u)
+                    for r in range(n):
+                        dx[r] = fx[r] * dt
+                if p > 0:
+                    # Brownian increments
+                    for i in range(p):
+                        if use_given_dw:
+                            dw[i] = given_dw[ip, fine_idx, i]
+                        else:
+                            if have:
+                                z = spare
+                                have = False
+                            else:
+                                r64, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+                                u1 = ((r64 >> np.uint64(11)) + np.uint64(1)) * _TWO53_INV
+                                r64, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+                                u2 = (r64 >> np.uint64(11)) * _TWO53_INV
+                                rad = np.sqrt(-2.0 * np.log(u1))
+                                z = rad * np.cos(_TWO_PI * u2)
+                                spare = rad * np.sin(_TWO_PI * u2)
+                                have = True
+                            dw[i] = z * sqdt
+                    # y = sum_i dW_i sigma_i x
+                    for r in range(n):
+                        acc = 0.0
+                        for i in range(p):
+                            si = 0.0
+                            for c in range(n):
+                                si += sigmas[i, r, c] * x[c]
+                            acc += dw[i] * si
+                        y[r] = acc
+                    if scheme == 1:
+                        # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
+                        for r in range(n):
+                            acc = 0.0
+                            for i in range(p):
+                                si = 0.0
+                                for c in range(n):
+                                    si += sigmas[i, r, c] * y[c]
+                                acc += dw[i] * si
+                            corr = 0.0
+                            for c in range(n):
+                                corr += sig_sq[r, c] * x[c]
+                            gy[r] = 0.5 * (acc - dt * corr)
+                        for r in range(n):
+                            x[r] += dx[r] + y[r] + gy[r]
+                    else:
+                        for r in range(n):
+                            x[r] += dx[r] + y[r]
+                else:
+                    for r in range(n):
+                        x[r] += dx[r]
+                fine_idx += 1
+                if store_fine:
+                    for j in range(n):
+                        fine_out[ip, fine_idx, j] = x[j]
