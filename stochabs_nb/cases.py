@@ -71,7 +71,8 @@ def pendulum() -> Case:
     params = MappingProxyType(dict(
         q=2, tau=3.0, epsilon=0.085, mu=0.5, finite_inputs=True, P=np.array([[1.5, 0.3], [0.3, 1.5]]),
         kappa=0.7691, rho_coef=8.76, V_scale="unscaled", eta=0.0033, horizon_steps=9,
-        A_lin=A_lin, B_lin=np.array([[0.0], [_BU]]),
+        A_lin=A_lin, B_lin=np.array([[0.0], [_BU]]), theorem="beta",
+        h_method_paper="corollary1", h_norm_paper="2",
         inflation_lemma6=0.31, inflation_lemma2=0.28))
     published = MappingProxyType({
         "alpha_lo": 1.2, "alpha_hi": 3.6, "kappa": 0.7691, "rho": 8.76, "beta_coef": 3.0, "gamma": 3.49,
@@ -105,7 +106,8 @@ def dc_motor() -> Case:
     sys = LinearSystem(A, B, sigmas, U=Box([-0.5], [0.5]), D=Box([-5.0, -5.0], [5.0, 5.0]), name="dc-motor")
     params = MappingProxyType(dict(
         q=1, tau=0.01, epsilon=1.0, eta=0.01, mu=0.1, finite_inputs=True,
-        P=np.array([[1.2201, 0.2224], [0.2224, 1.2248]]), kappa_hat=40.0, V_scale="lemma",
+        P=np.array([[1.2201, 0.2224], [0.2224, 1.2248]]), kappa_hat=40.0, V_scale="lemma", theorem="lyapunov",
+        h_method_paper="corollary1", h_norm_paper="inf",
         horizon_steps=100, inflation=1.0))
     published = MappingProxyType({
         "kappa_hat": 40.0, "eta": 0.01, "tau_min_beta": 0.026, "n_states": 1002001, "n_inputs": 11,
@@ -131,3 +133,29 @@ def get_case(name: str) -> Case:
     if key in ("dc-motor", "dcmotor", "motor"):
         return dc_motor()
     raise ValueError(f"Unknown case {name!r}; choose one of {', '.join(CASE_NAMES)}.")
+
+
+def paper_certificate(case: Case):
+    """The paper's certificate for the case: its printed P and published constants (paper convention).
+
+    Pendulum: ``V = (x-x')^T P (x-x')`` with kappa = 0.7691 and rho = 8.76 r taken as given (the printed P
+    does not satisfy the contraction LMI: NOTES E5).  DC motor: the printed P with kappa_hat = 40 (the LMI
+    holds only with 39.998 for the rounded P).
+    """
+    from .certificates import certify
+
+    p = case.params
+    kw = {}
+    if case.name == "pendulum":
+        kw = dict(kappa=p["kappa"], rho=p["rho_coef"])
+    else:
+        kw = dict(kappa_hat=p["kappa_hat"])
+    return certify(case.system, p["q"], P=p["P"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
+
+
+def sound_certificate(case: Case, **kw):
+    """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate)."""
+    from .certificates import certify
+
+    p = case.params
+    return certify(case.system, p["q"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)

@@ -451,7 +451,7 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
 
 def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *, V_scale: str = "lemma",
             kappa: Optional[float] = None, rho: Optional[float] = None, finite_inputs: bool = True,
-            optimize: str = "kappa", tau: Optional[float] = None, kappa_slack: float = 0.02,
+            optimize: str = "kappa", tau: Optional[float] = None, mu: float = 0.0, kappa_slack: float = 0.02,
             solver: Optional[str] = None, tol: float = 1e-3, cond_max: float = 1e4, check_pairs: int = 2000,
             seed: int = 0, strict: bool = False) -> Certificate:
     """Certify delta-ISS-M_q with the quadratic V of eq `V` (Lemma `lem:lyapunov`, Corollary `corollary`).
@@ -477,7 +477,8 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
     optimize : {"kappa", "epsilon"}
         Without P: ``"kappa"`` maximises kappa_hat by bisection, then picks the best-conditioned P at
         ``(1 - kappa_slack) * kappa_hat_max``; ``"epsilon"`` scans the rate and keeps the P with the
-        smallest epsilon lower bound of Theorem `main_theorem2` at ``tau`` (needs ``tau``).
+        smallest epsilon lower bound of Theorem `main_theorem2` at ``tau`` (needs ``tau``; ``mu`` gives the
+        input grid ``[U]_mu`` the bound is computed for).
     solver : str, optional
         cvxpy solver name (default Clarabel, then SCS).
     check_pairs : int
@@ -555,7 +556,7 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         elif optimize == "epsilon":
             if tau is None:
                 raise ValueError("optimize='epsilon' needs tau (the sampling time at which to minimise the bound).")
-            P, k = _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver)
+            P, k = _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver, mu)
         else:
             raise ValueError(f"optimize must be 'kappa' or 'epsilon', got {optimize!r}.")
         P = P / np.linalg.eigvalsh(P)[0]  # normalise lambda_min(P) = 1 (V's scale is immaterial)
@@ -573,7 +574,7 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
     return cert
 
 
-def _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver):
+def _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver, mu=0.0):
     from .design import epsilon_lower_bound  # local import: design depends on certificates
 
     best = (math.inf, P_opt, _best_kappa_for_P(system, P_opt, vertices))
@@ -589,7 +590,7 @@ def _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finit
                             widths_D=np.array(system.D.bounding_box().widths), system_fingerprint=system.fingerprint(),
                             is_linear=system.is_linear, finite_inputs_default=finite_inputs)
         try:
-            eps = epsilon_lower_bound(system, trial, tau, theorem="beta", finite_inputs=finite_inputs)
+            eps = epsilon_lower_bound(system, trial, tau, theorem="beta", finite_inputs=finite_inputs, mu=mu)
         except ValueError:
             continue
         if eps < best[0]:

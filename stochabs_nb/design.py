@@ -173,6 +173,15 @@ def _n_inputs(system: System, mu: float) -> int:
     return count_points(system.U, mu)
 
 
+def _finite_inputs(system: System, mu: float):
+    """``U_q`` when it is finite and known (FiniteSet U, or [U]_mu with mu > 0), else None."""
+    if isinstance(system.U, FiniteSet):
+        return system.U.points
+    if mu and mu > 0:
+        return system.input_grid(mu)
+    return None
+
+
 def _eps_lb(theorem, k, m, tau, q):
     if theorem == "lyapunov":
         return (k.gamma_hat * m / (k.alpha_lo * (1 - math.exp(-k.kappa * tau)))) ** (1.0 / q)
@@ -182,7 +191,7 @@ def _eps_lb(theorem, k, m, tau, q):
 
 def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: str = "lyapunov",
                         h_method: Optional[str] = None, convention: str = "sound",
-                        finite_inputs: Optional[bool] = None, inputs=None, norm: str = "inf") -> float:
+                        finite_inputs: Optional[bool] = None, mu: float = 0.0, norm: str = "inf") -> float:
     """Infimum of the admissible precision at ``tau`` (eta, mu -> 0).
 
     Theorem `main_theorem`: eq `lower_bound`, ``(alpha_lo^{-1}(gamma_hat(h^{1/q}) / (1 - e^{-kappa tau})))^{1/q}``.
@@ -192,7 +201,10 @@ def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: 
     """
     convention = check_convention(convention)
     cert.require_valid(convention)
+    if finite_inputs is None:
+        finite_inputs = isinstance(system.U, FiniteSet) or cert.finite_inputs_default
     k = cert.constants(convention, finite_inputs)
+    inputs = _finite_inputs(system, mu) if finite_inputs else None
     hb = moment_bound(system, cert, tau, h_method or default_method(system, convention), convention, norm=norm,
                       inputs=inputs)
     return _eps_lb(theorem, k, _h_term(hb.value, cert.q, convention), float(tau), cert.q)
@@ -249,10 +261,8 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
     mu_cond = 0.0 if finite_inputs else mu
     if not finite_inputs and mu <= 0 and not isinstance(system.U, FiniteSet):
         raise ValueError("With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu.")
-    inputs = None
     n_inputs = _n_inputs(system, mu)
-    if finite_inputs and n_inputs:
-        inputs = system.input_grid(mu) if not isinstance(system.U, FiniteSet) else system.U.points
+    inputs = _finite_inputs(system, mu) if finite_inputs else None
     if h is None:
         method = h_method or default_method(system, convention)
         hb = moment_bound(system, cert, tau, method, convention, norm=norm, inputs=inputs)
