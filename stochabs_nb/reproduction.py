@@ -232,16 +232,24 @@ def _guarantee_rows(case) -> list:
         sound = fn(case, "sound")
     except Exception as exc:  # noqa: BLE001 - reported in the table rather than aborting it
         return [Row("guarantees", None, f"error: {exc}"[:60], None, None, "n/a")]
+    def norm(r):
+        if isinstance(r, dict):
+            return (r.get("quantity"), r.get("published"), r.get("computed"), r.get("convention"), r.get("note", ""))
+        return tuple(r) + ("",) * (5 - len(r))
+
+    paper = [norm(r) for r in paper]
+    smap = {norm(r)[0]: norm(r) for r in sound}
     out = []
-    smap = {}
-    for r in sound:
-        smap[r[0]] = r
-    for r in paper:
-        qty, pub, val = r[0], r[1], r[2]
-        note = r[4] if len(r) > 4 else ""
-        s = smap.get(qty)
+    for qty, pub, val, _conv, note in paper:
+        s = smap.pop(qty, None)
         sval = s[2] if s is not None else None
-        out.append(Row(qty, pub, val, sval, sval, status_of(pub, val), note))
+        snote = s[4] if s is not None and s[4] and s[4] != note else ""
+        st = status_of(pub, val)
+        if qty.startswith("P[") and isinstance(val, float) and pub is not None and val < pub and st == "match":
+            st = "rounded up"  # a probability claimed as 'at least p' that the formula gives only below p
+        out.append(Row(qty, pub, val, "—", sval, st, "; ".join(x for x in (note, snote) if x)))
+    for qty, pub, val, _conv, note in smap.values():
+        out.append(Row(qty, pub, None, "—", val, "sound only", note))
     return out
 
 
