@@ -1,0 +1,1066 @@
+"""Interactive design dashboard (Jupyter widgets) for the quantisation parameters ``(tau, eta, mu)``.
+
+A person tunes the precision ``epsilon``, the sampling time ``tau``, the state quantisation ``eta`` and the input
+quantisation ``mu`` (plus ``q``, the theorem, the method for ``h(sigma, tau)`` and the convention) and sees at once
+
+* ``h(sigma, tau)``, the lower bounds on ``epsilon`` of both theorems (eq `lower_bound` for Theorem `main_theorem`,
+  ``epsilon - beta(epsilon^q, tau)^{1/q} > h^{1/q}`` for Theorem `main_theorem2`),
+* which conditions of the chosen theorem hold and which one binds (eqs `bisim_cond1`/`bisim_cond`, or `bisim_cond2`),
+* the largest admissible ``eta``, ``|X_q|``, ``|U_q|`` and the memory the abstraction would need,
+* the guarantees of the inflated formula (Theorems `lemma2` and `lemma6`) as a table and as a plot of probability
+  against inflation radius, and a plot of the ``epsilon`` lower bound against ``tau`` for both theorems.
+
+All the logic lives in pure functions (:func:`compute_readouts`, :func:`lower_bound_curve`,
+:func:`guarantee_rows`, :func:`guarantee_curve`, :func:`build_and_synthesize`, the ``render_*`` and ``figure_*``
+functions), which tests call directly; :class:`Dashboard` only renders their results.  The certificate is computed
+once per ``q`` (:class:`CertificateCache`), so one control change costs one call of
+:func:`stochabs_nb.design.design` per theorem (the other theorem for its lower bound on ``epsilon``).
+
+Every number says which convention produced it ("sound", the default, or "paper", the formulas as printed).
+"""
+from __future__ import annotations
+
+import html
+import math
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+import numpy as np
+
+__all__ = [
+    "Params", "CertificateCache", "compute_readouts", "lower_bound_curve", "guarantee_rows", "guarantee_curve",
+    "render_readouts", "figure_bound_vs_tau", "figure_guarantees", "figure_build", "build_and_synthesize",
+    "BuildResult", "Dashboard", "dashboard", "THEOREMS", "CONVENTIONS", "READOUT_NAMES", "CONTROL_NAMES",
+]
+
+#: theorem keys of :func:`stochabs_nb.design.design` and how the dashboard names them
+THEOREMS = {
+    "lyapunov": "Thm main_theorem (Lyapunov V; eqs bisim_cond1, bisim_cond)",
+    "beta": "Thm main_theorem2 (beta, gamma; eq bisim_cond2)",
+}
+CONVENTIONS = ("sound", "paper")
+#: names of the read-out widgets (``Dashboard.readouts[name]``; also attributes ``Dashboard.<name>_out``)
+READOUT_NAMES = ("status", "h", "eps_lb", "conditions", "eta", "sizes", "guarantees")
+#: names of the control widgets (``Dashboard.controls[name]``; also attributes ``Dashboard.<name>``)
+CONTROL_NAMES = ("epsilon", "tau", "eta", "eta_auto", "mu", "finite_inputs", "q", "theorem", "h_method",
+                 "convention", "inflation", "horizon")
+
+
+# ------------------------------------------------------------------------------------------------ parameters
+@dataclass(frozen=True)
+class Params:
+    """One setting of the dashboard's controls.
+
+    Parameters
+    ----------
+    epsilon : float
+        Precision ``epsilon`` of the approximate bisimulation (> 0).
+    tau : float
+        Sampling time ``tau`` (> 0).
+    eta : float or None
+        State quantisation ``eta``; ``None`` lets :func:`~stochabs_nb.design.design` choose the largest
+        admissible one.
+    mu : float
+        Input quantisation ``mu`` (the input set is ``[U]_mu``).
+    q : int
+        Moment order ``q`` of the delta-ISS-M_q property (1 or 2).
+    theorem : {"lyapunov", "beta"}
+        Theorem `main_theorem` (``"lyapunov"``) or Theorem `main_theorem2` (``"beta"``).
+    h_method : str or None
+        Method for ``h(sigma, tau)`` (:func:`stochabs_nb.bounds.moment_bound`); ``None`` = automatic.
+    convention : {"sound", "paper"}
+        Formulas supported by the proofs (default) or as printed in the paper.
+    finite_inputs : bool or None
+        ``True``: inputs are piecewise constant in ``[U]_mu`` (Remark `remark5`, ``mu = 0`` in the conditions);
+        ``None``: the design module's default.
+    inflation : float or None
+        Inflation radius ``epsilon'`` of the formula for the guarantee table (``None``: ``2 * epsilon``).
+    horizon : int
+        Number ``N`` of sampling steps for Theorem `lemma6`.
+    """
+
+    epsilon: float
+    tau: float
+    eta: Optional[float] = None
+    mu: float = 0.0
+    q: int = 2
+    theorem: str = "lyapunov"
+    h_method: Optional[str] = None
+    convention: str = "sound"
+    finite_inputs: Optional[bool] = None
+    inflation: Optional[float] = None
+    horizon: int = 10
+
+    def with_(self, **changes) -> "Params":
+        """Copy with some fields replaced."""
+        return replace(self, **changes)
+
+
+def _params(params) -> Params:
+    if isinstance(params, Params):
+        return params
+    if isinstance(params, Mapping):
+        known = {k: v for k, v in params.items() if k in Params.__dataclass_fields__}
+        return Params(**known)
+    raise TypeError(f"params must be a Params or a mapping, got {type(params).__name__}.")
+
+
+# ------------------------------------------------------------------------------------------------ certificates
+class CertificateCache:
+    """Certify a system once per ``q`` and keep the result.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        The system to certify.
+    cert : Certificate, optional
+        A certificate already computed; it is used for its own ``q``.
+    **certify_kwargs
+        Passed to :func:`stochabs_nb.certificates.certify` (e.g. ``P``, ``kappa_hat``, ``V_scale``).
+
+    Notes
+    -----
+    Certification solves an LMI (cvxpy), typically a fraction of a second to a few seconds; the dashboard never
+    repeats it when only ``epsilon``, ``tau``, ``eta`` or ``mu`` change.
+    """
+
+    def __init__(self, system, cert=None, **certify_kwargs):
+        self.system = system
+        self.certify_kwargs = dict(certify_kwargs)
+        self._certs: dict[int, Any] = {}
+        self.n_certify_calls = 0
+        if cert is not None:
+            self._certs[int(cert.q)] = cert
+
+    def get(self, q: int):
+        """The certificate for moment order ``q`` (computed on first use)."""
+        q = int(q)
+        if q not in self._certs:
+            from .certificates import certify
+
+            self.n_certify_calls += 1
+            self._certs[q] = certify(self.system, q, **self.certify_kwargs)
+        return self._certs[q]
+
+    def __contains__(self, q) -> bool:
+        return int(q) in self._certs
+
+
+# ------------------------------------------------------------------------------------------------ pure read-outs
+def _finite(x) -> Optional[float]:
+    if x is None:
+        return None
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x
+
+
+def _eps_lower_bound(system, cert, tau: float, p: "Params", theorem: str) -> float:
+    """Lower bound on epsilon of one theorem at ``tau``, with the same inputs (``[U]_mu``) and ``h`` as
+    :func:`~stochabs_nb.design.design` uses for the setting ``p`` (``Design.eps_lower_bound``)."""
+    from .design import design as _design
+
+    return float(_design(system, cert, tau, p.epsilon, mu=p.mu, theorem=theorem, h_method=p.h_method,
+                         convention=p.convention, finite_inputs=p.finite_inputs).eps_lower_bound)
+
+
+def _eps_lower_bounds(system, cert, p: "Params") -> dict:
+    out = {}
+    for th in THEOREMS:
+        try:
+            out[th] = _eps_lower_bound(system, cert, p.tau, p, th)
+        except ValueError as exc:
+            out[th] = None
+            out[f"{th}_message"] = str(exc)
+    return out
+
+
+def compute_readouts(system, cert, params) -> dict:
+    """Every cheap read-out of the dashboard for one setting, as plain data.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        The system.
+    cert : Certificate
+        Its certificate for ``params.q`` (:func:`stochabs_nb.certificates.certify`).
+    params : Params or mapping
+        The setting (see :class:`Params`).
+
+    Returns
+    -------
+    dict
+        ``ok`` (False when the setting was rejected, e.g. ``epsilon <= 0`` or ``eta > span(D)``; then ``error``
+        holds the message), ``feasible``, ``message``, ``theorem``, ``convention``, ``q``, ``tau``, ``epsilon``,
+        ``mu``, ``h``, ``h_method``, ``eps_lb`` (``{"lyapunov": float, "beta": float}``, ``inf`` when no
+        ``epsilon`` works at this ``tau``), ``conditions`` (list of dicts ``name, lhs, rhs, holds``), ``binding``,
+        ``eta_max``, ``eta``, ``n_states``, ``n_inputs``, ``memory_bytes``, ``guarantees``
+        (:func:`guarantee_rows`) and ``design`` (the :class:`~stochabs_nb.design.Design`, or ``None``).
+        Nothing here raises for bad settings: the message is returned instead.
+    """
+    p = _params(params)
+    out: dict[str, Any] = dict(
+        ok=False, error=None, feasible=False, message="", theorem=p.theorem, convention=p.convention, q=p.q,
+        tau=p.tau, epsilon=p.epsilon, mu=p.mu, h=None, h_method=p.h_method, eps_lb={}, conditions=[],
+        binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
+        design=None, inflation=p.inflation, horizon=p.horizon)
+    from .design import design as _design
+
+    try:
+        d = _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem=p.theorem, h_method=p.h_method,
+                    convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta)
+    except ValueError as exc:
+        out["error"] = str(exc)
+        out["message"] = str(exc)
+        try:
+            out["eps_lb"] = _eps_lower_bounds(system, cert, p)
+        except Exception:  # noqa: BLE001 - the message above is what the user must see
+            pass
+        return out
+    out.update(
+        ok=True, design=d, feasible=bool(d.feasible), message=str(d.message or ""), h=_finite(d.h),
+        h_method=getattr(d, "h_method", p.h_method), eta_max=_finite(d.eta_max), eta=_finite(d.eta),
+        n_states=None if d.n_states is None else int(d.n_states),
+        n_inputs=None if d.n_inputs is None else int(d.n_inputs),
+        memory_bytes=None if d.memory_bytes is None else int(d.memory_bytes),
+        binding=d.binding,
+        conditions=[dict(name=str(c.name), lhs=_finite(c.lhs), rhs=_finite(c.rhs), holds=bool(c.holds))
+                    for c in (d.conditions or ())])
+    out["eps_lb"] = _eps_lower_bounds(system, cert, p)
+    out["guarantees"] = guarantee_rows(system, cert, d, p) if d.feasible else []
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ guarantees
+def _inflated_guarantees(system, cert, epsilon, tau, radius, horizon, convention="sound") -> list:
+    """Rows of the guarantee table for one inflation radius (see :func:`guarantee_rows`)."""
+    eps, r = float(epsilon), float(radius)
+    rows = []
+    # Theorem lemma2 (Markov): P{||H_tau - H_q|| >= r} <= eps / r, for each sampling instant.
+    p2 = None if r <= 0 else max(0.0, 1.0 - eps / r)
+    rows.append(dict(theorem="lemma2", what="pointwise in time (◇, ○ formulas): φ^ε′ at each k with prob. ≥",
+                     radius=r, probability=p2, note="Markov inequality; needs ε′ > ε"))
+    try:
+        from . import guarantees as G
+    except ImportError:
+        G = None
+    if G is not None and hasattr(G, "lemma6_probability"):
+        try:
+            p6 = G.lemma6_probability(system, cert, eps, tau, r, int(horizon), convention=convention)
+            note = f"over {{0, τ, …, {int(horizon)}τ}}"
+        except ValueError as exc:
+            p6, note = None, str(exc)
+        rows.append(dict(theorem="lemma6", what=f"whole horizon N = {int(horizon)}: φ^ε′ with prob. ≥",
+                         radius=r, probability=p6, note=note))
+    return rows
+
+
+def guarantee_rows(system, cert, design_result, params) -> list:
+    """Probabilistic guarantees of the formula inflated by ``params.inflation`` (one dict per theorem).
+
+    Parameters
+    ----------
+    system, cert
+        The system and its certificate.
+    design_result : Design
+        A feasible design (its ``epsilon`` and ``tau`` are used).
+    params : Params
+        ``inflation`` (radius ``epsilon'``; default ``2 * epsilon``) and ``horizon`` (``N``).
+
+    Returns
+    -------
+    list of dict
+        ``theorem`` (``"lemma2"``, ``"lemma6"``), ``what`` (the statement), ``radius``, ``probability`` (lower bound
+        on the probability that the concrete run satisfies the formula inflated by ``radius``; ``None`` when the
+        theorem does not apply) and ``note``.
+    """
+    p = _params(params)
+    eps = float(design_result.epsilon)
+    r = float(p.inflation) if p.inflation else 2.0 * eps
+    return _inflated_guarantees(system, cert, eps, design_result.tau, r, p.horizon, convention=p.convention)
+
+
+def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
+    """Probability lower bounds of Theorems `lemma2` and `lemma6` against the inflation radius.
+
+    Parameters
+    ----------
+    system, cert, design_result, params
+        As in :func:`guarantee_rows`.
+    radii : array_like, optional
+        Radii to evaluate (default: 60 points from ``epsilon`` to ``max(6 epsilon, 1.5 inflation)``).
+
+    Returns
+    -------
+    dict
+        ``radii``, ``radius`` (the current one) and one array per theorem key (``nan`` where it does not apply).
+    """
+    p = _params(params)
+    eps = float(design_result.epsilon)
+    r0 = float(p.inflation) if p.inflation else 2.0 * eps
+    if radii is None:
+        radii = np.linspace(eps * 1.0001, max(6.0 * eps, 1.5 * r0), 60)
+    radii = np.asarray(radii, dtype=float)
+    series: dict = {}
+    for r in radii:
+        for row in _inflated_guarantees(system, cert, eps, design_result.tau, float(r), p.horizon,
+                                        convention=p.convention):
+            prob = row.get("probability")
+            series.setdefault(row["theorem"], []).append(np.nan if prob is None else float(prob))
+    out = {"radii": radii, "radius": r0}
+    out.update({k: np.asarray(v) for k, v in series.items()})
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ epsilon vs tau
+def lower_bound_curve(system, cert, params, taus=None, n=40) -> dict:
+    """Lower bounds on ``epsilon`` of both theorems as functions of ``tau``.
+
+    Parameters
+    ----------
+    system, cert
+        The system and its certificate.
+    params : Params
+        ``h_method``, ``convention``, ``finite_inputs``, ``mu`` (``tau`` centres the default range); the bounds are
+        ``Design.eps_lower_bound`` of :func:`~stochabs_nb.design.design` (same ``h`` over ``[U]_mu``).
+    taus : array_like, optional
+        Sampling times (default ``n`` log-spaced points from ``tau/30`` to ``10 tau``).
+    n : int
+        Number of points of the default range.
+
+    Returns
+    -------
+    dict
+        ``taus`` and, per theorem key, an array of lower bounds (``inf`` where no ``epsilon`` works).
+    """
+    p = _params(params)
+    if taus is None:
+        taus = np.geomspace(p.tau / 30.0, p.tau * 10.0, int(n))
+    taus = np.asarray(taus, dtype=float)
+    out = {"taus": taus}
+    for th in THEOREMS:
+        vals = []
+        for t in taus:
+            try:
+                vals.append(_eps_lower_bound(system, cert, float(t), p, th))
+            except ValueError:
+                vals.append(np.inf)
+        out[th] = np.asarray(vals)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ formatting
+def _fmt(x, digits=4) -> str:
+    if x is None:
+        return "—"
+    x = float(x)
+    if math.isinf(x):
+        return "∞"
+    if math.isnan(x):
+        return "nan"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        return f"{x:.{digits}g}"
+    return f"{x:.{digits - 1}e}"
+
+
+def _fmt_int(n) -> str:
+    return "—" if n is None else f"{int(n):,}"
+
+
+def _fmt_bytes(b) -> str:
+    if b is None:
+        return "—"
+    b = float(b)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if b < 1024 or unit == "TiB":
+            return f"{b:.0f} {unit}" if unit == "B" else f"{b:.1f} {unit}"
+        b /= 1024.0
+    return f"{b:.1f} TiB"  # pragma: no cover
+
+
+def _val(name: str, value, text: str) -> str:
+    """A span carrying the exact value in ``data-value`` (read by the browser test) and the text to show."""
+    v = "" if value is None else repr(float(value)) if isinstance(value, float) else str(value)
+    return (f'<span class="sab-val sab-{name}" data-name="{name}" data-value="{html.escape(v)}">'
+            f"{html.escape(text)}</span>")
+
+
+def render_readouts(r: dict) -> dict:
+    """HTML for each read-out widget (keys :data:`READOUT_NAMES`) from :func:`compute_readouts`'s dict."""
+    conv = html.escape(str(r.get("convention")))
+    out = {}
+    if not r.get("ok"):
+        out["status"] = (f'<div class="sab-message sab-error" style="color:#b00020"><b>Setting rejected:</b> '
+                         f'{html.escape(str(r.get("error")))}</div>')
+    elif not r.get("feasible"):
+        out["status"] = (f'<div class="sab-message sab-infeasible" style="color:#b35900"><b>Infeasible</b> '
+                         f'({conv} convention): {html.escape(r.get("message") or "")}</div>')
+    else:
+        out["status"] = (f'<div class="sab-message sab-feasible" style="color:#1b5e20"><b>Feasible</b> '
+                         f'({conv} convention, {html.escape(THEOREMS.get(r["theorem"], r["theorem"]))})'
+                         f'{": " + html.escape(r["message"]) if r.get("message") else ""}</div>')
+    out["h"] = (f"<b>h(σ, τ)</b> = {_val('h', r.get('h'), _fmt(r.get('h')))} "
+                f"<small>(method {html.escape(str(r.get('h_method')))}, second moment; {conv})</small>")
+    lb = r.get("eps_lb") or {}
+    cells = []
+    for th, label in (("lyapunov", "Thm main_theorem"), ("beta", "Thm main_theorem2")):
+        v = lb.get(th)
+        mark = " ◀" if th == r.get("theorem") else ""
+        cells.append(f"<tr><td>{label}{mark}</td><td>ε &gt; {_val('eps-lb-' + th, v, _fmt(v))}</td></tr>")
+    out["eps_lb"] = (f"<b>ε lower bounds</b> at τ = {_fmt(r.get('tau'))} <small>({conv})</small>"
+                     f"<table class='sab-table'>{''.join(cells)}</table>")
+    rows = []
+    for c in r.get("conditions") or []:
+        bind = " (binding)" if c["name"] == r.get("binding") else ""
+        ok = "✔" if c["holds"] else "✘"
+        rows.append(f"<tr class='sab-cond'><td>{html.escape(c['name'])}{bind}</td><td>{_fmt(c['lhs'], 5)}</td>"
+                    f"<td>≤</td><td>{_fmt(c['rhs'], 5)}</td><td>{ok}</td></tr>")
+    out["conditions"] = ("<b>Conditions</b>" + (f"<table class='sab-table'><tr><th>condition</th><th>lhs</th>"
+                                                f"<th></th><th>rhs</th><th></th></tr>{''.join(rows)}</table>"
+                                                if rows else " —")
+                         + f"<div>binding: {_val('binding', r.get('binding'), str(r.get('binding') or '—'))}</div>")
+    out["eta"] = (f"ε = {_val('epsilon', r.get('epsilon'), _fmt(r.get('epsilon'), 6))}, "
+                  f"τ = {_val('tau', r.get('tau'), _fmt(r.get('tau'), 6))}; "
+                  f"<b>largest admissible η</b> = {_val('eta-max', r.get('eta_max'), _fmt(r.get('eta_max'), 5))}"
+                  f"; η used = {_val('eta-used', r.get('eta'), _fmt(r.get('eta'), 5))}")
+    out["sizes"] = (f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
+                    f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
+                    f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}")
+    g = r.get("guarantees") or []
+    if g:
+        grow = []
+        for row in g:
+            prob = row.get("probability")
+            ptxt = "n/a" if prob is None else f"{100 * prob:.1f} %"
+            key = str(row["theorem"])
+            grow.append(f"<tr><td>{html.escape(key)}</td><td>{html.escape(str(row.get('what', '')))}</td>"
+                        f"<td>{_fmt(row.get('radius'))}</td>"
+                        f"<td>{_val('prob-' + key, None if prob is None else float(prob), ptxt)}</td>"
+                        f"<td><small>{html.escape(str(row.get('note', '')))}</small></td></tr>")
+        out["guarantees"] = ("<b>Guarantees of the inflated formula</b>"
+                             "<table class='sab-table'><tr><th>theorem</th><th>statement</th><th>radius ε′</th>"
+                             f"<th>probability ≥</th><th></th></tr>{''.join(grow)}</table>")
+    else:
+        out["guarantees"] = "<b>Guarantees of the inflated formula</b>: — (needs a feasible design)"
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def _png(fig) -> bytes:
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def _figure(w=5.2, h=3.2):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(w, h))
+
+
+def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_png: bool = True):
+    """Plot of the ``epsilon`` lower bounds against ``tau`` (both theorems), current ``(tau, epsilon)`` marked.
+
+    Parameters
+    ----------
+    curve : dict
+        :func:`lower_bound_curve`'s result.
+    params : Params
+        The current setting (``tau``, ``epsilon``, ``theorem``, ``convention``).
+    eps_lb : dict, optional
+        The bounds at the current ``tau`` (marked on the curves).
+    as_png : bool
+        Return PNG bytes (default) or the matplotlib ``Figure``.
+    """
+    p = _params(params)
+    fig = _figure()
+    ax = fig.add_subplot(111)
+    styles = {"lyapunov": ("C0", "Thm main_theorem"), "beta": ("C1", "Thm main_theorem2")}
+    for th, (col, lab) in styles.items():
+        y = np.asarray(curve.get(th), dtype=float)
+        y = np.where(np.isfinite(y), y, np.nan)
+        ax.plot(curve["taus"], y, color=col, lw=2 if th == p.theorem else 1, label=lab)
+        if eps_lb and eps_lb.get(th) is not None and np.isfinite(eps_lb[th]):
+            ax.plot([p.tau], [eps_lb[th]], "o", color=col)
+    ax.axhline(p.epsilon, color="k", ls="--", lw=1, label=f"ε = {_fmt(p.epsilon)}")
+    ax.axvline(p.tau, color="grey", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("sampling time τ")
+    ax.set_ylabel("lower bound on ε")
+    ax.set_title(f"ε lower bound vs τ ({p.convention} convention)", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    return _png(fig) if as_png else fig
+
+
+def figure_guarantees(curve: dict, as_png: bool = True):
+    """Plot of the probability lower bounds against the inflation radius (:func:`guarantee_curve`'s result)."""
+    fig = _figure()
+    ax = fig.add_subplot(111)
+    for i, (k, v) in enumerate((k, v) for k, v in curve.items() if k not in ("radii", "radius")):
+        ax.plot(curve["radii"], 100 * np.asarray(v, dtype=float), color=f"C{i}", label=str(k))
+    ax.axvline(curve["radius"], color="k", ls="--", lw=1, label=f"ε′ = {_fmt(curve['radius'])}")
+    ax.set_ylim(0, 100)
+    ax.set_xlabel("inflation radius ε′")
+    ax.set_ylabel("probability ≥ [%]")
+    ax.set_title("Guarantee of the inflated formula", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return _png(fig) if as_png else fig
+
+
+# ------------------------------------------------------------------------------------------------ build + synthesise
+@dataclass
+class BuildResult:
+    """What the "Build and synthesise" button produced.
+
+    Attributes
+    ----------
+    model : SymbolicModel
+    controller : Controller
+    simulation : Simulation or None
+        Closed-loop realisations from ``x0`` (``None`` when ``x0`` is not in the winning region).
+    n_winning : int
+        Number of abstract states from which the specification can be enforced.
+    x0_winning : bool
+    times : dict
+        Seconds spent in ``abstract``, ``synthesize`` and ``simulate``.
+    """
+
+    model: Any
+    controller: Any
+    simulation: Any
+    n_winning: int
+    x0_winning: bool
+    times: dict = field(default_factory=dict)
+
+
+def winning_initial_mask(controller) -> np.ndarray:
+    """Boolean mask over abstract states: the specification can be enforced from that initial state."""
+    letters = np.asarray(controller.letter_of_state)
+    q0 = np.asarray(controller.aut_delta)[int(controller.aut_init), letters]
+    win = np.zeros(letters.shape[0], dtype=bool)
+    ok = q0 >= 0
+    idx = np.nonzero(ok)[0]
+    win[idx] = np.asarray(controller.winning)[q0[idx], idx]
+    return win
+
+
+def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=None, progress=None, n_paths=20,
+                         horizon=None, seed=0, max_states=5_000_000, refinement="abstract-run") -> BuildResult:
+    """Build the abstraction of a design, synthesise ``spec`` on it and simulate closed-loop realisations.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+    design_result : Design
+        A feasible design (its ``tau``, ``eta`` and ``mu`` are used).
+    spec : str
+        LTL formula (Spot syntax) over the names of ``labels``.
+    labels : mapping
+        Proposition name -> region.
+    x0 : array_like, optional
+        Initial state for the closed-loop realisations.
+    mu : float, optional
+        Input quantisation (default: the design's ``mu``).
+    progress : callable, optional
+        Passed to :func:`stochabs_nb.abstraction.abstract`.
+    n_paths, horizon, seed, refinement
+        Passed to :func:`stochabs_nb.simulation.simulate` (``horizon`` in sampling steps, default 10).
+    max_states : int
+        Refuse (``ValueError``) to build more states than this.
+
+    Returns
+    -------
+    BuildResult
+    """
+    from .abstraction import abstract
+    from .synthesis import synthesize
+
+    if not design_result.feasible:
+        raise ValueError(f"The design is infeasible; nothing to build. {design_result.message}")
+    if design_result.n_states is not None and design_result.n_states > max_states:
+        raise ValueError(f"|X_q| = {design_result.n_states:,} exceeds the dashboard's limit of {max_states:,} "
+                         "states; increase epsilon or tau (or call stochabs_nb.abstract directly).")
+    times = {}
+    t = time.perf_counter()
+    mu = design_result.mu if mu is None else mu
+    model = abstract(system, design_result.tau, design_result.eta, mu=mu, progress=progress)
+    times["abstract"] = time.perf_counter() - t
+    t = time.perf_counter()
+    ctrl = synthesize(model, spec, dict(labels))
+    times["synthesize"] = time.perf_counter() - t
+    win = winning_initial_mask(ctrl)
+    sim = None
+    x0_win = False
+    if x0 is not None:
+        x0 = np.asarray(x0, dtype=float)
+        x0_win = bool(ctrl.is_winning(x0))
+        if x0_win and n_paths > 0:
+            from .simulation import simulate
+
+            t = time.perf_counter()
+            sim = simulate(system, ctrl, x0, n_paths, int(horizon or 10), refinement=refinement, seed=seed)
+            times["simulate"] = time.perf_counter() - t
+    return BuildResult(model=model, controller=ctrl, simulation=sim, n_winning=int(win.sum()), x0_winning=x0_win,
+                       times=times)
+
+
+def figure_build(result: BuildResult, labels=None, as_png: bool = True):
+    """Winning region (2-D state spaces: as an image; otherwise the first two coordinates of its states) and the
+    closed-loop realisations of ``result``."""
+    model = result.model
+    grid = model.grid
+    win = winning_initial_mask(result.controller)
+    fig = _figure(5.2, 4.2)
+    ax = fig.add_subplot(111)
+    if grid.dim == 2 and grid.lattice_to_state is None:
+        img = win.reshape(tuple(int(s) for s in grid.shape))
+        lo = grid.k_lo * grid.eta
+        hi = (grid.k_lo + grid.shape - 1) * grid.eta
+        ax.imshow(img.T, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), aspect="auto", cmap="Greens",
+                  vmin=0, vmax=1.6, interpolation="nearest")
+    else:
+        pts = grid.points(np.nonzero(win)[0][:200_000])
+        ax.plot(pts[:, 0], pts[:, 1], ",", color="green")
+    from matplotlib.patches import Rectangle
+
+    for i, (name, reg) in enumerate((labels or {}).items()):
+        for b in getattr(reg, "boxes", ()):
+            if b.dim >= 2:
+                ax.add_patch(Rectangle((b.lo[0], b.lo[1]), b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], fill=False,
+                                       ec=f"C{i + 1}", lw=1.5))
+                ax.text(b.center[0], b.center[1], name, color=f"C{i + 1}", ha="center", va="center", fontsize=9)
+    sim = result.simulation
+    if sim is not None:
+        for path in np.asarray(sim.paths)[:20]:
+            ax.plot(path[:, 0], path[:, 1], lw=0.7, alpha=0.7, color="C0")
+        ax.plot(*np.asarray(sim.paths)[0, 0, :2], "ko", ms=4)
+    ax.set_xlabel("x₁")
+    ax.set_ylabel("x₂")
+    ax.set_title(f"winning region ({result.n_winning:,} of {grid.n_states:,} states) and realisations", fontsize=9)
+    return _png(fig) if as_png else fig
+
+
+# ------------------------------------------------------------------------------------------------ debounce
+class _Debouncer:
+    """Call ``fn`` once, ``delay`` seconds after the last :meth:`__call__` (synchronously when ``delay <= 0``)."""
+
+    def __init__(self, fn: Callable[[], None], delay: float):
+        self.fn = fn
+        self.delay = float(delay)
+        self._timer: Optional[threading.Timer] = None
+        self._lock = threading.Lock()
+        self.pending = False
+
+    def __call__(self):
+        if self.delay <= 0:
+            self.fn()
+            return
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+            self.pending = True
+            self._timer = threading.Timer(self.delay, self._fire)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _fire(self):
+        with self._lock:
+            self.pending = False
+            self._timer = None
+        self.fn()
+
+    def flush(self):
+        """Run a pending call now (tests and notebooks use this instead of waiting)."""
+        with self._lock:
+            pending = self.pending
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = None
+            self.pending = False
+        if pending:
+            self.fn()
+
+
+# ------------------------------------------------------------------------------------------------ the widget
+def _resolve_case(case):
+    if case is None:
+        return None
+    if isinstance(case, str):
+        from .cases import get_case
+
+        return get_case(case)
+    return case
+
+
+try:  # the widget class needs ipywidgets; the pure functions above do not
+    import ipywidgets as _w
+
+    _VBox = _w.VBox
+except ImportError:  # pragma: no cover
+    _w = None
+    _VBox = object
+
+
+class Dashboard(_VBox):
+    """The dashboard widget (an ``ipywidgets.VBox``); build it with :func:`dashboard`.
+
+    Attributes
+    ----------
+    controls : dict
+        Control widgets by name (:data:`CONTROL_NAMES`), also reachable as attributes (``dash.epsilon``...).
+    readouts : dict
+        Read-out ``HTML`` widgets by name (:data:`READOUT_NAMES`), also attributes ``dash.<name>_out``.
+    state : dict
+        The last :func:`compute_readouts` result.
+    build_result : BuildResult or None
+        The last result of the "Build and synthesise" button.
+    certificates : CertificateCache
+    timings : dict
+        Seconds spent in the last cheap update, plot update and build.
+    """
+
+    def __init__(self, system, cert=None, *, spec=None, labels=None, x0=None, params: Params, eta_span=None,
+                 debounce_s=0.3, curve_points=40, n_paths=20, certify_kwargs=None, max_states=5_000_000,
+                 certificates: Optional[CertificateCache] = None):
+        w = _w
+        self.system = system
+        self.spec = spec
+        self.labels = dict(labels) if labels else {}
+        self.x0 = None if x0 is None else np.asarray(x0, dtype=float)
+        self.n_paths = int(n_paths)
+        self.curve_points = int(curve_points)
+        self.max_states = int(max_states)
+        self.certificates = certificates or CertificateCache(system, cert, **(certify_kwargs or {}))
+        self.state: dict = {}
+        self.build_result: Optional[BuildResult] = None
+        self.timings: dict = {}
+        self._curve_cache: dict = {}
+        self._syncing = False
+        p = params
+        span = float(eta_span if eta_span is not None else system.D.span)
+        lay = w.Layout(width="420px")
+        sty = {"description_width": "150px"}
+
+        def logslider(desc, value, lo, hi, fmt=".4g", cont=True):
+            value = float(value)
+            return w.FloatLogSlider(value=value, base=10, min=lo, max=hi, step=0.01, description=desc,
+                                    readout_format=fmt, continuous_update=cont, layout=lay, style=sty)
+
+        le = math.log10(p.epsilon)
+        lt = math.log10(p.tau)
+        eta0 = p.eta if p.eta is not None else span / 100.0
+        c = {
+            "epsilon": logslider("precision ε", p.epsilon, le - 2, le + 1.5),
+            "tau": logslider("sampling time τ", p.tau, lt - 1.5, lt + 1),
+            "eta": logslider("state quantisation η", min(eta0, span), math.log10(span) - 5, math.log10(span)),
+            "eta_auto": w.Checkbox(value=p.eta is None, description="η = largest admissible", indent=False),
+            "mu": w.FloatText(value=float(p.mu), description="input quantisation μ", step=0.05, layout=lay,
+                              style=sty),
+            "finite_inputs": w.Checkbox(value=True if p.finite_inputs is None else bool(p.finite_inputs),
+                                        description="finite inputs [U]_μ (Remark remark5: μ = 0 in conditions)",
+                                        indent=False, layout=w.Layout(width="420px")),
+            "q": w.Dropdown(options=[1, 2], value=int(p.q), description="moment order q", layout=lay, style=sty),
+            "theorem": w.Dropdown(options=[(v, k) for k, v in THEOREMS.items()], value=p.theorem,
+                                  description="theorem", layout=lay, style=sty),
+            "h_method": w.Dropdown(options=_h_method_options(system), value=p.h_method, description="h(σ,τ) method",
+                                   layout=lay, style=sty),
+            "convention": w.ToggleButtons(options=list(CONVENTIONS), value=p.convention, description="convention",
+                                          style=sty),
+            "inflation": w.FloatText(value=float(p.inflation) if p.inflation else 2.0 * p.epsilon,
+                                     description="inflation radius ε′", step=0.01, layout=lay, style=sty),
+            "horizon": w.BoundedIntText(value=int(p.horizon), min=1, max=100000, description="horizon N (steps)",
+                                        layout=lay, style=sty),
+        }
+        c["eta"].disabled = c["eta_auto"].value
+        for name, ctl in c.items():
+            ctl.add_class(f"sab-ctl-{name.replace('_', '-')}")
+            setattr(self, name, ctl)
+        self.controls = c
+        self.readouts = {}
+        for name in READOUT_NAMES:
+            h = w.HTML(value="")
+            h.add_class(f"sab-out-{name.replace('_', '-')}")
+            self.readouts[name] = h
+            setattr(self, f"{name}_out", h)
+        self.tau_plot = w.Image(format="png", layout=w.Layout(width="460px"))
+        self.guarantee_plot = w.Image(format="png", layout=w.Layout(width="460px"))
+        self.build_button = w.Button(description="Build and synthesise", button_style="primary", icon="cogs",
+                                     layout=w.Layout(width="220px"))
+        self.build_button.add_class("sab-build")
+        self.progress = w.FloatProgress(value=0.0, min=0.0, max=1.0, description="abstraction",
+                                        layout=w.Layout(width="420px"))
+        self.build_out = w.HTML(value="")
+        self.build_out.add_class("sab-out-build")
+        self.build_plot = w.Image(format="png", layout=w.Layout(width="520px"))
+        self._plots = _Debouncer(self._update_plots, debounce_s)
+
+        for name, ctl in c.items():
+            ctl.observe(self._on_change, names="value")
+        self.build_button.on_click(self._on_build)
+
+        ro = self.readouts
+        left = w.VBox([w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
+                       c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["theorem"], c["h_method"],
+                       c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"]])
+        right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]])
+        plots = w.HBox([w.VBox([self.tau_plot]), w.VBox([ro["guarantees"], self.guarantee_plot])])
+        build = w.VBox([w.HBox([self.build_button, self.progress]), self.build_out, self.build_plot])
+        title = w.HTML(f"<h3 style='margin:4px 0'>stochabs_nb design dashboard — {html.escape(system.name)}</h3>")
+        super().__init__([title, w.HBox([left, right]), plots, build])
+        self.add_class("sab-dashboard")
+        self.refresh()
+        self._plots()
+
+    # -- reading the controls
+    def params(self) -> Params:
+        """The current setting of the controls."""
+        c = self.controls
+        return Params(epsilon=float(c["epsilon"].value), tau=float(c["tau"].value),
+                      eta=None if c["eta_auto"].value else float(c["eta"].value), mu=float(c["mu"].value),
+                      q=int(c["q"].value), theorem=c["theorem"].value, h_method=c["h_method"].value,
+                      convention=c["convention"].value, finite_inputs=bool(c["finite_inputs"].value),
+                      inflation=float(c["inflation"].value), horizon=int(c["horizon"].value))
+
+    @property
+    def cert(self):
+        """The certificate for the current ``q``."""
+        return self.certificates.get(self.controls["q"].value)
+
+    # -- updates
+    def _on_change(self, change):
+        if self._syncing:
+            return
+        if change["owner"] is self.controls["eta_auto"]:
+            self.controls["eta"].disabled = bool(change["new"])
+        self.refresh()
+        self._plots()
+
+    def refresh(self) -> dict:
+        """Recompute and display the cheap read-outs (called on every control change); returns the state."""
+        t = time.perf_counter()
+        p = self.params()
+        try:
+            cert = self.cert
+            r = compute_readouts(self.system, cert, p)
+        except ValueError as exc:
+            r = dict(ok=False, error=str(exc), message=str(exc), convention=p.convention, theorem=p.theorem,
+                     tau=p.tau, eps_lb={}, conditions=[], guarantees=[])
+        except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
+            r = dict(ok=False, error=f"internal error ({type(exc).__name__}): {exc}", convention=p.convention,
+                     theorem=p.theorem, tau=p.tau, eps_lb={}, conditions=[], guarantees=[],
+                     traceback=traceback.format_exc())
+        self.state = r
+        for name, text in render_readouts(r).items():
+            self.readouts[name].value = text
+        if r.get("ok") and self.controls["eta_auto"].value and r.get("eta"):
+            self._syncing = True
+            try:
+                eta_ctl = self.controls["eta"]
+                eta_ctl.value = min(max(float(r["eta"]), 10 ** eta_ctl.min), 10 ** eta_ctl.max)
+            finally:
+                self._syncing = False
+        self.build_button.disabled = not (r.get("ok") and r.get("feasible") and self.spec)
+        self.timings["refresh"] = time.perf_counter() - t
+        return r
+
+    def _curve(self, p: Params):
+        key = (p.q, p.h_method, p.convention, p.finite_inputs, p.mu)
+        if key not in self._curve_cache:
+            taus = np.geomspace(10 ** self.controls["tau"].min, 10 ** self.controls["tau"].max, self.curve_points)
+            self._curve_cache[key] = lower_bound_curve(self.system, self.cert, p, taus=taus)
+        return self._curve_cache[key]
+
+    def _update_plots(self):
+        t = time.perf_counter()
+        p = self.params()
+        r = self.state
+        try:
+            self.tau_plot.value = figure_bound_vs_tau(self._curve(p), p, r.get("eps_lb"))
+            d = r.get("design")
+            if r.get("ok") and d is not None and d.feasible:
+                self.guarantee_plot.value = figure_guarantees(guarantee_curve(self.system, self.cert, d, p))
+        except Exception as exc:  # noqa: BLE001 - shown, never raised into the front end
+            self.readouts["status"].value += (f"<div class='sab-message' style='color:#b00020'>plot failed: "
+                                              f"{html.escape(type(exc).__name__)}: {html.escape(str(exc))}</div>")
+        self.timings["plots"] = time.perf_counter() - t
+
+    def flush(self):
+        """Run a pending (debounced) plot update now."""
+        self._plots.flush()
+
+    # -- build
+    def _progress(self, done, total=None):
+        frac = float(done) if total in (None, 0) else float(done) / float(total)
+        self.progress.value = min(max(frac, 0.0), 1.0)
+
+    def _on_build(self, _button=None):
+        self.build(n_paths=self.n_paths)
+
+    def build(self, n_paths=None) -> Optional[BuildResult]:
+        """What the button does: build, synthesise, simulate and plot; problems are shown as a message."""
+        t = time.perf_counter()
+        r = self.state
+        self.progress.value = 0.0
+        self.build_plot.value = b""
+        if not (r.get("ok") and r.get("feasible")):
+            self.build_out.value = "<span class='sab-message' style='color:#b35900'>Nothing to build: the current " \
+                                   "setting is not feasible.</span>"
+            return None
+        if not self.spec:
+            self.build_out.value = "<span class='sab-message'>No specification given (pass spec= and labels=).</span>"
+            return None
+        self.build_button.disabled = True
+        self.build_out.value = f"Building {_fmt_int(r['n_states'])} states × {_fmt_int(r['n_inputs'])} inputs …"
+        try:
+            res = build_and_synthesize(self.system, r["design"], self.spec, self.labels, self.x0,
+                                       mu=self.params().mu, progress=self._progress,
+                                       n_paths=self.n_paths if n_paths is None else n_paths,
+                                       horizon=self.params().horizon, max_states=self.max_states)
+        except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
+            self.build_out.value = (f"<span class='sab-message sab-error' style='color:#b00020'>Build failed: "
+                                    f"{html.escape(str(exc))}</span>")
+            self.build_button.disabled = False
+            return None
+        self.progress.value = 1.0
+        self.build_result = res
+        tt = ", ".join(f"{k} {v:.2f} s" for k, v in res.times.items())
+        x0txt = "" if self.x0 is None else (f"; x0 = {np.array2string(self.x0, precision=3)} is "
+                                           f"{'winning' if res.x0_winning else 'not winning'}")
+        self.build_out.value = (f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
+                                f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>")
+        self.build_plot.value = figure_build(res, self.labels)
+        self.build_button.disabled = False
+        self.timings["build"] = time.perf_counter() - t
+        return res
+
+
+def _h_method_options(system) -> list:
+    """Choices for the ``h`` method dropdown: ``(label, value)`` pairs, ``None`` = automatic."""
+    from . import bounds
+
+    methods = getattr(bounds, "METHODS", None)
+    opts = [("auto", None)]
+    if methods:
+        for m in methods:
+            if m != "auto":
+                opts.append((str(m), m))
+    return opts
+
+
+def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=None, epsilon=None, tau=None,
+              eta=None, mu=None, q=None, theorem=None, h_method=None, convention="sound", finite_inputs=None,
+              inflation=None, horizon=None, debounce_s=0.3, curve_points=40, n_paths=20, certify_kwargs=None,
+              max_states=5_000_000) -> Dashboard:
+    """The interactive design dashboard: tune ``epsilon, tau, eta, mu`` and see bounds, sizes and guarantees.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem, optional
+        The system (default: ``case.system``).
+    cert : Certificate, optional
+        Its certificate; computed once per ``q`` with :func:`stochabs_nb.certificates.certify` when omitted.
+    case : Case or str, optional
+        A case study (``"dc-motor"``, ``"pendulum"`` or a :class:`~stochabs_nb.cases.Case`): supplies the
+        system, the specification, labels, ``x0`` and the paper's ``tau``, ``epsilon``, ``mu``, ``q``.
+    spec, labels, x0
+        Specification (Spot LTL), its regions and an initial state for the "Build and synthesise" button.
+    epsilon, tau, eta, mu, q, theorem, h_method, convention, finite_inputs, inflation, horizon
+        Initial values of the controls (see :class:`Params`). ``eta=None`` selects "largest admissible";
+        ``theorem=None`` picks the theorem with the smaller lower bound on ``epsilon`` at ``tau``.
+    debounce_s : float
+        Delay before the plots follow a control change (0: synchronously).
+    curve_points : int
+        Number of ``tau`` values of the lower-bound plot.
+    n_paths : int
+        Closed-loop realisations drawn after a build.
+    certify_kwargs : dict, optional
+        Passed to ``certify`` (e.g. ``{"P": case.params["P"]}`` to try the paper's printed matrix).
+    max_states : int
+        The button refuses to build larger abstractions.
+
+    Returns
+    -------
+    Dashboard
+        An ``ipywidgets.VBox``; ``.controls`` and ``.readouts`` give the widgets by name, ``.state`` the last
+        read-outs (:func:`compute_readouts`).
+    """
+    if _w is None:  # pragma: no cover
+        raise ImportError("The dashboard needs ipywidgets >= 8 (pip install ipywidgets).")
+    cs = _resolve_case(case)
+    if system is None:
+        if cs is None:
+            raise ValueError("Pass a system or a case (e.g. dashboard(case='dc-motor')).")
+        system = cs.system
+    cp = dict(cs.params) if cs is not None else {}
+    if cs is not None:
+        spec = cs.spec if spec is None else spec
+        labels = cs.labels if labels is None else labels
+        x0 = cs.x0 if x0 is None else x0
+    if q is None:
+        q = int(cert.q) if cert is not None else int(cp.get("q", 2))
+    if tau is None:
+        tau = float(cp.get("tau", 0.1))
+    if epsilon is None:
+        epsilon = float(cp.get("epsilon", 0.1))
+    if mu is None:
+        mu = float(cp.get("mu", 0.0))
+    if finite_inputs is None and "finite_inputs" in cp:
+        finite_inputs = bool(cp["finite_inputs"])
+    if horizon is None:
+        horizon = int(cp.get("horizon_steps", 10))
+    if inflation is None:
+        inflation = cp.get("inflation", cp.get("inflation_lemma2"))
+    for name, v in (("epsilon", epsilon), ("tau", tau)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}.")
+    certs = CertificateCache(system, cert, **(certify_kwargs or {}))
+    if theorem is None:
+        probe = Params(epsilon=epsilon, tau=tau, q=q, h_method=h_method, convention=convention,
+                       finite_inputs=finite_inputs)
+        lbs = _eps_lower_bounds(system, certs.get(q), probe)
+        lyap, beta = lbs.get("lyapunov"), lbs.get("beta")
+        theorem = "beta" if (beta is not None and (lyap is None or beta < lyap)) else "lyapunov"
+    if theorem not in THEOREMS:
+        raise ValueError(f"theorem must be one of {tuple(THEOREMS)}, got {theorem!r}.")
+    if convention not in CONVENTIONS:
+        raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}.")
+    params = Params(epsilon=float(epsilon), tau=float(tau), eta=None if eta is None else float(eta), mu=float(mu),
+                    q=int(q), theorem=theorem, h_method=h_method, convention=convention, finite_inputs=finite_inputs,
+                    inflation=None if inflation is None else float(inflation), horizon=int(horizon))
+    return Dashboard(system, cert, spec=spec, labels=labels, x0=x0, params=params, debounce_s=debounce_s,
+                     curve_points=curve_points, n_paths=n_paths, certify_kwargs=certify_kwargs,
+                     max_states=max_states, certificates=certs)
+
+
+def _warm(cases=("dc-motor", "pendulum")) -> None:
+    """Exercise the dashboard once per case study so that Numba's on-disk cache is filled."""
+    for name in cases:
+        d = dashboard(case=name, debounce_s=0, curve_points=8)
+        d.refresh()
+
+
+if __name__ == "__main__":  # pragma: no cover - used by binder/postBuild
+    import argparse
+
+    ap = argparse.ArgumentParser(description="stochabs_nb dashboard helpers")
+    ap.add_argument("--warm", action="store_true", help="fill the Numba cache by opening both case dashboards")
+    a = ap.parse_args()
+    if a.warm:
+        t0 = time.perf_counter()
+        _warm()
+        print(f"dashboard warm-up done in {time.perf_counter() - t0:.1f} s")

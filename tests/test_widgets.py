@@ -1,0 +1,196 @@
+"""Unit tests of the dashboard (stochabs_nb.widgets): set ``.value`` on the controls, ``click()`` the button, and
+compare the read-out widgets with the pure functions (and these with the design module)."""
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ipywidgets")
+
+from stochabs_nb import cases, widgets  # noqa: E402
+from stochabs_nb.certificates import certify  # noqa: E402
+from stochabs_nb.design import design, epsilon_lower_bound  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def motor():
+    case = cases.dc_motor()
+    return case, certify(case.system, 1)
+
+
+@pytest.fixture
+def dash(motor):
+    case, cert = motor
+    return widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=6)
+
+
+def _data(html, name):
+    m = re.search(rf'data-name="{name}" data-value="([^"]*)"', html)
+    assert m, f"no {name} in {html[:300]}"
+    return m.group(1)
+
+
+def test_dashboard_is_a_vbox_with_named_controls_and_readouts(dash):
+    import ipywidgets as w
+
+    assert isinstance(dash, w.VBox)
+    assert set(widgets.CONTROL_NAMES) <= set(dash.controls)
+    assert set(widgets.READOUT_NAMES) <= set(dash.readouts)
+    assert dash.controls["epsilon"] is dash.epsilon and dash.readouts["sizes"] is dash.sizes_out
+    assert isinstance(dash.epsilon, (w.FloatLogSlider, w.FloatText))
+    assert dash.certificates.n_certify_calls == 0  # the given certificate was reused
+
+
+def test_compute_readouts_matches_design(motor):
+    case, cert = motor
+    p = widgets.Params(epsilon=1.0, tau=0.01, mu=0.1, q=1, theorem="lyapunov", finite_inputs=True)
+    r = widgets.compute_readouts(case.system, cert, p)
+    d = design(case.system, cert, 0.01, 1.0, mu=0.1, theorem="lyapunov", finite_inputs=True)
+    assert r["ok"] and r["feasible"] == d.feasible
+    assert r["n_states"] == d.n_states and r["n_inputs"] == d.n_inputs == 11
+    assert r["eta_max"] == pytest.approx(d.eta_max) and r["h"] == pytest.approx(d.h)
+    assert r["binding"] == d.binding
+    assert [c["name"] for c in r["conditions"]] == [c.name for c in d.conditions]
+    for th in ("lyapunov", "beta"):
+        lb = epsilon_lower_bound(case.system, cert, 0.01, theorem=th, finite_inputs=True)
+        assert r["eps_lb"][th] == pytest.approx(lb) or (math.isinf(lb) and math.isinf(r["eps_lb"][th]))
+
+
+def test_setting_epsilon_updates_readouts(dash):
+    before = dash.state
+    n0 = int(_data(dash.sizes_out.value, "n-states"))
+    dash.epsilon.value = 2.0 * dash.epsilon.value
+    after = dash.state
+    expected = widgets.compute_readouts(dash.system, dash.cert, dash.params())
+    assert after["epsilon"] == pytest.approx(dash.epsilon.value)
+    assert after["n_states"] == expected["n_states"]
+    assert int(_data(dash.sizes_out.value, "n-states")) == expected["n_states"] < n0
+    assert float(_data(dash.eta_out.value, "eta-max")) == pytest.approx(expected["eta_max"], rel=1e-12)
+    assert expected["eta_max"] > before["eta_max"]
+    # eta follows the largest admissible value while "auto" is ticked
+    assert dash.eta.value == pytest.approx(expected["eta"], rel=1e-2)
+
+
+def test_tau_changes_h_and_both_bounds(dash):
+    dash.tau.value = 0.05
+    r = dash.state
+    assert r["tau"] == pytest.approx(0.05)
+    for th in ("lyapunov", "beta"):
+        v = float(_data(dash.eps_lb_out.value, f"eps-lb-{th}"))
+        assert v == pytest.approx(epsilon_lower_bound(dash.system, dash.cert, dash.tau.value, theorem=th,
+                                                      finite_inputs=True))
+    assert float(_data(dash.h_out.value, "h")) == pytest.approx(r["h"])
+
+
+def test_bad_setting_is_a_message_not_an_exception(dash):
+    dash.mu.value = -1.0  # design raises ValueError (mu < 0); the widget shows the message instead
+    assert not dash.state["ok"]
+    assert "mu" in dash.state["error"]
+    assert "Setting rejected" in dash.status_out.value and "sab-error" in dash.status_out.value
+    assert "Traceback" not in dash.status_out.value
+    assert dash.build_button.disabled
+    dash.mu.value = 0.1
+    assert dash.state["ok"] and dash.state["feasible"]
+    assert "Feasible" in dash.status_out.value
+
+
+def test_infeasible_eta_is_reported(dash):
+    eta_max = dash.state["eta_max"]
+    dash.eta_auto.value = False
+    dash.eta.value = min(3 * eta_max, 10 ** dash.eta.max)
+    assert dash.state["ok"] and not dash.state["feasible"]
+    assert "Infeasible" in dash.status_out.value
+    assert any(not c["holds"] for c in dash.state["conditions"])
+    assert dash.build_button.disabled
+
+
+def test_convention_and_theorem_switch(dash):
+    sound = dict(dash.state["eps_lb"])
+    assert dash.state["h_method"] == "exact_linear"
+    dash.convention.value = "paper"
+    r = dash.state
+    assert r["convention"] == "paper" and r["h_method"] == "corollary1"
+    assert "paper convention" in dash.status_out.value
+    assert r["eps_lb"]["lyapunov"] != pytest.approx(sound["lyapunov"])
+    dash.theorem.value = "beta"
+    assert dash.state["theorem"] == "beta"
+    # Theorem main_theorem2 needs tau > ln(beta_coef)/kappa = 0.0265 for the DC motor: infeasible at tau = 0.01
+    assert not dash.state["feasible"] and "main_theorem2" in dash.state["message"]
+    dash.h_method.value = "exact_linear"
+    assert dash.state["h_method"] == "exact_linear"
+
+
+def test_guarantee_rows_follow_inflation(dash):
+    rows = {g["theorem"]: g for g in dash.state["guarantees"]}
+    assert "lemma2" in rows
+    eps = dash.state["epsilon"]
+    dash.inflation.value = 4 * eps
+    rows2 = {g["theorem"]: g for g in dash.state["guarantees"]}
+    assert rows2["lemma2"]["probability"] == pytest.approx(1 - eps / (4 * eps))
+    assert float(_data(dash.guarantees_out.value, "prob-lemma2")) == pytest.approx(0.75)
+
+
+def test_plots_are_rendered(dash):
+    dash.flush()
+    assert dash.tau_plot.value[:4] == b"\x89PNG"
+    assert dash.guarantee_plot.value[:4] == b"\x89PNG"
+    curve = widgets.lower_bound_curve(dash.system, dash.cert, dash.params(), taus=[0.01, 0.1])
+    assert curve["lyapunov"][1] < curve["lyapunov"][0]  # longer tau, weaker noise bound relative to decay
+
+
+def test_debounced_plots_wait(motor):
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=30, curve_points=4)
+    first = d.tau_plot.value
+    d.epsilon.value = 1.5
+    assert d._plots.pending and d.tau_plot.value == first  # costly part not yet redone
+    assert d.state["epsilon"] == pytest.approx(1.5)  # cheap read-outs already updated
+    d.flush()
+    assert not d._plots.pending and d.tau_plot.value != first
+
+
+def test_button_builds_synthesises_and_plots(motor):
+    pytest.importorskip("stochabs_nb.abstraction", reason="the abstraction module (issue 3) is needed for a build")
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=3.0, tau=0.05)
+    assert d.state["feasible"], d.state["message"]
+    assert d.state["n_states"] < 200_000
+    d.build_button.click()
+    res = d.build_result
+    assert res is not None, d.build_out.value
+    assert res.model.n_states == d.state["n_states"]
+    assert res.n_winning == int(widgets.winning_initial_mask(res.controller).sum()) > 0
+    assert int(_data(d.build_out.value, "n-winning")) == res.n_winning
+    assert d.progress.value == 1.0
+    assert d.build_plot.value[:4] == b"\x89PNG"
+
+
+def test_button_on_infeasible_setting_shows_message(motor):
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, epsilon=1e-3)
+    assert not d.state["feasible"]
+    assert d.build() is None
+    assert "Nothing to build" in d.build_out.value
+
+
+def test_certificate_cache_certifies_once_per_q():
+    case = cases.dc_motor()
+    d = widgets.dashboard(case=case, debounce_s=0, curve_points=4)
+    assert d.certificates.n_certify_calls == 1
+    d.epsilon.value = 1.3
+    d.tau.value = 0.02
+    assert d.certificates.n_certify_calls == 1
+    d.q.value = 2
+    assert d.certificates.n_certify_calls == 2 and d.state["q"] == 2
+    d.q.value = 1
+    assert d.certificates.n_certify_calls == 2
+
+
+def test_dashboard_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="epsilon"):
+        widgets.dashboard(case="dc-motor", epsilon=-1.0)
+    with pytest.raises(ValueError):
+        widgets.dashboard()
