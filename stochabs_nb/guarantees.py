@@ -1,0 +1,903 @@
+"""Probabilistic guarantees of refined controllers, the inflated formulas, and their Monte Carlo check.
+
+What a controller synthesised on ``S_q(Sigma)`` guarantees on the stochastic system:
+
+* Theorem `lemma2` -- pointwise in time: ``P{||xi(k tau) - X(k)|| >= e} <= eps / e``, so a run that
+  visits ``W`` gives ``<>W^e`` with probability ``>= 1 - eps/e``;
+* Theorem `lemma6` -- finite horizon ``{0, tau, ..., N tau}``, eqs `simultaneous1` / `simultaneous2`
+  (Kushner's finite-time supermartingale inequality);
+* Theorem `lemma5` -- infinite horizon, eq `simultaneous`, from a stochastic bisimulation function
+  (here quadratic, found by an SDP, ``U = {0}``);
+* the inflated formula ``phi^r`` (every atomic region inflated by ``r``) and inverse queries;
+* Monte Carlo estimates with Clopper--Pearson intervals of the same events on simulated closed loops.
+
+Every function takes plain numbers; adapters take (system, cert, design) objects.  Two conventions:
+``"sound"`` (default; what the proofs support, NOTES E1--E8 and the corrections noted in each
+docstring) and ``"paper"`` (the formulas and constants as printed).
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Optional, Sequence
+
+import numpy as np
+
+from .sets import Box, BoxUnion, as_set
+
+__all__ = [
+    "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
+    "hessian_trace_sup", "lemma6_alpha", "AlphaResult", "lemma6_bound", "Lemma6Bound",
+    "lemma6_probability_for_inflation", "lemma6_min_inflation", "precision_bisim_cond200",
+    "precision_bisim_cond0", "BisimulationFunction", "lemma5_bisimulation_function", "lemma5_bound",
+    "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
+    "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
+    "empirical_tube", "empirical_formula", "empirical_check", "lemma6_from_objects", "case_rows",
+]
+
+CONVENTIONS = ("sound", "paper")
+
+
+def check_convention(convention: str) -> str:
+    if convention not in CONVENTIONS:
+        raise ValueError(f"convention must be 'sound' or 'paper', got {convention!r}.")
+    return convention
+
+
+def _pos(x, name):
+    x = float(x)
+    if not np.isfinite(x) or x <= 0:
+        raise ValueError(f"{name} must be a positive number, got {x}.")
+    return x
+
+
+def _prob(p, name="p"):
+    p = float(p)
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"{name} must lie strictly between 0 and 1, got {p}.")
+    return p
+
+
+# ================================================================================================
+# Theorem lemma2 (Markov inequality)
+# ================================================================================================
+def markov_bound(moment_q: float, q: int, e: float) -> float:
+    """``P{||Y|| >= e} <= (E||Y||^q)^{1/q} / e`` (Markov + Jensen, proof of Theorem `lemma2`)."""
+    e = _pos(e, "e")
+    if moment_q < 0:
+        raise ValueError("the q-th moment must be non-negative.")
+    return min(1.0, float(moment_q) ** (1.0 / int(q)) / e)
+
+
+def lemma2_probability(eps: float, inflation: float) -> float:
+    """Lower bound ``1 - eps/e`` of Theorem `lemma2` for ``<>W^e`` (pointwise in time).
+
+    Theorem `lemma2` (with Definition `NAPSR`): if ``S_tau(Sigma)`` and ``S_q(Sigma)`` are
+    ``eps``-approximately bisimilar in the q-th moment (Theorems `main_theorem`/`main_theorem2`),
+    then for related states ``P{||xi - X|| >= e} <= E||xi - X|| / e <= (E||xi - X||^q)^{1/q} / e
+    <= eps/e`` (Markov, then Jensen for ``q >= 1``).  A refined controller that makes the abstract
+    run visit ``W`` at step ``k`` gives ``xi(k tau) in W^e`` with probability ``>= 1 - eps/e``.
+
+    Both conventions use the same formula.  Soundness rests on ``eps``: it must be a precision that
+    the chosen convention certifies.  With ``q = 2`` the Jensen step is fine; an ``eps`` from an
+    unsound design (the pendulum's invalid certificate, NOTES E5, its 2-norm ``h``; the DC motor's
+    ``h`` used as a first moment, E2) makes the number unsupported, not merely loose.
+
+    Raises
+    ------
+    ValueError
+        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``).
+    """
+    eps = float(eps)
+    e = _pos(inflation, "inflation e")
+    if eps < 0:
+        raise ValueError("eps must be non-negative.")
+    if e < eps:
+        raise ValueError(f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
+                         "(eps_hat = eps/e in [0, 1]); choose a larger inflation.")
+    return 1.0 - eps / e
+
+
+def lemma2_min_inflation(eps: float, p: float) -> float:
+    """Smallest ``e`` with ``1 - eps/e >= p`` (Theorem `lemma2`): ``e = eps / (1 - p)``."""
+    return float(eps) / (1.0 - _prob(p))
+
+
+# ================================================================================================
+# Theorem lemma6 (finite horizon, Kushner)
+# ================================================================================================
+def hessian_trace_sup(sigmas, H, region, method: str = "vertex") -> float:
+    """``sup_{x in region} sum_i x^T sigma_i^T H sigma_i x`` for linear diffusion and PSD ``H``.
+
+    ``method="vertex"``: exact -- a convex quadratic attains its maximum over a box at a vertex
+    (for a union of boxes, the maximum over all members' vertices).  ``method="eigen"``:
+    ``lambda_max(sum sigma_i^T H sigma_i) * sup ||x||_2^2`` (an upper bound, the reconstruction of
+    the DC motor's ``alpha = 0.6907`` in NOTES section 2).
+    """
+    S = np.asarray(sigmas, dtype=float)
+    if S.ndim == 2:
+        S = S[None]
+    H = 0.5 * (np.asarray(H, dtype=float) + np.asarray(H, dtype=float).T)
+    if np.min(np.linalg.eigvalsh(H)) < -1e-12 * max(1.0, np.max(np.abs(H))):
+        raise ValueError("H must be positive semidefinite (the vertex maximum needs a convex quadratic).")
+    Q = np.einsum("pki,kl,plj->ij", S, H, S)
+    reg = as_set(region, "region")
+    if method == "vertex":
+        V = np.concatenate([b.vertices() for b in reg.boxes])
+        return float(np.max(np.einsum("ki,ij,kj->k", V, Q, V)))
+    if method == "eigen":
+        return float(np.max(np.linalg.eigvalsh(Q)) * reg.sup_norm2() ** 2)
+    raise ValueError(f"method must be 'vertex' or 'eigen', got {method!r}.")
+
+
+@dataclass(frozen=True)
+class AlphaResult:
+    """``alpha = sup Tr(sigma^T d_xx V sigma)`` of Theorem `lemma6` over a set.
+
+    ``exists`` is False when no finite bound exists (q = 1, NOTES E7); ``value`` is then ``inf``.
+    """
+
+    value: float
+    exists: bool
+    hessian_factor: float
+    region: object
+    convention: str
+    method: str
+    note: str = ""
+
+
+def lemma6_alpha(sigmas, P, region, q: int, V_scale: str = "lemma", convention: str = "sound",
+                 method: str = "vertex") -> AlphaResult:
+    """``alpha`` of Theorem `lemma6` for ``V`` of eq `V` and a linear diffusion, over ``region``.
+
+    Theorem `lemma6` asks for ``Tr(sigma(x)^T d_xx V(x, y) sigma(x)) <= alpha`` for all ``x, y``.
+    For the quadratic ``V = c d^T P d`` the Hessian in ``x`` is ``2cP`` and the trace is
+    ``2c sum_i x^T sigma_i^T P sigma_i x``, unbounded on ``R^n`` for a linear diffusion, so --
+    as in the paper ("as long as we are interested in the dynamics on D" / "on Z") -- the supremum is
+    taken over a set the paths are assumed to stay in; the bound says nothing about paths that leave
+    it (the Monte Carlo check reports how many do).
+
+    * ``convention="sound"``: ``q = 2`` with ``V_scale="lemma"`` (``V = 1/2 d^T P d``): Hessian ``P``;
+      ``V_scale="unscaled"`` (``V = d^T P d``, the pendulum study): Hessian ``2P``.  ``q = 1``
+      (``V = sqrt(d^T P d)``): the Hessian is unbounded near ``d = 0``, no ``alpha`` exists (E7) --
+      use the ``q = 2`` form of the same ``P`` instead (a valid delta-ISS-M_2 Lyapunov function under
+      the same LMI `LMI`).
+    * ``convention="paper"``: Hessian ``P`` in every case (the pendulum's 0.0032 and the DC motor's
+      0.6917 both use it; for the unscaled pendulum ``V`` this halves ``alpha`` against
+      ``alpha_lo = lambda_min(P)``).
+    """
+    check_convention(convention)
+    q = int(q)
+    if q not in (1, 2):
+        raise ValueError(f"q must be 1 or 2 (eq V), got {q}.")
+    if convention == "sound" and q == 1:
+        return AlphaResult(float("inf"), False, float("nan"), region, convention, method,
+                           "q = 1: V = sqrt(d^T P d) has an unbounded Hessian near d = 0, so no uniform alpha "
+                           "exists (NOTES E7); use the q = 2 form of the same P.")
+    if convention == "paper":
+        factor, note = 1.0, "Hessian taken as P (as the paper's numbers do)"
+    elif V_scale == "unscaled":
+        factor, note = 2.0, "V = d^T P d: Hessian 2P"
+    elif V_scale == "lemma":
+        factor, note = 1.0, "V = 1/2 d^T P d: Hessian P"
+    else:
+        raise ValueError(f"V_scale must be 'lemma' or 'unscaled', got {V_scale!r}.")
+    val = factor * hessian_trace_sup(sigmas, P, region, method)
+    return AlphaResult(val, True, factor, region, convention, method, note)
+
+
+@dataclass(frozen=True)
+class Lemma6Bound:
+    """Result of :func:`lemma6_bound`: ``P{sup_k ||xi(k tau) - X(k)|| > e + eps} <= violation``."""
+
+    violation: float
+    probability: float
+    regime: str
+    lam: float
+    threshold: float
+    horizon_time: float
+
+
+def lemma6_bound(alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: float, N: int, tau: float,
+                 V0: float = 0.0) -> Lemma6Bound:
+    """Theorem `lemma6`, eqs `simultaneous1` (``lam >= alpha/(2 kappa)``) and `simultaneous2`.
+
+    With ``lam = alpha_lo(e^q) = alpha_lo_coef * e^q`` and ``T = N tau``, Kushner's finite-time
+    inequality (Chapter III, Theorem 1) for ``L V <= -kappa V + alpha/2`` (eq `bias`) gives
+
+    * ``P{sup_{t<=T} V >= lam} <= 1 - (1 - V0/lam) exp(-alpha T / (2 lam))`` if ``lam >= alpha/(2 kappa)``,
+    * ``P{sup_{t<=T} V >= lam} <= (V0 + (e^{kappa T} - 1) alpha/(2 kappa)) / (lam e^{kappa T})`` otherwise;
+
+    with ``V0 = V(x0, x0) = 0`` these are eqs `simultaneous1`/`simultaneous2`.  The event
+    ``sup_k ||xi(k tau) - X(k)|| > e + eps`` implies ``sup_k V(xi, xi-bar) > lam`` because the abstract
+    run stays within ``eps`` of the noise-free run (precision from eq `bisim_cond200` or
+    `bisim_cond10`/`bisim_cond0`) and ``alpha_lo(||.||^q) <= V``.
+
+    Assumptions: a delta-ISS-M_q Lyapunov function ``V`` with rate ``kappa`` valid for the pair
+    (stochastic path, noise-free path) with the same input; ``alpha`` bounds the Hessian trace along
+    the path (over the set the path stays in, see :func:`lemma6_alpha`).  The two regimes agree at
+    ``lam = alpha/(2 kappa)``.
+    """
+    alpha = float(alpha)
+    if alpha < 0 or not np.isfinite(alpha):
+        raise ValueError(f"alpha must be a finite non-negative number, got {alpha} (for q = 1 it does not exist, "
+                         "NOTES E7).")
+    kappa = _pos(kappa, "kappa")
+    a = _pos(alpha_lo_coef, "alpha_lo_coef")
+    e = _pos(eps, "e")
+    N = int(N)
+    if N < 0:
+        raise ValueError("N must be non-negative.")
+    tau = _pos(tau, "tau")
+    T = N * tau
+    lam = a * e ** int(q)
+    if V0 < 0:
+        raise ValueError("V0 must be non-negative.")
+    if lam >= alpha / (2.0 * kappa):
+        v = 1.0 - max(0.0, 1.0 - V0 / lam) * math.exp(-alpha * T / (2.0 * lam))
+        regime = "simultaneous1"
+    else:
+        v = (V0 * math.exp(-kappa * T) + (-math.expm1(-kappa * T)) * alpha / (2.0 * kappa)) / lam
+        regime = "simultaneous2"
+    v = min(1.0, max(0.0, v))
+    return Lemma6Bound(v, 1.0 - v, regime, lam, e, T)
+
+
+def lemma6_probability_for_inflation(inflation: float, precision: float, alpha: float, kappa: float,
+                                     alpha_lo_coef: float, q: int, N: int, tau: float) -> Lemma6Bound:
+    """Best lower bound of Theorem `lemma6` for ``phi^r`` with ``r = inflation``: ``e = r - eps``.
+
+    Raises
+    ------
+    ValueError
+        If ``r <= eps`` (Theorem `lemma6` needs ``e = r - eps > 0``).
+    """
+    r = _pos(inflation, "inflation")
+    if r <= precision:
+        raise ValueError(f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
+                         "P{sup > e + eps} with e > 0).")
+    return lemma6_bound(alpha, kappa, alpha_lo_coef, q, r - precision, N, tau)
+
+
+def lemma6_min_inflation(p: float, precision: float, alpha: float, kappa: float, alpha_lo_coef: float, q: int,
+                         N: int, tau: float) -> float:
+    """Smallest inflation ``r = eps + e`` with Theorem `lemma6` probability ``>= p`` (closed forms).
+
+    Regime `simultaneous1`: ``exp(-alpha T/(2 lam)) >= p`` iff ``lam >= alpha T / (2 ln(1/p))``;
+    regime `simultaneous2`: ``lam >= (1 - e^{-kappa T}) alpha / (2 kappa (1 - p))``.  The bound is
+    continuous and decreasing in ``lam``, so the answer is the regime-consistent solution.
+    """
+    p = _prob(p)
+    alpha, kappa, a = float(alpha), _pos(kappa, "kappa"), _pos(alpha_lo_coef, "alpha_lo_coef")
+    T = int(N) * _pos(tau, "tau")
+    if alpha == 0 or T == 0:
+        return float(precision)
+    thr = alpha / (2 * kappa)
+    lam1 = alpha * T / (2.0 * math.log(1.0 / p))
+    lam2 = -math.expm1(-kappa * T) * alpha / (2.0 * kappa * (1.0 - p))
+    lam = lam1 if lam1 >= thr else lam2
+    return float(precision) + (lam / a) ** (1.0 / int(q))
+
+
+def precision_bisim_cond200(eta: float, beta_coef: float, kappa: float, tau: float, q: int,
+                            gamma_mu: float = 0.0, convention: str = "sound") -> float:
+    """Precision ``eps`` of the noise-free abstraction from eq `bisim_cond200` (Corollary `theorem10`).
+
+    Theorems `lemma5`/`lemma6` need ``S_tau(Sigma-bar)`` and ``S_q(Sigma)`` ``eps``-bisimilar.  With
+    ``beta(r, s) = beta_coef r e^{-kappa s}`` and ``gamma(mu) = gamma_mu``:
+
+    * ``"paper"``: ``beta(eps, tau) + gamma(mu) + eta <= eps`` with the q-th-moment ``beta`` used
+      as a delta-ISS ``beta``: ``eps = (eta + gamma_mu) / (1 - beta_coef e^{-kappa tau})`` (the
+      pendulum's 0.005, NOTES section 2);
+    * ``"sound"``: for the noise-free system the q-th moment is ``||.||^q``, so the delta-ISS ``beta``
+      is ``(beta_coef r^q e^{-kappa s})^{1/q}``, i.e. eq `bisim_cond2` with ``h = 0``:
+      ``(beta_coef e^{-kappa tau} eps^q + gamma_mu)^{1/q} + eta <= eps`` (solved by bisection; closed
+      form for ``gamma_mu = 0``).
+
+    Raises
+    ------
+    ValueError
+        If the contraction factor is ``>= 1`` (no precision satisfies the condition).
+    """
+    check_convention(convention)
+    eta = _pos(eta, "eta")
+    c = float(beta_coef) * math.exp(-_pos(kappa, "kappa") * _pos(tau, "tau"))
+    q = int(q)
+    if convention == "paper":
+        if c >= 1:
+            raise ValueError(f"beta_coef e^(-kappa tau) = {c:.4g} >= 1: eq bisim_cond200 has no solution; use a larger tau.")
+        return (eta + float(gamma_mu)) / (1.0 - c)
+    cq = c ** (1.0 / q)
+    if cq >= 1:
+        raise ValueError(f"(beta_coef e^(-kappa tau))^(1/q) = {cq:.4g} >= 1: no precision satisfies eq bisim_cond200; "
+                         "use a larger tau.")
+    if gamma_mu == 0:
+        return eta / (1.0 - cq)
+    g = lambda e: (c * e ** q + gamma_mu) ** (1.0 / q) + eta - e  # noqa: E731 (decreasing for large e)
+    hi = (eta + gamma_mu ** (1.0 / q)) / (1.0 - cq) * 2 + 1.0
+    return bisect_monotone(lambda e: g(e) <= 0, 0.0, hi)
+
+
+def precision_bisim_cond0(eta: float, gamma_hat: float, alpha_lo: float, alpha_hi: float, kappa: float, tau: float,
+                          rho_mu: float = 0.0, convention: str = "sound") -> float:
+    """Precision from eqs `bisim_cond10` and `bisim_cond0` (Corollary `theorem1`, linear alphas, q = 1 form).
+
+    ``alpha_hi eta <= alpha_lo eps`` and ``e^{-kappa tau} alpha_lo eps + I(mu) + gamma_hat eta <= alpha_lo eps``
+    with ``I(mu) = rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1 - e^{-kappa tau})/kappa`` (sound, NOTES E1).
+    The DC motor (``gamma_hat = lambda_max/sqrt(lambda_min) = 1.44484`` as printed, ``eta = 0.01``,
+    ``kappa = 20``, ``tau = 0.01``) gives 0.0797 (paper); with the dual-norm ``gamma_hat`` of NOTES E3
+    (1.69992) it is 0.0938 (sound).  Which ``gamma_hat`` is passed is the caller's choice.
+    """
+    check_convention(convention)
+    eta, k, tau = _pos(eta, "eta"), _pos(kappa, "kappa"), _pos(tau, "tau")
+    a_lo, a_hi = _pos(alpha_lo, "alpha_lo"), _pos(alpha_hi, "alpha_hi")
+    I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
+    e0 = (float(gamma_hat) * eta + I) / (a_lo * (-math.expm1(-k * tau)))
+    return max(e0, a_hi * eta / a_lo)
+
+
+# ================================================================================================
+# Theorem lemma5 (infinite horizon, stochastic bisimulation function)
+# ================================================================================================
+@dataclass(frozen=True)
+class BisimulationFunction:
+    """A quadratic stochastic bisimulation function ``phi(x, xb) = z^T M z``, ``z = (x, xb)``."""
+
+    M: np.ndarray
+    sqrt_phi_max: float
+    region: object
+    status: str
+    solver: str
+    generator_residual: float
+    lower_bound_residual: float
+    valid: bool
+    note: str = ""
+
+    def phi(self, x, xb) -> np.ndarray:
+        z = np.concatenate([np.atleast_2d(x), np.atleast_2d(xb)], axis=1)
+        return np.einsum("ki,ij,kj->k", z, self.M, z)
+
+    def sqrt_phi_diag(self, x0) -> float:
+        """``sqrt(phi(x0, x0))``, the quantity in eq `simultaneous`."""
+        x0 = np.asarray(x0, dtype=float)
+        return float(np.sqrt(max(0.0, self.phi(x0, x0)[0])))
+
+
+def lemma5_bisimulation_function(system, region=None, solver: Optional[str] = None,
+                                 tol: float = 1e-6) -> BisimulationFunction:
+    """Quadratic stochastic bisimulation function between ``Sigma`` and ``Sigma-bar`` (``U = {0}``) by an SDP.
+
+    Theorem `lemma5` needs ``phi(xi, xi-bar)`` a non-negative supermartingale with
+    ``phi >= ||x - xb||^2``.  For a linear system with ``U = {0}`` (verification, as in the DC-motor
+    study; the paper points to the LMIs of its reference [julius1]) the pair
+    ``z = (xi, xi-bar)`` obeys ``dz = A_bar z dt + sum_i Sigma_i z dW_i`` with
+    ``A_bar = blkdiag(A, A)``, ``Sigma_i = blkdiag(sigma_i, 0)``; for ``phi = z^T M z``
+
+    * ``L phi = z^T (M A_bar + A_bar^T M + sum_i Sigma_i^T M Sigma_i) z <= 0``  (LMI),
+    * ``M >= [[I, -I], [-I, I]]`` (so ``phi >= ||x - xb||_2^2 >= ||x - xb||_inf^2``),
+    * minimise ``max_{v in vertices(region)} v^T (M11 + M12 + M21 + M22) v`` (the worst
+      ``phi(x0, x0)`` over the region, default ``D``; exact because the form is PSD).
+
+    The solution is re-checked in floating point; ``valid`` requires the LMI residuals (largest
+    eigenvalue of the generator matrix, smallest of ``M - E``) within ``tol`` relative to ``||M||``.
+    Does not apply to nonlinear drifts or non-zero inputs: with a persistent input the noise does
+    not die out and no supermartingale of this kind exists.
+    """
+    import cvxpy as cp
+
+    if not getattr(system, "is_linear", False):
+        raise ValueError("lemma5_bisimulation_function needs a LinearSystem (quadratic phi, U = {0}).")
+    A = np.asarray(system.A, dtype=float)
+    n = A.shape[0]
+    Z = np.zeros((n, n))
+    Ab = np.block([[A, Z], [Z, A]])
+    Sig = [np.block([[s, Z], [Z, Z]]) for s in np.asarray(system.sigmas)]
+    I = np.eye(n)
+    E = np.block([[I, -I], [-I, I]])
+    reg = as_set(system.D if region is None else region, "region")
+    V = np.concatenate([b.vertices() for b in reg.boxes])
+    M = cp.Variable((2 * n, 2 * n), symmetric=True)
+    t = cp.Variable()
+    Lm = M @ Ab + Ab.T @ M + sum(S.T @ M @ S for S in Sig)
+    Ms = M[:n, :n] + M[:n, n:] + M[n:, :n] + M[n:, n:]
+    cons = [0.5 * (Lm + Lm.T) << 0, M - E >> 0] + [t >= v @ Ms @ v for v in V]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    tried = [solver] if solver else ["CLARABEL", "SCS"]
+    last = None
+    for s in tried:
+        try:
+            prob.solve(solver=s)
+        except Exception as exc:  # noqa: BLE001 - try the next solver
+            last = exc
+            continue
+        if M.value is None:
+            continue
+        Mv = 0.5 * (M.value + M.value.T)
+        Lv = Mv @ Ab + Ab.T @ Mv + sum(S.T @ Mv @ S for S in Sig)
+        gres = float(np.max(np.linalg.eigvalsh(0.5 * (Lv + Lv.T))))
+        lres = float(np.min(np.linalg.eigvalsh(Mv - E)))
+        scale = max(1.0, float(np.max(np.abs(Mv))))
+        valid = gres <= tol * scale and lres >= -tol * scale
+        Msv = Mv[:n, :n] + Mv[:n, n:] + Mv[n:, :n] + Mv[n:, n:]
+        worst = float(np.max(np.einsum("ki,ij,kj->k", V, Msv, V)))
+        if valid or s == tried[-1]:
+            return BisimulationFunction(Mv, float(np.sqrt(max(worst, 0.0))), reg, str(prob.status), s, gres, lres,
+                                        bool(valid), "" if valid else "LMI residuals above tolerance")
+    raise ValueError(f"The SDP for the stochastic bisimulation function failed ({last!r}); try solver='SCS' or "
+                     "'CLARABEL'.")
+
+
+def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str = "sound") -> float:
+    """Lower bound on ``P{sup_k ||xi(k tau) - X(k)|| <= e}`` over the infinite horizon (Theorem `lemma5`).
+
+    ``phi(xi, xi-bar)`` is a non-negative supermartingale, so is ``sqrt(phi)`` (increasing concave),
+    and the maximal inequality gives ``P{sup sqrt(phi) >= l} <= sqrt(phi(x0, x0)) / l``.  With the
+    noise-free run within ``eps`` of the abstract run:
+
+    * ``"sound"``: ``P{sup ||xi - X|| > e} <= sqrt(phi0) / (e - eps)`` (needs ``e > eps``) -- what the
+      proof's last step actually yields;
+    * ``"paper"``: eq `simultaneous` as printed, ``(sqrt(phi0) + eps) / e``; it is weaker whenever it
+      is non-trivial (``(a + eps)/e >= a/(e - eps)`` iff ``e >= a + eps``), hence also valid.
+
+    Raises
+    ------
+    ValueError
+        If ``e <= eps`` (sound convention; the theorem needs ``e > eps``).
+    """
+    check_convention(convention)
+    e = _pos(inflation, "inflation e")
+    a = float(sqrt_phi0)
+    if convention == "paper":
+        return max(0.0, 1.0 - (a + float(eps)) / e)
+    if e <= eps:
+        raise ValueError(f"Theorem lemma5 needs the inflation e={e:g} > the precision eps={eps:g}.")
+    return max(0.0, 1.0 - a / (e - float(eps)))
+
+
+def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str = "sound") -> float:
+    """Smallest ``e`` with :func:`lemma5_bound` ``>= p``: ``eps + a/(1-p)`` (sound), ``(a + eps)/(1-p)`` (paper)."""
+    check_convention(convention)
+    p = _prob(p)
+    return (float(eps) + sqrt_phi0 / (1 - p)) if convention == "sound" else (sqrt_phi0 + float(eps)) / (1 - p)
+
+
+# ================================================================================================
+# inflated formulas, statements, inverse-query helper
+# ================================================================================================
+def inflate_formula(spec: str, labels: Mapping[str, object], r: float):
+    """The ``r``-inflation ``phi^r`` of a formula (every atomic region ``W`` replaced by ``W^r``).
+
+    ``W^r = {x : ||x||_W <= r}`` (inf-norm: a box again, :meth:`Box.inflate`).  The formula text is
+    unchanged; the labels are inflated.  For negation-free formulas (as in both case studies) a trace
+    within ``r`` of a trace satisfying ``phi`` satisfies ``phi^r``.
+
+    Returns
+    -------
+    (spec, dict)
+    """
+    r = float(r)
+    if r < 0:
+        raise ValueError(f"the inflation must be non-negative, got {r}.")
+    return spec, {k: as_set(v, k).inflate(r) for k, v in labels.items()}
+
+
+def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", N: Optional[int] = None,
+                        tau: Optional[float] = None, convention: str = "sound") -> str:
+    """A readable sentence, e.g. "the refined controller satisfies phi^{0.31} with probability at least 67.9%
+    over {0, 3, ..., 27}"."""
+    if theorem == "lemma6":
+        if N is None or tau is None:
+            raise ValueError("Theorem lemma6 statements need the horizon N and tau.")
+        times = f"{{0, {tau:g}, ..., {N * tau:g}}}" if N > 2 else "{" + ", ".join(f"{k * tau:g}" for k in range(N + 1)) + "}"
+        where = f"over the discrete time horizon {times}"
+    elif theorem == "lemma5":
+        where = "over the infinite time horizon (U = {0})"
+    elif theorem == "lemma2":
+        where = "at the time the abstract run visits the region (pointwise in time)"
+    else:
+        raise ValueError(f"unknown theorem {theorem!r}")
+    return (f"[Theorem {theorem}, {convention} convention] the refined controller satisfies "
+            f"({spec})^{{{r:g}}} with probability at least {100 * p:.1f}% {where}.")
+
+
+def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: float = 1e-12, it: int = 200) -> float:
+    """Smallest ``x`` in ``[lo, hi]`` with ``pred(x)`` true, for a predicate monotone in ``x``."""
+    if not pred(hi):
+        raise ValueError("the predicate is false at the upper end; widen the bracket.")
+    for _ in range(it):
+        mid = 0.5 * (lo + hi)
+        if pred(mid):
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= tol * max(1.0, abs(hi)):
+            break
+    return hi
+
+
+# ================================================================================================
+# Monte Carlo
+# ================================================================================================
+@dataclass(frozen=True)
+class MCEstimate:
+    """Monte Carlo estimate ``k/n`` with a two-sided Clopper--Pearson interval ``[lo, hi]``."""
+
+    k: int
+    n: int
+    p_hat: float
+    lo: float
+    hi: float
+    confidence: float
+
+    @property
+    def margin(self) -> float:
+        """Distance from the estimate down to the lower end of the interval."""
+        return self.p_hat - self.lo
+
+    def __str__(self) -> str:
+        return (f"{100 * self.p_hat:.1f}% ({self.k}/{self.n}; {100 * self.confidence:g}% CP interval "
+                f"[{100 * self.lo:.1f}%, {100 * self.hi:.1f}%])")
+
+
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper--Pearson) two-sided interval for a binomial proportion (``scipy.stats.beta``)."""
+    from scipy.stats import beta
+
+    k, n = int(k), int(n)
+    if n <= 0 or not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n and n > 0, got k={k}, n={n}.")
+    a = 1.0 - _prob(confidence, "confidence")
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
+    s = np.asarray(successes, dtype=bool).ravel()
+    k, n = int(s.sum()), int(s.size)
+    lo, hi = clopper_pearson(k, n, confidence)
+    return MCEstimate(k, n, k / n, lo, hi, float(confidence))
+
+
+# -- LTL on finite traces ----------------------------------------------------------------------------
+_TOK = re.compile(r"\s*(<>|\[\]|->|<->|&&|\|\||[()!&|]|[A-Za-z_][A-Za-z0-9_]*)")
+
+
+def parse_ltl(spec: str):
+    """Parse a Spot-style LTL string (``F G X U & | ! -> <-> ( )``, ``<>``/``[]``, atoms) into a tree."""
+    toks, pos = [], 0
+    s = spec.strip()
+    while pos < len(s):
+        m = _TOK.match(s, pos)
+        if not m or m.end() == pos:
+            raise ValueError(f"cannot parse the formula {spec!r} at position {pos}: {s[pos:pos + 10]!r}")
+        toks.append(m.group(1))
+        pos = m.end()
+    toks = [{"<>": "F", "[]": "G", "&&": "&", "||": "|"}.get(t, t) for t in toks]
+    i = [0]
+
+    def peek():
+        return toks[i[0]] if i[0] < len(toks) else None
+
+    def take(t=None):
+        tok = peek()
+        if tok is None or (t is not None and tok != t):
+            raise ValueError(f"malformed formula {spec!r}: expected {t or 'a token'}, got {tok!r}")
+        i[0] += 1
+        return tok
+
+    def equiv():
+        a = imp()
+        if peek() == "<->":
+            take()
+            return ("<->", a, equiv())
+        return a
+
+    def imp():
+        a = disj()
+        if peek() == "->":
+            take()
+            return ("->", a, imp())
+        return a
+
+    def disj():
+        a = conj()
+        while peek() == "|":
+            take()
+            a = ("|", a, conj())
+        return a
+
+    def conj():
+        a = until()
+        while peek() == "&":
+            take()
+            a = ("&", a, until())
+        return a
+
+    def until():
+        a = unary()
+        if peek() == "U":
+            take()
+            return ("U", a, until())
+        return a
+
+    def unary():
+        t = peek()
+        if t in ("!", "F", "G", "X"):
+            take()
+            return (t, unary())
+        if t == "(":
+            take()
+            a = equiv()
+            take(")")
+            return a
+        if t is None or not re.match(r"[A-Za-z_]", t):
+            raise ValueError(f"malformed formula {spec!r}: unexpected {t!r}")
+        take()
+        if t in ("true", "1"):
+            return ("const", True)
+        if t in ("false", "0"):
+            return ("const", False)
+        return ("ap", t)
+
+    tree = equiv()
+    if peek() is not None:
+        raise ValueError(f"malformed formula {spec!r}: trailing {peek()!r}")
+    return tree
+
+
+def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Truth of an LTL formula at every position of finite traces (LTLf semantics).
+
+    ``atoms[name]`` is a bool array ``(n_traces, T)``.  Finite-trace semantics on positions
+    ``0..T-1``: ``X a`` is false at the last position (strong next); ``F a`` at ``i``: ``a`` at some
+    ``j >= i``; ``G a``: ``a`` at all ``j >= i`` (so ``F G W`` holds iff ``W`` holds from some position to
+    the end of the horizon, in particular at the last sample); ``a U b``: ``b`` at some ``j >= i``
+    with ``a`` on ``[i, j)``.  Returns a bool array ``(n_traces, T)``.
+    """
+    op = tree[0]
+    if op == "ap":
+        if tree[1] not in atoms:
+            raise ValueError(f"the formula uses the proposition {tree[1]!r}, which has no label region.")
+        return np.asarray(atoms[tree[1]], dtype=bool)
+    if op == "const":
+        shape = next(iter(atoms.values())).shape
+        return np.full(shape, tree[1])
+    if op == "!":
+        return ~eval_ltlf(tree[1], atoms)
+    if op in ("&", "|", "->", "<->"):
+        a, b = eval_ltlf(tree[1], atoms), eval_ltlf(tree[2], atoms)
+        return {"&": a & b, "|": a | b, "->": ~a | b, "<->": a == b}[op]
+    if op == "F":
+        a = eval_ltlf(tree[1], atoms)
+        return np.logical_or.accumulate(a[:, ::-1], axis=1)[:, ::-1]
+    if op == "G":
+        a = eval_ltlf(tree[1], atoms)
+        return np.logical_and.accumulate(a[:, ::-1], axis=1)[:, ::-1]
+    if op == "X":
+        a = eval_ltlf(tree[1], atoms)
+        out = np.zeros_like(a)
+        out[:, :-1] = a[:, 1:]
+        return out
+    if op == "U":
+        a, b = eval_ltlf(tree[1], atoms), eval_ltlf(tree[2], atoms)
+        out = np.zeros_like(b)
+        out[:, -1] = b[:, -1]
+        for j in range(b.shape[1] - 2, -1, -1):
+            out[:, j] = b[:, j] | (a[:, j] & out[:, j + 1])
+        return out
+    raise ValueError(f"unknown operator {op!r}")
+
+
+def formula_satisfied(spec: str, labels: Mapping[str, object], traces: np.ndarray, inflation: float = 0.0) -> np.ndarray:
+    """Whether each sampled trace (``(n_traces, T, n)`` or ``(T, n)``) satisfies ``spec^inflation`` (LTLf)."""
+    X = np.asarray(traces, dtype=float)
+    if X.ndim == 2:
+        X = X[None]
+    _, lab = inflate_formula(spec, labels, inflation) if inflation > 0 else (spec, {k: as_set(v, k) for k, v in labels.items()})
+    atoms = {k: np.asarray(v.contains(X, 1e-12)) for k, v in lab.items()}
+    return eval_ltlf(parse_ltl(spec), atoms)[:, 0]
+
+
+def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> MCEstimate:
+    """Monte Carlo estimate of ``P{sup_{0<=k<=N} ||xi(k tau) - X(k)||_inf <= r}``.
+
+    ``reference`` defaults to the simulation's abstract run ``X(k)``; pass the noise-free run
+    ``xi-bar(k tau)`` (an ``(N+1, n)`` array) to check the stochastic part of Theorems `lemma5`/`lemma6` alone.
+    """
+    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
+    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
+    return mc_estimate(d <= float(r), confidence)
+
+
+def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95) -> MCEstimate:
+    """Monte Carlo estimate of the probability that the sampled closed-loop traces satisfy ``spec^r`` (LTLf)."""
+    return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
+
+
+def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95) -> dict:
+    """Monte Carlo estimates next to a bound, with a printable report.
+
+    Returns a dict with ``formula`` and ``tube`` (:class:`MCEstimate`), ``bound``, whether the abstract
+    run's own finite prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run;
+    on a finite horizon ``F G W`` needs the run to be in ``W`` at the last sample), the number of
+    flagged paths, ``consistent`` (estimate ``>=`` bound minus the CP margin) and ``report`` (text).
+    """
+    formula = empirical_formula(sim, spec, labels, r, confidence)
+    out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
+    lines = [f"Monte Carlo check ({sim.n_paths} paths, {sim.refinement}, seed {sim.seed}), inflation r = {r:g}:",
+             f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"]
+    if sim.abstract_run is not None:
+        tube = empirical_tube(sim, r, None, confidence)
+        prefix_ok = bool(formula_satisfied(spec, labels, sim.abstract_run["points"], 0.0)[0])
+        out.update(tube=tube, abstract_prefix_satisfies=prefix_ok)
+        lines.append(f"  P[sup_k ||xi(k tau) - X(k)|| <= {r:g}] ~ {tube}")
+        lines.append(f"  abstract run prefix satisfies {spec}: {prefix_ok}")
+        est = tube
+    else:
+        est = formula
+    out["consistent"] = bool(est.hi >= bound)
+    lines.append(f"  bound: >= {100 * bound:.1f}%  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
+                 f"(upper CP end {100 * est.hi:.1f}%)")
+    if out["flagged"]:
+        lines.append(f"  {out['flagged']} paths left D / the winning region (the bound assumes they stay).")
+    out["report"] = "\n".join(lines)
+    return out
+
+
+# ================================================================================================
+# adapters and case tables
+# ================================================================================================
+def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=None,
+                        convention: str = "sound") -> dict:
+    """Theorem `lemma6` from a certificate and a design (thin adapter over :func:`lemma6_bound`).
+
+    Uses ``cert.constants(convention)`` (``alpha_lo``, ``kappa``, ``beta_coef``), ``cert.P``,
+    ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``.  In the sound convention and
+    ``q = 1`` the ``q = 2`` form of the same ``P`` is used (``V = 1/2 d^T P d``, ``alpha_lo =
+    lambda_min(P)/2``, ``kappa = kappa_hat``), NOTES E7.
+    """
+    check_convention(convention)
+    k = cert.constants(convention=convention, finite_inputs=True)
+    region = system.D if region is None else region
+    q, V_scale, alpha_lo, kappa = int(cert.q), cert.V_scale, float(k.alpha_lo), float(k.kappa)
+    P = np.asarray(cert.P, dtype=float)
+    if convention == "sound" and q == 1:
+        q, V_scale = 2, "lemma"
+        alpha_lo, kappa = float(np.min(np.linalg.eigvalsh(P))) / 2.0, float(cert.kappa_hat)
+    a = lemma6_alpha(system.sigmas, P, region, q, V_scale, convention)
+    prec = precision_bisim_cond200(design.eta, k.beta_coef, k.kappa, design.tau, int(cert.q), 0.0, convention)
+    b = lemma6_probability_for_inflation(inflation, prec, a.value, kappa, alpha_lo, q, N, design.tau)
+    return {"alpha": a, "precision": prec, "bound": b, "q": q, "alpha_lo": alpha_lo, "kappa": kappa,
+            "valid": bool(getattr(cert, "valid", True)),
+            "statement": guarantee_statement("phi", inflation, b.probability, "lemma6", N, design.tau, convention)}
+
+
+def _row(quantity, published, computed, convention, note=""):
+    return {"quantity": quantity, "published": published, "computed": computed, "convention": convention,
+            "note": note}
+
+
+def _case_inputs(case, convention):
+    """(certificate, constants, eta, precision) for a case, from the core modules."""
+    from . import cases as _cases
+    from .design import design, noise_free_precision
+
+    p = case.params
+    cert = _cases.paper_certificate(case) if convention == "paper" else _cases.sound_certificate(case)
+    k = cert.constants(convention=convention, finite_inputs=True)
+    if case.name == "pendulum":
+        cp = _cases.paper_certificate(case)
+        d = design(case.system, cp, p["tau"], p["epsilon"], mu=p["mu"], theorem="beta", h_method="corollary1",
+                   convention="paper", norm="2")
+        eta, theorem = float(d.eta_max), "beta"
+    else:
+        eta, theorem = float(p["eta"]), "lyapunov"
+    prec = noise_free_precision(cert, p["tau"], eta, theorem=theorem, convention=convention)
+    return cert, k, eta, prec
+
+
+def _lemma6_rows(case, convention):
+    p, pub, s = case.params, case.published, case.system
+    cert, k, eta, prec = _case_inputs(case, convention)
+    P = np.asarray(cert.P, dtype=float)
+    N, tau = int(p["horizon_steps"]), float(p["tau"])
+    if case.name == "pendulum":
+        region, rname, r = s.D, "D", float(p["inflation_lemma6"])
+        pub_prec = pub["precision_lemma6"]
+    else:
+        region, rname, r = case.labels["Z"], "Z", float(p["inflation"])
+        pub_prec = pub["precision_cor"]
+    q, V_scale, alpha_lo, kappa = int(cert.q), cert.V_scale, float(k.alpha_lo), float(k.kappa)
+    note_q = ""
+    if convention == "sound" and q == 1:
+        q, V_scale = 2, "lemma"
+        alpha_lo, kappa = float(np.min(np.linalg.eigvalsh(P))) / 2.0, float(cert.kappa_hat)
+        note_q = "q = 1 has no alpha (E7): q = 2 form V = 1/2 d^T P d of the same P, alpha_lo = lambda_min(P)/2; "
+    method = "eigen" if (convention == "paper" and case.name == "dc-motor") else "vertex"
+    a = lemma6_alpha(s.sigmas, P, region, q, V_scale, convention, method)
+    rows = [_row(f"alpha (Thm lemma6, over {rname})", pub["alpha_lemma6"], a.value, convention,
+                 note_q + a.note + ("; eigen bound lambda_max(sum sigma_i^T P sigma_i) max ||x||_2^2 (exact vertex "
+                                    f"max {hessian_trace_sup(s.sigmas, P, region):.4g})" if method == "eigen" else ""))]
+    horizon = f"{{0, {tau:g}, ..., {N * tau:g}}}"
+    b = lemma6_probability_for_inflation(r, prec, a.value, kappa, alpha_lo, q, N, tau)
+    if convention == "paper":
+        printed = lemma6_probability_for_inflation(r, float(pub_prec), float(pub["alpha_lemma6"]), kappa, alpha_lo,
+                                                   q, N, tau)
+        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], printed.probability,
+                         convention, f"eq {printed.regime} with the printed alpha = {pub['alpha_lemma6']:g}, "
+                         f"precision {pub_prec:g} (e = {printed.threshold:.4g}); the paper rounds up"))
+        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6), computed alpha and precision", pub["prob_lemma6"],
+                         b.probability, convention, f"eq {b.regime}, alpha = {a.value:.4g}, precision = {prec:.4g}"))
+    else:
+        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], b.probability, convention,
+                         f"eq {b.regime}, own certificate (kappa_hat = {cert.kappa_hat:.4g}), alpha = {a.value:.4g}, "
+                         f"precision = {prec:.4g} (eta = {eta:.4g}); assumes the paths stay in {rname}"))
+    rows.append(_row("smallest inflation for 70% (Thm lemma6)", r,
+                     lemma6_min_inflation(0.7, prec, a.value, kappa, alpha_lo, q, N, tau), convention,
+                     "inverse query, closed form"))
+    return rows, prec
+
+
+def _lemma2_rows(case, convention, prec):
+    from . import cases as _cases
+    from .design import design
+
+    p, pub = case.params, case.published
+    e, eps = float(p["inflation_lemma2"]), float(p["epsilon"])
+    if convention == "paper":
+        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e), convention,
+                     f"1 - {eps:g}/{e:g}; eps from the paper's (unsound, E5) design")]
+    co = _cases.sound_certificate(case)
+    d = design(case.system, co, p["tau"], eps, mu=p["mu"], theorem="beta")
+    if d.feasible:
+        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e), convention,
+                     f"eps = {eps:g} certified soundly")]
+    lb = float(d.eps_lower_bound)
+    val = lemma2_probability(lb, e) if lb < e else 0.0
+    return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], val, convention,
+                 f"eps = {eps:g} is not certified soundly (eps > {lb:.4g} needed); value for eps -> {lb:.4g}, "
+                 "an upper limit of what Theorem lemma2 can give here")]
+
+
+def _lemma5_rows(case, convention, prec):
+    p, pub = case.params, case.published
+    r = float(p["inflation"])
+    try:
+        bf = lemma5_bisimulation_function(case.system)
+    except Exception as exc:  # noqa: BLE001 - keep the table printable without a solver
+        return [_row("Thm lemma5", pub["prob_lemma5"], None, convention, f"SDP failed: {exc}")]
+    eps = float(pub["precision_cor"]) if convention == "paper" else prec
+    form = "1 - (sqrt(phi) + eps)/e as printed" if convention == "paper" else "1 - sqrt(phi)/(e - eps), maximal inequality"
+    return [
+        _row("sqrt(phi(x0, x0)) worst over D (Thm lemma5 SDP, U = {0})", None, bf.sqrt_phi_max, convention,
+             f"quadratic phi by SDP ({bf.solver}, residuals ok: {bf.valid}); at x0 = {case.x0.tolist()}: "
+             f"{bf.sqrt_phi_diag(case.x0):.4g}"),
+        _row(f"P[phi^{r:g}] infinite horizon (Thm lemma5, U = {{0}})", pub["prob_lemma5"],
+             lemma5_bound(bf.sqrt_phi_max, eps, r, convention), convention, f"{form}, eps = {eps:.4g}"),
+    ]
+
+
+def case_rows(case, convention: str = "sound") -> list[dict]:
+    """Rows (quantity, published, computed, convention, note) of Theorems `lemma2`, `lemma5`, `lemma6` for a case.
+
+    ``"paper"``: the printed certificate and constants (``cases.paper_certificate``, NOTES section 2).
+    ``"sound"``: the toolkit's own certificate (``cases.sound_certificate``), the corrected Hessian
+    factor and the ``q = 2`` form for ``alpha`` (NOTES E7), the delta-ISS reading of eq
+    `bisim_cond200` / the dual-norm ``gamma_hat`` (E3) for the precision, the maximal-inequality
+    form of eq `simultaneous`.  The same quantity names appear in both conventions (so the
+    reproduction table can put them side by side).
+    """
+    check_convention(convention)
+    if case.name not in ("pendulum", "dc-motor"):
+        raise ValueError(f"no published guarantees for case {case.name!r}")
+    try:
+        rows, prec = _lemma6_rows(case, convention)
+    except Exception as exc:  # noqa: BLE001 - e.g. no valid certificate in this convention
+        return [_row("Thm lemma6", case.published.get("prob_lemma6"), None, convention, f"not available: {exc}")]
+    if case.name == "pendulum":
+        rows += _lemma2_rows(case, convention, prec)
+    else:
+        rows += _lemma5_rows(case, convention, prec)
+    return rows
