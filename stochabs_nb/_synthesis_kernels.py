@@ -554,3 +554,27 @@ def numpy_fixpoint_reach_stay(succ, w_mask, z_mask):
             break
         R = R2
     return R
+
+
+@njit(cache=True)
+def pred_count_det(succ, n_states):
+    """Indptr of the predecessor CSR of a deterministic successor array (``-1`` skipped)."""
+    cnt = np.zeros(n_states + 1, np.int64)
+    for p in range(succ.size):
+        s = succ[p]
+        if s >= 0:
+            cnt[s + 1] += 1
+    for i in range(n_states):
+        cnt[i + 1] += cnt[i]
+    return cnt
+
+
+@njit(cache=True)
+def pred_fill_det(succ, pred_indptr, pred_pairs):
+    """Fill the predecessor pairs of a deterministic successor array."""
+    fill = pred_indptr[:-1].copy()
+    for p in range(succ.size):
+        s = succ[p]
+        if s >= 0:
+            pred_pairs[fill[s]] = p
+            fill[s] += 1

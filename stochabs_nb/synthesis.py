@@ -328,6 +328,29 @@ def _regions_intersect(reg, dom) -> bool:
     return any(b.intersects(d) for b in reg.boxes for d in dom.boxes)
 
 
+def _region_mask(model, reg) -> np.ndarray:
+    """States of the model inside ``reg`` (same test as ``Grid.mask(reg, 0)``, per axis on box grids)."""
+    grid = model.grid
+    if not grid.is_box:
+        m = model.region(reg) if hasattr(model, "region") else grid.mask(reg)
+        return np.asarray(m, dtype=bool)
+    from .grid import GRID_TOL
+
+    tol = GRID_TOL * grid.eta
+    out = np.zeros(tuple(int(s) for s in grid.shape), dtype=bool)
+    for b in reg.boxes:
+        axes = []
+        for i in range(grid.dim):
+            xs = grid.axis_values(i)
+            d = np.maximum(np.maximum(b.lo[i] - xs, xs - b.hi[i]), 0.0)
+            axes.append(d <= tol)
+        sub = axes[0]
+        for a in axes[1:]:
+            sub = np.logical_and.outer(sub, a)
+        out |= sub.reshape(out.shape)
+    return out.reshape(-1)
+
+
 def _label_masks(model, aps, labels) -> np.ndarray:
     grid = model.grid
     dom = grid.domain
@@ -348,8 +371,7 @@ def _label_masks(model, aps, labels) -> np.ndarray:
             raise SpecError(
                 f"Label {ap!r} = {reg!r} is thinner than one grid cell (span {reg.span:g} < eta = {grid.eta:g}); "
                 "widen it to at least eta in every dimension or refine the grid.")
-        mask = model.region(reg) if hasattr(model, "region") else grid.mask(reg)
-        mask = np.asarray(mask, dtype=bool)
+        mask = _region_mask(model, reg)
         if not mask.any():
             raise SpecError(f"Label {ap!r} = {reg!r} contains no point of the grid [D]_eta (eta = {grid.eta:g}).")
         letter |= mask.astype(np.int32) << j
@@ -397,12 +419,9 @@ class _Game:
             if succ.size != P:
                 raise SpecError(f"model.successors has {succ.size} entries, expected n_states*n_inputs = {P}.")
             self.succ = succ
-            indptr = np.arange(P + 1, dtype=np.int64)
-            skip = (succ < 0).astype(np.uint8)
-            safe = np.where(succ < 0, 0, succ)
-            pi = K.pred_count(indptr, safe, N, skip)
+            pi = K.pred_count_det(succ, N)
             pp = np.empty(pi[-1], idt)
-            K.pred_fill(indptr, safe, skip, pi, pp)
+            K.pred_fill_det(succ, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
         else:
             indptr = np.ascontiguousarray(np.asarray(model.post_indptr, dtype=np.int64))
@@ -1004,7 +1023,7 @@ def refine_feedback_tables(controller: Controller) -> FeedbackTables:
 # ------------------------------------------------------------------------------------------
 # case report (CLI)
 # ------------------------------------------------------------------------------------------
-def case_report(case, model, *, semantics=None, return_controller: bool = False):
+def case_report(case, model, *, semantics=None) -> dict:
     """Synthesise the paper's specification of ``case`` on ``model`` and report.
 
     Returns
@@ -1013,15 +1032,16 @@ def case_report(case, model, *, semantics=None, return_controller: bool = False)
         ``case``, ``spec``, ``n_states``, ``n_inputs``, ``semantics``, ``winning_states``,
         ``winning_fraction``, ``x0``, ``x0_winning``, ``time_s`` (synthesis), ``n_aut``,
         ``acceptance``, ``published_synthesis_time_s`` (Pessoa, 2 GHz Core i7), and
-        ``explanation`` when nothing is winning.  With ``return_controller`` a tuple
-        ``(dict, Controller)``.
+        ``explanation`` when nothing is winning, and ``controller`` (the :class:`Controller`,
+        for the simulation).
     """
     ctrl = synthesize(model, case.spec, case.labels, semantics=semantics, system=getattr(case, "system", None))
     d = {"case": case.name}
     d.update(ctrl.summary(x0=case.x0))
     d["published_synthesis_time_s"] = (getattr(case, "published", {}) or {}).get("synthesis_time_s")
     d["eta"] = float(model.grid.eta)
-    return (d, ctrl) if return_controller else d
+    d["controller"] = ctrl
+    return d
 
 
 def format_case_report(d: Mapping) -> str:
