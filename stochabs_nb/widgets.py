@@ -237,26 +237,28 @@ def compute_readouts(system, cert, params) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ guarantees
-def _inflated_guarantees(system, cert, epsilon, tau, radius, horizon, convention="sound") -> list:
+def _inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound") -> list:
     """Rows of the guarantee table for one inflation radius (see :func:`guarantee_rows`)."""
-    eps, r = float(epsilon), float(radius)
+    from . import guarantees as G
+
+    eps, r, N = float(design_result.epsilon), float(radius), int(horizon)
     rows = []
-    # Theorem lemma2 (Markov): P{||H_tau - H_q|| >= r} <= eps / r, for each sampling instant.
-    p2 = None if r <= 0 else max(0.0, 1.0 - eps / r)
-    rows.append(dict(theorem="lemma2", what="pointwise in time (◇, ○ formulas): φ^ε′ at each k with prob. ≥",
-                     radius=r, probability=p2, note="Markov inequality; needs ε′ > ε"))
     try:
-        from . import guarantees as G
-    except ImportError:
-        G = None
-    if G is not None and hasattr(G, "lemma6_probability"):
-        try:
-            p6 = G.lemma6_probability(system, cert, eps, tau, r, int(horizon), convention=convention)
-            note = f"over {{0, τ, …, {int(horizon)}τ}}"
-        except ValueError as exc:
-            p6, note = None, str(exc)
-        rows.append(dict(theorem="lemma6", what=f"whole horizon N = {int(horizon)}: φ^ε′ with prob. ≥",
-                         radius=r, probability=p6, note=note))
+        p2, note2 = G.lemma2_probability(eps, r), "Markov inequality, each sampling instant"
+    except ValueError as exc:
+        p2, note2 = None, str(exc)
+    rows.append(dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
+                     note=note2))
+    try:
+        res = G.lemma6_from_objects(system, cert, design_result, r, N, convention=convention)
+        b = res["bound"]
+        p6 = float(b.probability)
+        note6 = (f"eq {b.regime}, α = {_fmt(res['alpha'].value)}, abstraction precision "
+                 f"{_fmt(res['precision'])}; paths assumed in D")
+    except ValueError as exc:
+        p6, note6 = None, str(exc)
+    rows.append(dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
+                     probability=p6, note=note6))
     return rows
 
 
@@ -275,14 +277,15 @@ def guarantee_rows(system, cert, design_result, params) -> list:
     Returns
     -------
     list of dict
-        ``theorem`` (``"lemma2"``, ``"lemma6"``), ``what`` (the statement), ``radius``, ``probability`` (lower bound
-        on the probability that the concrete run satisfies the formula inflated by ``radius``; ``None`` when the
-        theorem does not apply) and ``note``.
+        ``theorem`` (``"lemma2"``: :func:`stochabs_nb.guarantees.lemma2_probability`; ``"lemma6"``:
+        :func:`stochabs_nb.guarantees.lemma6_from_objects`), ``what`` (the statement), ``radius``, ``probability``
+        (lower bound on the probability that the concrete run satisfies the formula inflated by ``radius``;
+        ``None`` when the theorem does not apply, with the reason in ``note``) and ``note``.
     """
     p = _params(params)
     eps = float(design_result.epsilon)
     r = float(p.inflation) if p.inflation else 2.0 * eps
-    return _inflated_guarantees(system, cert, eps, design_result.tau, r, p.horizon, convention=p.convention)
+    return _inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention)
 
 
 def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
@@ -308,7 +311,7 @@ def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
     radii = np.asarray(radii, dtype=float)
     series: dict = {}
     for r in radii:
-        for row in _inflated_guarantees(system, cert, eps, design_result.tau, float(r), p.horizon,
+        for row in _inflated_guarantees(system, cert, design_result, float(r), p.horizon,
                                         convention=p.convention):
             prob = row.get("probability")
             series.setdefault(row["theorem"], []).append(np.nan if prob is None else float(prob))
@@ -550,6 +553,9 @@ class BuildResult:
 
 def winning_initial_mask(controller) -> np.ndarray:
     """Boolean mask over abstract states: the specification can be enforced from that initial state."""
+    iw = getattr(controller, "initial_winning", None)
+    if iw is not None:
+        return np.asarray(iw() if callable(iw) else iw, dtype=bool)
     letters = np.asarray(controller.letter_of_state)
     q0 = np.asarray(controller.aut_delta)[int(controller.aut_init), letters]
     win = np.zeros(letters.shape[0], dtype=bool)
@@ -560,7 +566,8 @@ def winning_initial_mask(controller) -> np.ndarray:
 
 
 def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=None, progress=None, n_paths=20,
-                         horizon=None, seed=0, max_states=5_000_000, refinement="abstract-run") -> BuildResult:
+                         horizon=None, seed=0, max_states=5_000_000, refinement="abstract-run",
+                         abstract_progress=None) -> BuildResult:
     """Build the abstraction of a design, synthesise ``spec`` on it and simulate closed-loop realisations.
 
     Parameters
@@ -577,7 +584,10 @@ def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=Non
     mu : float, optional
         Input quantisation (default: the design's ``mu``).
     progress : callable, optional
-        Passed to :func:`stochabs_nb.abstraction.abstract`.
+        ``progress(fraction, stage)`` is called after each stage (``"abstraction"``, ``"synthesis"``,
+        ``"simulation"``).
+    abstract_progress : bool or None
+        Passed to :func:`stochabs_nb.abstraction.abstract` as ``progress`` (its tqdm bar).
     n_paths, horizon, seed, refinement
         Passed to :func:`stochabs_nb.simulation.simulate` (``horizon`` in sampling steps, default 10).
     max_states : int
@@ -598,11 +608,15 @@ def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=Non
     times = {}
     t = time.perf_counter()
     mu = design_result.mu if mu is None else mu
-    model = abstract(system, design_result.tau, design_result.eta, mu=mu, progress=progress)
+    report = progress or (lambda fraction, stage: None)
+    report(0.0, "abstraction")
+    model = abstract(system, design_result.tau, design_result.eta, mu=mu, progress=abstract_progress)
     times["abstract"] = time.perf_counter() - t
+    report(0.7, "synthesis")
     t = time.perf_counter()
     ctrl = synthesize(model, spec, dict(labels))
     times["synthesize"] = time.perf_counter() - t
+    report(0.9, "simulation")
     win = winning_initial_mask(ctrl)
     sim = None
     x0_win = False
@@ -615,6 +629,7 @@ def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=Non
             t = time.perf_counter()
             sim = simulate(system, ctrl, x0, n_paths, int(horizon or 10), refinement=refinement, seed=seed)
             times["simulate"] = time.perf_counter() - t
+    report(1.0, "done")
     return BuildResult(model=model, controller=ctrl, simulation=sim, n_winning=int(win.sum()), x0_winning=x0_win,
                        times=times)
 
@@ -802,10 +817,12 @@ class Dashboard(_VBox):
         self.build_button = w.Button(description="Build and synthesise", button_style="primary", icon="cogs",
                                      layout=w.Layout(width="220px"))
         self.build_button.add_class("sab-build")
-        self.progress = w.FloatProgress(value=0.0, min=0.0, max=1.0, description="abstraction",
+        self.progress = w.FloatProgress(value=0.0, min=0.0, max=1.0, description="build",
                                         layout=w.Layout(width="420px"))
         self.build_out = w.HTML(value="")
         self.build_out.add_class("sab-out-build")
+        self.build_log = w.Output()
+        self.abstract_progress = None
         self.build_plot = w.Image(format="png", layout=w.Layout(width="520px"))
         self._plots = _Debouncer(self._update_plots, debounce_s)
 
@@ -819,7 +836,7 @@ class Dashboard(_VBox):
                        c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"]])
         right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]])
         plots = w.HBox([w.VBox([self.tau_plot]), w.VBox([ro["guarantees"], self.guarantee_plot])])
-        build = w.VBox([w.HBox([self.build_button, self.progress]), self.build_out, self.build_plot])
+        build = w.VBox([w.HBox([self.build_button, self.progress]), self.build_log, self.build_out, self.build_plot])
         title = w.HTML(f"<h3 style='margin:4px 0'>stochabs_nb design dashboard — {html.escape(system.name)}</h3>")
         super().__init__([title, w.HBox([left, right]), plots, build])
         self.add_class("sab-dashboard")
@@ -904,9 +921,9 @@ class Dashboard(_VBox):
         self._plots.flush()
 
     # -- build
-    def _progress(self, done, total=None):
-        frac = float(done) if total in (None, 0) else float(done) / float(total)
-        self.progress.value = min(max(frac, 0.0), 1.0)
+    def _progress(self, fraction, stage=""):
+        self.progress.value = min(max(float(fraction), 0.0), 1.0)
+        self.progress.description = str(stage)[:12]
 
     def _on_build(self, _button=None):
         self.build(n_paths=self.n_paths)
@@ -926,11 +943,14 @@ class Dashboard(_VBox):
             return None
         self.build_button.disabled = True
         self.build_out.value = f"Building {_fmt_int(r['n_states'])} states × {_fmt_int(r['n_inputs'])} inputs …"
+        self.build_log.clear_output()
         try:
-            res = build_and_synthesize(self.system, r["design"], self.spec, self.labels, self.x0,
-                                       mu=self.params().mu, progress=self._progress,
-                                       n_paths=self.n_paths if n_paths is None else n_paths,
-                                       horizon=self.params().horizon, max_states=self.max_states)
+            with self.build_log:  # the abstraction's own (tqdm) progress bar appears here
+                res = build_and_synthesize(self.system, r["design"], self.spec, self.labels, self.x0,
+                                           mu=self.params().mu, progress=self._progress,
+                                           n_paths=self.n_paths if n_paths is None else n_paths,
+                                           horizon=self.params().horizon, max_states=self.max_states,
+                                           abstract_progress=self.abstract_progress)
         except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
             self.build_out.value = (f"<span class='sab-message sab-error' style='color:#b00020'>Build failed: "
                                     f"{html.escape(str(exc))}</span>")

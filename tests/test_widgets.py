@@ -155,7 +155,7 @@ def test_debounced_plots_wait(motor):
 def test_button_builds_synthesises_and_plots(motor):
     pytest.importorskip("stochabs_nb.abstraction", reason="the abstraction module (issue 3) is needed for a build")
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=3.0, tau=0.05)
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=1.5, tau=0.02)
     assert d.state["feasible"], d.state["message"]
     assert d.state["n_states"] < 200_000
     d.build_button.click()
