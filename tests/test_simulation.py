@@ -339,3 +339,26 @@ def test_bad_input(pend):
     # the memory estimate is what the outputs take
     need = estimate_memory(10, 3, 100, 2, 1, True)
     assert need >= 10 * 301 * 2 * 8
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------------------------
+def test_write_case_figures(tmp_path, motor):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from stochabs_nb.plotting import plot_mean_distance, write_case_figures
+
+    c, ctl = motor
+    sim = simulate(c.system, ctl, c.x0, 12, 20, seed=4)
+    paths = write_case_figures(c, sim, tmp_path)
+    assert [p.split("/")[-1] for p in paths] == ["dc-motor_fig11.png", "dc-motor_fig22.png"]
+    for p in paths:
+        with open(p, "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+    fig = plot_mean_distance(sim, c.labels, eps=1.0)
+    ax = fig.axes[0]
+    y = ax.lines[0].get_ydata()
+    np.testing.assert_allclose(y, np.mean(c.labels["W"].distance(sim.paths), axis=0))
+    assert fig.axes[1 + 1].get_ylim()[1] == pytest.approx(1.05)  # bottom row zoomed to [0, 1.05 eps]
