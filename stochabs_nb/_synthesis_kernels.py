@@ -25,7 +25,8 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "pred_count", "pred_fill", "clean_post", "consistent_mask", "initial_alive1",
+    "pred_count", "pred_fill", "pred_count_det", "pred_fill_det", "clean_post", "scan_post",
+    "consistent_mask", "initial_alive1",
     "attr0_det", "attr1_det", "attr0_all", "attr1_all", "choose_stay_det", "choose_stay_all",
     "abstract_run_kernel", "nearest_state", "feedback_step", "numpy_fixpoint_reach_stay",
 ]
@@ -578,3 +579,28 @@ def pred_fill_det(succ, pred_indptr, pred_pairs):
         if s >= 0:
             pred_pairs[fill[s]] = p
             fill[s] += 1
+
+
+@njit(cache=True)
+def scan_post(post_indptr, post_indices, n_pairs):
+    """One pass over a successor CSR: ``(pair_sink, has_duplicates)``.
+
+    ``pair_sink[p] = 1`` when row ``p`` holds ``-1``.  Rows of sink pairs are never read by the
+    solvers, so a CSR without duplicate entries can be used as it is.
+    """
+    sink = np.zeros(n_pairs, np.uint8)
+    dups = False
+    for p in range(n_pairs):
+        a = post_indptr[p]
+        b = post_indptr[p + 1]
+        for k in range(a, b):
+            s = post_indices[k]
+            if s < 0:
+                sink[p] = 1
+                continue
+            if not dups:
+                for k2 in range(a, k):
+                    if post_indices[k2] == s:
+                        dups = True
+                        break
+    return sink, dups

@@ -428,7 +428,11 @@ class _Game:
             indices = np.ascontiguousarray(np.asarray(model.post_indices))
             if indptr.size != P + 1:
                 raise SpecError(f"model.post_indptr has {indptr.size} entries, expected n_states*n_inputs+1 = {P + 1}.")
-            ci, cx, sink = K.clean_post(indptr, indices, P)
+            sink, dups = K.scan_post(indptr, indices, P)
+            if dups:
+                ci, cx, sink = K.clean_post(indptr, indices, P)
+            else:  # rows of sink pairs (the only ones holding -1) are never read
+                ci, cx = indptr, indices
             self.post_indptr, self.post_indices, self.pair_sink = ci, cx, sink
             pi = K.pred_count(ci, cx, N, sink)
             pp = np.empty(pi[-1], idt)

@@ -199,6 +199,7 @@ def random_model(rng, game: bool):
     if not game:
         return FakeModel(chain_grid(n), succ)
     rows = []
+    with_dups = rng.random() < 0.5
     for x in range(n):
         for u in range(M):
             k = int(rng.integers(1, 4))
@@ -211,7 +212,7 @@ def random_model(rng, game: bool):
                 r.add(-1)
             row = list(r)
             rng.shuffle(row)
-            if rng.random() < 0.2:  # duplicates must be harmless
+            if with_dups and rng.random() < 0.3:  # duplicates must be harmless
                 row.append(row[0])
             rows.append(row)
     return FakeModel(chain_grid(n), succ, post=csr(rows))
@@ -492,6 +493,34 @@ def test_case_report_format():
 # the paper's specifications on real abstractions (when stochabs_nb.abstraction exists)
 # ------------------------------------------------------------------------------------------
 HAVE_ABS = importlib.util.find_spec("stochabs_nb.abstraction") is not None
+
+
+@pytest.mark.skipif(not HAVE_ABS, reason="stochabs_nb.abstraction not available")
+@pytest.mark.parametrize("name,eta", [("dc-motor", 0.25), ("pendulum", 0.1)])
+@pytest.mark.parametrize("mode", ["nearest", "all"])
+def test_real_abstraction_against_reference(name, eta, mode):
+    """The paper's specifications on coarse real abstractions, against the explicit reference."""
+    from stochabs_nb.abstraction import PAPER_GRIDS, abstract
+
+    case = cases.get_case(name)
+    g = PAPER_GRIDS[name]
+    m = abstract(case.system, g["tau"], eta, g["mu"], successors=mode, progress=False)
+    c = S.synthesize(m, case.spec, case.labels, system=case.system)
+    assert c.semantics == ("deterministic" if mode == "nearest" else "game")
+    for ap in c.aps:
+        assert np.array_equal(c.letter_of_state & (1 << c.aps.index(ap)) != 0, m.region(case.labels[ap]))
+    post = (m.post_indptr, m.post_indices) if mode == "all" else None
+    ref = R.ref_winning_on_arrays(m.successors, post, c.letter_of_state, c.aut_delta, c.priority)
+    assert np.array_equal(ref, c.winning)
+    assert not R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority, c.strategy,
+                                c.winning)
+    if mode == "nearest":
+        assert c.initial_winning.any()
+    else:  # a target one cell wide cannot be kept against every related successor: empty but explained
+        assert c.initial_winning.any() or "empty" in c.explain()
+    if c.is_winning(case.x0):
+        st, us, qs = c.abstract_run(case.x0, 40)
+        assert np.all(c.winning[qs, st])
 
 
 @pytest.mark.skipif(not HAVE_ABS, reason="stochabs_nb.abstraction not available")
