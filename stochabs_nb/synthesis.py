@@ -163,14 +163,17 @@ class Automaton:
 
     @property
     def kind(self) -> str:
-        pr = set(int(p) for p in self.priority)
-        if not pr or pr <= {0, 2, 4, 6, 8}:
-            return "safety" if all(p % 2 == 0 for p in pr) else "parity"
-        if pr == {0, 1}:
-            return "buchi"
-        if pr == {1} or pr == {1, 3}:
+        """Acceptance class: ``safety`` (all priorities even: only the sink loses), ``empty`` (all
+        odd), ``buchi`` ({0, 1}; reachability is its special case), ``co-buchi`` ({1, 2}), or
+        ``parity(k priorities)``."""
+        pr = sorted(set(int(p) for p in self.priority))
+        if all(p % 2 == 0 for p in pr):
+            return "safety"
+        if all(p % 2 == 1 for p in pr):
             return "empty"
-        if pr == {1, 2}:
+        if pr == [0, 1]:
+            return "buchi"
+        if pr == [1, 2]:
             return "co-buchi"
         return f"parity({len(pr)} priorities)"
 

@@ -547,3 +547,47 @@ def test_paper_grids():
     c = S.synthesize(m, case.spec, case.labels, system=case.system)
     assert c.n_states == 1002001
     assert c.is_winning(case.x0)
+
+
+# ------------------------------------------------------------------------------------------
+# property-based: reach-avoid and safety in the game semantics against the reference
+# ------------------------------------------------------------------------------------------
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@st.composite
+def game_models(draw):
+    n = draw(st.integers(3, 9))
+    M = draw(st.integers(1, 3))
+    rows, succ = [], []
+    for x in range(n):
+        srow = []
+        for u in range(M):
+            r = sorted(set(draw(st.lists(st.integers(-1, n - 1), min_size=1, max_size=3))))
+            rows.append(r)
+            srow.append(r[-1] if r[-1] >= 0 else -1)
+        succ.append(srow)
+    a = draw(st.integers(0, n - 1))
+    b = draw(st.integers(a, n - 1))
+    c = draw(st.integers(0, n - 1))
+    return FakeModel(chain_grid(n), np.array(succ), post=csr(rows)), seg(a, b), pt(c)
+
+
+@settings(max_examples=60, deadline=None)
+@given(game_models(), st.sampled_from(["reach_avoid", "safety", "reach_and_stay", "gf"]))
+def test_property_patterns_game(mz, pattern):
+    m, W, A = mz
+    if pattern == "reach_avoid":
+        spec, labels = S.reach_avoid(W, A)
+    elif pattern == "safety":
+        spec, labels = S.safety(W)
+    elif pattern == "reach_and_stay":
+        spec, labels = S.reach_and_stay(W)
+    else:
+        spec, labels = 'G F "W"', {"W": W}
+    c = S.synthesize(m, spec, labels)
+    masks = {k: m.grid.mask(v) for k, v in labels.items()}
+    ref = R.ref_initial_winning(m.successors, (m.post_indptr, m.post_indices), masks, spec)
+    assert np.array_equal(c.initial_winning, ref)
+    assert not R.check_strategy(m.successors, (m.post_indptr, m.post_indices), c.letter_of_state, c.aut_delta,
+                                c.priority, c.strategy, c.winning)
