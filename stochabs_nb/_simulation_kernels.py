@@ -1,7 +1,7 @@
 """Numba kernels for :mod:`stochabs_nb.simulation` (private).
 
 * A per-path pseudo-random generator: xoshiro256** seeded by splitmix64 from ``(seed, path index)``,
-  Gaussian variates by the Box--Muller transform.  Each path owns its stream, so results do not
+  Gaussian variates by Marsaglia's polar method (in pairs, no trigonometric functions).  Each path owns its stream, so results do not
   depend on how ``prange`` distributes paths over threads (reproducible across thread counts).
 * One closed-loop kernel for Euler--Maruyama and Milstein (commuting linear diffusion
   ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, in an
@@ -27,7 +27,6 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _PATH_MULT = np.uint64(0xD1B54A32D192ED03)
 _PATH_ADD = np.uint64(0x8CB92BA72F3D8DD7)
 _TWO53_INV = 1.0 / 9007199254740992.0
-_TWO_PI = 2.0 * np.pi
 
 #: the drift signature every drift function must have (1-D contiguous float64 in and out)
 DRIFT_TYPE = types.FunctionType(types.float64[::1](types.float64[::1], types.float64[::1]))
@@ -76,6 +75,21 @@ def _xoshiro(s0, s1, s2, s3):
     return r, s0, s1, s2, s3
 
 
+@nb.njit(inline="always")
+def _normal_pair(s0, s1, s2, s3):
+    """Two independent standard normals by Marsaglia's polar method (rejection on the unit disc)."""
+    while True:
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        a = (r >> np.uint64(11)) * (2.0 * _TWO53_INV) - 1.0
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        b = (r >> np.uint64(11)) * (2.0 * _TWO53_INV) - 1.0
+        ss = a * a + b * b
+        if ss < 1.0 and ss > 0.0:
+            break
+    f = np.sqrt(-2.0 * np.log(ss) / ss)
+    return a * f, b * f, s0, s1, s2, s3
+
+
 @nb.njit(types.void(types.uint64, types.int64, types.float64[:, ::1]), cache=True)
 def _fill_normals_one(seed, path, out):
     """Standard normals of one path's stream, in stream order, written row by row into ``out``."""
@@ -88,13 +102,8 @@ def _fill_normals_one(seed, path, out):
                 out[i, j] = spare
                 have = False
             else:
-                r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-                u1 = ((r >> np.uint64(11)) + np.uint64(1)) * _TWO53_INV  # (0, 1]
-                r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-                u2 = (r >> np.uint64(11)) * _TWO53_INV  # [0, 1)
-                rad = np.sqrt(-2.0 * np.log(u1))
-                out[i, j] = rad * np.cos(_TWO_PI * u2)
-                spare = rad * np.sin(_TWO_PI * u2)
+                z, spare, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                out[i, j] = z
                 have = True
 
 
@@ -291,13 +300,7 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, scheme, x0s, N, n_sub, d
                                 z = spare
                                 have = False
                             else:
-                                r64, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-                                u1 = ((r64 >> np.uint64(11)) + np.uint64(1)) * _TWO53_INV
-                                r64, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-                                u2 = (r64 >> np.uint64(11)) * _TWO53_INV
-                                rad = np.sqrt(-2.0 * np.log(u1))
-                                z = rad * np.cos(_TWO_PI * u2)
-                                spare = rad * np.sin(_TWO_PI * u2)
+                                z, spare, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
                                 have = True
                             dw[i] = z * sqdt
                     # y = sum_i dW_i sigma_i x

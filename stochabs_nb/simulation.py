@@ -566,7 +566,7 @@ def gaussian_increments(seed: int, n_paths: int, n_steps: int, p: int, dt: float
     """The Brownian increments the kernel draws: ``sqrt(dt) * Z``, shape ``(n_paths, n_steps, p)``.
 
     Path ``i`` uses the stream of path index ``first_path + i``; the normals come from xoshiro256**
-    (seeded by splitmix64 from ``(seed, path)``) through the Box--Muller transform, in the order
+    (seeded by splitmix64 from ``(seed, path)``) through Marsaglia's polar method (pairs), in the order
     (step, Brownian component).  A NumPy reference integrator fed with these increments reproduces
     :func:`simulate` exactly.
     """

@@ -1,0 +1,85 @@
+"""Benchmark of the closed-loop SDE simulation (issue 5).
+
+Pendulum (eq `example`): 10,000 paths x 1,000 fine steps (10 sampling intervals of tau = 3 s,
+dt = tau/100), Milstein (commuting diffusion) and Euler--Maruyama, against a vectorised NumPy
+Euler--Maruyama timed in the same run.  Target: <= 2 s on 2 cores.  Medians of >= 3 runs after a
+warm-up (compilation / cache load excluded).
+
+Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2]``
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numba
+import numpy as np
+
+from stochabs_nb import cases
+from stochabs_nb.simulation import simulate_inputs
+
+
+def numpy_em(system, u_seq, x0, n_paths, n_sub, dt, rng):
+    """Vectorised NumPy Euler--Maruyama for ``sigma(x) = [sigma_1 x ... sigma_p x]`` (reference speed)."""
+    S = np.asarray(system.sigmas)
+    X = np.broadcast_to(x0, (n_paths, system.n)).astype(float).copy()
+    out = np.empty((n_paths, len(u_seq) + 1, system.n))
+    out[:, 0] = X
+    sq = np.sqrt(dt)
+    for k, u in enumerate(u_seq):
+        for _ in range(n_sub):
+            dW = rng.standard_normal((n_paths, S.shape[0])) * sq
+            X = X + system.drift_batch(X, u) * dt + sum(dW[:, i, None] * (X @ S[i].T) for i in range(S.shape[0]))
+        out[:, k + 1] = X
+    return out
+
+
+def _median(fn, repeats):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts), ts
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--paths", type=int, default=10_000)
+    ap.add_argument("--intervals", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--target", type=float, default=2.0)
+    a = ap.parse_args(argv)
+    threads = max(1, min(a.threads, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(threads)
+    c = cases.pendulum()
+    s, tau, x0 = c.system, c.params["tau"], c.x0
+    rng = np.random.default_rng(0)
+    u_seq = rng.choice(s.input_grid(0.5).ravel(), size=(a.intervals, 1))
+    dt = tau / 100
+    n_fine = a.intervals * 100
+    runs = {}
+    for scheme in ("milstein", "euler"):
+        for store in (False, True):
+            f = lambda: simulate_inputs(s, u_seq, x0, a.paths, tau, seed=1, dt=dt, scheme=scheme,  # noqa: E731
+                                        store_fine=store)
+            f()  # warm-up: compile / load the cache, first-touch allocation
+            runs[(scheme, store)] = _median(f, a.repeats)
+    g = lambda: numpy_em(s, u_seq, x0, a.paths, 100, dt, np.random.default_rng(1))  # noqa: E731
+    g()
+    t_np, ts_np = _median(g, max(3, a.repeats // 2))
+    print(f"pendulum: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}")
+    print(f"  NumPy vectorised Euler-Maruyama: median {t_np:.3f} s  (runs: {', '.join(f'{t:.3f}' for t in ts_np)})")
+    for (scheme, store), (t, ts) in runs.items():
+        ok = "OK" if t <= a.target else "SLOW"
+        print(f"  numba {scheme:8s} store_fine={str(store):5s}: median {t:.3f} s, {t_np / t:6.1f}x NumPy, "
+              f"{a.paths * n_fine / t / 1e6:6.1f} M path-steps/s  [{ok} vs {a.target:g} s]  "
+              f"(runs: {', '.join(f'{x:.3f}' for x in ts)})")
+    t_main = runs[("milstein", False)][0]
+    return 0 if t_main <= a.target else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
