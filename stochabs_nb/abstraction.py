@@ -1,0 +1,1037 @@
+"""The symbolic model ``S_q(Sigma)`` of eq `T2` (Section `existence`).
+
+Given a stochastic control system ``Sigma`` and quantisation parameters
+``q = (tau, eta, mu)``, the finite system ``S_q(Sigma)`` has
+
+* states ``X_q = [R^n]_eta``, restricted to the domain of interest: ``[D]_eta`` (the
+  origin-aligned grid of :class:`~stochabs_nb.grid.Grid`);
+* inputs ``U_q = [U]_mu`` (or ``U_q = U`` for a finite input set, Remark `remark5`);
+* transitions ``x_q --u_q--> x'_q`` whenever ``||xi_bar_{x_q u_q}(tau) - x'_q|| <= eta``,
+  where ``xi_bar`` solves the *noise-free* ODE ``d/dt xi_bar = f(xi_bar, u_q)`` under the
+  constant input ``u_q``.
+
+:func:`abstract` computes, for every pair ``(x_q, u_q)``, the nearest lattice point of
+``xi_bar(tau)`` (``successors="nearest"``; the relation holds for it since it lies within
+``eta/2`` of ``xi_bar(tau)``), with ``-1`` when that point is not in ``[D]_eta`` (an explicit
+out-of-domain sink that the synthesis treats as losing); ``successors="all"`` also builds
+the whole non-deterministic relation (every lattice point within ``eta``) in CSR form.
+
+Soundness of the computed flow (NOTES section 1 convention: "sound")
+-------------------------------------------------------------------
+*Linear systems* use the exact discretisation ``exp([[A, B], [0, 0]] tau)``, so
+``xi_bar(tau) = A_d x + B_d u`` up to floating-point rounding (reported as
+``max_integration_error``, ~1e-15).  *Nonlinear systems* are integrated by an embedded
+Dormand--Prince 5(4) pair with error control on every trajectory: a step is accepted when
+the embedded estimate of its local error is at most ``atol = rtol * eta`` (default
+``rtol = 1e-3``).  By Lady Windermere's fan the global error obeys
+``||e(tau)|| <= sum_k ||Phi(tau, t_{k+1})|| le_k <= c * sum_k le_k`` where ``Phi`` is the
+sensitivity of the noise-free flow (``c <= beta_coef^{1/q}``-like constants for the
+incrementally stable systems of the paper).  Each trajectory records ``sum_k le_k``; after
+the build a validation sample (the worst trajectory of every chunk and random ones) is
+integrated again with a 1000x tighter tolerance to measure the true global error and
+estimate ``c``.  ``max_integration_error = max(1, c_hat) * max_traj sum_k le_k`` (and at least
+every measured error).  The build is refused when it exceeds ``eta / 4`` (soundness needs
+``<= eta/2``: then the nearest grid point of the computed ``xi_bar(tau)`` is within ``eta`` of
+the true one).  This is an *estimate* (a rigorous bound needs interval arithmetic).
+
+Save format (``.npz``, layout version 1)
+----------------------------------------
+``format`` ("stochabs_nb.SymbolicModel"), ``layout_version`` (1), ``toolkit_version``
+(``stochabs_nb.__version__``), ``system_fingerprint``, ``grid_fingerprint``, ``domain_kind``
+("Box" | "BoxUnion"), ``domain_boxes`` (float64 (M, 2, n): ``[lo, hi]`` per box), ``eta``,
+``tau``, ``mu`` (NaN for None), ``inputs`` (float64 (k, m)), ``successors_mode``,
+``successors`` (int32/int64 (N, k)), ``post_indptr`` / ``post_indices`` (``"all"`` only),
+``max_integration_error``, ``build_time_s``, ``memory_bytes`` and ``checksum`` (SHA-256 over
+every other entry: name, dtype, shape and bytes).  Files are written to a temporary file
+in the same directory and moved into place with :func:`os.replace`.
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+import inspect
+import math
+import os
+import tempfile
+import textwrap
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .grid import GRID_TOL, Grid, axis_range, index_dtype
+from .sets import Box, BoxUnion, FiniteSet, as_set
+
+__all__ = ["abstract", "SymbolicModel", "MemoryBudgetError", "case_report", "format_case_report",
+           "available_memory", "estimate_memory", "PAPER_GRIDS", "LAYOUT_VERSION"]
+
+LAYOUT_VERSION = 1
+_FORMAT = "stochabs_nb.SymbolicModel"
+_MODES = ("nearest", "all")
+#: default integration tolerance relative to eta (local error per step <= rtol * eta)
+DEFAULT_RTOL = 1e-3
+#: the build is refused when the estimated global integration error exceeds this fraction of eta
+MAX_ERROR_FRACTION = 0.25
+#: per-trajectory step limit of the Dormand--Prince kernel
+MAX_STEPS = 50_000
+
+#: the paper's grids (Section `Case Studies`): the pendulum's eta is the one its state count
+#: implies (NOTES section 2: 609^2 = 370881 needs eta in (1/305, 1/304]; the printed 0.0033
+#: would give 607^2), the DC motor's is the printed one (1001^2 = 1002001).
+PAPER_GRIDS = {
+    "pendulum": {"tau": 3.0, "eta": 0.003288, "mu": 0.5},
+    "dc-motor": {"tau": 0.01, "eta": 0.01, "mu": 0.1},
+}
+
+
+class MemoryBudgetError(ValueError):
+    """The abstraction would need more memory than the budget allows."""
+
+
+# ----------------------------------------------------------------------------------------------
+# memory
+# ----------------------------------------------------------------------------------------------
+def available_memory() -> int:
+    """Available RAM in bytes (``MemAvailable`` of /proc/meminfo, else ``os.sysconf``)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def _lattice(D, eta):
+    """``(k_lo, shape, n_states_upper, lattice_size)`` of ``[D]_eta`` without allocating anything."""
+    ranges = [[axis_range(a, b, eta) for a, b in zip(bx.lo, bx.hi)] for bx in D.boxes]
+    k_lo = np.min([[r[0] for r in rr] for rr in ranges], axis=0)
+    k_hi = np.max([[r[1] for r in rr] for rr in ranges], axis=0)
+    shape = np.maximum(k_hi - k_lo + 1, 0)
+    lattice = int(np.prod(shape.astype(object)))
+    per_box = sum(int(np.prod([max(r1 - r0 + 1, 0) for r0, r1 in rr], dtype=object)) for rr in ranges)
+    return k_lo, shape, min(per_box, lattice), lattice
+
+
+def estimate_memory(D, eta: float, n_inputs: int, successors: str = "nearest", is_linear: bool = True,
+                    chunk_states: Optional[int] = None) -> int:
+    """Upper estimate (bytes) of what :func:`abstract` allocates for ``[D]_eta x U_q``.
+
+    Counts the successor table, the lattice maps of a union of boxes, the chunk work arrays
+    and, for ``successors="all"``, the CSR arrays with at most ``3^n + 1`` entries per pair
+    (the stored flow of a nonlinear system included).
+    """
+    D = as_set(D, "D")
+    _, shape, n_states, lattice = _lattice(D, eta)
+    n = len(shape)
+    pairs = n_states * n_inputs
+    isz = np.dtype(index_dtype(max(n_states, lattice))).itemsize
+    total = pairs * isz
+    if not isinstance(D, Box):
+        total += lattice * (isz + 8) + n_states * (isz + 8)
+    cs = chunk_states or _default_chunk(n_inputs, is_linear)
+    cp = min(cs, n_states) * n_inputs
+    if not is_linear:
+        total += cp * (8 * n + 8 + 1 + 8)
+    if successors == "all":
+        total += (pairs + 1) * 8 + pairs * (3 ** n + 1) * isz + cp * (8 * n + 16)
+        if not is_linear:
+            total += pairs * (n + 1) * 8
+    return int(total)
+
+
+def _eta_that_fits(D, eta, n_inputs, successors, is_linear, budget, chunk_states):
+    n = D.dim
+    est = estimate_memory(D, eta, n_inputs, successors, is_linear, chunk_states)
+    e = eta * max(1.0, (est / max(budget, 1)) ** (1.0 / n))
+    for _ in range(200):
+        if e > D.span:
+            return None
+        if estimate_memory(D, e, n_inputs, successors, is_linear, chunk_states) <= budget:
+            return e
+        e *= 1.02
+    return None
+
+
+def _round_up(x: float, digits: int = 4) -> float:
+    """``x`` rounded up to ``digits`` significant digits."""
+    e = math.floor(math.log10(abs(x))) - digits + 1
+    return math.ceil(x / 10.0 ** e) * 10.0 ** e
+
+
+def _default_chunk(n_inputs: int, is_linear: bool) -> int:
+    pairs = (1 << 20) if is_linear else (1 << 16)
+    return max(1, pairs // max(1, n_inputs))
+
+
+# ----------------------------------------------------------------------------------------------
+# the drift as a first-class Numba function f_into(x, u, out)
+# ----------------------------------------------------------------------------------------------
+def _alloc_free_variant(f, n):
+    """An allocation-free ``f_into(x, u, out)`` generated from the source of ``f``, or ``None``.
+
+    Applies when ``f`` is a plain ``def f(x, u): ...`` whose only ``return`` is its last
+    statement, ``return np.array([e_0, ..., e_{n-1}])``: that statement becomes
+    ``out[i] = e_i``.  Avoids one heap allocation per drift evaluation (about 15 ns, half of
+    the cost of an evaluation of the pendulum's drift).  The caller checks the result
+    bit for bit against ``system.drift_numba()``.
+    """
+    try:
+        src = textwrap.dedent(inspect.getsource(f))
+        tree = ast.parse(src)
+    except (OSError, TypeError, SyntaxError, IndentationError):
+        return None
+    if len(tree.body) != 1 or not isinstance(tree.body[0], ast.FunctionDef):
+        return None
+    fn = tree.body[0]
+    a = fn.args
+    if len(a.args) != 2 or a.vararg or a.kwarg or a.kwonlyargs or a.defaults or getattr(a, "posonlyargs", []):
+        return None
+    last = fn.body[-1]
+    for node in ast.walk(ast.Module(body=fn.body[:-1], type_ignores=[])):
+        if isinstance(node, (ast.Return, ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.Yield,
+                             ast.YieldFrom, ast.ClassDef, ast.Global, ast.Nonlocal)):
+            return None
+    if not (isinstance(last, ast.Return) and isinstance(last.value, ast.Call)):
+        return None
+    call = last.value
+    g = dict(f.__globals__)
+    if f.__closure__:
+        for name, cell in zip(f.__code__.co_freevars, f.__closure__):
+            try:
+                g[name] = cell.cell_contents
+            except ValueError:
+                return None
+    func = call.func
+    ok = False
+    if isinstance(func, ast.Attribute) and func.attr == "array" and isinstance(func.value, ast.Name):
+        ok = g.get(func.value.id) is np
+    elif isinstance(func, ast.Name):
+        ok = g.get(func.id) is np.array
+    if not ok or len(call.args) != 1 or call.keywords or not isinstance(call.args[0], (ast.List, ast.Tuple)):
+        return None
+    elts = call.args[0].elts
+    if len(elts) != n or any(isinstance(e, ast.Starred) for e in elts):
+        return None
+    used = {node.id for node in ast.walk(fn) if isinstance(node, ast.Name)} | {x.arg for x in a.args}
+    out = "_stochabs_out"
+    while out in used:
+        out += "_"
+    body = list(fn.body[:-1])
+    for i, e in enumerate(elts):
+        tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()), slice=ast.Constant(value=i), ctx=ast.Store())
+        body.append(ast.Assign(targets=[tgt], value=e, lineno=last.lineno))
+    body.append(ast.Return(value=None))
+    fn.body = body
+    fn.args.args.append(ast.arg(arg=out))
+    fn.decorator_list = []
+    fn.name = "_stochabs_f_into"
+    ast.fix_missing_locations(tree)
+    try:
+        code = compile(tree, filename=f"<stochabs_nb: allocation-free drift of {getattr(f, '__qualname__', f)}>",
+                       mode="exec")
+        exec(code, g)  # noqa: S102 - the user's own function, re-shaped
+    except Exception:  # noqa: BLE001
+        return None
+    return g["_stochabs_f_into"]
+
+
+def drift_into(system):
+    """``(f_into, kind)``: the drift as a jitted ``f_into(x, u, out)`` for the kernels.
+
+    ``kind`` is ``"allocation-free"`` (generated from the source of ``system.f_user`` and
+    checked bit for bit against ``system.drift_numba()`` at sample points) or ``"wrapped"``
+    (a jitted wrapper that calls ``system.drift_numba()`` and copies its result; a result of
+    the wrong length is turned into NaN so the kernel reports it).
+
+    Raises
+    ------
+    ValueError
+        If Numba cannot compile the drift (message from ``drift_numba``).
+    """
+    from numba import njit
+
+    from . import _abstraction_kernels as _k
+
+    cache = getattr(system, "_cache", None)
+    if cache is not None and "f_into" in cache:
+        return cache["f_into"]
+    jf = system.drift_numba()
+    n = system.n
+    res = None
+    g = _alloc_free_variant(system.f_user, n)
+    if g is not None:
+        try:
+            cand = njit(_k.drift_signature(), cache=False)(g)
+            X, U = _sample_points(system, np.asarray(_inputs_for_check(system)), 8)
+            out = np.empty(n)
+            same = True
+            for x, u in zip(X, U):
+                cand(x, u, out)
+                if not np.array_equal(out, np.asarray(jf(x, u)), equal_nan=True):
+                    same = False
+                    break
+            if same:
+                res = (cand, "allocation-free")
+        except Exception:  # noqa: BLE001 - fall back to the wrapper
+            res = None
+    if res is None:
+        def _wrapped(x, u, out):
+            r = jf(x, u)
+            if r.shape[0] != out.shape[0]:
+                for i in range(out.shape[0]):
+                    out[i] = np.nan
+            else:
+                for i in range(out.shape[0]):
+                    out[i] = r[i]
+
+        res = (njit(_k.drift_signature(), cache=False)(_wrapped), "wrapped")
+    if cache is not None:
+        cache["f_into"] = res
+    return res
+
+
+def _inputs_for_check(system):
+    if isinstance(system.U, FiniteSet):
+        return system.U.points
+    if system.m == 0:
+        return np.zeros((1, 0))
+    return system.U.vertices()
+
+
+def _sample_points(system, inputs, k_random=16, seed=12345):
+    """Pairs ``(x, u)``: vertices and centre of each box of D and random points, cycling the inputs."""
+    D = system.D
+    rng = np.random.default_rng(seed)
+    X = [b.vertices() for b in D.boxes] + [np.array([b.center for b in D.boxes]), D.sample(k_random, rng)]
+    X = np.ascontiguousarray(np.concatenate(X), dtype=np.float64)
+    inputs = np.ascontiguousarray(np.atleast_2d(inputs), dtype=np.float64)
+    if inputs.shape[0] > 64:
+        inputs = inputs[rng.choice(inputs.shape[0], 64, replace=False)]
+    XX = np.repeat(X, inputs.shape[0], axis=0)
+    UU = np.tile(inputs, (X.shape[0], 1))
+    return np.ascontiguousarray(XX), np.ascontiguousarray(UU)
+
+
+def _check_drift(system, inputs):
+    """Evaluate ``f`` (Python and Numba) at a few points of ``D x U_q``; clear errors for bad drifts."""
+    jf = system.drift_numba()
+    X, U = _sample_points(system, inputs)
+    n = system.n
+    for x, u in zip(X, U):
+        where = f"x={np.round(x, 6).tolist()}, u={np.round(u, 6).tolist()}"
+        try:
+            yp = np.asarray(system.f_user(x.copy(), u.copy()), dtype=float)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"The drift f(x, u) failed at {where}: {exc!r}") from exc
+        if yp.shape != (n,):
+            raise ValueError(f"The drift f(x, u) returned an array of shape {yp.shape} at {where}; "
+                             f"it must return shape ({n},) everywhere on D x U.")
+        if not np.all(np.isfinite(yp)):
+            raise ValueError(f"The drift f(x, u) returned non-finite values {yp.tolist()} at {where}; "
+                             "f must be finite on D x U (check divisions, logs and square roots).")
+        yj = np.asarray(jf(x, u))
+        if yj.shape != (n,) or not np.allclose(yj, yp, rtol=1e-9, atol=1e-12):
+            raise ValueError(f"The Numba-compiled drift returned {yj.tolist()} but the Python drift {yp.tolist()} "
+                             f"at {where}: make f use float arithmetic only (no integer division, no global "
+                             "state) so that both agree.")
+
+
+# ----------------------------------------------------------------------------------------------
+# the model
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SymbolicModel:
+    """The finite symbolic model ``S_q(Sigma)`` of eq `T2` (built by :func:`abstract`).
+
+    Attributes
+    ----------
+    grid : Grid
+        ``[D]_eta`` (state ``s`` has coordinates ``grid.points([s])``).
+    inputs : (k, m) float array
+        ``U_q`` (``[U]_mu`` or the finite ``U``, Remark `remark5`); input ``j`` is ``inputs[j]``.
+    tau, eta : float
+        Sampling time and state quantisation.
+    mu : float or None
+        Input quantisation (0 for a finite input set, None for explicit inputs).
+    system_fingerprint : str
+        ``system.fingerprint()`` of the system it abstracts.
+    successors_mode : {"nearest", "all"}
+    successors : (n_states, n_inputs) int32/int64 array
+        Nearest grid state of ``xi_bar_{x,u}(tau)``; ``-1`` = out-of-domain sink (losing).
+    post_indptr, post_indices : arrays or None
+        ``"all"`` mode: CSR over the pair index ``s * n_inputs + j``; row = every state within
+        ``eta`` (inf-norm, plus the per-trajectory integration error) of ``xi_bar(tau)``, with
+        ``-1`` first when the ball meets the outside of ``[R^n]_eta cap D``.
+    max_integration_error : float
+        Estimated largest error of the computed ``xi_bar(tau)`` (see the module docstring).
+    build_time_s : float
+    memory_bytes : int
+        Bytes held by the arrays of the model.
+    """
+
+    grid: Grid
+    inputs: np.ndarray
+    tau: float
+    eta: float
+    mu: Optional[float]
+    system_fingerprint: str
+    successors_mode: str
+    successors: np.ndarray
+    post_indptr: Optional[np.ndarray]
+    post_indices: Optional[np.ndarray]
+    max_integration_error: float
+    build_time_s: float
+    memory_bytes: int
+
+    @property
+    def n_states(self) -> int:
+        return int(self.grid.n_states)
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.inputs.shape[0])
+
+    def region(self, region, inflate: float = 0.0) -> np.ndarray:
+        """Boolean mask of the abstract states in a region (box or union of boxes).
+
+        ``inflate=0``: states ``x_q`` in the region; ``inflate=r > 0``: states with
+        ``||x_q||_region <= r`` (the r-inflated region used by the inflated formulas
+        ``phi^r`` of Theorem `lemma6`); ``inflate=-r < 0``: states of the region deflated by
+        ``r`` (each box shrunk by ``r`` on every side).
+        """
+        reg = as_set(region, "region")
+        if inflate < 0:
+            reg = reg.inflate(float(inflate))
+            return self.grid.mask(reg, 0.0)
+        return self.grid.mask(reg, float(inflate))
+
+    # -- persistence ------------------------------------------------------------------------
+    def _arrays(self) -> dict:
+        from . import __version__
+
+        dom = self.grid.domain
+        boxes = np.array([[b.lo, b.hi] for b in dom.boxes], dtype=np.float64)
+        d = {
+            "format": np.array(_FORMAT),
+            "layout_version": np.array(LAYOUT_VERSION, dtype=np.int64),
+            "toolkit_version": np.array(__version__),
+            "system_fingerprint": np.array(self.system_fingerprint),
+            "grid_fingerprint": np.array(self.grid.fingerprint()),
+            "domain_kind": np.array(type(dom).__name__),
+            "domain_boxes": boxes,
+            "eta": np.array(self.eta, dtype=np.float64),
+            "tau": np.array(self.tau, dtype=np.float64),
+            "mu": np.array(np.nan if self.mu is None else self.mu, dtype=np.float64),
+            "inputs": np.asarray(self.inputs, dtype=np.float64),
+            "successors_mode": np.array(self.successors_mode),
+            "successors": self.successors,
+            "max_integration_error": np.array(self.max_integration_error, dtype=np.float64),
+            "build_time_s": np.array(self.build_time_s, dtype=np.float64),
+            "memory_bytes": np.array(self.memory_bytes, dtype=np.int64),
+        }
+        if self.successors_mode == "all":
+            d["post_indptr"] = self.post_indptr
+            d["post_indices"] = self.post_indices
+        return d
+
+    def save(self, path) -> str:
+        """Write the model to ``path`` (``.npz``, layout in the module docstring), atomically.
+
+        A missing ``.npz`` suffix is appended.  Returns the path written.
+        """
+        path = os.fspath(path)
+        if not path.endswith(".npz"):
+            path += ".npz"
+        d = self._arrays()
+        d["checksum"] = np.array(_checksum(d))
+        folder = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=folder)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **d)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path, system=None, *, allow_version_mismatch: bool = False) -> "SymbolicModel":
+        """Read a model written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or path-like
+        system : System, optional
+            When given, the file's system fingerprint must equal ``system.fingerprint()``.
+        allow_version_mismatch : bool
+            Accept a file written by another toolkit version (rejected by default).
+
+        Raises
+        ------
+        ValueError
+            Not a model file, another layout version, a failed checksum (tampered or
+            truncated file), another toolkit version, or another system.
+        """
+        from . import __version__
+
+        path = os.fspath(path)
+        try:
+            z = np.load(path, allow_pickle=False)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"{path!r} is not a readable .npz file: {exc}") from exc
+        with z:
+            d = {k: z[k] for k in z.files}
+        if "format" not in d or str(d["format"]) != _FORMAT:
+            raise ValueError(f"{path!r} is not a stochabs_nb SymbolicModel file (no 'format' entry {_FORMAT!r}).")
+        lv = int(d.get("layout_version", -1))
+        if lv != LAYOUT_VERSION:
+            raise ValueError(f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+                             "Rebuild the model with abstract().")
+        need = ["toolkit_version", "system_fingerprint", "grid_fingerprint", "domain_kind", "domain_boxes", "eta",
+                "tau", "mu", "inputs", "successors_mode", "successors", "max_integration_error", "build_time_s",
+                "memory_bytes", "checksum"]
+        missing = [k for k in need if k not in d]
+        if missing:
+            raise ValueError(f"{path!r} lacks the entries {missing} of layout {LAYOUT_VERSION}; the file is damaged.")
+        mode = str(d["successors_mode"])
+        if mode not in _MODES or (mode == "all" and ("post_indptr" not in d or "post_indices" not in d)):
+            raise ValueError(f"{path!r} has an invalid successors_mode {mode!r} or lacks its CSR arrays.")
+        stored = str(d.pop("checksum"))
+        if _checksum(d) != stored:
+            raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was "
+                             "written. Rebuild the model with abstract().")
+        ver = str(d["toolkit_version"])
+        if ver != __version__ and not allow_version_mismatch:
+            raise ValueError(f"{path!r} was written by stochabs_nb {ver}, this is {__version__}; rebuild the model "
+                             "or pass allow_version_mismatch=True.")
+        fp = str(d["system_fingerprint"])
+        if system is not None and system.fingerprint() != fp:
+            raise ValueError(f"{path!r} abstracts a system with fingerprint {fp}, not the given system "
+                             f"({system.fingerprint()}); rebuild the model for this system.")
+        boxes = [Box(b[0], b[1]) for b in d["domain_boxes"]]
+        dom = boxes[0] if str(d["domain_kind"]) == "Box" and len(boxes) == 1 else BoxUnion(boxes)
+        grid = Grid(dom, float(d["eta"]))
+        if grid.fingerprint() != str(d["grid_fingerprint"]):
+            raise ValueError(f"{path!r}: the stored grid does not reproduce its fingerprint; the file is damaged.")
+        succ = d["successors"]
+        inputs = d["inputs"]
+        if succ.shape != (grid.n_states, inputs.shape[0]):
+            raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected "
+                             f"({grid.n_states}, {inputs.shape[0]}).")
+        mu = float(d["mu"])
+        indptr = d.get("post_indptr") if mode == "all" else None
+        indices = d.get("post_indices") if mode == "all" else None
+        for arr in (inputs, succ, indptr, indices):
+            if arr is not None:
+                arr.setflags(write=False)
+        return cls(grid=grid, inputs=inputs, tau=float(d["tau"]), eta=float(d["eta"]),
+                   mu=None if math.isnan(mu) else mu, system_fingerprint=fp, successors_mode=mode,
+                   successors=succ, post_indptr=indptr, post_indices=indices,
+                   max_integration_error=float(d["max_integration_error"]),
+                   build_time_s=float(d["build_time_s"]), memory_bytes=int(d["memory_bytes"]))
+
+    def __repr__(self) -> str:
+        return (f"SymbolicModel({self.n_states} states x {self.n_inputs} inputs, tau={self.tau:g}, "
+                f"eta={self.eta:g}, mode={self.successors_mode!r}, {self.memory_bytes / 2**20:.1f} MiB)")
+
+
+def _checksum(d: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(d):
+        if k == "checksum":
+            continue
+        a = np.ascontiguousarray(d[k])
+        h.update(k.encode())
+        h.update(str(a.dtype).encode())
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+# ----------------------------------------------------------------------------------------------
+# building
+# ----------------------------------------------------------------------------------------------
+def _validate_inputs(system, mu, inputs):
+    if inputs is not None:
+        U = np.asarray(inputs, dtype=float)
+        if U.ndim == 1:
+            U = U[:, None] if system.m == 1 else U[None, :]
+        if U.ndim != 2 or U.shape[1] != system.m or U.shape[0] == 0:
+            raise ValueError(f"inputs must be a non-empty (k, {system.m}) array of input values, got shape "
+                             f"{np.shape(inputs)}.")
+        if not np.all(np.isfinite(U)):
+            raise ValueError("inputs must be finite.")
+        inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
+        if not np.all(inside):
+            bad = U[~inside][0]
+            raise ValueError(f"input {bad.tolist()} is not in U = {system.U!r}; U_q must be a subset of U.")
+        return np.array(U, dtype=np.float64, order="C"), (None if mu is None else float(mu))
+    if isinstance(system.U, FiniteSet):
+        return np.array(system.U.points, dtype=np.float64, order="C"), 0.0
+    if mu is None:
+        raise ValueError("U is a box: give the input quantisation mu (U_q = [U]_mu, mu <= span(U)), an explicit "
+                         "inputs=(k, m) array, or describe U as a FiniteSet (Remark remark5).")
+    mu = float(mu)
+    if not np.isfinite(mu) or mu <= 0:
+        raise ValueError(f"mu must be a positive number, got {mu}.")
+    return np.array(system.input_grid(mu), dtype=np.float64, order="C"), mu
+
+
+def _discretise(system, tau):
+    """Exact discretisation ``A_d = e^{A tau}``, ``B_d = int_0^tau e^{A s} ds B`` via the augmented matrix."""
+    from scipy.linalg import expm
+
+    n, m = system.n, system.m
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = system.A
+    M[:n, n:] = system.B
+    E = expm(M * tau)
+    return np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:])
+
+
+def _input_offsets(Bd, inputs):
+    """``C[j] = B_d u_j`` accumulated column by column from zero (the reference does the same)."""
+    k, m = inputs.shape
+    C = np.zeros((k, Bd.shape[0]))
+    for l in range(m):
+        C = C + Bd[:, l][None, :] * inputs[:, l][:, None]
+    return np.ascontiguousarray(C)
+
+
+class _Chunks:
+    """Chunk loop with a tqdm.auto progress bar for builds projected over ~1 s; Ctrl-C safe."""
+
+    def __init__(self, n_states, chunk_states, progress, desc):
+        self.n = n_states
+        self.cs = chunk_states
+        self.progress = progress
+        self.desc = desc
+
+    def run(self, work):
+        bar = None
+        t0 = time.perf_counter()
+        try:
+            for a in range(0, self.n, self.cs):
+                b = min(a + self.cs, self.n)
+                work(a, b)
+                if bar is None and self.progress is not False and b < self.n:
+                    el = time.perf_counter() - t0
+                    if self.progress is True or el / b * self.n > 1.0:
+                        from tqdm.auto import tqdm
+
+                        bar = tqdm(total=self.n, initial=b, desc=self.desc, unit="states", unit_scale=True,
+                                   leave=False)
+                elif bar is not None:
+                    bar.update(b - a)
+        finally:
+            if bar is not None:
+                bar.close()
+
+
+def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, memory_budget=None, progress=None,
+             rtol=None, chunk_size=None) -> SymbolicModel:
+    """Build the symbolic model ``S_q(Sigma)`` of eq `T2` on ``[D]_eta x U_q``.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        ``Sigma``; only its noise-free drift ``f`` enters ``S_q`` (eq `T2`).
+    tau : float
+        Sampling time ``tau > 0``.
+    eta : float
+        State quantisation, ``0 < eta <= span(D)``; states are the origin-aligned ``[D]_eta``.
+    mu : float, optional
+        Input quantisation (``U_q = [U]_mu``); not needed for a finite ``U`` (Remark `remark5`,
+        stored as ``mu = 0``) or with ``inputs``.
+    successors : {"nearest", "all"}
+        ``"nearest"``: the nearest grid point of ``xi_bar(tau)``; ``"all"``: also the full
+        relation of eq `T2` (every grid point within ``eta``) as CSR arrays.
+    inputs : (k, m) array, optional
+        Explicit ``U_q`` (each row in ``U``).
+    memory_budget : int, optional
+        Bytes the build may allocate (default: half the available RAM).  Above it a
+        :class:`MemoryBudgetError` (a ``ValueError``) gives the estimate and an ``eta`` that fits.
+    progress : bool or None
+        Progress bar (tqdm.auto): ``None`` shows it when the build is projected to take more
+        than about a second, ``True``/``False`` force it.
+    rtol : float, optional
+        Integration tolerance relative to ``eta`` (nonlinear systems): every accepted
+        Dormand--Prince step has an estimated local error ``<= rtol * eta``.  Default 1e-3;
+        at most 0.05 (the error must stay well inside ``eta/2``).
+    chunk_size : int, optional
+        States per kernel call (default: about 2^20 pairs for linear, 2^16 for nonlinear systems).
+
+    Returns
+    -------
+    SymbolicModel
+
+    Raises
+    ------
+    ValueError
+        Bad ``tau``/``eta``/``mu``/``inputs``/``rtol``, a drift that is NaN, of the wrong shape or
+        not compilable, a state count over the memory budget (all before any large
+        allocation), or an integration tolerance that cannot be met.
+    KeyboardInterrupt
+        Re-raised after closing the progress bar; nothing is kept.
+
+    Notes
+    -----
+    Linear systems: exact discretisation, ``xi_bar(tau) = A_d x + B_d u``.  Nonlinear systems:
+    embedded Dormand--Prince 5(4) per trajectory (see the module docstring for the error
+    bound and ``max_integration_error``).  Successor ``-1`` marks a pair whose nearest lattice
+    point of ``xi_bar(tau)`` is not in ``[D]_eta`` (or whose trajectory left every bounded
+    region, ``||xi_bar|| > 1e6 (1 + sup ||D||)``, where it is not integrated further).
+    """
+    from . import _abstraction_kernels as _k
+
+    t_start = time.perf_counter()
+    # ---- validation (cheap, before any allocation) ----
+    try:
+        tau = float(tau)
+    except (TypeError, ValueError):
+        raise ValueError(f"tau must be a number, got {tau!r}.") from None
+    if not np.isfinite(tau) or tau <= 0:
+        raise ValueError(f"The sampling time tau must be positive and finite, got {tau}.")
+    try:
+        eta = float(eta)
+    except (TypeError, ValueError):
+        raise ValueError(f"eta must be a number, got {eta!r}.") from None
+    D = system.D
+    if not np.isfinite(eta) or eta <= 0:
+        raise ValueError(f"The state quantisation eta must be positive and finite, got {eta}.")
+    if eta > D.span * (1 + GRID_TOL):
+        raise ValueError(f"eta={eta:g} exceeds span(D)={D.span:g}: [D]_eta is only defined for eta <= span(D) "
+                         f"(Section `II.A`). Choose eta <= {D.span:g}.")
+    if successors not in _MODES:
+        raise ValueError(f"successors must be 'nearest' or 'all', got {successors!r}.")
+    if rtol is None:
+        rtol = DEFAULT_RTOL
+    rtol = float(rtol)
+    if not (0 < rtol <= 0.05):
+        raise ValueError(f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
+                         "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau).")
+    U, mu = _validate_inputs(system, mu, inputs)
+    k = U.shape[0]
+    linear = bool(getattr(system, "is_linear", False))
+    if chunk_size is not None:
+        chunk_size = int(chunk_size)
+        if chunk_size < 1:
+            raise ValueError(f"chunk_size must be a positive number of states, got {chunk_size}.")
+    cs = chunk_size or _default_chunk(k, linear)
+    budget = int(memory_budget) if memory_budget is not None else available_memory() // 2
+    est = estimate_memory(D, eta, k, successors, linear, cs)
+    if est > budget:
+        _, shape, n_up, _ = _lattice(D, eta)
+        e_fit = _eta_that_fits(D, eta, k, successors, linear, budget, cs)
+        hint = f"eta >= {_round_up(e_fit):.4g} fits" if e_fit else "no eta <= span(D) fits"
+        raise MemoryBudgetError(
+            f"The abstraction on [D]_eta with eta={eta:g} has {n_up:,} states x {k} inputs and needs about "
+            f"{est / 2**20:,.1f} MiB, over the memory budget of {budget / 2**20:,.1f} MiB; {hint} "
+            f"(or fewer inputs, successors='nearest', or a larger memory_budget).")
+    if not linear:
+        _check_drift(system, U)
+        f_into, _kind = drift_into(system)
+
+    # ---- allocation ----
+    grid = Grid(D, eta)
+    N = grid.n_states
+    idt = grid.index_dtype
+    is_box = grid.is_box
+    k_lo = np.array(grid.k_lo, dtype=np.int64)  # writable copies (the kernels' signatures)
+    shape = np.array(grid.shape, dtype=np.int64)
+    strides = np.array(grid.strides, dtype=np.int64)
+    empty = np.zeros(1, dtype=np.int64)
+    s2l = empty if is_box else np.array(grid.state_to_lattice, dtype=np.int64)
+    l2s = empty if is_box else np.array(grid.lattice_to_state, dtype=np.int64)
+    succ = np.empty((N, k), dtype=idt)
+    chunks = _Chunks(N, cs, progress, f"S_q({getattr(system, 'name', 'system')})")
+    n = system.n
+    R_base = eta * (1.0 + GRID_TOL)
+    indptr = indices = None
+
+    if linear:
+        Ad, Bd = _discretise(system, tau)
+        C = _input_offsets(Bd, U)
+        scale = np.max(np.sum(np.abs(Ad), axis=1)) * D.sup_norm() + float(np.max(np.abs(C)))
+        max_err = 4.0 * (n + 2) * np.finfo(float).eps * scale
+        if successors == "nearest":
+            def work(a, b):
+                _k.linear_nearest_chunk(a, b, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, succ[a:b])
+
+            chunks.run(work)
+        else:
+            indptr = np.zeros(N * k + 1, dtype=np.int64)
+            Rc = np.full(min(cs, N) * k, R_base)
+            Yc = np.empty((min(cs, N) * k, n))
+
+            def work_count(a, b):
+                p = (b - a) * k
+                _k.linear_flow_chunk(a, b, is_box, s2l, k_lo, shape, eta, Ad, C, Yc[:p])
+                _k.round_chunk(Yc[:p], eta, k_lo, shape, strides, is_box, l2s, succ[a:b].reshape(-1))
+                cnt = np.empty(p, dtype=np.int64)
+                _k.ball_count(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, cnt)
+                np.cumsum(cnt, out=indptr[a * k + 1:b * k + 1])
+                indptr[a * k + 1:b * k + 1] += indptr[a * k]
+
+            chunks.run(work_count)
+            indices = np.empty(int(indptr[-1]), dtype=idt)
+
+            def work_fill(a, b):
+                p = (b - a) * k
+                _k.linear_flow_chunk(a, b, is_box, s2l, k_lo, shape, eta, Ad, C, Yc[:p])
+                ip = indptr[a * k:b * k + 1] - indptr[a * k]
+                _k.ball_fill(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, ip,
+                             indices[indptr[a * k]:indptr[b * k]])
+
+            _Chunks(N, cs, False, "").run(work_fill)
+    else:
+        atol = rtol * eta
+        escape = 1e6 * (1.0 + D.sup_norm())
+        h0 = _pilot_step(f_into, system, U, tau, atol, escape)
+        kern = _k.get_dp45_grid_kernel()
+        cp = min(cs, N) * k
+        Yc = np.empty((cp, n))
+        Ec = np.empty(cp)
+        Sc = np.empty(cp, dtype=np.int8)
+        Nc = np.empty(cp, dtype=np.int64)
+        keep_all = successors == "all"
+        margin = R_base if keep_all else 0.5 * eta  # reach of a row beyond the lattice
+        cell_lo = k_lo * eta - margin
+        cell_hi = (k_lo + shape - 1) * eta + margin
+        if keep_all:
+            Y_all = np.empty((N * k, n))
+            E_all = np.empty(N * k)
+        rng = np.random.default_rng(20240611)
+        samp = {"X": [], "U": [], "Y": [], "E": []}
+        stats = {"err": 0.0, "steps": 0, "escaped": 0}
+
+        def work(a, b):
+            p = (b - a) * k
+            kern(f_into, a, b, is_box, s2l, k_lo, shape, eta, U, tau, atol, h0, MAX_STEPS, escape,
+                 Yc[:p], Ec[:p], Sc[:p], Nc[:p])
+            st = Sc[:p]
+            bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN))
+            if bad.size:
+                q = int(bad[0])
+                x = grid.points([a + q // k])[0]
+                u = U[q % k]
+                where = f"x={np.round(x, 6).tolist()}, u={np.round(u, 6).tolist()}"
+                if st[q] == _k.ST_NAN:
+                    raise ValueError(f"The drift returned NaN/inf (or an array of the wrong length) along the "
+                                     f"trajectory from {where}; f must be finite wherever xi_bar goes within tau.")
+                raise ValueError(f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
+                                 f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
+                                 f"Use a larger rtol (<= 0.05), a smaller tau, or a larger eta.")
+            # errors matter only where they could change the successor: trajectories that end
+            # farther outside the lattice's cells than their error estimate are sinks anyway
+            Yp = Yc[:p]
+            gap = np.max(np.maximum(np.maximum(cell_lo - Yp, Yp - cell_hi), 0.0), axis=1)
+            ok = (st == _k.ST_OK) & (gap <= Ec[:p])
+            stats["escaped"] += int(np.count_nonzero(st == _k.ST_ESCAPED))
+            if np.any(ok):
+                stats["err"] = max(stats["err"], float(Ec[:p][ok].max()))
+            stats["steps"] = max(stats["steps"], int(Nc[:p].max()))
+            _k.round_chunk(Yc[:p], eta, k_lo, shape, strides, is_box, l2s, succ[a:b].reshape(-1))
+            # validation sample: the worst trajectory of the chunk and a few random ones
+            okidx = np.flatnonzero(ok)
+            if okidx.size:
+                pick = np.unique(np.concatenate([[okidx[np.argmax(Ec[:p][okidx])]],
+                                                 rng.choice(okidx, size=min(8, okidx.size), replace=False)]))
+                samp["X"].append(grid.points(a + pick // k))
+                samp["U"].append(U[pick % k])
+                samp["Y"].append(Yc[pick].copy())
+                samp["E"].append(Ec[pick].copy())
+            if keep_all:
+                Y_all[a * k:b * k] = Yc[:p]
+                E_all[a * k:b * k] = Ec[:p]
+
+        chunks.run(work)
+        max_err = _validate_flow(f_into, samp, stats["err"], tau, atol, h0, escape)
+        if max_err > MAX_ERROR_FRACTION * eta:
+            raise ValueError(
+                f"The estimated integration error {max_err:.3g} exceeds eta/4 = {eta / 4:.3g} (soundness needs "
+                f"at most eta/2): lower rtol (now {rtol:g}) or shorten tau.")
+        if keep_all:
+            R_all = R_base + E_all
+            del E_all
+            cnt = np.empty(N * k, dtype=np.int64)
+            _k.ball_count(Y_all, R_all, eta, k_lo, shape, strides, is_box, l2s, cnt)
+            indptr = np.zeros(N * k + 1, dtype=np.int64)
+            np.cumsum(cnt, out=indptr[1:])
+            del cnt
+            indices = np.empty(int(indptr[-1]), dtype=idt)
+            _k.ball_fill(Y_all, R_all, eta, k_lo, shape, strides, is_box, l2s, indptr, indices)
+            del Y_all, R_all
+
+    for arr in (succ, indptr, indices):
+        if arr is not None:
+            arr.setflags(write=False)
+    U.setflags(write=False)
+    mem = succ.nbytes + grid.memory_bytes() + (0 if indptr is None else indptr.nbytes + indices.nbytes)
+    return SymbolicModel(grid=grid, inputs=U, tau=tau, eta=eta, mu=mu, system_fingerprint=system.fingerprint(),
+                         successors_mode=successors, successors=succ, post_indptr=indptr, post_indices=indices,
+                         max_integration_error=float(max_err), build_time_s=time.perf_counter() - t_start,
+                         memory_bytes=int(mem))
+
+
+def flow_points(system, tau, X, U, rtol=DEFAULT_RTOL, eta=1.0, h0=None, max_steps=MAX_STEPS):
+    """Noise-free ``xi_bar_{x,u}(tau)`` from explicit points by the Dormand--Prince kernel.
+
+    ``X`` is ``(P, n)``, ``U`` ``(P, m)``; returns ``(Y, err_sum, status, steps)`` with the
+    per-trajectory sum of accepted local error estimates (tolerance ``rtol * eta`` per step).
+    Status codes: 0 ok, 1 step limit, 2 non-finite drift, 3 escaped (``Y`` is NaN).
+    """
+    f_into, _ = drift_into(system)
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    U = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(U), (X.shape[0], system.m)), dtype=np.float64)
+    atol = float(rtol) * float(eta)
+    escape = 1e6 * (1.0 + system.D.sup_norm())
+    if h0 is None:
+        h0 = _pilot_step(f_into, system, U[:1], tau, atol, escape)
+    return _points(f_into, X, U, tau, atol, h0, max_steps, escape)
+
+
+def _points(f_into, X, U, tau, atol, h0, max_steps, escape):
+    from . import _abstraction_kernels as _k
+
+    X = np.array(X, dtype=np.float64, order="C")  # writable, contiguous (the kernel's signature)
+    U = np.array(U, dtype=np.float64, order="C")
+    P, n = X.shape
+    Y = np.empty((P, n))
+    E = np.empty(P)
+    S = np.empty(P, dtype=np.int8)
+    Ns = np.empty(P, dtype=np.int64)
+    _k.get_dp45_points_kernel()(f_into, X, U, float(tau), float(atol), float(h0), int(max_steps), float(escape),
+                                Y, E, S, Ns)
+    return Y, E, S, Ns
+
+
+def _pilot_step(f_into, system, U, tau, atol, escape):
+    """Initial step for the kernels: ``tau / median(steps)`` over a few sample trajectories."""
+    X, UU = _sample_points(system, U, 8)
+    X, UU = X[:64], UU[:64]
+    _, _, S, Ns = _points(f_into, X, UU, tau, atol, tau, MAX_STEPS, escape)
+    good = Ns[(S == 0) & (Ns > 0)]
+    if good.size == 0:
+        return tau / 16.0
+    return float(min(tau, 1.5 * tau / np.median(good)))
+
+
+def _validate_flow(f_into, samp, err_max, tau, atol, h0, escape):
+    """A posteriori global-error check: re-integrate the sample with a 1000x tighter tolerance.
+
+    Returns ``max(1, c_hat) * err_max`` joined with the largest measured error, where ``c_hat``
+    is the largest ratio of measured global error to the trajectory's sum of local estimates.
+    """
+    if not samp["X"]:
+        return float(err_max)
+    X = np.ascontiguousarray(np.concatenate(samp["X"]))
+    U = np.ascontiguousarray(np.concatenate(samp["U"]))
+    Y = np.concatenate(samp["Y"])
+    E = np.concatenate(samp["E"])
+    Yf, _, S, _ = _points(f_into, X, U, tau, atol * 1e-3, h0 / 4.0, 20 * MAX_STEPS, escape)
+    ok = S == 0
+    if not np.any(ok):
+        return float(err_max)
+    d = np.max(np.abs(Y[ok] - Yf[ok]), axis=1)
+    c_hat = float(np.max(d / np.maximum(E[ok], 1e-3 * atol)))
+    return float(max(max(1.0, c_hat) * err_max, d.max()))
+
+
+# ----------------------------------------------------------------------------------------------
+# the paper's grids
+# ----------------------------------------------------------------------------------------------
+def case_report(case, **kw) -> dict:
+    """Build the abstraction of the paper's grid for a case study and report on it.
+
+    Parameters
+    ----------
+    case : stochabs_nb.cases.Case or str
+        ``"pendulum"`` (tau = 3, eta = 0.003288, [U]_0.5: 609^2 = 370881 states x 7 inputs)
+        or ``"dc-motor"`` (tau = 0.01, eta = 0.01, [U]_0.1: 1001^2 = 1002001 states x 11 inputs).
+    **kw
+        Overrides ``tau``, ``eta``, ``mu`` and any keyword of :func:`abstract`
+        (``successors``, ``progress``, ``memory_budget``, ``rtol``, ``chunk_size``).
+
+    Returns
+    -------
+    dict
+        ``case, system, n_states, n_inputs, n_pairs, tau, eta, mu, successors_mode, index_dtype,
+        build_time_s, memory_bytes, max_integration_error, out_of_domain, out_of_domain_fraction,
+        published_n_states, published_n_inputs, matches_published, pessoa_time_s,
+        speedup_vs_pessoa, threads, note``.
+    """
+    import numba
+
+    from .cases import get_case
+
+    if isinstance(case, str):
+        case = get_case(case)
+    grid = dict(PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
+                                            "mu": case.params.get("mu")}))
+    for key in ("tau", "eta", "mu"):
+        if key in kw:
+            grid[key] = kw.pop(key)
+    model = abstract(case.system, grid["tau"], grid["eta"], grid["mu"], **kw)
+    ood = int(np.count_nonzero(model.successors < 0))
+    pub = case.published
+    pt = pub.get("abstraction_time_s")
+    return {
+        "case": case.name,
+        "system": getattr(case.system, "name", ""),
+        "n_states": model.n_states,
+        "n_inputs": model.n_inputs,
+        "n_pairs": model.n_states * model.n_inputs,
+        "tau": model.tau,
+        "eta": model.eta,
+        "mu": model.mu,
+        "successors_mode": model.successors_mode,
+        "index_dtype": str(model.successors.dtype),
+        "build_time_s": model.build_time_s,
+        "memory_bytes": int(model.memory_bytes),
+        "max_integration_error": model.max_integration_error,
+        "out_of_domain": ood,
+        "out_of_domain_fraction": ood / max(1, model.successors.size),
+        "published_n_states": pub.get("n_states"),
+        "published_n_inputs": pub.get("n_inputs"),
+        "matches_published": (pub.get("n_states") == model.n_states and pub.get("n_inputs") == model.n_inputs),
+        "pessoa_time_s": pt,
+        "speedup_vs_pessoa": (pt / model.build_time_s) if pt else None,
+        "threads": int(numba.get_num_threads()),
+        "note": ("Pessoa's time was measured by the paper's authors on a 2 GHz Core i7 laptop; this build ran on "
+                 "this machine (different hardware). Build time includes any first-use compilation."),
+    }
+
+
+def format_case_report(d: dict) -> str:
+    """Human-readable text of a :func:`case_report` dict."""
+    lines = [
+        f"Symbolic model S_q(Sigma) (eq T2) of the {d['case']} case study",
+        f"  grid           : tau = {d['tau']:g}, eta = {d['eta']:g}, mu = {d['mu']}",
+        f"  states         : {d['n_states']:,}"
+        + (f"   (paper: {d['published_n_states']:,})" if d.get("published_n_states") else ""),
+        f"  inputs         : {d['n_inputs']}"
+        + (f"   (paper: {d['published_n_inputs']})" if d.get("published_n_inputs") else ""),
+        f"  pairs          : {d['n_pairs']:,}  (successors: {d['successors_mode']}, {d['index_dtype']})",
+        f"  out of domain  : {d['out_of_domain']:,} pairs ({100 * d['out_of_domain_fraction']:.2f}%) -> sink -1",
+        f"  max integration error : {d['max_integration_error']:.3g} ({d['max_integration_error'] / d['eta']:.2e} eta;"
+        " soundness needs <= eta/2)",
+        f"  time           : {d['build_time_s']:.3f} s on {d['threads']} threads",
+        f"  memory         : {d['memory_bytes'] / 2**20:.1f} MiB",
+    ]
+    if d.get("pessoa_time_s"):
+        lines.append(f"  Pessoa (paper) : {d['pessoa_time_s']:g} s -> {d['speedup_vs_pessoa']:.0f}x faster "
+                     "(different hardware)")
+    return "\n".join(lines)
