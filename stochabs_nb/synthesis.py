@@ -54,7 +54,7 @@ __all__ = [
     "synthesize", "Controller", "SpecError",
     "safety", "reach", "reach_avoid", "reach_and_stay", "reach_stay_while", "sequence",
     "refine_abstract_run", "refine_feedback_tables", "AbstractRunRefinement", "FeedbackTables",
-    "feedback_step", "translate", "Automaton", "case_report", "format_case_report",
+    "feedback_step", "translate", "Automaton", "case_report", "format_case_report", "warm_up",
 ]
 
 feedback_step = K.feedback_step
@@ -936,7 +936,7 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
         "n_attractors": game.n_attractors, "formula": aut.formula,
     }
     say("done")
-    return Controller(model=model, spec=str(f), aps=aps, labels=dict(labels), semantics=sem, letter_of_state=letter,
+    return Controller(model=model, spec=spec, aps=aps, labels=dict(labels), semantics=sem, letter_of_state=letter,
                       aut_delta=aut.delta, aut_init=aut.init, priority=aut.priority, strategy=strategy,
                       winning=winning, losing_cause=cause, info=info)
 
@@ -1030,6 +1030,42 @@ def refine_feedback_tables(controller: Controller) -> FeedbackTables:
 # ------------------------------------------------------------------------------------------
 # case report (CLI)
 # ------------------------------------------------------------------------------------------
+_WARM = {}
+
+
+class _ToyModel:
+    """Three-state stand-in used to load the compiled kernels once per process."""
+
+    def __init__(self, mode):
+        from .grid import Grid
+
+        self.grid = Grid(Box([0.0], [2.0]), 1.0)
+        self.successors = np.array([[1, 0], [2, 0], [2, -1]], np.int32)
+        self.inputs = np.array([[0.0], [1.0]])
+        self.n_states, self.n_inputs, self.system_fingerprint = 3, 2, ""
+        self.successors_mode = mode
+        self.post_indptr = np.array([0, 1, 2, 4, 5, 6, 8], np.int64) if mode == "all" else None
+        self.post_indices = np.array([1, 0, 2, 1, 0, 2, -1, 2], np.int32) if mode == "all" else None
+
+    def region(self, r, inflate=0.0):
+        return self.grid.mask(r, inflate)
+
+
+def warm_up(semantics=("deterministic", "game")) -> float:
+    """Load (or compile, on first use) the synthesis kernels; returns the seconds it took.
+
+    :func:`case_report` calls it so that the reported synthesis time is that of the synthesis,
+    not of loading Numba's cache.
+    """
+    t = time.perf_counter()
+    for sem in semantics:
+        if sem not in _WARM:
+            m = _ToyModel("nearest" if sem == "deterministic" else "all")
+            synthesize(m, 'F "a" & G F "b"', {"a": Box([1.5], [2.5]), "b": Box([-0.5], [0.5])}, semantics=sem)
+            _WARM[sem] = True
+    return time.perf_counter() - t
+
+
 def case_report(case, model, *, semantics=None) -> dict:
     """Synthesise the paper's specification of ``case`` on ``model`` and report.
 
@@ -1038,12 +1074,15 @@ def case_report(case, model, *, semantics=None) -> dict:
     dict
         ``case``, ``spec``, ``n_states``, ``n_inputs``, ``semantics``, ``winning_states``,
         ``winning_fraction``, ``x0``, ``x0_winning``, ``time_s`` (synthesis), ``n_aut``,
-        ``acceptance``, ``published_synthesis_time_s`` (Pessoa, 2 GHz Core i7), and
+        ``acceptance``, ``published_synthesis_time_s`` (Pessoa, 2 GHz Core i7),
+        ``kernel_load_s`` (first use of the Numba kernels in this process, not counted), and
         ``explanation`` when nothing is winning, and ``controller`` (the :class:`Controller`,
         for the simulation).
     """
-    ctrl = synthesize(model, case.spec, case.labels, semantics=semantics, system=getattr(case, "system", None))
-    d = {"case": case.name}
+    sem = _norm_semantics(semantics, model)
+    t_load = warm_up((sem,))
+    ctrl = synthesize(model, case.spec, case.labels, semantics=sem, system=getattr(case, "system", None))
+    d = {"case": case.name, "kernel_load_s": t_load}
     d.update(ctrl.summary(x0=case.x0))
     d["published_synthesis_time_s"] = (getattr(case, "published", {}) or {}).get("synthesis_time_s")
     d["eta"] = float(model.grid.eta)
@@ -1067,6 +1106,8 @@ def format_case_report(d: Mapping) -> str:
         s = f"  synthesis time: {t:.3f} s"
         if pub:
             s += f" (Pessoa: {pub} s on a 2 GHz Core i7; different hardware)"
+        if d.get("kernel_load_s"):
+            s += f"; loading the compiled kernels took {d['kernel_load_s']:.2f} s more"
         lines.append(s)
     if d.get("explanation"):
         lines.append("  " + d["explanation"].replace("\n", "\n  "))
