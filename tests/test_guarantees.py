@@ -326,3 +326,35 @@ def test_case_rows_reproduce_notes():
     assert round(100 * d[("P[phi^1] infinite horizon (Thm lemma5, U = {0})", "paper")]["computed"], 1) == 78.7
     for key, r in d.items():
         assert set(r) == {"quantity", "published", "computed", "convention", "note"}
+
+
+# ---------------------------------------------------------------------------------------------
+# the real pipeline (abstraction + synthesis) on coarse grids, when those modules are present
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name,eta", [("pendulum", 0.02), ("dc-motor", 0.05)])
+def test_real_controller_closed_loop(name, eta):
+    abstraction = pytest.importorskip("stochabs_nb.abstraction")
+    synthesis = pytest.importorskip("stochabs_nb.synthesis")
+    c = cases.get_case(name)
+    s, p = c.system, c.params
+    model = abstraction.abstract(s, p["tau"], eta, p["mu"])
+    ctl = synthesis.synthesize(model, c.spec, c.labels)
+    assert ctl.is_winning(c.x0)
+    N = int(p["horizon_steps"])
+    sim = simulate(s, ctl, c.x0, 200, N, seed=31, store_fine=False)
+    states, uidx, auts = ctl.abstract_run(c.x0, N)
+    assert np.array_equal(sim.abstract_run["states"], states)
+    np.testing.assert_array_equal(sim.input_signal, model.inputs[uidx])
+    # the abstract run's prefix satisfies the specification (LTLf), the sampled traces its inflation
+    assert G.formula_satisfied(c.spec, c.labels, sim.abstract_run["points"])[0]
+    r = float(p.get("inflation_lemma6", p.get("inflation")))
+    chk = G.empirical_check(sim, c.spec, c.labels, r, 0.5)
+    assert chk["abstract_prefix_satisfies"] and chk["consistent"]
+    assert chk["formula"].p_hat >= chk["tube"].p_hat - 1e-12   # tube within r of a satisfying run => phi^r
+    # feedback refinement: the looked-up inputs are the controller's
+    fb = simulate(s, ctl, c.x0, 50, N, refinement="feedback", seed=31, store_fine=False)
+    ok = ~fb.flagged
+    for i in np.flatnonzero(ok)[:5]:
+        for k in range(N):
+            q, st = fb.aut_states[i, k], fb.abstract_states[i, k]
+            assert fb.input_indices[i, k] == ctl.strategy[q, st]
