@@ -37,6 +37,7 @@ SETUP = code("""
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
+from stochabs_nb.design import design   # (the function; `stochabs_nb.design` is also the module's name)
 np.set_printoptions(precision=5, suppress=True)
 """)
 
@@ -57,8 +58,412 @@ This notebook is also a Voilà app: `voila notebooks/00_dashboard.ipynb`.
     code("""
 from stochabs_nb.widgets import dashboard
 
-dash = dashboard(case="dc-motor")
+dash = dashboard(case="dc-motor", inflation=3.0)
 dash
+"""),
+]
+
+# ---------------------------------------------------------------------------------------------------- 01
+NOTEBOOKS["01_quickstart"] = [
+    md("""
+# Quick start
+
+From a stochastic system to a controller with probabilistic guarantees in five calls:
+
+1. `certify(system, q)` — a δ-ISS-M_q Lyapunov function (LMI, Corollary `corollary`);
+2. `design(system, cert, tau, epsilon, ...)` (from `stochabs_nb.design`) — the admissible quantisation (Theorems `main_theorem` / `main_theorem2`);
+3. `abstract(system, tau, eta, mu)` — the finite symbolic model S_q(Σ);
+4. `synthesize(model, spec, labels)` — a controller for an LTL formula;
+5. `simulate(system, controller, x0, ...)` — the closed loop on the SDE.
+
+Every number is computed in the **sound** convention (what the proofs support) unless `convention="paper"` asks for the
+formulas as printed (NOTES E1–E8). The example is the paper's noisy DC motor (eq `DCmotor`).
+"""),
+    SETUP,
+    code("""
+case = cases.dc_motor()
+system = case.system
+cert = sab.certify(system, q=1)                                   # the toolkit's own P
+cert_paper = sab.certify(system, q=1, P=case.params["P"], kappa_hat=40.0)  # the printed P, kappa_hat = 40
+print(cert.summary())
+"""),
+    md("""
+## The paper's design, both conventions
+
+The paper takes τ = 0.01, ε = 1, η = 0.01, μ = 0.1 (11 inputs). In the paper convention h(σ, τ) of Corollary
+`corollary1` is plugged in as a first moment and η = 0.01 is admissible; soundly (NOTES E2) the same h needs √h = 0.128
+and ε = 1 is *not* certified at τ = 0.01 — but the exact moment bound (NOTES §3) certifies it, with η up to 0.0245.
+"""),
+    code("""
+rows = [("paper, printed P, corollary1", cert_paper, "paper", "corollary1"),
+        ("sound, printed P, corollary1", cert_paper, "sound", "corollary1"),
+        ("sound, printed P, exact_linear", cert_paper, "sound", "exact_linear"),
+        ("sound, own P, exact_linear", cert, "sound", "exact_linear")]
+for label, c, conv, hm in rows:
+    d = design(system, c, tau=0.01, epsilon=1.0, mu=0.1, theorem="lyapunov", convention=conv, h_method=hm, eta=0.01)
+    print(f"{label:32s} h = {d.h:.6f}  eps > {d.eps_lower_bound:.4f}  eta_max = {max(d.eta_max, 0):.5f}  "
+          f"eta = 0.01 feasible: {d.feasible!s:5s} |X_q| = {d.n_states}  |U_q| = {d.n_inputs}")
+""", check=True),
+    md("""
+## Tune it live
+
+Move ε, τ, η, μ: the read-outs follow at once (the certificate is computed once). **Build and synthesise** builds the
+abstraction for the current setting, synthesises ◇□W ∧ □Z and simulates the closed loop.
+"""),
+    code("""
+from stochabs_nb.widgets import dashboard
+dash = dashboard(case=case, cert=cert)
+dash
+"""),
+    md("""
+## The same in code, at a coarse setting
+
+ε = 1.2 and τ = 0.02 admit a coarse grid (85² states), so this runs in seconds.
+"""),
+    code("""
+d = design(system, cert, tau=0.02, epsilon=1.2, mu=0.1, theorem="lyapunov")
+print(d.message)
+model = sab.abstract(system, d.tau, d.eta, mu=0.1)
+ctrl = sab.synthesize(model, case.spec, case.labels)
+print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states: {int(ctrl.initial_winning.sum())}, "
+      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+""", check=True),
+    code("""
+sim = sab.simulate(system, ctrl, case.x0, n_paths=20, horizon=100, seed=1)
+from IPython.display import Image
+from stochabs_nb.widgets import BuildResult, figure_build
+res = BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(case.x0))
+Image(figure_build(res, case.labels))
+"""),
+]
+
+# ---------------------------------------------------------------------------------------------------- 02
+NOTEBOOKS["02_dc_motor"] = [
+    md("""
+# DC motor, end to end (eq `DCmotor`, q = 1)
+
+The paper's second case study: a noisy DC motor, τ = 0.01, ε = 1, η = 0.01, [U]_0.1 (11 inputs), specification
+◇□W ∧ □Z ("reach and stay while staying"). Every published number next to the paper-convention and the sound
+reproductions, then the abstraction at the paper's grid (1 002 001 states), the synthesis, the closed loop and the
+guarantees.
+"""),
+    SETUP,
+    code("""
+from stochabs_nb.reproduction import reproduce
+from stochabs_nb import guarantees as G
+case = cases.dc_motor()
+system = case.system
+print(reproduce("dc-motor").format())
+"""),
+    code("""
+cert_paper = sab.certify(system, 1, P=case.params["P"], kappa_hat=40.0)
+cert = sab.certify(system, 1)
+d_paper = design(system, cert_paper, 0.01, 1.0, mu=0.1, convention="paper", eta=0.01)
+d_sound = design(system, cert, 0.01, 1.0, mu=0.1, convention="sound", eta=0.01)
+for d in (d_paper, d_sound):
+    print(f"{d.convention:5s}: h = {d.h:.6f} ({d.h_method}), eps > {d.eps_lower_bound:.4f}, eta_max = {d.eta_max:.5f}, "
+          f"eta = {d.eta} feasible = {d.feasible}, |X_q| = {d.n_states}, |U_q| = {d.n_inputs}, "
+          f"memory = {d.memory_bytes / 2**20:.1f} MiB")
+tau_min = np.log(cert_paper.constants("paper").beta_coef) / cert_paper.constants("paper").kappa
+print(f"Theorem main_theorem2 needs tau > {tau_min:.5f} (paper: 'tau < 0.026')")
+""", check=True),
+    md("""
+## The abstraction at the paper's grid and the synthesis
+
+η = 0.01 on D = [−5, 5]²: 1001² = 1 002 001 states × 11 inputs (sound: admissible with the exact moment bound).
+"""),
+    code("""
+import time
+t0 = time.perf_counter()
+model = sab.abstract(system, 0.01, 0.01, mu=0.1)
+t1 = time.perf_counter()
+ctrl = sab.synthesize(model, case.spec, case.labels)
+t2 = time.perf_counter()
+print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 148 s), synthesis {t2 - t1:.1f} s (paper: 3.88 s)")
+"""),
+    code("""
+win = ctrl.initial_winning
+print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
+print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+""", check=True),
+    code("""
+sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=100, seed=2024)
+from IPython.display import Image
+from stochabs_nb.widgets import BuildResult, figure_build
+Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), True), case.labels))
+"""),
+    md("""
+## Guarantees of the inflated formula, against Monte Carlo
+
+Theorem `lemma6` (finite horizon {0, 0.01, …, 1}): the paper reports φ¹ with probability ≥ 70 %; eq `simultaneous1`
+gives 68.7 % with its numbers (paper convention), and the sound value with the toolkit's certificate (q = 2 form of the
+same P, NOTES E7). The Monte Carlo estimate (Clopper–Pearson 95 %) must not fall below the bound.
+"""),
+    code("""
+for conv, c, d in (("paper", cert_paper, d_paper), ("sound", cert, d_sound)):
+    r6 = G.lemma6_from_objects(system, c, d, 1.0, 100, region=case.labels["Z"], convention=conv)
+    print(f"{conv:5s}: alpha = {r6['alpha'].value:.4f}, precision = {r6['precision']:.4f}, "
+          f"P[phi^1 on 0..100 tau] >= {100 * r6['bound'].probability:.1f} %")
+""", check=True),
+    code("""
+chk = G.empirical_check(sim, case.spec, case.labels, 1.0, G.lemma6_from_objects(system, cert, d_sound, 1.0, 100, region=case.labels["Z"])["bound"].probability)
+print(chk["report"])
+"""),
+]
+
+# ---------------------------------------------------------------------------------------------------- 03
+NOTEBOOKS["03_pendulum"] = [
+    md("""
+# Pendulum, end to end (eq `example`, q = 2)
+
+The paper's first case study: a noisy pendulum, τ = 3, ε = 0.085, [U]_0.5 (7 inputs), specification
+◇□W₁ ∧ ◇(W₁ ∧ ◇W₂) ("sequential target tracking"). The printed certificate does not hold (NOTES E5, notebook 04): the
+paper convention reproduces the published numbers with the published κ and ρ taken as given; the sound convention uses
+the toolkit's own certificate and the certificate-based moment bound.
+"""),
+    SETUP,
+    code("""
+from stochabs_nb.reproduction import reproduce
+from stochabs_nb import guarantees as G
+case = cases.pendulum()
+system = case.system
+print(reproduce("pendulum").format())
+"""),
+    code("""
+cert_paper = sab.certify(system, 2, P=case.params["P"], kappa=case.params["kappa"], rho=case.params["rho_coef"],
+                         V_scale="unscaled")
+cert = sab.certify(system, 2)
+d_paper = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="beta", convention="paper", h_method="corollary1",
+                     norm="2")
+print(f"paper: h = {d_paper.h:.4e} (corollary1, 2-norms), eps > {d_paper.eps_lower_bound:.4f} (main_theorem2), "
+      f"eta_max = {d_paper.eta_max:.6f}, |X_q| = {d_paper.n_states}, |U_q| = {d_paper.n_inputs}")
+lb_lyap = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="lyapunov", convention="paper",
+                     h_method="corollary1", norm="2").eps_lower_bound
+print(f"paper: eps > {lb_lyap:.4f} (main_theorem, eq lower_bound)")
+for eps in (0.085, 0.1):
+    d = design(system, cert, 3.0, eps, mu=0.5, theorem="beta")
+    print(f"sound, own P: eps = {eps}: h = {d.h:.4e} ({d.h_method}), eps > {d.eps_lower_bound:.4f}, "
+          f"feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, |X_q| = {d.n_states}")
+""", check=True),
+    md("""
+## The abstraction at the paper's grid, the synthesis and the closed loop
+
+η = 0.003288 (paper convention, ε = 0.085): 609² = 370 881 states × 7 inputs; each transition integrates the nonlinear
+noise-free pendulum over τ = 3.
+"""),
+    code("""
+import time
+t0 = time.perf_counter()
+model = sab.abstract(system, 3.0, d_paper.eta, mu=0.5)
+t1 = time.perf_counter()
+ctrl = sab.synthesize(model, case.spec, case.labels)
+t2 = time.perf_counter()
+print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 17278 s), synthesis {t2 - t1:.1f} s (paper: 3.02 s)")
+"""),
+    code("""
+win = ctrl.initial_winning
+print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
+print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+""", check=True),
+    code("""
+sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=9, seed=7)
+from IPython.display import Image
+from stochabs_nb.widgets import BuildResult, figure_build
+Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), ctrl.is_winning(case.x0)), case.labels))
+"""),
+    md("""
+## Guarantees
+
+Theorem `lemma2`: ◇W₁^{0.28} with probability ≥ 1 − 0.085/0.28 = 69.6 % (paper: 70 %). Theorem `lemma6`: φ^{0.31} over
+{0, 3, …, 27} with ≥ 67.9 % by eq `simultaneous1` (paper: 70 %, rounded up).
+"""),
+    code("""
+print(f"lemma2 (paper): P >= {100 * G.lemma2_probability(0.085, 0.28):.1f} %")
+r6 = G.lemma6_from_objects(system, cert_paper, d_paper, 0.31, 9, convention="paper")
+print(f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, P >= {100 * r6['bound'].probability:.1f} %")
+print(r6["statement"])
+""", check=True),
+    code("""
+chk = G.empirical_check(sim, case.spec, case.labels, 0.31, r6["bound"].probability)
+print(chk["report"])
+"""),
+]
+
+# ---------------------------------------------------------------------------------------------------- 05
+NOTEBOOKS["05_ltl_synthesis"] = [
+    md("""
+# LTL synthesis with your own formula
+
+`synthesize(model, spec, labels)` takes any LTL formula in Spot's syntax over the names of `labels` (boxes or unions of
+boxes). Here, on the DC motor abstraction of a sound design: patrol two targets forever while staying in a corridor and
+avoiding an obstacle, compared with simpler formulas on the same model.
+"""),
+    SETUP,
+    code("""
+from stochabs_nb import Box
+from stochabs_nb.synthesis import SpecError
+case = cases.dc_motor()
+system = case.system
+cert = sab.certify(system, 1)
+d = design(system, cert, tau=0.02, epsilon=1.5, mu=0.1)
+model = sab.abstract(system, d.tau, d.eta, mu=0.1)
+print(f"eta = {d.eta:.5f}, |X_q| = {model.n_states}, |U_q| = {model.n_inputs}")
+""", check=True),
+    code("""
+labels = {
+    "A": Box([3.5, -0.3], [4.5, 0.3]),       # target A (high speed)
+    "B": Box([-4.5, -0.3], [-3.5, 0.3]),     # target B (reverse)
+    "Z": Box([-5.0, -0.4], [5.0, 0.4]),      # corridor in current
+    "O": Box([-0.5, -0.4], [0.5, -0.1]),     # an obstacle
+}
+formulas = {
+    "reach A": "F A",
+    "reach and stay in A, inside Z": "F G A & G Z",
+    "visit A then B, avoid O": "F (A & F B) & G !O",
+    "patrol A and B forever, in Z, avoid O": "G F A & G F B & G Z & G !O",
+}
+controllers = {}
+for name, f in formulas.items():
+    ctrl = sab.synthesize(model, f, {k: v for k, v in labels.items() if k in f})
+    controllers[name] = ctrl
+    print(f"{name:40s} {f:30s} automaton states {ctrl.n_aut:2d}, winning initial states {int(ctrl.initial_winning.sum())}")
+""", check=True),
+    code("""
+try:
+    sab.synthesize(model, "F A & G", labels)
+except SpecError as exc:
+    print("bad formula ->", str(exc).splitlines()[0])
+""", check=True),
+    code("""
+ctrl = controllers["patrol A and B forever, in Z, avoid O"]
+x0 = np.array([0.0, 0.0])
+print("x0 winning:", ctrl.is_winning(x0))
+sim = sab.simulate(system, ctrl, x0, n_paths=10, horizon=300, seed=5)
+from IPython.display import Image
+from stochabs_nb.widgets import BuildResult, figure_build
+Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))
+"""),
+]
+
+# ---------------------------------------------------------------------------------------------------- 06
+NOTEBOOKS["06_guarantees_vs_monte_carlo"] = [
+    md("""
+# Guarantees against Monte Carlo
+
+The theorems give *lower bounds* on the probability that the closed loop satisfies the inflated formula φ^r:
+Theorem `lemma2` (pointwise in time, Markov), Theorem `lemma6` (finite horizon, Kushner), Theorem `lemma5` (infinite
+horizon, stochastic bisimulation function by SDP). Monte Carlo on the SDE (seeded, Clopper–Pearson 95 % intervals)
+shows how conservative they are — and must never fall clearly below them.
+"""),
+    SETUP,
+    code("""
+from stochabs_nb import guarantees as G
+case = cases.dc_motor()
+system = case.system
+cert = sab.certify(system, 1)
+d = design(system, cert, 0.01, 1.0, mu=0.1, eta=0.02)
+model = sab.abstract(system, d.tau, d.eta, mu=0.1)
+ctrl = sab.synthesize(model, case.spec, case.labels)
+print(d.message)
+print(f"winning initial states {int(ctrl.initial_winning.sum())}, x0 winning {ctrl.is_winning(case.x0)}")
+""", check=True),
+    code("""
+N = 100
+radii = [0.25, 0.5, 1.0, 1.5, 2.0]
+rows = []
+for r in radii:
+    p2 = G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else float("nan")
+    try:
+        p6 = G.lemma6_from_objects(system, cert, d, r, N, region=case.labels["Z"])["bound"].probability
+    except ValueError:
+        p6 = float("nan")
+    rows.append((r, p2, p6))
+    print(f"r = {r:4.2f}: lemma2 >= {100 * p2:5.1f} %   lemma6 (N = {N}) >= {100 * p6:5.1f} %")
+""", check=True),
+    code("""
+sim = sab.simulate(system, ctrl, case.x0, n_paths=1000, horizon=N, seed=123)
+for r, p2, p6 in rows:
+    tube = G.empirical_tube(sim, r)
+    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi - X| <= r] = {tube}   bound lemma6 {100 * p6:5.1f} %")
+"""),
+    code("""
+import matplotlib.pyplot as plt
+rr = np.linspace(0.2, 2.5, 40)
+emp = [G.empirical_tube(sim, r).p for r in rr]
+b6 = []
+for r in rr:
+    try:
+        b6.append(G.lemma6_from_objects(system, cert, d, r, N, region=case.labels["Z"])["bound"].probability)
+    except ValueError:
+        b6.append(np.nan)
+b2 = [G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else np.nan for r in rr]
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.plot(rr, emp, "k-", label="Monte Carlo (1000 paths)")
+ax.plot(rr, b6, label="Theorem lemma6 bound (horizon)")
+ax.plot(rr, b2, label="Theorem lemma2 bound (pointwise)")
+ax.set_xlabel("inflation radius r"); ax.set_ylabel("probability"); ax.set_ylim(0, 1.02); ax.legend(); ax.grid(alpha=.3)
+"""),
+    code("""
+cons = all(G.empirical_tube(sim, r).hi >= (p6 if np.isfinite(p6) else 0) for r, _, p6 in rows)
+print("Monte Carlo consistent with every lemma6 bound:", cons)
+""", check=True),
+]
+
+# ---------------------------------------------------------------------------------------------------- 07
+NOTEBOOKS["07_your_own_system"] = [
+    md("""
+# Template: your own system
+
+Replace the matrices (or the drift function) below with your model and run top to bottom. A linear SDE
+dξ = (Aξ + Bu)dt + Σᵢ σᵢ ξ dWⁱ on a box D with inputs in a box U; for a nonlinear drift use
+`NonlinearSystem(f, n, m, U, D, sigmas=[...], jacobian=..., jacobian_bounds=(J_lo, J_hi))`.
+"""),
+    SETUP,
+    code("""
+from stochabs_nb import LinearSystem, NonlinearSystem, Box
+
+# --- your model -------------------------------------------------------------------------------
+A = np.array([[-1.0, 0.5], [-0.5, -2.0]])
+B = np.array([[0.0], [1.0]])
+sigmas = [0.1 * np.eye(2)]                    # sigma(x) = [sigma_1 x]
+D = Box([-2.0, -2.0], [2.0, 2.0])
+U = Box([-1.0], [1.0])
+system = LinearSystem(A, B, sigmas, U=U, D=D, name="my system")
+spec = "F G T & G !O"                         # reach and stay in T, never enter O
+labels = {"T": Box([0.0, 0.1], [0.4, 0.7]), "O": Box([-1.0, -0.2], [-0.7, 0.2])}  # target, obstacle
+x0 = np.array([-1.5, 0.0])
+# ----------------------------------------------------------------------------------------------
+"""),
+    code("""
+# optimize="epsilon": among the certificates, keep the P with the smallest epsilon lower bound at tau
+# (maximising kappa_hat alone can return a badly conditioned P, NOTES section 3)
+cert = sab.certify(system, q=2, optimize="epsilon", tau=1.0)
+print(cert.summary())
+""", check=True),
+    code("""
+for tau in (0.5, 1.0, 2.0):
+    for th in ("lyapunov", "beta"):
+        d = design(system, cert, tau=tau, epsilon=0.3, mu=0.25, theorem=th)
+        print(f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, eta_max = {max(d.eta_max, 0):.4f}, "
+              f"|X_q| = {d.n_states}")
+""", check=True),
+    code("""
+from stochabs_nb.widgets import dashboard
+dashboard(system, cert, spec=spec, labels=labels, x0=x0, tau=1.0, epsilon=0.3, mu=0.25)
+"""),
+    code("""
+d = design(system, cert, tau=1.0, epsilon=0.3, mu=0.25, theorem="beta")
+print(d.message)
+model = sab.abstract(system, d.tau, d.eta, mu=0.25)
+ctrl = sab.synthesize(model, spec, labels)
+print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states {int(ctrl.initial_winning.sum())}, "
+      f"x0 winning {ctrl.is_winning(x0)}")
+""", check=True),
+    code("""
+sim = sab.simulate(system, ctrl, x0, n_paths=20, horizon=20, seed=0)
+from IPython.display import Image
+from stochabs_nb.widgets import BuildResult, figure_build
+Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))
 """),
 ]
 
@@ -204,7 +609,7 @@ def main(argv: list[str]) -> int:
     run = "--no-exec" not in argv
     wanted = [a for a in argv if not a.startswith("--")]
     status = 0
-    for name, cells in NOTEBOOKS.items():
+    for name, cells in sorted(NOTEBOOKS.items()):
         if wanted and not any(name.startswith(w) for w in wanted):
             continue
         nb = build(name, cells)
@@ -213,7 +618,13 @@ def main(argv: list[str]) -> int:
             try:
                 dt = execute(nb)
             except Exception as exc:  # noqa: BLE001 - report and go on with the next notebook
-                print(f"{name}: FAILED ({type(exc).__name__}: {str(exc)[-1500:]})", flush=True)
+                import re
+                import tempfile
+
+                dbg = Path(tempfile.gettempdir()) / f"{name}.failed.ipynb"
+                nbformat.write(nb, dbg)
+                msg = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+                print(f"{name}: FAILED, partial run in {dbg}: {type(exc).__name__}: {msg[-1200:]}", flush=True)
                 status = 1
                 continue
             if errors(nb):

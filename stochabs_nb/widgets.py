@@ -792,8 +792,8 @@ class Dashboard(_VBox):
             "q": w.Dropdown(options=[1, 2], value=int(p.q), description="moment order q", layout=lay, style=sty),
             "theorem": w.Dropdown(options=[(v, k) for k, v in THEOREMS.items()], value=p.theorem,
                                   description="theorem", layout=lay, style=sty),
-            "h_method": w.Dropdown(options=_h_method_options(system), value=p.h_method, description="h(σ,τ) method",
-                                   layout=lay, style=sty),
+            "h_method": w.Dropdown(options=_h_method_options(system), value=p.h_method or "auto",
+                                   description="h(σ,τ) method", layout=lay, style=sty),
             "convention": w.ToggleButtons(options=list(CONVENTIONS), value=p.convention, description="convention",
                                           style=sty),
             "inflation": w.FloatText(value=float(p.inflation) if p.inflation else 2.0 * p.epsilon,
@@ -831,10 +831,12 @@ class Dashboard(_VBox):
         self.build_button.on_click(self._on_build)
 
         ro = self.readouts
-        left = w.VBox([w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
+        left = w.VBox(layout=w.Layout(min_width="440px", width="440px"), children=[
+                       w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
                        c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["theorem"], c["h_method"],
                        c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"]])
-        right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]])
+        right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]],
+                       layout=w.Layout(flex="1 1 auto", padding="0 0 0 12px"))
         plots = w.HBox([w.VBox([self.tau_plot]), w.VBox([ro["guarantees"], self.guarantee_plot])])
         build = w.VBox([w.HBox([self.build_button, self.progress]), self.build_log, self.build_out, self.build_plot])
         title = w.HTML(f"<h3 style='margin:4px 0'>stochabs_nb design dashboard — {html.escape(system.name)}</h3>")
@@ -849,7 +851,8 @@ class Dashboard(_VBox):
         c = self.controls
         return Params(epsilon=float(c["epsilon"].value), tau=float(c["tau"].value),
                       eta=None if c["eta_auto"].value else float(c["eta"].value), mu=float(c["mu"].value),
-                      q=int(c["q"].value), theorem=c["theorem"].value, h_method=c["h_method"].value,
+                      q=int(c["q"].value), theorem=c["theorem"].value,
+                      h_method=None if c["h_method"].value == "auto" else c["h_method"].value,
                       convention=c["convention"].value, finite_inputs=bool(c["finite_inputs"].value),
                       inflation=float(c["inflation"].value), horizon=int(c["horizon"].value))
 
@@ -970,15 +973,16 @@ class Dashboard(_VBox):
 
 
 def _h_method_options(system) -> list:
-    """Choices for the ``h`` method dropdown: ``(label, value)`` pairs, ``None`` = automatic."""
+    """Choices for the ``h`` method dropdown: ``"auto"`` (the convention's default) and the methods that apply."""
     from . import bounds
 
-    methods = getattr(bounds, "METHODS", None)
-    opts = [("auto", None)]
-    if methods:
-        for m in methods:
-            if m != "auto":
-                opts.append((str(m), m))
+    opts = ["auto"]
+    for m in getattr(bounds, "METHODS", ()):
+        if m == "exact_linear" and not system.is_linear:
+            continue
+        if m == "contraction" and system.is_linear:
+            continue
+        opts.append(str(m))
     return opts
 
 
