@@ -55,6 +55,7 @@ __all__ = [
     "safety", "reach", "reach_avoid", "reach_and_stay", "reach_stay_while", "sequence",
     "refine_abstract_run", "refine_feedback_tables", "AbstractRunRefinement", "FeedbackTables",
     "feedback_step", "translate", "Automaton", "case_report", "format_case_report", "warm_up",
+    "estimate_memory",
 ]
 
 feedback_step = K.feedback_step
@@ -847,6 +848,37 @@ def _progress_fn(progress) -> Callable[[str], None]:
     raise ValueError("progress must be None, True or a callable taking a stage name.")
 
 
+def _available_memory() -> int:
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 1 << 62
+
+
+def estimate_memory(n_states: int, n_inputs: int, n_aut: int, semantics: str, n_post: Optional[int] = None) -> int:
+    """Rough peak bytes of :func:`synthesize` (product masks, counters, queues, predecessor lists)."""
+    V0 = n_aut * n_states
+    P = n_states * n_inputs
+    b = 40 * V0 + 8 * P + 8 * n_states
+    if semantics == "game":
+        n_post = 4 * P if n_post is None else int(n_post)
+        b += 12 * n_aut * P + 5 * n_post
+    return int(b)
+
+
+def _check_memory(model, n_aut, sem):
+    n_post = None
+    if sem == "game":
+        n_post = int(np.asarray(model.post_indptr)[-1])
+    need = estimate_memory(int(model.n_states), int(model.n_inputs), n_aut, sem, n_post)
+    avail = _available_memory()
+    if need > 0.9 * avail:
+        raise SpecError(
+            f"Synthesis needs about {need / 2**30:.1f} GiB ({n_aut} automaton states x {model.n_states} states x "
+            f"{model.n_inputs} inputs, {sem} semantics) but only {avail / 2**30:.1f} GiB are available; use a "
+            "coarser grid, fewer inputs, a simpler formula, or the deterministic semantics.")
+
+
 def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Optional[str] = None,
                system=None, progress=None) -> Controller:
     """Synthesise a controller for ``S_q(Sigma)`` enforcing an LTL specification.
@@ -890,8 +922,10 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
         if mfp != fp:
             raise SpecError(f"The model was built for another system (model fingerprint {mfp}, "
                             f"{getattr(system, 'name', 'system')} has {fp}); rebuild it with abstract(system, ...).")
-    if not isinstance(labels, Mapping) or not labels:
-        raise SpecError("labels must be a non-empty mapping {proposition: region}.")
+    if labels is None:
+        labels = {}
+    if not isinstance(labels, Mapping):
+        raise SpecError("labels must be a mapping {proposition: region}.")
     for k in labels:
         if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k):
             raise SpecError(f"Label name {k!r} must be an identifier (letters, digits, underscore).")
@@ -914,6 +948,7 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
     t1 = time.perf_counter()
     aut = translate(str(f), aps)
     t2 = time.perf_counter()
+    _check_memory(model, aut.n_aut, sem)
     say("prepare")
     game = _Game(model, letter, aut, sem)
     t3 = time.perf_counter()

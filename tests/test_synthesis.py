@@ -591,3 +591,22 @@ def test_property_patterns_game(mz, pattern):
     assert np.array_equal(c.initial_winning, ref)
     assert not R.check_strategy(m.successors, (m.post_indptr, m.post_indices), c.letter_of_state, c.aut_delta,
                                 c.priority, c.strategy, c.winning)
+
+
+def test_memory_estimate_refuses_before_allocating(monkeypatch):
+    monkeypatch.setattr(S, "_available_memory", lambda: 1000)
+    with pytest.raises(ValueError, match="GiB"):
+        S.synthesize(chain_det(), *S.reach(pt(3)))
+    assert S.estimate_memory(1002001, 11, 2, "game") > S.estimate_memory(1002001, 11, 2, "deterministic")
+
+
+def test_formulas_without_propositions():
+    # "true": only staying inside D matters; in the chain every state can stay
+    assert won(S.synthesize(chain_det(), "G true", {})) == list(range(10))
+    # no stay input: the walker must bounce, fine; with only "right" everyone eventually leaves D
+    n = 6
+    m = FakeModel(chain_grid(n), np.array([[x + 1 if x < n - 1 else -1] for x in range(n)]))
+    c = S.synthesize(m, "true", {})
+    assert won(c) == [] and "sink is forced" in c.explain()
+    f = S.synthesize(chain_det(), "false", {})
+    assert won(f) == [] and f.summary()["automaton_kind"] == "empty"
