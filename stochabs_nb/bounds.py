@@ -226,15 +226,21 @@ def _exact_linear(system, tau):
 
 
 def _xi_moment_bound(system, cert, s, kh):
-    """Sound bound on ``E ||xi(s)||_inf^2`` from ``x in D`` under inputs in ``U`` (Lemma lem:moment est, step 2)."""
+    """Sound bound on ``E ||xi(s)||_inf^2`` from ``x in D`` under inputs in ``U`` (Lemma lem:moment est, step 2).
+
+    ``W0 = xi^T P xi`` satisfies ``L W0 <= -(kappa_hat/2) W0 + (2/kappa_hat) n ||sqrt P||^2 L_u^2 ||u||^2`` (LMI plus a
+    Young split of the input term), so ``E W0(s) <= W0(0) e^{-kappa_hat s/2} + 4 n ||sqrt P||^2 L_u^2 ||u||^2 / kappa_hat^2``
+    uniformly in time.  The paper's first term (``n lambda_max``, rate ``kappa_tilde/2 <= kappa_hat/2``) is kept,
+    so that the sound bound is never below the printed one for the same certificate.
+    """
     n = system.n
-    lmin = cert.lambda_min
+    lmin, lmax = cert.lambda_min, cert.lambda_max
     X = _sup_norm(system.D, "inf")
     Umax = _sup_norm(system.U, "inf")
     sP = inf_norm(_psqrt(cert.P))
-    W0 = _vertex_max_quadratic(cert.P) * X ** 2
+    kt = cert.q * kh / 2.0
     inp = 4.0 * n * sP ** 2 * system.L_u ** 2 * Umax ** 2 / kh ** 2
-    return (W0 * np.exp(-kh * s / 2) + inp * (1 - np.exp(-kh * s / 2))) / lmin
+    return (n * lmax * X ** 2 * np.exp(-kt * s / 2) + inp) / lmin
 
 
 def _lem_moment_est(system, cert, tau, convention):
@@ -276,9 +282,12 @@ def _lemma3(system, cert, tau, convention):
         inner = (k_gen.beta(X ** q, s) + k_gen.gamma(Umax)) ** (2.0 / q)
         val = 0.5 * sH2 * n * min(n, p) * Z ** 2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "paper")
         return float(val / k_gen.alpha_lo), ("eq up_bound1 as printed",)
-    inner = np.array([(k_gen.beta(X ** q, si) + k_gen.gamma(Umax, t=si)) ** (2.0 / q) for si in s])
-    val = 0.5 * sH2 * n * min(n, p) * Z ** 2 * _integrate_kernel(inner, s, tau, k_same.kappa, "sound")
-    return float(val / k_same.alpha_lo), ("comparison lemma; sound beta and gamma (NOTES E1)",)
+    # sound: the printed chain with the comparison lemma (kernel e^{-kappa (t-s)}) and gamma = rho/(kappa alpha_lo)
+    # (NOTES E1); beta keeps the printed alpha_hi = c (n lambda_max)^{q/2}, kappa = kappa_hat/2 (general inputs)
+    beta_coef = cert.scale * (n * cert.lambda_max) ** (q / 2.0) / k_gen.alpha_lo
+    inner = (beta_coef * X ** q * np.exp(-k_gen.kappa * s) + float(k_gen.gamma(Umax))) ** (2.0 / q)
+    val = 0.5 * sH2 * n * min(n, p) * Z ** 2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "sound")
+    return float(val / k_gen.alpha_lo), ("comparison lemma; gamma = rho/(kappa alpha_lo) (NOTES E1)",)
 
 
 def _equilibrium(system, u, x_guess):

@@ -84,7 +84,7 @@ class Design:
     eps_lower_bound : float
         Infimum of the admissible epsilon at this tau (eta, mu -> 0); ``inf`` if none.
     eta_max : float
-        Largest admissible eta (<= span(D)); ``<= 0`` when none.
+        Largest admissible eta (<= span(D)); ``0`` when none.
     eta : float
         The eta evaluated (given, else ``eta_max``).
     n_states, n_inputs : int
@@ -320,7 +320,14 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
         conditions = conds(eta_eval)
         feasible = all(c.holds for c in conditions)
         eta_out = eta_eval
-        n_states = count_points(system.D, eta_eval) if eta_eval <= spanD * (1 + GRID_TOL) else 0
+        est = float(np.prod(system.D.bounding_box().widths / eta_eval + 1.0))
+        if eta_eval > spanD * (1 + GRID_TOL):
+            n_states = 0
+        elif est > 1e15:
+            n_states = int(est)  # far beyond any abstraction; the exact count is not worth computing
+            notes.append(f"about {est:.3g} states: far too many to build")
+        else:
+            n_states = count_points(system.D, eta_eval)
         if feasible:
             msg = (f"Theorem {label} ({convention}): epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
                    f"({binding} binds); eta = {eta_eval:.6g} gives {n_states} states x {n_inputs} inputs, "
@@ -333,7 +340,7 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
                    + ".")
     return Design(feasible=feasible, theorem=theorem, theorem_label=label, convention=convention, tau=tau,
                   epsilon=epsilon, mu=mu, mu_cond=mu_cond, q=q, h=hval, h_method=method, h_moment=m,
-                  eps_lower_bound=eps_lb, eta_max=float(eta_max), eta=float(eta_out), n_states=int(n_states),
+                  eps_lower_bound=eps_lb, eta_max=float(max(eta_max, 0.0)), eta=float(eta_out), n_states=int(n_states),
                   n_inputs=int(n_inputs), memory_bytes=abstraction_memory(n_states, n_inputs),
                   conditions=tuple(conditions), binding=binding, message=msg, constants=k, notes=tuple(notes))
 

@@ -54,7 +54,7 @@ def _matrix(M, name: str, shape=None) -> np.ndarray:
 
 
 def _sigmas(sigmas, n: int) -> np.ndarray:
-    if sigmas is None:
+    if sigmas is None or (hasattr(sigmas, "__len__") and len(sigmas) == 0):
         out = np.zeros((0, n, n))
     else:
         s = np.asarray(sigmas, dtype=float)
