@@ -320,11 +320,14 @@ def precision_bisim_cond200(eta: float, beta_coef: float, kappa: float, tau: flo
 
 
 def precision_bisim_cond0(eta: float, gamma_hat: float, alpha_lo: float, alpha_hi: float, kappa: float, tau: float,
-                          rho_mu: float = 0.0, convention: str = "sound") -> float:
-    """Precision from eqs `bisim_cond10` and `bisim_cond0` (Corollary `theorem1`, linear alphas, q = 1 form).
+                          rho_mu: float = 0.0, convention: str = "sound", q: int = 1) -> float:
+    """Precision from eqs `bisim_cond10` and `bisim_cond0` (Corollary `theorem1`, linear alphas).
 
     ``alpha_hi eta <= alpha_lo eps`` and ``e^{-kappa tau} alpha_lo eps + I(mu) + gamma_hat eta <= alpha_lo eps``
     with ``I(mu) = rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1 - e^{-kappa tau})/kappa`` (sound, NOTES E1).
+    In the sound convention with ``q = 2`` the alphas act on ``||.||^2`` and the result is the square
+    root, ``eps = max(eta (alpha_hi/alpha_lo)^{1/2}, ((gamma_hat eta + I)/(alpha_lo (1 - e^{-kappa tau})))^{1/2})``;
+    the paper convention always uses the first-moment form.
     The DC motor (``gamma_hat = lambda_max/sqrt(lambda_min) = 1.44484`` as printed, ``eta = 0.01``,
     ``kappa = 20``, ``tau = 0.01``) gives 0.0797 (paper); with the dual-norm ``gamma_hat`` of NOTES E3
     (1.69992) it is 0.0938 (sound).  Which ``gamma_hat`` is passed is the caller's choice.
@@ -334,7 +337,8 @@ def precision_bisim_cond0(eta: float, gamma_hat: float, alpha_lo: float, alpha_h
     a_lo, a_hi = _pos(alpha_lo, "alpha_lo"), _pos(alpha_hi, "alpha_hi")
     I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
     e0 = (float(gamma_hat) * eta + I) / (a_lo * (-math.expm1(-k * tau)))
-    return max(e0, a_hi * eta / a_lo)
+    qq = 1 if convention == "paper" else int(q)
+    return max(e0 ** (1.0 / qq), eta * (a_hi / a_lo) ** (1.0 / qq))
 
 
 # ================================================================================================
@@ -753,8 +757,10 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
                         convention: str = "sound") -> dict:
     """Theorem `lemma6` from a certificate and a design (thin adapter over :func:`lemma6_bound`).
 
-    Uses ``cert.constants(convention)`` (``alpha_lo``, ``kappa``, ``beta_coef``), ``cert.P``,
-    ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``.  In the sound convention and
+    Uses ``cert.constants(convention)`` (``alpha_lo``, ``alpha_hi``, ``kappa``, ``beta_coef``,
+    ``gamma_hat``), ``cert.P``, ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``/``design.theorem``
+    (the precision of ``Sigma-bar`` vs ``S_q`` from eq `bisim_cond200` for ``theorem="beta"``, else -- or when
+    that has no solution -- from eqs `bisim_cond10`/`bisim_cond0`).  In the sound convention and
     ``q = 1`` the ``q = 2`` form of the same ``P`` is used (``V = 1/2 d^T P d``, ``alpha_lo =
     lambda_min(P)/2``, ``kappa = kappa_hat``), NOTES E7.
     """
@@ -767,7 +773,14 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
         q, V_scale = 2, "lemma"
         alpha_lo, kappa = float(np.min(np.linalg.eigvalsh(P))) / 2.0, float(cert.kappa_hat)
     a = lemma6_alpha(system.sigmas, P, region, q, V_scale, convention)
-    prec = precision_bisim_cond200(design.eta, k.beta_coef, k.kappa, design.tau, int(cert.q), 0.0, convention)
+    theorem = getattr(design, "theorem", "beta")
+    try:
+        if theorem != "beta":
+            raise ValueError
+        prec = precision_bisim_cond200(design.eta, k.beta_coef, k.kappa, design.tau, int(cert.q), 0.0, convention)
+    except ValueError:  # eq bisim_cond200 has no solution at this tau: Corollary theorem1 instead
+        prec = precision_bisim_cond0(design.eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, design.tau, 0.0,
+                                     convention, int(cert.q))
     b = lemma6_probability_for_inflation(inflation, prec, a.value, kappa, alpha_lo, q, N, design.tau)
     return {"alpha": a, "precision": prec, "bound": b, "q": q, "alpha_lo": alpha_lo, "kappa": kappa,
             "valid": bool(getattr(cert, "valid", True)),

@@ -358,3 +358,23 @@ def test_real_controller_closed_loop(name, eta):
         for k in range(N):
             q, st = fb.aut_states[i, k], fb.abstract_states[i, k]
             assert fb.input_indices[i, k] == ctl.strategy[q, st]
+
+
+def test_lemma6_adapter_matches_plain_numbers():
+    from types import SimpleNamespace
+
+    c = cases.dc_motor()
+    cert = cases.sound_certificate(c)
+    des = SimpleNamespace(eta=0.01, tau=0.01, epsilon=1.0, feasible=True)
+    out = G.lemma6_from_objects(c.system, cert, des, 1.0, 100, region=c.labels["Z"])
+    P = np.asarray(cert.P)
+    alpha = G.hessian_trace_sup(c.system.sigmas, P, c.labels["Z"])          # q = 2 form, Hessian P (E7)
+    assert out["q"] == 2 and out["alpha"].value == pytest.approx(alpha)
+    k = cert.constants(convention="sound", finite_inputs=True)
+    with pytest.raises(ValueError, match="no precision"):   # tau = 0.01 < ln(beta_coef)/kappa: Thm main_theorem2 fails
+        G.precision_bisim_cond200(0.01, k.beta_coef, k.kappa, 0.01, 1)
+    prec = G.precision_bisim_cond0(0.01, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, 0.01)
+    assert out["precision"] == pytest.approx(prec)
+    lam = np.linalg.eigvalsh(P)[0] / 2 * (1.0 - prec) ** 2
+    assert out["bound"].probability == pytest.approx(np.exp(-alpha * 1.0 / (2 * lam)))
+    assert "with probability at least" in out["statement"]

@@ -362,3 +362,29 @@ def test_write_case_figures(tmp_path, motor):
     y = ax.lines[0].get_ydata()
     np.testing.assert_allclose(y, np.mean(c.labels["W"].distance(sim.paths), axis=0))
     assert fig.axes[1 + 1].get_ylim()[1] == pytest.approx(1.05)  # bottom row zoomed to [0, 1.05 eps]
+
+
+def test_milstein_strong_order_on_geometric_brownian_motion():
+    """Diagonal A and commuting diagonal sigma_i: x_i(T) = x0_i exp((a_i - sum_j s_ji^2/2) T + sum_j s_ji W_j(T))."""
+    a = np.array([-0.5, 0.3])
+    sig = [np.diag([0.6, 0.2]), np.diag([0.3, 0.5])]
+    s = LinearSystem(np.diag(a), np.zeros((2, 1)), sig, U=Box([-1], [1]), D=Box([-50, -50], [50, 50]))
+    x0 = np.array([1.0, -2.0])
+    T, n_paths = 1.0, 2000
+    fine = 512
+    dW_f = gaussian_increments(77, n_paths, fine, 2, T / fine)
+    W = dW_f.sum(axis=1)
+    sj = np.array([np.diag(m) for m in sig])  # (p, n)
+    exact = x0 * np.exp((a - 0.5 * np.sum(sj ** 2, axis=0)) * T + W @ sj)
+    errs = {}
+    for scheme in ("euler", "milstein"):
+        errs[scheme] = []
+        for m in (16, 64):
+            dW = dW_f.reshape(n_paths, m, fine // m, 2).sum(axis=2)
+            sim = simulate_inputs(s, np.zeros((1, 1)), x0, n_paths, T, dt=T / m, scheme=scheme, increments=dW,
+                                  store_fine=False)
+            errs[scheme].append(np.mean(np.abs(sim.samples[:, -1] - exact)))
+    # strong order 1 (Milstein) vs 1/2 (EM): a 4x smaller step cuts the error about 4x vs 2x
+    assert errs["milstein"][0] / errs["milstein"][1] > 3.0
+    assert 1.4 < errs["euler"][0] / errs["euler"][1] < 2.9
+    assert errs["milstein"][1] < 0.5 * errs["euler"][1]
