@@ -80,17 +80,54 @@ def _q(name: str) -> str:
 
 
 def safety(Z, name: str = "Z") -> tuple[str, dict]:
-    """Safety ``[]Z``: stay in ``Z`` forever.  Returns ``(spec, labels)`` for :func:`synthesize`."""
+    """Safety ``[]Z``: stay in ``Z`` forever.
+
+    Parameters
+    ----------
+    Z : Box or BoxUnion
+        Safe region.
+    name : str
+        Proposition name.
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *safety(Z))``.
+    """
     return f"G {_q(name)}", {name: Z}
 
 
 def reach(W, name: str = "W") -> tuple[str, dict]:
-    """Reachability ``<>W``.  Returns ``(spec, labels)``."""
+    """Reachability ``<>W``.
+
+    Parameters
+    ----------
+    W : Box or BoxUnion
+        Target region.
+    name : str
+        Proposition name.
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
+    """
     return f"F {_q(name)}", {name: W}
 
 
 def reach_avoid(W, A, names: tuple[str, str] = ("W", "A")) -> tuple[str, dict]:
-    """Reach-avoid ``(!A) U W``: reach ``W`` without touching ``A`` before.  Returns ``(spec, labels)``."""
+    """Reach-avoid ``(!A) U W``: reach ``W`` without touching ``A`` before.
+
+    Parameters
+    ----------
+    W, A : Box or BoxUnion
+        Target and region to avoid (until the target is reached).
+    names : (str, str)
+        Proposition names of ``W`` and ``A``.
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
+    """
     w, a = names
     if w == a:
         raise SpecError("reach_avoid needs two different proposition names.")
@@ -98,12 +135,33 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A")) -> tuple[str, dict]:
 
 
 def reach_and_stay(W, name: str = "W") -> tuple[str, dict]:
-    """Reach and stay ``<>[]W``.  Returns ``(spec, labels)``."""
+    """Reach and stay ``<>[]W``.
+
+    Parameters
+    ----------
+    W : Box or BoxUnion
+    name : str
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
+    """
     return f"F G {_q(name)}", {name: W}
 
 
 def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, dict]:
-    """Reach and stay while staying ``<>[]W & []Z`` (the paper's DC-motor specification)."""
+    """Reach and stay while staying ``<>[]W & []Z`` (the paper's DC-motor specification).
+
+    Parameters
+    ----------
+    W, Z : Box or BoxUnion
+        Region to reach and stay in, region to stay in throughout.
+    names : (str, str)
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
+    """
     w, z = names
     if w == z:
         raise SpecError("reach_stay_while needs two different proposition names.")
@@ -111,9 +169,17 @@ def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, di
 
 
 def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[str, dict]:
-    """Visit the targets in order: ``<>(W1 & <>(W2 & <>(... & <>Wk)))``.  Returns ``(spec, labels)``.
+    """Visit the targets in order: ``<>(W1 & <>(W2 & <>(... & <>Wk)))``.
 
-    Names default to ``W1, W2, ...``.
+    Parameters
+    ----------
+    targets : sequence of Box or BoxUnion
+    names : sequence of str, optional
+        Default ``W1, W2, ...``.
+
+    Returns
+    -------
+    (spec, labels) : (str, dict)
     """
     targets = list(targets)
     if not targets:
@@ -1129,7 +1195,8 @@ def format_case_report(d: Mapping) -> str:
     """Human-readable text of :func:`case_report`'s dict."""
     lines = [
         f"case {d.get('case')}: {d.get('spec')}  ({d.get('semantics')} semantics)",
-        f"  symbolic model: {d.get('n_states')} states x {d.get('n_inputs')} inputs (eta = {d.get('eta', float('nan')):g})",
+        f"  symbolic model: {d.get('n_states')} states x {d.get('n_inputs')} inputs "
+        f"(eta = {d.get('eta', float('nan')):g})",
         f"  automaton: {d.get('n_aut')} states ({d.get('automaton_kind')}, Spot acceptance {d.get('acceptance')})",
         f"  winning region: {d.get('winning_states')} states ({100 * d.get('winning_fraction', 0.0):.2f}%)",
     ]
