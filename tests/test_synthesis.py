@@ -610,3 +610,27 @@ def test_formulas_without_propositions():
     assert won(c) == [] and "sink is forced" in c.explain()
     f = S.synthesize(chain_det(), "false", {})
     assert won(f) == [] and f.summary()["automaton_kind"] == "empty"
+
+
+@pytest.mark.parametrize("game", [False, True], ids=["deterministic", "game"])
+def test_many_priorities_against_reference(game):
+    """Streett/Rabin-like formulas whose parity automata have 3 to 5 priorities."""
+    formulas = ["(GF a -> GF b) & (GF b -> GF c)", "(FG a | GF b) & (FG c | GF a)", "G F a <-> G F b",
+                "(GF a & FG b) | (GF c & FG !a)", "(F G a | G F b) & (F G b | G F c)"]
+    rng = np.random.default_rng(77 + game)
+    kinds = set()
+    for f in formulas:
+        for _ in range(4):
+            m = random_model(rng, game)
+            aps = sorted(a.ap_name() for a in spot.atomic_prop_collect(spot.formula(f)))
+            labels = random_labels(rng, m.n_states, aps)
+            c = S.synthesize(m, f, labels)
+            kinds.add(c.info["automaton_kind"])
+            masks = {a: m.grid.mask(labels[a]) for a in aps}
+            post = (m.post_indptr, m.post_indices) if game else None
+            assert np.array_equal(c.initial_winning, R.ref_initial_winning(m.successors, post, masks, f)), f
+            assert np.array_equal(c.winning, R.ref_winning_on_arrays(m.successors, post, c.letter_of_state,
+                                                                     c.aut_delta, c.priority)), f
+            assert not R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority,
+                                        c.strategy, c.winning), f
+    assert {"parity(4 priorities)", "parity(5 priorities)"} <= kinds
