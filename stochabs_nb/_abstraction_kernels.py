@@ -105,17 +105,20 @@ def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
     """
     n = Ad.shape[0]
     k = C.shape[0]
-    for r in prange(stop - start):
+    m = stop - start
+    nblocks = (m + 255) // 256
+    for blk in prange(nblocks):
         x = np.empty(n)
         y = np.empty(n)
-        _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
-        for j in range(k):
-            for i in range(n):
-                acc = 0.0
-                for l in range(n):
-                    acc += Ad[i, l] * x[l]
-                y[i] = acc + C[j, i]
-            out[r, j] = _nearest(y, eta, k_lo, shape, strides, is_box, l2s)
+        for r in range(blk * 256, min(m, blk * 256 + 256)):
+            _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
+            for j in range(k):
+                for i in range(n):
+                    acc = 0.0
+                    for l in range(n):
+                        acc += Ad[i, l] * x[l]
+                    y[i] = acc + C[j, i]
+                out[r, j] = _nearest(y, eta, k_lo, shape, strides, is_box, l2s)
 
 
 @njit(parallel=True, cache=True)
@@ -294,6 +297,7 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
     rejected = False
     nonfinite = 0
     saw_nonfinite = False
+    facold = 1e-4
     hmin = 1e-13 * tau
     while t < tau:
         last = False
@@ -343,19 +347,22 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
                     big = abs(y[i])
             if big > escape:
                 return ST_ESCAPED, errsum, steps
-            if err == 0.0:
+            # PI step-size control (Hairer & Wanner's DOPRI5: beta = 0.04, safety 0.9)
+            en = err / atol
+            fac11 = en ** 0.17
+            fac = fac11 / facold ** 0.04
+            fac = fac / 0.9
+            if fac < 0.1:
+                fac = 0.1
+            if fac > 5.0:
                 fac = 5.0
-            else:
-                fac = 0.9 * (atol / err) ** 0.2
-                if fac > 5.0:
-                    fac = 5.0
-                if fac < 0.2:
-                    fac = 0.2
-            if rejected and fac > 1.0:
-                fac = 1.0
+            hn = h / fac
+            if rejected and hn > h:
+                hn = h
+            facold = en if en > 1e-4 else 1e-4
             rejected = False
             nonfinite = 0
-            h = h * fac
+            h = hn
         else:
             if not finite:
                 # f non-finite at a trial point: a too-long step into overflow shrinks away
@@ -364,16 +371,14 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
                 saw_nonfinite = True
                 if nonfinite >= 30:
                     return ST_NAN, errsum, steps
-            if finite and err > 0.0:
-                fac = 0.9 * (atol / err) ** 0.2
-                if fac < 0.1:
-                    fac = 0.1
-                if fac > 0.9:
-                    fac = 0.9
+                h = h * 0.1
             else:
-                fac = 0.1
+                fac11 = (err / atol) ** 0.17
+                fac = fac11 / 0.9
+                if fac > 5.0:
+                    fac = 5.0
+                h = h / fac
             rejected = True
-            h = h * fac
     for i in range(n):
         if not math.isfinite(k1[i]):
             return ST_NAN, errsum, steps
@@ -382,22 +387,28 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
 
 def _dp45_grid_py(f, start, stop, is_box, s2l, k_lo, shape, eta, inputs, tau, atol, h0, max_steps, escape,
                   Y, ERR, STATUS, NSTEPS):
-    """Integrate every pair ``(state, input)`` of states ``start..stop``; pair ``p = r*k + j``."""
+    """Integrate every pair ``(state, input)`` of states ``start..stop``; pair ``p = r*k + j``.
+
+    ``prange`` runs over blocks of 64 pairs so the work buffers are allocated once per block.
+    """
     n = Y.shape[1]
     k = inputs.shape[0]
-    for p in prange((stop - start) * k):
-        r = p // k
-        j = p - r * k
+    npairs = (stop - start) * k
+    nblocks = (npairs + 63) // 64
+    for blk in prange(nblocks):
         x = np.empty(n)
         y = np.empty(n)
         w = np.empty((8, n))
-        _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
-        st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w)
-        for i in range(n):
-            Y[p, i] = y[i] if st != ST_ESCAPED else np.nan
-        ERR[p] = e
-        STATUS[p] = st
-        NSTEPS[p] = ns
+        for p in range(blk * 64, min(npairs, blk * 64 + 64)):
+            r = p // k
+            j = p - r * k
+            _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
+            st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w)
+            for i in range(n):
+                Y[p, i] = y[i] if st != ST_ESCAPED else np.nan
+            ERR[p] = e
+            STATUS[p] = st
+            NSTEPS[p] = ns
 
 
 def _dp45_points_py(f, X, U, tau, atol, h0, max_steps, escape, Y, ERR, STATUS, NSTEPS):
