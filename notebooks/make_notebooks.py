@@ -175,7 +175,7 @@ print(f"Theorem main_theorem2 needs tau > {tau_min:.5f} (paper: 'tau < 0.026')")
     code("""
 import time
 t0 = time.perf_counter()
-model = sab.abstract(system, 0.01, 0.01, mu=0.1)
+model = sab.abstract(system, 0.01, 0.01, mu=0.1, progress=False)
 t1 = time.perf_counter()
 ctrl = sab.synthesize(model, case.spec, case.labels)
 t2 = time.perf_counter()
@@ -200,13 +200,17 @@ gives 68.7 % with its numbers (paper convention), and the sound value with the t
 same P, NOTES E7). The Monte Carlo estimate (Clopper–Pearson 95 %) must not fall below the bound.
 """),
     code("""
-for conv, c, d in (("paper", cert_paper, d_paper), ("sound", cert, d_sound)):
-    r6 = G.lemma6_from_objects(system, c, d, 1.0, 100, region=case.labels["Z"], convention=conv)
-    print(f"{conv:5s}: alpha = {r6['alpha'].value:.4f}, precision = {r6['precision']:.4f}, "
-          f"P[phi^1 on 0..100 tau] >= {100 * r6['bound'].probability:.1f} %")
+bound = {}
+for conv in ("paper", "sound"):
+    for row in G.case_rows(case, conv):
+        v = row["computed"]
+        print(f"{conv:5s} {row['quantity'][:62]:62s} published {row['published']!s:6s} -> "
+              f"{v if not isinstance(v, float) else round(v, 4)}")
+        if row["quantity"].startswith("P[phi^1] over") and "computed" not in row["quantity"]:
+            bound[conv] = v
 """, check=True),
     code("""
-chk = G.empirical_check(sim, case.spec, case.labels, 1.0, G.lemma6_from_objects(system, cert, d_sound, 1.0, 100, region=case.labels["Z"])["bound"].probability)
+chk = G.empirical_check(sim, case.spec, case.labels, 1.0, bound["sound"])
 print(chk["report"])
 """),
 ]
@@ -254,7 +258,7 @@ noise-free pendulum over τ = 3.
     code("""
 import time
 t0 = time.perf_counter()
-model = sab.abstract(system, 3.0, d_paper.eta, mu=0.5)
+model = sab.abstract(system, 3.0, d_paper.eta, mu=0.5, progress=False)
 t1 = time.perf_counter()
 ctrl = sab.synthesize(model, case.spec, case.labels)
 t2 = time.perf_counter()
@@ -350,62 +354,70 @@ NOTEBOOKS["06_guarantees_vs_monte_carlo"] = [
     md("""
 # Guarantees against Monte Carlo
 
-The theorems give *lower bounds* on the probability that the closed loop satisfies the inflated formula φ^r:
-Theorem `lemma2` (pointwise in time, Markov), Theorem `lemma6` (finite horizon, Kushner), Theorem `lemma5` (infinite
-horizon, stochastic bisimulation function by SDP). Monte Carlo on the SDE (seeded, Clopper–Pearson 95 % intervals)
-shows how conservative they are — and must never fall clearly below them.
+The theorems give *lower bounds* on the probability that the closed loop stays close to the abstract run (and so
+satisfies the inflated formula φ^r): Theorem `lemma2` (pointwise in time, Markov) and Theorem `lemma6` (finite horizon,
+Kushner's inequality, eq `simultaneous1`/`simultaneous2`). Monte Carlo on the SDE (seeded; Clopper–Pearson 95 %
+intervals) shows how conservative they are — and must never fall clearly below them.
+
+The DC motor at the paper's setting (τ = 0.01, η = 0.01, 1 002 001 states), sound convention: the precision of the
+abstraction against the noise-free system from eqs `bisim_cond10`/`bisim_cond0` (dual-norm γ̂, NOTES E3), α of
+Theorem `lemma6` for the q = 2 form of the certificate's P over Z (NOTES E7).
 """),
     SETUP,
     code("""
 from stochabs_nb import guarantees as G
 case = cases.dc_motor()
-system = case.system
+system, Z = case.system, case.labels["Z"]
 cert = sab.certify(system, 1)
-d = design(system, cert, 0.01, 1.0, mu=0.1, eta=0.02)
-model = sab.abstract(system, d.tau, d.eta, mu=0.1)
+d = design(system, cert, 0.01, 1.0, mu=0.1, eta=0.01)
+model = sab.abstract(system, d.tau, d.eta, mu=0.1, progress=False)
 ctrl = sab.synthesize(model, case.spec, case.labels)
 print(d.message)
 print(f"winning initial states {int(ctrl.initial_winning.sum())}, x0 winning {ctrl.is_winning(case.x0)}")
 """, check=True),
     code("""
+k = cert.constants("sound")
+prec = G.precision_bisim_cond0(d.eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, d.tau)
+alpha = G.lemma6_alpha(system.sigmas, cert.P, Z, 2, "lemma", "sound")
+alpha_lo2, kappa2 = float(np.linalg.eigvalsh(cert.P)[0]) / 2, cert.kappa_hat   # q = 2 form of the same P
 N = 100
-radii = [0.25, 0.5, 1.0, 1.5, 2.0]
-rows = []
-for r in radii:
-    p2 = G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else float("nan")
+
+def lemma6(r):
     try:
-        p6 = G.lemma6_from_objects(system, cert, d, r, N, region=case.labels["Z"])["bound"].probability
+        return G.lemma6_probability_for_inflation(r, prec, alpha.value, kappa2, alpha_lo2, 2, N, d.tau).probability
     except ValueError:
-        p6 = float("nan")
-    rows.append((r, p2, p6))
-    print(f"r = {r:4.2f}: lemma2 >= {100 * p2:5.1f} %   lemma6 (N = {N}) >= {100 * p6:5.1f} %")
+        return float("nan")
+
+def lemma2(r):
+    return G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else float("nan")
+
+def pct(p):
+    return "  n/a" if not np.isfinite(p) else f"{100 * p:5.1f}"
+
+print(f"precision of S_q vs the noise-free system: {prec:.4f}; alpha = {alpha.value:.4f} ({alpha.note})")
+radii = [0.25, 0.5, 1.0, 1.5, 2.0]
+for r in radii:
+    print(f"r = {r:4.2f}: lemma2 (eps = {d.epsilon:g}) >= {pct(lemma2(r))} %   lemma6 (N = {N}) >= {pct(lemma6(r))} %")
 """, check=True),
     code("""
 sim = sab.simulate(system, ctrl, case.x0, n_paths=1000, horizon=N, seed=123)
-for r, p2, p6 in rows:
-    tube = G.empirical_tube(sim, r)
-    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi - X| <= r] = {tube}   bound lemma6 {100 * p6:5.1f} %")
+for r in radii:
+    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi(k tau) - X(k)| <= r] = {G.empirical_tube(sim, r)}   lemma6 bound {pct(lemma6(r))} %")
 """),
     code("""
 import matplotlib.pyplot as plt
-rr = np.linspace(0.2, 2.5, 40)
-emp = [G.empirical_tube(sim, r).p for r in rr]
-b6 = []
-for r in rr:
-    try:
-        b6.append(G.lemma6_from_objects(system, cert, d, r, N, region=case.labels["Z"])["bound"].probability)
-    except ValueError:
-        b6.append(np.nan)
-b2 = [G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else np.nan for r in rr]
+rr = np.linspace(0.1, 2.5, 49)
 fig, ax = plt.subplots(figsize=(6, 3.5))
-ax.plot(rr, emp, "k-", label="Monte Carlo (1000 paths)")
-ax.plot(rr, b6, label="Theorem lemma6 bound (horizon)")
-ax.plot(rr, b2, label="Theorem lemma2 bound (pointwise)")
+ax.plot(rr, [G.empirical_tube(sim, r).p_hat for r in rr], "k-", label="Monte Carlo (1000 paths)")
+ax.plot(rr, [lemma6(r) for r in rr], label="Theorem lemma6 (whole horizon)")
+ax.plot(rr, [lemma2(r) for r in rr], label="Theorem lemma2 (pointwise)")
 ax.set_xlabel("inflation radius r"); ax.set_ylabel("probability"); ax.set_ylim(0, 1.02); ax.legend(); ax.grid(alpha=.3)
 """),
     code("""
-cons = all(G.empirical_tube(sim, r).hi >= (p6 if np.isfinite(p6) else 0) for r, _, p6 in rows)
-print("Monte Carlo consistent with every lemma6 bound:", cons)
+ok = all(G.empirical_tube(sim, r).hi >= np.nan_to_num(lemma6(r)) for r in radii)
+print("Monte Carlo consistent with every lemma6 bound:", ok)
+chk = G.empirical_check(sim, case.spec, case.labels, 1.0, lemma6(1.0))
+print("formula check consistent:", chk["consistent"])
 """, check=True),
 ]
 
