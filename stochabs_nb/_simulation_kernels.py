@@ -155,6 +155,8 @@ _KERNEL_SIG = types.void(
     types.float64[:, ::1],            # B (n, m)
     types.float64[:, :, ::1],         # sigmas (p, n, n)
     types.float64[:, ::1],            # sigma_sq_sum = sum_i sigma_i @ sigma_i (n, n) (Milstein)
+    types.boolean,                    # diag: every sigma_i diagonal (fast path)
+    types.float64[:, ::1],            # sdiag (p, n): the diagonals of the sigma_i
     types.int64,                      # scheme: 0 Euler-Maruyama, 1 Milstein
     types.float64[:, ::1],            # x0s (n_paths, n)
     types.int64,                      # n_samples N
@@ -192,7 +194,7 @@ _KERNEL_SIG = types.void(
 
 
 @nb.njit(_KERNEL_SIG, parallel=True, cache=True)
-def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, scheme, x0s, N, n_sub, dt, seed, first_path,
+def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
                        use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
                        letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
                        inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code):
@@ -303,6 +305,21 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, scheme, x0s, N, n_sub, d
                                 z, spare, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
                                 have = True
                             dw[i] = z * sqdt
+                    if diag:
+                        # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
+                        for r in range(n):
+                            g = 0.0
+                            for i in range(p):
+                                g += dw[i] * sdiag[i, r]
+                            if scheme == 1:
+                                x[r] += dx[r] + x[r] * (g + 0.5 * (g * g - dt * sig_sq[r, r]))
+                            else:
+                                x[r] += dx[r] + x[r] * g
+                        fine_idx += 1
+                        if store_fine:
+                            for j in range(n):
+                                fine_out[ip, fine_idx, j] = x[j]
+                        continue
                     # y = sum_i dW_i sigma_i x
                     for r in range(n):
                         acc = 0.0

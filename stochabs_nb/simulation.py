@@ -273,6 +273,8 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
     n_paths = x0s.shape[0]
     sig = _c(np.asarray(system.sigmas, dtype=np.float64).reshape(-1, n, n))
     sig_sq = _c(sum((s @ s for s in sig), np.zeros((n, n))))
+    diag = bool(all(np.count_nonzero(s - np.diag(np.diag(s))) == 0 for s in sig))
+    sdiag = _c(np.array([np.diag(s) for s in sig]).reshape(sig.shape[0], n))
     if getattr(system, "is_linear", False):
         A = _c(system.A, dtype=np.float64)
         B = _c(system.B, dtype=np.float64)
@@ -300,7 +302,7 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
     if use_dw and gdw.shape != (n_paths, n_fine, sig.shape[0]):
         raise ValueError(f"increments must have shape {(n_paths, n_fine, sig.shape[0])}, got {gdw.shape}.")
     k.closed_loop_kernel(
-        f, linear, A, B, sig, sig_sq, scheme_id, _c(x0s, dtype=np.float64), int(N), int(n_sub),
+        f, linear, A, B, sig, sig_sq, diag, sdiag, scheme_id, _c(x0s, dtype=np.float64), int(N), int(n_sub),
         float(dt), np.uint64(seed), 0, use_dw, gdw, int(mode), _c(u_seq, dtype=np.float64),
         _c(fb["inputs"], dtype=np.float64), float(fb["eta"]), fb["k_lo"], fb["shape"],
         fb["strides"], fb["l2s"], bool(fb["use_map"]), fb["letter"], fb["aut_delta"], fb["strategy"],

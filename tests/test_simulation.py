@@ -178,6 +178,25 @@ def test_kernel_matches_numpy_reference(name, scheme):
     np.testing.assert_array_equal(sim2.paths, sim.paths)
 
 
+@pytest.mark.parametrize("sigmas,scheme", [
+    ([[[0.2, 0.1], [0.1, 0.2]], [[0.05, -0.3], [-0.3, 0.05]]], "milstein"),   # commuting, not diagonal
+    ([[[0.2, 0.1], [0.0, 0.2]], [[0.0, 0.0], [0.3, 0.1]]], "auto"),            # non-commuting: Euler-Maruyama
+])
+def test_kernel_general_diffusion_matches_numpy(sigmas, scheme):
+    sig = np.array(sigmas)
+    s = LinearSystem([[-1.0, 2.0], [-2.0, -1.0]], [[0.0], [1.0]], sig, U=Box([-1], [1]), D=Box([-3, -3], [3, 3]))
+    u = np.array([[0.5], [-0.2]])
+    sim = simulate_inputs(s, u, np.array([1.0, -0.5]), 3, 0.5, seed=4, dt=0.01, scheme=scheme)
+    milstein = scheme == "milstein"
+    assert sim.scheme == ("milstein" if milstein else "euler-maruyama")
+    dW = gaussian_increments(4, 3, 2 * sim.n_sub, 2, sim.dt)
+    ref = _numpy_reference(s, sim.x0, u, sim.n_sub, sim.dt, dW, milstein)
+    np.testing.assert_allclose(sim.paths, ref, rtol=1e-10, atol=1e-12)
+    if not milstein:
+        with pytest.raises(ValueError, match="commuting"):
+            simulate_inputs(s, u, np.array([1.0, -0.5]), 3, 0.5, seed=4, scheme="milstein")
+
+
 def _exact_moments(A, B, sigmas, u, x0, T):
     n = A.shape[0]
 
