@@ -1,7 +1,8 @@
 """Real-browser test of the dashboard: Voila serves ``notebooks/00_dashboard.ipynb`` on localhost, headless Debian
 Chromium (driven by Playwright's Python API, ``executable_path=/usr/bin/chromium``) drags the epsilon slider, and the
 displayed state count, largest admissible eta and guarantee bound must equal what the Python API computes for the
-new epsilon.  A screenshot is kept (``$STOCHABS_ARTIFACTS`` or ``out/browser/``).
+new epsilon; then it clicks "Build and synthesise" and the displayed winning-region size must equal the API's.
+Screenshots are kept (``$STOCHABS_ARTIFACTS`` or ``out/browser/``).
 
 Skips, saying why, when chromium, Playwright or Voila is missing.  Install for CI::
 
@@ -120,7 +121,7 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
-            page = browser.new_page(viewport={"width": 1400, "height": 1300})
+            page = browser.new_page(viewport={"width": 1400, "height": 2300})
             page.goto(voila_url, timeout=120_000)
             page.wait_for_selector(".sab-n-states[data-value]", timeout=180_000)
             before = _settled(page, names)
@@ -142,6 +143,13 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
             page.screenshot(path=str(shots / "dashboard_after_epsilon.png"), full_page=True)
             slider_text = page.locator(".sab-ctl-epsilon .widget-readout").first.inner_text()
             n_text = _read(page, "n-states")[1]
+            # the button: build the abstraction of the new setting, synthesise, plot
+            page.locator("button.sab-build").first.click()
+            page.wait_for_selector(".sab-n-winning[data-value]", timeout=300_000)
+            n_winning = int(_read(page, "n-winning")[0])
+            page.wait_for_function("() => { const i = document.querySelectorAll('.sab-dashboard img'); "
+                                   "return i.length >= 3 && i[i.length - 1].naturalWidth > 0; }", timeout=60_000)
+            page.screenshot(path=str(shots / "dashboard_after_build.png"), full_page=True)
         finally:
             browser.close()
 
@@ -162,3 +170,5 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
     rows = {g["theorem"]: g["probability"] for g in expected["guarantees"]}
     assert float(after["prob-lemma2"]) == pytest.approx(rows["lemma2"], rel=1e-9)
     assert (shots / "dashboard_after_epsilon.png").stat().st_size > 10_000
+    built = widgets.build_and_synthesize(dash.system, d, dash.spec, dash.labels, dash.x0, mu=p.mu, n_paths=0)
+    assert n_winning == built.n_winning
