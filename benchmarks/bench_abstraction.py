@@ -7,10 +7,12 @@ Run as ``python benchmarks/bench_abstraction.py [--runs N] [--quick]``.
 * Pendulum, 609^2 = 370881 states x 7 inputs, tau = 3 (Dormand--Prince 5(4) with error
   control, local tolerance 1e-3 eta); target <= 10 s on 2 cores.
 * The straightforward vectorised NumPy implementation of ``tests/reference_abstraction.py``
-  timed in the same run: for the DC motor the whole grid; for the pendulum a vectorised
-  fixed-step RK4 whose step count is the smallest power of two giving the same accuracy as
-  the Numba build (checked against solve_ivp DOP853 on sample points), timed on a subset of
-  the pairs and scaled linearly to the full grid (said in the output).
+  timed in the same run: for the DC motor the whole grid; for the pendulum (a) a vectorised
+  fixed-step RK4 whose step count is the smallest power of two with an error at most the
+  Numba kernel's actual error (both against solve_ivp DOP853, rtol 1e-12, on 64 sample
+  points), and (b) the same Dormand--Prince 5(4) with the same per-step
+  tolerance vectorised over the trajectories; both timed on a subset of the pairs and scaled
+  linearly to the full grid (said in the output).
 * Pessoa's published times (17278 s and 148.092 s, the paper's 2 GHz Core i7 laptop: a
   different machine) for reference.
 
@@ -36,7 +38,7 @@ import numba  # noqa: E402
 
 import reference_abstraction as ref  # noqa: E402
 from stochabs_nb import cases  # noqa: E402
-from stochabs_nb.abstraction import PAPER_GRIDS, abstract, drift_into  # noqa: E402
+from stochabs_nb.abstraction import PAPER_GRIDS, abstract, drift_into, flow_points  # noqa: E402
 
 
 def _median_time(fn, runs):
@@ -70,7 +72,12 @@ def bench_dc_motor(runs):
           f"{'met' if med <= 0.5 else 'NOT met'}")
     print(f"  numpy  median {med_np:.3f} s   runs {np.round(ts_np, 3).tolist()}   (vectorised reference, "
           "identical table)")
-    print(f"  speed-up vs NumPy: {med_np / med:.1f}x   (>= 10x required: {'met' if med_np / med >= 10 else 'NOT met'})")
+    print(f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "
+          f"{'met' if med_np / med >= 10 else 'NOT met'})")
+    print(f"  numpy  Dormand-Prince 5(4), same tolerance, vectorised over trajectories, timed on {n_dp:,} pairs: "
+          f"median {med_dp:.3f} s, scaled x{scale2:.1f} to {med_dp_full:.2f} s")
+    print(f"  speed-up vs NumPy Dormand-Prince: {med_dp_full / med:.1f}x   (>= 10x required: "
+          f"{'met' if med_dp_full / med >= 10 else 'NOT met'})")
     print(f"  speed-up vs Pessoa's published {pessoa:g} s: {pessoa / med:,.0f}x (different hardware)")
     return med, med_np
 
@@ -87,8 +94,9 @@ def bench_pendulum(runs, quick=False):
     rng = np.random.default_rng(0)
     Xs = sysm.D.sample(64, rng)
     Us = rng.choice(m.inputs[:, 0], size=(64, 1))
-    Yt = ref.ivp_flow(sysm, Xs, Us, g["tau"])
-    target = m.max_integration_error
+    Yt = ref.ivp_flow(sysm, Xs, Us, g["tau"], rtol=1e-12, atol=1e-14)
+    Yk = flow_points(sysm, g["tau"], Xs, Us, rtol=1e-3, eta=eta)[0]
+    target = float(np.max(np.abs(Yk - Yt)))  # the kernel's actual error on the same points
     steps = 16
     while True:
         e = float(np.max(np.abs(ref.rk4_flow(sysm, Xs, Us, g["tau"], steps) - Yt)))
@@ -106,6 +114,13 @@ def bench_pendulum(runs, quick=False):
     med_sub, ts_sub, _ = _median_time(numpy_run, runs)
     scale = X.shape[0] / n_sub
     med_np = med_sub * scale
+    # the same algorithm in NumPy: Dormand-Prince 5(4), same per-step tolerance, vectorised over trajectories
+    n_dp = min(X.shape[0], 20_000)
+    sub2 = sub[:n_dp]
+    med_dp, _, _ = _median_time(lambda: m.grid.nearest(ref.dp45_numpy(sysm, X[sub2], U[sub2], g["tau"], 1e-3 * eta,
+                                                                     0.1)[0]), runs)
+    scale2 = X.shape[0] / n_dp
+    med_dp_full = med_dp * scale2
     pessoa = case.published["abstraction_time_s"]
     print(f"Pendulum  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={eta}), Dormand-Prince 5(4), "
           f"local tol 1e-3 eta, drift {kind}")
@@ -113,9 +128,14 @@ def bench_pendulum(runs, quick=False):
           f"{'met' if med <= 10 else 'NOT met'}")
     print(f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
           "(soundness needs <= 0.5 eta)")
-    print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= {target:.2g} on 64 solve_ivp checks), timed on "
+    print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp checks), timed on "
           f"{n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to {med_np:.2f} s")
-    print(f"  speed-up vs NumPy: {med_np / med:.1f}x   (>= 10x required: {'met' if med_np / med >= 10 else 'NOT met'})")
+    print(f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "
+          f"{'met' if med_np / med >= 10 else 'NOT met'})")
+    print(f"  numpy  Dormand-Prince 5(4), same tolerance, vectorised over trajectories, timed on {n_dp:,} pairs: "
+          f"median {med_dp:.3f} s, scaled x{scale2:.1f} to {med_dp_full:.2f} s")
+    print(f"  speed-up vs NumPy Dormand-Prince: {med_dp_full / med:.1f}x   (>= 10x required: "
+          f"{'met' if med_dp_full / med >= 10 else 'NOT met'})")
     print(f"  speed-up vs Pessoa's published {pessoa:g} s: {pessoa / med:,.0f}x (different hardware)")
     return med, med_np
 

@@ -23,8 +23,11 @@ but Numba keys such a specialisation on the identity of the dispatcher object, s
 on-disk cache never hits in a new process (measured: ``cache_misses`` on every run, 4-6 s
 of compilation each time).  With the explicit function type the kernel is compiled once,
 cached on disk, and reused for every drift; only the small ``f_into`` is compiled per
-process.  The indirect call costs about 4 ns per evaluation compared with an inlined
-call.  The function type is built in :func:`drift_signature`.
+process.  The indirect call costs about 4 ns per evaluation compared with an inlined call
+in a bare Euler loop, and nothing measurable inside the Dormand--Prince kernel (3.56 vs
+3.53 us per pendulum trajectory on one core).  A closure factory (one kernel per drift)
+would not help either: closures are never cached across processes.  The function type is
+built in :func:`drift_signature`.
 """
 from __future__ import annotations
 
@@ -297,7 +300,6 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
     rejected = False
     nonfinite = 0
     saw_nonfinite = False
-    facold = 1e-4
     hmin = 1e-13 * tau
     while t < tau:
         last = False
@@ -347,19 +349,20 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
                     big = abs(y[i])
             if big > escape:
                 return ST_ESCAPED, errsum, steps
-            # PI step-size control (Hairer & Wanner's DOPRI5: beta = 0.04, safety 0.9)
-            en = err / atol
-            fac11 = en ** 0.17
-            fac = fac11 / facold ** 0.04
-            fac = fac / 0.9
-            if fac < 0.1:
-                fac = 0.1
-            if fac > 5.0:
+            # step-size control h_new = h * 0.9 (atol / err)^(1/4) in [h / 5, 5 h]; the 1/4 power
+            # (two square roots) instead of 1/5 keeps pow() out of the loop (measured: the
+            # pendulum build 15% faster for 5% more steps)
+            if err * 625.0 < atol * 0.6561:
                 fac = 5.0
-            hn = h / fac
+            else:
+                fac = 0.9 * math.sqrt(math.sqrt(atol / err))
+                if fac > 5.0:
+                    fac = 5.0
+            if fac < 0.2:
+                fac = 0.2
+            hn = h * fac
             if rejected and hn > h:
                 hn = h
-            facold = en if en > 1e-4 else 1e-4
             rejected = False
             nonfinite = 0
             h = hn
@@ -373,11 +376,10 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
                     return ST_NAN, errsum, steps
                 h = h * 0.1
             else:
-                fac11 = (err / atol) ** 0.17
-                fac = fac11 / 0.9
-                if fac > 5.0:
-                    fac = 5.0
-                h = h / fac
+                fac = 0.9 * math.sqrt(math.sqrt(atol / err))
+                if fac < 0.2:
+                    fac = 0.2
+                h = h * fac
             rejected = True
     for i in range(n):
         if not math.isfinite(k1[i]):

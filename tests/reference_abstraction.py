@@ -138,3 +138,54 @@ def ball_rows(grid, Y, R):
 def default_radius(eta):
     """Radius of the ``"all"`` rows for an exact flow: ``eta`` with the grid tolerance."""
     return eta * (1.0 + GRID_TOL)
+
+
+_DP_A = (
+    (),
+    (1 / 5,),
+    (3 / 40, 9 / 40),
+    (44 / 45, -56 / 15, 32 / 9),
+    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+)
+_DP_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+
+def dp45_numpy(system, X, U, tau, atol, h0):
+    """Dormand--Prince 5(4) with per-trajectory error control, vectorised over the trajectories.
+
+    The straightforward NumPy port of the toolkit's kernel (same tableau, same acceptance
+    test ``err <= atol`` per step, elementary step-size control): every iteration advances
+    all unfinished trajectories by one trial step of their own size.  Returns ``(Y, err_sum)``.
+    """
+    Y = np.array(X, dtype=float)
+    U = np.broadcast_to(np.atleast_2d(np.asarray(U, dtype=float)), (Y.shape[0], system.m))
+    P = Y.shape[0]
+    f = system.drift_batch
+    t = np.zeros(P)
+    h = np.full(P, float(h0))
+    K1 = f(Y, U)
+    E = np.zeros(P)
+    act = np.arange(P)
+    while act.size:
+        y, u, k1 = Y[act], U[act], K1[act]
+        hh = np.minimum(h[act], tau - t[act])[:, None]
+        ks = [k1]
+        for row in _DP_A[1:]:
+            yt = y + hh * sum(a * kk for a, kk in zip(row, ks) if a != 0.0)
+            ks.append(f(yt, u))
+        ynew = yt  # the last row is the 5th-order solution, ks[6] = f(ynew)
+        err = np.max(np.abs(hh * sum(e * kk for e, kk in zip(_DP_E, ks) if e != 0.0)), axis=1)
+        ok = err <= atol
+        idx = act[ok]
+        Y[idx] = ynew[ok]
+        K1[idx] = ks[6][ok]
+        t[idx] = t[idx] + hh[ok, 0]
+        E[idx] += err[ok]
+        with np.errstate(divide="ignore"):
+            fac = np.where(err > 0, 0.9 * (atol / err) ** 0.2, 5.0)
+        h[act] = hh[:, 0] * np.clip(fac, 0.2, 5.0)
+        done = t[act] >= tau * (1 - 1e-15)
+        act = act[~done]
+    return Y, E
