@@ -3,13 +3,15 @@
 Pendulum (eq `example`): 10,000 paths x 1,000 fine steps (10 sampling intervals of tau = 3 s,
 dt = tau/100), Milstein (commuting diffusion) and Euler--Maruyama, against a vectorised NumPy
 Euler--Maruyama timed in the same run.  Target: <= 2 s on 2 cores.  Medians of >= 3 runs after a
-warm-up (compilation / cache load excluded).
+warm-up (compilation / cache load excluded), the NumPy baseline timed in the same
+interleaved rounds (so that changes of machine load affect both alike).
 
 Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2]``
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -35,13 +37,16 @@ def numpy_em(system, u_seq, x0, n_paths, n_sub, dt, rng):
     return out
 
 
-def _median(fn, repeats):
-    ts = []
+def _interleaved(fns: dict, repeats: int) -> dict:
+    """Time every function ``repeats`` times in interleaved rounds (A B C A B C ...), so that a change of
+    machine load hits all of them alike; returns ``{name: [seconds, ...]}``."""
+    out = {k: [] for k in fns}
     for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), ts
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            out[k].append(time.perf_counter() - t)
+    return out
 
 
 def main(argv=None):
@@ -60,24 +65,34 @@ def main(argv=None):
     u_seq = rng.choice(s.input_grid(0.5).ravel(), size=(a.intervals, 1))
     dt = tau / 100
     n_fine = a.intervals * 100
-    runs = {}
+    fns = {}
     for scheme in ("milstein", "euler"):
         for store in (False, True):
-            f = lambda: simulate_inputs(s, u_seq, x0, a.paths, tau, seed=1, dt=dt, scheme=scheme,  # noqa: E731
-                                        store_fine=store)
-            f()  # warm-up: compile / load the cache, first-touch allocation
-            runs[(scheme, store)] = _median(f, a.repeats)
-    g = lambda: numpy_em(s, u_seq, x0, a.paths, 100, dt, np.random.default_rng(1))  # noqa: E731
-    g()
-    t_np, ts_np = _median(g, max(3, a.repeats // 2))
-    print(f"pendulum: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}")
-    print(f"  NumPy vectorised Euler-Maruyama: median {t_np:.3f} s  (runs: {', '.join(f'{t:.3f}' for t in ts_np)})")
-    for (scheme, store), (t, ts) in runs.items():
+            fns[(scheme, store)] = (lambda sc=scheme, st=store: simulate_inputs(
+                s, u_seq, x0, a.paths, tau, seed=1, dt=dt, scheme=sc, store_fine=st))
+    fns["numpy"] = lambda: numpy_em(s, u_seq, x0, a.paths, 100, dt, np.random.default_rng(1))
+    for fn in fns.values():
+        fn()  # warm-up: compile / load the Numba cache, first-touch allocation
+    times = _interleaved(fns, max(3, a.repeats))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    t_np = med["numpy"]
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # pragma: no cover
+        load = float("nan")
+    print(f"pendulum: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}, "
+          f"{os.cpu_count()} CPUs, load average {load:.2f}")
+    print(f"  NumPy vectorised Euler-Maruyama: median {t_np:.3f} s, min {min(times['numpy']):.3f} s")
+    runs = {}
+    for key in [k for k in fns if k != "numpy"]:
+        scheme, store = key
+        t = med[key]
+        runs[key] = t
         ok = "OK" if t <= a.target else "SLOW"
-        print(f"  numba {scheme:8s} store_fine={str(store):5s}: median {t:.3f} s, {t_np / t:6.1f}x NumPy, "
-              f"{a.paths * n_fine / t / 1e6:6.1f} M path-steps/s  [{ok} vs {a.target:g} s]  "
-              f"(runs: {', '.join(f'{x:.3f}' for x in ts)})")
-    t_main = runs[("milstein", False)][0]
+        print(f"  numba {scheme:8s} store_fine={str(store):5s}: median {t:.3f} s (min {min(times[key]):.3f}), "
+              f"{t_np / t:5.2f}x NumPy (min/min {min(times['numpy']) / min(times[key]):5.2f}x), "
+              f"{a.paths * n_fine / t / 1e6:6.1f} M path-steps/s  [{ok} vs {a.target:g} s]")
+    t_main = runs[("milstein", False)]
     return 0 if t_main <= a.target else 1
 
 

@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
-from typing import Callable, Mapping, Optional, Sequence
+from dataclasses import dataclass
+from typing import Callable, Mapping, Optional
 
 import numpy as np
 
-from .sets import Box, BoxUnion, as_set
+from .sets import as_set
 
 __all__ = [
     "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
@@ -536,8 +536,16 @@ class MCEstimate:
 
     @property
     def margin(self) -> float:
-        """Distance from the estimate down to the lower end of the interval."""
-        return self.p_hat - self.lo
+        """Confidence margin above the estimate, ``hi - p_hat``.
+
+        ``p_hat >= bound - margin`` is ``bound <= hi``: the data do not reject (at level
+        ``(1 - confidence)/2``) that the true probability is at least ``bound``.
+        """
+        return self.hi - self.p_hat
+
+    def consistent_with_lower_bound(self, bound: float) -> bool:
+        """Whether a claimed lower bound on the probability is compatible with the estimate (``bound <= hi``)."""
+        return bool(self.hi >= float(bound))
 
     def __str__(self) -> str:
         return (f"{100 * self.p_hat:.1f}% ({self.k}/{self.n}; {100 * self.confidence:g}% CP interval "
@@ -741,7 +749,7 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
         est = tube
     else:
         est = formula
-    out["consistent"] = bool(est.hi >= bound)
+    out["consistent"] = est.consistent_with_lower_bound(bound)
     lines.append(f"  bound: >= {100 * bound:.1f}%  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
                  f"(upper CP end {100 * est.hi:.1f}%)")
     if out["flagged"]:

@@ -21,11 +21,12 @@ seed gives bit-identical paths on every run and for every Numba thread count.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from types import MappingProxyType
+from typing import Mapping, Optional
 
 import numpy as np
 
-from .sets import Box, BoxUnion, as_set
+from .sets import as_set
 
 __all__ = ["Simulation", "simulate", "simulate_inputs", "gaussian_increments", "estimate_memory",
            "DEFAULT_MEMORY_BUDGET", "choose_substeps", "REFINEMENTS"]
@@ -96,7 +97,7 @@ class Simulation:
     samples: np.ndarray
     inputs: np.ndarray
     input_indices: np.ndarray
-    abstract_run: Optional[dict]
+    abstract_run: Optional[Mapping]
     abstract_states: Optional[np.ndarray]
     aut_states: Optional[np.ndarray]
     flag_step: np.ndarray
@@ -109,7 +110,7 @@ class Simulation:
     n_sub: int
     x0: np.ndarray
     system_name: str = ""
-    meta: dict = field(default_factory=dict)
+    meta: Mapping = field(default_factory=dict)
 
     @property
     def n_paths(self) -> int:
@@ -426,7 +427,7 @@ class _NoiseFree:
 def _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine, meta=None):
     t_samples = np.arange(N + 1) * float(tau)
     t_fine = np.arange(N * n_sub + 1) * dt if store_fine else None
-    meta = dict(meta or {})
+    meta = MappingProxyType(dict(meta or {}))
     feedback = refinement == "feedback"
     return Simulation(
         t_fine=_ro(t_fine), paths=_ro(out["fine"]), t_samples=_ro(t_samples), samples=_ro(out["samples"]),
@@ -547,8 +548,8 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
                              "choose a shorter horizon or another x0.")
         u_seq = inputs[uidx]
         points = model.grid.points(states)
-        abstract = {"states": _ro(states.copy()), "input_indices": _ro(uidx.copy()),
-                    "aut_states": _ro(np.asarray(auts)[:N + 1].copy()), "points": _ro(points)}
+        abstract = MappingProxyType({"states": _ro(states.copy()), "input_indices": _ro(uidx.copy()),
+                                     "aut_states": _ro(np.asarray(auts)[:N + 1].copy()), "points": _ro(points)})
         out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, 0, u_seq, None, store_fine, increments)
         out["uidx"] = np.broadcast_to(uidx, (x0s.shape[0], N)).copy()
         return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine)

@@ -9,7 +9,6 @@ from scipy.stats import binomtest
 
 from stochabs_nb import cases
 from stochabs_nb import guarantees as G
-from stochabs_nb.sets import Box
 from stochabs_nb.simulation import simulate, simulate_inputs
 
 from test_simulation import StandIn
@@ -183,7 +182,7 @@ def test_lemma5_monte_carlo_dc_motor(bisim):
     est = G.empirical_tube(sim, e, reference=ref)
     bound = 1 - bisim.sqrt_phi_diag(x0) / e
     assert 0.2 < bound < 0.5
-    assert est.p_hat >= bound - est.margin
+    assert est.p_hat >= bound - est.margin and est.consistent_with_lower_bound(bound)
     phis = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).mean() for k in range(N + 1)])
     se = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).std() for k in range(N + 1)]) / np.sqrt(n)
     assert np.all(phis <= phis[0] + 4 * se + 1e-12)

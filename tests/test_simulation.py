@@ -290,6 +290,8 @@ def test_abstract_run_mode(pend):
     assert sim.tube_deviation().shape == (20,)
     with pytest.raises(ValueError):
         sim.samples[0, 0, 0] = 1.0
+    with pytest.raises(TypeError):
+        sim.abstract_run["states"] = None
 
 
 def test_feedback_mode_lookups(motor):
