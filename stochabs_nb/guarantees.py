@@ -33,7 +33,8 @@ __all__ = [
     "precision_bisim_cond0", "BisimulationFunction", "lemma5_bisimulation_function", "lemma5_bound",
     "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
     "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
-    "empirical_tube", "empirical_formula", "empirical_check", "lemma6_from_objects", "case_rows",
+    "empirical_tube", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
+    "lemma6_from_objects", "case_rows",
 ]
 
 CONVENTIONS = ("sound", "paper")
@@ -756,6 +757,58 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
         lines.append(f"  {out['flagged']} paths left D / the winning region (the bound assumes they stay).")
     out["report"] = "\n".join(lines)
     return out
+
+
+def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
+    """Monte Carlo check of Theorem `lemma2`: ``P{xi(k* tau) in W^e}`` at the first step ``k*`` the abstract run is in ``W``.
+
+    Needs the abstract-run refinement (one deterministic abstract run, so ``k*`` is not random).
+    Returns ``{"step": k*, "estimate": MCEstimate}`` (``step`` is ``None`` when the run never visits ``W``).
+    """
+    if sim.abstract_run is None:
+        raise ValueError("Theorem lemma2's check needs refinement='abstract-run' (a fixed visiting time k*).")
+    reg = as_set(region, "region")
+    inside = np.asarray(reg.contains(sim.abstract_run["points"], 1e-12))
+    if not inside.any():
+        return {"step": None, "estimate": None}
+    k = int(np.argmax(inside))
+    hit = np.asarray(reg.inflate(float(e)).contains(sim.samples[:, k], 1e-12))
+    return {"step": k, "estimate": mc_estimate(hit, confidence)}
+
+
+def case_empirical_check(case, sim, convention: str = "sound", confidence: float = 0.95) -> dict:
+    """The case study's bounds (:func:`case_rows`) next to Monte Carlo estimates on a simulated closed loop.
+
+    Theorem `lemma6` (the case's inflation over the simulated horizon; the bound is for the paper's
+    horizon ``N`` and is only compared when ``sim.horizon <= N``, a shorter horizon having a larger
+    probability) and, for the pendulum, Theorem `lemma2` for ``<>W1^{0.28}``.  Theorem `lemma5` is
+    for ``U = {0}`` and is not compared with a controlled closed loop.  Returns
+    ``{"rows": [...], "report": str}``.
+    """
+    check_convention(convention)
+    rows = case_rows(case, convention)
+    p = case.params
+    out, lines = [], [f"{case.name}: bounds ({convention} convention) next to Monte Carlo estimates, {sim!r}"]
+    r6 = float(p.get("inflation_lemma6", p.get("inflation", 0.0)))
+    b6 = next((r["computed"] for r in rows if r["quantity"].startswith(f"P[phi^{r6:g}] over") and
+               r["quantity"].endswith("(Thm lemma6)")), None)
+    if b6 is not None:
+        chk = empirical_check(sim, case.spec, case.labels, r6, b6 if sim.horizon <= int(p["horizon_steps"]) else 0.0,
+                              confidence)
+        out.append({"theorem": "lemma6", "inflation": r6, "bound": b6, **chk})
+        lines.append(chk["report"])
+    if case.name == "pendulum" and sim.abstract_run is not None:
+        e2 = float(p["inflation_lemma2"])
+        b2 = next((r["computed"] for r in rows if "(Thm lemma2)" in r["quantity"]), None)
+        res = empirical_lemma2(sim, case.labels["W1"], e2, confidence)
+        if res["estimate"] is not None and b2 is not None:
+            est = res["estimate"]
+            ok = est.consistent_with_lower_bound(b2)
+            out.append({"theorem": "lemma2", "inflation": e2, "bound": b2, "step": res["step"], "estimate": est,
+                        "consistent": ok})
+            lines.append(f"  Thm lemma2: P[xi(k* tau) in W1^{e2:g}] at k* = {res['step']} ~ {est}; bound >= "
+                         f"{100 * b2:.1f}% -> {'consistent' if ok else 'VIOLATED'}")
+    return {"rows": out, "report": "\n".join(lines)}
 
 
 # ================================================================================================

@@ -350,6 +350,19 @@ def test_real_controller_closed_loop(name, eta):
     chk = G.empirical_check(sim, c.spec, c.labels, r, 0.5)
     assert chk["abstract_prefix_satisfies"] and chk["consistent"]
     assert chk["formula"].p_hat >= chk["tube"].p_hat - 1e-12   # tube within r of a satisfying run => phi^r
+    # the case's own bounds (both conventions) next to the estimates
+    for conv in ("paper", "sound"):
+        rep = G.case_empirical_check(c, sim, conv)
+        assert rep["rows"] and all(r["consistent"] for r in rep["rows"])
+        assert f"{100 * rep['rows'][0]['bound']:.1f}%" in rep["report"]
+    if name == "pendulum":
+        l2 = G.empirical_lemma2(sim, c.labels["W1"], 0.28)
+        k = l2["step"]
+        assert c.labels["W1"].contains(sim.abstract_run["points"][k]) and not np.any(
+            c.labels["W1"].contains(sim.abstract_run["points"][:k]))
+        assert l2["estimate"].p_hat == np.mean(c.labels["W1"].inflate(0.28).contains(sim.samples[:, k]))
+        assert l2["estimate"].consistent_with_lower_bound(G.lemma2_probability(0.085, 0.28))
+        assert any(r["theorem"] == "lemma2" for r in G.case_empirical_check(c, sim, "paper")["rows"])
     # feedback refinement: the looked-up inputs are the controller's
     fb = simulate(s, ctl, c.x0, 50, N, refinement="feedback", seed=31, store_fine=False)
     ok = ~fb.flagged
