@@ -33,7 +33,7 @@ __all__ = [
     "precision_bisim_cond0", "BisimulationFunction", "lemma5_bisimulation_function", "lemma5_bound",
     "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
     "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
-    "empirical_tube", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
+    "empirical_tube", "empirical_min_inflation", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
     "lemma6_from_objects", "case_rows",
 ]
 
@@ -724,6 +724,18 @@ def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> M
     return mc_estimate(d <= float(r), confidence)
 
 
+def empirical_min_inflation(sim, p: float, reference=None) -> float:
+    """Smallest ``r`` with empirical ``P{sup_k ||xi(k tau) - X(k)|| <= r} >= p`` (the empirical ``p``-quantile).
+
+    The Monte Carlo counterpart of :func:`lemma6_min_inflation` / :func:`lemma5_min_inflation`.
+    """
+    p = _prob(p)
+    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
+    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
+    d = np.sort(d)
+    return float(d[min(d.size - 1, int(math.ceil(p * d.size)) - 1)])
+
+
 def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95) -> MCEstimate:
     """Monte Carlo estimate of the probability that the sampled closed-loop traces satisfy ``spec^r`` (LTLf)."""
     return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
@@ -747,6 +759,10 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
         out.update(tube=tube, abstract_prefix_satisfies=prefix_ok)
         lines.append(f"  P[sup_k ||xi(k tau) - X(k)|| <= {r:g}] ~ {tube}")
         lines.append(f"  abstract run prefix satisfies {spec}: {prefix_ok}")
+        if 0 < bound < 1:
+            q = empirical_min_inflation(sim, bound)
+            out["empirical_min_inflation"] = q
+            lines.append(f"  empirical: {100 * bound:.1f}% of the paths stay within {q:.4g} of X(k) (bound's radius {r:g})")
         est = tube
     else:
         est = formula

@@ -349,6 +349,9 @@ def test_real_controller_closed_loop(name, eta):
     r = float(p.get("inflation_lemma6", p.get("inflation")))
     chk = G.empirical_check(sim, c.spec, c.labels, r, 0.5)
     assert chk["abstract_prefix_satisfies"] and chk["consistent"]
+    q = chk["empirical_min_inflation"]
+    dev = sim.tube_deviation()
+    assert np.mean(dev <= q) >= 0.5 and np.mean(dev < q) < 0.5
     assert chk["formula"].p_hat >= chk["tube"].p_hat - 1e-12   # tube within r of a satisfying run => phi^r
     # the case's own bounds (both conventions) next to the estimates
     for conv in ("paper", "sound"):
