@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Callable, Mapping, Optional
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -34,6 +34,7 @@ __all__ = [
     "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
     "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
     "empirical_tube", "empirical_min_inflation", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
+    "CaseCheck", "case_check",
     "lemma6_from_objects", "case_rows",
 ]
 
@@ -825,6 +826,37 @@ def case_empirical_check(case, sim, convention: str = "sound", confidence: float
             lines.append(f"  Thm lemma2: P[xi(k* tau) in W1^{e2:g}] at k* = {res['step']} ~ {est}; bound >= "
                          f"{100 * b2:.1f}% -> {'consistent' if ok else 'VIOLATED'}")
     return {"rows": out, "report": "\n".join(lines)}
+
+
+@dataclass(frozen=True)
+class CaseCheck:
+    """Result of :func:`case_check`: the per-convention comparisons and the simulation they used."""
+
+    case: str
+    checks: Mapping
+    simulation: object
+
+    def format(self) -> str:
+        return "\n".join(c["report"] for c in self.checks.values())
+
+    def __str__(self) -> str:
+        return self.format()
+
+
+def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Optional[int] = None,
+               conventions: Sequence[str] = ("paper", "sound"), confidence: float = 0.95) -> CaseCheck:
+    """Simulate the refined controller (abstract-run, the paper's unique input signal) and compare the case's
+    bounds (Theorems `lemma6`, `lemma2`) with Monte Carlo estimates, in each convention.
+
+    ``horizon`` defaults to the paper's ``N`` (pendulum 9: ``{0, 3, ..., 27}``; DC motor 100).
+    """
+    from .simulation import simulate
+
+    N = int(case.params["horizon_steps"]) if horizon is None else int(horizon)
+    sim = simulate(case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed,
+                   store_fine=False)
+    checks = {conv: case_empirical_check(case, sim, conv, confidence) for conv in conventions}
+    return CaseCheck(case.name, checks, sim)
 
 
 # ================================================================================================

@@ -358,6 +358,9 @@ def test_real_controller_closed_loop(name, eta):
         rep = G.case_empirical_check(c, sim, conv)
         assert rep["rows"] and all(r["consistent"] for r in rep["rows"])
         assert f"{100 * rep['rows'][0]['bound']:.1f}%" in rep["report"]
+    cc = G.case_check(c, ctl, seed=5, n_paths=100)
+    assert cc.simulation.horizon == N and set(cc.checks) == {"paper", "sound"}
+    assert "paper convention" in str(cc) and "sound convention" in cc.format()
     if name == "pendulum":
         l2 = G.empirical_lemma2(sim, c.labels["W1"], 0.28)
         k = l2["step"]
