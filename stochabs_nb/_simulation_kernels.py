@@ -203,7 +203,8 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
     Flag codes (first event per path, at sampling index ``flag_step``): 1 = the state left the
     domain (outside the bounding box of D / off the grid), 2 = outside the winning region
     (strategy -1), 3 = the specification automaton rejected (aut_delta -1).  After a flag the
-    last input is held.
+    simulation goes on "best effort": a rejected letter leaves the automaton in its last state, the
+    strategy is used wherever it is defined, and the last input is held elsewhere.
     """
     n_paths = x0s.shape[0]
     n = x0s.shape[1]
@@ -249,15 +250,18 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
                         flag_code[ip] = 1
                     aut_out[ip, k] = -1
                 else:
-                    if q_aut >= 0:
-                        q_aut = aut_delta[q_aut, letter[s]]
-                    aut_out[ip, k] = q_aut
-                    if q_aut < 0:
+                    q_new = aut_delta[q_aut, letter[s]]
+                    if q_new < 0:
+                        # the specification automaton rejects: record it, keep the last automaton state
+                        aut_out[ip, k] = -1
                         if not flagged:
                             flagged = True
                             flag_step[ip] = k
                             flag_code[ip] = 3
-                    elif k < N:
+                    else:
+                        q_aut = q_new
+                        aut_out[ip, k] = q_aut
+                    if k < N:
                         ui = strategy[q_aut, s]
                         if ui < 0:
                             if not flagged:

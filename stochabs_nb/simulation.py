@@ -82,7 +82,9 @@ class Simulation:
         Per-path quantised states and automaton states (``"feedback"`` mode).
     flag_step, flag_code : (n_paths,) int arrays
         First sampling index at which the path left the domain (1), the winning region (2) or was
-        rejected by the automaton (3); -1 / 0 when it never did.
+        rejected by the automaton (3); -1 / 0 when it never did.  After a flag the feedback goes on
+        best effort (automaton kept in its last state, strategy where defined, else the last input
+        held); ``aut_states`` is -1 at rejected steps.
     seed : int
         The seed actually used (drawn and recorded when ``seed=None``).
     refinement, scheme : str

@@ -409,3 +409,22 @@ def test_milstein_strong_order_on_geometric_brownian_motion():
     assert errs["milstein"][0] / errs["milstein"][1] > 3.0
     assert 1.4 < errs["euler"][0] / errs["euler"][1] < 2.9
     assert errs["milstein"][1] < 0.5 * errs["euler"][1]
+
+
+def test_automaton_rejection_is_flagged_and_feedback_goes_on(motor):
+    c, base = motor
+    ctl = StandIn(c.system, 0.01, 0.1, np.linspace(-0.5, 0.5, 11), np.array([4.75, 0.0]))
+    pts = ctl.model.grid.points()
+    ctl.letter_of_state = (pts[:, 0] > 0).astype(np.int64)     # one proposition: "x1 > 0"
+    ctl.aut_delta = np.array([[0, -1]], np.int64)                # G !p: rejects on entering x1 > 0
+    sim = simulate(c.system, ctl, c.x0, 8, 60, refinement="feedback", seed=2)
+    assert np.all(sim.flag_code == 3)
+    for i in range(8):
+        k = sim.flag_step[i]
+        assert sim.samples[i, k, 0] > -0.05 and sim.aut_states[i, k] == -1
+        assert np.all(sim.aut_states[i, :k] == 0)
+        # best effort after the rejection: the automaton stays in state 0, the strategy is still used
+        for j in range(k, 60):
+            s = sim.abstract_states[i, j]
+            if s >= 0:
+                assert sim.input_indices[i, j] == ctl.strategy[0, s]
