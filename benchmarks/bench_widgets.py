@@ -34,6 +34,19 @@ from stochabs_nb.widgets import dashboard
 d = dashboard(case=CASE)
 assert d.state.get("ok"), d.state
 print("READY", time.perf_counter() - t0)
+d.flush()  # let the debounced plot thread finish before the interpreter exits
+"""
+
+# start, then one press of the button at a coarse setting (Numba kernels: compiled, or loaded from the cache)
+_BUILD_SNIPPET = r"""
+import time
+t0 = time.perf_counter()
+from stochabs_nb.widgets import dashboard
+d = dashboard(case="dc-motor", epsilon=1.5, tau=0.02)
+res = d.build(n_paths=5)
+assert res is not None, d.build_out.value
+print("BUILT", time.perf_counter() - t0)
+d.flush()
 """
 
 
@@ -69,10 +82,10 @@ def _env(cache_dir: str) -> dict:
     return env
 
 
-def start_process(case: str, cache_dir: str) -> float:
+def start_process(case: str, cache_dir: str, snippet: str = _START_SNIPPET) -> float:
     """Wall seconds for a fresh ``python`` process to import the package and build the dashboard."""
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", _START_SNIPPET.replace("CASE", repr(case))], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-c", snippet.replace("CASE", repr(case))], cwd=ROOT,
                        env=_env(cache_dir), capture_output=True, text=True, timeout=600)
     wall = time.perf_counter() - t
     if r.returncode != 0:
@@ -104,7 +117,10 @@ def startup(case: str = "dc-motor") -> dict:
         first = start_process(case, cache)
         second = start_process(case, cache)
         kernel = start_kernel(case, cache)
-    return {"first_process_s": first, "second_process_s": second, "second_kernel_s": kernel}
+        build_first = start_process(case, cache, _BUILD_SNIPPET)
+        build_second = start_process(case, cache, _BUILD_SNIPPET)
+    return {"first_process_s": first, "second_process_s": second, "second_kernel_s": kernel,
+            "first_start_and_build_s": build_first, "second_start_and_build_s": build_second}
 
 
 def main(argv=None) -> int:
@@ -128,6 +144,8 @@ def main(argv=None) -> int:
         print(f"start-up: first {st['first_process_s']:.1f} s, second {st['second_process_s']:.1f} s (process), "
               f"{st['second_kernel_s']:.1f} s (fresh kernel) (target < {START_TARGET_S:.0f} s) "
               f"{'OK' if good else 'MISSED'}")
+        print(f"start + first build (coarse DC motor): {st['first_start_and_build_s']:.1f} s with an empty Numba "
+              f"cache, {st['second_start_and_build_s']:.1f} s with the cache filled")
     print(json.dumps(res, indent=1, default=float))
     return 0 if ok else 1
 

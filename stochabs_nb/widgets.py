@@ -696,17 +696,19 @@ class _Debouncer:
     def _fire(self):
         with self._lock:
             self.pending = False
-            self._timer = None
         self.fn()
 
     def flush(self):
-        """Run a pending call now (tests and notebooks use this instead of waiting)."""
+        """Run a pending call now, or wait for a running one to finish (tests, notebooks and scripts use this
+        instead of sleeping; it also keeps a worker thread from being cut off at interpreter exit)."""
         with self._lock:
-            pending = self.pending
-            if self._timer is not None:
-                self._timer.cancel()
+            pending, timer = self.pending, self._timer
+            if timer is not None:
+                timer.cancel()
             self._timer = None
             self.pending = False
+        if timer is not None and timer is not threading.current_thread():
+            timer.join()
         if pending:
             self.fn()
 
@@ -1072,10 +1074,13 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
 
 
 def _warm(cases=("dc-motor", "pendulum")) -> None:
-    """Exercise the dashboard once per case study so that Numba's on-disk cache is filled."""
+    """Exercise the dashboard once per case study, including a small build (abstraction, synthesis, simulation),
+    so that Numba's on-disk cache holds the compiled kernels."""
+    coarse = {"dc-motor": dict(epsilon=1.5, tau=0.02), "pendulum": dict(epsilon=0.3)}
     for name in cases:
-        d = dashboard(case=name, debounce_s=0, curve_points=8)
-        d.refresh()
+        d = dashboard(case=name, debounce_s=0, curve_points=8, **coarse.get(name, {}))
+        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
+            d.build(n_paths=2)
 
 
 if __name__ == "__main__":  # pragma: no cover - used by binder/postBuild

@@ -194,3 +194,18 @@ def test_dashboard_rejects_bad_arguments():
         widgets.dashboard(case="dc-motor", epsilon=-1.0)
     with pytest.raises(ValueError):
         widgets.dashboard()
+
+
+def test_debounce_timer_fires_by_itself(motor):
+    import time
+
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0.05, curve_points=4)
+    d.flush()
+    first = d.tau_plot.value
+    d.epsilon.value = 1.7
+    deadline = time.time() + 30
+    while d.tau_plot.value == first and time.time() < deadline:
+        time.sleep(0.05)
+    d.flush()
+    assert d.tau_plot.value != first and not d._plots.pending
