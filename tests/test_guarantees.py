@@ -396,3 +396,13 @@ def test_lemma6_adapter_matches_plain_numbers():
     lam = np.linalg.eigvalsh(P)[0] / 2 * (1.0 - prec) ** 2
     assert out["bound"].probability == pytest.approx(np.exp(-alpha * 1.0 / (2 * lam)))
     assert "with probability at least" in out["statement"]
+
+
+def test_precision_bisim_cond200_with_input_term():
+    c, q, eta, g = 3 * np.exp(-3 * 0.7691), 2, 0.0033, 1e-4
+    e = G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q, gamma_mu=g)
+    assert (c * e ** q + g) ** (1 / q) + eta == pytest.approx(e, rel=1e-9)       # eq bisim_cond2 with h = 0, tight
+    assert e > G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q)
+    assert G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q, g, "paper") == pytest.approx((eta + g) / (1 - c))
+    with pytest.raises(ValueError, match="larger tau"):
+        G.precision_bisim_cond200(eta, 3.0, 0.7691, 0.5, q, convention="paper")
