@@ -41,12 +41,19 @@ from stochabs_nb import cases  # noqa: E402
 from stochabs_nb.abstraction import PAPER_GRIDS, abstract, drift_into, flow_points  # noqa: E402
 
 
+_CPU = {}
+
+
 def _median_time(fn, runs):
-    ts, out = [], None
+    """Median wall time over ``runs`` calls; the median process CPU time goes to ``_CPU["last"]``."""
+    ts, cs, out = [], [], None
     for _ in range(runs):
+        c = time.process_time()
         t = time.perf_counter()
         out = fn()
         ts.append(time.perf_counter() - t)
+        cs.append(time.process_time() - c)
+    _CPU["last"] = statistics.median(cs)
     return statistics.median(ts), ts, out
 
 
@@ -63,6 +70,7 @@ def bench_dc_motor(runs):
     g = PAPER_GRIDS["dc-motor"]
     abstract(sysm, g["tau"], 0.1, g["mu"], progress=False)  # warm-up: load the cached kernels
     med, ts, m = _median_time(lambda: abstract(sysm, g["tau"], g["eta"], g["mu"], progress=False), runs)
+    cpu = _CPU["last"]
     med_np, ts_np, r = _median_time(lambda: ref.linear_successors(sysm, m.grid, g["tau"], m.inputs, chunk=1 << 17),
                                     runs)
     assert np.array_equal(m.successors, r), "Numba and NumPy successor tables differ"
@@ -70,6 +78,8 @@ def bench_dc_motor(runs):
     print(f"DC motor  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={g['eta']})")
     print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 0.5 s: "
           f"{'met' if med <= 0.5 else 'NOT met'}")
+    print(f"         CPU time {cpu:.3f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall time "
+          f"would be about {cpu / numba.get_num_threads():.3f} s)")
     print(f"  numpy  median {med_np:.3f} s   runs {np.round(ts_np, 3).tolist()}   (vectorised reference, "
           "identical table)")
     print(f"  speed-up vs NumPy: {med_np / med:.1f}x   (>= 10x required: {'met' if med_np / med >= 10 else 'NOT met'})")
@@ -84,6 +94,7 @@ def bench_pendulum(runs, quick=False):
     eta = g["eta"] if not quick else 0.01
     abstract(sysm, g["tau"], 0.1, g["mu"], progress=False)  # warm-up: compile f_into, load the kernels
     med, ts, m = _median_time(lambda: abstract(sysm, g["tau"], eta, g["mu"], progress=False), runs)
+    cpu = _CPU["last"]
     kind = drift_into(sysm)[1]
     # NumPy baseline: fixed-step RK4 with the same accuracy as the Numba build
     rng = np.random.default_rng(0)
@@ -121,6 +132,8 @@ def bench_pendulum(runs, quick=False):
           f"local tol 1e-3 eta, drift {kind}")
     print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 10 s on 2 cores: "
           f"{'met' if med <= 10 else 'NOT met'}")
+    print(f"         CPU time {cpu:.2f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall time "
+          f"would be about {cpu / numba.get_num_threads():.2f} s)")
     print(f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
           "(soundness needs <= 0.5 eta)")
     print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp checks), timed on "

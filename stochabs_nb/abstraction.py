@@ -620,8 +620,14 @@ class _Chunks:
         self.desc = desc
 
     def run(self, work):
+        import numba
+
         bar = None
         t0 = time.perf_counter()
+        # dynamic scheduling of the prange blocks (chunks of 4 blocks): with static scheduling a
+        # thread whose core is busy with another process holds the whole parallel region up
+        old = numba.get_parallel_chunksize()
+        numba.set_parallel_chunksize(4)
         try:
             for a in range(0, self.n, self.cs):
                 b = min(a + self.cs, self.n)
@@ -636,6 +642,7 @@ class _Chunks:
                 elif bar is not None:
                     bar.update(b - a)
         finally:
+            numba.set_parallel_chunksize(old)
             if bar is not None:
                 bar.close()
 
