@@ -37,7 +37,7 @@ def _state_names(n):
 
 def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_names: Optional[Sequence[str]] = None,
                       input_name: str = "$\\upsilon$", regions: Optional[Mapping[str, object]] = None,
-                      title: Optional[str] = None):
+                      title: Optional[str] = None, domain=None):
     """A few realisations of ``xi_{x0 upsilon}`` and the input signal (Figures `fig1` / `fig11`).
 
     Parameters
@@ -50,7 +50,10 @@ def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_name
         ``"vertical"``: input on top, states below (Figure `fig1`); ``"horizontal"``: states left,
         input right (Figure `fig11`).
     regions : mapping, optional
-        ``{name: Box}`` whose per-coordinate bounds are shaded in the state panels.
+        ``{name: Box}`` whose per-coordinate bounds are shaded in the state panels (not where a region
+        spans the whole ``domain`` in that coordinate).
+    domain : Box, optional
+        The domain ``D``, drawn as dotted lines (the paths may leave it between sampling times).
     """
     if layout not in ("vertical", "horizontal"):
         raise ValueError("layout must be 'vertical' or 'horizontal'.")
@@ -76,9 +79,12 @@ def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_name
             for j, (nm, reg) in enumerate(regions.items()):
                 for b in getattr(reg, "boxes", (reg,)):
                     lo, hi = float(b.lo[i]), float(b.hi[i])
-                    ylo, yhi = np.min(X[:n_show, :, i]), np.max(X[:n_show, :, i])
-                    if hi - lo < 0.5 * max(yhi - ylo, 1e-12):
+                    full = domain is not None and lo <= float(domain.lo[i]) and hi >= float(domain.hi[i])
+                    if not full:
                         ax.axhspan(lo, hi, color=f"C{(j + 3) % 10}", alpha=0.12, lw=0, label=nm if i == 0 else None)
+        if domain is not None:
+            for v in (float(domain.lo[i]), float(domain.hi[i])):
+                ax.axhline(v, ls=":", color="0.4", lw=0.8)
         ax.set_ylabel(names[i])
         ax.grid(alpha=0.3)
     ax_x[-1].set_xlabel("time [s]")
@@ -151,10 +157,12 @@ def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
     eps = float(case.params.get("epsilon")) if case.params.get("epsilon") else None
     paths = []
     if case.name == "pendulum":
-        figs = [("fig1", plot_realizations(sim, 5, "vertical", regions=case.labels)),
+        figs = [("fig1", plot_realizations(sim, 5, "vertical", regions=case.labels,
+                                                   domain=case.system.D.bounding_box())),
                 ("fig3", plot_rms_distance(sim, case.labels, eps))]
     elif case.name == "dc-motor":
-        figs = [("fig11", plot_realizations(sim, 5, "horizontal", regions=case.labels)),
+        figs = [("fig11", plot_realizations(sim, 5, "horizontal", regions=case.labels,
+                                                     domain=case.system.D.bounding_box())),
                 ("fig22", plot_mean_distance(sim, case.labels, eps))]
     else:
         figs = [("realizations", plot_realizations(sim, 5)), ("distance", plot_mean_distance(sim, case.labels, eps))]

@@ -128,6 +128,16 @@ class Simulation:
         """Boolean mask of the paths that left the domain / winning region or were rejected."""
         return self.flag_step >= 0
 
+    def left_domain_between_samples(self, domain) -> np.ndarray:
+        """Paths whose fine-time trajectory leaves ``domain`` at some time (not only at the samples).
+
+        The flags only look at the sampling times; Theorems `lemma5`/`lemma6` argue in continuous
+        time, so constants computed "on D" need the whole path in D.  Needs ``store_fine=True``.
+        """
+        if self.paths is None:
+            raise ValueError("needs the fine paths (simulate with store_fine=True).")
+        return ~np.all(as_set(domain, "domain").contains(self.paths, 1e-12), axis=1)
+
     @property
     def input_signal(self) -> np.ndarray:
         """Input per sampling interval, ``(N, m)``: the unique signal (abstract-run) or path 0's."""

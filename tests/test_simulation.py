@@ -288,6 +288,8 @@ def test_abstract_run_mode(pend):
     # inputs are held over each sampling interval: the fine path uses one input per interval
     assert sim.samples.flags.writeable is False and sim.paths.flags.writeable is False
     assert sim.tube_deviation().shape == (20,)
+    out = sim.left_domain_between_samples(c.system.D)
+    assert np.array_equal(out, np.any(np.max(np.abs(sim.paths), axis=2) > 1.0, axis=1))
     with pytest.raises(ValueError):
         sim.samples[0, 0, 0] = 1.0
     with pytest.raises(TypeError):
