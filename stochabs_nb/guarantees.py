@@ -742,13 +742,14 @@ def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95
     return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
 
 
-def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95) -> dict:
+def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95, domain=None) -> dict:
     """Monte Carlo estimates next to a bound, with a printable report.
 
     Returns a dict with ``formula`` and ``tube`` (:class:`MCEstimate`), ``bound``, whether the abstract
     run's own finite prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run;
     on a finite horizon ``F G W`` needs the run to be in ``W`` at the last sample), the number of
-    flagged paths, ``consistent`` (estimate ``>=`` bound minus the CP margin) and ``report`` (text).
+    flagged paths, ``consistent`` (the bound is at most the upper Clopper--Pearson end) and ``report`` (text);
+    with ``domain`` (and fine paths) also how many paths leave it between sampling times.
     """
     formula = empirical_formula(sim, spec, labels, r, confidence)
     out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
@@ -771,7 +772,13 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
     lines.append(f"  bound: >= {100 * bound:.1f}%  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
                  f"(upper CP end {100 * est.hi:.1f}%)")
     if out["flagged"]:
-        lines.append(f"  {out['flagged']} paths left D / the winning region (the bound assumes they stay).")
+        lines.append(f"  {out['flagged']} paths left D / the winning region at a sampling time (the bound assumes "
+                     "they stay).")
+    if domain is not None and sim.paths is not None:
+        k = int(np.sum(sim.left_domain_between_samples(domain)))
+        out["left_domain_fine"] = k
+        lines.append(f"  {k} of {sim.n_paths} fine-time paths leave D at some time (constants 'on D' need the whole "
+                     "path in D).")
     out["report"] = "\n".join(lines)
     return out
 

@@ -293,7 +293,7 @@ def test_empirical_probability_above_sound_bound(name):
     ctl = StandIn(s, c.params["tau"], eta, inputs, target)
     prec, alpha, kappa, alo, q = _sound_setup(c, region, eta)
     tau = c.params["tau"]
-    sim = simulate(s, ctl, c.x0, 400, N, seed=123, store_fine=False)
+    sim = simulate(s, ctl, c.x0, 400, N, seed=123, store_fine=name == "pendulum")
     # the stochastic part alone, against the noise-free run under the same inputs: e chosen so that the
     # sound bound is informative (about 50 %)
     ref = simulate_inputs(s, sim.input_signal, c.x0, 1, tau, seed=1, store_fine=False, noise=False).samples[0]
@@ -303,10 +303,12 @@ def test_empirical_probability_above_sound_bound(name):
     # the full statement against the abstract run X(k): r = e + precision
     r = G.lemma6_min_inflation(0.5, prec, alpha, kappa, alo, q, N, tau)
     bound = G.lemma6_probability_for_inflation(r, prec, alpha, kappa, alo, q, N, tau).probability
-    chk = G.empirical_check(sim, c.spec, c.labels, r, bound)
+    chk = G.empirical_check(sim, c.spec, c.labels, r, bound, domain=s.D)
     assert chk["tube"].p_hat >= bound - chk["tube"].margin
     assert chk["consistent"]
     assert "Monte Carlo check" in chk["report"] and "bound" in chk["report"]
+    if name == "pendulum":
+        assert chk["left_domain_fine"] == int(np.sum(np.any(np.max(np.abs(sim.paths), axis=2) > 1, axis=1)))
     # the noise is real: the deviation from the noise-free run is not zero
     assert np.max(np.abs(sim.samples - ref)) > 1e-4
 
