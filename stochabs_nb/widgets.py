@@ -45,8 +45,10 @@ CONVENTIONS = ("sound", "paper")
 #: names of the read-out widgets (``Dashboard.readouts[name]``; also attributes ``Dashboard.<name>_out``)
 READOUT_NAMES = ("status", "h", "eps_lb", "conditions", "eta", "sizes", "guarantees")
 #: names of the control widgets (``Dashboard.controls[name]``; also attributes ``Dashboard.<name>``)
-CONTROL_NAMES = ("epsilon", "tau", "eta", "eta_auto", "mu", "finite_inputs", "q", "theorem", "h_method",
-                 "convention", "inflation", "horizon")
+CONTROL_NAMES = ("epsilon", "tau", "eta", "eta_auto", "mu", "finite_inputs", "q", "certificate", "theorem",
+                 "h_method", "convention", "inflation", "horizon")
+#: certificate sources: the toolkit's own (LMI search) or the paper's printed P with its published constants
+CERTIFICATE_SOURCES = {"own": "toolkit's own P (LMI search)", "printed": "printed P, published constants"}
 
 
 # ------------------------------------------------------------------------------------------------ parameters
@@ -71,6 +73,10 @@ class Params:
         Theorem `main_theorem` (``"lyapunov"``) or Theorem `main_theorem2` (``"beta"``).
     h_method : str or None
         Method for ``h(sigma, tau)`` (:func:`stochabs_nb.bounds.moment_bound`); ``None`` = automatic.
+    norm : {"inf", "2"}
+        Matrix norm of Corollary `corollary1` (the paper's pendulum ``h`` used 2-norms, NOTES E8).
+    certificate : {"own", "printed"}
+        Which certificate (see :class:`CertificateCache`).
     convention : {"sound", "paper"}
         Formulas supported by the proofs (default) or as printed in the paper.
     finite_inputs : bool or None
@@ -89,6 +95,8 @@ class Params:
     q: int = 2
     theorem: str = "lyapunov"
     h_method: Optional[str] = None
+    norm: str = "inf"
+    certificate: str = "own"
     convention: str = "sound"
     finite_inputs: Optional[bool] = None
     inflation: Optional[float] = None
@@ -127,26 +135,46 @@ class CertificateCache:
     repeats it when only ``epsilon``, ``tau``, ``eta`` or ``mu`` change.
     """
 
-    def __init__(self, system, cert=None, **certify_kwargs):
+    def __init__(self, system, cert=None, *, printed: Optional[Callable[[], Any]] = None, **certify_kwargs):
         self.system = system
         self.certify_kwargs = dict(certify_kwargs)
-        self._certs: dict[int, Any] = {}
+        self.printed = printed
+        self._certs: dict = {}
         self.n_certify_calls = 0
         if cert is not None:
-            self._certs[int(cert.q)] = cert
+            self._certs[(int(cert.q), "own")] = cert
 
-    def get(self, q: int):
-        """The certificate for moment order ``q`` (computed on first use)."""
+    def get(self, q: int, source: str = "own"):
+        """The certificate for moment order ``q`` from ``source`` (computed on first use).
+
+        ``source="printed"`` calls the ``printed`` factory (e.g. :func:`stochabs_nb.cases.paper_certificate`);
+        a ``ValueError`` says so when there is none or when it was made for another ``q``.
+        """
         q = int(q)
-        if q not in self._certs:
+        key = (q, source)
+        if key not in self._certs:
             from .certificates import certify
 
-            self.n_certify_calls += 1
-            self._certs[q] = certify(self.system, q, **self.certify_kwargs)
-        return self._certs[q]
+            if source == "own":
+                self.n_certify_calls += 1
+                self._certs[key] = certify(self.system, q, **self.certify_kwargs)
+            elif source == "printed":
+                if self.printed is None:
+                    raise ValueError("No printed certificate for this system: pass case= (a case study) to the "
+                                     "dashboard, or use the toolkit's own certificate.")
+                c = self._certs.get("printed")
+                if c is None:
+                    c = self._certs["printed"] = self.printed()
+                    self.n_certify_calls += 1
+                if int(c.q) != q:
+                    raise ValueError(f"The printed certificate is for q = {c.q}; set q = {c.q} to use it.")
+                self._certs[key] = c
+            else:
+                raise ValueError(f"certificate source must be one of {tuple(CERTIFICATE_SOURCES)}, got {source!r}.")
+        return self._certs[key]
 
     def __contains__(self, q) -> bool:
-        return int(q) in self._certs
+        return (int(q), "own") in self._certs
 
 
 # ------------------------------------------------------------------------------------------------ pure read-outs
@@ -166,7 +194,7 @@ def _eps_lower_bound(system, cert, tau: float, p: "Params", theorem: str) -> flo
     from .design import design as _design
 
     return float(_design(system, cert, tau, p.epsilon, mu=p.mu, theorem=theorem, h_method=p.h_method,
-                         convention=p.convention, finite_inputs=p.finite_inputs).eps_lower_bound)
+                         convention=p.convention, finite_inputs=p.finite_inputs, norm=p.norm).eps_lower_bound)
 
 
 def _eps_lower_bounds(system, cert, p: "Params") -> dict:
@@ -208,12 +236,12 @@ def compute_readouts(system, cert, params) -> dict:
         ok=False, error=None, feasible=False, message="", theorem=p.theorem, convention=p.convention, q=p.q,
         tau=p.tau, epsilon=p.epsilon, mu=p.mu, h=None, h_method=p.h_method, eps_lb={}, conditions=[],
         binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
-        design=None, inflation=p.inflation, horizon=p.horizon)
+        design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate)
     from .design import design as _design
 
     try:
         d = _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem=p.theorem, h_method=p.h_method,
-                    convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta)
+                    convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta, norm=p.norm)
     except ValueError as exc:
         out["error"] = str(exc)
         out["message"] = str(exc)
@@ -410,7 +438,8 @@ def render_readouts(r: dict) -> dict:
                          f'({conv} convention, {html.escape(THEOREMS.get(r["theorem"], r["theorem"]))})'
                          f'{": " + html.escape(r["message"]) if r.get("message") else ""}</div>')
     out["h"] = (f"<b>h(σ, τ)</b> = {_val('h', r.get('h'), _fmt(r.get('h')))} "
-                f"<small>(method {html.escape(str(r.get('h_method')))}, second moment; {conv})</small>")
+                f"<small>(method {html.escape(str(r.get('h_method')))}"
+                f"{', 2-norms' if r.get('norm') == '2' else ''}, second moment; {conv})</small>")
     lb = r.get("eps_lb") or {}
     cells = []
     for th, label in (("lyapunov", "Thm main_theorem"), ("beta", "Thm main_theorem2")):
@@ -792,9 +821,13 @@ class Dashboard(_VBox):
                                         description="finite inputs [U]_μ (Remark remark5: μ = 0 in conditions)",
                                         indent=False, layout=w.Layout(width="420px")),
             "q": w.Dropdown(options=[1, 2], value=int(p.q), description="moment order q", layout=lay, style=sty),
+            "certificate": w.Dropdown(options=[(v, k) for k, v in CERTIFICATE_SOURCES.items()
+                                               if k == "own" or self.certificates.printed is not None],
+                                      value=p.certificate, description="certificate", layout=lay, style=sty),
             "theorem": w.Dropdown(options=[(v, k) for k, v in THEOREMS.items()], value=p.theorem,
                                   description="theorem", layout=lay, style=sty),
-            "h_method": w.Dropdown(options=_h_method_options(system), value=p.h_method or "auto",
+            "h_method": w.Dropdown(options=_h_method_options(system),
+                                   value=(p.h_method or "auto") + (_NORM2 if p.norm == "2" else ""),
                                    description="h(σ,τ) method", layout=lay, style=sty),
             "convention": w.ToggleButtons(options=list(CONVENTIONS), value=p.convention, description="convention",
                                           style=sty),
@@ -835,7 +868,8 @@ class Dashboard(_VBox):
         ro = self.readouts
         left = w.VBox(layout=w.Layout(min_width="440px", width="440px"), children=[
                        w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
-                       c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["theorem"], c["h_method"],
+                       c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["certificate"], c["theorem"],
+                       c["h_method"],
                        c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"]])
         right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]],
                        layout=w.Layout(flex="1 1 auto", padding="0 0 0 12px"))
@@ -853,15 +887,15 @@ class Dashboard(_VBox):
         c = self.controls
         return Params(epsilon=float(c["epsilon"].value), tau=float(c["tau"].value),
                       eta=None if c["eta_auto"].value else float(c["eta"].value), mu=float(c["mu"].value),
-                      q=int(c["q"].value), theorem=c["theorem"].value,
-                      h_method=None if c["h_method"].value == "auto" else c["h_method"].value,
+                      q=int(c["q"].value), theorem=c["theorem"].value, certificate=c["certificate"].value,
+                      h_method=_split_method(c["h_method"].value)[0], norm=_split_method(c["h_method"].value)[1],
                       convention=c["convention"].value, finite_inputs=bool(c["finite_inputs"].value),
                       inflation=float(c["inflation"].value), horizon=int(c["horizon"].value))
 
     @property
     def cert(self):
-        """The certificate for the current ``q``."""
-        return self.certificates.get(self.controls["q"].value)
+        """The certificate for the current ``q`` and certificate source."""
+        return self.certificates.get(self.controls["q"].value, self.controls["certificate"].value)
 
     # -- updates
     def _on_change(self, change):
@@ -901,7 +935,7 @@ class Dashboard(_VBox):
         return r
 
     def _curve(self, p: Params):
-        key = (p.q, p.h_method, p.convention, p.finite_inputs, p.mu)
+        key = (p.q, p.certificate, p.h_method, p.norm, p.convention, p.finite_inputs, p.mu)
         if key not in self._curve_cache:
             taus = np.geomspace(10 ** self.controls["tau"].min, 10 ** self.controls["tau"].max, self.curve_points)
             self._curve_cache[key] = lower_bound_curve(self.system, self.cert, p, taus=taus)
@@ -985,11 +1019,24 @@ def _h_method_options(system) -> list:
         if m == "contraction" and system.is_linear:
             continue
         opts.append(str(m))
+        if m == "corollary1":
+            opts.append(str(m) + _NORM2)
     return opts
 
 
+_NORM2 = " (2-norms)"
+
+
+def _split_method(value: str):
+    """Dropdown value -> ``(h_method or None, norm)``."""
+    norm = "2" if value.endswith(_NORM2) else "inf"
+    m = value[: -len(_NORM2)] if norm == "2" else value
+    return (None if m == "auto" else m), norm
+
+
 def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=None, epsilon=None, tau=None,
-              eta=None, mu=None, q=None, theorem=None, h_method=None, convention="sound", finite_inputs=None,
+              eta=None, mu=None, q=None, theorem=None, h_method=None, norm="inf", certificate="own",
+              convention="sound", finite_inputs=None,
               inflation=None, horizon=None, debounce_s=0.3, curve_points=40, n_paths=20, certify_kwargs=None,
               max_states=5_000_000) -> Dashboard:
     """The interactive design dashboard: tune ``epsilon, tau, eta, mu`` and see bounds, sizes and guarantees.
@@ -1005,8 +1052,9 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
         system, the specification, labels, ``x0`` and the paper's ``tau``, ``epsilon``, ``mu``, ``q``.
     spec, labels, x0
         Specification (Spot LTL), its regions and an initial state for the "Build and synthesise" button.
-    epsilon, tau, eta, mu, q, theorem, h_method, convention, finite_inputs, inflation, horizon
-        Initial values of the controls (see :class:`Params`). ``eta=None`` selects "largest admissible";
+    epsilon, tau, eta, mu, q, theorem, h_method, norm, certificate, convention, finite_inputs, inflation, horizon
+        Initial values of the controls (see :class:`Params`); ``certificate="printed"`` (with a case) starts
+        from the paper's printed P and published constants (:func:`stochabs_nb.cases.paper_certificate`). ``eta=None`` selects "largest admissible";
         ``theorem=None`` picks the theorem with the smaller lower bound on ``epsilon`` at ``tau``.
     debounce_s : float
         Delay before the plots follow a control change (0: synchronously).
@@ -1054,11 +1102,19 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     for name, v in (("epsilon", epsilon), ("tau", tau)):
         if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive number, got {v!r}.")
-    certs = CertificateCache(system, cert, **(certify_kwargs or {}))
+    printed = None
+    if cs is not None and "P" in cp:
+        from .cases import paper_certificate
+
+        printed = (lambda c=cs: paper_certificate(c))
+    certs = CertificateCache(system, cert, printed=printed, **(certify_kwargs or {}))
     if theorem is None:
-        probe = Params(epsilon=epsilon, tau=tau, q=q, h_method=h_method, convention=convention,
-                       finite_inputs=finite_inputs)
-        lbs = _eps_lower_bounds(system, certs.get(q), probe)
+        probe = Params(epsilon=epsilon, tau=tau, q=q, h_method=h_method, norm=norm, convention=convention,
+                       finite_inputs=finite_inputs, mu=float(mu), certificate=certificate)
+        try:
+            lbs = _eps_lower_bounds(system, certs.get(q, certificate), probe)
+        except ValueError:
+            lbs = {}
         lyap, beta = lbs.get("lyapunov"), lbs.get("beta")
         theorem = "beta" if (beta is not None and (lyap is None or beta < lyap)) else "lyapunov"
     if theorem not in THEOREMS:
@@ -1066,7 +1122,8 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     if convention not in CONVENTIONS:
         raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}.")
     params = Params(epsilon=float(epsilon), tau=float(tau), eta=None if eta is None else float(eta), mu=float(mu),
-                    q=int(q), theorem=theorem, h_method=h_method, convention=convention, finite_inputs=finite_inputs,
+                    q=int(q), theorem=theorem, h_method=h_method, norm=norm, certificate=certificate,
+                    convention=convention, finite_inputs=finite_inputs,
                     inflation=None if inflation is None else float(inflation), horizon=int(horizon))
     return Dashboard(system, cert, spec=spec, labels=labels, x0=x0, params=params, debounce_s=debounce_s,
                      curve_points=curve_points, n_paths=n_paths, certify_kwargs=certify_kwargs,

@@ -209,3 +209,24 @@ def test_debounce_timer_fires_by_itself(motor):
         time.sleep(0.05)
     d.flush()
     assert d.tau_plot.value != first and not d._plots.pending
+
+
+def test_pendulum_printed_certificate_reproduces_paper_numbers():
+    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=4)
+    assert d.state["ok"] and d.state["convention"] == "sound"
+    d.certificate.value = "printed"  # NOTES E5: the printed P fails; the sound convention refuses it
+    assert not d.state["ok"] and "does not hold" in d.state["error"]
+    assert "Setting rejected" in d.status_out.value
+    d.convention.value = "paper"
+    d.h_method.value = "corollary1 (2-norms)"  # how the paper's h = 1.2437e-3 arises (NOTES section 2)
+    d.theorem.value = "beta"
+    r = d.state
+    assert r["ok"] and r["feasible"]
+    assert r["h"] == pytest.approx(1.2437e-3, rel=1e-4)
+    assert round(r["eps_lb"]["beta"], 4) == 0.0778 and round(r["eps_lb"]["lyapunov"], 2) == 0.48
+    assert r["n_states"] == 370881 and r["n_inputs"] == 7
+    assert r["eta_max"] == pytest.approx(0.003288, abs=5e-7)
+    assert _data(d.sizes_out.value, "n-states") == "370881"
+    d.q.value = 1
+    assert not d.state["ok"] and "q = 2" in d.state["error"]
+    assert d.certificates.n_certify_calls == 2  # own (q = 2) and printed, each once
