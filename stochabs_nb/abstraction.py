@@ -978,7 +978,7 @@ def case_report(case, **kw) -> dict:
         ``case, system, n_states, n_inputs, n_pairs, tau, eta, mu, successors_mode, index_dtype,
         build_time_s, memory_bytes, max_integration_error, out_of_domain, out_of_domain_fraction,
         published_n_states, published_n_inputs, matches_published, pessoa_time_s,
-        speedup_vs_pessoa, threads, note``.
+        speedup_vs_pessoa, threads, model (the SymbolicModel), note``.
     """
     import numba
 
@@ -1017,6 +1017,7 @@ def case_report(case, **kw) -> dict:
         "pessoa_time_s": pt,
         "speedup_vs_pessoa": (pt / model.build_time_s) if pt else None,
         "threads": int(numba.get_num_threads()),
+        "model": model,
         "note": ("Pessoa's time was measured by the paper's authors on a 2 GHz Core i7 laptop; this build ran on "
                  "this machine (different hardware). Build time includes any first-use compilation."),
     }

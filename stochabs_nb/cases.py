@@ -70,7 +70,7 @@ def pendulum() -> Case:
     A_lin = np.array([[0.0, 1.0], [-_A21, -_A22]])
     params = MappingProxyType(dict(
         q=2, tau=3.0, epsilon=0.085, mu=0.5, finite_inputs=True, P=np.array([[1.5, 0.3], [0.3, 1.5]]),
-        kappa=0.7691, rho_coef=8.76, V_scale="unscaled", eta=0.0033, horizon_steps=9,
+        kappa=0.7691, rho_coef=8.76, V_scale="unscaled", eta=0.0033, eta_grid=0.003288, horizon_steps=9,
         A_lin=A_lin, B_lin=np.array([[0.0], [_BU]]), theorem="beta",
         h_method_paper="corollary1", h_norm_paper="2",
         inflation_lemma6=0.31, inflation_lemma2=0.28))
