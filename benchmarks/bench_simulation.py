@@ -6,7 +6,12 @@ Euler--Maruyama timed in the same run.  Target: <= 2 s on 2 cores.  Medians of >
 warm-up (compilation / cache load excluded), the NumPy baseline timed in the same
 interleaved rounds (so that changes of machine load affect both alike).
 
-Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2]``
+Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2] [--case dc-motor]``
+
+Where the time goes (measured single-threaded): for the pendulum about two thirds of a fine step is the
+user drift -- a first-class function call that allocates its result array and evaluates ``sin``
+with scalar libm (NumPy evaluates ``sin`` with SIMD over all paths at once); the linear DC motor
+uses ``A``, ``B`` inside the kernel and has no call.
 """
 from __future__ import annotations
 
@@ -56,13 +61,15 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--target", type=float, default=2.0)
+    ap.add_argument("--case", default="pendulum", choices=["pendulum", "dc-motor"],
+                    help="the target is for the pendulum; the linear DC motor (no drift call) for comparison")
     a = ap.parse_args(argv)
     threads = max(1, min(a.threads, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(threads)
-    c = cases.pendulum()
+    c = cases.get_case(a.case)
     s, tau, x0 = c.system, c.params["tau"], c.x0
     rng = np.random.default_rng(0)
-    u_seq = rng.choice(s.input_grid(0.5).ravel(), size=(a.intervals, 1))
+    u_seq = rng.choice(s.input_grid(c.params["mu"]).ravel(), size=(a.intervals, 1))
     dt = tau / 100
     n_fine = a.intervals * 100
     fns = {}
@@ -80,7 +87,7 @@ def main(argv=None):
         load = os.getloadavg()[0]
     except OSError:  # pragma: no cover
         load = float("nan")
-    print(f"pendulum: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}, "
+    print(f"{c.name}: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}, "
           f"{os.cpu_count()} CPUs, load average {load:.2f}")
     print(f"  NumPy vectorised Euler-Maruyama: median {t_np:.3f} s, min {min(times['numpy']):.3f} s")
     runs = {}
