@@ -250,6 +250,15 @@ for eps in (0.085, 0.1):
           f"feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, |X_q| = {d.n_states}")
 """, check=True),
     md("""
+The same in the dashboard: the printed certificate, the paper convention, Corollary `corollary1` with 2-norms and
+Theorem `main_theorem2` (switch the convention to *sound* to see the printed P refused, or the certificate to the
+toolkit's own).
+"""),
+    code("""
+from stochabs_nb.widgets import dashboard
+dashboard(case=case, certificate="printed", convention="paper", h_method="corollary1", norm="2", theorem="beta")
+"""),
+    md("""
 ## The abstraction at the paper's grid, the synthesis and the closed loop
 
 η = 0.003288 (paper convention, ε = 0.085): 609² = 370 881 states × 7 inputs; each transition integrates the nonlinear
@@ -600,8 +609,10 @@ def build(name: str, cells: list) -> nbformat.NotebookNode:
     nb = new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.metadata["language_info"] = {"name": "python"}
-    for kind, src in cells:
-        nb.cells.append(new_markdown_cell(src) if kind == "md" else new_code_cell(src))
+    for i, (kind, src) in enumerate(cells):
+        cell = new_markdown_cell(src) if kind == "md" else new_code_cell(src)
+        cell["id"] = f"{name[:2]}-{i:02d}"  # stable ids: regenerating a notebook changes only what changed
+        nb.cells.append(cell)
     return nb
 
 
