@@ -529,7 +529,7 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
     ------
     ValueError
         ``horizon <= 0``, ``x0`` outside ``D`` or outside the winning region, memory over budget,
-        unknown refinement.
+        unknown refinement, a controller whose model was built for another system.
     """
     if refinement not in REFINEMENTS:
         raise ValueError(f"refinement must be one of {REFINEMENTS}, got {refinement!r}.")
@@ -539,6 +539,10 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
     N = int(horizon)
     if model.grid.dim != system.n:
         raise ValueError(f"The controller's grid has dimension {model.grid.dim}, the system n={system.n}.")
+    fp = getattr(model, "system_fingerprint", None)
+    if isinstance(fp, str) and fp and hasattr(system, "fingerprint") and fp != system.fingerprint():
+        raise ValueError(f"The controller's symbolic model was built for another system (fingerprint {fp}, this "
+                         f"system {system.fingerprint()}); simulate the system the abstraction was computed for.")
     n_sub, dt = choose_substeps(system, tau, dt)
     _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget)
     seed = _seed(seed)

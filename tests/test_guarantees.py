@@ -360,6 +360,10 @@ def test_real_controller_closed_loop(name, eta):
         rep = G.case_empirical_check(c, sim, conv)
         assert rep["rows"] and all(r["consistent"] for r in rep["rows"])
         assert f"{100 * rep['rows'][0]['bound']:.1f}%" in rep["report"]
+    other = cases.get_case("dc-motor" if name == "pendulum" else "pendulum").system
+    if other.n == s.n:
+        with pytest.raises(ValueError, match="another system"):
+            simulate(other, ctl, np.zeros(2), 2, 2)
     cc = G.case_check(c, ctl, seed=5, n_paths=100)
     assert cc.simulation.horizon == N and set(cc.checks) == {"paper", "sound"}
     assert "paper convention" in str(cc) and "sound convention" in cc.format()
