@@ -259,7 +259,14 @@ def compute_readouts(system, cert, params) -> dict:
         binding=d.binding,
         conditions=[dict(name=str(c.name), lhs=_finite(c.lhs), rhs=_finite(c.rhs), holds=bool(c.holds))
                     for c in (d.conditions or ())])
-    out["eps_lb"] = _eps_lower_bounds(system, cert, p)
+    eps_lb = {p.theorem: float(d.eps_lower_bound)}
+    for th in THEOREMS:  # the other theorem's bound, with the same h and inputs
+        if th not in eps_lb:
+            try:
+                eps_lb[th] = _eps_lower_bound(system, cert, p.tau, p, th)
+            except ValueError as exc:
+                eps_lb[th], eps_lb[f"{th}_message"] = None, str(exc)
+    out["eps_lb"] = eps_lb
     out["guarantees"] = guarantee_rows(system, cert, d, p) if d.feasible else []
     return out
 
@@ -458,9 +465,11 @@ def render_readouts(r: dict) -> dict:
                                                 f"<th></th><th>rhs</th><th></th></tr>{''.join(rows)}</table>"
                                                 if rows else " —")
                          + f"<div>binding: {_val('binding', r.get('binding'), str(r.get('binding') or '—'))}</div>")
+    em = r.get("eta_max")
+    em_txt = "none" if (em is not None and em <= 0) else _fmt(em, 5)
     out["eta"] = (f"ε = {_val('epsilon', r.get('epsilon'), _fmt(r.get('epsilon'), 6))}, "
                   f"τ = {_val('tau', r.get('tau'), _fmt(r.get('tau'), 6))}; "
-                  f"<b>largest admissible η</b> = {_val('eta-max', r.get('eta_max'), _fmt(r.get('eta_max'), 5))}"
+                  f"<b>largest admissible η</b> = {_val('eta-max', em, em_txt)}"
                   f"; η used = {_val('eta-used', r.get('eta'), _fmt(r.get('eta'), 5))}")
     out["sizes"] = (f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
                     f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
