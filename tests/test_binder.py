@@ -1,0 +1,128 @@
+"""Binder environment test: a fresh virtual environment built from ``binder/``'s files alone runs every notebook.
+
+Builds ``python -m venv``, installs ``binder/requirements.txt``, runs ``binder/postBuild`` in a copy of the
+repository (so that only committed-style files are used), then executes every notebook in ``notebooks/`` with
+nbclient inside that environment through ``binder/start``.  Needs PyPI (or a local mirror); skipped when pip cannot
+reach an index.  Marked ``slow`` (several minutes: downloads, then the notebooks at the paper's grid sizes).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BINDER = ROOT / "binder"
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+
+_RUNNER = r'''
+import sys, time, json
+from pathlib import Path
+import nbformat
+from nbclient import NotebookClient
+out = {}
+for p in map(Path, sys.argv[1:]):
+    nb = nbformat.read(p, as_version=4)
+    t = time.perf_counter()
+    NotebookClient(nb, timeout=1200, kernel_name="python3", resources={"metadata": {"path": str(p.parent)}}).execute()
+    errs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    out[p.name] = {"seconds": round(time.perf_counter() - t, 1), "errors": len(errs)}
+    print(p.name, out[p.name], flush=True)
+print("RESULT " + json.dumps(out))
+'''
+
+
+def _ignore(dirpath, names):
+    skip = {".git", "__pycache__", ".pytest_cache", ".hypothesis", "build", "dist", "out", ".ipynb_checkpoints"}
+    return [n for n in names if n in skip or n.endswith(".egg-info") or n.startswith(".venv")]
+
+
+def _run(cmd, env, cwd, timeout):
+    t = time.perf_counter()
+    r = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    dt = time.perf_counter() - t
+    if r.returncode != 0:
+        raise AssertionError(f"{' '.join(map(str, cmd))} failed ({r.returncode}) after {dt:.0f} s:\n"
+                             f"{r.stdout[-4000:]}\n{r.stderr[-4000:]}")
+    return r, dt
+
+
+def test_requirements_are_bounded():
+    """Every requirement has a lower and an upper bound (tested range, next major excluded)."""
+    reqs = [ln.split("#")[0].strip() for ln in (BINDER / "requirements.txt").read_text().splitlines()]
+    reqs = [r for r in reqs if r]
+    assert reqs
+    for r in reqs:
+        assert ">=" in r and "<" in r.replace("<=", ""), f"unbounded requirement: {r}"
+    names = {r.split(">")[0].split("<")[0].split("=")[0].strip().lower() for r in reqs}
+    import tomllib
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    for d in deps:  # the package's own dependencies must all be in the Binder environment
+        name = d.split(">")[0].split("<")[0].split("=")[0].split("[")[0].strip().lower()
+        assert name in names, f"{name} (a dependency in pyproject.toml) is missing from binder/requirements.txt"
+
+
+def test_start_sets_thread_counts_and_execs():
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS") and k != "NUMBA_CACHE_DIR"}
+    env["HOME"] = "/tmp"
+    r = subprocess.run(["bash", str(BINDER / "start"), sys.executable, "-c",
+                        "import os; print(os.environ['NUMBA_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], "
+                        "os.environ['NUMBA_CACHE_DIR'])"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    numba, omp, cache = r.stdout.split()
+    assert int(numba) >= 1 and int(omp) >= 1 and cache
+    env["NUMBA_NUM_THREADS"] = "1"  # a value set by the user wins
+    r = subprocess.run(["bash", str(BINDER / "start"), sys.executable, "-c",
+                        "import os; print(os.environ['NUMBA_NUM_THREADS'])"], env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.stdout.strip() == "1"
+
+
+@pytest.mark.slow
+def test_binder_environment_runs_every_notebook(tmp_path):
+    assert (BINDER / "requirements.txt").is_file() and (BINDER / "postBuild").is_file() and (BINDER / "start").is_file()
+    assert NOTEBOOKS, "no notebooks to run"
+    repo = tmp_path / "repo"
+    shutil.copytree(ROOT, repo, ignore=_ignore)
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    bindir = venv / "bin"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
+    env.update(PATH=f"{bindir}{os.pathsep}{env.get('PATH', '')}", VIRTUAL_ENV=str(venv), HOME=str(tmp_path / "home"),
+               JUPYTER_PLATFORM_DIRS="1", PIP_DISABLE_PIP_VERSION_CHECK="1")
+    (tmp_path / "home").mkdir()
+    # pip's cache lives under HOME; reuse the machine's cache when there is one so reruns do not re-download
+    real_cache = Path(os.environ.get("HOME", "/root")) / ".cache" / "pip"
+    env["PIP_CACHE_DIR"] = str(real_cache)
+    timings = {}
+    try:
+        _, timings["pip install -r binder/requirements.txt"] = _run(
+            [bindir / "python", "-m", "pip", "install", "-q", "-r", repo / "binder" / "requirements.txt"], env, repo,
+            timeout=1800)
+    except AssertionError as exc:
+        if "No matching distribution" in str(exc) or "Could not fetch" in str(exc) or "NewConnectionError" in str(exc):
+            pytest.skip(f"no package index reachable: {str(exc)[-300:]}")
+        raise
+    _, timings["binder/postBuild"] = _run(["bash", repo / "binder" / "postBuild"], env, repo, timeout=900)
+    # the package must come from the copy, installed by postBuild, not from the machine's site-packages
+    r, _ = _run([bindir / "python", "-c", "import stochabs_nb, sys; print(stochabs_nb.__file__); print(sys.prefix)"],
+                env, tmp_path, timeout=120)
+    assert str(repo) in r.stdout and str(venv) in r.stdout, r.stdout
+    (tmp_path / "run_notebooks.py").write_text(_RUNNER)
+    nbs = [repo / "notebooks" / p.name for p in NOTEBOOKS]
+    r, timings["execute notebooks"] = _run(
+        ["bash", repo / "binder" / "start", bindir / "python", tmp_path / "run_notebooks.py", *nbs], env, repo,
+        timeout=3600)
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")][-1]
+    import json
+
+    res = json.loads(line[len("RESULT "):])
+    assert sorted(res) == sorted(p.name for p in NOTEBOOKS)
+    assert all(v["errors"] == 0 for v in res.values()), res
+    print("binder timings [s]:", {k: round(v, 1) for k, v in timings.items()}, "notebooks:", res)
