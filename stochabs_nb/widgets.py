@@ -431,7 +431,20 @@ def _val(name: str, value, text: str) -> str:
 
 
 def render_readouts(r: dict) -> dict:
-    """HTML for each read-out widget (keys :data:`READOUT_NAMES`) from :func:`compute_readouts`'s dict."""
+    """HTML for each read-out widget from :func:`compute_readouts`'s dict.
+
+    Parameters
+    ----------
+    r : dict
+        :func:`compute_readouts`'s result.
+
+    Returns
+    -------
+    dict
+        ``{name: html}`` for every name of :data:`READOUT_NAMES`.  Numbers are wrapped in
+        ``<span class="sab-val sab-NAME" data-value="...">`` carrying the exact value (``repr``), which the
+        browser test reads.
+    """
     conv = html.escape(str(r.get("convention")))
     out = {}
     if not r.get("ok"):
@@ -548,7 +561,15 @@ def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_p
 
 
 def figure_guarantees(curve: dict, as_png: bool = True):
-    """Plot of the probability lower bounds against the inflation radius (:func:`guarantee_curve`'s result)."""
+    """Plot of the probability lower bounds against the inflation radius.
+
+    Parameters
+    ----------
+    curve : dict
+        :func:`guarantee_curve`'s result.
+    as_png : bool
+        Return PNG bytes (default) or the matplotlib ``Figure``.
+    """
     fig = _figure()
     ax = fig.add_subplot(111)
     for i, (k, v) in enumerate((k, v) for k, v in curve.items() if k not in ("radii", "radius")):
@@ -590,7 +611,17 @@ class BuildResult:
 
 
 def winning_initial_mask(controller) -> np.ndarray:
-    """Boolean mask over abstract states: the specification can be enforced from that initial state."""
+    """Abstract states from which the specification can be enforced (a run starting there is won).
+
+    Parameters
+    ----------
+    controller : Controller
+        :func:`stochabs_nb.synthesis.synthesize`'s result.
+
+    Returns
+    -------
+    (n_states,) bool ndarray
+    """
     iw = getattr(controller, "initial_winning", None)
     if iw is not None:
         return np.asarray(iw() if callable(iw) else iw, dtype=bool)
@@ -673,8 +704,22 @@ def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=Non
 
 
 def figure_build(result: BuildResult, labels=None, as_png: bool = True):
-    """Winning region (2-D state spaces: as an image; otherwise the first two coordinates of its states) and the
-    closed-loop realisations of ``result``."""
+    """Winning region and closed-loop realisations of a build.
+
+    Parameters
+    ----------
+    result : BuildResult
+        :func:`build_and_synthesize`'s result.
+    labels : mapping, optional
+        Regions to outline (boxes; their first two coordinates).
+    as_png : bool
+        Return PNG bytes (default) or the matplotlib ``Figure``.
+
+    Notes
+    -----
+    A 2-D box grid is drawn as an image of the winning initial states; other grids as the first two coordinates of
+    (at most 200 000) winning states.
+    """
     model = result.model
     grid = model.grid
     win = winning_initial_mask(result.controller)
