@@ -319,7 +319,7 @@ def guarantee_rows(system, cert, design_result, params) -> list:
     """
     p = _params(params)
     eps = float(design_result.epsilon)
-    r = float(p.inflation) if p.inflation else 2.0 * eps
+    r = float(p.inflation) if p.inflation is not None else 2.0 * eps
     return _inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention)
 
 
@@ -340,7 +340,7 @@ def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
     """
     p = _params(params)
     eps = float(design_result.epsilon)
-    r0 = float(p.inflation) if p.inflation else 2.0 * eps
+    r0 = float(p.inflation) if p.inflation is not None else 2.0 * eps
     if radii is None:
         radii = np.linspace(eps * 1.0001, max(6.0 * eps, 1.5 * r0), 60)
     radii = np.asarray(radii, dtype=float)
@@ -885,7 +885,7 @@ class Dashboard(_VBox):
                                    description="h(σ,τ) method", layout=lay, style=sty),
             "convention": w.ToggleButtons(options=list(CONVENTIONS), value=p.convention, description="convention",
                                           style=sty),
-            "inflation": w.FloatText(value=float(p.inflation) if p.inflation else 2.0 * p.epsilon,
+            "inflation": w.FloatText(value=float(p.inflation) if p.inflation is not None else 2.0 * p.epsilon,
                                      description="inflation radius ε′", step=0.01, layout=lay, style=sty),
             "horizon": w.BoundedIntText(value=int(p.horizon), min=1, max=100000, description="horizon N (steps)",
                                         layout=lay, style=sty),
