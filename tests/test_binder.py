@@ -109,6 +109,8 @@ def test_binder_environment_runs_every_notebook(tmp_path):
         if "No matching distribution" in str(exc) or "Could not fetch" in str(exc) or "NewConnectionError" in str(exc):
             pytest.skip(f"no package index reachable: {str(exc)[-300:]}")
         raise
+    frozen, _ = _run([bindir / "python", "-m", "pip", "list", "--format=freeze"], env, repo, timeout=120)
+    versions = {ln.split("==")[0].lower(): ln.split("==")[-1] for ln in frozen.stdout.split() if "==" in ln}
     _, timings["binder/postBuild"] = _run(["bash", repo / "binder" / "postBuild"], env, repo, timeout=900)
     # the package must come from the copy, installed by postBuild, not from the machine's site-packages
     r, _ = _run([bindir / "python", "-c", "import stochabs_nb, sys; print(stochabs_nb.__file__); print(sys.prefix)"],
@@ -125,4 +127,6 @@ def test_binder_environment_runs_every_notebook(tmp_path):
     res = json.loads(line[len("RESULT "):])
     assert sorted(res) == sorted(p.name for p in NOTEBOOKS)
     assert all(v["errors"] == 0 for v in res.values()), res
+    key = ("numpy", "scipy", "numba", "cvxpy", "clarabel", "ipywidgets", "matplotlib", "spottl", "jupyterlab", "voila")
     print("binder timings [s]:", {k: round(v, 1) for k, v in timings.items()}, "notebooks:", res)
+    print("binder versions:", {k: versions.get(k) for k in key})
