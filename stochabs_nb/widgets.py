@@ -912,7 +912,7 @@ class Dashboard(_VBox):
         self.build_out.add_class("sab-out-build")
         self.build_log = w.Output()
         self.abstract_progress = None
-        self.build_plot = w.Image(format="png", layout=w.Layout(width="520px"))
+        self.build_plot = w.Image(format="png", layout=w.Layout(width="520px", display="none"))  # shown after a build
         self._plots = _Debouncer(self._update_plots, debounce_s)
 
         for name, ctl in c.items():
@@ -1027,6 +1027,7 @@ class Dashboard(_VBox):
         r = self.state
         self.progress.value = 0.0
         self.build_plot.value = b""
+        self.build_plot.layout.display = "none"
         if not (r.get("ok") and r.get("feasible")):
             self.build_out.value = "<span class='sab-message' style='color:#b35900'>Nothing to build: the current " \
                                    "setting is not feasible.</span>"
@@ -1057,6 +1058,7 @@ class Dashboard(_VBox):
         self.build_out.value = (f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
                                 f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>")
         self.build_plot.value = figure_build(res, self.labels)
+        self.build_plot.layout.display = ""
         self.build_button.disabled = False
         self.timings["build"] = time.perf_counter() - t
         return res

@@ -165,7 +165,7 @@ def test_button_builds_synthesises_and_plots(motor):
     assert res.n_winning == int(widgets.winning_initial_mask(res.controller).sum()) > 0
     assert int(_data(d.build_out.value, "n-winning")) == res.n_winning
     assert d.progress.value == 1.0
-    assert d.build_plot.value[:4] == b"\x89PNG"
+    assert d.build_plot.value[:4] == b"\x89PNG" and d.build_plot.layout.display == ""
 
 
 def test_button_on_infeasible_setting_shows_message(motor):
@@ -174,6 +174,7 @@ def test_button_on_infeasible_setting_shows_message(motor):
     assert not d.state["feasible"]
     assert d.build() is None
     assert "Nothing to build" in d.build_out.value
+    assert d.build_plot.layout.display == "none"  # no empty image placeholder
 
 
 def test_certificate_cache_certifies_once_per_q():
