@@ -192,6 +192,11 @@ class Certificate:
 
     # -- basic matrix quantities --------------------------------------------------------------
     @property
+    def kappa_tilde(self) -> float:
+        """``kappa_tilde = q kappa_hat / 2`` of eq `nonlinear ineq cond` (proof of Corollary `corollary`)."""
+        return self.q * self.kappa_hat / 2.0
+
+    @property
     def scale(self) -> float:
         return 1.0 if self.V_scale == "unscaled" else (1.0 / self.q) ** (self.q / 2.0)
 
