@@ -46,7 +46,7 @@ CONVENTIONS = ("sound", "paper")
 READOUT_NAMES = ("status", "h", "eps_lb", "conditions", "eta", "sizes", "guarantees")
 #: names of the control widgets (``Dashboard.controls[name]``; also attributes ``Dashboard.<name>``)
 CONTROL_NAMES = ("epsilon", "tau", "eta", "eta_auto", "mu", "finite_inputs", "q", "certificate", "theorem",
-                 "h_method", "convention", "inflation", "horizon")
+                 "h_method", "convention", "inflation", "horizon", "target")
 #: certificate sources: the toolkit's own (LMI search) or the paper's printed P with its published constants
 CERTIFICATE_SOURCES = {"own": "toolkit's own P (LMI search)", "printed": "printed P, published constants"}
 
@@ -86,6 +86,8 @@ class Params:
         Inflation radius ``epsilon'`` of the formula for the guarantee table (``None``: ``2 * epsilon``).
     horizon : int
         Number ``N`` of sampling steps for Theorem `lemma6`.
+    target : float
+        Wanted probability for the inverse query (smallest inflation radius that guarantees it).
     """
 
     epsilon: float
@@ -101,6 +103,7 @@ class Params:
     finite_inputs: Optional[bool] = None
     inflation: Optional[float] = None
     horizon: int = 10
+    target: float = 0.7
 
     def with_(self, **changes) -> "Params":
         """Copy with some fields replaced."""
@@ -236,7 +239,8 @@ def compute_readouts(system, cert, params) -> dict:
         ok=False, error=None, feasible=False, message="", theorem=p.theorem, convention=p.convention, q=p.q,
         tau=p.tau, epsilon=p.epsilon, mu=p.mu, h=None, h_method=p.h_method, eps_lb={}, conditions=[],
         binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
-        design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate)
+        design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate,
+        target=p.target)
     from .design import design as _design
 
     try:
@@ -272,18 +276,22 @@ def compute_readouts(system, cert, params) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ guarantees
-def _inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound") -> list:
+def _inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound", target=None) -> list:
     """Rows of the guarantee table for one inflation radius (see :func:`guarantee_rows`)."""
     from . import guarantees as G
 
-    eps, r, N = float(design_result.epsilon), float(radius), int(horizon)
+    eps, r, N, tau = float(design_result.epsilon), float(radius), int(horizon), float(design_result.tau)
     rows = []
     try:
         p2, note2 = G.lemma2_probability(eps, r), "Markov inequality, each sampling instant"
     except ValueError as exc:
         p2, note2 = None, str(exc)
-    rows.append(dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
-                     note=note2))
+    row2 = dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
+                note=note2, min_radius=None)
+    if target is not None and 0 < target < 1:
+        row2["min_radius"] = float(G.lemma2_min_inflation(eps, target))
+    rows.append(row2)
+    res = None
     try:
         res = G.lemma6_from_objects(system, cert, design_result, r, N, convention=convention)
         b = res["bound"]
@@ -292,8 +300,18 @@ def _inflated_guarantees(system, cert, design_result, radius, horizon, conventio
                  f"{_fmt(res['precision'])}; paths assumed in D")
     except ValueError as exc:
         p6, note6 = None, str(exc)
-    rows.append(dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
-                     probability=p6, note=note6))
+    row6 = dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
+                probability=p6, note=note6, min_radius=None)
+    if target is not None and 0 < target < 1:
+        try:
+            if res is None:  # r below the abstraction's precision: the inverse query does not depend on r
+                res = G.lemma6_from_objects(system, cert, design_result, 1e3 * (1.0 + r + eps), N,
+                                            convention=convention)
+            row6["min_radius"] = float(G.lemma6_min_inflation(target, res["precision"], res["alpha"].value,
+                                                              res["kappa"], res["alpha_lo"], res["q"], N, tau))
+        except ValueError:
+            pass
+    rows.append(row6)
     return rows
 
 
@@ -315,12 +333,15 @@ def guarantee_rows(system, cert, design_result, params) -> list:
         ``theorem`` (``"lemma2"``: :func:`stochabs_nb.guarantees.lemma2_probability`; ``"lemma6"``:
         :func:`stochabs_nb.guarantees.lemma6_from_objects`), ``what`` (the statement), ``radius``, ``probability``
         (lower bound on the probability that the concrete run satisfies the formula inflated by ``radius``;
-        ``None`` when the theorem does not apply, with the reason in ``note``) and ``note``.
+        ``None`` when the theorem does not apply, with the reason in ``note``), ``note`` and ``min_radius`` (the
+        smallest inflation with probability ``>= params.target``: :func:`stochabs_nb.guarantees.lemma2_min_inflation`,
+        :func:`stochabs_nb.guarantees.lemma6_min_inflation`; ``None`` when it does not apply).
     """
     p = _params(params)
     eps = float(design_result.epsilon)
     r = float(p.inflation) if p.inflation is not None else 2.0 * eps
-    return _inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention)
+    return _inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention,
+                                target=p.target)
 
 
 def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
@@ -494,13 +515,18 @@ def render_readouts(r: dict) -> dict:
             prob = row.get("probability")
             ptxt = "n/a" if prob is None else f"{100 * prob:.1f} %"
             key = str(row["theorem"])
+            mr = row.get("min_radius")
             grow.append(f"<tr><td>{html.escape(key)}</td><td>{html.escape(str(row.get('what', '')))}</td>"
                         f"<td>{_fmt(row.get('radius'))}</td>"
                         f"<td>{_val('prob-' + key, None if prob is None else float(prob), ptxt)}</td>"
+                        f"<td>{_val('minr-' + key, mr, _fmt(mr))}</td>"
                         f"<td><small>{html.escape(str(row.get('note', '')))}</small></td></tr>")
+        tgt = r.get("target")
+        tgt_txt = "" if tgt is None else f" for {100 * float(tgt):.0f} %"
         out["guarantees"] = ("<b>Guarantees of the inflated formula</b>"
                              "<table class='sab-table'><tr><th>theorem</th><th>statement</th><th>radius ε′</th>"
-                             f"<th>probability ≥</th><th></th></tr>{''.join(grow)}</table>")
+                             f"<th>probability ≥</th><th>smallest ε′{tgt_txt}</th><th></th></tr>{''.join(grow)}"
+                             "</table>")
     else:
         out["guarantees"] = "<b>Guarantees of the inflated formula</b>: — (needs a feasible design)"
     return out
@@ -889,6 +915,8 @@ class Dashboard(_VBox):
                                      description="inflation radius ε′", step=0.01, layout=lay, style=sty),
             "horizon": w.BoundedIntText(value=int(p.horizon), min=1, max=100000, description="horizon N (steps)",
                                         layout=lay, style=sty),
+            "target": w.BoundedFloatText(value=float(p.target), min=0.01, max=0.99, step=0.05,
+                                         description="wanted probability", layout=lay, style=sty),
         }
         c["eta"].disabled = c["eta_auto"].value
         for name, ctl in c.items():
@@ -924,7 +952,8 @@ class Dashboard(_VBox):
                        w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
                        c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["certificate"], c["theorem"],
                        c["h_method"],
-                       c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"]])
+                       c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"],
+                       c["target"]])
         right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]],
                        layout=w.Layout(flex="1 1 auto", padding="0 0 0 12px"))
         plots = w.HBox([w.VBox([self.tau_plot]), w.VBox([ro["guarantees"], self.guarantee_plot])])
@@ -944,7 +973,8 @@ class Dashboard(_VBox):
                       q=int(c["q"].value), theorem=c["theorem"].value, certificate=c["certificate"].value,
                       h_method=_split_method(c["h_method"].value)[0], norm=_split_method(c["h_method"].value)[1],
                       convention=c["convention"].value, finite_inputs=bool(c["finite_inputs"].value),
-                      inflation=float(c["inflation"].value), horizon=int(c["horizon"].value))
+                      inflation=float(c["inflation"].value), horizon=int(c["horizon"].value),
+                      target=float(c["target"].value))
 
     @property
     def cert(self):

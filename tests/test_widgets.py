@@ -231,3 +231,20 @@ def test_pendulum_printed_certificate_reproduces_paper_numbers():
     d.q.value = 1
     assert not d.state["ok"] and "q = 2" in d.state["error"]
     assert d.certificates.n_certify_calls == 2  # own (q = 2) and printed, each once
+
+
+def test_inverse_query_smallest_inflation_for_wanted_probability():
+    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=4)
+    d.target.value = 0.8
+    rows = {g["theorem"]: g for g in d.state["guarantees"]}
+    eps = d.state["epsilon"]
+    assert rows["lemma2"]["min_radius"] == pytest.approx(eps / (1 - 0.8))
+    assert float(_data(d.guarantees_out.value, "minr-lemma2")) == pytest.approx(eps / 0.2)
+    for th in ("lemma2", "lemma6"):  # at the smallest radius the bound reaches the wanted probability
+        r_min = rows[th]["min_radius"]
+        assert r_min is not None
+        d.inflation.value = r_min * (1 + 1e-9)
+        got = {g["theorem"]: g for g in d.state["guarantees"]}[th]["probability"]
+        assert got == pytest.approx(0.8, abs=1e-6)
+        d.inflation.value = r_min * 0.9
+        assert ({g["theorem"]: g for g in d.state["guarantees"]}[th]["probability"] or 0.0) < 0.8
