@@ -8,10 +8,15 @@ interleaved rounds (so that changes of machine load affect both alike).
 
 Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2] [--case dc-motor]``
 
-Where the time goes (measured single-threaded): for the pendulum about two thirds of a fine step is the
-user drift -- a first-class function call that allocates its result array and evaluates ``sin``
-with scalar libm (NumPy evaluates ``sin`` with SIMD over all paths at once); the linear DC motor
-uses ``A``, ``B`` inside the kernel and has no call.
+Where the time goes (measured single-threaded, 10^7 path-steps, about 27 ns per path-step): the kernel
+calls the abstraction's allocation-free drift ``f_into(x, u, out)`` (no heap allocation per call; the
+earlier ``f(x, u) -> np.array`` drift cost about 48 ns per path-step in all) on preallocated scratch
+vectors for a block of 8 paths in lock step; the Brownian increments of a sampling interval are drawn
+per path into a small buffer first (xoshiro256** + polar method, about 7 ns per normal), scalar libm
+``sin`` is about 5 ns per evaluation when independent evaluations overlap (18 ns when each waits
+for the previous one, as in a one-path-at-a-time loop).  The linear DC motor uses ``A``, ``B``
+inside the kernel and has no call.  The numbers depend on the load of the machine: the NumPy
+baseline is timed in the same interleaved rounds.
 """
 from __future__ import annotations
 

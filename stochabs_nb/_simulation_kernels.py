@@ -10,13 +10,21 @@
   strategy).
 
 The kernels are compiled with explicit signatures so that the drift can be passed as a Numba
-first-class function and the compiled code can be cached on disk (``cache=True``).
+first-class function and the compiled code can be cached on disk (``cache=True``).  The drift is the
+abstraction's allocation-free ``f_into(x, u, out)`` (:func:`stochabs_nb.abstraction.drift_into`,
+Numba type :data:`stochabs_nb._abstraction_kernels.DRIFT_TYPE`): a drift written as
+``return np.array([...])`` is re-generated to write into ``out`` (no heap allocation per call), so
+the fine-step loop allocates nothing.  One ``prange`` iteration advances a block of
+:data:`DEFAULT_BLOCK` paths in lock step, so the independent drift evaluations of different paths
+(scalar ``sin`` etc.) overlap in the processor instead of forming one long dependency chain.
 """
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
 from numba import types
+
+from ._abstraction_kernels import DRIFT_TYPE as _DRIFT_INTO_TYPE
 
 __all__ = []
 
@@ -28,8 +36,9 @@ _PATH_MULT = np.uint64(0xD1B54A32D192ED03)
 _PATH_ADD = np.uint64(0x8CB92BA72F3D8DD7)
 _TWO53_INV = 1.0 / 9007199254740992.0
 
-#: the drift signature every drift function must have (1-D contiguous float64 in and out)
-DRIFT_TYPE = types.FunctionType(types.float64[::1](types.float64[::1], types.float64[::1]))
+#: the drift argument: the abstraction's allocation-free ``f_into(x, u, out) -> None`` (1-D contiguous
+#: float64 arrays), see :func:`stochabs_nb.abstraction.drift_into`
+DRIFT_TYPE = _DRIFT_INTO_TYPE
 
 
 @nb.njit(types.uint64(types.uint64), cache=True, inline="always")
@@ -124,10 +133,11 @@ def raw_output(seed, path, k):
     return r
 
 
-@nb.njit(types.float64[::1](types.float64[::1], types.float64[::1]), cache=True)
-def zero_drift(x, u):
+@nb.njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1]), cache=True)
+def zero_drift(x, u, out):
     """Placeholder drift for linear systems (the kernel uses ``A`` and ``B`` instead)."""
-    return np.zeros(x.size)
+    for i in range(out.shape[0]):
+        out[i] = 0.0
 
 
 @nb.njit(inline="always")
@@ -148,8 +158,11 @@ def _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map):
     return lat
 
 
+#: paths advanced together by one ``prange`` iteration (see :func:`closed_loop_kernel`)
+DEFAULT_BLOCK = 8
+
 _KERNEL_SIG = types.void(
-    DRIFT_TYPE,                       # f
+    DRIFT_TYPE,                       # f_into(x, u, out) (abstraction's allocation-free drift type)
     types.boolean,                    # linear
     types.float64[:, ::1],            # A (n, n)
     types.float64[:, ::1],            # B (n, m)
@@ -190,6 +203,7 @@ _KERNEL_SIG = types.void(
     types.int64[:, ::1],              # aut_out (n_paths, N+1)   (feedback; -1 otherwise)
     types.int64[::1],                 # flag_step (n_paths,)
     types.int64[::1],                 # flag_code (n_paths,)
+    types.int64,                      # block: paths per prange iteration (results do not depend on it)
 )
 
 
@@ -197,7 +211,7 @@ _KERNEL_SIG = types.void(
 def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
                        use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
                        letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
-                       inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code):
+                       inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code, block):
     """Simulate ``x0s.shape[0]`` paths over ``N`` sampling intervals of ``n_sub`` fine steps.
 
     Flag codes (first event per path, at sampling index ``flag_step``): 1 = the state left the
@@ -205,156 +219,215 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
     (strategy -1), 3 = the specification automaton rejected (aut_delta -1).  After a flag the
     simulation goes on "best effort": a rejected letter leaves the automaton in its last state, the
     strategy is used wherever it is defined, and the last input is held elsewhere.
+
+    Layout of the hot loop (no allocation, no view creation inside it): one ``prange`` iteration
+    advances a block of ``block`` paths in lock step.  At each sampling time it draws the Brownian
+    increments of the whole interval for every path of the block (each path from its own
+    xoshiro256** stream, in stream order) into a small buffer; each fine step then calls the drift
+    ``f(x, u, out)`` once per path on preallocated scratch vectors (independent calls, so the
+    latency of ``sin`` etc. of one path overlaps with the next) and applies the scheme's update.
+    Every path sees the same floating-point operations in the same order whatever the block, the
+    thread count or the position of the path in its block, so results are bit-for-bit reproducible.
     """
     n_paths = x0s.shape[0]
     n = x0s.shape[1]
     m = B.shape[1]
     p = sigmas.shape[0]
+    pp = max(p, 1)
     sqdt = np.sqrt(dt)
-    for ip in nb.prange(n_paths):
-        x = x0s[ip].copy()
+    bs = max(block, 1)
+    n_blocks = (n_paths + bs - 1) // bs
+    # dt * (sum_i sigma_i^2)_rr: the Milstein correction of the diagonal case, out of the loop
+    cdiag = np.empty(n)
+    for r in range(n):
+        cdiag[r] = dt * sig_sq[r, r]
+    cnt = n_sub * p  # Brownian increments per path and sampling interval
+    for blk in nb.prange(n_blocks):
+        a = blk * bs
+        nbk = min(bs, n_paths - a)
+        X = np.empty((bs, n))
+        dx = np.empty(n)
+        Ub = np.zeros((bs, m))
+        DW = np.zeros((bs, n_sub * pp))
+        xs = np.empty(n)
+        us = np.empty(m)
+        fs = np.empty(n)
         y = np.empty(n)
         gy = np.empty(n)
-        dx = np.empty(n)
-        u = np.zeros(m)
-        dw = np.empty(max(p, 1))
-        s0, s1, s2, s3 = _path_state(seed, first_path + ip)
-        have = False
-        spare = 0.0
-        q_aut = aut_init
-        flagged = False
-        flag_step[ip] = -1
-        flag_code[ip] = 0
-        if store_fine:
+        rs = np.empty((bs, 4), np.uint64)
+        have = np.zeros(bs, np.bool_)
+        spare = np.zeros(bs)
+        q_aut = np.full(bs, aut_init, np.int64)
+        flagged = np.zeros(bs, np.bool_)
+        for b in range(nbk):
+            ip = a + b
             for j in range(n):
-                fine_out[ip, 0, j] = x[j]
-        fine_idx = 0
-        for k in range(N + 1):
-            for j in range(n):
-                samples_out[ip, k, j] = x[j]
-            # domain flag
-            if not flagged:
+                X[b, j] = x0s[ip, j]
+            s0, s1, s2, s3 = _path_state(seed, first_path + ip)
+            rs[b, 0] = s0
+            rs[b, 1] = s1
+            rs[b, 2] = s2
+            rs[b, 3] = s3
+            flag_step[ip] = -1
+            flag_code[ip] = 0
+            if store_fine:
                 for j in range(n):
-                    if x[j] < dom_lo[j] or x[j] > dom_hi[j]:
-                        flagged = True
-                        flag_step[ip] = k
-                        flag_code[ip] = 1
-                        break
-            if mode == 1:
-                s = _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map)
-                state_out[ip, k] = s
-                if s < 0:
-                    if not flagged:
-                        flagged = True
-                        flag_step[ip] = k
-                        flag_code[ip] = 1
-                    aut_out[ip, k] = -1
-                else:
-                    q_new = aut_delta[q_aut, letter[s]]
-                    if q_new < 0:
-                        # the specification automaton rejects: record it, keep the last automaton state
-                        aut_out[ip, k] = -1
-                        if not flagged:
-                            flagged = True
+                    fine_out[ip, 0, j] = X[b, j]
+        for k in range(N + 1):
+            # ---- sampling time k tau: record, flags, feedback lookup (per path) ----
+            for b in range(nbk):
+                ip = a + b
+                for j in range(n):
+                    xs[j] = X[b, j]
+                    samples_out[ip, k, j] = xs[j]
+                if not flagged[b]:
+                    for j in range(n):
+                        if xs[j] < dom_lo[j] or xs[j] > dom_hi[j]:
+                            flagged[b] = True
                             flag_step[ip] = k
-                            flag_code[ip] = 3
+                            flag_code[ip] = 1
+                            break
+                if mode == 1:
+                    s = _nearest_state(xs, eta, k_lo, shape, strides, l2s, use_map)
+                    state_out[ip, k] = s
+                    if s < 0:
+                        if not flagged[b]:
+                            flagged[b] = True
+                            flag_step[ip] = k
+                            flag_code[ip] = 1
+                        aut_out[ip, k] = -1
                     else:
-                        q_aut = q_new
-                        aut_out[ip, k] = q_aut
-                    if k < N:
-                        ui = strategy[q_aut, s]
-                        if ui < 0:
-                            if not flagged:
-                                flagged = True
+                        q_new = aut_delta[q_aut[b], letter[s]]
+                        if q_new < 0:
+                            # the specification automaton rejects: record it, keep the last automaton state
+                            aut_out[ip, k] = -1
+                            if not flagged[b]:
+                                flagged[b] = True
                                 flag_step[ip] = k
-                                flag_code[ip] = 2
+                                flag_code[ip] = 3
                         else:
-                            uidx_out[ip, k] = ui
-                            for j in range(m):
-                                u[j] = inputs[ui, j]
-                if k < N and uidx_out[ip, k] < 0 and k > 0:
-                    uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
-            else:
+                            q_aut[b] = q_new
+                            aut_out[ip, k] = q_new
+                        if k < N:
+                            ui = strategy[q_aut[b], s]
+                            if ui < 0:
+                                if not flagged[b]:
+                                    flagged[b] = True
+                                    flag_step[ip] = k
+                                    flag_code[ip] = 2
+                            else:
+                                uidx_out[ip, k] = ui
+                                for j in range(m):
+                                    Ub[b, j] = inputs[ui, j]
+                    if k < N and uidx_out[ip, k] < 0 and k > 0:
+                        uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
+                elif k < N:
+                    for j in range(m):
+                        Ub[b, j] = u_seq[k, j]
                 if k < N:
                     for j in range(m):
-                        u[j] = u_seq[k, j]
+                        inputs_out[ip, k, j] = Ub[b, j]
             if k == N:
                 break
-            for j in range(m):
-                inputs_out[ip, k, j] = u[j]
-            for it in range(n_sub):
-                # drift
-                if linear:
-                    for r in range(n):
-                        acc = 0.0
-                        for c in range(n):
-                            acc += A[r, c] * x[c]
-                        for c in range(m):
-                            acc += B[r, c] * u[c]
-                        dx[r] = acc * dt
+            # ---- Brownian increments of the interval, per path in stream order (step, component) ----
+            if p > 0:
+                if use_given_dw:
+                    for b in range(nbk):
+                        for it in range(n_sub):
+                            for i in range(p):
+                                DW[b, it * p + i] = given_dw[a + b, k * n_sub + it, i]
                 else:
-                    fx = f(x, u)
-                    for r in range(n):
-                        dx[r] = fx[r] * dt
-                if p > 0:
-                    # Brownian increments
-                    for i in range(p):
-                        if use_given_dw:
-                            dw[i] = given_dw[ip, fine_idx, i]
-                        else:
-                            if have:
-                                z = spare
-                                have = False
-                            else:
-                                z, spare, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
-                                have = True
-                            dw[i] = z * sqdt
-                    if diag:
-                        # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
+                    for b in range(nbk):
+                        s0 = rs[b, 0]
+                        s1 = rs[b, 1]
+                        s2 = rs[b, 2]
+                        s3 = rs[b, 3]
+                        hv = have[b]
+                        j = 0
+                        if hv:
+                            DW[b, 0] = spare[b] * sqdt
+                            j = 1
+                            hv = False
+                        while j + 1 < cnt:
+                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                            DW[b, j] = z * sqdt
+                            DW[b, j + 1] = z2 * sqdt
+                            j += 2
+                        if j < cnt:
+                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                            DW[b, j] = z * sqdt
+                            spare[b] = z2
+                            hv = True
+                        rs[b, 0] = s0
+                        rs[b, 1] = s1
+                        rs[b, 2] = s2
+                        rs[b, 3] = s3
+                        have[b] = hv
+            # ---- the fine steps ----
+            fbase = k * n_sub
+            for it in range(n_sub):
+                for b in range(nbk):
+                    # drift * dt
+                    for j in range(n):
+                        xs[j] = X[b, j]
+                    if linear:
+                        for r in range(n):
+                            acc = 0.0
+                            for c in range(n):
+                                acc += A[r, c] * xs[c]
+                            for c in range(m):
+                                acc += B[r, c] * Ub[b, c]
+                            dx[r] = acc * dt
+                    else:
+                        for j in range(m):
+                            us[j] = Ub[b, j]
+                        f(xs, us, fs)
+                        for r in range(n):
+                            dx[r] = fs[r] * dt
+                    # diffusion
+                    if p == 0:
+                        for r in range(n):
+                            X[b, r] = xs[r] + dx[r]
+                    elif diag:
+                        # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds
+                        # 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
                         for r in range(n):
                             g = 0.0
                             for i in range(p):
-                                g += dw[i] * sdiag[i, r]
+                                g += DW[b, it * p + i] * sdiag[i, r]
                             if scheme == 1:
-                                x[r] += dx[r] + x[r] * (g + 0.5 * (g * g - dt * sig_sq[r, r]))
+                                X[b, r] = xs[r] + (dx[r] + xs[r] * (g + 0.5 * (g * g - cdiag[r])))
                             else:
-                                x[r] += dx[r] + x[r] * g
-                        fine_idx += 1
-                        if store_fine:
-                            for j in range(n):
-                                fine_out[ip, fine_idx, j] = x[j]
-                        continue
-                    # y = sum_i dW_i sigma_i x
-                    for r in range(n):
-                        acc = 0.0
-                        for i in range(p):
-                            si = 0.0
-                            for c in range(n):
-                                si += sigmas[i, r, c] * x[c]
-                            acc += dw[i] * si
-                        y[r] = acc
-                    if scheme == 1:
-                        # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
+                                X[b, r] = xs[r] + (dx[r] + xs[r] * g)
+                    else:
+                        # y = sum_i dW_i sigma_i x
                         for r in range(n):
                             acc = 0.0
                             for i in range(p):
                                 si = 0.0
                                 for c in range(n):
-                                    si += sigmas[i, r, c] * y[c]
-                                acc += dw[i] * si
-                            corr = 0.0
-                            for c in range(n):
-                                corr += sig_sq[r, c] * x[c]
-                            gy[r] = 0.5 * (acc - dt * corr)
-                        for r in range(n):
-                            x[r] += dx[r] + y[r] + gy[r]
-                    else:
-                        for r in range(n):
-                            x[r] += dx[r] + y[r]
-                else:
-                    for r in range(n):
-                        x[r] += dx[r]
-                fine_idx += 1
+                                    si += sigmas[i, r, c] * xs[c]
+                                acc += DW[b, it * p + i] * si
+                            y[r] = acc
+                        if scheme == 1:
+                            # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
+                            for r in range(n):
+                                acc = 0.0
+                                for i in range(p):
+                                    si = 0.0
+                                    for c in range(n):
+                                        si += sigmas[i, r, c] * y[c]
+                                    acc += DW[b, it * p + i] * si
+                                corr = 0.0
+                                for c in range(n):
+                                    corr += sig_sq[r, c] * xs[c]
+                                gy[r] = 0.5 * (acc - dt * corr)
+                            for r in range(n):
+                                X[b, r] = xs[r] + (dx[r] + y[r] + gy[r])
+                        else:
+                            for r in range(n):
+                                X[b, r] = xs[r] + (dx[r] + y[r])
                 if store_fine:
-                    for j in range(n):
-                        fine_out[ip, fine_idx, j] = x[j]
+                    for b in range(nbk):
+                        for j in range(n):
+                            fine_out[a + b, fbase + it + 1, j] = X[b, j]

@@ -263,13 +263,22 @@ _DRIFTS: dict = {}
 
 
 def _drift(system):
+    """``(f_into, linear)``: the drift as the abstraction's allocation-free ``f_into(x, u, out)``.
+
+    Nonlinear systems use :func:`stochabs_nb.abstraction.drift_into` (generated from the source of
+    ``f_user`` and checked bit for bit against ``system.drift_numba()``, else a copying wrapper);
+    the result is kept per user function, so a new system object with the same drift does not
+    compile it again.  Linear systems get a placeholder (the kernel uses ``A``, ``B``).
+    """
     k = _kern()
     if getattr(system, "is_linear", False):
         return k.zero_drift, True
     key = getattr(system, "f_user", None)
     if key is not None and key in _DRIFTS:
         return _DRIFTS[key], False
-    fn = system.drift_numba()
+    from .abstraction import drift_into
+
+    fn, _kind = drift_into(system)
     if key is not None:
         _DRIFTS[key] = fn
     return fn, False
@@ -279,7 +288,8 @@ def _empty3():
     return np.zeros((0, 0, 0))
 
 
-def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, store_fine, given_dw=None):
+def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, store_fine, given_dw=None,
+                block=None):
     """Allocate the outputs and call the kernel; ``fb`` holds the feedback tables (or None)."""
     k = _kern()
     n, m = system.n, system.m
@@ -310,6 +320,8 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
                   strides=np.ones(n, np.int64), l2s=np.zeros(0, np.int64), use_map=False,
                   letter=np.zeros(1, np.int64), aut_delta=np.zeros((1, 1), np.int64),
                   strategy=np.zeros((1, 1), np.int64), aut_init=0)
+    if block is None:
+        block = k.DEFAULT_BLOCK
     use_dw = given_dw is not None
     gdw = _c(given_dw, dtype=np.float64) if use_dw else _empty3()
     if use_dw and gdw.shape != (n_paths, n_fine, sig.shape[0]):
@@ -321,7 +333,7 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
         fb["strides"], fb["l2s"], bool(fb["use_map"]), fb["letter"], fb["aut_delta"], fb["strategy"],
         int(fb["aut_init"]), _c(dom.lo, dtype=np.float64),
         _c(dom.hi, dtype=np.float64), bool(store_fine), fine, samples, inputs_out, uidx, st, aut,
-        fstep, fcode)
+        fstep, fcode, int(block))
     return dict(fine=fine if store_fine else None, samples=samples, inputs=inputs_out, uidx=uidx, states=st,
                 aut=aut, flag_step=fstep, flag_code=fcode)
 
