@@ -616,8 +616,20 @@ def build(name: str, cells: list) -> nbformat.NotebookNode:
     return nb
 
 
+def _use_working_tree() -> None:
+    """Kernels import the package from this checkout (not a possibly older installed copy)."""
+    import os
+
+    root = str(HERE.parent)
+    parts = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root not in parts:
+        os.environ["PYTHONPATH"] = os.pathsep.join([root] + parts)
+
+
 def execute(nb: nbformat.NotebookNode, timeout: int = 1800) -> float:
     from nbclient import NotebookClient
+
+    _use_working_tree()
 
     t = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(HERE)}}).execute()

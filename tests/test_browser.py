@@ -55,6 +55,8 @@ def voila_url(tmp_path):
     _requirements()
     port = _free_port()
     env = dict(os.environ, NUMBA_NUM_THREADS="2", OMP_NUM_THREADS="2", JUPYTER_PLATFORM_DIRS="1")
+    # the Voila kernel (cwd notebooks/) must import this checkout, as the test process does
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     log = open(tmp_path / "voila.log", "w")
     proc = subprocess.Popen(
         [sys.executable, "-m", "voila", "--no-browser", f"--port={port}", "--Voila.ip=127.0.0.1",

@@ -64,6 +64,8 @@ def test_notebook_nbval(nb):
     env.setdefault("NUMBA_NUM_THREADS", "2")
     env.setdefault("OMP_NUM_THREADS", "2")
     env.setdefault("MPLBACKEND", "Agg")
+    # the kernels (cwd notebooks/) must import this checkout, not an older installed copy of the package
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax", "--nbval-current-env",
            "--nbval-cell-timeout=1200", str(nb)]
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=3600)
