@@ -13,7 +13,7 @@ import numpy as np
 
 from stochabs_nb import cases
 from stochabs_nb.certificates import certify
-from stochabs_nb.design import design
+from stochabs_nb.bisimulation import design
 
 
 def _both_cases():

@@ -37,7 +37,7 @@ SETUP = code("""
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.design import design   # (the function; `stochabs_nb.design` is also the module's name)
+from stochabs_nb.bisimulation import design
 np.set_printoptions(precision=5, suppress=True)
 """)
 
@@ -71,7 +71,7 @@ NOTEBOOKS["01_quickstart"] = [
 From a stochastic system to a controller with probabilistic guarantees in five calls:
 
 1. `certify(system, q)` — a δ-ISS-M_q Lyapunov function (LMI, Corollary `corollary`);
-2. `design(system, cert, tau, epsilon, ...)` (from `stochabs_nb.design`) — the admissible quantisation (Theorems `main_theorem` / `main_theorem2`);
+2. `design(system, cert, tau, epsilon, ...)` (from `stochabs_nb.bisimulation`; also `stochabs_nb.design`) — the admissible quantisation (Theorems `main_theorem` / `main_theorem2`);
 3. `abstract(system, tau, eta, mu)` — the finite symbolic model S_q(Σ);
 4. `synthesize(model, spec, labels)` — a controller for an LTL formula;
 5. `simulate(system, controller, x0, ...)` — the closed loop on the SDE.

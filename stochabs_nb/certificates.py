@@ -580,7 +580,7 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
 
 
 def _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver, mu=0.0):
-    from .design import epsilon_lower_bound  # local import: design depends on certificates
+    from .bisimulation import epsilon_lower_bound  # local import: design depends on certificates
 
     best = (math.inf, P_opt, _best_kappa_for_P(system, P_opt, vertices))
     for slack in (0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5):

@@ -911,7 +911,7 @@ def _row(quantity, published, computed, convention, note=""):
 def _case_inputs(case, convention):
     """(certificate, constants, eta, precision) for a case, from the core modules."""
     from . import cases as _cases
-    from .design import design, noise_free_precision
+    from .bisimulation import design, noise_free_precision
 
     p = case.params
     cert = _cases.paper_certificate(case) if convention == "paper" else _cases.sound_certificate(case)
@@ -971,7 +971,7 @@ def _lemma6_rows(case, convention):
 
 def _lemma2_rows(case, convention, prec):
     from . import cases as _cases
-    from .design import design
+    from .bisimulation import design
 
     p, pub = case.params, case.published
     e, eps = float(p["inflation_lemma2"]), float(p["epsilon"])

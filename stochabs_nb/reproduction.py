@@ -17,7 +17,7 @@ import numpy as np
 
 from . import cases as _cases
 from .certificates import CertificateError
-from .design import design, epsilon_lower_bound, noise_free_precision
+from .bisimulation import design, epsilon_lower_bound, noise_free_precision
 from .bounds import moment_bound
 
 __all__ = ["reproduce", "ReproductionTable", "Row", "status_of"]

@@ -14,7 +14,7 @@ All the logic lives in pure functions (:func:`compute_readouts`, :func:`lower_bo
 :func:`guarantee_rows`, :func:`guarantee_curve`, :func:`build_and_synthesize`, the ``render_*`` and ``figure_*``
 functions), which tests call directly; :class:`Dashboard` only renders their results.  The certificate is computed
 once per ``q`` (:class:`CertificateCache`), so one control change costs one call of
-:func:`stochabs_nb.design.design` per theorem (the other theorem for its lower bound on ``epsilon``).
+:func:`stochabs_nb.bisimulation.design` per theorem (the other theorem for its lower bound on ``epsilon``).
 
 Every number says which convention produced it ("sound", the default, or "paper", the formulas as printed).
 """
@@ -36,7 +36,7 @@ __all__ = [
     "BuildResult", "Dashboard", "dashboard", "THEOREMS", "CONVENTIONS", "READOUT_NAMES", "CONTROL_NAMES",
 ]
 
-#: theorem keys of :func:`stochabs_nb.design.design` and how the dashboard names them
+#: theorem keys of :func:`stochabs_nb.bisimulation.design` and how the dashboard names them
 THEOREMS = {
     "lyapunov": "Thm main_theorem (Lyapunov V; eqs bisim_cond1, bisim_cond)",
     "beta": "Thm main_theorem2 (beta, gamma; eq bisim_cond2)",
@@ -63,7 +63,7 @@ class Params:
     tau : float
         Sampling time ``tau`` (> 0).
     eta : float or None
-        State quantisation ``eta``; ``None`` lets :func:`~stochabs_nb.design.design` choose the largest
+        State quantisation ``eta``; ``None`` lets :func:`~stochabs_nb.bisimulation.design` choose the largest
         admissible one.
     mu : float
         Input quantisation ``mu`` (the input set is ``[U]_mu``).
@@ -193,8 +193,8 @@ def _finite(x) -> Optional[float]:
 
 def _eps_lower_bound(system, cert, tau: float, p: "Params", theorem: str) -> float:
     """Lower bound on epsilon of one theorem at ``tau``, with the same inputs (``[U]_mu``) and ``h`` as
-    :func:`~stochabs_nb.design.design` uses for the setting ``p`` (``Design.eps_lower_bound``)."""
-    from .design import design as _design
+    :func:`~stochabs_nb.bisimulation.design` uses for the setting ``p`` (``Design.eps_lower_bound``)."""
+    from .bisimulation import design as _design
 
     return float(_design(system, cert, tau, p.epsilon, mu=p.mu, theorem=theorem, h_method=p.h_method,
                          convention=p.convention, finite_inputs=p.finite_inputs, norm=p.norm).eps_lower_bound)
@@ -231,7 +231,7 @@ def compute_readouts(system, cert, params) -> dict:
         ``mu``, ``h``, ``h_method``, ``eps_lb`` (``{"lyapunov": float, "beta": float}``, ``inf`` when no
         ``epsilon`` works at this ``tau``), ``conditions`` (list of dicts ``name, lhs, rhs, holds``), ``binding``,
         ``eta_max``, ``eta``, ``n_states``, ``n_inputs``, ``memory_bytes``, ``guarantees``
-        (:func:`guarantee_rows`) and ``design`` (the :class:`~stochabs_nb.design.Design`, or ``None``).
+        (:func:`guarantee_rows`) and ``design`` (the :class:`~stochabs_nb.bisimulation.Design`, or ``None``).
         Nothing here raises for bad settings: the message is returned instead.
     """
     p = _params(params)
@@ -241,7 +241,7 @@ def compute_readouts(system, cert, params) -> dict:
         binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
         design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate,
         target=p.target)
-    from .design import design as _design
+    from .bisimulation import design as _design
 
     try:
         d = _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem=p.theorem, h_method=p.h_method,
@@ -386,7 +386,7 @@ def lower_bound_curve(system, cert, params, taus=None, n=40) -> dict:
         The system and its certificate.
     params : Params
         ``h_method``, ``convention``, ``finite_inputs``, ``mu`` (``tau`` centres the default range); the bounds are
-        ``Design.eps_lower_bound`` of :func:`~stochabs_nb.design.design` (same ``h`` over ``[U]_mu``).
+        ``Design.eps_lower_bound`` of :func:`~stochabs_nb.bisimulation.design` (same ``h`` over ``[U]_mu``).
     taus : array_like, optional
         Sampling times (default ``n`` log-spaced points from ``tau/30`` to ``10 tau``).
     n : int

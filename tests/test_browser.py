@@ -116,7 +116,7 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
     from playwright.sync_api import sync_playwright
 
     from stochabs_nb import cases, widgets
-    from stochabs_nb.design import design
+    from stochabs_nb.bisimulation import design
 
     names = ("epsilon", "n-states", "eta-max", "prob-lemma2")
     shots = _artifacts()

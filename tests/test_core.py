@@ -11,7 +11,7 @@ from stochabs_nb import Box, BoxUnion, FiniteSet, Grid, LinearSystem, NonlinearS
 from stochabs_nb.grid import count_points
 from stochabs_nb.certificates import certify, CertificateError, generator_V
 from stochabs_nb.bounds import moment_bound, exact_linear_mismatch
-from stochabs_nb.design import design, epsilon_lower_bound, noise_free_precision
+from stochabs_nb.bisimulation import design, epsilon_lower_bound, noise_free_precision
 from stochabs_nb.reproduction import reproduce, status_of
 
 import reference_core as ref
@@ -399,3 +399,12 @@ def test_reproduction_tables():
         assert "sound" in text and "paper" in text
     assert status_of(0.0778, 0.0777514) == "match" and status_of(370881, 370881) == "match"
     assert status_of(0.4848, 0.484748) == "close" and status_of(3.6, 3.7) == "deviation"
+
+
+def test_public_design_is_the_function():
+    """`stochabs_nb.design` stays the function even after the module holding it was imported."""
+    import stochabs_nb as sb
+    import stochabs_nb.bisimulation as bis
+
+    assert sb.design is bis.design and callable(sb.design)
+    assert sb.Design is bis.Design

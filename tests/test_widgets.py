@@ -12,7 +12,7 @@ pytest.importorskip("ipywidgets")
 
 from stochabs_nb import cases, widgets  # noqa: E402
 from stochabs_nb.certificates import certify  # noqa: E402
-from stochabs_nb.design import design, epsilon_lower_bound  # noqa: E402
+from stochabs_nb.bisimulation import design, epsilon_lower_bound  # noqa: E402
 
 
 @pytest.fixture(scope="module")

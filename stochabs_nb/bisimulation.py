@@ -1,4 +1,4 @@
-"""Quantisation design: the conditions of the two main theorems.
+"""Quantisation design from the bisimulation theorems (module `bisimulation`; the function is `stochabs_nb.design`).
 
 :func:`design` evaluates, for a sampling time ``tau``, a precision ``epsilon`` and an input
 quantisation ``mu``,
