@@ -8,10 +8,12 @@ interleaved rounds (so that changes of machine load affect both alike).
 
 Run: ``python benchmarks/bench_simulation.py [--paths 10000] [--repeats 5] [--threads 2] [--case dc-motor]``
 
-Where the time goes (measured single-threaded, 10^7 path-steps, about 27 ns per path-step): the kernel
-calls the abstraction's allocation-free drift ``f_into(x, u, out)`` (no heap allocation per call; the
-earlier ``f(x, u) -> np.array`` drift cost about 48 ns per path-step in all) on preallocated scratch
-vectors for a block of 8 paths in lock step; the Brownian increments of a sampling interval are drawn
+Where the time goes (measured single-threaded, 10^7 path-steps, about 22 ns per path-step; the earlier
+kernel, which called ``f(x, u) -> np.array`` -- one heap allocation per call -- path by path, took
+about 48 ns): the kernel advances blocks of 8 paths in lock step and evaluates the drift of a block in
+one call of the row-wise ``f_rows(X, U, OUT, k)`` generated from the drift's source
+(``abstraction.drift_rows``; about 26 ns per path-step with the per-path allocation-free
+``f_into(x, u, out)`` instead); the Brownian increments of a sampling interval are drawn
 per path into a small buffer first (xoshiro256** + polar method, about 7 ns per normal), scalar libm
 ``sin`` is about 5 ns per evaluation when independent evaluations overlap (18 ns when each waits
 for the previous one, as in a one-path-at-a-time loop).  The linear DC motor uses ``A``, ``B``

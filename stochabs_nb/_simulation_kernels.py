@@ -14,7 +14,10 @@ first-class function and the compiled code can be cached on disk (``cache=True``
 abstraction's allocation-free ``f_into(x, u, out)`` (:func:`stochabs_nb.abstraction.drift_into`,
 Numba type :data:`stochabs_nb._abstraction_kernels.DRIFT_TYPE`): a drift written as
 ``return np.array([...])`` is re-generated to write into ``out`` (no heap allocation per call), so
-the fine-step loop allocates nothing.  One ``prange`` iteration advances a block of
+the fine-step loop allocates nothing.  Where the drift has the form for it, the row-wise
+``f_rows(X, U, OUT, k)`` generated from the same source (:func:`stochabs_nb.abstraction.drift_rows`,
+type :data:`ROWS_TYPE`) evaluates the drift of a whole block of paths in one call (no per-path call
+or copies; same values bit for bit).  One ``prange`` iteration advances a block of
 :data:`DEFAULT_BLOCK` paths in lock step, so the independent drift evaluations of different paths
 (scalar ``sin`` etc.) overlap in the processor instead of forming one long dependency chain.
 """
@@ -39,6 +42,10 @@ _TWO53_INV = 1.0 / 9007199254740992.0
 #: the drift argument: the abstraction's allocation-free ``f_into(x, u, out) -> None`` (1-D contiguous
 #: float64 arrays), see :func:`stochabs_nb.abstraction.drift_into`
 DRIFT_TYPE = _DRIFT_INTO_TYPE
+_a2 = types.float64[:, ::1]
+#: the row-wise drift ``f_rows(X, U, OUT, k)``: ``OUT[r] = f(X[r], U[r])`` for ``r < k``, see
+#: :func:`stochabs_nb.abstraction.drift_rows` (one call per fine step for a whole block of paths)
+ROWS_TYPE = types.FunctionType(types.void(_a2, _a2, _a2, types.int64))
 
 
 @nb.njit(types.uint64(types.uint64), cache=True, inline="always")
@@ -140,6 +147,14 @@ def zero_drift(x, u, out):
         out[i] = 0.0
 
 
+@nb.njit(types.void(_a2, _a2, _a2, types.int64), cache=True)
+def zero_rows(X, U, out, k):
+    """Placeholder row-wise drift (for linear systems and drifts without a row-wise form)."""
+    for r in range(k):
+        for i in range(out.shape[1]):
+            out[r, i] = 0.0
+
+
 @nb.njit(inline="always")
 def _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map):
     lat = 0
@@ -163,6 +178,8 @@ DEFAULT_BLOCK = 8
 
 _KERNEL_SIG = types.void(
     DRIFT_TYPE,                       # f_into(x, u, out) (abstraction's allocation-free drift type)
+    ROWS_TYPE,                        # f_rows(X, U, OUT, k): the drift for a block of paths at once
+    types.boolean,                    # batched: use f_rows (else f_into path by path)
     types.boolean,                    # linear
     types.float64[:, ::1],            # A (n, n)
     types.float64[:, ::1],            # B (n, m)
@@ -208,7 +225,7 @@ _KERNEL_SIG = types.void(
 
 
 @nb.njit(_KERNEL_SIG, parallel=True, cache=True)
-def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
+def closed_loop_kernel(f, f_rows, batched, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
                        use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
                        letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
                        inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code, block):
@@ -224,8 +241,9 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
     advances a block of ``block`` paths in lock step.  At each sampling time it draws the Brownian
     increments of the whole interval for every path of the block (each path from its own
     xoshiro256** stream, in stream order) into a small buffer; each fine step then calls the drift
-    ``f(x, u, out)`` once per path on preallocated scratch vectors (independent calls, so the
-    latency of ``sin`` etc. of one path overlaps with the next) and applies the scheme's update.
+    ``f_rows(X, U, OUT, k)`` once for the block (``batched``), else ``f(x, u, out)`` once per path
+    on preallocated scratch vectors (independent evaluations, so the latency of ``sin`` etc. of one
+    path overlaps with the next) and applies the scheme's update.
     Every path sees the same floating-point operations in the same order whatever the block, the
     thread count or the position of the path in its block, so results are bit-for-bit reproducible.
     """
@@ -247,6 +265,7 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
         nbk = min(bs, n_paths - a)
         X = np.empty((bs, n))
         dx = np.empty(n)
+        FX = np.empty((bs, n))
         Ub = np.zeros((bs, m))
         DW = np.zeros((bs, n_sub * pp))
         xs = np.empty(n)
@@ -365,12 +384,18 @@ def closed_loop_kernel(f, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s
                         have[b] = hv
             # ---- the fine steps ----
             fbase = k * n_sub
+            use_rows = batched and not linear
             for it in range(n_sub):
+                if use_rows:
+                    f_rows(X, Ub, FX, nbk)  # the drift of every path of the block, one call
                 for b in range(nbk):
                     # drift * dt
                     for j in range(n):
                         xs[j] = X[b, j]
-                    if linear:
+                    if use_rows:
+                        for r in range(n):
+                            dx[r] = FX[b, r] * dt
+                    elif linear:
                         for r in range(n):
                             acc = 0.0
                             for c in range(n):

@@ -172,8 +172,14 @@ def _default_chunk(n_inputs: int, is_linear: bool) -> int:
 # ----------------------------------------------------------------------------------------------
 # the drift as a first-class Numba function f_into(x, u, out)
 # ----------------------------------------------------------------------------------------------
-def _alloc_free_variant(f, n):
+def _alloc_free_variant(f, n, rows=False):
     """An allocation-free ``f_into(x, u, out)`` generated from the source of ``f``, or ``None``.
+
+    With ``rows=True``: ``f_rows(X, U, OUT, k)`` instead, which writes ``f(X[r], U[r])`` into
+    ``OUT[r]`` for ``r < k`` (2-D C-contiguous arrays), with every ``x[i]`` / ``u[i]`` of the body
+    read as ``X[r, i]`` / ``U[r, i]``: one call evaluates the drift for a block of states (the
+    simulation kernel's paths), no views and no copies.  Only when ``x`` and ``u`` appear in the
+    body solely as read-only scalar subscripts ``x[...]``, ``u[...]`` (else ``None``).
 
     Applies when ``f`` is a plain ``def f(x, u): ...`` whose only ``return`` is its last
     statement, ``return np.array([e_0, ..., e_{n-1}])``: that statement becomes
@@ -222,6 +228,8 @@ def _alloc_free_variant(f, n):
     out = "_stochabs_out"
     while out in used:
         out += "_"
+    if rows:
+        return _rows_variant(tree, fn, elts, g, used, out, f)
     body = list(fn.body[:-1])
     for i, e in enumerate(elts):
         tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()), slice=ast.Constant(value=i), ctx=ast.Store())
@@ -239,6 +247,100 @@ def _alloc_free_variant(f, n):
     except Exception:  # noqa: BLE001
         return None
     return g["_stochabs_f_into"]
+
+
+def _rows_variant(tree, fn, elts, g, used, out, f):
+    """The ``rows=True`` case of :func:`_alloc_free_variant` (``tree``/``fn`` already checked)."""
+    xname, uname = fn.args.args[0].arg, fn.args.args[1].arg
+
+    def fresh(base):
+        while base in used:
+            base += "_"
+        used.add(base)
+        return base
+
+    row, XN, UN, kn = fresh("_stochabs_r"), fresh("_stochabs_X"), fresh("_stochabs_U"), fresh("_stochabs_k")
+    bad = []
+
+    class _Rows(ast.NodeTransformer):
+        def visit_Subscript(self, node):
+            self.generic_visit(node)
+            if isinstance(node.value, ast.Name) and node.value.id in (xname, uname):
+                if not isinstance(node.ctx, ast.Load) or isinstance(node.slice, (ast.Slice, ast.Tuple)):
+                    bad.append(node)
+                    return node
+                arr = XN if node.value.id == xname else UN
+                return ast.Subscript(value=ast.Name(id=arr, ctx=ast.Load()),
+                                     slice=ast.Tuple(elts=[ast.Name(id=row, ctx=ast.Load()), node.slice],
+                                                     ctx=ast.Load()), ctx=ast.Load())
+            return node
+
+    body = list(fn.body[:-1])
+    for i, e in enumerate(elts):
+        tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()),
+                            slice=ast.Tuple(elts=[ast.Name(id=row, ctx=ast.Load()), ast.Constant(value=i)],
+                                            ctx=ast.Load()), ctx=ast.Store())
+        body.append(ast.Assign(targets=[tgt], value=e, lineno=fn.body[-1].lineno))
+    mod = ast.Module(body=body, type_ignores=[])
+    mod = _Rows().visit(mod)
+    # x and u may only appear inside the rewritten subscripts
+    if bad or any(isinstance(node, ast.Name) and node.id in (xname, uname) for node in ast.walk(mod)):
+        return None
+    loop = ast.For(target=ast.Name(id=row, ctx=ast.Store()),
+                   iter=ast.Call(func=ast.Name(id="range", ctx=ast.Load()), args=[ast.Name(id=kn, ctx=ast.Load())],
+                                 keywords=[]),
+                   body=mod.body, orelse=[], lineno=fn.lineno)
+    fn.body = [loop, ast.Return(value=None)]
+    fn.args.args = [ast.arg(arg=XN), ast.arg(arg=UN), ast.arg(arg=out), ast.arg(arg=kn)]
+    fn.decorator_list = []
+    fn.name = "_stochabs_f_rows"
+    ast.fix_missing_locations(tree)
+    if "range" in g and g["range"] is not range:
+        return None
+    try:
+        code = compile(tree, filename=f"<stochabs_nb: row-wise drift of {getattr(f, '__qualname__', f)}>",
+                       mode="exec")
+        exec(code, g)  # noqa: S102 - the user's own function, re-shaped
+    except Exception:  # noqa: BLE001
+        return None
+    return g["_stochabs_f_rows"]
+
+
+def drift_rows(system):
+    """The drift as a jitted ``f_rows(X, U, OUT, k)`` (``OUT[r] = f(X[r], U[r])``, ``r < k``), or ``None``.
+
+    Generated from the source of ``system.f_user`` like the allocation-free ``f_into`` of
+    :func:`drift_into` (``x[i]`` read as ``X[r, i]``), compiled with the signature
+    ``void(float64[:, ::1], float64[:, ::1], float64[:, ::1], int64)`` (the simulation kernel's
+    function type, so that the kernel is cached on disk) and checked bit for bit against
+    ``system.drift_numba()`` at sample points.  ``None`` when the drift does not have that form.
+    """
+    from numba import njit, types
+
+    cache = getattr(system, "_cache", None)
+    if cache is not None and "f_rows" in cache:
+        return cache["f_rows"]
+    res = None
+    n = system.n
+    g = _alloc_free_variant(system.f_user, n, rows=True)
+    if g is not None:
+        try:
+            a2 = types.float64[:, ::1]
+            cand = njit(types.void(a2, a2, a2, types.int64), cache=False)(g)
+            jf = system.drift_numba()
+            X, U = _sample_points(system, np.asarray(_inputs_for_check(system)), 8)
+            X = np.ascontiguousarray(X, dtype=np.float64)
+            U = np.ascontiguousarray(U.reshape(X.shape[0], -1), dtype=np.float64)
+            out = np.empty((X.shape[0], n))
+            cand(X, U, out, X.shape[0])
+            ref = np.array([np.asarray(jf(x, u)) for x, u in zip(X, U)], dtype=np.float64).reshape(out.shape)
+            if np.array_equal(out, ref, equal_nan=True):
+                res = cand
+        except Exception:  # noqa: BLE001 - the kernel falls back to f_into
+            res = None
+    if cache is not None:
+        cache["f_rows"] = res
+    return res
 
 
 def drift_into(system):

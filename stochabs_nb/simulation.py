@@ -263,25 +263,30 @@ _DRIFTS: dict = {}
 
 
 def _drift(system):
-    """``(f_into, linear)``: the drift as the abstraction's allocation-free ``f_into(x, u, out)``.
+    """``(f_into, f_rows, batched, linear)``: the drift for the kernel.
 
-    Nonlinear systems use :func:`stochabs_nb.abstraction.drift_into` (generated from the source of
-    ``f_user`` and checked bit for bit against ``system.drift_numba()``, else a copying wrapper);
-    the result is kept per user function, so a new system object with the same drift does not
-    compile it again.  Linear systems get a placeholder (the kernel uses ``A``, ``B``).
+    Nonlinear systems use the abstraction's allocation-free ``f_into(x, u, out)``
+    (:func:`stochabs_nb.abstraction.drift_into`: generated from the source of ``f_user`` and checked
+    bit for bit against ``system.drift_numba()``, else a copying wrapper) and, where the drift has
+    the form for it, the row-wise ``f_rows(X, U, OUT, k)`` (:func:`stochabs_nb.abstraction.drift_rows`)
+    that evaluates a whole block of paths in one call.  Both are kept per user function, so a new
+    system object with the same drift does not compile them again.  Linear systems get placeholders
+    (the kernel uses ``A``, ``B``).
     """
     k = _kern()
     if getattr(system, "is_linear", False):
-        return k.zero_drift, True
+        return k.zero_drift, k.zero_rows, False, True
     key = getattr(system, "f_user", None)
     if key is not None and key in _DRIFTS:
-        return _DRIFTS[key], False
-    from .abstraction import drift_into
+        return _DRIFTS[key]
+    from .abstraction import drift_into, drift_rows
 
     fn, _kind = drift_into(system)
+    rows = drift_rows(system)
+    res = (fn, rows if rows is not None else k.zero_rows, rows is not None, False)
     if key is not None:
-        _DRIFTS[key] = fn
-    return fn, False
+        _DRIFTS[key] = res
+    return res
 
 
 def _empty3():
@@ -304,7 +309,7 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
     else:
         A = np.zeros((n, n))
         B = np.zeros((n, m))
-    f, linear = _drift(system)
+    f, f_rows, batched, linear = _drift(system)
     dom = system.D.bounding_box()
     n_fine = N * n_sub
     fine = np.empty((n_paths, n_fine + 1, n)) if store_fine else _empty3()
@@ -327,7 +332,7 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, sto
     if use_dw and gdw.shape != (n_paths, n_fine, sig.shape[0]):
         raise ValueError(f"increments must have shape {(n_paths, n_fine, sig.shape[0])}, got {gdw.shape}.")
     k.closed_loop_kernel(
-        f, linear, A, B, sig, sig_sq, diag, sdiag, scheme_id, _c(x0s, dtype=np.float64), int(N), int(n_sub),
+        f, f_rows, bool(batched), linear, A, B, sig, sig_sq, diag, sdiag, scheme_id, _c(x0s, dtype=np.float64), int(N), int(n_sub),
         float(dt), np.uint64(seed), 0, use_dw, gdw, int(mode), _c(u_seq, dtype=np.float64),
         _c(fb["inputs"], dtype=np.float64), float(fb["eta"]), fb["k_lo"], fb["shape"],
         fb["strides"], fb["l2s"], bool(fb["use_map"]), fb["letter"], fb["aut_delta"], fb["strategy"],
