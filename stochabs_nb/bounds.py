@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 import scipy.linalg as sla
@@ -167,7 +166,6 @@ def exact_linear_mismatch(system: System, tau: float, x, u) -> np.ndarray:
     moment ``X = E zeta zeta^T`` obeys ``X' = Abar X + X Abar^T + sum_i sigmabar_i X sigmabar_i^T``; the
     covariance of ``xi`` is the mismatch covariance since ``E xi = xibar`` (linear drift).
     """
-    A, B = system.A, system.B
     n, m = system.n, system.m
     Ab, sig = _augmented(system)
     L = _lyap_generator(Ab, sig)
@@ -275,7 +273,6 @@ def _lemma3(system, cert, tau, convention):
     Z = system.Z
     X = _sup_norm(system.D, "inf")
     Umax = _sup_norm(system.U, "inf")
-    k_same = cert.constants(convention, finite_inputs=True)
     k_gen = cert.constants(convention, finite_inputs=False)
     s = _time_grid(tau)
     if convention == "paper":

@@ -19,7 +19,7 @@ from typing import Iterator, Optional
 
 import numpy as np
 
-from .sets import Box, BoxUnion, FiniteSet, SetLike, as_set
+from .sets import Box, FiniteSet, SetLike, as_set
 
 __all__ = ["Grid", "count_points", "axis_range", "GRID_TOL", "index_dtype"]
 

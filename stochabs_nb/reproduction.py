@@ -10,14 +10,14 @@ reason (NOTES E1-E8).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 
 from . import cases as _cases
 from .certificates import CertificateError
-from .bisimulation import design, epsilon_lower_bound, noise_free_precision
+from .bisimulation import design, noise_free_precision
 from .bounds import moment_bound
 
 __all__ = ["reproduce", "ReproductionTable", "Row", "status_of"]

@@ -17,13 +17,12 @@ respect to the infinity norm (NOTES E8), computed over ``D x U``.  A system is i
 from __future__ import annotations
 
 import hashlib
-import inspect
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 import numpy as np
 
-from .sets import Box, BoxUnion, FiniteSet, SetLike, as_set
+from .sets import FiniteSet, SetLike, as_set
 
 __all__ = ["System", "LinearSystem", "NonlinearSystem", "inf_norm"]
 
