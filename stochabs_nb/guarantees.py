@@ -575,7 +575,7 @@ def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
 
 
 # -- LTL on finite traces ----------------------------------------------------------------------------
-_TOK = re.compile(r"\s*(<>|\[\]|->|<->|&&|\|\||[()!&|]|[A-Za-z_][A-Za-z0-9_]*)")
+_TOK = re.compile(r'\s*(<>|\[\]|->|<->|&&|\|\||[()!&|]|"[^"]+"|[A-Za-z_][A-Za-z0-9_]*)')
 
 
 def parse_ltl(spec: str):
@@ -646,6 +646,9 @@ def parse_ltl(spec: str):
             a = equiv()
             take(")")
             return a
+        if t is not None and len(t) > 2 and t[0] == t[-1] == '"':
+            take()  # a double-quoted proposition (Spot syntax), e.g. "W", which Spot would read as weak until
+            return ("ap", t[1:-1])
         if t is None or not re.match(r"[A-Za-z_]", t):
             raise ValueError(f"malformed formula {spec!r}: unexpected {t!r}")
         take()

@@ -412,3 +412,11 @@ def test_precision_bisim_cond200_with_input_term():
     assert G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q, g, "paper") == pytest.approx((eta + g) / (1 - c))
     with pytest.raises(ValueError, match="larger tau"):
         G.precision_bisim_cond200(eta, 3.0, 0.7691, 0.5, q, convention="paper")
+
+
+def test_quoted_propositions_parse_like_spot():
+    """Spot reads a bare W as weak until; the quoted form "W" is an atom in both parsers."""
+    c = cases.dc_motor()
+    T = np.array([[[4.7, 0.0]] * 5, [[0.0, 0.0]] * 5])
+    assert G.formula_satisfied('F G "W" & G Z', c.labels, T).tolist() == [True, False]
+    assert G.parse_ltl('F G "W"') == G.parse_ltl("F G W")
