@@ -5,7 +5,9 @@ Run as ``python benchmarks/bench_abstraction.py [--runs N] [--quick]``.
 * DC motor, 1001^2 = 1002001 states x 11 inputs, tau = 0.01 (exact discretisation);
   target <= 0.5 s.
 * Pendulum, 609^2 = 370881 states x 7 inputs, tau = 3 (Dormand--Prince 5(4) with error
-  control, local tolerance 1e-3 eta); target <= 10 s on 2 cores.
+  control, local tolerance 1e-3 eta: lock-step over blocks of states with a shared step
+  sequence and a vectorised drift, pairs over the tolerance recomputed adaptively);
+  target <= 10 s on 2 cores.
 * The straightforward vectorised NumPy implementation of ``tests/reference_abstraction.py``
   timed in the same run: for the DC motor the whole grid; for the pendulum (a) a vectorised
   fixed-step RK4 whose step count is the smallest power of two with an error at most the
@@ -38,7 +40,7 @@ import numba  # noqa: E402
 
 import reference_abstraction as ref  # noqa: E402
 from stochabs_nb import cases  # noqa: E402
-from stochabs_nb.abstraction import PAPER_GRIDS, abstract, drift_into, flow_points  # noqa: E402
+from stochabs_nb.abstraction import LAST_BUILD_STATS, PAPER_GRIDS, abstract, drift_into, flow_points  # noqa: E402
 
 
 _CPU = {}
@@ -96,6 +98,7 @@ def bench_pendulum(runs, quick=False):
     med, ts, m = _median_time(lambda: abstract(sysm, g["tau"], eta, g["mu"], progress=False), runs)
     cpu = _CPU["last"]
     kind = drift_into(sysm)[1]
+    fast = dict(LAST_BUILD_STATS)
     # NumPy baseline: fixed-step RK4 with the same accuracy as the Numba build
     rng = np.random.default_rng(0)
     Xs = sysm.D.sample(64, rng)
@@ -136,6 +139,11 @@ def bench_pendulum(runs, quick=False):
           f"would be about {cpu / numba.get_num_threads():.2f} s)")
     print(f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
           "(soundness needs <= 0.5 eta)")
+    if fast.get("fixed_steps"):
+        print(f"         lock-step fixed-step path: {fast['fixed_steps']} shared steps, {fast['fallback']:,} of "
+              f"{fast['pairs']:,} pairs recomputed by the adaptive kernel")
+    else:
+        print("         adaptive kernel only (no lane-wise drift)")
     print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp checks), timed on "
           f"{n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to {med_np:.2f} s")
     print(f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "

@@ -172,7 +172,7 @@ def _default_chunk(n_inputs: int, is_linear: bool) -> int:
 # ----------------------------------------------------------------------------------------------
 # the drift as a first-class Numba function f_into(x, u, out)
 # ----------------------------------------------------------------------------------------------
-def _alloc_free_variant(f, n, rows=False):
+def _alloc_free_variant(f, n, rows=False, lanes=False):
     """An allocation-free ``f_into(x, u, out)`` generated from the source of ``f``, or ``None``.
 
     With ``rows=True``: ``f_rows(X, U, OUT, k)`` instead, which writes ``f(X[r], U[r])`` into
@@ -228,8 +228,8 @@ def _alloc_free_variant(f, n, rows=False):
     out = "_stochabs_out"
     while out in used:
         out += "_"
-    if rows:
-        return _rows_variant(tree, fn, elts, g, used, out, f)
+    if rows or lanes:
+        return _rows_variant(tree, fn, elts, g, used, out, f, lanes=lanes)
     body = list(fn.body[:-1])
     for i, e in enumerate(elts):
         tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()), slice=ast.Constant(value=i), ctx=ast.Store())
@@ -249,8 +249,15 @@ def _alloc_free_variant(f, n, rows=False):
     return g["_stochabs_f_into"]
 
 
-def _rows_variant(tree, fn, elts, g, used, out, f):
-    """The ``rows=True`` case of :func:`_alloc_free_variant` (``tree``/``fn`` already checked)."""
+def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
+    """The ``rows=True`` case of :func:`_alloc_free_variant` (``tree``/``fn`` already checked).
+
+    ``lanes=True``: the structure-of-arrays variant ``f_lanes(X, U, OUT, L)`` with ``x[i]`` read
+    as ``X[i, l]`` and ``OUT[i, l] = e_i``, and every call ``np.sin`` / ``np.cos`` /
+    ``math.sin`` / ``math.cos`` replaced by the branch-free :func:`~stochabs_nb._abstraction_kernels.vsin`
+    / ``vcos`` so that LLVM vectorises the loop over the lanes (not bit for bit: the caller
+    checks it to 1e-13).
+    """
     xname, uname = fn.args.args[0].arg, fn.args.args[1].arg
 
     def fresh(base):
@@ -261,6 +268,16 @@ def _rows_variant(tree, fn, elts, g, used, out, f):
 
     row, XN, UN, kn = fresh("_stochabs_r"), fresh("_stochabs_X"), fresh("_stochabs_U"), fresh("_stochabs_k")
     bad = []
+    trig = {}
+    if lanes:
+        import math as _math
+
+        from . import _abstraction_kernels as _k
+        for name, impl in (("sin", _k.vsin), ("cos", _k.vcos)):
+            trig[(np, name)] = trig[(_math, name)] = (fresh("_stochabs_v" + name), impl)
+
+    def _idx(a, b):
+        return [b, a] if lanes else [a, b]
 
     class _Rows(ast.NodeTransformer):
         def visit_Subscript(self, node):
@@ -271,14 +288,27 @@ def _rows_variant(tree, fn, elts, g, used, out, f):
                     return node
                 arr = XN if node.value.id == xname else UN
                 return ast.Subscript(value=ast.Name(id=arr, ctx=ast.Load()),
-                                     slice=ast.Tuple(elts=[ast.Name(id=row, ctx=ast.Load()), node.slice],
+                                     slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), node.slice),
                                                      ctx=ast.Load()), ctx=ast.Load())
+            return node
+
+        def visit_Call(self, node):
+            self.generic_visit(node)
+            fu = node.func
+            if (trig and isinstance(fu, ast.Attribute) and isinstance(fu.value, ast.Name)
+                    and len(node.args) == 1 and not node.keywords):
+                mod_ = g.get(fu.value.id)
+                for (mo, nm), (alias, impl) in trig.items():
+                    if mod_ is mo and fu.attr == nm:
+                        g[alias] = impl
+                        node.func = ast.Name(id=alias, ctx=ast.Load())
+                        break
             return node
 
     body = list(fn.body[:-1])
     for i, e in enumerate(elts):
         tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()),
-                            slice=ast.Tuple(elts=[ast.Name(id=row, ctx=ast.Load()), ast.Constant(value=i)],
+                            slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), ast.Constant(value=i)),
                                             ctx=ast.Load()), ctx=ast.Store())
         body.append(ast.Assign(targets=[tgt], value=e, lineno=fn.body[-1].lineno))
     mod = ast.Module(body=body, type_ignores=[])
@@ -293,7 +323,7 @@ def _rows_variant(tree, fn, elts, g, used, out, f):
     fn.body = [loop, ast.Return(value=None)]
     fn.args.args = [ast.arg(arg=XN), ast.arg(arg=UN), ast.arg(arg=out), ast.arg(arg=kn)]
     fn.decorator_list = []
-    fn.name = "_stochabs_f_rows"
+    fn.name = "_stochabs_f_lanes" if lanes else "_stochabs_f_rows"
     ast.fix_missing_locations(tree)
     if "range" in g and g["range"] is not range:
         return None
@@ -303,7 +333,7 @@ def _rows_variant(tree, fn, elts, g, used, out, f):
         exec(code, g)  # noqa: S102 - the user's own function, re-shaped
     except Exception:  # noqa: BLE001
         return None
-    return g["_stochabs_f_rows"]
+    return g[fn.name]
 
 
 def drift_rows(system):
@@ -340,6 +370,47 @@ def drift_rows(system):
             res = None
     if cache is not None:
         cache["f_rows"] = res
+    return res
+
+
+def drift_lanes(system):
+    """The drift as a jitted ``f_lanes(X, U, OUT, L)`` (``OUT[:, l] = f(X[:, l], U[:, l])``), or ``None``.
+
+    Structure-of-arrays variant of :func:`drift_rows` for the lock-step fixed-step kernel:
+    generated from the source of ``system.f_user`` with ``x[i]`` read as ``X[i, l]`` and
+    ``np.sin`` / ``np.cos`` (and ``math.*``) replaced by the branch-free, vectorisable
+    ``vsin`` / ``vcos`` of :mod:`stochabs_nb._abstraction_kernels` (absolute error <= 1e-14).
+    Compiled with :func:`~stochabs_nb._abstraction_kernels.lanes_signature` and checked
+    against ``system.drift_numba()`` at sample points to ``1e-10 (1 + |f|)`` (not bit for bit
+    because of the sine).  ``None`` when the drift does not have that form or the check fails.
+    """
+    from numba import njit
+
+    from . import _abstraction_kernels as _k
+
+    cache = getattr(system, "_cache", None)
+    if cache is not None and "f_lanes" in cache:
+        return cache["f_lanes"]
+    res = None
+    n = system.n
+    g = _alloc_free_variant(system.f_user, n, lanes=True)
+    if g is not None:
+        try:
+            cand = njit(_k.lanes_signature(), cache=False, fastmath={"contract"})(g)
+            jf = system.drift_numba()
+            X, U = _sample_points(system, np.asarray(_inputs_for_check(system)), 8)
+            U = U.reshape(X.shape[0], -1)
+            XT = np.ascontiguousarray(X.T, dtype=np.float64)
+            UT = np.ascontiguousarray(U.T if U.shape[1] else np.zeros((1, X.shape[0])), dtype=np.float64)
+            out = np.empty((n, X.shape[0]))
+            cand(XT, UT, out, X.shape[0])
+            ref = np.array([np.asarray(jf(x, u)) for x, u in zip(X, U)], dtype=np.float64).reshape(X.shape[0], n).T
+            if np.all(np.isfinite(ref)) and np.all(np.abs(out - ref) <= 1e-10 * (1.0 + np.abs(ref))):
+                res = cand
+        except Exception:  # noqa: BLE001 - the adaptive kernel is used instead
+            res = None
+    if cache is not None:
+        cache["f_lanes"] = res
     return res
 
 
@@ -910,11 +981,22 @@ def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, me
         escape = 1e6 * (1.0 + D.sup_norm())
         h0 = _pilot_step(f_into, system, U, tau, atol, escape)
         kern = _k.get_dp45_grid_kernel()
+        # fast path: lock-step fixed-step DP45 over blocks of states (vectorised drift); a pair
+        # whose per-step estimate exceeds atol (or that meets NaN / escapes) is recomputed by
+        # the adaptive kernel, so every accepted step meets the same tolerance as before
+        f_lanes = drift_lanes(system)
+        H_fixed = None
+        if f_lanes is not None:
+            H_fixed = _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape)
+            if H_fixed is not None:
+                fkern = _k.get_fixed_grid_kernel()
+        n_fixed = 0 if H_fixed is None else int(H_fixed.size)
         cp = min(cs, N) * k
         Yc = np.empty((cp, n))
         Ec = np.empty(cp)
         Sc = np.empty(cp, dtype=np.int8)
         Nc = np.empty(cp, dtype=np.int64)
+        Fc = np.empty(cp, dtype=np.int8)
         keep_all = successors == "all"
         margin = R_base if keep_all else 0.5 * eta  # reach of a row beyond the lattice
         cell_lo = k_lo * eta - margin
@@ -924,12 +1006,25 @@ def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, me
             E_all = np.empty(N * k)
         rng = np.random.default_rng(20240611)
         samp = {"X": [], "U": [], "Y": [], "E": []}
-        stats = {"err": 0.0, "steps": 0, "escaped": 0}
+        stats = {"err": 0.0, "steps": 0, "escaped": 0, "fallback": 0}
 
         def work(a, b):
             p = (b - a) * k
-            kern(f_into, a, b, is_box, s2l, k_lo, shape, eta, U, tau, atol, h0, MAX_STEPS, escape,
-                 Yc[:p], Ec[:p], Sc[:p], Nc[:p])
+            if n_fixed:
+                fkern(f_lanes, a, b, is_box, s2l, k_lo, shape, eta, U, H_fixed, atol, escape,
+                      Yc[:p], Ec[:p], Sc[:p], Nc[:p], Fc[:p])
+                fb = np.flatnonzero(Fc[:p])
+                if fb.size:
+                    stats["fallback"] += int(fb.size)
+                    Yf, Ef, Sf, Nf = _points(f_into, grid.points(a + fb // k), U[fb % k], tau, atol, h0, MAX_STEPS,
+                                             escape)
+                    Yc[fb] = Yf
+                    Ec[fb] = Ef
+                    Sc[fb] = Sf
+                    Nc[fb] = Nf
+            else:
+                kern(f_into, a, b, is_box, s2l, k_lo, shape, eta, U, tau, atol, h0, MAX_STEPS, escape,
+                     Yc[:p], Ec[:p], Sc[:p], Nc[:p])
             st = Sc[:p]
             bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN))
             if bad.size:
@@ -967,6 +1062,9 @@ def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, me
                 E_all[a * k:b * k] = Ec[:p]
 
         chunks.run(work)
+        LAST_BUILD_STATS.clear()
+        LAST_BUILD_STATS.update(fixed_steps=n_fixed, fallback=stats["fallback"], pairs=N * k,
+                                max_steps=stats["steps"])
         max_err = _validate_flow(f_into, samp, stats["err"], tau, atol, h0, escape)
         if max_err > MAX_ERROR_FRACTION * eta:
             raise ValueError(
@@ -1036,6 +1134,82 @@ def _pilot_step(f_into, system, U, tau, atol, escape):
     if good.size == 0:
         return tau / 16.0
     return float(min(tau, 1.5 * tau / np.median(good)))
+
+
+#: diagnostics of the last nonlinear build: ``fixed_steps`` (0: adaptive kernel only),
+#: ``fallback`` (pairs recomputed by the adaptive kernel), ``pairs``, ``max_steps``
+LAST_BUILD_STATS: dict = {}
+
+
+def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096, max_fallback=0.002):
+    """Step sequence ``H`` (summing to ``tau``) of the lock-step kernel, or ``None`` (adaptive kernel only).
+
+    The sequence is built by integrating a random sample of ``(state, input)`` pairs in lock
+    step with one shared, error-controlled step: a step is taken when the largest embedded
+    estimate over the sample is at most ``target = safety * atol`` (same step-size rule as
+    :func:`~stochabs_nb._abstraction_kernels._dp45`, exponent 1/4).  Then a second, independent
+    sample is integrated with ``H``; if more than ``max_fallback`` of it would fall back to the
+    adaptive kernel (a step's estimate above ``atol``, NaN, escape), ``safety`` is halved and the
+    sequence rebuilt (at most 4 times).  Soundness does not depend on ``H``: every pair with a
+    step over ``atol`` is recomputed by the adaptive kernel.
+    """
+    from . import _abstraction_kernels as _k
+
+    rng = np.random.default_rng(7)
+    N, k = grid.n_states, U.shape[0]
+    fk = _k.get_fixed_points_kernel()
+
+    def sample():
+        pairs = rng.choice(N * k, size=min(n_sample, N * k), replace=False)
+        return (np.ascontiguousarray(grid.points(pairs // k), dtype=np.float64),
+                np.ascontiguousarray(U[pairs % k], dtype=np.float64))
+
+    Xa, Ua = sample()
+    Xb, Ub = sample()
+    Y = np.empty_like(Xa)
+    E = np.empty(Xa.shape[0])
+    F = np.empty(Xa.shape[0], dtype=np.int8)
+    safety = 0.5
+    for _ in range(4):
+        target = safety * atol
+        X = Xa.copy()
+        live = np.ones(X.shape[0], dtype=bool)
+        H = []
+        t = 0.0
+        h = min(h0, tau)
+        rejected = False
+        while t < tau:
+            last = t + h >= tau * (1.0 - 1e-15)
+            if last:
+                h = tau - t
+            if len(H) >= MAX_STEPS or h < 1e-13 * tau:
+                return None
+            fk(f_lanes, X, Ua, np.array([h]), np.inf, float(escape), Y, E, F)
+            fin = np.isfinite(E) & np.all(np.isfinite(Y), axis=1) & live
+            err = float(E[fin].max()) if np.any(fin) else 0.0
+            if err <= target:
+                H.append(h)
+                t = tau if last else t + h
+                X[:] = np.where(fin[:, None], Y, X)
+                live &= fin & (np.max(np.abs(Y), axis=1) <= escape)
+                fac = 5.0 if err * 625.0 < target * 0.6561 else min(5.0, 0.9 * math.sqrt(math.sqrt(target / err)))
+                fac = max(fac, 0.2)
+                hn = h * fac
+                h = min(hn, h) if rejected else hn
+                rejected = False
+            else:
+                h *= max(0.2, 0.9 * math.sqrt(math.sqrt(target / err)))
+                rejected = True
+        H = np.array(H, dtype=np.float64)
+        # the steps must add up to tau exactly as the adaptive kernel's do (t = tau on the last)
+        Yb = np.empty_like(Xb)
+        Eb = np.empty(Xb.shape[0])
+        Fb = np.empty(Xb.shape[0], dtype=np.int8)
+        fk(f_lanes, Xb, Ub, H, float(atol), float(escape), Yb, Eb, Fb)
+        if np.count_nonzero(Fb) <= max_fallback * Fb.size:
+            return H
+        safety *= 0.5
+    return None
 
 
 def _validate_flow(f_into, samp, err_max, tau, atol, h0, escape):

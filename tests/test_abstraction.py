@@ -412,3 +412,79 @@ def test_kernel_cache_and_drift_variant(pend):
     # a drift the transformation does not handle falls back to the wrapper
     _, kind2 = ab.drift_into(_nl(_wrong_shape))
     assert kind2 == "wrapped"
+
+
+# ------------------------------------------------------------------------------------------------
+# lock-step fixed-step fast path (vectorised drift, adaptive fallback)
+# ------------------------------------------------------------------------------------------------
+def test_vsin_vcos_accuracy():
+    x = np.linspace(-100.0, 100.0, 10_000_001)
+    out = np.empty_like(x)
+    _k.vsin_array(x, out)
+    e_sin = np.max(np.abs(out - np.sin(x)))
+    _k.vcos_array(x, out)
+    e_cos = np.max(np.abs(out - np.cos(x)))
+    # measured: 4.4e-16 (sin), 3.3e-16 (cos)
+    assert e_sin <= 1e-14 and e_cos <= 1e-14, (e_sin, e_cos)
+    y = np.array([np.nan, np.inf, -np.inf])
+    o = np.empty(3)
+    _k.vsin_array(y, o)
+    assert np.all(np.isnan(o))
+    _k.vcos_array(y, o)
+    assert np.all(np.isnan(o))
+    big = np.linspace(-1e6, 1e6, 100_001)
+    ob = np.empty_like(big)
+    _k.vsin_array(big, ob)
+    assert np.max(np.abs(ob - np.sin(big))) <= 1e-14
+    _k.vsin_array(np.array([1.5e8, -2e8]), o[:2])
+    assert np.all(np.isnan(o[:2]))  # beyond the accurate range: NaN (the kernel falls back)
+
+
+def test_lanes_drift_and_fast_path_used(pend):
+    fl = ab.drift_lanes(pend)
+    assert fl is not None
+    rng = np.random.default_rng(5)
+    X = pend.D.sample(100, rng)
+    U = rng.uniform(-1.5, 1.5, size=(100, 1))
+    out = np.empty((2, 100))
+    fl(np.ascontiguousarray(X.T), np.ascontiguousarray(U.T), out, 100)
+    ref_ = np.array([pend.drift_numba()(x, u) for x, u in zip(X, U)]).T
+    np.testing.assert_allclose(out, ref_, rtol=0, atol=1e-12)
+    m = abstract(pend, 3.0, 0.1, 0.5, progress=False)
+    st = dict(ab.LAST_BUILD_STATS)
+    assert st["fixed_steps"] > 0 and st["fallback"] <= 0.01 * st["pairs"]
+    assert m.max_integration_error < 0.05 * m.eta
+    assert _k.get_fixed_grid_kernel()._cache.__class__.__name__ != "NullCache"
+    # a drift the transformation does not handle: no lane-wise drift, the adaptive kernel only
+    assert ab.drift_lanes(_nl(_wrong_shape)) is None
+
+
+def test_fast_path_matches_adaptive_except_near_boundaries(pend, monkeypatch):
+    eta = 0.05
+    mf = abstract(pend, 3.0, eta, 0.5, progress=False, chunk_size=100)
+    assert ab.LAST_BUILD_STATS["fixed_steps"] > 0
+    monkeypatch.setattr(ab, "drift_lanes", lambda system: None)
+    ma = abstract(pend, 3.0, eta, 0.5, progress=False, chunk_size=100)
+    assert ab.LAST_BUILD_STATS["fixed_steps"] == 0
+    X, U = ref.nonlinear_pairs(ma.grid, ma.inputs)
+    Yr = ref.rk4_flow(pend, X, U, 3.0, 3000)
+    diff = mf.successors != ma.successors
+    tol = mf.max_integration_error + ma.max_integration_error + 1e-8
+    near = (ref.boundary_distance(Yr, eta) <= tol).reshape(diff.shape)
+    assert np.all(near[diff])
+    assert diff.mean() < 2e-3
+    assert 0 < mf.max_integration_error < 0.05 * eta
+
+
+def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):
+    # a single step of length tau misses the tolerance everywhere but at equilibria (f = 0 there,
+    # estimate 0): every other pair falls back to the adaptive kernel, and the model is the
+    # adaptive-only one
+    monkeypatch.setattr(ab, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
+    mf = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
+    st = dict(ab.LAST_BUILD_STATS)
+    assert st["fixed_steps"] == 1 and st["pairs"] - 5 <= st["fallback"] < st["pairs"]
+    monkeypatch.setattr(ab, "drift_lanes", lambda system: None)
+    ma = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
+    np.testing.assert_array_equal(mf.successors, ma.successors)
+    assert mf.max_integration_error == ma.max_integration_error
