@@ -36,9 +36,26 @@ from .sets import FiniteSet
 from .systems import System
 
 __all__ = ["design", "Design", "Condition", "epsilon_lower_bound", "noise_free_precision", "THEOREMS",
-           "abstraction_memory"]
+           "abstraction_memory", "integration_error_allowance"]
 
 THEOREMS = ("lyapunov", "beta")
+
+#: the integration error ``||computed xibar(tau) - xibar(tau)||_inf`` that :func:`design` allows for with
+#: ``successors="nearest"`` (the conditions then use ``eta/2 + allowance``), and that
+#: :func:`stochabs_nb.abstraction.abstract` enforces (it refuses a build whose bound exceeds it), as fractions of eta
+LINEAR_INTEGRATION_FRACTION = 1e-6
+NONLINEAR_INTEGRATION_FRACTION = 0.05
+
+
+def integration_error_allowance(system: System, eta: float) -> float:
+    """Bound on the integration error of ``xibar(tau)`` that a design assumes and an abstraction must meet.
+
+    Linear systems use the exact discretisation (only floating-point rounding, about 1e-15 of the state's size):
+    ``LINEAR_INTEGRATION_FRACTION * eta``.  Nonlinear systems: ``NONLINEAR_INTEGRATION_FRACTION * eta``, met by the
+    validated integration bound of :func:`stochabs_nb.abstraction.abstract`.
+    """
+    frac = LINEAR_INTEGRATION_FRACTION if system.is_linear else NONLINEAR_INTEGRATION_FRACTION
+    return frac * float(eta)
 _THEOREM_LABEL = {"lyapunov": "main_theorem", "beta": "main_theorem2"}
 
 
