@@ -24,7 +24,7 @@ from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
-from .sets import as_set
+from .sets import Box, as_set
 
 __all__ = [
     "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
@@ -34,7 +34,8 @@ __all__ = [
     "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
     "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
     "empirical_tube", "empirical_min_inflation", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
-    "CaseCheck", "case_check",
+    "CaseCheck", "case_check", "ErodedSet", "InflatedFormula", "negation_normal_form", "formula_tree",
+    "atom_polarity", "enclosure_scope", "conditional_note",
     "lemma6_from_objects", "case_rows",
 ]
 
@@ -64,33 +65,90 @@ def _prob(p, name="p"):
 # ================================================================================================
 # Theorem lemma2 (Markov inequality)
 # ================================================================================================
-def markov_bound(moment_q: float, q: int, e: float) -> float:
-    """``P{||Y|| >= e} <= (E||Y||^q)^{1/q} / e`` (Markov + Jensen, proof of Theorem `lemma2`)."""
-    e = _pos(e, "e")
-    if moment_q < 0:
-        raise ValueError("the q-th moment must be non-negative.")
-    return min(1.0, float(moment_q) ** (1.0 / int(q)) / e)
+def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -> float:
+    """Markov's inequality for ``P{||Y|| >= e}`` from the q-th moment ``E||Y||^q``.
 
+    * ``convention="paper"`` (default, the proof of Theorem `lemma2` as printed): Markov on the first
+      moment, then Jensen, ``P <= E||Y|| / e <= (E||Y||^q)^{1/q} / e``;
+    * ``convention="sound"``: Markov on ``||Y||^q`` itself, ``P = P{||Y||^q >= e^q} <= E||Y||^q / e^q``,
+      which is never larger when the bound is informative (``(m^{1/q}/e)^q <= m^{1/q}/e`` iff
+      ``m^{1/q} <= e``).
 
-def lemma2_probability(eps: float, inflation: float) -> float:
-    """Lower bound ``1 - eps/e`` of Theorem `lemma2` for ``<>W^e`` (pointwise in time).
+    Parameters
+    ----------
+    moment_q : float
+        ``E||Y||^q`` (non-negative).
+    q : int
+        Moment order (``>= 1``).
+    e : float
+        Threshold (``> 0``).
+    convention : {"paper", "sound"}
 
-    Theorem `lemma2` (with Definition `NAPSR`): if ``S_tau(Sigma)`` and ``S_q(Sigma)`` are
-    ``eps``-approximately bisimilar in the q-th moment (Theorems `main_theorem`/`main_theorem2`),
-    then for related states ``P{||xi - X|| >= e} <= E||xi - X|| / e <= (E||xi - X||^q)^{1/q} / e
-    <= eps/e`` (Markov, then Jensen for ``q >= 1``).  A refined controller that makes the abstract
-    run visit ``W`` at step ``k`` gives ``xi(k tau) in W^e`` with probability ``>= 1 - eps/e``.
-
-    Both conventions use the same formula.  Soundness rests on ``eps``: it must be a precision that
-    the chosen convention certifies.  With ``q = 2`` the Jensen step is fine; an ``eps`` from an
-    unsound design (the pendulum's invalid certificate, NOTES E5, its 2-norm ``h``; the DC motor's
-    ``h`` used as a first moment, E2) makes the number unsupported, not merely loose.
+    Returns
+    -------
+    float
+        The bound, capped at 1.
 
     Raises
     ------
     ValueError
-        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``).
+        Negative moment, ``q < 1``, ``e <= 0`` or an unknown convention.
     """
+    check_convention(convention)
+    e = _pos(e, "e")
+    q = int(q)
+    if q < 1:
+        raise ValueError(f"the moment order q must be >= 1, got {q}.")
+    if moment_q < 0:
+        raise ValueError("the q-th moment must be non-negative.")
+    ratio = float(moment_q) ** (1.0 / q) / e
+    return min(1.0, ratio if convention == "paper" else ratio ** q)
+
+
+def _lemma2_q(q, convention):
+    q = 1 if q is None else int(q)
+    if q < 1:
+        raise ValueError(f"the moment order q must be >= 1, got {q}.")
+    return 1 if convention == "paper" else q
+
+
+def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str = "sound") -> float:
+    """Lower bound of Theorem `lemma2` for ``<>W^e`` (pointwise in time): ``1 - (eps/e)^q`` (sound), ``1 - eps/e`` (paper).
+
+    Theorem `lemma2` (with Definition `NAPSR`): if ``S_tau(Sigma)`` and ``S_q(Sigma)`` are
+    ``eps``-approximately bisimilar in the q-th moment (Theorems `main_theorem`/`main_theorem2`:
+    ``(E||xi - X||^q)^{1/q} <= eps`` for related states), then Markov's inequality on ``||xi - X||^q``
+    gives ``P{||xi - X|| >= e} <= E||xi - X||^q / e^q <= (eps/e)^q``.  A refined controller that
+    makes the abstract run visit ``W`` at step ``k`` gives ``xi(k tau) in W^e`` with probability
+    ``>= 1 - (eps/e)^q``.  The paper's proof applies Markov to the first moment and then Jensen,
+    ``<= eps/e``; ``convention="paper"`` keeps that (``q`` is then ignored).  With ``q = 2`` the radius
+    for 90 % shrinks from ``10 eps`` to ``sqrt(10) eps`` (3.2x).
+
+    Soundness rests on ``eps``: it must be a precision that the chosen convention certifies, in the
+    moment ``q`` passed here (a design's ``q``); an ``eps`` from an unsound design makes the number
+    unsupported, not merely loose.  For a system whose enclosures hold only on ``D`` the bound also
+    needs the paths to stay in ``D`` (:func:`conditional_note`).
+
+    Parameters
+    ----------
+    eps : float
+        Certified precision in the q-th moment.
+    inflation : float
+        Radius ``e >= eps``.
+    q : int
+        Moment order of the precision (default 1: the first-moment bound).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``), ``eps < 0`` or ``q < 1``.
+    """
+    check_convention(convention)
     eps = float(eps)
     e = _pos(inflation, "inflation e")
     if eps < 0:
@@ -98,12 +156,33 @@ def lemma2_probability(eps: float, inflation: float) -> float:
     if e < eps:
         raise ValueError(f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
                          "(eps_hat = eps/e in [0, 1]); choose a larger inflation.")
-    return 1.0 - eps / e
+    return 1.0 - (eps / e) ** _lemma2_q(q, convention)
 
 
-def lemma2_min_inflation(eps: float, p: float) -> float:
-    """Smallest ``e`` with ``1 - eps/e >= p`` (Theorem `lemma2`): ``e = eps / (1 - p)``."""
-    return float(eps) / (1.0 - _prob(p))
+def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "sound") -> float:
+    """Smallest ``e`` with Theorem `lemma2`'s bound ``>= p``: ``e = eps / (1 - p)^{1/q}`` (paper: ``eps / (1 - p)``).
+
+    Parameters
+    ----------
+    eps : float
+        Certified precision in the q-th moment.
+    p : float
+        Wanted probability, in ``(0, 1)``.
+    q : int
+        Moment order (default 1).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        ``p`` outside ``(0, 1)`` or ``q < 1``.
+    """
+    check_convention(convention)
+    return float(eps) / (1.0 - _prob(p)) ** (1.0 / _lemma2_q(q, convention))
 
 
 # ================================================================================================
@@ -471,27 +550,459 @@ def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str
 # ================================================================================================
 # inflated formulas, statements, inverse-query helper
 # ================================================================================================
-def inflate_formula(spec: str, labels: Mapping[str, object], r: float):
-    """The ``r``-inflation ``phi^r`` of a formula (every atomic region ``W`` replaced by ``W^r``).
+class ErodedSet:
+    """The erosion ``A^{-r} = {x : x + [-r, r]^n is inside A}`` of a box or a finite union of boxes (inf-norm).
 
-    ``W^r = {x : ||x||_W <= r}`` (inf-norm: a box again, :meth:`Box.inflate`).  The formula text is
-    unchanged; the labels are inflated.  For negation-free formulas (as in both case studies) a trace
-    within ``r`` of a trace satisfying ``phi`` satisfies ``phi^r``.
+    An atom under an odd number of negations is *eroded* in the inflated formula ``phi^r``: a concrete
+    state ``x`` satisfies the literal ``!A`` of ``phi^r`` iff ``x`` is not in ``A^{-r}``, i.e. iff ``x``
+    is within ``r`` of the complement of ``A`` (see docs/sound_guarantees.md).
+
+    The erosion is computed exactly on the lattice of the boxes' faces: the complement of ``A`` is a
+    finite union of (possibly unbounded) lattice cells ``C_j`` and ``A^{-r} = R^n \\ U_j C_j^r``, with
+    ``C_j^r`` the closed ``r``-neighbourhood of the closed cell.  The union of the eroded member boxes,
+    ``U_i B_i^{-r}``, is only a subset (two boxes that touch erode to less than their union does);
+    :attr:`member_erosion` gives it for comparison.
+
+    Parameters
+    ----------
+    region : Box or BoxUnion
+        The set ``A``.
+    r : float
+        Erosion radius (``>= 0``).
+
+    Raises
+    ------
+    ValueError
+        If ``r`` is negative or not finite, or ``region`` is not a box or a union of boxes.
+    """
+
+    def __init__(self, region, r: float):
+        reg = as_set(region, "region")
+        if not hasattr(reg, "boxes"):
+            raise ValueError(f"Only boxes and unions of boxes can be eroded, got {type(reg).__name__}.")
+        r = float(r)
+        if not np.isfinite(r) or r < 0:
+            raise ValueError(f"the erosion radius must be a finite non-negative number, got {r}.")
+        self.region, self.r = reg, r
+        self.dim = int(reg.dim)
+        lo = np.array([b.lo for b in reg.boxes])
+        hi = np.array([b.hi for b in reg.boxes])
+        n = self.dim
+        # lattice cells of the complement: per dimension the breakpoints of all boxes, plus -inf/+inf
+        cuts = [np.unique(np.concatenate([lo[:, i], hi[:, i]])) for i in range(n)]
+        edges = [np.concatenate([[-np.inf], c, [np.inf]]) for c in cuts]
+        shape = tuple(len(e) - 1 for e in edges)
+        n_cells = int(np.prod(shape))
+        if n_cells > 2_000_000:
+            raise ValueError(f"The erosion lattice of {len(reg.boxes)} boxes in {n} dimensions has {n_cells} cells; "
+                             "give the region with fewer boxes.")
+        idx = np.indices(shape).reshape(n, -1).T
+        clo = np.stack([edges[i][idx[:, i]] for i in range(n)], axis=1)
+        chi = np.stack([edges[i][idx[:, i] + 1] for i in range(n)], axis=1)
+        mid = np.where(np.isfinite(clo) & np.isfinite(chi), 0.5 * (clo + chi),
+                       np.where(np.isfinite(clo), clo + 1.0, chi - 1.0))
+        inside = reg.contains(mid, 0.0)
+        self._clo, self._chi = clo[~inside], chi[~inside]
+
+    def complement_distance(self, x) -> np.ndarray:
+        """``dist_inf(x, closure of the complement of A)`` for points ``x`` (shape ``(..., n)``)."""
+        x = np.asarray(x, dtype=float)
+        flat = x.reshape(-1, self.dim)
+        out = np.empty(flat.shape[0])
+        step = max(1, 2_000_000 // max(1, len(self._clo)))
+        for s in range(0, flat.shape[0], step):
+            p = flat[s:s + step, None, :]
+            d = np.maximum(np.maximum(self._clo[None] - p, p - self._chi[None]), 0.0).max(axis=-1)
+            out[s:s + step] = d.min(axis=1) if d.shape[1] else np.inf
+        return out.reshape(x.shape[:-1])
+
+    def contains(self, x, tol: float = 0.0) -> np.ndarray:
+        """Membership of ``x`` in ``A^{-(r - tol)}``: the cube ``x + [-(r - tol), r - tol]^n`` lies in ``A``'s interior.
+
+        A positive ``tol`` enlarges the set as for :meth:`Box.contains`; the formula evaluation passes a
+        negative one, so that rounding can only make the literal ``!A`` easier to satisfy (a weaker claim).
+        """
+        return self.complement_distance(x) > self.r - float(tol)
+
+    @property
+    def is_empty(self) -> bool:
+        """Whether ``A^{-r}`` is empty (then the literal ``!A`` of ``phi^r`` holds everywhere)."""
+        return not self.boxes
+
+    @property
+    def boxes(self) -> tuple:
+        """The closure of ``A^{-r}`` as lattice boxes (faces at the original faces ``+- r``); ``()`` when empty."""
+        if not hasattr(self, "_boxes"):
+            reg, r, n = self.region, self.r, self.dim
+            cuts = [np.unique(np.concatenate([[b.lo[i] + s * r for b in reg.boxes for s in (-1, 1)],
+                                              [b.hi[i] + s * r for b in reg.boxes for s in (-1, 1)]]))
+                    for i in range(n)]
+            shape = tuple(len(c) - 1 for c in cuts)
+            idx = np.indices(shape).reshape(n, -1).T
+            clo = np.stack([cuts[i][idx[:, i]] for i in range(n)], axis=1)
+            chi = np.stack([cuts[i][idx[:, i] + 1] for i in range(n)], axis=1)
+            keep = self.complement_distance(0.5 * (clo + chi)) > r
+            self._boxes = tuple(Box(a, b) for a, b in zip(clo[keep], chi[keep]))
+        return self._boxes
+
+    def member_erosion(self) -> tuple:
+        """``U_i B_i^{-r}`` over the member boxes ``B_i`` (a subset of :attr:`boxes`' union), as boxes."""
+        out = []
+        for b in self.region.boxes:
+            lo, hi = b.lo + self.r, b.hi - self.r
+            if np.all(lo < hi):
+                out.append(Box(lo, hi))
+        return tuple(out)
+
+    def __repr__(self) -> str:
+        return f"ErodedSet({self.region!r}, r={self.r:g})"
+
+
+class InflatedFormula(tuple):
+    """``(spec, labels)`` of the inflated formula ``phi^r`` (unpacks as a pair), with the details as attributes.
+
+    Attributes
+    ----------
+    spec : str
+        The inflated formula's text (Spot syntax).  It equals the input when every atom occurs only
+        positively; otherwise it is the negation normal form with the renamed atoms.
+    labels : dict
+        Region of every proposition of ``spec``: ``W^r`` (a box / union of boxes) for positive atoms,
+        an :class:`ErodedSet` ``A^{-r}`` for negated ones.
+    tree : tuple
+        The negation normal form as a tree for :func:`eval_ltlf` (``("!", ("ap", name))`` literals,
+        ``"WX"`` for a next under a negation).
+    inflated, eroded : tuple of str
+        Names (of the original labels) that are inflated / eroded.
+    renamed : dict
+        ``{new name: (original name, "+" or "-")}`` for atoms that occur with both polarities.
+    r : float
+    """
+
+    def __new__(cls, spec, labels, tree, inflated, eroded, renamed, r):
+        obj = super().__new__(cls, (spec, labels))
+        obj.spec, obj.labels, obj.tree = spec, labels, tree
+        obj.inflated, obj.eroded, obj.renamed, obj.r = tuple(inflated), tuple(eroded), dict(renamed), float(r)
+        return obj
+
+    def describe(self) -> str:
+        """One short line, e.g. ``"W inflated by 0.3, A eroded by 0.3"``."""
+        parts = []
+        if self.inflated:
+            parts.append(f"{', '.join(self.inflated)} inflated by {self.r:g}")
+        if self.eroded:
+            parts.append(f"{', '.join(self.eroded)} eroded by {self.r:g} (negated)")
+        return "; ".join(parts) if parts else "no atoms"
+
+
+def _spot_tree(f):
+    """A Spot formula as a tree of this module (no rewriting)."""
+    import spot
+
+    k = f.kind()
+    if k == spot.op_ap:
+        return ("ap", f.ap_name())
+    if k == spot.op_tt:
+        return ("const", True)
+    if k == spot.op_ff:
+        return ("const", False)
+    una = {spot.op_Not: "!", spot.op_X: "X", spot.op_F: "F", spot.op_G: "G"}
+    if k in una:
+        return (una[k], _spot_tree(f[0]))
+    bina = {spot.op_U: "U", spot.op_R: "R", spot.op_W: "W", spot.op_M: "M", spot.op_Implies: "->",
+            spot.op_Equiv: "<->", spot.op_Xor: "xor"}
+    if k in bina:
+        return (bina[k], _spot_tree(f[0]), _spot_tree(f[1]))
+    if k in (spot.op_And, spot.op_Or):
+        sym = "&" if k == spot.op_And else "|"
+        kids = [_spot_tree(g) for g in f]
+        out = kids[0]
+        for g in kids[1:]:
+            out = (sym, out, g)
+        return out
+    raise ValueError(f"The operator {f.kindstr()} in {f} is not supported on finite traces; use F, G, X, U, R, W, M, "
+                     "!, &, |, ->, <->, xor.")
+
+
+def negation_normal_form(tree, negated: bool = False):
+    """Push the negations of a formula tree to the atoms (the finite-trace duals).
+
+    ``!F a = G !a``, ``!G a = F !a``, ``!(a U b) = !a R !b``, ``!(a R b) = !a U !b``, ``!(a W b) = !a M !b``,
+    ``!(a M b) = !a W !b``, ``!X a = WX !a`` (weak next: true at the last position of a finite trace; on
+    infinite traces ``WX = X``, as in Spot's negative normal form), ``a -> b = !a | b``,
+    ``a <-> b = (a & b) | (!a & !b)``, ``a xor b = (a & !b) | (!a & b)``.  The result has ``!`` only
+    directly above atoms and the same truth value as ``tree`` at every position of every finite trace
+    (:func:`eval_ltlf`).
+
+    Parameters
+    ----------
+    tree : tuple
+        A tree from :func:`parse_ltl` or :func:`formula_tree`.
+    negated : bool
+        Return the normal form of the negation of ``tree``.
 
     Returns
     -------
-    (spec, dict)
+    tuple
+        The tree in negation normal form.
+
+    Raises
+    ------
+    ValueError
+        For an unknown operator.
+    """
+    op = tree[0]
+    nnf = negation_normal_form
+    if op == "ap":
+        return ("!", tree) if negated else tree
+    if op == "const":
+        return ("const", bool(tree[1]) != negated)
+    if op == "!":
+        return nnf(tree[1], not negated)
+    if op in ("&", "|"):
+        sym = {"&": "|", "|": "&"}[op] if negated else op
+        return (sym, nnf(tree[1], negated), nnf(tree[2], negated))
+    if op == "->":
+        a, b = tree[1], tree[2]
+        return ("&", nnf(a), nnf(b, True)) if negated else ("|", nnf(a, True), nnf(b))
+    if op in ("<->", "xor"):
+        a, b = tree[1], tree[2]
+        if (op == "<->") != negated:   # a <-> b, or not (a xor b)
+            return ("|", ("&", nnf(a), nnf(b)), ("&", nnf(a, True), nnf(b, True)))
+        return ("|", ("&", nnf(a), nnf(b, True)), ("&", nnf(a, True), nnf(b)))
+    if op in ("F", "G"):
+        sym = {"F": "G", "G": "F"}[op] if negated else op
+        return (sym, nnf(tree[1], negated))
+    if op in ("X", "WX"):
+        sym = {"X": "WX", "WX": "X"}[op] if negated else op
+        return (sym, nnf(tree[1], negated))
+    if op in ("U", "R", "W", "M"):
+        sym = {"U": "R", "R": "U", "W": "M", "M": "W"}[op] if negated else op
+        return (sym, nnf(tree[1], negated), nnf(tree[2], negated))
+    raise ValueError(f"unknown operator {op!r}")
+
+
+def formula_tree(spec: str, label_names):
+    """Parse ``spec`` with Spot (as :func:`stochabs_nb.synthesis.synthesize` does) into a tree for :func:`eval_ltlf`.
+
+    Label names that Spot reads as operators (``W``, ``R``, ``M``, ``U``, ...) are quoted first, so
+    ``"F G W & G Z"`` with a label ``W`` means the atom ``W``.
+
+    Parameters
+    ----------
+    spec : str
+        LTL formula in Spot's syntax.
+    label_names : iterable of str
+        The propositions that have label regions.
+
+    Returns
+    -------
+    tuple
+
+    Raises
+    ------
+    ValueError
+        If Spot cannot parse the formula or it uses an operator without a finite-trace meaning here.
+    """
+    from .synthesis import _parse
+
+    return _spot_tree(_parse(spec, list(label_names)))
+
+
+def atom_polarity(tree) -> dict:
+    """``{name: {"+", "-"}}``: whether each atom occurs under an even (``+``) / odd (``-``) number of negations.
+
+    Counted on the negation normal form (:func:`negation_normal_form`), so negations hidden in ``->``,
+    ``<->``, ``xor`` count; an atom under ``<->`` or ``xor`` has both polarities.
+    """
+    out: dict = {}
+
+    def walk(t):
+        if t[0] == "!" and t[1][0] == "ap":
+            out.setdefault(t[1][1], set()).add("-")
+        elif t[0] == "ap":
+            out.setdefault(t[1], set()).add("+")
+        else:
+            for c in t[1:]:
+                if isinstance(c, tuple):
+                    walk(c)
+
+    walk(negation_normal_form(tree))
+    return out
+
+
+def _tree_to_spot(tree) -> str:
+    """Spot text of a tree (``WX`` printed as ``X``: on infinite traces they coincide)."""
+    op = tree[0]
+    if op == "ap":
+        return '"' + tree[1] + '"'
+    if op == "const":
+        return "true" if tree[1] else "false"
+    if op == "!":
+        return "!" + _tree_to_spot(tree[1])
+    if op in ("F", "G", "X", "WX"):
+        return ("X" if op == "WX" else op) + " " + _tree_to_spot(tree[1])
+    return f"({_tree_to_spot(tree[1])} {op} {_tree_to_spot(tree[2])})"
+
+
+def _rename(tree, mapping):
+    if tree[0] == "!" and tree[1][0] == "ap":
+        return ("!", ("ap", mapping[(tree[1][1], "-")]))
+    if tree[0] == "ap":
+        return ("ap", mapping[(tree[1], "+")])
+    return (tree[0],) + tuple(_rename(c, mapping) if isinstance(c, tuple) else c for c in tree[1:])
+
+
+def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> InflatedFormula:
+    """The ``r``-inflation ``phi^r`` of a formula: positive atoms inflated, negated atoms eroded by ``r``.
+
+    ``phi^r`` is built on the negation normal form of ``phi`` (negations pushed to the atoms, also
+    those hidden in ``->``, ``<->``, ``xor`` and in ``R``/``W``/``M``): an atom ``W`` under an even
+    number of negations becomes ``W^r = {x : ||x||_W <= r}`` (inf-norm: a box again), an atom ``A``
+    under an odd number becomes the erosion ``A^{-r} = {x : x + [-r, r]^n in A}`` (:class:`ErodedSet`),
+    so the literal ``!A`` of ``phi^r`` holds at ``x`` iff ``x`` is within ``r`` of the complement of ``A``.
+    This is what makes "the abstract run satisfies ``phi`` and the concrete run stays within ``r``
+    of it" imply "the concrete run satisfies ``phi^r``" (docs/sound_guarantees.md).  An atom with
+    both polarities gets two propositions, ``A_plus`` (``A^r``) and ``A_minus`` (``A^{-r}``).
+
+    Parameters
+    ----------
+    spec : str
+        LTL formula (Spot syntax) over the names of ``labels``.
+    labels : mapping
+        Proposition name -> Box or BoxUnion.
+    r : float
+        Inflation radius (``>= 0``; ``0`` returns the regions unchanged).
+
+    Returns
+    -------
+    InflatedFormula
+        Unpacks as ``(spec_r, labels_r)``; ``spec_r == spec`` when no atom is negated.
+
+    Raises
+    ------
+    ValueError
+        ``r < 0``, an unparsable formula, or a proposition without a region.
     """
     r = float(r)
-    if r < 0:
-        raise ValueError(f"the inflation must be non-negative, got {r}.")
-    return spec, {k: as_set(v, k).inflate(r) for k, v in labels.items()}
+    if not np.isfinite(r) or r < 0:
+        raise ValueError(f"the inflation must be a finite non-negative number, got {r}.")
+    sets = {k: as_set(v, k) for k, v in labels.items()}
+    tree = negation_normal_form(formula_tree(spec, sets))
+    pol = atom_polarity(tree)
+    missing = sorted(set(pol) - set(sets))
+    if missing:
+        raise ValueError(f"the formula uses the propositions {missing}, which have no label region.")
+    mapping, out, renamed = {}, {}, {}
+    taken = set(sets)
+
+    def fresh(base):
+        name, i = base, 2
+        while name in taken:
+            name, i = f"{base}{i}", i + 1
+        taken.add(name)
+        return name
+
+    inflated = sorted(k for k, p in pol.items() if "+" in p)
+    eroded = sorted(k for k, p in pol.items() if "-" in p)
+    for k, p in pol.items():
+        plus = sets[k] if r == 0 else sets[k].inflate(r)
+        minus = sets[k] if r == 0 else ErodedSet(sets[k], r)
+        if p == {"+"}:
+            mapping[(k, "+")] = k
+            out[k] = plus
+        elif p == {"-"}:
+            mapping[(k, "-")] = k
+            out[k] = minus
+        else:
+            kp, km = fresh(f"{k}_plus"), fresh(f"{k}_minus")
+            mapping[(k, "+")], mapping[(k, "-")] = kp, km
+            out[kp], out[km] = plus, minus
+            renamed[kp], renamed[km] = (k, "+"), (k, "-")
+    for k in sets:  # labels the formula does not use: inflated, as before
+        if k not in pol:
+            out[k] = sets[k] if r == 0 else sets[k].inflate(r)
+    new_tree = _rename(tree, mapping)
+    new_spec = spec if not eroded else _tree_to_spot(new_tree)
+    return InflatedFormula(new_spec, out, new_tree, inflated, eroded, renamed, r)
+
+
+def enclosure_scope(system) -> str:
+    """Where the system's enclosures (Jacobian bounds, hence certificates, ``h``, ``alpha``) hold: ``"global"`` or ``"D"``.
+
+    ``system.enclosure_scope`` when the system has it, else ``"global"`` for a linear system and ``"D"`` otherwise.
+    """
+    return str(getattr(system, "enclosure_scope", "global" if getattr(system, "is_linear", False) else "D"))
+
+
+def conditional_note(system=None, region=None, region_name: str = "D", sup_region: bool = False,
+                     exit_estimate=None) -> str:
+    """The short wording of a guarantee that holds only while the paths stay in ``D`` (or in a region).
+
+    Parameters
+    ----------
+    system : optional
+        The system; its :func:`enclosure_scope` decides whether the constants hold only on ``D``.
+    region : optional
+        Unused except for the name; kept for callers that pass the region itself.
+    region_name : str
+        The name of the region the constants are valid on (``"D"``, ``"Z"``).
+    sup_region : bool
+        A constant of the guarantee is a supremum over the region (e.g. ``alpha`` of Theorem `lemma6`).
+    exit_estimate : MCEstimate, optional
+        Monte Carlo estimate of the probability that a path leaves the region.
+
+    Returns
+    -------
+    str
+        ``""`` when the guarantee is unconditional, else e.g. ``"if the paths stay in D (constants on D;
+        Monte Carlo exit 3.1%, CP upper 4.0%)"``.
+    """
+    why = []
+    if system is not None and enclosure_scope(system) != "global":
+        why.append("enclosure on D")
+    if sup_region:
+        why.append(f"alpha is a sup over {region_name}")
+    if not why:
+        return ""
+    txt = f"if the paths stay in {region_name} ({'; '.join(why)}"
+    if exit_estimate is not None:
+        txt += f"; Monte Carlo exit {100 * exit_estimate.p_hat:.1f}%, CP upper {100 * exit_estimate.hi:.1f}%"
+    return txt + ")"
 
 
 def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", N: Optional[int] = None,
-                        tau: Optional[float] = None, convention: str = "sound") -> str:
+                        tau: Optional[float] = None, convention: str = "sound", *, labels=None,
+                        condition: str = "", q: Optional[int] = None) -> str:
     """A readable sentence, e.g. "the refined controller satisfies phi^{0.31} with probability at least 67.9%
-    over {0, 3, ..., 27}"."""
+    over {0, 3, ..., 27}".
+
+    Parameters
+    ----------
+    spec : str
+        The formula (or a name for it, e.g. ``"phi"``).
+    r, p : float
+        Inflation radius and probability lower bound.
+    theorem : {"lemma6", "lemma5", "lemma2"}
+    N, tau : optional
+        Horizon (Theorem `lemma6`).
+    convention : str
+    labels : mapping, optional
+        With the formula's labels the sentence says which atoms are inflated and which (negated) eroded.
+    condition : str
+        A condition the guarantee needs (:func:`conditional_note`), appended as ", <condition>".
+    q : int, optional
+        Moment order used (Theorem `lemma2`: ``1 - (eps/e)^q``).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        Unknown theorem, or Theorem `lemma6` without ``N``/``tau``.
+    """
     if theorem == "lemma6":
         if N is None or tau is None:
             raise ValueError("Theorem lemma6 statements need the horizon N and tau.")
@@ -501,10 +1012,19 @@ def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", 
         where = "over the infinite time horizon (U = {0})"
     elif theorem == "lemma2":
         where = "at the time the abstract run visits the region (pointwise in time)"
+        if q is not None and int(q) > 1 and convention == "sound":
+            where += f", Markov on the {int(q)}-th moment"
     else:
         raise ValueError(f"unknown theorem {theorem!r}")
+    atoms = ""
+    if labels is not None:
+        try:
+            atoms = f" [{inflate_formula(spec, labels, r).describe()}]"
+        except ValueError:
+            atoms = ""
+    cond = f", {condition}" if condition else ""
     return (f"[Theorem {theorem}, {convention} convention] the refined controller satisfies "
-            f"({spec})^{{{r:g}}} with probability at least {100 * p:.1f}% {where}.")
+            f"({spec})^{{{r:g}}}{atoms} with probability at least {100 * p:.1f}% {where}{cond}.")
 
 
 def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: float = 1e-12, it: int = 200) -> float:
@@ -668,10 +1188,17 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
     """Truth of an LTL formula at every position of finite traces (LTLf semantics).
 
     ``atoms[name]`` is a bool array ``(n_traces, T)``.  Finite-trace semantics on positions
-    ``0..T-1``: ``X a`` is false at the last position (strong next); ``F a`` at ``i``: ``a`` at some
+    ``0..T-1``: ``X a`` is false at the last position (strong next), ``WX a`` (weak next, what a
+    negated next becomes in :func:`negation_normal_form`) is true there; ``F a`` at ``i``: ``a`` at some
     ``j >= i``; ``G a``: ``a`` at all ``j >= i`` (so ``F G W`` holds iff ``W`` holds from some position to
     the end of the horizon, in particular at the last sample); ``a U b``: ``b`` at some ``j >= i``
-    with ``a`` on ``[i, j)``.  Returns a bool array ``(n_traces, T)``.
+    with ``a`` on ``[i, j)``; ``a W b = (a U b) | G a``; ``a R b = !(!a U !b)`` (``b`` up to and
+    including the first ``a``, or to the end); ``a M b = !(!a W !b)``.  Returns a bool array ``(n_traces, T)``.
+
+    Raises
+    ------
+    ValueError
+        For a proposition without atoms or an unknown operator.
     """
     op = tree[0]
     if op == "ap":
@@ -683,38 +1210,77 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
         return np.full(shape, tree[1])
     if op == "!":
         return ~eval_ltlf(tree[1], atoms)
-    if op in ("&", "|", "->", "<->"):
+    if op in ("&", "|", "->", "<->", "xor"):
         a, b = eval_ltlf(tree[1], atoms), eval_ltlf(tree[2], atoms)
-        return {"&": a & b, "|": a | b, "->": ~a | b, "<->": a == b}[op]
+        return {"&": a & b, "|": a | b, "->": ~a | b, "<->": a == b, "xor": a != b}[op]
     if op == "F":
         a = eval_ltlf(tree[1], atoms)
         return np.logical_or.accumulate(a[:, ::-1], axis=1)[:, ::-1]
     if op == "G":
         a = eval_ltlf(tree[1], atoms)
         return np.logical_and.accumulate(a[:, ::-1], axis=1)[:, ::-1]
-    if op == "X":
+    if op in ("X", "WX"):
         a = eval_ltlf(tree[1], atoms)
-        out = np.zeros_like(a)
+        out = np.full_like(a, op == "WX")
         out[:, :-1] = a[:, 1:]
         return out
-    if op == "U":
+    if op in ("U", "W", "R", "M"):
         a, b = eval_ltlf(tree[1], atoms), eval_ltlf(tree[2], atoms)
         out = np.zeros_like(b)
-        out[:, -1] = b[:, -1]
+        # last position, then backwards: U/W: b | (a & next);  R/M: b & (a | next)
+        out[:, -1] = {"U": b[:, -1], "W": b[:, -1] | a[:, -1], "R": b[:, -1], "M": b[:, -1] & a[:, -1]}[op]
         for j in range(b.shape[1] - 2, -1, -1):
-            out[:, j] = b[:, j] | (a[:, j] & out[:, j + 1])
+            if op in ("U", "W"):
+                out[:, j] = b[:, j] | (a[:, j] & out[:, j + 1])
+            else:
+                out[:, j] = b[:, j] & (a[:, j] | out[:, j + 1])
         return out
     raise ValueError(f"unknown operator {op!r}")
 
 
+def _atom_truth(labels: Mapping[str, object], X: np.ndarray) -> dict:
+    """Membership arrays of the label regions at the trace points, rounding towards the weaker claim."""
+    out = {}
+    for k, v in labels.items():
+        if isinstance(v, ErodedSet):
+            out[k] = np.asarray(v.contains(X, -1e-12))    # smaller erosion: the literal !A is easier
+        else:
+            out[k] = np.asarray(as_set(v, k).contains(X, 1e-12))
+    return out
+
+
 def formula_satisfied(spec: str, labels: Mapping[str, object], traces: np.ndarray, inflation: float = 0.0) -> np.ndarray:
-    """Whether each sampled trace (``(n_traces, T, n)`` or ``(T, n)``) satisfies ``spec^inflation`` (LTLf)."""
+    """Whether each sampled trace (``(n_traces, T, n)`` or ``(T, n)``) satisfies ``spec^inflation`` (LTLf).
+
+    The formula is parsed with Spot (label names such as ``W`` are atoms) and evaluated on its negation
+    normal form; with ``inflation > 0`` positive atoms are inflated and negated atoms eroded
+    (:func:`inflate_formula`).
+
+    Parameters
+    ----------
+    spec : str
+        LTL formula over the names of ``labels``.
+    labels : mapping
+        Proposition name -> region.
+    traces : array_like
+        ``(n_traces, T, n)`` or ``(T, n)`` sampled states.
+    inflation : float
+        Radius ``r`` of ``phi^r`` (``0``: the formula itself).
+
+    Returns
+    -------
+    (n_traces,) bool array
+
+    Raises
+    ------
+    ValueError
+        As :func:`inflate_formula`.
+    """
     X = np.asarray(traces, dtype=float)
     if X.ndim == 2:
         X = X[None]
-    _, lab = inflate_formula(spec, labels, inflation) if inflation > 0 else (spec, {k: as_set(v, k) for k, v in labels.items()})
-    atoms = {k: np.asarray(v.contains(X, 1e-12)) for k, v in lab.items()}
-    return eval_ltlf(parse_ltl(spec), atoms)[:, 0]
+    inf = inflate_formula(spec, labels, float(inflation))
+    return eval_ltlf(inf.tree, _atom_truth(inf.labels, X))[:, 0]
 
 
 def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> MCEstimate:
