@@ -41,7 +41,7 @@ from .certificates import Certificate, check_convention, _psqrt, _vertex_max_qua
 from .sets import FiniteSet
 from .systems import System, inf_norm
 
-__all__ = ["moment_bound", "MomentBound", "METHODS", "default_method", "exact_linear_mismatch"]
+__all__ = ["moment_bound", "MomentBound", "METHODS", "WEIGHTS", "default_method", "exact_linear_mismatch"]
 
 METHODS = ("corollary1", "lem_moment_est", "lemma3", "exact_linear", "contraction")
 _N_QUAD = 2000  # quadrature intervals (even, for Simpson)
@@ -60,6 +60,9 @@ class MomentBound:
     equation : str
         The paper label implemented.
     notes : tuple of str
+    weight : {"inf-norm", "P"}
+        ``"inf-norm"``: ``value`` bounds ``E ||xi(tau) - xibar(tau)||_inf^2``; ``"P"``: it bounds
+        ``E (xi(tau) - xibar(tau))^T P (xi(tau) - xibar(tau))`` with the certificate's P.
     """
 
     value: float
@@ -68,6 +71,7 @@ class MomentBound:
     tau: float
     equation: str
     notes: tuple = ()
+    weight: str = "inf-norm"
 
     def __float__(self) -> float:
         return float(self.value)
@@ -149,11 +153,21 @@ def _corollary1(system, cert, tau, convention, norm, linearize):
     nE = _mat_norm(E, norm)
     nEB = _mat_norm(E @ B, norm)
     G = cumulative_trapezoid(nEB, s, initial=0.0)
-    # the published pendulum h used 2-norms for the matrices but inf-norm sup terms (NOTES E8)
-    g = nE * _sup_norm(system.D, "inf") + G * _sup_norm(system.U, "inf")
-    coef = n * lmax_S / lmin
+    if convention == "sound" and norm == "2":
+        # xibar^T S xibar <= lambda_max(S) ||xibar||_2^2 and ||xibar(s)||_2 <= ||e^{As}||_2 sup_D ||x||_2
+        # + int ||e^{Ar} B||_2 dr sup_U ||u||_2: the 2-norm chain needs 2-norm sup terms and no factor n
+        # (the inf-norm sup terms with the factor n miss sqrt(m/n) on the input term when m > n)
+        g = nE * _sup_norm(system.D, "2") + G * _sup_norm(system.U, "2")
+        coef = lmax_S / lmin
+    else:
+        # inf-norm chain: ||xibar||_2^2 <= n ||xibar||_inf^2.  The published pendulum h (paper convention) used
+        # 2-norms for the matrices but inf-norm sup terms (NOTES E8)
+        g = nE * _sup_norm(system.D, "inf") + G * _sup_norm(system.U, "inf")
+        coef = n * lmax_S / lmin
     val = coef * _integrate_kernel(g * g, s, tau, kh, convention)
     notes = [f"norm={norm}", f"kappa_hat={kh:g}"]
+    if convention == "sound" and norm == "2":
+        notes.append("2-norm chain: lambda_max(S)/lambda_min(P) with 2-norm sup terms over D and U")
     if not system.is_linear:
         notes.append("applied to the linearisation at the origin (paper convention; not a bound for the nonlinear system)")
     return val, tuple(notes)
@@ -197,7 +211,13 @@ def _lyap_generator(Ab, sig):
     return L
 
 
-def _exact_linear(system, tau):
+def _exact_linear(system, tau, weight=None, inputs=None, P=None):
+    """Worst case over the vertices of D x U (or D's vertices x the given ``inputs``) of ``E e^T Pi e``.
+
+    ``Pi = I`` (``weight=None``: ``E ||e||_2^2 >= E ||e||_inf^2``) or ``Pi = P`` (``weight="P"``).  The value is a
+    PSD quadratic form in ``z = (x, u)`` (it is ``Tr(Pi Cov_z) >= 0``), convex, so its maximum over a box is at a
+    vertex; for a fixed input it is convex in x, so D's vertices suffice for each of finitely many inputs.
+    """
     if not system.is_linear:
         raise ValueError("method='exact_linear' needs a LinearSystem; for nonlinear systems use 'contraction'.")
     n, m = system.n, system.m
@@ -205,21 +225,26 @@ def _exact_linear(system, tau):
     L = _lyap_generator(Ab, sig)
     k = n + m
     Pi = np.zeros((k, k))
-    Pi[:n, :n] = np.eye(n)
-    # Tr(X[:n,:n]) = vec(Pi) . expm(L tau) vec(z z^T) = z^T Q1 z
+    Pi[:n, :n] = np.eye(n) if weight is None else P
+    # Tr(Pi X[:n,:n]) = vec(Pi) . expm(L tau) vec(z z^T) = z^T Q1 z
     Q1 = (sla.expm(L.T * tau) @ Pi.ravel()).reshape(k, k)
     Phi = sla.expm(Ab * tau)
     Q2 = Phi.T @ Pi @ Phi
     Q = 0.5 * (Q1 + Q1.T) - Q2
     Q = 0.5 * (Q + Q.T)
-    Dv = system.D.vertices()
-    Uv = system.U.points if isinstance(system.U, FiniteSet) else system.U.vertices()
+    Dv = _domain_vertices(system.D)
+    if inputs is not None:
+        Uv = np.atleast_2d(np.asarray(inputs, float)).reshape(-1, m)
+    else:
+        Uv = system.U.points if isinstance(system.U, FiniteSet) else system.U.vertices()
     Z = np.array([np.concatenate([x, u]) for x in Dv for u in Uv])
     vals = np.einsum("ni,ij,nj->n", Z, Q, Z)
     i = int(np.argmax(vals))
     w = np.linalg.eigvalsh(Q)
     notes = (f"worst vertex x={Z[i, :n].tolist()}, u={Z[i, n:].tolist()}",
              f"quadratic form PSD up to {w[0]:.2e}")
+    if inputs is not None:
+        notes = notes + ("over the given finite inputs",)
     return float(max(vals[i], 0.0)), notes
 
 
@@ -287,79 +312,211 @@ def _lemma3(system, cert, tau, convention):
     return float(val / k_gen.alpha_lo), ("comparison lemma; gamma = rho/(kappa alpha_lo) (NOTES E1)",)
 
 
-def _equilibrium(system, u, x_guess):
+_FP_SLACK = 1e-12  # relative allowance for the floating-point evaluation of f in a residual
+
+
+def _boxes(S):
+    """The boxes of a Box or BoxUnion (a FiniteSet has none)."""
+    return tuple(getattr(S, "boxes", (S,)))
+
+
+def _domain_vertices(D) -> np.ndarray:
+    return np.concatenate([b.vertices() for b in _boxes(D)])
+
+
+def _noise_free_rate(system, cert, convention, kh):
+    """Rate ``k0`` with ``P J + J^T P <= -k0 P`` on every vertex of the Jacobian enclosure.
+
+    Sound convention: ``min_J lambda_min(-(P J + J^T P), P)`` over the vertices (the LMI is affine in J, so the
+    vertices imply the whole interval matrix).  It is ``>= kappa_hat`` (the contraction LMI has ``+S >= 0`` on the
+    left).  Paper convention: ``kappa_hat`` as taken.
+    """
+    if convention == "paper":
+        return kh
+    P = cert.P
+    verts = system.jacobian_vertices()
+    k0 = min(float(sla.eigh(-(P @ J + J.T @ P), P, eigvals_only=True)[0]) for J in verts)
+    return max(k0, kh) if k0 >= kh * (1 - 1e-9) else k0
+
+
+def _candidate_points(system, inputs_list):
+    """Reference points ``c`` in D for the xibar bounds: the origin (if in D), the centres of D's boxes, and for
+    each input an approximate equilibrium found by ``scipy.optimize.root`` (kept whatever its ``success`` flag:
+    the bound uses its residual ``f(c, u)``, so any point of D gives a valid bound)."""
     from scipy.optimize import root
 
-    sol = root(lambda x: system.f(x, u), x_guess, jac=lambda x: system.jacobian(x, u), tol=1e-13)
-    if not sol.success or np.max(np.abs(system.f(sol.x, u))) > 1e-9:
-        return None
-    return sol.x
+    D = system.D
+    pts = [np.zeros(system.n)] + [np.asarray(b.center, float) for b in _boxes(D)]
+    for u in inputs_list:
+        for guess in (pts[1], pts[0]):
+            try:
+                sol = root(lambda x: system.f(x, u), guess, jac=lambda x: system.jacobian(x, u), tol=1e-14)
+                x = np.asarray(sol.x, float)
+            except Exception:  # noqa: BLE001 - a failed search only loses a candidate
+                continue
+            if np.all(np.isfinite(x)):
+                pts.append(x)
+                break
+    out = []
+    for c in pts:
+        if bool(D.contains(c, 0.0)) and not any(np.array_equal(c, d) for d in out):
+            out.append(c)
+    return out
 
 
-def _contraction(system, cert, tau, convention, inputs=None):
+def _p_norm(P, v) -> float:
+    return math.sqrt(max(float(v @ P @ v), 0.0))
+
+
+def _residual_bound(system, P, c, u, sqrt_vm, scale):
+    """``||f(c, u)||_P`` plus an allowance for the rounding of the evaluation of f."""
+    r = np.asarray(system.f(c, u), float)
+    return _p_norm(P, r) + sqrt_vm * _FP_SLACK * (1.0 + scale)
+
+
+def _input_groups(system, P, candidates, inputs, sqrt_vm):
+    """For each input group, ``b[c]`` = a bound on ``sup_u ||f(c, u)||_P`` over the group.
+
+    With finite inputs (given, or a FiniteSet U) each input is its own group (evaluated exactly).  For a Box /
+    BoxUnion U one group covers all of U: the maximum over U's vertices when the drift is affine in u (a
+    LinearSystem: ``||f(c, u)||_P`` is convex in u), else per box ``||f(c, u_B)||_P + sqrt(max s^T P s) L_u hw_B``
+    (``u_B`` the box centre, ``hw_B`` its half width: L_u is an inf-norm Lipschitz constant in u).
+    Returns ``(labels, B)`` with ``B`` of shape (groups, candidates), and notes.
+    """
+    notes = []
+    Dv = _domain_vertices(system.D)
+    if inputs is None and isinstance(system.U, FiniteSet):
+        inputs = system.U.points
+    if inputs is not None:
+        B = np.empty((len(inputs), len(candidates)))
+        for i, u in enumerate(inputs):
+            scale = max(float(np.max(np.abs(system.f(v, u)))) for v in Dv)
+            for j, c in enumerate(candidates):
+                B[i, j] = _residual_bound(system, P, c, u, sqrt_vm, scale)
+        return [np.asarray(u, float) for u in inputs], B, notes
+    U = system.U
+    if system.m == 0:
+        u0 = np.zeros(0)
+        scale = max(float(np.max(np.abs(system.f(v, u0)))) for v in Dv)
+        return [u0], np.array([[_residual_bound(system, P, c, u0, sqrt_vm, scale) for c in candidates]]), notes
+    Uv = U.vertices()
+    scale = max(float(np.max(np.abs(system.f(v, u)))) for v in Dv for u in Uv)
+    if system.is_linear:
+        b = [max(_residual_bound(system, P, c, u, sqrt_vm, scale) for u in Uv) for c in candidates]
+        notes.append("sup over U at its vertices (drift affine in u)")
+    else:
+        Lu = float(system.L_u)
+        if getattr(system, "L_u_given", None) is None:
+            notes.append("L_u is the system's estimate (sampled unless given): the box-U term rests on it")
+        b = []
+        for c in candidates:
+            best = 0.0
+            for box in _boxes(U):
+                uc = np.asarray(box.center, float)
+                hw = float(np.max(box.widths)) / 2.0
+                best = max(best, _residual_bound(system, P, c, uc, sqrt_vm, scale) + sqrt_vm * Lu * hw)
+            b.append(best)
+        notes.append("sup over U: value at each box centre + sqrt(max s^T P s) L_u half-width")
+    return [None], np.array([b]), notes
+
+
+def _delta_grid(kh, lS, tau):
+    hi = 1e4
+    if lS > 0:
+        hi = min(hi, (kh + 600.0 / tau) / lS)  # keep exp(-(kh - delta lS) tau) finite
+    return np.exp(np.linspace(math.log(1e-4), math.log(max(hi, 2e-4)), 241))
+
+
+def _interval_kernels(c: np.ndarray, s: np.ndarray, tau: float) -> np.ndarray:
+    """``K[i, j] = int_{s_j}^{s_{j+1}} e^{-c_i (tau - r)} dr`` in closed form (rows: rates c_i)."""
+    d = np.diff(s)[None, :]
+    cc = c[:, None]
+    right = np.exp(-cc * (tau - s[None, 1:]))
+    small = np.abs(cc * d) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fac = np.where(small, d, -np.expm1(-cc * d) / np.where(cc == 0, 1.0, cc))
+    return right * fac
+
+
+def _contraction(system, cert, tau, convention, inputs=None, weight=None):
+    """Contraction bound on ``E W(tau)``, ``W = e^T P e``, ``e = xi - xibar`` (docs/sound_moment_bounds.md).
+
+    ``E W(tau) <= min_delta (1 + 1/delta) int_0^tau e^{-(kappa_hat - delta l)(tau - s)} a(s)^2 ds`` with
+    ``l = lambda_max(P^{-1} S)`` and ``a(s) >= ||xibar(s)||_S`` the pointwise minimum over reference points c in D of
+    ``||c||_S + sqrt(l) (e^{-k0 s/2} max_{x in D} ||x - c||_P + (2 ||f(c,u)||_P / k0)(1 - e^{-k0 s/2}))``
+    (``k0`` the noise-free contraction rate, >= kappa_hat).  ``weight=None`` returns the inf-norm second moment
+    bound ``max_i (P^{-1})_ii E W``; ``weight="P"`` returns the bound on ``E W`` itself.
+    """
     if not system.has_linear_diffusion:
         raise ValueError("method='contraction' needs a linear diffusion (sigmas=[...]).")
     P = cert.P
+    n = system.n
     S = _S_P(system, P)
-    lmin = cert.lambda_min
     kh = _kappa_hat(cert, convention)
     lS = float(sla.eigh(S, P, eigvals_only=True)[-1]) if system.p else 0.0
+    to_inf = float(np.max(np.diag(np.linalg.inv(P))))  # ||e||_inf^2 <= max_i (P^-1)_ii e^T P e
     if lS <= 0:
         return 0.0, ("no noise",)
-    s = _time_grid(tau)
-    decay = np.exp(-kh * s / 2)
-    Dv = system.D.vertices()
-    profiles = []  # upper bounds r(s) on sqrt(xibar(s)^T P xibar(s)), one per input
-    how = "Young bound towards the origin"
-    if inputs is not None:
-        how = "contraction towards each input's equilibrium"
-        for u in inputs:
-            xs = _equilibrium(system, u, np.zeros(system.n))
-            if xs is None or not bool(system.D.contains(xs, 1e-12)):
-                profiles = []
-                how = "Young bound towards the origin (an equilibrium left D)"
-                break
-            a = max(math.sqrt(float((v - xs) @ P @ (v - xs))) for v in Dv)
-            profiles.append(math.sqrt(float(xs @ P @ xs)) + a * decay)
-    if not profiles:
-        a = math.sqrt(_vertex_max_quadratic(P)) * _sup_norm(system.D, "inf")
-        z = np.zeros(system.n)
-        Uv = system.U.points if isinstance(system.U, FiniteSet) else system.U.vertices()
-        G = max(float(g @ P @ g) for g in (system.f(z, u) - system.f(z, np.zeros(system.m)) for u in Uv))
-        if not (system.is_linear or _affine_in_u(system)):
-            G = max(G, float(_vertex_max_quadratic(P)) * (system.L_u * _sup_norm(system.U, "inf")) ** 2)
-        b = 2.0 * math.sqrt(G) / kh
-        profiles.append(a * decay + b * (1 - decay))
+    if kh <= 0:
+        raise ValueError(f"method='contraction' needs a positive contraction rate (kappa_hat = {kh:g}).")
+    k0 = _noise_free_rate(system, cert, convention, kh)
+    if k0 <= 0:
+        raise ValueError(f"method='contraction': the noise-free contraction rate for this P is {k0:g} <= 0.")
+    sqrt_vm = math.sqrt(_vertex_max_quadratic(P))
+    inp_list = (list(inputs) if inputs is not None else
+                (list(system.U.points) if isinstance(system.U, FiniteSet) else
+                 [np.asarray(b.center, float) for b in _boxes(system.U)] if system.m else [np.zeros(0)]))
+    cands = _candidate_points(system, inp_list)
+    if not cands:
+        raise ValueError("method='contraction' found no reference point in D (not even a box centre).")
+    labels, Bc, notes = _input_groups(system, P, cands, inputs, sqrt_vm)
+    Dv = _domain_vertices(system.D)
+    R = np.array([max(_p_norm(P, v - c) for v in Dv) for c in cands])         # max_x ||x - c||_P (convex: vertices)
+    cS = np.array([_p_norm(S, c) for c in cands])                              # ||c||_S
+    N = 2 * _N_QUAD
+    s = _time_grid(tau, N)
+    decay = np.exp(-0.5 * k0 * s)                                              # (N+1,)
+    sl = math.sqrt(lS)
+    # a_c(s) for every group and candidate: (G, C, N+1); each is monotone in s
+    a = cS[None, :, None] + sl * (R[None, :, None] * decay[None, None, :]
+                                  + (2.0 * Bc[:, :, None] / k0) * (1.0 - decay[None, None, :]))
+    a_int = np.maximum(a[..., :-1], a[..., 1:]).min(axis=1)                    # (G, N): upper bound on each interval
+    A2 = a_int ** 2
+    deltas = _delta_grid(kh, lS, tau)
+    K = _interval_kernels(kh - deltas * lS, s, tau)                            # (n_delta, N)
+    vals = (1.0 + 1.0 / deltas)[:, None] * (K @ A2.T)                          # (n_delta, G)
+    ibest = np.argmin(vals, axis=0)
+    per_group = vals[ibest, np.arange(vals.shape[1])]
+    g = int(np.argmax(per_group))
+    EW = float(per_group[g]) * (1.0 + 1e-9)
+    which = np.argmin(a[g, :, -1])
+    used = sorted({int(j) for j in np.argmin(a[g], axis=0)})
+    desc = []
+    for j in used:
+        c = cands[j]
+        kind = ("origin" if not np.any(c) else
+                "equilibrium (residual {:.1e})".format(float(Bc[g, j])) if Bc[g, j] < 1e-6 * (1 + sqrt_vm) else
+                "point {}".format(np.round(c, 4).tolist()))
+        desc.append(kind)
+    notes = [f"delta={deltas[ibest[g]]:.4g}", f"k0 (noise-free rate)={k0:.4g}",
+             "xibar bounded by the pointwise minimum over reference points in D of contraction towards them "
+             f"({', '.join(desc)}; at tau: {'origin' if not np.any(cands[which]) else np.round(cands[which], 4).tolist()})",
+             *notes,
+             "assumes the noise-free trajectories, and the segments between xi, xibar and the reference points, stay "
+             "where the Jacobian enclosure holds (dynamics on D)"]
+    if labels[g] is not None and len(labels) > 1:
+        notes.append(f"worst input u={np.asarray(labels[g]).tolist()}")
+    if weight == "P":
+        return EW, tuple(notes)
+    return EW * to_inf, tuple(notes + [f"E||e||_inf^2 <= max_i (P^-1)_ii E W, factor {to_inf:.4g}"])
 
-    def val(logd):
-        d = math.exp(logd)
-        c = kh - d * lS
-        ker = np.exp(-c * (tau - s))
-        return (1 + 1 / d) * max(float(simpson(ker * lS * r * r, x=s)) for r in profiles) / lmin
 
-    res = minimize_scalar(val, bounds=(math.log(1e-4), math.log(1e4)), method="bounded", options={"xatol": 1e-4})
-    return float(res.fun), (f"delta={math.exp(res.x):.4g}", how,
-                            "assumes the segments between xi, xibar and the equilibrium stay where the Jacobian "
-                            "enclosure holds (dynamics on D)")
-
-
-def _affine_in_u(system) -> bool:
-    z = np.zeros(system.n)
-    m = system.m
-    if m == 0:
-        return True
-    rng = np.random.default_rng(1)
-    bb = system.U.bounding_box()
-    for _ in range(4):
-        u1, u2 = rng.uniform(bb.lo, bb.hi), rng.uniform(bb.lo, bb.hi)
-        mid = system.f(z, 0.5 * (u1 + u2))
-        if not np.allclose(mid, 0.5 * (system.f(z, u1) + system.f(z, u2)), rtol=1e-9, atol=1e-12):
-            return False
-    return True
+WEIGHTS = (None, "P")
+_WEIGHT_METHODS = ("exact_linear", "contraction")
 
 
 def moment_bound(system: System, cert: Certificate, tau: float, method: str = "auto", convention: str = "sound",
-                 *, norm: str = "inf", inputs=None) -> MomentBound:
+                 *, norm: str = "inf", inputs=None, weight=None) -> MomentBound:
     """Bound ``h(sigma, tau)`` on ``E ||xi_{x u}(tau) - xibar_{x u}(tau)||^2`` over ``x in D``, ``u in U``.
 
     Parameters
@@ -374,14 +531,28 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
     convention : {"sound", "paper"}
     norm : {"inf", "2"}
         Induced norm of ``||e^{As}||`` and ``||e^{Ar} B||`` in Corollary `corollary1` (paper: inf-norm; the
-        pendulum's published h used matrix 2-norms with inf-norm sup terms, NOTES E8).
+        pendulum's published h used matrix 2-norms with inf-norm sup terms, NOTES E8).  In the sound convention
+        ``"2"`` uses the 2-norm chain throughout (2-norm sup terms over D and U, constant
+        ``lambda_max(S)/lambda_min(P)``; docs/sound_moment_bounds.md).
     inputs : (k, m) array, optional
-        The finite input set ``U_q`` the abstraction uses (Remark `remark5`); the ``contraction`` method
-        then bounds ``xibar`` by contraction towards the equilibrium of each input.
+        The finite input set ``U_q`` the abstraction uses (Remark `remark5`); the bound then covers only these
+        inputs.  ``contraction`` bounds ``xibar`` for each input separately (towards its equilibrium, among other
+        reference points); ``exact_linear`` takes the worst case over D's vertices and these inputs.
+    weight : {None, "P"}
+        ``None``: the bound on ``E ||xi(tau) - xibar(tau)||_inf^2`` (``MomentBound.weight == "inf-norm"``).
+        ``"P"``: a bound ``h_P`` on ``sup E[(xi(tau) - xibar(tau))^T P (xi(tau) - xibar(tau))]`` with
+        ``P = cert.P`` (``MomentBound.weight == "P"``); only methods ``"exact_linear"`` and ``"contraction"``.
 
     Returns
     -------
     MomentBound
+
+    Raises
+    ------
+    ValueError
+        ``tau <= 0``, an unknown method, norm or weight, ``weight="P"`` with a method other than
+        ``exact_linear``/``contraction``, a method that does not apply to the system;
+        :class:`stochabs_nb.certificates.CertificateError` for a failing certificate in the sound convention.
     """
     convention = check_convention(convention)
     tau = float(tau)
@@ -389,17 +560,27 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
         raise ValueError(f"tau must be a positive sampling time, got {tau}.")
     if norm not in ("inf", "2"):
         raise ValueError(f"norm must be 'inf' or '2', got {norm!r}.")
+    if weight not in WEIGHTS:
+        raise ValueError(f"weight must be None (inf-norm second moment) or 'P' (P-weighted), got {weight!r}.")
     if method == "auto":
         method = default_method(system, convention)
     if method not in METHODS:
         raise ValueError(f"Unknown moment-bound method {method!r}; choose one of {', '.join(METHODS)} or 'auto'.")
+    if weight == "P" and method not in _WEIGHT_METHODS:
+        raise ValueError(f"weight='P' is supported by methods {' and '.join(repr(m) for m in _WEIGHT_METHODS)} only, "
+                         f"not {method!r}: pass method='exact_linear' (linear systems) or 'contraction'.")
     if method != "exact_linear":
         cert.require_valid(convention)
         if method != "contraction":
             system.check_origin()
-    inputs = None if inputs is None else np.atleast_2d(np.asarray(inputs, dtype=float))
-    key = ("h", system.fingerprint(), tau, method, convention, norm,
-           None if inputs is None or method != "contraction" else inputs.tobytes())
+    if inputs is not None:
+        inputs = np.asarray(inputs, dtype=float)
+        inputs = inputs.reshape(-1, system.m) if system.m else np.zeros((max(len(inputs), 1), 0))
+        if len(inputs) == 0:
+            raise ValueError("inputs is empty: give at least one input (a (k, m) array) or None for all of U.")
+    uses_inputs = method in ("contraction", "exact_linear")
+    key = ("h", system.fingerprint(), tau, method, convention, norm, weight or "inf-norm",
+           None if inputs is None or not uses_inputs else inputs.tobytes())
     cached = cert._cache.get(key)
     if cached is not None:
         return cached
@@ -413,11 +594,12 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
         v, notes = _lemma3(system, cert, tau, convention)
         eq = "up_bound1"
     elif method == "exact_linear":
-        v, notes = _exact_linear(system, tau)
-        eq = "NOTES section 3 (moment ODEs)"
+        v, notes = _exact_linear(system, tau, weight=weight, inputs=inputs, P=cert.P)
+        eq = "moment ODEs (docs/sound_moment_bounds.md)"
     else:
-        v, notes = _contraction(system, cert, tau, convention, inputs)
-        eq = "NOTES section 3 (contraction)"
-    out = MomentBound(value=float(v), method=method, convention=convention, tau=tau, equation=eq, notes=tuple(notes))
+        v, notes = _contraction(system, cert, tau, convention, inputs, weight=weight)
+        eq = "contraction (docs/sound_moment_bounds.md)"
+    out = MomentBound(value=float(v), method=method, convention=convention, tau=tau, equation=eq, notes=tuple(notes),
+                      weight="P" if weight == "P" else "inf-norm")
     cert._cache[key] = out
     return out
