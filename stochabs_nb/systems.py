@@ -12,7 +12,15 @@ Two classes:
 
 Both carry the input set ``U`` and the domain of interest ``D`` (Section `existence`),
 and the Lipschitz constants ``L_x``, ``L_u`` and ``Z`` of Definition `Def_control_sys` with
-respect to the infinity norm (NOTES E8), computed over ``D x U``.  A system is immutable.
+respect to the infinity norm, computed over ``D x U``.  A system is immutable.
+
+Rigour (docs/enclosures.md): for a nonlinear drift that :mod:`stochabs_nb.expression` can read, the
+Jacobian enclosure, ``L_x`` and ``L_u`` are computed by outward-rounded interval arithmetic over
+``D x U`` (``rigorous=True``); otherwise they are sampled *estimates* (``rigorous=False``).  User-supplied
+``jacobian_bounds``/``L_x``/``L_u``/``Z`` are trusted as given.  ``system.provenance`` says, for each of
+``jacobian``, ``L_x``, ``L_u`` and ``Z``, which of ``"exact"``, ``"user-supplied"``, ``"interval"`` or
+``"estimate"`` it is, and ``system.enclosure_scope`` whether the constants hold on ``D`` only (``"D"``)
+or on all of ``R^n`` (``"global"``: every linear system; a nonlinear one built with ``enclosure="global"``).
 """
 from __future__ import annotations
 
@@ -24,7 +32,49 @@ import numpy as np
 
 from .sets import FiniteSet, SetLike, as_set
 
-__all__ = ["System", "LinearSystem", "NonlinearSystem", "inf_norm"]
+__all__ = ["System", "LinearSystem", "NonlinearSystem", "JacobianEnclosure", "inf_norm"]
+
+#: provenances that count as rigorous (``"user-supplied"`` is trusted: the user vouches for it)
+RIGOROUS_PROVENANCES = ("exact", "user-supplied", "interval")
+
+
+class JacobianEnclosure(tuple):
+    """Entrywise enclosure ``(Jlo, Jhi, rigorous)`` of ``df/dx``, with its provenance.
+
+    Unpacks as the 3-tuple ``Jlo, Jhi, rigorous`` (as before); the attributes say more.
+
+    Attributes
+    ----------
+    lo, hi : (n, n) arrays
+    rigorous : bool
+        True for ``"exact"``, ``"user-supplied"`` and ``"interval"`` enclosures.
+    source : {"exact", "user-supplied", "interval", "estimate"}
+    scope : {"D", "global"}
+        Where it holds: on ``D x U`` (the bounding box of D, which contains every segment between
+        points of D) or on ``R^n x U``.
+    dfdu : (2, n, m) array or None
+        ``[lo, hi]`` of ``df/du`` when computed by interval arithmetic.
+    message : str
+        One sentence for users ("estimate" when it is one).
+    """
+
+    def __new__(cls, lo, hi, rigorous, source="estimate", scope="D", message="", dfdu=None):
+        self = super().__new__(cls, (lo, hi, bool(rigorous)))
+        self.source, self.scope, self.message, self.dfdu = source, scope, message, dfdu
+        return self
+
+    @property
+    def lo(self):
+        return self[0]
+
+    @property
+    def hi(self):
+        return self[1]
+
+    @property
+    def rigorous(self) -> bool:
+        return self[2]
+
 
 
 def inf_norm(M) -> float:
@@ -109,6 +159,29 @@ class System:
     sigmas: Optional[np.ndarray]
     name: str
     is_linear: bool = False
+
+    @property
+    def enclosure_scope(self) -> str:
+        """Where the Jacobian enclosure and ``L_x``, ``L_u`` hold: ``"D"`` (paths must stay in D for the
+        guarantees built on them) or ``"global"`` (all of ``R^n``: the guarantees are unconditional)."""
+        return "D"
+
+    @property
+    def provenance(self) -> dict:
+        """How each constant was obtained: ``{"jacobian", "L_x", "L_u", "Z"} -> "exact" | "user-supplied" |
+        "interval" | "estimate" | "unavailable"``."""
+        raise NotImplementedError  # pragma: no cover
+
+    @property
+    def rigorous_constants(self) -> dict:
+        """``{"jacobian", "L_x", "L_u", "Z"} -> bool``: whether each constant rests on a proof (or on the
+        user's word, ``"user-supplied"``) rather than on an estimate."""
+        return {k: v in RIGOROUS_PROVENANCES for k, v in self.provenance.items()}
+
+    def _z_provenance(self) -> str:
+        if self._Z is not None:
+            return "user-supplied"
+        return "exact" if self.sigmas is not None else "unavailable"
 
     # -- dynamics -----------------------------------------------------------
     def f(self, x, u) -> np.ndarray:  # pragma: no cover - overridden
@@ -281,6 +354,20 @@ class LinearSystem(System):
         """The Jacobian is constant: one vertex ``A``."""
         return np.array(self.A)[None]
 
+    def jacobian_enclosure(self, samples: int = 2000) -> JacobianEnclosure:
+        """The exact enclosure ``(A, A, True)`` (valid on all of ``R^n``)."""
+        return JacobianEnclosure(np.array(self.A), np.array(self.A), True, "exact", "global",
+                                 "The Jacobian of a linear system is the constant matrix A (exact, global).")
+
+    @property
+    def enclosure_scope(self) -> str:
+        """``"global"``: the Jacobian ``A`` and ``L_x``, ``L_u`` hold on all of ``R^n``."""
+        return "global"
+
+    @property
+    def provenance(self) -> dict:
+        return {"jacobian": "exact", "L_x": "exact", "L_u": "exact", "Z": "exact"}
+
     @property
     def L_x(self) -> float:
         return inf_norm(self.A)
@@ -326,11 +413,27 @@ class NonlinearSystem(System):
     jacobian : callable, optional
         ``df/dx (x, u) -> (n, n)``; central finite differences otherwise.
     jacobian_bounds : (Jlo, Jhi), optional
-        A rigorous entrywise enclosure of ``df/dx`` over ``D x U``.  Without it the enclosure
-        is estimated by sampling (reported as *sampled*, not rigorous).
+        An entrywise enclosure of ``df/dx`` over ``D x U`` (over ``R^n x U`` with ``enclosure="global"``),
+        trusted as given ("user-supplied").  Without it the enclosure is computed by interval arithmetic
+        from the drift's source (rigorous) or, when the drift uses constructs outside
+        :mod:`stochabs_nb.expression`, estimated by sampling (``rigorous=False``, an *estimate*).
     L_x, L_u, Z : float, optional
-        Lipschitz constants (inf-norm) over ``D x U``; computed from the Jacobian otherwise.
+        Lipschitz constants (inf-norm) over ``D x U``, trusted as given; computed otherwise
+        (rigorously where the drift can be read, see :attr:`provenance`).
     name : str
+    params : dict, optional
+        Free-form parameters (recorded in the fingerprint).
+    enclosure : {"D", "global"}
+        ``"D"`` (default): the Jacobian enclosure and ``L_x``, ``L_u`` hold on (the bounding box of)
+        ``D``, so guarantees hold while paths stay in D.  ``"global"``: they hold on all of ``R^n``
+        (computed with ``x`` in ``[-inf, inf]^n``; e.g. the pendulum, ``cos`` in ``[-1, 1]``), which makes
+        the guarantees unconditional.
+
+    Raises
+    ------
+    ValueError
+        Bad dimensions, sets or bounds; a drift that fails at the centre of D; ``enclosure="global"``
+        when the global enclosure is unbounded or cannot be computed (the message says which).
     """
 
     f_user: Callable
@@ -348,11 +451,16 @@ class NonlinearSystem(System):
     name: str
     is_linear: bool = False
     params: dict = field(default_factory=dict)
+    enclosure: str = "D"
 
     def __init__(self, f, n: int, m: int, U, D, sigmas=None, diffusion=None, jacobian=None,
-                 jacobian_bounds=None, L_x=None, L_u=None, Z=None, name: str = "nonlinear system", params=None):
+                 jacobian_bounds=None, L_x=None, L_u=None, Z=None, name: str = "nonlinear system", params=None,
+                 enclosure: str = "D"):
         if not callable(f):
             raise ValueError("f must be a callable f(x, u) returning the drift as an array of length n.")
+        if enclosure not in ("D", "global"):
+            raise ValueError(f"enclosure must be 'D' (constants valid on D) or 'global' (valid on R^n), "
+                             f"got {enclosure!r}.")
         n, m = int(n), int(m)
         if n < 1 or m < 0:
             raise ValueError(f"Need n >= 1 and m >= 0, got n={n}, m={m}.")
@@ -379,6 +487,7 @@ class NonlinearSystem(System):
         object.__setattr__(self, "name", str(name))
         object.__setattr__(self, "is_linear", False)
         object.__setattr__(self, "params", dict(params or {}))
+        object.__setattr__(self, "enclosure", enclosure)
         object.__setattr__(self, "_cache", {})
         # validate the drift on the centre of D
         x0 = self.D.center
@@ -391,6 +500,33 @@ class NonlinearSystem(System):
             raise ValueError(f"f(x, u) must return an array of shape ({n},), got shape {y.shape}.")
         if not np.all(np.isfinite(y)):
             raise ValueError(f"f(x, u) returned non-finite values {y.tolist()} at x={x0.tolist()}, u={u0.tolist()}.")
+        if enclosure == "global":
+            self._check_global()
+
+    def _check_global(self):
+        """Refuse ``enclosure="global"`` when the constants cannot be bounded on ``R^n x U``."""
+        need_u = self.L_u_given is None and self.m > 0
+        if self.jacobian_bounds is not None and (self.L_u_given is not None or not need_u):
+            return
+        expr, why = self._expression()
+        if expr is None:
+            raise ValueError(
+                "enclosure='global' needs a Jacobian enclosure valid on all of R^n, but the drift cannot be read "
+                f"for interval arithmetic ({why}). Give jacobian_bounds (and L_u) valid on R^n x U, or use "
+                "enclosure='D'.")
+        enc = self._interval_enclosure()
+        if enc is None:
+            raise ValueError(f"enclosure='global' refused: {self._expression()[1]}. Use enclosure='D'.")
+        bad = []
+        if self.jacobian_bounds is None and not np.all(np.isfinite(enc.lo) & np.isfinite(enc.hi)):
+            bad += [f"df{i + 1}/dx{j + 1}" for i, j in np.argwhere(~(np.isfinite(enc.lo) & np.isfinite(enc.hi)))]
+        if need_u and not np.all(np.isfinite(enc.dfdu)):
+            bad += [f"df{i + 1}/du{j + 1}" for i, j in np.argwhere(~np.all(np.isfinite(enc.dfdu), axis=0))]
+        if bad:
+            raise ValueError(
+                f"enclosure='global' refused: the Jacobian is unbounded on R^n x U ({', '.join(bad)} have no finite "
+                "enclosure there). Use enclosure='D' (constants on D; guarantees hold while paths stay in D), or give "
+                "jacobian_bounds / L_u valid on R^n x U if you can prove them.")
 
     def _u_sample(self):
         if isinstance(self.U, FiniteSet):
@@ -449,22 +585,135 @@ class NonlinearSystem(System):
             Uv = np.zeros((1, 0))
         return X, Uv
 
-    def jacobian_enclosure(self, samples: int = 2000):
+    @property
+    def enclosure_scope(self) -> str:
+        """``"D"`` or ``"global"`` (the ``enclosure`` keyword): where the Jacobian enclosure, ``L_x`` and
+        ``L_u`` hold."""
+        return self.enclosure
+
+    def drift_expression(self):
+        """The drift as a :class:`~stochabs_nb.expression.DriftExpression` (cached).
+
+        Returns
+        -------
+        DriftExpression
+
+        Raises
+        ------
+        UnsupportedDrift
+            When the drift uses a construct outside :mod:`stochabs_nb.expression` (the message names it).
+        """
+        expr, why = self._expression()
+        if expr is None:
+            from .expression import UnsupportedDrift
+
+            raise UnsupportedDrift(why)
+        return expr
+
+    def _expression(self):
+        if "expr" not in self._cache:
+            from .expression import UnsupportedDrift, drift_expression
+
+            try:
+                self._cache["expr"] = (drift_expression(self), "")
+            except UnsupportedDrift as exc:
+                self._cache["expr"] = (None, str(exc))
+        return self._cache["expr"]
+
+    def _enclosure_boxes(self):
+        """``X`` (bounding box of D, or R^n for a global enclosure) and ``U`` (its bounding box)."""
+        from .intervals import Interval
+
+        if self.enclosure == "global":
+            X = Interval(np.full(self.n, -np.inf), np.full(self.n, np.inf))
+        else:
+            bb = self.D.bounding_box()
+            X = Interval(np.array(bb.lo, dtype=float), np.array(bb.hi, dtype=float))
+        if self.m == 0:
+            U = Interval(np.zeros(0), np.zeros(0))
+        elif isinstance(self.U, FiniteSet):
+            P = np.asarray(self.U.points, dtype=float)
+            U = Interval(P.min(axis=0), P.max(axis=0))
+        else:
+            ub = self.U.bounding_box()
+            U = Interval(np.array(ub.lo, dtype=float), np.array(ub.hi, dtype=float))
+        return X, U
+
+    def _interval_enclosure(self, max_boxes: int = 4096):
+        """The interval enclosure of ``df/dx`` and ``df/du`` (cached), or None when the drift is unreadable."""
+        key = ("jenc-interval", max_boxes)
+        if key not in self._cache:
+            expr, why = self._expression()
+            if expr is None:
+                self._cache[key] = None
+            else:
+                from .expression import enclose_jacobian
+                from .intervals import IntervalDomainError
+
+                X, U = self._enclosure_boxes()
+                try:
+                    jb = enclose_jacobian(expr, X, U, max_boxes=max_boxes)
+                except IntervalDomainError as exc:
+                    self._cache[key] = None
+                    self._cache["expr"] = (None, f"interval evaluation over D x U failed: {exc}")
+                    return None
+                where = "R^n x U" if self.enclosure == "global" else "D x U"
+                lo, hi = np.array(jb.dfdx.lo), np.array(jb.dfdx.hi)
+                msg = (f"Jacobian enclosure by outward-rounded interval arithmetic on the drift's expression over "
+                       f"{where} ({jb.n_boxes} sub-boxes): rigorous.")
+                if not np.all(np.isfinite(lo) & np.isfinite(hi)):
+                    msg += " Some entries are unbounded (the drift has a singularity or grows without bound there)."
+                self._cache[key] = JacobianEnclosure(lo, hi, True, "interval", self.enclosure, msg,
+                                                     np.stack([jb.dfdu.lo, jb.dfdu.hi]))
+        return self._cache[key]
+
+    def jacobian_enclosure(self, samples: int = 2000, *, method: str = "auto") -> JacobianEnclosure:
         """Entrywise interval enclosure ``(Jlo, Jhi, rigorous)`` of ``df/dx`` over ``D x U``.
 
-        Uses ``jacobian_bounds`` when given (``rigorous=True``); otherwise the min/max over
-        a seeded sample of ``D x U`` plus the vertices, widened by 1% of the entry range
-        (``rigorous=False``: a sampled enclosure can miss extremes).
+        Parameters
+        ----------
+        samples : int
+            Sample size of the estimate (used only when the enclosure is sampled).
+        method : {"auto", "interval", "sampled"}
+            ``"auto"``: the user's ``jacobian_bounds`` when given (``source="user-supplied"``, trusted),
+            else interval arithmetic on the drift's expression (``source="interval"``, rigorous, over the
+            bounding box of D -- or ``R^n`` for ``enclosure="global"`` -- times the bounding box of U),
+            else the min/max over a seeded sample of ``D x U`` plus the vertices, widened by 1 % of the
+            entry range (``source="estimate"``, ``rigorous=False``: a sample can miss narrow extremes).
+
+        Returns
+        -------
+        JacobianEnclosure
+            Unpacks as ``Jlo, Jhi, rigorous``; ``.source``, ``.scope``, ``.message``, ``.dfdu``.
+
+        Raises
+        ------
+        ValueError
+            Unknown ``method``; ``method="interval"`` for a drift that cannot be read (the message says why).
         """
-        if self.jacobian_bounds is not None:
-            return self.jacobian_bounds[0], self.jacobian_bounds[1], True
+        if method not in ("auto", "interval", "sampled"):
+            raise ValueError(f"method must be 'auto', 'interval' or 'sampled', got {method!r}.")
+        if self.jacobian_bounds is not None and method == "auto":
+            where = "R^n x U" if self.enclosure == "global" else "D x U"
+            return JacobianEnclosure(self.jacobian_bounds[0], self.jacobian_bounds[1], True, "user-supplied",
+                                     self.enclosure, f"Jacobian enclosure over {where}: user-supplied "
+                                     "jacobian_bounds, trusted as given.")
+        if method in ("auto", "interval"):
+            enc = self._interval_enclosure()
+            if enc is not None:
+                return enc
+            if method == "interval":
+                raise ValueError(f"No interval enclosure for {self.name!r}: {self._expression()[1]}")
         key = ("jenc", samples)
         if key not in self._cache:
             X, Uv = self._samples(samples)
             Js = np.array([self.jacobian(x, Uv[i % len(Uv)]) for i, x in enumerate(X)])
             lo, hi = Js.min(0), Js.max(0)
             pad = 0.01 * (hi - lo)
-            self._cache[key] = (lo - pad, hi + pad, False)
+            why = self._expression()[1] if self.jacobian_bounds is None else "method='sampled' was asked for"
+            msg = (f"Jacobian enclosure is an estimate (min/max over {len(X)} sampled points of D x U, widened by "
+                   f"1 %), not rigorous: a narrow extreme can be missed. Reason: {why}")
+            self._cache[key] = JacobianEnclosure(lo - pad, hi + pad, False, "estimate", "D", msg)
         return self._cache[key]
 
     def jacobian_vertices(self, samples: int = 2000) -> np.ndarray:
@@ -486,6 +735,8 @@ class NonlinearSystem(System):
 
     @property
     def L_x(self) -> float:
+        """Lipschitz constant in ``x`` (inf-norm): max row sum of ``max(|Jlo|, |Jhi|)`` of the Jacobian
+        enclosure (the mean value theorem on the convex bounding box of D); see :attr:`provenance`."""
         if self.L_x_given is not None:
             return self.L_x_given
         lo, hi, _ = self.jacobian_enclosure()
@@ -493,12 +744,16 @@ class NonlinearSystem(System):
 
     @property
     def L_u(self) -> float:
-        """Lipschitz constant in ``u`` (inf-norm), by finite differences over a sample of ``D x U``."""
+        """Lipschitz constant in ``u`` (inf-norm) over ``D x U``: from the interval enclosure of ``df/du``
+        (rigorous) when the drift can be read, else by finite differences over a sample (an estimate)."""
         if self.L_u_given is not None:
             return self.L_u_given
         if "L_u" not in self._cache:
             if self.m == 0 or isinstance(self.U, FiniteSet) and len(self.U) == 1:
-                self._cache["L_u"] = 0.0
+                self._cache["L_u"] = (0.0, "exact")
+            elif self._interval_enclosure() is not None:
+                du = self._interval_enclosure().dfdu
+                self._cache["L_u"] = (inf_norm(np.maximum(np.abs(du[0]), np.abs(du[1]))), "interval")
             else:
                 X, Uv = self._samples(500)
                 g = lambda uu, x: self.f(x, uu)  # noqa: E731
@@ -506,8 +761,19 @@ class NonlinearSystem(System):
                 for i, x in enumerate(X):
                     Ju = _fd_jacobian(g, Uv[i % len(Uv)], x, self.n)
                     best = max(best, inf_norm(Ju))
-                self._cache["L_u"] = best
-        return self._cache["L_u"]
+                self._cache["L_u"] = (best, "estimate")
+        return self._cache["L_u"][0]
+
+    @property
+    def provenance(self) -> dict:
+        """``{"jacobian", "L_x", "L_u", "Z"} -> "user-supplied" | "interval" | "exact" | "estimate" |
+        "unavailable"`` (``"unavailable"``: Z of a general diffusion callable, not computed)."""
+        jac = self.jacobian_enclosure().source
+        self.L_u  # noqa: B018 - fills the cache
+        return {"jacobian": jac,
+                "L_x": "user-supplied" if self.L_x_given is not None else jac,
+                "L_u": "user-supplied" if self.L_u_given is not None else self._cache["L_u"][1],
+                "Z": self._z_provenance()}
 
     def drift_numba(self):
         """The drift compiled with Numba (``numba.njit``), cached on the system.
@@ -547,6 +813,8 @@ class NonlinearSystem(System):
         if self.sigmas is not None:
             parts.append(self.sigmas.tobytes())
         parts.append(repr(sorted(self.params.items())))
+        if self.enclosure != "D":
+            parts.append(("enclosure", self.enclosure))
         return parts + self._set_parts()
 
     def __repr__(self) -> str:
