@@ -239,7 +239,9 @@ class Certificate:
             unit inf-ball (``max_{s in {-1,1}^n} s^T P s``), and, with a finite input set (Remark
             `remark5`) and q = 2, ``kappa = kappa_hat`` (no Young split is needed when u = u', NOTES section 3).
         finite_inputs : bool, optional
-            Whether only equal inputs matter (Remark `remark5`); default: as the certificate was made.
+            Whether only equal inputs matter (Remark `remark5`); default: as the certificate was made
+            (:func:`certify`'s ``finite_inputs``, whose own default is what the input set is: True for a
+            FiniteSet U, False for a box).
         """
         convention = check_convention(convention)
         if finite_inputs is None:
@@ -455,7 +457,7 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
 
 
 def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *, V_scale: str = "lemma",
-            kappa: Optional[float] = None, rho: Optional[float] = None, finite_inputs: bool = True,
+            kappa: Optional[float] = None, rho: Optional[float] = None, finite_inputs: Optional[bool] = None,
             optimize: str = "kappa", tau: Optional[float] = None, mu: float = 0.0, kappa_slack: float = 0.02,
             solver: Optional[str] = None, tol: float = 1e-3, cond_max: float = 1e4, check_pairs: int = 2000,
             seed: int = 0, strict: bool = False) -> Certificate:
@@ -477,8 +479,10 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         ``"lemma"``: V = ((1/q) d^T P d)^{q/2}; ``"unscaled"``: V = d^T P d (q = 2; NOTES E6).
     kappa, rho : float, optional
         Published kappa and rho coefficient taken as given in the paper convention (NOTES E5).
-    finite_inputs : bool
-        Default of :meth:`Certificate.constants` (Remark `remark5`: only u = u' matters).
+    finite_inputs : bool, optional
+        Default of :meth:`Certificate.constants` and of :func:`~stochabs_nb.bisimulation.design` (Remark
+        `remark5`: the controller uses only ``U_q``, so only u = u' matters).  Default: what the input set is
+        (True for a FiniteSet U, False for a box or union of boxes); the case studies pass True explicitly.
     optimize : {"kappa", "epsilon"}
         Without P: ``"kappa"`` maximises kappa_hat by bisection, then picks the best-conditioned P at
         ``(1 - kappa_slack) * kappa_hat_max``; ``"epsilon"`` scans the rate and keeps the P with the
@@ -501,6 +505,9 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         No P exists (the system is not delta-ISS-M_q on D with a quadratic V), or ``strict`` and P fails.
     """
     q = _check_q(q)
+    if finite_inputs is None:
+        finite_inputs = isinstance(system.U, FiniteSet)
+    finite_inputs = bool(finite_inputs)
     if V_scale not in ("lemma", "unscaled"):
         raise ValueError(f"V_scale must be 'lemma' or 'unscaled', got {V_scale!r}.")
     if V_scale == "unscaled" and q != 2:

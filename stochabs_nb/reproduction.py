@@ -139,15 +139,31 @@ def _pendulum_rows(case, cp, co):
     rows.append(_row("h(sigma, 3)", None, hp, "—", ho,
                      f"paper: Corollary corollary1 on the linearisation with 2-norms (inf-norms give {hinf:.5g}); "
                      "sound: contraction bound for the nonlinear system (NOTES section 3)", status="derived"))
-    kwp = dict(h_method="corollary1", convention="paper", norm="2")
+    fi = bool(p["finite_inputs"])  # Remark remark5: the controller uses only U_q (explicit, the paper's choice)
+    kwp = dict(h_method="corollary1", convention="paper", norm="2", finite_inputs=fi)
     dp_b = design(sys, cp, tau, eps, mu=mu, theorem="beta", **kwp)
     dp_l = design(sys, cp, tau, eps, mu=mu, theorem="lyapunov", **kwp)
-    do_b = design(sys, co, tau, eps, mu=mu, theorem="beta")
-    do_l = design(sys, co, tau, eps, mu=mu, theorem="lyapunov")
+    do_b = design(sys, co, tau, eps, mu=mu, theorem="beta", finite_inputs=fi)
+    do_w = design(sys, co, tau, eps, mu=mu, theorem="weighted", finite_inputs=fi)
+    do_a = design(sys, co, tau, eps, mu=mu, theorem="auto", finite_inputs=fi)
+    do_l = _safe(lambda: design(sys, co, tau, eps, mu=mu, theorem="lyapunov", finite_inputs=fi).eps_lower_bound,
+                 "not certified")
+    if isinstance(do_l, str) and do_l.startswith("error"):
+        do_l = "refused (q = 2)"
     rows += [
         _row("eps lower bound, Thm main_theorem2", pub["eps_lb_beta"], dp_b.eps_lower_bound, "—", do_b.eps_lower_bound),
-        _row("eps lower bound, Thm main_theorem", pub["eps_lb_lyapunov"], dp_l.eps_lower_bound, "—", do_l.eps_lower_bound,
-             "paper value 0.484748 rounds to 0.4847; printed 0.4848 (rounded up)"),
+        _row("eps lower bound, Thm main_theorem", pub["eps_lb_lyapunov"], dp_l.eps_lower_bound, "—", do_l,
+             "paper value 0.484748 rounds to 0.4847; printed 0.4848 (rounded up); sound: refused for q = 2 "
+             "(gamma_hat holds on D only, docs/sound_theorems.md)"),
+        _row("eps lower bound, P-weighted L2 rule (sound)", None, "—", "—", do_w.eps_lower_bound,
+             "sound only: sqrt(E (xi-x_q)^T P (xi-x_q)) contracts at e^{-kappa_hat tau/2} (docs/sound_theorems.md)",
+             status="sound only"),
+        _row("eps lower bound, best sound rule (auto)", None, "—", "—", do_a.eps_lower_bound,
+             f"auto picks {do_a.theorem_label}", status="sound only"),
+        _row("eta for eps = 0.085, best sound rule (auto, nearest successors)", None, "—", "—",
+             do_a.eta_max if do_a.feasible else "infeasible",
+             f"{do_a.theorem_label}: transition radius eta/2 + integration allowance, exact covering radius",
+             status="sound only"),
         _row("eta for eps = 0.085 (Thm main_theorem2)", pub["eta"], dp_b.eta_max, "—",
              do_b.eta_max if do_b.feasible else "infeasible",
              "eta = eps(1 - sqrt(3 e^{-3 kappa})) - sqrt(h) = 0.003288; the grid uses this eta (609^2 points)"),
@@ -191,10 +207,18 @@ def _dc_rows(case, cp, cs, co):
                      "sound: comparison lemma (E1)", status="derived"))
     rows.append(_row("h(sigma, 0.01), exact (moment ODE)", None, he, he, he, "NOTES section 3: valid, far tighter",
                      status="derived"))
-    dp = design(sys, cp, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="paper", eta=eta)
-    ds = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="sound", eta=eta)
-    de = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="exact_linear", convention="sound", eta=eta)
-    do = design(sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta)
+    fi = bool(p["finite_inputs"])  # Remark remark5: the controller uses only U_q (explicit, the paper's choice)
+    dp = design(sys, cp, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="paper", eta=eta,
+                finite_inputs=fi)
+    ds = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="sound", eta=eta,
+                finite_inputs=fi)
+    de = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="exact_linear", convention="sound", eta=eta,
+                finite_inputs=fi)
+    do = design(sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta, finite_inputs=fi)
+    da = design(sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta, finite_inputs=fi,
+                successors="all")
+    dw = design(sys, co, tau, eps, mu=mu, theorem="weighted", convention="sound", eta=eta, finite_inputs=fi)
+    dauto = design(sys, co, tau, eps, mu=mu, theorem="auto", convention="sound", eta=eta, finite_inputs=fi)
     rows += [
         _row("eta = 0.01 admissible for eps = 1 (Thm main_theorem)", True, dp.feasible,
              f"{'yes' if ds.feasible else 'no'} (corollary1); {'yes' if de.feasible else 'no'} (exact)",
@@ -203,7 +227,14 @@ def _dc_rows(case, cp, cs, co):
              f"{ds.eps_lower_bound:.4g} (corollary1); {de.eps_lower_bound:.4g} (exact)", do.eps_lower_bound,
              status="derived"),
         _row("largest eta for eps = 1 (Thm main_theorem)", None, dp.eta_max,
-             f"{max(ds.eta_max, 0):.4g} (corollary1); {de.eta_max:.4g} (exact)", do.eta_max, status="derived"),
+             f"{max(ds.eta_max, 0):.4g} (corollary1); {de.eta_max:.4g} (exact)", do.eta_max,
+             f"sound: nearest successors (eta/2 + integration allowance); successors='all' gives {da.eta_max:.4g}",
+             status="derived"),
+        _row("eps lower bound at tau = 0.01, P-weighted L2 rule", None, "—", "—", dw.eps_lower_bound,
+             "sound only (docs/sound_theorems.md)", status="sound only"),
+        _row("largest eta for eps = 1, best sound rule (auto)", None, "—", "—", dauto.eta_max,
+             f"auto picks {dauto.theorem_label}; {dauto.eta_max / 0.0243:.2f}x the 0.0243 of Thm main_theorem with "
+             "successors='all'", status="sound only"),
         _row("Thm main_theorem2 needs tau >", pub["tau_min_beta"], math.log(kp.beta_coef) / kp.kappa,
              math.log(ks.beta_coef) / ks.kappa, math.log(ko.beta_coef) / ko.kappa,
              "paper prints 'tau < 0.026' (0.02653, truncated)",

@@ -20,7 +20,10 @@ import reference_core as ref
 @pytest.fixture(scope="module")
 def dc():
     c = cases.dc_motor()
-    return c, cases.paper_certificate(c), certify(c.system, 1, P=c.params["P"]), cases.sound_certificate(c)
+    # the case study restricts the inputs to U_q (Remark remark5): finite_inputs=True explicitly (the default
+    # now follows the input set, a box here)
+    return (c, cases.paper_certificate(c), certify(c.system, 1, P=c.params["P"], finite_inputs=True),
+            cases.sound_certificate(c))
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +261,8 @@ def test_property_h_grows_with_noise(seed, scale):
 def test_property_eta_max_grows_with_eps_and_sound_above_paper(seed, tau, e1, de):
     s = _random_stable_linear(seed)
     c = certify(s, 2, check_pairs=0)
-    for th in ("lyapunov", "beta"):
+    # q = 2, sound: Theorem main_theorem is refused (docs/sound_theorems.md); the sound rules for q = 2
+    for th in ("beta", "weighted", "auto"):
         d1 = design(s, c, tau, e1, mu=0.5, theorem=th, finite_inputs=True)
         d2 = design(s, c, tau, e1 + de, mu=0.5, theorem=th, finite_inputs=True)
         assert d2.eta_max >= d1.eta_max - 1e-12
@@ -337,7 +341,12 @@ def test_dc_paper_numbers(dc):
     ds = design(s, cs, 0.01, 1.0, mu=0.1, h_method="corollary1", eta=0.01)
     assert not ds.feasible
     de = design(s, cs, 0.01, 1.0, mu=0.1, h_method="exact_linear", eta=0.01)
-    assert de.feasible and de.eps_lower_bound == pytest.approx(0.772, abs=1e-3) and de.eta_max == pytest.approx(0.0243, abs=1e-4)
+    # nearest successors (default): the transition radius is eta/2 + the integration allowance, so eta_max doubles
+    # from the 0.0243 of successors="all" (docs/sound_theorems.md)
+    assert de.feasible and de.eps_lower_bound == pytest.approx(0.772, abs=1e-3) and de.eta_max == pytest.approx(0.0486, abs=2e-4)
+    da = design(s, cs, 0.01, 1.0, mu=0.1, h_method="exact_linear", eta=0.01, successors="all")
+    assert da.feasible and da.eta_max == pytest.approx(0.0243, abs=1e-4)
+    assert de.eta_max == pytest.approx(2 * da.eta_max, rel=1e-5)  # (eta/2 + 1e-6 eta) vs (eta + 2e-6 eta)
 
 
 def test_lower_bound_formula_independent(dc):
