@@ -32,8 +32,8 @@ Public API
   ``xi_k = xi^{(k)}(0)/k!`` of the solution of ``x' = f(x, u)`` (u constant) for every ``xi(0)`` in xbox;
 * ``apriori_enclosure(expr, xbox, ubox, h) -> (Interval (..., n), ok mask)``: a box containing
   ``xi(t)`` for ``t in [0, h]`` (Picard test);
-* ``taylor_step(expr, xbox, ubox, h, order=5) -> (Interval (..., n), ok mask)``: a rigorous enclosure of
-  ``xi(h)`` (Taylor polynomial plus Lagrange remainder over the a-priori box);
+* ``taylor_step(expr, xbox, ubox, h, order=7) -> (Interval (..., n), ok mask)``: a rigorous enclosure of
+  ``xi(h)`` (Taylor polynomial of degree ``order`` plus Lagrange remainder over the a-priori box);
 * ``evaluate_taylor(expr, x_series, u)`` -- ``f`` on Taylor series (e.g. the stages of a Runge-Kutta map
   as series in the step size ``h``).
 """
@@ -900,12 +900,13 @@ def apriori_enclosure(expr: DriftExpression, xbox, ubox, h: float, *, max_iter: 
     return Bok, ok
 
 
-def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 5):
+def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 7):
     """Rigorous enclosure of ``xi(h)`` for all ``xi(0)`` in xbox (Taylor polynomial + Lagrange remainder).
 
-    ``xi(h) in sum_{k<K} xi_k(X) h^k + xi_K(B) h^K`` with ``B`` from :func:`apriori_enclosure` (the K-th
-    derivative along the path is the K-th coefficient at the point ``xi(s)`` in ``B``).  For a point
-    initial state the width is ``O(h^K)``; boxes suffer the usual wrapping effect.
+    ``xi(h) in sum_{k<=K} xi_k(X) h^k + xi_{K+1}(B) h^{K+1}`` with ``B`` from :func:`apriori_enclosure`
+    (the (K+1)-th derivative along the path is (K+1)! times the (K+1)-th coefficient at the point
+    ``xi(s)``, which lies in ``B``).  For a point initial state the width is about
+    ``2 |xi_{K+1}(B)| h^{K+1}``; boxes of initial states suffer the usual wrapping effect.
 
     Parameters
     ----------
@@ -913,7 +914,7 @@ def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 5):
     xbox, ubox : boxes (..., n), (..., m)
     h : float
     order : int
-        ``K`` (1..12).
+        Degree ``K`` of the Taylor polynomial (0..11).
 
     Returns
     -------
@@ -927,16 +928,16 @@ def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 5):
         Bad ``h`` or ``order``.
     """
     order = int(order)
-    if not 1 <= order <= 12:
-        raise ValueError(f"order must be between 1 and 12, got {order}.")
+    if not 0 <= order <= 11:
+        raise ValueError(f"order must be between 0 and 11, got {order}.")
     B, ok = apriori_enclosure(expr, xbox, ubox, h)
-    cX = taylor_coefficients(expr, xbox, ubox, order - 1)
+    cX = taylor_coefficients(expr, xbox, ubox, order)
     Bf = Interval(np.where(np.isfinite(B.lo), B.lo, 0.0), np.where(np.isfinite(B.hi), B.hi, 0.0), check=False)
     with np.errstate(all="ignore"):
-        cB = taylor_coefficients(expr, Bf, ubox, order)[order]
+        cB = taylor_coefficients(expr, Bf, ubox, order + 1)[order + 1]
     H = Interval(h, h, check=False)
     acc = cB
-    for k in range(order - 1, -1, -1):  # Horner in the point h
+    for k in range(order, -1, -1):  # Horner in the point h
         acc = acc * H + cX[k]
     acc = Interval(np.where(ok[..., None], acc.lo, -np.inf), np.where(ok[..., None], acc.hi, np.inf), check=False)
     return acc, ok

@@ -710,7 +710,7 @@ class NonlinearSystem(System):
             Js = np.array([self.jacobian(x, Uv[i % len(Uv)]) for i, x in enumerate(X)])
             lo, hi = Js.min(0), Js.max(0)
             pad = 0.01 * (hi - lo)
-            why = self._expression()[1] if self.jacobian_bounds is None else "method='sampled' was asked for"
+            why = self._expression()[1] if method == "auto" else "method='sampled' was asked for."
             msg = (f"Jacobian enclosure is an estimate (min/max over {len(X)} sampled points of D x U, widened by "
                    f"1 %), not rigorous: a narrow extreme can be missed. Reason: {why}")
             self._cache[key] = JacobianEnclosure(lo - pad, hi + pad, False, "estimate", "D", msg)

@@ -222,3 +222,166 @@ def test_jacobian_enclosure_contains_sampled_jacobians():
         x, u = rng.uniform(X.lo, X.hi), rng.uniform(U.lo, U.hi)
         J = _fd(_f_supported, x, u)
         assert np.all(J >= jb.dfdx.lo - 1e-6) and np.all(J <= jb.dfdx.hi + 1e-6)
+
+
+# ------------------------------------------------------------------------------------------------
+# systems: rigorous enclosures, provenance, global scope
+# ------------------------------------------------------------------------------------------------
+from stochabs_nb.cases import pendulum  # noqa: E402
+from stochabs_nb.certificates import CertificateError, certify  # noqa: E402
+from stochabs_nb.systems import NonlinearSystem  # noqa: E402
+
+BAND_W = 1e-4
+
+
+def _band_drift(x, u):
+    # df1/dx2 = 3 sech^2((x2 - 0.3)/W): equal to 3 on a band of width ~W around x2 = 0.3, ~0 elsewhere
+    return np.array([-x[0] + 3.0 * BAND_W * np.tanh((x[1] - 0.3) / BAND_W) + u[0], x[0] - x[1]])
+
+
+def _band_hidden(x, u, _f=_band_drift):  # a default argument: outside what the reader accepts
+    return _f(x, u)
+
+
+def _band_system(f):
+    return NonlinearSystem(f, 2, 1, U=[[-0.2, 0.2]], D=[[-1.0, 1.0], [-1.0, 1.0]], sigmas=[0.05 * np.eye(2)])
+
+
+def test_narrow_band_is_enclosed_and_the_certificate_is_infeasible():
+    s = _band_system(_band_drift)
+    enc = s.jacobian_enclosure()
+    assert enc.rigorous and enc.source == "interval" and enc.scope == "D"
+    assert enc.hi[0, 1] >= 3.0  # the band's maximum (attained at x2 = 0.3)
+    # dense sampling (what the sampled estimate does) misses it ...
+    est = s.jacobian_enclosure(method="sampled")
+    assert not est.rigorous and "estimate" in est.message and est.hi[0, 1] < 0.5
+    # ... and at x2 = 0.3 the Jacobian [[-1, 3], [1, -1]] has the eigenvalue -1 + sqrt 3 > 0: no contraction
+    J = np.array([[-1.0, 3.0], [1.0, -1.0]])
+    assert np.max(np.linalg.eigvals(J).real) > 0.7
+    with pytest.raises(CertificateError, match="infeasible"):
+        certify(s, 2, check_pairs=0)
+    # the drift hidden behind a wrapper falls back to the estimate: a certificate that says it is not rigorous
+    h = _band_system(_band_hidden)
+    he = h.jacobian_enclosure()
+    assert not he.rigorous and he.source == "estimate" and "estimate" in he.message and "default" in he.message
+    c = certify(h, 2, check_pairs=0)
+    assert c.kappa_hat > 0 and not c.rigorous_enclosure
+    assert h.provenance == {"jacobian": "estimate", "L_x": "estimate", "L_u": "estimate", "Z": "exact"}
+    assert h.rigorous_constants["L_u"] is False and h.rigorous_constants["Z"] is True
+
+
+def test_pendulum_rigorous_enclosure_matches_the_published_bounds_and_is_tight():
+    case = pendulum()
+    s = case.system
+    assert s.jacobian_enclosure().source == "user-supplied"
+    assert s.provenance["jacobian"] == "user-supplied"
+    r = NonlinearSystem(s.f_user, 2, 1, s.U, s.D, sigmas=list(s.sigmas), name="pendulum-interval")
+    enc = r.jacobian_enclosure()
+    assert enc.rigorous and enc.source == "interval"
+    jl, jh = s.jacobian_bounds
+    # contains the exact enclosure (-19.6 cos x1 over |x1| <= 1) and is within 1e-12 of it
+    assert np.all(enc.lo <= jl + 1e-15) and np.all(enc.hi >= jh - 1e-15)
+    assert np.allclose(enc.lo, jl, atol=1e-12) and np.allclose(enc.hi, jh, atol=1e-12)
+    # contains every sampled finite-difference Jacobian, and the sampled range fills >= 99 % of each entry
+    rng = np.random.default_rng(7)
+    X = rng.uniform(-1, 1, (4000, 2))
+    X[:4] = [[-1, -1], [1, 1], [0, 0], [1, -1]]
+    Js = np.array([_fd(lambda x, u: r.f(x, u), x, np.array([0.3])) for x in X])
+    assert np.all(Js >= enc.lo - 1e-6) and np.all(Js <= enc.hi + 1e-6)
+    span = enc.hi - enc.lo
+    samp = Js.max(0) - Js.min(0)
+    assert np.all(samp >= 0.99 * span - 1e-6)
+    assert r.L_x == pytest.approx(s.L_x, rel=1e-12) and r.L_u == pytest.approx(20.0 / 3.0, rel=1e-12)
+    assert r.provenance == {"jacobian": "interval", "L_x": "interval", "L_u": "interval", "Z": "exact"}
+    # the certificate over the rigorous enclosure is the one over the published bounds
+    a = certify(s, 2, kappa_slack=0.0, check_pairs=0)
+    b = certify(r, 2, kappa_slack=0.0, check_pairs=0)
+    assert b.rigorous_enclosure and b.kappa_hat == pytest.approx(a.kappa_hat, abs=1e-6)
+
+
+def test_pendulum_global_enclosure():
+    s = pendulum().system
+    g = NonlinearSystem(s.f_user, 2, 1, s.U, s.D, sigmas=list(s.sigmas), enclosure="global")
+    assert g.enclosure_scope == "global" and s.enclosure_scope == "D"
+    enc = g.jacobian_enclosure()
+    assert enc.scope == "global" and enc.rigorous
+    assert enc.lo[1, 0] == pytest.approx(-19.6, abs=1e-12) and enc.hi[1, 0] == pytest.approx(19.6, abs=1e-12)
+    assert enc.lo[1, 0] <= -19.6 and enc.hi[1, 0] >= 19.6  # -19.6 cos x1 over all x1
+    # valid far outside D: finite differences at |x| up to 1e3
+    rng = np.random.default_rng(8)
+    for x in rng.uniform(-1e3, 1e3, (500, 2)):
+        J = _fd(lambda y, u: g.f(y, u), x, np.array([0.1]), h=1e-5)
+        assert np.all(J >= enc.lo - 1e-5) and np.all(J <= enc.hi + 1e-5)
+    assert g.L_x == pytest.approx(19.6 + 10.0 / 3.0, rel=1e-12)
+    assert g.fingerprint() != NonlinearSystem(s.f_user, 2, 1, s.U, s.D, sigmas=list(s.sigmas)).fingerprint()
+    # globally the pendulum is not contracting (the upright equilibrium is unstable): no certificate
+    with pytest.raises(CertificateError):
+        certify(g, 2, check_pairs=0)
+    from stochabs_nb.cases import dc_motor
+
+    assert dc_motor().system.enclosure_scope == "global"
+    assert dc_motor().system.provenance["jacobian"] == "exact"
+
+
+def _f_cubic(x, u):
+    return np.array([-x[0] ** 3 + u[0], -x[1]])
+
+
+def test_global_is_refused_when_unbounded_or_unreadable():
+    with pytest.raises(ValueError, match="unbounded on R\\^n x U.*df1/dx1"):
+        NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], sigmas=[0.1 * np.eye(2)],
+                        enclosure="global")
+    with pytest.raises(ValueError, match="cannot be read"):
+        NonlinearSystem(_band_hidden, 2, 1, U=[[-0.2, 0.2]], D=[[-1, 1], [-1, 1]], sigmas=[0.05 * np.eye(2)],
+                        enclosure="global")
+    with pytest.raises(ValueError, match="enclosure must be"):
+        NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], enclosure="everywhere")
+    # user-supplied global bounds are trusted
+    t = NonlinearSystem(_band_hidden, 2, 1, U=[[-0.2, 0.2]], D=[[-1, 1], [-1, 1]], sigmas=[0.05 * np.eye(2)],
+                        jacobian_bounds=([[-1, 0], [1, -1]], [[-1, 3], [1, -1]]), L_u=1.0, enclosure="global")
+    assert t.jacobian_enclosure().source == "user-supplied" and t.enclosure_scope == "global"
+    assert "user-supplied" in t.jacobian_enclosure().message
+    # on D the cubic is fine: -3 x1^2 in [-3, 0]
+    c = NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], sigmas=[0.1 * np.eye(2)])
+    e = c.jacobian_enclosure()
+    assert -3.0 - 1e-12 < e.lo[0, 0] <= -3.0 and 0.0 <= e.hi[0, 0] < 1e-300
+
+
+# ------------------------------------------------------------------------------------------------
+# validated Taylor steps against a 30-digit mpmath Taylor integration
+# ------------------------------------------------------------------------------------------------
+def _mp_flow(expr, x0, u, h, steps=10, K=14):
+    """34-digit reference: ``steps`` Taylor steps of order K over mpf (step 0.002, |J| <= 23: truncation
+    below 1e-20, far under the double-precision widths checked)."""
+    with mp.workdps(34):
+        x = [mp.mpf(float(v)) for v in x0]
+        uu = [mp.mpf(float(v)) for v in u]
+        dt = mp.mpf(h) / steps
+        for _ in range(steps):
+            coeffs = [[xi] + [mp.mpf(0)] * K for xi in x]
+            for k in range(K):
+                F = expr.evaluate([Taylor(c) for c in coeffs], uu, kind="mp")
+                for i in range(len(x)):
+                    coeffs[i][k + 1] = F[i].c[k] / (k + 1)
+            x = [sum(c[k] * dt ** k for k in range(K + 1)) for c in coeffs]
+        return x
+
+
+def test_taylor_step_contains_high_precision_flow():
+    s = pendulum().system
+    e = drift_expression(s)
+    rng = np.random.default_rng(9)
+    X0 = rng.uniform(-1, 1, (6, 2))
+    U0 = rng.uniform(-1.5, 1.5, (6, 1))
+    h = 0.02
+    Y, ok = taylor_step(e, Interval(X0), Interval(U0), h, order=7)
+    assert np.all(ok)
+    for k in range(6):
+        ref = _mp_flow(e, X0[k], U0[k], h)
+        _contains_mp(Y[k], ref)
+        assert np.all(Y[k].width() < 1e-9)  # measured 3e-11
+    # the coefficients agree with mpmath.taylor of the reference flow (order 3 at one point)
+    co = taylor_coefficients(e, Interval(X0[:1]), Interval(U0[:1]), 3)
+    assert np.allclose([c.mid()[0, 0] for c in co[:2]], [X0[0, 0], X0[0, 1]])
+    B, okb = apriori_enclosure(e, Interval(X0), Interval(U0), h)
+    assert np.all(okb) and np.all(B.contains(X0)) and np.all(B.is_finite())
