@@ -717,9 +717,15 @@ class NonlinearSystem(System):
         return self._cache[key]
 
     def jacobian_vertices(self, samples: int = 2000) -> np.ndarray:
-        """Vertices of the interval enclosure (one matrix per combination of non-constant entries)."""
+        """Vertices of the interval enclosure (one matrix per combination of non-constant entries).
+
+        An entry narrower than ``max(1e-14, 1e-12 |entry|)`` counts as constant (its lower end): outward
+        rounding gives a constant entry such as ``-1e7`` a width of a few ulps, which must not multiply the
+        number of LMI vertices; the effect on the LMI is far below the SDP solver's tolerance.
+        """
         lo, hi, _ = self.jacobian_enclosure(samples)
-        free = np.argwhere(hi - lo > 1e-14)
+        mag = np.maximum(np.abs(lo), np.abs(hi))
+        free = np.argwhere(hi - lo > np.maximum(1e-14, 1e-12 * np.where(np.isfinite(mag), mag, 0.0)))
         if len(free) > 12:
             raise ValueError(
                 f"The Jacobian enclosure has {len(free)} non-constant entries: 2^{len(free)} LMI vertices is too many. "

@@ -385,3 +385,17 @@ def test_taylor_step_contains_high_precision_flow():
     assert np.allclose([c.mid()[0, 0] for c in co[:2]], [X0[0, 0], X0[0, 1]])
     B, okb = apriori_enclosure(e, Interval(X0), Interval(U0), h)
     assert np.all(okb) and np.all(B.contains(X0)) and np.all(B.is_finite())
+
+
+def _f_linear4(x, u):
+    return np.array([-1.0e7 * x[0] + 0.1 * x[1], -2.0 * x[1] + 0.3 * x[2], -x[2] + x[3] / 3.0, -0.7 * x[3] + u[0]])
+
+
+def test_rounding_width_does_not_multiply_lmi_vertices():
+    s = NonlinearSystem(_f_linear4, 4, 1, U=[[-1, 1]], D=[[-1, 1]] * 4, sigmas=[0.01 * np.eye(4)])
+    enc = s.jacobian_enclosure()
+    assert enc.source == "interval" and np.all(enc.hi - enc.lo > 0)  # outward rounding: every entry has a width
+    V = s.jacobian_vertices()
+    assert V.shape == (1, 4, 4)
+    A = np.array([[-1e7, 0.1, 0, 0], [0, -2, 0.3, 0], [0, 0, -1, 1 / 3], [0, 0, 0, -0.7]])
+    assert np.all(enc.lo <= A) and np.all(A <= enc.hi) and np.allclose(V[0], A, rtol=1e-12, atol=1e-15)
