@@ -17,15 +17,21 @@ Methods
 ``"lemma3"``
     Lemma `lemma3`, eq `up_bound1` (``q >= 2``, convex V).  Sound: comparison lemma, sound beta, gamma.
 ``"exact_linear"``
-    Linear systems: the exact worst case over ``D x U`` of ``E ||xi(tau) - xibar(tau)||_2^2 >=
-    E ||.||_inf^2`` from the moment ODEs (NOTES section 3); a PSD quadratic form in ``(x, u)``, so the
-    maximum over the box is at a vertex.  Valid in both conventions.
+    Linear systems: the exact worst case over ``D x U`` (or D's vertices x the given finite inputs) of
+    ``E ||xi(tau) - xibar(tau)||_2^2 >= E ||.||_inf^2`` from the moment ODEs; a PSD quadratic form in ``(x, u)``, so
+    the maximum over the box is at a vertex.  Valid in both conventions.
 ``"contraction"``
-    Nonlinear systems with linear diffusion: the certificate itself bounds the mismatch (NOTES
-    section 3): ``E W(tau) <= (1 + 1/delta) int_0^tau e^{-(kappa_hat - delta l)(tau - s)} sup xibar^T S xibar ds``
-    with ``l = lambda_max(P^{-1} S)``, ``S = sum_i sigma_i^T P sigma_i``, optimised over ``delta``; ``xibar``
-    bounded by contraction towards the origin.  Assumes the segments between ``xi``, ``xibar`` and 0
-    stay where the Jacobian enclosure holds (the paper's "dynamics on D" caveat).
+    Nonlinear systems with linear diffusion: the certificate itself bounds the mismatch:
+    ``E W(tau) <= (1 + 1/delta) int_0^tau e^{-(kappa_hat - delta l)(tau - s)} ||xibar(s)||_S^2 ds``
+    with ``W = e^T P e``, ``l = lambda_max(P^{-1} S)``, ``S = sum_i sigma_i^T P sigma_i``, minimised over ``delta``;
+    ``||xibar(s)||_S`` bounded by the pointwise minimum (in s) over reference points c in D (the origin, D's
+    centre, each input's approximate equilibrium, accepted by its residual ``f(c, u)``, which the bound keeps) of
+    contraction towards c: ``||c||_S + sqrt(l) (e^{-k0 s/2} max_D ||x - c||_P + 2 ||f(c, u)||_P (1 - e^{-k0 s/2})/k0)``,
+    ``k0 >= kappa_hat`` the noise-free contraction rate.  ``E ||e||_inf^2 <= max_i (P^{-1})_ii E W``.  Assumes the
+    segments between xi, xibar and the reference points stay where the Jacobian enclosure holds (dynamics on D).
+
+``weight="P"`` (``exact_linear`` and ``contraction``): a bound on ``E (xi - xibar)^T P (xi - xibar)`` instead.
+Derivations: docs/sound_moment_bounds.md.
 """
 from __future__ import annotations
 
@@ -35,7 +41,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from scipy.integrate import simpson, cumulative_trapezoid
-from scipy.optimize import minimize_scalar
 
 from .certificates import Certificate, check_convention, _psqrt, _vertex_max_quadratic
 from .sets import FiniteSet
@@ -334,34 +339,40 @@ def _noise_free_rate(system, cert, convention, kh):
     if convention == "paper":
         return kh
     P = cert.P
-    verts = system.jacobian_vertices()
-    k0 = min(float(sla.eigh(-(P @ J + J.T @ P), P, eigvals_only=True)[0]) for J in verts)
-    return max(k0, kh) if k0 >= kh * (1 - 1e-9) else k0
+    return min(float(sla.eigh(-(P @ J + J.T @ P), P, eigvals_only=True)[0]) for J in system.jacobian_vertices())
 
 
-def _candidate_points(system, inputs_list):
-    """Reference points ``c`` in D for the xibar bounds: the origin (if in D), the centres of D's boxes, and for
-    each input an approximate equilibrium found by ``scipy.optimize.root`` (kept whatever its ``success`` flag:
-    the bound uses its residual ``f(c, u)``, so any point of D gives a valid bound)."""
+def _approx_equilibrium(system, u):
+    """A point near an equilibrium of ``f(., u)`` in D (``scipy.optimize.root``), or None.
+
+    The point is kept whatever the solver's ``success`` flag says: the bound uses its residual ``f(c, u)``, so any
+    point of D gives a valid bound (a poor one is simply not the minimum).
+    """
     from scipy.optimize import root
 
-    D = system.D
-    pts = [np.zeros(system.n)] + [np.asarray(b.center, float) for b in _boxes(D)]
-    for u in inputs_list:
-        for guess in (pts[1], pts[0]):
-            try:
-                sol = root(lambda x: system.f(x, u), guess, jac=lambda x: system.jacobian(x, u), tol=1e-14)
-                x = np.asarray(sol.x, float)
-            except Exception:  # noqa: BLE001 - a failed search only loses a candidate
-                continue
-            if np.all(np.isfinite(x)):
-                pts.append(x)
-                break
-    out = []
-    for c in pts:
-        if bool(D.contains(c, 0.0)) and not any(np.array_equal(c, d) for d in out):
-            out.append(c)
-    return out
+    for guess in (np.asarray(_boxes(system.D)[0].center, float), np.zeros(system.n)):
+        try:
+            sol = root(lambda x: system.f(x, u), guess, jac=lambda x: system.jacobian(x, u), tol=1e-14)
+            x = np.asarray(sol.x, float)
+            for _ in range(2):  # Newton polish (the residual is what counts)
+                step = np.linalg.solve(system.jacobian(x, u), system.f(x, u))
+                if not np.all(np.isfinite(step)):
+                    break
+                x = x - step
+        except Exception:  # noqa: BLE001 - a failed search only loses a candidate
+            continue
+        if np.all(np.isfinite(x)) and bool(system.D.contains(x, 0.0)):
+            return x
+    return None
+
+
+def _common_points(system):
+    """Reference points used for every input: the origin (if in D) and the centres of D's boxes (if in D)."""
+    pts = []
+    for c in [np.zeros(system.n)] + [np.asarray(b.center, float) for b in _boxes(system.D)]:
+        if bool(system.D.contains(c, 0.0)) and not any(np.array_equal(c, d) for d in pts):
+            pts.append(c)
+    return pts
 
 
 def _p_norm(P, v) -> float:
@@ -374,50 +385,56 @@ def _residual_bound(system, P, c, u, sqrt_vm, scale):
     return _p_norm(P, r) + sqrt_vm * _FP_SLACK * (1.0 + scale)
 
 
-def _input_groups(system, P, candidates, inputs, sqrt_vm):
-    """For each input group, ``b[c]`` = a bound on ``sup_u ||f(c, u)||_P`` over the group.
+def _groups(system, P, inputs, sqrt_vm):
+    """Input groups, each with its reference points ``c`` and bounds ``b_c >= sup_u ||f(c, u)||_P`` over the group.
 
-    With finite inputs (given, or a FiniteSet U) each input is its own group (evaluated exactly).  For a Box /
-    BoxUnion U one group covers all of U: the maximum over U's vertices when the drift is affine in u (a
-    LinearSystem: ``||f(c, u)||_P`` is convex in u), else per box ``||f(c, u_B)||_P + sqrt(max s^T P s) L_u hw_B``
-    (``u_B`` the box centre, ``hw_B`` its half width: L_u is an inf-norm Lipschitz constant in u).
-    Returns ``(labels, B)`` with ``B`` of shape (groups, candidates), and notes.
+    With finite inputs (given, or a FiniteSet U) each input is a group of its own (exact evaluation), with its
+    approximate equilibrium among the points.  For a Box / BoxUnion U one group covers all of U, with the
+    equilibria of the box centres among the points: ``b_c`` is the maximum over U's vertices for a LinearSystem
+    (``||f(c, u)||_P`` is convex in u), else per box ``||f(c, u_B)||_P + sqrt(max s^T P s) L_u hw_B`` (``u_B`` the
+    box centre, ``hw_B`` its half width; ``L_u`` an inf-norm Lipschitz constant in u on D x U).
+    Returns a list of ``(label, points, b)`` and notes.
     """
     notes = []
     Dv = _domain_vertices(system.D)
+    common = _common_points(system)
+
+    def scale_at(us):
+        return max(float(np.max(np.abs(system.f(v, u)), initial=0.0)) for v in Dv for u in us)
+
     if inputs is None and isinstance(system.U, FiniteSet):
         inputs = system.U.points
-    if inputs is not None:
-        B = np.empty((len(inputs), len(candidates)))
-        for i, u in enumerate(inputs):
-            scale = max(float(np.max(np.abs(system.f(v, u)))) for v in Dv)
-            for j, c in enumerate(candidates):
-                B[i, j] = _residual_bound(system, P, c, u, sqrt_vm, scale)
-        return [np.asarray(u, float) for u in inputs], B, notes
-    U = system.U
-    if system.m == 0:
-        u0 = np.zeros(0)
-        scale = max(float(np.max(np.abs(system.f(v, u0)))) for v in Dv)
-        return [u0], np.array([[_residual_bound(system, P, c, u0, sqrt_vm, scale) for c in candidates]]), notes
-    Uv = U.vertices()
-    scale = max(float(np.max(np.abs(system.f(v, u)))) for v in Dv for u in Uv)
+    if inputs is not None or system.m == 0:
+        us = inputs if inputs is not None else [np.zeros(0)]
+        out = []
+        for u in us:
+            u = np.asarray(u, float)
+            pts = list(common)
+            xe = _approx_equilibrium(system, u)
+            if xe is not None:
+                pts.append(xe)
+            sc = scale_at([u])
+            out.append((u, pts, np.array([_residual_bound(system, P, c, u, sqrt_vm, sc) for c in pts])))
+        return out, notes
+    boxes = _boxes(system.U)
+    pts = list(common)
+    for box in boxes:
+        xe = _approx_equilibrium(system, np.asarray(box.center, float))
+        if xe is not None:
+            pts.append(xe)
+    Uv = system.U.vertices()
+    sc = scale_at(Uv)
     if system.is_linear:
-        b = [max(_residual_bound(system, P, c, u, sqrt_vm, scale) for u in Uv) for c in candidates]
+        b = [max(_residual_bound(system, P, c, u, sqrt_vm, sc) for u in Uv) for c in pts]
         notes.append("sup over U at its vertices (drift affine in u)")
     else:
         Lu = float(system.L_u)
         if getattr(system, "L_u_given", None) is None:
-            notes.append("L_u is the system's estimate (sampled unless given): the box-U term rests on it")
-        b = []
-        for c in candidates:
-            best = 0.0
-            for box in _boxes(U):
-                uc = np.asarray(box.center, float)
-                hw = float(np.max(box.widths)) / 2.0
-                best = max(best, _residual_bound(system, P, c, uc, sqrt_vm, scale) + sqrt_vm * Lu * hw)
-            b.append(best)
+            notes.append("L_u is the system's own estimate (sampled unless given): the term for a box U rests on it")
+        b = [max(_residual_bound(system, P, c, np.asarray(box.center, float), sqrt_vm, sc)
+                 + sqrt_vm * Lu * float(np.max(box.widths)) / 2.0 for box in boxes) for c in pts]
         notes.append("sup over U: value at each box centre + sqrt(max s^T P s) L_u half-width")
-    return [None], np.array([b]), notes
+    return [(None, pts, np.array(b))], notes
 
 
 def _delta_grid(kh, lS, tau):
@@ -438,6 +455,14 @@ def _interval_kernels(c: np.ndarray, s: np.ndarray, tau: float) -> np.ndarray:
     return right * fac
 
 
+def _describe(c, b, sqrt_vm) -> str:
+    if not np.any(c):
+        return "origin"
+    if b < 1e-6 * (1.0 + sqrt_vm):
+        return f"equilibrium {np.round(c, 4).tolist()} (residual {b:.1e})"
+    return f"point {np.round(c, 4).tolist()}"
+
+
 def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     """Contraction bound on ``E W(tau)``, ``W = e^T P e``, ``e = xi - xibar`` (docs/sound_moment_bounds.md).
 
@@ -450,7 +475,6 @@ def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     if not system.has_linear_diffusion:
         raise ValueError("method='contraction' needs a linear diffusion (sigmas=[...]).")
     P = cert.P
-    n = system.n
     S = _S_P(system, P)
     kh = _kappa_hat(cert, convention)
     lS = float(sla.eigh(S, P, eigvals_only=True)[-1]) if system.p else 0.0
@@ -463,49 +487,41 @@ def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     if k0 <= 0:
         raise ValueError(f"method='contraction': the noise-free contraction rate for this P is {k0:g} <= 0.")
     sqrt_vm = math.sqrt(_vertex_max_quadratic(P))
-    inp_list = (list(inputs) if inputs is not None else
-                (list(system.U.points) if isinstance(system.U, FiniteSet) else
-                 [np.asarray(b.center, float) for b in _boxes(system.U)] if system.m else [np.zeros(0)]))
-    cands = _candidate_points(system, inp_list)
-    if not cands:
-        raise ValueError("method='contraction' found no reference point in D (not even a box centre).")
-    labels, Bc, notes = _input_groups(system, P, cands, inputs, sqrt_vm)
+    groups, gnotes = _groups(system, P, inputs, sqrt_vm)
+    if not any(len(g[1]) for g in groups):
+        raise ValueError("method='contraction' found no reference point in D (not even a box centre): give D as "
+                         "a Box or a union of boxes whose centres lie in D.")
     Dv = _domain_vertices(system.D)
-    R = np.array([max(_p_norm(P, v - c) for v in Dv) for c in cands])         # max_x ||x - c||_P (convex: vertices)
-    cS = np.array([_p_norm(S, c) for c in cands])                              # ||c||_S
     N = 2 * _N_QUAD
     s = _time_grid(tau, N)
-    decay = np.exp(-0.5 * k0 * s)                                              # (N+1,)
+    decay = np.exp(-0.5 * k0 * s)
     sl = math.sqrt(lS)
-    # a_c(s) for every group and candidate: (G, C, N+1); each is monotone in s
-    a = cS[None, :, None] + sl * (R[None, :, None] * decay[None, None, :]
-                                  + (2.0 * Bc[:, :, None] / k0) * (1.0 - decay[None, None, :]))
-    a_int = np.maximum(a[..., :-1], a[..., 1:]).min(axis=1)                    # (G, N): upper bound on each interval
-    A2 = a_int ** 2
+    A2 = np.empty((len(groups), N))
+    profiles = []
+    for i, (_, pts, b) in enumerate(groups):
+        R = np.array([max(_p_norm(P, v - c) for v in Dv) for c in pts])    # max_x ||x - c||_P (convex: vertices)
+        cS = np.array([_p_norm(S, c) for c in pts])                          # ||c||_S
+        a = cS[:, None] + sl * (R[:, None] * decay[None, :] + (2.0 * b[:, None] / k0) * (1.0 - decay[None, :]))
+        # each a_c is monotone in s: its larger endpoint bounds it on an interval; then the minimum over c
+        A2[i] = np.maximum(a[:, :-1], a[:, 1:]).min(axis=0) ** 2
+        profiles.append(a)
     deltas = _delta_grid(kh, lS, tau)
-    K = _interval_kernels(kh - deltas * lS, s, tau)                            # (n_delta, N)
-    vals = (1.0 + 1.0 / deltas)[:, None] * (K @ A2.T)                          # (n_delta, G)
+    K = _interval_kernels(kh - deltas * lS, s, tau)                          # (n_delta, N), exact kernel integrals
+    vals = (1.0 + 1.0 / deltas)[:, None] * (K @ A2.T)                        # (n_delta, groups)
     ibest = np.argmin(vals, axis=0)
-    per_group = vals[ibest, np.arange(vals.shape[1])]
+    per_group = vals[ibest, np.arange(len(groups))]
     g = int(np.argmax(per_group))
-    EW = float(per_group[g]) * (1.0 + 1e-9)
-    which = np.argmin(a[g, :, -1])
-    used = sorted({int(j) for j in np.argmin(a[g], axis=0)})
-    desc = []
-    for j in used:
-        c = cands[j]
-        kind = ("origin" if not np.any(c) else
-                "equilibrium (residual {:.1e})".format(float(Bc[g, j])) if Bc[g, j] < 1e-6 * (1 + sqrt_vm) else
-                "point {}".format(np.round(c, 4).tolist()))
-        desc.append(kind)
-    notes = [f"delta={deltas[ibest[g]]:.4g}", f"k0 (noise-free rate)={k0:.4g}",
-             "xibar bounded by the pointwise minimum over reference points in D of contraction towards them "
-             f"({', '.join(desc)}; at tau: {'origin' if not np.any(cands[which]) else np.round(cands[which], 4).tolist()})",
-             *notes,
+    EW = float(per_group[g]) * (1.0 + 1e-9)  # rounding allowance
+    label, pts, b = groups[g]
+    used = sorted({int(j) for j in np.argmin(profiles[g], axis=0)})
+    notes = [f"delta={deltas[ibest[g]]:.4g}", f"noise-free contraction rate k0={k0:.4g}",
+             "xibar bounded by the pointwise minimum over reference points in D of contraction towards them (used: "
+             + ", ".join(_describe(pts[j], float(b[j]), sqrt_vm) for j in used) + ")",
+             *gnotes,
              "assumes the noise-free trajectories, and the segments between xi, xibar and the reference points, stay "
              "where the Jacobian enclosure holds (dynamics on D)"]
-    if labels[g] is not None and len(labels) > 1:
-        notes.append(f"worst input u={np.asarray(labels[g]).tolist()}")
+    if label is not None and len(groups) > 1:
+        notes.append(f"worst input u={np.asarray(label).tolist()}")
     if weight == "P":
         return EW, tuple(notes)
     return EW * to_inf, tuple(notes + [f"E||e||_inf^2 <= max_i (P^-1)_ii E W, factor {to_inf:.4g}"])

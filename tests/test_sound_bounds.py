@@ -173,11 +173,11 @@ def test_item1_equilibrium_accepted_by_residual():
               for x in sb.Box([1, 1], [2, 2]).vertices())
     assert hq.value >= low
     # scipy's root may report failure where the residual is ~1e-15 (pendulum, u = +-1.5): the candidate is kept
-    from stochabs_nb.bounds import _candidate_points
+    from stochabs_nb.bounds import _approx_equilibrium
 
     pend = sb.cases.pendulum().system
-    cands = _candidate_points(pend, [np.array([1.5])])
-    assert any(np.max(np.abs(pend.f(c, [1.5]))) < 1e-12 and abs(c[0]) > 0.5 for c in cands)
+    c = _approx_equilibrium(pend, np.array([1.5]))
+    assert c is not None and np.max(np.abs(pend.f(c, [1.5]))) < 1e-12 and abs(c[0]) > 0.5
 
 
 # ----------------------------------------------------------------------------- item 7: corollary1, norm="2", m > n
