@@ -35,7 +35,7 @@ __all__ = [
     "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
     "empirical_tube", "empirical_min_inflation", "empirical_formula", "empirical_check", "empirical_lemma2", "case_empirical_check",
     "CaseCheck", "case_check", "ErodedSet", "InflatedFormula", "negation_normal_form", "formula_tree",
-    "atom_polarity", "enclosure_scope", "conditional_note",
+    "atom_polarity", "enclosure_scope", "conditional_note", "exit_estimate",
     "lemma6_from_objects", "case_rows",
 ]
 
@@ -1013,7 +1013,7 @@ def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", 
     elif theorem == "lemma2":
         where = "at the time the abstract run visits the region (pointwise in time)"
         if q is not None and int(q) > 1 and convention == "sound":
-            where += f", Markov on the {int(q)}-th moment"
+            where += f" (Markov on E||.||^{int(q)})"
     else:
         raise ValueError(f"unknown theorem {theorem!r}")
     atoms = ""
@@ -1311,19 +1311,84 @@ def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95
     return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
 
 
-def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95, domain=None) -> dict:
+def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
+    """Monte Carlo estimate of the probability that a closed-loop path leaves ``region`` before ``N tau``.
+
+    Parameters
+    ----------
+    sim : Simulation
+        With fine paths (``store_fine=True``) the whole path is checked; without, only the sampling
+        times (a lower estimate: paths may leave and come back between samples).
+    region : Box or BoxUnion
+        The set the guarantee's constants hold on (``D``, or the region of a supremum such as ``alpha``).
+    confidence : float
+        Of the Clopper--Pearson interval.
+    exits : bool array, optional
+        Precomputed per-path exit flags (e.g. :func:`stochabs_nb.simulation.domain_exits`), used instead
+        of ``sim``; counted as fine-time exits.
+
+    Returns
+    -------
+    (MCEstimate, str)
+        The estimate and ``"fine time"`` or ``"sampling times only"``.
+    """
+    if exits is not None:
+        return mc_estimate(np.asarray(exits, dtype=bool), confidence), "fine time"
+    reg = as_set(region, "region")
+    if sim.paths is not None:
+        return mc_estimate(sim.left_domain_between_samples(reg), confidence), "fine time"
+    out = ~np.all(np.asarray(reg.contains(sim.samples, 1e-12)), axis=1)
+    return mc_estimate(out, confidence), "sampling times only"
+
+
+def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95, domain=None, *,
+                    region=None, region_name: Optional[str] = None, exits=None, conditional: bool = True,
+                    theorem: str = "lemma6") -> dict:
     """Monte Carlo estimates next to a bound, with a printable report.
 
-    Returns a dict with ``formula`` and ``tube`` (:class:`MCEstimate`), ``bound``, whether the abstract
-    run's own finite prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run;
-    on a finite horizon ``F G W`` needs the run to be in ``W`` at the last sample), the number of
-    flagged paths, ``consistent`` (the bound is at most the upper Clopper--Pearson end) and ``report`` (text);
-    with ``domain`` (and fine paths) also how many paths leave it between sampling times.
+    Parameters
+    ----------
+    sim : Simulation
+    spec, labels : formula and its regions
+    r : float
+        Inflation radius of ``phi^r`` (positive atoms inflated, negated atoms eroded).
+    bound : float
+        The stated lower bound.
+    confidence : float
+    domain : Box or BoxUnion, optional
+        ``D``: with fine paths, how many paths leave it between sampling times (``left_domain_fine``).
+    region : optional
+        The set the bound's constants hold on (default ``domain``); its exit probability is estimated
+        (:func:`exit_estimate`) and quoted next to the bound.
+    region_name : str, optional
+        Its name in the report (default ``"D"``).
+    exits : bool array, optional
+        Precomputed fine-time exit flags (:func:`stochabs_nb.simulation.domain_exits`).
+    conditional : bool
+        Whether the bound is conditional on staying in ``region`` (the report words it so).
+    theorem : str
+        ``"lemma6"``: the report also gives ``bound - P(exit)``, what Theorem `lemma6` gives without
+        the assumption (Kushner's inequality up to the exit time), with the upper Clopper--Pearson end
+        of the exit probability.
+
+    Returns
+    -------
+    dict
+        ``formula`` and ``tube`` (:class:`MCEstimate`), ``bound``, whether the abstract run's own finite
+        prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run; on a finite
+        horizon ``F G W`` needs the run to be in ``W`` at the last sample), ``flagged``, ``consistent``
+        (the bound is at most the upper Clopper--Pearson end), ``exit`` (:class:`MCEstimate` or absent),
+        ``unconditional_bound`` (Theorem `lemma6` only) and ``report`` (text).
     """
     formula = empirical_formula(sim, spec, labels, r, confidence)
     out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
-    lines = [f"Monte Carlo check ({sim.n_paths} paths, {sim.refinement}, seed {sim.seed}), inflation r = {r:g}:",
-             f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"]
+    lines = [f"Monte Carlo check ({sim.n_paths} paths, {sim.refinement}, seed {sim.seed}), inflation r = {r:g}:"]
+    try:
+        desc = inflate_formula(spec, labels, r).describe()
+    except ValueError:
+        desc = ""
+    lines.append(f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"
+                 + (f"  [{desc}]" if desc else ""))
     if sim.abstract_run is not None:
         tube = empirical_tube(sim, r, None, confidence)
         prefix_ok = bool(formula_satisfied(spec, labels, sim.abstract_run["points"], 0.0)[0])
@@ -1338,11 +1403,24 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
     else:
         est = formula
     out["consistent"] = est.consistent_with_lower_bound(bound)
-    lines.append(f"  bound: >= {100 * bound:.1f}%  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
+    rname = region_name or "D"
+    cond_txt = f", if the paths stay in {rname}" if conditional else ""
+    lines.append(f"  bound: >= {100 * bound:.1f}%{cond_txt}  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
                  f"(upper CP end {100 * est.hi:.1f}%)")
+    reg = region if region is not None else domain
+    if reg is not None and (exits is not None or sim.paths is not None or conditional):
+        ex, how = exit_estimate(sim, reg, confidence, exits)
+        out["exit"], out["exit_scope"] = ex, how
+        lines.append(f"  P[a path leaves {rname} before {sim.horizon} tau] ~ {ex} ({how}"
+                     + (": a lower estimate)" if how != "fine time" else ")"))
+        if conditional and theorem == "lemma6":
+            ub = max(0.0, float(bound) - ex.hi)
+            out["unconditional_bound"] = ub
+            lines.append(f"  without assuming the paths stay in {rname}: P >= bound - P(exit) >= {100 * ub:.1f}% "
+                         f"(Theorem lemma6 up to the exit time; upper CP end of the exit probability"
+                         + (", sampled exits only)" if how != "fine time" else ")"))
     if out["flagged"]:
-        lines.append(f"  {out['flagged']} paths left D / the winning region at a sampling time (the bound assumes "
-                     "they stay).")
+        lines.append(f"  {out['flagged']} paths left D / the winning region at a sampling time.")
     if domain is not None and sim.paths is not None:
         k = int(np.sum(sim.left_domain_between_samples(domain)))
         out["left_domain_fine"] = k
@@ -1369,27 +1447,50 @@ def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
     return {"step": k, "estimate": mc_estimate(hit, confidence)}
 
 
-def case_empirical_check(case, sim, convention: str = "sound", confidence: float = 0.95) -> dict:
+def _case_region(case):
+    """(region, name) the case's Theorem `lemma6` constants hold on: ``D`` (pendulum), ``Z`` (DC motor)."""
+    return (case.labels["Z"], "Z") if case.name == "dc-motor" else (case.system.D, "D")
+
+
+def case_empirical_check(case, sim, convention: str = "sound", confidence: float = 0.95, exits=None) -> dict:
     """The case study's bounds (:func:`case_rows`) next to Monte Carlo estimates on a simulated closed loop.
 
     Theorem `lemma6` (the case's inflation over the simulated horizon; the bound is for the paper's
     horizon ``N`` and is only compared when ``sim.horizon <= N``, a shorter horizon having a larger
     probability) and, for the pendulum, Theorem `lemma2` for ``<>W1^{0.28}``.  Theorem `lemma5` is
-    for ``U = {0}`` and is not compared with a controlled closed loop.  Returns
-    ``{"rows": [...], "report": str}``.
+    for ``U = {0}`` and is not compared with a controlled closed loop.  Both bounds hold if the paths
+    stay in the region of their constants (``D`` for the pendulum, ``Z`` for ``alpha`` of the DC
+    motor); the report puts the Monte Carlo exit probability next to them (``exits``: fine-time exit
+    flags from :func:`stochabs_nb.simulation.domain_exits`; else from ``sim``).
+
+    Parameters
+    ----------
+    case : Case
+    sim : Simulation
+    convention : {"sound", "paper"}
+    confidence : float
+    exits : bool array, optional
+
+    Returns
+    -------
+    dict
+        ``{"rows": [...], "report": str}``.
     """
     check_convention(convention)
     rows = case_rows(case, convention)
     p = case.params
+    region, rname = _case_region(case)
     out, lines = [], [f"{case.name}: bounds ({convention} convention) next to Monte Carlo estimates, {sim!r}"]
     r6 = float(p.get("inflation_lemma6", p.get("inflation", 0.0)))
     b6 = next((r["computed"] for r in rows if r["quantity"].startswith(f"P[phi^{r6:g}] over") and
                r["quantity"].endswith("(Thm lemma6)")), None)
+    ex = None
     if b6 is not None:
         chk = empirical_check(sim, case.spec, case.labels, r6, b6 if sim.horizon <= int(p["horizon_steps"]) else 0.0,
-                              confidence)
+                              confidence, region=region, region_name=rname, exits=exits)
         out.append({"theorem": "lemma6", "inflation": r6, "bound": b6, **chk})
         lines.append(chk["report"])
+        ex = chk.get("exit")
     if case.name == "pendulum" and sim.abstract_run is not None:
         e2 = float(p["inflation_lemma2"])
         b2 = next((r["computed"] for r in rows if "(Thm lemma2)" in r["quantity"]), None)
@@ -1397,10 +1498,11 @@ def case_empirical_check(case, sim, convention: str = "sound", confidence: float
         if res["estimate"] is not None and b2 is not None:
             est = res["estimate"]
             ok = est.consistent_with_lower_bound(b2)
+            cond = conditional_note(case.system, region_name="D", exit_estimate=ex)
             out.append({"theorem": "lemma2", "inflation": e2, "bound": b2, "step": res["step"], "estimate": est,
-                        "consistent": ok})
+                        "consistent": ok, "conditional": cond})
             lines.append(f"  Thm lemma2: P[xi(k* tau) in W1^{e2:g}] at k* = {res['step']} ~ {est}; bound >= "
-                         f"{100 * b2:.1f}% -> {'consistent' if ok else 'VIOLATED'}")
+                         f"{100 * b2:.1f}%{', ' + cond if cond else ''} -> {'consistent' if ok else 'VIOLATED'}")
     return {"rows": out, "report": "\n".join(lines)}
 
 
@@ -1420,18 +1522,39 @@ class CaseCheck:
 
 
 def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Optional[int] = None,
-               conventions: Sequence[str] = ("paper", "sound"), confidence: float = 0.95) -> CaseCheck:
+               conventions: Sequence[str] = ("paper", "sound"), confidence: float = 0.95, *,
+               exit_paths: Optional[int] = None) -> CaseCheck:
     """Simulate the refined controller (abstract-run, the paper's unique input signal) and compare the case's
     bounds (Theorems `lemma6`, `lemma2`) with Monte Carlo estimates, in each convention.
 
-    ``horizon`` defaults to the paper's ``N`` (pendulum 9: ``{0, 3, ..., 27}``; DC motor 100).
+    ``horizon`` defaults to the paper's ``N`` (pendulum 9: ``{0, 3, ..., 27}``; DC motor 100).  The
+    bounds hold if the paths stay in the region of their constants; ``exit_paths`` further paths
+    (default ``n_paths``; ``0``: only the sampling times of the main simulation) are simulated with
+    fine time, in memory-bounded chunks (:func:`stochabs_nb.simulation.domain_exits`, seed ``seed + 1``),
+    to estimate how often they leave it.
+
+    Parameters
+    ----------
+    case : Case
+    controller : Controller
+    seed, n_paths, horizon, conventions, confidence
+        Of the Monte Carlo check.
+    exit_paths : int, optional
+
+    Returns
+    -------
+    CaseCheck
     """
-    from .simulation import simulate
+    from .simulation import domain_exits, simulate
 
     N = int(case.params["horizon_steps"]) if horizon is None else int(horizon)
     sim = simulate(case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed,
                    store_fine=False)
-    checks = {conv: case_empirical_check(case, sim, conv, confidence) for conv in conventions}
+    n_exit = int(n_paths) if exit_paths is None else int(exit_paths)
+    exits = None
+    if n_exit > 0:
+        exits = domain_exits(case.system, controller, case.x0, n_exit, N, _case_region(case)[0], seed=int(seed) + 1)
+    checks = {conv: case_empirical_check(case, sim, conv, confidence, exits=exits) for conv in conventions}
     return CaseCheck(case.name, checks, sim)
 
 
@@ -1439,8 +1562,17 @@ def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Op
 # adapters and case tables
 # ================================================================================================
 def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=None,
-                        convention: str = "sound") -> dict:
+                        convention: str = "sound", *, spec: str = "phi", labels=None,
+                        region_name: Optional[str] = None, exit_estimate=None) -> dict:
     """Theorem `lemma6` from a certificate and a design (thin adapter over :func:`lemma6_bound`).
+
+    ``alpha`` is a supremum over ``region`` (default ``system.D``) and, for a system whose enclosures
+    hold only on ``D`` (:func:`enclosure_scope`), the certificate's rate too: the statement is
+    conditional on the paths staying there (``"conditional"`` in the result, worded by
+    :func:`conditional_note`; ``exit_estimate``, a Monte Carlo :class:`MCEstimate` of the exit
+    probability, is quoted next to it).  By the stopped-process form of Kushner's inequality the
+    unconditional probability is at least ``probability - P(exit)`` (docs/sound_guarantees.md).
+    ``spec``/``labels`` only enter the statement's text (which atoms are inflated, which eroded).
 
     Uses ``cert.constants(convention)`` (``alpha_lo``, ``alpha_hi``, ``kappa``, ``beta_coef``,
     ``gamma_hat``), ``cert.P``, ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``/``design.theorem``
@@ -1467,9 +1599,14 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
         prec = precision_bisim_cond0(design.eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, design.tau, 0.0,
                                      convention, int(cert.q))
     b = lemma6_probability_for_inflation(inflation, prec, a.value, kappa, alpha_lo, q, N, design.tau)
+    rname = region_name or ("D" if region is system.D else "the region")
+    cond = conditional_note(system, region_name=rname, sup_region=True, exit_estimate=exit_estimate)
+    if rname != "D" and enclosure_scope(system) != "global":
+        cond = cond.replace(f"stay in {rname} (", f"stay in {rname} and in D (", 1)
     return {"alpha": a, "precision": prec, "bound": b, "q": q, "alpha_lo": alpha_lo, "kappa": kappa,
-            "valid": bool(getattr(cert, "valid", True)),
-            "statement": guarantee_statement("phi", inflation, b.probability, "lemma6", N, design.tau, convention)}
+            "valid": bool(getattr(cert, "valid", True)), "conditional": cond,
+            "statement": guarantee_statement(spec, inflation, b.probability, "lemma6", N, design.tau, convention,
+                                             labels=labels, condition=cond)}
 
 
 def _row(quantity, published, computed, convention, note=""):
@@ -1531,7 +1668,8 @@ def _lemma6_rows(case, convention):
     else:
         rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], b.probability, convention,
                          f"eq {b.regime}, own certificate (kappa_hat = {cert.kappa_hat:.4g}), alpha = {a.value:.4g}, "
-                         f"precision = {prec:.4g} (eta = {eta:.4g}); assumes the paths stay in {rname}"))
+                         f"precision = {prec:.4g} (eta = {eta:.4g}); "
+                         + conditional_note(s, region_name=rname, sup_region=True)))
     rows.append(_row("smallest inflation for 70% (Thm lemma6)", r,
                      lemma6_min_inflation(0.7, prec, a.value, kappa, alpha_lo, q, N, tau), convention,
                      "inverse query, closed form"))
@@ -1549,14 +1687,17 @@ def _lemma2_rows(case, convention, prec):
                      f"1 - {eps:g}/{e:g}; eps from the paper's (unsound, E5) design")]
     co = _cases.sound_certificate(case)
     d = design(case.system, co, p["tau"], eps, mu=p["mu"], theorem="beta")
+    q = int(getattr(d, "q", co.q))
+    cond = conditional_note(case.system)
+    cond = f"; {cond}" if cond else ""
     if d.feasible:
-        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e), convention,
-                     f"eps = {eps:g} certified soundly")]
+        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e, q), convention,
+                     f"1 - (eps/e)^{q} (Markov on E||.||^{q}), eps = {eps:g} certified soundly{cond}")]
     lb = float(d.eps_lower_bound)
-    val = lemma2_probability(lb, e) if lb < e else 0.0
+    val = lemma2_probability(lb, e, q) if lb < e else 0.0
     return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], val, convention,
-                 f"eps = {eps:g} is not certified soundly (eps > {lb:.4g} needed); value for eps -> {lb:.4g}, "
-                 "an upper limit of what Theorem lemma2 can give here")]
+                 f"eps = {eps:g} is not certified soundly (eps > {lb:.4g} needed); value of 1 - (eps/e)^{q} for "
+                 f"eps -> {lb:.4g}, an upper limit of what Theorem lemma2 can give here{cond}")]
 
 
 def _lemma5_rows(case, convention, prec):

@@ -29,7 +29,7 @@ import numpy as np
 from .sets import as_set
 
 __all__ = ["Simulation", "simulate", "simulate_inputs", "gaussian_increments", "estimate_memory",
-           "DEFAULT_MEMORY_BUDGET", "choose_substeps", "REFINEMENTS"]
+           "DEFAULT_MEMORY_BUDGET", "choose_substeps", "REFINEMENTS", "domain_exits"]
 
 #: default memory budget of :func:`simulate` (bytes)
 DEFAULT_MEMORY_BUDGET = 2 * 1024 ** 3
@@ -595,6 +595,57 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
     pts[okm] = model.grid.points(st[okm])
     return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, None, store_fine,
                  meta={"abstract_points": _ro(pts)})
+
+
+def domain_exits(system, controller, x0, n_paths: int, horizon: int, region=None, *,
+                 refinement: str = "abstract-run", seed: int = 0, chunk_bytes: int = 64 * 2 ** 20,
+                 dt: Optional[float] = None) -> np.ndarray:
+    """Which closed-loop paths leave ``region`` at some fine time in ``[0, N tau]`` (memory-bounded).
+
+    The guarantees whose constants hold on ``D`` (or are suprema over a region) are conditional on
+    the paths staying there; this estimates how often they do not, also between sampling times,
+    without keeping all fine paths: the paths are simulated in chunks of at most ``chunk_bytes`` of
+    fine-time storage, chunk ``j`` with the seed ``SeedSequence([seed, j])`` (independent paths, not
+    those of a :func:`simulate` call with ``seed``).
+
+    Parameters
+    ----------
+    system, controller, x0, horizon, refinement, dt
+        As :func:`simulate`.
+    n_paths : int
+        Number of paths (``> 0``).
+    region : Box or BoxUnion, optional
+        Default ``system.D``.
+    seed : int
+        Base seed (explicit: the result is reproducible).
+    chunk_bytes : int
+        Fine-path memory per chunk.
+
+    Returns
+    -------
+    (n_paths,) bool array
+        True for the paths that leave ``region`` (inf-norm membership with tolerance ``1e-12``).
+
+    Raises
+    ------
+    ValueError
+        ``n_paths <= 0``, a negative seed, and everything :func:`simulate` raises.
+    """
+    n_paths = int(n_paths)
+    if n_paths <= 0:
+        raise ValueError(f"n_paths must be positive, got {n_paths}.")
+    seed = _seed(seed)
+    reg = as_set(system.D if region is None else region, "region")
+    n_sub, _ = choose_substeps(system, float(controller.model.tau), dt)
+    per_path = max(1, estimate_memory(1, int(horizon), n_sub, system.n, system.m, True))
+    chunk = max(1, min(n_paths, int(chunk_bytes) // per_path))
+    out = np.empty(n_paths, dtype=bool)
+    for j, s0 in enumerate(range(0, n_paths, chunk)):
+        k = min(chunk, n_paths - s0)
+        sj = int(np.random.SeedSequence([seed, j]).generate_state(1, dtype=np.uint64)[0])
+        sim = simulate(system, controller, x0, k, int(horizon), refinement, seed=sj, dt=dt, store_fine=True)
+        out[s0:s0 + k] = sim.left_domain_between_samples(reg)
+    return out
 
 
 def gaussian_increments(seed: int, n_paths: int, n_steps: int, p: int, dt: float = 1.0,

@@ -114,8 +114,16 @@ def reach(W, name: str = "W") -> tuple[str, dict]:
     return f"F {_q(name)}", {name: W}
 
 
-def reach_avoid(W, A, names: tuple[str, str] = ("W", "A")) -> tuple[str, dict]:
+def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.0) -> tuple[str, dict]:
     """Reach-avoid ``(!A) U W``: reach ``W`` without touching ``A`` before.
+
+    ``A`` occurs negated.  The guarantees that a refined controller carries to the stochastic system
+    are for the inflated formula ``phi^r`` (:func:`stochabs_nb.guarantees.inflate_formula`), in which
+    the target is *inflated* to ``W^r`` but the avoided set is *eroded* to ``A^{-r}`` (the concrete
+    path only avoids the points deeper than ``r`` inside ``A``; docs/sound_guarantees.md).  To have the
+    concrete closed loop avoid ``A`` itself and reach ``W`` itself, synthesise with a ``margin >= r``:
+    the labels are then ``A^margin`` (inflated) and ``W^{-margin}`` (eroded), and
+    ``(A^margin)^{-r} ⊇ A``, ``(W^{-margin})^r ⊆ W``.
 
     Parameters
     ----------
@@ -123,14 +131,33 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A")) -> tuple[str, dict]:
         Target and region to avoid (until the target is reached).
     names : (str, str)
         Proposition names of ``W`` and ``A``.
+    margin : float
+        Robustness margin (``>= 0``, inf-norm): ``A`` is inflated and ``W`` eroded by it in the labels.
 
     Returns
     -------
     (spec, labels) : (str, dict)
+
+    Raises
+    ------
+    SpecError
+        Equal names, a negative margin, or a target that the margin erodes away.
     """
     w, a = names
     if w == a:
         raise SpecError("reach_avoid needs two different proposition names.")
+    margin = float(margin)
+    if not np.isfinite(margin) or margin < 0:
+        raise SpecError(f"margin must be a finite non-negative number, got {margin}.")
+    if margin > 0:
+        from .guarantees import ErodedSet
+
+        Wm = ErodedSet(as_set(W, w), margin).boxes
+        if not Wm:
+            raise SpecError(f"The target {w} is empty after eroding it by the margin {margin:g} (it is at most "
+                            f"{2 * margin:g} wide); use a smaller margin or a larger target.")
+        W = Wm[0] if len(Wm) == 1 else BoxUnion(Wm)
+        A = as_set(A, a).inflate(margin)
     return f"(!{_q(a)}) U {_q(w)}", {w: W, a: A}
 
 

@@ -211,7 +211,7 @@ def _eps_lower_bounds(system, cert, p: "Params") -> dict:
     return out
 
 
-def compute_readouts(system, cert, params) -> dict:
+def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
     """Every cheap read-out of the dashboard for one setting, as plain data.
 
     Parameters
@@ -222,6 +222,8 @@ def compute_readouts(system, cert, params) -> dict:
         Its certificate for ``params.q`` (:func:`stochabs_nb.certificates.certify`).
     params : Params or mapping
         The setting (see :class:`Params`).
+    spec, labels : optional
+        The formula and its regions, for the guarantee rows (:func:`guarantee_rows`).
 
     Returns
     -------
@@ -271,37 +273,57 @@ def compute_readouts(system, cert, params) -> dict:
             except ValueError as exc:
                 eps_lb[th], eps_lb[f"{th}_message"] = None, str(exc)
     out["eps_lb"] = eps_lb
-    out["guarantees"] = guarantee_rows(system, cert, d, p) if d.feasible else []
+    out["guarantees"] = guarantee_rows(system, cert, d, p, spec=spec, labels=labels) if d.feasible else []
     return out
 
 
 # ------------------------------------------------------------------------------------------------ guarantees
-def _inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound", target=None) -> list:
+def _atoms_line(spec, labels, r) -> str:
+    """"W inflated by r; A eroded by r (negated)" for the formula, or "" (never raises)."""
+    if not spec or not labels:
+        return ""
+    from . import guarantees as G
+
+    try:
+        return G.inflate_formula(spec, labels, r).describe()
+    except Exception:  # noqa: BLE001 - a read-out line, never a traceback
+        return ""
+
+
+def _inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound", target=None,
+                         spec=None, labels=None) -> list:
     """Rows of the guarantee table for one inflation radius (see :func:`guarantee_rows`)."""
     from . import guarantees as G
 
     eps, r, N, tau = float(design_result.epsilon), float(radius), int(horizon), float(design_result.tau)
+    q = int(getattr(design_result, "q", 1) or 1)
+    q2 = 1 if convention == "paper" else q
+    atoms = _atoms_line(spec, labels, r)
+    cond_d = G.conditional_note(system)
     rows = []
     try:
-        p2, note2 = G.lemma2_probability(eps, r), "Markov inequality, each sampling instant"
+        p2 = G.lemma2_probability(eps, r, q, convention)
+        note2 = "; ".join(x for x in (f"Markov on E‖·‖^{q2}, each sampling instant", atoms, cond_d) if x)
     except ValueError as exc:
-        p2, note2 = None, str(exc)
+        p2, note2 = None, str(exc).splitlines()[0]
     row2 = dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
-                note=note2, min_radius=None)
+                note=note2, min_radius=None, q=q2, atoms=atoms, conditional=cond_d)
     if target is not None and 0 < target < 1:
-        row2["min_radius"] = float(G.lemma2_min_inflation(eps, target))
+        row2["min_radius"] = float(G.lemma2_min_inflation(eps, target, q, convention))
     rows.append(row2)
     res = None
+    cond6 = ""
     try:
-        res = G.lemma6_from_objects(system, cert, design_result, r, N, convention=convention)
+        res = G.lemma6_from_objects(system, cert, design_result, r, N, convention=convention, region_name="D")
         b = res["bound"]
         p6 = float(b.probability)
-        note6 = (f"eq {b.regime}, α = {_fmt(res['alpha'].value)}, abstraction precision "
-                 f"{_fmt(res['precision'])}; paths assumed in D")
+        cond6 = res.get("conditional", "")
+        note6 = "; ".join(x for x in (f"eq {b.regime}, α = {_fmt(res['alpha'].value)}, abstraction precision "
+                                      f"{_fmt(res['precision'])}", atoms, cond6) if x)
     except ValueError as exc:
-        p6, note6 = None, str(exc)
+        p6, note6 = None, str(exc).splitlines()[0]
     row6 = dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
-                probability=p6, note=note6, min_radius=None)
+                probability=p6, note=note6, min_radius=None, atoms=atoms, conditional=cond6)
     if target is not None and 0 < target < 1:
         try:
             if res is None:  # r below the abstraction's precision: the inverse query does not depend on r
@@ -315,7 +337,7 @@ def _inflated_guarantees(system, cert, design_result, radius, horizon, conventio
     return rows
 
 
-def guarantee_rows(system, cert, design_result, params) -> list:
+def guarantee_rows(system, cert, design_result, params, *, spec=None, labels=None) -> list:
     """Probabilistic guarantees of the formula inflated by ``params.inflation`` (one dict per theorem).
 
     Parameters
@@ -323,25 +345,30 @@ def guarantee_rows(system, cert, design_result, params) -> list:
     system, cert
         The system and its certificate.
     design_result : Design
-        A feasible design (its ``epsilon`` and ``tau`` are used).
+        A feasible design (its ``epsilon``, ``tau`` and moment order ``q`` are used).
     params : Params
         ``inflation`` (radius ``epsilon'``; default ``2 * epsilon``) and ``horizon`` (``N``).
+    spec, labels : optional
+        The formula and its regions: the rows then say which atoms are inflated and which (negated) eroded.
 
     Returns
     -------
     list of dict
-        ``theorem`` (``"lemma2"``: :func:`stochabs_nb.guarantees.lemma2_probability`; ``"lemma6"``:
+        ``theorem`` (``"lemma2"``: :func:`stochabs_nb.guarantees.lemma2_probability`, ``1 - (eps/e)^q`` with the
+        design's ``q`` in the sound convention, ``1 - eps/e`` in the paper's; ``"lemma6"``:
         :func:`stochabs_nb.guarantees.lemma6_from_objects`), ``what`` (the statement), ``radius``, ``probability``
         (lower bound on the probability that the concrete run satisfies the formula inflated by ``radius``;
-        ``None`` when the theorem does not apply, with the reason in ``note``), ``note`` and ``min_radius`` (the
-        smallest inflation with probability ``>= params.target``: :func:`stochabs_nb.guarantees.lemma2_min_inflation`,
+        ``None`` when the theorem does not apply, with the reason in ``note``), ``note`` (one line: the method,
+        the inflated/eroded atoms and, where the constants hold only on ``D`` or are suprema over it, "if the paths
+        stay in D (...)"), ``atoms``, ``conditional`` and ``min_radius`` (the smallest inflation with probability
+        ``>= params.target``: :func:`stochabs_nb.guarantees.lemma2_min_inflation`,
         :func:`stochabs_nb.guarantees.lemma6_min_inflation`; ``None`` when it does not apply).
     """
     p = _params(params)
     eps = float(design_result.epsilon)
     r = float(p.inflation) if p.inflation is not None else 2.0 * eps
     return _inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention,
-                                target=p.target)
+                                target=p.target, spec=spec, labels=labels)
 
 
 def guarantee_curve(system, cert, design_result, params, radii=None) -> dict:
@@ -996,7 +1023,7 @@ class Dashboard(_VBox):
         p = self.params()
         try:
             cert = self.cert
-            r = compute_readouts(self.system, cert, p)
+            r = compute_readouts(self.system, cert, p, spec=self.spec, labels=self.labels)
         except ValueError as exc:
             r = dict(ok=False, error=str(exc), message=str(exc), convention=p.convention, theorem=p.theorem,
                      tau=p.tau, eps_lb={}, conditions=[], guarantees=[])

@@ -238,8 +238,19 @@ def test_inverse_query_smallest_inflation_for_wanted_probability():
     d.target.value = 0.8
     rows = {g["theorem"]: g for g in d.state["guarantees"]}
     eps = d.state["epsilon"]
-    assert rows["lemma2"]["min_radius"] == pytest.approx(eps / (1 - 0.8))
-    assert float(_data(d.guarantees_out.value, "minr-lemma2")) == pytest.approx(eps / 0.2)
+    # sound convention, q = 2 (the pendulum's moment): Markov on E||.||^2 gives e = eps / (1 - p)^(1/2)
+    assert d.state["q"] == 2 and d.state["convention"] == "sound"
+    assert rows["lemma2"]["min_radius"] == pytest.approx(eps / (1 - 0.8) ** 0.5)
+    assert float(_data(d.guarantees_out.value, "minr-lemma2")) == pytest.approx(eps / 0.2 ** 0.5)
+    assert "if the paths stay in D" in rows["lemma2"]["note"]      # nonlinear: constants hold on D
+    d.convention.value = "paper"                                     # the paper's first-moment form as printed
+    rows_p = {g["theorem"]: g for g in d.state["guarantees"]}
+    if rows_p.get("lemma2") and rows_p["lemma2"]["min_radius"] is not None:
+        assert rows_p["lemma2"]["min_radius"] == pytest.approx(d.state["epsilon"] / (1 - 0.8))
+    from stochabs_nb import guarantees as G
+    assert G.lemma2_min_inflation(eps, 0.8, 2, "paper") == pytest.approx(eps / (1 - 0.8))
+    d.convention.value = "sound"
+    rows = {g["theorem"]: g for g in d.state["guarantees"]}
     for th in ("lemma2", "lemma6"):  # at the smallest radius the bound reaches the wanted probability
         r_min = rows[th]["min_radius"]
         assert r_min is not None
