@@ -190,7 +190,13 @@ class Interval:
         if o is None:
             return NotImplemented
         with np.errstate(over="ignore", invalid="ignore"):
-            return Interval(_dn(self.lo + o.lo), _up(self.hi + o.hi), check=False)
+            lo, hi = _dn(self.lo + o.lo), _up(self.hi + o.hi)
+        for z, other in ((o, self), (self, o)):  # adding an exact zero is exact
+            zero = (z.lo == 0.0) & (z.hi == 0.0)
+            if np.any(zero):
+                lo = np.where(zero, other.lo, lo)
+                hi = np.where(zero, other.hi, hi)
+        return Interval(lo, hi, check=False)
 
     __radd__ = __add__
 
@@ -287,7 +293,11 @@ def _mul(a: Interval, b: Interval) -> Interval:
     p4 = _prod_nan0(a.hi, b.hi)
     lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
     hi = np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))
-    return Interval(_dn(lo), _up(hi), check=False)
+    lo, hi = _dn(lo), _up(hi)
+    zero = ((a.lo == 0.0) & (a.hi == 0.0)) | ((b.lo == 0.0) & (b.hi == 0.0))
+    if np.any(zero):  # an exact zero factor gives an exact zero (no rounding happened)
+        lo, hi = np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
+    return Interval(lo, hi, check=False)
 
 
 def _div(a: Interval, b: Interval) -> Interval:
@@ -305,6 +315,9 @@ def _div(a: Interval, b: Interval) -> Interval:
             hi = np.where(bad, alt.hi, hi)
     lo = np.where(zero, -_INF, lo)
     hi = np.where(zero, _INF, hi)
+    exact0 = (a.lo == 0.0) & (a.hi == 0.0) & ~zero  # 0 / b is exactly 0
+    if np.any(exact0):
+        lo, hi = np.where(exact0, 0.0, lo), np.where(exact0, 0.0, hi)
     return Interval(lo, hi, check=False)
 
 
