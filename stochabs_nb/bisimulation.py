@@ -854,14 +854,51 @@ def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 
     ``theorem="beta"``: Corollary `theorem10`, eq `bisim_cond200`: ``beta(eps, tau) + gamma(mu) + eta <= eps``.
     ``theorem="lyapunov"``: Corollary `theorem1`, eqs `bisim_cond10`, `bisim_cond0`.
 
+    ``theorem="weighted"`` (sound, mu = 0): the P-weighted rule with ``h = 0`` and transition and initial radius
+    eta: ``c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau/2})`` (docs/sound_theorems.md).
+
     These are the precisions the paper quotes for Theorems `lemma5`/`lemma6` (pendulum 0.005, DC motor
     0.08).  Paper convention: the certificate's beta and alphas used as they are, in first-moment
     form (the pendulum reuses ``beta = 3 r e^{-kappa s}`` of its q = 2 certificate).  Sound convention:
     the noise-free delta-ISS bound in the norm itself: ``||d(t)|| <= (beta_coef e^{-kappa t})^{1/q} ||d0||``
     (and ``alpha`` functions of ``||.||^q``).
+
+    Parameters
+    ----------
+    cert : Certificate
+    tau, eta : float
+        Sampling time and state quantisation (> 0).
+    mu : float
+        Input quantisation in the conditions (0 with finite inputs).
+    theorem : {"beta", "lyapunov", "weighted"}
+    convention : {"sound", "paper"}
+    finite_inputs : bool, optional
+        Default: the certificate's choice.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        An unknown theorem or convention; ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds
+        on D only: use "beta" or "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
     """
     convention = check_convention(convention)
+    if theorem not in RULES:
+        raise ValueError(f"theorem must be 'beta', 'lyapunov' or 'weighted', got {theorem!r}.")
     cert.require_valid(convention)
+    if theorem == "lyapunov" and convention == "sound" and cert.q == 2:
+        raise ValueError("Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
+                         "gamma_hat holds for points of D only (docs/sound_theorems.md). Use theorem='beta' or "
+                         "theorem='weighted'.")
+    if theorem == "weighted":
+        if convention != "sound" or (mu and mu > 0):
+            raise ValueError("theorem='weighted' is a sound rule for equal inputs (mu = 0): use convention='sound' "
+                             "and mu = 0, or theorem='beta'.")
+        wc = weighted_constants(cert)
+        return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / (1 - math.exp(-cert.kappa_hat * tau / 2.0))
     k = cert.constants(convention, finite_inputs)  # None: the certificate's choice (which follows its input set)
     q = 1 if convention == "paper" else cert.q
     ekt = math.exp(-k.kappa * tau)

@@ -6,8 +6,12 @@
 "reach and stay while staying" ``<>[]W & []Z``).
 
 Each returns a :class:`Case`: the system, the paper's parameters (tau, eps, eta,
-mu, q, P, ...) and the numbers the paper publishes (with NOTES section 2's account
-of how each arises).
+mu, q, P, ...) and the numbers the paper publishes.
+
+Inputs: both studies use Remark `remark5` (the controller only uses the finite ``U_q = [U]_mu``), so
+``params["finite_inputs"]`` is True and :func:`paper_certificate` / :func:`sound_certificate` pass it to
+``certify`` explicitly; their designs (and every claim built on them) then hold for inputs in ``U_q`` only.
+(``certify``'s own default follows the input set: a box U is not finite.)
 """
 from __future__ import annotations
 
@@ -139,8 +143,8 @@ def paper_certificate(case: Case):
     """The paper's certificate for the case: its printed P and published constants (paper convention).
 
     Pendulum: ``V = (x-x')^T P (x-x')`` with kappa = 0.7691 and rho = 8.76 r taken as given (the printed P
-    does not satisfy the contraction LMI: NOTES E5).  DC motor: the printed P with kappa_hat = 40 (the LMI
-    holds only with 39.998 for the rounded P).
+    does not satisfy the contraction LMI).  DC motor: the printed P with kappa_hat = 40 (the LMI
+    holds only with 39.998 for the rounded P).  Made with ``finite_inputs=True`` (Remark `remark5`, as the paper).
     """
     from .certificates import certify
 
@@ -154,7 +158,10 @@ def paper_certificate(case: Case):
 
 
 def sound_certificate(case: Case, **kw):
-    """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate)."""
+    """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate).
+
+    Made with ``finite_inputs=True`` (Remark `remark5`, as the paper): its designs cover inputs in ``U_q`` only.
+    """
     from .certificates import certify
 
     p = case.params

@@ -369,3 +369,27 @@ def test_rules_that_do_not_apply_say_which_does():
     # paper convention: auto chooses among the printed theorems only
     dp = design(s, c2, 1.0, 0.5, theorem="auto", convention="paper", h_method="exact_linear")
     assert dp.theorem in ("lyapunov", "beta")
+
+
+def test_noise_free_precision_weighted_and_refusals(lin3):
+    """Noise-free (h = 0) weighted precision against deterministic nearest-successor runs of the noise-free flow."""
+    from stochabs_nb.bisimulation import noise_free_precision
+
+    s, c2, _ = lin3
+    tau, eta = 0.2, 0.05
+    prec = noise_free_precision(c2, tau, eta, theorem="weighted")
+    Ad, Bd = _discretise(s, tau)
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-0.5, 0.5, size=(5000, 3))
+    Xq = _round(X, eta)
+    worst = 0.0
+    for _ in range(30):
+        u = s.U.points[rng.integers(3, size=5000)]
+        X = X @ Ad.T + u @ Bd.T
+        Xq = _round(Xq @ Ad.T + u @ Bd.T, eta)
+        worst = max(worst, float(np.max(np.abs(X - Xq))))
+    assert worst <= prec and worst > 0.1 * prec
+    with pytest.raises(ValueError, match="beta"):
+        noise_free_precision(c2, tau, eta, theorem="lyapunov")
+    with pytest.raises(ValueError, match="sound rule"):
+        noise_free_precision(c2, tau, eta, theorem="weighted", convention="paper")
