@@ -7,13 +7,16 @@ certificates, Lipschitz constants and validated integration need.  Method and pr
 
 Supported drifts
 ----------------
-``def f(x, u): ...`` (or a one-line ``lambda x, u: ...``) whose body is simple assignments (``a = ...``,
-``a, b = x``, ``a, b = e1, e2``, ``a += e``) and one final ``return`` of ``np.array([...])`` / a list / a
-tuple (``dtype=float`` allowed), built from: ``+ - * /``, ``**`` with a constant exponent (integer powers
-exactly; a non-integer ``c`` as ``exp(c log b)``), unary ``-``, ``np.``/``math.`` ``sin cos tan tanh exp
-log sqrt arctan/atan abs/fabs square power``, ``abs``, ``min``/``max`` (builtin), ``np.minimum``,
-``np.maximum``, ``x[i]``/``u[j]`` with constant indices, numeric constants, ``np.pi``/``math.pi``/``np.e``,
-and numeric parameters (closure variables or globals, also constant-indexed numeric arrays/tuples).
+``def f(x, u): ...`` (or a one-line ``lambda x, u: ...``; further arguments only with default values, read
+as parameters) whose body is simple assignments (``a = ...``, ``a, b = x``, ``a, b = e1, e2``, ``a += e``)
+and one final ``return`` of a vector of n components (``np.array([...])``, a list, a tuple, or a vector
+expression such as ``A @ x + B @ u``; ``dtype=float`` allowed), built from: ``+ - * /``, ``**`` with a
+constant exponent (integer powers exactly; a non-integer ``c`` as ``exp(c log b)``), unary ``-``,
+``np.``/``math.`` ``sin cos tan tanh exp log sqrt arctan/atan abs/fabs square power``, ``abs``,
+``min``/``max`` (builtin), ``np.minimum``, ``np.maximum``, ``x[i]``/``u[j]`` with constant indices, numeric
+constants, ``np.pi``/``math.pi``/``np.e``, numeric parameters (closure variables, globals, defaults; also
+1-D/2-D numeric arrays), and on vectors: elementwise operations and functions, constant indexing,
+``M @ v``, ``v @ w``, ``np.dot``, ``np.sum``.
 Anything else raises :class:`UnsupportedDrift` naming the construct.  A float literal (or parameter)
 whose decimal form is not exactly a double is enclosed by the two neighbouring doubles, so the enclosures
 hold both for the double the code computes with and for the decimal number written.
@@ -74,6 +77,7 @@ def _known_functions():
         "abs": [np.abs, np.absolute, np.fabs, math.fabs, builtins.abs],
         "square": [np.square], "power": [np.power, math.pow], "min": [builtins.min], "max": [builtins.max],
         "minimum": [np.minimum, np.fmin], "maximum": [np.maximum, np.fmax],
+        "dot": [np.dot], "sum": [np.sum, builtins.sum],
     }.items():
         for o in objs:
             table[id(o)] = (name, o)
@@ -98,6 +102,18 @@ def _const_node(c: float):
         if not exact:  # the decimal the user wrote lies strictly between the neighbouring doubles
             lo, hi = float(np.nextafter(c, -np.inf)), float(np.nextafter(c, np.inf))
     return ("c", c, lo, hi)
+
+
+class _Vec(list):
+    """A vector of expression trees while reading (x, u, array parameters, np.array([...]))."""
+
+
+class _Mat(list):
+    """A matrix (rows of _Vec) of constants while reading (for ``A @ x``)."""
+
+
+def _is_zero_const(t) -> bool:
+    return isinstance(t, tuple) and t[0] == "c" and t[2] == 0.0 and t[3] == 0.0
 
 
 class _Reader:
@@ -125,7 +141,7 @@ class _Reader:
         raise UnsupportedDrift(
             f"The drift uses {what}: `{src}`{where}. Supported: + - * /, ** with a constant exponent, "
             "np./math. sin cos tan tanh exp log sqrt arctan abs, min/max, x[i]/u[j] with constant indices, numeric "
-            "constants and parameters, simple assignments and one final return of np.array([...]). "
+            "constants and parameters (arrays too), A @ x, simple assignments and one final return of a vector. "
             "Without an expression the enclosures are estimates; give jacobian_bounds for a trusted one.")
 
     # -- resolution of names and attributes to Python objects --------------------------------------
@@ -159,6 +175,58 @@ class _Reader:
         except Exception as exc:  # noqa: BLE001 - depends on x or u: not a constant
             raise UnsupportedDrift("not a constant") from exc
 
+    # -- vectors: lists of trees (x, u, numeric array parameters, np.array([...]), A @ v) ------------------
+    def scalar(self, node, v):
+        if isinstance(v, (_Vec, _Mat)):
+            self.fail(node, "a vector where a number is needed")
+        return v
+
+    def elementwise(self, node, fn, *vals):
+        if any(isinstance(v, _Mat) for v in vals):
+            self.fail(node, "a matrix outside `A @ v` / np.dot(A, v)")
+        lens = {len(v) for v in vals if isinstance(v, _Vec)}
+        if not lens:
+            return fn(*vals)
+        if len(lens) > 1:
+            self.fail(node, f"vectors of different lengths {sorted(lens)}")
+        k = lens.pop()
+        return _Vec(fn(*[v[i] if isinstance(v, _Vec) else v for v in vals]) for i in range(k))
+
+    def matmul(self, node, a, b):
+        def dot(r, c):
+            acc = None
+            for p, q in zip(r, c):
+                if _is_zero_const(p) or _is_zero_const(q):
+                    continue
+                t = ("*", p, q)
+                acc = t if acc is None else ("+", acc, t)
+            return acc if acc is not None else _const_node(0.0)
+
+        if isinstance(a, _Mat) and isinstance(b, _Vec):
+            if any(len(r) != len(b) for r in a):
+                self.fail(node, "a matrix-vector product of mismatched sizes")
+            return _Vec(dot(r, b) for r in a)
+        if isinstance(a, _Vec) and isinstance(b, _Vec):
+            if len(a) != len(b):
+                self.fail(node, "a dot product of vectors of different lengths")
+            return dot(a, b)
+        if isinstance(a, _Vec) and isinstance(b, _Mat):
+            if len(b) != len(a):
+                self.fail(node, "a vector-matrix product of mismatched sizes")
+            return _Vec(dot(a, [row[j] for row in b]) for j in range(len(b[0])))
+        self.fail(node, "a matrix product other than matrix @ vector, vector @ vector or vector @ matrix")
+
+    def sequence(self, node, elts):
+        if any(isinstance(e, ast.Starred) for e in elts):
+            self.fail(node, "a starred element")
+        vals = [self.expr(e) for e in elts]
+        if all(isinstance(v, _Vec) for v in vals) and vals:
+            return _Mat(vals)
+        for e, v in zip(elts, vals):
+            if isinstance(v, (_Vec, _Mat)):
+                self.fail(e, "a ragged nested list")
+        return _Vec(vals)
+
     def expr(self, node):  # noqa: C901 - one branch per construct
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
@@ -166,48 +234,41 @@ class _Reader:
             return _const_node(node.value)
         if isinstance(node, ast.Name):
             if node.id in self.locals:
-                v = self.locals[node.id]
-                if isinstance(v, str):
-                    self.fail(node, f"the whole {'state' if v == 'x' else 'input'} vector {node.id!r} "
-                                    "(only x[i] / u[j] with constant indices)")
-                return v
+                return self.locals[node.id]
             return self.value(node, self.resolve(node))
         if isinstance(node, ast.Attribute):
             return self.value(node, self.resolve(node))
+        if isinstance(node, (ast.List, ast.Tuple)):
+            return self.sequence(node, node.elts)
         if isinstance(node, ast.Subscript):
             idx = node.slice
-            if isinstance(idx, (ast.Slice, ast.Tuple)):
-                self.fail(node, "a slice or multi-index")
-            if isinstance(node.value, ast.Name) and isinstance(self.locals.get(node.value.id), str):
-                which = self.locals[node.value.id]
-                size = self.n if which == "x" else self.m
-                i = self.const_index(idx)
-                if not -size <= i < size:
-                    self.fail(node, f"an index out of range ({which} has {size} entries)")
-                return (which, i % size)
-            base = self.resolve(node.value) if isinstance(node.value, (ast.Name, ast.Attribute)) else None
-            if base is None:
-                self.fail(node, "a subscript of something that is not x, u or a numeric parameter")
-            try:
-                arr = np.asarray(base, dtype=float)
-            except (TypeError, ValueError):
-                self.fail(node, "a subscript of a non-numeric object")
-            i = self.const_index(idx)
-            if arr.ndim != 1 or not -arr.size <= i < arr.size:
-                self.fail(node, "a subscript of a parameter that is not a 1-D numeric sequence (or out of range)")
-            return _const_node(arr[i])
+            if isinstance(idx, ast.Slice):
+                self.fail(node, "a slice")
+            base = self.expr(node.value)
+            idxs = idx.elts if isinstance(idx, ast.Tuple) else [idx]
+            for ix in idxs:
+                if not isinstance(base, (_Vec, _Mat)):
+                    self.fail(node, "a subscript of a number")
+                i = self.const_index(ix)
+                if not -len(base) <= i < len(base):
+                    self.fail(node, f"an index out of range (length {len(base)})")
+                base = base[i % len(base)]
+            return base
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.USub):
-                return ("neg", self.expr(node.operand))
+                return self.elementwise(node, lambda a: ("neg", a), self.expr(node.operand))
             if isinstance(node.op, ast.UAdd):
                 return self.expr(node.operand)
             self.fail(node, "a unary operator other than + and -")
         if isinstance(node, ast.BinOp):
             ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
             if type(node.op) in ops:
-                return (ops[type(node.op)], self.expr(node.left), self.expr(node.right))
+                op = ops[type(node.op)]
+                return self.elementwise(node, lambda a, b: (op, a, b), self.expr(node.left), self.expr(node.right))
             if isinstance(node.op, ast.Pow):
                 return self.power(node, self.expr(node.left), node.right)
+            if isinstance(node.op, ast.MatMult):
+                return self.matmul(node, self.expr(node.left), self.expr(node.right))
             self.fail(node, f"the operator {type(node.op).__name__}")
         if isinstance(node, ast.Call):
             return self.call(node)
@@ -218,39 +279,70 @@ class _Reader:
             self.fail(node, "a boolean parameter")
         if isinstance(obj, (int, float, np.integer, np.floating)):
             return _const_node(float(obj))
-        if isinstance(obj, np.ndarray) and obj.ndim == 0 and np.issubdtype(obj.dtype, np.number):
-            return _const_node(float(obj))
+        if isinstance(obj, (np.ndarray, list, tuple)):
+            try:
+                arr = np.asarray(obj, dtype=float)
+            except (TypeError, ValueError):
+                self.fail(node, f"a name bound to a non-numeric {type(obj).__name__}")
+            if arr.ndim == 0:
+                return _const_node(float(arr))
+            if arr.ndim == 1:
+                return _Vec(_const_node(v) for v in arr)
+            if arr.ndim == 2:
+                return _Mat(_Vec(_const_node(v) for v in row) for row in arr)
+            self.fail(node, "a parameter array of more than 2 dimensions")
         self.fail(node, f"a name bound to a {type(obj).__name__}, not a number")
 
     def power(self, node, base, exp_node):
         try:
-            e = self.float_value(self.expr(exp_node))
+            e = self.float_value(self.scalar(exp_node, self.expr(exp_node)))
         except UnsupportedDrift:
             self.fail(node, "a power whose exponent is not a constant")
         if float(e).is_integer():
-            return ("powi", base, int(e))
-        return ("powr", base, float(e))
+            return self.elementwise(node, lambda a: ("powi", a, int(e)), base)
+        return self.elementwise(node, lambda a: ("powr", a, float(e)), base)
 
     def call(self, node):
-        if node.keywords:
-            self.fail(node, "a call with keyword arguments")
         if any(isinstance(a, ast.Starred) for a in node.args):
             self.fail(node, "a call with *args")
         fobj = self.resolve(node.func)
+        args = node.args
+        if fobj in (np.array, np.asarray, np.asanyarray, list, tuple):
+            for kw in node.keywords:
+                if kw.arg != "dtype" or self.resolve(kw.value) not in (float, np.float64, np.double):
+                    self.fail(node, "an np.array keyword other than dtype=float")
+            if len(args) != 1:
+                self.fail(node, "np.array with other than one argument")
+            v = self.expr(args[0])
+            if not isinstance(v, (_Vec, _Mat)):
+                self.fail(node, "np.array of a number")
+            return v
+        if node.keywords:
+            self.fail(node, "a call with keyword arguments")
         hit = _FUNCS.get(id(fobj))
         if hit is None:
             self.fail(node, f"a call of {getattr(fobj, '__name__', fobj)!r} (not a supported function)")
         name = hit[0]
-        args = node.args
-        if name in _UNARY or name == "square":
+        if name in _UNARY or name in ("square", "sum"):
             if len(args) != 1:
                 self.fail(node, f"{name} with {len(args)} arguments")
             a = self.expr(args[0])
             if name == "square":
-                return ("powi", a, 2)
+                return self.elementwise(node, lambda t: ("powi", t, 2), a)
+            if name == "sum":
+                if not isinstance(a, _Vec):
+                    self.fail(node, "np.sum of something other than a vector")
+                out = a[0]
+                for t in a[1:]:
+                    out = ("+", out, t)
+                return out
             if name in _NONSMOOTH:
                 self.nonsmooth = True
-            return ("fn", name, a)
+            return self.elementwise(node, lambda t: ("fn", name, t), a)
+        if name == "dot":
+            if len(args) != 2:
+                self.fail(node, "np.dot with other than 2 arguments")
+            return self.matmul(node, self.expr(args[0]), self.expr(args[1]))
         if name == "power":
             if len(args) != 2:
                 self.fail(node, "power with other than 2 arguments")
@@ -262,32 +354,16 @@ class _Reader:
             op = "min" if name in ("min", "minimum") else "max"
             out = self.expr(args[0])
             for a in args[1:]:
-                out = (op, out, self.expr(a))
+                out = self.elementwise(node, lambda p, q: (op, p, q), out, self.expr(a))
             return out
         self.fail(node, f"the function {name}")  # pragma: no cover
 
     # -- statements --------------------------------------------------------------------------------
     def returned(self, node):
-        v = node
-        if isinstance(v, ast.Call):
-            fobj = self.resolve(v.func)
-            if fobj not in (np.array, np.asarray, np.asanyarray, list, tuple):
-                self.fail(v, "a return value that is not np.array([...]), a list or a tuple")
-            for kw in v.keywords:
-                if kw.arg != "dtype" or self.resolve(kw.value) not in (float, np.float64, np.double):
-                    self.fail(v, "an np.array keyword other than dtype=float")
-            if len(v.args) != 1:
-                self.fail(v, "np.array with other than one argument")
-            v = v.args[0]
-        if not isinstance(v, (ast.List, ast.Tuple)):
-            self.fail(node, "a return value that is not a literal list of components")
-        if any(isinstance(e, ast.Starred) for e in v.elts):
-            self.fail(v, "a starred component")
-        comps = []
-        for e in v.elts:
-            if isinstance(e, (ast.List, ast.Tuple)):
-                self.fail(e, "a nested list (the drift must be a flat vector of n components)")
-            comps.append(self.expr(e))
+        v = self.expr(node)
+        if isinstance(v, _Mat):
+            self.fail(node, "a return of a matrix (the drift must be a flat vector of n components)")
+        comps = list(v) if isinstance(v, _Vec) else [v]
         if len(comps) != self.n:
             self.fail(node, f"a return of {len(comps)} components (the system has n={self.n})")
         return comps
@@ -309,17 +385,10 @@ class _Reader:
             if isinstance(t, (ast.Tuple, ast.List)):
                 if any(not isinstance(e, ast.Name) for e in t.elts):
                     self.fail(st, "an unpacking into something other than names")
-                v = st.value
-                if isinstance(v, ast.Name) and isinstance(self.locals.get(v.id), str):
-                    which = self.locals[v.id]
-                    size = self.n if which == "x" else self.m
-                    if len(t.elts) != size:
-                        self.fail(st, f"an unpacking of {which} into {len(t.elts)} names ({which} has {size})")
-                    trees = [(which, i) for i in range(size)]
-                elif isinstance(v, (ast.Tuple, ast.List)) and len(v.elts) == len(t.elts):
-                    trees = [self.expr(e) for e in v.elts]
-                else:
-                    self.fail(st, "an unpacking of something other than x, u or a tuple of the same length")
+                v = self.expr(st.value)
+                if not isinstance(v, (_Vec, _Mat)) or len(v) != len(t.elts):
+                    self.fail(st, "an unpacking of something other than a vector of the same length")
+                trees = list(v)
                 for e, tr in zip(t.elts, trees):
                     self.assign_name(e, tr, st)
                 return
@@ -333,16 +402,25 @@ class _Reader:
             if not isinstance(st.target, ast.Name) or type(st.op) not in ops:
                 self.fail(st, "an augmented assignment other than name += / -= / *= / /=")
             cur = self.expr(ast.Name(id=st.target.id, ctx=ast.Load(), lineno=st.lineno))
-            self.locals[st.target.id] = (ops[type(st.op)], cur, self.expr(st.value))
+            op = ops[type(st.op)]
+            self.locals[st.target.id] = self.elementwise(st, lambda a, b: (op, a, b), cur, self.expr(st.value))
             return
         self.fail(st, f"a {type(st).__name__} statement")
 
     def function(self, args, body, is_lambda):
-        if len(args.args) != 2 or args.vararg or args.kwarg or args.kwonlyargs or getattr(args, "posonlyargs", []) \
-                or args.defaults:
-            raise UnsupportedDrift("The drift must be a function of exactly two arguments f(x, u) (no defaults).")
-        xname, uname = args.args[0].arg, args.args[1].arg
-        self.locals = {xname: "x", uname: "u"}
+        pos = list(getattr(args, "posonlyargs", [])) + list(args.args)
+        defaults = list(getattr(self.f, "__defaults__", None) or ())
+        kwdefaults = dict(getattr(self.f, "__kwdefaults__", None) or {})
+        if len(pos) - len(defaults) != 2 or args.vararg or args.kwarg \
+                or any(a.arg not in kwdefaults for a in args.kwonlyargs):
+            raise UnsupportedDrift("The drift must be a function f(x, u) of two arguments (further arguments only "
+                                   "with default values, read as parameters).")
+        for a, d in zip(pos[2:], defaults):
+            self.env[a.arg] = d
+        for a in args.kwonlyargs:
+            self.env[a.arg] = kwdefaults[a.arg]
+        xname, uname = pos[0].arg, pos[1].arg
+        self.locals = {xname: _Vec(("x", i) for i in range(self.n)), uname: _Vec(("u", j) for j in range(self.m))}
         if is_lambda:
             return self.returned(body)
         if not body or not isinstance(body[-1], ast.Return) or body[-1].value is None:

@@ -239,7 +239,7 @@ def _band_drift(x, u):
     return np.array([-x[0] + 3.0 * BAND_W * np.tanh((x[1] - 0.3) / BAND_W) + u[0], x[0] - x[1]])
 
 
-def _band_hidden(x, u, _f=_band_drift):  # a default argument: outside what the reader accepts
+def _band_hidden(x, u, _f=_band_drift):  # calls a Python function: outside what the reader accepts
     return _f(x, u)
 
 
@@ -263,7 +263,7 @@ def test_narrow_band_is_enclosed_and_the_certificate_is_infeasible():
     # the drift hidden behind a wrapper falls back to the estimate: a certificate that says it is not rigorous
     h = _band_system(_band_hidden)
     he = h.jacobian_enclosure()
-    assert not he.rigorous and he.source == "estimate" and "estimate" in he.message and "default" in he.message
+    assert not he.rigorous and he.source == "estimate" and "estimate" in he.message and "not a supported function" in he.message
     c = certify(h, 2, check_pairs=0)
     assert c.kappa_hat > 0 and not c.rigorous_enclosure
     assert h.provenance == {"jacobian": "estimate", "L_x": "estimate", "L_u": "estimate", "Z": "exact"}
@@ -400,3 +400,28 @@ def test_rounding_width_does_not_multiply_lmi_vertices():
     assert V.shape == (1, 4, 4)
     A = np.array([[-1e7, 0.1, 0, 0], [0, -2, 0.3, 0], [0, 0, -1, 1 / 3], [0, 0, 0, -0.7]])
     assert np.all(enc.lo <= A) and np.all(A <= enc.hi) and np.allclose(V[0], A, rtol=1e-12, atol=1e-15)
+
+
+_RNG = np.random.default_rng(11)
+_A3 = -2.0 * np.eye(3) + 0.3 * _RNG.normal(size=(3, 3))
+_C3 = np.diag([0.5, -0.4, 0.2])
+_C3[0, 2] = 0.3
+_B3 = _RNG.normal(size=(3, 1))
+
+
+def _f_matrix(x, u, A=_A3, C=_C3, B=_B3, c0=(0.1, -0.2, 0.3)):
+    v = np.array([x[0], 2.0 * x[1], x[2]])
+    return A @ x + C @ np.tanh(x) + B @ u + np.asarray(c0) + 0.01 * np.dot(v, v) + 0.01 * np.sum(x ** 2)
+
+
+def test_vector_forms_and_default_parameters_are_read():
+    e = drift_expression(_f_matrix, 3, 1)
+    X, U = Interval([-1.0] * 3, [1.0] * 3), Interval([-1.0], [1.0])
+    jb = enclose_jacobian(e, X, U)
+    rng = np.random.default_rng(12)
+    pts = np.concatenate([rng.uniform(-1, 1, (1500, 3)), np.array(np.meshgrid(*[[-1, 0, 1]] * 3)).reshape(3, -1).T])
+    Js = np.array([_fd(_f_matrix, x, rng.uniform(-1, 1, 1)) for x in pts])
+    assert np.all(Js >= jb.dfdx.lo - 1e-6) and np.all(Js <= jb.dfdx.hi + 1e-6)
+    assert np.all(jb.dfdu.lo <= _B3) and np.all(_B3 <= jb.dfdu.hi) and np.all(jb.dfdu.width() < 1e-12)
+    # tight: within 0.02 of the sampled range in every entry
+    assert np.all(jb.dfdx.width() <= Js.max(0) - Js.min(0) + 0.02)
