@@ -2,13 +2,17 @@
 
 What a controller synthesised on ``S_q(Sigma)`` guarantees on the stochastic system:
 
-* Theorem `lemma2` -- pointwise in time: ``P{||xi(k tau) - X(k)|| >= e} <= eps / e``, so a run that
-  visits ``W`` gives ``<>W^e`` with probability ``>= 1 - eps/e``;
+* Theorem `lemma2` -- pointwise in time: ``P{||xi(k tau) - X(k)|| >= e} <= (eps / e)^q`` (Markov on the
+  q-th moment; the paper's first-moment form ``eps / e`` in the paper convention), so a run that visits
+  ``W`` gives ``<>W^e`` with probability ``>= 1 - (eps/e)^q``;
 * Theorem `lemma6` -- finite horizon ``{0, tau, ..., N tau}``, eqs `simultaneous1` / `simultaneous2`
   (Kushner's finite-time supermartingale inequality);
 * Theorem `lemma5` -- infinite horizon, eq `simultaneous`, from a stochastic bisimulation function
   (here quadratic, found by an SDP, ``U = {0}``);
-* the inflated formula ``phi^r`` (every atomic region inflated by ``r``) and inverse queries;
+* the inflated formula ``phi^r`` (atoms under an even number of negations inflated by ``r``, those under an
+  odd number eroded by ``r``; docs/sound_guarantees.md) and inverse queries;
+* the conditional wording of guarantees whose constants hold only on ``D`` or are suprema over a region, with
+  Monte Carlo estimates of the exit probability next to them;
 * Monte Carlo estimates with Clopper--Pearson intervals of the same events on simulated closed loops.
 
 Every function takes plain numbers; adapters take (system, cert, design) objects.  Two conventions:
@@ -1095,11 +1099,30 @@ def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
 
 
 # -- LTL on finite traces ----------------------------------------------------------------------------
-_TOK = re.compile(r'\s*(<>|\[\]|->|<->|&&|\|\||[()!&|]|"[^"]+"|[A-Za-z_][A-Za-z0-9_]*)')
+_TOK = re.compile(r'\s*(<->|<>|\[\]|->|&&|\|\||[()!&|^]|"[^"]+"|[A-Za-z_][A-Za-z0-9_]*)')
 
 
 def parse_ltl(spec: str):
-    """Parse a Spot-style LTL string (``F G X U & | ! -> <-> ( )``, ``<>``/``[]``, atoms) into a tree."""
+    """Parse a Spot-style LTL string into a tree for :func:`eval_ltlf` (no Spot needed).
+
+    Operators: ``F G X ! & | -> <-> xor ^ U R M``, ``<>``/``[]``, ``&&``/``||``, ``true``/``false``,
+    parentheses; every other name is an atom -- a bare ``W`` too (the case studies' target; Spot would
+    read it as weak until unless quoted, ``"W"``).  :func:`formula_tree` parses with Spot itself and
+    knows which names are labels; :func:`formula_satisfied` and :func:`inflate_formula` use it.
+
+    Parameters
+    ----------
+    spec : str
+
+    Returns
+    -------
+    tuple
+
+    Raises
+    ------
+    ValueError
+        A malformed formula.
+    """
     toks, pos = [], 0
     s = spec.strip()
     while pos < len(s):
@@ -1108,7 +1131,7 @@ def parse_ltl(spec: str):
             raise ValueError(f"cannot parse the formula {spec!r} at position {pos}: {s[pos:pos + 10]!r}")
         toks.append(m.group(1))
         pos = m.end()
-    toks = [{"<>": "F", "[]": "G", "&&": "&", "||": "|"}.get(t, t) for t in toks]
+    toks = [{"<>": "F", "[]": "G", "&&": "&", "||": "|", "^": "xor"}.get(t, t) for t in toks]
     i = [0]
 
     def peek():
@@ -1123,9 +1146,9 @@ def parse_ltl(spec: str):
 
     def equiv():
         a = imp()
-        if peek() == "<->":
-            take()
-            return ("<->", a, equiv())
+        if peek() in ("<->", "xor"):
+            op = take()
+            return (op, a, equiv())
         return a
 
     def imp():
@@ -1151,9 +1174,9 @@ def parse_ltl(spec: str):
 
     def until():
         a = unary()
-        if peek() == "U":
-            take()
-            return ("U", a, until())
+        if peek() in ("U", "R", "M"):
+            op = take()
+            return (op, a, until())
         return a
 
     def unary():
@@ -1662,9 +1685,11 @@ def _lemma6_rows(case, convention):
                                                    q, N, tau)
         rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], printed.probability,
                          convention, f"eq {printed.regime} with the printed alpha = {pub['alpha_lemma6']:g}, "
-                         f"precision {pub_prec:g} (e = {printed.threshold:.4g}); the paper rounds up"))
+                         f"precision {pub_prec:g} (e = {printed.threshold:.4g}); the paper rounds up; "
+                         + conditional_note(s, region_name=rname, sup_region=True)))
         rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6), computed alpha and precision", pub["prob_lemma6"],
-                         b.probability, convention, f"eq {b.regime}, alpha = {a.value:.4g}, precision = {prec:.4g}"))
+                         b.probability, convention, f"eq {b.regime}, alpha = {a.value:.4g}, precision = {prec:.4g}; "
+                         + conditional_note(s, region_name=rname, sup_region=True)))
     else:
         rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], b.probability, convention,
                          f"eq {b.regime}, own certificate (kappa_hat = {cert.kappa_hat:.4g}), alpha = {a.value:.4g}, "
@@ -1683,8 +1708,9 @@ def _lemma2_rows(case, convention, prec):
     p, pub = case.params, case.published
     e, eps = float(p["inflation_lemma2"]), float(p["epsilon"])
     if convention == "paper":
-        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e), convention,
-                     f"1 - {eps:g}/{e:g}; eps from the paper's (unsound, E5) design")]
+        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e, 1, "paper"),
+                     convention, f"1 - {eps:g}/{e:g}; eps from the paper's (unsound) design; "
+                     + (conditional_note(case.system) or "unconditional"))]
     co = _cases.sound_certificate(case)
     d = design(case.system, co, p["tau"], eps, mu=p["mu"], theorem="beta")
     q = int(getattr(d, "q", co.q))

@@ -354,3 +354,13 @@ def test_domain_exits_chunks_and_estimate(avoid_case):
     assert ex2.k == int(np.sum(~np.all(small.contains(sim2.samples, 1e-12), axis=1)))
     with pytest.raises(ValueError, match="n_paths"):
         domain_exits(c.system, c.ctl, c.x0, 0, c.N)
+
+
+@pytest.mark.parametrize("spec", ["a R (b xor c)", "(a M b) <-> X c", "!(a U b) -> G (c ^ a)", "F G W & G Z"])
+def test_plain_parser_agrees_with_spot_parser(spec):
+    rng = np.random.default_rng(2)
+    names = ["a", "b", "c", "W", "Z"]
+    atoms = {k: rng.random((200, 6)) < 0.5 for k in names}
+    plain = G.eval_ltlf(G.parse_ltl(spec), atoms)
+    spot_tree = G.formula_tree(spec, [k for k in names if k in spec])
+    assert np.array_equal(plain, G.eval_ltlf(spot_tree, atoms))
