@@ -364,3 +364,26 @@ def test_plain_parser_agrees_with_spot_parser(spec):
     plain = G.eval_ltlf(G.parse_ltl(spec), atoms)
     spot_tree = G.formula_tree(spec, [k for k in names if k in spec])
     assert np.array_equal(plain, G.eval_ltlf(spot_tree, atoms))
+
+
+def test_dashboard_rows_show_eroded_atoms_qth_moment_and_condition():
+    widgets = pytest.importorskip("stochabs_nb.widgets")
+    from stochabs_nb import cases
+    from stochabs_nb.bisimulation import design
+
+    case = cases.dc_motor()
+    cert = cases.sound_certificate(case)
+    d = design(case.system, cert, 0.01, 1.0, mu=0.1, theorem="lyapunov", finite_inputs=True)
+    assert d.feasible
+    labels = {"A": Box([-1, -0.1], [1, 0.1]), "W": case.labels["W"]}
+    p = widgets.Params(epsilon=1.0, tau=0.01, mu=0.1, q=cert.q, theorem="lyapunov", finite_inputs=True,
+                       inflation=2.0, horizon=100)
+    rows = {r["theorem"]: r for r in widgets.guarantee_rows(case.system, cert, d, p, spec='G !"A" & F "W"',
+                                                            labels=labels)}
+    assert "A eroded by 2" in rows["lemma2"]["note"] and "W inflated by 2" in rows["lemma6"]["note"]
+    assert rows["lemma2"]["probability"] == pytest.approx(G.lemma2_probability(1.0, 2.0, d.q))
+    assert rows["lemma2"]["conditional"] == ""                      # linear: global enclosure
+    assert "if the paths stay in D (alpha is a sup over D)" in rows["lemma6"]["note"]
+    html = widgets.render_readouts({"guarantees": list(rows.values()), "target": 0.7})["guarantees"]
+    assert "eroded" in html and "Traceback" not in html
+    assert all("\n" not in r["note"] for r in rows.values())        # one line each
