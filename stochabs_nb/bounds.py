@@ -441,7 +441,7 @@ def _delta_grid(kh, lS, tau):
     hi = 1e4
     if lS > 0:
         hi = min(hi, (kh + 600.0 / tau) / lS)  # keep exp(-(kh - delta lS) tau) finite
-    return np.exp(np.linspace(math.log(1e-4), math.log(max(hi, 2e-4)), 241))
+    return np.exp(np.linspace(math.log(1e-4), math.log(max(hi, 2e-4)), 161))
 
 
 def _interval_kernels(c: np.ndarray, s: np.ndarray, tau: float) -> np.ndarray:

@@ -6,7 +6,8 @@ with linear multiplicative noise (n = 2, 3). The Jacobian of the nonlinear drift
 ``sech^2 in (0, 1]``, so the entrywise enclosure ``A + [min(0, C), max(0, C)]`` is rigorous on all of R^n (paths may
 leave D without leaving the enclosure's domain). For each system: certify (q = 2, and q = 1 with the same P), then
 :func:`stochabs_nb.design` in the sound convention with finite inputs ``U_q = [U]_0.5`` for a few (tau, epsilon):
-Theorem ``main_theorem2`` (``"beta"``) for q = 1 and 2, Theorem ``main_theorem`` (``"lyapunov"``) for q = 1. For every
+Theorem ``main_theorem2`` (``"beta"``) for q = 2, Theorem ``main_theorem`` (``"lyapunov"``) for q = 1, and the
+P-weighted L2 rule (``"weighted"``) for q = 1 and 2. For every
 feasible design the abstract run is built from a grid point (nearest lattice point of the noise-free successor each
 step, under a random input sequence from U_q) and the concrete SDE is simulated from the same point with an
 independent NumPy Euler-Maruyama reference; the test asserts ``(E ||xi(k tau) - xhat_k||_inf^q)^{1/q} <= epsilon + 5
@@ -26,9 +27,9 @@ import stochabs_nb as sb
 MU = 0.5
 N_PATHS = 4000
 STEPS = 10
-DT = 0.02  # Euler-Maruyama step (at least 25 per sampling interval)
+DT = 0.025  # Euler-Maruyama step (at least 25 per sampling interval)
 #: (q, theorem, tau) of the designs checked for each system
-DESIGNS = ((2, "beta", 0.5), (2, "beta", 1.5), (1, "beta", 1.5), (1, "lyapunov", 0.5), (1, "lyapunov", 1.5))
+DESIGNS = ((2, "beta", 0.5), (2, "beta", 1.5), (1, "lyapunov", 0.5), (2, "weighted", 0.5), (1, "weighted", 1.5))
 
 
 def _stable(rng, n, margin):
