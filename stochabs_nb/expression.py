@@ -24,6 +24,7 @@ hold both for the double the code computes with and for the decimal number writt
 Public API
 ----------
 * ``drift_expression(system_or_f, n=None, m=None, check=True) -> DriftExpression`` (raises UnsupportedDrift);
+  ``diffusion_expression(sigma, n, p)`` likewise for a diffusion ``sigma(x) -> (n, p)`` (n*p components);
 * ``DriftExpression(x, u, kind=None)`` / ``.evaluate(x, u, kind=None)`` -> list of n components; ``x``, ``u``
   are sequences of floats, :class:`~stochabs_nb.intervals.Interval`, :class:`~stochabs_nb.intervals.Taylor`
   or ``mpmath.mpf`` (``kind`` = "float" | "interval" | "mp" | "mp-decimal", auto-detected);
@@ -56,9 +57,9 @@ import numpy as np
 from . import intervals as iv
 from .intervals import Interval, Taylor
 
-__all__ = ["UnsupportedDrift", "DriftExpression", "JacobianBounds", "drift_expression", "enclose_drift",
-           "enclose_jacobian", "taylor_coefficients", "apriori_enclosure", "taylor_step", "evaluate_taylor",
-           "as_boxes"]
+__all__ = ["UnsupportedDrift", "DriftExpression", "JacobianBounds", "drift_expression", "diffusion_expression",
+           "enclose_drift", "enclose_jacobian", "taylor_coefficients", "apriori_enclosure", "taylor_step",
+           "evaluate_taylor", "as_boxes"]
 
 
 class UnsupportedDrift(ValueError):
@@ -361,6 +362,14 @@ class _Reader:
     # -- statements --------------------------------------------------------------------------------
     def returned(self, node):
         v = self.expr(node)
+        shape = getattr(self, "shape", None)
+        if shape is not None:  # a diffusion matrix (n, p), flattened row by row
+            rows = v if isinstance(v, _Mat) else None
+            if rows is None and isinstance(v, _Vec) and shape[1] == 1:
+                rows = [[t] for t in v]
+            if rows is None or len(rows) != shape[0] or any(len(r) != shape[1] for r in rows):
+                self.fail(node, f"a return that is not an ({shape[0]}, {shape[1]}) matrix")
+            return [t for r in rows for t in r]
         if isinstance(v, _Mat):
             self.fail(node, "a return of a matrix (the drift must be a flat vector of n components)")
         comps = list(v) if isinstance(v, _Vec) else [v]
@@ -407,20 +416,23 @@ class _Reader:
             return
         self.fail(st, f"a {type(st).__name__} statement")
 
-    def function(self, args, body, is_lambda):
+    def function(self, args, body, is_lambda, nargs: int = 2, shape=None):
         pos = list(getattr(args, "posonlyargs", [])) + list(args.args)
         defaults = list(getattr(self.f, "__defaults__", None) or ())
         kwdefaults = dict(getattr(self.f, "__kwdefaults__", None) or {})
-        if len(pos) - len(defaults) != 2 or args.vararg or args.kwarg \
+        if len(pos) - len(defaults) != nargs or args.vararg or args.kwarg \
                 or any(a.arg not in kwdefaults for a in args.kwonlyargs):
-            raise UnsupportedDrift("The drift must be a function f(x, u) of two arguments (further arguments only "
-                                   "with default values, read as parameters).")
-        for a, d in zip(pos[2:], defaults):
+            sig = "f(x, u) of two arguments" if nargs == 2 else "sigma(x) of one argument"
+            raise UnsupportedDrift(f"The function must be {sig} (further arguments only with default values, "
+                                   "read as parameters).")
+        for a, d in zip(pos[nargs:], defaults):
             self.env[a.arg] = d
         for a in args.kwonlyargs:
             self.env[a.arg] = kwdefaults[a.arg]
-        xname, uname = pos[0].arg, pos[1].arg
-        self.locals = {xname: _Vec(("x", i) for i in range(self.n)), uname: _Vec(("u", j) for j in range(self.m))}
+        self.locals = {pos[0].arg: _Vec(("x", i) for i in range(self.n))}
+        if nargs == 2:
+            self.locals[pos[1].arg] = _Vec(("u", j) for j in range(self.m))
+        self.shape = shape
         if is_lambda:
             return self.returned(body)
         if not body or not isinstance(body[-1], ast.Return) or body[-1].value is None:
@@ -660,6 +672,52 @@ def drift_expression(system_or_f, n: int | None = None, m: int | None = None, ch
     expr = DriftExpression(tuple(comps), n, m, getattr(f, "__qualname__", "f"), reader.nonsmooth)
     if check:
         _self_check(expr, f, system, samples, seed)
+    return expr
+
+
+def diffusion_expression(sigma, n: int, p: int, check: bool = True, samples: int = 24, seed: int = 0,
+                         D=None) -> DriftExpression:
+    """Read a diffusion ``sigma(x) -> (n, p)`` into an expression with ``n * p`` components (row by row).
+
+    Parameters
+    ----------
+    sigma : callable
+        ``sigma(x)`` returning ``np.array([[...], ...])`` of shape ``(n, p)`` (or a length-n vector for p = 1).
+    n, p : int
+    check : bool
+        Compare with ``sigma`` at seeded points of ``D`` (a Box; ``[-1, 1]^n`` when None).
+    samples, seed : int
+    D : Box, optional
+
+    Returns
+    -------
+    DriftExpression
+        With ``m = 0``; component ``i * p + j`` is ``sigma_ij``.
+
+    Raises
+    ------
+    UnsupportedDrift
+        As :func:`drift_expression`.
+    """
+    f = inspect.unwrap(sigma)
+    if not inspect.isfunction(f):
+        raise UnsupportedDrift(f"The diffusion {sigma!r} is not a plain Python function.")
+    n, p = int(n), int(p)
+    args, body, is_lambda = _source_tree(f)
+    reader = _Reader(f, n, 0)
+    comps = reader.function(args, body, is_lambda, nargs=1, shape=(n, p))
+    expr = DriftExpression(tuple(comps), n, 0, getattr(f, "__qualname__", "sigma"), reader.nonsmooth)
+    if check:
+        rng = np.random.default_rng(seed)
+        X = D.sample(samples, rng) if D is not None else rng.uniform(-1, 1, (samples, n))
+        for x in X:
+            want = np.asarray(f(np.array(x)), dtype=float).reshape(-1)
+            with np.errstate(all="ignore"):
+                got = np.array([float(v) for v in expr.evaluate(list(x), [], kind="float")])
+            if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
+                raise UnsupportedDrift(
+                    f"The expression read from the diffusion's source gives {got.tolist()} but sigma gives "
+                    f"{want.tolist()} at x={x.tolist()}.")
     return expr
 
 

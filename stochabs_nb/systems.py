@@ -522,11 +522,13 @@ class NonlinearSystem(System):
             bad += [f"df{i + 1}/dx{j + 1}" for i, j in np.argwhere(~(np.isfinite(enc.lo) & np.isfinite(enc.hi)))]
         if need_u and not np.all(np.isfinite(enc.dfdu)):
             bad += [f"df{i + 1}/du{j + 1}" for i, j in np.argwhere(~np.all(np.isfinite(enc.dfdu), axis=0))]
+        if self.sigmas is None and self._Z is None and self._diffusion_Z()[0] is None:
+            bad.append(f"Z ({self._diffusion_Z()[1]})")
         if bad:
             raise ValueError(
-                f"enclosure='global' refused: the Jacobian is unbounded on R^n x U ({', '.join(bad)} have no finite "
-                "enclosure there). Use enclosure='D' (constants on D; guarantees hold while paths stay in D), or give "
-                "jacobian_bounds / L_u valid on R^n x U if you can prove them.")
+                f"enclosure='global' refused: the constants are unbounded on R^n x U (no finite enclosure of "
+                f"{', '.join(bad)} there). Use enclosure='D' (constants on D; guarantees hold while paths stay in D), "
+                "or give jacobian_bounds / L_u / Z valid on R^n x U if you can prove them.")
 
     def _u_sample(self):
         if isinstance(self.U, FiniteSet):
@@ -771,9 +773,55 @@ class NonlinearSystem(System):
         return self._cache["L_u"][0]
 
     @property
+    def Z(self) -> float:
+        """Lipschitz constant of sigma in the inf-norm over D (R^n for a global enclosure): exact for a linear
+        diffusion; for a diffusion callable ``max_i sum_j sum_k max |d sigma_ij / d x_k|`` by interval
+        arithmetic on its expression (rigorous).
+
+        Raises
+        ------
+        ValueError
+            A diffusion callable that cannot be read or whose derivative is unbounded (give ``Z=``).
+        """
+        if self._Z is not None or self.sigmas is not None:
+            return System.Z.fget(self)
+        z, why = self._diffusion_Z()
+        if z is None:
+            raise ValueError(f"Z (the Lipschitz constant of sigma) is not available for {self.name!r}: {why} "
+                             "Give Z=... (a bound you can prove) or a linear diffusion sigmas=[...].")
+        return z
+
+    def _diffusion_Z(self):
+        if "Z" not in self._cache:
+            from .expression import UnsupportedDrift, diffusion_expression, enclose_jacobian
+            from .intervals import IntervalDomainError
+
+            try:
+                e = diffusion_expression(self.diffusion, self.n, self.p, D=self.D.bounding_box())
+                X, _ = self._enclosure_boxes()
+                jb = enclose_jacobian(e, X, None)
+                mag = np.maximum(np.abs(jb.dfdx.lo), np.abs(jb.dfdx.hi)).reshape(self.n, self.p, self.n)
+                z = float(np.max(np.sum(mag, axis=(1, 2))))
+                if not np.isfinite(z):
+                    where = "R^n" if self.enclosure == "global" else "D"
+                    self._cache["Z"] = (None, f"the derivative of sigma is unbounded on {where}.")
+                else:
+                    self._cache["Z"] = (z, "")
+            except (UnsupportedDrift, IntervalDomainError) as exc:
+                self._cache["Z"] = (None, f"the diffusion cannot be enclosed ({exc}).")
+        return self._cache["Z"]
+
+    def _z_provenance(self) -> str:
+        if self._Z is not None:
+            return "user-supplied"
+        if self.sigmas is not None:
+            return "exact"
+        return "interval" if self._diffusion_Z()[0] is not None else "unavailable"
+
+    @property
     def provenance(self) -> dict:
         """``{"jacobian", "L_x", "L_u", "Z"} -> "user-supplied" | "interval" | "exact" | "estimate" |
-        "unavailable"`` (``"unavailable"``: Z of a general diffusion callable, not computed)."""
+        "unavailable"`` (``"unavailable"``: Z of a diffusion callable that cannot be read)."""
         jac = self.jacobian_enclosure().source
         self.L_u  # noqa: B018 - fills the cache
         return {"jacobian": jac,

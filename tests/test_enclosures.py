@@ -425,3 +425,36 @@ def test_vector_forms_and_default_parameters_are_read():
     assert np.all(jb.dfdu.lo <= _B3) and np.all(_B3 <= jb.dfdu.hi) and np.all(jb.dfdu.width() < 1e-12)
     # tight: within 0.02 of the sampled range in every entry
     assert np.all(jb.dfdx.width() <= Js.max(0) - Js.min(0) + 0.02)
+
+
+def _f_plain(x, u):
+    return np.array([-x[0] + u[0], -x[1]])
+
+
+def _sigma_nl(x):
+    return np.array([[0.1 * np.sin(x[0]), 0.0], [0.05 * x[1], 0.2 * np.tanh(x[0] + x[1])]])
+
+
+def _sigma_quad(x):
+    return np.array([[0.1 * x[0] ** 2], [0.0]])
+
+
+def test_diffusion_lipschitz_constant_is_rigorous():
+    s = NonlinearSystem(_f_plain, 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]], diffusion=_sigma_nl)
+    assert s.provenance["Z"] == "interval" and s.rigorous_constants["Z"]
+    # sup over D of max_i sum_{j,k} |d sigma_ij / d x_k| = 0.05 + 0.2 + 0.2 (at x1 = -x0)
+    assert 0.45 <= s.Z < 0.45 + 1e-12
+    rng = np.random.default_rng(13)
+    X, Y = rng.uniform(-1, 1, (3000, 2)), rng.uniform(-1, 1, (3000, 2))
+    ratio = [np.max(np.sum(np.abs(_sigma_nl(x) - _sigma_nl(y)), axis=1)) / np.max(np.abs(x - y)) for x, y in zip(X, Y)]
+    assert max(ratio) <= s.Z and max(ratio) > 0.3
+    q = NonlinearSystem(_f_plain, 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]], diffusion=_sigma_quad)
+    assert q.Z == pytest.approx(0.2, abs=1e-12) and q.Z >= 0.2
+    with pytest.raises(ValueError, match="Z \\(the derivative of sigma is unbounded"):
+        NonlinearSystem(_f_plain, 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]], diffusion=_sigma_quad, enclosure="global")
+    g = NonlinearSystem(_f_plain, 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]], diffusion=_sigma_nl, enclosure="global")
+    assert 0.45 <= g.Z < 0.45 + 1e-12 and g.provenance["Z"] == "interval"
+    h = NonlinearSystem(_f_plain, 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]], diffusion=lambda x, k=_sigma_nl: k(x))
+    assert h.provenance["Z"] == "unavailable"
+    with pytest.raises(ValueError, match="Give Z="):
+        h.Z  # noqa: B018
