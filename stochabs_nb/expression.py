@@ -922,6 +922,24 @@ def evaluate_taylor(expr: DriftExpression, x_series: Sequence, u) -> list:
     Returns
     -------
     list of Taylor
+
+    Examples
+    --------
+    The second Runge-Kutta stage ``k2 = f(x0 + h k1, u)`` as a series in the step ``h`` (pendulum):
+
+    >>> from stochabs_nb.cases import pendulum
+    >>> from stochabs_nb.intervals import Interval, Taylor
+    >>> expr = drift_expression(pendulum().system)
+    >>> h = Taylor.variable(Interval(0.0), 2)                     # the step, around h = 0
+    >>> xs = [Taylor.constant(Interval(v), 2) for v in (0.3, 0.2)]
+    >>> k1 = evaluate_taylor(expr, xs, [Interval(0.5)])           # f(x0, u): constant in h
+    >>> k2 = evaluate_taylor(expr, [x + h * k for x, k in zip(xs, k1)], [Interval(0.5)])
+    >>> float(k2[1].c[1].mid())  # d/dh f_2(x0 + h k1, u) at h = 0
+    6.673512...
+
+    ``k2[i].c[j]`` encloses ``(1/j!) d^j/dh^j k2_i`` at ``h = 0`` (for every point of the input boxes). For a
+    bound over ``h in [0, H]`` seed ``h`` around an interval centre or use the coefficient on a box of
+    states (Taylor's theorem needs the next coefficient over the whole step, as in :func:`taylor_step`).
     """
     order = max((s.order for s in list(x_series) + list(u) if isinstance(s, Taylor)), default=0)
     xs = [s if isinstance(s, Taylor) else Taylor.constant(s, order) for s in x_series]

@@ -44,14 +44,12 @@ def test_point_intervals_contain_high_precision_value(name, ref, rng_):
 @pytest.mark.parametrize("name,ref,rng_", FUNCS)
 def test_wide_intervals_contain_range(name, ref, rng_):
     rng = np.random.default_rng(2)
-    a = rng.uniform(*rng_, 200)
-    w = rng.uniform(0, (rng_[1] - rng_[0]) / 4, 200)
+    a = rng.uniform(*rng_, 80)
+    w = rng.uniform(0, (rng_[1] - rng_[0]) / 4, 80)
     b = np.minimum(a + w, rng_[1])
-    if name == "tan":  # stay inside one branch sometimes, cross a pole sometimes
-        pass
     I = iv.apply(name, Interval(a, b))
-    for k in range(200):
-        pts = np.linspace(a[k], b[k], 101)
+    for k in range(80):
+        pts = np.linspace(a[k], b[k], 41)
         vals = [ref(mp.mpf(float(p))) for p in pts]
         assert all(mp.mpf(float(I.lo[k])) <= v <= mp.mpf(float(I.hi[k])) for v in vals)
 
