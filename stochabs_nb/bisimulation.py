@@ -23,7 +23,7 @@ quantisation ``mu``,
 
 It returns the largest admissible ``eta``, which inequality binds, the epsilon lower bound, the state
 and input counts and the memory the abstraction would take.  All K-infinity functions of the quadratic
-certificate are linear, so every condition is solved in closed form (a call costs about a millisecond
+certificate are linear, so every condition is solved in closed form (a call costs a few milliseconds
 once the moment bound for ``tau`` is cached on the certificate).
 
 Conventions: ``"paper"`` uses the formulas as printed (``h^{1/q}`` with ``h`` from the chosen
@@ -44,7 +44,7 @@ import numpy as np
 
 from .bounds import moment_bound, default_method
 from .certificates import Certificate, check_convention
-from .grid import axis_range, count_points, GRID_TOL, index_dtype
+from .grid import count_points, GRID_TOL, index_dtype
 from .sets import FiniteSet, as_set
 from .systems import System
 
