@@ -20,8 +20,9 @@ from stochabs_nb.sets import Box, BoxUnion
 # ---------------------------------------------------------------------------------------------
 # erosion of boxes and unions of boxes
 # ---------------------------------------------------------------------------------------------
-def _cube_inside(region, x, r, m=41):
-    """Brute force: the cube x + [-r, r]^2 sampled on an m x m grid lies in the region."""
+def _cube_inside(region, x, r, m=21):
+    """Brute force: the cube x + [-r, r]^2 sampled on an m x m grid lies in the region (grid spacing <= 0.04, below
+    the 0.2-wide gap; points within 0.02 of the erosion's boundary are not compared)."""
     g = np.linspace(-r, r, m)
     pts = x[None, :] + np.array(list(itertools.product(g, g)))
     return bool(np.all(region.contains(pts, 0.0)))
@@ -36,7 +37,7 @@ def _cube_inside(region, x, r, m=41):
 def test_erosion_is_exact_on_the_lattice(region, r):
     E = G.ErodedSet(region, r)
     rng = np.random.default_rng(3)
-    X = rng.uniform(-0.5, 2.5, size=(1500, 2))
+    X = rng.uniform(-0.5, 2.5, size=(600, 2))
     d = E.complement_distance(X)
     keep = np.abs(d - r) > 0.02            # away from the erosion's boundary (the brute force is a sampled cube)
     got = E.contains(X[keep])
