@@ -744,6 +744,9 @@ def _self_check(expr, f, system, samples, seed):
                 got = np.array([float(v) for v in expr.evaluate(list(x), list(uu), kind="float")])
         except Exception as exc:  # noqa: BLE001
             raise UnsupportedDrift(f"Evaluating the drift's expression at x={x.tolist()} failed: {exc!r}") from exc
+        if not np.all(np.isfinite(want)):
+            raise UnsupportedDrift(f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): the drift "
+                                   "must be defined on all of D x U for an enclosure over it.")
         if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
             raise UnsupportedDrift(
                 f"The expression read from the drift's source gives {got.tolist()} but f gives {want.tolist()} at "

@@ -63,6 +63,9 @@ class JacobianEnclosure(tuple):
         self.source, self.scope, self.message, self.dfdu = source, scope, message, dfdu
         return self
 
+    def __reduce__(self):
+        return (JacobianEnclosure, (self[0], self[1], self[2], self.source, self.scope, self.message, self.dfdu))
+
     @property
     def lo(self):
         return self[0]
@@ -516,7 +519,7 @@ class NonlinearSystem(System):
                 "enclosure='D'.")
         enc = self._interval_enclosure()
         if enc is None:
-            raise ValueError(f"enclosure='global' refused: {self._expression()[1]}. Use enclosure='D'.")
+            raise ValueError(f"enclosure='global' refused: {self._cache.get('enc_error', '')}. Use enclosure='D'.")
         bad = []
         if self.jacobian_bounds is None and not np.all(np.isfinite(enc.lo) & np.isfinite(enc.hi)):
             bad += [f"df{i + 1}/dx{j + 1}" for i, j in np.argwhere(~(np.isfinite(enc.lo) & np.isfinite(enc.hi)))]
@@ -657,7 +660,7 @@ class NonlinearSystem(System):
                     jb = enclose_jacobian(expr, X, U, max_boxes=max_boxes)
                 except IntervalDomainError as exc:
                     self._cache[key] = None
-                    self._cache["expr"] = (None, f"interval evaluation over D x U failed: {exc}")
+                    self._cache["enc_error"] = f"interval evaluation over D x U failed: {exc}"
                     return None
                 where = "R^n x U" if self.enclosure == "global" else "D x U"
                 lo, hi = np.array(jb.dfdx.lo), np.array(jb.dfdx.hi)
@@ -705,14 +708,16 @@ class NonlinearSystem(System):
             if enc is not None:
                 return enc
             if method == "interval":
-                raise ValueError(f"No interval enclosure for {self.name!r}: {self._expression()[1]}")
+                raise ValueError(f"No interval enclosure for {self.name!r}: "
+                                 f"{self._expression()[1] or self._cache.get('enc_error', '')}")
         key = ("jenc", samples)
         if key not in self._cache:
             X, Uv = self._samples(samples)
             Js = np.array([self.jacobian(x, Uv[i % len(Uv)]) for i, x in enumerate(X)])
             lo, hi = Js.min(0), Js.max(0)
             pad = 0.01 * (hi - lo)
-            why = self._expression()[1] if method == "auto" else "method='sampled' was asked for."
+            why = (self._expression()[1] or self._cache.get("enc_error", "")) if method == "auto" \
+                else "method='sampled' was asked for."
             msg = (f"Jacobian enclosure is an estimate (min/max over {len(X)} sampled points of D x U, widened by "
                    f"1 %), not rigorous: a narrow extreme can be missed. Reason: {why}")
             self._cache[key] = JacobianEnclosure(lo - pad, hi + pad, False, "estimate", "D", msg)
