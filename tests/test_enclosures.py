@@ -456,3 +456,12 @@ def test_diffusion_lipschitz_constant_is_rigorous():
     assert h.provenance["Z"] == "unavailable"
     with pytest.raises(ValueError, match="Give Z="):
         h.Z  # noqa: B018
+
+
+def test_lambda_drift_inside_a_call_is_read():
+    s = NonlinearSystem(lambda x, u: np.array([x[1], -np.sin(x[0]) + u[0]]), 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]],
+                        sigmas=[0.01 * np.eye(2)])
+    enc = s.jacobian_enclosure()
+    assert enc.source == "interval"
+    assert enc.lo[1, 0] == pytest.approx(-1.0, abs=1e-12) and enc.hi[1, 0] == pytest.approx(-math.cos(1.0), abs=1e-12)
+    assert enc.lo[1, 1] == 0.0 and enc.hi[1, 1] == 0.0 and enc.lo[0, 1] == 1.0 and enc.hi[0, 1] == 1.0
