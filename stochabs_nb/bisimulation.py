@@ -781,6 +781,8 @@ def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: st
     covered = _inputs_covered(system, ctx.finite_inputs, mu)
     scope = _enclosure_scope(system)
     rigorous = bool(getattr(cert, "rigorous_enclosure", True))
+    provenance = getattr(system, "provenance", {}) or {}
+    estimated = sorted(k for k, v in provenance.items() if v == "estimate")
     if eta_eval is None:
         conditions = conds(0.0)
         feasible = False
@@ -833,10 +835,14 @@ def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: st
                 "<= eps (and the first moment).")
     if method == "given":
         msg += " It rests on the given h."
-    certified = bool(sound and feasible and rigorous)
+    certified = bool(sound and feasible and rigorous and not estimated)
     if sound and not rigorous:
         msg = "Estimate (not certified): " + msg + (" The Jacobian enclosure is not rigorous (sampled): the "
                                                      "certificate, and so this design, is an estimate.")
+    elif sound and estimated:
+        msg = "Estimate (not certified): " + msg + (f" {', '.join(estimated)} of the system "
+                                                     f"{'is an estimate' if len(estimated) == 1 else 'are estimates'} "
+                                                     "(the drift could not be enclosed; docs/enclosures.md).")
     return Design(feasible=feasible, theorem=rule, theorem_label=label, convention=convention, tau=tau,
                   epsilon=epsilon, mu=mu, mu_cond=mu_cond, q=q, h=hval, h_method=method,
                   h_moment=m, eps_lower_bound=eps_lb, eta_max=float(max(eta_max, 0.0)), eta=float(eta_out),

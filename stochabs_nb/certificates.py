@@ -574,8 +574,11 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         P = P / np.linalg.eigvalsh(P)[0]  # normalise lambda_min(P) = 1 (V's scale is immaterial)
         valid = True
     if not rigorous:
-        msg = (msg + " " if msg else "") + ("The Jacobian enclosure was sampled, not rigorous: give jacobian_bounds "
-                                            "for a rigorous certificate.")
+        why = getattr(system.jacobian_enclosure(), "message", "") if not system.is_linear else ""
+        msg = (msg + " " if msg else "") + ("Estimate: the Jacobian enclosure was sampled, not rigorous"
+                                            + (f" ({why})" if why else "") + "; give jacobian_bounds, or a drift the "
+                                            "interval arithmetic can read, for a rigorous certificate "
+                                            "(docs/enclosures.md).")
     cert = Certificate(q=q, P=P, kappa_hat=float(k), V_scale=V_scale, valid=bool(valid), source=source,
                        claimed=claimed, rigorous_enclosure=rigorous, n=n, L_u=float(system.L_u),
                        widths_D=np.array(system.D.bounding_box().widths), system_fingerprint=system.fingerprint(),
