@@ -97,6 +97,10 @@ def test_item1_contraction_keeps_constant_drift(offset_case):
     worst_P = max(float(np.trace(cert.P @ covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1]))
                   for u in (-0.2, 0.2) for x in sb.Box([-2, -2], [2, 2]).vertices())
     assert hP.value >= worst_P
+    # max_i E e_i^2 <= E||e||_inf^2: an exact lower bound on what h must cover, at every vertex and input
+    low = max(float(np.max(np.diag(covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1])))
+              for u in (-0.2, 0.2) for x in sb.Box([-2, -2], [2, 2]).vertices())
+    assert h.value >= low and low > 0.0249  # 0.1405 at x = (2, 2), u = 0.2: the old h is refuted exactly
     assert h.value > 0.0249 * 5  # the old bound dropped f(0, 0)
     assert hq.value <= h.value * (1 + 1e-12)  # fewer inputs, smaller bound
     # Monte Carlo at the worst vertex / input (and one more vertex): inf-norm second moment

@@ -29,7 +29,8 @@ N_PATHS = 4000
 STEPS = 10
 DT = 0.025  # Euler-Maruyama step (at least 25 per sampling interval)
 #: (q, theorem, tau) of the designs checked for each system
-DESIGNS = ((2, "beta", 0.5), (2, "beta", 1.5), (1, "lyapunov", 0.5), (2, "weighted", 0.5), (1, "weighted", 1.5))
+DESIGNS = ((2, "beta", 0.5), (2, "beta", 1.5), (2, "beta", 3.0), (1, "lyapunov", 0.5), (2, "weighted", 0.5),
+           (1, "weighted", 1.5))
 
 
 def _stable(rng, n, margin):
