@@ -1584,6 +1584,67 @@ def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Op
 # ================================================================================================
 # adapters and case tables
 # ================================================================================================
+_PRECISION_RULES = ("lyapunov", "beta", "weighted")
+
+
+def _design_rule_name(design) -> str:
+    """The rule a design rests on: ``design.theorem``, or for ``"auto"`` the rule named in ``binding``."""
+    theorem = str(getattr(design, "theorem", "beta") or "beta")
+    if theorem == "auto":
+        head = str(getattr(design, "binding", "") or "").split(":", 1)[0].strip()
+        return head if head in _PRECISION_RULES else "auto"
+    return theorem
+
+
+def _design_precision(cert, k, design, convention: str):
+    """``(precision, rule)`` of the noise-free abstraction for :func:`lemma6_from_objects` (see there)."""
+    from .bisimulation import noise_free_precision
+
+    eta, tau, qc = float(design.eta), float(design.tau), int(cert.q)
+    rule = _design_rule_name(design)
+    if convention == "paper":  # as before: eq bisim_cond200 for "beta", else (or without solution) bisim_cond0
+        if rule == "beta":
+            try:
+                return precision_bisim_cond200(eta, k.beta_coef, k.kappa, tau, qc, 0.0, convention), "beta"
+            except ValueError:
+                pass
+        return (precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc),
+                "lyapunov")
+
+    def one(r):
+        if r == "beta":  # eq bisim_cond200 with the finite-input constants this function uses
+            return precision_bisim_cond200(eta, k.beta_coef, k.kappa, tau, qc, 0.0, convention)
+        if r == "lyapunov":
+            noise_free_precision(cert, tau, eta, theorem="lyapunov", convention=convention, finite_inputs=True)
+            return precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc)
+        return noise_free_precision(cert, tau, eta, theorem="weighted", convention=convention, finite_inputs=True)
+
+    reasons = []
+    if rule in _PRECISION_RULES:
+        try:
+            v = float(one(rule))
+            if math.isfinite(v):
+                return v, rule
+            reasons.append(f"{rule}: no finite precision")
+        except ValueError as exc:
+            reasons.append(f"{rule}: {str(exc).splitlines()[0]}")
+    best = None
+    for r in _PRECISION_RULES:
+        if r == rule:
+            continue
+        try:
+            v = float(one(r))
+        except ValueError as exc:
+            reasons.append(f"{r}: {str(exc).splitlines()[0]}")
+            continue
+        if math.isfinite(v) and (best is None or v < best[0]):
+            best = (v, r)
+    if best is None:
+        raise ValueError(f"No noise-free rule gives a precision of the abstraction at tau = {tau:g}, eta = {eta:g} "
+                         f"({'; '.join(reasons)}); use a larger tau or a smaller eta.")
+    return best
+
+
 def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=None,
                         convention: str = "sound", *, spec: str = "phi", labels=None,
                         region_name: Optional[str] = None, exit_estimate=None) -> dict:
@@ -1599,10 +1660,35 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
 
     Uses ``cert.constants(convention)`` (``alpha_lo``, ``alpha_hi``, ``kappa``, ``beta_coef``,
     ``gamma_hat``), ``cert.P``, ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``/``design.theorem``
-    (the precision of ``Sigma-bar`` vs ``S_q`` from eq `bisim_cond200` for ``theorem="beta"``, else -- or when
-    that has no solution -- from eqs `bisim_cond10`/`bisim_cond0`).  In the sound convention and
-    ``q = 1`` the ``q = 2`` form of the same ``P`` is used (``V = 1/2 d^T P d``, ``alpha_lo =
-    lambda_min(P)/2``, ``kappa = kappa_hat``), NOTES E7.
+    for the precision of ``Sigma-bar`` vs ``S_q`` (the noise-free rule of the design's theorem,
+    :func:`stochabs_nb.bisimulation.noise_free_precision` with ``mu = 0``):
+
+    * ``"beta"``: eq `bisim_cond200` (Corollary `theorem10`);
+    * ``"weighted"``: the P-weighted L2 rule with ``h = 0``, ``c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau/2})``
+      (sound convention; docs/sound_theorems.md);
+    * ``"lyapunov"``: eqs `bisim_cond10`/`bisim_cond0` (Corollary `theorem1`);
+    * ``"auto"``: :func:`~stochabs_nb.bisimulation.design` returns the rule it chose in ``design.theorem``
+      (``binding`` is prefixed by it); a design object that still says ``"auto"`` takes the rule named in
+      ``binding``, else the smallest precision of the rules that apply.
+
+    Where the design's rule has no solution at this ``tau`` (eq `bisim_cond200` with a contraction factor
+    ``>= 1``) or does not apply (Corollary `theorem1` with ``q = 2`` in the sound convention: its ``gamma_hat``
+    holds on D only), the smallest precision of the other rules that apply is used and ``precision_rule`` says
+    which (the paper convention keeps its former fallback, eqs `bisim_cond10`/`bisim_cond0`).  A precision of
+    any sound rule bounds the same relation (the abstraction depends on ``(tau, eta)`` only), so the choice is
+    sound.  In the sound convention and ``q = 1`` the ``q = 2`` form of the same ``P`` is used (``V = 1/2 d^T P d``,
+    ``alpha_lo = lambda_min(P)/2``, ``kappa = kappa_hat``) for ``alpha`` and the rate.
+
+    Returns
+    -------
+    dict
+        ``alpha`` (:class:`AlphaBound`), ``precision``, ``precision_rule`` (the rule that gave it), ``bound``,
+        ``q``, ``alpha_lo``, ``kappa``, ``valid``, ``conditional`` and ``statement``.
+
+    Raises
+    ------
+    ValueError
+        An unknown convention, or no rule gives a precision at this ``(tau, eta)``.
     """
     check_convention(convention)
     k = cert.constants(convention=convention, finite_inputs=True)
@@ -1613,21 +1699,14 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
         q, V_scale = 2, "lemma"
         alpha_lo, kappa = float(np.min(np.linalg.eigvalsh(P))) / 2.0, float(cert.kappa_hat)
     a = lemma6_alpha(system.sigmas, P, region, q, V_scale, convention)
-    theorem = getattr(design, "theorem", "beta")
-    try:
-        if theorem != "beta":
-            raise ValueError
-        prec = precision_bisim_cond200(design.eta, k.beta_coef, k.kappa, design.tau, int(cert.q), 0.0, convention)
-    except ValueError:  # eq bisim_cond200 has no solution at this tau: Corollary theorem1 instead
-        prec = precision_bisim_cond0(design.eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, design.tau, 0.0,
-                                     convention, int(cert.q))
+    prec, prec_rule = _design_precision(cert, k, design, convention)
     b = lemma6_probability_for_inflation(inflation, prec, a.value, kappa, alpha_lo, q, N, design.tau)
     rname = region_name or ("D" if region is system.D else "the region")
     cond = conditional_note(system, region_name=rname, sup_region=True, exit_estimate=exit_estimate)
     if rname != "D" and enclosure_scope(system) != "global":
         cond = cond.replace(f"stay in {rname} (", f"stay in {rname} and in D (", 1)
-    return {"alpha": a, "precision": prec, "bound": b, "q": q, "alpha_lo": alpha_lo, "kappa": kappa,
-            "valid": bool(getattr(cert, "valid", True)), "conditional": cond,
+    return {"alpha": a, "precision": prec, "precision_rule": prec_rule, "bound": b, "q": q, "alpha_lo": alpha_lo,
+            "kappa": kappa, "valid": bool(getattr(cert, "valid", True)), "conditional": cond,
             "statement": guarantee_statement(spec, inflation, b.probability, "lemma6", N, design.tau, convention,
                                              labels=labels, condition=cond)}
 

@@ -397,8 +397,13 @@ def test_lemma6_adapter_matches_plain_numbers():
     k = cert.constants(convention="sound", finite_inputs=True)
     with pytest.raises(ValueError, match="no precision"):   # tau = 0.01 < ln(beta_coef)/kappa: Thm main_theorem2 fails
         G.precision_bisim_cond200(0.01, k.beta_coef, k.kappa, 0.01, 1)
-    prec = G.precision_bisim_cond0(0.01, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, 0.01)
+    # the fallback is the smallest precision of the rules that apply: Corollary theorem1 (eqs bisim_cond10/0) and
+    # the P-weighted rule with h = 0, c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau / 2}), written out here
+    prec_l = G.precision_bisim_cond0(0.01, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, 0.01)
+    prec_w = _weighted_precision(P, cert.kappa_hat, 0.01, 0.01)
+    prec = min(prec_l, prec_w)
     assert out["precision"] == pytest.approx(prec)
+    assert out["precision_rule"] == ("weighted" if prec_w < prec_l else "lyapunov")
     lam = np.linalg.eigvalsh(P)[0] / 2 * (1.0 - prec) ** 2
     assert out["bound"].probability == pytest.approx(np.exp(-alpha * 1.0 / (2 * lam)))
     assert "with probability at least" in out["statement"]
@@ -420,3 +425,97 @@ def test_quoted_propositions_parse_like_spot():
     T = np.array([[[4.7, 0.0]] * 5, [[0.0, 0.0]] * 5])
     assert G.formula_satisfied('F G "W" & G Z', c.labels, T).tolist() == [True, False]
     assert G.parse_ltl('F G "W"') == G.parse_ltl("F G W")
+
+
+# ---------------------------------------------------------------------------------------------
+# lemma6_from_objects: the precision of the noise-free abstraction follows the design's rule
+# ---------------------------------------------------------------------------------------------
+def _weighted_precision(P, kappa_hat, tau, eta):
+    """The P-weighted rule with h = 0 (docs/sound_theorems.md), from P alone: vmax = max over the 2^n sign vectors
+    of s^T P s, c_inf = sqrt(max_i (P^-1)_ii)."""
+    P = np.asarray(P, dtype=float)
+    n = P.shape[0]
+    vmax = max(float(np.array(s) @ P @ np.array(s)) for s in itertools.product((-1.0, 1.0), repeat=n))
+    c_inf = math.sqrt(float(np.max(np.diag(np.linalg.inv(P)))))
+    return c_inf * math.sqrt(vmax) * eta / (1.0 - math.exp(-kappa_hat * tau / 2.0))
+
+
+@pytest.fixture(scope="module")
+def lin2():
+    from stochabs_nb import Box, LinearSystem
+    from stochabs_nb.certificates import certify
+
+    A = np.array([[-1.0, 0.6], [-0.4, -1.5]])
+    B = np.array([[0.0], [1.0]])
+    s = LinearSystem(A, B, [0.1 * np.eye(2)], U=Box([-1.0], [1.0]), D=Box([-2.0, -2.0], [2.0, 2.0]), name="lin2")
+    return s, certify(s, 2, finite_inputs=True)
+
+
+def test_lemma6_precision_follows_weighted_and_auto_designs(lin2):
+    from types import SimpleNamespace
+
+    from stochabs_nb.bisimulation import design
+
+    s, cert = lin2
+    tau, r, N = 1.0, 1.0, 10
+    k = cert.constants(convention="sound", finite_inputs=True)
+    ref = {}
+    for th in ("beta", "weighted", "auto"):
+        d = design(s, cert, tau, 0.5, mu=0.5, theorem=th, finite_inputs=True)
+        assert d.feasible
+        out = G.lemma6_from_objects(s, cert, d, r, N)
+        ref["weighted"] = _weighted_precision(cert.P, cert.kappa_hat, tau, d.eta)
+        ref["beta"] = d.eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau)))   # eq bisim_cond200, q = 2
+        rule = d.theorem if th == "auto" else th
+        assert out["precision_rule"] == rule
+        assert out["precision"] == pytest.approx(ref[rule], rel=1e-12)
+        assert 0.0 <= out["bound"].probability <= 1.0
+    eta = 0.05
+    ref_w, ref_b = (_weighted_precision(cert.P, cert.kappa_hat, tau, eta),
+                    eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau))))
+    # a design object that still says "auto" takes the rule named in its binding
+    des = SimpleNamespace(eta=eta, tau=tau, epsilon=0.5, theorem="auto", binding="weighted: weighted_step")
+    out = G.lemma6_from_objects(s, cert, des, r, N)
+    assert out["precision_rule"] == "weighted" and out["precision"] == pytest.approx(ref_w, rel=1e-12)
+    # Corollary theorem1 with q = 2 is refused in the sound convention: the smallest of the rules that apply
+    des = SimpleNamespace(eta=eta, tau=tau, epsilon=0.5, theorem="lyapunov", binding="bisim_cond")
+    out = G.lemma6_from_objects(s, cert, des, r, N)
+    assert out["precision_rule"] in ("beta", "weighted")
+    assert out["precision"] == pytest.approx(min(ref_w, ref_b), rel=1e-12)
+    # the paper convention keeps its rule: eqs bisim_cond10/bisim_cond0 for a non-"beta" design
+    kp = cert.constants(convention="paper", finite_inputs=True)
+    out = G.lemma6_from_objects(s, cert, des, 50.0, N, convention="paper")
+    assert out["precision"] == pytest.approx(
+        G.precision_bisim_cond0(eta, kp.gamma_hat, kp.alpha_lo, kp.alpha_hi, kp.kappa, tau, 0.0, "paper", 2))
+
+
+def test_weighted_noise_free_precision_holds_on_nearest_successor_runs(lin2):
+    """The precision lemma6_from_objects uses for a weighted design bounds ||x(k tau) - x_q(k)||_inf of the
+    noise-free system against its nearest-successor abstract run (exact flow by the matrix exponential,
+    seeded random inputs of U_q and initial states)."""
+    from scipy.linalg import expm
+
+    from stochabs_nb.bisimulation import design
+
+    s, cert = lin2
+    tau = 1.0
+    d = design(s, cert, tau, 0.5, mu=0.5, theorem="weighted", finite_inputs=True)
+    prec = G.lemma6_from_objects(s, cert, d, 1.0, 10)["precision"]
+    eta = d.eta
+    A, B = np.asarray(s.A, dtype=float), np.asarray(s.B, dtype=float)
+    M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * tau)        # x(tau) = Ad x + Bd u for constant u
+    Ad, Bd = M[:2, :2], M[:2, 2:]
+    lo = np.array([-2.0, -2.0])
+    snap = lambda x: lo + eta * np.round((x - lo) / eta)           # noqa: E731 (nearest point of the eta-lattice)
+    rng = np.random.default_rng(20261216)
+    worst = 0.0
+    for _ in range(200):
+        x = rng.uniform(-1.5, 1.5, size=2)
+        xq = snap(x)
+        for _k in range(30):
+            u = rng.choice([-1.0, -0.5, 0.0, 0.5, 1.0], size=1)
+            x = Ad @ x + Bd @ u
+            xq = snap(Ad @ xq + Bd @ u)
+            worst = max(worst, float(np.max(np.abs(x - xq))))
+    assert worst <= prec
+    assert worst > eta / 4        # the check is not vacuous: the deviation is of the order of the quantisation
