@@ -239,7 +239,7 @@ def _exact_linear(system, tau, weight=None, inputs=None, P=None):
     Q = 0.5 * (Q + Q.T)
     Dv = _domain_vertices(system.D)
     if inputs is not None:
-        Uv = np.atleast_2d(np.asarray(inputs, float)).reshape(-1, m)
+        Uv = np.asarray(inputs, float)  # (k, m), normalised by moment_bound
     else:
         Uv = system.U.points if isinstance(system.U, FiniteSet) else system.U.vertices()
     Z = np.array([np.concatenate([x, u]) for x in Dv for u in Uv])
@@ -321,7 +321,7 @@ _FP_SLACK = 1e-12  # relative allowance for the floating-point evaluation of f i
 
 
 def _boxes(S):
-    """The boxes of a Box or BoxUnion (a FiniteSet has none)."""
+    """The boxes of a BoxUnion, or ``(S,)`` for a single Box."""
     return tuple(getattr(S, "boxes", (S,)))
 
 
