@@ -40,7 +40,13 @@ __all__ = [
 THEOREMS = {
     "lyapunov": "Thm main_theorem (Lyapunov V; eqs bisim_cond1, bisim_cond)",
     "beta": "Thm main_theorem2 (beta, gamma; eq bisim_cond2)",
+    "weighted": "P-weighted L2 rule (sound, finite inputs; docs/sound_theorems.md)",
+    "auto": "auto (the applicable rule with the largest eta)",
 }
+#: the single rules (``"auto"`` chooses among them); short names for tables and plots
+RULES = ("lyapunov", "beta", "weighted")
+_SHORT = {"lyapunov": "Thm main_theorem", "beta": "Thm main_theorem2", "weighted": "P-weighted L2",
+          "auto": "auto (smallest)"}
 CONVENTIONS = ("sound", "paper")
 #: names of the read-out widgets (``Dashboard.readouts[name]``; also attributes ``Dashboard.<name>_out``)
 READOUT_NAMES = ("status", "h", "eps_lb", "conditions", "eta", "sizes", "guarantees")
@@ -69,8 +75,10 @@ class Params:
         Input quantisation ``mu`` (the input set is ``[U]_mu``).
     q : int
         Moment order ``q`` of the delta-ISS-M_q property (1 or 2).
-    theorem : {"lyapunov", "beta"}
-        Theorem `main_theorem` (``"lyapunov"``) or Theorem `main_theorem2` (``"beta"``).
+    theorem : {"lyapunov", "beta", "weighted", "auto"}
+        Theorem `main_theorem` (``"lyapunov"``; the sound convention refuses it for q = 2), Theorem
+        `main_theorem2` (``"beta"``), the P-weighted L2 rule (``"weighted"``, sound convention with finite inputs)
+        or ``"auto"`` (the applicable rule with the largest eta), as :func:`~stochabs_nb.bisimulation.design`.
     h_method : str or None
         Method for ``h(sigma, tau)`` (:func:`stochabs_nb.bounds.moment_bound`); ``None`` = automatic.
     norm : {"inf", "2"}
@@ -81,7 +89,7 @@ class Params:
         Formulas supported by the proofs (default) or as printed in the paper.
     finite_inputs : bool or None
         ``True``: inputs are piecewise constant in ``[U]_mu`` (Remark `remark5`, ``mu = 0`` in the conditions);
-        ``None``: the design module's default.
+        ``None``: the design module's default (what the input set is, or the certificate's explicit choice).
     inflation : float or None
         Inflation radius ``epsilon'`` of the formula for the guarantee table (``None``: ``2 * epsilon``).
     horizon : int
@@ -200,14 +208,56 @@ def _eps_lower_bound(system, cert, tau: float, p: "Params", theorem: str) -> flo
                          convention=p.convention, finite_inputs=p.finite_inputs, norm=p.norm).eps_lower_bound)
 
 
-def _eps_lower_bounds(system, cert, p: "Params") -> dict:
-    out = {}
-    for th in THEOREMS:
+def refusal_line(message: str, limit: int = 140) -> str:
+    """One short line for a rule that does not apply: ``"refused: <first clause of the message>"``.
+
+    Parameters
+    ----------
+    message : str
+        The ``ValueError`` message of :func:`~stochabs_nb.bisimulation.design`.
+    limit : int
+        Longest line (characters) before it is cut with an ellipsis.
+
+    Returns
+    -------
+    str
+        ``"refused: ..."`` (``"n/a"`` for an empty message).
+    """
+    text = " ".join(str(message or "").split())
+    if not text:
+        return "n/a"
+    for sep in (": ", ". "):
+        i = text.find(sep)
+        if 0 < i:
+            text = text[:i]
+            break
+    if len(text) > limit:
+        text = text[: limit - 1].rstrip() + "…"
+    return "refused: " + text
+
+
+def _auto_bound(bounds: dict) -> Optional[float]:
+    """The ``"auto"`` lower bound: the smallest lower bound of the rules that apply (``None`` when none does)."""
+    vals = [float(bounds[r]) for r in RULES if bounds.get(r) is not None]
+    return min(vals) if vals else None
+
+
+def _eps_lower_bounds(system, cert, p: "Params", known: Optional[dict] = None) -> dict:
+    """Lower bounds of every rule at ``p.tau`` (``None`` and ``"<rule>_message"`` for a rule that does not apply)
+    and ``"auto"``, the smallest of them (:func:`stochabs_nb.bisimulation.epsilon_lower_bound` with
+    ``theorem="auto"``)."""
+    out = dict(known or {})
+    for th in RULES:
+        if th in out:
+            continue
         try:
             out[th] = _eps_lower_bound(system, cert, p.tau, p, th)
         except ValueError as exc:
             out[th] = None
             out[f"{th}_message"] = str(exc)
+    out["auto"] = _auto_bound(out)
+    if out["auto"] is None:
+        out["auto_message"] = "no rule applies"
     return out
 
 
@@ -230,8 +280,12 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
     dict
         ``ok`` (False when the setting was rejected, e.g. ``epsilon <= 0`` or ``eta > span(D)``; then ``error``
         holds the message), ``feasible``, ``message``, ``theorem``, ``convention``, ``q``, ``tau``, ``epsilon``,
-        ``mu``, ``h``, ``h_method``, ``eps_lb`` (``{"lyapunov": float, "beta": float}``, ``inf`` when no
-        ``epsilon`` works at this ``tau``), ``conditions`` (list of dicts ``name, lhs, rhs, holds``), ``binding``,
+        ``mu``, ``h``, ``h_method``, ``eps_lb`` (one float per key of :data:`THEOREMS`, ``inf`` when no
+        ``epsilon`` works at this ``tau``, ``None`` with ``"<key>_message"`` for a rule that does not apply;
+        ``"auto"`` is the smallest of the rules), ``rule`` (the rule evaluated: the one ``"auto"`` chose),
+        ``refused`` (True when the chosen theorem does not apply to this setting although another rule does;
+        ``error`` then holds the one-line :func:`refusal_line` and ``message`` the full reason),
+        ``conditions`` (list of dicts ``name, lhs, rhs, holds``), ``binding``,
         ``eta_max``, ``eta``, ``n_states``, ``n_inputs``, ``memory_bytes``, ``guarantees``
         (:func:`guarantee_rows`) and ``design`` (the :class:`~stochabs_nb.bisimulation.Design`, or ``None``).
         Nothing here raises for bad settings: the message is returned instead.
@@ -242,7 +296,7 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
         tau=p.tau, epsilon=p.epsilon, mu=p.mu, h=None, h_method=p.h_method, eps_lb={}, conditions=[],
         binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
         design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate,
-        target=p.target)
+        target=p.target, rule=None, refused=False)
     from .bisimulation import design as _design
 
     try:
@@ -255,6 +309,14 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
             out["eps_lb"] = _eps_lower_bounds(system, cert, p)
         except Exception:  # noqa: BLE001 - the message above is what the user must see
             pass
+        if p.theorem != "auto":  # the rule does not apply while another one does: a refusal, not a bad setting
+            try:
+                _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem="auto", h_method=p.h_method,
+                        convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta, norm=p.norm)
+            except ValueError:
+                pass
+            else:
+                out.update(refused=True, error=refusal_line(str(exc)))
         return out
     out.update(
         ok=True, design=d, feasible=bool(d.feasible), message=str(d.message or ""), h=_finite(d.h),
@@ -262,17 +324,11 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
         n_states=None if d.n_states is None else int(d.n_states),
         n_inputs=None if d.n_inputs is None else int(d.n_inputs),
         memory_bytes=None if d.memory_bytes is None else int(d.memory_bytes),
-        binding=d.binding,
+        binding=d.binding, rule=str(d.theorem),
         conditions=[dict(name=str(c.name), lhs=_finite(c.lhs), rhs=_finite(c.rhs), holds=bool(c.holds))
                     for c in (d.conditions or ())])
-    eps_lb = {p.theorem: float(d.eps_lower_bound)}
-    for th in THEOREMS:  # the other theorem's bound, with the same h and inputs
-        if th not in eps_lb:
-            try:
-                eps_lb[th] = _eps_lower_bound(system, cert, p.tau, p, th)
-            except ValueError as exc:
-                eps_lb[th], eps_lb[f"{th}_message"] = None, str(exc)
-    out["eps_lb"] = eps_lb
+    # the other rules' bounds, with the same h and inputs ("auto": the design's rule is d.theorem)
+    out["eps_lb"] = _eps_lower_bounds(system, cert, p, known={str(d.theorem): float(d.eps_lower_bound)})
     out["guarantees"] = guarantee_rows(system, cert, d, p, spec=spec, labels=labels) if d.feasible else []
     return out
 
@@ -422,21 +478,26 @@ def lower_bound_curve(system, cert, params, taus=None, n=40) -> dict:
     Returns
     -------
     dict
-        ``taus`` and, per theorem key, an array of lower bounds (``inf`` where no ``epsilon`` works).
+        ``taus`` and, per key of :data:`THEOREMS`, an array of lower bounds (``inf`` where no ``epsilon`` works,
+        ``nan`` where the rule does not apply; ``"auto"``: the smallest of the rules).
     """
     p = _params(params)
     if taus is None:
         taus = np.geomspace(p.tau / 30.0, p.tau * 10.0, int(n))
     taus = np.asarray(taus, dtype=float)
     out = {"taus": taus}
-    for th in THEOREMS:
+    for th in RULES:
         vals = []
         for t in taus:
             try:
                 vals.append(_eps_lower_bound(system, cert, float(t), p, th))
             except ValueError:
-                vals.append(np.inf)
+                vals.append(np.nan)
         out[th] = np.asarray(vals)
+    stack = np.vstack([out[th] for th in RULES])
+    with np.errstate(invalid="ignore"):
+        applies = ~np.all(np.isnan(stack), axis=0)
+        out["auto"] = np.where(applies, np.nanmin(np.where(np.isnan(stack), np.inf, stack), axis=0), np.nan)
     return out
 
 
@@ -495,25 +556,42 @@ def render_readouts(r: dict) -> dict:
     """
     conv = html.escape(str(r.get("convention")))
     out = {}
-    if not r.get("ok"):
+    if not r.get("ok") and r.get("refused"):
+        full = str(r.get("message") or "")
+        why = str(r.get("error") or "")
+        why = why[len("refused: "):] if why.startswith("refused: ") else why
+        out["status"] = (f'<div class="sab-message sab-refused" style="color:#b35900"><b>Refused</b> ({conv} '
+                         f'convention): {html.escape(why)} — choose another theorem (e.g. auto)'
+                         f'{"<details><summary>why</summary>" + html.escape(full) + "</details>" if full else ""}'
+                         '</div>')
+    elif not r.get("ok"):
         out["status"] = (f'<div class="sab-message sab-error" style="color:#b00020"><b>Setting rejected:</b> '
                          f'{html.escape(str(r.get("error")))}</div>')
     elif not r.get("feasible"):
         out["status"] = (f'<div class="sab-message sab-infeasible" style="color:#b35900"><b>Infeasible</b> '
                          f'({conv} convention): {html.escape(r.get("message") or "")}</div>')
     else:
+        th = r["theorem"]
+        thtxt = THEOREMS.get(th, th) + (f" → {_SHORT.get(r['rule'], r['rule'])}"
+                                        if th == "auto" and r.get("rule") else "")
         out["status"] = (f'<div class="sab-message sab-feasible" style="color:#1b5e20"><b>Feasible</b> '
-                         f'({conv} convention, {html.escape(THEOREMS.get(r["theorem"], r["theorem"]))})'
+                         f'({conv} convention, {html.escape(thtxt)})'
                          f'{": " + html.escape(r["message"]) if r.get("message") else ""}</div>')
     out["h"] = (f"<b>h(σ, τ)</b> = {_val('h', r.get('h'), _fmt(r.get('h')))} "
                 f"<small>(method {html.escape(str(r.get('h_method')))}"
                 f"{', 2-norms' if r.get('norm') == '2' else ''}, second moment; {conv})</small>")
     lb = r.get("eps_lb") or {}
     cells = []
-    for th, label in (("lyapunov", "Thm main_theorem"), ("beta", "Thm main_theorem2")):
+    for th in THEOREMS:
         v = lb.get(th)
-        mark = " ◀" if th == r.get("theorem") else ""
-        cells.append(f"<tr><td>{label}{mark}</td><td>ε &gt; {_val('eps-lb-' + th, v, _fmt(v))}</td></tr>")
+        mark = " ◀" if th == r.get("theorem") else (" ◁" if th == r.get("rule") else "")
+        if v is None and (lb.get(f"{th}_message") or th in lb):
+            txt = refusal_line(lb.get(f"{th}_message", ""))
+            cell = (f'<span class="sab-val sab-eps-lb-{th} sab-refused" data-name="eps-lb-{th}" data-value="">'
+                    f"{html.escape(txt)}</span>")
+        else:
+            cell = f"ε &gt; {_val('eps-lb-' + th, v, _fmt(v))}"
+        cells.append(f"<tr><td>{_SHORT[th]}{mark}</td><td>{cell}</td></tr>")
     out["eps_lb"] = (f"<b>ε lower bounds</b> at τ = {_fmt(r.get('tau'))} <small>({conv})</small>"
                      f"<table class='sab-table'>{''.join(cells)}</table>")
     rows = []
@@ -594,11 +672,16 @@ def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_p
     p = _params(params)
     fig = _figure()
     ax = fig.add_subplot(111)
-    styles = {"lyapunov": ("C0", "Thm main_theorem"), "beta": ("C1", "Thm main_theorem2")}
-    for th, (col, lab) in styles.items():
+    styles = {"lyapunov": ("C0", "-", "Thm main_theorem"), "beta": ("C1", "-", "Thm main_theorem2"),
+              "weighted": ("C2", "-", "P-weighted L2"), "auto": ("C3", ":", "auto (smallest)")}
+    for th, (col, ls, lab) in styles.items():
+        if curve.get(th) is None:
+            continue
         y = np.asarray(curve.get(th), dtype=float)
         y = np.where(np.isfinite(y), y, np.nan)
-        ax.plot(curve["taus"], y, color=col, lw=2 if th == p.theorem else 1, label=lab)
+        if not np.any(np.isfinite(y)):
+            lab += " — n/a"  # the rule does not apply (or no epsilon works) at any tau shown
+        ax.plot(curve["taus"], y, color=col, ls=ls, lw=2 if th == p.theorem else 1, label=lab)
         if eps_lb and eps_lb.get(th) is not None and np.isfinite(eps_lb[th]):
             ax.plot([p.tau], [eps_lb[th]], "o", color=col)
     ax.axhline(p.epsilon, color="k", ls="--", lw=1, label=f"ε = {_fmt(p.epsilon)}")
@@ -924,7 +1007,8 @@ class Dashboard(_VBox):
             "eta_auto": w.Checkbox(value=p.eta is None, description="η = largest admissible", indent=False),
             "mu": w.FloatText(value=float(p.mu), description="input quantisation μ", step=0.05, layout=lay,
                               style=sty),
-            "finite_inputs": w.Checkbox(value=True if p.finite_inputs is None else bool(p.finite_inputs),
+            "finite_inputs": w.Checkbox(value=(_default_finite_inputs(system, self.certificates, p.q, p.certificate)
+                                               if p.finite_inputs is None else bool(p.finite_inputs)),
                                         description="finite inputs [U]_μ (Remark remark5: μ = 0 in conditions)",
                                         indent=False, layout=w.Layout(width="420px")),
             "q": w.Dropdown(options=[1, 2], value=int(p.q), description="moment order q", layout=lay, style=sty),
@@ -1168,7 +1252,11 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     epsilon, tau, eta, mu, q, theorem, h_method, norm, certificate, convention, finite_inputs, inflation, horizon
         Initial values of the controls (see :class:`Params`); ``certificate="printed"`` (with a case) starts
         from the paper's printed P and published constants (:func:`stochabs_nb.cases.paper_certificate`). ``eta=None`` selects "largest admissible";
-        ``theorem=None`` picks the theorem with the smaller lower bound on ``epsilon`` at ``tau``.
+        ``theorem=None`` picks ``"auto"`` in the sound convention (the applicable rule with the largest eta;
+        Theorem `main_theorem` is refused there for q = 2) and, in the paper convention, the theorem with the
+        smaller lower bound on ``epsilon`` at ``tau``.  ``finite_inputs=None`` takes the case's value (True for
+        the case studies, Remark `remark5`), else the design module's default (the certificate's explicit
+        choice, else True for a FiniteSet U and False for a box).
     debounce_s : float
         Delay before the plots follow a control change (0: synchronously).
     curve_points : int
@@ -1221,7 +1309,11 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
 
         printed = (lambda c=cs: paper_certificate(c))
     certs = CertificateCache(system, cert, printed=printed, **(certify_kwargs or {}))
-    if theorem is None:
+    if finite_inputs is None:  # the design module's default: the certificate's explicit choice, else the input set
+        finite_inputs = _default_finite_inputs(system, certs, q, certificate)
+    if theorem is None and convention == "sound":
+        theorem = "auto"  # the applicable sound rule with the largest eta (main_theorem is refused for q = 2)
+    elif theorem is None:
         probe = Params(epsilon=epsilon, tau=tau, q=q, h_method=h_method, norm=norm, convention=convention,
                        finite_inputs=finite_inputs, mu=float(mu), certificate=certificate)
         try:
@@ -1241,6 +1333,18 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     return Dashboard(system, cert, spec=spec, labels=labels, x0=x0, params=params, debounce_s=debounce_s,
                      curve_points=curve_points, n_paths=n_paths, certify_kwargs=certify_kwargs,
                      max_states=max_states, certificates=certs)
+
+
+def _default_finite_inputs(system, certs: CertificateCache, q, source) -> bool:
+    """What :func:`~stochabs_nb.bisimulation.design` assumes for ``finite_inputs=None`` (for the checkbox)."""
+    from .sets import FiniteSet
+
+    if isinstance(system.U, FiniteSet):
+        return True
+    try:
+        return bool(getattr(certs.get(q, source), "finite_inputs_default", False))
+    except ValueError:
+        return False
 
 
 def _warm(cases=("dc-motor", "pendulum")) -> None:

@@ -155,7 +155,8 @@ def test_debounced_plots_wait(motor):
 def test_button_builds_synthesises_and_plots(motor):
     pytest.importorskip("stochabs_nb.abstraction", reason="the abstraction module (issue 3) is needed for a build")
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=1.5, tau=0.02)
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=1.5, tau=0.02,
+                          theorem="lyapunov")
     assert d.state["feasible"], d.state["message"]
     assert d.state["n_states"] < 200_000
     d.build_button.click()
@@ -259,3 +260,116 @@ def test_inverse_query_smallest_inflation_for_wanted_probability():
         assert got == pytest.approx(0.8, abs=1e-6)
         d.inflation.value = r_min * 0.9
         assert ({g["theorem"]: g for g in d.state["guarantees"]}[th]["probability"] or 0.0) < 0.8
+
+
+# ------------------------------------------------------------------ the sound rules for q = 2 (issue 9)
+@pytest.fixture(scope="module")
+def lin_q2():
+    from stochabs_nb import Box, LinearSystem
+
+    A = np.array([[-1.0, 0.6], [-0.4, -1.5]])
+    B = np.array([[0.0], [1.0]])
+    s = LinearSystem(A, B, [0.1 * np.eye(2)], U=Box([-1.0], [1.0]), D=Box([-2.0, -2.0], [2.0, 2.0]), name="lin q2")
+    return s, certify(s, 2, finite_inputs=True)   # Remark remark5: the controller uses only U_q
+
+
+def test_q2_sound_default_is_an_applicable_rule_with_numbers(lin_q2):
+    s, cert = lin_q2
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    r = d.state
+    assert d.theorem.value == "auto" and r["theorem"] == "auto"
+    assert d.finite_inputs.value is True                       # the certificate's explicit choice
+    assert r["ok"] and r["feasible"] and r["rule"] in ("beta", "weighted")
+    assert "Feasible" in d.status_out.value and "Traceback" not in d.status_out.value
+    ref = design(s, cert, 1.0, 0.5, mu=0.5, theorem="auto", finite_inputs=True)
+    assert r["rule"] == ref.theorem and r["eta_max"] == pytest.approx(ref.eta_max)
+    assert int(_data(d.sizes_out.value, "n-states")) == ref.n_states
+    for th in ("beta", "weighted", "auto"):                    # a number each, equal to the design module's
+        v = float(_data(d.eps_lb_out.value, f"eps-lb-{th}"))
+        assert v == pytest.approx(epsilon_lower_bound(s, cert, 1.0, theorem=th, finite_inputs=True), rel=1e-12)
+        assert math.isfinite(v)
+    assert r["eps_lb"]["lyapunov"] is None                     # refused for q = 2 in the sound convention
+    assert "refused:" in d.eps_lb_out.value and 'data-name="eps-lb-lyapunov" data-value=""' in d.eps_lb_out.value
+    for th in ("beta", "weighted"):                            # every applicable rule is selectable
+        d.theorem.value = th
+        assert d.state["ok"] and d.state["rule"] == th
+        ref = design(s, cert, 1.0, 0.5, mu=0.5, theorem=th, finite_inputs=True)
+        assert d.state["eta_max"] == pytest.approx(ref.eta_max) and d.state["feasible"] == ref.feasible
+
+
+def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
+    s, cert = lin_q2
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    d.theorem.value = "lyapunov"
+    r = d.state
+    assert not r["ok"] and r["refused"]
+    assert r["error"].startswith("refused: ") and "\n" not in r["error"] and len(r["error"]) <= 150
+    with pytest.raises(ValueError) as exc:                     # the full reason is the design module's message
+        design(s, cert, 1.0, 0.5, mu=0.5, theorem="lyapunov", finite_inputs=True)
+    assert r["message"] == str(exc.value)
+    st = d.status_out.value
+    assert "sab-refused" in st and "Refused" in st and "Setting rejected" not in st and "Traceback" not in st
+    assert d.build_button.disabled
+    # the other rules' bounds are still shown
+    assert float(_data(d.eps_lb_out.value, "eps-lb-beta")) == pytest.approx(
+        epsilon_lower_bound(s, cert, 1.0, theorem="beta", finite_inputs=True), rel=1e-12)
+    d.flush()                                                  # the plot is drawn with the refused rule absent
+    assert d.tau_plot.value[:4] == b"\x89PNG"
+    d.theorem.value = "auto"
+    assert d.state["ok"] and d.state["feasible"] and not d.state["refused"]
+    # a setting no rule accepts stays a rejected setting (not a refusal)
+    d.mu.value = -1.0
+    assert not d.state["ok"] and not d.state["refused"] and "Setting rejected" in d.status_out.value
+
+
+def test_weighted_needs_finite_inputs_shown_as_refusal(lin_q2):
+    s, _ = lin_q2
+    cert = certify(s, 2)                                       # box U: the default is continuous inputs
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    assert d.finite_inputs.value is False                      # what design() assumes for this certificate
+    assert d.state["theorem"] == "auto" and d.state["ok"] and d.state["rule"] == "beta"
+    d.theorem.value = "weighted"
+    assert d.state["refused"] and "finite_inputs=True" in d.state["message"]
+    d.finite_inputs.value = True
+    assert d.state["ok"] and d.state["rule"] == "weighted"
+
+
+def test_lower_bound_curve_has_every_rule_and_auto_is_the_smallest(lin_q2):
+    s, cert = lin_q2
+    p = widgets.Params(epsilon=0.5, tau=1.0, mu=0.5, q=2, theorem="auto", finite_inputs=True)
+    taus = [0.3, 1.0, 3.0]
+    c = widgets.lower_bound_curve(s, cert, p, taus=taus)
+    assert set(widgets.THEOREMS) <= set(c)
+    assert np.all(np.isnan(c["lyapunov"]))                    # refused at every tau (q = 2, sound)
+    for i, t in enumerate(taus):
+        for th in ("beta", "weighted", "auto"):
+            ref = epsilon_lower_bound(s, cert, t, theorem=th, finite_inputs=True)
+            assert c[th][i] == pytest.approx(ref, rel=1e-12) or (math.isinf(ref) and math.isinf(c[th][i]))
+    png = widgets.figure_bound_vs_tau(c, p)
+    assert png[:4] == b"\x89PNG"
+
+
+def test_auto_design_guarantee_rows_use_the_chosen_rule(lin_q2):
+    from stochabs_nb import guarantees as G
+
+    s, cert = lin_q2
+    p = widgets.Params(epsilon=0.5, tau=1.0, mu=0.5, q=2, theorem="auto", finite_inputs=True, inflation=3.0)
+    r = widgets.compute_readouts(s, cert, p)
+    d = r["design"]
+    assert r["ok"] and d.theorem == r["rule"] != "auto"
+    rows = {g["theorem"]: g for g in r["guarantees"]}
+    ref = G.lemma6_from_objects(s, cert, d, 3.0, p.horizon)
+    assert ref["precision_rule"] == d.theorem
+    assert rows["lemma6"]["probability"] == pytest.approx(ref["bound"].probability)
+    assert rows["lemma2"]["probability"] == pytest.approx(1 - (0.5 / 3.0) ** 2)   # Markov on E||.||^2
+
+
+def test_paper_convention_default_theorem_unchanged(motor):
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, convention="paper", debounce_s=0, curve_points=4)
+    lb = d.state["eps_lb"]
+    # as before: the theorem with the smaller lower bound; the weighted rule is not a theorem of the paper
+    assert d.theorem.value == ("beta" if lb["beta"] < lb["lyapunov"] else "lyapunov")
+    assert lb["weighted"] is None and "paper" in lb["weighted_message"]
+    assert lb["auto"] == pytest.approx(min(lb["beta"], lb["lyapunov"]))
+    assert d.finite_inputs.value is True                       # the case study (Remark remark5)
