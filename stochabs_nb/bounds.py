@@ -429,8 +429,12 @@ def _groups(system, P, inputs, sqrt_vm):
         notes.append("sup over U at its vertices (drift affine in u)")
     else:
         Lu = float(system.L_u)
-        if getattr(system, "L_u_given", None) is None:
-            notes.append("L_u is the system's own estimate (sampled unless given): the term for a box U rests on it")
+        try:
+            lu_rigorous = bool(system.rigorous_constants["L_u"])
+        except (AttributeError, KeyError, NotImplementedError):
+            lu_rigorous = getattr(system, "L_u_given", None) is not None
+        if not lu_rigorous:
+            notes.append("L_u is an estimate (sampled): the term for a box U rests on it")
         b = [max(_residual_bound(system, P, c, np.asarray(box.center, float), sqrt_vm, sc)
                  + sqrt_vm * Lu * float(np.max(box.widths)) / 2.0 for box in boxes) for c in pts]
         notes.append("sup over U: value at each box centre + sqrt(max s^T P s) L_u half-width")
