@@ -3,18 +3,21 @@
 A person tunes the precision ``epsilon``, the sampling time ``tau``, the state quantisation ``eta`` and the input
 quantisation ``mu`` (plus ``q``, the theorem, the method for ``h(sigma, tau)`` and the convention) and sees at once
 
-* ``h(sigma, tau)``, the lower bounds on ``epsilon`` of both theorems (eq `lower_bound` for Theorem `main_theorem`,
-  ``epsilon - beta(epsilon^q, tau)^{1/q} > h^{1/q}`` for Theorem `main_theorem2`),
+* ``h(sigma, tau)``, the lower bounds on ``epsilon`` of every rule (eq `lower_bound` for Theorem `main_theorem`,
+  ``epsilon - beta(epsilon^q, tau)^{1/q} > h^{1/q}`` for Theorem `main_theorem2`, the P-weighted L2 rule of the sound
+  convention, and ``"auto"``, the smallest of those that apply); a rule that does not apply (Theorem
+  `main_theorem` for q = 2 in the sound convention, the weighted rule with continuous inputs or in the paper
+  convention) shows one line "refused: ..." (docs/sound_theorems.md),
 * which conditions of the chosen theorem hold and which one binds (eqs `bisim_cond1`/`bisim_cond`, or `bisim_cond2`),
 * the largest admissible ``eta``, ``|X_q|``, ``|U_q|`` and the memory the abstraction would need,
 * the guarantees of the inflated formula (Theorems `lemma2` and `lemma6`) as a table and as a plot of probability
-  against inflation radius, and a plot of the ``epsilon`` lower bound against ``tau`` for both theorems.
+  against inflation radius, and a plot of the ``epsilon`` lower bound against ``tau`` for every rule.
 
 All the logic lives in pure functions (:func:`compute_readouts`, :func:`lower_bound_curve`,
 :func:`guarantee_rows`, :func:`guarantee_curve`, :func:`build_and_synthesize`, the ``render_*`` and ``figure_*``
 functions), which tests call directly; :class:`Dashboard` only renders their results.  The certificate is computed
 once per ``q`` (:class:`CertificateCache`), so one control change costs one call of
-:func:`stochabs_nb.bisimulation.design` per theorem (the other theorem for its lower bound on ``epsilon``).
+:func:`stochabs_nb.bisimulation.design` per rule (the other rules for their lower bounds on ``epsilon``).
 
 Every number says which convention produced it ("sound", the default, or "paper", the formulas as printed).
 """
