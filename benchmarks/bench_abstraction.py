@@ -17,6 +17,9 @@ Run as ``python benchmarks/bench_abstraction.py [--runs N] [--quick]``.
   linearly to the full grid (said in the output).
 * Pessoa's published times (17278 s and 148.092 s, the paper's 2 GHz Core i7 laptop: a
   different machine) for reference.
+* ``--mpmath-check N``: the rigorous integration-error bound (docs/integration_error.md) against a
+  30-digit mpmath Taylor integration on N random trajectories of the pendulum and of a Duffing-type
+  system (the reference of ``tests/test_integration_error.py``), on 2 processes.
 
 Every time is a median over ``--runs`` runs (default 3) after a warm-up build that
 compiles or loads the cached kernels.  The load average is printed: other processes on
@@ -156,12 +159,104 @@ def bench_pendulum(runs, quick=False):
     return med, med_np
 
 
+_CHILD = r"""
+import json, sys, time
+from stochabs_nb import cases
+from stochabs_nb.abstraction import abstract
+s = cases.pendulum().system
+abstract(s, 3.0, 0.1, 0.5, progress=False)
+out = []
+for _ in range(2):
+    t = time.perf_counter()
+    m = abstract(s, 3.0, 0.003288, 0.5, progress=False)
+    out.append(time.perf_counter() - t)
+print(json.dumps({"first": out[0], "second": out[1], "err": m.max_integration_error,
+                  "rigorous": bool(getattr(m, "integration_error_rigorous", False))}))
+"""
+
+
+def compare(other, rounds):
+    """Interleaved fresh-process rounds: this checkout against the package in ``other``."""
+    import json
+    import subprocess
+
+    here = os.path.join(HERE, "..")
+    res = {"this": [], "other": []}
+    for r in range(rounds):
+        for name, path in (("other", other), ("this", here)) if r % 2 == 0 else (("this", here), ("other", other)):
+            env = dict(os.environ, PYTHONPATH=os.path.abspath(path))
+            out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True,
+                                 cwd="/tmp", check=True)
+            d = json.loads(out.stdout.strip().splitlines()[-1])
+            d["load"] = _load()
+            res[name].append(d)
+            print(f"  round {r + 1} {name:5s}: first {d['first']:.2f} s, second {d['second']:.2f} s, max error "
+                  f"{d['err']:.3g} ({'rigorous' if d['rigorous'] else 'estimate'}), load {d['load']}", flush=True)
+    for key in ("first", "second"):
+        a = statistics.median(x[key] for x in res["this"])
+        b = statistics.median(x[key] for x in res["other"])
+        print(f"pendulum paper grid, {key} build in a process: this {a:.2f} s, other {b:.2f} s, ratio {a / b:.2f}")
+    return res
+
+
+def _mp_chunk(args):
+    which, X, U, Y, tau = args
+    import test_integration_error as T
+    co, (st, od) = (T.pendulum_coeffs, T.PEND_REF) if which == "pendulum" else (T.duffing_coeffs, T.DUFF_REF)
+    return T.errors(co, X, U, Y, tau, st, od)
+
+
+def mpmath_check(count, procs=2, seed=2026):
+    """``count`` random trajectories per system: the rigorous bound against a 30-digit mpmath Taylor flow."""
+    import multiprocessing as mp_
+
+    import test_integration_error as T
+    from stochabs_nb.abstraction import validated_flow
+
+    for which in ("pendulum", "duffing"):
+        if which == "pendulum":
+            sysm, tau, eta = cases.pendulum().system, 3.0, PAPER_GRIDS["pendulum"]["eta"]
+        else:
+            sysm, tau, eta = T.duffing_system(), 2.0, 0.004
+        inputs = sysm.input_grid(0.5)
+        rng = np.random.default_rng(seed)
+        X = sysm.D.sample(count, rng)
+        j = rng.integers(0, inputs.shape[0], size=count)
+        t0 = time.perf_counter()
+        res = validated_flow(sysm, tau, eta, X, j, inputs)
+        t1 = time.perf_counter() - t0
+        ok = res["status"] == 0
+        U = inputs[j, 0]
+        parts = np.array_split(np.flatnonzero(ok), max(1, procs * 8))
+        with mp_.Pool(procs) as pool:
+            errs = pool.map(_mp_chunk, [(which, X[p], U[p], res["Y"][p], tau) for p in parts])
+        err = np.concatenate(errs)
+        bnd = res["bound"][np.concatenate(parts)]
+        below = int(np.count_nonzero(bnd < err))
+        print(f"{which}: {count} trajectories (tau={tau}, eta={eta}), rigorous={res['rigorous']}, "
+              f"{int(np.count_nonzero(~ok))} left the region; integration {t1:.2f} s; mpmath checks "
+              f"{time.perf_counter() - t0 - t1:.0f} s")
+        print(f"  true error: max {err.max():.3g}, median {np.median(err):.3g}; bound: max {bnd.max():.3g}, "
+              f"median {np.median(bnd):.3g}; bound / error: min {np.min(bnd / err):.3g}, median "
+              f"{np.median(bnd / err):.3g}; bound below the true error: {below} (must be 0)", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3, help="timed runs per measurement (median; default 3)")
     ap.add_argument("--quick", action="store_true", help="pendulum on eta = 0.01 instead of the paper's grid")
+    ap.add_argument("--compare-with", default=None, help="directory holding another version of stochabs_nb")
+    ap.add_argument("--mpmath-check", type=int, default=0, metavar="N",
+                    help="check the rigorous integration-error bound on N random trajectories per system")
     args = ap.parse_args(argv)
     runs = max(3, args.runs)
+    if args.mpmath_check:
+        mpmath_check(args.mpmath_check)
+        return
+    if args.compare_with:
+        print(f"interleaved comparison against {args.compare_with}: {os.cpu_count()} CPUs, load average {_load()}")
+        compare(args.compare_with, runs)
+        return
     print(f"stochabs_nb abstraction benchmark: numba {numba.__version__}, {numba.get_num_threads()} threads, "
           f"{os.cpu_count()} CPUs, load average {_load()}")
     bench_dc_motor(runs)

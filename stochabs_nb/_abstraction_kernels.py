@@ -41,6 +41,16 @@ calling a lane-wise drift ``f_lanes(X, U, OUT, L)`` (type :data:`LANES_TYPE`, ge
 step over ``atol``, a non-finite value or an escape is flagged and recomputed by the
 adaptive kernel, so every accepted step meets the same tolerance and ``ERR`` is the same
 sum of per-step estimates.  Pendulum paper grid, 2 threads: 7.9 s -> about 1.5 s wall.
+
+Rigorous integration-error bound
+--------------------------------
+With ``rig[0] > 0`` (layout :data:`RIG_FIELDS`, data from ``abstraction._rigorous_plan``) both
+kernels also check that every state ``y_k`` lies in the region ``[rlo, rhi]`` and accumulate, per
+pair, ``E <- e^{-c_cell h} E + sum_j tab[cell, j] h^(6+j) + nurho`` at the table cell of ``y_k``
+(lock-step: per-step tables ``TS``, ``EXC`` gathered per lane; adaptive: the polynomial and the
+exponential per accepted step, steps capped at ``hmax``).  The error output is then the bound
+``conv_out E + shift``; a pair that leaves the region is ``ST_REGION`` (sink), one whose running
+bound exceeds ``bcap`` is ``ST_BOUND`` (the build is refused).  docs/integration_error.md.
 """
 from __future__ import annotations
 
@@ -52,12 +62,12 @@ from numba import njit, prange, types
 __all__ = [
     "DRIFT_TYPE", "drift_signature", "linear_nearest_chunk", "linear_flow_chunk", "round_chunk",
     "ball_count", "ball_fill", "get_dp45_grid_kernel", "get_dp45_points_kernel",
-    "ST_OK", "ST_STEPS", "ST_NAN", "ST_ESCAPED", "LANES_TYPE", "lanes_signature", "vsin", "vcos",
+    "ST_OK", "ST_STEPS", "ST_NAN", "ST_ESCAPED", "ST_REGION", "ST_BOUND", "RIG_FIELDS", "LANES_TYPE", "lanes_signature", "vsin", "vcos",
     "get_fixed_grid_kernel", "get_fixed_points_kernel",
 ]
 
 #: trajectory status codes of the Dormand--Prince kernels
-ST_OK, ST_STEPS, ST_NAN, ST_ESCAPED = 0, 1, 2, 3
+ST_OK, ST_STEPS, ST_NAN, ST_ESCAPED, ST_REGION, ST_BOUND = 0, 1, 2, 3, 4, 5
 
 _a1 = types.float64[::1]
 #: Numba type of the drift argument: ``f_into(x, u, out) -> None``
@@ -279,8 +289,50 @@ _B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
 _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40
 
 
+
+_UNIT = 2.0 ** -53
+#: layout of the ``rig`` parameter vector of the kernels
+RIG_FIELDS = ("on", "hmax", "c", "nurho", "conv_out", "bcap", "n_powers", "M", "ncell_axis", "n_in", "p0", "shift")
+
+
+@njit(cache=True, inline="always")
+def _in_box(y, rlo, rhi):
+    for i in range(y.shape[0]):
+        if not (y[i] >= rlo[i] and y[i] <= rhi[i]):
+            return False
+    return True
+
+
 @njit(cache=True)
-def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
+def _cell(y, rlo, rhi, nc):
+    """Index of the table cell of ``y`` (cells: ``nc`` equal pieces of ``[rlo, rhi]`` per axis, C order)."""
+    c = 0
+    for i in range(y.shape[0]):
+        q = int(math.floor((y[i] - rlo[i]) * (nc / (rhi[i] - rlo[i]))))
+        if q < 0:
+            q = 0
+        if q > nc - 1:
+            q = nc - 1
+        c = c * nc + q
+    return c
+
+
+@njit(cache=True)
+def _rig_step(bnd, y, h, rig, tab, rlo, rhi):
+    """One step of the bound recursion ``E <- e^{-c_cell h} E + sum_j tab[cell(y), j] h^(p0 + j) + nurho``
+    (``c_cell = tab[cell, n_powers]``, the contraction rate over the cell's a-priori enclosure)."""
+    cl = _cell(y, rlo, rhi, int(rig[8]))
+    loc = 0.0
+    hp = h ** rig[10]
+    npw = int(rig[6])
+    for j in range(npw):
+        loc += tab[cl, j] * hp
+        hp *= h
+    # contraction rate of the cell (last column), the exponential rounded up
+    return bnd * (math.exp(-tab[cl, npw] * h) * (1.0 + 1e-15)) + loc + rig[3]
+
+@njit(cache=True)
+def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi, tab):
     """Integrate ``x' = f(x, u)`` over ``[0, tau]`` from ``x``; result in ``y``.
 
     Error control per step (error per step): a step is accepted when the embedded error
@@ -291,6 +343,12 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
     non-finite at the current state, at the trial points of 30 rejections in a row, or
     when the step control gets stuck after meeting non-finite values.  ``w`` is an ``(8, n)``
     work array (stages ``k1..k7`` and one temporary state).
+
+    Rigorous bound (``rig[0] > 0``, see :func:`_rig_unpack` and docs/integration_error.md): steps are
+    capped at ``hmax``, every state ``y_k`` must lie in the box ``[rlo, rhi]`` and the running bound in
+    the box inflation ``bcap`` (else ``ST_REGION`` / ``ST_BOUND``), and the returned error is the rigorous bound
+    ``conv_out E_N + M (steps + 1) 2u tau`` with ``E_{k+1} = e^{-c h_k} E_k + sum_j tab[cell(y_k), j] h_k^(6+j)
+    + nurho``; with ``rig[0] == 0`` it is the sum of the accepted embedded estimates (as before).
     """
     n = x.shape[0]
     k1 = w[0]
@@ -315,8 +373,15 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
     nonfinite = 0
     saw_nonfinite = False
     hmin = 1e-13 * tau
+    rigon = rig[0] > 0.0
+    hmax = rig[1] if rigon else np.inf
+    bnd = 0.0
+    if rigon and not _in_box(y, rlo, rhi):
+        return ST_REGION, 0.0, 0
     while t < tau:
         last = False
+        if h > hmax:
+            h = hmax
         if t + h >= tau * (1.0 - 1e-15):
             h = tau - t
             last = True
@@ -353,10 +418,16 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
         if finite and err <= atol:
             # accept: FSAL, k7 = f(y_new) becomes k1
             t = tau if last else t + h
+            if rigon:
+                bnd = _rig_step(bnd, y, h, rig, tab, rlo, rhi)
             for i in range(n):
                 y[i] = yt[i]
                 k1[i] = k7[i]
             errsum += err
+            if rigon and not _in_box(y, rlo, rhi):
+                return ST_REGION, errsum, steps
+            if rigon and rig[4] * bnd > rig[5]:
+                return ST_BOUND, rig[4] * bnd, steps
             big = 0.0
             for i in range(n):
                 if abs(y[i]) > big:
@@ -398,14 +469,17 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w):
     for i in range(n):
         if not math.isfinite(k1[i]):
             return ST_NAN, errsum, steps
+    if rigon:
+        return ST_OK, (rig[4] * bnd) * (1.0 + 1e-9) + rig[7] * (steps + 1) * 2.0 * _UNIT * tau, steps
     return ST_OK, errsum, steps
 
 
 def _dp45_grid_py(f, start, stop, is_box, s2l, k_lo, shape, eta, inputs, tau, atol, h0, max_steps, escape,
-                  Y, ERR, STATUS, NSTEPS):
+                  Y, ERR, STATUS, NSTEPS, rig, rlo, rhi, TAB, INBOX):
     """Integrate every pair ``(state, input)`` of states ``start..stop``; pair ``p = r*k + j``.
 
     ``prange`` runs over blocks of 64 pairs so the work buffers are allocated once per block.
+    ``rig``, ``rlo``, ``rhi``, ``TAB[INBOX[j]]``: the rigorous bound's data for input ``j`` (see :func:`_dp45`).
     """
     n = Y.shape[1]
     k = inputs.shape[0]
@@ -419,23 +493,24 @@ def _dp45_grid_py(f, start, stop, is_box, s2l, k_lo, shape, eta, inputs, tau, at
             r = p // k
             j = p - r * k
             _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
-            st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w)
+            st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi,
+                              TAB[INBOX[j]])
             for i in range(n):
-                Y[p, i] = y[i] if st != ST_ESCAPED else np.nan
+                Y[p, i] = y[i] if (st != ST_ESCAPED and st != ST_REGION) else np.nan
             ERR[p] = e
             STATUS[p] = st
             NSTEPS[p] = ns
 
 
-def _dp45_points_py(f, X, U, tau, atol, h0, max_steps, escape, Y, ERR, STATUS, NSTEPS):
-    """Integrate from explicit points ``X[p]`` under inputs ``U[p]`` (validation, tests)."""
+def _dp45_points_py(f, X, U, tau, atol, h0, max_steps, escape, Y, ERR, STATUS, NSTEPS, rig, rlo, rhi, TAB, INBOX):
+    """Integrate from explicit points ``X[p]`` under inputs ``U[p]``, ``TAB[INBOX[p]]`` (validation, tests)."""
     n = X.shape[1]
     for p in prange(X.shape[0]):
         y = np.empty(n)
         w = np.empty((8, n))
-        st, e, ns = _dp45(f, X[p], U[p], tau, atol, h0, max_steps, escape, y, w)
+        st, e, ns = _dp45(f, X[p], U[p], tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi, TAB[INBOX[p]])
         for i in range(n):
-            Y[p, i] = y[i] if st != ST_ESCAPED else np.nan
+            Y[p, i] = y[i] if (st != ST_ESCAPED and st != ST_REGION) else np.nan
         ERR[p] = e
         STATUS[p] = st
         NSTEPS[p] = ns
@@ -443,13 +518,14 @@ def _dp45_points_py(f, X, U, tau, atol, h0, max_steps, escape, Y, ERR, STATUS, N
 
 _i64 = types.int64
 _f8 = types.float64
+_RIG_ARGS = (types.float64[::1], types.float64[::1], types.float64[::1], types.float64[:, :, ::1], types.int64[::1])
 _GRID_SIG = types.void(
     DRIFT_TYPE, _i64, _i64, types.boolean, types.int64[::1], types.int64[::1], types.int64[::1], _f8,
     types.float64[:, ::1], _f8, _f8, _f8, _i64, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1])
+    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], *_RIG_ARGS)
 _POINTS_SIG = types.void(
     DRIFT_TYPE, types.float64[:, ::1], types.float64[:, ::1], _f8, _f8, _f8, _i64, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1])
+    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], *_RIG_ARGS)
 
 _KERNELS = {}
 
@@ -569,12 +645,17 @@ def lanes_signature():
 
 
 @njit(cache=True)
-def _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD):
+def _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD, rig, rlo, rhi, TS, IBL, EXC, EB, RUN, OUTR, CELL):
     """The steps ``H[0], H[1], ...`` of Dormand--Prince 5(4) for the ``L`` lanes of ``Yl`` (n, L) in lock step.
 
     Per lane: ``ES`` the sum of the per-step embedded error estimates ``max_i |e_i|``, ``EM``
     their maximum, ``BIG`` the largest ``|y_i|`` after any step, ``BAD`` NaN when any stage or
     estimate was non-finite (else 0).  Every inner loop runs over the lanes without branches.
+
+    Rigorous bound (``rig[0] > 0``): per lane ``EB`` the bound recursion of :func:`_dp45` with the
+    per-step table ``TS[IBL[l], s, cell]`` (``sum_j tab[ib, cell, j] H[s]^(p0+j)``, ``IBL[l]`` the lane's input box) and ``EXC[IBL[l], s, cell] = e^{-c_cell H[s]}``,
+    ``RUN`` its running maximum, ``OUTR`` the largest excursion of a step's starting state beyond
+    ``[rlo, rhi]`` (``<= 0``: always inside).
     """
     n = Yl.shape[0]
     K1 = W[0]
@@ -591,12 +672,39 @@ def _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD):
         EM[l] = 0.0
         BIG[l] = 0.0
         BAD[l] = 0.0
+    rigon = rig[0] > 0.0
+    ncf = rig[8]
+    for l in range(L):
+        EB[l] = 0.0
+        RUN[l] = 0.0
+        OUTR[l] = -np.inf
     fl(Yl, Ul, K1, L)
     for i in range(n):
         for l in range(L):
             BAD[l] += K1[i, l] * 0.0
     for _s in range(H.shape[0]):
         h = H[_s]
+        if rigon:
+            for l in range(L):
+                CELL[l] = 0.0
+            for i in range(n):
+                lo_i = rlo[i]
+                hi_i = rhi[i]
+                scl = ncf / (hi_i - lo_i)
+                for l in range(L):
+                    y = Yl[i, l]
+                    d1 = lo_i - y
+                    d2 = y - hi_i
+                    d = d1 if d1 > d2 else d2
+                    OUTR[l] = d if d > OUTR[l] else OUTR[l]
+                    q = np.floor((y - lo_i) * scl)
+                    q = q if q > 0.0 else 0.0
+                    q = q if q < ncf - 1.0 else ncf - 1.0
+                    CELL[l] = CELL[l] * ncf + q
+            for l in range(L):
+                cl = int(CELL[l])
+                EB[l] = EB[l] * EXC[IBL[l], _s, cl] + TS[IBL[l], _s, cl] + rig[3]
+                RUN[l] = EB[l] if EB[l] > RUN[l] else RUN[l]
         for i in range(n):
             for l in range(L):
                 YT[i, l] = Yl[i, l] + h * (_A21 * K1[i, l])
@@ -641,13 +749,15 @@ def _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD):
 
 
 def _fixed_grid_py(fl, start, stop, is_box, s2l, k_lo, shape, eta, inputs, H, atol, escape,
-                   Y, ERR, STATUS, NSTEPS, FALLBACK):
+                   Y, ERR, STATUS, NSTEPS, FALLBACK, rig, rlo, rhi, TS, EXC, INBOX):
     """Lock-step DP45 with the step sequence ``H`` (summing to tau) for every pair ``p = r*k + j`` of states ``start..stop``.
 
     ``prange`` over blocks of ``LANES`` consecutive states under one input.  A pair whose
     per-step estimate exceeded ``atol`` somewhere, met a non-finite value or went beyond
     ``escape`` gets ``FALLBACK[p] = 1`` (to be recomputed by the adaptive kernel); else
-    ``Y[p]``, ``ERR[p]`` (summed estimates), ``STATUS[p] = ST_OK``, ``NSTEPS[p] = len(H)``.
+    ``Y[p]``, ``ERR[p]`` (summed estimates; with ``rig[0] > 0`` the rigorous bound
+    ``conv_out EB + shift``, and a lane that left ``[rlo, rhi]`` or whose running bound exceeded
+    ``bcap`` falls back too), ``STATUS[p] = ST_OK``, ``NSTEPS[p] = len(H)``.
     """
     n = Y.shape[1]
     k = inputs.shape[0]
@@ -666,6 +776,10 @@ def _fixed_grid_py(fl, start, stop, is_box, s2l, k_lo, shape, eta, inputs, H, at
         EM = np.empty(L)
         BIG = np.empty(L)
         BAD = np.empty(L)
+        EB = np.empty(L)
+        RUN = np.empty(L)
+        OUTR = np.empty(L)
+        CELL = np.empty(L)
         s0 = b * L
         cnt = min(L, ns - s0)
         for l in range(L):
@@ -674,7 +788,8 @@ def _fixed_grid_py(fl, start, stop, is_box, s2l, k_lo, shape, eta, inputs, H, at
                 Yl[i, l] = x[i]
             for i in range(m):
                 Ul[i, l] = inputs[j, i]
-        _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD)
+        IBL = np.full(L, INBOX[j], dtype=np.int64)
+        _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD, rig, rlo, rhi, TS, IBL, EXC, EB, RUN, OUTR, CELL)
         for l in range(cnt):
             p = (s0 + l) * k + j
             good = BAD[l] == 0.0 and EM[l] <= atol and BIG[l] <= escape
@@ -682,14 +797,22 @@ def _fixed_grid_py(fl, start, stop, is_box, s2l, k_lo, shape, eta, inputs, H, at
                 Y[p, i] = Yl[i, l]
                 if not math.isfinite(Yl[i, l]):
                     good = False
-            ERR[p] = ES[l]
+            if rig[0] > 0.0:
+                ERR[p] = (rig[4] * EB[l]) * (1.0 + 1e-9) + rig[11]
+                if not (OUTR[l] <= 0.0 and rig[4] * RUN[l] <= rig[5]):
+                    good = False
+            else:
+                ERR[p] = ES[l]
             STATUS[p] = ST_OK
             NSTEPS[p] = H.shape[0]
             FALLBACK[p] = 0 if good else 1
 
 
-def _fixed_points_py(fl, X, U, H, atol, escape, Y, ERR, FALLBACK):
-    """:func:`_fixed_grid_py` from explicit points ``X[p]`` under inputs ``U[p]`` (pilot, tests)."""
+def _fixed_points_py(fl, X, U, H, atol, escape, Y, ERR, FALLBACK, rig, rlo, rhi, TS, EXC, INBOX):
+    """:func:`_fixed_grid_py` from explicit points ``X[p]`` under inputs ``U[p]`` (pilot, tests).
+
+    ``INBOX[p]``: the input box of point ``p`` (its row of the table ``TS``).
+    """
     P = X.shape[0]
     n = X.shape[1]
     m = U.shape[1]
@@ -703,15 +826,21 @@ def _fixed_points_py(fl, X, U, H, atol, escape, Y, ERR, FALLBACK):
         EM = np.empty(L)
         BIG = np.empty(L)
         BAD = np.empty(L)
+        EB = np.empty(L)
+        RUN = np.empty(L)
+        OUTR = np.empty(L)
+        CELL = np.empty(L)
         s0 = b * L
         cnt = min(L, P - s0)
+        IBL = np.empty(L, dtype=np.int64)
         for l in range(L):
             q = s0 + (l if l < cnt else 0)
+            IBL[l] = INBOX[q]
             for i in range(n):
                 Yl[i, l] = X[q, i]
             for i in range(m):
                 Ul[i, l] = U[q, i]
-        _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD)
+        _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD, rig, rlo, rhi, TS, IBL, EXC, EB, RUN, OUTR, CELL)
         for l in range(cnt):
             p = s0 + l
             good = BAD[l] == 0.0 and EM[l] <= atol and BIG[l] <= escape
@@ -719,17 +848,24 @@ def _fixed_points_py(fl, X, U, H, atol, escape, Y, ERR, FALLBACK):
                 Y[p, i] = Yl[i, l]
                 if not math.isfinite(Yl[i, l]):
                     good = False
-            ERR[p] = ES[l]
+            if rig[0] > 0.0:
+                ERR[p] = (rig[4] * EB[l]) * (1.0 + 1e-9) + rig[11]
+                if not (OUTR[l] <= 0.0 and rig[4] * RUN[l] <= rig[5]):
+                    good = False
+            else:
+                ERR[p] = ES[l]
             FALLBACK[p] = 0 if good else 1
 
 
+_FIXED_RIG = (types.float64[::1], types.float64[::1], types.float64[::1], types.float64[:, :, ::1],
+              types.float64[:, :, ::1], types.int64[::1])
 _FIXED_GRID_SIG = types.void(
     LANES_TYPE, _i64, _i64, types.boolean, types.int64[::1], types.int64[::1], types.int64[::1], _f8,
     types.float64[:, ::1], types.float64[::1], _f8, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], types.int8[::1])
+    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], types.int8[::1], *_FIXED_RIG)
 _FIXED_POINTS_SIG = types.void(
     LANES_TYPE, types.float64[:, ::1], types.float64[:, ::1], types.float64[::1], _f8, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1])
+    types.float64[:, ::1], types.float64[::1], types.int8[::1], *_FIXED_RIG)
 
 
 def get_fixed_grid_kernel():

@@ -476,10 +476,15 @@ def test_fast_path_matches_adaptive_except_near_boundaries(pend, monkeypatch):
     assert 0 < mf.max_integration_error < 0.05 * eta
 
 
+def _no_rigorous_bound(*a, **kw):
+    raise ab._NotEnclosable("switched off by the test")
+
+
 def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):
     # a single step of length tau misses the tolerance everywhere but at equilibria (f = 0 there,
     # estimate 0): every other pair falls back to the adaptive kernel, and the model is the
-    # adaptive-only one
+    # adaptive-only one (the estimate machinery: the rigorous bound refines the steps itself)
+    monkeypatch.setattr(ab, "_rigorous_for", _no_rigorous_bound)
     monkeypatch.setattr(ab, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
     mf = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
     st = dict(ab.LAST_BUILD_STATS)
@@ -488,3 +493,14 @@ def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):
     ma = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
     np.testing.assert_array_equal(mf.successors, ma.successors)
     assert mf.max_integration_error == ma.max_integration_error
+    assert not mf.integration_error_rigorous
+
+
+def test_rigorous_fallback_pairs_get_bounds(pend, monkeypatch):
+    # with the rigorous bound, a one-step pilot sequence is refined and the pairs the lock-step
+    # kernel flags get their bound from the adaptive kernel; the build stays within the allowance
+    monkeypatch.setattr(ab, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
+    m = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
+    st = dict(ab.LAST_BUILD_STATS)
+    assert m.integration_error_rigorous and st["fixed_steps"] > 1
+    assert 0 < m.max_integration_error <= 0.05 * m.eta
