@@ -83,8 +83,10 @@ formulas as printed (NOTES E1–E8). The example is the paper's noisy DC motor (
     code("""
 case = cases.dc_motor()
 system = case.system
-cert = sab.certify(system, q=1)                                   # the toolkit's own P
-cert_paper = sab.certify(system, q=1, P=case.params["P"], kappa_hat=40.0)  # the printed P, kappa_hat = 40
+# finite_inputs=True: the controller uses only U_q = [U]_mu (Remark remark5, as the case study and the paper); the
+# claims then cover those inputs only (the default for a box U is every input of U, with mu > 0 in the conditions)
+cert = sab.certify(system, q=1, finite_inputs=True)                                   # the toolkit's own P
+cert_paper = sab.certify(system, q=1, P=case.params["P"], kappa_hat=40.0, finite_inputs=True)  # printed P, kappa_hat = 40
 print(cert.summary())
 """),
     md("""
@@ -92,7 +94,7 @@ print(cert.summary())
 
 The paper takes τ = 0.01, ε = 1, η = 0.01, μ = 0.1 (11 inputs). In the paper convention h(σ, τ) of Corollary
 `corollary1` is plugged in as a first moment and η = 0.01 is admissible; soundly (NOTES E2) the same h needs √h = 0.128
-and ε = 1 is *not* certified at τ = 0.01 — but the exact moment bound (NOTES §3) certifies it, with η up to 0.0245.
+and ε = 1 is *not* certified at τ = 0.01 — but the exact moment bound (NOTES §3) certifies it, with η up to 0.049 (nearest successors: transition radius η/2, docs/sound_theorems.md).
 """),
     code("""
 rows = [("paper, printed P, corollary1", cert_paper, "paper", "corollary1"),
@@ -118,7 +120,7 @@ dash
     md("""
 ## The same in code, at a coarse setting
 
-ε = 1.2 and τ = 0.02 admit a coarse grid (85² states), so this runs in seconds.
+ε = 1.2 and τ = 0.02 admit a coarse grid (43² states), so this runs in seconds.
 """),
     code("""
 d = design(system, cert, tau=0.02, epsilon=1.2, mu=0.1, theorem="lyapunov")
@@ -156,8 +158,9 @@ system = case.system
 print(reproduce("dc-motor").format())
 """),
     code("""
-cert_paper = sab.certify(system, 1, P=case.params["P"], kappa_hat=40.0)
-cert = sab.certify(system, 1)
+# finite_inputs=True: the controller uses only U_q = [U]_0.1 (Remark remark5, as the case study and the paper)
+cert_paper = sab.certify(system, 1, P=case.params["P"], kappa_hat=40.0, finite_inputs=True)
+cert = sab.certify(system, 1, finite_inputs=True)
 d_paper = design(system, cert_paper, 0.01, 1.0, mu=0.1, convention="paper", eta=0.01)
 d_sound = design(system, cert, 0.01, 1.0, mu=0.1, convention="sound", eta=0.01)
 for d in (d_paper, d_sound):
@@ -234,9 +237,10 @@ system = case.system
 print(reproduce("pendulum").format())
 """),
     code("""
+# finite_inputs=True: the controller uses only U_q = [U]_0.5 (Remark remark5, as the case study and the paper)
 cert_paper = sab.certify(system, 2, P=case.params["P"], kappa=case.params["kappa"], rho=case.params["rho_coef"],
-                         V_scale="unscaled")
-cert = sab.certify(system, 2)
+                         V_scale="unscaled", finite_inputs=True)
+cert = sab.certify(system, 2, finite_inputs=True)
 d_paper = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="beta", convention="paper", h_method="corollary1",
                      norm="2")
 print(f"paper: h = {d_paper.h:.4e} (corollary1, 2-norms), eps > {d_paper.eps_lower_bound:.4f} (main_theorem2), "
@@ -244,10 +248,13 @@ print(f"paper: h = {d_paper.h:.4e} (corollary1, 2-norms), eps > {d_paper.eps_low
 lb_lyap = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="lyapunov", convention="paper",
                      h_method="corollary1", norm="2").eps_lower_bound
 print(f"paper: eps > {lb_lyap:.4f} (main_theorem, eq lower_bound)")
+# sound convention: Theorem main_theorem is refused for q = 2 (docs/sound_theorems.md); main_theorem2 ("beta"),
+# the P-weighted L2 rule ("weighted") and "auto" (the rule with the largest eta) apply
 for eps in (0.085, 0.1):
-    d = design(system, cert, 3.0, eps, mu=0.5, theorem="beta")
-    print(f"sound, own P: eps = {eps}: h = {d.h:.4e} ({d.h_method}), eps > {d.eps_lower_bound:.4f}, "
-          f"feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, |X_q| = {d.n_states}")
+    for th in ("beta", "weighted", "auto"):
+        d = design(system, cert, 3.0, eps, mu=0.5, theorem=th)
+        print(f"sound, own P: eps = {eps}, {th:8s} -> {d.theorem:8s}: h = {d.h:.4e} ({d.h_method}), "
+              f"eps > {d.eps_lower_bound:.4f}, feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, |X_q| = {d.n_states}")
 """, check=True),
     md("""
 The same in the dashboard: the printed certificate, the paper convention, Corollary `corollary1` with 2-norms and
@@ -291,7 +298,7 @@ Theorem `lemma2`: ◇W₁^{0.28} with probability ≥ 1 − 0.085/0.28 = 69.6 % 
 {0, 3, …, 27} with ≥ 67.9 % by eq `simultaneous1` (paper: 70 %, rounded up).
 """),
     code("""
-print(f"lemma2 (paper): P >= {100 * G.lemma2_probability(0.085, 0.28):.1f} %")
+print(f"lemma2 (paper): P >= {100 * G.lemma2_probability(0.085, 0.28, convention='paper'):.1f} %")
 r6 = G.lemma6_from_objects(system, cert_paper, d_paper, 0.31, 9, convention="paper")
 print(f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, P >= {100 * r6['bound'].probability:.1f} %")
 print(r6["statement"])
@@ -317,8 +324,8 @@ from stochabs_nb import Box
 from stochabs_nb.synthesis import SpecError
 case = cases.dc_motor()
 system = case.system
-cert = sab.certify(system, 1)
-d = design(system, cert, tau=0.02, epsilon=1.5, mu=0.1)
+cert = sab.certify(system, 1, finite_inputs=True)   # the controller uses only U_q = [U]_0.1 (Remark remark5)
+d = design(system, cert, tau=0.02, epsilon=1.0, mu=0.1)   # eta must stay below the thinnest label (0.3)
 model = sab.abstract(system, d.tau, d.eta, mu=0.1)
 print(f"eta = {d.eta:.5f}, |X_q| = {model.n_states}, |U_q| = {model.n_inputs}")
 """, check=True),
@@ -377,7 +384,7 @@ Theorem `lemma6` for the q = 2 form of the certificate's P over Z (NOTES E7).
 from stochabs_nb import guarantees as G
 case = cases.dc_motor()
 system, Z = case.system, case.labels["Z"]
-cert = sab.certify(system, 1)
+cert = sab.certify(system, 1, finite_inputs=True)   # the controller uses only U_q = [U]_0.1 (Remark remark5)
 d = design(system, cert, 0.01, 1.0, mu=0.1, eta=0.01)
 model = sab.abstract(system, d.tau, d.eta, mu=0.1, progress=False)
 ctrl = sab.synthesize(model, case.spec, case.labels)
@@ -398,7 +405,7 @@ def lemma6(r):
         return float("nan")
 
 def lemma2(r):
-    return G.lemma2_probability(d.epsilon, r) if r >= d.epsilon else float("nan")
+    return G.lemma2_probability(d.epsilon, r, q=d.q) if r >= d.epsilon else float("nan")
 
 def pct(p):
     return "  n/a" if not np.isfinite(p) else f"{100 * p:5.1f}"
@@ -458,13 +465,21 @@ x0 = np.array([-1.5, 0.0])
     code("""
 # optimize="epsilon": among the certificates, keep the P with the smallest epsilon lower bound at tau
 # (maximising kappa_hat alone can return a badly conditioned P, NOTES section 3)
-cert = sab.certify(system, q=2, optimize="epsilon", tau=1.0)
+# finite_inputs=True: the refined controller only uses inputs of U_q = [U]_mu (Remark remark5); the designs' claims
+# then cover those inputs only (leave it out for claims over every input of the box U: mu > 0 in the conditions)
+cert = sab.certify(system, q=2, optimize="epsilon", tau=1.0, finite_inputs=True)
 print(cert.summary())
 """, check=True),
     code("""
+# q = 2, sound convention: Theorem main_theorem ("lyapunov") is refused (docs/sound_theorems.md); the P-weighted
+# L2 rule ("weighted") needs finite inputs (the certificate's finite_inputs=True); "auto" takes the largest eta
 for tau in (0.5, 1.0, 2.0):
-    for th in ("lyapunov", "beta"):
-        d = design(system, cert, tau=tau, epsilon=0.3, mu=0.25, theorem=th)
+    for th in ("beta", "weighted", "auto"):
+        try:
+            d = design(system, cert, tau=tau, epsilon=0.3, mu=0.25, theorem=th)
+        except ValueError as exc:
+            print(f"tau = {tau}: {th:8s} refused: {str(exc).split(':')[0]}")
+            continue
         print(f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, eta_max = {max(d.eta_max, 0):.4f}, "
               f"|X_q| = {d.n_states}")
 """, check=True),
@@ -473,7 +488,7 @@ from stochabs_nb.widgets import dashboard
 dashboard(system, cert, spec=spec, labels=labels, x0=x0, tau=1.0, epsilon=0.3, mu=0.25)
 """),
     code("""
-d = design(system, cert, tau=1.0, epsilon=0.3, mu=0.25, theorem="beta")
+d = design(system, cert, tau=1.0, epsilon=0.3, mu=0.25, theorem="auto")
 print(d.message)
 model = sab.abstract(system, d.tau, d.eta, mu=0.25)
 ctrl = sab.synthesize(model, spec, labels)
@@ -515,7 +530,8 @@ The paper prints P = [[1.2201, 0.2224], [0.2224, 1.2248]] with κ̂ = 40. The LM
 2·10⁻³ (P is rounded); the best rate for that P is 39.998, and the best over all P is about 41.3 (NOTES §2).
 """),
     code("""
-cert_motor_paper = certify(motor.system, 1, P=motor.params["P"], kappa_hat=40.0)
+# finite_inputs=True: the case studies' controllers use only U_q (Remark remark5); it fixes which constants apply
+cert_motor_paper = certify(motor.system, 1, P=motor.params["P"], kappa_hat=40.0, finite_inputs=True)
 S = np.einsum("pki,kl,plj->ij", motor.system.sigmas, cert_motor_paper.P, motor.system.sigmas)
 A, P = motor.system.A, cert_motor_paper.P
 lmi_at_40 = P @ A + A.T @ P + S + 40.0 * P
@@ -523,7 +539,7 @@ print(f"largest eigenvalue of PA + A'P + S + 40 P: {np.linalg.eigvalsh(lmi_at_40
 print(f"best kappa_hat for the printed P: {cert_motor_paper.kappa_hat:.3f}")
 """, check=True),
     code("""
-cert_motor = certify(motor.system, 1)
+cert_motor = certify(motor.system, 1, finite_inputs=True)
 print(f"toolkit's own P (lambda_min normalised to 1):\\n{np.round(cert_motor.P, 4)}")
 print(f"kappa_hat = {cert_motor.kappa_hat:.2f}, cond(P) = {cert_motor.condition_number:.3f}, valid = {cert_motor.valid}")
 print(f"sampled check of condition (iii): passed = {cert_motor.sampled_check['passed']}")
@@ -551,7 +567,7 @@ The pendulum study states P = [[1.5, 0.3], [0.3, 1.5]], κ = 0.7691 and ρ(r) = 
 """),
     code("""
 cert_pend_paper = certify(pend.system, 2, P=pend.params["P"], kappa=pend.params["kappa"],
-                          rho=pend.params["rho_coef"], V_scale="unscaled")
+                          rho=pend.params["rho_coef"], V_scale="unscaled", finite_inputs=True)
 print(f"best kappa_hat for the printed P: {cert_pend_paper.kappa_hat:.2f}  valid = {cert_pend_paper.valid}")
 print(f"sampled check: passed = {cert_pend_paper.sampled_check['passed']}")
 """, check=True),
@@ -576,7 +592,7 @@ print(f"paper convention: alpha_lo = {k.alpha_lo:.2f}, alpha_hi = {k.alpha_hi:.2
       f"gamma_hat = {k.gamma_hat:.2f}, beta = {k.beta_coef:.2f} r e^(-kappa s)")
 """, check=True),
     code("""
-cert_pend = certify(pend.system, 2)
+cert_pend = certify(pend.system, 2, finite_inputs=True)
 print(f"toolkit's own P:\\n{np.round(cert_pend.P, 4)}")
 print(f"kappa_hat = {cert_pend.kappa_hat:.3f}, valid = {cert_pend.valid}, rigorous enclosure = {cert_pend.rigorous_enclosure}")
 constants_table(cert_pend, "pendulum, toolkit P")
@@ -595,7 +611,10 @@ rows = [
     ("DC motor  sound exact_linear", moment_bound(motor.system, cert_motor, 0.01, "exact_linear", "sound")),
     ("pendulum  paper corollary1 (2-norm)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper", norm="2")),
     ("pendulum  paper corollary1 (inf)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper")),
-    ("pendulum  sound contraction", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound")),
+    ("pendulum  sound contraction (box U)", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound")),
+    # the case's inputs U_q = [U]_0.5 (Remark remark5): each input contracts towards its own equilibrium
+    ("pendulum  sound contraction (U_q)", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound",
+                                                       inputs=pend.system.input_grid(0.5))),
 ]
 for label, h in rows:
     print(f"{label:38s} h = {h.value:.5g}   (eq {h.equation})")
