@@ -1659,10 +1659,17 @@ def _linear_error_bound(system, tau, Ad, Bd, C, U, grid):
     """
     n, m = system.n, system.m
     u = _UNIT
-    try:
-        Eenc = _expm_enclosure(system.A, system.B, tau)
-    except Exception:  # noqa: BLE001 - a failed enclosure only loses rigour
-        Eenc = None
+    key = (np.asarray(system.A, dtype=float).tobytes(), np.asarray(system.B, dtype=float).tobytes(), float(tau))
+    Eenc = _EXPM_CACHE.get(key)
+    if Eenc is None:
+        try:
+            Eenc = _expm_enclosure(system.A, system.B, tau)
+        except Exception:  # noqa: BLE001 - a failed enclosure only loses rigour
+            Eenc = None
+        if Eenc is not None:
+            if len(_EXPM_CACHE) >= 64:
+                _EXPM_CACHE.pop(next(iter(_EXPM_CACHE)))
+            _EXPM_CACHE[key] = Eenc
     Xmax = np.max(np.abs(np.array([np.asarray(grid.k_lo), np.asarray(grid.k_lo) + np.asarray(grid.shape) - 1],
                                   dtype=float)), axis=0) * grid.eta * (1 + 2 * u)
     Umax = np.max(np.abs(U), axis=0) if m else np.zeros(0)
@@ -1678,6 +1685,10 @@ def _linear_error_bound(system, tau, Ad, Bd, C, U, grid):
     err = (dAd @ Xmax + (dBd @ Umax if m else 0.0) + g(n + 1) * (absA @ Xmax + absC)
            + (g(2 * m) * (np.abs(Bd) @ Umax) if m else 0.0))
     return float(_up(np.max(err) * (1 + 1e-9) + 1e-300)), True
+
+
+#: interval enclosures of e^{M tau} by (A, B, tau) (about 0.1 s each in mpmath)
+_EXPM_CACHE: dict = {}
 
 
 def _expm_enclosure(A, B, tau, prec=113):
@@ -1743,12 +1754,14 @@ def case_report(case, **kw) -> dict:
     -------
     dict
         ``case, system, n_states, n_inputs, n_pairs, tau, eta, mu, successors_mode, index_dtype,
-        build_time_s, memory_bytes, max_integration_error, out_of_domain, out_of_domain_fraction,
+        build_time_s, memory_bytes, max_integration_error, integration_error_rigorous,
+        integration_error_allowance, out_of_domain, out_of_domain_fraction,
         published_n_states, published_n_inputs, matches_published, pessoa_time_s,
         speedup_vs_pessoa, threads, model (the SymbolicModel), note``.
     """
     import numba
 
+    from .bisimulation import integration_error_allowance
     from .cases import get_case
 
     if isinstance(case, str):
@@ -1776,6 +1789,8 @@ def case_report(case, **kw) -> dict:
         "build_time_s": model.build_time_s,
         "memory_bytes": int(model.memory_bytes),
         "max_integration_error": model.max_integration_error,
+        "integration_error_rigorous": bool(model.integration_error_rigorous),
+        "integration_error_allowance": integration_error_allowance(case.system, model.eta),
         "out_of_domain": ood,
         "out_of_domain_fraction": ood / max(1, model.successors.size),
         "published_n_states": pub.get("n_states"),
@@ -1801,8 +1816,9 @@ def format_case_report(d: dict) -> str:
         + (f"   (paper: {d['published_n_inputs']})" if d.get("published_n_inputs") else ""),
         f"  pairs          : {d['n_pairs']:,}  (successors: {d['successors_mode']}, {d['index_dtype']})",
         f"  out of domain  : {d['out_of_domain']:,} pairs ({100 * d['out_of_domain_fraction']:.2f}%) -> sink -1",
-        f"  max integration error : {d['max_integration_error']:.3g} ({d['max_integration_error'] / d['eta']:.2e} eta;"
-        " soundness needs <= eta/2)",
+        f"  max integration error : {d['max_integration_error']:.3g} ({d['max_integration_error'] / d['eta']:.2e} eta, "
+        f"{'rigorous bound' if d.get('integration_error_rigorous') else 'estimate'}; the design allows "
+        f"{d.get('integration_error_allowance', float('nan')):.3g}, docs/integration_error.md)",
         f"  time           : {d['build_time_s']:.3f} s on {d['threads']} threads",
         f"  memory         : {d['memory_bytes'] / 2**20:.1f} MiB",
     ]
