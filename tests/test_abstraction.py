@@ -11,6 +11,7 @@ import stochabs_nb
 from stochabs_nb import cases
 from stochabs_nb import _abstraction_kernels as _k
 from stochabs_nb import abstraction as ab
+from stochabs_nb import _flow_enclosure as fe
 from stochabs_nb.abstraction import MemoryBudgetError, SymbolicModel, abstract, case_report, format_case_report
 from stochabs_nb.grid import Grid
 from stochabs_nb.sets import Box, BoxUnion, FiniteSet
@@ -477,7 +478,7 @@ def test_fast_path_matches_adaptive_except_near_boundaries(pend, monkeypatch):
 
 
 def _no_rigorous_bound(*a, **kw):
-    raise ab._NotEnclosable("switched off by the test")
+    raise fe._NotEnclosable("switched off by the test")
 
 
 def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):

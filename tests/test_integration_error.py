@@ -16,6 +16,7 @@ import pytest
 from mpmath import mp, mpf
 
 from stochabs_nb import abstraction as ab
+from stochabs_nb import _flow_enclosure as fe
 from stochabs_nb import bisimulation
 from stochabs_nb import cases
 from stochabs_nb.abstraction import SymbolicModel, abstract, validated_flow
@@ -248,8 +249,8 @@ def test_interval_taylor_encloses_mpmath_coefficients():
     c = rng.uniform(-1, 1, (2, 8))
     lo, hi = c - 0.01, c + 0.01
     u = np.full((1, 8), 0.5)
-    ti = ab._flow_coeffs(f, lo, hi, u, u, 7)
-    ta = ab._aff_flow_coeffs(f, lo, hi, u, u, 7)
+    ti = fe._flow_coeffs(f, lo, hi, u, u, 7)
+    ta = fe._aff_flow_coeffs(f, lo, hi, u, u, 7)
     for b in range(8):
         x = c[:, b] + rng.uniform(-0.01, 0.01, 2)
         a1, a2 = pendulum_coeffs(mpf(float(x[0])), mpf(float(x[1])), mpf("0.5"), 7)
