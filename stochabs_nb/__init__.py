@@ -8,23 +8,23 @@ corrections of NOTES E1-E3) or ``convention="paper"`` (the formulas as printed).
 Data flows one way: System -> Certificate -> Design -> SymbolicModel -> Controller ->
 Simulation -> Guarantees.
 """
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: F401
 
 from .sets import Box, BoxUnion, FiniteSet  # noqa: F401
 from .systems import LinearSystem, NonlinearSystem  # noqa: F401
-from .grid import Grid  # noqa: F401
-from . import cases  # noqa: F401
+from .sets.grid import Grid  # noqa: F401
+from .studies import cases  # noqa: F401
 
 
 def __getattr__(name):  # lazy public API, so that importing the package stays cheap
     import importlib
 
     lazy = {
-        "certify": ("certificates", "certify"),
-        "Certificate": ("certificates", "Certificate"),
-        "moment_bound": ("bounds", "moment_bound"),
-        "design": ("bisimulation", "design"),
-        "Design": ("bisimulation", "Design"),
+        "certify": ("analysis.certificates", "certify"),
+        "Certificate": ("analysis.certificates", "Certificate"),
+        "moment_bound": ("analysis.bounds", "moment_bound"),
+        "design": ("analysis.design", "design"),
+        "Design": ("analysis.design", "Design"),
         "abstract": ("abstraction", "abstract"),
         "SymbolicModel": ("abstraction", "SymbolicModel"),
         "synthesize": ("synthesis", "synthesize"),

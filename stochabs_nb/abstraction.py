@@ -69,9 +69,10 @@ from typing import Optional
 
 import numpy as np
 
-from .grid import GRID_TOL, Grid, axis_range, index_dtype
-from .sets import Box, BoxUnion, FiniteSet, as_set
-from ._flow_enclosure import (_CELLS, _UNIT, _NotEnclosable, _dn, _rig_vector, _rigorous_plan, _step_tables,
+from stochabs_nb.core.memory import available_memory
+from stochabs_nb.sets.grid import GRID_TOL, Grid, axis_range, index_dtype
+from stochabs_nb.sets.boxes import Box, BoxUnion, FiniteSet, as_set
+from stochabs_nb._flow_enclosure import (_CELLS, _UNIT, _NotEnclosable, _dn, _rig_vector, _rigorous_plan, _step_tables,
                               _time_shift, _up)
 
 __all__ = ["abstract", "SymbolicModel", "MemoryBudgetError", "case_report", "format_case_report",
@@ -103,19 +104,6 @@ class MemoryBudgetError(ValueError):
 # ----------------------------------------------------------------------------------------------
 # memory
 # ----------------------------------------------------------------------------------------------
-def available_memory() -> int:
-    """Available RAM in bytes (``MemAvailable`` of /proc/meminfo, else ``os.sysconf``)."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return 8 << 30
 
 
 def _lattice(D, eta):
@@ -283,7 +271,7 @@ def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
     if lanes:
         import math as _math
 
-        from . import _abstraction_kernels as _k
+        from stochabs_nb._kernels import abstraction as _k
         for name, impl in (("sin", _k.vsin), ("cos", _k.vcos)):
             trig[(np, name)] = trig[(_math, name)] = (fresh("_stochabs_v" + name), impl)
 
@@ -397,7 +385,7 @@ def drift_lanes(system):
     """
     from numba import njit
 
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_lanes" in cache:
@@ -440,7 +428,7 @@ def drift_into(system):
     """
     from numba import njit
 
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_into" in cache:
@@ -608,7 +596,7 @@ class SymbolicModel:
 
     # -- persistence ------------------------------------------------------------------------
     def _arrays(self) -> dict:
-        from . import __version__
+        from stochabs_nb._version import __version__
 
         dom = self.grid.domain
         boxes = np.array([[b.lo, b.hi] for b in dom.boxes], dtype=np.float64)
@@ -680,7 +668,7 @@ class SymbolicModel:
             Not a model file, another layout version, a failed checksum (tampered or
             truncated file), another toolkit version, or another system.
         """
-        from . import __version__
+        from stochabs_nb._version import __version__
 
         path = os.fspath(path)
         try:
@@ -907,7 +895,7 @@ def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, me
     point of ``xi_bar(tau)`` is not in ``[D]_eta`` (or whose trajectory left every bounded
     region, ``||xi_bar|| > 1e6 (1 + sup ||D||)``, where it is not integrated further).
     """
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     t_start = time.perf_counter()
     # ---- validation (cheap, before any allocation) ----
@@ -1205,7 +1193,7 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
     ValueError
         Bad shapes or indices.
     """
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     if getattr(system, "is_linear", False):
         raise ValueError("validated_flow integrates nonlinear systems; a linear system's flow is exact (A_d x + B_d u).")
@@ -1254,7 +1242,7 @@ def _rig_off():
 def _points(f_into, X, U, tau, atol, h0, max_steps, escape, rigargs=None, jidx=None):
     """The adaptive kernel from explicit points; ``rigargs = (rig, rlo, rhi, TAB, INBOX)`` with ``INBOX``
     indexed by ``jidx`` (the input index of every point), else the bound is off."""
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     X = np.array(X, dtype=np.float64, order="C")  # writable, contiguous (the kernel's signature)
     U = np.array(U, dtype=np.float64, order="C")
@@ -1302,7 +1290,7 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
     sequence rebuilt (at most 4 times).  Soundness does not depend on ``H``: every pair with a
     step over ``atol`` is recomputed by the adaptive kernel.
     """
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     rng = np.random.default_rng(7)
     fk0 = _k.get_fixed_points_kernel()
@@ -1416,8 +1404,8 @@ def _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None):
     The sample pairs come from ``grid`` (a build) or from uniform points of D (:func:`validated_flow`).
     Returns a dict (keys used by :func:`abstract` and :func:`validated_flow`).
     """
-    from . import _abstraction_kernels as _k
-    from .bisimulation import integration_error_allowance
+    from stochabs_nb._kernels import abstraction as _k
+    from stochabs_nb.analysis.design import integration_error_allowance
 
     t0 = time.perf_counter()
     D = system.D
@@ -1489,7 +1477,7 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
     kernel's step cap ``hcap``) is refined until the largest bound over a second sample is at most
     ``_SAMPLE_FRACTION * allow``.  Plans are cached on the system (same inputs, region, steps).
     """
-    from . import _abstraction_kernels as _k
+    from stochabs_nb._kernels import abstraction as _k
 
     n, k = system.n, U.shape[0]
     rng = np.random.default_rng(20251216)
@@ -1625,7 +1613,7 @@ def _round_out(v, direction):
 
 def _check_integration_error(system, eta, successors, max_err, rigorous, ctx, rtol):
     """Refuse a build whose integration error breaks the design's assumption (see :func:`abstract`)."""
-    from .bisimulation import LINEAR_INTEGRATION_FRACTION, NONLINEAR_INTEGRATION_FRACTION, integration_error_allowance
+    from stochabs_nb.analysis.design import LINEAR_INTEGRATION_FRACTION, NONLINEAR_INTEGRATION_FRACTION, integration_error_allowance
 
     linear = bool(getattr(system, "is_linear", False))
     what = ("rigorous rounding bound" if linear else "rigorous bound") if rigorous else "estimate"
@@ -1763,8 +1751,8 @@ def case_report(case, **kw) -> dict:
     """
     import numba
 
-    from .bisimulation import integration_error_allowance
-    from .cases import get_case
+    from stochabs_nb.analysis.design import integration_error_allowance
+    from stochabs_nb.studies.cases import get_case
 
     if isinstance(case, str):
         case = get_case(case)

@@ -28,7 +28,9 @@ from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
-from .sets import Box, as_set
+from stochabs_nb.core.conventions import CONVENTIONS, check_convention
+
+from stochabs_nb.sets.boxes import Box, as_set
 
 __all__ = [
     "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
@@ -43,13 +45,7 @@ __all__ = [
     "lemma6_from_objects", "case_rows",
 ]
 
-CONVENTIONS = ("sound", "paper")
 
-
-def check_convention(convention: str) -> str:
-    if convention not in CONVENTIONS:
-        raise ValueError(f"convention must be 'sound' or 'paper', got {convention!r}.")
-    return convention
 
 
 def _pos(x, name):
@@ -808,7 +804,7 @@ def formula_tree(spec: str, label_names):
     ValueError
         If Spot cannot parse the formula or it uses an operator without a finite-trace meaning here.
     """
-    from .synthesis import _parse
+    from stochabs_nb.synthesis import _parse
 
     return _spot_tree(_parse(spec, list(label_names)))
 
@@ -1568,7 +1564,7 @@ def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Op
     -------
     CaseCheck
     """
-    from .simulation import domain_exits, simulate
+    from stochabs_nb.simulation import domain_exits, simulate
 
     N = int(case.params["horizon_steps"]) if horizon is None else int(horizon)
     sim = simulate(case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed,
@@ -1598,7 +1594,7 @@ def _design_rule_name(design) -> str:
 
 def _design_precision(cert, k, design, convention: str):
     """``(precision, rule)`` of the noise-free abstraction for :func:`lemma6_from_objects` (see there)."""
-    from .bisimulation import noise_free_precision
+    from stochabs_nb.analysis.design import noise_free_precision
 
     eta, tau, qc = float(design.eta), float(design.tau), int(cert.q)
     rule = _design_rule_name(design)
@@ -1718,8 +1714,8 @@ def _row(quantity, published, computed, convention, note=""):
 
 def _case_inputs(case, convention):
     """(certificate, constants, eta, precision) for a case, from the core modules."""
-    from . import cases as _cases
-    from .bisimulation import design, noise_free_precision
+    from stochabs_nb.studies import cases as _cases
+    from stochabs_nb.analysis.design import design, noise_free_precision
 
     p = case.params
     cert = _cases.paper_certificate(case) if convention == "paper" else _cases.sound_certificate(case)
@@ -1781,8 +1777,8 @@ def _lemma6_rows(case, convention):
 
 
 def _lemma2_rows(case, convention, prec):
-    from . import cases as _cases
-    from .bisimulation import design
+    from stochabs_nb.studies import cases as _cases
+    from stochabs_nb.analysis.design import design
 
     p, pub = case.params, case.published
     e, eps = float(p["inflation_lemma2"]), float(p["epsilon"])

@@ -26,7 +26,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from .sets import as_set
+from stochabs_nb.sets.boxes import as_set
 
 __all__ = ["Simulation", "simulate", "simulate_inputs", "gaussian_increments", "estimate_memory",
            "DEFAULT_MEMORY_BUDGET", "choose_substeps", "REFINEMENTS", "domain_exits"]
@@ -39,7 +39,7 @@ FLAG_MEANING = {0: "none", 1: "left the domain D", 2: "left the winning region",
 
 
 def _kern():
-    from . import _simulation_kernels as k
+    from stochabs_nb._kernels import sde as k
 
     return k
 
@@ -279,7 +279,7 @@ def _drift(system):
     key = getattr(system, "f_user", None)
     if key is not None and key in _DRIFTS:
         return _DRIFTS[key]
-    from .abstraction import drift_into, drift_rows
+    from stochabs_nb.abstraction import drift_into, drift_rows
 
     fn, _kind = drift_into(system)
     rows = drift_rows(system)

@@ -47,8 +47,9 @@ from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from . import _synthesis_kernels as K
-from .sets import Box, BoxUnion, FiniteSet, as_set
+from stochabs_nb._kernels import games as K
+from stochabs_nb.core.memory import available_memory
+from stochabs_nb.sets.boxes import Box, BoxUnion, FiniteSet, as_set
 
 __all__ = [
     "synthesize", "Controller", "SpecError",
@@ -150,7 +151,7 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     if not np.isfinite(margin) or margin < 0:
         raise SpecError(f"margin must be a finite non-negative number, got {margin}.")
     if margin > 0:
-        from .guarantees import ErodedSet
+        from stochabs_nb.guarantees import ErodedSet
 
         Wm = ErodedSet(as_set(W, w), margin).boxes
         if not Wm:
@@ -431,7 +432,7 @@ def _region_mask(model, reg) -> np.ndarray:
     if not grid.is_box:
         m = model.region(reg) if hasattr(model, "region") else grid.mask(reg)
         return np.asarray(m, dtype=bool)
-    from .grid import GRID_TOL
+    from stochabs_nb.sets.grid import GRID_TOL
 
     tol = GRID_TOL * grid.eta
     out = np.zeros(tuple(int(s) for s in grid.shape), dtype=bool)
@@ -942,10 +943,7 @@ def _progress_fn(progress) -> Callable[[str], None]:
 
 
 def _available_memory() -> int:
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        return 1 << 62
+    return available_memory()
 
 
 def estimate_memory(n_states: int, n_inputs: int, n_aut: int, semantics: str, n_post: Optional[int] = None) -> int:
@@ -1165,7 +1163,7 @@ class _ToyModel:
     """Three-state stand-in used to load the compiled kernels once per process."""
 
     def __init__(self, mode):
-        from .grid import Grid
+        from stochabs_nb.sets.grid import Grid
 
         self.grid = Grid(Box([0.0], [2.0]), 1.0)
         self.successors = np.array([[1, 0], [2, 0], [2, -1]], np.int32)

@@ -30,7 +30,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .sets import FiniteSet, SetLike, as_set
+from stochabs_nb.sets.boxes import FiniteSet, SetLike, as_set
 
 __all__ = ["System", "LinearSystem", "NonlinearSystem", "JacobianEnclosure", "inf_norm"]
 
@@ -248,7 +248,7 @@ class System:
 
         Returns an array of shape ``(k, m)``.
         """
-        from .grid import Grid
+        from stochabs_nb.sets.grid import Grid
 
         if isinstance(self.U, FiniteSet):
             return np.array(self.U.points)
@@ -610,14 +610,14 @@ class NonlinearSystem(System):
         """
         expr, why = self._expression()
         if expr is None:
-            from .expression import UnsupportedDrift
+            from stochabs_nb.systems.expression import UnsupportedDrift
 
             raise UnsupportedDrift(why)
         return expr
 
     def _expression(self):
         if "expr" not in self._cache:
-            from .expression import UnsupportedDrift, drift_expression
+            from stochabs_nb.systems.expression import UnsupportedDrift, drift_expression
 
             try:
                 self._cache["expr"] = (drift_expression(self), "")
@@ -627,7 +627,7 @@ class NonlinearSystem(System):
 
     def _enclosure_boxes(self):
         """``X`` (bounding box of D, or R^n for a global enclosure) and ``U`` (its bounding box)."""
-        from .intervals import Interval
+        from stochabs_nb.sets.intervals import Interval
 
         if self.enclosure == "global":
             X = Interval(np.full(self.n, -np.inf), np.full(self.n, np.inf))
@@ -652,8 +652,8 @@ class NonlinearSystem(System):
             if expr is None:
                 self._cache[key] = None
             else:
-                from .expression import enclose_jacobian
-                from .intervals import IntervalDomainError
+                from stochabs_nb.systems.expression import enclose_jacobian
+                from stochabs_nb.sets.intervals import IntervalDomainError
 
                 X, U = self._enclosure_boxes()
                 try:
@@ -798,8 +798,8 @@ class NonlinearSystem(System):
 
     def _diffusion_Z(self):
         if "Z" not in self._cache:
-            from .expression import UnsupportedDrift, diffusion_expression, enclose_jacobian
-            from .intervals import IntervalDomainError
+            from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expression, enclose_jacobian
+            from stochabs_nb.sets.intervals import IntervalDomainError
 
             try:
                 e = diffusion_expression(self.diffusion, self.n, self.p, D=self.D.bounding_box())

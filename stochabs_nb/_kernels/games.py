@@ -1,0 +1,606 @@
+"""Numba kernels of :mod:`stochabs_nb.synthesis` (private).
+
+The product of the symbolic model ``S_q(Sigma)`` with the deterministic parity automaton
+of the specification is never built: every kernel walks (automaton state, abstract state)
+pairs through the arrays
+
+- ``succ`` (``n_states * n_inputs``,): nearest successor of the flat pair ``p = x * M + u``
+  (``-1`` = out-of-domain sink), for the deterministic semantics;
+- ``post_indptr``/``post_indices``: CSR over the flat pairs, the related successors of a
+  pair (cleaned: no duplicates, no sink entries; ``pair_sink[p]`` says whether the original
+  row held the sink), for the game semantics;
+- ``pred_indptr``/``pred_pairs``: the reverse CSR (for each abstract state the pairs that
+  can reach it), which makes every attractor linear in the number of product transitions;
+- ``letter`` (``n_states``,), ``delta`` (``n_aut``, ``2**k``) and the inverse automaton
+  table ``inv_indptr``/``inv_q`` (for letter ``l`` and state ``q'``, the states ``q`` with
+  ``delta[q, l] == q'``).
+
+Product vertices of the controller ("V0") are ``v = q * N + x``; in the game semantics the
+environment vertices ("V1", the controller has chosen ``u``) are ``w = q * N * M + x * M + u``.
+Subgames are ``uint8`` masks over V0 (and V1 in the game semantics).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "pred_count", "pred_fill", "pred_count_det", "pred_fill_det", "clean_post", "scan_post",
+    "consistent_mask", "initial_alive1",
+    "attr0_det", "attr1_det", "attr0_all", "attr1_all", "choose_stay_det", "choose_stay_all",
+    "abstract_run_kernel", "nearest_state", "feedback_step", "numpy_fixpoint_reach_stay",
+]
+
+
+# ------------------------------------------------------------------------------------------
+# preprocessing
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def clean_post(post_indptr, post_indices, n_pairs):
+    """Deduplicate the rows of a successor CSR and split off the sink.
+
+    Returns ``(indptr, indices, pair_sink)`` with ``pair_sink[p] = 1`` when row ``p``
+    held ``-1`` (the out-of-domain sink).
+    """
+    cnt = np.zeros(n_pairs + 1, np.int64)
+    sink = np.zeros(n_pairs, np.uint8)
+    for p in range(n_pairs):
+        a = post_indptr[p]
+        b = post_indptr[p + 1]
+        c = 0
+        for k in range(a, b):
+            s = post_indices[k]
+            if s < 0:
+                sink[p] = 1
+                continue
+            dup = False
+            for k2 in range(a, k):
+                if post_indices[k2] == s:
+                    dup = True
+                    break
+            if not dup:
+                c += 1
+        cnt[p + 1] = cnt[p] + c
+    out = np.empty(cnt[n_pairs], post_indices.dtype)
+    for p in range(n_pairs):
+        a = post_indptr[p]
+        b = post_indptr[p + 1]
+        j = cnt[p]
+        for k in range(a, b):
+            s = post_indices[k]
+            if s < 0:
+                continue
+            dup = False
+            for k2 in range(a, k):
+                if post_indices[k2] == s:
+                    dup = True
+                    break
+            if not dup:
+                out[j] = s
+                j += 1
+    return cnt, out, sink
+
+
+@njit(cache=True)
+def pred_count(post_indptr, post_indices, n_states, skip):
+    """Row lengths (as an indptr) of the predecessor CSR of a successor CSR.
+
+    Pairs with ``skip[p] != 0`` are left out (they can never be used by the controller).
+    """
+    n_pairs = post_indptr.size - 1
+    cnt = np.zeros(n_states + 1, np.int64)
+    for p in range(n_pairs):
+        if skip[p]:
+            continue
+        for k in range(post_indptr[p], post_indptr[p + 1]):
+            cnt[post_indices[k] + 1] += 1
+    for i in range(n_states):
+        cnt[i + 1] += cnt[i]
+    return cnt
+
+
+@njit(cache=True)
+def pred_fill(post_indptr, post_indices, skip, pred_indptr, pred_pairs):
+    """Fill ``pred_pairs`` (pre-allocated, length ``pred_indptr[-1]``)."""
+    n_pairs = post_indptr.size - 1
+    fill = pred_indptr[:-1].copy()
+    for p in range(n_pairs):
+        if skip[p]:
+            continue
+        for k in range(post_indptr[p], post_indptr[p + 1]):
+            s = post_indices[k]
+            pred_pairs[fill[s]] = p
+            fill[s] += 1
+
+
+@njit(cache=True)
+def consistent_mask(letter, delta, n_states):
+    """Mask of the pairs ``(q, x)`` that can occur after an automaton update.
+
+    ``(q, x)`` is consistent iff ``q = delta[q_prev, letter[x]]`` for some ``q_prev``; the set
+    of consistent pairs is closed under product transitions, so solving on it is exact.
+    """
+    A, L = delta.shape
+    img = np.zeros((L, A), np.uint8)
+    for q in range(A):
+        for l in range(L):
+            d = delta[q, l]
+            if d >= 0:
+                img[l, d] = 1
+    out = np.zeros(A * n_states, np.uint8)
+    for x in range(n_states):
+        l = letter[x]
+        for q in range(A):
+            if img[l, q]:
+                out[q * n_states + x] = 1
+    return out
+
+
+@njit(cache=True)
+def initial_alive1(alive0, post_indptr, post_indices, pair_sink, letter, delta, n_states, n_inputs):
+    """Environment vertices ``(q, x, u)`` that cannot reach the sink in one step."""
+    A = delta.shape[0]
+    P = n_states * n_inputs
+    out = np.zeros(A * P, np.uint8)
+    for q in range(A):
+        for x in range(n_states):
+            if not alive0[q * n_states + x]:
+                continue
+            for u in range(n_inputs):
+                p = x * n_inputs + u
+                if pair_sink[p]:
+                    continue
+                ok = True
+                for k in range(post_indptr[p], post_indptr[p + 1]):
+                    if delta[q, letter[post_indices[k]]] < 0:
+                        ok = False
+                        break
+                if ok:
+                    out[q * P + p] = 1
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# attractors, deterministic semantics (one successor per pair: a one-player game)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def attr0_det(alive0, target, strat, succ, letter, delta, pred_indptr, pred_pairs,
+              inv_indptr, inv_q, n_states, n_inputs):
+    """Controller attractor of ``target`` inside the subgame ``alive0`` (reachability).
+
+    Newly attracted vertices get ``strat[v]`` = the input that moves one BFS layer closer to
+    ``target`` (attractor rank decreasing).  Linear in the product transitions.
+    """
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    attr = np.zeros(A * N, np.uint8)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if alive0[v] and target[v]:
+            attr[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            x = p // M
+            for j in range(inv_indptr[base], inv_indptr[base + 1]):
+                v = inv_q[j] * N + x
+                if alive0[v] and not attr[v]:
+                    attr[v] = 1
+                    strat[v] = p - x * M
+                    queue[tail] = v
+                    tail += 1
+    return attr
+
+
+@njit(cache=True)
+def attr1_det(alive0, target, succ, letter, delta, pred_indptr, pred_pairs,
+              inv_indptr, inv_q, n_states, n_inputs):
+    """Environment attractor of ``target`` inside ``alive0`` (deterministic semantics).
+
+    A controller vertex is attracted when every input leads into the attractor or out of the
+    subgame (counters, linear time).  Vertices without any input staying in the subgame are
+    attracted from the start (this removes the out-of-domain sink).
+    """
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    attr = np.zeros(A * N, np.uint8)
+    cnt = np.zeros(A * N, np.int32)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if not alive0[v]:
+            continue
+        if target[v]:
+            attr[v] = 1
+            queue[tail] = v
+            tail += 1
+            continue
+        q = v // N
+        x = v - q * N
+        c = 0
+        for u in range(M):
+            xs = succ[x * M + u]
+            if xs < 0:
+                continue
+            qs = delta[q, letter[xs]]
+            if qs < 0:
+                continue
+            if alive0[qs * N + xs]:
+                c += 1
+        cnt[v] = c
+        if c == 0:
+            attr[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            x = p // M
+            for j in range(inv_indptr[base], inv_indptr[base + 1]):
+                v = inv_q[j] * N + x
+                if alive0[v] and not attr[v]:
+                    cnt[v] -= 1
+                    if cnt[v] == 0:
+                        attr[v] = 1
+                        queue[tail] = v
+                        tail += 1
+    return attr
+
+
+@njit(cache=True)
+def choose_stay_det(U, alive0, strat, succ, letter, delta, n_states, n_inputs):
+    """For every vertex of ``U`` pick an input whose successor stays in the subgame."""
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    for v in range(A * N):
+        if not (U[v] and alive0[v]):
+            continue
+        q = v // N
+        x = v - q * N
+        for u in range(M):
+            xs = succ[x * M + u]
+            if xs < 0:
+                continue
+            qs = delta[q, letter[xs]]
+            if qs >= 0 and alive0[qs * N + xs]:
+                strat[v] = u
+                break
+
+
+# ------------------------------------------------------------------------------------------
+# attractors, game semantics (every related successor)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def attr0_all(alive0, alive1, target, strat, post_indptr, post_indices, letter, delta,
+              pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs):
+    """Controller attractor in the game semantics.
+
+    An environment vertex ``(q, x, u)`` is attracted once *all* its successors in the subgame
+    are (a counter per vertex); a controller vertex once one of its inputs is.  Returns the
+    attracted controller and environment vertices; writes the attractor strategy.
+    """
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    P = N * M
+    attr0 = np.zeros(A * N, np.uint8)
+    attr1 = np.zeros(A * P, np.uint8)
+    cnt1 = np.zeros(A * P, np.int32)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if not alive0[v]:
+            continue
+        q = v // N
+        x = v - q * N
+        for u in range(M):
+            p = x * M + u
+            w = q * P + p
+            if not alive1[w]:
+                continue
+            c = 0
+            for k in range(post_indptr[p], post_indptr[p + 1]):
+                xs = post_indices[k]
+                qs = delta[q, letter[xs]]
+                if qs >= 0 and alive0[qs * N + xs]:
+                    c += 1
+            cnt1[w] = c
+        if target[v]:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            for j in range(inv_indptr[base], inv_indptr[base + 1]):
+                q = inv_q[j]
+                w = q * P + p
+                if cnt1[w] > 0 and alive1[w]:
+                    cnt1[w] -= 1
+                    if cnt1[w] == 0:
+                        attr1[w] = 1
+                        x = p // M
+                        v = q * N + x
+                        if alive0[v] and not attr0[v]:
+                            attr0[v] = 1
+                            strat[v] = p - x * M
+                            queue[tail] = v
+                            tail += 1
+    return attr0, attr1
+
+
+@njit(cache=True)
+def attr1_all(alive0, alive1, target, post_indptr, post_indices, letter, delta,
+              pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs):
+    """Environment attractor in the game semantics.
+
+    An environment vertex is attracted when *one* successor is; a controller vertex when all
+    its live inputs are (counter).  Controller vertices without live inputs are attracted
+    from the start.
+    """
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    P = N * M
+    attr0 = np.zeros(A * N, np.uint8)
+    attr1 = np.zeros(A * P, np.uint8)
+    cnt0 = np.zeros(A * N, np.int32)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if not alive0[v]:
+            continue
+        if target[v]:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+            continue
+        q = v // N
+        x = v - q * N
+        c = 0
+        for u in range(M):
+            if alive1[q * P + x * M + u]:
+                c += 1
+        cnt0[v] = c
+        if c == 0:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            for j in range(inv_indptr[base], inv_indptr[base + 1]):
+                q = inv_q[j]
+                w = q * P + p
+                if alive1[w] and not attr1[w]:
+                    attr1[w] = 1
+                    x = p // M
+                    v = q * N + x
+                    if alive0[v] and not attr0[v]:
+                        cnt0[v] -= 1
+                        if cnt0[v] == 0:
+                            attr0[v] = 1
+                            queue[tail] = v
+                            tail += 1
+    return attr0, attr1
+
+
+@njit(cache=True)
+def choose_stay_all(U, alive0, alive1, strat, post_indptr, post_indices, letter, delta,
+                    n_states, n_inputs):
+    """For every vertex of ``U`` pick a live input, preferring one whose successors all stay."""
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    P = N * M
+    for v in range(A * N):
+        if not (U[v] and alive0[v]):
+            continue
+        q = v // N
+        x = v - q * N
+        first = -1
+        for u in range(M):
+            p = x * M + u
+            if not alive1[q * P + p]:
+                continue
+            if first < 0:
+                first = u
+            ok = True
+            for k in range(post_indptr[p], post_indptr[p + 1]):
+                xs = post_indices[k]
+                qs = delta[q, letter[xs]]
+                if qs < 0 or not alive0[qs * N + xs]:
+                    ok = False
+                    break
+            if ok:
+                first = u
+                break
+        if first >= 0:
+            strat[v] = first
+
+
+# ------------------------------------------------------------------------------------------
+# closed loop: abstract run (refinement mode a) and state feedback (mode b)
+# ------------------------------------------------------------------------------------------
+@njit(cache=True)
+def abstract_run_kernel(s0, q0, steps, succ, letter, delta, strat, n_states, n_inputs):
+    """Run ``S_cont || S_q`` from ``(q0, s0)`` for ``steps`` steps along nearest successors.
+
+    Returns ``(states, inputs, aut_states, n_done)``; ``n_done < steps`` when the run left the
+    winning region (strategy ``-1``) or the domain.
+    """
+    states = np.full(steps + 1, -1, np.int64)
+    inputs = np.full(steps, -1, np.int64)
+    auts = np.full(steps + 1, -1, np.int64)
+    s = s0
+    q = q0
+    states[0] = s
+    auts[0] = q
+    for k in range(steps):
+        u = strat[q * n_states + s]
+        if u < 0:
+            return states, inputs, auts, k
+        inputs[k] = u
+        s2 = succ[s * n_inputs + u]
+        if s2 < 0:
+            return states, inputs, auts, k
+        q2 = delta[q, letter[s2]]
+        if q2 < 0:
+            return states, inputs, auts, k
+        s = s2
+        q = q2
+        states[k + 1] = s
+        auts[k + 1] = q
+    return states, inputs, auts, steps
+
+
+@njit(cache=True)
+def nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box):
+    """Nearest grid state of the concrete point ``x`` (round half away from zero), or ``-1``.
+
+    Same convention as :meth:`stochabs_nb.grid.Grid.nearest`.
+    """
+    lat = 0
+    for i in range(x.size):
+        r = x[i] / eta
+        a = np.floor(np.abs(r) + 0.5)
+        k = np.int64(a) if r >= 0 else -np.int64(a)
+        idx = k - k_lo[i]
+        if idx < 0 or idx >= shape[i]:
+            return -1
+        lat += idx * strides[i]
+    if is_box:
+        return lat
+    return lattice_to_state[lat]
+
+
+@njit(cache=True)
+def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box,
+                  letter, delta, strat, n_states):
+    """One sampling instant of the state-feedback refinement (mode b).
+
+    Quantise ``x`` to its nearest grid state ``s``, update the automaton
+    ``q = delta[q_prev, letter[s]]`` (pass ``q_prev = aut_init`` at time 0) and return
+    ``(u, q, s)`` with ``u = strat[q, s]`` the input index.  ``u = -1`` when ``x`` is outside
+    ``[D]_eta``, the automaton rejected, or ``(q, s)`` is not winning; ``q = -1`` / ``s = -1``
+    mark the first two cases.
+    """
+    s = nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box)
+    if s < 0 or q_prev < 0:
+        return -1, q_prev, s
+    q = delta[q_prev, letter[s]]
+    if q < 0:
+        return -1, -1, s
+    return strat[q * n_states + s], q, s
+
+
+# ------------------------------------------------------------------------------------------
+# baseline for the benchmark: a straightforward NumPy fixpoint iteration
+# ------------------------------------------------------------------------------------------
+def numpy_fixpoint_reach_stay(succ, w_mask, z_mask):
+    """``<>[]W & []Z`` on a deterministic model by plain NumPy fixpoint iteration.
+
+    The textbook nested fixpoint: ``S = nu X. (W & Z & Pre(X))`` (stay in W∩Z forever), then
+    ``R = mu Y. S | (Z & Pre(Y))`` with ``Pre(X) = {x : exists u, succ[x, u] in X}``; every
+    iteration is one vectorised sweep over all transitions.  Used only as the baseline of
+    ``benchmarks/bench_synthesis.py`` and as an independent check in the tests.
+    """
+    succ = np.asarray(succ)
+    valid = succ >= 0
+    safe = np.where(valid, succ, 0)
+
+    def pre(X):
+        return np.any(X[safe] & valid, axis=1)
+
+    S = w_mask & z_mask
+    while True:
+        S2 = S & pre(S)
+        if np.array_equal(S2, S):
+            break
+        S = S2
+    R = S.copy()
+    while True:
+        R2 = R | (z_mask & pre(R))
+        if np.array_equal(R2, R):
+            break
+        R = R2
+    return R
+
+
+@njit(cache=True)
+def pred_count_det(succ, n_states):
+    """Indptr of the predecessor CSR of a deterministic successor array (``-1`` skipped)."""
+    cnt = np.zeros(n_states + 1, np.int64)
+    for p in range(succ.size):
+        s = succ[p]
+        if s >= 0:
+            cnt[s + 1] += 1
+    for i in range(n_states):
+        cnt[i + 1] += cnt[i]
+    return cnt
+
+
+@njit(cache=True)
+def pred_fill_det(succ, pred_indptr, pred_pairs):
+    """Fill the predecessor pairs of a deterministic successor array."""
+    fill = pred_indptr[:-1].copy()
+    for p in range(succ.size):
+        s = succ[p]
+        if s >= 0:
+            pred_pairs[fill[s]] = p
+            fill[s] += 1
+
+
+@njit(cache=True)
+def scan_post(post_indptr, post_indices, n_pairs):
+    """One pass over a successor CSR: ``(pair_sink, has_duplicates)``.
+
+    ``pair_sink[p] = 1`` when row ``p`` holds ``-1``.  Rows of sink pairs are never read by the
+    solvers, so a CSR without duplicate entries can be used as it is.
+    """
+    sink = np.zeros(n_pairs, np.uint8)
+    dups = False
+    for p in range(n_pairs):
+        a = post_indptr[p]
+        b = post_indptr[p + 1]
+        for k in range(a, b):
+            s = post_indices[k]
+            if s < 0:
+                sink[p] = 1
+                continue
+            if not dups:
+                for k2 in range(a, k):
+                    if post_indices[k2] == s:
+                        dups = True
+                        break
+    return sink, dups

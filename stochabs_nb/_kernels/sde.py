@@ -1,0 +1,458 @@
+"""Numba kernels for :mod:`stochabs_nb.simulation` (private).
+
+* A per-path pseudo-random generator: xoshiro256** seeded by splitmix64 from ``(seed, path index)``,
+  Gaussian variates by Marsaglia's polar method (in pairs, no trigonometric functions).  Each path owns its stream, so results do not
+  depend on how ``prange`` distributes paths over threads (reproducible across thread counts).
+* One closed-loop kernel for Euler--Maruyama and Milstein (commuting linear diffusion
+  ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, in an
+  open-loop mode (one input sequence, the paper's "unique input signal") and a feedback mode
+  (quantise to ``[D]_eta`` at each sampling time, step the specification automaton, look up the
+  strategy).
+
+The kernels are compiled with explicit signatures so that the drift can be passed as a Numba
+first-class function and the compiled code can be cached on disk (``cache=True``).  The drift is the
+abstraction's allocation-free ``f_into(x, u, out)`` (:func:`stochabs_nb.abstraction.drift_into`,
+Numba type :data:`stochabs_nb._abstraction_kernels.DRIFT_TYPE`): a drift written as
+``return np.array([...])`` is re-generated to write into ``out`` (no heap allocation per call), so
+the fine-step loop allocates nothing.  Where the drift has the form for it, the row-wise
+``f_rows(X, U, OUT, k)`` generated from the same source (:func:`stochabs_nb.abstraction.drift_rows`,
+type :data:`ROWS_TYPE`) evaluates the drift of a whole block of paths in one call (no per-path call
+or copies; same values bit for bit).  One ``prange`` iteration advances a block of
+:data:`DEFAULT_BLOCK` paths in lock step, so the independent drift evaluations of different paths
+(scalar ``sin`` etc.) overlap in the processor instead of forming one long dependency chain.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import types
+
+from stochabs_nb._kernels.abstraction import DRIFT_TYPE as _DRIFT_INTO_TYPE
+
+__all__ = []
+
+_U64 = np.uint64
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_PATH_MULT = np.uint64(0xD1B54A32D192ED03)
+_PATH_ADD = np.uint64(0x8CB92BA72F3D8DD7)
+_TWO53_INV = 1.0 / 9007199254740992.0
+
+#: the drift argument: the abstraction's allocation-free ``f_into(x, u, out) -> None`` (1-D contiguous
+#: float64 arrays), see :func:`stochabs_nb.abstraction.drift_into`
+DRIFT_TYPE = _DRIFT_INTO_TYPE
+_a2 = types.float64[:, ::1]
+#: the row-wise drift ``f_rows(X, U, OUT, k)``: ``OUT[r] = f(X[r], U[r])`` for ``r < k``, see
+#: :func:`stochabs_nb.abstraction.drift_rows` (one call per fine step for a whole block of paths)
+ROWS_TYPE = types.FunctionType(types.void(_a2, _a2, _a2, types.int64))
+
+
+@nb.njit(types.uint64(types.uint64), cache=True, inline="always")
+def _mix64(z):
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@nb.njit(types.UniTuple(types.uint64, 4)(types.uint64, types.int64), cache=True)
+def _path_state(seed, path):
+    """xoshiro256** state of path ``path`` for the run seed ``seed`` (splitmix64 seeding)."""
+    key = _mix64(seed + _GAMMA)
+    sm = _mix64(key ^ (np.uint64(path) * _PATH_MULT + _PATH_ADD))
+    sm = sm + _GAMMA
+    s0 = _mix64(sm)
+    sm = sm + _GAMMA
+    s1 = _mix64(sm)
+    sm = sm + _GAMMA
+    s2 = _mix64(sm)
+    sm = sm + _GAMMA
+    s3 = _mix64(sm)
+    if (s0 | s1 | s2 | s3) == np.uint64(0):  # the all-zero state is forbidden (never happens in practice)
+        s0 = _GAMMA
+    return s0, s1, s2, s3
+
+
+@nb.njit(inline="always")
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@nb.njit(inline="always")
+def _xoshiro(s0, s1, s2, s3):
+    r = _rotl(s1 * np.uint64(5), 7) * np.uint64(9)
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, 45)
+    return r, s0, s1, s2, s3
+
+
+@nb.njit(inline="always")
+def _normal_pair(s0, s1, s2, s3):
+    """Two independent standard normals by Marsaglia's polar method (rejection on the unit disc)."""
+    while True:
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        a = (r >> np.uint64(11)) * (2.0 * _TWO53_INV) - 1.0
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        b = (r >> np.uint64(11)) * (2.0 * _TWO53_INV) - 1.0
+        ss = a * a + b * b
+        if ss < 1.0 and ss > 0.0:
+            break
+    f = np.sqrt(-2.0 * np.log(ss) / ss)
+    return a * f, b * f, s0, s1, s2, s3
+
+
+@nb.njit(types.void(types.uint64, types.int64, types.float64[:, ::1]), cache=True)
+def _fill_normals_one(seed, path, out):
+    """Standard normals of one path's stream, in stream order, written row by row into ``out``."""
+    s0, s1, s2, s3 = _path_state(seed, path)
+    have = False
+    spare = 0.0
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            if have:
+                out[i, j] = spare
+                have = False
+            else:
+                z, spare, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                out[i, j] = z
+                have = True
+
+
+@nb.njit(types.void(types.uint64, types.int64, types.float64[:, :, ::1]), parallel=True, cache=True)
+def normals_kernel(seed, first_path, out):
+    """Fill ``out[i]`` (shape ``(n_steps, p)``) with the normals of path ``first_path + i``."""
+    for i in nb.prange(out.shape[0]):
+        _fill_normals_one(seed, first_path + i, out[i])
+
+
+@nb.njit(types.uint64(types.uint64, types.int64, types.int64), cache=True)
+def raw_output(seed, path, k):
+    """The ``k``-th raw 64-bit output of a path's xoshiro256** stream (k >= 0), for tests."""
+    s0, s1, s2, s3 = _path_state(seed, path)
+    r = np.uint64(0)
+    for _ in range(k + 1):
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+    return r
+
+
+@nb.njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1]), cache=True)
+def zero_drift(x, u, out):
+    """Placeholder drift for linear systems (the kernel uses ``A`` and ``B`` instead)."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+
+
+@nb.njit(types.void(_a2, _a2, _a2, types.int64), cache=True)
+def zero_rows(X, U, out, k):
+    """Placeholder row-wise drift (for linear systems and drifts without a row-wise form)."""
+    for r in range(k):
+        for i in range(out.shape[1]):
+            out[r, i] = 0.0
+
+
+@nb.njit(inline="always")
+def _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map):
+    lat = 0
+    for i in range(x.size):
+        q = x[i] / eta
+        if q >= 0.0:
+            k = int(np.floor(q + 0.5))
+        else:
+            k = -int(np.floor(-q + 0.5))
+        k -= k_lo[i]
+        if k < 0 or k >= shape[i]:
+            return -1
+        lat += k * strides[i]
+    if use_map:
+        return l2s[lat]
+    return lat
+
+
+#: paths advanced together by one ``prange`` iteration (see :func:`closed_loop_kernel`)
+DEFAULT_BLOCK = 8
+
+_KERNEL_SIG = types.void(
+    DRIFT_TYPE,                       # f_into(x, u, out) (abstraction's allocation-free drift type)
+    ROWS_TYPE,                        # f_rows(X, U, OUT, k): the drift for a block of paths at once
+    types.boolean,                    # batched: use f_rows (else f_into path by path)
+    types.boolean,                    # linear
+    types.float64[:, ::1],            # A (n, n)
+    types.float64[:, ::1],            # B (n, m)
+    types.float64[:, :, ::1],         # sigmas (p, n, n)
+    types.float64[:, ::1],            # sigma_sq_sum = sum_i sigma_i @ sigma_i (n, n) (Milstein)
+    types.boolean,                    # diag: every sigma_i diagonal (fast path)
+    types.float64[:, ::1],            # sdiag (p, n): the diagonals of the sigma_i
+    types.int64,                      # scheme: 0 Euler-Maruyama, 1 Milstein
+    types.float64[:, ::1],            # x0s (n_paths, n)
+    types.int64,                      # n_samples N
+    types.int64,                      # n_sub (fine steps per sampling interval)
+    types.float64,                    # dt
+    types.uint64,                     # seed
+    types.int64,                      # first path index (stream offset)
+    types.boolean,                    # use_given_dw
+    types.float64[:, :, ::1],         # given_dw (n_paths, N*n_sub, p), standard normals * sqrt(dt)
+    types.int64,                      # mode: 0 open loop, 1 feedback
+    types.float64[:, ::1],            # u_seq (N, m) open-loop inputs
+    types.float64[:, ::1],            # inputs (k, m) U_q for feedback
+    types.float64,                    # eta
+    types.int64[::1],                 # k_lo
+    types.int64[::1],                 # shape
+    types.int64[::1],                 # strides
+    types.int64[::1],                 # lattice_to_state (empty for a box)
+    types.boolean,                    # use_map
+    types.int64[::1],                 # letter_of_state
+    types.int64[:, ::1],              # aut_delta
+    types.int64[:, ::1],              # strategy
+    types.int64,                      # aut_init
+    types.float64[::1],               # dom_lo (bounding box of D, for the domain flag)
+    types.float64[::1],               # dom_hi
+    types.boolean,                    # store_fine
+    types.float64[:, :, ::1],         # fine_out (n_paths, N*n_sub+1, n) or (0, 0, 0)
+    types.float64[:, :, ::1],         # samples_out (n_paths, N+1, n)
+    types.float64[:, :, ::1],         # inputs_out (n_paths, N, m)
+    types.int64[:, ::1],              # uidx_out (n_paths, N)   (feedback; -1 otherwise)
+    types.int64[:, ::1],              # state_out (n_paths, N+1) (feedback; -1 otherwise)
+    types.int64[:, ::1],              # aut_out (n_paths, N+1)   (feedback; -1 otherwise)
+    types.int64[::1],                 # flag_step (n_paths,)
+    types.int64[::1],                 # flag_code (n_paths,)
+    types.int64,                      # block: paths per prange iteration (results do not depend on it)
+)
+
+
+@nb.njit(_KERNEL_SIG, parallel=True, cache=True)
+def closed_loop_kernel(f, f_rows, batched, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
+                       use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
+                       letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
+                       inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code, block):
+    """Simulate ``x0s.shape[0]`` paths over ``N`` sampling intervals of ``n_sub`` fine steps.
+
+    Flag codes (first event per path, at sampling index ``flag_step``): 1 = the state left the
+    domain (outside the bounding box of D / off the grid), 2 = outside the winning region
+    (strategy -1), 3 = the specification automaton rejected (aut_delta -1).  After a flag the
+    simulation goes on "best effort": a rejected letter leaves the automaton in its last state, the
+    strategy is used wherever it is defined, and the last input is held elsewhere.
+
+    Layout of the hot loop (no allocation, no view creation inside it): one ``prange`` iteration
+    advances a block of ``block`` paths in lock step.  At each sampling time it draws the Brownian
+    increments of the whole interval for every path of the block (each path from its own
+    xoshiro256** stream, in stream order) into a small buffer; each fine step then calls the drift
+    ``f_rows(X, U, OUT, k)`` once for the block (``batched``), else ``f(x, u, out)`` once per path
+    on preallocated scratch vectors (independent evaluations, so the latency of ``sin`` etc. of one
+    path overlaps with the next) and applies the scheme's update.
+    Every path sees the same floating-point operations in the same order whatever the block, the
+    thread count or the position of the path in its block, so results are bit-for-bit reproducible.
+    """
+    n_paths = x0s.shape[0]
+    n = x0s.shape[1]
+    m = B.shape[1]
+    p = sigmas.shape[0]
+    pp = max(p, 1)
+    sqdt = np.sqrt(dt)
+    bs = max(block, 1)
+    n_blocks = (n_paths + bs - 1) // bs
+    # dt * (sum_i sigma_i^2)_rr: the Milstein correction of the diagonal case, out of the loop
+    cdiag = np.empty(n)
+    for r in range(n):
+        cdiag[r] = dt * sig_sq[r, r]
+    cnt = n_sub * p  # Brownian increments per path and sampling interval
+    for blk in nb.prange(n_blocks):
+        a = blk * bs
+        nbk = min(bs, n_paths - a)
+        X = np.empty((bs, n))
+        dx = np.empty(n)
+        FX = np.empty((bs, n))
+        Ub = np.zeros((bs, m))
+        DW = np.zeros((bs, n_sub * pp))
+        xs = np.empty(n)
+        us = np.empty(m)
+        fs = np.empty(n)
+        y = np.empty(n)
+        gy = np.empty(n)
+        rs = np.empty((bs, 4), np.uint64)
+        have = np.zeros(bs, np.bool_)
+        spare = np.zeros(bs)
+        q_aut = np.full(bs, aut_init, np.int64)
+        flagged = np.zeros(bs, np.bool_)
+        for b in range(nbk):
+            ip = a + b
+            for j in range(n):
+                X[b, j] = x0s[ip, j]
+            s0, s1, s2, s3 = _path_state(seed, first_path + ip)
+            rs[b, 0] = s0
+            rs[b, 1] = s1
+            rs[b, 2] = s2
+            rs[b, 3] = s3
+            flag_step[ip] = -1
+            flag_code[ip] = 0
+            if store_fine:
+                for j in range(n):
+                    fine_out[ip, 0, j] = X[b, j]
+        for k in range(N + 1):
+            # ---- sampling time k tau: record, flags, feedback lookup (per path) ----
+            for b in range(nbk):
+                ip = a + b
+                for j in range(n):
+                    xs[j] = X[b, j]
+                    samples_out[ip, k, j] = xs[j]
+                if not flagged[b]:
+                    for j in range(n):
+                        if xs[j] < dom_lo[j] or xs[j] > dom_hi[j]:
+                            flagged[b] = True
+                            flag_step[ip] = k
+                            flag_code[ip] = 1
+                            break
+                if mode == 1:
+                    s = _nearest_state(xs, eta, k_lo, shape, strides, l2s, use_map)
+                    state_out[ip, k] = s
+                    if s < 0:
+                        if not flagged[b]:
+                            flagged[b] = True
+                            flag_step[ip] = k
+                            flag_code[ip] = 1
+                        aut_out[ip, k] = -1
+                    else:
+                        q_new = aut_delta[q_aut[b], letter[s]]
+                        if q_new < 0:
+                            # the specification automaton rejects: record it, keep the last automaton state
+                            aut_out[ip, k] = -1
+                            if not flagged[b]:
+                                flagged[b] = True
+                                flag_step[ip] = k
+                                flag_code[ip] = 3
+                        else:
+                            q_aut[b] = q_new
+                            aut_out[ip, k] = q_new
+                        if k < N:
+                            ui = strategy[q_aut[b], s]
+                            if ui < 0:
+                                if not flagged[b]:
+                                    flagged[b] = True
+                                    flag_step[ip] = k
+                                    flag_code[ip] = 2
+                            else:
+                                uidx_out[ip, k] = ui
+                                for j in range(m):
+                                    Ub[b, j] = inputs[ui, j]
+                    if k < N and uidx_out[ip, k] < 0 and k > 0:
+                        uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
+                elif k < N:
+                    for j in range(m):
+                        Ub[b, j] = u_seq[k, j]
+                if k < N:
+                    for j in range(m):
+                        inputs_out[ip, k, j] = Ub[b, j]
+            if k == N:
+                break
+            # ---- Brownian increments of the interval, per path in stream order (step, component) ----
+            if p > 0:
+                if use_given_dw:
+                    for b in range(nbk):
+                        for it in range(n_sub):
+                            for i in range(p):
+                                DW[b, it * p + i] = given_dw[a + b, k * n_sub + it, i]
+                else:
+                    for b in range(nbk):
+                        s0 = rs[b, 0]
+                        s1 = rs[b, 1]
+                        s2 = rs[b, 2]
+                        s3 = rs[b, 3]
+                        hv = have[b]
+                        j = 0
+                        if hv:
+                            DW[b, 0] = spare[b] * sqdt
+                            j = 1
+                            hv = False
+                        while j + 1 < cnt:
+                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                            DW[b, j] = z * sqdt
+                            DW[b, j + 1] = z2 * sqdt
+                            j += 2
+                        if j < cnt:
+                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                            DW[b, j] = z * sqdt
+                            spare[b] = z2
+                            hv = True
+                        rs[b, 0] = s0
+                        rs[b, 1] = s1
+                        rs[b, 2] = s2
+                        rs[b, 3] = s3
+                        have[b] = hv
+            # ---- the fine steps ----
+            fbase = k * n_sub
+            use_rows = batched and not linear
+            for it in range(n_sub):
+                if use_rows:
+                    f_rows(X, Ub, FX, nbk)  # the drift of every path of the block, one call
+                for b in range(nbk):
+                    # drift * dt
+                    for j in range(n):
+                        xs[j] = X[b, j]
+                    if use_rows:
+                        for r in range(n):
+                            dx[r] = FX[b, r] * dt
+                    elif linear:
+                        for r in range(n):
+                            acc = 0.0
+                            for c in range(n):
+                                acc += A[r, c] * xs[c]
+                            for c in range(m):
+                                acc += B[r, c] * Ub[b, c]
+                            dx[r] = acc * dt
+                    else:
+                        for j in range(m):
+                            us[j] = Ub[b, j]
+                        f(xs, us, fs)
+                        for r in range(n):
+                            dx[r] = fs[r] * dt
+                    # diffusion
+                    if p == 0:
+                        for r in range(n):
+                            X[b, r] = xs[r] + dx[r]
+                    elif diag:
+                        # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds
+                        # 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
+                        for r in range(n):
+                            g = 0.0
+                            for i in range(p):
+                                g += DW[b, it * p + i] * sdiag[i, r]
+                            if scheme == 1:
+                                X[b, r] = xs[r] + (dx[r] + xs[r] * (g + 0.5 * (g * g - cdiag[r])))
+                            else:
+                                X[b, r] = xs[r] + (dx[r] + xs[r] * g)
+                    else:
+                        # y = sum_i dW_i sigma_i x
+                        for r in range(n):
+                            acc = 0.0
+                            for i in range(p):
+                                si = 0.0
+                                for c in range(n):
+                                    si += sigmas[i, r, c] * xs[c]
+                                acc += DW[b, it * p + i] * si
+                            y[r] = acc
+                        if scheme == 1:
+                            # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
+                            for r in range(n):
+                                acc = 0.0
+                                for i in range(p):
+                                    si = 0.0
+                                    for c in range(n):
+                                        si += sigmas[i, r, c] * y[c]
+                                    acc += DW[b, it * p + i] * si
+                                corr = 0.0
+                                for c in range(n):
+                                    corr += sig_sq[r, c] * xs[c]
+                                gy[r] = 0.5 * (acc - dt * corr)
+                            for r in range(n):
+                                X[b, r] = xs[r] + (dx[r] + y[r] + gy[r])
+                        else:
+                            for r in range(n):
+                                X[b, r] = xs[r] + (dx[r] + y[r])
+                if store_fine:
+                    for b in range(nbk):
+                        for j in range(n):
+                            fine_out[a + b, fbase + it + 1, j] = X[b, j]

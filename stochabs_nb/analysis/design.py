@@ -1,0 +1,918 @@
+"""Quantisation design from the bisimulation theorems (module `bisimulation`; the function is `stochabs_nb.design`).
+
+:func:`design` evaluates, for a sampling time ``tau``, a precision ``epsilon`` and an input
+quantisation ``mu``,
+
+* Theorem `main_theorem` (``theorem="lyapunov"``): eqs `bisim_cond1`, `bisim_cond` and the
+  lower bound `lower_bound` on epsilon (in the sound convention for q = 1 only: for q = 2 its
+  gamma_hat is a constant valid on D applied to a random point that is not confined to D, so the
+  sound convention refuses it, see docs/sound_theorems.md);
+* Theorem `main_theorem2` (``theorem="beta"``): eq `bisim_cond2` and its lower bound
+  ``epsilon - beta(epsilon^q, tau)^{1/q} > h^{1/q}``;
+* the P-weighted L2 rule (``theorem="weighted"``, sound convention, finite inputs): the relation
+  ``sqrt(E (xi - x_q)^T P (xi - x_q)) <= r`` kept invariant by the certificate's contraction
+  (docs/sound_theorems.md);
+* ``theorem="auto"``: every rule that applies, and the one with the largest eta (or, when none is
+  feasible, the smallest epsilon lower bound);
+* with ``h = 0`` (a noise-free system) Theorems `main_theorem`/`main_theorem2` are Corollaries
+  `theorem1` (eqs `bisim_cond10`, `bisim_cond0`) and `theorem10` (eq `bisim_cond200`), see
+  :func:`noise_free_precision`;
+* Remark `remark5`: with a finite input set (``finite_inputs=True``: the concrete controller only
+  uses ``U_q``, as in both case studies) the conditions use ``mu = 0``.  The default follows the
+  input set (FiniteSet: finite; box: not), or the certificate's explicit choice.
+
+It returns the largest admissible ``eta``, which inequality binds, the epsilon lower bound, the state
+and input counts and the memory the abstraction would take.  All K-infinity functions of the quadratic
+certificate are linear, so every condition is solved in closed form (a call costs a few milliseconds
+once the moment bound for ``tau`` is cached on the certificate).
+
+Conventions: ``"paper"`` uses the formulas as printed (``h^{1/q}`` with ``h`` from the chosen
+lemma, eta in every condition); ``"sound"`` uses ``sqrt(h)`` (h bounds the second moment, Jensen), the
+sound constants of :meth:`Certificate.constants`, the comparison-lemma input term, the exact covering
+radius of ``[D]_eta`` for the initial states, and the transition radius ``eta_eff`` of the successor
+mode: ``eta/2 + e_int`` for nearest successors, ``eta + 2 e_int`` for all successors within eta of
+the computed flow (``e_int`` the integration error).  The proofs are in docs/sound_theorems.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from stochabs_nb.analysis.bounds import moment_bound, default_method
+from stochabs_nb.analysis.certificates import Certificate, check_convention
+from stochabs_nb.sets.grid import count_points, GRID_TOL, index_dtype
+from stochabs_nb.sets.boxes import FiniteSet, as_set
+from stochabs_nb.systems.system import System
+
+__all__ = ["design", "Design", "Condition", "epsilon_lower_bound", "noise_free_precision", "THEOREMS",
+           "SUCCESSORS", "abstraction_memory", "integration_error_allowance", "covering_radius",
+           "largest_eta_with_cover", "weighted_constants"]
+
+#: the theorem choices of :func:`design` (``"auto"`` picks among the others)
+THEOREMS = ("lyapunov", "beta", "weighted", "auto")
+#: the rules ``"auto"`` evaluates
+RULES = ("lyapunov", "beta", "weighted")
+#: successor modes of the abstraction (:func:`stochabs_nb.abstraction.abstract`)
+SUCCESSORS = ("nearest", "all")
+
+#: the integration error ``||computed xibar(tau) - xibar(tau)||_inf`` that :func:`design` allows for with
+#: ``successors="nearest"`` (the conditions then use ``eta/2 + allowance``), and that
+#: :func:`stochabs_nb.abstraction.abstract` enforces (it refuses a build whose bound exceeds it), as fractions of eta
+LINEAR_INTEGRATION_FRACTION = 1e-6
+NONLINEAR_INTEGRATION_FRACTION = 0.05
+
+
+def integration_error_allowance(system: System, eta: float) -> float:
+    """Bound on the integration error of ``xibar(tau)`` that a design assumes and an abstraction must meet.
+
+    Linear systems use the exact discretisation (only floating-point rounding, about 1e-15 of the state's size):
+    ``LINEAR_INTEGRATION_FRACTION * eta``.  Nonlinear systems: ``NONLINEAR_INTEGRATION_FRACTION * eta``, met by the
+    validated integration bound of :func:`stochabs_nb.abstraction.abstract`.
+    """
+    frac = LINEAR_INTEGRATION_FRACTION if system.is_linear else NONLINEAR_INTEGRATION_FRACTION
+    return frac * float(eta)
+
+
+_THEOREM_LABEL = {"lyapunov": "main_theorem", "beta": "main_theorem2", "weighted": "weighted_L2"}
+_RULE_NAME = {"lyapunov": "Theorem main_theorem", "beta": "Theorem main_theorem2",
+              "weighted": "the P-weighted L2 rule"}
+
+
+# ------------------------------------------------------------------------------------------------ covering radius
+def _box_cover(lo: np.ndarray, hi: np.ndarray, etas: np.ndarray) -> np.ndarray:
+    """Exact inf-norm covering radius of ``[B]_eta`` within the box ``B = [lo, hi]``, for each eta of ``etas``.
+
+    Per axis the grid points ``k eta`` (``k_lo..k_hi``, :func:`stochabs_nb.grid.axis_range`) leave the gaps
+    ``k_lo eta - lo`` and ``hi - k_hi eta`` at the ends and ``eta/2`` between neighbours; the inf-norm covering
+    radius of the product grid is the largest of these over the axes.  ``inf`` where an axis has no point.
+    """
+    etas = np.atleast_1d(np.asarray(etas, dtype=float))
+    out = np.zeros(etas.shape)
+    for a, b in zip(lo, hi):
+        qa, qb = a / etas, b / etas
+        k_lo = np.ceil(qa - GRID_TOL * np.maximum(1.0, np.abs(qa)))
+        k_hi = np.floor(qb + GRID_TOL * np.maximum(1.0, np.abs(qb)))
+        gap = np.maximum(np.maximum(k_lo * etas - a, b - k_hi * etas), 0.0)
+        gap = np.where(k_hi > k_lo, np.maximum(gap, 0.5 * etas), gap)
+        gap = np.where(k_hi < k_lo, np.inf, gap)
+        out = np.maximum(out, gap)
+    return out
+
+
+def covering_radius(domain, eta: float) -> float:
+    """Covering radius ``sup_{x in D} min_{x_q in [D]_eta} ||x - x_q||_inf`` of the origin-aligned grid.
+
+    Exact for a box (``<= eta``; ``eta/2`` where the box's faces lie on the lattice).  For a union of boxes the
+    largest covering radius of its members by their own grids (an upper bound: ``[A_j]_eta`` is a subset of
+    ``[A]_eta``, and every point of ``A`` lies in some ``A_j``).
+
+    Parameters
+    ----------
+    domain : Box or BoxUnion
+    eta : float
+        ``0 < eta <= span(domain)``.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        A finite set, or ``eta`` not in ``(0, span]``.
+    """
+    dom = as_set(domain, "domain")
+    if isinstance(dom, FiniteSet):
+        raise ValueError("A finite set has no grid: its covering radius is 0 (every point is a grid point).")
+    eta = float(eta)
+    if not np.isfinite(eta) or eta <= 0 or eta > dom.span * (1 + GRID_TOL):
+        raise ValueError(f"eta must lie in (0, span(D)] = (0, {dom.span:g}], got {eta}.")
+    return float(max(_box_cover(b.lo, b.hi, np.array([eta]))[0] for b in dom.boxes))
+
+
+def _cover_many(dom, etas: np.ndarray) -> np.ndarray:
+    out = np.zeros(np.shape(etas))
+    for b in dom.boxes:
+        out = np.maximum(out, _box_cover(b.lo, b.hi, etas))
+    return out
+
+
+def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
+    """Largest ``eta <= eta_hi`` with ``covering_radius(domain, eta) <= c`` (0 if none).
+
+    The covering radius is piecewise linear in eta: between the breakpoints ``lo_i/k``, ``hi_i/k`` (where a
+    face's nearest multiple changes) it is the maximum of ``k_lo eta - lo``, ``hi - k_hi eta`` and ``eta/2``.
+    The largest feasible eta is therefore ``eta_hi``, ``2c``, a breakpoint (or just below one), or a root
+    ``(c + lo)/k``, ``(hi - c)/k``; every candidate in ``(min(c, eta_hi), min(eta_hi, 2c)]`` is evaluated exactly
+    (above ``2c`` two grid points on an axis already leave a gap ``eta/2 > c``, and one point per axis needs
+    ``span <= 2c``).  ``eta <= c`` is always feasible (``covering radius <= eta``).
+    """
+    dom = as_set(domain, "domain")
+    c, eta_hi = float(c), float(min(eta_hi, dom.span))
+    if not (c > 0 and eta_hi > 0):
+        return 0.0
+    tol = 1 + 1e-12
+    if _cover_many(dom, np.array([eta_hi]))[0] <= c * tol:
+        return eta_hi
+    L, U = min(c, eta_hi), min(eta_hi, 2 * c)
+    if U <= L:
+        return L
+    cands = [np.array([U, 2 * c, L])]
+    total = 0
+    for b in dom.boxes:
+        for X in np.concatenate([b.lo, b.hi, b.lo + c, b.hi - c]):
+            if X == 0:
+                continue
+            ka, kb = sorted((X / U, X / L))
+            k = np.arange(math.floor(ka), math.ceil(kb) + 1, dtype=float)
+            k = k[k != 0]
+            total += k.size
+            if total > 4_000_000:
+                return L  # too many pieces to scan (a huge grid): fall back to the always-valid eta = c
+            e = X / k
+            cands.append(e[(e > L) & (e <= U)])
+    e = np.concatenate(cands)
+    e = np.concatenate([e, e * (1 - 1e-12)])
+    e = e[(e > 0) & (e <= eta_hi)]
+    ok = e[_cover_many(dom, e) <= c * tol]
+    return float(max(ok.max(), L)) if ok.size else L
+
+
+# ------------------------------------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class Condition:
+    """One inequality ``lhs <= rhs`` of a theorem, evaluated at the chosen eta."""
+
+    name: str
+    text: str
+    lhs: float
+    rhs: float
+
+    @property
+    def holds(self) -> bool:
+        return bool(self.lhs <= self.rhs * (1 + 1e-12) + 1e-15)
+
+    @property
+    def margin(self) -> float:
+        return float(self.rhs - self.lhs)
+
+
+@dataclass(frozen=True)
+class Design:
+    """Result of :func:`design`: which ``(epsilon, tau, eta, mu)`` are admissible and what they cost.
+
+    Attributes
+    ----------
+    feasible : bool
+        The chosen (or largest) eta satisfies every condition of the theorem.
+    theorem : {"lyapunov", "beta", "weighted"}
+        The rule evaluated (the one chosen with ``theorem="auto"``).
+    theorem_label : str
+        ``main_theorem``, ``main_theorem2`` or ``weighted_L2``.
+    convention : {"sound", "paper"}
+    tau, epsilon, mu : float
+    mu_cond : float
+        The mu used in the conditions (0 with finite inputs, Remark `remark5`).
+    q : int
+    h : float
+        Moment bound ``h(sigma, tau)`` (second moment, inf-norm).
+    h_method : str
+    h_moment : float
+        The term entering the conditions: ``h^{1/q}`` (paper), ``sqrt(h)`` (sound) or ``sqrt(h_P)`` (weighted).
+    eps_lower_bound : float
+        Infimum of the admissible epsilon at this tau (eta, mu -> 0); ``inf`` if none.
+    eta_max : float
+        Largest admissible eta (<= span(D)); ``0`` when none.
+    eta : float
+        The eta evaluated (given, else ``eta_max``).
+    n_states, n_inputs : int
+        ``|[D]_eta|`` and ``|U_q|`` (0 states when infeasible).
+    memory_bytes : int
+        Memory of the successor table ``n_states x n_inputs`` (int32/int64).
+    conditions : tuple of Condition
+    binding : str
+        The condition that limits eta (or the one that fails); with ``theorem="auto"`` prefixed by the rule.
+    message : str
+    constants : LyapunovConstants
+    notes : tuple of str
+    successors : {"nearest", "all"}
+        The abstraction's successor mode the conditions assume.
+    integration_error : float
+        The integration error ``e_int`` of ``xibar(tau)`` allowed for at ``eta`` (given, or
+        :func:`integration_error_allowance`; 0 in the paper convention).
+    eta_eff : float
+        Transition radius at ``eta``: ``eta/2 + e_int`` (nearest), ``eta + 2 e_int`` (all), ``eta`` (paper).
+    cover : float
+        Radius of the initial-state relation at ``eta``: the covering radius of ``[D]_eta`` (sound) or ``eta``.
+    certified : bool
+        Sound convention, feasible, and resting on a rigorous Jacobian enclosure; False for the paper
+        convention, an infeasible design or a sampled enclosure (then the message starts with
+        "Estimate (not certified)").
+    inputs_covered : str
+        Which concrete inputs the claim covers.
+    scope : {"global", "D"}
+        Where the certificate's enclosure holds; ``"D"``: the claim holds for paths that stay in D.
+    h_P : float or None
+        The P-weighted mismatch bound ``E (xi - xibar)^T P (xi - xibar)`` (weighted rule).
+    candidates : tuple
+        With ``theorem="auto"``: ``(rule, eps_lower_bound, eta_max, feasible)`` of every rule evaluated, and
+        ``(rule, message)`` for those that do not apply.
+    """
+
+    feasible: bool
+    theorem: str
+    theorem_label: str
+    convention: str
+    tau: float
+    epsilon: float
+    mu: float
+    mu_cond: float
+    q: int
+    h: float
+    h_method: str
+    h_moment: float
+    eps_lower_bound: float
+    eta_max: float
+    eta: float
+    n_states: int
+    n_inputs: int
+    memory_bytes: int
+    conditions: tuple
+    binding: str
+    message: str
+    constants: object = field(repr=False, default=None)
+    notes: tuple = ()
+    successors: str = "nearest"
+    integration_error: float = 0.0
+    eta_eff: float = 0.0
+    cover: float = 0.0
+    certified: bool = False
+    inputs_covered: str = ""
+    scope: str = "global"
+    h_P: Optional[float] = None
+    candidates: tuple = ()
+
+    def table(self) -> list:
+        """Rows ``(quantity, value)`` for display."""
+        rows = [("theorem", f"{self.theorem_label} ({self.convention})"), ("tau", self.tau), ("epsilon", self.epsilon),
+                ("mu (conditions)", self.mu_cond), (f"h ({self.h_method})", self.h), ("h term", self.h_moment),
+                ("epsilon lower bound", self.eps_lower_bound), ("eta_max", self.eta_max), ("eta", self.eta),
+                ("successors", self.successors), ("eta_eff", self.eta_eff), ("covering radius", self.cover),
+                ("|X_q|", self.n_states), ("|U_q|", self.n_inputs), ("memory (bytes)", self.memory_bytes),
+                ("binding", self.binding), ("feasible", self.feasible), ("certified", self.certified)]
+        return rows
+
+
+def abstraction_memory(n_states: int, n_inputs: int) -> int:
+    """Bytes of the successor table of S_q (int32 while the state count fits, int64 beyond)."""
+    return int(n_states) * int(n_inputs) * np.dtype(index_dtype(int(n_states))).itemsize
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def _validate(system: System, tau, epsilon, mu, theorem, convention, eta):
+    convention = check_convention(convention)
+    if theorem not in THEOREMS:
+        raise ValueError(f"theorem must be 'lyapunov' (Theorem main_theorem), 'beta' (Theorem main_theorem2), "
+                         f"'weighted' (the P-weighted L2 rule, sound convention) or 'auto', got {theorem!r}.")
+    tau = float(tau)
+    if not np.isfinite(tau) or tau <= 0:
+        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
+    epsilon = float(epsilon)
+    if not np.isfinite(epsilon) or epsilon <= 0:
+        raise ValueError(f"epsilon must be a positive precision, got {epsilon}.")
+    mu = float(mu or 0.0)
+    if mu < 0:
+        raise ValueError(f"mu must be >= 0, got {mu}.")
+    if not isinstance(system.U, FiniteSet) and mu > system.U.span * (1 + GRID_TOL):
+        raise ValueError(f"mu={mu:g} exceeds span(U)={system.U.span:g}; the theorems need mu <= span(U).")
+    if eta is not None:
+        eta = float(eta)
+        if not np.isfinite(eta) or eta <= 0:
+            raise ValueError(f"eta must be a positive state quantisation, got {eta}.")
+        if eta > system.D.span * (1 + GRID_TOL):
+            raise ValueError(f"eta={eta:g} exceeds span(D)={system.D.span:g}; choose eta <= {system.D.span:g}.")
+    return tau, epsilon, mu, convention, eta
+
+
+def _h_term(h: float, q: int, convention: str) -> float:
+    return h ** (1.0 / q) if convention == "paper" else math.sqrt(h)
+
+
+def _n_inputs(system: System, mu: float) -> int:
+    if isinstance(system.U, FiniteSet):
+        return len(system.U)
+    if mu <= 0:
+        return 0
+    return count_points(system.U, mu)
+
+
+def _finite_inputs(system: System, mu: float):
+    """``U_q`` when it is finite and known (FiniteSet U, or [U]_mu with mu > 0), else None."""
+    if isinstance(system.U, FiniteSet):
+        return system.U.points
+    if mu and mu > 0:
+        return system.input_grid(mu)
+    return None
+
+
+def _default_finite_inputs(system: System, cert: Certificate, finite_inputs: Optional[bool]) -> bool:
+    """Item: the default follows the input set (FiniteSet: finite, box: not), or the certificate's explicit choice.
+
+    :func:`~stochabs_nb.certificates.certify` records ``finite_inputs`` (its own default again follows the input
+    set), so a certificate made with ``finite_inputs=True`` for a box U (the case studies, Remark `remark5`)
+    carries that choice into the design.
+    """
+    if finite_inputs is not None:
+        return bool(finite_inputs)
+    return bool(isinstance(system.U, FiniteSet) or cert.finite_inputs_default)
+
+
+def _eps_lb(theorem, k, m, tau, q):
+    if theorem == "lyapunov":
+        return (k.gamma_hat * m / (k.alpha_lo * (1 - math.exp(-k.kappa * tau)))) ** (1.0 / q)
+    c = (k.beta_coef * math.exp(-k.kappa * tau)) ** (1.0 / q)
+    return m / (1 - c) if c < 1 else math.inf
+
+
+def weighted_constants(cert: Certificate) -> dict:
+    """Constants of the P-weighted L2 rule for a certificate.
+
+    Returns
+    -------
+    dict
+        ``vmax = max_{s in {-1,1}^n} s^T P s`` (so ``||d||_P <= sqrt(vmax) ||d||_inf``) and
+        ``c_inf = sqrt(max_i (P^{-1})_{ii})`` (so ``||d||_inf <= c_inf ||d||_P``; ``c_inf <= 1/sqrt(lambda_min(P))``).
+    """
+    from stochabs_nb.analysis.certificates import _vertex_max_quadratic
+
+    Pinv = np.linalg.inv(cert.P)
+    return {"vmax": float(_vertex_max_quadratic(cert.P)), "c_inf": float(math.sqrt(np.max(np.diag(Pinv))))}
+
+
+def _enclosure_scope(system: System) -> str:
+    return str(getattr(system, "enclosure_scope", "global" if system.is_linear else "D"))
+
+
+def _fmt_inputs(pts) -> str:
+    pts = np.asarray(pts, dtype=float)
+    if pts.shape[1] == 1:
+        vals = [f"{v:g}" for v in pts[:, 0]]
+    else:
+        vals = ["(" + ", ".join(f"{v:g}" for v in p) + ")" for p in pts]
+    if len(vals) > 7:
+        vals = vals[:3] + ["..."] + vals[-2:]
+    return "{" + ", ".join(vals) + "}"
+
+
+def _inputs_covered(system: System, finite_inputs: bool, mu: float) -> str:
+    if isinstance(system.U, FiniteSet):
+        return f"for every input in the finite set U = {_fmt_inputs(system.U.points)}"
+    if finite_inputs:
+        if mu > 0:
+            return (f"for inputs in U_q = [U]_{mu:g} = {_fmt_inputs(system.input_grid(mu))} only "
+                    "(Remark remark5: the controller uses only U_q)")
+        return "for inputs in U_q only (Remark remark5: the controller uses only U_q)"
+    return f"for every input in U (input quantisation mu = {mu:g} in the conditions)"
+
+
+#: moment-bound methods with a P-weighted form (``moment_bound(..., weight="P")``)
+_WEIGHT_METHODS = ("exact_linear", "contraction")
+
+
+class _Ctx:
+    """What every rule shares for one call: constants, inputs, h (computed once)."""
+
+    def __init__(self, system, cert, tau, mu, convention, finite_inputs, h_method, norm, h):
+        self.system, self.cert, self.tau, self.mu, self.convention = system, cert, tau, mu, convention
+        self.finite_inputs = finite_inputs
+        self.q = cert.q
+        self.k = cert.constants(convention, finite_inputs)
+        self.mu_cond = 0.0 if finite_inputs else mu
+        self.inputs = _finite_inputs(system, mu) if finite_inputs else None
+        self.norm = norm
+        if h is None:
+            self.method = h_method or default_method(system, convention)
+            hb = moment_bound(system, cert, tau, self.method, convention, norm=norm, inputs=self.inputs)
+            self.hval, self.hnotes = float(hb.value), tuple(hb.notes)
+        else:
+            self.method, self.hval, self.hnotes = "given", float(h), ("h given by the caller",)
+        self._hP = None
+
+    def h_P(self):
+        """``(h_P, method, notes)``: bound on ``E (xi - xibar)^T P (xi - xibar)`` over D x U_q."""
+        if self._hP is None:
+            if self.method == "given":
+                v = weighted_constants(self.cert)["vmax"] * self.hval
+                self._hP = (v, "given", (f"h_P = vmax * h = {v:.4g} from the given h (d^T P d <= vmax ||d||_inf^2)",))
+            else:
+                hb = None
+                if self.method in _WEIGHT_METHODS:
+                    try:
+                        hb = moment_bound(self.system, self.cert, self.tau, self.method, self.convention,
+                                          norm=self.norm, inputs=self.inputs, weight="P")
+                    except TypeError:  # a moment_bound without the weight keyword
+                        hb = None
+                if hb is not None:
+                    self._hP = (float(hb.value), self.method, tuple(hb.notes))
+                else:  # the always-valid vmax * h (d^T P d <= vmax ||d||_inf^2)
+                    v = weighted_constants(self.cert)["vmax"] * self.hval
+                    self._hP = (v, self.method, (f"h_P = vmax * h = {v:.4g} ({self.method} has no P-weighted "
+                                                 "bound; d^T P d <= vmax ||d||_inf^2)",))
+        return self._hP
+
+
+def _check_rule(rule: str, ctx: _Ctx) -> None:
+    """Raise ValueError (saying which rules do apply) where ``rule`` does not apply."""
+    if rule == "lyapunov" and ctx.convention == "sound" and ctx.q == 2:
+        raise ValueError(
+            "Theorem main_theorem (theorem='lyapunov') with q = 2 is refused in the sound convention: its gamma_hat "
+            "is a Lipschitz constant of V = c (x-x')^T P (x-x') valid only for points of D, but the proof applies it "
+            "to V(xi(tau), .) with xi(tau) random and not confined to D (a counterexample is in "
+            "docs/sound_theorems.md). Use theorem='beta' (Theorem main_theorem2), theorem='weighted' (the P-weighted "
+            "L2 rule) or theorem='auto' (the best of the rules that apply); convention='paper' evaluates the theorem "
+            "as printed.")
+    if rule == "weighted":
+        if ctx.convention != "sound":
+            raise ValueError("theorem='weighted' (the P-weighted L2 rule) is a sound rule of this toolkit, not a "
+                             "theorem of the paper: use convention='sound', or theorem='lyapunov'/'beta' with "
+                             "convention='paper'.")
+        if not ctx.finite_inputs:
+            raise ValueError("theorem='weighted' needs the concrete inputs restricted to U_q (finite_inputs=True or a "
+                             "FiniteSet U; Remark remark5): with continuous inputs (mu > 0 in the conditions) use "
+                             "theorem='beta'" + (" or theorem='lyapunov'" if ctx.q == 1 else "") + ".")
+
+
+def _lower_bound(rule: str, ctx: _Ctx) -> float:
+    _check_rule(rule, ctx)
+    if rule == "weighted":
+        hP = ctx.h_P()[0]
+        wc = weighted_constants(ctx.cert)
+        ek = math.exp(-ctx.cert.kappa_hat * ctx.tau / 2.0)
+        return wc["c_inf"] * math.sqrt(hP) / (1.0 - ek)
+    return _eps_lb(rule, ctx.k, _h_term(ctx.hval, ctx.q, ctx.convention), ctx.tau, ctx.q)
+
+
+def _scope_text(system: System) -> str:
+    if _enclosure_scope(system) == "D":
+        return " The claim holds for paths that stay in D (the Jacobian enclosure is valid on D only)."
+    return ""
+
+
+# ------------------------------------------------------------------------------------------------ public API
+def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: str = "lyapunov",
+                        h_method: Optional[str] = None, convention: str = "sound",
+                        finite_inputs: Optional[bool] = None, mu: float = 0.0, norm: str = "inf") -> float:
+    """Infimum of the admissible precision at ``tau`` (eta, mu -> 0).
+
+    Theorem `main_theorem`: eq `lower_bound`, ``(alpha_lo^{-1}(gamma_hat(h^{1/q}) / (1 - e^{-kappa tau})))^{1/q}``.
+    Theorem `main_theorem2`: the solution of ``epsilon - beta(epsilon^q, tau)^{1/q} = h^{1/q}``, i.e.
+    ``h^{1/q} / (1 - (beta_coef e^{-kappa tau})^{1/q})``; ``inf`` when ``beta_coef e^{-kappa tau} >= 1``
+    (tau too small: needs ``tau > ln(beta_coef) / kappa``).  Sound convention: ``sqrt(h)`` in place of ``h^{1/q}``.
+    The weighted rule: ``c_inf sqrt(h_P) / (1 - e^{-kappa_hat tau / 2})``.  ``"auto"``: the smallest of the rules
+    that apply.
+
+    Parameters
+    ----------
+    system : System
+    cert : Certificate
+    tau : float
+        Sampling time (> 0).
+    theorem : {"lyapunov", "beta", "weighted", "auto"}
+    h_method : str, optional
+        Moment-bound method (default per convention).
+    convention : {"sound", "paper"}
+    finite_inputs : bool, optional
+        Default: a FiniteSet U, or the certificate's explicit choice (see :func:`design`).
+    mu : float
+        Input quantisation ``U_q = [U]_mu`` the moment bound is computed for (finite inputs).
+    norm : {"inf", "2"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        Unknown theorem or convention, tau <= 0, or a rule that does not apply (the message says which does).
+    """
+    convention = check_convention(convention)
+    if theorem not in THEOREMS:
+        raise ValueError(f"theorem must be one of {', '.join(THEOREMS)}, got {theorem!r}.")
+    tau = float(tau)
+    if not np.isfinite(tau) or tau <= 0:
+        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
+    cert.require_valid(convention)
+    finite_inputs = _default_finite_inputs(system, cert, finite_inputs)
+    ctx = _Ctx(system, cert, tau, float(mu or 0.0), convention, finite_inputs, h_method, norm, None)
+    if theorem != "auto":
+        return _lower_bound(theorem, ctx)
+    vals = []
+    for r in RULES:
+        try:
+            vals.append(_lower_bound(r, ctx))
+        except ValueError:
+            continue
+    return min(vals) if vals else math.inf
+
+
+def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: float = 0.0,
+           theorem: str = "lyapunov", h_method: Optional[str] = None, convention: str = "sound",
+           finite_inputs: Optional[bool] = None, eta: Optional[float] = None, *, norm: str = "inf",
+           h: Optional[float] = None, successors: str = "nearest",
+           integration_error: Optional[float] = None) -> Design:
+    """Admissible quantisation for Theorem `main_theorem`, Theorem `main_theorem2` or the P-weighted L2 rule.
+
+    Parameters
+    ----------
+    system : System
+    cert : Certificate
+        From :func:`stochabs_nb.certificates.certify` (the sound convention refuses a failing one).
+    tau : float
+        Sampling time (> 0).
+    epsilon : float
+        Wanted precision (> 0) of the epsilon-approximate bisimulation in the q-th moment metric.
+    mu : float
+        Input quantisation: ``U_q = [U]_mu`` (a FiniteSet U needs none).  Must satisfy ``mu <= span(U)``.
+    theorem : {"lyapunov", "beta", "weighted", "auto"}
+        Theorem `main_theorem` (eqs `bisim_cond1`, `bisim_cond`; sound convention: q = 1 only), Theorem
+        `main_theorem2` (eq `bisim_cond2`), the P-weighted L2 rule (sound, finite inputs; docs/sound_theorems.md),
+        or ``"auto"``: every rule that applies, returning the one with the largest eta (when none is feasible:
+        the smallest epsilon lower bound); ``binding`` and ``message`` name it.
+    h_method : str, optional
+        Moment-bound method (:func:`stochabs_nb.bounds.moment_bound`); default per convention.
+    convention : {"sound", "paper"}
+    finite_inputs : bool, optional
+        Remark `remark5`: the concrete inputs are restricted to ``U_q`` and the conditions use ``mu = 0``.
+        Default: what the input set is (True for a FiniteSet U, False for a box), unless the certificate was
+        made with an explicit ``finite_inputs=True`` (the case studies).  The message says which inputs the
+        claim covers.
+    eta : float, optional
+        Evaluate this eta (else the largest admissible one).
+    norm : {"inf", "2"}
+        Matrix norm of Corollary `corollary1` (paper pendulum: "2").
+    h : float, optional
+        Use this moment bound instead of computing one (e.g. noise-free: 0).
+    successors : {"nearest", "all"}
+        The abstraction's successor mode (sound convention): the nearest grid point of the computed
+        ``xibar(tau)`` (transition radius ``eta/2 + e_int``), or every grid point within eta of it
+        (``eta + 2 e_int``).  The paper convention uses eta as printed.
+    integration_error : float, optional
+        Bound ``e_int`` on ``||computed xibar(tau) - xibar(tau)||_inf``; default
+        :func:`integration_error_allowance` (the bound :func:`stochabs_nb.abstraction.abstract` enforces).
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    ValueError
+        epsilon <= 0, tau <= 0, mu < 0 or mu > span(U), eta <= 0 or eta > span(D), unknown theorem, convention
+        or successor mode, integration_error < 0, or a rule that does not apply (q = 2 with Theorem
+        `main_theorem` in the sound convention, the weighted rule with continuous inputs or in the paper
+        convention; the message says which rule applies); :class:`CertificateError` for a failing certificate
+        in the sound convention.
+    """
+    tau, epsilon, mu, convention, eta_given = _validate(system, tau, epsilon, mu, theorem, convention, eta)
+    if successors not in SUCCESSORS:
+        raise ValueError(f"successors must be 'nearest' (the abstraction's default) or 'all', got {successors!r}.")
+    if integration_error is not None:
+        integration_error = float(integration_error)
+        if not np.isfinite(integration_error) or integration_error < 0:
+            raise ValueError(f"integration_error must be a bound >= 0, got {integration_error}.")
+    cert.require_valid(convention)
+    finite_inputs = _default_finite_inputs(system, cert, finite_inputs)
+    if not finite_inputs and mu <= 0 and not isinstance(system.U, FiniteSet):
+        raise ValueError("With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu "
+                         "(or finite_inputs=True if the controller only uses U_q, Remark remark5).")
+    if theorem != "auto":
+        ctx = _Ctx(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+        _check_rule(theorem, ctx)
+        return _design_rule(theorem, ctx, epsilon, eta_given, successors, integration_error)
+    ctx = _Ctx(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+    results, skipped = [], []
+    for r in RULES:
+        try:
+            _check_rule(r, ctx)
+        except ValueError as exc:
+            skipped.append((r, str(exc)))
+            continue
+        results.append(_design_rule(r, ctx, epsilon, eta_given, successors, integration_error))
+    if not results:  # pragma: no cover - beta applies in every convention
+        raise ValueError("No rule applies: " + "; ".join(m for _, m in skipped))
+    feas = [d for d in results if d.feasible]
+    if feas:
+        best = max(feas, key=lambda d: (d.eta_max, -d.eps_lower_bound))
+        why = "the largest eta"
+    else:
+        best = min(results, key=lambda d: (d.eps_lower_bound, -d.eta_max))
+        why = "the smallest epsilon lower bound (none is feasible)"
+    summary = ", ".join(f"{_THEOREM_LABEL[d.theorem]}: eps > {d.eps_lower_bound:.4g}, eta_max {d.eta_max:.4g}"
+                        for d in results)
+    msg = (f"auto: {_RULE_NAME[best.theorem]} ({best.theorem!r}) gives {why} of the rules that apply "
+           f"[{summary}]" + (f"; not applicable: {', '.join(r for r, _ in skipped)}" if skipped else "")
+           + ". " + best.message)
+    cands = tuple((d.theorem, d.eps_lower_bound, d.eta_max, d.feasible) for d in results) + tuple(skipped)
+    return dataclasses.replace(best, binding=f"{best.theorem}: {best.binding}", message=msg, candidates=cands)
+
+
+def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: str, integration_error) -> Design:
+    system, cert, k, q, tau, convention = ctx.system, ctx.cert, ctx.k, ctx.q, ctx.tau, ctx.convention
+    sound = convention == "sound"
+    mu, mu_cond = ctx.mu, ctx.mu_cond
+    n_inputs = _n_inputs(system, mu)
+    hval, method = ctx.hval, ctx.method
+    notes = list(k.notes) + list(ctx.hnotes)
+    hP = None
+    spanD = system.D.span
+    eq = epsilon ** q
+    eps_lb = _lower_bound(rule, ctx)
+
+    # transition radius eta_eff(eta) and initial radius cover(eta)
+    frac = integration_error_allowance(system, 1.0)
+    if not sound:
+        def e_int(e):
+            return 0.0
+
+        def eta_eff(e):
+            return e
+
+        def cover(e):
+            return e
+
+        def solve_T(T):
+            return T
+    else:
+        def e_int(e):
+            return float(integration_error) if integration_error is not None else frac * e
+
+        if successors == "nearest":
+            def eta_eff(e):
+                return 0.5 * e + e_int(e)
+
+            def solve_T(T):
+                return 2.0 * (T - integration_error) if integration_error is not None else T / (0.5 + frac)
+        else:
+            def eta_eff(e):
+                return e * (1 + GRID_TOL) + 2.0 * e_int(e)
+
+            def solve_T(T):
+                if integration_error is not None:
+                    return (T - 2.0 * integration_error) / (1 + GRID_TOL)
+                return T / (1 + GRID_TOL + 2 * frac)
+
+        def cover(e):
+            return covering_radius(system.D, min(e, spanD)) if e > 0 else 0.0
+
+    m = _h_term(hval, q, convention)
+    if rule == "lyapunov":
+        a, A_, g, kap = k.alpha_lo, k.alpha_hi, k.gamma_hat, k.kappa
+        ekt = math.exp(-kap * tau)
+        R = k.input_term(mu_cond, tau) if mu_cond > 0 else 0.0
+        init_name, step_name = "bisim_cond1", "bisim_cond"
+        C = epsilon * (a / A_) ** (1.0 / q)                 # cover <= C
+        T = (a * eq * (1 - ekt) - R) / g - m               # eta_eff <= T
+        rv = "cover" if sound else "eta"
+
+        def conds(e):
+            return (Condition(init_name, f"alpha_hi({rv}^q) <= alpha_lo(eps^q)", A_ * cover(e) ** q, a * eq),
+                    Condition(step_name, "e^{-kappa tau} alpha_lo(eps^q) + rho-term + gamma_hat(h^{1/q} + "
+                              + ("eta_eff" if sound else "eta") + ") <= alpha_lo(eps^q)",
+                              ekt * a * eq + R + g * (m + eta_eff(e)), a * eq))
+    elif rule == "beta":
+        Gm = float(k.gamma(mu_cond, t=tau)) if mu_cond > 0 else 0.0
+        lhs0 = (k.beta_coef * eq * math.exp(-k.kappa * tau) + Gm) ** (1.0 / q) + m
+        init_name, step_name = "bisim_cond2_init", "bisim_cond2"
+        C = epsilon if sound else math.inf
+        T = epsilon - lhs0
+
+        def conds(e):
+            c = (Condition(step_name, "(beta(eps^q, tau) + gamma(mu))^{1/q} + h^{1/q} + "
+                           + ("eta_eff" if sound else "eta") + " <= eps", lhs0 + eta_eff(e), epsilon),)
+            if sound:
+                c = (Condition(init_name, "cover <= eps", cover(e), epsilon),) + c
+            return c
+    else:  # weighted
+        hP, _, hPnotes = ctx.h_P()
+        notes += [n for n in hPnotes if n not in notes]
+        wc = weighted_constants(cert)
+        sv, cinf = math.sqrt(wc["vmax"]), wc["c_inf"]
+        ek = math.exp(-cert.kappa_hat * tau / 2.0)
+        r = epsilon / cinf
+        m = math.sqrt(hP)
+        init_name, step_name = "weighted_init", "weighted_step"
+        C = r / sv
+        T = (r * (1 - ek) - m) / sv
+
+        def conds(e):
+            return (Condition(init_name, "sqrt(vmax) cover <= r = eps / c_inf", sv * cover(e), r),
+                    Condition(step_name, "e^{-kappa_hat tau/2} r + sqrt(h_P) + sqrt(vmax) eta_eff <= r",
+                              ek * r + m + sv * eta_eff(e), r))
+
+    # largest eta
+    if not sound:
+        bounds = {init_name: C, step_name: solve_T(T)} if rule == "lyapunov" else {step_name: solve_T(T)}
+        binding = min(bounds, key=bounds.get)
+        eta_max = min(bounds.values())
+        if eta_max > spanD:
+            notes.append(f"eta capped at span(D) = {spanD:g}")
+            eta_max, binding = spanD, "span(D)"
+    else:
+        eta_T = solve_T(T) if T > 0 else 0.0
+        eta_hi = min(eta_T, spanD)
+        eta_max = largest_eta_with_cover(system.D, C, eta_hi) if eta_hi > 0 else 0.0
+        if eta_max <= 0:
+            binding = step_name if eta_T <= 0 else init_name
+        elif eta_max >= eta_hi * (1 - 1e-12):
+            binding = step_name if eta_T <= spanD else "span(D)"
+            if eta_T > spanD:
+                notes.append(f"eta capped at span(D) = {spanD:g}")
+        else:
+            binding = init_name
+
+    eta_eval = eta_given if eta_given is not None else (eta_max if eta_max > 0 else None)
+    label = _THEOREM_LABEL[rule]
+    name = _RULE_NAME[rule]
+    covered = _inputs_covered(system, ctx.finite_inputs, mu)
+    scope = _enclosure_scope(system)
+    rigorous = bool(getattr(cert, "rigorous_enclosure", True))
+    provenance = getattr(system, "provenance", {}) or {}
+    estimated = sorted(k for k, v in provenance.items() if v == "estimate")
+    if eta_eval is None:
+        conditions = conds(0.0)
+        feasible = False
+        binding = next((c.name for c in conditions if not c.holds), binding)
+        why = (f"epsilon = {epsilon:g} is below the lower bound {eps_lb:.4g} at tau = {tau:g}"
+               if epsilon <= eps_lb else f"the input term for mu = {mu_cond:g} is too large")
+        if rule == "beta" and not math.isfinite(eps_lb):
+            tmin = math.log(k.beta_coef) / k.kappa
+            why = (f"beta(eps^q, tau)^(1/q) >= eps for every eps at tau = {tau:g}: Theorem main_theorem2 needs "
+                   f"tau > ln(beta_coef)/kappa = {tmin:.4g}")
+        msg = (f"{'Theorem ' + label if rule != 'weighted' else name} ({convention}): no admissible eta: {why}. "
+               "Increase epsilon or tau (or use another rule" + (", e.g. theorem='auto'" if sound else "") + ").")
+        n_states = 0
+        eta_out = 0.0
+        ee, cv, ei = 0.0, 0.0, 0.0
+    else:
+        conditions = conds(eta_eval)
+        feasible = all(c.holds for c in conditions)
+        eta_out = eta_eval
+        ee, cv, ei = eta_eff(eta_eval), cover(eta_eval), e_int(eta_eval)
+        est = float(np.prod(system.D.bounding_box().widths / eta_eval + 1.0))
+        if eta_eval > spanD * (1 + GRID_TOL):
+            n_states = 0
+        elif est > 1e15:
+            n_states = int(est)  # far beyond any abstraction; the exact count is not worth computing
+            notes.append(f"about {est:.3g} states: far too many to build")
+        else:
+            n_states = count_points(system.D, eta_eval)
+        head = f"{'Theorem ' + label if rule != 'weighted' else name} ({convention})"
+        if feasible:
+            msg = (f"{head}: epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
+                   f"({binding} binds); eta = {eta_eval:.6g} gives {n_states} states x {n_inputs} inputs, "
+                   f"{abstraction_memory(n_states, n_inputs) / 2**20:.1f} MiB.")
+        else:
+            bad = [c.name for c in conditions if not c.holds]
+            binding = bad[0]
+            msg = (f"{head}: eta = {eta_eval:g} violates {', '.join(bad)}; the largest "
+                   f"admissible eta is {eta_max:.6g}" + (" (none: epsilon below the lower bound)" if eta_max <= 0 else "")
+                   + ".")
+    if sound and eta_eval is not None:
+        msg += (f" Successors: {successors} (transition radius eta_eff = {ee:.4g}, integration error {ei:.3g}"
+                f"{' given' if integration_error is not None else ' allowed'}; initial covering radius {cv:.4g}).")
+        if integration_error is None and not system.is_linear:
+            notes.append("the integration error allowance is enforced by abstract() (it refuses a build whose "
+                         "validated bound exceeds it)")
+    msg += f" The claim holds {covered}."
+    msg += _scope_text(system)
+    if rule == "weighted":
+        msg += (" Metric: sqrt(E (xi - x_q)^T P (xi - x_q)) <= eps / c_inf, hence (E ||xi - x_q||_inf^2)^(1/2) "
+                "<= eps (and the first moment).")
+    if method == "given":
+        msg += " It rests on the given h."
+    certified = bool(sound and feasible and rigorous and not estimated)
+    if sound and not rigorous:
+        msg = "Estimate (not certified): " + msg + (" The Jacobian enclosure is not rigorous (sampled): the "
+                                                     "certificate, and so this design, is an estimate.")
+    elif sound and estimated:
+        msg = "Estimate (not certified): " + msg + (f" {', '.join(estimated)} of the system "
+                                                     f"{'is an estimate' if len(estimated) == 1 else 'are estimates'} "
+                                                     "(the drift could not be enclosed; docs/enclosures.md).")
+    return Design(feasible=feasible, theorem=rule, theorem_label=label, convention=convention, tau=tau,
+                  epsilon=epsilon, mu=mu, mu_cond=mu_cond, q=q, h=hval, h_method=method,
+                  h_moment=m, eps_lower_bound=eps_lb, eta_max=float(max(eta_max, 0.0)), eta=float(eta_out),
+                  n_states=int(n_states), n_inputs=int(n_inputs), memory_bytes=abstraction_memory(n_states, n_inputs),
+                  conditions=tuple(conditions), binding=binding, message=msg, constants=k, notes=tuple(notes),
+                  successors=successors, integration_error=float(ei), eta_eff=float(ee), cover=float(cv),
+                  certified=certified, inputs_covered=covered, scope=scope,
+                  h_P=None if hP is None else float(hP))
+
+
+def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 0.0, theorem: str = "beta",
+                         convention: str = "sound", finite_inputs: Optional[bool] = None) -> float:
+    """Smallest epsilon of the noise-free Corollaries for the quantisation ``(tau, eta, mu)``.
+
+    ``theorem="beta"``: Corollary `theorem10`, eq `bisim_cond200`: ``beta(eps, tau) + gamma(mu) + eta <= eps``.
+    ``theorem="lyapunov"``: Corollary `theorem1`, eqs `bisim_cond10`, `bisim_cond0`.
+
+    ``theorem="weighted"`` (sound, mu = 0): the P-weighted rule with ``h = 0`` and transition and initial radius
+    eta: ``c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau/2})`` (docs/sound_theorems.md).
+
+    These are the precisions the paper quotes for Theorems `lemma5`/`lemma6` (pendulum 0.005, DC motor
+    0.08).  Paper convention: the certificate's beta and alphas used as they are, in first-moment
+    form (the pendulum reuses ``beta = 3 r e^{-kappa s}`` of its q = 2 certificate).  Sound convention:
+    the noise-free delta-ISS bound in the norm itself: ``||d(t)|| <= (beta_coef e^{-kappa t})^{1/q} ||d0||``
+    (and ``alpha`` functions of ``||.||^q``).
+
+    Parameters
+    ----------
+    cert : Certificate
+    tau, eta : float
+        Sampling time and state quantisation (> 0).
+    mu : float
+        Input quantisation in the conditions (0 with finite inputs).
+    theorem : {"beta", "lyapunov", "weighted"}
+    convention : {"sound", "paper"}
+    finite_inputs : bool, optional
+        Default: the certificate's choice.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        An unknown theorem or convention; ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds
+        on D only: use "beta" or "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
+    """
+    convention = check_convention(convention)
+    if theorem not in RULES:
+        raise ValueError(f"theorem must be 'beta', 'lyapunov' or 'weighted', got {theorem!r}.")
+    cert.require_valid(convention)
+    if theorem == "lyapunov" and convention == "sound" and cert.q == 2:
+        raise ValueError("Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
+                         "gamma_hat holds for points of D only (docs/sound_theorems.md). Use theorem='beta' or "
+                         "theorem='weighted'.")
+    if theorem == "weighted":
+        if convention != "sound" or (mu and mu > 0):
+            raise ValueError("theorem='weighted' is a sound rule for equal inputs (mu = 0): use convention='sound' "
+                             "and mu = 0, or theorem='beta'.")
+        wc = weighted_constants(cert)
+        return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / (1 - math.exp(-cert.kappa_hat * tau / 2.0))
+    k = cert.constants(convention, finite_inputs)  # None: the certificate's choice (which follows its input set)
+    q = 1 if convention == "paper" else cert.q
+    ekt = math.exp(-k.kappa * tau)
+    if theorem == "beta":
+        G = float(k.gamma(mu, t=tau)) if mu > 0 else 0.0
+        c = (k.beta_coef * ekt) ** (1.0 / q)
+        return (eta + G ** (1.0 / q)) / (1 - c) if c < 1 else math.inf
+    R = k.input_term(mu, tau) if mu > 0 else 0.0
+    e1 = eta * (k.alpha_hi / k.alpha_lo) ** (1.0 / q)                        # bisim_cond10
+    e2 = ((k.gamma_hat * eta + R) / (k.alpha_lo * (1 - ekt))) ** (1.0 / q)   # bisim_cond0
+    return max(e1, e2)

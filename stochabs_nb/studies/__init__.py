@@ -1,0 +1,2 @@
+"""Case studies: the paper's two cases (:mod:`.cases`), the reproduction table (:mod:`.reproduction`) and the
+command line (:mod:`.cli`).  The only layer that knows a case by name."""

@@ -1,0 +1,168 @@
+"""The paper's two case studies as data (Section `Case Studies`).
+
+:func:`pendulum` -- the noisy pendulum of eq `example` (nonlinear, q = 2,
+"sequential target tracking" ``<>[]W1 & <>(W1 & <>W2)``);
+:func:`dc_motor` -- the noisy DC motor of eq `DCmotor` (linear, q = 1,
+"reach and stay while staying" ``<>[]W & []Z``).
+
+Each returns a :class:`Case`: the system, the paper's parameters (tau, eps, eta,
+mu, q, P, ...) and the numbers the paper publishes.
+
+Inputs: both studies use Remark `remark5` (the controller only uses the finite ``U_q = [U]_mu``), so
+``params["finite_inputs"]`` is True and :func:`paper_certificate` / :func:`sound_certificate` pass it to
+``certify`` explicitly; their designs (and every claim built on them) then hold for inputs in ``U_q`` only.
+(``certify``'s own default follows the input set: a box U is not finite.)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+
+from stochabs_nb.sets.boxes import Box
+from stochabs_nb.systems.system import LinearSystem, NonlinearSystem
+
+__all__ = ["Case", "pendulum", "dc_motor", "get_case", "CASE_NAMES"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """A case study: the system, the paper's parameters, specification and published numbers."""
+
+    name: str
+    system: Any
+    params: Mapping[str, Any]
+    spec: str
+    labels: Mapping[str, Any]
+    x0: np.ndarray
+    published: Mapping[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+
+# --- pendulum ------------------------------------------------------------------------------------
+G, LEN, MASS, FRIC = 9.8, 0.5, 0.6, 2.0
+_A21 = G / LEN            # 19.6
+_A22 = FRIC / MASS        # 10/3
+_BU = 1.0 / (MASS * LEN ** 2)  # 20/3
+
+
+def _pendulum_f(x, u):
+    return np.array([x[1], -19.6 * np.sin(x[0]) - (10.0 / 3.0) * x[1] + (20.0 / 3.0) * u[0]])
+
+
+def _pendulum_jac(x, u):
+    return np.array([[0.0, 1.0], [-19.6 * np.cos(x[0]), -10.0 / 3.0]])
+
+
+def pendulum() -> Case:
+    """The noisy pendulum of eq `example` (q = 2, tau = 3, eps = 0.085, U = [-1.5, 1.5], mu = 0.5).
+
+    ``d xi_1 = xi_2 dt + 0.03 xi_1 dW``, ``d xi_2 = (-(g/l) sin xi_1 - (k/m) xi_2 + u/(m l^2)) dt + 0.03 xi_2 dW``
+    with one Brownian motion (p = 1, ``sigma_1 = 0.03 I``), ``D = [-1, 1]^2``.  The Jacobian
+    enclosure over D uses ``cos xi_1 in [cos 1, 1]`` (rigorous: |xi_1| <= 1 on D).
+    """
+    D = Box([-1.0, -1.0], [1.0, 1.0])
+    U = Box([-1.5], [1.5])
+    jlo = np.array([[0.0, 1.0], [-_A21 * 1.0, -_A22]])
+    jhi = np.array([[0.0, 1.0], [-_A21 * np.cos(1.0), -_A22]])
+    sys = NonlinearSystem(
+        _pendulum_f, n=2, m=1, U=U, D=D, sigmas=[0.03 * np.eye(2)], jacobian=_pendulum_jac,
+        jacobian_bounds=(jlo, jhi), L_u=_BU, Z=0.03, name="pendulum",
+        params={"g": G, "l": LEN, "m": MASS, "k": FRIC})
+    A_lin = np.array([[0.0, 1.0], [-_A21, -_A22]])
+    params = MappingProxyType(dict(
+        q=2, tau=3.0, epsilon=0.085, mu=0.5, finite_inputs=True, P=np.array([[1.5, 0.3], [0.3, 1.5]]),
+        kappa=0.7691, rho_coef=8.76, V_scale="unscaled", eta=0.0033, eta_grid=0.003288, horizon_steps=9,
+        A_lin=A_lin, B_lin=np.array([[0.0], [_BU]]), theorem="beta",
+        h_method_paper="corollary1", h_norm_paper="2",
+        inflation_lemma6=0.31, inflation_lemma2=0.28))
+    published = MappingProxyType({
+        "alpha_lo": 1.2, "alpha_hi": 3.6, "kappa": 0.7691, "rho": 8.76, "beta_coef": 3.0, "gamma": 3.49,
+        "gamma_hat": 7.2, "h": None, "eps_lb_beta": 0.0778, "eps_lb_lyapunov": 0.4848, "eta": 0.0033,
+        "n_states": 370881, "n_inputs": 7, "abstraction_time_s": 17278.0, "synthesis_time_s": 3.02,
+        "precision_lemma6": 0.005, "alpha_lemma6": 0.0032, "inflation_lemma6": 0.31, "prob_lemma6": 0.70,
+        "inflation_lemma2": 0.28, "prob_lemma2": 0.70,
+    })
+    W1 = Box([0.48, -1.0], [0.58, 1.0])
+    W2 = Box([-0.58, -1.0], [-0.48, 1.0])
+    return Case(
+        name="pendulum", system=sys, params=params,
+        spec="F G W1 & F (W1 & F W2)", labels=MappingProxyType({"W1": W1, "W2": W2}),
+        x0=np.array([0.0, 0.0]), published=published,
+        description="Noisy pendulum (nonlinear, 2nd moment), sequential target tracking <>[]W1 & <>(W1 & <>W2).")
+
+
+# --- DC motor ------------------------------------------------------------------------------------
+B_DAMP, J_INERTIA, K_EMF, L_IND, R_RES = 1e-4, 25e-5, 5e-2, 3e-4, 0.5
+
+
+def dc_motor() -> Case:
+    """The noisy DC motor of eq `DCmotor` (linear, q = 1, tau = 0.01, eps = 1, eta = 0.01, mu = 0.1).
+
+    ``A = [[-b/J, K/J], [-K/L, -R/L]]``, ``B = [0; 1/L]``, ``sigma_1 = diag(0.15, 0)``,
+    ``sigma_2 = diag(0, 0.15)`` (p = 2), ``D = [-5, 5]^2``, ``U = [-0.5, 0.5]``.
+    """
+    A = np.array([[-B_DAMP / J_INERTIA, K_EMF / J_INERTIA], [-K_EMF / L_IND, -R_RES / L_IND]])
+    B = np.array([[0.0], [1.0 / L_IND]])
+    sigmas = [np.diag([0.15, 0.0]), np.diag([0.0, 0.15])]
+    sys = LinearSystem(A, B, sigmas, U=Box([-0.5], [0.5]), D=Box([-5.0, -5.0], [5.0, 5.0]), name="dc-motor")
+    params = MappingProxyType(dict(
+        q=1, tau=0.01, epsilon=1.0, eta=0.01, mu=0.1, finite_inputs=True,
+        P=np.array([[1.2201, 0.2224], [0.2224, 1.2248]]), kappa_hat=40.0, V_scale="lemma", theorem="lyapunov",
+        h_method_paper="corollary1", h_norm_paper="inf",
+        horizon_steps=100, inflation=1.0))
+    published = MappingProxyType({
+        "kappa_hat": 40.0, "eta": 0.01, "tau_min_beta": 0.026, "n_states": 1002001, "n_inputs": 11,
+        "abstraction_time_s": 148.092, "synthesis_time_s": 3.88, "precision_cor": 0.08,
+        "prob_lemma5": 0.79, "alpha_lemma6": 0.6917, "prob_lemma6": 0.70, "inflation": 1.0,
+    })
+    W = Box([4.5, -0.25], [5.0, 0.25])
+    Zs = Box([-5.0, -0.25], [5.0, 0.25])
+    return Case(
+        name="dc-motor", system=sys, params=params, spec="F G W & G Z",
+        labels=MappingProxyType({"W": W, "Z": Zs}), x0=np.array([-5.0, 0.0]), published=published,
+        description="Noisy DC motor (linear, 1st moment), reach and stay while staying <>[]W & []Z.")
+
+
+CASE_NAMES = ("pendulum", "dc-motor")
+
+
+def get_case(name: str) -> Case:
+    """Case by name (``"pendulum"`` or ``"dc-motor"``)."""
+    key = name.lower().replace("_", "-")
+    if key == "pendulum":
+        return pendulum()
+    if key in ("dc-motor", "dcmotor", "motor"):
+        return dc_motor()
+    raise ValueError(f"Unknown case {name!r}; choose one of {', '.join(CASE_NAMES)}.")
+
+
+def paper_certificate(case: Case):
+    """The paper's certificate for the case: its printed P and published constants (paper convention).
+
+    Pendulum: ``V = (x-x')^T P (x-x')`` with kappa = 0.7691 and rho = 8.76 r taken as given (the printed P
+    does not satisfy the contraction LMI).  DC motor: the printed P with kappa_hat = 40 (the LMI
+    holds only with 39.998 for the rounded P).  Made with ``finite_inputs=True`` (Remark `remark5`, as the paper).
+    """
+    from stochabs_nb.analysis.certificates import certify
+
+    p = case.params
+    kw = {}
+    if case.name == "pendulum":
+        kw = dict(kappa=p["kappa"], rho=p["rho_coef"])
+    else:
+        kw = dict(kappa_hat=p["kappa_hat"])
+    return certify(case.system, p["q"], P=p["P"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
+
+
+def sound_certificate(case: Case, **kw):
+    """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate).
+
+    Made with ``finite_inputs=True`` (Remark `remark5`, as the paper): its designs cover inputs in ``U_q`` only.
+    """
+    from stochabs_nb.analysis.certificates import certify
+
+    p = case.params
+    return certify(case.system, p["q"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)

@@ -1,0 +1,1100 @@
+"""The drift ``f(x, u)`` as an expression tree, evaluated over floats, intervals, Taylor series and mpmath.
+
+A :class:`NonlinearSystem`'s drift is a plain Python function.  :func:`drift_expression` reads its source
+(``ast``) into an expression over ``x[i]``, ``u[j]``, numeric constants and closed-over / global numeric
+parameters, checks it against ``f`` at sample points, and the functions below enclose what the
+certificates, Lipschitz constants and validated integration need.  Method and proofs: docs/enclosures.md.
+
+Supported drifts
+----------------
+``def f(x, u): ...`` (or a one-line ``lambda x, u: ...``; further arguments only with default values, read
+as parameters) whose body is simple assignments (``a = ...``, ``a, b = x``, ``a, b = e1, e2``, ``a += e``)
+and one final ``return`` of a vector of n components (``np.array([...])``, a list, a tuple, or a vector
+expression such as ``A @ x + B @ u``; ``dtype=float`` allowed), built from: ``+ - * /``, ``**`` with a
+constant exponent (integer powers exactly; a non-integer ``c`` as ``exp(c log b)``), unary ``-``,
+``np.``/``math.`` ``sin cos tan tanh exp log sqrt arctan/atan abs/fabs square power``, ``abs``,
+``min``/``max`` (builtin), ``np.minimum``, ``np.maximum``, ``x[i]``/``u[j]`` with constant indices, numeric
+constants, ``np.pi``/``math.pi``/``np.e``, numeric parameters (closure variables, globals, defaults; also
+1-D/2-D numeric arrays), and on vectors: elementwise operations and functions, constant indexing,
+``M @ v``, ``v @ w``, ``np.dot``, ``np.sum``.
+Anything else raises :class:`UnsupportedDrift` naming the construct.  A float literal (or parameter)
+whose decimal form is not exactly a double is enclosed by the two neighbouring doubles, so the enclosures
+hold both for the double the code computes with and for the decimal number written.
+
+Public API
+----------
+* ``drift_expression(system_or_f, n=None, m=None, check=True) -> DriftExpression`` (raises UnsupportedDrift);
+  ``diffusion_expression(sigma, n, p)`` likewise for a diffusion ``sigma(x) -> (n, p)`` (n*p components);
+* ``DriftExpression(x, u, kind=None)`` / ``.evaluate(x, u, kind=None)`` -> list of n components; ``x``, ``u``
+  are sequences of floats, :class:`~stochabs_nb.intervals.Interval`, :class:`~stochabs_nb.intervals.Taylor`
+  or ``mpmath.mpf`` (``kind`` = "float" | "interval" | "mp" | "mp-decimal", auto-detected);
+* ``enclose_drift(expr, xbox, ubox) -> Interval (..., n)`` -- boxes as Interval ``(..., n)``, ``(lo, hi)``
+  or a :class:`~stochabs_nb.sets.Box`; vectorised over leading axes;
+* ``enclose_jacobian(expr, xbox, ubox, subdivisions=None, max_boxes=4096, hull=True) -> JacobianBounds``
+  (``.dfdx`` (n, n) and ``.dfdu`` (n, m) Intervals) by forward-mode AD (order-1 Taylor) over sub-boxes;
+* ``taylor_coefficients(expr, xbox, ubox, order) -> list of Interval (..., n)``: the Taylor coefficients
+  ``xi_k = xi^{(k)}(0)/k!`` of the solution of ``x' = f(x, u)`` (u constant) for every ``xi(0)`` in xbox;
+* ``apriori_enclosure(expr, xbox, ubox, h) -> (Interval (..., n), ok mask)``: a box containing
+  ``xi(t)`` for ``t in [0, h]`` (Picard test);
+* ``taylor_step(expr, xbox, ubox, h, order=7) -> (Interval (..., n), ok mask)``: a rigorous enclosure of
+  ``xi(h)`` (Taylor polynomial of degree ``order`` plus Lagrange remainder over the a-priori box);
+* ``evaluate_taylor(expr, x_series, u)`` -- ``f`` on Taylor series (e.g. the stages of a Runge-Kutta map
+  as series in the step size ``h``).
+"""
+from __future__ import annotations
+
+import ast
+import builtins
+import inspect
+import math
+import textwrap
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from stochabs_nb.sets import intervals as iv
+from stochabs_nb.sets.intervals import Interval, Taylor
+
+__all__ = ["UnsupportedDrift", "DriftExpression", "JacobianBounds", "drift_expression", "diffusion_expression",
+           "enclose_drift", "enclose_jacobian", "taylor_coefficients", "apriori_enclosure", "taylor_step",
+           "evaluate_taylor", "as_boxes"]
+
+
+class UnsupportedDrift(ValueError):
+    """The drift uses a construct the expression reader does not support (the message names it)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# known functions (matched by identity of the Python object the name resolves to)
+# ------------------------------------------------------------------------------------------------
+def _known_functions():
+    table = {}
+    for name, objs in {
+        "sin": [np.sin, math.sin], "cos": [np.cos, math.cos], "tan": [np.tan, math.tan],
+        "tanh": [np.tanh, math.tanh], "exp": [np.exp, math.exp], "log": [np.log, math.log],
+        "sqrt": [np.sqrt, math.sqrt], "arctan": [np.arctan, math.atan],
+        "abs": [np.abs, np.absolute, np.fabs, math.fabs, builtins.abs],
+        "square": [np.square], "power": [np.power, math.pow], "min": [builtins.min], "max": [builtins.max],
+        "minimum": [np.minimum, np.fmin], "maximum": [np.maximum, np.fmax],
+        "dot": [np.dot], "sum": [np.sum, builtins.sum],
+    }.items():
+        for o in objs:
+            table[id(o)] = (name, o)
+    return table
+
+
+_FUNCS = _known_functions()
+_UNARY = {"sin", "cos", "tan", "tanh", "exp", "log", "sqrt", "arctan", "abs"}
+_NONSMOOTH = {"abs", "min", "max"}
+
+
+def _const_node(c: float):
+    c = float(c)
+    if not math.isfinite(c):
+        raise UnsupportedDrift(f"non-finite constant {c!r} in the drift.")
+    lo = hi = c
+    if not c.is_integer():
+        try:
+            exact = Fraction(repr(c)) == Fraction(c)
+        except (ValueError, OverflowError):  # pragma: no cover
+            exact = False
+        if not exact:  # the decimal the user wrote lies strictly between the neighbouring doubles
+            lo, hi = float(np.nextafter(c, -np.inf)), float(np.nextafter(c, np.inf))
+    return ("c", c, lo, hi)
+
+
+class _Vec(list):
+    """A vector of expression trees while reading (x, u, array parameters, np.array([...]))."""
+
+
+class _Mat(list):
+    """A matrix (rows of _Vec) of constants while reading (for ``A @ x``)."""
+
+
+def _is_zero_const(t) -> bool:
+    return isinstance(t, tuple) and t[0] == "c" and t[2] == 0.0 and t[3] == 0.0
+
+
+class _Reader:
+    def __init__(self, f, n, m):
+        self.f, self.n, self.m = f, n, m
+        env = dict(getattr(f, "__globals__", {}))
+        code = getattr(f, "__code__", None)
+        if getattr(f, "__closure__", None) and code is not None:
+            for name, cell in zip(code.co_freevars, f.__closure__):
+                try:
+                    env[name] = cell.cell_contents
+                except ValueError as exc:
+                    raise UnsupportedDrift(f"closure variable {name!r} is not bound yet.") from exc
+        self.env = env
+        self.locals = {}
+        self.nonsmooth = False
+
+    def fail(self, node, what):
+        try:
+            src = ast.unparse(node)
+        except Exception:  # noqa: BLE001  # pragma: no cover
+            src = type(node).__name__
+        line = getattr(node, "lineno", None)
+        where = f" (line {line} of the drift's source)" if line else ""
+        raise UnsupportedDrift(
+            f"The drift uses {what}: `{src}`{where}. Supported: + - * /, ** with a constant exponent, "
+            "np./math. sin cos tan tanh exp log sqrt arctan abs, min/max, x[i]/u[j] with constant indices, numeric "
+            "constants and parameters (arrays too), A @ x, simple assignments and one final return of a vector. "
+            "Without an expression the enclosures are estimates; give jacobian_bounds for a trusted one.")
+
+    # -- resolution of names and attributes to Python objects --------------------------------------
+    def resolve(self, node):
+        if isinstance(node, ast.Name):
+            if node.id in self.env:
+                return self.env[node.id]
+            if hasattr(builtins, node.id):
+                return getattr(builtins, node.id)
+            self.fail(node, f"an unknown name {node.id!r}")
+        if isinstance(node, ast.Attribute):
+            base = self.resolve(node.value)
+            if not hasattr(base, node.attr):
+                self.fail(node, f"an unknown attribute {node.attr!r}")
+            return getattr(base, node.attr)
+        self.fail(node, "a callee or value that is not a plain (dotted) name")
+
+    # -- expressions -------------------------------------------------------------------------------
+    def const_index(self, node):
+        try:
+            v = self.float_value(self.expr(node))
+        except UnsupportedDrift:
+            self.fail(node, "an index that is not a constant integer")
+        if not float(v).is_integer():
+            self.fail(node, "a non-integer index")
+        return int(v)
+
+    def float_value(self, tree):
+        try:
+            return float(_evaluate_node(tree, (), (), "float", {}))
+        except Exception as exc:  # noqa: BLE001 - depends on x or u: not a constant
+            raise UnsupportedDrift("not a constant") from exc
+
+    # -- vectors: lists of trees (x, u, numeric array parameters, np.array([...]), A @ v) ------------------
+    def scalar(self, node, v):
+        if isinstance(v, (_Vec, _Mat)):
+            self.fail(node, "a vector where a number is needed")
+        return v
+
+    def elementwise(self, node, fn, *vals):
+        if any(isinstance(v, _Mat) for v in vals):
+            self.fail(node, "a matrix outside `A @ v` / np.dot(A, v)")
+        lens = {len(v) for v in vals if isinstance(v, _Vec)}
+        if not lens:
+            return fn(*vals)
+        if len(lens) > 1:
+            self.fail(node, f"vectors of different lengths {sorted(lens)}")
+        k = lens.pop()
+        return _Vec(fn(*[v[i] if isinstance(v, _Vec) else v for v in vals]) for i in range(k))
+
+    def matmul(self, node, a, b):
+        def dot(r, c):
+            acc = None
+            for p, q in zip(r, c):
+                if _is_zero_const(p) or _is_zero_const(q):
+                    continue
+                t = ("*", p, q)
+                acc = t if acc is None else ("+", acc, t)
+            return acc if acc is not None else _const_node(0.0)
+
+        if isinstance(a, _Mat) and isinstance(b, _Vec):
+            if any(len(r) != len(b) for r in a):
+                self.fail(node, "a matrix-vector product of mismatched sizes")
+            return _Vec(dot(r, b) for r in a)
+        if isinstance(a, _Vec) and isinstance(b, _Vec):
+            if len(a) != len(b):
+                self.fail(node, "a dot product of vectors of different lengths")
+            return dot(a, b)
+        if isinstance(a, _Vec) and isinstance(b, _Mat):
+            if len(b) != len(a):
+                self.fail(node, "a vector-matrix product of mismatched sizes")
+            return _Vec(dot(a, [row[j] for row in b]) for j in range(len(b[0])))
+        self.fail(node, "a matrix product other than matrix @ vector, vector @ vector or vector @ matrix")
+
+    def sequence(self, node, elts):
+        if any(isinstance(e, ast.Starred) for e in elts):
+            self.fail(node, "a starred element")
+        vals = [self.expr(e) for e in elts]
+        if all(isinstance(v, _Vec) for v in vals) and vals:
+            return _Mat(vals)
+        for e, v in zip(elts, vals):
+            if isinstance(v, (_Vec, _Mat)):
+                self.fail(e, "a ragged nested list")
+        return _Vec(vals)
+
+    def expr(self, node):  # noqa: C901 - one branch per construct
+        if isinstance(node, ast.Constant):
+            if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+                self.fail(node, "a constant that is not a real number")
+            return _const_node(node.value)
+        if isinstance(node, ast.Name):
+            if node.id in self.locals:
+                return self.locals[node.id]
+            return self.value(node, self.resolve(node))
+        if isinstance(node, ast.Attribute):
+            return self.value(node, self.resolve(node))
+        if isinstance(node, (ast.List, ast.Tuple)):
+            return self.sequence(node, node.elts)
+        if isinstance(node, ast.Subscript):
+            idx = node.slice
+            if isinstance(idx, ast.Slice):
+                self.fail(node, "a slice")
+            base = self.expr(node.value)
+            idxs = idx.elts if isinstance(idx, ast.Tuple) else [idx]
+            for ix in idxs:
+                if not isinstance(base, (_Vec, _Mat)):
+                    self.fail(node, "a subscript of a number")
+                i = self.const_index(ix)
+                if not -len(base) <= i < len(base):
+                    self.fail(node, f"an index out of range (length {len(base)})")
+                base = base[i % len(base)]
+            return base
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.USub):
+                return self.elementwise(node, lambda a: ("neg", a), self.expr(node.operand))
+            if isinstance(node.op, ast.UAdd):
+                return self.expr(node.operand)
+            self.fail(node, "a unary operator other than + and -")
+        if isinstance(node, ast.BinOp):
+            ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+            if type(node.op) in ops:
+                op = ops[type(node.op)]
+                return self.elementwise(node, lambda a, b: (op, a, b), self.expr(node.left), self.expr(node.right))
+            if isinstance(node.op, ast.Pow):
+                return self.power(node, self.expr(node.left), node.right)
+            if isinstance(node.op, ast.MatMult):
+                return self.matmul(node, self.expr(node.left), self.expr(node.right))
+            self.fail(node, f"the operator {type(node.op).__name__}")
+        if isinstance(node, ast.Call):
+            return self.call(node)
+        self.fail(node, f"a {type(node).__name__} expression")
+
+    def value(self, node, obj):
+        if isinstance(obj, (bool, np.bool_)):
+            self.fail(node, "a boolean parameter")
+        if isinstance(obj, (int, float, np.integer, np.floating)):
+            return _const_node(float(obj))
+        if isinstance(obj, (np.ndarray, list, tuple)):
+            try:
+                arr = np.asarray(obj, dtype=float)
+            except (TypeError, ValueError):
+                self.fail(node, f"a name bound to a non-numeric {type(obj).__name__}")
+            if arr.ndim == 0:
+                return _const_node(float(arr))
+            if arr.ndim == 1:
+                return _Vec(_const_node(v) for v in arr)
+            if arr.ndim == 2:
+                return _Mat(_Vec(_const_node(v) for v in row) for row in arr)
+            self.fail(node, "a parameter array of more than 2 dimensions")
+        self.fail(node, f"a name bound to a {type(obj).__name__}, not a number")
+
+    def power(self, node, base, exp_node):
+        try:
+            e = self.float_value(self.scalar(exp_node, self.expr(exp_node)))
+        except UnsupportedDrift:
+            self.fail(node, "a power whose exponent is not a constant")
+        if float(e).is_integer():
+            return self.elementwise(node, lambda a: ("powi", a, int(e)), base)
+        return self.elementwise(node, lambda a: ("powr", a, float(e)), base)
+
+    def call(self, node):
+        if any(isinstance(a, ast.Starred) for a in node.args):
+            self.fail(node, "a call with *args")
+        fobj = self.resolve(node.func)
+        args = node.args
+        if fobj in (np.array, np.asarray, np.asanyarray, list, tuple):
+            for kw in node.keywords:
+                if kw.arg != "dtype" or self.resolve(kw.value) not in (float, np.float64, np.double):
+                    self.fail(node, "an np.array keyword other than dtype=float")
+            if len(args) != 1:
+                self.fail(node, "np.array with other than one argument")
+            v = self.expr(args[0])
+            if not isinstance(v, (_Vec, _Mat)):
+                self.fail(node, "np.array of a number")
+            return v
+        if node.keywords:
+            self.fail(node, "a call with keyword arguments")
+        hit = _FUNCS.get(id(fobj))
+        if hit is None:
+            self.fail(node, f"a call of {getattr(fobj, '__name__', fobj)!r} (not a supported function)")
+        name = hit[0]
+        if name in _UNARY or name in ("square", "sum"):
+            if len(args) != 1:
+                self.fail(node, f"{name} with {len(args)} arguments")
+            a = self.expr(args[0])
+            if name == "square":
+                return self.elementwise(node, lambda t: ("powi", t, 2), a)
+            if name == "sum":
+                if not isinstance(a, _Vec):
+                    self.fail(node, "np.sum of something other than a vector")
+                out = a[0]
+                for t in a[1:]:
+                    out = ("+", out, t)
+                return out
+            if name in _NONSMOOTH:
+                self.nonsmooth = True
+            return self.elementwise(node, lambda t: ("fn", name, t), a)
+        if name == "dot":
+            if len(args) != 2:
+                self.fail(node, "np.dot with other than 2 arguments")
+            return self.matmul(node, self.expr(args[0]), self.expr(args[1]))
+        if name == "power":
+            if len(args) != 2:
+                self.fail(node, "power with other than 2 arguments")
+            return self.power(node, self.expr(args[0]), args[1])
+        if name in ("min", "max", "minimum", "maximum"):
+            if len(args) < 2 or (name in ("minimum", "maximum") and len(args) != 2):
+                self.fail(node, f"{name} with {len(args)} arguments")
+            self.nonsmooth = True
+            op = "min" if name in ("min", "minimum") else "max"
+            out = self.expr(args[0])
+            for a in args[1:]:
+                out = self.elementwise(node, lambda p, q: (op, p, q), out, self.expr(a))
+            return out
+        self.fail(node, f"the function {name}")  # pragma: no cover
+
+    # -- statements --------------------------------------------------------------------------------
+    def returned(self, node):
+        v = self.expr(node)
+        shape = getattr(self, "shape", None)
+        if shape is not None:  # a diffusion matrix (n, p), flattened row by row
+            rows = v if isinstance(v, _Mat) else None
+            if rows is None and isinstance(v, _Vec) and shape[1] == 1:
+                rows = [[t] for t in v]
+            if rows is None or len(rows) != shape[0] or any(len(r) != shape[1] for r in rows):
+                self.fail(node, f"a return that is not an ({shape[0]}, {shape[1]}) matrix")
+            return [t for r in rows for t in r]
+        if isinstance(v, _Mat):
+            self.fail(node, "a return of a matrix (the drift must be a flat vector of n components)")
+        comps = list(v) if isinstance(v, _Vec) else [v]
+        if len(comps) != self.n:
+            self.fail(node, f"a return of {len(comps)} components (the system has n={self.n})")
+        return comps
+
+    def assign_name(self, target, value_tree, node):
+        if not isinstance(target, ast.Name):
+            self.fail(node, "an assignment to something other than a plain name")
+        self.locals[target.id] = value_tree
+
+    def statement(self, st):
+        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant) and isinstance(st.value.value, str):
+            return  # docstring
+        if isinstance(st, ast.Pass):
+            return
+        if isinstance(st, ast.Assign):
+            if len(st.targets) != 1:
+                self.fail(st, "a chained assignment")
+            t = st.targets[0]
+            if isinstance(t, (ast.Tuple, ast.List)):
+                if any(not isinstance(e, ast.Name) for e in t.elts):
+                    self.fail(st, "an unpacking into something other than names")
+                v = self.expr(st.value)
+                if not isinstance(v, (_Vec, _Mat)) or len(v) != len(t.elts):
+                    self.fail(st, "an unpacking of something other than a vector of the same length")
+                trees = list(v)
+                for e, tr in zip(t.elts, trees):
+                    self.assign_name(e, tr, st)
+                return
+            self.assign_name(t, self.expr(st.value), st)
+            return
+        if isinstance(st, ast.AnnAssign) and st.value is not None:
+            self.assign_name(st.target, self.expr(st.value), st)
+            return
+        if isinstance(st, ast.AugAssign):
+            ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+            if not isinstance(st.target, ast.Name) or type(st.op) not in ops:
+                self.fail(st, "an augmented assignment other than name += / -= / *= / /=")
+            cur = self.expr(ast.Name(id=st.target.id, ctx=ast.Load(), lineno=st.lineno))
+            op = ops[type(st.op)]
+            self.locals[st.target.id] = self.elementwise(st, lambda a, b: (op, a, b), cur, self.expr(st.value))
+            return
+        self.fail(st, f"a {type(st).__name__} statement")
+
+    def function(self, args, body, is_lambda, nargs: int = 2, shape=None):
+        pos = list(getattr(args, "posonlyargs", [])) + list(args.args)
+        defaults = list(getattr(self.f, "__defaults__", None) or ())
+        kwdefaults = dict(getattr(self.f, "__kwdefaults__", None) or {})
+        if len(pos) - len(defaults) != nargs or args.vararg or args.kwarg \
+                or any(a.arg not in kwdefaults for a in args.kwonlyargs):
+            sig = "f(x, u) of two arguments" if nargs == 2 else "sigma(x) of one argument"
+            raise UnsupportedDrift(f"The function must be {sig} (further arguments only with default values, "
+                                   "read as parameters).")
+        for a, d in zip(pos[nargs:], defaults):
+            self.env[a.arg] = d
+        for a in args.kwonlyargs:
+            self.env[a.arg] = kwdefaults[a.arg]
+        self.locals = {pos[0].arg: _Vec(("x", i) for i in range(self.n))}
+        if nargs == 2:
+            self.locals[pos[1].arg] = _Vec(("u", j) for j in range(self.m))
+        self.shape = shape
+        if is_lambda:
+            return self.returned(body)
+        if not body or not isinstance(body[-1], ast.Return) or body[-1].value is None:
+            raise UnsupportedDrift("The drift's last statement must be `return np.array([...])`.")
+        for st in body[:-1]:
+            self.statement(st)
+        return self.returned(body[-1].value)
+
+
+def _source_tree(f):
+    try:
+        src = textwrap.dedent(inspect.getsource(f))
+    except (OSError, TypeError) as exc:
+        raise UnsupportedDrift(f"The drift's source code is not available ({exc}); define f in a file or cell.") from exc
+    name = getattr(f, "__name__", "")
+    try:
+        tree = ast.parse(src)
+    except SyntaxError:
+        tree = None
+        if name == "<lambda>":  # a lambda inside a larger expression: parse from the lambda keyword on
+            k = src.find("lambda")
+            for end in range(len(src), k, -1):
+                try:
+                    tree = ast.parse(src[k:end].strip().rstrip(",)"), mode="eval")
+                    break
+                except SyntaxError:
+                    continue
+        if tree is None:
+            raise UnsupportedDrift("The drift's source could not be parsed on its own.") from None
+    if name == "<lambda>":
+        lams = [nd for nd in ast.walk(tree) if isinstance(nd, ast.Lambda)]
+        if len(lams) != 1:
+            raise UnsupportedDrift(f"Found {len(lams)} lambdas on the drift's source line(s); write f with def.")
+        return lams[0].args, lams[0].body, True
+    defs = [nd for nd in ast.walk(tree) if isinstance(nd, ast.FunctionDef) and nd.name == name]
+    if len(defs) != 1:
+        raise UnsupportedDrift(f"Could not find a unique `def {name}` in the drift's source.")
+    fn = defs[0]
+    inner = [nd for nd in ast.walk(fn) if nd is not fn and isinstance(
+        nd, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef, ast.Global, ast.Nonlocal,
+             ast.Yield, ast.YieldFrom))]
+    if inner:
+        raise UnsupportedDrift(f"The drift contains a nested {type(inner[0]).__name__}; write it as one flat function.")
+    return fn.args, fn.body, False
+
+
+# ------------------------------------------------------------------------------------------------
+# evaluation
+# ------------------------------------------------------------------------------------------------
+def _evaluate_node(node, x, u, kind, memo):
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    t = node[0]
+    if t == "c":
+        if kind == "interval":
+            v = Interval(node[2], node[3], check=False)
+        elif kind == "mp":
+            import mpmath
+
+            v = mpmath.mpf(node[1])
+        elif kind == "mp-decimal":
+            import mpmath
+
+            v = mpmath.mpf(repr(node[1]))
+        else:
+            v = node[1]
+    elif t == "x":
+        v = x[node[1]]
+    elif t == "u":
+        v = u[node[1]]
+    elif t == "neg":
+        v = -_evaluate_node(node[1], x, u, kind, memo)
+    elif t in ("+", "-", "*", "/"):
+        a = _evaluate_node(node[1], x, u, kind, memo)
+        b = _evaluate_node(node[2], x, u, kind, memo)
+        if t == "+":
+            v = a + b
+        elif t == "-":
+            v = a - b
+        elif t == "*":
+            v = a * b
+        else:
+            v = a / b
+    elif t == "powi":
+        v = iv._pow_int_any(_evaluate_node(node[1], x, u, kind, memo), node[2])
+    elif t == "powr":
+        a = _evaluate_node(node[1], x, u, kind, memo)
+        if isinstance(a, Taylor):
+            v = a.pow_real(node[2])
+        elif isinstance(a, Interval):
+            v = iv.pow_real(a, node[2])
+        else:
+            v = a ** node[2]
+    elif t == "fn":
+        v = iv.apply(node[1], _evaluate_node(node[2], x, u, kind, memo))
+    elif t == "min":
+        v = iv._min_any(_evaluate_node(node[1], x, u, kind, memo), _evaluate_node(node[2], x, u, kind, memo))
+    elif t == "max":
+        v = iv._max_any(_evaluate_node(node[1], x, u, kind, memo), _evaluate_node(node[2], x, u, kind, memo))
+    else:  # pragma: no cover
+        raise RuntimeError(f"unknown node {t!r}")
+    memo[key] = v
+    return v
+
+
+def _node_str(node) -> str:
+    t = node[0]
+    if t == "c":
+        return repr(node[1])
+    if t in ("x", "u"):
+        return f"{t}[{node[1]}]"
+    if t == "neg":
+        return f"(-{_node_str(node[1])})"
+    if t in ("+", "-", "*", "/"):
+        return f"({_node_str(node[1])} {t} {_node_str(node[2])})"
+    if t in ("powi", "powr"):
+        return f"({_node_str(node[1])})**{node[2]!r}"
+    if t == "fn":
+        return f"{node[1]}({_node_str(node[2])})"
+    return f"{t}({_node_str(node[1])}, {_node_str(node[2])})"
+
+
+def _kind_of(vals) -> str:
+    for v in vals:
+        if isinstance(v, Taylor):
+            v = v.c[0]
+        if isinstance(v, Interval):
+            return "interval"
+        if iv._is_mp(v):
+            return "mp"
+    return "float"
+
+
+@dataclass(frozen=True, eq=False)
+class DriftExpression:
+    """The drift ``f(x, u)`` as an expression tree (from :func:`drift_expression`).
+
+    Attributes
+    ----------
+    components : tuple
+        One tree per component of ``f`` (nested tuples; ``str(expr)`` prints them).
+    n, m : int
+        State and input dimensions.
+    name : str
+        The drift's ``__qualname__``.
+    nonsmooth : bool
+        Whether ``abs``/``min``/``max`` occur (order-1 enclosures use Clarke hulls at kinks).
+    """
+
+    components: tuple
+    n: int
+    m: int
+    name: str = "f"
+    nonsmooth: bool = False
+
+    def evaluate(self, x, u, kind: str | None = None) -> list:
+        """Evaluate the components at ``x`` (length n) and ``u`` (length m).
+
+        Parameters
+        ----------
+        x, u : sequences
+            Entries are floats/arrays, Intervals, Taylor series or mpmath numbers.
+        kind : {"float", "interval", "mp", "mp-decimal"}, optional
+            How constants enter (intervals enclose inexact decimal literals; "mp" uses the double's exact
+            value, "mp-decimal" the decimal written).  Detected from the entries when omitted.
+
+        Returns
+        -------
+        list
+            The n components (same kind as the inputs).
+
+        Raises
+        ------
+        ValueError
+            Wrong lengths or an unknown kind.
+        """
+        if len(x) != self.n or len(u) != self.m:
+            raise ValueError(f"evaluate needs len(x) = {self.n} and len(u) = {self.m}, got {len(x)} and {len(u)}.")
+        kind = kind or _kind_of(list(x) + list(u))
+        if kind not in ("float", "interval", "mp", "mp-decimal"):
+            raise ValueError(f"kind must be 'float', 'interval', 'mp' or 'mp-decimal', got {kind!r}.")
+        memo: dict = {}
+        return [_evaluate_node(c, x, u, kind, memo) for c in self.components]
+
+    __call__ = evaluate
+
+    def __str__(self) -> str:
+        return "[" + ", ".join(_node_str(c) for c in self.components) + "]"
+
+
+def drift_expression(system_or_f, n: int | None = None, m: int | None = None, check: bool = True,
+                     samples: int = 24, seed: int = 0) -> DriftExpression:
+    """Read the drift's source into a :class:`DriftExpression`.
+
+    Parameters
+    ----------
+    system_or_f : NonlinearSystem or callable
+        The system (its ``f_user``, ``n``, ``m``, ``D``, ``U`` are used) or a drift ``f(x, u)``.
+    n, m : int, optional
+        Dimensions (required for a bare callable).
+    check : bool
+        Compare the expression with ``f`` at seeded sample points (of D x U for a system, of
+        ``[-1, 1]^(n+m)`` otherwise); a mismatch beyond 1e-9 (relative) raises.
+    samples, seed : int
+        Number of check points and their seed.
+
+    Returns
+    -------
+    DriftExpression
+
+    Raises
+    ------
+    UnsupportedDrift
+        The source is unavailable, uses an unsupported construct (named in the message), or disagrees
+        with ``f`` (e.g. it reads mutable state).
+    ValueError
+        ``n``/``m`` missing for a bare callable.
+    """
+    system = None
+    if hasattr(system_or_f, "f_user"):
+        system = system_or_f
+        f, n, m = system.f_user, system.n, system.m
+    else:
+        f = system_or_f
+        if n is None or m is None:
+            raise ValueError("drift_expression(f, n, m): give the state and input dimensions for a bare function.")
+    if not callable(f):
+        raise ValueError("The drift must be a callable f(x, u).")
+    n, m = int(n), int(m)
+    f = inspect.unwrap(f)
+    if not (inspect.isfunction(f)):
+        raise UnsupportedDrift(f"The drift {f!r} is not a plain Python function (a compiled or builtin callable).")
+    args, body, is_lambda = _source_tree(f)
+    reader = _Reader(f, n, m)
+    comps = reader.function(args, body, is_lambda)
+    expr = DriftExpression(tuple(comps), n, m, getattr(f, "__qualname__", "f"), reader.nonsmooth)
+    if check:
+        _self_check(expr, f, system, samples, seed)
+    return expr
+
+
+def diffusion_expression(sigma, n: int, p: int, check: bool = True, samples: int = 24, seed: int = 0,
+                         D=None) -> DriftExpression:
+    """Read a diffusion ``sigma(x) -> (n, p)`` into an expression with ``n * p`` components (row by row).
+
+    Parameters
+    ----------
+    sigma : callable
+        ``sigma(x)`` returning ``np.array([[...], ...])`` of shape ``(n, p)`` (or a length-n vector for p = 1).
+    n, p : int
+    check : bool
+        Compare with ``sigma`` at seeded points of ``D`` (a Box; ``[-1, 1]^n`` when None).
+    samples, seed : int
+    D : Box, optional
+
+    Returns
+    -------
+    DriftExpression
+        With ``m = 0``; component ``i * p + j`` is ``sigma_ij``.
+
+    Raises
+    ------
+    UnsupportedDrift
+        As :func:`drift_expression`.
+    """
+    f = inspect.unwrap(sigma)
+    if not inspect.isfunction(f):
+        raise UnsupportedDrift(f"The diffusion {sigma!r} is not a plain Python function.")
+    n, p = int(n), int(p)
+    args, body, is_lambda = _source_tree(f)
+    reader = _Reader(f, n, 0)
+    comps = reader.function(args, body, is_lambda, nargs=1, shape=(n, p))
+    expr = DriftExpression(tuple(comps), n, 0, getattr(f, "__qualname__", "sigma"), reader.nonsmooth)
+    if check:
+        rng = np.random.default_rng(seed)
+        X = D.sample(samples, rng) if D is not None else rng.uniform(-1, 1, (samples, n))
+        for x in X:
+            want = np.asarray(f(np.array(x)), dtype=float).reshape(-1)
+            with np.errstate(all="ignore"):
+                got = np.array([float(v) for v in expr.evaluate(list(x), [], kind="float")])
+            if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
+                raise UnsupportedDrift(
+                    f"The expression read from the diffusion's source gives {got.tolist()} but sigma gives "
+                    f"{want.tolist()} at x={x.tolist()}.")
+    return expr
+
+
+def _self_check(expr, f, system, samples, seed):
+    rng = np.random.default_rng(seed)
+    n, m = expr.n, expr.m
+    if system is not None:
+        X = np.concatenate([system.D.center[None], system.D.sample(samples, rng)])
+        Uset = system.U
+        if hasattr(Uset, "points"):
+            P = np.asarray(Uset.points, dtype=float)
+            Us = P[rng.integers(0, len(P), len(X))]
+        elif m:
+            Us = Uset.sample(len(X), rng)
+        else:
+            Us = np.zeros((len(X), 0))
+    else:
+        X = rng.uniform(-1, 1, (samples + 1, n))
+        Us = rng.uniform(-1, 1, (samples + 1, m))
+    for x, uu in zip(X, Us):
+        try:
+            want = np.asarray(f(np.array(x), np.array(uu)), dtype=float).reshape(-1)
+            with np.errstate(all="ignore"):
+                got = np.array([float(v) for v in expr.evaluate(list(x), list(uu), kind="float")])
+        except Exception as exc:  # noqa: BLE001
+            raise UnsupportedDrift(f"Evaluating the drift's expression at x={x.tolist()} failed: {exc!r}") from exc
+        if not np.all(np.isfinite(want)):
+            raise UnsupportedDrift(f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): the drift "
+                                   "must be defined on all of D x U for an enclosure over it.")
+        if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
+            raise UnsupportedDrift(
+                f"The expression read from the drift's source gives {got.tolist()} but f gives {want.tolist()} at "
+                f"x={x.tolist()}, u={uu.tolist()}: the drift depends on something the source does not show "
+                "(mutable globals?). Its enclosures cannot be computed from the source.")
+
+
+# ------------------------------------------------------------------------------------------------
+# enclosures
+# ------------------------------------------------------------------------------------------------
+def as_boxes(box, dim: int, name: str = "box") -> Interval:
+    """Boxes as an :class:`Interval` of shape ``(..., dim)``.
+
+    Parameters
+    ----------
+    box : Interval, (lo, hi), Box, FiniteSet point array or None (only for dim = 0)
+    dim : int
+    name : str
+        For messages.
+
+    Returns
+    -------
+    Interval
+
+    Raises
+    ------
+    ValueError
+        If the last axis is not ``dim`` long.
+    """
+    if box is None and dim == 0:
+        return Interval(np.zeros(0), np.zeros(0), check=False)
+    if hasattr(box, "lo") and hasattr(box, "hi") and not isinstance(box, Interval):
+        box = Interval(np.asarray(box.lo, float), np.asarray(box.hi, float))
+    elif isinstance(box, tuple) and len(box) == 2:
+        box = Interval(box[0], box[1])
+    else:
+        box = iv.as_interval(box)
+    if box.ndim == 0 or box.shape[-1] != dim:
+        raise ValueError(f"{name} must have last axis of length {dim}, got shape {box.shape}.")
+    return box
+
+
+def _split(box: Interval, dim: int):
+    return [box[..., i] for i in range(dim)]
+
+
+def enclose_drift(expr: DriftExpression, xbox, ubox=None) -> Interval:
+    """Rigorous enclosure of ``f(X, U)`` for boxes ``X`` (``(..., n)``) and ``U`` (``(..., m)``).
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    xbox, ubox : Interval, (lo, hi) or Box
+        Leading axes broadcast (many boxes at once).
+
+    Returns
+    -------
+    Interval
+        Shape ``(..., n)``.
+
+    Raises
+    ------
+    ValueError
+        Wrong box shapes; :class:`~stochabs_nb.intervals.IntervalDomainError` where f is undefined.
+    """
+    X, U = as_boxes(xbox, expr.n, "xbox"), as_boxes(ubox, expr.m, "ubox")
+    out = expr.evaluate(_split(X, expr.n), _split(U, expr.m), kind="interval")
+    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    return iv.stack([iv.as_interval(c).broadcast_to(shape) for c in out], axis=-1)
+
+
+class JacobianBounds(NamedTuple):
+    """Entrywise enclosures of ``df/dx`` (n, n) and ``df/du`` (n, m), and the number of sub-boxes used."""
+
+    dfdx: Interval
+    dfdu: Interval
+    n_boxes: int
+
+
+def _edges(lo, hi, s):
+    e = lo + (hi - lo) * (np.arange(s + 1) / s)
+    e[0], e[-1] = lo, hi
+    return e
+
+
+def enclose_jacobian(expr: DriftExpression, xbox, ubox=None, subdivisions=None, *, max_boxes: int = 4096,
+                     hull: bool = True) -> JacobianBounds:
+    """Rigorous entrywise enclosure of the Jacobians over a box ``X x U``, by interval forward-mode AD.
+
+    ``X x U`` is cut into a grid of sub-boxes (adjacent sub-boxes share their float edges, so they cover
+    it); on each, every variable is seeded as the order-1 series ``X_i + t e_i`` and the order-1 coefficient
+    of each component encloses its partial derivative over the sub-box (Clarke hull at a possible kink of
+    abs/min/max).  The hull over the sub-boxes is returned.
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    xbox : Interval (n,), (lo, hi) or Box
+        May be unbounded (``[-inf, inf]`` entries: those axes are not subdivided).
+    ubox : Interval (m,), (lo, hi) or Box, optional (m = 0)
+    subdivisions : int or sequence of n + m ints, optional
+        Cuts per axis; by default as many as ``max_boxes`` allows, equally over the bounded axes of
+        positive width.
+    max_boxes : int
+        Budget for the default subdivision (and the refusal limit for explicit ones: 10 x max_boxes).
+    hull : bool
+        Return the hull (True) or the per-sub-box enclosures (shape ``(N, n, n)``, ``(N, n, m)``).
+
+    Returns
+    -------
+    JacobianBounds
+
+    Raises
+    ------
+    ValueError
+        Bad boxes or subdivisions, or too many sub-boxes (before allocating them).
+    """
+    n, m = expr.n, expr.m
+    X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
+    if X.ndim != 1 or U.ndim != 1:
+        raise ValueError("enclose_jacobian takes one box X (n,) and one box U (m,); subdivision is done here.")
+    lo = np.concatenate([X.lo, U.lo])
+    hi = np.concatenate([X.hi, U.hi])
+    d = n + m
+    splittable = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    if subdivisions is None:
+        k = int(splittable.sum())
+        per = max(1, int(math.floor(max_boxes ** (1.0 / k) + 1e-9))) if k else 1
+        s = np.where(splittable, per, 1)
+    else:
+        s = np.broadcast_to(np.asarray(subdivisions, dtype=int), (d,)).copy()
+        if np.any(s < 1):
+            raise ValueError("subdivisions must be positive integers.")
+        s = np.where(splittable, s, 1)
+    total = int(np.prod(s))
+    if total > 10 * max_boxes:
+        raise ValueError(f"{total} sub-boxes exceed 10 x max_boxes = {10 * max_boxes}; use fewer subdivisions.")
+    grids = np.meshgrid(*[np.arange(int(si)) for si in s], indexing="ij")
+    idx = [g.reshape(-1) for g in grids]
+    blo = np.empty((total, d))
+    bhi = np.empty((total, d))
+    for a in range(d):
+        e = _edges(lo[a], hi[a], int(s[a])) if splittable[a] else np.array([lo[a], hi[a]])
+        blo[:, a] = e[idx[a]]
+        bhi[:, a] = e[idx[a] + 1]
+    eye = np.eye(d)
+    series = []
+    for a in range(d):
+        val = Interval(blo[None, :, a], bhi[None, :, a], check=False)  # (1, N)
+        seed = Interval(eye[:, a][:, None], eye[:, a][:, None], check=False)  # (d, 1)
+        series.append(Taylor([val, seed]))
+    out = expr.evaluate(series[:n], series[n:], kind="interval")
+    J = iv.stack([iv.as_interval(c.c[1] if isinstance(c, Taylor) else 0.0).broadcast_to((d, total)) for c in out],
+                 axis=0)  # (n, d, N)
+    if hull:
+        Jl, Jh = J.lo.min(axis=-1), J.hi.max(axis=-1)
+        Jx = Interval(Jl[:, :n], Jh[:, :n], check=False)
+        Ju = Interval(Jl[:, n:], Jh[:, n:], check=False)
+    else:
+        Jl, Jh = np.moveaxis(J.lo, -1, 0), np.moveaxis(J.hi, -1, 0)
+        Jx = Interval(Jl[:, :, :n], Jh[:, :, :n], check=False)
+        Ju = Interval(Jl[:, :, n:], Jh[:, :, n:], check=False)
+    return JacobianBounds(Jx, Ju, total)
+
+
+def evaluate_taylor(expr: DriftExpression, x_series: Sequence, u) -> list:
+    """``f`` on Taylor series: ``x_series`` n :class:`~stochabs_nb.intervals.Taylor` (or constants), ``u``
+    constants or series; returns the n component series (e.g. a Runge-Kutta stage as a series in h).
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    x_series : sequence of n Taylor (or constants)
+    u : sequence of m constants (Interval/float) or Taylor
+
+    Returns
+    -------
+    list of Taylor
+
+    Examples
+    --------
+    The second Runge-Kutta stage ``k2 = f(x0 + h k1, u)`` as a series in the step ``h`` (pendulum):
+
+    >>> from stochabs_nb.cases import pendulum
+    >>> from stochabs_nb.intervals import Interval, Taylor
+    >>> expr = drift_expression(pendulum().system)
+    >>> h = Taylor.variable(Interval(0.0), 2)                     # the step, around h = 0
+    >>> xs = [Taylor.constant(Interval(v), 2) for v in (0.3, 0.2)]
+    >>> k1 = evaluate_taylor(expr, xs, [Interval(0.5)])           # f(x0, u): constant in h
+    >>> k2 = evaluate_taylor(expr, [x + h * k for x, k in zip(xs, k1)], [Interval(0.5)])
+    >>> float(k2[1].c[1].mid())  # d/dh f_2(x0 + h k1, u) at h = 0
+    6.673512...
+
+    ``k2[i].c[j]`` encloses ``(1/j!) d^j/dh^j k2_i`` at ``h = 0`` (for every point of the input boxes). For a
+    bound over ``h in [0, H]`` seed ``h`` around an interval centre or use the coefficient on a box of
+    states (Taylor's theorem needs the next coefficient over the whole step, as in :func:`taylor_step`).
+    """
+    order = max((s.order for s in list(x_series) + list(u) if isinstance(s, Taylor)), default=0)
+    xs = [s if isinstance(s, Taylor) else Taylor.constant(s, order) for s in x_series]
+    out = expr.evaluate(xs, list(u))
+    return [c if isinstance(c, Taylor) else Taylor.constant(c, order) for c in out]
+
+
+def taylor_coefficients(expr: DriftExpression, xbox, ubox=None, order: int = 5) -> list:
+    """Enclosures of the Taylor coefficients ``xi_k = xi^{(k)}(0)/k!`` of the solution of ``x' = f(x, u)``.
+
+    Picard/Taylor recurrence in interval Taylor arithmetic: ``xi_0 = X`` and
+    ``xi_{k+1} = (f(xi))_k / (k+1)`` (the k-th coefficient of ``f`` along the series depends only on
+    ``xi_0 .. xi_k``), with ``u`` held constant.  Each coefficient encloses its value for every initial
+    state in ``xbox`` and input in ``ubox``.
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    xbox : Interval (..., n), (lo, hi) or Box
+        Initial states (a degenerate box for a point).
+    ubox : Interval (..., m), (lo, hi) or Box, optional
+    order : int
+        Highest coefficient (0..12).
+
+    Returns
+    -------
+    list of Interval
+        ``order + 1`` arrays of shape ``(..., n)``.
+
+    Raises
+    ------
+    ValueError
+        Bad order or boxes.
+    """
+    order = int(order)
+    if not 0 <= order <= 12:
+        raise ValueError(f"order must be between 0 and 12, got {order}.")
+    n, m = expr.n, expr.m
+    X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
+    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    coeffs = [[X[..., i].broadcast_to(shape)] + [0.0] * order for i in range(n)]
+    us = _split(U, m)
+    for k in range(order):
+        xs = [Taylor(c) for c in coeffs]
+        F = expr.evaluate(xs, us, kind="interval")
+        for i in range(n):
+            fk = F[i].c[k] if isinstance(F[i], Taylor) else (F[i] if k == 0 else 0.0)
+            coeffs[i][k + 1] = iv.as_interval(fk).broadcast_to(shape) / float(k + 1)
+    return [iv.stack([coeffs[i][k] for i in range(n)], axis=-1) for k in range(order + 1)]
+
+
+def apriori_enclosure(expr: DriftExpression, xbox, ubox, h: float, *, max_iter: int = 30):
+    """A box ``B`` with ``xi(t) in B`` for all ``t in [0, h]`` and all ``xi(0)`` in xbox (Picard test).
+
+    If ``X + [0, h] f(B, U)`` lies in ``B``, the Picard operator maps paths in ``B`` to paths in ``B``,
+    so the solution exists on ``[0, h]`` and stays in ``B`` (docs/enclosures.md).  ``B`` starts as
+    ``X + [0, h] f(X, U)`` and is inflated (10 % of its width plus a relative 1e-12) until the test holds.
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    xbox, ubox : boxes (..., n) and (..., m)
+    h : float
+        Step (> 0).
+    max_iter : int
+
+    Returns
+    -------
+    B : Interval (..., n)
+        ``[-inf, inf]`` where the test failed.
+    ok : ndarray of bool (...)
+        Where the test succeeded.
+
+    Raises
+    ------
+    ValueError
+        ``h`` not positive and finite.
+    """
+    h = float(h)
+    if not (h > 0 and math.isfinite(h)):
+        raise ValueError(f"h must be a positive step, got {h}.")
+    n, m = expr.n, expr.m
+    X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
+    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    X = X.broadcast_to(shape + (n,))
+    T = Interval(0.0, h, check=False)
+
+    def picard(B):
+        try:
+            with np.errstate(all="ignore"):
+                return X + T * enclose_drift(expr, B, U)
+        except iv.IntervalDomainError:
+            return Interval(np.full(B.shape, -np.inf), np.full(B.shape, np.inf), check=False)
+
+    B = picard(X)
+    ok = np.zeros(shape, dtype=bool)
+    Bok = Interval(np.full(X.shape, -np.inf), np.full(X.shape, np.inf), check=False)
+    for _ in range(max_iter):
+        w = B.width()
+        pad = 0.1 * w + 1e-12 * np.maximum(1.0, B.mag()) + 1e-300
+        Bt = Interval(B.lo - pad, B.hi + pad, check=False)
+        P = picard(Bt)
+        inside = np.all((P.lo >= Bt.lo) & (P.hi <= Bt.hi) & P.is_finite(), axis=-1)
+        new = inside & ~ok
+        if np.any(new):
+            Bok = Interval(np.where(new[..., None], P.lo, Bok.lo), np.where(new[..., None], P.hi, Bok.hi), check=False)
+            ok = ok | new
+        if np.all(ok):
+            break
+        B = Interval(np.where(ok[..., None], B.lo, iv.hull(P, Bt).lo), np.where(ok[..., None], B.hi, iv.hull(P, Bt).hi),
+                     check=False)
+    return Bok, ok
+
+
+def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 7):
+    """Rigorous enclosure of ``xi(h)`` for all ``xi(0)`` in xbox (Taylor polynomial + Lagrange remainder).
+
+    ``xi(h) in sum_{k<=K} xi_k(X) h^k + xi_{K+1}(B) h^{K+1}`` with ``B`` from :func:`apriori_enclosure`
+    (the (K+1)-th derivative along the path is (K+1)! times the (K+1)-th coefficient at the point
+    ``xi(s)``, which lies in ``B``).  For a point initial state the width is about
+    ``2 |xi_{K+1}(B)| h^{K+1}``; boxes of initial states suffer the usual wrapping effect.
+
+    Parameters
+    ----------
+    expr : DriftExpression
+    xbox, ubox : boxes (..., n), (..., m)
+    h : float
+    order : int
+        Degree ``K`` of the Taylor polynomial (0..11).
+
+    Returns
+    -------
+    Y : Interval (..., n)
+        ``[-inf, inf]`` where the a-priori test failed.
+    ok : ndarray of bool (...)
+
+    Raises
+    ------
+    ValueError
+        Bad ``h`` or ``order``.
+    """
+    order = int(order)
+    if not 0 <= order <= 11:
+        raise ValueError(f"order must be between 0 and 11, got {order}.")
+    B, ok = apriori_enclosure(expr, xbox, ubox, h)
+    cX = taylor_coefficients(expr, xbox, ubox, order)
+    Bf = Interval(np.where(np.isfinite(B.lo), B.lo, 0.0), np.where(np.isfinite(B.hi), B.hi, 0.0), check=False)
+    with np.errstate(all="ignore"):
+        cB = taylor_coefficients(expr, Bf, ubox, order + 1)[order + 1]
+    H = Interval(h, h, check=False)
+    acc = cB
+    for k in range(order, -1, -1):  # Horner in the point h
+        acc = acc * H + cX[k]
+    acc = Interval(np.where(ok[..., None], acc.lo, -np.inf), np.where(ok[..., None], acc.hi, np.inf), check=False)
+    return acc, ok

@@ -1,0 +1,1 @@
+"""Visualisation: matplotlib figures (:mod:`.plotting`) and the ipywidgets dashboard (:mod:`.dashboard`)."""

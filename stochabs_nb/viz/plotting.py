@@ -1,0 +1,173 @@
+"""The paper's figures (Section `Case Studies`) from a :class:`~stochabs_nb.simulation.Simulation`.
+
+* :func:`plot_realizations` -- a few realisations of the closed-loop solution process and the
+  (unique) input signal: Figure `fig1` (pendulum: input on top, states below) and Figure `fig11`
+  (DC motor: states left, input right);
+* :func:`plot_rms_distance` -- the square root of the average squared distance ``||xi(t)||_W^2``
+  to regions (pendulum ``W1``, ``W2``), over the simulated experiments, on two vertical scales:
+  Figure `fig3` (2 x 2 panels);
+* :func:`plot_mean_distance` -- the average distance ``||xi(t)||_W`` (DC motor ``W``, ``Z``),
+  Figure `fig22` (2 x 2 panels);
+* :func:`write_case_figures` -- the case's figures as PNG files.
+
+Distances are the inf-norm point-to-set distances ``||x||_W = inf_{w in W} ||x - w||`` (NOTES E8).
+The top row shows the full vertical range, the bottom row zooms to ``[0, 1.05 eps]`` with the
+precision ``eps`` drawn as a dashed line, which is what the paper's two scales compare against.
+Everything works with a non-interactive backend (``Agg``); functions return the ``Figure``.
+"""
+from __future__ import annotations
+
+import os
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["plot_realizations", "plot_rms_distance", "plot_mean_distance", "write_case_figures"]
+
+
+def _figure(figsize):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize, layout="constrained")
+
+
+def _state_names(n):
+    return [f"$\\xi_{i + 1}$" for i in range(n)]
+
+
+def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_names: Optional[Sequence[str]] = None,
+                      input_name: str = "$\\upsilon$", regions: Optional[Mapping[str, object]] = None,
+                      title: Optional[str] = None, domain=None):
+    """A few realisations of ``xi_{x0 upsilon}`` and the input signal (Figures `fig1` / `fig11`).
+
+    Parameters
+    ----------
+    sim : Simulation
+        Fine paths are used when stored, otherwise the sampled states.
+    n_show : int
+        Number of realisations drawn.
+    layout : {"vertical", "horizontal"}
+        ``"vertical"``: input on top, states below (Figure `fig1`); ``"horizontal"``: states left,
+        input right (Figure `fig11`).
+    regions : mapping, optional
+        ``{name: Box}`` whose per-coordinate bounds are shaded in the state panels (not where a region
+        spans the whole ``domain`` in that coordinate).
+    domain : Box, optional
+        The domain ``D``, drawn as dotted lines (the paths may leave it between sampling times).
+    """
+    if layout not in ("vertical", "horizontal"):
+        raise ValueError("layout must be 'vertical' or 'horizontal'.")
+    n_show = max(1, min(int(n_show), sim.n_paths))
+    t = sim.times(fine=True)
+    X = sim.paths if sim.paths is not None else sim.samples
+    n = X.shape[2]
+    names = list(state_names) if state_names else _state_names(n)
+    if layout == "vertical":
+        fig = _figure((8, 2.2 * (n + 1)))
+        axes = fig.subplots(n + 1, 1, sharex=True)
+        ax_u, ax_x = axes[0], list(axes[1:])
+    else:
+        fig = _figure((11, 2.6 * n))
+        gs = fig.add_gridspec(n, 2)
+        ax_x = [fig.add_subplot(gs[i, 0]) for i in range(n)]
+        ax_u = fig.add_subplot(gs[:, 1])
+    colors = [f"C{i % 10}" for i in range(n_show)]
+    for i, ax in enumerate(ax_x):
+        for p in range(n_show):
+            ax.plot(t, X[p, :, i], lw=0.8, color=colors[p], alpha=0.85)
+        if regions:
+            for j, (nm, reg) in enumerate(regions.items()):
+                for b in getattr(reg, "boxes", (reg,)):
+                    lo, hi = float(b.lo[i]), float(b.hi[i])
+                    full = domain is not None and lo <= float(domain.lo[i]) and hi >= float(domain.hi[i])
+                    if not full:
+                        ax.axhspan(lo, hi, color=f"C{(j + 3) % 10}", alpha=0.12, lw=0, label=nm if i == 0 else None)
+        if domain is not None:
+            for v in (float(domain.lo[i]), float(domain.hi[i])):
+                ax.axhline(v, ls=":", color="0.4", lw=0.8)
+        ax.set_ylabel(names[i])
+        ax.grid(alpha=0.3)
+    ax_x[-1].set_xlabel("time [s]")
+    if regions and any(len(a.get_legend_handles_labels()[0]) for a in ax_x):
+        ax_x[0].legend(loc="best", fontsize="small")
+    # the input signal, held over each sampling interval
+    U = np.asarray(sim.inputs)
+    ts = np.asarray(sim.t_samples)
+    same = bool(np.all(U == U[0]))
+    for p in range(1 if same else n_show):
+        for j in range(U.shape[2]):
+            ax_u.step(ts, np.append(U[p, :, j], U[p, -1, j]), where="post", lw=1.2, color=colors[p] if not same else "k")
+    ax_u.set_ylabel(input_name)
+    ax_u.set_xlabel("time [s]")
+    ax_u.grid(alpha=0.3)
+    ax_u.set_title("input signal" + (" (unique, abstract run)" if same else " (per path, feedback)"), fontsize="small")
+    fig.suptitle(title or f"{sim.system_name}: {n_show} realisations from x0 = {np.round(sim.x0, 4).tolist()}",
+                 fontsize="medium")
+    return fig
+
+
+def _distance_panels(sim, regions: Mapping[str, object], stat: str, eps: Optional[float], title: str):
+    t = sim.times(fine=True)
+    names = list(regions)
+    fig = _figure((5.0 * len(names), 6.0))
+    axes = np.atleast_2d(fig.subplots(2, len(names), sharex=True, squeeze=False))
+    for j, nm in enumerate(names):
+        d = sim.distance(regions[nm], fine=True)
+        y = np.sqrt(np.mean(d ** 2, axis=0)) if stat == "rms" else np.mean(d, axis=0)
+        lab = (f"$\\sqrt{{E\\,\\|\\xi(t)\\|^2_{{{nm}}}}}$" if stat == "rms" else f"$E\\,\\|\\xi(t)\\|_{{{nm}}}$")
+        for i in range(2):
+            ax = axes[i, j]
+            ax.plot(t, y, lw=1.2, color="C0", label=lab)
+            ax.grid(alpha=0.3)
+            if i == 1:
+                top = 1.05 * eps if eps else 1.05 * float(np.max(y[len(y) // 2:]) or 1.0)
+                ax.set_ylim(0, top)
+                if eps:
+                    ax.axhline(eps, ls="--", color="C3", lw=1, label=f"$\\varepsilon$ = {eps:g}")
+                ax.set_xlabel("time [s]")
+            ax.legend(loc="best", fontsize="small")
+        axes[0, j].set_title(f"distance to {nm}", fontsize="small")
+    fig.suptitle(f"{title} over {sim.n_paths} experiments", fontsize="medium")
+    return fig
+
+
+def plot_rms_distance(sim, regions: Mapping[str, object], eps: Optional[float] = None):
+    """Square root of the average squared distance to each region, two vertical scales (Figure `fig3`).
+
+    ``sqrt(mean_paths ||xi(t)||_W^2)`` against time; the top row autoscaled, the bottom row zoomed to
+    ``[0, 1.05 eps]`` (``eps`` the precision, e.g. 0.085 for the pendulum).
+    """
+    return _distance_panels(sim, regions, "rms", eps, "root mean squared distance")
+
+
+def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] = None):
+    """Average distance to each region, two vertical scales (Figure `fig22`)."""
+    return _distance_panels(sim, regions, "mean", eps, "mean distance")
+
+
+def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
+    """Write the case study's figures as PNG files; returns their paths.
+
+    Pendulum: ``pendulum_fig1.png`` (realisations and input, Figure `fig1`) and
+    ``pendulum_fig3.png`` (RMS distance to ``W1``, ``W2``, Figure `fig3`).  DC motor:
+    ``dc-motor_fig11.png`` and ``dc-motor_fig22.png`` (mean distance to ``W``, ``Z``).  Other cases:
+    realisations and mean distances to all labels.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    eps = float(case.params.get("epsilon")) if case.params.get("epsilon") else None
+    paths = []
+    if case.name == "pendulum":
+        figs = [("fig1", plot_realizations(sim, 5, "vertical", regions=case.labels,
+                                                   domain=case.system.D.bounding_box())),
+                ("fig3", plot_rms_distance(sim, case.labels, eps))]
+    elif case.name == "dc-motor":
+        figs = [("fig11", plot_realizations(sim, 5, "horizontal", regions=case.labels,
+                                                     domain=case.system.D.bounding_box())),
+                ("fig22", plot_mean_distance(sim, case.labels, eps))]
+    else:
+        figs = [("realizations", plot_realizations(sim, 5)), ("distance", plot_mean_distance(sim, case.labels, eps))]
+    for tag, fig in figs:
+        p = os.path.join(str(out_dir), f"{case.name}_{tag}.png")
+        fig.savefig(p, dpi=dpi)
+        paths.append(p)
+    return paths
