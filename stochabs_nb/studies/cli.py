@@ -40,21 +40,19 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
     if not abstraction:
         return results
 
-    from stochabs_nb import abstraction as absmod
+    from stochabs_nb.studies.report import case_report, format_case_report
 
     _section("Symbolic model S_q(Sigma) on the paper's grid (eq T2)")
-    rep = absmod.case_report(case)
-    print(absmod.format_case_report(rep))
+    rep = case_report(case)
+    print(format_case_report(rep))
     results["abstraction"] = rep
     model = rep.get("model")
     if not synthesis or model is None:
         return results
 
-    from stochabs_nb import synthesis as synmod
-
     _section(f"Controller synthesis for {case.spec}")
-    srep = synmod.case_report(case, model)
-    print(synmod.format_case_report(srep))
+    srep = case_report(case, model)
+    print(format_case_report(srep))
     results["synthesis"] = srep
     controller = srep.get("controller")
     if not simulation or controller is None:

@@ -1,0 +1,261 @@
+"""Reports of a case study's build stages: the abstraction on the paper's grid and the synthesis of its
+specification, with the paper's published figures beside this machine's.
+
+One function, :func:`case_report`, reports the stage its arguments leave open (no model: build the abstraction
+and report on it; a model: synthesise the case's specification on it and report; a model and a controller:
+report on that controller), and one function, :func:`format_case_report`, prints either kind of report.  The
+returned dict's ``"stage"`` is ``"abstraction"`` or ``"synthesis"``.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numba
+import numpy as np
+
+from stochabs_nb.abstraction import abstract
+from stochabs_nb.analysis.design import integration_error_allowance
+from stochabs_nb.studies.cases import get_case
+from stochabs_nb.synthesis import _norm_semantics, synthesize, warm_up
+
+try:  # A moves the paper's grids into studies/paper_grids.py; until then they live in abstraction
+    from stochabs_nb.studies.paper_grids import PAPER_GRIDS
+except ImportError:  # pragma: no cover - transitional
+    from stochabs_nb.abstraction import PAPER_GRIDS
+
+__all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "paper_grid", "STAGES"]
+
+#: the stages a report describes, in pipeline order
+STAGES = ("abstraction", "synthesis")
+
+_PESSOA_NOTE = ("Pessoa's time was measured by the paper's authors on a 2 GHz Core i7 laptop; this build ran on "
+                "this machine (different hardware). Build time includes any first-use compilation.")
+
+
+def _as_case(case):
+    return get_case(case) if isinstance(case, str) else case
+
+
+def paper_grid(case) -> dict:
+    """The paper's grid ``{"tau", "eta", "mu"}`` of a case (its parameters where the paper gives none).
+
+    Parameters
+    ----------
+    case : stochabs_nb.studies.cases.Case
+        The case study.
+
+    Returns
+    -------
+    dict
+        ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
+    """
+    return dict(PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
+                                            "mu": case.params.get("mu")}))
+
+
+def abstraction_report(case, model) -> dict:
+    """Report on a symbolic model of a case study (the abstraction stage of :func:`case_report`).
+
+    Parameters
+    ----------
+    case : stochabs_nb.studies.cases.Case
+        The case study the model abstracts (its system and published numbers).
+    model : stochabs_nb.abstraction.SymbolicModel
+        The model built for it.
+
+    Returns
+    -------
+    dict
+        The fields listed in :func:`case_report` for the abstraction stage.
+    """
+    ood = int(np.count_nonzero(model.successors < 0))
+    pub = case.published
+    pt = pub.get("abstraction_time_s")
+    return {
+        "stage": "abstraction",
+        "case": case.name,
+        "system": getattr(case.system, "name", ""),
+        "n_states": model.n_states,
+        "n_inputs": model.n_inputs,
+        "n_pairs": model.n_states * model.n_inputs,
+        "tau": model.tau,
+        "eta": model.eta,
+        "mu": model.mu,
+        "successors_mode": model.successors_mode,
+        "index_dtype": str(model.successors.dtype),
+        "build_time_s": model.build_time_s,
+        "memory_bytes": int(model.memory_bytes),
+        "max_integration_error": model.max_integration_error,
+        "integration_error_rigorous": bool(model.integration_error_rigorous),
+        "integration_error_allowance": integration_error_allowance(case.system, model.eta),
+        "out_of_domain": ood,
+        "out_of_domain_fraction": ood / max(1, model.successors.size),
+        "published_n_states": pub.get("n_states"),
+        "published_n_inputs": pub.get("n_inputs"),
+        "matches_published": (pub.get("n_states") == model.n_states and pub.get("n_inputs") == model.n_inputs),
+        "pessoa_time_s": pt,
+        "speedup_vs_pessoa": (pt / model.build_time_s) if pt else None,
+        "threads": int(numba.get_num_threads()),
+        "model": model,
+        "note": _PESSOA_NOTE,
+    }
+
+
+def synthesis_report(case, model, controller, *, kernel_load_s: float = 0.0) -> dict:
+    """Report on a controller synthesised for a case study (the synthesis stage of :func:`case_report`).
+
+    Parameters
+    ----------
+    case : stochabs_nb.studies.cases.Case or object
+        The case study (``name``, ``x0`` and optionally ``published``).
+    model : stochabs_nb.abstraction.SymbolicModel
+        The symbolic model the controller was synthesised on.
+    controller : stochabs_nb.synthesis.Controller
+        The controller.
+    kernel_load_s : float, optional
+        Seconds spent loading the compiled kernels before the synthesis (not counted in its time).
+
+    Returns
+    -------
+    dict
+        The fields listed in :func:`case_report` for the synthesis stage.
+    """
+    d = {"stage": "synthesis", "case": case.name, "kernel_load_s": kernel_load_s}
+    d.update(controller.summary(x0=case.x0))
+    d["published_synthesis_time_s"] = (getattr(case, "published", {}) or {}).get("synthesis_time_s")
+    d["eta"] = float(model.grid.eta)
+    d["controller"] = controller
+    return d
+
+
+def case_report(case, model=None, controller=None, **kw) -> dict:
+    """Report on the stage of a case study that the arguments leave open.
+
+    Without ``model``, build the abstraction on the paper's grid and report on it; with ``model`` (and no
+    ``controller``), synthesise the case's specification on it and report; with both, report on
+    ``controller``.
+
+    Parameters
+    ----------
+    case : stochabs_nb.studies.cases.Case or str
+        ``"pendulum"`` (tau = 3, eta = 0.003288, [U]_0.5: 609^2 = 370881 states x 7 inputs)
+        or ``"dc-motor"`` (tau = 0.01, eta = 0.01, [U]_0.1: 1001^2 = 1002001 states x 11 inputs), or a case
+        object (``name``, ``system``, ``params``, ``spec``, ``labels``, ``x0``, ``published``).
+    model : stochabs_nb.abstraction.SymbolicModel, optional
+        A symbolic model of the case: the synthesis stage is reported.
+    controller : stochabs_nb.synthesis.Controller, optional
+        A controller synthesised on ``model``: reported as it is (no synthesis).
+    **kw
+        Abstraction stage: overrides ``tau``, ``eta``, ``mu`` and any keyword of
+        :func:`stochabs_nb.abstraction.abstract` (``successors``, ``progress``, ``memory_budget``, ``rtol``,
+        ``chunk_size``).  Synthesis stage: ``semantics`` (default: the model's successor mode).
+
+    Returns
+    -------
+    dict
+        Abstraction stage: ``stage, case, system, n_states, n_inputs, n_pairs, tau, eta, mu, successors_mode,
+        index_dtype, build_time_s, memory_bytes, max_integration_error, integration_error_rigorous,
+        integration_error_allowance, out_of_domain, out_of_domain_fraction, published_n_states,
+        published_n_inputs, matches_published, pessoa_time_s, speedup_vs_pessoa, threads, model (the
+        SymbolicModel), note``.
+        Synthesis stage: ``stage``, ``case``, ``spec``, ``n_states``, ``n_inputs``, ``semantics``,
+        ``winning_states``, ``winning_fraction``, ``x0``, ``x0_winning``, ``time_s`` (synthesis), ``n_aut``,
+        ``acceptance``, ``published_synthesis_time_s`` (Pessoa, 2 GHz Core i7), ``kernel_load_s`` (first use
+        of the Numba kernels in this process, not counted), ``eta``, ``explanation`` when nothing is winning,
+        and ``controller`` (the Controller, for the simulation); the other fields of ``Controller.summary``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown case name, a controller without its model, or keywords the stage does not take.
+    """
+    if controller is not None and model is None:
+        raise ValueError("case_report: a controller needs the model it was synthesised on (model=...).")
+    if model is None:
+        case = _as_case(case)
+        grid = paper_grid(case)
+        for key in ("tau", "eta", "mu"):
+            if key in kw:
+                grid[key] = kw.pop(key)
+        model = abstract(case.system, grid["tau"], grid["eta"], grid["mu"], **kw)
+        return abstraction_report(case, model)
+    semantics = kw.pop("semantics", None)
+    if kw:
+        raise ValueError(f"case_report: unknown keyword(s) for the synthesis stage: {', '.join(sorted(kw))}.")
+    case = _as_case(case)
+    if controller is not None:
+        return synthesis_report(case, model, controller)
+    sem = _norm_semantics(semantics, model)
+    t_load = warm_up((sem,))
+    ctrl = synthesize(model, case.spec, case.labels, semantics=sem, system=getattr(case, "system", None))
+    return synthesis_report(case, model, ctrl, kernel_load_s=t_load)
+
+
+def _stage(d: Mapping[str, Any]) -> str:
+    stage = d.get("stage")
+    if stage in STAGES:
+        return stage
+    return "synthesis" if ("spec" in d or "winning_states" in d) else "abstraction"
+
+
+def _format_abstraction(d: Mapping[str, Any]) -> str:
+    lines = [
+        f"Symbolic model S_q(Sigma) (eq T2) of the {d['case']} case study",
+        f"  grid           : tau = {d['tau']:g}, eta = {d['eta']:g}, mu = {d['mu']}",
+        f"  states         : {d['n_states']:,}"
+        + (f"   (paper: {d['published_n_states']:,})" if d.get("published_n_states") else ""),
+        f"  inputs         : {d['n_inputs']}"
+        + (f"   (paper: {d['published_n_inputs']})" if d.get("published_n_inputs") else ""),
+        f"  pairs          : {d['n_pairs']:,}  (successors: {d['successors_mode']}, {d['index_dtype']})",
+        f"  out of domain  : {d['out_of_domain']:,} pairs ({100 * d['out_of_domain_fraction']:.2f}%) -> sink -1",
+        f"  max integration error : {d['max_integration_error']:.3g} ({d['max_integration_error'] / d['eta']:.2e} eta, "
+        f"{'rigorous bound' if d.get('integration_error_rigorous') else 'estimate'}; the design allows "
+        f"{d.get('integration_error_allowance', float('nan')):.3g}, docs/integration_error.md)",
+        f"  time           : {d['build_time_s']:.3f} s on {d['threads']} threads",
+        f"  memory         : {d['memory_bytes'] / 2**20:.1f} MiB",
+    ]
+    if d.get("pessoa_time_s"):
+        lines.append(f"  Pessoa (paper) : {d['pessoa_time_s']:g} s -> {d['speedup_vs_pessoa']:.0f}x faster "
+                     "(different hardware)")
+    return "\n".join(lines)
+
+
+def _format_synthesis(d: Mapping[str, Any]) -> str:
+    lines = [
+        f"case {d.get('case')}: {d.get('spec')}  ({d.get('semantics')} semantics)",
+        f"  symbolic model: {d.get('n_states')} states x {d.get('n_inputs')} inputs "
+        f"(eta = {d.get('eta', float('nan')):g})",
+        f"  automaton: {d.get('n_aut')} states ({d.get('automaton_kind')}, Spot acceptance {d.get('acceptance')})",
+        f"  winning region: {d.get('winning_states')} states ({100 * d.get('winning_fraction', 0.0):.2f}%)",
+    ]
+    if "x0" in d:
+        lines.append(f"  paper's x0 = {tuple(d['x0'])}: {'winning' if d.get('x0_winning') else 'NOT winning'}")
+    t = d.get("time_s")
+    pub = d.get("published_synthesis_time_s")
+    if t is not None:
+        s = f"  synthesis time: {t:.3f} s"
+        if pub:
+            s += f" (Pessoa: {pub} s on a 2 GHz Core i7; different hardware)"
+        if d.get("kernel_load_s"):
+            s += f"; loading the compiled kernels took {d['kernel_load_s']:.2f} s more"
+        lines.append(s)
+    if d.get("explanation"):
+        lines.append("  " + d["explanation"].replace("\n", "\n  "))
+    return "\n".join(lines)
+
+
+def format_case_report(d: Mapping[str, Any]) -> str:
+    """Human-readable text of a :func:`case_report` dict (either stage).
+
+    Parameters
+    ----------
+    d : Mapping
+        A dict returned by :func:`case_report` (its ``"stage"`` picks the layout; a dict without one is
+        recognised by its keys: ``spec`` / ``winning_states`` mean a synthesis report).
+
+    Returns
+    -------
+    str
+        The report as printed by ``stochabs-nb case``.
+    """
+    return _format_synthesis(d) if _stage(d) == "synthesis" else _format_abstraction(d)
