@@ -30,7 +30,8 @@ import numpy as np
 
 from stochabs_nb.core.conventions import CONVENTIONS, check_convention
 
-from stochabs_nb.sets.boxes import Box, as_set
+from stochabs_nb.sets.boxes import as_set
+from stochabs_nb.sets.eroded import ErodedSet
 
 __all__ = [
     "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
@@ -550,114 +551,6 @@ def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str
 # ================================================================================================
 # inflated formulas, statements, inverse-query helper
 # ================================================================================================
-class ErodedSet:
-    """The erosion ``A^{-r} = {x : x + [-r, r]^n is inside A}`` of a box or a finite union of boxes (inf-norm).
-
-    An atom under an odd number of negations is *eroded* in the inflated formula ``phi^r``: a concrete
-    state ``x`` satisfies the literal ``!A`` of ``phi^r`` iff ``x`` is not in ``A^{-r}``, i.e. iff ``x``
-    is within ``r`` of the complement of ``A`` (see docs/sound_guarantees.md).
-
-    The erosion is computed exactly on the lattice of the boxes' faces: the complement of ``A`` is a
-    finite union of (possibly unbounded) lattice cells ``C_j`` and ``A^{-r} = R^n \\ U_j C_j^r``, with
-    ``C_j^r`` the closed ``r``-neighbourhood of the closed cell.  The union of the eroded member boxes,
-    ``U_i B_i^{-r}``, is only a subset (two boxes that touch erode to less than their union does);
-    :attr:`member_erosion` gives it for comparison.
-
-    Parameters
-    ----------
-    region : Box or BoxUnion
-        The set ``A``.
-    r : float
-        Erosion radius (``>= 0``).
-
-    Raises
-    ------
-    ValueError
-        If ``r`` is negative or not finite, or ``region`` is not a box or a union of boxes.
-    """
-
-    def __init__(self, region, r: float):
-        reg = as_set(region, "region")
-        if not hasattr(reg, "boxes"):
-            raise ValueError(f"Only boxes and unions of boxes can be eroded, got {type(reg).__name__}.")
-        r = float(r)
-        if not np.isfinite(r) or r < 0:
-            raise ValueError(f"the erosion radius must be a finite non-negative number, got {r}.")
-        self.region, self.r = reg, r
-        self.dim = int(reg.dim)
-        lo = np.array([b.lo for b in reg.boxes])
-        hi = np.array([b.hi for b in reg.boxes])
-        n = self.dim
-        # lattice cells of the complement: per dimension the breakpoints of all boxes, plus -inf/+inf
-        cuts = [np.unique(np.concatenate([lo[:, i], hi[:, i]])) for i in range(n)]
-        edges = [np.concatenate([[-np.inf], c, [np.inf]]) for c in cuts]
-        shape = tuple(len(e) - 1 for e in edges)
-        n_cells = int(np.prod(shape))
-        if n_cells > 2_000_000:
-            raise ValueError(f"The erosion lattice of {len(reg.boxes)} boxes in {n} dimensions has {n_cells} cells; "
-                             "give the region with fewer boxes.")
-        idx = np.indices(shape).reshape(n, -1).T
-        clo = np.stack([edges[i][idx[:, i]] for i in range(n)], axis=1)
-        chi = np.stack([edges[i][idx[:, i] + 1] for i in range(n)], axis=1)
-        mid = np.where(np.isfinite(clo) & np.isfinite(chi), 0.5 * (clo + chi),
-                       np.where(np.isfinite(clo), clo + 1.0, chi - 1.0))
-        inside = reg.contains(mid, 0.0)
-        self._clo, self._chi = clo[~inside], chi[~inside]
-
-    def complement_distance(self, x) -> np.ndarray:
-        """``dist_inf(x, closure of the complement of A)`` for points ``x`` (shape ``(..., n)``)."""
-        x = np.asarray(x, dtype=float)
-        flat = x.reshape(-1, self.dim)
-        out = np.empty(flat.shape[0])
-        step = max(1, 2_000_000 // max(1, len(self._clo)))
-        for s in range(0, flat.shape[0], step):
-            p = flat[s:s + step, None, :]
-            d = np.maximum(np.maximum(self._clo[None] - p, p - self._chi[None]), 0.0).max(axis=-1)
-            out[s:s + step] = d.min(axis=1) if d.shape[1] else np.inf
-        return out.reshape(x.shape[:-1])
-
-    def contains(self, x, tol: float = 0.0) -> np.ndarray:
-        """Membership of ``x`` in ``A^{-(r - tol)}``: the cube ``x + [-(r - tol), r - tol]^n`` lies in ``A``'s interior.
-
-        A positive ``tol`` enlarges the set as for :meth:`Box.contains`; the formula evaluation passes a
-        negative one, so that rounding can only make the literal ``!A`` easier to satisfy (a weaker claim).
-        """
-        return self.complement_distance(x) > self.r - float(tol)
-
-    @property
-    def is_empty(self) -> bool:
-        """Whether ``A^{-r}`` is empty (then the literal ``!A`` of ``phi^r`` holds everywhere)."""
-        return not self.boxes
-
-    @property
-    def boxes(self) -> tuple:
-        """The closure of ``A^{-r}`` as lattice boxes (faces at the original faces ``+- r``); ``()`` when empty."""
-        if not hasattr(self, "_boxes"):
-            reg, r, n = self.region, self.r, self.dim
-            cuts = [np.unique(np.concatenate([[b.lo[i] + s * r for b in reg.boxes for s in (-1, 1)],
-                                              [b.hi[i] + s * r for b in reg.boxes for s in (-1, 1)]]))
-                    for i in range(n)]
-            shape = tuple(len(c) - 1 for c in cuts)
-            idx = np.indices(shape).reshape(n, -1).T
-            clo = np.stack([cuts[i][idx[:, i]] for i in range(n)], axis=1)
-            chi = np.stack([cuts[i][idx[:, i] + 1] for i in range(n)], axis=1)
-            keep = self.complement_distance(0.5 * (clo + chi)) > r
-            self._boxes = tuple(Box(a, b) for a, b in zip(clo[keep], chi[keep]))
-        return self._boxes
-
-    def member_erosion(self) -> tuple:
-        """``U_i B_i^{-r}`` over the member boxes ``B_i`` (a subset of :attr:`boxes`' union), as boxes."""
-        out = []
-        for b in self.region.boxes:
-            lo, hi = b.lo + self.r, b.hi - self.r
-            if np.all(lo < hi):
-                out.append(Box(lo, hi))
-        return tuple(out)
-
-    def __repr__(self) -> str:
-        return f"ErodedSet({self.region!r}, r={self.r:g})"
-
-
 class InflatedFormula(tuple):
     """``(spec, labels)`` of the inflated formula ``phi^r`` (unpacks as a pair), with the details as attributes.
 
