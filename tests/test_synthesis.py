@@ -594,7 +594,7 @@ def test_property_patterns_game(mz, pattern):
 
 
 def test_memory_estimate_refuses_before_allocating(monkeypatch):
-    monkeypatch.setattr(S, "_available_memory", lambda: 1000)
+    monkeypatch.setattr(S.games, "_available_memory", lambda: 1000)
     with pytest.raises(ValueError, match="GiB"):
         S.synthesize(chain_det(), *S.reach(pt(3)))
     assert S.estimate_memory(1002001, 11, 2, "game") > S.estimate_memory(1002001, 11, 2, "deterministic")

@@ -1,0 +1,403 @@
+"""The synthesised controller and its refinements to the concrete system.
+
+:class:`Controller` holds the winning region and a memoryful strategy (a positional strategy on the
+product: abstract state and automaton state -> input index), whose reachability parts decrease the
+attractor rank.  Refinement (the paper's Proposition: ``S'_cont = S_cont || S_q`` used as a
+controller for ``S_tau(Sigma)``): :func:`refine_abstract_run` (mode a, the paper's "unique input
+signal": the controller runs ``S_q`` from the nearest grid point of ``x0``) and
+:func:`refine_feedback_tables` (mode b, quantise the concrete state to the nearest grid point at
+every sampling time; the one :class:`FeedbackTables` type, read by :func:`feedback_step` and by the
+simulation kernels).
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping, NamedTuple
+
+import numpy as np
+
+from stochabs_nb._kernels import games as K
+from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
+
+__all__ = ["Controller", "AbstractRunRefinement", "FeedbackTables", "refine_abstract_run",
+           "refine_feedback_tables", "feedback_step"]
+
+feedback_step = K.feedback_step
+
+_FORMAT_VERSION = 1
+
+
+def _labels_json(labels) -> str:
+    out = {}
+    for k, v in labels.items():
+        r = as_set(v)
+        out[k] = {"boxes": [b.to_list() for b in r.boxes], "union": isinstance(r, BoxUnion)}
+    return json.dumps(out)
+
+
+def _labels_from_json(s: str) -> dict:
+    out = {}
+    for k, v in json.loads(s).items():
+        boxes = [Box([a for a, _ in b], [c for _, c in b]) for b in v["boxes"]]
+        out[k] = BoxUnion(boxes) if v["union"] else boxes[0]
+    return out
+
+
+def _model_checksum(model) -> str:
+    succ = np.ascontiguousarray(np.asarray(model.successors))
+    c = zlib.crc32(succ.view(np.uint8).reshape(-1))
+    if getattr(model, "successors_mode", "nearest") == "all" and getattr(model, "post_indices", None) is not None:
+        c = zlib.crc32(np.ascontiguousarray(model.post_indices).view(np.uint8).reshape(-1), c)
+    return f"{c:08x}"
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """A controller for ``S_q(Sigma)`` enforcing an LTL specification (result of :func:`synthesize`).
+
+    Attributes
+    ----------
+    model : SymbolicModel
+        The symbolic model it was synthesised on.
+    spec : str
+        The specification (as parsed by Spot).
+    aps : tuple of str
+        Propositions; bit ``j`` of a letter is ``aps[j]``.
+    labels : dict
+        ``{ap: region}``.
+    semantics : str
+        ``"deterministic"`` or ``"game"``.
+    letter_of_state : (n_states,) int32
+        Bit ``j`` set iff the abstract state lies in the region of ``aps[j]``.
+    aut_delta : (n_aut, 2**len(aps)) int32
+        Automaton transitions, ``-1`` = rejecting sink.
+    aut_init : int
+        Automaton state before the first observation.
+    priority : (n_aut,) int32
+        Min-even parity priorities of the automaton states.
+    strategy : (n_aut, n_states) int32
+        Input index for (automaton state after the update, abstract state); -1 outside the
+        winning region.
+    winning : (n_aut, n_states) bool
+        Winning pairs (after the update).
+    losing_cause : (n_aut, n_states) int8
+        0 winning, 1 the sink is forced (leaving D or violating the safety part), 2 the
+        acceptance condition cannot be enforced, -1 pair that cannot occur after an update.
+    info : dict
+        Timings (``time_s``, ``translate_s``, ``prepare_s``, ``solve_s``), ``acceptance``,
+        ``automaton_kind``, ``n_spot_states``, ``n_attractors``.
+    """
+
+    model: Any
+    spec: str
+    aps: tuple
+    labels: Mapping
+    semantics: str
+    letter_of_state: np.ndarray
+    aut_delta: np.ndarray
+    aut_init: int
+    priority: np.ndarray
+    strategy: np.ndarray
+    winning: np.ndarray
+    losing_cause: np.ndarray
+    info: Mapping = field(default_factory=dict)
+
+    # -- basic queries -------------------------------------------------------------------
+    @property
+    def n_aut(self) -> int:
+        return int(self.aut_delta.shape[0])
+
+    @property
+    def n_states(self) -> int:
+        return int(self.letter_of_state.size)
+
+    def initial_aut_states(self) -> np.ndarray:
+        """``aut_delta[aut_init, letter_of_state]``: the automaton state of a run starting at each state."""
+        return self.aut_delta[self.aut_init, self.letter_of_state]
+
+    @property
+    def initial_winning(self) -> np.ndarray:
+        """Bool (n_states,): abstract states from which a run starting there is won."""
+        q0 = self.initial_aut_states()
+        ok = q0 >= 0
+        out = np.zeros(self.n_states, bool)
+        idx = np.nonzero(ok)[0]
+        out[idx] = self.winning[q0[idx], idx]
+        return out
+
+    def next_aut(self, aut_state: int, state: int) -> int:
+        """Automaton state after observing abstract ``state`` in ``aut_state`` (-1 = rejected)."""
+        if aut_state < 0:
+            return -1
+        return int(self.aut_delta[int(aut_state), int(self.letter_of_state[int(state)])])
+
+    def input_for(self, state: int, aut_state: int) -> int:
+        """Input index of the strategy at (abstract ``state``, ``aut_state`` after the update); -1 if losing."""
+        if aut_state < 0 or state < 0:
+            return -1
+        return int(self.strategy[int(aut_state), int(state)])
+
+    def _start(self, x0):
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.size != self.model.grid.dim:
+            raise ValueError(f"x0 has {x0.size} coordinates, the state space has {self.model.grid.dim}.")
+        s0 = int(self.model.grid.nearest(x0)[0])
+        if s0 < 0:
+            return s0, -1
+        return s0, int(self.aut_delta[self.aut_init, self.letter_of_state[s0]])
+
+    def is_winning(self, x0) -> bool:
+        """Whether the run from the nearest grid point of the concrete ``x0`` is winning."""
+        s0, q0 = self._start(x0)
+        return bool(s0 >= 0 and q0 >= 0 and self.winning[q0, s0])
+
+    def abstract_run(self, x0, steps: int):
+        """Closed-loop run of ``S_cont || S_q`` from the nearest grid point of ``x0`` (mode a).
+
+        The controller picks ``u_k = strategy[q_k, x_k]`` and ``S_q`` moves to the nearest
+        successor ``successors[x_k, u_k]`` (also in the game semantics, where that successor
+        is one of the related ones); this is the paper's "unique input signal" (Figure 1).
+
+        Returns
+        -------
+        states : (steps+1,) int64
+        input_indices : (steps,) int64
+        aut_states : (steps+1,) int64
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` is outside ``[D]_eta`` or not in the winning region.
+        """
+        steps = int(steps)
+        if steps < 0:
+            raise ValueError("steps must be >= 0.")
+        s0, q0 = self._start(x0)
+        if s0 < 0:
+            raise ValueError(f"x0 = {np.asarray(x0).tolist()} is outside the grid [D]_eta of the model.")
+        if q0 < 0 or not self.winning[q0, s0]:
+            raise ValueError(f"x0 = {np.asarray(x0).tolist()} (grid state {s0}) is not in the winning region of "
+                             f"{self.spec!r}. " + self.explain(max_examples=3))
+        succ = np.ascontiguousarray(np.asarray(self.model.successors).reshape(-1))
+        st, us, qs, n = K.abstract_run_kernel(s0, q0, steps, succ, self.letter_of_state, self.aut_delta,
+                                              self.strategy.reshape(-1), self.n_states, int(self.model.n_inputs))
+        if n < steps:  # pragma: no cover - cannot happen inside the winning region
+            raise RuntimeError(f"The abstract run left the winning region after {n} steps.")
+        return st, us, qs
+
+    # -- explanation / summary -----------------------------------------------------------
+    def explain(self, max_examples: int = 5) -> str:
+        """A readable account of where the controller loses (which states, at which automaton state)."""
+        iw = self.initial_winning
+        n_win = int(iw.sum())
+        lines = []
+        if n_win == 0:
+            lines.append(f"The winning region of {self.spec!r} is empty ({self.semantics} semantics): "
+                         "no abstract state has a winning strategy.")
+        else:
+            lines.append(f"{n_win} of {self.n_states} abstract states are winning for {self.spec!r}.")
+        pts = self.model.grid
+        q0 = self.initial_aut_states()
+        rej = np.nonzero(q0 < 0)[0]
+        if rej.size:
+            ex = ", ".join("(" + ", ".join(f"{c:g}" for c in row) + ")" for row in pts.points(rej[:max_examples]))
+            lines.append(f"  {rej.size} states violate the specification at once (the automaton rejects their "
+                         f"label in its initial state {self.aut_init}); e.g. at {ex}.")
+        for q in range(self.n_aut):
+            lc = self.losing_cause[q]
+            n1, n2 = int((lc == 1).sum()), int((lc == 2).sum())
+            nw = int((lc == 0).sum())
+            if n1 + n2 == 0:
+                continue
+            msg = (f"  automaton state {q} (priority {int(self.priority[q])}): {nw} winning, "
+                   f"{n1} lose because the sink is forced (leaving D or violating the safety part), "
+                   f"{n2} lose because acceptance cannot be enforced")
+            bad = np.nonzero(lc > 0)[0][:max_examples]
+            if bad.size:
+                ex = ", ".join("(" + ", ".join(f"{c:g}" for c in row) + ")" for row in pts.points(bad))
+                msg += f"; e.g. at {ex}"
+            lines.append(msg + ".")
+        lines.append(f"Automaton: {self.n_aut} states, {self.info.get('automaton_kind', '?')}, "
+                     f"acceptance {self.info.get('acceptance', '?')}; a run starts in "
+                     f"aut_delta[{self.aut_init}, letter(x0)].")
+        return "\n".join(lines)
+
+    def summary(self, x0=None) -> dict:
+        """Dict for printing: winning-region size, x0 winning?, timings, automaton size/acceptance."""
+        iw = self.initial_winning
+        d = {
+            "spec": self.spec, "aps": list(self.aps), "semantics": self.semantics,
+            "n_states": self.n_states, "n_inputs": int(self.model.n_inputs),
+            "winning_states": int(iw.sum()), "winning_fraction": float(iw.mean()) if iw.size else 0.0,
+            "winning_pairs": int(self.winning.sum()),
+            "n_aut": self.n_aut, "n_spot_states": int(self.info.get("n_spot_states", self.n_aut)),
+            "acceptance": self.info.get("acceptance"), "automaton_kind": self.info.get("automaton_kind"),
+            "time_s": self.info.get("time_s"), "translate_s": self.info.get("translate_s"),
+            "prepare_s": self.info.get("prepare_s"), "solve_s": self.info.get("solve_s"),
+            "n_attractors": self.info.get("n_attractors"),
+        }
+        if x0 is not None:
+            d["x0"] = np.asarray(x0, float).tolist()
+            d["x0_winning"] = self.is_winning(x0)
+        if d["winning_states"] == 0:
+            d["explanation"] = self.explain()
+        return d
+
+    # -- persistence ---------------------------------------------------------------------
+    def save(self, path) -> str:
+        """Save to ``.npz`` (atomic: written to a temporary file, then renamed).
+
+        The model is not stored; :meth:`load` needs it and checks its fingerprints.
+        """
+        path = os.fspath(path)
+        meta = {
+            "format_version": _FORMAT_VERSION, "spec": self.spec, "aps": list(self.aps),
+            "semantics": self.semantics, "aut_init": int(self.aut_init),
+            "system_fingerprint": str(getattr(self.model, "system_fingerprint", "")),
+            "grid_fingerprint": self.model.grid.fingerprint(), "n_states": self.n_states,
+            "n_inputs": int(self.model.n_inputs), "successors_mode": str(getattr(self.model, "successors_mode", "")),
+            "model_checksum": _model_checksum(self.model),
+            "info": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                     for k, v in self.info.items()},
+        }
+        d = os.path.dirname(os.path.abspath(path)) or "."
+        fd, tmp = tempfile.mkstemp(prefix=".ctrl-", suffix=".npz.tmp", dir=d)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(
+                    fh, meta=np.array(json.dumps(meta)), labels=np.array(_labels_json(self.labels)),
+                    letter_of_state=self.letter_of_state, aut_delta=self.aut_delta, priority=self.priority,
+                    strategy=self.strategy, winning=self.winning, losing_cause=self.losing_cause)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path, model) -> "Controller":
+        """Load a controller saved by :meth:`save` for ``model`` (fingerprints checked)."""
+        if model is None:
+            raise ValueError("Controller.load needs the SymbolicModel it was synthesised on "
+                             "(e.g. SymbolicModel.load(...)).")
+        with np.load(os.fspath(path), allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta.get("format_version") != _FORMAT_VERSION:
+                raise ValueError(f"{path}: unsupported controller format {meta.get('format_version')}.")
+            checks = [
+                ("system fingerprint", meta["system_fingerprint"], str(getattr(model, "system_fingerprint", ""))),
+                ("grid fingerprint", meta["grid_fingerprint"], model.grid.fingerprint()),
+                ("number of inputs", meta["n_inputs"], int(model.n_inputs)),
+                ("transition checksum", meta["model_checksum"], _model_checksum(model)),
+            ]
+            for what, a, b in checks:
+                if a != b:
+                    raise ValueError(f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
+                                     "load it with the model it was built for.")
+            arrays = {k: z[k] for k in ("letter_of_state", "aut_delta", "priority", "strategy", "winning",
+                                        "losing_cause")}
+            labels = _labels_from_json(str(z["labels"]))
+        for a in arrays.values():
+            a.setflags(write=False)
+        return cls(model=model, spec=meta["spec"], aps=tuple(meta["aps"]), labels=labels,
+                   semantics=meta["semantics"], aut_init=int(meta["aut_init"]), info=meta["info"], **arrays)
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        return (f"Controller({self.spec!r}, {self.semantics}: {s['winning_states']}/{s['n_states']} states winning, "
+                f"{self.n_aut} automaton states)")
+
+
+
+
+# ------------------------------------------------------------------------------------------
+# refinement (Proposition: S'_cont = S_cont || S_q)
+# ------------------------------------------------------------------------------------------
+class AbstractRunRefinement(NamedTuple):
+    """Mode (a): the input signal of the abstract closed-loop run, to apply to ``S_tau(Sigma)``.
+
+    ``inputs[k]`` is held on ``[k tau, (k+1) tau)``.
+    """
+
+    x0: np.ndarray
+    states: np.ndarray
+    points: np.ndarray
+    input_indices: np.ndarray
+    inputs: np.ndarray
+    aut_states: np.ndarray
+    tau: float
+
+
+class FeedbackTables(NamedTuple):
+    """Mode (b): plain arrays for the state-feedback kernel :func:`feedback_step`.
+
+    Call ``u, q, s = feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state,
+    is_box, letter_of_state, aut_delta, strategy_flat, n_states)`` at every sampling time
+    (``q_prev = aut_init`` at time 0) and apply ``inputs[u]`` (``u = -1``: outside the winning
+    region).
+    """
+
+    strategy_flat: np.ndarray
+    aut_delta: np.ndarray
+    letter_of_state: np.ndarray
+    aut_init: int
+    inputs: np.ndarray
+    eta: float
+    k_lo: np.ndarray
+    shape: np.ndarray
+    strides: np.ndarray
+    lattice_to_state: np.ndarray
+    is_box: bool
+    n_states: int
+    tau: float
+
+
+def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRefinement:
+    """Refinement mode (a): the controller runs ``S_q`` from the nearest grid point of ``x0``.
+
+    The paper's Proposition (``S'_cont = S_cont || S_q``): the abstract closed loop produces a
+    unique input signal, applied open-loop to the concrete system (the paper's Figure 1).
+
+    Returns
+    -------
+    AbstractRunRefinement
+    """
+    st, us, qs = controller.abstract_run(x0, steps)
+    model = controller.model
+    inputs = np.asarray(model.inputs, float)
+    if inputs.ndim == 1:
+        inputs = inputs[:, None]
+    return AbstractRunRefinement(
+        x0=np.asarray(x0, float).reshape(-1), states=st, points=model.grid.points(st), input_indices=us,
+        inputs=inputs[us], aut_states=qs, tau=float(getattr(model, "tau", np.nan)))
+
+
+def refine_feedback_tables(controller: Controller) -> FeedbackTables:
+    """Refinement mode (b): arrays for state feedback by quantisation at every sampling time.
+
+    Returns
+    -------
+    FeedbackTables
+        Contiguous arrays for :func:`feedback_step` (a Numba function usable in simulation
+        kernels).
+    """
+    g = controller.model.grid
+    inputs = np.asarray(controller.model.inputs, float)
+    if inputs.ndim == 1:
+        inputs = inputs[:, None]
+    l2s = np.zeros(1, np.int64) if g.is_box else np.ascontiguousarray(g.lattice_to_state, dtype=np.int64)
+    return FeedbackTables(
+        strategy_flat=np.ascontiguousarray(controller.strategy.reshape(-1), dtype=np.int32),
+        aut_delta=np.ascontiguousarray(controller.aut_delta, dtype=np.int32),
+        letter_of_state=np.ascontiguousarray(controller.letter_of_state, dtype=np.int32),
+        aut_init=int(controller.aut_init), inputs=np.ascontiguousarray(inputs), eta=float(g.eta),
+        k_lo=np.ascontiguousarray(g.k_lo, dtype=np.int64), shape=np.ascontiguousarray(g.shape, dtype=np.int64),
+        strides=np.ascontiguousarray(g.strides, dtype=np.int64), lattice_to_state=l2s, is_box=bool(g.is_box),
+        n_states=int(g.n_states), tau=float(getattr(controller.model, "tau", np.nan)))
+
+

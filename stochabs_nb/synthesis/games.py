@@ -1,0 +1,273 @@
+"""The product game of a symbolic model and a parity automaton, solved by Zielonka's algorithm.
+
+The product with ``S_q`` is never built as objects: the Numba kernels of
+:mod:`stochabs_nb._kernels.games` walk (automaton state, abstract state) pairs and compute attractors
+in time linear in the product transitions (reverse CSR, counters).  Zielonka's algorithm (recursive
+over the priorities; each level a loop of attractors) solves the parity game; safety, reachability,
+Büchi and co-Büchi are its special cases and cost one to a few attractors per iteration.  Two
+semantics: ``"deterministic"`` (the model's ``successors="nearest"``: no adversary) and ``"game"``
+(``successors="all"``: the controller must win for every related successor).  The out-of-domain
+sink ``-1`` loses.  :func:`estimate_memory` bounds the peak memory before anything is allocated.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from stochabs_nb._kernels import games as K
+from stochabs_nb.core.memory import available_memory
+from stochabs_nb.synthesis.spec import Automaton, SpecError
+
+__all__ = ["estimate_memory", "check_memory", "normalize_semantics"]
+
+class _Game:
+    """Arrays of the implicit product game and the attractor/solve logic (Zielonka)."""
+
+    def __init__(self, model, letter, aut: Automaton, semantics: str):
+        self.N = int(model.n_states)
+        self.M = int(model.n_inputs)
+        self.A = aut.n_aut
+        self.letter = letter
+        self.delta = np.ascontiguousarray(aut.delta, dtype=np.int32)
+        self.prio = aut.priority
+        self.semantics = semantics
+        N, M, A = self.N, self.M, self.A
+        P = N * M
+        idt = np.int32 if P < np.iinfo(np.int32).max else np.int64
+        L = self.delta.shape[1]
+        # inverse automaton table
+        cnt = np.zeros(L * A + 1, np.int64)
+        for q in range(A):
+            for l in range(L):
+                d = self.delta[q, l]
+                if d >= 0:
+                    cnt[l * A + d + 1] += 1
+        inv_indptr = np.cumsum(cnt)
+        inv_q = np.empty(inv_indptr[-1], np.int32)
+        fill = inv_indptr[:-1].copy()
+        for q in range(A):
+            for l in range(L):
+                d = self.delta[q, l]
+                if d >= 0:
+                    inv_q[fill[l * A + d]] = q
+                    fill[l * A + d] += 1
+        self.inv_indptr, self.inv_q = inv_indptr, inv_q
+        self.alive_consistent = K.consistent_mask(letter, self.delta, N)
+        if semantics == "deterministic":
+            succ = np.ascontiguousarray(np.asarray(model.successors).reshape(-1))
+            if succ.size != P:
+                raise SpecError(f"model.successors has {succ.size} entries, expected n_states*n_inputs = {P}.")
+            self.succ = succ
+            pi = K.pred_count_det(succ, N)
+            pp = np.empty(pi[-1], idt)
+            K.pred_fill_det(succ, pi, pp)
+            self.pred_indptr, self.pred_pairs = pi, pp
+        else:
+            indptr = np.ascontiguousarray(np.asarray(model.post_indptr, dtype=np.int64))
+            indices = np.ascontiguousarray(np.asarray(model.post_indices))
+            if indptr.size != P + 1:
+                raise SpecError(f"model.post_indptr has {indptr.size} entries, expected n_states*n_inputs+1 = {P + 1}.")
+            sink, dups = K.scan_post(indptr, indices, P)
+            if dups:
+                ci, cx, sink = K.clean_post(indptr, indices, P)
+            else:  # rows of sink pairs (the only ones holding -1) are never read
+                ci, cx = indptr, indices
+            self.post_indptr, self.post_indices, self.pair_sink = ci, cx, sink
+            pi = K.pred_count(ci, cx, N, sink)
+            pp = np.empty(pi[-1], idt)
+            K.pred_fill(ci, cx, sink, pi, pp)
+            self.pred_indptr, self.pred_pairs = pi, pp
+            self.succ = np.ascontiguousarray(np.asarray(model.successors).reshape(-1))
+        self.strat = np.full(A * N, -1, np.int32)
+        self.n_attractors = 0
+        prio_node = np.repeat(self.prio.astype(np.int32), N)
+        self.prio_node = prio_node
+
+    # -- attractors ----------------------------------------------------------------------
+    def attr(self, player: int, alive0, alive1, target):
+        self.n_attractors += 1
+        g = self
+        if g.semantics == "deterministic":
+            if player == 0:
+                a0 = K.attr0_det(alive0, target, g.strat, g.succ, g.letter, g.delta, g.pred_indptr, g.pred_pairs,
+                                 g.inv_indptr, g.inv_q, g.N, g.M)
+            else:
+                a0 = K.attr1_det(alive0, target, g.succ, g.letter, g.delta, g.pred_indptr, g.pred_pairs,
+                                 g.inv_indptr, g.inv_q, g.N, g.M)
+            return a0, None
+        if player == 0:
+            return K.attr0_all(alive0, alive1, target, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta,
+                               g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q, g.N, g.M)
+        return K.attr1_all(alive0, alive1, target, g.post_indptr, g.post_indices, g.letter, g.delta,
+                           g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q, g.N, g.M)
+
+    @staticmethod
+    def _minus(alive0, alive1, a0, a1):
+        n0 = alive0 & (1 - a0)
+        n1 = None if alive1 is None else alive1 & (1 - a1)
+        return n0, n1
+
+    def choose_stay(self, U, alive0, alive1):
+        g = self
+        if g.semantics == "deterministic":
+            K.choose_stay_det(U, alive0, g.strat, g.succ, g.letter, g.delta, g.N, g.M)
+        else:
+            K.choose_stay_all(U, alive0, alive1, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta,
+                              g.N, g.M)
+
+    # -- Zielonka -----------------------------------------------------------------------
+    def zielonka(self, alive0, alive1, depth=0):
+        """Winning region of the controller (uint8 mask over V0) in the subgame; writes strategies."""
+        W0 = np.zeros_like(alive0)
+        while True:
+            if not alive0.any():
+                return W0
+            p = int(self.prio_node[alive0.view(bool)].min())
+            U = (alive0.view(bool) & (self.prio_node == p)).view(np.uint8)
+            if p % 2 == 0:
+                A0, A1 = self.attr(0, alive0, alive1, U)
+                s0, s1 = self._minus(alive0, alive1, A0, A1)
+                w0 = self.zielonka(s0, s1, depth + 1)
+                w1 = s0 & (1 - w0)
+                if not w1.any():
+                    self.choose_stay(U, alive0, alive1)
+                    return W0 | alive0
+                B0, B1 = self.attr(1, alive0, alive1, w1)
+                alive0, alive1 = self._minus(alive0, alive1, B0, B1)
+            else:
+                A0, A1 = self.attr(1, alive0, alive1, U)
+                s0, s1 = self._minus(alive0, alive1, A0, A1)
+                w0 = self.zielonka(s0, s1, depth + 1)
+                if not w0.any():
+                    return W0
+                B0, B1 = self.attr(0, alive0, alive1, w0)
+                W0 = W0 | B0
+                alive0, alive1 = self._minus(alive0, alive1, B0, B1)
+
+    def solve(self):
+        """Remove the sink attractor (out of domain / rejected), then run Zielonka.
+
+        Returns ``(winning, doomed)`` masks over V0 (``doomed``: the environment or the dynamics
+        force the sink).
+        """
+        alive0 = self.alive_consistent
+        if self.semantics == "deterministic":
+            alive1 = None
+        else:
+            alive1 = K.initial_alive1(alive0, self.post_indptr, self.post_indices, self.pair_sink, self.letter,
+                                      self.delta, self.N, self.M)
+        empty = np.zeros_like(alive0)
+        D0, D1 = self.attr(1, alive0, alive1, empty)
+        g0, g1 = self._minus(alive0, alive1, D0, D1)
+        win = self.zielonka(g0, g1)
+        self.strat[win == 0] = -1
+        return win, D0
+
+
+
+
+def normalize_semantics(semantics, model) -> str:
+    """The semantics name for ``model``: ``"deterministic"`` or ``"game"``.
+
+    Parameters
+    ----------
+    semantics : str or None
+        ``None`` follows ``model.successors_mode`` (``"nearest"`` -> deterministic, ``"all"`` ->
+        game); aliases ``"nearest"``, ``"det"``, ``"all"``, ``"adversarial"``, ... are accepted.
+    model : SymbolicModel
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SpecError
+        An unknown name, or the game semantics on a model without ``post_indptr``/``post_indices``.
+    """
+    mode = getattr(model, "successors_mode", "nearest")
+    if semantics is None:
+        semantics = mode
+    s = str(semantics).lower()
+    if s in ("deterministic", "nearest", "det"):
+        return "deterministic"
+    if s in ("game", "all", "nondeterministic", "non-deterministic", "adversarial"):
+        if getattr(model, "post_indptr", None) is None or getattr(model, "post_indices", None) is None:
+            raise SpecError(
+                "semantics='game' needs a model built with successors='all' (post_indptr/post_indices); "
+                f"this model has successors_mode={mode!r}. Rebuild it with abstract(..., successors='all') "
+                "or use semantics='deterministic'.")
+        return "game"
+    raise SpecError(f"Unknown semantics {semantics!r}; use 'deterministic' (successors='nearest') or "
+                    "'game' (successors='all').")
+
+
+
+_norm_semantics = normalize_semantics
+
+
+def _available_memory() -> int:
+    return available_memory()
+
+
+def estimate_memory(n_states: int, n_inputs: int, n_aut: int, semantics: str, n_post: Optional[int] = None) -> int:
+    """Rough peak bytes of :func:`~stochabs_nb.synthesis.synthesize` (masks, counters, queues, predecessor lists).
+
+    Parameters
+    ----------
+    n_states, n_inputs : int
+        Size of the symbolic model.
+    n_aut : int
+        States of the automaton.
+    semantics : {"deterministic", "game"}
+    n_post : int, optional
+        Related successors in all (game semantics; default ``4 n_states n_inputs``).
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    V0 = n_aut * n_states
+    P = n_states * n_inputs
+    b = 40 * V0 + 8 * P + 8 * n_states
+    if semantics == "game":
+        n_post = 4 * P if n_post is None else int(n_post)
+        b += 12 * n_aut * P + 5 * n_post
+    return int(b)
+
+
+def check_memory(model, n_aut, sem):
+    """Refuse a synthesis whose :func:`estimate_memory` exceeds 90 % of the available memory.
+
+    Parameters
+    ----------
+    model : SymbolicModel
+    n_aut : int
+        States of the automaton.
+    sem : {"deterministic", "game"}
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    SpecError
+        Not enough memory (with what to change).
+    """
+    n_post = None
+    if sem == "game":
+        n_post = int(np.asarray(model.post_indptr)[-1])
+    need = estimate_memory(int(model.n_states), int(model.n_inputs), n_aut, sem, n_post)
+    avail = _available_memory()
+    if need > 0.9 * avail:
+        raise SpecError(
+            f"Synthesis needs about {need / 2**30:.1f} GiB ({n_aut} automaton states x {model.n_states} states x "
+            f"{model.n_inputs} inputs, {sem} semantics) but only {avail / 2**30:.1f} GiB are available; use a "
+            "coarser grid, fewer inputs, a simpler formula, or the deterministic semantics.")
+
+
+
+_check_memory = check_memory
