@@ -1,0 +1,30 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # stochabs_nb design dashboard
+#
+# Tune the precision ε, the sampling time τ, the state quantisation η and the input quantisation μ (plus q, the theorem,
+# the method for h(σ, τ) and the convention) and watch the moment bound, the ε lower bounds of both theorems, the
+# conditions, the largest admissible η, the abstraction's size and the guarantees of the inflated formula follow.
+# **Build and synthesise** builds the abstraction, synthesises the specification and simulates the closed loop.
+#
+# This notebook is also a Voilà app: `voila notebooks/00_dashboard.ipynb`.
+
+# %%
+from stochabs_nb.widgets import dashboard
+
+dash = dashboard(case="dc-motor", inflation=3.0)
+dash
