@@ -12,6 +12,7 @@ from stochabs_nb import cases
 from stochabs_nb import _abstraction_kernels as _k
 from stochabs_nb import abstraction as ab
 from stochabs_nb import _flow_enclosure as fe
+from stochabs_nb.io import load_npz, save_npz
 from stochabs_nb.abstraction import MemoryBudgetError, SymbolicModel, abstract, case_report, format_case_report
 from stochabs_nb.grid import Grid
 from stochabs_nb.sets import Box, BoxUnion, FiniteSet
@@ -340,23 +341,87 @@ def test_save_load_roundtrip_and_rejections(tmp_path, dc, pend):
     with pytest.raises(ValueError, match="checksum"):
         SymbolicModel.load(tmp_path / "tampered.npz")
     d["successors"][3, 2] -= 1
-    d["layout_version"] = np.array(99)
-    np.savez(tmp_path / "layout.npz", **d)
+    arrays, meta = load_npz(path, "SymbolicModel")
+    save_npz(tmp_path / "layout.npz", arrays, {**meta, "layout_version": 99}, "SymbolicModel")
     with pytest.raises(ValueError, match="layout"):
         SymbolicModel.load(tmp_path / "layout.npz")
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
     with pytest.raises(ValueError, match="not a stochabs_nb"):
         SymbolicModel.load(tmp_path / "other.npz")
-    d["layout_version"] = np.array(1)
-    d["toolkit_version"] = np.array("0.0.0")
-    from stochabs_nb.abstraction import _checksum
-
-    d.pop("checksum")
-    d["checksum"] = np.array(_checksum(d))
-    np.savez(tmp_path / "version.npz", **d)
+    save_npz(tmp_path / "version.npz", arrays, {**meta, "toolkit_version": "0.0.0"}, "SymbolicModel")
     with pytest.raises(ValueError, match="0.0.0"):
         SymbolicModel.load(tmp_path / "version.npz")
     assert SymbolicModel.load(tmp_path / "version.npz", allow_version_mismatch=True).n_states == m.n_states
+
+
+def _layout1_file(m, path):
+    """A model file as versions before stochabs_nb.io wrote it (layout 1, its own SHA-256 entry)."""
+    from stochabs_nb._version import __version__
+    from stochabs_nb.abstraction import _checksum
+
+    dom = m.grid.domain
+    d = {"format": np.array("stochabs_nb.SymbolicModel"), "layout_version": np.array(1, dtype=np.int64),
+         "toolkit_version": np.array(__version__), "system_fingerprint": np.array(m.system_fingerprint),
+         "grid_fingerprint": np.array(m.grid.fingerprint()), "domain_kind": np.array(type(dom).__name__),
+         "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes]), "eta": np.array(m.eta),
+         "tau": np.array(m.tau), "mu": np.array(np.nan if m.mu is None else m.mu), "inputs": m.inputs,
+         "successors_mode": np.array(m.successors_mode), "successors": m.successors,
+         "max_integration_error": np.array(m.max_integration_error),
+         "integration_error_rigorous": np.array(m.integration_error_rigorous),
+         "build_time_s": np.array(m.build_time_s), "memory_bytes": np.array(m.memory_bytes, dtype=np.int64)}
+    if m.successors_mode == "all":
+        d["post_indptr"], d["post_indices"] = m.post_indptr, m.post_indices
+    d["checksum"] = np.array(_checksum(d))
+    np.savez(path, **d)
+    return d
+
+
+def test_layout1_files_still_load(tmp_path, dc):
+    m = abstract(dc, 0.01, 0.1, 0.1, successors="all", progress=False)
+    d = _layout1_file(m, tmp_path / "old.npz")
+    m2 = SymbolicModel.load(tmp_path / "old.npz", system=dc)
+    np.testing.assert_array_equal(m2.successors, m.successors)
+    np.testing.assert_array_equal(m2.post_indices, m.post_indices)
+    assert (m2.tau, m2.eta, m2.mu, m2.max_integration_error, m2.integration_error_rigorous) == \
+        (m.tau, m.eta, m.mu, m.max_integration_error, m.integration_error_rigorous)
+    d["successors"] = d["successors"].copy()
+    d["successors"][0, 0] += 1
+    np.savez(tmp_path / "old_tampered.npz", **d)
+    with pytest.raises(ValueError, match="checksum"):
+        SymbolicModel.load(tmp_path / "old_tampered.npz")
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda a, N: a["successors"].__setitem__((0, 0), N), "outside"),
+    (lambda a, N: a["successors"].__setitem__((1, 0), -2), "outside"),
+    (lambda a, N: a.__setitem__("successors", a["successors"].astype(np.float64)), "dtype"),
+    (lambda a, N: a.__setitem__("successors", a["successors"][:-1]), "shape"),
+    (lambda a, N: a["post_indices"].__setitem__(0, N), "outside"),
+    (lambda a, N: a["post_indptr"].__setitem__(5, a["post_indptr"][4] - 1), "non-decreasing"),
+    (lambda a, N: a.__setitem__("post_indptr", a["post_indptr"][:-1]), "post_indptr"),
+    (lambda a, N: a.__setitem__("post_indices", a["post_indices"][:-1]), "len"),
+    (lambda a, N: a.__setitem__("inputs", a["inputs"].astype(np.float32)), "inputs"),
+    (lambda a, N: a.__setitem__("domain_boxes", a["domain_boxes"][:, ::-1]), "domain_boxes"),
+])
+def test_load_validates_what_the_kernels_index(tmp_path, dc, change, match):
+    m = abstract(dc, 0.01, 0.25, 0.1, successors="all", progress=False)
+    arrays, meta = load_npz(m.save(tmp_path / "m"), "SymbolicModel")
+    arrays = {k: np.array(v) for k, v in arrays.items()}
+    change(arrays, m.n_states)
+    bad = save_npz(tmp_path / "bad.npz", arrays, meta, "SymbolicModel")
+    with pytest.raises(ValueError, match=match) as exc:
+        SymbolicModel.load(bad)
+    assert "bad.npz" in str(exc.value)
+
+
+@pytest.mark.parametrize("key, value", [("eta", -1.0), ("tau", "3"), ("successors_mode", "some"),
+                                        ("domain_kind", "Ball"), ("mu", -0.5)])
+def test_load_validates_the_metadata(tmp_path, dc, key, value):
+    m = abstract(dc, 0.01, 0.25, 0.1, progress=False)
+    arrays, meta = load_npz(m.save(tmp_path / "m"), "SymbolicModel")
+    bad = save_npz(tmp_path / "bad.npz", arrays, {**meta, key: value}, "SymbolicModel")
+    with pytest.raises(ValueError, match="bad.npz"):
+        SymbolicModel.load(bad)
 
 
 def test_save_is_atomic_on_failure(tmp_path, dc, monkeypatch):
