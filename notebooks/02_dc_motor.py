@@ -67,7 +67,8 @@ print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 148 s), synthesis {t2 - t1:.
 # NBVAL_CHECK_OUTPUT
 win = ctrl.initial_winning
 print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
-print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
+      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
 
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=100, seed=2024)
@@ -79,8 +80,8 @@ Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), True), case.lab
 # ## Guarantees of the inflated formula, against Monte Carlo
 #
 # Theorem `lemma6` (finite horizon {0, 0.01, …, 1}): the paper reports φ¹ with probability ≥ 70 %; eq `simultaneous1`
-# gives 68.7 % with its numbers (paper convention), and the sound value with the toolkit's certificate (q = 2 form of the
-# same P, NOTES E7). The Monte Carlo estimate (Clopper–Pearson 95 %) must not fall below the bound.
+# gives 68.7 % with its numbers (paper convention), and the sound value with the toolkit's certificate (q = 2 form of
+# the same P, NOTES E7). The Monte Carlo estimate (Clopper–Pearson 95 %) must not fall below the bound.
 
 # %%
 # NBVAL_CHECK_OUTPUT

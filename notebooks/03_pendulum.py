@@ -54,7 +54,8 @@ for eps in (0.085, 0.1):
     for th in ("beta", "weighted", "auto"):
         d = design(system, cert, 3.0, eps, mu=0.5, theorem=th)
         print(f"sound, own P: eps = {eps}, {th:8s} -> {d.theorem:8s}: h = {d.h:.4e} ({d.h_method}), "
-              f"eps > {d.eps_lower_bound:.4f}, feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, |X_q| = {d.n_states}")
+              f"eps > {d.eps_lower_bound:.4f}, feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, "
+              f"|X_q| = {d.n_states}")
 
 # %% [markdown]
 # The same in the dashboard: the printed certificate, the paper convention, Corollary `corollary1` with 2-norms and
@@ -84,7 +85,8 @@ print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 17278 s), synthesis {t2 - t1
 # NBVAL_CHECK_OUTPUT
 win = ctrl.initial_winning
 print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
-print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
+      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
 
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=9, seed=7)
@@ -102,7 +104,8 @@ Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), ctrl.is_winning
 # NBVAL_CHECK_OUTPUT
 print(f"lemma2 (paper): P >= {100 * G.lemma2_probability(0.085, 0.28, convention='paper'):.1f} %")
 r6 = G.lemma6_from_objects(system, cert_paper, d_paper, 0.31, 9, convention="paper")
-print(f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, P >= {100 * r6['bound'].probability:.1f} %")
+print(f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, "
+      f"P >= {100 * r6['bound'].probability:.1f} %")
 print(r6["statement"])
 
 # %%

@@ -18,17 +18,15 @@
 #
 # A quadratic δ-ISS-M_q Lyapunov function V(x, x') = c((x − x')ᵀP(x − x'))^{q/2} (eq `V`) certifies the system when
 # * linear systems: the LMI `LMI` **PA + AᵀP + ΣσᵢᵀPσᵢ ≼ −κ̂P** holds (Corollary `corollary`);
-# * nonlinear systems with linear diffusion: the contraction inequality (Remark after Corollary `corollary`) holds at every
-#   vertex of an interval enclosure of the Jacobian over D (the inequality is affine in the Jacobian).
+# * nonlinear systems with linear diffusion: the contraction inequality (Remark after Corollary `corollary`) holds at
+#   every vertex of an interval enclosure of the Jacobian over D (the inequality is affine in the Jacobian).
 #
 # `certify(system, q, P=...)` verifies a given P (largest κ̂ for it, by a generalised eigenvalue problem);
 # `certify(system, q)` searches for one (bisection over an SDP with cvxpy/Clarabel).
 
 # %%
 import numpy as np
-import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.bisimulation import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -57,7 +55,8 @@ print(f"best kappa_hat for the printed P: {cert_motor_paper.kappa_hat:.3f}")
 # NBVAL_CHECK_OUTPUT
 cert_motor = certify(motor.system, 1, finite_inputs=True)
 print(f"toolkit's own P (lambda_min normalised to 1):\n{np.round(cert_motor.P, 4)}")
-print(f"kappa_hat = {cert_motor.kappa_hat:.2f}, cond(P) = {cert_motor.condition_number:.3f}, valid = {cert_motor.valid}")
+print(f"kappa_hat = {cert_motor.kappa_hat:.2f}, cond(P) = {cert_motor.condition_number:.3f}, "
+      f"valid = {cert_motor.valid}")
 print(f"sampled check of condition (iii): passed = {cert_motor.sampled_check['passed']}")
 
 
@@ -70,8 +69,8 @@ print(f"sampled check of condition (iii): passed = {cert_motor.sampled_check['pa
 def constants_table(cert, label):
     for conv in ("paper", "sound"):
         k = cert.constants(conv)
-        print(f"{label:24s} {conv:5s}: alpha_lo = {k.alpha_lo:.5f}, alpha_hi = {k.alpha_hi:.5f}, kappa = {k.kappa:.4f}, "
-              f"gamma_hat = {k.gamma_hat:.5f}, beta = {k.beta_coef:.4f} r e^(-kappa s)")
+        print(f"{label:24s} {conv:5s}: alpha_lo = {k.alpha_lo:.5f}, alpha_hi = {k.alpha_hi:.5f}, "
+              f"kappa = {k.kappa:.4f}, gamma_hat = {k.gamma_hat:.5f}, beta = {k.beta_coef:.4f} r e^(-kappa s)")
 
 constants_table(cert_motor_paper, "DC motor, printed P")
 constants_table(cert_motor, "DC motor, toolkit P")
@@ -116,7 +115,8 @@ print(f"paper convention: alpha_lo = {k.alpha_lo:.2f}, alpha_hi = {k.alpha_hi:.2
 # NBVAL_CHECK_OUTPUT
 cert_pend = certify(pend.system, 2, finite_inputs=True)
 print(f"toolkit's own P:\n{np.round(cert_pend.P, 4)}")
-print(f"kappa_hat = {cert_pend.kappa_hat:.3f}, valid = {cert_pend.valid}, rigorous enclosure = {cert_pend.rigorous_enclosure}")
+print(f"kappa_hat = {cert_pend.kappa_hat:.3f}, valid = {cert_pend.valid}, "
+      f"rigorous enclosure = {cert_pend.rigorous_enclosure}")
 constants_table(cert_pend, "pendulum, toolkit P")
 
 # %% [markdown]
@@ -132,7 +132,8 @@ rows = [
     ("DC motor  paper corollary1 (inf)", moment_bound(motor.system, cert_motor_paper, 0.01, "corollary1", "paper")),
     ("DC motor  sound corollary1", moment_bound(motor.system, cert_motor, 0.01, "corollary1", "sound")),
     ("DC motor  sound exact_linear", moment_bound(motor.system, cert_motor, 0.01, "exact_linear", "sound")),
-    ("pendulum  paper corollary1 (2-norm)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper", norm="2")),
+    ("pendulum  paper corollary1 (2-norm)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper",
+                                                         norm="2")),
     ("pendulum  paper corollary1 (inf)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper")),
     ("pendulum  sound contraction (box U)", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound")),
     # the case's inputs U_q = [U]_0.5 (Remark remark5): each input contracts towards its own equilibrium

@@ -16,9 +16,9 @@
 # %% [markdown]
 # # LTL synthesis with your own formula
 #
-# `synthesize(model, spec, labels)` takes any LTL formula in Spot's syntax over the names of `labels` (boxes or unions of
-# boxes). Here, on the DC motor abstraction of a sound design: patrol two targets forever while staying in a corridor and
-# avoiding an obstacle, compared with simpler formulas on the same model.
+# `synthesize(model, spec, labels)` takes any LTL formula in Spot's syntax over the names of `labels` (boxes or unions
+# of boxes). Here, on the DC motor abstraction of a sound design: patrol two targets forever while staying in a corridor
+# and avoiding an obstacle, compared with simpler formulas on the same model.
 
 # %%
 import numpy as np
@@ -56,7 +56,8 @@ controllers = {}
 for name, f in formulas.items():
     ctrl = sab.synthesize(model, f, {k: v for k, v in labels.items() if k in f})
     controllers[name] = ctrl
-    print(f"{name:40s} {f:30s} automaton states {ctrl.n_aut:2d}, winning initial states {int(ctrl.initial_winning.sum())}")
+    print(f"{name:40s} {f:30s} automaton states {ctrl.n_aut:2d}, "
+          f"winning initial states {int(ctrl.initial_winning.sum())}")
 
 # %%
 # NBVAL_CHECK_OUTPUT

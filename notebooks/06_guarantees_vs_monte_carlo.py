@@ -17,9 +17,9 @@
 # # Guarantees against Monte Carlo
 #
 # The theorems give *lower bounds* on the probability that the closed loop stays close to the abstract run (and so
-# satisfies the inflated formula φ^r): Theorem `lemma2` (pointwise in time, Markov) and Theorem `lemma6` (finite horizon,
-# Kushner's inequality, eq `simultaneous1`/`simultaneous2`). Monte Carlo on the SDE (seeded; Clopper–Pearson 95 %
-# intervals) shows how conservative they are — and must never fall clearly below them.
+# satisfies the inflated formula φ^r): Theorem `lemma2` (pointwise in time, Markov) and Theorem `lemma6` (finite
+# horizon, Kushner's inequality, eq `simultaneous1`/`simultaneous2`). Monte Carlo on the SDE (seeded; Clopper–Pearson
+# 95 % intervals) shows how conservative they are — and must never fall clearly below them.
 #
 # The DC motor at the paper's setting (τ = 0.01, η = 0.01, 1 002 001 states), sound convention: the precision of the
 # abstraction against the noise-free system from eqs `bisim_cond10`/`bisim_cond0` (dual-norm γ̂, NOTES E3), α of
@@ -72,7 +72,8 @@ for r in radii:
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=1000, horizon=N, seed=123)
 for r in radii:
-    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi(k tau) - X(k)| <= r] = {G.empirical_tube(sim, r)}   lemma6 bound {pct(lemma6(r))} %")
+    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi(k tau) - X(k)| <= r] = {G.empirical_tube(sim, r)}   "
+          f"lemma6 bound {pct(lemma6(r))} %")
 
 # %%
 import matplotlib.pyplot as plt
@@ -81,7 +82,11 @@ fig, ax = plt.subplots(figsize=(6, 3.5))
 ax.plot(rr, [G.empirical_tube(sim, r).p_hat for r in rr], "k-", label="Monte Carlo (1000 paths)")
 ax.plot(rr, [lemma6(r) for r in rr], label="Theorem lemma6 (whole horizon)")
 ax.plot(rr, [lemma2(r) for r in rr], label="Theorem lemma2 (pointwise)")
-ax.set_xlabel("inflation radius r"); ax.set_ylabel("probability"); ax.set_ylim(0, 1.02); ax.legend(); ax.grid(alpha=.3)
+ax.set_xlabel("inflation radius r")
+ax.set_ylabel("probability")
+ax.set_ylim(0, 1.02)
+ax.legend()
+ax.grid(alpha=.3)
 
 # %%
 # NBVAL_CHECK_OUTPUT

@@ -23,12 +23,11 @@
 # %%
 import numpy as np
 import stochabs_nb as sab
-from stochabs_nb import cases
 from stochabs_nb.bisimulation import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
-from stochabs_nb import LinearSystem, NonlinearSystem, Box
+from stochabs_nb import LinearSystem, NonlinearSystem, Box  # noqa: F401 - NonlinearSystem: for a nonlinear model
 
 # --- your model -------------------------------------------------------------------------------
 A = np.array([[-1.0, 0.5], [-0.5, -2.0]])
@@ -62,8 +61,8 @@ for tau in (0.5, 1.0, 2.0):
         except ValueError as exc:
             print(f"tau = {tau}: {th:8s} refused: {str(exc).split(':')[0]}")
             continue
-        print(f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, eta_max = {max(d.eta_max, 0):.4f}, "
-              f"|X_q| = {d.n_states}")
+        print(f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, "
+              f"eta_max = {max(d.eta_max, 0):.4f}, |X_q| = {d.n_states}")
 
 # %%
 from stochabs_nb.widgets import dashboard
