@@ -43,7 +43,6 @@ persistence, the two refinements and the one :class:`FeedbackTables` type) and
 from stochabs_nb.synthesis.controller import (AbstractRunRefinement, Controller, FeedbackTables, feedback_step,
                                               refine_abstract_run, refine_feedback_tables)
 from stochabs_nb.synthesis.games import _available_memory, _norm_semantics, estimate_memory, normalize_semantics
-from stochabs_nb.synthesis.report import case_report, format_case_report
 from stochabs_nb.synthesis.solver import synthesize, warm_up
 from stochabs_nb.synthesis.spec import (Automaton, SpecError, _parse, label_letters, parse, reach, reach_and_stay,
                                         reach_avoid, reach_stay_while, safety, sequence, translate)
@@ -58,3 +57,25 @@ __all__ = [
 
 # private names other modules import today (kept working)
 _COMPAT = (_available_memory, _norm_semantics, _parse)
+
+
+def __getattr__(name):
+    """Compatibility: ``case_report`` / ``format_case_report`` moved to :mod:`stochabs_nb.studies.report`.
+
+    Parameters
+    ----------
+    name : str
+        The attribute asked for.
+
+    Returns
+    -------
+    object
+        The function of :mod:`stochabs_nb.studies.report` of that name.
+    """
+    if name in ("case_report", "format_case_report"):
+        # the one upward import of the package, a documented compat exception of the layers contract
+        # (studies imports synthesis, so this import cannot be at the top)
+        from stochabs_nb.studies import report
+
+        return getattr(report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

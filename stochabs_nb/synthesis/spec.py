@@ -16,6 +16,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from stochabs_nb.sets.boxes import BoxUnion, FiniteSet, as_set
+from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.sets.grid import GRID_TOL
 
 __all__ = ["SpecError", "Automaton", "parse", "translate", "label_letters",
@@ -110,8 +111,6 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     if not np.isfinite(margin) or margin < 0:
         raise SpecError(f"margin must be a finite non-negative number, got {margin}.")
     if margin > 0:
-        from stochabs_nb.guarantees import ErodedSet
-
         Wm = ErodedSet(as_set(W, w), margin).boxes
         if not Wm:
             raise SpecError(f"The target {w} is empty after eroding it by the margin {margin:g} (it is at most "
