@@ -21,15 +21,49 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from stochabs_nb.pipeline import Problem, register_case_resolver
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.systems.system import LinearSystem, NonlinearSystem
 
-__all__ = ["Case", "pendulum", "dc_motor", "get_case", "CASE_NAMES"]
+try:  # the paper's grids move into studies/paper_grids.py (pure data); until then they live in abstraction
+    from stochabs_nb.studies.paper_grids import PAPER_GRIDS
+except ImportError:  # pragma: no cover - transitional
+    PAPER_GRIDS = None
+
+__all__ = ["Case", "pendulum", "dc_motor", "get_case", "CASE_NAMES", "paper_certificate", "sound_certificate",
+           "paper_grid", "problem"]
 
 
 @dataclass(frozen=True)
 class Case:
-    """A case study: the system, the paper's parameters, specification and published numbers."""
+    """A case study: the system, the paper's parameters, specification and published numbers.
+
+    Parameters
+    ----------
+    name : str
+        ``"pendulum"`` or ``"dc-motor"`` (any name for a user's case).
+    system : LinearSystem or NonlinearSystem
+        The system.
+    params : Mapping
+        The paper's parameters (``q``, ``tau``, ``epsilon``, ``eta``, ``mu``, ``P``, ...).
+    spec : str
+        The specification (Spot LTL).
+    labels : Mapping
+        Proposition name -> region.
+    x0 : ndarray
+        The paper's initial state.
+    published : Mapping
+        The numbers the paper publishes.
+    description : str
+        One line.
+    figures : tuple
+        The paper's figures of the closed loop, as data for :func:`stochabs_nb.viz.plotting.write_case_figures`:
+        ``(tag, kind, options)`` with ``kind`` ``"realizations"``, ``"rms_distance"`` or ``"mean_distance"``
+        (empty: realisations and mean distances to all labels).
+    printed_constants : Mapping
+        The published constants :func:`paper_certificate` passes to ``certify`` with the printed ``P``
+        (``kappa``/``rho`` or ``kappa_hat``).
+    """
 
     name: str
     system: Any
@@ -39,6 +73,18 @@ class Case:
     x0: np.ndarray
     published: Mapping[str, Any] = field(default_factory=dict)
     description: str = ""
+    figures: tuple = ()
+    printed_constants: Mapping[str, Any] = field(default_factory=dict)
+
+    def paper_certificate(self):
+        """The paper's certificate of this case (:func:`paper_certificate`).
+
+        Returns
+        -------
+        Certificate
+            Made from the printed ``P`` and published constants.
+        """
+        return paper_certificate(self)
 
 
 # --- pendulum ------------------------------------------------------------------------------------
@@ -91,7 +137,10 @@ def pendulum() -> Case:
         name="pendulum", system=sys, params=params,
         spec="F G W1 & F (W1 & F W2)", labels=MappingProxyType({"W1": W1, "W2": W2}),
         x0=np.array([0.0, 0.0]), published=published,
-        description="Noisy pendulum (nonlinear, 2nd moment), sequential target tracking <>[]W1 & <>(W1 & <>W2).")
+        description="Noisy pendulum (nonlinear, 2nd moment), sequential target tracking <>[]W1 & <>(W1 & <>W2).",
+        figures=(("fig1", "realizations", MappingProxyType({"layout": "vertical", "regions": True, "domain": True})),
+                 ("fig3", "rms_distance", MappingProxyType({}))),
+        printed_constants=MappingProxyType({"kappa": params["kappa"], "rho": params["rho_coef"]}))
 
 
 # --- DC motor ------------------------------------------------------------------------------------
@@ -123,14 +172,34 @@ def dc_motor() -> Case:
     return Case(
         name="dc-motor", system=sys, params=params, spec="F G W & G Z",
         labels=MappingProxyType({"W": W, "Z": Zs}), x0=np.array([-5.0, 0.0]), published=published,
-        description="Noisy DC motor (linear, 1st moment), reach and stay while staying <>[]W & []Z.")
+        description="Noisy DC motor (linear, 1st moment), reach and stay while staying <>[]W & []Z.",
+        figures=(("fig11", "realizations", MappingProxyType({"layout": "horizontal", "regions": True,
+                                                              "domain": True})),
+                 ("fig22", "mean_distance", MappingProxyType({}))),
+        printed_constants=MappingProxyType({"kappa_hat": params["kappa_hat"]}))
 
 
 CASE_NAMES = ("pendulum", "dc-motor")
 
 
 def get_case(name: str) -> Case:
-    """Case by name (``"pendulum"`` or ``"dc-motor"``)."""
+    """Case by name.
+
+    Parameters
+    ----------
+    name : str
+        ``"pendulum"`` or ``"dc-motor"`` (also ``"dc_motor"``, ``"dcmotor"``, ``"motor"``; any case).
+
+    Returns
+    -------
+    Case
+        A fresh case object.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
     key = name.lower().replace("_", "-")
     if key == "pendulum":
         return pendulum()
@@ -145,15 +214,22 @@ def paper_certificate(case: Case):
     Pendulum: ``V = (x-x')^T P (x-x')`` with kappa = 0.7691 and rho = 8.76 r taken as given (the printed P
     does not satisfy the contraction LMI).  DC motor: the printed P with kappa_hat = 40 (the LMI
     holds only with 39.998 for the rounded P).  Made with ``finite_inputs=True`` (Remark `remark5`, as the paper).
+    The published constants are the case's ``printed_constants``.
+
+    Parameters
+    ----------
+    case : Case
+        The case study.
+
+    Returns
+    -------
+    Certificate
+        The certificate of the printed ``P``.
     """
-    from stochabs_nb.analysis.certificates import certify
+    from stochabs_nb.analysis.certificates import certify  # lazy: `import stochabs_nb` loads this module
 
     p = case.params
-    kw = {}
-    if case.name == "pendulum":
-        kw = dict(kappa=p["kappa"], rho=p["rho_coef"])
-    else:
-        kw = dict(kappa_hat=p["kappa_hat"])
+    kw = dict(case.printed_constants)
     return certify(case.system, p["q"], P=p["P"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
 
 
@@ -161,8 +237,82 @@ def sound_certificate(case: Case, **kw):
     """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate).
 
     Made with ``finite_inputs=True`` (Remark `remark5`, as the paper): its designs cover inputs in ``U_q`` only.
+
+    Parameters
+    ----------
+    case : Case
+        The case study.
+    **kw
+        Further keywords of :func:`stochabs_nb.analysis.certificates.certify`.
+
+    Returns
+    -------
+    Certificate
+        The toolkit's certificate.
     """
-    from stochabs_nb.analysis.certificates import certify
+    from stochabs_nb.analysis.certificates import certify  # lazy: `import stochabs_nb` loads this module
 
     p = case.params
     return certify(case.system, p["q"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
+
+
+def paper_grid(case: Case) -> dict:
+    """The paper's grid ``{"tau", "eta", "mu"}`` of a case (its parameters where the paper gives none).
+
+    Parameters
+    ----------
+    case : Case
+        The case study.
+
+    Returns
+    -------
+    dict
+        ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
+    """
+    grids = PAPER_GRIDS
+    if grids is None:  # pragma: no cover - transitional (abstraction loads Numba: not at `import stochabs_nb`)
+        from stochabs_nb.abstraction import PAPER_GRIDS as grids
+    return dict(grids.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
+                                            "mu": case.params.get("mu")}))
+
+
+def problem(case, *, grid: str = "paper", **changes) -> Problem:
+    """The case study as a :class:`~stochabs_nb.pipeline.Problem` (its system, specification, labels, ``x0``).
+
+    Parameters
+    ----------
+    case : Case or str
+        The case study or its name.
+    grid : {"paper", "design"}
+        ``"paper"``: the model is built on the paper's grid (:func:`paper_grid`; no design); ``"design"``: the
+        paper's ``tau``, ``epsilon`` and ``mu`` with the toolkit's own certificate (``finite_inputs`` as the case)
+        and the largest admissible ``eta``.
+    **changes
+        Any field of :class:`~stochabs_nb.pipeline.Problem` (e.g. ``eta``, ``successors``, ``abstract_kwargs``,
+        ``spec``, ``inflation``).
+
+    Returns
+    -------
+    Problem
+        The problem.
+    """
+    case = get_case(case) if isinstance(case, str) else case
+    p = case.params
+    base = dict(system=case.system, q=int(p["q"]), spec=case.spec, labels=dict(case.labels), x0=case.x0,
+                horizon=int(p.get("horizon_steps", 10)))
+    if grid == "paper":
+        base.update(paper_grid(case))
+    elif grid == "design":
+        base.update(tau=float(p["tau"]), epsilon=float(p["epsilon"]), mu=p.get("mu"),
+                    certify_kwargs={"V_scale": p["V_scale"], "finite_inputs": p["finite_inputs"]},
+                    finite_inputs=p.get("finite_inputs"))
+        infl = p.get("inflation", p.get("inflation_lemma2"))
+        if infl is not None:
+            base["inflation"] = float(infl)
+    else:
+        raise ValueError(f"grid must be 'paper' or 'design', got {grid!r}.")
+    base.update(changes)
+    return Problem(**base)
+
+
+register_case_resolver(get_case)

@@ -13,6 +13,11 @@ import sys
 import time
 from pathlib import Path
 
+import stochabs_nb.guarantees as guarantees
+from stochabs_nb.studies import cases, report
+from stochabs_nb.studies.reproduction import reproduce
+from stochabs_nb.viz import plotting
+
 __all__ = ["main", "run_case"]
 
 
@@ -25,10 +30,33 @@ def _section(title: str) -> None:
 
 def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, synthesis: bool = True,
              simulation: bool = True, n_paths: int = 100, seed: int = 2024, stream=None) -> dict:
-    """Run the case study ``name`` end to end and print every number; returns what was computed."""
-    from stochabs_nb.studies import cases
-    from stochabs_nb.studies.reproduction import reproduce
+    """Run the case study ``name`` end to end and print every number.
 
+    A thin client of :class:`stochabs_nb.pipeline.Problem` (:func:`stochabs_nb.studies.cases.problem` on the
+    paper's grid): the model, the controller and the simulation are its cached stages.
+
+    Parameters
+    ----------
+    name : str
+        ``"pendulum"`` or ``"dc-motor"``.
+    out_dir : str
+        Folder for the figures (PNG).
+    abstraction, synthesis, simulation : bool
+        Stop before the abstraction, the synthesis or the simulation when False.
+    n_paths : int
+        Monte Carlo realisations of the closed loop.
+    seed : int
+        Seed of the simulation and of the guarantees' empirical check.
+    stream : None
+        Unused (kept for compatibility; everything is printed to stdout).
+
+    Returns
+    -------
+    dict
+        ``case``, ``table`` and, as far as the run went, ``abstraction`` and ``synthesis`` (the reports of
+        :func:`stochabs_nb.studies.report.case_report`), ``simulation``, ``figures`` (paths), ``guarantees``
+        and ``problem`` (the Problem).
+    """
     case = cases.get_case(name)
     results = {"case": case.name}
     _section(f"stochabs_nb — case study '{case.name}': {case.description}")
@@ -40,32 +68,29 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
     if not abstraction:
         return results
 
-    from stochabs_nb.studies.report import case_report, format_case_report
-
+    prob = cases.problem(case)
+    results["problem"] = prob
     _section("Symbolic model S_q(Sigma) on the paper's grid (eq T2)")
-    rep = case_report(case)
-    print(format_case_report(rep))
+    rep = report.abstraction_report(case, prob.model())
+    print(report.format_case_report(rep))
     results["abstraction"] = rep
     model = rep.get("model")
     if not synthesis or model is None:
         return results
 
     _section(f"Controller synthesis for {case.spec}")
-    srep = case_report(case, model)
-    print(format_case_report(srep))
+    t_load = report.warm_up((report.semantics_of(prob.semantics, model),))
+    srep = report.synthesis_report(case, model, prob.controller(), kernel_load_s=t_load)
+    print(report.format_case_report(srep))
     results["synthesis"] = srep
     controller = srep.get("controller")
     if not simulation or controller is None:
         return results
 
-    from stochabs_nb import simulation as simmod
-    from stochabs_nb.viz import plotting
-
     _section(f"Closed loop: {n_paths} Monte Carlo realisations of the SDE")
     horizon = int(case.params["horizon_steps"]) if case.name == "dc-motor" else 12
     t1 = time.perf_counter()
-    sim = simmod.simulate(case.system, controller, case.x0, n_paths=n_paths, horizon=horizon,
-                          refinement="abstract-run", seed=seed)
+    sim = prob.simulate(n_paths=n_paths, horizon=horizon, refinement="abstract-run", seed=seed)
     print(f"simulated {n_paths} paths x {horizon} sampling intervals in {time.perf_counter() - t1:.2f} s (seed {seed})")
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     paths = plotting.write_case_figures(case, sim, out_dir)
@@ -73,21 +98,28 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
         print(f"wrote {os.path.abspath(p)}")
     results["simulation"] = sim
     results["figures"] = paths
-    try:
-        from stochabs_nb import guarantees
-
-        check = getattr(guarantees, "case_check", None)
-        if check is not None:
-            _section("Guarantees of the inflated formulas and their empirical check")
-            out = check(case, controller, seed=seed)
-            print(out if isinstance(out, str) else getattr(out, "format", lambda: str(out))())
-            results["guarantees"] = out
-    except ImportError:
-        pass
+    check = getattr(guarantees, "case_check", None)
+    if check is not None:
+        _section("Guarantees of the inflated formulas and their empirical check")
+        out = check(case, controller, seed=seed)
+        print(out if isinstance(out, str) else getattr(out, "format", lambda: str(out))())
+        results["guarantees"] = out
     return results
 
 
 def main(argv=None) -> int:
+    """The ``stochabs-nb`` command (``case NAME`` or ``table NAME``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status (0; 2 for a refused setting, 130 when interrupted).
+    """
     parser = argparse.ArgumentParser(prog="stochabs-nb", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     pc = sub.add_parser("case", help="run a case study of the paper end to end")
@@ -102,8 +134,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.cmd == "table":
-            from stochabs_nb.studies.reproduction import reproduce
-
             print(reproduce(args.name).format())
             return 0
         run_case(args.name, args.out, abstraction=not args.table_only, simulation=not args.no_simulation,

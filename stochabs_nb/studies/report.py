@@ -13,17 +13,12 @@ from typing import Any, Mapping
 import numba
 import numpy as np
 
-from stochabs_nb.abstraction import abstract
 from stochabs_nb.analysis.design import integration_error_allowance
-from stochabs_nb.studies.cases import get_case
+from stochabs_nb.studies.cases import get_case, paper_grid, problem
 from stochabs_nb.synthesis import _norm_semantics, synthesize, warm_up
 
-try:  # A moves the paper's grids into studies/paper_grids.py; until then they live in abstraction
-    from stochabs_nb.studies.paper_grids import PAPER_GRIDS
-except ImportError:  # pragma: no cover - transitional
-    from stochabs_nb.abstraction import PAPER_GRIDS
-
-__all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "paper_grid", "STAGES"]
+__all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "semantics_of",
+           "warm_up", "STAGES"]
 
 #: the stages a report describes, in pipeline order
 STAGES = ("abstraction", "synthesis")
@@ -32,25 +27,26 @@ _PESSOA_NOTE = ("Pessoa's time was measured by the paper's authors on a 2 GHz Co
                 "this machine (different hardware). Build time includes any first-use compilation.")
 
 
-def _as_case(case):
-    return get_case(case) if isinstance(case, str) else case
-
-
-def paper_grid(case) -> dict:
-    """The paper's grid ``{"tau", "eta", "mu"}`` of a case (its parameters where the paper gives none).
+def semantics_of(semantics, model) -> str:
+    """The synthesis semantics ``synthesize`` will use on ``model`` (``"deterministic"`` or ``"game"``).
 
     Parameters
     ----------
-    case : stochabs_nb.studies.cases.Case
-        The case study.
+    semantics : str or None
+        As :func:`stochabs_nb.synthesis.synthesize` (``None``: the model's successor mode).
+    model : SymbolicModel
+        The model.
 
     Returns
     -------
-    dict
-        ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
+    str
+        The normalised semantics (for :func:`stochabs_nb.synthesis.warm_up`).
     """
-    return dict(PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
-                                            "mu": case.params.get("mu")}))
+    return _norm_semantics(semantics, model)
+
+
+def _as_case(case):
+    return get_case(case) if isinstance(case, str) else case
 
 
 def abstraction_report(case, model) -> dict:
@@ -177,15 +173,16 @@ def case_report(case, model=None, controller=None, **kw) -> dict:
         for key in ("tau", "eta", "mu"):
             if key in kw:
                 grid[key] = kw.pop(key)
-        model = abstract(case.system, grid["tau"], grid["eta"], grid["mu"], **kw)
-        return abstraction_report(case, model)
+        successors = kw.pop("successors", "nearest")
+        prob = problem(case, successors=successors, abstract_kwargs=kw, **grid)
+        return abstraction_report(case, prob.model())
     semantics = kw.pop("semantics", None)
     if kw:
         raise ValueError(f"case_report: unknown keyword(s) for the synthesis stage: {', '.join(sorted(kw))}.")
     case = _as_case(case)
     if controller is not None:
         return synthesis_report(case, model, controller)
-    sem = _norm_semantics(semantics, model)
+    sem = semantics_of(semantics, model)
     t_load = warm_up((sem,))
     ctrl = synthesize(model, case.spec, case.labels, semantics=sem, system=getattr(case, "system", None))
     return synthesis_report(case, model, ctrl, kernel_load_s=t_load)

@@ -21,13 +21,13 @@ import os
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
-__all__ = ["plot_realizations", "plot_rms_distance", "plot_mean_distance", "write_case_figures"]
+__all__ = ["plot_realizations", "plot_rms_distance", "plot_mean_distance", "write_case_figures", "case_figures",
+           "FIGURE_KINDS", "DEFAULT_FIGURES"]
 
 
 def _figure(figsize):
-    from matplotlib.figure import Figure
-
     return Figure(figsize=figsize, layout="constrained")
 
 
@@ -96,7 +96,8 @@ def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_name
     same = bool(np.all(U == U[0]))
     for p in range(1 if same else n_show):
         for j in range(U.shape[2]):
-            ax_u.step(ts, np.append(U[p, :, j], U[p, -1, j]), where="post", lw=1.2, color=colors[p] if not same else "k")
+            ax_u.step(ts, np.append(U[p, :, j], U[p, -1, j]), where="post", lw=1.2,
+                      color=colors[p] if not same else "k")
     ax_u.set_ylabel(input_name)
     ax_u.set_xlabel("time [s]")
     ax_u.grid(alpha=0.3)
@@ -145,28 +146,81 @@ def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] 
     return _distance_panels(sim, regions, "mean", eps, "mean distance")
 
 
-def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
-    """Write the case study's figures as PNG files; returns their paths.
+#: figure kinds of :func:`write_figures` and the function drawing each
+FIGURE_KINDS = {"realizations": plot_realizations, "rms_distance": plot_rms_distance,
+                "mean_distance": plot_mean_distance}
+#: the figures of a case that names none: realisations and mean distances to all labels
+DEFAULT_FIGURES = (("realizations", "realizations", {}), ("distance", "mean_distance", {}))
 
-    Pendulum: ``pendulum_fig1.png`` (realisations and input, Figure `fig1`) and
-    ``pendulum_fig3.png`` (RMS distance to ``W1``, ``W2``, Figure `fig3`).  DC motor:
-    ``dc-motor_fig11.png`` and ``dc-motor_fig22.png`` (mean distance to ``W``, ``Z``).  Other cases:
-    realisations and mean distances to all labels.
+
+def case_figures(figures, sim, regions, eps: Optional[float] = None, domain=None) -> list:
+    """Draw a list of figures given as data.
+
+    Parameters
+    ----------
+    figures : sequence of (tag, kind, options)
+        ``kind`` a key of :data:`FIGURE_KINDS`.  Options of ``"realizations"``: ``layout``, ``n_show``
+        (default 5), ``regions`` / ``domain`` (True: shade ``regions`` / draw ``domain``); the distance kinds draw
+        the distance to every region of ``regions`` with the precision ``eps``.
+    sim : Simulation
+        The closed-loop simulation.
+    regions : mapping
+        ``{name: region}`` (the case's labels).
+    eps : float, optional
+        The precision drawn on the zoomed panels.
+    domain : Box, optional
+        The domain ``D``'s bounding box.
+
+    Returns
+    -------
+    list of (str, Figure)
+        The tags and figures.
+    """
+    out = []
+    for tag, kind, opts in figures:
+        if kind not in FIGURE_KINDS:
+            raise ValueError(f"Unknown figure kind {kind!r}; use one of {', '.join(FIGURE_KINDS)}.")
+        opts = dict(opts or {})
+        if kind == "realizations":
+            fig = plot_realizations(sim, int(opts.get("n_show", 5)), opts.get("layout", "vertical"),
+                                    regions=regions if opts.get("regions") else None,
+                                    domain=domain if opts.get("domain") else None)
+        else:
+            fig = FIGURE_KINDS[kind](sim, regions, eps)
+        out.append((str(tag), fig))
+    return out
+
+
+def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
+    """Write the case study's figures as PNG files ``<case.name>_<tag>.png``; returns their paths.
+
+    The figures are the case's data (``case.figures``, see :func:`case_figures`): for the pendulum
+    ``pendulum_fig1.png`` (realisations and input, Figure `fig1`) and ``pendulum_fig3.png`` (RMS distance to
+    ``W1``, ``W2``, Figure `fig3`); for the DC motor ``dc-motor_fig11.png`` and ``dc-motor_fig22.png`` (mean
+    distance to ``W``, ``Z``).  A case without figures: realisations and mean distances to all labels
+    (:data:`DEFAULT_FIGURES`).
+
+    Parameters
+    ----------
+    case : Case
+        ``name``, ``params`` (``epsilon``), ``labels``, ``system`` (its domain) and ``figures``.
+    sim : Simulation
+        The closed-loop simulation.
+    out_dir : str or path
+        The folder (created when missing).
+    dpi : int
+        Resolution.
+
+    Returns
+    -------
+    list of str
+        The paths written.
     """
     os.makedirs(out_dir, exist_ok=True)
     eps = float(case.params.get("epsilon")) if case.params.get("epsilon") else None
+    figures = tuple(getattr(case, "figures", ()) or ()) or DEFAULT_FIGURES
     paths = []
-    if case.name == "pendulum":
-        figs = [("fig1", plot_realizations(sim, 5, "vertical", regions=case.labels,
-                                                   domain=case.system.D.bounding_box())),
-                ("fig3", plot_rms_distance(sim, case.labels, eps))]
-    elif case.name == "dc-motor":
-        figs = [("fig11", plot_realizations(sim, 5, "horizontal", regions=case.labels,
-                                                     domain=case.system.D.bounding_box())),
-                ("fig22", plot_mean_distance(sim, case.labels, eps))]
-    else:
-        figs = [("realizations", plot_realizations(sim, 5)), ("distance", plot_mean_distance(sim, case.labels, eps))]
-    for tag, fig in figs:
+    for tag, fig in case_figures(figures, sim, case.labels, eps, domain=case.system.D.bounding_box()):
         p = os.path.join(str(out_dir), f"{case.name}_{tag}.png")
         fig.savefig(p, dpi=dpi)
         paths.append(p)

@@ -1,0 +1,555 @@
+"""The pipeline object: a control problem (system + parameters + specification) and its cached stages.
+
+:class:`Problem` holds the inputs of the one-way pipeline
+
+    certificate -> design -> symbolic model -> controller -> closed-loop simulation,  guarantees
+
+and computes each stage on first use.  Every stage is cached under a fingerprint of exactly the inputs it depends
+on, so a :meth:`Problem.with_` copy that changes only the specification reuses the symbolic model, and one that
+changes only the inflation radius reuses everything but the guarantees.  Copies share one cache.
+
+The pipeline knows no case study by name; :func:`stochabs_nb.studies.cases.problem` turns a case into a
+:class:`Problem`.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field, fields, replace
+from types import MappingProxyType
+from typing import Any, Mapping, Optional
+
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["Problem", "StageCache", "fingerprint", "inflated_guarantees", "format_number",
+           "register_case_resolver", "resolve_case"]
+
+
+def _stages() -> SimpleNamespace:
+    """The stage functions (certify, design, abstract, synthesize, simulate) and the guarantees module.
+
+    Imported on first use, in this one place: ``import stochabs_nb`` loads :mod:`stochabs_nb.studies.cases`,
+    which registers its case resolver here, and must stay cheap (Numba, cvxpy and Spot load with the stages).
+    """
+    import stochabs_nb.guarantees as G
+    from stochabs_nb.abstraction import abstract
+    from stochabs_nb.analysis.certificates import certify
+    from stochabs_nb.analysis.design import design
+    from stochabs_nb.simulation import simulate
+    from stochabs_nb.synthesis import synthesize
+
+    return SimpleNamespace(G=G, abstract=abstract, certify=certify, design=design, simulate=simulate,
+                           synthesize=synthesize)
+
+
+# ------------------------------------------------------------------------------------------------ case registry
+_CASE_RESOLVERS: list = []
+
+
+def register_case_resolver(resolve) -> None:
+    """Register a function ``name -> case object`` for :func:`resolve_case` (the studies layer registers its own).
+
+    Parameters
+    ----------
+    resolve : callable
+        ``resolve(name)`` returns a case object or raises ``ValueError`` for a name it does not know.
+
+    Returns
+    -------
+    None
+    """
+    if resolve not in _CASE_RESOLVERS:
+        _CASE_RESOLVERS.append(resolve)
+
+
+def resolve_case(case):
+    """A case object from a case or its name, through the registered resolvers (the pipeline knows no name).
+
+    Parameters
+    ----------
+    case : object or str or None
+        A case object (returned as it is), ``None`` (returned), or a name.
+
+    Returns
+    -------
+    object or None
+        The case object.
+
+    Raises
+    ------
+    ValueError
+        When no resolver knows the name (the last resolver's message).
+    """
+    if case is None or not isinstance(case, str):
+        return case
+    err = ValueError(f"Unknown case {case!r}: no case resolver is registered.")
+    for resolve in reversed(_CASE_RESOLVERS):
+        try:
+            return resolve(case)
+        except ValueError as exc:
+            err = exc
+    raise err
+
+
+# ------------------------------------------------------------------------------------------------ fingerprints
+def _canon(x) -> bytes:
+    """A canonical byte serialisation of a stage input (arrays by dtype, shape and bytes; sets by their boxes)."""
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return repr((type(x).__name__, x)).encode()
+    if isinstance(x, np.ndarray):
+        a = np.ascontiguousarray(x)
+        return b"nd" + repr((a.dtype.str, a.shape)).encode() + a.tobytes()
+    if isinstance(x, np.generic):
+        return _canon(x.item())
+    fp = getattr(x, "fingerprint", None)
+    if callable(fp):  # systems and grids
+        return b"fp:" + str(fp()).encode()
+    if isinstance(x, Mapping):
+        return b"{" + b",".join(_canon(k) + b":" + _canon(x[k]) for k in sorted(x, key=str)) + b"}"
+    if isinstance(x, (list, tuple)):
+        return b"(" + b",".join(_canon(v) for v in x) + b")"
+    boxes = getattr(x, "boxes", None)
+    if boxes is not None:  # Box, BoxUnion
+        return b"set" + type(x).__name__.encode() + b"".join(_canon(np.asarray(b.lo)) + _canon(np.asarray(b.hi))
+                                                            for b in boxes)
+    points = getattr(x, "points", None)
+    if isinstance(points, np.ndarray):  # FiniteSet
+        return b"pts" + _canon(points)
+    # an object without a value fingerprint (e.g. a given Certificate): its identity; the cache keeps it alive
+    return b"id" + repr((type(x).__qualname__, id(x))).encode()
+
+
+def fingerprint(*parts) -> str:
+    """SHA-256 (hex, 24 digits) of a canonical serialisation of ``parts``.
+
+    Parameters
+    ----------
+    *parts
+        Numbers, strings, ``None``, NumPy arrays, mappings, sequences, sets (boxes, unions, finite sets) and
+        objects with a ``fingerprint()`` method (systems, grids); any other object counts by its identity.
+
+    Returns
+    -------
+    str
+        The fingerprint.
+    """
+    h = hashlib.sha256()
+    for p in parts:
+        c = _canon(p)
+        h.update(len(c).to_bytes(8, "little"))
+        h.update(c)
+    return h.hexdigest()[:24]
+
+
+class StageCache(dict):
+    """The cache a :class:`Problem` and its :meth:`~Problem.with_` copies share.
+
+    A ``dict`` from ``(stage, fingerprint)`` to the stage's result, which also counts how often each stage was
+    computed.
+
+    Attributes
+    ----------
+    computed : dict
+        ``{stage: number of times it was computed}`` (``"certificate"``, ``"design"``, ``"model"``,
+        ``"controller"``, ``"simulation"``, ``"guarantees"``).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.computed: dict = {}
+
+
+# ------------------------------------------------------------------------------------------------ formatting
+def format_number(x, digits: int = 4) -> str:
+    """A number for a read-out: ``—`` for ``None``, ``∞``, ``nan``, ``%g`` in ``[1e-3, 1e5)``, else ``%e``.
+
+    Parameters
+    ----------
+    x : float or None
+        The number.
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    str
+        The text.
+    """
+    if x is None:
+        return "—"
+    x = float(x)
+    if math.isinf(x):
+        return "∞"
+    if math.isnan(x):
+        return "nan"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        return f"{x:.{digits}g}"
+    return f"{x:.{digits - 1}e}"
+
+
+# ------------------------------------------------------------------------------------------------ guarantees
+def _atoms_line(spec, labels, r) -> str:
+    """"W inflated by r; A eroded by r (negated)" for the formula, or "" (never raises)."""
+    if not spec or not labels:
+        return ""
+    G = _stages().G
+    try:
+        return G.inflate_formula(spec, labels, r).describe()
+    except Exception:  # noqa: BLE001 - a read-out line, never a traceback
+        return ""
+
+
+def inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound", target=None,
+                        spec=None, labels=None) -> list:
+    """Probabilistic guarantees (Theorems `lemma2` and `lemma6`) of a formula inflated by one radius.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        The system.
+    cert : Certificate
+        Its certificate.
+    design_result : Design
+        A feasible design (its ``epsilon``, ``tau`` and moment order ``q`` are used).
+    radius : float
+        The inflation radius ``epsilon'``.
+    horizon : int
+        Number ``N`` of sampling steps for Theorem `lemma6`.
+    convention : {"sound", "paper"}
+        Which formulas.
+    target : float, optional
+        Wanted probability in ``(0, 1)``: each row then holds the smallest radius that guarantees it.
+    spec, labels : optional
+        The formula and its regions: the rows then say which atoms are inflated and which (negated) eroded.
+
+    Returns
+    -------
+    list of dict
+        One row per theorem: ``theorem`` (``"lemma2"``, ``"lemma6"``), ``what``, ``radius``, ``probability``
+        (``None`` when the theorem does not apply, the reason in ``note``), ``note``, ``min_radius``, ``atoms``,
+        ``conditional`` (and ``q`` for lemma2).
+    """
+    G = _stages().G
+    eps, r, N, tau = float(design_result.epsilon), float(radius), int(horizon), float(design_result.tau)
+    q = int(getattr(design_result, "q", 1) or 1)
+    q2 = 1 if convention == "paper" else q
+    atoms = _atoms_line(spec, labels, r)
+    cond_d = G.conditional_note(system)
+    rows = []
+    try:
+        p2 = G.lemma2_probability(eps, r, q, convention)
+        note2 = "; ".join(x for x in (f"Markov on E‖·‖^{q2}, each sampling instant", atoms, cond_d) if x)
+    except ValueError as exc:
+        p2, note2 = None, str(exc).splitlines()[0]
+    row2 = dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
+                note=note2, min_radius=None, q=q2, atoms=atoms, conditional=cond_d)
+    if target is not None and 0 < target < 1:
+        row2["min_radius"] = float(G.lemma2_min_inflation(eps, target, q, convention))
+    rows.append(row2)
+    res = None
+    cond6 = ""
+    try:
+        res = G.lemma6_from_objects(system, cert, design_result, r, N, convention=convention, region_name="D")
+        b = res["bound"]
+        p6 = float(b.probability)
+        cond6 = res.get("conditional", "")
+        note6 = "; ".join(x for x in (f"eq {b.regime}, α = {format_number(res['alpha'].value)}, abstraction "
+                                      f"precision {format_number(res['precision'])}", atoms, cond6) if x)
+    except ValueError as exc:
+        p6, note6 = None, str(exc).splitlines()[0]
+    row6 = dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
+                probability=p6, note=note6, min_radius=None, atoms=atoms, conditional=cond6)
+    if target is not None and 0 < target < 1:
+        try:
+            if res is None:  # r below the abstraction's precision: the inverse query does not depend on r
+                res = G.lemma6_from_objects(system, cert, design_result, 1e3 * (1.0 + r + eps), N,
+                                            convention=convention)
+            row6["min_radius"] = float(G.lemma6_min_inflation(target, res["precision"], res["alpha"].value,
+                                                              res["kappa"], res["alpha_lo"], res["q"], N, tau))
+        except ValueError:
+            pass
+    rows.append(row6)
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------ the problem
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A control problem: system, quantisation parameters and specification, with cached pipeline stages.
+
+    Two ways to fix the grid: with ``epsilon`` the design (:func:`stochabs_nb.analysis.design.design`) chooses
+    ``eta`` (the largest admissible one unless ``eta`` is given) and the model is built on the design's grid;
+    without ``epsilon`` the model is built on the given ``(tau, eta, mu)`` directly (no design, no guarantees).
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        The system.
+    tau : float
+        Sampling time.
+    epsilon : float, optional
+        Precision of the approximate bisimulation (needed by :meth:`design` and :meth:`guarantees`).
+    eta : float, optional
+        State quantisation (``None`` with ``epsilon``: the largest admissible one).
+    mu : float, optional
+        Input quantisation (``U_q = [U]_mu``; default 0 for the design, the model's default for the abstraction).
+    q : int, optional
+        Moment order of the certificate (default: the given certificate's, else 2).
+    theorem, convention, h_method, norm, finite_inputs
+        As :func:`stochabs_nb.analysis.design.design` (defaults ``"auto"``, ``"sound"``, ``None``, ``"inf"``,
+        ``None``).
+    cert : Certificate, optional
+        A certificate to use instead of certifying (``certify_kwargs`` are then ignored).
+    certify_kwargs : mapping, optional
+        Keywords of :func:`stochabs_nb.analysis.certificates.certify`.
+    successors : {"nearest", "all"}
+        Successor mode of the abstraction.
+    abstract_kwargs : mapping, optional
+        Further keywords of :func:`stochabs_nb.abstraction.abstract` (``rtol``, ``memory_budget``,
+        ``chunk_size``, ...); ``progress`` is not part of the fingerprint.
+    spec : str, optional
+        LTL formula (Spot syntax) over the names of ``labels``.
+    labels : mapping, optional
+        Proposition name -> region.
+    semantics : str, optional
+        Synthesis semantics (default: the model's successor mode).
+    x0 : array_like, optional
+        Initial state of the closed-loop simulation.
+    inflation : float, optional
+        Inflation radius of the guarantees (default ``2 * epsilon``).
+    horizon : int
+        Sampling steps ``N`` of Theorem `lemma6` and default simulation horizon.
+    target : float, optional
+        Wanted probability of the guarantees' inverse query.
+    cache : StageCache, optional
+        The cache (shared by :meth:`with_` copies; a new one by default).
+    """
+
+    system: Any
+    tau: Optional[float] = None
+    epsilon: Optional[float] = None
+    eta: Optional[float] = None
+    mu: Optional[float] = None
+    q: Optional[int] = None
+    theorem: str = "auto"
+    convention: str = "sound"
+    h_method: Optional[str] = None
+    norm: str = "inf"
+    finite_inputs: Optional[bool] = None
+    cert: Any = None
+    certify_kwargs: Optional[Mapping] = None
+    successors: str = "nearest"
+    abstract_kwargs: Optional[Mapping] = None
+    spec: Optional[str] = None
+    labels: Optional[Mapping] = None
+    semantics: Optional[str] = None
+    x0: Any = None
+    inflation: Optional[float] = None
+    horizon: int = 10
+    target: Optional[float] = None
+    cache: StageCache = field(default_factory=StageCache, compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.system is None:
+            raise ValueError("Problem needs a system.")
+        if self.tau is None:
+            raise ValueError("Problem needs a sampling time tau.")
+        for name in ("certify_kwargs", "abstract_kwargs"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name) or {})))
+        if self.labels is not None:
+            object.__setattr__(self, "labels", MappingProxyType(dict(self.labels)))
+        if self.x0 is not None:
+            x0 = np.array(self.x0, dtype=float)
+            x0.setflags(write=False)
+            object.__setattr__(self, "x0", x0)
+
+    # -- copies
+    def with_(self, **changes) -> "Problem":
+        """A copy with some inputs replaced, sharing this problem's cache.
+
+        Parameters
+        ----------
+        **changes
+            Field names of :class:`Problem` and their new values.
+
+        Returns
+        -------
+        Problem
+            The new problem (stages whose inputs did not change come from the shared cache).
+        """
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ValueError(f"Problem has no field(s) {', '.join(sorted(unknown))}.")
+        changes.setdefault("cache", self.cache)
+        return replace(self, **changes)
+
+    # -- the cache
+    def _cached(self, stage: str, key: str, compute):
+        k = (stage, key)
+        if k not in self.cache:
+            self.cache[k] = compute()
+            self.cache.computed[stage] = self.cache.computed.get(stage, 0) + 1
+        return self.cache[k]
+
+    @property
+    def q_order(self) -> int:
+        """The moment order used: ``q``, else the given certificate's, else 2."""
+        if self.q is not None:
+            return int(self.q)
+        return int(self.cert.q) if self.cert is not None else 2
+
+    # -- fingerprints of each stage's inputs
+    def _key_certificate(self) -> str:
+        if self.cert is not None:
+            return fingerprint("given", self.cert, self.q_order)
+        return fingerprint("certify", self.system, self.q_order, dict(self.certify_kwargs))
+
+    def _key_design(self) -> str:
+        return fingerprint(self._key_certificate(), self.system, self.tau, self.epsilon, self._design_mu(),
+                           self.theorem, self.h_method, self.convention, self.finite_inputs, self.eta, self.norm,
+                           self.successors)
+
+    def _grid(self) -> tuple:
+        """``(tau, eta, mu)`` of the symbolic model."""
+        if self.epsilon is None:
+            if self.eta is None:
+                raise ValueError("Problem: give epsilon (a design chooses eta) or eta (the grid) to build a model.")
+            return float(self.tau), float(self.eta), self.mu
+        d = self.design()
+        if not d.feasible:
+            raise ValueError(f"The design is infeasible; nothing to build. {d.message}")
+        return float(d.tau), float(d.eta), (d.mu if self.mu is None else self.mu)
+
+    def _key_model(self) -> str:
+        tau, eta, mu = self._grid()
+        kw = {k: v for k, v in self.abstract_kwargs.items() if k != "progress"}
+        return fingerprint(self.system, tau, eta, mu, self.successors, kw)
+
+    def _key_controller(self) -> str:
+        return fingerprint(self._key_model(), self.spec, dict(self.labels or {}), self.semantics)
+
+    def _design_mu(self) -> float:
+        return 0.0 if self.mu is None else float(self.mu)
+
+    # -- the stages
+    def certificate(self):
+        """The certificate of delta-ISS-M_q (the given one, or :func:`~stochabs_nb.analysis.certificates.certify`).
+
+        Returns
+        -------
+        Certificate
+            Cached by system, ``q`` and ``certify_kwargs``.
+        """
+        if self.cert is not None:
+            return self._cached("certificate", self._key_certificate(), lambda: self.cert)
+        return self._cached("certificate", self._key_certificate(),
+                            lambda: _stages().certify(self.system, self.q_order, **self.certify_kwargs))
+
+    def design(self):
+        """The admissible quantisation (:func:`stochabs_nb.analysis.design.design`).
+
+        Returns
+        -------
+        Design
+            Cached by certificate, system, ``tau, epsilon, mu, theorem, h_method, convention, finite_inputs, eta,
+            norm, successors``.
+
+        Raises
+        ------
+        ValueError
+            Without ``epsilon``, or as :func:`~stochabs_nb.analysis.design.design` for a setting it rejects.
+        """
+        if self.epsilon is None:
+            raise ValueError("Problem: the design needs a precision epsilon.")
+        return self._cached("design", self._key_design(), lambda: _stages().design(
+            self.system, self.certificate(), self.tau, self.epsilon, mu=self._design_mu(), theorem=self.theorem,
+            h_method=self.h_method, convention=self.convention, finite_inputs=self.finite_inputs, eta=self.eta,
+            norm=self.norm, successors=self.successors))
+
+    def model(self):
+        """The symbolic model ``S_q(Sigma)`` (:func:`stochabs_nb.abstraction.abstract`).
+
+        Returns
+        -------
+        SymbolicModel
+            Cached by system, ``(tau, eta, mu)`` of the grid, ``successors`` and ``abstract_kwargs``: a change of
+            the specification, the labels, the inflation or the horizon does not rebuild it.
+        """
+        tau, eta, mu = self._grid()
+        return self._cached("model", self._key_model(), lambda: _stages().abstract(
+            self.system, tau, eta, mu, successors=self.successors, **self.abstract_kwargs))
+
+    def controller(self):
+        """The controller enforcing ``spec`` (:func:`stochabs_nb.synthesis.synthesize`).
+
+        Returns
+        -------
+        Controller
+            Cached by the model's fingerprint, ``spec``, ``labels`` and ``semantics``.
+        """
+        if not self.spec:
+            raise ValueError("Problem: no specification given (spec= and labels=).")
+        kw = {} if self.semantics is None else {"semantics": self.semantics}
+        return self._cached("controller", self._key_controller(), lambda: _stages().synthesize(
+            self.model(), self.spec, dict(self.labels or {}), system=self.system, **kw))
+
+    def simulate(self, n_paths: int = 20, horizon: Optional[int] = None, *, x0=None, seed: Optional[int] = 0,
+                 refinement: str = "abstract-run", **kwargs):
+        """Closed-loop realisations under the controller (:func:`stochabs_nb.simulation.simulate`).
+
+        Parameters
+        ----------
+        n_paths : int
+            Number of realisations.
+        horizon : int, optional
+            Sampling steps (default: the problem's ``horizon``).
+        x0 : array_like, optional
+            Initial state (default: the problem's ``x0``).
+        seed : int, optional
+            Seed of the noise.
+        refinement : str
+            How the symbolic controller is refined.
+        **kwargs
+            Further keywords of :func:`~stochabs_nb.simulation.simulate`.
+
+        Returns
+        -------
+        Simulation
+            Cached by the controller's fingerprint and these arguments.
+        """
+        x0 = self.x0 if x0 is None else np.asarray(x0, dtype=float)
+        if x0 is None:
+            raise ValueError("Problem: the simulation needs an initial state x0.")
+        horizon = int(self.horizon if horizon is None else horizon)
+        key = fingerprint(self._key_controller(), np.asarray(x0, float), int(n_paths), horizon, seed, refinement,
+                          kwargs)
+        return self._cached("simulation", key, lambda: _stages().simulate(
+            self.system, self.controller(), np.asarray(x0, float), int(n_paths), horizon, refinement=refinement,
+            seed=seed, **kwargs))
+
+    def guarantees(self, inflation: Optional[float] = None) -> list:
+        """Probabilistic guarantees of the formula inflated by ``inflation`` (:func:`inflated_guarantees`).
+
+        Parameters
+        ----------
+        inflation : float, optional
+            Radius ``epsilon'`` (default: the problem's ``inflation``, else ``2 * epsilon``).
+
+        Returns
+        -------
+        list of dict
+            The rows of :func:`inflated_guarantees` for the design; cached by the design's fingerprint, the
+            radius, ``horizon``, ``convention``, ``target``, ``spec`` and ``labels``.
+        """
+        d = self.design()
+        r = inflation if inflation is not None else self.inflation
+        r = float(r) if r is not None else 2.0 * float(d.epsilon)
+        key = fingerprint(self._key_design(), r, int(self.horizon), self.convention, self.target, self.spec,
+                          dict(self.labels or {}))
+        return self._cached("guarantees", key, lambda: inflated_guarantees(
+            self.system, self.certificate(), d, r, self.horizon, convention=self.convention, target=self.target,
+            spec=self.spec, labels=self.labels))
