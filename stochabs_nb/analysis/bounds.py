@@ -40,9 +40,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.integrate import simpson, cumulative_trapezoid
+from scipy.integrate import cumulative_trapezoid, simpson
+from scipy.optimize import root
 
-from stochabs_nb.analysis.certificates import Certificate, check_convention, _psqrt, _vertex_max_quadratic
+from stochabs_nb.analysis.lyapunov import Certificate, psqrt, vertex_max_quadratic
+from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System, inf_norm
 
@@ -265,7 +267,7 @@ def _xi_moment_bound(system, cert, s, kh):
     lmin, lmax = cert.lambda_min, cert.lambda_max
     X = _sup_norm(system.D, "inf")
     Umax = _sup_norm(system.U, "inf")
-    sP = inf_norm(_psqrt(cert.P))
+    sP = inf_norm(psqrt(cert.P))
     kt = cert.q * kh / 2.0
     inp = 4.0 * n * sP ** 2 * system.L_u ** 2 * Umax ** 2 / kh ** 2
     return (n * lmax * X ** 2 * np.exp(-kt * s / 2) + inp) / lmin
@@ -276,7 +278,7 @@ def _lem_moment_est(system, cert, tau, convention):
     q = cert.q
     P = cert.P
     lmin, lmax = cert.lambda_min, cert.lambda_max
-    sP = inf_norm(_psqrt(P))
+    sP = inf_norm(psqrt(P))
     Z = system.Z
     X = _sup_norm(system.D, "inf")
     Umax = _sup_norm(system.U, "inf")
@@ -299,7 +301,7 @@ def _lemma3(system, cert, tau, convention):
     n, p = system.n, system.p
     q = cert.q
     H = (2.0 if cert.V_scale == "unscaled" else 1.0) * cert.P  # Hessian d_xx V of the quadratic V
-    sH2 = inf_norm(_psqrt(H)) ** 2
+    sH2 = inf_norm(psqrt(H)) ** 2
     Z = system.Z
     X = _sup_norm(system.D, "inf")
     Umax = _sup_norm(system.U, "inf")
@@ -348,8 +350,6 @@ def _approx_equilibrium(system, u):
     The point is kept whatever the solver's ``success`` flag says: the bound uses its residual ``f(c, u)``, so any
     point of D gives a valid bound (a poor one is simply not the minimum).
     """
-    from scipy.optimize import root
-
     for guess in (np.asarray(_boxes(system.D)[0].center, float), np.zeros(system.n)):
         try:
             sol = root(lambda x: system.f(x, u), guess, jac=lambda x: system.jacobian(x, u), tol=1e-14)
@@ -490,7 +490,7 @@ def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     k0 = _noise_free_rate(system, cert, convention, kh)
     if k0 <= 0:
         raise ValueError(f"method='contraction': the noise-free contraction rate for this P is {k0:g} <= 0.")
-    sqrt_vm = math.sqrt(_vertex_max_quadratic(P))
+    sqrt_vm = math.sqrt(vertex_max_quadratic(P))
     groups, gnotes = _groups(system, P, inputs, sqrt_vm)
     if not any(len(g[1]) for g in groups):
         raise ValueError("method='contraction' found no reference point in D (not even a box centre): give D as "
@@ -601,9 +601,11 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
     uses_inputs = method in ("contraction", "exact_linear")
     key = ("h", system.fingerprint(), tau, method, convention, norm, weight or "inf-norm",
            None if inputs is None or not uses_inputs else inputs.tobytes())
-    cached = cert._cache.get(key)
-    if cached is not None:
-        return cached
+    return cert.memo(key, lambda: _compute(system, cert, tau, method, convention, norm, inputs, weight))
+
+
+def _compute(system, cert, tau, method, convention, norm, inputs, weight) -> MomentBound:
+    """The bound of :func:`moment_bound` for validated arguments (not memoised)."""
     if method == "corollary1":
         v, notes = _corollary1(system, cert, tau, convention, norm, linearize=(convention == "paper"))
         eq = "up_bound3"
@@ -621,5 +623,4 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
         eq = "contraction (docs/sound_moment_bounds.md)"
     out = MomentBound(value=float(v), method=method, convention=convention, tau=tau, equation=eq, notes=tuple(notes),
                       weight="P" if weight == "P" else "inf-norm")
-    cert._cache[key] = out
     return out

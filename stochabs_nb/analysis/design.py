@@ -42,9 +42,12 @@ from typing import Optional
 
 import numpy as np
 
-from stochabs_nb.analysis.bounds import moment_bound, default_method
-from stochabs_nb.analysis.certificates import Certificate, check_convention
-from stochabs_nb.sets.grid import count_points, GRID_TOL, index_dtype
+from stochabs_nb.analysis.lyapunov import Certificate
+from stochabs_nb.analysis.theorems import (RULES, THEOREMS, RuleContext, check_rule, default_finite_inputs,
+                                           epsilon_lower_bound, h_term, noise_free_precision, rule_lower_bound,
+                                           weighted_constants)
+from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.sets.grid import GRID_TOL, count_points, index_dtype
 from stochabs_nb.sets.boxes import FiniteSet, as_set
 from stochabs_nb.systems.system import System
 
@@ -52,10 +55,6 @@ __all__ = ["design", "Design", "Condition", "epsilon_lower_bound", "noise_free_p
            "SUCCESSORS", "abstraction_memory", "integration_error_allowance", "covering_radius",
            "largest_eta_with_cover", "weighted_constants"]
 
-#: the theorem choices of :func:`design` (``"auto"`` picks among the others)
-THEOREMS = ("lyapunov", "beta", "weighted", "auto")
-#: the rules ``"auto"`` evaluates
-RULES = ("lyapunov", "beta", "weighted")
 #: successor modes of the abstraction (:func:`stochabs_nb.abstraction.abstract`)
 SUCCESSORS = ("nearest", "all")
 
@@ -338,59 +337,12 @@ def _validate(system: System, tau, epsilon, mu, theorem, convention, eta):
     return tau, epsilon, mu, convention, eta
 
 
-def _h_term(h: float, q: int, convention: str) -> float:
-    return h ** (1.0 / q) if convention == "paper" else math.sqrt(h)
-
-
 def _n_inputs(system: System, mu: float) -> int:
     if isinstance(system.U, FiniteSet):
         return len(system.U)
     if mu <= 0:
         return 0
     return count_points(system.U, mu)
-
-
-def _finite_inputs(system: System, mu: float):
-    """``U_q`` when it is finite and known (FiniteSet U, or [U]_mu with mu > 0), else None."""
-    if isinstance(system.U, FiniteSet):
-        return system.U.points
-    if mu and mu > 0:
-        return system.input_grid(mu)
-    return None
-
-
-def _default_finite_inputs(system: System, cert: Certificate, finite_inputs: Optional[bool]) -> bool:
-    """Item: the default follows the input set (FiniteSet: finite, box: not), or the certificate's explicit choice.
-
-    :func:`~stochabs_nb.certificates.certify` records ``finite_inputs`` (its own default again follows the input
-    set), so a certificate made with ``finite_inputs=True`` for a box U (the case studies, Remark `remark5`)
-    carries that choice into the design.
-    """
-    if finite_inputs is not None:
-        return bool(finite_inputs)
-    return bool(isinstance(system.U, FiniteSet) or cert.finite_inputs_default)
-
-
-def _eps_lb(theorem, k, m, tau, q):
-    if theorem == "lyapunov":
-        return (k.gamma_hat * m / (k.alpha_lo * (1 - math.exp(-k.kappa * tau)))) ** (1.0 / q)
-    c = (k.beta_coef * math.exp(-k.kappa * tau)) ** (1.0 / q)
-    return m / (1 - c) if c < 1 else math.inf
-
-
-def weighted_constants(cert: Certificate) -> dict:
-    """Constants of the P-weighted L2 rule for a certificate.
-
-    Returns
-    -------
-    dict
-        ``vmax = max_{s in {-1,1}^n} s^T P s`` (so ``||d||_P <= sqrt(vmax) ||d||_inf``) and
-        ``c_inf = sqrt(max_i (P^{-1})_{ii})`` (so ``||d||_inf <= c_inf ||d||_P``; ``c_inf <= 1/sqrt(lambda_min(P))``).
-    """
-    from stochabs_nb.analysis.certificates import _vertex_max_quadratic
-
-    Pinv = np.linalg.inv(cert.P)
-    return {"vmax": float(_vertex_max_quadratic(cert.P)), "c_inf": float(math.sqrt(np.max(np.diag(Pinv))))}
 
 
 def _enclosure_scope(system: System) -> str:
@@ -419,83 +371,6 @@ def _inputs_covered(system: System, finite_inputs: bool, mu: float) -> str:
     return f"for every input in U (input quantisation mu = {mu:g} in the conditions)"
 
 
-#: moment-bound methods with a P-weighted form (``moment_bound(..., weight="P")``)
-_WEIGHT_METHODS = ("exact_linear", "contraction")
-
-
-class _Ctx:
-    """What every rule shares for one call: constants, inputs, h (computed once)."""
-
-    def __init__(self, system, cert, tau, mu, convention, finite_inputs, h_method, norm, h):
-        self.system, self.cert, self.tau, self.mu, self.convention = system, cert, tau, mu, convention
-        self.finite_inputs = finite_inputs
-        self.q = cert.q
-        self.k = cert.constants(convention, finite_inputs)
-        self.mu_cond = 0.0 if finite_inputs else mu
-        self.inputs = _finite_inputs(system, mu) if finite_inputs else None
-        self.norm = norm
-        if h is None:
-            self.method = h_method or default_method(system, convention)
-            hb = moment_bound(system, cert, tau, self.method, convention, norm=norm, inputs=self.inputs)
-            self.hval, self.hnotes = float(hb.value), tuple(hb.notes)
-        else:
-            self.method, self.hval, self.hnotes = "given", float(h), ("h given by the caller",)
-        self._hP = None
-
-    def h_P(self):
-        """``(h_P, method, notes)``: bound on ``E (xi - xibar)^T P (xi - xibar)`` over D x U_q."""
-        if self._hP is None:
-            if self.method == "given":
-                v = weighted_constants(self.cert)["vmax"] * self.hval
-                self._hP = (v, "given", (f"h_P = vmax * h = {v:.4g} from the given h (d^T P d <= vmax ||d||_inf^2)",))
-            else:
-                hb = None
-                if self.method in _WEIGHT_METHODS:
-                    try:
-                        hb = moment_bound(self.system, self.cert, self.tau, self.method, self.convention,
-                                          norm=self.norm, inputs=self.inputs, weight="P")
-                    except TypeError:  # a moment_bound without the weight keyword
-                        hb = None
-                if hb is not None:
-                    self._hP = (float(hb.value), self.method, tuple(hb.notes))
-                else:  # the always-valid vmax * h (d^T P d <= vmax ||d||_inf^2)
-                    v = weighted_constants(self.cert)["vmax"] * self.hval
-                    self._hP = (v, self.method, (f"h_P = vmax * h = {v:.4g} ({self.method} has no P-weighted "
-                                                 "bound; d^T P d <= vmax ||d||_inf^2)",))
-        return self._hP
-
-
-def _check_rule(rule: str, ctx: _Ctx) -> None:
-    """Raise ValueError (saying which rules do apply) where ``rule`` does not apply."""
-    if rule == "lyapunov" and ctx.convention == "sound" and ctx.q == 2:
-        raise ValueError(
-            "Theorem main_theorem (theorem='lyapunov') with q = 2 is refused in the sound convention: its gamma_hat "
-            "is a Lipschitz constant of V = c (x-x')^T P (x-x') valid only for points of D, but the proof applies it "
-            "to V(xi(tau), .) with xi(tau) random and not confined to D (a counterexample is in "
-            "docs/sound_theorems.md). Use theorem='beta' (Theorem main_theorem2), theorem='weighted' (the P-weighted "
-            "L2 rule) or theorem='auto' (the best of the rules that apply); convention='paper' evaluates the theorem "
-            "as printed.")
-    if rule == "weighted":
-        if ctx.convention != "sound":
-            raise ValueError("theorem='weighted' (the P-weighted L2 rule) is a sound rule of this toolkit, not a "
-                             "theorem of the paper: use convention='sound', or theorem='lyapunov'/'beta' with "
-                             "convention='paper'.")
-        if not ctx.finite_inputs:
-            raise ValueError("theorem='weighted' needs the concrete inputs restricted to U_q (finite_inputs=True or a "
-                             "FiniteSet U; Remark remark5): with continuous inputs (mu > 0 in the conditions) use "
-                             "theorem='beta'" + (" or theorem='lyapunov'" if ctx.q == 1 else "") + ".")
-
-
-def _lower_bound(rule: str, ctx: _Ctx) -> float:
-    _check_rule(rule, ctx)
-    if rule == "weighted":
-        hP = ctx.h_P()[0]
-        wc = weighted_constants(ctx.cert)
-        ek = math.exp(-ctx.cert.kappa_hat * ctx.tau / 2.0)
-        return wc["c_inf"] * math.sqrt(hP) / (1.0 - ek)
-    return _eps_lb(rule, ctx.k, _h_term(ctx.hval, ctx.q, ctx.convention), ctx.tau, ctx.q)
-
-
 def _scope_text(system: System) -> str:
     if _enclosure_scope(system) == "D":
         return " The claim holds for paths that stay in D (the Jacobian enclosure is valid on D only)."
@@ -503,63 +378,6 @@ def _scope_text(system: System) -> str:
 
 
 # ------------------------------------------------------------------------------------------------ public API
-def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: str = "lyapunov",
-                        h_method: Optional[str] = None, convention: str = "sound",
-                        finite_inputs: Optional[bool] = None, mu: float = 0.0, norm: str = "inf") -> float:
-    """Infimum of the admissible precision at ``tau`` (eta, mu -> 0).
-
-    Theorem `main_theorem`: eq `lower_bound`, ``(alpha_lo^{-1}(gamma_hat(h^{1/q}) / (1 - e^{-kappa tau})))^{1/q}``.
-    Theorem `main_theorem2`: the solution of ``epsilon - beta(epsilon^q, tau)^{1/q} = h^{1/q}``, i.e.
-    ``h^{1/q} / (1 - (beta_coef e^{-kappa tau})^{1/q})``; ``inf`` when ``beta_coef e^{-kappa tau} >= 1``
-    (tau too small: needs ``tau > ln(beta_coef) / kappa``).  Sound convention: ``sqrt(h)`` in place of ``h^{1/q}``.
-    The weighted rule: ``c_inf sqrt(h_P) / (1 - e^{-kappa_hat tau / 2})``.  ``"auto"``: the smallest of the rules
-    that apply.
-
-    Parameters
-    ----------
-    system : System
-    cert : Certificate
-    tau : float
-        Sampling time (> 0).
-    theorem : {"lyapunov", "beta", "weighted", "auto"}
-    h_method : str, optional
-        Moment-bound method (default per convention).
-    convention : {"sound", "paper"}
-    finite_inputs : bool, optional
-        Default: a FiniteSet U, or the certificate's explicit choice (see :func:`design`).
-    mu : float
-        Input quantisation ``U_q = [U]_mu`` the moment bound is computed for (finite inputs).
-    norm : {"inf", "2"}
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        Unknown theorem or convention, tau <= 0, or a rule that does not apply (the message says which does).
-    """
-    convention = check_convention(convention)
-    if theorem not in THEOREMS:
-        raise ValueError(f"theorem must be one of {', '.join(THEOREMS)}, got {theorem!r}.")
-    tau = float(tau)
-    if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
-    cert.require_valid(convention)
-    finite_inputs = _default_finite_inputs(system, cert, finite_inputs)
-    ctx = _Ctx(system, cert, tau, float(mu or 0.0), convention, finite_inputs, h_method, norm, None)
-    if theorem != "auto":
-        return _lower_bound(theorem, ctx)
-    vals = []
-    for r in RULES:
-        try:
-            vals.append(_lower_bound(r, ctx))
-        except ValueError:
-            continue
-    return min(vals) if vals else math.inf
-
-
 def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: float = 0.0,
            theorem: str = "lyapunov", h_method: Optional[str] = None, convention: str = "sound",
            finite_inputs: Optional[bool] = None, eta: Optional[float] = None, *, norm: str = "inf",
@@ -626,19 +444,19 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
         if not np.isfinite(integration_error) or integration_error < 0:
             raise ValueError(f"integration_error must be a bound >= 0, got {integration_error}.")
     cert.require_valid(convention)
-    finite_inputs = _default_finite_inputs(system, cert, finite_inputs)
+    finite_inputs = default_finite_inputs(system, cert, finite_inputs)
     if not finite_inputs and mu <= 0 and not isinstance(system.U, FiniteSet):
         raise ValueError("With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu "
                          "(or finite_inputs=True if the controller only uses U_q, Remark remark5).")
     if theorem != "auto":
-        ctx = _Ctx(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
-        _check_rule(theorem, ctx)
+        ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+        check_rule(theorem, ctx)
         return _design_rule(theorem, ctx, epsilon, eta_given, successors, integration_error)
-    ctx = _Ctx(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+    ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
     results, skipped = [], []
     for r in RULES:
         try:
-            _check_rule(r, ctx)
+            check_rule(r, ctx)
         except ValueError as exc:
             skipped.append((r, str(exc)))
             continue
@@ -661,7 +479,7 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
     return dataclasses.replace(best, binding=f"{best.theorem}: {best.binding}", message=msg, candidates=cands)
 
 
-def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: str, integration_error) -> Design:
+def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, successors: str, integration_error) -> Design:
     system, cert, k, q, tau, convention = ctx.system, ctx.cert, ctx.k, ctx.q, ctx.tau, ctx.convention
     sound = convention == "sound"
     mu, mu_cond = ctx.mu, ctx.mu_cond
@@ -671,7 +489,7 @@ def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: st
     hP = None
     spanD = system.D.span
     eq = epsilon ** q
-    eps_lb = _lower_bound(rule, ctx)
+    eps_lb = rule_lower_bound(rule, ctx)
 
     # transition radius eta_eff(eta) and initial radius cover(eta)
     frac = integration_error_allowance(system, 1.0)
@@ -709,7 +527,7 @@ def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: st
         def cover(e):
             return covering_radius(system.D, min(e, spanD)) if e > 0 else 0.0
 
-    m = _h_term(hval, q, convention)
+    m = h_term(hval, q, convention)
     if rule == "lyapunov":
         a, A_, g, kap = k.alpha_lo, k.alpha_hi, k.gamma_hat, k.kappa
         ekt = math.exp(-kap * tau)
@@ -851,68 +669,3 @@ def _design_rule(rule: str, ctx: _Ctx, epsilon: float, eta_given, successors: st
                   successors=successors, integration_error=float(ei), eta_eff=float(ee), cover=float(cv),
                   certified=certified, inputs_covered=covered, scope=scope,
                   h_P=None if hP is None else float(hP))
-
-
-def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 0.0, theorem: str = "beta",
-                         convention: str = "sound", finite_inputs: Optional[bool] = None) -> float:
-    """Smallest epsilon of the noise-free Corollaries for the quantisation ``(tau, eta, mu)``.
-
-    ``theorem="beta"``: Corollary `theorem10`, eq `bisim_cond200`: ``beta(eps, tau) + gamma(mu) + eta <= eps``.
-    ``theorem="lyapunov"``: Corollary `theorem1`, eqs `bisim_cond10`, `bisim_cond0`.
-
-    ``theorem="weighted"`` (sound, mu = 0): the P-weighted rule with ``h = 0`` and transition and initial radius
-    eta: ``c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau/2})`` (docs/sound_theorems.md).
-
-    These are the precisions the paper quotes for Theorems `lemma5`/`lemma6` (pendulum 0.005, DC motor
-    0.08).  Paper convention: the certificate's beta and alphas used as they are, in first-moment
-    form (the pendulum reuses ``beta = 3 r e^{-kappa s}`` of its q = 2 certificate).  Sound convention:
-    the noise-free delta-ISS bound in the norm itself: ``||d(t)|| <= (beta_coef e^{-kappa t})^{1/q} ||d0||``
-    (and ``alpha`` functions of ``||.||^q``).
-
-    Parameters
-    ----------
-    cert : Certificate
-    tau, eta : float
-        Sampling time and state quantisation (> 0).
-    mu : float
-        Input quantisation in the conditions (0 with finite inputs).
-    theorem : {"beta", "lyapunov", "weighted"}
-    convention : {"sound", "paper"}
-    finite_inputs : bool, optional
-        Default: the certificate's choice.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        An unknown theorem or convention; ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds
-        on D only: use "beta" or "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
-    """
-    convention = check_convention(convention)
-    if theorem not in RULES:
-        raise ValueError(f"theorem must be 'beta', 'lyapunov' or 'weighted', got {theorem!r}.")
-    cert.require_valid(convention)
-    if theorem == "lyapunov" and convention == "sound" and cert.q == 2:
-        raise ValueError("Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
-                         "gamma_hat holds for points of D only (docs/sound_theorems.md). Use theorem='beta' or "
-                         "theorem='weighted'.")
-    if theorem == "weighted":
-        if convention != "sound" or (mu and mu > 0):
-            raise ValueError("theorem='weighted' is a sound rule for equal inputs (mu = 0): use convention='sound' "
-                             "and mu = 0, or theorem='beta'.")
-        wc = weighted_constants(cert)
-        return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / (1 - math.exp(-cert.kappa_hat * tau / 2.0))
-    k = cert.constants(convention, finite_inputs)  # None: the certificate's choice (which follows its input set)
-    q = 1 if convention == "paper" else cert.q
-    ekt = math.exp(-k.kappa * tau)
-    if theorem == "beta":
-        G = float(k.gamma(mu, t=tau)) if mu > 0 else 0.0
-        c = (k.beta_coef * ekt) ** (1.0 / q)
-        return (eta + G ** (1.0 / q)) / (1 - c) if c < 1 else math.inf
-    R = k.input_term(mu, tau) if mu > 0 else 0.0
-    e1 = eta * (k.alpha_hi / k.alpha_lo) ** (1.0 / q)                        # bisim_cond10
-    e2 = ((k.gamma_hat * eta + R) / (k.alpha_lo * (1 - ekt))) ** (1.0 / q)   # bisim_cond0
-    return max(e1, e2)

@@ -1,0 +1,386 @@
+"""The quadratic incremental Lyapunov function of eq `V` and the constants it gives.
+
+``V(x, x') = c ((x - x')^T P (x - x'))^{q/2}`` with ``c = (1/q)^{q/2}`` (``V_scale="lemma"``) or ``c = 1``
+(``V_scale="unscaled"``).  :class:`Certificate` holds ``P`` and its verified rate ``kappa_hat`` (made by
+:func:`stochabs_nb.analysis.certificates.certify`); :meth:`Certificate.constants` derives the functions of
+Definition `delta_PISS_Lya` and Theorem `the_Lya` (:class:`LyapunovConstants`); :func:`generator_V` is the
+infinitesimal generator of V.  The small matrix helpers every analysis module shares (:func:`psqrt`,
+:func:`vertex_max_quadratic`, :func:`symmetric_part`) live here too.
+
+Layer: analysis (imports systems, sets and core only).
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Hashable, Optional
+
+import numpy as np
+
+from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.systems.system import System, inf_norm
+
+__all__ = ["Certificate", "LyapunovConstants", "CertificateError", "generator_V", "psqrt", "vertex_max_quadratic",
+           "symmetric_part"]
+
+
+class CertificateError(ValueError):
+    """The system could not be certified delta-ISS-M_q (or a certificate is used where it fails)."""
+
+
+def symmetric_part(P) -> np.ndarray:
+    """The symmetric part ``(P + P^T) / 2`` of a square matrix.
+
+    Parameters
+    ----------
+    P : (n, n) array_like
+
+    Returns
+    -------
+    (n, n) ndarray of float
+    """
+    P = np.asarray(P, dtype=float)
+    return 0.5 * (P + P.T)
+
+
+def vertex_max_quadratic(P: np.ndarray) -> float:
+    """``max_{s in {-1,1}^n} s^T P s``: the maximum of ``d^T P d`` over the unit inf-ball (convex, so at a vertex).
+
+    Parameters
+    ----------
+    P : (n, n) ndarray
+        A symmetric matrix.
+
+    Returns
+    -------
+    float
+        The maximum over the ``2^(n-1)`` sign vectors with first entry 1 (``s`` and ``-s`` give the same value).
+    """
+    n = P.shape[0]
+    best = -np.inf
+    for signs in itertools.product((-1.0, 1.0), repeat=n - 1):
+        s = np.array((1.0,) + signs)
+        best = max(best, float(s @ P @ s))
+    return best
+
+
+def psqrt(P: np.ndarray) -> np.ndarray:
+    """The symmetric positive semi-definite square root of a symmetric matrix (negative eigenvalues clipped to 0).
+
+    Parameters
+    ----------
+    P : (n, n) ndarray
+        A symmetric matrix.
+
+    Returns
+    -------
+    (n, n) ndarray
+        ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T``.
+    """
+    w, U = np.linalg.eigh(P)
+    return (U * np.sqrt(np.maximum(w, 0))) @ U.T
+
+
+@dataclass(frozen=True)
+class LyapunovConstants:
+    """Constants of a quadratic delta-ISS-M_q Lyapunov function (all K-infinity functions linear).
+
+    Attributes
+    ----------
+    alpha_lo, alpha_hi : float
+        ``alpha_lo(r) = alpha_lo * r <= V <= alpha_hi * r`` with ``r = ||x-x'||^q`` (Definition
+        `delta_PISS_Lya` (ii)).
+    kappa : float
+        Decay rate of condition (iii).
+    rho_coef, rho_power : float
+        ``rho(r) = rho_coef * r**rho_power``.
+    gamma_hat : float
+        Coefficient of the linear ``gamma_hat`` of eq `supplement` (valid on D).
+    beta_coef : float
+        ``beta(r, s) = beta_coef * r * exp(-kappa s)`` (Theorem `the_Lya`, tight form for linear alphas).
+    gamma_coef : float
+        ``gamma(r) = gamma_coef * rho(r)``: ``1/(e kappa alpha_lo)`` (paper) or ``1/(kappa alpha_lo)`` (sound, E1).
+    convention : str
+    notes : tuple of str
+    """
+
+    alpha_lo: float
+    alpha_hi: float
+    kappa: float
+    rho_coef: float
+    rho_power: float
+    gamma_hat: float
+    beta_coef: float
+    gamma_coef: float
+    convention: str
+    q: int
+    notes: tuple = ()
+
+    def rho(self, r):
+        return self.rho_coef * np.asarray(r, dtype=float) ** self.rho_power
+
+    def beta(self, r, s):
+        """``beta(r, s)`` of Theorem `the_Lya` (tight linear form, NOTES E4)."""
+        return self.beta_coef * np.asarray(r, dtype=float) * np.exp(-self.kappa * np.asarray(s, dtype=float))
+
+    def gamma(self, r, t: Optional[float] = None):
+        """``gamma(r)`` of Theorem `the_Lya`; sound convention with ``t`` gives the time-``t`` bound
+        ``rho(r) (1 - e^{-kappa t}) / (kappa alpha_lo)`` (comparison lemma, NOTES E1)."""
+        g = self.gamma_coef * self.rho(r)
+        if t is not None and self.convention == "sound":
+            g = g * (1.0 - math.exp(-self.kappa * t))
+        return g
+
+    def input_term(self, mu: float, tau: float) -> float:
+        """The input term of eq `bisim_cond`: ``rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1-e^{-kappa tau})/kappa``."""
+        r = float(self.rho(mu))
+        if self.convention == "paper":
+            return r / (math.e * self.kappa)
+        return r * (1.0 - math.exp(-self.kappa * tau)) / self.kappa
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """A quadratic delta-ISS-M_q certificate (eq `V`) for a system.
+
+    Attributes
+    ----------
+    q : int
+    P : (n, n) array
+    kappa_hat : float
+        Verified rate of LMI `LMI` / inequality `contraction` for ``P`` (largest for this ``P``).
+    V_scale : {"lemma", "unscaled"}
+    valid : bool
+        ``kappa_hat > 0``: the LMI holds (the sound convention refuses an invalid certificate).
+    source : str
+        ``"given"`` (P given) or ``"lmi"`` (found by the SDP).
+    claimed : dict
+        Published values taken as given in the paper convention (``kappa_hat``, ``kappa``, ``rho``).
+    rigorous_enclosure : bool
+        Whether the Jacobian enclosure is rigorous (always for linear systems).
+    n : int
+        State dimension.
+    L_u : float
+        Lipschitz constant of the drift in the input (enters ``rho``).
+    widths_D : (n,) array
+        Widths of D's bounding box (enter ``gamma_hat``).
+    system_fingerprint : str
+        :meth:`System.fingerprint` of the certified system.
+    is_linear : bool
+        Whether the certified system is linear.
+    finite_inputs_default : bool
+        The ``finite_inputs`` default of :meth:`constants` and of the design (Remark `remark5`).
+    sampled_check : dict
+        Sampled check of Definition `delta_PISS_Lya` (iii) on random pairs in D.
+    message : str
+        What the certification found worth saying (a failing P, a sampled enclosure).
+
+    Notes
+    -----
+    The certificate is frozen; quantities derived from it (its constants per convention, the moment bounds of
+    :func:`stochabs_nb.analysis.bounds.moment_bound`) are memoised on it through :meth:`memo`, in a private dict
+    created by ``__post_init__``.  The constructor's ``_cache`` argument (default: a fresh memo) seeds that dict;
+    :func:`dataclasses.replace` gives the new certificate a fresh memo unless ``_cache`` is passed.
+    """
+
+    q: int
+    P: np.ndarray
+    kappa_hat: float
+    V_scale: str
+    valid: bool
+    source: str
+    claimed: dict
+    rigorous_enclosure: bool
+    n: int
+    L_u: float
+    widths_D: np.ndarray
+    system_fingerprint: str
+    is_linear: bool
+    finite_inputs_default: bool
+    sampled_check: dict = field(default_factory=dict)
+    message: str = ""
+    _cache: dataclasses.InitVar[Optional[dict]] = None
+
+    def __post_init__(self, _cache: Optional[dict]) -> None:
+        object.__setattr__(self, "_memo", {} if _cache is None else _cache)
+
+    def memo(self, key: Hashable, compute: Callable[[], object]):
+        """The value memoised on this certificate under ``key``, computed by ``compute()`` the first time.
+
+        Parameters
+        ----------
+        key : hashable
+            Everything the value depends on besides the certificate itself (e.g. the system's fingerprint,
+            tau, the method and convention).
+        compute : callable
+            Called without arguments when ``key`` is not memoised yet; its result is stored unless it is None.
+
+        Returns
+        -------
+        object
+            The memoised (or freshly computed) value.
+        """
+        memo = self._memo
+        if key in memo:
+            return memo[key]
+        out = compute()
+        if out is not None:
+            memo[key] = out
+        return out
+
+    # -- basic matrix quantities --------------------------------------------------------------
+    @property
+    def kappa_tilde(self) -> float:
+        """``kappa_tilde = q kappa_hat / 2`` of eq `nonlinear ineq cond` (proof of Corollary `corollary`)."""
+        return self.q * self.kappa_hat / 2.0
+
+    @property
+    def scale(self) -> float:
+        return 1.0 if self.V_scale == "unscaled" else (1.0 / self.q) ** (self.q / 2.0)
+
+    @property
+    def lambda_min(self) -> float:
+        return float(np.linalg.eigvalsh(self.P)[0])
+
+    @property
+    def lambda_max(self) -> float:
+        return float(np.linalg.eigvalsh(self.P)[-1])
+
+    @property
+    def condition_number(self) -> float:
+        return self.lambda_max / self.lambda_min
+
+    @property
+    def sqrtP(self) -> np.ndarray:
+        return psqrt(self.P)
+
+    def V(self, x, xp) -> np.ndarray:
+        """``V(x, x')`` of eq `V` (vectorised over leading axes)."""
+        d = np.asarray(x, dtype=float) - np.asarray(xp, dtype=float)
+        W = np.einsum("...i,ij,...j->...", d, self.P, d)
+        return self.scale * W ** (self.q / 2.0)
+
+    # -- constants of Definition delta_PISS_Lya and Theorem the_Lya ---------------------------
+    def constants(self, convention: str = "sound", finite_inputs: Optional[bool] = None) -> LyapunovConstants:
+        """Functions alpha_lo, alpha_hi, kappa, rho, gamma_hat, beta, gamma in a convention.
+
+        Parameters
+        ----------
+        convention : {"sound", "paper"}
+            *paper*: Lemma `lem:lyapunov` as printed (``alpha_hi = c (n lambda_max)^{q/2}``,
+            ``kappa = kappa_hat/2``, ``rho(r) = c' n^{q/2} L_u^q ||sqrt P||^q r^q / kappa_tilde^{q-1}``),
+            ``gamma_hat`` of Section 5 (``lambda_max/sqrt(lambda_min)`` for q = 1, ``sup ||dV/dy||_inf`` over
+            D for q = 2), ``gamma = rho/(e kappa alpha_lo)``; published values in ``claimed`` are taken as
+            given (NOTES E5).
+            *sound*: the same with the corrections of NOTES: ``gamma_hat`` with the dual (l1) norm of
+            dV/dy (E3), ``gamma = rho/(kappa alpha_lo)`` (E1), ``alpha_hi`` the exact maximum of V over the
+            unit inf-ball (``max_{s in {-1,1}^n} s^T P s``), and, with a finite input set (Remark
+            `remark5`) and q = 2, ``kappa = kappa_hat`` (no Young split is needed when u = u', NOTES section 3).
+        finite_inputs : bool, optional
+            Whether only equal inputs matter (Remark `remark5`); default: as the certificate was made
+            (:func:`certify`'s ``finite_inputs``, whose own default is what the input set is: True for a
+            FiniteSet U, False for a box).
+        """
+        convention = check_convention(convention)
+        if finite_inputs is None:
+            finite_inputs = self.finite_inputs_default
+        return self.memo(("const", convention, bool(finite_inputs)),
+                         lambda: self._constants(convention, bool(finite_inputs)))
+
+    def _constants(self, convention: str, finite_inputs: bool) -> LyapunovConstants:
+        q, n, c, P = self.q, self.n, self.scale, self.P
+        lmin, lmax = self.lambda_min, self.lambda_max
+        notes = []
+        alpha_lo = c * lmin ** (q / 2.0)
+        kappa_hat = self.kappa_hat
+        if convention == "paper" and "kappa_hat" in self.claimed:
+            kappa_hat = float(self.claimed["kappa_hat"])
+            notes.append(f"kappa_hat = {kappa_hat:g} taken as published")
+        kappa_tilde = q * kappa_hat / 2.0
+        sqrtP_inf = inf_norm(self.sqrtP)
+        rho_coef = n ** (q / 2.0) * self.L_u ** q * sqrtP_inf ** q / kappa_tilde ** (q - 1) if kappa_tilde > 0 else math.inf
+        if self.V_scale == "unscaled":
+            rho_coef *= q ** (q / 2.0)  # V is q^{q/2} times the lemma's V
+        # gamma_hat (eq supplement), valid for x, y, z in D
+        w = np.asarray(self.widths_D, dtype=float)
+        Dverts = np.array(list(itertools.product(*[(-wi, wi) for wi in w])))
+        if convention == "paper":
+            alpha_hi = c * (n * lmax) ** (q / 2.0)
+            kappa = kappa_tilde / q
+            if q == 1:
+                gamma_hat = lmax / math.sqrt(lmin)
+            else:
+                gamma_hat = 2 * c * max(inf_norm(P @ d) for d in Dverts)
+            gamma_coef_fn = lambda k, a: 1.0 / (math.e * k * a)  # noqa: E731
+        else:
+            alpha_hi = c * vertex_max_quadratic(P) ** (q / 2.0)
+            kappa = kappa_hat if (finite_inputs and q == 2) else kappa_hat / 2.0
+            if finite_inputs and q == 2:
+                notes.append("kappa = kappa_hat: finite inputs, no Young split (NOTES section 3)")
+            if q == 1:
+                gamma_hat = c * math.sqrt(vertex_max_quadratic(P))
+            else:
+                gamma_hat = 2 * c * max(float(np.sum(np.abs(P @ d))) for d in Dverts)
+            gamma_coef_fn = lambda k, a: 1.0 / (k * a)  # noqa: E731
+        if convention == "paper" and "kappa" in self.claimed:
+            kappa = float(self.claimed["kappa"])
+            notes.append(f"kappa = {kappa:g} taken as published")
+        if convention == "paper" and "rho" in self.claimed:
+            rho_coef = float(self.claimed["rho"])
+            notes.append(f"rho(r) = {rho_coef:g} r taken as published")
+        rho_power = float(self.claimed.get("rho_power", q)) if convention == "paper" and "rho" in self.claimed else float(q)
+        beta_coef = alpha_hi / alpha_lo
+        gamma_coef = gamma_coef_fn(kappa, alpha_lo) if kappa > 0 else math.inf
+        out = LyapunovConstants(alpha_lo=alpha_lo, alpha_hi=alpha_hi, kappa=kappa, rho_coef=rho_coef,
+                                rho_power=rho_power, gamma_hat=gamma_hat, beta_coef=beta_coef, gamma_coef=gamma_coef,
+                                convention=convention, q=q, notes=tuple(notes))
+        return out
+
+    def require_valid(self, convention: str) -> None:
+        """Raise :class:`CertificateError` if the sound convention is asked of a failing certificate."""
+        if convention == "sound" and not self.valid:
+            raise CertificateError(
+                f"The certificate does not hold (best kappa_hat for this P is {self.kappa_hat:.4g} <= 0): "
+                "the sound convention cannot use it. Call certify(system, q) without P to search for a valid one, "
+                "or use convention='paper' to reproduce the published numbers with the claimed constants.")
+
+    def summary(self, convention: str = "sound") -> str:
+        k = self.constants(convention)
+        lines = [
+            f"Certificate (q={self.q}, V_scale={self.V_scale}, source={self.source}, valid={self.valid})",
+            f"  P = {np.array2string(self.P, precision=5)}",
+            f"  kappa_hat = {self.kappa_hat:.6g} (verified for this P), cond(P) = {self.condition_number:.3g}",
+            f"  [{convention}] alpha_lo = {k.alpha_lo:.6g}, alpha_hi = {k.alpha_hi:.6g}, kappa = {k.kappa:.6g}, "
+            f"gamma_hat = {k.gamma_hat:.6g}, beta = {k.beta_coef:.4g} r e^(-kappa s), "
+            f"rho = {k.rho_coef:.4g} r^{k.rho_power:g}",
+        ]
+        if self.sampled_check:
+            sc = self.sampled_check
+            lines.append(f"  sampled check of (iii): {sc['n_pairs']} pairs, max violation {sc['max_violation']:.3g} "
+                         f"({'passed' if sc['passed'] else 'FAILED'})")
+        if self.message:
+            lines.append("  " + self.message)
+        return "\n".join(lines)
+
+
+def generator_V(system: System, P: np.ndarray, q: int, scale: float, x, xp, u, up) -> np.ndarray:
+    """Infinitesimal generator ``L^{u,u'} V(x, x')`` of Definition `delta_PISS_Lya` (iii) for eq `V`.
+
+    With ``W = d^T P d`` and ``V = scale * W^{q/2}``:
+    ``L V = V'(W) (2 d^T P (f(x,u) - f(x',u')) + Tr(Ds^T P Ds)) + 2 V''(W) ||Ds^T P d||^2``,
+    ``Ds = sigma(x) - sigma(x')``.  Vectorised over the leading axis of ``x`` etc.
+    """
+    x, xp = np.atleast_2d(x), np.atleast_2d(xp)
+    u, up = np.atleast_2d(u), np.atleast_2d(up)
+    d = x - xp
+    df = system.drift_batch(x, u) - system.drift_batch(xp, up)
+    Ds = np.stack([system.sigma(a) - system.sigma(b) for a, b in zip(x, xp)])  # (N, n, p)
+    W = np.einsum("ni,ij,nj->n", d, P, d)
+    Wp = np.maximum(W, 1e-300)
+    V1 = scale * (q / 2.0) * Wp ** (q / 2.0 - 1.0)
+    V2 = scale * (q / 2.0) * (q / 2.0 - 1.0) * Wp ** (q / 2.0 - 2.0)
+    tr = np.einsum("nip,ij,njp->n", Ds, P, Ds)
+    g = np.einsum("nip,ij,nj->np", Ds, P, d)
+    return V1 * (2 * np.einsum("ni,ij,nj->n", d, P, df) + tr) + 2 * V2 * np.sum(g * g, axis=1)
