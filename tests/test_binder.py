@@ -8,6 +8,7 @@ reach an index.  Marked ``slow`` (several minutes: downloads, then the notebooks
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -30,7 +31,8 @@ for p in map(Path, sys.argv[1:]):
     nb = nbformat.read(p, as_version=4)
     t = time.perf_counter()
     NotebookClient(nb, timeout=1200, kernel_name="python3", resources={"metadata": {"path": str(p.parent)}}).execute()
-    errs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    errs = [o for o in outs if o.get("output_type") == "error"]
     out[p.name] = {"seconds": round(time.perf_counter() - t, 1), "errors": len(errs)}
     print(p.name, out[p.name], flush=True)
 print("RESULT " + json.dumps(out))
@@ -84,6 +86,31 @@ def test_start_sets_thread_counts_and_execs():
     assert r.stdout.strip() == "1"
 
 
+def _warm_module() -> str:
+    m = re.search(r"python -m (\S+) --warm", (BINDER / "postBuild").read_text())
+    assert m, "binder/postBuild no longer warms the Numba cache with `python -m <module> --warm`"
+    return m.group(1)
+
+
+def test_postbuild_warm_up_entry_point_runs():
+    """postBuild's `python -m <module> --warm` names a module that really runs (an alias shim would run nothing)."""
+    mod = _warm_module()
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    r = subprocess.run([sys.executable, "-m", mod, "--help"], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and "--warm" in r.stdout, (
+        f"`python -m {mod} --help` (binder/postBuild's warm-up) does not offer --warm:\n{r.stdout[-2000:]}\n"
+        f"{r.stderr[-2000:]}")
+
+
+def test_binder_requirements_pair_notebooks():
+    """Jupytext is in the Binder environment, so that a notebook saved in JupyterLab updates its text source too."""
+    reqs = (BINDER / "requirements.txt").read_text().lower()
+    assert re.search(r"^jupytext>=", reqs, re.M), "binder/requirements.txt lacks jupytext"
+    assert sorted(p.stem for p in NOTEBOOKS) == sorted(p.stem for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
+
+
 @pytest.mark.slow
 def test_binder_environment_runs_every_notebook(tmp_path):
     assert (BINDER / "requirements.txt").is_file() and (BINDER / "postBuild").is_file() and (BINDER / "start").is_file()
@@ -111,7 +138,8 @@ def test_binder_environment_runs_every_notebook(tmp_path):
         raise
     frozen, _ = _run([bindir / "python", "-m", "pip", "list", "--format=freeze"], env, repo, timeout=120)
     versions = {ln.split("==")[0].lower(): ln.split("==")[-1] for ln in frozen.stdout.split() if "==" in ln}
-    _, timings["binder/postBuild"] = _run(["bash", repo / "binder" / "postBuild"], env, repo, timeout=900)
+    r, timings["binder/postBuild"] = _run(["bash", repo / "binder" / "postBuild"], env, repo, timeout=900)
+    assert "warm-up done" in r.stdout, f"postBuild's Numba warm-up did not run:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     # the package must come from the copy, installed by postBuild, not from the machine's site-packages
     r, _ = _run([bindir / "python", "-c", "import stochabs_nb, sys; print(stochabs_nb.__file__); print(sys.prefix)"],
                 env, tmp_path, timeout=120)
