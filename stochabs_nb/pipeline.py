@@ -19,29 +19,19 @@ from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any, Mapping, Optional
 
-from types import SimpleNamespace
-
 import numpy as np
 
 __all__ = ["Problem", "StageCache", "fingerprint", "inflated_guarantees", "format_number",
            "register_case_resolver", "resolve_case"]
 
 
-def _stages() -> SimpleNamespace:
-    """The stage functions (certify, design, abstract, synthesize, simulate) and the guarantees module.
-
-    Imported on first use, in this one place: ``import stochabs_nb`` loads :mod:`stochabs_nb.studies.cases`,
-    which registers its case resolver here, and must stay cheap (Numba, cvxpy and Spot load with the stages).
-    """
+# The stage functions are imported where they are used, each on its own: ``import stochabs_nb`` loads
+# stochabs_nb.studies.cases, which registers its case resolver here, and must stay cheap (Numba, cvxpy and Spot
+# load with the stages); a read-out of the guarantees must not load the simulation kernels.
+def _guarantees():
     import stochabs_nb.guarantees as G
-    from stochabs_nb.abstraction import abstract
-    from stochabs_nb.analysis.certificates import certify
-    from stochabs_nb.analysis.design import design
-    from stochabs_nb.simulation import simulate
-    from stochabs_nb.synthesis import synthesize
 
-    return SimpleNamespace(G=G, abstract=abstract, certify=certify, design=design, simulate=simulate,
-                           synthesize=synthesize)
+    return G
 
 
 # ------------------------------------------------------------------------------------------------ case registry
@@ -196,7 +186,7 @@ def _atoms_line(spec, labels, r) -> str:
     """"W inflated by r; A eroded by r (negated)" for the formula, or "" (never raises)."""
     if not spec or not labels:
         return ""
-    G = _stages().G
+    G = _guarantees()
     try:
         return G.inflate_formula(spec, labels, r).describe()
     except Exception:  # noqa: BLE001 - a read-out line, never a traceback
@@ -233,7 +223,7 @@ def inflated_guarantees(system, cert, design_result, radius, horizon, convention
         (``None`` when the theorem does not apply, the reason in ``note``), ``note``, ``min_radius``, ``atoms``,
         ``conditional`` (and ``q`` for lemma2).
     """
-    G = _stages().G
+    G = _guarantees()
     eps, r, N, tau = float(design_result.epsilon), float(radius), int(horizon), float(design_result.tau)
     q = int(getattr(design_result, "q", 1) or 1)
     q2 = 1 if convention == "paper" else q
@@ -446,8 +436,10 @@ class Problem:
         """
         if self.cert is not None:
             return self._cached("certificate", self._key_certificate(), lambda: self.cert)
+        from stochabs_nb.analysis.certificates import certify
+
         return self._cached("certificate", self._key_certificate(),
-                            lambda: _stages().certify(self.system, self.q_order, **self.certify_kwargs))
+                            lambda: certify(self.system, self.q_order, **self.certify_kwargs))
 
     def design(self):
         """The admissible quantisation (:func:`stochabs_nb.analysis.design.design`).
@@ -465,7 +457,9 @@ class Problem:
         """
         if self.epsilon is None:
             raise ValueError("Problem: the design needs a precision epsilon.")
-        return self._cached("design", self._key_design(), lambda: _stages().design(
+        from stochabs_nb.analysis.design import design
+
+        return self._cached("design", self._key_design(), lambda: design(
             self.system, self.certificate(), self.tau, self.epsilon, mu=self._design_mu(), theorem=self.theorem,
             h_method=self.h_method, convention=self.convention, finite_inputs=self.finite_inputs, eta=self.eta,
             norm=self.norm, successors=self.successors))
@@ -479,8 +473,10 @@ class Problem:
             Cached by system, ``(tau, eta, mu)`` of the grid, ``successors`` and ``abstract_kwargs``: a change of
             the specification, the labels, the inflation or the horizon does not rebuild it.
         """
+        from stochabs_nb.abstraction import abstract
+
         tau, eta, mu = self._grid()
-        return self._cached("model", self._key_model(), lambda: _stages().abstract(
+        return self._cached("model", self._key_model(), lambda: abstract(
             self.system, tau, eta, mu, successors=self.successors, **self.abstract_kwargs))
 
     def controller(self):
@@ -493,8 +489,10 @@ class Problem:
         """
         if not self.spec:
             raise ValueError("Problem: no specification given (spec= and labels=).")
+        from stochabs_nb.synthesis import synthesize
+
         kw = {} if self.semantics is None else {"semantics": self.semantics}
-        return self._cached("controller", self._key_controller(), lambda: _stages().synthesize(
+        return self._cached("controller", self._key_controller(), lambda: synthesize(
             self.model(), self.spec, dict(self.labels or {}), system=self.system, **kw))
 
     def simulate(self, n_paths: int = 20, horizon: Optional[int] = None, *, x0=None, seed: Optional[int] = 0,
@@ -521,13 +519,15 @@ class Problem:
         Simulation
             Cached by the controller's fingerprint and these arguments.
         """
+        from stochabs_nb.simulation import simulate
+
         x0 = self.x0 if x0 is None else np.asarray(x0, dtype=float)
         if x0 is None:
             raise ValueError("Problem: the simulation needs an initial state x0.")
         horizon = int(self.horizon if horizon is None else horizon)
         key = fingerprint(self._key_controller(), np.asarray(x0, float), int(n_paths), horizon, seed, refinement,
                           kwargs)
-        return self._cached("simulation", key, lambda: _stages().simulate(
+        return self._cached("simulation", key, lambda: simulate(
             self.system, self.controller(), np.asarray(x0, float), int(n_paths), horizon, refinement=refinement,
             seed=seed, **kwargs))
 

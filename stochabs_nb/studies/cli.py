@@ -17,8 +17,12 @@ import stochabs_nb.guarantees as guarantees
 from stochabs_nb.studies import cases, report
 from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb.viz import plotting
+from stochabs_nb.viz.dashboard import dashboard
 
-__all__ = ["main", "run_case"]
+__all__ = ["main", "run_case", "warm_dashboards"]
+
+#: coarse settings of each case for :func:`warm_dashboards` (a build of at most 200 000 states)
+WARM_SETTINGS = {"dc-motor": dict(epsilon=1.5, tau=0.02), "pendulum": dict(epsilon=0.3)}
 
 
 def _section(title: str) -> None:
@@ -107,6 +111,28 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
     return results
 
 
+def warm_dashboards(names=cases.CASE_NAMES) -> float:
+    """Exercise the dashboard once per case study, including a small build (abstraction, synthesis, simulation),
+    so that Numba's on-disk cache holds the compiled kernels (binder/postBuild).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The case studies.
+
+    Returns
+    -------
+    float
+        Seconds it took.
+    """
+    t0 = time.perf_counter()
+    for name in names:
+        d = dashboard(case=name, debounce_s=0, curve_points=8, **WARM_SETTINGS.get(name, {}))
+        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
+            d.build(n_paths=2)
+    return time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     """The ``stochabs-nb`` command (``case NAME`` or ``table NAME``).
 
@@ -131,10 +157,14 @@ def main(argv=None) -> int:
     pc.add_argument("--no-simulation", action="store_true", help="stop after synthesis")
     pt = sub.add_parser("table", help="print the reproduction table of a case")
     pt.add_argument("name", choices=["pendulum", "dc-motor"])
+    sub.add_parser("warm", help="fill the Numba cache by opening both case dashboards (binder/postBuild)")
     args = parser.parse_args(argv)
     try:
         if args.cmd == "table":
             print(reproduce(args.name).format())
+            return 0
+        if args.cmd == "warm":
+            print(f"dashboard warm-up done in {warm_dashboards():.1f} s")
             return 0
         run_case(args.name, args.out, abstraction=not args.table_only, simulation=not args.no_simulation,
                  n_paths=args.paths, seed=args.seed)
