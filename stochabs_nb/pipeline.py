@@ -22,7 +22,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 __all__ = ["Problem", "StageCache", "fingerprint", "inflated_guarantees", "format_number",
-           "register_case_resolver", "resolve_case"]
+           "register_case_resolver", "resolve_case", "case_names"]
 
 
 # The stage functions are imported where they are used, each on its own: ``import stochabs_nb`` loads
@@ -38,13 +38,18 @@ def _guarantees():
 _CASE_RESOLVERS: list = []
 
 
-def register_case_resolver(resolve) -> None:
+_CASE_NAMES: list = []
+
+
+def register_case_resolver(resolve, names=()) -> None:
     """Register a function ``name -> case object`` for :func:`resolve_case` (the studies layer registers its own).
 
     Parameters
     ----------
     resolve : callable
         ``resolve(name)`` returns a case object or raises ``ValueError`` for a name it does not know.
+    names : sequence of str
+        The names it knows (listed by :func:`case_names`).
 
     Returns
     -------
@@ -52,6 +57,18 @@ def register_case_resolver(resolve) -> None:
     """
     if resolve not in _CASE_RESOLVERS:
         _CASE_RESOLVERS.append(resolve)
+    _CASE_NAMES.extend(n for n in names if n not in _CASE_NAMES)
+
+
+def case_names() -> tuple:
+    """The names of the registered case studies.
+
+    Returns
+    -------
+    tuple of str
+        In registration order.
+    """
+    return tuple(_CASE_NAMES)
 
 
 def resolve_case(case):

@@ -63,6 +63,9 @@ class Case:
     printed_constants : Mapping
         The published constants :func:`paper_certificate` passes to ``certify`` with the printed ``P``
         (``kappa``/``rho`` or ``kappa_hat``).
+    warm_settings : Mapping
+        Coarse dashboard settings (``epsilon``, ``tau``) whose build is small (at most 200 000 states), for the
+        Numba cache warm-up (:func:`stochabs_nb.viz.dashboard.warm`).
     """
 
     name: str
@@ -75,6 +78,7 @@ class Case:
     description: str = ""
     figures: tuple = ()
     printed_constants: Mapping[str, Any] = field(default_factory=dict)
+    warm_settings: Mapping[str, Any] = field(default_factory=dict)
 
     def paper_certificate(self):
         """The paper's certificate of this case (:func:`paper_certificate`).
@@ -140,7 +144,8 @@ def pendulum() -> Case:
         description="Noisy pendulum (nonlinear, 2nd moment), sequential target tracking <>[]W1 & <>(W1 & <>W2).",
         figures=(("fig1", "realizations", MappingProxyType({"layout": "vertical", "regions": True, "domain": True})),
                  ("fig3", "rms_distance", MappingProxyType({}))),
-        printed_constants=MappingProxyType({"kappa": params["kappa"], "rho": params["rho_coef"]}))
+        printed_constants=MappingProxyType({"kappa": params["kappa"], "rho": params["rho_coef"]}),
+        warm_settings=MappingProxyType({"epsilon": 0.3}))
 
 
 # --- DC motor ------------------------------------------------------------------------------------
@@ -176,7 +181,8 @@ def dc_motor() -> Case:
         figures=(("fig11", "realizations", MappingProxyType({"layout": "horizontal", "regions": True,
                                                               "domain": True})),
                  ("fig22", "mean_distance", MappingProxyType({}))),
-        printed_constants=MappingProxyType({"kappa_hat": params["kappa_hat"]}))
+        printed_constants=MappingProxyType({"kappa_hat": params["kappa_hat"]}),
+        warm_settings=MappingProxyType({"epsilon": 1.5, "tau": 0.02}))
 
 
 CASE_NAMES = ("pendulum", "dc-motor")
@@ -315,4 +321,4 @@ def problem(case, *, grid: str = "paper", **changes) -> Problem:
     return Problem(**base)
 
 
-register_case_resolver(get_case)
+register_case_resolver(get_case, CASE_NAMES)

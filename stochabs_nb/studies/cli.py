@@ -17,12 +17,9 @@ import stochabs_nb.guarantees as guarantees
 from stochabs_nb.studies import cases, report
 from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb.viz import plotting
-from stochabs_nb.viz.dashboard import dashboard
+from stochabs_nb.viz.dashboard import warm
 
-__all__ = ["main", "run_case", "warm_dashboards"]
-
-#: coarse settings of each case for :func:`warm_dashboards` (a build of at most 200 000 states)
-WARM_SETTINGS = {"dc-motor": dict(epsilon=1.5, tau=0.02), "pendulum": dict(epsilon=0.3)}
+__all__ = ["main", "run_case"]
 
 
 def _section(title: str) -> None:
@@ -111,28 +108,6 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
     return results
 
 
-def warm_dashboards(names=cases.CASE_NAMES) -> float:
-    """Exercise the dashboard once per case study, including a small build (abstraction, synthesis, simulation),
-    so that Numba's on-disk cache holds the compiled kernels (binder/postBuild).
-
-    Parameters
-    ----------
-    names : sequence of str
-        The case studies.
-
-    Returns
-    -------
-    float
-        Seconds it took.
-    """
-    t0 = time.perf_counter()
-    for name in names:
-        d = dashboard(case=name, debounce_s=0, curve_points=8, **WARM_SETTINGS.get(name, {}))
-        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
-            d.build(n_paths=2)
-    return time.perf_counter() - t0
-
-
 def main(argv=None) -> int:
     """The ``stochabs-nb`` command (``case NAME`` or ``table NAME``).
 
@@ -164,7 +139,7 @@ def main(argv=None) -> int:
             print(reproduce(args.name).format())
             return 0
         if args.cmd == "warm":
-            print(f"dashboard warm-up done in {warm_dashboards():.1f} s")
+            print(f"dashboard warm-up done in {warm():.1f} s")
             return 0
         run_case(args.name, args.out, abstraction=not args.table_only, simulation=not args.no_simulation,
                  n_paths=args.paths, seed=args.seed)

@@ -44,7 +44,8 @@ def _digits(x: float) -> int:
 
 
 def status_of(published, value) -> str:
-    """``match`` if ``value`` rounds to ``published`` at its printed digits, ``close`` within 0.1%, else ``deviation``."""
+    """``match`` if ``value`` rounds to ``published`` at its printed digits, ``close`` within 0.1%, else
+    ``deviation``."""
     if published is None or value is None or isinstance(value, str):
         return "n/a"
     if isinstance(published, bool) or isinstance(value, bool):
@@ -126,9 +127,11 @@ def _pendulum_rows(case, cp, co):
              "the printed P fails the contraction LMI over cos(xi1) in [cos 1, 1] (NOTES E5)", status="E5"),
         _row("alpha_lo", pub["alpha_lo"], kp.alpha_lo, "—", ko.alpha_lo, "V = d^T P d (no 1/q, NOTES E6)"),
         _row("alpha_hi", pub["alpha_hi"], kp.alpha_hi, "—", ko.alpha_hi),
-        _row("kappa", pub["kappa"], kp.kappa, "—", ko.kappa, "paper: taken as given (E5); sound: kappa = kappa_hat with finite inputs"),
+        _row("kappa", pub["kappa"], kp.kappa, "—", ko.kappa,
+             "paper: taken as given (E5); sound: kappa = kappa_hat with finite inputs"),
         _row("rho coefficient", pub["rho"], kp.rho_coef, "—", "unused (mu = 0)", "cannot be recovered (E5); mu = 0"),
-        _row("beta coefficient", pub["beta_coef"], kp.beta_coef, "—", ko.beta_coef, "beta(r,s) = 3 r e^{-kappa s} (E4)"),
+        _row("beta coefficient", pub["beta_coef"], kp.beta_coef, "—", ko.beta_coef,
+             "beta(r,s) = 3 r e^{-kappa s} (E4)"),
         _row("gamma coefficient", pub["gamma"], kp.gamma_coef * kp.rho_coef, "—", "unused (mu = 0)"),
         _row("gamma_hat", pub["gamma_hat"], kp.gamma_hat, "—", ko.gamma_hat, "sound: l1 dual norm (E3)"),
     ]
@@ -194,8 +197,8 @@ def _dc_rows(case, cp, cs, co):
              f"{best.kappa_hat:.5g}"),
         _row("kappa = kappa_hat / 2", None, kp.kappa, ks.kappa, ko.kappa, status="derived"),
         _row("alpha_lo = sqrt(lambda_min P)", None, kp.alpha_lo, ks.alpha_lo, ko.alpha_lo, status="derived"),
-        _row("alpha_hi", None, kp.alpha_hi, ks.alpha_hi, ko.alpha_hi, "paper sqrt(n lambda_max); sound max over {-1,1}^n",
-             status="derived"),
+        _row("alpha_hi", None, kp.alpha_hi, ks.alpha_hi, ko.alpha_hi,
+             "paper sqrt(n lambda_max); sound max over {-1,1}^n", status="derived"),
         _row("gamma_hat", None, kp.gamma_hat, ks.gamma_hat, ko.gamma_hat,
              "paper lambda_max/sqrt(lambda_min) (2-norm constant); sound max_s sqrt(s^T P s) (E3)", status="derived"),
     ]
@@ -238,7 +241,8 @@ def _dc_rows(case, cp, cs, co):
         _row("Thm main_theorem2 needs tau >", pub["tau_min_beta"], math.log(kp.beta_coef) / kp.kappa,
              math.log(ks.beta_coef) / ks.kappa, math.log(ko.beta_coef) / ko.kappa,
              "paper prints 'tau < 0.026' (0.02653, truncated)",
-             status="match" if math.floor(math.log(kp.beta_coef) / kp.kappa * 1000) / 1000 == pub["tau_min_beta"] else None),
+             status=("match" if math.floor(math.log(kp.beta_coef) / kp.kappa * 1000) / 1000 == pub["tau_min_beta"]
+                     else None)),
         _row("|X_q|", pub["n_states"], dp.n_states, ds.n_states, do.n_states),
         _row("|U_q|", pub["n_inputs"], dp.n_inputs, ds.n_inputs, do.n_inputs),
         _row("precision in simultaneous (eqs bisim_cond10/bisim_cond0)", pub["precision_cor"],

@@ -29,7 +29,7 @@ from stochabs_nb.viz.dashboard.state import (CERTIFICATE_SOURCES, CONTROL_NAMES,
                                              build_problem, compute_readouts, guarantee_curve, guarantee_rows,
                                              initial_setting, lower_bound_curve, refusal_line,
                                              winning_initial_mask)
-from stochabs_nb.viz.dashboard.view import Dashboard, _Debouncer, dashboard  # noqa: F401
+from stochabs_nb.viz.dashboard.view import Dashboard, _Debouncer, dashboard, warm  # noqa: F401
 
 _params = as_params
 _SHORT = SHORT_NAMES
@@ -39,5 +39,5 @@ __all__ = [
     "render_readouts", "figure_bound_vs_tau", "figure_guarantees", "figure_build", "build_and_synthesize",
     "BuildResult", "Dashboard", "dashboard", "THEOREMS", "CONVENTIONS", "READOUT_NAMES", "CONTROL_NAMES",
     "RULES", "CERTIFICATE_SOURCES", "refusal_line", "winning_initial_mask", "build_problem", "initial_setting",
-    "Setting", "as_params", "GUARANTEE_POINTS", "SHORT_NAMES",
+    "Setting", "as_params", "GUARANTEE_POINTS", "SHORT_NAMES", "warm",
 ]

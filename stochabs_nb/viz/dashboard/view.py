@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import argparse
 import html
 import math
 import threading
@@ -15,7 +16,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from stochabs_nb.core.conventions import CONVENTIONS
-from stochabs_nb.pipeline import Problem, StageCache
+from stochabs_nb.pipeline import Problem, StageCache, case_names, resolve_case
 from stochabs_nb.viz.dashboard.render import (_fmt_int, _val, figure_bound_vs_tau, figure_build, figure_guarantees,
                                               render_readouts)
 from stochabs_nb.viz.dashboard.state import (CERTIFICATE_SOURCES, GUARANTEE_POINTS, READOUT_NAMES, THEOREMS,
@@ -31,7 +32,7 @@ except ImportError:  # pragma: no cover
     _w = None
     _VBox = object
 
-__all__ = ["Dashboard", "dashboard"]
+__all__ = ["Dashboard", "dashboard", "warm"]
 
 
 # ------------------------------------------------------------------------------------------------ debounce
@@ -402,3 +403,49 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     return Dashboard(st.system, cert, spec=st.spec, labels=st.labels, x0=st.x0, params=st.params,
                      debounce_s=debounce_s, curve_points=curve_points, n_paths=n_paths, certify_kwargs=certify_kwargs,
                      max_states=max_states, certificates=st.certificates, guarantee_points=guarantee_points)
+
+
+def warm(cases=None) -> float:
+    """Exercise the dashboard once per case study, including a small build (abstraction, synthesis, simulation),
+    so that Numba's on-disk cache holds the compiled kernels (binder/postBuild).
+
+    Parameters
+    ----------
+    cases : sequence of str or case objects, optional
+        The case studies (default: every registered one, :func:`stochabs_nb.pipeline.case_names`); each case's
+        ``warm_settings`` give its coarse setting.
+
+    Returns
+    -------
+    float
+        Seconds it took.
+    """
+    t0 = time.perf_counter()
+    for c in (case_names() if cases is None else cases):
+        cs = resolve_case(c)
+        d = dashboard(case=cs, debounce_s=0, curve_points=8, **dict(getattr(cs, "warm_settings", {}) or {}))
+        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
+            d.build(n_paths=2)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    """``python -m stochabs_nb.viz.dashboard --warm``: fill the Numba cache (binder/postBuild).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
+    ap = argparse.ArgumentParser(prog="python -m stochabs_nb.viz.dashboard",
+                                 description="stochabs_nb dashboard helpers")
+    ap.add_argument("--warm", action="store_true", help="fill the Numba cache by opening both case dashboards")
+    a = ap.parse_args(argv)
+    if a.warm:
+        print(f"dashboard warm-up done in {warm():.1f} s")
+    return 0
