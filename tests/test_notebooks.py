@@ -1,5 +1,9 @@
 """The notebooks in ``notebooks/``: stored clean, and re-executed by nbval (``pytest --nbval-lax``).
 
+Each ``.ipynb`` is generated from its Jupytext text source ``NN_name.py`` by ``python notebooks/execute.py``
+(tests/test_notebook_sources.py checks that both hold the same cells); the outputs stored in the ``.ipynb`` are what
+nbval compares.
+
 Cells marked ``# NBVAL_CHECK_OUTPUT`` print the key deterministic numbers (state counts, epsilon bounds,
 winning-region sizes); nbval re-runs each notebook in a fresh kernel and fails when one of those outputs changes.
 Each notebook runs in its own ``pytest --nbval-lax`` subprocess (so that ``python -m pytest`` covers them without
