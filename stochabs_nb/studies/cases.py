@@ -112,6 +112,11 @@ def pendulum() -> Case:
     ``d xi_1 = xi_2 dt + 0.03 xi_1 dW``, ``d xi_2 = (-(g/l) sin xi_1 - (k/m) xi_2 + u/(m l^2)) dt + 0.03 xi_2 dW``
     with one Brownian motion (p = 1, ``sigma_1 = 0.03 I``), ``D = [-1, 1]^2``.  The Jacobian
     enclosure over D uses ``cos xi_1 in [cos 1, 1]`` (rigorous: |xi_1| <= 1 on D).
+
+    Returns
+    -------
+    Case
+        The system, the paper's parameters, specification, labels, ``x0`` and published numbers.
     """
     D = Box([-1.0, -1.0], [1.0, 1.0])
     U = Box([-1.5], [1.5])
@@ -157,6 +162,11 @@ def dc_motor() -> Case:
 
     ``A = [[-b/J, K/J], [-K/L, -R/L]]``, ``B = [0; 1/L]``, ``sigma_1 = diag(0.15, 0)``,
     ``sigma_2 = diag(0, 0.15)`` (p = 2), ``D = [-5, 5]^2``, ``U = [-0.5, 0.5]``.
+
+    Returns
+    -------
+    Case
+        The system, the paper's parameters, specification, labels, ``x0`` and published numbers.
     """
     A = np.array([[-B_DAMP / J_INERTIA, K_EMF / J_INERTIA], [-K_EMF / L_IND, -R_RES / L_IND]])
     B = np.array([[0.0], [1.0 / L_IND]])

@@ -13,11 +13,17 @@ import sys
 import time
 from pathlib import Path
 
-import stochabs_nb.guarantees as guarantees
 from stochabs_nb.studies import cases, report
 from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb.viz import plotting
 from stochabs_nb.viz.dashboard import warm
+
+try:  # the guarantees' case check lives in studies/guarantees_table.py
+    from stochabs_nb.studies.guarantees_table import case_check as _case_check
+except ImportError:  # pragma: no cover - transitional: still in stochabs_nb.guarantees
+    import stochabs_nb.guarantees as _g
+
+    _case_check = getattr(_g, "case_check", None)
 
 __all__ = ["main", "run_case"]
 
@@ -99,7 +105,7 @@ def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, s
         print(f"wrote {os.path.abspath(p)}")
     results["simulation"] = sim
     results["figures"] = paths
-    check = getattr(guarantees, "case_check", None)
+    check = _case_check
     if check is not None:
         _section("Guarantees of the inflated formulas and their empirical check")
         out = check(case, controller, seed=seed)

@@ -17,8 +17,7 @@ from stochabs_nb.analysis.design import integration_error_allowance
 from stochabs_nb.studies.cases import get_case, paper_grid, problem
 from stochabs_nb.synthesis import _norm_semantics, synthesize, warm_up
 
-__all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "semantics_of",
-           "warm_up", "STAGES"]
+__all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "semantics_of", "STAGES"]
 
 #: the stages a report describes, in pipeline order
 STAGES = ("abstraction", "synthesis")

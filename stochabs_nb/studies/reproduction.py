@@ -15,16 +15,40 @@ from typing import Any, Callable
 
 import numpy as np
 
-from stochabs_nb.studies import cases as _cases
-from stochabs_nb.analysis.certificates import CertificateError
-from stochabs_nb.analysis.design import design, noise_free_precision
 from stochabs_nb.analysis.bounds import moment_bound
+from stochabs_nb.analysis.certificates import CertificateError, certify
+from stochabs_nb.analysis.design import design, noise_free_precision
+from stochabs_nb.studies import cases as _cases
+
+try:  # the guarantees' case rows live in studies/guarantees_table.py
+    from stochabs_nb.studies.guarantees_table import case_rows as _case_rows
+except ImportError:  # pragma: no cover - transitional: still in stochabs_nb.guarantees
+    import stochabs_nb.guarantees as _g
+
+    _case_rows = getattr(_g, "case_rows", None)
 
 __all__ = ["reproduce", "ReproductionTable", "Row", "status_of"]
 
 
 @dataclass(frozen=True)
 class Row:
+    """One row of a reproduction table.
+
+    Attributes
+    ----------
+    quantity : str
+        What is compared.
+    published : Any
+        The paper's number (``None`` when it prints none).
+    paper, sound_printed, sound_own : Any
+        This toolkit's value in the paper convention, in the sound convention with the printed ``P``, and in the
+        sound convention with its own ``P``.
+    status : str
+        ``match``, ``close``, ``deviation``, ``derived``, ``sound only`` or ``n/a``.
+    note : str
+        Why it differs, or how it was computed.
+    """
+
     quantity: str
     published: Any
     paper: Any
@@ -45,7 +69,20 @@ def _digits(x: float) -> int:
 
 def status_of(published, value) -> str:
     """``match`` if ``value`` rounds to ``published`` at its printed digits, ``close`` within 0.1%, else
-    ``deviation``."""
+    ``deviation``.
+
+    Parameters
+    ----------
+    published : float or bool or None
+        The paper's number.
+    value : float or bool or str or None
+        The computed one.
+
+    Returns
+    -------
+    str
+        ``match``, ``close``, ``deviation`` or ``n/a`` (nothing to compare).
+    """
     if published is None or value is None or isinstance(value, str):
         return "n/a"
     if isinstance(published, bool) or isinstance(value, bool):
@@ -65,11 +102,30 @@ def status_of(published, value) -> str:
 
 @dataclass(frozen=True)
 class ReproductionTable:
+    """Every published number of a case study beside this toolkit's values.
+
+    Attributes
+    ----------
+    case : str
+        The case study's name.
+    rows : tuple of Row
+        The rows.
+    notes : tuple of str
+        Notes printed under the table.
+    """
+
     case: str
     rows: tuple
     notes: tuple = ()
 
     def format(self) -> str:
+        """The table as printed by ``stochabs-nb table``.
+
+        Returns
+        -------
+        str
+            Aligned columns, then the notes.
+        """
         def fmt(v):
             if v is None:
                 return "—"
@@ -101,6 +157,13 @@ class ReproductionTable:
         return "\n".join(out)
 
     def as_dicts(self) -> list:
+        """The rows as dicts.
+
+        Returns
+        -------
+        list of dict
+            One dict per row (the fields of :class:`Row`).
+        """
         return [r.__dict__.copy() for r in self.rows]
 
 
@@ -188,8 +251,6 @@ def _dc_rows(case, cp, cs, co):
     kp = cp.constants("paper")
     ks = cs.constants("sound")
     ko = co.constants("sound")
-    from stochabs_nb.analysis.certificates import certify
-
     best = certify(sys, 1, kappa_slack=0.0, check_pairs=0)
     rows = [
         _row("kappa_hat", pub["kappa_hat"], kp.kappa * 2, cs.kappa_hat, co.kappa_hat,
@@ -255,11 +316,7 @@ def _dc_rows(case, cp, cs, co):
 
 
 def _guarantee_rows(case) -> list:
-    try:
-        from stochabs_nb import guarantees
-    except ImportError:
-        return []
-    fn = getattr(guarantees, "case_rows", None)
+    fn = _case_rows
     if fn is None:
         return []
     try:
@@ -289,7 +346,18 @@ def _guarantee_rows(case) -> list:
 
 
 def reproduce(name: str) -> ReproductionTable:
-    """Reproduction table of the case study ``name`` (``"pendulum"`` or ``"dc-motor"``)."""
+    """Reproduction table of the case study ``name``.
+
+    Parameters
+    ----------
+    name : str
+        ``"pendulum"`` or ``"dc-motor"``.
+
+    Returns
+    -------
+    ReproductionTable
+        Certificates, moment bounds and both theorems in the paper and sound conventions, and the guarantees.
+    """
     case = _cases.get_case(name)
     cp = _cases.paper_certificate(case)
     co = _cases.sound_certificate(case)
@@ -297,8 +365,6 @@ def reproduce(name: str) -> ReproductionTable:
         rows = _pendulum_rows(case, cp, co)
         notes = ("sound (printed P): the printed P fails (E5), so the sound convention has no certificate with it.",)
     else:
-        from stochabs_nb.analysis.certificates import certify
-
         cs = certify(case.system, 1, P=case.params["P"], finite_inputs=True)
         rows = _dc_rows(case, cp, cs, co)
         notes = ()

@@ -54,6 +54,17 @@ def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_name
         spans the whole ``domain`` in that coordinate).
     domain : Box, optional
         The domain ``D``, drawn as dotted lines (the paths may leave it between sampling times).
+    state_names : sequence of str, optional
+        Axis labels of the states (default ``xi_1, xi_2, ...``).
+    input_name : str
+        Axis label of the input.
+    title : str, optional
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
     """
     if layout not in ("vertical", "horizontal"):
         raise ValueError("layout must be 'vertical' or 'horizontal'.")
@@ -137,12 +148,41 @@ def plot_rms_distance(sim, regions: Mapping[str, object], eps: Optional[float] =
 
     ``sqrt(mean_paths ||xi(t)||_W^2)`` against time; the top row autoscaled, the bottom row zoomed to
     ``[0, 1.05 eps]`` (``eps`` the precision, e.g. 0.085 for the pendulum).
+
+    Parameters
+    ----------
+    sim : Simulation
+        Fine paths are used when stored.
+    regions : mapping
+        ``{name: region}``, one column of panels each.
+    eps : float, optional
+        The precision (dashed line and zoom of the bottom row).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
     """
     return _distance_panels(sim, regions, "rms", eps, "root mean squared distance")
 
 
 def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] = None):
-    """Average distance to each region, two vertical scales (Figure `fig22`)."""
+    """Average distance to each region, two vertical scales (Figure `fig22`).
+
+    Parameters
+    ----------
+    sim : Simulation
+        Fine paths are used when stored.
+    regions : mapping
+        ``{name: region}``, one column of panels each.
+    eps : float, optional
+        The precision (dashed line and zoom of the bottom row).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     return _distance_panels(sim, regions, "mean", eps, "mean distance")
 
 

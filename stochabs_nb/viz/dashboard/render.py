@@ -200,6 +200,11 @@ def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_p
         The bounds at the current ``tau`` (marked on the curves).
     as_png : bool
         Return PNG bytes (default) or the matplotlib ``Figure``.
+
+    Returns
+    -------
+    bytes or matplotlib.figure.Figure
+        The PNG image or the figure.
     """
     p = as_params(params)
     fig = _figure()
@@ -237,6 +242,11 @@ def figure_guarantees(curve: dict, as_png: bool = True):
         :func:`guarantee_curve`'s result.
     as_png : bool
         Return PNG bytes (default) or the matplotlib ``Figure``.
+
+    Returns
+    -------
+    bytes or matplotlib.figure.Figure
+        The PNG image or the figure.
     """
     fig = _figure()
     ax = fig.add_subplot(111)
@@ -264,6 +274,11 @@ def figure_build(result: BuildResult, labels=None, as_png: bool = True):
         Regions to outline (boxes; their first two coordinates).
     as_png : bool
         Return PNG bytes (default) or the matplotlib ``Figure``.
+
+    Returns
+    -------
+    bytes or matplotlib.figure.Figure
+        The PNG image or the figure.
 
     Notes
     -----

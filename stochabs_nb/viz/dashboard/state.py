@@ -111,7 +111,18 @@ class Params:
     target: float = 0.7
 
     def with_(self, **changes) -> "Params":
-        """Copy with some fields replaced."""
+        """Copy with some fields replaced.
+
+        Parameters
+        ----------
+        **changes
+            Field names and their new values.
+
+        Returns
+        -------
+        Params
+            The copy.
+        """
         return replace(self, **changes)
 
 
@@ -174,6 +185,18 @@ class CertificateCache:
 
         ``source="printed"`` calls the ``printed`` factory (e.g. :func:`stochabs_nb.cases.paper_certificate`);
         a ``ValueError`` says so when there is none or when it was made for another ``q``.
+
+        Parameters
+        ----------
+        q : int
+            Moment order.
+        source : {"own", "printed"}
+            Which certificate (:data:`CERTIFICATE_SOURCES`).
+
+        Returns
+        -------
+        Certificate
+            The cached certificate.
         """
         q = int(q)
         key = (q, source)

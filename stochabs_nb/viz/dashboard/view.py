@@ -205,7 +205,13 @@ class Dashboard(_VBox):
 
     # -- reading the controls
     def params(self) -> Params:
-        """The current setting of the controls."""
+        """The current setting of the controls.
+
+        Returns
+        -------
+        Params
+            What the controls show.
+        """
         c = self.controls
         return Params(epsilon=float(c["epsilon"].value), tau=float(c["tau"].value),
                       eta=None if c["eta_auto"].value else float(c["eta"].value), mu=float(c["mu"].value),
@@ -246,7 +252,13 @@ class Dashboard(_VBox):
         self._plots()
 
     def refresh(self) -> dict:
-        """Recompute and display the cheap read-outs (called on every control change); returns the state."""
+        """Recompute and display the cheap read-outs (called on every control change).
+
+        Returns
+        -------
+        dict
+            The new state (:func:`~.state.compute_readouts`, or the message of a rejected setting).
+        """
         t = time.perf_counter()
         p = self.params()
         try:
@@ -296,7 +308,12 @@ class Dashboard(_VBox):
         self.timings["plots"] = time.perf_counter() - t
 
     def flush(self):
-        """Run a pending (debounced) plot update now."""
+        """Run a pending (debounced) plot update now.
+
+        Returns
+        -------
+        None
+        """
         self._plots.flush()
 
     # -- build
@@ -308,7 +325,21 @@ class Dashboard(_VBox):
         self.build(n_paths=self.n_paths)
 
     def build(self, n_paths=None) -> Optional[BuildResult]:
-        """What the button does: build, synthesise, simulate and plot; problems are shown as a message."""
+        """What the button does: build, synthesise, simulate and plot; problems are shown as a message.
+
+        A thin client of :meth:`problem` (:func:`~.state.build_problem`): a build after a change of the
+        specification alone reuses the symbolic model.
+
+        Parameters
+        ----------
+        n_paths : int, optional
+            Closed-loop realisations (default: the dashboard's ``n_paths``).
+
+        Returns
+        -------
+        BuildResult or None
+            ``None`` when there was nothing to build or the build failed (the message is shown).
+        """
         t = time.perf_counter()
         r = self.state
         self.progress.value = 0.0
