@@ -1,0 +1,327 @@
+"""Monte Carlo estimates with Clopper--Pearson intervals of the guaranteed events on simulated closed loops,
+and the check of a stated bound against them (:func:`empirical_check`), with the exit probability of the region
+the bound's constants hold on (:func:`exit_estimate`)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from stochabs_nb.guarantees._args import _prob
+from stochabs_nb.guarantees.formulas import formula_satisfied, inflate_formula
+from stochabs_nb.sets.boxes import as_set
+
+__all__ = ["MCEstimate", "clopper_pearson", "mc_estimate", "empirical_tube", "empirical_min_inflation",
+           "empirical_formula", "exit_estimate", "empirical_check", "empirical_lemma2"]
+
+
+@dataclass(frozen=True)
+class MCEstimate:
+    """Monte Carlo estimate ``k/n`` with a two-sided Clopper--Pearson interval ``[lo, hi]``.
+
+    Attributes
+    ----------
+    k, n : int
+        Successes and trials.
+    p_hat : float
+        ``k / n``.
+    lo, hi : float
+        The Clopper--Pearson interval.
+    confidence : float
+    """
+
+    k: int
+    n: int
+    p_hat: float
+    lo: float
+    hi: float
+    confidence: float
+
+    @property
+    def margin(self) -> float:
+        """Confidence margin above the estimate, ``hi - p_hat``.
+
+        ``p_hat >= bound - margin`` is ``bound <= hi``: the data do not reject (at level
+        ``(1 - confidence)/2``) that the true probability is at least ``bound``.
+        """
+        return self.hi - self.p_hat
+
+    def consistent_with_lower_bound(self, bound: float) -> bool:
+        """Whether a claimed lower bound on the probability is compatible with the estimate (``bound <= hi``)."""
+        return bool(self.hi >= float(bound))
+
+    def __str__(self) -> str:
+        return (f"{100 * self.p_hat:.1f}% ({self.k}/{self.n}; {100 * self.confidence:g}% CP interval "
+                f"[{100 * self.lo:.1f}%, {100 * self.hi:.1f}%])")
+
+
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper--Pearson) two-sided interval for a binomial proportion (``scipy.stats.beta``).
+
+    Parameters
+    ----------
+    k, n : int
+        Successes and trials (``0 <= k <= n``, ``n > 0``).
+    confidence : float
+        In ``(0, 1)``.
+
+    Returns
+    -------
+    (float, float)
+        ``(lo, hi)``.
+    """
+    from scipy.stats import beta
+
+    k, n = int(k), int(n)
+    if n <= 0 or not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n and n > 0, got k={k}, n={n}.")
+    a = 1.0 - _prob(confidence, "confidence")
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
+    """The estimate ``k/n`` of a probability from boolean outcomes, with its Clopper--Pearson interval.
+
+    Parameters
+    ----------
+    successes : array_like of bool
+        One outcome per trial.
+    confidence : float
+
+    Returns
+    -------
+    MCEstimate
+    """
+    s = np.asarray(successes, dtype=bool).ravel()
+    k, n = int(s.sum()), int(s.size)
+    lo, hi = clopper_pearson(k, n, confidence)
+    return MCEstimate(k, n, k / n, lo, hi, float(confidence))
+
+
+def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> MCEstimate:
+    """Monte Carlo estimate of ``P{sup_{0<=k<=N} ||xi(k tau) - X(k)||_inf <= r}``.
+
+    ``reference`` defaults to the simulation's abstract run ``X(k)``; pass the noise-free run
+    ``xi-bar(k tau)`` (an ``(N+1, n)`` array) to check the stochastic part of Theorems `lemma5`/`lemma6` alone.
+
+    Parameters
+    ----------
+    sim : Simulation
+    r : float
+        The tube's radius.
+    reference : (N+1, n) array_like, optional
+        The run the tube is around (default the abstract run).
+    confidence : float
+
+    Returns
+    -------
+    MCEstimate
+    """
+    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
+    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
+    return mc_estimate(d <= float(r), confidence)
+
+
+def empirical_min_inflation(sim, p: float, reference=None) -> float:
+    """Smallest ``r`` with empirical ``P{sup_k ||xi(k tau) - X(k)|| <= r} >= p`` (the empirical ``p``-quantile).
+
+    The Monte Carlo counterpart of :func:`lemma6_min_inflation` / :func:`lemma5_min_inflation`.
+
+    Parameters
+    ----------
+    sim : Simulation
+    p : float
+        In ``(0, 1)``.
+    reference : (N+1, n) array_like, optional
+        As :func:`empirical_tube`.
+
+    Returns
+    -------
+    float
+    """
+    p = _prob(p)
+    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
+    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
+    d = np.sort(d)
+    return float(d[min(d.size - 1, int(math.ceil(p * d.size)) - 1)])
+
+
+def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95) -> MCEstimate:
+    """Monte Carlo estimate of the probability that the sampled closed-loop traces satisfy ``spec^r`` (LTLf).
+
+    Parameters
+    ----------
+    sim : Simulation
+    spec : str
+    labels : mapping
+        Proposition name -> region.
+    r : float
+        Inflation radius.
+    confidence : float
+
+    Returns
+    -------
+    MCEstimate
+    """
+    return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
+
+
+def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
+    """Monte Carlo estimate of the probability that a closed-loop path leaves ``region`` before ``N tau``.
+
+    Parameters
+    ----------
+    sim : Simulation
+        With fine paths (``store_fine=True``) the whole path is checked; without, only the sampling
+        times (a lower estimate: paths may leave and come back between samples).
+    region : Box or BoxUnion
+        The set the guarantee's constants hold on (``D``, or the region of a supremum such as ``alpha``).
+    confidence : float
+        Of the Clopper--Pearson interval.
+    exits : bool array, optional
+        Precomputed per-path exit flags (e.g. :func:`stochabs_nb.simulation.domain_exits`), used instead
+        of ``sim``; counted as fine-time exits.
+
+    Returns
+    -------
+    (MCEstimate, str)
+        The estimate and ``"fine time"`` or ``"sampling times only"``.
+    """
+    if exits is not None:
+        return mc_estimate(np.asarray(exits, dtype=bool), confidence), "fine time"
+    reg = as_set(region, "region")
+    if sim.paths is not None:
+        return mc_estimate(sim.left_domain_between_samples(reg), confidence), "fine time"
+    out = ~np.all(np.asarray(reg.contains(sim.samples, 1e-12)), axis=1)
+    return mc_estimate(out, confidence), "sampling times only"
+
+
+def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95, domain=None, *,
+                    region=None, region_name: Optional[str] = None, exits=None, conditional: bool = True,
+                    theorem: str = "lemma6") -> dict:
+    """Monte Carlo estimates next to a bound, with a printable report.
+
+    Parameters
+    ----------
+    sim : Simulation
+    spec, labels : formula and its regions
+    r : float
+        Inflation radius of ``phi^r`` (positive atoms inflated, negated atoms eroded).
+    bound : float
+        The stated lower bound.
+    confidence : float
+    domain : Box or BoxUnion, optional
+        ``D``: with fine paths, how many paths leave it between sampling times (``left_domain_fine``).
+    region : optional
+        The set the bound's constants hold on (default ``domain``); its exit probability is estimated
+        (:func:`exit_estimate`) and quoted next to the bound.
+    region_name : str, optional
+        Its name in the report (default ``"D"``).
+    exits : bool array, optional
+        Precomputed fine-time exit flags (:func:`stochabs_nb.simulation.domain_exits`).
+    conditional : bool
+        Whether the bound is conditional on staying in ``region`` (the report words it so).
+    theorem : str
+        ``"lemma6"``: the report also gives ``bound - P(exit)``, what Theorem `lemma6` gives without
+        the assumption (Kushner's inequality up to the exit time), with the upper Clopper--Pearson end
+        of the exit probability.
+
+    Returns
+    -------
+    dict
+        ``formula`` and ``tube`` (:class:`MCEstimate`), ``bound``, whether the abstract run's own finite
+        prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run; on a finite
+        horizon ``F G W`` needs the run to be in ``W`` at the last sample), ``flagged``, ``consistent``
+        (the bound is at most the upper Clopper--Pearson end), ``exit`` (:class:`MCEstimate` or absent),
+        ``unconditional_bound`` (Theorem `lemma6` only) and ``report`` (text).
+    """
+    formula = empirical_formula(sim, spec, labels, r, confidence)
+    out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
+    lines = [f"Monte Carlo check ({sim.n_paths} paths, {sim.refinement}, seed {sim.seed}), inflation r = {r:g}:"]
+    try:
+        desc = inflate_formula(spec, labels, r).describe()
+    except ValueError:
+        desc = ""
+    lines.append(f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"
+                 + (f"  [{desc}]" if desc else ""))
+    if sim.abstract_run is not None:
+        tube = empirical_tube(sim, r, None, confidence)
+        prefix_ok = bool(formula_satisfied(spec, labels, sim.abstract_run["points"], 0.0)[0])
+        out.update(tube=tube, abstract_prefix_satisfies=prefix_ok)
+        lines.append(f"  P[sup_k ||xi(k tau) - X(k)|| <= {r:g}] ~ {tube}")
+        lines.append(f"  abstract run prefix satisfies {spec}: {prefix_ok}")
+        if 0 < bound < 1:
+            q = empirical_min_inflation(sim, bound)
+            out["empirical_min_inflation"] = q
+            lines.append(f"  empirical: {100 * bound:.1f}% of the paths stay within {q:.4g} of X(k) "
+                         f"(bound's radius {r:g})")
+        est = tube
+    else:
+        est = formula
+    out["consistent"] = est.consistent_with_lower_bound(bound)
+    rname = region_name or "D"
+    cond_txt = f", if the paths stay in {rname}" if conditional else ""
+    lines.append(f"  bound: >= {100 * bound:.1f}%{cond_txt}  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
+                 f"(upper CP end {100 * est.hi:.1f}%)")
+    reg = region if region is not None else domain
+    if reg is not None and (exits is not None or sim.paths is not None or conditional):
+        ex, how = exit_estimate(sim, reg, confidence, exits)
+        out["exit"], out["exit_scope"] = ex, how
+        lines.append(f"  P[a path leaves {rname} before {sim.horizon} tau] ~ {ex} ({how}"
+                     + (": a lower estimate)" if how != "fine time" else ")"))
+        if conditional and theorem == "lemma6":
+            ub = max(0.0, float(bound) - ex.hi)
+            out["unconditional_bound"] = ub
+            lines.append(f"  without assuming the paths stay in {rname}: P >= bound - P(exit) >= {100 * ub:.1f}% "
+                         f"(Theorem lemma6 up to the exit time; upper CP end of the exit probability"
+                         + (", sampled exits only)" if how != "fine time" else ")"))
+    if out["flagged"]:
+        lines.append(f"  {out['flagged']} paths left D / the winning region at a sampling time.")
+    if domain is not None and sim.paths is not None:
+        k = int(np.sum(sim.left_domain_between_samples(domain)))
+        out["left_domain_fine"] = k
+        lines.append(f"  {k} of {sim.n_paths} fine-time paths leave D at some time (constants 'on D' need the whole "
+                     "path in D).")
+    out["report"] = "\n".join(lines)
+    return out
+
+
+def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
+    """Monte Carlo check of Theorem `lemma2`: ``P{xi(k* tau) in W^e}`` at the first step ``k*`` the abstract run is in
+    ``W``.
+
+    Needs the abstract-run refinement (one deterministic abstract run, so ``k*`` is not random).
+
+    Parameters
+    ----------
+    sim : Simulation
+        With ``refinement="abstract-run"``.
+    region : Box or BoxUnion
+        ``W``.
+    e : float
+        The inflation of ``W``.
+    confidence : float
+
+    Returns
+    -------
+    dict
+        ``{"step": k*, "estimate": MCEstimate}`` (both ``None`` when the run never visits ``W``).
+
+    Raises
+    ------
+    ValueError
+        Without the abstract-run refinement.
+    """
+    if sim.abstract_run is None:
+        raise ValueError("Theorem lemma2's check needs refinement='abstract-run' (a fixed visiting time k*).")
+    reg = as_set(region, "region")
+    inside = np.asarray(reg.contains(sim.abstract_run["points"], 1e-12))
+    if not inside.any():
+        return {"step": None, "estimate": None}
+    k = int(np.argmax(inside))
+    hit = np.asarray(reg.inflate(float(e)).contains(sim.samples[:, k], 1e-12))
+    return {"step": k, "estimate": mc_estimate(hit, confidence)}

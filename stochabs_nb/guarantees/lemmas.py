@@ -1,0 +1,773 @@
+"""The probability bounds of Theorems `lemma2`, `lemma5` and `lemma6`, their inverse queries, and the precisions of
+the noise-free Corollaries they are used with.
+
+* Theorem `lemma2` -- pointwise in time: ``P{||xi(k tau) - X(k)|| >= e} <= (eps / e)^q`` (Markov on the q-th
+  moment, :func:`markov_bound`);
+* Theorem `lemma6` -- finite horizon, eqs `simultaneous1` / `simultaneous2` (Kushner's finite-time
+  supermartingale inequality), with ``alpha`` of :func:`lemma6_alpha`;
+* Theorem `lemma5` -- infinite horizon, eq `simultaneous`, from a quadratic stochastic bisimulation function
+  found by an SDP (:func:`lemma5_bisimulation_function`, ``U = {0}``).
+
+Every function takes plain numbers (the adapter over certificate and design objects is
+:func:`stochabs_nb.guarantees.statements.lemma6_from_objects`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.guarantees._args import _pos, _prob
+from stochabs_nb.sets.boxes import as_set
+
+__all__ = ["markov_bound", "lemma2_probability", "lemma2_min_inflation", "hessian_trace_sup", "AlphaResult",
+           "lemma6_alpha", "Lemma6Bound", "lemma6_bound", "lemma6_probability_for_inflation", "lemma6_min_inflation",
+           "precision_bisim_cond200", "precision_bisim_cond0", "BisimulationFunction",
+           "lemma5_bisimulation_function", "lemma5_bound", "lemma5_min_inflation", "bisect_monotone"]
+
+
+def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -> float:
+    """Markov's inequality for ``P{||Y|| >= e}`` from the q-th moment ``E||Y||^q``.
+
+    * ``convention="paper"`` (default, the proof of Theorem `lemma2` as printed): Markov on the first
+      moment, then Jensen, ``P <= E||Y|| / e <= (E||Y||^q)^{1/q} / e``;
+    * ``convention="sound"``: Markov on ``||Y||^q`` itself, ``P = P{||Y||^q >= e^q} <= E||Y||^q / e^q``,
+      which is never larger when the bound is informative (``(m^{1/q}/e)^q <= m^{1/q}/e`` iff
+      ``m^{1/q} <= e``).
+
+    Parameters
+    ----------
+    moment_q : float
+        ``E||Y||^q`` (non-negative).
+    q : int
+        Moment order (``>= 1``).
+    e : float
+        Threshold (``> 0``).
+    convention : {"paper", "sound"}
+
+    Returns
+    -------
+    float
+        The bound, capped at 1.
+
+    Raises
+    ------
+    ValueError
+        Negative moment, ``q < 1``, ``e <= 0`` or an unknown convention.
+    """
+    check_convention(convention)
+    e = _pos(e, "e")
+    q = int(q)
+    if q < 1:
+        raise ValueError(f"the moment order q must be >= 1, got {q}.")
+    if moment_q < 0:
+        raise ValueError("the q-th moment must be non-negative.")
+    ratio = float(moment_q) ** (1.0 / q) / e
+    return min(1.0, ratio if convention == "paper" else ratio ** q)
+
+
+def _lemma2_q(q, convention):
+    q = 1 if q is None else int(q)
+    if q < 1:
+        raise ValueError(f"the moment order q must be >= 1, got {q}.")
+    return 1 if convention == "paper" else q
+
+
+def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str = "sound") -> float:
+    """Lower bound of Theorem `lemma2` for ``<>W^e`` (pointwise in time): ``1 - (eps/e)^q`` (sound), ``1 - eps/e``
+    (paper).
+
+    Theorem `lemma2` (with Definition `NAPSR`): if ``S_tau(Sigma)`` and ``S_q(Sigma)`` are
+    ``eps``-approximately bisimilar in the q-th moment (Theorems `main_theorem`/`main_theorem2`:
+    ``(E||xi - X||^q)^{1/q} <= eps`` for related states), then Markov's inequality on ``||xi - X||^q``
+    gives ``P{||xi - X|| >= e} <= E||xi - X||^q / e^q <= (eps/e)^q``.  A refined controller that
+    makes the abstract run visit ``W`` at step ``k`` gives ``xi(k tau) in W^e`` with probability
+    ``>= 1 - (eps/e)^q``.  The paper's proof applies Markov to the first moment and then Jensen,
+    ``<= eps/e``; ``convention="paper"`` keeps that (``q`` is then ignored).  With ``q = 2`` the radius
+    for 90 % shrinks from ``10 eps`` to ``sqrt(10) eps`` (3.2x).
+
+    Soundness rests on ``eps``: it must be a precision that the chosen convention certifies, in the
+    moment ``q`` passed here (a design's ``q``); an ``eps`` from an unsound design makes the number
+    unsupported, not merely loose.  For a system whose enclosures hold only on ``D`` the bound also
+    needs the paths to stay in ``D`` (:func:`conditional_note`).
+
+    Parameters
+    ----------
+    eps : float
+        Certified precision in the q-th moment.
+    inflation : float
+        Radius ``e >= eps``.
+    q : int
+        Moment order of the precision (default 1: the first-moment bound).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``), ``eps < 0`` or ``q < 1``.
+    """
+    check_convention(convention)
+    eps = float(eps)
+    e = _pos(inflation, "inflation e")
+    if eps < 0:
+        raise ValueError("eps must be non-negative.")
+    if e < eps:
+        raise ValueError(f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
+                         "(eps_hat = eps/e in [0, 1]); choose a larger inflation.")
+    return 1.0 - (eps / e) ** _lemma2_q(q, convention)
+
+
+def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "sound") -> float:
+    """Smallest ``e`` with Theorem `lemma2`'s bound ``>= p``: ``e = eps / (1 - p)^{1/q}`` (paper: ``eps / (1 - p)``).
+
+    Parameters
+    ----------
+    eps : float
+        Certified precision in the q-th moment.
+    p : float
+        Wanted probability, in ``(0, 1)``.
+    q : int
+        Moment order (default 1).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        ``p`` outside ``(0, 1)`` or ``q < 1``.
+    """
+    check_convention(convention)
+    return float(eps) / (1.0 - _prob(p)) ** (1.0 / _lemma2_q(q, convention))
+
+
+def hessian_trace_sup(sigmas, H, region, method: str = "vertex") -> float:
+    """``sup_{x in region} sum_i x^T sigma_i^T H sigma_i x`` for linear diffusion and PSD ``H``.
+
+    ``method="vertex"``: exact -- a convex quadratic attains its maximum over a box at a vertex
+    (for a union of boxes, the maximum over all members' vertices).  ``method="eigen"``:
+    ``lambda_max(sum sigma_i^T H sigma_i) * sup ||x||_2^2`` (an upper bound, the reconstruction of
+    the DC motor's ``alpha = 0.6907`` in NOTES section 2).
+
+    Parameters
+    ----------
+    sigmas : (p, n, n) array_like
+        The linear diffusion's matrices.
+    H : (n, n) array_like
+        The (constant) Hessian of V's quadratic part.
+    region : Box or BoxUnion
+        The supremum is over this set.
+    method : {"vertex", "eigen"}
+        ``"vertex"``: the exact maximum over the vertices (the form is PSD); ``"eigen"``: the eigenvalue bound.
+
+    Returns
+    -------
+    float
+    """
+    S = np.asarray(sigmas, dtype=float)
+    if S.ndim == 2:
+        S = S[None]
+    H = 0.5 * (np.asarray(H, dtype=float) + np.asarray(H, dtype=float).T)
+    if np.min(np.linalg.eigvalsh(H)) < -1e-12 * max(1.0, np.max(np.abs(H))):
+        raise ValueError("H must be positive semidefinite (the vertex maximum needs a convex quadratic).")
+    Q = np.einsum("pki,kl,plj->ij", S, H, S)
+    reg = as_set(region, "region")
+    if method == "vertex":
+        V = np.concatenate([b.vertices() for b in reg.boxes])
+        return float(np.max(np.einsum("ki,ij,kj->k", V, Q, V)))
+    if method == "eigen":
+        return float(np.max(np.linalg.eigvalsh(Q)) * reg.sup_norm2() ** 2)
+    raise ValueError(f"method must be 'vertex' or 'eigen', got {method!r}.")
+
+
+@dataclass(frozen=True)
+class AlphaResult:
+    """``alpha = sup Tr(sigma^T d_xx V sigma)`` of Theorem `lemma6` over a set.
+
+    ``exists`` is False when no finite bound exists (q = 1, NOTES E7); ``value`` is then ``inf``.
+
+    Attributes
+    ----------
+    value : float
+        The supremum (``inf`` when it does not exist).
+    exists : bool
+    hessian_factor : float
+        The factor of ``d_xx V`` in front of ``P`` (``q = 2``: ``2c``).
+    region : Box or BoxUnion
+        The set of the supremum.
+    convention : str
+    method : {"vertex", "eigen"}
+    note : str
+    """
+
+    value: float
+    exists: bool
+    hessian_factor: float
+    region: object
+    convention: str
+    method: str
+    note: str = ""
+
+
+def lemma6_alpha(sigmas, P, region, q: int, V_scale: str = "lemma", convention: str = "sound",
+                 method: str = "vertex") -> AlphaResult:
+    """``alpha`` of Theorem `lemma6` for ``V`` of eq `V` and a linear diffusion, over ``region``.
+
+    Theorem `lemma6` asks for ``Tr(sigma(x)^T d_xx V(x, y) sigma(x)) <= alpha`` for all ``x, y``.
+    For the quadratic ``V = c d^T P d`` the Hessian in ``x`` is ``2cP`` and the trace is
+    ``2c sum_i x^T sigma_i^T P sigma_i x``, unbounded on ``R^n`` for a linear diffusion, so --
+    as in the paper ("as long as we are interested in the dynamics on D" / "on Z") -- the supremum is
+    taken over a set the paths are assumed to stay in; the bound says nothing about paths that leave
+    it (the Monte Carlo check reports how many do).
+
+    * ``convention="sound"``: ``q = 2`` with ``V_scale="lemma"`` (``V = 1/2 d^T P d``): Hessian ``P``;
+      ``V_scale="unscaled"`` (``V = d^T P d``, the pendulum study): Hessian ``2P``.  ``q = 1``
+      (``V = sqrt(d^T P d)``): the Hessian is unbounded near ``d = 0``, no ``alpha`` exists (E7) --
+      use the ``q = 2`` form of the same ``P`` instead (a valid delta-ISS-M_2 Lyapunov function under
+      the same LMI `LMI`).
+    * ``convention="paper"``: Hessian ``P`` in every case (the pendulum's 0.0032 and the DC motor's
+      0.6917 both use it; for the unscaled pendulum ``V`` this halves ``alpha`` against
+      ``alpha_lo = lambda_min(P)``).
+
+    Parameters
+    ----------
+    sigmas : (p, n, n) array_like
+        The linear diffusion's matrices.
+    P : (n, n) array_like
+        The certificate's matrix.
+    region : Box or BoxUnion
+        The supremum is over this set.
+    q : int
+        Moment order of V.
+    V_scale : {"lemma", "unscaled"}
+    convention : {"sound", "paper"}
+    method : {"vertex", "eigen"}
+        As :func:`hessian_trace_sup`.
+
+    Returns
+    -------
+    AlphaResult
+    """
+    check_convention(convention)
+    q = int(q)
+    if q not in (1, 2):
+        raise ValueError(f"q must be 1 or 2 (eq V), got {q}.")
+    if convention == "sound" and q == 1:
+        return AlphaResult(float("inf"), False, float("nan"), region, convention, method,
+                           "q = 1: V = sqrt(d^T P d) has an unbounded Hessian near d = 0, so no uniform alpha "
+                           "exists (NOTES E7); use the q = 2 form of the same P.")
+    if convention == "paper":
+        factor, note = 1.0, "Hessian taken as P (as the paper's numbers do)"
+    elif V_scale == "unscaled":
+        factor, note = 2.0, "V = d^T P d: Hessian 2P"
+    elif V_scale == "lemma":
+        factor, note = 1.0, "V = 1/2 d^T P d: Hessian P"
+    else:
+        raise ValueError(f"V_scale must be 'lemma' or 'unscaled', got {V_scale!r}.")
+    val = factor * hessian_trace_sup(sigmas, P, region, method)
+    return AlphaResult(val, True, factor, region, convention, method, note)
+
+
+@dataclass(frozen=True)
+class Lemma6Bound:
+    """Result of :func:`lemma6_bound`: ``P{sup_k ||xi(k tau) - X(k)|| > e + eps} <= violation``.
+
+    Attributes
+    ----------
+    violation : float
+        The upper bound on the probability of leaving the tube.
+    probability : float
+        ``1 - violation``: the lower bound on satisfying ``phi^(e + eps)``.
+    regime : str
+        Which equation gave it (``simultaneous1`` or ``simultaneous2``).
+    lam : float
+        ``alpha_lo(e^q)``.
+    threshold : float
+        The threshold ``e`` of the stochastic part.
+    horizon_time : float
+        ``N tau``.
+    """
+
+    violation: float
+    probability: float
+    regime: str
+    lam: float
+    threshold: float
+    horizon_time: float
+
+
+def lemma6_bound(alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: float, N: int, tau: float,
+                 V0: float = 0.0) -> Lemma6Bound:
+    """Theorem `lemma6`, eqs `simultaneous1` (``lam >= alpha/(2 kappa)``) and `simultaneous2`.
+
+    With ``lam = alpha_lo(e^q) = alpha_lo_coef * e^q`` and ``T = N tau``, Kushner's finite-time
+    inequality (Chapter III, Theorem 1) for ``L V <= -kappa V + alpha/2`` (eq `bias`) gives
+
+    * ``P{sup_{t<=T} V >= lam} <= 1 - (1 - V0/lam) exp(-alpha T / (2 lam))`` if ``lam >= alpha/(2 kappa)``,
+    * ``P{sup_{t<=T} V >= lam} <= (V0 + (e^{kappa T} - 1) alpha/(2 kappa)) / (lam e^{kappa T})`` otherwise;
+
+    with ``V0 = V(x0, x0) = 0`` these are eqs `simultaneous1`/`simultaneous2`.  The event
+    ``sup_k ||xi(k tau) - X(k)|| > e + eps`` implies ``sup_k V(xi, xi-bar) > lam`` because the abstract
+    run stays within ``eps`` of the noise-free run (precision from eq `bisim_cond200` or
+    `bisim_cond10`/`bisim_cond0`) and ``alpha_lo(||.||^q) <= V``.
+
+    Assumptions: a delta-ISS-M_q Lyapunov function ``V`` with rate ``kappa`` valid for the pair
+    (stochastic path, noise-free path) with the same input; ``alpha`` bounds the Hessian trace along
+    the path (over the set the path stays in, see :func:`lemma6_alpha`).  The two regimes agree at
+    ``lam = alpha/(2 kappa)``.
+
+    Parameters
+    ----------
+    alpha : float
+        ``alpha`` of Theorem `lemma6` (:func:`lemma6_alpha`).
+    kappa : float
+        Rate of the certificate (> 0).
+    alpha_lo_coef : float
+        ``alpha_lo`` coefficient (> 0).
+    q : int
+        Moment order.
+    eps : float
+        The threshold ``e`` of the stochastic part (> 0).
+    N : int
+        Horizon in steps.
+    tau : float
+        Sampling time (> 0).
+    V0 : float
+        ``V`` at the initial pair (0: the runs start together).
+
+    Returns
+    -------
+    Lemma6Bound
+    """
+    alpha = float(alpha)
+    if alpha < 0 or not np.isfinite(alpha):
+        raise ValueError(f"alpha must be a finite non-negative number, got {alpha} (for q = 1 it does not exist, "
+                         "NOTES E7).")
+    kappa = _pos(kappa, "kappa")
+    a = _pos(alpha_lo_coef, "alpha_lo_coef")
+    e = _pos(eps, "e")
+    N = int(N)
+    if N < 0:
+        raise ValueError("N must be non-negative.")
+    tau = _pos(tau, "tau")
+    T = N * tau
+    lam = a * e ** int(q)
+    if V0 < 0:
+        raise ValueError("V0 must be non-negative.")
+    if lam >= alpha / (2.0 * kappa):
+        v = 1.0 - max(0.0, 1.0 - V0 / lam) * math.exp(-alpha * T / (2.0 * lam))
+        regime = "simultaneous1"
+    else:
+        v = (V0 * math.exp(-kappa * T) + (-math.expm1(-kappa * T)) * alpha / (2.0 * kappa)) / lam
+        regime = "simultaneous2"
+    v = min(1.0, max(0.0, v))
+    return Lemma6Bound(v, 1.0 - v, regime, lam, e, T)
+
+
+def lemma6_probability_for_inflation(inflation: float, precision: float, alpha: float, kappa: float,
+                                     alpha_lo_coef: float, q: int, N: int, tau: float) -> Lemma6Bound:
+    """Best lower bound of Theorem `lemma6` for ``phi^r`` with ``r = inflation``: ``e = r - eps``.
+
+    Raises
+    ------
+    ValueError
+        If ``r <= eps`` (Theorem `lemma6` needs ``e = r - eps > 0``).
+
+    Parameters
+    ----------
+    inflation : float
+        The radius ``r`` of ``phi^r`` (> 0).
+    precision : float
+        Precision of the noise-free abstraction (``r - precision`` is left for the stochastic part).
+    alpha, kappa, alpha_lo_coef : float
+        As :func:`lemma6_bound`.
+    q, N : int
+    tau : float
+
+    Returns
+    -------
+    Lemma6Bound
+    """
+    r = _pos(inflation, "inflation")
+    if r <= precision:
+        raise ValueError(f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
+                         "P{sup > e + eps} with e > 0).")
+    return lemma6_bound(alpha, kappa, alpha_lo_coef, q, r - precision, N, tau)
+
+
+def lemma6_min_inflation(p: float, precision: float, alpha: float, kappa: float, alpha_lo_coef: float, q: int,
+                         N: int, tau: float) -> float:
+    """Smallest inflation ``r = eps + e`` with Theorem `lemma6` probability ``>= p`` (closed forms).
+
+    Regime `simultaneous1`: ``exp(-alpha T/(2 lam)) >= p`` iff ``lam >= alpha T / (2 ln(1/p))``;
+    regime `simultaneous2`: ``lam >= (1 - e^{-kappa T}) alpha / (2 kappa (1 - p))``.  The bound is
+    continuous and decreasing in ``lam``, so the answer is the regime-consistent solution.
+
+    Parameters
+    ----------
+    p : float
+        Wanted probability, in ``(0, 1)``.
+    precision, alpha, kappa, alpha_lo_coef : float
+        As :func:`lemma6_probability_for_inflation`.
+    q, N : int
+    tau : float
+
+    Returns
+    -------
+    float
+        The smallest inflation radius.
+    """
+    p = _prob(p)
+    alpha, kappa, a = float(alpha), _pos(kappa, "kappa"), _pos(alpha_lo_coef, "alpha_lo_coef")
+    T = int(N) * _pos(tau, "tau")
+    if alpha == 0 or T == 0:
+        return float(precision)
+    thr = alpha / (2 * kappa)
+    lam1 = alpha * T / (2.0 * math.log(1.0 / p))
+    lam2 = -math.expm1(-kappa * T) * alpha / (2.0 * kappa * (1.0 - p))
+    lam = lam1 if lam1 >= thr else lam2
+    return float(precision) + (lam / a) ** (1.0 / int(q))
+
+
+def precision_bisim_cond200(eta: float, beta_coef: float, kappa: float, tau: float, q: int,
+                            gamma_mu: float = 0.0, convention: str = "sound") -> float:
+    """Precision ``eps`` of the noise-free abstraction from eq `bisim_cond200` (Corollary `theorem10`).
+
+    Theorems `lemma5`/`lemma6` need ``S_tau(Sigma-bar)`` and ``S_q(Sigma)`` ``eps``-bisimilar.  With
+    ``beta(r, s) = beta_coef r e^{-kappa s}`` and ``gamma(mu) = gamma_mu``:
+
+    * ``"paper"``: ``beta(eps, tau) + gamma(mu) + eta <= eps`` with the q-th-moment ``beta`` used
+      as a delta-ISS ``beta``: ``eps = (eta + gamma_mu) / (1 - beta_coef e^{-kappa tau})`` (the
+      pendulum's 0.005, NOTES section 2);
+    * ``"sound"``: for the noise-free system the q-th moment is ``||.||^q``, so the delta-ISS ``beta``
+      is ``(beta_coef r^q e^{-kappa s})^{1/q}``, i.e. eq `bisim_cond2` with ``h = 0``:
+      ``(beta_coef e^{-kappa tau} eps^q + gamma_mu)^{1/q} + eta <= eps`` (solved by bisection; closed
+      form for ``gamma_mu = 0``).
+
+    Raises
+    ------
+    ValueError
+        If the contraction factor is ``>= 1`` (no precision satisfies the condition).
+
+    Parameters
+    ----------
+    eta : float
+        State quantisation (> 0).
+    beta_coef, kappa : float
+        ``beta(r, s) = beta_coef r e^{-kappa s}``.
+    tau : float
+        Sampling time (> 0).
+    q : int
+        Moment order.
+    gamma_mu : float
+        The input term ``gamma(mu)`` (0 with finite inputs).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+        The smallest precision.
+    """
+    check_convention(convention)
+    eta = _pos(eta, "eta")
+    c = float(beta_coef) * math.exp(-_pos(kappa, "kappa") * _pos(tau, "tau"))
+    q = int(q)
+    if convention == "paper":
+        if c >= 1:
+            raise ValueError(f"beta_coef e^(-kappa tau) = {c:.4g} >= 1: eq bisim_cond200 has no solution; "
+                             "use a larger tau.")
+        return (eta + float(gamma_mu)) / (1.0 - c)
+    cq = c ** (1.0 / q)
+    if cq >= 1:
+        raise ValueError(f"(beta_coef e^(-kappa tau))^(1/q) = {cq:.4g} >= 1: no precision satisfies eq bisim_cond200; "
+                         "use a larger tau.")
+    if gamma_mu == 0:
+        return eta / (1.0 - cq)
+    g = lambda e: (c * e ** q + gamma_mu) ** (1.0 / q) + eta - e  # noqa: E731 (decreasing for large e)
+    hi = (eta + gamma_mu ** (1.0 / q)) / (1.0 - cq) * 2 + 1.0
+    return bisect_monotone(lambda e: g(e) <= 0, 0.0, hi)
+
+
+def precision_bisim_cond0(eta: float, gamma_hat: float, alpha_lo: float, alpha_hi: float, kappa: float, tau: float,
+                          rho_mu: float = 0.0, convention: str = "sound", q: int = 1) -> float:
+    """Precision from eqs `bisim_cond10` and `bisim_cond0` (Corollary `theorem1`, linear alphas).
+
+    ``alpha_hi eta <= alpha_lo eps`` and ``e^{-kappa tau} alpha_lo eps + I(mu) + gamma_hat eta <= alpha_lo eps``
+    with ``I(mu) = rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1 - e^{-kappa tau})/kappa`` (sound, NOTES E1).
+    In the sound convention with ``q = 2`` the alphas act on ``||.||^2`` and the result is the square
+    root, ``eps = max(eta (alpha_hi/alpha_lo)^{1/2}, ((gamma_hat eta + I)/(alpha_lo (1 - e^{-kappa tau})))^{1/2})``;
+    the paper convention always uses the first-moment form.
+    The DC motor (``gamma_hat = lambda_max/sqrt(lambda_min) = 1.44484`` as printed, ``eta = 0.01``,
+    ``kappa = 20``, ``tau = 0.01``) gives 0.0797 (paper); with the dual-norm ``gamma_hat`` of NOTES E3
+    (1.69992) it is 0.0938 (sound).  Which ``gamma_hat`` is passed is the caller's choice.
+
+    Parameters
+    ----------
+    eta : float
+        State quantisation (> 0).
+    gamma_hat, alpha_lo, alpha_hi, kappa : float
+        The certificate's constants.
+    tau : float
+        Sampling time (> 0).
+    rho_mu : float
+        The input term ``rho(mu)`` (0 with finite inputs).
+    convention : {"sound", "paper"}
+    q : int
+        Moment order.
+
+    Returns
+    -------
+    float
+        The smallest precision.
+    """
+    check_convention(convention)
+    eta, k, tau = _pos(eta, "eta"), _pos(kappa, "kappa"), _pos(tau, "tau")
+    a_lo, a_hi = _pos(alpha_lo, "alpha_lo"), _pos(alpha_hi, "alpha_hi")
+    I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
+    e0 = (float(gamma_hat) * eta + I) / (a_lo * (-math.expm1(-k * tau)))
+    qq = 1 if convention == "paper" else int(q)
+    return max(e0 ** (1.0 / qq), eta * (a_hi / a_lo) ** (1.0 / qq))
+
+
+@dataclass(frozen=True)
+class BisimulationFunction:
+    """A quadratic stochastic bisimulation function ``phi(x, xb) = z^T M z``, ``z = (x, xb)``.
+
+    Attributes
+    ----------
+    M : (2n, 2n) ndarray
+    sqrt_phi_max : float
+        ``max sqrt(phi(x0, x0))`` over the region's vertices.
+    region : Box or BoxUnion
+    status : str
+        The solver's status.
+    solver : str
+    generator_residual : float
+        Largest eigenvalue of the generator matrix (``<= 0`` up to the tolerance).
+    lower_bound_residual : float
+        Smallest eigenvalue of ``M - [[I, -I], [-I, I]]`` (``>= 0`` up to the tolerance).
+    valid : bool
+        Both residuals within the tolerance.
+    note : str
+    """
+
+    M: np.ndarray
+    sqrt_phi_max: float
+    region: object
+    status: str
+    solver: str
+    generator_residual: float
+    lower_bound_residual: float
+    valid: bool
+    note: str = ""
+
+    def phi(self, x, xb) -> np.ndarray:
+        """``phi(x, xb) = z^T M z`` with ``z = (x, xb)``, per row of ``x`` and ``xb``.
+
+        Parameters
+        ----------
+        x, xb : (k, n) array_like
+            States of the stochastic and of the noise-free system.
+
+        Returns
+        -------
+        (k,) ndarray
+        """
+        z = np.concatenate([np.atleast_2d(x), np.atleast_2d(xb)], axis=1)
+        return np.einsum("ki,ij,kj->k", z, self.M, z)
+
+    def sqrt_phi_diag(self, x0) -> float:
+        """``sqrt(phi(x0, x0))``, the quantity in eq `simultaneous`."""
+        x0 = np.asarray(x0, dtype=float)
+        return float(np.sqrt(max(0.0, self.phi(x0, x0)[0])))
+
+
+def lemma5_bisimulation_function(system, region=None, solver: Optional[str] = None,
+                                 tol: float = 1e-6) -> BisimulationFunction:
+    """Quadratic stochastic bisimulation function between ``Sigma`` and ``Sigma-bar`` (``U = {0}``) by an SDP.
+
+    Theorem `lemma5` needs ``phi(xi, xi-bar)`` a non-negative supermartingale with
+    ``phi >= ||x - xb||^2``.  For a linear system with ``U = {0}`` (verification, as in the DC-motor
+    study; the paper points to the LMIs of its reference [julius1]) the pair
+    ``z = (xi, xi-bar)`` obeys ``dz = A_bar z dt + sum_i Sigma_i z dW_i`` with
+    ``A_bar = blkdiag(A, A)``, ``Sigma_i = blkdiag(sigma_i, 0)``; for ``phi = z^T M z``
+
+    * ``L phi = z^T (M A_bar + A_bar^T M + sum_i Sigma_i^T M Sigma_i) z <= 0``  (LMI),
+    * ``M >= [[I, -I], [-I, I]]`` (so ``phi >= ||x - xb||_2^2 >= ||x - xb||_inf^2``),
+    * minimise ``max_{v in vertices(region)} v^T (M11 + M12 + M21 + M22) v`` (the worst
+      ``phi(x0, x0)`` over the region, default ``D``; exact because the form is PSD).
+
+    The solution is re-checked in floating point; ``valid`` requires the LMI residuals (largest
+    eigenvalue of the generator matrix, smallest of ``M - E``) within ``tol`` relative to ``||M||``.
+    Does not apply to nonlinear drifts or non-zero inputs: with a persistent input the noise does
+    not die out and no supermartingale of this kind exists.
+
+    Parameters
+    ----------
+    system : LinearSystem
+    region : Box or BoxUnion, optional
+        Where the worst ``phi(x0, x0)`` is minimised (default ``system.D``).
+    solver : str, optional
+        cvxpy solver (default Clarabel, then SCS).
+    tol : float
+        Relative tolerance of the re-check of the LMI residuals.
+
+    Returns
+    -------
+    BisimulationFunction
+
+    Raises
+    ------
+    ValueError
+        A nonlinear system, or every solver failed.
+    """
+    import cvxpy as cp
+
+    if not getattr(system, "is_linear", False):
+        raise ValueError("lemma5_bisimulation_function needs a LinearSystem (quadratic phi, U = {0}).")
+    A = np.asarray(system.A, dtype=float)
+    n = A.shape[0]
+    Z = np.zeros((n, n))
+    Ab = np.block([[A, Z], [Z, A]])
+    Sig = [np.block([[s, Z], [Z, Z]]) for s in np.asarray(system.sigmas)]
+    I = np.eye(n)
+    E = np.block([[I, -I], [-I, I]])
+    reg = as_set(system.D if region is None else region, "region")
+    V = np.concatenate([b.vertices() for b in reg.boxes])
+    M = cp.Variable((2 * n, 2 * n), symmetric=True)
+    t = cp.Variable()
+    Lm = M @ Ab + Ab.T @ M + sum(S.T @ M @ S for S in Sig)
+    Ms = M[:n, :n] + M[:n, n:] + M[n:, :n] + M[n:, n:]
+    cons = [0.5 * (Lm + Lm.T) << 0, M - E >> 0] + [t >= v @ Ms @ v for v in V]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    tried = [solver] if solver else ["CLARABEL", "SCS"]
+    last = None
+    for s in tried:
+        try:
+            prob.solve(solver=s)
+        except Exception as exc:  # noqa: BLE001 - try the next solver
+            last = exc
+            continue
+        if M.value is None:
+            continue
+        Mv = 0.5 * (M.value + M.value.T)
+        Lv = Mv @ Ab + Ab.T @ Mv + sum(S.T @ Mv @ S for S in Sig)
+        gres = float(np.max(np.linalg.eigvalsh(0.5 * (Lv + Lv.T))))
+        lres = float(np.min(np.linalg.eigvalsh(Mv - E)))
+        scale = max(1.0, float(np.max(np.abs(Mv))))
+        valid = gres <= tol * scale and lres >= -tol * scale
+        Msv = Mv[:n, :n] + Mv[:n, n:] + Mv[n:, :n] + Mv[n:, n:]
+        worst = float(np.max(np.einsum("ki,ij,kj->k", V, Msv, V)))
+        if valid or s == tried[-1]:
+            return BisimulationFunction(Mv, float(np.sqrt(max(worst, 0.0))), reg, str(prob.status), s, gres, lres,
+                                        bool(valid), "" if valid else "LMI residuals above tolerance")
+    raise ValueError(f"The SDP for the stochastic bisimulation function failed ({last!r}); try solver='SCS' or "
+                     "'CLARABEL'.")
+
+
+def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str = "sound") -> float:
+    """Lower bound on ``P{sup_k ||xi(k tau) - X(k)|| <= e}`` over the infinite horizon (Theorem `lemma5`).
+
+    ``phi(xi, xi-bar)`` is a non-negative supermartingale, so is ``sqrt(phi)`` (increasing concave),
+    and the maximal inequality gives ``P{sup sqrt(phi) >= l} <= sqrt(phi(x0, x0)) / l``.  With the
+    noise-free run within ``eps`` of the abstract run:
+
+    * ``"sound"``: ``P{sup ||xi - X|| > e} <= sqrt(phi0) / (e - eps)`` (needs ``e > eps``) -- what the
+      proof's last step actually yields;
+    * ``"paper"``: eq `simultaneous` as printed, ``(sqrt(phi0) + eps) / e``; it is weaker whenever it
+      is non-trivial (``(a + eps)/e >= a/(e - eps)`` iff ``e >= a + eps``), hence also valid.
+
+    Raises
+    ------
+    ValueError
+        If ``e <= eps`` (sound convention; the theorem needs ``e > eps``).
+
+    Parameters
+    ----------
+    sqrt_phi0 : float
+        ``sqrt(phi(x0, x0))``.
+    eps : float
+        Precision of the noise-free run against the abstract run.
+    inflation : float
+        The radius ``e`` (> 0).
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+        The probability lower bound (>= 0).
+    """
+    check_convention(convention)
+    e = _pos(inflation, "inflation e")
+    a = float(sqrt_phi0)
+    if convention == "paper":
+        return max(0.0, 1.0 - (a + float(eps)) / e)
+    if e <= eps:
+        raise ValueError(f"Theorem lemma5 needs the inflation e={e:g} > the precision eps={eps:g}.")
+    return max(0.0, 1.0 - a / (e - float(eps)))
+
+
+def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str = "sound") -> float:
+    """Smallest ``e`` with :func:`lemma5_bound` ``>= p``: ``eps + a/(1-p)`` (sound), ``(a + eps)/(1-p)`` (paper).
+
+    Parameters
+    ----------
+    sqrt_phi0, eps : float
+        As :func:`lemma5_bound`.
+    p : float
+        Wanted probability, in ``(0, 1)``.
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    float
+    """
+    check_convention(convention)
+    p = _prob(p)
+    return (float(eps) + sqrt_phi0 / (1 - p)) if convention == "sound" else (sqrt_phi0 + float(eps)) / (1 - p)
+
+
+def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: float = 1e-12, it: int = 200) -> float:
+    """Smallest ``x`` in ``[lo, hi]`` with ``pred(x)`` true, for a predicate monotone in ``x``.
+
+    Parameters
+    ----------
+    pred : callable
+        ``float -> bool``, false below and true above the answer.
+    lo, hi : float
+        The bracket (``pred(hi)`` must hold).
+    tol : float
+        Relative tolerance.
+    it : int
+        Most bisection steps.
+
+    Returns
+    -------
+    float
+        The upper end of the final bracket (where ``pred`` holds).
+
+    Raises
+    ------
+    ValueError
+        If ``pred(hi)`` is false.
+    """
+    if not pred(hi):
+        raise ValueError("the predicate is false at the upper end; widen the bracket.")
+    for _ in range(it):
+        mid = 0.5 * (lo + hi)
+        if pred(mid):
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= tol * max(1.0, abs(hi)):
+            break
+    return hi

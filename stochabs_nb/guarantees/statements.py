@@ -1,0 +1,275 @@
+"""What a guarantee says: its scope (:func:`enclosure_scope`), the conditional wording (:func:`conditional_note`),
+the sentence (:func:`guarantee_statement`), and Theorem `lemma6` from certificate and design objects
+(:func:`lemma6_from_objects`)."""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from stochabs_nb.analysis.theorems import noise_free_precision
+from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.guarantees.formulas import inflate_formula
+from stochabs_nb.guarantees.lemmas import (lemma6_alpha, lemma6_probability_for_inflation, precision_bisim_cond0,
+                                           precision_bisim_cond200)
+
+__all__ = ["enclosure_scope", "conditional_note", "guarantee_statement", "lemma6_from_objects"]
+
+
+def enclosure_scope(system) -> str:
+    """Where the system's enclosures (Jacobian bounds, hence certificates, ``h``, ``alpha``) hold: ``"global"`` or
+    ``"D"``.
+
+    ``system.enclosure_scope`` when the system has it, else ``"global"`` for a linear system and ``"D"`` otherwise.
+
+    Parameters
+    ----------
+    system : System
+
+    Returns
+    -------
+    str
+        ``"global"`` or ``"D"``.
+    """
+    return str(getattr(system, "enclosure_scope", "global" if getattr(system, "is_linear", False) else "D"))
+
+
+def conditional_note(system=None, region=None, region_name: str = "D", sup_region: bool = False,
+                     exit_estimate=None) -> str:
+    """The short wording of a guarantee that holds only while the paths stay in ``D`` (or in a region).
+
+    Parameters
+    ----------
+    system : optional
+        The system; its :func:`enclosure_scope` decides whether the constants hold only on ``D``.
+    region : optional
+        Unused except for the name; kept for callers that pass the region itself.
+    region_name : str
+        The name of the region the constants are valid on (``"D"``, ``"Z"``).
+    sup_region : bool
+        A constant of the guarantee is a supremum over the region (e.g. ``alpha`` of Theorem `lemma6`).
+    exit_estimate : MCEstimate, optional
+        Monte Carlo estimate of the probability that a path leaves the region.
+
+    Returns
+    -------
+    str
+        ``""`` when the guarantee is unconditional, else e.g. ``"if the paths stay in D (constants on D;
+        Monte Carlo exit 3.1%, CP upper 4.0%)"``.
+    """
+    why = []
+    if system is not None and enclosure_scope(system) != "global":
+        why.append("enclosure on D")
+    if sup_region:
+        why.append(f"alpha is a sup over {region_name}")
+    if not why:
+        return ""
+    txt = f"if the paths stay in {region_name} ({'; '.join(why)}"
+    if exit_estimate is not None:
+        txt += f"; Monte Carlo exit {100 * exit_estimate.p_hat:.1f}%, CP upper {100 * exit_estimate.hi:.1f}%"
+    return txt + ")"
+
+
+def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", N: Optional[int] = None,
+                        tau: Optional[float] = None, convention: str = "sound", *, labels=None,
+                        condition: str = "", q: Optional[int] = None) -> str:
+    """A readable sentence, e.g. "the refined controller satisfies phi^{0.31} with probability at least 67.9%
+    over {0, 3, ..., 27}".
+
+    Parameters
+    ----------
+    spec : str
+        The formula (or a name for it, e.g. ``"phi"``).
+    r, p : float
+        Inflation radius and probability lower bound.
+    theorem : {"lemma6", "lemma5", "lemma2"}
+    N, tau : optional
+        Horizon (Theorem `lemma6`).
+    convention : str
+    labels : mapping, optional
+        With the formula's labels the sentence says which atoms are inflated and which (negated) eroded.
+    condition : str
+        A condition the guarantee needs (:func:`conditional_note`), appended as ", <condition>".
+    q : int, optional
+        Moment order used (Theorem `lemma2`: ``1 - (eps/e)^q``).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        Unknown theorem, or Theorem `lemma6` without ``N``/``tau``.
+    """
+    if theorem == "lemma6":
+        if N is None or tau is None:
+            raise ValueError("Theorem lemma6 statements need the horizon N and tau.")
+        times = (f"{{0, {tau:g}, ..., {N * tau:g}}}" if N > 2
+                 else "{" + ", ".join(f"{k * tau:g}" for k in range(N + 1)) + "}")
+        where = f"over the discrete time horizon {times}"
+    elif theorem == "lemma5":
+        where = "over the infinite time horizon (U = {0})"
+    elif theorem == "lemma2":
+        where = "at the time the abstract run visits the region (pointwise in time)"
+        if q is not None and int(q) > 1 and convention == "sound":
+            where += f" (Markov on E||.||^{int(q)})"
+    else:
+        raise ValueError(f"unknown theorem {theorem!r}")
+    atoms = ""
+    if labels is not None:
+        try:
+            atoms = f" [{inflate_formula(spec, labels, r).describe()}]"
+        except ValueError:
+            atoms = ""
+    cond = f", {condition}" if condition else ""
+    return (f"[Theorem {theorem}, {convention} convention] the refined controller satisfies "
+            f"({spec})^{{{r:g}}}{atoms} with probability at least {100 * p:.1f}% {where}{cond}.")
+
+
+_PRECISION_RULES = ("lyapunov", "beta", "weighted")
+
+
+def _design_rule_name(design) -> str:
+    """The rule a design rests on: ``design.theorem``, or for ``"auto"`` the rule named in ``binding``."""
+    theorem = str(getattr(design, "theorem", "beta") or "beta")
+    if theorem == "auto":
+        head = str(getattr(design, "binding", "") or "").split(":", 1)[0].strip()
+        return head if head in _PRECISION_RULES else "auto"
+    return theorem
+
+
+def _design_precision(cert, k, design, convention: str):
+    """``(precision, rule)`` of the noise-free abstraction for :func:`lemma6_from_objects` (see there)."""
+    eta, tau, qc = float(design.eta), float(design.tau), int(cert.q)
+    rule = _design_rule_name(design)
+    if convention == "paper":  # as before: eq bisim_cond200 for "beta", else (or without solution) bisim_cond0
+        if rule == "beta":
+            try:
+                return precision_bisim_cond200(eta, k.beta_coef, k.kappa, tau, qc, 0.0, convention), "beta"
+            except ValueError:
+                pass
+        return (precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc),
+                "lyapunov")
+
+    def one(r):
+        if r == "beta":  # eq bisim_cond200 with the finite-input constants this function uses
+            return precision_bisim_cond200(eta, k.beta_coef, k.kappa, tau, qc, 0.0, convention)
+        if r == "lyapunov":
+            noise_free_precision(cert, tau, eta, theorem="lyapunov", convention=convention, finite_inputs=True)
+            return precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc)
+        return noise_free_precision(cert, tau, eta, theorem="weighted", convention=convention, finite_inputs=True)
+
+    reasons = []
+    if rule in _PRECISION_RULES:
+        try:
+            v = float(one(rule))
+            if math.isfinite(v):
+                return v, rule
+            reasons.append(f"{rule}: no finite precision")
+        except ValueError as exc:
+            reasons.append(f"{rule}: {str(exc).splitlines()[0]}")
+    best = None
+    for r in _PRECISION_RULES:
+        if r == rule:
+            continue
+        try:
+            v = float(one(r))
+        except ValueError as exc:
+            reasons.append(f"{r}: {str(exc).splitlines()[0]}")
+            continue
+        if math.isfinite(v) and (best is None or v < best[0]):
+            best = (v, r)
+    if best is None:
+        raise ValueError(f"No noise-free rule gives a precision of the abstraction at tau = {tau:g}, eta = {eta:g} "
+                         f"({'; '.join(reasons)}); use a larger tau or a smaller eta.")
+    return best
+
+
+def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=None,
+                        convention: str = "sound", *, spec: str = "phi", labels=None,
+                        region_name: Optional[str] = None, exit_estimate=None) -> dict:
+    """Theorem `lemma6` from a certificate and a design (thin adapter over :func:`lemma6_bound`).
+
+    ``alpha`` is a supremum over ``region`` (default ``system.D``) and, for a system whose enclosures
+    hold only on ``D`` (:func:`enclosure_scope`), the certificate's rate too: the statement is
+    conditional on the paths staying there (``"conditional"`` in the result, worded by
+    :func:`conditional_note`; ``exit_estimate``, a Monte Carlo :class:`MCEstimate` of the exit
+    probability, is quoted next to it).  By the stopped-process form of Kushner's inequality the
+    unconditional probability is at least ``probability - P(exit)`` (docs/sound_guarantees.md).
+    ``spec``/``labels`` only enter the statement's text (which atoms are inflated, which eroded).
+
+    Uses ``cert.constants(convention)`` (``alpha_lo``, ``alpha_hi``, ``kappa``, ``beta_coef``,
+    ``gamma_hat``), ``cert.P``, ``cert.q``, ``cert.V_scale``, and ``design.eta``/``design.tau``/``design.theorem``
+    for the precision of ``Sigma-bar`` vs ``S_q`` (the noise-free rule of the design's theorem,
+    :func:`stochabs_nb.bisimulation.noise_free_precision` with ``mu = 0``):
+
+    * ``"beta"``: eq `bisim_cond200` (Corollary `theorem10`);
+    * ``"weighted"``: the P-weighted L2 rule with ``h = 0``, ``c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau/2})``
+      (sound convention; docs/sound_theorems.md);
+    * ``"lyapunov"``: eqs `bisim_cond10`/`bisim_cond0` (Corollary `theorem1`);
+    * ``"auto"``: :func:`~stochabs_nb.bisimulation.design` returns the rule it chose in ``design.theorem``
+      (``binding`` is prefixed by it); a design object that still says ``"auto"`` takes the rule named in
+      ``binding``, else the smallest precision of the rules that apply.
+
+    Where the design's rule has no solution at this ``tau`` (eq `bisim_cond200` with a contraction factor
+    ``>= 1``) or does not apply (Corollary `theorem1` with ``q = 2`` in the sound convention: its ``gamma_hat``
+    holds on D only), the smallest precision of the other rules that apply is used and ``precision_rule`` says
+    which (the paper convention keeps its former fallback, eqs `bisim_cond10`/`bisim_cond0`).  A precision of
+    any sound rule bounds the same relation (the abstraction depends on ``(tau, eta)`` only), so the choice is
+    sound.  In the sound convention and ``q = 1`` the ``q = 2`` form of the same ``P`` is used (``V = 1/2 d^T P d``,
+    ``alpha_lo = lambda_min(P)/2``, ``kappa = kappa_hat``) for ``alpha`` and the rate.
+
+    Parameters
+    ----------
+    system : System
+    cert : Certificate
+    design : Design
+        Gives ``eta``, ``tau`` and the rule (``theorem``, ``binding``).
+    inflation : float
+        The radius ``r`` of ``phi^r``.
+    N : int
+        Horizon in steps.
+    region : Box or BoxUnion, optional
+        The set of the supremum ``alpha`` (default ``system.D``).
+    convention : {"sound", "paper"}
+    spec : str
+        The formula (or its name), for the statement.
+    labels : mapping, optional
+        The formula's regions, for the statement.
+    region_name : str, optional
+        The region's name in the wording (default ``"D"`` for ``system.D``).
+    exit_estimate : MCEstimate, optional
+        Monte Carlo exit probability quoted next to the conditional statement.
+
+    Returns
+    -------
+    dict
+        ``alpha`` (:class:`AlphaBound`), ``precision``, ``precision_rule`` (the rule that gave it), ``bound``,
+        ``q``, ``alpha_lo``, ``kappa``, ``valid``, ``conditional`` and ``statement``.
+
+    Raises
+    ------
+    ValueError
+        An unknown convention, or no rule gives a precision at this ``(tau, eta)``.
+    """
+    check_convention(convention)
+    k = cert.constants(convention=convention, finite_inputs=True)
+    region = system.D if region is None else region
+    q, V_scale, alpha_lo, kappa = int(cert.q), cert.V_scale, float(k.alpha_lo), float(k.kappa)
+    P = np.asarray(cert.P, dtype=float)
+    if convention == "sound" and q == 1:
+        q, V_scale = 2, "lemma"
+        alpha_lo, kappa = float(np.min(np.linalg.eigvalsh(P))) / 2.0, float(cert.kappa_hat)
+    a = lemma6_alpha(system.sigmas, P, region, q, V_scale, convention)
+    prec, prec_rule = _design_precision(cert, k, design, convention)
+    b = lemma6_probability_for_inflation(inflation, prec, a.value, kappa, alpha_lo, q, N, design.tau)
+    rname = region_name or ("D" if region is system.D else "the region")
+    cond = conditional_note(system, region_name=rname, sup_region=True, exit_estimate=exit_estimate)
+    if rname != "D" and enclosure_scope(system) != "global":
+        cond = cond.replace(f"stay in {rname} (", f"stay in {rname} and in D (", 1)
+    return {"alpha": a, "precision": prec, "precision_rule": prec_rule, "bound": b, "q": q, "alpha_lo": alpha_lo,
+            "kappa": kappa, "valid": bool(getattr(cert, "valid", True)), "conditional": cond,
+            "statement": guarantee_statement(spec, inflation, b.probability, "lemma6", N, design.tau, convention,
+                                             labels=labels, condition=cond)}
