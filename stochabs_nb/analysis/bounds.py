@@ -85,7 +85,18 @@ class MomentBound:
 
 
 def default_method(system: System, convention: str) -> str:
-    """``exact_linear`` / ``contraction`` (sound) and ``corollary1`` / ``lem_moment_est`` (paper)."""
+    """``exact_linear`` / ``contraction`` (sound) and ``corollary1`` / ``lem_moment_est`` (paper).
+
+    Parameters
+    ----------
+    system : System
+    convention : {"sound", "paper"}
+
+    Returns
+    -------
+    str
+        The method :func:`moment_bound` uses for ``method="auto"``.
+    """
     if convention == "paper":
         return "corollary1" if system.is_linear else "lem_moment_est"
     return "exact_linear" if system.is_linear else "contraction"
@@ -176,7 +187,8 @@ def _corollary1(system, cert, tau, convention, norm, linearize):
     if convention == "sound" and norm == "2":
         notes.append("2-norm chain: lambda_max(S)/lambda_min(P) with 2-norm sup terms over D and U")
     if not system.is_linear:
-        notes.append("applied to the linearisation at the origin (paper convention; not a bound for the nonlinear system)")
+        notes.append("applied to the linearisation at the origin (paper convention; not a bound for the nonlinear "
+                     "system)")
     return val, tuple(notes)
 
 
@@ -186,6 +198,21 @@ def exact_linear_mismatch(system: System, tau: float, x, u) -> np.ndarray:
     With ``zeta = (xi, u)``: ``d zeta = Abar zeta dt + sum_i sigmabar_i zeta dW_i`` and the second
     moment ``X = E zeta zeta^T`` obeys ``X' = Abar X + X Abar^T + sum_i sigmabar_i X sigmabar_i^T``; the
     covariance of ``xi`` is the mismatch covariance since ``E xi = xibar`` (linear drift).
+
+    Parameters
+    ----------
+    system : LinearSystem
+    tau : float
+        Time (> 0).
+    x : (n,) array_like
+        Initial state.
+    u : (m,) array_like
+        Constant input.
+
+    Returns
+    -------
+    (n, n) ndarray
+        The mismatch covariance at ``tau``.
     """
     n, m = system.n, system.m
     Ab, sig = _augmented(system)
@@ -259,7 +286,8 @@ def _xi_moment_bound(system, cert, s, kh):
     """Sound bound on ``E ||xi(s)||_inf^2`` from ``x in D`` under inputs in ``U`` (Lemma lem:moment est, step 2).
 
     ``W0 = xi^T P xi`` satisfies ``L W0 <= -(kappa_hat/2) W0 + (2/kappa_hat) n ||sqrt P||^2 L_u^2 ||u||^2`` (LMI plus a
-    Young split of the input term), so ``E W0(s) <= W0(0) e^{-kappa_hat s/2} + 4 n ||sqrt P||^2 L_u^2 ||u||^2 / kappa_hat^2``
+    Young split of the input term), so
+    ``E W0(s) <= W0(0) e^{-kappa_hat s/2} + 4 n ||sqrt P||^2 L_u^2 ||u||^2 / kappa_hat^2``
     uniformly in time.  The paper's first term (``n lambda_max``, rate ``kappa_tilde/2 <= kappa_hat/2``) is kept,
     so that the sound bound is never below the printed one for the same certificate.
     """
@@ -286,7 +314,8 @@ def _lem_moment_est(system, cert, tau, convention):
     if convention == "paper":
         kt = q * kh / 2.0  # kappa_tilde
         val = (2 * sP ** 2 * n ** 2 * min(n, p) * Z ** 2 * math.exp(-2 * kt * tau / q) / (lmin ** 2 * kt)
-               * (lmax * (1 - math.exp(-kt * tau / 2)) * X ** 2 + sP ** 2 * system.L_u ** 2 * Umax ** 2 * tau / (math.e * kt)))
+               * (lmax * (1 - math.exp(-kt * tau / 2)) * X ** 2
+                  + sP ** 2 * system.L_u ** 2 * Umax ** 2 * tau / (math.e * kt)))
         return float(val), (f"kappa_tilde={kt:g}", "eq up_bound2 as printed")
     s = _time_grid(tau)
     Csig = sP ** 2 * n * min(n, p) * Z ** 2
@@ -297,7 +326,8 @@ def _lem_moment_est(system, cert, tau, convention):
 
 def _lemma3(system, cert, tau, convention):
     if cert.q < 2:
-        raise ValueError("Lemma lemma3 (eq up_bound1) needs q >= 2; use method='lem_moment_est' or 'corollary1' for q = 1.")
+        raise ValueError("Lemma lemma3 (eq up_bound1) needs q >= 2; use method='lem_moment_est' or 'corollary1' "
+                         "for q = 1.")
     n, p = system.n, system.p
     q = cert.q
     H = (2.0 if cert.V_scale == "unscaled" else 1.0) * cert.P  # Hessian d_xx V of the quadratic V

@@ -71,6 +71,17 @@ def integration_error_allowance(system: System, eta: float) -> float:
     Linear systems use the exact discretisation (only floating-point rounding, about 1e-15 of the state's size):
     ``LINEAR_INTEGRATION_FRACTION * eta``.  Nonlinear systems: ``NONLINEAR_INTEGRATION_FRACTION * eta``, met by the
     validated integration bound of :func:`stochabs_nb.abstraction.abstract`.
+
+    Parameters
+    ----------
+    system : System
+    eta : float
+        State quantisation.
+
+    Returns
+    -------
+    float
+        The allowed bound on ``||computed xibar(tau) - xibar(tau)||_inf``.
     """
     frac = LINEAR_INTEGRATION_FRACTION if system.is_linear else NONLINEAR_INTEGRATION_FRACTION
     return frac * float(eta)
@@ -149,6 +160,19 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
     ``(c + lo)/k``, ``(hi - c)/k``; every candidate in ``(min(c, eta_hi), min(eta_hi, 2c)]`` is evaluated exactly
     (above ``2c`` two grid points on an axis already leave a gap ``eta/2 > c``, and one point per axis needs
     ``span <= 2c``).  ``eta <= c`` is always feasible (``covering radius <= eta``).
+
+    Parameters
+    ----------
+    domain : Box or BoxUnion
+    c : float
+        The largest covering radius allowed.
+    eta_hi : float
+        Upper end of the search (capped at ``span(domain)``).
+
+    Returns
+    -------
+    float
+        The largest such eta (``0.0`` when ``c <= 0`` or ``eta_hi <= 0``).
     """
     dom = as_set(domain, "domain")
     c, eta_hi = float(c), float(min(eta_hi, dom.span))
@@ -184,7 +208,21 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
 # ------------------------------------------------------------------------------------------------ results
 @dataclass(frozen=True)
 class Condition:
-    """One inequality ``lhs <= rhs`` of a theorem, evaluated at the chosen eta."""
+    """One inequality ``lhs <= rhs`` of a theorem, evaluated at the chosen eta.
+
+    Attributes
+    ----------
+    name : str
+        The equation's label (e.g. ``bisim_cond2``).
+    text : str
+        The inequality in words.
+    lhs, rhs : float
+        Its two sides.
+    holds : bool
+        ``lhs <= rhs`` (up to a relative 1e-12).
+    margin : float
+        ``rhs - lhs``.
+    """
 
     name: str
     text: str
@@ -307,7 +345,18 @@ class Design:
 
 
 def abstraction_memory(n_states: int, n_inputs: int) -> int:
-    """Bytes of the successor table of S_q (int32 while the state count fits, int64 beyond)."""
+    """Bytes of the successor table of S_q (int32 while the state count fits, int64 beyond).
+
+    Parameters
+    ----------
+    n_states, n_inputs : int
+        ``|X_q|`` and ``|U_q|``.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     return int(n_states) * int(n_inputs) * np.dtype(index_dtype(int(n_states))).itemsize
 
 
@@ -638,7 +687,8 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
             bad = [c.name for c in conditions if not c.holds]
             binding = bad[0]
             msg = (f"{head}: eta = {eta_eval:g} violates {', '.join(bad)}; the largest "
-                   f"admissible eta is {eta_max:.6g}" + (" (none: epsilon below the lower bound)" if eta_max <= 0 else "")
+                   f"admissible eta is {eta_max:.6g}"
+                   + (" (none: epsilon below the lower bound)" if eta_max <= 0 else "")
                    + ".")
     if sound and eta_eval is not None:
         msg += (f" Successors: {successors} (transition radius eta_eff = {ee:.4g}, integration error {ei:.3g}"

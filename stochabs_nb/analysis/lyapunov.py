@@ -27,7 +27,13 @@ __all__ = ["Certificate", "LyapunovConstants", "CertificateError", "generator_V"
 
 
 class CertificateError(ValueError):
-    """The system could not be certified delta-ISS-M_q (or a certificate is used where it fails)."""
+    """The system could not be certified delta-ISS-M_q (or a certificate is used where it fails).
+
+    Parameters
+    ----------
+    message : str
+        What failed and what to do instead.
+    """
 
 
 def symmetric_part(P) -> np.ndarray:
@@ -300,7 +306,8 @@ class Certificate:
             notes.append(f"kappa_hat = {kappa_hat:g} taken as published")
         kappa_tilde = q * kappa_hat / 2.0
         sqrtP_inf = inf_norm(self.sqrtP)
-        rho_coef = n ** (q / 2.0) * self.L_u ** q * sqrtP_inf ** q / kappa_tilde ** (q - 1) if kappa_tilde > 0 else math.inf
+        rho_coef = (n ** (q / 2.0) * self.L_u ** q * sqrtP_inf ** q / kappa_tilde ** (q - 1) if kappa_tilde > 0
+                    else math.inf)
         if self.V_scale == "unscaled":
             rho_coef *= q ** (q / 2.0)  # V is q^{q/2} times the lemma's V
         # gamma_hat (eq supplement), valid for x, y, z in D
@@ -330,7 +337,8 @@ class Certificate:
         if convention == "paper" and "rho" in self.claimed:
             rho_coef = float(self.claimed["rho"])
             notes.append(f"rho(r) = {rho_coef:g} r taken as published")
-        rho_power = float(self.claimed.get("rho_power", q)) if convention == "paper" and "rho" in self.claimed else float(q)
+        rho_power = (float(self.claimed.get("rho_power", q)) if convention == "paper" and "rho" in self.claimed
+                     else float(q))
         beta_coef = alpha_hi / alpha_lo
         gamma_coef = gamma_coef_fn(kappa, alpha_lo) if kappa > 0 else math.inf
         out = LyapunovConstants(alpha_lo=alpha_lo, alpha_hi=alpha_hi, kappa=kappa, rho_coef=rho_coef,
@@ -371,6 +379,26 @@ def generator_V(system: System, P: np.ndarray, q: int, scale: float, x, xp, u, u
     With ``W = d^T P d`` and ``V = scale * W^{q/2}``:
     ``L V = V'(W) (2 d^T P (f(x,u) - f(x',u')) + Tr(Ds^T P Ds)) + 2 V''(W) ||Ds^T P d||^2``,
     ``Ds = sigma(x) - sigma(x')``.  Vectorised over the leading axis of ``x`` etc.
+
+    Parameters
+    ----------
+    system : System
+        Gives ``f`` (``drift_batch``) and ``sigma``.
+    P : (n, n) array
+        The certificate's matrix.
+    q : {1, 2}
+        Moment order of V.
+    scale : float
+        ``c`` of eq `V` (:attr:`Certificate.scale`).
+    x, xp : (N, n) array_like
+        The pairs of states.
+    u, up : (N, m) array_like
+        The inputs applied at ``x`` and ``xp``.
+
+    Returns
+    -------
+    (N,) ndarray
+        ``L^{u,u'} V(x, x')`` per pair.
     """
     x, xp = np.atleast_2d(x), np.atleast_2d(xp)
     u, up = np.atleast_2d(u), np.atleast_2d(up)

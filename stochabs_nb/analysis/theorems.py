@@ -70,6 +70,10 @@ def closed_form_lower_bound(theorem, k, m, tau, q):
 def weighted_constants(cert: Certificate) -> dict:
     """Constants of the P-weighted L2 rule for a certificate.
 
+    Parameters
+    ----------
+    cert : Certificate
+
     Returns
     -------
     dict
