@@ -17,6 +17,9 @@ Run as ``python benchmarks/bench_abstraction.py [--runs N] [--quick]``.
   linearly to the full grid (said in the output).
 * Pessoa's published times (17278 s and 148.092 s, the paper's 2 GHz Core i7 laptop: a
   different machine) for reference.
+* ``--compare-with DIR``: interleaved fresh-process rounds of this checkout against the package in ``DIR`` (e.g. a
+  ``git worktree`` of an earlier commit): the DC motor (median of 3 builds) and the pendulum (first and second
+  build) on the paper's grids, medians and ratios.
 * ``--mpmath-check N``: the rigorous integration-error bound (docs/integration_error.md) against a
   30-digit mpmath Taylor integration on N random trajectories of the pendulum and of a Duffing-type
   system (the reference of ``tests/test_integration_error.py``), on 2 processes.
@@ -43,7 +46,8 @@ import numba  # noqa: E402
 
 import reference_abstraction as ref  # noqa: E402
 from stochabs_nb import cases  # noqa: E402
-from stochabs_nb.abstraction import LAST_BUILD_STATS, PAPER_GRIDS, abstract, drift_into, flow_points  # noqa: E402
+from stochabs_nb.abstraction import abstract, drift_into, flow_points  # noqa: E402
+from stochabs_nb.studies.paper_grids import PAPER_GRIDS  # noqa: E402
 
 
 _CPU = {}
@@ -83,8 +87,8 @@ def bench_dc_motor(runs):
     print(f"DC motor  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={g['eta']})")
     print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 0.5 s: "
           f"{'met' if med <= 0.5 else 'NOT met'}")
-    print(f"         CPU time {cpu:.3f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall time "
-          f"would be about {cpu / numba.get_num_threads():.3f} s)")
+    print(f"         CPU time {cpu:.3f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
+          f"time would be about {cpu / numba.get_num_threads():.3f} s)")
     print(f"  numpy  median {med_np:.3f} s   runs {np.round(ts_np, 3).tolist()}   (vectorised reference, "
           "identical table)")
     print(f"  speed-up vs NumPy: {med_np / med:.1f}x   (>= 10x required: {'met' if med_np / med >= 10 else 'NOT met'})")
@@ -101,7 +105,7 @@ def bench_pendulum(runs, quick=False):
     med, ts, m = _median_time(lambda: abstract(sysm, g["tau"], eta, g["mu"], progress=False), runs)
     cpu = _CPU["last"]
     kind = drift_into(sysm)[1]
-    fast = dict(LAST_BUILD_STATS)
+    fast = dict(m.build_stats)
     # NumPy baseline: fixed-step RK4 with the same accuracy as the Numba build
     rng = np.random.default_rng(0)
     Xs = sysm.D.sample(64, rng)
@@ -138,8 +142,8 @@ def bench_pendulum(runs, quick=False):
           f"local tol 1e-3 eta, drift {kind}")
     print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 10 s on 2 cores: "
           f"{'met' if med <= 10 else 'NOT met'}")
-    print(f"         CPU time {cpu:.2f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall time "
-          f"would be about {cpu / numba.get_num_threads():.2f} s)")
+    print(f"         CPU time {cpu:.2f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
+          f"time would be about {cpu / numba.get_num_threads():.2f} s)")
     print(f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
           "(soundness needs <= 0.5 eta)")
     if fast.get("fixed_steps"):
@@ -147,8 +151,9 @@ def bench_pendulum(runs, quick=False):
               f"{fast['pairs']:,} pairs recomputed by the adaptive kernel")
     else:
         print("         adaptive kernel only (no lane-wise drift)")
-    print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp checks), timed on "
-          f"{n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to {med_np:.2f} s")
+    print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp "
+          f"checks), timed on {n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to "
+          f"{med_np:.2f} s")
     print(f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "
           f"{'met' if med_np / med >= 10 else 'NOT met'})")
     print(f"  numpy  Dormand-Prince 5(4), same tolerance, vectorised over trajectories, timed on {n_dp:,} pairs: "
@@ -160,9 +165,16 @@ def bench_pendulum(runs, quick=False):
 
 
 _CHILD = r"""
-import json, sys, time
+import json, statistics, sys, time
 from stochabs_nb import cases
 from stochabs_nb.abstraction import abstract
+d = cases.dc_motor().system
+abstract(d, 0.01, 0.1, 0.1, progress=False)
+dc = []
+for _ in range(3):
+    t = time.perf_counter()
+    abstract(d, 0.01, 0.01, 0.1, progress=False)
+    dc.append(time.perf_counter() - t)
 s = cases.pendulum().system
 abstract(s, 3.0, 0.1, 0.5, progress=False)
 out = []
@@ -170,7 +182,7 @@ for _ in range(2):
     t = time.perf_counter()
     m = abstract(s, 3.0, 0.003288, 0.5, progress=False)
     out.append(time.perf_counter() - t)
-print(json.dumps({"first": out[0], "second": out[1], "err": m.max_integration_error,
+print(json.dumps({"first": out[0], "second": out[1], "dc": statistics.median(dc), "err": m.max_integration_error,
                   "rigorous": bool(getattr(m, "integration_error_rigorous", False))}))
 """
 
@@ -190,12 +202,14 @@ def compare(other, rounds):
             d = json.loads(out.stdout.strip().splitlines()[-1])
             d["load"] = _load()
             res[name].append(d)
-            print(f"  round {r + 1} {name:5s}: first {d['first']:.2f} s, second {d['second']:.2f} s, max error "
+            print(f"  round {r + 1} {name:5s}: DC motor {d['dc']:.3f} s; pendulum first {d['first']:.2f} s, second "
+                  f"{d['second']:.2f} s, max error "
                   f"{d['err']:.3g} ({'rigorous' if d['rigorous'] else 'estimate'}), load {d['load']}", flush=True)
-    for key in ("first", "second"):
+    for key, what in (("dc", "DC motor paper grid, median of 3 builds"), ("first", "pendulum paper grid, first build"),
+                      ("second", "pendulum paper grid, second build")):
         a = statistics.median(x[key] for x in res["this"])
         b = statistics.median(x[key] for x in res["other"])
-        print(f"pendulum paper grid, {key} build in a process: this {a:.2f} s, other {b:.2f} s, ratio {a / b:.2f}")
+        print(f"{what} in a process: this {a:.3f} s, other {b:.3f} s, ratio {a / b:.3f}")
     return res
 
 

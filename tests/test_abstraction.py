@@ -11,6 +11,7 @@ import stochabs_nb
 from stochabs_nb import cases
 from stochabs_nb import _abstraction_kernels as _k
 from stochabs_nb import abstraction as ab
+from stochabs_nb.abstraction import nonlinear
 from stochabs_nb import _flow_enclosure as fe
 from stochabs_nb.io import load_npz, save_npz
 from stochabs_nb.abstraction import MemoryBudgetError, SymbolicModel, abstract, case_report, format_case_report
@@ -357,7 +358,7 @@ def test_save_load_roundtrip_and_rejections(tmp_path, dc, pend):
 def _layout1_file(m, path):
     """A model file as versions before stochabs_nb.io wrote it (layout 1, its own SHA-256 entry)."""
     from stochabs_nb._version import __version__
-    from stochabs_nb.abstraction import _checksum
+    from stochabs_nb.abstraction.model import _checksum
 
     dom = m.grid.domain
     d = {"format": np.array("stochabs_nb.SymbolicModel"), "layout_version": np.array(1, dtype=np.int64),
@@ -517,7 +518,7 @@ def test_lanes_drift_and_fast_path_used(pend):
     ref_ = np.array([pend.drift_numba()(x, u) for x, u in zip(X, U)]).T
     np.testing.assert_allclose(out, ref_, rtol=0, atol=1e-12)
     m = abstract(pend, 3.0, 0.1, 0.5, progress=False)
-    st = dict(ab.LAST_BUILD_STATS)
+    st = dict(m.build_stats)
     assert st["fixed_steps"] > 0 and st["fallback"] <= 0.01 * st["pairs"]
     assert m.max_integration_error < 0.05 * m.eta
     assert _k.get_fixed_grid_kernel()._cache.__class__.__name__ != "NullCache"
@@ -528,10 +529,10 @@ def test_lanes_drift_and_fast_path_used(pend):
 def test_fast_path_matches_adaptive_except_near_boundaries(pend, monkeypatch):
     eta = 0.05
     mf = abstract(pend, 3.0, eta, 0.5, progress=False, chunk_size=100)
-    assert ab.LAST_BUILD_STATS["fixed_steps"] > 0
-    monkeypatch.setattr(ab, "drift_lanes", lambda system: None)
+    assert mf.build_stats["fixed_steps"] > 0
+    monkeypatch.setattr(nonlinear, "drift_lanes", lambda system: None)
     ma = abstract(pend, 3.0, eta, 0.5, progress=False, chunk_size=100)
-    assert ab.LAST_BUILD_STATS["fixed_steps"] == 0
+    assert ma.build_stats["fixed_steps"] == 0
     X, U = ref.nonlinear_pairs(ma.grid, ma.inputs)
     Yr = ref.rk4_flow(pend, X, U, 3.0, 3000)
     diff = mf.successors != ma.successors
@@ -550,12 +551,12 @@ def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):
     # a single step of length tau misses the tolerance everywhere but at equilibria (f = 0 there,
     # estimate 0): every other pair falls back to the adaptive kernel, and the model is the
     # adaptive-only one (the estimate machinery: the rigorous bound refines the steps itself)
-    monkeypatch.setattr(ab, "_rigorous_for", _no_rigorous_bound)
-    monkeypatch.setattr(ab, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
+    monkeypatch.setattr(nonlinear, "_rigorous_for", _no_rigorous_bound)
+    monkeypatch.setattr(nonlinear, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
     mf = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
-    st = dict(ab.LAST_BUILD_STATS)
+    st = dict(mf.build_stats)
     assert st["fixed_steps"] == 1 and st["pairs"] - 5 <= st["fallback"] < st["pairs"]
-    monkeypatch.setattr(ab, "drift_lanes", lambda system: None)
+    monkeypatch.setattr(nonlinear, "drift_lanes", lambda system: None)
     ma = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
     np.testing.assert_array_equal(mf.successors, ma.successors)
     assert mf.max_integration_error == ma.max_integration_error
@@ -565,8 +566,8 @@ def test_fast_path_fallback_is_the_adaptive_result(pend, monkeypatch):
 def test_rigorous_fallback_pairs_get_bounds(pend, monkeypatch):
     # with the rigorous bound, a one-step pilot sequence is refined and the pairs the lock-step
     # kernel flags get their bound from the adaptive kernel; the build stays within the allowance
-    monkeypatch.setattr(ab, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
+    monkeypatch.setattr(nonlinear, "_pilot_fixed", lambda *a, **kw: np.array([3.0]))
     m = abstract(pend, 3.0, 0.1, 0.5, progress=False, chunk_size=100)
-    st = dict(ab.LAST_BUILD_STATS)
+    st = dict(m.build_stats)
     assert m.integration_error_rigorous and st["fixed_steps"] > 1
     assert 0 < m.max_integration_error <= 0.05 * m.eta

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mpmath import mp, mpf
 
-from stochabs_nb import abstraction as ab
+from stochabs_nb.abstraction import linear
 from stochabs_nb import _flow_enclosure as fe
 from stochabs_nb import bisimulation
 from stochabs_nb import cases
@@ -201,7 +201,7 @@ def test_linear_rounding_bound_is_rigorous_and_small():
     assert m.integration_error_rigorous
     assert 0 < m.max_integration_error <= bisimulation.LINEAR_INTEGRATION_FRACTION * m.eta
     # the enclosure of e^{M tau} contains a 40-digit mpmath expm
-    lo, hi = ab._expm_enclosure(case.system.A, case.system.B, 0.01)
+    lo, hi = linear._expm_enclosure(case.system.A, case.system.B, 0.01)
     mp.dps = 40
     M = mp.matrix(3, 3)
     for i in range(2):
@@ -232,7 +232,7 @@ def test_drift_outside_the_arithmetic_is_an_estimate():
     sys_ = NonlinearSystem(_math_drift, n=2, m=1, U=Box([-1.0], [1.0]), D=Box([-1.0, -1.0], [1.0, 1.0]))
     m = abstract(sys_, 1.0, 0.1, 0.5, progress=False)
     assert not m.integration_error_rigorous
-    assert "estimate" in ab.LAST_BUILD_STATS["note"]
+    assert "estimate" in m.build_stats["note"]
 
 
 def test_save_load_keeps_the_flag(tmp_path):

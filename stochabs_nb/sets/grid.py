@@ -28,7 +28,18 @@ GRID_TOL = 1e-9
 
 
 def index_dtype(count: int):
-    """``int32`` while ``count`` fits, ``int64`` beyond."""
+    """``int32`` while ``count`` fits, ``int64`` beyond.
+
+    Parameters
+    ----------
+    count : int
+        The largest index (plus one) to hold.
+
+    Returns
+    -------
+    numpy integer type
+        ``np.int32`` or ``np.int64``.
+    """
     return np.int32 if count < np.iinfo(np.int32).max else np.int64
 
 
@@ -44,14 +55,41 @@ def _check_eta(eta: float, span: float, what: str = "eta", setname: str = "D") -
 
 
 def axis_range(lo: float, hi: float, eta: float) -> tuple[int, int]:
-    """Integer range ``k_lo..k_hi`` of the points ``k*eta`` in ``[lo, hi]`` (with tolerance)."""
+    """Integer range ``k_lo..k_hi`` of the points ``k*eta`` in ``[lo, hi]`` (with tolerance).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The interval.
+    eta : float
+        Lattice spacing.
+
+    Returns
+    -------
+    (int, int)
+        ``(k_lo, k_hi)`` (empty when ``k_hi < k_lo``); the relative tolerance :data:`GRID_TOL` keeps points on
+        the boundary.
+    """
     k_lo = int(np.ceil(lo / eta - GRID_TOL * max(1.0, abs(lo / eta))))
     k_hi = int(np.floor(hi / eta + GRID_TOL * max(1.0, abs(hi / eta))))
     return k_lo, k_hi
 
 
 def count_points(domain: SetLike, eta: float) -> int:
-    """Exact ``|[domain]_eta|`` without building the grid (boxes overlapping in a union counted once)."""
+    """Exact ``|[domain]_eta|`` without building the grid (boxes overlapping in a union counted once).
+
+    Parameters
+    ----------
+    domain : Box, BoxUnion or FiniteSet
+        The set.
+    eta : float
+        Quantisation (``0 < eta <= span(domain)``; ignored for a finite set).
+
+    Returns
+    -------
+    int
+        The number of points.
+    """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
         return len(dom)
@@ -133,14 +171,17 @@ class Grid:
     # ------------------------------------------------------------------
     @property
     def dim(self) -> int:
+        """Dimension ``n``."""
         return int(self.k_lo.size)
 
     @property
     def is_box(self) -> bool:
+        """The domain is one box (state index = lattice index)."""
         return self.lattice_to_state is None
 
     @property
     def index_dtype(self):
+        """The integer type of state and lattice indices (``int32`` while they fit)."""
         return index_dtype(max(self.n_states, int(np.prod(self.shape))))
 
     @property
@@ -152,15 +193,49 @@ class Grid:
         return st
 
     def axis_values(self, i: int) -> np.ndarray:
-        """Coordinates of the lattice along axis ``i``."""
+        """Coordinates of the lattice along axis ``i``.
+
+        Parameters
+        ----------
+        i : int
+            The axis.
+
+        Returns
+        -------
+        (shape[i],) float array
+            ``(k_lo[i] + 0, 1, ...) * eta``.
+        """
         return (self.k_lo[i] + np.arange(self.shape[i])) * self.eta
 
     def lattice_index(self, states) -> np.ndarray:
+        """C-order lattice indices of the given states.
+
+        Parameters
+        ----------
+        states : int array-like
+            State indices.
+
+        Returns
+        -------
+        int64 array
+            Their lattice indices (the states themselves for a box).
+        """
         s = np.asarray(states, dtype=np.int64)
         return s if self.is_box else self.state_to_lattice[s].astype(np.int64)
 
     def multi_index(self, states) -> np.ndarray:
-        """Integer multiples ``k`` (shape ``(len, n)``) of the given states."""
+        """Integer multiples ``k`` (shape ``(len, n)``) of the given states.
+
+        Parameters
+        ----------
+        states : int array-like
+            State indices.
+
+        Returns
+        -------
+        (len, n) int64 array
+            ``k`` with coordinates ``k * eta``.
+        """
         lat = self.lattice_index(states)
         out = np.empty((lat.size, self.dim), dtype=np.int64)
         rem = lat.copy()
@@ -170,20 +245,54 @@ class Grid:
         return out + self.k_lo
 
     def points(self, states=None) -> np.ndarray:
-        """Coordinates ``k * eta`` of the given states (all states if ``None``), shape ``(len, n)``."""
+        """Coordinates ``k * eta`` of the given states (all states if ``None``), shape ``(len, n)``.
+
+        Parameters
+        ----------
+        states : int array-like, optional
+            State indices (default: all).
+
+        Returns
+        -------
+        (len, n) float array
+            The points (the same operations as the kernels' ``_kernels.lattice.coords``).
+        """
         if states is None:
             states = np.arange(self.n_states)
         return self.multi_index(states).astype(float) * self.eta
 
     def chunks(self, chunk_size: int = 1 << 16) -> Iterator[tuple[int, int]]:
-        """Half-open ranges ``(start, stop)`` of state indices, for chunked kernels."""
+        """Half-open ranges ``(start, stop)`` of state indices, for chunked kernels.
+
+        Parameters
+        ----------
+        chunk_size : int
+            States per range.
+
+        Returns
+        -------
+        iterator of (int, int)
+            The ranges, in order.
+        """
         for a in range(0, self.n_states, chunk_size):
             yield a, min(a + chunk_size, self.n_states)
 
     def nearest(self, x) -> np.ndarray:
         """Index of the nearest point of ``[R^n]_eta`` if it lies in ``[D]_eta``, else ``-1``.
 
-        Points at exactly half a cell are rounded half-away-from-zero, like the kernels.
+        Points at exactly half a cell are rounded half-away-from-zero, like the kernels: this is the
+        NumPy twin of :func:`stochabs_nb._kernels.lattice.nearest_state` (tested equal, non-finite and
+        out-of-range points included).
+
+        Parameters
+        ----------
+        x : (P, n) or (n,) array
+            Points.
+
+        Returns
+        -------
+        (P,) int64 array
+            State indices, -1 outside ``[D]_eta``.
         """
         x = np.atleast_2d(np.asarray(x, dtype=float))
         q = x / self.eta
@@ -200,6 +309,18 @@ class Grid:
 
         ``inflate=0`` gives the states inside ``region`` (the inner version); ``inflate=r``
         gives the r-inflated version used by the inflated formulas ``phi^r``.
+
+        Parameters
+        ----------
+        region : Box or BoxUnion
+            The region.
+        inflate : float
+            Inflation radius ``r >= 0``.
+
+        Returns
+        -------
+        (n_states,) bool array
+            The mask.
         """
         reg = as_set(region, "region")
         if reg.dim != self.dim:
@@ -211,6 +332,13 @@ class Grid:
         return out
 
     def fingerprint(self) -> str:
+        """Identity of the grid: SHA-256 (16 hex digits) of the domain's kind and boxes and of ``eta``.
+
+        Returns
+        -------
+        str
+            The fingerprint (stored in saved models, checked on load).
+        """
         h = hashlib.sha256()
         h.update(repr(type(self.domain).__name__).encode())
         for bx in self.domain.boxes:
@@ -220,8 +348,16 @@ class Grid:
         return h.hexdigest()[:16]
 
     def memory_bytes(self) -> int:
+        """Bytes held by the lattice maps (0 for a box).
+
+        Returns
+        -------
+        int
+            Bytes.
+        """
         extra = 0 if self.is_box else self.lattice_to_state.nbytes + self.state_to_lattice.nbytes
         return int(extra)
 
     def __repr__(self) -> str:
-        return f"Grid([{self.domain!r}]_{self.eta:g}: {self.n_states} points, lattice {tuple(int(s) for s in self.shape)})"
+        return (f"Grid([{self.domain!r}]_{self.eta:g}: {self.n_states} points, "
+                f"lattice {tuple(int(s) for s in self.shape)})")

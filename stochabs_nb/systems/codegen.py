@@ -112,7 +112,7 @@ def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
 
     ``lanes=True``: the structure-of-arrays variant ``f_lanes(X, U, OUT, L)`` with ``x[i]`` read
     as ``X[i, l]`` and ``OUT[i, l] = e_i``, and every call ``np.sin`` / ``np.cos`` /
-    ``math.sin`` / ``math.cos`` replaced by the branch-free :func:`~stochabs_nb._abstraction_kernels.vsin`
+    ``math.sin`` / ``math.cos`` replaced by the branch-free :func:`~stochabs_nb._kernels.abstraction.vsin`
     / ``vcos`` so that LLVM vectorises the loop over the lanes (not bit for bit: the caller
     checks it to 1e-13).
     """
@@ -199,6 +199,16 @@ def drift_rows(system):
     ``void(float64[:, ::1], float64[:, ::1], float64[:, ::1], int64)`` (the simulation kernel's
     function type, so that the kernel is cached on disk) and checked bit for bit against
     ``system.drift_numba()`` at sample points.  ``None`` when the drift does not have that form.
+
+    Parameters
+    ----------
+    system : NonlinearSystem
+        The system (``f_user``, ``drift_numba()``, ``D``, ``U``); the result is cached on ``system._cache``.
+
+    Returns
+    -------
+    numba dispatcher or None
+        The row-wise drift, or ``None``.
     """
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_rows" in cache:
@@ -232,10 +242,20 @@ def drift_lanes(system):
     Structure-of-arrays variant of :func:`drift_rows` for the lock-step fixed-step kernel:
     generated from the source of ``system.f_user`` with ``x[i]`` read as ``X[i, l]`` and
     ``np.sin`` / ``np.cos`` (and ``math.*``) replaced by the branch-free, vectorisable
-    ``vsin`` / ``vcos`` of :mod:`stochabs_nb._abstraction_kernels` (absolute error <= 1e-14).
-    Compiled with :func:`~stochabs_nb._abstraction_kernels.lanes_signature` and checked
+    ``vsin`` / ``vcos`` of :mod:`stochabs_nb._kernels.abstraction` (absolute error <= 1e-14).
+    Compiled with :func:`~stochabs_nb._kernels.abstraction.lanes_signature` and checked
     against ``system.drift_numba()`` at sample points to ``1e-10 (1 + |f|)`` (not bit for bit
     because of the sine).  ``None`` when the drift does not have that form or the check fails.
+
+    Parameters
+    ----------
+    system : NonlinearSystem
+        The system; the result is cached on ``system._cache``.
+
+    Returns
+    -------
+    numba dispatcher or None
+        The lane-wise drift, or ``None``.
     """
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_lanes" in cache:
@@ -270,6 +290,16 @@ def drift_into(system):
     checked bit for bit against ``system.drift_numba()`` at sample points) or ``"wrapped"``
     (a jitted wrapper that calls ``system.drift_numba()`` and copies its result; a result of
     the wrong length is turned into NaN so the kernel reports it).
+
+    Parameters
+    ----------
+    system : NonlinearSystem
+        The system; the result is cached on ``system._cache``.
+
+    Returns
+    -------
+    (numba dispatcher, str)
+        ``f_into`` and its kind.
 
     Raises
     ------
@@ -337,7 +367,25 @@ def _sample_points(system, inputs, k_random=16, seed=12345):
 
 
 def check_drift(system, inputs):
-    """Evaluate ``f`` (Python and Numba) at a few points of ``D x U_q``; clear errors for bad drifts."""
+    """Evaluate ``f`` (Python and Numba) at a few points of ``D x U_q``; clear errors for bad drifts.
+
+    Parameters
+    ----------
+    system : NonlinearSystem
+        The system (``f_user``, ``drift_numba()``, ``D``).
+    inputs : (k, m) array
+        ``U_q`` (at most 64 of them are cycled through the sample points).
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    ValueError
+        The drift raises, returns the wrong shape or non-finite values, or its Numba compilation disagrees with
+        the Python function.
+    """
     jf = system.drift_numba()
     X, U = _sample_points(system, inputs)
     n = system.n

@@ -1,0 +1,185 @@
+"""The symbolic model ``S_q(Sigma)`` of eq `T2` (Section `existence`).
+
+Given a stochastic control system ``Sigma`` and quantisation parameters
+``q = (tau, eta, mu)``, the finite system ``S_q(Sigma)`` has
+
+* states ``X_q = [R^n]_eta``, restricted to the domain of interest: ``[D]_eta`` (the
+  origin-aligned grid of :class:`~stochabs_nb.sets.grid.Grid`);
+* inputs ``U_q = [U]_mu`` (or ``U_q = U`` for a finite input set, Remark `remark5`);
+* transitions ``x_q --u_q--> x'_q`` whenever ``||xi_bar_{x_q u_q}(tau) - x'_q|| <= eta``,
+  where ``xi_bar`` solves the *noise-free* ODE ``d/dt xi_bar = f(xi_bar, u_q)`` under the
+  constant input ``u_q``.
+
+:func:`abstract` computes, for every pair ``(x_q, u_q)``, the nearest lattice point of
+``xi_bar(tau)`` (``successors="nearest"``; the relation holds for it since it lies within
+``eta/2`` of ``xi_bar(tau)``), with ``-1`` when that point is not in ``[D]_eta`` (an explicit
+out-of-domain sink that the synthesis treats as losing); ``successors="all"`` also builds
+the whole non-deterministic relation (every lattice point within ``eta``) in CSR form.
+
+Soundness of the computed flow (the "sound" convention)
+-------------------------------------------------------
+``model.max_integration_error`` bounds ``||xi_bar(tau) - computed||_inf`` over the pairs whose
+successor it can affect, and ``model.integration_error_rigorous`` says whether it is proved
+(method and proofs: docs/integration_error.md).
+
+*Linear systems* use the exact discretisation ``exp([[A, B], [0, 0]] tau)``: the bound covers
+the error of ``scipy.linalg.expm`` (the exponential is enclosed in mpmath interval arithmetic)
+and the rounding of the kernel's sums (standard model), about 1e-14 of the state's size.
+
+*Nonlinear systems* are integrated by Dormand--Prince 5(4) (a lock-step kernel over blocks of
+64 states with one shared step sequence, pairs it flags recomputed by the adaptive kernel).  The
+bound is proved per pair: every computed state must stay in a region ``R`` (the hull of sampled
+trajectories, widened; a pair that leaves it gets the sink ``-1``); over the cells of ``R``
+interval and affine Taylor-mode arithmetic on the drift enclose (a) the a-priori enclosure of the
+exact flow over one step, (b) the interval Jacobian, hence per-cell contraction rates in a
+common P-norm (an LMI over the Jacobian's vertices), (c) the local error
+``Psi_h(y) - Phi_h(y) = sum_j D_j(y) h^j + R_8`` and (d) the rounding of one step; the kernels
+accumulate ``E <- e^{-c_cell h} E + local(cell, h) + rounding`` from each pair's own states and
+steps.  The build is refused (``ValueError``) when the bound exceeds what the design assumes:
+``integration_error_allowance(system, eta)`` of :mod:`stochabs_nb.analysis.design` for
+``successors="nearest"`` (transition radius ``eta/2`` plus the allowance), ``eta/4`` for
+``successors="all"`` (radius ``eta`` plus the pair's bound).  A drift the arithmetic cannot
+follow (``math.sin``, branches on the state) keeps the former *estimate*: embedded error sums
+times a constant measured on a validation sample (``integration_error_rigorous=False``).
+
+Layout of the package
+---------------------
+:mod:`.plan` (argument checks, lattice count, memory budget, the refusal rule), :mod:`.linear` (exact
+discretisation and its rounding bound), :mod:`.nonlinear` (Dormand--Prince, lock-step and adaptive kernels, the
+rigorous bound's set-up, the CSR build), :mod:`._flow_enclosure` (the validated integration-error arithmetic) and
+:mod:`.model` (:class:`SymbolicModel`, its file format and the checks on load); :func:`abstract` runs them in that
+order.  The drift's code generation is :mod:`stochabs_nb.systems.codegen`.
+"""
+from __future__ import annotations
+
+import time
+from types import MappingProxyType
+
+from stochabs_nb.abstraction.linear import build_linear
+from stochabs_nb.abstraction.model import LAYOUT_VERSION, SymbolicModel
+from stochabs_nb.abstraction.nonlinear import build_nonlinear, flow_points, validated_flow
+from stochabs_nb.abstraction.plan import (DEFAULT_RTOL, MAX_ERROR_FRACTION, MAX_STEPS, MemoryBudgetError,
+                                          estimate_memory, plan_build)
+from stochabs_nb.core.memory import available_memory
+from stochabs_nb.sets.grid import Grid
+from stochabs_nb.systems.codegen import check_drift, drift_into, drift_lanes, drift_rows
+
+__all__ = ["abstract", "SymbolicModel", "MemoryBudgetError", "available_memory", "estimate_memory", "LAYOUT_VERSION",
+           "validated_flow", "flow_points", "drift_into", "drift_rows", "drift_lanes", "DEFAULT_RTOL",
+           "MAX_ERROR_FRACTION", "MAX_STEPS"]
+
+def __getattr__(name):
+    """Compatibility: ``stochabs_nb.abstraction.PAPER_GRIDS`` / ``case_report`` / ``format_case_report``.
+
+    The case data and the case reports belong to :mod:`stochabs_nb.studies` (the only layer that knows a case);
+    they are imported from there on first access (a documented exception of the import-linter layers contract).
+
+    Parameters
+    ----------
+    name : str
+        The attribute looked up.
+
+    Returns
+    -------
+    object
+        The object of :mod:`stochabs_nb.studies` of that name.
+    """
+    # upward imports on purpose, listed in the import-linter contract's ignore_imports
+    if name == "PAPER_GRIDS":
+        from stochabs_nb.studies.paper_grids import PAPER_GRIDS
+
+        return PAPER_GRIDS
+    if name in ("case_report", "format_case_report"):
+        from stochabs_nb.studies import report
+
+        return getattr(report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, memory_budget=None, progress=None,
+             rtol=None, chunk_size=None, keep_flow=False) -> SymbolicModel:
+    """Build the symbolic model ``S_q(Sigma)`` of eq `T2` on ``[D]_eta x U_q``.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        ``Sigma``; only its noise-free drift ``f`` enters ``S_q`` (eq `T2`).
+    tau : float
+        Sampling time ``tau > 0``.
+    eta : float
+        State quantisation, ``0 < eta <= span(D)``; states are the origin-aligned ``[D]_eta``.
+    mu : float, optional
+        Input quantisation (``U_q = [U]_mu``); not needed for a finite ``U`` (Remark `remark5`,
+        stored as ``mu = 0``) or with ``inputs``.
+    successors : {"nearest", "all"}
+        ``"nearest"``: the nearest grid point of ``xi_bar(tau)``; ``"all"``: also the full
+        relation of eq `T2` (every grid point within ``eta``) as CSR arrays.
+    inputs : (k, m) array, optional
+        Explicit ``U_q`` (each row in ``U``).
+    memory_budget : int, optional
+        Bytes the build may allocate (default: half the available RAM).  Above it a
+        :class:`MemoryBudgetError` (a ``ValueError``) gives the estimate and an ``eta`` that fits.
+    progress : bool or None
+        Progress bar (tqdm.auto): ``None`` shows it when the build is projected to take more
+        than about a second, ``True``/``False`` force it.
+    rtol : float, optional
+        Integration tolerance relative to ``eta`` (nonlinear systems): every accepted
+        Dormand--Prince step has an estimated local error ``<= rtol * eta``.  Default 1e-3;
+        at most 0.05 (the error must stay well inside ``eta/2``).  With a rigorous bound the
+        steps are then refined until the bound meets the design's allowance.
+    chunk_size : int, optional
+        States per kernel call (default: about 2^20 pairs for linear, 2^16 for nonlinear systems).
+    keep_flow : bool
+        Nonlinear systems: keep the computed ``xi_bar(tau)`` of every pair and its error bound on
+        the model (``model.flow`` (N*k, n), ``model.flow_error`` (N*k,), pair ``s * k + j``; not
+        saved).  For checks against an independent integrator.
+
+    Returns
+    -------
+    SymbolicModel
+        The model, with the build's diagnostics in ``model.build_stats``.
+
+    Raises
+    ------
+    ValueError
+        Bad ``tau``/``eta``/``mu``/``inputs``/``rtol``, a drift that is NaN, of the wrong shape or
+        not compilable, a state count over the memory budget (all before any large
+        allocation), an integration tolerance that cannot be met, or an integration error bound
+        over what the design assumes (``successors="nearest"``: over
+        :func:`stochabs_nb.analysis.design.integration_error_allowance`; ``"all"``: over ``eta/4``).
+    KeyboardInterrupt
+        Re-raised after closing the progress bar; nothing is kept.
+
+    Notes
+    -----
+    Linear systems: exact discretisation, ``xi_bar(tau) = A_d x + B_d u``, with a rigorous bound
+    of its rounding error.  Nonlinear systems: Dormand--Prince 5(4) with a rigorous bound of the
+    integration error of every pair (module docstring, docs/integration_error.md); a drift the
+    interval arithmetic cannot follow gets the former *estimate* (``integration_error_rigorous``
+    False on the model).  Successor ``-1`` marks a pair whose nearest lattice
+    point of ``xi_bar(tau)`` is not in ``[D]_eta`` (or whose trajectory left every bounded
+    region, ``||xi_bar|| > 1e6 (1 + sup ||D||)``, where it is not integrated further).
+    """
+    t_start = time.perf_counter()
+    plan = plan_build(system, tau, eta, mu, successors, inputs, memory_budget, rtol, chunk_size)
+    if not plan.linear:
+        check_drift(system, plan.inputs)
+        f_into, _kind = drift_into(system)
+    grid = Grid(system.D, plan.eta)
+    if plan.linear:
+        res = build_linear(system, grid, plan, progress)
+    else:
+        res = build_nonlinear(system, grid, plan, f_into, progress, keep_flow)
+    for arr in (res.successors, res.post_indptr, res.post_indices):
+        if arr is not None:
+            arr.setflags(write=False)
+    U = plan.inputs
+    U.setflags(write=False)
+    mem = res.successors.nbytes + grid.memory_bytes() + (
+        0 if res.post_indptr is None else res.post_indptr.nbytes + res.post_indices.nbytes)
+    return SymbolicModel(grid=grid, inputs=U, tau=plan.tau, eta=plan.eta, mu=plan.mu,
+                         system_fingerprint=system.fingerprint(), successors_mode=plan.successors,
+                         successors=res.successors, post_indptr=res.post_indptr, post_indices=res.post_indices,
+                         max_integration_error=float(res.max_error), build_time_s=time.perf_counter() - t_start,
+                         memory_bytes=int(mem), integration_error_rigorous=bool(res.rigorous), flow=res.flow,
+                         flow_error=res.flow_error, build_stats=MappingProxyType(dict(res.stats)))

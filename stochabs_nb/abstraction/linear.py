@@ -1,0 +1,197 @@
+"""Linear systems: the exact discretisation ``xi_bar(tau) = A_d x + B_d u`` and a rigorous bound of its rounding.
+
+``A_d = e^{A tau}`` and ``B_d = int_0^tau e^{A s} ds B`` come from the exponential of the augmented matrix
+``[[A, B], [0, 0]] tau``; the bound covers the error of ``scipy.linalg.expm`` (the exponential is enclosed in mpmath
+interval arithmetic, when mpmath is installed) and the rounding of the kernel's sums (standard model), about 1e-14 of
+the state's size.  docs/integration_error.md.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from stochabs_nb._kernels import abstraction as _k
+from stochabs_nb.abstraction._flow_enclosure import _UNIT, _dn, _up
+from stochabs_nb.abstraction.plan import BuildResult, LatticeArgs, _Chunks, check_integration_error
+from stochabs_nb.sets.grid import GRID_TOL
+
+__all__ = ["build_linear"]
+
+
+def build_linear(system, grid, plan, progress=None) -> BuildResult:
+    """The successors of a linear system on ``grid x U_q`` (exact discretisation ``A_d x + B_d u``).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system.
+    grid : Grid
+        ``[D]_eta``.
+    plan : BuildPlan
+        The checked arguments (:func:`~stochabs_nb.abstraction.plan.plan_build`).
+    progress : bool or None
+        As for :func:`~stochabs_nb.abstraction.abstract`.
+
+    Returns
+    -------
+    BuildResult
+        Successors (and CSR arrays for ``successors="all"``), the rigorous rounding bound, build statistics.
+
+    Raises
+    ------
+    ValueError
+        When the rounding bound exceeds what the design assumes.
+    """
+    tau, eta, U, successors, rtol, cs = plan.tau, plan.eta, plan.inputs, plan.successors, plan.rtol, plan.chunk_states
+    N, k, n = grid.n_states, U.shape[0], system.n
+    idt = grid.index_dtype
+    la = LatticeArgs(grid)
+    is_box, s2l, l2s, k_lo, shape, strides = la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides
+    succ = np.empty((N, k), dtype=idt)
+    chunks = _Chunks(N, cs, progress, f"S_q({getattr(system, 'name', 'system')})")
+    R_base = eta * (1.0 + GRID_TOL)
+    indptr = indices = None
+    Ad, Bd = _discretise(system, tau)
+    C = _input_offsets(Bd, U)
+    max_err, rigorous = _linear_error_bound(system, tau, Ad, Bd, C, U, grid)
+    check_integration_error(system, eta, successors, max_err, rigorous, None, rtol)
+    if successors == "nearest":
+        def work(a, b):
+            _k.linear_nearest_chunk(a, b, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, succ[a:b])
+
+        chunks.run(work)
+    else:
+        indptr = np.zeros(N * k + 1, dtype=np.int64)
+        Rc = np.full(min(cs, N) * k, R_base)
+        Yc = np.empty((min(cs, N) * k, n))
+
+        def work_count(a, b):
+            p = (b - a) * k
+            _k.linear_flow_chunk(a, b, is_box, s2l, k_lo, shape, eta, Ad, C, Yc[:p])
+            _k.round_chunk(Yc[:p], eta, k_lo, shape, strides, is_box, l2s, succ[a:b].reshape(-1))
+            cnt = np.empty(p, dtype=np.int64)
+            _k.ball_count(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, cnt)
+            np.cumsum(cnt, out=indptr[a * k + 1:b * k + 1])
+            indptr[a * k + 1:b * k + 1] += indptr[a * k]
+
+        chunks.run(work_count)
+        indices = np.empty(int(indptr[-1]), dtype=idt)
+
+        def work_fill(a, b):
+            p = (b - a) * k
+            _k.linear_flow_chunk(a, b, is_box, s2l, k_lo, shape, eta, Ad, C, Yc[:p])
+            ip = indptr[a * k:b * k + 1] - indptr[a * k]
+            _k.ball_fill(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, ip,
+                         indices[indptr[a * k]:indptr[b * k]])
+
+        _Chunks(N, cs, False, "").run(work_fill)
+    return BuildResult(succ, indptr, indices, float(max_err), bool(rigorous), None, None,
+                       {"pairs": N * k, "rigorous": bool(rigorous)})
+
+
+def _discretise(system, tau):
+    """Exact discretisation ``A_d = e^{A tau}``, ``B_d = int_0^tau e^{A s} ds B`` via the augmented matrix."""
+    n, m = system.n, system.m
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = system.A
+    M[:n, n:] = system.B
+    E = expm(M * tau)
+    return np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:])
+
+
+def _input_offsets(Bd, inputs):
+    """``C[j] = B_d u_j`` accumulated column by column from zero (the reference does the same)."""
+    k, m = inputs.shape
+    C = np.zeros((k, Bd.shape[0]))
+    for l in range(m):
+        C = C + Bd[:, l][None, :] * inputs[:, l][:, None]
+    return np.ascontiguousarray(C)
+
+
+def _linear_error_bound(system, tau, Ad, Bd, C, U, grid):
+    """``(bound, rigorous)``: a bound of ``|computed A_d x + c_j - (e^{A tau} x + B_d u_j)|_inf`` over the grid.
+
+    The exact ``e^{M tau}`` of the augmented matrix is enclosed in mpmath interval arithmetic
+    (scaling and squaring of a Taylor polynomial with its remainder bound), so the bound covers the
+    error of ``scipy.linalg.expm`` and the rounding of the kernel's sums (standard model,
+    ``gamma_j = j u / (1 - j u)``).  Falls back to the former estimate (``rigorous=False``) if
+    the enclosure fails.
+    """
+    n, m = system.n, system.m
+    u = _UNIT
+    key = (np.asarray(system.A, dtype=float).tobytes(), np.asarray(system.B, dtype=float).tobytes(), float(tau))
+    Eenc = _EXPM_CACHE.get(key)
+    if Eenc is None:
+        try:
+            Eenc = _expm_enclosure(system.A, system.B, tau)
+        except Exception:  # noqa: BLE001 - a failed enclosure only loses rigour
+            Eenc = None
+        if Eenc is not None:
+            if len(_EXPM_CACHE) >= 64:
+                _EXPM_CACHE.pop(next(iter(_EXPM_CACHE)))
+            _EXPM_CACHE[key] = Eenc
+    Xmax = np.max(np.abs(np.array([np.asarray(grid.k_lo), np.asarray(grid.k_lo) + np.asarray(grid.shape) - 1],
+                                  dtype=float)), axis=0) * grid.eta * (1 + 2 * u)
+    Umax = np.max(np.abs(U), axis=0) if m else np.zeros(0)
+    absA = np.abs(Ad)
+    if Eenc is None:
+        scale = np.max(np.sum(absA, axis=1)) * system.D.sup_norm() + float(np.max(np.abs(C)))
+        return float(4.0 * (n + 2) * np.finfo(float).eps * scale), False
+    lo, hi = Eenc
+    dAd = np.maximum(np.abs(Ad - lo[:n, :n]), np.abs(hi[:n, :n] - Ad))
+    dBd = np.maximum(np.abs(Bd - lo[:n, n:]), np.abs(hi[:n, n:] - Bd)) if m else np.zeros((n, 0))
+    g = lambda j: j * u / (1 - j * u)  # noqa: E731
+    absC = np.max(np.abs(C), axis=0)
+    err = (dAd @ Xmax + (dBd @ Umax if m else 0.0) + g(n + 1) * (absA @ Xmax + absC)
+           + (g(2 * m) * (np.abs(Bd) @ Umax) if m else 0.0))
+    return float(_up(np.max(err) * (1 + 1e-9) + 1e-300)), True
+
+
+#: interval enclosures of e^{M tau} by (A, B, tau) (about 0.1 s each in mpmath)
+_EXPM_CACHE: dict = {}
+
+
+def _expm_enclosure(A, B, tau, prec=113):
+    """Interval enclosure ``(lo, hi)`` (float arrays) of ``exp([[A, B], [0, 0]] tau)`` (mpmath ``iv``)."""
+    from mpmath import iv  # optional (a test dependency): without it the bound is the former estimate
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = A.shape[0], B.shape[1]
+    d = n + m
+    Mf = np.zeros((d, d))
+    Mf[:n, :n] = A
+    Mf[:n, n:] = B
+    old = iv.prec
+    iv.prec = prec
+    try:
+        t = iv.mpf(float(tau))
+        nrm = float(np.max(np.sum(np.abs(Mf), axis=1))) * float(tau)
+        s = max(0, int(math.ceil(math.log2(max(nrm, 1e-300) / 0.25)))) if nrm > 0.25 else 0
+        scale = iv.mpf(2) ** (-s)
+        X = iv.matrix(d, d)
+        for i in range(d):
+            for j in range(d):
+                X[i, j] = iv.mpf(float(Mf[i, j])) * t * scale
+        K = 24
+        T = iv.eye(d)
+        term = iv.eye(d)
+        for q in range(1, K + 1):
+            term = term * X / q
+            T = T + term
+        # remainder: ||sum_{q > K} X^q / q!||_inf <= r^{K+1} / (K+1)! / (1 - r / (K+2)),  r = ||X||_inf
+        r = max(sum(float(abs(X[i, j]).b) for j in range(d)) for i in range(d)) * (1 + 1e-12)
+        rem = r ** (K + 1) / math.factorial(K + 1) / (1 - r / (K + 2)) * (1 + 1e-9)
+        for i in range(d):
+            for j in range(d):
+                T[i, j] = T[i, j] + iv.mpf([-rem, rem])
+        for _ in range(s):
+            T = T * T
+        lo = np.array([[float(T[i, j].a) for j in range(d)] for i in range(d)])
+        hi = np.array([[float(T[i, j].b) for j in range(d)] for i in range(d)])
+        lo, hi = _dn(lo), _up(hi)
+    finally:
+        iv.prec = old
+    return lo, hi

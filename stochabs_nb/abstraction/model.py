@@ -1,0 +1,365 @@
+"""The symbolic model ``S_q(Sigma)`` as an object: :class:`SymbolicModel`, its persistence and its checks on load.
+
+Save format (layout version 2)
+-----------------------------
+The format of :mod:`stochabs_nb.io` (atomic, SHA-256 checksummed) with kind ``"SymbolicModel"``.  Arrays:
+``domain_boxes`` (float64 (M, 2, n): ``[lo, hi]`` per box), ``inputs`` (float64 (k, m)), ``successors``
+(int32/int64 (N, k), values in ``[-1, N)``), ``post_indptr`` (int64 (N k + 1,), non-decreasing from 0 to
+``len(post_indices)``) and ``post_indices`` (int32/int64, values in ``[-1, N)``) for ``"all"`` only.  Metadata:
+``layout_version`` (2), ``toolkit_version`` (``stochabs_nb.__version__``), ``system_fingerprint``,
+``grid_fingerprint``, ``domain_kind`` ("Box" | "BoxUnion"), ``eta``, ``tau``, ``mu`` (null for None),
+``successors_mode``, ``max_integration_error``, ``integration_error_rigorous``, ``build_time_s``, ``memory_bytes``.
+:meth:`SymbolicModel.load` checks all of these (dtypes, shapes, index ranges) before it builds the model, and still
+reads the layout-1 files of earlier versions (the same entries as 0-d arrays next to a ``format`` tag
+"stochabs_nb.SymbolicModel" and a SHA-256 ``checksum`` over name, dtype, shape and bytes of every entry).
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping, Optional
+
+import numpy as np
+
+from stochabs_nb._version import __version__
+from stochabs_nb.io import load_npz, save_npz
+from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
+from stochabs_nb.sets.grid import Grid
+
+__all__ = ["SymbolicModel", "LAYOUT_VERSION", "SUCCESSOR_MODES"]
+
+#: layout 2: the format of :mod:`stochabs_nb.io` (layout-1 files of earlier versions are still read)
+LAYOUT_VERSION = 2
+#: the values of ``successors``: the nearest lattice point, or every lattice point within the radius (CSR)
+SUCCESSOR_MODES = ("nearest", "all")
+_MODES = SUCCESSOR_MODES
+_FORMAT = "stochabs_nb.SymbolicModel"  # the format tag of layout-1 files
+_KIND = "SymbolicModel"
+
+
+@dataclass(frozen=True, eq=False)
+class SymbolicModel:
+    """The finite symbolic model ``S_q(Sigma)`` of eq `T2` (built by :func:`abstract`).
+
+    Attributes
+    ----------
+    grid : Grid
+        ``[D]_eta`` (state ``s`` has coordinates ``grid.points([s])``).
+    inputs : (k, m) float array
+        ``U_q`` (``[U]_mu`` or the finite ``U``, Remark `remark5`); input ``j`` is ``inputs[j]``.
+    tau, eta : float
+        Sampling time and state quantisation.
+    mu : float or None
+        Input quantisation (0 for a finite input set, None for explicit inputs).
+    system_fingerprint : str
+        ``system.fingerprint()`` of the system it abstracts.
+    successors_mode : {"nearest", "all"}
+    successors : (n_states, n_inputs) int32/int64 array
+        Nearest grid state of ``xi_bar_{x,u}(tau)``; ``-1`` = out-of-domain sink (losing).
+    post_indptr, post_indices : arrays or None
+        ``"all"`` mode: CSR over the pair index ``s * n_inputs + j``; row = every state within
+        ``eta`` (inf-norm, plus the per-trajectory integration error) of ``xi_bar(tau)``, with
+        ``-1`` first when the ball meets the outside of ``[R^n]_eta cap D``.
+    max_integration_error : float
+        Largest error ``||xi_bar(tau) - computed||_inf`` over the pairs whose successor it can
+        affect: a rigorous bound when ``integration_error_rigorous`` (see the module docstring and
+        docs/integration_error.md), else an estimate.
+    build_time_s : float
+    memory_bytes : int
+        Bytes held by the arrays of the model.
+    integration_error_rigorous : bool
+        ``max_integration_error`` is a proved bound (True) or an estimate (False: a drift the
+        interval arithmetic does not follow, or a file written before the bound existed).
+    flow, flow_error : arrays or None
+        ``abstract(..., keep_flow=True)`` (nonlinear): computed ``xi_bar(tau)`` of every pair
+        ``s * n_inputs + j`` and its error bound (NaN / 0 for a pair sent to the sink); not saved.
+    build_stats : mapping
+        Read-only diagnostics of the build (not saved; empty for a loaded model).  Nonlinear:
+        ``fixed_steps`` (0: adaptive kernel only), ``fallback`` (pairs recomputed by the adaptive
+        kernel), ``pairs``, ``max_steps``, ``left_region``, ``rigorous``, ``setup_s``, ``note`` and,
+        with a rigorous bound, ``contraction``, ``norm``, ``hmax``, ``region``.  Linear: ``pairs``,
+        ``rigorous``.
+    """
+
+    grid: Grid
+    inputs: np.ndarray
+    tau: float
+    eta: float
+    mu: Optional[float]
+    system_fingerprint: str
+    successors_mode: str
+    successors: np.ndarray
+    post_indptr: Optional[np.ndarray]
+    post_indices: Optional[np.ndarray]
+    max_integration_error: float
+    build_time_s: float
+    memory_bytes: int
+    integration_error_rigorous: bool = False
+    flow: Optional[np.ndarray] = None
+    flow_error: Optional[np.ndarray] = None
+    build_stats: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    @property
+    def n_states(self) -> int:
+        """Number of abstract states ``|[D]_eta|``."""
+        return int(self.grid.n_states)
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of abstract inputs ``|U_q|``."""
+        return int(self.inputs.shape[0])
+
+    def region(self, region, inflate: float = 0.0) -> np.ndarray:
+        """Boolean mask of the abstract states in a region (box or union of boxes).
+
+        ``inflate=0``: states ``x_q`` in the region; ``inflate=r > 0``: states with
+        ``||x_q||_region <= r`` (the r-inflated region used by the inflated formulas
+        ``phi^r`` of Theorem `lemma6`); ``inflate=-r < 0``: states of the region deflated by
+        ``r`` (each box shrunk by ``r`` on every side).
+
+        Parameters
+        ----------
+        region : Box or BoxUnion
+            The region.
+        inflate : float
+            Inflation (> 0) or deflation (< 0) radius.
+
+        Returns
+        -------
+        (n_states,) bool array
+            The mask over the abstract states.
+        """
+        reg = as_set(region, "region")
+        if inflate < 0:
+            reg = reg.inflate(float(inflate))
+            return self.grid.mask(reg, 0.0)
+        return self.grid.mask(reg, float(inflate))
+
+    # -- persistence ------------------------------------------------------------------------
+    def _content(self):
+        """``(arrays, meta)`` of the file layout (module docstring)."""
+        dom = self.grid.domain
+        arrays = {
+            "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes], dtype=np.float64),
+            "inputs": np.asarray(self.inputs, dtype=np.float64),
+            "successors": self.successors,
+        }
+        if self.successors_mode == "all":
+            arrays["post_indptr"] = self.post_indptr
+            arrays["post_indices"] = self.post_indices
+        meta = {
+            "layout_version": LAYOUT_VERSION,
+            "toolkit_version": __version__,
+            "system_fingerprint": self.system_fingerprint,
+            "grid_fingerprint": self.grid.fingerprint(),
+            "domain_kind": type(dom).__name__,
+            "eta": float(self.eta),
+            "tau": float(self.tau),
+            "mu": None if self.mu is None else float(self.mu),
+            "successors_mode": self.successors_mode,
+            "max_integration_error": float(self.max_integration_error),
+            "integration_error_rigorous": bool(self.integration_error_rigorous),
+            "build_time_s": float(self.build_time_s),
+            "memory_bytes": int(self.memory_bytes),
+        }
+        return arrays, meta
+
+    def save(self, path) -> str:
+        """Write the model to ``path`` atomically (the checksummed format of :mod:`stochabs_nb.io`).
+
+        Parameters
+        ----------
+        path : str or path-like
+            Target file; a missing ``.npz`` suffix is appended.
+
+        Returns
+        -------
+        str
+            The path written.
+        """
+        arrays, meta = self._content()
+        return save_npz(path, arrays, meta, _KIND)
+
+    @classmethod
+    def load(cls, path, system=None, *, allow_version_mismatch: bool = False) -> "SymbolicModel":
+        """Read a model written by :meth:`save` (or a layout-1 file of an earlier version).
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file.
+        system : System, optional
+            When given, the file's system fingerprint must equal ``system.fingerprint()``.
+        allow_version_mismatch : bool
+            Accept a file written by another toolkit version (rejected by default).
+
+        Returns
+        -------
+        SymbolicModel
+            Its arrays read-only.
+
+        Raises
+        ------
+        ValueError
+            Naming the file: not a model file, another layout version, a failed checksum (tampered or truncated
+            file), another toolkit version, another system, or entries that are inconsistent (dtypes, shapes,
+            successor indices out of range, CSR arrays not monotone or out of bounds).
+        """
+        path = os.fspath(path)
+        arrays, meta = load_npz(path, _KIND, legacy=_legacy_layout1)
+        lv = meta.get("layout_version", -1)
+        if lv not in (1, LAYOUT_VERSION):
+            raise ValueError(f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+                             "Rebuild the model with abstract().")
+        missing = [k for k in _NEED_ARRAYS if k not in arrays] + [k for k in _NEED_META if k not in meta]
+        if missing:
+            raise ValueError(f"{path!r} lacks the entries {missing} of layout {LAYOUT_VERSION}; the file is damaged.")
+        ver = str(meta["toolkit_version"])
+        if ver != __version__ and not allow_version_mismatch:
+            raise ValueError(f"{path!r} was written by stochabs_nb {ver}, this is {__version__}; rebuild the model "
+                             "or pass allow_version_mismatch=True.")
+        fp = str(meta["system_fingerprint"])
+        if system is not None and system.fingerprint() != fp:
+            raise ValueError(f"{path!r} abstracts a system with fingerprint {fp}, not the given system "
+                             f"({system.fingerprint()}); rebuild the model for this system.")
+        return _model_from(cls, arrays, meta, path)
+
+    def __repr__(self) -> str:
+        return (f"SymbolicModel({self.n_states} states x {self.n_inputs} inputs, tau={self.tau:g}, "
+                f"eta={self.eta:g}, mode={self.successors_mode!r}, {self.memory_bytes / 2**20:.1f} MiB)")
+
+
+_NEED_ARRAYS = ("domain_boxes", "inputs", "successors")
+
+
+_NEED_META = ("toolkit_version", "system_fingerprint", "grid_fingerprint", "domain_kind", "eta", "tau", "mu",
+              "successors_mode", "max_integration_error", "build_time_s", "memory_bytes")
+
+
+def _model_from(cls, arrays, meta, path):
+    """The model of a file's verified content, after the cheap checks that keep every kernel index in bounds."""
+    def bad(msg):
+        return ValueError(f"{path!r}: {msg}; the file is damaged.")
+
+    def num(key, positive=False, allow_none=False):
+        v = meta[key]
+        if v is None and allow_none:
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise bad(f"{key} is {v!r}, not a number")
+        v = float(v)
+        if positive and not (math.isfinite(v) and v > 0):
+            raise bad(f"{key} = {v} is not a positive number")
+        return v
+
+    mode = meta["successors_mode"]
+    if mode not in _MODES or (mode == "all" and ("post_indptr" not in arrays or "post_indices" not in arrays)):
+        raise ValueError(f"{path!r} has an invalid successors_mode {mode!r} or lacks its CSR arrays.")
+    eta, tau = num("eta", positive=True), num("tau", positive=True)
+    mu = num("mu", allow_none=True)
+    if mu is not None and math.isnan(mu):
+        mu = None
+    if mu is not None and not (math.isfinite(mu) and mu >= 0):
+        raise bad(f"mu = {mu} is not a non-negative number")
+    boxes_a = arrays["domain_boxes"]
+    if (boxes_a.dtype != np.float64 or boxes_a.ndim != 3 or boxes_a.shape[0] < 1 or boxes_a.shape[1] != 2
+            or boxes_a.shape[2] < 1 or not np.all(np.isfinite(boxes_a)) or np.any(boxes_a[:, 0] > boxes_a[:, 1])):
+        raise bad(f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
+                  "finite boxes lo <= hi")
+    kind = meta["domain_kind"]
+    if kind not in ("Box", "BoxUnion"):
+        raise bad(f"domain_kind {kind!r} is neither 'Box' nor 'BoxUnion'")
+    inputs = arrays["inputs"]
+    if inputs.dtype != np.float64 or inputs.ndim != 2 or inputs.shape[0] < 1 or not np.all(np.isfinite(inputs)):
+        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k >= 1")
+    try:
+        boxes = [Box(b[0], b[1]) for b in boxes_a]
+        dom = boxes[0] if kind == "Box" and len(boxes) == 1 else BoxUnion(boxes)
+        grid = Grid(dom, eta)
+    except ValueError as exc:
+        raise bad(f"its domain and eta do not make a grid ({exc})") from exc
+    if grid.fingerprint() != str(meta["grid_fingerprint"]):
+        raise ValueError(f"{path!r}: the stored grid does not reproduce its fingerprint; the file is damaged.")
+    succ = arrays["successors"]
+    N, k = grid.n_states, inputs.shape[0]
+    if succ.shape != (N, k):
+        raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected ({N}, {k}).")
+    if succ.dtype not in (np.int32, np.int64):
+        raise bad(f"successors have dtype {succ.dtype}, not int32 or int64")
+    if succ.size and (int(succ.min()) < -1 or int(succ.max()) >= N):
+        raise bad(f"successor indices lie in [{int(succ.min())}, {int(succ.max())}], outside [-1, {N})")
+    indptr = indices = None
+    if mode == "all":
+        indptr, indices = arrays["post_indptr"], arrays["post_indices"]
+        if indptr.dtype != np.int64 or indptr.shape != (N * k + 1,):
+            raise bad(f"post_indptr ({indptr.dtype}, shape {indptr.shape}) is not an int64 array of length {N * k + 1}")
+        if indices.dtype not in (np.int32, np.int64) or indices.ndim != 1:
+            raise bad(f"post_indices ({indices.dtype}, shape {indices.shape}) is not a 1-D int32/int64 array")
+        if indptr[0] != 0 or np.any(np.diff(indptr) < 0) or int(indptr[-1]) != indices.shape[0]:
+            raise bad("post_indptr does not start at 0, is not non-decreasing or does not end at len(post_indices)")
+        if indices.size and (int(indices.min()) < -1 or int(indices.max()) >= N):
+            raise bad(f"post_indices lie in [{int(indices.min())}, {int(indices.max())}], outside [-1, {N})")
+    for arr in (inputs, succ, indptr, indices):
+        if arr is not None:
+            arr.setflags(write=False)
+    rig = meta.get("integration_error_rigorous", False)
+    return cls(grid=grid, inputs=inputs, tau=tau, eta=eta, mu=mu, system_fingerprint=str(meta["system_fingerprint"]),
+               successors_mode=mode, successors=succ, post_indptr=indptr, post_indices=indices,
+               max_integration_error=num("max_integration_error"), build_time_s=num("build_time_s"),
+               memory_bytes=int(num("memory_bytes")), integration_error_rigorous=rig is True)
+
+
+def _checksum(d: dict) -> str:
+    """The SHA-256 of a layout-1 file (before :mod:`stochabs_nb.io`): name, dtype, shape and bytes of every entry."""
+    h = hashlib.sha256()
+    for k in sorted(d):
+        if k == "checksum":
+            continue
+        a = np.ascontiguousarray(d[k])
+        h.update(k.encode())
+        h.update(str(a.dtype).encode())
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+_LEGACY_SCALARS = ("toolkit_version", "system_fingerprint", "grid_fingerprint", "domain_kind", "successors_mode")
+
+
+_LEGACY_FLOATS = ("eta", "tau", "mu", "max_integration_error", "build_time_s")
+
+
+def _legacy_layout1(d: dict, path: str):
+    """``(arrays, meta)`` of a layout-1 file (written before :mod:`stochabs_nb.io`), after its own checksum."""
+    if "format" not in d or d["format"].shape != () or str(d["format"]) != _FORMAT:
+        raise ValueError(f"{path!r} is not a stochabs_nb SymbolicModel file (no 'format' entry {_FORMAT!r}).")
+    try:
+        lv = int(d.get("layout_version", -1))
+    except (TypeError, ValueError):
+        lv = -1
+    if lv != 1:
+        raise ValueError(f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+                         "Rebuild the model with abstract().")
+    need = list(_LEGACY_SCALARS + _LEGACY_FLOATS) + ["domain_boxes", "inputs", "successors", "memory_bytes",
+                                                     "checksum"]
+    missing = [k for k in need if k not in d]
+    if missing:
+        raise ValueError(f"{path!r} lacks the entries {missing} of layout 1; the file is damaged.")
+    stored = str(d.pop("checksum"))
+    if _checksum(d) != stored:
+        raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was "
+                         "written. Rebuild the model with abstract().")
+    try:
+        meta = {k: str(d[k]) for k in _LEGACY_SCALARS}
+        meta.update({k: float(d[k]) for k in _LEGACY_FLOATS})
+        meta["memory_bytes"] = int(d["memory_bytes"])
+        meta["integration_error_rigorous"] = bool(d["integration_error_rigorous"]) if \
+            "integration_error_rigorous" in d else False
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path!r}: a layout-1 scalar entry is malformed ({exc}); the file is damaged.") from exc
+    meta["layout_version"] = 1
+    arrays = {k: d[k] for k in ("domain_boxes", "inputs", "successors", "post_indptr", "post_indices") if k in d}
+    return arrays, meta
