@@ -21,6 +21,8 @@ Subgames are ``uint8`` masks over V0 (and V1 in the game semantics).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -28,7 +30,7 @@ __all__ = [
     "pred_count", "pred_fill", "pred_count_det", "pred_fill_det", "clean_post", "scan_post",
     "consistent_mask", "initial_alive1",
     "attr0_det", "attr1_det", "attr0_all", "attr1_all", "choose_stay_det", "choose_stay_all",
-    "abstract_run_kernel", "nearest_state", "feedback_step", "numpy_fixpoint_reach_stay",
+    "abstract_run_kernel", "nearest_state", "feedback_step", "numpy_fixpoint_reach_stay", "FeedbackTables",
 ]
 
 
@@ -482,6 +484,57 @@ def abstract_run_kernel(s0, q0, steps, succ, letter, delta, strat, n_states, n_i
         states[k + 1] = s
         auts[k + 1] = q
     return states, inputs, auts, steps
+
+
+class FeedbackTables(NamedTuple):
+    """Refinement mode (b): the one table type of the state-feedback refinement.
+
+    Built by :func:`stochabs_nb.synthesis.refine_feedback_tables`, read by :func:`feedback_step`
+    (``u, q, s = feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box,
+    letter_of_state, aut_delta, strategy_flat, n_states)`` at every sampling time, ``q_prev =
+    aut_init`` at time 0; apply ``inputs[u]``, ``u = -1``: outside the winning region) and, as one
+    bundled argument, by the simulation kernels (:func:`stochabs_nb._kernels.sde.feedback_kernel`).
+    Every array is a fresh C-contiguous copy with the kernels' dtypes (int64, float64).
+
+    Attributes
+    ----------
+    strategy_flat : (n_aut * n_states,) int64
+        ``strategy[q, s]`` at ``q * n_states + s`` (-1 outside the winning region).
+    aut_delta : (n_aut, 2**len(aps)) int64
+        Automaton transitions (-1 = rejecting sink).
+    letter_of_state : (n_states,) int64
+        Letter of every abstract state.
+    aut_init : int
+        Automaton state before the first observation.
+    inputs : (n_inputs, m) float64
+        ``[U]_mu``.
+    eta : float
+        Grid step.
+    k_lo, shape, strides : (n,) int64
+        Lattice of the grid's bounding box.
+    lattice_to_state : int64 array
+        Lattice index -> state (-1 off the grid); unused (one entry) on a box grid.
+    is_box : bool
+        The grid is a full box (state = lattice index).
+    n_states : int
+        States of the grid.
+    tau : float
+        Sampling time of the model (``nan`` if it has none).
+    """
+
+    strategy_flat: np.ndarray
+    aut_delta: np.ndarray
+    letter_of_state: np.ndarray
+    aut_init: int
+    inputs: np.ndarray
+    eta: float
+    k_lo: np.ndarray
+    shape: np.ndarray
+    strides: np.ndarray
+    lattice_to_state: np.ndarray
+    is_box: bool
+    n_states: int
+    tau: float
 
 
 @njit(cache=True)

@@ -1,13 +1,17 @@
 """Numba kernels for :mod:`stochabs_nb.simulation` (private).
 
 * A per-path pseudo-random generator: xoshiro256** seeded by splitmix64 from ``(seed, path index)``,
-  Gaussian variates by Marsaglia's polar method (in pairs, no trigonometric functions).  Each path owns its stream, so results do not
-  depend on how ``prange`` distributes paths over threads (reproducible across thread counts).
-* One closed-loop kernel for Euler--Maruyama and Milstein (commuting linear diffusion
-  ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, in an
-  open-loop mode (one input sequence, the paper's "unique input signal") and a feedback mode
-  (quantise to ``[D]_eta`` at each sampling time, step the specification automaton, look up the
-  strategy).
+  Gaussian variates by Marsaglia's polar method (in pairs, no trigonometric functions).  Each path owns
+  its stream, so results do not depend on how ``prange`` distributes paths over threads (reproducible
+  across thread counts).
+* The simulation kernels for Euler--Maruyama and Milstein (commuting linear diffusion
+  ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, one per
+  refinement mode and drift kind: :func:`open_loop_kernel` / :func:`open_loop_linear_kernel` (one
+  input sequence, the paper's "unique input signal") and :func:`feedback_kernel` /
+  :func:`feedback_linear_kernel` (quantise to ``[D]_eta`` at each sampling time, step the
+  specification automaton, look up the strategy in the
+  :class:`~stochabs_nb._kernels.games.FeedbackTables`).  They share one body, :func:`_block`, and take
+  their arguments bundled: :class:`Diffusion`, :class:`Paths`, :class:`Outputs`.
 
 The kernels are compiled with explicit signatures so that the drift can be passed as a Numba
 first-class function and the compiled code can be cached on disk (``cache=True``).  The drift is the
@@ -23,11 +27,14 @@ or copies; same values bit for bit).  One ``prange`` iteration advances a block 
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 from numba import types
 
 from stochabs_nb._kernels.abstraction import DRIFT_TYPE as _DRIFT_INTO_TYPE
+from stochabs_nb._kernels.games import FeedbackTables, nearest_state
 
 __all__ = []
 
@@ -155,81 +162,122 @@ def zero_rows(X, U, out, k):
             out[r, i] = 0.0
 
 
-@nb.njit(inline="always")
-def _nearest_state(x, eta, k_lo, shape, strides, l2s, use_map):
-    lat = 0
-    for i in range(x.size):
-        q = x[i] / eta
-        if q >= 0.0:
-            k = int(np.floor(q + 0.5))
-        else:
-            k = -int(np.floor(-q + 0.5))
-        k -= k_lo[i]
-        if k < 0 or k >= shape[i]:
-            return -1
-        lat += k * strides[i]
-    if use_map:
-        return l2s[lat]
-    return lat
+class Diffusion(NamedTuple):
+    """The linear diffusion ``sigma(x) = [sigma_1 x ... sigma_p x]`` and the scheme, as the kernels read them.
+
+    Attributes
+    ----------
+    sigmas : (p, n, n) float64
+        The ``sigma_i``.
+    sig_sq : (n, n) float64
+        ``sum_i sigma_i @ sigma_i`` (Milstein's correction).
+    sdiag : (p, n) float64
+        The diagonals of the ``sigma_i`` (used when ``diag``).
+    diag : bool
+        Every ``sigma_i`` is diagonal (fast path).
+    scheme : int
+        0 Euler--Maruyama, 1 Milstein.
+    """
+
+    sigmas: np.ndarray
+    sig_sq: np.ndarray
+    sdiag: np.ndarray
+    diag: bool
+    scheme: int
 
 
-#: paths advanced together by one ``prange`` iteration (see :func:`closed_loop_kernel`)
+class Paths(NamedTuple):
+    """The paths to simulate: initial states, time grid, random streams, domain box.
+
+    Attributes
+    ----------
+    x0s : (n_paths, n) float64
+        Initial states.
+    n_samples : int
+        Sampling intervals ``N``.
+    n_sub : int
+        Fine steps per sampling interval.
+    dt : float
+        Fine step.
+    seed : numpy.uint64
+        Run seed (path ``i`` uses the stream of ``first_path + i``).
+    first_path : int
+        Stream offset.
+    dom_lo, dom_hi : (n,) float64
+        Bounding box of ``D`` (the domain flag).
+    given_dw : (n_paths, N n_sub, p) float64 or (0, 0, 0)
+        Pre-drawn Brownian increments (``sqrt(dt) Z``); empty: draw them from the streams.
+    block : int
+        Paths advanced in lock step by one ``prange`` iteration (results do not depend on it).
+    """
+
+    x0s: np.ndarray
+    n_samples: int
+    n_sub: int
+    dt: float
+    seed: np.uint64
+    first_path: int
+    dom_lo: np.ndarray
+    dom_hi: np.ndarray
+    given_dw: np.ndarray
+    block: int
+
+
+class Outputs(NamedTuple):
+    """Output arrays the kernels fill (allocated by the caller).
+
+    Attributes
+    ----------
+    fine : (n_paths, N n_sub + 1, n) float64 or (0, 0, 0)
+        Fine-time paths; empty: not stored.
+    samples : (n_paths, N + 1, n) float64
+        States at the sampling times.
+    inputs : (n_paths, N, m) float64
+        Input applied on each sampling interval.
+    uidx, states, aut : int64 arrays (n_paths, N), (n_paths, N + 1), (n_paths, N + 1)
+        Feedback mode: input index, quantised state, automaton state (-1 elsewhere).
+    flag_step, flag_code : (n_paths,) int64
+        First flagged sampling index and its code (see :func:`open_loop_kernel`).
+    """
+
+    fine: np.ndarray
+    samples: np.ndarray
+    inputs: np.ndarray
+    uidx: np.ndarray
+    states: np.ndarray
+    aut: np.ndarray
+    flag_step: np.ndarray
+    flag_code: np.ndarray
+
+
+_f1, _f2, _f3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
+_i1, _i2 = types.int64[::1], types.int64[:, ::1]
+DIFFUSION_TYPE = types.NamedTuple((_f3, _f2, _f2, types.boolean, types.int64), Diffusion)
+PATHS_TYPE = types.NamedTuple((_f2, types.int64, types.int64, types.float64, types.uint64, types.int64, _f1, _f1,
+                               _f3, types.int64), Paths)
+OUTPUTS_TYPE = types.NamedTuple((_f3, _f3, _f3, _i2, _i2, _i2, _i1, _i1), Outputs)
+#: :class:`stochabs_nb._kernels.games.FeedbackTables` with the kernels' dtypes
+TABLES_TYPE = types.NamedTuple((_i1, _i2, _i1, types.int64, _f2, types.float64, _i1, _i1, _i1, _i1, types.boolean,
+                                types.int64, types.float64), FeedbackTables)
+
+#: paths advanced together by one ``prange`` iteration (see :func:`open_loop_kernel`)
 DEFAULT_BLOCK = 8
 
-_KERNEL_SIG = types.void(
-    DRIFT_TYPE,                       # f_into(x, u, out) (abstraction's allocation-free drift type)
-    ROWS_TYPE,                        # f_rows(X, U, OUT, k): the drift for a block of paths at once
-    types.boolean,                    # batched: use f_rows (else f_into path by path)
-    types.boolean,                    # linear
-    types.float64[:, ::1],            # A (n, n)
-    types.float64[:, ::1],            # B (n, m)
-    types.float64[:, :, ::1],         # sigmas (p, n, n)
-    types.float64[:, ::1],            # sigma_sq_sum = sum_i sigma_i @ sigma_i (n, n) (Milstein)
-    types.boolean,                    # diag: every sigma_i diagonal (fast path)
-    types.float64[:, ::1],            # sdiag (p, n): the diagonals of the sigma_i
-    types.int64,                      # scheme: 0 Euler-Maruyama, 1 Milstein
-    types.float64[:, ::1],            # x0s (n_paths, n)
-    types.int64,                      # n_samples N
-    types.int64,                      # n_sub (fine steps per sampling interval)
-    types.float64,                    # dt
-    types.uint64,                     # seed
-    types.int64,                      # first path index (stream offset)
-    types.boolean,                    # use_given_dw
-    types.float64[:, :, ::1],         # given_dw (n_paths, N*n_sub, p), standard normals * sqrt(dt)
-    types.int64,                      # mode: 0 open loop, 1 feedback
-    types.float64[:, ::1],            # u_seq (N, m) open-loop inputs
-    types.float64[:, ::1],            # inputs (k, m) U_q for feedback
-    types.float64,                    # eta
-    types.int64[::1],                 # k_lo
-    types.int64[::1],                 # shape
-    types.int64[::1],                 # strides
-    types.int64[::1],                 # lattice_to_state (empty for a box)
-    types.boolean,                    # use_map
-    types.int64[::1],                 # letter_of_state
-    types.int64[:, ::1],              # aut_delta
-    types.int64[:, ::1],              # strategy
-    types.int64,                      # aut_init
-    types.float64[::1],               # dom_lo (bounding box of D, for the domain flag)
-    types.float64[::1],               # dom_hi
-    types.boolean,                    # store_fine
-    types.float64[:, :, ::1],         # fine_out (n_paths, N*n_sub+1, n) or (0, 0, 0)
-    types.float64[:, :, ::1],         # samples_out (n_paths, N+1, n)
-    types.float64[:, :, ::1],         # inputs_out (n_paths, N, m)
-    types.int64[:, ::1],              # uidx_out (n_paths, N)   (feedback; -1 otherwise)
-    types.int64[:, ::1],              # state_out (n_paths, N+1) (feedback; -1 otherwise)
-    types.int64[:, ::1],              # aut_out (n_paths, N+1)   (feedback; -1 otherwise)
-    types.int64[::1],                 # flag_step (n_paths,)
-    types.int64[::1],                 # flag_code (n_paths,)
-    types.int64,                      # block: paths per prange iteration (results do not depend on it)
-)
 
+@nb.njit
+def _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
+           dom_lo, dom_hi, given_dw, bs, u_seq, inputs, eta, k_lo, shape, strides, l2s, is_box, letter, aut_delta,
+           strategy, aut_init, n_states, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out, flag_step,
+           flag_code):
+    """Advance the paths of block ``blk`` over the whole horizon (the body of every kernel).
 
-@nb.njit(_KERNEL_SIG, parallel=True, cache=True)
-def closed_loop_kernel(f, f_rows, batched, linear, A, B, sigmas, sig_sq, diag, sdiag, scheme, x0s, N, n_sub, dt, seed, first_path,
-                       use_given_dw, given_dw, mode, u_seq, inputs, eta, k_lo, shape, strides, l2s, use_map,
-                       letter, aut_delta, strategy, aut_init, dom_lo, dom_hi, store_fine, fine_out, samples_out,
-                       inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code, block):
-    """Simulate ``x0s.shape[0]`` paths over ``N`` sampling intervals of ``n_sub`` fine steps.
+    Each kernel passes ``None`` for what it does not use, and Numba removes the code that reads it
+    when it compiles the kernel (a branch on ``x is None`` of an argument typed ``None`` is pruned):
+    ``f``, ``f_rows`` (the drift) in the linear kernels, ``inputs`` ... ``n_states`` (the feedback
+    tables but ``aut_init``) in the open-loop kernels.  The nonlinear kernels pass zero ``A``, ``B``
+    and the feedback kernels a zero ``u_seq`` of their own (read in branches they never take).
+
+    Simulate ``run.x0s.shape[0]`` paths over ``N`` sampling intervals of ``n_sub`` fine steps.
 
     Flag codes (first event per path, at sampling index ``flag_step``): 1 = the state left the
     domain (outside the bounding box of D / off the grid), 2 = outside the winning region
@@ -238,221 +286,313 @@ def closed_loop_kernel(f, f_rows, batched, linear, A, B, sigmas, sig_sq, diag, s
     strategy is used wherever it is defined, and the last input is held elsewhere.
 
     Layout of the hot loop (no allocation, no view creation inside it): one ``prange`` iteration
-    advances a block of ``block`` paths in lock step.  At each sampling time it draws the Brownian
+    advances a block of ``run.block`` paths in lock step.  At each sampling time it draws the Brownian
     increments of the whole interval for every path of the block (each path from its own
     xoshiro256** stream, in stream order) into a small buffer; each fine step then calls the drift
     ``f_rows(X, U, OUT, k)`` once for the block (``batched``), else ``f(x, u, out)`` once per path
     on preallocated scratch vectors (independent evaluations, so the latency of ``sin`` etc. of one
-    path overlaps with the next) and applies the scheme's update.
+    path overlaps with the next) and applies the scheme's update (linear kernels: ``A x + B u``).
     Every path sees the same floating-point operations in the same order whatever the block, the
     thread count or the position of the path in its block, so results are bit-for-bit reproducible.
     """
+    store_fine = fine_out.shape[0] > 0
+    use_given_dw = given_dw.shape[0] > 0
     n_paths = x0s.shape[0]
     n = x0s.shape[1]
-    m = B.shape[1]
+    m = inputs_out.shape[2]
     p = sigmas.shape[0]
     pp = max(p, 1)
     sqdt = np.sqrt(dt)
-    bs = max(block, 1)
-    n_blocks = (n_paths + bs - 1) // bs
     # dt * (sum_i sigma_i^2)_rr: the Milstein correction of the diagonal case, out of the loop
     cdiag = np.empty(n)
     for r in range(n):
         cdiag[r] = dt * sig_sq[r, r]
     cnt = n_sub * p  # Brownian increments per path and sampling interval
-    for blk in nb.prange(n_blocks):
-        a = blk * bs
-        nbk = min(bs, n_paths - a)
-        X = np.empty((bs, n))
-        dx = np.empty(n)
-        FX = np.empty((bs, n))
-        Ub = np.zeros((bs, m))
-        DW = np.zeros((bs, n_sub * pp))
-        xs = np.empty(n)
-        us = np.empty(m)
-        fs = np.empty(n)
-        y = np.empty(n)
-        gy = np.empty(n)
-        rs = np.empty((bs, 4), np.uint64)
-        have = np.zeros(bs, np.bool_)
-        spare = np.zeros(bs)
-        q_aut = np.full(bs, aut_init, np.int64)
-        flagged = np.zeros(bs, np.bool_)
+    a = blk * bs
+    nbk = min(bs, n_paths - a)
+    X = np.empty((bs, n))
+    dx = np.empty(n)
+    FX = np.empty((bs, n))
+    Ub = np.zeros((bs, m))
+    DW = np.zeros((bs, n_sub * pp))
+    xs = np.empty(n)
+    us = np.empty(m)
+    fs = np.empty(n)
+    y = np.empty(n)
+    gy = np.empty(n)
+    rs = np.empty((bs, 4), np.uint64)
+    have = np.zeros(bs, np.bool_)
+    spare = np.zeros(bs)
+    q_aut = np.full(bs, aut_init, np.int64)
+    flagged = np.zeros(bs, np.bool_)
+    for b in range(nbk):
+        ip = a + b
+        for j in range(n):
+            X[b, j] = x0s[ip, j]
+        s0, s1, s2, s3 = _path_state(seed, first_path + ip)
+        rs[b, 0] = s0
+        rs[b, 1] = s1
+        rs[b, 2] = s2
+        rs[b, 3] = s3
+        flag_step[ip] = -1
+        flag_code[ip] = 0
+        if store_fine:
+            for j in range(n):
+                fine_out[ip, 0, j] = X[b, j]
+    for k in range(N + 1):
+        # ---- sampling time k tau: record, flags, feedback lookup (per path) ----
         for b in range(nbk):
             ip = a + b
             for j in range(n):
-                X[b, j] = x0s[ip, j]
-            s0, s1, s2, s3 = _path_state(seed, first_path + ip)
-            rs[b, 0] = s0
-            rs[b, 1] = s1
-            rs[b, 2] = s2
-            rs[b, 3] = s3
-            flag_step[ip] = -1
-            flag_code[ip] = 0
-            if store_fine:
+                xs[j] = X[b, j]
+                samples_out[ip, k, j] = xs[j]
+            if not flagged[b]:
                 for j in range(n):
-                    fine_out[ip, 0, j] = X[b, j]
-        for k in range(N + 1):
-            # ---- sampling time k tau: record, flags, feedback lookup (per path) ----
-            for b in range(nbk):
-                ip = a + b
-                for j in range(n):
-                    xs[j] = X[b, j]
-                    samples_out[ip, k, j] = xs[j]
-                if not flagged[b]:
-                    for j in range(n):
-                        if xs[j] < dom_lo[j] or xs[j] > dom_hi[j]:
-                            flagged[b] = True
-                            flag_step[ip] = k
-                            flag_code[ip] = 1
-                            break
-                if mode == 1:
-                    s = _nearest_state(xs, eta, k_lo, shape, strides, l2s, use_map)
-                    state_out[ip, k] = s
-                    if s < 0:
+                    if xs[j] < dom_lo[j] or xs[j] > dom_hi[j]:
+                        flagged[b] = True
+                        flag_step[ip] = k
+                        flag_code[ip] = 1
+                        break
+            if strategy is not None:
+                s = nearest_state(xs, eta, k_lo, shape, strides, l2s, is_box)
+                state_out[ip, k] = s
+                if s < 0:
+                    if not flagged[b]:
+                        flagged[b] = True
+                        flag_step[ip] = k
+                        flag_code[ip] = 1
+                    aut_out[ip, k] = -1
+                else:
+                    q_new = aut_delta[q_aut[b], letter[s]]
+                    if q_new < 0:
+                        # the specification automaton rejects: record it, keep the last automaton state
+                        aut_out[ip, k] = -1
                         if not flagged[b]:
                             flagged[b] = True
                             flag_step[ip] = k
-                            flag_code[ip] = 1
-                        aut_out[ip, k] = -1
+                            flag_code[ip] = 3
                     else:
-                        q_new = aut_delta[q_aut[b], letter[s]]
-                        if q_new < 0:
-                            # the specification automaton rejects: record it, keep the last automaton state
-                            aut_out[ip, k] = -1
+                        q_aut[b] = q_new
+                        aut_out[ip, k] = q_new
+                    if k < N:
+                        ui = strategy[q_aut[b] * n_states + s]
+                        if ui < 0:
                             if not flagged[b]:
                                 flagged[b] = True
                                 flag_step[ip] = k
-                                flag_code[ip] = 3
+                                flag_code[ip] = 2
                         else:
-                            q_aut[b] = q_new
-                            aut_out[ip, k] = q_new
-                        if k < N:
-                            ui = strategy[q_aut[b], s]
-                            if ui < 0:
-                                if not flagged[b]:
-                                    flagged[b] = True
-                                    flag_step[ip] = k
-                                    flag_code[ip] = 2
-                            else:
-                                uidx_out[ip, k] = ui
-                                for j in range(m):
-                                    Ub[b, j] = inputs[ui, j]
-                    if k < N and uidx_out[ip, k] < 0 and k > 0:
-                        uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
-                elif k < N:
-                    for j in range(m):
-                        Ub[b, j] = u_seq[k, j]
-                if k < N:
-                    for j in range(m):
-                        inputs_out[ip, k, j] = Ub[b, j]
-            if k == N:
-                break
-            # ---- Brownian increments of the interval, per path in stream order (step, component) ----
-            if p > 0:
-                if use_given_dw:
-                    for b in range(nbk):
-                        for it in range(n_sub):
-                            for i in range(p):
-                                DW[b, it * p + i] = given_dw[a + b, k * n_sub + it, i]
-                else:
-                    for b in range(nbk):
-                        s0 = rs[b, 0]
-                        s1 = rs[b, 1]
-                        s2 = rs[b, 2]
-                        s3 = rs[b, 3]
-                        hv = have[b]
-                        j = 0
-                        if hv:
-                            DW[b, 0] = spare[b] * sqdt
-                            j = 1
-                            hv = False
-                        while j + 1 < cnt:
-                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
-                            DW[b, j] = z * sqdt
-                            DW[b, j + 1] = z2 * sqdt
-                            j += 2
-                        if j < cnt:
-                            z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
-                            DW[b, j] = z * sqdt
-                            spare[b] = z2
-                            hv = True
-                        rs[b, 0] = s0
-                        rs[b, 1] = s1
-                        rs[b, 2] = s2
-                        rs[b, 3] = s3
-                        have[b] = hv
-            # ---- the fine steps ----
-            fbase = k * n_sub
-            use_rows = batched and not linear
-            for it in range(n_sub):
-                if use_rows:
-                    f_rows(X, Ub, FX, nbk)  # the drift of every path of the block, one call
+                            uidx_out[ip, k] = ui
+                            for j in range(m):
+                                Ub[b, j] = inputs[ui, j]
+                if k < N and uidx_out[ip, k] < 0 and k > 0:
+                    uidx_out[ip, k] = uidx_out[ip, k - 1]  # held input after a flag
+            elif k < N:
+                for j in range(m):
+                    Ub[b, j] = u_seq[k, j]
+            if k < N:
+                for j in range(m):
+                    inputs_out[ip, k, j] = Ub[b, j]
+        if k == N:
+            break
+        # ---- Brownian increments of the interval, per path in stream order (step, component) ----
+        if p > 0:
+            if use_given_dw:
                 for b in range(nbk):
-                    # drift * dt
-                    for j in range(n):
-                        xs[j] = X[b, j]
-                    if use_rows:
-                        for r in range(n):
-                            dx[r] = FX[b, r] * dt
-                    elif linear:
-                        for r in range(n):
-                            acc = 0.0
+                    for it in range(n_sub):
+                        for i in range(p):
+                            DW[b, it * p + i] = given_dw[a + b, k * n_sub + it, i]
+            else:
+                for b in range(nbk):
+                    s0 = rs[b, 0]
+                    s1 = rs[b, 1]
+                    s2 = rs[b, 2]
+                    s3 = rs[b, 3]
+                    hv = have[b]
+                    j = 0
+                    if hv:
+                        DW[b, 0] = spare[b] * sqdt
+                        j = 1
+                        hv = False
+                    while j + 1 < cnt:
+                        z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                        DW[b, j] = z * sqdt
+                        DW[b, j + 1] = z2 * sqdt
+                        j += 2
+                    if j < cnt:
+                        z, z2, s0, s1, s2, s3 = _normal_pair(s0, s1, s2, s3)
+                        DW[b, j] = z * sqdt
+                        spare[b] = z2
+                        hv = True
+                    rs[b, 0] = s0
+                    rs[b, 1] = s1
+                    rs[b, 2] = s2
+                    rs[b, 3] = s3
+                    have[b] = hv
+        # ---- the fine steps ----
+        fbase = k * n_sub
+        for it in range(n_sub):
+            if f_rows is not None:
+                if batched:
+                    f_rows(X, Ub, FX, nbk)  # the drift of every path of the block, one call
+            for b in range(nbk):
+                # drift * dt
+                for j in range(n):
+                    xs[j] = X[b, j]
+                if f is None:  # the linear kernels (A x + B u)
+                    for r in range(n):
+                        acc = 0.0
+                        for c in range(n):
+                            acc += A[r, c] * xs[c]
+                        for c in range(m):
+                            acc += B[r, c] * Ub[b, c]
+                        dx[r] = acc * dt
+                elif batched:
+                    for r in range(n):
+                        dx[r] = FX[b, r] * dt
+                else:
+                    for j in range(m):
+                        us[j] = Ub[b, j]
+                    f(xs, us, fs)
+                    for r in range(n):
+                        dx[r] = fs[r] * dt
+                # diffusion
+                if p == 0:
+                    for r in range(n):
+                        X[b, r] = xs[r] + dx[r]
+                elif diag:
+                    # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds
+                    # 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
+                    for r in range(n):
+                        g = 0.0
+                        for i in range(p):
+                            g += DW[b, it * p + i] * sdiag[i, r]
+                        if scheme == 1:
+                            X[b, r] = xs[r] + (dx[r] + xs[r] * (g + 0.5 * (g * g - cdiag[r])))
+                        else:
+                            X[b, r] = xs[r] + (dx[r] + xs[r] * g)
+                else:
+                    # y = sum_i dW_i sigma_i x
+                    for r in range(n):
+                        acc = 0.0
+                        for i in range(p):
+                            si = 0.0
                             for c in range(n):
-                                acc += A[r, c] * xs[c]
-                            for c in range(m):
-                                acc += B[r, c] * Ub[b, c]
-                            dx[r] = acc * dt
-                    else:
-                        for j in range(m):
-                            us[j] = Ub[b, j]
-                        f(xs, us, fs)
-                        for r in range(n):
-                            dx[r] = fs[r] * dt
-                    # diffusion
-                    if p == 0:
-                        for r in range(n):
-                            X[b, r] = xs[r] + dx[r]
-                    elif diag:
-                        # diagonal sigma_i: G = diag(g), g_r = sum_i dW_i s_ir; Milstein adds
-                        # 1/2 (g_r^2 - dt sum_i s_ir^2) x_r
-                        for r in range(n):
-                            g = 0.0
-                            for i in range(p):
-                                g += DW[b, it * p + i] * sdiag[i, r]
-                            if scheme == 1:
-                                X[b, r] = xs[r] + (dx[r] + xs[r] * (g + 0.5 * (g * g - cdiag[r])))
-                            else:
-                                X[b, r] = xs[r] + (dx[r] + xs[r] * g)
-                    else:
-                        # y = sum_i dW_i sigma_i x
+                                si += sigmas[i, r, c] * xs[c]
+                            acc += DW[b, it * p + i] * si
+                        y[r] = acc
+                    if scheme == 1:
+                        # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
                         for r in range(n):
                             acc = 0.0
                             for i in range(p):
                                 si = 0.0
                                 for c in range(n):
-                                    si += sigmas[i, r, c] * xs[c]
+                                    si += sigmas[i, r, c] * y[c]
                                 acc += DW[b, it * p + i] * si
-                            y[r] = acc
-                        if scheme == 1:
-                            # Milstein, commuting sigma_i: + 1/2 (G^2 - dt sum sigma_i^2) x, G = sum dW_i sigma_i
-                            for r in range(n):
-                                acc = 0.0
-                                for i in range(p):
-                                    si = 0.0
-                                    for c in range(n):
-                                        si += sigmas[i, r, c] * y[c]
-                                    acc += DW[b, it * p + i] * si
-                                corr = 0.0
-                                for c in range(n):
-                                    corr += sig_sq[r, c] * xs[c]
-                                gy[r] = 0.5 * (acc - dt * corr)
-                            for r in range(n):
-                                X[b, r] = xs[r] + (dx[r] + y[r] + gy[r])
-                        else:
-                            for r in range(n):
-                                X[b, r] = xs[r] + (dx[r] + y[r])
-                if store_fine:
-                    for b in range(nbk):
-                        for j in range(n):
-                            fine_out[a + b, fbase + it + 1, j] = X[b, j]
+                            corr = 0.0
+                            for c in range(n):
+                                corr += sig_sq[r, c] * xs[c]
+                            gy[r] = 0.5 * (acc - dt * corr)
+                        for r in range(n):
+                            X[b, r] = xs[r] + (dx[r] + y[r] + gy[r])
+                    else:
+                        for r in range(n):
+                            X[b, r] = xs[r] + (dx[r] + y[r])
+            if store_fine:
+                for b in range(nbk):
+                    for j in range(n):
+                        fine_out[a + b, fbase + it + 1, j] = X[b, j]
+
+
+
+
+@nb.njit(inline="always")
+def _run_open(f, f_rows, batched, A, B, dif, run, u_seq, out):
+    """Unpack the bundles (a parallel loop takes no named tuples) and run :func:`_block` over the blocks (open loop)."""
+    sigmas, sig_sq, sdiag, diag, scheme = dif.sigmas, dif.sig_sq, dif.sdiag, dif.diag, dif.scheme
+    x0s, N, n_sub, dt, seed = run.x0s, run.n_samples, run.n_sub, run.dt, run.seed
+    first_path, dom_lo, dom_hi, given_dw = run.first_path, run.dom_lo, run.dom_hi, run.given_dw
+    fine_out, samples_out, inputs_out = out.fine, out.samples, out.inputs
+    uidx_out, state_out, aut_out, flag_step, flag_code = out.uidx, out.states, out.aut, out.flag_step, out.flag_code
+    bs = max(run.block, 1)
+    for blk in nb.prange((x0s.shape[0] + bs - 1) // bs):
+        _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
+               dom_lo, dom_hi, given_dw, bs, u_seq, None, None, None, None, None, None, None, None, None, None,
+               0, None, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code)
+
+
+@nb.njit(inline="always")
+def _run_feedback(f, f_rows, batched, A, B, dif, run, tb, out):
+    """Unpack the bundles and run :func:`_block` over the blocks (state feedback through ``tb``)."""
+    sigmas, sig_sq, sdiag, diag, scheme = dif.sigmas, dif.sig_sq, dif.sdiag, dif.diag, dif.scheme
+    x0s, N, n_sub, dt, seed = run.x0s, run.n_samples, run.n_sub, run.dt, run.seed
+    first_path, dom_lo, dom_hi, given_dw = run.first_path, run.dom_lo, run.dom_hi, run.given_dw
+    fine_out, samples_out, inputs_out = out.fine, out.samples, out.inputs
+    uidx_out, state_out, aut_out, flag_step, flag_code = out.uidx, out.states, out.aut, out.flag_step, out.flag_code
+    inputs, eta, k_lo, shape, strides = tb.inputs, tb.eta, tb.k_lo, tb.shape, tb.strides
+    l2s, is_box, letter, aut_delta = tb.lattice_to_state, tb.is_box, tb.letter_of_state, tb.aut_delta
+    strategy, aut_init, n_states = tb.strategy_flat, tb.aut_init, tb.n_states
+    u_seq = np.zeros((1, inputs_out.shape[2]))  # read in a branch the feedback kernels never take
+    bs = max(run.block, 1)
+    for blk in nb.prange((x0s.shape[0] + bs - 1) // bs):
+        _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
+               dom_lo, dom_hi, given_dw, bs, u_seq, inputs, eta, k_lo, shape, strides, l2s, is_box, letter, aut_delta,
+               strategy, aut_init, n_states, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out,
+               flag_step, flag_code)
+
+
+# The four kernels (compiled, or loaded from Numba's cache, when first used: see ``__getattr__``).
+def _open_loop_kernel(f, f_rows, batched, dif, run, u_seq, out):
+    """Open loop: ``u_seq[k]`` held on interval ``k``, drift ``f`` (``f_rows`` if ``batched``); see :func:`_block`."""
+    n, m = run.x0s.shape[1], out.inputs.shape[2]
+    _run_open(f, f_rows, batched, np.zeros((n, n)), np.zeros((n, m)), dif, run, u_seq, out)
+
+
+def _open_loop_linear_kernel(A, B, dif, run, u_seq, out):
+    """Open loop, linear drift ``A x + B u`` (no drift call); see :func:`_block`."""
+    _run_open(None, None, False, A, B, dif, run, u_seq, out)
+
+
+def _feedback_kernel(f, f_rows, batched, dif, run, tb, out):
+    """State feedback through the tables ``tb``, drift ``f`` (``f_rows`` if ``batched``); see :func:`_block`."""
+    n, m = run.x0s.shape[1], out.inputs.shape[2]
+    _run_feedback(f, f_rows, batched, np.zeros((n, n)), np.zeros((n, m)), dif, run, tb, out)
+
+
+def _feedback_linear_kernel(A, B, dif, run, tb, out):
+    """State feedback through the tables ``tb``, linear drift ``A x + B u``; see :func:`_block`."""
+    _run_feedback(None, None, False, A, B, dif, run, tb, out)
+
+
+_KERNELS = {
+    "open_loop_kernel": (_open_loop_kernel, (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, _f2,
+                                             OUTPUTS_TYPE)),
+    "open_loop_linear_kernel": (_open_loop_linear_kernel, (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, _f2, OUTPUTS_TYPE)),
+    "feedback_kernel": (_feedback_kernel, (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE,
+                                           TABLES_TYPE, OUTPUTS_TYPE)),
+    "feedback_linear_kernel": (_feedback_linear_kernel, (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE,
+                                                         OUTPUTS_TYPE)),
+}
+
+
+def __getattr__(name):
+    """Compile (or load from the cache) one of the four simulation kernels on first use.
+
+    Parameters
+    ----------
+    name : str
+        ``open_loop_kernel``, ``open_loop_linear_kernel``, ``feedback_kernel`` or
+        ``feedback_linear_kernel``.
+
+    Returns
+    -------
+    numba dispatcher
+        The kernel, compiled for its explicit signature (``parallel=True``, ``cache=True``).
+    """
+    if name not in _KERNELS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    fn, sig = _KERNELS[name]
+    k = nb.njit(types.void(*sig), parallel=True, cache=True)(fn)
+    globals()[name] = k
+    return k

@@ -10,6 +10,7 @@ from stochabs_nb.sets.boxes import as_set
 from stochabs_nb.simulation.integrate import (_c, _check_memory, _run_kernel, _scheme, _seed, choose_substeps,
                                               estimate_memory)
 from stochabs_nb.simulation.result import Simulation, _ro
+from stochabs_nb.synthesis.controller import refine_feedback_tables
 
 __all__ = ["simulate", "simulate_inputs", "domain_exits", "REFINEMENTS"]
 
@@ -100,7 +101,7 @@ def simulate_inputs(system, u_seq, x0, n_paths: int, tau: float, *, seed: Option
     seed = _seed(seed)
     sid = _scheme(system, scheme)
     sysu = system if noise else _NoiseFree(system)
-    out = _run_kernel(sysu, x0s, N, n_sub, dt, seed, sid, 0, u, None, store_fine, increments)
+    out = _run_kernel(sysu, x0s, N, n_sub, dt, seed, sid, u, None, store_fine, increments)
     return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, "open-loop", None, store_fine,
                  meta={"noise": bool(noise)})
 
@@ -129,22 +130,6 @@ def _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, 
         scheme="milstein" if sid == 1 else "euler-maruyama", tau=float(tau), dt=float(dt), n_sub=int(n_sub),
         x0=_ro(np.array(x0s[0] if np.all(x0s == x0s[0]) else x0s)), system_name=getattr(system, "name", ""),
         meta=meta)
-
-
-def _feedback_tables(controller) -> dict:
-    model = controller.model
-    grid = model.grid
-    n = grid.dim
-    use_map = not grid.is_box
-    l2s = _c(grid.lattice_to_state, dtype=np.int64) if use_map else np.zeros(0, np.int64)
-    return dict(
-        inputs=_c(np.asarray(model.inputs, dtype=np.float64).reshape(len(model.inputs), -1)),
-        eta=float(grid.eta), k_lo=_c(grid.k_lo, dtype=np.int64),
-        shape=_c(grid.shape, dtype=np.int64), strides=_c(grid.strides, np.int64),
-        l2s=l2s, use_map=use_map, letter=_c(controller.letter_of_state, dtype=np.int64),
-        aut_delta=_c(controller.aut_delta, dtype=np.int64),
-        strategy=_c(controller.strategy, dtype=np.int64), aut_init=int(controller.aut_init),
-        n=n)
 
 
 def _initial_check(controller, x0s):
@@ -246,12 +231,12 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
         points = model.grid.points(states)
         abstract = MappingProxyType({"states": _ro(states.copy()), "input_indices": _ro(uidx.copy()),
                                      "aut_states": _ro(np.asarray(auts)[:N + 1].copy()), "points": _ro(points)})
-        out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, 0, u_seq, None, store_fine, increments)
+        out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, u_seq, None, store_fine, increments)
         out["uidx"] = np.broadcast_to(uidx, (x0s.shape[0], N)).copy()
         return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine)
     _initial_check(controller, x0s)
-    fb = _feedback_tables(controller)
-    out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, 1, np.zeros((N, system.m)), fb, store_fine, increments)
+    tables = refine_feedback_tables(controller)
+    out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, None, tables, store_fine, increments)
     st = out["states"]
     pts = np.full(out["samples"].shape, np.nan)
     okm = st >= 0

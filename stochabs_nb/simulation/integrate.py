@@ -107,25 +107,22 @@ _DRIFTS: dict = {}
 
 
 def _drift(system):
-    """``(f_into, f_rows, batched, linear)``: the drift for the kernel.
+    """``(f_into, f_rows, batched)``: the drift of a nonlinear system for the kernels.
 
-    Nonlinear systems use the abstraction's allocation-free ``f_into(x, u, out)``
-    (:func:`stochabs_nb.abstraction.drift_into`: generated from the source of ``f_user`` and checked
-    bit for bit against ``system.drift_numba()``, else a copying wrapper) and, where the drift has
-    the form for it, the row-wise ``f_rows(X, U, OUT, k)`` (:func:`stochabs_nb.abstraction.drift_rows`)
-    that evaluates a whole block of paths in one call.  Both are kept per user function, so a new
-    system object with the same drift does not compile them again.  Linear systems get placeholders
-    (the kernel uses ``A``, ``B``).
+    The allocation-free ``f_into(x, u, out)`` (:func:`stochabs_nb.systems.codegen.drift_into`:
+    generated from the source of ``f_user`` and checked bit for bit against
+    ``system.drift_numba()``, else a copying wrapper) and, where the drift has the form for it, the
+    row-wise ``f_rows(X, U, OUT, k)`` (:func:`stochabs_nb.systems.codegen.drift_rows`) that evaluates
+    a whole block of paths in one call (else the kernels' ``zero_rows``, unused: ``batched`` is
+    False).  Both are kept per user function, so a new system object with the same drift does not
+    compile them again.  Linear systems have their own kernels (``A x + B u``, no drift call).
     """
-    k = _k
-    if getattr(system, "is_linear", False):
-        return k.zero_drift, k.zero_rows, False, True
     key = getattr(system, "f_user", None)
     if key is not None and key in _DRIFTS:
         return _DRIFTS[key]
     fn, _kind = drift_into(system)
     rows = drift_rows(system)
-    res = (fn, rows if rows is not None else k.zero_rows, rows is not None, False)
+    res = (fn, rows if rows is not None else _k.zero_rows, rows is not None)
     if key is not None:
         _DRIFTS[key] = res
     return res
@@ -135,57 +132,51 @@ def _empty3():
     return np.zeros((0, 0, 0))
 
 
-def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, mode, u_seq, fb, store_fine, given_dw=None,
+def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, u_seq, tables, store_fine, given_dw=None,
                 block=None):
-    """Allocate the outputs and call the kernel; ``fb`` holds the feedback tables (or None)."""
-    k = _k
+    """Allocate the outputs and call the kernel of the mode and drift.
+
+    ``tables`` is a :class:`~stochabs_nb._kernels.games.FeedbackTables` (feedback refinement, ``u_seq``
+    unused) or ``None`` (open loop: ``u_seq[k]`` on interval ``k``).
+    """
     n, m = system.n, system.m
     n_paths = x0s.shape[0]
     sig = _c(np.asarray(system.sigmas, dtype=np.float64).reshape(-1, n, n))
     sig_sq = _c(sum((s @ s for s in sig), np.zeros((n, n))))
     diag = bool(all(np.count_nonzero(s - np.diag(np.diag(s))) == 0 for s in sig))
     sdiag = _c(np.array([np.diag(s) for s in sig]).reshape(sig.shape[0], n))
+    dif = _k.Diffusion(sig, sig_sq, sdiag, diag, int(scheme_id))
+    dom = system.D.bounding_box()
+    n_fine = N * n_sub
+    if given_dw is not None:
+        gdw = _c(given_dw, dtype=np.float64)
+        if gdw.shape != (n_paths, n_fine, sig.shape[0]):
+            raise ValueError(f"increments must have shape {(n_paths, n_fine, sig.shape[0])}, got {gdw.shape}.")
+    else:
+        gdw = _empty3()
+    run = _k.Paths(_c(x0s, dtype=np.float64), int(N), int(n_sub), float(dt), np.uint64(seed), 0,
+                   _c(dom.lo, dtype=np.float64), _c(dom.hi, dtype=np.float64), gdw,
+                   int(_k.DEFAULT_BLOCK if block is None else block))
+    out = _k.Outputs(
+        fine=np.empty((n_paths, n_fine + 1, n)) if store_fine else _empty3(), samples=np.empty((n_paths, N + 1, n)),
+        inputs=np.zeros((n_paths, N, m)), uidx=np.full((n_paths, N), -1, dtype=np.int64),
+        states=np.full((n_paths, N + 1), -1, dtype=np.int64), aut=np.full((n_paths, N + 1), -1, dtype=np.int64),
+        flag_step=np.empty(n_paths, dtype=np.int64), flag_code=np.empty(n_paths, dtype=np.int64))
     if getattr(system, "is_linear", False):
         A = _c(system.A, dtype=np.float64)
         B = _c(system.B, dtype=np.float64)
+        if tables is None:
+            _k.open_loop_linear_kernel(A, B, dif, run, _c(u_seq, dtype=np.float64), out)
+        else:
+            _k.feedback_linear_kernel(A, B, dif, run, tables, out)
     else:
-        A = np.zeros((n, n))
-        B = np.zeros((n, m))
-    f, f_rows, batched, linear = _drift(system)
-    dom = system.D.bounding_box()
-    n_fine = N * n_sub
-    fine = np.empty((n_paths, n_fine + 1, n)) if store_fine else _empty3()
-    samples = np.empty((n_paths, N + 1, n))
-    inputs_out = np.zeros((n_paths, N, m))
-    uidx = np.full((n_paths, N), -1, dtype=np.int64)
-    st = np.full((n_paths, N + 1), -1, dtype=np.int64)
-    aut = np.full((n_paths, N + 1), -1, dtype=np.int64)
-    fstep = np.empty(n_paths, dtype=np.int64)
-    fcode = np.empty(n_paths, dtype=np.int64)
-    if fb is None:
-        fb = dict(inputs=np.zeros((1, m)), eta=1.0, k_lo=np.zeros(n, np.int64), shape=np.ones(n, np.int64),
-                  strides=np.ones(n, np.int64), l2s=np.zeros(0, np.int64), use_map=False,
-                  letter=np.zeros(1, np.int64), aut_delta=np.zeros((1, 1), np.int64),
-                  strategy=np.zeros((1, 1), np.int64), aut_init=0)
-    if block is None:
-        block = k.DEFAULT_BLOCK
-    use_dw = given_dw is not None
-    gdw = _c(given_dw, dtype=np.float64) if use_dw else _empty3()
-    if use_dw and gdw.shape != (n_paths, n_fine, sig.shape[0]):
-        raise ValueError(f"increments must have shape {(n_paths, n_fine, sig.shape[0])}, got {gdw.shape}.")
-    k.closed_loop_kernel(
-        f, f_rows, bool(batched), linear, A, B, sig, sig_sq, diag, sdiag, scheme_id, _c(x0s, dtype=np.float64),
-        int(N), int(n_sub),
-        float(dt), np.uint64(seed), 0, use_dw, gdw, int(mode), _c(u_seq, dtype=np.float64),
-        _c(fb["inputs"], dtype=np.float64), float(fb["eta"]), fb["k_lo"], fb["shape"],
-        fb["strides"], fb["l2s"], bool(fb["use_map"]), fb["letter"], fb["aut_delta"], fb["strategy"],
-        int(fb["aut_init"]), _c(dom.lo, dtype=np.float64),
-        _c(dom.hi, dtype=np.float64), bool(store_fine), fine, samples, inputs_out, uidx, st, aut,
-        fstep, fcode, int(block))
-    return dict(fine=fine if store_fine else None, samples=samples, inputs=inputs_out, uidx=uidx, states=st,
-                aut=aut, flag_step=fstep, flag_code=fcode)
-
-
+        f, f_rows, batched = _drift(system)
+        if tables is None:
+            _k.open_loop_kernel(f, f_rows, bool(batched), dif, run, _c(u_seq, dtype=np.float64), out)
+        else:
+            _k.feedback_kernel(f, f_rows, bool(batched), dif, run, tables, out)
+    return dict(fine=out.fine if store_fine else None, samples=out.samples, inputs=out.inputs, uidx=out.uidx,
+                states=out.states, aut=out.aut, flag_step=out.flag_step, flag_code=out.flag_code)
 
 
 def _check_memory(n_paths, horizon, n_sub, system, store_fine, memory_budget):

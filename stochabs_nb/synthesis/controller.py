@@ -333,28 +333,8 @@ class AbstractRunRefinement(NamedTuple):
     tau: float
 
 
-class FeedbackTables(NamedTuple):
-    """Mode (b): plain arrays for the state-feedback kernel :func:`feedback_step`.
-
-    Call ``u, q, s = feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state,
-    is_box, letter_of_state, aut_delta, strategy_flat, n_states)`` at every sampling time
-    (``q_prev = aut_init`` at time 0) and apply ``inputs[u]`` (``u = -1``: outside the winning
-    region).
-    """
-
-    strategy_flat: np.ndarray
-    aut_delta: np.ndarray
-    letter_of_state: np.ndarray
-    aut_init: int
-    inputs: np.ndarray
-    eta: float
-    k_lo: np.ndarray
-    shape: np.ndarray
-    strides: np.ndarray
-    lattice_to_state: np.ndarray
-    is_box: bool
-    n_states: int
-    tau: float
+#: the one feedback-table type (defined with the kernels that read it)
+FeedbackTables = K.FeedbackTables
 
 
 def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRefinement:
@@ -377,27 +357,35 @@ def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRe
         inputs=inputs[us], aut_states=qs, tau=float(getattr(model, "tau", np.nan)))
 
 
+def _c(a, dtype):
+    """A fresh writable C-contiguous copy (the kernels' signatures reject read-only arrays)."""
+    return np.array(a, dtype=dtype, order="C", copy=True)
+
+
 def refine_feedback_tables(controller: Controller) -> FeedbackTables:
     """Refinement mode (b): arrays for state feedback by quantisation at every sampling time.
+
+    Parameters
+    ----------
+    controller : Controller
+        Or any object with ``model`` (``grid``, ``inputs``, optionally ``tau``), ``strategy``
+        ``(n_aut, n_states)``, ``aut_delta``, ``letter_of_state`` and ``aut_init``.
 
     Returns
     -------
     FeedbackTables
-        Contiguous arrays for :func:`feedback_step` (a Numba function usable in simulation
-        kernels).
+        Fresh C-contiguous int64/float64 arrays for :func:`feedback_step` and the simulation
+        kernels.
     """
-    g = controller.model.grid
-    inputs = np.asarray(controller.model.inputs, float)
-    if inputs.ndim == 1:
-        inputs = inputs[:, None]
-    l2s = np.zeros(1, np.int64) if g.is_box else np.ascontiguousarray(g.lattice_to_state, dtype=np.int64)
+    model = controller.model
+    g = model.grid
+    inputs = np.asarray(model.inputs, dtype=np.float64)
+    inputs = inputs.reshape(len(inputs), -1)
+    l2s = np.zeros(1, np.int64) if g.is_box else _c(g.lattice_to_state, np.int64)
     return FeedbackTables(
-        strategy_flat=np.ascontiguousarray(controller.strategy.reshape(-1), dtype=np.int32),
-        aut_delta=np.ascontiguousarray(controller.aut_delta, dtype=np.int32),
-        letter_of_state=np.ascontiguousarray(controller.letter_of_state, dtype=np.int32),
-        aut_init=int(controller.aut_init), inputs=np.ascontiguousarray(inputs), eta=float(g.eta),
-        k_lo=np.ascontiguousarray(g.k_lo, dtype=np.int64), shape=np.ascontiguousarray(g.shape, dtype=np.int64),
-        strides=np.ascontiguousarray(g.strides, dtype=np.int64), lattice_to_state=l2s, is_box=bool(g.is_box),
-        n_states=int(g.n_states), tau=float(getattr(controller.model, "tau", np.nan)))
-
-
+        strategy_flat=_c(np.asarray(controller.strategy).reshape(-1), np.int64),
+        aut_delta=_c(controller.aut_delta, np.int64), letter_of_state=_c(controller.letter_of_state, np.int64),
+        aut_init=int(controller.aut_init), inputs=_c(inputs, np.float64), eta=float(g.eta),
+        k_lo=_c(g.k_lo, np.int64), shape=_c(g.shape, np.int64), strides=_c(g.strides, np.int64),
+        lattice_to_state=l2s, is_box=bool(g.is_box), n_states=int(g.n_states),
+        tau=float(getattr(model, "tau", np.nan)))
