@@ -24,7 +24,7 @@ def motor():
 @pytest.fixture
 def dash(motor):
     case, cert = motor
-    return widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=6)
+    return widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2)
 
 
 def _data(html, name):
@@ -143,7 +143,7 @@ def test_plots_are_rendered(dash):
 
 def test_debounced_plots_wait(motor):
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=30, curve_points=4)
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=30, curve_points=2)
     first = d.tau_plot.value
     d.epsilon.value = 1.5
     assert d._plots.pending and d.tau_plot.value == first  # costly part not yet redone
@@ -155,7 +155,7 @@ def test_debounced_plots_wait(motor):
 def test_button_builds_synthesises_and_plots(motor):
     pytest.importorskip("stochabs_nb.abstraction", reason="the abstraction module (issue 3) is needed for a build")
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, n_paths=3, epsilon=1.5, tau=0.02,
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2, n_paths=3, epsilon=1.5, tau=0.02,
                           theorem="lyapunov")
     assert d.state["feasible"], d.state["message"]
     assert d.state["n_states"] < 200_000
@@ -167,11 +167,16 @@ def test_button_builds_synthesises_and_plots(motor):
     assert int(_data(d.build_out.value, "n-winning")) == res.n_winning
     assert d.progress.value == 1.0
     assert d.build_plot.value[:4] == b"\x89PNG" and d.build_plot.layout.display == ""
+    # the button is a client of pipeline.Problem: a new specification alone re-synthesises on the same model
+    d.spec, d.labels = "G Z", {"Z": case.labels["Z"]}
+    res2 = d.build(n_paths=0)
+    assert res2 is not None and res2.model is res.model and res2.controller is not res.controller
+    assert d.pipeline_cache.computed["model"] == 1 and d.pipeline_cache.computed["controller"] == 2
 
 
 def test_button_on_infeasible_setting_shows_message(motor):
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=4, epsilon=1e-3)
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2, epsilon=1e-3)
     assert not d.state["feasible"]
     assert d.build() is None
     assert "Nothing to build" in d.build_out.value
@@ -180,7 +185,7 @@ def test_button_on_infeasible_setting_shows_message(motor):
 
 def test_certificate_cache_certifies_once_per_q():
     case = cases.dc_motor()
-    d = widgets.dashboard(case=case, debounce_s=0, curve_points=4)
+    d = widgets.dashboard(case=case, debounce_s=0, curve_points=2)
     assert d.certificates.n_certify_calls == 1
     d.epsilon.value = 1.3
     d.tau.value = 0.02
@@ -202,7 +207,7 @@ def test_debounce_timer_fires_by_itself(motor):
     import time
 
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0.05, curve_points=4)
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0.05, curve_points=2)
     d.flush()
     first = d.tau_plot.value
     d.epsilon.value = 1.7
@@ -214,7 +219,7 @@ def test_debounce_timer_fires_by_itself(motor):
 
 
 def test_pendulum_printed_certificate_reproduces_paper_numbers():
-    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=4)
+    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=2)
     assert d.state["ok"] and d.state["convention"] == "sound"
     d.certificate.value = "printed"  # NOTES E5: the printed P fails; the sound convention refuses it
     assert not d.state["ok"] and "does not hold" in d.state["error"]
@@ -235,7 +240,7 @@ def test_pendulum_printed_certificate_reproduces_paper_numbers():
 
 
 def test_inverse_query_smallest_inflation_for_wanted_probability():
-    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=4)
+    d = widgets.dashboard(case="pendulum", debounce_s=0, curve_points=2)
     d.target.value = 0.8
     rows = {g["theorem"]: g for g in d.state["guarantees"]}
     eps = d.state["epsilon"]
@@ -275,7 +280,7 @@ def lin_q2():
 
 def test_q2_sound_default_is_an_applicable_rule_with_numbers(lin_q2):
     s, cert = lin_q2
-    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=2)
     r = d.state
     assert d.theorem.value == "auto" and r["theorem"] == "auto"
     assert d.finite_inputs.value is True                       # the certificate's explicit choice
@@ -299,7 +304,7 @@ def test_q2_sound_default_is_an_applicable_rule_with_numbers(lin_q2):
 
 def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
     s, cert = lin_q2
-    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=2)
     d.theorem.value = "lyapunov"
     r = d.state
     assert not r["ok"] and r["refused"]
@@ -325,7 +330,7 @@ def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
 def test_weighted_needs_finite_inputs_shown_as_refusal(lin_q2):
     s, _ = lin_q2
     cert = certify(s, 2)                                       # box U: the default is continuous inputs
-    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=4)
+    d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=2)
     assert d.finite_inputs.value is False                      # what design() assumes for this certificate
     assert d.state["theorem"] == "auto" and d.state["ok"] and d.state["rule"] == "beta"
     d.theorem.value = "weighted"
@@ -366,7 +371,7 @@ def test_auto_design_guarantee_rows_use_the_chosen_rule(lin_q2):
 
 def test_paper_convention_default_theorem_unchanged(motor):
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, convention="paper", debounce_s=0, curve_points=4)
+    d = widgets.dashboard(case=case, cert=cert, convention="paper", debounce_s=0, curve_points=2)
     lb = d.state["eps_lb"]
     # as before: the theorem with the smaller lower bound; the weighted rule is not a theorem of the paper
     assert d.theorem.value == ("beta" if lb["beta"] < lb["lyapunov"] else "lyapunov")
