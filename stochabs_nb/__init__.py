@@ -16,6 +16,15 @@ from .sets.grid import Grid  # noqa: F401
 from .studies import cases  # noqa: F401
 
 
+__all__ = ["__version__", "Box", "BoxUnion", "FiniteSet", "LinearSystem", "NonlinearSystem", "Grid", "cases",
+           "certify", "Certificate", "moment_bound", "design", "Design", "abstract", "SymbolicModel", "synthesize",
+           "Controller", "simulate", "Simulation", "Problem"]
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
 def __getattr__(name):  # lazy public API, so that importing the package stays cheap
     import importlib
 
@@ -30,6 +39,8 @@ def __getattr__(name):  # lazy public API, so that importing the package stays c
         "synthesize": ("synthesis", "synthesize"),
         "Controller": ("synthesis", "Controller"),
         "simulate": ("simulation", "simulate"),
+        "Simulation": ("simulation", "Simulation"),
+        "Problem": ("pipeline", "Problem"),
     }
     if name in lazy:
         mod, attr = lazy[name]
