@@ -24,7 +24,7 @@
 # This notebook is also a Voilà app: `voila notebooks/00_dashboard.ipynb`.
 
 # %%
-from stochabs_nb.widgets import dashboard
+from stochabs_nb.viz.dashboard import dashboard
 
 dash = dashboard(case="dc-motor", inflation=3.0)
 dash

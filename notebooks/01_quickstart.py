@@ -19,7 +19,7 @@
 # From a stochastic system to a controller with probabilistic guarantees in five calls:
 #
 # 1. `certify(system, q)` — a δ-ISS-M_q Lyapunov function (LMI, Corollary `corollary`);
-# 2. `design(system, cert, tau, epsilon, ...)` (from `stochabs_nb.bisimulation`; also `stochabs_nb.design`) — the
+# 2. `design(system, cert, tau, epsilon, ...)` (from `stochabs_nb.analysis.design`; also `stochabs_nb.design`) — the
 #    admissible quantisation (Theorems `main_theorem` / `main_theorem2`);
 # 3. `abstract(system, tau, eta, mu)` — the finite symbolic model S_q(Σ);
 # 4. `synthesize(model, spec, labels)` — a controller for an LTL formula;
@@ -32,7 +32,7 @@
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.bisimulation import design
+from stochabs_nb.analysis.design import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -71,7 +71,7 @@ for label, c, conv, hm in rows:
 # abstraction for the current setting, synthesises ◇□W ∧ □Z and simulates the closed loop.
 
 # %%
-from stochabs_nb.widgets import dashboard
+from stochabs_nb.viz.dashboard import dashboard
 dash = dashboard(case=case, cert=cert)
 dash
 
@@ -92,6 +92,6 @@ print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial stat
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=20, horizon=100, seed=1)
 from IPython.display import Image
-from stochabs_nb.widgets import BuildResult, figure_build
+from stochabs_nb.viz.dashboard import BuildResult, figure_build
 res = BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(case.x0))
 Image(figure_build(res, case.labels))

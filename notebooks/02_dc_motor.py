@@ -25,11 +25,11 @@
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.bisimulation import design
+from stochabs_nb.analysis.design import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
-from stochabs_nb.reproduction import reproduce
+from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb import guarantees as G
 case = cases.dc_motor()
 system = case.system
@@ -73,7 +73,7 @@ print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=100, seed=2024)
 from IPython.display import Image
-from stochabs_nb.widgets import BuildResult, figure_build
+from stochabs_nb.viz.dashboard import BuildResult, figure_build
 Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), True), case.labels))
 
 # %% [markdown]

@@ -25,11 +25,11 @@
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.bisimulation import design
+from stochabs_nb.analysis.design import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
-from stochabs_nb.reproduction import reproduce
+from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb import guarantees as G
 case = cases.pendulum()
 system = case.system
@@ -63,7 +63,7 @@ for eps in (0.085, 0.1):
 # toolkit's own).
 
 # %%
-from stochabs_nb.widgets import dashboard
+from stochabs_nb.viz.dashboard import dashboard
 dashboard(case=case, certificate="printed", convention="paper", h_method="corollary1", norm="2", theorem="beta")
 
 # %% [markdown]
@@ -91,7 +91,7 @@ print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=9, seed=7)
 from IPython.display import Image
-from stochabs_nb.widgets import BuildResult, figure_build
+from stochabs_nb.viz.dashboard import BuildResult, figure_build
 Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), ctrl.is_winning(case.x0)), case.labels))
 
 # %% [markdown]

@@ -30,8 +30,8 @@ from stochabs_nb import cases
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
-from stochabs_nb.certificates import certify
-from stochabs_nb.bounds import moment_bound
+from stochabs_nb.analysis.certificates import certify
+from stochabs_nb.analysis.bounds import moment_bound
 
 motor, pend = cases.dc_motor(), cases.pendulum()
 
@@ -91,7 +91,7 @@ print(f"sampled check: passed = {cert_pend_paper.sampled_check['passed']}")
 
 # %%
 # NBVAL_CHECK_OUTPUT
-from stochabs_nb.certificates import generator_V
+from stochabs_nb.analysis.lyapunov import generator_V
 x, xp, u = np.array([0.1, -0.104]), np.zeros(2), np.zeros(1)
 LV = generator_V(pend.system, pend.params["P"], 2, 1.0, x, xp, u, u)
 print(f"L V at x = (0.1, -0.104), x' = 0, u = u': {LV[0]:+.3f}  (> 0: V is not a Lyapunov function)")

@@ -24,7 +24,7 @@
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
-from stochabs_nb.bisimulation import design
+from stochabs_nb.analysis.design import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -72,5 +72,5 @@ x0 = np.array([0.0, 0.0])
 print("x0 winning:", ctrl.is_winning(x0))
 sim = sab.simulate(system, ctrl, x0, n_paths=10, horizon=300, seed=5)
 from IPython.display import Image
-from stochabs_nb.widgets import BuildResult, figure_build
+from stochabs_nb.viz.dashboard import BuildResult, figure_build
 Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))

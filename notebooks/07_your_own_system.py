@@ -23,7 +23,7 @@
 # %%
 import numpy as np
 import stochabs_nb as sab
-from stochabs_nb.bisimulation import design
+from stochabs_nb.analysis.design import design
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -65,7 +65,7 @@ for tau in (0.5, 1.0, 2.0):
               f"eta_max = {max(d.eta_max, 0):.4f}, |X_q| = {d.n_states}")
 
 # %%
-from stochabs_nb.widgets import dashboard
+from stochabs_nb.viz.dashboard import dashboard
 dashboard(system, cert, spec=spec, labels=labels, x0=x0, tau=1.0, epsilon=0.3, mu=0.25)
 
 # %%
@@ -80,5 +80,5 @@ print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial stat
 # %%
 sim = sab.simulate(system, ctrl, x0, n_paths=20, horizon=20, seed=0)
 from IPython.display import Image
-from stochabs_nb.widgets import BuildResult, figure_build
+from stochabs_nb.viz.dashboard import BuildResult, figure_build
 Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))
