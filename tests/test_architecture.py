@@ -96,6 +96,49 @@ def test_layer_contract_matches_the_package():
     assert not missing, f"layers of the contract that do not exist in the package: {missing}"
 
 
+def _module_file(name: str) -> Path:
+    base = ROOT.joinpath(*name.split("."))
+    return base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+
+
+def test_ignored_imports_are_compat_hooks_only():
+    """Each ``ignore_imports`` exception of the layers contract is an import inside a module ``__getattr__`` only."""
+    import tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    ignored = [c for c in cfg if c["type"] == "layers"][0].get("ignore_imports", [])
+    offenders = []
+    for line in ignored:
+        importer, imported = (x.strip() for x in line.split("->"))
+        path = _module_file(importer)
+        tree = ast.parse(path.read_text())
+        pkg = importer if path.name == "__init__.py" else importer.rpartition(".")[0]
+        hits = []  # (line, inside __getattr__)
+
+        def visit(node, in_hook):
+            for child in ast.iter_child_nodes(node):
+                hook = in_hook or (isinstance(child, ast.FunctionDef) and child.name == "__getattr__"
+                                   and node is tree)
+                if isinstance(child, ast.ImportFrom):
+                    base = child.module or ""
+                    if child.level:
+                        parts = pkg.split(".")[: len(pkg.split(".")) - child.level + 1]
+                        base = ".".join(parts + ([child.module] if child.module else []))
+                    names = {base} | {f"{base}.{a.name}" for a in child.names}
+                    if imported in names:
+                        hits.append((child.lineno, hook))
+                elif isinstance(child, ast.Import) and any(a.name == imported for a in child.names):
+                    hits.append((child.lineno, hook))
+                visit(child, hook)
+
+        visit(tree, False)
+        if not hits:
+            offenders.append(f"{line}: no such import in {path.relative_to(ROOT)} (remove the exception)")
+        offenders += [f"{line}: {path.relative_to(ROOT)}:{ln} imports it outside the module's __getattr__"
+                      for ln, hook in hits if not hook]
+    assert not offenders, "\n".join(offenders)
+
+
 def test_ruff_check():
     """``ruff check`` over the package, tests, benchmarks and notebook sources."""
     r = _run([_ruff(), "check", "--no-cache", "--output-format", "concise", *LINTED])
