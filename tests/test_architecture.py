@@ -147,8 +147,10 @@ def test_ruff_check():
 
 def test_ruff_format():
     """``ruff format --check``: the code is formatted (run ``ruff format`` on the same paths to fix)."""
-    r = _run([_ruff(), "format", "--check", "--no-cache", *LINTED])
-    assert r.returncode == 0, f"ruff format --check (would reformat):\n{r.stdout[-12000:]}\n{r.stderr[-2000:]}"
+    r = _run([_ruff(), "format", "--check", "--no-cache", "--output-format", "concise", *LINTED])
+    assert r.returncode == 0, (f"ruff format --check: files that `ruff format` would change (then run "
+                               f"`python notebooks/execute.py --no-exec` so the .ipynb follow their sources):\n"
+                               f"{r.stdout[-12000:]}\n{r.stderr[-2000:]}")
 
 
 # ---------------------------------------------------------------------------------------------------- docstrings
