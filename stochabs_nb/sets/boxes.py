@@ -60,10 +60,12 @@ class Box:
     # -- basic geometry -------------------------------------------------
     @property
     def dim(self) -> int:
+        """Dimension ``n`` of the space."""
         return int(self.lo.size)
 
     @property
     def boxes(self) -> tuple["Box", ...]:
+        """The box as a one-member tuple (the interface of :class:`BoxUnion`)."""
         return (self,)
 
     @property
@@ -73,60 +75,168 @@ class Box:
 
     @property
     def widths(self) -> np.ndarray:
+        """``hi - lo`` per dimension (of the bounding box, for a union)."""
         return self.hi - self.lo
 
     @property
     def center(self) -> np.ndarray:
+        """Midpoint of the (bounding) box."""
         return 0.5 * (self.lo + self.hi)
 
     def vertices(self) -> np.ndarray:
-        """All ``2**n`` vertices, shape ``(2**n, n)``."""
+        """All ``2**n`` vertices, shape ``(2**n, n)``.
+
+        Returns
+        -------
+        ndarray
+        """
         n = self.dim
         bits = ((np.arange(2 ** n)[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
         return np.where(bits, self.hi[None, :], self.lo[None, :])
 
     def bounding_box(self) -> "Box":
+        """The box itself.
+
+        Returns
+        -------
+        Box
+        """
         return self
 
     def sup_norm(self) -> float:
-        """``sup_{x in B} ||x||_inf``."""
+        """``sup_{x in S} ||x||_inf``.
+
+        Returns
+        -------
+        float
+        """
         return float(np.max(np.maximum(np.abs(self.lo), np.abs(self.hi))))
 
     def sup_norm2(self) -> float:
-        """``sup_{x in B} ||x||_2``."""
+        """``sup_{x in S} ||x||_2``.
+
+        Returns
+        -------
+        float
+        """
         return float(np.sqrt(np.sum(np.maximum(np.abs(self.lo), np.abs(self.hi)) ** 2)))
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
-        """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``."""
+        """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``.
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+        tol : float
+            Points within ``tol`` (inf-norm) of the set count as members.
+
+        Returns
+        -------
+        bool ndarray
+            Shape ``(...)``.
+        """
         x = np.asarray(x, dtype=float)
         return np.all((x >= self.lo - tol) & (x <= self.hi + tol), axis=-1)
 
     def distance(self, x) -> np.ndarray:
-        """Point-to-set distance ``||x||_B = inf_{b in B} ||x - b||_inf``."""
+        """Point-to-set distance ``||x||_S = inf_{s in S} ||x - s||_inf``.
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+
+        Returns
+        -------
+        ndarray
+            Shape ``(...)``.
+        """
         x = np.asarray(x, dtype=float)
         d = np.maximum(np.maximum(self.lo - x, x - self.hi), 0.0)
         return np.max(d, axis=-1)
 
     def inflate(self, r: float) -> "Box":
-        """The r-inflation ``{x : ||x||_B <= r}`` (a box again for the inf-norm)."""
+        """The r-inflation ``{x : ||x||_S <= r}`` (boxes again for the inf-norm; a negative r deflates).
+
+        Parameters
+        ----------
+        r : float
+
+        Returns
+        -------
+        same type as the set
+
+        Raises
+        ------
+        ValueError
+            A deflation that leaves an empty box.
+        """
         lo, hi = self.lo - r, self.hi + r
         if np.any(lo >= hi):
             raise ValueError(f"Deflating {self} by {-r} leaves an empty set; use a smaller |r|.")
         return Box(lo, hi)
 
     def intersects(self, other: "Box") -> bool:
+        """Whether the two boxes share a point.
+
+        Parameters
+        ----------
+        other : Box
+
+        Returns
+        -------
+        bool
+        """
         return bool(np.all(self.lo <= other.hi) and np.all(other.lo <= self.hi))
 
     def is_subset(self, other: "SetLike", tol: float = 1e-12) -> bool:
+        """Whether this box lies in ``other`` (up to ``tol``).
+
+        Parameters
+        ----------
+        other : Box, BoxUnion or FiniteSet
+        tol : float
+
+        Returns
+        -------
+        bool
+        """
         return as_set(other).contains_box(self, tol)
 
     def contains_box(self, b: "Box", tol: float = 1e-12) -> bool:
+        """Whether the box ``b`` lies in the set (up to ``tol``).
+
+        Parameters
+        ----------
+        b : Box
+        tol : float
+
+        Returns
+        -------
+        bool
+        """
         return bool(np.all(b.lo >= self.lo - tol) and np.all(b.hi <= self.hi + tol))
 
     def sample(self, k: int, rng: np.random.Generator) -> np.ndarray:
+        """``k`` points drawn uniformly from the set.
+
+        Parameters
+        ----------
+        k : int
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        (k, n) ndarray
+        """
         return rng.uniform(self.lo, self.hi, size=(k, self.dim))
 
     def to_list(self) -> list:
+        """The set as nested lists of ``[lo_i, hi_i]`` pairs (JSON-friendly).
+
+        Returns
+        -------
+        list
+        """
         return [[float(a), float(b)] for a, b in zip(self.lo, self.hi)]
 
     def __repr__(self) -> str:
@@ -145,6 +255,11 @@ class BoxUnion:
 
     ``span`` is the minimum span of the members and ``[A]_eta`` the union of
     the members' grids.
+
+    Parameters
+    ----------
+    boxes : sequence of Box
+        The members (at least one; all of the same dimension).
     """
 
     boxes: tuple
@@ -160,57 +275,149 @@ class BoxUnion:
 
     @property
     def dim(self) -> int:
+        """Dimension ``n`` of the space."""
         return self.boxes[0].dim
 
     @property
     def span(self) -> float:
+        """``span`` of a union: the smallest span of its members."""
         return min(b.span for b in self.boxes)
 
     def bounding_box(self) -> Box:
+        """The smallest box containing the set.
+
+        Returns
+        -------
+        Box
+        """
         return Box(np.min([b.lo for b in self.boxes], axis=0), np.max([b.hi for b in self.boxes], axis=0))
 
     @property
     def lo(self) -> np.ndarray:
+        """Lower corner of the bounding box."""
         return self.bounding_box().lo
 
     @property
     def hi(self) -> np.ndarray:
+        """Upper corner of the bounding box."""
         return self.bounding_box().hi
 
     @property
     def center(self) -> np.ndarray:
+        """Midpoint of the (bounding) box."""
         return self.bounding_box().center
 
     @property
     def widths(self) -> np.ndarray:
+        """``hi - lo`` per dimension (of the bounding box, for a union)."""
         return self.bounding_box().widths
 
     def vertices(self) -> np.ndarray:
+        """All vertices of the set's boxes, shape ``(k, n)``.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.unique(np.concatenate([b.vertices() for b in self.boxes]), axis=0)
 
     def sup_norm(self) -> float:
+        """``sup_{x in S} ||x||_inf``.
+
+        Returns
+        -------
+        float
+        """
         return max(b.sup_norm() for b in self.boxes)
 
     def sup_norm2(self) -> float:
+        """``sup_{x in S} ||x||_2``.
+
+        Returns
+        -------
+        float
+        """
         return max(b.sup_norm2() for b in self.boxes)
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
+        """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``.
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+        tol : float
+            Points within ``tol`` (inf-norm) of the set count as members.
+
+        Returns
+        -------
+        bool ndarray
+            Shape ``(...)``.
+        """
         return np.any([b.contains(x, tol) for b in self.boxes], axis=0)
 
     def distance(self, x) -> np.ndarray:
+        """Point-to-set distance ``||x||_S = inf_{s in S} ||x - s||_inf``.
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+
+        Returns
+        -------
+        ndarray
+            Shape ``(...)``.
+        """
         return np.min([b.distance(x) for b in self.boxes], axis=0)
 
     def inflate(self, r: float) -> "BoxUnion":
+        """The r-inflation ``{x : ||x||_S <= r}`` (boxes again for the inf-norm; a negative r deflates).
+
+        Parameters
+        ----------
+        r : float
+
+        Returns
+        -------
+        same type as the set
+
+        Raises
+        ------
+        ValueError
+            A deflation that leaves an empty box.
+        """
         return BoxUnion([b.inflate(r) for b in self.boxes])
 
     def contains_box(self, b: Box, tol: float = 1e-12) -> bool:
         # sufficient check: some member contains b, or all vertices & centre covered
+        """Whether the box ``b`` lies in the union (up to ``tol``): some member contains it, or its vertices and
+        centre are covered (a sufficient check).
+
+        Parameters
+        ----------
+        b : Box
+        tol : float
+
+        Returns
+        -------
+        bool
+        """
         if any(m.contains_box(b, tol) for m in self.boxes):
             return True
         pts = np.concatenate([b.vertices(), b.center[None, :]])
         return bool(np.all(self.contains(pts, tol)))
 
     def sample(self, k: int, rng: np.random.Generator) -> np.ndarray:
+        """``k`` points drawn uniformly from the union (members chosen by volume; overlaps are counted twice).
+
+        Parameters
+        ----------
+        k : int
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        (k, n) ndarray
+        """
         vol = np.array([np.prod(b.widths) for b in self.boxes])
         idx = rng.choice(len(self.boxes), size=k, p=vol / vol.sum())
         out = np.empty((k, self.dim))
@@ -220,6 +427,12 @@ class BoxUnion:
         return out
 
     def to_list(self) -> list:
+        """The members as lists of ``[lo_i, hi_i]`` pairs.
+
+        Returns
+        -------
+        list
+        """
         return [b.to_list() for b in self.boxes]
 
     def __repr__(self) -> str:
@@ -238,6 +451,11 @@ class FiniteSet:
 
     With a finite input set the abstraction uses ``U_q = U`` and the
     bisimulation conditions are evaluated with ``mu = 0``.
+
+    Parameters
+    ----------
+    points : (k, m) array_like
+        The inputs (a 1-D array: ``k`` scalar inputs).
     """
 
     points: np.ndarray
@@ -256,27 +474,66 @@ class FiniteSet:
 
     @property
     def dim(self) -> int:
+        """Dimension ``n`` of the space."""
         return int(self.points.shape[1])
 
     @property
     def span(self) -> float:
+        """0: a finite set has no grid."""
         return 0.0
 
     def bounding_box(self) -> Box:
+        """The smallest box containing the points (degenerate axes widened by 1e-12).
+
+        Returns
+        -------
+        Box
+        """
         lo, hi = self.points.min(0), self.points.max(0)
         hi = np.where(hi > lo, hi, lo + 1e-12)
         return Box(lo, hi)
 
     def vertices(self) -> np.ndarray:
+        """The points themselves, shape ``(k, m)``.
+
+        Returns
+        -------
+        ndarray
+        """
         return self.points
 
     def sup_norm(self) -> float:
+        """``sup_{x in S} ||x||_inf``.
+
+        Returns
+        -------
+        float
+        """
         return float(np.max(np.abs(self.points)))
 
     def sup_norm2(self) -> float:
+        """``sup_{x in S} ||x||_2``.
+
+        Returns
+        -------
+        float
+        """
         return float(np.max(np.linalg.norm(self.points, axis=1)))
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
+        """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``.
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+        tol : float
+            Points within ``tol`` (inf-norm) of the set count as members.
+
+        Returns
+        -------
+        bool ndarray
+            Shape ``(...)``.
+        """
         x = np.asarray(x, dtype=float)
         d = np.max(np.abs(x[..., None, :] - self.points), axis=-1)
         return np.any(d <= tol, axis=-1)
@@ -296,6 +553,22 @@ def as_set(obj, name: str = "set") -> SetLike:
 
     Accepts a set object, ``(lo, hi)`` pairs, a list of ``[lo_i, hi_i]`` rows
     (one per dimension), or a list of boxes.
+
+    Parameters
+    ----------
+    obj : Box, BoxUnion, FiniteSet, pair or sequence
+        What to coerce.
+    name : str
+        Its name in error messages.
+
+    Returns
+    -------
+    Box, BoxUnion or FiniteSet
+
+    Raises
+    ------
+    ValueError
+        If ``obj`` is none of the accepted forms.
     """
     if isinstance(obj, (Box, BoxUnion, FiniteSet)):
         return obj

@@ -68,7 +68,17 @@ class ErodedSet:
         self._clo, self._chi = clo[~inside], chi[~inside]
 
     def complement_distance(self, x) -> np.ndarray:
-        """``dist_inf(x, closure of the complement of A)`` for points ``x`` (shape ``(..., n)``)."""
+        """``dist_inf(x, closure of the complement of A)`` for points ``x`` (shape ``(..., n)``).
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+
+        Returns
+        -------
+        ndarray
+            Shape ``(...)``; ``inf`` where ``A`` is all of ``R^n``.
+        """
         x = np.asarray(x, dtype=float)
         flat = x.reshape(-1, self.dim)
         out = np.empty(flat.shape[0])
@@ -84,6 +94,17 @@ class ErodedSet:
 
         A positive ``tol`` enlarges the set as for :meth:`Box.contains`; the formula evaluation passes a
         negative one, so that rounding can only make the literal ``!A`` easier to satisfy (a weaker claim).
+
+        Parameters
+        ----------
+        x : (..., n) array_like
+        tol : float
+            Tolerance (positive: a larger set).
+
+        Returns
+        -------
+        bool ndarray
+            Shape ``(...)``.
         """
         return self.complement_distance(x) > self.r - float(tol)
 
@@ -109,7 +130,12 @@ class ErodedSet:
         return self._boxes
 
     def member_erosion(self) -> tuple:
-        """``U_i B_i^{-r}`` over the member boxes ``B_i`` (a subset of :attr:`boxes`' union), as boxes."""
+        """``U_i B_i^{-r}`` over the member boxes ``B_i`` (a subset of :attr:`boxes`' union), as boxes.
+
+        Returns
+        -------
+        tuple of Box
+        """
         out = []
         for b in self.region.boxes:
             lo, hi = b.lo + self.r, b.hi - self.r

@@ -72,7 +72,13 @@ _BIG_TRIG = 2.0 ** 40  # beyond this |x| the trigonometric ranges are not resolv
 
 
 class IntervalDomainError(ValueError):
-    """An interval operation left its domain (e.g. ``sqrt`` of an interval below 0)."""
+    """An interval operation left its domain (e.g. ``sqrt`` of an interval below 0).
+
+    Parameters
+    ----------
+    message : str
+        Which operation left its domain, and where.
+    """
 
 
 def _dn(x, k: int = 1):
@@ -126,10 +132,12 @@ class Interval:
     # -- structure ----------------------------------------------------------------------------
     @property
     def shape(self):
+        """Shape of the interval array."""
         return self.lo.shape
 
     @property
     def ndim(self):
+        """Number of dimensions of the interval array."""
         return self.lo.ndim
 
     def __getitem__(self, idx) -> "Interval":
@@ -139,38 +147,100 @@ class Interval:
         return len(self.lo)
 
     def reshape(self, *shape) -> "Interval":
+        """The interval array reshaped (as ``np.reshape``).
+
+        Parameters
+        ----------
+        *shape : int or tuple of int
+
+        Returns
+        -------
+        Interval
+        """
         return Interval(self.lo.reshape(*shape), self.hi.reshape(*shape), check=False)
 
     def broadcast_to(self, shape) -> "Interval":
+        """The interval array broadcast to ``shape`` (as ``np.broadcast_to``).
+
+        Parameters
+        ----------
+        shape : tuple of int
+
+        Returns
+        -------
+        Interval
+        """
         return Interval(np.broadcast_to(self.lo, shape), np.broadcast_to(self.hi, shape), check=False)
 
     def width(self) -> np.ndarray:
-        """``hi - lo`` (rounded up)."""
+        """``hi - lo`` (rounded up).
+
+        Returns
+        -------
+        ndarray
+        """
         return _up(self.hi - self.lo)
 
     def mid(self) -> np.ndarray:
-        """Midpoint (a float inside the interval; 0 for ``[-inf, inf]``)."""
+        """Midpoint (a float inside the interval; 0 for ``[-inf, inf]``).
+
+        Returns
+        -------
+        ndarray
+        """
         m = 0.5 * self.lo + 0.5 * self.hi
-        m = np.where(np.isfinite(m), m, np.where(np.isfinite(self.lo), self.lo, np.where(np.isfinite(self.hi), self.hi, 0.0)))
+        m = np.where(np.isfinite(m), m,
+                     np.where(np.isfinite(self.lo), self.lo, np.where(np.isfinite(self.hi), self.hi, 0.0)))
         return np.clip(m, self.lo, self.hi)
 
     def mag(self) -> np.ndarray:
-        """``max |x|`` over the interval."""
+        """``max |x|`` over the interval.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.maximum(np.abs(self.lo), np.abs(self.hi))
 
     def mig(self) -> np.ndarray:
-        """``min |x|`` over the interval."""
+        """``min |x|`` over the interval.
+
+        Returns
+        -------
+        ndarray
+        """
         return np.where((self.lo <= 0) & (self.hi >= 0), 0.0, np.minimum(np.abs(self.lo), np.abs(self.hi)))
 
     def contains(self, x) -> np.ndarray:
-        """Elementwise ``lo <= x <= hi``."""
+        """Elementwise ``lo <= x <= hi``.
+
+        Parameters
+        ----------
+        x : array_like
+
+        Returns
+        -------
+        bool ndarray
+        """
         x = np.asarray(x, dtype=float)
         return (self.lo <= x) & (x <= self.hi)
 
     def contains_zero(self) -> np.ndarray:
+        """Elementwise ``lo <= 0 <= hi``.
+
+        Returns
+        -------
+        bool ndarray
+        """
         return (self.lo <= 0.0) & (self.hi >= 0.0)
 
     def is_finite(self) -> np.ndarray:
+        """Elementwise: both ends finite.
+
+        Returns
+        -------
+        bool ndarray
+        """
         return np.isfinite(self.lo) & np.isfinite(self.hi)
 
     def __repr__(self) -> str:
@@ -396,6 +466,15 @@ def _domain_nonneg(x: Interval, name: str, strict: bool) -> Interval:
 def sqrt(x) -> Interval:
     """Square root; the part of ``x`` below 0 is dropped (see the module docstring).
 
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+
     Raises
     ------
     IntervalDomainError
@@ -406,12 +485,31 @@ def sqrt(x) -> Interval:
 
 
 def exp(x) -> Interval:
-    """Exponential (widened by :data:`TRANSCENDENTAL_ULPS`)."""
+    """Exponential (widened by :data:`TRANSCENDENTAL_ULPS`).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     return _mono(np.exp, as_interval(x), lo_clip=0.0)
 
 
 def log(x) -> Interval:
     """Natural logarithm; ``log [0, b] = [-inf, log b]``.
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
 
     Raises
     ------
@@ -423,12 +521,32 @@ def log(x) -> Interval:
 
 
 def tanh(x) -> Interval:
-    """Hyperbolic tangent (monotone; clipped to [-1, 1])."""
+    """Hyperbolic tangent (monotone; clipped to [-1, 1]).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     return _mono(np.tanh, as_interval(x), lo_clip=-1.0, hi_clip=1.0)
 
 
 def arctan(x) -> Interval:
-    """Arctangent (monotone)."""
+    """Arctangent (monotone).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     b = _up(math.pi / 2)
     return _mono(np.arctan, as_interval(x), lo_clip=-b, hi_clip=b)
 
@@ -442,7 +560,8 @@ def _has_integer(a, b):
 def _trig(x: Interval, fn, max_shift: float, min_shift: float) -> Interval:
     """Range of ``sin``/``cos``: maxima at ``t = x/(2 pi) - max_shift`` integer, minima likewise."""
     lo, hi = x.lo, x.hi
-    wide = ~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= _TWO_PI) | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG)
+    wide = (~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= _TWO_PI)
+            | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG))
     slo = np.where(wide, 0.0, lo)
     shi = np.where(wide, 0.0, hi)
     with np.errstate(invalid="ignore"):
@@ -458,20 +577,51 @@ def _trig(x: Interval, fn, max_shift: float, min_shift: float) -> Interval:
 
 
 def sin(x) -> Interval:
-    """Sine, with the true range over wide intervals (extrema at ``pi/2 + k pi``)."""
+    """Sine, with the true range over wide intervals (extrema at ``pi/2 + k pi``).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     return _trig(as_interval(x), np.sin, 0.25, -0.25)
 
 
 def cos(x) -> Interval:
-    """Cosine, with the true range over wide intervals (extrema at ``k pi``)."""
+    """Cosine, with the true range over wide intervals (extrema at ``k pi``).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     return _trig(as_interval(x), np.cos, 0.0, 0.5)
 
 
 def tan(x) -> Interval:
-    """Tangent; the whole line where the interval may contain a pole ``pi/2 + k pi``."""
+    """Tangent; the whole line where the interval may contain a pole ``pi/2 + k pi``.
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     x = as_interval(x)
     lo, hi = x.lo, x.hi
-    wide = ~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= math.pi) | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG)
+    wide = (~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= math.pi)
+            | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG))
     slo = np.where(wide, 0.0, lo)
     shi = np.where(wide, 0.0, hi)
     pole = wide | _has_integer(slo / math.pi - 0.5, shi / math.pi - 0.5)
@@ -480,25 +630,64 @@ def tan(x) -> Interval:
 
 
 def iabs(x) -> Interval:
-    """``|x|`` (exact: ``[mig, mag]``)."""
+    """``|x|`` (exact: ``[mig, mag]``).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The argument (numbers are point intervals).
+
+    Returns
+    -------
+    Interval
+    """
     x = as_interval(x)
     return Interval(x.mig(), x.mag(), check=False)
 
 
 def minimum(a, b) -> Interval:
-    """Elementwise ``min`` (exact)."""
+    """Elementwise ``min`` (exact).
+
+    Parameters
+    ----------
+    a, b : Interval or array_like
+
+    Returns
+    -------
+    Interval
+    """
     a, b = as_interval(a), as_interval(b)
     return Interval(np.minimum(a.lo, b.lo), np.minimum(a.hi, b.hi), check=False)
 
 
 def maximum(a, b) -> Interval:
-    """Elementwise ``max`` (exact)."""
+    """Elementwise ``max`` (exact).
+
+    Parameters
+    ----------
+    a, b : Interval or array_like
+
+    Returns
+    -------
+    Interval
+    """
     a, b = as_interval(a), as_interval(b)
     return Interval(np.maximum(a.lo, b.lo), np.maximum(a.hi, b.hi), check=False)
 
 
 def pow_real(x, c: float) -> Interval:
     """``x**c`` for a non-integer real ``c`` (``x >= 0``), as ``exp(c log x)`` (``0**c = 0`` for ``c > 0``).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+        The base (``>= 0``).
+    c : float
+        The exponent.
+
+    Returns
+    -------
+    Interval
 
     Raises
     ------
@@ -514,7 +703,16 @@ def pow_real(x, c: float) -> Interval:
 
 
 def hull(*xs) -> Interval:
-    """Elementwise interval hull (smallest interval containing all arguments)."""
+    """Elementwise interval hull (smallest interval containing all arguments).
+
+    Parameters
+    ----------
+    *xs : Interval or array_like
+
+    Returns
+    -------
+    Interval
+    """
     xs = [as_interval(x) for x in xs]
     lo, hi = xs[0].lo, xs[0].hi
     for x in xs[1:]:
@@ -524,6 +722,14 @@ def hull(*xs) -> Interval:
 
 def intersection(a, b) -> Interval:
     """Elementwise intersection.
+
+    Parameters
+    ----------
+    a, b : Interval or array_like
+
+    Returns
+    -------
+    Interval
 
     Raises
     ------
@@ -538,17 +744,46 @@ def intersection(a, b) -> Interval:
 
 
 def width(x) -> np.ndarray:
-    """``hi - lo`` (rounded up)."""
+    """``hi - lo`` (rounded up).
+
+    Parameters
+    ----------
+    x : Interval or array_like
+
+    Returns
+    -------
+    ndarray
+    """
     return as_interval(x).width()
 
 
 def midpoint(x) -> np.ndarray:
-    """A midpoint inside each interval."""
+    """A midpoint inside each interval.
+
+    Parameters
+    ----------
+    x : Interval or array_like
+
+    Returns
+    -------
+    ndarray
+    """
     return as_interval(x).mid()
 
 
 def stack(xs: Sequence, axis: int = -1) -> Interval:
-    """Stack Intervals (or numbers) along a new axis (like ``np.stack``)."""
+    """Stack Intervals (or numbers) along a new axis (like ``np.stack``).
+
+    Parameters
+    ----------
+    xs : sequence of Interval or array_like
+    axis : int
+        The new axis.
+
+    Returns
+    -------
+    Interval
+    """
     xs = [as_interval(x) for x in xs]
     shape = np.broadcast_shapes(*[x.shape for x in xs])
     return Interval(np.stack([np.broadcast_to(x.lo, shape) for x in xs], axis=axis),
@@ -594,7 +829,7 @@ def apply(name: str, v):
     if isinstance(v, Interval):
         return _IFUN[name](v)
     if _is_mp(v):
-        import mpmath
+        import mpmath  # lazy: an optional (test) dependency, needed only for mp evaluation
 
         return getattr(mpmath, _MPNAME[name])(v)
     return _NPFUN[name](v)
@@ -685,16 +920,40 @@ class Taylor:
 
     @property
     def order(self) -> int:
+        """The series' order ``K`` (``K + 1`` coefficients)."""
         return len(self.c) - 1
 
     @classmethod
     def variable(cls, value, order: int, slope=1.0) -> "Taylor":
-        """``value + slope * t`` as a series of the given order."""
+        """``value + slope * t`` as a series of the given order.
+
+        Parameters
+        ----------
+        value : float or Interval
+            The constant coefficient.
+        order : int
+        slope : float or Interval
+            The first-order coefficient.
+
+        Returns
+        -------
+        Taylor
+        """
         return cls([value, slope] + [0.0] * (order - 1)) if order >= 1 else cls([value])
 
     @classmethod
     def constant(cls, value, order: int) -> "Taylor":
-        """``value`` as a series of the given order."""
+        """``value`` as a series of the given order.
+
+        Parameters
+        ----------
+        value : float or Interval
+        order : int
+
+        Returns
+        -------
+        Taylor
+        """
         return cls([value] + [0.0] * order)
 
     def __repr__(self) -> str:
@@ -761,7 +1020,12 @@ class Taylor:
         return self.reciprocal() * o
 
     def reciprocal(self) -> "Taylor":
-        """``1 / self``: ``q_0 = 1/b_0``, ``q_k = -(sum_{j=1}^k b_j q_{k-j}) / b_0``."""
+        """``1 / self``: ``q_0 = 1/b_0``, ``q_k = -(sum_{j=1}^k b_j q_{k-j}) / b_0``.
+
+        Returns
+        -------
+        Taylor
+        """
         b, K = self.c, self.order
         q = [1.0 / b[0]]
         for k in range(1, K + 1):
@@ -772,7 +1036,16 @@ class Taylor:
         return Taylor(q)
 
     def pow_int(self, r: int) -> "Taylor":
-        """``self**r`` (integer r) by repeated multiplication; ``c_0`` is the tight power of ``c_0``."""
+        """``self**r`` (integer r) by repeated multiplication; ``c_0`` is the tight power of ``c_0``.
+
+        Parameters
+        ----------
+        r : int
+
+        Returns
+        -------
+        Taylor
+        """
         r = int(r)
         if r < 0:
             return self.pow_int(-r).reciprocal()
@@ -796,12 +1069,26 @@ class Taylor:
         return self.pow_real(float(k))
 
     def pow_real(self, c: float) -> "Taylor":
-        """``self**c`` for non-integer ``c`` as ``exp(c log self)`` (needs ``c_0 > 0``)."""
+        """``self**c`` for non-integer ``c`` as ``exp(c log self)`` (needs ``c_0 > 0``).
+
+        Parameters
+        ----------
+        c : float
+
+        Returns
+        -------
+        Taylor
+        """
         return (self.log() * float(c)).exp()
 
     # -- elementary functions -----------------------------------------------------------------
     def sqrt(self) -> "Taylor":
-        """``s_0 = sqrt a_0``, ``s_k = (a_k - sum_{j=1}^{k-1} s_j s_{k-j}) / (2 s_0)``."""
+        """``s_0 = sqrt a_0``, ``s_k = (a_k - sum_{j=1}^{k-1} s_j s_{k-j}) / (2 s_0)``.
+
+        Returns
+        -------
+        Taylor
+        """
         a, K = self.c, self.order
         s = [apply("sqrt", a[0])]
         two_s0 = s[0] * 2.0
@@ -814,7 +1101,12 @@ class Taylor:
         return Taylor(s)
 
     def exp(self) -> "Taylor":
-        """``e_0 = exp a_0``, ``e_k = (1/k) sum_{j=1}^k j a_j e_{k-j}``."""
+        """``e_0 = exp a_0``, ``e_k = (1/k) sum_{j=1}^k j a_j e_{k-j}``.
+
+        Returns
+        -------
+        Taylor
+        """
         a, K = self.c, self.order
         e = [apply("exp", a[0])]
         for k in range(1, K + 1):
@@ -825,7 +1117,12 @@ class Taylor:
         return Taylor(e)
 
     def log(self) -> "Taylor":
-        """``l_0 = log a_0``, ``l_k = (a_k - (1/k) sum_{j=1}^{k-1} j l_j a_{k-j}) / a_0``."""
+        """``l_0 = log a_0``, ``l_k = (a_k - (1/k) sum_{j=1}^{k-1} j l_j a_{k-j}) / a_0``.
+
+        Returns
+        -------
+        Taylor
+        """
         a, K = self.c, self.order
         lg = [apply("log", a[0])]
         for k in range(1, K + 1):
@@ -849,11 +1146,21 @@ class Taylor:
         return Taylor(s), Taylor(c)
 
     def sin(self) -> "Taylor":
-        """Paired recurrence ``s_k = (1/k) sum j a_j c_{k-j}``, ``c_k = -(1/k) sum j a_j s_{k-j}``."""
+        """Paired recurrence ``s_k = (1/k) sum j a_j c_{k-j}``, ``c_k = -(1/k) sum j a_j s_{k-j}``.
+
+        Returns
+        -------
+        Taylor
+        """
         return self._sincos()[0]
 
     def cos(self) -> "Taylor":
-        """See :meth:`sin`."""
+        """See :meth:`sin`.
+
+        Returns
+        -------
+        Taylor
+        """
         return self._sincos()[1]
 
     def _tan_like(self, name: str, sign: float) -> "Taylor":
@@ -876,15 +1183,30 @@ class Taylor:
         return Taylor(t)
 
     def tan(self) -> "Taylor":
-        """``t' = (1 + t^2) a'``: ``t_k = (1/k) sum_{j=1}^k j a_j w_{k-j}``, ``w = 1 + t^2``."""
+        """``t' = (1 + t^2) a'``: ``t_k = (1/k) sum_{j=1}^k j a_j w_{k-j}``, ``w = 1 + t^2``.
+
+        Returns
+        -------
+        Taylor
+        """
         return self._tan_like("tan", 1.0)
 
     def tanh(self) -> "Taylor":
-        """``t' = (1 - t^2) a'`` (as :meth:`tan` with ``w = 1 - t^2``)."""
+        """``t' = (1 - t^2) a'`` (as :meth:`tan` with ``w = 1 - t^2``).
+
+        Returns
+        -------
+        Taylor
+        """
         return self._tan_like("tanh", -1.0)
 
     def arctan(self) -> "Taylor":
-        """``t' d = a'`` with ``d = 1 + a^2``: ``t_k = (a_k - (1/k) sum_{j=1}^{k-1} j t_j d_{k-j}) / d_0``."""
+        """``t' d = a'`` with ``d = 1 + a^2``: ``t_k = (a_k - (1/k) sum_{j=1}^{k-1} j t_j d_{k-j}) / d_0``.
+
+        Returns
+        -------
+        Taylor
+        """
         a, K = self.c, self.order
         d = (self * self + 1.0).c
         if isinstance(d[0], Interval):
@@ -901,7 +1223,12 @@ class Taylor:
     # -- non-smooth ---------------------------------------------------------------------------
     def abs_(self) -> "Taylor":
         """``|a|``: ``sign(a_0) a`` where ``a_0`` has one sign; at a possible kink order 1 is the Clarke
-        hull ``[-|a_1|, |a_1|]`` and higher orders are the whole line (no Taylor expansion exists)."""
+        hull ``[-|a_1|, |a_1|]`` and higher orders are the whole line (no Taylor expansion exists).
+
+        Returns
+        -------
+        Taylor
+        """
         return Taylor.maximum(self, -self)
 
     @staticmethod
@@ -936,17 +1263,44 @@ class Taylor:
 
     @staticmethod
     def minimum(a, b) -> "Taylor":
-        """Elementwise ``min`` of two series (or a series and a constant); see :meth:`abs_` at a kink."""
+        """Elementwise ``min`` of two series (or a series and a constant); see :meth:`abs_` at a kink.
+
+        Parameters
+        ----------
+        a, b : Taylor or float or Interval
+
+        Returns
+        -------
+        Taylor
+        """
         return Taylor._minmax(a, b, True)
 
     @staticmethod
     def maximum(a, b) -> "Taylor":
-        """Elementwise ``max``; see :meth:`minimum`."""
+        """Elementwise ``max``; see :meth:`minimum`.
+
+        Parameters
+        ----------
+        a, b : Taylor or float or Interval
+
+        Returns
+        -------
+        Taylor
+        """
         return Taylor._minmax(a, b, False)
 
     # -- evaluation ---------------------------------------------------------------------------
     def evaluate(self, t):
-        """``sum_k c_k t^k`` by Horner's rule (``t`` a number or an Interval, e.g. ``[0, h]``)."""
+        """``sum_k c_k t^k`` by Horner's rule (``t`` a number or an Interval, e.g. ``[0, h]``).
+
+        Parameters
+        ----------
+        t : float or Interval
+
+        Returns
+        -------
+        float or Interval
+        """
         acc = self.c[-1]
         for ck in reversed(self.c[:-1]):
             acc = acc * t + ck

@@ -63,7 +63,13 @@ __all__ = ["UnsupportedDrift", "DriftExpression", "JacobianBounds", "drift_expre
 
 
 class UnsupportedDrift(ValueError):
-    """The drift uses a construct the expression reader does not support (the message names it)."""
+    """The drift uses a construct the expression reader does not support (the message names it).
+
+    Parameters
+    ----------
+    message : str
+        The unsupported construct and how to write the drift instead.
+    """
 
 
 # ------------------------------------------------------------------------------------------------
@@ -446,7 +452,8 @@ def _source_tree(f):
     try:
         src = textwrap.dedent(inspect.getsource(f))
     except (OSError, TypeError) as exc:
-        raise UnsupportedDrift(f"The drift's source code is not available ({exc}); define f in a file or cell.") from exc
+        raise UnsupportedDrift(f"The drift's source code is not available ({exc}); define f in a file or "
+                               "cell.") from exc
     name = getattr(f, "__name__", "")
     try:
         tree = ast.parse(src)
@@ -491,11 +498,11 @@ def _evaluate_node(node, x, u, kind, memo):
         if kind == "interval":
             v = Interval(node[2], node[3], check=False)
         elif kind == "mp":
-            import mpmath
+            import mpmath  # lazy: an optional (test) dependency, needed only for mp evaluation
 
             v = mpmath.mpf(node[1])
         elif kind == "mp-decimal":
-            import mpmath
+            import mpmath  # lazy: an optional (test) dependency, needed only for mp evaluation
 
             v = mpmath.mpf(repr(node[1]))
         else:
@@ -745,7 +752,8 @@ def _self_check(expr, f, system, samples, seed):
         except Exception as exc:  # noqa: BLE001
             raise UnsupportedDrift(f"Evaluating the drift's expression at x={x.tolist()} failed: {exc!r}") from exc
         if not np.all(np.isfinite(want)):
-            raise UnsupportedDrift(f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): the drift "
+            raise UnsupportedDrift(f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): "
+                                   "the drift "
                                    "must be defined on all of D x U for an enclosure over it.")
         if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
             raise UnsupportedDrift(
@@ -819,7 +827,17 @@ def enclose_drift(expr: DriftExpression, xbox, ubox=None) -> Interval:
 
 
 class JacobianBounds(NamedTuple):
-    """Entrywise enclosures of ``df/dx`` (n, n) and ``df/du`` (n, m), and the number of sub-boxes used."""
+    """Entrywise enclosures of ``df/dx`` (n, n) and ``df/du`` (n, m), and the number of sub-boxes used.
+
+    Attributes
+    ----------
+    dfdx : Interval
+        ``(n, n)`` enclosure of ``df/dx``.
+    dfdu : Interval
+        ``(n, m)`` enclosure of ``df/du``.
+    n_boxes : int
+        Sub-boxes of ``D x U`` the enclosure was computed on.
+    """
 
     dfdx: Interval
     dfdu: Interval

@@ -31,6 +31,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from stochabs_nb.sets.boxes import FiniteSet, SetLike, as_set
+from stochabs_nb.sets.grid import Grid
+from stochabs_nb.sets.intervals import Interval, IntervalDomainError
+from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expression, drift_expression, enclose_jacobian
 
 __all__ = ["System", "LinearSystem", "NonlinearSystem", "JacobianEnclosure", "inf_norm"]
 
@@ -68,20 +71,34 @@ class JacobianEnclosure(tuple):
 
     @property
     def lo(self):
+        """Entrywise lower bounds of ``df/dx``."""
         return self[0]
 
     @property
     def hi(self):
+        """Entrywise upper bounds of ``df/dx``."""
         return self[1]
 
     @property
     def rigorous(self) -> bool:
+        """Whether the enclosure is proved (interval arithmetic, exact or user-supplied)."""
         return self[2]
 
 
 
 def inf_norm(M) -> float:
-    """Induced infinity norm of a matrix (max row sum), or the inf-norm of a vector (NOTES E8)."""
+    """Induced infinity norm of a matrix (max row sum), or the inf-norm of a vector (NOTES E8).
+
+    Parameters
+    ----------
+    M : array_like
+        A matrix ``(r, c)`` or a vector.
+
+    Returns
+    -------
+    float
+        ``max_i sum_j |M_ij|`` (a matrix), ``max_i |M_i|`` (a vector); 0 for an empty one.
+    """
     M = np.asarray(M, dtype=float)
     if M.ndim == 1:
         return float(np.max(np.abs(M))) if M.size else 0.0
@@ -97,7 +114,8 @@ def _matrix(M, name: str, shape=None) -> np.ndarray:
     if shape is not None:
         for k, (got, want) in enumerate(zip(a.shape, shape)):
             if want is not None and got != want:
-                raise ValueError(f"{name} has shape {a.shape}, expected {tuple(s if s is not None else '*' for s in shape)}.")
+                want = tuple(s if s is not None else '*' for s in shape)
+                raise ValueError(f"{name} has shape {a.shape}, expected {want}.")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} has non-finite entries.")
     a = a.copy()
@@ -188,10 +206,30 @@ class System:
 
     # -- dynamics -----------------------------------------------------------
     def f(self, x, u) -> np.ndarray:  # pragma: no cover - overridden
+        """The drift ``f(x, u)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+        u : (m,) array_like
+
+        Returns
+        -------
+        (n,) ndarray
+        """
         raise NotImplementedError
 
     def sigma(self, x) -> np.ndarray:
-        """Diffusion matrix ``sigma(x)`` of shape ``(n, p)``."""
+        """Diffusion matrix ``sigma(x)`` of shape ``(n, p)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+
+        Returns
+        -------
+        (n, p) ndarray
+        """
         x = np.asarray(x, dtype=float)
         if self.sigmas is None:
             raise NotImplementedError
@@ -199,6 +237,7 @@ class System:
 
     @property
     def has_linear_diffusion(self) -> bool:
+        """Whether ``sigma(x) = [sigma_1 x ... sigma_p x]`` (``sigmas`` given)."""
         return self.sigmas is not None
 
     @property
@@ -225,6 +264,15 @@ class System:
     def check_origin(self, tol: float = 1e-12) -> None:
         """Check the Section `existence` assumptions ``f(0, 0) = 0`` and ``sigma(0) = 0``.
 
+        Parameters
+        ----------
+        tol : float
+            Largest entry of ``|f(0, 0)|`` / ``|sigma(0)|`` taken as 0.
+
+        Returns
+        -------
+        None
+
         Raises
         ------
         ValueError
@@ -246,10 +294,20 @@ class System:
     def input_grid(self, mu: float) -> np.ndarray:
         """The finite input set ``U_q``: ``[U]_mu`` for a box/union, ``U`` itself when finite.
 
-        Returns an array of shape ``(k, m)``.
-        """
-        from stochabs_nb.sets.grid import Grid
+        Parameters
+        ----------
+        mu : float
+            Input quantisation (ignored for a finite U).
 
+        Returns
+        -------
+        (k, m) ndarray
+
+        Raises
+        ------
+        ValueError
+            A box U and ``mu`` not positive.
+        """
         if isinstance(self.U, FiniteSet):
             return np.array(self.U.points)
         if mu is None or mu <= 0:
@@ -259,6 +317,13 @@ class System:
         return Grid(self.U, mu).points()
 
     def fingerprint(self) -> str:
+        """A short SHA-256 digest of everything that defines the system (matrices or drift source, sets, constants).
+
+        Returns
+        -------
+        str
+            16 hex digits.
+        """
         h = hashlib.sha256()
         for part in self._fingerprint_parts():
             h.update(part if isinstance(part, bytes) else repr(part).encode())
@@ -276,7 +341,17 @@ class System:
 
     # vectorised drift for reference implementations
     def drift_batch(self, X, u) -> np.ndarray:
-        """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``)."""
+        """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``).
+
+        Parameters
+        ----------
+        X : (N, n) array_like
+        u : (m,) or (N, m) array_like
+
+        Returns
+        -------
+        (N, n) ndarray
+        """
         X = np.asarray(X, dtype=float)
         u = np.broadcast_to(np.asarray(u, dtype=float), (X.shape[0], self.m))
         return np.stack([np.asarray(self.f(x, uu), dtype=float) for x, uu in zip(X, u)]) if X.size else X.copy()
@@ -330,35 +405,85 @@ class LinearSystem(System):
 
     @property
     def n(self) -> int:
+        """State dimension."""
         return int(self.A.shape[0])
 
     @property
     def m(self) -> int:
+        """Input dimension."""
         return int(self.B.shape[1])
 
     @property
     def p(self) -> int:
+        """Number of Brownian motions."""
         return int(self.sigmas.shape[0])
 
     _Z = None
 
     def f(self, x, u) -> np.ndarray:
+        """The drift ``f(x, u)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+        u : (m,) array_like
+
+        Returns
+        -------
+        (n,) ndarray
+        """
         return self.A @ np.asarray(x, dtype=float) + self.B @ np.atleast_1d(np.asarray(u, dtype=float))
 
     def drift_batch(self, X, u) -> np.ndarray:
+        """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``).
+
+        Parameters
+        ----------
+        X : (N, n) array_like
+        u : (m,) or (N, m) array_like
+
+        Returns
+        -------
+        (N, n) ndarray
+        """
         X = np.asarray(X, dtype=float)
         u = np.asarray(u, dtype=float)
         return X @ self.A.T + (np.atleast_2d(u) @ self.B.T if u.ndim > 1 else self.B @ np.atleast_1d(u))
 
     def jacobian(self, x=None, u=None) -> np.ndarray:
+        """The constant Jacobian ``A`` (``x`` and ``u`` are ignored).
+
+        Parameters
+        ----------
+        x, u : array_like, optional
+
+        Returns
+        -------
+        (n, n) ndarray
+        """
         return np.array(self.A)
 
     def jacobian_vertices(self) -> np.ndarray:
-        """The Jacobian is constant: one vertex ``A``."""
+        """The Jacobian is constant: one vertex ``A``.
+
+        Returns
+        -------
+        (1, n, n) ndarray
+        """
         return np.array(self.A)[None]
 
     def jacobian_enclosure(self, samples: int = 2000) -> JacobianEnclosure:
-        """The exact enclosure ``(A, A, True)`` (valid on all of ``R^n``)."""
+        """The exact enclosure ``(A, A, True)`` (valid on all of ``R^n``).
+
+        Parameters
+        ----------
+        samples : int
+            Unused (the signature of :meth:`NonlinearSystem.jacobian_enclosure`).
+
+        Returns
+        -------
+        JacobianEnclosure
+        """
         return JacobianEnclosure(np.array(self.A), np.array(self.A), True, "exact", "global",
                                  "The Jacobian of a linear system is the constant matrix A (exact, global).")
 
@@ -369,14 +494,17 @@ class LinearSystem(System):
 
     @property
     def provenance(self) -> dict:
+        """Every constant of a linear system is exact."""
         return {"jacobian": "exact", "L_x": "exact", "L_u": "exact", "Z": "exact"}
 
     @property
     def L_x(self) -> float:
+        """Lipschitz constant in ``x`` (inf-norm): ``||A||_inf``."""
         return inf_norm(self.A)
 
     @property
     def L_u(self) -> float:
+        """Lipschitz constant in ``u`` (inf-norm): ``||B||_inf``."""
         return inf_norm(self.B)
 
     def _fingerprint_parts(self):
@@ -540,23 +668,48 @@ class NonlinearSystem(System):
 
     @property
     def n(self) -> int:
+        """State dimension."""
         return self.n_
 
     @property
     def m(self) -> int:
+        """Input dimension."""
         return self.m_
 
     @property
     def p(self) -> int:
+        """Number of Brownian motions."""
         if self.sigmas is not None:
             return int(self.sigmas.shape[0])
         return int(np.asarray(self.diffusion(self.D.center)).shape[1])
 
     def f(self, x, u) -> np.ndarray:
-        return np.asarray(self.f_user(np.asarray(x, dtype=float), np.atleast_1d(np.asarray(u, dtype=float))), dtype=float)
+        """The drift ``f(x, u)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+        u : (m,) array_like
+
+        Returns
+        -------
+        (n,) ndarray
+        """
+        x, u = np.asarray(x, dtype=float), np.atleast_1d(np.asarray(u, dtype=float))
+        return np.asarray(self.f_user(x, u), dtype=float)
 
     def drift_batch(self, X, u) -> np.ndarray:
-        """Vectorised drift: tries ``f(X.T, u.T)`` (NumPy broadcasting), falls back to a loop."""
+        """Vectorised drift: tries ``f(X.T, u.T)`` (NumPy broadcasting), falls back to a loop.
+
+        Parameters
+        ----------
+        X : (N, n) array_like
+        u : (m,) or (N, m) array_like
+
+        Returns
+        -------
+        (N, n) ndarray
+        """
         X = np.asarray(X, dtype=float)
         u = np.broadcast_to(np.atleast_1d(np.asarray(u, dtype=float)), (X.shape[0], self.m))
         try:
@@ -568,11 +721,32 @@ class NonlinearSystem(System):
         return super().drift_batch(X, u)
 
     def sigma(self, x) -> np.ndarray:
+        """Diffusion matrix ``sigma(x)`` of shape ``(n, p)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+
+        Returns
+        -------
+        (n, p) ndarray
+        """
         if self.sigmas is not None:
             return super().sigma(x)
         return np.asarray(self.diffusion(np.asarray(x, dtype=float)), dtype=float)
 
     def jacobian(self, x, u) -> np.ndarray:
+        """The Jacobian ``df/dx`` at ``(x, u)``: the given one, else central finite differences.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+        u : (m,) array_like
+
+        Returns
+        -------
+        (n, n) ndarray
+        """
         x = np.asarray(x, dtype=float)
         u = np.atleast_1d(np.asarray(u, dtype=float))
         if self.jacobian_fn is not None:
@@ -610,15 +784,11 @@ class NonlinearSystem(System):
         """
         expr, why = self._expression()
         if expr is None:
-            from stochabs_nb.systems.expression import UnsupportedDrift
-
             raise UnsupportedDrift(why)
         return expr
 
     def _expression(self):
         if "expr" not in self._cache:
-            from stochabs_nb.systems.expression import UnsupportedDrift, drift_expression
-
             try:
                 self._cache["expr"] = (drift_expression(self), "")
             except UnsupportedDrift as exc:
@@ -627,8 +797,6 @@ class NonlinearSystem(System):
 
     def _enclosure_boxes(self):
         """``X`` (bounding box of D, or R^n for a global enclosure) and ``U`` (its bounding box)."""
-        from stochabs_nb.sets.intervals import Interval
-
         if self.enclosure == "global":
             X = Interval(np.full(self.n, -np.inf), np.full(self.n, np.inf))
         else:
@@ -652,9 +820,6 @@ class NonlinearSystem(System):
             if expr is None:
                 self._cache[key] = None
             else:
-                from stochabs_nb.systems.expression import enclose_jacobian
-                from stochabs_nb.sets.intervals import IntervalDomainError
-
                 X, U = self._enclosure_boxes()
                 try:
                     jb = enclose_jacobian(expr, X, U, max_boxes=max_boxes)
@@ -729,6 +894,15 @@ class NonlinearSystem(System):
         An entry narrower than ``max(1e-14, 1e-12 |entry|)`` counts as constant (its lower end): outward
         rounding gives a constant entry such as ``-1e7`` a width of a few ulps, which must not multiply the
         number of LMI vertices; the effect on the LMI is far below the SDP solver's tolerance.
+
+        Parameters
+        ----------
+        samples : int
+            Sample count of a sampled (estimated) enclosure.
+
+        Returns
+        -------
+        (k, n, n) ndarray
         """
         lo, hi, _ = self.jacobian_enclosure(samples)
         mag = np.maximum(np.abs(lo), np.abs(hi))
@@ -798,9 +972,6 @@ class NonlinearSystem(System):
 
     def _diffusion_Z(self):
         if "Z" not in self._cache:
-            from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expression, enclose_jacobian
-            from stochabs_nb.sets.intervals import IntervalDomainError
-
             try:
                 e = diffusion_expression(self.diffusion, self.n, self.p, D=self.D.bounding_box())
                 X, _ = self._enclosure_boxes()
@@ -837,13 +1008,18 @@ class NonlinearSystem(System):
     def drift_numba(self):
         """The drift compiled with Numba (``numba.njit``), cached on the system.
 
+        Returns
+        -------
+        numba dispatcher
+            ``f(x, u)`` compiled for 1-D float64 arrays.
+
         Raises
         ------
         ValueError
             If Numba cannot compile ``f`` (the message says why and how to write it).
         """
         if "njit" not in self._cache:
-            import numba
+            import numba  # lazy: numba takes about a second to import and only the kernels' callers need it
 
             try:
                 jf = numba.njit(cache=False)(self.f_user)
