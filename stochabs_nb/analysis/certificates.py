@@ -92,7 +92,7 @@ def _sampled_check(system: System, cert: Certificate, convention: str, n_pairs: 
 
 def _sdp_kappa_search(system: System, vertices: np.ndarray, solver: Optional[str], tol: float,
                       cond_max: float) -> tuple[float, np.ndarray]:
-    import cvxpy as cp
+    import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
 
     n = system.n
     Pv = cp.Variable((n, n), symmetric=True)
@@ -150,7 +150,7 @@ def _sdp_kappa_search(system: System, vertices: np.ndarray, solver: Optional[str
 
 
 def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver: Optional[str]):
-    import cvxpy as cp
+    import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
 
     n = system.n
     Pv = cp.Variable((n, n), symmetric=True)

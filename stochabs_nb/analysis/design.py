@@ -231,10 +231,12 @@ class Condition:
 
     @property
     def holds(self) -> bool:
+        """``lhs <= rhs`` up to a relative 1e-12 (and 1e-15 absolute)."""
         return bool(self.lhs <= self.rhs * (1 + 1e-12) + 1e-15)
 
     @property
     def margin(self) -> float:
+        """``rhs - lhs``."""
         return float(self.rhs - self.lhs)
 
 
@@ -334,7 +336,12 @@ class Design:
     candidates: tuple = ()
 
     def table(self) -> list:
-        """Rows ``(quantity, value)`` for display."""
+        """Rows ``(quantity, value)`` for display.
+
+        Returns
+        -------
+        list of tuple
+        """
         rows = [("theorem", f"{self.theorem_label} ({self.convention})"), ("tau", self.tau), ("epsilon", self.epsilon),
                 ("mu (conditions)", self.mu_cond), (f"h ({self.h_method})", self.h), ("h term", self.h_moment),
                 ("epsilon lower bound", self.eps_lower_bound), ("eta_max", self.eta_max), ("eta", self.eta),

@@ -125,22 +125,69 @@ class LyapunovConstants:
     notes: tuple = ()
 
     def rho(self, r):
+        """``rho(r) = rho_coef r^rho_power`` of Definition `delta_PISS_Lya` (iii).
+
+        Parameters
+        ----------
+        r : float or array_like
+            ``||u - u'||`` (inf-norm).
+
+        Returns
+        -------
+        float or ndarray
+        """
         return self.rho_coef * np.asarray(r, dtype=float) ** self.rho_power
 
     def beta(self, r, s):
-        """``beta(r, s)`` of Theorem `the_Lya` (tight linear form, NOTES E4)."""
+        """``beta(r, s)`` of Theorem `the_Lya` (tight linear form, NOTES E4).
+
+        Parameters
+        ----------
+        r : float or array_like
+            ``||x - x'||^q``.
+        s : float or array_like
+            Time.
+
+        Returns
+        -------
+        float or ndarray
+        """
         return self.beta_coef * np.asarray(r, dtype=float) * np.exp(-self.kappa * np.asarray(s, dtype=float))
 
     def gamma(self, r, t: Optional[float] = None):
         """``gamma(r)`` of Theorem `the_Lya`; sound convention with ``t`` gives the time-``t`` bound
-        ``rho(r) (1 - e^{-kappa t}) / (kappa alpha_lo)`` (comparison lemma, NOTES E1)."""
+        ``rho(r) (1 - e^{-kappa t}) / (kappa alpha_lo)`` (comparison lemma, NOTES E1).
+
+        Parameters
+        ----------
+        r : float or array_like
+            ``||u - u'||``.
+        t : float, optional
+            Time (sound convention).
+
+        Returns
+        -------
+        float or ndarray
+        """
         g = self.gamma_coef * self.rho(r)
         if t is not None and self.convention == "sound":
             g = g * (1.0 - math.exp(-self.kappa * t))
         return g
 
     def input_term(self, mu: float, tau: float) -> float:
-        """The input term of eq `bisim_cond`: ``rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1-e^{-kappa tau})/kappa``."""
+        """The input term of eq `bisim_cond`: ``rho(mu)/(e kappa)`` (paper) or ``rho(mu)(1-e^{-kappa tau})/kappa``.
+
+        Parameters
+        ----------
+        mu : float
+            Input quantisation.
+        tau : float
+            Sampling time.
+
+        Returns
+        -------
+        float
+        """
         r = float(self.rho(mu))
         if self.convention == "paper":
             return r / (math.e * self.kappa)
@@ -244,26 +291,41 @@ class Certificate:
 
     @property
     def scale(self) -> float:
+        """``c`` of eq `V`: ``(1/q)^{q/2}`` (``V_scale="lemma"``) or 1 (``"unscaled"``)."""
         return 1.0 if self.V_scale == "unscaled" else (1.0 / self.q) ** (self.q / 2.0)
 
     @property
     def lambda_min(self) -> float:
+        """Smallest eigenvalue of ``P``."""
         return float(np.linalg.eigvalsh(self.P)[0])
 
     @property
     def lambda_max(self) -> float:
+        """Largest eigenvalue of ``P``."""
         return float(np.linalg.eigvalsh(self.P)[-1])
 
     @property
     def condition_number(self) -> float:
+        """``lambda_max / lambda_min`` of ``P``."""
         return self.lambda_max / self.lambda_min
 
     @property
     def sqrtP(self) -> np.ndarray:
+        """The symmetric square root of ``P`` (:func:`psqrt`)."""
         return psqrt(self.P)
 
     def V(self, x, xp) -> np.ndarray:
-        """``V(x, x')`` of eq `V` (vectorised over leading axes)."""
+        """``V(x, x')`` of eq `V` (vectorised over leading axes).
+
+        Parameters
+        ----------
+        x, xp : (..., n) array_like
+
+        Returns
+        -------
+        ndarray
+            Shape ``(...)``.
+        """
         d = np.asarray(x, dtype=float) - np.asarray(xp, dtype=float)
         W = np.einsum("...i,ij,...j->...", d, self.P, d)
         return self.scale * W ** (self.q / 2.0)
@@ -288,6 +350,11 @@ class Certificate:
             Whether only equal inputs matter (Remark `remark5`); default: as the certificate was made
             (:func:`certify`'s ``finite_inputs``, whose own default is what the input set is: True for a
             FiniteSet U, False for a box).
+
+        Returns
+        -------
+        LyapunovConstants
+            Memoised on the certificate (:meth:`memo`).
         """
         convention = check_convention(convention)
         if finite_inputs is None:
@@ -347,7 +414,21 @@ class Certificate:
         return out
 
     def require_valid(self, convention: str) -> None:
-        """Raise :class:`CertificateError` if the sound convention is asked of a failing certificate."""
+        """Raise :class:`CertificateError` if the sound convention is asked of a failing certificate.
+
+        Parameters
+        ----------
+        convention : {"sound", "paper"}
+
+        Returns
+        -------
+        None
+
+        Raises
+        ------
+        CertificateError
+            ``convention == "sound"`` and the certificate is not valid.
+        """
         if convention == "sound" and not self.valid:
             raise CertificateError(
                 f"The certificate does not hold (best kappa_hat for this P is {self.kappa_hat:.4g} <= 0): "
@@ -355,6 +436,16 @@ class Certificate:
                 "or use convention='paper' to reproduce the published numbers with the claimed constants.")
 
     def summary(self, convention: str = "sound") -> str:
+        """A few lines: P, kappa_hat, the constants in ``convention``, the sampled check and the message.
+
+        Parameters
+        ----------
+        convention : {"sound", "paper"}
+
+        Returns
+        -------
+        str
+        """
         k = self.constants(convention)
         lines = [
             f"Certificate (q={self.q}, V_scale={self.V_scale}, source={self.source}, valid={self.valid})",

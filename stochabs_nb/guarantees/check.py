@@ -49,7 +49,17 @@ class MCEstimate:
         return self.hi - self.p_hat
 
     def consistent_with_lower_bound(self, bound: float) -> bool:
-        """Whether a claimed lower bound on the probability is compatible with the estimate (``bound <= hi``)."""
+        """Whether a claimed lower bound on the probability is compatible with the estimate (``bound <= hi``).
+
+        Parameters
+        ----------
+        bound : float
+            The claimed lower bound.
+
+        Returns
+        -------
+        bool
+        """
         return bool(self.hi >= float(bound))
 
     def __str__(self) -> str:
@@ -72,7 +82,7 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     (float, float)
         ``(lo, hi)``.
     """
-    from scipy.stats import beta
+    from scipy.stats import beta  # lazy: scipy.stats is slow to import and only the Monte Carlo check needs it
 
     k, n = int(k), int(n)
     if n <= 0 or not 0 <= k <= n:

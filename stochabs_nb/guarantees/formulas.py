@@ -50,7 +50,13 @@ class InflatedFormula(tuple):
         return obj
 
     def describe(self) -> str:
-        """One short line, e.g. ``"W inflated by 0.3, A eroded by 0.3"``."""
+        """One short line, e.g. ``"W inflated by 0.3, A eroded by 0.3"``.
+
+        Returns
+        -------
+        str
+            ``"no atoms"`` when nothing is inflated or eroded.
+        """
         parts = []
         if self.inflated:
             parts.append(f"{', '.join(self.inflated)} inflated by {self.r:g}")
@@ -61,7 +67,7 @@ class InflatedFormula(tuple):
 
 def _spot_tree(f):
     """A Spot formula as a tree of this module (no rewriting)."""
-    import spot
+    import spot  # lazy, as in synthesis.spec: Spot is imported only when a formula is parsed
 
     k = f.kind()
     if k == spot.op_ap:

@@ -586,7 +586,17 @@ class BisimulationFunction:
         return np.einsum("ki,ij,kj->k", z, self.M, z)
 
     def sqrt_phi_diag(self, x0) -> float:
-        """``sqrt(phi(x0, x0))``, the quantity in eq `simultaneous`."""
+        """``sqrt(phi(x0, x0))``, the quantity in eq `simultaneous`.
+
+        Parameters
+        ----------
+        x0 : (n,) array_like
+            The initial state (of both systems).
+
+        Returns
+        -------
+        float
+        """
         x0 = np.asarray(x0, dtype=float)
         return float(np.sqrt(max(0.0, self.phi(x0, x0)[0])))
 
@@ -630,7 +640,7 @@ def lemma5_bisimulation_function(system, region=None, solver: Optional[str] = No
     ValueError
         A nonlinear system, or every solver failed.
     """
-    import cvxpy as cp
+    import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
 
     if not getattr(system, "is_linear", False):
         raise ValueError("lemma5_bisimulation_function needs a LinearSystem (quadratic phi, U = {0}).")
