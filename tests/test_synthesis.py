@@ -438,6 +438,61 @@ def test_save_load_roundtrip(tmp_path):
                                        fingerprint="someone-else"))
 
 
+def test_save_uses_the_io_format_and_load_validates(tmp_path):
+    from stochabs_nb.io import load_npz, save_npz
+
+    m = chain_game()
+    c = S.synthesize(m, *S.reach_stay_while(seg(8, 9), seg(3, 9)))
+    p = c.save(tmp_path / "ctrl.npz")
+    arrays, meta = load_npz(p, "Controller")
+    assert meta["layout_version"] == 2 and np.array_equal(arrays["strategy"], c.strategy)
+    c2 = S.Controller.load(p, m)
+    assert c2.info["n_attractors"] == c.info["n_attractors"] and c2.strategy.dtype == np.int32
+    # a file whose arrays would make a kernel index out of bounds is refused, naming the file
+    bad = dict(arrays)
+    bad["strategy"] = arrays["strategy"].copy()
+    bad["strategy"][0, 0] = m.n_inputs
+    q = save_npz(tmp_path / "bad.npz", bad, meta, "Controller")
+    with pytest.raises(ValueError, match="bad.npz.*strategy"):
+        S.Controller.load(q, m)
+    for key, val in (("aut_delta", arrays["aut_delta"][:, :1]), ("letter_of_state", arrays["letter_of_state"][:-1]),
+                     ("winning", arrays["winning"].astype(np.int8))):
+        bad = dict(arrays, **{key: val})
+        q = save_npz(tmp_path / f"bad_{key}.npz", bad, meta, "Controller")
+        with pytest.raises(ValueError, match=f"bad_{key}.npz.*{key}"):
+            S.Controller.load(q, m)
+    q = save_npz(tmp_path / "bad_init.npz", arrays, dict(meta, aut_init=99), "Controller")
+    with pytest.raises(ValueError, match="bad_init.npz.*aut_init"):
+        S.Controller.load(q, m)
+    raw = open(p, "rb").read()
+    open(tmp_path / "trunc.npz", "wb").write(raw[: len(raw) // 2])
+    with pytest.raises(ValueError, match="trunc.npz"):
+        S.Controller.load(tmp_path / "trunc.npz", m)
+
+
+def test_load_reads_the_earlier_crc32_layout(tmp_path):
+    import json
+
+    m = chain_det()
+    c = S.synthesize(m, *S.reach_and_stay(pt(7)))
+    from stochabs_nb.synthesis.controller import _labels_json, _model_checksum
+
+    meta = {"format_version": 1, "spec": c.spec, "aps": list(c.aps), "semantics": c.semantics,
+            "aut_init": int(c.aut_init), "system_fingerprint": m.system_fingerprint,
+            "grid_fingerprint": m.grid.fingerprint(), "n_states": c.n_states, "n_inputs": int(m.n_inputs),
+            "successors_mode": m.successors_mode, "model_checksum": _model_checksum(m), "info": {"time_s": 1.0}}
+    p = tmp_path / "old.npz"
+    np.savez_compressed(p, meta=np.array(json.dumps(meta)), labels=np.array(_labels_json(c.labels)),
+                        letter_of_state=c.letter_of_state, aut_delta=c.aut_delta, priority=c.priority,
+                        strategy=c.strategy, winning=c.winning, losing_cause=c.losing_cause)
+    c2 = S.Controller.load(p, m)
+    assert np.array_equal(c2.strategy, c.strategy) and c2.info["time_s"] == 1.0
+    np.savez_compressed(tmp_path / "v0.npz", meta=np.array(json.dumps(dict(meta, format_version=0))),
+                        labels=np.array("{}"))
+    with pytest.raises(ValueError, match="v0.npz.*re-save"):
+        S.Controller.load(tmp_path / "v0.npz", m)
+
+
 def test_refinement_helpers():
     m = chain_det()
     c = S.synthesize(m, *S.reach_and_stay(pt(7)))

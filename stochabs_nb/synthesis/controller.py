@@ -11,9 +11,9 @@ simulation kernels).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
-import tempfile
 import zlib
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple
@@ -21,15 +21,13 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 
 from stochabs_nb._kernels import games as K
+from stochabs_nb.io import load_npz, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 
 __all__ = ["Controller", "AbstractRunRefinement", "FeedbackTables", "refine_abstract_run",
            "refine_feedback_tables", "feedback_step"]
 
 feedback_step = K.feedback_step
-
-_FORMAT_VERSION = 1
-
 
 def _labels_json(labels) -> str:
     out = {}
@@ -48,11 +46,86 @@ def _labels_from_json(s: str) -> dict:
 
 
 def _model_checksum(model) -> str:
+    """CRC32 of the transitions (the identity of the model in layout-1 controller files)."""
     succ = np.ascontiguousarray(np.asarray(model.successors))
     c = zlib.crc32(succ.view(np.uint8).reshape(-1))
     if getattr(model, "successors_mode", "nearest") == "all" and getattr(model, "post_indices", None) is not None:
         c = zlib.crc32(np.ascontiguousarray(model.post_indices).view(np.uint8).reshape(-1), c)
     return f"{c:08x}"
+
+
+def _model_sha256(model) -> str:
+    """SHA-256 of the transitions (dtype, shape and bytes of ``successors`` and, for ``"all"``, ``post_indices``)."""
+    h = hashlib.sha256()
+    parts = [np.asarray(model.successors)]
+    if getattr(model, "successors_mode", "nearest") == "all" and getattr(model, "post_indices", None) is not None:
+        parts.append(np.asarray(model.post_indptr))
+        parts.append(np.asarray(model.post_indices))
+    for a in parts:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.view(np.uint8).reshape(-1).tobytes())
+    return h.hexdigest()
+
+
+_KIND = "Controller"
+_LAYOUT_VERSION = 2
+_ARRAYS = ("letter_of_state", "aut_delta", "priority", "strategy", "winning", "losing_cause")
+_META = ("layout_version", "spec", "aps", "semantics", "aut_init", "system_fingerprint", "grid_fingerprint",
+         "n_inputs", "model_checksum", "labels", "info")
+
+
+def _legacy_layout1(d: dict, path: str):
+    """``(arrays, meta)`` of a file written before :mod:`stochabs_nb.io` (JSON ``meta`` entry, CRC32 model checksum)."""
+    if "meta" not in d or "labels" not in d:
+        raise ValueError(f"{path!r} is not a stochabs_nb Controller file.")
+    try:
+        meta = json.loads(str(d["meta"]))
+    except ValueError as exc:
+        raise ValueError(f"{path!r}: its metadata is not valid JSON ({exc}); the file is damaged.") from None
+    if not isinstance(meta, dict) or meta.get("format_version") != 1:
+        raise ValueError(f"{path}: unsupported controller format "
+                         f"{meta.get('format_version') if isinstance(meta, dict) else meta!r}; re-save it with this "
+                         "version.")
+    meta = dict(meta, layout_version=1, labels=str(d["labels"]))
+    arrays = {k: d[k] for k in _ARRAYS if k in d}
+    return arrays, meta
+
+
+def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_letters: int, aut_init: int) -> dict:
+    """The controller's arrays with the synthesis dtypes, after checking shapes and index ranges against the model."""
+    def fail(msg):
+        raise ValueError(f"{path}: {msg}; the file is damaged or was not written for this model.")
+
+    out = {}
+    for k, dt in (("letter_of_state", np.int32), ("aut_delta", np.int32), ("priority", np.int32),
+                  ("strategy", np.int32), ("losing_cause", np.int8)):
+        a = np.asarray(arrays[k])
+        if a.dtype.kind not in "iu":
+            fail(f"{k} has dtype {a.dtype}, expected integers")
+        out[k] = np.ascontiguousarray(a, dtype=dt) if np.all(a == a.astype(dt)) else fail(f"{k} overflows {dt}")
+    w = np.asarray(arrays["winning"])
+    if w.dtype != np.bool_:
+        fail(f"winning has dtype {w.dtype}, expected bool")
+    out["winning"] = np.ascontiguousarray(w)
+    delta = out["aut_delta"]
+    if delta.ndim != 2 or delta.shape[0] < 1 or delta.shape[1] != n_letters:
+        fail(f"aut_delta has shape {delta.shape}, expected (n_aut, {n_letters})")
+    n_aut = delta.shape[0]
+    shapes = {"letter_of_state": (n_states,), "priority": (n_aut,), "strategy": (n_aut, n_states),
+              "winning": (n_aut, n_states), "losing_cause": (n_aut, n_states)}
+    for k, shp in shapes.items():
+        if out[k].shape != shp:
+            fail(f"{k} has shape {out[k].shape}, expected {shp}")
+    ranges = {"letter_of_state": (0, n_letters - 1), "aut_delta": (-1, n_aut - 1), "strategy": (-1, n_inputs - 1),
+              "losing_cause": (-1, 2), "priority": (0, np.iinfo(np.int32).max)}
+    for k, (lo, hi) in ranges.items():
+        a = out[k]
+        if a.size and (int(a.min()) < lo or int(a.max()) > hi):
+            fail(f"{k} holds values in [{int(a.min())}, {int(a.max())}], outside [{lo}, {hi}]")
+    if not 0 <= aut_init < n_aut:
+        fail(f"aut_init = {aut_init} is not an automaton state (0..{n_aut - 1})")
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,63 +322,87 @@ class Controller:
 
     # -- persistence ---------------------------------------------------------------------
     def save(self, path) -> str:
-        """Save to ``.npz`` (atomic: written to a temporary file, then renamed).
+        """Save to ``.npz`` in the one format of :mod:`stochabs_nb.io` (atomic, SHA-256 checksummed).
 
         The model is not stored; :meth:`load` needs it and checks its fingerprints.
+
+        Parameters
+        ----------
+        path : str or path-like
+            Target file (``.npz`` is appended if missing).
+
+        Returns
+        -------
+        str
+            The path written.
         """
-        path = os.fspath(path)
         meta = {
-            "format_version": _FORMAT_VERSION, "spec": self.spec, "aps": list(self.aps),
+            "layout_version": _LAYOUT_VERSION, "spec": self.spec, "aps": list(self.aps),
             "semantics": self.semantics, "aut_init": int(self.aut_init),
             "system_fingerprint": str(getattr(self.model, "system_fingerprint", "")),
             "grid_fingerprint": self.model.grid.fingerprint(), "n_states": self.n_states,
             "n_inputs": int(self.model.n_inputs), "successors_mode": str(getattr(self.model, "successors_mode", "")),
-            "model_checksum": _model_checksum(self.model),
-            "info": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
-                     for k, v in self.info.items()},
+            "model_checksum": _model_sha256(self.model), "labels": _labels_json(self.labels),
+            "info": json.dumps({k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                                for k, v in self.info.items()}),
         }
-        d = os.path.dirname(os.path.abspath(path)) or "."
-        fd, tmp = tempfile.mkstemp(prefix=".ctrl-", suffix=".npz.tmp", dir=d)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(
-                    fh, meta=np.array(json.dumps(meta)), labels=np.array(_labels_json(self.labels)),
-                    letter_of_state=self.letter_of_state, aut_delta=self.aut_delta, priority=self.priority,
-                    strategy=self.strategy, winning=self.winning, losing_cause=self.losing_cause)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        arrays = {k: getattr(self, k) for k in _ARRAYS}
+        return save_npz(path, arrays, meta, _KIND, compress=True)
 
     @classmethod
     def load(cls, path, model) -> "Controller":
-        """Load a controller saved by :meth:`save` for ``model`` (fingerprints checked)."""
+        """Load a controller saved by :meth:`save` for ``model`` (fingerprints and arrays checked).
+
+        Files of the earlier layout (CRC32, before :mod:`stochabs_nb.io`) are still read.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file.
+        model : SymbolicModel
+            The model the controller was synthesised on.
+
+        Returns
+        -------
+        Controller
+
+        Raises
+        ------
+        ValueError
+            Naming the file: unreadable or damaged (see :func:`stochabs_nb.io.load_npz`), synthesised
+            on another model, or arrays whose shapes, dtypes or values do not fit the model (no file
+            can make a kernel index out of bounds).
+        """
         if model is None:
             raise ValueError("Controller.load needs the SymbolicModel it was synthesised on "
                              "(e.g. SymbolicModel.load(...)).")
-        with np.load(os.fspath(path), allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            if meta.get("format_version") != _FORMAT_VERSION:
-                raise ValueError(f"{path}: unsupported controller format {meta.get('format_version')}.")
-            checks = [
-                ("system fingerprint", meta["system_fingerprint"], str(getattr(model, "system_fingerprint", ""))),
-                ("grid fingerprint", meta["grid_fingerprint"], model.grid.fingerprint()),
-                ("number of inputs", meta["n_inputs"], int(model.n_inputs)),
-                ("transition checksum", meta["model_checksum"], _model_checksum(model)),
-            ]
-            for what, a, b in checks:
-                if a != b:
-                    raise ValueError(f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
-                                     "load it with the model it was built for.")
-            arrays = {k: z[k] for k in ("letter_of_state", "aut_delta", "priority", "strategy", "winning",
-                                        "losing_cause")}
-            labels = _labels_from_json(str(z["labels"]))
+        path = os.fspath(path)
+        arrays, meta = load_npz(path, _KIND, required_arrays=_ARRAYS, required_meta=_META, legacy=_legacy_layout1)
+        legacy = meta.get("layout_version") == 1
+        checks = [
+            ("system fingerprint", meta["system_fingerprint"], str(getattr(model, "system_fingerprint", ""))),
+            ("grid fingerprint", meta["grid_fingerprint"], model.grid.fingerprint()),
+            ("number of inputs", meta["n_inputs"], int(model.n_inputs)),
+            ("transition checksum", meta["model_checksum"],
+             _model_checksum(model) if legacy else _model_sha256(model)),
+        ]
+        for what, a, b in checks:
+            if a != b:
+                raise ValueError(f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
+                                 "load it with the model it was built for.")
+        try:
+            labels = _labels_from_json(str(meta["labels"]))
+            info = json.loads(meta["info"]) if isinstance(meta["info"], str) else dict(meta["info"])
+            aps = tuple(str(a) for a in meta["aps"])
+            aut_init = int(meta["aut_init"])
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{path}: unreadable controller metadata ({exc}); the file is damaged.") from None
+        arrays = _checked_arrays(arrays, path, n_states=int(model.n_states), n_inputs=int(model.n_inputs),
+                                 n_letters=1 << len(aps), aut_init=aut_init)
         for a in arrays.values():
             a.setflags(write=False)
-        return cls(model=model, spec=meta["spec"], aps=tuple(meta["aps"]), labels=labels,
-                   semantics=meta["semantics"], aut_init=int(meta["aut_init"]), info=meta["info"], **arrays)
+        return cls(model=model, spec=str(meta["spec"]), aps=aps, labels=labels, semantics=str(meta["semantics"]),
+                   aut_init=aut_init, info=info, **arrays)
 
     def __repr__(self) -> str:
         s = self.summary()
