@@ -24,13 +24,16 @@ import statistics
 import sys
 import time
 
+import numba
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from stochabs_nb import cases  # noqa: E402
+from stochabs_nb.abstraction import abstract  # noqa: E402
 from stochabs_nb import synthesis as S  # noqa: E402
 from stochabs_nb._synthesis_kernels import numpy_fixpoint_reach_stay  # noqa: E402
+from stochabs_nb.studies.paper_grids import PAPER_GRIDS  # noqa: E402
 
 PESSOA = {"dc-motor": 3.88, "pendulum": 3.02}
 TARGET = {"dc-motor": 0.5, "pendulum": 1.0}
@@ -44,8 +47,7 @@ def numpy_product_cobuchi(succ, letter, delta, priority):
     ``S = nu X. Good & Pre(X)`` (Good = priority 2, i.e. even), then ``mu Y. S | Pre(Y)``; exact
     for one-player games.  Returns bool (n_aut, N) on all pairs.
     """
-    A, N = delta.shape[0], succ.shape[0]
-    M = succ.shape[1]
+    N = succ.shape[0]
     valid = succ >= 0
     xs = np.where(valid, succ, 0)
     # next automaton state per (q, x, u)
@@ -122,10 +124,6 @@ def main(argv=None):
     ap.add_argument("--json", help="write the results to this JSON file")
     args = ap.parse_args(argv)
     runs = max(3, args.runs)
-    from stochabs_nb.abstraction import PAPER_GRIDS, abstract
-
-    import numba
-
     results = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
                "numba_threads": int(numba.get_num_threads()), "cases": []}
     names = ["dc-motor"] if args.quick else ["dc-motor", "pendulum"]

@@ -3,6 +3,7 @@ patterns in both semantics, bad input, persistence, refinement, and the paper's 
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 
 import numpy as np
@@ -11,8 +12,12 @@ import pytest
 from stochabs_nb import cases
 from stochabs_nb import synthesis as S
 from stochabs_nb._synthesis_kernels import numpy_fixpoint_reach_stay
+from stochabs_nb.abstraction import abstract
 from stochabs_nb.grid import Grid
+from stochabs_nb.io import load_npz, save_npz
 from stochabs_nb.sets import Box, BoxUnion
+from stochabs_nb.studies.paper_grids import PAPER_GRIDS
+from stochabs_nb.synthesis.controller import _labels_json, _model_checksum
 
 import reference_synthesis as R  # noqa: E402  (tests/ is on sys.path under pytest's rootdir conftest-less mode)
 
@@ -439,8 +444,6 @@ def test_save_load_roundtrip(tmp_path):
 
 
 def test_save_uses_the_io_format_and_load_validates(tmp_path):
-    from stochabs_nb.io import load_npz, save_npz
-
     m = chain_game()
     c = S.synthesize(m, *S.reach_stay_while(seg(8, 9), seg(3, 9)))
     p = c.save(tmp_path / "ctrl.npz")
@@ -471,12 +474,8 @@ def test_save_uses_the_io_format_and_load_validates(tmp_path):
 
 
 def test_load_reads_the_earlier_crc32_layout(tmp_path):
-    import json
-
     m = chain_det()
     c = S.synthesize(m, *S.reach_and_stay(pt(7)))
-    from stochabs_nb.synthesis.controller import _labels_json, _model_checksum
-
     meta = {"format_version": 1, "spec": c.spec, "aps": list(c.aps), "semantics": c.semantics,
             "aut_init": int(c.aut_init), "system_fingerprint": m.system_fingerprint,
             "grid_fingerprint": m.grid.fingerprint(), "n_states": c.n_states, "n_inputs": int(m.n_inputs),
@@ -555,7 +554,6 @@ HAVE_ABS = importlib.util.find_spec("stochabs_nb.abstraction") is not None
 @pytest.mark.parametrize("mode", ["nearest", "all"])
 def test_real_abstraction_against_reference(name, eta, mode):
     """The paper's specifications on coarse real abstractions, against the explicit reference."""
-    from stochabs_nb.abstraction import PAPER_GRIDS, abstract
 
     case = cases.get_case(name)
     g = PAPER_GRIDS[name]
@@ -580,7 +578,6 @@ def test_real_abstraction_against_reference(name, eta, mode):
 
 @pytest.mark.skipif(not HAVE_ABS, reason="stochabs_nb.abstraction not available")
 def test_dc_motor_small_grid_both_semantics():
-    from stochabs_nb.abstraction import abstract
 
     case = cases.dc_motor()
     m = abstract(case.system, 0.01, 0.05, mu=0.1)
@@ -595,7 +592,6 @@ def test_dc_motor_small_grid_both_semantics():
 @pytest.mark.skipif(not HAVE_ABS, reason="stochabs_nb.abstraction not available")
 @pytest.mark.slow
 def test_paper_grids():
-    from stochabs_nb.abstraction import abstract
 
     case = cases.dc_motor()
     m = abstract(case.system, 0.01, 0.01, mu=0.1)

@@ -567,6 +567,24 @@ def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box
     ``(u, q, s)`` with ``u = strat[q, s]`` the input index.  ``u = -1`` when ``x`` is outside
     ``[D]_eta``, the automaton rejected, or ``(q, s)`` is not winning; ``q = -1`` / ``s = -1``
     mark the first two cases.
+
+    Parameters
+    ----------
+    x : (n,) float64 array
+        Concrete state at the sampling time.
+    q_prev : int
+        Automaton state before the observation (``aut_init`` at time 0).
+    eta, k_lo, shape, strides, lattice_to_state, is_box
+        The grid (fields of :class:`FeedbackTables`).
+    letter, delta, strat : int arrays
+        ``letter_of_state``, ``aut_delta`` and ``strategy_flat`` of :class:`FeedbackTables`.
+    n_states : int
+        States of the grid.
+
+    Returns
+    -------
+    (u, q, s) : (int, int, int)
+        Input index, automaton state after the update, quantised state.
     """
     s = nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box)
     if s < 0 or q_prev < 0:

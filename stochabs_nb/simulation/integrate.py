@@ -28,7 +28,22 @@ def _c(a, dtype=np.float64):
 
 
 def estimate_memory(n_paths: int, horizon: int, n_sub: int, n: int, m: int, store_fine: bool = True) -> int:
-    """Bytes allocated by :func:`simulate` for the outputs (estimated before allocating)."""
+    """Bytes allocated by :func:`~stochabs_nb.simulation.simulate` for the outputs (estimated before allocating).
+
+    Parameters
+    ----------
+    n_paths, horizon, n_sub : int
+        Paths, sampling intervals ``N`` and fine steps per interval.
+    n, m : int
+        State and input dimensions.
+    store_fine : bool
+        Whether the fine-time paths are kept.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     n_fine = horizon * n_sub
     b = n_paths * (horizon + 1) * n * 8 + n_paths * horizon * m * 8 + n_paths * (3 * horizon + 4) * 8
     if store_fine:
@@ -61,6 +76,25 @@ def choose_substeps(system, tau: float, dt: Optional[float] = None) -> tuple[int
     Without ``dt``: ``n_sub = max(100, ceil(10 tau lambda))`` with ``lambda`` the largest modulus of
     an eigenvalue of the (vertex) Jacobians, so that ``|lambda| dt <= 0.1`` (stiff linear systems
     such as the DC motor stay stable under Euler--Maruyama).  With ``dt``: ``n_sub = ceil(tau/dt)``.
+
+    Parameters
+    ----------
+    system : LinearSystem or NonlinearSystem
+        Its (vertex) Jacobians give ``lambda``.
+    tau : float
+        Sampling time (``> 0``).
+    dt : float, optional
+        Requested fine step (``0 < dt <= tau``).
+
+    Returns
+    -------
+    (n_sub, dt) : (int, float)
+        Fine steps per sampling interval and the step ``tau / n_sub``.
+
+    Raises
+    ------
+    ValueError
+        A non-positive ``tau`` or ``dt``, or ``dt > tau``.
     """
     tau = float(tau)
     if not np.isfinite(tau) or tau <= 0:
@@ -200,7 +234,22 @@ def gaussian_increments(seed: int, n_paths: int, n_steps: int, p: int, dt: float
     Path ``i`` uses the stream of path index ``first_path + i``; the normals come from xoshiro256**
     (seeded by splitmix64 from ``(seed, path)``) through Marsaglia's polar method (pairs), in the order
     (step, Brownian component).  A NumPy reference integrator fed with these increments reproduces
-    :func:`simulate` exactly.
+    :func:`~stochabs_nb.simulation.simulate` exactly.
+
+    Parameters
+    ----------
+    seed : int
+        Run seed in ``[0, 2**64)``.
+    n_paths, n_steps, p : int
+        Paths, fine steps and Brownian components.
+    dt : float
+        Fine step (the increments are scaled by ``sqrt(dt)``).
+    first_path : int
+        Index of the first path's stream.
+
+    Returns
+    -------
+    (n_paths, n_steps, p) float64 array
     """
     seed = _seed(seed)
     out = np.empty((int(n_paths), int(n_steps), int(p)))

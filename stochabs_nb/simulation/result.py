@@ -81,6 +81,7 @@ class Simulation:
 
     @property
     def n_paths(self) -> int:
+        """Number of simulated paths."""
         return int(self.samples.shape[0])
 
     @property
@@ -98,6 +99,15 @@ class Simulation:
 
         The flags only look at the sampling times; Theorems `lemma5`/`lemma6` argue in continuous
         time, so constants computed "on D" need the whole path in D.  Needs ``store_fine=True``.
+
+        Parameters
+        ----------
+        domain : Box or BoxUnion
+            The region (inf-norm membership with tolerance ``1e-12``).
+
+        Returns
+        -------
+        (n_paths,) bool array
         """
         if self.paths is None:
             raise ValueError("needs the fine paths (simulate with store_fine=True).")
@@ -109,7 +119,18 @@ class Simulation:
         return np.asarray(self.inputs[0])
 
     def abstract_points(self) -> np.ndarray:
-        """``X(k)``, shape ``(N+1, n)`` (abstract-run mode) or per path ``(n_paths, N+1, n)`` (feedback)."""
+        """``X(k)``, shape ``(N+1, n)`` (abstract-run mode) or per path ``(n_paths, N+1, n)`` (feedback).
+
+        Returns
+        -------
+        array
+            NaN where a feedback path is off the grid.
+
+        Raises
+        ------
+        ValueError
+            An open-loop simulation (no abstract run).
+        """
         if self.abstract_run is not None:
             return self.abstract_run["points"]
         if "abstract_points" in self.meta:
@@ -121,21 +142,54 @@ class Simulation:
 
         In feedback mode ``X(k)`` is the path's own quantised state, so this is at most ``eta/2``
         while the path stays on the grid.
+
+        Returns
+        -------
+        (n_paths,) array
         """
         X = self.abstract_points()
         d = np.max(np.abs(self.samples - (X[None] if X.ndim == 2 else X)), axis=-1)
         return d.max(axis=1)
 
     def distance(self, region, fine: bool = True) -> np.ndarray:
-        """Point-to-set distance ``||xi(t)||_W`` (inf-norm) along the fine paths (or at the samples)."""
+        """Point-to-set distance ``||xi(t)||_W`` (inf-norm) along the fine paths (or at the samples).
+
+        Parameters
+        ----------
+        region : Box or BoxUnion
+            The set ``W``.
+        fine : bool
+            Along the fine paths (when stored), else at the sampling times.
+
+        Returns
+        -------
+        (n_paths, n_times) array
+        """
         reg = as_set(region, "region")
         X = self.paths if (fine and self.paths is not None) else self.samples
         return reg.distance(X)
 
     def times(self, fine: bool = True) -> np.ndarray:
+        """The time grid matching :meth:`distance`.
+
+        Parameters
+        ----------
+        fine : bool
+            The fine grid (when stored), else the sampling times.
+
+        Returns
+        -------
+        array
+        """
         return self.t_fine if (fine and self.t_fine is not None) else self.t_samples
 
     def summary(self) -> dict:
+        """Dict for printing: system, refinement, scheme, sizes, steps, seed and flagged paths.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "system": self.system_name, "refinement": self.refinement, "scheme": self.scheme,
             "n_paths": self.n_paths, "horizon": self.horizon, "tau": self.tau, "dt": self.dt,

@@ -182,14 +182,22 @@ class Controller:
     # -- basic queries -------------------------------------------------------------------
     @property
     def n_aut(self) -> int:
+        """Number of automaton states."""
         return int(self.aut_delta.shape[0])
 
     @property
     def n_states(self) -> int:
+        """Number of abstract states."""
         return int(self.letter_of_state.size)
 
     def initial_aut_states(self) -> np.ndarray:
-        """``aut_delta[aut_init, letter_of_state]``: the automaton state of a run starting at each state."""
+        """``aut_delta[aut_init, letter_of_state]``: the automaton state of a run starting at each state.
+
+        Returns
+        -------
+        (n_states,) int array
+            ``-1`` where the automaton rejects at once.
+        """
         return self.aut_delta[self.aut_init, self.letter_of_state]
 
     @property
@@ -203,13 +211,33 @@ class Controller:
         return out
 
     def next_aut(self, aut_state: int, state: int) -> int:
-        """Automaton state after observing abstract ``state`` in ``aut_state`` (-1 = rejected)."""
+        """Automaton state after observing abstract ``state`` in ``aut_state`` (-1 = rejected).
+
+        Parameters
+        ----------
+        aut_state, state : int
+            Automaton state before the observation and the observed abstract state.
+
+        Returns
+        -------
+        int
+        """
         if aut_state < 0:
             return -1
         return int(self.aut_delta[int(aut_state), int(self.letter_of_state[int(state)])])
 
     def input_for(self, state: int, aut_state: int) -> int:
-        """Input index of the strategy at (abstract ``state``, ``aut_state`` after the update); -1 if losing."""
+        """Input index of the strategy at (abstract ``state``, ``aut_state`` after the update); -1 if losing.
+
+        Parameters
+        ----------
+        state, aut_state : int
+            Abstract state and automaton state (after the update).
+
+        Returns
+        -------
+        int
+        """
         if aut_state < 0 or state < 0:
             return -1
         return int(self.strategy[int(aut_state), int(state)])
@@ -224,7 +252,17 @@ class Controller:
         return s0, int(self.aut_delta[self.aut_init, self.letter_of_state[s0]])
 
     def is_winning(self, x0) -> bool:
-        """Whether the run from the nearest grid point of the concrete ``x0`` is winning."""
+        """Whether the run from the nearest grid point of the concrete ``x0`` is winning.
+
+        Parameters
+        ----------
+        x0 : (n,) array_like
+            Concrete state.
+
+        Returns
+        -------
+        bool
+        """
         s0, q0 = self._start(x0)
         return bool(s0 >= 0 and q0 >= 0 and self.winning[q0, s0])
 
@@ -234,6 +272,13 @@ class Controller:
         The controller picks ``u_k = strategy[q_k, x_k]`` and ``S_q`` moves to the nearest
         successor ``successors[x_k, u_k]`` (also in the game semantics, where that successor
         is one of the related ones); this is the paper's "unique input signal" (Figure 1).
+
+        Parameters
+        ----------
+        x0 : (n,) array_like
+            Concrete initial state.
+        steps : int
+            Number of steps (``>= 0``).
 
         Returns
         -------
@@ -264,7 +309,17 @@ class Controller:
 
     # -- explanation / summary -----------------------------------------------------------
     def explain(self, max_examples: int = 5) -> str:
-        """A readable account of where the controller loses (which states, at which automaton state)."""
+        """A readable account of where the controller loses (which states, at which automaton state).
+
+        Parameters
+        ----------
+        max_examples : int
+            Example states listed per line.
+
+        Returns
+        -------
+        str
+        """
         iw = self.initial_winning
         n_win = int(iw.sum())
         lines = []
@@ -300,7 +355,17 @@ class Controller:
         return "\n".join(lines)
 
     def summary(self, x0=None) -> dict:
-        """Dict for printing: winning-region size, x0 winning?, timings, automaton size/acceptance."""
+        """Dict for printing: winning-region size, x0 winning?, timings, automaton size/acceptance.
+
+        Parameters
+        ----------
+        x0 : (n,) array_like, optional
+            Adds ``x0`` and ``x0_winning``.
+
+        Returns
+        -------
+        dict
+        """
         iw = self.initial_winning
         d = {
             "spec": self.spec, "aps": list(self.aps), "semantics": self.semantics,
@@ -419,6 +484,23 @@ class AbstractRunRefinement(NamedTuple):
     """Mode (a): the input signal of the abstract closed-loop run, to apply to ``S_tau(Sigma)``.
 
     ``inputs[k]`` is held on ``[k tau, (k+1) tau)``.
+
+    Attributes
+    ----------
+    x0 : (n,) array
+        The concrete initial state.
+    states : (steps+1,) int64
+        Abstract states of the run.
+    points : (steps+1, n) array
+        Their grid points ``X(k)``.
+    input_indices : (steps,) int64
+        Input index per step.
+    inputs : (steps, m) array
+        The input signal.
+    aut_states : (steps+1,) int64
+        Automaton states of the run.
+    tau : float
+        Sampling time (``nan`` if the model has none).
     """
 
     x0: np.ndarray
@@ -439,6 +521,14 @@ def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRe
 
     The paper's Proposition (``S'_cont = S_cont || S_q``): the abstract closed loop produces a
     unique input signal, applied open-loop to the concrete system (the paper's Figure 1).
+
+    Parameters
+    ----------
+    controller : Controller
+    x0 : (n,) array_like
+        Concrete initial state (in the winning region).
+    steps : int
+        Number of sampling steps.
 
     Returns
     -------

@@ -155,8 +155,18 @@ class _ToyModel:
 def warm_up(semantics=("deterministic", "game")) -> float:
     """Load (or compile, on first use) the synthesis kernels; returns the seconds it took.
 
-    :func:`case_report` calls it so that the reported synthesis time is that of the synthesis,
-    not of loading Numba's cache.
+    :func:`stochabs_nb.studies.report.case_report` calls it so that the reported synthesis time is
+    that of the synthesis, not of loading Numba's cache.
+
+    Parameters
+    ----------
+    semantics : iterable of {"deterministic", "game"}
+        The semantics whose kernels to load.
+
+    Returns
+    -------
+    float
+        Seconds it took (0 when already loaded in this process).
     """
     t = time.perf_counter()
     for sem in semantics:

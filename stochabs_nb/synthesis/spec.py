@@ -27,7 +27,15 @@ _OPERATOR_NAMES = {"F", "G", "X", "U", "W", "R", "M", "V", "true", "false", "xor
 
 
 class SpecError(ValueError):
-    """A specification, its labels, or the model/system they are paired with is not usable."""
+    """A specification, its labels, or the model/system they are paired with is not usable.
+
+    A :class:`ValueError`; the message says what to change.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong and how to fix it.
+    """
 
 
 # ------------------------------------------------------------------------------------------
@@ -212,6 +220,7 @@ class Automaton:
 
     @property
     def n_aut(self) -> int:
+        """Number of automaton states."""
         return int(self.delta.shape[0])
 
     @property
