@@ -12,12 +12,12 @@ Where the time goes (measured single-threaded, 10^7 path-steps, about 22 ns per 
 kernel, which called ``f(x, u) -> np.array`` -- one heap allocation per call -- path by path, took
 about 48 ns): the kernel advances blocks of 8 paths in lock step and evaluates the drift of a block in
 one call of the row-wise ``f_rows(X, U, OUT, k)`` generated from the drift's source
-(``abstraction.drift_rows``; about 26 ns per path-step with the per-path allocation-free
+(``stochabs_nb.systems.codegen.drift_rows``; about 26 ns per path-step with the per-path allocation-free
 ``f_into(x, u, out)`` instead); the Brownian increments of a sampling interval are drawn
 per path into a small buffer first (xoshiro256** + polar method, about 7 ns per normal), scalar libm
 ``sin`` is about 5 ns per evaluation when independent evaluations overlap (18 ns when each waits
-for the previous one, as in a one-path-at-a-time loop).  The linear DC motor uses ``A``, ``B``
-inside the kernel and has no call.  The numbers depend on the load of the machine: the NumPy
+for the previous one, as in a one-path-at-a-time loop).  The linear DC motor runs the linear kernels
+(``A x + B u`` inside the kernel, no call).  The numbers depend on the load of the machine: the NumPy
 baseline is timed in the same interleaved rounds.
 """
 from __future__ import annotations
