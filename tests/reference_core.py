@@ -70,7 +70,6 @@ def exact_mismatch_trace(A, B, sigmas, x, u, tau):
 
 def em_mismatch(f, sigma_mats, x0, u, tau, dt, n_paths, rng):
     """Monte Carlo (Euler-Maruyama) sample of ||xi(tau) - xibar(tau)||_inf^2, xibar with the same scheme."""
-    n = x0.size
     steps = int(round(tau / dt))
     X = np.tile(x0, (n_paths, 1)).astype(float)
     Xb = x0.astype(float).copy()

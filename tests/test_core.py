@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
-from stochabs_nb import Box, BoxUnion, FiniteSet, Grid, LinearSystem, NonlinearSystem, cases
+from stochabs_nb import Box, BoxUnion, Grid, LinearSystem, NonlinearSystem, cases
 from stochabs_nb.grid import count_points
 from stochabs_nb.certificates import certify, CertificateError, generator_V
 from stochabs_nb.bounds import moment_bound, exact_linear_mismatch
@@ -133,7 +133,8 @@ def test_dc_printed_P_kappa(dc):
 def test_dc_best_kappa_over_all_P(dc):
     best = certify(dc[0].system, 1, kappa_slack=0.0, check_pairs=0)
     assert best.kappa_hat == pytest.approx(41.28, abs=0.02)
-    assert ref.best_kappa_hat([dc[0].system.A], list(dc[0].system.sigmas), best.P) == pytest.approx(best.kappa_hat, abs=1e-5)
+    assert ref.best_kappa_hat([dc[0].system.A], list(dc[0].system.sigmas), best.P) == pytest.approx(best.kappa_hat,
+                                                                                                    abs=1e-5)
 
 
 def test_pendulum_printed_P_fails(pend):
@@ -230,7 +231,8 @@ def test_exact_linear_against_ode(dc):
 def test_sound_h_never_below_paper_same_certificate(dc):
     case, cp, cs, co = dc
     for m in ("corollary1", "lem_moment_est"):
-        assert moment_bound(case.system, cs, 0.01, m, "sound").value >= moment_bound(case.system, cs, 0.01, m, "paper").value
+        assert (moment_bound(case.system, cs, 0.01, m, "sound").value
+                >= moment_bound(case.system, cs, 0.01, m, "paper").value)
 
 
 def _random_stable_linear(seed):
@@ -336,14 +338,16 @@ def test_dc_paper_numbers(dc):
     assert d.memory_bytes == 1002001 * 11 * 4
     db = design(s, cp, 0.01, 1.0, mu=0.1, theorem="beta", h_method="corollary1", convention="paper")
     assert not db.feasible and "0.02653" in db.message
-    assert noise_free_precision(cp, 0.01, 0.01, theorem="lyapunov", convention="paper") == pytest.approx(0.0797, abs=1e-4)
+    assert noise_free_precision(cp, 0.01, 0.01, theorem="lyapunov", convention="paper") == pytest.approx(0.0797,
+                                                                                                         abs=1e-4)
     # sound: with corollary1 not certified (E1+E2); with the exact h it is (NOTES section 3)
     ds = design(s, cs, 0.01, 1.0, mu=0.1, h_method="corollary1", eta=0.01)
     assert not ds.feasible
     de = design(s, cs, 0.01, 1.0, mu=0.1, h_method="exact_linear", eta=0.01)
     # nearest successors (default): the transition radius is eta/2 + the integration allowance, so eta_max doubles
     # from the 0.0243 of successors="all" (docs/sound_theorems.md)
-    assert de.feasible and de.eps_lower_bound == pytest.approx(0.772, abs=1e-3) and de.eta_max == pytest.approx(0.0486, abs=2e-4)
+    assert de.feasible and de.eps_lower_bound == pytest.approx(0.772, abs=1e-3)
+    assert de.eta_max == pytest.approx(0.0486, abs=2e-4)
     da = design(s, cs, 0.01, 1.0, mu=0.1, h_method="exact_linear", eta=0.01, successors="all")
     assert da.feasible and da.eta_max == pytest.approx(0.0243, abs=1e-4)
     assert de.eta_max == pytest.approx(2 * da.eta_max, rel=1e-5)  # (eta/2 + 1e-6 eta) vs (eta + 2e-6 eta)

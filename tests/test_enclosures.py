@@ -261,7 +261,8 @@ def test_narrow_band_is_enclosed_and_the_certificate_is_infeasible():
     # the drift hidden behind a wrapper falls back to the estimate: a certificate that says it is not rigorous
     h = _band_system(_band_hidden)
     he = h.jacobian_enclosure()
-    assert not he.rigorous and he.source == "estimate" and "estimate" in he.message and "not a supported function" in he.message
+    assert not he.rigorous and he.source == "estimate" and "estimate" in he.message
+    assert "not a supported function" in he.message
     c = certify(h, 2, check_pairs=0)
     assert c.kappa_hat > 0 and not c.rigorous_enclosure
     assert h.provenance == {"jacobian": "estimate", "L_x": "estimate", "L_u": "estimate", "Z": "exact"}

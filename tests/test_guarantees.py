@@ -184,7 +184,8 @@ def test_lemma5_monte_carlo_dc_motor(bisim):
     assert 0.2 < bound < 0.5
     assert est.p_hat >= bound - est.margin and est.consistent_with_lower_bound(bound)
     phis = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).mean() for k in range(N + 1)])
-    se = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).std() for k in range(N + 1)]) / np.sqrt(n)
+    se = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).std()
+                   for k in range(N + 1)]) / np.sqrt(n)
     assert np.all(phis <= phis[0] + 4 * se + 1e-12)
 
 
@@ -321,7 +322,8 @@ def test_case_rows_reproduce_notes():
     assert round(100 * get("P[phi^0.31] over {0, 3, ..., 27} (Thm lemma6)", "paper"), 1) == 67.9
     assert round(100 * get("P[<>W1^0.28] (Thm lemma2)", "paper"), 1) == 69.6
     assert ("alpha (Thm lemma6, over D)", "sound") in rows
-    d = {(r["quantity"], r["convention"]): r for conv in ("paper", "sound") for r in G.case_rows(cases.dc_motor(), conv)}
+    d = {(r["quantity"], r["convention"]): r
+         for conv in ("paper", "sound") for r in G.case_rows(cases.dc_motor(), conv)}
     assert d[("alpha (Thm lemma6, over Z)", "paper")]["computed"] == pytest.approx(0.6907, abs=5e-5)
     assert round(100 * d[("P[phi^1] over {0, 0.01, ..., 1} (Thm lemma6)", "paper")]["computed"], 1) == 68.7
     assert round(100 * d[("P[phi^1] infinite horizon (Thm lemma5, U = {0})", "paper")]["computed"], 1) == 78.7
