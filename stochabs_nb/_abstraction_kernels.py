@@ -1,4 +1,7 @@
-"""Compatibility alias: ``stochabs_nb._abstraction_kernels`` is :mod:`stochabs_nb._kernels.abstraction` (moved in the layered layout)."""
+"""Compatibility alias: ``stochabs_nb._abstraction_kernels`` is :mod:`stochabs_nb._kernels.abstraction`.
+
+Moved in the layered layout; old imports and monkeypatching keep working.
+"""
 import sys as _sys
 
 from stochabs_nb._kernels import abstraction as _target

@@ -1,8 +1,9 @@
 """Straightforward NumPy reference for the symbolic model S_q(Sigma) (eq `T2`).
 
-Used by ``tests/test_abstraction.py`` (correctness) and ``benchmarks/bench_abstraction.py``
-(the vectorised NumPy baseline).  Nothing here uses Numba or the toolkit's kernels; the
-only toolkit pieces used are the grid (``Grid.points`` / ``Grid.nearest``) and the system's
+Used by ``tests/test_abstraction.py`` (correctness, the kernels' primitives included: lattice
+coordinates and rounding, the Dormand--Prince step and step controller) and
+``benchmarks/bench_abstraction.py`` (the vectorised NumPy baseline).  Nothing here uses Numba or
+the toolkit's kernels; the only toolkit pieces used are the grid (``Grid.points`` / ``Grid.nearest``) and the system's
 ``drift_batch``.
 
 * linear systems: ``expm`` of the augmented matrix ``[[A, B], [0, 0]] tau`` and rounding;
@@ -189,3 +190,58 @@ def dp45_numpy(system, X, U, tau, atol, h0):
         done = t[act] >= tau * (1 - 1e-15)
         act = act[~done]
     return Y, E
+
+
+# ------------------------------------------------------------------------------------------------
+# the kernels' primitives, written from their conventions (stochabs_nb._kernels.lattice / .flow)
+# ------------------------------------------------------------------------------------------------
+def lattice_points(states, k_lo, shape, eta, is_box=True, s2l=None):
+    """Coordinates ``(k_lo + unravel(lat)) * eta`` of ``states`` (C order; ``lat = s2l[s]`` for a union)."""
+    states = np.asarray(states, dtype=np.int64)
+    lat = states if is_box else np.asarray(s2l)[states]
+    idx = np.stack(np.unravel_index(lat, tuple(int(s) for s in shape)), axis=1)
+    return (idx + np.asarray(k_lo, dtype=np.int64)).astype(float) * eta
+
+
+def lattice_nearest(Y, eta, k_lo, shape, is_box=True, l2s=None):
+    """State of the nearest lattice point ``sign(q) floor(|q| + 1/2)``, ``q = y / eta``, or -1 (outside, non-finite)."""
+    Y = np.atleast_2d(np.asarray(Y, dtype=float))
+    k_lo = np.asarray(k_lo, dtype=np.int64)
+    shape = np.asarray(shape, dtype=np.int64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        q = Y / eta
+        finite = np.all(np.isfinite(q), axis=1)
+        a = np.floor(np.abs(q) + 0.5)
+        k = np.where(q >= 0, a, -a) - k_lo
+        inside = finite & np.all((k >= 0) & (k < shape), axis=1)
+    kk = np.where(inside[:, None], k, 0).astype(np.int64)
+    strides = np.array([int(np.prod(shape[i + 1:])) for i in range(len(shape))], dtype=np.int64)
+    lat = (kk * strides).sum(axis=1)
+    s = lat if is_box else np.asarray(l2s)[lat]
+    return np.where(inside, s, -1)
+
+
+def dp45_accept_factor(err, atol):
+    """Step-size factor after an accepted step: ``0.9 (atol / err)^(1/4)`` in ``[0.2, 5]`` (5 where it exceeds 5)."""
+    err = np.asarray(err, dtype=float)
+    with np.errstate(divide="ignore"):
+        fac = np.clip(0.9 * np.sqrt(np.sqrt(atol / err)), 0.2, 5.0)
+    return np.where(err * 625.0 < atol * 0.6561, 5.0, fac)
+
+
+def dp45_reject_factor(err, atol):
+    """Step-size factor after a rejected step: ``max(0.2, 0.9 (atol / err)^(1/4))``."""
+    return np.maximum(0.2, 0.9 * np.sqrt(np.sqrt(atol / np.asarray(err, dtype=float))))
+
+
+def dp45_step(system, X, U, h):
+    """One Dormand--Prince 5(4) step of size ``h`` from every row of ``X``: ``(5th-order solution, error estimate)``."""
+    y = np.array(X, dtype=float)
+    u = np.broadcast_to(np.atleast_2d(np.asarray(U, dtype=float)), (y.shape[0], system.m))
+    f = system.drift_batch
+    ks = [f(y, u)]
+    for row in _DP_A[1:]:
+        yt = y + h * sum(a * kk for a, kk in zip(row, ks) if a != 0.0)
+        ks.append(f(yt, u))
+    err = np.max(np.abs(h * sum(e * kk for e, kk in zip(_DP_E, ks) if e != 0.0)), axis=1)
+    return yt, err

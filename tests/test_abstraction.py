@@ -571,3 +571,109 @@ def test_rigorous_fallback_pairs_get_bounds(pend, monkeypatch):
     st = dict(m.build_stats)
     assert m.integration_error_rigorous and st["fixed_steps"] > 1
     assert 0 < m.max_integration_error <= 0.05 * m.eta
+
+
+# ------------------------------------------------------------------------------------------------
+# the kernels' primitives against their NumPy references (one implementation each)
+# ------------------------------------------------------------------------------------------------
+def _lattice_grids():
+    return [Grid(Box([-1.0, -0.5], [1.0, 0.75]), 0.1),
+            Grid(BoxUnion([Box([-1.0, -1.0], [0.0, 1.0]), Box([0.5, -1.0], [1.0, 0.0])]), 0.125)]
+
+
+def _nasty_points(grid, rng):
+    eta = grid.eta
+    lo = np.min([b.lo for b in grid.domain.boxes], axis=0) - 3 * eta
+    hi = np.max([b.hi for b in grid.domain.boxes], axis=0) + 3 * eta
+    X = rng.uniform(lo, hi, size=(4000, grid.dim))
+    ties = (rng.integers(-12, 12, size=(500, grid.dim)) + 0.5) * eta  # halves: away from zero
+    special = np.array([[0.0, -0.0], [-0.0, 0.0], [np.nan, 0.0], [0.0, np.inf], [-np.inf, 0.0], [1e300, 0.0],
+                        [-1e300, 1e300], [0.5 * eta, -0.5 * eta], [-0.5 * eta, 0.5 * eta]])
+    return np.ascontiguousarray(np.concatenate([X, ties, special]))
+
+
+def test_lattice_nearest_is_one_function_equal_to_the_reference_and_grid():
+    from stochabs_nb._kernels import lattice
+
+    rng = np.random.default_rng(11)
+    for grid in _lattice_grids():
+        Y = _nasty_points(grid, rng)
+        k_lo, shape, strides = (np.array(a, dtype=np.int64) for a in (grid.k_lo, grid.shape, grid.strides))
+        l2s = np.zeros(1, np.int64) if grid.is_box else np.array(grid.lattice_to_state, dtype=np.int64)
+        want = ref.lattice_nearest(Y, grid.eta, k_lo, shape, grid.is_box, l2s)
+        out = np.empty(Y.shape[0], dtype=np.int64)
+        _k.round_chunk(Y, grid.eta, k_lo, shape, strides, grid.is_box, l2s, out)  # every kernel's rounding
+        np.testing.assert_array_equal(out, want)
+        with np.errstate(invalid="ignore"):
+            np.testing.assert_array_equal(grid.nearest(Y), want)
+        direct = [lattice.nearest_state(y, grid.eta, k_lo, shape, strides, grid.is_box, l2s) for y in Y[-600:]]
+        np.testing.assert_array_equal(direct, want[-600:])
+        assert np.any(want >= 0) and np.any(want == -1)
+        assert lattice.round_half_away(2.5) == 3 and lattice.round_half_away(-2.5) == -3
+        # the formula's own rounding: 0.49999999999999994 + 0.5 is 1.0 in binary64 (Grid.nearest alike)
+        assert lattice.round_half_away(-0.0) == 0 and lattice.round_half_away(0.49999999999999994) == 1
+
+
+def test_lattice_coords_equal_the_reference_and_grid_points():
+    from stochabs_nb._kernels import lattice
+
+    for grid in _lattice_grids():
+        k_lo, shape = np.array(grid.k_lo, dtype=np.int64), np.array(grid.shape, dtype=np.int64)
+        s2l = np.zeros(1, np.int64) if grid.is_box else np.array(grid.state_to_lattice, dtype=np.int64)
+        x = np.empty(grid.dim)
+        got = np.empty((grid.n_states, grid.dim))
+        for s in range(grid.n_states):
+            lattice.coords(s, grid.is_box, s2l, k_lo, shape, grid.eta, x)
+            got[s] = x
+        want = ref.lattice_points(np.arange(grid.n_states), k_lo, shape, grid.eta, grid.is_box, s2l)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(grid.points(), want)
+
+
+def test_dp45_tableau_is_the_exact_one():
+    from fractions import Fraction as F
+
+    from stochabs_nb._kernels import flow
+
+    A, b = fe._dp_tableau()
+    got_A = [[], [flow._A21], [flow._A31, flow._A32], [flow._A41, flow._A42, flow._A43],
+             [flow._A51, flow._A52, flow._A53, flow._A54], [flow._A61, flow._A62, flow._A63, flow._A64, flow._A65]]
+    for row, grow in zip(A, got_A):
+        assert [float(a) for a in row] == grow
+    assert [float(b[i]) for i in (0, 2, 3, 4, 5)] == [flow._B1, flow._B3, flow._B4, flow._B5, flow._B6]
+    assert b[1] == 0
+    bhat = [F(5179, 57600), F(0), F(7571, 16695), F(393, 640), F(-92097, 339200), F(187, 2100), F(1, 40)]
+    e = [bi - bh for bi, bh in zip(list(b) + [F(0)], bhat)]
+    assert e[1] == 0
+    assert [float(e[i]) for i in (0, 2, 3, 4, 5, 6)] == [flow._E1, flow._E3, flow._E4, flow._E5, flow._E6, flow._E7]
+    assert [float(sum(r)) for r in A[1:]] == [flow._C2, flow._C3, flow._C4, flow._C5, 1.0]
+    np.testing.assert_array_equal(ref._DP_E, [flow._E1, 0.0, flow._E3, flow._E4, flow._E5, flow._E6, flow._E7])
+
+
+def test_dp45_step_controller_equals_the_reference():
+    from stochabs_nb._kernels import flow
+
+    rng = np.random.default_rng(3)
+    atol = 10.0 ** rng.uniform(-9, -2, size=400)
+    acc = np.concatenate([atol * rng.uniform(0, 1, 400) ** 4, np.zeros(5), atol[:5] * 0.6561 / 625.0])
+    at = np.concatenate([atol, atol[:5], atol[:5]])
+    got = np.array([flow.accept_factor(e, a) for e, a in zip(acc, at)])
+    np.testing.assert_array_equal(got, ref.dp45_accept_factor(acc, at))
+    assert got.min() >= 0.2 and got.max() == 5.0 and np.any((got > 0.2) & (got < 5.0))
+    rej = atol * (1.0 + 10.0 ** rng.uniform(-6, 6, size=400))
+    got = np.array([flow.reject_factor(e, a) for e, a in zip(rej, atol)])
+    np.testing.assert_array_equal(got, ref.dp45_reject_factor(rej, atol))
+    assert got.min() == 0.2 and got.max() < 0.9
+
+
+def test_dp45_one_step_equals_the_reference(pend):
+    # atol = inf and h0 = tau: the adaptive kernel takes exactly one step of length tau
+    rng = np.random.default_rng(8)
+    X = pend.D.sample(64, rng)
+    U = rng.uniform(-1.5, 1.5, size=(64, 1))
+    for h in (0.05, 0.3):
+        Y, E, S, Ns = ab.flow_points(pend, h, X, U, rtol=1.0, eta=np.inf, h0=h)
+        assert np.all(S == 0) and np.all(Ns == 1)
+        Yr, Er = ref.dp45_step(pend, X, U, h)
+        np.testing.assert_allclose(Y, Yr, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(E, Er, rtol=1e-9, atol=1e-16)

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from stochabs_nb._kernels import abstraction as _k
+from stochabs_nb._kernels import flow as _flow
 from stochabs_nb.abstraction._flow_enclosure import (_CELLS, _NotEnclosable, _rig_vector, _rigorous_plan,
                                                      _step_tables, _time_shift)
 from stochabs_nb.abstraction.plan import (DEFAULT_RTOL, MAX_STEPS, BuildResult, LatticeArgs, _Chunks,
@@ -358,8 +359,8 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
 
     The sequence is built by integrating a random sample of ``(state, input)`` pairs in lock
     step with one shared, error-controlled step: a step is taken when the largest embedded
-    estimate over the sample is at most ``target = safety * atol`` (same step-size rule as
-    :func:`~stochabs_nb._abstraction_kernels._dp45`, exponent 1/4).  Then a second, independent
+    estimate over the sample is at most ``target = safety * atol`` (the kernels' step controller
+    :func:`~stochabs_nb._kernels.flow.accept_factor` / ``reject_factor``, exponent 1/4).  Then a second, independent
     sample is integrated with ``H``; if more than ``max_fallback`` of it would fall back to the
     adaptive kernel (a step's estimate above ``atol``, NaN, escape), ``safety`` is halved and the
     sequence rebuilt (at most 4 times).  Soundness does not depend on ``H``: every pair with a
@@ -410,13 +411,11 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
                 t = tau if last else t + h
                 X[:] = np.where(fin[:, None], Y, X)
                 live &= fin & (np.max(np.abs(Y), axis=1) <= escape)
-                fac = 5.0 if err * 625.0 < target * 0.6561 else min(5.0, 0.9 * math.sqrt(math.sqrt(target / err)))
-                fac = max(fac, 0.2)
-                hn = h * fac
+                hn = h * _flow.accept_factor(err, target)
                 h = min(hn, h) if rejected else hn
                 rejected = False
             else:
-                h *= max(0.2, 0.9 * math.sqrt(math.sqrt(target / err)))
+                h *= _flow.reject_factor(err, target)
                 rejected = True
         H = np.array(H, dtype=np.float64)
         # the steps must add up to tau exactly as the adaptive kernel's do (t = tau on the last)
