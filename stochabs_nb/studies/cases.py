@@ -25,10 +25,7 @@ from stochabs_nb.pipeline import Problem, register_case_resolver
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.systems.system import LinearSystem, NonlinearSystem
 
-try:  # the paper's grids move into studies/paper_grids.py (pure data); until then they live in abstraction
-    from stochabs_nb.studies.paper_grids import PAPER_GRIDS
-except ImportError:  # pragma: no cover - transitional
-    PAPER_GRIDS = None
+from stochabs_nb.studies.paper_grids import PAPER_GRIDS
 
 __all__ = ["Case", "pendulum", "dc_motor", "get_case", "CASE_NAMES", "paper_certificate", "sound_certificate",
            "paper_grid", "problem"]

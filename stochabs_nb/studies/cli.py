@@ -18,12 +18,7 @@ from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb.viz import plotting
 from stochabs_nb.viz.dashboard import warm
 
-try:  # the guarantees' case check lives in studies/guarantees_table.py
-    from stochabs_nb.studies.guarantees_table import case_check as _case_check
-except ImportError:  # pragma: no cover - transitional: still in stochabs_nb.guarantees
-    import stochabs_nb.guarantees as _g
-
-    _case_check = getattr(_g, "case_check", None)
+from stochabs_nb.studies.guarantees_table import case_check as _case_check
 
 __all__ = ["main", "run_case"]
 

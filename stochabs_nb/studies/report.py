@@ -15,7 +15,7 @@ import numpy as np
 
 from stochabs_nb.analysis.design import integration_error_allowance
 from stochabs_nb.studies.cases import get_case, paper_grid, problem
-from stochabs_nb.synthesis import _norm_semantics, synthesize, warm_up
+from stochabs_nb.synthesis import normalize_semantics, synthesize, warm_up
 
 __all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "semantics_of", "STAGES"]
 
@@ -41,7 +41,7 @@ def semantics_of(semantics, model) -> str:
     str
         The normalised semantics (for :func:`stochabs_nb.synthesis.warm_up`).
     """
-    return _norm_semantics(semantics, model)
+    return normalize_semantics(semantics, model)
 
 
 def _as_case(case):

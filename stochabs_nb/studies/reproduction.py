@@ -20,12 +20,7 @@ from stochabs_nb.analysis.certificates import CertificateError, certify
 from stochabs_nb.analysis.design import design, noise_free_precision
 from stochabs_nb.studies import cases as _cases
 
-try:  # the guarantees' case rows live in studies/guarantees_table.py
-    from stochabs_nb.studies.guarantees_table import case_rows as _case_rows
-except ImportError:  # pragma: no cover - transitional: still in stochabs_nb.guarantees
-    import stochabs_nb.guarantees as _g
-
-    _case_rows = getattr(_g, "case_rows", None)
+from stochabs_nb.studies.guarantees_table import case_rows as _case_rows
 
 __all__ = ["reproduce", "ReproductionTable", "Row", "status_of"]
 
