@@ -282,10 +282,7 @@ def paper_grid(case: Case) -> dict:
     dict
         ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
     """
-    grids = PAPER_GRIDS
-    if grids is None:  # pragma: no cover - transitional (abstraction loads Numba: not at `import stochabs_nb`)
-        from stochabs_nb.abstraction import PAPER_GRIDS as grids
-    return dict(grids.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
+    return dict(PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
                                             "mu": case.params.get("mu")}))
 
 
