@@ -21,7 +21,7 @@ from numba import njit
 __all__ = ["coords", "round_half_away", "nearest_state"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coords(s, is_box, s2l, k_lo, shape, eta, x):
     """Coordinates ``k * eta`` of state ``s`` into ``x`` (``Grid.points``, same operations).
 
@@ -76,7 +76,7 @@ def round_half_away(q):
     return a if q >= 0 else -a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def nearest_state(y, eta, k_lo, shape, strides, is_box, l2s):
     """State of the nearest lattice point of ``y`` if it lies in ``[D]_eta``, else -1 (``Grid.nearest``).
 
