@@ -17,7 +17,7 @@ MASK = (1 << 64) - 1
 
 
 # ---------------------------------------------------------------------------------------------
-# a small stand-in controller (the contract of docs/INTERFACES.md) built on a coarse grid
+# a small stand-in controller (the contract of docs/architecture.md) built on a coarse grid
 # ---------------------------------------------------------------------------------------------
 def rk4_batch(system, X, u, tau, n=200):
     h = tau / n

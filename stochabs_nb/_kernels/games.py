@@ -26,6 +26,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from stochabs_nb._kernels.lattice import nearest_state as _lattice_nearest
+
 __all__ = [
     "pred_count", "pred_fill", "pred_count_det", "pred_fill_det", "clean_post", "scan_post",
     "consistent_mask", "initial_alive1",
@@ -541,20 +543,29 @@ class FeedbackTables(NamedTuple):
 def nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box):
     """Nearest grid state of the concrete point ``x`` (round half away from zero), or ``-1``.
 
-    Same convention as :meth:`stochabs_nb.grid.Grid.nearest`.
+    The argument order of the feedback tables over the one lattice rounding,
+    :func:`stochabs_nb._kernels.lattice.nearest_state` (same convention as
+    :meth:`stochabs_nb.sets.grid.Grid.nearest`; a non-finite coordinate gives ``-1``).
+
+    Parameters
+    ----------
+    x : (n,) float64 array
+        The concrete point.
+    eta : float
+        Lattice spacing.
+    k_lo, shape, strides : int64 arrays
+        Lowest integer multiple, extent and C-order strides of the bounding lattice.
+    lattice_to_state : int64 array
+        Lattice cell -> state (-1 in holes; unused for a box).
+    is_box : bool
+        The grid is a box (state = lattice index).
+
+    Returns
+    -------
+    int
+        The state, or -1.
     """
-    lat = 0
-    for i in range(x.size):
-        r = x[i] / eta
-        a = np.floor(np.abs(r) + 0.5)
-        k = np.int64(a) if r >= 0 else -np.int64(a)
-        idx = k - k_lo[i]
-        if idx < 0 or idx >= shape[i]:
-            return -1
-        lat += idx * strides[i]
-    if is_box:
-        return lat
-    return lattice_to_state[lat]
+    return _lattice_nearest(x, eta, k_lo, shape, strides, is_box, lattice_to_state)
 
 
 @njit(cache=True)

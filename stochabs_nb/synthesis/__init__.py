@@ -28,7 +28,7 @@ This module does that for any LTL formula in Spot's syntax:
    :func:`refine_feedback_tables` (mode b, quantise the concrete state to the nearest grid
    point at every sampling time; arrays for :func:`stochabs_nb._kernels.games.feedback_step`).
 
-Conventions (docs/INTERFACES.md): after observing the abstract state ``x`` the automaton moves
+Conventions (docs/architecture.md): after observing the abstract state ``x`` the automaton moves
 ``q <- aut_delta[q, letter(x)]``; a run starts with ``q0 = aut_delta[aut_init, letter(x0)]``;
 ``strategy[q, x]`` and ``winning[q, x]`` refer to the pair after that update.  Pairs
 ``(q, x)`` that cannot occur after an update (``q`` not in ``aut_delta[:, letter(x)]``) are
