@@ -28,6 +28,7 @@ Every time is a median over ``--runs`` runs (default 3) after a warm-up build th
 compiles or loads the cached kernels.  The load average is printed: other processes on
 the machine slow the timings down.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -80,17 +81,23 @@ def bench_dc_motor(runs):
     abstract(sysm, g["tau"], 0.1, g["mu"], progress=False)  # warm-up: load the cached kernels
     med, ts, m = _median_time(lambda: abstract(sysm, g["tau"], g["eta"], g["mu"], progress=False), runs)
     cpu = _CPU["last"]
-    med_np, ts_np, r = _median_time(lambda: ref.linear_successors(sysm, m.grid, g["tau"], m.inputs, chunk=1 << 17),
-                                    runs)
+    med_np, ts_np, r = _median_time(
+        lambda: ref.linear_successors(sysm, m.grid, g["tau"], m.inputs, chunk=1 << 17), runs
+    )
     assert np.array_equal(m.successors, r), "Numba and NumPy successor tables differ"
     pessoa = case.published["abstraction_time_s"]
     print(f"DC motor  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={g['eta']})")
-    print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 0.5 s: "
-          f"{'met' if med <= 0.5 else 'NOT met'}")
-    print(f"         CPU time {cpu:.3f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
-          f"time would be about {cpu / numba.get_num_threads():.3f} s)")
-    print(f"  numpy  median {med_np:.3f} s   runs {np.round(ts_np, 3).tolist()}   (vectorised reference, "
-          "identical table)")
+    print(
+        f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 0.5 s: "
+        f"{'met' if med <= 0.5 else 'NOT met'}"
+    )
+    print(
+        f"         CPU time {cpu:.3f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
+        f"time would be about {cpu / numba.get_num_threads():.3f} s)"
+    )
+    print(
+        f"  numpy  median {med_np:.3f} s   runs {np.round(ts_np, 3).tolist()}   (vectorised reference, identical table)"
+    )
     print(f"  speed-up vs NumPy: {med_np / med:.1f}x   (>= 10x required: {'met' if med_np / med >= 10 else 'NOT met'})")
     print(f"  speed-up vs Pessoa's published {pessoa:g} s: {pessoa / med:,.0f}x (different hardware)")
     return med, med_np
@@ -133,33 +140,52 @@ def bench_pendulum(runs, quick=False):
     # the same algorithm in NumPy: Dormand-Prince 5(4), same per-step tolerance, vectorised over trajectories
     n_dp = min(X.shape[0], 20_000)
     sub2 = sub[:n_dp]
-    med_dp, _, _ = _median_time(lambda: m.grid.nearest(ref.dp45_numpy(sysm, X[sub2], U[sub2], g["tau"], 1e-3 * eta,
-                                                                     0.1)[0]), runs)
+    med_dp, _, _ = _median_time(
+        lambda: m.grid.nearest(ref.dp45_numpy(sysm, X[sub2], U[sub2], g["tau"], 1e-3 * eta, 0.1)[0]), runs
+    )
     scale2 = X.shape[0] / n_dp
     med_dp_full = med_dp * scale2
     pessoa = case.published["abstraction_time_s"]
-    print(f"Pendulum  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={eta}), Dormand-Prince 5(4), "
-          f"local tol 1e-3 eta, drift {kind}")
-    print(f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 10 s on 2 cores: "
-          f"{'met' if med <= 10 else 'NOT met'}")
-    print(f"         CPU time {cpu:.2f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
-          f"time would be about {cpu / numba.get_num_threads():.2f} s)")
-    print(f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
-          "(soundness needs <= 0.5 eta)")
+    print(
+        f"Pendulum  {m.n_states:,} states x {m.n_inputs} inputs (tau={g['tau']}, eta={eta}), Dormand-Prince 5(4), "
+        f"local tol 1e-3 eta, drift {kind}"
+    )
+    print(
+        f"  numba  median {med:.3f} s   runs {np.round(ts, 3).tolist()}   target <= 10 s on 2 cores: "
+        f"{'met' if med <= 10 else 'NOT met'}"
+    )
+    print(
+        f"         CPU time {cpu:.2f} s (all threads; on {numba.get_num_threads()} otherwise idle cores the wall "
+        f"time would be about {cpu / numba.get_num_threads():.2f} s)"
+    )
+    print(
+        f"         max integration error {m.max_integration_error:.3g} = {m.max_integration_error / eta:.4f} eta "
+        "(soundness needs <= 0.5 eta)"
+    )
     if fast.get("fixed_steps"):
-        print(f"         lock-step fixed-step path: {fast['fixed_steps']} shared steps, {fast['fallback']:,} of "
-              f"{fast['pairs']:,} pairs recomputed by the adaptive kernel")
+        print(
+            f"         lock-step fixed-step path: {fast['fixed_steps']} shared steps, {fast['fallback']:,} of "
+            f"{fast['pairs']:,} pairs recomputed by the adaptive kernel"
+        )
     else:
         print("         adaptive kernel only (no lane-wise drift)")
-    print(f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp "
-          f"checks), timed on {n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to "
-          f"{med_np:.2f} s")
-    print(f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "
-          f"{'met' if med_np / med >= 10 else 'NOT met'})")
-    print(f"  numpy  Dormand-Prince 5(4), same tolerance, vectorised over trajectories, timed on {n_dp:,} pairs: "
-          f"median {med_dp:.3f} s, scaled x{scale2:.1f} to {med_dp_full:.2f} s")
-    print(f"  speed-up vs NumPy Dormand-Prince: {med_dp_full / med:.1f}x   (>= 10x required: "
-          f"{'met' if med_dp_full / med >= 10 else 'NOT met'})")
+    print(
+        f"  numpy  RK4 with {steps} fixed steps (error {e:.2g} <= the Numba kernel's {target:.2g} on 64 solve_ivp "
+        f"checks), timed on {n_sub:,} of {X.shape[0]:,} pairs: median {med_sub:.3f} s, scaled x{scale:.1f} to "
+        f"{med_np:.2f} s"
+    )
+    print(
+        f"  speed-up vs NumPy RK4: {med_np / med:.1f}x   (>= 10x required: "
+        f"{'met' if med_np / med >= 10 else 'NOT met'})"
+    )
+    print(
+        f"  numpy  Dormand-Prince 5(4), same tolerance, vectorised over trajectories, timed on {n_dp:,} pairs: "
+        f"median {med_dp:.3f} s, scaled x{scale2:.1f} to {med_dp_full:.2f} s"
+    )
+    print(
+        f"  speed-up vs NumPy Dormand-Prince: {med_dp_full / med:.1f}x   (>= 10x required: "
+        f"{'met' if med_dp_full / med >= 10 else 'NOT met'})"
+    )
     print(f"  speed-up vs Pessoa's published {pessoa:g} s: {pessoa / med:,.0f}x (different hardware)")
     return med, med_np
 
@@ -197,16 +223,23 @@ def compare(other, rounds):
     for r in range(rounds):
         for name, path in (("other", other), ("this", here)) if r % 2 == 0 else (("this", here), ("other", other)):
             env = dict(os.environ, PYTHONPATH=os.path.abspath(path))
-            out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True,
-                                 cwd="/tmp", check=True)
+            out = subprocess.run(
+                [sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True, cwd="/tmp", check=True
+            )
             d = json.loads(out.stdout.strip().splitlines()[-1])
             d["load"] = _load()
             res[name].append(d)
-            print(f"  round {r + 1} {name:5s}: DC motor {d['dc']:.3f} s; pendulum first {d['first']:.2f} s, second "
-                  f"{d['second']:.2f} s, max error "
-                  f"{d['err']:.3g} ({'rigorous' if d['rigorous'] else 'estimate'}), load {d['load']}", flush=True)
-    for key, what in (("dc", "DC motor paper grid, median of 3 builds"), ("first", "pendulum paper grid, first build"),
-                      ("second", "pendulum paper grid, second build")):
+            print(
+                f"  round {r + 1} {name:5s}: DC motor {d['dc']:.3f} s; pendulum first {d['first']:.2f} s, second "
+                f"{d['second']:.2f} s, max error "
+                f"{d['err']:.3g} ({'rigorous' if d['rigorous'] else 'estimate'}), load {d['load']}",
+                flush=True,
+            )
+    for key, what in (
+        ("dc", "DC motor paper grid, median of 3 builds"),
+        ("first", "pendulum paper grid, first build"),
+        ("second", "pendulum paper grid, second build"),
+    ):
         a = statistics.median(x[key] for x in res["this"])
         b = statistics.median(x[key] for x in res["other"])
         print(f"{what} in a process: this {a:.3f} s, other {b:.3f} s, ratio {a / b:.3f}")
@@ -216,6 +249,7 @@ def compare(other, rounds):
 def _mp_chunk(args):
     which, X, U, Y, tau = args
     import test_integration_error as T
+
     co, (st, od) = (T.pendulum_coeffs, T.PEND_REF) if which == "pendulum" else (T.duffing_coeffs, T.DUFF_REF)
     return T.errors(co, X, U, Y, tau, st, od)
 
@@ -247,12 +281,17 @@ def mpmath_check(count, procs=2, seed=2026):
         err = np.concatenate(errs)
         bnd = res["bound"][np.concatenate(parts)]
         below = int(np.count_nonzero(bnd < err))
-        print(f"{which}: {count} trajectories (tau={tau}, eta={eta}), rigorous={res['rigorous']}, "
-              f"{int(np.count_nonzero(~ok))} left the region; integration {t1:.2f} s; mpmath checks "
-              f"{time.perf_counter() - t0 - t1:.0f} s")
-        print(f"  true error: max {err.max():.3g}, median {np.median(err):.3g}; bound: max {bnd.max():.3g}, "
-              f"median {np.median(bnd):.3g}; bound / error: min {np.min(bnd / err):.3g}, median "
-              f"{np.median(bnd / err):.3g}; bound below the true error: {below} (must be 0)", flush=True)
+        print(
+            f"{which}: {count} trajectories (tau={tau}, eta={eta}), rigorous={res['rigorous']}, "
+            f"{int(np.count_nonzero(~ok))} left the region; integration {t1:.2f} s; mpmath checks "
+            f"{time.perf_counter() - t0 - t1:.0f} s"
+        )
+        print(
+            f"  true error: max {err.max():.3g}, median {np.median(err):.3g}; bound: max {bnd.max():.3g}, "
+            f"median {np.median(bnd):.3g}; bound / error: min {np.min(bnd / err):.3g}, median "
+            f"{np.median(bnd / err):.3g}; bound below the true error: {below} (must be 0)",
+            flush=True,
+        )
 
 
 def main(argv=None):
@@ -260,8 +299,13 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=3, help="timed runs per measurement (median; default 3)")
     ap.add_argument("--quick", action="store_true", help="pendulum on eta = 0.01 instead of the paper's grid")
     ap.add_argument("--compare-with", default=None, help="directory holding another version of stochabs_nb")
-    ap.add_argument("--mpmath-check", type=int, default=0, metavar="N",
-                    help="check the rigorous integration-error bound on N random trajectories per system")
+    ap.add_argument(
+        "--mpmath-check",
+        type=int,
+        default=0,
+        metavar="N",
+        help="check the rigorous integration-error bound on N random trajectories per system",
+    )
     args = ap.parse_args(argv)
     runs = max(3, args.runs)
     if args.mpmath_check:
@@ -271,12 +315,16 @@ def main(argv=None):
         print(f"interleaved comparison against {args.compare_with}: {os.cpu_count()} CPUs, load average {_load()}")
         compare(args.compare_with, runs)
         return
-    print(f"stochabs_nb abstraction benchmark: numba {numba.__version__}, {numba.get_num_threads()} threads, "
-          f"{os.cpu_count()} CPUs, load average {_load()}")
+    print(
+        f"stochabs_nb abstraction benchmark: numba {numba.__version__}, {numba.get_num_threads()} threads, "
+        f"{os.cpu_count()} CPUs, load average {_load()}"
+    )
     bench_dc_motor(runs)
     bench_pendulum(runs, quick=args.quick)
-    print(f"threading layer {numba.threading_layer()}; load average at the end: {_load()} "
-          f"(timings are medians of {runs} runs after a warm-up)")
+    print(
+        f"threading layer {numba.threading_layer()}; load average at the end: {_load()} "
+        f"(timings are medians of {runs} runs after a warm-up)"
+    )
 
 
 if __name__ == "__main__":

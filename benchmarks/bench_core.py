@@ -4,6 +4,7 @@ Run: ``python benchmarks/bench_core.py``.  Prints medians over repeated runs and
 the targets (certify + design for both cases < 2 s after imports; design with a cached
 certificate < 20 ms per call) and against an uncached design measured in the same run.
 """
+
 from __future__ import annotations
 
 import statistics
@@ -34,8 +35,10 @@ def main(repeats: int = 5) -> None:
         _both_cases()
         times.append(time.perf_counter() - t)
     med = statistics.median(times)
-    print(f"certify + design, both case studies: median {med * 1e3:.1f} ms over {repeats} runs "
-          f"(target 2000 ms: {med / 2.0:.3f} of the budget)")
+    print(
+        f"certify + design, both case studies: median {med * 1e3:.1f} ms over {repeats} runs "
+        f"(target 2000 ms: {med / 2.0:.3f} of the budget)"
+    )
 
     for c in (cases.pendulum(), cases.dc_motor()):
         p = c.params
@@ -54,9 +57,11 @@ def main(repeats: int = 5) -> None:
             design(c.system, cert, tau, p["epsilon"], mu=p["mu"], theorem=p["theorem"])
             tt.append(time.perf_counter() - t)
         m_eps, m_tau = statistics.median(ts), statistics.median(tt)
-        print(f"{c.name:9s} design per call, cached h (epsilon changes): median {m_eps * 1e3:.3f} ms "
-              f"(target 20 ms: {m_eps / 0.02:.4f}); new tau (h recomputed): median {m_tau * 1e3:.2f} ms "
-              f"(target 20 ms: {m_tau / 0.02:.3f}); cached/uncached ratio {m_eps / m_tau:.3f}")
+        print(
+            f"{c.name:9s} design per call, cached h (epsilon changes): median {m_eps * 1e3:.3f} ms "
+            f"(target 20 ms: {m_eps / 0.02:.4f}); new tau (h recomputed): median {m_tau * 1e3:.2f} ms "
+            f"(target 20 ms: {m_tau / 0.02:.3f}); cached/uncached ratio {m_eps / m_tau:.3f}"
+        )
 
 
 if __name__ == "__main__":

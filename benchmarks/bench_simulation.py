@@ -20,6 +20,7 @@ for the previous one, as in a one-path-at-a-time loop).  The linear DC motor run
 (``A x + B u`` inside the kernel, no call).  The numbers depend on the load of the machine: the NumPy
 baseline is timed in the same interleaved rounds.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,8 +69,12 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--target", type=float, default=2.0)
-    ap.add_argument("--case", default="pendulum", choices=["pendulum", "dc-motor"],
-                    help="the target is for the pendulum; the linear DC motor (no drift call) for comparison")
+    ap.add_argument(
+        "--case",
+        default="pendulum",
+        choices=["pendulum", "dc-motor"],
+        help="the target is for the pendulum; the linear DC motor (no drift call) for comparison",
+    )
     a = ap.parse_args(argv)
     threads = max(1, min(a.threads, numba.config.NUMBA_NUM_THREADS))
     numba.set_num_threads(threads)
@@ -82,8 +87,9 @@ def main(argv=None):
     fns = {}
     for scheme in ("milstein", "euler"):
         for store in (False, True):
-            fns[(scheme, store)] = (lambda sc=scheme, st=store: simulate_inputs(
-                s, u_seq, x0, a.paths, tau, seed=1, dt=dt, scheme=sc, store_fine=st))
+            fns[(scheme, store)] = lambda sc=scheme, st=store: simulate_inputs(
+                s, u_seq, x0, a.paths, tau, seed=1, dt=dt, scheme=sc, store_fine=st
+            )
     fns["numpy"] = lambda: numpy_em(s, u_seq, x0, a.paths, 100, dt, np.random.default_rng(1))
     for fn in fns.values():
         fn()  # warm-up: compile / load the Numba cache, first-touch allocation
@@ -94,8 +100,10 @@ def main(argv=None):
         load = os.getloadavg()[0]
     except OSError:  # pragma: no cover
         load = float("nan")
-    print(f"{c.name}: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}, "
-          f"{os.cpu_count()} CPUs, load average {load:.2f}")
+    print(
+        f"{c.name}: {a.paths} paths x {n_fine} fine steps (dt = {dt:g}), numba threads = {threads}, "
+        f"{os.cpu_count()} CPUs, load average {load:.2f}"
+    )
     print(f"  NumPy vectorised Euler-Maruyama: median {t_np:.3f} s, min {min(times['numpy']):.3f} s")
     runs = {}
     for key in [k for k in fns if k != "numpy"]:
@@ -103,9 +111,11 @@ def main(argv=None):
         t = med[key]
         runs[key] = t
         ok = "OK" if t <= a.target else "SLOW"
-        print(f"  numba {scheme:8s} store_fine={str(store):5s}: median {t:.3f} s (min {min(times[key]):.3f}), "
-              f"{t_np / t:5.2f}x NumPy (min/min {min(times['numpy']) / min(times[key]):5.2f}x), "
-              f"{a.paths * n_fine / t / 1e6:6.1f} M path-steps/s  [{ok} vs {a.target:g} s]")
+        print(
+            f"  numba {scheme:8s} store_fine={str(store):5s}: median {t:.3f} s (min {min(times[key]):.3f}), "
+            f"{t_np / t:5.2f}x NumPy (min/min {min(times['numpy']) / min(times[key]):5.2f}x), "
+            f"{a.paths * n_fine / t / 1e6:6.1f} M path-steps/s  [{ok} vs {a.target:g} s]"
+        )
     t_main = runs[("milstein", False)]
     return 0 if t_main <= a.target else 1
 

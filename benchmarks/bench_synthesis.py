@@ -14,6 +14,7 @@ motor) and 3.02 s (pendulum), measured by the paper's authors on a 2 GHz Core i7
 hardware, and Pessoa's times may include parts we do not count).  The NumPy baselines must agree
 with :func:`stochabs_nb.synthesis.synthesize` (checked).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -99,20 +100,35 @@ def bench_case(name, model, runs, baseline_runs):
         baseline = "NumPy nested fixpoint on S_q (no product: nu X. W&Z&Pre(X), then mu Y. . | Z&Pre(Y))"
     else:
         b_med, bts, base = median_time(
-            lambda: numpy_product_cobuchi(model.successors, ctrl.letter_of_state, np.asarray(ctrl.aut_delta),
-                                          np.asarray(ctrl.priority)), baseline_runs)
+            lambda: numpy_product_cobuchi(
+                model.successors, ctrl.letter_of_state, np.asarray(ctrl.aut_delta), np.asarray(ctrl.priority)
+            ),
+            baseline_runs,
+        )
         cons = ctrl.losing_cause >= 0
         agree = bool(np.array_equal(base & cons, ctrl.winning))
         baseline = "NumPy co-Büchi fixpoint on the explicit product arrays (n_aut, N)"
     s = ctrl.summary(x0=case.x0)
     return {
-        "case": name, "spec": case.spec, "n_states": model.n_states, "n_inputs": model.n_inputs,
-        "n_aut": ctrl.n_aut, "winning_states": s["winning_states"], "x0_winning": s["x0_winning"],
-        "synthesis_median_s": t_med, "synthesis_runs_s": ts, "solve_s_last": solve,
-        "target_s": TARGET[name], "meets_target": t_med <= TARGET[name],
-        "numpy_baseline": baseline, "numpy_median_s": b_med, "numpy_runs_s": bts,
-        "speedup_vs_numpy": b_med / t_med, "numpy_agrees": agree,
-        "pessoa_s": PESSOA[name], "speedup_vs_pessoa": PESSOA[name] / t_med,
+        "case": name,
+        "spec": case.spec,
+        "n_states": model.n_states,
+        "n_inputs": model.n_inputs,
+        "n_aut": ctrl.n_aut,
+        "winning_states": s["winning_states"],
+        "x0_winning": s["x0_winning"],
+        "synthesis_median_s": t_med,
+        "synthesis_runs_s": ts,
+        "solve_s_last": solve,
+        "target_s": TARGET[name],
+        "meets_target": t_med <= TARGET[name],
+        "numpy_baseline": baseline,
+        "numpy_median_s": b_med,
+        "numpy_runs_s": bts,
+        "speedup_vs_numpy": b_med / t_med,
+        "numpy_agrees": agree,
+        "pessoa_s": PESSOA[name],
+        "speedup_vs_pessoa": PESSOA[name] / t_med,
     }
 
 
@@ -124,25 +140,38 @@ def main(argv=None):
     ap.add_argument("--json", help="write the results to this JSON file")
     args = ap.parse_args(argv)
     runs = max(3, args.runs)
-    results = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-               "numba_threads": int(numba.get_num_threads()), "cases": []}
+    results = {
+        "machine": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "numba_threads": int(numba.get_num_threads()),
+        "cases": [],
+    }
     names = ["dc-motor"] if args.quick else ["dc-motor", "pendulum"]
     for name in names:
         case = cases.get_case(name)
         g = PAPER_GRIDS[name]
         t = time.perf_counter()
         model = abstract(case.system, g["tau"], g["eta"], g["mu"], progress=False)
-        print(f"[{name}] abstraction {model.n_states} x {model.n_inputs} built in {time.perf_counter() - t:.1f} s "
-              "(not part of the synthesis timing)", flush=True)
+        print(
+            f"[{name}] abstraction {model.n_states} x {model.n_inputs} built in {time.perf_counter() - t:.1f} s "
+            "(not part of the synthesis timing)",
+            flush=True,
+        )
         r = bench_case(name, model, runs, max(1, args.baseline_runs))
         results["cases"].append(r)
-        print(f"[{name}] {r['spec']}: synthesis median {r['synthesis_median_s']:.3f} s over {runs} runs "
-              f"(target <= {r['target_s']} s: {'met' if r['meets_target'] else 'MISSED'}); "
-              f"winning {r['winning_states']}/{r['n_states']} states, x0 winning: {r['x0_winning']}, "
-              f"{r['n_aut']} automaton states", flush=True)
-        print(f"[{name}]   NumPy baseline median {r['numpy_median_s']:.3f} s -> {r['speedup_vs_numpy']:.1f}x "
-              f"(agrees: {r['numpy_agrees']}); Pessoa {r['pessoa_s']} s (2 GHz Core i7, different hardware) -> "
-              f"{r['speedup_vs_pessoa']:.1f}x", flush=True)
+        print(
+            f"[{name}] {r['spec']}: synthesis median {r['synthesis_median_s']:.3f} s over {runs} runs "
+            f"(target <= {r['target_s']} s: {'met' if r['meets_target'] else 'MISSED'}); "
+            f"winning {r['winning_states']}/{r['n_states']} states, x0 winning: {r['x0_winning']}, "
+            f"{r['n_aut']} automaton states",
+            flush=True,
+        )
+        print(
+            f"[{name}]   NumPy baseline median {r['numpy_median_s']:.3f} s -> {r['speedup_vs_numpy']:.1f}x "
+            f"(agrees: {r['numpy_agrees']}); Pessoa {r['pessoa_s']} s (2 GHz Core i7, different hardware) -> "
+            f"{r['speedup_vs_pessoa']:.1f}x",
+            flush=True,
+        )
         del model
     if args.json:
         with open(args.json, "w") as fh:

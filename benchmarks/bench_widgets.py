@@ -10,6 +10,7 @@ Run::
     python benchmarks/bench_widgets.py            # both, prints a table, exits 1 when a target is missed
     python benchmarks/bench_widgets.py --latency  # only the update latency
 """
+
 from __future__ import annotations
 
 import argparse
@@ -59,8 +60,11 @@ def latency(case: str = "dc-motor", n: int = 60) -> dict:
     d = dashboard(case=case, debounce_s=30.0)  # plots wait; we time the cheap path only
     eps0, tau0 = d.epsilon.value, d.tau.value
     out = {}
-    for name, values in (("epsilon", eps0 * np.geomspace(0.8, 1.6, n)), ("tau", tau0 * np.geomspace(0.7, 1.4, n)),
-                         ("mu", np.linspace(0.05, 0.2, n))):
+    for name, values in (
+        ("epsilon", eps0 * np.geomspace(0.8, 1.6, n)),
+        ("tau", tau0 * np.geomspace(0.7, 1.4, n)),
+        ("mu", np.linspace(0.05, 0.2, n)),
+    ):
         ctl = d.controls[name]
         ts = []
         for v in values:
@@ -77,16 +81,26 @@ def latency(case: str = "dc-motor", n: int = 60) -> dict:
 
 def _env(cache_dir: str) -> dict:
     env = dict(os.environ)
-    env.update(NUMBA_CACHE_DIR=cache_dir, NUMBA_NUM_THREADS=env.get("NUMBA_NUM_THREADS", "2"),
-               OMP_NUM_THREADS=env.get("OMP_NUM_THREADS", "2"), MPLBACKEND="Agg")
+    env.update(
+        NUMBA_CACHE_DIR=cache_dir,
+        NUMBA_NUM_THREADS=env.get("NUMBA_NUM_THREADS", "2"),
+        OMP_NUM_THREADS=env.get("OMP_NUM_THREADS", "2"),
+        MPLBACKEND="Agg",
+    )
     return env
 
 
 def start_process(case: str, cache_dir: str, snippet: str = _START_SNIPPET) -> float:
     """Wall seconds for a fresh ``python`` process to import the package and build the dashboard."""
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", snippet.replace("CASE", repr(case))], cwd=ROOT,
-                       env=_env(cache_dir), capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-c", snippet.replace("CASE", repr(case))],
+        cwd=ROOT,
+        env=_env(cache_dir),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     wall = time.perf_counter() - t
     if r.returncode != 0:
         raise RuntimeError(r.stderr[-3000:])
@@ -100,8 +114,9 @@ def start_kernel(case: str, cache_dir: str) -> float:
     t = time.perf_counter()
     km, kc = start_new_kernel(kernel_name="python3", env=_env(cache_dir), cwd=str(ROOT))
     try:
-        reply = kc.execute_interactive(_START_SNIPPET.replace("CASE", repr(case)), timeout=600,
-                                       output_hook=lambda msg: None)
+        reply = kc.execute_interactive(
+            _START_SNIPPET.replace("CASE", repr(case)), timeout=600, output_hook=lambda msg: None
+        )
         wall = time.perf_counter() - t
         if reply["content"]["status"] != "ok":
             raise RuntimeError(reply["content"])
@@ -119,8 +134,13 @@ def startup(case: str = "dc-motor") -> dict:
         kernel = start_kernel(case, cache)
         build_first = start_process(case, cache, _BUILD_SNIPPET)
         build_second = start_process(case, cache, _BUILD_SNIPPET)
-    return {"first_process_s": first, "second_process_s": second, "second_kernel_s": kernel,
-            "first_start_and_build_s": build_first, "second_start_and_build_s": build_second}
+    return {
+        "first_process_s": first,
+        "second_process_s": second,
+        "second_kernel_s": kernel,
+        "first_start_and_build_s": build_first,
+        "second_start_and_build_s": build_second,
+    }
 
 
 def main(argv=None) -> int:
@@ -135,17 +155,23 @@ def main(argv=None) -> int:
         for name, v in lat.items():
             good = v["median_s"] < LATENCY_TARGET_S
             ok &= good
-            print(f"update latency [{name:8s}] median {1e3 * v['median_s']:6.1f} ms, p90 {1e3 * v['p90_s']:6.1f} ms "
-                  f"(target < {1e3 * LATENCY_TARGET_S:.0f} ms) {'OK' if good else 'MISSED'}")
+            print(
+                f"update latency [{name:8s}] median {1e3 * v['median_s']:6.1f} ms, p90 {1e3 * v['p90_s']:6.1f} ms "
+                f"(target < {1e3 * LATENCY_TARGET_S:.0f} ms) {'OK' if good else 'MISSED'}"
+            )
     if not a.latency:
         res["startup"] = st = startup(a.case)
         good = max(st["second_process_s"], st["second_kernel_s"]) < START_TARGET_S
         ok &= good
-        print(f"start-up: first {st['first_process_s']:.1f} s, second {st['second_process_s']:.1f} s (process), "
-              f"{st['second_kernel_s']:.1f} s (fresh kernel) (target < {START_TARGET_S:.0f} s) "
-              f"{'OK' if good else 'MISSED'}")
-        print(f"start + first build (coarse DC motor): {st['first_start_and_build_s']:.1f} s with an empty Numba "
-              f"cache, {st['second_start_and_build_s']:.1f} s with the cache filled")
+        print(
+            f"start-up: first {st['first_process_s']:.1f} s, second {st['second_process_s']:.1f} s (process), "
+            f"{st['second_kernel_s']:.1f} s (fresh kernel) (target < {START_TARGET_S:.0f} s) "
+            f"{'OK' if good else 'MISSED'}"
+        )
+        print(
+            f"start + first build (coarse DC motor): {st['first_start_and_build_s']:.1f} s with an empty Numba "
+            f"cache, {st['second_start_and_build_s']:.1f} s with the cache filled"
+        )
     print(json.dumps(res, indent=1, default=float))
     return 0 if ok else 1
 

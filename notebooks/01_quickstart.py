@@ -33,6 +33,7 @@ import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -40,7 +41,7 @@ case = cases.dc_motor()
 system = case.system
 # finite_inputs=True: the controller uses only U_q = [U]_mu (Remark remark5, as the case study and the paper); the
 # claims then cover those inputs only (the default for a box U is every input of U, with mu > 0 in the conditions)
-cert = sab.certify(system, q=1, finite_inputs=True)                                   # the toolkit's own P
+cert = sab.certify(system, q=1, finite_inputs=True)  # the toolkit's own P
 # the printed P, kappa_hat = 40
 cert_paper = sab.certify(system, q=1, P=case.params["P"], kappa_hat=40.0, finite_inputs=True)
 print(cert.summary())
@@ -55,14 +56,18 @@ print(cert.summary())
 
 # %%
 # NBVAL_CHECK_OUTPUT
-rows = [("paper, printed P, corollary1", cert_paper, "paper", "corollary1"),
-        ("sound, printed P, corollary1", cert_paper, "sound", "corollary1"),
-        ("sound, printed P, exact_linear", cert_paper, "sound", "exact_linear"),
-        ("sound, own P, exact_linear", cert, "sound", "exact_linear")]
+rows = [
+    ("paper, printed P, corollary1", cert_paper, "paper", "corollary1"),
+    ("sound, printed P, corollary1", cert_paper, "sound", "corollary1"),
+    ("sound, printed P, exact_linear", cert_paper, "sound", "exact_linear"),
+    ("sound, own P, exact_linear", cert, "sound", "exact_linear"),
+]
 for label, c, conv, hm in rows:
     d = design(system, c, tau=0.01, epsilon=1.0, mu=0.1, theorem="lyapunov", convention=conv, h_method=hm, eta=0.01)
-    print(f"{label:32s} h = {d.h:.6f}  eps > {d.eps_lower_bound:.4f}  eta_max = {max(d.eta_max, 0):.5f}  "
-          f"eta = 0.01 feasible: {d.feasible!s:5s} |X_q| = {d.n_states}  |U_q| = {d.n_inputs}")
+    print(
+        f"{label:32s} h = {d.h:.6f}  eps > {d.eps_lower_bound:.4f}  eta_max = {max(d.eta_max, 0):.5f}  "
+        f"eta = 0.01 feasible: {d.feasible!s:5s} |X_q| = {d.n_states}  |U_q| = {d.n_inputs}"
+    )
 
 # %% [markdown]
 # ## Tune it live
@@ -72,6 +77,7 @@ for label, c, conv, hm in rows:
 
 # %%
 from stochabs_nb.viz.dashboard import dashboard
+
 dash = dashboard(case=case, cert=cert)
 dash
 
@@ -86,12 +92,15 @@ d = design(system, cert, tau=0.02, epsilon=1.2, mu=0.1, theorem="lyapunov")
 print(d.message)
 model = sab.abstract(system, d.tau, d.eta, mu=0.1)
 ctrl = sab.synthesize(model, case.spec, case.labels)
-print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states: {int(ctrl.initial_winning.sum())}, "
-      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+print(
+    f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states: {int(ctrl.initial_winning.sum())}, "
+    f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}"
+)
 
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=20, horizon=100, seed=1)
 from IPython.display import Image
 from stochabs_nb.viz.dashboard import BuildResult, figure_build
+
 res = BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(case.x0))
 Image(figure_build(res, case.labels))

@@ -26,11 +26,13 @@ import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
 from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb import guarantees as G
+
 case = cases.dc_motor()
 system = case.system
 print(reproduce("dc-motor").format())
@@ -43,9 +45,11 @@ cert = sab.certify(system, 1, finite_inputs=True)
 d_paper = design(system, cert_paper, 0.01, 1.0, mu=0.1, convention="paper", eta=0.01)
 d_sound = design(system, cert, 0.01, 1.0, mu=0.1, convention="sound", eta=0.01)
 for d in (d_paper, d_sound):
-    print(f"{d.convention:5s}: h = {d.h:.6f} ({d.h_method}), eps > {d.eps_lower_bound:.4f}, eta_max = {d.eta_max:.5f}, "
-          f"eta = {d.eta} feasible = {d.feasible}, |X_q| = {d.n_states}, |U_q| = {d.n_inputs}, "
-          f"memory = {d.memory_bytes / 2**20:.1f} MiB")
+    print(
+        f"{d.convention:5s}: h = {d.h:.6f} ({d.h_method}), eps > {d.eps_lower_bound:.4f}, eta_max = {d.eta_max:.5f}, "
+        f"eta = {d.eta} feasible = {d.feasible}, |X_q| = {d.n_states}, |U_q| = {d.n_inputs}, "
+        f"memory = {d.memory_bytes / 2**20:.1f} MiB"
+    )
 tau_min = np.log(cert_paper.constants("paper").beta_coef) / cert_paper.constants("paper").kappa
 print(f"Theorem main_theorem2 needs tau > {tau_min:.5f} (paper: 'tau < 0.026')")
 
@@ -56,6 +60,7 @@ print(f"Theorem main_theorem2 needs tau > {tau_min:.5f} (paper: 'tau < 0.026')")
 
 # %%
 import time
+
 t0 = time.perf_counter()
 model = sab.abstract(system, 0.01, 0.01, mu=0.1, progress=False)
 t1 = time.perf_counter()
@@ -67,13 +72,16 @@ print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 148 s), synthesis {t2 - t1:.
 # NBVAL_CHECK_OUTPUT
 win = ctrl.initial_winning
 print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
-print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
-      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+print(
+    f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
+    f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}"
+)
 
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=100, seed=2024)
 from IPython.display import Image
 from stochabs_nb.viz.dashboard import BuildResult, figure_build
+
 Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), True), case.labels))
 
 # %% [markdown]
@@ -89,8 +97,10 @@ bound = {}
 for conv in ("paper", "sound"):
     for row in G.case_rows(case, conv):
         v = row["computed"]
-        print(f"{conv:5s} {row['quantity'][:62]:62s} published {row['published']!s:6s} -> "
-              f"{v if not isinstance(v, float) else round(v, 4)}")
+        print(
+            f"{conv:5s} {row['quantity'][:62]:62s} published {row['published']!s:6s} -> "
+            f"{v if not isinstance(v, float) else round(v, 4)}"
+        )
         if row["quantity"].startswith("P[phi^1] over") and "computed" not in row["quantity"]:
             bound[conv] = v
 

@@ -26,11 +26,13 @@ import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
 from stochabs_nb.studies.reproduction import reproduce
 from stochabs_nb import guarantees as G
+
 case = cases.pendulum()
 system = case.system
 print(reproduce("pendulum").format())
@@ -38,24 +40,37 @@ print(reproduce("pendulum").format())
 # %%
 # NBVAL_CHECK_OUTPUT
 # finite_inputs=True: the controller uses only U_q = [U]_0.5 (Remark remark5, as the case study and the paper)
-cert_paper = sab.certify(system, 2, P=case.params["P"], kappa=case.params["kappa"], rho=case.params["rho_coef"],
-                         V_scale="unscaled", finite_inputs=True)
+cert_paper = sab.certify(
+    system,
+    2,
+    P=case.params["P"],
+    kappa=case.params["kappa"],
+    rho=case.params["rho_coef"],
+    V_scale="unscaled",
+    finite_inputs=True,
+)
 cert = sab.certify(system, 2, finite_inputs=True)
-d_paper = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="beta", convention="paper", h_method="corollary1",
-                     norm="2")
-print(f"paper: h = {d_paper.h:.4e} (corollary1, 2-norms), eps > {d_paper.eps_lower_bound:.4f} (main_theorem2), "
-      f"eta_max = {d_paper.eta_max:.6f}, |X_q| = {d_paper.n_states}, |U_q| = {d_paper.n_inputs}")
-lb_lyap = design(system, cert_paper, 3.0, 0.085, mu=0.5, theorem="lyapunov", convention="paper",
-                     h_method="corollary1", norm="2").eps_lower_bound
+d_paper = design(
+    system, cert_paper, 3.0, 0.085, mu=0.5, theorem="beta", convention="paper", h_method="corollary1", norm="2"
+)
+print(
+    f"paper: h = {d_paper.h:.4e} (corollary1, 2-norms), eps > {d_paper.eps_lower_bound:.4f} (main_theorem2), "
+    f"eta_max = {d_paper.eta_max:.6f}, |X_q| = {d_paper.n_states}, |U_q| = {d_paper.n_inputs}"
+)
+lb_lyap = design(
+    system, cert_paper, 3.0, 0.085, mu=0.5, theorem="lyapunov", convention="paper", h_method="corollary1", norm="2"
+).eps_lower_bound
 print(f"paper: eps > {lb_lyap:.4f} (main_theorem, eq lower_bound)")
 # sound convention: Theorem main_theorem is refused for q = 2 (docs/sound_theorems.md); main_theorem2 ("beta"),
 # the P-weighted L2 rule ("weighted") and "auto" (the rule with the largest eta) apply
 for eps in (0.085, 0.1):
     for th in ("beta", "weighted", "auto"):
         d = design(system, cert, 3.0, eps, mu=0.5, theorem=th)
-        print(f"sound, own P: eps = {eps}, {th:8s} -> {d.theorem:8s}: h = {d.h:.4e} ({d.h_method}), "
-              f"eps > {d.eps_lower_bound:.4f}, feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, "
-              f"|X_q| = {d.n_states}")
+        print(
+            f"sound, own P: eps = {eps}, {th:8s} -> {d.theorem:8s}: h = {d.h:.4e} ({d.h_method}), "
+            f"eps > {d.eps_lower_bound:.4f}, feasible = {d.feasible}, eta_max = {d.eta_max:.6f}, "
+            f"|X_q| = {d.n_states}"
+        )
 
 # %% [markdown]
 # The same in the dashboard: the printed certificate, the paper convention, Corollary `corollary1` with 2-norms and
@@ -64,6 +79,7 @@ for eps in (0.085, 0.1):
 
 # %%
 from stochabs_nb.viz.dashboard import dashboard
+
 dashboard(case=case, certificate="printed", convention="paper", h_method="corollary1", norm="2", theorem="beta")
 
 # %% [markdown]
@@ -74,6 +90,7 @@ dashboard(case=case, certificate="printed", convention="paper", h_method="coroll
 
 # %%
 import time
+
 t0 = time.perf_counter()
 model = sab.abstract(system, 3.0, d_paper.eta, mu=0.5, progress=False)
 t1 = time.perf_counter()
@@ -85,13 +102,16 @@ print(f"abstraction {t1 - t0:.1f} s (paper, Pessoa: 17278 s), synthesis {t2 - t1
 # NBVAL_CHECK_OUTPUT
 win = ctrl.initial_winning
 print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, automaton states = {ctrl.n_aut}")
-print(f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
-      f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}")
+print(
+    f"winning initial states: {int(win.sum())} ({100 * win.mean():.2f} %), "
+    f"x0 = {case.x0} winning: {ctrl.is_winning(case.x0)}"
+)
 
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=200, horizon=9, seed=7)
 from IPython.display import Image
 from stochabs_nb.viz.dashboard import BuildResult, figure_build
+
 Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), ctrl.is_winning(case.x0)), case.labels))
 
 # %% [markdown]
@@ -104,8 +124,10 @@ Image(figure_build(BuildResult(model, ctrl, sim, int(win.sum()), ctrl.is_winning
 # NBVAL_CHECK_OUTPUT
 print(f"lemma2 (paper): P >= {100 * G.lemma2_probability(0.085, 0.28, convention='paper'):.1f} %")
 r6 = G.lemma6_from_objects(system, cert_paper, d_paper, 0.31, 9, convention="paper")
-print(f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, "
-      f"P >= {100 * r6['bound'].probability:.1f} %")
+print(
+    f"lemma6 (paper): alpha = {r6['alpha'].value:.5f}, precision = {r6['precision']:.5f}, "
+    f"P >= {100 * r6['bound'].probability:.1f} %"
+)
 print(r6["statement"])
 
 # %%

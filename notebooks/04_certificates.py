@@ -27,6 +27,7 @@
 # %%
 import numpy as np
 from stochabs_nb import cases
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -55,8 +56,9 @@ print(f"best kappa_hat for the printed P: {cert_motor_paper.kappa_hat:.3f}")
 # NBVAL_CHECK_OUTPUT
 cert_motor = certify(motor.system, 1, finite_inputs=True)
 print(f"toolkit's own P (lambda_min normalised to 1):\n{np.round(cert_motor.P, 4)}")
-print(f"kappa_hat = {cert_motor.kappa_hat:.2f}, cond(P) = {cert_motor.condition_number:.3f}, "
-      f"valid = {cert_motor.valid}")
+print(
+    f"kappa_hat = {cert_motor.kappa_hat:.2f}, cond(P) = {cert_motor.condition_number:.3f}, valid = {cert_motor.valid}"
+)
 print(f"sampled check of condition (iii): passed = {cert_motor.sampled_check['passed']}")
 
 
@@ -64,13 +66,17 @@ print(f"sampled check of condition (iii): passed = {cert_motor.sampled_check['pa
 # The constants of Definition `delta_PISS_Lya` in both conventions (paper: as printed; sound: with NOTES E1/E3 —
 # γ̂ with the dual norm, γ = ρ/(κ α) without the 1/e):
 
+
 # %%
 # NBVAL_CHECK_OUTPUT
 def constants_table(cert, label):
     for conv in ("paper", "sound"):
         k = cert.constants(conv)
-        print(f"{label:24s} {conv:5s}: alpha_lo = {k.alpha_lo:.5f}, alpha_hi = {k.alpha_hi:.5f}, "
-              f"kappa = {k.kappa:.4f}, gamma_hat = {k.gamma_hat:.5f}, beta = {k.beta_coef:.4f} r e^(-kappa s)")
+        print(
+            f"{label:24s} {conv:5s}: alpha_lo = {k.alpha_lo:.5f}, alpha_hi = {k.alpha_hi:.5f}, "
+            f"kappa = {k.kappa:.4f}, gamma_hat = {k.gamma_hat:.5f}, beta = {k.beta_coef:.4f} r e^(-kappa s)"
+        )
+
 
 constants_table(cert_motor_paper, "DC motor, printed P")
 constants_table(cert_motor, "DC motor, toolkit P")
@@ -84,14 +90,22 @@ constants_table(cert_motor, "DC motor, toolkit P")
 
 # %%
 # NBVAL_CHECK_OUTPUT
-cert_pend_paper = certify(pend.system, 2, P=pend.params["P"], kappa=pend.params["kappa"],
-                          rho=pend.params["rho_coef"], V_scale="unscaled", finite_inputs=True)
+cert_pend_paper = certify(
+    pend.system,
+    2,
+    P=pend.params["P"],
+    kappa=pend.params["kappa"],
+    rho=pend.params["rho_coef"],
+    V_scale="unscaled",
+    finite_inputs=True,
+)
 print(f"best kappa_hat for the printed P: {cert_pend_paper.kappa_hat:.2f}  valid = {cert_pend_paper.valid}")
 print(f"sampled check: passed = {cert_pend_paper.sampled_check['passed']}")
 
 # %%
 # NBVAL_CHECK_OUTPUT
 from stochabs_nb.analysis.lyapunov import generator_V
+
 x, xp, u = np.array([0.1, -0.104]), np.zeros(2), np.zeros(1)
 LV = generator_V(pend.system, pend.params["P"], 2, 1.0, x, xp, u, u)
 print(f"L V at x = (0.1, -0.104), x' = 0, u = u': {LV[0]:+.3f}  (> 0: V is not a Lyapunov function)")
@@ -108,15 +122,19 @@ try:
 except ValueError as exc:
     print("sound convention:", str(exc)[:160], "...")
 k = cert_pend_paper.constants("paper")
-print(f"paper convention: alpha_lo = {k.alpha_lo:.2f}, alpha_hi = {k.alpha_hi:.2f}, kappa = {k.kappa:.4f}, "
-      f"gamma_hat = {k.gamma_hat:.2f}, beta = {k.beta_coef:.2f} r e^(-kappa s)")
+print(
+    f"paper convention: alpha_lo = {k.alpha_lo:.2f}, alpha_hi = {k.alpha_hi:.2f}, kappa = {k.kappa:.4f}, "
+    f"gamma_hat = {k.gamma_hat:.2f}, beta = {k.beta_coef:.2f} r e^(-kappa s)"
+)
 
 # %%
 # NBVAL_CHECK_OUTPUT
 cert_pend = certify(pend.system, 2, finite_inputs=True)
 print(f"toolkit's own P:\n{np.round(cert_pend.P, 4)}")
-print(f"kappa_hat = {cert_pend.kappa_hat:.3f}, valid = {cert_pend.valid}, "
-      f"rigorous enclosure = {cert_pend.rigorous_enclosure}")
+print(
+    f"kappa_hat = {cert_pend.kappa_hat:.3f}, valid = {cert_pend.valid}, "
+    f"rigorous enclosure = {cert_pend.rigorous_enclosure}"
+)
 constants_table(cert_pend, "pendulum, toolkit P")
 
 # %% [markdown]
@@ -132,13 +150,17 @@ rows = [
     ("DC motor  paper corollary1 (inf)", moment_bound(motor.system, cert_motor_paper, 0.01, "corollary1", "paper")),
     ("DC motor  sound corollary1", moment_bound(motor.system, cert_motor, 0.01, "corollary1", "sound")),
     ("DC motor  sound exact_linear", moment_bound(motor.system, cert_motor, 0.01, "exact_linear", "sound")),
-    ("pendulum  paper corollary1 (2-norm)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper",
-                                                         norm="2")),
+    (
+        "pendulum  paper corollary1 (2-norm)",
+        moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper", norm="2"),
+    ),
     ("pendulum  paper corollary1 (inf)", moment_bound(pend.system, cert_pend_paper, 3.0, "corollary1", "paper")),
     ("pendulum  sound contraction (box U)", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound")),
     # the case's inputs U_q = [U]_0.5 (Remark remark5): each input contracts towards its own equilibrium
-    ("pendulum  sound contraction (U_q)", moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound",
-                                                       inputs=pend.system.input_grid(0.5))),
+    (
+        "pendulum  sound contraction (U_q)",
+        moment_bound(pend.system, cert_pend, 3.0, "contraction", "sound", inputs=pend.system.input_grid(0.5)),
+    ),
 ]
 for label, h in rows:
     print(f"{label:38s} h = {h.value:.5g}   (eq {h.equation})")

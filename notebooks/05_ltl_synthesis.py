@@ -25,26 +25,28 @@ import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
 # NBVAL_CHECK_OUTPUT
 from stochabs_nb import Box
 from stochabs_nb.synthesis import SpecError
+
 case = cases.dc_motor()
 system = case.system
-cert = sab.certify(system, 1, finite_inputs=True)   # the controller uses only U_q = [U]_0.1 (Remark remark5)
-d = design(system, cert, tau=0.02, epsilon=1.0, mu=0.1)   # eta must stay below the thinnest label (0.3)
+cert = sab.certify(system, 1, finite_inputs=True)  # the controller uses only U_q = [U]_0.1 (Remark remark5)
+d = design(system, cert, tau=0.02, epsilon=1.0, mu=0.1)  # eta must stay below the thinnest label (0.3)
 model = sab.abstract(system, d.tau, d.eta, mu=0.1)
 print(f"eta = {d.eta:.5f}, |X_q| = {model.n_states}, |U_q| = {model.n_inputs}")
 
 # %%
 # NBVAL_CHECK_OUTPUT
 labels = {
-    "A": Box([3.5, -0.3], [4.5, 0.3]),       # target A (high speed)
-    "B": Box([-4.5, -0.3], [-3.5, 0.3]),     # target B (reverse)
-    "Z": Box([-5.0, -0.4], [5.0, 0.4]),      # corridor in current
-    "O": Box([-0.5, -0.4], [0.5, -0.1]),     # an obstacle
+    "A": Box([3.5, -0.3], [4.5, 0.3]),  # target A (high speed)
+    "B": Box([-4.5, -0.3], [-3.5, 0.3]),  # target B (reverse)
+    "Z": Box([-5.0, -0.4], [5.0, 0.4]),  # corridor in current
+    "O": Box([-0.5, -0.4], [0.5, -0.1]),  # an obstacle
 }
 formulas = {
     "reach A": "F A",
@@ -56,8 +58,9 @@ controllers = {}
 for name, f in formulas.items():
     ctrl = sab.synthesize(model, f, {k: v for k, v in labels.items() if k in f})
     controllers[name] = ctrl
-    print(f"{name:40s} {f:30s} automaton states {ctrl.n_aut:2d}, "
-          f"winning initial states {int(ctrl.initial_winning.sum())}")
+    print(
+        f"{name:40s} {f:30s} automaton states {ctrl.n_aut:2d}, winning initial states {int(ctrl.initial_winning.sum())}"
+    )
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -73,4 +76,5 @@ print("x0 winning:", ctrl.is_winning(x0))
 sim = sab.simulate(system, ctrl, x0, n_paths=10, horizon=300, seed=5)
 from IPython.display import Image
 from stochabs_nb.viz.dashboard import BuildResult, figure_build
+
 Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))

@@ -30,14 +30,16 @@ import numpy as np
 import stochabs_nb as sab
 from stochabs_nb import cases
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
 # NBVAL_CHECK_OUTPUT
 from stochabs_nb import guarantees as G
+
 case = cases.dc_motor()
 system, Z = case.system, case.labels["Z"]
-cert = sab.certify(system, 1, finite_inputs=True)   # the controller uses only U_q = [U]_0.1 (Remark remark5)
+cert = sab.certify(system, 1, finite_inputs=True)  # the controller uses only U_q = [U]_0.1 (Remark remark5)
 d = design(system, cert, 0.01, 1.0, mu=0.1, eta=0.01)
 model = sab.abstract(system, d.tau, d.eta, mu=0.1, progress=False)
 ctrl = sab.synthesize(model, case.spec, case.labels)
@@ -49,8 +51,9 @@ print(f"winning initial states {int(ctrl.initial_winning.sum())}, x0 winning {ct
 k = cert.constants("sound")
 prec = G.precision_bisim_cond0(d.eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, d.tau)
 alpha = G.lemma6_alpha(system.sigmas, cert.P, Z, 2, "lemma", "sound")
-alpha_lo2, kappa2 = float(np.linalg.eigvalsh(cert.P)[0]) / 2, cert.kappa_hat   # q = 2 form of the same P
+alpha_lo2, kappa2 = float(np.linalg.eigvalsh(cert.P)[0]) / 2, cert.kappa_hat  # q = 2 form of the same P
 N = 100
+
 
 def lemma6(r):
     try:
@@ -58,11 +61,14 @@ def lemma6(r):
     except ValueError:
         return float("nan")
 
+
 def lemma2(r):
     return G.lemma2_probability(d.epsilon, r, q=d.q) if r >= d.epsilon else float("nan")
 
+
 def pct(p):
     return "  n/a" if not np.isfinite(p) else f"{100 * p:5.1f}"
+
 
 print(f"precision of S_q vs the noise-free system: {prec:.4f}; alpha = {alpha.value:.4f} ({alpha.note})")
 radii = [0.25, 0.5, 1.0, 1.5, 2.0]
@@ -72,11 +78,14 @@ for r in radii:
 # %%
 sim = sab.simulate(system, ctrl, case.x0, n_paths=1000, horizon=N, seed=123)
 for r in radii:
-    print(f"r = {r:4.2f}: Monte Carlo P[sup_k |xi(k tau) - X(k)| <= r] = {G.empirical_tube(sim, r)}   "
-          f"lemma6 bound {pct(lemma6(r))} %")
+    print(
+        f"r = {r:4.2f}: Monte Carlo P[sup_k |xi(k tau) - X(k)| <= r] = {G.empirical_tube(sim, r)}   "
+        f"lemma6 bound {pct(lemma6(r))} %"
+    )
 
 # %%
 import matplotlib.pyplot as plt
+
 rr = np.linspace(0.1, 2.5, 49)
 fig, ax = plt.subplots(figsize=(6, 3.5))
 ax.plot(rr, [G.empirical_tube(sim, r).p_hat for r in rr], "k-", label="Monte Carlo (1000 paths)")
@@ -86,7 +95,7 @@ ax.set_xlabel("inflation radius r")
 ax.set_ylabel("probability")
 ax.set_ylim(0, 1.02)
 ax.legend()
-ax.grid(alpha=.3)
+ax.grid(alpha=0.3)
 
 # %%
 # NBVAL_CHECK_OUTPUT

@@ -24,6 +24,7 @@
 import numpy as np
 import stochabs_nb as sab
 from stochabs_nb.analysis.design import design
+
 np.set_printoptions(precision=5, suppress=True)
 
 # %%
@@ -32,11 +33,11 @@ from stochabs_nb import LinearSystem, NonlinearSystem, Box  # noqa: F401 - Nonli
 # --- your model -------------------------------------------------------------------------------
 A = np.array([[-1.0, 0.5], [-0.5, -2.0]])
 B = np.array([[0.0], [1.0]])
-sigmas = [0.1 * np.eye(2)]                    # sigma(x) = [sigma_1 x]
+sigmas = [0.1 * np.eye(2)]  # sigma(x) = [sigma_1 x]
 D = Box([-2.0, -2.0], [2.0, 2.0])
 U = Box([-1.0], [1.0])
 system = LinearSystem(A, B, sigmas, U=U, D=D, name="my system")
-spec = "F G T & G !O"                         # reach and stay in T, never enter O
+spec = "F G T & G !O"  # reach and stay in T, never enter O
 labels = {"T": Box([0.0, 0.1], [0.4, 0.7]), "O": Box([-1.0, -0.2], [-0.7, 0.2])}  # target, obstacle
 x0 = np.array([-1.5, 0.0])
 # ----------------------------------------------------------------------------------------------
@@ -61,11 +62,14 @@ for tau in (0.5, 1.0, 2.0):
         except ValueError as exc:
             print(f"tau = {tau}: {th:8s} refused: {str(exc).split(':')[0]}")
             continue
-        print(f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, "
-              f"eta_max = {max(d.eta_max, 0):.4f}, |X_q| = {d.n_states}")
+        print(
+            f"tau = {tau}: {th:8s} eps > {d.eps_lower_bound:.4f}, feasible {d.feasible!s:5s}, "
+            f"eta_max = {max(d.eta_max, 0):.4f}, |X_q| = {d.n_states}"
+        )
 
 # %%
 from stochabs_nb.viz.dashboard import dashboard
+
 dashboard(system, cert, spec=spec, labels=labels, x0=x0, tau=1.0, epsilon=0.3, mu=0.25)
 
 # %%
@@ -74,11 +78,14 @@ d = design(system, cert, tau=1.0, epsilon=0.3, mu=0.25, theorem="auto")
 print(d.message)
 model = sab.abstract(system, d.tau, d.eta, mu=0.25)
 ctrl = sab.synthesize(model, spec, labels)
-print(f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states {int(ctrl.initial_winning.sum())}, "
-      f"x0 winning {ctrl.is_winning(x0)}")
+print(
+    f"|X_q| = {model.n_states}, |U_q| = {model.n_inputs}, winning initial states {int(ctrl.initial_winning.sum())}, "
+    f"x0 winning {ctrl.is_winning(x0)}"
+)
 
 # %%
 sim = sab.simulate(system, ctrl, x0, n_paths=20, horizon=20, seed=0)
 from IPython.display import Image
 from stochabs_nb.viz.dashboard import BuildResult, figure_build
+
 Image(figure_build(BuildResult(model, ctrl, sim, int(ctrl.initial_winning.sum()), ctrl.is_winning(x0)), labels))

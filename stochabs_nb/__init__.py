@@ -8,6 +8,7 @@ corrections of NOTES E1-E3) or ``convention="paper"`` (the formulas as printed).
 Data flows one way: System -> Certificate -> Design -> SymbolicModel -> Controller ->
 Simulation -> Guarantees.
 """
+
 from ._version import __version__  # noqa: F401
 
 from .sets import Box, BoxUnion, FiniteSet  # noqa: F401
@@ -16,9 +17,28 @@ from .sets.grid import Grid  # noqa: F401
 from .studies import cases  # noqa: F401
 
 
-__all__ = ["__version__", "Box", "BoxUnion", "FiniteSet", "LinearSystem", "NonlinearSystem", "Grid", "cases",
-           "certify", "Certificate", "moment_bound", "design", "Design", "abstract", "SymbolicModel", "synthesize",
-           "Controller", "simulate", "Simulation", "Problem"]
+__all__ = [
+    "__version__",
+    "Box",
+    "BoxUnion",
+    "FiniteSet",
+    "LinearSystem",
+    "NonlinearSystem",
+    "Grid",
+    "cases",
+    "certify",
+    "Certificate",
+    "moment_bound",
+    "design",
+    "Design",
+    "abstract",
+    "SymbolicModel",
+    "synthesize",
+    "Controller",
+    "simulate",
+    "Simulation",
+    "Problem",
+]
 
 
 def __dir__():

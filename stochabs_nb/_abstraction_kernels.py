@@ -2,6 +2,7 @@
 
 Moved in the layered layout; old imports and monkeypatching keep working.
 """
+
 import sys as _sys
 
 from stochabs_nb._kernels import abstraction as _target

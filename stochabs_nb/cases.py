@@ -1,4 +1,5 @@
 """Compatibility alias: ``stochabs_nb.cases`` is :mod:`stochabs_nb.studies.cases` (moved in the layered layout)."""
+
 import sys as _sys
 
 from stochabs_nb.studies import cases as _target

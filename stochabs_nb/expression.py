@@ -1,5 +1,6 @@
 """Compatibility alias: ``stochabs_nb.expression`` is :mod:`stochabs_nb.systems.expression`
 (moved in the layered layout)."""
+
 import sys as _sys
 
 from stochabs_nb.systems import expression as _target

@@ -21,6 +21,7 @@ Writing goes to a temporary file in the target's directory, which is flushed, ``
 another format version, a checksum mismatch, another kind, or missing entries.  What the entries mean (dtypes,
 shapes, index ranges) is checked by the loader of each object.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -120,8 +121,10 @@ def save_npz(path, arrays: Mapping[str, Any], meta: Mapping[str, Any], kind: str
             raise ValueError(f"array names must be strings not starting with '__', got {name!r}.")
         a = np.asarray(value)
         if a.dtype.hasobject:
-            raise ValueError(f"array {name!r} has dtype object; only plain numeric, boolean or string arrays are "
-                             "saved (files are read with allow_pickle=False).")
+            raise ValueError(
+                f"array {name!r} has dtype object; only plain numeric, boolean or string arrays are "
+                "saved (files are read with allow_pickle=False)."
+            )
         arrs[name] = a
     mj = _meta_json(meta)
     d = dict(arrs)
@@ -180,8 +183,14 @@ def _str_entry(d: dict, key: str, path: str) -> str:
     return str(a)
 
 
-def load_npz(path, kind: str, *, required_arrays: Iterable[str] = (), required_meta: Iterable[str] = (),
-             legacy: Optional[Callable[[dict, str], tuple]] = None) -> tuple:
+def load_npz(
+    path,
+    kind: str,
+    *,
+    required_arrays: Iterable[str] = (),
+    required_meta: Iterable[str] = (),
+    legacy: Optional[Callable[[dict, str], tuple]] = None,
+) -> tuple:
     """Read a file written by :func:`save_npz`, verifying its checksum and kind.
 
     Parameters
@@ -225,15 +234,16 @@ def load_npz(path, kind: str, *, required_arrays: Iterable[str] = (), required_m
             raise ValueError(f"{path!r} lacks the entries {missing}; the file is damaged.")
         fv = d["__format_version__"]
         if fv.shape != () or fv.dtype.kind not in "iu" or int(fv) != FORMAT_VERSION:
-            raise ValueError(f"{path!r} has format version {fv!r}; this toolkit reads version {FORMAT_VERSION}: "
-                             "re-save it with this version.")
+            raise ValueError(
+                f"{path!r} has format version {fv!r}; this toolkit reads version {FORMAT_VERSION}: "
+                "re-save it with this version."
+            )
         file_kind = _str_entry(d, "__kind__", path)
         mj = _str_entry(d, "__meta__", path)
         stored = _str_entry(d, "__checksum__", path)
         arrays = {k: v for k, v in d.items() if not k.startswith("__")}
         if checksum(arrays, mj, file_kind) != stored:
-            raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was "
-                             "written.")
+            raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was written.")
         if file_kind != kind:
             raise ValueError(f"{path!r} holds a {file_kind!r}, not a {kind!r}.")
         try:

@@ -11,6 +11,7 @@ changes only the inflation radius reuses everything but the guarantees.  Copies 
 The pipeline knows no case study by name; :func:`stochabs_nb.studies.cases.problem` turns a case into a
 :class:`Problem`.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -21,8 +22,16 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-__all__ = ["Problem", "StageCache", "fingerprint", "inflated_guarantees", "format_number",
-           "register_case_resolver", "resolve_case", "case_names"]
+__all__ = [
+    "Problem",
+    "StageCache",
+    "fingerprint",
+    "inflated_guarantees",
+    "format_number",
+    "register_case_resolver",
+    "resolve_case",
+    "case_names",
+]
 
 
 # The stage functions are imported where they are used, each on its own: ``import stochabs_nb`` loads
@@ -119,8 +128,11 @@ def _canon(x) -> bytes:
         return b"(" + b",".join(_canon(v) for v in x) + b")"
     boxes = getattr(x, "boxes", None)
     if boxes is not None:  # Box, BoxUnion
-        return b"set" + type(x).__name__.encode() + b"".join(_canon(np.asarray(b.lo)) + _canon(np.asarray(b.hi))
-                                                            for b in boxes)
+        return (
+            b"set"
+            + type(x).__name__.encode()
+            + b"".join(_canon(np.asarray(b.lo)) + _canon(np.asarray(b.hi)) for b in boxes)
+        )
     points = getattr(x, "points", None)
     if isinstance(points, np.ndarray):  # FiniteSet
         return b"pts" + _canon(points)
@@ -200,7 +212,7 @@ def format_number(x, digits: int = 4) -> str:
 
 # ------------------------------------------------------------------------------------------------ guarantees
 def _atoms_line(spec, labels, r) -> str:
-    """"W inflated by r; A eroded by r (negated)" for the formula, or "" (never raises)."""
+    """ "W inflated by r; A eroded by r (negated)" for the formula, or "" (never raises)."""
     if not spec or not labels:
         return ""
     G = _guarantees()
@@ -210,8 +222,9 @@ def _atoms_line(spec, labels, r) -> str:
         return ""
 
 
-def inflated_guarantees(system, cert, design_result, radius, horizon, convention="sound", target=None,
-                        spec=None, labels=None) -> list:
+def inflated_guarantees(
+    system, cert, design_result, radius, horizon, convention="sound", target=None, spec=None, labels=None
+) -> list:
     """Probabilistic guarantees (Theorems `lemma2` and `lemma6`) of a formula inflated by one radius.
 
     Parameters
@@ -252,8 +265,17 @@ def inflated_guarantees(system, cert, design_result, radius, horizon, convention
         note2 = "; ".join(x for x in (f"Markov on E‖·‖^{q2}, each sampling instant", atoms, cond_d) if x)
     except ValueError as exc:
         p2, note2 = None, str(exc).splitlines()[0]
-    row2 = dict(theorem="lemma2", what="pointwise in time (◇, ○): φ^ε′ at each k", radius=r, probability=p2,
-                note=note2, min_radius=None, q=q2, atoms=atoms, conditional=cond_d)
+    row2 = dict(
+        theorem="lemma2",
+        what="pointwise in time (◇, ○): φ^ε′ at each k",
+        radius=r,
+        probability=p2,
+        note=note2,
+        min_radius=None,
+        q=q2,
+        atoms=atoms,
+        conditional=cond_d,
+    )
     if target is not None and 0 < target < 1:
         row2["min_radius"] = float(G.lemma2_min_inflation(eps, target, q, convention))
     rows.append(row2)
@@ -264,19 +286,39 @@ def inflated_guarantees(system, cert, design_result, radius, horizon, convention
         b = res["bound"]
         p6 = float(b.probability)
         cond6 = res.get("conditional", "")
-        note6 = "; ".join(x for x in (f"eq {b.regime}, α = {format_number(res['alpha'].value)}, abstraction "
-                                      f"precision {format_number(res['precision'])}", atoms, cond6) if x)
+        note6 = "; ".join(
+            x
+            for x in (
+                f"eq {b.regime}, α = {format_number(res['alpha'].value)}, abstraction "
+                f"precision {format_number(res['precision'])}",
+                atoms,
+                cond6,
+            )
+            if x
+        )
     except ValueError as exc:
         p6, note6 = None, str(exc).splitlines()[0]
-    row6 = dict(theorem="lemma6", what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon", radius=r,
-                probability=p6, note=note6, min_radius=None, atoms=atoms, conditional=cond6)
+    row6 = dict(
+        theorem="lemma6",
+        what=f"over {{0, τ, …, {N}τ}}: φ^ε′ on the whole horizon",
+        radius=r,
+        probability=p6,
+        note=note6,
+        min_radius=None,
+        atoms=atoms,
+        conditional=cond6,
+    )
     if target is not None and 0 < target < 1:
         try:
             if res is None:  # r below the abstraction's precision: the inverse query does not depend on r
-                res = G.lemma6_from_objects(system, cert, design_result, 1e3 * (1.0 + r + eps), N,
-                                            convention=convention)
-            row6["min_radius"] = float(G.lemma6_min_inflation(target, res["precision"], res["alpha"].value,
-                                                              res["kappa"], res["alpha_lo"], res["q"], N, tau))
+                res = G.lemma6_from_objects(
+                    system, cert, design_result, 1e3 * (1.0 + r + eps), N, convention=convention
+                )
+            row6["min_radius"] = float(
+                G.lemma6_min_inflation(
+                    target, res["precision"], res["alpha"].value, res["kappa"], res["alpha_lo"], res["q"], N, tau
+                )
+            )
         except ValueError:
             pass
     rows.append(row6)
@@ -416,9 +458,20 @@ class Problem:
         return fingerprint("certify", self.system, self.q_order, dict(self.certify_kwargs))
 
     def _key_design(self) -> str:
-        return fingerprint(self._key_certificate(), self.system, self.tau, self.epsilon, self._design_mu(),
-                           self.theorem, self.h_method, self.convention, self.finite_inputs, self.eta, self.norm,
-                           self.successors)
+        return fingerprint(
+            self._key_certificate(),
+            self.system,
+            self.tau,
+            self.epsilon,
+            self._design_mu(),
+            self.theorem,
+            self.h_method,
+            self.convention,
+            self.finite_inputs,
+            self.eta,
+            self.norm,
+            self.successors,
+        )
 
     def _grid(self) -> tuple:
         """``(tau, eta, mu)`` of the symbolic model."""
@@ -455,8 +508,9 @@ class Problem:
             return self._cached("certificate", self._key_certificate(), lambda: self.cert)
         from stochabs_nb.analysis.certificates import certify
 
-        return self._cached("certificate", self._key_certificate(),
-                            lambda: certify(self.system, self.q_order, **self.certify_kwargs))
+        return self._cached(
+            "certificate", self._key_certificate(), lambda: certify(self.system, self.q_order, **self.certify_kwargs)
+        )
 
     def design(self):
         """The admissible quantisation (:func:`stochabs_nb.analysis.design.design`).
@@ -476,10 +530,24 @@ class Problem:
             raise ValueError("Problem: the design needs a precision epsilon.")
         from stochabs_nb.analysis.design import design
 
-        return self._cached("design", self._key_design(), lambda: design(
-            self.system, self.certificate(), self.tau, self.epsilon, mu=self._design_mu(), theorem=self.theorem,
-            h_method=self.h_method, convention=self.convention, finite_inputs=self.finite_inputs, eta=self.eta,
-            norm=self.norm, successors=self.successors))
+        return self._cached(
+            "design",
+            self._key_design(),
+            lambda: design(
+                self.system,
+                self.certificate(),
+                self.tau,
+                self.epsilon,
+                mu=self._design_mu(),
+                theorem=self.theorem,
+                h_method=self.h_method,
+                convention=self.convention,
+                finite_inputs=self.finite_inputs,
+                eta=self.eta,
+                norm=self.norm,
+                successors=self.successors,
+            ),
+        )
 
     def model(self):
         """The symbolic model ``S_q(Sigma)`` (:func:`stochabs_nb.abstraction.abstract`).
@@ -493,8 +561,11 @@ class Problem:
         from stochabs_nb.abstraction import abstract
 
         tau, eta, mu = self._grid()
-        return self._cached("model", self._key_model(), lambda: abstract(
-            self.system, tau, eta, mu, successors=self.successors, **self.abstract_kwargs))
+        return self._cached(
+            "model",
+            self._key_model(),
+            lambda: abstract(self.system, tau, eta, mu, successors=self.successors, **self.abstract_kwargs),
+        )
 
     def controller(self):
         """The controller enforcing ``spec`` (:func:`stochabs_nb.synthesis.synthesize`).
@@ -509,11 +580,22 @@ class Problem:
         from stochabs_nb.synthesis import synthesize
 
         kw = {} if self.semantics is None else {"semantics": self.semantics}
-        return self._cached("controller", self._key_controller(), lambda: synthesize(
-            self.model(), self.spec, dict(self.labels or {}), system=self.system, **kw))
+        return self._cached(
+            "controller",
+            self._key_controller(),
+            lambda: synthesize(self.model(), self.spec, dict(self.labels or {}), system=self.system, **kw),
+        )
 
-    def simulate(self, n_paths: int = 20, horizon: Optional[int] = None, *, x0=None, seed: Optional[int] = 0,
-                 refinement: str = "abstract-run", **kwargs):
+    def simulate(
+        self,
+        n_paths: int = 20,
+        horizon: Optional[int] = None,
+        *,
+        x0=None,
+        seed: Optional[int] = 0,
+        refinement: str = "abstract-run",
+        **kwargs,
+    ):
         """Closed-loop realisations under the controller (:func:`stochabs_nb.simulation.simulate`).
 
         Parameters
@@ -542,11 +624,23 @@ class Problem:
         if x0 is None:
             raise ValueError("Problem: the simulation needs an initial state x0.")
         horizon = int(self.horizon if horizon is None else horizon)
-        key = fingerprint(self._key_controller(), np.asarray(x0, float), int(n_paths), horizon, seed, refinement,
-                          kwargs)
-        return self._cached("simulation", key, lambda: simulate(
-            self.system, self.controller(), np.asarray(x0, float), int(n_paths), horizon, refinement=refinement,
-            seed=seed, **kwargs))
+        key = fingerprint(
+            self._key_controller(), np.asarray(x0, float), int(n_paths), horizon, seed, refinement, kwargs
+        )
+        return self._cached(
+            "simulation",
+            key,
+            lambda: simulate(
+                self.system,
+                self.controller(),
+                np.asarray(x0, float),
+                int(n_paths),
+                horizon,
+                refinement=refinement,
+                seed=seed,
+                **kwargs,
+            ),
+        )
 
     def guarantees(self, inflation: Optional[float] = None) -> list:
         """Probabilistic guarantees of the formula inflated by ``inflation`` (:func:`inflated_guarantees`).
@@ -565,8 +659,21 @@ class Problem:
         d = self.design()
         r = inflation if inflation is not None else self.inflation
         r = float(r) if r is not None else 2.0 * float(d.epsilon)
-        key = fingerprint(self._key_design(), r, int(self.horizon), self.convention, self.target, self.spec,
-                          dict(self.labels or {}))
-        return self._cached("guarantees", key, lambda: inflated_guarantees(
-            self.system, self.certificate(), d, r, self.horizon, convention=self.convention, target=self.target,
-            spec=self.spec, labels=self.labels))
+        key = fingerprint(
+            self._key_design(), r, int(self.horizon), self.convention, self.target, self.spec, dict(self.labels or {})
+        )
+        return self._cached(
+            "guarantees",
+            key,
+            lambda: inflated_guarantees(
+                self.system,
+                self.certificate(),
+                d,
+                r,
+                self.horizon,
+                convention=self.convention,
+                target=self.target,
+                spec=self.spec,
+                labels=self.labels,
+            ),
+        )

@@ -2,6 +2,7 @@
 
 ``python -m stochabs_nb.widgets --warm`` runs ``python -m stochabs_nb.viz.dashboard --warm`` (the Numba warm-up).
 """
+
 import sys as _sys
 
 from stochabs_nb.viz import dashboard as _target

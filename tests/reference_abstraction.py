@@ -12,6 +12,7 @@ the toolkit's kernels; the only toolkit pieces used are the grid (``Grid.points`
 * nonlinear systems: a vectorised fixed-step classical RK4 (all points in lock step) and
   SciPy's ``solve_ivp`` (DOP853, ``rtol=1e-10``) point by point.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -215,7 +216,7 @@ def lattice_nearest(Y, eta, k_lo, shape, is_box=True, l2s=None):
         k = np.where(q >= 0, a, -a) - k_lo
         inside = finite & np.all((k >= 0) & (k < shape), axis=1)
     kk = np.where(inside[:, None], k, 0).astype(np.int64)
-    strides = np.array([int(np.prod(shape[i + 1:])) for i in range(len(shape))], dtype=np.int64)
+    strides = np.array([int(np.prod(shape[i + 1 :])) for i in range(len(shape))], dtype=np.int64)
     lat = (kk * strides).sum(axis=1)
     s = lat if is_box else np.asarray(l2s)[lat]
     return np.where(inside, s, -1)

@@ -2,6 +2,7 @@
 
 Written from the paper's equations directly (and NOTES), deliberately without the package's helpers.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -35,8 +36,14 @@ def corollary1_h(A, B, sigmas, P, kappa_hat, Xmax, Umax, tau, convention, norm=n
     from scipy.interpolate import CubicSpline
 
     sg = np.linspace(0, tau, 201)
-    G = np.concatenate([[0.0], np.cumsum([quad(lambda r: nrm(sla.expm(A * r) @ B), a, b, epsabs=1e-13)[0]
-                                          for a, b in zip(sg[:-1], sg[1:])])])
+    G = np.concatenate(
+        [
+            [0.0],
+            np.cumsum(
+                [quad(lambda r: nrm(sla.expm(A * r) @ B), a, b, epsabs=1e-13)[0] for a, b in zip(sg[:-1], sg[1:])]
+            ),
+        ]
+    )
     Gs = CubicSpline(sg, G)
 
     def g(s):

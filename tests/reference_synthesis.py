@@ -12,6 +12,7 @@ Everything here is deliberately naive and independent of ``stochabs_nb.synthesis
 - :func:`check_strategy` verifies that a strategy wins from every winning pair: closure of the
   winning region under the strategy and no reachable cycle whose minimal priority is odd.
 """
+
 from __future__ import annotations
 
 import sys
@@ -97,7 +98,7 @@ def _posts(succ, post, x, u, M):
         return [int(succ[x, u])]
     indptr, indices = post
     p = x * M + u
-    return sorted(set(int(s) for s in indices[indptr[p]:indptr[p + 1]]))
+    return sorted(set(int(s) for s in indices[indptr[p] : indptr[p + 1]]))
 
 
 # ------------------------------------------------------------------------------------------
@@ -199,7 +200,7 @@ def ref_initial_winning(succ, post, label_masks: dict, formula: str):
                     if (xs, q2) not in seen:
                         seen.add((xs, q2))
                         todo.append((xs, q2))
-            game.add(w, 1, 10 ** 6, targets)
+            game.add(w, 1, 10**6, targets)
             succs.append(w)
         game.add((x, q), 0, pr, succs)
     W0, _ = solve(game)
@@ -236,7 +237,7 @@ def ref_winning_on_arrays(succ, post, letter, delta, priority):
                         targets.append(SINK)
                     else:
                         targets.append((int(delta[q, letter[xs]]), xs))
-                game.add(("w", q, x, u), 1, 10 ** 6, targets)
+                game.add(("w", q, x, u), 1, 10**6, targets)
                 succs.append(("w", q, x, u))
             game.add((q, x), 0, int(priority[q]), succs)
     W0, _ = solve(game)

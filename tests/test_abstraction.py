@@ -1,4 +1,5 @@
 """Tests of the symbolic model S_q(Sigma) (eq `T2`), against the NumPy reference."""
+
 from __future__ import annotations
 
 import os
@@ -39,8 +40,9 @@ def _lin3():
     rng = np.random.default_rng(3)
     A = -np.eye(3) + 0.4 * rng.standard_normal((3, 3))
     B = rng.standard_normal((3, 2))
-    return LinearSystem(A, B, [0.1 * np.eye(3)], U=Box([-1, -1], [1, 1]), D=Box([-1, -1.5, -1], [1, 1.5, 0.8]),
-                        name="lin3")
+    return LinearSystem(
+        A, B, [0.1 * np.eye(3)], U=Box([-1, -1], [1, 1]), D=Box([-1, -1.5, -1], [1, 1.5, 0.8]), name="lin3"
+    )
 
 
 def _union_system():
@@ -203,11 +205,11 @@ def test_nonlinear_all_contains_nearest(pend):
     X, U = ref.nonlinear_pairs(ma.grid, ma.inputs)
     Yr = ref.rk4_flow(pend, X, U, 3.0, 3000)
     for p, s in enumerate(ma.successors.reshape(-1)):
-        row = ix[ip[p]:ip[p + 1]]
+        row = ix[ip[p] : ip[p + 1]]
         assert s in row
         assert np.all(np.diff(row[row >= 0]) > 0)
         # every state within eta of the (accurate) flow is listed: the relation of eq T2 is covered
-        true_rows = ref.ball_rows(ma.grid, Yr[p:p + 1], ma.eta * (1 - 1e-6))[0]
+        true_rows = ref.ball_rows(ma.grid, Yr[p : p + 1], ma.eta * (1 - 1e-6))[0]
         assert set(true_rows) - {-1} <= set(row.tolist())
 
 
@@ -227,7 +229,7 @@ def test_escape_to_infinity_is_sink():
 @pytest.mark.slow
 def test_pendulum_paper_grid(pend):
     assert Grid(pend.D, 0.003288).n_states == 370881 == cases.pendulum().published["n_states"]
-    assert Grid(pend.D, 0.0033).n_states == 607 ** 2  # the printed eta would not give the paper's count
+    assert Grid(pend.D, 0.0033).n_states == 607**2  # the printed eta would not give the paper's count
     m = abstract(pend, 3.0, 0.003288, 0.5, progress=False)
     assert (m.n_states, m.n_inputs) == (370881, 7)
     assert m.max_integration_error < 0.05 * m.eta
@@ -361,15 +363,25 @@ def _layout1_file(m, path):
     from stochabs_nb.abstraction.model import _checksum
 
     dom = m.grid.domain
-    d = {"format": np.array("stochabs_nb.SymbolicModel"), "layout_version": np.array(1, dtype=np.int64),
-         "toolkit_version": np.array(__version__), "system_fingerprint": np.array(m.system_fingerprint),
-         "grid_fingerprint": np.array(m.grid.fingerprint()), "domain_kind": np.array(type(dom).__name__),
-         "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes]), "eta": np.array(m.eta),
-         "tau": np.array(m.tau), "mu": np.array(np.nan if m.mu is None else m.mu), "inputs": m.inputs,
-         "successors_mode": np.array(m.successors_mode), "successors": m.successors,
-         "max_integration_error": np.array(m.max_integration_error),
-         "integration_error_rigorous": np.array(m.integration_error_rigorous),
-         "build_time_s": np.array(m.build_time_s), "memory_bytes": np.array(m.memory_bytes, dtype=np.int64)}
+    d = {
+        "format": np.array("stochabs_nb.SymbolicModel"),
+        "layout_version": np.array(1, dtype=np.int64),
+        "toolkit_version": np.array(__version__),
+        "system_fingerprint": np.array(m.system_fingerprint),
+        "grid_fingerprint": np.array(m.grid.fingerprint()),
+        "domain_kind": np.array(type(dom).__name__),
+        "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes]),
+        "eta": np.array(m.eta),
+        "tau": np.array(m.tau),
+        "mu": np.array(np.nan if m.mu is None else m.mu),
+        "inputs": m.inputs,
+        "successors_mode": np.array(m.successors_mode),
+        "successors": m.successors,
+        "max_integration_error": np.array(m.max_integration_error),
+        "integration_error_rigorous": np.array(m.integration_error_rigorous),
+        "build_time_s": np.array(m.build_time_s),
+        "memory_bytes": np.array(m.memory_bytes, dtype=np.int64),
+    }
     if m.successors_mode == "all":
         d["post_indptr"], d["post_indices"] = m.post_indptr, m.post_indices
     d["checksum"] = np.array(_checksum(d))
@@ -383,8 +395,13 @@ def test_layout1_files_still_load(tmp_path, dc):
     m2 = SymbolicModel.load(tmp_path / "old.npz", system=dc)
     np.testing.assert_array_equal(m2.successors, m.successors)
     np.testing.assert_array_equal(m2.post_indices, m.post_indices)
-    assert (m2.tau, m2.eta, m2.mu, m2.max_integration_error, m2.integration_error_rigorous) == \
-        (m.tau, m.eta, m.mu, m.max_integration_error, m.integration_error_rigorous)
+    assert (m2.tau, m2.eta, m2.mu, m2.max_integration_error, m2.integration_error_rigorous) == (
+        m.tau,
+        m.eta,
+        m.mu,
+        m.max_integration_error,
+        m.integration_error_rigorous,
+    )
     d["successors"] = d["successors"].copy()
     d["successors"][0, 0] += 1
     np.savez(tmp_path / "old_tampered.npz", **d)
@@ -392,18 +409,21 @@ def test_layout1_files_still_load(tmp_path, dc):
         SymbolicModel.load(tmp_path / "old_tampered.npz")
 
 
-@pytest.mark.parametrize("change, match", [
-    (lambda a, N: a["successors"].__setitem__((0, 0), N), "outside"),
-    (lambda a, N: a["successors"].__setitem__((1, 0), -2), "outside"),
-    (lambda a, N: a.__setitem__("successors", a["successors"].astype(np.float64)), "dtype"),
-    (lambda a, N: a.__setitem__("successors", a["successors"][:-1]), "shape"),
-    (lambda a, N: a["post_indices"].__setitem__(0, N), "outside"),
-    (lambda a, N: a["post_indptr"].__setitem__(5, a["post_indptr"][4] - 1), "non-decreasing"),
-    (lambda a, N: a.__setitem__("post_indptr", a["post_indptr"][:-1]), "post_indptr"),
-    (lambda a, N: a.__setitem__("post_indices", a["post_indices"][:-1]), "len"),
-    (lambda a, N: a.__setitem__("inputs", a["inputs"].astype(np.float32)), "inputs"),
-    (lambda a, N: a.__setitem__("domain_boxes", a["domain_boxes"][:, ::-1]), "domain_boxes"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda a, N: a["successors"].__setitem__((0, 0), N), "outside"),
+        (lambda a, N: a["successors"].__setitem__((1, 0), -2), "outside"),
+        (lambda a, N: a.__setitem__("successors", a["successors"].astype(np.float64)), "dtype"),
+        (lambda a, N: a.__setitem__("successors", a["successors"][:-1]), "shape"),
+        (lambda a, N: a["post_indices"].__setitem__(0, N), "outside"),
+        (lambda a, N: a["post_indptr"].__setitem__(5, a["post_indptr"][4] - 1), "non-decreasing"),
+        (lambda a, N: a.__setitem__("post_indptr", a["post_indptr"][:-1]), "post_indptr"),
+        (lambda a, N: a.__setitem__("post_indices", a["post_indices"][:-1]), "len"),
+        (lambda a, N: a.__setitem__("inputs", a["inputs"].astype(np.float32)), "inputs"),
+        (lambda a, N: a.__setitem__("domain_boxes", a["domain_boxes"][:, ::-1]), "domain_boxes"),
+    ],
+)
 def test_load_validates_what_the_kernels_index(tmp_path, dc, change, match):
     m = abstract(dc, 0.01, 0.25, 0.1, successors="all", progress=False)
     arrays, meta = load_npz(m.save(tmp_path / "m"), "SymbolicModel")
@@ -415,8 +435,9 @@ def test_load_validates_what_the_kernels_index(tmp_path, dc, change, match):
     assert "bad.npz" in str(exc.value)
 
 
-@pytest.mark.parametrize("key, value", [("eta", -1.0), ("tau", "3"), ("successors_mode", "some"),
-                                        ("domain_kind", "Ball"), ("mu", -0.5)])
+@pytest.mark.parametrize(
+    "key, value", [("eta", -1.0), ("tau", "3"), ("successors_mode", "some"), ("domain_kind", "Ball"), ("mu", -0.5)]
+)
 def test_load_validates_the_metadata(tmp_path, dc, key, value):
     m = abstract(dc, 0.01, 0.25, 0.1, progress=False)
     arrays, meta = load_npz(m.save(tmp_path / "m"), "SymbolicModel")
@@ -443,7 +464,7 @@ def test_save_is_atomic_on_failure(tmp_path, dc, monkeypatch):
 
 def test_progress_bar_and_keyboard_interrupt(dc, monkeypatch, capsys):
     m = abstract(dc, 0.01, 0.05, 0.1, progress=True, chunk_size=1000)
-    assert m.n_states == 201 ** 2
+    assert m.n_states == 201**2
     calls = {"n": 0}
     real = _k.linear_nearest_chunk
 
@@ -461,7 +482,7 @@ def test_progress_bar_and_keyboard_interrupt(dc, monkeypatch, capsys):
 
 def test_case_report(dc):
     d = case_report("dc-motor", eta=0.05, progress=False)
-    assert d["n_states"] == 201 ** 2 and d["n_inputs"] == 11 and d["out_of_domain"] > 0
+    assert d["n_states"] == 201**2 and d["n_inputs"] == 11 and d["out_of_domain"] > 0
     txt = format_case_report(d)
     assert "dc-motor" in txt and "Pessoa" in txt and "40,401" in txt
     assert ab.PAPER_GRIDS["pendulum"]["eta"] == 0.003288
@@ -577,8 +598,10 @@ def test_rigorous_fallback_pairs_get_bounds(pend, monkeypatch):
 # the kernels' primitives against their NumPy references (one implementation each)
 # ------------------------------------------------------------------------------------------------
 def _lattice_grids():
-    return [Grid(Box([-1.0, -0.5], [1.0, 0.75]), 0.1),
-            Grid(BoxUnion([Box([-1.0, -1.0], [0.0, 1.0]), Box([0.5, -1.0], [1.0, 0.0])]), 0.125)]
+    return [
+        Grid(Box([-1.0, -0.5], [1.0, 0.75]), 0.1),
+        Grid(BoxUnion([Box([-1.0, -1.0], [0.0, 1.0]), Box([0.5, -1.0], [1.0, 0.0])]), 0.125),
+    ]
 
 
 def _nasty_points(grid, rng):
@@ -587,8 +610,19 @@ def _nasty_points(grid, rng):
     hi = np.max([b.hi for b in grid.domain.boxes], axis=0) + 3 * eta
     X = rng.uniform(lo, hi, size=(4000, grid.dim))
     ties = (rng.integers(-12, 12, size=(500, grid.dim)) + 0.5) * eta  # halves: away from zero
-    special = np.array([[0.0, -0.0], [-0.0, 0.0], [np.nan, 0.0], [0.0, np.inf], [-np.inf, 0.0], [1e300, 0.0],
-                        [-1e300, 1e300], [0.5 * eta, -0.5 * eta], [-0.5 * eta, 0.5 * eta]])
+    special = np.array(
+        [
+            [0.0, -0.0],
+            [-0.0, 0.0],
+            [np.nan, 0.0],
+            [0.0, np.inf],
+            [-np.inf, 0.0],
+            [1e300, 0.0],
+            [-1e300, 1e300],
+            [0.5 * eta, -0.5 * eta],
+            [-0.5 * eta, 0.5 * eta],
+        ]
+    )
     return np.ascontiguousarray(np.concatenate([X, ties, special]))
 
 
@@ -636,8 +670,14 @@ def test_dp45_tableau_is_the_exact_one():
     from stochabs_nb._kernels import flow
 
     A, b = fe._dp_tableau()
-    got_A = [[], [flow._A21], [flow._A31, flow._A32], [flow._A41, flow._A42, flow._A43],
-             [flow._A51, flow._A52, flow._A53, flow._A54], [flow._A61, flow._A62, flow._A63, flow._A64, flow._A65]]
+    got_A = [
+        [],
+        [flow._A21],
+        [flow._A31, flow._A32],
+        [flow._A41, flow._A42, flow._A43],
+        [flow._A51, flow._A52, flow._A53, flow._A54],
+        [flow._A61, flow._A62, flow._A63, flow._A64, flow._A65],
+    ]
     for row, grow in zip(A, got_A):
         assert [float(a) for a in row] == grow
     assert [float(b[i]) for i in (0, 2, 3, 4, 5)] == [flow._B1, flow._B3, flow._B4, flow._B5, flow._B6]

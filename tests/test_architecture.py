@@ -45,12 +45,30 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "stochabs_nb"
 LINTED = ["stochabs_nb", "tests", "benchmarks", "notebooks"]  # notebooks: the .py sources (.ipynb excluded in config)
-ALIAS_SHIMS = {f"{PACKAGE}.{m}" for m in (
-    "bounds", "bisimulation", "certificates", "expression", "intervals", "grid", "plotting", "widgets", "cases",
-    "reproduction", "cli", "_abstraction_kernels", "_simulation_kernels", "_synthesis_kernels", "_flow_enclosure")}
+ALIAS_SHIMS = {
+    f"{PACKAGE}.{m}"
+    for m in (
+        "bounds",
+        "bisimulation",
+        "certificates",
+        "expression",
+        "intervals",
+        "grid",
+        "plotting",
+        "widgets",
+        "cases",
+        "reproduction",
+        "cli",
+        "_abstraction_kernels",
+        "_simulation_kernels",
+        "_synthesis_kernels",
+        "_flow_enclosure",
+    )
+}
 
 
 # ---------------------------------------------------------------------------------------------------- tools
+
 
 def _ruff() -> str:
     try:
@@ -71,8 +89,14 @@ def _run(cmd: list[str]) -> subprocess.CompletedProcess:
 def test_import_layers():
     """``lint-imports``: the layers contract and the no-alias-shim contract of pyproject.toml are kept."""
     pytest.importorskip("importlinter", reason="import-linter is not installed (pip install '.[test]')")
-    r = _run([sys.executable, "-c", "from importlinter.cli import lint_imports_command; lint_imports_command()",
-              "--no-cache"])
+    r = _run(
+        [
+            sys.executable,
+            "-c",
+            "from importlinter.cli import lint_imports_command; lint_imports_command()",
+            "--no-cache",
+        ]
+    )
     assert r.returncode == 0, f"lint-imports found broken contracts:\n{r.stdout[-8000:]}\n{r.stderr[-2000:]}"
     assert re.search(r"Contracts: [1-9][0-9]* kept, 0 broken", r.stdout), r.stdout[-2000:]
 
@@ -117,8 +141,7 @@ def test_ignored_imports_are_compat_hooks_only():
 
         def visit(node, in_hook):
             for child in ast.iter_child_nodes(node):
-                hook = in_hook or (isinstance(child, ast.FunctionDef) and child.name == "__getattr__"
-                                   and node is tree)
+                hook = in_hook or (isinstance(child, ast.FunctionDef) and child.name == "__getattr__" and node is tree)
                 if isinstance(child, ast.ImportFrom):
                     base = child.module or ""
                     if child.level:
@@ -134,8 +157,11 @@ def test_ignored_imports_are_compat_hooks_only():
         visit(tree, False)
         if not hits:
             offenders.append(f"{line}: no such import in {path.relative_to(ROOT)} (remove the exception)")
-        offenders += [f"{line}: {path.relative_to(ROOT)}:{ln} imports it outside the module's __getattr__"
-                      for ln, hook in hits if not hook]
+        offenders += [
+            f"{line}: {path.relative_to(ROOT)}:{ln} imports it outside the module's __getattr__"
+            for ln, hook in hits
+            if not hook
+        ]
     assert not offenders, "\n".join(offenders)
 
 
@@ -148,12 +174,15 @@ def test_ruff_check():
 def test_ruff_format():
     """``ruff format --check``: the code is formatted (run ``ruff format`` on the same paths to fix)."""
     r = _run([_ruff(), "format", "--check", "--no-cache", "--output-format", "concise", *LINTED])
-    assert r.returncode == 0, (f"ruff format --check: files that `ruff format` would change (then run "
-                               f"`python notebooks/execute.py --no-exec` so the .ipynb follow their sources):\n"
-                               f"{r.stdout[-12000:]}\n{r.stderr[-2000:]}")
+    assert r.returncode == 0, (
+        f"ruff format --check: files that `ruff format` would change (then run "
+        f"`python notebooks/execute.py --no-exec` so the .ipynb follow their sources):\n"
+        f"{r.stdout[-12000:]}\n{r.stderr[-2000:]}"
+    )
 
 
 # ---------------------------------------------------------------------------------------------------- docstrings
+
 
 def public_modules() -> tuple[list, list[str]]:
     """Import every public module of the package; return (modules, import failures)."""
@@ -261,13 +290,19 @@ def test_public_modules_import_and_declare___all__():
     for mod in mods:
         names = getattr(mod, "__all__", None)
         if names is None:
-            exported = sorted(n for n, v in vars(mod).items() if not n.startswith("_") and not inspect.ismodule(v)
-                              and (inspect.isclass(v) or callable(v)))
+            exported = sorted(
+                n
+                for n, v in vars(mod).items()
+                if not n.startswith("_") and not inspect.ismodule(v) and (inspect.isclass(v) or callable(v))
+            )
             if exported:  # a package __init__ holding only submodules needs no __all__
                 offenders.append(f"{mod.__name__}: no __all__ (public names: {', '.join(exported)})")
             continue
-        offenders += [f"{mod.__name__}: __all__ names {n!r}, which the module does not define"
-                      for n in names if not hasattr(mod, n)]
+        offenders += [
+            f"{mod.__name__}: __all__ names {n!r}, which the module does not define"
+            for n in names
+            if not hasattr(mod, n)
+        ]
     assert not offenders, f"{len(offenders)} public-module problem(s):\n" + "\n".join(sorted(offenders))
 
 
@@ -291,8 +326,10 @@ def test_public_api_numpydoc_docstrings():
             seen[id(target)] = where
             offenders += [f"{where}: {p}" for p in docstring_problems(target)]
     assert seen, "no public function or class found"
-    assert not offenders, (f"{len(offenders)} docstring problem(s) in {len({o.split(': ')[0] for o in offenders})} "
-                           f"public object(s) of {len(seen)}:\n" + "\n".join(sorted(offenders)))
+    assert not offenders, (
+        f"{len(offenders)} docstring problem(s) in {len({o.split(': ')[0] for o in offenders})} "
+        f"public object(s) of {len(seen)}:\n" + "\n".join(sorted(offenders))
+    )
 
 
 def test_docstring_rule_catches_offenders():
@@ -336,6 +373,7 @@ def test_docstring_rule_catches_offenders():
         x : float
             Offset.
         """
+
         def inner():
             return x
 

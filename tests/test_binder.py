@@ -5,6 +5,7 @@ repository (so that only committed-style files are used), then executes every no
 nbclient inside that environment through ``binder/start``.  Needs PyPI (or a local mirror); skipped when pip cannot
 reach an index.  Marked ``slow`` (several minutes: downloads, then the notebooks at the paper's grid sizes).
 """
+
 from __future__ import annotations
 
 import os
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BINDER = ROOT / "binder"
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
-_RUNNER = r'''
+_RUNNER = r"""
 import sys, time, json
 from pathlib import Path
 import nbformat
@@ -36,7 +37,7 @@ for p in map(Path, sys.argv[1:]):
     out[p.name] = {"seconds": round(time.perf_counter() - t, 1), "errors": len(errs)}
     print(p.name, out[p.name], flush=True)
 print("RESULT " + json.dumps(out))
-'''
+"""
 
 
 def _ignore(dirpath, names):
@@ -49,8 +50,10 @@ def _run(cmd, env, cwd, timeout):
     r = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
     dt = time.perf_counter() - t
     if r.returncode != 0:
-        raise AssertionError(f"{' '.join(map(str, cmd))} failed ({r.returncode}) after {dt:.0f} s:\n"
-                             f"{r.stdout[-4000:]}\n{r.stderr[-4000:]}")
+        raise AssertionError(
+            f"{' '.join(map(str, cmd))} failed ({r.returncode}) after {dt:.0f} s:\n"
+            f"{r.stdout[-4000:]}\n{r.stderr[-4000:]}"
+        )
     return r, dt
 
 
@@ -73,16 +76,31 @@ def test_requirements_are_bounded():
 def test_start_sets_thread_counts_and_execs():
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS") and k != "NUMBA_CACHE_DIR"}
     env["HOME"] = "/tmp"
-    r = subprocess.run(["bash", str(BINDER / "start"), sys.executable, "-c",
-                        "import os; print(os.environ['NUMBA_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], "
-                        "os.environ['NUMBA_CACHE_DIR'])"], env=env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            "bash",
+            str(BINDER / "start"),
+            sys.executable,
+            "-c",
+            "import os; print(os.environ['NUMBA_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], "
+            "os.environ['NUMBA_CACHE_DIR'])",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     numba, omp, cache = r.stdout.split()
     assert int(numba) >= 1 and int(omp) >= 1 and cache
     env["NUMBA_NUM_THREADS"] = "1"  # a value set by the user wins
-    r = subprocess.run(["bash", str(BINDER / "start"), sys.executable, "-c",
-                        "import os; print(os.environ['NUMBA_NUM_THREADS'])"], env=env, capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        ["bash", str(BINDER / "start"), sys.executable, "-c", "import os; print(os.environ['NUMBA_NUM_THREADS'])"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.stdout.strip() == "1"
 
 
@@ -97,11 +115,13 @@ def test_postbuild_warm_up_entry_point_runs():
     mod = _warm_module()
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    r = subprocess.run([sys.executable, "-m", mod, "--help"], cwd=ROOT, env=env, capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", mod, "--help"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0 and "--warm" in r.stdout, (
         f"`python -m {mod} --help` (binder/postBuild's warm-up) does not offer --warm:\n{r.stdout[-2000:]}\n"
-        f"{r.stderr[-2000:]}")
+        f"{r.stderr[-2000:]}"
+    )
 
 
 def test_binder_requirements_pair_notebooks():
@@ -121,8 +141,13 @@ def test_binder_environment_runs_every_notebook(tmp_path):
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     bindir = venv / "bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
-    env.update(PATH=f"{bindir}{os.pathsep}{env.get('PATH', '')}", VIRTUAL_ENV=str(venv), HOME=str(tmp_path / "home"),
-               JUPYTER_PLATFORM_DIRS="1", PIP_DISABLE_PIP_VERSION_CHECK="1")
+    env.update(
+        PATH=f"{bindir}{os.pathsep}{env.get('PATH', '')}",
+        VIRTUAL_ENV=str(venv),
+        HOME=str(tmp_path / "home"),
+        JUPYTER_PLATFORM_DIRS="1",
+        PIP_DISABLE_PIP_VERSION_CHECK="1",
+    )
     (tmp_path / "home").mkdir()
     # pip's cache lives under HOME; reuse the machine's cache when there is one so reruns do not re-download
     real_cache = Path(os.environ.get("HOME", "/root")) / ".cache" / "pip"
@@ -130,8 +155,11 @@ def test_binder_environment_runs_every_notebook(tmp_path):
     timings = {}
     try:
         _, timings["pip install -r binder/requirements.txt"] = _run(
-            [bindir / "python", "-m", "pip", "install", "-q", "-r", repo / "binder" / "requirements.txt"], env, repo,
-            timeout=1800)
+            [bindir / "python", "-m", "pip", "install", "-q", "-r", repo / "binder" / "requirements.txt"],
+            env,
+            repo,
+            timeout=1800,
+        )
     except AssertionError as exc:
         if "No matching distribution" in str(exc) or "Could not fetch" in str(exc) or "NewConnectionError" in str(exc):
             pytest.skip(f"no package index reachable: {str(exc)[-300:]}")
@@ -141,18 +169,25 @@ def test_binder_environment_runs_every_notebook(tmp_path):
     r, timings["binder/postBuild"] = _run(["bash", repo / "binder" / "postBuild"], env, repo, timeout=900)
     assert "warm-up done" in r.stdout, f"postBuild's Numba warm-up did not run:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
     # the package must come from the copy, installed by postBuild, not from the machine's site-packages
-    r, _ = _run([bindir / "python", "-c", "import stochabs_nb, sys; print(stochabs_nb.__file__); print(sys.prefix)"],
-                env, tmp_path, timeout=120)
+    r, _ = _run(
+        [bindir / "python", "-c", "import stochabs_nb, sys; print(stochabs_nb.__file__); print(sys.prefix)"],
+        env,
+        tmp_path,
+        timeout=120,
+    )
     assert str(repo) in r.stdout and str(venv) in r.stdout, r.stdout
     (tmp_path / "run_notebooks.py").write_text(_RUNNER)
     nbs = [repo / "notebooks" / p.name for p in NOTEBOOKS]
     r, timings["execute notebooks"] = _run(
-        ["bash", repo / "binder" / "start", bindir / "python", tmp_path / "run_notebooks.py", *nbs], env, repo,
-        timeout=3600)
+        ["bash", repo / "binder" / "start", bindir / "python", tmp_path / "run_notebooks.py", *nbs],
+        env,
+        repo,
+        timeout=3600,
+    )
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")][-1]
     import json
 
-    res = json.loads(line[len("RESULT "):])
+    res = json.loads(line[len("RESULT ") :])
     assert sorted(res) == sorted(p.name for p in NOTEBOOKS)
     assert all(v["errors"] == 0 for v in res.values()), res
     key = ("numpy", "scipy", "numba", "cvxpy", "clarabel", "ipywidgets", "matplotlib", "spottl", "jupyterlab", "voila")

@@ -9,6 +9,7 @@ Skips, saying why, when chromium, Playwright or Voila is missing.  Install for C
     apt-get update && apt-get install -y chromium
     pip install playwright voila
 """
+
 from __future__ import annotations
 
 import os
@@ -27,8 +28,16 @@ ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "00_dashboard.ipynb"
 CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 INFLATION = 3.0  # as in notebooks/00_dashboard.ipynb
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def _requirements():
@@ -59,9 +68,21 @@ def voila_url(tmp_path):
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     log = open(tmp_path / "voila.log", "w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "voila", "--no-browser", f"--port={port}", "--Voila.ip=127.0.0.1",
-         "--ServerApp.ip=127.0.0.1", str(NOTEBOOK)],
-        cwd=ROOT / "notebooks", env=env, stdout=log, stderr=subprocess.STDOUT)
+        [
+            sys.executable,
+            "-m",
+            "voila",
+            "--no-browser",
+            f"--port={port}",
+            "--Voila.ip=127.0.0.1",
+            "--ServerApp.ip=127.0.0.1",
+            str(NOTEBOOK),
+        ],
+        cwd=ROOT / "notebooks",
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     url = f"http://127.0.0.1:{port}/"
     try:
         deadline = time.time() + 90
@@ -140,7 +161,9 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
             page.wait_for_function(
                 "v => document.querySelector('.sab-epsilon') && "
                 "document.querySelector('.sab-epsilon').getAttribute('data-value') !== v",
-                arg=before["epsilon"], timeout=60_000)
+                arg=before["epsilon"],
+                timeout=60_000,
+            )
             after = _settled(page, names)
             page.screenshot(path=str(shots / "dashboard_after_epsilon.png"), full_page=True)
             slider_text = page.locator(".sab-ctl-epsilon .widget-readout").first.inner_text()
@@ -149,8 +172,11 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
             page.locator("button.sab-build").first.click()
             page.wait_for_selector(".sab-n-winning[data-value]", timeout=300_000)
             n_winning = int(_read(page, "n-winning")[0])
-            page.wait_for_function("() => { const i = document.querySelectorAll('.sab-dashboard img'); "
-                                   "return i.length >= 3 && i[i.length - 1].naturalWidth > 0; }", timeout=60_000)
+            page.wait_for_function(
+                "() => { const i = document.querySelectorAll('.sab-dashboard img'); "
+                "return i.length >= 3 && i[i.length - 1].naturalWidth > 0; }",
+                timeout=60_000,
+            )
             page.screenshot(path=str(shots / "dashboard_after_build.png"), full_page=True)
         finally:
             browser.close()
@@ -161,8 +187,18 @@ def test_dashboard_in_browser_follows_epsilon(voila_url):
     # what the Python API says for the new setting (same defaults as the notebook's dashboard)
     dash = widgets.dashboard(case=cases.dc_motor(), inflation=INFLATION, debounce_s=0, curve_points=4)
     p = dash.params().with_(epsilon=eps_new)
-    d = design(dash.system, dash.cert, p.tau, p.epsilon, mu=p.mu, theorem=p.theorem, h_method=p.h_method,
-               convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta)
+    d = design(
+        dash.system,
+        dash.cert,
+        p.tau,
+        p.epsilon,
+        mu=p.mu,
+        theorem=p.theorem,
+        h_method=p.h_method,
+        convention=p.convention,
+        finite_inputs=p.finite_inputs,
+        eta=p.eta,
+    )
     assert d.feasible
     assert int(after["n-states"]) == d.n_states
     assert n_text == f"{d.n_states:,}"

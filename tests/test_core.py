@@ -1,4 +1,5 @@
 """Core analysis: sets, grids, systems, certificates, moment bounds, both theorems (issue 2)."""
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,12 @@ def dc():
     c = cases.dc_motor()
     # the case study restricts the inputs to U_q (Remark remark5): finite_inputs=True explicitly (the default
     # now follows the input set, a box here)
-    return (c, cases.paper_certificate(c), certify(c.system, 1, P=c.params["P"], finite_inputs=True),
-            cases.sound_certificate(c))
+    return (
+        c,
+        cases.paper_certificate(c),
+        certify(c.system, 1, P=c.params["P"], finite_inputs=True),
+        cases.sound_certificate(c),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -60,8 +65,12 @@ def test_grid_origin_aligned_and_union():
     u = BoxUnion([Box([0, 0], [1, 1]), Box([0.5, 0.5], [2, 1])])
     gu = Grid(u, 0.25)
     # brute force: lattice points in either box, counted once
-    ks = {(i, j) for i in range(-10, 20) for j in range(-10, 20)
-          if bool(u.contains(np.array([i * 0.25, j * 0.25]), 1e-12))}
+    ks = {
+        (i, j)
+        for i in range(-10, 20)
+        for j in range(-10, 20)
+        if bool(u.contains(np.array([i * 0.25, j * 0.25]), 1e-12))
+    }
     assert gu.n_states == len(ks)
     back = {tuple(np.round(p / 0.25).astype(int)) for p in gu.points()}
     assert back == ks
@@ -133,8 +142,9 @@ def test_dc_printed_P_kappa(dc):
 def test_dc_best_kappa_over_all_P(dc):
     best = certify(dc[0].system, 1, kappa_slack=0.0, check_pairs=0)
     assert best.kappa_hat == pytest.approx(41.28, abs=0.02)
-    assert ref.best_kappa_hat([dc[0].system.A], list(dc[0].system.sigmas), best.P) == pytest.approx(best.kappa_hat,
-                                                                                                    abs=1e-5)
+    assert ref.best_kappa_hat([dc[0].system.A], list(dc[0].system.sigmas), best.P) == pytest.approx(
+        best.kappa_hat, abs=1e-5
+    )
 
 
 def test_pendulum_printed_P_fails(pend):
@@ -177,8 +187,16 @@ def test_sampled_check_generator_matches_ito():
         Sg = np.vstack([s.sigma(x), s.sigma(xp)])
         Vz = lambda zz: V(zz[:2], zz[2:])  # noqa: E731
         grad = np.array([(Vz(z + h * e) - Vz(z - h * e)) / (2 * h) for e in np.eye(4)])
-        H = np.array([[(Vz(z + h * e + h * f) - Vz(z + h * e - h * f) - Vz(z - h * e + h * f) + Vz(z - h * e - h * f))
-                       / (4 * h * h) for f in np.eye(4)] for e in np.eye(4)])
+        H = np.array(
+            [
+                [
+                    (Vz(z + h * e + h * f) - Vz(z + h * e - h * f) - Vz(z - h * e + h * f) + Vz(z - h * e - h * f))
+                    / (4 * h * h)
+                    for f in np.eye(4)
+                ]
+                for e in np.eye(4)
+            ]
+        )
         LV = grad @ F + 0.5 * np.trace(Sg @ Sg.T @ H)
         assert generator_V(s, P, 1, 1.0, x, xp, u, up)[0] == pytest.approx(LV, rel=1e-4, abs=1e-5)
 
@@ -221,8 +239,11 @@ def test_exact_linear_against_ode(dc):
     s = case.system
     h = moment_bound(s, cs, 0.01, "exact_linear").value
     assert h == pytest.approx(0.006783, abs=2e-6)  # NOTES section 3
-    vals = [ref.exact_mismatch_trace(s.A, s.B, list(s.sigmas), np.array(x), np.array(u), 0.01)
-            for x in s.D.vertices() for u in ([-0.5], [0.5])]
+    vals = [
+        ref.exact_mismatch_trace(s.A, s.B, list(s.sigmas), np.array(x), np.array(u), 0.01)
+        for x in s.D.vertices()
+        for u in ([-0.5], [0.5])
+    ]
     assert h == pytest.approx(max(vals), rel=1e-6)
     C = exact_linear_mismatch(s, 0.01, [-5, -5], [-0.5])
     assert np.trace(C) == pytest.approx(h, rel=1e-9)
@@ -231,8 +252,10 @@ def test_exact_linear_against_ode(dc):
 def test_sound_h_never_below_paper_same_certificate(dc):
     case, cp, cs, co = dc
     for m in ("corollary1", "lem_moment_est"):
-        assert (moment_bound(case.system, cs, 0.01, m, "sound").value
-                >= moment_bound(case.system, cs, 0.01, m, "paper").value)
+        assert (
+            moment_bound(case.system, cs, 0.01, m, "sound").value
+            >= moment_bound(case.system, cs, 0.01, m, "paper").value
+        )
 
 
 def _random_stable_linear(seed):
@@ -338,8 +361,9 @@ def test_dc_paper_numbers(dc):
     assert d.memory_bytes == 1002001 * 11 * 4
     db = design(s, cp, 0.01, 1.0, mu=0.1, theorem="beta", h_method="corollary1", convention="paper")
     assert not db.feasible and "0.02653" in db.message
-    assert noise_free_precision(cp, 0.01, 0.01, theorem="lyapunov", convention="paper") == pytest.approx(0.0797,
-                                                                                                         abs=1e-4)
+    assert noise_free_precision(cp, 0.01, 0.01, theorem="lyapunov", convention="paper") == pytest.approx(
+        0.0797, abs=1e-4
+    )
     # sound: with corollary1 not certified (E1+E2); with the exact h it is (NOTES section 3)
     ds = design(s, cs, 0.01, 1.0, mu=0.1, h_method="corollary1", eta=0.01)
     assert not ds.feasible
@@ -385,12 +409,19 @@ def test_continuous_inputs_mu_enters(dc):
     assert d1.eta_max < d0.eta_max
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(tau=0.0, epsilon=1.0), "tau"), (dict(tau=0.01, epsilon=0.0), "epsilon"),
-    (dict(tau=0.01, epsilon=-1.0), "epsilon"), (dict(tau=0.01, epsilon=1.0, eta=20.0), "span"),
-    (dict(tau=0.01, epsilon=1.0, mu=2.0), "span"), (dict(tau=0.01, epsilon=1.0, theorem="x"), "theorem"),
-    (dict(tau=0.01, epsilon=1.0, convention="x"), "convention"), (dict(tau=0.01, epsilon=1.0, eta=-1), "eta"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(tau=0.0, epsilon=1.0), "tau"),
+        (dict(tau=0.01, epsilon=0.0), "epsilon"),
+        (dict(tau=0.01, epsilon=-1.0), "epsilon"),
+        (dict(tau=0.01, epsilon=1.0, eta=20.0), "span"),
+        (dict(tau=0.01, epsilon=1.0, mu=2.0), "span"),
+        (dict(tau=0.01, epsilon=1.0, theorem="x"), "theorem"),
+        (dict(tau=0.01, epsilon=1.0, convention="x"), "convention"),
+        (dict(tau=0.01, epsilon=1.0, eta=-1), "eta"),
+    ],
+)
 def test_design_bad_input(dc, kw, match):
     case, cp, cs, co = dc
     kw.setdefault("mu", 0.1)

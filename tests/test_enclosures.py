@@ -3,6 +3,7 @@
 Every containment claim is checked against an independent computation: mpmath at 30-40 digits,
 dense seeded sampling, central finite differences, or mpmath.taylor.
 """
+
 import math
 
 import mpmath as mp
@@ -10,8 +11,15 @@ import numpy as np
 import pytest
 
 from stochabs_nb import intervals as iv
-from stochabs_nb.expression import (UnsupportedDrift, apriori_enclosure, drift_expression, enclose_drift,
-                                    enclose_jacobian, taylor_coefficients, taylor_step)
+from stochabs_nb.expression import (
+    UnsupportedDrift,
+    apriori_enclosure,
+    drift_expression,
+    enclose_drift,
+    enclose_jacobian,
+    taylor_coefficients,
+    taylor_step,
+)
 from stochabs_nb.intervals import Interval, Taylor
 
 mp.mp.dps = 40
@@ -27,9 +35,16 @@ def _contains_mp(I, vals):
 # ------------------------------------------------------------------------------------------------
 # intervals: outward rounding against 40-digit values
 # ------------------------------------------------------------------------------------------------
-FUNCS = [("sqrt", mp.sqrt, (0.0, 50.0)), ("exp", mp.exp, (-30.0, 30.0)), ("log", mp.log, (1e-3, 1e3)),
-         ("sin", mp.sin, (-40.0, 40.0)), ("cos", mp.cos, (-40.0, 40.0)), ("tan", mp.tan, (-1.5, 1.5)),
-         ("tanh", mp.tanh, (-5.0, 5.0)), ("arctan", mp.atan, (-20.0, 20.0))]
+FUNCS = [
+    ("sqrt", mp.sqrt, (0.0, 50.0)),
+    ("exp", mp.exp, (-30.0, 30.0)),
+    ("log", mp.log, (1e-3, 1e3)),
+    ("sin", mp.sin, (-40.0, 40.0)),
+    ("cos", mp.cos, (-40.0, 40.0)),
+    ("tan", mp.tan, (-1.5, 1.5)),
+    ("tanh", mp.tanh, (-5.0, 5.0)),
+    ("arctan", mp.atan, (-20.0, 20.0)),
+]
 
 
 @pytest.mark.parametrize("name,ref,rng_", FUNCS)
@@ -73,19 +88,23 @@ def test_arithmetic_outward_rounding_against_mpmath():
     rng = np.random.default_rng(3)
     a, b = rng.normal(0, 10, 300), rng.normal(0, 10, 300)
     A, B = Interval(a), Interval(b)
-    for op, ref in [(lambda p, q: p + q, lambda p, q: p + q), (lambda p, q: p - q, lambda p, q: p - q),
-                    (lambda p, q: p * q, lambda p, q: p * q), (lambda p, q: p / q, lambda p, q: p / q)]:
+    for op, ref in [
+        (lambda p, q: p + q, lambda p, q: p + q),
+        (lambda p, q: p - q, lambda p, q: p - q),
+        (lambda p, q: p * q, lambda p, q: p * q),
+        (lambda p, q: p / q, lambda p, q: p / q),
+    ]:
         I = op(A, B)
         _contains_mp(I, [ref(mp.mpf(float(p)), mp.mpf(float(q))) for p, q in zip(a, b)])
-    I = A ** 5
+    I = A**5
     _contains_mp(I, [mp.mpf(float(p)) ** 5 for p in a])
-    I = A ** -3
+    I = A**-3
     _contains_mp(I, [mp.mpf(float(p)) ** -3 for p in a])
 
 
 def test_interval_algebra_rules():
     x = Interval(-1.0, 2.0)
-    sq = x ** 2
+    sq = x**2
     assert sq.lo == 0.0 and sq.hi >= 4.0 and sq.hi - 4.0 < 1e-14  # even powers tight
     assert (x * x).lo < 0  # the dependency effect of plain multiplication
     d = Interval(1.0) / Interval(-1.0, 1.0)
@@ -111,11 +130,11 @@ def test_interval_algebra_rules():
 TAYLOR_CASES = [
     ("sin(exp(t))", lambda t: t.exp().sin(), lambda t: mp.sin(mp.exp(t))),
     ("exp(sin t) * cos t", lambda t: t.sin().exp() * t.cos(), lambda t: mp.exp(mp.sin(t)) * mp.cos(t)),
-    ("log(2 + t^2) / (1 + t)", lambda t: (t ** 2 + 2.0).log() / (t + 1.0), lambda t: mp.log(2 + t ** 2) / (1 + t)),
+    ("log(2 + t^2) / (1 + t)", lambda t: (t**2 + 2.0).log() / (t + 1.0), lambda t: mp.log(2 + t**2) / (1 + t)),
     ("sqrt(3 + sin t)", lambda t: (t.sin() + 3.0).sqrt(), lambda t: mp.sqrt(3 + mp.sin(t))),
     ("tan(t/2) + tanh(3t)", lambda t: (t * 0.5).tan() + (t * 3.0).tanh(), lambda t: mp.tan(t / 2) + mp.tanh(3 * t)),
     ("atan(t)^3", lambda t: t.arctan() ** 3, lambda t: mp.atan(t) ** 3),
-    ("t^-2 * exp(-t)", lambda t: t ** -2 * (-t).exp(), lambda t: t ** -2 * mp.exp(-t)),
+    ("t^-2 * exp(-t)", lambda t: t**-2 * (-t).exp(), lambda t: t**-2 * mp.exp(-t)),
     ("(1+t^2)^0.7", lambda t: (t * t + 1.0) ** 0.7, lambda t: (1 + t * t) ** mp.mpf(0.7)),
 ]
 
@@ -137,7 +156,7 @@ def test_taylor_coefficients_contain_mpmath_taylor(label, fn, ref):
 def test_taylor_over_an_interval_encloses_every_point():
     K = 5
     box = Interval(0.2, 0.6)
-    s = (Taylor.variable(box, K).sin() * Taylor.variable(box, K).exp())
+    s = Taylor.variable(box, K).sin() * Taylor.variable(box, K).exp()
     for t0 in np.linspace(0.2, 0.6, 9):
         want = mp.taylor(lambda t: mp.sin(t) * mp.exp(t), mp.mpf(float(t0)), K)
         _contains_mp(iv.stack(s.c, axis=0), want)
@@ -153,8 +172,17 @@ def _f_supported(x, u):
     a = x[0] * x[1]
     b, c = x
     a += np.tanh(c)
-    return np.array([-x[0] + PAR * np.sin(a) + u[0] ** 2, math.exp(-b * b) - np.sqrt(1.0 + c ** 2) + np.abs(u[0])
-                     + max(x[0], -x[1]) + np.minimum(x[1], 0.5 * x[0]) + np.cos(x[0]) / (2.0 + np.cos(x[1]))])
+    return np.array(
+        [
+            -x[0] + PAR * np.sin(a) + u[0] ** 2,
+            math.exp(-b * b)
+            - np.sqrt(1.0 + c**2)
+            + np.abs(u[0])
+            + max(x[0], -x[1])
+            + np.minimum(x[1], 0.5 * x[0])
+            + np.cos(x[0]) / (2.0 + np.cos(x[1])),
+        ]
+    )
 
 
 def test_expression_matches_f_and_evaluates_in_every_arithmetic():
@@ -191,8 +219,9 @@ def _f_loop(x, u):
     return np.array([s, u[0]])
 
 
-@pytest.mark.parametrize("f,what", [(_f_if, "If"), (_f_floor, "FloorDiv"), (_f_unknown_call, "arcsinh"),
-                                    (_f_loop, "For")])
+@pytest.mark.parametrize(
+    "f,what", [(_f_if, "If"), (_f_floor, "FloorDiv"), (_f_unknown_call, "arcsinh"), (_f_loop, "For")]
+)
 def test_unsupported_constructs_are_named(f, what):
     with pytest.raises(UnsupportedDrift, match=what):
         drift_expression(f, 2, 1)
@@ -323,21 +352,30 @@ def test_pendulum_global_enclosure():
 
 
 def _f_cubic(x, u):
-    return np.array([-x[0] ** 3 + u[0], -x[1]])
+    return np.array([-(x[0] ** 3) + u[0], -x[1]])
 
 
 def test_global_is_refused_when_unbounded_or_unreadable():
     with pytest.raises(ValueError, match="unbounded on R\\^n x U.*df1/dx1"):
-        NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], sigmas=[0.1 * np.eye(2)],
-                        enclosure="global")
+        NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], sigmas=[0.1 * np.eye(2)], enclosure="global")
     with pytest.raises(ValueError, match="cannot be read"):
-        NonlinearSystem(_band_hidden, 2, 1, U=[[-0.2, 0.2]], D=[[-1, 1], [-1, 1]], sigmas=[0.05 * np.eye(2)],
-                        enclosure="global")
+        NonlinearSystem(
+            _band_hidden, 2, 1, U=[[-0.2, 0.2]], D=[[-1, 1], [-1, 1]], sigmas=[0.05 * np.eye(2)], enclosure="global"
+        )
     with pytest.raises(ValueError, match="enclosure must be"):
         NonlinearSystem(_f_cubic, 2, 1, U=[[-1, 1]], D=[[-1, 1], [-1, 1]], enclosure="everywhere")
     # user-supplied global bounds are trusted
-    t = NonlinearSystem(_band_hidden, 2, 1, U=[[-0.2, 0.2]], D=[[-1, 1], [-1, 1]], sigmas=[0.05 * np.eye(2)],
-                        jacobian_bounds=([[-1, 0], [1, -1]], [[-1, 3], [1, -1]]), L_u=1.0, enclosure="global")
+    t = NonlinearSystem(
+        _band_hidden,
+        2,
+        1,
+        U=[[-0.2, 0.2]],
+        D=[[-1, 1], [-1, 1]],
+        sigmas=[0.05 * np.eye(2)],
+        jacobian_bounds=([[-1, 0], [1, -1]], [[-1, 3], [1, -1]]),
+        L_u=1.0,
+        enclosure="global",
+    )
     assert t.jacobian_enclosure().source == "user-supplied" and t.enclosure_scope == "global"
     assert "user-supplied" in t.jacobian_enclosure().message
     # on D the cubic is fine: -3 x1^2 in [-3, 0]
@@ -362,7 +400,7 @@ def _mp_flow(expr, x0, u, h, steps=10, K=14):
                 F = expr.evaluate([Taylor(c) for c in coeffs], uu, kind="mp")
                 for i in range(len(x)):
                     coeffs[i][k + 1] = F[i].c[k] / (k + 1)
-            x = [sum(c[k] * dt ** k for k in range(K + 1)) for c in coeffs]
+            x = [sum(c[k] * dt**k for k in range(K + 1)) for c in coeffs]
         return x
 
 
@@ -410,7 +448,7 @@ _B3 = _RNG.normal(size=(3, 1))
 
 def _f_matrix(x, u, A=_A3, C=_C3, B=_B3, c0=(0.1, -0.2, 0.3)):
     v = np.array([x[0], 2.0 * x[1], x[2]])
-    return A @ x + C @ np.tanh(x) + B @ u + np.asarray(c0) + 0.01 * np.dot(v, v) + 0.01 * np.sum(x ** 2)
+    return A @ x + C @ np.tanh(x) + B @ u + np.asarray(c0) + 0.01 * np.dot(v, v) + 0.01 * np.sum(x**2)
 
 
 def test_vector_forms_and_default_parameters_are_read():
@@ -460,8 +498,14 @@ def test_diffusion_lipschitz_constant_is_rigorous():
 
 
 def test_lambda_drift_inside_a_call_is_read():
-    s = NonlinearSystem(lambda x, u: np.array([x[1], -np.sin(x[0]) + u[0]]), 2, 1, [[-1, 1]], [[-1, 1], [-1, 1]],
-                        sigmas=[0.01 * np.eye(2)])
+    s = NonlinearSystem(
+        lambda x, u: np.array([x[1], -np.sin(x[0]) + u[0]]),
+        2,
+        1,
+        [[-1, 1]],
+        [[-1, 1], [-1, 1]],
+        sigmas=[0.01 * np.eye(2)],
+    )
     enc = s.jacobian_enclosure()
     assert enc.source == "interval"
     assert enc.lo[1, 0] == pytest.approx(-1.0, abs=1e-12) and enc.hi[1, 0] == pytest.approx(-math.cos(1.0), abs=1e-12)

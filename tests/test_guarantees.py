@@ -1,5 +1,6 @@
 """Tests of stochabs_nb.guarantees: the formulas of Theorems lemma2/lemma5/lemma6 against independent
 computations and NOTES section 2, the LTLf checker, Clopper--Pearson, and Monte Carlo checks on both cases."""
+
 import itertools
 import math
 
@@ -21,9 +22,9 @@ P_PEND = np.array([[1.5, 0.3], [0.3, 1.5]])
 # ---------------------------------------------------------------------------------------------
 def test_lemma2_pendulum_and_inverse():
     p = G.lemma2_probability(0.085, 0.28)
-    assert p == pytest.approx(0.69643, abs=1e-5)      # NOTES: 69.6 %, printed "at least 70 %"
+    assert p == pytest.approx(0.69643, abs=1e-5)  # NOTES: 69.6 %, printed "at least 70 %"
     assert G.lemma2_min_inflation(0.085, p) == pytest.approx(0.28)
-    assert G.markov_bound(0.085 ** 2, 2, 0.28) == pytest.approx(0.085 / 0.28)
+    assert G.markov_bound(0.085**2, 2, 0.28) == pytest.approx(0.085 / 0.28)
     with pytest.raises(ValueError, match="inflation"):
         G.lemma2_probability(0.3, 0.28)
     with pytest.raises(ValueError):
@@ -38,9 +39,9 @@ def test_hessian_trace_sup_vertex_is_exact():
     v = G.hessian_trace_sup(c.system.sigmas, P_PEND, c.system.D)
     g = np.linspace(-1, 1, 201)
     X = np.array(list(itertools.product(g, g)))
-    brute = np.max(0.03 ** 2 * np.einsum("ki,ij,kj->k", X, P_PEND, X))
+    brute = np.max(0.03**2 * np.einsum("ki,ij,kj->k", X, P_PEND, X))
     assert v == pytest.approx(brute, rel=1e-12)
-    assert v == pytest.approx(0.00324, rel=1e-9)        # NOTES: alpha = 0.00324 (printed 0.0032)
+    assert v == pytest.approx(0.00324, rel=1e-9)  # NOTES: alpha = 0.00324 (printed 0.0032)
     assert G.hessian_trace_sup(c.system.sigmas, P_PEND, c.system.D, "eigen") >= v
 
 
@@ -49,7 +50,7 @@ def test_lemma6_alpha_conventions_and_E7():
     s = c.system
     paper = G.lemma6_alpha(s.sigmas, P_PEND, s.D, 2, "unscaled", "paper")
     sound = G.lemma6_alpha(s.sigmas, P_PEND, s.D, 2, "unscaled", "sound")
-    assert sound.value == pytest.approx(2 * paper.value)   # Hessian of d^T P d is 2P
+    assert sound.value == pytest.approx(2 * paper.value)  # Hessian of d^T P d is 2P
     assert G.lemma6_alpha(s.sigmas, P_PEND, s.D, 2, "lemma", "sound").value == pytest.approx(paper.value)
     d = cases.dc_motor()
     P = np.asarray(d.params["P"])
@@ -77,14 +78,15 @@ def test_lemma6_published_numbers():
     # pendulum: printed alpha = 0.0032, precision 0.005 -> e = 0.305, N = 9, tau = 3, alpha_lo = 1.2, q = 2
     b = G.lemma6_bound(0.0032, 0.7691, 1.2, 2, 0.305, 9, 3.0)
     assert b.regime == "simultaneous1"
-    assert b.probability == pytest.approx(np.exp(-0.0032 * 27 / (2 * 1.2 * 0.305 ** 2)))
+    assert b.probability == pytest.approx(np.exp(-0.0032 * 27 / (2 * 1.2 * 0.305**2)))
     assert round(100 * b.probability, 1) == 67.9
     # precision 0.00469 from eq bisim_cond200 (eta = 0.003288, beta = 3 r e^{-kappa s})
     prec = G.precision_bisim_cond200(0.003288, 3.0, 0.7691, 3.0, 2, convention="paper")
     assert prec == pytest.approx(0.003288 / (1 - 3 * np.exp(-3 * 0.7691)))
     assert round(prec, 5) == 0.00469
     assert G.precision_bisim_cond200(0.003288, 3.0, 0.7691, 3.0, 2) == pytest.approx(
-        0.003288 / (1 - np.sqrt(3 * np.exp(-3 * 0.7691))))
+        0.003288 / (1 - np.sqrt(3 * np.exp(-3 * 0.7691)))
+    )
     # DC motor: alpha 0.6917, alpha_lo = sqrt(lambda_min P) ~ 1.00002, q = 1, kappa = 20, N = 100, tau = 0.01
     P = np.array([[1.2201, 0.2224], [0.2224, 1.2248]])
     alo = math.sqrt(np.linalg.eigvalsh(P)[0])
@@ -94,20 +96,22 @@ def test_lemma6_published_numbers():
     assert round(100 * p92, 1) == 68.7 and round(100 * p1, 1) == 70.8
     # the DC motor's precision 0.0797 (eqs bisim_cond10/bisim_cond0)
     lmin, lmax = np.linalg.eigvalsh(P)
-    e = G.precision_bisim_cond0(0.01, lmax / math.sqrt(lmin), alo, math.sqrt(2 * lmax), 20.0, 0.01,
-                                convention="paper")
+    e = G.precision_bisim_cond0(0.01, lmax / math.sqrt(lmin), alo, math.sqrt(2 * lmax), 20.0, 0.01, convention="paper")
     assert e == pytest.approx(0.0797, abs=5e-5)
-    assert G.lemma6_probability_for_inflation(1.0, 0.08, 0.6917, 20.0, alo, 1, 100, 0.01).probability == \
-        pytest.approx(p92)
+    assert G.lemma6_probability_for_inflation(1.0, 0.08, 0.6917, 20.0, alo, 1, 100, 0.01).probability == pytest.approx(
+        p92
+    )
 
 
-@pytest.mark.parametrize("alpha,kappa,a,q,T", [(0.0032, 0.7691, 1.2, 2, 27.0), (0.6917, 20.0, 1.0, 1, 1.0),
-                                               (2.0, 0.5, 1.0, 2, 3.0), (5.0, 3.0, 0.5, 1, 10.0)])
+@pytest.mark.parametrize(
+    "alpha,kappa,a,q,T",
+    [(0.0032, 0.7691, 1.2, 2, 27.0), (0.6917, 20.0, 1.0, 1, 1.0), (2.0, 0.5, 1.0, 2, 3.0), (5.0, 3.0, 0.5, 1, 10.0)],
+)
 def test_lemma6_both_regimes_against_kushner(alpha, kappa, a, q, T):
     tau = T / 10
     for e in np.geomspace(1e-3, 10, 60):
         b = G.lemma6_bound(alpha, kappa, a, q, e, 10, tau)
-        lam = a * e ** q
+        lam = a * e**q
         assert b.violation == pytest.approx(min(1.0, _kushner(alpha, kappa, lam, T)), rel=1e-9, abs=1e-12)
         assert b.regime == ("simultaneous1" if lam >= alpha / (2 * kappa) else "simultaneous2")
         b0 = G.lemma6_bound(alpha, kappa, a, q, e, 10, tau, V0=0.3 * lam)
@@ -120,8 +124,14 @@ def test_lemma6_both_regimes_against_kushner(alpha, kappa, a, q, T):
 
 
 @pytest.mark.parametrize("p", [0.05, 0.3, 0.5, 0.7, 0.9, 0.99])
-@pytest.mark.parametrize("args", [(0.005, 0.0032, 0.7691, 1.2, 2, 9, 3.0), (0.08, 0.6917, 20.0, 1.0, 1, 100, 0.01),
-                                  (0.0, 5.0, 3.0, 0.5, 2, 10, 1.0)])
+@pytest.mark.parametrize(
+    "args",
+    [
+        (0.005, 0.0032, 0.7691, 1.2, 2, 9, 3.0),
+        (0.08, 0.6917, 20.0, 1.0, 1, 100, 0.01),
+        (0.0, 5.0, 3.0, 0.5, 2, 10, 1.0),
+    ],
+)
 def test_lemma6_inverse_queries(p, args):
     prec, alpha, kappa, a, q, N, tau = args
     r = G.lemma6_min_inflation(p, prec, alpha, kappa, a, q, N, tau)
@@ -144,11 +154,11 @@ def bisim():
 def test_lemma5_sdp_dc_motor(bisim):
     d = cases.dc_motor()
     assert bisim.valid
-    assert bisim.sqrt_phi_max == pytest.approx(0.1333, abs=5e-4)          # NOTES section 2
+    assert bisim.sqrt_phi_max == pytest.approx(0.1333, abs=5e-4)  # NOTES section 2
     assert G.lemma5_bound(bisim.sqrt_phi_max, 0.08, 1.0, "paper") == pytest.approx(0.787, abs=1e-3)
     s = G.lemma5_bound(bisim.sqrt_phi_max, 0.08, 1.0, "sound")
     assert s == pytest.approx(1 - bisim.sqrt_phi_max / 0.92)
-    assert s >= G.lemma5_bound(bisim.sqrt_phi_max, 0.08, 1.0, "paper")   # the printed form is weaker
+    assert s >= G.lemma5_bound(bisim.sqrt_phi_max, 0.08, 1.0, "paper")  # the printed form is weaker
     # phi >= ||x - xb||_2^2, and the generator matrix is negative semidefinite
     rng = np.random.default_rng(0)
     X, Xb = rng.uniform(-5, 5, (500, 2)), rng.uniform(-5, 5, (500, 2))
@@ -156,8 +166,11 @@ def test_lemma5_sdp_dc_motor(bisim):
     A = d.system.A
     Ab = np.kron(np.eye(2), A)
     Z = np.zeros((2, 2))
-    L = bisim.M @ Ab + Ab.T @ bisim.M + sum(np.block([[si, Z], [Z, Z]]).T @ bisim.M @ np.block([[si, Z], [Z, Z]])
-                                              for si in d.system.sigmas)
+    L = (
+        bisim.M @ Ab
+        + Ab.T @ bisim.M
+        + sum(np.block([[si, Z], [Z, Z]]).T @ bisim.M @ np.block([[si, Z], [Z, Z]]) for si in d.system.sigmas)
+    )
     assert np.max(np.linalg.eigvalsh(L)) <= 1e-6 * np.max(np.abs(bisim.M))
     # the worst case over D is at a vertex
     assert bisim.sqrt_phi_max == pytest.approx(max(bisim.sqrt_phi_diag(v) for v in d.system.D.vertices()))
@@ -184,8 +197,9 @@ def test_lemma5_monte_carlo_dc_motor(bisim):
     assert 0.2 < bound < 0.5
     assert est.p_hat >= bound - est.margin and est.consistent_with_lower_bound(bound)
     phis = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).mean() for k in range(N + 1)])
-    se = np.array([bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).std()
-                   for k in range(N + 1)]) / np.sqrt(n)
+    se = np.array(
+        [bisim.phi(sim.samples[:, k], np.broadcast_to(ref[k], (n, 2))).std() for k in range(N + 1)]
+    ) / np.sqrt(n)
     assert np.all(phis <= phis[0] + 4 * se + 1e-12)
 
 
@@ -223,13 +237,17 @@ def _brute_ltlf(tree, atoms, i, T):
     if op == "X":
         return i + 1 < T and _brute_ltlf(tree[1], atoms, i + 1, T)
     if op == "U":
-        return any(_brute_ltlf(tree[2], atoms, j, T) and all(_brute_ltlf(tree[1], atoms, k, T) for k in range(i, j))
-                   for j in range(i, T))
+        return any(
+            _brute_ltlf(tree[2], atoms, j, T) and all(_brute_ltlf(tree[1], atoms, k, T) for k in range(i, j))
+            for j in range(i, T)
+        )
     raise AssertionError(op)
 
 
-@pytest.mark.parametrize("spec", ["F G W1 & F (W1 & F W2)", "F G W & G Z", "a U (b & X c)", "G (a -> F b)",
-                                  "!a | X X b", "<>[] a && [] (a || b)"])
+@pytest.mark.parametrize(
+    "spec",
+    ["F G W1 & F (W1 & F W2)", "F G W & G Z", "a U (b & X c)", "G (a -> F b)", "!a | X X b", "<>[] a && [] (a || b)"],
+)
 def test_ltlf_against_brute_force(spec):
     rng = np.random.default_rng(1)
     tree = G.parse_ltl(spec)
@@ -245,10 +263,10 @@ def test_ltlf_against_brute_force(spec):
 def test_formula_satisfied_case_specs():
     c = cases.dc_motor()
     T = np.zeros((3, 5, 2))
-    T[0, :, 0] = [-5, -1, 3, 4.6, 4.8]           # reaches W and stays, inside Z: satisfied
+    T[0, :, 0] = [-5, -1, 3, 4.6, 4.8]  # reaches W and stays, inside Z: satisfied
     T[1, :, 0] = [-5, -1, 3, 4.6, 4.8]
-    T[1, 2, 1] = 0.3                              # leaves Z once
-    T[2, :, 0] = [-5, -1, 3, 4.6, 4.0]            # not in W at the end
+    T[1, 2, 1] = 0.3  # leaves Z once
+    T[2, :, 0] = [-5, -1, 3, 4.6, 4.0]  # not in W at the end
     sat = G.formula_satisfied(c.spec, c.labels, T)
     assert sat.tolist() == [True, False, False]
     assert G.formula_satisfied(c.spec, c.labels, T, inflation=0.06).tolist() == [True, True, False]
@@ -315,15 +333,17 @@ def test_empirical_probability_above_sound_bound(name):
 
 
 def test_case_rows_reproduce_notes():
-    rows = {(r["quantity"], r["convention"]): r for conv in ("paper", "sound")
-            for r in G.case_rows(cases.pendulum(), conv)}
+    rows = {
+        (r["quantity"], r["convention"]): r for conv in ("paper", "sound") for r in G.case_rows(cases.pendulum(), conv)
+    }
     get = lambda q, conv: rows[(q, conv)]["computed"]  # noqa: E731
     assert get("alpha (Thm lemma6, over D)", "paper") == pytest.approx(0.00324)
     assert round(100 * get("P[phi^0.31] over {0, 3, ..., 27} (Thm lemma6)", "paper"), 1) == 67.9
     assert round(100 * get("P[<>W1^0.28] (Thm lemma2)", "paper"), 1) == 69.6
     assert ("alpha (Thm lemma6, over D)", "sound") in rows
-    d = {(r["quantity"], r["convention"]): r
-         for conv in ("paper", "sound") for r in G.case_rows(cases.dc_motor(), conv)}
+    d = {
+        (r["quantity"], r["convention"]): r for conv in ("paper", "sound") for r in G.case_rows(cases.dc_motor(), conv)
+    }
     assert d[("alpha (Thm lemma6, over Z)", "paper")]["computed"] == pytest.approx(0.6907, abs=5e-5)
     assert round(100 * d[("P[phi^1] over {0, 0.01, ..., 1} (Thm lemma6)", "paper")]["computed"], 1) == 68.7
     assert round(100 * d[("P[phi^1] infinite horizon (Thm lemma5, U = {0})", "paper")]["computed"], 1) == 78.7
@@ -356,7 +376,7 @@ def test_real_controller_closed_loop(name, eta):
     q = chk["empirical_min_inflation"]
     dev = sim.tube_deviation()
     assert np.mean(dev <= q) >= 0.5 and np.mean(dev < q) < 0.5
-    assert chk["formula"].p_hat >= chk["tube"].p_hat - 1e-12   # tube within r of a satisfying run => phi^r
+    assert chk["formula"].p_hat >= chk["tube"].p_hat - 1e-12  # tube within r of a satisfying run => phi^r
     # the case's own bounds (both conventions) next to the estimates
     for conv in ("paper", "sound"):
         rep = G.case_empirical_check(c, sim, conv)
@@ -373,7 +393,8 @@ def test_real_controller_closed_loop(name, eta):
         l2 = G.empirical_lemma2(sim, c.labels["W1"], 0.28)
         k = l2["step"]
         assert c.labels["W1"].contains(sim.abstract_run["points"][k]) and not np.any(
-            c.labels["W1"].contains(sim.abstract_run["points"][:k]))
+            c.labels["W1"].contains(sim.abstract_run["points"][:k])
+        )
         assert l2["estimate"].p_hat == np.mean(c.labels["W1"].inflate(0.28).contains(sim.samples[:, k]))
         assert l2["estimate"].consistent_with_lower_bound(G.lemma2_probability(0.085, 0.28))
         assert any(r["theorem"] == "lemma2" for r in G.case_empirical_check(c, sim, "paper")["rows"])
@@ -394,10 +415,10 @@ def test_lemma6_adapter_matches_plain_numbers():
     des = SimpleNamespace(eta=0.01, tau=0.01, epsilon=1.0, feasible=True)
     out = G.lemma6_from_objects(c.system, cert, des, 1.0, 100, region=c.labels["Z"])
     P = np.asarray(cert.P)
-    alpha = G.hessian_trace_sup(c.system.sigmas, P, c.labels["Z"])          # q = 2 form, Hessian P (E7)
+    alpha = G.hessian_trace_sup(c.system.sigmas, P, c.labels["Z"])  # q = 2 form, Hessian P (E7)
     assert out["q"] == 2 and out["alpha"].value == pytest.approx(alpha)
     k = cert.constants(convention="sound", finite_inputs=True)
-    with pytest.raises(ValueError, match="no precision"):   # tau = 0.01 < ln(beta_coef)/kappa: Thm main_theorem2 fails
+    with pytest.raises(ValueError, match="no precision"):  # tau = 0.01 < ln(beta_coef)/kappa: Thm main_theorem2 fails
         G.precision_bisim_cond200(0.01, k.beta_coef, k.kappa, 0.01, 1)
     # the fallback is the smallest precision of the rules that apply: Corollary theorem1 (eqs bisim_cond10/0) and
     # the P-weighted rule with h = 0, c_inf sqrt(vmax) eta / (1 - e^{-kappa_hat tau / 2}), written out here
@@ -414,7 +435,7 @@ def test_lemma6_adapter_matches_plain_numbers():
 def test_precision_bisim_cond200_with_input_term():
     c, q, eta, g = 3 * np.exp(-3 * 0.7691), 2, 0.0033, 1e-4
     e = G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q, gamma_mu=g)
-    assert (c * e ** q + g) ** (1 / q) + eta == pytest.approx(e, rel=1e-9)       # eq bisim_cond2 with h = 0, tight
+    assert (c * e**q + g) ** (1 / q) + eta == pytest.approx(e, rel=1e-9)  # eq bisim_cond2 with h = 0, tight
     assert e > G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q)
     assert G.precision_bisim_cond200(eta, 3.0, 0.7691, 3.0, q, g, "paper") == pytest.approx((eta + g) / (1 - c))
     with pytest.raises(ValueError, match="larger tau"):
@@ -467,14 +488,16 @@ def test_lemma6_precision_follows_weighted_and_auto_designs(lin2):
         assert d.feasible
         out = G.lemma6_from_objects(s, cert, d, r, N)
         ref["weighted"] = _weighted_precision(cert.P, cert.kappa_hat, tau, d.eta)
-        ref["beta"] = d.eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau)))   # eq bisim_cond200, q = 2
+        ref["beta"] = d.eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau)))  # eq bisim_cond200, q = 2
         rule = d.theorem if th == "auto" else th
         assert out["precision_rule"] == rule
         assert out["precision"] == pytest.approx(ref[rule], rel=1e-12)
         assert 0.0 <= out["bound"].probability <= 1.0
     eta = 0.05
-    ref_w, ref_b = (_weighted_precision(cert.P, cert.kappa_hat, tau, eta),
-                    eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau))))
+    ref_w, ref_b = (
+        _weighted_precision(cert.P, cert.kappa_hat, tau, eta),
+        eta / (1.0 - math.sqrt(k.beta_coef * math.exp(-k.kappa * tau))),
+    )
     # a design object that still says "auto" takes the rule named in its binding
     des = SimpleNamespace(eta=eta, tau=tau, epsilon=0.5, theorem="auto", binding="weighted: weighted_step")
     out = G.lemma6_from_objects(s, cert, des, r, N)
@@ -488,7 +511,8 @@ def test_lemma6_precision_follows_weighted_and_auto_designs(lin2):
     kp = cert.constants(convention="paper", finite_inputs=True)
     out = G.lemma6_from_objects(s, cert, des, 50.0, N, convention="paper")
     assert out["precision"] == pytest.approx(
-        G.precision_bisim_cond0(eta, kp.gamma_hat, kp.alpha_lo, kp.alpha_hi, kp.kappa, tau, 0.0, "paper", 2))
+        G.precision_bisim_cond0(eta, kp.gamma_hat, kp.alpha_lo, kp.alpha_hi, kp.kappa, tau, 0.0, "paper", 2)
+    )
 
 
 def test_weighted_noise_free_precision_holds_on_nearest_successor_runs(lin2):
@@ -505,10 +529,10 @@ def test_weighted_noise_free_precision_holds_on_nearest_successor_runs(lin2):
     prec = G.lemma6_from_objects(s, cert, d, 1.0, 10)["precision"]
     eta = d.eta
     A, B = np.asarray(s.A, dtype=float), np.asarray(s.B, dtype=float)
-    M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * tau)        # x(tau) = Ad x + Bd u for constant u
+    M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * tau)  # x(tau) = Ad x + Bd u for constant u
     Ad, Bd = M[:2, :2], M[:2, 2:]
     lo = np.array([-2.0, -2.0])
-    snap = lambda x: lo + eta * np.round((x - lo) / eta)           # noqa: E731 (nearest point of the eta-lattice)
+    snap = lambda x: lo + eta * np.round((x - lo) / eta)  # noqa: E731 (nearest point of the eta-lattice)
     rng = np.random.default_rng(20261216)
     worst = 0.0
     for _ in range(200):
@@ -520,4 +544,4 @@ def test_weighted_noise_free_precision_holds_on_nearest_successor_runs(lin2):
             xq = snap(Ad @ xq + Bd @ u)
             worst = max(worst, float(np.max(np.abs(x - xq))))
     assert worst <= prec
-    assert worst > eta / 4        # the check is not vacuous: the deviation is of the order of the quantisation
+    assert worst > eta / 4  # the check is not vacuous: the deviation is of the order of the quantisation

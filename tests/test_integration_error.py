@@ -7,6 +7,7 @@ true error ``|computed - mpmath|_inf``.  The reference's own truncation error (b
 steps used) is checked by halving its step.  The 10^4-trajectory run is
 ``python benchmarks/bench_abstraction.py --mpmath-check 10000``.
 """
+
 from __future__ import annotations
 
 import math
@@ -75,9 +76,9 @@ def duffing_coeffs(x1, x2, u, order):
     """Taylor coefficients for x1' = x2, x2' = -x1 - 0.5 x1^3 - 0.7 x2 + 0.5 tanh(x1) + u."""
     a, b = [x1], [x2]
     t = [mp.tanh(x1)]
-    w = [1 - t[0] ** 2]          # 1 - tanh^2
-    sq = [x1 * x1]               # x1^2
-    cu = [x1 * x1 * x1]          # x1^3
+    w = [1 - t[0] ** 2]  # 1 - tanh^2
+    sq = [x1 * x1]  # x1^2
+    cu = [x1 * x1 * x1]  # x1^3
     for k in range(order):
         if k > 0:
             # tanh(a)' = (1 - tanh^2) a'
@@ -125,8 +126,9 @@ DUFF_REF = (15, 22)
 
 
 def duffing_system():
-    return NonlinearSystem(duffing_f, n=2, m=1, U=Box([-1.0], [1.0]), D=Box([-1.0, -1.0], [1.0, 1.0]),
-                           name="duffing-tanh")
+    return NonlinearSystem(
+        duffing_f, n=2, m=1, U=Box([-1.0], [1.0]), D=Box([-1.0, -1.0], [1.0, 1.0]), name="duffing-tanh"
+    )
 
 
 def _random_pairs(system, inputs, count, seed):
@@ -141,8 +143,10 @@ def _random_pairs(system, inputs, count, seed):
 # ------------------------------------------------------------------------------------------------
 def test_reference_accuracy():
     """The mpmath reference converges: halving its step changes the result by < 1e-20."""
-    for coeffs, (st, od), x, u, tau in [(pendulum_coeffs, PEND_REF, (0.9, -1.0), 1.5, 3.0),
-                                        (duffing_coeffs, DUFF_REF, (1.0, 1.0), 1.0, 2.0)]:
+    for coeffs, (st, od), x, u, tau in [
+        (pendulum_coeffs, PEND_REF, (0.9, -1.0), 1.5, 3.0),
+        (duffing_coeffs, DUFF_REF, (1.0, 1.0), 1.0, 2.0),
+    ]:
         a = flow(coeffs, x, u, tau, st, od)
         b = flow(coeffs, x, u, tau, 2 * st, od + 4)
         assert float(abs(a[0] - b[0])) < 1e-20 and float(abs(a[1] - b[1])) < 1e-20
@@ -217,8 +221,9 @@ def test_linear_rounding_bound_is_rigorous_and_small():
 
 
 def test_linear_refused_above_allowance(monkeypatch):
-    sys_ = LinearSystem([[-1.0, 0.5], [0.0, -2.0]], [[0.0], [1.0]], [0.1 * np.eye(2)], U=Box([-1], [1]),
-                        D=Box([-1, -1], [1, 1]))
+    sys_ = LinearSystem(
+        [[-1.0, 0.5], [0.0, -2.0]], [[0.0], [1.0]], [0.1 * np.eye(2)], U=Box([-1], [1]), D=Box([-1, -1], [1, 1])
+    )
     monkeypatch.setattr(bisimulation, "integration_error_allowance", lambda system, eta: 1e-30)
     with pytest.raises(ValueError, match="rounding bound"):
         abstract(sys_, 0.5, 0.1, 0.5, progress=False)

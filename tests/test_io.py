@@ -1,4 +1,5 @@
 """Tests of the one file format (stochabs_nb.io): atomic, checksummed, validated .npz."""
+
 from __future__ import annotations
 
 import json
@@ -11,8 +12,12 @@ from stochabs_nb import io as sio
 
 
 def _content():
-    arrays = {"a": np.arange(12, dtype=np.int32).reshape(3, 4), "b": np.linspace(0, 1, 5),
-              "flags": np.array([True, False]), "name": np.array("hello")}
+    arrays = {
+        "a": np.arange(12, dtype=np.int32).reshape(3, 4),
+        "b": np.linspace(0, 1, 5),
+        "flags": np.array([True, False]),
+        "name": np.array("hello"),
+    }
     meta = {"x": 0.003288, "n": 7, "s": "text", "none": None, "nan": float("nan"), "inf": float("inf"), "ok": True}
     return arrays, meta
 

@@ -24,15 +24,22 @@ VOLATILE = {"execution", "ExecuteTime", "collapsed", "scrolled", "jupyter", "tru
 
 
 def _cells(nb) -> list[tuple[str, str, dict]]:
-    return [(c["cell_type"], c["source"] if isinstance(c["source"], str) else "".join(c["source"]),
-             {k: v for k, v in c.get("metadata", {}).items() if k not in VOLATILE}) for c in nb["cells"]]
+    return [
+        (
+            c["cell_type"],
+            c["source"] if isinstance(c["source"], str) else "".join(c["source"]),
+            {k: v for k, v in c.get("metadata", {}).items() if k not in VOLATILE},
+        )
+        for c in nb["cells"]
+    ]
 
 
 def test_every_notebook_has_its_text_source():
     assert NOTEBOOKS, "no notebooks"
     assert [p.stem for p in NOTEBOOKS] == [p.stem for p in SOURCES], (
         f"unpaired: .ipynb without .py {sorted({p.stem for p in NOTEBOOKS} - {p.stem for p in SOURCES})}, "
-        f".py without .ipynb {sorted({p.stem for p in SOURCES} - {p.stem for p in NOTEBOOKS})}")
+        f".py without .ipynb {sorted({p.stem for p in SOURCES} - {p.stem for p in NOTEBOOKS})}"
+    )
     assert not (NB_DIR / "make_notebooks.py").exists(), "notebook code must not live in Python strings"
 
 
@@ -40,7 +47,8 @@ def test_every_notebook_has_its_text_source():
 def test_ipynb_declares_the_pairing(nb):
     meta = json.loads(nb.read_text())["metadata"]
     assert meta.get("jupytext", {}).get("formats") == FORMATS, (
-        f"{nb.name}: notebook metadata jupytext.formats must be {FORMATS!r} (jupytext --set-formats {FORMATS})")
+        f"{nb.name}: notebook metadata jupytext.formats must be {FORMATS!r} (jupytext --set-formats {FORMATS})"
+    )
 
 
 @pytest.mark.parametrize("nb", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
@@ -55,10 +63,17 @@ def test_ipynb_cells_equal_text_source(nb):
         return
     for i, (a, b) in enumerate(zip(stored, expected)):
         if a != b:
-            diff = "\n".join(difflib.unified_diff(b[1].splitlines(), a[1].splitlines(), f"{src.name} cell {i}",
-                                                  f"{nb.name} cell {i}", lineterm=""))
-            pytest.fail(f"{nb.name} and {src.name} differ at cell {i} (types {a[0]}/{b[0]}, metadata "
-                        f"{a[2]}/{b[2]}):\n{diff}\nsync with: python notebooks/execute.py {nb.stem[:2]} "
-                        f"(or jupytext --sync {src.relative_to(ROOT)})")
-    pytest.fail(f"{nb.name} has {len(stored)} cells, {src.name} has {len(expected)}: sync with "
-                f"python notebooks/execute.py {nb.stem[:2]}")
+            diff = "\n".join(
+                difflib.unified_diff(
+                    b[1].splitlines(), a[1].splitlines(), f"{src.name} cell {i}", f"{nb.name} cell {i}", lineterm=""
+                )
+            )
+            pytest.fail(
+                f"{nb.name} and {src.name} differ at cell {i} (types {a[0]}/{b[0]}, metadata "
+                f"{a[2]}/{b[2]}):\n{diff}\nsync with: python notebooks/execute.py {nb.stem[:2]} "
+                f"(or jupytext --sync {src.relative_to(ROOT)})"
+            )
+    pytest.fail(
+        f"{nb.name} has {len(stored)} cells, {src.name} has {len(expected)}: sync with "
+        f"python notebooks/execute.py {nb.stem[:2]}"
+    )

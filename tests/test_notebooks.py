@@ -9,6 +9,7 @@ winning-region sizes); nbval re-runs each notebook in a fresh kernel and fails w
 Each notebook runs in its own ``pytest --nbval-lax`` subprocess (so that ``python -m pytest`` covers them without
 extra options in ``pyproject.toml``).
 """
+
 from __future__ import annotations
 
 import json
@@ -21,8 +22,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-EXPECTED = ["00_dashboard", "01_quickstart", "02_dc_motor", "03_pendulum", "04_certificates", "05_ltl_synthesis",
-            "06_guarantees_vs_monte_carlo", "07_your_own_system"]
+EXPECTED = [
+    "00_dashboard",
+    "01_quickstart",
+    "02_dc_motor",
+    "03_pendulum",
+    "04_certificates",
+    "05_ltl_synthesis",
+    "06_guarantees_vs_monte_carlo",
+    "07_your_own_system",
+]
 
 
 def _load(p: Path) -> dict:
@@ -70,8 +79,18 @@ def test_notebook_nbval(nb):
     env.setdefault("MPLBACKEND", "Agg")
     # the kernels (cwd notebooks/) must import this checkout, not an older installed copy of the package
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax", "--nbval-current-env",
-           "--nbval-cell-timeout=1200", str(nb)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "--nbval-lax",
+        "--nbval-current-env",
+        "--nbval-cell-timeout=1200",
+        str(nb),
+    ]
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=3600)
     assert r.returncode == 0, f"nbval failed for {nb.name}:\n{r.stdout[-6000:]}\n{r.stderr[-2000:]}"
     assert " passed" in r.stdout and " failed" not in r.stdout, r.stdout[-2000:]

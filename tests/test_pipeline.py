@@ -1,6 +1,7 @@
 """The pipeline object (stochabs_nb.pipeline.Problem): each stage equals the direct call, is cached by the
 fingerprint of exactly its inputs, and copies made with ``with_`` share the cache; the case reports of
 stochabs_nb.studies.report."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,18 @@ def lin():
 @pytest.fixture
 def prob(lin):
     s, cert = lin
-    return Problem(s, tau=1.0, epsilon=0.5, mu=0.5, cert=cert, finite_inputs=True, spec="F G W",
-                   labels={"W": W}, x0=[1.0, 1.0], horizon=4)
+    return Problem(
+        s,
+        tau=1.0,
+        epsilon=0.5,
+        mu=0.5,
+        cert=cert,
+        finite_inputs=True,
+        spec="F G W",
+        labels={"W": W},
+        x0=[1.0, 1.0],
+        horizon=4,
+    )
 
 
 def test_stages_equal_the_direct_calls(prob, lin):
@@ -87,7 +98,7 @@ def test_direct_grid_without_design(lin):
     s, _ = lin
     p = Problem(s, tau=1.0, eta=0.5, mu=0.5, spec="F G W", labels={"W": W})
     m = p.model()
-    assert m.eta == 0.5 and m.n_states == 9 ** 2
+    assert m.eta == 0.5 and m.n_states == 9**2
     assert "design" not in p.cache.computed and "certificate" not in p.cache.computed
     with pytest.raises(ValueError, match="epsilon"):
         p.guarantees()
@@ -130,11 +141,11 @@ def test_case_problem_and_resolver():
 def test_case_reports_abstraction_and_synthesis():
     case = cases.dc_motor()
     d = report.case_report(case, eta=0.25, progress=False)
-    assert d["stage"] == "abstraction" and d["n_states"] == 41 ** 2 and d["n_inputs"] == 11
+    assert d["stage"] == "abstraction" and d["n_states"] == 41**2 and d["n_inputs"] == 11
     txt = report.format_case_report(d)
     assert "dc-motor case study" in txt and "1,681" in txt and "Pessoa" in txt
     s = report.case_report(case, d["model"])
-    assert s["stage"] == "synthesis" and s["spec"] == case.spec and s["controller"].n_states == 41 ** 2
+    assert s["stage"] == "synthesis" and s["spec"] == case.spec and s["controller"].n_states == 41**2
     txt = report.format_case_report(s)
     assert "case dc-motor: F G W & G Z" in txt and "3.88" in txt
     again = report.case_report(case, d["model"], s["controller"])

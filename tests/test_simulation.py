@@ -1,4 +1,5 @@
 """Tests of stochabs_nb.simulation: the Numba EM/Milstein kernel, seeds, refinements, bad input."""
+
 from types import SimpleNamespace
 
 import numba
@@ -9,7 +10,7 @@ from scipy.integrate import solve_ivp
 from stochabs_nb import cases
 from stochabs_nb.grid import Grid
 from stochabs_nb.sets import Box
-from stochabs_nb.simulation import (Simulation, estimate_memory, gaussian_increments, simulate, simulate_inputs)
+from stochabs_nb.simulation import Simulation, estimate_memory, gaussian_increments, simulate, simulate_inputs
 from stochabs_nb.systems import LinearSystem
 from stochabs_nb import _simulation_kernels as K
 
@@ -115,7 +116,7 @@ def _py_stream(seed, path, k):
     return out
 
 
-@pytest.mark.parametrize("seed,path", [(0, 0), (12345, 7), (2 ** 64 - 1, 99999)])
+@pytest.mark.parametrize("seed,path", [(0, 0), (12345, 7), (2**64 - 1, 99999)])
 def test_generator_matches_python_reference(seed, path):
     ref = _py_stream(seed, path, 5)
     got = [int(K.raw_output(np.uint64(seed), path, k)) for k in range(5)]
@@ -127,7 +128,7 @@ def test_normals_are_standard_and_streams_distinct():
     assert abs(Z.mean()) < 4 / np.sqrt(Z.size)
     assert abs(Z.var() - 1) < 5 * np.sqrt(2 / Z.size)
     # kurtosis of a normal is 3
-    assert abs(np.mean(Z ** 4) / Z.var() ** 2 - 3) < 0.1
+    assert abs(np.mean(Z**4) / Z.var() ** 2 - 3) < 0.1
     # streams of different paths are not shifted copies of each other
     assert not np.any(np.isin(Z[0, :50], Z[1]))
     c = np.corrcoef(Z[:, :-1].ravel(), Z[:, 1:].ravel())[0, 1]
@@ -158,30 +159,35 @@ def _numpy_reference(system, x0, u_seq, n_sub, dt, dW, milstein):
     return np.stack(out, axis=1)
 
 
-@pytest.mark.parametrize("name,scheme", [("pendulum", "euler"), ("pendulum", "milstein"), ("dc-motor", "milstein"),
-                                         ("dc-motor", "euler")])
+@pytest.mark.parametrize(
+    "name,scheme", [("pendulum", "euler"), ("pendulum", "milstein"), ("dc-motor", "milstein"), ("dc-motor", "euler")]
+)
 def test_kernel_matches_numpy_reference(name, scheme):
     c = cases.get_case(name)
     s = c.system
     tau = c.params["tau"]
     N = 3
     u_seq = np.array([[0.5], [-0.5], [0.0]]) * (1.0 if name == "pendulum" else 0.6)
-    sim = simulate_inputs(s, u_seq, c.x0 if name == "pendulum" else np.array([-2.0, 0.1]), 4, tau, seed=11,
-                          dt=tau / 50, scheme=scheme)
+    sim = simulate_inputs(
+        s, u_seq, c.x0 if name == "pendulum" else np.array([-2.0, 0.1]), 4, tau, seed=11, dt=tau / 50, scheme=scheme
+    )
     dW = gaussian_increments(11, 4, N * sim.n_sub, s.p, sim.dt)
     ref = _numpy_reference(s, sim.x0, u_seq, sim.n_sub, sim.dt, dW, scheme == "milstein")
     np.testing.assert_allclose(sim.paths, ref, rtol=1e-10, atol=1e-12)
-    np.testing.assert_array_equal(sim.samples, sim.paths[:, ::sim.n_sub])
+    np.testing.assert_array_equal(sim.samples, sim.paths[:, :: sim.n_sub])
     assert sim.scheme == ("milstein" if scheme == "milstein" else "euler-maruyama")
     # given increments reproduce the internal draws bit for bit
     sim2 = simulate_inputs(s, u_seq, sim.x0, 4, tau, seed=999, dt=tau / 50, scheme=scheme, increments=dW)
     np.testing.assert_array_equal(sim2.paths, sim.paths)
 
 
-@pytest.mark.parametrize("sigmas,scheme", [
-    ([[[0.2, 0.1], [0.1, 0.2]], [[0.05, -0.3], [-0.3, 0.05]]], "milstein"),   # commuting, not diagonal
-    ([[[0.2, 0.1], [0.0, 0.2]], [[0.0, 0.0], [0.3, 0.1]]], "auto"),            # non-commuting: Euler-Maruyama
-])
+@pytest.mark.parametrize(
+    "sigmas,scheme",
+    [
+        ([[[0.2, 0.1], [0.1, 0.2]], [[0.05, -0.3], [-0.3, 0.05]]], "milstein"),  # commuting, not diagonal
+        ([[[0.2, 0.1], [0.0, 0.2]], [[0.0, 0.0], [0.3, 0.1]]], "auto"),  # non-commuting: Euler-Maruyama
+    ],
+)
 def test_kernel_general_diffusion_matches_numpy(sigmas, scheme):
     sig = np.array(sigmas)
     s = LinearSystem([[-1.0, 2.0], [-2.0, -1.0]], [[0.0], [1.0]], sig, U=Box([-1], [1]), D=Box([-3, -3], [3, 3]))
@@ -222,8 +228,9 @@ def test_linear_sde_moments(scheme):
     x0 = np.array([1.0, -0.5])
     tau, N, n_paths = 0.25, 4, 40000
     u = np.array([0.5])
-    sim = simulate_inputs(s, np.tile(u, (N, 1)), x0, n_paths, tau, seed=5, dt=tau / 100, store_fine=False,
-                          scheme=scheme)
+    sim = simulate_inputs(
+        s, np.tile(u, (N, 1)), x0, n_paths, tau, seed=5, dt=tau / 100, store_fine=False, scheme=scheme
+    )
     assert sim.paths is None
     for k in (1, N):
         m, Q = _exact_moments(A, B, sig, u, x0, k * tau)
@@ -345,7 +352,7 @@ def test_bad_input(pend):
     with pytest.raises(ValueError, match="refinement"):
         simulate(s, ctl, c.x0, 10, 3, refinement="magic")
     with pytest.raises(ValueError, match="memory budget"):
-        simulate(s, ctl, c.x0, 10 ** 6, 9)
+        simulate(s, ctl, c.x0, 10**6, 9)
     with pytest.raises(ValueError, match="memory budget"):
         simulate(s, ctl, c.x0, 1000, 9, memory_budget=1000)
     with pytest.raises(ValueError, match="seed"):
@@ -398,14 +405,15 @@ def test_milstein_strong_order_on_geometric_brownian_motion():
     dW_f = gaussian_increments(77, n_paths, fine, 2, T / fine)
     W = dW_f.sum(axis=1)
     sj = np.array([np.diag(m) for m in sig])  # (p, n)
-    exact = x0 * np.exp((a - 0.5 * np.sum(sj ** 2, axis=0)) * T + W @ sj)
+    exact = x0 * np.exp((a - 0.5 * np.sum(sj**2, axis=0)) * T + W @ sj)
     errs = {}
     for scheme in ("euler", "milstein"):
         errs[scheme] = []
         for m in (16, 64):
             dW = dW_f.reshape(n_paths, m, fine // m, 2).sum(axis=2)
-            sim = simulate_inputs(s, np.zeros((1, 1)), x0, n_paths, T, dt=T / m, scheme=scheme, increments=dW,
-                                  store_fine=False)
+            sim = simulate_inputs(
+                s, np.zeros((1, 1)), x0, n_paths, T, dt=T / m, scheme=scheme, increments=dW, store_fine=False
+            )
             errs[scheme].append(np.mean(np.abs(sim.samples[:, -1] - exact)))
     # strong order 1 (Milstein) vs 1/2 (EM): a 4x smaller step cuts the error about 4x vs 2x
     assert errs["milstein"][0] / errs["milstein"][1] > 3.0
@@ -417,8 +425,8 @@ def test_automaton_rejection_is_flagged_and_feedback_goes_on(motor):
     c, base = motor
     ctl = StandIn(c.system, 0.01, 0.1, np.linspace(-0.5, 0.5, 11), np.array([4.75, 0.0]))
     pts = ctl.model.grid.points()
-    ctl.letter_of_state = (pts[:, 0] > 0).astype(np.int64)     # one proposition: "x1 > 0"
-    ctl.aut_delta = np.array([[0, -1]], np.int64)                # G !p: rejects on entering x1 > 0
+    ctl.letter_of_state = (pts[:, 0] > 0).astype(np.int64)  # one proposition: "x1 > 0"
+    ctl.aut_delta = np.array([[0, -1]], np.int64)  # G !p: rejects on entering x1 > 0
     sim = simulate(c.system, ctl, c.x0, 8, 60, refinement="feedback", seed=2)
     assert np.all(sim.flag_code == 3)
     for i in range(8):

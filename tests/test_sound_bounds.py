@@ -4,6 +4,7 @@ Every claim is checked against an independent computation: the covariance ODE of
 here without the package's helpers) and a NumPy Euler-Maruyama reference with standard errors (5 SE).
 The derivations are in docs/sound_moment_bounds.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -69,8 +70,17 @@ def _offset_drift_rows(X, U):
 @pytest.fixture(scope="module")
 def offset_case():
     I2 = np.eye(2)
-    system = sb.NonlinearSystem(_offset_drift, 2, 1, sb.Box([-0.2], [0.2]), sb.Box([-2, -2], [2, 2]), sigmas=SIG1,
-                                jacobian_bounds=(-I2, -I2), L_u=1.0, name="offset (issue 9 item 1)")
+    system = sb.NonlinearSystem(
+        _offset_drift,
+        2,
+        1,
+        sb.Box([-0.2], [0.2]),
+        sb.Box([-2, -2], [2, 2]),
+        sigmas=SIG1,
+        jacobian_bounds=(-I2, -I2),
+        L_u=1.0,
+        name="offset (issue 9 item 1)",
+    )
     return system, sb.certify(system, 2, check_pairs=0)
 
 
@@ -94,12 +104,18 @@ def test_item1_contraction_keeps_constant_drift(offset_case):
     hP = moment_bound(system, cert, 3.0, "contraction", weight="P")
     # P-weighted: E e^T P e = Tr(P C) exactly; the inf-norm bound covers E||e||_inf^2 <= E||e||_2^2 at least at
     # the worst vertex via the Monte Carlo below
-    worst_P = max(float(np.trace(cert.P @ covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1]))
-                  for u in (-0.2, 0.2) for x in sb.Box([-2, -2], [2, 2]).vertices())
+    worst_P = max(
+        float(np.trace(cert.P @ covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1]))
+        for u in (-0.2, 0.2)
+        for x in sb.Box([-2, -2], [2, 2]).vertices()
+    )
     assert hP.value >= worst_P
     # max_i E e_i^2 <= E||e||_inf^2: an exact lower bound on what h must cover, at every vertex and input
-    low = max(float(np.max(np.diag(covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1])))
-              for u in (-0.2, 0.2) for x in sb.Box([-2, -2], [2, 2]).vertices())
+    low = max(
+        float(np.max(np.diag(covariance_ode(-np.eye(2), np.array([1.5 + u, 1.5]), SIG1, x, 3.0)[1])))
+        for u in (-0.2, 0.2)
+        for x in sb.Box([-2, -2], [2, 2]).vertices()
+    )
     assert h.value >= low and low > 0.0249  # 0.1405 at x = (2, 2), u = 0.2: the old h is refuted exactly
     assert h.value > 0.0249 * 5  # the old bound dropped f(0, 0)
     assert hq.value <= h.value * (1 + 1e-12)  # fewer inputs, smaller bound
@@ -110,7 +126,7 @@ def test_item1_contraction_keeps_constant_drift(offset_case):
     U = np.full((X0.shape[0], 1), 0.2)
     e = em_errors(_offset_drift_rows, SIG1, X0, U, 3.0, 2e-3, rng)
     for k in range(2):
-        ek = e[k * n_paths:(k + 1) * n_paths]
+        ek = e[k * n_paths : (k + 1) * n_paths]
         m_inf, se_inf = mean_se(np.max(np.abs(ek), axis=1) ** 2)
         assert h.value >= m_inf - 5 * se_inf, (k, m_inf, se_inf, h.value)
         assert hq.value >= m_inf - 5 * se_inf
@@ -168,13 +184,23 @@ def test_item1_equilibrium_accepted_by_residual():
     The equilibrium of the input is a reference point, accepted by its residual; the bound stays above the exact
     lower bound ``max_i E e_i^2 <= E||e||_inf^2`` at every vertex and is tighter than the box-centre bound alone."""
     I2 = np.eye(2)
-    system = sb.NonlinearSystem(_offset_drift, 2, 1, sb.Box([-0.2], [0.2]), sb.Box([1, 1], [2, 2]), sigmas=SIG1,
-                                jacobian_bounds=(-I2, -I2), L_u=1.0)
+    system = sb.NonlinearSystem(
+        _offset_drift,
+        2,
+        1,
+        sb.Box([-0.2], [0.2]),
+        sb.Box([1, 1], [2, 2]),
+        sigmas=SIG1,
+        jacobian_bounds=(-I2, -I2),
+        L_u=1.0,
+    )
     cert = sb.certify(system, 2, check_pairs=0)
     hq = moment_bound(system, cert, 3.0, "contraction", inputs=[[0.2]])
     assert any("equilibrium" in note for note in hq.notes)
-    low = max(float(np.max(np.diag(covariance_ode(-I2, np.array([1.7, 1.5]), SIG1, x, 3.0)[1])))
-              for x in sb.Box([1, 1], [2, 2]).vertices())
+    low = max(
+        float(np.max(np.diag(covariance_ode(-I2, np.array([1.7, 1.5]), SIG1, x, 3.0)[1])))
+        for x in sb.Box([1, 1], [2, 2]).vertices()
+    )
     assert hq.value >= low
     # scipy's root may report failure where the residual is ~1e-15 (pendulum, u = +-1.5): the candidate is kept
     from stochabs_nb.bounds import _approx_equilibrium
@@ -231,15 +257,24 @@ def test_weight_P_exact_linear_and_contraction_linear():
     (xw, uw) = max(vals, key=vals.get)
     rng = np.random.default_rng(5)
     n_paths = 8000
-    e = em_errors(lambda X, U: X @ LIN_A.T + U @ LIN_B.T, SIG2, np.tile(xw, (n_paths, 1)),
-                  np.full((n_paths, 1), uw), tau, 2e-3, rng)
+    e = em_errors(
+        lambda X, U: X @ LIN_A.T + U @ LIN_B.T,
+        SIG2,
+        np.tile(xw, (n_paths, 1)),
+        np.full((n_paths, 1), uw),
+        tau,
+        2e-3,
+        rng,
+    )
     m, se = mean_se(np.einsum("ni,ij,nj->n", e, P, e))
     assert abs(m - worst) <= 5 * se + 0.01 * worst
     assert m - 5 * se <= hP.value
     # finite inputs: the worst case over D's vertices and the given inputs only
     h0 = moment_bound(system, cert, tau, "exact_linear", weight="P", inputs=[[0.0]])
-    want0 = max(float(np.trace(P @ covariance_ode(LIN_A, np.zeros(2), SIG2, x, tau)[1]))
-                for x in sb.Box([-1, -1], [1, 1]).vertices())
+    want0 = max(
+        float(np.trace(P @ covariance_ode(LIN_A, np.zeros(2), SIG2, x, tau)[1]))
+        for x in sb.Box([-1, -1], [1, 1]).vertices()
+    )
     assert h0.value == pytest.approx(want0, rel=1e-6)
     assert h0.value < hP.value
 
@@ -249,8 +284,9 @@ def _nl_drift(x, u):
 
 
 def _nl_rows(X, U):
-    return np.column_stack([-2.0 * X[:, 0] + 0.5 * np.tanh(X[:, 1]) + 0.3 + U[:, 0],
-                            -1.5 * X[:, 1] + 0.5 * np.sin(X[:, 0]) - 0.2])
+    return np.column_stack(
+        [-2.0 * X[:, 0] + 0.5 * np.tanh(X[:, 1]) + 0.3 + U[:, 0], -1.5 * X[:, 1] + 0.5 * np.sin(X[:, 0]) - 0.2]
+    )
 
 
 def test_weight_P_contraction_nonlinear_monte_carlo():
@@ -258,8 +294,9 @@ def test_weight_P_contraction_nonlinear_monte_carlo():
     Jlo = np.array([[-2.0, 0.0], [-0.5, -1.5]])
     Jhi = np.array([[-2.0, 0.5], [0.5, -1.5]])
     sig = [np.diag([0.35, 0.25])]
-    system = sb.NonlinearSystem(_nl_drift, 2, 1, sb.Box([-1], [1]), sb.Box([-1, -1], [1, 1]), sigmas=sig,
-                                jacobian_bounds=(Jlo, Jhi), L_u=1.0)
+    system = sb.NonlinearSystem(
+        _nl_drift, 2, 1, sb.Box([-1], [1]), sb.Box([-1, -1], [1, 1]), sigmas=sig, jacobian_bounds=(Jlo, Jhi), L_u=1.0
+    )
     cert = sb.certify(system, 2, check_pairs=0)
     tau = 1.5
     inputs = np.array([[-1.0], [0.0], [1.0]])
@@ -275,7 +312,7 @@ def test_weight_P_contraction_nonlinear_monte_carlo():
     e = em_errors(_nl_rows, sig, X0, U, tau, 2e-3, rng)
     P = cert.P
     for k in range(2 * len(starts)):
-        ek = e[k * n_paths:(k + 1) * n_paths]
+        ek = e[k * n_paths : (k + 1) * n_paths]
         m, se = mean_se(np.einsum("ni,ij,nj->n", ek, P, ek))
         assert m - 5 * se <= hP.value, (k, m, se, hP.value)
         mi, sei = mean_se(np.max(np.abs(ek), axis=1) ** 2)

@@ -1,6 +1,7 @@
 """Sound design rules (issue 9, items 2, 6, 9, 10): refusals, covering radius, nearest successors, the P-weighted
 L2 rule and "auto", each checked against an independent computation (exact moment ODEs, brute force, seeded Monte
 Carlo with 5 standard errors).  See docs/sound_theorems.md for the proofs."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,8 +14,14 @@ from scipy.integrate import solve_ivp
 
 from stochabs_nb import Box, BoxUnion, FiniteSet, LinearSystem, cases
 from stochabs_nb.certificates import certify
-from stochabs_nb.bisimulation import (design, epsilon_lower_bound, covering_radius, largest_eta_with_cover,
-                                      weighted_constants, integration_error_allowance)
+from stochabs_nb.bisimulation import (
+    design,
+    epsilon_lower_bound,
+    covering_radius,
+    largest_eta_with_cover,
+    weighted_constants,
+    integration_error_allowance,
+)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -54,7 +61,7 @@ def _abstract_and_concrete(s, tau, eta, x0, xq0, inputs, n_paths, dt, rng):
 
 def _moment_ok(err, q, eps):
     """(E e^q)^{1/q} <= eps within 5 standard errors (delta method); returns the estimate."""
-    v = err ** q
+    v = err**q
     mean, se = v.mean(), v.std(ddof=1) / math.sqrt(v.size)
     est = mean ** (1.0 / q)
     se_est = se * est / (q * mean) if mean > 0 else 0.0
@@ -66,8 +73,14 @@ def _moment_ok(err, q, eps):
 @pytest.fixture(scope="module")
 def case_a():
     """d xi = (-xi + u) dt + 0.8 xi dW, D = U = [0.9, 1.1], tau = 2 (issue 9, item 2)."""
-    s = LinearSystem(np.array([[-1.0]]), np.array([[1.0]]), [np.array([[0.8]])], U=Box([0.9], [1.1]),
-                     D=Box([0.9], [1.1]), name="item2")
+    s = LinearSystem(
+        np.array([[-1.0]]),
+        np.array([[1.0]]),
+        [np.array([[0.8]])],
+        U=Box([0.9], [1.1]),
+        D=Box([0.9], [1.1]),
+        name="item2",
+    )
     return s, certify(s, 2, check_pairs=0)
 
 
@@ -83,10 +96,11 @@ def test_item2_main_theorem_q2_refused_and_old_claim_false(case_a):
     # independent: the moment ODE m' = -m + u, s' = (-2 + 0.64) s + 2 u m from x = u = 1.1 gives
     # Var xi(2) = 0.532 > 0.6^2: the former sound claim (eps = 0.6 certified) was false
     u = 1.1
-    sol = solve_ivp(lambda t, y: [-y[0] + u, (-2 + 0.64) * y[1] + 2 * u * y[0]], (0, 2.0), [1.1, 1.21],
-                    rtol=1e-11, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, y: [-y[0] + u, (-2 + 0.64) * y[1] + 2 * u * y[0]], (0, 2.0), [1.1, 1.21], rtol=1e-11, atol=1e-12
+    )
     var = sol.y[1, -1] - sol.y[0, -1] ** 2
-    assert var == pytest.approx(0.532, abs=1e-3) and var > 0.6 ** 2
+    assert var == pytest.approx(0.532, abs=1e-3) and var > 0.6**2
     # the sound rules need eps >= sqrt(Var)/(1 - e^{-kappa_hat tau/2}) > sqrt(Var)
     lb = epsilon_lower_bound(s, c, 2.0, theorem="auto", finite_inputs=True, mu=0.1)
     assert lb > math.sqrt(var)
@@ -108,7 +122,7 @@ def test_item2_auto_survives_monte_carlo(case_a):
     ests = [_moment_ok(e, 2, d.epsilon)[0] for e in errs]
     # ... and the refuted claim eps = 0.6 is violated (more than 5 standard errors) at the first step
     for e in errs[:1]:
-        v = e ** 2
+        v = e**2
         est = math.sqrt(v.mean())
         se = v.std(ddof=1) / math.sqrt(v.size) / (2 * est)
         assert est - 5 * se > 0.6
@@ -165,8 +179,10 @@ def _brute_cover(boxes, eta, n_samples=4001):
     return worst
 
 
-@pytest.mark.parametrize("lo, hi, eta", [(-1.0, 1.0, 0.1), (-1.0, 1.0, 0.3), (0.05, 1.0, 0.1), (0.9, 1.1, 0.07),
-                                         (-5.0, 5.0, 0.0491), (0.31, 0.77, 0.2)])
+@pytest.mark.parametrize(
+    "lo, hi, eta",
+    [(-1.0, 1.0, 0.1), (-1.0, 1.0, 0.3), (0.05, 1.0, 0.1), (0.9, 1.1, 0.07), (-5.0, 5.0, 0.0491), (0.31, 0.77, 0.2)],
+)
 def test_covering_radius_box_exact(lo, hi, eta):
     B = Box([lo, lo - 0.013], [hi, hi + 0.02])
     r = covering_radius(B, eta)
@@ -192,8 +208,11 @@ def test_covering_radius_union_is_an_upper_bound():
 
 
 def test_largest_eta_with_cover_against_scan():
-    for B, c, eta_hi in ((Box([-1, -1], [1, 1]), 0.03, 0.2), (Box([0.05, -0.3], [1.0, 0.7]), 0.041, 0.09),
-                         (Box([0.9], [1.1]), 0.06, 0.2)):
+    for B, c, eta_hi in (
+        (Box([-1, -1], [1, 1]), 0.03, 0.2),
+        (Box([0.05, -0.3], [1.0, 0.7]), 0.041, 0.09),
+        (Box([0.9], [1.1]), 0.06, 0.2),
+    ):
         e = largest_eta_with_cover(B, c, eta_hi)
         assert 0 < e <= eta_hi and covering_radius(B, e) <= c * (1 + 1e-12)
         scan = np.linspace(1e-4, eta_hi, 20001)
@@ -231,8 +250,9 @@ def test_successor_modes_and_integration_error():
 def _linear2():
     A = np.array([[-1.0, 0.8], [-0.3, -1.2]])
     B = np.array([[0.0], [1.0]])
-    return LinearSystem(A, B, [0.04 * np.eye(2)], U=FiniteSet([[-0.4], [0.0], [0.4]]), D=Box([-1, -1], [1, 1]),
-                        name="lin2")
+    return LinearSystem(
+        A, B, [0.04 * np.eye(2)], U=FiniteSet([[-0.4], [0.0], [0.4]]), D=Box([-1, -1], [1, 1]), name="lin2"
+    )
 
 
 @pytest.mark.parametrize("q, theorem", [(1, "lyapunov"), (2, "beta"), (2, "weighted")])
@@ -263,14 +283,26 @@ def test_nearest_successors_nearly_tight_1d(q):
     a = math.exp(-tau)
     u = 1.8
     for _ in range(4):  # the input that puts the noise-free successor of the top state 0.999 eta/2 below it
-        s = LinearSystem(np.array([[-1.0]]), np.array([[1.0]]), [np.array([[sig]])], U=FiniteSet([[u]]),
-                         D=Box([1.0], [2.0]), name="tight1")
+        s = LinearSystem(
+            np.array([[-1.0]]),
+            np.array([[1.0]]),
+            [np.array([[sig]])],
+            U=FiniteSet([[u]]),
+            D=Box([1.0], [2.0]),
+            name="tight1",
+        )
         cert = certify(s, q, check_pairs=0)
         d = design(s, cert, tau, eps, theorem="auto")
         top = math.floor(2.0 / d.eta_max + 1e-9) * d.eta_max
         u = top - 0.999 * d.eta_max / (2 * (1 - a))
-    s = LinearSystem(np.array([[-1.0]]), np.array([[1.0]]), [np.array([[sig]])], U=FiniteSet([[u]]),
-                     D=Box([1.0], [2.0]), name="tight1")
+    s = LinearSystem(
+        np.array([[-1.0]]),
+        np.array([[1.0]]),
+        [np.array([[sig]])],
+        U=FiniteSet([[u]]),
+        D=Box([1.0], [2.0]),
+        name="tight1",
+    )
     cert = certify(s, q, check_pairs=0)
     d = design(s, cert, tau, eps, theorem="auto")
     assert d.feasible and d.certified and d.successors == "nearest"
@@ -291,8 +323,9 @@ def test_nearest_successors_nearly_tight_1d(q):
 def lin3():
     A = np.array([[-1.0, 1.0, 0.0], [-1.0, -1.0, 0.5], [0.0, 0.0, -2.0]])
     B = np.array([[0.0], [0.0], [1.0]])
-    s = LinearSystem(A, B, [0.1 * np.eye(3)], U=FiniteSet([[-0.5], [0.0], [0.5]]), D=Box([-1] * 3, [1] * 3),
-                     name="lin3")
+    s = LinearSystem(
+        A, B, [0.1 * np.eye(3)], U=FiniteSet([[-0.5], [0.0], [0.5]]), D=Box([-1] * 3, [1] * 3), name="lin3"
+    )
     return s, certify(s, 2, check_pairs=0), certify(s, 1, check_pairs=0)
 
 
@@ -345,8 +378,17 @@ def test_not_certified_with_sampled_enclosure_and_scope_message():
     ds = design(c.system, sampled, 3.0, 0.085, mu=0.5, theorem="beta")
     assert ds.feasible and not ds.certified and ds.message.startswith("Estimate (not certified): ")
     assert design(c.system, co, 3.0, 0.085, mu=0.5, theorem="beta").certified
-    dp = design(c.system, cases.paper_certificate(c), 3.0, 0.085, mu=0.5, theorem="beta", convention="paper",
-                h_method="corollary1", norm="2")
+    dp = design(
+        c.system,
+        cases.paper_certificate(c),
+        3.0,
+        0.085,
+        mu=0.5,
+        theorem="beta",
+        convention="paper",
+        h_method="corollary1",
+        norm="2",
+    )
     assert dp.feasible and not dp.certified  # the paper convention is not a certificate
 
 

@@ -5,6 +5,7 @@ Every claim is checked against an independent computation: brute-force erosion o
 finite-trace evaluator written from the quantifier definitions, Spot's own negative normal form and
 equivalence check, and seeded Monte Carlo with Clopper--Pearson limits on a real abstraction + controller.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -28,18 +29,21 @@ def _cube_inside(region, x, r, m=21):
     return bool(np.all(region.contains(pts, 0.0)))
 
 
-@pytest.mark.parametrize("region,r", [
-    (Box([0, 0], [1, 1]), 0.3),
-    (BoxUnion([Box([0, 0], [1, 1]), Box([1, 0], [2, 1])]), 0.4),                 # touching boxes
-    (BoxUnion([Box([0, 0], [1, 1]), Box([0.5, 0.5], [2, 1.5])]), 0.25),          # overlapping, L-shape
-    (BoxUnion([Box([0, 0], [1, 1]), Box([1.2, 0], [2, 1])]), 0.3),               # a gap
-])
+@pytest.mark.parametrize(
+    "region,r",
+    [
+        (Box([0, 0], [1, 1]), 0.3),
+        (BoxUnion([Box([0, 0], [1, 1]), Box([1, 0], [2, 1])]), 0.4),  # touching boxes
+        (BoxUnion([Box([0, 0], [1, 1]), Box([0.5, 0.5], [2, 1.5])]), 0.25),  # overlapping, L-shape
+        (BoxUnion([Box([0, 0], [1, 1]), Box([1.2, 0], [2, 1])]), 0.3),  # a gap
+    ],
+)
 def test_erosion_is_exact_on_the_lattice(region, r):
     E = G.ErodedSet(region, r)
     rng = np.random.default_rng(3)
     X = rng.uniform(-0.5, 2.5, size=(600, 2))
     d = E.complement_distance(X)
-    keep = np.abs(d - r) > 0.02            # away from the erosion's boundary (the brute force is a sampled cube)
+    keep = np.abs(d - r) > 0.02  # away from the erosion's boundary (the brute force is a sampled cube)
     got = E.contains(X[keep])
     want = np.array([_cube_inside(region, x, r) for x in X[keep]])
     assert np.array_equal(got, want)
@@ -56,9 +60,9 @@ def test_erosion_is_exact_on_the_lattice(region, r):
 def test_member_erosion_is_strictly_smaller_for_touching_boxes():
     U = BoxUnion([Box([0, 0], [1, 1]), Box([1, 0], [2, 1])])
     E = G.ErodedSet(U, 0.4)
-    x = np.array([[1.0, 0.5]])                    # in the true erosion, in no eroded member box
+    x = np.array([[1.0, 0.5]])  # in the true erosion, in no eroded member box
     assert E.contains(x)[0] and not any(b.contains(x)[0] for b in E.member_erosion())
-    assert G.ErodedSet(Box([0, 0], [1, 1]), 0.5).is_empty          # r >= half-width: empty
+    assert G.ErodedSet(Box([0, 0], [1, 1]), 0.5).is_empty  # r >= half-width: empty
     assert not G.ErodedSet(Box([0, 0], [1, 1]), 0.49).is_empty
     with pytest.raises(ValueError, match="non-negative"):
         G.ErodedSet(Box([0, 0], [1, 1]), -0.1)
@@ -94,11 +98,12 @@ def _direct(tree, atoms, i, T):
         return until
     if op == "W":
         return until or all(ev(a, k) for k in range(i, T))
-    if op == "M":      # b U (a & b)
+    if op == "M":  # b U (a & b)
         return any(ev(a, j) and ev(b, j) and all(ev(b, k) for k in range(i, j)) for j in range(i, T))
-    if op == "R":      # b W (a & b)
-        return (any(ev(a, j) and ev(b, j) and all(ev(b, k) for k in range(i, j)) for j in range(i, T))
-                or all(ev(b, k) for k in range(i, T)))
+    if op == "R":  # b W (a & b)
+        return any(ev(a, j) and ev(b, j) and all(ev(b, k) for k in range(i, j)) for j in range(i, T)) or all(
+            ev(b, k) for k in range(i, T)
+        )
     raise AssertionError(op)
 
 
@@ -118,6 +123,7 @@ def test_negation_normal_form_preserves_finite_trace_semantics():
     for _ in range(60):
         tree = _random_formula(rng, 4, names)
         nnf = G.negation_normal_form(tree)
+
         # negations only directly above atoms
         def check(t):
             if t[0] == "!":
@@ -125,6 +131,7 @@ def test_negation_normal_form_preserves_finite_trace_semantics():
             for c in t[1:]:
                 if isinstance(c, tuple):
                     check(c)
+
         check(nnf)
         atoms = {k: rng.random((40, T)) < 0.5 for k in names}
         got = G.eval_ltlf(nnf, atoms)
@@ -135,8 +142,18 @@ def test_negation_normal_form_preserves_finite_trace_semantics():
                 assert got[t, i] == _direct(tree, {k: v[t] for k, v in atoms.items()}, i, T)
 
 
-@pytest.mark.parametrize("spec", ['G !"A" & F "W"', '(!"A") U "W"', '"A" -> F "W"', '("A" <-> "W") & G "W"',
-                                  '!("A" R "W") | ("W" M !"A")', '!("A" xor X "W")', '!(F "A" W G "W")'])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        'G !"A" & F "W"',
+        '(!"A") U "W"',
+        '"A" -> F "W"',
+        '("A" <-> "W") & G "W"',
+        '!("A" R "W") | ("W" M !"A")',
+        '!("A" xor X "W")',
+        '!(F "A" W G "W")',
+    ],
+)
 def test_inflated_formula_agrees_with_spot(spec):
     spot = pytest.importorskip("spot")
     labels = {"A": Box([0, 0], [1, 1]), "W": Box([2, 2], [3, 3])}
@@ -153,6 +170,7 @@ def test_inflated_formula_agrees_with_spot(spec):
         else:
             for c in g:
                 walk(c)
+
     walk(f)
     assert set(inf.eroded) == neg and set(inf.inflated) == pos
     # the printed inflated formula, with the renamed atoms mapped back, is equivalent to the input (infinite words)
@@ -172,10 +190,19 @@ def test_inflated_formula_agrees_with_spot(spec):
 def test_polarity_rule_transfers_satisfaction_to_nearby_traces():
     """Abstract trace satisfies phi and the concrete one stays within r  =>  the concrete one satisfies phi^r."""
     rng = np.random.default_rng(5)
-    labels = {"A": BoxUnion([Box([-0.5, -0.5], [0.0, 0.5]), Box([0.0, -0.5], [0.5, 0.5])]),
-              "W": Box([0.6, -0.3], [1.0, 0.3]), "B": Box([-1, -1], [-0.4, 1.0])}
-    specs = ['G !"A" & F "W"', '(!"A") U "W"', '("A" <-> "B") | F "W"', 'G ("B" -> X !"A")', '!("A" R "W")',
-             'F ("W" & !"B") xor G "A"']
+    labels = {
+        "A": BoxUnion([Box([-0.5, -0.5], [0.0, 0.5]), Box([0.0, -0.5], [0.5, 0.5])]),
+        "W": Box([0.6, -0.3], [1.0, 0.3]),
+        "B": Box([-1, -1], [-0.4, 1.0]),
+    }
+    specs = [
+        'G !"A" & F "W"',
+        '(!"A") U "W"',
+        '("A" <-> "B") | F "W"',
+        'G ("B" -> X !"A")',
+        '!("A" R "W")',
+        'F ("W" & !"B") xor G "A"',
+    ]
     r, T, n = 0.15, 6, 4000
     for spec in specs:
         X = rng.uniform(-1.1, 1.1, size=(n, T, 2))
@@ -185,8 +212,8 @@ def test_polarity_rule_transfers_satisfaction_to_nearby_traces():
         assert sat.any()
         assert not np.any(sat & ~sat_r), spec
     # the old rule (every atom inflated) breaks it on the issue's formula
-    X = np.array([[[-0.7, 0.0], [0.8, 0.0]]])          # 0.2 from A, then in W: satisfies G !A & F W
-    Y = X + np.array([[[0.15, 0.0], [0.0, 0.0]]])      # concrete 0.15 away: 0.05 from A
+    X = np.array([[[-0.7, 0.0], [0.8, 0.0]]])  # 0.2 from A, then in W: satisfies G !A & F W
+    Y = X + np.array([[[0.15, 0.0], [0.0, 0.0]]])  # concrete 0.15 away: 0.05 from A
     assert G.formula_satisfied('G !"A" & F "W"', labels, X)[0]
     assert G.formula_satisfied('G !"A" & F "W"', labels, Y, inflation=0.15)[0]
     old = {"A": labels["A"].inflate(0.15), "W": labels["W"].inflate(0.15)}
@@ -196,14 +223,15 @@ def test_polarity_rule_transfers_satisfaction_to_nearby_traces():
 def test_inflate_formula_describes_and_renames():
     labels = {"A": Box([0, 0], [1, 1]), "W": Box([2, 2], [3, 3])}
     inf = G.inflate_formula('G !"A" & F "W"', labels, 0.3)
-    spec, lab = inf                                             # unpacks as before
+    spec, lab = inf  # unpacks as before
     assert spec == inf.spec and isinstance(lab["A"], G.ErodedSet) and lab["W"] == labels["W"].inflate(0.3)
     assert "A eroded by 0.3" in inf.describe() and "W inflated by 0.3" in inf.describe()
     both = G.inflate_formula('"A" <-> "W"', labels, 0.3)
     assert set(both.labels) == {"A_plus", "A_minus", "W_plus", "W_minus"}
     assert both.renamed["A_minus"] == ("A", "-")
-    txt = G.guarantee_statement('G !"A" & F "W"', 0.3, 0.5, "lemma6", 5, 1.0, labels=labels,
-                                condition="if the paths stay in D (enclosure on D)")
+    txt = G.guarantee_statement(
+        'G !"A" & F "W"', 0.3, 0.5, "lemma6", 5, 1.0, labels=labels, condition="if the paths stay in D (enclosure on D)"
+    )
     assert "A eroded by 0.3" in txt and "if the paths stay in D" in txt
     with pytest.raises(ValueError, match="no label region"):
         G.inflate_formula('G !"A" & F "V"', labels, 0.1)
@@ -241,8 +269,14 @@ def avoid_case():
     from stochabs_nb.simulation import simulate
     from stochabs_nb.systems import LinearSystem
 
-    s = LinearSystem(-np.eye(2), np.eye(2), [0.05 * np.eye(2)], Box([-1, -1], [1, 1]), Box([-1.5, -1.5], [1.5, 1.5]),
-                     name="reach-avoid test")
+    s = LinearSystem(
+        -np.eye(2),
+        np.eye(2),
+        [0.05 * np.eye(2)],
+        Box([-1, -1], [1, 1]),
+        Box([-1.5, -1.5], [1.5, 1.5]),
+        name="reach-avoid test",
+    )
     cert = certify(s, 2)
     tau, eps, eta, mu = 1.0, 0.3, 0.1, 0.25
     d = design(s, cert, tau, eps, mu=mu, theorem="beta", finite_inputs=True)
@@ -251,13 +285,14 @@ def avoid_case():
     A, W = Box([-0.6, -0.6], [0.6, 0.6]), Box([0.7, -0.3], [1.0, 0.3])
     spec, labels = 'G !"A" & F "W"', {"A": A, "W": W}
     ctl = synthesis.synthesize(model, spec, labels)
-    x0 = np.array([-0.7, 0.0])                              # starts 0.1 from A
+    x0 = np.array([-0.7, 0.0])  # starts 0.1 from A
     assert ctl.is_winning(x0)
     N = 8
     sim = simulate(s, ctl, x0, 2000, N, seed=20261216, store_fine=True)
     des = SimpleNamespace(eta=eta, tau=tau, epsilon=eps, theorem="beta", feasible=True, q=2)
-    return SimpleNamespace(system=s, cert=cert, design=d, des=des, spec=spec, labels=labels, sim=sim, N=N, ctl=ctl,
-                           x0=x0, eps=eps)
+    return SimpleNamespace(
+        system=s, cert=cert, design=d, des=des, spec=spec, labels=labels, sim=sim, N=N, ctl=ctl, x0=x0, eps=eps
+    )
 
 
 def test_G_not_A_and_F_W_bound_below_monte_carlo(avoid_case):
@@ -267,12 +302,13 @@ def test_G_not_A_and_F_W_bound_below_monte_carlo(avoid_case):
     r = 0.5
     res = G.lemma6_from_objects(c.system, c.cert, c.des, r, c.N, spec=c.spec, labels=c.labels)
     bound = res["bound"].probability
-    assert bound > 0.2                                     # an informative claim (the issue's was 32.9 %)
+    assert bound > 0.2  # an informative claim (the issue's was 32.9 %)
     est = G.empirical_formula(sim, c.spec, c.labels, r)
-    assert est.consistent_with_lower_bound(bound)          # stated bound <= Clopper-Pearson upper limit
+    assert est.consistent_with_lower_bound(bound)  # stated bound <= Clopper-Pearson upper limit
     # the old rule (A inflated as if positive) would state the same bound for an event that never happens here
-    old = G.mc_estimate(G.formula_satisfied(c.spec, {"A": c.labels["A"].inflate(r), "W": c.labels["W"].inflate(r)},
-                                            sim.samples))
+    old = G.mc_estimate(
+        G.formula_satisfied(c.spec, {"A": c.labels["A"].inflate(r), "W": c.labels["W"].inflate(r)}, sim.samples)
+    )
     assert old.hi < bound
     assert "A eroded by 0.5" in res["statement"] and "alpha is a sup over D" in res["statement"]
     # linear system: the enclosure is global, only alpha's supremum makes the claim conditional
@@ -288,24 +324,24 @@ def test_lemma2_qth_moment_against_monte_carlo(avoid_case):
     c = avoid_case
     sim = c.sim
     X = sim.abstract_run["points"]
-    dev = np.max(np.abs(sim.samples - X[None]), axis=-1)          # ||xi(k tau) - X(k)||_inf, (paths, N+1)
+    dev = np.max(np.abs(sim.samples - X[None]), axis=-1)  # ||xi(k tau) - X(k)||_inf, (paths, N+1)
     eps, q = c.eps, 2
     # the design's claim: (E||.||^2)^(1/2) <= eps at every step (5 standard errors, delta method)
-    m2 = np.mean(dev ** 2, axis=0)
-    se = np.std(dev ** 2, axis=0, ddof=1) / np.sqrt(dev.shape[0]) / (2 * np.sqrt(np.maximum(m2, 1e-300)))
+    m2 = np.mean(dev**2, axis=0)
+    se = np.std(dev**2, axis=0, ddof=1) / np.sqrt(dev.shape[0]) / (2 * np.sqrt(np.maximum(m2, 1e-300)))
     assert np.all(np.sqrt(m2) <= eps + 5 * se)
     for e in (1.05 * eps, 1.5 * eps, 2.5 * eps):
         p = G.lemma2_probability(eps, e, q)
         assert p == pytest.approx(1 - (eps / e) ** 2)
-        assert p > G.lemma2_probability(eps, e)                   # tighter than the first-moment form
+        assert p > G.lemma2_probability(eps, e)  # tighter than the first-moment form
         for k in range(1, c.N + 1):
             est = G.mc_estimate(dev[:, k] < e)
             assert est.consistent_with_lower_bound(p), (e, k, est, p)
     # the 90 % radius shrinks by sqrt(10) = 3.16 with q = 2; the paper convention keeps 1 - eps/e
-    assert G.lemma2_min_inflation(eps, 0.9) / G.lemma2_min_inflation(eps, 0.9, 2) == pytest.approx(10 ** 0.5)
+    assert G.lemma2_min_inflation(eps, 0.9) / G.lemma2_min_inflation(eps, 0.9, 2) == pytest.approx(10**0.5)
     assert G.lemma2_probability(eps, 2 * eps, 2, "paper") == pytest.approx(0.5)
-    assert G.markov_bound(eps ** 2, 2, 2 * eps, "sound") == pytest.approx(0.25)
-    assert G.markov_bound(eps ** 2, 2, 2 * eps) == pytest.approx(0.5)
+    assert G.markov_bound(eps**2, 2, 2 * eps, "sound") == pytest.approx(0.25)
+    assert G.markov_bound(eps**2, 2, 2 * eps) == pytest.approx(0.5)
     # Theorem lemma2 at the first visit of W
     l2 = G.empirical_lemma2(sim, c.labels["W"], 1.5 * eps)
     assert l2["estimate"].consistent_with_lower_bound(G.lemma2_probability(eps, 1.5 * eps, q))
@@ -339,7 +375,7 @@ def test_domain_exits_chunks_and_estimate(avoid_case):
     from stochabs_nb.simulation import domain_exits, simulate
 
     c = avoid_case
-    small = Box([-1.0, -1.0], [1.0, 1.0])           # a region the closed loop can leave
+    small = Box([-1.0, -1.0], [1.0, 1.0])  # a region the closed loop can leave
     a = domain_exits(c.system, c.ctl, c.x0, 300, c.N, small, seed=4, chunk_bytes=200_000)
     b = domain_exits(c.system, c.ctl, c.x0, 300, c.N, small, seed=4, chunk_bytes=200_000)
     assert a.shape == (300,) and np.array_equal(a, b)
@@ -377,14 +413,16 @@ def test_dashboard_rows_show_eroded_atoms_qth_moment_and_condition():
     d = design(case.system, cert, 0.01, 1.0, mu=0.1, theorem="lyapunov", finite_inputs=True)
     assert d.feasible
     labels = {"A": Box([-1, -0.1], [1, 0.1]), "W": case.labels["W"]}
-    p = widgets.Params(epsilon=1.0, tau=0.01, mu=0.1, q=cert.q, theorem="lyapunov", finite_inputs=True,
-                       inflation=2.0, horizon=100)
-    rows = {r["theorem"]: r for r in widgets.guarantee_rows(case.system, cert, d, p, spec='G !"A" & F "W"',
-                                                            labels=labels)}
+    p = widgets.Params(
+        epsilon=1.0, tau=0.01, mu=0.1, q=cert.q, theorem="lyapunov", finite_inputs=True, inflation=2.0, horizon=100
+    )
+    rows = {
+        r["theorem"]: r for r in widgets.guarantee_rows(case.system, cert, d, p, spec='G !"A" & F "W"', labels=labels)
+    }
     assert "A eroded by 2" in rows["lemma2"]["note"] and "W inflated by 2" in rows["lemma6"]["note"]
     assert rows["lemma2"]["probability"] == pytest.approx(G.lemma2_probability(1.0, 2.0, d.q))
-    assert rows["lemma2"]["conditional"] == ""                      # linear: global enclosure
+    assert rows["lemma2"]["conditional"] == ""  # linear: global enclosure
     assert "if the paths stay in D (alpha is a sup over D)" in rows["lemma6"]["note"]
     html = widgets.render_readouts({"guarantees": list(rows.values()), "target": 0.7})["guarantees"]
     assert "eroded" in html and "Traceback" not in html
-    assert all("\n" not in r["note"] for r in rows.values())        # one line each
+    assert all("\n" not in r["note"] for r in rows.values())  # one line each

@@ -13,6 +13,7 @@ step, under a random input sequence from U_q) and the concrete SDE is simulated 
 independent NumPy Euler-Maruyama reference; the test asserts ``(E ||xi(k tau) - xhat_k||_inf^q)^{1/q} <= epsilon + 5
 SE`` for k = 1..10 (SE by the delta method). The epsilon of each design is 1.05 times its lower bound.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,8 +30,14 @@ N_PATHS = 4000
 STEPS = 10
 DT = 0.025  # Euler-Maruyama step (at least 25 per sampling interval)
 #: (q, theorem, tau) of the designs checked for each system
-DESIGNS = ((2, "beta", 0.5), (2, "beta", 1.5), (2, "beta", 3.0), (1, "lyapunov", 0.5), (2, "weighted", 0.5),
-           (1, "weighted", 1.5))
+DESIGNS = (
+    (2, "beta", 0.5),
+    (2, "beta", 1.5),
+    (2, "beta", 3.0),
+    (1, "lyapunov", 0.5),
+    (2, "weighted", 0.5),
+    (1, "weighted", 1.5),
+)
 
 
 def _stable(rng, n, margin):
@@ -65,9 +72,17 @@ def _nonlinear_case(rng, n):
     def f(x, u, A=A, C=C, B=B, c0=c0):
         return A @ x + C @ np.tanh(x) + B @ u + c0
 
-    system = sb.NonlinearSystem(f, n, 1, sb.Box([-1.0], [1.0]), sb.Box([-1.0] * n, [1.0] * n), sigmas=sig,
-                                jacobian_bounds=(Jlo, Jhi), L_u=float(np.max(np.sum(np.abs(B), axis=1))),
-                                name=f"nl{n}")
+    system = sb.NonlinearSystem(
+        f,
+        n,
+        1,
+        sb.Box([-1.0], [1.0]),
+        sb.Box([-1.0] * n, [1.0] * n),
+        sigmas=sig,
+        jacobian_bounds=(Jlo, Jhi),
+        L_u=float(np.max(np.sum(np.abs(B), axis=1))),
+        name=f"nl{n}",
+    )
     return dict(system=system, A=A, B=B, C=C, sig=sig, c0=c0)
 
 
@@ -96,8 +111,9 @@ def _xbar(case, x, u, tau):
         M[:n, :n] = case["A"]
         M[:n, n] = case["B"] @ u
         return (sla.expm(M * tau) @ np.concatenate([x, [1.0]]))[:n]
-    sol = solve_ivp(lambda t, y: _drift_rows(case, y[None, :], u)[0], (0.0, tau), x, method="DOP853",
-                    rtol=1e-12, atol=1e-13)
+    sol = solve_ivp(
+        lambda t, y: _drift_rows(case, y[None, :], u)[0], (0.0, tau), x, method="DOP853", rtol=1e-12, atol=1e-13
+    )
     return sol.y[:, -1]
 
 
@@ -139,7 +155,8 @@ def _check_design(case, d, x0, rng):
         worst.append(r / d.epsilon)
         assert r <= d.epsilon + 5 * se_r, (
             f"{system.name}: theorem {d.theorem}, q={q}, tau={tau}, eps={d.epsilon:.4g}, eta={eta:.4g}, "
-            f"x0={xhat[0].tolist()}, k={k}: (E||xi - xhat||^q)^(1/q) = {r:.4g} +- {se_r:.2g} > eps")
+            f"x0={xhat[0].tolist()}, k={k}: (E||xi - xhat||^q)^(1/q) = {r:.4g} +- {se_r:.2g} > eps"
+        )
     return max(worst) if worst else 0.0
 
 

@@ -1,5 +1,6 @@
 """Tests of stochabs_nb.synthesis: random products against a brute-force reference, hand-checked
 patterns in both semantics, bad input, persistence, refinement, and the paper's specifications."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -77,8 +78,10 @@ def csr(rows):
 
 def chain_game(n=10):
     """Inputs: 0 = left {x-1}, 1 = right {x+1}, 2 = noisy stay {x-1, x, x+1} (-1 outside)."""
+
     def ok(s):
         return s if 0 <= s < n else -1
+
     rows, succ = [], []
     for x in range(n):
         r = [[ok(x - 1)], [ok(x + 1)], sorted({ok(x - 1), x, ok(x + 1)})]
@@ -109,6 +112,7 @@ def test_reach_game_noisy_right():
 
     def ok(s):
         return s if 0 <= s < n else -1
+
     rows = []
     for x in range(n):
         rows += [[ok(x - 1)], sorted({ok(x + 1), ok(x + 2)})]
@@ -179,7 +183,7 @@ def test_pendulum_style_spec_run_stays():
     c = S.synthesize(chain_det(), "F G W1 & F (W1 & F W2)", {"W1": pt(7), "W2": pt(2)})
     st, us, qs = c.abstract_run([0.0], 40)
     st = st.tolist()
-    assert 2 in st[st.index(7):]
+    assert 2 in st[st.index(7) :]
     assert st[-5:] == [7] * 5
     assert np.all(c.winning[qs, st])
 
@@ -263,8 +267,9 @@ def test_random_against_reference(game):
         assert np.array_equal(c.initial_winning, ref0), (f, c.initial_winning, ref0)
         ref = R.ref_winning_on_arrays(m.successors, post, c.letter_of_state, c.aut_delta, c.priority)
         assert np.array_equal(c.winning, ref), f
-        problems = R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority,
-                                    c.strategy, c.winning)
+        problems = R.check_strategy(
+            m.successors, post, c.letter_of_state, c.aut_delta, c.priority, c.strategy, c.winning
+        )
         assert not problems, (f, problems[:3])
         assert np.all((c.strategy >= 0) == c.winning)
         n_nonempty += bool(ref0.any())
@@ -306,6 +311,7 @@ def test_spot_solve_game_agrees_on_explicit_product():
             if key not in ids:
                 ids[key] = arena.new_state()
             return ids[key]
+
         sink = vid("sink")
         arena.new_edge(sink, sink, spot.formula_to_bdd(spot.formula("1"), bdict, arena), [1])
         tt = spot.formula_to_bdd(spot.formula("1"), bdict, arena)
@@ -344,7 +350,7 @@ def test_spot_solve_game_agrees_on_explicit_product():
         spot.set_state_players(arena, [owner[s] for s in range(arena.num_states())])
         spot.solve_parity_game(arena)
         winners = spot.get_state_winners(arena)
-        for (key, s) in ids.items():
+        for key, s in ids.items():
             if isinstance(key, tuple) and len(key) == 2:
                 assert bool(winners[s]) == bool(c.winning[key]), (f, key)
                 seen[bool(winners[s])] += 1
@@ -439,8 +445,9 @@ def test_save_load_roundtrip(tmp_path):
     with pytest.raises(ValueError, match="another model"):
         S.Controller.load(p, other)
     with pytest.raises(ValueError, match="another model"):
-        S.Controller.load(p, FakeModel(m.grid, m.successors, post=(m.post_indptr, m.post_indices),
-                                       fingerprint="someone-else"))
+        S.Controller.load(
+            p, FakeModel(m.grid, m.successors, post=(m.post_indptr, m.post_indices), fingerprint="someone-else")
+        )
 
 
 def test_save_uses_the_io_format_and_load_validates(tmp_path):
@@ -458,8 +465,11 @@ def test_save_uses_the_io_format_and_load_validates(tmp_path):
     q = save_npz(tmp_path / "bad.npz", bad, meta, "Controller")
     with pytest.raises(ValueError, match="bad.npz.*strategy"):
         S.Controller.load(q, m)
-    for key, val in (("aut_delta", arrays["aut_delta"][:, :1]), ("letter_of_state", arrays["letter_of_state"][:-1]),
-                     ("winning", arrays["winning"].astype(np.int8))):
+    for key, val in (
+        ("aut_delta", arrays["aut_delta"][:, :1]),
+        ("letter_of_state", arrays["letter_of_state"][:-1]),
+        ("winning", arrays["winning"].astype(np.int8)),
+    ):
         bad = dict(arrays, **{key: val})
         q = save_npz(tmp_path / f"bad_{key}.npz", bad, meta, "Controller")
         with pytest.raises(ValueError, match=f"bad_{key}.npz.*{key}"):
@@ -476,18 +486,37 @@ def test_save_uses_the_io_format_and_load_validates(tmp_path):
 def test_load_reads_the_earlier_crc32_layout(tmp_path):
     m = chain_det()
     c = S.synthesize(m, *S.reach_and_stay(pt(7)))
-    meta = {"format_version": 1, "spec": c.spec, "aps": list(c.aps), "semantics": c.semantics,
-            "aut_init": int(c.aut_init), "system_fingerprint": m.system_fingerprint,
-            "grid_fingerprint": m.grid.fingerprint(), "n_states": c.n_states, "n_inputs": int(m.n_inputs),
-            "successors_mode": m.successors_mode, "model_checksum": _model_checksum(m), "info": {"time_s": 1.0}}
+    meta = {
+        "format_version": 1,
+        "spec": c.spec,
+        "aps": list(c.aps),
+        "semantics": c.semantics,
+        "aut_init": int(c.aut_init),
+        "system_fingerprint": m.system_fingerprint,
+        "grid_fingerprint": m.grid.fingerprint(),
+        "n_states": c.n_states,
+        "n_inputs": int(m.n_inputs),
+        "successors_mode": m.successors_mode,
+        "model_checksum": _model_checksum(m),
+        "info": {"time_s": 1.0},
+    }
     p = tmp_path / "old.npz"
-    np.savez_compressed(p, meta=np.array(json.dumps(meta)), labels=np.array(_labels_json(c.labels)),
-                        letter_of_state=c.letter_of_state, aut_delta=c.aut_delta, priority=c.priority,
-                        strategy=c.strategy, winning=c.winning, losing_cause=c.losing_cause)
+    np.savez_compressed(
+        p,
+        meta=np.array(json.dumps(meta)),
+        labels=np.array(_labels_json(c.labels)),
+        letter_of_state=c.letter_of_state,
+        aut_delta=c.aut_delta,
+        priority=c.priority,
+        strategy=c.strategy,
+        winning=c.winning,
+        losing_cause=c.losing_cause,
+    )
     c2 = S.Controller.load(p, m)
     assert np.array_equal(c2.strategy, c.strategy) and c2.info["time_s"] == 1.0
-    np.savez_compressed(tmp_path / "v0.npz", meta=np.array(json.dumps(dict(meta, format_version=0))),
-                        labels=np.array("{}"))
+    np.savez_compressed(
+        tmp_path / "v0.npz", meta=np.array(json.dumps(dict(meta, format_version=0))), labels=np.array("{}")
+    )
     with pytest.raises(ValueError, match="v0.npz.*re-save"):
         S.Controller.load(tmp_path / "v0.npz", m)
 
@@ -501,15 +530,37 @@ def test_refinement_helpers():
     assert np.allclose(r.points[:, 0], r.states)
     t = S.refine_feedback_tables(c)
     for x in [0.2, 3.49, 6.6, 7.0, 8.7]:
-        u, q, s = S.feedback_step(np.array([x]), t.aut_init, t.eta, t.k_lo, t.shape, t.strides,
-                                  t.lattice_to_state, t.is_box, t.letter_of_state, t.aut_delta,
-                                  t.strategy_flat, t.n_states)
+        u, q, s = S.feedback_step(
+            np.array([x]),
+            t.aut_init,
+            t.eta,
+            t.k_lo,
+            t.shape,
+            t.strides,
+            t.lattice_to_state,
+            t.is_box,
+            t.letter_of_state,
+            t.aut_delta,
+            t.strategy_flat,
+            t.n_states,
+        )
         assert s == int(m.grid.nearest([x])[0])
         assert q == c.aut_delta[c.aut_init, c.letter_of_state[s]]
         assert u == c.strategy[q, s]
-    u, q, s = S.feedback_step(np.array([-3.0]), t.aut_init, t.eta, t.k_lo, t.shape, t.strides,
-                              t.lattice_to_state, t.is_box, t.letter_of_state, t.aut_delta, t.strategy_flat,
-                              t.n_states)
+    u, q, s = S.feedback_step(
+        np.array([-3.0]),
+        t.aut_init,
+        t.eta,
+        t.k_lo,
+        t.shape,
+        t.strides,
+        t.lattice_to_state,
+        t.is_box,
+        t.letter_of_state,
+        t.aut_delta,
+        t.strategy_flat,
+        t.n_states,
+    )
     assert (u, s) == (-1, -1)
 
 
@@ -523,8 +574,20 @@ def test_feedback_on_union_grid():
     t = S.refine_feedback_tables(c)
     for s in range(n):
         x = g.points([s])[0] + 0.3
-        u, q, s2 = S.feedback_step(x, t.aut_init, t.eta, t.k_lo, t.shape, t.strides, t.lattice_to_state,
-                                   t.is_box, t.letter_of_state, t.aut_delta, t.strategy_flat, t.n_states)
+        u, q, s2 = S.feedback_step(
+            x,
+            t.aut_init,
+            t.eta,
+            t.k_lo,
+            t.shape,
+            t.strides,
+            t.lattice_to_state,
+            t.is_box,
+            t.letter_of_state,
+            t.aut_delta,
+            t.strategy_flat,
+            t.n_states,
+        )
         assert s2 == s and u == c.strategy[q, s]
 
 
@@ -537,6 +600,7 @@ def test_case_report_format():
         labels = {"W": seg(8, 9), "Z": seg(3, 9)}
         x0 = np.array([2.0])
         published = {"synthesis_time_s": 3.88}
+
     d = S.case_report(MiniCase, m)
     assert d["winning_states"] == 7 and d["x0_winning"] is False and d["n_aut"] >= 1
     txt = S.format_case_report(d)
@@ -565,8 +629,7 @@ def test_real_abstraction_against_reference(name, eta, mode):
     post = (m.post_indptr, m.post_indices) if mode == "all" else None
     ref = R.ref_winning_on_arrays(m.successors, post, c.letter_of_state, c.aut_delta, c.priority)
     assert np.array_equal(ref, c.winning)
-    assert not R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority, c.strategy,
-                                c.winning)
+    assert not R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority, c.strategy, c.winning)
     if mode == "nearest":
         assert c.initial_winning.any()
     else:  # a target one cell wide cannot be kept against every related successor: empty but explained
@@ -640,8 +703,9 @@ def test_property_patterns_game(mz, pattern):
     masks = {k: m.grid.mask(v) for k, v in labels.items()}
     ref = R.ref_initial_winning(m.successors, (m.post_indptr, m.post_indices), masks, spec)
     assert np.array_equal(c.initial_winning, ref)
-    assert not R.check_strategy(m.successors, (m.post_indptr, m.post_indices), c.letter_of_state, c.aut_delta,
-                                c.priority, c.strategy, c.winning)
+    assert not R.check_strategy(
+        m.successors, (m.post_indptr, m.post_indices), c.letter_of_state, c.aut_delta, c.priority, c.strategy, c.winning
+    )
 
 
 def test_memory_estimate_refuses_before_allocating(monkeypatch):
@@ -666,8 +730,13 @@ def test_formulas_without_propositions():
 @pytest.mark.parametrize("game", [False, True], ids=["deterministic", "game"])
 def test_many_priorities_against_reference(game):
     """Streett/Rabin-like formulas whose parity automata have 3 to 5 priorities."""
-    formulas = ["(GF a -> GF b) & (GF b -> GF c)", "(FG a | GF b) & (FG c | GF a)", "G F a <-> G F b",
-                "(GF a & FG b) | (GF c & FG !a)", "(F G a | G F b) & (F G b | G F c)"]
+    formulas = [
+        "(GF a -> GF b) & (GF b -> GF c)",
+        "(FG a | GF b) & (FG c | GF a)",
+        "G F a <-> G F b",
+        "(GF a & FG b) | (GF c & FG !a)",
+        "(F G a | G F b) & (F G b | G F c)",
+    ]
     rng = np.random.default_rng(77 + game)
     kinds = set()
     for f in formulas:
@@ -680,8 +749,10 @@ def test_many_priorities_against_reference(game):
             masks = {a: m.grid.mask(labels[a]) for a in aps}
             post = (m.post_indptr, m.post_indices) if game else None
             assert np.array_equal(c.initial_winning, R.ref_initial_winning(m.successors, post, masks, f)), f
-            assert np.array_equal(c.winning, R.ref_winning_on_arrays(m.successors, post, c.letter_of_state,
-                                                                     c.aut_delta, c.priority)), f
-            assert not R.check_strategy(m.successors, post, c.letter_of_state, c.aut_delta, c.priority,
-                                        c.strategy, c.winning), f
+            assert np.array_equal(
+                c.winning, R.ref_winning_on_arrays(m.successors, post, c.letter_of_state, c.aut_delta, c.priority)
+            ), f
+            assert not R.check_strategy(
+                m.successors, post, c.letter_of_state, c.aut_delta, c.priority, c.strategy, c.winning
+            ), f
     assert {"parity(4 priorities)", "parity(5 priorities)"} <= kinds

@@ -1,5 +1,6 @@
 """Unit tests of the dashboard (stochabs_nb.widgets): set ``.value`` on the controls, ``click()`` the button, and
 compare the read-out widgets with the pure functions (and these with the design module)."""
+
 from __future__ import annotations
 
 import math
@@ -80,8 +81,9 @@ def test_tau_changes_h_and_both_bounds(dash):
     assert r["tau"] == pytest.approx(0.05)
     for th in ("lyapunov", "beta"):
         v = float(_data(dash.eps_lb_out.value, f"eps-lb-{th}"))
-        assert v == pytest.approx(epsilon_lower_bound(dash.system, dash.cert, dash.tau.value, theorem=th,
-                                                      finite_inputs=True))
+        assert v == pytest.approx(
+            epsilon_lower_bound(dash.system, dash.cert, dash.tau.value, theorem=th, finite_inputs=True)
+        )
     assert float(_data(dash.h_out.value, "h")) == pytest.approx(r["h"])
 
 
@@ -100,7 +102,7 @@ def test_bad_setting_is_a_message_not_an_exception(dash):
 def test_infeasible_eta_is_reported(dash):
     eta_max = dash.state["eta_max"]
     dash.eta_auto.value = False
-    dash.eta.value = min(3 * eta_max, 10 ** dash.eta.max)
+    dash.eta.value = min(3 * eta_max, 10**dash.eta.max)
     assert dash.state["ok"] and not dash.state["feasible"]
     assert "Infeasible" in dash.status_out.value
     assert any(not c["holds"] for c in dash.state["conditions"])
@@ -155,8 +157,9 @@ def test_debounced_plots_wait(motor):
 def test_button_builds_synthesises_and_plots(motor):
     pytest.importorskip("stochabs_nb.abstraction", reason="the abstraction module (issue 3) is needed for a build")
     case, cert = motor
-    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2, n_paths=3, epsilon=1.5, tau=0.02,
-                          theorem="lyapunov")
+    d = widgets.dashboard(
+        case=case, cert=cert, debounce_s=0, curve_points=2, n_paths=3, epsilon=1.5, tau=0.02, theorem="lyapunov"
+    )
     assert d.state["feasible"], d.state["message"]
     assert d.state["n_states"] < 200_000
     d.build_button.click()
@@ -247,13 +250,14 @@ def test_inverse_query_smallest_inflation_for_wanted_probability():
     # sound convention, q = 2 (the pendulum's moment): Markov on E||.||^2 gives e = eps / (1 - p)^(1/2)
     assert d.state["q"] == 2 and d.state["convention"] == "sound"
     assert rows["lemma2"]["min_radius"] == pytest.approx(eps / (1 - 0.8) ** 0.5)
-    assert float(_data(d.guarantees_out.value, "minr-lemma2")) == pytest.approx(eps / 0.2 ** 0.5)
-    assert "if the paths stay in D" in rows["lemma2"]["note"]      # nonlinear: constants hold on D
-    d.convention.value = "paper"                                     # the paper's first-moment form as printed
+    assert float(_data(d.guarantees_out.value, "minr-lemma2")) == pytest.approx(eps / 0.2**0.5)
+    assert "if the paths stay in D" in rows["lemma2"]["note"]  # nonlinear: constants hold on D
+    d.convention.value = "paper"  # the paper's first-moment form as printed
     rows_p = {g["theorem"]: g for g in d.state["guarantees"]}
     if rows_p.get("lemma2") and rows_p["lemma2"]["min_radius"] is not None:
         assert rows_p["lemma2"]["min_radius"] == pytest.approx(d.state["epsilon"] / (1 - 0.8))
     from stochabs_nb import guarantees as G
+
     assert G.lemma2_min_inflation(eps, 0.8, 2, "paper") == pytest.approx(eps / (1 - 0.8))
     d.convention.value = "sound"
     rows = {g["theorem"]: g for g in d.state["guarantees"]}
@@ -275,7 +279,7 @@ def lin_q2():
     A = np.array([[-1.0, 0.6], [-0.4, -1.5]])
     B = np.array([[0.0], [1.0]])
     s = LinearSystem(A, B, [0.1 * np.eye(2)], U=Box([-1.0], [1.0]), D=Box([-2.0, -2.0], [2.0, 2.0]), name="lin q2")
-    return s, certify(s, 2, finite_inputs=True)   # Remark remark5: the controller uses only U_q
+    return s, certify(s, 2, finite_inputs=True)  # Remark remark5: the controller uses only U_q
 
 
 def test_q2_sound_default_is_an_applicable_rule_with_numbers(lin_q2):
@@ -283,19 +287,19 @@ def test_q2_sound_default_is_an_applicable_rule_with_numbers(lin_q2):
     d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=2)
     r = d.state
     assert d.theorem.value == "auto" and r["theorem"] == "auto"
-    assert d.finite_inputs.value is True                       # the certificate's explicit choice
+    assert d.finite_inputs.value is True  # the certificate's explicit choice
     assert r["ok"] and r["feasible"] and r["rule"] in ("beta", "weighted")
     assert "Feasible" in d.status_out.value and "Traceback" not in d.status_out.value
     ref = design(s, cert, 1.0, 0.5, mu=0.5, theorem="auto", finite_inputs=True)
     assert r["rule"] == ref.theorem and r["eta_max"] == pytest.approx(ref.eta_max)
     assert int(_data(d.sizes_out.value, "n-states")) == ref.n_states
-    for th in ("beta", "weighted", "auto"):                    # a number each, equal to the design module's
+    for th in ("beta", "weighted", "auto"):  # a number each, equal to the design module's
         v = float(_data(d.eps_lb_out.value, f"eps-lb-{th}"))
         assert v == pytest.approx(epsilon_lower_bound(s, cert, 1.0, theorem=th, finite_inputs=True), rel=1e-12)
         assert math.isfinite(v)
-    assert r["eps_lb"]["lyapunov"] is None                     # refused for q = 2 in the sound convention
+    assert r["eps_lb"]["lyapunov"] is None  # refused for q = 2 in the sound convention
     assert "refused:" in d.eps_lb_out.value and 'data-name="eps-lb-lyapunov" data-value=""' in d.eps_lb_out.value
-    for th in ("beta", "weighted"):                            # every applicable rule is selectable
+    for th in ("beta", "weighted"):  # every applicable rule is selectable
         d.theorem.value = th
         assert d.state["ok"] and d.state["rule"] == th
         ref = design(s, cert, 1.0, 0.5, mu=0.5, theorem=th, finite_inputs=True)
@@ -309,7 +313,7 @@ def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
     r = d.state
     assert not r["ok"] and r["refused"]
     assert r["error"].startswith("refused: ") and "\n" not in r["error"] and len(r["error"]) <= 150
-    with pytest.raises(ValueError) as exc:                     # the full reason is the design module's message
+    with pytest.raises(ValueError) as exc:  # the full reason is the design module's message
         design(s, cert, 1.0, 0.5, mu=0.5, theorem="lyapunov", finite_inputs=True)
     assert r["message"] == str(exc.value)
     st = d.status_out.value
@@ -317,8 +321,9 @@ def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
     assert d.build_button.disabled
     # the other rules' bounds are still shown
     assert float(_data(d.eps_lb_out.value, "eps-lb-beta")) == pytest.approx(
-        epsilon_lower_bound(s, cert, 1.0, theorem="beta", finite_inputs=True), rel=1e-12)
-    d.flush()                                                  # the plot is drawn with the refused rule absent
+        epsilon_lower_bound(s, cert, 1.0, theorem="beta", finite_inputs=True), rel=1e-12
+    )
+    d.flush()  # the plot is drawn with the refused rule absent
     assert d.tau_plot.value[:4] == b"\x89PNG"
     d.theorem.value = "auto"
     assert d.state["ok"] and d.state["feasible"] and not d.state["refused"]
@@ -329,9 +334,9 @@ def test_q2_sound_lyapunov_is_a_one_line_refusal(lin_q2):
 
 def test_weighted_needs_finite_inputs_shown_as_refusal(lin_q2):
     s, _ = lin_q2
-    cert = certify(s, 2)                                       # box U: the default is continuous inputs
+    cert = certify(s, 2)  # box U: the default is continuous inputs
     d = widgets.dashboard(s, cert, tau=1.0, epsilon=0.5, mu=0.5, debounce_s=0, curve_points=2)
-    assert d.finite_inputs.value is False                      # what design() assumes for this certificate
+    assert d.finite_inputs.value is False  # what design() assumes for this certificate
     assert d.state["theorem"] == "auto" and d.state["ok"] and d.state["rule"] == "beta"
     d.theorem.value = "weighted"
     assert d.state["refused"] and "finite_inputs=True" in d.state["message"]
@@ -345,7 +350,7 @@ def test_lower_bound_curve_has_every_rule_and_auto_is_the_smallest(lin_q2):
     taus = [0.3, 1.0, 3.0]
     c = widgets.lower_bound_curve(s, cert, p, taus=taus)
     assert set(widgets.THEOREMS) <= set(c)
-    assert np.all(np.isnan(c["lyapunov"]))                    # refused at every tau (q = 2, sound)
+    assert np.all(np.isnan(c["lyapunov"]))  # refused at every tau (q = 2, sound)
     for i, t in enumerate(taus):
         for th in ("beta", "weighted", "auto"):
             ref = epsilon_lower_bound(s, cert, t, theorem=th, finite_inputs=True)
@@ -366,7 +371,7 @@ def test_auto_design_guarantee_rows_use_the_chosen_rule(lin_q2):
     ref = G.lemma6_from_objects(s, cert, d, 3.0, p.horizon)
     assert ref["precision_rule"] == d.theorem
     assert rows["lemma6"]["probability"] == pytest.approx(ref["bound"].probability)
-    assert rows["lemma2"]["probability"] == pytest.approx(1 - (0.5 / 3.0) ** 2)   # Markov on E||.||^2
+    assert rows["lemma2"]["probability"] == pytest.approx(1 - (0.5 / 3.0) ** 2)  # Markov on E||.||^2
 
 
 def test_paper_convention_default_theorem_unchanged(motor):
@@ -377,4 +382,4 @@ def test_paper_convention_default_theorem_unchanged(motor):
     assert d.theorem.value == ("beta" if lb["beta"] < lb["lyapunov"] else "lyapunov")
     assert lb["weighted"] is None and "paper" in lb["weighted_message"]
     assert lb["auto"] == pytest.approx(min(lb["beta"], lb["lyapunov"]))
-    assert d.finite_inputs.value is True                       # the case study (Remark remark5)
+    assert d.finite_inputs.value is True  # the case study (Remark remark5)

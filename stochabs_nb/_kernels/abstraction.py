@@ -22,19 +22,52 @@ import struct
 import numpy as np
 from numba import njit, prange
 
-from stochabs_nb._kernels.flow import (DRIFT_TYPE, LANES, LANES_TYPE, RIG_FIELDS, ST_BOUND, ST_ESCAPED,  # noqa: F401
-                                       ST_NAN, ST_OK, ST_REGION, ST_STEPS, _dp45, drift_signature,
-                                       get_dp45_grid_kernel, get_dp45_points_kernel, get_fixed_grid_kernel,
-                                       get_fixed_points_kernel, lanes_signature)
+from stochabs_nb._kernels.flow import (
+    DRIFT_TYPE,
+    LANES,
+    LANES_TYPE,
+    RIG_FIELDS,
+    ST_BOUND,
+    ST_ESCAPED,  # noqa: F401
+    ST_NAN,
+    ST_OK,
+    ST_REGION,
+    ST_STEPS,
+    _dp45,
+    drift_signature,
+    get_dp45_grid_kernel,
+    get_dp45_points_kernel,
+    get_fixed_grid_kernel,
+    get_fixed_points_kernel,
+    lanes_signature,
+)
 from stochabs_nb._kernels.lattice import coords as _coords
 from stochabs_nb._kernels.lattice import nearest_state as _nearest
 from stochabs_nb._kernels.lattice import round_half_away
 
 __all__ = [
-    "DRIFT_TYPE", "drift_signature", "linear_nearest_chunk", "linear_flow_chunk", "round_chunk",
-    "ball_count", "ball_fill", "get_dp45_grid_kernel", "get_dp45_points_kernel",
-    "ST_OK", "ST_STEPS", "ST_NAN", "ST_ESCAPED", "ST_REGION", "ST_BOUND", "RIG_FIELDS", "LANES_TYPE",
-    "lanes_signature", "vsin", "vcos", "get_fixed_grid_kernel", "get_fixed_points_kernel",
+    "DRIFT_TYPE",
+    "drift_signature",
+    "linear_nearest_chunk",
+    "linear_flow_chunk",
+    "round_chunk",
+    "ball_count",
+    "ball_fill",
+    "get_dp45_grid_kernel",
+    "get_dp45_points_kernel",
+    "ST_OK",
+    "ST_STEPS",
+    "ST_NAN",
+    "ST_ESCAPED",
+    "ST_REGION",
+    "ST_BOUND",
+    "RIG_FIELDS",
+    "LANES_TYPE",
+    "lanes_signature",
+    "vsin",
+    "vcos",
+    "get_fixed_grid_kernel",
+    "get_fixed_points_kernel",
 ]
 
 
@@ -215,8 +248,8 @@ _PI2 = _split26(math.pi - _PI1)
 # math.pi is pi rounded to a double; pi - math.pi = 1.2246467991473532e-16 goes into PI3
 _PI3 = ((math.pi - _PI1) - _PI2) + 1.2246467991473532e-16
 _INV_PI = 1.0 / math.pi
-_SC = tuple((-1.0) ** i / math.factorial(2 * i + 1) for i in range(10))   # r, r^3, ..., r^19
-_CC = tuple((-1.0) ** i / math.factorial(2 * i) for i in range(11))       # 1, r^2, ..., r^20
+_SC = tuple((-1.0) ** i / math.factorial(2 * i + 1) for i in range(10))  # r, r^3, ..., r^19
+_CC = tuple((-1.0) ** i / math.factorial(2 * i) for i in range(11))  # 1, r^2, ..., r^20
 (_S0, _S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8, _S9) = _SC
 (_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10) = _CC
 

@@ -46,6 +46,7 @@ exponential per accepted step, steps capped at ``hmax``).  The error output is t
 ``conv_out E + shift``; a pair that leaves the region is ``ST_REGION`` (sink), one whose running
 bound exceeds ``bcap`` is ``ST_BOUND`` (the build is refused).  docs/integration_error.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -56,9 +57,24 @@ from numba import njit, prange, types
 from stochabs_nb._kernels.lattice import coords
 
 __all__ = [
-    "ST_OK", "ST_STEPS", "ST_NAN", "ST_ESCAPED", "ST_REGION", "ST_BOUND", "RIG_FIELDS", "DRIFT_TYPE", "drift_signature",
-    "LANES_TYPE", "LANES", "lanes_signature", "accept_factor", "reject_factor", "get_dp45_grid_kernel",
-    "get_dp45_points_kernel", "get_fixed_grid_kernel", "get_fixed_points_kernel",
+    "ST_OK",
+    "ST_STEPS",
+    "ST_NAN",
+    "ST_ESCAPED",
+    "ST_REGION",
+    "ST_BOUND",
+    "RIG_FIELDS",
+    "DRIFT_TYPE",
+    "drift_signature",
+    "LANES_TYPE",
+    "LANES",
+    "lanes_signature",
+    "accept_factor",
+    "reject_factor",
+    "get_dp45_grid_kernel",
+    "get_dp45_points_kernel",
+    "get_fixed_grid_kernel",
+    "get_fixed_points_kernel",
 ]
 
 #: trajectory status codes of the Dormand--Prince kernels
@@ -141,7 +157,7 @@ def reject_factor(err, atol):
     return fac
 
 
-_UNIT = 2.0 ** -53
+_UNIT = 2.0**-53
 #: layout of the ``rig`` parameter vector of the kernels
 RIG_FIELDS = ("on", "hmax", "c", "nurho", "conv_out", "bcap", "n_powers", "M", "ncell_axis", "n_in", "p0", "shift")
 
@@ -181,6 +197,7 @@ def _rig_step(bnd, y, h, rig, tab, rlo, rhi):
         hp *= h
     # contraction rate of the cell (last column), the exponential rounded up
     return bnd * (math.exp(-tab[cl, npw] * h) * (1.0 + 1e-15)) + loc + rig[3]
+
 
 @njit(cache=True)
 def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi, tab):
@@ -311,8 +328,31 @@ def _dp45(f, x, u, tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi, tab):
     return ST_OK, errsum, steps
 
 
-def _dp45_grid_py(f, start, stop, is_box, s2l, k_lo, shape, eta, inputs, tau, atol, h0, max_steps, escape,
-                  Y, ERR, STATUS, NSTEPS, rig, rlo, rhi, TAB, INBOX):
+def _dp45_grid_py(
+    f,
+    start,
+    stop,
+    is_box,
+    s2l,
+    k_lo,
+    shape,
+    eta,
+    inputs,
+    tau,
+    atol,
+    h0,
+    max_steps,
+    escape,
+    Y,
+    ERR,
+    STATUS,
+    NSTEPS,
+    rig,
+    rlo,
+    rhi,
+    TAB,
+    INBOX,
+):
     """Integrate every pair ``(state, input)`` of states ``start..stop``; pair ``p = r*k + j``.
 
     ``prange`` runs over blocks of 64 pairs so the work buffers are allocated once per block.
@@ -330,8 +370,7 @@ def _dp45_grid_py(f, start, stop, is_box, s2l, k_lo, shape, eta, inputs, tau, at
             r = p // k
             j = p - r * k
             coords(start + r, is_box, s2l, k_lo, shape, eta, x)
-            st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi,
-                              TAB[INBOX[j]])
+            st, e, ns = _dp45(f, x, inputs[j], tau, atol, h0, max_steps, escape, y, w, rig, rlo, rhi, TAB[INBOX[j]])
             for i in range(n):
                 Y[p, i] = y[i] if (st != ST_ESCAPED and st != ST_REGION) else np.nan
             ERR[p] = e
@@ -357,12 +396,41 @@ _i64 = types.int64
 _f8 = types.float64
 _RIG_ARGS = (types.float64[::1], types.float64[::1], types.float64[::1], types.float64[:, :, ::1], types.int64[::1])
 _GRID_SIG = types.void(
-    DRIFT_TYPE, _i64, _i64, types.boolean, types.int64[::1], types.int64[::1], types.int64[::1], _f8,
-    types.float64[:, ::1], _f8, _f8, _f8, _i64, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], *_RIG_ARGS)
+    DRIFT_TYPE,
+    _i64,
+    _i64,
+    types.boolean,
+    types.int64[::1],
+    types.int64[::1],
+    types.int64[::1],
+    _f8,
+    types.float64[:, ::1],
+    _f8,
+    _f8,
+    _f8,
+    _i64,
+    _f8,
+    types.float64[:, ::1],
+    types.float64[::1],
+    types.int8[::1],
+    types.int64[::1],
+    *_RIG_ARGS,
+)
 _POINTS_SIG = types.void(
-    DRIFT_TYPE, types.float64[:, ::1], types.float64[:, ::1], _f8, _f8, _f8, _i64, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], *_RIG_ARGS)
+    DRIFT_TYPE,
+    types.float64[:, ::1],
+    types.float64[:, ::1],
+    _f8,
+    _f8,
+    _f8,
+    _i64,
+    _f8,
+    types.float64[:, ::1],
+    types.float64[::1],
+    types.int8[::1],
+    types.int64[::1],
+    *_RIG_ARGS,
+)
 
 _KERNELS = {}
 
@@ -474,20 +542,31 @@ def _fixed_block(fl, Yl, Ul, W, L, H, ES, EM, BIG, BAD, rig, rlo, rhi, TS, IBL, 
         fl(YT, Ul, K5, L)
         for i in range(n):
             for l in range(L):
-                YT[i, l] = Yl[i, l] + h * (_A61 * K1[i, l] + _A62 * K2[i, l] + _A63 * K3[i, l] + _A64 * K4[i, l]
-                                           + _A65 * K5[i, l])
+                YT[i, l] = Yl[i, l] + h * (
+                    _A61 * K1[i, l] + _A62 * K2[i, l] + _A63 * K3[i, l] + _A64 * K4[i, l] + _A65 * K5[i, l]
+                )
         fl(YT, Ul, K6, L)
         for i in range(n):
             for l in range(L):
-                YT[i, l] = Yl[i, l] + h * (_B1 * K1[i, l] + _B3 * K3[i, l] + _B4 * K4[i, l] + _B5 * K5[i, l]
-                                           + _B6 * K6[i, l])
+                YT[i, l] = Yl[i, l] + h * (
+                    _B1 * K1[i, l] + _B3 * K3[i, l] + _B4 * K4[i, l] + _B5 * K5[i, l] + _B6 * K6[i, l]
+                )
         fl(YT, Ul, K7, L)
         for l in range(L):
             EC[l] = 0.0
         for i in range(n):
             for l in range(L):
-                e = abs(h * (_E1 * K1[i, l] + _E3 * K3[i, l] + _E4 * K4[i, l] + _E5 * K5[i, l] + _E6 * K6[i, l]
-                             + _E7 * K7[i, l]))
+                e = abs(
+                    h
+                    * (
+                        _E1 * K1[i, l]
+                        + _E3 * K3[i, l]
+                        + _E4 * K4[i, l]
+                        + _E5 * K5[i, l]
+                        + _E6 * K6[i, l]
+                        + _E7 * K7[i, l]
+                    )
+                )
                 BAD[l] += (e + K2[i, l] + YT[i, l]) * 0.0
                 EC[l] = e if e > EC[l] else EC[l]
                 a = abs(YT[i, l])
@@ -522,8 +601,31 @@ def _lane_result(Yl, l, p, atol, escape, BAD, EM, BIG, ES, EB, RUN, OUTR, rig, Y
     return good
 
 
-def _fixed_grid_py(fl, start, stop, is_box, s2l, k_lo, shape, eta, inputs, H, atol, escape,
-                   Y, ERR, STATUS, NSTEPS, FALLBACK, rig, rlo, rhi, TS, EXC, INBOX):
+def _fixed_grid_py(
+    fl,
+    start,
+    stop,
+    is_box,
+    s2l,
+    k_lo,
+    shape,
+    eta,
+    inputs,
+    H,
+    atol,
+    escape,
+    Y,
+    ERR,
+    STATUS,
+    NSTEPS,
+    FALLBACK,
+    rig,
+    rlo,
+    rhi,
+    TS,
+    EXC,
+    INBOX,
+):
     """Lock-step DP45 with the steps ``H`` (summing to tau) for every pair ``p = r*k + j`` of states ``start..stop``.
 
     ``prange`` over blocks of ``LANES`` consecutive states under one input.  A pair whose
@@ -611,15 +713,46 @@ def _fixed_points_py(fl, X, U, H, atol, escape, Y, ERR, FALLBACK, rig, rlo, rhi,
             FALLBACK[p] = 0 if good else 1
 
 
-_FIXED_RIG = (types.float64[::1], types.float64[::1], types.float64[::1], types.float64[:, :, ::1],
-              types.float64[:, :, ::1], types.int64[::1])
+_FIXED_RIG = (
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[::1],
+    types.float64[:, :, ::1],
+    types.float64[:, :, ::1],
+    types.int64[::1],
+)
 _FIXED_GRID_SIG = types.void(
-    LANES_TYPE, _i64, _i64, types.boolean, types.int64[::1], types.int64[::1], types.int64[::1], _f8,
-    types.float64[:, ::1], types.float64[::1], _f8, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], types.int64[::1], types.int8[::1], *_FIXED_RIG)
+    LANES_TYPE,
+    _i64,
+    _i64,
+    types.boolean,
+    types.int64[::1],
+    types.int64[::1],
+    types.int64[::1],
+    _f8,
+    types.float64[:, ::1],
+    types.float64[::1],
+    _f8,
+    _f8,
+    types.float64[:, ::1],
+    types.float64[::1],
+    types.int8[::1],
+    types.int64[::1],
+    types.int8[::1],
+    *_FIXED_RIG,
+)
 _FIXED_POINTS_SIG = types.void(
-    LANES_TYPE, types.float64[:, ::1], types.float64[:, ::1], types.float64[::1], _f8, _f8,
-    types.float64[:, ::1], types.float64[::1], types.int8[::1], *_FIXED_RIG)
+    LANES_TYPE,
+    types.float64[:, ::1],
+    types.float64[:, ::1],
+    types.float64[::1],
+    _f8,
+    _f8,
+    types.float64[:, ::1],
+    types.float64[::1],
+    types.int8[::1],
+    *_FIXED_RIG,
+)
 
 
 def get_fixed_grid_kernel():
@@ -634,4 +767,3 @@ def get_fixed_points_kernel():
     if "fixed_points" not in _KERNELS:
         _KERNELS["fixed_points"] = njit(_FIXED_POINTS_SIG, parallel=True, cache=True)(_fixed_points_py)
     return _KERNELS["fixed_points"]
-

@@ -19,6 +19,7 @@ Product vertices of the controller ("V0") are ``v = q * N + x``; in the game sem
 environment vertices ("V1", the controller has chosen ``u``) are ``w = q * N * M + x * M + u``.
 Subgames are ``uint8`` masks over V0 (and V1 in the game semantics).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -29,10 +30,25 @@ from numba import njit
 from stochabs_nb._kernels.lattice import nearest_state as _lattice_nearest
 
 __all__ = [
-    "pred_count", "pred_fill", "pred_count_det", "pred_fill_det", "clean_post", "scan_post",
-    "consistent_mask", "initial_alive1",
-    "attr0_det", "attr1_det", "attr0_all", "attr1_all", "choose_stay_det", "choose_stay_all",
-    "abstract_run_kernel", "nearest_state", "feedback_step", "numpy_fixpoint_reach_stay", "FeedbackTables",
+    "pred_count",
+    "pred_fill",
+    "pred_count_det",
+    "pred_fill_det",
+    "clean_post",
+    "scan_post",
+    "consistent_mask",
+    "initial_alive1",
+    "attr0_det",
+    "attr1_det",
+    "attr0_all",
+    "attr1_all",
+    "choose_stay_det",
+    "choose_stay_all",
+    "abstract_run_kernel",
+    "nearest_state",
+    "feedback_step",
+    "numpy_fixpoint_reach_stay",
+    "FeedbackTables",
 ]
 
 
@@ -168,8 +184,9 @@ def initial_alive1(alive0, post_indptr, post_indices, pair_sink, letter, delta, 
 # attractors, deterministic semantics (one successor per pair: a one-player game)
 # ------------------------------------------------------------------------------------------
 @njit(cache=True)
-def attr0_det(alive0, target, strat, succ, letter, delta, pred_indptr, pred_pairs,
-              inv_indptr, inv_q, n_states, n_inputs):
+def attr0_det(
+    alive0, target, strat, succ, letter, delta, pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs
+):
     """Controller attractor of ``target`` inside the subgame ``alive0`` (reachability).
 
     Newly attracted vertices get ``strat[v]`` = the input that moves one BFS layer closer to
@@ -207,8 +224,7 @@ def attr0_det(alive0, target, strat, succ, letter, delta, pred_indptr, pred_pair
 
 
 @njit(cache=True)
-def attr1_det(alive0, target, succ, letter, delta, pred_indptr, pred_pairs,
-              inv_indptr, inv_q, n_states, n_inputs):
+def attr1_det(alive0, target, succ, letter, delta, pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs):
     """Environment attractor of ``target`` inside ``alive0`` (deterministic semantics).
 
     A controller vertex is attracted when every input leads into the attractor or out of the
@@ -293,8 +309,22 @@ def choose_stay_det(U, alive0, strat, succ, letter, delta, n_states, n_inputs):
 # attractors, game semantics (every related successor)
 # ------------------------------------------------------------------------------------------
 @njit(cache=True)
-def attr0_all(alive0, alive1, target, strat, post_indptr, post_indices, letter, delta,
-              pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs):
+def attr0_all(
+    alive0,
+    alive1,
+    target,
+    strat,
+    post_indptr,
+    post_indices,
+    letter,
+    delta,
+    pred_indptr,
+    pred_pairs,
+    inv_indptr,
+    inv_q,
+    n_states,
+    n_inputs,
+):
     """Controller attractor in the game semantics.
 
     An environment vertex ``(q, x, u)`` is attracted once *all* its successors in the subgame
@@ -358,8 +388,21 @@ def attr0_all(alive0, alive1, target, strat, post_indptr, post_indices, letter, 
 
 
 @njit(cache=True)
-def attr1_all(alive0, alive1, target, post_indptr, post_indices, letter, delta,
-              pred_indptr, pred_pairs, inv_indptr, inv_q, n_states, n_inputs):
+def attr1_all(
+    alive0,
+    alive1,
+    target,
+    post_indptr,
+    post_indices,
+    letter,
+    delta,
+    pred_indptr,
+    pred_pairs,
+    inv_indptr,
+    inv_q,
+    n_states,
+    n_inputs,
+):
     """Environment attractor in the game semantics.
 
     An environment vertex is attracted when *one* successor is; a controller vertex when all
@@ -420,8 +463,7 @@ def attr1_all(alive0, alive1, target, post_indptr, post_indices, letter, delta,
 
 
 @njit(cache=True)
-def choose_stay_all(U, alive0, alive1, strat, post_indptr, post_indices, letter, delta,
-                    n_states, n_inputs):
+def choose_stay_all(U, alive0, alive1, strat, post_indptr, post_indices, letter, delta, n_states, n_inputs):
     """For every vertex of ``U`` pick a live input, preferring one whose successors all stay."""
     A = delta.shape[0]
     N = n_states
@@ -569,8 +611,7 @@ def nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box):
 
 
 @njit(cache=True)
-def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box,
-                  letter, delta, strat, n_states):
+def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box, letter, delta, strat, n_states):
     """One sampling instant of the state-feedback refinement (mode b).
 
     Quantise ``x`` to its nearest grid state ``s``, update the automaton

@@ -11,6 +11,7 @@ same in NumPy (tested equal, ``tests/test_abstraction.py``).
 Numba's on-disk cache keys a kernel on its own file only: after a change here, delete the ``__pycache__`` entries of
 the kernels that call these functions (``_kernels/abstraction.py``, ``_kernels/flow.py``) or touch those files.
 """
+
 from __future__ import annotations
 
 import math

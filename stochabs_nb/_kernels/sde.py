@@ -25,6 +25,7 @@ or copies; same values bit for bit).  One ``prange`` iteration advances a block 
 :data:`DEFAULT_BLOCK` paths in lock step, so the independent drift evaluations of different paths
 (scalar ``sin`` etc.) overlap in the processor instead of forming one long dependency chain.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -253,22 +254,65 @@ class Outputs(NamedTuple):
 _f1, _f2, _f3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
 _i1, _i2 = types.int64[::1], types.int64[:, ::1]
 DIFFUSION_TYPE = types.NamedTuple((_f3, _f2, _f2, types.boolean, types.int64), Diffusion)
-PATHS_TYPE = types.NamedTuple((_f2, types.int64, types.int64, types.float64, types.uint64, types.int64, _f1, _f1,
-                               _f3, types.int64), Paths)
+PATHS_TYPE = types.NamedTuple(
+    (_f2, types.int64, types.int64, types.float64, types.uint64, types.int64, _f1, _f1, _f3, types.int64), Paths
+)
 OUTPUTS_TYPE = types.NamedTuple((_f3, _f3, _f3, _i2, _i2, _i2, _i1, _i1), Outputs)
 #: :class:`stochabs_nb._kernels.games.FeedbackTables` with the kernels' dtypes
-TABLES_TYPE = types.NamedTuple((_i1, _i2, _i1, types.int64, _f2, types.float64, _i1, _i1, _i1, _i1, types.boolean,
-                                types.int64, types.float64), FeedbackTables)
+TABLES_TYPE = types.NamedTuple(
+    (_i1, _i2, _i1, types.int64, _f2, types.float64, _i1, _i1, _i1, _i1, types.boolean, types.int64, types.float64),
+    FeedbackTables,
+)
 
 #: paths advanced together by one ``prange`` iteration (see :func:`open_loop_kernel`)
 DEFAULT_BLOCK = 8
 
 
 @nb.njit
-def _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
-           dom_lo, dom_hi, given_dw, bs, u_seq, inputs, eta, k_lo, shape, strides, l2s, is_box, letter, aut_delta,
-           strategy, aut_init, n_states, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out, flag_step,
-           flag_code):
+def _block(
+    blk,
+    f,
+    f_rows,
+    batched,
+    A,
+    B,
+    sigmas,
+    sig_sq,
+    sdiag,
+    diag,
+    scheme,
+    x0s,
+    N,
+    n_sub,
+    dt,
+    seed,
+    first_path,
+    dom_lo,
+    dom_hi,
+    given_dw,
+    bs,
+    u_seq,
+    inputs,
+    eta,
+    k_lo,
+    shape,
+    strides,
+    l2s,
+    is_box,
+    letter,
+    aut_delta,
+    strategy,
+    aut_init,
+    n_states,
+    fine_out,
+    samples_out,
+    inputs_out,
+    uidx_out,
+    state_out,
+    aut_out,
+    flag_step,
+    flag_code,
+):
     """Advance the paths of block ``blk`` over the whole horizon (the body of every kernel).
 
     Each kernel passes ``None`` for what it does not use, and Numba removes the code that reads it
@@ -505,8 +549,6 @@ def _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x
                         fine_out[a + b, fbase + it + 1, j] = X[b, j]
 
 
-
-
 @nb.njit(inline="always")
 def _run_open(f, f_rows, batched, A, B, dif, run, u_seq, out):
     """Unpack the bundles (a parallel loop takes no named tuples) and run :func:`_block` over the blocks (open loop)."""
@@ -517,9 +559,50 @@ def _run_open(f, f_rows, batched, A, B, dif, run, u_seq, out):
     uidx_out, state_out, aut_out, flag_step, flag_code = out.uidx, out.states, out.aut, out.flag_step, out.flag_code
     bs = max(run.block, 1)
     for blk in nb.prange((x0s.shape[0] + bs - 1) // bs):
-        _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
-               dom_lo, dom_hi, given_dw, bs, u_seq, None, None, None, None, None, None, None, None, None, None,
-               0, None, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out, flag_step, flag_code)
+        _block(
+            blk,
+            f,
+            f_rows,
+            batched,
+            A,
+            B,
+            sigmas,
+            sig_sq,
+            sdiag,
+            diag,
+            scheme,
+            x0s,
+            N,
+            n_sub,
+            dt,
+            seed,
+            first_path,
+            dom_lo,
+            dom_hi,
+            given_dw,
+            bs,
+            u_seq,
+            None,
+            None,
+            None,
+            None,
+            None,
+            None,
+            None,
+            None,
+            None,
+            None,
+            0,
+            None,
+            fine_out,
+            samples_out,
+            inputs_out,
+            uidx_out,
+            state_out,
+            aut_out,
+            flag_step,
+            flag_code,
+        )
 
 
 @nb.njit(inline="always")
@@ -536,10 +619,50 @@ def _run_feedback(f, f_rows, batched, A, B, dif, run, tb, out):
     u_seq = np.zeros((1, inputs_out.shape[2]))  # read in a branch the feedback kernels never take
     bs = max(run.block, 1)
     for blk in nb.prange((x0s.shape[0] + bs - 1) // bs):
-        _block(blk, f, f_rows, batched, A, B, sigmas, sig_sq, sdiag, diag, scheme, x0s, N, n_sub, dt, seed, first_path,
-               dom_lo, dom_hi, given_dw, bs, u_seq, inputs, eta, k_lo, shape, strides, l2s, is_box, letter, aut_delta,
-               strategy, aut_init, n_states, fine_out, samples_out, inputs_out, uidx_out, state_out, aut_out,
-               flag_step, flag_code)
+        _block(
+            blk,
+            f,
+            f_rows,
+            batched,
+            A,
+            B,
+            sigmas,
+            sig_sq,
+            sdiag,
+            diag,
+            scheme,
+            x0s,
+            N,
+            n_sub,
+            dt,
+            seed,
+            first_path,
+            dom_lo,
+            dom_hi,
+            given_dw,
+            bs,
+            u_seq,
+            inputs,
+            eta,
+            k_lo,
+            shape,
+            strides,
+            l2s,
+            is_box,
+            letter,
+            aut_delta,
+            strategy,
+            aut_init,
+            n_states,
+            fine_out,
+            samples_out,
+            inputs_out,
+            uidx_out,
+            state_out,
+            aut_out,
+            flag_step,
+            flag_code,
+        )
 
 
 # The four kernels (compiled, or loaded from Numba's cache, when first used: see ``__getattr__``).
@@ -566,13 +689,19 @@ def _feedback_linear_kernel(A, B, dif, run, tb, out):
 
 
 _KERNELS = {
-    "open_loop_kernel": (_open_loop_kernel, (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, _f2,
-                                             OUTPUTS_TYPE)),
+    "open_loop_kernel": (
+        _open_loop_kernel,
+        (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, _f2, OUTPUTS_TYPE),
+    ),
     "open_loop_linear_kernel": (_open_loop_linear_kernel, (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, _f2, OUTPUTS_TYPE)),
-    "feedback_kernel": (_feedback_kernel, (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE,
-                                           TABLES_TYPE, OUTPUTS_TYPE)),
-    "feedback_linear_kernel": (_feedback_linear_kernel, (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE,
-                                                         OUTPUTS_TYPE)),
+    "feedback_kernel": (
+        _feedback_kernel,
+        (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE, OUTPUTS_TYPE),
+    ),
+    "feedback_linear_kernel": (
+        _feedback_linear_kernel,
+        (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE, OUTPUTS_TYPE),
+    ),
 }
 
 

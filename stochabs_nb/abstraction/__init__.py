@@ -50,6 +50,7 @@ rigorous bound's set-up, the CSR build), :mod:`._flow_enclosure` (the validated 
 :mod:`.model` (:class:`SymbolicModel`, its file format and the checks on load); :func:`abstract` runs them in that
 order.  The drift's code generation is :mod:`stochabs_nb.systems.codegen`.
 """
+
 from __future__ import annotations
 
 import time
@@ -58,15 +59,35 @@ from types import MappingProxyType
 from stochabs_nb.abstraction.linear import build_linear
 from stochabs_nb.abstraction.model import LAYOUT_VERSION, SymbolicModel
 from stochabs_nb.abstraction.nonlinear import build_nonlinear, flow_points, validated_flow
-from stochabs_nb.abstraction.plan import (DEFAULT_RTOL, MAX_ERROR_FRACTION, MAX_STEPS, MemoryBudgetError,
-                                          estimate_memory, plan_build)
+from stochabs_nb.abstraction.plan import (
+    DEFAULT_RTOL,
+    MAX_ERROR_FRACTION,
+    MAX_STEPS,
+    MemoryBudgetError,
+    estimate_memory,
+    plan_build,
+)
 from stochabs_nb.core.memory import available_memory
 from stochabs_nb.sets.grid import Grid
 from stochabs_nb.systems.codegen import check_drift, drift_into, drift_lanes, drift_rows
 
-__all__ = ["abstract", "SymbolicModel", "MemoryBudgetError", "available_memory", "estimate_memory", "LAYOUT_VERSION",
-           "validated_flow", "flow_points", "drift_into", "drift_rows", "drift_lanes", "DEFAULT_RTOL",
-           "MAX_ERROR_FRACTION", "MAX_STEPS"]
+__all__ = [
+    "abstract",
+    "SymbolicModel",
+    "MemoryBudgetError",
+    "available_memory",
+    "estimate_memory",
+    "LAYOUT_VERSION",
+    "validated_flow",
+    "flow_points",
+    "drift_into",
+    "drift_rows",
+    "drift_lanes",
+    "DEFAULT_RTOL",
+    "MAX_ERROR_FRACTION",
+    "MAX_STEPS",
+]
+
 
 def __getattr__(name):
     """Compatibility: ``stochabs_nb.abstraction.PAPER_GRIDS`` / ``case_report`` / ``format_case_report``.
@@ -96,8 +117,20 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, memory_budget=None, progress=None,
-             rtol=None, chunk_size=None, keep_flow=False) -> SymbolicModel:
+def abstract(
+    system,
+    tau,
+    eta,
+    mu=None,
+    successors="nearest",
+    *,
+    inputs=None,
+    memory_budget=None,
+    progress=None,
+    rtol=None,
+    chunk_size=None,
+    keep_flow=False,
+) -> SymbolicModel:
     """Build the symbolic model ``S_q(Sigma)`` of eq `T2` on ``[D]_eta x U_q``.
 
     Parameters
@@ -175,11 +208,27 @@ def abstract(system, tau, eta, mu=None, successors="nearest", *, inputs=None, me
             arr.setflags(write=False)
     U = plan.inputs
     U.setflags(write=False)
-    mem = res.successors.nbytes + grid.memory_bytes() + (
-        0 if res.post_indptr is None else res.post_indptr.nbytes + res.post_indices.nbytes)
-    return SymbolicModel(grid=grid, inputs=U, tau=plan.tau, eta=plan.eta, mu=plan.mu,
-                         system_fingerprint=system.fingerprint(), successors_mode=plan.successors,
-                         successors=res.successors, post_indptr=res.post_indptr, post_indices=res.post_indices,
-                         max_integration_error=float(res.max_error), build_time_s=time.perf_counter() - t_start,
-                         memory_bytes=int(mem), integration_error_rigorous=bool(res.rigorous), flow=res.flow,
-                         flow_error=res.flow_error, build_stats=MappingProxyType(dict(res.stats)))
+    mem = (
+        res.successors.nbytes
+        + grid.memory_bytes()
+        + (0 if res.post_indptr is None else res.post_indptr.nbytes + res.post_indices.nbytes)
+    )
+    return SymbolicModel(
+        grid=grid,
+        inputs=U,
+        tau=plan.tau,
+        eta=plan.eta,
+        mu=plan.mu,
+        system_fingerprint=system.fingerprint(),
+        successors_mode=plan.successors,
+        successors=res.successors,
+        post_indptr=res.post_indptr,
+        post_indices=res.post_indices,
+        max_integration_error=float(res.max_error),
+        build_time_s=time.perf_counter() - t_start,
+        memory_bytes=int(mem),
+        integration_error_rigorous=bool(res.rigorous),
+        flow=res.flow,
+        flow_error=res.flow_error,
+        build_stats=MappingProxyType(dict(res.stats)),
+    )

@@ -9,6 +9,7 @@ from each pair's own steps.  Method and proofs: docs/integration_error.md.
 This module holds the arithmetic and the per-cell plan; the orchestration is in
 :mod:`stochabs_nb.abstraction.nonlinear`.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -61,8 +62,10 @@ def _i_neg(a):
 
 def _i_mul(a, b):
     p1, p2, p3, p4 = a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]
-    return (_dn(np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))),
-            _up(np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))))
+    return (
+        _dn(np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))),
+        _up(np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))),
+    )
 
 
 def _i_sqr(a):
@@ -359,14 +362,29 @@ class _TS:
         if method != "__call__" or kwargs:
             raise _NotEnclosable(f"numpy ufunc {ufunc.__name__}.{method}")
         name = ufunc.__name__
-        unary = {"sin": lambda x: x.sincos()[0], "cos": lambda x: x.sincos()[1], "exp": lambda x: x.exp(),
-                 "log": lambda x: x.log(), "sqrt": lambda x: x.sqrt(), "tanh": lambda x: x.tanh(), "absolute": abs,
-                 "negative": lambda x: -x, "positive": lambda x: x, "square": lambda x: x._square(),
-                 "tan": lambda x: (lambda sc: sc[0] / sc[1])(x.sincos())}
+        unary = {
+            "sin": lambda x: x.sincos()[0],
+            "cos": lambda x: x.sincos()[1],
+            "exp": lambda x: x.exp(),
+            "log": lambda x: x.log(),
+            "sqrt": lambda x: x.sqrt(),
+            "tanh": lambda x: x.tanh(),
+            "absolute": abs,
+            "negative": lambda x: -x,
+            "positive": lambda x: x,
+            "square": lambda x: x._square(),
+            "tan": lambda x: (lambda sc: sc[0] / sc[1])(x.sincos()),
+        }
         if name in unary and len(inputs) == 1:
             return unary[name](inputs[0])
-        binary = {"add": lambda x, y: x + y, "subtract": lambda x, y: x - y, "multiply": lambda x, y: x * y,
-                  "true_divide": lambda x, y: x / y, "divide": lambda x, y: x / y, "power": lambda x, y: x ** y}
+        binary = {
+            "add": lambda x, y: x + y,
+            "subtract": lambda x, y: x - y,
+            "multiply": lambda x, y: x * y,
+            "true_divide": lambda x, y: x / y,
+            "divide": lambda x, y: x / y,
+            "power": lambda x, y: x**y,
+        }
         if name in binary and len(inputs) == 2:
             x, y = inputs
             if not isinstance(x, _TS):
@@ -421,7 +439,7 @@ def _eval_series(f, xs, us, n):
 
 
 # running floating-point error analysis of one drift evaluation: value enclosure + error bound
-_UNIT = 2.0 ** -53
+_UNIT = 2.0**-53
 #: absolute error bound of the sine / cosine the kernels call (libm, and the lanes' vsin / vcos:
 #: derivation in docs/integration_error.md, measured 4.4e-16, asserted <= 1e-14 in the tests)
 _TRIG_ERR = 1e-14
@@ -540,14 +558,21 @@ class _RE:
             return inputs[0]._f(name)
         if len(inputs) == 1 and name in ("absolute", "negative", "positive", "square"):
             x = inputs[0]
-            return {"absolute": abs, "negative": _RE.__neg__, "positive": _RE.__pos__,
-                    "square": lambda y: y * y}[name](x)
+            return {"absolute": abs, "negative": _RE.__neg__, "positive": _RE.__pos__, "square": lambda y: y * y}[name](
+                x
+            )
         if len(inputs) == 2 and name in ("add", "subtract", "multiply", "true_divide", "divide", "power"):
             x, y = inputs
             if not isinstance(x, _RE):
                 x = y._co(x)
-            return {"add": _RE.__add__, "subtract": _RE.__sub__, "multiply": _RE.__mul__,
-                    "true_divide": _RE.__truediv__, "divide": _RE.__truediv__, "power": _RE.__pow__}[name](x, y)
+            return {
+                "add": _RE.__add__,
+                "subtract": _RE.__sub__,
+                "multiply": _RE.__mul__,
+                "true_divide": _RE.__truediv__,
+                "divide": _RE.__truediv__,
+                "power": _RE.__pow__,
+            }[name](x, y)
         raise _NotEnclosable(f"numpy function {name}")
 
     def __float__(self):
@@ -579,8 +604,9 @@ def _eval_objects(f, xs, us, n):
     out = np.asarray(out, dtype=object).reshape(-1)
     if out.shape[0] != n:
         raise _NotEnclosable("the drift returned the wrong number of components")
-    return [v if isinstance(v, type(xs[0])) else xs[0]._co(v) if isinstance(xs[0], _RE) else xs[0]._coerce(v)
-            for v in out]
+    return [
+        v if isinstance(v, type(xs[0])) else xs[0]._co(v) if isinstance(xs[0], _RE) else xs[0]._coerce(v) for v in out
+    ]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -597,9 +623,14 @@ def _rational_iv(fr):
 
 def _dp_tableau():
     """Exact rational Butcher tableau of Dormand--Prince 5(4) (propagated 5th-order weights)."""
-    A = [[], [F(1, 5)], [F(3, 40), F(9, 40)], [F(44, 45), F(-56, 15), F(32, 9)],
-         [F(19372, 6561), F(-25360, 2187), F(64448, 6561), F(-212, 729)],
-         [F(9017, 3168), F(-355, 33), F(46732, 5247), F(49, 176), F(-5103, 18656)]]
+    A = [
+        [],
+        [F(1, 5)],
+        [F(3, 40), F(9, 40)],
+        [F(44, 45), F(-56, 15), F(32, 9)],
+        [F(19372, 6561), F(-25360, 2187), F(64448, 6561), F(-212, 729)],
+        [F(9017, 3168), F(-355, 33), F(46732, 5247), F(49, 176), F(-5103, 18656)],
+    ]
     b = [F(35, 384), F(0), F(500, 1113), F(125, 192), F(-2187, 6784), F(11, 84)]
     return A, b
 
@@ -676,8 +707,7 @@ def _jacobian_boxes(f, Xlo, Xhi, Ulo, Uhi):
     Jhi = np.empty((n, n, B))
     z = np.zeros(B)
     for j in range(n):
-        xs = [_TS([(Xlo[i], Xhi[i]), (z + (1.0 if i == j else 0.0), z + (1.0 if i == j else 0.0))])
-              for i in range(n)]
+        xs = [_TS([(Xlo[i], Xhi[i]), (z + (1.0 if i == j else 0.0), z + (1.0 if i == j else 0.0))]) for i in range(n)]
         us = [_box_ts(Ulo[l], Uhi[l], 1) for l in range(m)]
         F = _eval_series(f, xs, us, n)
         for i in range(n):
@@ -687,8 +717,9 @@ def _jacobian_boxes(f, Xlo, Xhi, Ulo, Uhi):
 
 def _drift_boxes(f, Xlo, Xhi, Ulo, Uhi):
     n = Xlo.shape[0]
-    F = _eval_series(f, [_box_ts(Xlo[i], Xhi[i], 0) for i in range(n)],
-                     [_box_ts(Ulo[j], Uhi[j], 0) for j in range(Ulo.shape[0])], n)
+    F = _eval_series(
+        f, [_box_ts(Xlo[i], Xhi[i], 0) for i in range(n)], [_box_ts(Ulo[j], Uhi[j], 0) for j in range(Ulo.shape[0])], n
+    )
     return np.array([v.c[0][0] for v in F]), np.array([v.c[0][1] for v in F])
 
 
@@ -783,8 +814,12 @@ def _contraction_options(Jlo, Jhi):
         Ld[d] = np.log(np.diag(L0))
         th0 = Ld[np.tril_indices(n)]
         try:
-            res = minimize(lambda th: -rate(from_params(th)), th0, method="Nelder-Mead",
-                           options={"maxiter": 60 * n * n, "xatol": 1e-4, "fatol": 1e-7})
+            res = minimize(
+                lambda th: -rate(from_params(th)),
+                th0,
+                method="Nelder-Mead",
+                options={"maxiter": 60 * n * n, "xatol": 1e-4, "fatol": 1e-7},
+            )
             P = from_params(res.x)
         except (np.linalg.LinAlgError, ValueError):
             continue
@@ -809,9 +844,9 @@ def _apriori(f, Slo, Shi, Ulo, Uhi, h, k=4, iters=12):
     for i in range(n):
         acc = cS[i][0]
         for j in range(1, k):
-            acc = _i_add(acc, _i_mul(cS[i][j], (0.0, _up(h ** j))))
+            acc = _i_add(acc, _i_mul(cS[i][j], (0.0, _up(h**j))))
         blo[i], bhi[i] = acc
-    Tk = (0.0, _up(h ** k))
+    Tk = (0.0, _up(h**k))
     w = bhi - blo
     Elo, Ehi = blo - 0.5 * w - 1e-9, bhi + 0.5 * w + 1e-9
     ok = np.zeros(B, dtype=bool)
@@ -859,8 +894,6 @@ def _input_boxes(U):
     while np.prod(counts) > 16:
         counts[int(np.argmax(counts))] //= 2
     return _partition(lo, hi, counts)
-
-
 
 
 # affine Taylor series: every coefficient is an affine form  c + sum_p G[p] eps_p + [-e, e]  over the noise
@@ -1010,7 +1043,7 @@ class _AS:
         if np.any(mig <= 0):
             raise _NotEnclosable("division by a value that may be 0")
         v0 = 1.0 / c
-        return _a_nonlin(self.c[0], v0, -v0 * v0, 2.0 / mig ** 3, 4 * _UNIT)
+        return _a_nonlin(self.c[0], v0, -v0 * v0, 2.0 / mig**3, 4 * _UNIT)
 
     def _recip_div(self, num):
         b, a = self.c, num.c
@@ -1110,7 +1143,7 @@ class _AS:
         if np.any(mig <= 0):
             raise _NotEnclosable("sqrt near 0")
         r0 = np.sqrt(c0)
-        r = [_a_nonlin(a[0], r0, 0.5 / r0, 0.25 * mig ** -1.5, 2 * _UNIT)]
+        r = [_a_nonlin(a[0], r0, 0.5 / r0, 0.25 * mig**-1.5, 2 * _UNIT)]
         inv2r0 = (2.0 * _AS([r[0]]))._recip0()
         for k in range(1, len(a)):
             acc = a[k]
@@ -1126,7 +1159,7 @@ class _AS:
         mig = c0 - R
         if np.any(mig <= 0):
             raise _NotEnclosable("log near 0")
-        lg = [_a_nonlin(a[0], np.log(c0), 1.0 / c0, 1.0 / mig ** 2, _LIBM * (1 + np.abs(np.log(c0))))]
+        lg = [_a_nonlin(a[0], np.log(c0), 1.0 / c0, 1.0 / mig**2, _LIBM * (1 + np.abs(np.log(c0))))]
         inv = _AS([a[0]])._recip0()
         for k in range(1, len(a)):
             acc = a[k]
@@ -1183,7 +1216,7 @@ def _aff_flow_coeffs(f, Xlo, Xhi, Ulo, Uhi, order):
     coeffs = [[xs0[i].c[0]] for i in range(n)]
     for k in range(order):
         xs = [_AS(coeffs[i]) for i in range(n)]
-        us = [_AS(u.c[:k + 1]) for u in us0]
+        us = [_AS(u.c[: k + 1]) for u in us0]
         F = _eval_series(f, xs, us, n)
         for i in range(n):
             coeffs[i].append(_a_divk(F[i].c[k], k + 1))
@@ -1295,7 +1328,7 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
     w = (Rhi - Rlo)[:, None] / nc
     Cl, Ch = _dn(Cl - 1e-6 * w), _up(Ch + 1e-6 * w)
     Bx = Cl.shape[1]
-    Ylo, Yhi = np.repeat(Cl, Bu, axis=1), np.repeat(Ch, Bu, axis=1)       # pair (cell, input box) = cell * Bu + ib
+    Ylo, Yhi = np.repeat(Cl, Bu, axis=1), np.repeat(Ch, Bu, axis=1)  # pair (cell, input box) = cell * Bu + ib
     ulo = np.tile(Ulo, (1, Bx)) if U.shape[1] else np.zeros((0, Bx * Bu))
     uhi = np.tile(Uhi, (1, Bx)) if U.shape[1] else np.zeros((0, Bx * Bu))
     # a-priori enclosures of every exact trajectory from within bcap of a cell, over [0, hmax]
@@ -1314,12 +1347,16 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
     cpsN = _aff_rk_coeffs(f, Ylo, Yhi, ulo, uhi, N, hmax=hmax)
     cphN = _aff_flow_coeffs(f, Elo, Ehi, ulo, uhi, N)
     RN = np.array([_up(_a_mag(cpsN[i][N]) + _a_mag(cphN[i][N])) for i in range(n)])
-    comp = np.concatenate([D, RN[None]], axis=0)           # (powers, n, boxes): componentwise bounds
+    comp = np.concatenate([D, RN[None]], axis=0)  # (powers, n, boxes): componentwise bounds
     # rounding of one step (inf-norm): drift evaluation over the stage hulls, then the stage recursion
     cst, (zlo, zhi) = _rk_coeffs(f, Ylo, Yhi, ulo, uhi, hmax, 0)
     zlo, zhi = _dn(np.minimum(zlo, Slo)), _up(np.maximum(zhi, Shi))
-    Fz = _eval_objects(f, [_RE((zlo[i], zhi[i]), np.zeros(zlo.shape[1])) for i in range(n)],
-                       [_RE((ulo[j], uhi[j]), np.zeros(zlo.shape[1])) for j in range(ulo.shape[0])], n)
+    Fz = _eval_objects(
+        f,
+        [_RE((zlo[i], zhi[i]), np.zeros(zlo.shape[1])) for i in range(n)],
+        [_RE((ulo[j], uhi[j]), np.zeros(zlo.shape[1])) for j in range(ulo.shape[0])],
+        n,
+    )
     dfl = float(max(np.max(v.e) for v in Fz))
     Kmax = float(max(np.max(_mag(v.v)) for v in Fz))
     Jzl, Jzh = _jacobian_boxes(f, zlo, zhi, ulo, uhi)
@@ -1333,8 +1370,12 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
         dz = h * sum(abs(float(a)) * dk[j] for j, a in enumerate(A[s])) + gam * (Ymax + h * sa * (Kmax + max(dk)))
         dk.append(dfl + L * dz)
     sb = sum(abs(float(x)) for x in b)
-    rho = float(_up((h * sum(abs(float(x)) * dk[j] for j, x in enumerate(b))
-                     + gam * (Ymax + h * sb * (Kmax + max(dk)))) * (1 + 1e-6)))
+    rho = float(
+        _up(
+            (h * sum(abs(float(x)) * dk[j] for j, x in enumerate(b)) + gam * (Ymax + h * sb * (Kmax + max(dk))))
+            * (1 + 1e-6)
+        )
+    )
     # the norm: the P-norm of a contraction LMI or the infinity norm, whichever bounds the table better
     best = None
     for name, c, P in _contraction_options(JL, JH):
@@ -1346,7 +1387,7 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
             conv_out = 1.0
             tab = np.max(comp, axis=1).T.copy()
             nurho = rho
-        hs = np.array([h ** j for j in range(_RK_ORDER + 1, N + 1)])
+        hs = np.array([h**j for j in range(_RK_ORDER + 1, N + 1)])
         growth = math.exp(max(-c, 0.0) * tau)
         score = conv_out * float(np.median(tab @ hs)) * growth
         if best is None or score < best["score"]:
@@ -1356,9 +1397,25 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
     tab = np.concatenate([tab, crate[:, None]], axis=1)
     # (cell, input box) -> [input box, cell, power] (the last column: the cell's contraction rate)
     tab = np.ascontiguousarray(tab.reshape(Bx, Bu, -1).transpose(1, 0, 2))
-    return dict(ok=True, hmax=float(hmax), bcap=float(bcap), Rlo=Rlo, Rhi=Rhi, cells=int(nc), tab=tab,
-                inbox=inbox, M=M, rho=rho, L=L, drift_rounding=dfl, J=(JL, JH), boxes=int(Ylo.shape[1]),
-                p0=_RK_ORDER + 1, n_powers=int(tab.shape[2]) - 1, **best)
+    return dict(
+        ok=True,
+        hmax=float(hmax),
+        bcap=float(bcap),
+        Rlo=Rlo,
+        Rhi=Rhi,
+        cells=int(nc),
+        tab=tab,
+        inbox=inbox,
+        M=M,
+        rho=rho,
+        L=L,
+        drift_rounding=dfl,
+        J=(JL, JH),
+        boxes=int(Ylo.shape[1]),
+        p0=_RK_ORDER + 1,
+        n_powers=int(tab.shape[2]) - 1,
+        **best,
+    )
 
 
 def _cell_rates(name, P, Jlo, Jhi, c_hull):
@@ -1395,8 +1452,22 @@ def _rig_vector(plan, shift=0.0):
     """The kernels' ``rig`` parameter vector (layout ``_abstraction_kernels.RIG_FIELDS``)."""
     if plan is None:
         return np.array([0.0, np.inf, 0.0, 0.0, 1.0, np.inf, 0.0, 0.0, 1.0, 0.0, 6.0, 0.0])
-    return np.array([1.0, plan["hmax"], plan["c"], plan["nurho"], plan["conv_out"], plan["bcap"],
-                     float(plan["n_powers"]), plan["M"], float(plan["cells"]), 0.0, float(plan["p0"]), float(shift)])
+    return np.array(
+        [
+            1.0,
+            plan["hmax"],
+            plan["c"],
+            plan["nurho"],
+            plan["conv_out"],
+            plan["bcap"],
+            float(plan["n_powers"]),
+            plan["M"],
+            float(plan["cells"]),
+            0.0,
+            float(plan["p0"]),
+            float(shift),
+        ]
+    )
 
 
 def _step_tables(plan, H):

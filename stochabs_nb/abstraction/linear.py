@@ -5,6 +5,7 @@
 interval arithmetic, when mpmath is installed) and the rounding of the kernel's sums (standard model), about 1e-14 of
 the state's size.  docs/integration_error.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,6 +59,7 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
     max_err, rigorous = _linear_error_bound(system, tau, Ad, Bd, C, U, grid)
     check_integration_error(system, eta, successors, max_err, rigorous, None, rtol)
     if successors == "nearest":
+
         def work(a, b):
             _k.linear_nearest_chunk(a, b, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, succ[a:b])
 
@@ -73,8 +75,8 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
             _k.round_chunk(Yc[:p], eta, k_lo, shape, strides, is_box, l2s, succ[a:b].reshape(-1))
             cnt = np.empty(p, dtype=np.int64)
             _k.ball_count(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, cnt)
-            np.cumsum(cnt, out=indptr[a * k + 1:b * k + 1])
-            indptr[a * k + 1:b * k + 1] += indptr[a * k]
+            np.cumsum(cnt, out=indptr[a * k + 1 : b * k + 1])
+            indptr[a * k + 1 : b * k + 1] += indptr[a * k]
 
         chunks.run(work_count)
         indices = np.empty(int(indptr[-1]), dtype=idt)
@@ -82,13 +84,15 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
         def work_fill(a, b):
             p = (b - a) * k
             _k.linear_flow_chunk(a, b, is_box, s2l, k_lo, shape, eta, Ad, C, Yc[:p])
-            ip = indptr[a * k:b * k + 1] - indptr[a * k]
-            _k.ball_fill(Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, ip,
-                         indices[indptr[a * k]:indptr[b * k]])
+            ip = indptr[a * k : b * k + 1] - indptr[a * k]
+            _k.ball_fill(
+                Yc[:p], Rc[:p], eta, k_lo, shape, strides, is_box, l2s, ip, indices[indptr[a * k] : indptr[b * k]]
+            )
 
         _Chunks(N, cs, False, "").run(work_fill)
-    return BuildResult(succ, indptr, indices, float(max_err), bool(rigorous), None, None,
-                       {"pairs": N * k, "rigorous": bool(rigorous)})
+    return BuildResult(
+        succ, indptr, indices, float(max_err), bool(rigorous), None, None, {"pairs": N * k, "rigorous": bool(rigorous)}
+    )
 
 
 def _discretise(system, tau):
@@ -132,8 +136,14 @@ def _linear_error_bound(system, tau, Ad, Bd, C, U, grid):
             if len(_EXPM_CACHE) >= 64:
                 _EXPM_CACHE.pop(next(iter(_EXPM_CACHE)))
             _EXPM_CACHE[key] = Eenc
-    Xmax = np.max(np.abs(np.array([np.asarray(grid.k_lo), np.asarray(grid.k_lo) + np.asarray(grid.shape) - 1],
-                                  dtype=float)), axis=0) * grid.eta * (1 + 2 * u)
+    Xmax = (
+        np.max(
+            np.abs(np.array([np.asarray(grid.k_lo), np.asarray(grid.k_lo) + np.asarray(grid.shape) - 1], dtype=float)),
+            axis=0,
+        )
+        * grid.eta
+        * (1 + 2 * u)
+    )
     Umax = np.max(np.abs(U), axis=0) if m else np.zeros(0)
     absA = np.abs(Ad)
     if Eenc is None:
@@ -144,8 +154,12 @@ def _linear_error_bound(system, tau, Ad, Bd, C, U, grid):
     dBd = np.maximum(np.abs(Bd - lo[:n, n:]), np.abs(hi[:n, n:] - Bd)) if m else np.zeros((n, 0))
     g = lambda j: j * u / (1 - j * u)  # noqa: E731
     absC = np.max(np.abs(C), axis=0)
-    err = (dAd @ Xmax + (dBd @ Umax if m else 0.0) + g(n + 1) * (absA @ Xmax + absC)
-           + (g(2 * m) * (np.abs(Bd) @ Umax) if m else 0.0))
+    err = (
+        dAd @ Xmax
+        + (dBd @ Umax if m else 0.0)
+        + g(n + 1) * (absA @ Xmax + absC)
+        + (g(2 * m) * (np.abs(Bd) @ Umax) if m else 0.0)
+    )
     return float(_up(np.max(err) * (1 + 1e-9) + 1e-300)), True
 
 

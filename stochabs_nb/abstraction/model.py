@@ -13,6 +13,7 @@ The format of :mod:`stochabs_nb.io` (atomic, SHA-256 checksummed) with kind ``"S
 reads the layout-1 files of earlier versions (the same entries as 0-d arrays next to a ``format`` tag
 "stochabs_nb.SymbolicModel" and a SHA-256 ``checksum`` over name, dtype, shape and bytes of every entry).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -212,35 +213,55 @@ class SymbolicModel:
         arrays, meta = load_npz(path, _KIND, legacy=_legacy_layout1)
         lv = meta.get("layout_version", -1)
         if lv not in (1, LAYOUT_VERSION):
-            raise ValueError(f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
-                             "Rebuild the model with abstract().")
+            raise ValueError(
+                f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+                "Rebuild the model with abstract()."
+            )
         missing = [k for k in _NEED_ARRAYS if k not in arrays] + [k for k in _NEED_META if k not in meta]
         if missing:
             raise ValueError(f"{path!r} lacks the entries {missing} of layout {LAYOUT_VERSION}; the file is damaged.")
         ver = str(meta["toolkit_version"])
         if ver != __version__ and not allow_version_mismatch:
-            raise ValueError(f"{path!r} was written by stochabs_nb {ver}, this is {__version__}; rebuild the model "
-                             "or pass allow_version_mismatch=True.")
+            raise ValueError(
+                f"{path!r} was written by stochabs_nb {ver}, this is {__version__}; rebuild the model "
+                "or pass allow_version_mismatch=True."
+            )
         fp = str(meta["system_fingerprint"])
         if system is not None and system.fingerprint() != fp:
-            raise ValueError(f"{path!r} abstracts a system with fingerprint {fp}, not the given system "
-                             f"({system.fingerprint()}); rebuild the model for this system.")
+            raise ValueError(
+                f"{path!r} abstracts a system with fingerprint {fp}, not the given system "
+                f"({system.fingerprint()}); rebuild the model for this system."
+            )
         return _model_from(cls, arrays, meta, path)
 
     def __repr__(self) -> str:
-        return (f"SymbolicModel({self.n_states} states x {self.n_inputs} inputs, tau={self.tau:g}, "
-                f"eta={self.eta:g}, mode={self.successors_mode!r}, {self.memory_bytes / 2**20:.1f} MiB)")
+        return (
+            f"SymbolicModel({self.n_states} states x {self.n_inputs} inputs, tau={self.tau:g}, "
+            f"eta={self.eta:g}, mode={self.successors_mode!r}, {self.memory_bytes / 2**20:.1f} MiB)"
+        )
 
 
 _NEED_ARRAYS = ("domain_boxes", "inputs", "successors")
 
 
-_NEED_META = ("toolkit_version", "system_fingerprint", "grid_fingerprint", "domain_kind", "eta", "tau", "mu",
-              "successors_mode", "max_integration_error", "build_time_s", "memory_bytes")
+_NEED_META = (
+    "toolkit_version",
+    "system_fingerprint",
+    "grid_fingerprint",
+    "domain_kind",
+    "eta",
+    "tau",
+    "mu",
+    "successors_mode",
+    "max_integration_error",
+    "build_time_s",
+    "memory_bytes",
+)
 
 
 def _model_from(cls, arrays, meta, path):
     """The model of a file's verified content, after the cheap checks that keep every kernel index in bounds."""
+
     def bad(msg):
         return ValueError(f"{path!r}: {msg}; the file is damaged.")
 
@@ -265,10 +286,19 @@ def _model_from(cls, arrays, meta, path):
     if mu is not None and not (math.isfinite(mu) and mu >= 0):
         raise bad(f"mu = {mu} is not a non-negative number")
     boxes_a = arrays["domain_boxes"]
-    if (boxes_a.dtype != np.float64 or boxes_a.ndim != 3 or boxes_a.shape[0] < 1 or boxes_a.shape[1] != 2
-            or boxes_a.shape[2] < 1 or not np.all(np.isfinite(boxes_a)) or np.any(boxes_a[:, 0] > boxes_a[:, 1])):
-        raise bad(f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
-                  "finite boxes lo <= hi")
+    if (
+        boxes_a.dtype != np.float64
+        or boxes_a.ndim != 3
+        or boxes_a.shape[0] < 1
+        or boxes_a.shape[1] != 2
+        or boxes_a.shape[2] < 1
+        or not np.all(np.isfinite(boxes_a))
+        or np.any(boxes_a[:, 0] > boxes_a[:, 1])
+    ):
+        raise bad(
+            f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
+            "finite boxes lo <= hi"
+        )
     kind = meta["domain_kind"]
     if kind not in ("Box", "BoxUnion"):
         raise bad(f"domain_kind {kind!r} is neither 'Box' nor 'BoxUnion'")
@@ -306,10 +336,22 @@ def _model_from(cls, arrays, meta, path):
         if arr is not None:
             arr.setflags(write=False)
     rig = meta.get("integration_error_rigorous", False)
-    return cls(grid=grid, inputs=inputs, tau=tau, eta=eta, mu=mu, system_fingerprint=str(meta["system_fingerprint"]),
-               successors_mode=mode, successors=succ, post_indptr=indptr, post_indices=indices,
-               max_integration_error=num("max_integration_error"), build_time_s=num("build_time_s"),
-               memory_bytes=int(num("memory_bytes")), integration_error_rigorous=rig is True)
+    return cls(
+        grid=grid,
+        inputs=inputs,
+        tau=tau,
+        eta=eta,
+        mu=mu,
+        system_fingerprint=str(meta["system_fingerprint"]),
+        successors_mode=mode,
+        successors=succ,
+        post_indptr=indptr,
+        post_indices=indices,
+        max_integration_error=num("max_integration_error"),
+        build_time_s=num("build_time_s"),
+        memory_bytes=int(num("memory_bytes")),
+        integration_error_rigorous=rig is True,
+    )
 
 
 def _checksum(d: dict) -> str:
@@ -341,23 +383,27 @@ def _legacy_layout1(d: dict, path: str):
     except (TypeError, ValueError):
         lv = -1
     if lv != 1:
-        raise ValueError(f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
-                         "Rebuild the model with abstract().")
-    need = list(_LEGACY_SCALARS + _LEGACY_FLOATS) + ["domain_boxes", "inputs", "successors", "memory_bytes",
-                                                     "checksum"]
+        raise ValueError(
+            f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+            "Rebuild the model with abstract()."
+        )
+    need = list(_LEGACY_SCALARS + _LEGACY_FLOATS) + ["domain_boxes", "inputs", "successors", "memory_bytes", "checksum"]
     missing = [k for k in need if k not in d]
     if missing:
         raise ValueError(f"{path!r} lacks the entries {missing} of layout 1; the file is damaged.")
     stored = str(d.pop("checksum"))
     if _checksum(d) != stored:
-        raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was "
-                         "written. Rebuild the model with abstract().")
+        raise ValueError(
+            f"{path!r} failed its checksum: the file was modified or truncated after it was "
+            "written. Rebuild the model with abstract()."
+        )
     try:
         meta = {k: str(d[k]) for k in _LEGACY_SCALARS}
         meta.update({k: float(d[k]) for k in _LEGACY_FLOATS})
         meta["memory_bytes"] = int(d["memory_bytes"])
-        meta["integration_error_rigorous"] = bool(d["integration_error_rigorous"]) if \
-            "integration_error_rigorous" in d else False
+        meta["integration_error_rigorous"] = (
+            bool(d["integration_error_rigorous"]) if "integration_error_rigorous" in d else False
+        )
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path!r}: a layout-1 scalar entry is malformed ({exc}); the file is damaged.") from exc
     meta["layout_version"] = 1

@@ -8,6 +8,7 @@ a posteriori when the drift is outside the interval arithmetic (:func:`_validate
 for ``successors="all"``.  :func:`validated_flow` and :func:`flow_points` expose the same integrators on explicit
 points.  docs/integration_error.md.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -18,10 +19,22 @@ import numpy as np
 
 from stochabs_nb._kernels import abstraction as _k
 from stochabs_nb._kernels import flow as _flow
-from stochabs_nb.abstraction._flow_enclosure import (_CELLS, _NotEnclosable, _rig_vector, _rigorous_plan,
-                                                     _step_tables, _time_shift)
-from stochabs_nb.abstraction.plan import (DEFAULT_RTOL, MAX_STEPS, BuildResult, LatticeArgs, _Chunks,
-                                          check_integration_error)
+from stochabs_nb.abstraction._flow_enclosure import (
+    _CELLS,
+    _NotEnclosable,
+    _rig_vector,
+    _rigorous_plan,
+    _step_tables,
+    _time_shift,
+)
+from stochabs_nb.abstraction.plan import (
+    DEFAULT_RTOL,
+    MAX_STEPS,
+    BuildResult,
+    LatticeArgs,
+    _Chunks,
+    check_integration_error,
+)
 from stochabs_nb.analysis import design as _design
 from stochabs_nb.sets.grid import GRID_TOL
 from stochabs_nb.systems.codegen import _sample_points, drift_into, drift_lanes
@@ -101,20 +114,76 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     def work(a, b):
         p = (b - a) * k
         if n_fixed:
-            fkern(f_lanes, a, b, is_box, s2l, k_lo, shape, eta, U, H_fixed, atol, escape,
-                  Yc[:p], Ec[:p], Sc[:p], Nc[:p], Fc[:p], rig, rlo, rhi, TS, EXPC, INBOX)
+            fkern(
+                f_lanes,
+                a,
+                b,
+                is_box,
+                s2l,
+                k_lo,
+                shape,
+                eta,
+                U,
+                H_fixed,
+                atol,
+                escape,
+                Yc[:p],
+                Ec[:p],
+                Sc[:p],
+                Nc[:p],
+                Fc[:p],
+                rig,
+                rlo,
+                rhi,
+                TS,
+                EXPC,
+                INBOX,
+            )
             fb = np.flatnonzero(Fc[:p])
             if fb.size:
                 stats["fallback"] += int(fb.size)
-                Yf, Ef, Sf, Nf = _points(f_into, grid.points(a + fb // k), U[fb % k], tau, atol, h0, MAX_STEPS,
-                                         escape, ctx["rigargs"], fb % k)
+                Yf, Ef, Sf, Nf = _points(
+                    f_into,
+                    grid.points(a + fb // k),
+                    U[fb % k],
+                    tau,
+                    atol,
+                    h0,
+                    MAX_STEPS,
+                    escape,
+                    ctx["rigargs"],
+                    fb % k,
+                )
                 Yc[fb] = Yf
                 Ec[fb] = Ef
                 Sc[fb] = Sf
                 Nc[fb] = Nf
         else:
-            kern(f_into, a, b, is_box, s2l, k_lo, shape, eta, U, tau, atol, h0, MAX_STEPS, escape,
-                 Yc[:p], Ec[:p], Sc[:p], Nc[:p], rig, rlo, rhi, TAB, INBOX)
+            kern(
+                f_into,
+                a,
+                b,
+                is_box,
+                s2l,
+                k_lo,
+                shape,
+                eta,
+                U,
+                tau,
+                atol,
+                h0,
+                MAX_STEPS,
+                escape,
+                Yc[:p],
+                Ec[:p],
+                Sc[:p],
+                Nc[:p],
+                rig,
+                rlo,
+                rhi,
+                TAB,
+                INBOX,
+            )
         st = Sc[:p]
         bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN))
         if bad.size:
@@ -123,11 +192,15 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
             u = U[q % k]
             where = f"x={np.round(x, 6).tolist()}, u={np.round(u, 6).tolist()}"
             if st[q] == _k.ST_NAN:
-                raise ValueError(f"The drift returned NaN/inf (or an array of the wrong length) along the "
-                                 f"trajectory from {where}; f must be finite wherever xi_bar goes within tau.")
-            raise ValueError(f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
-                             f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
-                             f"Use a larger rtol (<= 0.05), a smaller tau, or a larger eta.")
+                raise ValueError(
+                    f"The drift returned NaN/inf (or an array of the wrong length) along the "
+                    f"trajectory from {where}; f must be finite wherever xi_bar goes within tau."
+                )
+            raise ValueError(
+                f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
+                f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
+                f"Use a larger rtol (<= 0.05), a smaller tau, or a larger eta."
+            )
         rb = np.flatnonzero(st == _k.ST_BOUND)
         cap = ctx["rigargs"][0][1]
         for _ in range(4):
@@ -137,14 +210,23 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
             cap *= 0.5
             rig2 = ctx["rigargs"][0].copy()
             rig2[1] = cap
-            Yf, Ef, Sf, Nf = _points(f_into, grid.points(a + rb // k), U[rb % k], tau, atol, h0, MAX_STEPS,
-                                     escape, (rig2,) + ctx["rigargs"][1:], rb % k)
+            Yf, Ef, Sf, Nf = _points(
+                f_into,
+                grid.points(a + rb // k),
+                U[rb % k],
+                tau,
+                atol,
+                h0,
+                MAX_STEPS,
+                escape,
+                (rig2,) + ctx["rigargs"][1:],
+                rb % k,
+            )
             Yc[rb], Ec[rb], Sc[rb], Nc[rb] = Yf, Ef, Sf, Nf
             rb = rb[Sf == _k.ST_BOUND]
         if np.any(st == _k.ST_BOUND):
             q = int(np.flatnonzero(st == _k.ST_BOUND)[0])
-            check_integration_error(system, eta, successors, max(float(Ec[q]), 2.0 * ctx["allowance"]),
-                                     True, ctx, rtol)
+            check_integration_error(system, eta, successors, max(float(Ec[q]), 2.0 * ctx["allowance"]), True, ctx, rtol)
         # pairs that left the validated region have no bound: their successor is the sink
         # (Y = NaN -> -1), which the synthesis treats as losing
         lr = st == _k.ST_REGION
@@ -166,22 +248,37 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
             # validation sample of the estimate: the worst trajectory of the chunk and a few random ones
             okidx = np.flatnonzero(ok)
             if okidx.size:
-                pick = np.unique(np.concatenate([[okidx[np.argmax(Ec[:p][okidx])]],
-                                                 rng.choice(okidx, size=min(8, okidx.size), replace=False)]))
+                pick = np.unique(
+                    np.concatenate(
+                        [[okidx[np.argmax(Ec[:p][okidx])]], rng.choice(okidx, size=min(8, okidx.size), replace=False)]
+                    )
+                )
                 samp["X"].append(grid.points(a + pick // k))
                 samp["U"].append(U[pick % k])
                 samp["Y"].append(Yc[pick].copy())
                 samp["E"].append(Ec[pick].copy())
         if keep_all:
-            Y_all[a * k:b * k] = Yc[:p]
-            E_all[a * k:b * k] = Ec[:p]
+            Y_all[a * k : b * k] = Yc[:p]
+            E_all[a * k : b * k] = Ec[:p]
 
     chunks.run(work)
-    bstats = dict(fixed_steps=n_fixed, fallback=stats["fallback"], pairs=N * k, max_steps=stats["steps"],
-                  left_region=stats["left_region"], rigorous=rigorous, setup_s=ctx["setup_s"], note=ctx["note"])
+    bstats = dict(
+        fixed_steps=n_fixed,
+        fallback=stats["fallback"],
+        pairs=N * k,
+        max_steps=stats["steps"],
+        left_region=stats["left_region"],
+        rigorous=rigorous,
+        setup_s=ctx["setup_s"],
+        note=ctx["note"],
+    )
     if ctx["plan"] is not None:
-        bstats.update(contraction=ctx["plan"]["c"], norm=ctx["plan"]["name"], hmax=ctx["plan"]["hmax"],
-                      region=(ctx["plan"]["Rlo"].tolist(), ctx["plan"]["Rhi"].tolist()))
+        bstats.update(
+            contraction=ctx["plan"]["c"],
+            norm=ctx["plan"]["name"],
+            hmax=ctx["plan"]["hmax"],
+            region=(ctx["plan"]["Rlo"].tolist(), ctx["plan"]["Rhi"].tolist()),
+        )
     if rigorous:
         max_err = float(stats["err"])
     else:
@@ -278,8 +375,9 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
         Bad shapes or indices.
     """
     if getattr(system, "is_linear", False):
-        raise ValueError("validated_flow integrates nonlinear systems; a linear system's flow is exact "
-                         "(A_d x + B_d u).")
+        raise ValueError(
+            "validated_flow integrates nonlinear systems; a linear system's flow is exact (A_d x + B_d u)."
+        )
     U = np.ascontiguousarray(np.asarray(inputs, dtype=np.float64).reshape(-1, system.m))
     X = np.ascontiguousarray(np.asarray(X, dtype=np.float64).reshape(-1, system.n))
     j = np.asarray(input_index, dtype=np.int64).reshape(-1)
@@ -300,9 +398,23 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
         Yo = np.empty_like(Xo)
         Eo = np.empty(P)
         Fo = np.empty(P, dtype=np.int8)
-        _k.get_fixed_points_kernel()(ctx["f_lanes"], np.ascontiguousarray(Xo), Uo, ctx["H"], float(atol),
-                                     float(escape), Yo, Eo, Fo, rig, rlo, rhi, ctx["TS"], ctx["EXPC"],
-                                     np.ascontiguousarray(INBOX[jo]))
+        _k.get_fixed_points_kernel()(
+            ctx["f_lanes"],
+            np.ascontiguousarray(Xo),
+            Uo,
+            ctx["H"],
+            float(atol),
+            float(escape),
+            Yo,
+            Eo,
+            Fo,
+            rig,
+            rlo,
+            rhi,
+            ctx["TS"],
+            ctx["EXPC"],
+            np.ascontiguousarray(INBOX[jo]),
+        )
         Y[order], E[order] = Yo, Eo
         fb = order[np.flatnonzero(Fo)]
     else:
@@ -312,14 +424,27 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
         Y[fb], E[fb], S[fb] = Yf, Ef, Sf
     if ctx["plan"] is None:
         E = E * 1.0  # embedded estimates (no bound): see ``rigorous``
-    return dict(Y=Y, bound=E, status=S, rigorous=ctx["plan"] is not None, steps=ctx["H"], plan=ctx["plan"],
-                setup_s=ctx["setup_s"], fallback=int(fb.size))
+    return dict(
+        Y=Y,
+        bound=E,
+        status=S,
+        rigorous=ctx["plan"] is not None,
+        steps=ctx["H"],
+        plan=ctx["plan"],
+        setup_s=ctx["setup_s"],
+        fallback=int(fb.size),
+    )
 
 
 def _rig_off():
     """Kernel arguments ``(rig, rlo, rhi, TAB, INBOX)`` that switch the rigorous bound off."""
-    return (_rig_vector(None), np.full(1, -np.inf), np.full(1, np.inf), np.zeros((1, 1, 1)),
-            np.zeros(1, dtype=np.int64))
+    return (
+        _rig_vector(None),
+        np.full(1, -np.inf),
+        np.full(1, np.inf),
+        np.zeros((1, 1, 1)),
+        np.zeros(1, dtype=np.int64),
+    )
 
 
 def _points(f_into, X, U, tau, atol, h0, max_steps, escape, rigargs=None, jidx=None):
@@ -338,8 +463,25 @@ def _points(f_into, X, U, tau, atol, h0, max_steps, escape, rigargs=None, jidx=N
     else:
         rig, rlo, rhi, TAB, INBOX = rigargs
         ib = np.ascontiguousarray(INBOX[np.asarray(jidx, dtype=np.int64)], dtype=np.int64)
-    _k.get_dp45_points_kernel()(f_into, X, U, float(tau), float(atol), float(h0), int(max_steps), float(escape),
-                                Y, E, S, Ns, rig, rlo, rhi, TAB, ib)
+    _k.get_dp45_points_kernel()(
+        f_into,
+        X,
+        U,
+        float(tau),
+        float(atol),
+        float(h0),
+        int(max_steps),
+        float(escape),
+        Y,
+        E,
+        S,
+        Ns,
+        rig,
+        rlo,
+        rhi,
+        TAB,
+        ib,
+    )
     return Y, E, S, Ns
 
 
@@ -371,8 +513,20 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
     off = _rig_off()
 
     def fk(fl, X, Uu, H, atol_, escape_, Y, E, F):
-        fk0(fl, X, Uu, H, atol_, escape_, Y, E, F, *off[:4], np.ones((1, len(H), 1)),
-            np.zeros(X.shape[0], dtype=np.int64))
+        fk0(
+            fl,
+            X,
+            Uu,
+            H,
+            atol_,
+            escape_,
+            Y,
+            E,
+            F,
+            *off[:4],
+            np.ones((1, len(H), 1)),
+            np.zeros(X.shape[0], dtype=np.int64),
+        )
 
     def sample():
         if sampler is not None:
@@ -380,8 +534,10 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
             return X_, U_
         N, k = grid.n_states, U.shape[0]
         pairs = rng.choice(N * k, size=min(n_sample, N * k), replace=False)
-        return (np.ascontiguousarray(grid.points(pairs // k), dtype=np.float64),
-                np.ascontiguousarray(U[pairs % k], dtype=np.float64))
+        return (
+            np.ascontiguousarray(grid.points(pairs // k), dtype=np.float64),
+            np.ascontiguousarray(U[pairs % k], dtype=np.float64),
+        )
 
     Xa, Ua = sample()
     Xb, Ub = sample()
@@ -493,8 +649,11 @@ def _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None):
         else:
             X = D.sample(size, rng)
             j = rng.integers(0, k, size=X.shape[0])
-        return (np.ascontiguousarray(X, dtype=np.float64), np.ascontiguousarray(U[j], dtype=np.float64),
-                np.asarray(j, dtype=np.int64))
+        return (
+            np.ascontiguousarray(X, dtype=np.float64),
+            np.ascontiguousarray(U[j], dtype=np.float64),
+            np.asarray(j, dtype=np.int64),
+        )
 
     H = None
     if f_lanes is not None:
@@ -504,8 +663,9 @@ def _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None):
     try:
         plan, H, hcap = _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, sampler)
     except _NotEnclosable as exc:
-        note = (f"the drift is outside what the interval arithmetic encloses ({exc}); the integration error is "
-                "an estimate")
+        note = (
+            f"the drift is outside what the interval arithmetic encloses ({exc}); the integration error is an estimate"
+        )
     ctx = dict(atol=atol, escape=escape, h0=h0, f_lanes=f_lanes, H=H, plan=plan, note=note, allowance=allow)
     if plan is None:
         off = _rig_off()
@@ -600,8 +760,18 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
             fk(f_lanes, Xb, Ub, Hm, float(atol), float(escape), Y, E, F, rig, plan["Rlo"], plan["Rhi"], TS, EXPC, ib)
             fb = np.flatnonzero(F)
             if fb.size:
-                _, Ef, Sf, _ = _points(f_into, Xb[fb], Ub[fb], tau, atol, h0, MAX_STEPS, escape,
-                                       (rig, plan["Rlo"], plan["Rhi"], plan["tab"], plan["inbox"]), jb[fb])
+                _, Ef, Sf, _ = _points(
+                    f_into,
+                    Xb[fb],
+                    Ub[fb],
+                    tau,
+                    atol,
+                    h0,
+                    MAX_STEPS,
+                    escape,
+                    (rig, plan["Rlo"], plan["Rhi"], plan["tab"], plan["inbox"]),
+                    jb[fb],
+                )
                 E[fb] = np.where((Sf == _k.ST_OK) | (Sf == _k.ST_BOUND), Ef, 0.0)
             if float(np.max(E)) <= target and fb.size <= 0.01 * Xb.shape[0]:
                 break
@@ -614,8 +784,18 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
     for _ in range(12):
         rig = rig0.copy()
         rig[1] = hcap
-        _, E, S, _ = _points(f_into, Xb, Ub, tau, atol, h0, MAX_STEPS, escape,
-                             (rig, plan["Rlo"], plan["Rhi"], plan["tab"], plan["inbox"]), jb)
+        _, E, S, _ = _points(
+            f_into,
+            Xb,
+            Ub,
+            tau,
+            atol,
+            h0,
+            MAX_STEPS,
+            escape,
+            (rig, plan["Rlo"], plan["Rhi"], plan["tab"], plan["inbox"]),
+            jb,
+        )
         if float(np.max(np.where((S == _k.ST_OK) | (S == _k.ST_BOUND), E, 0.0))) <= target:
             break
         hcap *= 0.7
@@ -653,8 +833,17 @@ def _drift_key(f):
 
 
 def _cached_plan(system, U, Rlo, Rhi, hmax, bcap, tau, cells):
-    key = (_drift_key(system.f_user), system.n, U.tobytes(), Rlo.tobytes(), Rhi.tobytes(), float(hmax), float(bcap),
-           float(tau), int(cells))
+    key = (
+        _drift_key(system.f_user),
+        system.n,
+        U.tobytes(),
+        Rlo.tobytes(),
+        Rhi.tobytes(),
+        float(hmax),
+        float(bcap),
+        float(tau),
+        int(cells),
+    )
     hit = _PLAN_CACHE.get(key)
     if hit is not None and hit[0] is system.f_user:
         return hit[1]

@@ -5,6 +5,7 @@ Everything here runs before any large allocation: :func:`plan_build` validates `
 a build whose :func:`estimate_memory` exceeds the budget, with an ``eta`` that fits.  :func:`check_integration_error`
 is the refusal rule of a built flow (the design's allowance, :mod:`stochabs_nb.analysis.design`).
 """
+
 from __future__ import annotations
 
 import math
@@ -21,8 +22,16 @@ from stochabs_nb.core.memory import available_memory
 from stochabs_nb.sets.boxes import Box, FiniteSet, as_set
 from stochabs_nb.sets.grid import GRID_TOL, axis_range, index_dtype
 
-__all__ = ["MemoryBudgetError", "BuildPlan", "plan_build", "estimate_memory", "check_integration_error",
-           "DEFAULT_RTOL", "MAX_ERROR_FRACTION", "MAX_STEPS"]
+__all__ = [
+    "MemoryBudgetError",
+    "BuildPlan",
+    "plan_build",
+    "estimate_memory",
+    "check_integration_error",
+    "DEFAULT_RTOL",
+    "MAX_ERROR_FRACTION",
+    "MAX_STEPS",
+]
 
 _MODES = ("nearest", "all")
 #: default integration tolerance relative to eta (local error per step <= rtol * eta)
@@ -81,8 +90,9 @@ class BuildPlan:
     estimate: int
 
 
-def plan_build(system, tau, eta, mu=None, successors="nearest", inputs=None, memory_budget=None, rtol=None,
-               chunk_size=None) -> BuildPlan:
+def plan_build(
+    system, tau, eta, mu=None, successors="nearest", inputs=None, memory_budget=None, rtol=None, chunk_size=None
+) -> BuildPlan:
     """Check the arguments of :func:`~stochabs_nb.abstraction.abstract` and its memory estimate.
 
     Parameters
@@ -117,16 +127,20 @@ def plan_build(system, tau, eta, mu=None, successors="nearest", inputs=None, mem
     if not np.isfinite(eta) or eta <= 0:
         raise ValueError(f"The state quantisation eta must be positive and finite, got {eta}.")
     if eta > D.span * (1 + GRID_TOL):
-        raise ValueError(f"eta={eta:g} exceeds span(D)={D.span:g}: [D]_eta is only defined for eta <= span(D) "
-                         f"(Section `II.A`). Choose eta <= {D.span:g}.")
+        raise ValueError(
+            f"eta={eta:g} exceeds span(D)={D.span:g}: [D]_eta is only defined for eta <= span(D) "
+            f"(Section `II.A`). Choose eta <= {D.span:g}."
+        )
     if successors not in _MODES:
         raise ValueError(f"successors must be 'nearest' or 'all', got {successors!r}.")
     if rtol is None:
         rtol = DEFAULT_RTOL
     rtol = float(rtol)
     if not (0 < rtol <= 0.05):
-        raise ValueError(f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
-                         "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau).")
+        raise ValueError(
+            f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
+            "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau)."
+        )
     U, mu = _validate_inputs(system, mu, inputs)
     k = U.shape[0]
     linear = bool(getattr(system, "is_linear", False))
@@ -144,9 +158,20 @@ def plan_build(system, tau, eta, mu=None, successors="nearest", inputs=None, mem
         raise MemoryBudgetError(
             f"The abstraction on [D]_eta with eta={eta:g} has {n_up:,} states x {k} inputs and needs about "
             f"{est / 2**20:,.1f} MiB, over the memory budget of {budget / 2**20:,.1f} MiB; {hint} "
-            f"(or fewer inputs, successors='nearest', or a larger memory_budget).")
-    return BuildPlan(tau=tau, eta=eta, mu=mu, inputs=U, successors=successors, rtol=rtol, linear=linear,
-                     chunk_states=cs, budget=budget, estimate=int(est))
+            f"(or fewer inputs, successors='nearest', or a larger memory_budget)."
+        )
+    return BuildPlan(
+        tau=tau,
+        eta=eta,
+        mu=mu,
+        inputs=U,
+        successors=successors,
+        rtol=rtol,
+        linear=linear,
+        chunk_states=cs,
+        budget=budget,
+        estimate=int(est),
+    )
 
 
 def _lattice(D, eta):
@@ -160,8 +185,14 @@ def _lattice(D, eta):
     return k_lo, shape, min(per_box, lattice), lattice
 
 
-def estimate_memory(D, eta: float, n_inputs: int, successors: str = "nearest", is_linear: bool = True,
-                    chunk_states: Optional[int] = None) -> int:
+def estimate_memory(
+    D,
+    eta: float,
+    n_inputs: int,
+    successors: str = "nearest",
+    is_linear: bool = True,
+    chunk_states: Optional[int] = None,
+) -> int:
     """Upper estimate (bytes) of what :func:`~stochabs_nb.abstraction.abstract` allocates for ``[D]_eta x U_q``.
 
     Counts the successor table, the lattice maps of a union of boxes, the chunk work arrays
@@ -201,7 +232,7 @@ def estimate_memory(D, eta: float, n_inputs: int, successors: str = "nearest", i
     if not is_linear:
         total += cp * (8 * n + 8 + 1 + 8)
     if successors == "all":
-        total += (pairs + 1) * 8 + pairs * (3 ** n + 1) * isz + cp * (8 * n + 16)
+        total += (pairs + 1) * 8 + pairs * (3**n + 1) * isz + cp * (8 * n + 16)
         if not is_linear:
             total += pairs * (n + 1) * 8
     return int(total)
@@ -223,7 +254,7 @@ def _eta_that_fits(D, eta, n_inputs, successors, is_linear, budget, chunk_states
 def _round_up(x: float, digits: int = 4) -> float:
     """``x`` rounded up to ``digits`` significant digits."""
     e = math.floor(math.log10(abs(x))) - digits + 1
-    return math.ceil(x / 10.0 ** e) * 10.0 ** e
+    return math.ceil(x / 10.0**e) * 10.0**e
 
 
 def _default_chunk(n_inputs: int, is_linear: bool) -> int:
@@ -237,8 +268,9 @@ def _validate_inputs(system, mu, inputs):
         if U.ndim == 1:
             U = U[:, None] if system.m == 1 else U[None, :]
         if U.ndim != 2 or U.shape[1] != system.m or U.shape[0] == 0:
-            raise ValueError(f"inputs must be a non-empty (k, {system.m}) array of input values, got shape "
-                             f"{np.shape(inputs)}.")
+            raise ValueError(
+                f"inputs must be a non-empty (k, {system.m}) array of input values, got shape {np.shape(inputs)}."
+            )
         if not np.all(np.isfinite(U)):
             raise ValueError("inputs must be finite.")
         inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
@@ -249,8 +281,10 @@ def _validate_inputs(system, mu, inputs):
     if isinstance(system.U, FiniteSet):
         return np.array(system.U.points, dtype=np.float64, order="C"), 0.0
     if mu is None:
-        raise ValueError("U is a box: give the input quantisation mu (U_q = [U]_mu, mu <= span(U)), an explicit "
-                         "inputs=(k, m) array, or describe U as a FiniteSet (Remark remark5).")
+        raise ValueError(
+            "U is a box: give the input quantisation mu (U_q = [U]_mu, mu <= span(U)), an explicit "
+            "inputs=(k, m) array, or describe U as a FiniteSet (Remark remark5)."
+        )
     mu = float(mu)
     if not np.isfinite(mu) or mu <= 0:
         raise ValueError(f"mu must be a positive number, got {mu}.")
@@ -280,8 +314,7 @@ class _Chunks:
                 if bar is None and self.progress is not False and b < self.n:
                     el = time.perf_counter() - t0
                     if self.progress is True or el / b * self.n > 1.0:
-                        bar = tqdm(total=self.n, initial=b, desc=self.desc, unit="states", unit_scale=True,
-                                   leave=False)
+                        bar = tqdm(total=self.n, initial=b, desc=self.desc, unit="states", unit_scale=True, leave=False)
                 elif bar is not None:
                     bar.update(b - a)
         finally:
@@ -343,19 +376,24 @@ def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rto
         allow = _design.integration_error_allowance(system, eta)
         frac = _design.LINEAR_INTEGRATION_FRACTION if linear else _design.NONLINEAR_INTEGRATION_FRACTION
         if not (max_err <= allow):
-            fix = ("Use a larger eta (the allowance scales with it) or successors='all' (radius eta plus the "
-                   "per-pair bound)." if linear else
-                   f"Use a shorter tau, a larger eta, a smaller rtol (now {rtol:g}) or successors='all' (radius eta "
-                   "plus the per-pair bound).")
+            fix = (
+                "Use a larger eta (the allowance scales with it) or successors='all' (radius eta plus the "
+                "per-pair bound)."
+                if linear
+                else f"Use a shorter tau, a larger eta, a smaller rtol (now {rtol:g}) or successors='all' (radius eta "
+                "plus the per-pair bound)."
+            )
             raise ValueError(
                 f"The integration error {what} {max_err:.3g} of xi_bar(tau) exceeds what the design assumes for "
                 f"successors='nearest': at most integration_error_allowance = {frac:g} x eta = {allow:.3g} (the "
-                f"transition radius is eta/2 plus this allowance; docs/integration_error.md). {fix}")
+                f"transition radius is eta/2 plus this allowance; docs/integration_error.md). {fix}"
+            )
     elif not (max_err <= MAX_ERROR_FRACTION * eta):
         raise ValueError(
             f"The integration error {what} {max_err:.3g} exceeds eta/4 = {eta / 4:.3g} (successors='all' uses the "
             f"radius eta plus the per-pair bound; above eta/4 the relation is too coarse): lower rtol (now {rtol:g}), "
-            "shorten tau or use a larger eta.")
+            "shorten tau or use a larger eta."
+        )
 
 
 _check_integration_error = check_integration_error

@@ -33,6 +33,7 @@ Methods
 ``weight="P"`` (``exact_linear`` and ``contraction``): a bound on ``E (xi - xibar)^T P (xi - xibar)`` instead.
 Derivations: docs/sound_moment_bounds.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -149,7 +150,8 @@ def _linear_AB(system: System, linearize: bool):
         raise ValueError(
             f"This method needs a linear system ({system.name!r} is nonlinear). In the sound convention use "
             "method='contraction' or 'lem_moment_est'; convention='paper' applies it to the linearisation at the "
-            "origin, as the paper's pendulum study evidently did (not a bound for the nonlinear system).")
+            "origin, as the paper's pendulum study evidently did (not a bound for the nonlinear system)."
+        )
     z = np.zeros(system.n)
     u0 = np.zeros(system.m)
     A = system.jacobian(z, u0)
@@ -187,8 +189,9 @@ def _corollary1(system, cert, tau, convention, norm, linearize):
     if convention == "sound" and norm == "2":
         notes.append("2-norm chain: lambda_max(S)/lambda_min(P) with 2-norm sup terms over D and U")
     if not system.is_linear:
-        notes.append("applied to the linearisation at the origin (paper convention; not a bound for the nonlinear "
-                     "system)")
+        notes.append(
+            "applied to the linearisation at the origin (paper convention; not a bound for the nonlinear system)"
+        )
     return val, tuple(notes)
 
 
@@ -275,8 +278,7 @@ def _exact_linear(system, tau, weight=None, inputs=None, P=None):
     vals = np.einsum("ni,ij,nj->n", Z, Q, Z)
     i = int(np.argmax(vals))
     w = np.linalg.eigvalsh(Q)
-    notes = (f"worst vertex x={Z[i, :n].tolist()}, u={Z[i, n:].tolist()}",
-             f"quadratic form PSD up to {w[0]:.2e}")
+    notes = (f"worst vertex x={Z[i, :n].tolist()}, u={Z[i, n:].tolist()}", f"quadratic form PSD up to {w[0]:.2e}")
     if inputs is not None:
         notes = notes + ("over the given finite inputs",)
     return float(max(vals[i], 0.0)), notes
@@ -297,8 +299,8 @@ def _xi_moment_bound(system, cert, s, kh):
     Umax = _sup_norm(system.U, "inf")
     sP = inf_norm(psqrt(cert.P))
     kt = cert.q * kh / 2.0
-    inp = 4.0 * n * sP ** 2 * system.L_u ** 2 * Umax ** 2 / kh ** 2
-    return (n * lmax * X ** 2 * np.exp(-kt * s / 2) + inp) / lmin
+    inp = 4.0 * n * sP**2 * system.L_u**2 * Umax**2 / kh**2
+    return (n * lmax * X**2 * np.exp(-kt * s / 2) + inp) / lmin
 
 
 def _lem_moment_est(system, cert, tau, convention):
@@ -313,12 +315,19 @@ def _lem_moment_est(system, cert, tau, convention):
     kh = _kappa_hat(cert, convention)
     if convention == "paper":
         kt = q * kh / 2.0  # kappa_tilde
-        val = (2 * sP ** 2 * n ** 2 * min(n, p) * Z ** 2 * math.exp(-2 * kt * tau / q) / (lmin ** 2 * kt)
-               * (lmax * (1 - math.exp(-kt * tau / 2)) * X ** 2
-                  + sP ** 2 * system.L_u ** 2 * Umax ** 2 * tau / (math.e * kt)))
+        val = (
+            2
+            * sP**2
+            * n**2
+            * min(n, p)
+            * Z**2
+            * math.exp(-2 * kt * tau / q)
+            / (lmin**2 * kt)
+            * (lmax * (1 - math.exp(-kt * tau / 2)) * X**2 + sP**2 * system.L_u**2 * Umax**2 * tau / (math.e * kt))
+        )
         return float(val), (f"kappa_tilde={kt:g}", "eq up_bound2 as printed")
     s = _time_grid(tau)
-    Csig = sP ** 2 * n * min(n, p) * Z ** 2
+    Csig = sP**2 * n * min(n, p) * Z**2
     xi2 = _xi_moment_bound(system, cert, s, kh)
     val = Csig * float(simpson(np.exp(-kh * (tau - s)) * xi2, x=s)) / lmin
     return float(val), (f"kappa_hat={kh:g}", "comparison lemma in both Gronwall steps (NOTES E1)")
@@ -326,8 +335,9 @@ def _lem_moment_est(system, cert, tau, convention):
 
 def _lemma3(system, cert, tau, convention):
     if cert.q < 2:
-        raise ValueError("Lemma lemma3 (eq up_bound1) needs q >= 2; use method='lem_moment_est' or 'corollary1' "
-                         "for q = 1.")
+        raise ValueError(
+            "Lemma lemma3 (eq up_bound1) needs q >= 2; use method='lem_moment_est' or 'corollary1' for q = 1."
+        )
     n, p = system.n, system.p
     q = cert.q
     H = (2.0 if cert.V_scale == "unscaled" else 1.0) * cert.P  # Hessian d_xx V of the quadratic V
@@ -338,14 +348,14 @@ def _lemma3(system, cert, tau, convention):
     k_gen = cert.constants(convention, finite_inputs=False)
     s = _time_grid(tau)
     if convention == "paper":
-        inner = (k_gen.beta(X ** q, s) + k_gen.gamma(Umax)) ** (2.0 / q)
-        val = 0.5 * sH2 * n * min(n, p) * Z ** 2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "paper")
+        inner = (k_gen.beta(X**q, s) + k_gen.gamma(Umax)) ** (2.0 / q)
+        val = 0.5 * sH2 * n * min(n, p) * Z**2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "paper")
         return float(val / k_gen.alpha_lo), ("eq up_bound1 as printed",)
     # sound: the printed chain with the comparison lemma (kernel e^{-kappa (t-s)}) and gamma = rho/(kappa alpha_lo)
     # (NOTES E1); beta keeps the printed alpha_hi = c (n lambda_max)^{q/2}, kappa = kappa_hat/2 (general inputs)
     beta_coef = cert.scale * (n * cert.lambda_max) ** (q / 2.0) / k_gen.alpha_lo
-    inner = (beta_coef * X ** q * np.exp(-k_gen.kappa * s) + float(k_gen.gamma(Umax))) ** (2.0 / q)
-    val = 0.5 * sH2 * n * min(n, p) * Z ** 2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "sound")
+    inner = (beta_coef * X**q * np.exp(-k_gen.kappa * s) + float(k_gen.gamma(Umax))) ** (2.0 / q)
+    val = 0.5 * sH2 * n * min(n, p) * Z**2 * _integrate_kernel(inner, s, tau, k_gen.kappa, "sound")
     return float(val / k_gen.alpha_lo), ("comparison lemma; gamma = rho/(kappa alpha_lo) (NOTES E1)",)
 
 
@@ -465,8 +475,14 @@ def _groups(system, P, inputs, sqrt_vm):
             lu_rigorous = getattr(system, "L_u_given", None) is not None
         if not lu_rigorous:
             notes.append("L_u is an estimate (sampled): the term for a box U rests on it")
-        b = [max(_residual_bound(system, P, c, np.asarray(box.center, float), sqrt_vm, sc)
-                 + sqrt_vm * Lu * float(np.max(box.widths)) / 2.0 for box in boxes) for c in pts]
+        b = [
+            max(
+                _residual_bound(system, P, c, np.asarray(box.center, float), sqrt_vm, sc)
+                + sqrt_vm * Lu * float(np.max(box.widths)) / 2.0
+                for box in boxes
+            )
+            for c in pts
+        ]
         notes.append("sup over U: value at each box centre + sqrt(max s^T P s) L_u half-width")
     return [(None, pts, np.array(b))], notes
 
@@ -523,8 +539,10 @@ def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     sqrt_vm = math.sqrt(vertex_max_quadratic(P))
     groups, gnotes = _groups(system, P, inputs, sqrt_vm)
     if not any(len(g[1]) for g in groups):
-        raise ValueError("method='contraction' found no reference point in D (not even a box centre): give D as "
-                         "a Box or a union of boxes whose centres lie in D.")
+        raise ValueError(
+            "method='contraction' found no reference point in D (not even a box centre): give D as "
+            "a Box or a union of boxes whose centres lie in D."
+        )
     Dv = _domain_vertices(system.D)
     N = 2 * _N_QUAD
     s = _time_grid(tau, N)
@@ -533,27 +551,31 @@ def _contraction(system, cert, tau, convention, inputs=None, weight=None):
     A2 = np.empty((len(groups), N))
     profiles = []
     for i, (_, pts, b) in enumerate(groups):
-        R = np.array([max(_p_norm(P, v - c) for v in Dv) for c in pts])    # max_x ||x - c||_P (convex: vertices)
-        cS = np.array([_p_norm(S, c) for c in pts])                          # ||c||_S
+        R = np.array([max(_p_norm(P, v - c) for v in Dv) for c in pts])  # max_x ||x - c||_P (convex: vertices)
+        cS = np.array([_p_norm(S, c) for c in pts])  # ||c||_S
         a = cS[:, None] + sl * (R[:, None] * decay[None, :] + (2.0 * b[:, None] / k0) * (1.0 - decay[None, :]))
         # each a_c is monotone in s: its larger endpoint bounds it on an interval; then the minimum over c
         A2[i] = np.maximum(a[:, :-1], a[:, 1:]).min(axis=0) ** 2
         profiles.append(a)
     deltas = _delta_grid(kh, lS, tau)
-    K = _interval_kernels(kh - deltas * lS, s, tau)                          # (n_delta, N), exact kernel integrals
-    vals = (1.0 + 1.0 / deltas)[:, None] * (K @ A2.T)                        # (n_delta, groups)
+    K = _interval_kernels(kh - deltas * lS, s, tau)  # (n_delta, N), exact kernel integrals
+    vals = (1.0 + 1.0 / deltas)[:, None] * (K @ A2.T)  # (n_delta, groups)
     ibest = np.argmin(vals, axis=0)
     per_group = vals[ibest, np.arange(len(groups))]
     g = int(np.argmax(per_group))
     EW = float(per_group[g]) * (1.0 + 1e-9)  # rounding allowance
     label, pts, b = groups[g]
     used = sorted({int(j) for j in np.argmin(profiles[g], axis=0)})
-    notes = [f"delta={deltas[ibest[g]]:.4g}", f"noise-free contraction rate k0={k0:.4g}",
-             "xibar bounded by the pointwise minimum over reference points in D of contraction towards them (used: "
-             + ", ".join(_describe(pts[j], float(b[j]), sqrt_vm) for j in used) + ")",
-             *gnotes,
-             "assumes the noise-free trajectories, and the segments between xi, xibar and the reference points, stay "
-             "where the Jacobian enclosure holds (dynamics on D)"]
+    notes = [
+        f"delta={deltas[ibest[g]]:.4g}",
+        f"noise-free contraction rate k0={k0:.4g}",
+        "xibar bounded by the pointwise minimum over reference points in D of contraction towards them (used: "
+        + ", ".join(_describe(pts[j], float(b[j]), sqrt_vm) for j in used)
+        + ")",
+        *gnotes,
+        "assumes the noise-free trajectories, and the segments between xi, xibar and the reference points, stay "
+        "where the Jacobian enclosure holds (dynamics on D)",
+    ]
     if label is not None and len(groups) > 1:
         notes.append(f"worst input u={np.asarray(label).tolist()}")
     if weight == "P":
@@ -565,8 +587,17 @@ WEIGHTS = (None, "P")
 _WEIGHT_METHODS = ("exact_linear", "contraction")
 
 
-def moment_bound(system: System, cert: Certificate, tau: float, method: str = "auto", convention: str = "sound",
-                 *, norm: str = "inf", inputs=None, weight=None) -> MomentBound:
+def moment_bound(
+    system: System,
+    cert: Certificate,
+    tau: float,
+    method: str = "auto",
+    convention: str = "sound",
+    *,
+    norm: str = "inf",
+    inputs=None,
+    weight=None,
+) -> MomentBound:
     """Bound ``h(sigma, tau)`` on ``E ||xi_{x u}(tau) - xibar_{x u}(tau)||^2`` over ``x in D``, ``u in U``.
 
     Parameters
@@ -617,8 +648,10 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
     if method not in METHODS:
         raise ValueError(f"Unknown moment-bound method {method!r}; choose one of {', '.join(METHODS)} or 'auto'.")
     if weight == "P" and method not in _WEIGHT_METHODS:
-        raise ValueError(f"weight='P' is supported by methods {' and '.join(repr(m) for m in _WEIGHT_METHODS)} only, "
-                         f"not {method!r}: pass method='exact_linear' (linear systems) or 'contraction'.")
+        raise ValueError(
+            f"weight='P' is supported by methods {' and '.join(repr(m) for m in _WEIGHT_METHODS)} only, "
+            f"not {method!r}: pass method='exact_linear' (linear systems) or 'contraction'."
+        )
     if method != "exact_linear":
         cert.require_valid(convention)
         if method != "contraction":
@@ -629,8 +662,16 @@ def moment_bound(system: System, cert: Certificate, tau: float, method: str = "a
         if len(inputs) == 0:
             raise ValueError("inputs is empty: give at least one input (a (k, m) array) or None for all of U.")
     uses_inputs = method in ("contraction", "exact_linear")
-    key = ("h", system.fingerprint(), tau, method, convention, norm, weight or "inf-norm",
-           None if inputs is None or not uses_inputs else inputs.tobytes())
+    key = (
+        "h",
+        system.fingerprint(),
+        tau,
+        method,
+        convention,
+        norm,
+        weight or "inf-norm",
+        None if inputs is None or not uses_inputs else inputs.tobytes(),
+    )
     return cert.memo(key, lambda: _compute(system, cert, tau, method, convention, norm, inputs, weight))
 
 
@@ -651,6 +692,13 @@ def _compute(system, cert, tau, method, convention, norm, inputs, weight) -> Mom
     else:
         v, notes = _contraction(system, cert, tau, convention, inputs, weight=weight)
         eq = "contraction (docs/sound_moment_bounds.md)"
-    out = MomentBound(value=float(v), method=method, convention=convention, tau=tau, equation=eq, notes=tuple(notes),
-                      weight="P" if weight == "P" else "inf-norm")
+    out = MomentBound(
+        value=float(v),
+        method=method,
+        convention=convention,
+        tau=tau,
+        equation=eq,
+        notes=tuple(notes),
+        weight="P" if weight == "P" else "inf-norm",
+    )
     return out

@@ -24,6 +24,7 @@ problem) or searches for one (bisection over an SDP in cvxpy with Clarabel/SCS).
 The certificate object itself, its constants and the generator of V are in :mod:`.lyapunov` (re-exported
 here); ``optimize="epsilon"`` scores candidate ``P`` by the epsilon lower bound of :mod:`.theorems`.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,22 +34,29 @@ from typing import Optional
 import numpy as np
 import scipy.linalg as sla
 
-from stochabs_nb.analysis.lyapunov import (Certificate, CertificateError, LyapunovConstants, generator_V,
-                                           symmetric_part)
+from stochabs_nb.analysis.lyapunov import Certificate, CertificateError, LyapunovConstants, generator_V, symmetric_part
 from stochabs_nb.analysis.theorems import epsilon_lower_bound
 from stochabs_nb.core.conventions import CONVENTIONS, check_convention
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System
 
-__all__ = ["certify", "Certificate", "LyapunovConstants", "CertificateError", "CONVENTIONS",
-           "check_convention", "generator_V"]
+__all__ = [
+    "certify",
+    "Certificate",
+    "LyapunovConstants",
+    "CertificateError",
+    "CONVENTIONS",
+    "check_convention",
+    "generator_V",
+]
 
 
 def _check_q(q) -> int:
     if q not in (1, 2):
         raise ValueError(
             f"q={q!r}: the quadratic Lyapunov function of eq `V` (Lemma lem:lyapunov) covers q in {{1, 2}} only. "
-            "Use q=1 or q=2.")
+            "Use q=1 or q=2."
+        )
     return int(q)
 
 
@@ -63,8 +71,9 @@ def _best_kappa_for_P(system: System, P: np.ndarray, vertices: np.ndarray) -> fl
     return float(min(sla.eigh(-0.5 * (M + M.T), P, eigvals_only=True)[0] for M in Ms))
 
 
-def _sampled_check(system: System, cert: Certificate, convention: str, n_pairs: int, seed: int,
-                   finite_inputs: bool) -> dict:
+def _sampled_check(
+    system: System, cert: Certificate, convention: str, n_pairs: int, seed: int, finite_inputs: bool
+) -> dict:
     rng = np.random.default_rng(seed)
     D = system.D
     x = D.sample(n_pairs, rng)
@@ -85,13 +94,21 @@ def _sampled_check(system: System, cert: Certificate, convention: str, n_pairs: 
     slack = LV + k.kappa * Vv - k.rho(du)
     rel = slack / np.maximum(Vv, 1e-300)
     i = int(np.argmax(rel))
-    return {"n_pairs": int(n_pairs), "max_violation": float(max(rel[i], 0.0)), "max_slack_rel": float(rel[i]),
-            "worst_pair": (x[i].tolist(), xp[i].tolist()), "passed": bool(rel[i] <= 1e-7),
-            "convention": convention, "kappa": k.kappa, "seed": seed}
+    return {
+        "n_pairs": int(n_pairs),
+        "max_violation": float(max(rel[i], 0.0)),
+        "max_slack_rel": float(rel[i]),
+        "worst_pair": (x[i].tolist(), xp[i].tolist()),
+        "passed": bool(rel[i] <= 1e-7),
+        "convention": convention,
+        "kappa": k.kappa,
+        "seed": seed,
+    }
 
 
-def _sdp_kappa_search(system: System, vertices: np.ndarray, solver: Optional[str], tol: float,
-                      cond_max: float) -> tuple[float, np.ndarray]:
+def _sdp_kappa_search(
+    system: System, vertices: np.ndarray, solver: Optional[str], tol: float, cond_max: float
+) -> tuple[float, np.ndarray]:
     import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
 
     n = system.n
@@ -161,7 +178,7 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
         M = Pv @ J + J.T @ Pv + (sum(S_terms) if S_terms else 0) + kappa * Pv
         cons.append(0.5 * (M + M.T) << 0)
     prob = cp.Problem(cp.Minimize(t), cons)
-    for s in ([solver] if solver else ["CLARABEL", "SCS"]):
+    for s in [solver] if solver else ["CLARABEL", "SCS"]:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -173,11 +190,27 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
     return None
 
 
-def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *, V_scale: str = "lemma",
-            kappa: Optional[float] = None, rho: Optional[float] = None, finite_inputs: Optional[bool] = None,
-            optimize: str = "kappa", tau: Optional[float] = None, mu: float = 0.0, kappa_slack: float = 0.02,
-            solver: Optional[str] = None, tol: float = 1e-3, cond_max: float = 1e4, check_pairs: int = 2000,
-            seed: int = 0, strict: bool = False) -> Certificate:
+def certify(
+    system: System,
+    q: int,
+    P=None,
+    kappa_hat: Optional[float] = None,
+    *,
+    V_scale: str = "lemma",
+    kappa: Optional[float] = None,
+    rho: Optional[float] = None,
+    finite_inputs: Optional[bool] = None,
+    optimize: str = "kappa",
+    tau: Optional[float] = None,
+    mu: float = 0.0,
+    kappa_slack: float = 0.02,
+    solver: Optional[str] = None,
+    tol: float = 1e-3,
+    cond_max: float = 1e4,
+    check_pairs: int = 2000,
+    seed: int = 0,
+    strict: bool = False,
+) -> Certificate:
     """Certify delta-ISS-M_q with the quadratic V of eq `V` (Lemma `lem:lyapunov`, Corollary `corollary`).
 
     Parameters
@@ -232,7 +265,8 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
     if not system.has_linear_diffusion:
         raise ValueError(
             "certify needs a linear diffusion sigma(x) = [sigma_1 x ... sigma_p x] (Corollary corollary / the "
-            "contraction Remark); construct the system with sigmas=[...].")
+            "contraction Remark); construct the system with sigmas=[...]."
+        )
     n = system.n
     vertices = system.jacobian_vertices()
     rigorous = True if system.is_linear else bool(system.jacobian_enclosure()[2])
@@ -258,14 +292,18 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         source = "given"
         valid = k > 0
         if not valid:
-            msg = (f"The given P does not certify delta-ISS-M_{q}: the best rate for it is kappa_hat = {k:.4g} <= 0 "
-                   f"(the {'LMI `LMI`' if system.is_linear else 'contraction inequality over the Jacobian enclosure'} "
-                   "fails). Call certify without P to find one.")
+            msg = (
+                f"The given P does not certify delta-ISS-M_{q}: the best rate for it is kappa_hat = {k:.4g} <= 0 "
+                f"(the {'LMI `LMI`' if system.is_linear else 'contraction inequality over the Jacobian enclosure'} "
+                "fails). Call certify without P to find one."
+            )
             if strict:
                 raise CertificateError(msg)
         elif kappa_hat is not None and kappa_hat > k * (1 + 1e-9):
-            msg = (f"The published kappa_hat = {kappa_hat:g} does not hold for this P (LMI violated); "
-                   f"the best rate for this P is {k:.6g}.")
+            msg = (
+                f"The published kappa_hat = {kappa_hat:g} does not hold for this P (LMI violated); "
+                f"the best rate for this P is {k:.6g}."
+            )
     else:
         k_max, P_opt = _sdp_kappa_search(system, vertices, solver, tol, cond_max)
         if P_opt is None or k_max <= 0:
@@ -273,7 +311,8 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
                 f"No quadratic delta-ISS-M_{q} certificate exists for {system.name!r} on D: the "
                 f"{'LMI `LMI`' if system.is_linear else 'contraction LMI over the Jacobian enclosure'} is infeasible "
                 "for every kappa_hat > 0. The system is not incrementally stable in this sense on D: add feedback, "
-                "shrink D (tighter Jacobian enclosure) or reduce the noise.")
+                "shrink D (tighter Jacobian enclosure) or reduce the noise."
+            )
         source = "lmi"
         P, k = P_opt, k_max
         if optimize == "kappa":
@@ -292,14 +331,30 @@ def certify(system: System, q: int, P=None, kappa_hat: Optional[float] = None, *
         valid = True
     if not rigorous:
         why = getattr(system.jacobian_enclosure(), "message", "") if not system.is_linear else ""
-        msg = (msg + " " if msg else "") + ("Estimate: the Jacobian enclosure was sampled, not rigorous"
-                                            + (f" ({why})" if why else "") + "; give jacobian_bounds, or a drift the "
-                                            "interval arithmetic can read, for a rigorous certificate "
-                                            "(docs/enclosures.md).")
-    cert = Certificate(q=q, P=P, kappa_hat=float(k), V_scale=V_scale, valid=bool(valid), source=source,
-                       claimed=claimed, rigorous_enclosure=rigorous, n=n, L_u=float(system.L_u),
-                       widths_D=np.array(system.D.bounding_box().widths), system_fingerprint=system.fingerprint(),
-                       is_linear=system.is_linear, finite_inputs_default=bool(finite_inputs), message=msg)
+        msg = (msg + " " if msg else "") + (
+            "Estimate: the Jacobian enclosure was sampled, not rigorous"
+            + (f" ({why})" if why else "")
+            + "; give jacobian_bounds, or a drift the "
+            "interval arithmetic can read, for a rigorous certificate "
+            "(docs/enclosures.md)."
+        )
+    cert = Certificate(
+        q=q,
+        P=P,
+        kappa_hat=float(k),
+        V_scale=V_scale,
+        valid=bool(valid),
+        source=source,
+        claimed=claimed,
+        rigorous_enclosure=rigorous,
+        n=n,
+        L_u=float(system.L_u),
+        widths_D=np.array(system.D.bounding_box().widths),
+        system_fingerprint=system.fingerprint(),
+        is_linear=system.is_linear,
+        finite_inputs_default=bool(finite_inputs),
+        message=msg,
+    )
     if check_pairs:
         conv = "sound" if valid else "paper"
         object.__setattr__(cert, "sampled_check", _sampled_check(system, cert, conv, check_pairs, seed, finite_inputs))
@@ -315,10 +370,22 @@ def _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finit
         kc = _best_kappa_for_P(system, Pc, vertices)
         if kc <= 0:
             continue
-        trial = Certificate(q=q, P=Pc, kappa_hat=kc, V_scale=V_scale, valid=True, source="lmi", claimed={},
-                            rigorous_enclosure=True, n=system.n, L_u=float(system.L_u),
-                            widths_D=np.array(system.D.bounding_box().widths), system_fingerprint=system.fingerprint(),
-                            is_linear=system.is_linear, finite_inputs_default=finite_inputs)
+        trial = Certificate(
+            q=q,
+            P=Pc,
+            kappa_hat=kc,
+            V_scale=V_scale,
+            valid=True,
+            source="lmi",
+            claimed={},
+            rigorous_enclosure=True,
+            n=system.n,
+            L_u=float(system.L_u),
+            widths_D=np.array(system.D.bounding_box().widths),
+            system_fingerprint=system.fingerprint(),
+            is_linear=system.is_linear,
+            finite_inputs_default=finite_inputs,
+        )
         try:
             eps = epsilon_lower_bound(system, trial, tau, theorem="beta", finite_inputs=finite_inputs, mu=mu)
         except ValueError:

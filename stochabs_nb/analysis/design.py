@@ -33,6 +33,7 @@ radius of ``[D]_eta`` for the initial states, and the transition radius ``eta_ef
 mode: ``eta/2 + e_int`` for nearest successors, ``eta + 2 e_int`` for all successors within eta of
 the computed flow (``e_int`` the integration error).  The proofs are in docs/sound_theorems.md.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -43,17 +44,37 @@ from typing import Optional
 import numpy as np
 
 from stochabs_nb.analysis.lyapunov import Certificate
-from stochabs_nb.analysis.theorems import (RULES, THEOREMS, RuleContext, check_rule, default_finite_inputs,
-                                           epsilon_lower_bound, h_term, noise_free_precision, rule_lower_bound,
-                                           weighted_constants)
+from stochabs_nb.analysis.theorems import (
+    RULES,
+    THEOREMS,
+    RuleContext,
+    check_rule,
+    default_finite_inputs,
+    epsilon_lower_bound,
+    h_term,
+    noise_free_precision,
+    rule_lower_bound,
+    weighted_constants,
+)
 from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.sets.grid import GRID_TOL, count_points, index_dtype
 from stochabs_nb.sets.boxes import FiniteSet, as_set
 from stochabs_nb.systems.system import System
 
-__all__ = ["design", "Design", "Condition", "epsilon_lower_bound", "noise_free_precision", "THEOREMS",
-           "SUCCESSORS", "abstraction_memory", "integration_error_allowance", "covering_radius",
-           "largest_eta_with_cover", "weighted_constants"]
+__all__ = [
+    "design",
+    "Design",
+    "Condition",
+    "epsilon_lower_bound",
+    "noise_free_precision",
+    "THEOREMS",
+    "SUCCESSORS",
+    "abstraction_memory",
+    "integration_error_allowance",
+    "covering_radius",
+    "largest_eta_with_cover",
+    "weighted_constants",
+]
 
 #: successor modes of the abstraction (:func:`stochabs_nb.abstraction.abstract`)
 SUCCESSORS = ("nearest", "all")
@@ -88,8 +109,7 @@ def integration_error_allowance(system: System, eta: float) -> float:
 
 
 _THEOREM_LABEL = {"lyapunov": "main_theorem", "beta": "main_theorem2", "weighted": "weighted_L2"}
-_RULE_NAME = {"lyapunov": "Theorem main_theorem", "beta": "Theorem main_theorem2",
-              "weighted": "the P-weighted L2 rule"}
+_RULE_NAME = {"lyapunov": "Theorem main_theorem", "beta": "Theorem main_theorem2", "weighted": "the P-weighted L2 rule"}
 
 
 # ------------------------------------------------------------------------------------------------ covering radius
@@ -342,12 +362,26 @@ class Design:
         -------
         list of tuple
         """
-        rows = [("theorem", f"{self.theorem_label} ({self.convention})"), ("tau", self.tau), ("epsilon", self.epsilon),
-                ("mu (conditions)", self.mu_cond), (f"h ({self.h_method})", self.h), ("h term", self.h_moment),
-                ("epsilon lower bound", self.eps_lower_bound), ("eta_max", self.eta_max), ("eta", self.eta),
-                ("successors", self.successors), ("eta_eff", self.eta_eff), ("covering radius", self.cover),
-                ("|X_q|", self.n_states), ("|U_q|", self.n_inputs), ("memory (bytes)", self.memory_bytes),
-                ("binding", self.binding), ("feasible", self.feasible), ("certified", self.certified)]
+        rows = [
+            ("theorem", f"{self.theorem_label} ({self.convention})"),
+            ("tau", self.tau),
+            ("epsilon", self.epsilon),
+            ("mu (conditions)", self.mu_cond),
+            (f"h ({self.h_method})", self.h),
+            ("h term", self.h_moment),
+            ("epsilon lower bound", self.eps_lower_bound),
+            ("eta_max", self.eta_max),
+            ("eta", self.eta),
+            ("successors", self.successors),
+            ("eta_eff", self.eta_eff),
+            ("covering radius", self.cover),
+            ("|X_q|", self.n_states),
+            ("|U_q|", self.n_inputs),
+            ("memory (bytes)", self.memory_bytes),
+            ("binding", self.binding),
+            ("feasible", self.feasible),
+            ("certified", self.certified),
+        ]
         return rows
 
 
@@ -371,8 +405,10 @@ def abstraction_memory(n_states: int, n_inputs: int) -> int:
 def _validate(system: System, tau, epsilon, mu, theorem, convention, eta):
     convention = check_convention(convention)
     if theorem not in THEOREMS:
-        raise ValueError(f"theorem must be 'lyapunov' (Theorem main_theorem), 'beta' (Theorem main_theorem2), "
-                         f"'weighted' (the P-weighted L2 rule, sound convention) or 'auto', got {theorem!r}.")
+        raise ValueError(
+            f"theorem must be 'lyapunov' (Theorem main_theorem), 'beta' (Theorem main_theorem2), "
+            f"'weighted' (the P-weighted L2 rule, sound convention) or 'auto', got {theorem!r}."
+        )
     tau = float(tau)
     if not np.isfinite(tau) or tau <= 0:
         raise ValueError(f"tau must be a positive sampling time, got {tau}.")
@@ -421,8 +457,10 @@ def _inputs_covered(system: System, finite_inputs: bool, mu: float) -> str:
         return f"for every input in the finite set U = {_fmt_inputs(system.U.points)}"
     if finite_inputs:
         if mu > 0:
-            return (f"for inputs in U_q = [U]_{mu:g} = {_fmt_inputs(system.input_grid(mu))} only "
-                    "(Remark remark5: the controller uses only U_q)")
+            return (
+                f"for inputs in U_q = [U]_{mu:g} = {_fmt_inputs(system.input_grid(mu))} only "
+                "(Remark remark5: the controller uses only U_q)"
+            )
         return "for inputs in U_q only (Remark remark5: the controller uses only U_q)"
     return f"for every input in U (input quantisation mu = {mu:g} in the conditions)"
 
@@ -434,11 +472,23 @@ def _scope_text(system: System) -> str:
 
 
 # ------------------------------------------------------------------------------------------------ public API
-def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: float = 0.0,
-           theorem: str = "lyapunov", h_method: Optional[str] = None, convention: str = "sound",
-           finite_inputs: Optional[bool] = None, eta: Optional[float] = None, *, norm: str = "inf",
-           h: Optional[float] = None, successors: str = "nearest",
-           integration_error: Optional[float] = None) -> Design:
+def design(
+    system: System,
+    cert: Certificate,
+    tau: float,
+    epsilon: float,
+    mu: float = 0.0,
+    theorem: str = "lyapunov",
+    h_method: Optional[str] = None,
+    convention: str = "sound",
+    finite_inputs: Optional[bool] = None,
+    eta: Optional[float] = None,
+    *,
+    norm: str = "inf",
+    h: Optional[float] = None,
+    successors: str = "nearest",
+    integration_error: Optional[float] = None,
+) -> Design:
     """Admissible quantisation for Theorem `main_theorem`, Theorem `main_theorem2` or the P-weighted L2 rule.
 
     Parameters
@@ -502,8 +552,10 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
     cert.require_valid(convention)
     finite_inputs = default_finite_inputs(system, cert, finite_inputs)
     if not finite_inputs and mu <= 0 and not isinstance(system.U, FiniteSet):
-        raise ValueError("With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu "
-                         "(or finite_inputs=True if the controller only uses U_q, Remark remark5).")
+        raise ValueError(
+            "With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu "
+            "(or finite_inputs=True if the controller only uses U_q, Remark remark5)."
+        )
     if theorem != "auto":
         ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
         check_rule(theorem, ctx)
@@ -526,11 +578,16 @@ def design(system: System, cert: Certificate, tau: float, epsilon: float, mu: fl
     else:
         best = min(results, key=lambda d: (d.eps_lower_bound, -d.eta_max))
         why = "the smallest epsilon lower bound (none is feasible)"
-    summary = ", ".join(f"{_THEOREM_LABEL[d.theorem]}: eps > {d.eps_lower_bound:.4g}, eta_max {d.eta_max:.4g}"
-                        for d in results)
-    msg = (f"auto: {_RULE_NAME[best.theorem]} ({best.theorem!r}) gives {why} of the rules that apply "
-           f"[{summary}]" + (f"; not applicable: {', '.join(r for r, _ in skipped)}" if skipped else "")
-           + ". " + best.message)
+    summary = ", ".join(
+        f"{_THEOREM_LABEL[d.theorem]}: eps > {d.eps_lower_bound:.4g}, eta_max {d.eta_max:.4g}" for d in results
+    )
+    msg = (
+        f"auto: {_RULE_NAME[best.theorem]} ({best.theorem!r}) gives {why} of the rules that apply "
+        f"[{summary}]"
+        + (f"; not applicable: {', '.join(r for r, _ in skipped)}" if skipped else "")
+        + ". "
+        + best.message
+    )
     cands = tuple((d.theorem, d.eps_lower_bound, d.eta_max, d.feasible) for d in results) + tuple(skipped)
     return dataclasses.replace(best, binding=f"{best.theorem}: {best.binding}", message=msg, candidates=cands)
 
@@ -544,12 +601,13 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
     notes = list(k.notes) + list(ctx.hnotes)
     hP = None
     spanD = system.D.span
-    eq = epsilon ** q
+    eq = epsilon**q
     eps_lb = rule_lower_bound(rule, ctx)
 
     # transition radius eta_eff(eta) and initial radius cover(eta)
     frac = integration_error_allowance(system, 1.0)
     if not sound:
+
         def e_int(e):
             return 0.0
 
@@ -562,16 +620,19 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         def solve_T(T):
             return T
     else:
+
         def e_int(e):
             return float(integration_error) if integration_error is not None else frac * e
 
         if successors == "nearest":
+
             def eta_eff(e):
                 return 0.5 * e + e_int(e)
 
             def solve_T(T):
                 return 2.0 * (T - integration_error) if integration_error is not None else T / (0.5 + frac)
         else:
+
             def eta_eff(e):
                 return e * (1 + GRID_TOL) + 2.0 * e_int(e)
 
@@ -589,15 +650,22 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         ekt = math.exp(-kap * tau)
         R = k.input_term(mu_cond, tau) if mu_cond > 0 else 0.0
         init_name, step_name = "bisim_cond1", "bisim_cond"
-        C = epsilon * (a / A_) ** (1.0 / q)                 # cover <= C
-        T = (a * eq * (1 - ekt) - R) / g - m               # eta_eff <= T
+        C = epsilon * (a / A_) ** (1.0 / q)  # cover <= C
+        T = (a * eq * (1 - ekt) - R) / g - m  # eta_eff <= T
         rv = "cover" if sound else "eta"
 
         def conds(e):
-            return (Condition(init_name, f"alpha_hi({rv}^q) <= alpha_lo(eps^q)", A_ * cover(e) ** q, a * eq),
-                    Condition(step_name, "e^{-kappa tau} alpha_lo(eps^q) + rho-term + gamma_hat(h^{1/q} + "
-                              + ("eta_eff" if sound else "eta") + ") <= alpha_lo(eps^q)",
-                              ekt * a * eq + R + g * (m + eta_eff(e)), a * eq))
+            return (
+                Condition(init_name, f"alpha_hi({rv}^q) <= alpha_lo(eps^q)", A_ * cover(e) ** q, a * eq),
+                Condition(
+                    step_name,
+                    "e^{-kappa tau} alpha_lo(eps^q) + rho-term + gamma_hat(h^{1/q} + "
+                    + ("eta_eff" if sound else "eta")
+                    + ") <= alpha_lo(eps^q)",
+                    ekt * a * eq + R + g * (m + eta_eff(e)),
+                    a * eq,
+                ),
+            )
     elif rule == "beta":
         Gm = float(k.gamma(mu_cond, t=tau)) if mu_cond > 0 else 0.0
         lhs0 = (k.beta_coef * eq * math.exp(-k.kappa * tau) + Gm) ** (1.0 / q) + m
@@ -606,8 +674,14 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         T = epsilon - lhs0
 
         def conds(e):
-            c = (Condition(step_name, "(beta(eps^q, tau) + gamma(mu))^{1/q} + h^{1/q} + "
-                           + ("eta_eff" if sound else "eta") + " <= eps", lhs0 + eta_eff(e), epsilon),)
+            c = (
+                Condition(
+                    step_name,
+                    "(beta(eps^q, tau) + gamma(mu))^{1/q} + h^{1/q} + " + ("eta_eff" if sound else "eta") + " <= eps",
+                    lhs0 + eta_eff(e),
+                    epsilon,
+                ),
+            )
             if sound:
                 c = (Condition(init_name, "cover <= eps", cover(e), epsilon),) + c
             return c
@@ -624,9 +698,15 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         T = (r * (1 - ek) - m) / sv
 
         def conds(e):
-            return (Condition(init_name, "sqrt(vmax) cover <= r = eps / c_inf", sv * cover(e), r),
-                    Condition(step_name, "e^{-kappa_hat tau/2} r + sqrt(h_P) + sqrt(vmax) eta_eff <= r",
-                              ek * r + m + sv * eta_eff(e), r))
+            return (
+                Condition(init_name, "sqrt(vmax) cover <= r = eps / c_inf", sv * cover(e), r),
+                Condition(
+                    step_name,
+                    "e^{-kappa_hat tau/2} r + sqrt(h_P) + sqrt(vmax) eta_eff <= r",
+                    ek * r + m + sv * eta_eff(e),
+                    r,
+                ),
+            )
 
     # largest eta
     if not sound:
@@ -661,14 +741,21 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         conditions = conds(0.0)
         feasible = False
         binding = next((c.name for c in conditions if not c.holds), binding)
-        why = (f"epsilon = {epsilon:g} is below the lower bound {eps_lb:.4g} at tau = {tau:g}"
-               if epsilon <= eps_lb else f"the input term for mu = {mu_cond:g} is too large")
+        why = (
+            f"epsilon = {epsilon:g} is below the lower bound {eps_lb:.4g} at tau = {tau:g}"
+            if epsilon <= eps_lb
+            else f"the input term for mu = {mu_cond:g} is too large"
+        )
         if rule == "beta" and not math.isfinite(eps_lb):
             tmin = math.log(k.beta_coef) / k.kappa
-            why = (f"beta(eps^q, tau)^(1/q) >= eps for every eps at tau = {tau:g}: Theorem main_theorem2 needs "
-                   f"tau > ln(beta_coef)/kappa = {tmin:.4g}")
-        msg = (f"{'Theorem ' + label if rule != 'weighted' else name} ({convention}): no admissible eta: {why}. "
-               "Increase epsilon or tau (or use another rule" + (", e.g. theorem='auto'" if sound else "") + ").")
+            why = (
+                f"beta(eps^q, tau)^(1/q) >= eps for every eps at tau = {tau:g}: Theorem main_theorem2 needs "
+                f"tau > ln(beta_coef)/kappa = {tmin:.4g}"
+            )
+        msg = (
+            f"{'Theorem ' + label if rule != 'weighted' else name} ({convention}): no admissible eta: {why}. "
+            "Increase epsilon or tau (or use another rule" + (", e.g. theorem='auto'" if sound else "") + ")."
+        )
         n_states = 0
         eta_out = 0.0
         ee, cv, ei = 0.0, 0.0, 0.0
@@ -687,42 +774,89 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
             n_states = count_points(system.D, eta_eval)
         head = f"{'Theorem ' + label if rule != 'weighted' else name} ({convention})"
         if feasible:
-            msg = (f"{head}: epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
-                   f"({binding} binds); eta = {eta_eval:.6g} gives {n_states} states x {n_inputs} inputs, "
-                   f"{abstraction_memory(n_states, n_inputs) / 2**20:.1f} MiB.")
+            msg = (
+                f"{head}: epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
+                f"({binding} binds); eta = {eta_eval:.6g} gives {n_states} states x {n_inputs} inputs, "
+                f"{abstraction_memory(n_states, n_inputs) / 2**20:.1f} MiB."
+            )
         else:
             bad = [c.name for c in conditions if not c.holds]
             binding = bad[0]
-            msg = (f"{head}: eta = {eta_eval:g} violates {', '.join(bad)}; the largest "
-                   f"admissible eta is {eta_max:.6g}"
-                   + (" (none: epsilon below the lower bound)" if eta_max <= 0 else "")
-                   + ".")
+            msg = (
+                f"{head}: eta = {eta_eval:g} violates {', '.join(bad)}; the largest "
+                f"admissible eta is {eta_max:.6g}"
+                + (" (none: epsilon below the lower bound)" if eta_max <= 0 else "")
+                + "."
+            )
     if sound and eta_eval is not None:
-        msg += (f" Successors: {successors} (transition radius eta_eff = {ee:.4g}, integration error {ei:.3g}"
-                f"{' given' if integration_error is not None else ' allowed'}; initial covering radius {cv:.4g}).")
+        msg += (
+            f" Successors: {successors} (transition radius eta_eff = {ee:.4g}, integration error {ei:.3g}"
+            f"{' given' if integration_error is not None else ' allowed'}; initial covering radius {cv:.4g})."
+        )
         if integration_error is None and not system.is_linear:
-            notes.append("the integration error allowance is enforced by abstract() (it refuses a build whose "
-                         "validated bound exceeds it)")
+            notes.append(
+                "the integration error allowance is enforced by abstract() (it refuses a build whose "
+                "validated bound exceeds it)"
+            )
     msg += f" The claim holds {covered}."
     msg += _scope_text(system)
     if rule == "weighted":
-        msg += (" Metric: sqrt(E (xi - x_q)^T P (xi - x_q)) <= eps / c_inf, hence (E ||xi - x_q||_inf^2)^(1/2) "
-                "<= eps (and the first moment).")
+        msg += (
+            " Metric: sqrt(E (xi - x_q)^T P (xi - x_q)) <= eps / c_inf, hence (E ||xi - x_q||_inf^2)^(1/2) "
+            "<= eps (and the first moment)."
+        )
     if method == "given":
         msg += " It rests on the given h."
     certified = bool(sound and feasible and rigorous and not estimated)
     if sound and not rigorous:
-        msg = "Estimate (not certified): " + msg + (" The Jacobian enclosure is not rigorous (sampled): the "
-                                                     "certificate, and so this design, is an estimate.")
+        msg = (
+            "Estimate (not certified): "
+            + msg
+            + (
+                " The Jacobian enclosure is not rigorous (sampled): the "
+                "certificate, and so this design, is an estimate."
+            )
+        )
     elif sound and estimated:
-        msg = "Estimate (not certified): " + msg + (f" {', '.join(estimated)} of the system "
-                                                     f"{'is an estimate' if len(estimated) == 1 else 'are estimates'} "
-                                                     "(the drift could not be enclosed; docs/enclosures.md).")
-    return Design(feasible=feasible, theorem=rule, theorem_label=label, convention=convention, tau=tau,
-                  epsilon=epsilon, mu=mu, mu_cond=mu_cond, q=q, h=hval, h_method=method,
-                  h_moment=m, eps_lower_bound=eps_lb, eta_max=float(max(eta_max, 0.0)), eta=float(eta_out),
-                  n_states=int(n_states), n_inputs=int(n_inputs), memory_bytes=abstraction_memory(n_states, n_inputs),
-                  conditions=tuple(conditions), binding=binding, message=msg, constants=k, notes=tuple(notes),
-                  successors=successors, integration_error=float(ei), eta_eff=float(ee), cover=float(cv),
-                  certified=certified, inputs_covered=covered, scope=scope,
-                  h_P=None if hP is None else float(hP))
+        msg = (
+            "Estimate (not certified): "
+            + msg
+            + (
+                f" {', '.join(estimated)} of the system "
+                f"{'is an estimate' if len(estimated) == 1 else 'are estimates'} "
+                "(the drift could not be enclosed; docs/enclosures.md)."
+            )
+        )
+    return Design(
+        feasible=feasible,
+        theorem=rule,
+        theorem_label=label,
+        convention=convention,
+        tau=tau,
+        epsilon=epsilon,
+        mu=mu,
+        mu_cond=mu_cond,
+        q=q,
+        h=hval,
+        h_method=method,
+        h_moment=m,
+        eps_lower_bound=eps_lb,
+        eta_max=float(max(eta_max, 0.0)),
+        eta=float(eta_out),
+        n_states=int(n_states),
+        n_inputs=int(n_inputs),
+        memory_bytes=abstraction_memory(n_states, n_inputs),
+        conditions=tuple(conditions),
+        binding=binding,
+        message=msg,
+        constants=k,
+        notes=tuple(notes),
+        successors=successors,
+        integration_error=float(ei),
+        eta_eff=float(ee),
+        cover=float(cv),
+        certified=certified,
+        inputs_covered=covered,
+        scope=scope,
+        h_P=None if hP is None else float(hP),
+    )

@@ -9,6 +9,7 @@ infinitesimal generator of V.  The small matrix helpers every analysis module sh
 
 Layer: analysis (imports systems, sets and core only).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -22,8 +23,15 @@ import numpy as np
 from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.systems.system import System, inf_norm
 
-__all__ = ["Certificate", "LyapunovConstants", "CertificateError", "generator_V", "psqrt", "vertex_max_quadratic",
-           "symmetric_part"]
+__all__ = [
+    "Certificate",
+    "LyapunovConstants",
+    "CertificateError",
+    "generator_V",
+    "psqrt",
+    "vertex_max_quadratic",
+    "symmetric_part",
+]
 
 
 class CertificateError(ValueError):
@@ -359,8 +367,9 @@ class Certificate:
         convention = check_convention(convention)
         if finite_inputs is None:
             finite_inputs = self.finite_inputs_default
-        return self.memo(("const", convention, bool(finite_inputs)),
-                         lambda: self._constants(convention, bool(finite_inputs)))
+        return self.memo(
+            ("const", convention, bool(finite_inputs)), lambda: self._constants(convention, bool(finite_inputs))
+        )
 
     def _constants(self, convention: str, finite_inputs: bool) -> LyapunovConstants:
         q, n, c, P = self.q, self.n, self.scale, self.P
@@ -373,8 +382,7 @@ class Certificate:
             notes.append(f"kappa_hat = {kappa_hat:g} taken as published")
         kappa_tilde = q * kappa_hat / 2.0
         sqrtP_inf = inf_norm(self.sqrtP)
-        rho_coef = (n ** (q / 2.0) * self.L_u ** q * sqrtP_inf ** q / kappa_tilde ** (q - 1) if kappa_tilde > 0
-                    else math.inf)
+        rho_coef = n ** (q / 2.0) * self.L_u**q * sqrtP_inf**q / kappa_tilde ** (q - 1) if kappa_tilde > 0 else math.inf
         if self.V_scale == "unscaled":
             rho_coef *= q ** (q / 2.0)  # V is q^{q/2} times the lemma's V
         # gamma_hat (eq supplement), valid for x, y, z in D
@@ -404,13 +412,24 @@ class Certificate:
         if convention == "paper" and "rho" in self.claimed:
             rho_coef = float(self.claimed["rho"])
             notes.append(f"rho(r) = {rho_coef:g} r taken as published")
-        rho_power = (float(self.claimed.get("rho_power", q)) if convention == "paper" and "rho" in self.claimed
-                     else float(q))
+        rho_power = (
+            float(self.claimed.get("rho_power", q)) if convention == "paper" and "rho" in self.claimed else float(q)
+        )
         beta_coef = alpha_hi / alpha_lo
         gamma_coef = gamma_coef_fn(kappa, alpha_lo) if kappa > 0 else math.inf
-        out = LyapunovConstants(alpha_lo=alpha_lo, alpha_hi=alpha_hi, kappa=kappa, rho_coef=rho_coef,
-                                rho_power=rho_power, gamma_hat=gamma_hat, beta_coef=beta_coef, gamma_coef=gamma_coef,
-                                convention=convention, q=q, notes=tuple(notes))
+        out = LyapunovConstants(
+            alpha_lo=alpha_lo,
+            alpha_hi=alpha_hi,
+            kappa=kappa,
+            rho_coef=rho_coef,
+            rho_power=rho_power,
+            gamma_hat=gamma_hat,
+            beta_coef=beta_coef,
+            gamma_coef=gamma_coef,
+            convention=convention,
+            q=q,
+            notes=tuple(notes),
+        )
         return out
 
     def require_valid(self, convention: str) -> None:
@@ -433,7 +452,8 @@ class Certificate:
             raise CertificateError(
                 f"The certificate does not hold (best kappa_hat for this P is {self.kappa_hat:.4g} <= 0): "
                 "the sound convention cannot use it. Call certify(system, q) without P to search for a valid one, "
-                "or use convention='paper' to reproduce the published numbers with the claimed constants.")
+                "or use convention='paper' to reproduce the published numbers with the claimed constants."
+            )
 
     def summary(self, convention: str = "sound") -> str:
         """A few lines: P, kappa_hat, the constants in ``convention``, the sampled check and the message.
@@ -457,8 +477,10 @@ class Certificate:
         ]
         if self.sampled_check:
             sc = self.sampled_check
-            lines.append(f"  sampled check of (iii): {sc['n_pairs']} pairs, max violation {sc['max_violation']:.3g} "
-                         f"({'passed' if sc['passed'] else 'FAILED'})")
+            lines.append(
+                f"  sampled check of (iii): {sc['n_pairs']} pairs, max violation {sc['max_violation']:.3g} "
+                f"({'passed' if sc['passed'] else 'FAILED'})"
+            )
         if self.message:
             lines.append("  " + self.message)
         return "\n".join(lines)

@@ -13,6 +13,7 @@ What :func:`stochabs_nb.analysis.design.design` searches over, and what
 
 Layer: analysis (imports :mod:`.lyapunov`, :mod:`.bounds`, systems, sets and core).
 """
+
 from __future__ import annotations
 
 import math
@@ -36,7 +37,6 @@ RULES = ("lyapunov", "beta", "weighted")
 
 def h_term(h: float, q: int, convention: str) -> float:
     return h ** (1.0 / q) if convention == "paper" else math.sqrt(h)
-
 
 
 def finite_input_points(system: System, mu: float):
@@ -84,7 +84,6 @@ def weighted_constants(cert: Certificate) -> dict:
     return {"vmax": float(vertex_max_quadratic(cert.P)), "c_inf": float(math.sqrt(np.max(np.diag(Pinv))))}
 
 
-
 #: moment-bound methods with a P-weighted form (``moment_bound(..., weight="P")``)
 _WEIGHT_METHODS = ("exact_linear", "contraction")
 
@@ -118,16 +117,30 @@ class RuleContext:
                 hb = None
                 if self.method in _WEIGHT_METHODS:
                     try:
-                        hb = moment_bound(self.system, self.cert, self.tau, self.method, self.convention,
-                                          norm=self.norm, inputs=self.inputs, weight="P")
+                        hb = moment_bound(
+                            self.system,
+                            self.cert,
+                            self.tau,
+                            self.method,
+                            self.convention,
+                            norm=self.norm,
+                            inputs=self.inputs,
+                            weight="P",
+                        )
                     except TypeError:  # a moment_bound without the weight keyword
                         hb = None
                 if hb is not None:
                     self._hP = (float(hb.value), self.method, tuple(hb.notes))
                 else:  # the always-valid vmax * h (d^T P d <= vmax ||d||_inf^2)
                     v = weighted_constants(self.cert)["vmax"] * self.hval
-                    self._hP = (v, self.method, (f"h_P = vmax * h = {v:.4g} ({self.method} has no P-weighted "
-                                                 "bound; d^T P d <= vmax ||d||_inf^2)",))
+                    self._hP = (
+                        v,
+                        self.method,
+                        (
+                            f"h_P = vmax * h = {v:.4g} ({self.method} has no P-weighted "
+                            "bound; d^T P d <= vmax ||d||_inf^2)",
+                        ),
+                    )
         return self._hP
 
 
@@ -140,16 +153,21 @@ def check_rule(rule: str, ctx: RuleContext) -> None:
             "to V(xi(tau), .) with xi(tau) random and not confined to D (a counterexample is in "
             "docs/sound_theorems.md). Use theorem='beta' (Theorem main_theorem2), theorem='weighted' (the P-weighted "
             "L2 rule) or theorem='auto' (the best of the rules that apply); convention='paper' evaluates the theorem "
-            "as printed.")
+            "as printed."
+        )
     if rule == "weighted":
         if ctx.convention != "sound":
-            raise ValueError("theorem='weighted' (the P-weighted L2 rule) is a sound rule of this toolkit, not a "
-                             "theorem of the paper: use convention='sound', or theorem='lyapunov'/'beta' with "
-                             "convention='paper'.")
+            raise ValueError(
+                "theorem='weighted' (the P-weighted L2 rule) is a sound rule of this toolkit, not a "
+                "theorem of the paper: use convention='sound', or theorem='lyapunov'/'beta' with "
+                "convention='paper'."
+            )
         if not ctx.finite_inputs:
-            raise ValueError("theorem='weighted' needs the concrete inputs restricted to U_q (finite_inputs=True or a "
-                             "FiniteSet U; Remark remark5): with continuous inputs (mu > 0 in the conditions) use "
-                             "theorem='beta'" + (" or theorem='lyapunov'" if ctx.q == 1 else "") + ".")
+            raise ValueError(
+                "theorem='weighted' needs the concrete inputs restricted to U_q (finite_inputs=True or a "
+                "FiniteSet U; Remark remark5): with continuous inputs (mu > 0 in the conditions) use "
+                "theorem='beta'" + (" or theorem='lyapunov'" if ctx.q == 1 else "") + "."
+            )
 
 
 def rule_lower_bound(rule: str, ctx: RuleContext) -> float:
@@ -162,10 +180,17 @@ def rule_lower_bound(rule: str, ctx: RuleContext) -> float:
     return closed_form_lower_bound(rule, ctx.k, h_term(ctx.hval, ctx.q, ctx.convention), ctx.tau, ctx.q)
 
 
-
-def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: str = "lyapunov",
-                        h_method: Optional[str] = None, convention: str = "sound",
-                        finite_inputs: Optional[bool] = None, mu: float = 0.0, norm: str = "inf") -> float:
+def epsilon_lower_bound(
+    system: System,
+    cert: Certificate,
+    tau: float,
+    theorem: str = "lyapunov",
+    h_method: Optional[str] = None,
+    convention: str = "sound",
+    finite_inputs: Optional[bool] = None,
+    mu: float = 0.0,
+    norm: str = "inf",
+) -> float:
     """Infimum of the admissible precision at ``tau`` (eta, mu -> 0).
 
     Theorem `main_theorem`: eq `lower_bound`, ``(alpha_lo^{-1}(gamma_hat(h^{1/q}) / (1 - e^{-kappa tau})))^{1/q}``.
@@ -220,9 +245,15 @@ def epsilon_lower_bound(system: System, cert: Certificate, tau: float, theorem: 
     return min(vals) if vals else math.inf
 
 
-
-def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 0.0, theorem: str = "beta",
-                         convention: str = "sound", finite_inputs: Optional[bool] = None) -> float:
+def noise_free_precision(
+    cert: Certificate,
+    tau: float,
+    eta: float,
+    mu: float = 0.0,
+    theorem: str = "beta",
+    convention: str = "sound",
+    finite_inputs: Optional[bool] = None,
+) -> float:
     """Smallest epsilon of the noise-free Corollaries for the quantisation ``(tau, eta, mu)``.
 
     ``theorem="beta"``: Corollary `theorem10`, eq `bisim_cond200`: ``beta(eps, tau) + gamma(mu) + eta <= eps``.
@@ -264,13 +295,17 @@ def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 
         raise ValueError(f"theorem must be 'beta', 'lyapunov' or 'weighted', got {theorem!r}.")
     cert.require_valid(convention)
     if theorem == "lyapunov" and convention == "sound" and cert.q == 2:
-        raise ValueError("Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
-                         "gamma_hat holds for points of D only (docs/sound_theorems.md). Use theorem='beta' or "
-                         "theorem='weighted'.")
+        raise ValueError(
+            "Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
+            "gamma_hat holds for points of D only (docs/sound_theorems.md). Use theorem='beta' or "
+            "theorem='weighted'."
+        )
     if theorem == "weighted":
         if convention != "sound" or (mu and mu > 0):
-            raise ValueError("theorem='weighted' is a sound rule for equal inputs (mu = 0): use convention='sound' "
-                             "and mu = 0, or theorem='beta'.")
+            raise ValueError(
+                "theorem='weighted' is a sound rule for equal inputs (mu = 0): use convention='sound' "
+                "and mu = 0, or theorem='beta'."
+            )
         wc = weighted_constants(cert)
         return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / (1 - math.exp(-cert.kappa_hat * tau / 2.0))
     k = cert.constants(convention, finite_inputs)  # None: the certificate's choice (which follows its input set)
@@ -281,6 +316,6 @@ def noise_free_precision(cert: Certificate, tau: float, eta: float, mu: float = 
         c = (k.beta_coef * ekt) ** (1.0 / q)
         return (eta + G ** (1.0 / q)) / (1 - c) if c < 1 else math.inf
     R = k.input_term(mu, tau) if mu > 0 else 0.0
-    e1 = eta * (k.alpha_hi / k.alpha_lo) ** (1.0 / q)                        # bisim_cond10
-    e2 = ((k.gamma_hat * eta + R) / (k.alpha_lo * (1 - ekt))) ** (1.0 / q)   # bisim_cond0
+    e1 = eta * (k.alpha_hi / k.alpha_lo) ** (1.0 / q)  # bisim_cond10
+    e2 = ((k.gamma_hat * eta + R) / (k.alpha_lo * (1 - ekt))) ** (1.0 / q)  # bisim_cond0
     return max(e1, e2)

@@ -1,4 +1,5 @@
 """The two conventions every analysis function accepts, and their one check."""
+
 __all__ = ["CONVENTIONS", "check_convention"]
 
 #: ``"sound"``: only what a correct proof supports (the default); ``"paper"``: the formulas as printed.

@@ -1,4 +1,5 @@
 """The one memory probe of the package: how many bytes a new allocation may take."""
+
 import os
 
 __all__ = ["available_memory", "FALLBACK_BYTES"]

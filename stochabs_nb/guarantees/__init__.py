@@ -25,35 +25,103 @@ Every function takes plain numbers; adapters take (system, cert, design) objects
 ``"sound"`` (default; what the proofs support, NOTES E1--E8 and the corrections noted in each
 docstring) and ``"paper"`` (the formulas and constants as printed).
 """
+
 from __future__ import annotations
 
 from stochabs_nb.core.conventions import check_convention
-from stochabs_nb.guarantees.check import (MCEstimate, clopper_pearson, empirical_check, empirical_formula,
-                                          empirical_lemma2, empirical_min_inflation, empirical_tube, exit_estimate,
-                                          mc_estimate)
-from stochabs_nb.guarantees.formulas import (InflatedFormula, atom_polarity, eval_ltlf, formula_satisfied,
-                                             formula_tree, inflate_formula, negation_normal_form, parse_ltl)
-from stochabs_nb.guarantees.lemmas import (AlphaResult, BisimulationFunction, Lemma6Bound, bisect_monotone,
-                                           hessian_trace_sup, lemma2_min_inflation, lemma2_probability,
-                                           lemma5_bisimulation_function, lemma5_bound, lemma5_min_inflation,
-                                           lemma6_alpha, lemma6_bound, lemma6_min_inflation,
-                                           lemma6_probability_for_inflation, markov_bound, precision_bisim_cond0,
-                                           precision_bisim_cond200)
-from stochabs_nb.guarantees.statements import (conditional_note, enclosure_scope, guarantee_statement,
-                                               lemma6_from_objects)
+from stochabs_nb.guarantees.check import (
+    MCEstimate,
+    clopper_pearson,
+    empirical_check,
+    empirical_formula,
+    empirical_lemma2,
+    empirical_min_inflation,
+    empirical_tube,
+    exit_estimate,
+    mc_estimate,
+)
+from stochabs_nb.guarantees.formulas import (
+    InflatedFormula,
+    atom_polarity,
+    eval_ltlf,
+    formula_satisfied,
+    formula_tree,
+    inflate_formula,
+    negation_normal_form,
+    parse_ltl,
+)
+from stochabs_nb.guarantees.lemmas import (
+    AlphaResult,
+    BisimulationFunction,
+    Lemma6Bound,
+    bisect_monotone,
+    hessian_trace_sup,
+    lemma2_min_inflation,
+    lemma2_probability,
+    lemma5_bisimulation_function,
+    lemma5_bound,
+    lemma5_min_inflation,
+    lemma6_alpha,
+    lemma6_bound,
+    lemma6_min_inflation,
+    lemma6_probability_for_inflation,
+    markov_bound,
+    precision_bisim_cond0,
+    precision_bisim_cond200,
+)
+from stochabs_nb.guarantees.statements import (
+    conditional_note,
+    enclosure_scope,
+    guarantee_statement,
+    lemma6_from_objects,
+)
 from stochabs_nb.sets.eroded import ErodedSet
 
 __all__ = [
-    "check_convention", "lemma2_probability", "lemma2_min_inflation", "markov_bound",
-    "hessian_trace_sup", "lemma6_alpha", "AlphaResult", "lemma6_bound", "Lemma6Bound",
-    "lemma6_probability_for_inflation", "lemma6_min_inflation", "precision_bisim_cond200",
-    "precision_bisim_cond0", "BisimulationFunction", "lemma5_bisimulation_function", "lemma5_bound",
-    "lemma5_min_inflation", "inflate_formula", "guarantee_statement", "bisect_monotone",
-    "MCEstimate", "clopper_pearson", "mc_estimate", "parse_ltl", "eval_ltlf", "formula_satisfied",
-    "empirical_tube", "empirical_min_inflation", "empirical_formula", "empirical_check", "empirical_lemma2",
-    "case_empirical_check", "CaseCheck", "case_check", "ErodedSet", "InflatedFormula", "negation_normal_form",
-    "formula_tree", "atom_polarity", "enclosure_scope", "conditional_note", "exit_estimate",
-    "lemma6_from_objects", "case_rows",
+    "check_convention",
+    "lemma2_probability",
+    "lemma2_min_inflation",
+    "markov_bound",
+    "hessian_trace_sup",
+    "lemma6_alpha",
+    "AlphaResult",
+    "lemma6_bound",
+    "Lemma6Bound",
+    "lemma6_probability_for_inflation",
+    "lemma6_min_inflation",
+    "precision_bisim_cond200",
+    "precision_bisim_cond0",
+    "BisimulationFunction",
+    "lemma5_bisimulation_function",
+    "lemma5_bound",
+    "lemma5_min_inflation",
+    "inflate_formula",
+    "guarantee_statement",
+    "bisect_monotone",
+    "MCEstimate",
+    "clopper_pearson",
+    "mc_estimate",
+    "parse_ltl",
+    "eval_ltlf",
+    "formula_satisfied",
+    "empirical_tube",
+    "empirical_min_inflation",
+    "empirical_formula",
+    "empirical_check",
+    "empirical_lemma2",
+    "case_empirical_check",
+    "CaseCheck",
+    "case_check",
+    "ErodedSet",
+    "InflatedFormula",
+    "negation_normal_form",
+    "formula_tree",
+    "atom_polarity",
+    "enclosure_scope",
+    "conditional_note",
+    "exit_estimate",
+    "lemma6_from_objects",
+    "case_rows",
 ]
 
 #: names that moved to :mod:`stochabs_nb.studies.guarantees_table` (they know the case studies by name); still

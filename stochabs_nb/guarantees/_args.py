@@ -1,4 +1,5 @@
 """Argument checks shared by the guarantee modules (a positive number, a probability in (0, 1))."""
+
 from __future__ import annotations
 
 import numpy as np

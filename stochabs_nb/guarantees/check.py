@@ -1,6 +1,7 @@
 """Monte Carlo estimates with Clopper--Pearson intervals of the guaranteed events on simulated closed loops,
 and the check of a stated bound against them (:func:`empirical_check`), with the exit probability of the region
 the bound's constants hold on (:func:`exit_estimate`)."""
+
 from __future__ import annotations
 
 import math
@@ -13,8 +14,17 @@ from stochabs_nb.guarantees._args import _prob
 from stochabs_nb.guarantees.formulas import formula_satisfied, inflate_formula
 from stochabs_nb.sets.boxes import as_set
 
-__all__ = ["MCEstimate", "clopper_pearson", "mc_estimate", "empirical_tube", "empirical_min_inflation",
-           "empirical_formula", "exit_estimate", "empirical_check", "empirical_lemma2"]
+__all__ = [
+    "MCEstimate",
+    "clopper_pearson",
+    "mc_estimate",
+    "empirical_tube",
+    "empirical_min_inflation",
+    "empirical_formula",
+    "exit_estimate",
+    "empirical_check",
+    "empirical_lemma2",
+]
 
 
 @dataclass(frozen=True)
@@ -63,8 +73,10 @@ class MCEstimate:
         return bool(self.hi >= float(bound))
 
     def __str__(self) -> str:
-        return (f"{100 * self.p_hat:.1f}% ({self.k}/{self.n}; {100 * self.confidence:g}% CP interval "
-                f"[{100 * self.lo:.1f}%, {100 * self.hi:.1f}%])")
+        return (
+            f"{100 * self.p_hat:.1f}% ({self.k}/{self.n}; {100 * self.confidence:g}% CP interval "
+            f"[{100 * self.lo:.1f}%, {100 * self.hi:.1f}%])"
+        )
 
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -210,9 +222,21 @@ def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
     return mc_estimate(out, confidence), "sampling times only"
 
 
-def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: float = 0.95, domain=None, *,
-                    region=None, region_name: Optional[str] = None, exits=None, conditional: bool = True,
-                    theorem: str = "lemma6") -> dict:
+def empirical_check(
+    sim,
+    spec: str,
+    labels,
+    r: float,
+    bound: float,
+    confidence: float = 0.95,
+    domain=None,
+    *,
+    region=None,
+    region_name: Optional[str] = None,
+    exits=None,
+    conditional: bool = True,
+    theorem: str = "lemma6",
+) -> dict:
     """Monte Carlo estimates next to a bound, with a printable report.
 
     Parameters
@@ -256,8 +280,10 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
         desc = inflate_formula(spec, labels, r).describe()
     except ValueError:
         desc = ""
-    lines.append(f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"
-                 + (f"  [{desc}]" if desc else ""))
+    lines.append(
+        f"  P[closed loop satisfies ({spec})^{r:g} on {{0..{sim.horizon}}} tau] ~ {formula}"
+        + (f"  [{desc}]" if desc else "")
+    )
     if sim.abstract_run is not None:
         tube = empirical_tube(sim, r, None, confidence)
         prefix_ok = bool(formula_satisfied(spec, labels, sim.abstract_run["points"], 0.0)[0])
@@ -267,35 +293,43 @@ def empirical_check(sim, spec: str, labels, r: float, bound: float, confidence: 
         if 0 < bound < 1:
             q = empirical_min_inflation(sim, bound)
             out["empirical_min_inflation"] = q
-            lines.append(f"  empirical: {100 * bound:.1f}% of the paths stay within {q:.4g} of X(k) "
-                         f"(bound's radius {r:g})")
+            lines.append(
+                f"  empirical: {100 * bound:.1f}% of the paths stay within {q:.4g} of X(k) (bound's radius {r:g})"
+            )
         est = tube
     else:
         est = formula
     out["consistent"] = est.consistent_with_lower_bound(bound)
     rname = region_name or "D"
     cond_txt = f", if the paths stay in {rname}" if conditional else ""
-    lines.append(f"  bound: >= {100 * bound:.1f}%{cond_txt}  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
-                 f"(upper CP end {100 * est.hi:.1f}%)")
+    lines.append(
+        f"  bound: >= {100 * bound:.1f}%{cond_txt}  -> {'consistent' if out['consistent'] else 'VIOLATED'} "
+        f"(upper CP end {100 * est.hi:.1f}%)"
+    )
     reg = region if region is not None else domain
     if reg is not None and (exits is not None or sim.paths is not None or conditional):
         ex, how = exit_estimate(sim, reg, confidence, exits)
         out["exit"], out["exit_scope"] = ex, how
-        lines.append(f"  P[a path leaves {rname} before {sim.horizon} tau] ~ {ex} ({how}"
-                     + (": a lower estimate)" if how != "fine time" else ")"))
+        lines.append(
+            f"  P[a path leaves {rname} before {sim.horizon} tau] ~ {ex} ({how}"
+            + (": a lower estimate)" if how != "fine time" else ")")
+        )
         if conditional and theorem == "lemma6":
             ub = max(0.0, float(bound) - ex.hi)
             out["unconditional_bound"] = ub
-            lines.append(f"  without assuming the paths stay in {rname}: P >= bound - P(exit) >= {100 * ub:.1f}% "
-                         f"(Theorem lemma6 up to the exit time; upper CP end of the exit probability"
-                         + (", sampled exits only)" if how != "fine time" else ")"))
+            lines.append(
+                f"  without assuming the paths stay in {rname}: P >= bound - P(exit) >= {100 * ub:.1f}% "
+                f"(Theorem lemma6 up to the exit time; upper CP end of the exit probability"
+                + (", sampled exits only)" if how != "fine time" else ")")
+            )
     if out["flagged"]:
         lines.append(f"  {out['flagged']} paths left D / the winning region at a sampling time.")
     if domain is not None and sim.paths is not None:
         k = int(np.sum(sim.left_domain_between_samples(domain)))
         out["left_domain_fine"] = k
-        lines.append(f"  {k} of {sim.n_paths} fine-time paths leave D at some time (constants 'on D' need the whole "
-                     "path in D).")
+        lines.append(
+            f"  {k} of {sim.n_paths} fine-time paths leave D at some time (constants 'on D' need the whole path in D)."
+        )
     out["report"] = "\n".join(lines)
     return out
 

@@ -7,6 +7,7 @@
   a formula into a tree; :func:`eval_ltlf` evaluates a tree on finite traces and :func:`formula_satisfied` on
   sampled closed-loop traces.
 """
+
 from __future__ import annotations
 
 import re
@@ -18,8 +19,16 @@ from stochabs_nb.sets.boxes import as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.synthesis.spec import parse
 
-__all__ = ["InflatedFormula", "negation_normal_form", "formula_tree", "atom_polarity", "inflate_formula",
-           "parse_ltl", "eval_ltlf", "formula_satisfied"]
+__all__ = [
+    "InflatedFormula",
+    "negation_normal_form",
+    "formula_tree",
+    "atom_polarity",
+    "inflate_formula",
+    "parse_ltl",
+    "eval_ltlf",
+    "formula_satisfied",
+]
 
 
 class InflatedFormula(tuple):
@@ -79,8 +88,15 @@ def _spot_tree(f):
     una = {spot.op_Not: "!", spot.op_X: "X", spot.op_F: "F", spot.op_G: "G"}
     if k in una:
         return (una[k], _spot_tree(f[0]))
-    bina = {spot.op_U: "U", spot.op_R: "R", spot.op_W: "W", spot.op_M: "M", spot.op_Implies: "->",
-            spot.op_Equiv: "<->", spot.op_Xor: "xor"}
+    bina = {
+        spot.op_U: "U",
+        spot.op_R: "R",
+        spot.op_W: "W",
+        spot.op_M: "M",
+        spot.op_Implies: "->",
+        spot.op_Equiv: "<->",
+        spot.op_Xor: "xor",
+    }
     if k in bina:
         return (bina[k], _spot_tree(f[0]), _spot_tree(f[1]))
     if k in (spot.op_And, spot.op_Or):
@@ -90,8 +106,10 @@ def _spot_tree(f):
         for g in kids[1:]:
             out = (sym, out, g)
         return out
-    raise ValueError(f"The operator {f.kindstr()} in {f} is not supported on finite traces; use F, G, X, U, R, W, M, "
-                     "!, &, |, ->, <->, xor.")
+    raise ValueError(
+        f"The operator {f.kindstr()} in {f} is not supported on finite traces; use F, G, X, U, R, W, M, "
+        "!, &, |, ->, <->, xor."
+    )
 
 
 def negation_normal_form(tree, negated: bool = False):
@@ -137,7 +155,7 @@ def negation_normal_form(tree, negated: bool = False):
         return ("&", nnf(a), nnf(b, True)) if negated else ("|", nnf(a, True), nnf(b))
     if op in ("<->", "xor"):
         a, b = tree[1], tree[2]
-        if (op == "<->") != negated:   # a <-> b, or not (a xor b)
+        if (op == "<->") != negated:  # a <-> b, or not (a xor b)
             return ("|", ("&", nnf(a), nnf(b)), ("&", nnf(a, True), nnf(b, True)))
         return ("|", ("&", nnf(a), nnf(b, True)), ("&", nnf(a, True), nnf(b)))
     if op in ("F", "G"):
@@ -334,7 +352,7 @@ def parse_ltl(spec: str):
     while pos < len(s):
         m = _TOK.match(s, pos)
         if not m or m.end() == pos:
-            raise ValueError(f"cannot parse the formula {spec!r} at position {pos}: {s[pos:pos + 10]!r}")
+            raise ValueError(f"cannot parse the formula {spec!r} at position {pos}: {s[pos : pos + 10]!r}")
         toks.append(m.group(1))
         pos = m.end()
     toks = [{"<>": "F", "[]": "G", "&&": "&", "||": "|", "^": "xor"}.get(t, t) for t in toks]
@@ -483,14 +501,15 @@ def _atom_truth(labels: Mapping[str, object], X: np.ndarray) -> dict:
     out = {}
     for k, v in labels.items():
         if isinstance(v, ErodedSet):
-            out[k] = np.asarray(v.contains(X, -1e-12))    # smaller erosion: the literal !A is easier
+            out[k] = np.asarray(v.contains(X, -1e-12))  # smaller erosion: the literal !A is easier
         else:
             out[k] = np.asarray(as_set(v, k).contains(X, 1e-12))
     return out
 
 
-def formula_satisfied(spec: str, labels: Mapping[str, object], traces: np.ndarray,
-                      inflation: float = 0.0) -> np.ndarray:
+def formula_satisfied(
+    spec: str, labels: Mapping[str, object], traces: np.ndarray, inflation: float = 0.0
+) -> np.ndarray:
     """Whether each sampled trace (``(n_traces, T, n)`` or ``(T, n)``) satisfies ``spec^inflation`` (LTLf).
 
     The formula is parsed with Spot (label names such as ``W`` are atoms) and evaluated on its negation

@@ -11,6 +11,7 @@ the noise-free Corollaries they are used with.
 Every function takes plain numbers (the adapter over certificate and design objects is
 :func:`stochabs_nb.guarantees.statements.lemma6_from_objects`).
 """
+
 from __future__ import annotations
 
 import math
@@ -23,10 +24,25 @@ from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.guarantees._args import _pos, _prob
 from stochabs_nb.sets.boxes import as_set
 
-__all__ = ["markov_bound", "lemma2_probability", "lemma2_min_inflation", "hessian_trace_sup", "AlphaResult",
-           "lemma6_alpha", "Lemma6Bound", "lemma6_bound", "lemma6_probability_for_inflation", "lemma6_min_inflation",
-           "precision_bisim_cond200", "precision_bisim_cond0", "BisimulationFunction",
-           "lemma5_bisimulation_function", "lemma5_bound", "lemma5_min_inflation", "bisect_monotone"]
+__all__ = [
+    "markov_bound",
+    "lemma2_probability",
+    "lemma2_min_inflation",
+    "hessian_trace_sup",
+    "AlphaResult",
+    "lemma6_alpha",
+    "Lemma6Bound",
+    "lemma6_bound",
+    "lemma6_probability_for_inflation",
+    "lemma6_min_inflation",
+    "precision_bisim_cond200",
+    "precision_bisim_cond0",
+    "BisimulationFunction",
+    "lemma5_bisimulation_function",
+    "lemma5_bound",
+    "lemma5_min_inflation",
+    "bisect_monotone",
+]
 
 
 def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -> float:
@@ -66,7 +82,7 @@ def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -
     if moment_q < 0:
         raise ValueError("the q-th moment must be non-negative.")
     ratio = float(moment_q) ** (1.0 / q) / e
-    return min(1.0, ratio if convention == "paper" else ratio ** q)
+    return min(1.0, ratio if convention == "paper" else ratio**q)
 
 
 def _lemma2_q(q, convention):
@@ -119,8 +135,10 @@ def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str
     if eps < 0:
         raise ValueError("eps must be non-negative.")
     if e < eps:
-        raise ValueError(f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
-                         "(eps_hat = eps/e in [0, 1]); choose a larger inflation.")
+        raise ValueError(
+            f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
+            "(eps_hat = eps/e in [0, 1]); choose a larger inflation."
+        )
     return 1.0 - (eps / e) ** _lemma2_q(q, convention)
 
 
@@ -218,8 +236,9 @@ class AlphaResult:
     note: str = ""
 
 
-def lemma6_alpha(sigmas, P, region, q: int, V_scale: str = "lemma", convention: str = "sound",
-                 method: str = "vertex") -> AlphaResult:
+def lemma6_alpha(
+    sigmas, P, region, q: int, V_scale: str = "lemma", convention: str = "sound", method: str = "vertex"
+) -> AlphaResult:
     """``alpha`` of Theorem `lemma6` for ``V`` of eq `V` and a linear diffusion, over ``region``.
 
     Theorem `lemma6` asks for ``Tr(sigma(x)^T d_xx V(x, y) sigma(x)) <= alpha`` for all ``x, y``.
@@ -262,9 +281,16 @@ def lemma6_alpha(sigmas, P, region, q: int, V_scale: str = "lemma", convention: 
     if q not in (1, 2):
         raise ValueError(f"q must be 1 or 2 (eq V), got {q}.")
     if convention == "sound" and q == 1:
-        return AlphaResult(float("inf"), False, float("nan"), region, convention, method,
-                           "q = 1: V = sqrt(d^T P d) has an unbounded Hessian near d = 0, so no uniform alpha "
-                           "exists (NOTES E7); use the q = 2 form of the same P.")
+        return AlphaResult(
+            float("inf"),
+            False,
+            float("nan"),
+            region,
+            convention,
+            method,
+            "q = 1: V = sqrt(d^T P d) has an unbounded Hessian near d = 0, so no uniform alpha "
+            "exists (NOTES E7); use the q = 2 form of the same P.",
+        )
     if convention == "paper":
         factor, note = 1.0, "Hessian taken as P (as the paper's numbers do)"
     elif V_scale == "unscaled":
@@ -305,8 +331,9 @@ class Lemma6Bound:
     horizon_time: float
 
 
-def lemma6_bound(alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: float, N: int, tau: float,
-                 V0: float = 0.0) -> Lemma6Bound:
+def lemma6_bound(
+    alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: float, N: int, tau: float, V0: float = 0.0
+) -> Lemma6Bound:
     """Theorem `lemma6`, eqs `simultaneous1` (``lam >= alpha/(2 kappa)``) and `simultaneous2`.
 
     With ``lam = alpha_lo(e^q) = alpha_lo_coef * e^q`` and ``T = N tau``, Kushner's finite-time
@@ -350,8 +377,9 @@ def lemma6_bound(alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: 
     """
     alpha = float(alpha)
     if alpha < 0 or not np.isfinite(alpha):
-        raise ValueError(f"alpha must be a finite non-negative number, got {alpha} (for q = 1 it does not exist, "
-                         "NOTES E7).")
+        raise ValueError(
+            f"alpha must be a finite non-negative number, got {alpha} (for q = 1 it does not exist, NOTES E7)."
+        )
     kappa = _pos(kappa, "kappa")
     a = _pos(alpha_lo_coef, "alpha_lo_coef")
     e = _pos(eps, "e")
@@ -373,8 +401,9 @@ def lemma6_bound(alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: 
     return Lemma6Bound(v, 1.0 - v, regime, lam, e, T)
 
 
-def lemma6_probability_for_inflation(inflation: float, precision: float, alpha: float, kappa: float,
-                                     alpha_lo_coef: float, q: int, N: int, tau: float) -> Lemma6Bound:
+def lemma6_probability_for_inflation(
+    inflation: float, precision: float, alpha: float, kappa: float, alpha_lo_coef: float, q: int, N: int, tau: float
+) -> Lemma6Bound:
     """Best lower bound of Theorem `lemma6` for ``phi^r`` with ``r = inflation``: ``e = r - eps``.
 
     Raises
@@ -399,13 +428,16 @@ def lemma6_probability_for_inflation(inflation: float, precision: float, alpha: 
     """
     r = _pos(inflation, "inflation")
     if r <= precision:
-        raise ValueError(f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
-                         "P{sup > e + eps} with e > 0).")
+        raise ValueError(
+            f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
+            "P{sup > e + eps} with e > 0)."
+        )
     return lemma6_bound(alpha, kappa, alpha_lo_coef, q, r - precision, N, tau)
 
 
-def lemma6_min_inflation(p: float, precision: float, alpha: float, kappa: float, alpha_lo_coef: float, q: int,
-                         N: int, tau: float) -> float:
+def lemma6_min_inflation(
+    p: float, precision: float, alpha: float, kappa: float, alpha_lo_coef: float, q: int, N: int, tau: float
+) -> float:
     """Smallest inflation ``r = eps + e`` with Theorem `lemma6` probability ``>= p`` (closed forms).
 
     Regime `simultaneous1`: ``exp(-alpha T/(2 lam)) >= p`` iff ``lam >= alpha T / (2 ln(1/p))``;
@@ -438,8 +470,9 @@ def lemma6_min_inflation(p: float, precision: float, alpha: float, kappa: float,
     return float(precision) + (lam / a) ** (1.0 / int(q))
 
 
-def precision_bisim_cond200(eta: float, beta_coef: float, kappa: float, tau: float, q: int,
-                            gamma_mu: float = 0.0, convention: str = "sound") -> float:
+def precision_bisim_cond200(
+    eta: float, beta_coef: float, kappa: float, tau: float, q: int, gamma_mu: float = 0.0, convention: str = "sound"
+) -> float:
     """Precision ``eps`` of the noise-free abstraction from eq `bisim_cond200` (Corollary `theorem10`).
 
     Theorems `lemma5`/`lemma6` need ``S_tau(Sigma-bar)`` and ``S_q(Sigma)`` ``eps``-bisimilar.  With
@@ -483,22 +516,34 @@ def precision_bisim_cond200(eta: float, beta_coef: float, kappa: float, tau: flo
     q = int(q)
     if convention == "paper":
         if c >= 1:
-            raise ValueError(f"beta_coef e^(-kappa tau) = {c:.4g} >= 1: eq bisim_cond200 has no solution; "
-                             "use a larger tau.")
+            raise ValueError(
+                f"beta_coef e^(-kappa tau) = {c:.4g} >= 1: eq bisim_cond200 has no solution; use a larger tau."
+            )
         return (eta + float(gamma_mu)) / (1.0 - c)
     cq = c ** (1.0 / q)
     if cq >= 1:
-        raise ValueError(f"(beta_coef e^(-kappa tau))^(1/q) = {cq:.4g} >= 1: no precision satisfies eq bisim_cond200; "
-                         "use a larger tau.")
+        raise ValueError(
+            f"(beta_coef e^(-kappa tau))^(1/q) = {cq:.4g} >= 1: no precision satisfies eq bisim_cond200; "
+            "use a larger tau."
+        )
     if gamma_mu == 0:
         return eta / (1.0 - cq)
-    g = lambda e: (c * e ** q + gamma_mu) ** (1.0 / q) + eta - e  # noqa: E731 (decreasing for large e)
+    g = lambda e: (c * e**q + gamma_mu) ** (1.0 / q) + eta - e  # noqa: E731 (decreasing for large e)
     hi = (eta + gamma_mu ** (1.0 / q)) / (1.0 - cq) * 2 + 1.0
     return bisect_monotone(lambda e: g(e) <= 0, 0.0, hi)
 
 
-def precision_bisim_cond0(eta: float, gamma_hat: float, alpha_lo: float, alpha_hi: float, kappa: float, tau: float,
-                          rho_mu: float = 0.0, convention: str = "sound", q: int = 1) -> float:
+def precision_bisim_cond0(
+    eta: float,
+    gamma_hat: float,
+    alpha_lo: float,
+    alpha_hi: float,
+    kappa: float,
+    tau: float,
+    rho_mu: float = 0.0,
+    convention: str = "sound",
+    q: int = 1,
+) -> float:
     """Precision from eqs `bisim_cond10` and `bisim_cond0` (Corollary `theorem1`, linear alphas).
 
     ``alpha_hi eta <= alpha_lo eps`` and ``e^{-kappa tau} alpha_lo eps + I(mu) + gamma_hat eta <= alpha_lo eps``
@@ -601,8 +646,9 @@ class BisimulationFunction:
         return float(np.sqrt(max(0.0, self.phi(x0, x0)[0])))
 
 
-def lemma5_bisimulation_function(system, region=None, solver: Optional[str] = None,
-                                 tol: float = 1e-6) -> BisimulationFunction:
+def lemma5_bisimulation_function(
+    system, region=None, solver: Optional[str] = None, tol: float = 1e-6
+) -> BisimulationFunction:
     """Quadratic stochastic bisimulation function between ``Sigma`` and ``Sigma-bar`` (``U = {0}``) by an SDP.
 
     Theorem `lemma5` needs ``phi(xi, xi-bar)`` a non-negative supermartingale with
@@ -678,10 +724,20 @@ def lemma5_bisimulation_function(system, region=None, solver: Optional[str] = No
         Msv = Mv[:n, :n] + Mv[:n, n:] + Mv[n:, :n] + Mv[n:, n:]
         worst = float(np.max(np.einsum("ki,ij,kj->k", V, Msv, V)))
         if valid or s == tried[-1]:
-            return BisimulationFunction(Mv, float(np.sqrt(max(worst, 0.0))), reg, str(prob.status), s, gres, lres,
-                                        bool(valid), "" if valid else "LMI residuals above tolerance")
-    raise ValueError(f"The SDP for the stochastic bisimulation function failed ({last!r}); try solver='SCS' or "
-                     "'CLARABEL'.")
+            return BisimulationFunction(
+                Mv,
+                float(np.sqrt(max(worst, 0.0))),
+                reg,
+                str(prob.status),
+                s,
+                gres,
+                lres,
+                bool(valid),
+                "" if valid else "LMI residuals above tolerance",
+            )
+    raise ValueError(
+        f"The SDP for the stochastic bisimulation function failed ({last!r}); try solver='SCS' or 'CLARABEL'."
+    )
 
 
 def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str = "sound") -> float:

@@ -1,6 +1,7 @@
 """What a guarantee says: its scope (:func:`enclosure_scope`), the conditional wording (:func:`conditional_note`),
 the sentence (:func:`guarantee_statement`), and Theorem `lemma6` from certificate and design objects
 (:func:`lemma6_from_objects`)."""
+
 from __future__ import annotations
 
 import math
@@ -11,8 +12,12 @@ import numpy as np
 from stochabs_nb.analysis.theorems import noise_free_precision
 from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.guarantees.formulas import inflate_formula
-from stochabs_nb.guarantees.lemmas import (lemma6_alpha, lemma6_probability_for_inflation, precision_bisim_cond0,
-                                           precision_bisim_cond200)
+from stochabs_nb.guarantees.lemmas import (
+    lemma6_alpha,
+    lemma6_probability_for_inflation,
+    precision_bisim_cond0,
+    precision_bisim_cond200,
+)
 
 __all__ = ["enclosure_scope", "conditional_note", "guarantee_statement", "lemma6_from_objects"]
 
@@ -35,8 +40,9 @@ def enclosure_scope(system) -> str:
     return str(getattr(system, "enclosure_scope", "global" if getattr(system, "is_linear", False) else "D"))
 
 
-def conditional_note(system=None, region=None, region_name: str = "D", sup_region: bool = False,
-                     exit_estimate=None) -> str:
+def conditional_note(
+    system=None, region=None, region_name: str = "D", sup_region: bool = False, exit_estimate=None
+) -> str:
     """The short wording of a guarantee that holds only while the paths stay in ``D`` (or in a region).
 
     Parameters
@@ -71,9 +77,19 @@ def conditional_note(system=None, region=None, region_name: str = "D", sup_regio
     return txt + ")"
 
 
-def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", N: Optional[int] = None,
-                        tau: Optional[float] = None, convention: str = "sound", *, labels=None,
-                        condition: str = "", q: Optional[int] = None) -> str:
+def guarantee_statement(
+    spec: str,
+    r: float,
+    p: float,
+    theorem: str = "lemma6",
+    N: Optional[int] = None,
+    tau: Optional[float] = None,
+    convention: str = "sound",
+    *,
+    labels=None,
+    condition: str = "",
+    q: Optional[int] = None,
+) -> str:
     """A readable sentence, e.g. "the refined controller satisfies phi^{0.31} with probability at least 67.9%
     over {0, 3, ..., 27}".
 
@@ -106,8 +122,11 @@ def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", 
     if theorem == "lemma6":
         if N is None or tau is None:
             raise ValueError("Theorem lemma6 statements need the horizon N and tau.")
-        times = (f"{{0, {tau:g}, ..., {N * tau:g}}}" if N > 2
-                 else "{" + ", ".join(f"{k * tau:g}" for k in range(N + 1)) + "}")
+        times = (
+            f"{{0, {tau:g}, ..., {N * tau:g}}}"
+            if N > 2
+            else "{" + ", ".join(f"{k * tau:g}" for k in range(N + 1)) + "}"
+        )
         where = f"over the discrete time horizon {times}"
     elif theorem == "lemma5":
         where = "over the infinite time horizon (U = {0})"
@@ -124,8 +143,10 @@ def guarantee_statement(spec: str, r: float, p: float, theorem: str = "lemma6", 
         except ValueError:
             atoms = ""
     cond = f", {condition}" if condition else ""
-    return (f"[Theorem {theorem}, {convention} convention] the refined controller satisfies "
-            f"({spec})^{{{r:g}}}{atoms} with probability at least {100 * p:.1f}% {where}{cond}.")
+    return (
+        f"[Theorem {theorem}, {convention} convention] the refined controller satisfies "
+        f"({spec})^{{{r:g}}}{atoms} with probability at least {100 * p:.1f}% {where}{cond}."
+    )
 
 
 _PRECISION_RULES = ("lyapunov", "beta", "weighted")
@@ -150,8 +171,10 @@ def _design_precision(cert, k, design, convention: str):
                 return precision_bisim_cond200(eta, k.beta_coef, k.kappa, tau, qc, 0.0, convention), "beta"
             except ValueError:
                 pass
-        return (precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc),
-                "lyapunov")
+        return (
+            precision_bisim_cond0(eta, k.gamma_hat, k.alpha_lo, k.alpha_hi, k.kappa, tau, 0.0, convention, qc),
+            "lyapunov",
+        )
 
     def one(r):
         if r == "beta":  # eq bisim_cond200 with the finite-input constants this function uses
@@ -182,14 +205,27 @@ def _design_precision(cert, k, design, convention: str):
         if math.isfinite(v) and (best is None or v < best[0]):
             best = (v, r)
     if best is None:
-        raise ValueError(f"No noise-free rule gives a precision of the abstraction at tau = {tau:g}, eta = {eta:g} "
-                         f"({'; '.join(reasons)}); use a larger tau or a smaller eta.")
+        raise ValueError(
+            f"No noise-free rule gives a precision of the abstraction at tau = {tau:g}, eta = {eta:g} "
+            f"({'; '.join(reasons)}); use a larger tau or a smaller eta."
+        )
     return best
 
 
-def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=None,
-                        convention: str = "sound", *, spec: str = "phi", labels=None,
-                        region_name: Optional[str] = None, exit_estimate=None) -> dict:
+def lemma6_from_objects(
+    system,
+    cert,
+    design,
+    inflation: float,
+    N: int,
+    region=None,
+    convention: str = "sound",
+    *,
+    spec: str = "phi",
+    labels=None,
+    region_name: Optional[str] = None,
+    exit_estimate=None,
+) -> dict:
     """Theorem `lemma6` from a certificate and a design (thin adapter over :func:`lemma6_bound`).
 
     ``alpha`` is a supremum over ``region`` (default ``system.D``) and, for a system whose enclosures
@@ -269,7 +305,17 @@ def lemma6_from_objects(system, cert, design, inflation: float, N: int, region=N
     cond = conditional_note(system, region_name=rname, sup_region=True, exit_estimate=exit_estimate)
     if rname != "D" and enclosure_scope(system) != "global":
         cond = cond.replace(f"stay in {rname} (", f"stay in {rname} and in D (", 1)
-    return {"alpha": a, "precision": prec, "precision_rule": prec_rule, "bound": b, "q": q, "alpha_lo": alpha_lo,
-            "kappa": kappa, "valid": bool(getattr(cert, "valid", True)), "conditional": cond,
-            "statement": guarantee_statement(spec, inflation, b.probability, "lemma6", N, design.tau, convention,
-                                             labels=labels, condition=cond)}
+    return {
+        "alpha": a,
+        "precision": prec,
+        "precision_rule": prec_rule,
+        "bound": b,
+        "q": q,
+        "alpha_lo": alpha_lo,
+        "kappa": kappa,
+        "valid": bool(getattr(cert, "valid", True)),
+        "conditional": cond,
+        "statement": guarantee_statement(
+            spec, inflation, b.probability, "lemma6", N, design.tau, convention, labels=labels, condition=cond
+        ),
+    }

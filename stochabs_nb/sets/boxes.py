@@ -8,6 +8,7 @@ The paper (Section `II.A`) works with *boxes* ``B = prod_i [c_i, d_i]`` with
 Every constructor validates its input and raises :class:`ValueError` with a
 message that says what is wrong and how to fix it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,13 +46,15 @@ class Box:
         hi = _as_vec(hi, "Box upper corner")
         if lo.shape != hi.shape:
             raise ValueError(
-                f"Box corners have different lengths ({lo.size} and {hi.size}); give one bound per dimension.")
+                f"Box corners have different lengths ({lo.size} and {hi.size}); give one bound per dimension."
+            )
         bad = np.nonzero(~(lo < hi))[0]
         if bad.size:
             i = int(bad[0])
             raise ValueError(
                 f"Box is empty or inverted in dimension {i}: lo={lo[i]} >= hi={hi[i]}. "
-                "Give lo < hi in every dimension (the paper's boxes have c_i < d_i).")
+                "Give lo < hi in every dimension (the paper's boxes have c_i < d_i)."
+            )
         lo.setflags(write=False)
         hi.setflags(write=False)
         object.__setattr__(self, "lo", lo)
@@ -91,7 +94,7 @@ class Box:
         ndarray
         """
         n = self.dim
-        bits = ((np.arange(2 ** n)[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
+        bits = ((np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
         return np.where(bits, self.hi[None, :], self.lo[None, :])
 
     def bounding_box(self) -> "Box":
@@ -581,4 +584,5 @@ def as_set(obj, name: str = "set") -> SetLike:
         return Box([arr[0]], [arr[1]])
     raise ValueError(
         f"Cannot read {name} from {obj!r}: give a Box, a BoxUnion, a FiniteSet, or a list of [lo, hi] rows "
-        "(one row per dimension).")
+        "(one row per dimension)."
+    )

@@ -4,6 +4,7 @@ An atom under an odd number of negations is eroded in the inflated formula ``phi
 (:mod:`stochabs_nb.guarantees`), and a synthesis robustness margin erodes the target
 (:mod:`stochabs_nb.synthesis`); both use :class:`ErodedSet`.  Layer 1 (sets): imports only :mod:`.boxes`.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,13 +58,16 @@ class ErodedSet:
         shape = tuple(len(e) - 1 for e in edges)
         n_cells = int(np.prod(shape))
         if n_cells > 2_000_000:
-            raise ValueError(f"The erosion lattice of {len(reg.boxes)} boxes in {n} dimensions has {n_cells} cells; "
-                             "give the region with fewer boxes.")
+            raise ValueError(
+                f"The erosion lattice of {len(reg.boxes)} boxes in {n} dimensions has {n_cells} cells; "
+                "give the region with fewer boxes."
+            )
         idx = np.indices(shape).reshape(n, -1).T
         clo = np.stack([edges[i][idx[:, i]] for i in range(n)], axis=1)
         chi = np.stack([edges[i][idx[:, i] + 1] for i in range(n)], axis=1)
-        mid = np.where(np.isfinite(clo) & np.isfinite(chi), 0.5 * (clo + chi),
-                       np.where(np.isfinite(clo), clo + 1.0, chi - 1.0))
+        mid = np.where(
+            np.isfinite(clo) & np.isfinite(chi), 0.5 * (clo + chi), np.where(np.isfinite(clo), clo + 1.0, chi - 1.0)
+        )
         inside = reg.contains(mid, 0.0)
         self._clo, self._chi = clo[~inside], chi[~inside]
 
@@ -84,9 +88,9 @@ class ErodedSet:
         out = np.empty(flat.shape[0])
         step = max(1, 2_000_000 // max(1, len(self._clo)))
         for s in range(0, flat.shape[0], step):
-            p = flat[s:s + step, None, :]
+            p = flat[s : s + step, None, :]
             d = np.maximum(np.maximum(self._clo[None] - p, p - self._chi[None]), 0.0).max(axis=-1)
-            out[s:s + step] = d.min(axis=1) if d.shape[1] else np.inf
+            out[s : s + step] = d.min(axis=1) if d.shape[1] else np.inf
         return out.reshape(x.shape[:-1])
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
@@ -118,9 +122,17 @@ class ErodedSet:
         """The closure of ``A^{-r}`` as lattice boxes (faces at the original faces ``+- r``); ``()`` when empty."""
         if not hasattr(self, "_boxes"):
             reg, r, n = self.region, self.r, self.dim
-            cuts = [np.unique(np.concatenate([[b.lo[i] + s * r for b in reg.boxes for s in (-1, 1)],
-                                              [b.hi[i] + s * r for b in reg.boxes for s in (-1, 1)]]))
-                    for i in range(n)]
+            cuts = [
+                np.unique(
+                    np.concatenate(
+                        [
+                            [b.lo[i] + s * r for b in reg.boxes for s in (-1, 1)],
+                            [b.hi[i] + s * r for b in reg.boxes for s in (-1, 1)],
+                        ]
+                    )
+                )
+                for i in range(n)
+            ]
             shape = tuple(len(c) - 1 for c in cuts)
             idx = np.indices(shape).reshape(n, -1).T
             clo = np.stack([cuts[i][idx[:, i]] for i in range(n)], axis=1)

@@ -11,6 +11,7 @@ boxes an ``int32``/``int64`` map from lattice cells to states (``-1`` for cells
 that are not in ``[A]_eta``) is kept.  Coordinates are computed on demand,
 chunk by chunk.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -50,7 +51,8 @@ def _check_eta(eta: float, span: float, what: str = "eta", setname: str = "D") -
     if eta > span * (1 + GRID_TOL):
         raise ValueError(
             f"{what}={eta:g} exceeds span({setname})={span:g}; the paper's [{setname}]_{what} is only defined for "
-            f"{what} <= span({setname}). Choose {what} <= {span:g}.")
+            f"{what} <= span({setname}). Choose {what} <= {span:g}."
+        )
     return eta
 
 
@@ -359,5 +361,6 @@ class Grid:
         return int(extra)
 
     def __repr__(self) -> str:
-        return (f"Grid([{self.domain!r}]_{self.eta:g}: {self.n_states} points, "
-                f"lattice {tuple(int(s) for s in self.shape)})")
+        return (
+            f"Grid([{self.domain!r}]_{self.eta:g}: {self.n_states} points, lattice {tuple(int(s) for s in self.shape)})"
+        )

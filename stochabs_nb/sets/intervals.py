@@ -50,6 +50,7 @@ Functions: :func:`sqrt`, :func:`exp`, :func:`log`, :func:`sin`, :func:`cos`, :fu
 ``Taylor(coeffs)``; ``Taylor.variable(value, order, slope=1.0)``, ``Taylor.constant(value, order)``;
 ``.c`` (list of coefficients) ``.order``, operators, and the functions above via :func:`apply`.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,9 +59,30 @@ from typing import Sequence
 import numpy as np
 
 __all__ = [
-    "Interval", "Taylor", "IntervalDomainError", "TRANSCENDENTAL_ULPS",
-    "sqrt", "exp", "log", "sin", "cos", "tan", "tanh", "arctan", "iabs", "minimum", "maximum", "pow_int",
-    "pow_real", "hull", "intersection", "width", "midpoint", "stack", "apply", "as_interval",
+    "Interval",
+    "Taylor",
+    "IntervalDomainError",
+    "TRANSCENDENTAL_ULPS",
+    "sqrt",
+    "exp",
+    "log",
+    "sin",
+    "cos",
+    "tan",
+    "tanh",
+    "arctan",
+    "iabs",
+    "minimum",
+    "maximum",
+    "pow_int",
+    "pow_real",
+    "hull",
+    "intersection",
+    "width",
+    "midpoint",
+    "stack",
+    "apply",
+    "as_interval",
 ]
 
 #: outward widening (in ulps) applied to the transcendental functions (see the module docstring)
@@ -68,7 +90,7 @@ TRANSCENDENTAL_ULPS = 8
 
 _INF = np.inf
 _TWO_PI = 2.0 * math.pi
-_BIG_TRIG = 2.0 ** 40  # beyond this |x| the trigonometric ranges are not resolved: [-1, 1]
+_BIG_TRIG = 2.0**40  # beyond this |x| the trigonometric ranges are not resolved: [-1, 1]
 
 
 class IntervalDomainError(ValueError):
@@ -189,8 +211,9 @@ class Interval:
         ndarray
         """
         m = 0.5 * self.lo + 0.5 * self.hi
-        m = np.where(np.isfinite(m), m,
-                     np.where(np.isfinite(self.lo), self.lo, np.where(np.isfinite(self.hi), self.hi, 0.0)))
+        m = np.where(
+            np.isfinite(m), m, np.where(np.isfinite(self.lo), self.lo, np.where(np.isfinite(self.hi), self.hi, 0.0))
+        )
         return np.clip(m, self.lo, self.hi)
 
     def mag(self) -> np.ndarray:
@@ -459,7 +482,8 @@ def _domain_nonneg(x: Interval, name: str, strict: bool) -> Interval:
     if np.any(bad):
         raise IntervalDomainError(
             f"{name} of an interval entirely {'<= 0' if strict else '< 0'} (e.g. [{x.lo[bad].flat[0]}, "
-            f"{x.hi[bad].flat[0]}]): the expression is undefined on this box.")
+            f"{x.hi[bad].flat[0]}]): the expression is undefined on this box."
+        )
     return Interval(np.maximum(x.lo, 0.0), x.hi, check=False)
 
 
@@ -560,8 +584,9 @@ def _has_integer(a, b):
 def _trig(x: Interval, fn, max_shift: float, min_shift: float) -> Interval:
     """Range of ``sin``/``cos``: maxima at ``t = x/(2 pi) - max_shift`` integer, minima likewise."""
     lo, hi = x.lo, x.hi
-    wide = (~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= _TWO_PI)
-            | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG))
+    wide = (
+        ~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= _TWO_PI) | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG)
+    )
     slo = np.where(wide, 0.0, lo)
     shi = np.where(wide, 0.0, hi)
     with np.errstate(invalid="ignore"):
@@ -620,8 +645,9 @@ def tan(x) -> Interval:
     """
     x = as_interval(x)
     lo, hi = x.lo, x.hi
-    wide = (~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= math.pi)
-            | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG))
+    wide = (
+        ~(np.isfinite(lo) & np.isfinite(hi)) | (hi - lo >= math.pi) | (np.maximum(np.abs(lo), np.abs(hi)) > _BIG_TRIG)
+    )
     slo = np.where(wide, 0.0, lo)
     shi = np.where(wide, 0.0, hi)
     pole = wide | _has_integer(slo / math.pi - 0.5, shi / math.pi - 0.5)
@@ -786,19 +812,49 @@ def stack(xs: Sequence, axis: int = -1) -> Interval:
     """
     xs = [as_interval(x) for x in xs]
     shape = np.broadcast_shapes(*[x.shape for x in xs])
-    return Interval(np.stack([np.broadcast_to(x.lo, shape) for x in xs], axis=axis),
-                    np.stack([np.broadcast_to(x.hi, shape) for x in xs], axis=axis), check=False)
+    return Interval(
+        np.stack([np.broadcast_to(x.lo, shape) for x in xs], axis=axis),
+        np.stack([np.broadcast_to(x.hi, shape) for x in xs], axis=axis),
+        check=False,
+    )
 
 
 # ------------------------------------------------------------------------------------------------
 # dispatch of the elementary functions over floats, Intervals, Taylor series and mpmath numbers
 # ------------------------------------------------------------------------------------------------
-_IFUN = {"sqrt": sqrt, "exp": exp, "log": log, "sin": sin, "cos": cos, "tan": tan, "tanh": tanh,
-         "arctan": arctan, "abs": iabs}
-_NPFUN = {"sqrt": np.sqrt, "exp": np.exp, "log": np.log, "sin": np.sin, "cos": np.cos, "tan": np.tan,
-          "tanh": np.tanh, "arctan": np.arctan, "abs": np.abs}
-_MPNAME = {"sqrt": "sqrt", "exp": "exp", "log": "log", "sin": "sin", "cos": "cos", "tan": "tan",
-           "tanh": "tanh", "arctan": "atan", "abs": "fabs"}
+_IFUN = {
+    "sqrt": sqrt,
+    "exp": exp,
+    "log": log,
+    "sin": sin,
+    "cos": cos,
+    "tan": tan,
+    "tanh": tanh,
+    "arctan": arctan,
+    "abs": iabs,
+}
+_NPFUN = {
+    "sqrt": np.sqrt,
+    "exp": np.exp,
+    "log": np.log,
+    "sin": np.sin,
+    "cos": np.cos,
+    "tan": np.tan,
+    "tanh": np.tanh,
+    "arctan": np.arctan,
+    "abs": np.abs,
+}
+_MPNAME = {
+    "sqrt": "sqrt",
+    "exp": "exp",
+    "log": "log",
+    "sin": "sin",
+    "cos": "cos",
+    "tan": "tan",
+    "tanh": "tanh",
+    "arctan": "atan",
+    "abs": "fabs",
+}
 
 
 def _is_mp(v) -> bool:
@@ -840,7 +896,7 @@ def _pow_int_any(v, k: int):
         return v.pow_int(k)
     if isinstance(v, Interval):
         return pow_int(v, k)
-    return v ** k
+    return v**k
 
 
 def _min_any(a, b):
@@ -985,8 +1041,9 @@ class Taylor:
         t = self._other(o)
         if t is None:
             return Taylor([self.c[0] - o] + self.c[1:])
-        return Taylor([(-b if not _zero(b) else 0.0) if _zero(a) else (a if _zero(b) else a - b)
-                       for a, b in zip(self.c, t.c)])
+        return Taylor(
+            [(-b if not _zero(b) else 0.0) if _zero(a) else (a if _zero(b) else a - b) for a, b in zip(self.c, t.c)]
+        )
 
     def __rsub__(self, o):
         return (-self) + o
@@ -1242,7 +1299,7 @@ class Taylor:
         a0, b0 = a.c[0], b.c[0]
         if isinstance(a0, Interval) or isinstance(b0, Interval):
             A0, B0 = as_interval(a0), as_interval(b0)
-            a_sure = (A0.hi < B0.lo) if is_min else (A0.lo > B0.hi)   # a is the active branch everywhere
+            a_sure = (A0.hi < B0.lo) if is_min else (A0.lo > B0.hi)  # a is the active branch everywhere
             b_sure = (B0.hi < A0.lo) if is_min else (B0.lo > A0.hi)
             out = [minimum(A0, B0) if is_min else maximum(A0, B0)]
             for k in range(1, a.order + 1):
@@ -1250,8 +1307,11 @@ class Taylor:
                 if k == 1:
                     kink = hull(ak, bk)
                 else:
-                    kink = Interval(np.full(np.broadcast_shapes(ak.shape, bk.shape), -_INF),
-                                    np.full(np.broadcast_shapes(ak.shape, bk.shape), _INF), check=False)
+                    kink = Interval(
+                        np.full(np.broadcast_shapes(ak.shape, bk.shape), -_INF),
+                        np.full(np.broadcast_shapes(ak.shape, bk.shape), _INF),
+                        check=False,
+                    )
                 out.append(_select(a_sure, ak, _select(b_sure, bk, kink)))
             return Taylor(out)
         # floats / mpf: pick the branch (at an exact tie take the first; no derivative there)

@@ -23,10 +23,25 @@ The package's modules: :mod:`~stochabs_nb.simulation.result` (:class:`Simulation
 :mod:`~stochabs_nb.simulation.closed_loop` (:func:`simulate_inputs`, :func:`simulate`,
 :func:`domain_exits`).
 """
+
 from stochabs_nb.simulation.closed_loop import REFINEMENTS, domain_exits, simulate, simulate_inputs
-from stochabs_nb.simulation.integrate import (DEFAULT_MEMORY_BUDGET, choose_substeps, estimate_memory,
-                                              gaussian_increments)
+from stochabs_nb.simulation.integrate import (
+    DEFAULT_MEMORY_BUDGET,
+    choose_substeps,
+    estimate_memory,
+    gaussian_increments,
+)
 from stochabs_nb.simulation.result import FLAG_MEANING, Simulation
 
-__all__ = ["Simulation", "simulate", "simulate_inputs", "gaussian_increments", "estimate_memory",
-           "DEFAULT_MEMORY_BUDGET", "choose_substeps", "REFINEMENTS", "domain_exits", "FLAG_MEANING"]
+__all__ = [
+    "Simulation",
+    "simulate",
+    "simulate_inputs",
+    "gaussian_increments",
+    "estimate_memory",
+    "DEFAULT_MEMORY_BUDGET",
+    "choose_substeps",
+    "REFINEMENTS",
+    "domain_exits",
+    "FLAG_MEANING",
+]

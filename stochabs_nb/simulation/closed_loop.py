@@ -1,4 +1,5 @@
 """Open- and closed-loop simulation: :func:`simulate_inputs`, :func:`simulate`, :func:`domain_exits`."""
+
 from __future__ import annotations
 
 from types import MappingProxyType
@@ -7,8 +8,15 @@ from typing import Optional
 import numpy as np
 
 from stochabs_nb.sets.boxes import as_set
-from stochabs_nb.simulation.integrate import (_c, _check_memory, _run_kernel, _scheme, _seed, choose_substeps,
-                                              estimate_memory)
+from stochabs_nb.simulation.integrate import (
+    _c,
+    _check_memory,
+    _run_kernel,
+    _scheme,
+    _seed,
+    choose_substeps,
+    estimate_memory,
+)
 from stochabs_nb.simulation.result import Simulation, _ro
 from stochabs_nb.synthesis.controller import refine_feedback_tables
 
@@ -21,8 +29,9 @@ def _check_common(system, x0, n_paths, horizon):
     if isinstance(horizon, (bool, np.bool_)) or not isinstance(horizon, (int, np.integer)):
         raise ValueError(f"horizon must be a positive integer number of sampling steps, got {horizon!r}.")
     if horizon <= 0:
-        raise ValueError(f"horizon must be a positive number of sampling steps N (times 0, tau, ..., N tau); "
-                         f"got {horizon}.")
+        raise ValueError(
+            f"horizon must be a positive number of sampling steps N (times 0, tau, ..., N tau); got {horizon}."
+        )
     if isinstance(n_paths, (bool, np.bool_)) or not isinstance(n_paths, (int, np.integer)) or n_paths <= 0:
         raise ValueError(f"n_paths must be a positive integer, got {n_paths!r}.")
     x0 = np.asarray(x0, dtype=float)
@@ -39,11 +48,11 @@ def _check_common(system, x0, n_paths, horizon):
     inside = np.asarray(system.D.contains(x0s, 1e-12))
     if not np.all(inside):
         bad = x0s[int(np.argmin(inside))]
-        raise ValueError(f"x0 = {bad.tolist()} lies outside the domain D = {system.D!r}; the abstraction and its "
-                         "guarantees only cover initial states in D.")
+        raise ValueError(
+            f"x0 = {bad.tolist()} lies outside the domain D = {system.D!r}; the abstraction and its "
+            "guarantees only cover initial states in D."
+        )
     return x0s
-
-
 
 
 def _input_matrix(u, m, N):
@@ -53,14 +62,27 @@ def _input_matrix(u, m, N):
     if u.ndim == 1 and u.size == m:
         u = np.broadcast_to(u, (N, m))
     if u.shape != (N, m):
-        raise ValueError(f"the input sequence must have shape ({N}, {m}) (one input per sampling interval), "
-                         f"got {u.shape}.")
+        raise ValueError(
+            f"the input sequence must have shape ({N}, {m}) (one input per sampling interval), got {u.shape}."
+        )
     return _c(u)
 
 
-def simulate_inputs(system, u_seq, x0, n_paths: int, tau: float, *, seed: Optional[int] = None,
-                    dt: Optional[float] = None, store_fine: bool = True, scheme: str = "auto",
-                    noise: bool = True, memory_budget: Optional[int] = None, increments=None) -> Simulation:
+def simulate_inputs(
+    system,
+    u_seq,
+    x0,
+    n_paths: int,
+    tau: float,
+    *,
+    seed: Optional[int] = None,
+    dt: Optional[float] = None,
+    store_fine: bool = True,
+    scheme: str = "auto",
+    noise: bool = True,
+    memory_budget: Optional[int] = None,
+    increments=None,
+) -> Simulation:
     """Open-loop simulation: one input sequence held over the sampling intervals, many paths.
 
     Parameters
@@ -102,8 +124,9 @@ def simulate_inputs(system, u_seq, x0, n_paths: int, tau: float, *, seed: Option
     sid = _scheme(system, scheme)
     sysu = system if noise else _NoiseFree(system)
     out = _run_kernel(sysu, x0s, N, n_sub, dt, seed, sid, u, None, store_fine, increments)
-    return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, "open-loop", None, store_fine,
-                 meta={"noise": bool(noise)})
+    return _make(
+        out, system, x0s, N, n_sub, dt, tau, seed, sid, "open-loop", None, store_fine, meta={"noise": bool(noise)}
+    )
 
 
 class _NoiseFree:
@@ -123,13 +146,27 @@ def _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, 
     meta = MappingProxyType(dict(meta or {}))
     feedback = refinement == "feedback"
     return Simulation(
-        t_fine=_ro(t_fine), paths=_ro(out["fine"]), t_samples=_ro(t_samples), samples=_ro(out["samples"]),
-        inputs=_ro(out["inputs"]), input_indices=_ro(out["uidx"]), abstract_run=abstract,
-        abstract_states=_ro(out["states"]) if feedback else None, aut_states=_ro(out["aut"]) if feedback else None,
-        flag_step=_ro(out["flag_step"]), flag_code=_ro(out["flag_code"]), seed=int(seed), refinement=refinement,
-        scheme="milstein" if sid == 1 else "euler-maruyama", tau=float(tau), dt=float(dt), n_sub=int(n_sub),
-        x0=_ro(np.array(x0s[0] if np.all(x0s == x0s[0]) else x0s)), system_name=getattr(system, "name", ""),
-        meta=meta)
+        t_fine=_ro(t_fine),
+        paths=_ro(out["fine"]),
+        t_samples=_ro(t_samples),
+        samples=_ro(out["samples"]),
+        inputs=_ro(out["inputs"]),
+        input_indices=_ro(out["uidx"]),
+        abstract_run=abstract,
+        abstract_states=_ro(out["states"]) if feedback else None,
+        aut_states=_ro(out["aut"]) if feedback else None,
+        flag_step=_ro(out["flag_step"]),
+        flag_code=_ro(out["flag_code"]),
+        seed=int(seed),
+        refinement=refinement,
+        scheme="milstein" if sid == 1 else "euler-maruyama",
+        tau=float(tau),
+        dt=float(dt),
+        n_sub=int(n_sub),
+        x0=_ro(np.array(x0s[0] if np.all(x0s == x0s[0]) else x0s)),
+        system_name=getattr(system, "name", ""),
+        meta=meta,
+    )
 
 
 def _initial_check(controller, x0s):
@@ -146,15 +183,29 @@ def _initial_check(controller, x0s):
     ok[ok] = strat[q0[ok], s[ok]] >= 0
     if not np.all(ok):
         bad = x0s[int(np.argmin(ok))]
-        raise ValueError(f"x0 = {bad.tolist()} is outside the controller's winning region (no input is defined for "
-                         "its abstract state); choose an initial state the controller wins from "
-                         "(controller.is_winning(x0)).")
+        raise ValueError(
+            f"x0 = {bad.tolist()} is outside the controller's winning region (no input is defined for "
+            "its abstract state); choose an initial state the controller wins from "
+            "(controller.is_winning(x0))."
+        )
     return s
 
 
-def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str = "abstract-run", *,
-             seed: Optional[int] = None, dt: Optional[float] = None, store_fine: bool = True, scheme: str = "auto",
-             memory_budget: Optional[int] = None, increments=None) -> Simulation:
+def simulate(
+    system,
+    controller,
+    x0,
+    n_paths: int,
+    horizon: int,
+    refinement: str = "abstract-run",
+    *,
+    seed: Optional[int] = None,
+    dt: Optional[float] = None,
+    store_fine: bool = True,
+    scheme: str = "auto",
+    memory_budget: Optional[int] = None,
+    increments=None,
+) -> Simulation:
     """Simulate the closed loop ``S_tau(Sigma)`` under a refined symbolic controller.
 
     Parameters
@@ -206,8 +257,10 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
         raise ValueError(f"The controller's grid has dimension {model.grid.dim}, the system n={system.n}.")
     fp = getattr(model, "system_fingerprint", None)
     if isinstance(fp, str) and fp and hasattr(system, "fingerprint") and fp != system.fingerprint():
-        raise ValueError(f"The controller's symbolic model was built for another system (fingerprint {fp}, this "
-                         f"system {system.fingerprint()}); simulate the system the abstraction was computed for.")
+        raise ValueError(
+            f"The controller's symbolic model was built for another system (fingerprint {fp}, this "
+            f"system {system.fingerprint()}); simulate the system the abstraction was computed for."
+        )
     n_sub, dt = choose_substeps(system, tau, dt)
     _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget)
     seed = _seed(seed)
@@ -222,15 +275,23 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
         uidx = np.asarray(uidx, dtype=np.int64)
         if uidx.shape[0] < N or states.shape[0] < N + 1:
             raise ValueError(f"controller.abstract_run returned a run of {uidx.shape[0]} inputs; need {N}.")
-        states, uidx = states[:N + 1], uidx[:N]
+        states, uidx = states[: N + 1], uidx[:N]
         if np.any(uidx < 0):
             k = int(np.argmax(uidx < 0))
-            raise ValueError(f"The abstract run has no input at step {k} (it left the winning region); "
-                             "choose a shorter horizon or another x0.")
+            raise ValueError(
+                f"The abstract run has no input at step {k} (it left the winning region); "
+                "choose a shorter horizon or another x0."
+            )
         u_seq = inputs[uidx]
         points = model.grid.points(states)
-        abstract = MappingProxyType({"states": _ro(states.copy()), "input_indices": _ro(uidx.copy()),
-                                     "aut_states": _ro(np.asarray(auts)[:N + 1].copy()), "points": _ro(points)})
+        abstract = MappingProxyType(
+            {
+                "states": _ro(states.copy()),
+                "input_indices": _ro(uidx.copy()),
+                "aut_states": _ro(np.asarray(auts)[: N + 1].copy()),
+                "points": _ro(points),
+            }
+        )
         out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, u_seq, None, store_fine, increments)
         out["uidx"] = np.broadcast_to(uidx, (x0s.shape[0], N)).copy()
         return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine)
@@ -241,13 +302,24 @@ def simulate(system, controller, x0, n_paths: int, horizon: int, refinement: str
     pts = np.full(out["samples"].shape, np.nan)
     okm = st >= 0
     pts[okm] = model.grid.points(st[okm])
-    return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, None, store_fine,
-                 meta={"abstract_points": _ro(pts)})
+    return _make(
+        out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, None, store_fine, meta={"abstract_points": _ro(pts)}
+    )
 
 
-def domain_exits(system, controller, x0, n_paths: int, horizon: int, region=None, *,
-                 refinement: str = "abstract-run", seed: int = 0, chunk_bytes: int = 64 * 2 ** 20,
-                 dt: Optional[float] = None) -> np.ndarray:
+def domain_exits(
+    system,
+    controller,
+    x0,
+    n_paths: int,
+    horizon: int,
+    region=None,
+    *,
+    refinement: str = "abstract-run",
+    seed: int = 0,
+    chunk_bytes: int = 64 * 2**20,
+    dt: Optional[float] = None,
+) -> np.ndarray:
     """Which closed-loop paths leave ``region`` at some fine time in ``[0, N tau]`` (memory-bounded).
 
     The guarantees whose constants hold on ``D`` (or are suprema over a region) are conditional on
@@ -292,7 +364,5 @@ def domain_exits(system, controller, x0, n_paths: int, horizon: int, region=None
         k = min(chunk, n_paths - s0)
         sj = int(np.random.SeedSequence([seed, j]).generate_state(1, dtype=np.uint64)[0])
         sim = simulate(system, controller, x0, k, int(horizon), refinement, seed=sj, dt=dt, store_fine=True)
-        out[s0:s0 + k] = sim.left_domain_between_samples(reg)
+        out[s0 : s0 + k] = sim.left_domain_between_samples(reg)
     return out
-
-

@@ -1,4 +1,5 @@
 """The result of a simulation: :class:`Simulation` (frozen, read-only arrays)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -191,13 +192,19 @@ class Simulation:
         dict
         """
         return {
-            "system": self.system_name, "refinement": self.refinement, "scheme": self.scheme,
-            "n_paths": self.n_paths, "horizon": self.horizon, "tau": self.tau, "dt": self.dt,
-            "seed": self.seed, "flagged": int(self.flagged.sum()),
+            "system": self.system_name,
+            "refinement": self.refinement,
+            "scheme": self.scheme,
+            "n_paths": self.n_paths,
+            "horizon": self.horizon,
+            "tau": self.tau,
+            "dt": self.dt,
+            "seed": self.seed,
+            "flagged": int(self.flagged.sum()),
         }
 
     def __repr__(self) -> str:
-        return (f"Simulation({self.system_name!r}, {self.refinement}, {self.scheme}, {self.n_paths} paths x "
-                f"{self.horizon} steps, tau={self.tau:g}, dt={self.dt:g}, seed={self.seed})")
-
-
+        return (
+            f"Simulation({self.system_name!r}, {self.refinement}, {self.scheme}, {self.n_paths} paths x "
+            f"{self.horizon} steps, tau={self.tau:g}, dt={self.dt:g}, seed={self.seed})"
+        )

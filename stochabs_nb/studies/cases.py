@@ -13,6 +13,7 @@ Inputs: both studies use Remark `remark5` (the controller only uses the finite `
 ``certify`` explicitly; their designs (and every claim built on them) then hold for inputs in ``U_q`` only.
 (``certify``'s own default follows the input set: a box U is not finite.)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -27,8 +28,17 @@ from stochabs_nb.systems.system import LinearSystem, NonlinearSystem
 
 from stochabs_nb.studies.paper_grids import PAPER_GRIDS
 
-__all__ = ["Case", "pendulum", "dc_motor", "get_case", "CASE_NAMES", "paper_certificate", "sound_certificate",
-           "paper_grid", "problem"]
+__all__ = [
+    "Case",
+    "pendulum",
+    "dc_motor",
+    "get_case",
+    "CASE_NAMES",
+    "paper_certificate",
+    "sound_certificate",
+    "paper_grid",
+    "problem",
+]
 
 
 @dataclass(frozen=True)
@@ -90,9 +100,9 @@ class Case:
 
 # --- pendulum ------------------------------------------------------------------------------------
 G, LEN, MASS, FRIC = 9.8, 0.5, 0.6, 2.0
-_A21 = G / LEN            # 19.6
-_A22 = FRIC / MASS        # 10/3
-_BU = 1.0 / (MASS * LEN ** 2)  # 20/3
+_A21 = G / LEN  # 19.6
+_A22 = FRIC / MASS  # 10/3
+_BU = 1.0 / (MASS * LEN**2)  # 20/3
 
 
 def _pendulum_f(x, u):
@@ -120,34 +130,86 @@ def pendulum() -> Case:
     jlo = np.array([[0.0, 1.0], [-_A21 * 1.0, -_A22]])
     jhi = np.array([[0.0, 1.0], [-_A21 * np.cos(1.0), -_A22]])
     sys = NonlinearSystem(
-        _pendulum_f, n=2, m=1, U=U, D=D, sigmas=[0.03 * np.eye(2)], jacobian=_pendulum_jac,
-        jacobian_bounds=(jlo, jhi), L_u=_BU, Z=0.03, name="pendulum",
-        params={"g": G, "l": LEN, "m": MASS, "k": FRIC})
+        _pendulum_f,
+        n=2,
+        m=1,
+        U=U,
+        D=D,
+        sigmas=[0.03 * np.eye(2)],
+        jacobian=_pendulum_jac,
+        jacobian_bounds=(jlo, jhi),
+        L_u=_BU,
+        Z=0.03,
+        name="pendulum",
+        params={"g": G, "l": LEN, "m": MASS, "k": FRIC},
+    )
     A_lin = np.array([[0.0, 1.0], [-_A21, -_A22]])
-    params = MappingProxyType(dict(
-        q=2, tau=3.0, epsilon=0.085, mu=0.5, finite_inputs=True, P=np.array([[1.5, 0.3], [0.3, 1.5]]),
-        kappa=0.7691, rho_coef=8.76, V_scale="unscaled", eta=0.0033, eta_grid=0.003288, horizon_steps=9,
-        A_lin=A_lin, B_lin=np.array([[0.0], [_BU]]), theorem="beta",
-        h_method_paper="corollary1", h_norm_paper="2",
-        inflation_lemma6=0.31, inflation_lemma2=0.28))
-    published = MappingProxyType({
-        "alpha_lo": 1.2, "alpha_hi": 3.6, "kappa": 0.7691, "rho": 8.76, "beta_coef": 3.0, "gamma": 3.49,
-        "gamma_hat": 7.2, "h": None, "eps_lb_beta": 0.0778, "eps_lb_lyapunov": 0.4848, "eta": 0.0033,
-        "n_states": 370881, "n_inputs": 7, "abstraction_time_s": 17278.0, "synthesis_time_s": 3.02,
-        "precision_lemma6": 0.005, "alpha_lemma6": 0.0032, "inflation_lemma6": 0.31, "prob_lemma6": 0.70,
-        "inflation_lemma2": 0.28, "prob_lemma2": 0.70,
-    })
+    params = MappingProxyType(
+        dict(
+            q=2,
+            tau=3.0,
+            epsilon=0.085,
+            mu=0.5,
+            finite_inputs=True,
+            P=np.array([[1.5, 0.3], [0.3, 1.5]]),
+            kappa=0.7691,
+            rho_coef=8.76,
+            V_scale="unscaled",
+            eta=0.0033,
+            eta_grid=0.003288,
+            horizon_steps=9,
+            A_lin=A_lin,
+            B_lin=np.array([[0.0], [_BU]]),
+            theorem="beta",
+            h_method_paper="corollary1",
+            h_norm_paper="2",
+            inflation_lemma6=0.31,
+            inflation_lemma2=0.28,
+        )
+    )
+    published = MappingProxyType(
+        {
+            "alpha_lo": 1.2,
+            "alpha_hi": 3.6,
+            "kappa": 0.7691,
+            "rho": 8.76,
+            "beta_coef": 3.0,
+            "gamma": 3.49,
+            "gamma_hat": 7.2,
+            "h": None,
+            "eps_lb_beta": 0.0778,
+            "eps_lb_lyapunov": 0.4848,
+            "eta": 0.0033,
+            "n_states": 370881,
+            "n_inputs": 7,
+            "abstraction_time_s": 17278.0,
+            "synthesis_time_s": 3.02,
+            "precision_lemma6": 0.005,
+            "alpha_lemma6": 0.0032,
+            "inflation_lemma6": 0.31,
+            "prob_lemma6": 0.70,
+            "inflation_lemma2": 0.28,
+            "prob_lemma2": 0.70,
+        }
+    )
     W1 = Box([0.48, -1.0], [0.58, 1.0])
     W2 = Box([-0.58, -1.0], [-0.48, 1.0])
     return Case(
-        name="pendulum", system=sys, params=params,
-        spec="F G W1 & F (W1 & F W2)", labels=MappingProxyType({"W1": W1, "W2": W2}),
-        x0=np.array([0.0, 0.0]), published=published,
+        name="pendulum",
+        system=sys,
+        params=params,
+        spec="F G W1 & F (W1 & F W2)",
+        labels=MappingProxyType({"W1": W1, "W2": W2}),
+        x0=np.array([0.0, 0.0]),
+        published=published,
         description="Noisy pendulum (nonlinear, 2nd moment), sequential target tracking <>[]W1 & <>(W1 & <>W2).",
-        figures=(("fig1", "realizations", MappingProxyType({"layout": "vertical", "regions": True, "domain": True})),
-                 ("fig3", "rms_distance", MappingProxyType({}))),
+        figures=(
+            ("fig1", "realizations", MappingProxyType({"layout": "vertical", "regions": True, "domain": True})),
+            ("fig3", "rms_distance", MappingProxyType({})),
+        ),
         printed_constants=MappingProxyType({"kappa": params["kappa"], "rho": params["rho_coef"]}),
-        warm_settings=MappingProxyType({"epsilon": 0.3}))
+        warm_settings=MappingProxyType({"epsilon": 0.3}),
+    )
 
 
 # --- DC motor ------------------------------------------------------------------------------------
@@ -169,27 +231,58 @@ def dc_motor() -> Case:
     B = np.array([[0.0], [1.0 / L_IND]])
     sigmas = [np.diag([0.15, 0.0]), np.diag([0.0, 0.15])]
     sys = LinearSystem(A, B, sigmas, U=Box([-0.5], [0.5]), D=Box([-5.0, -5.0], [5.0, 5.0]), name="dc-motor")
-    params = MappingProxyType(dict(
-        q=1, tau=0.01, epsilon=1.0, eta=0.01, mu=0.1, finite_inputs=True,
-        P=np.array([[1.2201, 0.2224], [0.2224, 1.2248]]), kappa_hat=40.0, V_scale="lemma", theorem="lyapunov",
-        h_method_paper="corollary1", h_norm_paper="inf",
-        horizon_steps=100, inflation=1.0))
-    published = MappingProxyType({
-        "kappa_hat": 40.0, "eta": 0.01, "tau_min_beta": 0.026, "n_states": 1002001, "n_inputs": 11,
-        "abstraction_time_s": 148.092, "synthesis_time_s": 3.88, "precision_cor": 0.08,
-        "prob_lemma5": 0.79, "alpha_lemma6": 0.6917, "prob_lemma6": 0.70, "inflation": 1.0,
-    })
+    params = MappingProxyType(
+        dict(
+            q=1,
+            tau=0.01,
+            epsilon=1.0,
+            eta=0.01,
+            mu=0.1,
+            finite_inputs=True,
+            P=np.array([[1.2201, 0.2224], [0.2224, 1.2248]]),
+            kappa_hat=40.0,
+            V_scale="lemma",
+            theorem="lyapunov",
+            h_method_paper="corollary1",
+            h_norm_paper="inf",
+            horizon_steps=100,
+            inflation=1.0,
+        )
+    )
+    published = MappingProxyType(
+        {
+            "kappa_hat": 40.0,
+            "eta": 0.01,
+            "tau_min_beta": 0.026,
+            "n_states": 1002001,
+            "n_inputs": 11,
+            "abstraction_time_s": 148.092,
+            "synthesis_time_s": 3.88,
+            "precision_cor": 0.08,
+            "prob_lemma5": 0.79,
+            "alpha_lemma6": 0.6917,
+            "prob_lemma6": 0.70,
+            "inflation": 1.0,
+        }
+    )
     W = Box([4.5, -0.25], [5.0, 0.25])
     Zs = Box([-5.0, -0.25], [5.0, 0.25])
     return Case(
-        name="dc-motor", system=sys, params=params, spec="F G W & G Z",
-        labels=MappingProxyType({"W": W, "Z": Zs}), x0=np.array([-5.0, 0.0]), published=published,
+        name="dc-motor",
+        system=sys,
+        params=params,
+        spec="F G W & G Z",
+        labels=MappingProxyType({"W": W, "Z": Zs}),
+        x0=np.array([-5.0, 0.0]),
+        published=published,
         description="Noisy DC motor (linear, 1st moment), reach and stay while staying <>[]W & []Z.",
-        figures=(("fig11", "realizations", MappingProxyType({"layout": "horizontal", "regions": True,
-                                                              "domain": True})),
-                 ("fig22", "mean_distance", MappingProxyType({}))),
+        figures=(
+            ("fig11", "realizations", MappingProxyType({"layout": "horizontal", "regions": True, "domain": True})),
+            ("fig22", "mean_distance", MappingProxyType({})),
+        ),
         printed_constants=MappingProxyType({"kappa_hat": params["kappa_hat"]}),
-        warm_settings=MappingProxyType({"epsilon": 1.5, "tau": 0.02}))
+        warm_settings=MappingProxyType({"epsilon": 1.5, "tau": 0.02}),
+    )
 
 
 CASE_NAMES = ("pendulum", "dc-motor")
@@ -282,8 +375,9 @@ def paper_grid(case: Case) -> dict:
     dict
         ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
     """
-    return dict(PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"],
-                                            "mu": case.params.get("mu")}))
+    return dict(
+        PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"], "mu": case.params.get("mu")})
+    )
 
 
 def problem(case, *, grid: str = "paper", **changes) -> Problem:
@@ -308,14 +402,24 @@ def problem(case, *, grid: str = "paper", **changes) -> Problem:
     """
     case = get_case(case) if isinstance(case, str) else case
     p = case.params
-    base = dict(system=case.system, q=int(p["q"]), spec=case.spec, labels=dict(case.labels), x0=case.x0,
-                horizon=int(p.get("horizon_steps", 10)))
+    base = dict(
+        system=case.system,
+        q=int(p["q"]),
+        spec=case.spec,
+        labels=dict(case.labels),
+        x0=case.x0,
+        horizon=int(p.get("horizon_steps", 10)),
+    )
     if grid == "paper":
         base.update(paper_grid(case))
     elif grid == "design":
-        base.update(tau=float(p["tau"]), epsilon=float(p["epsilon"]), mu=p.get("mu"),
-                    certify_kwargs={"V_scale": p["V_scale"], "finite_inputs": p["finite_inputs"]},
-                    finite_inputs=p.get("finite_inputs"))
+        base.update(
+            tau=float(p["tau"]),
+            epsilon=float(p["epsilon"]),
+            mu=p.get("mu"),
+            certify_kwargs={"V_scale": p["V_scale"], "finite_inputs": p["finite_inputs"]},
+            finite_inputs=p.get("finite_inputs"),
+        )
         infl = p.get("inflation", p.get("inflation_lemma2"))
         if infl is not None:
             base["inflation"] = float(infl)

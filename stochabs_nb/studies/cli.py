@@ -5,6 +5,7 @@ bounds, both theorems, in the paper and sound conventions), the abstraction S_q 
 the controller synthesis for the paper's specification, Monte Carlo closed-loop simulation with the
 paper's figures written as PNG files, and the probabilistic guarantees with their empirical check.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,17 @@ def _section(title: str) -> None:
     print("=" * len(title))
 
 
-def run_case(name: str, out_dir: str = "figures", *, abstraction: bool = True, synthesis: bool = True,
-             simulation: bool = True, n_paths: int = 100, seed: int = 2024, stream=None) -> dict:
+def run_case(
+    name: str,
+    out_dir: str = "figures",
+    *,
+    abstraction: bool = True,
+    synthesis: bool = True,
+    simulation: bool = True,
+    n_paths: int = 100,
+    seed: int = 2024,
+    stream=None,
+) -> dict:
     """Run the case study ``name`` end to end and print every number.
 
     A thin client of :class:`stochabs_nb.pipeline.Problem` (:func:`stochabs_nb.studies.cases.problem` on the
@@ -142,8 +152,14 @@ def main(argv=None) -> int:
         if args.cmd == "warm":
             print(f"dashboard warm-up done in {warm():.1f} s")
             return 0
-        run_case(args.name, args.out, abstraction=not args.table_only, simulation=not args.no_simulation,
-                 n_paths=args.paths, seed=args.seed)
+        run_case(
+            args.name,
+            args.out,
+            abstraction=not args.table_only,
+            simulation=not args.no_simulation,
+            n_paths=args.paths,
+            seed=args.seed,
+        )
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130

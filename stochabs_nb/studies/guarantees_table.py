@@ -5,6 +5,7 @@ This is case-specific (the pendulum's Theorem `lemma2` row, the DC motor's regio
 so it lives in :mod:`stochabs_nb.studies`; the old names ``stochabs_nb.guarantees.case_rows`` etc. still resolve
 (a compatibility hook in :mod:`stochabs_nb.guarantees`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,9 +16,15 @@ import numpy as np
 from stochabs_nb.analysis.design import design, noise_free_precision
 from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.guarantees.check import empirical_check, empirical_lemma2
-from stochabs_nb.guarantees.lemmas import (hessian_trace_sup, lemma2_probability, lemma5_bisimulation_function,
-                                           lemma5_bound, lemma6_alpha, lemma6_min_inflation,
-                                           lemma6_probability_for_inflation)
+from stochabs_nb.guarantees.lemmas import (
+    hessian_trace_sup,
+    lemma2_probability,
+    lemma5_bisimulation_function,
+    lemma5_bound,
+    lemma6_alpha,
+    lemma6_min_inflation,
+    lemma6_probability_for_inflation,
+)
 from stochabs_nb.guarantees.statements import conditional_note
 from stochabs_nb.simulation import domain_exits, simulate
 from stochabs_nb.studies import cases as _cases
@@ -60,12 +67,27 @@ def case_empirical_check(case, sim, convention: str = "sound", confidence: float
     region, rname = _case_region(case)
     out, lines = [], [f"{case.name}: bounds ({convention} convention) next to Monte Carlo estimates, {sim!r}"]
     r6 = float(p.get("inflation_lemma6", p.get("inflation", 0.0)))
-    b6 = next((r["computed"] for r in rows if r["quantity"].startswith(f"P[phi^{r6:g}] over") and
-               r["quantity"].endswith("(Thm lemma6)")), None)
+    b6 = next(
+        (
+            r["computed"]
+            for r in rows
+            if r["quantity"].startswith(f"P[phi^{r6:g}] over") and r["quantity"].endswith("(Thm lemma6)")
+        ),
+        None,
+    )
     ex = None
     if b6 is not None:
-        chk = empirical_check(sim, case.spec, case.labels, r6, b6 if sim.horizon <= int(p["horizon_steps"]) else 0.0,
-                              confidence, region=region, region_name=rname, exits=exits)
+        chk = empirical_check(
+            sim,
+            case.spec,
+            case.labels,
+            r6,
+            b6 if sim.horizon <= int(p["horizon_steps"]) else 0.0,
+            confidence,
+            region=region,
+            region_name=rname,
+            exits=exits,
+        )
         out.append({"theorem": "lemma6", "inflation": r6, "bound": b6, **chk})
         lines.append(chk["report"])
         ex = chk.get("exit")
@@ -77,10 +99,21 @@ def case_empirical_check(case, sim, convention: str = "sound", confidence: float
             est = res["estimate"]
             ok = est.consistent_with_lower_bound(b2)
             cond = conditional_note(case.system, region_name="D", exit_estimate=ex)
-            out.append({"theorem": "lemma2", "inflation": e2, "bound": b2, "step": res["step"], "estimate": est,
-                        "consistent": ok, "conditional": cond})
-            lines.append(f"  Thm lemma2: P[xi(k* tau) in W1^{e2:g}] at k* = {res['step']} ~ {est}; bound >= "
-                         f"{100 * b2:.1f}%{', ' + cond if cond else ''} -> {'consistent' if ok else 'VIOLATED'}")
+            out.append(
+                {
+                    "theorem": "lemma2",
+                    "inflation": e2,
+                    "bound": b2,
+                    "step": res["step"],
+                    "estimate": est,
+                    "consistent": ok,
+                    "conditional": cond,
+                }
+            )
+            lines.append(
+                f"  Thm lemma2: P[xi(k* tau) in W1^{e2:g}] at k* = {res['step']} ~ {est}; bound >= "
+                f"{100 * b2:.1f}%{', ' + cond if cond else ''} -> {'consistent' if ok else 'VIOLATED'}"
+            )
     return {"rows": out, "report": "\n".join(lines)}
 
 
@@ -114,9 +147,17 @@ class CaseCheck:
         return self.format()
 
 
-def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Optional[int] = None,
-               conventions: Sequence[str] = ("paper", "sound"), confidence: float = 0.95, *,
-               exit_paths: Optional[int] = None) -> CaseCheck:
+def case_check(
+    case,
+    controller,
+    seed: int = 0,
+    n_paths: int = 1000,
+    horizon: Optional[int] = None,
+    conventions: Sequence[str] = ("paper", "sound"),
+    confidence: float = 0.95,
+    *,
+    exit_paths: Optional[int] = None,
+) -> CaseCheck:
     """Simulate the refined controller (abstract-run, the paper's unique input signal) and compare the case's
     bounds (Theorems `lemma6`, `lemma2`) with Monte Carlo estimates, in each convention.
 
@@ -139,8 +180,9 @@ def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Op
     CaseCheck
     """
     N = int(case.params["horizon_steps"]) if horizon is None else int(horizon)
-    sim = simulate(case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed,
-                   store_fine=False)
+    sim = simulate(
+        case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed, store_fine=False
+    )
     n_exit = int(n_paths) if exit_paths is None else int(exit_paths)
     exits = None
     if n_exit > 0:
@@ -150,8 +192,7 @@ def case_check(case, controller, seed: int = 0, n_paths: int = 1000, horizon: Op
 
 
 def _row(quantity, published, computed, convention, note=""):
-    return {"quantity": quantity, "published": published, "computed": computed, "convention": convention,
-            "note": note}
+    return {"quantity": quantity, "published": published, "computed": computed, "convention": convention, "note": note}
 
 
 def _case_inputs(case, convention):
@@ -161,8 +202,17 @@ def _case_inputs(case, convention):
     k = cert.constants(convention=convention, finite_inputs=True)
     if case.name == "pendulum":
         cp = _cases.paper_certificate(case)
-        d = design(case.system, cp, p["tau"], p["epsilon"], mu=p["mu"], theorem="beta", h_method="corollary1",
-                   convention="paper", norm="2")
+        d = design(
+            case.system,
+            cp,
+            p["tau"],
+            p["epsilon"],
+            mu=p["mu"],
+            theorem="beta",
+            h_method="corollary1",
+            convention="paper",
+            norm="2",
+        )
         eta, theorem = float(d.eta_max), "beta"
     else:
         eta, theorem = float(p["eta"]), "lyapunov"
@@ -189,29 +239,69 @@ def _lemma6_rows(case, convention):
         note_q = "q = 1 has no alpha (E7): q = 2 form V = 1/2 d^T P d of the same P, alpha_lo = lambda_min(P)/2; "
     method = "eigen" if (convention == "paper" and case.name == "dc-motor") else "vertex"
     a = lemma6_alpha(s.sigmas, P, region, q, V_scale, convention, method)
-    rows = [_row(f"alpha (Thm lemma6, over {rname})", pub["alpha_lemma6"], a.value, convention,
-                 note_q + a.note + ("; eigen bound lambda_max(sum sigma_i^T P sigma_i) max ||x||_2^2 (exact vertex "
-                                    f"max {hessian_trace_sup(s.sigmas, P, region):.4g})" if method == "eigen" else ""))]
+    rows = [
+        _row(
+            f"alpha (Thm lemma6, over {rname})",
+            pub["alpha_lemma6"],
+            a.value,
+            convention,
+            note_q
+            + a.note
+            + (
+                "; eigen bound lambda_max(sum sigma_i^T P sigma_i) max ||x||_2^2 (exact vertex "
+                f"max {hessian_trace_sup(s.sigmas, P, region):.4g})"
+                if method == "eigen"
+                else ""
+            ),
+        )
+    ]
     horizon = f"{{0, {tau:g}, ..., {N * tau:g}}}"
     b = lemma6_probability_for_inflation(r, prec, a.value, kappa, alpha_lo, q, N, tau)
     if convention == "paper":
-        printed = lemma6_probability_for_inflation(r, float(pub_prec), float(pub["alpha_lemma6"]), kappa, alpha_lo,
-                                                   q, N, tau)
-        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], printed.probability,
-                         convention, f"eq {printed.regime} with the printed alpha = {pub['alpha_lemma6']:g}, "
-                         f"precision {pub_prec:g} (e = {printed.threshold:.4g}); the paper rounds up; "
-                         + conditional_note(s, region_name=rname, sup_region=True)))
-        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6), computed alpha and precision", pub["prob_lemma6"],
-                         b.probability, convention, f"eq {b.regime}, alpha = {a.value:.4g}, precision = {prec:.4g}; "
-                         + conditional_note(s, region_name=rname, sup_region=True)))
+        printed = lemma6_probability_for_inflation(
+            r, float(pub_prec), float(pub["alpha_lemma6"]), kappa, alpha_lo, q, N, tau
+        )
+        rows.append(
+            _row(
+                f"P[phi^{r:g}] over {horizon} (Thm lemma6)",
+                pub["prob_lemma6"],
+                printed.probability,
+                convention,
+                f"eq {printed.regime} with the printed alpha = {pub['alpha_lemma6']:g}, "
+                f"precision {pub_prec:g} (e = {printed.threshold:.4g}); the paper rounds up; "
+                + conditional_note(s, region_name=rname, sup_region=True),
+            )
+        )
+        rows.append(
+            _row(
+                f"P[phi^{r:g}] over {horizon} (Thm lemma6), computed alpha and precision",
+                pub["prob_lemma6"],
+                b.probability,
+                convention,
+                f"eq {b.regime}, alpha = {a.value:.4g}, precision = {prec:.4g}; "
+                + conditional_note(s, region_name=rname, sup_region=True),
+            )
+        )
     else:
-        rows.append(_row(f"P[phi^{r:g}] over {horizon} (Thm lemma6)", pub["prob_lemma6"], b.probability, convention,
-                         f"eq {b.regime}, own certificate (kappa_hat = {cert.kappa_hat:.4g}), alpha = {a.value:.4g}, "
-                         f"precision = {prec:.4g} (eta = {eta:.4g}); "
-                         + conditional_note(s, region_name=rname, sup_region=True)))
-    rows.append(_row("smallest inflation for 70% (Thm lemma6)", r,
-                     lemma6_min_inflation(0.7, prec, a.value, kappa, alpha_lo, q, N, tau), convention,
-                     "inverse query, closed form"))
+        rows.append(
+            _row(
+                f"P[phi^{r:g}] over {horizon} (Thm lemma6)",
+                pub["prob_lemma6"],
+                b.probability,
+                convention,
+                f"eq {b.regime}, own certificate (kappa_hat = {cert.kappa_hat:.4g}), alpha = {a.value:.4g}, "
+                f"precision = {prec:.4g} (eta = {eta:.4g}); " + conditional_note(s, region_name=rname, sup_region=True),
+            )
+        )
+    rows.append(
+        _row(
+            "smallest inflation for 70% (Thm lemma6)",
+            r,
+            lemma6_min_inflation(0.7, prec, a.value, kappa, alpha_lo, q, N, tau),
+            convention,
+            "inverse query, closed form",
+        )
+    )
     return rows, prec
 
 
@@ -219,22 +309,43 @@ def _lemma2_rows(case, convention, prec):
     p, pub = case.params, case.published
     e, eps = float(p["inflation_lemma2"]), float(p["epsilon"])
     if convention == "paper":
-        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e, 1, "paper"),
-                     convention, f"1 - {eps:g}/{e:g}; eps from the paper's (unsound) design; "
-                     + (conditional_note(case.system) or "unconditional"))]
+        return [
+            _row(
+                f"P[<>W1^{e:g}] (Thm lemma2)",
+                pub["prob_lemma2"],
+                lemma2_probability(eps, e, 1, "paper"),
+                convention,
+                f"1 - {eps:g}/{e:g}; eps from the paper's (unsound) design; "
+                + (conditional_note(case.system) or "unconditional"),
+            )
+        ]
     co = _cases.sound_certificate(case)
     d = design(case.system, co, p["tau"], eps, mu=p["mu"], theorem="beta")
     q = int(getattr(d, "q", co.q))
     cond = conditional_note(case.system)
     cond = f"; {cond}" if cond else ""
     if d.feasible:
-        return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], lemma2_probability(eps, e, q), convention,
-                     f"1 - (eps/e)^{q} (Markov on E||.||^{q}), eps = {eps:g} certified soundly{cond}")]
+        return [
+            _row(
+                f"P[<>W1^{e:g}] (Thm lemma2)",
+                pub["prob_lemma2"],
+                lemma2_probability(eps, e, q),
+                convention,
+                f"1 - (eps/e)^{q} (Markov on E||.||^{q}), eps = {eps:g} certified soundly{cond}",
+            )
+        ]
     lb = float(d.eps_lower_bound)
     val = lemma2_probability(lb, e, q) if lb < e else 0.0
-    return [_row(f"P[<>W1^{e:g}] (Thm lemma2)", pub["prob_lemma2"], val, convention,
-                 f"eps = {eps:g} is not certified soundly (eps > {lb:.4g} needed); value of 1 - (eps/e)^{q} for "
-                 f"eps -> {lb:.4g}, an upper limit of what Theorem lemma2 can give here{cond}")]
+    return [
+        _row(
+            f"P[<>W1^{e:g}] (Thm lemma2)",
+            pub["prob_lemma2"],
+            val,
+            convention,
+            f"eps = {eps:g} is not certified soundly (eps > {lb:.4g} needed); value of 1 - (eps/e)^{q} for "
+            f"eps -> {lb:.4g}, an upper limit of what Theorem lemma2 can give here{cond}",
+        )
+    ]
 
 
 def _lemma5_rows(case, convention, prec):
@@ -245,14 +356,25 @@ def _lemma5_rows(case, convention, prec):
     except Exception as exc:  # noqa: BLE001 - keep the table printable without a solver
         return [_row("Thm lemma5", pub["prob_lemma5"], None, convention, f"SDP failed: {exc}")]
     eps = float(pub["precision_cor"]) if convention == "paper" else prec
-    form = ("1 - (sqrt(phi) + eps)/e as printed" if convention == "paper"
-            else "1 - sqrt(phi)/(e - eps), maximal inequality")
+    form = (
+        "1 - (sqrt(phi) + eps)/e as printed" if convention == "paper" else "1 - sqrt(phi)/(e - eps), maximal inequality"
+    )
     return [
-        _row("sqrt(phi(x0, x0)) worst over D (Thm lemma5 SDP, U = {0})", None, bf.sqrt_phi_max, convention,
-             f"quadratic phi by SDP ({bf.solver}, residuals ok: {bf.valid}); at x0 = {case.x0.tolist()}: "
-             f"{bf.sqrt_phi_diag(case.x0):.4g}"),
-        _row(f"P[phi^{r:g}] infinite horizon (Thm lemma5, U = {{0}})", pub["prob_lemma5"],
-             lemma5_bound(bf.sqrt_phi_max, eps, r, convention), convention, f"{form}, eps = {eps:.4g}"),
+        _row(
+            "sqrt(phi(x0, x0)) worst over D (Thm lemma5 SDP, U = {0})",
+            None,
+            bf.sqrt_phi_max,
+            convention,
+            f"quadratic phi by SDP ({bf.solver}, residuals ok: {bf.valid}); at x0 = {case.x0.tolist()}: "
+            f"{bf.sqrt_phi_diag(case.x0):.4g}",
+        ),
+        _row(
+            f"P[phi^{r:g}] infinite horizon (Thm lemma5, U = {{0}})",
+            pub["prob_lemma5"],
+            lemma5_bound(bf.sqrt_phi_max, eps, r, convention),
+            convention,
+            f"{form}, eps = {eps:.4g}",
+        ),
     ]
 
 

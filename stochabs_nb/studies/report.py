@@ -6,6 +6,7 @@ and report on it; a model: synthesise the case's specification on it and report;
 report on that controller), and one function, :func:`format_case_report`, prints either kind of report.  The
 returned dict's ``"stage"`` is ``"abstraction"`` or ``"synthesis"``.
 """
+
 from __future__ import annotations
 
 from typing import Any, Mapping
@@ -22,8 +23,10 @@ __all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis
 #: the stages a report describes, in pipeline order
 STAGES = ("abstraction", "synthesis")
 
-_PESSOA_NOTE = ("Pessoa's time was measured by the paper's authors on a 2 GHz Core i7 laptop; this build ran on "
-                "this machine (different hardware). Build time includes any first-use compilation.")
+_PESSOA_NOTE = (
+    "Pessoa's time was measured by the paper's authors on a 2 GHz Core i7 laptop; this build ran on "
+    "this machine (different hardware). Build time includes any first-use compilation."
+)
 
 
 def semantics_of(semantics, model) -> str:
@@ -211,8 +214,9 @@ def _format_abstraction(d: Mapping[str, Any]) -> str:
         f"  memory         : {d['memory_bytes'] / 2**20:.1f} MiB",
     ]
     if d.get("pessoa_time_s"):
-        lines.append(f"  Pessoa (paper) : {d['pessoa_time_s']:g} s -> {d['speedup_vs_pessoa']:.0f}x faster "
-                     "(different hardware)")
+        lines.append(
+            f"  Pessoa (paper) : {d['pessoa_time_s']:g} s -> {d['speedup_vs_pessoa']:.0f}x faster (different hardware)"
+        )
     return "\n".join(lines)
 
 

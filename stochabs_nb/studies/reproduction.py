@@ -7,6 +7,7 @@ value in the *sound* convention with the toolkit's own certificate, and a status
 value rounds to the printed digits), ``close`` (within 0.1%), or ``deviation`` with the documented
 reason (NOTES E1-E8).
 """
+
 from __future__ import annotations
 
 import math
@@ -121,6 +122,7 @@ class ReproductionTable:
         str
             Aligned columns, then the notes.
         """
+
         def fmt(v):
             if v is None:
                 return "—"
@@ -136,8 +138,10 @@ class ReproductionTable:
             return f"{v:.6g}"
 
         head = ("quantity", "published", "paper", "sound (printed P)", "sound (own P)", "status")
-        body = [(r.quantity, fmt(r.published), fmt(r.paper), fmt(r.sound_printed), fmt(r.sound_own), r.status)
-                for r in self.rows]
+        body = [
+            (r.quantity, fmt(r.published), fmt(r.paper), fmt(r.sound_printed), fmt(r.sound_own), r.status)
+            for r in self.rows
+        ]
         w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
         line = "  ".join(h.ljust(w[i]) for i, h in enumerate(head))
         out = [f"Reproduction table: {self.case}", line, "-" * len(line)]
@@ -181,15 +185,29 @@ def _pendulum_rows(case, cp, co):
     kp = cp.constants("paper")
     ko = co.constants("sound")
     rows = [
-        _row("best kappa_hat of printed P", None, cp.kappa_hat, "fails (E5)", co.kappa_hat,
-             "the printed P fails the contraction LMI over cos(xi1) in [cos 1, 1] (NOTES E5)", status="E5"),
+        _row(
+            "best kappa_hat of printed P",
+            None,
+            cp.kappa_hat,
+            "fails (E5)",
+            co.kappa_hat,
+            "the printed P fails the contraction LMI over cos(xi1) in [cos 1, 1] (NOTES E5)",
+            status="E5",
+        ),
         _row("alpha_lo", pub["alpha_lo"], kp.alpha_lo, "—", ko.alpha_lo, "V = d^T P d (no 1/q, NOTES E6)"),
         _row("alpha_hi", pub["alpha_hi"], kp.alpha_hi, "—", ko.alpha_hi),
-        _row("kappa", pub["kappa"], kp.kappa, "—", ko.kappa,
-             "paper: taken as given (E5); sound: kappa = kappa_hat with finite inputs"),
+        _row(
+            "kappa",
+            pub["kappa"],
+            kp.kappa,
+            "—",
+            ko.kappa,
+            "paper: taken as given (E5); sound: kappa = kappa_hat with finite inputs",
+        ),
         _row("rho coefficient", pub["rho"], kp.rho_coef, "—", "unused (mu = 0)", "cannot be recovered (E5); mu = 0"),
-        _row("beta coefficient", pub["beta_coef"], kp.beta_coef, "—", ko.beta_coef,
-             "beta(r,s) = 3 r e^{-kappa s} (E4)"),
+        _row(
+            "beta coefficient", pub["beta_coef"], kp.beta_coef, "—", ko.beta_coef, "beta(r,s) = 3 r e^{-kappa s} (E4)"
+        ),
         _row("gamma coefficient", pub["gamma"], kp.gamma_coef * kp.rho_coef, "—", "unused (mu = 0)"),
         _row("gamma_hat", pub["gamma_hat"], kp.gamma_hat, "—", ko.gamma_hat, "sound: l1 dual norm (E3)"),
     ]
@@ -197,9 +215,18 @@ def _pendulum_rows(case, cp, co):
     hinf = moment_bound(sys, cp, tau, "corollary1", "paper", norm="inf").value
     inputs = sys.input_grid(mu)
     ho = moment_bound(sys, co, tau, "contraction", "sound", inputs=inputs).value
-    rows.append(_row("h(sigma, 3)", None, hp, "—", ho,
-                     f"paper: Corollary corollary1 on the linearisation with 2-norms (inf-norms give {hinf:.5g}); "
-                     "sound: contraction bound for the nonlinear system (NOTES section 3)", status="derived"))
+    rows.append(
+        _row(
+            "h(sigma, 3)",
+            None,
+            hp,
+            "—",
+            ho,
+            f"paper: Corollary corollary1 on the linearisation with 2-norms (inf-norms give {hinf:.5g}); "
+            "sound: contraction bound for the nonlinear system (NOTES section 3)",
+            status="derived",
+        )
+    )
     fi = bool(p["finite_inputs"])  # Remark remark5: the controller uses only U_q (explicit, the paper's choice)
     kwp = dict(h_method="corollary1", convention="paper", norm="2", finite_inputs=fi)
     dp_b = design(sys, cp, tau, eps, mu=mu, theorem="beta", **kwp)
@@ -207,35 +234,75 @@ def _pendulum_rows(case, cp, co):
     do_b = design(sys, co, tau, eps, mu=mu, theorem="beta", finite_inputs=fi)
     do_w = design(sys, co, tau, eps, mu=mu, theorem="weighted", finite_inputs=fi)
     do_a = design(sys, co, tau, eps, mu=mu, theorem="auto", finite_inputs=fi)
-    do_l = _safe(lambda: design(sys, co, tau, eps, mu=mu, theorem="lyapunov", finite_inputs=fi).eps_lower_bound,
-                 "not certified")
+    do_l = _safe(
+        lambda: design(sys, co, tau, eps, mu=mu, theorem="lyapunov", finite_inputs=fi).eps_lower_bound, "not certified"
+    )
     if isinstance(do_l, str) and do_l.startswith("error"):
         do_l = "refused (q = 2)"
     rows += [
         _row("eps lower bound, Thm main_theorem2", pub["eps_lb_beta"], dp_b.eps_lower_bound, "—", do_b.eps_lower_bound),
-        _row("eps lower bound, Thm main_theorem", pub["eps_lb_lyapunov"], dp_l.eps_lower_bound, "—", do_l,
-             "paper value 0.484748 rounds to 0.4847; printed 0.4848 (rounded up); sound: refused for q = 2 "
-             "(gamma_hat holds on D only, docs/sound_theorems.md)"),
-        _row("eps lower bound, P-weighted L2 rule (sound)", None, "—", "—", do_w.eps_lower_bound,
-             "sound only: sqrt(E (xi-x_q)^T P (xi-x_q)) contracts at e^{-kappa_hat tau/2} (docs/sound_theorems.md)",
-             status="sound only"),
-        _row("eps lower bound, best sound rule (auto)", None, "—", "—", do_a.eps_lower_bound,
-             f"auto picks {do_a.theorem_label}", status="sound only"),
-        _row("eta for eps = 0.085, best sound rule (auto, nearest successors)", None, "—", "—",
-             do_a.eta_max if do_a.feasible else "infeasible",
-             f"{do_a.theorem_label}: transition radius eta/2 + integration allowance, exact covering radius",
-             status="sound only"),
-        _row("eta for eps = 0.085 (Thm main_theorem2)", pub["eta"], dp_b.eta_max, "—",
-             do_b.eta_max if do_b.feasible else "infeasible",
-             "eta = eps(1 - sqrt(3 e^{-3 kappa})) - sqrt(h) = 0.003288; the grid uses this eta (609^2 points)"),
-        _row("|X_q|", pub["n_states"], dp_b.n_states, "—", do_b.n_states if do_b.feasible else "infeasible",
-             "the rounded 0.0033 would give 607^2 = 368449"),
+        _row(
+            "eps lower bound, Thm main_theorem",
+            pub["eps_lb_lyapunov"],
+            dp_l.eps_lower_bound,
+            "—",
+            do_l,
+            "paper value 0.484748 rounds to 0.4847; printed 0.4848 (rounded up); sound: refused for q = 2 "
+            "(gamma_hat holds on D only, docs/sound_theorems.md)",
+        ),
+        _row(
+            "eps lower bound, P-weighted L2 rule (sound)",
+            None,
+            "—",
+            "—",
+            do_w.eps_lower_bound,
+            "sound only: sqrt(E (xi-x_q)^T P (xi-x_q)) contracts at e^{-kappa_hat tau/2} (docs/sound_theorems.md)",
+            status="sound only",
+        ),
+        _row(
+            "eps lower bound, best sound rule (auto)",
+            None,
+            "—",
+            "—",
+            do_a.eps_lower_bound,
+            f"auto picks {do_a.theorem_label}",
+            status="sound only",
+        ),
+        _row(
+            "eta for eps = 0.085, best sound rule (auto, nearest successors)",
+            None,
+            "—",
+            "—",
+            do_a.eta_max if do_a.feasible else "infeasible",
+            f"{do_a.theorem_label}: transition radius eta/2 + integration allowance, exact covering radius",
+            status="sound only",
+        ),
+        _row(
+            "eta for eps = 0.085 (Thm main_theorem2)",
+            pub["eta"],
+            dp_b.eta_max,
+            "—",
+            do_b.eta_max if do_b.feasible else "infeasible",
+            "eta = eps(1 - sqrt(3 e^{-3 kappa})) - sqrt(h) = 0.003288; the grid uses this eta (609^2 points)",
+        ),
+        _row(
+            "|X_q|",
+            pub["n_states"],
+            dp_b.n_states,
+            "—",
+            do_b.n_states if do_b.feasible else "infeasible",
+            "the rounded 0.0033 would give 607^2 = 368449",
+        ),
         _row("|U_q|", pub["n_inputs"], dp_b.n_inputs, "—", do_b.n_inputs),
-        _row("precision in simultaneous1/2 (eq bisim_cond200)", pub["precision_lemma6"],
-             noise_free_precision(cp, tau, dp_b.eta_max, theorem="beta", convention="paper"), "—",
-             noise_free_precision(co, tau, dp_b.eta_max, theorem="beta", convention="sound"),
-             "paper reuses beta = 3 r e^{-kappa s} in first-moment form: 0.00469, printed 0.005; sound uses "
-             "(beta_coef e^{-kappa tau})^{1/2}"),
+        _row(
+            "precision in simultaneous1/2 (eq bisim_cond200)",
+            pub["precision_lemma6"],
+            noise_free_precision(cp, tau, dp_b.eta_max, theorem="beta", convention="paper"),
+            "—",
+            noise_free_precision(co, tau, dp_b.eta_max, theorem="beta", convention="sound"),
+            "paper reuses beta = 3 r e^{-kappa s} in first-moment form: 0.00469, printed 0.005; sound uses "
+            "(beta_coef e^{-kappa tau})^{1/2}",
+        ),
     ]
     return rows
 
@@ -248,64 +315,170 @@ def _dc_rows(case, cp, cs, co):
     ko = co.constants("sound")
     best = certify(sys, 1, kappa_slack=0.0, check_pairs=0)
     rows = [
-        _row("kappa_hat", pub["kappa_hat"], kp.kappa * 2, cs.kappa_hat, co.kappa_hat,
-             f"the rounded printed P satisfies the LMI only up to kappa_hat = {cs.kappa_hat:.6g}; best over all P: "
-             f"{best.kappa_hat:.5g}"),
+        _row(
+            "kappa_hat",
+            pub["kappa_hat"],
+            kp.kappa * 2,
+            cs.kappa_hat,
+            co.kappa_hat,
+            f"the rounded printed P satisfies the LMI only up to kappa_hat = {cs.kappa_hat:.6g}; best over all P: "
+            f"{best.kappa_hat:.5g}",
+        ),
         _row("kappa = kappa_hat / 2", None, kp.kappa, ks.kappa, ko.kappa, status="derived"),
         _row("alpha_lo = sqrt(lambda_min P)", None, kp.alpha_lo, ks.alpha_lo, ko.alpha_lo, status="derived"),
-        _row("alpha_hi", None, kp.alpha_hi, ks.alpha_hi, ko.alpha_hi,
-             "paper sqrt(n lambda_max); sound max over {-1,1}^n", status="derived"),
-        _row("gamma_hat", None, kp.gamma_hat, ks.gamma_hat, ko.gamma_hat,
-             "paper lambda_max/sqrt(lambda_min) (2-norm constant); sound max_s sqrt(s^T P s) (E3)", status="derived"),
+        _row(
+            "alpha_hi",
+            None,
+            kp.alpha_hi,
+            ks.alpha_hi,
+            ko.alpha_hi,
+            "paper sqrt(n lambda_max); sound max over {-1,1}^n",
+            status="derived",
+        ),
+        _row(
+            "gamma_hat",
+            None,
+            kp.gamma_hat,
+            ks.gamma_hat,
+            ko.gamma_hat,
+            "paper lambda_max/sqrt(lambda_min) (2-norm constant); sound max_s sqrt(s^T P s) (E3)",
+            status="derived",
+        ),
     ]
     hp = moment_bound(sys, cp, tau, "corollary1", "paper").value
     hs = moment_bound(sys, cs, tau, "corollary1", "sound").value
     he = moment_bound(sys, cs, tau, "exact_linear", "sound").value
-    rows.append(_row("h(sigma, 0.01), Corollary corollary1", None, hp, hs,
-                     moment_bound(sys, co, tau, "corollary1", "sound").value,
-                     "sound: comparison lemma (E1)", status="derived"))
-    rows.append(_row("h(sigma, 0.01), exact (moment ODE)", None, he, he, he, "NOTES section 3: valid, far tighter",
-                     status="derived"))
+    rows.append(
+        _row(
+            "h(sigma, 0.01), Corollary corollary1",
+            None,
+            hp,
+            hs,
+            moment_bound(sys, co, tau, "corollary1", "sound").value,
+            "sound: comparison lemma (E1)",
+            status="derived",
+        )
+    )
+    rows.append(
+        _row(
+            "h(sigma, 0.01), exact (moment ODE)",
+            None,
+            he,
+            he,
+            he,
+            "NOTES section 3: valid, far tighter",
+            status="derived",
+        )
+    )
     fi = bool(p["finite_inputs"])  # Remark remark5: the controller uses only U_q (explicit, the paper's choice)
-    dp = design(sys, cp, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="paper", eta=eta,
-                finite_inputs=fi)
-    ds = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="corollary1", convention="sound", eta=eta,
-                finite_inputs=fi)
-    de = design(sys, cs, tau, eps, mu=mu, theorem="lyapunov", h_method="exact_linear", convention="sound", eta=eta,
-                finite_inputs=fi)
+    dp = design(
+        sys,
+        cp,
+        tau,
+        eps,
+        mu=mu,
+        theorem="lyapunov",
+        h_method="corollary1",
+        convention="paper",
+        eta=eta,
+        finite_inputs=fi,
+    )
+    ds = design(
+        sys,
+        cs,
+        tau,
+        eps,
+        mu=mu,
+        theorem="lyapunov",
+        h_method="corollary1",
+        convention="sound",
+        eta=eta,
+        finite_inputs=fi,
+    )
+    de = design(
+        sys,
+        cs,
+        tau,
+        eps,
+        mu=mu,
+        theorem="lyapunov",
+        h_method="exact_linear",
+        convention="sound",
+        eta=eta,
+        finite_inputs=fi,
+    )
     do = design(sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta, finite_inputs=fi)
-    da = design(sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta, finite_inputs=fi,
-                successors="all")
+    da = design(
+        sys, co, tau, eps, mu=mu, theorem="lyapunov", convention="sound", eta=eta, finite_inputs=fi, successors="all"
+    )
     dw = design(sys, co, tau, eps, mu=mu, theorem="weighted", convention="sound", eta=eta, finite_inputs=fi)
     dauto = design(sys, co, tau, eps, mu=mu, theorem="auto", convention="sound", eta=eta, finite_inputs=fi)
     rows += [
-        _row("eta = 0.01 admissible for eps = 1 (Thm main_theorem)", True, dp.feasible,
-             f"{'yes' if ds.feasible else 'no'} (corollary1); {'yes' if de.feasible else 'no'} (exact)",
-             do.feasible, "paper plugs h in as a first moment (E2); sound needs sqrt(h)"),
-        _row("eps lower bound at tau = 0.01 (Thm main_theorem)", None, dp.eps_lower_bound,
-             f"{ds.eps_lower_bound:.4g} (corollary1); {de.eps_lower_bound:.4g} (exact)", do.eps_lower_bound,
-             status="derived"),
-        _row("largest eta for eps = 1 (Thm main_theorem)", None, dp.eta_max,
-             f"{max(ds.eta_max, 0):.4g} (corollary1); {de.eta_max:.4g} (exact)", do.eta_max,
-             f"sound: nearest successors (eta/2 + integration allowance); successors='all' gives {da.eta_max:.4g}",
-             status="derived"),
-        _row("eps lower bound at tau = 0.01, P-weighted L2 rule", None, "—", "—", dw.eps_lower_bound,
-             "sound only (docs/sound_theorems.md)", status="sound only"),
-        _row("largest eta for eps = 1, best sound rule (auto)", None, "—", "—", dauto.eta_max,
-             f"auto picks {dauto.theorem_label}; {dauto.eta_max / 0.0243:.2f}x the 0.0243 of Thm main_theorem with "
-             "successors='all'", status="sound only"),
-        _row("Thm main_theorem2 needs tau >", pub["tau_min_beta"], math.log(kp.beta_coef) / kp.kappa,
-             math.log(ks.beta_coef) / ks.kappa, math.log(ko.beta_coef) / ko.kappa,
-             "paper prints 'tau < 0.026' (0.02653, truncated)",
-             status=("match" if math.floor(math.log(kp.beta_coef) / kp.kappa * 1000) / 1000 == pub["tau_min_beta"]
-                     else None)),
+        _row(
+            "eta = 0.01 admissible for eps = 1 (Thm main_theorem)",
+            True,
+            dp.feasible,
+            f"{'yes' if ds.feasible else 'no'} (corollary1); {'yes' if de.feasible else 'no'} (exact)",
+            do.feasible,
+            "paper plugs h in as a first moment (E2); sound needs sqrt(h)",
+        ),
+        _row(
+            "eps lower bound at tau = 0.01 (Thm main_theorem)",
+            None,
+            dp.eps_lower_bound,
+            f"{ds.eps_lower_bound:.4g} (corollary1); {de.eps_lower_bound:.4g} (exact)",
+            do.eps_lower_bound,
+            status="derived",
+        ),
+        _row(
+            "largest eta for eps = 1 (Thm main_theorem)",
+            None,
+            dp.eta_max,
+            f"{max(ds.eta_max, 0):.4g} (corollary1); {de.eta_max:.4g} (exact)",
+            do.eta_max,
+            f"sound: nearest successors (eta/2 + integration allowance); successors='all' gives {da.eta_max:.4g}",
+            status="derived",
+        ),
+        _row(
+            "eps lower bound at tau = 0.01, P-weighted L2 rule",
+            None,
+            "—",
+            "—",
+            dw.eps_lower_bound,
+            "sound only (docs/sound_theorems.md)",
+            status="sound only",
+        ),
+        _row(
+            "largest eta for eps = 1, best sound rule (auto)",
+            None,
+            "—",
+            "—",
+            dauto.eta_max,
+            f"auto picks {dauto.theorem_label}; {dauto.eta_max / 0.0243:.2f}x the 0.0243 of Thm main_theorem with "
+            "successors='all'",
+            status="sound only",
+        ),
+        _row(
+            "Thm main_theorem2 needs tau >",
+            pub["tau_min_beta"],
+            math.log(kp.beta_coef) / kp.kappa,
+            math.log(ks.beta_coef) / ks.kappa,
+            math.log(ko.beta_coef) / ko.kappa,
+            "paper prints 'tau < 0.026' (0.02653, truncated)",
+            status=(
+                "match" if math.floor(math.log(kp.beta_coef) / kp.kappa * 1000) / 1000 == pub["tau_min_beta"] else None
+            ),
+        ),
         _row("|X_q|", pub["n_states"], dp.n_states, ds.n_states, do.n_states),
         _row("|U_q|", pub["n_inputs"], dp.n_inputs, ds.n_inputs, do.n_inputs),
-        _row("precision in simultaneous (eqs bisim_cond10/bisim_cond0)", pub["precision_cor"],
-             noise_free_precision(cp, tau, eta, theorem="lyapunov", convention="paper"),
-             noise_free_precision(cs, tau, eta, theorem="lyapunov", convention="sound"),
-             noise_free_precision(co, tau, eta, theorem="lyapunov", convention="sound"),
-             "0.0797, printed 0.08; sound uses gamma_hat with the dual norm (E3)"),
+        _row(
+            "precision in simultaneous (eqs bisim_cond10/bisim_cond0)",
+            pub["precision_cor"],
+            noise_free_precision(cp, tau, eta, theorem="lyapunov", convention="paper"),
+            noise_free_precision(cs, tau, eta, theorem="lyapunov", convention="sound"),
+            noise_free_precision(co, tau, eta, theorem="lyapunov", convention="sound"),
+            "0.0797, printed 0.08; sound uses gamma_hat with the dual norm (E3)",
+        ),
     ]
     return rows
 
@@ -319,6 +492,7 @@ def _guarantee_rows(case) -> list:
         sound = fn(case, "sound")
     except Exception as exc:  # noqa: BLE001 - reported in the table rather than aborting it
         return [Row("guarantees", None, f"error: {exc}"[:60], None, None, "n/a")]
+
     def norm(r):
         if isinstance(r, dict):
             return (r.get("quantity"), r.get("published"), r.get("computed"), r.get("convention"), r.get("note", ""))

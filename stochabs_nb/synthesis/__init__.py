@@ -40,19 +40,56 @@ algorithm, memory estimate), :mod:`~stochabs_nb.synthesis.controller` (:class:`C
 persistence, the two refinements and the one :class:`FeedbackTables` type) and
 :mod:`~stochabs_nb.synthesis.solver` (:func:`synthesize`).
 """
-from stochabs_nb.synthesis.controller import (AbstractRunRefinement, Controller, FeedbackTables, feedback_step,
-                                              refine_abstract_run, refine_feedback_tables)
+
+from stochabs_nb.synthesis.controller import (
+    AbstractRunRefinement,
+    Controller,
+    FeedbackTables,
+    feedback_step,
+    refine_abstract_run,
+    refine_feedback_tables,
+)
 from stochabs_nb.synthesis.games import _available_memory, _norm_semantics, estimate_memory, normalize_semantics
 from stochabs_nb.synthesis.solver import synthesize, warm_up
-from stochabs_nb.synthesis.spec import (Automaton, SpecError, _parse, label_letters, parse, reach, reach_and_stay,
-                                        reach_avoid, reach_stay_while, safety, sequence, translate)
+from stochabs_nb.synthesis.spec import (
+    Automaton,
+    SpecError,
+    _parse,
+    label_letters,
+    parse,
+    reach,
+    reach_and_stay,
+    reach_avoid,
+    reach_stay_while,
+    safety,
+    sequence,
+    translate,
+)
 
 __all__ = [
-    "synthesize", "Controller", "SpecError",
-    "safety", "reach", "reach_avoid", "reach_and_stay", "reach_stay_while", "sequence",
-    "refine_abstract_run", "refine_feedback_tables", "AbstractRunRefinement", "FeedbackTables",
-    "feedback_step", "translate", "Automaton", "case_report", "format_case_report", "warm_up",
-    "estimate_memory", "parse", "label_letters", "normalize_semantics",
+    "synthesize",
+    "Controller",
+    "SpecError",
+    "safety",
+    "reach",
+    "reach_avoid",
+    "reach_and_stay",
+    "reach_stay_while",
+    "sequence",
+    "refine_abstract_run",
+    "refine_feedback_tables",
+    "AbstractRunRefinement",
+    "FeedbackTables",
+    "feedback_step",
+    "translate",
+    "Automaton",
+    "case_report",
+    "format_case_report",
+    "warm_up",
+    "estimate_memory",
+    "parse",
+    "label_letters",
+    "normalize_semantics",
 ]
 
 # private names other modules import today (kept working)

@@ -9,6 +9,7 @@ signal": the controller runs ``S_q`` from the nearest grid point of ``x0``) and
 every sampling time; the one :class:`FeedbackTables` type, read by :func:`feedback_step` and by the
 simulation kernels).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -24,10 +25,17 @@ from stochabs_nb._kernels import games as K
 from stochabs_nb.io import load_npz, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 
-__all__ = ["Controller", "AbstractRunRefinement", "FeedbackTables", "refine_abstract_run",
-           "refine_feedback_tables", "feedback_step"]
+__all__ = [
+    "Controller",
+    "AbstractRunRefinement",
+    "FeedbackTables",
+    "refine_abstract_run",
+    "refine_feedback_tables",
+    "feedback_step",
+]
 
 feedback_step = K.feedback_step
+
 
 def _labels_json(labels) -> str:
     out = {}
@@ -71,8 +79,19 @@ def _model_sha256(model) -> str:
 _KIND = "Controller"
 _LAYOUT_VERSION = 2
 _ARRAYS = ("letter_of_state", "aut_delta", "priority", "strategy", "winning", "losing_cause")
-_META = ("layout_version", "spec", "aps", "semantics", "aut_init", "system_fingerprint", "grid_fingerprint",
-         "n_inputs", "model_checksum", "labels", "info")
+_META = (
+    "layout_version",
+    "spec",
+    "aps",
+    "semantics",
+    "aut_init",
+    "system_fingerprint",
+    "grid_fingerprint",
+    "n_inputs",
+    "model_checksum",
+    "labels",
+    "info",
+)
 
 
 def _legacy_layout1(d: dict, path: str):
@@ -84,9 +103,11 @@ def _legacy_layout1(d: dict, path: str):
     except ValueError as exc:
         raise ValueError(f"{path!r}: its metadata is not valid JSON ({exc}); the file is damaged.") from None
     if not isinstance(meta, dict) or meta.get("format_version") != 1:
-        raise ValueError(f"{path}: unsupported controller format "
-                         f"{meta.get('format_version') if isinstance(meta, dict) else meta!r}; re-save it with this "
-                         "version.")
+        raise ValueError(
+            f"{path}: unsupported controller format "
+            f"{meta.get('format_version') if isinstance(meta, dict) else meta!r}; re-save it with this "
+            "version."
+        )
     meta = dict(meta, layout_version=1, labels=str(d["labels"]))
     arrays = {k: d[k] for k in _ARRAYS if k in d}
     return arrays, meta
@@ -94,12 +115,18 @@ def _legacy_layout1(d: dict, path: str):
 
 def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_letters: int, aut_init: int) -> dict:
     """The controller's arrays with the synthesis dtypes, after checking shapes and index ranges against the model."""
+
     def fail(msg):
         raise ValueError(f"{path}: {msg}; the file is damaged or was not written for this model.")
 
     out = {}
-    for k, dt in (("letter_of_state", np.int32), ("aut_delta", np.int32), ("priority", np.int32),
-                  ("strategy", np.int32), ("losing_cause", np.int8)):
+    for k, dt in (
+        ("letter_of_state", np.int32),
+        ("aut_delta", np.int32),
+        ("priority", np.int32),
+        ("strategy", np.int32),
+        ("losing_cause", np.int8),
+    ):
         a = np.asarray(arrays[k])
         if a.dtype.kind not in "iu":
             fail(f"{k} has dtype {a.dtype}, expected integers")
@@ -112,13 +139,23 @@ def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_
     if delta.ndim != 2 or delta.shape[0] < 1 or delta.shape[1] != n_letters:
         fail(f"aut_delta has shape {delta.shape}, expected (n_aut, {n_letters})")
     n_aut = delta.shape[0]
-    shapes = {"letter_of_state": (n_states,), "priority": (n_aut,), "strategy": (n_aut, n_states),
-              "winning": (n_aut, n_states), "losing_cause": (n_aut, n_states)}
+    shapes = {
+        "letter_of_state": (n_states,),
+        "priority": (n_aut,),
+        "strategy": (n_aut, n_states),
+        "winning": (n_aut, n_states),
+        "losing_cause": (n_aut, n_states),
+    }
     for k, shp in shapes.items():
         if out[k].shape != shp:
             fail(f"{k} has shape {out[k].shape}, expected {shp}")
-    ranges = {"letter_of_state": (0, n_letters - 1), "aut_delta": (-1, n_aut - 1), "strategy": (-1, n_inputs - 1),
-              "losing_cause": (-1, 2), "priority": (0, np.iinfo(np.int32).max)}
+    ranges = {
+        "letter_of_state": (0, n_letters - 1),
+        "aut_delta": (-1, n_aut - 1),
+        "strategy": (-1, n_inputs - 1),
+        "losing_cause": (-1, 2),
+        "priority": (0, np.iinfo(np.int32).max),
+    }
     for k, (lo, hi) in ranges.items():
         a = out[k]
         if a.size and (int(a.min()) < lo or int(a.max()) > hi):
@@ -298,11 +335,22 @@ class Controller:
         if s0 < 0:
             raise ValueError(f"x0 = {np.asarray(x0).tolist()} is outside the grid [D]_eta of the model.")
         if q0 < 0 or not self.winning[q0, s0]:
-            raise ValueError(f"x0 = {np.asarray(x0).tolist()} (grid state {s0}) is not in the winning region of "
-                             f"{self.spec!r}. " + self.explain(max_examples=3))
+            raise ValueError(
+                f"x0 = {np.asarray(x0).tolist()} (grid state {s0}) is not in the winning region of "
+                f"{self.spec!r}. " + self.explain(max_examples=3)
+            )
         succ = np.ascontiguousarray(np.asarray(self.model.successors).reshape(-1))
-        st, us, qs, n = K.abstract_run_kernel(s0, q0, steps, succ, self.letter_of_state, self.aut_delta,
-                                              self.strategy.reshape(-1), self.n_states, int(self.model.n_inputs))
+        st, us, qs, n = K.abstract_run_kernel(
+            s0,
+            q0,
+            steps,
+            succ,
+            self.letter_of_state,
+            self.aut_delta,
+            self.strategy.reshape(-1),
+            self.n_states,
+            int(self.model.n_inputs),
+        )
         if n < steps:  # pragma: no cover - cannot happen inside the winning region
             raise RuntimeError(f"The abstract run left the winning region after {n} steps.")
         return st, us, qs
@@ -324,8 +372,10 @@ class Controller:
         n_win = int(iw.sum())
         lines = []
         if n_win == 0:
-            lines.append(f"The winning region of {self.spec!r} is empty ({self.semantics} semantics): "
-                         "no abstract state has a winning strategy.")
+            lines.append(
+                f"The winning region of {self.spec!r} is empty ({self.semantics} semantics): "
+                "no abstract state has a winning strategy."
+            )
         else:
             lines.append(f"{n_win} of {self.n_states} abstract states are winning for {self.spec!r}.")
         pts = self.model.grid
@@ -333,25 +383,31 @@ class Controller:
         rej = np.nonzero(q0 < 0)[0]
         if rej.size:
             ex = ", ".join("(" + ", ".join(f"{c:g}" for c in row) + ")" for row in pts.points(rej[:max_examples]))
-            lines.append(f"  {rej.size} states violate the specification at once (the automaton rejects their "
-                         f"label in its initial state {self.aut_init}); e.g. at {ex}.")
+            lines.append(
+                f"  {rej.size} states violate the specification at once (the automaton rejects their "
+                f"label in its initial state {self.aut_init}); e.g. at {ex}."
+            )
         for q in range(self.n_aut):
             lc = self.losing_cause[q]
             n1, n2 = int((lc == 1).sum()), int((lc == 2).sum())
             nw = int((lc == 0).sum())
             if n1 + n2 == 0:
                 continue
-            msg = (f"  automaton state {q} (priority {int(self.priority[q])}): {nw} winning, "
-                   f"{n1} lose because the sink is forced (leaving D or violating the safety part), "
-                   f"{n2} lose because acceptance cannot be enforced")
+            msg = (
+                f"  automaton state {q} (priority {int(self.priority[q])}): {nw} winning, "
+                f"{n1} lose because the sink is forced (leaving D or violating the safety part), "
+                f"{n2} lose because acceptance cannot be enforced"
+            )
             bad = np.nonzero(lc > 0)[0][:max_examples]
             if bad.size:
                 ex = ", ".join("(" + ", ".join(f"{c:g}" for c in row) + ")" for row in pts.points(bad))
                 msg += f"; e.g. at {ex}"
             lines.append(msg + ".")
-        lines.append(f"Automaton: {self.n_aut} states, {self.info.get('automaton_kind', '?')}, "
-                     f"acceptance {self.info.get('acceptance', '?')}; a run starts in "
-                     f"aut_delta[{self.aut_init}, letter(x0)].")
+        lines.append(
+            f"Automaton: {self.n_aut} states, {self.info.get('automaton_kind', '?')}, "
+            f"acceptance {self.info.get('acceptance', '?')}; a run starts in "
+            f"aut_delta[{self.aut_init}, letter(x0)]."
+        )
         return "\n".join(lines)
 
     def summary(self, x0=None) -> dict:
@@ -368,14 +424,22 @@ class Controller:
         """
         iw = self.initial_winning
         d = {
-            "spec": self.spec, "aps": list(self.aps), "semantics": self.semantics,
-            "n_states": self.n_states, "n_inputs": int(self.model.n_inputs),
-            "winning_states": int(iw.sum()), "winning_fraction": float(iw.mean()) if iw.size else 0.0,
+            "spec": self.spec,
+            "aps": list(self.aps),
+            "semantics": self.semantics,
+            "n_states": self.n_states,
+            "n_inputs": int(self.model.n_inputs),
+            "winning_states": int(iw.sum()),
+            "winning_fraction": float(iw.mean()) if iw.size else 0.0,
             "winning_pairs": int(self.winning.sum()),
-            "n_aut": self.n_aut, "n_spot_states": int(self.info.get("n_spot_states", self.n_aut)),
-            "acceptance": self.info.get("acceptance"), "automaton_kind": self.info.get("automaton_kind"),
-            "time_s": self.info.get("time_s"), "translate_s": self.info.get("translate_s"),
-            "prepare_s": self.info.get("prepare_s"), "solve_s": self.info.get("solve_s"),
+            "n_aut": self.n_aut,
+            "n_spot_states": int(self.info.get("n_spot_states", self.n_aut)),
+            "acceptance": self.info.get("acceptance"),
+            "automaton_kind": self.info.get("automaton_kind"),
+            "time_s": self.info.get("time_s"),
+            "translate_s": self.info.get("translate_s"),
+            "prepare_s": self.info.get("prepare_s"),
+            "solve_s": self.info.get("solve_s"),
             "n_attractors": self.info.get("n_attractors"),
         }
         if x0 is not None:
@@ -402,14 +466,21 @@ class Controller:
             The path written.
         """
         meta = {
-            "layout_version": _LAYOUT_VERSION, "spec": self.spec, "aps": list(self.aps),
-            "semantics": self.semantics, "aut_init": int(self.aut_init),
+            "layout_version": _LAYOUT_VERSION,
+            "spec": self.spec,
+            "aps": list(self.aps),
+            "semantics": self.semantics,
+            "aut_init": int(self.aut_init),
             "system_fingerprint": str(getattr(self.model, "system_fingerprint", "")),
-            "grid_fingerprint": self.model.grid.fingerprint(), "n_states": self.n_states,
-            "n_inputs": int(self.model.n_inputs), "successors_mode": str(getattr(self.model, "successors_mode", "")),
-            "model_checksum": _model_sha256(self.model), "labels": _labels_json(self.labels),
-            "info": json.dumps({k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
-                                for k, v in self.info.items()}),
+            "grid_fingerprint": self.model.grid.fingerprint(),
+            "n_states": self.n_states,
+            "n_inputs": int(self.model.n_inputs),
+            "successors_mode": str(getattr(self.model, "successors_mode", "")),
+            "model_checksum": _model_sha256(self.model),
+            "labels": _labels_json(self.labels),
+            "info": json.dumps(
+                {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v)) for k, v in self.info.items()}
+            ),
         }
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         return save_npz(path, arrays, meta, _KIND, compress=True)
@@ -439,8 +510,9 @@ class Controller:
             can make a kernel index out of bounds).
         """
         if model is None:
-            raise ValueError("Controller.load needs the SymbolicModel it was synthesised on "
-                             "(e.g. SymbolicModel.load(...)).")
+            raise ValueError(
+                "Controller.load needs the SymbolicModel it was synthesised on (e.g. SymbolicModel.load(...))."
+            )
         path = os.fspath(path)
         arrays, meta = load_npz(path, _KIND, required_arrays=_ARRAYS, required_meta=_META, legacy=_legacy_layout1)
         legacy = meta.get("layout_version") == 1
@@ -448,13 +520,14 @@ class Controller:
             ("system fingerprint", meta["system_fingerprint"], str(getattr(model, "system_fingerprint", ""))),
             ("grid fingerprint", meta["grid_fingerprint"], model.grid.fingerprint()),
             ("number of inputs", meta["n_inputs"], int(model.n_inputs)),
-            ("transition checksum", meta["model_checksum"],
-             _model_checksum(model) if legacy else _model_sha256(model)),
+            ("transition checksum", meta["model_checksum"], _model_checksum(model) if legacy else _model_sha256(model)),
         ]
         for what, a, b in checks:
             if a != b:
-                raise ValueError(f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
-                                 "load it with the model it was built for.")
+                raise ValueError(
+                    f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
+                    "load it with the model it was built for."
+                )
         try:
             labels = _labels_from_json(str(meta["labels"]))
             info = json.loads(meta["info"]) if isinstance(meta["info"], str) else dict(meta["info"])
@@ -462,19 +535,33 @@ class Controller:
             aut_init = int(meta["aut_init"])
         except (ValueError, TypeError, KeyError) as exc:
             raise ValueError(f"{path}: unreadable controller metadata ({exc}); the file is damaged.") from None
-        arrays = _checked_arrays(arrays, path, n_states=int(model.n_states), n_inputs=int(model.n_inputs),
-                                 n_letters=1 << len(aps), aut_init=aut_init)
+        arrays = _checked_arrays(
+            arrays,
+            path,
+            n_states=int(model.n_states),
+            n_inputs=int(model.n_inputs),
+            n_letters=1 << len(aps),
+            aut_init=aut_init,
+        )
         for a in arrays.values():
             a.setflags(write=False)
-        return cls(model=model, spec=str(meta["spec"]), aps=aps, labels=labels, semantics=str(meta["semantics"]),
-                   aut_init=aut_init, info=info, **arrays)
+        return cls(
+            model=model,
+            spec=str(meta["spec"]),
+            aps=aps,
+            labels=labels,
+            semantics=str(meta["semantics"]),
+            aut_init=aut_init,
+            info=info,
+            **arrays,
+        )
 
     def __repr__(self) -> str:
         s = self.summary()
-        return (f"Controller({self.spec!r}, {self.semantics}: {s['winning_states']}/{s['n_states']} states winning, "
-                f"{self.n_aut} automaton states)")
-
-
+        return (
+            f"Controller({self.spec!r}, {self.semantics}: {s['winning_states']}/{s['n_states']} states winning, "
+            f"{self.n_aut} automaton states)"
+        )
 
 
 # ------------------------------------------------------------------------------------------
@@ -540,8 +627,14 @@ def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRe
     if inputs.ndim == 1:
         inputs = inputs[:, None]
     return AbstractRunRefinement(
-        x0=np.asarray(x0, float).reshape(-1), states=st, points=model.grid.points(st), input_indices=us,
-        inputs=inputs[us], aut_states=qs, tau=float(getattr(model, "tau", np.nan)))
+        x0=np.asarray(x0, float).reshape(-1),
+        states=st,
+        points=model.grid.points(st),
+        input_indices=us,
+        inputs=inputs[us],
+        aut_states=qs,
+        tau=float(getattr(model, "tau", np.nan)),
+    )
 
 
 def _c(a, dtype):
@@ -571,8 +664,16 @@ def refine_feedback_tables(controller: Controller) -> FeedbackTables:
     l2s = np.zeros(1, np.int64) if g.is_box else _c(g.lattice_to_state, np.int64)
     return FeedbackTables(
         strategy_flat=_c(np.asarray(controller.strategy).reshape(-1), np.int64),
-        aut_delta=_c(controller.aut_delta, np.int64), letter_of_state=_c(controller.letter_of_state, np.int64),
-        aut_init=int(controller.aut_init), inputs=_c(inputs, np.float64), eta=float(g.eta),
-        k_lo=_c(g.k_lo, np.int64), shape=_c(g.shape, np.int64), strides=_c(g.strides, np.int64),
-        lattice_to_state=l2s, is_box=bool(g.is_box), n_states=int(g.n_states),
-        tau=float(getattr(model, "tau", np.nan)))
+        aut_delta=_c(controller.aut_delta, np.int64),
+        letter_of_state=_c(controller.letter_of_state, np.int64),
+        aut_init=int(controller.aut_init),
+        inputs=_c(inputs, np.float64),
+        eta=float(g.eta),
+        k_lo=_c(g.k_lo, np.int64),
+        shape=_c(g.shape, np.int64),
+        strides=_c(g.strides, np.int64),
+        lattice_to_state=l2s,
+        is_box=bool(g.is_box),
+        n_states=int(g.n_states),
+        tau=float(getattr(model, "tau", np.nan)),
+    )

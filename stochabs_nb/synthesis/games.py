@@ -9,6 +9,7 @@ semantics: ``"deterministic"`` (the model's ``successors="nearest"``: no adversa
 (``successors="all"``: the controller must win for every related successor).  The out-of-domain
 sink ``-1`` loses.  :func:`estimate_memory` bounds the peak memory before anything is allocated.
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -20,6 +21,7 @@ from stochabs_nb.core.memory import available_memory
 from stochabs_nb.synthesis.spec import Automaton, SpecError
 
 __all__ = ["estimate_memory", "check_memory", "normalize_semantics"]
+
 
 class _Game:
     """Arrays of the implicit product game and the attractor/solve logic (Zielonka)."""
@@ -90,17 +92,67 @@ class _Game:
         g = self
         if g.semantics == "deterministic":
             if player == 0:
-                a0 = K.attr0_det(alive0, target, g.strat, g.succ, g.letter, g.delta, g.pred_indptr, g.pred_pairs,
-                                 g.inv_indptr, g.inv_q, g.N, g.M)
+                a0 = K.attr0_det(
+                    alive0,
+                    target,
+                    g.strat,
+                    g.succ,
+                    g.letter,
+                    g.delta,
+                    g.pred_indptr,
+                    g.pred_pairs,
+                    g.inv_indptr,
+                    g.inv_q,
+                    g.N,
+                    g.M,
+                )
             else:
-                a0 = K.attr1_det(alive0, target, g.succ, g.letter, g.delta, g.pred_indptr, g.pred_pairs,
-                                 g.inv_indptr, g.inv_q, g.N, g.M)
+                a0 = K.attr1_det(
+                    alive0,
+                    target,
+                    g.succ,
+                    g.letter,
+                    g.delta,
+                    g.pred_indptr,
+                    g.pred_pairs,
+                    g.inv_indptr,
+                    g.inv_q,
+                    g.N,
+                    g.M,
+                )
             return a0, None
         if player == 0:
-            return K.attr0_all(alive0, alive1, target, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta,
-                               g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q, g.N, g.M)
-        return K.attr1_all(alive0, alive1, target, g.post_indptr, g.post_indices, g.letter, g.delta,
-                           g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q, g.N, g.M)
+            return K.attr0_all(
+                alive0,
+                alive1,
+                target,
+                g.strat,
+                g.post_indptr,
+                g.post_indices,
+                g.letter,
+                g.delta,
+                g.pred_indptr,
+                g.pred_pairs,
+                g.inv_indptr,
+                g.inv_q,
+                g.N,
+                g.M,
+            )
+        return K.attr1_all(
+            alive0,
+            alive1,
+            target,
+            g.post_indptr,
+            g.post_indices,
+            g.letter,
+            g.delta,
+            g.pred_indptr,
+            g.pred_pairs,
+            g.inv_indptr,
+            g.inv_q,
+            g.N,
+            g.M,
+        )
 
     @staticmethod
     def _minus(alive0, alive1, a0, a1):
@@ -113,8 +165,7 @@ class _Game:
         if g.semantics == "deterministic":
             K.choose_stay_det(U, alive0, g.strat, g.succ, g.letter, g.delta, g.N, g.M)
         else:
-            K.choose_stay_all(U, alive0, alive1, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta,
-                              g.N, g.M)
+            K.choose_stay_all(U, alive0, alive1, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta, g.N, g.M)
 
     # -- Zielonka -----------------------------------------------------------------------
     def zielonka(self, alive0, alive1, depth=0):
@@ -155,16 +206,15 @@ class _Game:
         if self.semantics == "deterministic":
             alive1 = None
         else:
-            alive1 = K.initial_alive1(alive0, self.post_indptr, self.post_indices, self.pair_sink, self.letter,
-                                      self.delta, self.N, self.M)
+            alive1 = K.initial_alive1(
+                alive0, self.post_indptr, self.post_indices, self.pair_sink, self.letter, self.delta, self.N, self.M
+            )
         empty = np.zeros_like(alive0)
         D0, D1 = self.attr(1, alive0, alive1, empty)
         g0, g1 = self._minus(alive0, alive1, D0, D1)
         win = self.zielonka(g0, g1)
         self.strat[win == 0] = -1
         return win, D0
-
-
 
 
 def normalize_semantics(semantics, model) -> str:
@@ -197,11 +247,12 @@ def normalize_semantics(semantics, model) -> str:
             raise SpecError(
                 "semantics='game' needs a model built with successors='all' (post_indptr/post_indices); "
                 f"this model has successors_mode={mode!r}. Rebuild it with abstract(..., successors='all') "
-                "or use semantics='deterministic'.")
+                "or use semantics='deterministic'."
+            )
         return "game"
-    raise SpecError(f"Unknown semantics {semantics!r}; use 'deterministic' (successors='nearest') or "
-                    "'game' (successors='all').")
-
+    raise SpecError(
+        f"Unknown semantics {semantics!r}; use 'deterministic' (successors='nearest') or 'game' (successors='all')."
+    )
 
 
 _norm_semantics = normalize_semantics
@@ -266,8 +317,8 @@ def check_memory(model, n_aut, sem):
         raise SpecError(
             f"Synthesis needs about {need / 2**30:.1f} GiB ({n_aut} automaton states x {model.n_states} states x "
             f"{model.n_inputs} inputs, {sem} semantics) but only {avail / 2**30:.1f} GiB are available; use a "
-            "coarser grid, fewer inputs, a simpler formula, or the deterministic semantics.")
-
+            "coarser grid, fewer inputs, a simpler formula, or the deterministic semantics."
+        )
 
 
 _check_memory = check_memory

@@ -4,6 +4,7 @@ Parse (Spot), label the states, translate to a deterministic parity automaton, c
 solve the product game (:mod:`stochabs_nb.synthesis.games`) and wrap the result in a
 :class:`~stochabs_nb.synthesis.controller.Controller`.
 """
+
 from __future__ import annotations
 
 import re
@@ -34,9 +35,9 @@ def _progress_fn(progress) -> Callable[[str], None]:
     raise ValueError("progress must be None, True or a callable taking a stage name.")
 
 
-
-def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Optional[str] = None,
-               system=None, progress=None) -> Controller:
+def synthesize(
+    model, spec: str, labels: Mapping[str, Any], *, semantics: Optional[str] = None, system=None, progress=None
+) -> Controller:
     """Synthesise a controller for ``S_q(Sigma)`` enforcing an LTL specification.
 
     Parameters
@@ -76,8 +77,10 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
         fp = system.fingerprint()
         mfp = getattr(model, "system_fingerprint", None)
         if mfp != fp:
-            raise SpecError(f"The model was built for another system (model fingerprint {mfp}, "
-                            f"{getattr(system, 'name', 'system')} has {fp}); rebuild it with abstract(system, ...).")
+            raise SpecError(
+                f"The model was built for another system (model fingerprint {mfp}, "
+                f"{getattr(system, 'name', 'system')} has {fp}); rebuild it with abstract(system, ...)."
+            )
     if labels is None:
         labels = {}
     if not isinstance(labels, Mapping):
@@ -95,8 +98,10 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
     if missing:
         raise SpecError(f"Proposition(s) {missing} of {spec!r} have no label; give a region for each in labels.")
     if extra:
-        raise SpecError(f"Label(s) {extra} do not appear in {spec!r} (as Spot parsed it: {str(f)!r}); "
-                        "remove them or use them in the formula.")
+        raise SpecError(
+            f"Label(s) {extra} do not appear in {spec!r} (as Spot parsed it: {str(f)!r}); "
+            "remove them or use them in the formula."
+        )
     aps = tuple(k for k in labels if k in f_aps)
     say("labels")
     letter = label_letters(model, aps, labels)
@@ -112,7 +117,7 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
     win, doomed = game.solve()
     t4 = time.perf_counter()
     A, N = aut.n_aut, game.N
-    winning = (win.reshape(A, N) != 0)
+    winning = win.reshape(A, N) != 0
     cause = np.full((A, N), -1, np.int8)
     cons = game.alive_consistent.reshape(A, N) != 0
     cause[cons] = 2
@@ -122,15 +127,32 @@ def synthesize(model, spec: str, labels: Mapping[str, Any], *, semantics: Option
     for a in (letter, strategy, winning, cause):
         a.setflags(write=False)
     info = {
-        "acceptance": aut.acceptance, "automaton_kind": aut.kind, "n_spot_states": aut.n_spot_states,
-        "translate_s": t2 - t1, "prepare_s": t3 - t2, "solve_s": t4 - t3, "time_s": time.perf_counter() - t0,
-        "n_attractors": game.n_attractors, "formula": aut.formula,
+        "acceptance": aut.acceptance,
+        "automaton_kind": aut.kind,
+        "n_spot_states": aut.n_spot_states,
+        "translate_s": t2 - t1,
+        "prepare_s": t3 - t2,
+        "solve_s": t4 - t3,
+        "time_s": time.perf_counter() - t0,
+        "n_attractors": game.n_attractors,
+        "formula": aut.formula,
     }
     say("done")
-    return Controller(model=model, spec=spec, aps=aps, labels=dict(labels), semantics=sem, letter_of_state=letter,
-                      aut_delta=aut.delta, aut_init=aut.init, priority=aut.priority, strategy=strategy,
-                      winning=winning, losing_cause=cause, info=info)
-
+    return Controller(
+        model=model,
+        spec=spec,
+        aps=aps,
+        labels=dict(labels),
+        semantics=sem,
+        letter_of_state=letter,
+        aut_delta=aut.delta,
+        aut_init=aut.init,
+        priority=aut.priority,
+        strategy=strategy,
+        winning=winning,
+        losing_cause=cause,
+        info=info,
+    )
 
 
 _WARM = {}
@@ -175,4 +197,3 @@ def warm_up(semantics=("deterministic", "game")) -> float:
             synthesize(m, 'F "a" & G F "b"', {"a": Box([1.5], [2.5]), "b": Box([-0.5], [0.5])}, semantics=sem)
             _WARM[sem] = True
     return time.perf_counter() - t
-

@@ -7,6 +7,7 @@ rejecting sink, and a priority per state).  :func:`parse` reads a formula with S
 :func:`~stochabs_nb.synthesis.synthesize` does (label names that Spot reads as operators, such as
 ``W``, are quoted), :func:`label_letters` maps the label regions to the letter of every grid state.
 """
+
 from __future__ import annotations
 
 import re
@@ -19,8 +20,19 @@ from stochabs_nb.sets.boxes import BoxUnion, FiniteSet, as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.sets.grid import GRID_TOL
 
-__all__ = ["SpecError", "Automaton", "parse", "translate", "label_letters",
-           "safety", "reach", "reach_avoid", "reach_and_stay", "reach_stay_while", "sequence"]
+__all__ = [
+    "SpecError",
+    "Automaton",
+    "parse",
+    "translate",
+    "label_letters",
+    "safety",
+    "reach",
+    "reach_avoid",
+    "reach_and_stay",
+    "reach_stay_while",
+    "sequence",
+]
 
 _MAX_APS = 16
 _OPERATOR_NAMES = {"F", "G", "X", "U", "W", "R", "M", "V", "true", "false", "xor", "1", "0"}
@@ -121,8 +133,10 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     if margin > 0:
         Wm = ErodedSet(as_set(W, w), margin).boxes
         if not Wm:
-            raise SpecError(f"The target {w} is empty after eroding it by the margin {margin:g} (it is at most "
-                            f"{2 * margin:g} wide); use a smaller margin or a larger target.")
+            raise SpecError(
+                f"The target {w} is empty after eroding it by the margin {margin:g} (it is at most "
+                f"{2 * margin:g} wide); use a smaller margin or a larger target."
+            )
         W = Wm[0] if len(Wm) == 1 else BoxUnion(Wm)
         A = as_set(A, a).inflate(margin)
     return f"(!{_q(a)}) U {_q(w)}", {w: W, a: A}
@@ -304,7 +318,8 @@ def parse(spec: str, label_names):
         raise SpecError(
             f"Spot could not parse the specification {spec!r}:{err.rstrip()}\n"
             "Write the formula in Spot's LTL syntax (F, G, X, U, R, W, M, !, &, |, ->, <->); a proposition "
-            "whose name is an operator letter (e.g. W) must be double-quoted: \"W\".")
+            'whose name is an operator letter (e.g. W) must be double-quoted: "W".'
+        )
     return f
 
 
@@ -405,8 +420,15 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None) -> Automaton:
     pr2 = np.array([remap[int(p)] for p in pr], np.int32)
     for a in (delta2, pr2):
         a.setflags(write=False)
-    return Automaton(aps=aps, delta=delta2, init=int(new[init]), priority=pr2,
-                     acceptance=str(aut.get_acceptance()), n_spot_states=n, formula=str(f))
+    return Automaton(
+        aps=aps,
+        delta=delta2,
+        init=int(new[init]),
+        priority=pr2,
+        acceptance=str(aut.get_acceptance()),
+        n_spot_states=n,
+        formula=str(f),
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -472,19 +494,17 @@ def label_letters(model, aps, labels) -> np.ndarray:
         if reg.dim != grid.dim:
             raise SpecError(f"Label {ap!r} has dimension {reg.dim}, the model's state space has {grid.dim}.")
         if not _regions_intersect(reg, dom):
-            raise SpecError(f"Label {ap!r} = {reg!r} lies outside the domain D = {dom!r}; "
-                            "give a region that meets D.")
+            raise SpecError(f"Label {ap!r} = {reg!r} lies outside the domain D = {dom!r}; give a region that meets D.")
         if reg.span < grid.eta * (1 - 1e-9):
             raise SpecError(
                 f"Label {ap!r} = {reg!r} is thinner than one grid cell (span {reg.span:g} < eta = {grid.eta:g}); "
-                "widen it to at least eta in every dimension or refine the grid.")
+                "widen it to at least eta in every dimension or refine the grid."
+            )
         mask = _region_mask(model, reg)
         if not mask.any():
             raise SpecError(f"Label {ap!r} = {reg!r} contains no point of the grid [D]_eta (eta = {grid.eta:g}).")
         letter |= mask.astype(np.int32) << j
     return letter
-
-
 
 
 _label_masks = label_letters

@@ -14,6 +14,7 @@ plain ``def f(x, u): ... return np.array([e_0, ..., e_{n-1}])``, the drift's sou
 Their Numba types are ``DRIFT_TYPE`` / ``LANES_TYPE`` of :mod:`stochabs_nb._kernels.abstraction`.  This module belongs
 to the ``systems`` layer: it imports nothing from the abstraction or the analysis.
 """
+
 from __future__ import annotations
 
 import ast
@@ -58,8 +59,20 @@ def _alloc_free_variant(f, n, rows=False, lanes=False):
         return None
     last = fn.body[-1]
     for node in ast.walk(ast.Module(body=fn.body[:-1], type_ignores=[])):
-        if isinstance(node, (ast.Return, ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.Yield,
-                             ast.YieldFrom, ast.ClassDef, ast.Global, ast.Nonlocal)):
+        if isinstance(
+            node,
+            (
+                ast.Return,
+                ast.FunctionDef,
+                ast.AsyncFunctionDef,
+                ast.Lambda,
+                ast.Yield,
+                ast.YieldFrom,
+                ast.ClassDef,
+                ast.Global,
+                ast.Nonlocal,
+            ),
+        ):
             return None
     if not (isinstance(last, ast.Return) and isinstance(last.value, ast.Call)):
         return None
@@ -99,8 +112,9 @@ def _alloc_free_variant(f, n, rows=False, lanes=False):
     fn.name = "_stochabs_f_into"
     ast.fix_missing_locations(tree)
     try:
-        code = compile(tree, filename=f"<stochabs_nb: allocation-free drift of {getattr(f, '__qualname__', f)}>",
-                       mode="exec")
+        code = compile(
+            tree, filename=f"<stochabs_nb: allocation-free drift of {getattr(f, '__qualname__', f)}>", mode="exec"
+        )
         exec(code, g)  # noqa: S102 - the user's own function, re-shaped
     except Exception:  # noqa: BLE001
         return None
@@ -142,16 +156,23 @@ def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
                     bad.append(node)
                     return node
                 arr = XN if node.value.id == xname else UN
-                return ast.Subscript(value=ast.Name(id=arr, ctx=ast.Load()),
-                                     slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), node.slice),
-                                                     ctx=ast.Load()), ctx=ast.Load())
+                return ast.Subscript(
+                    value=ast.Name(id=arr, ctx=ast.Load()),
+                    slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), node.slice), ctx=ast.Load()),
+                    ctx=ast.Load(),
+                )
             return node
 
         def visit_Call(self, node):
             self.generic_visit(node)
             fu = node.func
-            if (trig and isinstance(fu, ast.Attribute) and isinstance(fu.value, ast.Name)
-                    and len(node.args) == 1 and not node.keywords):
+            if (
+                trig
+                and isinstance(fu, ast.Attribute)
+                and isinstance(fu.value, ast.Name)
+                and len(node.args) == 1
+                and not node.keywords
+            ):
                 mod_ = g.get(fu.value.id)
                 for (mo, nm), (alias, impl) in trig.items():
                     if mod_ is mo and fu.attr == nm:
@@ -162,19 +183,24 @@ def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
 
     body = list(fn.body[:-1])
     for i, e in enumerate(elts):
-        tgt = ast.Subscript(value=ast.Name(id=out, ctx=ast.Load()),
-                            slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), ast.Constant(value=i)),
-                                            ctx=ast.Load()), ctx=ast.Store())
+        tgt = ast.Subscript(
+            value=ast.Name(id=out, ctx=ast.Load()),
+            slice=ast.Tuple(elts=_idx(ast.Name(id=row, ctx=ast.Load()), ast.Constant(value=i)), ctx=ast.Load()),
+            ctx=ast.Store(),
+        )
         body.append(ast.Assign(targets=[tgt], value=e, lineno=fn.body[-1].lineno))
     mod = ast.Module(body=body, type_ignores=[])
     mod = _Rows().visit(mod)
     # x and u may only appear inside the rewritten subscripts
     if bad or any(isinstance(node, ast.Name) and node.id in (xname, uname) for node in ast.walk(mod)):
         return None
-    loop = ast.For(target=ast.Name(id=row, ctx=ast.Store()),
-                   iter=ast.Call(func=ast.Name(id="range", ctx=ast.Load()), args=[ast.Name(id=kn, ctx=ast.Load())],
-                                 keywords=[]),
-                   body=mod.body, orelse=[], lineno=fn.lineno)
+    loop = ast.For(
+        target=ast.Name(id=row, ctx=ast.Store()),
+        iter=ast.Call(func=ast.Name(id="range", ctx=ast.Load()), args=[ast.Name(id=kn, ctx=ast.Load())], keywords=[]),
+        body=mod.body,
+        orelse=[],
+        lineno=fn.lineno,
+    )
     fn.body = [loop, ast.Return(value=None)]
     fn.args.args = [ast.arg(arg=XN), ast.arg(arg=UN), ast.arg(arg=out), ast.arg(arg=kn)]
     fn.decorator_list = []
@@ -183,8 +209,7 @@ def _rows_variant(tree, fn, elts, g, used, out, f, lanes=False):
     if "range" in g and g["range"] is not range:
         return None
     try:
-        code = compile(tree, filename=f"<stochabs_nb: row-wise drift of {getattr(f, '__qualname__', f)}>",
-                       mode="exec")
+        code = compile(tree, filename=f"<stochabs_nb: row-wise drift of {getattr(f, '__qualname__', f)}>", mode="exec")
         exec(code, g)  # noqa: S102 - the user's own function, re-shaped
     except Exception:  # noqa: BLE001
         return None
@@ -329,6 +354,7 @@ def drift_into(system):
         except Exception:  # noqa: BLE001 - fall back to the wrapper
             res = None
     if res is None:
+
         def _wrapped(x, u, out):
             r = jf(x, u)
             if r.shape[0] != out.shape[0]:
@@ -396,16 +422,22 @@ def check_drift(system, inputs):
         except Exception as exc:  # noqa: BLE001
             raise ValueError(f"The drift f(x, u) failed at {where}: {exc!r}") from exc
         if yp.shape != (n,):
-            raise ValueError(f"The drift f(x, u) returned an array of shape {yp.shape} at {where}; "
-                             f"it must return shape ({n},) everywhere on D x U.")
+            raise ValueError(
+                f"The drift f(x, u) returned an array of shape {yp.shape} at {where}; "
+                f"it must return shape ({n},) everywhere on D x U."
+            )
         if not np.all(np.isfinite(yp)):
-            raise ValueError(f"The drift f(x, u) returned non-finite values {yp.tolist()} at {where}; "
-                             "f must be finite on D x U (check divisions, logs and square roots).")
+            raise ValueError(
+                f"The drift f(x, u) returned non-finite values {yp.tolist()} at {where}; "
+                "f must be finite on D x U (check divisions, logs and square roots)."
+            )
         yj = np.asarray(jf(x, u))
         if yj.shape != (n,) or not np.allclose(yj, yp, rtol=1e-9, atol=1e-12):
-            raise ValueError(f"The Numba-compiled drift returned {yj.tolist()} but the Python drift {yp.tolist()} "
-                             f"at {where}: make f use float arithmetic only (no integer division, no global "
-                             "state) so that both agree.")
+            raise ValueError(
+                f"The Numba-compiled drift returned {yj.tolist()} but the Python drift {yp.tolist()} "
+                f"at {where}: make f use float arithmetic only (no integer division, no global "
+                "state) so that both agree."
+            )
 
 
 _check_drift = check_drift

@@ -41,6 +41,7 @@ Public API
 * ``evaluate_taylor(expr, x_series, u)`` -- ``f`` on Taylor series (e.g. the stages of a Runge-Kutta map
   as series in the step size ``h``).
 """
+
 from __future__ import annotations
 
 import ast
@@ -57,9 +58,20 @@ import numpy as np
 from stochabs_nb.sets import intervals as iv
 from stochabs_nb.sets.intervals import Interval, Taylor
 
-__all__ = ["UnsupportedDrift", "DriftExpression", "JacobianBounds", "drift_expression", "diffusion_expression",
-           "enclose_drift", "enclose_jacobian", "taylor_coefficients", "apriori_enclosure", "taylor_step",
-           "evaluate_taylor", "as_boxes"]
+__all__ = [
+    "UnsupportedDrift",
+    "DriftExpression",
+    "JacobianBounds",
+    "drift_expression",
+    "diffusion_expression",
+    "enclose_drift",
+    "enclose_jacobian",
+    "taylor_coefficients",
+    "apriori_enclosure",
+    "taylor_step",
+    "evaluate_taylor",
+    "as_boxes",
+]
 
 
 class UnsupportedDrift(ValueError):
@@ -78,13 +90,23 @@ class UnsupportedDrift(ValueError):
 def _known_functions():
     table = {}
     for name, objs in {
-        "sin": [np.sin, math.sin], "cos": [np.cos, math.cos], "tan": [np.tan, math.tan],
-        "tanh": [np.tanh, math.tanh], "exp": [np.exp, math.exp], "log": [np.log, math.log],
-        "sqrt": [np.sqrt, math.sqrt], "arctan": [np.arctan, math.atan],
+        "sin": [np.sin, math.sin],
+        "cos": [np.cos, math.cos],
+        "tan": [np.tan, math.tan],
+        "tanh": [np.tanh, math.tanh],
+        "exp": [np.exp, math.exp],
+        "log": [np.log, math.log],
+        "sqrt": [np.sqrt, math.sqrt],
+        "arctan": [np.arctan, math.atan],
         "abs": [np.abs, np.absolute, np.fabs, math.fabs, builtins.abs],
-        "square": [np.square], "power": [np.power, math.pow], "min": [builtins.min], "max": [builtins.max],
-        "minimum": [np.minimum, np.fmin], "maximum": [np.maximum, np.fmax],
-        "dot": [np.dot], "sum": [np.sum, builtins.sum],
+        "square": [np.square],
+        "power": [np.power, math.pow],
+        "min": [builtins.min],
+        "max": [builtins.max],
+        "minimum": [np.minimum, np.fmin],
+        "maximum": [np.maximum, np.fmax],
+        "dot": [np.dot],
+        "sum": [np.sum, builtins.sum],
     }.items():
         for o in objs:
             table[id(o)] = (name, o)
@@ -149,7 +171,8 @@ class _Reader:
             f"The drift uses {what}: `{src}`{where}. Supported: + - * /, ** with a constant exponent, "
             "np./math. sin cos tan tanh exp log sqrt arctan abs, min/max, x[i]/u[j] with constant indices, numeric "
             "constants and parameters (arrays too), A @ x, simple assignments and one final return of a vector. "
-            "Without an expression the enclosures are estimates; give jacobian_bounds for a trusted one.")
+            "Without an expression the enclosures are estimates; give jacobian_bounds for a trusted one."
+        )
 
     # -- resolution of names and attributes to Python objects --------------------------------------
     def resolve(self, node):
@@ -426,11 +449,16 @@ class _Reader:
         pos = list(getattr(args, "posonlyargs", [])) + list(args.args)
         defaults = list(getattr(self.f, "__defaults__", None) or ())
         kwdefaults = dict(getattr(self.f, "__kwdefaults__", None) or {})
-        if len(pos) - len(defaults) != nargs or args.vararg or args.kwarg \
-                or any(a.arg not in kwdefaults for a in args.kwonlyargs):
+        if (
+            len(pos) - len(defaults) != nargs
+            or args.vararg
+            or args.kwarg
+            or any(a.arg not in kwdefaults for a in args.kwonlyargs)
+        ):
             sig = "f(x, u) of two arguments" if nargs == 2 else "sigma(x) of one argument"
-            raise UnsupportedDrift(f"The function must be {sig} (further arguments only with default values, "
-                                   "read as parameters).")
+            raise UnsupportedDrift(
+                f"The function must be {sig} (further arguments only with default values, read as parameters)."
+            )
         for a, d in zip(pos[nargs:], defaults):
             self.env[a.arg] = d
         for a in args.kwonlyargs:
@@ -452,8 +480,9 @@ def _source_tree(f):
     try:
         src = textwrap.dedent(inspect.getsource(f))
     except (OSError, TypeError) as exc:
-        raise UnsupportedDrift(f"The drift's source code is not available ({exc}); define f in a file or "
-                               "cell.") from exc
+        raise UnsupportedDrift(
+            f"The drift's source code is not available ({exc}); define f in a file or cell."
+        ) from exc
     name = getattr(f, "__name__", "")
     try:
         tree = ast.parse(src)
@@ -478,9 +507,24 @@ def _source_tree(f):
     if len(defs) != 1:
         raise UnsupportedDrift(f"Could not find a unique `def {name}` in the drift's source.")
     fn = defs[0]
-    inner = [nd for nd in ast.walk(fn) if nd is not fn and isinstance(
-        nd, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef, ast.Global, ast.Nonlocal,
-             ast.Yield, ast.YieldFrom))]
+    inner = [
+        nd
+        for nd in ast.walk(fn)
+        if nd is not fn
+        and isinstance(
+            nd,
+            (
+                ast.FunctionDef,
+                ast.AsyncFunctionDef,
+                ast.Lambda,
+                ast.ClassDef,
+                ast.Global,
+                ast.Nonlocal,
+                ast.Yield,
+                ast.YieldFrom,
+            ),
+        )
+    ]
     if inner:
         raise UnsupportedDrift(f"The drift contains a nested {type(inner[0]).__name__}; write it as one flat function.")
     return fn.args, fn.body, False
@@ -631,8 +675,9 @@ class DriftExpression:
         return "[" + ", ".join(_node_str(c) for c in self.components) + "]"
 
 
-def drift_expression(system_or_f, n: int | None = None, m: int | None = None, check: bool = True,
-                     samples: int = 24, seed: int = 0) -> DriftExpression:
+def drift_expression(
+    system_or_f, n: int | None = None, m: int | None = None, check: bool = True, samples: int = 24, seed: int = 0
+) -> DriftExpression:
     """Read the drift's source into a :class:`DriftExpression`.
 
     Parameters
@@ -682,8 +727,9 @@ def drift_expression(system_or_f, n: int | None = None, m: int | None = None, ch
     return expr
 
 
-def diffusion_expression(sigma, n: int, p: int, check: bool = True, samples: int = 24, seed: int = 0,
-                         D=None) -> DriftExpression:
+def diffusion_expression(
+    sigma, n: int, p: int, check: bool = True, samples: int = 24, seed: int = 0, D=None
+) -> DriftExpression:
     """Read a diffusion ``sigma(x) -> (n, p)`` into an expression with ``n * p`` components (row by row).
 
     Parameters
@@ -724,7 +770,8 @@ def diffusion_expression(sigma, n: int, p: int, check: bool = True, samples: int
             if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
                 raise UnsupportedDrift(
                     f"The expression read from the diffusion's source gives {got.tolist()} but sigma gives "
-                    f"{want.tolist()} at x={x.tolist()}.")
+                    f"{want.tolist()} at x={x.tolist()}."
+                )
     return expr
 
 
@@ -752,14 +799,17 @@ def _self_check(expr, f, system, samples, seed):
         except Exception as exc:  # noqa: BLE001
             raise UnsupportedDrift(f"Evaluating the drift's expression at x={x.tolist()} failed: {exc!r}") from exc
         if not np.all(np.isfinite(want)):
-            raise UnsupportedDrift(f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): "
-                                   "the drift "
-                                   "must be defined on all of D x U for an enclosure over it.")
+            raise UnsupportedDrift(
+                f"f is not finite at x={x.tolist()}, u={uu.tolist()} (f = {want.tolist()}): "
+                "the drift "
+                "must be defined on all of D x U for an enclosure over it."
+            )
         if want.shape != got.shape or not np.allclose(got, want, rtol=1e-9, atol=1e-9 * (1 + np.abs(want).max())):
             raise UnsupportedDrift(
                 f"The expression read from the drift's source gives {got.tolist()} but f gives {want.tolist()} at "
                 f"x={x.tolist()}, u={uu.tolist()}: the drift depends on something the source does not show "
-                "(mutable globals?). Its enclosures cannot be computed from the source.")
+                "(mutable globals?). Its enclosures cannot be computed from the source."
+            )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -850,8 +900,9 @@ def _edges(lo, hi, s):
     return e
 
 
-def enclose_jacobian(expr: DriftExpression, xbox, ubox=None, subdivisions=None, *, max_boxes: int = 4096,
-                     hull: bool = True) -> JacobianBounds:
+def enclose_jacobian(
+    expr: DriftExpression, xbox, ubox=None, subdivisions=None, *, max_boxes: int = 4096, hull: bool = True
+) -> JacobianBounds:
     """Rigorous entrywise enclosure of the Jacobians over a box ``X x U``, by interval forward-mode AD.
 
     ``X x U`` is cut into a grid of sub-boxes (adjacent sub-boxes share their float edges, so they cover
@@ -917,8 +968,9 @@ def enclose_jacobian(expr: DriftExpression, xbox, ubox=None, subdivisions=None, 
         seed = Interval(eye[:, a][:, None], eye[:, a][:, None], check=False)  # (d, 1)
         series.append(Taylor([val, seed]))
     out = expr.evaluate(series[:n], series[n:], kind="interval")
-    J = iv.stack([iv.as_interval(c.c[1] if isinstance(c, Taylor) else 0.0).broadcast_to((d, total)) for c in out],
-                 axis=0)  # (n, d, N)
+    J = iv.stack(
+        [iv.as_interval(c.c[1] if isinstance(c, Taylor) else 0.0).broadcast_to((d, total)) for c in out], axis=0
+    )  # (n, d, N)
     if hull:
         Jl, Jh = J.lo.min(axis=-1), J.hi.max(axis=-1)
         Jx = Interval(Jl[:, :n], Jh[:, :n], check=False)
@@ -1070,8 +1122,11 @@ def apriori_enclosure(expr: DriftExpression, xbox, ubox, h: float, *, max_iter: 
             ok = ok | new
         if np.all(ok):
             break
-        B = Interval(np.where(ok[..., None], B.lo, iv.hull(P, Bt).lo), np.where(ok[..., None], B.hi, iv.hull(P, Bt).hi),
-                     check=False)
+        B = Interval(
+            np.where(ok[..., None], B.lo, iv.hull(P, Bt).lo),
+            np.where(ok[..., None], B.hi, iv.hull(P, Bt).hi),
+            check=False,
+        )
     return Bok, ok
 
 

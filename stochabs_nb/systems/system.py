@@ -22,6 +22,7 @@ Jacobian enclosure, ``L_x`` and ``L_u`` are computed by outward-rounded interval
 ``"estimate"`` it is, and ``system.enclosure_scope`` whether the constants hold on ``D`` only (``"D"``)
 or on all of ``R^n`` (``"global"``: every linear system; a nonlinear one built with ``enclosure="global"``).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -85,7 +86,6 @@ class JacobianEnclosure(tuple):
         return self[2]
 
 
-
 def inf_norm(M) -> float:
     """Induced infinity norm of a matrix (max row sum), or the inf-norm of a vector (NOTES E8).
 
@@ -114,7 +114,7 @@ def _matrix(M, name: str, shape=None) -> np.ndarray:
     if shape is not None:
         for k, (got, want) in enumerate(zip(a.shape, shape)):
             if want is not None and got != want:
-                want = tuple(s if s is not None else '*' for s in shape)
+                want = tuple(s if s is not None else "*" for s in shape)
                 raise ValueError(f"{name} has shape {a.shape}, expected {want}.")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} has non-finite entries.")
@@ -133,7 +133,8 @@ def _sigmas(sigmas, n: int) -> np.ndarray:
         if s.ndim != 3 or s.shape[1:] != (n, n):
             raise ValueError(
                 f"sigmas must be a list of p matrices of shape ({n}, {n}) (sigma(x) = [sigma_1 x ... sigma_p x]); "
-                f"got an array of shape {s.shape}.")
+                f"got an array of shape {s.shape}."
+            )
         if not np.all(np.isfinite(s)):
             raise ValueError("sigmas have non-finite entries.")
         out = s.copy()
@@ -250,7 +251,8 @@ class System:
         if self.sigmas is None:
             raise ValueError(
                 f"{what} needs a linear diffusion sigma(x) = [sigma_1 x ... sigma_p x]; pass sigmas=[...] "
-                "when constructing the system.")
+                "when constructing the system."
+            )
 
     @property
     def Z(self) -> float:
@@ -285,7 +287,8 @@ class System:
         if np.max(np.abs(f0)) > tol:
             raise ValueError(
                 f"f(0, 0) = {f0.tolist()} != 0: the moment bounds of Section 3 need the origin to be an equilibrium "
-                "(shift the coordinates so that it is).")
+                "(shift the coordinates so that it is)."
+            )
         if self.sigmas is None:
             s0 = np.asarray(self.sigma(z))
             if np.max(np.abs(s0)) > tol:
@@ -313,7 +316,8 @@ class System:
         if mu is None or mu <= 0:
             raise ValueError(
                 "The input set U is a box: give a positive input quantisation mu (U_q = [U]_mu), "
-                "or describe U as a FiniteSet (Remark remark5).")
+                "or describe U as a FiniteSet (Remark remark5)."
+            )
         return Grid(self.U, mu).points()
 
     def fingerprint(self) -> str:
@@ -484,8 +488,14 @@ class LinearSystem(System):
         -------
         JacobianEnclosure
         """
-        return JacobianEnclosure(np.array(self.A), np.array(self.A), True, "exact", "global",
-                                 "The Jacobian of a linear system is the constant matrix A (exact, global).")
+        return JacobianEnclosure(
+            np.array(self.A),
+            np.array(self.A),
+            True,
+            "exact",
+            "global",
+            "The Jacobian of a linear system is the constant matrix A (exact, global).",
+        )
 
     @property
     def enclosure_scope(self) -> str:
@@ -584,14 +594,30 @@ class NonlinearSystem(System):
     params: dict = field(default_factory=dict)
     enclosure: str = "D"
 
-    def __init__(self, f, n: int, m: int, U, D, sigmas=None, diffusion=None, jacobian=None,
-                 jacobian_bounds=None, L_x=None, L_u=None, Z=None, name: str = "nonlinear system", params=None,
-                 enclosure: str = "D"):
+    def __init__(
+        self,
+        f,
+        n: int,
+        m: int,
+        U,
+        D,
+        sigmas=None,
+        diffusion=None,
+        jacobian=None,
+        jacobian_bounds=None,
+        L_x=None,
+        L_u=None,
+        Z=None,
+        name: str = "nonlinear system",
+        params=None,
+        enclosure: str = "D",
+    ):
         if not callable(f):
             raise ValueError("f must be a callable f(x, u) returning the drift as an array of length n.")
         if enclosure not in ("D", "global"):
-            raise ValueError(f"enclosure must be 'D' (constants valid on D) or 'global' (valid on R^n), "
-                             f"got {enclosure!r}.")
+            raise ValueError(
+                f"enclosure must be 'D' (constants valid on D) or 'global' (valid on R^n), got {enclosure!r}."
+            )
         n, m = int(n), int(m)
         if n < 1 or m < 0:
             raise ValueError(f"Need n >= 1 and m >= 0, got n={n}, m={m}.")
@@ -644,7 +670,8 @@ class NonlinearSystem(System):
             raise ValueError(
                 "enclosure='global' needs a Jacobian enclosure valid on all of R^n, but the drift cannot be read "
                 f"for interval arithmetic ({why}). Give jacobian_bounds (and L_u) valid on R^n x U, or use "
-                "enclosure='D'.")
+                "enclosure='D'."
+            )
         enc = self._interval_enclosure()
         if enc is None:
             raise ValueError(f"enclosure='global' refused: {self._cache.get('enc_error', '')}. Use enclosure='D'.")
@@ -659,7 +686,8 @@ class NonlinearSystem(System):
             raise ValueError(
                 f"enclosure='global' refused: the constants are unbounded on R^n x U (no finite enclosure of "
                 f"{', '.join(bad)} there). Use enclosure='D' (constants on D; guarantees hold while paths stay in D), "
-                "or give jacobian_bounds / L_u / Z valid on R^n x U if you can prove them.")
+                "or give jacobian_bounds / L_u / Z valid on R^n x U if you can prove them."
+            )
 
     def _u_sample(self):
         if isinstance(self.U, FiniteSet):
@@ -829,12 +857,15 @@ class NonlinearSystem(System):
                     return None
                 where = "R^n x U" if self.enclosure == "global" else "D x U"
                 lo, hi = np.array(jb.dfdx.lo), np.array(jb.dfdx.hi)
-                msg = (f"Jacobian enclosure by outward-rounded interval arithmetic on the drift's expression over "
-                       f"{where} ({jb.n_boxes} sub-boxes): rigorous.")
+                msg = (
+                    f"Jacobian enclosure by outward-rounded interval arithmetic on the drift's expression over "
+                    f"{where} ({jb.n_boxes} sub-boxes): rigorous."
+                )
                 if not np.all(np.isfinite(lo) & np.isfinite(hi)):
                     msg += " Some entries are unbounded (the drift has a singularity or grows without bound there)."
-                self._cache[key] = JacobianEnclosure(lo, hi, True, "interval", self.enclosure, msg,
-                                                     np.stack([jb.dfdu.lo, jb.dfdu.hi]))
+                self._cache[key] = JacobianEnclosure(
+                    lo, hi, True, "interval", self.enclosure, msg, np.stack([jb.dfdu.lo, jb.dfdu.hi])
+                )
         return self._cache[key]
 
     def jacobian_enclosure(self, samples: int = 2000, *, method: str = "auto") -> JacobianEnclosure:
@@ -865,26 +896,38 @@ class NonlinearSystem(System):
             raise ValueError(f"method must be 'auto', 'interval' or 'sampled', got {method!r}.")
         if self.jacobian_bounds is not None and method == "auto":
             where = "R^n x U" if self.enclosure == "global" else "D x U"
-            return JacobianEnclosure(self.jacobian_bounds[0], self.jacobian_bounds[1], True, "user-supplied",
-                                     self.enclosure, f"Jacobian enclosure over {where}: user-supplied "
-                                     "jacobian_bounds, trusted as given.")
+            return JacobianEnclosure(
+                self.jacobian_bounds[0],
+                self.jacobian_bounds[1],
+                True,
+                "user-supplied",
+                self.enclosure,
+                f"Jacobian enclosure over {where}: user-supplied jacobian_bounds, trusted as given.",
+            )
         if method in ("auto", "interval"):
             enc = self._interval_enclosure()
             if enc is not None:
                 return enc
             if method == "interval":
-                raise ValueError(f"No interval enclosure for {self.name!r}: "
-                                 f"{self._expression()[1] or self._cache.get('enc_error', '')}")
+                raise ValueError(
+                    f"No interval enclosure for {self.name!r}: "
+                    f"{self._expression()[1] or self._cache.get('enc_error', '')}"
+                )
         key = ("jenc", samples)
         if key not in self._cache:
             X, Uv = self._samples(samples)
             Js = np.array([self.jacobian(x, Uv[i % len(Uv)]) for i, x in enumerate(X)])
             lo, hi = Js.min(0), Js.max(0)
             pad = 0.01 * (hi - lo)
-            why = (self._expression()[1] or self._cache.get("enc_error", "")) if method == "auto" \
+            why = (
+                (self._expression()[1] or self._cache.get("enc_error", ""))
+                if method == "auto"
                 else "method='sampled' was asked for."
-            msg = (f"Jacobian enclosure is an estimate (min/max over {len(X)} sampled points of D x U, widened by "
-                   f"1 %), not rigorous: a narrow extreme can be missed. Reason: {why}")
+            )
+            msg = (
+                f"Jacobian enclosure is an estimate (min/max over {len(X)} sampled points of D x U, widened by "
+                f"1 %), not rigorous: a narrow extreme can be missed. Reason: {why}"
+            )
             self._cache[key] = JacobianEnclosure(lo - pad, hi + pad, False, "estimate", "D", msg)
         return self._cache[key]
 
@@ -910,7 +953,8 @@ class NonlinearSystem(System):
         if len(free) > 12:
             raise ValueError(
                 f"The Jacobian enclosure has {len(free)} non-constant entries: 2^{len(free)} LMI vertices is too many. "
-                "Give tighter jacobian_bounds (fewer varying entries).")
+                "Give tighter jacobian_bounds (fewer varying entries)."
+            )
         out = []
         for bits in range(2 ** len(free)):
             J = lo.copy()
@@ -966,8 +1010,10 @@ class NonlinearSystem(System):
             return System.Z.fget(self)
         z, why = self._diffusion_Z()
         if z is None:
-            raise ValueError(f"Z (the Lipschitz constant of sigma) is not available for {self.name!r}: {why} "
-                             "Give Z=... (a bound you can prove) or a linear diffusion sigmas=[...].")
+            raise ValueError(
+                f"Z (the Lipschitz constant of sigma) is not available for {self.name!r}: {why} "
+                "Give Z=... (a bound you can prove) or a linear diffusion sigmas=[...]."
+            )
         return z
 
     def _diffusion_Z(self):
@@ -1000,10 +1046,12 @@ class NonlinearSystem(System):
         "unavailable"`` (``"unavailable"``: Z of a diffusion callable that cannot be read)."""
         jac = self.jacobian_enclosure().source
         self.L_u  # noqa: B018 - fills the cache
-        return {"jacobian": jac,
-                "L_x": "user-supplied" if self.L_x_given is not None else jac,
-                "L_u": "user-supplied" if self.L_u_given is not None else self._cache["L_u"][1],
-                "Z": self._z_provenance()}
+        return {
+            "jacobian": jac,
+            "L_x": "user-supplied" if self.L_x_given is not None else jac,
+            "L_u": "user-supplied" if self.L_u_given is not None else self._cache["L_u"][1],
+            "Z": self._z_provenance(),
+        }
 
     def drift_numba(self):
         """The drift compiled with Numba (``numba.njit``), cached on the system.
@@ -1032,7 +1080,8 @@ class NonlinearSystem(System):
                 raise ValueError(
                     "Numba could not compile the drift f(x, u): write it with NumPy operations on 1-D float arrays "
                     "and return np.array([...]) of floats (no Python objects, no SciPy). "
-                    f"Numba said: {str(exc).splitlines()[0] if str(exc) else exc!r}") from exc
+                    f"Numba said: {str(exc).splitlines()[0] if str(exc) else exc!r}"
+                ) from exc
             self._cache["njit"] = jf
         return self._cache["njit"]
 

@@ -15,6 +15,7 @@ The top row shows the full vertical range, the bottom row zooms to ``[0, 1.05 ep
 precision ``eps`` drawn as a dashed line, which is what the paper's two scales compare against.
 Everything works with a non-interactive backend (``Agg``); functions return the ``Figure``.
 """
+
 from __future__ import annotations
 
 import os
@@ -23,8 +24,15 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_realizations", "plot_rms_distance", "plot_mean_distance", "write_case_figures", "case_figures",
-           "FIGURE_KINDS", "DEFAULT_FIGURES"]
+__all__ = [
+    "plot_realizations",
+    "plot_rms_distance",
+    "plot_mean_distance",
+    "write_case_figures",
+    "case_figures",
+    "FIGURE_KINDS",
+    "DEFAULT_FIGURES",
+]
 
 
 def _figure(figsize):
@@ -35,9 +43,16 @@ def _state_names(n):
     return [f"$\\xi_{i + 1}$" for i in range(n)]
 
 
-def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_names: Optional[Sequence[str]] = None,
-                      input_name: str = "$\\upsilon$", regions: Optional[Mapping[str, object]] = None,
-                      title: Optional[str] = None, domain=None):
+def plot_realizations(
+    sim,
+    n_show: int = 5,
+    layout: str = "vertical",
+    state_names: Optional[Sequence[str]] = None,
+    input_name: str = "$\\upsilon$",
+    regions: Optional[Mapping[str, object]] = None,
+    title: Optional[str] = None,
+    domain=None,
+):
     """A few realisations of ``xi_{x0 upsilon}`` and the input signal (Figures `fig1` / `fig11`).
 
     Parameters
@@ -107,14 +122,16 @@ def plot_realizations(sim, n_show: int = 5, layout: str = "vertical", state_name
     same = bool(np.all(U == U[0]))
     for p in range(1 if same else n_show):
         for j in range(U.shape[2]):
-            ax_u.step(ts, np.append(U[p, :, j], U[p, -1, j]), where="post", lw=1.2,
-                      color=colors[p] if not same else "k")
+            ax_u.step(
+                ts, np.append(U[p, :, j], U[p, -1, j]), where="post", lw=1.2, color=colors[p] if not same else "k"
+            )
     ax_u.set_ylabel(input_name)
     ax_u.set_xlabel("time [s]")
     ax_u.grid(alpha=0.3)
     ax_u.set_title("input signal" + (" (unique, abstract run)" if same else " (per path, feedback)"), fontsize="small")
-    fig.suptitle(title or f"{sim.system_name}: {n_show} realisations from x0 = {np.round(sim.x0, 4).tolist()}",
-                 fontsize="medium")
+    fig.suptitle(
+        title or f"{sim.system_name}: {n_show} realisations from x0 = {np.round(sim.x0, 4).tolist()}", fontsize="medium"
+    )
     return fig
 
 
@@ -125,14 +142,14 @@ def _distance_panels(sim, regions: Mapping[str, object], stat: str, eps: Optiona
     axes = np.atleast_2d(fig.subplots(2, len(names), sharex=True, squeeze=False))
     for j, nm in enumerate(names):
         d = sim.distance(regions[nm], fine=True)
-        y = np.sqrt(np.mean(d ** 2, axis=0)) if stat == "rms" else np.mean(d, axis=0)
-        lab = (f"$\\sqrt{{E\\,\\|\\xi(t)\\|^2_{{{nm}}}}}$" if stat == "rms" else f"$E\\,\\|\\xi(t)\\|_{{{nm}}}$")
+        y = np.sqrt(np.mean(d**2, axis=0)) if stat == "rms" else np.mean(d, axis=0)
+        lab = f"$\\sqrt{{E\\,\\|\\xi(t)\\|^2_{{{nm}}}}}$" if stat == "rms" else f"$E\\,\\|\\xi(t)\\|_{{{nm}}}$"
         for i in range(2):
             ax = axes[i, j]
             ax.plot(t, y, lw=1.2, color="C0", label=lab)
             ax.grid(alpha=0.3)
             if i == 1:
-                top = 1.05 * eps if eps else 1.05 * float(np.max(y[len(y) // 2:]) or 1.0)
+                top = 1.05 * eps if eps else 1.05 * float(np.max(y[len(y) // 2 :]) or 1.0)
                 ax.set_ylim(0, top)
                 if eps:
                     ax.axhline(eps, ls="--", color="C3", lw=1, label=f"$\\varepsilon$ = {eps:g}")
@@ -187,8 +204,11 @@ def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] 
 
 
 #: figure kinds of :func:`write_figures` and the function drawing each
-FIGURE_KINDS = {"realizations": plot_realizations, "rms_distance": plot_rms_distance,
-                "mean_distance": plot_mean_distance}
+FIGURE_KINDS = {
+    "realizations": plot_realizations,
+    "rms_distance": plot_rms_distance,
+    "mean_distance": plot_mean_distance,
+}
 #: the figures of a case that names none: realisations and mean distances to all labels
 DEFAULT_FIGURES = (("realizations", "realizations", {}), ("distance", "mean_distance", {}))
 
@@ -222,9 +242,13 @@ def case_figures(figures, sim, regions, eps: Optional[float] = None, domain=None
             raise ValueError(f"Unknown figure kind {kind!r}; use one of {', '.join(FIGURE_KINDS)}.")
         opts = dict(opts or {})
         if kind == "realizations":
-            fig = plot_realizations(sim, int(opts.get("n_show", 5)), opts.get("layout", "vertical"),
-                                    regions=regions if opts.get("regions") else None,
-                                    domain=domain if opts.get("domain") else None)
+            fig = plot_realizations(
+                sim,
+                int(opts.get("n_show", 5)),
+                opts.get("layout", "vertical"),
+                regions=regions if opts.get("regions") else None,
+                domain=domain if opts.get("domain") else None,
+            )
         else:
             fig = FIGURE_KINDS[kind](sim, regions, eps)
         out.append((str(tag), fig))

@@ -18,26 +18,83 @@ and figures of that data) and :mod:`.view` (the widgets and their layout).  The 
 thin client of :class:`stochabs_nb.pipeline.Problem` (a rebuild after a change of the specification alone reuses
 the symbolic model).  Every number says which convention produced it ("sound", the default, or "paper").
 """
-from stochabs_nb.viz.dashboard.render import (_fmt, _fmt_bytes, _fmt_int, _val, figure_bound_vs_tau,  # noqa: F401
-                                              figure_build, figure_guarantees, format_bytes, format_count,
-                                              format_number, render_readouts)
-from stochabs_nb.viz.dashboard.state import (CERTIFICATE_SOURCES, CONTROL_NAMES, CONVENTIONS,  # noqa: F401
-                                             GUARANTEE_POINTS, READOUT_NAMES, RULES, SHORT_NAMES, THEOREMS,
-                                             BuildResult, CertificateCache, Params, Setting, _auto_bound,
-                                             _default_finite_inputs, _eps_lower_bound, _eps_lower_bounds,
-                                             _h_method_options, _split_method, as_params, build_and_synthesize,
-                                             build_problem, compute_readouts, guarantee_curve, guarantee_rows,
-                                             initial_setting, lower_bound_curve, refusal_line,
-                                             winning_initial_mask)
+
+from stochabs_nb.viz.dashboard.render import (
+    _fmt,
+    _fmt_bytes,
+    _fmt_int,
+    _val,
+    figure_bound_vs_tau,  # noqa: F401
+    figure_build,
+    figure_guarantees,
+    format_bytes,
+    format_count,
+    format_number,
+    render_readouts,
+)
+from stochabs_nb.viz.dashboard.state import (
+    CERTIFICATE_SOURCES,
+    CONTROL_NAMES,
+    CONVENTIONS,  # noqa: F401
+    GUARANTEE_POINTS,
+    READOUT_NAMES,
+    RULES,
+    SHORT_NAMES,
+    THEOREMS,
+    BuildResult,
+    CertificateCache,
+    Params,
+    Setting,
+    _auto_bound,
+    _default_finite_inputs,
+    _eps_lower_bound,
+    _eps_lower_bounds,
+    _h_method_options,
+    _split_method,
+    as_params,
+    build_and_synthesize,
+    build_problem,
+    compute_readouts,
+    guarantee_curve,
+    guarantee_rows,
+    initial_setting,
+    lower_bound_curve,
+    refusal_line,
+    winning_initial_mask,
+)
 from stochabs_nb.viz.dashboard.view import Dashboard, _Debouncer, dashboard, warm  # noqa: F401
 
 _params = as_params
 _SHORT = SHORT_NAMES
 
 __all__ = [
-    "Params", "CertificateCache", "compute_readouts", "lower_bound_curve", "guarantee_rows", "guarantee_curve",
-    "render_readouts", "figure_bound_vs_tau", "figure_guarantees", "figure_build", "build_and_synthesize",
-    "BuildResult", "Dashboard", "dashboard", "THEOREMS", "CONVENTIONS", "READOUT_NAMES", "CONTROL_NAMES",
-    "RULES", "CERTIFICATE_SOURCES", "refusal_line", "winning_initial_mask", "build_problem", "initial_setting",
-    "Setting", "as_params", "GUARANTEE_POINTS", "SHORT_NAMES", "warm",
+    "Params",
+    "CertificateCache",
+    "compute_readouts",
+    "lower_bound_curve",
+    "guarantee_rows",
+    "guarantee_curve",
+    "render_readouts",
+    "figure_bound_vs_tau",
+    "figure_guarantees",
+    "figure_build",
+    "build_and_synthesize",
+    "BuildResult",
+    "Dashboard",
+    "dashboard",
+    "THEOREMS",
+    "CONVENTIONS",
+    "READOUT_NAMES",
+    "CONTROL_NAMES",
+    "RULES",
+    "CERTIFICATE_SOURCES",
+    "refusal_line",
+    "winning_initial_mask",
+    "build_problem",
+    "initial_setting",
+    "Setting",
+    "as_params",
+    "GUARANTEE_POINTS",
+    "SHORT_NAMES",
+    "warm",
 ]

@@ -4,6 +4,7 @@ Pure functions of :mod:`.state`'s data: :func:`render_readouts` (one HTML snippe
 carried exactly in ``data-value`` attributes), :func:`figure_bound_vs_tau`, :func:`figure_guarantees` and
 :func:`figure_build`.
 """
+
 from __future__ import annotations
 
 import html
@@ -16,11 +17,24 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from stochabs_nb.pipeline import format_number
-from stochabs_nb.viz.dashboard.state import (THEOREMS, SHORT_NAMES, BuildResult, as_params, refusal_line,
-                                             winning_initial_mask)
+from stochabs_nb.viz.dashboard.state import (
+    THEOREMS,
+    SHORT_NAMES,
+    BuildResult,
+    as_params,
+    refusal_line,
+    winning_initial_mask,
+)
 
-__all__ = ["render_readouts", "figure_bound_vs_tau", "figure_guarantees", "figure_build", "format_number",
-           "format_count", "format_bytes"]
+__all__ = [
+    "render_readouts",
+    "figure_bound_vs_tau",
+    "figure_guarantees",
+    "figure_build",
+    "format_number",
+    "format_count",
+    "format_bytes",
+]
 
 _fmt = format_number
 
@@ -71,8 +85,9 @@ _fmt_bytes = format_bytes
 def _val(name: str, value, text: str) -> str:
     """A span carrying the exact value in ``data-value`` (read by the browser test) and the text to show."""
     v = "" if value is None else repr(float(value)) if isinstance(value, float) else str(value)
-    return (f'<span class="sab-val sab-{name}" data-name="{name}" data-value="{html.escape(v)}">'
-            f"{html.escape(text)}</span>")
+    return (
+        f'<span class="sab-val sab-{name}" data-name="{name}" data-value="{html.escape(v)}">{html.escape(text)}</span>'
+    )
 
 
 def render_readouts(r: dict) -> dict:
@@ -95,27 +110,38 @@ def render_readouts(r: dict) -> dict:
     if not r.get("ok") and r.get("refused"):
         full = str(r.get("message") or "")
         why = str(r.get("error") or "")
-        why = why[len("refused: "):] if why.startswith("refused: ") else why
-        out["status"] = (f'<div class="sab-message sab-refused" style="color:#b35900"><b>Refused</b> ({conv} '
-                         f'convention): {html.escape(why)} — choose another theorem (e.g. auto)'
-                         f'{"<details><summary>why</summary>" + html.escape(full) + "</details>" if full else ""}'
-                         '</div>')
+        why = why[len("refused: ") :] if why.startswith("refused: ") else why
+        out["status"] = (
+            f'<div class="sab-message sab-refused" style="color:#b35900"><b>Refused</b> ({conv} '
+            f"convention): {html.escape(why)} — choose another theorem (e.g. auto)"
+            f"{'<details><summary>why</summary>' + html.escape(full) + '</details>' if full else ''}"
+            "</div>"
+        )
     elif not r.get("ok"):
-        out["status"] = (f'<div class="sab-message sab-error" style="color:#b00020"><b>Setting rejected:</b> '
-                         f'{html.escape(str(r.get("error")))}</div>')
+        out["status"] = (
+            f'<div class="sab-message sab-error" style="color:#b00020"><b>Setting rejected:</b> '
+            f"{html.escape(str(r.get('error')))}</div>"
+        )
     elif not r.get("feasible"):
-        out["status"] = (f'<div class="sab-message sab-infeasible" style="color:#b35900"><b>Infeasible</b> '
-                         f'({conv} convention): {html.escape(r.get("message") or "")}</div>')
+        out["status"] = (
+            f'<div class="sab-message sab-infeasible" style="color:#b35900"><b>Infeasible</b> '
+            f"({conv} convention): {html.escape(r.get('message') or '')}</div>"
+        )
     else:
         th = r["theorem"]
-        thtxt = THEOREMS.get(th, th) + (f" → {SHORT_NAMES.get(r['rule'], r['rule'])}"
-                                        if th == "auto" and r.get("rule") else "")
-        out["status"] = (f'<div class="sab-message sab-feasible" style="color:#1b5e20"><b>Feasible</b> '
-                         f'({conv} convention, {html.escape(thtxt)})'
-                         f'{": " + html.escape(r["message"]) if r.get("message") else ""}</div>')
-    out["h"] = (f"<b>h(σ, τ)</b> = {_val('h', r.get('h'), _fmt(r.get('h')))} "
-                f"<small>(method {html.escape(str(r.get('h_method')))}"
-                f"{', 2-norms' if r.get('norm') == '2' else ''}, second moment; {conv})</small>")
+        thtxt = THEOREMS.get(th, th) + (
+            f" → {SHORT_NAMES.get(r['rule'], r['rule'])}" if th == "auto" and r.get("rule") else ""
+        )
+        out["status"] = (
+            f'<div class="sab-message sab-feasible" style="color:#1b5e20"><b>Feasible</b> '
+            f"({conv} convention, {html.escape(thtxt)})"
+            f"{': ' + html.escape(r['message']) if r.get('message') else ''}</div>"
+        )
+    out["h"] = (
+        f"<b>h(σ, τ)</b> = {_val('h', r.get('h'), _fmt(r.get('h')))} "
+        f"<small>(method {html.escape(str(r.get('h_method')))}"
+        f"{', 2-norms' if r.get('norm') == '2' else ''}, second moment; {conv})</small>"
+    )
     lb = r.get("eps_lb") or {}
     cells = []
     for th in THEOREMS:
@@ -123,32 +149,48 @@ def render_readouts(r: dict) -> dict:
         mark = " ◀" if th == r.get("theorem") else (" ◁" if th == r.get("rule") else "")
         if v is None and (lb.get(f"{th}_message") or th in lb):
             txt = refusal_line(lb.get(f"{th}_message", ""))
-            cell = (f'<span class="sab-val sab-eps-lb-{th} sab-refused" data-name="eps-lb-{th}" data-value="">'
-                    f"{html.escape(txt)}</span>")
+            cell = (
+                f'<span class="sab-val sab-eps-lb-{th} sab-refused" data-name="eps-lb-{th}" data-value="">'
+                f"{html.escape(txt)}</span>"
+            )
         else:
             cell = f"ε &gt; {_val('eps-lb-' + th, v, _fmt(v))}"
         cells.append(f"<tr><td>{SHORT_NAMES[th]}{mark}</td><td>{cell}</td></tr>")
-    out["eps_lb"] = (f"<b>ε lower bounds</b> at τ = {_fmt(r.get('tau'))} <small>({conv})</small>"
-                     f"<table class='sab-table'>{''.join(cells)}</table>")
+    out["eps_lb"] = (
+        f"<b>ε lower bounds</b> at τ = {_fmt(r.get('tau'))} <small>({conv})</small>"
+        f"<table class='sab-table'>{''.join(cells)}</table>"
+    )
     rows = []
     for c in r.get("conditions") or []:
         bind = " (binding)" if c["name"] == r.get("binding") else ""
         ok = "✔" if c["holds"] else "✘"
-        rows.append(f"<tr class='sab-cond'><td>{html.escape(c['name'])}{bind}</td><td>{_fmt(c['lhs'], 5)}</td>"
-                    f"<td>≤</td><td>{_fmt(c['rhs'], 5)}</td><td>{ok}</td></tr>")
-    out["conditions"] = ("<b>Conditions</b>" + (f"<table class='sab-table'><tr><th>condition</th><th>lhs</th>"
-                                                f"<th></th><th>rhs</th><th></th></tr>{''.join(rows)}</table>"
-                                                if rows else " —")
-                         + f"<div>binding: {_val('binding', r.get('binding'), str(r.get('binding') or '—'))}</div>")
+        rows.append(
+            f"<tr class='sab-cond'><td>{html.escape(c['name'])}{bind}</td><td>{_fmt(c['lhs'], 5)}</td>"
+            f"<td>≤</td><td>{_fmt(c['rhs'], 5)}</td><td>{ok}</td></tr>"
+        )
+    out["conditions"] = (
+        "<b>Conditions</b>"
+        + (
+            f"<table class='sab-table'><tr><th>condition</th><th>lhs</th>"
+            f"<th></th><th>rhs</th><th></th></tr>{''.join(rows)}</table>"
+            if rows
+            else " —"
+        )
+        + f"<div>binding: {_val('binding', r.get('binding'), str(r.get('binding') or '—'))}</div>"
+    )
     em = r.get("eta_max")
     em_txt = "none" if (em is not None and em <= 0) else _fmt(em, 5)
-    out["eta"] = (f"ε = {_val('epsilon', r.get('epsilon'), _fmt(r.get('epsilon'), 6))}, "
-                  f"τ = {_val('tau', r.get('tau'), _fmt(r.get('tau'), 6))}; "
-                  f"<b>largest admissible η</b> = {_val('eta-max', em, em_txt)}"
-                  f"; η used = {_val('eta-used', r.get('eta'), _fmt(r.get('eta'), 5))}")
-    out["sizes"] = (f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
-                    f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
-                    f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}")
+    out["eta"] = (
+        f"ε = {_val('epsilon', r.get('epsilon'), _fmt(r.get('epsilon'), 6))}, "
+        f"τ = {_val('tau', r.get('tau'), _fmt(r.get('tau'), 6))}; "
+        f"<b>largest admissible η</b> = {_val('eta-max', em, em_txt)}"
+        f"; η used = {_val('eta-used', r.get('eta'), _fmt(r.get('eta'), 5))}"
+    )
+    out["sizes"] = (
+        f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
+        f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
+        f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}"
+    )
     g = r.get("guarantees") or []
     if g:
         grow = []
@@ -157,22 +199,24 @@ def render_readouts(r: dict) -> dict:
             ptxt = "n/a" if prob is None else f"{100 * prob:.1f} %"
             key = str(row["theorem"])
             mr = row.get("min_radius")
-            grow.append(f"<tr><td>{html.escape(key)}</td><td>{html.escape(str(row.get('what', '')))}</td>"
-                        f"<td>{_fmt(row.get('radius'))}</td>"
-                        f"<td>{_val('prob-' + key, None if prob is None else float(prob), ptxt)}</td>"
-                        f"<td>{_val('minr-' + key, mr, _fmt(mr))}</td>"
-                        f"<td><small>{html.escape(str(row.get('note', '')))}</small></td></tr>")
+            grow.append(
+                f"<tr><td>{html.escape(key)}</td><td>{html.escape(str(row.get('what', '')))}</td>"
+                f"<td>{_fmt(row.get('radius'))}</td>"
+                f"<td>{_val('prob-' + key, None if prob is None else float(prob), ptxt)}</td>"
+                f"<td>{_val('minr-' + key, mr, _fmt(mr))}</td>"
+                f"<td><small>{html.escape(str(row.get('note', '')))}</small></td></tr>"
+            )
         tgt = r.get("target")
         tgt_txt = "" if tgt is None else f" for {100 * float(tgt):.0f} %"
-        out["guarantees"] = ("<b>Guarantees of the inflated formula</b>"
-                             "<table class='sab-table'><tr><th>theorem</th><th>statement</th><th>radius ε′</th>"
-                             f"<th>probability ≥</th><th>smallest ε′{tgt_txt}</th><th></th></tr>{''.join(grow)}"
-                             "</table>")
+        out["guarantees"] = (
+            "<b>Guarantees of the inflated formula</b>"
+            "<table class='sab-table'><tr><th>theorem</th><th>statement</th><th>radius ε′</th>"
+            f"<th>probability ≥</th><th>smallest ε′{tgt_txt}</th><th></th></tr>{''.join(grow)}"
+            "</table>"
+        )
     else:
         out["guarantees"] = "<b>Guarantees of the inflated formula</b>: — (needs a feasible design)"
     return out
-
-
 
 
 # ------------------------------------------------------------------------------------------------ figures
@@ -209,8 +253,12 @@ def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_p
     p = as_params(params)
     fig = _figure()
     ax = fig.add_subplot(111)
-    styles = {"lyapunov": ("C0", "-", "Thm main_theorem"), "beta": ("C1", "-", "Thm main_theorem2"),
-              "weighted": ("C2", "-", "P-weighted L2"), "auto": ("C3", ":", "auto (smallest)")}
+    styles = {
+        "lyapunov": ("C0", "-", "Thm main_theorem"),
+        "beta": ("C1", "-", "Thm main_theorem2"),
+        "weighted": ("C2", "-", "P-weighted L2"),
+        "auto": ("C3", ":", "auto (smallest)"),
+    }
     for th, (col, ls, lab) in styles.items():
         if curve.get(th) is None:
             continue
@@ -262,7 +310,6 @@ def figure_guarantees(curve: dict, as_png: bool = True):
     return _png(fig) if as_png else fig
 
 
-
 def figure_build(result: BuildResult, labels=None, as_png: bool = True):
     """Winning region and closed-loop realisations of a build.
 
@@ -294,16 +341,27 @@ def figure_build(result: BuildResult, labels=None, as_png: bool = True):
         img = win.reshape(tuple(int(s) for s in grid.shape))
         lo = grid.k_lo * grid.eta
         hi = (grid.k_lo + grid.shape - 1) * grid.eta
-        ax.imshow(img.T, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), aspect="auto", cmap="Greens",
-                  vmin=0, vmax=1.6, interpolation="nearest")
+        ax.imshow(
+            img.T,
+            origin="lower",
+            extent=(lo[0], hi[0], lo[1], hi[1]),
+            aspect="auto",
+            cmap="Greens",
+            vmin=0,
+            vmax=1.6,
+            interpolation="nearest",
+        )
     else:
         pts = grid.points(np.nonzero(win)[0][:200_000])
         ax.plot(pts[:, 0], pts[:, 1], ",", color="green")
     for i, (name, reg) in enumerate((labels or {}).items()):
         for b in getattr(reg, "boxes", ()):
             if b.dim >= 2:
-                ax.add_patch(Rectangle((b.lo[0], b.lo[1]), b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], fill=False,
-                                       ec=f"C{i + 1}", lw=1.5))
+                ax.add_patch(
+                    Rectangle(
+                        (b.lo[0], b.lo[1]), b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], fill=False, ec=f"C{i + 1}", lw=1.5
+                    )
+                )
                 ax.text(b.center[0], b.center[1], name, color=f"C{i + 1}", ha="center", va="center", fontsize=9)
     sim = result.simulation
     if sim is not None:

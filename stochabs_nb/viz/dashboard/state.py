@@ -9,6 +9,7 @@ one control change costs one call of :func:`stochabs_nb.analysis.design.design` 
 
 Every number says which convention produced it ("sound", the default, or "paper", the formulas as printed).
 """
+
 from __future__ import annotations
 
 import time
@@ -25,10 +26,28 @@ from stochabs_nb.pipeline import Problem, inflated_guarantees, resolve_case
 from stochabs_nb.sets.boxes import FiniteSet
 
 __all__ = [
-    "Params", "CertificateCache", "compute_readouts", "lower_bound_curve", "guarantee_rows", "guarantee_curve",
-    "build_and_synthesize", "build_problem", "BuildResult", "winning_initial_mask", "initial_setting", "Setting",
-    "refusal_line", "as_params", "THEOREMS", "RULES", "SHORT_NAMES", "CONVENTIONS", "READOUT_NAMES",
-    "CONTROL_NAMES", "CERTIFICATE_SOURCES", "GUARANTEE_POINTS",
+    "Params",
+    "CertificateCache",
+    "compute_readouts",
+    "lower_bound_curve",
+    "guarantee_rows",
+    "guarantee_curve",
+    "build_and_synthesize",
+    "build_problem",
+    "BuildResult",
+    "winning_initial_mask",
+    "initial_setting",
+    "Setting",
+    "refusal_line",
+    "as_params",
+    "THEOREMS",
+    "RULES",
+    "SHORT_NAMES",
+    "CONVENTIONS",
+    "READOUT_NAMES",
+    "CONTROL_NAMES",
+    "CERTIFICATE_SOURCES",
+    "GUARANTEE_POINTS",
 ]
 
 #: theorem keys of :func:`stochabs_nb.bisimulation.design` and how the dashboard names them
@@ -40,18 +59,35 @@ THEOREMS = {
 }
 #: the single rules (``"auto"`` chooses among them); short names for tables and plots
 RULES = ("lyapunov", "beta", "weighted")
-SHORT_NAMES = {"lyapunov": "Thm main_theorem", "beta": "Thm main_theorem2", "weighted": "P-weighted L2",
-          "auto": "auto (smallest)"}
+SHORT_NAMES = {
+    "lyapunov": "Thm main_theorem",
+    "beta": "Thm main_theorem2",
+    "weighted": "P-weighted L2",
+    "auto": "auto (smallest)",
+}
 #: names of the read-out widgets (``Dashboard.readouts[name]``; also attributes ``Dashboard.<name>_out``)
 READOUT_NAMES = ("status", "h", "eps_lb", "conditions", "eta", "sizes", "guarantees")
 #: names of the control widgets (``Dashboard.controls[name]``; also attributes ``Dashboard.<name>``)
-CONTROL_NAMES = ("epsilon", "tau", "eta", "eta_auto", "mu", "finite_inputs", "q", "certificate", "theorem",
-                 "h_method", "convention", "inflation", "horizon", "target")
+CONTROL_NAMES = (
+    "epsilon",
+    "tau",
+    "eta",
+    "eta_auto",
+    "mu",
+    "finite_inputs",
+    "q",
+    "certificate",
+    "theorem",
+    "h_method",
+    "convention",
+    "inflation",
+    "horizon",
+    "target",
+)
 #: certificate sources: the toolkit's own (LMI search) or the paper's printed P with its published constants
 CERTIFICATE_SOURCES = {"own": "toolkit's own P (LMI search)", "printed": "printed P, published constants"}
 #: radii of the default guarantee curve (:func:`guarantee_curve`)
 GUARANTEE_POINTS = 60
-
 
 
 # ------------------------------------------------------------------------------------------------ parameters
@@ -206,8 +242,10 @@ class CertificateCache:
                 self._certs[key] = certify(self.system, q, **self.certify_kwargs)
             elif source == "printed":
                 if self.printed is None:
-                    raise ValueError("No printed certificate for this system: pass case= (a case study) to the "
-                                     "dashboard, or use the toolkit's own certificate.")
+                    raise ValueError(
+                        "No printed certificate for this system: pass case= (a case study) to the "
+                        "dashboard, or use the toolkit's own certificate."
+                    )
                 c = self._certs.get("printed")
                 if c is None:
                     c = self._certs["printed"] = self.printed()
@@ -237,8 +275,20 @@ def _finite(x) -> Optional[float]:
 def _eps_lower_bound(system, cert, tau: float, p: "Params", theorem: str) -> float:
     """Lower bound on epsilon of one theorem at ``tau``, with the same inputs (``[U]_mu``) and ``h`` as
     :func:`~stochabs_nb.bisimulation.design` uses for the setting ``p`` (``Design.eps_lower_bound``)."""
-    return float(_design(system, cert, tau, p.epsilon, mu=p.mu, theorem=theorem, h_method=p.h_method,
-                         convention=p.convention, finite_inputs=p.finite_inputs, norm=p.norm).eps_lower_bound)
+    return float(
+        _design(
+            system,
+            cert,
+            tau,
+            p.epsilon,
+            mu=p.mu,
+            theorem=theorem,
+            h_method=p.h_method,
+            convention=p.convention,
+            finite_inputs=p.finite_inputs,
+            norm=p.norm,
+        ).eps_lower_bound
+    )
 
 
 def refusal_line(message: str, limit: int = 140) -> str:
@@ -325,14 +375,50 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
     """
     p = as_params(params)
     out: dict[str, Any] = dict(
-        ok=False, error=None, feasible=False, message="", theorem=p.theorem, convention=p.convention, q=p.q,
-        tau=p.tau, epsilon=p.epsilon, mu=p.mu, h=None, h_method=p.h_method, eps_lb={}, conditions=[],
-        binding=None, eta_max=None, eta=p.eta, n_states=None, n_inputs=None, memory_bytes=None, guarantees=[],
-        design=None, inflation=p.inflation, horizon=p.horizon, norm=p.norm, certificate=p.certificate,
-        target=p.target, rule=None, refused=False)
+        ok=False,
+        error=None,
+        feasible=False,
+        message="",
+        theorem=p.theorem,
+        convention=p.convention,
+        q=p.q,
+        tau=p.tau,
+        epsilon=p.epsilon,
+        mu=p.mu,
+        h=None,
+        h_method=p.h_method,
+        eps_lb={},
+        conditions=[],
+        binding=None,
+        eta_max=None,
+        eta=p.eta,
+        n_states=None,
+        n_inputs=None,
+        memory_bytes=None,
+        guarantees=[],
+        design=None,
+        inflation=p.inflation,
+        horizon=p.horizon,
+        norm=p.norm,
+        certificate=p.certificate,
+        target=p.target,
+        rule=None,
+        refused=False,
+    )
     try:
-        d = _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem=p.theorem, h_method=p.h_method,
-                    convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta, norm=p.norm)
+        d = _design(
+            system,
+            cert,
+            p.tau,
+            p.epsilon,
+            mu=p.mu,
+            theorem=p.theorem,
+            h_method=p.h_method,
+            convention=p.convention,
+            finite_inputs=p.finite_inputs,
+            eta=p.eta,
+            norm=p.norm,
+        )
     except ValueError as exc:
         out["error"] = str(exc)
         out["message"] = str(exc)
@@ -342,27 +428,47 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
             pass
         if p.theorem != "auto":  # the rule does not apply while another one does: a refusal, not a bad setting
             try:
-                _design(system, cert, p.tau, p.epsilon, mu=p.mu, theorem="auto", h_method=p.h_method,
-                        convention=p.convention, finite_inputs=p.finite_inputs, eta=p.eta, norm=p.norm)
+                _design(
+                    system,
+                    cert,
+                    p.tau,
+                    p.epsilon,
+                    mu=p.mu,
+                    theorem="auto",
+                    h_method=p.h_method,
+                    convention=p.convention,
+                    finite_inputs=p.finite_inputs,
+                    eta=p.eta,
+                    norm=p.norm,
+                )
             except ValueError:
                 pass
             else:
                 out.update(refused=True, error=refusal_line(str(exc)))
         return out
     out.update(
-        ok=True, design=d, feasible=bool(d.feasible), message=str(d.message or ""), h=_finite(d.h),
-        h_method=getattr(d, "h_method", p.h_method), eta_max=_finite(d.eta_max), eta=_finite(d.eta),
+        ok=True,
+        design=d,
+        feasible=bool(d.feasible),
+        message=str(d.message or ""),
+        h=_finite(d.h),
+        h_method=getattr(d, "h_method", p.h_method),
+        eta_max=_finite(d.eta_max),
+        eta=_finite(d.eta),
         n_states=None if d.n_states is None else int(d.n_states),
         n_inputs=None if d.n_inputs is None else int(d.n_inputs),
         memory_bytes=None if d.memory_bytes is None else int(d.memory_bytes),
-        binding=d.binding, rule=str(d.theorem),
-        conditions=[dict(name=str(c.name), lhs=_finite(c.lhs), rhs=_finite(c.rhs), holds=bool(c.holds))
-                    for c in (d.conditions or ())])
+        binding=d.binding,
+        rule=str(d.theorem),
+        conditions=[
+            dict(name=str(c.name), lhs=_finite(c.lhs), rhs=_finite(c.rhs), holds=bool(c.holds))
+            for c in (d.conditions or ())
+        ],
+    )
     # the other rules' bounds, with the same h and inputs ("auto": the design's rule is d.theorem)
     out["eps_lb"] = _eps_lower_bounds(system, cert, p, known={str(d.theorem): float(d.eps_lower_bound)})
     out["guarantees"] = guarantee_rows(system, cert, d, p, spec=spec, labels=labels) if d.feasible else []
     return out
-
 
 
 # ------------------------------------------------------------------------------------------------ guarantees
@@ -396,8 +502,9 @@ def guarantee_rows(system, cert, design_result, params, *, spec=None, labels=Non
     p = as_params(params)
     eps = float(design_result.epsilon)
     r = float(p.inflation) if p.inflation is not None else 2.0 * eps
-    return inflated_guarantees(system, cert, design_result, r, p.horizon, convention=p.convention,
-                               target=p.target, spec=spec, labels=labels)
+    return inflated_guarantees(
+        system, cert, design_result, r, p.horizon, convention=p.convention, target=p.target, spec=spec, labels=labels
+    )
 
 
 def guarantee_curve(system, cert, design_result, params, radii=None, n: int = GUARANTEE_POINTS) -> dict:
@@ -425,8 +532,7 @@ def guarantee_curve(system, cert, design_result, params, radii=None, n: int = GU
     radii = np.asarray(radii, dtype=float)
     series: dict = {}
     for r in radii:
-        for row in inflated_guarantees(system, cert, design_result, float(r), p.horizon,
-                                       convention=p.convention):
+        for row in inflated_guarantees(system, cert, design_result, float(r), p.horizon, convention=p.convention):
             prob = row.get("probability")
             series.setdefault(row["theorem"], []).append(np.nan if prob is None else float(prob))
     out = {"radii": radii, "radius": r0}
@@ -474,7 +580,6 @@ def lower_bound_curve(system, cert, params, taus=None, n=40) -> dict:
         applies = ~np.all(np.isnan(stack), axis=0)
         out["auto"] = np.where(applies, np.nanmin(np.where(np.isnan(stack), np.inf, stack), axis=0), np.nan)
     return out
-
 
 
 # ------------------------------------------------------------------------------------------------ build + synthesise
@@ -527,8 +632,16 @@ def winning_initial_mask(controller) -> np.ndarray:
     return win
 
 
-def build_problem(problem: Problem, *, progress=None, n_paths=20, horizon=None, seed=0, max_states=5_000_000,
-                  refinement="abstract-run") -> BuildResult:
+def build_problem(
+    problem: Problem,
+    *,
+    progress=None,
+    n_paths=20,
+    horizon=None,
+    seed=0,
+    max_states=5_000_000,
+    refinement="abstract-run",
+) -> BuildResult:
     """The "Build and synthesise" button on a :class:`~stochabs_nb.pipeline.Problem`: model, controller, simulation.
 
     Parameters
@@ -556,8 +669,10 @@ def build_problem(problem: Problem, *, progress=None, n_paths=20, horizon=None, 
         if not d.feasible:
             raise ValueError(f"The design is infeasible; nothing to build. {d.message}")
         if d.n_states is not None and d.n_states > max_states:
-            raise ValueError(f"|X_q| = {d.n_states:,} exceeds the dashboard's limit of {max_states:,} "
-                             "states; increase epsilon or tau (or call stochabs_nb.abstract directly).")
+            raise ValueError(
+                f"|X_q| = {d.n_states:,} exceeds the dashboard's limit of {max_states:,} "
+                "states; increase epsilon or tau (or call stochabs_nb.abstract directly)."
+            )
     times = {}
     t = time.perf_counter()
     report = progress or (lambda fraction, stage: None)
@@ -579,13 +694,27 @@ def build_problem(problem: Problem, *, progress=None, n_paths=20, horizon=None, 
             sim = problem.simulate(int(n_paths), int(horizon or 10), refinement=refinement, seed=seed)
             times["simulate"] = time.perf_counter() - t
     report(1.0, "done")
-    return BuildResult(model=model, controller=ctrl, simulation=sim, n_winning=int(win.sum()), x0_winning=x0_win,
-                       times=times)
+    return BuildResult(
+        model=model, controller=ctrl, simulation=sim, n_winning=int(win.sum()), x0_winning=x0_win, times=times
+    )
 
 
-def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=None, progress=None, n_paths=20,
-                         horizon=None, seed=0, max_states=5_000_000, refinement="abstract-run",
-                         abstract_progress=None) -> BuildResult:
+def build_and_synthesize(
+    system,
+    design_result,
+    spec,
+    labels,
+    x0=None,
+    *,
+    mu=None,
+    progress=None,
+    n_paths=20,
+    horizon=None,
+    seed=0,
+    max_states=5_000_000,
+    refinement="abstract-run",
+    abstract_progress=None,
+) -> BuildResult:
     """Build the abstraction of a design, synthesise ``spec`` on it and simulate closed-loop realisations.
 
     Parameters
@@ -620,13 +749,30 @@ def build_and_synthesize(system, design_result, spec, labels, x0=None, *, mu=Non
     if not design_result.feasible:
         raise ValueError(f"The design is infeasible; nothing to build. {design_result.message}")
     if design_result.n_states is not None and design_result.n_states > max_states:
-        raise ValueError(f"|X_q| = {design_result.n_states:,} exceeds the dashboard's limit of {max_states:,} "
-                         "states; increase epsilon or tau (or call stochabs_nb.abstract directly).")
+        raise ValueError(
+            f"|X_q| = {design_result.n_states:,} exceeds the dashboard's limit of {max_states:,} "
+            "states; increase epsilon or tau (or call stochabs_nb.abstract directly)."
+        )
     mu = design_result.mu if mu is None else mu
-    prob = Problem(system, tau=design_result.tau, eta=design_result.eta, mu=mu, spec=spec, labels=dict(labels),
-                   x0=x0, abstract_kwargs={"progress": abstract_progress})
-    return build_problem(prob, progress=progress, n_paths=n_paths, horizon=horizon, seed=seed,
-                         max_states=max_states, refinement=refinement)
+    prob = Problem(
+        system,
+        tau=design_result.tau,
+        eta=design_result.eta,
+        mu=mu,
+        spec=spec,
+        labels=dict(labels),
+        x0=x0,
+        abstract_kwargs={"progress": abstract_progress},
+    )
+    return build_problem(
+        prob,
+        progress=progress,
+        n_paths=n_paths,
+        horizon=horizon,
+        seed=seed,
+        max_states=max_states,
+        refinement=refinement,
+    )
 
 
 def _h_method_options(system) -> list:
@@ -691,10 +837,29 @@ class Setting:
     certificates: CertificateCache
 
 
-def initial_setting(system=None, cert=None, *, case=None, spec=None, labels=None, x0=None, epsilon=None,
-                    tau=None, eta=None, mu=None, q=None, theorem=None, h_method=None, norm="inf",
-                    certificate="own", convention="sound", finite_inputs=None, inflation=None, horizon=None,
-                    certify_kwargs=None) -> Setting:
+def initial_setting(
+    system=None,
+    cert=None,
+    *,
+    case=None,
+    spec=None,
+    labels=None,
+    x0=None,
+    epsilon=None,
+    tau=None,
+    eta=None,
+    mu=None,
+    q=None,
+    theorem=None,
+    h_method=None,
+    norm="inf",
+    certificate="own",
+    convention="sound",
+    finite_inputs=None,
+    inflation=None,
+    horizon=None,
+    certify_kwargs=None,
+) -> Setting:
     """Resolve the arguments of :func:`~stochabs_nb.viz.dashboard.dashboard` into a :class:`Setting`.
 
     Parameters
@@ -751,8 +916,17 @@ convention, finite_inputs, inflation, horizon, certify_kwargs
     if theorem is None and convention == "sound":
         theorem = "auto"  # the applicable sound rule with the largest eta (main_theorem is refused for q = 2)
     elif theorem is None:
-        probe = Params(epsilon=epsilon, tau=tau, q=q, h_method=h_method, norm=norm, convention=convention,
-                       finite_inputs=finite_inputs, mu=float(mu), certificate=certificate)
+        probe = Params(
+            epsilon=epsilon,
+            tau=tau,
+            q=q,
+            h_method=h_method,
+            norm=norm,
+            convention=convention,
+            finite_inputs=finite_inputs,
+            mu=float(mu),
+            certificate=certificate,
+        )
         try:
             lbs = _eps_lower_bounds(system, certs.get(q, certificate), probe)
         except ValueError:
@@ -763,8 +937,19 @@ convention, finite_inputs, inflation, horizon, certify_kwargs
         raise ValueError(f"theorem must be one of {tuple(THEOREMS)}, got {theorem!r}.")
     if convention not in CONVENTIONS:
         raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}.")
-    params = Params(epsilon=float(epsilon), tau=float(tau), eta=None if eta is None else float(eta), mu=float(mu),
-                    q=int(q), theorem=theorem, h_method=h_method, norm=norm, certificate=certificate,
-                    convention=convention, finite_inputs=finite_inputs,
-                    inflation=None if inflation is None else float(inflation), horizon=int(horizon))
+    params = Params(
+        epsilon=float(epsilon),
+        tau=float(tau),
+        eta=None if eta is None else float(eta),
+        mu=float(mu),
+        q=int(q),
+        theorem=theorem,
+        h_method=h_method,
+        norm=norm,
+        certificate=certificate,
+        convention=convention,
+        finite_inputs=finite_inputs,
+        inflation=None if inflation is None else float(inflation),
+        horizon=int(horizon),
+    )
     return Setting(system=system, spec=spec, labels=labels, x0=x0, params=params, certificates=certs)

@@ -3,6 +3,7 @@
 :class:`Dashboard` reads :class:`~.state.Params` from its controls, asks :mod:`.state` for the read-outs and
 :mod:`.render` for their HTML and figures; :func:`dashboard` builds it from a system or a case study.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,12 +18,32 @@ import numpy as np
 
 from stochabs_nb.core.conventions import CONVENTIONS
 from stochabs_nb.pipeline import Problem, StageCache, case_names, resolve_case
-from stochabs_nb.viz.dashboard.render import (_fmt_int, _val, figure_bound_vs_tau, figure_build, figure_guarantees,
-                                              render_readouts)
-from stochabs_nb.viz.dashboard.state import (CERTIFICATE_SOURCES, GUARANTEE_POINTS, READOUT_NAMES, THEOREMS,
-                                             _NORM2, BuildResult, CertificateCache, Params, _default_finite_inputs,
-                                             _h_method_options, _split_method, build_problem, compute_readouts,
-                                             guarantee_curve, initial_setting, lower_bound_curve)
+from stochabs_nb.viz.dashboard.render import (
+    _fmt_int,
+    _val,
+    figure_bound_vs_tau,
+    figure_build,
+    figure_guarantees,
+    render_readouts,
+)
+from stochabs_nb.viz.dashboard.state import (
+    CERTIFICATE_SOURCES,
+    GUARANTEE_POINTS,
+    READOUT_NAMES,
+    THEOREMS,
+    _NORM2,
+    BuildResult,
+    CertificateCache,
+    Params,
+    _default_finite_inputs,
+    _h_method_options,
+    _split_method,
+    build_problem,
+    compute_readouts,
+    guarantee_curve,
+    initial_setting,
+    lower_bound_curve,
+)
 
 try:  # the widget class needs ipywidgets; the pure functions do not
     import ipywidgets as _w
@@ -96,9 +117,24 @@ class Dashboard(_VBox):
         Seconds spent in the last cheap update, plot update and build.
     """
 
-    def __init__(self, system, cert=None, *, spec=None, labels=None, x0=None, params: Params, eta_span=None,
-                 debounce_s=0.3, curve_points=40, n_paths=20, certify_kwargs=None, max_states=5_000_000,
-                 certificates: Optional[CertificateCache] = None, guarantee_points: int = GUARANTEE_POINTS):
+    def __init__(
+        self,
+        system,
+        cert=None,
+        *,
+        spec=None,
+        labels=None,
+        x0=None,
+        params: Params,
+        eta_span=None,
+        debounce_s=0.3,
+        curve_points=40,
+        n_paths=20,
+        certify_kwargs=None,
+        max_states=5_000_000,
+        certificates: Optional[CertificateCache] = None,
+        guarantee_points: int = GUARANTEE_POINTS,
+    ):
         w = _w
         self.system = system
         self.spec = spec
@@ -122,8 +158,18 @@ class Dashboard(_VBox):
 
         def logslider(desc, value, lo, hi, fmt=".4g", cont=True):
             value = float(value)
-            return w.FloatLogSlider(value=value, base=10, min=lo, max=hi, step=0.01, description=desc,
-                                    readout_format=fmt, continuous_update=cont, layout=lay, style=sty)
+            return w.FloatLogSlider(
+                value=value,
+                base=10,
+                min=lo,
+                max=hi,
+                step=0.01,
+                description=desc,
+                readout_format=fmt,
+                continuous_update=cont,
+                layout=lay,
+                style=sty,
+            )
 
         le = math.log10(p.epsilon)
         lt = math.log10(p.tau)
@@ -133,29 +179,65 @@ class Dashboard(_VBox):
             "tau": logslider("sampling time τ", p.tau, lt - 1.5, lt + 1),
             "eta": logslider("state quantisation η", min(eta0, span), math.log10(span) - 5, math.log10(span)),
             "eta_auto": w.Checkbox(value=p.eta is None, description="η = largest admissible", indent=False),
-            "mu": w.FloatText(value=float(p.mu), description="input quantisation μ", step=0.05, layout=lay,
-                              style=sty),
-            "finite_inputs": w.Checkbox(value=(_default_finite_inputs(system, self.certificates, p.q, p.certificate)
-                                               if p.finite_inputs is None else bool(p.finite_inputs)),
-                                        description="finite inputs [U]_μ (Remark remark5: μ = 0 in conditions)",
-                                        indent=False, layout=w.Layout(width="420px")),
+            "mu": w.FloatText(value=float(p.mu), description="input quantisation μ", step=0.05, layout=lay, style=sty),
+            "finite_inputs": w.Checkbox(
+                value=(
+                    _default_finite_inputs(system, self.certificates, p.q, p.certificate)
+                    if p.finite_inputs is None
+                    else bool(p.finite_inputs)
+                ),
+                description="finite inputs [U]_μ (Remark remark5: μ = 0 in conditions)",
+                indent=False,
+                layout=w.Layout(width="420px"),
+            ),
             "q": w.Dropdown(options=[1, 2], value=int(p.q), description="moment order q", layout=lay, style=sty),
-            "certificate": w.Dropdown(options=[(v, k) for k, v in CERTIFICATE_SOURCES.items()
-                                               if k == "own" or self.certificates.printed is not None],
-                                      value=p.certificate, description="certificate", layout=lay, style=sty),
-            "theorem": w.Dropdown(options=[(v, k) for k, v in THEOREMS.items()], value=p.theorem,
-                                  description="theorem", layout=lay, style=sty),
-            "h_method": w.Dropdown(options=_h_method_options(system),
-                                   value=(p.h_method or "auto") + (_NORM2 if p.norm == "2" else ""),
-                                   description="h(σ,τ) method", layout=lay, style=sty),
-            "convention": w.ToggleButtons(options=list(CONVENTIONS), value=p.convention, description="convention",
-                                          style=sty),
-            "inflation": w.FloatText(value=float(p.inflation) if p.inflation is not None else 2.0 * p.epsilon,
-                                     description="inflation radius ε′", step=0.01, layout=lay, style=sty),
-            "horizon": w.BoundedIntText(value=int(p.horizon), min=1, max=100000, description="horizon N (steps)",
-                                        layout=lay, style=sty),
-            "target": w.BoundedFloatText(value=float(p.target), min=0.01, max=0.99, step=0.05,
-                                         description="wanted probability", layout=lay, style=sty),
+            "certificate": w.Dropdown(
+                options=[
+                    (v, k)
+                    for k, v in CERTIFICATE_SOURCES.items()
+                    if k == "own" or self.certificates.printed is not None
+                ],
+                value=p.certificate,
+                description="certificate",
+                layout=lay,
+                style=sty,
+            ),
+            "theorem": w.Dropdown(
+                options=[(v, k) for k, v in THEOREMS.items()],
+                value=p.theorem,
+                description="theorem",
+                layout=lay,
+                style=sty,
+            ),
+            "h_method": w.Dropdown(
+                options=_h_method_options(system),
+                value=(p.h_method or "auto") + (_NORM2 if p.norm == "2" else ""),
+                description="h(σ,τ) method",
+                layout=lay,
+                style=sty,
+            ),
+            "convention": w.ToggleButtons(
+                options=list(CONVENTIONS), value=p.convention, description="convention", style=sty
+            ),
+            "inflation": w.FloatText(
+                value=float(p.inflation) if p.inflation is not None else 2.0 * p.epsilon,
+                description="inflation radius ε′",
+                step=0.01,
+                layout=lay,
+                style=sty,
+            ),
+            "horizon": w.BoundedIntText(
+                value=int(p.horizon), min=1, max=100000, description="horizon N (steps)", layout=lay, style=sty
+            ),
+            "target": w.BoundedFloatText(
+                value=float(p.target),
+                min=0.01,
+                max=0.99,
+                step=0.05,
+                description="wanted probability",
+                layout=lay,
+                style=sty,
+            ),
         }
         c["eta"].disabled = c["eta_auto"].value
         for name, ctl in c.items():
@@ -170,11 +252,13 @@ class Dashboard(_VBox):
             setattr(self, f"{name}_out", h)
         self.tau_plot = w.Image(format="png", layout=w.Layout(width="460px"))
         self.guarantee_plot = w.Image(format="png", layout=w.Layout(width="460px"))
-        self.build_button = w.Button(description="Build and synthesise", button_style="primary", icon="cogs",
-                                     layout=w.Layout(width="220px"))
+        self.build_button = w.Button(
+            description="Build and synthesise", button_style="primary", icon="cogs", layout=w.Layout(width="220px")
+        )
         self.build_button.add_class("sab-build")
-        self.progress = w.FloatProgress(value=0.0, min=0.0, max=1.0, description="build",
-                                        layout=w.Layout(width="420px"))
+        self.progress = w.FloatProgress(
+            value=0.0, min=0.0, max=1.0, description="build", layout=w.Layout(width="420px")
+        )
         self.build_out = w.HTML(value="")
         self.build_out.add_class("sab-out-build")
         self.build_log = w.Output()
@@ -187,14 +271,32 @@ class Dashboard(_VBox):
         self.build_button.on_click(self._on_build)
 
         ro = self.readouts
-        left = w.VBox(layout=w.Layout(min_width="440px", width="440px"), children=[
-                       w.HTML("<b>Quantisation parameters</b>"), c["epsilon"], c["tau"], c["eta_auto"], c["eta"],
-                       c["mu"], c["finite_inputs"], w.HTML("<b>Method</b>"), c["q"], c["certificate"], c["theorem"],
-                       c["h_method"],
-                       c["convention"], w.HTML("<b>Guarantees</b>"), c["inflation"], c["horizon"],
-                       c["target"]])
-        right = w.VBox([ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]],
-                       layout=w.Layout(flex="1 1 auto", padding="0 0 0 12px"))
+        left = w.VBox(
+            layout=w.Layout(min_width="440px", width="440px"),
+            children=[
+                w.HTML("<b>Quantisation parameters</b>"),
+                c["epsilon"],
+                c["tau"],
+                c["eta_auto"],
+                c["eta"],
+                c["mu"],
+                c["finite_inputs"],
+                w.HTML("<b>Method</b>"),
+                c["q"],
+                c["certificate"],
+                c["theorem"],
+                c["h_method"],
+                c["convention"],
+                w.HTML("<b>Guarantees</b>"),
+                c["inflation"],
+                c["horizon"],
+                c["target"],
+            ],
+        )
+        right = w.VBox(
+            [ro["status"], ro["h"], ro["eps_lb"], ro["eta"], ro["sizes"], ro["conditions"]],
+            layout=w.Layout(flex="1 1 auto", padding="0 0 0 12px"),
+        )
         plots = w.HBox([w.VBox([self.tau_plot]), w.VBox([ro["guarantees"], self.guarantee_plot])])
         build = w.VBox([w.HBox([self.build_button, self.progress]), self.build_log, self.build_out, self.build_plot])
         title = w.HTML(f"<h3 style='margin:4px 0'>stochabs_nb design dashboard — {html.escape(system.name)}</h3>")
@@ -213,13 +315,22 @@ class Dashboard(_VBox):
             What the controls show.
         """
         c = self.controls
-        return Params(epsilon=float(c["epsilon"].value), tau=float(c["tau"].value),
-                      eta=None if c["eta_auto"].value else float(c["eta"].value), mu=float(c["mu"].value),
-                      q=int(c["q"].value), theorem=c["theorem"].value, certificate=c["certificate"].value,
-                      h_method=_split_method(c["h_method"].value)[0], norm=_split_method(c["h_method"].value)[1],
-                      convention=c["convention"].value, finite_inputs=bool(c["finite_inputs"].value),
-                      inflation=float(c["inflation"].value), horizon=int(c["horizon"].value),
-                      target=float(c["target"].value))
+        return Params(
+            epsilon=float(c["epsilon"].value),
+            tau=float(c["tau"].value),
+            eta=None if c["eta_auto"].value else float(c["eta"].value),
+            mu=float(c["mu"].value),
+            q=int(c["q"].value),
+            theorem=c["theorem"].value,
+            certificate=c["certificate"].value,
+            h_method=_split_method(c["h_method"].value)[0],
+            norm=_split_method(c["h_method"].value)[1],
+            convention=c["convention"].value,
+            finite_inputs=bool(c["finite_inputs"].value),
+            inflation=float(c["inflation"].value),
+            horizon=int(c["horizon"].value),
+            target=float(c["target"].value),
+        )
 
     def problem(self) -> Problem:
         """The current setting as a :class:`~stochabs_nb.pipeline.Problem` (sharing this dashboard's cache).
@@ -231,11 +342,28 @@ class Dashboard(_VBox):
             specification, labels and ``x0``; builds after a change of the specification alone reuse the model.
         """
         p = self.params()
-        return Problem(self.system, tau=p.tau, epsilon=p.epsilon, eta=p.eta, mu=p.mu, q=p.q, theorem=p.theorem,
-                       convention=p.convention, h_method=p.h_method, norm=p.norm, finite_inputs=p.finite_inputs,
-                       cert=self.cert, spec=self.spec, labels=self.labels, x0=self.x0, inflation=p.inflation,
-                       horizon=p.horizon, target=p.target, abstract_kwargs={"progress": self.abstract_progress},
-                       cache=self.pipeline_cache)
+        return Problem(
+            self.system,
+            tau=p.tau,
+            epsilon=p.epsilon,
+            eta=p.eta,
+            mu=p.mu,
+            q=p.q,
+            theorem=p.theorem,
+            convention=p.convention,
+            h_method=p.h_method,
+            norm=p.norm,
+            finite_inputs=p.finite_inputs,
+            cert=self.cert,
+            spec=self.spec,
+            labels=self.labels,
+            x0=self.x0,
+            inflation=p.inflation,
+            horizon=p.horizon,
+            target=p.target,
+            abstract_kwargs={"progress": self.abstract_progress},
+            cache=self.pipeline_cache,
+        )
 
     @property
     def cert(self):
@@ -265,12 +393,29 @@ class Dashboard(_VBox):
             cert = self.cert
             r = compute_readouts(self.system, cert, p, spec=self.spec, labels=self.labels)
         except ValueError as exc:
-            r = dict(ok=False, error=str(exc), message=str(exc), convention=p.convention, theorem=p.theorem,
-                     tau=p.tau, eps_lb={}, conditions=[], guarantees=[])
+            r = dict(
+                ok=False,
+                error=str(exc),
+                message=str(exc),
+                convention=p.convention,
+                theorem=p.theorem,
+                tau=p.tau,
+                eps_lb={},
+                conditions=[],
+                guarantees=[],
+            )
         except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
-            r = dict(ok=False, error=f"internal error ({type(exc).__name__}): {exc}", convention=p.convention,
-                     theorem=p.theorem, tau=p.tau, eps_lb={}, conditions=[], guarantees=[],
-                     traceback=traceback.format_exc())
+            r = dict(
+                ok=False,
+                error=f"internal error ({type(exc).__name__}): {exc}",
+                convention=p.convention,
+                theorem=p.theorem,
+                tau=p.tau,
+                eps_lb={},
+                conditions=[],
+                guarantees=[],
+                traceback=traceback.format_exc(),
+            )
         self.state = r
         for name, text in render_readouts(r).items():
             self.readouts[name].value = text
@@ -278,7 +423,7 @@ class Dashboard(_VBox):
             self._syncing = True
             try:
                 eta_ctl = self.controls["eta"]
-                eta_ctl.value = min(max(float(r["eta"]), 10 ** eta_ctl.min), 10 ** eta_ctl.max)
+                eta_ctl.value = min(max(float(r["eta"]), 10**eta_ctl.min), 10**eta_ctl.max)
             finally:
                 self._syncing = False
         self.build_button.disabled = not (r.get("ok") and r.get("feasible") and self.spec)
@@ -300,11 +445,14 @@ class Dashboard(_VBox):
             self.tau_plot.value = figure_bound_vs_tau(self._curve(p), p, r.get("eps_lb"))
             d = r.get("design")
             if r.get("ok") and d is not None and d.feasible:
-                self.guarantee_plot.value = figure_guarantees(guarantee_curve(self.system, self.cert, d, p,
-                                                                              n=self.guarantee_points))
+                self.guarantee_plot.value = figure_guarantees(
+                    guarantee_curve(self.system, self.cert, d, p, n=self.guarantee_points)
+                )
         except Exception as exc:  # noqa: BLE001 - shown, never raised into the front end
-            self.readouts["status"].value += (f"<div class='sab-message' style='color:#b00020'>plot failed: "
-                                              f"{html.escape(type(exc).__name__)}: {html.escape(str(exc))}</div>")
+            self.readouts["status"].value += (
+                f"<div class='sab-message' style='color:#b00020'>plot failed: "
+                f"{html.escape(type(exc).__name__)}: {html.escape(str(exc))}</div>"
+            )
         self.timings["plots"] = time.perf_counter() - t
 
     def flush(self):
@@ -346,8 +494,10 @@ class Dashboard(_VBox):
         self.build_plot.value = b""
         self.build_plot.layout.display = "none"
         if not (r.get("ok") and r.get("feasible")):
-            self.build_out.value = "<span class='sab-message' style='color:#b35900'>Nothing to build: the current " \
-                                   "setting is not feasible.</span>"
+            self.build_out.value = (
+                "<span class='sab-message' style='color:#b35900'>Nothing to build: the current "
+                "setting is not feasible.</span>"
+            )
             return None
         if not self.spec:
             self.build_out.value = "<span class='sab-message'>No specification given (pass spec= and labels=).</span>"
@@ -357,21 +507,32 @@ class Dashboard(_VBox):
         self.build_log.clear_output()
         try:
             with self.build_log:  # the abstraction's own (tqdm) progress bar appears here
-                res = build_problem(self.problem(), progress=self._progress,
-                                    n_paths=self.n_paths if n_paths is None else n_paths,
-                                    horizon=self.params().horizon, max_states=self.max_states)
+                res = build_problem(
+                    self.problem(),
+                    progress=self._progress,
+                    n_paths=self.n_paths if n_paths is None else n_paths,
+                    horizon=self.params().horizon,
+                    max_states=self.max_states,
+                )
         except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
-            self.build_out.value = (f"<span class='sab-message sab-error' style='color:#b00020'>Build failed: "
-                                    f"{html.escape(str(exc))}</span>")
+            self.build_out.value = (
+                f"<span class='sab-message sab-error' style='color:#b00020'>Build failed: "
+                f"{html.escape(str(exc))}</span>"
+            )
             self.build_button.disabled = False
             return None
         self.progress.value = 1.0
         self.build_result = res
         tt = ", ".join(f"{k} {v:.2f} s" for k, v in res.times.items())
-        x0txt = "" if self.x0 is None else (f"; x0 = {np.array2string(self.x0, precision=3)} is "
-                                           f"{'winning' if res.x0_winning else 'not winning'}")
-        self.build_out.value = (f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
-                                f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>")
+        x0txt = (
+            ""
+            if self.x0 is None
+            else (f"; x0 = {np.array2string(self.x0, precision=3)} is {'winning' if res.x0_winning else 'not winning'}")
+        )
+        self.build_out.value = (
+            f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
+            f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>"
+        )
         self.build_plot.value = figure_build(res, self.labels)
         self.build_plot.layout.display = ""
         self.build_button.disabled = False
@@ -379,11 +540,34 @@ class Dashboard(_VBox):
         return res
 
 
-def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=None, epsilon=None, tau=None,
-              eta=None, mu=None, q=None, theorem=None, h_method=None, norm="inf", certificate="own",
-              convention="sound", finite_inputs=None,
-              inflation=None, horizon=None, debounce_s=0.3, curve_points=40, n_paths=20, certify_kwargs=None,
-              max_states=5_000_000, guarantee_points=GUARANTEE_POINTS) -> Dashboard:
+def dashboard(
+    system=None,
+    cert=None,
+    *,
+    case=None,
+    spec=None,
+    labels=None,
+    x0=None,
+    epsilon=None,
+    tau=None,
+    eta=None,
+    mu=None,
+    q=None,
+    theorem=None,
+    h_method=None,
+    norm="inf",
+    certificate="own",
+    convention="sound",
+    finite_inputs=None,
+    inflation=None,
+    horizon=None,
+    debounce_s=0.3,
+    curve_points=40,
+    n_paths=20,
+    certify_kwargs=None,
+    max_states=5_000_000,
+    guarantee_points=GUARANTEE_POINTS,
+) -> Dashboard:
     """The interactive design dashboard: tune ``epsilon, tau, eta, mu`` and see bounds, sizes and guarantees.
 
     Parameters
@@ -427,13 +611,43 @@ def dashboard(system=None, cert=None, *, case=None, spec=None, labels=None, x0=N
     """
     if _w is None:  # pragma: no cover
         raise ImportError("The dashboard needs ipywidgets >= 8 (pip install ipywidgets).")
-    st = initial_setting(system, cert, case=case, spec=spec, labels=labels, x0=x0, epsilon=epsilon, tau=tau,
-                         eta=eta, mu=mu, q=q, theorem=theorem, h_method=h_method, norm=norm,
-                         certificate=certificate, convention=convention, finite_inputs=finite_inputs,
-                         inflation=inflation, horizon=horizon, certify_kwargs=certify_kwargs)
-    return Dashboard(st.system, cert, spec=st.spec, labels=st.labels, x0=st.x0, params=st.params,
-                     debounce_s=debounce_s, curve_points=curve_points, n_paths=n_paths, certify_kwargs=certify_kwargs,
-                     max_states=max_states, certificates=st.certificates, guarantee_points=guarantee_points)
+    st = initial_setting(
+        system,
+        cert,
+        case=case,
+        spec=spec,
+        labels=labels,
+        x0=x0,
+        epsilon=epsilon,
+        tau=tau,
+        eta=eta,
+        mu=mu,
+        q=q,
+        theorem=theorem,
+        h_method=h_method,
+        norm=norm,
+        certificate=certificate,
+        convention=convention,
+        finite_inputs=finite_inputs,
+        inflation=inflation,
+        horizon=horizon,
+        certify_kwargs=certify_kwargs,
+    )
+    return Dashboard(
+        st.system,
+        cert,
+        spec=st.spec,
+        labels=st.labels,
+        x0=st.x0,
+        params=st.params,
+        debounce_s=debounce_s,
+        curve_points=curve_points,
+        n_paths=n_paths,
+        certify_kwargs=certify_kwargs,
+        max_states=max_states,
+        certificates=st.certificates,
+        guarantee_points=guarantee_points,
+    )
 
 
 def warm(cases=None) -> float:
@@ -452,7 +666,7 @@ def warm(cases=None) -> float:
         Seconds it took.
     """
     t0 = time.perf_counter()
-    for c in (case_names() if cases is None else cases):
+    for c in case_names() if cases is None else cases:
         cs = resolve_case(c)
         d = dashboard(case=cs, debounce_s=0, curve_points=8, **dict(getattr(cs, "warm_settings", {}) or {}))
         if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
@@ -473,8 +687,9 @@ def main(argv=None) -> int:
     int
         The exit status.
     """
-    ap = argparse.ArgumentParser(prog="python -m stochabs_nb.viz.dashboard",
-                                 description="stochabs_nb dashboard helpers")
+    ap = argparse.ArgumentParser(
+        prog="python -m stochabs_nb.viz.dashboard", description="stochabs_nb dashboard helpers"
+    )
     ap.add_argument("--warm", action="store_true", help="fill the Numba cache by opening both case dashboards")
     a = ap.parse_args(argv)
     if a.warm:
