@@ -14,7 +14,7 @@ from stochabs_nb.pipeline import Problem, StageCache, fingerprint, resolve_case
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.studies import cases, report
 from stochabs_nb.synthesis import synthesize
-from stochabs_nb.systems.system import LinearSystem
+from stochabs_nb.systems import LinearSystem
 
 W = Box([-0.5, -0.5], [0.5, 0.5])
 Z = Box([-1.9, -1.9], [1.9, 1.9])

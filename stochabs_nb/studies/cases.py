@@ -24,7 +24,7 @@ import numpy as np
 
 from stochabs_nb.pipeline import Problem, register_case_resolver
 from stochabs_nb.sets.boxes import Box
-from stochabs_nb.systems.system import LinearSystem, NonlinearSystem
+from stochabs_nb.systems import LinearSystem, NonlinearSystem
 
 from stochabs_nb.studies.paper_grids import PAPER_GRIDS
 

@@ -1,0 +1,186 @@
+"""Linear stochastic control systems ``d xi = (A xi + B u) dt + sum_i sigma_i xi dW_i`` (eq `lin`)."""
+
+from __future__ import annotations
+
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stochabs_nb.sets.boxes import SetLike
+
+
+from stochabs_nb.systems.system import (
+    JacobianEnclosure,
+    System,
+    _domain,
+    _inputs,
+    _matrix,
+    _sigmas,
+    inf_norm,
+)
+
+__all__ = ["LinearSystem"]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearSystem(System):
+    """Linear stochastic control system ``d xi = (A xi + B u) dt + sum_i sigma_i xi dW_i``.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like (a 1-D array is read as one input column)
+    sigmas : sequence of (n, n) arrays
+        ``sigma(x) = [sigma_1 x ... sigma_p x]`` (Corollary `corollary`).
+    U : Box, BoxUnion, FiniteSet or [[lo, hi], ...]
+        Input set.
+    D : Box, BoxUnion or [[lo, hi], ...]
+        Domain of interest.
+    name : str
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    sigmas: np.ndarray
+    U: SetLike
+    D: SetLike
+    name: str = "linear system"
+    is_linear: bool = True
+
+    def __init__(self, A, B, sigmas, U, D, name: str = "linear system"):
+        A = np.asarray(A, dtype=float)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"A must be a square (n, n) matrix, got shape {A.shape}.")
+        n = A.shape[0]
+        A = _matrix(A, "A", (n, n))
+        Bm = np.asarray(B, dtype=float)
+        if Bm.ndim == 1:
+            Bm = Bm[:, None]
+        if Bm.ndim != 2 or Bm.shape[0] != n:
+            raise ValueError(f"B must have {n} rows (one per state), got shape {Bm.shape}.")
+        Bm = _matrix(Bm, "B")
+        sig = _sigmas(sigmas, n)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", Bm)
+        object.__setattr__(self, "sigmas", sig)
+        object.__setattr__(self, "U", _inputs(U, Bm.shape[1]))
+        object.__setattr__(self, "D", _domain(D, n))
+        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "is_linear", True)
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.A.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Input dimension."""
+        return int(self.B.shape[1])
+
+    @property
+    def p(self) -> int:
+        """Number of Brownian motions."""
+        return int(self.sigmas.shape[0])
+
+    _Z = None
+
+    def f(self, x, u) -> np.ndarray:
+        """The drift ``f(x, u)``.
+
+        Parameters
+        ----------
+        x : (n,) array_like
+        u : (m,) array_like
+
+        Returns
+        -------
+        (n,) ndarray
+        """
+        return self.A @ np.asarray(x, dtype=float) + self.B @ np.atleast_1d(np.asarray(u, dtype=float))
+
+    def drift_batch(self, X, u) -> np.ndarray:
+        """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``).
+
+        Parameters
+        ----------
+        X : (N, n) array_like
+        u : (m,) or (N, m) array_like
+
+        Returns
+        -------
+        (N, n) ndarray
+        """
+        X = np.asarray(X, dtype=float)
+        u = np.asarray(u, dtype=float)
+        return X @ self.A.T + (np.atleast_2d(u) @ self.B.T if u.ndim > 1 else self.B @ np.atleast_1d(u))
+
+    def jacobian(self, x=None, u=None) -> np.ndarray:
+        """The constant Jacobian ``A`` (``x`` and ``u`` are ignored).
+
+        Parameters
+        ----------
+        x, u : array_like, optional
+
+        Returns
+        -------
+        (n, n) ndarray
+        """
+        return np.array(self.A)
+
+    def jacobian_vertices(self) -> np.ndarray:
+        """The Jacobian is constant: one vertex ``A``.
+
+        Returns
+        -------
+        (1, n, n) ndarray
+        """
+        return np.array(self.A)[None]
+
+    def jacobian_enclosure(self, samples: int = 2000) -> JacobianEnclosure:
+        """The exact enclosure ``(A, A, True)`` (valid on all of ``R^n``).
+
+        Parameters
+        ----------
+        samples : int
+            Unused (the signature of :meth:`NonlinearSystem.jacobian_enclosure`).
+
+        Returns
+        -------
+        JacobianEnclosure
+        """
+        return JacobianEnclosure(
+            np.array(self.A),
+            np.array(self.A),
+            True,
+            "exact",
+            "global",
+            "The Jacobian of a linear system is the constant matrix A (exact, global).",
+        )
+
+    @property
+    def enclosure_scope(self) -> str:
+        """``"global"``: the Jacobian ``A`` and ``L_x``, ``L_u`` hold on all of ``R^n``."""
+        return "global"
+
+    @property
+    def provenance(self) -> dict:
+        """Every constant of a linear system is exact."""
+        return {"jacobian": "exact", "L_x": "exact", "L_u": "exact", "Z": "exact"}
+
+    @property
+    def L_x(self) -> float:
+        """Lipschitz constant in ``x`` (inf-norm): ``||A||_inf``."""
+        return inf_norm(self.A)
+
+    @property
+    def L_u(self) -> float:
+        """Lipschitz constant in ``u`` (inf-norm): ``||B||_inf``."""
+        return inf_norm(self.B)
+
+    def _fingerprint_parts(self):
+        return ["linear", self.A.tobytes(), self.B.tobytes(), self.sigmas.tobytes(), *self._set_parts()]
+
+    def __repr__(self) -> str:
+        return f"LinearSystem({self.name!r}, n={self.n}, m={self.m}, p={self.p}, U={self.U!r}, D={self.D!r})"
