@@ -18,7 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stochabs_nb.analysis import design as _design
-from stochabs_nb.core.memory import available_memory
+from stochabs_nb.core.memory import MemoryBudgetError, available_memory
 from stochabs_nb.sets.boxes import Box, FiniteSet, as_set
 from stochabs_nb.sets.grid import GRID_TOL, axis_range, index_dtype
 
@@ -42,16 +42,6 @@ MAX_ERROR_FRACTION = 0.25
 
 #: per-trajectory step limit of the Dormand--Prince kernel
 MAX_STEPS = 50_000
-
-
-class MemoryBudgetError(ValueError):
-    """The abstraction would need more memory than the budget allows (a :class:`ValueError`).
-
-    Parameters
-    ----------
-    *args
-        The message (the estimate, the budget and an ``eta`` that fits).
-    """
 
 
 @dataclass(frozen=True)
