@@ -7,6 +7,10 @@ corrections of NOTES E1-E3) or ``convention="paper"`` (the formulas as printed).
 
 Data flows one way: System -> Certificate -> Design -> SymbolicModel -> Controller ->
 Simulation -> Guarantees.
+
+Every bad argument raises a :class:`ValueError` that names the parameter, before any large allocation: an
+:class:`InputError` (wrong type, shape or range), a :class:`MemoryBudgetError` (the computation would not fit) or a
+:class:`NumericalRangeError` (valid but extreme numbers that floating point cannot carry through).
 """
 
 from ._version import __version__  # noqa: F401
@@ -15,6 +19,7 @@ from .sets import Box, BoxUnion, FiniteSet  # noqa: F401
 from .systems import LinearSystem, NonlinearSystem  # noqa: F401
 from .sets.grid import Grid  # noqa: F401
 from .studies import cases  # noqa: F401
+from .core import InputError, MemoryBudgetError, NumericalRangeError  # noqa: F401
 
 
 __all__ = [
@@ -38,6 +43,9 @@ __all__ = [
     "simulate",
     "Simulation",
     "Problem",
+    "InputError",
+    "MemoryBudgetError",
+    "NumericalRangeError",
 ]
 
 
