@@ -16,16 +16,92 @@ from typing import Iterable, Sequence, Union
 
 import numpy as np
 
+from stochabs_nb.core import memory as _memory
+from stochabs_nb.core.coerce import InputError, integer, real, real_array
+
 __all__ = ["Box", "BoxUnion", "FiniteSet", "as_set", "SetLike"]
 
+#: above this many vertices :meth:`BoxUnion.contains_box` answers False rather than enumerating them
+_CONTAINS_BOX_VERTICES = 1 << 16
 
-def _as_vec(v, name: str) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(v, dtype=float))
+#: largest magnitude of a box corner: beyond it ``hi - lo`` or ``lo + hi`` (the centre) can overflow
+MAX_CORNER = 4.0e307
+
+
+def _as_vec(v, name: str, hint: str = "") -> np.ndarray:
+    a = np.atleast_1d(real_array(name, v, hint=hint.strip()))
     if a.ndim != 1:
-        raise ValueError(f"{name} must be a 1-D sequence of numbers, got shape {a.shape}.")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}.")
+        raise InputError(f"{name} must be a 1-D sequence of numbers (one per dimension), got shape {a.shape}.{hint}")
     return a
+
+
+def _points(x, n: int, name: str = "x") -> np.ndarray:
+    """Points ``(..., n)`` for the membership/distance queries: a float array is used as is (no copy of a large
+    path array); anything else goes through :func:`~stochabs_nb.core.coerce.real_array` (NaN/inf are allowed:
+    they are simply not members)."""
+    if isinstance(x, np.ndarray) and x.dtype.kind == "f":
+        a = x
+    else:
+        a = real_array(name, x, finite=False, allow_empty=True)
+    if a.ndim == 0 or a.shape[-1] != n:
+        raise InputError(
+            f"{name} must be points of shape (..., {n}) (the set lives in R^{n}), got an array of shape {a.shape}."
+        )
+    return a
+
+
+def _tol(tol, name: str = "tol") -> float:
+    return real(name, tol, hint="It is a tolerance in the inf-norm (a small number such as 1e-12).")
+
+
+def _rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(
+            f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), got {type(rng).__name__}."
+        )
+    return rng
+
+
+def _sample_count(k, n: int) -> int:
+    k = integer("k", k, low=0, hint="It is the number of points to draw.")
+    _memory.require(
+        float(k) * n * 8, f"{k} sample points in R^{n}", _memory.budget(None), suggestion="Draw fewer points."
+    )
+    return k
+
+
+def _same_dim(other, n: int, name: str):
+    o = as_set(other, name)
+    if o.dim != n:
+        raise InputError(f"{name} has dimension {o.dim}, this set has {n}; both must live in the same R^n.")
+    return o
+
+
+def _box_arg(b, n: int, name: str = "b") -> "Box":
+    if not isinstance(b, Box):
+        b = as_set(b, name)
+        if not isinstance(b, Box):
+            raise InputError(f"{name} must be a Box, got a {type(b).__name__}.")
+    if b.dim != n:
+        raise InputError(f"{name} has dimension {b.dim}, this set has {n}; both must live in the same R^n.")
+    return b
+
+
+def _vertex_bits(count: int, n: int, what: str, max_count) -> None:
+    """Refuse an enumeration of ``count`` vertices in ``n`` dimensions before allocating it."""
+    if max_count is not None:
+        cap = integer("max_count", max_count, low=0)
+        if count > cap:
+            raise InputError(
+                f"{what} has {count} vertices (2^{n} per box), more than max_count={cap}: refused before "
+                "enumerating them. Work with fewer dimensions, or check n_vertices first and use another method."
+            )
+    _memory.require(
+        float(count) * n * 8 * 3,
+        f"the {count} vertices of {what} (2^{n} per box)",
+        _memory.budget(None),
+        suggestion="Check n_vertices before enumerating vertices of a high-dimensional box.",
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,16 +118,24 @@ class Box:
     hi: np.ndarray
 
     def __init__(self, lo, hi):
-        lo = _as_vec(lo, "Box lower corner")
-        hi = _as_vec(hi, "Box upper corner")
+        hint = " A box needs n >= 1 dimensions: give one lower and one upper bound per dimension."
+        lo = _as_vec(lo, "Box lower corner lo", hint)
+        hi = _as_vec(hi, "Box upper corner hi", hint)
         if lo.shape != hi.shape:
-            raise ValueError(
-                f"Box corners have different lengths ({lo.size} and {hi.size}); give one bound per dimension."
+            raise InputError(
+                f"Box corners lo and hi have different lengths ({lo.size} and {hi.size}); give one bound per dimension."
+            )
+        big = np.nonzero((np.abs(lo) > MAX_CORNER) | (np.abs(hi) > MAX_CORNER))[0]
+        if big.size:
+            i = int(big[0])
+            raise InputError(
+                f"Box corner lo={lo[i]:g} / hi={hi[i]:g} in dimension {i} is too large for floating point (|lo|, |hi| "
+                f"must be at most {MAX_CORNER:g}, so that widths hi - lo and centres stay finite); rescale the state."
             )
         bad = np.nonzero(~(lo < hi))[0]
         if bad.size:
             i = int(bad[0])
-            raise ValueError(
+            raise InputError(
                 f"Box is empty or inverted in dimension {i}: lo={lo[i]} >= hi={hi[i]}. "
                 "Give lo < hi in every dimension (the paper's boxes have c_i < d_i)."
             )
@@ -86,16 +170,37 @@ class Box:
         """Midpoint of the (bounding) box."""
         return 0.5 * (self.lo + self.hi)
 
-    def vertices(self) -> np.ndarray:
+    @property
+    def n_vertices(self) -> int:
+        """``2**n``, the number of vertices (a Python int: count it before calling :meth:`vertices`)."""
+        return 1 << self.dim
+
+    def vertices(self, max_count=None) -> np.ndarray:
         """All ``2**n`` vertices, shape ``(2**n, n)``.
+
+        Parameters
+        ----------
+        max_count : int, optional
+            Refuse (ValueError, before enumerating) when there are more than this many vertices.  Without it the
+            enumeration is still refused when it does not fit the memory budget
+            (:func:`stochabs_nb.core.memory.budget`).
 
         Returns
         -------
         ndarray
+
+        Raises
+        ------
+        ValueError
+            More than ``max_count`` vertices, or more than fit in memory (check :attr:`n_vertices` first).
         """
         n = self.dim
-        bits = ((np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1).astype(bool)
-        return np.where(bits, self.hi[None, :], self.lo[None, :])
+        _vertex_bits(self.n_vertices, n, f"a box in R^{n}", max_count)
+        idx = np.arange(self.n_vertices)
+        out = np.empty((idx.size, n))
+        for j in range(n):  # column by column: the same values as np.where over the full bit matrix
+            out[:, j] = np.where((idx >> j) & 1, self.hi[j], self.lo[j])
+        return out
 
     def bounding_box(self) -> "Box":
         """The box itself.
@@ -138,7 +243,9 @@ class Box:
         bool ndarray
             Shape ``(...)``.
         """
-        x = np.asarray(x, dtype=float)
+        return self._contains(_points(x, self.dim), _tol(tol))
+
+    def _contains(self, x: np.ndarray, tol: float) -> np.ndarray:
         return np.all((x >= self.lo - tol) & (x <= self.hi + tol), axis=-1)
 
     def distance(self, x) -> np.ndarray:
@@ -153,7 +260,9 @@ class Box:
         ndarray
             Shape ``(...)``.
         """
-        x = np.asarray(x, dtype=float)
+        return self._distance(_points(x, self.dim))
+
+    def _distance(self, x: np.ndarray) -> np.ndarray:
         d = np.maximum(np.maximum(self.lo - x, x - self.hi), 0.0)
         return np.max(d, axis=-1)
 
@@ -173,9 +282,10 @@ class Box:
         ValueError
             A deflation that leaves an empty box.
         """
+        r = real("r", r, hint="It is the inflation radius (negative: a deflation).")
         lo, hi = self.lo - r, self.hi + r
         if np.any(lo >= hi):
-            raise ValueError(f"Deflating {self} by {-r} leaves an empty set; use a smaller |r|.")
+            raise InputError(f"Deflating {self} by r={-r:g} leaves an empty set; use a smaller |r|.")
         return Box(lo, hi)
 
     def intersects(self, other: "Box") -> bool:
@@ -189,6 +299,9 @@ class Box:
         -------
         bool
         """
+        other = _same_dim(other, self.dim, "other")
+        if not isinstance(other, Box):
+            return any(self.intersects(b) for b in getattr(other, "boxes", (other.bounding_box(),)))
         return bool(np.all(self.lo <= other.hi) and np.all(other.lo <= self.hi))
 
     def is_subset(self, other: "SetLike", tol: float = 1e-12) -> bool:
@@ -203,7 +316,7 @@ class Box:
         -------
         bool
         """
-        return as_set(other).contains_box(self, tol)
+        return _same_dim(other, self.dim, "other").contains_box(self, tol)
 
     def contains_box(self, b: "Box", tol: float = 1e-12) -> bool:
         """Whether the box ``b`` lies in the set (up to ``tol``).
@@ -217,6 +330,7 @@ class Box:
         -------
         bool
         """
+        b, tol = _box_arg(b, self.dim), _tol(tol)
         return bool(np.all(b.lo >= self.lo - tol) and np.all(b.hi <= self.hi + tol))
 
     def sample(self, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -231,7 +345,8 @@ class Box:
         -------
         (k, n) ndarray
         """
-        return rng.uniform(self.lo, self.hi, size=(k, self.dim))
+        k = _sample_count(k, self.dim)
+        return _rng(rng).uniform(self.lo, self.hi, size=(k, self.dim))
 
     def to_list(self) -> list:
         """The set as nested lists of ``[lo_i, hi_i]`` pairs (JSON-friendly).
@@ -268,13 +383,36 @@ class BoxUnion:
     boxes: tuple
 
     def __init__(self, boxes: Iterable[Box]):
-        bs = tuple(b if isinstance(b, Box) else Box(*b) for b in boxes)
+        hint = " Give a list of Box objects (or of (lo, hi) pairs), e.g. BoxUnion([Box([0], [1]), Box([2], [3])])."
+        if isinstance(boxes, (Box, BoxUnion)):
+            boxes = boxes.boxes
+        if boxes is None or isinstance(boxes, (str, bytes, dict, FiniteSet)) or not isinstance(boxes, Iterable):
+            raise InputError(f"boxes must be a sequence of boxes, got {_describe(boxes)}.{hint}")
+        bs = []
+        for i, b in enumerate(boxes):
+            if isinstance(b, Box):
+                bs.append(b)
+            elif isinstance(b, BoxUnion):
+                bs.extend(b.boxes)
+            elif (
+                isinstance(b, (str, bytes)) or not hasattr(b, "__len__") or not hasattr(b, "__getitem__") or len(b) != 2
+            ):
+                raise InputError(f"boxes[{i}] must be a Box or a (lo, hi) pair, got {_describe(b)}.{hint}")
+            else:
+                try:
+                    bs.append(Box(b[0], b[1]))
+                except InputError as exc:
+                    raise InputError(f"boxes[{i}]: {exc}") from None
+        bs = tuple(bs)
         if not bs:
-            raise ValueError("BoxUnion needs at least one box.")
+            raise InputError(f"BoxUnion needs at least one box (boxes is empty).{hint}")
         dims = {b.dim for b in bs}
         if len(dims) != 1:
-            raise ValueError(f"All boxes of a union must have the same dimension, got {sorted(dims)}.")
+            raise InputError(f"All boxes of a union must have the same dimension, got {sorted(dims)}.")
         object.__setattr__(self, "boxes", bs)
+        lo = np.min([b.lo for b in bs], axis=0)
+        hi = np.max([b.hi for b in bs], axis=0)
+        object.__setattr__(self, "_bbox", Box(lo, hi))
 
     @property
     def dim(self) -> int:
@@ -293,7 +431,7 @@ class BoxUnion:
         -------
         Box
         """
-        return Box(np.min([b.lo for b in self.boxes], axis=0), np.max([b.hi for b in self.boxes], axis=0))
+        return self._bbox
 
     @property
     def lo(self) -> np.ndarray:
@@ -315,13 +453,30 @@ class BoxUnion:
         """``hi - lo`` per dimension (of the bounding box, for a union)."""
         return self.bounding_box().widths
 
-    def vertices(self) -> np.ndarray:
+    @property
+    def n_vertices(self) -> int:
+        """``len(boxes) * 2**n``: the vertices :meth:`vertices` enumerates before removing duplicates (a Python
+        int: count it before enumerating)."""
+        return len(self.boxes) << self.dim
+
+    def vertices(self, max_count=None) -> np.ndarray:
         """All vertices of the set's boxes, shape ``(k, n)``.
+
+        Parameters
+        ----------
+        max_count : int, optional
+            Refuse (before enumerating) when :attr:`n_vertices` exceeds it; the memory budget is checked anyway.
 
         Returns
         -------
         ndarray
+
+        Raises
+        ------
+        ValueError
+            Too many vertices (see :attr:`n_vertices`).
         """
+        _vertex_bits(self.n_vertices, self.dim, f"a union of {len(self.boxes)} boxes in R^{self.dim}", max_count)
         return np.unique(np.concatenate([b.vertices() for b in self.boxes]), axis=0)
 
     def sup_norm(self) -> float:
@@ -356,7 +511,8 @@ class BoxUnion:
         bool ndarray
             Shape ``(...)``.
         """
-        return np.any([b.contains(x, tol) for b in self.boxes], axis=0)
+        x, tol = _points(x, self.dim), _tol(tol)
+        return np.any([b._contains(x, tol) for b in self.boxes], axis=0)
 
     def distance(self, x) -> np.ndarray:
         """Point-to-set distance ``||x||_S = inf_{s in S} ||x - s||_inf``.
@@ -370,7 +526,8 @@ class BoxUnion:
         ndarray
             Shape ``(...)``.
         """
-        return np.min([b.distance(x) for b in self.boxes], axis=0)
+        x = _points(x, self.dim)
+        return np.min([b._distance(x) for b in self.boxes], axis=0)
 
     def inflate(self, r: float) -> "BoxUnion":
         """The r-inflation ``{x : ||x||_S <= r}`` (boxes again for the inf-norm; a negative r deflates).
@@ -404,8 +561,11 @@ class BoxUnion:
         -------
         bool
         """
+        b, tol = _box_arg(b, self.dim), _tol(tol)
         if any(m.contains_box(b, tol) for m in self.boxes):
             return True
+        if b.n_vertices > _CONTAINS_BOX_VERTICES:  # the check is only sufficient: "not shown" is the safe answer
+            return False
         pts = np.concatenate([b.vertices(), b.center[None, :]])
         return bool(np.all(self.contains(pts, tol)))
 
@@ -421,8 +581,15 @@ class BoxUnion:
         -------
         (k, n) ndarray
         """
-        vol = np.array([np.prod(b.widths) for b in self.boxes])
-        idx = rng.choice(len(self.boxes), size=k, p=vol / vol.sum())
+        k, rng = _sample_count(k, self.dim), _rng(rng)
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            vol = np.array([np.prod(b.widths) for b in self.boxes])
+            p = vol / vol.sum()
+        if not np.all(np.isfinite(p)):  # volumes beyond the float range: normalise in log space
+            lv = np.array([np.sum(np.log(b.widths)) for b in self.boxes])
+            p = np.exp(lv - lv.max())
+            p = p / p.sum()
+        idx = rng.choice(len(self.boxes), size=k, p=p)
         out = np.empty((k, self.dim))
         for j, b in enumerate(self.boxes):
             sel = idx == j
@@ -464,13 +631,14 @@ class FiniteSet:
     points: np.ndarray
 
     def __init__(self, points):
-        p = np.asarray(points, dtype=float)
+        hint = " A FiniteSet needs a non-empty (k, m) array of points (a 1-D array: k scalar inputs)."
+        p = real_array("FiniteSet points", points, allow_empty=True, hint=hint)
         if p.ndim == 1:
             p = p[:, None]
         if p.ndim != 2 or p.shape[0] == 0:
-            raise ValueError("FiniteSet needs a non-empty (k, m) array of points.")
-        if not np.all(np.isfinite(p)):
-            raise ValueError("FiniteSet points must be finite.")
+            raise InputError(f"FiniteSet points must be a non-empty (k, m) array, got shape {p.shape}.{hint}")
+        if np.any(np.abs(p) > MAX_CORNER):
+            raise InputError(f"FiniteSet points must have magnitudes at most {MAX_CORNER:g}; rescale the inputs.")
         p = np.unique(p, axis=0)
         p.setflags(write=False)
         object.__setattr__(self, "points", p)
@@ -496,13 +664,30 @@ class FiniteSet:
         hi = np.where(hi > lo, hi, lo + 1e-12)
         return Box(lo, hi)
 
-    def vertices(self) -> np.ndarray:
+    @property
+    def n_vertices(self) -> int:
+        """The number of points."""
+        return len(self)
+
+    def vertices(self, max_count=None) -> np.ndarray:
         """The points themselves, shape ``(k, m)``.
+
+        Parameters
+        ----------
+        max_count : int, optional
+            Refuse more points than this.
 
         Returns
         -------
         ndarray
+
+        Raises
+        ------
+        ValueError
+            More than ``max_count`` points.
         """
+        if max_count is not None and len(self) > integer("max_count", max_count, low=0):
+            raise InputError(f"The finite set has {len(self)} points, more than max_count={max_count}.")
         return self.points
 
     def sup_norm(self) -> float:
@@ -537,9 +722,16 @@ class FiniteSet:
         bool ndarray
             Shape ``(...)``.
         """
-        x = np.asarray(x, dtype=float)
-        d = np.max(np.abs(x[..., None, :] - self.points), axis=-1)
-        return np.any(d <= tol, axis=-1)
+        x, tol = _points(x, self.dim), _tol(tol)
+        if self.dim == 0:  # R^0 has one point, and the set holds it
+            return np.ones(x.shape[:-1], dtype=bool)
+        flat = x.reshape(-1, self.dim)
+        out = np.empty(flat.shape[0], dtype=bool)
+        step = max(1, (1 << 22) // (len(self) * self.dim))  # chunks of about 32 MiB of differences
+        for a in range(0, flat.shape[0], step):
+            d = np.max(np.abs(flat[a : a + step, None, :] - self.points), axis=-1)
+            out[a : a + step] = np.any(d <= tol, axis=-1)
+        return out.reshape(x.shape[:-1])
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -575,14 +767,29 @@ def as_set(obj, name: str = "set") -> SetLike:
     """
     if isinstance(obj, (Box, BoxUnion, FiniteSet)):
         return obj
-    if isinstance(obj, Sequence) and obj and all(isinstance(b, Box) for b in obj):
-        return obj[0] if len(obj) == 1 else BoxUnion(obj)
-    arr = np.asarray(obj, dtype=float)
-    if arr.ndim == 2 and arr.shape[1] == 2:
-        return Box(arr[:, 0], arr[:, 1])
-    if arr.ndim == 1 and arr.size == 2:
-        return Box([arr[0]], [arr[1]])
-    raise ValueError(
-        f"Cannot read {name} from {obj!r}: give a Box, a BoxUnion, a FiniteSet, or a list of [lo, hi] rows "
-        "(one row per dimension)."
-    )
+    if not isinstance(name, str):
+        name = str(name)
+    forms = "give a Box, a BoxUnion, a FiniteSet, or a list of [lo, hi] rows (one row per dimension)."
+    if isinstance(obj, Sequence) and obj and all(isinstance(b, (Box, BoxUnion)) for b in obj):
+        if len(obj) == 1:
+            return obj[0]
+        try:
+            return BoxUnion(obj)
+        except InputError as exc:
+            raise InputError(f"{name}: {exc}") from None
+    arr = real_array(name, obj, allow_empty=True, hint=f"Cannot read {name}: {forms}")
+    try:
+        if arr.ndim == 2 and arr.shape[1] == 2 and arr.shape[0] >= 1:
+            return Box(arr[:, 0], arr[:, 1])
+        if arr.ndim == 1 and arr.size == 2:
+            return Box([arr[0]], [arr[1]])
+    except InputError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    raise InputError(f"Cannot read {name} from {_describe(obj)} (shape {arr.shape}): {forms}")
+
+
+def _describe(obj) -> str:
+    r = repr(obj)
+    if len(r) > 80:
+        r = r[:77] + "..."
+    return f"{r} (type {type(obj).__name__})"

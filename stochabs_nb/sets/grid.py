@@ -15,17 +15,23 @@ chunk by chunk.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from typing import Iterator, Optional
 
 import numpy as np
 
-from stochabs_nb.sets.boxes import Box, FiniteSet, SetLike, as_set
+from stochabs_nb.core import memory as _memory
+from stochabs_nb.core.coerce import InputError, int_array, integer, real
+from stochabs_nb.sets.boxes import Box, FiniteSet, SetLike, _points, as_set
 
 __all__ = ["Grid", "count_points", "axis_range", "GRID_TOL", "index_dtype"]
 
 #: relative tolerance used when deciding whether ``k * eta`` lies on a boundary
 GRID_TOL = 1e-9
+
+#: largest lattice index ``|k|`` (and number of lattice points) a grid may have: 64-bit indices, with head room
+MAX_INDEX = 1 << 62
 
 
 def index_dtype(count: int):
@@ -41,19 +47,33 @@ def index_dtype(count: int):
     numpy integer type
         ``np.int32`` or ``np.int64``.
     """
+    count = integer("count", count, low=0)
     return np.int32 if count < np.iinfo(np.int32).max else np.int64
 
 
 def _check_eta(eta: float, span: float, what: str = "eta", setname: str = "D") -> float:
-    eta = float(eta)
-    if not np.isfinite(eta) or eta <= 0:
-        raise ValueError(f"{what} must be a positive number, got {eta}.")
+    eta = real(
+        what, eta, positive=True, hint=f"{what} is the lattice spacing of [{setname}]_{what}: 0 < {what} <= span."
+    )
     if eta > span * (1 + GRID_TOL):
-        raise ValueError(
+        raise InputError(
             f"{what}={eta:g} exceeds span({setname})={span:g}; the paper's [{setname}]_{what} is only defined for "
             f"{what} <= span({setname}). Choose {what} <= {span:g}."
         )
     return eta
+
+
+def _axis_steps(lo: float, hi: float, eta: float, what: str = "eta") -> None:
+    """Refuse (ValueError naming ``what``) a spacing so small that ``x / eta`` leaves the 64-bit index range."""
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        q = max(abs(lo / eta), abs(hi / eta))
+    if not q <= MAX_INDEX:
+        need = max(abs(lo), abs(hi)) / MAX_INDEX
+        raise InputError(
+            f"{what}={eta:g} is too small for the interval [{lo:g}, {hi:g}]: the lattice indices k = x/{what} reach "
+            f"{q:.3g}, beyond the 64-bit index range ({MAX_INDEX:.3g}). Choose {what} >= {need:.3g} (in practice "
+            "far larger: the grid must fit in memory)."
+        )
 
 
 def axis_range(lo: float, hi: float, eta: float) -> tuple[int, int]:
@@ -71,14 +91,94 @@ def axis_range(lo: float, hi: float, eta: float) -> tuple[int, int]:
     (int, int)
         ``(k_lo, k_hi)`` (empty when ``k_hi < k_lo``); the relative tolerance :data:`GRID_TOL` keeps points on
         the boundary.
+
+    Raises
+    ------
+    ValueError
+        ``lo``, ``hi`` not finite numbers, ``eta`` not positive, or so small that the indices leave 64 bits.
     """
+    lo, hi = real("lo", lo), real("hi", hi)
+    eta = real("eta", eta, positive=True)
+    _axis_steps(lo, hi, eta)
+    return _axis_range(lo, hi, eta)
+
+
+def _axis_range(lo: float, hi: float, eta: float) -> tuple[int, int]:
     k_lo = int(np.ceil(lo / eta - GRID_TOL * max(1.0, abs(lo / eta))))
     k_hi = int(np.floor(hi / eta + GRID_TOL * max(1.0, abs(hi / eta))))
     return k_lo, k_hi
 
 
+def _ranges(dom, eta: float, what: str):
+    """Per member box, per axis, ``(k_lo, k_hi)`` (refusing spacings beyond the index range first)."""
+    for bx in dom.boxes:
+        for a, b in zip(bx.lo, bx.hi):
+            _axis_steps(float(a), float(b), eta, what)
+    return [[_axis_range(float(a), float(b), eta) for a, b in zip(bx.lo, bx.hi)] for bx in dom.boxes]
+
+
+def _union_count(ranges) -> int:
+    """``|U_j prod_i [r0_ij, r1_ij]|`` over the integers, exactly, without a dense lattice.
+
+    The breakpoints of the member ranges cut every axis into pieces; a cell (a product of pieces) lies
+    either wholly inside or wholly outside each member, so the count is the sum of the covered cells'
+    sizes.  Cost: the number of cells, at most ``(2 * members)^n`` (refused beyond 2e6).
+    """
+    n = len(ranges[0])
+    rr = [[(r0, r1) for (r0, r1) in m] for m in ranges if all(r1 >= r0 for (r0, r1) in m)]
+    if not rr:
+        return 0
+    if len(rr) == 1:
+        return math.prod(r1 - r0 + 1 for (r0, r1) in rr[0])
+    cuts = [sorted({m[i][0] for m in rr} | {m[i][1] + 1 for m in rr}) for i in range(n)]
+    n_cells = math.prod(len(c) - 1 for c in cuts)
+    if n_cells > 2_000_000:
+        raise InputError(
+            f"Counting [D]_eta of a union of {len(rr)} boxes in {n} dimensions needs {n_cells} cells of the faces' "
+            "lattice; give the domain with fewer boxes."
+        )
+    starts = [np.array(c[:-1], dtype=np.int64) for c in cuts]
+    sizes = [np.diff(np.array(c, dtype=object)) for c in cuts]  # Python ints: no overflow
+    grids = np.meshgrid(*[np.arange(len(st)) for st in starts], indexing="ij")
+    idx = [g.reshape(-1) for g in grids]
+    covered = np.zeros(idx[0].size, dtype=bool)
+    for m in rr:
+        inside = np.ones(idx[0].size, dtype=bool)
+        for i, (r0, r1) in enumerate(m):
+            k = starts[i][idx[i]]
+            inside &= (k >= r0) & (k <= r1)
+        covered |= inside
+    total = 0
+    for c in np.flatnonzero(covered):
+        total += math.prod(int(sizes[i][idx[i][c]]) for i in range(n))
+    return int(total)
+
+
+def _fit_eta(dom, eta: float, nbytes_of, limit: float):
+    """The smallest spacing (a few per cent above the least) whose grid needs at most ``limit`` bytes, or None."""
+    span = dom.span
+    try:
+        ratio = nbytes_of(eta) / limit
+    except InputError:
+        ratio = float("inf")
+    cand = eta * max(1.0, min(ratio, 1e300)) ** (1.0 / dom.dim) * 0.9 if math.isfinite(ratio) else eta
+    for _ in range(400):
+        cand = min(span, cand * 1.05)
+        try:
+            if nbytes_of(cand) <= limit:
+                return cand
+        except InputError:
+            pass
+        if cand >= span:
+            return None
+    return None  # pragma: no cover
+
+
 def count_points(domain: SetLike, eta: float) -> int:
     """Exact ``|[domain]_eta|`` without building the grid (boxes overlapping in a union counted once).
+
+    Counting never allocates the lattice: a box gives the product of the axis counts, a union is counted
+    over the cells cut by its members' faces (so a count of 10^40 points is returned, not allocated).
 
     Parameters
     ----------
@@ -90,15 +190,28 @@ def count_points(domain: SetLike, eta: float) -> int:
     Returns
     -------
     int
-        The number of points.
+        The number of points (a Python int, possibly astronomically large).
+
+    Raises
+    ------
+    ValueError
+        A bad domain or ``eta`` (not positive, above the span, or so small that the indices leave 64 bits).
     """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
         return len(dom)
     eta = _check_eta(eta, dom.span)
-    if isinstance(dom, Box):
-        return int(np.prod([axis_range(a, b, eta)[1] - axis_range(a, b, eta)[0] + 1 for a, b in zip(dom.lo, dom.hi)]))
-    return Grid(dom, eta).n_states
+    return _union_count(_ranges(dom, eta, "eta"))
+
+
+def _lattice_bytes(ranges, n_states: int) -> tuple[int, int]:
+    """(lattice points of the bounding box, bytes of the union's maps: mask, lattice->state, state->lattice)."""
+    n = len(ranges[0])
+    k_lo = [min(m[i][0] for m in ranges) for i in range(n)]
+    k_hi = [max(m[i][1] for m in ranges) for i in range(n)]
+    total = math.prod(max(0, b - a + 1) for a, b in zip(k_lo, k_hi))
+    isz = np.dtype(index_dtype(total)).itemsize
+    return total, total * (1 + isz) + n_states * (8 + isz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,15 +248,47 @@ class Grid:
     lattice_to_state: Optional[np.ndarray]
     state_to_lattice: Optional[np.ndarray]
 
-    def __init__(self, domain: SetLike, eta: float):
+    def __init__(self, domain: SetLike, eta: float, *, memory_budget=None, name: str = "eta", setname: str = "D"):
         dom = as_set(domain, "domain")
         if isinstance(dom, FiniteSet):
-            raise ValueError("A finite set is already finite; it needs no grid (Remark remark5: use U_q = U).")
-        eta = _check_eta(eta, dom.span)
-        ranges = [[axis_range(a, b, eta) for a, b in zip(bx.lo, bx.hi)] for bx in dom.boxes]
+            raise InputError(
+                "domain is a finite set: it is already finite and needs no grid (Remark remark5: use U_q = U)."
+            )
+        eta = _check_eta(eta, dom.span, name, setname)
+        ranges = _ranges(dom, eta, name)
         k_lo = np.min([[r[0] for r in rr] for rr in ranges], axis=0).astype(np.int64)
         k_hi = np.max([[r[1] for r in rr] for rr in ranges], axis=0).astype(np.int64)
-        shape = (k_hi - k_lo + 1).astype(np.int64)
+        shape_py = [int(b) - int(a) + 1 for a, b in zip(k_lo, k_hi)]
+        total = math.prod(shape_py)
+        if total > MAX_INDEX:
+            raise InputError(
+                f"[{setname}]_{name} with {name}={eta:g} has {float(total):.3g} lattice points, more than 64-bit "
+                f"indices can number; choose a larger {name}."
+            )
+        shape = np.array(shape_py, dtype=np.int64)
+        if not isinstance(dom, Box):
+            n_states = _union_count(ranges)
+            limit = _memory.budget(memory_budget)
+
+            def need(e):
+                r = _ranges(dom, e, name)
+                return _lattice_bytes(r, _union_count(r))[1]
+
+            nbytes = _lattice_bytes(ranges, n_states)[1]
+            if nbytes > limit:
+                fit = _fit_eta(dom, eta, need, limit)
+                hint = (
+                    f"Choose {name} >= {fit:.4g} (its lattice map fits), or give the domain as one box."
+                    if fit is not None
+                    else f"No {name} <= span({setname}) fits; give the domain as one box or raise the budget."
+                )
+                _memory.require(
+                    nbytes,
+                    f"the grid [{setname}]_{name} ({name}={eta:g}) of a union of {len(dom.boxes)} boxes: its "
+                    f"lattice map over the bounding box ({float(total):.3g} lattice points, {n_states} states)",
+                    limit,
+                    suggestion=hint,
+                )
         object.__setattr__(self, "domain", dom)
         object.__setattr__(self, "eta", eta)
         object.__setattr__(self, "k_lo", k_lo)
@@ -151,17 +296,17 @@ class Grid:
         for a in (k_lo, shape):
             a.setflags(write=False)
         if isinstance(dom, Box):
-            object.__setattr__(self, "n_states", int(np.prod(shape)))
+            object.__setattr__(self, "n_states", int(total))
             object.__setattr__(self, "lattice_to_state", None)
             object.__setattr__(self, "state_to_lattice", None)
         else:
-            total = int(np.prod(shape))
-            valid = np.zeros(tuple(shape), dtype=bool)
+            valid = np.zeros(tuple(shape_py), dtype=bool)
             for rr in ranges:
                 sl = tuple(slice(r0 - kl, r1 - kl + 1) for (r0, r1), kl in zip(rr, k_lo))
                 valid[sl] = True
             flat = valid.ravel()
             s2l = np.flatnonzero(flat).astype(index_dtype(total))
+            del valid, flat
             l2s = np.full(total, -1, dtype=index_dtype(total))
             l2s[s2l] = np.arange(s2l.size, dtype=l2s.dtype)
             s2l.setflags(write=False)
@@ -184,7 +329,7 @@ class Grid:
     @property
     def index_dtype(self):
         """The integer type of state and lattice indices (``int32`` while they fit)."""
-        return index_dtype(max(self.n_states, int(np.prod(self.shape))))
+        return index_dtype(max(self.n_states, math.prod(int(s) for s in self.shape)))
 
     @property
     def strides(self) -> np.ndarray:
@@ -207,6 +352,10 @@ class Grid:
         (shape[i],) float array
             ``(k_lo[i] + 0, 1, ...) * eta``.
         """
+        i = integer("i", i, low=0, high=self.dim - 1, hint="It is an axis of the grid.")
+        _memory.require(
+            float(self.shape[i]) * 16, f"the {int(self.shape[i])} coordinates of axis {i}", _memory.budget(None)
+        )
         return (self.k_lo[i] + np.arange(self.shape[i])) * self.eta
 
     def lattice_index(self, states) -> np.ndarray:
@@ -222,8 +371,18 @@ class Grid:
         int64 array
             Their lattice indices (the states themselves for a box).
         """
-        s = np.asarray(states, dtype=np.int64)
+        s = self._states(states)
         return s if self.is_box else self.state_to_lattice[s].astype(np.int64)
+
+    def _states(self, states) -> np.ndarray:
+        if isinstance(states, np.ndarray) and states.dtype.kind in "iu" and states.dtype.itemsize <= 8:
+            s = states.astype(np.int64, copy=False)
+            if s.size and (s.min() < 0 or s.max() >= self.n_states):
+                raise InputError(
+                    f"states must be state indices in 0..{self.n_states - 1}, got values from {s.min()} to {s.max()}."
+                )
+            return s
+        return int_array("states", states, low=0, high=max(self.n_states - 1, 0), hint="They are state indices.")
 
     def multi_index(self, states) -> np.ndarray:
         """Integer multiples ``k`` (shape ``(len, n)``) of the given states.
@@ -260,6 +419,12 @@ class Grid:
             The points (the same operations as the kernels' ``_kernels.lattice.coords``).
         """
         if states is None:
+            _memory.require(
+                float(self.n_states) * self.dim * 8 * 3,
+                f"the coordinates of all {self.n_states} points of the grid (eta={self.eta:g})",
+                _memory.budget(None),
+                suggestion="Ask for the points chunk by chunk (Grid.chunks), or choose a larger eta.",
+            )
             states = np.arange(self.n_states)
         return self.multi_index(states).astype(float) * self.eta
 
@@ -276,6 +441,7 @@ class Grid:
         iterator of (int, int)
             The ranges, in order.
         """
+        chunk_size = integer("chunk_size", chunk_size, low=1)
         for a in range(0, self.n_states, chunk_size):
             yield a, min(a + chunk_size, self.n_states)
 
@@ -296,9 +462,15 @@ class Grid:
         (P,) int64 array
             State indices, -1 outside ``[D]_eta``.
         """
+        x = _points(x, self.dim)
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        q = x / self.eta
-        k = (np.sign(q) * np.floor(np.abs(q) + 0.5)).astype(np.int64) - self.k_lo
+        if x.ndim != 2:
+            raise InputError(f"x must be points of shape (P, {self.dim}) or ({self.dim},), got shape {x.shape}.")
+        with np.errstate(invalid="ignore", over="ignore"):
+            q = x / self.eta
+            r = np.sign(q) * np.floor(np.abs(q) + 0.5)
+            r = np.where(np.isfinite(r) & (np.abs(r) <= MAX_INDEX), r, -(2.0**63))  # far outside: -1, as the kernels
+            k = r.astype(np.int64) - self.k_lo
         inside = np.all((k >= 0) & (k < self.shape), axis=1)
         lat = np.where(inside, (np.clip(k, 0, self.shape - 1) * self.strides).sum(axis=1), 0)
         if self.is_box:
@@ -326,7 +498,11 @@ class Grid:
         """
         reg = as_set(region, "region")
         if reg.dim != self.dim:
-            raise ValueError(f"Region has dimension {reg.dim}, the grid has {self.dim}.")
+            raise InputError(f"region has dimension {reg.dim}, the grid has {self.dim}.")
+        inflate = real("inflate", inflate, hint="It is the inflation radius r >= 0 of the region.")
+        _memory.require(
+            float(self.n_states), f"the mask of the {self.n_states} states of the grid", _memory.budget(None)
+        )
         out = np.empty(self.n_states, dtype=bool)
         tol = GRID_TOL * self.eta
         for a, b in self.chunks(1 << 18):
