@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from stochabs_nb.core.coerce import InputError
 from stochabs_nb.pipeline import Problem, register_case_resolver
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.systems import LinearSystem, NonlinearSystem
@@ -306,12 +307,14 @@ def get_case(name: str) -> Case:
     ValueError
         For an unknown name.
     """
-    key = name.lower().replace("_", "-")
+    if not isinstance(name, str):
+        raise InputError(f"case name must be a string, one of {', '.join(CASE_NAMES)}; got {type(name).__name__}.")
+    key = name.strip().lower().replace("_", "-")
     if key == "pendulum":
         return pendulum()
     if key in ("dc-motor", "dcmotor", "motor"):
         return dc_motor()
-    raise ValueError(f"Unknown case {name!r}; choose one of {', '.join(CASE_NAMES)}.")
+    raise InputError(f"Unknown case {name!r}; choose one of {', '.join(CASE_NAMES)}.")
 
 
 def paper_certificate(case: Case):
@@ -401,6 +404,8 @@ def problem(case, *, grid: str = "paper", **changes) -> Problem:
         The problem.
     """
     case = get_case(case) if isinstance(case, str) else case
+    if not isinstance(case, Case):
+        raise InputError(f"case must be a Case or a case name ({', '.join(CASE_NAMES)}), got {type(case).__name__}.")
     p = case.params
     base = dict(
         system=case.system,
@@ -424,7 +429,7 @@ def problem(case, *, grid: str = "paper", **changes) -> Problem:
         if infl is not None:
             base["inflation"] = float(infl)
     else:
-        raise ValueError(f"grid must be 'paper' or 'design', got {grid!r}.")
+        raise InputError(f"grid must be 'paper' or 'design', got {grid!r}.")
     base.update(changes)
     return Problem(**base)
 

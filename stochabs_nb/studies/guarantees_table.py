@@ -14,6 +14,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from stochabs_nb.analysis.design import design, noise_free_precision
+from stochabs_nb.core.coerce import InputError, integer, real
 from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.guarantees.check import empirical_check, empirical_lemma2
 from stochabs_nb.guarantees.lemmas import (
@@ -30,6 +31,10 @@ from stochabs_nb.simulation import domain_exits, simulate
 from stochabs_nb.studies import cases as _cases
 
 __all__ = ["case_rows", "case_empirical_check", "CaseCheck", "case_check"]
+
+
+def _as_case(case):
+    return _cases.get_case(case) if isinstance(case, str) else case
 
 
 def _case_region(case):
@@ -179,11 +184,17 @@ def case_check(
     -------
     CaseCheck
     """
-    N = int(case.params["horizon_steps"]) if horizon is None else int(horizon)
-    sim = simulate(
-        case.system, controller, case.x0, int(n_paths), N, refinement="abstract-run", seed=seed, store_fine=False
-    )
-    n_exit = int(n_paths) if exit_paths is None else int(exit_paths)
+    case = _as_case(case)
+    n_paths = integer("n_paths", n_paths, low=1)
+    N = int(case.params["horizon_steps"]) if horizon is None else integer("horizon", horizon, low=1)
+    confidence = real("confidence", confidence, low=0.0, high=1.0)
+    if not 0.0 < confidence < 1.0:
+        raise InputError(f"confidence must lie strictly between 0 and 1, got {confidence:g}.")
+    if isinstance(conventions, str):
+        conventions = (conventions,)
+    conventions = tuple(check_convention(c) for c in conventions)
+    n_exit = n_paths if exit_paths is None else integer("exit_paths", exit_paths, low=0)
+    sim = simulate(case.system, controller, case.x0, n_paths, N, refinement="abstract-run", seed=seed, store_fine=False)
     exits = None
     if n_exit > 0:
         exits = domain_exits(case.system, controller, case.x0, n_exit, N, _case_region(case)[0], seed=int(seed) + 1)

@@ -15,7 +15,8 @@ import numba
 import numpy as np
 
 from stochabs_nb.analysis.design import integration_error_allowance
-from stochabs_nb.studies.cases import get_case, paper_grid, problem
+from stochabs_nb.core.coerce import InputError
+from stochabs_nb.studies.cases import Case, get_case, paper_grid, problem
 from stochabs_nb.synthesis import normalize_semantics, synthesize, warm_up
 
 __all__ = ["case_report", "format_case_report", "abstraction_report", "synthesis_report", "semantics_of", "STAGES"]
@@ -48,7 +49,10 @@ def semantics_of(semantics, model) -> str:
 
 
 def _as_case(case):
-    return get_case(case) if isinstance(case, str) else case
+    case = get_case(case) if isinstance(case, str) else case
+    if not isinstance(case, Case):
+        raise InputError(f"case must be a Case or a case name, got {type(case).__name__}.")
+    return case
 
 
 def abstraction_report(case, model) -> dict:

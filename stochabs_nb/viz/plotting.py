@@ -24,6 +24,9 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from stochabs_nb.core.coerce import InputError, choice, integer, real
+from stochabs_nb.simulation.result import Simulation
+
 __all__ = [
     "plot_realizations",
     "plot_rms_distance",
@@ -37,6 +40,27 @@ __all__ = [
 
 def _figure(figsize):
     return Figure(figsize=figsize, layout="constrained")
+
+
+def _check_sim(sim) -> None:
+    if not isinstance(sim, Simulation):
+        raise InputError(f"sim must be a Simulation (the result of stochabs_nb.simulate), got {type(sim).__name__}.")
+
+
+def _check_regions(regions, n: int) -> dict:
+    if not hasattr(regions, "items"):
+        raise InputError(f"regions must be a mapping {{name: Box or BoxUnion}}, got {type(regions).__name__}.")
+    out = {}
+    for nm, reg in regions.items():
+        boxes = getattr(reg, "boxes", (reg,))
+        if not all(hasattr(b, "lo") and hasattr(b, "hi") and np.shape(b.lo) == (n,) for b in boxes):
+            raise InputError(f"regions[{nm!r}] must be a Box or BoxUnion of dimension {n} (the system's), got {reg!r}.")
+        out[str(nm)] = reg
+    return out
+
+
+def _check_eps(eps) -> Optional[float]:
+    return real("eps", eps, positive=True, allow_none=True, hint="It is the precision drawn on the zoomed panels.")
 
 
 def _state_names(n):
@@ -81,13 +105,17 @@ def plot_realizations(
     matplotlib.figure.Figure
         The figure.
     """
-    if layout not in ("vertical", "horizontal"):
-        raise ValueError("layout must be 'vertical' or 'horizontal'.")
-    n_show = max(1, min(int(n_show), sim.n_paths))
+    _check_sim(sim)
+    choice("layout", layout, ("vertical", "horizontal"))
+    n_show = max(1, min(integer("n_show", n_show, low=1, hint="It is the number of realisations drawn."), sim.n_paths))
     t = sim.times(fine=True)
     X = sim.paths if sim.paths is not None else sim.samples
     n = X.shape[2]
     names = list(state_names) if state_names else _state_names(n)
+    if len(names) != n:
+        raise InputError(f"state_names must give one label per state ({n}), got {len(names)}.")
+    if regions is not None:
+        regions = _check_regions(regions, n)
     if layout == "vertical":
         fig = _figure((8, 2.2 * (n + 1)))
         axes = fig.subplots(n + 1, 1, sharex=True)
@@ -136,6 +164,11 @@ def plot_realizations(
 
 
 def _distance_panels(sim, regions: Mapping[str, object], stat: str, eps: Optional[float], title: str):
+    _check_sim(sim)
+    regions = _check_regions(regions, sim.samples.shape[2])
+    if not regions:
+        raise InputError("regions must name at least one region {name: Box} to measure the distance to.")
+    eps = _check_eps(eps)
     t = sim.times(fine=True)
     names = list(regions)
     fig = _figure((5.0 * len(names), 6.0))
@@ -237,14 +270,19 @@ def case_figures(figures, sim, regions, eps: Optional[float] = None, domain=None
         The tags and figures.
     """
     out = []
-    for tag, kind, opts in figures:
-        if kind not in FIGURE_KINDS:
-            raise ValueError(f"Unknown figure kind {kind!r}; use one of {', '.join(FIGURE_KINDS)}.")
+    for entry in figures:
+        if not isinstance(entry, (tuple, list)) or len(entry) != 3:
+            raise InputError(f"figures must be a sequence of (tag, kind, options) triples, got {entry!r}.")
+        tag, kind, opts = entry
+        if not isinstance(kind, str) or kind not in FIGURE_KINDS:
+            raise InputError(f"Unknown figure kind {kind!r}; use one of {', '.join(FIGURE_KINDS)}.")
+        if opts is not None and not hasattr(opts, "items"):
+            raise InputError(f"the options of figure {tag!r} must be a dict, got {type(opts).__name__}.")
         opts = dict(opts or {})
         if kind == "realizations":
             fig = plot_realizations(
                 sim,
-                int(opts.get("n_show", 5)),
+                opts.get("n_show", 5),
                 opts.get("layout", "vertical"),
                 regions=regions if opts.get("regions") else None,
                 domain=domain if opts.get("domain") else None,
@@ -280,6 +318,11 @@ def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
     list of str
         The paths written.
     """
+    dpi = integer("dpi", dpi, low=10, high=1200)
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise InputError(f"out_dir must be a folder path, got {type(out_dir).__name__}.")
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise InputError(f"out_dir {str(out_dir)!r} exists and is not a folder; give a folder for the PNG files.")
     os.makedirs(out_dir, exist_ok=True)
     eps = float(case.params.get("epsilon")) if case.params.get("epsilon") else None
     figures = tuple(getattr(case, "figures", ()) or ()) or DEFAULT_FIGURES
