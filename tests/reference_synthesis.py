@@ -295,3 +295,59 @@ def check_strategy(succ, post, letter, delta, priority, strategy, winning):
             seen.add(s)
             stack.extend(t for t in edges[s] if priority[t[0]] >= p)
     return problems
+
+
+# ------------------------------------------------------------------------------------------
+# the full letter enumeration (the package's table before it handled occurring letters only)
+# ------------------------------------------------------------------------------------------
+def ref_full_table(formula: str, aps):
+    """``(delta, init, priority)`` of the state-based min-even automaton over all ``2**len(aps)`` letters.
+
+    The enumeration ``synthesize`` used before it evaluated conditions on occurring letters only: one
+    BDD conjunction per edge and letter (``e.cond & cube(letter) != bddfalse``), the rejecting sink
+    found on the table (a state that loops on every letter with an odd priority), priorities
+    compressed the same way.  Slow (``O(edges * 2**k)`` BDD operations in Python): small ``k`` only.
+    """
+    import buddy
+    import spot
+
+    f = spot.formula(formula)
+    aps = tuple(aps)
+    aut = spot.translate(f, "parity min even", "deterministic", "complete", "colored", "state-based")
+    n_sets, n = aut.num_sets(), aut.num_states()
+    prio = np.empty(n, np.int64)
+    for s in range(n):
+        cols = set()
+        for e in aut.out(s):
+            cols |= set(e.acc.sets())
+        prio[s] = min(cols) if cols else n_sets
+    d = aut.get_dict()
+    var_of = {a.ap_name(): d.varnum(a) for a in aut.ap()}
+    L = 1 << len(aps)
+    cubes = []
+    for letter in range(L):
+        c = buddy.bddtrue
+        for j, ap in enumerate(aps):
+            if ap in var_of:
+                v = var_of[ap]
+                c = c & (buddy.bdd_ithvar(v) if (letter >> j) & 1 else buddy.bdd_nithvar(v))
+        cubes.append(c)
+    delta = np.full((n, L), -1, np.int64)
+    for s in range(n):
+        for e in aut.out(s):
+            for letter in range(L):
+                if delta[s, letter] < 0 and (e.cond & cubes[letter]) != buddy.bddfalse:
+                    delta[s, letter] = e.dst
+    assert np.all(delta >= 0)
+    init = int(aut.get_init_state_number())
+    sink = np.array([np.all(delta[s] == s) and prio[s] % 2 == 1 for s in range(n)])
+    keep = np.array([s == init for s in range(n)]) if sink[init] else ~sink
+    new = np.full(n, -1, np.int64)
+    new[keep] = np.arange(int(keep.sum()))
+    delta2 = np.where(delta >= 0, new[np.maximum(delta, 0)], -1)[keep].astype(np.int32)
+    vals = sorted(set(int(p) for p in prio[keep]))
+    remap, cur = {}, None
+    for v in vals:
+        cur = v % 2 if cur is None else (cur + 1 if (v % 2) != (cur % 2) else cur)
+        remap[v] = cur
+    return delta2, int(new[init]), np.array([remap[int(p)] for p in prio[keep]], np.int32)

@@ -56,6 +56,7 @@ from stochabs_nb.synthesis.spec import (
     SpecError,
     _parse,
     label_letters,
+    occurring_letters,
     parse,
     reach,
     reach_and_stay,
@@ -89,6 +90,7 @@ __all__ = [
     "estimate_memory",
     "parse",
     "label_letters",
+    "occurring_letters",
     "normalize_semantics",
 ]
 

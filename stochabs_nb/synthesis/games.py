@@ -17,47 +17,54 @@ from typing import Optional
 import numpy as np
 
 from stochabs_nb._kernels import games as K
-from stochabs_nb.core.memory import available_memory
-from stochabs_nb.synthesis.spec import Automaton, SpecError
+from stochabs_nb.core.coerce import choice, integer
+from stochabs_nb.core.memory import available_memory, budget, require
+from stochabs_nb.synthesis.spec import Automaton, SpecError, _short
 
 __all__ = ["estimate_memory", "check_memory", "normalize_semantics"]
+
+
+def _int_kernel_array(a) -> np.ndarray:
+    """A C-contiguous int32/int64 array (the dtypes the kernels are compiled for)."""
+    a = np.asarray(a)
+    dt = a.dtype if a.dtype in (np.dtype(np.int32), np.dtype(np.int64)) else np.dtype(np.int64)
+    return np.ascontiguousarray(a, dtype=dt)
+
+
+def _inverse_table(delta: np.ndarray):
+    """CSR of the inverse automaton table: for letter ``l`` and state ``q'`` the states ``q`` (increasing)
+    with ``delta[q, l] == q'``, at ``inv_q[inv_indptr[l * A + q'] : inv_indptr[l * A + q' + 1]]``."""
+    A, L = delta.shape
+    q_of, l_of = np.divmod(np.arange(A * L, dtype=np.int64), L)  # q-major, as the kernels expect per bucket
+    d = delta.reshape(-1).astype(np.int64)
+    ok = d >= 0
+    key = l_of[ok] * A + d[ok]
+    order = np.argsort(key, kind="stable")  # stable: within a bucket q stays increasing
+    inv_q = q_of[ok][order].astype(np.int32)
+    inv_indptr = np.zeros(L * A + 1, np.int64)
+    np.cumsum(np.bincount(key, minlength=L * A), out=inv_indptr[1:])
+    return inv_indptr, inv_q
 
 
 class _Game:
     """Arrays of the implicit product game and the attractor/solve logic (Zielonka)."""
 
-    def __init__(self, model, letter, aut: Automaton, semantics: str):
+    def __init__(self, model, letter, aut: Automaton, semantics: str, *, succ=None, post=None):
         self.N = int(model.n_states)
         self.M = int(model.n_inputs)
         self.A = aut.n_aut
-        self.letter = letter
+        self.letter = np.ascontiguousarray(letter, dtype=np.int32 if letter.dtype.itemsize <= 4 else np.int64)
+        letter = self.letter
         self.delta = np.ascontiguousarray(aut.delta, dtype=np.int32)
         self.prio = aut.priority
         self.semantics = semantics
         N, M, A = self.N, self.M, self.A
         P = N * M
         idt = np.int32 if P < np.iinfo(np.int32).max else np.int64
-        L = self.delta.shape[1]
-        # inverse automaton table
-        cnt = np.zeros(L * A + 1, np.int64)
-        for q in range(A):
-            for l in range(L):
-                d = self.delta[q, l]
-                if d >= 0:
-                    cnt[l * A + d + 1] += 1
-        inv_indptr = np.cumsum(cnt)
-        inv_q = np.empty(inv_indptr[-1], np.int32)
-        fill = inv_indptr[:-1].copy()
-        for q in range(A):
-            for l in range(L):
-                d = self.delta[q, l]
-                if d >= 0:
-                    inv_q[fill[l * A + d]] = q
-                    fill[l * A + d] += 1
-        self.inv_indptr, self.inv_q = inv_indptr, inv_q
+        self.inv_indptr, self.inv_q = _inverse_table(self.delta)
         self.alive_consistent = K.consistent_mask(letter, self.delta, N)
         if semantics == "deterministic":
-            succ = np.ascontiguousarray(np.asarray(model.successors).reshape(-1))
+            succ = _int_kernel_array(model.successors if succ is None else succ).reshape(-1)
             if succ.size != P:
                 raise SpecError(f"model.successors has {succ.size} entries, expected n_states*n_inputs = {P}.")
             self.succ = succ
@@ -66,8 +73,9 @@ class _Game:
             K.pred_fill_det(succ, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
         else:
-            indptr = np.ascontiguousarray(np.asarray(model.post_indptr, dtype=np.int64))
-            indices = np.ascontiguousarray(np.asarray(model.post_indices))
+            indptr, indices = (model.post_indptr, model.post_indices) if post is None else post
+            indptr = np.ascontiguousarray(np.asarray(indptr), dtype=np.int64)
+            indices = _int_kernel_array(indices)
             if indptr.size != P + 1:
                 raise SpecError(f"model.post_indptr has {indptr.size} entries, expected n_states*n_inputs+1 = {P + 1}.")
             sink, dups = K.scan_post(indptr, indices, P)
@@ -80,7 +88,7 @@ class _Game:
             pp = np.empty(pi[-1], idt)
             K.pred_fill(ci, cx, sink, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
-            self.succ = np.ascontiguousarray(np.asarray(model.successors).reshape(-1))
+            self.succ = _int_kernel_array(model.successors if succ is None else succ).reshape(-1)
         self.strat = np.full(A * N, -1, np.int32)
         self.n_attractors = 0
         prio_node = np.repeat(self.prio.astype(np.int32), N)
@@ -239,7 +247,12 @@ def normalize_semantics(semantics, model) -> str:
     mode = getattr(model, "successors_mode", "nearest")
     if semantics is None:
         semantics = mode
-    s = str(semantics).lower()
+    if not isinstance(semantics, str):
+        raise SpecError(
+            f"Unknown semantics {_short(semantics)} (type {type(semantics).__name__}); use 'deterministic' "
+            "(successors='nearest') or 'game' (successors='all'), or None to follow the model."
+        )
+    s = semantics.lower()
     if s in ("deterministic", "nearest", "det"):
         return "deterministic"
     if s in ("game", "all", "nondeterministic", "non-deterministic", "adversarial"):
@@ -251,7 +264,8 @@ def normalize_semantics(semantics, model) -> str:
             )
         return "game"
     raise SpecError(
-        f"Unknown semantics {semantics!r}; use 'deterministic' (successors='nearest') or 'game' (successors='all')."
+        f"Unknown semantics {_short(semantics)}; use 'deterministic' (successors='nearest') or 'game' "
+        "(successors='all')."
     )
 
 
@@ -262,7 +276,9 @@ def _available_memory() -> int:
     return available_memory()
 
 
-def estimate_memory(n_states: int, n_inputs: int, n_aut: int, semantics: str, n_post: Optional[int] = None) -> int:
+def estimate_memory(
+    n_states: int, n_inputs: int, n_aut: int, semantics: str, n_post: Optional[int] = None, *, n_letters: int = 1
+) -> int:
     """Rough peak bytes of :func:`~stochabs_nb.synthesis.synthesize` (masks, counters, queues, predecessor lists).
 
     Parameters
@@ -274,23 +290,39 @@ def estimate_memory(n_states: int, n_inputs: int, n_aut: int, semantics: str, n_
     semantics : {"deterministic", "game"}
     n_post : int, optional
         Related successors in all (game semantics; default ``4 n_states n_inputs``).
+    n_letters : int
+        Columns of the automaton tables (the controller's ``2**len(aps)`` plus the occurring letters
+        the game reads); default 1.
 
     Returns
     -------
     int
         Bytes.
+
+    Raises
+    ------
+    ValueError
+        A size that is not a non-negative integer, or an unknown semantics.
     """
+    n_states = integer("n_states", n_states, low=0)
+    n_inputs = integer("n_inputs", n_inputs, low=0)
+    n_aut = integer("n_aut", n_aut, low=0)
+    n_letters = integer("n_letters", n_letters, low=0)
+    semantics = choice("semantics", semantics, ("deterministic", "game"))
     V0 = n_aut * n_states
     P = n_states * n_inputs
-    b = 40 * V0 + 8 * P + 8 * n_states
+    b = 40 * V0 + 8 * P + 8 * n_states + 4 * n_aut * n_letters
     if semantics == "game":
-        n_post = 4 * P if n_post is None else int(n_post)
+        n_post = 4 * P if n_post is None else integer("n_post", n_post, low=0)
         b += 12 * n_aut * P + 5 * n_post
     return int(b)
 
 
-def check_memory(model, n_aut, sem):
-    """Refuse a synthesis whose :func:`estimate_memory` exceeds 90 % of the available memory.
+def check_memory(model, n_aut, sem, *, n_letters: int = 1, memory_budget=None):
+    """Refuse a synthesis whose :func:`estimate_memory` exceeds the budget, before anything is allocated.
+
+    The budget is ``memory_budget`` capped at the available memory (:func:`stochabs_nb.core.memory.budget`),
+    and at most 90 % of the available memory.
 
     Parameters
     ----------
@@ -298,6 +330,10 @@ def check_memory(model, n_aut, sem):
     n_aut : int
         States of the automaton.
     sem : {"deterministic", "game"}
+    n_letters : int
+        Columns of the automaton tables (see :func:`estimate_memory`).
+    memory_budget : int, optional
+        Bytes the synthesis may use (default: 90 % of the available memory).
 
     Returns
     -------
@@ -305,20 +341,23 @@ def check_memory(model, n_aut, sem):
 
     Raises
     ------
-    SpecError
-        Not enough memory (with what to change).
+    MemoryBudgetError
+        Not enough memory (with what to change; a :class:`ValueError`).
     """
     n_post = None
     if sem == "game":
         n_post = int(np.asarray(model.post_indptr)[-1])
-    need = estimate_memory(int(model.n_states), int(model.n_inputs), n_aut, sem, n_post)
-    avail = _available_memory()
-    if need > 0.9 * avail:
-        raise SpecError(
-            f"Synthesis needs about {need / 2**30:.1f} GiB ({n_aut} automaton states x {model.n_states} states x "
-            f"{model.n_inputs} inputs, {sem} semantics) but only {avail / 2**30:.1f} GiB are available; use a "
-            "coarser grid, fewer inputs, a simpler formula, or the deterministic semantics."
-        )
+    N, M = int(model.n_states), int(model.n_inputs)
+    need = estimate_memory(N, M, n_aut, sem, n_post, n_letters=n_letters)
+    limit = int(0.9 * _available_memory())
+    if memory_budget is not None:
+        limit = min(limit, budget(memory_budget))
+    require(
+        need,
+        f"Synthesis ({need / 2**30:.3g} GiB: {n_aut} automaton states x {N} states x {M} inputs, {sem} semantics)",
+        limit,
+        suggestion="Use a coarser grid, fewer inputs, a simpler formula, or the deterministic semantics.",
+    )
 
 
 _check_memory = check_memory

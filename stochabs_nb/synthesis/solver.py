@@ -10,16 +10,28 @@ from __future__ import annotations
 import re
 import sys
 import time
+from dataclasses import replace
 from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
+from stochabs_nb.core import memory as _mem
+from stochabs_nb.core.coerce import integer
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.sets.grid import Grid
 from stochabs_nb.synthesis import games as _games
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _Game, normalize_semantics
-from stochabs_nb.synthesis.spec import SpecError, _import_spot, label_letters, parse, translate
+from stochabs_nb.synthesis.spec import (
+    _MAX_APS,
+    SpecError,
+    _import_spot,
+    _short,
+    label_letters,
+    occurring_letters,
+    parse,
+    translate,
+)
 
 __all__ = ["synthesize", "warm_up"]
 
@@ -35,16 +47,103 @@ def _progress_fn(progress) -> Callable[[str], None]:
     raise ValueError("progress must be None, True or a callable taking a stage name.")
 
 
+def _int_array(name: str, a, *, ndim=None) -> np.ndarray:
+    """An integer array of the model, as it is (no copy when int32/int64); a SpecError naming it otherwise."""
+    try:
+        a = np.asarray(a)
+    except (ValueError, TypeError) as exc:
+        raise SpecError(f"{name} is not an array ({exc}); the model is damaged: rebuild it.") from None
+    if a.dtype.kind not in "iu":
+        raise SpecError(f"{name} has dtype {a.dtype}, expected integers; the model is damaged: rebuild it.")
+    if ndim is not None and a.ndim != ndim:
+        raise SpecError(f"{name} has shape {a.shape}, expected {ndim} dimension(s); the model is damaged: rebuild it.")
+    return a
+
+
+def _check_model(model, sem: str):
+    """Cheap consistency checks of what the kernels will index (lengths, CSR bounds, index ranges).
+
+    ``SymbolicModel.load`` validates files; this guards in-memory models (hand-made or modified) so
+    that no model can make a kernel read out of bounds.  Returns ``(succ, post)`` to hand to the game.
+    """
+    if model is None or getattr(model, "grid", None) is None:
+        raise SpecError(
+            f"model must be a SymbolicModel (abstract(system, tau, eta, mu) or SymbolicModel.load), got "
+            f"{_short(model)}."
+        )
+    try:
+        N = integer("model.n_states", getattr(model, "n_states", None), low=0)
+        M = integer("model.n_inputs", getattr(model, "n_inputs", None), low=0)
+        gN = integer("model.grid.n_states", getattr(model.grid, "n_states", None), low=0)
+    except ValueError as exc:
+        raise SpecError(f"{exc} The model is not a usable SymbolicModel.") from None
+    if N == 0 or M == 0:
+        raise SpecError(
+            f"The model is empty ({N} states x {M} inputs); synthesis needs at least one state and one input: "
+            "rebuild it with a domain that holds grid points and a non-empty input set."
+        )
+    if gN != N:
+        raise SpecError(f"model.n_states = {N} but its grid has {gN} states; the model is inconsistent: rebuild it.")
+    P = N * M
+    succ = _int_array("model.successors", getattr(model, "successors", None))
+    if succ.size != P:
+        raise SpecError(
+            f"model.successors has {succ.size} entries (shape {succ.shape}), expected n_states x n_inputs = "
+            f"{N} x {M}; the model is inconsistent: rebuild it."
+        )
+    if succ.size and (int(succ.min()) < -1 or int(succ.max()) >= N):
+        raise SpecError(
+            f"model.successors holds values in [{int(succ.min())}, {int(succ.max())}], outside [-1, {N - 1}] "
+            "(-1 = out of the domain); the model is damaged: rebuild it."
+        )
+    post = None
+    if sem == "game":
+        indptr = _int_array("model.post_indptr", model.post_indptr, ndim=1)
+        indices = _int_array("model.post_indices", model.post_indices, ndim=1)
+        if indptr.size != P + 1:
+            raise SpecError(
+                f"model.post_indptr has {indptr.size} entries, expected n_states x n_inputs + 1 = {P + 1}; "
+                "the model is inconsistent: rebuild it."
+            )
+        if int(indptr[0]) != 0 or int(indptr[-1]) > indices.size or np.any(np.diff(indptr) < 0):
+            raise SpecError(
+                "model.post_indptr must rise from 0 to at most len(post_indices) "
+                f"({indices.size}); got {int(indptr[0])} .. {int(indptr[-1])}"
+                f"{' and a decrease' if np.any(np.diff(indptr) < 0) else ''}; the model is damaged: rebuild it."
+            )
+        used = indices[: int(indptr[-1])]
+        if used.size and (int(used.min()) < -1 or int(used.max()) >= N):
+            raise SpecError(
+                f"model.post_indices holds values in [{int(used.min())}, {int(used.max())}], outside [-1, {N - 1}]; "
+                "the model is damaged: rebuild it."
+            )
+        post = (indptr, indices)
+    return succ, post
+
+
 def synthesize(
-    model, spec: str, labels: Mapping[str, Any], *, semantics: Optional[str] = None, system=None, progress=None
+    model,
+    spec: str,
+    labels: Mapping[str, Any],
+    *,
+    semantics: Optional[str] = None,
+    system=None,
+    progress=None,
+    memory_budget=None,
 ) -> Controller:
     """Synthesise a controller for ``S_q(Sigma)`` enforcing an LTL specification.
+
+    Only the letters that occur on the grid are handled (the distinct label combinations of the
+    states, :func:`~stochabs_nb.synthesis.spec.occurring_letters`): the product game reads an
+    automaton table over those letters, so many propositions cost what one does.  The controller
+    keeps the full table over all ``2**len(aps)`` letters (:attr:`Controller.aut_delta`).
 
     Parameters
     ----------
     model : SymbolicModel
         The symbolic model (``.grid``, ``.inputs``, ``.successors`` with ``-1`` = out-of-domain
-        sink; for the game semantics ``.post_indptr``/``.post_indices``).
+        sink; for the game semantics ``.post_indptr``/``.post_indices``).  Its array lengths and
+        index ranges are checked before any kernel runs.
     spec : str
         LTL formula in Spot's syntax over the label names (e.g. ``"F G W & G Z"``; names that
         Spot reads as operators, such as ``W``, are quoted automatically when that makes the
@@ -58,6 +157,8 @@ def synthesize(
         When given, the model's ``system_fingerprint`` must match ``system.fingerprint()``.
     progress : None, True or callable
         ``True`` prints stages to stderr; a callable receives stage names.
+    memory_budget : int, optional
+        Bytes the synthesis may use (capped at the available memory; default 90 % of it).
 
     Returns
     -------
@@ -69,12 +170,19 @@ def synthesize(
     SpecError (a ValueError)
         Unparsable formula (Spot's message is shown), a proposition without a label or a label
         without a proposition, a label outside D or thinner than one cell, a model built for
-        another system, a semantics the model cannot support.
+        another system, a semantics the model cannot support, an empty or inconsistent model.
+    MemoryBudgetError (a ValueError)
+        The product game does not fit the memory budget (refused before allocating).
     """
     t0 = time.perf_counter()
     say = _progress_fn(progress)
     if system is not None:
-        fp = system.fingerprint()
+        fp_fn = getattr(system, "fingerprint", None)
+        if not callable(fp_fn):
+            raise SpecError(
+                f"system must be a LinearSystem or NonlinearSystem (with fingerprint()), got {_short(system)}."
+            )
+        fp = fp_fn()
         mfp = getattr(model, "system_fingerprint", None)
         if mfp != fp:
             raise SpecError(
@@ -84,11 +192,18 @@ def synthesize(
     if labels is None:
         labels = {}
     if not isinstance(labels, Mapping):
-        raise SpecError("labels must be a mapping {proposition: region}.")
+        raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
     for k in labels:
         if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k):
-            raise SpecError(f"Label name {k!r} must be an identifier (letters, digits, underscore).")
+            raise SpecError(f"Label name {_short(k)} must be an identifier (letters, digits, underscore).")
+    if not isinstance(spec, str) or not spec.strip():
+        raise SpecError(f"spec must be a non-empty LTL formula (a string in Spot's syntax), got {_short(spec)}.")
+    if model is None or getattr(model, "grid", None) is None:
+        _check_model(model, "deterministic")  # the message
     sem = normalize_semantics(semantics, model)
+    succ, post = _check_model(model, sem)
+    if memory_budget is not None:
+        memory_budget = _mem.budget(memory_budget)
     say("parse")
     spot, _ = _import_spot()
     f = parse(spec, labels.keys())
@@ -103,15 +218,23 @@ def synthesize(
             "remove them or use them in the formula."
         )
     aps = tuple(k for k in labels if k in f_aps)
+    if len(aps) > _MAX_APS:
+        raise SpecError(
+            f"{len(aps)} propositions: the controller's automaton table has a column per letter (2**{len(aps)}); "
+            f"at most {_MAX_APS} propositions are supported; merge labels that always occur together."
+        )
     say("labels")
     letter = label_letters(model, aps, labels)
+    occ, letter_idx = occurring_letters(letter, len(aps))
     say("translate")
     t1 = time.perf_counter()
-    aut = translate(str(f), aps)
+    aut = translate(str(f), aps, memory_budget=memory_budget)
     t2 = time.perf_counter()
-    _games.check_memory(model, aut.n_aut, sem)
+    _games.check_memory(model, aut.n_aut, sem, n_letters=aut.delta.shape[1] + occ.size, memory_budget=memory_budget)
     say("prepare")
-    game = _Game(model, letter, aut, sem)
+    # the game reads the table over the occurring letters only (column i = letter occ[i])
+    game_aut = replace(aut, delta=np.ascontiguousarray(aut.delta[:, occ]), letters=occ)
+    game = _Game(model, letter_idx, game_aut, sem, succ=succ, post=post)
     t3 = time.perf_counter()
     say("solve")
     win, doomed = game.solve()
@@ -130,6 +253,7 @@ def synthesize(
         "acceptance": aut.acceptance,
         "automaton_kind": aut.kind,
         "n_spot_states": aut.n_spot_states,
+        "n_letters": int(occ.size),
         "translate_s": t2 - t1,
         "prepare_s": t3 - t2,
         "solve_s": t4 - t3,

@@ -11,12 +11,15 @@ rejecting sink, and a priority per state).  :func:`parse` reads a formula with S
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
 
-from stochabs_nb.sets.boxes import BoxUnion, FiniteSet, as_set
+from stochabs_nb.core import memory as _mem
+from stochabs_nb.core.coerce import int_array, real
+from stochabs_nb.sets.boxes import Box, BoxUnion, FiniteSet, as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.sets.grid import GRID_TOL
 
@@ -26,6 +29,7 @@ __all__ = [
     "parse",
     "translate",
     "label_letters",
+    "occurring_letters",
     "safety",
     "reach",
     "reach_avoid",
@@ -53,11 +57,61 @@ class SpecError(ValueError):
 # ------------------------------------------------------------------------------------------
 # shortcut constructors
 # ------------------------------------------------------------------------------------------
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
 def _q(name: str) -> str:
     """Quote a proposition name for Spot (names such as ``W`` collide with operators)."""
     if '"' in name:
         raise SpecError(f"Proposition name {name!r} must not contain a double quote.")
     return f'"{name}"'
+
+
+def _ap_name(param: str, name) -> str:
+    """A proposition name: an identifier (what :func:`synthesize` accepts as a label name)."""
+    if not isinstance(name, str) or not _IDENT.match(name):
+        raise SpecError(
+            f"{param} must be a proposition name (an identifier: letters, digits and underscores, not starting with "
+            f"a digit), got {_short(name)}."
+        )
+    return name
+
+
+def _short(value) -> str:
+    try:
+        r = repr(value)
+    except Exception:  # noqa: BLE001 - a hostile __repr__
+        r = f"<{type(value).__name__}>"
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+def _region(param: str, value):
+    """A label region (Box or BoxUnion) from ``value``; a SpecError naming ``param`` otherwise."""
+    if isinstance(value, (Box, BoxUnion)):
+        return value
+    if isinstance(value, FiniteSet):
+        raise SpecError(f"{param} is a finite set; give a Box or BoxUnion region of the state space.")
+    try:
+        reg = as_set(value, param)
+    except (ValueError, TypeError, OverflowError) as exc:
+        msg = str(exc)
+        raise SpecError(msg if param in msg else f"{param}: {msg}") from None
+    if isinstance(reg, FiniteSet):
+        raise SpecError(f"{param} is a finite set; give a Box or BoxUnion region of the state space.")
+    return reg
+
+
+def _names(param: str, names, n: int) -> list:
+    if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)):
+        raise SpecError(f"{param} must be a sequence of {n} proposition names, got {_short(names)}.")
+    names = list(names)
+    if len(names) != n:
+        raise SpecError(f"{param} must hold {n} proposition names, got {len(names)}.")
+    for i, nm in enumerate(names):
+        _ap_name(f"{param}[{i}]", nm)
+    if len(set(names)) != n:
+        raise SpecError(f"{param} must hold distinct proposition names, got {names}.")
+    return names
 
 
 def safety(Z, name: str = "Z") -> tuple[str, dict]:
@@ -74,8 +128,14 @@ def safety(Z, name: str = "Z") -> tuple[str, dict]:
     -------
     (spec, labels) : (str, dict)
         Arguments for :func:`synthesize`: ``synthesize(model, *safety(Z))``.
+
+    Raises
+    ------
+    SpecError
+        ``Z`` is not a region or ``name`` is not an identifier.
     """
-    return f"G {_q(name)}", {name: Z}
+    name = _ap_name("name", name)
+    return f"G {_q(name)}", {name: _region("Z", Z)}
 
 
 def reach(W, name: str = "W") -> tuple[str, dict]:
@@ -91,8 +151,14 @@ def reach(W, name: str = "W") -> tuple[str, dict]:
     Returns
     -------
     (spec, labels) : (str, dict)
+
+    Raises
+    ------
+    SpecError
+        ``W`` is not a region or ``name`` is not an identifier.
     """
-    return f"F {_q(name)}", {name: W}
+    name = _ap_name("name", name)
+    return f"F {_q(name)}", {name: _region("W", W)}
 
 
 def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.0) -> tuple[str, dict]:
@@ -124,21 +190,28 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     SpecError
         Equal names, a negative margin, or a target that the margin erodes away.
     """
-    w, a = names
+    if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)) or len(names) != 2:
+        raise SpecError(f"names must be a pair of proposition names (target, avoided), got {_short(names)}.")
+    w, a = _ap_name("names[0]", names[0]), _ap_name("names[1]", names[1])
     if w == a:
-        raise SpecError("reach_avoid needs two different proposition names.")
-    margin = float(margin)
-    if not np.isfinite(margin) or margin < 0:
-        raise SpecError(f"margin must be a finite non-negative number, got {margin}.")
+        raise SpecError("reach_avoid needs two different proposition names (names).")
+    margin = real("margin", margin, nonnegative=True, hint="The margin is a distance (inf-norm) >= 0, e.g. 0.05.")
+    W, A = _region("W", W), _region("A", A)
     if margin > 0:
-        Wm = ErodedSet(as_set(W, w), margin).boxes
+        try:
+            Wm = ErodedSet(W, margin).boxes
+        except (ValueError, ArithmeticError) as exc:
+            raise SpecError(f"The target {w} cannot be eroded by margin = {margin:g}: {exc}") from None
         if not Wm:
             raise SpecError(
                 f"The target {w} is empty after eroding it by the margin {margin:g} (it is at most "
                 f"{2 * margin:g} wide); use a smaller margin or a larger target."
             )
         W = Wm[0] if len(Wm) == 1 else BoxUnion(Wm)
-        A = as_set(A, a).inflate(margin)
+        try:
+            A = A.inflate(margin)
+        except (ValueError, ArithmeticError) as exc:
+            raise SpecError(f"The avoided set {a} cannot be inflated by margin = {margin:g}: {exc}") from None
     return f"(!{_q(a)}) U {_q(w)}", {w: W, a: A}
 
 
@@ -153,8 +226,14 @@ def reach_and_stay(W, name: str = "W") -> tuple[str, dict]:
     Returns
     -------
     (spec, labels) : (str, dict)
+
+    Raises
+    ------
+    SpecError
+        ``W`` is not a region or ``name`` is not an identifier.
     """
-    return f"F G {_q(name)}", {name: W}
+    name = _ap_name("name", name)
+    return f"F G {_q(name)}", {name: _region("W", W)}
 
 
 def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, dict]:
@@ -169,11 +248,18 @@ def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, di
     Returns
     -------
     (spec, labels) : (str, dict)
+
+    Raises
+    ------
+    SpecError
+        Equal or invalid names, or a region that is not a Box/BoxUnion.
     """
-    w, z = names
+    if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)) or len(names) != 2:
+        raise SpecError(f"names must be a pair of proposition names (reach-and-stay, stay), got {_short(names)}.")
+    w, z = _ap_name("names[0]", names[0]), _ap_name("names[1]", names[1])
     if w == z:
-        raise SpecError("reach_stay_while needs two different proposition names.")
-    return f"F G {_q(w)} & G {_q(z)}", {w: W, z: Z}
+        raise SpecError("reach_stay_while needs two different proposition names (names).")
+    return f"F G {_q(w)} & G {_q(z)}", {w: _region("W", W), z: _region("Z", Z)}
 
 
 def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[str, dict]:
@@ -188,13 +274,30 @@ def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[
     Returns
     -------
     (spec, labels) : (str, dict)
+
+    Raises
+    ------
+    SpecError
+        No targets, targets that are not regions, or names that are not one distinct identifier per target.
     """
-    targets = list(targets)
+    bad = isinstance(targets, (Box, BoxUnion, FiniteSet, str, bytes, Mapping, np.ndarray))
+    if not bad:
+        try:
+            targets = list(targets)
+        except TypeError:
+            bad = True
+    if bad:
+        raise SpecError(f"targets must be a list of Box or BoxUnion regions, got {_short(targets)}.")
+    targets = [_region(f"targets[{i}]", t) for i, t in enumerate(targets)]
     if not targets:
-        raise SpecError("sequence needs at least one target region.")
-    names = list(names) if names is not None else [f"W{i + 1}" for i in range(len(targets))]
-    if len(names) != len(targets) or len(set(names)) != len(names):
-        raise SpecError("sequence needs one distinct name per target.")
+        raise SpecError("sequence needs at least one target region (targets is empty).")
+    if names is None:
+        names = [f"W{i + 1}" for i in range(len(targets))]
+    else:
+        try:
+            names = _names("names", names, len(targets))
+        except SpecError as exc:
+            raise SpecError(f"sequence needs one distinct name per target: {exc}") from None
     spec = f"F {_q(names[-1])}"
     for nm in reversed(names[:-1]):
         spec = f"F ({_q(nm)} & {spec})"
@@ -213,7 +316,8 @@ class Automaton:
     aps : tuple of str
         Propositions; bit ``j`` of a letter is proposition ``aps[j]``.
     delta : (n_aut, 2**len(aps)) int32
-        Successor per letter; ``-1`` = rejecting sink (removed from the state set).
+        Successor per letter; ``-1`` = rejecting sink (removed from the state set).  Over the given
+        letters only, ``(n_aut, len(letters))``, when :attr:`letters` is set.
     init : int
         Initial state (before reading the first letter).
     priority : (n_aut,) int32
@@ -222,6 +326,12 @@ class Automaton:
         Spot's acceptance condition of the translated automaton.
     n_spot_states : int
         States of Spot's automaton before the rejecting sink was removed.
+    formula : str
+        The formula as Spot parsed it.
+    letters : (n_letters,) int64 array or None
+        ``None``: the columns of ``delta`` are all ``2**len(aps)`` letters, column ``l`` = letter ``l``.
+        Otherwise column ``i`` of ``delta`` is the letter ``letters[i]`` (``translate(..., letters=...)``:
+        the table over the letters that occur on a grid only).
     """
 
     aps: tuple
@@ -231,6 +341,7 @@ class Automaton:
     acceptance: str
     n_spot_states: int
     formula: str
+    letters: Optional[np.ndarray] = None
 
     @property
     def n_aut(self) -> int:
@@ -298,13 +409,20 @@ def parse(spec: str, label_names):
     """
     spot, _ = _import_spot()
     if not isinstance(spec, str) or not spec.strip():
-        raise SpecError(f"The specification must be a non-empty LTL string in Spot's syntax, got {spec!r}.")
+        raise SpecError(
+            f"The specification must be a non-empty LTL string in Spot's syntax, got {_short(spec)}"
+            f"{'' if isinstance(spec, str) else f' (type {type(spec).__name__})'}."
+        )
+    if "\x00" in spec:
+        raise SpecError(f"The specification {_short(spec)} contains a NUL character; remove it.")
+    names = _label_name_set(label_names)
     f, err = None, None
     try:
         f = spot.formula(spec)
     except SyntaxError as exc:
         err = str(exc)
-    names = set(label_names)
+    except (RuntimeError, ValueError, TypeError, MemoryError) as exc:  # pragma: no cover - Spot raises SyntaxError
+        err = f" {type(exc).__name__}: {exc}"
     if f is None or {a.ap_name() for a in spot.atomic_prop_collect(f)} != names:
         quoted = _quote_names(spec, names)
         if quoted != spec:
@@ -312,23 +430,102 @@ def parse(spec: str, label_names):
                 f2 = spot.formula(quoted)
                 if f is None or {a.ap_name() for a in spot.atomic_prop_collect(f2)} == names:
                     f = f2
-            except SyntaxError:
+            except (SyntaxError, RuntimeError, ValueError, TypeError):
                 pass
     if f is None:
         raise SpecError(
-            f"Spot could not parse the specification {spec!r}:{err.rstrip()}\n"
+            f"Spot could not parse the specification {_short(spec)}:{(err or ' (no reason given)').rstrip()}\n"
             "Write the formula in Spot's LTL syntax (F, G, X, U, R, W, M, !, &, |, ->, <->); a proposition "
             'whose name is an operator letter (e.g. W) must be double-quoted: "W".'
         )
     return f
 
 
+def _label_name_set(label_names) -> set:
+    """The set of proposition names of ``label_names`` (a mapping's keys or an iterable of str)."""
+    if label_names is None:
+        return set()
+    if isinstance(label_names, (str, bytes)):
+        raise SpecError(
+            f"label_names must be an iterable of proposition names (e.g. labels.keys()), got the string "
+            f"{_short(label_names)}."
+        )
+    try:
+        names = list(label_names)
+    except TypeError:
+        raise SpecError(f"label_names must be an iterable of proposition names, got {_short(label_names)}.") from None
+    for nm in names:
+        if not isinstance(nm, str):
+            raise SpecError(f"label_names must hold strings (proposition names), got {_short(nm)}.")
+    return set(names)
+
+
 #: the former private name of :func:`parse` (kept for compatibility)
 _parse = parse
 
 
-def translate(spec: str, aps: Optional[Sequence[str]] = None) -> Automaton:
+def _bdd_eval(cond, bit_of_var: dict, bits: list, memo: dict, buddy) -> np.ndarray:
+    """Truth value of the BDD ``cond`` on every letter: bool array over the letters of ``bits``.
+
+    ``bits[j]`` is the bool array "bit ``j`` of the letter is set"; ``bit_of_var`` maps a BDD variable
+    to its bit.  One ``np.where`` per BDD node (memoised by node id), so a table over ``L`` letters
+    costs ``O(nodes * L)`` vectorised work instead of ``O(edges * L)`` BDD operations in Python.
+    """
+    key = cond.id()
+    r = memo.get(key)
+    if r is not None:
+        return r
+    if cond == buddy.bddtrue:
+        r = np.ones(memo["_L"], bool)
+    elif cond == buddy.bddfalse:
+        r = np.zeros(memo["_L"], bool)
+    else:
+        v = buddy.bdd_var(cond)
+        j = bit_of_var.get(v)
+        if j is None:  # pragma: no cover - every proposition of the formula is in aps (checked)
+            raise SpecError(f"Spot's automaton reads BDD variable {v}, which is no proposition of aps.")
+        hi = _bdd_eval(buddy.bdd_high(cond), bit_of_var, bits, memo, buddy)
+        lo = _bdd_eval(buddy.bdd_low(cond), bit_of_var, bits, memo, buddy)
+        r = np.where(bits[j], hi, lo)
+    memo[key] = r
+    return r
+
+
+def _translate_letters(aps, letters, n_aps):
+    """The letters a table is built over: all ``2**k`` (None) or the given ones, checked."""
+    if letters is None:
+        if n_aps > _MAX_APS:
+            raise SpecError(
+                f"{n_aps} propositions give 2**{n_aps} letters; a table over all of them is built for at most "
+                f"{_MAX_APS} propositions; pass letters= (the letters that occur, e.g. np.unique(label_letters(...)))."
+            )
+        return None, np.arange(1 << n_aps, dtype=np.int64)
+    if n_aps > 62:
+        raise SpecError(f"{n_aps} propositions do not fit a 64-bit letter; use at most 62 with letters=.")
+    lt = int_array(
+        "letters",
+        letters,
+        ndim=1,
+        low=0,
+        high=(1 << n_aps) - 1,
+        dtype=np.int64,
+        hint=f"Letters are bit masks over the {n_aps} propositions of aps (bit j = aps[j]).",
+    )
+    if lt.size == 0:
+        raise SpecError("letters must hold at least one letter (the letters that occur on the grid).")
+    if lt.size > 1 and np.any(np.diff(lt) <= 0):
+        raise SpecError("letters must be strictly increasing (distinct letters, e.g. from np.unique).")
+    return lt, lt
+
+
+def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, memory_budget=None) -> Automaton:
     """Translate an LTL formula to a deterministic parity :class:`Automaton` with Spot.
+
+    Each edge's Boolean condition (a Spot BDD) is evaluated on all letters at once (one vectorised
+    step per BDD node), over all ``2**len(aps)`` letters or, with ``letters``, over the given letters
+    only (those that occur on a grid: :func:`label_letters`), which is what makes many propositions
+    cost what one does.  The rejecting sink is found on the BDDs (every edge a self-loop), so the
+    automaton's states do not depend on ``letters``.
 
     Parameters
     ----------
@@ -337,33 +534,66 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None) -> Automaton:
     aps : sequence of str, optional
         Order of the propositions in the letters (default: Spot's order of the formula's
         propositions).  Must contain every proposition of the formula.
+    letters : (n_letters,) int array, optional
+        Strictly increasing letters (bit masks over ``aps``); the table is built over these only
+        (column ``i`` = ``letters[i]``; :attr:`Automaton.letters`).  Default: all ``2**len(aps)``
+        letters (at most 16 propositions).
+    memory_budget : int, optional
+        Bytes the table may take (default: half the available memory, capped at the available memory).
 
     Returns
     -------
     Automaton
+
+    Raises
+    ------
+    SpecError
+        Unparsable formula, bad ``aps`` or ``letters``, a proposition of the formula missing from
+        ``aps``.
+    MemoryBudgetError
+        The transition table does not fit the memory budget (refused before it is allocated).
     """
     spot, buddy = _import_spot()
+    if aps is not None:
+        if isinstance(aps, (str, bytes)):
+            raise SpecError(f"aps must be a sequence of proposition names, got the string {_short(aps)}.")
+        try:
+            aps = tuple(aps)
+        except TypeError:
+            raise SpecError(f"aps must be a sequence of proposition names, got {_short(aps)}.") from None
+        for a in aps:
+            if not isinstance(a, str):
+                raise SpecError(f"aps must hold proposition names (strings), got {_short(a)}.")
+        if len(set(aps)) != len(aps):
+            raise SpecError(f"aps must hold distinct proposition names, got {list(aps)}.")
     f = parse(spec, aps if aps is not None else [])
     f_aps = [a.ap_name() for a in spot.atomic_prop_collect(f)]
     if aps is None:
         aps = tuple(f_aps)
-    aps = tuple(aps)
     missing = set(f_aps) - set(aps)
     if missing:
         raise SpecError(f"Propositions {sorted(missing)} of {spec!r} are not in aps={list(aps)}.")
-    if len(aps) > _MAX_APS:
-        raise SpecError(f"{len(aps)} propositions give 2**{len(aps)} letters; at most {_MAX_APS} are supported.")
+    given, lt = _translate_letters(aps, letters, len(aps))
+    limit = _mem.budget(memory_budget)
     aut = spot.translate(f, "parity min even", "deterministic", "complete", "colored", "state-based")
     if not aut.is_deterministic():  # pragma: no cover - Spot guarantees this
-        raise RuntimeError(f"Spot returned a non-deterministic automaton for {spec!r}.")
+        raise SpecError(f"Spot returned a non-deterministic automaton for {spec!r}.")
     ok, is_max, is_odd = aut.acc().is_parity()
     if not ok or is_max or is_odd:  # pragma: no cover - defensive
         aut = spot.change_parity(aut, spot.parity_kind_min, spot.parity_style_even)
         ok, is_max, is_odd = aut.acc().is_parity()
         if not ok or is_max or is_odd:
-            raise RuntimeError(f"Could not bring the automaton of {spec!r} to min-even parity form.")
+            raise SpecError(f"Could not bring the automaton of {spec!r} to min-even parity form.")
     n_sets = aut.num_sets()
     n = aut.num_states()
+    L = int(lt.size)
+    # the table (int32) and the memoised node values (bool per node and letter)
+    _mem.require(
+        float(n) * L * 5 + 4.0 * L * len(aps),
+        f"the automaton's transition table ({n} states x {L} letters)",
+        limit,
+        suggestion="Use fewer propositions or a simpler formula, or pass letters= (the letters that occur).",
+    )
     # priorities (state-based: all outgoing edges carry the state's colour)
     prio = np.empty(n, np.int64)
     for s in range(n):
@@ -374,39 +604,32 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None) -> Automaton:
         # check the reading of the acceptance condition
         acc = aut.acc().accepting(spot.mark_t([int(prio[s])] if prio[s] < n_sets else []))
         if bool(acc) != (prio[s] % 2 == 0):  # pragma: no cover - defensive
-            raise RuntimeError(f"Unexpected acceptance {aut.get_acceptance()} for colour {prio[s]}.")
-    # letter cubes
+            raise SpecError(f"Unexpected acceptance {aut.get_acceptance()} for colour {prio[s]}.")
     d = aut.get_dict()
-    var_of = {}
+    bit_of_var = {}
     for a in aut.ap():
-        var_of[a.ap_name()] = d.varnum(a)
-    L = 1 << len(aps)
-    cubes = []
-    for l in range(L):
-        c = buddy.bddtrue
-        for j, ap in enumerate(aps):
-            if ap in var_of:
-                v = var_of[ap]
-                c = c & (buddy.bdd_ithvar(v) if (l >> j) & 1 else buddy.bdd_nithvar(v))
-        cubes.append(c)
-    delta = np.full((n, L), -1, np.int64)
-    for s in range(n):
-        for e in aut.out(s):
-            for l in range(L):
-                if delta[s, l] < 0 and (e.cond & cubes[l]) != buddy.bddfalse:
-                    delta[s, l] = e.dst
-    if np.any(delta < 0):  # pragma: no cover - complete automaton
-        raise RuntimeError("Spot's automaton is not complete.")
+        if a.ap_name() in aps:
+            bit_of_var[d.varnum(a)] = aps.index(a.ap_name())
+    bits = [((lt >> j) & 1).astype(bool) for j in range(len(aps))]
+    memo = {"_L": L}
     init = int(aut.get_init_state_number())
-    # remove rejecting sinks (self-loop on every letter, odd priority), unless initial
-    sink = np.array([np.all(delta[s] == s) and prio[s] % 2 == 1 for s in range(n)])
-    if sink[init]:
-        keep = np.array([s == init for s in range(n)])
-    else:
-        keep = ~sink
+    # remove rejecting sinks (self-loop on every letter, odd priority), unless initial; found on the BDDs
+    # (every edge of a complete automaton loops), so the states kept do not depend on the letters
+    sink = np.array([prio[s] % 2 == 1 and all(e.dst == s for e in aut.out(s)) for s in range(n)], bool)
+    keep = (np.arange(n) == init) if sink[init] else ~sink
     new = np.full(n, -1, np.int64)
     new[keep] = np.arange(int(keep.sum()))
-    delta2 = np.where(delta >= 0, new[np.maximum(delta, 0)], -1)[keep].astype(np.int32)
+    delta = np.full((int(keep.sum()), L), -1, np.int32)
+    for s in np.flatnonzero(keep):
+        row = delta[new[s]]
+        done = np.zeros(L, bool)
+        for e in aut.out(int(s)):
+            m = _bdd_eval(e.cond, bit_of_var, bits, memo, buddy) & ~done  # first matching edge, as Spot's order
+            row[m] = new[e.dst]  # -1: an edge into a removed sink rejects
+            done |= m
+        if not done.all():  # pragma: no cover - complete automaton
+            raise SpecError(f"Spot's automaton of {spec!r} is not complete.")
+    memo.clear()
     pr = prio[keep]
     # compress priorities (min parity: merge neighbours of equal parity)
     vals = sorted(set(int(p) for p in pr))
@@ -418,16 +641,19 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None) -> Automaton:
             cur += 1
         remap[v] = cur
     pr2 = np.array([remap[int(p)] for p in pr], np.int32)
-    for a in (delta2, pr2):
+    for a in (delta, pr2):
         a.setflags(write=False)
+    if given is not None:
+        given.setflags(write=False)
     return Automaton(
         aps=aps,
-        delta=delta2,
+        delta=delta,
         init=int(new[init]),
         priority=pr2,
         acceptance=str(aut.get_acceptance()),
         n_spot_states=n,
         formula=str(f),
+        letters=given,
     )
 
 
@@ -478,19 +704,30 @@ def label_letters(model, aps, labels) -> np.ndarray:
     Raises
     ------
     SpecError
-        A label that is a finite set, of the wrong dimension, outside ``D``, thinner than one cell,
-        or containing no grid point.
+        A proposition without a label, a label that is not a region (or a finite set), of the wrong
+        dimension, outside ``D``, thinner than one cell, or containing no grid point.
     """
-    grid = model.grid
+    grid = getattr(model, "grid", None)
+    if grid is None or not hasattr(grid, "n_states") or not hasattr(grid, "domain"):
+        raise SpecError(f"model must be a SymbolicModel (with a grid), got {_short(model)}.")
+    if isinstance(aps, (str, bytes)):
+        raise SpecError(f"aps must be a sequence of proposition names, got the string {_short(aps)}.")
+    try:
+        aps = list(aps)
+    except TypeError:
+        raise SpecError(f"aps must be a sequence of proposition names, got {_short(aps)}.") from None
+    if len(aps) > 62:
+        raise SpecError(f"{len(aps)} propositions do not fit a 64-bit letter; use at most 62.")
+    if not isinstance(labels, Mapping):
+        raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
     dom = grid.domain
-    letter = np.zeros(grid.n_states, np.int32)
+    letter = np.zeros(grid.n_states, np.int32 if len(aps) <= 31 else np.int64)
     for j, ap in enumerate(aps):
-        try:
-            reg = as_set(labels[ap], f"label {ap!r}")
-        except ValueError as exc:
-            raise SpecError(str(exc)) from None
-        if isinstance(reg, FiniteSet):
-            raise SpecError(f"Label {ap!r} is a finite set; give a Box or BoxUnion region of the state space.")
+        if not isinstance(ap, str):
+            raise SpecError(f"aps must hold proposition names (strings), got {_short(ap)}.")
+        if ap not in labels:
+            raise SpecError(f"Proposition {ap!r} has no label; give a region for it in labels.")
+        reg = _region(f"label {ap!r}", labels[ap])
         if reg.dim != grid.dim:
             raise SpecError(f"Label {ap!r} has dimension {reg.dim}, the model's state space has {grid.dim}.")
         if not _regions_intersect(reg, dom):
@@ -501,10 +738,43 @@ def label_letters(model, aps, labels) -> np.ndarray:
                 "widen it to at least eta in every dimension or refine the grid."
             )
         mask = _region_mask(model, reg)
+        if mask.shape != (grid.n_states,):
+            raise SpecError(f"The region mask of label {ap!r} has shape {mask.shape}, expected ({grid.n_states},).")
         if not mask.any():
             raise SpecError(f"Label {ap!r} = {reg!r} contains no point of the grid [D]_eta (eta = {grid.eta:g}).")
-        letter |= mask.astype(np.int32) << j
+        letter |= mask.astype(letter.dtype) << j
     return letter
+
+
+def occurring_letters(letter, n_aps: int):
+    """The distinct letters of ``letter`` and every state's index among them.
+
+    Parameters
+    ----------
+    letter : (n_states,) int array
+        The letter of every state (:func:`label_letters`).
+    n_aps : int
+        Number of propositions (letters are ``< 2**n_aps``).
+
+    Returns
+    -------
+    letters : (n_letters,) int64
+        The letters that occur, increasing (at most ``min(n_states, 2**n_aps)``).
+    index : (n_states,) int32
+        ``letters[index[x]] == letter[x]``.
+    """
+    letter = np.asarray(letter)
+    if letter.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int32)
+    if n_aps <= 20:  # a presence table is O(n_states), cheaper than sorting
+        present = np.zeros(1 << n_aps, bool)
+        present[letter] = True
+        letters = np.flatnonzero(present).astype(np.int64)
+        pos = np.zeros(1 << n_aps, np.int32)
+        pos[letters] = np.arange(letters.size, dtype=np.int32)
+        return letters, pos[letter]
+    letters, index = np.unique(letter, return_inverse=True)
+    return letters.astype(np.int64), index.astype(np.int32).reshape(-1)
 
 
 _label_masks = label_letters
