@@ -383,3 +383,56 @@ def test_paper_convention_default_theorem_unchanged(motor):
     assert lb["weighted"] is None and "paper" in lb["weighted_message"]
     assert lb["auto"] == pytest.approx(min(lb["beta"], lb["lyapunov"]))
     assert d.finite_inputs.value is True  # the case study (Remark remark5)
+
+
+def _kernel_like_output(monkeypatch):
+    """Make ``Output`` behave as in a Jupyter kernel: its ``__exit__`` swallows the exception (and would show a
+    traceback); outside a kernel it lets it through, which hid the locked-button bug from these tests."""
+    import ipywidgets as w
+
+    monkeypatch.setattr(w.Output, "__exit__", lambda self, *exc: True)
+
+
+@pytest.mark.parametrize(
+    "error, shown",
+    [
+        (ValueError("eta = 1e-9 gives\n10^18 states; choose a larger eta."), "Build failed: eta = 1e-9 gives 10^18"),
+        (RuntimeError("kernel exploded"), "Build failed: internal error (RuntimeError): kernel exploded"),
+    ],
+)
+def test_failing_build_shows_one_line_and_reenables_the_button(motor, monkeypatch, error, shown):
+    from stochabs_nb.viz.dashboard import view
+
+    _kernel_like_output(monkeypatch)
+
+    def boom(*a, **k):
+        raise error
+
+    monkeypatch.setattr(view, "build_problem", boom)
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2, epsilon=1.5, tau=0.02, theorem="lyapunov")
+    assert not d.build_button.disabled
+    assert d.build() is None
+    assert shown in d.build_out.value and "Traceback" not in d.build_out.value
+    assert "\n" not in d.build_out.value and "Building" not in d.build_out.value
+    assert not d.build_button.disabled  # never locked
+    assert d.progress.value == 0.0
+    # and the next build works
+    monkeypatch.undo()
+    assert d.build(n_paths=0) is not None
+
+
+def test_unbuildable_settings_are_explained_before_build(motor):
+    case, cert = motor
+    d = widgets.dashboard(case=case, cert=cert, debounce_s=0, curve_points=2, epsilon=1.5, tau=0.02, theorem="lyapunov")
+    d.controls["finite_inputs"].value = True
+    d.controls["mu"].value = 0.0
+    assert d.state["feasible"] and d.state["n_inputs"] == 0
+    assert d.build_button.disabled and "Cannot build: the input grid U_q has no point" in d.readouts["status"].value
+    assert d.build() is None and "Cannot build" in d.build_out.value
+    d.controls["mu"].value = 0.1
+    assert not d.build_button.disabled and "Cannot build" not in d.readouts["status"].value
+    d.controls["eta_auto"].value = False
+    d.controls["eta"].value = 1e-4  # 10^10 states
+    assert d.state["feasible"] and d.build_button.disabled
+    assert "exceeds the dashboard's limit" in d.unbuildable_reason() and "larger" in d.build_button.tooltip

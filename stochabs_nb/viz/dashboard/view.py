@@ -57,6 +57,18 @@ __all__ = ["Dashboard", "dashboard", "warm"]
 
 
 # ------------------------------------------------------------------------------------------------ debounce
+
+
+def _one_line_error(prefix: str, exc: BaseException) -> str:
+    """An exception as one line of HTML: its message's lines joined (a ValueError's text says what to change)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if not isinstance(exc, ValueError):
+        text = f"internal error ({type(exc).__name__}): {text}"
+    return (
+        f"<span class='sab-message sab-error' style='color:#b00020'>{html.escape(prefix)}: {html.escape(text)}</span>"
+    )
+
+
 class _Debouncer:
     """Call ``fn`` once, ``delay`` seconds after the last :meth:`__call__` (synchronously when ``delay <= 0``)."""
 
@@ -426,9 +438,47 @@ class Dashboard(_VBox):
                 eta_ctl.value = min(max(float(r["eta"]), 10**eta_ctl.min), 10**eta_ctl.max)
             finally:
                 self._syncing = False
-        self.build_button.disabled = not (r.get("ok") and r.get("feasible") and self.spec)
+        reason = self.unbuildable_reason(r)
+        if reason:
+            self.readouts["status"].value += (
+                f"<div class='sab-message sab-unbuildable' style='color:#b35900'>Cannot build: "
+                f"{html.escape(reason)}</div>"
+            )
+        self.build_button.disabled = not (r.get("ok") and r.get("feasible")) or bool(reason)
+        self.build_button.tooltip = f"Cannot build: {reason}" if reason else "Build, synthesise and simulate"
         self.timings["refresh"] = time.perf_counter() - t
         return r
+
+    def unbuildable_reason(self, r: Optional[dict] = None) -> Optional[str]:
+        """Why a feasible setting still cannot be built (shown in the read-outs before Build), or None.
+
+        Parameters
+        ----------
+        r : dict, optional
+            Read-outs (default: the current :attr:`state`).
+
+        Returns
+        -------
+        str or None
+            The reason and what to change: no specification, an empty input grid, no state, or more states than
+            the dashboard's ``max_states``.
+        """
+        r = self.state if r is None else r
+        if not (r.get("ok") and r.get("feasible")):
+            return None  # the read-outs already say why
+        if not self.spec:
+            return "no specification given (pass spec= and labels= to dashboard)."
+        n_in, n_st = r.get("n_inputs"), r.get("n_states")
+        if n_in is not None and n_in <= 0:
+            return "the input grid U_q has no point for this mu; choose a positive mu below the span of U."
+        if n_st is not None and n_st <= 0:
+            return "the state grid [D]_eta has no point; choose a smaller eta."
+        if n_st is not None and n_st > self.max_states:
+            return (
+                f"|X_q| = {n_st:,} states exceeds the dashboard's limit of {self.max_states:,}; choose a larger "
+                "epsilon or tau (a larger eta), or pass a larger max_states."
+            )
+        return None
 
     def _curve(self, p: Params):
         key = (p.q, p.certificate, p.h_method, p.norm, p.convention, p.finite_inputs, p.mu)
@@ -499,27 +549,38 @@ class Dashboard(_VBox):
                 "setting is not feasible.</span>"
             )
             return None
-        if not self.spec:
-            self.build_out.value = "<span class='sab-message'>No specification given (pass spec= and labels=).</span>"
+        reason = self.unbuildable_reason(r)
+        if reason:
+            self.build_out.value = (
+                f"<span class='sab-message' style='color:#b35900'>Cannot build: {html.escape(reason)}</span>"
+            )
             return None
         self.build_button.disabled = True
         self.build_out.value = f"Building {_fmt_int(r['n_states'])} states × {_fmt_int(r['n_inputs'])} inputs …"
         self.build_log.clear_output()
+        res, error = None, None
         try:
+            # The try sits *inside* the Output context: in a kernel, ``Output.__exit__`` shows any exception that
+            # reaches it as a traceback and swallows it, so an ``except`` around the ``with`` would never run.
             with self.build_log:  # the abstraction's own (tqdm) progress bar appears here
-                res = build_problem(
-                    self.problem(),
-                    progress=self._progress,
-                    n_paths=self.n_paths if n_paths is None else n_paths,
-                    horizon=self.params().horizon,
-                    max_states=self.max_states,
-                )
-        except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
-            self.build_out.value = (
-                f"<span class='sab-message sab-error' style='color:#b00020'>Build failed: "
-                f"{html.escape(str(exc))}</span>"
-            )
-            self.build_button.disabled = False
+                try:
+                    res = build_problem(
+                        self.problem(),
+                        progress=self._progress,
+                        n_paths=self.n_paths if n_paths is None else n_paths,
+                        horizon=self.params().horizon,
+                        max_states=self.max_states,
+                    )
+                except Exception as exc:  # noqa: BLE001 - the user sees a message, never a traceback
+                    error = exc
+        finally:
+            self.build_button.disabled = False  # always usable again, whatever happened
+        if res is None:
+            if error is None:  # pragma: no cover - only an Output context that swallowed a BaseException
+                error = RuntimeError("the build stopped before it finished")
+            self.build_out.value = _one_line_error("Build failed", error)
+            self.progress.value = 0.0
+            self.progress.description = ""
             return None
         self.progress.value = 1.0
         self.build_result = res
