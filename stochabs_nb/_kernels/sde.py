@@ -51,6 +51,7 @@ _TWO53_INV = 1.0 / 9007199254740992.0
 #: float64 arrays), see :func:`stochabs_nb.abstraction.drift_into`
 DRIFT_TYPE = _DRIFT_INTO_TYPE
 _a2 = types.float64[:, ::1]
+_a1d = types.float64[::1]
 #: the row-wise drift ``f_rows(X, U, OUT, k)``: ``OUT[r] = f(X[r], U[r])`` for ``r < k``, see
 #: :func:`stochabs_nb.abstraction.drift_rows` (one call per fine step for a whole block of paths)
 ROWS_TYPE = types.FunctionType(types.void(_a2, _a2, _a2, types.int64))
@@ -163,6 +164,79 @@ def zero_rows(X, U, out, k):
             out[r, i] = 0.0
 
 
+def guard_drift(fn):
+    """``fn`` (a jitted ``f_into(x, u, out)``) wrapped so that an exception it raises writes NaN into ``out``.
+
+    A first-class function called from a compiled kernel cannot pass an exception to it: the exception stays set in
+    the interpreter while the kernel goes on with stale values, and the kernel's return then fails with
+    ``SystemError ... returned a result with an exception set``.  The wrapper catches it in compiled code and makes
+    the state non-finite, which the kernels record (``bad_step`` / ``bad_x``, flag code 4) and the caller reports.
+
+    Parameters
+    ----------
+    fn : numba dispatcher
+        Compiled with the signature ``void(float64[::1], float64[::1], float64[::1])``.
+
+    Returns
+    -------
+    numba dispatcher
+        The guarded drift, same signature.
+    """
+
+    def guarded(x, u, out):
+        try:
+            fn(x, u, out)
+        except Exception:  # noqa: BLE001 - reported by the caller through the non-finite state
+            for i in range(out.shape[0]):
+                out[i] = np.nan
+
+    return nb.njit(types.void(_a1d, _a1d, _a1d), cache=False)(guarded)
+
+
+def guard_rows(fn):
+    """``fn`` (a jitted ``f_rows(X, U, OUT, k)``) wrapped like :func:`guard_drift`, row by row on an exception.
+
+    When the block call raises, every row is evaluated again on its own (scratch copies of one row), so that only
+    the rows whose evaluation raises get NaN.
+
+    Parameters
+    ----------
+    fn : numba dispatcher
+        Compiled with the signature ``void(float64[:, ::1], float64[:, ::1], float64[:, ::1], int64)``.
+
+    Returns
+    -------
+    numba dispatcher
+        The guarded row-wise drift, same signature.
+    """
+
+    def guarded(X, U, OUT, k):
+        failed = False
+        try:
+            fn(X, U, OUT, k)
+        except Exception:  # noqa: BLE001 - retried row by row below
+            failed = True
+        if failed:
+            n = OUT.shape[1]
+            x1 = np.empty((1, X.shape[1]))
+            u1 = np.empty((1, U.shape[1]))
+            o1 = np.empty((1, n))
+            for r in range(k):
+                for j in range(X.shape[1]):
+                    x1[0, j] = X[r, j]
+                for j in range(U.shape[1]):
+                    u1[0, j] = U[r, j]
+                ok = True
+                try:
+                    fn(x1, u1, o1, 1)
+                except Exception:  # noqa: BLE001
+                    ok = False
+                for i in range(n):
+                    OUT[r, i] = o1[0, i] if ok else np.nan
+
+    return nb.njit(types.void(_a2, _a2, _a2, types.int64), cache=False)(guarded)
+
+
 class Diffusion(NamedTuple):
     """The linear diffusion ``sigma(x) = [sigma_1 x ... sigma_p x]`` and the scheme, as the kernels read them.
 
@@ -239,6 +313,11 @@ class Outputs(NamedTuple):
         Feedback mode: input index, quantised state, automaton state (-1 elsewhere).
     flag_step, flag_code : (n_paths,) int64
         First flagged sampling index and its code (see :func:`open_loop_kernel`).
+    bad_step : (n_paths,) int64
+        First fine step ``j`` (``0 <= j < N n_sub``) whose update gave a non-finite state (NaN or inf: the drift
+        returned one or raised, or the scheme overflowed); -1 when the path stayed finite.
+    bad_x : (n_paths, n) float64
+        The (finite) state from which that step was taken (unset where ``bad_step`` is -1).
     """
 
     fine: np.ndarray
@@ -249,6 +328,8 @@ class Outputs(NamedTuple):
     aut: np.ndarray
     flag_step: np.ndarray
     flag_code: np.ndarray
+    bad_step: np.ndarray
+    bad_x: np.ndarray
 
 
 _f1, _f2, _f3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
@@ -257,7 +338,7 @@ DIFFUSION_TYPE = types.NamedTuple((_f3, _f2, _f2, types.boolean, types.int64), D
 PATHS_TYPE = types.NamedTuple(
     (_f2, types.int64, types.int64, types.float64, types.uint64, types.int64, _f1, _f1, _f3, types.int64), Paths
 )
-OUTPUTS_TYPE = types.NamedTuple((_f3, _f3, _f3, _i2, _i2, _i2, _i1, _i1), Outputs)
+OUTPUTS_TYPE = types.NamedTuple((_f3, _f3, _f3, _i2, _i2, _i2, _i1, _i1, _i1, _f2), Outputs)
 #: :class:`stochabs_nb._kernels.games.FeedbackTables` with the kernels' dtypes
 TABLES_TYPE = types.NamedTuple(
     (_i1, _i2, _i1, types.int64, _f2, types.float64, _i1, _i1, _i1, _i1, types.boolean, types.int64, types.float64),
@@ -312,6 +393,8 @@ def _block(
     aut_out,
     flag_step,
     flag_code,
+    bad_step,
+    bad_x,
 ):
     """Advance the paths of block ``blk`` over the whole horizon (the body of every kernel).
 
@@ -327,7 +410,9 @@ def _block(
     domain (outside the bounding box of D / off the grid), 2 = outside the winning region
     (strategy -1), 3 = the specification automaton rejected (aut_delta -1).  After a flag the
     simulation goes on "best effort": a rejected letter leaves the automaton in its last state, the
-    strategy is used wherever it is defined, and the last input is held elsewhere.
+    strategy is used wherever it is defined, and the last input is held elsewhere.  Code 4: the state
+    became non-finite (NaN or inf) during the interval ``flag_step`` (first flag of the path only); the
+    fine step and the state it was taken from go to ``bad_step`` / ``bad_x`` whatever the earlier flags.
 
     Layout of the hot loop (no allocation, no view creation inside it): one ``prange`` iteration
     advances a block of ``run.block`` paths in lock step.  At each sampling time it draws the Brownian
@@ -380,6 +465,7 @@ def _block(
         rs[b, 3] = s3
         flag_step[ip] = -1
         flag_code[ip] = 0
+        bad_step[ip] = -1
         if store_fine:
             for j in range(n):
                 fine_out[ip, 0, j] = X[b, j]
@@ -543,6 +629,20 @@ def _block(
                     else:
                         for r in range(n):
                             X[b, r] = xs[r] + (dx[r] + y[r])
+                # a non-finite state (the drift returned NaN/inf or raised, or the step overflowed): record it once
+                if bad_step[a + b] < 0:
+                    for r in range(n):
+                        v = X[b, r]
+                        if not (v - v == 0.0):
+                            ip = a + b
+                            bad_step[ip] = fbase + it
+                            for j in range(n):
+                                bad_x[ip, j] = xs[j]
+                            if not flagged[b]:
+                                flagged[b] = True
+                                flag_step[ip] = k
+                                flag_code[ip] = 4
+                            break
             if store_fine:
                 for b in range(nbk):
                     for j in range(n):
@@ -557,6 +657,7 @@ def _run_open(f, f_rows, batched, A, B, dif, run, u_seq, out):
     first_path, dom_lo, dom_hi, given_dw = run.first_path, run.dom_lo, run.dom_hi, run.given_dw
     fine_out, samples_out, inputs_out = out.fine, out.samples, out.inputs
     uidx_out, state_out, aut_out, flag_step, flag_code = out.uidx, out.states, out.aut, out.flag_step, out.flag_code
+    bad_step, bad_x = out.bad_step, out.bad_x
     bs = max(run.block, 1)
     for blk in nb.prange((x0s.shape[0] + bs - 1) // bs):
         _block(
@@ -602,6 +703,8 @@ def _run_open(f, f_rows, batched, A, B, dif, run, u_seq, out):
             aut_out,
             flag_step,
             flag_code,
+            bad_step,
+            bad_x,
         )
 
 
@@ -613,6 +716,7 @@ def _run_feedback(f, f_rows, batched, A, B, dif, run, tb, out):
     first_path, dom_lo, dom_hi, given_dw = run.first_path, run.dom_lo, run.dom_hi, run.given_dw
     fine_out, samples_out, inputs_out = out.fine, out.samples, out.inputs
     uidx_out, state_out, aut_out, flag_step, flag_code = out.uidx, out.states, out.aut, out.flag_step, out.flag_code
+    bad_step, bad_x = out.bad_step, out.bad_x
     inputs, eta, k_lo, shape, strides = tb.inputs, tb.eta, tb.k_lo, tb.shape, tb.strides
     l2s, is_box, letter, aut_delta = tb.lattice_to_state, tb.is_box, tb.letter_of_state, tb.aut_delta
     strategy, aut_init, n_states = tb.strategy_flat, tb.aut_init, tb.n_states
@@ -662,6 +766,8 @@ def _run_feedback(f, f_rows, batched, A, B, dif, run, tb, out):
             aut_out,
             flag_step,
             flag_code,
+            bad_step,
+            bad_x,
         )
 
 

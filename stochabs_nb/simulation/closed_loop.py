@@ -7,10 +7,16 @@ from typing import Optional
 
 import numpy as np
 
+from stochabs_nb.core import coerce as _co
+from stochabs_nb.core import memory as _mem
 from stochabs_nb.sets.boxes import as_set
 from stochabs_nb.simulation.integrate import (
+    NONFINITE,
+    _budget,
     _c,
     _check_memory,
+    _count,
+    _nonfinite,
     _run_kernel,
     _scheme,
     _seed,
@@ -25,45 +31,85 @@ __all__ = ["simulate", "simulate_inputs", "domain_exits", "REFINEMENTS"]
 REFINEMENTS = ("abstract-run", "feedback")
 
 
-def _check_common(system, x0, n_paths, horizon):
-    if isinstance(horizon, (bool, np.bool_)) or not isinstance(horizon, (int, np.integer)):
-        raise ValueError(f"horizon must be a positive integer number of sampling steps, got {horizon!r}.")
-    if horizon <= 0:
-        raise ValueError(
-            f"horizon must be a positive number of sampling steps N (times 0, tau, ..., N tau); got {horizon}."
+_SYSTEM_ATTRS = ("n", "m", "D", "sigmas")
+
+
+def _check_system(system):
+    """The system argument: an object with ``n``, ``m``, ``D`` and ``sigmas`` (a LinearSystem/NonlinearSystem)."""
+    if (
+        system is None
+        or isinstance(system, (str, bytes, int, float, complex, np.ndarray))
+        or not all(hasattr(system, a) for a in _SYSTEM_ATTRS)
+    ):
+        raise _co.InputError(
+            f"system must be a LinearSystem or NonlinearSystem (with n, m, D and sigmas), got {type(system).__name__}."
         )
-    if isinstance(n_paths, (bool, np.bool_)) or not isinstance(n_paths, (int, np.integer)) or n_paths <= 0:
-        raise ValueError(f"n_paths must be a positive integer, got {n_paths!r}.")
-    x0 = np.asarray(x0, dtype=float)
+    return system
+
+
+def _check_controller(controller, system):
+    """The controller argument: a Controller (``model`` with ``grid``, ``inputs``, ``tau``); returns ``tau``."""
+    model = getattr(controller, "model", None)
+    if controller is None or model is None or not all(hasattr(model, a) for a in ("grid", "inputs", "tau")):
+        raise _co.InputError(
+            f"controller must be a Controller from synthesize() (with .model.grid, .model.inputs and "
+            f".model.tau), got {type(controller).__name__}."
+        )
+    tau = _co.real("controller.model.tau", model.tau, positive=True)
+    if model.grid.dim != system.n:
+        raise _co.InputError(
+            f"controller: its grid has dimension {model.grid.dim}, the system n={system.n}; simulate the system "
+            "the controller was synthesised for."
+        )
+    return tau
+
+
+def _check_x0(system, x0, n_paths):
+    """``x0`` checked without broadcasting it to the paths: a finite ``(n,)`` point, or ``(n_paths, n)`` points in D."""
+    n = int(system.n)
+    x0 = _co.real_array(
+        "x0", x0, hint=f"Give one initial state of {n} numbers (or one per path, shape ({n_paths}, {n}))."
+    )
     if x0.ndim == 1:
-        if x0.shape != (system.n,):
-            raise ValueError(f"x0 must have {system.n} entries, got shape {x0.shape}.")
-        x0s = np.broadcast_to(x0, (int(n_paths), system.n)).copy()
-    elif x0.ndim == 2 and x0.shape == (n_paths, system.n):
-        x0s = x0.copy()
-    else:
-        raise ValueError(f"x0 must have shape ({system.n},) or ({n_paths}, {system.n}), got {x0.shape}.")
-    if not np.all(np.isfinite(x0s)):
-        raise ValueError("x0 must be finite.")
-    inside = np.asarray(system.D.contains(x0s, 1e-12))
+        if x0.shape != (n,):
+            raise _co.InputError(f"x0 must have {n} entries, got shape {x0.shape}.")
+    elif not (x0.ndim == 2 and x0.shape == (n_paths, n)):
+        raise _co.InputError(f"x0 must have shape ({n},) or ({n_paths}, {n}), got {x0.shape}.")
+    pts = x0.reshape(-1, n)
+    inside = np.asarray(system.D.contains(pts, 1e-12)).reshape(-1)
     if not np.all(inside):
-        bad = x0s[int(np.argmin(inside))]
-        raise ValueError(
+        bad = pts[int(np.argmin(inside))]
+        raise _co.InputError(
             f"x0 = {bad.tolist()} lies outside the domain D = {system.D!r}; the abstraction and its "
             "guarantees only cover initial states in D."
         )
-    return x0s
+    return x0
 
 
-def _input_matrix(u, m, N):
-    u = np.asarray(u, dtype=float)
+def _broadcast(x0, n_paths):
+    """``(n_paths, n)`` initial states (allocated after the memory check)."""
+    if x0.ndim == 2:
+        return x0
+    return np.broadcast_to(x0, (int(n_paths), x0.shape[0])).copy()
+
+
+def _check_common(system, x0, n_paths, horizon):
+    """Compat: the checked ``(n_paths, n)`` initial states (counts and ``x0`` checked first)."""
+    n_paths = _count("n_paths", n_paths)
+    _count("horizon", horizon, hint="A positive number of sampling steps N (times 0, tau, ..., N tau).")
+    return _broadcast(_check_x0(system, x0, n_paths), n_paths)
+
+
+def _input_matrix(u, m, N=None):
+    u = _co.real_array("u_seq", u, hint="Give the input of each sampling interval, shape (N, m).")
     if u.ndim == 1 and m == 1:
         u = u[:, None]
-    if u.ndim == 1 and u.size == m:
-        u = np.broadcast_to(u, (N, m))
-    if u.shape != (N, m):
-        raise ValueError(
-            f"the input sequence must have shape ({N}, {m}) (one input per sampling interval), got {u.shape}."
+    elif u.ndim == 1 and u.size == m:
+        u = u[None, :] if N is None else np.broadcast_to(u, (N, m))
+    if u.ndim != 2 or u.shape[1] != m or (N is not None and u.shape[0] != N):
+        want = f"({'N' if N is None else N}, {m})"
+        raise _co.InputError(
+            f"u_seq (the input sequence) must have shape {want} (one input per sampling interval), got {u.shape}."
         )
     return _c(u)
 
@@ -82,6 +128,7 @@ def simulate_inputs(
     noise: bool = True,
     memory_budget: Optional[int] = None,
     increments=None,
+    nonfinite: str = "raise",
 ) -> Simulation:
     """Open-loop simulation: one input sequence held over the sampling intervals, many paths.
 
@@ -107,26 +154,47 @@ def simulate_inputs(
     noise : bool
         ``False`` integrates the noise-free system ``Sigma-bar`` with the same scheme (the
         trajectory ``xi-bar`` of Lemma `lemma3` and Theorem `lemma6`'s proof).
+    memory_budget : int, optional
+        Bytes (default :data:`DEFAULT_MEMORY_BUDGET`, capped at the available memory); checked before allocating.
     increments : (n_paths, N*n_sub, p) array, optional
-        Pre-drawn Brownian increments (``dW``, not normalised), instead of the internal generator.
+        Pre-drawn Brownian increments (``dW``, not normalised, finite), instead of the internal generator.
+    nonfinite : {"raise", "flag"}
+        A path whose state becomes NaN or inf (the drift raised or returned a non-finite value, or the step
+        overflowed): ``"raise"`` a ValueError naming the path, the step, the state and the cause (default), or
+        ``"flag"`` it (flag code 4, ``meta["nonfinite_steps"]`` the fine step per path, -1 elsewhere).
 
     Returns
     -------
     Simulation
         With ``refinement="open-loop"``.
+
+    Raises
+    ------
+    ValueError
+        A bad argument (named), memory over budget (:class:`~stochabs_nb.core.memory.MemoryBudgetError`, with
+        the number of paths that fit), a non-finite state (``nonfinite="raise"``).
     """
-    N = int(np.asarray(u_seq, dtype=float).reshape(-1, system.m).shape[0]) if np.size(u_seq) else 0
-    x0s = _check_common(system, x0, n_paths, N)
-    u = _input_matrix(u_seq, system.m, N)
+    system = _check_system(system)
+    n_paths = _count("n_paths", n_paths, hint="The number of simulated paths must be a positive integer.")
+    u = _input_matrix(u_seq, int(system.m))
+    N = int(u.shape[0])
+    store_fine = _co.boolean("store_fine", store_fine)
+    noise = _co.boolean("noise", noise)
+    _co.choice("nonfinite", nonfinite, NONFINITE)
+    x0 = _check_x0(system, x0, n_paths)
+    tau = _co.real("tau", tau, positive=True, hint="The sampling time must be a positive number of seconds.")
     n_sub, dt = choose_substeps(system, tau, dt)
-    _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget)
+    _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget, increments=increments is not None)
     seed = _seed(seed)
     sid = _scheme(system, scheme)
     sysu = system if noise else _NoiseFree(system)
+    x0s = _broadcast(x0, n_paths)
     out = _run_kernel(sysu, x0s, N, n_sub, dt, seed, sid, u, None, store_fine, increments)
-    return _make(
-        out, system, x0s, N, n_sub, dt, tau, seed, sid, "open-loop", None, store_fine, meta={"noise": bool(noise)}
-    )
+    bad = _nonfinite(out, system, n_sub, dt, nonfinite, "simulate_inputs")
+    meta = {"noise": bool(noise)}
+    if bad.size:
+        meta["nonfinite_steps"] = _ro(out["bad_step"].copy())
+    return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, "open-loop", None, store_fine, meta=meta)
 
 
 class _NoiseFree:
@@ -205,6 +273,7 @@ def simulate(
     scheme: str = "auto",
     memory_budget: Optional[int] = None,
     increments=None,
+    nonfinite: str = "raise",
 ) -> Simulation:
     """Simulate the closed loop ``S_tau(Sigma)`` under a refined symbolic controller.
 
@@ -233,9 +302,13 @@ def simulate(
         Keep the fine-time paths (memory ``n_paths x n_fine x n x 8`` bytes).
     scheme : {"auto", "euler", "milstein"}
     memory_budget : int, optional
-        Bytes (default :data:`DEFAULT_MEMORY_BUDGET`); checked before allocating.
+        Bytes (default :data:`DEFAULT_MEMORY_BUDGET`); capped at the available memory and checked, from the
+        counts, before anything of the size of the paths is allocated.
     increments : array, optional
-        Pre-drawn Brownian increments ``(n_paths, N*n_sub, p)``.
+        Pre-drawn Brownian increments ``(n_paths, N*n_sub, p)`` (finite).
+    nonfinite : {"raise", "flag"}
+        As :func:`simulate_inputs`: a path whose state becomes NaN or inf raises a ValueError naming the path, the
+        step, the state and the cause (a drift that raised or returned NaN), or is flagged (code 4).
 
     Returns
     -------
@@ -244,17 +317,20 @@ def simulate(
     Raises
     ------
     ValueError
-        ``horizon <= 0``, ``x0`` outside ``D`` or outside the winning region, memory over budget,
-        unknown refinement, a controller whose model was built for another system.
+        A bad argument (named: ``n_paths``, ``horizon``, ``seed``, ``dt``, ...), ``x0`` outside ``D`` or outside
+        the winning region, memory over budget (:class:`~stochabs_nb.core.memory.MemoryBudgetError`, with the
+        number of paths that fit per batch), unknown refinement, a controller whose model was built for another
+        system, a non-finite state.
     """
-    if refinement not in REFINEMENTS:
-        raise ValueError(f"refinement must be one of {REFINEMENTS}, got {refinement!r}.")
+    _co.choice("refinement", refinement, REFINEMENTS)
+    system = _check_system(system)
+    tau = _check_controller(controller, system)
     model = controller.model
-    tau = float(model.tau)
-    x0s = _check_common(system, x0, n_paths, horizon)
-    N = int(horizon)
-    if model.grid.dim != system.n:
-        raise ValueError(f"The controller's grid has dimension {model.grid.dim}, the system n={system.n}.")
+    n_paths = _count("n_paths", n_paths, hint="The number of simulated paths must be a positive integer.")
+    N = _count("horizon", horizon, hint="A positive number of sampling steps N (times 0, tau, ..., N tau).")
+    store_fine = _co.boolean("store_fine", store_fine)
+    _co.choice("nonfinite", nonfinite, NONFINITE)
+    x0 = _check_x0(system, x0, n_paths)
     fp = getattr(model, "system_fingerprint", None)
     if isinstance(fp, str) and fp and hasattr(system, "fingerprint") and fp != system.fingerprint():
         raise ValueError(
@@ -262,15 +338,19 @@ def simulate(
             f"system {system.fingerprint()}); simulate the system the abstraction was computed for."
         )
     n_sub, dt = choose_substeps(system, tau, dt)
-    _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget)
+    feedback = refinement == "feedback"
+    _check_memory(
+        n_paths, N, n_sub, system, store_fine, memory_budget, increments=increments is not None, feedback=feedback
+    )
     seed = _seed(seed)
     sid = _scheme(system, scheme)
     inputs = np.asarray(model.inputs, dtype=float).reshape(-1, system.m)
     if refinement == "abstract-run":
-        if not np.all(x0s == x0s[0]):
-            raise ValueError("abstract-run refinement uses one input signal for all paths: give a single x0.")
-        _initial_check(controller, x0s[:1])
-        states, uidx, auts = controller.abstract_run(np.array(x0s[0]), N)
+        if x0.ndim == 2 and not np.all(x0 == x0[0]):
+            raise _co.InputError("x0: abstract-run refinement uses one input signal for all paths: give a single x0.")
+        x1 = x0.reshape(-1, system.n)[:1]
+        _initial_check(controller, x1)
+        states, uidx, auts = controller.abstract_run(np.array(x1[0]), N)
         states = np.asarray(states, dtype=np.int64)
         uidx = np.asarray(uidx, dtype=np.int64)
         if uidx.shape[0] < N or states.shape[0] < N + 1:
@@ -292,19 +372,25 @@ def simulate(
                 "points": _ro(points),
             }
         )
+        x0s = _broadcast(x0, n_paths)
         out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, u_seq, None, store_fine, increments)
+        bad = _nonfinite(out, system, n_sub, dt, nonfinite)
         out["uidx"] = np.broadcast_to(uidx, (x0s.shape[0], N)).copy()
-        return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine)
+        meta = {"nonfinite_steps": _ro(out["bad_step"].copy())} if bad.size else None
+        return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, abstract, store_fine, meta=meta)
+    x0s = _broadcast(x0, n_paths)
     _initial_check(controller, x0s)
     tables = refine_feedback_tables(controller)
     out = _run_kernel(system, x0s, N, n_sub, dt, seed, sid, None, tables, store_fine, increments)
+    bad = _nonfinite(out, system, n_sub, dt, nonfinite)
     st = out["states"]
     pts = np.full(out["samples"].shape, np.nan)
     okm = st >= 0
     pts[okm] = model.grid.points(st[okm])
-    return _make(
-        out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, None, store_fine, meta={"abstract_points": _ro(pts)}
-    )
+    meta = {"abstract_points": _ro(pts)}
+    if bad.size:
+        meta["nonfinite_steps"] = _ro(out["bad_step"].copy())
+    return _make(out, system, x0s, N, n_sub, dt, tau, seed, sid, refinement, None, store_fine, meta=meta)
 
 
 def domain_exits(
@@ -319,6 +405,7 @@ def domain_exits(
     seed: int = 0,
     chunk_bytes: int = 64 * 2**20,
     dt: Optional[float] = None,
+    memory_budget: Optional[int] = None,
 ) -> np.ndarray:
     """Which closed-loop paths leave ``region`` at some fine time in ``[0, N tau]`` (memory-bounded).
 
@@ -340,6 +427,9 @@ def domain_exits(
         Base seed (explicit: the result is reproducible).
     chunk_bytes : int
         Fine-path memory per chunk.
+    memory_budget : int, optional
+        Budget of each chunk's simulation and of the result (default :data:`DEFAULT_MEMORY_BUDGET`, capped at the
+        available memory).
 
     Returns
     -------
@@ -349,20 +439,41 @@ def domain_exits(
     Raises
     ------
     ValueError
-        ``n_paths <= 0``, a negative seed, and everything :func:`simulate` raises.
+        A bad argument (named: ``n_paths <= 0``, a negative seed, ...), and everything :func:`simulate` raises.
     """
-    n_paths = int(n_paths)
-    if n_paths <= 0:
-        raise ValueError(f"n_paths must be positive, got {n_paths}.")
+    _co.choice("refinement", refinement, REFINEMENTS)
+    system = _check_system(system)
+    tau = _check_controller(controller, system)
+    n_paths = _count("n_paths", n_paths, hint="The number of simulated paths must be a positive integer.")
+    horizon = _count("horizon", horizon, hint="A positive number of sampling steps N (times 0, tau, ..., N tau).")
     seed = _seed(seed)
+    chunk_bytes = _co.real("chunk_bytes", chunk_bytes, positive=True, finite=False, hint="A number of bytes.")
+    _check_x0(system, x0, n_paths)
     reg = as_set(system.D if region is None else region, "region")
-    n_sub, _ = choose_substeps(system, float(controller.model.tau), dt)
-    per_path = max(1, estimate_memory(1, int(horizon), n_sub, system.n, system.m, True))
-    chunk = max(1, min(n_paths, int(chunk_bytes) // per_path))
+    n_sub, _ = choose_substeps(system, tau, dt)
+    _mem.require(
+        float(n_paths),
+        f"domain_exits(n_paths={n_paths}): the result",
+        _budget(memory_budget),
+        suggestion="Estimate the exit frequency from fewer paths (the standard error falls like 1/sqrt(n_paths)).",
+    )
+    per_path = max(1, estimate_memory(1, horizon, n_sub, system.n, system.m, True))
+    chunk = int(max(1, min(n_paths, chunk_bytes // per_path)))
     out = np.empty(n_paths, dtype=bool)
     for j, s0 in enumerate(range(0, n_paths, chunk)):
         k = min(chunk, n_paths - s0)
         sj = int(np.random.SeedSequence([seed, j]).generate_state(1, dtype=np.uint64)[0])
-        sim = simulate(system, controller, x0, k, int(horizon), refinement, seed=sj, dt=dt, store_fine=True)
+        sim = simulate(
+            system,
+            controller,
+            x0,
+            k,
+            horizon,
+            refinement,
+            seed=sj,
+            dt=dt,
+            store_fine=True,
+            memory_budget=memory_budget,
+        )
         out[s0 : s0 + k] = sim.left_domain_between_samples(reg)
     return out

@@ -12,7 +12,13 @@ from stochabs_nb.sets.boxes import as_set
 __all__ = ["Simulation", "FLAG_MEANING"]
 
 #: meaning of :attr:`Simulation.flag_code`
-FLAG_MEANING = {0: "none", 1: "left the domain D", 2: "left the winning region", 3: "automaton rejected"}
+FLAG_MEANING = {
+    0: "none",
+    1: "left the domain D",
+    2: "left the winning region",
+    3: "automaton rejected",
+    4: "non-finite state (the drift raised or returned NaN/inf, or the step overflowed)",
+}
 
 
 def _ro(a):
@@ -48,9 +54,10 @@ class Simulation:
         Per-path quantised states and automaton states (``"feedback"`` mode).
     flag_step, flag_code : (n_paths,) int arrays
         First sampling index at which the path left the domain (1), the winning region (2) or was
-        rejected by the automaton (3); -1 / 0 when it never did.  After a flag the feedback goes on
-        best effort (automaton kept in its last state, strategy where defined, else the last input
-        held); ``aut_states`` is -1 at rejected steps.
+        rejected by the automaton (3), or the sampling interval in which its state became non-finite (4, only
+        with ``nonfinite="flag"``: by default a non-finite state raises); -1 / 0 when it never did.  After a
+        flag the feedback goes on best effort (automaton kept in its last state, strategy where defined,
+        else the last input held); ``aut_states`` is -1 at rejected steps.
     seed : int
         The seed actually used (drawn and recorded when ``seed=None``).
     refinement, scheme : str
