@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -33,7 +34,7 @@ from typing import Any, Callable, Iterable, Mapping, Optional
 
 import numpy as np
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "save_npz", "load_npz", "checksum"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "save_npz", "load_npz", "checksum", "as_path"]
 
 #: the value of the ``__format__`` entry of every file
 FORMAT = "stochabs_nb.npz"
@@ -108,9 +109,11 @@ def save_npz(path, arrays: Mapping[str, Any], meta: Mapping[str, Any], kind: str
     Raises
     ------
     ValueError
-        A reserved or non-string array name, an object array, or metadata JSON cannot hold.
+        A path that is not a str/os.PathLike, a reserved or non-string array name, an object array, or metadata
+        JSON cannot hold; a target that cannot be written (a directory, a missing folder, no permission, disk
+        full: an error that is also an OSError), named by the target path, not by the hidden temporary file.
     """
-    path = os.fspath(path)
+    path = as_path(path)
     if not path.endswith(".npz"):
         path += ".npz"
     if not isinstance(kind, str) or not kind:
@@ -134,18 +137,35 @@ def save_npz(path, arrays: Mapping[str, Any], meta: Mapping[str, Any], kind: str
     d["__meta__"] = np.array(mj)
     d["__checksum__"] = np.array(checksum(arrs, mj, kind))
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=folder)
+    if os.path.isdir(path):
+        raise _SaveError(
+            f"cannot write {path!r}: it is a directory; choose a file name (e.g. {path + '/model.npz'!r})."
+        )
+    if not os.path.isdir(folder):
+        raise _SaveError(f"cannot write {path!r}: the directory {folder!r} does not exist; create it first.")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=folder)
+    except OSError as exc:
+        raise _SaveError(
+            f"cannot write {path!r}: no file can be created in {folder!r} ({exc.strerror or exc}); check its "
+            "permissions and free space, or choose another path."
+        ) from exc
     try:
         with os.fdopen(fd, "wb") as fh:
             (np.savez_compressed if compress else np.savez)(fh, **d)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError) and not isinstance(exc, _SaveError):
+            raise _SaveError(
+                f"cannot write {path!r} ({exc.strerror or exc}); check the free space and permissions of "
+                f"{folder!r}, or choose another path. The previous file, if any, is unchanged."
+            ) from exc
         raise
     try:  # make the rename durable (best effort: not every platform opens directories)
         dfd = os.open(folder, os.O_RDONLY)
@@ -160,20 +180,157 @@ def save_npz(path, arrays: Mapping[str, Any], meta: Mapping[str, Any], kind: str
     return path
 
 
-def _read_entries(path: str) -> dict:
+class _FileError(ValueError):
+    """A file that cannot be read as a stochabs_nb ``.npz`` (a ValueError naming the file)."""
+
+
+class _SaveError(OSError, ValueError):
+    """A file that cannot be written; names the target (not the hidden temporary file).  An OSError and a
+    ValueError, so that both ``except OSError`` and the promise "bad input is a ValueError" hold."""
+
+
+#: most entries a file may hold (an object has a handful; more is a crafted archive)
+_MAX_ENTRIES = 64
+#: the magic bytes of a bare ``.npy`` file and of a zip archive
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def as_path(path, what: str = "path") -> str:
+    """The file name ``path`` as a ``str``, or a ValueError saying what to pass.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file name (bytes, None, numbers, open files and other objects are refused).
+    what : str
+        The parameter's name, for the message.
+
+    Returns
+    -------
+    str
+        ``os.fspath(path)``.
+
+    Raises
+    ------
+    ValueError
+        ``path`` is not a non-empty ``str`` / ``os.PathLike`` naming a file.
+    """
+    if isinstance(path, str):
+        p = path
+    elif isinstance(path, os.PathLike):
+        try:
+            p = os.fspath(path)
+        except Exception as exc:  # noqa: BLE001 - a foreign __fspath__
+            raise ValueError(f"{what}: os.fspath({path!r:.80}) failed ({exc}); pass a file name as a str.") from exc
+        if not isinstance(p, str):
+            raise ValueError(f"{what} must name a file as a str, got the bytes path {p!r:.80}; decode it first.")
+    else:
+        raise ValueError(
+            f"{what} must be a file name (str or os.PathLike), got {type(path).__name__} {path!r:.80}; "
+            "pass e.g. 'model.npz'."
+        )
+    if not p or "\0" in p:
+        raise ValueError(f"{what} {p!r:.80} is not a file name (empty, or holds a NUL character).")
+    return p
+
+
+def _available_memory() -> int:
+    """Bytes the machine can give now (psutil; 2**40 where it cannot tell)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except Exception:  # noqa: BLE001 - no psutil, or no /proc
+        return 2**40
+
+
+def _npy_header(fh, path: str, name: str):
+    """``(shape, fortran_order, dtype, header_bytes)`` of one ``.npy`` member, without reading its data."""
+    fmt = np.lib.format
+    version = fmt.read_magic(fh)
+    if version == (1, 0):
+        shape, fortran, dtype = fmt.read_array_header_1_0(fh)
+    elif version == (2, 0):
+        shape, fortran, dtype = fmt.read_array_header_2_0(fh)
+    else:
+        raise _FileError(
+            f"{path!r}: the entry {name!r} has .npy version {version}, not 1.0 or 2.0; the file is damaged."
+        )
+    if dtype.hasobject:
+        raise _FileError(
+            f"{path!r}: the entry {name!r} holds Python objects (dtype {dtype}); such entries are pickles and are "
+            "never loaded (allow_pickle=False). Re-save the object with this toolkit."
+        )
+    return tuple(int(s) for s in shape), bool(fortran), dtype, fh.tell()
+
+
+def _read_entries(path: str, max_bytes: Optional[int] = None) -> dict:
+    """Every entry of the archive at ``path``, after checking sizes and types from the headers alone."""
     if not os.path.exists(path):
-        raise ValueError(f"{path!r} does not exist.")
+        raise _FileError(f"{path!r} does not exist; check the name (or save the object there first).")
+    if os.path.isdir(path):
+        raise _FileError(f"{path!r} is a directory, not a .npz file; pass the path of a file saved by this toolkit.")
     try:
-        z = np.load(path, allow_pickle=False)
-    except Exception as exc:  # noqa: BLE001 - not a zip, truncated, a pickle, ...
-        raise ValueError(f"{path!r} is not a readable .npz file: {exc}") from exc
-    if not isinstance(z, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path!r} is not a readable .npz file (a bare .npy array).")
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        raise _FileError(f"{path!r} cannot be read ({exc.strerror or exc}); check its permissions.") from exc
+    if head.startswith(_NPY_MAGIC):
+        raise _FileError(
+            f"{path!r} is a bare .npy array, not a .npz archive of stochabs_nb; load the .npz file that save() wrote."
+        )
+    if not head.startswith(_ZIP_MAGIC):
+        raise _FileError(
+            f"{path!r} is not a .npz (zip) archive (it starts with {head[:8]!r}); pass a file saved by this toolkit."
+        )
+    limit = int(_available_memory() // 2) if max_bytes is None else int(max_bytes)
+    out = {}
     try:
-        with z:
-            return {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-        raise ValueError(f"{path!r} is truncated or damaged: {exc}") from exc
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+            if len(infos) > _MAX_ENTRIES:
+                raise _FileError(
+                    f"{path!r} holds {len(infos)} entries (at most {_MAX_ENTRIES}); it was not written by this toolkit."
+                )
+            plan, total = [], 0
+            for info in infos:
+                name = info.filename
+                if not name.endswith(".npy") or name[:-4] in out or any(n == name[:-4] for n, _, _ in plan):
+                    raise _FileError(f"{path!r}: unexpected or repeated entry {name!r}; the file is damaged.")
+                with zf.open(info) as fh:
+                    shape, _fortran, dtype, hdr = _npy_header(fh, path, name)
+                nbytes = math.prod(shape) * dtype.itemsize
+                if hdr + nbytes != info.file_size:
+                    raise _FileError(
+                        f"{path!r}: the entry {name!r} declares {nbytes} bytes of data but holds "
+                        f"{info.file_size - hdr}; the file is damaged."
+                    )
+                total += nbytes
+                if total > limit:
+                    raise _FileError(
+                        f"{path!r}: its arrays would need {total} bytes, over the memory budget of {limit} bytes; "
+                        "refused before reading. Load it on a machine with more memory, or rebuild a smaller object."
+                    )
+                plan.append((name[:-4], info, dtype))
+            for key, info, _dtype in plan:
+                with zf.open(info) as fh:
+                    arr = np.lib.format.read_array(fh, allow_pickle=False)
+                    if fh.read(1):  # also completes the member, so that zipfile checks its CRC-32
+                        raise _FileError(f"{path!r}: the entry {key!r} has trailing data; the file is damaged.")
+                out[key] = arr
+    except _FileError:
+        raise
+    except MemoryError as exc:
+        raise _FileError(
+            f"{path!r}: not enough memory to read it ({exc}); free memory or use a larger machine."
+        ) from exc
+    except Exception as exc:  # noqa: BLE001 - BadZipFile, EOFError, zlib.error, KeyError, OSError, ...
+        raise _FileError(
+            f"{path!r} is truncated or damaged ({type(exc).__name__}: {exc}); it cannot be read. Re-save the "
+            "object, or restore the file from a copy."
+        ) from exc
+    return out
 
 
 def _str_entry(d: dict, key: str, path: str) -> str:
@@ -190,6 +347,7 @@ def load_npz(
     required_arrays: Iterable[str] = (),
     required_meta: Iterable[str] = (),
     legacy: Optional[Callable[[dict, str], tuple]] = None,
+    max_bytes: Optional[int] = None,
 ) -> tuple:
     """Read a file written by :func:`save_npz`, verifying its checksum and kind.
 
@@ -205,6 +363,9 @@ def load_npz(
         ``legacy(entries, path) -> (arrays, meta)`` for files without a ``__format__`` entry (written before this
         format): it gets every entry of the archive and either converts them (after its own checks) or raises
         :class:`ValueError`.  Without it such files are refused.
+    max_bytes : int, optional
+        Most bytes the arrays may take once read (checked from the entries' headers before any data is read;
+        default half the available memory).
 
     Returns
     -------
@@ -216,11 +377,21 @@ def load_npz(
     Raises
     ------
     ValueError
-        Naming the file: missing, not a readable ``.npz`` (not a zip, truncated), not a stochabs_nb file, another
-        format version, a failed checksum, another kind, or a missing entry.
+        Naming the file, for every failure of reading or parsing: a path that is not a str/os.PathLike, missing,
+        a directory, unreadable, a bare ``.npy``, not a zip archive, truncated or damaged (BadZipFile, EOFError,
+        zlib.error, CRC, ...), an entry holding pickled objects (never loaded), arrays over ``max_bytes``, not a
+        stochabs_nb file, another format version, a failed checksum, another kind, metadata that is not a JSON
+        object, or a missing entry.
+
+    Notes
+    -----
+    The SHA-256 is unkeyed: anyone can recompute it, so it detects accidents (truncation, bit rot, edits by
+    hand), not tampering.  It is **not a security boundary**.  What protects the kernels from a crafted file is
+    the content validation of each object's loader (dtypes, shapes, index ranges, consistency), which runs on
+    every load whatever the checksum says.
     """
-    path = os.fspath(path)
-    d = _read_entries(path)
+    path = as_path(path)
+    d = _read_entries(path, max_bytes)
     if "__format__" not in d:
         if legacy is not None:
             arrays, meta = legacy(d, path)
@@ -242,13 +413,17 @@ def load_npz(
         mj = _str_entry(d, "__meta__", path)
         stored = _str_entry(d, "__checksum__", path)
         arrays = {k: v for k, v in d.items() if not k.startswith("__")}
-        if checksum(arrays, mj, file_kind) != stored:
+        try:
+            ok = checksum(arrays, mj, file_kind) == stored
+        except (UnicodeError, ValueError) as exc:  # e.g. a lone surrogate in a string entry
+            raise ValueError(f"{path!r}: its entries cannot be checksummed ({exc}); the file is damaged.") from exc
+        if not ok:
             raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was written.")
         if file_kind != kind:
             raise ValueError(f"{path!r} holds a {file_kind!r}, not a {kind!r}.")
         try:
             meta = json.loads(mj)
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:
             raise ValueError(f"{path!r}: its metadata is not valid JSON ({exc}); the file is damaged.") from exc
         if not isinstance(meta, dict):
             raise ValueError(f"{path!r}: its metadata is not a JSON object; the file is damaged.")
