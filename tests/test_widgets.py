@@ -436,3 +436,26 @@ def test_unbuildable_settings_are_explained_before_build(motor):
     d.controls["eta"].value = 1e-4  # 10^10 states
     assert d.state["feasible"] and d.build_button.disabled
     assert "exceeds the dashboard's limit" in d.unbuildable_reason() and "larger" in d.build_button.tooltip
+
+
+def test_render_says_in_words_when_no_epsilon_works_and_nothing_is_built():
+    from stochabs_nb.viz.dashboard.render import render_readouts
+
+    r = dict(
+        ok=True,
+        feasible=False,
+        convention="sound",
+        theorem="lyapunov",
+        tau=5.0,
+        eps_lb={"lyapunov": math.inf, "beta": 2.0},
+        conditions=[],
+        guarantees=[],
+        n_states=0,
+        n_inputs=0,
+        memory_bytes=0,
+        message="infeasible",
+    )
+    out = render_readouts(r)
+    assert "no ε works at this τ" in out["eps_lb"] and "ε &gt; ∞" not in out["eps_lb"]
+    assert float(_data(out["eps_lb"], "eps-lb-lyapunov")) == math.inf
+    assert "nothing to build" in out["sizes"] and "0 B" not in out["sizes"]

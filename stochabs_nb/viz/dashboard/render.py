@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import html
 import io
+import math
 from typing import Optional
 
 import numpy as np
@@ -153,6 +154,11 @@ def render_readouts(r: dict) -> dict:
                 f'<span class="sab-val sab-eps-lb-{th} sab-refused" data-name="eps-lb-{th}" data-value="">'
                 f"{html.escape(txt)}</span>"
             )
+        elif v is not None and math.isinf(v):
+            cell = (
+                f'<span class="sab-val sab-eps-lb-{th} sab-refused" data-name="eps-lb-{th}" data-value="inf">'
+                "no ε works at this τ (the lower bound is infinite)</span>"
+            )
         else:
             cell = f"ε &gt; {_val('eps-lb-' + th, v, _fmt(v))}"
         cells.append(f"<tr><td>{SHORT_NAMES[th]}{mark}</td><td>{cell}</td></tr>")
@@ -186,11 +192,19 @@ def render_readouts(r: dict) -> dict:
         f"<b>largest admissible η</b> = {_val('eta-max', em, em_txt)}"
         f"; η used = {_val('eta-used', r.get('eta'), _fmt(r.get('eta'), 5))}"
     )
-    out["sizes"] = (
-        f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
-        f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
-        f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}"
-    )
+    if not r.get("feasible") and not r.get("n_states"):
+        out["sizes"] = (
+            f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), '—')}, "
+            f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), '—')}, "
+            f"<b>memory</b>: {_val('memory', r.get('memory_bytes'), '—')} "
+            "<small>(no admissible design: nothing to build)</small>"
+        )
+    else:
+        out["sizes"] = (
+            f"<b>|X_q|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
+            f"<b>|U_q|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
+            f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}"
+        )
     g = r.get("guarantees") or []
     if g:
         grow = []
