@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Optional
@@ -26,7 +25,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from stochabs_nb._version import __version__
-from stochabs_nb.io import load_npz, save_npz
+from stochabs_nb.io import as_path, load_npz, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 from stochabs_nb.sets.grid import Grid
 
@@ -207,32 +206,51 @@ class SymbolicModel:
         ValueError
             Naming the file: not a model file, another layout version, a failed checksum (tampered or truncated
             file), another toolkit version, another system, or entries that are inconsistent (dtypes, shapes,
-            successor indices out of range, CSR arrays not monotone or out of bounds).
+            successor indices out of range, CSR arrays not monotone or out of bounds, a successor that is not among
+            the related ones of its pair, a grid extent that does not fit the successors).
+
+        Notes
+        -----
+        The file's SHA-256 is unkeyed (anyone can recompute it): it catches accidents, it is not a security
+        boundary.  What makes a crafted file harmless is the content validation, which runs on every load: every
+        array a kernel indexes with is checked against the dimensions it is used with (see ``_model_from``), so no
+        file can make a kernel read or write out of bounds.
         """
-        path = os.fspath(path)
+        path = as_path(path)
+        if system is not None and not callable(getattr(system, "fingerprint", None)):
+            raise ValueError(
+                f"system must be a LinearSystem or NonlinearSystem (with fingerprint()), got "
+                f"{type(system).__name__}; pass the system the model of {path!r} was built for, or None."
+            )
+        if not isinstance(allow_version_mismatch, (bool, np.bool_)):
+            raise ValueError(f"allow_version_mismatch must be True or False, got {allow_version_mismatch!r:.80}.")
         arrays, meta = load_npz(path, _KIND, legacy=_legacy_layout1)
         lv = meta.get("layout_version", -1)
-        if lv not in (1, LAYOUT_VERSION):
+        if isinstance(lv, bool) or not isinstance(lv, int) or lv not in (1, LAYOUT_VERSION):
             raise ValueError(
-                f"{path!r} has layout version {lv}; this toolkit reads layout {LAYOUT_VERSION}. "
+                f"{path!r} has layout version {lv!r:.40}; this toolkit reads layout {LAYOUT_VERSION}. "
                 "Rebuild the model with abstract()."
             )
         missing = [k for k in _NEED_ARRAYS if k not in arrays] + [k for k in _NEED_META if k not in meta]
         if missing:
             raise ValueError(f"{path!r} lacks the entries {missing} of layout {LAYOUT_VERSION}; the file is damaged.")
-        ver = str(meta["toolkit_version"])
+        ver = meta["toolkit_version"]
+        if not isinstance(ver, str):
+            raise ValueError(f"{path!r}: toolkit_version is {ver!r:.80}, not a string; the file is damaged.")
         if ver != __version__ and not allow_version_mismatch:
             raise ValueError(
                 f"{path!r} was written by stochabs_nb {ver}, this is {__version__}; rebuild the model "
                 "or pass allow_version_mismatch=True."
             )
-        fp = str(meta["system_fingerprint"])
+        fp = meta["system_fingerprint"]
+        if not isinstance(fp, str):
+            raise ValueError(f"{path!r}: system_fingerprint is {fp!r:.80}, not a string; the file is damaged.")
         if system is not None and system.fingerprint() != fp:
             raise ValueError(
                 f"{path!r} abstracts a system with fingerprint {fp}, not the given system "
                 f"({system.fingerprint()}); rebuild the model for this system."
             )
-        return _model_from(cls, arrays, meta, path)
+        return _model_from(cls, arrays, meta, path, system)
 
     def __repr__(self) -> str:
         return (
@@ -259,98 +277,225 @@ _NEED_META = (
 )
 
 
-def _model_from(cls, arrays, meta, path):
-    """The model of a file's verified content, after the cheap checks that keep every kernel index in bounds."""
+#: most boxes of a saved domain, and most dimensions (a crafted file could hold millions, each a Python loop step)
+_MAX_BOXES = 4096
+_MAX_DIM = 64
+#: lattice indices beyond this are not exact in float64 (a crafted ``eta`` of 1e-300 gives k of 1e300)
+_MAX_LATTICE_INDEX = 2**52
+
+
+def _int_dtype(a) -> bool:
+    """``a`` has the native int32 or int64 dtype the kernels are compiled for."""
+    return a.dtype in (np.dtype(np.int32), np.dtype(np.int64)) and a.dtype.isnative
+
+
+def _lattice_extent(boxes_a, eta, bad):
+    """``(shape, total, work)`` of the bounding lattice of the saved boxes, in exact Python integers.
+
+    Computed before :class:`Grid` is built: a crafted ``eta`` or box would otherwise overflow int64 (a lattice of
+    2**32 x 2**32 points has ``np.prod(shape) == 0``), allocate a dense mask of astronomical size, or make the
+    mask loop run for hours.  ``work`` is the sum of the boxes' own lattice volumes (the cells the mask loop fills).
+    """
+    from stochabs_nb.sets.grid import axis_range
+
+    M, _, n = boxes_a.shape
+    lo_k, hi_k, work = [None] * n, [None] * n, 0
+    for b in range(M):
+        vol = 1
+        for i in range(n):
+            lo, hi = float(boxes_a[b, 0, i]) / eta, float(boxes_a[b, 1, i]) / eta
+            if not (abs(lo) <= _MAX_LATTICE_INDEX and abs(hi) <= _MAX_LATTICE_INDEX):
+                raise bad(
+                    f"domain_boxes[{b}] / eta reaches lattice index {max(abs(lo), abs(hi)):.3g}, beyond "
+                    f"{_MAX_LATTICE_INDEX:.3g}: eta = {eta:g} does not fit this domain"
+                )
+            k0, k1 = axis_range(float(boxes_a[b, 0, i]), float(boxes_a[b, 1, i]), eta)
+            vol *= max(0, k1 - k0 + 1)
+            lo_k[i] = k0 if lo_k[i] is None else min(lo_k[i], k0)
+            hi_k[i] = k1 if hi_k[i] is None else max(hi_k[i], k1)
+        work += vol
+    shape = [max(0, h - l + 1) for l, h in zip(lo_k, hi_k)]
+    return shape, math.prod(shape), work
+
+
+def _model_from(cls, arrays, meta, path, system=None):
+    """The model of a file's verified content, after the checks that keep every kernel index in bounds.
+
+    What the kernels read, and what is checked for it: the synthesis kernels (``_kernels/games.py``, through
+    ``synthesis/games.py``) index ``letter[successors[p]]`` for every pair ``p < n_states * n_inputs`` whose
+    successor is not the sink ``-1``, and in the game semantics ``letter[post_indices[k]]`` for ``k`` in
+    ``post_indptr[p] .. post_indptr[p + 1]`` (a row holding ``-1`` is a sink pair and is skipped): so
+    ``successors`` has shape ``(n_states, n_inputs)`` with values in ``[-1, n_states)``, ``post_indptr`` is an int64
+    array of length ``n_states * n_inputs + 1``, starts at 0, never decreases and ends at ``len(post_indices)``, and
+    ``post_indices`` lies in ``[-1, n_states)``.  The abstract run follows ``successors`` in both semantics, so in
+    ``"all"`` mode ``successors[p]`` must be one of the related successors of row ``p`` (every row non-empty).  The
+    simulation and region queries read the grid (``k_lo``, ``shape``, strides, ``lattice_to_state``) rebuilt here
+    from ``domain_boxes`` and ``eta``, after an exact-integer check of its extent, and ``inputs[u]`` for
+    ``u < n_inputs``; with ``system`` given, the grid dimension and the width of ``inputs`` must be the system's
+    ``n`` and ``m``.
+    """
 
     def bad(msg):
-        return ValueError(f"{path!r}: {msg}; the file is damaged.")
+        return ValueError(f"{path!r}: {msg}; the file is damaged or was crafted (rebuild the model with abstract()).")
 
-    def num(key, positive=False, allow_none=False):
+    def num(key, positive=False, nonnegative=False, allow_none=False, finite=True):
         v = meta[key]
         if v is None and allow_none:
             return None
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise bad(f"{key} is {v!r}, not a number")
-        v = float(v)
+            raise bad(f"{key} is {v!r:.80}, not a number")
+        try:
+            v = float(v)
+        except OverflowError:
+            raise bad(f"{key} = {v!r:.80} is not a float64 number") from None
         if positive and not (math.isfinite(v) and v > 0):
             raise bad(f"{key} = {v} is not a positive number")
+        if finite and not math.isfinite(v):
+            raise bad(f"{key} = {v} is not finite")
+        if nonnegative and not v >= 0:
+            raise bad(f"{key} = {v} is not a non-negative number")
+        return v
+
+    def text(key):
+        v = meta[key]
+        if not isinstance(v, str):
+            raise bad(f"{key} is {v!r:.80}, not a string")
         return v
 
     mode = meta["successors_mode"]
-    if mode not in _MODES or (mode == "all" and ("post_indptr" not in arrays or "post_indices" not in arrays)):
-        raise ValueError(f"{path!r} has an invalid successors_mode {mode!r} or lacks its CSR arrays.")
+    if not isinstance(mode, str) or mode not in _MODES:
+        raise ValueError(f"{path!r} has an invalid successors_mode {mode!r:.80} (not one of {_MODES}).")
+    if mode == "all" and ("post_indptr" not in arrays or "post_indices" not in arrays):
+        raise ValueError(f"{path!r} has successors_mode 'all' but lacks its CSR arrays post_indptr/post_indices.")
+    for key in ("toolkit_version", "system_fingerprint", "grid_fingerprint", "domain_kind"):
+        text(key)
     eta, tau = num("eta", positive=True), num("tau", positive=True)
-    mu = num("mu", allow_none=True)
-    if mu is not None and math.isnan(mu):
+    mu = meta["mu"]
+    if isinstance(mu, float) and math.isnan(mu):
         mu = None
-    if mu is not None and not (math.isfinite(mu) and mu >= 0):
-        raise bad(f"mu = {mu} is not a non-negative number")
+    mu = None if mu is None else num("mu", nonnegative=True)
+    max_err = num("max_integration_error", nonnegative=True, finite=False)
+    build_time = num("build_time_s", nonnegative=True)
+    memory_bytes = num("memory_bytes", nonnegative=True)
+    if memory_bytes != int(memory_bytes):
+        raise bad(f"memory_bytes = {memory_bytes} is not a whole number")
+    rig = meta.get("integration_error_rigorous", False)
+    if not isinstance(rig, bool):
+        raise bad(f"integration_error_rigorous is {rig!r:.80}, not true or false")
     boxes_a = arrays["domain_boxes"]
     if (
         boxes_a.dtype != np.float64
+        or not boxes_a.dtype.isnative
         or boxes_a.ndim != 3
-        or boxes_a.shape[0] < 1
+        or not 1 <= boxes_a.shape[0] <= _MAX_BOXES
         or boxes_a.shape[1] != 2
-        or boxes_a.shape[2] < 1
+        or not 1 <= boxes_a.shape[2] <= _MAX_DIM
         or not np.all(np.isfinite(boxes_a))
         or np.any(boxes_a[:, 0] > boxes_a[:, 1])
     ):
         raise bad(
             f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
-            "finite boxes lo <= hi"
+            f"finite boxes lo <= hi (1 <= M <= {_MAX_BOXES}, 1 <= n <= {_MAX_DIM})"
         )
     kind = meta["domain_kind"]
-    if kind not in ("Box", "BoxUnion"):
-        raise bad(f"domain_kind {kind!r} is neither 'Box' nor 'BoxUnion'")
+    if kind not in ("Box", "BoxUnion") or (kind == "Box" and boxes_a.shape[0] != 1):
+        raise bad(f"domain_kind {kind!r} is neither 'Box' (one box) nor 'BoxUnion' ({boxes_a.shape[0]} boxes)")
     inputs = arrays["inputs"]
-    if inputs.dtype != np.float64 or inputs.ndim != 2 or inputs.shape[0] < 1 or not np.all(np.isfinite(inputs)):
-        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k >= 1")
+    if (
+        inputs.dtype != np.float64
+        or not inputs.dtype.isnative
+        or inputs.ndim != 2
+        or inputs.shape[0] < 1
+        or inputs.shape[1] < 1
+        or not np.all(np.isfinite(inputs))
+    ):
+        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k, m >= 1")
+    succ = arrays["successors"]
+    if not _int_dtype(succ):
+        raise bad(f"successors have dtype {succ.dtype}, not int32 or int64")
+    k = inputs.shape[0]
+    if succ.ndim != 2 or succ.shape[1] != k or succ.shape[0] < 1:
+        raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected (n_states, {k}) (one per input).")
+    # the extent of the grid, in exact integers, before Grid allocates anything
+    shape, total, work = _lattice_extent(boxes_a, eta, bad)
+    N = succ.shape[0]
+    if total < 1 or (kind == "Box" and total != N) or N > total:
+        raise ValueError(
+            f"{path!r}: successors have shape {succ.shape}, but domain_boxes and eta give a lattice of {total} "
+            f"points ({' x '.join(map(str, shape))}); the file is damaged."
+        )
+    if kind == "BoxUnion":
+        from stochabs_nb.core.memory import budget, require
+
+        try:
+            require(17 * total, f"the lattice map of the grid of {path!r} ({total} cells)", budget())
+        except ValueError as exc:
+            raise bad(str(exc)) from None
+        if work > 64 * total + 2**20:
+            raise bad(f"its {boxes_a.shape[0]} domain boxes overlap {work / total:.3g} times over their lattice")
     try:
         boxes = [Box(b[0], b[1]) for b in boxes_a]
-        dom = boxes[0] if kind == "Box" and len(boxes) == 1 else BoxUnion(boxes)
+        dom = boxes[0] if kind == "Box" else BoxUnion(boxes)
         grid = Grid(dom, eta)
-    except ValueError as exc:
+    except (ValueError, ArithmeticError) as exc:
         raise bad(f"its domain and eta do not make a grid ({exc})") from exc
-    if grid.fingerprint() != str(meta["grid_fingerprint"]):
+    if grid.fingerprint() != meta["grid_fingerprint"]:
         raise ValueError(f"{path!r}: the stored grid does not reproduce its fingerprint; the file is damaged.")
-    succ = arrays["successors"]
-    N, k = grid.n_states, inputs.shape[0]
-    if succ.shape != (N, k):
-        raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected ({N}, {k}).")
-    if succ.dtype not in (np.int32, np.int64):
-        raise bad(f"successors have dtype {succ.dtype}, not int32 or int64")
-    if succ.size and (int(succ.min()) < -1 or int(succ.max()) >= N):
+    if grid.n_states != N:
+        raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected ({grid.n_states}, {k}).")
+    if system is not None:
+        n, m = getattr(system, "n", None), getattr(system, "m", None)
+        if (isinstance(n, int) and grid.dim != n) or (isinstance(m, int) and inputs.shape[1] != m):
+            raise ValueError(
+                f"{path!r}: its grid has dimension {grid.dim} and its inputs {inputs.shape[1]} components, the "
+                f"given system has n = {n}, m = {m}; load it with the system it was built for."
+            )
+    if int(succ.min()) < -1 or int(succ.max()) >= N:
         raise bad(f"successor indices lie in [{int(succ.min())}, {int(succ.max())}], outside [-1, {N})")
+    succ = np.ascontiguousarray(succ)
+    inputs = np.ascontiguousarray(inputs)
     indptr = indices = None
     if mode == "all":
         indptr, indices = arrays["post_indptr"], arrays["post_indices"]
-        if indptr.dtype != np.int64 or indptr.shape != (N * k + 1,):
-            raise bad(f"post_indptr ({indptr.dtype}, shape {indptr.shape}) is not an int64 array of length {N * k + 1}")
-        if indices.dtype not in (np.int32, np.int64) or indices.ndim != 1:
+        P = N * k
+        if indptr.dtype != np.int64 or not indptr.dtype.isnative or indptr.shape != (P + 1,):
+            raise bad(f"post_indptr ({indptr.dtype}, shape {indptr.shape}) is not an int64 array of length {P + 1}")
+        if not _int_dtype(indices) or indices.ndim != 1:
             raise bad(f"post_indices ({indices.dtype}, shape {indices.shape}) is not a 1-D int32/int64 array")
-        if indptr[0] != 0 or np.any(np.diff(indptr) < 0) or int(indptr[-1]) != indices.shape[0]:
+        lens = np.diff(indptr)
+        if indptr[0] != 0 or np.any(lens < 0) or int(indptr[-1]) != indices.shape[0]:
             raise bad("post_indptr does not start at 0, is not non-decreasing or does not end at len(post_indices)")
         if indices.size and (int(indices.min()) < -1 or int(indices.max()) >= N):
             raise bad(f"post_indices lie in [{int(indices.min())}, {int(indices.max())}], outside [-1, {N})")
+        if np.any(lens == 0):
+            raise bad(f"post_indptr has {int(np.count_nonzero(lens == 0))} empty rows (every pair has a successor)")
+        indices = np.ascontiguousarray(indices)
+        hit = indices == np.repeat(succ.reshape(-1), lens)
+        missing = ~np.logical_or.reduceat(hit, indptr[:-1])
+        if np.any(missing):
+            p = int(np.argmax(missing))
+            raise bad(
+                f"successors[{p // k}, {p % k}] = {int(succ.reshape(-1)[p])} is not among the related successors "
+                f"of its row in post_indices ({int(missing.sum())} such pairs)"
+            )
     for arr in (inputs, succ, indptr, indices):
         if arr is not None:
             arr.setflags(write=False)
-    rig = meta.get("integration_error_rigorous", False)
     return cls(
         grid=grid,
         inputs=inputs,
         tau=tau,
         eta=eta,
         mu=mu,
-        system_fingerprint=str(meta["system_fingerprint"]),
+        system_fingerprint=meta["system_fingerprint"],
         successors_mode=mode,
         successors=succ,
         post_indptr=indptr,
         post_indices=indices,
-        max_integration_error=num("max_integration_error"),
-        build_time_s=num("build_time_s"),
-        memory_bytes=int(num("memory_bytes")),
-        integration_error_rigorous=rig is True,
+        max_integration_error=max_err,
+        build_time_s=build_time,
+        memory_bytes=int(memory_bytes),
+        integration_error_rigorous=rig,
     )
 
 
@@ -404,7 +549,7 @@ def _legacy_layout1(d: dict, path: str):
         meta["integration_error_rigorous"] = (
             bool(d["integration_error_rigorous"]) if "integration_error_rigorous" in d else False
         )
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"{path!r}: a layout-1 scalar entry is malformed ({exc}); the file is damaged.") from exc
     meta["layout_version"] = 1
     arrays = {k: d[k] for k in ("domain_boxes", "inputs", "successors", "post_indptr", "post_indices") if k in d}
