@@ -67,6 +67,7 @@ from stochabs_nb.abstraction.plan import (
     estimate_memory,
     plan_build,
 )
+from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.memory import available_memory
 from stochabs_nb.sets.grid import Grid
 from stochabs_nb.systems.codegen import check_drift, drift_into, drift_lanes, drift_rows
@@ -194,11 +195,13 @@ def abstract(
     region, ``||xi_bar|| > 1e6 (1 + sup ||D||)``, where it is not integrated further).
     """
     t_start = time.perf_counter()
-    plan = plan_build(system, tau, eta, mu, successors, inputs, memory_budget, rtol, chunk_size)
+    progress = None if progress is None else _coerce.boolean("progress", progress)
+    plan = plan_build(system, tau, eta, mu, successors, inputs, memory_budget, rtol, chunk_size, keep_flow=keep_flow)
+    keep_flow = bool(keep_flow)
     if not plan.linear:
         check_drift(system, plan.inputs)
         f_into, _kind = drift_into(system)
-    grid = Grid(system.D, plan.eta)
+    grid = Grid(system.D, plan.eta, memory_budget=plan.budget)
     if plan.linear:
         res = build_linear(system, grid, plan, progress)
     else:

@@ -1270,6 +1270,55 @@ _TAB_ORDER = 8
 #: table cells per axis of the region, by state dimension
 _CELLS = {1: 128, 2: 16, 3: 6, 4: 4}
 
+#: the largest (estimated) working memory of one validated plan; above it the cells per axis are reduced (a coarser
+#: table is still a bound), and a plan that does not fit with one cell is not built (the error is then an estimate)
+PLAN_MAX_BYTES = 1 << 30
+
+
+def plan_bytes(n: int, m: int, n_input_boxes: int, cells: int) -> int:
+    """Estimated peak working memory (bytes) of :func:`_rigorous_plan` for ``cells`` per axis.
+
+    The interval / affine Taylor series of every (cell, input box) pair (``order + 2`` coefficients, ``n + m + 2``
+    noise symbols, a few dozen live temporaries) and the sign vectors of the P-norm (``2^(n-1)`` per pair).
+
+    Parameters
+    ----------
+    n, m : int
+        State and input dimensions.
+    n_input_boxes : int
+        Boxes covering the inputs (:func:`_input_boxes`).
+    cells : int
+        Cells per axis.
+
+    Returns
+    -------
+    int
+        Bytes (a Python int; nothing allocated).
+    """
+    boxes = int(cells) ** int(n) * max(1, int(n_input_boxes))
+    series = boxes * n * (n + m + 2) * (_TAB_ORDER + 2) * 8 * 48
+    signs = boxes * (1 << max(n - 1, 0)) * n * 8 * 3
+    return int(series + signs)
+
+
+def fit_cells(n: int, m: int, n_input_boxes: int, cells: int):
+    """The most cells per axis (at most ``cells``) whose plan fits :data:`PLAN_MAX_BYTES`, or None.
+
+    Parameters
+    ----------
+    n, m, n_input_boxes, cells : int
+        As for :func:`plan_bytes`.
+
+    Returns
+    -------
+    int or None
+        Cells per axis; None when even one cell does not fit.
+    """
+    c = int(cells)
+    while c > 1 and plan_bytes(n, m, n_input_boxes, c) > PLAN_MAX_BYTES:
+        c -= 1
+    return c if plan_bytes(n, m, n_input_boxes, c) <= PLAN_MAX_BYTES else None
+
 
 def _pnorm_rows(P, V):
     """``max ||w||_P`` over ``|w| <= V[r]`` for every row ``r`` of ``V`` (rows: componentwise bounds)."""
@@ -1388,7 +1437,7 @@ def _rigorous_plan(f, n, U, Rlo, Rhi, hmax, bcap, tau, cells=None):
             tab = np.max(comp, axis=1).T.copy()
             nurho = rho
         hs = np.array([h**j for j in range(_RK_ORDER + 1, N + 1)])
-        growth = math.exp(max(-c, 0.0) * tau)
+        growth = math.exp(min(max(-c, 0.0) * tau, 700.0))  # capped: a huge tau must not overflow
         score = conv_out * float(np.median(tab @ hs)) * growth
         if best is None or score < best["score"]:
             best = dict(name=name, c=float(c), P=P, conv_out=conv_out, tab=tab, nurho=nurho, score=score)

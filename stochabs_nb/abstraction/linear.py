@@ -15,6 +15,7 @@ from scipy.linalg import expm
 
 from stochabs_nb._kernels import abstraction as _k
 from stochabs_nb.abstraction._flow_enclosure import _UNIT, _dn, _up
+from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.abstraction.plan import BuildResult, LatticeArgs, _Chunks, check_integration_error
 from stochabs_nb.sets.grid import GRID_TOL
 
@@ -56,7 +57,13 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
     indptr = indices = None
     Ad, Bd = _discretise(system, tau)
     C = _input_offsets(Bd, U)
-    max_err, rigorous = _linear_error_bound(system, tau, Ad, Bd, C, U, grid)
+    with np.errstate(all="ignore"):
+        max_err, rigorous = _linear_error_bound(system, tau, Ad, Bd, C, U, grid)
+    if not (np.all(np.isfinite(C)) and math.isfinite(max_err)):
+        raise _coerce.NumericalRangeError(
+            f"The exact discretisation with tau={tau:g} leaves the floating-point range (B_d u or the rounding "
+            f"bound of A_d x + B_d u is not finite: {max_err!r}); use a smaller tau (the sampling time)."
+        )
     check_integration_error(system, eta, successors, max_err, rigorous, None, rtol)
     if successors == "nearest":
 
@@ -96,12 +103,24 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
 
 
 def _discretise(system, tau):
-    """Exact discretisation ``A_d = e^{A tau}``, ``B_d = int_0^tau e^{A s} ds B`` via the augmented matrix."""
+    """Exact discretisation ``A_d = e^{A tau}``, ``B_d = int_0^tau e^{A s} ds B`` via the augmented matrix.
+
+    A ``tau`` so large (or small) that ``[[A, B], [0, 0]] tau`` or its exponential leaves the floating-point
+    range is refused (a :class:`~stochabs_nb.core.coerce.NumericalRangeError`, a ValueError naming ``tau``): its
+    successors would be garbage (NaN rounded to the sink), never an abstraction.
+    """
     n, m = system.n, system.m
     M = np.zeros((n + m, n + m))
     M[:n, :n] = system.A
     M[:n, n:] = system.B
-    E = expm(M * tau)
+    hint = "use a smaller tau (the sampling time): e^{A tau} must be representable in floating point"
+    with np.errstate(all="ignore"), _coerce.numeric(f"The exact discretisation e^(A tau) with tau={tau:g}", hint):
+        Mt = M * tau
+        if not np.all(np.isfinite(Mt)):
+            raise OverflowError("[[A, B], [0, 0]] * tau overflows")
+        E = expm(Mt)
+        if not np.all(np.isfinite(E)):
+            raise OverflowError("e^(A tau) has non-finite entries")
     return np.ascontiguousarray(E[:n, :n]), np.ascontiguousarray(E[:n, n:])
 
 

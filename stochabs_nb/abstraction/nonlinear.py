@@ -21,12 +21,15 @@ from stochabs_nb._kernels import abstraction as _k
 from stochabs_nb._kernels import flow as _flow
 from stochabs_nb.abstraction._flow_enclosure import (
     _CELLS,
+    _input_boxes,
     _NotEnclosable,
     _rig_vector,
     _rigorous_plan,
     _step_tables,
     _time_shift,
 )
+from stochabs_nb.abstraction._flow_enclosure import fit_cells as _fit_cells
+from stochabs_nb.abstraction._flow_enclosure import plan_bytes as _plan_bytes
 from stochabs_nb.abstraction.plan import (
     DEFAULT_RTOL,
     MAX_STEPS,
@@ -36,10 +39,163 @@ from stochabs_nb.abstraction.plan import (
     check_integration_error,
 )
 from stochabs_nb.analysis import design as _design
+from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.sets.grid import GRID_TOL
 from stochabs_nb.systems.codegen import _sample_points, drift_into, drift_lanes
 
 __all__ = ["build_nonlinear", "flow_points", "validated_flow"]
+
+
+#: the status a kernel leaves on a pair it never finished: the drift raised there (numba's compiled code stops the
+#: thread's loop and reports the exception as a SystemError on the main thread, or not at all on a worker thread)
+_ST_UNSET = -1
+
+_TAU_HINT = "use a smaller tau (the sampling time) or a smaller domain D"
+
+
+def _points_array(name, value, n):
+    """``value`` as a C-contiguous float64 ``(P, n)`` array (one ``(n,)`` point accepted), naming ``name``."""
+    A = _coerce.real_array(name, value, hint=f"{name} must hold points of dimension {n}: shape (P, {n}).")
+    if n == 0 or A.size % n or A.ndim > 2 or (A.ndim == 2 and A.shape[1] != n):
+        raise _coerce.InputError(f"{name} must have shape (P, {n}) (or ({n},) for one point), got {A.shape}.")
+    return np.ascontiguousarray(A.reshape(-1, n))
+
+
+def _where(grid, U, a, k, q):
+    """``"x=[...], u=[...]"`` of pair ``q`` of the chunk starting at state ``a``."""
+    x = grid.points([a + q // k])[0]
+    return f"x={np.round(x, 6).tolist()}, u={np.round(U[q % k], 6).tolist()}"
+
+
+def _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into=None, ctx=None):
+    """Raise the ValueError of the first pair of a chunk whose integration failed (NaN drift, step limit).
+
+    With ``f_into`` and the set-up ``ctx``, a NaN trajectory is replayed in Python (:func:`_replay`) to name the
+    state where the drift was not finite.
+    """
+    bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN) | (st == _ST_UNSET))
+    if not bad.size:
+        return
+    q = int(bad[0])
+    where = _where(grid, U, a, k, q)
+    if st[q] == _k.ST_STEPS:
+        raise ValueError(
+            f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
+            f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
+            f"Use a larger rtol (<= 0.05), a smaller tau (now {tau:g}), or a larger eta."
+        )
+    at = ""
+    if f_into is not None and ctx is not None:
+        rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
+        x0 = grid.points([a + q // k])[0]
+        err, xr, xn = _replay(
+            f_into, x0, U[q % k], tau, atol, ctx["h0"], MAX_STEPS, ctx["escape"], rig, rlo, rhi, TAB[INBOX[q % k]]
+        )
+        if err is not None:
+            at = f" (it raised {type(err).__name__}: {err} at x={_fmt(xr)})"
+        elif xn is not None:
+            at = f" (last met at x={_fmt(xn)}, u={_fmt(U[q % k])})"
+    raise ValueError(
+        f"The drift returned NaN/inf (or an array of the wrong length) along the "
+        f"trajectory from {where}{at}; f must be finite wherever xi_bar goes within tau."
+    )
+
+
+def _guarded_fixed(kernel, *args, flags):
+    """Call a lock-step kernel; a block it leaves unfinished (the drift raised) falls back to the adaptive kernel.
+
+    ``flags`` is the kernel's FALLBACK output: set to 1 before the call (a block that the kernel never finishes
+    keeps it), and everywhere after an exception, so that the adaptive kernel recomputes those pairs and reports
+    the drift's error with the state where it happened.  Outputs of finished blocks are the kernel's own.
+    """
+    flags[:] = 1
+    try:
+        kernel(*args)
+    except Exception:  # noqa: BLE001 - numba reports a drift's exception as a SystemError (main thread only)
+        flags[:] = 1
+
+
+def _replay(f_into, x0, u, tau, atol, h0, max_steps, escape, rig, rlo, rhi, tab):
+    """One trajectory of the adaptive integrator in Python (the kernel's own code, the drift's Python function).
+
+    Returns ``(error, x_raised, x_nonfinite)``: the exception the drift raised (or None), the state it raised at,
+    and the last state where it returned a non-finite value (or None).  Capped at 200 000 drift evaluations.
+    """
+    py_f = getattr(f_into, "py_func", None)
+    if py_f is None:
+        return None, None, None
+    calls = [0]
+    seen = {}
+
+    def f_py(x, u_, out):
+        calls[0] += 1
+        if calls[0] > 200_000:
+            raise _ReplayBudget()
+        seen["x"] = np.array(x, dtype=float)
+        py_f(x, u_, out)
+        if not np.all(np.isfinite(out)) and np.all(np.isfinite(x)):
+            seen["nan"] = np.array(x, dtype=float)
+
+    n = x0.shape[0]
+    try:
+        with np.errstate(all="ignore"):
+            _flow._dp45.py_func(
+                f_py,
+                np.array(x0, dtype=float),
+                np.array(u, dtype=float),
+                float(tau),
+                float(atol),
+                float(h0),
+                int(max_steps),
+                float(escape),
+                np.empty(n),
+                np.empty((8, n)),
+                rig,
+                rlo,
+                rhi,
+                tab,
+            )
+    except _ReplayBudget:
+        return None, None, seen.get("nan")
+    except Exception as err:  # noqa: BLE001 - the drift's own exception, reported by the caller
+        return err, seen.get("x", x0), seen.get("nan")
+    return None, None, seen.get("nan")
+
+
+def _fmt(v):
+    return np.round(np.asarray(v, dtype=float), 6).tolist()
+
+
+def _drift_raised(f_into, X, U, S, tau, atol, h0, max_steps, escape, rig4, ib, exc):
+    """Raise the ValueError of a drift that raised inside the compiled integrator.
+
+    The first unfinished trajectories are replayed in Python (:func:`_replay`) to name the exception and the state
+    ``x`` where ``f(x, u)`` raised; when the replay does not reproduce it, the message names the trajectory's start.
+    """
+    rig, rlo, rhi, TAB = rig4
+    idx = np.flatnonzero(S == _ST_UNSET)
+    if not idx.size:
+        idx = np.arange(min(1, X.shape[0]))
+    for q in idx[:4]:
+        q = int(q)
+        err, x, _ = _replay(f_into, X[q], U[q], tau, atol, h0, max_steps, escape, rig, rlo, rhi, TAB[int(ib[q])])
+        if err is not None:
+            raise ValueError(
+                f"The drift f(x, u) raised {type(err).__name__}: {err} at x={_fmt(x)}, u={_fmt(U[q])} (on the "
+                f"trajectory of xi_bar from x0={_fmt(X[q])} within tau={tau:g}); f must be defined wherever xi_bar "
+                "goes within tau (outside D too: return finite values there, or enlarge D)."
+            ) from err
+    q = int(idx[0])
+    cause = f" ({type(exc.__cause__ or exc).__name__}: {exc.__cause__ or exc})" if exc is not None else ""
+    raise ValueError(
+        f"The drift f(x, u) raised an exception inside the compiled integrator{cause} on the trajectory of xi_bar "
+        f"from x0={_fmt(X[q])}, u={_fmt(U[q])} within tau={tau:g}; f must be defined wherever xi_bar goes within "
+        "tau (outside D too)."
+    ) from exc
+
+
+class _ReplayBudget(Exception):
+    """The Python replay of a trajectory ran past its budget of drift evaluations."""
 
 
 def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) -> BuildResult:
@@ -86,7 +242,8 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     R_base = eta * (1.0 + GRID_TOL)
     indptr = indices = None
     flow = flow_err = None
-    ctx = _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=grid)
+    with _coerce.numeric(f"The validated integration of the drift over tau={tau:g}", _TAU_HINT):
+        ctx = _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=grid)
     fkern = _k.get_fixed_grid_kernel()
     kern = _k.get_dp45_grid_kernel()
     H_fixed, n_fixed = ctx["H"], (0 if ctx["H"] is None else int(ctx["H"].size))
@@ -114,7 +271,9 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     def work(a, b):
         p = (b - a) * k
         if n_fixed:
-            fkern(
+            Sc[:p] = _ST_UNSET
+            _guarded_fixed(
+                fkern,
                 f_lanes,
                 a,
                 b,
@@ -138,6 +297,7 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
                 TS,
                 EXPC,
                 INBOX,
+                flags=Fc[:p],
             )
             fb = np.flatnonzero(Fc[:p])
             if fb.size:
@@ -159,48 +319,52 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
                 Sc[fb] = Sf
                 Nc[fb] = Nf
         else:
-            kern(
-                f_into,
-                a,
-                b,
-                is_box,
-                s2l,
-                k_lo,
-                shape,
-                eta,
-                U,
-                tau,
-                atol,
-                h0,
-                MAX_STEPS,
-                escape,
-                Yc[:p],
-                Ec[:p],
-                Sc[:p],
-                Nc[:p],
-                rig,
-                rlo,
-                rhi,
-                TAB,
-                INBOX,
-            )
-        st = Sc[:p]
-        bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN))
-        if bad.size:
-            q = int(bad[0])
-            x = grid.points([a + q // k])[0]
-            u = U[q % k]
-            where = f"x={np.round(x, 6).tolist()}, u={np.round(u, 6).tolist()}"
-            if st[q] == _k.ST_NAN:
-                raise ValueError(
-                    f"The drift returned NaN/inf (or an array of the wrong length) along the "
-                    f"trajectory from {where}; f must be finite wherever xi_bar goes within tau."
+            Sc[:p] = _ST_UNSET
+            try:
+                kern(
+                    f_into,
+                    a,
+                    b,
+                    is_box,
+                    s2l,
+                    k_lo,
+                    shape,
+                    eta,
+                    U,
+                    tau,
+                    atol,
+                    h0,
+                    MAX_STEPS,
+                    escape,
+                    Yc[:p],
+                    Ec[:p],
+                    Sc[:p],
+                    Nc[:p],
+                    rig,
+                    rlo,
+                    rhi,
+                    TAB,
+                    INBOX,
                 )
-            raise ValueError(
-                f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
-                f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
-                f"Use a larger rtol (<= 0.05), a smaller tau, or a larger eta."
-            )
+            except Exception:  # noqa: BLE001 - a drift that raised (numba reports it as a SystemError)
+                pass  # its pairs keep _ST_UNSET: recomputed below, where the drift's error is reported
+            un = np.flatnonzero(Sc[:p] == _ST_UNSET)
+            if un.size:
+                Yf, Ef, Sf, Nf = _points(
+                    f_into,
+                    grid.points(a + un // k),
+                    U[un % k],
+                    tau,
+                    atol,
+                    h0,
+                    MAX_STEPS,
+                    escape,
+                    ctx["rigargs"],
+                    un % k,
+                )
+                Yc[un], Ec[un], Sc[un], Nc[un] = Yf, Ef, Sf, Nf
+        st = Sc[:p]
+        _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into, ctx)
         rb = np.flatnonzero(st == _k.ST_BOUND)
         cap = ctx["rigargs"][0][1]
         for _ in range(4):
@@ -224,6 +388,7 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
             )
             Yc[rb], Ec[rb], Sc[rb], Nc[rb] = Yf, Ef, Sf, Nf
             rb = rb[Sf == _k.ST_BOUND]
+        _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into, ctx)  # the retries' statuses too
         if np.any(st == _k.ST_BOUND):
             q = int(np.flatnonzero(st == _k.ST_BOUND)[0])
             check_integration_error(system, eta, successors, max(float(Ec[q]), 2.0 * ctx["allowance"]), True, ctx, rtol)
@@ -239,6 +404,15 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
         with np.errstate(invalid="ignore"):
             gap = np.max(np.maximum(np.maximum(cell_lo - Yp, Yp - cell_hi), 0.0), axis=1)
         ok = (st == _k.ST_OK) & (gap <= Ec[:p])
+        # a non-finite flow is a sink only when the pair escaped or left the region; anything else is a failure
+        # of the drift, never a successor silently rounded to -1
+        lost = ~np.all(np.isfinite(Yp), axis=1) & (st != _k.ST_ESCAPED) & (st != _k.ST_REGION)
+        if np.any(lost):
+            q = int(np.flatnonzero(lost)[0])
+            raise ValueError(
+                f"The drift gave a non-finite xi_bar(tau) along the trajectory from {_where(grid, U, a, k, q)}; "
+                "f must be finite wherever xi_bar goes within tau (check divisions, logs and square roots)."
+            )
         stats["escaped"] += int(np.count_nonzero(st == _k.ST_ESCAPED))
         if np.any(ok):
             stats["err"] = max(stats["err"], float(Ec[:p][ok].max()))
@@ -332,10 +506,24 @@ def flow_points(system, tau, X, U, rtol=DEFAULT_RTOL, eta=1.0, h0=None, max_step
     steps : (P,) int64 array
         Accepted steps.
     """
+    from stochabs_nb.abstraction.plan import _check_system
+
+    system = _check_system(system)
+    tau = _coerce.real("tau", tau, positive=True, hint="tau is the integration time.")
+    rtol = _coerce.real("rtol", rtol, positive=True, hint="rtol * eta is the tolerance of every step.")
+    eta = _coerce.real("eta", eta, positive=True, hint="rtol * eta is the tolerance of every step.")
+    h0 = _coerce.real("h0", h0, positive=True, allow_none=True, hint="h0 is the initial step.")
+    max_steps = _coerce.integer("max_steps", max_steps, low=1, high=10**9)
+    X = _points_array("X", X, system.n)
+    U = _coerce.real_array("U", U, allow_empty=True, hint=f"U holds the inputs: (P, {system.m}) or one ({system.m},).")
+    try:
+        U = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(U), (X.shape[0], system.m)), dtype=np.float64)
+    except ValueError:
+        raise _coerce.InputError(
+            f"U must be one input ({system.m},) or one per point of X ({X.shape[0]}, {system.m}), got shape {U.shape}."
+        ) from None
     f_into, _ = drift_into(system)
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    U = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(U), (X.shape[0], system.m)), dtype=np.float64)
-    atol = float(rtol) * float(eta)
+    atol = rtol * eta
     escape = 1e6 * (1.0 + system.D.sup_norm())
     if h0 is None:
         h0 = _pilot_step(f_into, system, U[:1], tau, atol, escape)
@@ -374,18 +562,27 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
     ValueError
         Bad shapes or indices.
     """
+    from stochabs_nb.abstraction.plan import _check_system
+
+    system = _check_system(system)
     if getattr(system, "is_linear", False):
         raise ValueError(
             "validated_flow integrates nonlinear systems; a linear system's flow is exact (A_d x + B_d u)."
         )
-    U = np.ascontiguousarray(np.asarray(inputs, dtype=np.float64).reshape(-1, system.m))
-    X = np.ascontiguousarray(np.asarray(X, dtype=np.float64).reshape(-1, system.n))
-    j = np.asarray(input_index, dtype=np.int64).reshape(-1)
+    tau = _coerce.real("tau", tau, positive=True, hint="tau is the sampling time, as for abstract().")
+    eta = _coerce.real("eta", eta, positive=True, hint="eta is the state quantisation, as for abstract().")
+    U = _points_array("inputs", inputs, system.m)
+    X = _points_array("X", X, system.n)
+    j = _coerce.int_array("input_index", input_index).reshape(-1)
     if j.shape[0] != X.shape[0] or np.any(j < 0) or np.any(j >= U.shape[0]):
-        raise ValueError(f"input_index must hold one row index of inputs (0..{U.shape[0] - 1}) per point of X.")
-    rtol = DEFAULT_RTOL if rtol is None else float(rtol)
+        raise _coerce.InputError(f"input_index must hold one row index of inputs (0..{U.shape[0] - 1}) per point of X.")
+    rtol = _coerce.real("rtol", rtol, allow_none=True, hint="rtol is the tolerance relative to eta.")
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    if not 0 < rtol <= 0.05:
+        raise _coerce.InputError(f"rtol={rtol} must be in (0, 0.05], as for abstract().")
     f_into, _ = drift_into(system)
-    ctx = _nonlinear_setup(system, f_into, U, float(tau), float(eta), rtol, grid=None)
+    with _coerce.numeric(f"The validated integration of the drift over tau={tau:g}", _TAU_HINT):
+        ctx = _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None)
     rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
     P = X.shape[0]
     Y = np.empty_like(X)
@@ -398,7 +595,8 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
         Yo = np.empty_like(Xo)
         Eo = np.empty(P)
         Fo = np.empty(P, dtype=np.int8)
-        _k.get_fixed_points_kernel()(
+        _guarded_fixed(
+            _k.get_fixed_points_kernel(),
             ctx["f_lanes"],
             np.ascontiguousarray(Xo),
             Uo,
@@ -414,6 +612,7 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
             ctx["TS"],
             ctx["EXPC"],
             np.ascontiguousarray(INBOX[jo]),
+            flags=Fo,
         )
         Y[order], E[order] = Yo, Eo
         fb = order[np.flatnonzero(Fo)]
@@ -463,25 +662,32 @@ def _points(f_into, X, U, tau, atol, h0, max_steps, escape, rigargs=None, jidx=N
     else:
         rig, rlo, rhi, TAB, INBOX = rigargs
         ib = np.ascontiguousarray(INBOX[np.asarray(jidx, dtype=np.int64)], dtype=np.int64)
-    _k.get_dp45_points_kernel()(
-        f_into,
-        X,
-        U,
-        float(tau),
-        float(atol),
-        float(h0),
-        int(max_steps),
-        float(escape),
-        Y,
-        E,
-        S,
-        Ns,
-        rig,
-        rlo,
-        rhi,
-        TAB,
-        ib,
-    )
+    S.fill(_ST_UNSET)  # a pair the kernel leaves (the drift raised there) keeps it
+    exc = None
+    try:
+        _k.get_dp45_points_kernel()(
+            f_into,
+            X,
+            U,
+            float(tau),
+            float(atol),
+            float(h0),
+            int(max_steps),
+            float(escape),
+            Y,
+            E,
+            S,
+            Ns,
+            rig,
+            rlo,
+            rhi,
+            TAB,
+            ib,
+        )
+    except Exception as e:  # noqa: BLE001 - a drift that raised: numba reports it as a SystemError (or not at all)
+        exc = e
+    if exc is not None or np.any(S == _ST_UNSET):
+        _drift_raised(f_into, X, U, S, tau, atol, h0, max_steps, escape, (rig, rlo, rhi, TAB), ib, exc)
     return Y, E, S, Ns
 
 
@@ -513,7 +719,8 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
     off = _rig_off()
 
     def fk(fl, X, Uu, H, atol_, escape_, Y, E, F):
-        fk0(
+        _guarded_fixed(
+            fk0,
             fl,
             X,
             Uu,
@@ -526,6 +733,7 @@ def _pilot_fixed(f_into, f_lanes, grid, U, tau, atol, h0, escape, n_sample=4096,
             *off[:4],
             np.ones((1, len(H), 1)),
             np.zeros(X.shape[0], dtype=np.int64),
+            flags=F,
         )
 
     def sample():
@@ -728,6 +936,13 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
     cells = _CELLS.get(n, 3)
     if allow >= 1e-3 * float(np.max(span)):
         cells = max(2, cells // 2)  # a loose allowance: a coarser (4x cheaper) table suffices
+    fitted = _fit_cells(n, U.shape[1], _input_boxes(U)[0].shape[1] if U.shape[1] else 1, cells)
+    if fitted is None:
+        raise _NotEnclosable(
+            f"the validated bound's tables for n={n} would need about "
+            f"{_plan_bytes(n, U.shape[1], 1, 1) / 2**30:.3g} GiB even with one cell"
+        )
+    cells = fitted
     for _ in range(8):
         plan = _cached_plan(system, U, Rlo, Rhi, hmax, bcap, tau, cells)
         if plan["ok"]:
@@ -757,7 +972,25 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
             Y = np.empty_like(Xb)
             E = np.empty(Xb.shape[0])
             F = np.empty(Xb.shape[0], dtype=np.int8)
-            fk(f_lanes, Xb, Ub, Hm, float(atol), float(escape), Y, E, F, rig, plan["Rlo"], plan["Rhi"], TS, EXPC, ib)
+            _guarded_fixed(
+                fk,
+                f_lanes,
+                Xb,
+                Ub,
+                Hm,
+                float(atol),
+                float(escape),
+                Y,
+                E,
+                F,
+                rig,
+                plan["Rlo"],
+                plan["Rhi"],
+                TS,
+                EXPC,
+                ib,
+                flags=F,
+            )
             fb = np.flatnonzero(F)
             if fb.size:
                 _, Ef, Sf, _ = _points(

@@ -17,10 +17,14 @@ import numba
 import numpy as np
 from tqdm.auto import tqdm
 
+from stochabs_nb._kernels.flow import LANES as _LANES
 from stochabs_nb.analysis import design as _design
-from stochabs_nb.core.memory import MemoryBudgetError, available_memory
+from stochabs_nb.core import coerce as _c
+from stochabs_nb.core import memory as _mem
+from stochabs_nb.core.memory import MemoryBudgetError, available_memory  # noqa: F401 - re-exported
 from stochabs_nb.sets.boxes import Box, FiniteSet, as_set
-from stochabs_nb.sets.grid import GRID_TOL, axis_range, index_dtype
+from stochabs_nb.sets.grid import GRID_TOL, Grid, axis_range, index_dtype
+from stochabs_nb.sets.grid import count_points as _count_points
 
 __all__ = [
     "MemoryBudgetError",
@@ -81,9 +85,25 @@ class BuildPlan:
 
 
 def plan_build(
-    system, tau, eta, mu=None, successors="nearest", inputs=None, memory_budget=None, rtol=None, chunk_size=None
+    system,
+    tau,
+    eta,
+    mu=None,
+    successors="nearest",
+    inputs=None,
+    memory_budget=None,
+    rtol=None,
+    chunk_size=None,
+    *,
+    keep_flow=False,
 ) -> BuildPlan:
     """Check the arguments of :func:`~stochabs_nb.abstraction.abstract` and its memory estimate.
+
+    Everything is counted before anything that depends on the arguments is allocated: the states of
+    ``[D]_eta`` and the inputs of ``U_q = [U]_mu`` are numbers here (Python ints, never arrays), and the
+    estimate (:func:`estimate_memory`: successor table, lattice maps, chunk and kernel work arrays, CSR of
+    ``"all"``, the stored flow) is checked against the budget (``memory_budget`` capped at the available
+    memory) before ``U_q`` is built.
 
     Parameters
     ----------
@@ -91,6 +111,8 @@ def plan_build(
         The system (its domain ``D``, input set ``U`` and linearity are read).
     tau, eta, mu, successors, inputs, memory_budget, rtol, chunk_size
         As for :func:`~stochabs_nb.abstraction.abstract`.
+    keep_flow : bool
+        As for :func:`~stochabs_nb.abstraction.abstract` (the stored flow enters the estimate).
 
     Returns
     -------
@@ -100,56 +122,52 @@ def plan_build(
     Raises
     ------
     ValueError
-        Bad ``tau`` / ``eta`` / ``mu`` / ``inputs`` / ``rtol`` / ``chunk_size`` / ``successors``
-        (:class:`MemoryBudgetError` over the memory budget), with the messages of ``abstract``.
+        Bad ``system`` / ``tau`` / ``eta`` / ``mu`` / ``inputs`` / ``rtol`` / ``chunk_size`` / ``successors`` /
+        ``memory_budget`` (an :class:`~stochabs_nb.core.coerce.InputError` naming it), or a build over the
+        memory budget (:class:`MemoryBudgetError`, with an ``eta`` or ``mu`` that fits).
     """
-    try:
-        tau = float(tau)
-    except (TypeError, ValueError):
-        raise ValueError(f"tau must be a number, got {tau!r}.") from None
-    if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"The sampling time tau must be positive and finite, got {tau}.")
-    try:
-        eta = float(eta)
-    except (TypeError, ValueError):
-        raise ValueError(f"eta must be a number, got {eta!r}.") from None
+    system = _check_system(system)
+    tau = _c.real(
+        "tau", tau, positive=True, hint="tau is the sampling time of S_q(Sigma), a positive number such as 0.1."
+    )
     D = system.D
-    if not np.isfinite(eta) or eta <= 0:
-        raise ValueError(f"The state quantisation eta must be positive and finite, got {eta}.")
+    eta = _c.real(
+        "eta",
+        eta,
+        positive=True,
+        hint=f"eta is the state quantisation of [D]_eta: 0 < eta <= span(D) = {D.span:g}.",
+    )
     if eta > D.span * (1 + GRID_TOL):
-        raise ValueError(
+        raise _c.InputError(
             f"eta={eta:g} exceeds span(D)={D.span:g}: [D]_eta is only defined for eta <= span(D) "
             f"(Section `II.A`). Choose eta <= {D.span:g}."
         )
-    if successors not in _MODES:
-        raise ValueError(f"successors must be 'nearest' or 'all', got {successors!r}.")
+    successors = _c.choice("successors", successors, _MODES, hint="'all' also builds the whole relation (CSR).")
+    rtol = _c.real("rtol", rtol, allow_none=True, hint="rtol is the integration tolerance relative to eta.")
     if rtol is None:
         rtol = DEFAULT_RTOL
-    rtol = float(rtol)
     if not (0 < rtol <= 0.05):
-        raise ValueError(
+        raise _c.InputError(
             f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
             "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau)."
         )
-    U, mu = _validate_inputs(system, mu, inputs)
-    k = U.shape[0]
-    linear = bool(getattr(system, "is_linear", False))
-    if chunk_size is not None:
-        chunk_size = int(chunk_size)
-        if chunk_size < 1:
-            raise ValueError(f"chunk_size must be a positive number of states, got {chunk_size}.")
-    cs = chunk_size or _default_chunk(k, linear)
-    budget = int(memory_budget) if memory_budget is not None else available_memory() // 2
-    est = estimate_memory(D, eta, k, successors, linear, cs)
-    if est > budget:
-        _, shape, n_up, _ = _lattice(D, eta)
-        e_fit = _eta_that_fits(D, eta, k, successors, linear, budget, cs)
-        hint = f"eta >= {_round_up(e_fit):.4g} fits" if e_fit else "no eta <= span(D) fits"
-        raise MemoryBudgetError(
-            f"The abstraction on [D]_eta with eta={eta:g} has {n_up:,} states x {k} inputs and needs about "
-            f"{est / 2**20:,.1f} MiB, over the memory budget of {budget / 2**20:,.1f} MiB; {hint} "
-            f"(or fewer inputs, successors='nearest', or a larger memory_budget)."
-        )
+    chunk_size = _c.integer(
+        "chunk_size", chunk_size, low=1, allow_none=True, hint="chunk_size is a number of states per kernel call."
+    )
+    keep_flow = _c.boolean("keep_flow", keep_flow)
+    budget = _mem.budget(memory_budget)
+    linear = bool(system.is_linear)
+    n_states, n_upper = _state_count(D, eta)
+    U, mu, k = _count_inputs(system, mu, inputs)
+    cs = chunk_size or _default_chunk(k or 1, linear)
+    if n_states is None or k is None:
+        est = math.inf
+    else:
+        est = estimate_memory(D, eta, k, successors, linear, cs, keep_flow=keep_flow, input_dim=system.m)
+    if not est <= budget:
+        _refuse(system, eta, mu, k, successors, linear, chunk_size, keep_flow, budget, est, n_states, n_upper)
+    if U is None:
+        U = _input_grid(system, mu)
     return BuildPlan(
         tau=tau,
         eta=eta,
@@ -164,15 +182,126 @@ def plan_build(
     )
 
 
+#: largest lattice index / number of lattice points a count may reach before it is called astronomical
+_MAX_COUNT = float(1 << 62)
+
+
+def _check_system(system):
+    """``system`` itself when it is a :class:`~stochabs_nb.systems.system.System`, else an ``InputError``."""
+    from stochabs_nb.systems.system import System
+
+    if not isinstance(system, System):
+        raise _c.InputError(
+            "system must be a LinearSystem or NonlinearSystem (stochabs_nb.systems), got "
+            f"{type(system).__name__} {_short(system)}."
+        )
+    return system
+
+
+def _short(value) -> str:
+    r = repr(value)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _float_count(S, q: float) -> float:
+    """An upper bound of ``|[S]_q|`` as a float (``inf`` when astronomically large); no array, no exception."""
+    total = 0.0
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for bx in S.boxes:
+            p = 1.0
+            for a, b in zip(bx.lo, bx.hi):
+                p *= (float(b) - float(a)) / q * (1.0 + 4 * GRID_TOL) + 2.0
+            total += p
+    return float(total) if total == total else math.inf
+
+
+def _index_ok(S, q: float) -> bool:
+    """Whether every lattice index ``x / q`` of the points of ``S`` stays in the 64-bit range."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        big = max(max(abs(float(a)), abs(float(b))) for bx in S.boxes for a, b in zip(bx.lo, bx.hi)) / q
+    return bool(big <= _MAX_COUNT)
+
+
+def _state_count(D, eta):
+    """``(n_states upper bound or None, float upper bound)`` of ``[D]_eta``: None when astronomically large."""
+    up = _float_count(D, eta)
+    if not up <= _MAX_COUNT or not _index_ok(D, eta):
+        return None, up
+    return _lattice(D, eta)[2], up
+
+
+def _grid_count(S, q: float):
+    """``|[S]_q|`` exactly (a Python int, nothing allocated), or None when astronomically large."""
+    if not _float_count(S, q) <= _MAX_COUNT or not _index_ok(S, q):
+        return None
+    if isinstance(S, Box):
+        return math.prod(max(0, r1 - r0 + 1) for r0, r1 in (axis_range(a, b, q) for a, b in zip(S.lo, S.hi)))
+    return int(_count_points(S, q))
+
+
+def _count_inputs(system, mu, inputs):
+    """``(U_q or None, mu as stored, |U_q|)``: ``U_q`` is None for ``[U]_mu``, counted here, built after the check."""
+    m = system.m
+    if inputs is not None:
+        U = _c.real_array(
+            "inputs", inputs, allow_empty=True, hint=f"inputs is U_q: a (k, {m}) array of input values in U."
+        )
+        if U.ndim == 1:
+            U = U[:, None] if m == 1 else U[None, :]
+        if U.ndim != 2 or U.shape[1] != m or U.shape[0] == 0:
+            raise _c.InputError(f"inputs must be a non-empty (k, {m}) array of input values, got shape {np.shape(U)}.")
+        inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
+        if not np.all(inside):
+            bad = U[~inside][0]
+            raise _c.InputError(f"input {bad.tolist()} is not in U = {system.U!r}; U_q must be a subset of U.")
+        mu = _c.real("mu", mu, nonnegative=True, allow_none=True, hint="mu is stored with explicit inputs.")
+        return np.array(U, dtype=np.float64, order="C"), mu, int(U.shape[0])
+    if isinstance(system.U, FiniteSet):
+        _c.real("mu", mu, nonnegative=True, allow_none=True, hint="mu is not needed for a finite U (Remark remark5).")
+        U = np.array(system.U.points, dtype=np.float64, order="C")
+        return U, 0.0, int(U.shape[0])
+    if mu is None:
+        raise _c.InputError(
+            "U is a box: give the input quantisation mu (U_q = [U]_mu, mu <= span(U)), an explicit "
+            "inputs=(k, m) array, or describe U as a FiniteSet (Remark remark5)."
+        )
+    span = float(system.U.span)
+    hint = f"mu is the input quantisation of U_q = [U]_mu: 0 < mu <= span(U) = {span:g}."
+    mu = _c.real("mu", mu, positive=True, hint=hint)
+    if mu > span * (1 + GRID_TOL):
+        ex = span / 10.0
+        k_ex = _grid_count(system.U, ex)
+        raise _c.InputError(
+            f"mu={mu:g} exceeds span(U)={span:g}: mu is the input quantisation, U_q = [U]_mu is only defined for "
+            f"0 < mu <= span(U) (it is not eta, the state quantisation). Choose mu <= {span:g}, e.g. "
+            f"mu={ex:g} ({k_ex} inputs)."
+        )
+    return None, mu, _grid_count(system.U, mu)
+
+
+def _input_grid(system, mu):
+    """``U_q = [U]_mu`` (the same points as ``system.input_grid(mu)``), after the memory check."""
+    return np.array(Grid(system.U, mu, name="mu", setname="U").points(), dtype=np.float64, order="C")
+
+
 def _lattice(D, eta):
     """``(k_lo, shape, n_states_upper, lattice_size)`` of ``[D]_eta`` without allocating anything."""
     ranges = [[axis_range(a, b, eta) for a, b in zip(bx.lo, bx.hi)] for bx in D.boxes]
     k_lo = np.min([[r[0] for r in rr] for rr in ranges], axis=0)
     k_hi = np.max([[r[1] for r in rr] for rr in ranges], axis=0)
     shape = np.maximum(k_hi - k_lo + 1, 0)
-    lattice = int(np.prod(shape.astype(object)))
-    per_box = sum(int(np.prod([max(r1 - r0 + 1, 0) for r0, r1 in rr], dtype=object)) for rr in ranges)
+    lattice = math.prod(int(s) for s in shape)
+    per_box = sum(math.prod(max(r1 - r0 + 1, 0) for r0, r1 in rr) for rr in ranges)
     return k_lo, shape, min(per_box, lattice), lattice
+
+
+def _setup_bytes(D, n: int, k: int, m: int) -> int:
+    """What the nonlinear set-up allocates whatever eta is: the drift check, pilot and region samples (the
+    vertices of D under every input among them)."""
+    corners = len(D.boxes) * (1 << n)
+    check = (corners + len(D.boxes) + 16) * min(k, 64)
+    rows = corners * k + 1024 + 8192 + check
+    return int(rows * (n + m + 2) * 8 * 8)
 
 
 def estimate_memory(
@@ -182,12 +311,18 @@ def estimate_memory(
     successors: str = "nearest",
     is_linear: bool = True,
     chunk_states: Optional[int] = None,
+    *,
+    keep_flow: bool = False,
+    input_dim: int = 0,
 ) -> int:
     """Upper estimate (bytes) of what :func:`~stochabs_nb.abstraction.abstract` allocates for ``[D]_eta x U_q``.
 
-    Counts the successor table, the lattice maps of a union of boxes, the chunk work arrays
-    and, for ``successors="all"``, the CSR arrays with at most ``3^n + 1`` entries per pair
-    (the stored flow of a nonlinear system included).
+    Counts the successor table, ``U_q`` (with ``input_dim``), the lattice maps of a union of boxes (the grid's,
+    the kernels' 64-bit copies and the temporaries of their construction), the chunk work arrays of the kernels
+    (nonlinear: flows, bounds, status, step counts, fallback flags, the fallback pairs' copies and the
+    temporaries of the sink test), the per-thread Dormand--Prince workspaces, the set-up samples of a nonlinear
+    build (the vertices of D under every input), the stored flow (``successors="all"`` or ``keep_flow``) and,
+    for ``successors="all"``, the CSR arrays with at most ``3^n + 1`` entries per pair and their radii and counts.
 
     Parameters
     ----------
@@ -203,42 +338,148 @@ def estimate_memory(
         A linear system (exact discretisation) or a nonlinear one (Dormand--Prince work arrays).
     chunk_states : int, optional
         States per kernel call (default as in ``abstract``).
+    keep_flow : bool
+        The flow of every pair is kept on the model (nonlinear).
+    input_dim : int
+        ``m``, the dimension of the inputs (0: ``U_q`` itself not counted, as in earlier versions).
 
     Returns
     -------
     int
-        Bytes.
+        Bytes (a Python int, possibly astronomically large; nothing is allocated).
+
+    Raises
+    ------
+    ValueError
+        A bad argument (naming it).
     """
     D = as_set(D, "D")
+    eta = _c.real("eta", eta, positive=True)
+    n_inputs = _c.integer("n_inputs", n_inputs, low=1)
+    successors = _c.choice("successors", successors, _MODES)
+    is_linear = bool(_c.boolean("is_linear", is_linear))
+    chunk_states = _c.integer("chunk_states", chunk_states, low=1, allow_none=True)
+    keep_flow = _c.boolean("keep_flow", keep_flow)
+    m = _c.integer("input_dim", input_dim, low=0)
+    if not _float_count(D, eta) <= _MAX_COUNT or not _index_ok(D, eta):
+        raise _c.InputError(
+            f"eta={eta:g} is too small for D: [D]_eta would have about {_float_count(D, eta):.3g} points, beyond "
+            "any memory (and the 64-bit index range). Choose a larger eta."
+        )
     _, shape, n_states, lattice = _lattice(D, eta)
     n = len(shape)
     pairs = n_states * n_inputs
     isz = np.dtype(index_dtype(max(n_states, lattice))).itemsize
-    total = pairs * isz
+    total = pairs * isz  # the successor table
+    total += n_inputs * m * 8 * 3  # U_q and the temporaries of its construction
     if not isinstance(D, Box):
-        total += lattice * (isz + 8) + n_states * (isz + 8)
+        # the grid's mask and maps, the kernels' int64 copies, the state list's int64 temporary
+        total += lattice * (isz + 8 + 1) + n_states * (isz + 8 + 8)
     cs = chunk_states or _default_chunk(n_inputs, is_linear)
     cp = min(cs, n_states) * n_inputs
-    if not is_linear:
-        total += cp * (8 * n + 8 + 1 + 8)
+    threads = max(1, int(numba.get_num_threads()))
+    if is_linear:
+        total += threads * 256 * 8 * (2 * n + 2)
+    else:
+        total += cp * (8 * n + 8 + 1 + 8 + 1)  # Yc, Ec, Sc, Nc, Fc
+        total += cp * (3 * 8 * n + 8 + 3)  # the sink test's temporaries (gap, masks)
+        total += cp * (8 + 3 * 8 * n + 2 * 8 * m + 8 + 1 + 8)  # fallback pairs: indices, points, copies, outputs
+        total += threads * (_LANES * 8 * (10 * n + m + 12) + 8 * 10 * n)  # per-block work arrays of the kernels
+        total += _setup_bytes(D, n, n_inputs, m)
+        if successors == "all" or keep_flow:
+            total += pairs * (n + 1) * 8  # the stored flow and its bounds
     if successors == "all":
         total += (pairs + 1) * 8 + pairs * (3**n + 1) * isz + cp * (8 * n + 16)
         if not is_linear:
-            total += pairs * (n + 1) * 8
+            total += pairs * 16  # radii and row counts over all pairs
     return int(total)
 
 
-def _eta_that_fits(D, eta, n_inputs, successors, is_linear, budget, chunk_states):
-    n = D.dim
-    est = estimate_memory(D, eta, n_inputs, successors, is_linear, chunk_states)
-    e = eta * max(1.0, (est / max(budget, 1)) ** (1.0 / n))
-    for _ in range(200):
-        if e > D.span:
-            return None
-        if estimate_memory(D, e, n_inputs, successors, is_linear, chunk_states) <= budget:
-            return e
-        e *= 1.02
-    return None
+def _fit(lo: float, hi: float, fits) -> Optional[float]:
+    """The (about) smallest ``q`` in ``[lo, hi]`` with ``fits(q)``, rounded up to 4 digits (None if even ``hi``
+    does not fit); bisection in ``log q``, then a check of the rounded value."""
+    if not fits(hi):
+        return None
+    a, b = math.log(lo), math.log(hi)
+    for _ in range(64):
+        c = 0.5 * (a + b)
+        if fits(math.exp(c)):
+            b = c
+        else:
+            a = c
+    q = _round_up(math.exp(b))
+    for _ in range(50):
+        if q >= hi or fits(q):
+            return min(q, hi)
+        q = _round_up(q * 1.01)
+    return None  # pragma: no cover
+
+
+def _eta_that_fits(D, eta, n_inputs, successors, is_linear, budget, chunk_states, keep_flow=False, input_dim=0):
+    if n_inputs is None:
+        return None
+
+    def fits(e):
+        try:
+            need = estimate_memory(
+                D, e, n_inputs, successors, is_linear, chunk_states, keep_flow=keep_flow, input_dim=input_dim
+            )
+        except ValueError:
+            return False
+        return need <= budget
+
+    return _fit(eta, D.span, fits)
+
+
+def _mu_that_fits(system, eta, mu, successors, is_linear, budget, chunk_states, keep_flow):
+    U = system.U
+    n_states, _ = _state_count(system.D, eta)
+    if n_states is None:
+        return None
+
+    def fits(q):
+        k = _grid_count(U, q)
+        if k is None:
+            return False
+        cs = chunk_states or _default_chunk(k, is_linear)
+        try:
+            need = estimate_memory(system.D, eta, k, successors, is_linear, cs, keep_flow=keep_flow, input_dim=system.m)
+        except ValueError:
+            return False
+        return need <= budget
+
+    return _fit(mu, float(U.span), fits)
+
+
+def _refuse(system, eta, mu, k, successors, linear, cs, keep_flow, budget, est, n_states, n_up):
+    """Raise the :class:`MemoryBudgetError` of a build over the budget, with what fits (eta, mu)."""
+    D = system.D
+    states = f"{n_states:,}" if n_states is not None else f"about {n_up:.3g}"
+    inputs = f"{k:,}" if k is not None else f"about {_float_count(system.U, mu):.3g}"
+    hints = []
+    e_fit = _eta_that_fits(D, eta, k, successors, linear, budget, cs, keep_flow, system.m)
+    hints.append(f"eta >= {e_fit:.4g} fits" if e_fit else "no eta <= span(D) fits with these inputs")
+    box_u = mu is not None and mu > 0 and not isinstance(system.U, FiniteSet)
+    if box_u:
+        mu_fit = _mu_that_fits(system, eta, mu, successors, linear, budget, None, keep_flow)
+        if mu_fit:
+            hints.append(f"mu >= {mu_fit:.4g} fits (with eta={eta:g}; mu is the input quantisation)")
+        elif k is None or k > 1:
+            hints.append("no mu <= span(U) fits with this eta")
+    if not linear and _setup_bytes(D, system.n, k or 1, system.m) > budget:
+        hints.append(f"the set-up alone samples the {len(D.boxes) << system.n:.3g} vertices of D under every input")
+    tail = "; ".join(hints) + " (or fewer inputs, successors='nearest', or a larger memory_budget)."
+    what = (
+        f"The abstraction on [D]_eta x U_q with eta={eta:g}"
+        + (f", mu={mu:g}" if box_u else "")
+        + f" ({states} states x {inputs} inputs, {est / 2**20:,.1f} MiB)"
+    )
+    if est < 1e21:
+        _mem.require(est, what, budget, suggestion=tail)
+    raise MemoryBudgetError(
+        f"{what} is astronomically large, over the memory budget of {_mem.format_bytes(budget)}; refused before "
+        f"allocating. {tail}"
+    )
 
 
 def _round_up(x: float, digits: int = 4) -> float:
@@ -250,35 +491,6 @@ def _round_up(x: float, digits: int = 4) -> float:
 def _default_chunk(n_inputs: int, is_linear: bool) -> int:
     pairs = (1 << 20) if is_linear else (1 << 16)
     return max(1, pairs // max(1, n_inputs))
-
-
-def _validate_inputs(system, mu, inputs):
-    if inputs is not None:
-        U = np.asarray(inputs, dtype=float)
-        if U.ndim == 1:
-            U = U[:, None] if system.m == 1 else U[None, :]
-        if U.ndim != 2 or U.shape[1] != system.m or U.shape[0] == 0:
-            raise ValueError(
-                f"inputs must be a non-empty (k, {system.m}) array of input values, got shape {np.shape(inputs)}."
-            )
-        if not np.all(np.isfinite(U)):
-            raise ValueError("inputs must be finite.")
-        inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
-        if not np.all(inside):
-            bad = U[~inside][0]
-            raise ValueError(f"input {bad.tolist()} is not in U = {system.U!r}; U_q must be a subset of U.")
-        return np.array(U, dtype=np.float64, order="C"), (None if mu is None else float(mu))
-    if isinstance(system.U, FiniteSet):
-        return np.array(system.U.points, dtype=np.float64, order="C"), 0.0
-    if mu is None:
-        raise ValueError(
-            "U is a box: give the input quantisation mu (U_q = [U]_mu, mu <= span(U)), an explicit "
-            "inputs=(k, m) array, or describe U as a FiniteSet (Remark remark5)."
-        )
-    mu = float(mu)
-    if not np.isfinite(mu) or mu <= 0:
-        raise ValueError(f"mu must be a positive number, got {mu}.")
-    return np.array(system.input_grid(mu), dtype=np.float64, order="C"), mu
 
 
 class _Chunks:
