@@ -599,3 +599,12 @@ def test_more_than_sixteen_propositions_refused_clearly(dc_coarse):
     labels = {f"p{i}": b for i, b in enumerate(_strips(17))}
     with pytest.raises(S.SpecError, match="at most 16"):
         S.synthesize(m, "G(" + " | ".join(labels) + ")", labels)
+
+
+@pytest.mark.parametrize("junk", [None, 1, 1j, "gaem", ["deterministic", 5], object()], ids=repr)
+def test_warm_up_junk(junk):
+    assert isinstance(assert_clean(S.warm_up, junk, names=("semantics",)), ValueError)
+
+
+def test_warm_up_accepts_one_name():
+    assert S.warm_up("deterministic") >= 0.0 and S.warm_up(["game", "det"]) >= 0.0

@@ -306,7 +306,7 @@ def warm_up(semantics=("deterministic", "game")) -> float:
 
     Parameters
     ----------
-    semantics : iterable of {"deterministic", "game"}
+    semantics : {"deterministic", "game"} or iterable of them
         The semantics whose kernels to load.
 
     Returns
@@ -315,7 +315,16 @@ def warm_up(semantics=("deterministic", "game")) -> float:
         Seconds it took (0 when already loaded in this process).
     """
     t = time.perf_counter()
+    if isinstance(semantics, str):
+        semantics = (semantics,)
+    try:
+        semantics = tuple(semantics)
+    except TypeError:
+        raise SpecError(
+            f"semantics must be 'deterministic', 'game' or a sequence of them, got {_short(semantics)}."
+        ) from None
     for sem in semantics:
+        sem = normalize_semantics(sem, _ToyModel("all"))
         if sem not in _WARM:
             m = _ToyModel("nearest" if sem == "deterministic" else "all")
             synthesize(m, 'F "a" & G F "b"', {"a": Box([1.5], [2.5]), "b": Box([-0.5], [0.5])}, semantics=sem)

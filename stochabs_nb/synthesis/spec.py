@@ -574,7 +574,8 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
     if missing:
         raise SpecError(f"Propositions {sorted(missing)} of {spec!r} are not in aps={list(aps)}.")
     given, lt = _translate_letters(aps, letters, len(aps))
-    limit = _mem.budget(memory_budget)
+    if memory_budget is not None:
+        memory_budget = _mem.budget(memory_budget)  # checked before Spot runs
     aut = spot.translate(f, "parity min even", "deterministic", "complete", "colored", "state-based")
     if not aut.is_deterministic():  # pragma: no cover - Spot guarantees this
         raise SpecError(f"Spot returned a non-deterministic automaton for {spec!r}.")
@@ -588,12 +589,16 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
     n = aut.num_states()
     L = int(lt.size)
     # the table (int32) and the memoised node values (bool per node and letter)
-    _mem.require(
-        float(n) * L * 5 + 4.0 * L * len(aps),
-        f"the automaton's transition table ({n} states x {L} letters)",
-        limit,
-        suggestion="Use fewer propositions or a simpler formula, or pass letters= (the letters that occur).",
-    )
+    memo_cap = max(64, (64 << 20) // max(L, 1))  # memoised node values (bool per letter): at most about 64 MiB
+    memo_nodes = min(memo_cap, aut.num_edges() * (len(aps) + 1) + 2)
+    need = float(n) * L * 4 + float(L) * (len(aps) + 2 * memo_nodes)
+    if memory_budget is not None or need > (16 << 20):  # probe the available memory only when it may matter
+        _mem.require(
+            need,
+            f"the automaton's transition table ({n} states x {L} letters)",
+            _mem.budget(memory_budget),
+            suggestion="Use fewer propositions or a simpler formula, or pass letters= (the letters that occur).",
+        )
     # priorities (state-based: all outgoing edges carry the state's colour)
     prio = np.empty(n, np.int64)
     for s in range(n):
@@ -621,6 +626,9 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
     new[keep] = np.arange(int(keep.sum()))
     delta = np.full((int(keep.sum()), L), -1, np.int32)
     for s in np.flatnonzero(keep):
+        if len(memo) > memo_cap:
+            memo.clear()
+            memo["_L"] = L
         row = delta[new[s]]
         done = np.zeros(L, bool)
         for e in aut.out(int(s)):
