@@ -44,8 +44,8 @@ import scipy.linalg as sla
 from scipy.integrate import cumulative_trapezoid, simpson
 from scipy.optimize import root
 
-from stochabs_nb.analysis.lyapunov import Certificate, psqrt, vertex_max_quadratic
-from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.analysis.lyapunov import Certificate, _choice, _convention, psqrt, vertex_max_quadratic
+from stochabs_nb.core import coerce
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System, inf_norm
 
@@ -53,6 +53,51 @@ __all__ = ["moment_bound", "MomentBound", "METHODS", "WEIGHTS", "default_method"
 
 METHODS = ("corollary1", "lem_moment_est", "lemma3", "exact_linear", "contraction")
 _N_QUAD = 2000  # quadrature intervals (even, for Simpson)
+#: most vertices of D (times the inputs) the vertex maxima enumerate; counted before enumerating
+MAX_VERTICES = 1 << 18
+
+
+def _check_cert_system(system, cert) -> None:
+    """Refuse a certificate made for another system (its fingerprint differs) and arguments of the wrong kind."""
+    if not isinstance(system, System):
+        raise coerce.InputError(f"system must be a LinearSystem or NonlinearSystem, got {type(system).__name__}.")
+    if not isinstance(cert, Certificate):
+        raise coerce.InputError(
+            f"cert must be a Certificate (from stochabs_nb.certify(system, q)), got {type(cert).__name__}."
+        )
+    fp = getattr(cert, "system_fingerprint", "")
+    if fp and fp != system.fingerprint():
+        raise coerce.InputError(
+            f"cert was made for another system (certificate fingerprint {fp}, {system.name!r} has "
+            f"{system.fingerprint()}): its P and rate say nothing about this one. Certify this system: "
+            "certify(system, q)."
+        )
+    if getattr(cert, "n", system.n) != system.n:
+        raise coerce.InputError(f"cert is for dimension n = {cert.n}, the system has n = {system.n}.")
+
+
+def _vertex_count(S) -> int:
+    """Vertices of a box / union of boxes (``sum 2^n``), or the points of a finite set, counted without building.
+
+    (A private stand-in for a vertex count of :mod:`stochabs_nb.sets`.)
+    """
+    if isinstance(S, FiniteSet):
+        return len(S)
+    return sum(2 ** int(np.asarray(b.lo).size) for b in _boxes(S))
+
+
+def _require_vertices(count: int, what: str, method: str, n_inputs: int = 1) -> None:
+    if count > MAX_VERTICES:
+        tail = (
+            f" The {n_inputs} inputs are the finite input set U_q: a larger input quantisation mu gives fewer."
+            if n_inputs > 1
+            else ""
+        )
+        raise coerce.InputError(
+            f"method={method!r} maximises over {what}: {count:.3g} points, more than the {MAX_VERTICES} it "
+            f"enumerates (2^n grows with the state dimension). Use method='corollary1' (no enumeration), a "
+            f"smaller state dimension, or pass h=... to design.{tail}"
+        )
 
 
 @dataclass(frozen=True)
@@ -269,7 +314,9 @@ def _exact_linear(system, tau, weight=None, inputs=None, P=None):
     Q2 = Phi.T @ Pi @ Phi
     Q = 0.5 * (Q1 + Q1.T) - Q2
     Q = 0.5 * (Q + Q.T)
-    Dv = _domain_vertices(system.D)
+    nU = len(inputs) if inputs is not None else _vertex_count(system.U)
+    _require_vertices(_vertex_count(system.D) * nU, "the vertices of D times the inputs", "exact_linear", nU)
+    Dv = _domain_vertices(system.D, "exact_linear")
     if inputs is not None:
         Uv = np.asarray(inputs, float)  # (k, m), normalised by moment_bound
     else:
@@ -367,7 +414,8 @@ def _boxes(S):
     return tuple(getattr(S, "boxes", (S,)))
 
 
-def _domain_vertices(D) -> np.ndarray:
+def _domain_vertices(D, method: str = "contraction") -> np.ndarray:
+    _require_vertices(_vertex_count(D), "the vertices of D", method)
     return np.concatenate([b.vertices() for b in _boxes(D)])
 
 
@@ -444,6 +492,8 @@ def _groups(system, P, inputs, sqrt_vm):
 
     if inputs is None and isinstance(system.U, FiniteSet):
         inputs = system.U.points
+    nU = len(inputs) if inputs is not None else (1 if system.m == 0 else _vertex_count(system.U))
+    _require_vertices(len(Dv) * nU, "the vertices of D times the inputs", "contraction", nU)
     if inputs is not None or system.m == 0:
         us = inputs if inputs is not None else [np.zeros(0)]
         out = []
@@ -635,18 +685,17 @@ def moment_bound(
         ``exact_linear``/``contraction``, a method that does not apply to the system;
         :class:`stochabs_nb.certificates.CertificateError` for a failing certificate in the sound convention.
     """
-    convention = check_convention(convention)
-    tau = float(tau)
-    if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
-    if norm not in ("inf", "2"):
-        raise ValueError(f"norm must be 'inf' or '2', got {norm!r}.")
+    convention = _convention(convention)
+    _check_cert_system(system, cert)
+    tau = coerce.real("tau", tau, positive=True, hint="tau is the sampling time (> 0), e.g. 0.1.")
+    norm = _choice("norm", norm, ("inf", "2"))
+    if weight is not None and not isinstance(weight, str):
+        raise coerce.InputError(f"weight must be None (inf-norm second moment) or 'P' (P-weighted), got {weight!r}.")
     if weight not in WEIGHTS:
         raise ValueError(f"weight must be None (inf-norm second moment) or 'P' (P-weighted), got {weight!r}.")
+    method = _choice("method", method, ("auto",) + METHODS)
     if method == "auto":
         method = default_method(system, convention)
-    if method not in METHODS:
-        raise ValueError(f"Unknown moment-bound method {method!r}; choose one of {', '.join(METHODS)} or 'auto'.")
     if weight == "P" and method not in _WEIGHT_METHODS:
         raise ValueError(
             f"weight='P' is supported by methods {' and '.join(repr(m) for m in _WEIGHT_METHODS)} only, "
@@ -657,7 +706,13 @@ def moment_bound(
         if method != "contraction":
             system.check_origin()
     if inputs is not None:
-        inputs = np.asarray(inputs, dtype=float)
+        inputs = coerce.real_array(
+            "inputs", inputs, allow_empty=True, hint="inputs is the finite input set U_q, a (k, m) array."
+        )
+        if system.m and inputs.size % system.m:
+            raise coerce.InputError(
+                f"inputs must be a (k, {system.m}) array (one row per input), got shape {inputs.shape}."
+            )
         inputs = inputs.reshape(-1, system.m) if system.m else np.zeros((max(len(inputs), 1), 0))
         if len(inputs) == 0:
             raise ValueError("inputs is empty: give at least one input (a (k, m) array) or None for all of U.")
@@ -672,7 +727,24 @@ def moment_bound(
         weight or "inf-norm",
         None if inputs is None or not uses_inputs else inputs.tobytes(),
     )
-    return cert.memo(key, lambda: _compute(system, cert, tau, method, convention, norm, inputs, weight))
+    return cert.memo(key, lambda: _compute_checked(system, cert, tau, method, convention, norm, inputs, weight))
+
+
+def _compute_checked(system, cert, tau, method, convention, norm, inputs, weight) -> MomentBound:
+    """:func:`_compute` with floating-point range errors and non-finite values turned into a refusal naming tau.
+
+    An overflow never becomes an infinite or NaN bound: the bound is refused (a ValueError), not clipped.
+    """
+    hint = f"use a less extreme tau (tau={tau:g}) or a better-scaled system"
+    with coerce.numeric(f"the moment bound h (method={method!r}, tau={tau:g})", hint):
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            out = _compute(system, cert, tau, method, convention, norm, inputs, weight)
+    if not (math.isfinite(out.value) and out.value >= 0):
+        raise coerce.NumericalRangeError(
+            f"the moment bound h (method={method!r}, tau={tau:g}) is {out.value}, not a finite number >= 0: its "
+            f"computation overflows in floating point; {hint}."
+        )
+    return out
 
 
 def _compute(system, cert, tau, method, convention, norm, inputs, weight) -> MomentBound:

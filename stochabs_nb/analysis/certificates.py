@@ -34,8 +34,17 @@ from typing import Optional
 import numpy as np
 import scipy.linalg as sla
 
-from stochabs_nb.analysis.lyapunov import Certificate, CertificateError, LyapunovConstants, generator_V, symmetric_part
+from stochabs_nb.analysis.lyapunov import (
+    Certificate,
+    CertificateError,
+    LyapunovConstants,
+    _choice,
+    _real_matrix,
+    generator_V,
+    symmetric_part,
+)
 from stochabs_nb.analysis.theorems import epsilon_lower_bound
+from stochabs_nb.core import coerce
 from stochabs_nb.core.conventions import CONVENTIONS, check_convention
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System
@@ -45,19 +54,72 @@ __all__ = [
     "Certificate",
     "LyapunovConstants",
     "CertificateError",
+    "SolverFailure",
     "CONVENTIONS",
     "check_convention",
     "generator_V",
 ]
 
 
+class SolverFailure(ValueError):
+    """The SDP solver failed (an exception, or no usable answer): a solver or numerical problem, not a proof that
+    no certificate exists (a :class:`ValueError`, never a :class:`CertificateError`).
+
+    Parameters
+    ----------
+    *args
+        The message: which solver, what it reported, and what to try.
+    """
+
+
+_DEFAULT_SOLVERS = ("CLARABEL", "SCS")
+
+
 def _check_q(q) -> int:
+    hint = "The quadratic Lyapunov function of eq `V` (Lemma lem:lyapunov) covers q in {1, 2} only: use q=1 or q=2."
+    q = coerce.integer("q", q, hint=hint)
     if q not in (1, 2):
-        raise ValueError(
-            f"q={q!r}: the quadratic Lyapunov function of eq `V` (Lemma lem:lyapunov) covers q in {{1, 2}} only. "
-            "Use q=1 or q=2."
+        raise coerce.InputError(f"q={q!r}: {hint}")
+    return q
+
+
+def _import_cvxpy():
+    try:
+        import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
+    except ImportError as exc:  # pragma: no cover - cvxpy is a dependency
+        raise SolverFailure(
+            f"certify searches P by an SDP in cvxpy, which cannot be imported ({exc}); install cvxpy with an SDP "
+            "solver (pip install cvxpy clarabel), or pass P=... to verify a given matrix."
+        ) from None
+    return cp
+
+
+def _solvers(solver) -> list:
+    """The cvxpy solvers to try: ``[solver]`` (checked against the installed ones) or the installed defaults.
+
+    Raises :class:`~stochabs_nb.core.coerce.InputError` naming ``solver`` (and the installed solvers) for an
+    unknown or missing one: a configuration error, never reported as infeasibility.
+    """
+    if solver is not None and not isinstance(solver, str):
+        raise coerce.InputError(f"solver must be a cvxpy solver name (a string) or None, got {solver!r}.")
+    cp = _import_cvxpy()
+    installed = list(cp.installed_solvers())
+    if solver is None:
+        out = [s for s in _DEFAULT_SOLVERS if s in installed]
+        if not out:
+            raise SolverFailure(
+                f"certify needs an SDP solver: neither {' nor '.join(_DEFAULT_SOLVERS)} is installed (installed "
+                f"cvxpy solvers: {', '.join(installed) or 'none'}); pip install clarabel, or pass solver=<name> of "
+                "an installed SDP solver."
+            )
+        return out
+    name = solver.strip().upper()
+    if name not in installed:
+        raise coerce.InputError(
+            f"solver={solver!r} is not an installed cvxpy solver; installed: {', '.join(installed) or 'none'} "
+            f"(SDP-capable defaults: {', '.join(_DEFAULT_SOLVERS)}). Pass one of them or solver=None."
         )
-    return int(q)
+    return [name]
 
 
 def _lmi_matrices(system: System, P: np.ndarray, vertices: np.ndarray) -> np.ndarray:
@@ -109,7 +171,8 @@ def _sampled_check(
 def _sdp_kappa_search(
     system: System, vertices: np.ndarray, solver: Optional[str], tol: float, cond_max: float
 ) -> tuple[float, np.ndarray]:
-    import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
+    solvers = _solvers(solver)
+    cp = _import_cvxpy()
 
     n = system.n
     Pv = cp.Variable((n, n), symmetric=True)
@@ -120,23 +183,29 @@ def _sdp_kappa_search(
         M = Pv @ J + J.T @ Pv + (sum(S_terms) if S_terms else 0) + kap * Pv
         cons.append(0.5 * (M + M.T) << 0)
     prob = cp.Problem(cp.Minimize(0), cons)
-    solvers = [solver] if solver else [s for s in ("CLARABEL", "SCS") if s in cp.installed_solvers()]
+    failures: list = []  # (solver, what went wrong) of the last feasibility problem without an answer
 
     def feasible(k: float):
         kap.value = k
+        failures.clear()
         for s in solvers:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     prob.solve(solver=s)
-            except Exception:  # noqa: BLE001 - try the next solver
+            except Exception as exc:  # noqa: BLE001 - a solver failure: try the next solver, report if all fail
+                failures.append((s, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"))
                 continue
             if prob.status in ("optimal", "optimal_inaccurate") and Pv.value is not None:
                 P = symmetric_part(Pv.value)
-                if np.linalg.eigvalsh(P)[0] > 0:
+                if np.all(np.isfinite(P)) and np.linalg.eigvalsh(P)[0] > 0:
                     return P
+                failures.append((s, f"status {prob.status} but the returned P is not positive definite"))
+                continue
             if prob.status in ("infeasible", "infeasible_inaccurate"):
+                failures.clear()  # a genuine answer: infeasible
                 return None
+            failures.append((s, f"status {prob.status}"))
         return None
 
     # bracket: the LMI implies P(J + k/2 I) + (J + k/2 I)^T P <= 0 for every vertex, so J + k/2 I has no
@@ -146,8 +215,17 @@ def _sdp_kappa_search(
         return -math.inf, None
     hi *= 1.0 + 1e-9
     lo = 0.0
-    P_lo = feasible(0.0)
+    with np.errstate(all="ignore"):
+        P_lo = feasible(0.0)
     if P_lo is None:
+        if failures:  # no solver answered: a solver problem, not a proof of infeasibility
+            raise SolverFailure(
+                f"The SDP solver{'s' if len(solvers) > 1 else ''} ({', '.join(solvers)}) gave no answer for the "
+                f"LMI of {system.name!r} at kappa_hat = 0: "
+                + "; ".join(f"{s}: {why}" for s, why in failures)
+                + ". This is a solver or scaling problem, not a proof that no certificate exists: try another "
+                "solver (solver='SCS' or 'CLARABEL'), rescale the system, or pass P=... to verify a matrix."
+            )
         return -math.inf, None
     best_P, best_k = P_lo, _best_kappa_for_P(system, P_lo, vertices)
     lo = max(lo, best_k)
@@ -167,7 +245,8 @@ def _sdp_kappa_search(
 
 
 def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver: Optional[str]):
-    import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
+    solvers = _solvers(solver)
+    cp = _import_cvxpy()
 
     n = system.n
     Pv = cp.Variable((n, n), symmetric=True)
@@ -178,7 +257,7 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
         M = Pv @ J + J.T @ Pv + (sum(S_terms) if S_terms else 0) + kappa * Pv
         cons.append(0.5 * (M + M.T) << 0)
     prob = cp.Problem(cp.Minimize(t), cons)
-    for s in [solver] if solver else ["CLARABEL", "SCS"]:
+    for s in solvers:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -186,7 +265,9 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
         except Exception:  # noqa: BLE001
             continue
         if prob.status in ("optimal", "optimal_inaccurate") and Pv.value is not None:
-            return symmetric_part(Pv.value)
+            P = symmetric_part(Pv.value)
+            if np.all(np.isfinite(P)):
+                return P
     return None
 
 
@@ -254,12 +335,36 @@ def certify(
     CertificateError
         No P exists (the system is not delta-ISS-M_q on D with a quadratic V), or ``strict`` and P fails.
     """
+    if not isinstance(system, System):
+        raise coerce.InputError(
+            f"system must be a LinearSystem or NonlinearSystem, got {type(system).__name__}; build one with "
+            "stochabs_nb.LinearSystem(A, B, sigmas, U, D) or NonlinearSystem(...)."
+        )
     q = _check_q(q)
     if finite_inputs is None:
         finite_inputs = isinstance(system.U, FiniteSet)
-    finite_inputs = bool(finite_inputs)
-    if V_scale not in ("lemma", "unscaled"):
-        raise ValueError(f"V_scale must be 'lemma' or 'unscaled', got {V_scale!r}.")
+    finite_inputs = coerce.boolean("finite_inputs", finite_inputs)
+    V_scale = _choice("V_scale", V_scale, ("lemma", "unscaled"))
+    optimize = _choice("optimize", optimize, ("kappa", "epsilon"))
+    strict = coerce.boolean("strict", strict)
+    kappa_hat = coerce.real("kappa_hat", kappa_hat, allow_none=True, hint="The published rate for P, or None.")
+    kappa = coerce.real("kappa", kappa, allow_none=True, hint="The published kappa, or None.")
+    rho = coerce.real("rho", rho, allow_none=True, hint="The published rho coefficient, or None.")
+    tau = coerce.real("tau", tau, positive=True, allow_none=True, hint="The sampling time optimize='epsilon' uses.")
+    mu = coerce.real("mu", 0.0 if mu is None else mu, nonnegative=True, hint="The input quantisation (0: none).")
+    kappa_slack = coerce.real(
+        "kappa_slack", kappa_slack, low=0.0, high=1.0, hint="A fraction in [0, 1) of the largest rate given up."
+    )
+    if kappa_slack >= 1.0:
+        raise coerce.InputError(f"kappa_slack must be below 1, got {kappa_slack:g} (a fraction of the rate).")
+    tol = coerce.real("tol", tol, positive=True, hint="The relative tolerance of the bisection, e.g. 1e-3.")
+    cond_max = coerce.real("cond_max", cond_max, low=1.0, hint="The largest condition number of P, e.g. 1e4.")
+    check_pairs = coerce.integer(
+        "check_pairs", check_pairs, low=0, high=10**7, hint="Random pairs of the sampled check (0 disables it)."
+    )
+    seed = coerce.integer("seed", seed, low=0, hint="A non-negative integer seed.")
+    if solver is not None:
+        _solvers(solver)  # a configuration error is refused before any work
     if V_scale == "unscaled" and q != 2:
         raise ValueError("V_scale='unscaled' (V = d^T P d) is the q = 2 form; use V_scale='lemma' for q = 1.")
     if not system.has_linear_diffusion:
@@ -267,6 +372,8 @@ def certify(
             "certify needs a linear diffusion sigma(x) = [sigma_1 x ... sigma_p x] (Corollary corollary / the "
             "contraction Remark); construct the system with sigmas=[...]."
         )
+    if optimize == "epsilon" and P is None and tau is None:
+        raise ValueError("optimize='epsilon' needs tau (the sampling time at which to minimise the bound).")
     n = system.n
     vertices = system.jacobian_vertices()
     rigorous = True if system.is_linear else bool(system.jacobian_enclosure()[2])
@@ -280,15 +387,23 @@ def certify(
         claimed["rho_power"] = 1.0  # the published rho is linear (pendulum: rho(r) = 8.76 r)
     msg = ""
     if P is not None:
-        P = np.asarray(P, dtype=float)
-        if P.shape != (n, n):
-            raise ValueError(f"P must be ({n}, {n}), got {P.shape}.")
-        if not np.allclose(P, P.T, atol=1e-12 * max(1.0, np.abs(P).max())):
+        P = _real_matrix("P", P, (n, n), hint="P is the certificate's symmetric positive definite matrix.")
+        with np.errstate(over="ignore", invalid="ignore"):
+            big = float(np.abs(P).max())
+            if not np.isfinite(big * big * n):
+                raise coerce.InputError(
+                    f"P has entries up to {big:g}: too large for the LMI to be evaluated in floating point; "
+                    "scale P down (V's scale is immaterial)."
+                )
+        if not np.allclose(P, P.T, atol=1e-12 * max(1.0, big)):
             raise ValueError("P must be symmetric.")
         P = symmetric_part(P)
-        if np.linalg.eigvalsh(P)[0] <= 0:
+        with coerce.numeric("the eigenvalues of P", "give a well-scaled symmetric positive definite P"):
+            lmin_P = np.linalg.eigvalsh(P)[0]
+        if not lmin_P > 0:
             raise ValueError("P must be positive definite (all eigenvalues > 0).")
-        k = _best_kappa_for_P(system, P, vertices)
+        with coerce.numeric("the best rate kappa_hat for the given P", "give a better-conditioned P"):
+            k = _best_kappa_for_P(system, P, vertices)
         source = "given"
         valid = k > 0
         if not valid:
@@ -321,12 +436,8 @@ def certify(
                 kc = _best_kappa_for_P(system, Pc, vertices)
                 if kc > 0:
                     P, k = Pc, kc
-        elif optimize == "epsilon":
-            if tau is None:
-                raise ValueError("optimize='epsilon' needs tau (the sampling time at which to minimise the bound).")
+        else:  # optimize == "epsilon" (checked above)
             P, k = _optimize_for_epsilon(system, q, vertices, k_max, P_opt, tau, V_scale, finite_inputs, solver, mu)
-        else:
-            raise ValueError(f"optimize must be 'kappa' or 'epsilon', got {optimize!r}.")
         P = P / np.linalg.eigvalsh(P)[0]  # normalise lambda_min(P) = 1 (V's scale is immaterial)
         valid = True
     if not rigorous:

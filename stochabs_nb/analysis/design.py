@@ -43,11 +43,16 @@ from typing import Optional
 
 import numpy as np
 
-from stochabs_nb.analysis.lyapunov import Certificate
+from stochabs_nb.analysis.bounds import METHODS as _METHODS
+from stochabs_nb.analysis.bounds import _check_cert_system
+from stochabs_nb.analysis.lyapunov import Certificate, _choice, _convention
 from stochabs_nb.analysis.theorems import (
     RULES,
     THEOREMS,
     RuleContext,
+    _sci,
+    _check_input_grid,
+    _lattice_count,
     check_rule,
     default_finite_inputs,
     epsilon_lower_bound,
@@ -56,7 +61,8 @@ from stochabs_nb.analysis.theorems import (
     rule_lower_bound,
     weighted_constants,
 )
-from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.core import coerce
+from stochabs_nb.core import memory as _memory
 from stochabs_nb.sets.grid import GRID_TOL, count_points, index_dtype
 from stochabs_nb.sets.boxes import FiniteSet, as_set
 from stochabs_nb.systems.system import System
@@ -105,7 +111,7 @@ def integration_error_allowance(system: System, eta: float) -> float:
         The allowed bound on ``||computed xibar(tau) - xibar(tau)||_inf``.
     """
     frac = LINEAR_INTEGRATION_FRACTION if system.is_linear else NONLINEAR_INTEGRATION_FRACTION
-    return frac * float(eta)
+    return frac * coerce.real("eta", eta, nonnegative=True, hint="eta is the state quantisation (> 0).")
 
 
 _THEOREM_LABEL = {"lyapunov": "main_theorem", "beta": "main_theorem2", "weighted": "weighted_L2"}
@@ -158,8 +164,8 @@ def covering_radius(domain, eta: float) -> float:
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
         raise ValueError("A finite set has no grid: its covering radius is 0 (every point is a grid point).")
-    eta = float(eta)
-    if not np.isfinite(eta) or eta <= 0 or eta > dom.span * (1 + GRID_TOL):
+    eta = coerce.real("eta", eta, positive=True, hint=f"eta must lie in (0, span(D)] = (0, {dom.span:g}].")
+    if eta > dom.span * (1 + GRID_TOL):
         raise ValueError(f"eta must lie in (0, span(D)] = (0, {dom.span:g}], got {eta}.")
     return float(max(_box_cover(b.lo, b.hi, np.array([eta]))[0] for b in dom.boxes))
 
@@ -195,7 +201,9 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
         The largest such eta (``0.0`` when ``c <= 0`` or ``eta_hi <= 0``).
     """
     dom = as_set(domain, "domain")
-    c, eta_hi = float(c), float(min(eta_hi, dom.span))
+    c = coerce.real("c", c, hint="c is the largest covering radius allowed.")
+    eta_hi = coerce.real("eta_hi", eta_hi, finite=False, hint="eta_hi is the upper end of the search.")
+    eta_hi = float(min(eta_hi, dom.span))
     if not (c > 0 and eta_hi > 0):
         return 0.0
     tol = 1 + 1e-12
@@ -211,11 +219,11 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
             if X == 0:
                 continue
             ka, kb = sorted((X / U, X / L))
+            if not (math.isfinite(ka) and math.isfinite(kb)) or total + (kb - ka) + 2 > 4_000_000:
+                return L  # too many pieces to scan (a huge grid): fall back to the always-valid eta = c
             k = np.arange(math.floor(ka), math.ceil(kb) + 1, dtype=float)
             k = k[k != 0]
             total += k.size
-            if total > 4_000_000:
-                return L  # too many pieces to scan (a huge grid): fall back to the always-valid eta = c
             e = X / k
             cands.append(e[(e > L) & (e <= U)])
     e = np.concatenate(cands)
@@ -398,32 +406,26 @@ def abstraction_memory(n_states: int, n_inputs: int) -> int:
     int
         Bytes.
     """
-    return int(n_states) * int(n_inputs) * np.dtype(index_dtype(int(n_states))).itemsize
+    n_states = coerce.integer("n_states", n_states, low=0, hint="n_states is |X_q|, a count.")
+    n_inputs = coerce.integer("n_inputs", n_inputs, low=0, hint="n_inputs is |U_q|, a count.")
+    return n_states * n_inputs * np.dtype(index_dtype(n_states)).itemsize
 
 
 # ------------------------------------------------------------------------------------------------ helpers
 def _validate(system: System, tau, epsilon, mu, theorem, convention, eta):
-    convention = check_convention(convention)
-    if theorem not in THEOREMS:
-        raise ValueError(
+    convention = _convention(convention)
+    if not isinstance(theorem, str) or theorem not in THEOREMS:
+        raise coerce.InputError(
             f"theorem must be 'lyapunov' (Theorem main_theorem), 'beta' (Theorem main_theorem2), "
             f"'weighted' (the P-weighted L2 rule, sound convention) or 'auto', got {theorem!r}."
         )
-    tau = float(tau)
-    if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
-    epsilon = float(epsilon)
-    if not np.isfinite(epsilon) or epsilon <= 0:
-        raise ValueError(f"epsilon must be a positive precision, got {epsilon}.")
-    mu = float(mu or 0.0)
-    if mu < 0:
-        raise ValueError(f"mu must be >= 0, got {mu}.")
+    tau = coerce.real("tau", tau, positive=True, hint="tau is the sampling time (> 0), e.g. 0.1.")
+    epsilon = coerce.real("epsilon", epsilon, positive=True, hint="epsilon is the wanted precision (> 0).")
+    mu = coerce.real("mu", 0.0 if mu is None else mu, nonnegative=True, hint="mu is the input quantisation (>= 0).")
     if not isinstance(system.U, FiniteSet) and mu > system.U.span * (1 + GRID_TOL):
         raise ValueError(f"mu={mu:g} exceeds span(U)={system.U.span:g}; the theorems need mu <= span(U).")
     if eta is not None:
-        eta = float(eta)
-        if not np.isfinite(eta) or eta <= 0:
-            raise ValueError(f"eta must be a positive state quantisation, got {eta}.")
+        eta = coerce.real("eta", eta, positive=True, hint="eta is the state quantisation (> 0).")
         if eta > system.D.span * (1 + GRID_TOL):
             raise ValueError(f"eta={eta:g} exceeds span(D)={system.D.span:g}; choose eta <= {system.D.span:g}.")
     return tau, epsilon, mu, convention, eta
@@ -434,7 +436,25 @@ def _n_inputs(system: System, mu: float) -> int:
         return len(system.U)
     if mu <= 0:
         return 0
+    if _lattice_count(system.U, mu, pad=1) > 10**15:  # far beyond any abstraction: the exact count is not needed
+        return _lattice_count(system.U, mu)
     return count_points(system.U, mu)
+
+
+def _n_states(system: System, eta: float) -> tuple[int, bool]:
+    """``(|[D]_eta|, exact)``: exact while the count is moderate, else the (huge) count of the bounding box."""
+    est = _lattice_count(system.D.bounding_box(), eta, pad=1)
+    if est > 10**15:
+        return _lattice_count(system.D.bounding_box(), eta), False
+    return count_points(system.D, eta), True
+
+
+def _count_text(k: int) -> str:
+    return str(k) if k < 10**15 else f"about {_sci(k)}"
+
+
+def _mib(nbytes: int) -> str:
+    return f"{nbytes / 2**20:.1f} MiB" if nbytes < 10**300 else f"about {_sci(nbytes)} B"
 
 
 def _enclosure_scope(system: System) -> str:
@@ -488,6 +508,7 @@ def design(
     h: Optional[float] = None,
     successors: str = "nearest",
     integration_error: Optional[float] = None,
+    memory_budget=None,
 ) -> Design:
     """Admissible quantisation for Theorem `main_theorem`, Theorem `main_theorem2` or the P-weighted L2 rule.
 
@@ -528,6 +549,9 @@ def design(
     integration_error : float, optional
         Bound ``e_int`` on ``||computed xibar(tau) - xibar(tau)||_inf``; default
         :func:`integration_error_allowance` (the bound :func:`stochabs_nb.abstraction.abstract` enforces).
+    memory_budget : int, optional
+        Bytes the input grid ``U_q = [U]_mu`` may take (capped at the available memory; default half of it): a
+        finer mu is refused (:class:`~stochabs_nb.core.memory.MemoryBudgetError`) before the grid is built.
 
     Returns
     -------
@@ -540,15 +564,36 @@ def design(
         or successor mode, integration_error < 0, or a rule that does not apply (q = 2 with Theorem
         `main_theorem` in the sound convention, the weighted rule with continuous inputs or in the paper
         convention; the message says which rule applies); :class:`CertificateError` for a failing certificate
-        in the sound convention.
+        in the sound convention; a certificate of another system (its fingerprint differs); an input grid over the
+        memory budget; valid but extreme numbers whose conditions overflow in floating point
+        (:class:`~stochabs_nb.core.coerce.NumericalRangeError`, never an infinite or clipped result).
     """
+    _check_cert_system(system, cert)
     tau, epsilon, mu, convention, eta_given = _validate(system, tau, epsilon, mu, theorem, convention, eta)
-    if successors not in SUCCESSORS:
-        raise ValueError(f"successors must be 'nearest' (the abstraction's default) or 'all', got {successors!r}.")
-    if integration_error is not None:
-        integration_error = float(integration_error)
-        if not np.isfinite(integration_error) or integration_error < 0:
-            raise ValueError(f"integration_error must be a bound >= 0, got {integration_error}.")
+    if not isinstance(successors, str) or successors not in SUCCESSORS:
+        raise coerce.InputError(
+            f"successors must be 'nearest' (the abstraction's default) or 'all', got {successors!r}."
+        )
+    integration_error = coerce.real(
+        "integration_error",
+        integration_error,
+        nonnegative=True,
+        allow_none=True,
+        hint="integration_error bounds ||computed xibar(tau) - xibar(tau)||_inf (>= 0), or None for the default.",
+    )
+    h = coerce.real(
+        "h",
+        h,
+        nonnegative=True,
+        allow_none=True,
+        hint="h bounds the second moment E||xi - xibar||^2 (>= 0, finite; 0 for a noise-free system), or None.",
+    )
+    finite_inputs = None if finite_inputs is None else coerce.boolean("finite_inputs", finite_inputs)
+    norm = _choice("norm", norm, ("inf", "2"))
+    if h_method is not None:
+        h_method = _choice("h_method", h_method, ("auto",) + _METHODS)
+        h_method = None if h_method == "auto" else h_method
+    budget = _memory.budget(memory_budget)
     cert.require_valid(convention)
     finite_inputs = default_finite_inputs(system, cert, finite_inputs)
     if not finite_inputs and mu <= 0 and not isinstance(system.U, FiniteSet):
@@ -556,11 +601,14 @@ def design(
             "With a continuous input set (finite_inputs=False) give mu > 0: U_q = [U]_mu "
             "(or finite_inputs=True if the controller only uses U_q, Remark remark5)."
         )
+    if finite_inputs:
+        _check_input_grid(system, mu, budget)  # counted and refused before [U]_mu is built
+    args = (epsilon, eta_given, successors, integration_error)
     if theorem != "auto":
-        ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+        ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h, budget)
         check_rule(theorem, ctx)
-        return _design_rule(theorem, ctx, epsilon, eta_given, successors, integration_error)
-    ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h)
+        return _design_checked(theorem, ctx, *args)
+    ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h, budget)
     results, skipped = [], []
     for r in RULES:
         try:
@@ -568,7 +616,7 @@ def design(
         except ValueError as exc:
             skipped.append((r, str(exc)))
             continue
-        results.append(_design_rule(r, ctx, epsilon, eta_given, successors, integration_error))
+        results.append(_design_checked(r, ctx, *args))
     if not results:  # pragma: no cover - beta applies in every convention
         raise ValueError("No rule applies: " + "; ".join(m for _, m in skipped))
     feas = [d for d in results if d.feasible]
@@ -590,6 +638,29 @@ def design(
     )
     cands = tuple((d.theorem, d.eps_lower_bound, d.eta_max, d.feasible) for d in results) + tuple(skipped)
     return dataclasses.replace(best, binding=f"{best.theorem}: {best.binding}", message=msg, candidates=cands)
+
+
+def _design_checked(rule: str, ctx: RuleContext, epsilon, eta_given, successors, integration_error) -> Design:
+    """:func:`_design_rule` with floating-point range errors turned into a refusal that names the parameters.
+
+    An overflow never becomes an infinite or NaN eta: the design is refused (a ValueError), not clipped.
+    """
+    where = f"tau={ctx.tau:g}, epsilon={epsilon:g}, mu={ctx.mu:g}" + (
+        f", eta={eta_given:g}" if eta_given is not None else ""
+    )
+    hint = f"use less extreme values of tau, epsilon, mu or eta ({where})"
+    with coerce.numeric(f"the conditions of {_RULE_NAME[rule]} at {where}", hint):
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            d = _design_rule(rule, ctx, epsilon, eta_given, successors, integration_error)
+    finite = {"eta_max": d.eta_max, "eta": d.eta, "h": d.h, "h_moment": d.h_moment}
+    bad = {k: v for k, v in finite.items() if not math.isfinite(v)}
+    if bad or math.isnan(d.eps_lower_bound):
+        raise coerce.NumericalRangeError(
+            f"the conditions of {_RULE_NAME[rule]} at {where} give "
+            + ", ".join(f"{k} = {v}" for k, v in {**bad, "eps_lower_bound": d.eps_lower_bound}.items())
+            + f": they overflow in floating point; {hint}."
+        )
+    return d
 
 
 def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, successors: str, integration_error) -> Design:
@@ -752,6 +823,11 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
                 f"beta(eps^q, tau)^(1/q) >= eps for every eps at tau = {tau:g}: Theorem main_theorem2 needs "
                 f"tau > ln(beta_coef)/kappa = {tmin:.4g}"
             )
+            if tau > tmin:  # the factor beta_coef e^{-kappa tau} rounds to 1 (tau far too small for floating point)
+                why += (
+                    f", and at tau = {tau:g} the contraction factor beta_coef e^(-kappa tau) rounds to 1 in floating "
+                    "point: tau is too small to contract"
+                )
         msg = (
             f"{'Theorem ' + label if rule != 'weighted' else name} ({convention}): no admissible eta: {why}. "
             "Increase epsilon or tau (or use another rule" + (", e.g. theorem='auto'" if sound else "") + ")."
@@ -764,20 +840,18 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         feasible = all(c.holds for c in conditions)
         eta_out = eta_eval
         ee, cv, ei = eta_eff(eta_eval), cover(eta_eval), e_int(eta_eval)
-        est = float(np.prod(system.D.bounding_box().widths / eta_eval + 1.0))
         if eta_eval > spanD * (1 + GRID_TOL):
             n_states = 0
-        elif est > 1e15:
-            n_states = int(est)  # far beyond any abstraction; the exact count is not worth computing
-            notes.append(f"about {est:.3g} states: far too many to build")
         else:
-            n_states = count_points(system.D, eta_eval)
+            n_states, exact = _n_states(system, eta_eval)
+            if not exact:  # far beyond any abstraction; the exact count is not worth computing
+                notes.append(f"about {_sci(n_states)} states: far too many to build")
         head = f"{'Theorem ' + label if rule != 'weighted' else name} ({convention})"
         if feasible:
             msg = (
                 f"{head}: epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
-                f"({binding} binds); eta = {eta_eval:.6g} gives {n_states} states x {n_inputs} inputs, "
-                f"{abstraction_memory(n_states, n_inputs) / 2**20:.1f} MiB."
+                f"({binding} binds); eta = {eta_eval:.6g} gives {_count_text(n_states)} states x {n_inputs} inputs, "
+                f"{_mib(abstraction_memory(n_states, n_inputs))}."
             )
         else:
             bad = [c.name for c in conditions if not c.holds]

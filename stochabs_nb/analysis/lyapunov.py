@@ -20,7 +20,8 @@ from typing import Callable, Hashable, Optional
 
 import numpy as np
 
-from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.core import coerce
+from stochabs_nb.core.conventions import CONVENTIONS
 from stochabs_nb.systems.system import System, inf_norm
 
 __all__ = [
@@ -42,6 +43,40 @@ class CertificateError(ValueError):
     message : str
         What failed and what to do instead.
     """
+
+
+#: sign vectors up to this dimension are enumerated exactly (``2^(n-1)`` of them); beyond, closed-form upper bounds
+#: that enumerate nothing are used (:func:`vertex_max_quadratic`, the ``gamma_hat`` of :meth:`Certificate.constants`)
+MAX_EXACT_VERTEX_DIM = 16
+
+
+# ------------------------------------------------------------------------------------------------ argument checks
+def _choice(name: str, value, options) -> str:
+    """A string option (``coerce.choice`` after refusing non-strings, so that arrays never reach ``in``)."""
+    if not isinstance(value, str):
+        raise coerce.InputError(
+            f"{name} must be one of {', '.join(map(repr, options))}; got {coerce._describe(value)} "
+            f"(type {type(value).__name__})."
+        )
+    return coerce.choice(name, value, options)
+
+
+def _convention(convention) -> str:
+    """``check_convention`` through :func:`_choice` (names the parameter for every kind of junk)."""
+    return _choice("convention", convention, CONVENTIONS)
+
+
+def _real_matrix(name: str, value, shape, hint: str = "") -> np.ndarray:
+    """A finite real matrix of the given shape (complex, NaN/inf, strings and ragged input refused by name)."""
+    A = coerce.real_array(name, value, finite=False, allow_empty=True, hint=hint)
+    if A.shape != tuple(shape):
+        raise coerce.InputError(f"{name} must be {tuple(shape)}, got {A.shape}.{(' ' + hint) if hint else ''}")
+    if not np.all(np.isfinite(A)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(A))[0])
+        raise coerce.InputError(
+            f"{name} must be finite, got {A[bad]} at index {bad}; give a matrix of finite real numbers."
+        )
+    return A
 
 
 def symmetric_part(P) -> np.ndarray:
@@ -70,9 +105,18 @@ def vertex_max_quadratic(P: np.ndarray) -> float:
     Returns
     -------
     float
-        The maximum over the ``2^(n-1)`` sign vectors with first entry 1 (``s`` and ``-s`` give the same value).
+        For ``n <= MAX_EXACT_VERTEX_DIM``: the maximum over the ``2^(n-1)`` sign vectors with first entry 1 (``s``
+        and ``-s`` give the same value).  Beyond (the enumeration would take ``2^(n-1)`` steps): the upper bound
+        ``min(sum_ij |P_ij|, n lambda_max(P))`` (``s^T P s <= sum |P_ij|`` and ``<= lambda_max ||s||_2^2``), which is
+        what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).
     """
     n = P.shape[0]
+    if n > MAX_EXACT_VERTEX_DIM:
+        with coerce.numeric("the maximum of d^T P d over the unit inf-ball", "give a well-scaled P"):
+            Pa = np.abs(np.asarray(P, dtype=float))
+            lmax = float(np.linalg.eigvalsh(0.5 * (P + P.T))[-1])
+            bound = min(float(Pa.sum()), n * max(lmax, 0.0) * (1.0 + 1e-12) + 1e-300)
+        return float(bound * (1.0 + 1e-12))
     best = -np.inf
     for signs in itertools.product((-1.0, 1.0), repeat=n - 1):
         s = np.array((1.0,) + signs)
@@ -364,9 +408,10 @@ class Certificate:
         LyapunovConstants
             Memoised on the certificate (:meth:`memo`).
         """
-        convention = check_convention(convention)
+        convention = _convention(convention)
         if finite_inputs is None:
             finite_inputs = self.finite_inputs_default
+        finite_inputs = coerce.boolean("finite_inputs", finite_inputs)
         return self.memo(
             ("const", convention, bool(finite_inputs)), lambda: self._constants(convention, bool(finite_inputs))
         )
@@ -387,14 +432,19 @@ class Certificate:
             rho_coef *= q ** (q / 2.0)  # V is q^{q/2} times the lemma's V
         # gamma_hat (eq supplement), valid for x, y, z in D
         w = np.asarray(self.widths_D, dtype=float)
-        Dverts = np.array(list(itertools.product(*[(-wi, wi) for wi in w])))
+        exact = len(w) <= MAX_EXACT_VERTEX_DIM
+        # D's difference vertices (+-w): 2^n of them, enumerated only while n <= MAX_EXACT_VERTEX_DIM
+        Dverts = np.array(list(itertools.product(*[(-wi, wi) for wi in w]))) if exact and q == 2 else None
         if convention == "paper":
             alpha_hi = c * (n * lmax) ** (q / 2.0)
             kappa = kappa_tilde / q
             if q == 1:
                 gamma_hat = lmax / math.sqrt(lmin)
-            else:
+            elif exact:
                 gamma_hat = 2 * c * max(inf_norm(P @ d) for d in Dverts)
+            else:  # max_d ||P d||_inf over d in {+-w}: max_i sum_j |P_ij| w_j, attained (d_j = w_j sign P_ij)
+                gamma_hat = 2 * c * float(np.max(np.abs(P) @ w)) * (1.0 + 1e-12)
+                notes.append(f"gamma_hat in closed form (n = {n} > {MAX_EXACT_VERTEX_DIM}: no vertex enumeration)")
             gamma_coef_fn = lambda k, a: 1.0 / (math.e * k * a)  # noqa: E731
         else:
             alpha_hi = c * vertex_max_quadratic(P) ** (q / 2.0)
@@ -403,8 +453,15 @@ class Certificate:
                 notes.append("kappa = kappa_hat: finite inputs, no Young split (NOTES section 3)")
             if q == 1:
                 gamma_hat = c * math.sqrt(vertex_max_quadratic(P))
-            else:
+            elif exact:
                 gamma_hat = 2 * c * max(float(np.sum(np.abs(P @ d))) for d in Dverts)
+            else:  # max_d ||P d||_1 <= sum_ij |P_ij| w_j (triangle inequality): an upper bound, no enumeration
+                gamma_hat = 2 * c * float(np.sum(np.abs(P) @ w)) * (1.0 + 1e-12)
+                notes.append(
+                    f"gamma_hat bounded by sum_ij |P_ij| w_j (n = {n} > {MAX_EXACT_VERTEX_DIM}: no vertex enumeration)"
+                )
+            if not exact:
+                notes.append(f"alpha_hi from an upper bound of max s^T P s (n = {n} > {MAX_EXACT_VERTEX_DIM})")
             gamma_coef_fn = lambda k, a: 1.0 / (k * a)  # noqa: E731
         if convention == "paper" and "kappa" in self.claimed:
             kappa = float(self.claimed["kappa"])
@@ -517,7 +574,10 @@ def generator_V(system: System, P: np.ndarray, q: int, scale: float, x, xp, u, u
     u, up = np.atleast_2d(u), np.atleast_2d(up)
     d = x - xp
     df = system.drift_batch(x, u) - system.drift_batch(xp, up)
-    Ds = np.stack([system.sigma(a) - system.sigma(b) for a, b in zip(x, xp)])  # (N, n, p)
+    if getattr(system, "sigmas", None) is not None and system.p == 0:  # a noise-free system: no diffusion term
+        Ds = np.zeros((len(x), system.n, 0))
+    else:
+        Ds = np.stack([system.sigma(a) - system.sigma(b) for a, b in zip(x, xp)])  # (N, n, p)
     W = np.einsum("ni,ij,nj->n", d, P, d)
     Wp = np.maximum(W, 1e-300)
     V1 = scale * (q / 2.0) * Wp ** (q / 2.0 - 1.0)

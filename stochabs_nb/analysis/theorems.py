@@ -17,13 +17,16 @@ Layer: analysis (imports :mod:`.lyapunov`, :mod:`.bounds`, systems, sets and cor
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 from typing import Optional
 
 import numpy as np
 
-from stochabs_nb.analysis.bounds import default_method, moment_bound
-from stochabs_nb.analysis.lyapunov import Certificate, vertex_max_quadratic
-from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.analysis.bounds import METHODS as _METHODS
+from stochabs_nb.analysis.bounds import _check_cert_system, default_method, moment_bound
+from stochabs_nb.analysis.lyapunov import Certificate, _choice, _convention, vertex_max_quadratic
+from stochabs_nb.core import coerce
+from stochabs_nb.core import memory as _memory
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System
 
@@ -39,11 +42,84 @@ def h_term(h: float, q: int, convention: str) -> float:
     return h ** (1.0 / q) if convention == "paper" else math.sqrt(h)
 
 
-def finite_input_points(system: System, mu: float):
-    """``U_q`` when it is finite and known (FiniteSet U, or [U]_mu with mu > 0), else None."""
+# ------------------------------------------------------------------------------------------------ counting
+def _boxes_of(S):
+    return tuple(getattr(S, "boxes", (S,)))
+
+
+def _lattice_count(S, step: float, pad: int = 0) -> int:
+    """``|[S]_step|`` in exact integer arithmetic, never allocating (members of a union summed: an upper bound).
+
+    Each axis counts ``floor(hi/step) - ceil(lo/step) + 1 + 2 pad`` points from the exact rationals of the floats, so a
+    spacing of 1e-320 gives a (huge) Python int instead of an OverflowError; ``pad`` widens each axis (an
+    over-estimate for a refusal that must not under-count the tolerance of the grid).
+    """
+    if isinstance(S, FiniteSet):
+        return len(S)
+    st = Fraction(float(step))
+    total = 0
+    for b in _boxes_of(S):
+        c = 1
+        for lo, hi in zip(np.asarray(b.lo, float), np.asarray(b.hi, float)):
+            a = -((-Fraction(float(lo))) // st)  # ceil
+            z = Fraction(float(hi)) // st
+            c *= max(int(z - a + 1) + 2 * pad, 0)
+        total += c
+    return total
+
+
+def _approx(k: int) -> float:
+    """A (possibly astronomically large) int as a float for comparisons (``1e308`` stands for anything above)."""
+    return float(k) if k < 10**308 else 1e308
+
+
+def _sci(k) -> str:
+    """A (possibly astronomically large) count in three significant digits (``"2e+320"``), never overflowing."""
+    from decimal import Decimal
+
+    return format(Decimal(int(k)), ".3g")
+
+
+def _check_input_grid(system: System, mu: float, memory_budget=None) -> None:
+    """Refuse, before it is built, an input grid ``[U]_mu`` whose points do not fit the memory budget (naming mu)."""
+    if isinstance(system.U, FiniteSet) or not mu or mu <= 0:
+        return
+    k = _lattice_count(system.U, mu, pad=1)
+    m = max(int(system.m), 1)
+    # the points (float64) plus the copies the moment bound and the design make of them
+    nbytes = k * m * 8 * 4
+    limit = _memory.budget(memory_budget)
+    if nbytes > limit:
+        if nbytes > 10**30:  # beyond any budget: say so in exponent notation
+            raise _memory.MemoryBudgetError(
+                f"the input grid U_q = [U]_mu for mu = {mu:g} would have about {_sci(k)} points ({_sci(nbytes)} "
+                f"bytes), over the memory budget of {_memory.format_bytes(limit)}; refused before allocating. The "
+                "input quantisation mu is far too fine: choose a larger mu."
+            )
+        widths = np.asarray(system.U.bounding_box().widths, dtype=float)
+        per_point = m * 8 * 4
+        fit = max(limit // per_point, 1)
+        with np.errstate(all="ignore"):
+            mu_fit = float(np.prod(widths) / fit) ** (1.0 / m) if np.all(np.isfinite(widths)) else float("nan")
+        tip = f"choose mu >= about {mu_fit:.3g}" if math.isfinite(mu_fit) and mu_fit > 0 else "choose a larger mu"
+        _memory.require(
+            _approx(nbytes),
+            f"the input grid U_q = [U]_mu for mu = {mu:g} (about {_sci(k)} points)",
+            limit,
+            suggestion=f"The input quantisation mu is too fine: {tip}, or a larger memory_budget.",
+        )
+
+
+def finite_input_points(system: System, mu: float, memory_budget=None):
+    """``U_q`` when it is finite and known (FiniteSet U, or [U]_mu with mu > 0), else None.
+
+    The grid ``[U]_mu`` is counted first and refused (a :class:`~stochabs_nb.core.memory.MemoryBudgetError` naming
+    mu) when it does not fit ``memory_budget`` (default: half the available memory).
+    """
     if isinstance(system.U, FiniteSet):
         return system.U.points
     if mu and mu > 0:
+        _check_input_grid(system, mu, memory_budget)
         return system.input_grid(mu)
     return None
 
@@ -62,7 +138,10 @@ def default_finite_inputs(system: System, cert: Certificate, finite_inputs: Opti
 
 def closed_form_lower_bound(theorem, k, m, tau, q):
     if theorem == "lyapunov":
-        return (k.gamma_hat * m / (k.alpha_lo * (1 - math.exp(-k.kappa * tau)))) ** (1.0 / q)
+        den = 1 - math.exp(-k.kappa * tau)
+        if not den > 0:  # tau so small that e^{-kappa tau} rounds to 1: no admissible epsilon
+            return math.inf
+        return (k.gamma_hat * m / (k.alpha_lo * den)) ** (1.0 / q)
     c = (k.beta_coef * math.exp(-k.kappa * tau)) ** (1.0 / q)
     return m / (1 - c) if c < 1 else math.inf
 
@@ -80,8 +159,24 @@ def weighted_constants(cert: Certificate) -> dict:
         ``vmax = max_{s in {-1,1}^n} s^T P s`` (so ``||d||_P <= sqrt(vmax) ||d||_inf``) and
         ``c_inf = sqrt(max_i (P^{-1})_{ii})`` (so ``||d||_inf <= c_inf ||d||_P``; ``c_inf <= 1/sqrt(lambda_min(P))``).
     """
-    Pinv = np.linalg.inv(cert.P)
-    return {"vmax": float(vertex_max_quadratic(cert.P)), "c_inf": float(math.sqrt(np.max(np.diag(Pinv))))}
+    _check_cert(cert)
+    with coerce.numeric("the constants of the P-weighted rule (the inverse of P)", "give a well-conditioned P"):
+        Pinv = np.linalg.inv(cert.P)
+        out = {"vmax": float(vertex_max_quadratic(cert.P)), "c_inf": float(math.sqrt(np.max(np.diag(Pinv))))}
+    if not all(math.isfinite(v) and v > 0 for v in out.values()):
+        raise coerce.NumericalRangeError(
+            f"the constants of the P-weighted rule are not finite and positive for this P ({out}); the certificate's "
+            "P is too badly conditioned: certify again (a smaller cond_max) or rescale the system."
+        )
+    return out
+
+
+def _check_cert(cert) -> Certificate:
+    if not isinstance(cert, Certificate):
+        raise coerce.InputError(
+            f"cert must be a Certificate (from stochabs_nb.certify(system, q)), got {type(cert).__name__}."
+        )
+    return cert
 
 
 #: moment-bound methods with a P-weighted form (``moment_bound(..., weight="P")``)
@@ -91,13 +186,13 @@ _WEIGHT_METHODS = ("exact_linear", "contraction")
 class RuleContext:
     """What every rule shares for one call: constants, inputs, h (computed once)."""
 
-    def __init__(self, system, cert, tau, mu, convention, finite_inputs, h_method, norm, h):
+    def __init__(self, system, cert, tau, mu, convention, finite_inputs, h_method, norm, h, memory_budget=None):
         self.system, self.cert, self.tau, self.mu, self.convention = system, cert, tau, mu, convention
         self.finite_inputs = finite_inputs
         self.q = cert.q
         self.k = cert.constants(convention, finite_inputs)
         self.mu_cond = 0.0 if finite_inputs else mu
-        self.inputs = finite_input_points(system, mu) if finite_inputs else None
+        self.inputs = finite_input_points(system, mu, memory_budget) if finite_inputs else None
         self.norm = norm
         if h is None:
             self.method = h_method or default_method(system, convention)
@@ -172,12 +267,36 @@ def check_rule(rule: str, ctx: RuleContext) -> None:
 
 def rule_lower_bound(rule: str, ctx: RuleContext) -> float:
     check_rule(rule, ctx)
-    if rule == "weighted":
-        hP = ctx.h_P()[0]
-        wc = weighted_constants(ctx.cert)
-        ek = math.exp(-ctx.cert.kappa_hat * ctx.tau / 2.0)
-        return wc["c_inf"] * math.sqrt(hP) / (1.0 - ek)
-    return closed_form_lower_bound(rule, ctx.k, h_term(ctx.hval, ctx.q, ctx.convention), ctx.tau, ctx.q)
+    with coerce.numeric(
+        f"the epsilon lower bound of theorem={rule!r} at tau={ctx.tau:g}", "use a less extreme tau (or epsilon, mu)"
+    ):
+        if rule == "weighted":
+            hP = ctx.h_P()[0]
+            wc = weighted_constants(ctx.cert)
+            ek = math.exp(-ctx.cert.kappa_hat * ctx.tau / 2.0)
+            out = wc["c_inf"] * math.sqrt(hP) / (1.0 - ek) if ek < 1.0 else math.inf
+        else:
+            out = closed_form_lower_bound(rule, ctx.k, h_term(ctx.hval, ctx.q, ctx.convention), ctx.tau, ctx.q)
+    if math.isnan(out) or out < 0:
+        raise coerce.NumericalRangeError(
+            f"the epsilon lower bound of theorem={rule!r} at tau={ctx.tau:g} is {out} (not a number >= 0): the "
+            "constants overflow in floating point for this tau; use a less extreme tau."
+        )
+    return out
+
+
+def _tau(tau) -> float:
+    return coerce.real("tau", tau, positive=True, hint="tau is the sampling time (> 0), e.g. 0.1.")
+
+
+def _mu(mu) -> float:
+    return coerce.real(
+        "mu", 0.0 if mu is None else mu, nonnegative=True, hint="mu is the input quantisation (>= 0; 0: none)."
+    )
+
+
+def _opt_bool(name, value):
+    return None if value is None else coerce.boolean(name, value)
 
 
 def epsilon_lower_bound(
@@ -190,6 +309,8 @@ def epsilon_lower_bound(
     finite_inputs: Optional[bool] = None,
     mu: float = 0.0,
     norm: str = "inf",
+    *,
+    memory_budget=None,
 ) -> float:
     """Infimum of the admissible precision at ``tau`` (eta, mu -> 0).
 
@@ -220,20 +341,28 @@ def epsilon_lower_bound(
     -------
     float
 
+    memory_budget : int, optional
+        Bytes the input grid ``[U]_mu`` may take (capped at the available memory; default half of it): a finer mu
+        is refused before the grid is built.
+
     Raises
     ------
     ValueError
-        Unknown theorem or convention, tau <= 0, or a rule that does not apply (the message says which does).
+        Unknown theorem or convention, tau <= 0, or a rule that does not apply (the message says which does);
+        a certificate of another system; an input grid over the memory budget; a bound that overflows.
     """
-    convention = check_convention(convention)
-    if theorem not in THEOREMS:
-        raise ValueError(f"theorem must be one of {', '.join(THEOREMS)}, got {theorem!r}.")
-    tau = float(tau)
-    if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"tau must be a positive sampling time, got {tau}.")
+    convention = _convention(convention)
+    theorem = _choice("theorem", theorem, THEOREMS)
+    tau = _tau(tau)
+    mu = _mu(mu)
+    finite_inputs = _opt_bool("finite_inputs", finite_inputs)
+    norm = _choice("norm", norm, ("inf", "2"))
+    if h_method is not None:
+        h_method = _choice("h_method", h_method, ("auto",) + _METHODS)
+    _check_cert_system(system, cert)
     cert.require_valid(convention)
     finite_inputs = default_finite_inputs(system, cert, finite_inputs)
-    ctx = RuleContext(system, cert, tau, float(mu or 0.0), convention, finite_inputs, h_method, norm, None)
+    ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, None, memory_budget)
     if theorem != "auto":
         return rule_lower_bound(theorem, ctx)
     vals = []
@@ -290,10 +419,27 @@ def noise_free_precision(
         An unknown theorem or convention; ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds
         on D only: use "beta" or "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
     """
-    convention = check_convention(convention)
-    if theorem not in RULES:
-        raise ValueError(f"theorem must be 'beta', 'lyapunov' or 'weighted', got {theorem!r}.")
+    convention = _convention(convention)
+    theorem = _choice("theorem", theorem, RULES)
+    _check_cert(cert)
+    tau = _tau(tau)
+    eta = coerce.real("eta", eta, positive=True, hint="eta is the state quantisation (> 0).")
+    mu = _mu(mu)
+    finite_inputs = _opt_bool("finite_inputs", finite_inputs)
     cert.require_valid(convention)
+    with coerce.numeric(
+        f"the noise-free precision at tau={tau:g}, eta={eta:g}, mu={mu:g}", "use less extreme tau, eta or mu"
+    ):
+        out = _noise_free_precision(cert, tau, eta, mu, theorem, convention, finite_inputs)
+    if math.isnan(out):
+        raise coerce.NumericalRangeError(
+            f"the noise-free precision at tau={tau:g}, eta={eta:g}, mu={mu:g} is not a number (overflow); use less "
+            "extreme tau, eta or mu."
+        )
+    return out
+
+
+def _noise_free_precision(cert, tau, eta, mu, theorem, convention, finite_inputs) -> float:
     if theorem == "lyapunov" and convention == "sound" and cert.q == 2:
         raise ValueError(
             "Corollary theorem1 (theorem='lyapunov') with q = 2 is refused in the sound convention: its "
@@ -307,7 +453,8 @@ def noise_free_precision(
                 "and mu = 0, or theorem='beta'."
             )
         wc = weighted_constants(cert)
-        return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / (1 - math.exp(-cert.kappa_hat * tau / 2.0))
+        den = -math.expm1(-cert.kappa_hat * tau / 2.0)
+        return wc["c_inf"] * math.sqrt(wc["vmax"]) * float(eta) / den if den > 0 else math.inf
     k = cert.constants(convention, finite_inputs)  # None: the certificate's choice (which follows its input set)
     q = 1 if convention == "paper" else cert.q
     ekt = math.exp(-k.kappa * tau)
@@ -317,5 +464,7 @@ def noise_free_precision(
         return (eta + G ** (1.0 / q)) / (1 - c) if c < 1 else math.inf
     R = k.input_term(mu, tau) if mu > 0 else 0.0
     e1 = eta * (k.alpha_hi / k.alpha_lo) ** (1.0 / q)  # bisim_cond10
+    if not 1 - ekt > 0:  # tau so small that e^{-kappa tau} rounds to 1: no finite precision
+        return math.inf
     e2 = ((k.gamma_hat * eta + R) / (k.alpha_lo * (1 - ekt))) ** (1.0 / q)  # bisim_cond0
     return max(e1, e2)

@@ -1,19 +1,59 @@
-"""Argument checks shared by the guarantee modules (a positive number, a probability in (0, 1))."""
+"""Argument checks shared by the guarantee modules (a positive number, a probability in (0, 1), ...), all through
+:mod:`stochabs_nb.core.coerce`, so that None, strings, complex numbers, arrays and NaN are refused by name."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from stochabs_nb.core import coerce
+from stochabs_nb.core.conventions import CONVENTIONS
+
 
 def _pos(x, name):
-    x = float(x)
-    if not np.isfinite(x) or x <= 0:
-        raise ValueError(f"{name} must be a positive number, got {x}.")
-    return x
+    return coerce.real(name, x, positive=True, hint=f"{name} must be a finite number > 0.")
+
+
+def _nonneg(x, name, hint=""):
+    return coerce.real(name, x, nonnegative=True, hint=hint or f"{name} must be a finite number >= 0.")
+
+
+def _real(x, name, hint=""):
+    return coerce.real(name, x, hint=hint)
 
 
 def _prob(p, name="p"):
-    p = float(p)
+    p = coerce.real(name, p, hint=f"{name} is a probability strictly between 0 and 1.")
     if not 0.0 < p < 1.0:
-        raise ValueError(f"{name} must lie strictly between 0 and 1, got {p}.")
+        raise coerce.InputError(f"{name} must lie strictly between 0 and 1, got {p}.")
     return p
+
+
+def _int(x, name, low=None, high=None, hint=""):
+    return coerce.integer(name, x, low=low, high=high, hint=hint)
+
+
+def _text(x, name, options):
+    """A string option; non-strings (arrays included) refused by name before any comparison."""
+    if not isinstance(x, str):
+        raise coerce.InputError(
+            f"{name} must be one of {', '.join(map(repr, options))}; got {x!r:.80} (type {type(x).__name__})."
+        )
+    return coerce.choice(name, x, options)
+
+
+def _convention(convention):
+    return _text(convention, "convention", CONVENTIONS)
+
+
+def _matrix(x, name, ndim=None, square=False):
+    A = coerce.real_array(name, x, ndim=ndim)
+    if square and (A.ndim != 2 or A.shape[0] != A.shape[1]):
+        raise coerce.InputError(f"{name} must be a square (n, n) matrix, got shape {A.shape}.")
+    return A
+
+
+def _finite_result(value, what, hint):
+    """Refuse a NaN (an overflow upstream) where a number is promised: never a silent NaN probability."""
+    if isinstance(value, float) and np.isnan(value):
+        raise coerce.NumericalRangeError(f"{what} is not a number (an overflow in floating point); {hint}.")
+    return value

@@ -10,7 +10,8 @@ from typing import Optional
 
 import numpy as np
 
-from stochabs_nb.guarantees._args import _prob
+from stochabs_nb.core import coerce
+from stochabs_nb.guarantees._args import _nonneg, _prob
 from stochabs_nb.guarantees.formulas import formula_satisfied, inflate_formula
 from stochabs_nb.sets.boxes import as_set
 
@@ -70,7 +71,7 @@ class MCEstimate:
         -------
         bool
         """
-        return bool(self.hi >= float(bound))
+        return bool(self.hi >= coerce.real("bound", bound, hint="bound is a probability."))
 
     def __str__(self) -> str:
         return (
@@ -96,13 +97,31 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     """
     from scipy.stats import beta  # lazy: scipy.stats is slow to import and only the Monte Carlo check needs it
 
-    k, n = int(k), int(n)
+    k = coerce.integer("k", k, low=0, hint="k is the number of successes.")
+    n = coerce.integer("n", n, hint="n is the number of trials (> 0).")
     if n <= 0 or not 0 <= k <= n:
         raise ValueError(f"need 0 <= k <= n and n > 0, got k={k}, n={n}.")
     a = 1.0 - _prob(confidence, "confidence")
     lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
     return lo, hi
+
+
+def _outcomes(values, name: str) -> np.ndarray:
+    """Boolean outcomes (a bool array, or integers 0/1); strings, None, NaN and other numbers refused by name."""
+    if values is None or isinstance(values, (str, bytes)):
+        raise coerce.InputError(f"{name} must be an array of booleans (one outcome per trial), got {values!r:.60}.")
+    try:
+        arr = np.asarray(values)
+    except (ValueError, TypeError):
+        raise coerce.InputError(f"{name} must be a rectangular array of booleans.") from None
+    if arr.dtype.kind == "b":
+        return arr.ravel()
+    if arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(np.isfinite(arr))):
+        if arr.size and not np.all((arr == 0) | (arr == 1)):
+            raise coerce.InputError(f"{name} must hold booleans (or 0/1), got other values.")
+        return arr.astype(bool).ravel()
+    raise coerce.InputError(f"{name} must be an array of booleans (one outcome per trial), got dtype {arr.dtype}.")
 
 
 def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
@@ -118,10 +137,10 @@ def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
     -------
     MCEstimate
     """
-    s = np.asarray(successes, dtype=bool).ravel()
+    s = _outcomes(successes, "successes")
     k, n = int(s.sum()), int(s.size)
     lo, hi = clopper_pearson(k, n, confidence)
-    return MCEstimate(k, n, k / n, lo, hi, float(confidence))
+    return MCEstimate(k, n, k / n, lo, hi, _prob(confidence, "confidence"))
 
 
 def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> MCEstimate:
@@ -143,9 +162,24 @@ def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> M
     -------
     MCEstimate
     """
-    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
-    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
-    return mc_estimate(d <= float(r), confidence)
+    r = _nonneg(r, "r", "r is the tube's radius (a finite number >= 0).")
+    _prob(confidence, "confidence")
+    d = _distances(sim, reference)
+    return mc_estimate(d <= r, confidence)
+
+
+def _distances(sim, reference) -> np.ndarray:
+    """``sup_k ||xi(k tau) - X(k)||_inf`` per path; ``reference`` checked against the samples' shape."""
+    if reference is None:
+        X = sim.abstract_points()
+    else:
+        X = coerce.real_array("reference", reference, hint="reference is an (N+1, n) run.")
+    S = np.asarray(sim.samples)
+    if X.shape != S.shape[1:] and X.shape != S.shape:
+        raise coerce.InputError(
+            f"reference must have shape {S.shape[1:]} (one state per sampling time), got {X.shape}."
+        )
+    return np.max(np.abs(S - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
 
 
 def empirical_min_inflation(sim, p: float, reference=None) -> float:
@@ -166,9 +200,7 @@ def empirical_min_inflation(sim, p: float, reference=None) -> float:
     float
     """
     p = _prob(p)
-    X = sim.abstract_points() if reference is None else np.asarray(reference, dtype=float)
-    d = np.max(np.abs(sim.samples - (X[None] if X.ndim == 2 else X)), axis=-1).max(axis=1)
-    d = np.sort(d)
+    d = np.sort(_distances(sim, reference))
     return float(d[min(d.size - 1, int(math.ceil(p * d.size)) - 1)])
 
 
@@ -189,6 +221,8 @@ def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95
     -------
     MCEstimate
     """
+    r = _nonneg(r, "r", "r is the inflation radius (a finite number >= 0).")
+    _prob(confidence, "confidence")
     return mc_estimate(formula_satisfied(spec, labels, sim.samples, r), confidence)
 
 
@@ -213,8 +247,9 @@ def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
     (MCEstimate, str)
         The estimate and ``"fine time"`` or ``"sampling times only"``.
     """
+    _prob(confidence, "confidence")
     if exits is not None:
-        return mc_estimate(np.asarray(exits, dtype=bool), confidence), "fine time"
+        return mc_estimate(_outcomes(exits, "exits"), confidence), "fine time"
     reg = as_set(region, "region")
     if sim.paths is not None:
         return mc_estimate(sim.left_domain_between_samples(reg), confidence), "fine time"
@@ -273,6 +308,12 @@ def empirical_check(
         (the bound is at most the upper Clopper--Pearson end), ``exit`` (:class:`MCEstimate` or absent),
         ``unconditional_bound`` (Theorem `lemma6` only) and ``report`` (text).
     """
+    r = _nonneg(r, "r", "r is the inflation radius (a finite number >= 0).")
+    bound = coerce.real("bound", bound, low=0.0, high=1.0, hint="bound is the stated probability lower bound.")
+    _prob(confidence, "confidence")
+    if theorem is not None and not isinstance(theorem, str):
+        raise coerce.InputError(f"theorem must be a string (e.g. 'lemma6'), got {type(theorem).__name__}.")
+    conditional = coerce.boolean("conditional", conditional)
     formula = empirical_formula(sim, spec, labels, r, confidence)
     out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
     lines = [f"Monte Carlo check ({sim.n_paths} paths, {sim.refinement}, seed {sim.seed}), inflation r = {r:g}:"]
@@ -362,10 +403,12 @@ def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
     """
     if sim.abstract_run is None:
         raise ValueError("Theorem lemma2's check needs refinement='abstract-run' (a fixed visiting time k*).")
+    e = _nonneg(e, "e", "e is the inflation of W (a finite number >= 0).")
+    _prob(confidence, "confidence")
     reg = as_set(region, "region")
     inside = np.asarray(reg.contains(sim.abstract_run["points"], 1e-12))
     if not inside.any():
         return {"step": None, "estimate": None}
     k = int(np.argmax(inside))
-    hit = np.asarray(reg.inflate(float(e)).contains(sim.samples[:, k], 1e-12))
+    hit = np.asarray(reg.inflate(e).contains(sim.samples[:, k], 1e-12))
     return {"step": k, "estimate": mc_estimate(hit, confidence)}

@@ -15,6 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
+from stochabs_nb.core import coerce
 from stochabs_nb.sets.boxes import as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.synthesis.spec import parse
@@ -139,6 +140,8 @@ def negation_normal_form(tree, negated: bool = False):
     ValueError
         For an unknown operator.
     """
+    if not isinstance(tree, tuple) or not tree:
+        raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
     op = tree[0]
     nnf = negation_normal_form
     if op == "ap":
@@ -192,6 +195,9 @@ def formula_tree(spec: str, label_names):
     ValueError
         If Spot cannot parse the formula or it uses an operator without a finite-trace meaning here.
     """
+    _check_spec(spec)
+    if isinstance(label_names, str) or not all(isinstance(k, str) for k in label_names):
+        raise coerce.InputError("label_names must be an iterable of proposition names (strings).")
     return _spot_tree(parse(spec, list(label_names)))
 
 
@@ -280,9 +286,9 @@ def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> Inflat
     ValueError
         ``r < 0``, an unparsable formula, or a proposition without a region.
     """
-    r = float(r)
-    if not np.isfinite(r) or r < 0:
-        raise ValueError(f"the inflation must be a finite non-negative number, got {r}.")
+    r = coerce.real("r", r, nonnegative=True, hint="r is the inflation radius (a finite number >= 0).")
+    _check_spec(spec)
+    _check_labels(labels)
     sets = {k: as_set(v, k) for k, v in labels.items()}
     tree = negation_normal_form(formula_tree(spec, sets))
     pol = atom_polarity(tree)
@@ -323,6 +329,21 @@ def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> Inflat
     return InflatedFormula(new_spec, out, new_tree, inflated, eroded, renamed, r)
 
 
+def _check_spec(spec) -> str:
+    if not isinstance(spec, str):
+        raise coerce.InputError(f"spec must be an LTL formula (a string), got {type(spec).__name__}.")
+    return spec
+
+
+def _check_labels(labels) -> Mapping:
+    if not isinstance(labels, Mapping):
+        raise coerce.InputError(f"labels must be a mapping {{proposition: region}}, got {type(labels).__name__}.")
+    for k in labels:
+        if not isinstance(k, str):
+            raise coerce.InputError(f"labels must have string keys (proposition names), got {k!r}.")
+    return labels
+
+
 _TOK = re.compile(r'\s*(<->|<>|\[\]|->|&&|\|\||[()!&|^]|"[^"]+"|[A-Za-z_][A-Za-z0-9_]*)')
 
 
@@ -347,6 +368,7 @@ def parse_ltl(spec: str):
     ValueError
         A malformed formula.
     """
+    _check_spec(spec)
     toks, pos = [], 0
     s = spec.strip()
     while pos < len(s):
@@ -458,6 +480,10 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
     ValueError
         For a proposition without atoms or an unknown operator.
     """
+    if not isinstance(tree, tuple) or not tree:
+        raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
+    if not isinstance(atoms, Mapping):
+        raise coerce.InputError(f"atoms must be a mapping {{name: bool array}}, got {type(atoms).__name__}.")
     op = tree[0]
     if op == "ap":
         if tree[1] not in atoms:
@@ -536,8 +562,13 @@ def formula_satisfied(
     ValueError
         As :func:`inflate_formula`.
     """
-    X = np.asarray(traces, dtype=float)
+    inflation = coerce.real(
+        "inflation", inflation, nonnegative=True, hint="inflation is the radius r of phi^r (a finite number >= 0)."
+    )
+    X = coerce.real_array("traces", traces, finite=False, hint="traces are (n_traces, T, n) or (T, n) states.")
     if X.ndim == 2:
         X = X[None]
-    inf = inflate_formula(spec, labels, float(inflation))
+    if X.ndim != 3 or X.shape[1] == 0:
+        raise coerce.InputError(f"traces must be (n_traces, T, n) or (T, n) with T >= 1, got shape {X.shape}.")
+    inf = inflate_formula(spec, labels, inflation)
     return eval_ltlf(inf.tree, _atom_truth(inf.labels, X))[:, 0]

@@ -20,9 +20,30 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from stochabs_nb.core.conventions import check_convention
-from stochabs_nb.guarantees._args import _pos, _prob
+from stochabs_nb.core import coerce
+from stochabs_nb.guarantees._args import _convention, _int, _matrix, _nonneg, _pos, _prob, _text
 from stochabs_nb.sets.boxes import as_set
+
+check_convention = _convention  # every convention argument refused by name (arrays, None, ...)
+
+#: most region vertices ``hessian_trace_sup`` / the SDP of Theorem `lemma5` enumerate (counted before building)
+MAX_REGION_VERTICES = 1 << 18
+
+
+def _region_vertices(reg, what: str, alternative: str) -> np.ndarray:
+    """The vertices of a box / union of boxes, counted first (``sum 2^n``) and refused beyond the limit."""
+    count = sum(2 ** int(np.asarray(b.lo).size) for b in reg.boxes)
+    if count > MAX_REGION_VERTICES:
+        raise coerce.InputError(
+            f"region has {count:.3g} vertices (2^n for each box), more than the {MAX_REGION_VERTICES} that {what} "
+            f"enumerates; {alternative}"
+        )
+    return np.concatenate([b.vertices() for b in reg.boxes])
+
+
+def _q(q, name="q"):
+    return _int(q, name, low=1, hint="The moment order q is an integer >= 1.")
+
 
 __all__ = [
     "markov_bound",
@@ -76,19 +97,16 @@ def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -
     """
     check_convention(convention)
     e = _pos(e, "e")
-    q = int(q)
-    if q < 1:
-        raise ValueError(f"the moment order q must be >= 1, got {q}.")
-    if moment_q < 0:
-        raise ValueError("the q-th moment must be non-negative.")
-    ratio = float(moment_q) ** (1.0 / q) / e
+    q = _q(q)
+    moment_q = _nonneg(moment_q, "moment_q", "the q-th moment E||Y||^q must be a finite number >= 0.")
+    ratio = moment_q ** (1.0 / q) / e
+    if not ratio < 1.0:  # also +inf: the bound is trivial
+        return 1.0
     return min(1.0, ratio if convention == "paper" else ratio**q)
 
 
 def _lemma2_q(q, convention):
-    q = 1 if q is None else int(q)
-    if q < 1:
-        raise ValueError(f"the moment order q must be >= 1, got {q}.")
+    q = 1 if q is None else _q(q)
     return 1 if convention == "paper" else q
 
 
@@ -130,16 +148,15 @@ def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str
         If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``), ``eps < 0`` or ``q < 1``.
     """
     check_convention(convention)
-    eps = float(eps)
+    eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
     e = _pos(inflation, "inflation e")
-    if eps < 0:
-        raise ValueError("eps must be non-negative.")
+    q = _lemma2_q(q, convention)
     if e < eps:
         raise ValueError(
             f"Theorem lemma2 needs the inflation e={e:g} >= the precision eps={eps:g} "
             "(eps_hat = eps/e in [0, 1]); choose a larger inflation."
         )
-    return 1.0 - (eps / e) ** _lemma2_q(q, convention)
+    return 1.0 - (eps / e) ** q
 
 
 def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "sound") -> float:
@@ -165,7 +182,21 @@ def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "so
         ``p`` outside ``(0, 1)`` or ``q < 1``.
     """
     check_convention(convention)
-    return float(eps) / (1.0 - _prob(p)) ** (1.0 / _lemma2_q(q, convention))
+    eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
+    p = _prob(p)
+    q = _lemma2_q(q, convention)
+    return _finite_inflation(eps / (1.0 - p) ** (1.0 / q), "eps, p")
+
+
+def _finite_inflation(r, names: str) -> float:
+    """An inflation radius must be a finite number: an overflow is refused (naming the inputs), never returned."""
+    r = float(r)
+    if not np.isfinite(r):
+        raise coerce.NumericalRangeError(
+            f"the smallest inflation radius is {r} (an overflow in floating point): {names} are too extreme; use "
+            "a smaller precision or a probability further from 1."
+        )
+    return r
 
 
 def hessian_trace_sup(sigmas, H, region, method: str = "vertex") -> float:
@@ -191,20 +222,36 @@ def hessian_trace_sup(sigmas, H, region, method: str = "vertex") -> float:
     -------
     float
     """
-    S = np.asarray(sigmas, dtype=float)
+    method = _text(method, "method", ("vertex", "eigen"))
+    S = coerce.real_array("sigmas", sigmas, allow_empty=True, hint="sigmas is a (p, n, n) array of matrices.")
     if S.ndim == 2:
         S = S[None]
-    H = 0.5 * (np.asarray(H, dtype=float) + np.asarray(H, dtype=float).T)
-    if np.min(np.linalg.eigvalsh(H)) < -1e-12 * max(1.0, np.max(np.abs(H))):
-        raise ValueError("H must be positive semidefinite (the vertex maximum needs a convex quadratic).")
-    Q = np.einsum("pki,kl,plj->ij", S, H, S)
-    reg = as_set(region, "region")
-    if method == "vertex":
-        V = np.concatenate([b.vertices() for b in reg.boxes])
-        return float(np.max(np.einsum("ki,ij,kj->k", V, Q, V)))
-    if method == "eigen":
-        return float(np.max(np.linalg.eigvalsh(Q)) * reg.sup_norm2() ** 2)
-    raise ValueError(f"method must be 'vertex' or 'eigen', got {method!r}.")
+    H = _matrix(H, "H", square=True)
+    n = H.shape[0]
+    if S.ndim != 3 or S.shape[1:] != (n, n):
+        raise coerce.InputError(f"sigmas must be a (p, {n}, {n}) array (H is {n} x {n}), got shape {S.shape}.")
+    H = 0.5 * (H + H.T)
+    with coerce.numeric("the Hessian trace sup (alpha)", "rescale sigmas, H or the region"):
+        if np.min(np.linalg.eigvalsh(H)) < -1e-12 * max(1.0, np.max(np.abs(H))):
+            raise ValueError("H must be positive semidefinite (the vertex maximum needs a convex quadratic).")
+        Q = np.einsum("pki,kl,plj->ij", S, H, S)
+        reg = as_set(region, "region")
+        if getattr(reg, "boxes", None) is None:
+            raise coerce.InputError("region must be a Box or BoxUnion (the supremum is over a set of states).")
+        if np.asarray(reg.boxes[0].lo).size != n:
+            raise coerce.InputError(
+                f"region has dimension {np.asarray(reg.boxes[0].lo).size}, the matrices are {n} x {n}."
+            )
+        if method == "vertex":
+            V = _region_vertices(reg, "method='vertex'", "use method='eigen' (an upper bound without enumeration).")
+            out = float(np.max(np.einsum("ki,ij,kj->k", V, Q, V)))
+        else:
+            out = float(np.max(np.linalg.eigvalsh(Q)) * reg.sup_norm2() ** 2)
+    if not np.isfinite(out):
+        raise coerce.NumericalRangeError(
+            f"the Hessian trace sup (alpha) is {out}: it overflows in floating point; rescale sigmas, H or the region."
+        )
+    return out
 
 
 @dataclass(frozen=True)
@@ -277,9 +324,11 @@ def lemma6_alpha(
     AlphaResult
     """
     check_convention(convention)
-    q = int(q)
+    q = _int(q, "q", hint="q must be 1 or 2 (eq V).")
     if q not in (1, 2):
         raise ValueError(f"q must be 1 or 2 (eq V), got {q}.")
+    method = _text(method, "method", ("vertex", "eigen"))
+    V_scale = _text(V_scale, "V_scale", ("lemma", "unscaled"))
     if convention == "sound" and q == 1:
         return AlphaResult(
             float("inf"),
@@ -375,28 +424,42 @@ def lemma6_bound(
     -------
     Lemma6Bound
     """
-    alpha = float(alpha)
-    if alpha < 0 or not np.isfinite(alpha):
-        raise ValueError(
-            f"alpha must be a finite non-negative number, got {alpha} (for q = 1 it does not exist, NOTES E7)."
-        )
+    alpha = coerce.real(
+        "alpha",
+        alpha,
+        nonnegative=True,
+        hint="alpha must be a finite non-negative number (for q = 1 it does not exist, NOTES E7).",
+    )
     kappa = _pos(kappa, "kappa")
     a = _pos(alpha_lo_coef, "alpha_lo_coef")
     e = _pos(eps, "e")
-    N = int(N)
-    if N < 0:
-        raise ValueError("N must be non-negative.")
+    N = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).")
     tau = _pos(tau, "tau")
+    q = _q(q)
+    V0 = _nonneg(V0, "V0", "V0 is V at the initial pair (a finite number >= 0).")
+    with coerce.numeric("the bound of Theorem lemma6", "use less extreme e, alpha_lo_coef, kappa, N or tau"):
+        return _lemma6_bound(alpha, kappa, a, q, e, N, tau, V0)
+
+
+def _lemma6_bound(alpha, kappa, a, q, e, N, tau, V0) -> Lemma6Bound:
     T = N * tau
-    lam = a * e ** int(q)
-    if V0 < 0:
-        raise ValueError("V0 must be non-negative.")
+    lam = a * e**q
+    if not (lam > 0 and np.isfinite(lam)):
+        raise coerce.NumericalRangeError(
+            f"alpha_lo(e^q) = {lam:g} for e = {e:g}, q = {q}, alpha_lo_coef = {a:g}: not a positive finite number in "
+            "floating point; use less extreme e or alpha_lo_coef."
+        )
     if lam >= alpha / (2.0 * kappa):
         v = 1.0 - max(0.0, 1.0 - V0 / lam) * math.exp(-alpha * T / (2.0 * lam))
         regime = "simultaneous1"
     else:
         v = (V0 * math.exp(-kappa * T) + (-math.expm1(-kappa * T)) * alpha / (2.0 * kappa)) / lam
         regime = "simultaneous2"
+    if np.isnan(v):
+        raise coerce.NumericalRangeError(
+            f"the bound of Theorem lemma6 is not a number for alpha = {alpha:g}, kappa = {kappa:g}, T = N tau = {T:g} "
+            "(an overflow); use less extreme values."
+        )
     v = min(1.0, max(0.0, v))
     return Lemma6Bound(v, 1.0 - v, regime, lam, e, T)
 
@@ -427,6 +490,7 @@ def lemma6_probability_for_inflation(
     Lemma6Bound
     """
     r = _pos(inflation, "inflation")
+    precision = _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
     if r <= precision:
         raise ValueError(
             f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
@@ -459,15 +523,20 @@ def lemma6_min_inflation(
         The smallest inflation radius.
     """
     p = _prob(p)
-    alpha, kappa, a = float(alpha), _pos(kappa, "kappa"), _pos(alpha_lo_coef, "alpha_lo_coef")
-    T = int(N) * _pos(tau, "tau")
+    alpha = _nonneg(alpha, "alpha", "alpha must be a finite non-negative number (NOTES E7).")
+    kappa, a = _pos(kappa, "kappa"), _pos(alpha_lo_coef, "alpha_lo_coef")
+    precision = _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
+    q = _q(q)
+    T = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).") * _pos(tau, "tau")
     if alpha == 0 or T == 0:
-        return float(precision)
-    thr = alpha / (2 * kappa)
-    lam1 = alpha * T / (2.0 * math.log(1.0 / p))
-    lam2 = -math.expm1(-kappa * T) * alpha / (2.0 * kappa * (1.0 - p))
-    lam = lam1 if lam1 >= thr else lam2
-    return float(precision) + (lam / a) ** (1.0 / int(q))
+        return precision
+    with coerce.numeric("the smallest inflation of Theorem lemma6", "use less extreme alpha, kappa, N, tau or p"):
+        thr = alpha / (2 * kappa)
+        lam1 = alpha * T / (2.0 * math.log(1.0 / p))
+        lam2 = -math.expm1(-kappa * T) * alpha / (2.0 * kappa * (1.0 - p))
+        lam = lam1 if lam1 >= thr else lam2
+        r = precision + (lam / a) ** (1.0 / q)
+    return _finite_inflation(r, "alpha, kappa, alpha_lo_coef, N, tau and p")
 
 
 def precision_bisim_cond200(
@@ -512,8 +581,17 @@ def precision_bisim_cond200(
     """
     check_convention(convention)
     eta = _pos(eta, "eta")
-    c = float(beta_coef) * math.exp(-_pos(kappa, "kappa") * _pos(tau, "tau"))
-    q = int(q)
+    beta_coef = _pos(beta_coef, "beta_coef")
+    kappa, tau = _pos(kappa, "kappa"), _pos(tau, "tau")
+    q = _q(q)
+    gamma_mu = _nonneg(gamma_mu, "gamma_mu", "gamma_mu is the input term gamma(mu) (a finite number >= 0).")
+    with coerce.numeric("the precision of eq bisim_cond200", "use less extreme eta, beta_coef, kappa or tau"):
+        out = _precision_bisim_cond200(eta, beta_coef, kappa, tau, q, gamma_mu, convention)
+    return _finite_inflation(out, "eta, beta_coef, kappa, tau and gamma_mu")
+
+
+def _precision_bisim_cond200(eta, beta_coef, kappa, tau, q, gamma_mu, convention) -> float:
+    c = beta_coef * math.exp(-kappa * tau)
     if convention == "paper":
         if c >= 1:
             raise ValueError(
@@ -577,10 +655,14 @@ def precision_bisim_cond0(
     check_convention(convention)
     eta, k, tau = _pos(eta, "eta"), _pos(kappa, "kappa"), _pos(tau, "tau")
     a_lo, a_hi = _pos(alpha_lo, "alpha_lo"), _pos(alpha_hi, "alpha_hi")
-    I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
-    e0 = (float(gamma_hat) * eta + I) / (a_lo * (-math.expm1(-k * tau)))
-    qq = 1 if convention == "paper" else int(q)
-    return max(e0 ** (1.0 / qq), eta * (a_hi / a_lo) ** (1.0 / qq))
+    gamma_hat = _nonneg(gamma_hat, "gamma_hat", "gamma_hat is the certificate's constant (a finite number >= 0).")
+    rho_mu = _nonneg(rho_mu, "rho_mu", "rho_mu is the input term rho(mu) (a finite number >= 0).")
+    qq = 1 if convention == "paper" else _q(q)
+    with coerce.numeric("the precision of eqs bisim_cond10/bisim_cond0", "use less extreme eta, kappa or tau"):
+        I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
+        e0 = (gamma_hat * eta + I) / (a_lo * (-math.expm1(-k * tau)))
+        out = max(e0 ** (1.0 / qq), eta * (a_hi / a_lo) ** (1.0 / qq))
+    return _finite_inflation(out, "eta, gamma_hat, alpha_lo, alpha_hi, kappa, tau and rho_mu")
 
 
 @dataclass(frozen=True)
@@ -690,6 +772,20 @@ def lemma5_bisimulation_function(
 
     if not getattr(system, "is_linear", False):
         raise ValueError("lemma5_bisimulation_function needs a LinearSystem (quadratic phi, U = {0}).")
+    tol = coerce.real("tol", tol, positive=True, hint="tol is the relative tolerance of the re-check, e.g. 1e-6.")
+    installed = list(cp.installed_solvers())
+    if solver is not None:
+        if not isinstance(solver, str) or solver.strip().upper() not in installed:
+            raise coerce.InputError(
+                f"solver={solver!r} is not an installed cvxpy solver; installed: {', '.join(installed) or 'none'} "
+                "(SDP-capable: CLARABEL, SCS). Pass one of them or solver=None."
+            )
+        solver = solver.strip().upper()
+    elif not any(s in installed for s in ("CLARABEL", "SCS")):
+        raise ValueError(
+            f"lemma5_bisimulation_function needs an SDP solver: neither CLARABEL nor SCS is installed (installed: "
+            f"{', '.join(installed) or 'none'}); pip install clarabel."
+        )
     A = np.asarray(system.A, dtype=float)
     n = A.shape[0]
     Z = np.zeros((n, n))
@@ -698,14 +794,16 @@ def lemma5_bisimulation_function(
     I = np.eye(n)
     E = np.block([[I, -I], [-I, I]])
     reg = as_set(system.D if region is None else region, "region")
-    V = np.concatenate([b.vertices() for b in reg.boxes])
+    if getattr(reg, "boxes", None) is None:
+        raise coerce.InputError("region must be a Box or BoxUnion (the worst phi(x0, x0) is over a set of states).")
+    V = _region_vertices(reg, "the SDP of Theorem lemma5", "give a region of lower dimension.")
     M = cp.Variable((2 * n, 2 * n), symmetric=True)
     t = cp.Variable()
     Lm = M @ Ab + Ab.T @ M + sum(S.T @ M @ S for S in Sig)
     Ms = M[:n, :n] + M[:n, n:] + M[n:, :n] + M[n:, n:]
     cons = [0.5 * (Lm + Lm.T) << 0, M - E >> 0] + [t >= v @ Ms @ v for v in V]
     prob = cp.Problem(cp.Minimize(t), cons)
-    tried = [solver] if solver else ["CLARABEL", "SCS"]
+    tried = [solver] if solver else [s for s in ("CLARABEL", "SCS") if s in installed]
     last = None
     for s in tried:
         try:
@@ -774,7 +872,8 @@ def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str
     """
     check_convention(convention)
     e = _pos(inflation, "inflation e")
-    a = float(sqrt_phi0)
+    a = _nonneg(sqrt_phi0, "sqrt_phi0", "sqrt_phi0 = sqrt(phi(x0, x0)) (a finite number >= 0).")
+    eps = _nonneg(eps, "eps", "eps is the precision of the noise-free run (a finite number >= 0).")
     if convention == "paper":
         return max(0.0, 1.0 - (a + float(eps)) / e)
     if e <= eps:
@@ -799,7 +898,10 @@ def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str
     """
     check_convention(convention)
     p = _prob(p)
-    return (float(eps) + sqrt_phi0 / (1 - p)) if convention == "sound" else (sqrt_phi0 + float(eps)) / (1 - p)
+    a = _nonneg(sqrt_phi0, "sqrt_phi0", "sqrt_phi0 = sqrt(phi(x0, x0)) (a finite number >= 0).")
+    eps = _nonneg(eps, "eps", "eps is the precision of the noise-free run (a finite number >= 0).")
+    r = (eps + a / (1 - p)) if convention == "sound" else (a + eps) / (1 - p)
+    return _finite_inflation(r, "sqrt_phi0, eps and p")
 
 
 def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: float = 1e-12, it: int = 200) -> float:
@@ -826,6 +928,14 @@ def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: fl
     ValueError
         If ``pred(hi)`` is false.
     """
+    if not callable(pred):
+        raise coerce.InputError(f"pred must be a callable float -> bool, got {type(pred).__name__}.")
+    lo = coerce.real("lo", lo, hint="lo is the lower end of the bracket.")
+    hi = coerce.real("hi", hi, hint="hi is the upper end of the bracket.")
+    if hi < lo:
+        raise coerce.InputError(f"the bracket must have lo <= hi, got lo={lo:g}, hi={hi:g}.")
+    tol = coerce.real("tol", tol, positive=True, hint="tol is the relative tolerance, e.g. 1e-12.")
+    it = coerce.integer("it", it, low=1, high=10**6, hint="it is the most bisection steps, e.g. 200.")
     if not pred(hi):
         raise ValueError("the predicate is false at the upper end; widen the bracket.")
     for _ in range(it):

@@ -9,8 +9,11 @@ from typing import Optional
 
 import numpy as np
 
+from stochabs_nb.analysis.bounds import _check_cert_system
 from stochabs_nb.analysis.theorems import noise_free_precision
-from stochabs_nb.core.conventions import check_convention
+from stochabs_nb.core import coerce
+from stochabs_nb.guarantees._args import _convention as check_convention
+from stochabs_nb.guarantees._args import _int, _nonneg, _pos, _text
 from stochabs_nb.guarantees.formulas import inflate_formula
 from stochabs_nb.guarantees.lemmas import (
     lemma6_alpha,
@@ -64,6 +67,9 @@ def conditional_note(
         ``""`` when the guarantee is unconditional, else e.g. ``"if the paths stay in D (constants on D;
         Monte Carlo exit 3.1%, CP upper 4.0%)"``.
     """
+    if not isinstance(region_name, str):
+        raise coerce.InputError(f"region_name must be a string (the region's name), got {type(region_name).__name__}.")
+    sup_region = coerce.boolean("sup_region", sup_region)
     why = []
     if system is not None and enclosure_scope(system) != "global":
         why.append("enclosure on D")
@@ -119,9 +125,20 @@ def guarantee_statement(
     ValueError
         Unknown theorem, or Theorem `lemma6` without ``N``/``tau``.
     """
+    if not isinstance(spec, str):
+        raise coerce.InputError(f"spec must be a string (the formula or its name), got {type(spec).__name__}.")
+    r = _nonneg(r, "r", "r is the inflation radius (a finite number >= 0).")
+    p = coerce.real("p", p, low=0.0, high=1.0, hint="p is the probability lower bound, in [0, 1].")
+    theorem = _text(theorem, "theorem", ("lemma6", "lemma5", "lemma2"))
+    convention = check_convention(convention)
+    if not isinstance(condition, str):
+        raise coerce.InputError(f"condition must be a string (a wording), got {type(condition).__name__}.")
+    q = _int(q, "q", low=1, hint="q is the moment order (an integer >= 1), or None.") if q is not None else None
     if theorem == "lemma6":
         if N is None or tau is None:
             raise ValueError("Theorem lemma6 statements need the horizon N and tau.")
+        N = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).")
+        tau = _pos(tau, "tau")
         times = (
             f"{{0, {tau:g}, ..., {N * tau:g}}}"
             if N > 2
@@ -291,6 +308,18 @@ def lemma6_from_objects(
         An unknown convention, or no rule gives a precision at this ``(tau, eta)``.
     """
     check_convention(convention)
+    _check_cert_system(system, cert)  # the certificate must be this system's
+    for attr in ("eta", "tau"):
+        if not hasattr(design, attr):
+            raise coerce.InputError(
+                f"design must be a Design (from stochabs_nb.design(...)), got {type(design).__name__} without .{attr}."
+            )
+    _pos(design.eta, "design.eta")
+    _pos(design.tau, "design.tau")
+    inflation = _pos(inflation, "inflation")
+    N = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).")
+    if region_name is not None and not isinstance(region_name, str):
+        raise coerce.InputError(f"region_name must be a string or None, got {type(region_name).__name__}.")
     k = cert.constants(convention=convention, finite_inputs=True)
     region = system.D if region is None else region
     q, V_scale, alpha_lo, kappa = int(cert.q), cert.V_scale, float(k.alpha_lo), float(k.kappa)
