@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import zlib
 from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple
@@ -22,7 +21,7 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 
 from stochabs_nb._kernels import games as K
-from stochabs_nb.io import load_npz, save_npz
+from stochabs_nb.io import as_path, load_npz, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 
 __all__ = [
@@ -46,9 +45,20 @@ def _labels_json(labels) -> str:
 
 
 def _labels_from_json(s: str) -> dict:
+    d = json.loads(s)
+    if not isinstance(d, dict):
+        raise ValueError(f"labels are a JSON {type(d).__name__}, not an object")
     out = {}
-    for k, v in json.loads(s).items():
-        boxes = [Box([a for a, _ in b], [c for _, c in b]) for b in v["boxes"]]
+    for k, v in d.items():
+        if not isinstance(v, dict) or not isinstance(v.get("boxes"), list) or not isinstance(v.get("union"), bool):
+            raise ValueError(f"label {k!r} is not {{'boxes': [...], 'union': bool}}")
+        if not v["boxes"] or (not v["union"] and len(v["boxes"]) != 1):
+            raise ValueError(f"label {k!r} has {len(v['boxes'])} boxes")
+        boxes = []
+        for b in v["boxes"]:
+            if not isinstance(b, list) or not all(isinstance(c, list) and len(c) == 2 for c in b):
+                raise ValueError(f"label {k!r} holds a box that is not a list of [lo, hi] pairs")
+            boxes.append(Box([a for a, _ in b], [c for _, c in b]))
         out[k] = BoxUnion(boxes) if v["union"] else boxes[0]
     return out
 
@@ -113,11 +123,24 @@ def _legacy_layout1(d: dict, path: str):
     return arrays, meta
 
 
-def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_letters: int, aut_init: int) -> dict:
-    """The controller's arrays with the synthesis dtypes, after checking shapes and index ranges against the model."""
+def _checked_arrays(
+    arrays: dict, path: str, *, n_states: int, n_inputs: int, n_letters: int, aut_init: int, fail=None
+) -> dict:
+    """The controller's arrays with the synthesis dtypes, after checking shapes and index ranges against the model.
 
-    def fail(msg):
-        raise ValueError(f"{path}: {msg}; the file is damaged or was not written for this model.")
+    What the kernels read with them: :meth:`Controller.abstract_run` (``abstract_run_kernel``), the feedback
+    refinement (:func:`refine_feedback_tables`, read by ``feedback_step`` and the simulation kernels of
+    ``_kernels/sde.py``) and the queries index ``aut_delta[q, letter_of_state[s]]`` for ``q`` in ``aut_init`` and
+    the values ``>= 0`` of ``aut_delta``, ``s < n_states``; ``strategy[q * n_states + s]``; and
+    ``inputs[strategy[...]]`` for the values ``>= 0`` of ``strategy``.  So: ``letter_of_state`` (n_states,) in
+    ``[0, n_letters)``, ``aut_delta`` (n_aut, n_letters) in ``[-1, n_aut)``, ``strategy``, ``winning`` and
+    ``losing_cause`` (n_aut, n_states) with ``strategy`` in ``[-1, n_inputs)``, ``aut_init`` in ``[0, n_aut)``.
+    """
+
+    if fail is None:
+
+        def fail(msg):
+            raise ValueError(f"{path}: {msg}; the file is damaged or was not written for this model.")
 
     out = {}
     for k, dt in (
@@ -130,7 +153,10 @@ def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_
         a = np.asarray(arrays[k])
         if a.dtype.kind not in "iu":
             fail(f"{k} has dtype {a.dtype}, expected integers")
-        out[k] = np.ascontiguousarray(a, dtype=dt) if np.all(a == a.astype(dt)) else fail(f"{k} overflows {dt}")
+        info = np.iinfo(dt)
+        if a.size and (int(a.min()) < info.min or int(a.max()) > info.max):
+            fail(f"{k} overflows {np.dtype(dt).name}")
+        out[k] = np.ascontiguousarray(a, dtype=dt)
     w = np.asarray(arrays["winning"])
     if w.dtype != np.bool_:
         fail(f"winning has dtype {w.dtype}, expected bool")
@@ -163,6 +189,55 @@ def _checked_arrays(arrays: dict, path: str, *, n_states: int, n_inputs: int, n_
     if not 0 <= aut_init < n_aut:
         fail(f"aut_init = {aut_init} is not an automaton state (0..{n_aut - 1})")
     return out
+
+
+def _check_strategy(arrays: dict, model, semantics: str, fail) -> None:
+    """The strategy is defined exactly on the winning pairs and keeps every run inside them.
+
+    A tampered ``strategy`` with values in range, or a ``winning`` mask that does not match it, would not make a
+    kernel read out of bounds but would make the controller wrong (an abstract run that leaves the winning region,
+    a feedback input that violates the specification).  Checked: ``strategy >= 0`` exactly where ``winning``,
+    ``losing_cause == 0`` exactly there too, and for every winning pair ``(q, s)`` with ``u = strategy[q, s]``,
+    every successor ``s'`` of ``(s, u)`` (the nearest one in the deterministic semantics, every related one in
+    the game semantics; never the sink) has ``q' = aut_delta[q, letter_of_state[s']] >= 0`` and ``(q', s')``
+    winning.  Also ``successors`` as the abstract run reads it.
+    """
+    strat, win, delta, letter = arrays["strategy"], arrays["winning"], arrays["aut_delta"], arrays["letter_of_state"]
+    if not np.array_equal(strat >= 0, win):
+        fail("strategy is not defined (>= 0) exactly on the winning pairs")
+    if not np.array_equal(arrays["losing_cause"] == 0, win):
+        fail("losing_cause is not 0 exactly on the winning pairs")
+    N, M = strat.shape[1], int(model.n_inputs)
+    q, s = np.nonzero(win)
+    if q.size == 0:
+        return
+    p = s.astype(np.int64) * M + strat[q, s]
+    succ = np.asarray(model.successors).reshape(-1)
+    if succ.shape != (N * M,) or succ.dtype.kind not in "iu" or int(succ.min()) < -1 or int(succ.max()) >= N:
+        fail("the model's successors do not fit its n_states x n_inputs")
+    if semantics == "game":
+        indptr, indices = np.asarray(model.post_indptr), np.asarray(model.post_indices)
+        if indptr.shape != (N * M + 1,):
+            fail("the model's post_indptr does not fit its n_states x n_inputs")
+        lens = indptr[p + 1] - indptr[p]
+        total = int(lens.sum())
+        qq = np.repeat(q, lens)
+        start = np.repeat(indptr[p] - np.cumsum(lens) + lens, lens)
+        nxt = indices[start + np.arange(total)]
+        if np.any(nxt < 0):
+            fail("the strategy picks an input that can leave the domain (a related successor is the sink)")
+    else:
+        qq, nxt = q, succ[p]
+        if np.any(nxt < 0):
+            fail("the strategy picks an input whose successor leaves the domain")
+    q2 = delta[qq, letter[nxt]]
+    if np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
+        fail("the strategy leads out of the winning region (it is not the strategy of this winning region)")
+    if semantics == "game":  # the abstract run follows the nearest successor: one of the related ones
+        nxt = succ[p]
+        q2 = delta[q, letter[np.maximum(nxt, 0)]]
+        if np.any(nxt < 0) or np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
+            fail("the model's nearest successors leave the winning region under the strategy")
 
 
 @dataclass(frozen=True, eq=False)
@@ -507,50 +582,112 @@ class Controller:
         ValueError
             Naming the file: unreadable or damaged (see :func:`stochabs_nb.io.load_npz`), synthesised
             on another model, or arrays whose shapes, dtypes or values do not fit the model (no file
-            can make a kernel index out of bounds).
+            can make a kernel index out of bounds), a ``letter_of_state`` that is not the letter of the
+            saved labels, or a strategy that is not defined exactly on the winning pairs or leads out of
+            them.
+
+        Notes
+        -----
+        The file's SHA-256 is unkeyed (anyone can recompute it): it catches accidents, it is not a
+        security boundary.  The content validation protects: every array the kernels index with is
+        checked against the model (see ``_checked_arrays`` and ``_check_strategy``) on every load.
         """
+        path = as_path(path)
         if model is None:
             raise ValueError(
                 "Controller.load needs the SymbolicModel it was synthesised on (e.g. SymbolicModel.load(...))."
             )
-        path = os.fspath(path)
+        try:
+            n_states, n_inputs = int(model.n_states), int(model.n_inputs)
+            grid_fp = model.grid.fingerprint()
+            model.successors  # noqa: B018 - presence check
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise ValueError(
+                f"model must be the SymbolicModel {path!r} was synthesised on (with grid, n_states, n_inputs and "
+                f"successors), got {type(model).__name__} ({exc})."
+            ) from None
         arrays, meta = load_npz(path, _KIND, required_arrays=_ARRAYS, required_meta=_META, legacy=_legacy_layout1)
+
+        def fail(msg):
+            raise ValueError(f"{path}: {msg}; the file is damaged or was not written for this model.")
+
         legacy = meta.get("layout_version") == 1
+        if not legacy and meta.get("layout_version") != _LAYOUT_VERSION:
+            fail(f"layout_version is {meta.get('layout_version')!r:.40}, not {_LAYOUT_VERSION}")
+        for key in ("system_fingerprint", "grid_fingerprint", "model_checksum", "spec", "semantics"):
+            if not isinstance(meta[key], str):
+                fail(f"{key} is {meta[key]!r:.80}, not a string")
+        n_in = meta["n_inputs"]
+        if isinstance(n_in, bool) or not isinstance(n_in, int):
+            fail(f"n_inputs is {n_in!r:.80}, not an integer")
         checks = [
             ("system fingerprint", meta["system_fingerprint"], str(getattr(model, "system_fingerprint", ""))),
-            ("grid fingerprint", meta["grid_fingerprint"], model.grid.fingerprint()),
-            ("number of inputs", meta["n_inputs"], int(model.n_inputs)),
+            ("grid fingerprint", meta["grid_fingerprint"], grid_fp),
+            ("number of inputs", n_in, n_inputs),
             ("transition checksum", meta["model_checksum"], _model_checksum(model) if legacy else _model_sha256(model)),
         ]
+        if "n_states" in meta:
+            checks.append(("number of states", meta["n_states"], n_states))
+        if not legacy and "successors_mode" in meta:
+            checks.append(("successor mode", meta["successors_mode"], str(getattr(model, "successors_mode", ""))))
         for what, a, b in checks:
-            if a != b:
+            if type(a) is not type(b) or a != b:
                 raise ValueError(
-                    f"{path} was synthesised on another model ({what}: saved {a}, given {b}); "
+                    f"{path} was synthesised on another model ({what}: saved {a!r:.80}, given {b!r:.80}); "
                     "load it with the model it was built for."
                 )
+        semantics = meta["semantics"]
+        if semantics not in ("deterministic", "game"):
+            fail(f"semantics is {semantics!r:.80}, not 'deterministic' or 'game'")
+        if semantics == "game" and (
+            getattr(model, "post_indptr", None) is None or getattr(model, "post_indices", None) is None
+        ):
+            fail("it was synthesised in the game semantics, which needs a model with successors='all'")
+        aps, aut_init = meta["aps"], meta["aut_init"]
+        if not isinstance(aps, list) or not all(isinstance(a, str) for a in aps) or len(set(aps)) != len(aps):
+            fail(f"aps is {aps!r:.80}, not a list of distinct proposition names")
+        if len(aps) > 30:
+            fail(f"it has {len(aps)} propositions; a controller table over 2**{len(aps)} letters is not plausible")
+        if isinstance(aut_init, bool) or not isinstance(aut_init, int):
+            fail(f"aut_init is {aut_init!r:.80}, not an integer")
         try:
-            labels = _labels_from_json(str(meta["labels"]))
-            info = json.loads(meta["info"]) if isinstance(meta["info"], str) else dict(meta["info"])
-            aps = tuple(str(a) for a in meta["aps"])
-            aut_init = int(meta["aut_init"])
-        except (ValueError, TypeError, KeyError) as exc:
+            labels = _labels_from_json(meta["labels"]) if isinstance(meta["labels"], str) else None
+            info = json.loads(meta["info"]) if isinstance(meta["info"], str) else meta["info"]
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:
             raise ValueError(f"{path}: unreadable controller metadata ({exc}); the file is damaged.") from None
+        if labels is None or set(labels) != set(aps):
+            fail(f"its labels {sorted(labels) if labels else labels!r:.80} are not one region per proposition {aps}")
+        if not isinstance(info, dict):
+            fail(f"info is {type(info).__name__}, not a JSON object")
         arrays = _checked_arrays(
             arrays,
             path,
-            n_states=int(model.n_states),
-            n_inputs=int(model.n_inputs),
+            n_states=n_states,
+            n_inputs=n_inputs,
             n_letters=1 << len(aps),
             aut_init=aut_init,
+            fail=fail,
         )
+        from stochabs_nb.synthesis.spec import label_letters
+
+        try:
+            letters = label_letters(model, tuple(aps), labels)
+        except ValueError as exc:
+            fail(f"its labels do not fit the model ({exc})")
+        if not np.array_equal(letters, arrays["letter_of_state"]):
+            fail("letter_of_state is not the letter of the saved labels on the model's grid")
+        try:
+            _check_strategy(arrays, model, semantics, fail)
+        except IndexError as exc:  # a duck-typed model whose own arrays are inconsistent
+            fail(f"the model's arrays do not fit the controller ({exc})")
         for a in arrays.values():
             a.setflags(write=False)
         return cls(
             model=model,
-            spec=str(meta["spec"]),
-            aps=aps,
+            spec=meta["spec"],
+            aps=tuple(aps),
             labels=labels,
-            semantics=str(meta["semantics"]),
+            semantics=semantics,
             aut_init=aut_init,
             info=info,
             **arrays,
