@@ -672,18 +672,22 @@ def _regions_intersect(reg, dom) -> bool:
     return any(b.intersects(d) for b in reg.boxes for d in dom.boxes)
 
 
-def _region_mask(model, reg) -> np.ndarray:
-    """States of the model inside ``reg`` (same test as ``Grid.mask(reg, 0)``, per axis on box grids)."""
+def _region_mask(model, reg, axis_values=None) -> np.ndarray:
+    """States of the model inside ``reg`` (same test as ``Grid.mask(reg, 0)``, per axis on box grids).
+
+    ``axis_values``: the grid's coordinates per axis, when the caller has them (one label after another).
+    """
     grid = model.grid
     if not grid.is_box:
         m = model.region(reg) if hasattr(model, "region") else grid.mask(reg)
         return np.asarray(m, dtype=bool)
+    if axis_values is None:
+        axis_values = [grid.axis_values(i) for i in range(grid.dim)]
     tol = GRID_TOL * grid.eta
     out = np.zeros(tuple(int(s) for s in grid.shape), dtype=bool)
     for b in reg.boxes:
         axes = []
-        for i in range(grid.dim):
-            xs = grid.axis_values(i)
+        for i, xs in enumerate(axis_values):
             d = np.maximum(np.maximum(b.lo[i] - xs, xs - b.hi[i]), 0.0)
             axes.append(d <= tol)
         sub = axes[0]
@@ -729,23 +733,25 @@ def label_letters(model, aps, labels) -> np.ndarray:
     if not isinstance(labels, Mapping):
         raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
     dom = grid.domain
+    dim, eta = grid.dim, grid.eta
     letter = np.zeros(grid.n_states, np.int32 if len(aps) <= 31 else np.int64)
+    axis_values = [grid.axis_values(i) for i in range(dim)] if aps and grid.is_box else None
     for j, ap in enumerate(aps):
         if not isinstance(ap, str):
             raise SpecError(f"aps must hold proposition names (strings), got {_short(ap)}.")
         if ap not in labels:
             raise SpecError(f"Proposition {ap!r} has no label; give a region for it in labels.")
         reg = _region(f"label {ap!r}", labels[ap])
-        if reg.dim != grid.dim:
-            raise SpecError(f"Label {ap!r} has dimension {reg.dim}, the model's state space has {grid.dim}.")
+        if reg.dim != dim:
+            raise SpecError(f"Label {ap!r} has dimension {reg.dim}, the model's state space has {dim}.")
         if not _regions_intersect(reg, dom):
             raise SpecError(f"Label {ap!r} = {reg!r} lies outside the domain D = {dom!r}; give a region that meets D.")
-        if reg.span < grid.eta * (1 - 1e-9):
+        if reg.span < eta * (1 - 1e-9):
             raise SpecError(
-                f"Label {ap!r} = {reg!r} is thinner than one grid cell (span {reg.span:g} < eta = {grid.eta:g}); "
+                f"Label {ap!r} = {reg!r} is thinner than one grid cell (span {reg.span:g} < eta = {eta:g}); "
                 "widen it to at least eta in every dimension or refine the grid."
             )
-        mask = _region_mask(model, reg)
+        mask = _region_mask(model, reg, axis_values)
         if mask.shape != (grid.n_states,):
             raise SpecError(f"The region mask of label {ap!r} has shape {mask.shape}, expected ({grid.n_states},).")
         if not mask.any():
