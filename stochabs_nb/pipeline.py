@@ -326,6 +326,14 @@ def inflated_guarantees(
 
 
 # ------------------------------------------------------------------------------------------------ the problem
+def _x0(x0, system):
+    """An initial state: ``system.n`` finite real numbers (a new float array)."""
+    from stochabs_nb.core import coerce as co
+
+    n = int(system.n)
+    return co.real_array("x0", x0, shape=(n,), hint=f"x0 is the initial state of the simulation ({n} numbers).")
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A control problem: system, quantisation parameters and specification, with cached pipeline stages.
@@ -403,18 +411,73 @@ class Problem:
     cache: StageCache = field(default_factory=StageCache, compare=False, repr=False)
 
     def __post_init__(self):
-        if self.system is None:
-            raise ValueError("Problem needs a system.")
+        from stochabs_nb.core import coerce as co
+
+        sys_ = self.system
+        if sys_ is None:
+            raise co.InputError("system: Problem needs a system (a LinearSystem or NonlinearSystem), got None.")
+        if isinstance(sys_, (str, bytes, int, float, complex, np.ndarray)) or not all(
+            hasattr(sys_, a) for a in ("n", "m", "D")
+        ):
+            raise co.InputError(
+                f"system must be a LinearSystem or NonlinearSystem (with n, m and D), got {type(sys_).__name__}."
+            )
         if self.tau is None:
-            raise ValueError("Problem needs a sampling time tau.")
+            raise co.InputError("tau: Problem needs a sampling time tau (> 0), e.g. tau=0.1.")
+        num = {
+            "tau": co.real("tau", self.tau, positive=True, hint="tau is the sampling time (> 0)."),
+            "epsilon": co.real(
+                "epsilon", self.epsilon, positive=True, allow_none=True, hint="epsilon is the wanted precision."
+            ),
+            "eta": co.real("eta", self.eta, positive=True, allow_none=True, hint="eta is the state quantisation."),
+            "mu": co.real("mu", self.mu, nonnegative=True, allow_none=True, hint="mu is the input quantisation."),
+            "q": co.integer("q", self.q, low=1, allow_none=True, hint="q is the moment order (e.g. 2)."),
+            "inflation": co.real(
+                "inflation", self.inflation, positive=True, allow_none=True, hint="The inflation radius (> 0)."
+            ),
+            "horizon": co.integer("horizon", self.horizon, low=1, hint="A positive number of sampling steps N."),
+            "target": co.real(
+                "target", self.target, low=0.0, high=1.0, allow_none=True, hint="A probability in (0, 1)."
+            ),
+        }
+        if num["target"] is not None and not 0.0 < num["target"] < 1.0:
+            raise co.InputError(f"target must be a probability in (0, 1), got {num['target']:g}.")
+        for name, value in num.items():
+            object.__setattr__(self, name, value)
+        for name, optional in (
+            ("theorem", False),
+            ("convention", False),
+            ("norm", False),
+            ("h_method", True),
+            ("spec", True),
+            ("semantics", True),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, str) or (optional and v is None)):
+                raise co.InputError(
+                    f"{name} must be a string{' or None' if optional else ''}, got {type(v).__name__} ({v!r:.60})."
+                )
+        co.choice("successors", self.successors, ("nearest", "all"))
+        if self.finite_inputs is not None:
+            object.__setattr__(self, "finite_inputs", co.boolean("finite_inputs", self.finite_inputs))
+        for name in ("certify_kwargs", "abstract_kwargs", "labels"):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, Mapping):
+                raise co.InputError(f"{name} must be a mapping (a dict) or None, got {type(v).__name__}.")
+            if v is not None and not all(isinstance(k, str) for k in v):
+                raise co.InputError(f"{name} must have string keys (names), got {sorted(map(repr, v))[:5]}.")
         for name in ("certify_kwargs", "abstract_kwargs"):
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name) or {})))
         if self.labels is not None:
             object.__setattr__(self, "labels", MappingProxyType(dict(self.labels)))
         if self.x0 is not None:
-            x0 = np.array(self.x0, dtype=float)
+            x0 = _x0(self.x0, sys_)
             x0.setflags(write=False)
             object.__setattr__(self, "x0", x0)
+        if not isinstance(self.cache, StageCache):
+            raise co.InputError(
+                f"cache must be a StageCache (shared by with_ copies), got {type(self.cache).__name__}."
+            )
 
     # -- copies
     def with_(self, **changes) -> "Problem":
@@ -618,15 +681,20 @@ class Problem:
         Simulation
             Cached by the controller's fingerprint and these arguments.
         """
+        from stochabs_nb.core import coerce as co
         from stochabs_nb.simulation import simulate
 
-        x0 = self.x0 if x0 is None else np.asarray(x0, dtype=float)
+        x0 = self.x0 if x0 is None else _x0(x0, self.system)
         if x0 is None:
-            raise ValueError("Problem: the simulation needs an initial state x0.")
-        horizon = int(self.horizon if horizon is None else horizon)
-        key = fingerprint(
-            self._key_controller(), np.asarray(x0, float), int(n_paths), horizon, seed, refinement, kwargs
+            raise co.InputError("x0: Problem: the simulation needs an initial state x0.")
+        n_paths = co.integer("n_paths", n_paths, low=1, hint="The number of realisations (a positive integer).")
+        horizon = co.integer(
+            "horizon", self.horizon if horizon is None else horizon, low=1, hint="A positive number of sampling steps."
         )
+        seed = co.integer("seed", seed, low=0, high=2**64 - 1, allow_none=True, hint="An integer in [0, 2**64).")
+        if not isinstance(refinement, str):
+            raise co.InputError(f"refinement must be a string ('abstract-run' or 'feedback'), got {refinement!r:.60}.")
+        key = fingerprint(self._key_controller(), np.asarray(x0, float), n_paths, horizon, seed, refinement, kwargs)
         return self._cached(
             "simulation",
             key,
@@ -634,7 +702,7 @@ class Problem:
                 self.system,
                 self.controller(),
                 np.asarray(x0, float),
-                int(n_paths),
+                n_paths,
                 horizon,
                 refinement=refinement,
                 seed=seed,
@@ -656,6 +724,9 @@ class Problem:
             The rows of :func:`inflated_guarantees` for the design; cached by the design's fingerprint, the
             radius, ``horizon``, ``convention``, ``target``, ``spec`` and ``labels``.
         """
+        from stochabs_nb.core import coerce as co
+
+        inflation = co.real("inflation", inflation, positive=True, allow_none=True, hint="The inflation radius (> 0).")
         d = self.design()
         r = inflation if inflation is not None else self.inflation
         r = float(r) if r is not None else 2.0 * float(d.epsilon)

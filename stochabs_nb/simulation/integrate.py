@@ -25,6 +25,9 @@ DEFAULT_MEMORY_BUDGET = 2 * 1024**3
 _SEED_MAX = 2**64 - 1
 #: most fine steps per sampling interval (beyond it ``tau / dt`` is no longer an exact integer in floating point)
 _MAX_SUB = 2**53
+#: fine path-steps per thread and kernel call (about 0.1 s): long simulations run in chunks of paths, so that
+#: Ctrl-C is seen between two calls
+_CHUNK_STEPS = 1_500_000
 #: what a non-finite state does: raise a ValueError naming the path, the step, the state and the drift, or flag it
 NONFINITE = ("raise", "flag")
 
@@ -293,15 +296,42 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, u_seq, tables, store
         A = _c(system.A, dtype=np.float64)
         B = _c(system.B, dtype=np.float64)
         if tables is None:
-            _k.open_loop_linear_kernel(A, B, dif, run, _c(u_seq, dtype=np.float64), out)
+            us = _c(u_seq, dtype=np.float64)
+
+            def call(r, o):
+                _k.open_loop_linear_kernel(A, B, dif, r, us, o)
         else:
-            _k.feedback_linear_kernel(A, B, dif, run, tables, out)
+
+            def call(r, o):
+                _k.feedback_linear_kernel(A, B, dif, r, tables, o)
     else:
         f, f_rows, batched = _drift(system)
+        batched = bool(batched)
         if tables is None:
-            _k.open_loop_kernel(f, f_rows, bool(batched), dif, run, _c(u_seq, dtype=np.float64), out)
+            us = _c(u_seq, dtype=np.float64)
+
+            def call(r, o):
+                _k.open_loop_kernel(f, f_rows, batched, dif, r, us, o)
         else:
-            _k.feedback_kernel(f, f_rows, bool(batched), dif, run, tables, out)
+
+            def call(r, o):
+                _k.feedback_kernel(f, f_rows, batched, dif, r, tables, o)
+
+    # Paths in chunks of about _CHUNK_STEPS fine path-steps per thread: the interpreter sees Ctrl-C between two
+    # kernel calls (a compiled kernel does not), so an interrupt stops a long simulation within a fraction of a
+    # second.  Path i keeps the stream of index i (first_path = the chunk's offset): results do not depend on it.
+    bs = max(int(run.block), 1)
+    per_path = max(float(N) * n_sub, 1.0)
+    threads = _threads()
+    chunk = max(threads * bs, int(_CHUNK_STEPS * threads / per_path) // bs * bs)
+    if chunk >= n_paths:
+        call(run, out)
+    else:
+        for a in range(0, n_paths, chunk):
+            b = min(a + chunk, n_paths)
+            r = run._replace(x0s=run.x0s[a:b], first_path=a, given_dw=gdw[a:b] if gdw.shape[0] else gdw)
+            o = _k.Outputs(*(arr[a:b] if arr.shape[0] else arr for arr in out))
+            call(r, o)
     return dict(
         fine=out.fine if store_fine else None,
         samples=out.samples,
@@ -407,7 +437,7 @@ def _nonfinite(out, system, n_sub, dt, policy: str, what: str = "simulate"):
     name = getattr(system, "name", "") or type(system).__name__
     where = (
         f"path {i} became non-finite at fine step {j} (t = {j * dt:.6g}, sampling interval {k}) from the state "
-        f"x = {np.round(x, 12).tolist()} with input u = {np.round(u, 12).tolist()}"
+        f"x = {[float(f'{v:.12g}') for v in x]} with input u = {[float(f'{v:.12g}') for v in u]}"
     )
     cause = ""
     fix = "use a smaller dt or a shorter horizon (the path diverged), or pass nonfinite='flag' to keep the paths"
