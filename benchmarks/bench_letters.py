@@ -8,12 +8,14 @@ node) and the product game reads the table over the letters that occur on the gr
 specifications on the DC motor's coarse grid (eta = 0.25, 41^2 = 1681 states x 11 inputs, tau = 0.01):
 
 * ``G(p0 | ... | p{k-1})`` with ``k`` vertical strips covering D (one letter per state: k letters occur);
-* reach-avoid ``(!(a0 | ... | a{k-2})) U W`` with the DC motor's target W and ``k - 1`` small boxes to avoid.
+* reach-avoid ``(!(a0 | ... | a{k-2})) U W`` with the DC motor's target W and ``k - 1`` small boxes to avoid;
+* ``sequence``: visit ``k`` boxes in order (``k + 1`` automaton states).
 
-Each time is the median of ``--rounds`` warm calls (kernels compiled or loaded first) of ``synthesize``; the earlier
-version (``--old-rev``, default the commit before the change) runs in a fresh process from a ``git archive`` of that
-revision, for ``k <= --old-max-k``.  Both must give the same number of winning states (checked).  The machine may be
-shared: compare the ratios, not the seconds.
+Each process times ``--rounds`` warm calls (kernels compiled or loaded first) of ``synthesize`` per case and keeps
+their median; ``--procs`` fresh processes per version run in alternating order (the earlier version, ``--old-rev``,
+default the commit before the change, from a ``git archive`` of that revision, for ``k <= --old-max-k``), and the
+table shows the median over the processes.  Both versions must give the same number of winning states (checked).
+The machine may be shared: compare the ratios, not the seconds.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -58,10 +61,14 @@ def reach_avoid(k):
     return ("(!(" + " | ".join(avoid) + ")) U W") if avoid else "F W", lab
 
 
+def sequence(k):
+    return S.sequence([Box([-4.5 + 9.0 * i / k, -1.0], [-4.5 + 9.0 * (i + 1) / k, 1.0]) for i in range(k)])
+
+
 S.synthesize(m, *g_or(1))  # compile or load the kernels
 out = {}
 for k in ks:
-    for name, make in (("G_or", g_or), ("reach_avoid", reach_avoid)):
+    for name, make in (("G_or", g_or), ("reach_avoid", reach_avoid), ("sequence", sequence)):
         spec, lab = make(k)
         ts, won = [], None
         for _ in range(rounds):
@@ -87,27 +94,41 @@ def run(path: str, ks, rounds: int) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=3, help="calls per case and process (median)")
+    ap.add_argument("--procs", type=int, default=3, help="fresh processes per version, alternating (median)")
     ap.add_argument("--old-rev", default=OLD_REV, help="git revision of the earlier version (default %(default)s)")
     ap.add_argument("--old-max-k", type=int, default=12, help="time the earlier version up to this k")
     ap.add_argument("--ks", default="1,4,8,10,12,16")
     args = ap.parse_args(argv)
     ks = [int(k) for k in args.ks.split(",")]
-    new = run(ROOT, ks, args.rounds)
-    old = {}
-    old_ks = [k for k in ks if k <= args.old_max_k]
-    if old_ks and args.old_rev:
-        with tempfile.TemporaryDirectory(prefix="bench_letters_") as tmp:
+    old_ks = [k for k in ks if k <= args.old_max_k] if args.old_rev else []
+    news, olds = [], []
+    with tempfile.TemporaryDirectory(prefix="bench_letters_") as tmp:
+        if old_ks:
             arch = subprocess.run(["git", "archive", args.old_rev, "stochabs_nb"], cwd=ROOT, capture_output=True)
             if arch.returncode != 0:
                 raise SystemExit(f"git archive {args.old_rev} failed: {arch.stderr.decode()[-500:]}")
             subprocess.run(["tar", "-x", "-C", tmp], input=arch.stdout, check=True)
-            old = run(tmp, old_ks, args.rounds)
-    print(f"synthesize on the DC motor's coarse grid (1681 states x 11 inputs), median of {args.rounds} (seconds)")
+        for r in range(args.procs):
+            order = ("new", "old") if r % 2 == 0 else ("old", "new")
+            for which in order:
+                if which == "new":
+                    news.append(run(ROOT, ks, args.rounds))
+                elif old_ks:
+                    olds.append(run(tmp, old_ks, args.rounds))
+
+    def med(results, key):
+        return statistics.median(r[key][0] for r in results), results[0][key][1]
+
+    print(
+        f"synthesize on the DC motor's coarse grid (1681 states x 11 inputs): seconds, median over {args.procs} "
+        f"processes of the median of {args.rounds} calls; load average {os.getloadavg()[0]:.1f}"
+    )
     print(f"{'case':<20} {'before':>10} {'after':>10} {'before/after':>13} {'winning':>8}")
-    for key, (t_new, won) in new.items():
-        if key in old:
-            t_old, won_old = old[key]
+    for key in news[0]:
+        t_new, won = med(news, key)
+        if olds and key in olds[0]:
+            t_old, won_old = med(olds, key)
             if won_old != won:
                 raise SystemExit(f"{key}: the versions disagree ({won_old} vs {won} winning states)")
             print(f"{key:<20} {t_old:>10.4f} {t_new:>10.4f} {t_old / t_new:>13.1f} {won:>8}")

@@ -608,3 +608,32 @@ def test_warm_up_junk(junk):
 
 def test_warm_up_accepts_one_name():
     assert S.warm_up("deterministic") >= 0.0 and S.warm_up(["game", "det"]) >= 0.0
+
+
+@st.composite
+def grids_and_regions(draw):
+    n = draw(st.integers(1, 3))
+    eta = draw(st.sampled_from([0.05, 0.1, 0.25, 0.3]))
+    lo = np.array([draw(st.floats(-3, 0)) for _ in range(n)])
+    hi = lo + np.array([draw(st.floats(0.5, 2.5)) for _ in range(n)])
+    boxes = []
+    for _ in range(draw(st.integers(1, 3))):
+        a = np.array([draw(st.floats(float(lo[i]) - 0.5, float(hi[i]))) for i in range(n)])
+        w = np.array([draw(st.floats(eta, 2.0)) for _ in range(n)])
+        if draw(st.booleans()):  # corners on grid points: the tolerance decides
+            a, w = np.round(a / eta) * eta, np.round(w / eta) * eta
+        boxes.append(Box(a, a + w))
+    return Grid(Box(lo, hi), eta), boxes[0] if len(boxes) == 1 else BoxUnion(boxes)
+
+
+@settings(**SETTINGS)
+@given(grids_and_regions())
+def test_property_label_letters_equal_grid_mask(gr):
+    """The per-box slices of label_letters select the states of Grid.mask (the earlier outer products)."""
+    grid, reg = gr
+    m = Model(grid, np.zeros((grid.n_states, 1), np.int32))
+    expected = np.asarray(grid.mask(reg), bool)
+    if not expected.any() or reg.span < grid.eta:
+        return
+    got = S.label_letters(m, ["a"], {"a": reg})
+    assert np.array_equal(got != 0, expected)

@@ -686,14 +686,17 @@ def _region_mask(model, reg, axis_values=None) -> np.ndarray:
     tol = GRID_TOL * grid.eta
     out = np.zeros(tuple(int(s) for s in grid.shape), dtype=bool)
     for b in reg.boxes:
-        axes = []
+        # per axis the points within tol of [lo, hi]: an interval of indices (both distances are monotone in
+        # x, also in floating point), so the box's states are one slice of the lattice
+        index = []
         for i, xs in enumerate(axis_values):
             d = np.maximum(np.maximum(b.lo[i] - xs, xs - b.hi[i]), 0.0)
-            axes.append(d <= tol)
-        sub = axes[0]
-        for a in axes[1:]:
-            sub = np.logical_and.outer(sub, a)
-        out |= sub.reshape(out.shape)
+            nz = np.flatnonzero(d <= tol)
+            if nz.size == 0:
+                break
+            index.append(slice(int(nz[0]), int(nz[-1]) + 1))
+        else:
+            out[tuple(index)] = True
     return out.reshape(-1)
 
 
