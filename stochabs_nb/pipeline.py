@@ -198,6 +198,10 @@ def format_number(x, digits: int = 4) -> str:
     """
     if x is None:
         return "—"
+    if isinstance(x, (str, bytes, complex, np.complexfloating)) or not isinstance(x, (int, float, np.number)):
+        from stochabs_nb.core.coerce import InputError
+
+        raise InputError(f"format_number: x must be a real number or None, got {type(x).__name__}.")
     x = float(x)
     if math.isinf(x):
         return "∞"
@@ -253,8 +257,17 @@ def inflated_guarantees(
         (``None`` when the theorem does not apply, the reason in ``note``), ``note``, ``min_radius``, ``atoms``,
         ``conditional`` (and ``q`` for lemma2).
     """
+    from stochabs_nb.core import coerce as co
+
+    r = co.real("radius", radius, positive=True, hint="The inflation radius epsilon' (> 0).")
+    N = co.integer("horizon", horizon, low=1, hint="A positive number of sampling steps N.")
+    target = co.real("target", target, allow_none=True, hint="A probability in (0, 1).")
+    if not all(hasattr(design_result, a) for a in ("epsilon", "tau")):
+        raise co.InputError(
+            f"design_result must be a Design (from design(), with epsilon and tau), got {type(design_result).__name__}."
+        )
     G = _guarantees()
-    eps, r, N, tau = float(design_result.epsilon), float(radius), int(horizon), float(design_result.tau)
+    eps, tau = float(design_result.epsilon), float(design_result.tau)
     q = int(getattr(design_result, "q", 1) or 1)
     q2 = 1 if convention == "paper" else q
     atoms = _atoms_line(spec, labels, r)
@@ -694,6 +707,15 @@ class Problem:
         seed = co.integer("seed", seed, low=0, high=2**64 - 1, allow_none=True, hint="An integer in [0, 2**64).")
         if not isinstance(refinement, str):
             raise co.InputError(f"refinement must be a string ('abstract-run' or 'feedback'), got {refinement!r:.60}.")
+        import inspect
+
+        known = set(inspect.signature(simulate).parameters) - {"system", "controller", "x0", "n_paths", "horizon"}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise co.InputError(
+                f"Problem.simulate: unknown keyword(s) {', '.join(unknown)}; simulate() accepts "
+                f"{', '.join(sorted(known - {'refinement', 'seed'}))}."
+            )
         key = fingerprint(self._key_controller(), np.asarray(x0, float), n_paths, horizon, seed, refinement, kwargs)
         return self._cached(
             "simulation",

@@ -86,6 +86,12 @@ def _raising_outside(x, u):  # finite on D: the row-wise (batched) drift is used
     return np.array([x[1], -x[0] + u[0]])
 
 
+def _shape_drift(x, u):  # a result of the wrong length off x[0] <= 0.3
+    if x[0] > 0.3:
+        return np.array([x[1], -x[0], 0.0])
+    return np.array([x[1], -x[0] + u[0]])
+
+
 def _nan_drift(x, u):
     return np.array([1.0, np.sqrt(0.4 - x[0])])
 
@@ -212,6 +218,12 @@ def test_a_drift_returning_nan_is_reported_not_returned():
     assert "_nan_drift" in str(e.value) and "fine step" in str(e.value)
 
 
+def test_a_drift_of_the_wrong_length_is_reported():
+    s = _nl(_shape_drift, "shape")
+    with pytest.raises(ValueError, match=r"_shape_drift\(x, u\) of 'shape' returned an array of shape \(3,\)"):
+        simulate_inputs(s, np.ones((6, 1)), np.array([0.0, 0.6]), 2, 1.0, seed=1)
+
+
 def test_a_diverging_scheme_is_reported(lin):
     stiff = LinearSystem([[-1000.0]], [[1.0]], [0.01 * np.eye(1)], U=Box([-1.0], [1.0]), D=Box([-2], [2]))
     with pytest.raises(ValueError, match="overflowed") as e:
@@ -328,6 +340,32 @@ def test_problem_arguments_are_coerced(lin):
         assert isinstance(assert_clean(p.simulate, names=name, **{name: v}), ValueError), (name, v)
     assert isinstance(assert_clean(p.simulate, x0="x", names="x0"), ValueError)
     assert isinstance(assert_clean(p.guarantees, "x", names="inflation"), ValueError)
+
+
+def test_more_entry_points_name_the_parameter(lin):
+    from stochabs_nb.pipeline import format_number, inflated_guarantees
+
+    s, ctl = lin
+    for name, v in (("n_paths", None), ("horizon", 2.5), ("n_sub", "100"), ("n", -1), ("p", 1j), ("store_fine", 1)):
+        args = dict(n_paths=10, horizon=3, n_sub=100, n=2, m=1, store_fine=True, p=1)
+        args[name] = v
+        assert isinstance(assert_clean(estimate_memory, names=name, **args), ValueError), (name, v)
+    p = Problem(s, tau=1.0, eta=0.5, x0=[1.0, 1.0], spec="F G W", labels={"W": Box([0, 0], [1, 1])})
+    e = assert_clean(p.simulate, n_paths=2, nosuch=1, names="nosuch")
+    assert isinstance(e, ValueError) and "store_fine" in str(e)
+    d = SimpleNamespace(epsilon=0.5, tau=1.0, q=2)
+    for name, v in (("radius", "x"), ("radius", -1.0), ("horizon", 0), ("horizon", None), ("target", "0.9")):
+        kw = dict(radius=1.0, horizon=3, target=None)
+        kw[name] = v
+        assert isinstance(assert_clean(inflated_guarantees, s, None, d, names=name, **kw), ValueError), (name, v)
+    assert isinstance(assert_clean(inflated_guarantees, s, None, "d", 1.0, 3, names="design_result"), ValueError)
+    for v in ("abc", 1j, [1.0], object()):
+        assert isinstance(assert_clean(format_number, v, names="x"), ValueError)
+    assert format_number(float("nan")) == "nan" and format_number(None) == "—" and format_number(2.5) == "2.5"
+    # a controller for another input dimension
+    bad = Ctl(s)
+    bad.model.inputs = np.zeros((3, 2))
+    assert isinstance(assert_clean(simulate, s, bad, X0, 2, 3, names="controller"), ValueError)
 
 
 # ------------------------------------------------------------------------------------------------ properties

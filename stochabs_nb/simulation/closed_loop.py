@@ -344,7 +344,13 @@ def simulate(
     )
     seed = _seed(seed)
     sid = _scheme(system, scheme)
-    inputs = np.asarray(model.inputs, dtype=float).reshape(-1, system.m)
+    inputs = _co.real_array("controller.model.inputs", model.inputs, allow_empty=True)
+    if inputs.size % max(int(system.m), 1) or (inputs.ndim == 2 and inputs.shape[1] != system.m):
+        raise _co.InputError(
+            f"controller: its inputs U_q have shape {inputs.shape}, not (k, {system.m}) for this system's m = "
+            f"{system.m}; simulate the system the controller was synthesised for."
+        )
+    inputs = inputs.reshape(-1, system.m)
     if refinement == "abstract-run":
         if x0.ndim == 2 and not np.all(x0 == x0[0]):
             raise _co.InputError("x0: abstract-run refinement uses one input signal for all paths: give a single x0.")

@@ -113,6 +113,14 @@ def estimate_memory(
     int
         Bytes.
     """
+    n_paths, horizon, n_sub = (
+        _count(k, v, low=0) for k, v in (("n_paths", n_paths), ("horizon", horizon), ("n_sub", n_sub))
+    )
+    n, m, p = (_count(k, v, low=0) for k, v in (("n", n), ("m", m), ("p", p)))
+    threads = None if threads is None else _count("threads", threads)
+    store_fine = _co.boolean("store_fine", store_fine)
+    increments = _co.boolean("increments", increments)
+    feedback = _co.boolean("feedback", feedback)
     b = _need(n_paths, horizon, n_sub, n, m, store_fine, p, threads, increments, feedback)
     return int(b) if math.isfinite(b) and b < 2.0**1000 else 2**1000
 
@@ -449,7 +457,10 @@ def _nonfinite(out, system, n_sub, dt, policy: str, what: str = "simulate"):
             cause = f"the drift {fname}(x, u) of {name!r} raised {type(exc).__name__}: {exc}"
             fix = "fix the drift so that it returns finite values on the states the paths reach"
         else:
-            if not np.all(np.isfinite(y)):
+            if y.shape != (int(system.n),):
+                cause = f"the drift {fname}(x, u) of {name!r} returned an array of shape {y.shape}, not ({system.n},)"
+                fix = f"make the drift return {system.n} numbers everywhere"
+            elif not np.all(np.isfinite(y)):
                 cause = f"the drift {fname}(x, u) of {name!r} returned the non-finite value {y.tolist()}"
                 fix = "make the drift finite there (check divisions, logs, square roots), or restrict the domain"
     if not cause:
