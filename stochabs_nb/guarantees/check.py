@@ -97,8 +97,8 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     """
     from scipy.stats import beta  # lazy: scipy.stats is slow to import and only the Monte Carlo check needs it
 
-    k = coerce.integer("k", k, low=0, hint="k is the number of successes.")
-    n = coerce.integer("n", n, hint="n is the number of trials (> 0).")
+    k = coerce.integer("k", k, low=0, high=2**53, hint="k is the number of successes.")
+    n = coerce.integer("n", n, high=2**53, hint="n is the number of trials (> 0, at most 2^53).")
     if n <= 0 or not 0 <= k <= n:
         raise ValueError(f"need 0 <= k <= n and n > 0, got k={k}, n={n}.")
     a = 1.0 - _prob(confidence, "confidence")
@@ -115,6 +115,8 @@ def _outcomes(values, name: str) -> np.ndarray:
         arr = np.asarray(values)
     except (ValueError, TypeError):
         raise coerce.InputError(f"{name} must be a rectangular array of booleans.") from None
+    if arr.size == 0:
+        raise coerce.InputError(f"{name} is empty: give at least one outcome (one boolean per trial).")
     if arr.dtype.kind == "b":
         return arr.ravel()
     if arr.dtype.kind in "iu" or (arr.dtype.kind == "f" and np.all(np.isfinite(arr))):

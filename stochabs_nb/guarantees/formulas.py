@@ -308,8 +308,7 @@ def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> Inflat
     inflated = sorted(k for k, p in pol.items() if "+" in p)
     eroded = sorted(k for k, p in pol.items() if "-" in p)
     for k, p in pol.items():
-        plus = sets[k] if r == 0 else sets[k].inflate(r)
-        minus = sets[k] if r == 0 else ErodedSet(sets[k], r)
+        plus, minus = _inflated(sets[k], k, r, p)
         if p == {"+"}:
             mapping[(k, "+")] = k
             out[k] = plus
@@ -323,10 +322,31 @@ def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> Inflat
             renamed[kp], renamed[km] = (k, "+"), (k, "-")
     for k in sets:  # labels the formula does not use: inflated, as before
         if k not in pol:
-            out[k] = sets[k] if r == 0 else sets[k].inflate(r)
+            out[k] = _inflated(sets[k], k, r, {"+"})[0]
     new_tree = _rename(tree, mapping)
     new_spec = spec if not eroded else _tree_to_spot(new_tree)
     return InflatedFormula(new_spec, out, new_tree, inflated, eroded, renamed, r)
+
+
+_ARITY = {"ap": 1, "const": 1, "!": 1, "F": 1, "G": 1, "X": 1, "WX": 1}
+_ARITY.update({op: 2 for op in ("&", "|", "->", "<->", "xor", "U", "W", "R", "M")})
+
+
+def _check_node(tree) -> None:
+    """One node of a formula tree: a known operator with its number of operands (a ValueError naming ``tree``)."""
+    op = tree[0]
+    if not isinstance(op, str) or op not in _ARITY:
+        raise ValueError(f"unknown operator {op!r} in the formula tree; use a tree from parse_ltl or formula_tree.")
+    if len(tree) != 1 + _ARITY[op]:
+        raise coerce.InputError(
+            f"tree node {tree!r:.80} has {len(tree) - 1} operands, operator {op!r} takes {_ARITY[op]}; use a tree "
+            "from parse_ltl or formula_tree."
+        )
+    kids = tree[1:] if op not in ("ap", "const") else ()
+    if op == "ap" and not isinstance(tree[1], str):
+        raise coerce.InputError(f"tree: a proposition name must be a string, got {tree[1]!r:.40}.")
+    if any(not isinstance(c, tuple) or not c for c in kids):
+        raise coerce.InputError(f"tree node {tree!r:.80} has an operand that is not a formula tree (a tuple).")
 
 
 def _check_spec(spec) -> str:
@@ -342,6 +362,19 @@ def _check_labels(labels) -> Mapping:
         if not isinstance(k, str):
             raise coerce.InputError(f"labels must have string keys (proposition names), got {k!r}.")
     return labels
+
+
+def _inflated(region, name: str, r: float, polarity) -> tuple:
+    """``(W^r, W^{-r})`` of one label (only the polarities that occur are built); a radius the set cannot take
+    (a corner leaving the floating-point range) is refused naming the inflation ``r``."""
+    if r == 0:
+        return region, region
+    try:
+        plus = region.inflate(r) if "+" in polarity else None
+        minus = ErodedSet(region, r) if "-" in polarity else None
+    except ValueError as exc:
+        raise coerce.InputError(f"the inflation r={r:g} cannot be applied to the label {name!r}: {exc}") from exc
+    return plus, minus
 
 
 _TOK = re.compile(r'\s*(<->|<>|\[\]|->|&&|\|\||[()!&|^]|"[^"]+"|[A-Za-z_][A-Za-z0-9_]*)')
@@ -484,6 +517,7 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
         raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
     if not isinstance(atoms, Mapping):
         raise coerce.InputError(f"atoms must be a mapping {{name: bool array}}, got {type(atoms).__name__}.")
+    _check_node(tree)
     op = tree[0]
     if op == "ap":
         if tree[1] not in atoms:
@@ -571,4 +605,8 @@ def formula_satisfied(
     if X.ndim != 3 or X.shape[1] == 0:
         raise coerce.InputError(f"traces must be (n_traces, T, n) or (T, n) with T >= 1, got shape {X.shape}.")
     inf = inflate_formula(spec, labels, inflation)
-    return eval_ltlf(inf.tree, _atom_truth(inf.labels, X))[:, 0]
+    try:
+        truth = _atom_truth(inf.labels, X)
+    except coerce.InputError as exc:  # points of the wrong dimension for the label regions
+        raise coerce.InputError(f"traces of shape {X.shape} do not fit the label regions: {exc}") from exc
+    return eval_ltlf(inf.tree, truth)[:, 0]

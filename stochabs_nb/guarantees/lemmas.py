@@ -437,7 +437,7 @@ def lemma6_bound(
     tau = _pos(tau, "tau")
     q = _q(q)
     V0 = _nonneg(V0, "V0", "V0 is V at the initial pair (a finite number >= 0).")
-    with coerce.numeric("the bound of Theorem lemma6", "use less extreme e, alpha_lo_coef, kappa, N or tau"):
+    with coerce.numeric("the bound of Theorem lemma6", "use less extreme alpha, kappa, alpha_lo_coef, e, N, tau or V0"):
         return _lemma6_bound(alpha, kappa, a, q, e, N, tau, V0)
 
 
@@ -496,7 +496,12 @@ def lemma6_probability_for_inflation(
             f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem lemma6 bounds "
             "P{sup > e + eps} with e > 0)."
         )
-    return lemma6_bound(alpha, kappa, alpha_lo_coef, q, r - precision, N, tau)
+    try:
+        return lemma6_bound(alpha, kappa, alpha_lo_coef, q, r - precision, N, tau)
+    except coerce.NumericalRangeError as exc:
+        raise coerce.NumericalRangeError(
+            f"{exc} Here e = inflation - precision = {r - precision:g} (inflation {r:g}, precision {precision:g})."
+        ) from exc
 
 
 def lemma6_min_inflation(
@@ -530,7 +535,10 @@ def lemma6_min_inflation(
     T = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).") * _pos(tau, "tau")
     if alpha == 0 or T == 0:
         return precision
-    with coerce.numeric("the smallest inflation of Theorem lemma6", "use less extreme alpha, kappa, N, tau or p"):
+    with coerce.numeric(
+        "the smallest inflation of Theorem lemma6",
+        "use less extreme alpha, kappa, alpha_lo_coef, N, tau, p or precision",
+    ):
         thr = alpha / (2 * kappa)
         lam1 = alpha * T / (2.0 * math.log(1.0 / p))
         lam2 = -math.expm1(-kappa * T) * alpha / (2.0 * kappa * (1.0 - p))
@@ -585,7 +593,7 @@ def precision_bisim_cond200(
     kappa, tau = _pos(kappa, "kappa"), _pos(tau, "tau")
     q = _q(q)
     gamma_mu = _nonneg(gamma_mu, "gamma_mu", "gamma_mu is the input term gamma(mu) (a finite number >= 0).")
-    with coerce.numeric("the precision of eq bisim_cond200", "use less extreme eta, beta_coef, kappa or tau"):
+    with coerce.numeric("the precision of eq bisim_cond200", "use less extreme eta, beta_coef, kappa, tau or gamma_mu"):
         out = _precision_bisim_cond200(eta, beta_coef, kappa, tau, q, gamma_mu, convention)
     return _finite_inflation(out, "eta, beta_coef, kappa, tau and gamma_mu")
 
@@ -658,7 +666,10 @@ def precision_bisim_cond0(
     gamma_hat = _nonneg(gamma_hat, "gamma_hat", "gamma_hat is the certificate's constant (a finite number >= 0).")
     rho_mu = _nonneg(rho_mu, "rho_mu", "rho_mu is the input term rho(mu) (a finite number >= 0).")
     qq = 1 if convention == "paper" else _q(q)
-    with coerce.numeric("the precision of eqs bisim_cond10/bisim_cond0", "use less extreme eta, kappa or tau"):
+    with coerce.numeric(
+        "the precision of eqs bisim_cond10/bisim_cond0",
+        "use less extreme eta, gamma_hat, alpha_lo, alpha_hi, kappa, tau or rho_mu",
+    ):
         I = rho_mu / (math.e * k) if convention == "paper" else rho_mu * (-math.expm1(-k * tau)) / k
         e0 = (gamma_hat * eta + I) / (a_lo * (-math.expm1(-k * tau)))
         out = max(e0 ** (1.0 / qq), eta * (a_hi / a_lo) ** (1.0 / qq))
@@ -937,7 +948,7 @@ def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: fl
     tol = coerce.real("tol", tol, positive=True, hint="tol is the relative tolerance, e.g. 1e-12.")
     it = coerce.integer("it", it, low=1, high=10**6, hint="it is the most bisection steps, e.g. 200.")
     if not pred(hi):
-        raise ValueError("the predicate is false at the upper end; widen the bracket.")
+        raise ValueError(f"the predicate is false at the upper end hi={hi:g}; widen the bracket (a larger hi).")
     for _ in range(it):
         mid = 0.5 * (lo + hi)
         if pred(mid):
