@@ -143,3 +143,100 @@ def test_checksum_depends_on_every_part():
     assert sio.checksum(a, '{"a":1}', "K") != ref
     assert sio.checksum(a, "{}", "L") != ref
     assert sio.checksum({"x": np.arange(4, dtype=np.int64)}, "{}", "K") == ref
+
+
+def test_sizes_are_checked_before_any_data_is_read(tmp_path, monkeypatch):
+    path = sio.save_npz(tmp_path / "big", {"a": np.zeros(10_000)}, {}, "Thing", compress=True)
+    calls = []
+    real = np.lib.format.read_array
+    monkeypatch.setattr(np.lib.format, "read_array", lambda *a, **k: calls.append(1) or real(*a, **k))
+    with pytest.raises(ValueError, match="memory budget") as exc:
+        sio.load_npz(path, "Thing", max_bytes=1000)
+    assert "big.npz" in str(exc.value) and calls == []
+    assert sio.load_npz(path, "Thing", max_bytes=100_000)[0]["a"].shape == (10_000,)
+
+
+def test_paths_are_coerced(tmp_path):
+    for junk in (None, 3, 2.5, b"f.npz", ["f.npz"], "", "a\0b"):
+        with pytest.raises(ValueError, match="path|file name"):
+            sio.load_npz(junk, "Thing")
+        with pytest.raises(ValueError, match="path|file name"):
+            sio.save_npz(junk, {}, {}, "Thing")
+    assert sio.as_path(tmp_path / "x.npz") == str(tmp_path / "x.npz")
+
+    class Bad(os.PathLike):
+        def __fspath__(self):
+            raise RuntimeError("no")
+
+    with pytest.raises(ValueError, match="fspath"):
+        sio.as_path(Bad())
+
+
+def test_hostile_archives(tmp_path):
+    import zipfile
+
+    arrays, meta = _content()
+    good = sio.save_npz(tmp_path / "good", arrays, meta, "Thing")
+    with pytest.raises(ValueError, match="directory") as exc:
+        sio.load_npz(tmp_path, "Thing")
+    assert str(tmp_path) in str(exc.value)
+    # a zip member that is not an .npy entry, or a repeated one
+    with zipfile.ZipFile(tmp_path / "member.npz", "w") as zf:
+        zf.writestr("a.txt", b"hello")
+    with pytest.raises(ValueError, match="member.npz.*unexpected"):
+        sio.load_npz(tmp_path / "member.npz", "Thing")
+    # an .npy entry whose header declares more data than the member holds
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(tmp_path / "short.npz", "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            zout.writestr(info.filename, data[:-8] if info.filename == "a.npy" else data)
+    with pytest.raises(ValueError, match="short.npz.*'a.npy'"):
+        sio.load_npz(tmp_path / "short.npz", "Thing")
+    # a lone surrogate in a string entry, and a JSON text nested 10**5 deep
+    for name, text in (("surrogate", '{"s": "\ud800"}'), ("deep", "[" * 100_000 + "]" * 100_000)):
+        d = _raw(good)
+        d["__meta__"] = np.array(text)
+        try:
+            d["__checksum__"] = np.array(
+                sio.checksum({k: v for k, v in d.items() if not k.startswith("__")}, text, "Thing")
+            )
+        except UnicodeError:
+            pass
+        np.savez(tmp_path / f"{name}.npz", **d)
+        with pytest.raises(ValueError, match=f"{name}.npz"):
+            sio.load_npz(tmp_path / f"{name}.npz", "Thing")
+    # every byte of the file flipped in turn: a ValueError naming the file, or the original content
+    data = open(good, "rb").read()
+    for i in range(0, len(data), 7):
+        b = bytearray(data)
+        b[i] ^= 0x41
+        p = tmp_path / "flip.npz"
+        p.write_bytes(bytes(b))
+        try:
+            a2, _ = sio.load_npz(p, "Thing")
+        except ValueError as exc:
+            assert "flip.npz" in str(exc)
+        else:  # a byte the format does not read (a timestamp, an extra field)
+            np.testing.assert_array_equal(a2["a"], arrays["a"])
+
+
+def test_save_errors_name_the_target(tmp_path):
+    target = tmp_path / "missing" / "f.npz"
+    with pytest.raises(ValueError, match="does not exist") as exc:
+        sio.save_npz(target, {"a": np.zeros(2)}, {}, "Thing")
+    assert str(target) in str(exc.value) and ".tmp-" not in str(exc.value)
+    assert isinstance(exc.value, OSError)
+    (tmp_path / "d.npz").mkdir()
+    with pytest.raises(ValueError, match="directory") as exc:
+        sio.save_npz(tmp_path / "d.npz", {"a": np.zeros(2)}, {}, "Thing")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o500)
+    try:
+        if not os.access(ro, os.W_OK):  # not as root
+            with pytest.raises(ValueError, match="permissions") as exc:
+                sio.save_npz(ro / "f.npz", {"a": np.zeros(2)}, {}, "Thing")
+            assert str(ro / "f.npz") in str(exc.value) and ".tmp-" not in str(exc.value)
+    finally:
+        os.chmod(ro, 0o700)
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".tmp-")]
