@@ -330,13 +330,13 @@ def simulate(
     N = _count("horizon", horizon, hint="A positive number of sampling steps N (times 0, tau, ..., N tau).")
     store_fine = _co.boolean("store_fine", store_fine)
     _co.choice("nonfinite", nonfinite, NONFINITE)
-    x0 = _check_x0(system, x0, n_paths)
     fp = getattr(model, "system_fingerprint", None)
     if isinstance(fp, str) and fp and hasattr(system, "fingerprint") and fp != system.fingerprint():
         raise ValueError(
             f"The controller's symbolic model was built for another system (fingerprint {fp}, this "
             f"system {system.fingerprint()}); simulate the system the abstraction was computed for."
         )
+    x0 = _check_x0(system, x0, n_paths)
     n_sub, dt = choose_substeps(system, tau, dt)
     feedback = refinement == "feedback"
     _check_memory(
