@@ -97,7 +97,8 @@ def _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into=None, ctx=None):
             at = f" (last met at x={_fmt(xn)}, u={_fmt(U[q % k])})"
     raise ValueError(
         f"The drift returned NaN/inf (or an array of the wrong length) along the "
-        f"trajectory from {where}{at}; f must be finite wherever xi_bar goes within tau."
+        f"trajectory from {where}{at}; f must be finite wherever xi_bar goes within tau={tau:g} (a tau so long "
+        "that the flow overflows gives this too: use a smaller tau)."
     )
 
 
@@ -510,8 +511,9 @@ def flow_points(system, tau, X, U, rtol=DEFAULT_RTOL, eta=1.0, h0=None, max_step
 
     system = _check_system(system)
     tau = _coerce.real("tau", tau, positive=True, hint="tau is the integration time.")
-    rtol = _coerce.real("rtol", rtol, positive=True, hint="rtol * eta is the tolerance of every step.")
-    eta = _coerce.real("eta", eta, positive=True, hint="rtol * eta is the tolerance of every step.")
+    # +inf is a valid tolerance here (one step of length h0, as the tests of the tableau use)
+    rtol = _coerce.real("rtol", rtol, positive=True, finite=False, hint="rtol * eta is the tolerance of every step.")
+    eta = _coerce.real("eta", eta, positive=True, finite=False, hint="rtol * eta is the tolerance of every step.")
     h0 = _coerce.real("h0", h0, positive=True, allow_none=True, hint="h0 is the initial step.")
     max_steps = _coerce.integer("max_steps", max_steps, low=1, high=10**9)
     X = _points_array("X", X, system.n)
@@ -572,6 +574,11 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
     tau = _coerce.real("tau", tau, positive=True, hint="tau is the sampling time, as for abstract().")
     eta = _coerce.real("eta", eta, positive=True, hint="eta is the state quantisation, as for abstract().")
     U = _points_array("inputs", inputs, system.m)
+    inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
+    if not np.all(inside):
+        raise _coerce.InputError(
+            f"inputs: the input {U[~inside][0].tolist()} is not in U = {system.U!r}; U_q must be a subset of U."
+        )
     X = _points_array("X", X, system.n)
     j = _coerce.int_array("input_index", input_index).reshape(-1)
     if j.shape[0] != X.shape[0] or np.any(j < 0) or np.any(j >= U.shape[0]):

@@ -142,7 +142,7 @@ def plan_build(
             f"eta={eta:g} exceeds span(D)={D.span:g}: [D]_eta is only defined for eta <= span(D) "
             f"(Section `II.A`). Choose eta <= {D.span:g}."
         )
-    successors = _c.choice("successors", successors, _MODES, hint="'all' also builds the whole relation (CSR).")
+    successors = _mode(successors)
     rtol = _c.real("rtol", rtol, allow_none=True, hint="rtol is the integration tolerance relative to eta.")
     if rtol is None:
         rtol = DEFAULT_RTOL
@@ -196,6 +196,14 @@ def _check_system(system):
             f"{type(system).__name__} {_short(system)}."
         )
     return system
+
+
+def _mode(successors) -> str:
+    """``successors`` checked against :data:`_MODES` (only strings are compared: ``array in tuple`` raises)."""
+    hint = "'all' also builds the whole relation (CSR)."
+    if not isinstance(successors, str):
+        raise _c.InputError(f"successors must be 'nearest' or 'all', got {_short(successors)}. {hint}")
+    return _c.choice("successors", successors, _MODES, hint=hint)
 
 
 def _short(value) -> str:
@@ -356,7 +364,7 @@ def estimate_memory(
     D = as_set(D, "D")
     eta = _c.real("eta", eta, positive=True)
     n_inputs = _c.integer("n_inputs", n_inputs, low=1)
-    successors = _c.choice("successors", successors, _MODES)
+    successors = _mode(successors)
     is_linear = bool(_c.boolean("is_linear", is_linear))
     chunk_states = _c.integer("chunk_states", chunk_states, low=1, allow_none=True)
     keep_flow = _c.boolean("keep_flow", keep_flow)
