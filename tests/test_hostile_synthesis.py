@@ -256,6 +256,8 @@ def _broken(kind):
         m.n_states = 7
     elif kind == "n_states_str":
         m.n_states = "6"
+    elif kind == "no_states":
+        m.n_states = 0
     elif kind == "no_inputs":
         m.successors = np.zeros((6, 0), np.int32)
         m.n_inputs = 0
@@ -292,6 +294,7 @@ def _broken(kind):
         "succ_none",
         "n_states",
         "n_states_str",
+        "no_states",
         "no_inputs",
         "game_indptr_short",
         "game_indptr_decreasing",
