@@ -65,7 +65,7 @@ def _rng(rng) -> np.random.Generator:
 def _sample_count(k, n: int) -> int:
     k = integer("k", k, low=0, hint="It is the number of points to draw.")
     _memory.require(
-        float(k) * n * 8, f"{k} sample points in R^{n}", _memory.budget(None), suggestion="Draw fewer points."
+        float(k) * n * 8, f"k={k} sample points in R^{n}", _memory.budget(None), suggestion="Draw fewer points (k)."
     )
     return k
 
@@ -388,15 +388,15 @@ class BoxUnion:
             boxes = boxes.boxes
         if boxes is None or isinstance(boxes, (str, bytes, dict, FiniteSet)) or not isinstance(boxes, Iterable):
             raise InputError(f"boxes must be a sequence of boxes, got {_describe(boxes)}.{hint}")
+        if isinstance(boxes, np.ndarray) and boxes.ndim == 0:
+            raise InputError(f"boxes must be a sequence of boxes, got {_describe(boxes)}.{hint}")
         bs = []
         for i, b in enumerate(boxes):
             if isinstance(b, Box):
                 bs.append(b)
             elif isinstance(b, BoxUnion):
                 bs.extend(b.boxes)
-            elif (
-                isinstance(b, (str, bytes)) or not hasattr(b, "__len__") or not hasattr(b, "__getitem__") or len(b) != 2
-            ):
+            elif not _is_pair(b):
                 raise InputError(f"boxes[{i}] must be a Box or a (lo, hi) pair, got {_describe(b)}.{hint}")
             else:
                 try:
@@ -786,6 +786,15 @@ def as_set(obj, name: str = "set") -> SetLike:
     except InputError as exc:
         raise InputError(f"{name}: {exc}") from None
     raise InputError(f"Cannot read {name} from {_describe(obj)} (shape {arr.shape}): {forms}")
+
+
+def _is_pair(b) -> bool:
+    if isinstance(b, (str, bytes, dict)) or not hasattr(b, "__getitem__"):
+        return False
+    try:
+        return len(b) == 2
+    except TypeError:  # a 0-d array
+        return False
 
 
 def _describe(obj) -> str:

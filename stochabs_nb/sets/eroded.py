@@ -7,9 +7,15 @@ An atom under an odd number of negations is eroded in the inflated formula ``phi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from stochabs_nb.sets.boxes import Box, as_set
+from stochabs_nb.core.coerce import InputError, real
+from stochabs_nb.sets.boxes import Box, _points, _tol, as_set
+
+#: most lattice cells an erosion enumerates (refused beyond, before allocating)
+MAX_CELLS = 2_000_000
 
 __all__ = ["ErodedSet"]
 
@@ -43,10 +49,8 @@ class ErodedSet:
     def __init__(self, region, r: float):
         reg = as_set(region, "region")
         if not hasattr(reg, "boxes"):
-            raise ValueError(f"Only boxes and unions of boxes can be eroded, got {type(reg).__name__}.")
-        r = float(r)
-        if not np.isfinite(r) or r < 0:
-            raise ValueError(f"the erosion radius must be a finite non-negative number, got {r}.")
+            raise InputError(f"region: only boxes and unions of boxes can be eroded, got {type(reg).__name__}.")
+        r = real("r", r, nonnegative=True, hint="r is the erosion radius, a finite number >= 0.")
         self.region, self.r = reg, r
         self.dim = int(reg.dim)
         lo = np.array([b.lo for b in reg.boxes])
@@ -56,9 +60,9 @@ class ErodedSet:
         cuts = [np.unique(np.concatenate([lo[:, i], hi[:, i]])) for i in range(n)]
         edges = [np.concatenate([[-np.inf], c, [np.inf]]) for c in cuts]
         shape = tuple(len(e) - 1 for e in edges)
-        n_cells = int(np.prod(shape))
-        if n_cells > 2_000_000:
-            raise ValueError(
+        n_cells = math.prod(shape)
+        if n_cells > MAX_CELLS:
+            raise InputError(
                 f"The erosion lattice of {len(reg.boxes)} boxes in {n} dimensions has {n_cells} cells; "
                 "give the region with fewer boxes."
             )
@@ -83,7 +87,7 @@ class ErodedSet:
         ndarray
             Shape ``(...)``; ``inf`` where ``A`` is all of ``R^n``.
         """
-        x = np.asarray(x, dtype=float)
+        x = _points(x, self.dim)
         flat = x.reshape(-1, self.dim)
         out = np.empty(flat.shape[0])
         step = max(1, 2_000_000 // max(1, len(self._clo)))
@@ -110,7 +114,7 @@ class ErodedSet:
         bool ndarray
             Shape ``(...)``.
         """
-        return self.complement_distance(x) > self.r - float(tol)
+        return self.complement_distance(x) > self.r - _tol(tol)
 
     @property
     def is_empty(self) -> bool:
@@ -134,6 +138,11 @@ class ErodedSet:
                 for i in range(n)
             ]
             shape = tuple(len(c) - 1 for c in cuts)
+            if math.prod(shape) > MAX_CELLS:
+                raise InputError(
+                    f"The erosion of region ({len(reg.boxes)} boxes in {n} dimensions) by r={r:g} has "
+                    f"{math.prod(shape)} lattice cells to test; give the region with fewer boxes."
+                )
             idx = np.indices(shape).reshape(n, -1).T
             clo = np.stack([cuts[i][idx[:, i]] for i in range(n)], axis=1)
             chi = np.stack([cuts[i][idx[:, i] + 1] for i in range(n)], axis=1)

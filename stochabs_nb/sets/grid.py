@@ -381,8 +381,11 @@ class Grid:
                 raise InputError(
                     f"states must be state indices in 0..{self.n_states - 1}, got values from {s.min()} to {s.max()}."
                 )
-            return s
-        return int_array("states", states, low=0, high=max(self.n_states - 1, 0), hint="They are state indices.")
+        else:
+            s = int_array("states", states, low=0, high=max(self.n_states - 1, 0), hint="They are state indices.")
+        if s.ndim > 1:
+            raise InputError(f"states must be a 1-D array of state indices, got shape {s.shape}.")
+        return np.atleast_1d(s)
 
     def multi_index(self, states) -> np.ndarray:
         """Integer multiples ``k`` (shape ``(len, n)``) of the given states.

@@ -54,9 +54,12 @@ Functions: :func:`sqrt`, :func:`exp`, :func:`log`, :func:`sin`, :func:`cos`, :fu
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Sequence
 
 import numpy as np
+
+from stochabs_nb.core.coerce import InputError, integer, real, real_array
 
 __all__ = [
     "Interval",
@@ -137,17 +140,24 @@ class Interval:
     __array_priority__ = 1000
 
     def __init__(self, lo, hi=None, check: bool = True):
-        lo = np.asarray(lo, dtype=float)
-        hi = lo if hi is None else np.asarray(hi, dtype=float)
+        if check:
+            lo = _endpoint("lo", lo)
+            hi = lo if hi is None else _endpoint("hi", hi)
+        else:
+            lo = np.asarray(lo, dtype=float)
+            hi = lo if hi is None else np.asarray(hi, dtype=float)
         if lo.shape != hi.shape:
-            lo, hi = np.broadcast_arrays(lo, hi)
+            try:
+                lo, hi = np.broadcast_arrays(lo, hi)
+            except ValueError:
+                raise InputError(f"Interval: lo and hi have shapes {lo.shape} and {hi.shape} that do not broadcast.")
         if check:
             if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
-                raise ValueError("Interval endpoints must not be NaN.")
+                raise InputError("Interval endpoints lo, hi must not be NaN.")
             if np.any(lo > hi):
-                raise ValueError("Interval needs lo <= hi everywhere (an empty interval is not an Interval).")
+                raise InputError("Interval needs lo <= hi everywhere (an empty interval is not an Interval).")
             if np.any(lo == _INF) or np.any(hi == -_INF):
-                raise ValueError("Interval: a lower endpoint cannot be +inf nor an upper endpoint -inf.")
+                raise InputError("Interval: a lower endpoint lo cannot be +inf nor an upper endpoint hi -inf.")
         self.lo = lo
         self.hi = hi
 
@@ -334,15 +344,33 @@ class Interval:
         return NotImplemented
 
 
+def _endpoint(name: str, v) -> np.ndarray:
+    """An endpoint array: float arrays as they are, anything else through the coercion layer (no complex,
+    strings or None; +-inf allowed)."""
+    if isinstance(v, np.ndarray) and v.dtype.kind == "f":
+        return np.asarray(v, dtype=float)
+    if isinstance(v, float):
+        return np.asarray(v)
+    return real_array(name, v, finite=False, allow_empty=True)
+
+
 def _coerce(v):
     if isinstance(v, Interval):
         return v
     if isinstance(v, Taylor):
         return None
-    if isinstance(v, (int, float, np.integer, np.floating, np.ndarray, list, tuple)):
-        a = np.asarray(v, dtype=float)
+    if isinstance(v, (int, float, np.integer, np.floating, np.ndarray, list, tuple)) and not isinstance(v, bool):
+        if isinstance(v, (float, np.floating)):
+            a = np.asarray(v, dtype=float)
+        elif isinstance(v, (int, np.integer)):
+            try:
+                a = np.asarray(float(v))
+            except OverflowError:
+                raise InputError(f"Cannot make an interval of {v}: the integer is beyond the float range.") from None
+        else:
+            a = _endpoint("value", v)
         if np.any(np.isnan(a)):
-            raise ValueError("Cannot make an interval of NaN.")
+            raise InputError("Cannot make an interval of NaN.")
         return Interval(a, a, check=False)
     return None
 
@@ -369,7 +397,7 @@ def as_interval(v) -> Interval:
         return Interval(v[0], v[1])
     o = _coerce(v)
     if o is None:
-        raise ValueError(f"Cannot read {type(v).__name__} as an interval.")
+        raise InputError(f"Cannot read {type(v).__name__} as an interval: give an Interval, numbers or (lo, hi).")
     return o
 
 
@@ -446,7 +474,7 @@ def pow_int(x: Interval, k: int) -> Interval:
     Interval
     """
     x = as_interval(x)
-    k = int(k)
+    k = integer("k", k, low=-(1 << 20), high=1 << 20, hint="It is the integer exponent of x**k.")
     if k == 0:
         return Interval(np.ones_like(x.lo), np.ones_like(x.lo), check=False)
     if k < 0:
@@ -720,9 +748,10 @@ def pow_real(x, c: float) -> Interval:
     IntervalDomainError
         Where ``x`` lies entirely below 0.
     """
+    c = real("c", c, hint="It is the real exponent of x**c.")
     x = _domain_nonneg(as_interval(x), "x**c (non-integer c)", strict=False)
     with np.errstate(divide="ignore"):
-        r = exp(float(c) * log(Interval(np.maximum(x.lo, 0.0), np.maximum(x.hi, 5e-324), check=False)))
+        r = exp(c * log(Interval(np.maximum(x.lo, 0.0), np.maximum(x.hi, 5e-324), check=False)))
     if c > 0:
         r = Interval(np.where(x.lo <= 0, 0.0, r.lo), r.hi, check=False)
     return r
@@ -810,8 +839,18 @@ def stack(xs: Sequence, axis: int = -1) -> Interval:
     -------
     Interval
     """
+    if isinstance(xs, (str, bytes)) or not hasattr(xs, "__iter__"):
+        raise InputError(f"xs must be a sequence of Intervals or numbers, got {type(xs).__name__}.")
     xs = [as_interval(x) for x in xs]
-    shape = np.broadcast_shapes(*[x.shape for x in xs])
+    if not xs:
+        raise InputError("xs must hold at least one Interval to stack.")
+    axis = integer("axis", axis)
+    try:
+        shape = np.broadcast_shapes(*[x.shape for x in xs])
+    except ValueError:
+        raise InputError(f"xs: the shapes {[x.shape for x in xs]} do not broadcast together.") from None
+    if not -len(shape) - 1 <= axis <= len(shape):
+        raise InputError(f"axis={axis} is out of range for stacking arrays of {len(shape)} dimensions.")
     return Interval(
         np.stack([np.broadcast_to(x.lo, shape) for x in xs], axis=axis),
         np.stack([np.broadcast_to(x.hi, shape) for x in xs], axis=axis),
@@ -861,6 +900,20 @@ def _is_mp(v) -> bool:
     return type(v).__module__.startswith("mpmath")
 
 
+#: highest order of :meth:`Taylor.variable` / :meth:`Taylor.constant` (a list of coefficients is built)
+_MAX_ORDER = 1000
+
+
+def _is_coefficient(a) -> bool:
+    if isinstance(a, (bool, np.bool_, complex, np.complexfloating)):
+        return False
+    if isinstance(a, (numbers.Real, np.floating, np.integer)):
+        return True
+    if isinstance(a, np.ndarray):
+        return a.dtype.kind in "fiu"
+    return _is_mp(a) and not type(a).__name__.startswith("mpc")
+
+
 def apply(name: str, v):
     """Apply the elementary function ``name`` to a float/array, :class:`Interval`, :class:`Taylor` or mpf.
 
@@ -878,8 +931,8 @@ def apply(name: str, v):
     ValueError
         Unknown function name.
     """
-    if name not in _IFUN:
-        raise ValueError(f"Unknown elementary function {name!r}; known: {', '.join(sorted(_IFUN))}.")
+    if not isinstance(name, str) or name not in _IFUN:
+        raise InputError(f"Unknown elementary function name {name!r}; known: {', '.join(sorted(_IFUN))}.")
     if isinstance(v, Taylor):
         return getattr(v, "abs_" if name == "abs" else name)()
     if isinstance(v, Interval):
@@ -888,6 +941,8 @@ def apply(name: str, v):
         import mpmath  # lazy: an optional (test) dependency, needed only for mp evaluation
 
         return getattr(mpmath, _MPNAME[name])(v)
+    if not (isinstance(v, (float, np.floating)) or isinstance(v, np.ndarray) and v.dtype.kind == "f"):
+        v = real_array("v", v, finite=False, allow_empty=True)
     return _NPFUN[name](v)
 
 
@@ -970,9 +1025,16 @@ class Taylor:
     __array_priority__ = 1001
 
     def __init__(self, coeffs):
+        if isinstance(coeffs, (str, bytes)) or not hasattr(coeffs, "__iter__"):
+            raise InputError(f"coeffs must be a sequence of coefficients, got {type(coeffs).__name__}.")
         self.c = list(coeffs)
         if not self.c:
-            raise ValueError("A Taylor series needs at least one coefficient.")
+            raise InputError("A Taylor series needs at least one coefficient (coeffs is empty).")
+        for k, a in enumerate(self.c):
+            if not (isinstance(a, (Interval, float)) or _is_coefficient(a)):
+                raise InputError(
+                    f"coeffs[{k}] must be an Interval, a real number or an mpmath number, got {type(a).__name__}."
+                )
 
     @property
     def order(self) -> int:
@@ -995,6 +1057,7 @@ class Taylor:
         -------
         Taylor
         """
+        order = integer("order", order, low=0, high=_MAX_ORDER)
         return cls([value, slope] + [0.0] * (order - 1)) if order >= 1 else cls([value])
 
     @classmethod
@@ -1010,6 +1073,7 @@ class Taylor:
         -------
         Taylor
         """
+        order = integer("order", order, low=0, high=_MAX_ORDER)
         return cls([value] + [0.0] * order)
 
     def __repr__(self) -> str:

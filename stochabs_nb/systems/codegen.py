@@ -20,6 +20,8 @@ from __future__ import annotations
 import ast
 import inspect
 import math
+import os
+import re
 import textwrap
 
 import numpy as np
@@ -27,8 +29,79 @@ from numba import njit, types
 
 from stochabs_nb._kernels import abstraction as _kern
 from stochabs_nb.sets.boxes import FiniteSet
+from stochabs_nb.systems.system import _capped_vertices
 
-__all__ = ["drift_into", "drift_rows", "drift_lanes", "check_drift"]
+__all__ = ["drift_into", "drift_rows", "drift_lanes", "check_drift", "numba_reason"]
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_GENERIC = (
+    "Failed in nopython mode pipeline",
+    "Failed in object mode pipeline",
+    "During:",
+    "raised from ",
+    "There are ",
+    "Overload in function",
+    "With argument(s)",
+    "Rejected as the implementation raised a specific error",
+    "Of which",
+    "- Of which",
+    "<source elided>",
+    "^",
+    ">>>",
+)
+
+
+def numba_reason(exc: BaseException, limit: int = 700) -> str:
+    """What a Numba compilation error says about *why*, in a few lines: the reason, the specific errors of the
+    rejected implementations, and the user's source line (ANSI colours and Numba's generic lines dropped).
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception raised by ``numba.njit(f)(...)``.
+    limit : int
+        Longest result (characters).
+
+    Returns
+    -------
+    str
+        E.g. ``"Unknown attribute 'erf' of type Module(scipy.special); at line 5 of model.py:
+        `return np.array([sp.erf(x[0]), x[1]])`"``.
+    """
+    text = _ANSI.sub("", str(exc))
+    if not text.strip():
+        return repr(exc)
+    lines = [ln.rstrip() for ln in text.splitlines()]
+    reasons, where, src = [], None, None
+    i = 0
+    while i < len(lines):
+        ln = lines[i].strip()
+        m = re.match(r'File "(.+)", line (\d+):', ln)
+        if m:
+            if where is None:
+                where = f"line {m.group(2)} of {os.path.basename(m.group(1))}"
+                code = []
+                j = i + 1
+                while j < len(lines) and lines[j].strip() and not lines[j].strip().startswith("^"):
+                    if not lines[j].strip().startswith("<source elided>"):
+                        code.append(lines[j].strip())
+                    j += 1
+                src = code[-1] if code else None
+            i += 1
+            continue
+        if ln.startswith("TypingError:") or ln.startswith("NumbaError:"):
+            ln = ln.split(":", 1)[1].strip()
+            if ln and ln not in reasons:
+                reasons.append(ln)
+        elif ln and not ln.startswith(_GENERIC) and where is None and ln not in reasons and not ln.startswith("def "):
+            reasons.append(ln)
+        i += 1
+    reasons = [re.sub(r"<module '([\w.]+)' from '[^']*'>", r"\1", r).rstrip(":") for r in reasons]
+    reasons = [re.sub(r" at 0x[0-9a-f]+", "", r) for r in reasons]
+    out = "; ".join(reasons) if reasons else lines[0].strip()
+    if where:
+        out += f"; at {where}" + (f": `{src}`" if src else "")
+    return out if len(out) <= limit else out[: limit - 3] + "..."
 
 
 def _alloc_free_variant(f, n, rows=False, lanes=False):
@@ -375,14 +448,14 @@ def _inputs_for_check(system):
         return system.U.points
     if system.m == 0:
         return np.zeros((1, 0))
-    return system.U.vertices()
+    return _capped_vertices(system.U)
 
 
 def _sample_points(system, inputs, k_random=16, seed=12345):
     """Pairs ``(x, u)``: vertices and centre of each box of D and random points, cycling the inputs."""
     D = system.D
     rng = np.random.default_rng(seed)
-    X = [b.vertices() for b in D.boxes] + [np.array([b.center for b in D.boxes]), D.sample(k_random, rng)]
+    X = [_capped_vertices(b) for b in D.boxes] + [np.array([b.center for b in D.boxes]), D.sample(k_random, rng)]
     X = np.ascontiguousarray(np.concatenate(X), dtype=np.float64)
     inputs = np.ascontiguousarray(np.atleast_2d(inputs), dtype=np.float64)
     if inputs.shape[0] > 64:
@@ -418,9 +491,12 @@ def check_drift(system, inputs):
     for x, u in zip(X, U):
         where = f"x={np.round(x, 6).tolist()}, u={np.round(u, 6).tolist()}"
         try:
-            yp = np.asarray(system.f_user(x.copy(), u.copy()), dtype=float)
+            raw = np.asarray(system.f_user(x.copy(), u.copy()))
+            if np.iscomplexobj(raw):
+                raise TypeError("it returned complex values (the drift must be real)")
+            yp = np.asarray(raw, dtype=float)
         except Exception as exc:  # noqa: BLE001
-            raise ValueError(f"The drift f(x, u) failed at {where}: {exc!r}") from exc
+            raise ValueError(f"The drift f(x, u) failed at {where}: {type(exc).__name__}: {exc}") from exc
         if yp.shape != (n,):
             raise ValueError(
                 f"The drift f(x, u) returned an array of shape {yp.shape} at {where}; "
@@ -431,7 +507,13 @@ def check_drift(system, inputs):
                 f"The drift f(x, u) returned non-finite values {yp.tolist()} at {where}; "
                 "f must be finite on D x U (check divisions, logs and square roots)."
             )
-        yj = np.asarray(jf(x, u))
+        try:
+            yj = np.asarray(jf(x, u))
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(
+                f"The Numba-compiled drift f(x, u) failed at {where}: {type(exc).__name__}: {exc} (the Python drift "
+                f"returned {yp.tolist()} there; Numba raises on a division by zero where NumPy returns inf)."
+            ) from exc
         if yj.shape != (n,) or not np.allclose(yj, yp, rtol=1e-9, atol=1e-12):
             raise ValueError(
                 f"The Numba-compiled drift returned {yj.tolist()} but the Python drift {yp.tolist()} "

@@ -55,6 +55,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from stochabs_nb.core import memory as _memory
+from stochabs_nb.core.coerce import InputError, boolean, int_array, integer, real
 from stochabs_nb.sets import intervals as iv
 from stochabs_nb.sets.intervals import Interval, Taylor
 
@@ -661,11 +663,14 @@ class DriftExpression:
         ValueError
             Wrong lengths or an unknown kind.
         """
+        for nm, v, k in (("x", x, self.n), ("u", u, self.m)):
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or not hasattr(v, "__getitem__"):
+                raise InputError(f"{nm} must be a sequence of {k} entries, got {type(v).__name__}.")
         if len(x) != self.n or len(u) != self.m:
-            raise ValueError(f"evaluate needs len(x) = {self.n} and len(u) = {self.m}, got {len(x)} and {len(u)}.")
+            raise InputError(f"evaluate needs len(x) = {self.n} and len(u) = {self.m}, got {len(x)} and {len(u)}.")
         kind = kind or _kind_of(list(x) + list(u))
-        if kind not in ("float", "interval", "mp", "mp-decimal"):
-            raise ValueError(f"kind must be 'float', 'interval', 'mp' or 'mp-decimal', got {kind!r}.")
+        if not isinstance(kind, str) or kind not in ("float", "interval", "mp", "mp-decimal"):
+            raise InputError(f"kind must be 'float', 'interval', 'mp' or 'mp-decimal', got {kind!r}.")
         memo: dict = {}
         return [_evaluate_node(c, x, u, kind, memo) for c in self.components]
 
@@ -711,10 +716,13 @@ def drift_expression(
     else:
         f = system_or_f
         if n is None or m is None:
-            raise ValueError("drift_expression(f, n, m): give the state and input dimensions for a bare function.")
+            raise InputError("drift_expression(f, n, m): give the state and input dimensions n, m for a bare function.")
     if not callable(f):
-        raise ValueError("The drift must be a callable f(x, u).")
-    n, m = int(n), int(m)
+        raise InputError("The drift f must be a callable f(x, u).")
+    n, m = integer("n", n, low=1), integer("m", m, low=0)
+    check = boolean("check", check)
+    samples = integer("samples", samples, low=1, high=100_000)
+    seed = integer("seed", seed, low=0)
     f = inspect.unwrap(f)
     if not (inspect.isfunction(f)):
         raise UnsupportedDrift(f"The drift {f!r} is not a plain Python function (a compiled or builtin callable).")
@@ -752,10 +760,17 @@ def diffusion_expression(
     UnsupportedDrift
         As :func:`drift_expression`.
     """
+    if not callable(sigma):
+        raise InputError(f"sigma must be a callable sigma(x), got {type(sigma).__name__}.")
     f = inspect.unwrap(sigma)
     if not inspect.isfunction(f):
         raise UnsupportedDrift(f"The diffusion {sigma!r} is not a plain Python function.")
-    n, p = int(n), int(p)
+    n, p = integer("n", n, low=1), integer("p", p, low=0)
+    check = boolean("check", check)
+    samples = integer("samples", samples, low=1, high=100_000)
+    seed = integer("seed", seed, low=0)
+    if D is not None and not hasattr(D, "sample"):
+        raise InputError(f"D must be a Box (or None), got {type(D).__name__}.")
     args, body, is_lambda = _source_tree(f)
     reader = _Reader(f, n, 0)
     comps = reader.function(args, body, is_lambda, nargs=1, shape=(n, p))
@@ -834,17 +849,27 @@ def as_boxes(box, dim: int, name: str = "box") -> Interval:
     ValueError
         If the last axis is not ``dim`` long.
     """
+    if not isinstance(name, str):
+        name = str(name)
+    dim = integer("dim", dim, low=0)
     if box is None and dim == 0:
         return Interval(np.zeros(0), np.zeros(0), check=False)
+    if box is None:
+        raise InputError(f"{name} must be a box of dimension {dim} (an Interval, a (lo, hi) pair or a Box), got None.")
     if hasattr(box, "lo") and hasattr(box, "hi") and not isinstance(box, Interval):
-        box = Interval(np.asarray(box.lo, float), np.asarray(box.hi, float))
+        box = Interval(box.lo, box.hi)
     elif isinstance(box, tuple) and len(box) == 2:
         box = Interval(box[0], box[1])
     else:
         box = iv.as_interval(box)
     if box.ndim == 0 or box.shape[-1] != dim:
-        raise ValueError(f"{name} must have last axis of length {dim}, got shape {box.shape}.")
+        raise InputError(f"{name} must have last axis of length {dim}, got shape {box.shape}.")
     return box
+
+
+def _expr(expr) -> None:
+    if not isinstance(expr, DriftExpression):
+        raise InputError(f"expr must be a DriftExpression (from drift_expression(system)), got {type(expr).__name__}.")
 
 
 def _split(box: Interval, dim: int):
@@ -870,7 +895,13 @@ def enclose_drift(expr: DriftExpression, xbox, ubox=None) -> Interval:
     ValueError
         Wrong box shapes; :class:`~stochabs_nb.intervals.IntervalDomainError` where f is undefined.
     """
+    _expr(expr)
     X, U = as_boxes(xbox, expr.n, "xbox"), as_boxes(ubox, expr.m, "ubox")
+    try:
+        shape0 = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    except ValueError:
+        raise InputError(f"xbox {X.shape} and ubox {U.shape} have leading axes that do not broadcast.") from None
+    del shape0
     out = expr.evaluate(_split(X, expr.n), _split(U, expr.m), kind="interval")
     shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
     return iv.stack([iv.as_interval(c).broadcast_to(shape) for c in out], axis=-1)
@@ -933,10 +964,13 @@ def enclose_jacobian(
     ValueError
         Bad boxes or subdivisions, or too many sub-boxes (before allocating them).
     """
+    _expr(expr)
     n, m = expr.n, expr.m
+    max_boxes = integer("max_boxes", max_boxes, low=1, hint="It is the number of sub-boxes of D x U.")
+    hull = boolean("hull", hull)
     X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
     if X.ndim != 1 or U.ndim != 1:
-        raise ValueError("enclose_jacobian takes one box X (n,) and one box U (m,); subdivision is done here.")
+        raise InputError("enclose_jacobian takes one box xbox (n,) and one box ubox (m,); subdivision is done here.")
     lo = np.concatenate([X.lo, U.lo])
     hi = np.concatenate([X.hi, U.hi])
     d = n + m
@@ -946,13 +980,25 @@ def enclose_jacobian(
         per = max(1, int(math.floor(max_boxes ** (1.0 / k) + 1e-9))) if k else 1
         s = np.where(splittable, per, 1)
     else:
-        s = np.broadcast_to(np.asarray(subdivisions, dtype=int), (d,)).copy()
-        if np.any(s < 1):
-            raise ValueError("subdivisions must be positive integers.")
+        sub = int_array("subdivisions", subdivisions, low=1, high=1 << 40, hint="Cuts per axis: positive integers.")
+        if sub.ndim > 1 or sub.ndim == 1 and sub.size not in (1, d):
+            raise InputError(
+                f"subdivisions must be one integer or {d} of them (one per axis of x and u), got {sub.shape}."
+            )
+        s = np.broadcast_to(sub, (d,)).copy()
         s = np.where(splittable, s, 1)
-    total = int(np.prod(s))
+    total = math.prod(int(v) for v in s)
     if total > 10 * max_boxes:
-        raise ValueError(f"{total} sub-boxes exceed 10 x max_boxes = {10 * max_boxes}; use fewer subdivisions.")
+        raise InputError(
+            f"{total} sub-boxes exceed 10 x max_boxes = {10 * max_boxes}; use fewer subdivisions "
+            "(or a larger max_boxes)."
+        )
+    _memory.require(
+        float(total) * 8 * (2 * d + 2 * n * d + 16 * (d + 1)),  # sub-box corners, the Jacobian, live series
+        f"the interval Jacobian over {total} sub-boxes (max_boxes={max_boxes})",
+        _memory.budget(None),
+        suggestion="Use a smaller max_boxes (or fewer subdivisions).",
+    )
     grids = np.meshgrid(*[np.arange(int(si)) for si in s], indexing="ij")
     idx = [g.reshape(-1) for g in grids]
     blo = np.empty((total, d))
@@ -1047,9 +1093,8 @@ def taylor_coefficients(expr: DriftExpression, xbox, ubox=None, order: int = 5) 
     ValueError
         Bad order or boxes.
     """
-    order = int(order)
-    if not 0 <= order <= 12:
-        raise ValueError(f"order must be between 0 and 12, got {order}.")
+    order = integer("order", order, low=0, high=12)
+    _expr(expr)
     n, m = expr.n, expr.m
     X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
     shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
@@ -1091,9 +1136,9 @@ def apriori_enclosure(expr: DriftExpression, xbox, ubox, h: float, *, max_iter: 
     ValueError
         ``h`` not positive and finite.
     """
-    h = float(h)
-    if not (h > 0 and math.isfinite(h)):
-        raise ValueError(f"h must be a positive step, got {h}.")
+    h = real("h", h, positive=True, hint="h is the step length, a finite number > 0.")
+    max_iter = integer("max_iter", max_iter, low=1, high=10_000)
+    _expr(expr)
     n, m = expr.n, expr.m
     X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
     shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
@@ -1157,9 +1202,7 @@ def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 7):
     ValueError
         Bad ``h`` or ``order``.
     """
-    order = int(order)
-    if not 0 <= order <= 11:
-        raise ValueError(f"order must be between 0 and 11, got {order}.")
+    order = integer("order", order, low=0, high=11)
     B, ok = apriori_enclosure(expr, xbox, ubox, h)
     cX = taylor_coefficients(expr, xbox, ubox, order)
     Bf = Interval(np.where(np.isfinite(B.lo), B.lo, 0.0), np.where(np.isfinite(B.hi), B.hi, 0.0), check=False)

@@ -7,16 +7,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stochabs_nb.core.coerce import InputError, real_array
 from stochabs_nb.sets.boxes import SetLike
-
-
 from stochabs_nb.systems.system import (
     JacobianEnclosure,
     System,
+    _batch,
     _domain,
+    _input,
     _inputs,
     _matrix,
+    _name,
     _sigmas,
+    _state,
     inf_norm,
 )
 
@@ -49,24 +52,26 @@ class LinearSystem(System):
     is_linear: bool = True
 
     def __init__(self, A, B, sigmas, U, D, name: str = "linear system"):
-        A = np.asarray(A, dtype=float)
+        A = real_array("A", A, allow_empty=True, hint="A is the (n, n) drift matrix of f(x, u) = A x + B u.")
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
-            raise ValueError(f"A must be a square (n, n) matrix, got shape {A.shape}.")
+            raise InputError(f"A must be a square (n, n) matrix, got shape {A.shape}.")
+        if A.shape[0] == 0:
+            raise InputError("A is a 0 x 0 matrix: a system needs n >= 1 states; give A as an (n, n) matrix.")
         n = A.shape[0]
         A = _matrix(A, "A", (n, n))
-        Bm = np.asarray(B, dtype=float)
-        if Bm.ndim == 1:
+        Bm = real_array("B", B, allow_empty=True, hint="B is the (n, m) input matrix of f(x, u) = A x + B u.")
+        if Bm.ndim == 1 and Bm.size == n:
             Bm = Bm[:, None]
         if Bm.ndim != 2 or Bm.shape[0] != n:
-            raise ValueError(f"B must have {n} rows (one per state), got shape {Bm.shape}.")
-        Bm = _matrix(Bm, "B")
+            raise InputError(f"B must have {n} rows (one per state of A), got shape {Bm.shape}.")
+        Bm = _matrix(Bm, "B", allow_empty=True)
         sig = _sigmas(sigmas, n)
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", Bm)
         object.__setattr__(self, "sigmas", sig)
         object.__setattr__(self, "U", _inputs(U, Bm.shape[1]))
         object.__setattr__(self, "D", _domain(D, n))
-        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "name", _name(name))
         object.__setattr__(self, "is_linear", True)
 
     @property
@@ -98,7 +103,7 @@ class LinearSystem(System):
         -------
         (n,) ndarray
         """
-        return self.A @ np.asarray(x, dtype=float) + self.B @ np.atleast_1d(np.asarray(u, dtype=float))
+        return self.A @ _state(x, self.n) + self.B @ _input(u, self.m)
 
     def drift_batch(self, X, u) -> np.ndarray:
         """``f`` applied to each row of ``X`` (shape ``(N, n)``) with input ``u`` (shape ``(m,)`` or ``(N, m)``).
@@ -112,8 +117,9 @@ class LinearSystem(System):
         -------
         (N, n) ndarray
         """
-        X = np.asarray(X, dtype=float)
-        u = np.asarray(u, dtype=float)
+        u0 = u
+        X, _ = _batch(X, u, self.n, self.m)
+        u = np.asarray(u0, dtype=float)
         return X @ self.A.T + (np.atleast_2d(u) @ self.B.T if u.ndim > 1 else self.B @ np.atleast_1d(u))
 
     def jacobian(self, x=None, u=None) -> np.ndarray:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
+from stochabs_nb.core.coerce import InputError, choice, integer, real
 from stochabs_nb.sets.boxes import FiniteSet, SetLike
 from stochabs_nb.sets.intervals import Interval, IntervalDomainError
 from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expression, drift_expression, enclose_jacobian
@@ -15,9 +17,16 @@ from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expressio
 from stochabs_nb.systems.system import (
     JacobianEnclosure,
     System,
+    _batch,
+    _bounds_pair,
+    _call_user,
+    _capped_vertices,
     _domain,
+    _input,
     _inputs,
+    _name,
     _sigmas,
+    _state,
     inf_norm,
 )
 
@@ -113,14 +122,22 @@ class NonlinearSystem(System):
         enclosure: str = "D",
     ):
         if not callable(f):
-            raise ValueError("f must be a callable f(x, u) returning the drift as an array of length n.")
-        if enclosure not in ("D", "global"):
-            raise ValueError(
-                f"enclosure must be 'D' (constants valid on D) or 'global' (valid on R^n), got {enclosure!r}."
-            )
-        n, m = int(n), int(m)
-        if n < 1 or m < 0:
-            raise ValueError(f"Need n >= 1 and m >= 0, got n={n}, m={m}.")
+            raise InputError("f must be a callable f(x, u) returning the drift as an array of length n.")
+        enclosure = choice(
+            "enclosure", enclosure, ("D", "global"), hint="'D': constants valid on D; 'global': valid on R^n."
+        )
+        n = integer("n", n, low=1, hint="n is the state dimension (an integer >= 1).")
+        m = integer("m", m, low=0, hint="m is the input dimension (an integer >= 0).")
+        for nm, fn in (("diffusion", diffusion), ("jacobian", jacobian)):
+            if fn is not None and not callable(fn):
+                raise InputError(f"{nm} must be a callable or None, got {type(fn).__name__}.")
+        if params is not None and not isinstance(params, Mapping):
+            raise InputError(f"params must be a dict (or None), got {type(params).__name__}.")
+        name = _name(name)
+        hint_l = "It is a Lipschitz constant (inf-norm) over D x U, trusted as given: a finite number >= 0, or None."
+        L_x = real("L_x", L_x, nonnegative=True, allow_none=True, hint=hint_l)
+        L_u = real("L_u", L_u, nonnegative=True, allow_none=True, hint=hint_l)
+        Z = real("Z", Z, nonnegative=True, allow_none=True, hint="It is the Lipschitz constant of sigma, or None.")
         sig = _sigmas(sigmas, n) if sigmas is not None else None
         if sig is None and diffusion is None:
             sig = _sigmas(None, n)
@@ -133,30 +150,47 @@ class NonlinearSystem(System):
         object.__setattr__(self, "diffusion", diffusion)
         object.__setattr__(self, "jacobian_fn", jacobian)
         if jacobian_bounds is not None:
-            jl, jh = (np.asarray(a, dtype=float) for a in jacobian_bounds)
-            if jl.shape != (n, n) or jh.shape != (n, n) or np.any(jl > jh):
-                raise ValueError(f"jacobian_bounds must be two ({n}, {n}) arrays with Jlo <= Jhi entrywise.")
+            if isinstance(jacobian_bounds, (str, bytes)) or not hasattr(jacobian_bounds, "__len__"):
+                raise InputError(
+                    f"jacobian_bounds must be a pair (Jlo, Jhi) of ({n}, {n}) arrays, got {jacobian_bounds!r}."
+                )
+            if len(jacobian_bounds) != 2:
+                raise InputError(
+                    f"jacobian_bounds must be a pair (Jlo, Jhi) of ({n}, {n}) arrays, got {len(jacobian_bounds)} items."
+                )
+            jl, jh = _bounds_pair(
+                jacobian_bounds[0],
+                jacobian_bounds[1],
+                "jacobian_bounds Jlo",
+                "jacobian_bounds Jhi",
+                "jacobian_bounds",
+                n,
+                finite=True,
+            )
             jacobian_bounds = (jl, jh)
         object.__setattr__(self, "jacobian_bounds", jacobian_bounds)
-        object.__setattr__(self, "L_x_given", None if L_x is None else float(L_x))
-        object.__setattr__(self, "L_u_given", None if L_u is None else float(L_u))
-        object.__setattr__(self, "_Z", None if Z is None else float(Z))
-        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "L_x_given", L_x)
+        object.__setattr__(self, "L_u_given", L_u)
+        object.__setattr__(self, "_Z", Z)
+        object.__setattr__(self, "name", name)
         object.__setattr__(self, "is_linear", False)
         object.__setattr__(self, "params", dict(params or {}))
         object.__setattr__(self, "enclosure", enclosure)
         object.__setattr__(self, "_cache", {})
-        # validate the drift on the centre of D
+        # validate the drift (and a diffusion callable) on the centre of D
         x0 = self.D.center
         u0 = self._u_sample()
-        try:
-            y = np.asarray(f(x0, u0), dtype=float)
-        except Exception as exc:  # noqa: BLE001 - report what the user function did
-            raise ValueError(f"Calling f(x, u) at x={x0.tolist()}, u={u0.tolist()} failed: {exc!r}") from exc
-        if y.shape != (n,):
-            raise ValueError(f"f(x, u) must return an array of shape ({n},), got shape {y.shape}.")
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"f(x, u) returned non-finite values {y.tolist()} at x={x0.tolist()}, u={u0.tolist()}.")
+        where = f"x={x0.tolist()}, u={u0.tolist()}"
+        _call_user("f(x, u)", f, (x0.copy(), u0.copy()), (n,), where)
+        if sig is None:
+            s0 = _call_user("diffusion sigma(x)", diffusion, (x0.copy(),), None, f"x={x0.tolist()}")
+            if s0.ndim != 2 or s0.shape[0] != n:
+                raise InputError(
+                    f"diffusion sigma(x) must return an ({n}, p) matrix (p Brownian motions; p = 1: "
+                    f"np.array([[s_1], ..., [s_n]])), got shape {s0.shape} at x={x0.tolist()}."
+                )
+        if jacobian is not None:
+            _call_user("jacobian(x, u)", jacobian, (x0.copy(), u0.copy()), (n, n), where)
         if enclosure == "global":
             self._check_global()
 
@@ -223,7 +257,7 @@ class NonlinearSystem(System):
         -------
         (n,) ndarray
         """
-        x, u = np.asarray(x, dtype=float), np.atleast_1d(np.asarray(u, dtype=float))
+        x, u = _state(x, self.n), _input(u, self.m)
         return np.asarray(self.f_user(x, u), dtype=float)
 
     def drift_batch(self, X, u) -> np.ndarray:
@@ -238,8 +272,7 @@ class NonlinearSystem(System):
         -------
         (N, n) ndarray
         """
-        X = np.asarray(X, dtype=float)
-        u = np.broadcast_to(np.atleast_1d(np.asarray(u, dtype=float)), (X.shape[0], self.m))
+        X, u = _batch(X, u, self.n, self.m)
         try:
             Y = np.asarray(self.f_user(X.T, u.T), dtype=float)
             if Y.shape == (self.n, X.shape[0]):
@@ -261,7 +294,7 @@ class NonlinearSystem(System):
         """
         if self.sigmas is not None:
             return super().sigma(x)
-        return np.asarray(self.diffusion(np.asarray(x, dtype=float)), dtype=float)
+        return np.asarray(self.diffusion(_state(x, self.n)), dtype=float)
 
     def jacobian(self, x, u) -> np.ndarray:
         """The Jacobian ``df/dx`` at ``(x, u)``: the given one, else central finite differences.
@@ -275,19 +308,18 @@ class NonlinearSystem(System):
         -------
         (n, n) ndarray
         """
-        x = np.asarray(x, dtype=float)
-        u = np.atleast_1d(np.asarray(u, dtype=float))
+        x, u = _state(x, self.n), _input(u, self.m)
         if self.jacobian_fn is not None:
             return np.asarray(self.jacobian_fn(x, u), dtype=float)
         return _fd_jacobian(self.f, x, u, self.n)
 
     def _samples(self, k: int = 2000, seed: int = 0):
         rng = np.random.default_rng(seed)
-        X = np.concatenate([self.D.vertices(), self.D.sample(k, rng)])
+        X = np.concatenate([_capped_vertices(self.D), self.D.sample(k, rng)])
         if isinstance(self.U, FiniteSet):
             Uv = self.U.points
         elif self.m:
-            Uv = np.concatenate([self.U.vertices(), self.U.sample(16, rng)])
+            Uv = np.concatenate([_capped_vertices(self.U), self.U.sample(16, rng)])
         else:
             Uv = np.zeros((1, 0))
         return X, Uv
@@ -577,10 +609,12 @@ class NonlinearSystem(System):
                 if y.shape != (self.n,):
                     raise ValueError(f"compiled f returned shape {y.shape}")
             except Exception as exc:  # noqa: BLE001
-                raise ValueError(
+                from stochabs_nb.systems.codegen import numba_reason
+
+                raise UnsupportedDrift(
                     "Numba could not compile the drift f(x, u): write it with NumPy operations on 1-D float arrays "
                     "and return np.array([...]) of floats (no Python objects, no SciPy). "
-                    f"Numba said: {str(exc).splitlines()[0] if str(exc) else exc!r}"
+                    f"Numba said: {numba_reason(exc)}"
                 ) from exc
             self._cache["njit"] = jf
         return self._cache["njit"]

@@ -28,8 +28,11 @@ from __future__ import annotations
 import hashlib
 from typing import Optional
 
+
 import numpy as np
 
+from stochabs_nb.core import memory as _memory
+from stochabs_nb.core.coerce import InputError, choice, real, real_array
 from stochabs_nb.sets.boxes import FiniteSet, SetLike, as_set
 from stochabs_nb.sets.grid import Grid
 
@@ -60,6 +63,15 @@ class JacobianEnclosure(tuple):
     """
 
     def __new__(cls, lo, hi, rigorous, source="estimate", scope="D", message="", dfdu=None):
+        lo, hi = _bounds_pair(lo, hi, "lo", "hi", "JacobianEnclosure")
+        if not isinstance(rigorous, (bool, np.bool_)):
+            raise InputError(f"rigorous must be True or False, got {rigorous!r}.")
+        source = choice("source", source, ("exact", "user-supplied", "interval", "estimate"))
+        scope = choice("scope", scope, ("D", "global"))
+        if dfdu is not None:
+            dfdu = real_array("dfdu", dfdu, finite=False, allow_empty=True)
+            if dfdu.ndim != 3 or dfdu.shape[:2] != (2, lo.shape[0]) or np.any(np.isnan(dfdu)):
+                raise InputError(f"dfdu must be a (2, {lo.shape[0]}, m) array [lo, hi] without NaN, got {dfdu.shape}.")
         self = super().__new__(cls, (lo, hi, bool(rigorous)))
         self.source, self.scope, self.message, self.dfdu = source, scope, message, dfdu
         return self
@@ -96,45 +108,83 @@ def inf_norm(M) -> float:
     float
         ``max_i sum_j |M_ij|`` (a matrix), ``max_i |M_i|`` (a vector); 0 for an empty one.
     """
-    M = np.asarray(M, dtype=float)
+    M = real_array("M", M, finite=False, allow_empty=True)
+    if M.ndim > 2:
+        raise InputError(f"M must be a matrix or a vector, got shape {M.shape}.")
+    if np.any(np.isnan(M)):
+        raise InputError("M must not contain NaN.")
+    if M.ndim == 0:
+        return float(abs(M))
     if M.ndim == 1:
         return float(np.max(np.abs(M))) if M.size else 0.0
     return float(np.max(np.sum(np.abs(M), axis=1))) if M.size else 0.0
 
 
-def _matrix(M, name: str, shape=None) -> np.ndarray:
-    a = np.asarray(M, dtype=float)
+def _bounds_pair(lo, hi, lname: str, hname: str, what: str, n=None, finite: bool = False):
+    """Two (n, n) arrays ``lo <= hi`` entrywise, no NaN (infinite entries allowed unless ``finite``: an unbounded
+    enclosure)."""
+    lo = real_array(lname, lo, finite=False)
+    hi = real_array(hname, hi, finite=False)
+    want = (n, n) if n is not None else (lo.shape[0], lo.shape[0]) if lo.ndim == 2 else None
+    for nm, a in ((lname, lo), (hname, hi)):
+        if a.ndim != 2 or (want is not None and a.shape != want) or a.shape[0] != a.shape[1]:
+            shape = f"({want[0]}, {want[1]})" if want is not None else "(n, n)"
+            raise InputError(f"{what}: {nm} must be a square {shape} matrix, got shape {a.shape}.")
+        if finite and not np.all(np.isfinite(a)):
+            raise InputError(
+                f"{what}: {nm} must be finite (NaN and +-inf bound nothing: no Lipschitz constant follows from them); "
+                "leave it out to have the enclosure computed."
+            )
+        if np.any(np.isnan(a)):
+            raise InputError(f"{what}: {nm} contains NaN; give numbers (+-inf for an unbounded entry).")
+    if lo.shape != hi.shape:
+        raise InputError(f"{what}: {lname} has shape {lo.shape} but {hname} has shape {hi.shape}.")
+    if np.any(lo > hi):
+        i, j = (int(v) for v in np.argwhere(lo > hi)[0])
+        raise InputError(f"{what}: {lname} <= {hname} entrywise is needed, got {lo[i, j]} > {hi[i, j]} at ({i}, {j}).")
+    if np.any(lo == np.inf) or np.any(hi == -np.inf):
+        raise InputError(f"{what}: a lower bound cannot be +inf nor an upper bound -inf.")
+    lo.setflags(write=False)
+    hi.setflags(write=False)
+    return lo, hi
+
+
+def _matrix(M, name: str, shape=None, allow_empty: bool = False) -> np.ndarray:
+    a = real_array(name, M, allow_empty=True)
     if a.ndim == 1 and shape is not None and len(shape) == 2 and shape[1] == 1:
         a = a[:, None]
     if a.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}.")
+        raise InputError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}.")
     if shape is not None:
         for k, (got, want) in enumerate(zip(a.shape, shape)):
             if want is not None and got != want:
                 want = tuple(s if s is not None else "*" for s in shape)
-                raise ValueError(f"{name} has shape {a.shape}, expected {want}.")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} has non-finite entries.")
-    a = a.copy()
+                raise InputError(f"{name} has shape {a.shape}, expected {want}.")
+    if a.size == 0 and not allow_empty:
+        raise InputError(f"{name} must not be empty, got shape {a.shape}.")
     a.setflags(write=False)
     return a
 
 
 def _sigmas(sigmas, n: int) -> np.ndarray:
-    if sigmas is None or (hasattr(sigmas, "__len__") and len(sigmas) == 0):
+    hint = (
+        f"sigmas must be a list of p matrices of shape ({n}, {n}) (sigma(x) = [sigma_1 x ... sigma_p x]); "
+        "give [] (or None) for a noise-free system."
+    )
+    if sigmas is None or (isinstance(sigmas, (list, tuple)) and len(sigmas) == 0):
         out = np.zeros((0, n, n))
     else:
-        s = np.asarray(sigmas, dtype=float)
+        if isinstance(sigmas, (list, tuple)) and not all(
+            isinstance(si, (np.ndarray, list, tuple)) for si in sigmas
+        ):  # a list of numbers is not a list of matrices
+            bad = next(si for si in sigmas if not isinstance(si, (np.ndarray, list, tuple)))
+            raise InputError(f"sigmas must be a list of ({n}, {n}) matrices, got an element {bad!r}. {hint}")
+        s = real_array("sigmas", sigmas, allow_empty=True, hint=hint)
         if s.ndim == 2:
             s = s[None]
         if s.ndim != 3 or s.shape[1:] != (n, n):
-            raise ValueError(
-                f"sigmas must be a list of p matrices of shape ({n}, {n}) (sigma(x) = [sigma_1 x ... sigma_p x]); "
-                f"got an array of shape {s.shape}."
-            )
-        if not np.all(np.isfinite(s)):
-            raise ValueError("sigmas have non-finite entries.")
-        out = s.copy()
+            raise InputError(f"sigmas has shape {s.shape}, not (p, {n}, {n}). {hint}")
+        out = s
     out.setflags(write=False)
     return out
 
@@ -142,17 +192,97 @@ def _sigmas(sigmas, n: int) -> np.ndarray:
 def _inputs(U, m: int) -> SetLike:
     Us = as_set(U, "U")
     if Us.dim != m:
-        raise ValueError(f"U has dimension {Us.dim} but the system has m={m} inputs.")
+        raise InputError(f"U has dimension {Us.dim} but the system has m={m} inputs.")
     return Us
 
 
 def _domain(D, n: int) -> SetLike:
     Ds = as_set(D, "D")
     if isinstance(Ds, FiniteSet):
-        raise ValueError("D must be a box or a union of boxes, not a finite set.")
+        raise InputError("D must be a box or a union of boxes, not a finite set.")
     if Ds.dim != n:
-        raise ValueError(f"D has dimension {Ds.dim} but the system has n={n} states.")
+        raise InputError(f"D has dimension {Ds.dim} but the system has n={n} states.")
     return Ds
+
+
+def _state(x, n: int, name: str = "x") -> np.ndarray:
+    """One state ``(n,)`` (or a stack ``(..., n)``) as floats; complex, strings and wrong lengths refused."""
+    a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 else real_array(name, x, finite=False)
+    if a.ndim == 0 or a.shape[-1] != n:
+        raise InputError(f"{name} must have length {n} (one entry per state), got shape {a.shape}.")
+    return a
+
+
+def _input(u, m: int, name: str = "u") -> np.ndarray:
+    a = (
+        u
+        if isinstance(u, np.ndarray) and u.dtype == np.float64
+        else real_array(name, u, finite=False, allow_empty=True)
+    )
+    a = np.atleast_1d(a)
+    if a.shape[-1] != m:
+        raise InputError(f"{name} must have length {m} (one entry per input), got shape {a.shape}.")
+    return a
+
+
+def _batch(X, u, n: int, m: int):
+    X = real_array("X", X, finite=False, allow_empty=True)
+    if X.ndim != 2 or X.shape[1] != n:
+        raise InputError(f"X must be an (N, {n}) array of states, got shape {X.shape}.")
+    u = real_array("u", u, finite=False, allow_empty=True)
+    if u.ndim == 0:
+        u = u[None]
+    if u.shape[-1] != m or u.ndim > 2 or (u.ndim == 2 and u.shape[0] not in (1, X.shape[0])):
+        raise InputError(f"u must have shape ({m},) or ({X.shape[0]}, {m}), got {u.shape}.")
+    return X, np.broadcast_to(u, (X.shape[0], m))
+
+
+def _call_user(what: str, fn, args, shape, where: str) -> np.ndarray:
+    """Call the user's ``f`` / ``sigma``; its exceptions and non-numeric results become a ValueError naming it."""
+    try:
+        out = fn(*args)
+    except Exception as exc:  # noqa: BLE001 - report what the user's function did
+        raise InputError(f"Calling {what} at {where} failed: {type(exc).__name__}: {exc}") from exc
+    if out is None:
+        raise InputError(f"{what} at {where} returned None; it must return an array (np.array([...])).")
+    try:
+        raw = np.asarray(out)
+        if np.iscomplexobj(raw):
+            raise InputError(f"{what} at {where} returned complex values; it must return real numbers.")
+        y = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(
+            f"{what} at {where} returned {type(out).__name__}, not an array of real numbers ({exc})."
+        ) from None
+    if shape is not None and y.shape != shape:
+        raise InputError(f"{what} at {where} must return an array of shape {shape}, got shape {y.shape}.")
+    if not np.all(np.isfinite(y)):
+        raise InputError(f"{what} returned non-finite values {y.tolist()} at {where}.")
+    return y
+
+
+def _capped_vertices(S, cap: int = 1024, seed: int = 0) -> np.ndarray:
+    """The vertices of a set's boxes, or (beyond ``cap`` per box) ``cap`` seeded random vertices of each box,
+    corners ``lo`` and ``hi`` included: sample points for checks, never an enumeration of 2^n vertices."""
+    if isinstance(S, FiniteSet):
+        return np.array(S.points)
+    if S.n_vertices <= cap:
+        return S.vertices()
+    rng = np.random.default_rng(seed)
+    out = []
+    for b in S.boxes:
+        bits = rng.integers(0, 2, size=(cap, b.dim)).astype(bool)
+        bits[0], bits[1] = False, True
+        out.append(np.where(bits, b.hi[None, :], b.lo[None, :]))
+    return np.concatenate(out)
+
+
+def _name(name) -> str:
+    if not isinstance(name, str):
+        raise InputError(f"name must be a string, got {type(name).__name__}.")
+    return name
 
 
 class System:
@@ -228,10 +358,10 @@ class System:
         -------
         (n, p) ndarray
         """
-        x = np.asarray(x, dtype=float)
+        x = _state(x, self.n)
         if self.sigmas is None:
             raise NotImplementedError
-        return np.stack([s @ x for s in self.sigmas], axis=-1)
+        return np.stack([s @ x for s in self.sigmas], axis=-1) if self.p else np.zeros((self.n, 0))
 
     @property
     def has_linear_diffusion(self) -> bool:
@@ -278,17 +408,18 @@ class System:
             If either fails (the moment bounds of Lemmas `lemma3`, `lem:moment est` and
             Corollary `corollary1` need both).
         """
+        tol = real("tol", tol, nonnegative=True)
         z = np.zeros(self.n)
         u0 = np.zeros(self.m)
-        f0 = np.asarray(self.f(z, u0), dtype=float)
+        f0 = _call_user("f", self.f, (z, u0), (self.n,), "x=0, u=0")
         if np.max(np.abs(f0)) > tol:
             raise ValueError(
                 f"f(0, 0) = {f0.tolist()} != 0: the moment bounds of Section 3 need the origin to be an equilibrium "
                 "(shift the coordinates so that it is)."
             )
         if self.sigmas is None:
-            s0 = np.asarray(self.sigma(z))
-            if np.max(np.abs(s0)) > tol:
+            s0 = _call_user("sigma", self.sigma, (z,), None, "x=0")
+            if s0.size and np.max(np.abs(s0)) > tol:
                 raise ValueError(f"sigma(0) != 0 ({s0.tolist()}): the moment bounds of Section 3 need sigma(0) = 0.")
 
     def input_grid(self, mu: float) -> np.ndarray:
@@ -310,12 +441,27 @@ class System:
         """
         if isinstance(self.U, FiniteSet):
             return np.array(self.U.points)
-        if mu is None or mu <= 0:
-            raise ValueError(
-                "The input set U is a box: give a positive input quantisation mu (U_q = [U]_mu), "
-                "or describe U as a FiniteSet (Remark remark5)."
+        hint = (
+            "The input set U is a box: give a positive input quantisation mu (U_q = [U]_mu), "
+            "or describe U as a FiniteSet (Remark remark5)."
+        )
+        if mu is None:
+            raise InputError(hint)
+        mu = real("mu", mu, hint=hint)
+        if mu <= 0:
+            raise InputError(f"mu must be positive, got {mu:g}. {hint}")
+        g = Grid(self.U, mu, name="mu", setname="U")
+        limit = _memory.budget(None)
+        need = float(g.n_states) * self.m * 8 * 3
+        if need > limit:
+            fit = min(self.U.span, mu * (need / limit) ** (1.0 / max(1, self.m)) * 1.05)
+            _memory.require(
+                need,
+                f"the input grid U_q = [U]_mu with mu={mu:g} ({float(g.n_states):.3g} inputs)",
+                limit,
+                suggestion=f"Choose mu >= {fit:.4g}, or describe U as a FiniteSet.",
             )
-        return Grid(self.U, mu).points()
+        return g.points()
 
     def fingerprint(self) -> str:
         """A short SHA-256 digest of everything that defines the system (matrices or drift source, sets, constants).
@@ -353,8 +499,7 @@ class System:
         -------
         (N, n) ndarray
         """
-        X = np.asarray(X, dtype=float)
-        u = np.broadcast_to(np.asarray(u, dtype=float), (X.shape[0], self.m))
+        X, u = _batch(X, u, self.n, self.m)
         return np.stack([np.asarray(self.f(x, uu), dtype=float) for x, uu in zip(X, u)]) if X.size else X.copy()
 
 
