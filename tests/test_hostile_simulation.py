@@ -362,6 +362,17 @@ def test_more_entry_points_name_the_parameter(lin):
     for v in ("abc", 1j, [1.0], object()):
         assert isinstance(assert_clean(format_number, v, names="x"), ValueError)
     assert format_number(float("nan")) == "nan" and format_number(None) == "—" and format_number(2.5) == "2.5"
+    # Simulation's read-outs: a region of another dimension, junk flags
+    sim = simulate(s, ctl, X0, 2, 2, seed=1)
+    for v in (Box([0.0], [1.0]), [0.1, 0.2], None, "W", 3.0):
+        assert isinstance(assert_clean(sim.distance, v, names="region"), ValueError), v
+        assert isinstance(assert_clean(sim.left_domain_between_samples, v, names="domain"), ValueError), v
+        if v is not None:  # None: the default region D
+            assert isinstance(assert_clean(domain_exits, s, ctl, X0, 2, 2, v, names="region"), ValueError), v
+    for v in ("yes", None, np.array([True, False]), 1):
+        assert isinstance(assert_clean(sim.times, v, names="fine"), ValueError), v
+        assert isinstance(assert_clean(sim.distance, s.D, v, names="fine"), ValueError), v
+    assert sim.distance(s.D).shape == sim.paths.shape[:2] and sim.times(False) is sim.t_samples
     # a controller for another input dimension
     bad = Ctl(s)
     bad.model.inputs = np.zeros((3, 2))

@@ -9,7 +9,6 @@ import numpy as np
 
 from stochabs_nb.core import coerce as _co
 from stochabs_nb.core import memory as _mem
-from stochabs_nb.sets.boxes import as_set
 from stochabs_nb.simulation.integrate import (
     NONFINITE,
     _budget,
@@ -23,7 +22,7 @@ from stochabs_nb.simulation.integrate import (
     choose_substeps,
     estimate_memory,
 )
-from stochabs_nb.simulation.result import Simulation, _ro
+from stochabs_nb.simulation.result import Simulation, _region, _ro
 from stochabs_nb.synthesis.controller import refine_feedback_tables
 
 __all__ = ["simulate", "simulate_inputs", "domain_exits", "REFINEMENTS"]
@@ -455,7 +454,7 @@ def domain_exits(
     seed = _seed(seed)
     chunk_bytes = _co.real("chunk_bytes", chunk_bytes, positive=True, finite=False, hint="A number of bytes.")
     _check_x0(system, x0, n_paths)
-    reg = as_set(system.D if region is None else region, "region")
+    reg = _region("region", system.D if region is None else region, system.n)
     n_sub, _ = choose_substeps(system, tau, dt)
     _mem.require(
         float(n_paths),

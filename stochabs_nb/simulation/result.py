@@ -21,6 +21,17 @@ FLAG_MEANING = {
 }
 
 
+def _region(name: str, region, n: int):
+    """``region`` as a set of dimension ``n`` (a ValueError naming ``name`` otherwise)."""
+    from stochabs_nb.core.coerce import InputError
+
+    reg = as_set(region, name)
+    dim = getattr(reg, "dim", None)
+    if dim is not None and int(dim) != int(n):
+        raise InputError(f"{name} lives in R^{dim}, but the paths in R^{n}; give a set of dimension {n}.")
+    return reg
+
+
 def _ro(a):
     if a is None:
         return None
@@ -119,7 +130,7 @@ class Simulation:
         """
         if self.paths is None:
             raise ValueError("needs the fine paths (simulate with store_fine=True).")
-        return ~np.all(as_set(domain, "domain").contains(self.paths, 1e-12), axis=1)
+        return ~np.all(_region("domain", domain, self.samples.shape[-1]).contains(self.paths, 1e-12), axis=1)
 
     @property
     def input_signal(self) -> np.ndarray:
@@ -173,8 +184,10 @@ class Simulation:
         -------
         (n_paths, n_times) array
         """
-        reg = as_set(region, "region")
-        X = self.paths if (fine and self.paths is not None) else self.samples
+        from stochabs_nb.core.coerce import boolean
+
+        reg = _region("region", region, self.samples.shape[-1])
+        X = self.paths if (boolean("fine", fine) and self.paths is not None) else self.samples
         return reg.distance(X)
 
     def times(self, fine: bool = True) -> np.ndarray:
@@ -189,7 +202,9 @@ class Simulation:
         -------
         array
         """
-        return self.t_fine if (fine and self.t_fine is not None) else self.t_samples
+        from stochabs_nb.core.coerce import boolean
+
+        return self.t_fine if (boolean("fine", fine) and self.t_fine is not None) else self.t_samples
 
     def summary(self) -> dict:
         """Dict for printing: system, refinement, scheme, sizes, steps, seed and flagged paths.
