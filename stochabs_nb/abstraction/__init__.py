@@ -151,8 +151,10 @@ def abstract(
     inputs : (k, m) array, optional
         Explicit ``U_q`` (each row in ``U``).
     memory_budget : int, optional
-        Bytes the build may allocate (default: half the available RAM).  Above it a
-        :class:`MemoryBudgetError` (a ``ValueError``) gives the estimate and an ``eta`` that fits.
+        Bytes the build may allocate (default: half the available RAM; a larger value is capped at the
+        available RAM).  Above it a :class:`MemoryBudgetError` (a ``ValueError``) gives the estimate and an
+        ``eta`` (and, for ``U_q = [U]_mu``, a ``mu``) that fits; states and inputs are counted, never allocated,
+        before this check.
     progress : bool or None
         Progress bar (tqdm.auto): ``None`` shows it when the build is projected to take more
         than about a second, ``True``/``False`` force it.
@@ -176,8 +178,11 @@ def abstract(
     Raises
     ------
     ValueError
-        Bad ``tau``/``eta``/``mu``/``inputs``/``rtol``, a drift that is NaN, of the wrong shape or
-        not compilable, a state count over the memory budget (all before any large
+        A bad argument (an :class:`~stochabs_nb.core.coerce.InputError` naming it: None, strings, booleans,
+        complex or non-finite numbers, arrays where a number belongs, ``mu`` beyond ``span(U)``), a ``tau``
+        whose flow leaves the floating-point range (a :class:`~stochabs_nb.core.coerce.NumericalRangeError`
+        naming ``tau``), a drift that raises or is NaN along a trajectory (naming the state), of the wrong
+        shape or not compilable, a state count over the memory budget (all before any large
         allocation), an integration tolerance that cannot be met, or an integration error bound
         over what the design assumes (``successors="nearest"``: over
         :func:`stochabs_nb.analysis.design.integration_error_allowance`; ``"all"``: over ``eta/4``).

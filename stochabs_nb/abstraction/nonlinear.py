@@ -28,6 +28,7 @@ from stochabs_nb.abstraction._flow_enclosure import (
     _step_tables,
     _time_shift,
 )
+from stochabs_nb.abstraction._flow_enclosure import PLAN_MAX_BYTES as _PLAN_MAX_BYTES
 from stochabs_nb.abstraction._flow_enclosure import fit_cells as _fit_cells
 from stochabs_nb.abstraction._flow_enclosure import plan_bytes as _plan_bytes
 from stochabs_nb.abstraction.plan import (
@@ -51,6 +52,12 @@ __all__ = ["build_nonlinear", "flow_points", "validated_flow"]
 _ST_UNSET = -1
 
 _TAU_HINT = "use a smaller tau (the sampling time) or a smaller domain D"
+
+
+def _tables_bytes(plan, H) -> int:
+    """Bytes of the per-step tables ``TS``, ``EXPC`` (:func:`_step_tables`) for the step sequence ``H``."""
+    tab = plan["tab"]
+    return int(tab.shape[0]) * int(len(H)) * int(tab.shape[1]) * 8 * 3
 
 
 def _points_array(name, value, n):
@@ -970,9 +977,15 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
         hm = plan["hmax"]
         cands = [_split_steps(H, hm * f) for f in (1.0, 0.85, 0.72, 0.6, 0.5, 0.42, 0.35)]
         cands += [_split_steps(H, hm * 0.35, m) for m in (2, 3, 4, 6, 8, 12, 16, 24, 32)]
+        fitting = None
         for Hm in cands:
             if Hm.size > MAX_STEPS:
                 break
+            if _tables_bytes(plan, Hm) > _PLAN_MAX_BYTES:
+                # the per-step tables (input boxes x steps x cells) would not fit: keep the last that did
+                Hm = fitting
+                break
+            fitting = Hm
             rig = rig0.copy()
             rig[11] = _time_shift(plan, Hm, tau)
             TS, EXPC = _step_tables(plan, Hm)
@@ -1018,7 +1031,7 @@ def _rigorous_for(system, f_into, f_lanes, U, tau, atol, h0, escape, H, allow, s
         # the adaptive kernel (pairs the lock-step kernel flags) gets a step cap that meets the target
         # on the same sample
         H = Hm
-        hcap = min(plan["hmax"], float(np.max(Hm)))
+        hcap = plan["hmax"] if Hm is None else min(plan["hmax"], float(np.max(Hm)))
     else:
         hcap = plan["hmax"]
     for _ in range(12):
