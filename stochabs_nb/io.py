@@ -16,10 +16,19 @@ A NumPy ``.npz`` archive (read with ``allow_pickle=False``) holding
   shape and C-order bytes (:func:`checksum`).
 
 Writing goes to a temporary file in the target's directory, which is flushed, ``fsync``-ed and moved into place with
-:func:`os.replace`: a reader sees the old file or the new one, never a partial one.  Reading raises a
-:class:`ValueError` naming the file for every failure: missing, not a zip archive, truncated, not a stochabs_nb file,
-another format version, a checksum mismatch, another kind, or missing entries.  What the entries mean (dtypes,
-shapes, index ranges) is checked by the loader of each object.
+:func:`os.replace`: a reader sees the old file or the new one, never a partial one; a write that fails names the
+target, not the temporary file.  Reading raises a :class:`ValueError` naming the file for every failure: a path that
+is not a str/os.PathLike, missing, a directory, unreadable, a bare ``.npy``, not a zip archive, truncated or damaged
+(BadZipFile, EOFError, zlib.error, a CRC mismatch, ...), an entry holding pickled objects (read from the entry's
+header and refused: nothing is ever unpickled), arrays larger than the memory budget (from the headers, before any
+data is read), not a stochabs_nb file, another format version, a checksum mismatch, another kind, metadata that is
+not a JSON object, or missing entries.
+
+The checksum is not a security boundary: the SHA-256 is unkeyed, so anyone who edits a file can recompute it.  It
+detects accidents (truncation, bit rot, edits by hand).  What protects the kernels from crafted files is the content
+validation each object's loader runs on every load (dtypes, shapes, index ranges, consistency between the arrays and
+with the objects they are loaded against): :meth:`stochabs_nb.abstraction.SymbolicModel.load`,
+:meth:`stochabs_nb.synthesis.Controller.load`.
 """
 
 from __future__ import annotations

@@ -24,8 +24,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from hostile import run_isolated  # noqa: E402
 
 #: the seeds of the four mutation streams (model nearest / model all / controller nearest / controller all)
-SEEDS = {"model-nearest": 11, "model-all": 12, "controller-nearest": 13, "controller-all": 14}
-#: mutations per stream (4 streams: 1 200 in all)
+SEEDS = {"model-nearest": 11, "model-all": 12, "controller-nearest": 13, "controller-all": 14, "model-layout1": 15}
+#: mutations per stream (5 streams: 1 500 in all)
 PER_STREAM = 300
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -125,7 +125,10 @@ def _edit_array(rng, a: np.ndarray) -> np.ndarray:
         return flat.reshape(a.shape)
     if op == 5:  # another dtype
         dt = [np.int8, np.int16, np.int32, np.int64, np.uint32, np.uint64, np.float32, np.float64, np.bool_, ">i4"]
-        return a.astype(dt[int(rng.integers(len(dt)))])
+        try:
+            return a.astype(dt[int(rng.integers(len(dt)))])
+        except (ValueError, TypeError):  # a string that is not a number
+            return np.array(a.reshape(-1)[:0], dtype=np.int8)
     if op == 6:  # another shape
         if a.ndim >= 2:
             return a.T.copy() if rng.integers(2) else a.reshape(-1).copy()
@@ -208,6 +211,63 @@ def _content_mutation(rng, path, arrays: dict, meta: dict, kind: str) -> str:
     return what
 
 
+def _layout1_entries(m) -> dict:
+    """The entries of a layout-1 model file (before stochabs_nb.io), checksum excluded."""
+    from stochabs_nb._version import __version__
+
+    dom = m.grid.domain
+    d = {
+        "format": np.array("stochabs_nb.SymbolicModel"),
+        "layout_version": np.array(1, dtype=np.int64),
+        "toolkit_version": np.array(__version__),
+        "system_fingerprint": np.array(m.system_fingerprint),
+        "grid_fingerprint": np.array(m.grid.fingerprint()),
+        "domain_kind": np.array(type(dom).__name__),
+        "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes]),
+        "eta": np.array(m.eta),
+        "tau": np.array(m.tau),
+        "mu": np.array(np.nan if m.mu is None else m.mu),
+        "inputs": np.array(m.inputs),
+        "successors_mode": np.array(m.successors_mode),
+        "successors": np.array(m.successors),
+        "max_integration_error": np.array(m.max_integration_error),
+        "integration_error_rigorous": np.array(m.integration_error_rigorous),
+        "build_time_s": np.array(0.0),
+        "memory_bytes": np.array(m.memory_bytes, dtype=np.int64),
+    }
+    if m.successors_mode == "all":
+        d["post_indptr"], d["post_indices"] = np.array(m.post_indptr), np.array(m.post_indices)
+    return d
+
+
+def _layout1_mutation(rng, path, entries: dict) -> str:
+    """Edit one or two entries of a layout-1 file and re-sign it with its own SHA-256."""
+    from stochabs_nb.abstraction.model import _checksum
+
+    d = {k: np.array(v) for k, v in entries.items()}
+    names = sorted(d)
+    what = []
+    for _ in range(int(rng.integers(1, 3))):
+        k = names[int(rng.integers(len(names)))]
+        r = int(rng.integers(4))
+        if r == 0 and d[k].ndim == 0:
+            v = _JUNK_META[int(rng.integers(len(_JUNK_META)))]
+            try:
+                d[k] = np.array(v)
+            except (ValueError, TypeError):
+                d[k] = np.array(str(v))
+            if d[k].dtype.hasobject:
+                d[k] = np.array(str(v))
+        elif r == 1:
+            d.pop(k)
+        else:
+            d[k] = _edit_array(rng, d[k])
+        what.append(k)
+    d["checksum"] = np.array(_checksum(d))
+    np.savez(path, **d)
+    return "layout-1 " + "+".join(what)
+
+
 def _check_controller(ctrl, model, spec=None):
     """Every invariant the kernels and the guarantees rely on (raises AssertionError otherwise)."""
     A, N, M = ctrl.n_aut, model.n_states, model.n_inputs
@@ -281,17 +341,27 @@ def _main(tmp, per_stream=PER_STREAM, streams=None, fork=False, verbose=False):
         if streams is not None and stream not in streams:
             continue
         rng = np.random.default_rng(seed)
-        src = files[stream]
-        data = open(src, "rb").read()
         kind = "SymbolicModel" if stream.startswith("model") else "Controller"
         mode = stream.split("-")[1]
-        arrays, meta = sio.load_npz(src, kind)
+        if mode == "layout1":
+            mode, legacy = "all", _layout1_entries(models["all"])
+            src = os.path.join(tmp, "model-layout1.npz")
+            from stochabs_nb.abstraction.model import _checksum
+
+            np.savez(src, **legacy, checksum=np.array(_checksum(legacy)))
+            assert SymbolicModel.load(src).n_states == models["all"].n_states
+        else:
+            legacy, src = None, files[stream]
+            arrays, meta = sio.load_npz(src, kind)
+        data = open(src, "rb").read()
         for i in range(per_stream):
             target = os.path.join(tmp, f"case-{stream}-{i}.npz")
             if rng.integers(3) == 0:
                 what = "bytes"
                 with open(target, "wb") as fh:
                     fh.write(_raw_bytes_mutation(rng, data))
+            elif legacy is not None:
+                what = _layout1_mutation(rng, target, legacy)
             else:
                 what = _content_mutation(rng, target, arrays, meta, kind)
 

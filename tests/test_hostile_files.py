@@ -156,6 +156,18 @@ def test_successor_outside_its_related_row_refused(setup):
     _refused(lambda: SymbolicModel.load(empty), empty, "post_indptr")
 
 
+def _grid_fp(kind, boxes, eta):
+    """The grid fingerprint a crafted file would carry (computed without building the grid, as an attacker can)."""
+    from types import SimpleNamespace
+
+    from stochabs_nb.sets import BoxUnion
+    from stochabs_nb.sets.grid import Grid
+
+    bxs = [Box(b[0], b[1]) for b in boxes]
+    dom = bxs[0] if kind == "Box" else BoxUnion(bxs)
+    return Grid.fingerprint(SimpleNamespace(domain=dom, eta=float(eta)))
+
+
 def test_lattice_that_overflows_int64_refused_before_the_grid(setup):
     """2**32 x 2**32 lattice points: np.prod of the int64 shape is 0, a wrapped grid with 0 states."""
     src = setup["nearest"][2]
@@ -167,7 +179,7 @@ def test_lattice_that_overflows_int64_refused_before_the_grid(setup):
         def edit(arrays, meta):
             arrays["domain_boxes"] = boxes
             arrays["successors"] = np.zeros((n_states, 5), np.int32)
-            meta.update(eta=eta)
+            meta.update(eta=eta, grid_fingerprint=_grid_fp("Box", boxes, eta))
 
         bad = _resign(src, setup["dir"] / f"wrap{n_states}.npz", "SymbolicModel", edit)
         _refused(lambda: SymbolicModel.load(bad), bad, *words)
@@ -176,7 +188,10 @@ def test_lattice_that_overflows_int64_refused_before_the_grid(setup):
         src,
         setup["dir"] / "huge.npz",
         "SymbolicModel",
-        lambda a, m: (a.__setitem__("domain_boxes", huge), m.update(eta=1e-300)),
+        lambda a, m: (
+            a.__setitem__("domain_boxes", huge),
+            m.update(eta=1e-300, grid_fingerprint=_grid_fp("Box", huge, 1e-300)),
+        ),
     )
     _refused(lambda: SymbolicModel.load(bad2), bad2, "domain_boxes", "eta")
 
@@ -189,7 +204,7 @@ def test_union_lattice_too_large_refused_before_allocating(setup):
     def edit(arrays, meta):
         arrays["domain_boxes"] = boxes
         arrays["successors"] = np.zeros((8, 5), np.int32)
-        meta.update(eta=1.0, domain_kind="BoxUnion")
+        meta.update(eta=1.0, domain_kind="BoxUnion", grid_fingerprint=_grid_fp("BoxUnion", boxes, 1.0))
 
     bad = _resign(src, setup["dir"] / "union.npz", "SymbolicModel", edit)
     _refused(lambda: SymbolicModel.load(bad), bad, "lattice")

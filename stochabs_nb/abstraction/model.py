@@ -9,8 +9,10 @@ The format of :mod:`stochabs_nb.io` (atomic, SHA-256 checksummed) with kind ``"S
 ``layout_version`` (2), ``toolkit_version`` (``stochabs_nb.__version__``), ``system_fingerprint``,
 ``grid_fingerprint``, ``domain_kind`` ("Box" | "BoxUnion"), ``eta``, ``tau``, ``mu`` (null for None),
 ``successors_mode``, ``max_integration_error``, ``integration_error_rigorous``, ``build_time_s``, ``memory_bytes``.
-:meth:`SymbolicModel.load` checks all of these (dtypes, shapes, index ranges) before it builds the model, and still
-reads the layout-1 files of earlier versions (the same entries as 0-d arrays next to a ``format`` tag
+:meth:`SymbolicModel.load` checks all of these (dtypes, shapes, index ranges, the lattice extent in exact integers,
+every successor among the related ones of its pair) before it builds the model; the file's SHA-256 is unkeyed and no
+security boundary, so this content validation is what keeps a crafted file from making a kernel index out of
+bounds.  It still reads the layout-1 files of earlier versions (the same entries as 0-d arrays next to a ``format`` tag
 "stochabs_nb.SymbolicModel" and a SHA-256 ``checksum`` over name, dtype, shape and bytes of every entry).
 """
 
@@ -525,7 +527,7 @@ def _legacy_layout1(d: dict, path: str):
         raise ValueError(f"{path!r} is not a stochabs_nb SymbolicModel file (no 'format' entry {_FORMAT!r}).")
     try:
         lv = int(d.get("layout_version", -1))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         lv = -1
     if lv != 1:
         raise ValueError(
