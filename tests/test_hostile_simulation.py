@@ -288,6 +288,22 @@ def test_counts_seeds_and_steps_name_the_parameter(lin):
         assert isinstance(assert_clean(simulate_inputs, v, [[0.0]], X0, 2, TAU, names="system"), ValueError)
 
 
+def test_astronomical_counts_are_refused_as_memory(lin):
+    s, ctl = lin
+    big = 10**400  # float(big) raises OverflowError: the counts are compared as floats that saturate at inf
+    for fn, args, kw, name in (
+        (simulate, (s, ctl, X0, big, 2), {}, "n_paths"),
+        (simulate, (s, ctl, X0, 2, big), {}, "horizon"),
+        (domain_exits, (s, ctl, X0, big, 2), {}, "n_paths"),
+        (gaussian_increments, (1, 2, big, 1), {}, "n_steps"),
+        (gaussian_increments, (1, 2, 2, 1), {"first_path": big}, "first_path"),
+        (simulate, (s, ctl, X0, 2, 2), {"memory_budget": big}, "memory_budget"),
+    ):
+        e = assert_clean(fn, *args, names=name, **kw)
+        assert isinstance(e, ValueError) and len(str(e)) < 1000, (name, str(e)[:200])
+    assert estimate_memory(big, 2, 100, 2, 1) >= 2**1000
+
+
 def test_x0_is_checked_without_broadcasting(lin):
     s, ctl = lin
     for v in (None, "x", [0.5], [0.5, np.nan], [0.5, 1j], [[0.5, 0.5]] * 3, [3.0, 0.0], np.zeros((2, 2, 2))):

@@ -14,8 +14,10 @@ from stochabs_nb.simulation.integrate import (
     _budget,
     _c,
     _check_memory,
+    _f,
     _count,
     _nonfinite,
+    _num,
     _run_kernel,
     _scheme,
     _seed,
@@ -457,8 +459,8 @@ def domain_exits(
     reg = _region("region", system.D if region is None else region, system.n)
     n_sub, _ = choose_substeps(system, tau, dt)
     _mem.require(
-        float(n_paths),
-        f"domain_exits(n_paths={n_paths}): the result",
+        _f(n_paths),
+        f"domain_exits(n_paths={_num(n_paths)}): the result",
         _budget(memory_budget),
         suggestion="Estimate the exit frequency from fewer paths (the standard error falls like 1/sqrt(n_paths)).",
     )

@@ -39,7 +39,7 @@ def _c(a, dtype=np.float64):
 
 def _need(n_paths, horizon, n_sub, n, m, store_fine, p=0, threads=None, increments=False, feedback=False) -> float:
     """Bytes (a float, never allocated) of one simulation: outputs, copies and the kernels' scratch buffers."""
-    P, N, S = float(n_paths), float(horizon), float(n_sub)
+    P, N, S = _f(n_paths), _f(horizon), _f(n_sub)
     n_fine = N * S
     w = 8.0
     b = P * (N + 1) * n * w  # samples
@@ -58,9 +58,17 @@ def _need(n_paths, horizon, n_sub, n, m, store_fine, p=0, threads=None, incremen
     bs = float(_k.DEFAULT_BLOCK)
     if threads is None:
         threads = _threads()
-    blocks = min(float(max(int(threads), 1)), math.ceil(P / bs)) if P > 0 else 0.0
+    blocks = min(float(max(int(threads), 1)), P / bs if math.isinf(P) else float(math.ceil(P / bs))) if P > 0 else 0.0
     b += blocks * (bs * (S * max(p, 1) + 3 * n + m + 8) + 8 * n + 2 * m) * w
     return b
+
+
+def _f(k) -> float:
+    """A count as a float (``inf`` beyond the float range: ``float(10**400)`` raises OverflowError)."""
+    try:
+        return float(k)
+    except OverflowError:
+        return math.inf
 
 
 def _threads() -> int:
@@ -375,7 +383,10 @@ def _increments(given_dw, n_paths, n_fine, p):
 
 def _num(k) -> str:
     """A count for a message (exact up to 1e15, else three digits)."""
-    return str(int(k)) if abs(k) < 1e15 else f"{float(k):.3g}"
+    x = _f(k)
+    if abs(x) < 1e15:
+        return str(int(k))
+    return f"{x:.3g}" if math.isfinite(x) else f"about 10^{len(str(abs(int(k)))) - 1}"
 
 
 def _budget(memory_budget) -> int:
@@ -515,14 +526,16 @@ def gaussian_increments(
     n_steps = _count("n_steps", n_steps, low=0)
     p = _count("p", p, low=0)
     dt = _co.real("dt", dt, positive=True, hint="The fine step must be a positive number.")
-    first_path = _co.integer("first_path", first_path, low=0, high=2**62 - n_paths)
-    need = float(n_paths) * n_steps * p * 8  # the normals (scaled in place)
+    need = _f(n_paths) * _f(n_steps) * _f(p) * 8  # the normals (scaled in place)
+    if n_paths * n_steps * p == 0:
+        need = 0.0
     _mem.require(
         need,
         f"gaussian_increments(n_paths={_num(n_paths)}, n_steps={_num(n_steps)}, p={_num(p)})",
         _budget(memory_budget),
         suggestion="Draw them in batches of paths (first_path= gives each batch its own streams).",
     )
+    first_path = _co.integer("first_path", first_path, low=0, high=2**62 - n_paths)
     out = np.empty((n_paths, n_steps, p))
     _k.normals_kernel(np.uint64(seed), int(first_path), out)
     with _co.numeric("the increments sqrt(dt) * Z", "use a smaller dt"):
