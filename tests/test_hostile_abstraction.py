@@ -171,6 +171,15 @@ def test_huge_tau_of_linear_system_is_not_a_garbage_model(dc):
         abstract(dc, 1e259, 0.5, 0.5, progress=False)
 
 
+@pytest.mark.parametrize("rtol", [5e-324, 1e-300, 1e-20])
+def test_rtol_below_float_resolution_is_refused_before_integrating(pend, rtol):
+    # before: accepted; every trajectory (and every sample of the set-up) ran to MAX_STEPS first (minutes)
+    t = time.perf_counter()
+    with pytest.raises(ValueError, match="rtol=.*floating-point resolution.*Choose rtol >="):
+        abstract(pend, 3.0, 0.5, 0.5, rtol=rtol, progress=False)
+    assert time.perf_counter() - t < 5.0
+
+
 # ------------------------------------------------------------------------------------------------
 # class 4/5: a drift that raises or is NaN during the integration
 # ------------------------------------------------------------------------------------------------

@@ -47,6 +47,10 @@ MAX_ERROR_FRACTION = 0.25
 #: per-trajectory step limit of the Dormand--Prince kernel
 MAX_STEPS = 50_000
 
+#: the step tolerance rtol * eta may not go below this multiple of sup|D| (about 500 ulps of the states' size):
+#: below it no step's error estimate can be met, and every trajectory would run to MAX_STEPS first
+_RTOL_FLOOR = 1e-13
+
 
 @dataclass(frozen=True)
 class BuildPlan:
@@ -151,6 +155,14 @@ def plan_build(
             f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
             "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau)."
         )
+    if not system.is_linear:
+        floor = _RTOL_FLOOR * max(1.0, float(D.sup_norm())) / eta
+        if rtol < floor:
+            raise _c.InputError(
+                f"rtol={rtol:g} makes the step tolerance rtol*eta = {rtol * eta:.3g} finer than the floating-point "
+                f"resolution of the states (about {_RTOL_FLOOR:g} x sup|D|): no step could be verified. Choose "
+                f"rtol >= {_round_up(floor):.4g} (the default is {DEFAULT_RTOL:g})."
+            )
     chunk_size = _c.integer(
         "chunk_size", chunk_size, low=1, allow_none=True, hint="chunk_size is a number of states per kernel call."
     )
@@ -213,6 +225,8 @@ def _short(value) -> str:
 
 def _float_count(S, q: float) -> float:
     """An upper bound of ``|[S]_q|`` as a float (``inf`` when astronomically large); no array, no exception."""
+    if not q > 0:
+        return math.inf
     total = 0.0
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for bx in S.boxes:
@@ -225,6 +239,8 @@ def _float_count(S, q: float) -> float:
 
 def _index_ok(S, q: float) -> bool:
     """Whether every lattice index ``x / q`` of the points of ``S`` stays in the 64-bit range."""
+    if not q > 0:
+        return False
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         big = max(max(abs(float(a)), abs(float(b))) for bx in S.boxes for a, b in zip(bx.lo, bx.hi)) / q
     return bool(big <= _MAX_COUNT)
@@ -277,12 +293,11 @@ def _count_inputs(system, mu, inputs):
     hint = f"mu is the input quantisation of U_q = [U]_mu: 0 < mu <= span(U) = {span:g}."
     mu = _c.real("mu", mu, positive=True, hint=hint)
     if mu > span * (1 + GRID_TOL):
-        ex = span / 10.0
-        k_ex = _grid_count(system.U, ex)
+        ex = f", e.g. mu={span / 10:g} ({_grid_count(system.U, span / 10)} inputs)" if span > 0 else ""
         raise _c.InputError(
             f"mu={mu:g} exceeds span(U)={span:g}: mu is the input quantisation, U_q = [U]_mu is only defined for "
-            f"0 < mu <= span(U) (it is not eta, the state quantisation). Choose mu <= {span:g}, e.g. "
-            f"mu={ex:g} ({k_ex} inputs)."
+            f"0 < mu <= span(U) (it is not eta, the state quantisation). Choose mu <= {span:g}{ex}"
+            + ("." if span > 0 else "; a U of span 0 is one point: give it as a FiniteSet or as inputs=.")
         )
     return None, mu, _grid_count(system.U, mu)
 
