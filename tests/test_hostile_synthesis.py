@@ -486,6 +486,26 @@ def test_translate_equals_full_enumeration(formula, aps):
         assert np.array_equal(b.delta, delta[:, occ]) and b.init == init and np.array_equal(b.priority, prio)
 
 
+def _random_formulas(count=30):
+    out = []
+    for k, seed in ((1, 3), (2, 5), (3, 7), (4, 11)):
+        aps = [f"p{i}" for i in range(k)]
+        gen = spot.randltl(aps, seed=seed, tree_size=(3, 12), simplify=0)
+        for _ in range(count // 4 + 1):
+            out.append((str(next(gen)), tuple(reversed(aps)) if seed % 2 else tuple(aps)))
+    return out[:count]
+
+
+@pytest.mark.parametrize("formula,aps", _random_formulas())
+def test_random_formulas_table_equals_full_enumeration(formula, aps):
+    a = S.translate(formula, aps)
+    delta, init, prio = R.ref_full_table(formula, aps)
+    assert np.array_equal(a.delta, delta) and a.init == init and np.array_equal(a.priority, prio)
+    occ = np.arange(0, 1 << len(aps), 3)
+    b = S.translate(formula, aps, letters=occ)
+    assert np.array_equal(b.delta, delta[:, occ]) and list(b.letters) == list(occ)
+
+
 def _full_letter_game(model, ctrl):
     """The product game over all 2**k letters (the earlier path): winning and strategy."""
     aut = Automaton(

@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from stochabs_nb.core import memory as _mem
-from stochabs_nb.core.coerce import int_array, real
+from stochabs_nb.core.coerce import int_array, integer, real
 from stochabs_nb.sets.boxes import Box, BoxUnion, FiniteSet, as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.sets.grid import GRID_TOL
@@ -779,8 +779,19 @@ def occurring_letters(letter, n_aps: int):
         The letters that occur, increasing (at most ``min(n_states, 2**n_aps)``).
     index : (n_states,) int32
         ``letters[index[x]] == letter[x]``.
+
+    Raises
+    ------
+    ValueError
+        ``letter`` is not a 1-D integer array of letters below ``2**n_aps``.
     """
-    letter = np.asarray(letter)
+    n_aps = integer("n_aps", n_aps, low=0, high=62)
+    top = (1 << n_aps) - 1
+    if isinstance(letter, np.ndarray) and letter.dtype.kind in "iu" and letter.ndim == 1:  # no copy
+        if letter.size and (int(letter.min()) < 0 or int(letter.max()) > top):
+            raise SpecError(f"letter must hold letters in [0, {top}] (bit masks over {n_aps} propositions).")
+    else:
+        letter = int_array("letter", letter, ndim=1, low=0, high=top, dtype=np.int64)
     if letter.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int32)
     if n_aps <= 20:  # a presence table is O(n_states), cheaper than sorting
