@@ -11,9 +11,11 @@ pairs through the arrays
   row held the sink), for the game semantics;
 - ``pred_indptr``/``pred_pairs``: the reverse CSR (for each abstract state the pairs that
   can reach it), which makes every attractor linear in the number of product transitions;
-- ``letter`` (``n_states``,), ``delta`` (``n_aut``, ``2**k``) and the inverse automaton
+- ``letter`` (``n_states``,), ``delta`` (``n_aut``, ``n_letters``) and the inverse automaton
   table ``inv_indptr``/``inv_q`` (for letter ``l`` and state ``q'``, the states ``q`` with
-  ``delta[q, l] == q'``).
+  ``delta[q, l] == q'``).  ``synthesize`` hands the game the letters that occur on the grid
+  only: ``letter[x]`` is an index into them and ``delta``'s columns are those letters (the
+  kernels only ever read ``delta[q, letter[x]]``, so any letter encoding gives the same game).
 
 Product vertices of the controller ("V0") are ``v = q * N + x``; in the game semantics the
 environment vertices ("V1", the controller has chosen ``u``) are ``w = q * N * M + x * M + u``.
