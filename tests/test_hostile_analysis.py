@@ -503,3 +503,32 @@ def test_private_counting_helpers_never_overflow():
     assert theorems._sci(10**400) == "1.00e+400"
     assert bounds._vertex_count(Box(-np.ones(30), np.ones(30))) == 2**30
     assert design_mod._count_text(10**320).startswith("about 1.00e+320")
+
+
+@SMALL
+@given(value=st.one_of(junk_arrays(), st.sampled_from(JUNK_SCALARS)))
+def test_certificate_methods_and_matrix_helpers(lin, value):
+    from stochabs_nb.analysis.bounds import exact_linear_mismatch
+    from stochabs_nb.analysis.lyapunov import psqrt, symmetric_part
+
+    s, cert = lin
+    k = cert.constants("sound")
+    for fn, name in (
+        (lambda v: cert.V(v, [0.0]), "x"),
+        (lambda v: cert.V([0.0], v), "xp"),
+        (k.rho, "r"),
+        (lambda v: k.beta(v, 1.0), "r"),
+        (lambda v: k.beta(1.0, v), "s"),
+        (lambda v: k.gamma(0.1, v), "t"),
+        (lambda v: k.input_term(v, 1.0), "mu"),
+        (lambda v: k.input_term(0.1, v), "tau"),
+        (cert.require_valid, "convention"),
+        (cert.summary, "convention"),
+        (lambda v: exact_linear_mismatch(s, v, [0.5], [0.1]), "tau"),
+        (lambda v: exact_linear_mismatch(s, 1.0, v, [0.1]), "x"),
+        (lambda v: exact_linear_mismatch(s, 1.0, [0.5], v), "u"),
+        (psqrt, "P"),
+        (symmetric_part, "P"),
+        (vertex_max_quadratic, "P"),
+    ):
+        assert_clean(fn, value, names=(name,))

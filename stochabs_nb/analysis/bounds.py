@@ -143,6 +143,7 @@ def default_method(system: System, convention: str) -> str:
     str
         The method :func:`moment_bound` uses for ``method="auto"``.
     """
+    convention = _convention(convention)
     if convention == "paper":
         return "corollary1" if system.is_linear else "lem_moment_est"
     return "exact_linear" if system.is_linear else "contraction"
@@ -262,13 +263,30 @@ def exact_linear_mismatch(system: System, tau: float, x, u) -> np.ndarray:
     (n, n) ndarray
         The mismatch covariance at ``tau``.
     """
+    if not isinstance(system, System) or not system.is_linear:
+        raise coerce.InputError(f"system must be a LinearSystem, got {type(system).__name__}.")
     n, m = system.n, system.m
-    Ab, sig = _augmented(system)
-    L = _lyap_generator(Ab, sig)
-    z = np.concatenate([np.asarray(x, float), np.atleast_1d(np.asarray(u, float))])
-    X = (sla.expm(L * tau) @ np.outer(z, z).ravel()).reshape(n + m, n + m)
-    mvec = sla.expm(Ab * tau) @ z
-    return X[:n, :n] - np.outer(mvec[:n], mvec[:n])
+    tau = coerce.real("tau", tau, positive=True, hint="tau is the time (> 0).")
+    x = coerce.real_array("x", x, hint=f"x is an initial state of dimension {n}.").reshape(-1)
+    u = coerce.real_array("u", u, allow_empty=True, hint=f"u is a constant input of dimension {m}.").reshape(-1)
+    if x.size != n:
+        raise coerce.InputError(f"x must have {n} entries (the state dimension), got {x.size}.")
+    if u.size != m:
+        raise coerce.InputError(f"u must have {m} entries (the input dimension), got {u.size}.")
+    with coerce.numeric(f"the mismatch covariance at tau={tau:g}", "use a smaller tau"):
+        with np.errstate(over="ignore", invalid="ignore"):
+            Ab, sig = _augmented(system)
+            L = _lyap_generator(Ab, sig)
+            z = np.concatenate([x, u])
+            X = (sla.expm(L * tau) @ np.outer(z, z).ravel()).reshape(n + m, n + m)
+            mvec = sla.expm(Ab * tau) @ z
+            out = X[:n, :n] - np.outer(mvec[:n], mvec[:n])
+    if not np.all(np.isfinite(out)):
+        raise coerce.NumericalRangeError(
+            f"the mismatch covariance at tau={tau:g} is not finite (expm overflows in floating point); use a smaller "
+            "tau."
+        )
+    return out
 
 
 def _augmented(system):

@@ -45,6 +45,7 @@ from stochabs_nb.analysis.lyapunov import (
 )
 from stochabs_nb.analysis.theorems import epsilon_lower_bound
 from stochabs_nb.core import coerce
+from stochabs_nb.core import memory as _memory
 from stochabs_nb.core.conventions import CONVENTIONS, check_convention
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import System
@@ -360,7 +361,7 @@ def certify(
     tol = coerce.real("tol", tol, positive=True, hint="The relative tolerance of the bisection, e.g. 1e-3.")
     cond_max = coerce.real("cond_max", cond_max, low=1.0, hint="The largest condition number of P, e.g. 1e4.")
     check_pairs = coerce.integer(
-        "check_pairs", check_pairs, low=0, high=10**7, hint="Random pairs of the sampled check (0 disables it)."
+        "check_pairs", check_pairs, low=0, high=10**6, hint="Random pairs of the sampled check (0 disables it)."
     )
     seed = coerce.integer("seed", seed, low=0, hint="A non-negative integer seed.")
     if solver is not None:
@@ -467,6 +468,14 @@ def certify(
         message=msg,
     )
     if check_pairs:
+        # the pairs, their inputs, drifts and diffusion differences (N x n x p), counted before sampling them
+        per_pair = 8 * (system.n * (8 + 2 * system.p) + 4 * max(system.m, 1) + 16)
+        _memory.require(
+            float(check_pairs) * per_pair,
+            f"the sampled check of {check_pairs} pairs",
+            _memory.budget(None),
+            suggestion="Give fewer check_pairs (e.g. 2000).",
+        )
         conv = "sound" if valid else "paper"
         object.__setattr__(cert, "sampled_check", _sampled_check(system, cert, conv, check_pairs, seed, finite_inputs))
     return cert

@@ -79,6 +79,19 @@ def _real_matrix(name: str, value, shape, hint: str = "") -> np.ndarray:
     return A
 
 
+def _square(name: str, value) -> np.ndarray:
+    """A square real matrix (NaN/inf kept: the callers decide), junk and complex refused by name."""
+    A = coerce.real_array(name, value, finite=False, hint=f"{name} is a square (n, n) matrix.")
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise coerce.InputError(f"{name} must be a square (n, n) matrix, got shape {A.shape}.")
+    return A
+
+
+def _num_array(name: str, value) -> np.ndarray:
+    """Numbers (a scalar or an array, NaN/inf allowed as in NumPy) for the K-functions; junk refused by name."""
+    return coerce.real_array(name, value, finite=False, allow_empty=True, hint=f"{name} is a number or an array.")
+
+
 def symmetric_part(P) -> np.ndarray:
     """The symmetric part ``(P + P^T) / 2`` of a square matrix.
 
@@ -90,7 +103,7 @@ def symmetric_part(P) -> np.ndarray:
     -------
     (n, n) ndarray of float
     """
-    P = np.asarray(P, dtype=float)
+    P = _square("P", P)
     return 0.5 * (P + P.T)
 
 
@@ -110,6 +123,7 @@ def vertex_max_quadratic(P: np.ndarray) -> float:
         ``min(sum_ij |P_ij|, n lambda_max(P))`` (``s^T P s <= sum |P_ij|`` and ``<= lambda_max ||s||_2^2``), which is
         what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).
     """
+    P = _square("P", P)
     n = P.shape[0]
     if n > MAX_EXACT_VERTEX_DIM:
         with coerce.numeric("the maximum of d^T P d over the unit inf-ball", "give a well-scaled P"):
@@ -137,7 +151,9 @@ def psqrt(P: np.ndarray) -> np.ndarray:
     (n, n) ndarray
         ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T``.
     """
-    w, U = np.linalg.eigh(P)
+    P = _square("P", P)
+    with coerce.numeric("the square root of P", "give a finite, well-scaled symmetric matrix"):
+        w, U = np.linalg.eigh(P)
     return (U * np.sqrt(np.maximum(w, 0))) @ U.T
 
 
@@ -188,7 +204,7 @@ class LyapunovConstants:
         -------
         float or ndarray
         """
-        return self.rho_coef * np.asarray(r, dtype=float) ** self.rho_power
+        return self.rho_coef * _num_array("r", r) ** self.rho_power
 
     def beta(self, r, s):
         """``beta(r, s)`` of Theorem `the_Lya` (tight linear form, NOTES E4).
@@ -204,7 +220,7 @@ class LyapunovConstants:
         -------
         float or ndarray
         """
-        return self.beta_coef * np.asarray(r, dtype=float) * np.exp(-self.kappa * np.asarray(s, dtype=float))
+        return self.beta_coef * _num_array("r", r) * np.exp(-self.kappa * _num_array("s", s))
 
     def gamma(self, r, t: Optional[float] = None):
         """``gamma(r)`` of Theorem `the_Lya`; sound convention with ``t`` gives the time-``t`` bound
@@ -222,6 +238,7 @@ class LyapunovConstants:
         float or ndarray
         """
         g = self.gamma_coef * self.rho(r)
+        t = coerce.real("t", t, nonnegative=True, allow_none=True, hint="t is a time (>= 0), or None.")
         if t is not None and self.convention == "sound":
             g = g * (1.0 - math.exp(-self.kappa * t))
         return g
@@ -240,6 +257,8 @@ class LyapunovConstants:
         -------
         float
         """
+        mu = coerce.real("mu", mu, nonnegative=True, hint="mu is the input quantisation (>= 0).")
+        tau = coerce.real("tau", tau, positive=True, hint="tau is the sampling time (> 0).")
         r = float(self.rho(mu))
         if self.convention == "paper":
             return r / (math.e * self.kappa)
@@ -378,7 +397,12 @@ class Certificate:
         ndarray
             Shape ``(...)``.
         """
-        d = np.asarray(x, dtype=float) - np.asarray(xp, dtype=float)
+        x = coerce.real_array("x", x, finite=False, hint=f"x holds states of dimension n = {self.n}.")
+        xp = coerce.real_array("xp", xp, finite=False, hint=f"xp holds states of dimension n = {self.n}.")
+        for name, a in (("x", x), ("xp", xp)):
+            if a.ndim == 0 or a.shape[-1] != self.n:
+                raise coerce.InputError(f"{name} must have shape (..., {self.n}), got {a.shape}.")
+        d = x - xp
         W = np.einsum("...i,ij,...j->...", d, self.P, d)
         return self.scale * W ** (self.q / 2.0)
 
@@ -505,6 +529,7 @@ class Certificate:
         CertificateError
             ``convention == "sound"`` and the certificate is not valid.
         """
+        convention = _convention(convention)
         if convention == "sound" and not self.valid:
             raise CertificateError(
                 f"The certificate does not hold (best kappa_hat for this P is {self.kappa_hat:.4g} <= 0): "
@@ -523,7 +548,7 @@ class Certificate:
         -------
         str
         """
-        k = self.constants(convention)
+        k = self.constants(_convention(convention))
         lines = [
             f"Certificate (q={self.q}, V_scale={self.V_scale}, source={self.source}, valid={self.valid})",
             f"  P = {np.array2string(self.P, precision=5)}",

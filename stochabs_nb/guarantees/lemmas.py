@@ -42,7 +42,10 @@ def _region_vertices(reg, what: str, alternative: str) -> np.ndarray:
 
 
 def _q(q, name="q"):
-    return _int(q, name, low=1, hint="The moment order q is an integer >= 1.")
+    q = _int(q, name, hint="The moment order q is an integer >= 1.")
+    if q < 1:
+        raise coerce.InputError(f"the moment order {name} must be >= 1, got {q}.")
+    return q
 
 
 __all__ = [
