@@ -280,12 +280,23 @@ def test_refusals_come_before_allocation_under_rlimit_as():
         import numpy as np
         from stochabs_nb.studies import cases
         from stochabs_nb.abstraction import abstract, MemoryBudgetError
+        from stochabs_nb.sets import Box, BoxUnion
+        from stochabs_nb.systems import LinearSystem
         dc = cases.dc_motor().system
+        pend = cases.pendulum().system
+        L = LinearSystem(
+            np.array([[-0.3, 1.2], [-1.0, -0.4]]), np.array([[0.0], [1.0]]), [0.05 * np.eye(2)], U=Box([-1], [1]),
+            D=BoxUnion([Box([-1, -1], [0, 1]), Box([0, -1], [1, 0])]), name="L-shape",
+        )
         abstract(dc, 0.01, 0.5, 0.5, progress=False)  # compile the kernels with a tiny build
         limit_memory()
-        for args in [(0.01, 0.5, 1e-9), (0.01, 1e-7, 0.5), (0.01, 1e-320, 0.5), (0.01, 0.5, 5e-324)]:
+        cases_ = [
+            (dc, 0.01, 0.5, 1e-9), (dc, 0.01, 1e-7, 0.5), (dc, 0.01, 1e-320, 0.5), (dc, 0.01, 0.5, 5e-324),
+            (pend, 3.0, 0.5, 1e-9), (pend, 3.0, 1e-6, 0.5), (L, 0.1, 1e-6, 0.5), (L, 0.1, 0.1, 1e-10),
+        ]
+        for sys_, *args in cases_:
             try:
-                abstract(dc, *args, progress=False)
+                abstract(sys_, *args, progress=False)
             except MemoryBudgetError as exc:
                 print("refused", args, str(exc)[:60])
             else:
@@ -297,7 +308,7 @@ def test_refusals_come_before_allocation_under_rlimit_as():
     """
     r = run_isolated(code, timeout=600, address_space=256 << 20)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.count("refused") == 4, r.stdout + r.stderr[-2000:]
+    assert r.stdout.count("refused") == 8, r.stdout + r.stderr[-2000:]
     assert "limit works" in r.stdout
 
 
@@ -341,11 +352,14 @@ def test_property_estimate_memory(dc, value, which):
 
 @SETTINGS
 @given(value=st.sampled_from(JUNK_SCALARS + EXTREME_FLOATS))
-def test_property_successors_progress_keep_flow(dc, value):
+def test_property_successors_progress_keep_flow_system(dc, value):
     for which in ("successors", "progress", "keep_flow"):
         args = dict(tau=0.01, eta=0.5, mu=0.5, progress=False)
         args[which] = value
         _clean_build(dc, names=which, **args)
+    with time_limit(30):
+        assert isinstance(assert_clean(abstract, value, 0.01, 0.5, 0.5, names="system"), ValueError)
+        assert isinstance(assert_clean(plan_build, value, 0.01, 0.5, 0.5, names="system"), ValueError)
 
 
 @FEW
