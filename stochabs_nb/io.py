@@ -293,7 +293,7 @@ def _read_entries(path: str, max_bytes: Optional[int] = None) -> dict:
         raise _FileError(
             f"{path!r} is not a .npz (zip) archive (it starts with {head[:8]!r}); pass a file saved by this toolkit."
         )
-    limit = int(_available_memory() // 2) if max_bytes is None else int(max_bytes)
+    limit = int(_available_memory() * 0.8) if max_bytes is None else int(max_bytes)
     out = {}
     try:
         with zipfile.ZipFile(path) as zf:
@@ -374,7 +374,7 @@ def load_npz(
         :class:`ValueError`.  Without it such files are refused.
     max_bytes : int, optional
         Most bytes the arrays may take once read (checked from the entries' headers before any data is read;
-        default half the available memory).
+        default 80 % of the available memory).
 
     Returns
     -------
@@ -400,6 +400,10 @@ def load_npz(
     every load whatever the checksum says.
     """
     path = as_path(path)
+    if max_bytes is not None and (
+        isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes <= 0
+    ):
+        raise ValueError(f"max_bytes must be a positive number of bytes (an int) or None, got {max_bytes!r:.80}.")
     d = _read_entries(path, max_bytes)
     if "__format__" not in d:
         if legacy is not None:

@@ -447,7 +447,8 @@ def _model_from(cls, arrays, meta, path, system=None):
         raise ValueError(f"{path!r}: successors have shape {succ.shape}, expected ({grid.n_states}, {k}).")
     if system is not None:
         n, m = getattr(system, "n", None), getattr(system, "m", None)
-        if (isinstance(n, int) and grid.dim != n) or (isinstance(m, int) and inputs.shape[1] != m):
+        ints = (int, np.integer)
+        if (isinstance(n, ints) and grid.dim != n) or (isinstance(m, ints) and inputs.shape[1] != m):
             raise ValueError(
                 f"{path!r}: its grid has dimension {grid.dim} and its inputs {inputs.shape[1]} components, the "
                 f"given system has n = {n}, m = {m}; load it with the system it was built for."
