@@ -180,6 +180,20 @@ def test_rtol_below_float_resolution_is_refused_before_integrating(pend, rtol):
     assert time.perf_counter() - t < 5.0
 
 
+def test_unstable_linear_system_with_a_long_tau():
+    from stochabs_nb.systems import LinearSystem
+
+    sys_ = LinearSystem(
+        np.eye(2), np.array([[0.0], [1.0]]), [0.05 * np.eye(2)], U=Box([-1], [1]), D=Box([-1, -1], [1, 1]), name="unst"
+    )
+    # e^(700) ~ 1e304: representable, but the rounding bound is far over the allowance: the message names tau
+    with pytest.raises(ValueError, match="shorter tau"):
+        abstract(sys_, 700.0, 0.5, 0.5, progress=False)
+    # e^(710) overflows: refused naming tau (before: NaN successors rounded to the sink, then "use a larger eta")
+    with pytest.raises(ValueError, match="tau=710"):
+        abstract(sys_, 710.0, 0.5, 0.5, progress=False)
+
+
 # ------------------------------------------------------------------------------------------------
 # class 4/5: a drift that raises or is NaN during the integration
 # ------------------------------------------------------------------------------------------------

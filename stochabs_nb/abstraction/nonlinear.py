@@ -468,6 +468,16 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     check_integration_error(system, eta, successors, max_err, rigorous, ctx, rtol)
     if successors == "all":
         R_all = R_base + E_all
+        # a row's radius must be finite (the ball's index range is int(r / eta)): a sink row (NaN flow) gets the
+        # base radius, and a finite flow with a non-finite bound is refused, never enumerated
+        sink = ~np.all(np.isfinite(Y_all), axis=1)
+        R_all[sink] = R_base
+        if not np.all(np.isfinite(R_all)):
+            q = int(np.flatnonzero(~np.isfinite(R_all))[0])
+            raise ValueError(
+                f"The integration error bound of the trajectory from {_where(grid, U, 0, k, q)} is not finite; "
+                f"use a shorter tau (now {tau:g}) or a larger eta."
+            )
         cnt = np.empty(N * k, dtype=np.int64)
         _k.ball_count(Y_all, R_all, eta, k_lo, shape, strides, is_box, l2s, cnt)
         indptr = np.zeros(N * k + 1, dtype=np.int64)

@@ -602,8 +602,8 @@ def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rto
         frac = _design.LINEAR_INTEGRATION_FRACTION if linear else _design.NONLINEAR_INTEGRATION_FRACTION
         if not (max_err <= allow):
             fix = (
-                "Use a larger eta (the allowance scales with it) or successors='all' (radius eta plus the "
-                "per-pair bound)."
+                "Use a larger eta (the allowance scales with it), a shorter tau (the bound grows with the size of "
+                "A_d = e^(A tau) and of its flow) or successors='all' (radius eta plus the per-pair bound)."
                 if linear
                 else f"Use a shorter tau, a larger eta, a smaller rtol (now {rtol:g}) or successors='all' (radius eta "
                 "plus the per-pair bound)."
