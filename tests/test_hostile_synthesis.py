@@ -41,6 +41,12 @@ spot = pytest.importorskip("spot")
 SETTINGS = dict(max_examples=40, deadline=None, derandomize=True, database=None)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _kernels_loaded():
+    """Compile or load the synthesis kernels once, outside the per-case time limits."""
+    S.warm_up()
+
+
 # ------------------------------------------------------------------------------------------
 # small duck-typed models
 # ------------------------------------------------------------------------------------------
