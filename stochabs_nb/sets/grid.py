@@ -224,6 +224,18 @@ class Grid:
         The set ``D`` (or ``U``) to quantise.
     eta : float
         Quantisation parameter; must satisfy ``0 < eta <= span(domain)``.
+    memory_budget : int, optional
+        Bytes the lattice maps of a union may take (capped at the available memory; default half of it).  A union
+        whose dense map over the bounding lattice would need more is refused *before* allocating, with the
+        smallest spacing that fits.  A single box allocates nothing.
+    name, setname : str
+        How the spacing and the set are called in messages (``"mu"``, ``"U"`` for an input grid).
+
+    Raises
+    ------
+    ValueError
+        A bad domain or spacing (not positive, above the span, or so small that the indices leave 64 bits),
+        or (:class:`~stochabs_nb.core.memory.MemoryBudgetError`) a union's lattice map over the budget.
 
     Attributes
     ----------
