@@ -50,8 +50,10 @@ def semantics_of(semantics, model) -> str:
 
 def _as_case(case):
     case = get_case(case) if isinstance(case, str) else case
-    if not isinstance(case, Case):
-        raise InputError(f"case must be a Case or a case name, got {type(case).__name__}.")
+    if not isinstance(case, Case) and not all(hasattr(case, a) for a in ("name", "spec", "labels")):
+        raise InputError(
+            f"case must be a Case (or any object with name, spec and labels) or a case name, got {type(case).__name__}."
+        )
     return case
 
 
