@@ -532,3 +532,14 @@ def test_certificate_methods_and_matrix_helpers(lin, value):
         (vertex_max_quadratic, "P"),
     ):
         assert_clean(fn, value, names=(name,))
+
+
+@pytest.mark.parametrize("a, sig", [(-1e300, 0.0), (-1e150, 1e74), (-1e-150, 1e-76), (-1e9, 1e4)])
+def test_certify_badly_scaled_stable_system_is_not_reported_unstable(a, sig):
+    """Before: A = -1e300 gave 'No quadratic certificate exists ... add feedback' (the SDP solver cannot take 1e300).
+    After: the LMI is rescaled for the solver (homogeneous in (A, sigma^2, kappa)) and the rate verified on the
+    system itself; the sampled check allows for the rounding of terms of size 1e300."""
+    s = _lin(a=a, sig=sig)
+    cert = certify(s, 2, finite_inputs=True)
+    assert cert.valid and cert.kappa_hat > 0 and cert.sampled_check["passed"]
+    assert cert.kappa_hat == pytest.approx(-2 * a - sig**2, rel=0.05)

@@ -151,22 +151,65 @@ def _sampled_check(
     else:
         u = up = np.zeros((n_pairs, 0))
     k = cert.constants(convention, finite_inputs)
-    LV = generator_V(system, cert.P, cert.q, cert.scale, x, xp, u, up)
-    Vv = cert.V(x, xp)
-    du = np.max(np.abs(u - up), axis=1) if system.m else np.zeros(n_pairs)
-    slack = LV + k.kappa * Vv - k.rho(du)
-    rel = slack / np.maximum(Vv, 1e-300)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        LV = generator_V(system, cert.P, cert.q, cert.scale, x, xp, u, up)
+        Vv = cert.V(x, xp)
+        du = np.max(np.abs(u - up), axis=1) if system.m else np.zeros(n_pairs)
+        rho = k.rho(du)
+        slack = LV + k.kappa * Vv - rho
+        rel = slack / np.maximum(Vv, 1e-300)
+        # rounding allowance: 1e-7 relative, or 1e-12 of the terms' own size where they dwarf V (badly scaled data)
+        tol = np.maximum(1e-7, 1e-12 * (np.abs(LV) + np.abs(k.kappa * Vv) + np.abs(rho)) / np.maximum(Vv, 1e-300))
+    ok = np.isfinite(rel)
+    out_of_range = int(n_pairs - np.count_nonzero(ok))
+    if not ok.any():  # every pair overflowed: nothing was checked (not a failure of the inequality)
+        return {
+            "n_pairs": int(n_pairs),
+            "max_violation": float("nan"),
+            "max_slack_rel": float("nan"),
+            "worst_pair": None,
+            "passed": False,
+            "convention": convention,
+            "kappa": k.kappa,
+            "seed": seed,
+            "out_of_range": out_of_range,
+            "note": "every sampled pair overflows in floating point (rescale the system): nothing was checked",
+        }
+    rel = np.where(ok, rel, -np.inf)
     i = int(np.argmax(rel))
     return {
         "n_pairs": int(n_pairs),
         "max_violation": float(max(rel[i], 0.0)),
         "max_slack_rel": float(rel[i]),
         "worst_pair": (x[i].tolist(), xp[i].tolist()),
-        "passed": bool(rel[i] <= 1e-7),
+        "passed": bool(np.all(rel <= np.where(ok, tol, np.inf))),
         "convention": convention,
         "kappa": k.kappa,
         "seed": seed,
+        **({"out_of_range": out_of_range} if out_of_range else {}),
     }
+
+
+#: the LMI data are rescaled for the SDP only when their magnitude leaves this range (else they go in unchanged)
+_LMI_SCALE_RANGE = (1e-9, 1e9)
+
+
+def _lmi_scaled(system, vertices):
+    """``(c, sigmas / sqrt(c), vertices / c)``: the LMI ``P J + J^T P + S + k P <= 0`` is homogeneous in
+    ``(J, S, k)``, so dividing by ``c`` leaves its solutions ``P`` unchanged and divides the rate by ``c``.  ``c`` is
+    the data's magnitude (the geometric mean of the largest and smallest of ``|J|``, ``|sigma|^2``) when the largest
+    lies outside :data:`_LMI_SCALE_RANGE` (an SDP solver cannot take entries of 1e300 or 1e-150), else 1
+    (well-scaled data are passed exactly as given)."""
+    sig = np.asarray(system.sigmas, dtype=float) if system.p else np.zeros((0, system.n, system.n))
+    with np.errstate(over="ignore", under="ignore"):
+        vals = np.concatenate([np.abs(np.asarray(vertices, dtype=float)).ravel(), (sig * sig).ravel()])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    lo, hi = _LMI_SCALE_RANGE
+    if not vals.size or lo <= vals.max() <= hi:
+        return 1.0, sig, vertices
+    # the geometric mean of the largest and smallest magnitudes: both ends come as close to 1 as they can
+    c = math.exp(0.5 * (math.log(vals.max()) + math.log(vals.min())))
+    return c, sig / math.sqrt(c), vertices / c
 
 
 def _sdp_kappa_search(
@@ -176,11 +219,12 @@ def _sdp_kappa_search(
     cp = _import_cvxpy()
 
     n = system.n
+    c, sigmas, verts = _lmi_scaled(system, vertices)
     Pv = cp.Variable((n, n), symmetric=True)
     kap = cp.Parameter(nonneg=False)
-    S_terms = [s.T @ Pv @ s for s in system.sigmas] if system.p else []
+    S_terms = [s.T @ Pv @ s for s in sigmas] if system.p else []
     cons = [Pv >> np.eye(n), Pv << cond_max * np.eye(n)]
-    for J in vertices:
+    for J in verts:
         M = Pv @ J + J.T @ Pv + (sum(S_terms) if S_terms else 0) + kap * Pv
         cons.append(0.5 * (M + M.T) << 0)
     prob = cp.Problem(cp.Minimize(0), cons)
@@ -211,7 +255,7 @@ def _sdp_kappa_search(
 
     # bracket: the LMI implies P(J + k/2 I) + (J + k/2 I)^T P <= 0 for every vertex, so J + k/2 I has no
     # eigenvalue with positive real part: k <= -2 max_J max Re lambda(J)
-    hi = -2.0 * max(float(np.max(np.linalg.eigvals(J).real)) for J in vertices)
+    hi = -2.0 * max(float(np.max(np.linalg.eigvals(J).real)) for J in verts)
     if hi <= 0:
         return -math.inf, None
     hi *= 1.0 + 1e-9
@@ -229,9 +273,9 @@ def _sdp_kappa_search(
             )
         return -math.inf, None
     best_P, best_k = P_lo, _best_kappa_for_P(system, P_lo, vertices)
-    lo = max(lo, best_k)
+    lo = max(lo, best_k / c)  # the bisection runs on the scaled LMI; the rates are verified on the system itself
     for _ in range(60):
-        if hi - lo <= tol * max(1.0, hi):
+        if hi - lo <= tol * max(1.0 / c, hi):  # the unscaled rule hi - lo <= tol max(1, hi), in scaled units
             break
         mid = 0.5 * (lo + hi)
         P = feasible(mid)
@@ -241,7 +285,7 @@ def _sdp_kappa_search(
             k = _best_kappa_for_P(system, P, vertices)
             if k > best_k:
                 best_k, best_P = k, P
-            lo = max(mid, k)
+            lo = max(mid, k / c)
     return best_k, best_P
 
 
@@ -250,11 +294,13 @@ def _min_condition_P(system: System, vertices: np.ndarray, kappa: float, solver:
     cp = _import_cvxpy()
 
     n = system.n
+    c, sigmas, verts = _lmi_scaled(system, vertices)
+    kappa = kappa / c
     Pv = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
-    S_terms = [s.T @ Pv @ s for s in system.sigmas] if system.p else []
+    S_terms = [s.T @ Pv @ s for s in sigmas] if system.p else []
     cons = [Pv >> np.eye(n), Pv << t * np.eye(n)]
-    for J in vertices:
+    for J in verts:
         M = Pv @ J + J.T @ Pv + (sum(S_terms) if S_terms else 0) + kappa * Pv
         cons.append(0.5 * (M + M.T) << 0)
     prob = cp.Problem(cp.Minimize(t), cons)
