@@ -407,7 +407,7 @@ def test_numba_reason_of_known_messages():
     raw = (
         "Failed in nopython mode pipeline (step: nopython frontend)\n\x1b[1mUnknown attribute 'erf' of type "
         "Module(<module 'scipy.special' from '/x/scipy/special/__init__.py'>)\n\x1b[1m\n"
-        "File \"model.py\", line 5:\x1b[0m"
+        'File "model.py", line 5:\x1b[0m'
         "\n\x1b[1mdef f(x, u):\n\x1b[1m    return np.array([sp.erf(x[0]), x[1]])\n\x1b[0m    \x1b[1m^\x1b[0m\n\n"
         "During: typing of get attribute at model.py (5)"
     )
@@ -626,3 +626,28 @@ def test_prop_expression(v, which):
         assert_clean(ex.apriori_enclosure, e, D2, U1, v, names=("h",))
     else:
         assert_clean(ex.taylor_coefficients, e, D2, U1, v, names=("order",))
+
+
+def test_more_entry_points_refuse_junk():
+    from stochabs_nb.systems import codegen as cg
+
+    s = NonlinearSystem(_pend, 2, 1, U1, D2)
+    for fn in (cg.drift_into, cg.drift_rows, cg.drift_lanes):
+        _raises(lambda: fn(None), "system")
+    _raises(lambda: cg.check_drift("s", np.zeros((1, 1))), "system")
+    _raises(lambda: cg.check_drift(s, {}), "inputs")
+    _raises(lambda: cg.check_drift(s, np.zeros((1, 3))), "inputs")
+    _raises(lambda: s.jacobian_enclosure(samples="many"), "samples")
+    _raises(lambda: s.jacobian_enclosure(method=np.array(["auto", "x"])), "method")
+    _raises(lambda: s.jacobian([0.0, 0.0, 0.0], [0.0]), "x")
+    _raises(lambda: s.sigma("x"), "x")
+    _raises(iv.hull, "hull")
+    _raises(lambda: iv.Interval(0.0, 1.0).contains(1j), "x")
+    # extreme but valid corners: no overflow to inf in the 2-norm; inflating past the float range names r
+    assert np.isfinite(Box([-4e307] * 2, [4e307] * 2).sup_norm2())
+    assert np.isfinite(FiniteSet([[4e307, 4e307]]).sup_norm2())
+    assert Box([3.0, 4.0], [5.0, 6.0]).sup_norm2() == float(np.sqrt(25.0 + 36.0))  # unchanged for normal values
+    _raises(lambda: D2.inflate(1e308), "r")
+    _raises(lambda: BoxUnion([D2, Box([2.0, 2.0], [3.0, 3.0])]).inflate(1e308), "r")
+    _raises(lambda: LinearSystem(np.full((2, 2), 1e308), np.ones((2, 1)), [], U1, D2), "A")
+    _raises(lambda: LinearSystem(-np.eye(2), np.full((2, 1), 1.7e308), [], U1, D2), "B")

@@ -62,6 +62,16 @@ def _rng(rng) -> np.random.Generator:
     return rng
 
 
+def _norm2(v: np.ndarray) -> float:
+    """``||v||_2``, as ``sqrt(sum v^2)`` while that is finite, else scaled (no overflow for corners up to 4e307)."""
+    with np.errstate(over="ignore"):
+        r = float(np.sqrt(np.sum(v**2)))
+    if np.isfinite(r):
+        return r
+    m = float(np.max(np.abs(v)))
+    return m * float(np.sqrt(np.sum((v / m) ** 2)))
+
+
 def _sample_count(k, n: int) -> int:
     k = integer("k", k, low=0, hint="It is the number of points to draw.")
     _memory.require(
@@ -227,7 +237,7 @@ class Box:
         -------
         float
         """
-        return float(np.sqrt(np.sum(np.maximum(np.abs(self.lo), np.abs(self.hi)) ** 2)))
+        return _norm2(np.maximum(np.abs(self.lo), np.abs(self.hi)))
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
         """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``.
@@ -286,7 +296,10 @@ class Box:
         lo, hi = self.lo - r, self.hi + r
         if np.any(lo >= hi):
             raise InputError(f"Deflating {self} by r={-r:g} leaves an empty set; use a smaller |r|.")
-        return Box(lo, hi)
+        try:
+            return Box(lo, hi)
+        except InputError as exc:
+            raise InputError(f"Inflating by r={r:g}: {exc} Use a smaller r.") from None
 
     def intersects(self, other: "Box") -> bool:
         """Whether the two boxes share a point.
@@ -706,7 +719,9 @@ class FiniteSet:
         -------
         float
         """
-        return float(np.max(np.linalg.norm(self.points, axis=1)))
+        with np.errstate(over="ignore"):
+            r = float(np.max(np.linalg.norm(self.points, axis=1)))
+        return r if np.isfinite(r) else max(_norm2(p) for p in self.points)
 
     def contains(self, x, tol: float = 0.0) -> np.ndarray:
         """Boolean membership of points ``x`` (shape ``(..., n)``), with tolerance ``tol``.

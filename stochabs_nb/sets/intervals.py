@@ -255,7 +255,7 @@ class Interval:
         -------
         bool ndarray
         """
-        x = np.asarray(x, dtype=float)
+        x = _endpoint("x", x)
         return (self.lo <= x) & (x <= self.hi)
 
     def contains_zero(self) -> np.ndarray:
@@ -768,6 +768,8 @@ def hull(*xs) -> Interval:
     -------
     Interval
     """
+    if not xs:
+        raise InputError("hull needs at least one interval (xs is empty).")
     xs = [as_interval(x) for x in xs]
     lo, hi = xs[0].lo, xs[0].hi
     for x in xs[1:]:

@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit, types
 
 from stochabs_nb._kernels import abstraction as _kern
+from stochabs_nb.core.coerce import real_array
 from stochabs_nb.sets.boxes import FiniteSet
 from stochabs_nb.systems.system import _capped_vertices
 
@@ -308,6 +309,7 @@ def drift_rows(system):
     numba dispatcher or None
         The row-wise drift, or ``None``.
     """
+    _need_system(system)
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_rows" in cache:
         return cache["f_rows"]
@@ -355,6 +357,7 @@ def drift_lanes(system):
     numba dispatcher or None
         The lane-wise drift, or ``None``.
     """
+    _need_system(system)
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_lanes" in cache:
         return cache["f_lanes"]
@@ -404,6 +407,7 @@ def drift_into(system):
     ValueError
         If Numba cannot compile the drift (message from ``drift_numba``).
     """
+    _need_system(system)
     cache = getattr(system, "_cache", None)
     if cache is not None and "f_into" in cache:
         return cache["f_into"]
@@ -441,6 +445,13 @@ def drift_into(system):
     if cache is not None:
         cache["f_into"] = res
     return res
+
+
+def _need_system(system) -> None:
+    if not (hasattr(system, "f_user") and hasattr(system, "drift_numba") and hasattr(system, "D")):
+        raise ValueError(
+            f"system must be a NonlinearSystem (a drift f_user compiled by drift_numba), got {type(system).__name__}."
+        )
 
 
 def _inputs_for_check(system):
@@ -485,6 +496,12 @@ def check_drift(system, inputs):
         The drift raises, returns the wrong shape or non-finite values, or its Numba compilation disagrees with
         the Python function.
     """
+    _need_system(system)
+    inputs = real_array("inputs", inputs, allow_empty=True, hint="inputs is U_q, a (k, m) array.")
+    if inputs.ndim > 2 or inputs.ndim == 2 and inputs.shape[1] != system.m or inputs.ndim < 2 and system.m != 1:
+        raise ValueError(f"inputs must be a (k, {system.m}) array of inputs (U_q), got shape {inputs.shape}.")
+    if inputs.ndim < 2:
+        inputs = inputs.reshape(-1, 1)
     jf = system.drift_numba()
     X, U = _sample_points(system, inputs)
     n = system.n

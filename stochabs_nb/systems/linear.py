@@ -66,6 +66,14 @@ class LinearSystem(System):
             raise InputError(f"B must have {n} rows (one per state of A), got shape {Bm.shape}.")
         Bm = _matrix(Bm, "B", allow_empty=True)
         sig = _sigmas(sigmas, n)
+        for nm, M in (("A", A), ("B", Bm), ("sigmas", sig)):
+            with np.errstate(over="ignore"):
+                big = not np.isfinite(np.sum(np.abs(M)))
+            if big:
+                raise InputError(
+                    f"{nm} has entries so large that its norms overflow (max |entry| = {np.max(np.abs(M)):g}); "
+                    "rescale the model (the Lipschitz constants would be infinite)."
+                )
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", Bm)
         object.__setattr__(self, "sigmas", sig)

@@ -8,7 +8,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from stochabs_nb.core.coerce import InputError, choice, integer, real
+from stochabs_nb.core.coerce import InputError, integer, real
 from stochabs_nb.sets.boxes import FiniteSet, SetLike
 from stochabs_nb.sets.intervals import Interval, IntervalDomainError
 from stochabs_nb.systems.expression import UnsupportedDrift, diffusion_expression, drift_expression, enclose_jacobian
@@ -21,6 +21,7 @@ from stochabs_nb.systems.system import (
     _bounds_pair,
     _call_user,
     _capped_vertices,
+    _choice,
     _domain,
     _input,
     _inputs,
@@ -123,7 +124,7 @@ class NonlinearSystem(System):
     ):
         if not callable(f):
             raise InputError("f must be a callable f(x, u) returning the drift as an array of length n.")
-        enclosure = choice(
+        enclosure = _choice(
             "enclosure", enclosure, ("D", "global"), hint="'D': constants valid on D; 'global': valid on R^n."
         )
         n = integer("n", n, low=1, hint="n is the state dimension (an integer >= 1).")
@@ -424,8 +425,8 @@ class NonlinearSystem(System):
         ValueError
             Unknown ``method``; ``method="interval"`` for a drift that cannot be read (the message says why).
         """
-        if method not in ("auto", "interval", "sampled"):
-            raise ValueError(f"method must be 'auto', 'interval' or 'sampled', got {method!r}.")
+        method = _choice("method", method, ("auto", "interval", "sampled"))
+        samples = integer("samples", samples, low=1, high=10_000_000, hint="It is the sample size of an estimate.")
         if self.jacobian_bounds is not None and method == "auto":
             where = "R^n x U" if self.enclosure == "global" else "D x U"
             return JacobianEnclosure(

@@ -66,8 +66,8 @@ class JacobianEnclosure(tuple):
         lo, hi = _bounds_pair(lo, hi, "lo", "hi", "JacobianEnclosure")
         if not isinstance(rigorous, (bool, np.bool_)):
             raise InputError(f"rigorous must be True or False, got {rigorous!r}.")
-        source = choice("source", source, ("exact", "user-supplied", "interval", "estimate"))
-        scope = choice("scope", scope, ("D", "global"))
+        source = _choice("source", source, ("exact", "user-supplied", "interval", "estimate"))
+        scope = _choice("scope", scope, ("D", "global"))
         if dfdu is not None:
             dfdu = real_array("dfdu", dfdu, finite=False, allow_empty=True)
             if dfdu.ndim != 3 or dfdu.shape[:2] != (2, lo.shape[0]) or np.any(np.isnan(dfdu)):
@@ -277,6 +277,14 @@ def _capped_vertices(S, cap: int = 1024, seed: int = 0) -> np.ndarray:
         bits[0], bits[1] = False, True
         out.append(np.where(bits, b.hi[None, :], b.lo[None, :]))
     return np.concatenate(out)
+
+
+def _choice(name: str, value, options, hint: str = ""):
+    """:func:`~stochabs_nb.core.coerce.choice` for string options, refusing non-strings first (``choice`` lets
+    NumPy's "truth value of an array is ambiguous" through for an array)."""
+    if not isinstance(value, str):
+        raise InputError(f"{name} must be one of {', '.join(map(repr, options))}; got {type(value).__name__}. {hint}")
+    return choice(name, value, options, hint=hint)
 
 
 def _name(name) -> str:
