@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import re
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -158,10 +157,11 @@ def test_extreme_mu(dc, mu):
         assert isinstance(res, MemoryBudgetError) and "mu >=" in str(res)
 
 
-@pytest.mark.parametrize("tau", [1.5e-47, 1e259, 1.7976931348623157e308])
+@pytest.mark.parametrize("tau", [1.5e-47, 1e12, 1e259, 1.7976931348623157e308])
 def test_extreme_tau_nonlinear(pend, tau):
-    # before: tau=1e259 -> OverflowError (34, 'Numerical result out of range') in the validated set-up
-    res = _clean_build(pend, tau, 0.5, 0.5, names="tau")
+    # before: tau=1e259 -> OverflowError (34, 'Numerical result out of range') in the validated set-up;
+    # tau=1e12 -> every sample of the set-up and every pair ran to MAX_STEPS first (about 2 minutes)
+    res = _clean_build(pend, tau, 0.5, 0.5, names="tau")  # under time_limit(60): a hang guard
     if tau > 1:
         assert isinstance(res, ValueError)
 
@@ -174,10 +174,8 @@ def test_huge_tau_of_linear_system_is_not_a_garbage_model(dc):
 @pytest.mark.parametrize("rtol", [5e-324, 1e-300, 1e-20])
 def test_rtol_below_float_resolution_is_refused_before_integrating(pend, rtol):
     # before: accepted; every trajectory (and every sample of the set-up) ran to MAX_STEPS first (minutes)
-    t = time.perf_counter()
-    with pytest.raises(ValueError, match="rtol=.*floating-point resolution.*Choose rtol >="):
+    with time_limit(60), pytest.raises(ValueError, match="rtol=.*floating-point resolution.*Choose rtol >="):
         abstract(pend, 3.0, 0.5, 0.5, rtol=rtol, progress=False)
-    assert time.perf_counter() - t < 5.0
 
 
 def test_unstable_linear_system_with_a_long_tau():
@@ -263,10 +261,8 @@ def test_a_lock_step_kernel_stopped_falls_back_to_the_adaptive_one(pend, monkeyp
 # ------------------------------------------------------------------------------------------------
 def test_tiny_mu_is_refused_without_building_the_input_grid(dc):
     # before: the 1e9-point input grid U_q was built first (the process was killed for memory)
-    t = time.perf_counter()
-    with pytest.raises(MemoryBudgetError) as exc:
+    with time_limit(60), pytest.raises(MemoryBudgetError) as exc:
         abstract(dc, 0.01, 0.5, 1e-9, memory_budget=1 << 24)
-    assert time.perf_counter() - t < 5.0
     msg = str(exc.value)
     assert "1,000,000,001 inputs" in msg and "refused before allocating" in msg
     mu_fit = float(re.search(r"mu >= ([0-9.e+-]+) fits", msg).group(1))

@@ -715,11 +715,25 @@ def _points(f_into, X, U, tau, atol, h0, max_steps, escape, rigargs=None, jidx=N
     return Y, E, S, Ns
 
 
-def _pilot_step(f_into, system, U, tau, atol, escape):
-    """Initial step for the kernels: ``tau / median(steps)`` over a few sample trajectories."""
+def _pilot_step(f_into, system, U, tau, atol, escape, rtol=None):
+    """Initial step for the kernels: ``tau / median(steps)`` over a few sample trajectories.
+
+    With ``rtol`` (a build): when at least half of them cannot meet the tolerance within ``MAX_STEPS`` steps,
+    the build is refused at once (a tau far too long, or stiff dynamics) rather than after every sample of the
+    set-up and every pair has run to the step limit.
+    """
     X, UU = _sample_points(system, U, 8)
     X, UU = X[:64], UU[:64]
     _, _, S, Ns = _points(f_into, X, UU, tau, atol, tau, MAX_STEPS, escape)
+    stuck = np.flatnonzero(S == _k.ST_STEPS)
+    if rtol is not None and stuck.size and 2 * stuck.size >= S.size:
+        q = int(stuck[0])
+        raise ValueError(
+            f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within {MAX_STEPS} steps "
+            f"for {stuck.size} of {S.size} sample trajectories (the first from x={_fmt(X[q])}, u={_fmt(UU[q])}): "
+            f"tau={tau:g} is too long for these dynamics, or they are stiff. Use a smaller tau, a larger rtol "
+            "(<= 0.05), or a larger eta."
+        )
     good = Ns[(S == 0) & (Ns > 0)]
     if good.size == 0:
         return tau / 16.0
@@ -869,7 +883,7 @@ def _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None):
     k = U.shape[0]
     atol = rtol * eta
     escape = 1e6 * (1.0 + D.sup_norm())
-    h0 = _pilot_step(f_into, system, U, tau, atol, escape)
+    h0 = _pilot_step(f_into, system, U, tau, atol, escape, rtol=rtol)
     f_lanes = drift_lanes(system)
 
     def sampler(rng, size):

@@ -155,14 +155,6 @@ def plan_build(
             f"rtol={rtol} must be in (0, 0.05]: the local integration error rtol*eta has to stay well "
             "inside eta/2 for the nearest grid point to be related to the true xi_bar(tau)."
         )
-    if not system.is_linear:
-        floor = _RTOL_FLOOR * max(1.0, float(D.sup_norm())) / eta
-        if rtol < floor:
-            raise _c.InputError(
-                f"rtol={rtol:g} makes the step tolerance rtol*eta = {rtol * eta:.3g} finer than the floating-point "
-                f"resolution of the states (about {_RTOL_FLOOR:g} x sup|D|): no step could be verified. Choose "
-                f"rtol >= {_round_up(floor):.4g} (the default is {DEFAULT_RTOL:g})."
-            )
     chunk_size = _c.integer(
         "chunk_size", chunk_size, low=1, allow_none=True, hint="chunk_size is a number of states per kernel call."
     )
@@ -178,6 +170,15 @@ def plan_build(
         est = estimate_memory(D, eta, k, successors, linear, cs, keep_flow=keep_flow, input_dim=system.m)
     if not est <= budget:
         _refuse(system, eta, mu, k, successors, linear, chunk_size, keep_flow, budget, est, n_states, n_upper)
+    if not system.is_linear:
+        floor = _RTOL_FLOOR * max(1.0, float(D.sup_norm())) / eta
+        if rtol < floor:
+            raise _c.InputError(
+                f"rtol={rtol:g} makes the step tolerance rtol*eta = {rtol * eta:.3g} finer than the floating-point "
+                f"resolution of the states (about {_RTOL_FLOOR:g} x sup|D|): no step could be verified. Choose "
+                f"rtol >= {_round_up(floor):.4g} (the default is {DEFAULT_RTOL:g}; rtol is at most 0.05, beyond that "
+                "a larger eta)."
+            )
     if U is None:
         U = _input_grid(system, mu)
     return BuildPlan(
@@ -277,7 +278,9 @@ def _count_inputs(system, mu, inputs):
         inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
         if not np.all(inside):
             bad = U[~inside][0]
-            raise _c.InputError(f"input {bad.tolist()} is not in U = {system.U!r}; U_q must be a subset of U.")
+            raise _c.InputError(
+                f"inputs: the input {bad.tolist()} is not in U = {system.U!r}; U_q must be a subset of U."
+            )
         mu = _c.real("mu", mu, nonnegative=True, allow_none=True, hint="mu is stored with explicit inputs.")
         return np.array(U, dtype=np.float64, order="C"), mu, int(U.shape[0])
     if isinstance(system.U, FiniteSet):
@@ -507,6 +510,8 @@ def _refuse(system, eta, mu, k, successors, linear, cs, keep_flow, budget, est, 
 
 def _round_up(x: float, digits: int = 4) -> float:
     """``x`` rounded up to ``digits`` significant digits."""
+    if not math.isfinite(x) or x <= 0:
+        return x
     e = math.floor(math.log10(abs(x))) - digits + 1
     return math.ceil(x / 10.0**e) * 10.0**e
 
