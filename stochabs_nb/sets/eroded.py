@@ -50,7 +50,12 @@ class ErodedSet:
         reg = as_set(region, "region")
         if not hasattr(reg, "boxes"):
             raise InputError(f"region: only boxes and unions of boxes can be eroded, got {type(reg).__name__}.")
-        r = real("r", r, nonnegative=True, hint="r is the erosion radius, a finite number >= 0.")
+        r = real(
+            "r",
+            r,
+            nonnegative=True,
+            hint="r is the erosion radius: the erosion radius must be a finite non-negative number.",
+        )
         self.region, self.r = reg, r
         self.dim = int(reg.dim)
         lo = np.array([b.lo for b in reg.boxes])
