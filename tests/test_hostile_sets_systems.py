@@ -651,3 +651,13 @@ def test_more_entry_points_refuse_junk():
     _raises(lambda: BoxUnion([D2, Box([2.0, 2.0], [3.0, 3.0])]).inflate(1e308), "r")
     _raises(lambda: LinearSystem(np.full((2, 2), 1e308), np.ones((2, 1)), [], U1, D2), "A")
     _raises(lambda: LinearSystem(-np.eye(2), np.full((2, 1), 1.7e308), [], U1, D2), "B")
+
+
+def test_union_of_many_boxes_counts_on_the_dense_lattice_within_budget():
+    # too many faces to count cell by cell (60^4 cells): the count falls back to the bounding lattice
+    rng = np.random.default_rng(0)
+    u = BoxUnion([Box(lo, lo + rng.uniform(0.2, 1.0, 4)) for lo in rng.uniform(-2.0, 2.0, (30, 4))])
+    g = Grid(u, 0.1)
+    assert count_points(u, 0.1) == g.n_states == int(np.count_nonzero(g.lattice_to_state >= 0))
+    ks = np.round(g.points() / 0.1).astype(int)
+    assert np.all(u.contains(ks * 0.1, 1e-9))

@@ -117,12 +117,13 @@ def _ranges(dom, eta: float, what: str):
     return [[_axis_range(float(a), float(b), eta) for a, b in zip(bx.lo, bx.hi)] for bx in dom.boxes]
 
 
-def _union_count(ranges) -> int:
-    """``|U_j prod_i [r0_ij, r1_ij]|`` over the integers, exactly, without a dense lattice.
+def _union_count(ranges, max_cells: int = 2_000_000):
+    """``|U_j prod_i [r0_ij, r1_ij]|`` over the integers, exactly, without a dense lattice (None: too many cells).
 
     The breakpoints of the member ranges cut every axis into pieces; a cell (a product of pieces) lies
     either wholly inside or wholly outside each member, so the count is the sum of the covered cells'
-    sizes.  Cost: the number of cells, at most ``(2 * members)^n`` (refused beyond 2e6).
+    sizes.  Cost: the number of cells, at most ``(2 * members)^n``; beyond ``max_cells`` None is returned
+    (the caller counts on the dense lattice, within its memory budget).
     """
     n = len(ranges[0])
     rr = [[(r0, r1) for (r0, r1) in m] for m in ranges if all(r1 >= r0 for (r0, r1) in m)]
@@ -132,13 +133,9 @@ def _union_count(ranges) -> int:
         return math.prod(r1 - r0 + 1 for (r0, r1) in rr[0])
     cuts = [sorted({m[i][0] for m in rr} | {m[i][1] + 1 for m in rr}) for i in range(n)]
     n_cells = math.prod(len(c) - 1 for c in cuts)
-    if n_cells > 2_000_000:
-        raise InputError(
-            f"Counting [D]_eta of a union of {len(rr)} boxes in {n} dimensions needs {n_cells} cells of the faces' "
-            "lattice; give the domain with fewer boxes."
-        )
+    if n_cells > max_cells:
+        return None
     starts = [np.array(c[:-1], dtype=np.int64) for c in cuts]
-    sizes = [np.diff(np.array(c, dtype=object)) for c in cuts]  # Python ints: no overflow
     grids = np.meshgrid(*[np.arange(len(st)) for st in starts], indexing="ij")
     idx = [g.reshape(-1) for g in grids]
     covered = np.zeros(idx[0].size, dtype=bool)
@@ -148,10 +145,36 @@ def _union_count(ranges) -> int:
             k = starts[i][idx[i]]
             inside &= (k >= r0) & (k <= r1)
         covered |= inside
-    total = 0
-    for c in np.flatnonzero(covered):
-        total += math.prod(int(sizes[i][idx[i][c]]) for i in range(n))
-    return int(total)
+    cells = np.flatnonzero(covered)
+    fsz = np.ones(cells.size)
+    for i in range(n):
+        fsz *= np.diff(np.array(cuts[i], dtype=float))[idx[i][cells]]
+    if fsz.sum() < 2.0**61:  # exact in int64
+        isz = np.ones(cells.size, dtype=np.int64)
+        for i in range(n):
+            isz *= np.diff(np.array(cuts[i], dtype=np.int64))[idx[i][cells]]
+        return int(isz.sum())
+    sizes = [np.diff(np.array(c, dtype=object)) for c in cuts]  # Python ints: no overflow
+    return int(sum(math.prod(int(sizes[i][idx[i][c]]) for i in range(n)) for c in cells))
+
+
+def _dense_count(ranges, limit: int, what: str) -> int:
+    """The count on the dense bounding lattice (many boxes in many dimensions), refused beyond ``limit`` bytes."""
+    n = len(ranges[0])
+    k_lo = [min(m[i][0] for m in ranges) for i in range(n)]
+    shape = [max(0, max(m[i][1] for m in ranges) - k_lo[i] + 1) for i in range(n)]
+    total = math.prod(shape)
+    _memory.require(
+        float(total),
+        f"counting {what} on the dense lattice of its bounding box ({float(total):.3g} points; the union has too "
+        "many boxes to count cell by cell)",
+        limit,
+        suggestion="Choose a larger eta or give the domain with fewer boxes.",
+    )
+    valid = np.zeros(tuple(shape), dtype=bool)
+    for m in ranges:
+        valid[tuple(slice(r0 - kl, r1 - kl + 1) for (r0, r1), kl in zip(m, k_lo))] = True
+    return int(np.count_nonzero(valid))
 
 
 def _fit_eta(dom, eta: float, nbytes_of, limit: float):
@@ -201,7 +224,9 @@ def count_points(domain: SetLike, eta: float) -> int:
     if isinstance(dom, FiniteSet):
         return len(dom)
     eta = _check_eta(eta, dom.span)
-    return _union_count(_ranges(dom, eta, "eta"))
+    ranges = _ranges(dom, eta, "eta")
+    k = _union_count(ranges)
+    return k if k is not None else _dense_count(ranges, _memory.budget(None), f"[D]_eta (eta={eta:g})")
 
 
 def _lattice_bytes(ranges, n_states: int) -> tuple[int, int]:
@@ -279,12 +304,15 @@ class Grid:
             )
         shape = np.array(shape_py, dtype=np.int64)
         if not isinstance(dom, Box):
-            n_states = _union_count(ranges)
             limit = _memory.budget(memory_budget)
+            n_states = _union_count(ranges)
+            if n_states is None:  # too many boxes to count cell by cell: at most the bounding lattice
+                n_states = total
 
             def need(e):
                 r = _ranges(dom, e, name)
-                return _lattice_bytes(r, _union_count(r))[1]
+                c = _union_count(r)
+                return _lattice_bytes(r, c if c is not None else _lattice_bytes(r, 0)[0])[1]
 
             nbytes = _lattice_bytes(ranges, n_states)[1]
             if nbytes > limit:
