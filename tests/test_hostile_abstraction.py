@@ -396,3 +396,13 @@ def test_property_validated_flow(pend, value, which):
         res = assert_clean(validated_flow, pend, names=which, **args)
     if not isinstance(res, ValueError):
         assert res["Y"].shape[1] == 2 and res["bound"].shape == (res["Y"].shape[0],)
+
+
+@FEW
+@given(value=junk_scalars(), which=st.sampled_from(["tau", "eta", "mu", "rtol"]))
+def test_property_junk_scalars_of_a_nonlinear_build(pend, value, which):
+    # the nonlinear path: Dormand--Prince set-up, validated plan and kernels (a small budget keeps valid
+    # draws small; a valid value must give a sane model)
+    args = dict(tau=1.0, eta=0.5, mu=0.5, progress=False, memory_budget=1 << 22)
+    args[which] = value
+    _clean_build(pend, names=which, **args)
