@@ -43,7 +43,7 @@ from typing import Any, Callable, Iterable, Mapping, Optional
 
 import numpy as np
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "save_npz", "load_npz", "checksum", "as_path"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "save_npz", "load_npz", "checksum", "as_path", "parse_json"]
 
 #: the value of the ``__format__`` entry of every file
 FORMAT = "stochabs_nb.npz"
@@ -244,6 +244,73 @@ def as_path(path, what: str = "path") -> str:
     return p
 
 
+#: deepest nesting of a JSON text read from a file (ours nest 2 levels), and its longest length
+MAX_JSON_DEPTH = 64
+_MAX_JSON_CHARS = 2**26
+
+
+def _json_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` outside string literals, in linear time and without recursion.
+
+    A quote opens or closes a string unless an odd number of backslashes precedes it.  Where the text is not JSON
+    (a backslash outside a string) the count may differ from the decoder's, but only after the point where the
+    decoder stops.
+    """
+    a = np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    if a.size == 0:
+        return 0
+    idx = np.arange(a.size)
+    last_other = np.maximum.accumulate(np.where(a == 92, -1, idx))
+    run = idx - last_other  # backslashes ending at each position
+    before = np.concatenate(([0], run[:-1]))
+    inside = np.cumsum((a == 34) & (before % 2 == 0)) % 2 == 1
+    step = (((a == 91) | (a == 123)) & ~inside).astype(np.int64) - (((a == 93) | (a == 125)) & ~inside)
+    return int(np.cumsum(step).max())
+
+
+def parse_json(text, path: str, what: str = "metadata", max_depth: int = MAX_JSON_DEPTH):
+    """``json.loads(text)`` for text read from the file ``path``, or a ValueError naming the file.
+
+    The nesting depth is measured first, without recursion: the JSON decoder recurses once per level, and with a
+    raised recursion limit (``sys.setrecursionlimit``) a text nested 10**5 deep overflows the C stack and kills the
+    interpreter instead of raising RecursionError.
+
+    Parameters
+    ----------
+    text : str
+        The JSON text.
+    path : str
+        The file it comes from (for the message).
+    what : str
+        What the text is (for the message).
+    max_depth : int
+        Deepest nesting of arrays and objects accepted.
+
+    Returns
+    -------
+    object
+        The decoded value.
+
+    Raises
+    ------
+    ValueError
+        Not a string, nested deeper than ``max_depth``, or not valid JSON.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"{path!r}: its {what} is {type(text).__name__}, not JSON text; the file is damaged.")
+    if len(text) > _MAX_JSON_CHARS:
+        raise ValueError(f"{path!r}: its {what} is {len(text)} characters long (at most {_MAX_JSON_CHARS}).")
+    depth = _json_depth(text)
+    if depth > max_depth:
+        raise ValueError(
+            f"{path!r}: its {what} nests {depth} levels deep (at most {max_depth}); the file is damaged or crafted."
+        )
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise ValueError(f"{path!r}: its {what} is not valid JSON ({exc}); the file is damaged.") from exc
+
+
 def _available_memory() -> int:
     """Bytes the machine can give now (psutil; 2**40 where it cannot tell)."""
     try:
@@ -434,10 +501,7 @@ def load_npz(
             raise ValueError(f"{path!r} failed its checksum: the file was modified or truncated after it was written.")
         if file_kind != kind:
             raise ValueError(f"{path!r} holds a {file_kind!r}, not a {kind!r}.")
-        try:
-            meta = json.loads(mj)
-        except (ValueError, RecursionError) as exc:
-            raise ValueError(f"{path!r}: its metadata is not valid JSON ({exc}); the file is damaged.") from exc
+        meta = parse_json(mj, path)
         if not isinstance(meta, dict):
             raise ValueError(f"{path!r}: its metadata is not a JSON object; the file is damaged.")
     miss_a = [k for k in required_arrays if k not in arrays]

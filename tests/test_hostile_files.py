@@ -431,3 +431,30 @@ def test_dataclass_replace_keeps_validation_out_of_the_way(setup):
     m2 = SymbolicModel.load(setup["all"][2])
     assert not m2.successors.flags.writeable and m2.successors.flags.c_contiguous
     assert dataclasses.replace(m2, build_time_s=0.0).n_states == m2.n_states
+
+
+def test_deep_json_with_a_raised_recursion_limit_does_not_kill_the_interpreter(tmp_path):
+    """With sys.setrecursionlimit(10**6) (tests/reference_synthesis.py raises it too) the JSON decoder recursed
+    until the C stack overflowed: a segfault.  The nesting depth is now measured before decoding."""
+    from hostile import run_isolated
+
+    code = f"""
+        import sys
+        import numpy as np
+        from stochabs_nb import io as sio
+        from stochabs_nb.abstraction import SymbolicModel
+        sys.setrecursionlimit(10**6)
+        for i, text in enumerate(["[" * 200_000 + "]" * 200_000, '{{"a": ' * 100_000 + "1" + "}}" * 100_000]):
+            p = {str(tmp_path)!r} + f"/deep{{i}}.npz"
+            np.savez(p, __format__=np.array(sio.FORMAT), __format_version__=np.array(1, dtype=np.int64),
+                     __kind__=np.array("SymbolicModel"), __meta__=np.array(text),
+                     __checksum__=np.array(sio.checksum({{}}, text, "SymbolicModel")))
+            try:
+                SymbolicModel.load(p)
+            except ValueError as exc:
+                assert f"deep{{i}}.npz" in str(exc) and "levels deep" in str(exc), exc
+                print("refused", i)
+    """
+    proc = run_isolated(code, timeout=120)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout.count("refused") == 2, proc.stdout + proc.stderr[-2000:]

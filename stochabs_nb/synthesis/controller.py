@@ -21,7 +21,7 @@ from typing import Any, Mapping, NamedTuple
 import numpy as np
 
 from stochabs_nb._kernels import games as K
-from stochabs_nb.io import as_path, load_npz, save_npz
+from stochabs_nb.io import as_path, load_npz, parse_json, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 
 __all__ = [
@@ -44,8 +44,8 @@ def _labels_json(labels) -> str:
     return json.dumps(out)
 
 
-def _labels_from_json(s: str) -> dict:
-    d = json.loads(s)
+def _labels_from_json(s: str, path: str = "<labels>") -> dict:
+    d = parse_json(s, path, "labels")
     if not isinstance(d, dict):
         raise ValueError(f"labels are a JSON {type(d).__name__}, not an object")
     out = {}
@@ -108,10 +108,7 @@ def _legacy_layout1(d: dict, path: str):
     """``(arrays, meta)`` of a file written before :mod:`stochabs_nb.io` (JSON ``meta`` entry, CRC32 model checksum)."""
     if "meta" not in d or "labels" not in d:
         raise ValueError(f"{path!r} is not a stochabs_nb Controller file.")
-    try:
-        meta = json.loads(str(d["meta"]))
-    except ValueError as exc:
-        raise ValueError(f"{path!r}: its metadata is not valid JSON ({exc}); the file is damaged.") from None
+    meta = parse_json(str(d["meta"]), path)
     if not isinstance(meta, dict) or meta.get("format_version") != 1:
         raise ValueError(
             f"{path}: unsupported controller format "
@@ -651,8 +648,8 @@ class Controller:
         if isinstance(aut_init, bool) or not isinstance(aut_init, int):
             fail(f"aut_init is {aut_init!r:.80}, not an integer")
         try:
-            labels = _labels_from_json(meta["labels"]) if isinstance(meta["labels"], str) else None
-            info = json.loads(meta["info"]) if isinstance(meta["info"], str) else meta["info"]
+            labels = _labels_from_json(meta["labels"], path) if isinstance(meta["labels"], str) else None
+            info = parse_json(meta["info"], path, "info") if isinstance(meta["info"], str) else meta["info"]
         except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:
             raise ValueError(f"{path}: unreadable controller metadata ({exc}); the file is damaged.") from None
         if labels is None or set(labels) != set(aps):
