@@ -129,6 +129,9 @@ def test_choice_and_boolean():
         c.choice("successors", "some", ("nearest", "all"))
     with pytest.raises(c.InputError, match="successors"):
         c.choice("successors", ["all"], ("nearest", "all"))  # unhashable
+    for arr in (np.array(["all"]), np.array(["all", "nearest"]), np.zeros(3)):
+        with pytest.raises(c.InputError, match="successors"):
+            c.choice("successors", arr, ("nearest", "all"))
     assert c.boolean("store_fine", np.bool_(True)) is True
     with pytest.raises(c.InputError, match="store_fine"):
         c.boolean("store_fine", 1)

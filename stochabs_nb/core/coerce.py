@@ -397,8 +397,8 @@ def choice(name: str, value, options: Iterable, *, hint: str = ""):
     """
     opts = tuple(options)
     try:
-        ok = value in opts
-    except TypeError:  # unhashable / uncomparable
+        ok = not isinstance(value, np.ndarray) and bool(value in opts)
+    except (TypeError, ValueError):  # unhashable, uncomparable, or an array-like whose == is elementwise
         ok = False
     if not ok or isinstance(value, (bool, np.bool_)) and not any(isinstance(o, bool) for o in opts):
         tail = f" {hint}" if hint else ""
