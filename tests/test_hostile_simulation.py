@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -90,6 +91,18 @@ def _shape_drift(x, u):  # a result of the wrong length off x[0] <= 0.3
     if x[0] > 0.3:
         return np.array([x[1], -x[0], 0.0])
     return np.array([x[1], -x[0] + u[0]])
+
+
+def _callback(v):
+    if v > 0.3:
+        raise RuntimeError("the Python callback failed")
+    return v
+
+
+def _objmode_drift(x, u):  # a Python callback inside the compiled drift: its exception cannot be caught there
+    with numba.objmode(y="float64"):
+        y = _callback(x[0])
+    return np.array([x[1], -y + u[0]])
 
 
 def _nan_drift(x, u):
@@ -200,6 +213,15 @@ def test_a_drift_that_raises_mid_trajectory_is_a_value_error_naming_drift_state_
     assert np.all(sim.flag_code == 4) and FLAG_MEANING[4].startswith("non-finite")
     steps = np.asarray(sim.meta["nonfinite_steps"])
     assert np.all(steps >= 0) and int(m.group(2)) == steps.min()
+
+
+def test_a_python_callback_that_raises_in_the_drift_is_a_value_error():
+    s = _nl(_objmode_drift, "callback")
+    with pytest.raises(ValueError, match="'callback' raised") as e:
+        simulate_inputs(s, np.ones((3, 1)), np.array([0.0, 0.6]), 2, 1.0, seed=1)
+    assert not isinstance(e.value, SystemError) and "objmode" in str(e.value)
+    with pytest.raises(ValueError, match="'callback' raised"):  # flag mode cannot trust the paths either
+        simulate_inputs(s, np.ones((3, 1)), np.array([0.0, 0.6]), 2, 1.0, seed=1, nonfinite="flag")
 
 
 def test_a_drift_that_raises_in_feedback_mode():

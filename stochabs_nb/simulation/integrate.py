@@ -340,14 +340,24 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, u_seq, tables, store
     per_path = max(float(N) * n_sub, 1.0)
     threads = _threads()
     chunk = max(threads * bs, int(_CHUNK_STEPS * threads / per_path) // bs * bs)
-    if chunk >= n_paths:
-        call(run, out)
-    else:
-        for a in range(0, n_paths, chunk):
-            b = min(a + chunk, n_paths)
+    leaked = None
+    for a in range(0, n_paths, chunk):
+        b = min(a + chunk, n_paths)
+        if a == 0 and b == n_paths:
+            r, o = run, out
+        else:
             r = run._replace(x0s=run.x0s[a:b], first_path=a, given_dw=gdw[a:b] if gdw.shape[0] else gdw)
             o = _k.Outputs(*(arr[a:b] if arr.shape[0] else arr for arr in out))
+        try:
             call(r, o)
+        except SystemError as exc:
+            # an exception raised in a Python callback of the drift (numba.objmode) stays set in the interpreter
+            # although the guard caught it: the kernel ends with this SystemError; its outputs (the non-finite
+            # state the guard made) still say where it happened
+            if "exception set" not in str(exc):
+                raise
+            leaked = exc.__cause__ or exc.__context__ or exc
+            break
     return dict(
         fine=out.fine if store_fine else None,
         samples=out.samples,
@@ -359,6 +369,7 @@ def _run_kernel(system, x0s, N, n_sub, dt, seed, scheme_id, u_seq, tables, store
         flag_code=out.flag_code,
         bad_step=out.bad_step,
         bad_x=out.bad_x,
+        leaked=leaked,
     )
 
 
@@ -446,7 +457,14 @@ def _nonfinite(out, system, n_sub, dt, policy: str, what: str = "simulate"):
     """
     bad = np.asarray(out["bad_step"])
     hit = np.flatnonzero(bad >= 0)
-    if hit.size == 0 or policy == "flag":
+    leaked = out.get("leaked")
+    if leaked is not None and hit.size == 0:
+        raise ValueError(
+            f"{what}: the drift of {getattr(system, 'name', '') or type(system).__name__!r} raised "
+            f"{type(leaked).__name__}: {leaked} inside the compiled simulation (a Python callback such as "
+            "numba.objmode); fix the drift so that it returns finite values on the states the paths reach."
+        ) from leaked
+    if hit.size == 0 or (policy == "flag" and leaked is None):  # after a leaked exception nothing is reliable
         return hit
     i = int(hit[np.argmin(bad[hit])])  # the earliest event
     j = int(bad[i])

@@ -252,6 +252,22 @@ def _debug(args) -> bool:
     return bool(getattr(args, "debug", False)) or (env not in ("", "0"))
 
 
+def _forget_interrupt() -> None:
+    """Clear CPython's "unhandled KeyboardInterrupt" mark after the command handled Ctrl-C itself.
+
+    CPython (3.11) sets it whenever a KeyboardInterrupt leaves code run through ``PyRun_*`` (some extension modules
+    run code that way while being imported), even when a caller catches the exception later; at exit it then kills
+    the process with SIGINT (status -2) instead of returning the command's 130.  Best effort: where the flag is not
+    reachable the shell still reports 130 (128 + SIGINT).
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except Exception:  # noqa: BLE001 - not CPython 3.11, or the symbol is not exported
+        pass
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -322,6 +338,7 @@ def main(argv=None) -> int:
         )
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
+        _forget_interrupt()
         return 130
     except Exception as exc:  # noqa: BLE001 - one line, the traceback on demand
         if debug:
@@ -334,4 +351,9 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    _status = main()
+    if _status == 130:  # interrupted: everything is cleaned up; exit now with the status (see _forget_interrupt)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    raise SystemExit(_status)
