@@ -38,6 +38,8 @@ __all__ = [
     "pred_fill_det",
     "clean_post",
     "scan_post",
+    "check_indptr",
+    "scan_pred_count",
     "consistent_mask",
     "initial_alive1",
     "attr0_det",
@@ -729,3 +731,83 @@ def scan_post(post_indptr, post_indices, n_pairs):
                         dups = True
                         break
     return sink, dups
+
+
+@njit(cache=True)
+def check_indptr(indptr):
+    """``(first, last, decreases)`` of a CSR indptr in one pass (no temporary array).
+
+    ``decreases`` is True when some row has a negative length.
+    """
+    dec = False
+    for p in range(indptr.size - 1):
+        if indptr[p + 1] < indptr[p]:
+            dec = True
+            break
+    return indptr[0], indptr[indptr.size - 1], dec
+
+
+@njit(cache=True)
+def scan_pred_count(post_indptr, post_indices, n_states):
+    """One pass over a successor CSR: sink flags, duplicates, index range and predecessor counts.
+
+    What :func:`scan_post` and :func:`pred_count` (with ``skip = pair_sink``) compute, in one read
+    of the rows, plus the least and greatest entry (the caller refuses a model whose entries leave
+    ``[-1, n_states)``; such entries are not counted, so no index goes out of bounds).  A row is
+    checked for duplicates in O(length) when its non-negative entries increase (the abstraction
+    writes them in lattice order), by the quadratic scan otherwise.
+
+    Returns
+    -------
+    (pair_sink, dups, lo, hi, pred_indptr)
+        ``pair_sink[p] = 1`` when row ``p`` holds ``-1``; ``dups``: some row repeats a state;
+        ``lo``/``hi``: least/greatest entry over all rows (``n_states``/``-1`` when there is
+        none); ``pred_indptr`` (``n_states + 1``,): the indptr of the predecessor CSR over the
+        pairs without the sink.
+    """
+    P = post_indptr.size - 1
+    N = n_states
+    sink = np.zeros(P, np.uint8)
+    cnt = np.zeros(N + 1, np.int64)
+    lo = N
+    hi = -1
+    dups = False
+    for p in range(P):
+        a = post_indptr[p]
+        b = post_indptr[p + 1]
+        has_sink = False
+        bad = False
+        prev = -1
+        ordered = True
+        for k in range(a, b):
+            s = post_indices[k]
+            lo = min(lo, s)
+            hi = max(hi, s)
+            if s < 0:
+                has_sink = True
+                bad |= s < -1
+            elif s >= N:
+                bad = True
+            elif s <= prev:
+                ordered = False
+            else:
+                prev = s
+        if not ordered and not dups:
+            for k in range(a, b):
+                s = post_indices[k]
+                if s < 0:
+                    continue
+                for k2 in range(a, k):
+                    if post_indices[k2] == s:
+                        dups = True
+                        break
+                if dups:
+                    break
+        if has_sink:
+            sink[p] = 1
+        elif not bad:
+            for k in range(a, b):
+                cnt[post_indices[k] + 1] += 1
+    for i in range(N):
+        cnt[i + 1] += cnt[i]
+    return sink, dups, lo, hi, cnt

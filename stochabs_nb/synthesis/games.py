@@ -73,18 +73,25 @@ class _Game:
             K.pred_fill_det(succ, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
         else:
-            indptr, indices = (model.post_indptr, model.post_indices) if post is None else post
+            scan = None
+            if post is None:
+                indptr, indices = model.post_indptr, model.post_indices
+            elif len(post) == 3:  # (indptr, indices, scan_pred_count's result) from solver._check_model
+                indptr, indices, scan = post
+            else:
+                indptr, indices = post
             indptr = np.ascontiguousarray(np.asarray(indptr), dtype=np.int64)
             indices = _int_kernel_array(indices)
             if indptr.size != P + 1:
                 raise SpecError(f"model.post_indptr has {indptr.size} entries, expected n_states*n_inputs+1 = {P + 1}.")
-            sink, dups = K.scan_post(indptr, indices, P)
+            if scan is None:
+                scan = K.scan_pred_count(indptr, indices, N)
+            sink, dups, _lo, _hi, pi = scan
+            ci, cx = indptr, indices  # rows of sink pairs (the only ones holding -1) are never read
             if dups:
                 ci, cx, sink = K.clean_post(indptr, indices, P)
-            else:  # rows of sink pairs (the only ones holding -1) are never read
-                ci, cx = indptr, indices
+                pi = K.pred_count(ci, cx, N, sink)
             self.post_indptr, self.post_indices, self.pair_sink = ci, cx, sink
-            pi = K.pred_count(ci, cx, N, sink)
             pp = np.empty(pi[-1], idt)
             K.pred_fill(ci, cx, sink, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp

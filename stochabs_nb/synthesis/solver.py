@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
+from stochabs_nb._kernels import games as _K
 from stochabs_nb.core import memory as _mem
 from stochabs_nb.core.coerce import integer
 from stochabs_nb.sets.boxes import Box
@@ -105,19 +106,24 @@ def _check_model(model, sem: str):
                 f"model.post_indptr has {indptr.size} entries, expected n_states x n_inputs + 1 = {P + 1}; "
                 "the model is inconsistent: rebuild it."
             )
-        if int(indptr[0]) != 0 or int(indptr[-1]) > indices.size or np.any(np.diff(indptr) < 0):
+        indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+        indices = _games._int_kernel_array(indices)
+        first, last, decreases = _K.check_indptr(indptr)
+        if int(first) != 0 or int(last) > indices.size or decreases:
             raise SpecError(
                 "model.post_indptr must rise from 0 to at most len(post_indices) "
-                f"({indices.size}); got {int(indptr[0])} .. {int(indptr[-1])}"
-                f"{' and a decrease' if np.any(np.diff(indptr) < 0) else ''}; the model is damaged: rebuild it."
+                f"({indices.size}); got {int(first)} .. {int(last)}"
+                f"{' and a decrease' if decreases else ''}; the model is damaged: rebuild it."
             )
-        used = indices[: int(indptr[-1])]
-        if used.size and (int(used.min()) < -1 or int(used.max()) >= N):
+        # one pass over the rows: index range, sink flags, duplicates and predecessor counts (handed to the game)
+        scan = _K.scan_pred_count(indptr, indices, N)
+        lo, hi = int(scan[2]), int(scan[3])
+        if last > 0 and (lo < -1 or hi >= N):
             raise SpecError(
-                f"model.post_indices holds values in [{int(used.min())}, {int(used.max())}], outside [-1, {N - 1}]; "
+                f"model.post_indices holds values in [{lo}, {hi}], outside [-1, {N - 1}]; "
                 "the model is damaged: rebuild it."
             )
-        post = (indptr, indices)
+        post = (indptr, indices, scan)
     return succ, post
 
 

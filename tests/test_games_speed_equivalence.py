@@ -1,0 +1,279 @@
+"""The faster preparation of the game semantics (issue 12, item 2) gives the previous results bit for bit.
+
+The game on a ``successors="all"`` model used to be prepared by :func:`scan_post` (sink flags, duplicates),
+:func:`clean_post` (when a row repeats a state), :func:`pred_count` and :func:`pred_fill`, after
+``_check_model`` had scanned the indices for their range with NumPy.  Now one pass,
+:func:`stochabs_nb._kernels.games.scan_pred_count`, does the range check, the sink flags, the duplicate test
+and the predecessor counts.  These tests compare, on seeded random models (sinks, duplicates, unsorted rows,
+empty rows, out-of-range entries) and on the DC motor's coarse grid:
+
+- the one-pass scan against a pure-Python reference of the previous kernels;
+- the solved game (winning region, doomed region, strategy) against the same game prepared the previous way;
+- ``synthesize``'s controllers on random labels and formulas of every class (safety, reachability,
+  reach-avoid, Büchi, co-Büchi, parity) against the previous preparation and the brute-force reference of
+  ``tests/reference_synthesis.py``.
+
+No test is timed (``benchmarks/bench_games.py`` measures).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from stochabs_nb import synthesis as S
+from stochabs_nb._kernels import games as K
+from stochabs_nb.grid import Grid
+from stochabs_nb.sets import Box, BoxUnion
+from stochabs_nb.synthesis import solver as _solver
+from stochabs_nb.synthesis.games import _Game, _int_kernel_array
+from stochabs_nb.synthesis.spec import SpecError, label_letters, occurring_letters, parse, translate
+
+import reference_synthesis as R  # noqa: E402
+
+spot = pytest.importorskip("spot")
+
+CLASSES = {
+    "safety": "G a",
+    "reach": "F a",
+    "reach-avoid": "!b U a",
+    "buchi": "G F a & G !b",
+    "co-buchi": "F G a",
+    "reach-stay-while": "F G a & G !b",
+    "parity": "(G F a -> G F b) & (F G c | G F !a)",
+    "sequence": "F (a & F (b & F c)) & G !c | G a",
+}
+
+
+# ------------------------------------------------------------------------------------------
+# the previous preparation, in plain Python (the kernels it called, as they were)
+# ------------------------------------------------------------------------------------------
+def ref_scan(indptr, indices, n_states):
+    """``(pair_sink, dups, lo, hi, pred_indptr)`` the way scan_post / pred_count / the NumPy range check gave them."""
+    P = indptr.size - 1
+    sink = np.zeros(P, np.uint8)
+    dups = False
+    cnt = np.zeros(n_states + 1, np.int64)
+    used = indices[: int(indptr[-1])]
+    lo = int(used.min()) if used.size else n_states
+    hi = int(used.max()) if used.size else -1
+    for p in range(P):
+        row = [int(s) for s in indices[indptr[p] : indptr[p + 1]]]
+        sink[p] = any(s < 0 for s in row)  # scan_post flags every negative entry
+        pos = [s for s in row if s >= 0]
+        if len(set(pos)) != len(pos):
+            dups = True
+    for p in range(P):
+        row = [int(s) for s in indices[indptr[p] : indptr[p + 1]]]
+        if sink[p] or any(s < -1 or s >= n_states for s in row):
+            continue
+        for s in row:
+            cnt[s + 1] += 1
+    return sink, dups, lo, hi, np.cumsum(cnt)
+
+
+def previous_prepare(game, model):
+    """Overwrite a game's predecessor arrays with those of the previous preparation (scan, clean, count, fill)."""
+    N, M = int(model.n_states), int(model.n_inputs)
+    P = N * M
+    indptr = np.ascontiguousarray(model.post_indptr, dtype=np.int64)
+    indices = _int_kernel_array(model.post_indices)
+    sink, dups = K.scan_post(indptr, indices, P)
+    if dups:
+        ci, cx, sink = K.clean_post(indptr, indices, P)
+    else:
+        ci, cx = indptr, indices
+    pi = K.pred_count(ci, cx, N, sink)
+    pp = np.empty(pi[-1], game.pred_pairs.dtype)
+    K.pred_fill(ci, cx, sink, pi, pp)
+    game.post_indptr, game.post_indices, game.pair_sink = ci, cx, sink
+    game.pred_indptr, game.pred_pairs = pi, pp
+    return game
+
+
+# ------------------------------------------------------------------------------------------
+# random models
+# ------------------------------------------------------------------------------------------
+class FakeModel:
+    def __init__(self, n, succ, indptr, indices):
+        self.grid = Grid(Box([0.0], [float(n - 1)]), 1.0)
+        self.successors = np.asarray(succ, dtype=np.int32)
+        self.n_states = n
+        self.n_inputs = self.successors.shape[1]
+        self.inputs = np.linspace(-1.0, 1.0, self.n_inputs)[:, None]
+        self.system_fingerprint = "fake"
+        self.successors_mode = "all"
+        self.post_indptr = np.asarray(indptr, np.int64)
+        self.post_indices = np.asarray(indices, np.int32)
+
+    def region(self, region, inflate=0.0):
+        return self.grid.mask(region, inflate)
+
+
+def random_csr(rng, n, M, *, sorted_rows, p_dup, p_sink=0.08, p_empty=0.0, width=4):
+    succ = rng.integers(0, n, size=(n, M))
+    succ[rng.random((n, M)) < p_sink] = -1
+    rows = []
+    for x in range(n):
+        for u in range(M):
+            if rng.random() < p_empty:
+                rows.append([])
+                continue
+            k = int(rng.integers(0, width))
+            c = int(succ[x, u]) if succ[x, u] >= 0 else x
+            r = {int(np.clip(c + d, 0, n - 1)) for d in rng.integers(-2, 3, size=k)}
+            r.add(int(succ[x, u]))
+            if rng.random() < 0.04:
+                r.add(-1)
+            row = sorted(r) if sorted_rows else list(rng.permutation(sorted(r)))
+            if rng.random() < p_dup:
+                row.insert(int(rng.integers(0, len(row) + 1)), row[int(rng.integers(0, len(row)))])
+            rows.append([int(s) for s in row])
+    indptr = np.zeros(n * M + 1, np.int64)
+    indptr[1:] = np.cumsum([len(r) for r in rows])
+    indices = np.array([s for r in rows for s in r], np.int32)
+    return succ, indptr, indices
+
+
+def random_labels(rng, n, aps):
+    out = {}
+    for a in aps:
+        boxes = []
+        for _ in range(int(rng.integers(1, 3))):
+            lo = int(rng.integers(0, n))
+            boxes.append(Box([lo - 0.5], [min(n - 1, lo + int(rng.integers(0, 5))) + 0.5]))
+        out[a] = boxes[0] if len(boxes) == 1 else BoxUnion(boxes)
+    return out
+
+
+CSR_KINDS = [
+    dict(sorted_rows=True, p_dup=0.0),
+    dict(sorted_rows=False, p_dup=0.0),
+    dict(sorted_rows=True, p_dup=0.2),
+    dict(sorted_rows=False, p_dup=0.2, p_empty=0.1),
+    dict(sorted_rows=True, p_dup=0.0, p_sink=0.5, width=8),
+]
+
+
+@pytest.mark.parametrize("kind", range(len(CSR_KINDS)))
+def test_one_pass_scan_matches_previous_kernels(kind):
+    rng = np.random.default_rng(100 + kind)
+    for _ in range(25):
+        n, M = int(rng.integers(1, 40)), int(rng.integers(1, 5))
+        _, indptr, indices = random_csr(rng, n, M, **CSR_KINDS[kind])
+        got = K.scan_pred_count(indptr, indices, n)
+        want = ref_scan(indptr, indices, n)
+        assert np.array_equal(got[0], want[0])
+        assert bool(got[1]) == want[1]
+        assert (int(got[2]), int(got[3])) == want[2:4]
+        assert np.array_equal(got[4], want[4])
+        # and exactly what the previous kernels give
+        sink, dups = K.scan_post(indptr, indices, n * M)
+        assert np.array_equal(got[0], sink) and bool(got[1]) == bool(dups)
+        if not dups:
+            assert np.array_equal(got[4], K.pred_count(indptr, indices, n, sink))
+
+
+def test_one_pass_scan_out_of_range_entries_not_counted():
+    indptr = np.array([0, 2, 4, 5, 5], np.int64)
+    for bad in (-7, 3, 1000):
+        indices = np.array([0, 1, bad, 2, 1], np.int32)
+        sink, dups, lo, hi, pi = K.scan_pred_count(indptr, indices, 3)
+        assert (int(lo), int(hi)) == (min(0, bad), max(2, bad))
+        assert pi[-1] == 3  # the row holding the bad entry is not counted
+    sink, dups, lo, hi, pi = K.scan_pred_count(np.zeros(3, np.int64), np.zeros(0, np.int32), 2)
+    assert (int(lo), int(hi), int(pi[-1]), bool(dups)) == (2, -1, 0, False)
+
+
+def test_damaged_post_still_refused_with_its_range():
+    succ, indptr, indices = random_csr(np.random.default_rng(5), 6, 2, sorted_rows=True, p_dup=0.0)
+    for bad in (-3, 6, 99):
+        ind = indices.copy()
+        ind[len(ind) // 2] = bad
+        m = FakeModel(6, succ, indptr, ind)
+        with pytest.raises(SpecError, match=r"post_indices holds values in \[") as e:
+            S.synthesize(m, "G a", {"a": Box([-0.5], [5.5])})
+        lo, hi = int(min(indices.min(), bad)), int(max(indices.max(), bad))
+        assert f"[{lo}, {hi}]" in str(e.value)
+    ip = indptr.copy()
+    ip[3] = ip[4] + 1  # row 3 has a negative length
+    with pytest.raises(SpecError, match="and a decrease"):
+        S.synthesize(FakeModel(6, succ, ip, indices), "G a", {"a": Box([-0.5], [5.5])})
+
+
+def _solve_both(model, letter, aut):
+    new = _Game(model, letter, aut, "game")
+    old = previous_prepare(_Game(model, letter, aut, "game"), model)
+    r_new, r_old = new.solve(), old.solve()
+    return (r_new, new), (r_old, old)
+
+
+@pytest.mark.parametrize("cls", sorted(CLASSES))
+def test_random_games_identical_to_previous_preparation(cls):
+    formula = CLASSES[cls]
+    rng = np.random.default_rng(sum(map(ord, cls)))
+    aps = [a for a in ("a", "b", "c") if a in formula]
+    for i in range(12):
+        n, M = int(rng.integers(3, 30)), int(rng.integers(1, 4))
+        succ, indptr, indices = random_csr(rng, n, M, **CSR_KINDS[i % len(CSR_KINDS)])
+        m = FakeModel(n, succ, indptr, indices)
+        labels = random_labels(rng, n, aps)
+        c = S.synthesize(m, formula, labels)
+        # the controller's game against the previous preparation of the same game
+        occ, idx = occurring_letters(np.asarray(c.letter_of_state), len(c.aps))
+        aut = translate(c.info["formula"], c.aps)
+        aut = replace(aut, delta=np.ascontiguousarray(aut.delta[:, occ]), letters=occ)
+        ((w1, d1), g1), ((w0, d0), g0) = _solve_both(m, idx, aut)
+        assert np.array_equal(w1, w0) and np.array_equal(d1, d0)
+        assert np.array_equal(g1.strat, g0.strat)
+        assert np.array_equal(g1.pred_indptr, g0.pred_indptr) and np.array_equal(g1.pred_pairs, g0.pred_pairs)
+        assert np.array_equal(c.strategy.reshape(-1), g0.strat)
+        assert np.array_equal(c.winning.reshape(-1), w0 != 0)
+        # and the brute-force reference
+        ref = R.ref_winning_on_arrays(
+            np.asarray(m.successors),
+            (m.post_indptr, m.post_indices),
+            np.asarray(c.letter_of_state),
+            np.asarray(c.aut_delta),
+            np.asarray(c.priority),
+        )
+        assert np.array_equal(np.asarray(ref), c.winning)
+        assert not R.check_strategy(
+            np.asarray(m.successors),
+            (m.post_indptr, m.post_indices),
+            np.asarray(c.letter_of_state),
+            np.asarray(c.aut_delta),
+            np.asarray(c.priority),
+            c.strategy,
+            c.winning,
+        )
+
+
+def test_dc_motor_coarse_grid_identical_to_previous_preparation():
+    from stochabs_nb.abstraction import abstract
+    from stochabs_nb.studies import cases
+
+    case = cases.dc_motor()
+    m = abstract(case.system, tau=0.01, eta=0.1, mu=0.1, successors="all")
+    for spec in (case.spec, "G Z & F W", "G F W & G Z", "F G Z & G F W", "G Z"):
+        c = S.synthesize(m, spec, case.labels)
+        aps = c.aps
+        letter = label_letters(m, aps, case.labels)
+        occ, idx = occurring_letters(letter, len(aps))
+        aut = translate(str(parse(spec, case.labels.keys())), aps)
+        aut = replace(aut, delta=np.ascontiguousarray(aut.delta[:, occ]), letters=occ)
+        ((w1, d1), g1), ((w0, d0), g0) = _solve_both(m, idx, aut)
+        assert np.array_equal(w1, w0) and np.array_equal(d1, d0) and np.array_equal(g1.strat, g0.strat)
+        assert np.array_equal(c.strategy.reshape(-1), g0.strat)
+        assert np.array_equal(c.winning.reshape(-1), w0 != 0)
+
+
+def test_check_model_hands_the_scan_to_the_game():
+    succ, indptr, indices = random_csr(np.random.default_rng(9), 10, 3, sorted_rows=False, p_dup=0.3)
+    m = FakeModel(10, succ, indptr, indices)
+    _, post = _solver._check_model(m, "game")
+    assert len(post) == 3
+    want = ref_scan(indptr, indices, 10)
+    assert np.array_equal(post[2][0], want[0]) and np.array_equal(post[2][4], want[4])
