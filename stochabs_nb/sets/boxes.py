@@ -525,7 +525,10 @@ class BoxUnion:
             Shape ``(...)``.
         """
         x, tol = _points(x, self.dim), _tol(tol)
-        return np.any([b._contains(x, tol) for b in self.boxes], axis=0)
+        out = self.boxes[0]._contains(x, tol)
+        for b in self.boxes[1:]:  # accumulated: memory of one mask, not one per member
+            out |= b._contains(x, tol)
+        return out
 
     def distance(self, x) -> np.ndarray:
         """Point-to-set distance ``||x||_S = inf_{s in S} ||x - s||_inf``.
@@ -540,7 +543,10 @@ class BoxUnion:
             Shape ``(...)``.
         """
         x = _points(x, self.dim)
-        return np.min([b._distance(x) for b in self.boxes], axis=0)
+        out = self.boxes[0]._distance(x)
+        for b in self.boxes[1:]:
+            out = np.minimum(out, b._distance(x))
+        return out
 
     def inflate(self, r: float) -> "BoxUnion":
         """The r-inflation ``{x : ||x||_S <= r}`` (boxes again for the inf-norm; a negative r deflates).
