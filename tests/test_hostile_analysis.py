@@ -543,3 +543,14 @@ def test_certify_badly_scaled_stable_system_is_not_reported_unstable(a, sig):
     cert = certify(s, 2, finite_inputs=True)
     assert cert.valid and cert.kappa_hat > 0 and cert.sampled_check["passed"]
     assert cert.kappa_hat == pytest.approx(-2 * a - sig**2, rel=0.05)
+
+
+@pytest.mark.parametrize("mu", [1e-300, 5e-324])
+def test_design_continuous_inputs_with_tiny_mu_counts_without_overflow(mu):
+    """finite_inputs=False needs no input grid: the (huge) count is reported, never an OverflowError."""
+    s = _lin()
+    cert = certify(s, 2, check_pairs=0)
+    with time_limit(20):
+        d = design(s, cert, 1.0, 1.0, mu=mu, theorem="beta", finite_inputs=False)
+    _sane_design(d)
+    assert d.n_inputs > 10**299 and "e+3" in d.message and d.memory_bytes > 10**299

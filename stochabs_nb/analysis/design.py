@@ -850,8 +850,8 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
         if feasible:
             msg = (
                 f"{head}: epsilon = {epsilon:g} admissible with eta <= {eta_max:.6g} "
-                f"({binding} binds); eta = {eta_eval:.6g} gives {_count_text(n_states)} states x {n_inputs} inputs, "
-                f"{_mib(abstraction_memory(n_states, n_inputs))}."
+                f"({binding} binds); eta = {eta_eval:.6g} gives {_count_text(n_states)} states x "
+                f"{_count_text(n_inputs)} inputs, {_mib(abstraction_memory(n_states, n_inputs))}."
             )
         else:
             bad = [c.name for c in conditions if not c.holds]
