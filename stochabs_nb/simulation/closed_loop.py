@@ -184,10 +184,10 @@ def simulate_inputs(
     _co.choice("nonfinite", nonfinite, NONFINITE)
     x0 = _check_x0(system, x0, n_paths)
     tau = _co.real("tau", tau, positive=True, hint="The sampling time must be a positive number of seconds.")
-    n_sub, dt = choose_substeps(system, tau, dt)
-    _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget, increments=increments is not None)
     seed = _seed(seed)
     sid = _scheme(system, scheme)
+    n_sub, dt = choose_substeps(system, tau, dt)
+    _check_memory(n_paths, N, n_sub, system, store_fine, memory_budget, increments=increments is not None)
     sysu = system if noise else _NoiseFree(system)
     x0s = _broadcast(x0, n_paths)
     out = _run_kernel(sysu, x0s, N, n_sub, dt, seed, sid, u, None, store_fine, increments)
@@ -338,13 +338,13 @@ def simulate(
             f"system {system.fingerprint()}); simulate the system the abstraction was computed for."
         )
     x0 = _check_x0(system, x0, n_paths)
+    seed = _seed(seed)
+    sid = _scheme(system, scheme)
     n_sub, dt = choose_substeps(system, tau, dt)
     feedback = refinement == "feedback"
     _check_memory(
         n_paths, N, n_sub, system, store_fine, memory_budget, increments=increments is not None, feedback=feedback
     )
-    seed = _seed(seed)
-    sid = _scheme(system, scheme)
     inputs = _co.real_array("controller.model.inputs", model.inputs, allow_empty=True)
     if inputs.size % max(int(system.m), 1) or (inputs.ndim == 2 and inputs.shape[1] != system.m):
         raise _co.InputError(
