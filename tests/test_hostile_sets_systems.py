@@ -661,3 +661,26 @@ def test_union_of_many_boxes_counts_on_the_dense_lattice_within_budget():
     assert count_points(u, 0.1) == g.n_states == int(np.count_nonzero(g.lattice_to_state >= 0))
     ks = np.round(g.points() / 0.1).astype(int)
     assert np.all(u.contains(ks * 0.1, 1e-9))
+
+
+_BIG_INT = 10**400
+_COMPLEX_PARAM = np.array([1j, 2.0])
+
+
+def _big_int_drift(x, u):
+    return np.array([_BIG_INT * x[0], x[1]])
+
+
+def _complex_param_drift(x, u):
+    return np.array([_COMPLEX_PARAM[0] * x[0], x[1]])
+
+
+def _huge_power_drift(x, u):
+    return np.array([x[0] ** (10**30), x[1]])
+
+
+def test_expression_reader_refuses_out_of_range_constants():
+    # before: an OverflowError (int too large to convert to float); a complex parameter array cut to its real part
+    for f in (_big_int_drift, _complex_param_drift, _huge_power_drift):
+        with pytest.raises(ex.UnsupportedDrift):
+            ex.drift_expression(f, 2, 1, check=False)

@@ -116,12 +116,17 @@ def _known_functions():
 
 
 _FUNCS = _known_functions()
+_MAX_PARAM_SIZE = 100_000  # entries of a parameter array read into the expression
 _UNARY = {"sin", "cos", "tan", "tanh", "exp", "log", "sqrt", "arctan", "abs"}
 _NONSMOOTH = {"abs", "min", "max"}
 
 
 def _const_node(c: float):
-    c = float(c)
+    try:
+        c = float(c)
+    except OverflowError:
+        bits = c.bit_length() if isinstance(c, int) else "many"
+        raise UnsupportedDrift(f"an integer constant beyond the float range ({bits} bits) in the drift.") from None
     if not math.isfinite(c):
         raise UnsupportedDrift(f"non-finite constant {c!r} in the drift.")
     lo = hi = c
@@ -310,11 +315,19 @@ class _Reader:
         if isinstance(obj, (bool, np.bool_)):
             self.fail(node, "a boolean parameter")
         if isinstance(obj, (int, float, np.integer, np.floating)):
-            return _const_node(float(obj))
+            return _const_node(obj)
         if isinstance(obj, (np.ndarray, list, tuple)):
             try:
-                arr = np.asarray(obj, dtype=float)
+                raw = np.asarray(obj)
             except (TypeError, ValueError):
+                self.fail(node, f"a name bound to a non-numeric {type(obj).__name__}")
+            if np.iscomplexobj(raw):
+                self.fail(node, "a complex parameter array (complex values are never cut to their real part)")
+            if raw.size > _MAX_PARAM_SIZE:
+                self.fail(node, f"a parameter array of {raw.size} entries (at most {_MAX_PARAM_SIZE} are read)")
+            try:
+                arr = raw.astype(float)
+            except (TypeError, ValueError, OverflowError):
                 self.fail(node, f"a name bound to a non-numeric {type(obj).__name__}")
             if arr.ndim == 0:
                 return _const_node(float(arr))
@@ -331,6 +344,8 @@ class _Reader:
         except UnsupportedDrift:
             self.fail(node, "a power whose exponent is not a constant")
         if float(e).is_integer():
+            if abs(e) > 1 << 20:
+                self.fail(node, "an integer power beyond 2^20")
             return self.elementwise(node, lambda a: ("powi", a, int(e)), base)
         return self.elementwise(node, lambda a: ("powr", a, float(e)), base)
 
