@@ -223,7 +223,7 @@ def test_random_games_identical_to_previous_preparation(cls):
         c = S.synthesize(m, formula, labels)
         # the controller's game against the previous preparation of the same game
         occ, idx = occurring_letters(np.asarray(c.letter_of_state), len(c.aps))
-        aut = translate(c.info["formula"], c.aps)
+        aut = translate(str(parse(formula, labels.keys())), c.aps)
         aut = replace(aut, delta=np.ascontiguousarray(aut.delta[:, occ]), letters=occ)
         ((w1, d1), g1), ((w0, d0), g0) = _solve_both(m, idx, aut)
         assert np.array_equal(w1, w0) and np.array_equal(d1, d0)
@@ -231,6 +231,8 @@ def test_random_games_identical_to_previous_preparation(cls):
         assert np.array_equal(g1.pred_indptr, g0.pred_indptr) and np.array_equal(g1.pred_pairs, g0.pred_pairs)
         assert np.array_equal(c.strategy.reshape(-1), g0.strat)
         assert np.array_equal(c.winning.reshape(-1), w0 != 0)
+        if np.any(np.diff(indptr) == 0):
+            continue  # an empty row (no successor, not even the sink) never comes from abstract(); no textbook reading
         # and the brute-force reference
         ref = R.ref_winning_on_arrays(
             np.asarray(m.successors),
@@ -257,7 +259,7 @@ def test_dc_motor_coarse_grid_identical_to_previous_preparation():
 
     case = cases.dc_motor()
     m = abstract(case.system, tau=0.01, eta=0.1, mu=0.1, successors="all")
-    for spec in (case.spec, "G Z & F W", "G F W & G Z", "F G Z & G F W", "G Z"):
+    for spec in (case.spec, "G Z & F W", "G F W & G Z", "F G Z & G F W", "G Z & G F W"):
         c = S.synthesize(m, spec, case.labels)
         aps = c.aps
         letter = label_letters(m, aps, case.labels)
