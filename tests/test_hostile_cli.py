@@ -12,6 +12,8 @@ import sys
 import time
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hostile import ROOT
 from stochabs_nb.studies import cli
@@ -215,3 +217,44 @@ def test_sigint_stops_the_command_cleanly(tmp_path):
     assert proc.returncode == 130, (proc.returncode, err[-2000:])
     assert "interrupted" in err and "Traceback" not in err, err[-2000:]
     assert not out.exists() or not any(out.iterdir())
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(
+    option=st.sampled_from(["--paths", "--seed", "--out", "name"]),
+    text=st.one_of(st.text(max_size=12), st.integers(-(2**70), 2**70).map(str)),
+)
+def test_property_any_option_text_is_refused_in_one_line_or_accepted(option, text):
+    """Any text for an option: refused with status 2 and one line before any stage, or accepted (then the first
+    stage is reached: here it reports the marker error, status 1)."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    def boom(*a, **k):
+        raise RuntimeError("STAGE-REACHED")
+
+    argv = ["case", "pendulum"]
+    if option == "name":
+        argv = ["case", text]
+    else:
+        argv += [option, text]
+    out, err = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cli, "_reproduce", boom)
+        mp.delenv(cli.DEBUG_ENV, raising=False)
+        with redirect_stdout(out), redirect_stderr(err):
+            try:
+                status = cli.main(argv)
+            except SystemExit as e:
+                status = e.code
+    lines = err.getvalue().strip().splitlines()
+    assert status in (1, 2), (argv, status, err.getvalue())
+    assert len(lines) == 1 and "Traceback" not in err.getvalue(), (argv, err.getvalue())
+    if status == 2:
+        assert "STAGE-REACHED" not in err.getvalue() and "case study" not in out.getvalue()
+    else:
+        assert "STAGE-REACHED" in lines[0]
+        if option == "--paths":
+            assert 1 <= int(text) < 10**7
+        if option == "--seed":
+            assert 0 <= int(text) < 2**64
