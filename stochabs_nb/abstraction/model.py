@@ -284,6 +284,8 @@ _MAX_BOXES = 4096
 _MAX_DIM = 64
 #: lattice indices beyond this are not exact in float64 (a crafted ``eta`` of 1e-300 gives k of 1e300)
 _MAX_LATTICE_INDEX = 2**52
+#: pairs checked at a time (bounds the temporaries of the CSR consistency check)
+_CHUNK_PAIRS = 2**18
 
 
 def _int_dtype(a) -> bool:
@@ -473,14 +475,18 @@ def _model_from(cls, arrays, meta, path, system=None):
         if np.any(lens == 0):
             raise bad(f"post_indptr has {int(np.count_nonzero(lens == 0))} empty rows (every pair has a successor)")
         indices = np.ascontiguousarray(indices)
-        hit = indices == np.repeat(succ.reshape(-1), lens)
-        missing = ~np.logical_or.reduceat(hit, indptr[:-1])
-        if np.any(missing):
-            p = int(np.argmax(missing))
-            raise bad(
-                f"successors[{p // k}, {p % k}] = {int(succ.reshape(-1)[p])} is not among the related successors "
-                f"of its row in post_indices ({int(missing.sum())} such pairs)"
-            )
+        flat = succ.reshape(-1)
+        for a in range(0, P, _CHUNK_PAIRS):  # in chunks: the temporaries stay small on models of 10**7 pairs
+            b = min(P, a + _CHUNK_PAIRS)
+            lo, hi = int(indptr[a]), int(indptr[b])
+            hit = indices[lo:hi] == np.repeat(flat[a:b], lens[a:b])
+            missing = ~np.logical_or.reduceat(hit, indptr[a:b] - lo)
+            if np.any(missing):
+                p = a + int(np.argmax(missing))
+                raise bad(
+                    f"successors[{p // k}, {p % k}] = {int(flat[p])} is not among the related successors "
+                    f"of its row in post_indices"
+                )
     for arr in (inputs, succ, indptr, indices):
         if arr is not None:
             arr.setflags(write=False)

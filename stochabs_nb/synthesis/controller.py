@@ -88,6 +88,8 @@ def _model_sha256(model) -> str:
 
 _KIND = "Controller"
 _LAYOUT_VERSION = 2
+#: winning pairs checked at a time by the strategy check
+_CHUNK_PAIRS = 2**18
 _ARRAYS = ("letter_of_state", "aut_delta", "priority", "strategy", "winning", "losing_cause")
 _META = (
     "layout_version",
@@ -205,36 +207,46 @@ def _check_strategy(arrays: dict, model, semantics: str, fail) -> None:
     if not np.array_equal(arrays["losing_cause"] == 0, win):
         fail("losing_cause is not 0 exactly on the winning pairs")
     N, M = strat.shape[1], int(model.n_inputs)
-    q, s = np.nonzero(win)
-    if q.size == 0:
-        return
-    p = s.astype(np.int64) * M + strat[q, s]
     succ = np.asarray(model.successors).reshape(-1)
-    if succ.shape != (N * M,) or succ.dtype.kind not in "iu" or int(succ.min()) < -1 or int(succ.max()) >= N:
+    if succ.shape != (N * M,) or succ.dtype.kind not in "iu" or (succ.size and int(succ.min()) < -1):
+        fail("the model's successors do not fit its n_states x n_inputs")
+    if succ.size and int(succ.max()) >= N:
         fail("the model's successors do not fit its n_states x n_inputs")
     if semantics == "game":
         indptr, indices = np.asarray(model.post_indptr), np.asarray(model.post_indices)
-        if indptr.shape != (N * M + 1,):
-            fail("the model's post_indptr does not fit its n_states x n_inputs")
-        lens = indptr[p + 1] - indptr[p]
-        total = int(lens.sum())
-        qq = np.repeat(q, lens)
-        start = np.repeat(indptr[p] - np.cumsum(lens) + lens, lens)
-        nxt = indices[start + np.arange(total)]
-        if np.any(nxt < 0):
-            fail("the strategy picks an input that can leave the domain (a related successor is the sink)")
-    else:
-        qq, nxt = q, succ[p]
-        if np.any(nxt < 0):
-            fail("the strategy picks an input whose successor leaves the domain")
-    q2 = delta[qq, letter[nxt]]
-    if np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
-        fail("the strategy leads out of the winning region (it is not the strategy of this winning region)")
-    if semantics == "game":  # the abstract run follows the nearest successor: one of the related ones
-        nxt = succ[p]
-        q2 = delta[q, letter[np.maximum(nxt, 0)]]
-        if np.any(nxt < 0) or np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
-            fail("the model's nearest successors leave the winning region under the strategy")
+        if (
+            indptr.shape != (N * M + 1,)
+            or indices.ndim != 1
+            or indptr.dtype.kind not in "iu"
+            or indptr[0] != 0
+            or np.any(np.diff(indptr) < 0)
+            or int(indptr[-1]) != indices.size
+            or (indices.size and (int(indices.min()) < -1 or int(indices.max()) >= N))
+        ):
+            fail("the model's post_indptr/post_indices do not fit its n_states x n_inputs")
+    q_all, s_all = np.nonzero(win)
+    for a in range(0, q_all.size, _CHUNK_PAIRS):  # in chunks: the temporaries stay small on large models
+        q, s = q_all[a : a + _CHUNK_PAIRS], s_all[a : a + _CHUNK_PAIRS]
+        p = s.astype(np.int64) * M + strat[q, s]
+        if semantics == "game":
+            lens = indptr[p + 1] - indptr[p]
+            total = int(lens.sum())
+            qq = np.repeat(q, lens)
+            nxt = indices[np.repeat(indptr[p] - np.cumsum(lens) + lens, lens) + np.arange(total)]
+            if np.any(nxt < 0):
+                fail("the strategy picks an input that can leave the domain (a related successor is the sink)")
+        else:
+            qq, nxt = q, succ[p]
+            if np.any(nxt < 0):
+                fail("the strategy picks an input whose successor leaves the domain")
+        q2 = delta[qq, letter[nxt]]
+        if np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
+            fail("the strategy leads out of the winning region (it is not the strategy of this winning region)")
+        if semantics == "game":  # the abstract run follows the nearest successor: one of the related ones
+            nxt = succ[p]
+            q2 = delta[q, letter[np.maximum(nxt, 0)]]
+            if np.any(nxt < 0) or np.any(q2 < 0) or not np.all(win[np.maximum(q2, 0), nxt]):
+                fail("the model's nearest successors leave the winning region under the strategy")
 
 
 @dataclass(frozen=True, eq=False)
