@@ -18,6 +18,14 @@ Two refinements of a controller synthesised on ``S_q(Sigma)``:
 Random numbers: every path has its own xoshiro256** stream seeded from ``(seed, path index)``, so a
 seed gives bit-identical paths on every run and for every Numba thread count.
 
+Hostile input: every argument goes through :mod:`stochabs_nb.core.coerce` (a ValueError naming it); the memory
+needed (outputs, copies and the kernels' scratch buffers) is estimated from the counts and refused through
+:func:`stochabs_nb.core.memory.require` before anything of the size of the paths is allocated, with the number of
+paths that fit; a state that becomes NaN or inf (a drift that raises or returns NaN, a diverging scheme) raises a
+ValueError naming the path, the fine step, the state and the cause (or is flagged, code 4, with
+``nonfinite="flag"``); long simulations run in chunks of paths so that Ctrl-C stops them within a fraction of a
+second.
+
 The package's modules: :mod:`~stochabs_nb.simulation.result` (:class:`Simulation`),
 :mod:`~stochabs_nb.simulation.integrate` (schemes, sub-steps, seeds, memory, the kernel call) and
 :mod:`~stochabs_nb.simulation.closed_loop` (:func:`simulate_inputs`, :func:`simulate`,
