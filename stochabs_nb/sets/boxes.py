@@ -29,6 +29,10 @@ MAX_CORNER = 4.0e307
 
 
 def _as_vec(v, name: str, hint: str = "") -> np.ndarray:
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1 and v.size:  # fast path, same checks
+        if not np.isfinite(v).all():
+            return real_array(name, v, hint=hint.strip())  # raises, naming the entry
+        return v.copy()
     a = np.atleast_1d(real_array(name, v, hint=hint.strip()))
     if a.ndim != 1:
         raise InputError(f"{name} must be a 1-D sequence of numbers (one per dimension), got shape {a.shape}.{hint}")
@@ -135,16 +139,15 @@ class Box:
             raise InputError(
                 f"Box corners lo and hi have different lengths ({lo.size} and {hi.size}); give one bound per dimension."
             )
-        big = np.nonzero((np.abs(lo) > MAX_CORNER) | (np.abs(hi) > MAX_CORNER))[0]
-        if big.size:
+        if max(-lo.min(), lo.max(), -hi.min(), hi.max()) > MAX_CORNER:
+            big = np.nonzero((np.abs(lo) > MAX_CORNER) | (np.abs(hi) > MAX_CORNER))[0]
             i = int(big[0])
             raise InputError(
                 f"Box corner lo={lo[i]:g} / hi={hi[i]:g} in dimension {i} is too large for floating point (|lo|, |hi| "
                 f"must be at most {MAX_CORNER:g}, so that widths hi - lo and centres stay finite); rescale the state."
             )
-        bad = np.nonzero(~(lo < hi))[0]
-        if bad.size:
-            i = int(bad[0])
+        if not (lo < hi).all():
+            i = int(np.nonzero(~(lo < hi))[0][0])
             raise InputError(
                 f"Box is empty or inverted in dimension {i}: lo={lo[i]} >= hi={hi[i]}. "
                 "Give lo < hi in every dimension (the paper's boxes have c_i < d_i)."
