@@ -684,3 +684,20 @@ def test_expression_reader_refuses_out_of_range_constants():
     for f in (_big_int_drift, _complex_param_drift, _huge_power_drift):
         with pytest.raises(ex.UnsupportedDrift):
             ex.drift_expression(f, 2, 1, check=False)
+
+
+@SETTINGS
+@given(st.one_of(junk_arrays(max_dims=2), junk_scalars()), st.sampled_from(["f", "diffusion", "jacobian"]))
+def test_prop_user_functions_returning_junk(out, which):
+    kw = {}
+    f = _pend
+    if which == "f":
+        f = lambda x, u: out  # noqa: E731
+    elif which == "diffusion":
+        kw["diffusion"] = lambda x: out
+    else:
+        kw["jacobian"] = lambda x, u: out
+    s = assert_clean(NonlinearSystem, f, 2, 1, U1, D2, names=(which,), **kw)
+    if isinstance(s, NonlinearSystem):  # junk that happens to be valid: finite, real, the right shape
+        y = np.asarray(out)
+        assert not np.iscomplexobj(y) and np.all(np.isfinite(np.asarray(y, dtype=float)))
