@@ -50,6 +50,13 @@ _CASE_RESOLVERS: list = []
 _CASE_NAMES: list = []
 
 
+def _iterable(x):
+    try:
+        return list(x)
+    except TypeError:
+        return [None]
+
+
 def register_case_resolver(resolve, names=()) -> None:
     """Register a function ``name -> case object`` for :func:`resolve_case` (the studies layer registers its own).
 
@@ -64,6 +71,12 @@ def register_case_resolver(resolve, names=()) -> None:
     -------
     None
     """
+    from stochabs_nb.core.coerce import InputError
+
+    if not callable(resolve):
+        raise InputError(f"resolve must be a function name -> case, got {type(resolve).__name__}.")
+    if isinstance(names, (str, bytes)) or not all(isinstance(n, str) for n in _iterable(names)):
+        raise InputError(f"names must be a sequence of case names (strings), got {names!r:.60}.")
     if resolve not in _CASE_RESOLVERS:
         _CASE_RESOLVERS.append(resolve)
     _CASE_NAMES.extend(n for n in names if n not in _CASE_NAMES)

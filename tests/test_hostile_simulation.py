@@ -378,6 +378,10 @@ def test_problem_arguments_are_coerced(lin):
         assert isinstance(assert_clean(p.simulate, names=name, **{name: v}), ValueError), (name, v)
     assert isinstance(assert_clean(p.simulate, x0="x", names="x0"), ValueError)
     assert isinstance(assert_clean(p.guarantees, "x", names="inflation"), ValueError)
+    from stochabs_nb.pipeline import register_case_resolver
+
+    for r, names in ((3, ()), (None, ()), (print, 3), (print, "pendulum"), (print, [1, 2])):
+        assert isinstance(assert_clean(register_case_resolver, r, names, names=("resolve", "names")), ValueError)
 
 
 def test_more_entry_points_name_the_parameter(lin):
