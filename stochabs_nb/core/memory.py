@@ -97,6 +97,8 @@ def format_bytes(n: float) -> str:
     str
     """
     n = float(n)
+    if not abs(n) < 1024.0**6:  # beyond 1024 PiB (or inf/NaN): exponent notation, not a 300-digit number
+        return f"{n:.3g} B"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if abs(n) < 1024 or unit == "PiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"

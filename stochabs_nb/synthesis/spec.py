@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from stochabs_nb.core import memory as _mem
-from stochabs_nb.core.coerce import int_array, integer, real
+from stochabs_nb.core.coerce import InputError, int_array, integer, real
 from stochabs_nb.sets.boxes import Box, BoxUnion, FiniteSet, as_set
 from stochabs_nb.sets.eroded import ErodedSet
 from stochabs_nb.sets.grid import GRID_TOL
@@ -195,7 +195,10 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     w, a = _ap_name("names[0]", names[0]), _ap_name("names[1]", names[1])
     if w == a:
         raise SpecError("reach_avoid needs two different proposition names (names).")
-    margin = real("margin", margin, nonnegative=True, hint="The margin is a distance (inf-norm) >= 0, e.g. 0.05.")
+    try:
+        margin = real("margin", margin, nonnegative=True, hint="The margin is a distance (inf-norm) >= 0, e.g. 0.05.")
+    except InputError as exc:  # a specification argument: SpecError, as every refusal of the spec builders
+        raise SpecError(str(exc)) from None
     W, A = _region("W", W), _region("A", A)
     if margin > 0:
         try:
