@@ -97,7 +97,7 @@ def format_bytes(n: float) -> str:
     str
     """
     n = float(n)
-    if not abs(n) < 1024.0**6:  # beyond 1024 PiB (or inf/NaN): exponent notation, not a 300-digit number
+    if not abs(n) < 1e6 * 1024.0**5:  # beyond a million PiB (or inf/NaN): exponent notation, not 300 digits
         return f"{n:.3g} B"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if abs(n) < 1024 or unit == "PiB":
