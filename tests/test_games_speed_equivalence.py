@@ -1,13 +1,15 @@
 """The faster preparation of the game semantics (issue 12, item 2) gives the previous results bit for bit.
 
 The game on a ``successors="all"`` model used to be prepared by :func:`scan_post` (sink flags, duplicates),
-:func:`clean_post` (when a row repeats a state), :func:`pred_count` and :func:`pred_fill`, after
-``_check_model`` had scanned the indices for their range with NumPy.  Now one pass,
-:func:`stochabs_nb._kernels.games.scan_pred_count`, does the range check, the sink flags, the duplicate test
-and the predecessor counts.  These tests compare, on seeded random models (sinks, duplicates, unsorted rows,
-empty rows, out-of-range entries) and on the DC motor's coarse grid:
+:func:`clean_post` (when a row repeats a state), :func:`pred_count` and :func:`pred_fill` over every pair
+and :func:`initial_alive1`, after ``_check_model`` had scanned the indices for their range with NumPy.  Now
+``_check_model`` takes the range in one pass (:func:`index_range`) and :func:`live_pairs` reads only the rows
+of the consistent pairs: the initial environment vertices and the predecessor counts over the pairs that can
+ever be used (the lists leave out the others, which every kernel skips).  These tests compare, on seeded
+random models (sinks, duplicates, unsorted rows, empty rows) and on the DC motor's coarse grid:
 
-- the one-pass scan against a pure-Python reference of the previous kernels;
+- the initial environment vertices, and the predecessor lists against the previous ones restricted to the
+  live pairs;
 - the solved game (winning region, doomed region, strategy) against the same game prepared the previous way;
 - ``synthesize``'s controllers on random labels and formulas of every class (safety, reachability,
   reach-avoid, Büchi, co-Büchi, parity) against the previous preparation and the brute-force reference of
@@ -27,7 +29,6 @@ from stochabs_nb import synthesis as S
 from stochabs_nb._kernels import games as K
 from stochabs_nb.grid import Grid
 from stochabs_nb.sets import Box, BoxUnion
-from stochabs_nb.synthesis import solver as _solver
 from stochabs_nb.synthesis.games import _Game, _int_kernel_array
 from stochabs_nb.synthesis.spec import SpecError, label_letters, occurring_letters, parse, translate
 
@@ -48,34 +49,11 @@ CLASSES = {
 
 
 # ------------------------------------------------------------------------------------------
-# the previous preparation, in plain Python (the kernels it called, as they were)
+# the previous preparation (the kernels it called, unchanged)
 # ------------------------------------------------------------------------------------------
-def ref_scan(indptr, indices, n_states):
-    """``(pair_sink, dups, lo, hi, pred_indptr)`` the way scan_post / pred_count / the NumPy range check gave them."""
-    P = indptr.size - 1
-    sink = np.zeros(P, np.uint8)
-    dups = False
-    cnt = np.zeros(n_states + 1, np.int64)
-    used = indices[: int(indptr[-1])]
-    lo = int(used.min()) if used.size else n_states
-    hi = int(used.max()) if used.size else -1
-    for p in range(P):
-        row = [int(s) for s in indices[indptr[p] : indptr[p + 1]]]
-        sink[p] = any(s < 0 for s in row)  # scan_post flags every negative entry
-        pos = [s for s in row if s >= 0]
-        if len(set(pos)) != len(pos):
-            dups = True
-    for p in range(P):
-        row = [int(s) for s in indices[indptr[p] : indptr[p + 1]]]
-        if sink[p] or any(s < -1 or s >= n_states for s in row):
-            continue
-        for s in row:
-            cnt[s + 1] += 1
-    return sink, dups, lo, hi, np.cumsum(cnt)
-
-
 def previous_prepare(game, model):
-    """Overwrite a game's predecessor arrays with those of the previous preparation (scan, clean, count, fill)."""
+    """Overwrite a game's arrays with those of the previous preparation: scan_post, clean_post, pred_count and
+    pred_fill over every pair without the sink, initial_alive1."""
     N, M = int(model.n_states), int(model.n_inputs)
     P = N * M
     indptr = np.ascontiguousarray(model.post_indptr, dtype=np.int64)
@@ -88,9 +66,19 @@ def previous_prepare(game, model):
     pi = K.pred_count(ci, cx, N, sink)
     pp = np.empty(pi[-1], game.pred_pairs.dtype)
     K.pred_fill(ci, cx, sink, pi, pp)
-    game.post_indptr, game.post_indices, game.pair_sink = ci, cx, sink
+    game.post_indptr, game.post_indices = ci, cx
     game.pred_indptr, game.pred_pairs = pi, pp
+    game.alive1 = K.initial_alive1(game.alive_consistent, ci, cx, sink, game.letter, game.delta, N, M)
     return game
+
+
+def live_filtered(model, pi, pp, alive1):
+    """The previous predecessor lists with the pairs that are in no initial environment vertex left out."""
+    M = int(model.n_inputs)
+    live = alive1.reshape(-1, model.n_states * M).any(axis=0)
+    keep = live[pp]
+    counts = [int(keep[pi[s] : pi[s + 1]].sum()) for s in range(pi.size - 1)]
+    return np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]), pp[keep]
 
 
 # ------------------------------------------------------------------------------------------
@@ -157,34 +145,22 @@ CSR_KINDS = [
 ]
 
 
-@pytest.mark.parametrize("kind", range(len(CSR_KINDS)))
-def test_one_pass_scan_matches_previous_kernels(kind):
-    rng = np.random.default_rng(100 + kind)
-    for _ in range(25):
-        n, M = int(rng.integers(1, 40)), int(rng.integers(1, 5))
-        _, indptr, indices = random_csr(rng, n, M, **CSR_KINDS[kind])
-        got = K.scan_pred_count(indptr, indices, n)
-        want = ref_scan(indptr, indices, n)
-        assert np.array_equal(got[0], want[0])
-        assert bool(got[1]) == want[1]
-        assert (int(got[2]), int(got[3])) == want[2:4]
-        assert np.array_equal(got[4], want[4])
-        # and exactly what the previous kernels give
-        sink, dups = K.scan_post(indptr, indices, n * M)
-        assert np.array_equal(got[0], sink) and bool(got[1]) == bool(dups)
-        if not dups:
-            assert np.array_equal(got[4], K.pred_count(indptr, indices, n, sink))
+def test_index_range():
+    x = np.array([3, -1, 7, 0, -9, 2], np.int32)
+    assert K.index_range(x, 6) == (-9, 7)
+    assert K.index_range(x, 3) == (-1, 7)
+    assert K.index_range(x, 0) == (0, -1)
 
 
-def test_one_pass_scan_out_of_range_entries_not_counted():
-    indptr = np.array([0, 2, 4, 5, 5], np.int64)
+def test_live_pairs_skips_bad_entries():
+    indptr = np.array([0, 2, 4, 5], np.int64)
+    alive0 = np.ones(3, np.uint8)
+    letter = np.zeros(3, np.int32)
+    delta = np.zeros((1, 1), np.int32)
     for bad in (-7, 3, 1000):
         indices = np.array([0, 1, bad, 2, 1], np.int32)
-        sink, dups, lo, hi, pi = K.scan_pred_count(indptr, indices, 3)
-        assert (int(lo), int(hi)) == (min(0, bad), max(2, bad))
-        assert pi[-1] == 3  # the row holding the bad entry is not counted
-    sink, dups, lo, hi, pi = K.scan_pred_count(np.zeros(3, np.int64), np.zeros(0, np.int32), 2)
-    assert (int(lo), int(hi), int(pi[-1]), bool(dups)) == (2, -1, 0, False)
+        alive1, dead, dups, isbad, pi = K.live_pairs(alive0, indptr, indices, letter, delta, 3, 1)
+        assert isbad and alive1.tolist() == [1, 0, 1] and dead.tolist() == [0, 1, 0] and pi.tolist() == [0, 1, 3, 3]
 
 
 def test_damaged_post_still_refused_with_its_range():
@@ -228,7 +204,9 @@ def test_random_games_identical_to_previous_preparation(cls):
         ((w1, d1), g1), ((w0, d0), g0) = _solve_both(m, idx, aut)
         assert np.array_equal(w1, w0) and np.array_equal(d1, d0)
         assert np.array_equal(g1.strat, g0.strat)
-        assert np.array_equal(g1.pred_indptr, g0.pred_indptr) and np.array_equal(g1.pred_pairs, g0.pred_pairs)
+        assert np.array_equal(g1.alive1, g0.alive1)
+        fi, fp = live_filtered(m, g0.pred_indptr, g0.pred_pairs, g0.alive1)
+        assert np.array_equal(g1.pred_indptr, fi) and np.array_equal(g1.pred_pairs, fp)
         assert np.array_equal(c.strategy.reshape(-1), g0.strat)
         assert np.array_equal(c.winning.reshape(-1), w0 != 0)
         if np.any(np.diff(indptr) == 0):
@@ -268,14 +246,8 @@ def test_dc_motor_coarse_grid_identical_to_previous_preparation():
         aut = replace(aut, delta=np.ascontiguousarray(aut.delta[:, occ]), letters=occ)
         ((w1, d1), g1), ((w0, d0), g0) = _solve_both(m, idx, aut)
         assert np.array_equal(w1, w0) and np.array_equal(d1, d0) and np.array_equal(g1.strat, g0.strat)
+        assert np.array_equal(g1.alive1, g0.alive1)
+        fi, fp = live_filtered(m, g0.pred_indptr, g0.pred_pairs, g0.alive1)
+        assert np.array_equal(g1.pred_indptr, fi) and np.array_equal(g1.pred_pairs, fp)
         assert np.array_equal(c.strategy.reshape(-1), g0.strat)
         assert np.array_equal(c.winning.reshape(-1), w0 != 0)
-
-
-def test_check_model_hands_the_scan_to_the_game():
-    succ, indptr, indices = random_csr(np.random.default_rng(9), 10, 3, sorted_rows=False, p_dup=0.3)
-    m = FakeModel(10, succ, indptr, indices)
-    _, post = _solver._check_model(m, "game")
-    assert len(post) == 3
-    want = ref_scan(indptr, indices, 10)
-    assert np.array_equal(post[2][0], want[0]) and np.array_equal(post[2][4], want[4])

@@ -39,7 +39,8 @@ __all__ = [
     "clean_post",
     "scan_post",
     "check_indptr",
-    "scan_pred_count",
+    "index_range",
+    "live_pairs",
     "consistent_mask",
     "initial_alive1",
     "attr0_det",
@@ -748,66 +749,104 @@ def check_indptr(indptr):
 
 
 @njit(cache=True)
-def scan_pred_count(post_indptr, post_indices, n_states):
-    """One pass over a successor CSR: sink flags, duplicates, index range and predecessor counts.
+def index_range(indices, n):
+    """``(lo, hi)``: least and greatest of ``indices[:n]`` (``(0, -1)`` when ``n == 0``), one pass."""
+    if n <= 0:
+        return 0, -1
+    lo = indices[0]
+    hi = indices[0]
+    for k in range(1, n):
+        s = indices[k]
+        lo = min(lo, s)
+        hi = max(hi, s)
+    return lo, hi
 
-    What :func:`scan_post` and :func:`pred_count` (with ``skip = pair_sink``) compute, in one read
-    of the rows, plus the least and greatest entry (the caller refuses a model whose entries leave
-    ``[-1, n_states)``; such entries are not counted, so no index goes out of bounds).  A row is
-    checked for duplicates in O(length) when its non-negative entries increase (the abstraction
-    writes them in lattice order), by the quadratic scan otherwise.
+
+@njit(cache=True)
+def live_pairs(alive0, post_indptr, post_indices, letter, delta, n_states, n_inputs):
+    """The initial environment vertices and the predecessor counts over the pairs that can ever be used.
+
+    Only the rows of pairs ``(x, u)`` with some controller vertex ``(q, x)`` in ``alive0`` are read
+    (the consistent pairs: on a safety-like formula a small part of the grid).  For them:
+    ``alive1[q, x, u] = 1`` when ``(q, x)`` is in ``alive0``, the row holds no sink and no successor
+    makes the automaton reject (what :func:`initial_alive1` gives); a pair is *live* when some ``q``
+    has it in ``alive1``.  Every later subgame is inside ``alive1``, and every kernel that walks the
+    predecessor lists skips the environment vertices outside it, so the lists may leave out the
+    pairs that are not live: the searches, attractors and strategies are those of the full lists.
 
     Returns
     -------
-    (pair_sink, dups, lo, hi, pred_indptr)
-        ``pair_sink[p] = 1`` when row ``p`` holds ``-1``; ``dups``: some row repeats a state;
-        ``lo``/``hi``: least/greatest entry over all rows (``n_states``/``-1`` when there is
-        none); ``pred_indptr`` (``n_states + 1``,): the indptr of the predecessor CSR over the
-        pairs without the sink.
+    (alive1, dead, dups, bad, pred_indptr)
+        ``alive1`` (``n_aut * n_states * n_inputs``,) uint8; ``dead[p] = 1`` for the pairs that are
+        not live (the ``skip`` of :func:`pred_fill`); ``dups``: some read row repeats a state (the
+        counts then count the repeats: clean the rows and call again); ``bad``: some read entry is
+        outside ``[-1, n_states)`` (nothing is indexed with it); ``pred_indptr`` (``n_states + 1``,):
+        the indptr of the predecessor CSR over the live pairs.
     """
-    P = post_indptr.size - 1
+    A = delta.shape[0]
     N = n_states
-    sink = np.zeros(P, np.uint8)
+    M = n_inputs
+    P = N * M
+    out = np.zeros(A * P, np.uint8)
+    dead = np.ones(P, np.uint8)
     cnt = np.zeros(N + 1, np.int64)
-    lo = N
-    hi = -1
     dups = False
-    for p in range(P):
-        a = post_indptr[p]
-        b = post_indptr[p + 1]
-        has_sink = False
-        bad = False
-        prev = -1
-        ordered = True
-        for k in range(a, b):
-            s = post_indices[k]
-            lo = min(lo, s)
-            hi = max(hi, s)
-            if s < 0:
-                has_sink = True
-                bad |= s < -1
-            elif s >= N:
-                bad = True
-            elif s <= prev:
-                ordered = False
-            else:
-                prev = s
-        if not ordered and not dups:
+    bad = False
+    for x in range(N):
+        anyq = False
+        for q in range(A):
+            if alive0[q * N + x]:
+                anyq = True
+                break
+        if not anyq:
+            continue
+        for u in range(M):
+            p = x * M + u
+            a = post_indptr[p]
+            b = post_indptr[p + 1]
+            has_sink = False
+            prev = -1
+            ordered = True
             for k in range(a, b):
                 s = post_indices[k]
                 if s < 0:
-                    continue
-                for k2 in range(a, k):
-                    if post_indices[k2] == s:
-                        dups = True
+                    has_sink = True
+                    if s < -1:
+                        bad = True
+                elif s >= N:
+                    bad = True
+                    has_sink = True
+                elif s <= prev:
+                    ordered = False
+                else:
+                    prev = s
+            if has_sink:
+                continue
+            if not ordered and not dups:
+                for k in range(a, b):
+                    s = post_indices[k]
+                    for k2 in range(a, k):
+                        if post_indices[k2] == s:
+                            dups = True
+                            break
+                    if dups:
                         break
-                if dups:
-                    break
-        if has_sink:
-            sink[p] = 1
-        elif not bad:
-            for k in range(a, b):
-                cnt[post_indices[k] + 1] += 1
+            live = False
+            for q in range(A):
+                if not alive0[q * N + x]:
+                    continue
+                ok = True
+                for k in range(a, b):
+                    if delta[q, letter[post_indices[k]]] < 0:
+                        ok = False
+                        break
+                if ok:
+                    out[q * P + p] = 1
+                    live = True
+            if live:
+                dead[p] = 0
+                for k in range(a, b):
+                    cnt[post_indices[k] + 1] += 1
     for i in range(N):
         cnt[i + 1] += cnt[i]
-    return sink, dups, lo, hi, cnt
+    return out, dead, dups, bad, cnt

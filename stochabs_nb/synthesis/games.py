@@ -73,27 +73,29 @@ class _Game:
             K.pred_fill_det(succ, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
         else:
-            scan = None
-            if post is None:
-                indptr, indices = model.post_indptr, model.post_indices
-            elif len(post) == 3:  # (indptr, indices, scan_pred_count's result) from solver._check_model
-                indptr, indices, scan = post
-            else:
-                indptr, indices = post
+            indptr, indices = (model.post_indptr, model.post_indices) if post is None else post
             indptr = np.ascontiguousarray(np.asarray(indptr), dtype=np.int64)
             indices = _int_kernel_array(indices)
             if indptr.size != P + 1:
                 raise SpecError(f"model.post_indptr has {indptr.size} entries, expected n_states*n_inputs+1 = {P + 1}.")
-            if scan is None:
-                scan = K.scan_pred_count(indptr, indices, N)
-            sink, dups, _lo, _hi, pi = scan
-            ci, cx = indptr, indices  # rows of sink pairs (the only ones holding -1) are never read
-            if dups:
+            # the rows of the consistent pairs only: initial environment vertices, predecessor counts
+            # over the pairs that can ever be used (the others are skipped by every kernel anyway)
+            alive1, dead, dups, bad, pi = K.live_pairs(self.alive_consistent, indptr, indices, letter, self.delta, N, M)
+            if bad:
+                raise SpecError(
+                    f"model.post_indices holds values outside [-1, {N - 1}]; the model is damaged: rebuild it."
+                )
+            ci, cx = indptr, indices
+            if dups:  # a row repeats a state: count each successor once (the cleaned rows hold no sink entry)
                 ci, cx, sink = K.clean_post(indptr, indices, P)
-                pi = K.pred_count(ci, cx, N, sink)
-            self.post_indptr, self.post_indices, self.pair_sink = ci, cx, sink
+                alive1 = K.initial_alive1(self.alive_consistent, ci, cx, sink, letter, self.delta, N, M)
+                dead = np.ascontiguousarray(~alive1.reshape(A, P).any(axis=0)).view(np.uint8)
+                pi = K.pred_count(ci, cx, N, dead)
+                del sink
+            self.post_indptr, self.post_indices, self.alive1 = ci, cx, alive1
             pp = np.empty(pi[-1], idt)
-            K.pred_fill(ci, cx, sink, pi, pp)
+            K.pred_fill(ci, cx, dead, pi, pp)
+            del dead
             self.pred_indptr, self.pred_pairs = pi, pp
             self.succ = _int_kernel_array(model.successors if succ is None else succ).reshape(-1)
         self.strat = np.full(A * N, -1, np.int32)
@@ -221,9 +223,7 @@ class _Game:
         if self.semantics == "deterministic":
             alive1 = None
         else:
-            alive1 = K.initial_alive1(
-                alive0, self.post_indptr, self.post_indices, self.pair_sink, self.letter, self.delta, self.N, self.M
-            )
+            alive1 = self.alive1  # K.initial_alive1's mask, computed with the predecessor lists (K.live_pairs)
         empty = np.zeros_like(alive0)
         D0, D1 = self.attr(1, alive0, alive1, empty)
         g0, g1 = self._minus(alive0, alive1, D0, D1)

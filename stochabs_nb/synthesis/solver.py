@@ -115,15 +115,13 @@ def _check_model(model, sem: str):
                 f"({indices.size}); got {int(first)} .. {int(last)}"
                 f"{' and a decrease' if decreases else ''}; the model is damaged: rebuild it."
             )
-        # one pass over the rows: index range, sink flags, duplicates and predecessor counts (handed to the game)
-        scan = _K.scan_pred_count(indptr, indices, N)
-        lo, hi = int(scan[2]), int(scan[3])
+        lo, hi = _K.index_range(indices, int(last))
         if last > 0 and (lo < -1 or hi >= N):
             raise SpecError(
-                f"model.post_indices holds values in [{lo}, {hi}], outside [-1, {N - 1}]; "
+                f"model.post_indices holds values in [{int(lo)}, {int(hi)}], outside [-1, {N - 1}]; "
                 "the model is damaged: rebuild it."
             )
-        post = (indptr, indices, scan)
+        post = (indptr, indices)
     return succ, post
 
 
