@@ -458,3 +458,81 @@ def test_deep_json_with_a_raised_recursion_limit_does_not_kill_the_interpreter(t
     proc = run_isolated(code, timeout=120)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert proc.stdout.count("refused") == 2, proc.stdout + proc.stderr[-2000:]
+
+
+def test_crafted_layout1_files_refused(setup):
+    """The earlier layouts (a model with its own SHA-256, a controller with a CRC32 of the model) get the same
+    content validation: re-signed crafted files are refused, the untouched ones load."""
+    from stochabs_nb.abstraction.model import _checksum
+    from stochabs_nb.synthesis.controller import _labels_json, _model_checksum
+
+    m, c, _, _ = setup["nearest"]
+    d = setup["dir"]
+    dom = m.grid.domain
+    entries = {
+        "format": np.array("stochabs_nb.SymbolicModel"),
+        "layout_version": np.array(1, dtype=np.int64),
+        "toolkit_version": np.array(stochabs_nb_version()),
+        "system_fingerprint": np.array(m.system_fingerprint),
+        "grid_fingerprint": np.array(m.grid.fingerprint()),
+        "domain_kind": np.array(type(dom).__name__),
+        "domain_boxes": np.array([[b.lo, b.hi] for b in dom.boxes]),
+        "eta": np.array(m.eta),
+        "tau": np.array(m.tau),
+        "mu": np.array(m.mu),
+        "inputs": np.array(m.inputs),
+        "successors_mode": np.array(m.successors_mode),
+        "successors": np.array(m.successors),
+        "max_integration_error": np.array(m.max_integration_error),
+        "build_time_s": np.array(0.0),
+        "memory_bytes": np.array(m.memory_bytes, dtype=np.int64),
+    }
+    for name, key, value in (("ok", None, None), ("succ", "successors", 10**8), ("mem", "memory_bytes", np.inf)):
+        e = {k: np.array(v) for k, v in entries.items()}
+        if key == "successors":
+            e[key][2, 2] = value
+        elif key:
+            e[key] = np.array(value)
+        p = d / f"l1-{name}.npz"
+        np.savez(p, **e, checksum=np.array(_checksum(e)))
+        if key is None:
+            assert SymbolicModel.load(p).n_states == m.n_states
+        else:
+            _refused(lambda: SymbolicModel.load(p), p, key)
+    meta = {
+        "format_version": 1,
+        "spec": c.spec,
+        "aps": list(c.aps),
+        "semantics": c.semantics,
+        "aut_init": int(c.aut_init),
+        "system_fingerprint": m.system_fingerprint,
+        "grid_fingerprint": m.grid.fingerprint(),
+        "n_states": c.n_states,
+        "n_inputs": int(m.n_inputs),
+        "successors_mode": m.successors_mode,
+        "model_checksum": _model_checksum(m),
+        "info": {},
+    }
+    q, s = np.nonzero(c.winning)
+    for name, key in (("ok", None), ("strategy", "strategy"), ("aut_delta", "aut_delta"), ("meta", "aut_init")):
+        arrays = {k: np.array(getattr(c, k)) for k in ("letter_of_state", "aut_delta", "priority", "winning")}
+        arrays.update(strategy=np.array(c.strategy), losing_cause=np.array(c.losing_cause))
+        mt = dict(meta)
+        if key == "strategy":
+            arrays["strategy"][q[0], s[0]] = m.n_inputs
+        elif key == "aut_delta":
+            arrays["aut_delta"][0, 0] = 9
+        elif key == "aut_init":
+            mt["aut_init"] = 9
+        p = d / f"l1c-{name}.npz"
+        np.savez_compressed(p, meta=np.array(json.dumps(mt)), labels=np.array(_labels_json(c.labels)), **arrays)
+        if key is None:
+            np.testing.assert_array_equal(S.Controller.load(p, m).strategy, c.strategy)
+        else:
+            _refused(lambda: S.Controller.load(p, m), p, key)
+
+
+def stochabs_nb_version():
+    from stochabs_nb._version import __version__
+
+    return __version__

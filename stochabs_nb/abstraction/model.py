@@ -456,7 +456,7 @@ def _model_from(cls, arrays, meta, path, system=None):
                 f"given system has n = {n}, m = {m}; load it with the system it was built for."
             )
     if int(succ.min()) < -1 or int(succ.max()) >= N:
-        raise bad(f"successor indices lie in [{int(succ.min())}, {int(succ.max())}], outside [-1, {N})")
+        raise bad(f"successors hold indices in [{int(succ.min())}, {int(succ.max())}], outside [-1, {N})")
     succ = np.ascontiguousarray(succ)
     inputs = np.ascontiguousarray(inputs)
     indptr = indices = None
@@ -551,15 +551,18 @@ def _legacy_layout1(d: dict, path: str):
             f"{path!r} failed its checksum: the file was modified or truncated after it was "
             "written. Rebuild the model with abstract()."
         )
+    meta, key = {}, None
     try:
-        meta = {k: str(d[k]) for k in _LEGACY_SCALARS}
-        meta.update({k: float(d[k]) for k in _LEGACY_FLOATS})
-        meta["memory_bytes"] = int(d["memory_bytes"])
-        meta["integration_error_rigorous"] = (
-            bool(d["integration_error_rigorous"]) if "integration_error_rigorous" in d else False
-        )
+        for key in _LEGACY_SCALARS:
+            meta[key] = str(d[key])
+        for key in _LEGACY_FLOATS:
+            meta[key] = float(d[key])
+        key = "memory_bytes"
+        meta[key] = int(d[key])
+        key = "integration_error_rigorous"
+        meta[key] = bool(d[key]) if key in d else False
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{path!r}: a layout-1 scalar entry is malformed ({exc}); the file is damaged.") from exc
+        raise ValueError(f"{path!r}: the layout-1 entry {key!r} is malformed ({exc}); the file is damaged.") from exc
     meta["layout_version"] = 1
     arrays = {k: d[k] for k in ("domain_boxes", "inputs", "successors", "post_indptr", "post_indices") if k in d}
     return arrays, meta
