@@ -27,6 +27,9 @@ from stochabs_nb.sets.boxes import Box, FiniteSet, SetLike, _points, as_set
 
 __all__ = ["Grid", "count_points", "axis_range", "GRID_TOL", "index_dtype"]
 
+#: allocations below this size are not checked against the memory budget (the probe costs more than they do)
+_SMALL_BYTES = 1 << 24
+
 #: relative tolerance used when deciding whether ``k * eta`` lies on a boundary
 GRID_TOL = 1e-9
 
@@ -393,9 +396,9 @@ class Grid:
             ``(k_lo[i] + 0, 1, ...) * eta``.
         """
         i = integer("i", i, low=0, high=self.dim - 1, hint="It is an axis of the grid.")
-        _memory.require(
-            float(self.shape[i]) * 16, f"the {int(self.shape[i])} coordinates of axis {i}", _memory.budget(None)
-        )
+        need = float(self.shape[i]) * 16
+        if need > _SMALL_BYTES:  # probing the available memory costs ~0.3 ms: only for sizes that could matter
+            _memory.require(need, f"the {int(self.shape[i])} coordinates of axis {i}", _memory.budget(None))
         return (self.k_lo[i] + np.arange(self.shape[i])) * self.eta
 
     def lattice_index(self, states) -> np.ndarray:
