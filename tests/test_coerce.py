@@ -174,6 +174,7 @@ def test_require_refuses_before_allocating():
         mem.require(float("nan"), "the grid", 1 << 30)
     assert mem.format_bytes(1536) == "1.5 KiB" and mem.format_bytes(3) == "3 B"
     assert mem.format_bytes(1e308) == "1e+308 B" and mem.format_bytes(5 * 2**50) == "5.0 PiB"
+    assert mem.format_bytes(float("inf")) == "more bytes than a float can count"
 
 
 def test_memory_limit_helper_makes_large_allocations_fail():

@@ -140,3 +140,20 @@ def test_numbers_of_a_valid_call_unchanged(motor_sim):
     fig = plotting.plot_mean_distance(sim, cases.dc_motor().labels, eps=1.0)
     y = fig.axes[0].lines[0].get_ydata()
     np.testing.assert_allclose(y, np.mean(cases.dc_motor().labels["W"].distance(sim.paths), axis=0))
+
+
+def test_write_case_figures_is_atomic(motor_sim, tmp_path, monkeypatch):
+    """An interrupt while a figure is written leaves neither a partial PNG nor a temporary file."""
+    from matplotlib.figure import Figure
+
+    _, sim = motor_sim
+
+    def interrupted(self, fname, *a, **k):
+        with open(fname, "wb") as fh:
+            fh.write(b"\x89PNG partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Figure, "savefig", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        plotting.write_case_figures(cases.dc_motor(), sim, tmp_path)
+    assert list(tmp_path.iterdir()) == []

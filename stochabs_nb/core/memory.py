@@ -97,6 +97,8 @@ def format_bytes(n: float) -> str:
     str
     """
     n = float(n)
+    if n != n or n in (float("inf"), float("-inf")):
+        return "more bytes than a float can count"
     if not abs(n) < 1e6 * 1024.0**5:  # beyond a million PiB (or inf/NaN): exponent notation, not 300 digits
         return f"{n:.3g} B"
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):

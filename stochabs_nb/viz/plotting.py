@@ -329,6 +329,12 @@ def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
     paths = []
     for tag, fig in case_figures(figures, sim, case.labels, eps, domain=case.system.D.bounding_box()):
         p = os.path.join(str(out_dir), f"{case.name}_{tag}.png")
-        fig.savefig(p, dpi=dpi)
+        tmp = os.path.join(str(out_dir), f".{case.name}_{tag}.{os.getpid()}.tmp.png")
+        try:  # written beside the target and moved into place: an interrupt never leaves a partial PNG
+            fig.savefig(tmp, dpi=dpi, format="png")
+            os.replace(tmp, p)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
         paths.append(p)
     return paths
