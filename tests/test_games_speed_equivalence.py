@@ -251,3 +251,37 @@ def test_dc_motor_coarse_grid_identical_to_previous_preparation():
         assert np.array_equal(g1.pred_indptr, fi) and np.array_equal(g1.pred_pairs, fp)
         assert np.array_equal(c.strategy.reshape(-1), g0.strat)
         assert np.array_equal(c.winning.reshape(-1), w0 != 0)
+
+
+@pytest.mark.parametrize("player", [0, 1])
+def test_attractors_with_rest_match_previous_kernels(player):
+    """attr0_all_rest / attr1_all_rest against attr0_all / attr1_all on random subgames and targets."""
+    rng = np.random.default_rng(40 + player)
+    for i in range(60):
+        n, M = int(rng.integers(2, 25)), int(rng.integers(1, 4))
+        succ, indptr, indices = random_csr(rng, n, M, **CSR_KINDS[i % len(CSR_KINDS)])
+        m = FakeModel(n, succ, indptr, indices)
+        A = int(rng.integers(1, 4))
+        L = int(rng.integers(1, 4))
+        letter = rng.integers(0, L, size=n).astype(np.int32)
+        delta = rng.integers(-1, A, size=(A, L)).astype(np.int32)
+        aut = S.Automaton(
+            aps=(), delta=delta, init=0, priority=np.zeros(A, np.int64), acceptance="", n_spot_states=0, formula=""
+        )
+        g = previous_prepare(_Game(m, letter, aut, "game"), m)
+        alive0 = (g.alive_consistent & (rng.random(A * n) < 0.9)).astype(np.uint8)
+        alive1 = (g.alive1 & (rng.random(A * n * M) < 0.9)).astype(np.uint8)
+        target = (rng.random(A * n) < 0.2).astype(np.uint8)
+        args = (g.post_indptr, g.post_indices, g.letter, g.delta, g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q)
+        rest1 = alive1.copy()
+        if player == 0:
+            s_old, s_new = np.full(A * n, -1, np.int32), np.full(A * n, -1, np.int32)
+            a0, a1 = K.attr0_all(alive0, alive1, target, s_old, *args, n, M)
+            b0 = K.attr0_all_rest(alive0, alive1, target, s_new, *args, n, M, np.zeros(A * n * M, np.int32), rest1)
+            assert np.array_equal(s_old, s_new)
+        else:
+            a0, a1 = K.attr1_all(alive0, alive1, target, *args, n, M)
+            b0 = K.attr1_all_rest(alive0, alive1, target, *args, n, M, rest1)
+        assert np.array_equal(a0, b0)
+        assert np.array_equal(rest1, alive1 & (1 - a1))
+        assert np.array_equal(K.mask_minus(alive0, a0), alive0 & (1 - a0))

@@ -40,6 +40,9 @@ __all__ = [
     "scan_post",
     "check_indptr",
     "index_range",
+    "attr0_all_rest",
+    "attr1_all_rest",
+    "mask_minus",
     "live_pairs",
     "consistent_mask",
     "initial_alive1",
@@ -850,3 +853,167 @@ def live_pairs(alive0, post_indptr, post_indices, letter, delta, n_states, n_inp
     for i in range(N):
         cnt[i + 1] += cnt[i]
     return out, dead, dups, bad, cnt
+
+
+@njit(cache=True)
+def attr0_all_rest(
+    alive0,
+    alive1,
+    target,
+    strat,
+    post_indptr,
+    post_indices,
+    letter,
+    delta,
+    pred_indptr,
+    pred_pairs,
+    inv_indptr,
+    inv_q,
+    n_states,
+    n_inputs,
+    cnt1,
+    rest1,
+):
+    """:func:`attr0_all` with caller-given buffers, returning the environment part as what is left.
+
+    ``cnt1`` (``n_aut * n_states * n_inputs``, int32) must be zero (a fresh ``np.zeros``: its pages
+    are mapped only where a counter is written) and ``rest1`` a copy of ``alive1``; on return
+    ``rest1 = alive1 & ~attr1`` (the environment vertices of the complement subgame, the only use
+    of ``attr1``).  Returns ``attr0``; the attractor and the strategy are :func:`attr0_all`'s.
+    """
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    P = N * M
+    attr0 = np.zeros(A * N, np.uint8)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if not alive0[v]:
+            continue
+        q = v // N
+        x = v - q * N
+        for u in range(M):
+            p = x * M + u
+            w = q * P + p
+            if not alive1[w]:
+                continue
+            c = 0
+            for k in range(post_indptr[p], post_indptr[p + 1]):
+                xs = post_indices[k]
+                qs = delta[q, letter[xs]]
+                if qs >= 0 and alive0[qs * N + xs]:
+                    c += 1
+            cnt1[w] = c
+        if target[v]:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        j0 = inv_indptr[base]
+        j1 = inv_indptr[base + 1]
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            for j in range(j0, j1):
+                q = inv_q[j]
+                w = q * P + p
+                if cnt1[w] > 0 and alive1[w]:
+                    cnt1[w] -= 1
+                    if cnt1[w] == 0:
+                        rest1[w] = 0
+                        x = p // M
+                        v = q * N + x
+                        if alive0[v] and not attr0[v]:
+                            attr0[v] = 1
+                            strat[v] = p - x * M
+                            queue[tail] = v
+                            tail += 1
+    return attr0
+
+
+@njit(cache=True)
+def attr1_all_rest(
+    alive0,
+    alive1,
+    target,
+    post_indptr,
+    post_indices,
+    letter,
+    delta,
+    pred_indptr,
+    pred_pairs,
+    inv_indptr,
+    inv_q,
+    n_states,
+    n_inputs,
+    rest1,
+):
+    """:func:`attr1_all` writing the environment part as what is left: ``rest1`` (a copy of ``alive1``
+    on entry) becomes ``alive1 & ~attr1``.  Returns ``attr0``, :func:`attr1_all`'s."""
+    A = delta.shape[0]
+    N = n_states
+    M = n_inputs
+    P = N * M
+    attr0 = np.zeros(A * N, np.uint8)
+    cnt0 = np.zeros(A * N, np.int32)
+    queue = np.empty(A * N, np.int64)
+    head = 0
+    tail = 0
+    for v in range(A * N):
+        if not alive0[v]:
+            continue
+        if target[v]:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+            continue
+        q = v // N
+        x = v - q * N
+        c = 0
+        for u in range(M):
+            if alive1[q * P + x * M + u]:
+                c += 1
+        cnt0[v] = c
+        if c == 0:
+            attr0[v] = 1
+            queue[tail] = v
+            tail += 1
+    while head < tail:
+        t = queue[head]
+        head += 1
+        qt = t // N
+        xt = t - qt * N
+        base = letter[xt] * A + qt
+        j0 = inv_indptr[base]
+        j1 = inv_indptr[base + 1]
+        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
+            p = pred_pairs[k]
+            for j in range(j0, j1):
+                q = inv_q[j]
+                w = q * P + p
+                if rest1[w]:  # alive1 and not yet attracted
+                    rest1[w] = 0
+                    x = p // M
+                    v = q * N + x
+                    if alive0[v] and not attr0[v]:
+                        cnt0[v] -= 1
+                        if cnt0[v] == 0:
+                            attr0[v] = 1
+                            queue[tail] = v
+                            tail += 1
+    return attr0
+
+
+@njit(cache=True)
+def mask_minus(alive, attr):
+    """``alive & ~attr`` for uint8 masks in one pass (one output array, no temporary)."""
+    out = np.empty(alive.size, np.uint8)
+    for i in range(alive.size):
+        out[i] = alive[i] & (attr[i] ^ 1)
+    return out

@@ -105,6 +105,8 @@ class _Game:
 
     # -- attractors ----------------------------------------------------------------------
     def attr(self, player: int, alive0, alive1, target):
+        """Attractor of ``target`` for ``player`` in the subgame: ``(attr0, rest1)``, ``rest1`` = the environment
+        vertices of ``alive1`` outside the attractor (``None`` in the deterministic semantics)."""
         self.n_attractors += 1
         g = self
         if g.semantics == "deterministic":
@@ -138,8 +140,11 @@ class _Game:
                     g.M,
                 )
             return a0, None
+        # game semantics: the environment part comes back as what is left of alive1 (its only use);
+        # the counters' zero buffer from NumPy (calloc: pages are mapped only where a counter is written)
+        rest1 = alive1.copy()
         if player == 0:
-            return K.attr0_all(
+            a0 = K.attr0_all_rest(
                 alive0,
                 alive1,
                 target,
@@ -154,28 +159,32 @@ class _Game:
                 g.inv_q,
                 g.N,
                 g.M,
+                np.zeros(alive1.size, np.int32),
+                rest1,
             )
-        return K.attr1_all(
-            alive0,
-            alive1,
-            target,
-            g.post_indptr,
-            g.post_indices,
-            g.letter,
-            g.delta,
-            g.pred_indptr,
-            g.pred_pairs,
-            g.inv_indptr,
-            g.inv_q,
-            g.N,
-            g.M,
-        )
+        else:
+            a0 = K.attr1_all_rest(
+                alive0,
+                alive1,
+                target,
+                g.post_indptr,
+                g.post_indices,
+                g.letter,
+                g.delta,
+                g.pred_indptr,
+                g.pred_pairs,
+                g.inv_indptr,
+                g.inv_q,
+                g.N,
+                g.M,
+                rest1,
+            )
+        return a0, rest1
 
     @staticmethod
-    def _minus(alive0, alive1, a0, a1):
-        n0 = alive0 & (1 - a0)
-        n1 = None if alive1 is None else alive1 & (1 - a1)
-        return n0, n1
+    def _minus(alive0, a0, rest1):
+        """The complement subgame of an attractor ``(a0, rest1)`` of :meth:`attr` inside ``alive0``."""
+        return K.mask_minus(alive0, a0), rest1
 
     def choose_stay(self, U, alive0, alive1):
         g = self
@@ -195,23 +204,23 @@ class _Game:
             U = (alive0.view(bool) & (self.prio_node == p)).view(np.uint8)
             if p % 2 == 0:
                 A0, A1 = self.attr(0, alive0, alive1, U)
-                s0, s1 = self._minus(alive0, alive1, A0, A1)
+                s0, s1 = self._minus(alive0, A0, A1)
                 w0 = self.zielonka(s0, s1, depth + 1)
                 w1 = s0 & (1 - w0)
                 if not w1.any():
                     self.choose_stay(U, alive0, alive1)
                     return W0 | alive0
                 B0, B1 = self.attr(1, alive0, alive1, w1)
-                alive0, alive1 = self._minus(alive0, alive1, B0, B1)
+                alive0, alive1 = self._minus(alive0, B0, B1)
             else:
                 A0, A1 = self.attr(1, alive0, alive1, U)
-                s0, s1 = self._minus(alive0, alive1, A0, A1)
+                s0, s1 = self._minus(alive0, A0, A1)
                 w0 = self.zielonka(s0, s1, depth + 1)
                 if not w0.any():
                     return W0
                 B0, B1 = self.attr(0, alive0, alive1, w0)
                 W0 = W0 | B0
-                alive0, alive1 = self._minus(alive0, alive1, B0, B1)
+                alive0, alive1 = self._minus(alive0, B0, B1)
 
     def solve(self):
         """Remove the sink attractor (out of domain / rejected), then run Zielonka.
@@ -226,7 +235,7 @@ class _Game:
             alive1 = self.alive1  # K.initial_alive1's mask, computed with the predecessor lists (K.live_pairs)
         empty = np.zeros_like(alive0)
         D0, D1 = self.attr(1, alive0, alive1, empty)
-        g0, g1 = self._minus(alive0, alive1, D0, D1)
+        g0, g1 = self._minus(alive0, D0, D1)
         win = self.zielonka(g0, g1)
         self.strat[win == 0] = -1
         return win, D0
