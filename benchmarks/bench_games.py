@@ -1,11 +1,12 @@
 """Game synthesis on ``successors="all"`` against deterministic synthesis on ``"nearest"`` (issue 12, item 2).
 
 Run ``python benchmarks/bench_games.py`` (``--rounds K``, ``--grids paper,coarse``, ``--cache DIR`` to keep the
-models between runs, ``--no-profile``).
+models between runs, ``--no-profile``, ``--specs "F G W & G Z;F G Z & G F W"``).
 
 For each DC-motor grid (the paper's ``eta = 0.01``: 1001^2 states x 11 inputs; a coarse ``eta = 0.02``) both models
 are built once (not timed), the kernels are loaded (:func:`stochabs_nb.synthesis.warm_up`), then ``synthesize``
-(``F G W & G Z``, the case's labels) runs on the ``"nearest"`` and on the ``"all"`` model in interleaved rounds
+(the case's ``F G W & G Z`` and ``F G Z & G F W``, whose product is consistent on the whole grid, the case's
+labels) runs on the ``"nearest"`` and on the ``"all"`` model in interleaved rounds
 (nearest, all, nearest, all, ...).  Printed: the medians, the ratio all/nearest, the transition counts, the load
 average, and a profile of the ``"all"`` synthesis per kernel (median over the rounds, wall time of each call of
 :mod:`stochabs_nb._kernels.games` made by the game; "glue" = everything else inside ``synthesize``).  The machine
@@ -31,6 +32,7 @@ import stochabs_nb  # noqa: E402
 from stochabs_nb import synthesis as S  # noqa: E402
 from stochabs_nb._kernels import games as K  # noqa: E402
 from stochabs_nb.abstraction import SymbolicModel  # noqa: E402
+from stochabs_nb.core.memory import MemoryBudgetError  # noqa: E402
 from stochabs_nb.studies import cases  # noqa: E402
 
 GRIDS = {"paper": 0.01, "coarse": 0.02}
@@ -75,8 +77,9 @@ class _Profile:
             setattr(K, name, f)
 
 
-def run(grid, rounds, cache, profile):
+def run(grid, rounds, cache, profile, spec=None):
     case = cases.dc_motor()
+    spec = case.spec if spec is None else spec
     eta = GRIDS[grid]
     mn = _model(case, eta, "nearest", cache)
     ma = _model(case, eta, "all", cache)
@@ -88,20 +91,20 @@ def run(grid, rounds, cache, profile):
     for _ in range(rounds):
         for mode, m in (("nearest", mn), ("all", ma)):
             t = time.perf_counter()
-            c = S.synthesize(m, case.spec, case.labels)
+            c = S.synthesize(m, spec, case.labels)
             times[mode].append(time.perf_counter() - t)
             wins[mode] = c.winning
     if profile:
         for _ in range(rounds):
             with _Profile() as p:
                 t = time.perf_counter()
-                S.synthesize(ma, case.spec, case.labels)
+                S.synthesize(ma, spec, case.labels)
                 total = time.perf_counter() - t
             p.times["glue"] = total - sum(p.times.values())
             prof.append(p.times)
     med = {k: statistics.median(v) for k, v in times.items()}
     print(
-        f"dc-motor {grid} grid (eta = {eta}): {mn.n_states} states x {mn.n_inputs} inputs; "
+        f"dc-motor {grid} grid (eta = {eta}), {spec!r}: {mn.n_states} states x {mn.n_inputs} inputs; "
         f"transitions nearest {n_near / 1e6:.2f} M, all {n_all / 1e6:.2f} M"
     )
     print(
@@ -126,12 +129,22 @@ def main(argv=None):
     ap.add_argument("--grids", default="coarse,paper")
     ap.add_argument("--cache", default=None, help="directory to save/load the models (built once)")
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument(
+        "--specs",
+        default=";F G Z & G F W",
+        help="';'-separated formulas over W, Z (empty = the case's F G W & G Z); the default adds one whose "
+        "product is consistent on the whole grid (no pair is pruned: the full predecessor lists)",
+    )
     a = ap.parse_args(argv)
     print(f"numba {numba.__version__}, threads {numba.get_num_threads()}, load average {os.getloadavg()}")
     t = S.warm_up()
     print(f"kernels loaded in {t:.1f} s")
     for g in a.grids.split(","):
-        run(g.strip(), max(1, a.rounds), a.cache, not a.no_profile)
+        for spec in a.specs.split(";"):
+            try:
+                run(g.strip(), max(1, a.rounds), a.cache, not a.no_profile, spec.strip() or None)
+            except MemoryBudgetError as exc:  # the shared machine is short of memory now
+                print(f"dc-motor {g} grid, {spec!r}: skipped ({exc})")
     print(f"load average at the end {os.getloadavg()}")
 
 
