@@ -74,9 +74,148 @@ __all__ = [
 # ---------------------------------------------------------------------------------------------
 # linear systems: exact discretisation xi(tau) = A_d x + B_d u
 # ---------------------------------------------------------------------------------------------
-@njit(parallel=True, cache=True)
+#: states per prange block of :func:`_linear_nearest_rows` (the scratch ``n x _NB`` flows stay in L1/L2)
+_NB = 512
+
+#: the lattice (``|k|``, ``k_lo``, ``k_lo + shape``) must be exact in float64 for the float-domain bounds check
+_EXACT = float(1 << 52)
+
+
 def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out):
-    """Nearest-grid successors of states ``start..stop`` for every input (fused kernel).
+    """Nearest-grid successors of states ``start..stop`` for every input; ``out`` is the ``(stop-start, k)`` block.
+
+    ``y = A_d x + c_j`` with ``c_j = B_d u_j`` (rows of ``C``), accumulated as
+    ``((0 + A_d[i,0] x_0) + A_d[i,1] x_1 + ...) + c_j[i]`` and rounded by
+    :func:`~stochabs_nb._kernels.lattice.nearest_state`'s rule: bit for bit the result of the former per-pair
+    kernel (:func:`_linear_nearest_chunk_ref`), computed by :func:`_linear_nearest_rows` with the same floating-point
+    operations in the same order, only without recomputing what they share (the prefix over the slow axes per
+    lattice row, the fastest-axis products per lattice column, the state's sum over the inputs).  A lattice whose
+    integer multiples are not exact in float64 (``|k| >= 2^52``) takes the reference kernel.
+
+    Parameters
+    ----------
+    start, stop : int
+        The chunk of states.
+    is_box : bool
+        Box grid (state = lattice index) or union (``s2l``, ``l2s``).
+    s2l, l2s : int64 arrays
+        ``state_to_lattice`` and ``lattice_to_state`` (unused for a box).
+    k_lo, shape, strides : int64 arrays
+        Lowest integer multiple, extent and C-order strides of the bounding lattice.
+    eta : float
+        Lattice spacing.
+    Ad : (n, n) float64 array
+        ``A_d``.
+    C : (k, n) float64 array
+        ``B_d u_j``.
+    out : (stop - start, k) integer array
+        Output: the successor states, -1 outside ``[D]_eta``.
+
+    Returns
+    -------
+    None
+    """
+    lo = np.asarray(k_lo, dtype=np.int64)
+    hi = lo + np.asarray(shape, dtype=np.int64)
+    total = int(np.prod(np.asarray(shape, dtype=np.float64)))
+    if max(int(np.max(np.abs(lo))), int(np.max(np.abs(hi)))) >= _EXACT or total >= _EXACT:
+        _linear_nearest_chunk_ref(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
+    else:
+        _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
+
+
+@njit(parallel=True, cache=True)
+def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out):
+    """The kernel of :func:`linear_nearest_chunk`: the same operations as the reference, shared work hoisted.
+
+    The flow's ``i``-th coordinate is ``((0 + A[i,0] x_0) + ... + A[i,n-2] x_{n-2}) + A[i,n-1] x_{n-1}``: the
+    bracket (``pre``) is constant along a lattice row (the fastest axis) and ``A[i,n-1] x_{n-1}`` depends only on
+    the column (``T``, computed once per chunk), so a state costs one addition per axis and a pair one addition per
+    axis before the rounding.  The rounding is branch-free over a block of states (vectorised): ``q = y / eta``,
+    ``a = floor(|q| + 0.5)``, ``k = a if q >= 0 else -a`` (the operations of ``round_half_away``), the bounds checked
+    on the float ``k`` (exact integers here: ``|k_lo|, |k_lo + shape| < 2^52``; NaN and +-inf fail both
+    comparisons, as the reference's ``isfinite`` test), the lattice index accumulated in float64 (exact below
+    ``2^53``), a miss adding ``-1e300`` so that the sum is negative.
+    """
+    n = Ad.shape[0]
+    k = C.shape[0]
+    m = stop - start
+    W = shape[n - 1]
+    kl = k_lo[n - 1]
+    T = np.empty((n, W))
+    for i in range(n):
+        a = Ad[i, n - 1]
+        for t in range(W):
+            T[i, t] = a * (float(t + kl) * eta)
+    lof = np.empty(n)
+    hif = np.empty(n)
+    stf = np.empty(n)
+    for i in range(n):
+        lof[i] = float(k_lo[i])
+        hif[i] = float(k_lo[i] + shape[i] - 1)
+        stf[i] = float(strides[i])
+    nblocks = (m + _NB - 1) // _NB
+    for blk in prange(nblocks):
+        r0 = blk * _NB
+        L = min(m, r0 + _NB) - r0
+        x = np.empty(n)
+        pre = np.empty(n)
+        acc = np.empty((n, _NB))
+        latf = np.empty(_NB)
+        ibuf = np.empty((k, _NB), np.int64)
+        prev = np.int64(-2)
+        t = np.int64(0)
+        for r in range(L):
+            s = start + r0 + r
+            lat = np.int64(s) if is_box else np.int64(s2l[s])
+            if lat == prev + 1 and t + 1 < W:
+                t += 1
+            else:
+                _coords(s, is_box, s2l, k_lo, shape, eta, x)
+                t = lat % W
+                for i in range(n):
+                    v = 0.0
+                    for l in range(n - 1):
+                        v += Ad[i, l] * x[l]
+                    pre[i] = v
+            prev = lat
+            for i in range(n):
+                acc[i, r] = pre[i] + T[i, t]
+        for j in range(k):
+            for r in range(L):
+                latf[r] = 0.0
+            for i in range(n):
+                c = C[j, i]
+                lo = lof[i]
+                hi = hif[i]
+                sf = stf[i]
+                ai = acc[i]
+                for r in range(L):
+                    q = (ai[r] + c) / eta
+                    a = np.floor(abs(q) + 0.5)
+                    kf = a if q >= 0 else -a
+                    inside = (kf >= lo) & (kf <= hi)
+                    latf[r] += (kf - lo) * sf if inside else -1e300
+            ib = ibuf[j]
+            if is_box:
+                for r in range(L):
+                    v = latf[r]
+                    ib[r] = np.int64(v) if v >= 0.0 else -1
+            else:
+                for r in range(L):
+                    v = latf[r]
+                    ib[r] = l2s[np.int64(v)] if v >= 0.0 else -1
+        # transpose the block into the (state, input) rows of out: contiguous stores
+        for r in range(L):
+            for j in range(k):
+                out[r0 + r, j] = ibuf[j, r]
+
+
+@njit(parallel=True, cache=True)
+def _linear_nearest_chunk_ref(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out):
+    """Previous nearest kernel (private reference of :func:`linear_nearest_chunk`; tests and the benchmark).
+
+    A full matrix-vector product and :func:`~stochabs_nb._kernels.lattice.nearest_state` per pair.
 
     ``y = A_d x + c_j`` with ``c_j = B_d u_j`` (rows of ``C``), accumulated as
     ``((0 + A_d[i,0] x_0) + A_d[i,1] x_1 + ...) + c_j[i]``; ``out`` is the ``(stop-start, k)``

@@ -1,0 +1,135 @@
+"""Benchmark: the nearest linear kernel (issue 12 item 3) against the previous kernel and a NumPy copy.
+
+Run as ``NUMBA_NUM_THREADS=2 python benchmarks/bench_linear_kernel.py [--rounds N] [--grids 1,4]``.
+
+The DC motor (``stochabs_nb.studies.cases.dc_motor()``, tau = 0.01, mu = 0.1: 11 inputs) on the paper grid
+(eta = 0.01: 1001^2 states) and a 4x larger one (eta = 0.005: 2001^2 states).  Per grid and round, interleaved:
+
+* ``new``: :func:`stochabs_nb._kernels.abstraction.linear_nearest_chunk` over the whole grid in the chunks of
+  :func:`~stochabs_nb.abstraction.abstract` (the kernel calls only: the discretisation, the bound and the output
+  array are set up before the clock starts), with the same dynamic prange scheduling (``_Chunks``);
+* ``old``: the previous kernel, kept as the private reference ``_linear_nearest_chunk_ref``, the same way;
+* ``copy``: ``np.copyto`` of an array of the output's size and dtype into another (the bandwidth floor: the kernel
+  writes this many bytes; a copy also reads them);
+* ``abstract``: the whole ``abstract(dc, 0.01, eta, 0.1)`` (new kernel).
+
+Printed: medians over the rounds in ns per (state, input) pair, the ratios old/new and new/copy, the first
+round's successor tables equal (old, new), ``os.getloadavg()`` before and after.  The machine may be shared:
+compare the ratios (measured in the same rounds) rather than the absolute times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+
+import numba  # noqa: E402
+
+from stochabs_nb._kernels import abstraction as K  # noqa: E402
+from stochabs_nb.abstraction import abstract  # noqa: E402
+from stochabs_nb.abstraction import linear as L  # noqa: E402
+from stochabs_nb.abstraction.plan import LatticeArgs, plan_build  # noqa: E402
+from stochabs_nb.studies.cases import dc_motor  # noqa: E402
+
+TAU, MU = 0.01, 0.1
+
+
+def _setup(eta):
+    """Everything the kernel takes, as ``build_linear`` prepares it (outside the clock)."""
+    system = dc_motor().system
+    m = abstract(system, TAU, eta, MU, progress=False)
+    grid = m.grid
+    plan = plan_build(system, TAU, eta, MU)
+    la = LatticeArgs(grid)
+    Ad, Bd = L._discretise(system, TAU)
+    C = L._input_offsets(Bd, m.inputs)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, grid.eta, Ad, C)
+    return system, grid, plan.chunk_states, args, m.successors
+
+
+def _run_kernel(fn, N, cs, args, out):
+    """The chunk loop of ``build_linear`` (dynamic prange scheduling, chunks of 4 blocks, as ``_Chunks``)."""
+    old = numba.get_parallel_chunksize()
+    numba.set_parallel_chunksize(4)
+    try:
+        t = time.perf_counter()
+        for a in range(0, N, cs):
+            b = min(a + cs, N)
+            fn(a, b, *args, out[a:b])
+        return time.perf_counter() - t
+    finally:
+        numba.set_parallel_chunksize(old)
+
+
+def main(argv=None):
+    """Run the benchmark (see the module docstring).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments.
+
+    Returns
+    -------
+    dict
+        Per grid factor: the medians in ns per pair (``new``, ``old``, ``copy``, ``abstract``).
+    """
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds (median over them), default 5")
+    ap.add_argument("--grids", default="1,4", help="grid factors: 1 = eta 0.01 (1001^2), 4 = eta 0.005 (2001^2)")
+    a = ap.parse_args(argv)
+    print(f"numba threads: {numba.get_num_threads()}  load before: {os.getloadavg()}")
+    results = {}
+    for f in [int(v) for v in a.grids.split(",")]:
+        eta = {1: 0.01, 4: 0.005, 16: 0.0025}[f]
+        system, grid, cs, args, succ = _setup(eta)
+        N, k = succ.shape
+        pairs = N * k
+        outs = {"new": np.empty_like(succ), "old": np.empty_like(succ)}
+        src, dst = np.ones_like(succ), np.empty_like(succ)
+        fns = {"new": K.linear_nearest_chunk, "old": K._linear_nearest_chunk_ref}
+        for name, fn in fns.items():  # warm-up (compiled / cache loaded)
+            _run_kernel(fn, min(N, cs), cs, args, outs[name])
+        ts = {"new": [], "old": [], "copy": [], "abstract": []}
+        for r in range(a.rounds):
+            order = ("new", "old") if r % 2 == 0 else ("old", "new")
+            for name in order:
+                ts[name].append(_run_kernel(fns[name], N, cs, args, outs[name]))
+            t = time.perf_counter()
+            np.copyto(dst, src)
+            ts["copy"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            abstract(system, TAU, eta, MU, progress=False)
+            ts["abstract"].append(time.perf_counter() - t)
+            if r == 0:
+                same = np.array_equal(outs["new"], outs["old"]) and np.array_equal(outs["new"], succ)
+        med = {name: statistics.median(v) / pairs * 1e9 for name, v in ts.items()}
+        results[f] = med
+        print(
+            f"\nDC motor {grid.shape[0]}x{grid.shape[1]} x {k} inputs = {pairs / 1e6:.1f} M pairs "
+            f"(eta={eta:g}, output {succ.dtype}, {succ.nbytes / 2**20:.0f} MiB), medians of {a.rounds} rounds:"
+        )
+        print(f"  old kernel  {med['old']:7.2f} ns/pair   ({statistics.median(ts['old']):.3f} s)")
+        print(f"  new kernel  {med['new']:7.2f} ns/pair   ({statistics.median(ts['new']):.3f} s)")
+        print(f"  numpy copy  {med['copy']:7.2f} ns/pair   ({statistics.median(ts['copy']):.3f} s, the floor)")
+        print(f"  abstract()  {med['abstract']:7.2f} ns/pair   ({statistics.median(ts['abstract']):.3f} s, new kernel)")
+        print(
+            f"  old/new {med['old'] / med['new']:.2f}x   new/copy {med['new'] / med['copy']:.2f}x   "
+            f"target new <= 2.5 ns/pair: {'met' if med['new'] <= 2.5 else 'not met'}   "
+            f"tables identical: {same}"
+        )
+        print("  rounds (s): " + "  ".join(f"{n}=" + ",".join(f"{t:.3f}" for t in v) for n, v in ts.items()))
+        print(f"  load: {os.getloadavg()}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
