@@ -923,9 +923,11 @@ def attr0_all_rest(
             for j in range(j0, j1):
                 q = inv_q[j]
                 w = q * P + p
-                if cnt1[w] > 0 and alive1[w]:
-                    cnt1[w] -= 1
-                    if cnt1[w] == 0:
+                c = cnt1[w]
+                if c > 0:  # counted, hence in alive1 (and its controller vertex in alive0)
+                    c -= 1
+                    cnt1[w] = c
+                    if c == 0:
                         rest1[w] = 0
                         x = p // M
                         v = q * N + x
