@@ -81,6 +81,54 @@ def live_filtered(model, pi, pp, alive1):
     return np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]), pp[keep]
 
 
+def previous_solve(g):
+    """The previous solver on a game prepared by :func:`previous_prepare`: attr0_all / attr1_all and NumPy masks
+    (the code of ``_Game.attr``, ``_Game._minus``, ``_Game.zielonka`` and ``_Game.solve`` as it was)."""
+
+    def attr(player, alive0, alive1, target):
+        args = (g.post_indptr, g.post_indices, g.letter, g.delta, g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q)
+        if player == 0:
+            return K.attr0_all(alive0, alive1, target, g.strat, *args, g.N, g.M)
+        return K.attr1_all(alive0, alive1, target, *args, g.N, g.M)
+
+    def minus(alive0, alive1, a0, a1):
+        return alive0 & (1 - a0), alive1 & (1 - a1)
+
+    def zielonka(alive0, alive1):
+        W0 = np.zeros_like(alive0)
+        while True:
+            if not alive0.any():
+                return W0
+            p = int(g.prio_node[alive0.view(bool)].min())
+            U = (alive0.view(bool) & (g.prio_node == p)).view(np.uint8)
+            if p % 2 == 0:
+                A0, A1 = attr(0, alive0, alive1, U)
+                s0, s1 = minus(alive0, alive1, A0, A1)
+                w0 = zielonka(s0, s1)
+                w1 = s0 & (1 - w0)
+                if not w1.any():
+                    g.choose_stay(U, alive0, alive1)
+                    return W0 | alive0
+                B0, B1 = attr(1, alive0, alive1, w1)
+                alive0, alive1 = minus(alive0, alive1, B0, B1)
+            else:
+                A0, A1 = attr(1, alive0, alive1, U)
+                s0, s1 = minus(alive0, alive1, A0, A1)
+                w0 = zielonka(s0, s1)
+                if not w0.any():
+                    return W0
+                B0, B1 = attr(0, alive0, alive1, w0)
+                W0 = W0 | B0
+                alive0, alive1 = minus(alive0, alive1, B0, B1)
+
+    alive0, alive1 = g.alive_consistent, g.alive1
+    D0, D1 = attr(1, alive0, alive1, np.zeros_like(alive0))
+    g0, g1 = minus(alive0, alive1, D0, D1)
+    win = zielonka(g0, g1)
+    g.strat[win == 0] = -1
+    return win, D0
+
+
 # ------------------------------------------------------------------------------------------
 # random models
 # ------------------------------------------------------------------------------------------
@@ -182,7 +230,7 @@ def test_damaged_post_still_refused_with_its_range():
 def _solve_both(model, letter, aut):
     new = _Game(model, letter, aut, "game")
     old = previous_prepare(_Game(model, letter, aut, "game"), model)
-    r_new, r_old = new.solve(), old.solve()
+    r_new, r_old = new.solve(), previous_solve(old)
     return (r_new, new), (r_old, old)
 
 
@@ -285,3 +333,44 @@ def test_attractors_with_rest_match_previous_kernels(player):
         assert np.array_equal(a0, b0)
         assert np.array_equal(rest1, alive1 & (1 - a1))
         assert np.array_equal(K.mask_minus(alive0, a0), alive0 & (1 - a0))
+
+
+def test_closed_attractor_matches_eager_counters():
+    """attr0_all_closed (row lengths as counters) against attr0_all on closed subgames: the initial game and
+    what is left after removing environment attractors of random targets."""
+    rng = np.random.default_rng(77)
+    n_closed = 0
+    for i in range(80):
+        n, M = int(rng.integers(2, 25)), int(rng.integers(1, 4))
+        succ, indptr, indices = random_csr(rng, n, M, **CSR_KINDS[i % len(CSR_KINDS)])
+        m = FakeModel(n, succ, indptr, indices)
+        A, L = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        letter = rng.integers(0, L, size=n).astype(np.int32)
+        delta = rng.integers(-1, A, size=(A, L)).astype(np.int32)
+        aut = S.Automaton(
+            aps=(), delta=delta, init=0, priority=np.zeros(A, np.int64), acceptance="", n_spot_states=0, formula=""
+        )
+        g = _Game(m, letter, aut, "game")
+        args = (g.post_indptr, g.post_indices, g.letter, g.delta, g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q)
+        alive0, alive1 = g.alive_consistent, g.alive1
+        for _ in range(3):  # remove environment attractors: the subgame stays closed
+            t1 = (rng.random(A * n) < 0.15).astype(np.uint8)
+            b0, b1 = K.attr1_all(alive0, alive1, t1, *args, n, M)
+            alive0, alive1 = alive0 & (1 - b0), alive1 & (1 - b1)
+            # closed: every environment vertex's successors are live controller vertices
+            for w in np.nonzero(alive1)[0]:
+                q, p = divmod(int(w), n * M)
+                for xs in g.post_indices[g.post_indptr[p] : g.post_indptr[p + 1]]:
+                    qs = g.delta[q, g.letter[xs]]
+                    assert qs >= 0 and alive0[qs * n + xs]
+            n_closed += int(alive1.any())
+            target = (rng.random(A * n) < 0.2).astype(np.uint8)
+            s_old, s_new = np.full(A * n, -1, np.int32), np.full(A * n, -1, np.int32)
+            a0, a1 = K.attr0_all(alive0, alive1, target, s_old, *args, n, M)
+            rest1 = alive1.copy()
+            b = K.attr0_all_closed(
+                alive0, alive1, target, s_new, g.post_indptr, *args[2:], n, M, np.zeros(A * n * M, np.int32), rest1
+            )
+            assert np.array_equal(a0, b) and np.array_equal(s_old, s_new)
+            assert np.array_equal(rest1, alive1 & (1 - a1))
+    assert n_closed > 40
