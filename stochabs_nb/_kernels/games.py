@@ -41,7 +41,6 @@ __all__ = [
     "check_indptr",
     "index_range",
     "attr0_all_rest",
-    "attr0_all_closed",
     "attr1_all_rest",
     "mask_minus",
     "live_pairs",
@@ -1020,76 +1019,3 @@ def mask_minus(alive, attr):
     for i in range(alive.size):
         out[i] = alive[i] & (attr[i] ^ 1)
     return out
-
-
-@njit(cache=True)
-def attr0_all_closed(
-    alive0,
-    alive1,
-    target,
-    strat,
-    post_indptr,
-    letter,
-    delta,
-    pred_indptr,
-    pred_pairs,
-    inv_indptr,
-    inv_q,
-    n_states,
-    n_inputs,
-    cnt1,
-    rest1,
-):
-    """:func:`attr0_all_rest` on a subgame whose environment vertices have all their successors in it.
-
-    In such a subgame (the initial one, and whatever is left after removing environment attractors)
-    the counter of an environment vertex is its row length, so no row is scanned: a counter is set
-    when the search first reaches its vertex, and only the pairs reached cost anything.  The search
-    order, the attractor and the strategy are :func:`attr0_all_rest`'s on that subgame.
-    ``cnt1`` must be zero and ``rest1`` a copy of ``alive1``; returns ``attr0``.
-    """
-    A = delta.shape[0]
-    N = n_states
-    M = n_inputs
-    P = N * M
-    attr0 = np.zeros(A * N, np.uint8)
-    queue = np.empty(A * N, np.int64)
-    head = 0
-    tail = 0
-    for v in range(A * N):
-        if alive0[v] and target[v]:
-            attr0[v] = 1
-            queue[tail] = v
-            tail += 1
-    while head < tail:
-        t = queue[head]
-        head += 1
-        qt = t // N
-        xt = t - qt * N
-        base = letter[xt] * A + qt
-        j0 = inv_indptr[base]
-        j1 = inv_indptr[base + 1]
-        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
-            p = pred_pairs[k]
-            x = p // M
-            for j in range(j0, j1):
-                q = inv_q[j]
-                w = q * P + p
-                if not rest1[w]:  # outside alive1, or attracted already
-                    continue
-                v = q * N + x
-                if not alive0[v]:  # never counted by the eager kernel
-                    continue
-                c = cnt1[w]
-                if c == 0:  # first reached: every successor is in the subgame
-                    c = post_indptr[p + 1] - post_indptr[p]
-                c -= 1
-                cnt1[w] = c
-                if c == 0:
-                    rest1[w] = 0
-                    if not attr0[v]:
-                        attr0[v] = 1
-                        strat[v] = p - x * M
-                        queue[tail] = v
-                        tail += 1
-    return attr0

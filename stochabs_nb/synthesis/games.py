@@ -104,13 +104,9 @@ class _Game:
         self.prio_node = prio_node
 
     # -- attractors ----------------------------------------------------------------------
-    def attr(self, player: int, alive0, alive1, target, closed: bool = False):
+    def attr(self, player: int, alive0, alive1, target):
         """Attractor of ``target`` for ``player`` in the subgame: ``(attr0, rest1)``, ``rest1`` = the environment
-        vertices of ``alive1`` outside the attractor (``None`` in the deterministic semantics).
-
-        ``closed``: every environment vertex of the subgame has all its successors in it (the initial game,
-        and what is left after removing environment attractors): the controller's counters are the row
-        lengths (:func:`~stochabs_nb._kernels.games.attr0_all_closed`, the same result without scanning)."""
+        vertices of ``alive1`` outside the attractor (``None`` in the deterministic semantics)."""
         self.n_attractors += 1
         g = self
         if g.semantics == "deterministic":
@@ -147,25 +143,7 @@ class _Game:
         # game semantics: the environment part comes back as what is left of alive1 (its only use);
         # the counters' zero buffer from NumPy (calloc: pages are mapped only where a counter is written)
         rest1 = alive1.copy()
-        if player == 0 and closed:
-            a0 = K.attr0_all_closed(
-                alive0,
-                alive1,
-                target,
-                g.strat,
-                g.post_indptr,
-                g.letter,
-                g.delta,
-                g.pred_indptr,
-                g.pred_pairs,
-                g.inv_indptr,
-                g.inv_q,
-                g.N,
-                g.M,
-                np.zeros(alive1.size, np.int32),
-                rest1,
-            )
-        elif player == 0:
+        if player == 0:
             a0 = K.attr0_all_rest(
                 alive0,
                 alive1,
@@ -216,12 +194,8 @@ class _Game:
             K.choose_stay_all(U, alive0, alive1, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta, g.N, g.M)
 
     # -- Zielonka -----------------------------------------------------------------------
-    def zielonka(self, alive0, alive1, depth=0, closed=False):
-        """Winning region of the controller (uint8 mask over V0) in the subgame; writes strategies.
-
-        ``closed``: every environment vertex of the subgame has all its successors in it (see :meth:`attr`);
-        removing an environment attractor keeps it so, removing a controller attractor may not.
-        """
+    def zielonka(self, alive0, alive1, depth=0):
+        """Winning region of the controller (uint8 mask over V0) in the subgame; writes strategies."""
         W0 = np.zeros_like(alive0)
         while True:
             if not alive0.any():
@@ -229,9 +203,9 @@ class _Game:
             p = int(self.prio_node[alive0.view(bool)].min())
             U = (alive0.view(bool) & (self.prio_node == p)).view(np.uint8)
             if p % 2 == 0:
-                A0, A1 = self.attr(0, alive0, alive1, U, closed)
+                A0, A1 = self.attr(0, alive0, alive1, U)
                 s0, s1 = self._minus(alive0, A0, A1)
-                w0 = self.zielonka(s0, s1, depth + 1, False)
+                w0 = self.zielonka(s0, s1, depth + 1)
                 w1 = s0 & (1 - w0)
                 if not w1.any():
                     self.choose_stay(U, alive0, alive1)
@@ -241,13 +215,12 @@ class _Game:
             else:
                 A0, A1 = self.attr(1, alive0, alive1, U)
                 s0, s1 = self._minus(alive0, A0, A1)
-                w0 = self.zielonka(s0, s1, depth + 1, closed)
+                w0 = self.zielonka(s0, s1, depth + 1)
                 if not w0.any():
                     return W0
-                B0, B1 = self.attr(0, alive0, alive1, w0, closed)
+                B0, B1 = self.attr(0, alive0, alive1, w0)
                 W0 = W0 | B0
                 alive0, alive1 = self._minus(alive0, B0, B1)
-                closed = False
 
     def solve(self):
         """Remove the sink attractor (out of domain / rejected), then run Zielonka.
@@ -263,9 +236,7 @@ class _Game:
         empty = np.zeros_like(alive0)
         D0, D1 = self.attr(1, alive0, alive1, empty)
         g0, g1 = self._minus(alive0, D0, D1)
-        # the consistent pairs and the environment vertices without sink or rejecting successor are closed:
-        # a successor (delta[q, letter[xs]], xs) with delta >= 0 is consistent; so is what the sink attractor leaves
-        win = self.zielonka(g0, g1, closed=self.semantics == "game")
+        win = self.zielonka(g0, g1)
         self.strat[win == 0] = -1
         return win, D0
 
