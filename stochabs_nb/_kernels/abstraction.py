@@ -135,7 +135,8 @@ def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
     ``a = floor(|q| + 0.5)``, ``k = a if q >= 0 else -a`` (the operations of ``round_half_away``), the bounds checked
     on the float ``k`` (exact integers here: ``|k_lo|, |k_lo + shape| < 2^52``; NaN and +-inf fail both
     comparisons, as the reference's ``isfinite`` test), the lattice index accumulated in float64 (exact below
-    ``2^53``), a miss adding ``-1e300`` so that the sum is negative.
+    ``2^53``), a miss adding ``-1e300`` so that the sum is negative (two axes: one fused pass per input).  Each
+    block's table is transposed into ``out``'s rows at the end (contiguous stores).
     """
     n = Ad.shape[0]
     k = C.shape[0]
@@ -162,7 +163,7 @@ def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
         pre = np.empty(n)
         acc = np.empty((n, _NB))
         latf = np.empty(_NB)
-        ibuf = np.empty((k, _NB), np.int64)
+        ibuf = np.empty((k, _NB), out.dtype)
         prev = np.int64(-2)
         t = np.int64(0)
         for r in range(L):
@@ -181,30 +182,57 @@ def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
             prev = lat
             for i in range(n):
                 acc[i, r] = pre[i] + T[i, t]
-        for j in range(k):
-            for r in range(L):
-                latf[r] = 0.0
-            for i in range(n):
-                c = C[j, i]
-                lo = lof[i]
-                hi = hif[i]
-                sf = stf[i]
-                ai = acc[i]
+        if n == 2:
+            # the two axes fused (one pass per input, no accumulator traffic); the same operations per axis
+            a0 = acc[0]
+            a1 = acc[1]
+            lo0, hi0, s0, lo1, hi1 = lof[0], hif[0], stf[0], lof[1], hif[1]
+            for j in range(k):
+                c0 = C[j, 0]
+                c1 = C[j, 1]
+                ib = ibuf[j]
+                lt = latf.view(np.int64)  # the lattice index (a union's may exceed out's dtype)
                 for r in range(L):
-                    q = (ai[r] + c) / eta
-                    a = np.floor(abs(q) + 0.5)
-                    kf = a if q >= 0 else -a
-                    inside = (kf >= lo) & (kf <= hi)
-                    latf[r] += (kf - lo) * sf if inside else -1e300
-            ib = ibuf[j]
-            if is_box:
+                    q0 = (a0[r] + c0) / eta
+                    b0 = np.floor(abs(q0) + 0.5)
+                    k0 = b0 if q0 >= 0 else -b0
+                    q1 = (a1[r] + c1) / eta
+                    b1 = np.floor(abs(q1) + 0.5)
+                    k1 = b1 if q1 >= 0 else -b1
+                    ok = (k0 >= lo0) & (k0 <= hi0) & (k1 >= lo1) & (k1 <= hi1)
+                    lt[r] = np.int64((k0 - lo0) * s0 + (k1 - lo1)) if ok else -1
+                if is_box:
+                    for r in range(L):
+                        ib[r] = lt[r]
+                else:
+                    for r in range(L):
+                        v = lt[r]
+                        ib[r] = l2s[v] if v >= 0 else -1
+        else:
+            for j in range(k):
                 for r in range(L):
-                    v = latf[r]
-                    ib[r] = np.int64(v) if v >= 0.0 else -1
-            else:
-                for r in range(L):
-                    v = latf[r]
-                    ib[r] = l2s[np.int64(v)] if v >= 0.0 else -1
+                    latf[r] = 0.0
+                for i in range(n):
+                    c = C[j, i]
+                    lo = lof[i]
+                    hi = hif[i]
+                    sf = stf[i]
+                    ai = acc[i]
+                    for r in range(L):
+                        q = (ai[r] + c) / eta
+                        a = np.floor(abs(q) + 0.5)
+                        kf = a if q >= 0 else -a
+                        inside = (kf >= lo) & (kf <= hi)
+                        latf[r] += (kf - lo) * sf if inside else -1e300
+                ib = ibuf[j]
+                if is_box:
+                    for r in range(L):
+                        v = latf[r]
+                        ib[r] = np.int64(v) if v >= 0.0 else -1
+                else:
+                    for r in range(L):
+                        v = latf[r]
+                        ib[r] = l2s[np.int64(v)] if v >= 0.0 else -1
         # transpose the block into the (state, input) rows of out: contiguous stores
         for r in range(L):
             for j in range(k):

@@ -16,7 +16,7 @@ from scipy.linalg import expm
 from stochabs_nb._kernels import abstraction as _k
 from stochabs_nb.abstraction._flow_enclosure import _UNIT, _dn, _up
 from stochabs_nb.core import coerce as _coerce
-from stochabs_nb.abstraction.plan import BuildResult, LatticeArgs, _Chunks, check_integration_error
+from stochabs_nb.abstraction.plan import BuildResult, LatticeArgs, _Chunks, _default_chunk, check_integration_error
 from stochabs_nb.sets.grid import GRID_TOL
 
 __all__ = ["build_linear"]
@@ -70,7 +70,9 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
         def work(a, b):
             _k.linear_nearest_chunk(a, b, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, succ[a:b])
 
-        chunks.run(work)
+        # no scratch in this mode: by default chunks of NEAREST_CHUNK_PAIRS pairs (each kernel call ends in a barrier
+        # that waits for the slowest thread: a scheduler time slice on a loaded machine, ~2x the kernel at 2^20 pairs)
+        _Chunks(N, nearest_chunk_states(cs, k), progress, chunks.desc).run(work)
     else:
         indptr = np.zeros(N * k + 1, dtype=np.int64)
         Rc = np.full(min(cs, N) * k, R_base)
@@ -100,6 +102,33 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
     return BuildResult(
         succ, indptr, indices, float(max_err), bool(rigorous), None, None, {"pairs": N * k, "rigorous": bool(rigorous)}
     )
+
+
+#: least pairs per kernel call of the ``"nearest"`` build (about 0.03 s of the kernel on 2 cores)
+NEAREST_CHUNK_PAIRS = 1 << 24
+
+
+def nearest_chunk_states(chunk_states, n_inputs):
+    """States per kernel call of the ``"nearest"`` build.
+
+    The plan's default chunk (``_default_chunk``: 2^20 pairs, sized for the ``"all"`` mode's scratch) is raised to
+    ``NEAREST_CHUNK_PAIRS`` pairs; a ``chunk_size`` the caller chose (any other value) is kept.
+
+    Parameters
+    ----------
+    chunk_states : int
+        The plan's chunk (``BuildPlan.chunk_states``).
+    n_inputs : int
+        Inputs per state.
+
+    Returns
+    -------
+    int
+        The states per call.
+    """
+    if int(chunk_states) != _default_chunk(n_inputs, True):
+        return int(chunk_states)
+    return max(int(chunk_states), -(-NEAREST_CHUNK_PAIRS // max(int(n_inputs), 1)))
 
 
 def _discretise(system, tau):
