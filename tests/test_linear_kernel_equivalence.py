@@ -180,3 +180,19 @@ def test_dc_motor_abstraction_equals_previous_kernel(successors):
     assert m.successors.dtype == m.grid.index_dtype
     if successors == "nearest":
         np.testing.assert_array_equal(_kernel(K.linear_nearest_chunk, m.grid, Ad, C, cuts=[777, 250000]), old)
+
+
+def test_non_contiguous_output_takes_the_reference_path():
+    grid = Grid(Box([-1.0, -1.0], [1.0, 1.0]), 0.1)
+    Ad = np.array([[0.95, 0.1], [-0.1, 0.95]])
+    C = np.array([[0.0, 0.0], [0.2, -0.3], [0.9, 0.9]])
+    want = _numpy(grid, Ad, C)
+    la = LatticeArgs(grid)
+    wide = np.full((grid.n_states, 2 * C.shape[0]), -7, dtype=np.int64)
+    out = wide[:, ::2]
+    assert not out.flags.c_contiguous
+    K.linear_nearest_chunk(
+        0, grid.n_states, la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, grid.eta, Ad, C, out
+    )
+    np.testing.assert_array_equal(out, want)
+    assert np.all(wide[:, 1::2] == -7)

@@ -90,7 +90,8 @@ def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
     kernel (:func:`_linear_nearest_chunk_ref`), computed by :func:`_linear_nearest_rows` with the same floating-point
     operations in the same order, only without recomputing what they share (the prefix over the slow axes per
     lattice row, the fastest-axis products per lattice column, the state's sum over the inputs).  A lattice whose
-    integer multiples are not exact in float64 (``|k| >= 2^52``) takes the reference kernel.
+    integer multiples are not exact in float64 (``|k| >= 2^52``) or a non-contiguous ``out`` takes the reference
+    kernel.
 
     Parameters
     ----------
@@ -118,7 +119,8 @@ def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
     lo = np.asarray(k_lo, dtype=np.int64)
     hi = lo + np.asarray(shape, dtype=np.int64)
     total = int(np.prod(np.asarray(shape, dtype=np.float64)))
-    if max(int(np.max(np.abs(lo))), int(np.max(np.abs(hi)))) >= _EXACT or total >= _EXACT:
+    exact = max(int(np.max(np.abs(lo))), int(np.max(np.abs(hi)))) < _EXACT and total < _EXACT
+    if not (exact and out.flags.c_contiguous and C.flags.c_contiguous):
         _linear_nearest_chunk_ref(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
     else:
         _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
@@ -234,9 +236,11 @@ def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
                         v = latf[r]
                         ib[r] = l2s[np.int64(v)] if v >= 0.0 else -1
         # transpose the block into the (state, input) rows of out: contiguous stores
+        ibf = ibuf.reshape(-1)
+        outf = out[r0 : r0 + L].reshape(-1)
         for r in range(L):
             for j in range(k):
-                out[r0 + r, j] = ibuf[j, r]
+                outf[np.uint64(r * k + j)] = ibf[np.uint64(j * _NB + r)]  # unsigned: no wraparound test
 
 
 @njit(parallel=True, cache=True)
