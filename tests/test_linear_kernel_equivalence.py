@@ -196,3 +196,17 @@ def test_non_contiguous_output_takes_the_reference_path():
     )
     np.testing.assert_array_equal(out, want)
     assert np.all(wide[:, 1::2] == -7)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_linear_flow_chunk_equals_the_numpy_flow(n):
+    # the "all" mode's flows (A_d x summed once per state) bit for bit the reference's, box and union grids
+    rng = np.random.default_rng(77 + n)
+    for grid in (Grid(_random_box(rng, n), 0.05), Grid(BoxUnion([_random_box(rng, n) for _ in range(2)]), 0.1)):
+        Ad, C = _random_case(rng, n, grid)
+        la = LatticeArgs(grid)
+        N, k = grid.n_states, C.shape[0]
+        Y = np.empty((N * k, n))
+        K.linear_flow_chunk(0, N, la.is_box, la.s2l, la.k_lo, la.shape, grid.eta, Ad, C, Y)
+        want = ref.linear_flow(grid, Ad, C).reshape(-1, n)
+        assert Y.tobytes() == want.tobytes()

@@ -278,14 +278,18 @@ def linear_flow_chunk(start, stop, is_box, s2l, k_lo, shape, eta, Ad, C, Y):
     k = C.shape[0]
     for r in prange(stop - start):
         x = np.empty(n)
+        acc = np.empty(n)
         _coords(start + r, is_box, s2l, k_lo, shape, eta, x)
+        # A_d x once per state (the same sums for every input)
+        for i in range(n):
+            v = 0.0
+            for l in range(n):
+                v += Ad[i, l] * x[l]
+            acc[i] = v
         for j in range(k):
             p = r * k + j
             for i in range(n):
-                acc = 0.0
-                for l in range(n):
-                    acc += Ad[i, l] * x[l]
-                Y[p, i] = acc + C[j, i]
+                Y[p, i] = acc[i] + C[j, i]
 
 
 @njit(parallel=True, cache=True)
