@@ -12,6 +12,8 @@ The DC motor (``stochabs_nb.studies.cases.dc_motor()``, tau = 0.01, mu = 0.1: 11
   (the build before), and ``old_bigchunks``: the same kernel in the new build's chunks (the kernel change alone);
 * ``copy``: ``np.copyto`` of an array of the output's size and dtype into another (the bandwidth floor: the kernel
   writes this many bytes; a copy also reads them);
+* ``fresh``: the new kernel into a fresh ``np.empty`` (timed with the allocation), as in the build: the first
+  touch of the output's pages (page faults, zeroing) is part of ``abstract``'s time but not of ``new``'s;
 * ``abstract``: the whole ``abstract(dc, 0.01, eta, 0.1)`` (new kernel).
 
 Printed: medians over the rounds in ns per (state, input) pair (wall, and the process CPU time), the ratios
@@ -107,7 +109,7 @@ def main(argv=None):
         np.copyto(dst, src)
         for name, (fn, c) in runs.items():  # warm-up (compiled / cache loaded)
             _run_kernel(fn, min(N, c), c, args, outs[name])
-        ts = {name: [] for name in [*runs, "copy", "abstract"]}
+        ts = {name: [] for name in [*runs, "fresh", "copy", "abstract"]}
         cpu = {name: [] for name in runs}
         same = True
         for r in range(a.rounds):
@@ -118,6 +120,11 @@ def main(argv=None):
                 ts[name].append(w)
                 cpu[name].append(p)
                 same = same and np.array_equal(outs[name], succ)
+            t = time.perf_counter()
+            fresh = np.empty_like(succ)  # as build_linear: the kernel first-touches the output's pages
+            _run_kernel(K.linear_nearest_chunk, N, cs_new, args, fresh)
+            ts["fresh"].append(time.perf_counter() - t)
+            del fresh
             t = time.perf_counter()
             np.copyto(dst, src)
             ts["copy"].append(time.perf_counter() - t)
@@ -138,6 +145,8 @@ def main(argv=None):
             ("new", "new kernel, new chunks (after)"),
         ]:
             print(f"  {label:34s} {med[name]:7.2f}  ({cmed[name]:5.2f} cpu)   {statistics.median(ts[name]):.3f} s")
+        t_fr = statistics.median(ts["fresh"])
+        print(f"  {'new kernel into a fresh np.empty':34s} {med['fresh']:7.2f}            {t_fr:.3f} s")
         print(f"  {'numpy copy (the floor)':34s} {med['copy']:7.2f}            {statistics.median(ts['copy']):.3f} s")
         t_abs = statistics.median(ts["abstract"])
         print(f"  {'abstract() whole (after)':34s} {med['abstract']:7.2f}            {t_abs:.3f} s")
