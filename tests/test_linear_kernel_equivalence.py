@@ -210,3 +210,27 @@ def test_linear_flow_chunk_equals_the_numpy_flow(n):
         K.linear_flow_chunk(0, N, la.is_box, la.s2l, la.k_lo, la.shape, grid.eta, Ad, C, Y)
         want = ref.linear_flow(grid, Ad, C).reshape(-1, n)
         assert Y.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_random_system_offsets_aimed_at_ties(seed):
+    # c_j chosen so that A_d x + c_j of some states falls within a few ulps of a half-lattice point (either side)
+    rng = np.random.default_rng(900 + seed)
+    grid = Grid(Box([-1.0, -0.7], [0.9, 1.1]), 0.03)
+    Ad = np.eye(2) + rng.normal(0.0, 0.2, (2, 2))
+    X = grid.points()
+    acc = np.zeros((grid.n_states, 2))
+    for i in range(2):
+        for l in range(2):
+            acc[:, i] = acc[:, i] + Ad[i, l] * X[:, l]
+    rows = []
+    for s in rng.integers(0, grid.n_states, 6):
+        h = (np.round(acc[s] / grid.eta) + 0.5) * grid.eta  # a half-lattice point near the state's A_d x
+        c = h - acc[s]
+        for d in (-2, -1, 0, 1, 2):
+            rows.append(c + d * np.spacing(c))
+    C = np.array(rows)
+    q = np.abs(ref.linear_flow(grid, Ad, C) / grid.eta)
+    assert np.count_nonzero(q - np.floor(q) == 0.5) >= 5  # exact ties among the pairs (the case is not vacuous)
+    new = _check(grid, Ad, C)
+    assert (new >= 0).any()
