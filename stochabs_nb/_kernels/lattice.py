@@ -5,8 +5,11 @@ The conventions are those of :class:`stochabs_nb.sets.grid.Grid`: state ``s`` of
 over ``shape`` plus ``k_lo`` and its coordinates are ``float(k) * eta``; the nearest lattice point of ``y`` is
 ``k_i = sign(y_i / eta) * floor(|y_i / eta| + 0.5)`` (round half away from zero), and it is a state when every
 ``k_i - k_lo_i`` lies in ``0 .. shape_i - 1`` (and, for a union, the lattice cell maps to a state).
-:func:`nearest_state` is the one implementation of this rounding used by every kernel; ``Grid.nearest`` computes the
-same in NumPy (tested equal, ``tests/test_abstraction.py``).
+:func:`nearest_state` is the one implementation of this rounding called by the kernels; ``Grid.nearest`` computes the
+same in NumPy (tested equal, ``tests/test_abstraction.py``).  The linear nearest kernel's block rounding
+(``_kernels/abstraction.py: _linear_nearest_rows``) writes the same operations out, vectorised over blocks of states,
+for speed: a change of the rule here must be made there too (``tests/test_linear_kernel_equivalence.py`` fails
+otherwise, against a NumPy reference of this rule).
 
 Numba's on-disk cache keys a kernel on its own file only: after a change here, delete the ``__pycache__`` entries of
 the kernels that call these functions (``_kernels/abstraction.py``, ``_kernels/flow.py``) or touch those files.

@@ -164,7 +164,8 @@ def abstract(
         at most 0.05 (the error must stay well inside ``eta/2``).  With a rigorous bound the
         steps are then refined until the bound meets the design's allowance.
     chunk_size : int, optional
-        States per kernel call (default: about 2^20 pairs for linear, 2^16 for nonlinear systems).
+        States per kernel call (default: about 2^24 pairs for linear ``"nearest"`` builds, 2^20 for linear
+        ``"all"``, 2^16 for nonlinear systems).
     keep_flow : bool
         Nonlinear systems: keep the computed ``xi_bar(tau)`` of every pair and its error bound on
         the model (``model.flow`` (N*k, n), ``model.flow_error`` (N*k,), pair ``s * k + j``; not
