@@ -32,6 +32,7 @@ from stochabs_nb.sets import Box, BoxUnion
 from stochabs_nb.synthesis.games import _Game, _int_kernel_array
 from stochabs_nb.synthesis.spec import SpecError, label_letters, occurring_letters, parse, translate
 
+import reference_games as PREV  # noqa: E402
 import reference_synthesis as R  # noqa: E402
 
 spot = pytest.importorskip("spot")
@@ -58,7 +59,7 @@ def previous_prepare(game, model):
     P = N * M
     indptr = np.ascontiguousarray(model.post_indptr, dtype=np.int64)
     indices = _int_kernel_array(model.post_indices)
-    sink, dups = K.scan_post(indptr, indices, P)
+    sink, dups = PREV.scan_post(indptr, indices, P)
     if dups:
         ci, cx, sink = K.clean_post(indptr, indices, P)
     else:
@@ -88,8 +89,8 @@ def previous_solve(g):
     def attr(player, alive0, alive1, target):
         args = (g.post_indptr, g.post_indices, g.letter, g.delta, g.pred_indptr, g.pred_pairs, g.inv_indptr, g.inv_q)
         if player == 0:
-            return K.attr0_all(alive0, alive1, target, g.strat, *args, g.N, g.M)
-        return K.attr1_all(alive0, alive1, target, *args, g.N, g.M)
+            return PREV.attr0_all(alive0, alive1, target, g.strat, *args, g.N, g.M)
+        return PREV.attr1_all(alive0, alive1, target, *args, g.N, g.M)
 
     def minus(alive0, alive1, a0, a1):
         return alive0 & (1 - a0), alive1 & (1 - a1)
@@ -324,11 +325,11 @@ def test_attractors_with_rest_match_previous_kernels(player):
         rest1 = alive1.copy()
         if player == 0:
             s_old, s_new = np.full(A * n, -1, np.int32), np.full(A * n, -1, np.int32)
-            a0, a1 = K.attr0_all(alive0, alive1, target, s_old, *args, n, M)
+            a0, a1 = PREV.attr0_all(alive0, alive1, target, s_old, *args, n, M)
             b0 = K.attr0_all_rest(alive0, alive1, target, s_new, *args, n, M, np.zeros(A * n * M, np.int32), rest1)
             assert np.array_equal(s_old, s_new)
         else:
-            a0, a1 = K.attr1_all(alive0, alive1, target, *args, n, M)
+            a0, a1 = PREV.attr1_all(alive0, alive1, target, *args, n, M)
             b0 = K.attr1_all_rest(alive0, alive1, target, *args, n, M, rest1)
         assert np.array_equal(a0, b0)
         assert np.array_equal(rest1, alive1 & (1 - a1))

@@ -37,7 +37,6 @@ __all__ = [
     "pred_count_det",
     "pred_fill_det",
     "clean_post",
-    "scan_post",
     "check_indptr",
     "index_range",
     "attr0_all_rest",
@@ -48,8 +47,6 @@ __all__ = [
     "initial_alive1",
     "attr0_det",
     "attr1_det",
-    "attr0_all",
-    "attr1_all",
     "choose_stay_det",
     "choose_stay_all",
     "abstract_run_kernel",
@@ -317,160 +314,6 @@ def choose_stay_det(U, alive0, strat, succ, letter, delta, n_states, n_inputs):
 # attractors, game semantics (every related successor)
 # ------------------------------------------------------------------------------------------
 @njit(cache=True)
-def attr0_all(
-    alive0,
-    alive1,
-    target,
-    strat,
-    post_indptr,
-    post_indices,
-    letter,
-    delta,
-    pred_indptr,
-    pred_pairs,
-    inv_indptr,
-    inv_q,
-    n_states,
-    n_inputs,
-):
-    """Controller attractor in the game semantics.
-
-    An environment vertex ``(q, x, u)`` is attracted once *all* its successors in the subgame
-    are (a counter per vertex); a controller vertex once one of its inputs is.  Returns the
-    attracted controller and environment vertices; writes the attractor strategy.
-    """
-    A = delta.shape[0]
-    N = n_states
-    M = n_inputs
-    P = N * M
-    attr0 = np.zeros(A * N, np.uint8)
-    attr1 = np.zeros(A * P, np.uint8)
-    cnt1 = np.zeros(A * P, np.int32)
-    queue = np.empty(A * N, np.int64)
-    head = 0
-    tail = 0
-    for v in range(A * N):
-        if not alive0[v]:
-            continue
-        q = v // N
-        x = v - q * N
-        for u in range(M):
-            p = x * M + u
-            w = q * P + p
-            if not alive1[w]:
-                continue
-            c = 0
-            for k in range(post_indptr[p], post_indptr[p + 1]):
-                xs = post_indices[k]
-                qs = delta[q, letter[xs]]
-                if qs >= 0 and alive0[qs * N + xs]:
-                    c += 1
-            cnt1[w] = c
-        if target[v]:
-            attr0[v] = 1
-            queue[tail] = v
-            tail += 1
-    while head < tail:
-        t = queue[head]
-        head += 1
-        qt = t // N
-        xt = t - qt * N
-        base = letter[xt] * A + qt
-        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
-            p = pred_pairs[k]
-            for j in range(inv_indptr[base], inv_indptr[base + 1]):
-                q = inv_q[j]
-                w = q * P + p
-                if cnt1[w] > 0 and alive1[w]:
-                    cnt1[w] -= 1
-                    if cnt1[w] == 0:
-                        attr1[w] = 1
-                        x = p // M
-                        v = q * N + x
-                        if alive0[v] and not attr0[v]:
-                            attr0[v] = 1
-                            strat[v] = p - x * M
-                            queue[tail] = v
-                            tail += 1
-    return attr0, attr1
-
-
-@njit(cache=True)
-def attr1_all(
-    alive0,
-    alive1,
-    target,
-    post_indptr,
-    post_indices,
-    letter,
-    delta,
-    pred_indptr,
-    pred_pairs,
-    inv_indptr,
-    inv_q,
-    n_states,
-    n_inputs,
-):
-    """Environment attractor in the game semantics.
-
-    An environment vertex is attracted when *one* successor is; a controller vertex when all
-    its live inputs are (counter).  Controller vertices without live inputs are attracted
-    from the start.
-    """
-    A = delta.shape[0]
-    N = n_states
-    M = n_inputs
-    P = N * M
-    attr0 = np.zeros(A * N, np.uint8)
-    attr1 = np.zeros(A * P, np.uint8)
-    cnt0 = np.zeros(A * N, np.int32)
-    queue = np.empty(A * N, np.int64)
-    head = 0
-    tail = 0
-    for v in range(A * N):
-        if not alive0[v]:
-            continue
-        if target[v]:
-            attr0[v] = 1
-            queue[tail] = v
-            tail += 1
-            continue
-        q = v // N
-        x = v - q * N
-        c = 0
-        for u in range(M):
-            if alive1[q * P + x * M + u]:
-                c += 1
-        cnt0[v] = c
-        if c == 0:
-            attr0[v] = 1
-            queue[tail] = v
-            tail += 1
-    while head < tail:
-        t = queue[head]
-        head += 1
-        qt = t // N
-        xt = t - qt * N
-        base = letter[xt] * A + qt
-        for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
-            p = pred_pairs[k]
-            for j in range(inv_indptr[base], inv_indptr[base + 1]):
-                q = inv_q[j]
-                w = q * P + p
-                if alive1[w] and not attr1[w]:
-                    attr1[w] = 1
-                    x = p // M
-                    v = q * N + x
-                    if alive0[v] and not attr0[v]:
-                        cnt0[v] -= 1
-                        if cnt0[v] == 0:
-                            attr0[v] = 1
-                            queue[tail] = v
-                            tail += 1
-    return attr0, attr1
-
-
-@njit(cache=True)
 def choose_stay_all(U, alive0, alive1, strat, post_indptr, post_indices, letter, delta, n_states, n_inputs):
     """For every vertex of ``U`` pick a live input, preferring one whose successors all stay."""
     A = delta.shape[0]
@@ -713,31 +556,6 @@ def pred_fill_det(succ, pred_indptr, pred_pairs):
 
 
 @njit(cache=True)
-def scan_post(post_indptr, post_indices, n_pairs):
-    """One pass over a successor CSR: ``(pair_sink, has_duplicates)``.
-
-    ``pair_sink[p] = 1`` when row ``p`` holds ``-1``.  Rows of sink pairs are never read by the
-    solvers, so a CSR without duplicate entries can be used as it is.
-    """
-    sink = np.zeros(n_pairs, np.uint8)
-    dups = False
-    for p in range(n_pairs):
-        a = post_indptr[p]
-        b = post_indptr[p + 1]
-        for k in range(a, b):
-            s = post_indices[k]
-            if s < 0:
-                sink[p] = 1
-                continue
-            if not dups:
-                for k2 in range(a, k):
-                    if post_indices[k2] == s:
-                        dups = True
-                        break
-    return sink, dups
-
-
-@njit(cache=True)
 def check_indptr(indptr):
     """``(first, last, decreases)`` of a CSR indptr in one pass (no temporary array).
 
@@ -874,12 +692,17 @@ def attr0_all_rest(
     cnt1,
     rest1,
 ):
-    """:func:`attr0_all` with caller-given buffers, returning the environment part as what is left.
+    """Controller attractor in the game semantics, with caller-given buffers; the environment part returned as what
+        is left.
 
-    ``cnt1`` (``n_aut * n_states * n_inputs``, int32) must be zero (a fresh ``np.zeros``: its pages
-    are mapped only where a counter is written) and ``rest1`` a copy of ``alive1``; on return
-    ``rest1 = alive1 & ~attr1`` (the environment vertices of the complement subgame, the only use
-    of ``attr1``).  Returns ``attr0``; the attractor and the strategy are :func:`attr0_all`'s.
+        An environment vertex ``(q, x, u)`` is attracted once *all* its successors in the subgame are (a counter per
+        vertex); a controller vertex once one of its inputs is.
+
+        ``cnt1`` (``n_aut * n_states * n_inputs``, int32) must be zero (a fresh ``np.zeros``: its pages
+        are mapped only where a counter is written) and ``rest1`` a copy of ``alive1``; on return
+        ``rest1 = alive1 & ~attr1`` (the environment vertices of the complement subgame, the only use
+        of ``attr1``).  Returns ``attr0`` and writes the attractor strategy.  (The previous kernel, which returned
+    ``attr1``, is the reference of ``tests/reference_games.py``.)
     """
     A = delta.shape[0]
     N = n_states
@@ -956,8 +779,8 @@ def attr1_all_rest(
     n_inputs,
     rest1,
 ):
-    """:func:`attr1_all` writing the environment part as what is left: ``rest1`` (a copy of ``alive1``
-    on entry) becomes ``alive1 & ~attr1``.  Returns ``attr0``, :func:`attr1_all`'s."""
+    """Environment attractor in the game semantics, writing the environment part as what is left: ``rest1`` (a copy of
+    ``alive1`` on entry) becomes ``alive1 & ~attr1``.  Returns ``attr0``.  (Reference: ``tests/reference_games.py``.)"""
     A = delta.shape[0]
     N = n_states
     M = n_inputs
