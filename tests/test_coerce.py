@@ -211,3 +211,15 @@ def test_exceptions_are_exported_from_the_package_root():
 @given(st.floats(allow_nan=False, allow_infinity=False))
 def test_real_roundtrip_of_every_finite_float(x):
     assert c.real("x", x) == x
+
+
+def test_check_skips_the_probe_for_small_sizes_only(monkeypatch):
+    calls = []
+    real_probe = mem.available_memory
+    monkeypatch.setattr(mem, "available_memory", lambda: calls.append(1) or real_probe())
+    assert mem.check(1024, "a small array") == 1024 and calls == []
+    assert mem.check(mem.SMALL_BYTES + 1, "a larger array") == mem.SMALL_BYTES + 1 and calls
+    with pytest.raises(mem.MemoryBudgetError, match="a small array"):
+        mem.check(1024, "a small array", memory_budget=100)  # a user budget is always checked
+    with pytest.raises(mem.MemoryBudgetError):
+        mem.check(1e30, "everything")

@@ -554,3 +554,17 @@ def test_design_continuous_inputs_with_tiny_mu_counts_without_overflow(mu):
         d = design(s, cert, 1.0, 1.0, mu=mu, theorem="beta", finite_inputs=False)
     _sane_design(d)
     assert d.n_inputs > 10**299 and "e+3" in d.message and d.memory_bytes > 10**299
+
+
+def test_a_nan_residual_is_refused_not_dropped_by_max():
+    """max() over inputs silently drops a NaN that is not first (nan > x is False): the residual refuses it."""
+    import types
+
+    from stochabs_nb.analysis import bounds as B
+    from stochabs_nb.core.coerce import NumericalRangeError
+
+    stub = types.SimpleNamespace(f=lambda c, u: np.array([np.nan, 0.0]))
+    with pytest.raises(NumericalRangeError, match="not finite"):
+        B._residual_bound(stub, np.eye(2), np.zeros(2), np.zeros(1), 1.0, 1.0)
+    ok = types.SimpleNamespace(f=lambda c, u: np.array([3.0, 4.0]))
+    assert B._residual_bound(ok, np.eye(2), np.zeros(2), np.zeros(1), 1.0, 0.0) == pytest.approx(5.0, rel=1e-9)

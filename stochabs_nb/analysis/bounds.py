@@ -488,7 +488,13 @@ def _p_norm(P, v) -> float:
 def _residual_bound(system, P, c, u, sqrt_vm, scale):
     """``||f(c, u)||_P`` plus an allowance for the rounding of the evaluation of f."""
     r = np.asarray(system.f(c, u), float)
-    return _p_norm(P, r) + sqrt_vm * _FP_SLACK * (1.0 + scale)
+    b = _p_norm(P, r) + sqrt_vm * _FP_SLACK * (1.0 + scale)
+    if not math.isfinite(b):  # a NaN would vanish in the max over inputs/boxes (nan > x is False): refuse it here
+        raise coerce.NumericalRangeError(
+            f"the drift's residual ||f(c, u)||_P at the reference point c = {np.asarray(c).tolist()}, u = "
+            f"{np.asarray(u).tolist()} is not finite ({b}); the contraction moment bound needs f finite on D x U."
+        )
+    return b
 
 
 def _groups(system, P, inputs, sqrt_vm):

@@ -130,8 +130,16 @@ def _lmi_matrices(system: System, P: np.ndarray, vertices: np.ndarray) -> np.nda
 
 def _best_kappa_for_P(system: System, P: np.ndarray, vertices: np.ndarray) -> float:
     """Largest ``k`` with ``M_J + k P <= 0`` for all vertices: ``min_J lambda_min(-M_J, P)``."""
-    Ms = _lmi_matrices(system, P, vertices)
-    return float(min(sla.eigh(-0.5 * (M + M.T), P, eigvals_only=True)[0] for M in Ms))
+    with coerce.numeric(
+        "the rate kappa of the certificate (a generalised eigenvalue of the LMI)", "rescale the system"
+    ):
+        Ms = _lmi_matrices(system, P, vertices)
+        if not np.all(np.isfinite(Ms)):
+            raise OverflowError("the LMI matrices overflow for this P")
+        k = float(min(sla.eigh(-0.5 * (M + M.T), P, eigvals_only=True)[0] for M in Ms))
+    if not math.isfinite(k):
+        raise coerce.NumericalRangeError(f"the rate kappa of the certificate is not finite ({k}); rescale the system.")
+    return k
 
 
 def _sampled_check(
@@ -516,10 +524,9 @@ def certify(
     if check_pairs:
         # the pairs, their inputs, drifts and diffusion differences (N x n x p), counted before sampling them
         per_pair = 8 * (system.n * (8 + 2 * system.p) + 4 * max(system.m, 1) + 16)
-        _memory.require(
+        _memory.check(
             float(check_pairs) * per_pair,
             f"the sampled check of {check_pairs} pairs",
-            _memory.budget(None),
             suggestion="Give fewer check_pairs (e.g. 2000).",
         )
         conv = "sound" if valid else "paper"

@@ -609,14 +609,22 @@ def design(
         check_rule(theorem, ctx)
         return _design_checked(theorem, ctx, *args)
     ctx = RuleContext(system, cert, tau, mu, convention, finite_inputs, h_method, norm, h, budget)
-    results, skipped = [], []
+    results, skipped, out_of_range = [], [], False
     for r in RULES:
         try:
             check_rule(r, ctx)
         except ValueError as exc:
             skipped.append((r, str(exc)))
             continue
-        results.append(_design_checked(r, ctx, *args))
+        try:
+            results.append(_design_checked(r, ctx, *args))
+        except coerce.NumericalRangeError as exc:  # one rule out of floating-point range does not sink the others
+            skipped.append((r, str(exc)))
+            out_of_range = True
+    if not results and out_of_range:
+        raise coerce.NumericalRangeError(
+            "No rule can be evaluated in floating point for these values: " + "; ".join(m for _, m in skipped)
+        )
     if not results:  # pragma: no cover - beta applies in every convention
         raise ValueError("No rule applies: " + "; ".join(m for _, m in skipped))
     feas = [d for d in results if d.feasible]
@@ -782,6 +790,12 @@ def _design_rule(rule: str, ctx: RuleContext, epsilon: float, eta_given, success
     # largest eta
     if not sound:
         bounds = {init_name: C, step_name: solve_T(T)} if rule == "lyapunov" else {step_name: solve_T(T)}
+        bad = [k for k, v in bounds.items() if math.isnan(v)]
+        if bad:  # min() would silently skip a NaN bound and state the other one as the largest eta
+            raise coerce.NumericalRangeError(
+                f"the eta bound of condition {bad[0]} is NaN for these values (tau={tau:g}, epsilon={epsilon:g}); "
+                "use less extreme parameters."
+            )
         binding = min(bounds, key=bounds.get)
         eta_max = min(bounds.values())
         if eta_max > spanD:

@@ -562,6 +562,11 @@ class Certificate:
             lines.append(
                 f"  sampled check of (iii): {sc['n_pairs']} pairs, max violation {sc['max_violation']:.3g} "
                 f"({'passed' if sc['passed'] else 'FAILED'})"
+                + (
+                    f"; {sc['out_of_range']} pairs overflowed in floating point and were not checked"
+                    if sc.get("out_of_range")
+                    else ""
+                )
             )
         if self.message:
             lines.append("  " + self.message)

@@ -16,6 +16,8 @@ __all__ = [
     "physical_memory",
     "budget",
     "require",
+    "check",
+    "SMALL_BYTES",
     "format_bytes",
     "MemoryBudgetError",
     "FALLBACK_BYTES",
@@ -171,6 +173,42 @@ def require(nbytes: float, what: str, limit: int, *, suggestion: str = "") -> in
             f"(available: {format_bytes(available_memory())}); refused before allocating.{tail}"
         )
     return int(nbytes)
+
+
+#: :func:`check` does not probe the operating system for allocations up to this size (the probe costs ~0.3 ms,
+#: more than allocating them; a machine without 16 MiB to spare fails anyway)
+SMALL_BYTES = 1 << 24
+
+
+def check(nbytes: float, what: str, memory_budget=None, *, fraction: float = 0.5, suggestion: str = "") -> int:
+    """:func:`require` against :func:`budget` (``memory_budget``, ``fraction``), without a probe for small sizes.
+
+    Parameters
+    ----------
+    nbytes : float
+        The estimate.
+    what : str
+        What would be allocated.
+    memory_budget : int, optional
+        The user's budget (see :func:`budget`); given, it is always checked.
+    fraction : float
+        Share of the available memory when ``memory_budget`` is None.
+    suggestion : str
+        What fits, or what to change.
+
+    Returns
+    -------
+    int
+        ``nbytes`` as an int when it fits.
+
+    Raises
+    ------
+    MemoryBudgetError
+        When it does not fit.
+    """
+    if memory_budget is None and 0 <= nbytes <= SMALL_BYTES:
+        return int(nbytes)
+    return require(nbytes, what, budget(memory_budget, fraction=fraction), suggestion=suggestion)
 
 
 def _cap(memory_budget: Optional[int]) -> Optional[int]:

@@ -78,9 +78,7 @@ def _norm2(v: np.ndarray) -> float:
 
 def _sample_count(k, n: int) -> int:
     k = integer("k", k, low=0, hint="It is the number of points to draw.")
-    _memory.require(
-        float(k) * n * 8, f"k={k} sample points in R^{n}", _memory.budget(None), suggestion="Draw fewer points (k)."
-    )
+    _memory.check(float(k) * n * 8, f"k={k} sample points in R^{n}", suggestion="Draw fewer points (k).")
     return k
 
 
@@ -110,10 +108,9 @@ def _vertex_bits(count: int, n: int, what: str, max_count) -> None:
                 f"{what} has {count} vertices (2^{n} per box), more than max_count={cap}: refused before "
                 "enumerating them. Work with fewer dimensions, or check n_vertices first and use another method."
             )
-    _memory.require(
+    _memory.check(
         float(count) * n * 8 * 3,
         f"the {count} vertices of {what} (2^{n} per box)",
-        _memory.budget(None),
         suggestion="Check n_vertices before enumerating vertices of a high-dimensional box.",
     )
 

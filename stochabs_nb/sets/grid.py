@@ -27,9 +27,6 @@ from stochabs_nb.sets.boxes import Box, FiniteSet, SetLike, _points, as_set
 
 __all__ = ["Grid", "count_points", "axis_range", "GRID_TOL", "index_dtype"]
 
-#: allocations below this size are not checked against the memory budget (the probe costs more than they do)
-_SMALL_BYTES = 1 << 24
-
 #: relative tolerance used when deciding whether ``k * eta`` lies on a boundary
 GRID_TOL = 1e-9
 
@@ -396,9 +393,7 @@ class Grid:
             ``(k_lo[i] + 0, 1, ...) * eta``.
         """
         i = integer("i", i, low=0, high=self.dim - 1, hint="It is an axis of the grid.")
-        need = float(self.shape[i]) * 16
-        if need > _SMALL_BYTES:  # probing the available memory costs ~0.3 ms: only for sizes that could matter
-            _memory.require(need, f"the {int(self.shape[i])} coordinates of axis {i}", _memory.budget(None))
+        _memory.check(float(self.shape[i]) * 16, f"the {int(self.shape[i])} coordinates of axis {i}")
         return (self.k_lo[i] + np.arange(self.shape[i])) * self.eta
 
     def lattice_index(self, states) -> np.ndarray:
@@ -465,10 +460,9 @@ class Grid:
             The points (the same operations as the kernels' ``_kernels.lattice.coords``).
         """
         if states is None:
-            _memory.require(
+            _memory.check(
                 float(self.n_states) * self.dim * 8 * 3,
                 f"the coordinates of all {self.n_states} points of the grid (eta={self.eta:g})",
-                _memory.budget(None),
                 suggestion="Ask for the points chunk by chunk (Grid.chunks), or choose a larger eta.",
             )
             states = np.arange(self.n_states)
@@ -546,9 +540,7 @@ class Grid:
         if reg.dim != self.dim:
             raise InputError(f"region has dimension {reg.dim}, the grid has {self.dim}.")
         inflate = real("inflate", inflate, hint="It is the inflation radius r >= 0 of the region.")
-        _memory.require(
-            float(self.n_states), f"the mask of the {self.n_states} states of the grid", _memory.budget(None)
-        )
+        _memory.check(float(self.n_states), f"the mask of the {self.n_states} states of the grid")
         out = np.empty(self.n_states, dtype=bool)
         tol = GRID_TOL * self.eta
         for a, b in self.chunks(1 << 18):

@@ -1008,10 +1008,9 @@ def enclose_jacobian(
             f"{total} sub-boxes exceed 10 x max_boxes = {10 * max_boxes}; use fewer subdivisions "
             "(or a larger max_boxes)."
         )
-    _memory.require(
+    _memory.check(
         float(total) * 8 * (2 * d + 2 * n * d + 16 * (d + 1)),  # sub-box corners, the Jacobian, live series
         f"the interval Jacobian over {total} sub-boxes (max_boxes={max_boxes})",
-        _memory.budget(None),
         suggestion="Use a smaller max_boxes (or fewer subdivisions).",
     )
     grids = np.meshgrid(*[np.arange(int(si)) for si in s], indexing="ij")
