@@ -43,6 +43,8 @@ from typing import Any, Callable, Iterable, Mapping, Optional
 
 import numpy as np
 
+from stochabs_nb.core import memory as _memory
+
 __all__ = ["FORMAT", "FORMAT_VERSION", "save_npz", "load_npz", "checksum", "as_path", "parse_json"]
 
 #: the value of the ``__format__`` entry of every file
@@ -311,16 +313,6 @@ def parse_json(text, path: str, what: str = "metadata", max_depth: int = MAX_JSO
         raise ValueError(f"{path!r}: its {what} is not valid JSON ({exc}); the file is damaged.") from exc
 
 
-def _available_memory() -> int:
-    """Bytes the machine can give now (psutil; 2**40 where it cannot tell)."""
-    try:
-        import psutil
-
-        return int(psutil.virtual_memory().available)
-    except Exception:  # noqa: BLE001 - no psutil, or no /proc
-        return 2**40
-
-
 def _npy_header(fh, path: str, name: str):
     """``(shape, fortran_order, dtype, header_bytes)`` of one ``.npy`` member, without reading its data."""
     fmt = np.lib.format
@@ -360,7 +352,7 @@ def _read_entries(path: str, max_bytes: Optional[int] = None) -> dict:
         raise _FileError(
             f"{path!r} is not a .npz (zip) archive (it starts with {head[:8]!r}); pass a file saved by this toolkit."
         )
-    limit = int(_available_memory() * 0.8) if max_bytes is None else int(max_bytes)
+    limit = _memory.budget(None, fraction=0.8) if max_bytes is None else int(max_bytes)
     out = {}
     try:
         with zipfile.ZipFile(path) as zf:
@@ -468,7 +460,7 @@ def load_npz(
     """
     path = as_path(path)
     if max_bytes is not None and (
-        isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes <= 0
+        isinstance(max_bytes, (bool, np.bool_)) or not isinstance(max_bytes, (int, np.integer)) or max_bytes <= 0
     ):
         raise ValueError(f"max_bytes must be a positive number of bytes (an int) or None, got {max_bytes!r:.80}.")
     d = _read_entries(path, max_bytes)

@@ -21,7 +21,7 @@ from typing import Callable, Hashable, Optional
 import numpy as np
 
 from stochabs_nb.core import coerce
-from stochabs_nb.core.conventions import CONVENTIONS
+from stochabs_nb.core.conventions import check_convention
 from stochabs_nb.systems.system import System, inf_norm
 
 __all__ = [
@@ -52,18 +52,13 @@ MAX_EXACT_VERTEX_DIM = 16
 
 # ------------------------------------------------------------------------------------------------ argument checks
 def _choice(name: str, value, options) -> str:
-    """A string option (``coerce.choice`` after refusing non-strings, so that arrays never reach ``in``)."""
-    if not isinstance(value, str):
-        raise coerce.InputError(
-            f"{name} must be one of {', '.join(map(repr, options))}; got {coerce._describe(value)} "
-            f"(type {type(value).__name__})."
-        )
+    """A string option (:func:`~stochabs_nb.core.coerce.choice`)."""
     return coerce.choice(name, value, options)
 
 
 def _convention(convention) -> str:
-    """``check_convention`` through :func:`_choice` (names the parameter for every kind of junk)."""
-    return _choice("convention", convention, CONVENTIONS)
+    """:func:`~stochabs_nb.core.conventions.check_convention` (names the parameter for every kind of junk)."""
+    return check_convention(convention)
 
 
 def _real_matrix(name: str, value, shape, hint: str = "") -> np.ndarray:

@@ -22,8 +22,14 @@ def check_convention(convention: str) -> str:
     Raises
     ------
     ValueError
-        If it is neither.
+        (:class:`~stochabs_nb.core.coerce.InputError`) if it is neither, naming the parameter (also for None,
+        arrays and other non-strings).
     """
-    if convention not in CONVENTIONS:
-        raise ValueError(f"convention must be 'sound' or 'paper', got {convention!r}.")
-    return convention
+    from stochabs_nb.core.coerce import choice
+
+    return choice(
+        "convention",
+        convention,
+        CONVENTIONS,
+        hint="'sound' computes only what a correct proof supports; 'paper' the formulas as printed.",
+    )

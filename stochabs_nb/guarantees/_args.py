@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from stochabs_nb.core import coerce
-from stochabs_nb.core.conventions import CONVENTIONS
+from stochabs_nb.core.conventions import check_convention
 
 
 def _pos(x, name):
@@ -33,16 +33,12 @@ def _int(x, name, low=None, high=None, hint=""):
 
 
 def _text(x, name, options):
-    """A string option; non-strings (arrays included) refused by name before any comparison."""
-    if not isinstance(x, str):
-        raise coerce.InputError(
-            f"{name} must be one of {', '.join(map(repr, options))}; got {x!r:.80} (type {type(x).__name__})."
-        )
+    """A string option (:func:`~stochabs_nb.core.coerce.choice`: arrays and other non-strings refused by name)."""
     return coerce.choice(name, x, options)
 
 
 def _convention(convention):
-    return _text(convention, "convention", CONVENTIONS)
+    return check_convention(convention)
 
 
 def _matrix(x, name, ndim=None, square=False):

@@ -280,10 +280,6 @@ def _capped_vertices(S, cap: int = 1024, seed: int = 0) -> np.ndarray:
 
 
 def _choice(name: str, value, options, hint: str = ""):
-    """:func:`~stochabs_nb.core.coerce.choice` for string options, refusing non-strings first (``choice`` lets
-    NumPy's "truth value of an array is ambiguous" through for an array)."""
-    if not isinstance(value, str):
-        raise InputError(f"{name} must be one of {', '.join(map(repr, options))}; got {type(value).__name__}. {hint}")
     return choice(name, value, options, hint=hint)
 
 
