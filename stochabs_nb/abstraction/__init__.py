@@ -202,8 +202,8 @@ def abstract(
     """
     t_start = time.perf_counter()
     progress = None if progress is None else _coerce.boolean("progress", progress)
+    keep_flow = _coerce.boolean("keep_flow", keep_flow)
     plan = plan_build(system, tau, eta, mu, successors, inputs, memory_budget, rtol, chunk_size, keep_flow=keep_flow)
-    keep_flow = bool(keep_flow)
     if not plan.linear:
         check_drift(system, plan.inputs)
         f_into, _kind = drift_into(system)

@@ -415,7 +415,7 @@ def certify(
     tol = coerce.real("tol", tol, positive=True, hint="The relative tolerance of the bisection, e.g. 1e-3.")
     cond_max = coerce.real("cond_max", cond_max, low=1.0, hint="The largest condition number of P, e.g. 1e4.")
     check_pairs = coerce.integer(
-        "check_pairs", check_pairs, low=0, high=10**6, hint="Random pairs of the sampled check (0 disables it)."
+        "check_pairs", check_pairs, low=0, hint="Random pairs of the sampled check (0 disables it)."
     )
     seed = coerce.integer("seed", seed, low=0, hint="A non-negative integer seed.")
     if solver is not None:
