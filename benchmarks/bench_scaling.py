@@ -1,0 +1,241 @@
+"""Benchmark: how abstraction and synthesis time and memory grow with the number of states (issue 12).
+
+Run as ``python benchmarks/bench_scaling.py [--factors 1,4,16] [--modes nearest,all] [--rounds N] [--quick]``.
+
+The DC motor of the paper (``cases.dc_motor()``), tau = 0.01, mu = 0.1; factor F uses eta = 0.01 / sqrt(F), i.e. about
+F times the paper's 1001^2 states (x 11 inputs).  Every (factor, mode) runs in a FRESH interpreter, so the peak RSS
+(``ru_maxrss`` of that child) is that build's alone.  In the child the Numba kernels are warmed first by a tiny build
+and synthesis of the same mode (eta = 0.1), so compile / cache-load time is excluded from the timings; then
+
+* ``stochabs_nb.abstract(case.system, tau=0.01, eta=..., mu=0.1, successors=mode)`` and
+* ``stochabs_nb.synthesize(model, case.spec, case.labels)``
+
+are timed separately (wall clock, ``time.perf_counter``).  Transitions are the entries of the successor array for
+``"nearest"`` and the CSR entries (``post_indices``) for ``"all"``.  With ``--rounds N`` every case runs N times
+(rounds interleaved over the cases) and the medians are printed.  Exponents are least-squares slopes of log time and
+log peak RSS against log states per mode and stage (peak RSS includes the interpreter and the warm-up, printed as
+"base", so its exponent is below the increment's at small sizes).  The 16x ``"all"`` row is compared with the issue's
+target (abstraction + synthesis <= 10 s and <= 3 GiB).  The largest cases run last; a case that the package refuses
+(``MemoryBudgetError``) is printed as refused; the 16x ``"all"`` case is skipped when less than 14 GiB is available.
+The load average is printed at start and end: other processes on this shared machine slow the timings down.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.join(HERE, "..")
+GIB = 2.0**30
+NEED_16_ALL = 14 * GIB
+
+CHILD = r"""
+import json, resource, sys, time
+sys.path.insert(0, {root!r})
+import stochabs_nb
+from stochabs_nb.studies import cases
+
+factor, mode = {factor!r}, {mode!r}
+case = cases.dc_motor()
+out = {{"factor": factor, "mode": mode}}
+# warm-up: compile or load the cached kernels of this mode (excluded from the timings)
+warm = stochabs_nb.abstract(case.system, tau=0.01, eta=0.1, mu=0.1, successors=mode)
+stochabs_nb.synthesize(warm, case.spec, case.labels)
+del warm
+out["base_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+eta = 0.01 / factor ** 0.5
+try:
+    t = time.perf_counter()
+    model = stochabs_nb.abstract(case.system, tau=0.01, eta=eta, mu=0.1, successors=mode)
+    out["abstraction_s"] = time.perf_counter() - t
+    out["states"] = int(model.n_states)
+    if model.post_indices is not None:
+        out["transitions"] = int(model.post_indices.size)
+    else:
+        out["transitions"] = int(model.successors.size)
+    t = time.perf_counter()
+    stochabs_nb.synthesize(model, case.spec, case.labels)
+    out["synthesis_s"] = time.perf_counter() - t
+except stochabs_nb.MemoryBudgetError as exc:
+    out["refused"] = str(exc)
+out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print("RESULT " + json.dumps(out))
+"""
+
+
+def _load():
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def _available():
+    try:
+        import psutil
+
+        return psutil.virtual_memory().available
+    except Exception:  # psutil missing or failing: do not guess
+        return None
+
+
+def run_case(factor, mode, timeout):
+    """Run one (factor, mode) build and synthesis in a fresh interpreter.
+
+    Parameters
+    ----------
+    factor : float
+        Grid refinement: eta = 0.01 / sqrt(factor).
+    mode : str
+        ``"nearest"`` or ``"all"``.
+    timeout : float
+        Seconds before the child is killed.
+
+    Returns
+    -------
+    dict
+        The child's measurements, or ``{"failed": reason}``.
+    """
+    code = CHILD.format(root=ROOT, factor=factor, mode=mode)
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"factor": factor, "mode": mode, "failed": f"timed out after {timeout:.0f} s"}
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[len("RESULT ") :])
+    tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or [""]
+    return {"factor": factor, "mode": mode, "failed": f"exit code {proc.returncode}: {tail[0][:200]}"}
+
+
+def _fit(xs, ys):
+    """Least-squares slope of log y on log x (None with fewer than two points)."""
+    pts = [(math.log(x), math.log(y)) for x, y in zip(xs, ys) if x and y and y > 0]
+    if len(pts) < 2:
+        return None
+    mx = sum(p[0] for p in pts) / len(pts)
+    my = sum(p[1] for p in pts) / len(pts)
+    sxx = sum((p[0] - mx) ** 2 for p in pts)
+    return sum((p[0] - mx) * (p[1] - my) for p in pts) / sxx if sxx > 0 else None
+
+
+def _fmt(v, spec):
+    return "-" if v is None else format(v, spec)
+
+
+def main(argv=None):
+    """Run the scaling benchmark and print the table, the exponents and the 16x target.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status (0).
+    """
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--factors", default="1,4,16", help="grid factors (states x F), comma-separated")
+    ap.add_argument("--modes", default="nearest,all", help="successor modes, comma-separated")
+    ap.add_argument("--rounds", type=int, default=1, help="rounds per case (medians printed)")
+    ap.add_argument("--quick", action="store_true", help="factors 1,4 only")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per child")
+    args = ap.parse_args(argv)
+    factors = [1.0, 4.0] if args.quick else sorted(float(f) for f in args.factors.split(","))
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    rounds = max(1, args.rounds)
+
+    print(f"load average at start: {_load()}")
+    print("DC motor, tau = 0.01, mu = 0.1, eta = 0.01/sqrt(F); fresh process per case; Numba warmed in the child")
+    print(
+        "(tiny build + synthesis, eta = 0.1) so compile time is excluded; wall-clock times, medians of "
+        f"{rounds} round(s)"
+    )
+    # smallest first, nearest before all at each size: the largest (16x all) last
+    order = sorted(((f, m) for f in factors for m in modes), key=lambda fm: (fm[0], modes.index(fm[1])))
+    results = {fm: [] for fm in order}
+    for _ in range(rounds):
+        for f, m in order:
+            if f >= 16 and m == "all":
+                avail = _available()
+                if avail is not None and avail < NEED_16_ALL:
+                    results[(f, m)].append(
+                        {"skipped": f"only {avail / GIB:.1f} GiB available, needs >= {NEED_16_ALL / GIB:.0f} GiB"}
+                    )
+                    continue
+            r = run_case(f, m, args.timeout)
+            results[(f, m)].append(r)
+            print(f"  ran F={f:g} {m}: {json.dumps(r)}", flush=True)
+
+    def med(rs, key):
+        vals = [r[key] for r in rs if key in r]
+        return statistics.median(vals) if vals else None
+
+    print()
+    hdr = (
+        f"{'mode':8} {'F':>4} {'states':>10} {'transitions':>12} {'abstr s':>8} {'synth s':>8} "
+        f"{'peak GiB':>9} {'base GiB':>9}"
+    )
+    print(hdr)
+    print("-" * len(hdr))
+    rows = {}
+    for m in modes:
+        for f in factors:
+            rs = results[(f, m)]
+            row = {
+                k: med(rs, k) for k in ("states", "transitions", "abstraction_s", "synthesis_s", "peak_rss", "base_rss")
+            }
+            rows[(f, m)] = row
+            note = ""
+            for r in rs:
+                for k in ("refused", "failed", "skipped"):
+                    if k in r:
+                        note = f"  {k}: {r[k]}"
+            if row["abstraction_s"] is None:
+                row["peak_rss"] = None
+            print(
+                f"{m:8} {f:>4g} {_fmt(row['states'], '>10d')} {_fmt(row['transitions'], '>12d')} "
+                f"{_fmt(row['abstraction_s'], '>8.3f')} {_fmt(row['synthesis_s'], '>8.3f')} "
+                f"{_fmt(row['peak_rss'] and row['peak_rss'] / GIB, '>9.3f')} "
+                f"{_fmt(row['base_rss'] and row['base_rss'] / GIB, '>9.3f')}{note}"
+            )
+    print()
+    print("fitted exponents (least squares of log quantity on log states):")
+    for m in modes:
+        xs = [rows[(f, m)]["states"] for f in factors]
+        parts = []
+        for key, name in (
+            ("abstraction_s", "abstraction time"),
+            ("synthesis_s", "synthesis time"),
+            ("peak_rss", "peak RSS"),
+        ):
+            e = _fit(xs, [rows[(f, m)][key] for f in factors])
+            parts.append(f"{name} {_fmt(e, '.2f')}")
+        print(f"  {m:8} " + ", ".join(parts))
+    print()
+    if 16.0 in factors and "all" in modes:
+        row = rows[(16.0, "all")]
+        if row["abstraction_s"] is None or row["synthesis_s"] is None:
+            print("16x 'all' target (abstraction + synthesis <= 10 s, <= 3 GiB): not measured (see the table)")
+        else:
+            tot = row["abstraction_s"] + row["synthesis_s"]
+            mem = row["peak_rss"] / GIB
+            print(
+                f"16x 'all' target: abstraction + synthesis {tot:.1f} s vs <= 10 s: {'met' if tot <= 10 else 'NOT met'}"
+                f" ({tot / 10:.1f}x); peak RSS {mem:.2f} GiB vs <= 3 GiB: {'met' if mem <= 3 else 'NOT met'}"
+                f" ({mem / 3:.1f}x)"
+            )
+    print(f"load average at end: {_load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
