@@ -258,3 +258,29 @@ def test_property_any_option_text_is_refused_in_one_line_or_accepted(option, tex
             assert 1 <= int(text) < 10**7
         if option == "--seed":
             assert 0 <= int(text) < 2**64
+
+
+def test_mc_paths_is_checked_first(capsys, no_stage):
+    line = _refused(capsys, ["case", "dc-motor", "--mc-paths", "0"])
+    assert "--mc-paths" in line and "positive integer" in line
+    line = _refused(capsys, ["case", "dc-motor", "--mc-paths", str(10**15)])
+    assert "--mc-paths" in line
+
+
+def test_paths_and_mc_paths_each_reach_their_stage(tmp_path, monkeypatch, capsys):
+    """--paths sizes the simulation of the figures, --mc-paths the guarantees' Monte Carlo check (was always 1000)."""
+    from stochabs_nb.studies import guarantees_table
+
+    seen = {}
+
+    def fake_check(case, controller, seed=0, n_paths=1000, **kw):
+        seen["n_paths"], seen["seed"] = n_paths, seed
+        return "checked"
+
+    monkeypatch.setattr(guarantees_table, "case_check", fake_check)
+    out_dir = tmp_path / "figs"
+    code = cli.main(["case", "dc-motor", "--paths", "3", "--mc-paths", "7", "--seed", "5", "--out", str(out_dir)])
+    out = capsys.readouterr().out
+    assert code in (0, None), out[-2000:]
+    assert seen == {"n_paths": 7, "seed": 5}
+    assert "Closed loop: 3 Monte Carlo realisations" in out and "Monte Carlo check over 7 paths" in out

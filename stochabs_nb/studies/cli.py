@@ -129,6 +129,7 @@ def run_case(
     n_paths: int = 100,
     seed: int = 2024,
     stream=None,
+    mc_paths: int = 1000,
 ) -> dict:
     """Run the case study ``name`` end to end and print every number.
 
@@ -144,11 +145,13 @@ def run_case(
     abstraction, synthesis, simulation : bool
         Stop before the abstraction, the synthesis or the simulation when False.
     n_paths : int
-        Monte Carlo realisations of the closed loop.
+        Closed-loop realisations simulated for the figures.
     seed : int
         Seed of the simulation and of the guarantees' empirical check.
     stream : None
         Unused (kept for compatibility; everything is printed to stdout).
+    mc_paths : int
+        Realisations of the Monte Carlo check of the guarantees (and as many again for its domain-exit estimate).
 
     Returns
     -------
@@ -158,7 +161,10 @@ def run_case(
         and ``problem`` (the Problem).
     """
     case = cases.get_case(name)
-    n_paths = _co.integer("n_paths", n_paths, low=1, hint="The number of Monte Carlo realisations (e.g. 100).")
+    n_paths = _co.integer("n_paths", n_paths, low=1, hint="The number of closed-loop realisations (e.g. 100).")
+    mc_paths = _co.integer(
+        "mc_paths", mc_paths, low=1, hint="The paths of the guarantees' Monte Carlo check (e.g. 1000)."
+    )
     seed = _co.integer("seed", seed, low=0, high=_SEED_MAX, hint="An integer in [0, 2**64).")
     abstraction, synthesis, simulation = (
         _co.boolean(k, v)
@@ -167,6 +173,7 @@ def run_case(
     out_dir = _check_out_dir(out_dir) if abstraction and synthesis and simulation else out_dir
     if abstraction and synthesis and simulation:
         _check_paths_fit(case, n_paths)
+        _check_paths_fit(case, mc_paths, "mc_paths")
     from stochabs_nb.studies import report
 
     results = {"case": case.name}
@@ -212,7 +219,8 @@ def run_case(
 
     if check is not None:
         _section("Guarantees of the inflated formulas and their empirical check")
-        out = check(case, controller, seed=seed)
+        print(f"Monte Carlo check over {mc_paths} paths (seed {seed}; --mc-paths)")
+        out = check(case, controller, seed=seed, n_paths=mc_paths)
         print(out if isinstance(out, str) else getattr(out, "format", lambda: str(out))())
         results["guarantees"] = out
     return results
@@ -300,7 +308,13 @@ def main(argv=None) -> int:
         "--paths",
         type=_int_in(1, 2**63 - 1, "a positive integer"),
         default=100,
-        help="Monte Carlo realisations (default 100, as the paper)",
+        help="closed-loop realisations for the figures (default 100, as the paper)",
+    )
+    pc.add_argument(
+        "--mc-paths",
+        type=_int_in(1, 2**63 - 1, "a positive integer"),
+        default=1000,
+        help="paths of the guarantees' Monte Carlo check (default 1000)",
     )
     pc.add_argument("--seed", type=_int_in(0, _SEED_MAX, "an integer in [0, 2**64 - 1]"), default=2024)
     pc.add_argument("--table-only", action="store_true", help="only the reproduction table")
@@ -318,6 +332,7 @@ def main(argv=None) -> int:
             try:
                 _check_out_dir(args.out, "--out")
                 _check_paths_fit(cases.get_case(args.name), args.paths, "--paths")
+                _check_paths_fit(cases.get_case(args.name), args.mc_paths, "--mc-paths")
             except ValueError as exc:
                 parser.exit(2, f"stochabs-nb case: error: {_one_line(exc)}\n")
         if args.cmd == "table":
@@ -335,6 +350,7 @@ def main(argv=None) -> int:
             simulation=not args.no_simulation,
             n_paths=args.paths,
             seed=args.seed,
+            mc_paths=args.mc_paths,
         )
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
