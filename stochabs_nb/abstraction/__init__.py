@@ -58,7 +58,8 @@ from types import MappingProxyType
 
 from stochabs_nb.abstraction.linear import build_linear
 from stochabs_nb.abstraction.model import LAYOUT_VERSION, SymbolicModel
-from stochabs_nb.abstraction.nonlinear import build_nonlinear, flow_points, validated_flow
+from stochabs_nb.abstraction.nonlinear import build_nonlinear
+from stochabs_nb.abstraction.points import flow_points, validated_flow
 from stochabs_nb.abstraction.plan import (
     DEFAULT_RTOL,
     MAX_ERROR_FRACTION,

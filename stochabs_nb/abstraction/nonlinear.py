@@ -32,24 +32,35 @@ from stochabs_nb.abstraction._flow_enclosure import PLAN_MAX_BYTES as _PLAN_MAX_
 from stochabs_nb.abstraction._flow_enclosure import fit_cells as _fit_cells
 from stochabs_nb.abstraction._flow_enclosure import plan_bytes as _plan_bytes
 from stochabs_nb.abstraction.plan import (
-    DEFAULT_RTOL,
     MAX_STEPS,
     BuildResult,
     LatticeArgs,
     _Chunks,
     check_integration_error,
 )
+from stochabs_nb.abstraction._failures import (
+    _ST_UNSET,
+    _drift_raised,
+    _fmt,
+    _guarded_fixed,
+    _refuse_failed,
+    _where,
+)
 from stochabs_nb.analysis import design as _design
 from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.sets.grid import GRID_TOL
-from stochabs_nb.systems.codegen import _sample_points, drift_into, drift_lanes
+from stochabs_nb.systems.codegen import _sample_points, drift_lanes
 
-__all__ = ["build_nonlinear", "flow_points", "validated_flow"]
+__all__ = ["build_nonlinear"]
 
 
-#: the status a kernel leaves on a pair it never finished: the drift raised there (numba's compiled code stops the
-#: thread's loop and reports the exception as a SystemError on the main thread, or not at all on a worker thread)
-_ST_UNSET = -1
+def __getattr__(name):  # the old home of the explicit-point flows (now stochabs_nb.abstraction.points)
+    if name in ("flow_points", "validated_flow"):
+        from stochabs_nb.abstraction import points
+
+        return getattr(points, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 _TAU_HINT = "use a smaller tau (the sampling time) or a smaller domain D"
 
@@ -66,144 +77,6 @@ def _points_array(name, value, n):
     if n == 0 or A.size % n or A.ndim > 2 or (A.ndim == 2 and A.shape[1] != n):
         raise _coerce.InputError(f"{name} must have shape (P, {n}) (or ({n},) for one point), got {A.shape}.")
     return np.ascontiguousarray(A.reshape(-1, n))
-
-
-def _where(grid, U, a, k, q):
-    """``"x=[...], u=[...]"`` of pair ``q`` of the chunk starting at state ``a``."""
-    x = grid.points([a + q // k])[0]
-    return f"x={np.round(x, 6).tolist()}, u={np.round(U[q % k], 6).tolist()}"
-
-
-def _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into=None, ctx=None):
-    """Raise the ValueError of the first pair of a chunk whose integration failed (NaN drift, step limit).
-
-    With ``f_into`` and the set-up ``ctx``, a NaN trajectory is replayed in Python (:func:`_replay`) to name the
-    state where the drift was not finite.
-    """
-    bad = np.flatnonzero((st == _k.ST_STEPS) | (st == _k.ST_NAN) | (st == _ST_UNSET))
-    if not bad.size:
-        return
-    q = int(bad[0])
-    where = _where(grid, U, a, k, q)
-    if st[q] == _k.ST_STEPS:
-        raise ValueError(
-            f"The integration tolerance {atol:.3g} (rtol={rtol:g} x eta) could not be met within "
-            f"{MAX_STEPS} steps for the trajectory from {where} (stiff or fast dynamics). "
-            f"Use a larger rtol (<= 0.05), a smaller tau (now {tau:g}), or a larger eta."
-        )
-    at = ""
-    if f_into is not None and ctx is not None:
-        rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
-        x0 = grid.points([a + q // k])[0]
-        err, xr, xn = _replay(
-            f_into, x0, U[q % k], tau, atol, ctx["h0"], MAX_STEPS, ctx["escape"], rig, rlo, rhi, TAB[INBOX[q % k]]
-        )
-        if err is not None:
-            at = f" (it raised {type(err).__name__}: {err} at x={_fmt(xr)})"
-        elif xn is not None:
-            at = f" (last met at x={_fmt(xn)}, u={_fmt(U[q % k])})"
-    raise ValueError(
-        f"The drift returned NaN/inf (or an array of the wrong length) along the "
-        f"trajectory from {where}{at}; f must be finite wherever xi_bar goes within tau={tau:g} (a tau so long "
-        "that the flow overflows gives this too: use a smaller tau)."
-    )
-
-
-def _guarded_fixed(kernel, *args, flags):
-    """Call a lock-step kernel; a block it leaves unfinished (the drift raised) falls back to the adaptive kernel.
-
-    ``flags`` is the kernel's FALLBACK output: set to 1 before the call (a block that the kernel never finishes
-    keeps it), and everywhere after an exception, so that the adaptive kernel recomputes those pairs and reports
-    the drift's error with the state where it happened.  Outputs of finished blocks are the kernel's own.
-    """
-    flags[:] = 1
-    try:
-        kernel(*args)
-    except Exception:  # noqa: BLE001 - numba reports a drift's exception as a SystemError (main thread only)
-        flags[:] = 1
-
-
-def _replay(f_into, x0, u, tau, atol, h0, max_steps, escape, rig, rlo, rhi, tab):
-    """One trajectory of the adaptive integrator in Python (the kernel's own code, the drift's Python function).
-
-    Returns ``(error, x_raised, x_nonfinite)``: the exception the drift raised (or None), the state it raised at,
-    and the last state where it returned a non-finite value (or None).  Capped at 200 000 drift evaluations.
-    """
-    py_f = getattr(f_into, "py_func", None)
-    if py_f is None:
-        return None, None, None
-    calls = [0]
-    seen = {}
-
-    def f_py(x, u_, out):
-        calls[0] += 1
-        if calls[0] > 200_000:
-            raise _ReplayBudget()
-        seen["x"] = np.array(x, dtype=float)
-        py_f(x, u_, out)
-        if not np.all(np.isfinite(out)) and np.all(np.isfinite(x)):
-            seen["nan"] = np.array(x, dtype=float)
-
-    n = x0.shape[0]
-    try:
-        with np.errstate(all="ignore"):
-            _flow._dp45.py_func(
-                f_py,
-                np.array(x0, dtype=float),
-                np.array(u, dtype=float),
-                float(tau),
-                float(atol),
-                float(h0),
-                int(max_steps),
-                float(escape),
-                np.empty(n),
-                np.empty((8, n)),
-                rig,
-                rlo,
-                rhi,
-                tab,
-            )
-    except _ReplayBudget:
-        return None, None, seen.get("nan")
-    except Exception as err:  # noqa: BLE001 - the drift's own exception, reported by the caller
-        return err, seen.get("x", x0), seen.get("nan")
-    return None, None, seen.get("nan")
-
-
-def _fmt(v):
-    return np.round(np.asarray(v, dtype=float), 6).tolist()
-
-
-def _drift_raised(f_into, X, U, S, tau, atol, h0, max_steps, escape, rig4, ib, exc):
-    """Raise the ValueError of a drift that raised inside the compiled integrator.
-
-    The first unfinished trajectories are replayed in Python (:func:`_replay`) to name the exception and the state
-    ``x`` where ``f(x, u)`` raised; when the replay does not reproduce it, the message names the trajectory's start.
-    """
-    rig, rlo, rhi, TAB = rig4
-    idx = np.flatnonzero(S == _ST_UNSET)
-    if not idx.size:
-        idx = np.arange(min(1, X.shape[0]))
-    for q in idx[:4]:
-        q = int(q)
-        err, x, _ = _replay(f_into, X[q], U[q], tau, atol, h0, max_steps, escape, rig, rlo, rhi, TAB[int(ib[q])])
-        if err is not None:
-            raise ValueError(
-                f"The drift f(x, u) raised {type(err).__name__}: {err} at x={_fmt(x)}, u={_fmt(U[q])} (on the "
-                f"trajectory of xi_bar from x0={_fmt(X[q])} within tau={tau:g}); f must be defined wherever xi_bar "
-                "goes within tau (outside D too: return finite values there, or enlarge D)."
-            ) from err
-    q = int(idx[0])
-    cause = f" ({type(exc.__cause__ or exc).__name__}: {exc.__cause__ or exc})" if exc is not None else ""
-    raise ValueError(
-        f"The drift f(x, u) raised an exception inside the compiled integrator{cause} on the trajectory of xi_bar "
-        f"from x0={_fmt(X[q])}, u={_fmt(U[q])} within tau={tau:g}; f must be defined wherever xi_bar goes within "
-        "tau (outside D too)."
-    ) from exc
-
-
-class _ReplayBudget(Exception):
-    """The Python replay of a trajectory ran past its budget of drift evaluations."""
 
 
 def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) -> BuildResult:
@@ -491,172 +364,6 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     if keep_all:
         del Y_all, E_all
     return BuildResult(succ, indptr, indices, float(max_err), bool(rigorous), flow, flow_err, bstats)
-
-
-def flow_points(system, tau, X, U, rtol=DEFAULT_RTOL, eta=1.0, h0=None, max_steps=MAX_STEPS):
-    """Noise-free ``xi_bar_{x,u}(tau)`` from explicit points by the adaptive Dormand--Prince kernel.
-
-    Parameters
-    ----------
-    system : NonlinearSystem
-        The system.
-    tau : float
-        Integration time.
-    X : (P, n) array
-        Initial states.
-    U : (P, m) array
-        Inputs (broadcast to ``P`` rows).
-    rtol, eta : float
-        Tolerance ``rtol * eta`` on the local error estimate of every step.
-    h0 : float, optional
-        Initial step (default: from a pilot on sample trajectories).
-    max_steps : int
-        Step limit per trajectory.
-
-    Returns
-    -------
-    Y : (P, n) array
-        The computed states (NaN when escaped).
-    err_sum : (P,) array
-        Per-trajectory sum of the accepted local error estimates.
-    status : (P,) int8 array
-        0 ok, 1 step limit, 2 non-finite drift, 3 escaped.
-    steps : (P,) int64 array
-        Accepted steps.
-    """
-    from stochabs_nb.abstraction.plan import _check_system
-
-    system = _check_system(system)
-    tau = _coerce.real("tau", tau, positive=True, hint="tau is the integration time.")
-    # +inf is a valid tolerance here (one step of length h0, as the tests of the tableau use)
-    rtol = _coerce.real("rtol", rtol, positive=True, finite=False, hint="rtol * eta is the tolerance of every step.")
-    eta = _coerce.real("eta", eta, positive=True, finite=False, hint="rtol * eta is the tolerance of every step.")
-    h0 = _coerce.real("h0", h0, positive=True, allow_none=True, hint="h0 is the initial step.")
-    max_steps = _coerce.integer("max_steps", max_steps, low=1, high=10**9)
-    X = _points_array("X", X, system.n)
-    U = _coerce.real_array("U", U, allow_empty=True, hint=f"U holds the inputs: (P, {system.m}) or one ({system.m},).")
-    try:
-        U = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(U), (X.shape[0], system.m)), dtype=np.float64)
-    except ValueError:
-        raise _coerce.InputError(
-            f"U must be one input ({system.m},) or one per point of X ({X.shape[0]}, {system.m}), got shape {U.shape}."
-        ) from None
-    f_into, _ = drift_into(system)
-    atol = rtol * eta
-    escape = 1e6 * (1.0 + system.D.sup_norm())
-    if h0 is None:
-        h0 = _pilot_step(f_into, system, U[:1], tau, atol, escape)
-    return _points(f_into, X, U, tau, atol, h0, max_steps, escape)
-
-
-def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
-    """Computed ``xi_bar(tau)`` from explicit points with the rigorous bound that :func:`abstract` uses.
-
-    The same set-up as a build on ``[D]_eta x inputs`` (region, table, lock-step sequence; the
-    pilot samples uniform points of D instead of grid points), the same kernels.
-
-    Parameters
-    ----------
-    system : NonlinearSystem
-    tau, eta : float
-        As for :func:`abstract` (``eta`` fixes the allowance the steps are chosen for).
-    X : (P, n) array
-        Initial states.
-    input_index : (P,) int array
-        Row of ``inputs`` applied to each point.
-    inputs : (k, m) array
-        The input set ``U_q`` of the build.
-    rtol : float, optional
-        As for :func:`abstract`.
-
-    Returns
-    -------
-    dict
-        ``Y`` (P, n), ``bound`` (P,) (inf-norm; an estimate when ``rigorous`` is False), ``status``
-        (P,) (0 ok, 3 escaped, 4 left the validated region: no bound, NaN), ``rigorous``, ``steps``
-        (the lock-step sequence or None), ``plan`` (the bound's data or None), ``setup_s``.
-
-    Raises
-    ------
-    ValueError
-        Bad shapes or indices.
-    """
-    from stochabs_nb.abstraction.plan import _check_system
-
-    system = _check_system(system)
-    if getattr(system, "is_linear", False):
-        raise ValueError(
-            "validated_flow integrates nonlinear systems; a linear system's flow is exact (A_d x + B_d u)."
-        )
-    tau = _coerce.real("tau", tau, positive=True, hint="tau is the sampling time, as for abstract().")
-    eta = _coerce.real("eta", eta, positive=True, hint="eta is the state quantisation, as for abstract().")
-    U = _points_array("inputs", inputs, system.m)
-    inside = np.atleast_1d(system.U.contains(U, tol=1e-9 * max(1.0, system.U.sup_norm())))
-    if not np.all(inside):
-        raise _coerce.InputError(
-            f"inputs: the input {U[~inside][0].tolist()} is not in U = {system.U!r}; U_q must be a subset of U."
-        )
-    X = _points_array("X", X, system.n)
-    j = _coerce.int_array("input_index", input_index).reshape(-1)
-    if j.shape[0] != X.shape[0] or np.any(j < 0) or np.any(j >= U.shape[0]):
-        raise _coerce.InputError(f"input_index must hold one row index of inputs (0..{U.shape[0] - 1}) per point of X.")
-    rtol = _coerce.real("rtol", rtol, allow_none=True, hint="rtol is the tolerance relative to eta.")
-    rtol = DEFAULT_RTOL if rtol is None else rtol
-    if not 0 < rtol <= 0.05:
-        raise _coerce.InputError(f"rtol={rtol} must be in (0, 0.05], as for abstract().")
-    f_into, _ = drift_into(system)
-    with _coerce.numeric(f"The validated integration of the drift over tau={tau:g}", _TAU_HINT):
-        ctx = _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=None)
-    rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
-    P = X.shape[0]
-    Y = np.empty_like(X)
-    E = np.empty(P)
-    S = np.zeros(P, dtype=np.int8)
-    atol, escape, h0 = ctx["atol"], ctx["escape"], ctx["h0"]
-    if ctx["H"] is not None:
-        order = np.argsort(INBOX[j], kind="stable")
-        Xo, Uo, jo = X[order], np.ascontiguousarray(U[j[order]]), j[order]
-        Yo = np.empty_like(Xo)
-        Eo = np.empty(P)
-        Fo = np.empty(P, dtype=np.int8)
-        _guarded_fixed(
-            _k.get_fixed_points_kernel(),
-            ctx["f_lanes"],
-            np.ascontiguousarray(Xo),
-            Uo,
-            ctx["H"],
-            float(atol),
-            float(escape),
-            Yo,
-            Eo,
-            Fo,
-            rig,
-            rlo,
-            rhi,
-            ctx["TS"],
-            ctx["EXPC"],
-            np.ascontiguousarray(INBOX[jo]),
-            flags=Fo,
-        )
-        Y[order], E[order] = Yo, Eo
-        fb = order[np.flatnonzero(Fo)]
-    else:
-        fb = np.arange(P)
-    if fb.size:
-        Yf, Ef, Sf, _ = _points(f_into, X[fb], U[j[fb]], tau, atol, h0, MAX_STEPS, escape, ctx["rigargs"], j[fb])
-        Y[fb], E[fb], S[fb] = Yf, Ef, Sf
-    if ctx["plan"] is None:
-        E = E * 1.0  # embedded estimates (no bound): see ``rigorous``
-    return dict(
-        Y=Y,
-        bound=E,
-        status=S,
-        rigorous=ctx["plan"] is not None,
-        steps=ctx["H"],
-        plan=ctx["plan"],
-        setup_s=ctx["setup_s"],
-        fallback=int(fb.size),
-    )
 
 
 def _rig_off():
