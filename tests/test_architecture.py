@@ -15,7 +15,15 @@
     (nested functions, lambdas and classes do not count);
   * classes: a ``Parameters`` or an ``Attributes`` section (a dataclass's generated ``Name(field, ...)`` docstring is
     not a docstring); an exception class that keeps the standard constructor needs only the summary;
-  * no numpydoc parse warning (unknown section, malformed section header).
+  * no numpydoc parse warning (unknown section, malformed section header);
+  * a ``Raises`` section on every function that takes a parameter (bad input is refused with a clear exception) and on
+    every class whose own ``__init__`` / ``__new__`` / ``__post_init__`` raises, each exception named there being a
+    built-in exception or one of the package's exception classes; the few functions that refuse nothing are listed in
+    :data:`NO_RAISES` with the reason;
+  * a ``References`` section that either cites the results of the paper the object implements by their printed number
+    and label key, ``Theorem 5.1 (``main_theorem``)`` / ``Equation (4.2) (``T2``)`` / ``Section 4 (``symbolic``)``,
+    each pair checked against :data:`stochabs_nb.core.paper.LABELS`, or begins with ``Not from the paper:`` and says
+    what the object rests on instead (a library, a format, a design choice of the toolkit).
 
   A public module is one of ``stochabs_nb``'s modules whose dotted path has no component starting with ``_`` and that is
   not an alias shim (a module object registered under another name).  Names in ``__all__`` that are not functions or
@@ -271,6 +279,12 @@ def docstring_problems(obj) -> list[str]:
             return problems  # an exception with the standard constructor: the summary says when it is raised
         if not (parsed["Parameters"] or parsed["Attributes"]):
             problems.append("no Parameters or Attributes section")
+        if issubclass(obj, BaseException):
+            return problems  # an exception: what raises it is documented where it is raised
+        raises = any(
+            _raises_in_body(obj.__dict__[m]) for m in ("__init__", "__new__", "__post_init__") if m in obj.__dict__
+        )
+        problems += _raises_problems(obj, parsed, required=raises) + _references_problems(parsed)
         return problems
     try:
         params = [p for p in inspect.signature(obj).parameters if p not in ("self", "cls")]
@@ -280,6 +294,88 @@ def docstring_problems(obj) -> list[str]:
         problems.append(f"no Parameters section (takes {', '.join(params)})")
     if _returns_value(obj) and not (parsed["Returns"] or parsed["Yields"]):
         problems.append("no Returns section (returns a value)")
+    required = bool(params) and f"{obj.__module__}.{obj.__qualname__}" not in NO_RAISES
+    problems += _raises_problems(obj, parsed, required=required) + _references_problems(parsed)
+    return problems
+
+
+#: Public functions that take parameters yet refuse nothing (no ``Raises`` section needed), each with the reason.
+NO_RAISES: dict[str, str] = {}
+
+NOT_FROM_PAPER = "Not from the paper:"
+_CITE = re.compile(
+    r"\b(Theorem|Lemma|Corollary|Proposition|Definition|Remark|Equation|Figure|Section)\s+\(?(\d+(?:\.\d+)*)\)?"
+    r"\s*\(\s*`{0,2}([A-Za-z0-9_.:\-]+?)`{0,2}\s*\)"
+)
+
+
+def _raises_in_body(func) -> bool:
+    """Does ``func``'s own body (nested functions and classes excluded) contain a ``raise``?"""
+    func = getattr(func, "__func__", func)
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(func)))
+    except (OSError, TypeError, SyntaxError):
+        return False
+
+    def walk(node):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+                continue
+            yield child
+            yield from walk(child)
+
+    return any(isinstance(n, ast.Raise) for n in walk(tree.body[0]))
+
+
+def _exception_class(name: str):
+    """The exception class a ``Raises`` entry names: a built-in one or one of the package's (None: no such class)."""
+    import builtins
+
+    short = name.strip().strip("`~").rsplit(".", 1)[-1]
+    candidates = [getattr(builtins, short, None)]
+    candidates += [getattr(m, short, None) for n, m in list(sys.modules.items()) if n.startswith(PACKAGE) and m]
+    for c in candidates:
+        if inspect.isclass(c) and issubclass(c, BaseException):
+            return c
+    return None
+
+
+def _raises_problems(obj, parsed, *, required: bool) -> list[str]:
+    entries = parsed["Raises"]
+    if not entries:
+        return ["no Raises section (name the exceptions bad input gets)"] if required else []
+    problems = []
+    for entry in entries:
+        for name in re.split(r"\s*(?:,|\bor\b)\s*", entry.type or entry.name):
+            if name and _exception_class(name) is None:
+                problems.append(
+                    f"Raises names {name!r}, which is neither a built-in exception nor one of the package's"
+                )
+    return problems
+
+
+def _references_problems(parsed) -> list[str]:
+    from stochabs_nb.core.paper import LABELS
+
+    text = " ".join(line.strip() for line in parsed["References"]).strip()
+    if not text:
+        return [
+            "no References section (cite the paper's result as 'Theorem 5.1 (``main_theorem``)', "
+            f"or begin with {NOT_FROM_PAPER!r} and say what it rests on)"
+        ]
+    problems = []
+    cites = _CITE.findall(text)
+    for kind, num, label in cites:
+        entry = LABELS.get(label)
+        if entry is None:
+            problems.append(f"References cites {kind} {num} ({label}): the paper has no label {label!r}")
+        elif (entry.kind, entry.number) != (kind, num):
+            problems.append(f"References cites {kind} {num} ({label}), but the paper prints {entry.cite}")
+    if not cites and not text.startswith(NOT_FROM_PAPER):
+        problems.append(
+            f"References neither cites a result of the paper ('Theorem 5.1 (``main_theorem``)') nor begins with "
+            f"{NOT_FROM_PAPER!r}"
+        )
     return problems
 
 
@@ -333,8 +429,13 @@ def test_public_api_numpydoc_docstrings():
 
 
 def test_docstring_rule_catches_offenders():
-    """The rule itself: a function without Parameters/Returns and a class without Attributes are reported."""
+    """The rule itself: missing Parameters/Returns/Raises/References and a wrong paper citation are all reported."""
     pytest.importorskip("numpydoc", reason="numpydoc is not installed (pip install '.[test]')")
+    no_raises = "no Raises section (name the exceptions bad input gets)"
+    no_refs = (
+        "no References section (cite the paper's result as 'Theorem 5.1 (``main_theorem``)', "
+        "or begin with 'Not from the paper:' and say what it rests on)"
+    )
 
     def bare(x, y=1):
         """Add."""
@@ -352,18 +453,28 @@ def test_docstring_rule_catches_offenders():
         -------
         float
             ``x + 1``.
+
+        Raises
+        ------
+        TypeError
+            When ``x`` is not a number.
+        InputError, MemoryBudgetError
+            Never in fact; named to test the resolution of package exceptions.
+
+        References
+        ----------
+        Theorem 5.1 (``main_theorem``) and Equation (5.1) (``T2``).
         """
         return x + 1
 
-    def procedure(x) -> None:
+    def procedure() -> None:
         """Print.
 
-        Parameters
+        References
         ----------
-        x : object
-            What to print.
+        Not from the paper: a toolkit utility.
         """
-        print(x)
+        print(1)
 
     def nested_only(x):
         """Make a function.
@@ -372,12 +483,57 @@ def test_docstring_rule_catches_offenders():
         ----------
         x : float
             Offset.
+
+        Raises
+        ------
+        ValueError
+            When ``x`` is negative.
+
+        References
+        ----------
+        Not from the paper: a toolkit utility.
         """
 
         def inner():
             return x
 
         inner()
+
+    def miscited(x):
+        """Cite wrongly.
+
+        Parameters
+        ----------
+        x : float
+            A number.
+
+        Raises
+        ------
+        NoSuchError
+            Never.
+
+        References
+        ----------
+        Theorem 9.9 (``main_theorem``), Lemma 1.1 (``no_such_label``).
+        """
+
+    def uncited(x):
+        """Cite nothing.
+
+        Parameters
+        ----------
+        x : float
+            A number.
+
+        Raises
+        ------
+        ValueError
+            Always.
+
+        References
+        ----------
+        The paper, somewhere.
+        """
 
     class Plain:
         """A thing."""
@@ -389,7 +545,28 @@ def test_docstring_rule_catches_offenders():
         ----------
         a : int
             A number.
+
+        References
+        ----------
+        Definition 3.1 (``dISS``).
         """
+
+    class Validating:
+        """A thing.
+
+        Parameters
+        ----------
+        a : int
+            A number.
+
+        References
+        ----------
+        Not from the paper: a toolkit utility.
+        """
+
+        def __init__(self, a):
+            if a < 0:
+                raise ValueError("a < 0")
 
     def badsection(x):
         """Do it.
@@ -404,12 +581,28 @@ def test_docstring_rule_catches_offenders():
         >>> badsection(1)
         """
 
-    assert docstring_problems(bare) == ["no Parameters section (takes x, y)", "no Returns section (returns a value)"]
+    from stochabs_nb.core.paper import LABELS
+
+    assert LABELS["main_theorem"].cite == "Theorem 5.1 (main_theorem)" and LABELS["T2"].printed == "Equation (5.1)"
+    assert LABELS["dISS"].printed == "Definition 3.1"
+    assert docstring_problems(bare) == [
+        "no Parameters section (takes x, y)",
+        "no Returns section (returns a value)",
+        no_raises,
+        no_refs,
+    ]
     assert docstring_problems(good) == []
     assert docstring_problems(procedure) == []
     assert docstring_problems(nested_only) == []
-    assert docstring_problems(Plain) == ["no Parameters or Attributes section"]
+    assert docstring_problems(miscited) == [
+        "Raises names 'NoSuchError', which is neither a built-in exception nor one of the package's",
+        "References cites Theorem 9.9 (main_theorem), but the paper prints Theorem 5.1 (main_theorem)",
+        "References cites Lemma 1.1 (no_such_label): the paper has no label 'no_such_label'",
+    ]
+    assert docstring_problems(uncited)[-1].startswith("References neither cites a result of the paper")
+    assert docstring_problems(Plain) == ["no Parameters or Attributes section", no_refs]
     assert docstring_problems(WithAttrs) == []
+    assert docstring_problems(Validating) == [no_raises]
 
     class Refused(ValueError):
         """Raised when the input is refused."""
