@@ -305,7 +305,7 @@ NO_RAISES: dict[str, str] = {}
 NOT_FROM_PAPER = "Not from the paper:"
 _CITE = re.compile(
     r"\b(Theorem|Lemma|Corollary|Proposition|Definition|Remark|Equation|Figure|Section)\s+\(?(\d+(?:\.\d+)*)\)?"
-    r"\s*\(\s*`{0,2}([A-Za-z0-9_.:\-]+?)`{0,2}\s*\)"
+    r"\s*\(\s*`{0,2}([A-Za-z0-9_.:\- ]+?)`{0,2}\s*\)"
 )
 
 
