@@ -77,6 +77,16 @@ def checksum(arrays: Mapping[str, np.ndarray], meta_json: str, kind: str) -> str
     -------
     str
         64 hexadecimal digits.
+
+    Raises
+    ------
+    AttributeError, TypeError
+        When ``meta_json`` or ``kind`` is not a string, or an array cannot be made contiguous.
+
+    References
+    ----------
+    Not from the paper: NumPy's ``.npz`` container with a SHA-256 checksum of the canonical content and JSON metadata; a
+    file read from disk is untrusted, so every entry is checked before use (docs/architecture.md).
     """
     h = hashlib.sha256()
     for part in (FORMAT, str(FORMAT_VERSION), kind, meta_json):
@@ -123,6 +133,11 @@ def save_npz(path, arrays: Mapping[str, Any], meta: Mapping[str, Any], kind: str
         A path that is not a str/os.PathLike, a reserved or non-string array name, an object array, or metadata
         JSON cannot hold; a target that cannot be written (a directory, a missing folder, no permission, disk
         full: an error that is also an OSError), named by the target path, not by the hidden temporary file.
+
+    References
+    ----------
+    Not from the paper: NumPy's ``.npz`` container with a SHA-256 checksum of the canonical content and JSON metadata; a
+    file read from disk is untrusted, so every entry is checked before use (docs/architecture.md).
     """
     path = as_path(path)
     if not path.endswith(".npz"):
@@ -226,6 +241,11 @@ def as_path(path, what: str = "path") -> str:
     ------
     ValueError
         ``path`` is not a non-empty ``str`` / ``os.PathLike`` naming a file.
+
+    References
+    ----------
+    Not from the paper: NumPy's ``.npz`` container with a SHA-256 checksum of the canonical content and JSON metadata; a
+    file read from disk is untrusted, so every entry is checked before use (docs/architecture.md).
     """
     if isinstance(path, str):
         p = path
@@ -297,6 +317,11 @@ def parse_json(text, path: str, what: str = "metadata", max_depth: int = MAX_JSO
     ------
     ValueError
         Not a string, nested deeper than ``max_depth``, or not valid JSON.
+
+    References
+    ----------
+    Not from the paper: NumPy's ``.npz`` container with a SHA-256 checksum of the canonical content and JSON metadata; a
+    file read from disk is untrusted, so every entry is checked before use (docs/architecture.md).
     """
     if not isinstance(text, str):
         raise ValueError(f"{path!r}: its {what} is {type(text).__name__}, not JSON text; the file is damaged.")
@@ -457,6 +482,11 @@ def load_npz(
     hand), not tampering.  It is **not a security boundary**.  What protects the kernels from a crafted file is
     the content validation of each object's loader (dtypes, shapes, index ranges, consistency), which runs on
     every load whatever the checksum says.
+
+    References
+    ----------
+    Not from the paper: NumPy's ``.npz`` container with a SHA-256 checksum of the canonical content and JSON metadata; a
+    file read from disk is untrusted, so every entry is checked before use (docs/architecture.md).
     """
     path = as_path(path)
     if max_bytes is not None and (

@@ -300,7 +300,10 @@ def docstring_problems(obj) -> list[str]:
 
 
 #: Public functions that take parameters yet refuse nothing (no ``Raises`` section needed), each with the reason.
-NO_RAISES: dict[str, str] = {}
+NO_RAISES: dict[str, str] = {
+    "stochabs_nb.core.display.format_value": "formats any value (falls back on str(value)); used inside reprs",
+    "stochabs_nb.core.paper.cite_if_label": "returns any non-label text unchanged (str(text))",
+}
 
 NOT_FROM_PAPER = "Not from the paper:"
 _CITE = re.compile(

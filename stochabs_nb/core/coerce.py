@@ -112,6 +112,11 @@ def real(
     ------
     InputError
         Naming ``name``: what was given and what is required.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     tail = f" {hint}" if hint else ""
     if value is None:
@@ -195,6 +200,11 @@ def integer(
     ------
     InputError
         Naming ``name``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     tail = f" {hint}" if hint else ""
     if value is None:
@@ -262,6 +272,11 @@ def real_array(
     ------
     InputError
         Naming ``name``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     tail = f" {hint}" if hint else ""
     if value is None or isinstance(value, (str, bytes)):
@@ -344,6 +359,11 @@ def int_array(
     ------
     InputError
         Naming ``name``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     tail = f" {hint}" if hint else ""
     if value is None or isinstance(value, (str, bytes)):
@@ -394,6 +414,11 @@ def choice(name: str, value, options: Iterable, *, hint: str = ""):
     ------
     InputError
         Listing the accepted values.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     opts = tuple(options)
     try:
@@ -424,6 +449,11 @@ def boolean(name: str, value) -> bool:
     ------
     InputError
         Naming ``name``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
@@ -450,6 +480,11 @@ def numeric(context: str, hint: str = "use less extreme parameters"):
     NumericalRangeError
         In place of ``OverflowError``, ``ZeroDivisionError``, ``FloatingPointError`` and
         ``numpy.linalg.LinAlgError`` raised inside the block.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that bad input is refused with a :class:`ValueError` subclass that says what
+    is wrong and how to fix it, before any large allocation (docs/architecture.md).
     """
     try:
         yield

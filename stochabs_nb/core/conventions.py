@@ -24,6 +24,11 @@ def check_convention(convention: str) -> str:
     ValueError
         (:class:`~stochabs_nb.core.coerce.InputError`) if it is neither, naming the parameter (also for None,
         arrays and other non-strings).
+
+    References
+    ----------
+    Not from the paper: the paper has one convention, its printed formulas (``"paper"``); the toolkit adds ``"sound"``,
+    which departs from them where a step of a proof does not hold (errata E1–E8, docs/errata.md).
     """
     from stochabs_nb.core.coerce import choice
 

@@ -36,6 +36,10 @@ def format_value(value: Any, digits: int = 6) -> str:
     str
         ``"0.2863"``, ``"inf"``, ``"array (1001, 11) int32"``, a short list for a small 1-D array, ``str(value)``
         otherwise (cut at 200 characters).
+
+    References
+    ----------
+    Not from the paper: IPython's rich display protocol (``_repr_html_``) and the toolkit's compact reprs.
     """
     if value is None:
         return "—"
@@ -70,6 +74,15 @@ def html_table(title: str, rows: Iterable[tuple[str, Any]], note: Optional[str] 
     -------
     str
         The HTML fragment.
+
+    Raises
+    ------
+    TypeError, ValueError
+        When an item of ``rows`` is not a ``(name, value)`` pair.
+
+    References
+    ----------
+    Not from the paper: IPython's rich display protocol (``_repr_html_``) and the toolkit's compact reprs.
     """
     body = "".join(
         f"<tr><th style='padding:1px 8px;font-weight:600'>{html.escape(str(k))}</th>"
@@ -97,5 +110,14 @@ def compact_repr(name: str, fields: Iterable[tuple[str, Any]]) -> str:
     -------
     str
         The line.
+
+    Raises
+    ------
+    TypeError, ValueError
+        When an item of ``fields`` is not a ``(name, value)`` pair.
+
+    References
+    ----------
+    Not from the paper: IPython's rich display protocol (``_repr_html_``) and the toolkit's compact reprs.
     """
     return f"{name}(" + ", ".join(f"{k}={format_value(v)}" for k, v in fields) + ")"

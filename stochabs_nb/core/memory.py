@@ -47,6 +47,12 @@ def available_memory() -> int:
     -------
     int
         Bytes available to a new allocation, as the operating system reports them.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     try:
         import psutil
@@ -73,6 +79,13 @@ def physical_memory() -> int:
     Returns
     -------
     int
+        Total physical memory in bytes.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     try:
         import psutil
@@ -97,6 +110,18 @@ def format_bytes(n: float) -> str:
     Returns
     -------
     str
+        The amount with one decimal in B, KiB, MiB, GiB, TiB or PiB.
+
+    Raises
+    ------
+    TypeError, ValueError
+        When ``n`` is not a number (``float(n)`` fails).
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     n = float(n)
     if n != n or n in (float("inf"), float("-inf")):
@@ -132,6 +157,12 @@ def budget(memory_budget=None, *, fraction: float = 0.5, name: str = "memory_bud
     ------
     ValueError
         If ``memory_budget`` is not a positive number of bytes.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     avail = available_memory()
     if memory_budget is None:
@@ -165,6 +196,12 @@ def require(nbytes: float, what: str, limit: int, *, suggestion: str = "") -> in
     ------
     MemoryBudgetError
         When it does not fit.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     if not nbytes <= limit:  # also catches NaN
         tail = f" {suggestion}" if suggestion else ""
@@ -205,6 +242,12 @@ def check(nbytes: float, what: str, memory_budget=None, *, fraction: float = 0.5
     ------
     MemoryBudgetError
         When it does not fit.
+
+    References
+    ----------
+    Not from the paper: the toolkit's rule that a large allocation is checked against the memory available first
+    (``psutil.virtual_memory``, else the operating system's own counters), so that a too large request is refused with a
+    :class:`MemoryBudgetError` instead of swapping or being killed.
     """
     if memory_budget is None and 0 <= nbytes <= SMALL_BYTES:
         return int(nbytes)

@@ -47,6 +47,11 @@ class PaperLabel:
         The printed number (``"5.1"``); ``None`` for a label the source puts on an unnumbered equation row.
     env : str
         The LaTeX environment the label is in (``"theorem"``, ``"align"``…).
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
 
     label: str
@@ -93,6 +98,11 @@ def labels(kind: Optional[str] = None) -> Tuple[str, ...]:
     ------
     InputError
         ``kind`` is not one of the kinds in the table.
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     if kind is None:
         return tuple(LABELS)
@@ -119,6 +129,11 @@ def lookup(label: str) -> PaperLabel:
     ------
     InputError
         ``label`` is not a label of the paper (the message lists the closest keys).
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     if isinstance(label, PaperLabel):
         return label
@@ -153,6 +168,11 @@ def printed(label: str) -> str:
     ------
     InputError
         ``label`` is not a label of the paper.
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     return lookup(label).printed
 
@@ -177,6 +197,11 @@ def cite(label: str) -> str:
     ------
     InputError
         ``label`` is not a label of the paper.
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     return lookup(label).cite
 
@@ -196,6 +221,11 @@ def cite_if_label(text: str) -> str:
     -------
     str
         ``cite(text)`` when ``text`` is a label of the paper, else ``str(text)`` (never raises).
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     return LABELS[text].cite if isinstance(text, str) and text in LABELS else str(text)
 
@@ -217,6 +247,11 @@ def number(label: str) -> Optional[str]:
     ------
     InputError
         ``label`` is not a label of the paper.
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     return lookup(label).number
 
@@ -239,5 +274,10 @@ def kind(label: str) -> str:
     ------
     InputError
         ``label`` is not a label of the paper.
+
+    References
+    ----------
+    Not from the paper: the printed numbering of the paper's LaTeX source (``amsart`` counters), derived by
+    :mod:`stochabs_nb.core._paper_parse`; the numbered results themselves are the paper's.
     """
     return lookup(label).kind

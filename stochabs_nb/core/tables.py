@@ -38,6 +38,10 @@ def require_pandas(what: str = "to_pandas()"):
     ------
     PandasMissingError
         pandas cannot be imported (an :class:`ImportError`).
+
+    References
+    ----------
+    Not from the paper: pandas, an optional dependency (the ``tables`` extra).
     """
     try:
         import pandas
@@ -67,5 +71,9 @@ def records_frame(records: Iterable[Mapping[str, Any]], what: str = "to_pandas()
     ------
     PandasMissingError
         pandas is not installed.
+
+    References
+    ----------
+    Not from the paper: pandas, an optional dependency (the ``tables`` extra).
     """
     return require_pandas(what).DataFrame(list(records))
