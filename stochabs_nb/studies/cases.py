@@ -1,14 +1,16 @@
-"""The paper's two case studies as data (Section `Case Studies`).
+"""The paper's two case studies as data (its Section 6, Case Studies), and the cases of no paper.
 
-:func:`pendulum` -- the noisy pendulum of eq `example` (nonlinear, q = 2,
+:func:`pendulum` -- the noisy pendulum of Equation (6.1) (``example``) (nonlinear, q = 2,
 "sequential target tracking" ``<>[]W1 & <>(W1 & <>W2)``);
-:func:`dc_motor` -- the noisy DC motor of eq `DCmotor` (linear, q = 1,
-"reach and stay while staying" ``<>[]W & []Z``).
+:func:`dc_motor` -- the noisy DC motor of Equation (6.2) (``DCmotor``) (linear, q = 1,
+"reach and stay while staying" ``<>[]W & []Z``);
+:func:`room_temperature` -- a room-temperature network of no paper (the ARCH-COMP benchmark as in AMYTISS, adapted:
+:mod:`stochabs_nb.studies.room_temperature`).
 
 Each returns a :class:`Case`: the system, the paper's parameters (tau, eps, eta,
 mu, q, P, ...) and the numbers the paper publishes.
 
-Inputs: both studies use Remark `remark5` (the controller only uses the finite ``U_q = [U]_mu``), so
+Inputs: both studies use Remark 5.6 (``remark5``) (the controller only uses the finite ``U_q = [U]_mu``), so
 ``params["finite_inputs"]`` is True and :func:`paper_certificate` / :func:`sound_certificate` pass it to
 ``certify`` explicitly; their designs (and every claim built on them) then hold for inputs in ``U_q`` only.
 (``certify``'s own default follows the input set: a box U is not finite.)
@@ -77,6 +79,13 @@ class Case:
         Numba cache warm-up (:func:`stochabs_nb.viz.dashboard.warm`).
     source : str
         Where the model and its numbers come from (the citation; empty for the paper's own cases).
+
+    References
+    ----------
+    The data of the paper's case studies (its Section 6): the pendulum of Equation (6.1) (``example``) and the DC
+    motor of Equation (6.2) (``DCmotor``), with the closed-loop figures Figure 1 (``fig1``), Figure 2 (``fig3``),
+    Figure 3 (``fig11``) and Figure 4 (``fig22``); a case of no paper names its source in ``source`` (the
+    room-temperature network: the ARCH-COMP benchmark as in AMYTISS).
     """
 
     name: str
@@ -119,7 +128,7 @@ def _pendulum_jac(x, u):
 
 
 def pendulum() -> Case:
-    """The noisy pendulum of eq `example` (q = 2, tau = 3, eps = 0.085, U = [-1.5, 1.5], mu = 0.5).
+    """The noisy pendulum of Equation (6.1) (``example``) (q = 2, tau = 3, eps = 0.085, U = [-1.5, 1.5], mu = 0.5).
 
     ``d xi_1 = xi_2 dt + 0.03 xi_1 dW``, ``d xi_2 = (-(g/l) sin xi_1 - (k/m) xi_2 + u/(m l^2)) dt + 0.03 xi_2 dW``
     with one Brownian motion (p = 1, ``sigma_1 = 0.03 I``), ``D = [-1, 1]^2``.  The Jacobian
@@ -129,6 +138,16 @@ def pendulum() -> Case:
     -------
     Case
         The system, the paper's parameters, specification, labels, ``x0`` and published numbers.
+
+    References
+    ----------
+    Equation (6.1) (``example``) and the numbers the paper prints for it: ``P``, ``kappa = 0.7691`` and
+    ``rho(r) = 8.76 r`` of Definition 3.2 (``delta_PISS_Lya``), the ``beta``/``gamma`` of Theorem 3.3 (``the_Lya``),
+    the precision lower bounds 0.0778 of Theorem 5.3 (``main_theorem2``) and 0.4848 of Theorem 5.1
+    (``main_theorem``), ``eta = 0.0033``, 370881 states and 7 inputs, the 0.31-inflation with probability 70 % of
+    Theorem 5.10 (``lemma6``) and the 0.28-inflation of Theorem 5.12 (``lemma2``); Figure 1 (``fig1``) and
+    Figure 2 (``fig3``) are its closed-loop figures.  The printed ``P`` fails the contraction condition over the
+    Jacobian enclosure (errata E5, docs/errata.md).
     """
     D = Box([-1.0, -1.0], [1.0, 1.0])
     U = Box([-1.5], [1.5])
@@ -222,7 +241,7 @@ B_DAMP, J_INERTIA, K_EMF, L_IND, R_RES = 1e-4, 25e-5, 5e-2, 3e-4, 0.5
 
 
 def dc_motor() -> Case:
-    """The noisy DC motor of eq `DCmotor` (linear, q = 1, tau = 0.01, eps = 1, eta = 0.01, mu = 0.1).
+    """The noisy DC motor of Equation (6.2) (``DCmotor``) (linear, q = 1, tau = 0.01, eps = 1, eta = 0.01, mu = 0.1).
 
     ``A = [[-b/J, K/J], [-K/L, -R/L]]``, ``B = [0; 1/L]``, ``sigma_1 = diag(0.15, 0)``,
     ``sigma_2 = diag(0, 0.15)`` (p = 2), ``D = [-5, 5]^2``, ``U = [-0.5, 0.5]``.
@@ -231,6 +250,15 @@ def dc_motor() -> Case:
     -------
     Case
         The system, the paper's parameters, specification, labels, ``x0`` and published numbers.
+
+    References
+    ----------
+    Equation (6.2) (``DCmotor``) and the numbers the paper prints for it: ``P`` and ``kappa_hat = 40`` of
+    Equation (3.8) (``LMI``), ``eta = 0.01`` from Theorem 5.1 (``main_theorem``) for ``eps = 1``, ``tau < 0.026``
+    where Theorem 5.3 (``main_theorem2``) does not apply, 1002001 states and 11 inputs, the probabilities 79 % of
+    Theorem 5.8 (``lemma5``) and 70 % of Theorem 5.10 (``lemma6``) with ``alpha = 0.6917``; Figure 3 (``fig11``)
+    and Figure 4 (``fig22``) are its closed-loop figures.  The published numbers rest on errata E1-E3 and E7
+    (docs/errata.md).
     """
     A = np.array([[-B_DAMP / J_INERTIA, K_EMF / J_INERTIA], [-K_EMF / L_IND, -R_RES / L_IND]])
     B = np.array([[0.0], [1.0 / L_IND]])
@@ -303,6 +331,17 @@ def room_temperature(n_rooms: int = 4) -> Case:
     Case
         The system (adapted from the ARCH-COMP/AMYTISS benchmark, cited in ``source``), its parameters,
         specification ``G C & F G W``, labels and ``x0``; no published numbers.
+
+    Raises
+    ------
+    InputError
+        When ``n_rooms`` is not the integer 4 or 5.
+
+    References
+    ----------
+    Not from the paper: the room-temperature network of the ARCH-COMP stochastic-models benchmark as shipped with
+    AMYTISS (Lavaei, Khaled, Soudjani, Zamani, HSCC 2020), adapted to the paper's class of linear SDEs with
+    multiplicative noise (the adaptations: :mod:`stochabs_nb.studies.room_temperature`).
     """
     from stochabs_nb.studies.room_temperature import room_temperature as _room_temperature
 
@@ -328,8 +367,14 @@ def get_case(name: str) -> Case:
 
     Raises
     ------
-    ValueError
-        For an unknown name.
+    InputError
+        When ``name`` is not a string or names no case (the message lists :data:`CASE_NAMES`).
+
+    References
+    ----------
+    Not from the paper: a lookup by the toolkit's case names (those of the command line); the cases it returns are
+    those of :func:`pendulum` (Equation (6.1) (``example``)), :func:`dc_motor` (Equation (6.2) (``DCmotor``)) and
+    :func:`room_temperature` (no paper).
     """
     if not isinstance(name, str):
         raise InputError(f"case name must be a string, one of {', '.join(CASE_NAMES)}; got {type(name).__name__}.")
@@ -343,12 +388,22 @@ def get_case(name: str) -> Case:
     raise InputError(f"Unknown case {name!r}; choose one of {', '.join(CASE_NAMES)}.")
 
 
+def _check_case(case, who: str, need=("system", "params")) -> None:
+    """Refuse an object that is not a case (a :class:`Case` or an object with ``need``), naming ``who``."""
+    if not isinstance(case, Case) and not all(hasattr(case, a) for a in need):
+        raise InputError(
+            f"{who}: case must be a Case (e.g. stochabs_nb.studies.cases.get_case('dc-motor')), got "
+            f"{type(case).__name__}."
+        )
+
+
 def paper_certificate(case: Case):
     """The paper's certificate for the case: its printed P and published constants (paper convention).
 
     Pendulum: ``V = (x-x')^T P (x-x')`` with kappa = 0.7691 and rho = 8.76 r taken as given (the printed P
     does not satisfy the contraction LMI).  DC motor: the printed P with kappa_hat = 40 (the LMI
-    holds only with 39.998 for the rounded P).  Made with ``finite_inputs=True`` (Remark `remark5`, as the paper).
+    holds only with 39.998 for the rounded P).  Made with ``finite_inputs=True`` (Remark 5.6 (``remark5``), as the
+    paper).
     The published constants are the case's ``printed_constants``.
 
     Parameters
@@ -360,10 +415,33 @@ def paper_certificate(case: Case):
     -------
     Certificate
         The certificate of the printed ``P``.
+
+    Raises
+    ------
+    InputError
+        When ``case`` is not a case, or a case of no paper (no printed ``P`` in its ``params``: use
+        :func:`sound_certificate`).
+    ValueError
+        From :func:`~stochabs_nb.analysis.certificates.certify` when the printed ``P`` is not positive definite or
+        of the wrong shape (never for the paper's two cases).
+
+    References
+    ----------
+    The certificates the paper prints in its Section 6: for Equation (6.1) (``example``) the ``V`` of
+    Definition 3.2 (``delta_PISS_Lya``) with the printed ``P``, ``kappa`` and ``rho`` taken as given (errata E5,
+    docs/errata.md: that ``P`` fails the condition); for Equation (6.2) (``DCmotor``) the ``P`` and
+    ``kappa_hat = 40`` of Equation (3.8) (``LMI``), the ``V`` of Equation (3.5) (``V``); finite inputs as in
+    Remark 5.6 (``remark5``).
     """
     from stochabs_nb.analysis.certificates import certify  # lazy: `import stochabs_nb` loads this module
 
+    _check_case(case, "paper_certificate")
     p = case.params
+    if "P" not in p or not getattr(case, "printed_constants", None):
+        raise InputError(
+            f"paper_certificate: case {getattr(case, 'name', '?')!r} has no printed P and constants (a case of no "
+            "paper); use sound_certificate(case) for the toolkit's own certificate."
+        )
     kw = dict(case.printed_constants)
     return certify(case.system, p["q"], P=p["P"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
 
@@ -371,7 +449,8 @@ def paper_certificate(case: Case):
 def sound_certificate(case: Case, **kw):
     """The toolkit's own certificate for the case (SDP search, best-conditioned P near the best rate).
 
-    Made with ``finite_inputs=True`` (Remark `remark5`, as the paper): its designs cover inputs in ``U_q`` only.
+    Made with ``finite_inputs=True`` for the paper's cases (Remark 5.6 (``remark5``), as the paper; the case's
+    ``params["finite_inputs"]``): its designs cover inputs in ``U_q`` only.
 
     Parameters
     ----------
@@ -384,9 +463,30 @@ def sound_certificate(case: Case, **kw):
     -------
     Certificate
         The toolkit's certificate.
+
+    Raises
+    ------
+    InputError
+        When ``case`` is not a case.
+    CertificateError
+        When no quadratic ``P`` certifies the system (not delta-ISS-M_q on ``D``).
+    SolverFailure
+        When the SDP solver fails (a numerical problem, not a proof that no certificate exists).
+    ValueError
+        For keywords :func:`~stochabs_nb.analysis.certificates.certify` refuses.
+    TypeError
+        For a keyword it does not take (or one this function sets: ``V_scale``, ``finite_inputs``).
+
+    References
+    ----------
+    A ``V`` of Definition 3.2 (``delta_PISS_Lya``) of the form Equation (3.5) (``V``), found as an SDP: the LMI
+    Equation (3.8) (``LMI``) of Corollary 3.5 (``corollary``) for a linear system, the matrix inequality
+    Equation (3.9) (``contraction``) over the Jacobian enclosure on ``D`` for a nonlinear one; the sound
+    convention's constants (errata E1-E8, docs/errata.md).
     """
     from stochabs_nb.analysis.certificates import certify  # lazy: `import stochabs_nb` loads this module
 
+    _check_case(case, "sound_certificate")
     p = case.params
     return certify(case.system, p["q"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
 
@@ -406,7 +506,21 @@ def paper_grid(case: Case) -> dict:
     -------
     dict
         ``tau``, ``eta`` and ``mu`` (a fresh dict the caller may change).
+
+    Raises
+    ------
+    InputError
+        When ``case`` is not a case (an object with ``name`` and ``params``).
+    KeyError
+        When a case of no paper lacks ``params["tau"]`` or ``params["eta"]``.
+
+    References
+    ----------
+    The grids of the paper's Section 6: ``tau = 3``, ``[U]_0.5`` for Equation (6.1) (``example``) with the ``eta``
+    its 370881 states imply (0.003288; the printed 0.0033 would give 607^2 states), ``tau = 0.01``, ``eta = 0.01``,
+    ``[U]_0.1`` for Equation (6.2) (``DCmotor``); the abstraction of Equation (5.1) (``T2``) is built on them.
     """
+    _check_case(case, "paper_grid", need=("name", "params"))
     return dict(
         PAPER_GRIDS.get(case.name, {"tau": case.params["tau"], "eta": case.params["eta"], "mu": case.params.get("mu")})
     )
@@ -433,6 +547,22 @@ def problem(case, *, grid: str = "paper", **changes) -> Problem:
     -------
     Problem
         The problem.
+
+    Raises
+    ------
+    InputError
+        When ``case`` is neither a :class:`Case` nor a case name (or names no case), ``grid`` is neither
+        ``"paper"`` nor ``"design"``, or :class:`~stochabs_nb.pipeline.Problem` refuses a value of ``changes``
+        (e.g. ``eta <= 0``).
+    TypeError
+        For a keyword that is not a field of :class:`~stochabs_nb.pipeline.Problem`.
+
+    References
+    ----------
+    The case studies of the paper's Section 6 (Equation (6.1) (``example``), Equation (6.2) (``DCmotor``)) as a
+    pipeline problem: the symbolic model of Equation (5.1) (``T2``) on the paper's grid, or a design by
+    Theorem 5.1 (``main_theorem``) / Theorem 5.3 (``main_theorem2``) and the toolkit's sound rules (errata E1-E8,
+    docs/errata.md).
     """
     case = get_case(case) if isinstance(case, str) else case
     if not isinstance(case, Case):
