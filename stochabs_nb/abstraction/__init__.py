@@ -139,22 +139,22 @@ def abstract(
     executor=None,
     store=None,
 ) -> SymbolicModel:
-    """Build the symbolic model ``S_q(Sigma)`` of eq `T2` on ``[D]_eta x U_q``.
+    """Build the symbolic model ``S_q(Sigma)`` of Equation (5.1) (``T2``) on ``[D]_eta x U_q``.
 
     Parameters
     ----------
     system : LinearSystem or NonlinearSystem
-        ``Sigma``; only its noise-free drift ``f`` enters ``S_q`` (eq `T2`).
+        ``Sigma``; only its noise-free drift ``f`` enters ``S_q`` (Equation (5.1) (``T2``)).
     tau : float
         Sampling time ``tau > 0``.
     eta : float
         State quantisation, ``0 < eta <= span(D)``; states are the origin-aligned ``[D]_eta``.
     mu : float, optional
-        Input quantisation (``U_q = [U]_mu``); not needed for a finite ``U`` (Remark `remark5`,
+        Input quantisation (``U_q = [U]_mu``); not needed for a finite ``U`` (Remark 5.6 (``remark5``),
         stored as ``mu = 0``) or with ``inputs``.
     successors : {"nearest", "all"}
         ``"nearest"``: the nearest grid point of ``xi_bar(tau)``; ``"all"``: also the full
-        relation of eq `T2` (every grid point within ``eta``) as CSR arrays.
+        relation of Equation (5.1) (``T2``) (every grid point within ``eta``), stored as ``relation`` says.
     inputs : (k, m) array, optional
         Explicit ``U_q`` (each row in ``U``).
     memory_budget : int, optional
@@ -199,17 +199,44 @@ def abstract(
 
     Raises
     ------
+    InputError
+        A bad argument, naming it, before any large allocation: ``system`` not a ``LinearSystem`` /
+        ``NonlinearSystem``; ``tau``, ``eta``, ``mu``, ``rtol``, ``chunk_size`` or ``memory_budget`` None where a
+        number belongs, a string, boolean, complex or non-finite number, an array, or out of range (``eta`` above
+        ``span(D)``, ``mu`` beyond ``span(U)``, ``rtol`` outside ``(0, 0.05]`` or below the floating-point
+        resolution of the states); ``mu`` missing for a box ``U`` (without ``inputs``); ``inputs`` of the wrong shape or
+        outside ``U``; ``successors`` or ``relation`` not one of the choices; ``progress`` / ``keep_flow`` not booleans;
+        ``executor`` without ``store`` (or the converse, or either with ``keep_flow=True``).
+    NumericalRangeError
+        A ``tau`` whose exact discretisation (linear systems) leaves the floating-point range, naming ``tau``.
+    MemoryBudgetError
+        The build's estimate (states and inputs counted, never allocated) is over the memory budget; the message
+        gives the estimate and an ``eta`` (and, for ``U_q = [U]_mu``, a ``mu``) that fits.
     ValueError
-        A bad argument (an :class:`~stochabs_nb.core.coerce.InputError` naming it: None, strings, booleans,
-        complex or non-finite numbers, arrays where a number belongs, ``mu`` beyond ``span(U)``), a ``tau``
-        whose flow leaves the floating-point range (a :class:`~stochabs_nb.core.coerce.NumericalRangeError`
-        naming ``tau``), a drift that raises or is NaN along a trajectory (naming the state), of the wrong
-        shape or not compilable, a state count over the memory budget (all before any large
-        allocation), an integration tolerance that cannot be met, or an integration error bound
-        over what the design assumes (``successors="nearest"``: over
-        :func:`stochabs_nb.analysis.design.integration_error_allowance`; ``"all"``: over ``eta/4``).
+        A drift that raises, returns the wrong shape, complex or non-finite values along a trajectory (naming the
+        state), or that Numba compiles to other values; an integration tolerance that cannot be met; an
+        integration error bound over what the design assumes (``successors="nearest"``: over
+        :func:`stochabs_nb.analysis.design.integration_error_allowance`; ``"all"``: over ``eta/4``).  With
+        ``executor``: every refusal of :func:`~stochabs_nb.abstraction.distributed.abstract_distributed`
+        (a :class:`~stochabs_nb.abstraction.chunked.StoreError` for an existing store, a worker's
+        ``MemoryBudgetError``).
+    RuntimeError
+        With ``executor``: a block's task failed after its retries (the store stays incomplete).
     KeyboardInterrupt
         Re-raised after closing the progress bar; nothing is kept.
+
+    References
+    ----------
+    Equation (5.1) (``T2``) of Section 5 (``existence``): the symbolic model ``S_q(Sigma)`` of the quantisation
+    parameters ``q = (tau, eta, mu)``, its states ``[R^n]_eta`` (here restricted to ``[D]_eta``), its inputs
+    ``[U]_mu`` (or the finite ``U`` itself, Remark 5.6 (``remark5``)) and its transitions ``x_q -> x'_q``
+    whenever ``||xi_bar_{x_q u_q}(tau) - x'_q|| <= eta`` for the noise-free flow ``xi_bar``.  A system in the
+    sense of Definition 4.1 (``system``); that it is epsilon-approximately bisimilar (Definition 4.2
+    (``APSR``)) to ``S_tau(Sigma)`` is Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``),
+    whose conditions this function does not check (:mod:`stochabs_nb.analysis` does).  Not from the paper: the
+    nearest-successor table (one transition of the relation per pair, within ``eta/2`` of ``xi_bar(tau)``), the
+    out-of-domain sink ``-1``, and the rigorous bound of the integration error that makes the computed
+    ``xi_bar(tau)`` stand for the exact one (docs/integration_error.md).
 
     Notes
     -----

@@ -119,8 +119,13 @@ def default_chunk_states(n_inputs, itemsize=4, block_bytes=DEFAULT_BLOCK_BYTES) 
 
     Raises
     ------
-    ValueError
-        A non-positive argument.
+    InputError
+        An argument that is not a positive integer (naming it).
+
+    References
+    ----------
+    Not from the paper: a sizing rule of the toolkit's chunked store (one Zarr chunk and one Dask task per block
+    of states, about 16 MiB of successors each).
     """
     k = integer("n_inputs", n_inputs, low=1)
     itemsize = integer("itemsize", itemsize, low=1)
@@ -177,6 +182,15 @@ def create_store(path, grid, inputs, meta, *, chunk_states, index_dtype, boxes_c
     ------
     StoreError
         The path exists and ``overwrite`` is False.
+    InputError
+        ``chunk_states`` is not a positive integer.
+    ImportError
+        Zarr is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Not from the paper: the toolkit's store layout (module docstring) on Zarr v3 (zarr-python >= 3,
+    https://zarr.readthedocs.io); the arrays are those of :class:`~stochabs_nb.abstraction.model.SymbolicModel`.
     """
     zarr = _zarr()
     path = os.fspath(path)
@@ -241,6 +255,13 @@ def write_block(path, i, successors, codes=None):
     ------
     StoreError
         A block of the wrong shape.
+    ImportError
+        Zarr is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Not from the paper: the toolkit's completion markers (SHA-256 of the block, written after its data) on
+    Zarr v3 (zarr-python >= 3, https://zarr.readthedocs.io); one writer per chunk, as Dask schedules the tasks.
     """
     zarr = _zarr()
     g = zarr.open_group(os.fspath(path), mode="r+")
@@ -286,6 +307,13 @@ def finish_store(path, **meta):
     ------
     StoreError
         Some block has no marker (the build did not finish).
+    ImportError
+        Zarr is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Not from the paper: the toolkit's store layout and its content digest (SHA-256 of the metadata and small
+    arrays) on Zarr v3 (zarr-python >= 3, https://zarr.readthedocs.io).
     """
     zarr = _zarr()
     g = zarr.open_group(os.fspath(path), mode="r+")
@@ -328,8 +356,19 @@ def to_zarr(model, path, chunk_states=None, *, overwrite=False) -> "ChunkedModel
     ------
     StoreError
         The path exists and ``overwrite`` is False.
-    ValueError
-        A bad ``chunk_states``, or a model without ``grid``/``inputs``/``successors``.
+    InputError
+        A ``chunk_states`` that is not a positive integer, an ``overwrite`` that is not a boolean, or a ``model``
+        without ``grid`` / ``inputs``.
+    MemoryBudgetError
+        A :class:`ChunkedModel` with ``successors="all"`` whose box codes or CSR do not fit this process (they are
+        read whole).
+    ImportError
+        Zarr is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Not from the paper: a storage format of the toolkit (Zarr v3 (zarr-python >= 3, https://zarr.readthedocs.io)) for
+    the symbolic model of Equation (5.1) (``T2``); the model written is the given one, unchanged.
     """
     overwrite = boolean("overwrite", overwrite)
     if getattr(model, "grid", None) is None or getattr(model, "inputs", None) is None:
@@ -430,7 +469,17 @@ def open_zarr(path, system=None, *, verify=True, allow_version_mismatch=False) -
         Not a model store, an incomplete store (a block without its marker: a build that died or is still
         running), a block that does not match its marker, metadata or small arrays that do not match
         ``content_sha256``, content that fails the checks of :meth:`SymbolicModel.load` (whatever the digests say),
-        another toolkit version, or another system.
+        another toolkit version (unless ``allow_version_mismatch``), or another system.
+    InputError
+        ``verify`` is not a boolean.
+    ImportError
+        Zarr is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Not from the paper: the toolkit's store layout and its checks (module docstring,
+    :mod:`stochabs_nb.abstraction._storecheck`) on Zarr v3 (zarr-python >= 3, https://zarr.readthedocs.io); the model
+    read is the ``S_q(Sigma)`` of Equation (5.1) (``T2``) that was written.
     """
     zarr = _zarr()
     verify = boolean("verify", verify)
@@ -559,6 +608,13 @@ class ChunkedModel:
     grid, inputs, tau, eta, mu, system_fingerprint, successors_mode, max_integration_error, build_time_s, \
 memory_bytes, integration_error_rigorous
         As on :class:`SymbolicModel`.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the symbolic model ``S_q(Sigma)``, exactly as
+    :class:`~stochabs_nb.abstraction.model.SymbolicModel` holds it.  Not from the paper: its storage in blocks
+    of states (Zarr v3 (zarr-python >= 3, https://zarr.readthedocs.io)), read lazily and verified block by block, so
+    that models larger than one process can be solved on a Dask cluster.
     """
 
     flow = None

@@ -90,6 +90,10 @@ def worker_memory_limits(client) -> dict:
     ------
     ValueError
         A cluster without workers.
+
+    References
+    ----------
+    Not from the paper: Dask's ``Client.scheduler_info`` (distributed, https://distributed.dask.org).
     """
     from stochabs_nb.core.memory import available_memory
 
@@ -125,7 +129,23 @@ def block_memory(n_states_block, n_inputs, n, linear, successors, index_itemsize
     -------
     int
         The estimate in bytes.
+
+    Raises
+    ------
+    InputError
+        A count that is not a non-negative integer (``n`` and ``index_itemsize``: positive), a ``linear`` that is
+        not a boolean, or a ``successors`` other than ``"nearest"`` / ``"all"``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's count of the arrays of one block's build (kernel work arrays included).
     """
+    n_states_block = _coerce.integer("n_states_block", n_states_block, low=0)
+    n_inputs = _coerce.integer("n_inputs", n_inputs, low=0)
+    n = _coerce.integer("n", n, low=1)
+    linear = _coerce.boolean("linear", linear)
+    successors = _coerce.choice("successors", successors, ("nearest", "all"))
+    index_itemsize = _coerce.integer("index_itemsize", index_itemsize, low=1)
     P = int(n_states_block) * int(n_inputs)
     b = P * index_itemsize * 2  # the block and its copy on the way to the store
     if successors == "all":
@@ -331,16 +351,34 @@ def abstract_distributed(
 
     Raises
     ------
-    ValueError
-        As :func:`abstract` for bad arguments (before anything is submitted); ``relation="csr"``.
-    MemoryBudgetError (a ValueError)
+    InputError
+        As :func:`~stochabs_nb.abstraction.abstract` for bad arguments (before anything is submitted); also
+        ``relation`` other than None / ``"boxes"``, a ``retries`` outside ``0..100``, a ``chunk_states`` that is
+        not a positive integer.
+    NumericalRangeError
+        As :func:`~stochabs_nb.abstraction.abstract`: a ``tau`` whose exact discretisation leaves the
+        floating-point range (raised by the block's task, re-raised here).
+    MemoryBudgetError
         One block's build does not fit a worker's memory (``client.scheduler_info()``): use a smaller
         ``chunk_states``.
-    StoreError (a ValueError)
-        The store exists (without ``overwrite``).
+    StoreError
+        The store exists (without ``overwrite``), or a block reported a non-finite integration error bound.
+    ValueError
+        A cluster without workers; a refusal of a block's build on its worker (a drift that fails, an
+        integration error bound over what the design assumes: as :func:`~stochabs_nb.abstraction.abstract`),
+        re-raised as it is.
     RuntimeError
-        A block's task failed after its retries (the message names the block and the worker's error); the store
-        stays incomplete and is refused by :func:`open_zarr`.
+        A block's task failed otherwise after its retries (the message names the block and the worker's
+        error); the store stays incomplete and is refused by :func:`open_zarr`.
+    ImportError
+        Zarr or Dask's distributed is not installed (the ``distributed`` extra).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the same symbolic model ``S_q(Sigma)`` as :func:`~stochabs_nb.abstraction.abstract`,
+    bit for bit (every pair's successor depends on that pair alone).  Not from the paper: the distribution over
+    a Dask cluster (https://distributed.dask.org) and the Zarr store it writes
+    (:mod:`stochabs_nb.abstraction.chunked`).
     """
     t_start = time.perf_counter()
     retries = _coerce.integer("retries", retries, low=0, high=100)

@@ -57,14 +57,14 @@ _KIND = "SymbolicModel"
 
 @dataclass(frozen=True, eq=False)
 class SymbolicModel:
-    """The finite symbolic model ``S_q(Sigma)`` of eq `T2` (built by :func:`abstract`).
+    """The finite symbolic model ``S_q(Sigma)`` of Equation (5.1) (``T2``) (built by :func:`abstract`).
 
     Attributes
     ----------
     grid : Grid
         ``[D]_eta`` (state ``s`` has coordinates ``grid.points([s])``).
     inputs : (k, m) float array
-        ``U_q`` (``[U]_mu`` or the finite ``U``, Remark `remark5`); input ``j`` is ``inputs[j]``.
+        ``U_q`` (``[U]_mu`` or the finite ``U``, Remark 5.6 (``remark5``)); input ``j`` is ``inputs[j]``.
     tau, eta : float
         Sampling time and state quantisation.
     mu : float or None
@@ -100,6 +100,18 @@ class SymbolicModel:
     boxes : SuccessorBoxes or None
         ``"all"`` mode (the default ``relation="boxes"``): the same relation as one box per pair
         (:class:`~stochabs_nb.abstraction.boxes.SuccessorBoxes`; ``boxes.to_csr()`` are its rows).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the finite system ``S_q(Sigma) = (X_q, X_q0, U_q, ->_q, Y_q, H_q)`` of Section 5
+    (``existence``), a system in the sense of Definition 4.1 (``system``), with ``X_q = X_q0 = [R^n]_eta``
+    restricted to ``[D]_eta`` (``grid``), ``U_q = [U]_mu`` or, for a finite ``U``, ``U`` itself (Remark 5.6
+    (``remark5``), stored as ``mu = 0``), and ``->_q`` held as ``successors`` (one related successor per pair)
+    or, for ``"all"``, the whole relation (``boxes`` / ``post_indptr``, ``post_indices``).  The output map
+    ``H_q`` (the inclusion of grid points) is implicit.  Not from the paper: the sink ``-1`` for a successor
+    outside ``[D]_eta`` (the paper's ``[R^n]_eta`` has no boundary), ``max_integration_error`` (the paper takes
+    ``xi_bar(tau)`` as exact; docs/integration_error.md) and the checked file format of :meth:`save` /
+    :meth:`load`.
     """
 
     grid: Grid
@@ -228,7 +240,7 @@ class SymbolicModel:
 
         ``inflate=0``: states ``x_q`` in the region; ``inflate=r > 0``: states with
         ``||x_q||_region <= r`` (the r-inflated region used by the inflated formulas
-        ``phi^r`` of Theorem `lemma6`); ``inflate=-r < 0``: states of the region deflated by
+        ``phi^r`` of Theorem 5.10 (``lemma6``)); ``inflate=-r < 0``: states of the region deflated by
         ``r`` (each box shrunk by ``r`` on every side).
 
         Parameters
