@@ -133,6 +133,13 @@ def safety(Z, name: str = "Z") -> tuple[str, dict]:
     ------
     SpecError
         ``Z`` is not a region or ``name`` is not an identifier.
+
+    References
+    ----------
+    Not from the paper: an LTL shortcut of the toolkit (``G Z`` in Spot's syntax); the paper's DC-motor
+    specification has ``[]Z`` as its safety part. the guarantee a refined controller carries to ``Sigma`` is for the
+    inflated formula ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise
+    in time; :mod:`stochabs_nb.guarantees`).
     """
     name = _ap_name("name", name)
     return f"G {_q(name)}", {name: _region("Z", Z)}
@@ -156,6 +163,13 @@ def reach(W, name: str = "W") -> tuple[str, dict]:
     ------
     SpecError
         ``W`` is not a region or ``name`` is not an identifier.
+
+    References
+    ----------
+    Not from the paper: an LTL shortcut of the toolkit (``F W`` in Spot's syntax).  For ``<>W`` the paper states the
+    guarantee of Theorem 5.12 (``lemma2``): the refinement of a controller enforcing ``<>W`` on ``S_q(Sigma)``
+    satisfies ``<>W^e`` on ``S_tau(Sigma)`` with a probability that Markov's inequality bounds
+    (:func:`stochabs_nb.guarantees.lemma2_probability`).
     """
     name = _ap_name("name", name)
     return f"F {_q(name)}", {name: _region("W", W)}
@@ -189,6 +203,12 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     ------
     SpecError
         Equal names, a negative margin, or a target that the margin erodes away.
+
+    References
+    ----------
+    Not from the paper: an LTL shortcut of the toolkit (``(!A) U W``) and its robustness margin, a design choice
+    that makes the inflated formula of Theorem 5.10 (``lemma6``) imply ``A`` avoided and ``W`` reached (avoided sets
+    are eroded, not inflated, in ``phi^r``: docs/sound_guarantees.md).
     """
     if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)) or len(names) != 2:
         raise SpecError(f"names must be a pair of proposition names (target, avoided), got {_short(names)}.")
@@ -234,6 +254,13 @@ def reach_and_stay(W, name: str = "W") -> tuple[str, dict]:
     ------
     SpecError
         ``W`` is not a region or ``name`` is not an identifier.
+
+    References
+    ----------
+    Not from the paper: an LTL shortcut of the toolkit (``F G W``); the paper's DC-motor specification has ``<>[]W``
+    as its reach-and-stay part. the guarantee a refined controller carries to ``Sigma`` is for the inflated formula
+    ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise in time;
+    :mod:`stochabs_nb.guarantees`).
     """
     name = _ap_name("name", name)
     return f"F G {_q(name)}", {name: _region("W", W)}
@@ -256,6 +283,13 @@ def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, di
     ------
     SpecError
         Equal or invalid names, or a region that is not a Box/BoxUnion.
+
+    References
+    ----------
+    The paper's DC-motor specification ``<>[]W & []Z`` (the case study of Equation (6.2) (``DCmotor``), ``W = [4.5,
+    5] x [-0.25, 0.25]``, ``Z = [-5, 5] x [-0.25, 0.25]``), written in Spot's syntax; the guarantee a refined
+    controller carries to ``Sigma`` is for the inflated formula ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite
+    horizon, Theorem 5.12 (``lemma2``) pointwise in time; :mod:`stochabs_nb.guarantees`).
     """
     if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)) or len(names) != 2:
         raise SpecError(f"names must be a pair of proposition names (reach-and-stay, stay), got {_short(names)}.")
@@ -282,6 +316,14 @@ def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[
     ------
     SpecError
         No targets, targets that are not regions, or names that are not one distinct identifier per target.
+
+    References
+    ----------
+    Not from the paper: an LTL shortcut of the toolkit.  The paper's pendulum specification ``<>[]W1 & <>(W1 &
+    <>W2)`` (the case study of Equation (6.1) (``example``)) holds the sequence ``<>(W1 & <>W2)`` as its second
+    part; the guarantee a refined controller carries to ``Sigma`` is for the inflated formula ``phi^r`` (Theorem
+    5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise in time;
+    :mod:`stochabs_nb.guarantees`).
     """
     bad = isinstance(targets, (Box, BoxUnion, FiniteSet, str, bytes, Mapping, np.ndarray))
     if not bad:
@@ -335,6 +377,12 @@ class Automaton:
         ``None``: the columns of ``delta`` are all ``2**len(aps)`` letters, column ``l`` = letter ``l``.
         Otherwise column ``i`` of ``delta`` is the letter ``letters[i]`` (``translate(..., letters=...)``:
         the table over the letters that occur on a grid only).
+
+    References
+    ----------
+    Not from the paper: the automaton is Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings)'s
+    translation of the formula (min-even parity acceptance, one priority per state); the paper synthesises with
+    Pessoa's fixpoint algorithms ("standard algorithms from game theory") and defines no automaton.
     """
 
     aps: tuple
@@ -408,7 +456,15 @@ def parse(spec: str, label_names):
     Raises
     ------
     SpecError
-        An empty or non-string specification, or one Spot cannot parse (Spot's message is shown).
+        An empty or non-string specification, one with a NUL character, one Spot cannot parse (Spot's message
+        is shown), or ``label_names`` that is a string or not an iterable of strings.
+    ImportError
+        Spot is not installed.
+
+    References
+    ----------
+    Not from the paper: Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings) parses the formula
+    (``spot.formula``); the quoting of label names that Spot reads as operators is the toolkit's.
     """
     spot, _ = _import_spot()
     if not isinstance(spec, str) or not spec.strip():
@@ -551,10 +607,24 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
     Raises
     ------
     SpecError
-        Unparsable formula, bad ``aps`` or ``letters``, a proposition of the formula missing from
-        ``aps``.
+        Unparsable formula (as :func:`parse`), ``aps`` that are not distinct strings, a proposition of the
+        formula missing from ``aps``, more than 16 propositions without ``letters`` (62 with them), an empty or
+        not strictly increasing ``letters``.
+    InputError
+        ``letters`` that are not a 1-D integer array of letters below ``2**len(aps)``, or a ``memory_budget``
+        that is not a positive number of bytes.
     MemoryBudgetError
         The transition table does not fit the memory budget (refused before it is allocated).
+    ImportError
+        Spot is not installed.
+
+    References
+    ----------
+    Not from the paper: Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings) translates the formula into a
+    deterministic, complete, state-based parity automaton (``spot.translate(f, 'parity min even', 'deterministic',
+    'complete', 'colored', 'state-based')``); the arrays, the removal of the rejecting sink and the compression of
+    the priorities are the toolkit's.  The paper synthesises with Pessoa's fixpoint algorithms and gives no
+    translation.
     """
     spot, buddy = _import_spot()
     if aps is not None:
@@ -722,8 +792,16 @@ def label_letters(model, aps, labels) -> np.ndarray:
     Raises
     ------
     SpecError
-        A proposition without a label, a label that is not a region (or a finite set), of the wrong
-        dimension, outside ``D``, thinner than one cell, or containing no grid point.
+        A ``model`` without a grid, ``aps`` that are a string, not strings or more than 62, ``labels`` that are
+        not a mapping, a proposition without a label, a label that is not a region (or a finite set), of the
+        wrong dimension, outside ``D``, thinner than one cell, or containing no grid point.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the output ``H_q(x_q)`` of a state of ``S_q(Sigma)`` is its grid point, and the paper's
+    LTL semantics are over these outputs (its case studies); a state carries proposition ``j`` iff its grid point
+    lies in ``labels[aps[j]]``.  Not from the paper: the refusals of labels that miss the grid, and the rounding
+    tolerance of the membership test (that of :meth:`~stochabs_nb.sets.grid.Grid.mask`).
     """
     grid = getattr(model, "grid", None)
     if grid is None or not hasattr(grid, "n_states") or not hasattr(grid, "domain"):
@@ -785,8 +863,16 @@ def occurring_letters(letter, n_aps: int):
 
     Raises
     ------
-    ValueError
-        ``letter`` is not a 1-D integer array of letters below ``2**n_aps``.
+    InputError
+        ``n_aps`` is not an integer in ``0..62``, or ``letter`` (not an integer NumPy array) is not a 1-D array
+        of integers in ``[0, 2**n_aps)``.
+    SpecError
+        A 1-D integer NumPy ``letter`` with values outside ``[0, 2**n_aps)``.
+
+    References
+    ----------
+    Not from the paper: a toolkit design choice (the product game reads the automaton's table over the letters that
+    occur on the grid only, so many propositions cost what one does).
     """
     n_aps = integer("n_aps", n_aps, low=0, high=62)
     top = (1 << n_aps) - 1
