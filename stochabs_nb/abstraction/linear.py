@@ -44,8 +44,20 @@ def build_linear(system, grid, plan, progress=None) -> BuildResult:
 
     Raises
     ------
+    NumericalRangeError
+        The exact discretisation with this ``tau`` leaves the floating-point range (``e^{A tau}``, ``B_d u`` or the
+        rounding bound not finite): use a smaller ``tau``.
     ValueError
-        When the rounding bound exceeds what the design assumes.
+        The rounding bound exceeds what the design assumes
+        (:func:`~stochabs_nb.abstraction.plan.check_integration_error`).
+
+    References
+    ----------
+    The transitions of ``S_q`` of Equation (5.1) (``T2``): the grid points within eta of ``xibar(tau)``
+    (``successors="all"``, radius eta plus the proved rounding bound) or the nearest one (``"nearest"``, the
+    toolkit's default, whose transition radius the sound design uses; docs/sound_theorems.md).  Not from the
+    paper: the exact discretisation by the exponential of the augmented matrix and the rigorous bound of its rounding
+    (mpmath interval arithmetic; docs/integration_error.md).
     """
     eta, U, successors, cs = plan.eta, plan.inputs, plan.successors, plan.chunk_states
     N, k, n = grid.n_states, U.shape[0], system.n
@@ -127,8 +139,17 @@ def discretisation_checked(system, grid, plan):
 
     Raises
     ------
+    NumericalRangeError
+        A discretisation that leaves the floating-point range (a ``ValueError``; use a smaller ``tau``).
     ValueError
-        A discretisation that leaves the floating-point range, or a bound over what the design assumes.
+        A rounding bound over what the design assumes
+        (:func:`~stochabs_nb.abstraction.plan.check_integration_error`).
+
+    References
+    ----------
+    Not from the paper: the exact ``xibar(tau) = A_d x + B_d u`` of a linear drift (the flow in the transitions of
+    Equation (5.1) (``T2``)) by the exponential of ``[[A, B], [0, 0]] tau``, and an interval enclosure (mpmath) of
+    the error of ``scipy.linalg.expm`` and of the kernel's sums (docs/integration_error.md).
     """
     tau, eta, U = plan.tau, plan.eta, plan.inputs
     Ad, Bd = _discretise(system, tau)

@@ -78,6 +78,12 @@ class BuildPlan:
         How ``successors="all"`` stores its relation: implicit successor boxes
         (:class:`~stochabs_nb.abstraction.boxes.SuccessorBoxes`), the explicit CSR, or both (``"boxes"`` above
         8 dimensions is built as ``"csr"``); ``"boxes"`` for ``"nearest"``.
+
+    References
+    ----------
+    The quantisation triple ``(tau, eta, mu)`` and the input set ``U_q`` of Equation (5.1) (``T2``) (with
+    ``eta <= span(D)`` and ``mu <= span(U)`` as Section 2.1 (``II.A``) defines ``[B]_eta``).  Not from the paper: the
+    successor mode, tolerance, chunking, relation storage and memory budget (design choices of the toolkit).
     """
 
     tau: float
@@ -133,10 +139,20 @@ def plan_build(
 
     Raises
     ------
-    ValueError
-        Bad ``system`` / ``tau`` / ``eta`` / ``mu`` / ``inputs`` / ``rtol`` / ``chunk_size`` / ``successors`` /
-        ``memory_budget`` (an :class:`~stochabs_nb.core.coerce.InputError` naming it), or a build over the
-        memory budget (:class:`MemoryBudgetError`, with an ``eta`` or ``mu`` that fits).
+    InputError
+        Bad ``system`` / ``tau`` / ``eta`` (or ``eta > span(D)``) / ``mu`` (missing for a box U, or
+        ``mu > span(U)``) / ``inputs`` (not a non-empty ``(k, m)`` array in U) / ``rtol`` (not in ``(0, 0.05]``, or
+        finer than the floating-point resolution of a nonlinear build) / ``chunk_size`` / ``successors`` /
+        ``relation`` / ``keep_flow``, naming it.
+    MemoryBudgetError
+        A build over the memory budget (``memory_budget`` capped at the available memory), refused before anything
+        is allocated, with an ``eta`` or ``mu`` that fits.
+
+    References
+    ----------
+    The quantisation ``(tau, eta, mu)`` of Equation (5.1) (``T2``), with ``[D]_eta`` and ``[U]_mu`` defined for
+    ``eta <= span(D)``, ``mu <= span(U)`` (Section 2.1 (``II.A``)) and a finite ``U_q`` as Remark 5.6
+    (``remark5``) allows.  Not from the paper: the memory estimate and budget (design choices of the toolkit).
     """
     system = _check_system(system)
     tau = _c.real(
@@ -419,8 +435,15 @@ def estimate_memory(
 
     Raises
     ------
-    ValueError
-        A bad argument (naming it).
+    InputError
+        A bad argument (naming it): ``D`` not a set, ``eta`` not positive, ``n_inputs`` not an integer >= 1, an
+        unknown ``successors`` or ``relation``, a non-boolean ``is_linear`` / ``keep_flow``, a bad ``chunk_states``
+        or ``input_dim``; or an ``eta`` so small that ``[D]_eta`` leaves the 64-bit index range.
+
+    References
+    ----------
+    Not from the paper: the toolkit's arrays for ``S_q`` of Equation (5.1) (``T2``) on ``[D]_eta x U_q`` (successor
+    table, lattice maps, kernel work arrays, the ``"all"`` relation), counted without allocating.
     """
     D = as_set(D, "D")
     eta = _c.real("eta", eta, positive=True)
@@ -659,7 +682,16 @@ def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rto
     Raises
     ------
     ValueError
-        When ``max_err`` exceeds what the design assumes.
+        When ``max_err`` exceeds what the design assumes (also when it is NaN).
+    InputError
+        ``successors="nearest"`` and ``system`` is not a System, or ``eta`` not a number >= 0
+        (:func:`~stochabs_nb.analysis.design.integration_error_allowance`).
+
+    References
+    ----------
+    Not from the paper: the paper's Equation (5.1) (``T2``) relates the exact ``xibar(tau)`` to the grid; the
+    toolkit computes it with an error bounded here by the allowance the sound design assumes
+    (docs/integration_error.md, docs/sound_theorems.md).
     """
     linear = bool(getattr(system, "is_linear", False))
     what = ("rigorous rounding bound" if linear else "rigorous bound") if rigorous else "estimate"

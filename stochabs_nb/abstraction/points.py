@@ -54,6 +54,21 @@ def flow_points(system, tau, X, U, rtol=DEFAULT_RTOL, eta=1.0, h0=None, max_step
         0 ok, 1 step limit, 2 non-finite drift, 3 escaped.
     steps : (P,) int64 array
         Accepted steps.
+
+    Raises
+    ------
+    InputError
+        ``system`` is not a System; ``tau`` or ``h0`` not a positive number, ``rtol`` or ``eta`` not positive,
+        ``max_steps`` not an integer in ``[1, 10^9]``; ``X`` not real ``(P, n)`` points, ``U`` not one input or one
+        per point (each naming the parameter).
+    ValueError
+        The drift raised inside the compiled integrator (the message names the point and the input).
+
+    References
+    ----------
+    Not from the paper: the noise-free solution ``xibar_{x u}(tau)`` of the transitions of Equation (5.1) (``T2``)
+    computed by an adaptive Dormand--Prince 5(4) pair (Dormand and Prince, 1980) with its embedded error estimate
+    (not a bound; :func:`validated_flow` has the bound; docs/integration_error.md).
     """
     from stochabs_nb.abstraction.plan import _check_system
 
@@ -109,8 +124,22 @@ def validated_flow(system, tau, eta, X, input_index, inputs, rtol=None):
 
     Raises
     ------
+    InputError
+        ``system`` is not a System; ``tau`` or ``eta`` not a positive number; ``inputs`` not real ``(k, m)`` points
+        or one of them outside U; ``X`` not real ``(P, n)`` points; ``input_index`` not one row index of ``inputs``
+        per point; ``rtol`` not in ``(0, 0.05]`` (each naming the parameter).
     ValueError
-        Bad shapes or indices.
+        A linear system (its flow is exact: no integration); the drift raised inside the integrator; the
+        tolerance cannot be met within the step limit on most sample trajectories (``tau`` too long).
+    NumericalRangeError
+        The validated integration leaves the floating-point range (extreme ``tau`` or dynamics).
+
+    References
+    ----------
+    Not from the paper: ``xibar_{x u}(tau)`` of the transitions of Equation (5.1) (``T2``) by the build's own
+    Dormand--Prince kernels with a proved bound of every pair's integration error (a priori enclosures and the
+    local error of each step; docs/integration_error.md), the bound the design's allowance needs
+    (:func:`~stochabs_nb.analysis.design.integration_error_allowance`).
     """
     from stochabs_nb.abstraction.plan import _check_system
 

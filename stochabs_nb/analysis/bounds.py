@@ -110,15 +110,29 @@ class MomentBound:
     Attributes
     ----------
     value : float
+        The bound ``h(sigma, tau)`` (finite, >= 0).
     method : str
-    convention : str
+        One of :data:`METHODS`.
+    convention : {"sound", "paper"}
+        The convention it was computed in.
     tau : float
+        The time it bounds the mismatch at.
     equation : str
-        The paper label implemented.
+        The paper label implemented (``up_bound1``, ``up_bound2``, ``up_bound3``), or the toolkit's own method
+        (moment ODEs, contraction) in words.
     notes : tuple of str
+        How it was computed (norms, rates, the worst vertex, what it assumes).
     weight : {"inf-norm", "P"}
         ``"inf-norm"``: ``value`` bounds ``E ||xi(tau) - xibar(tau)||_inf^2``; ``"P"``: it bounds
         ``E (xi(tau) - xibar(tau))^T P (xi(tau) - xibar(tau))`` with the certificate's P.
+
+    References
+    ----------
+    The function ``h(sigma, t)`` of Equation (3.10) (``mismatch1``): Lemma 3.7 (``lemma3``) (Equation (9.4)
+    (``up_bound1``)), Lemma 3.9 (``lem:moment est``) (Equation (9.7) (``up_bound2``)) and Corollary 3.10
+    (``corollary1``) (Equation (9.9) (``up_bound3``)); always the second moment, so that q = 1 needs ``sqrt(h)``:
+    errata E2 (docs/errata.md).  The methods ``exact_linear`` and ``contraction`` are not from the paper
+    (docs/sound_moment_bounds.md).
     """
 
     value: float
@@ -163,14 +177,29 @@ def default_method(system: System, convention: str) -> str:
     Parameters
     ----------
     system : System
+        The system (only its linearity is read).
     convention : {"sound", "paper"}
+        The convention.
 
     Returns
     -------
     str
         The method :func:`moment_bound` uses for ``method="auto"``.
+
+    Raises
+    ------
+    InputError
+        ``convention`` is neither ``"sound"`` nor ``"paper"``, or ``system`` is not a System.
+
+    References
+    ----------
+    The paper convention uses Corollary 3.10 (``corollary1``) for linear systems and Lemma 3.9 (``lem:moment est``)
+    otherwise, as the case studies do; the sound defaults (the exact moment ODEs, the certificate's contraction) are
+    not from the paper (errata E1, E2 (docs/errata.md); docs/sound_moment_bounds.md).
     """
     convention = _convention(convention)
+    if not isinstance(system, System):
+        raise coerce.InputError(f"system must be a LinearSystem or NonlinearSystem, got {type(system).__name__}.")
     if convention == "paper":
         return "corollary1" if system.is_linear else "lem_moment_est"
     return "exact_linear" if system.is_linear else "contraction"
@@ -289,6 +318,20 @@ def exact_linear_mismatch(system: System, tau: float, x, u) -> np.ndarray:
     -------
     (n, n) ndarray
         The mismatch covariance at ``tau``.
+
+    Raises
+    ------
+    InputError
+        ``system`` is not a linear System; ``tau`` not a positive number; ``x`` (``u``) not ``n`` (``m``) real
+        numbers (each naming the parameter).
+    NumericalRangeError
+        The matrix exponentials overflow in floating point (``tau`` too large for the dynamics).
+
+    References
+    ----------
+    Not from the paper: the second-moment ODE of a linear SDE (Ito's formula; docs/sound_moment_bounds.md).  Its
+    worst case over ``D x U`` is the sound convention's ``h`` of Equation (3.10) (``mismatch1``) for linear
+    systems, in place of Corollary 3.10 (``corollary1``) (errata E1, E2 (docs/errata.md)).
     """
     if not isinstance(system, System) or not system.is_linear:
         raise coerce.InputError(f"system must be a LinearSystem, got {type(system).__name__}.")
@@ -730,13 +773,32 @@ def moment_bound(
     Returns
     -------
     MomentBound
+        Memoised on the certificate (:meth:`~stochabs_nb.analysis.lyapunov.Certificate.memo`).
 
     Raises
     ------
+    InputError
+        An unknown convention, method or norm; ``tau`` not a positive number; ``weight`` not None or a string;
+        ``system`` or ``cert`` of the wrong type, or ``cert`` made for another system (its fingerprint differs);
+        ``inputs`` not a real ``(k, m)`` array; a vertex maximum (``exact_linear``, ``contraction``) over more than
+        ``MAX_VERTICES`` points.
     ValueError
-        ``tau <= 0``, an unknown method, norm or weight, ``weight="P"`` with a method other than
-        ``exact_linear``/``contraction``, a method that does not apply to the system;
-        :class:`stochabs_nb.certificates.CertificateError` for a failing certificate in the sound convention.
+        ``weight`` a string other than ``"P"``, or ``weight="P"`` with a method other than
+        ``exact_linear``/``contraction``; empty ``inputs``; a method that does not apply to the system (a linear
+        method for a nonlinear system in the sound convention, ``lemma3`` with q = 1, ``contraction`` without a
+        linear diffusion or with a non-positive rate, ``f(0, 0) != 0`` or ``sigma(0) != 0`` for the paper's lemmas).
+    CertificateError
+        A failing certificate in the sound convention (every method but ``exact_linear``).
+    NumericalRangeError
+        The bound is not a finite number >= 0 in floating point (``tau`` or the system too extreme), never clipped.
+
+    References
+    ----------
+    ``h(sigma, tau)`` of Equation (3.10) (``mismatch1``) by Corollary 3.10 (``corollary1``) (Equation (9.9)
+    (``up_bound3``)), Lemma 3.9 (``lem:moment est``) (Equation (9.7) (``up_bound2``)) or Lemma 3.7 (``lemma3``)
+    (Equation (9.4) (``up_bound1``)); the sound convention's comparison lemma: errata E1 (docs/errata.md); a
+    second-moment bound for q = 1: errata E2; the norms: errata E8.  ``exact_linear`` and ``contraction`` are not
+    from the paper (docs/sound_moment_bounds.md).
     """
     convention = _convention(convention)
     _check_cert_system(system, cert)

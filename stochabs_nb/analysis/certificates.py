@@ -378,21 +378,61 @@ def certify(
         ``(1 - kappa_slack) * kappa_hat_max``; ``"epsilon"`` scans the rate and keeps the P with the
         smallest epsilon lower bound of Theorem 5.3 (`main_theorem2`) at ``tau`` (needs ``tau``; ``mu`` gives the
         input grid ``[U]_mu`` the bound is computed for).
+    tau : float, optional
+        Sampling time at which ``optimize="epsilon"`` minimises the bound (required there).
+    mu : float
+        Input quantisation of ``optimize="epsilon"`` (0: none).
+    kappa_slack : float
+        ``optimize="kappa"``: the fraction in ``[0, 1)`` of the largest rate given up for a better-conditioned P.
     solver : str, optional
         cvxpy solver name (default Clarabel, then SCS).
+    tol : float
+        Relative tolerance (> 0) of the bisection over the rate.
+    cond_max : float
+        Largest condition number (>= 1) of the P the SDP may return.
     check_pairs : int
         Random pairs in D for the sampled check of condition (iii) (0 disables).
+    seed : int
+        Seed (>= 0) of the sampled check.
+    strict : bool
+        Raise :class:`CertificateError` when a given P fails (else ``valid=False``).
 
     Returns
     -------
     Certificate
+        Its ``kappa_hat`` verified for its ``P`` (a generalised eigenvalue problem), ``valid``, the sampled check and
+        a message (a sampled, non-rigorous Jacobian enclosure makes it an estimate).
 
     Raises
     ------
+    InputError
+        ``system`` is not a System; ``q`` not in {1, 2}; a bad ``finite_inputs``, ``V_scale``, ``optimize``,
+        ``strict``, ``kappa_hat``, ``kappa``, ``rho``, ``tau``, ``mu``, ``kappa_slack`` (not in ``[0, 1)``), ``tol``,
+        ``cond_max``, ``check_pairs`` or ``seed``; ``solver`` not a string or not an installed cvxpy solver; ``P`` not a
+        finite real ``(n, n)`` matrix, or with entries too large for the LMI in floating point (each naming the
+        parameter).
     ValueError
-        q not in {1, 2}, no linear diffusion, P of the wrong shape or not positive definite.
+        ``V_scale="unscaled"`` with q = 1; a diffusion that is not linear; ``optimize="epsilon"`` without P and
+        without ``tau``; ``P`` not symmetric or not positive definite.
     CertificateError
-        No P exists (the system is not delta-ISS-M_q on D with a quadratic V), or ``strict`` and P fails.
+        No P exists (the LMI is infeasible for every rate > 0: the system is not delta-ISS-M_q on D with a quadratic
+        V), or ``strict`` and the given P fails.
+    SolverFailure
+        No SDP solver is installed, or none answered (a solver problem, not a proof that no certificate exists).
+    NumericalRangeError
+        The eigenvalues of P or the rate of the LMI cannot be computed in floating point (extreme values).
+    MemoryBudgetError
+        The sampled check's ``check_pairs`` pairs do not fit the memory budget (counted before sampling).
+
+    References
+    ----------
+    Lemma 3.4 (``lem:lyapunov``) with the quadratic ``V`` of Equation (3.5) (``V``): for linear systems the LMI
+    Equation (3.8) (``LMI``) of Corollary 3.5 (``corollary``), for nonlinear ones the contraction inequality
+    Equation (3.9) (``contraction``) at the vertices of a Jacobian enclosure over ``D x U``; the sampled check is of
+    Definition 3.2 (``delta_PISS_Lya``) (iii).  A published P that fails the LMI is marked invalid (errata E5
+    (docs/errata.md)); ``V_scale="unscaled"``: errata E6; ``optimize="epsilon"`` scores P by Theorem 5.3
+    (``main_theorem2``).  The search over P is not from the paper: a bisection over an SDP feasibility problem in
+    cvxpy (Clarabel, then SCS).
     """
     if not isinstance(system, System):
         raise coerce.InputError(

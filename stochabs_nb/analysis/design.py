@@ -107,14 +107,28 @@ def integration_error_allowance(system: System, eta: float) -> float:
     Parameters
     ----------
     system : System
+        The system (only its linearity is read).
     eta : float
-        State quantisation.
+        State quantisation (>= 0).
 
     Returns
     -------
     float
         The allowed bound on ``||computed xibar(tau) - xibar(tau)||_inf``.
+
+    Raises
+    ------
+    InputError
+        ``system`` is not a System, or ``eta`` is not a number >= 0.
+
+    References
+    ----------
+    Not from the paper: the transition relation of Equation (5.1) (``T2``) uses the exact flow ``xibar(tau)``; the
+    toolkit computes it (exactly up to rounding for linear systems, by validated integration otherwise) and allows
+    for the difference in the transition radius (docs/integration_error.md, docs/sound_theorems.md).
     """
+    if not isinstance(system, System):
+        raise coerce.InputError(f"system must be a LinearSystem or NonlinearSystem, got {type(system).__name__}.")
     frac = LINEAR_INTEGRATION_FRACTION if system.is_linear else NONLINEAR_INTEGRATION_FRACTION
     return frac * coerce.real("eta", eta, nonnegative=True, hint="eta is the state quantisation (> 0).")
 
@@ -158,17 +172,29 @@ def covering_radius(domain, eta: float) -> float:
     Parameters
     ----------
     domain : Box or BoxUnion
+        The set ``D`` (anything :func:`~stochabs_nb.sets.boxes.as_set` reads).
     eta : float
         ``0 < eta <= span(domain)``.
 
     Returns
     -------
     float
+        The covering radius (``<= eta``).
 
     Raises
     ------
+    InputError
+        ``domain`` is not a set :func:`~stochabs_nb.sets.boxes.as_set` can read, or ``eta`` is not a positive
+        number.
     ValueError
-        A finite set, or ``eta`` not in ``(0, span]``.
+        A finite set, or ``eta`` above ``span(domain)``.
+
+    References
+    ----------
+    The grid ``[D]_eta`` and ``span`` of Section 2.1 (``II.A``), whose balls of radius eta cover ``D``; the sound
+    convention relates each initial state to a grid point within this exact radius in the initial condition of
+    Equation (5.3) (``bisim_cond1``) and Equation (5.14) (``bisim_cond2``), where the paper uses eta
+    (docs/sound_theorems.md).
     """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
@@ -199,6 +225,7 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
     Parameters
     ----------
     domain : Box or BoxUnion
+        The set ``D`` (anything :func:`~stochabs_nb.sets.boxes.as_set` reads, but a finite set).
     c : float
         The largest covering radius allowed.
     eta_hi : float
@@ -208,8 +235,24 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
     -------
     float
         The largest such eta (``0.0`` when ``c <= 0`` or ``eta_hi <= 0``).
+
+    Raises
+    ------
+    InputError
+        ``domain`` is not a set :func:`~stochabs_nb.sets.boxes.as_set` can read; ``c`` is not a finite real number
+        or ``eta_hi`` not a real number.
+    ValueError
+        ``domain`` is a finite set (it has no grid, as for :func:`covering_radius`).
+
+    References
+    ----------
+    The grid ``[D]_eta`` of Section 2.1 (``II.A``); the largest eta whose exact covering radius meets the initial
+    condition of the sound convention (Equation (5.3) (``bisim_cond1``), Equation (5.14) (``bisim_cond2``);
+    docs/sound_theorems.md).  The piecewise-linear search is a design choice of the toolkit.
     """
     dom = as_set(domain, "domain")
+    if isinstance(dom, FiniteSet):
+        raise ValueError("A finite set has no grid: its covering radius is 0 (every point is a grid point).")
     c = coerce.real("c", c, hint="c is the largest covering radius allowed.")
     eta_hi = coerce.real("eta_hi", eta_hi, finite=False, hint="eta_hi is the upper end of the search.")
     eta_hi = float(min(eta_hi, dom.span))
@@ -259,6 +302,13 @@ class Condition:
         ``lhs <= rhs`` (up to a relative 1e-12).
     margin : float
         ``rhs - lhs``.
+
+    References
+    ----------
+    The inequalities of Theorem 5.1 (``main_theorem``) (Equation (5.3) (``bisim_cond1``), Equation (5.4)
+    (``bisim_cond``)) and Theorem 5.3 (``main_theorem2``) (Equation (5.14) (``bisim_cond2``)), evaluated with the
+    sound convention's radii where it departs (errata E1, E2, E3 (docs/errata.md)); ``bisim_cond2_init``,
+    ``weighted_init`` and ``weighted_step`` are the toolkit's own conditions (docs/sound_theorems.md).
     """
 
     name: str
@@ -337,6 +387,14 @@ class Design:
     candidates : tuple
         With ``theorem="auto"``: ``(rule, eps_lower_bound, eta_max, feasible)`` of every rule evaluated, and
         ``(rule, message)`` for those that do not apply.
+
+    References
+    ----------
+    The quantisation ``(tau, eta, mu)`` of Equation (5.1) (``T2``) admitted by Theorem 5.1 (``main_theorem``) or
+    Theorem 5.3 (``main_theorem2``) (their noise-free forms Corollary 5.2 (``theorem1``), Corollary 5.4
+    (``theorem10``)), with the finite inputs of Remark 5.6 (``remark5``) and the lower bound Equation (5.5)
+    (``lower_bound``); the sound convention departs as errata E1, E2, E3 (docs/errata.md) say.  The weighted rule,
+    the counts and the memory are the toolkit's own.
     """
 
     feasible: bool
@@ -476,6 +534,16 @@ def abstraction_memory(n_states: int, n_inputs: int) -> int:
     -------
     int
         Bytes.
+
+    Raises
+    ------
+    InputError
+        ``n_states`` or ``n_inputs`` is not an integer >= 0.
+
+    References
+    ----------
+    Not from the paper: the memory of the toolkit's successor table of ``S_q`` (Equation (5.1) (``T2``)), one index
+    per (state, input) pair.
     """
     n_states = coerce.integer("n_states", n_states, low=0, hint="n_states is |X_q|, a count.")
     n_inputs = coerce.integer("n_inputs", n_inputs, low=0, hint="n_inputs is |U_q|, a count.")
@@ -629,17 +697,35 @@ def design(
     Returns
     -------
     Design
+        The largest admissible eta, the binding condition, the counts and what the claim covers.
 
     Raises
     ------
+    InputError
+        ``epsilon``, ``tau`` or ``eta`` not a positive number, ``mu`` negative; an unknown theorem, convention, norm,
+        ``h_method`` or successor mode; ``integration_error`` or ``h`` negative; ``finite_inputs`` not a boolean;
+        ``system`` or ``cert`` of the wrong type, or ``cert`` made for another system (its fingerprint differs).
     ValueError
-        epsilon <= 0, tau <= 0, mu < 0 or mu > span(U), eta <= 0 or eta > span(D), unknown theorem, convention
-        or successor mode, integration_error < 0, or a rule that does not apply (q = 2 with Theorem 5.1 (`main_theorem`)
-        in the sound convention, the weighted rule with continuous inputs or in the paper
-        convention; the message says which rule applies); :class:`CertificateError` for a failing certificate
-        in the sound convention; a certificate of another system (its fingerprint differs); an input grid over the
-        memory budget; valid but extreme numbers whose conditions overflow in floating point
-        (:class:`~stochabs_nb.core.coerce.NumericalRangeError`, never an infinite or clipped result).
+        ``mu > span(U)`` or ``eta > span(D)``; continuous inputs (``finite_inputs=False``) with ``mu = 0``; a rule
+        that does not apply (q = 2 with Theorem 5.1 in the sound convention, the weighted rule with continuous
+        inputs or in the paper convention; the message says which rule applies); a moment-bound method that does
+        not apply to the system (:func:`~stochabs_nb.analysis.bounds.moment_bound`).
+    CertificateError
+        A failing certificate in the sound convention.
+    MemoryBudgetError
+        The input grid ``U_q = [U]_mu`` does not fit ``memory_budget`` (counted before it is built).
+    NumericalRangeError
+        Valid but extreme numbers whose conditions overflow in floating point (never an infinite or clipped
+        result); with ``theorem="auto"``, when no rule can be evaluated.
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) (Equation (5.3) (``bisim_cond1``), Equation (5.4) (``bisim_cond``), lower bound
+    Equation (5.5) (``lower_bound``)) and Theorem 5.3 (``main_theorem2``) (Equation (5.14) (``bisim_cond2``)) for
+    the abstraction of Equation (5.1) (``T2``), with finite inputs as in Remark 5.6 (``remark5``) and ``h`` of
+    Equation (3.10) (``mismatch1``).  The sound convention departs as errata E1, E2, E3 (docs/errata.md) say and
+    uses the transition radius of the successor mode and the exact covering radius (docs/sound_theorems.md); the
+    P-weighted rule is not from the paper.
     """
     _check_cert_system(system, cert)
     tau, epsilon, mu, convention, eta_given = _validate(system, tau, epsilon, mu, theorem, convention, eta)

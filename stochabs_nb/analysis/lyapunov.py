@@ -95,10 +95,23 @@ def symmetric_part(P) -> np.ndarray:
     Parameters
     ----------
     P : (n, n) array_like
+        A square real matrix (NaN and inf pass through, as in NumPy).
 
     Returns
     -------
     (n, n) ndarray of float
+        ``(P + P^T) / 2``.
+
+    Raises
+    ------
+    InputError
+        ``P`` is not a square real matrix (a string, complex values, a ragged or non-square array), naming ``P``.
+
+    References
+    ----------
+    Not from the paper: a linear-algebra helper of the toolkit (the SDP of
+    :func:`~stochabs_nb.analysis.certificates.certify` returns a matrix that is symmetric only up to rounding; the
+    certificate's ``P`` of Equation (3.5) (``V``) is its symmetric part).
     """
     P = _square("P", P)
     return 0.5 * (P + P.T)
@@ -118,7 +131,22 @@ def vertex_max_quadratic(P: np.ndarray) -> float:
         For ``n <= MAX_EXACT_VERTEX_DIM``: the maximum over the ``2^(n-1)`` sign vectors with first entry 1 (``s``
         and ``-s`` give the same value).  Beyond (the enumeration would take ``2^(n-1)`` steps): the upper bound
         ``min(sum_ij |P_ij|, n lambda_max(P))`` (``s^T P s <= sum |P_ij|`` and ``<= lambda_max ||s||_2^2``), which is
-        what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).
+        what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).  ``-inf`` when
+        ``P`` holds NaN (as the comparisons of NumPy give).
+
+    Raises
+    ------
+    InputError
+        ``P`` is not a square real matrix, naming ``P``.
+    NumericalRangeError
+        ``n > MAX_EXACT_VERTEX_DIM`` and the eigenvalues of ``P`` cannot be computed in floating point (non-finite
+        or extreme entries).
+
+    References
+    ----------
+    The exact ``alpha_hi = c (max_s s^T P s)^{q/2}`` of the sound convention, in place of the paper's
+    ``c (n lambda_max(P))^{q/2}`` for the ``V`` of Equation (3.5) (``V``) in Lemma 3.4 (``lem:lyapunov``), and the
+    exact ``gamma_hat`` of Equation (5.2) (``supplement``) for q = 1 with the dual norm: errata E3 (docs/errata.md).
     """
     P = _square("P", P)
     n = P.shape[0]
@@ -146,7 +174,20 @@ def psqrt(P: np.ndarray) -> np.ndarray:
     Returns
     -------
     (n, n) ndarray
-        ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T``.
+        ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T`` (NaN where ``P`` holds
+        NaN or inf: NumPy's eigendecomposition then returns NaN).
+
+    Raises
+    ------
+    InputError
+        ``P`` is not a square real matrix, naming ``P``.
+    NumericalRangeError
+        The eigendecomposition fails in floating point (``numpy.linalg.LinAlgError``: it does not converge).
+
+    References
+    ----------
+    The principal square root ``sqrt P`` whose norm enters ``rho`` of Lemma 3.4 (``lem:lyapunov``) and the moment
+    bounds of Lemma 3.9 (``lem:moment est``) (the induced inf-norm ``||sqrt P||``: errata E8 (docs/errata.md)).
     """
     P = _square("P", P)
     with coerce.numeric("the square root of P", "give a finite, well-scaled symmetric matrix"):
@@ -173,8 +214,19 @@ class LyapunovConstants:
         ``beta(r, s) = beta_coef * r * exp(-kappa s)`` (Theorem 3.3 (`the_Lya`), tight form for linear alphas).
     gamma_coef : float
         ``gamma(r) = gamma_coef * rho(r)``: ``1/(e kappa alpha_lo)`` (paper) or ``1/(kappa alpha_lo)`` (sound, E1).
-    convention : str
+    convention : {"sound", "paper"}
+        The convention the constants were derived in.
+    q : int
+        Moment order of ``V`` (1 or 2).
     notes : tuple of str
+        What was taken as published, or bounded instead of enumerated.
+
+    References
+    ----------
+    The functions of Definition 3.2 (``delta_PISS_Lya``) ((ii) and (iii)) for the quadratic ``V`` of Lemma 3.4
+    (``lem:lyapunov``), ``beta`` and ``gamma`` of Theorem 3.3 (``the_Lya``) (Equation (3.3) (``V-bound``); the sound
+    ``gamma`` by the comparison lemma: errata E1 (docs/errata.md); ``beta`` in the tight linear form: errata E4),
+    and ``gamma_hat`` of Equation (5.2) (``supplement``) (the dual norm in the sound convention: errata E3).
     """
 
     alpha_lo: float
@@ -270,10 +322,14 @@ class Certificate:
     Attributes
     ----------
     q : int
+        Moment order (1 or 2).
     P : (n, n) array
+        The symmetric positive definite matrix of ``V``.
     kappa_hat : float
-        Verified rate of LMI `LMI` / inequality `contraction` for ``P`` (largest for this ``P``).
+        Verified rate of Equation (3.8) (``LMI``) / inequality Equation (3.9) (``contraction``) for ``P`` (the
+        largest for this ``P``).
     V_scale : {"lemma", "unscaled"}
+        ``"lemma"``: ``V = ((1/q) d^T P d)^{q/2}``; ``"unscaled"``: ``V = d^T P d`` (errata E6).
     valid : bool
         ``kappa_hat > 0``: the LMI holds (the sound convention refuses an invalid certificate).
     source : str
@@ -305,6 +361,14 @@ class Certificate:
     :func:`stochabs_nb.analysis.bounds.moment_bound`) are memoised on it through :meth:`memo`, in a private dict
     created by ``__post_init__``.  The constructor's ``_cache`` argument (default: a fresh memo) seeds that dict;
     :func:`dataclasses.replace` gives the new certificate a fresh memo unless ``_cache`` is passed.
+
+    References
+    ----------
+    The quadratic ``V`` of Equation (3.5) (``V``) in Lemma 3.4 (``lem:lyapunov``), a delta-ISS-M_q Lyapunov
+    function in the sense of Definition 3.2 (``delta_PISS_Lya``) under the LMI Equation (3.8) (``LMI``) of
+    Corollary 3.5 (``corollary``) (linear systems) or the contraction inequality Equation (3.9) (``contraction``)
+    over a Jacobian enclosure (nonlinear systems); the pendulum study's unscaled ``V``: errata E6
+    (docs/errata.md); a published certificate that fails is marked invalid: errata E5.
     """
 
     q: int
@@ -643,9 +707,41 @@ def generator_V(system: System, P: np.ndarray, q: int, scale: float, x, xp, u, u
     -------
     (N,) ndarray
         ``L^{u,u'} V(x, x')`` per pair.
+
+    Raises
+    ------
+    InputError
+        ``system`` is not a :class:`~stochabs_nb.systems.system.System`; ``P`` is not a finite real ``(n, n)``
+        matrix; ``q`` is not a positive number or ``scale`` not a real number; states whose last axis is not ``n``
+        or inputs whose last axis is not ``m`` (each naming the parameter).
+
+    References
+    ----------
+    The operator ``L^{u,u'}`` of Definition 3.2 (``delta_PISS_Lya``) (condition (iii)) applied to the ``V`` of
+    Equation (3.5) (``V``) by Ito's formula, as in the proof of Lemma 3.4 (``lem:lyapunov``) (with both ``u`` and
+    ``u'``, not only the equal inputs of Equation (3.6) (``nonlinear ineq cond``)).
     """
-    x, xp = np.atleast_2d(x), np.atleast_2d(xp)
-    u, up = np.atleast_2d(u), np.atleast_2d(up)
+    if not isinstance(system, System):
+        raise coerce.InputError(
+            f"system must be a LinearSystem or NonlinearSystem, got {type(system).__name__}; generator_V evaluates "
+            "the generator of V along its drift and diffusion."
+        )
+    n, m = int(system.n), int(system.m)
+    P = _real_matrix("P", P, (n, n), hint="P is the certificate's (n, n) matrix.")
+    coerce.real("q", q, positive=True, hint="q is the moment order of V (1 or 2).")
+    coerce.real("scale", scale, hint="scale is the constant c of V (Certificate.scale).")
+    arrays = []
+    for name, a, dim, what in (
+        ("x", x, n, "states"),
+        ("xp", xp, n, "states"),
+        ("u", u, m, "inputs"),
+        ("up", up, m, "inputs"),
+    ):
+        a = np.atleast_2d(coerce.real_array(name, a, finite=False, allow_empty=True, hint=f"{name} holds {what}."))
+        if a.shape[-1] != dim:
+            raise coerce.InputError(f"{name} must have shape (N, {dim}) ({what}), got {a.shape}.")
+        arrays.append(a)
+    x, xp, u, up = arrays
     d = x - xp
     df = system.drift_batch(x, u) - system.drift_batch(xp, up)
     if getattr(system, "sigmas", None) is not None and system.p == 0:  # a noise-free system: no diffusion term

@@ -153,12 +153,26 @@ def weighted_constants(cert: Certificate) -> dict:
     Parameters
     ----------
     cert : Certificate
+        The certificate whose ``P`` weights the rule.
 
     Returns
     -------
     dict
         ``vmax = max_{s in {-1,1}^n} s^T P s`` (so ``||d||_P <= sqrt(vmax) ||d||_inf``) and
         ``c_inf = sqrt(max_i (P^{-1})_{ii})`` (so ``||d||_inf <= c_inf ||d||_P``; ``c_inf <= 1/sqrt(lambda_min(P))``).
+
+    Raises
+    ------
+    InputError
+        ``cert`` is not a :class:`~stochabs_nb.analysis.lyapunov.Certificate`.
+    NumericalRangeError
+        ``P`` cannot be inverted in floating point, or the constants are not finite and positive (a badly
+        conditioned ``P``).
+
+    References
+    ----------
+    Not from the paper: the norm-equivalence constants of the toolkit's P-weighted L2 rule (docs/sound_theorems.md),
+    which uses the certificate's contraction in place of the ``gamma_hat`` of Equation (5.2) (``supplement``).
     """
     _check_cert(cert)
     with coerce.numeric("the constants of the P-weighted rule (the inverse of P)", "give a well-conditioned P"):
@@ -340,20 +354,39 @@ def epsilon_lower_bound(
     mu : float
         Input quantisation ``U_q = [U]_mu`` the moment bound is computed for (finite inputs).
     norm : {"inf", "2"}
-
-    Returns
-    -------
-    float
-
+        Matrix norm of Corollary 3.10 (``corollary1``) (:func:`~stochabs_nb.analysis.bounds.moment_bound`).
     memory_budget : int, optional
         Bytes the input grid ``[U]_mu`` may take (capped at the available memory; default half of it): a finer mu
         is refused before the grid is built.
 
+    Returns
+    -------
+    float
+        The infimum (``inf`` when no epsilon is admissible at this tau, or with ``"auto"`` when no rule applies).
+
     Raises
     ------
+    InputError
+        An unknown theorem, convention, norm or ``h_method``; ``tau`` not a positive number, ``mu`` negative,
+        ``finite_inputs`` not a boolean; ``system`` or ``cert`` of the wrong type, or ``cert`` made for another
+        system.
     ValueError
-        Unknown theorem or convention, tau <= 0, or a rule that does not apply (the message says which does);
-        a certificate of another system; an input grid over the memory budget; a bound that overflows.
+        A rule that does not apply (``"lyapunov"`` with q = 2 in the sound convention, ``"weighted"`` in the paper
+        convention or with continuous inputs; the message says which does), or a moment-bound method that does
+        not apply to the system (:func:`~stochabs_nb.analysis.bounds.moment_bound`).
+    CertificateError
+        A failing certificate in the sound convention.
+    MemoryBudgetError
+        The input grid ``[U]_mu`` does not fit ``memory_budget`` (counted before it is built).
+    NumericalRangeError
+        The bound (or the moment bound it uses) overflows in floating point: never an infinite or clipped value.
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``): Equation (5.5) (``lower_bound``); Theorem 5.3 (``main_theorem2``): the limit
+    of Equation (5.14) (``bisim_cond2``) as eta, mu -> 0.  Sound convention: ``sqrt(h)`` for q = 1 (errata E2
+    (docs/errata.md)), the sound constants (errata E1, E3), Theorem 5.1 refused for q = 2 (docs/sound_theorems.md).
+    The weighted rule is not from the paper (docs/sound_theorems.md).
     """
     convention = _convention(convention)
     theorem = _choice("theorem", theorem, THEOREMS)
@@ -407,24 +440,42 @@ def noise_free_precision(
     Parameters
     ----------
     cert : Certificate
+        The certificate (the sound convention refuses a failing one).
     tau, eta : float
         Sampling time and state quantisation (> 0).
     mu : float
         Input quantisation in the conditions (0 with finite inputs).
     theorem : {"beta", "lyapunov", "weighted"}
+        Corollary 5.4, Corollary 5.2 or the P-weighted rule.
     convention : {"sound", "paper"}
+        The convention.
     finite_inputs : bool, optional
         Default: the certificate's choice.
 
     Returns
     -------
     float
+        The smallest admissible epsilon (``inf`` when the contraction factor is not below 1 at this tau).
 
     Raises
     ------
+    InputError
+        An unknown theorem or convention; ``cert`` not a Certificate; ``tau`` or ``eta`` not positive, ``mu``
+        negative, ``finite_inputs`` not a boolean.
     ValueError
-        An unknown theorem or convention; ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds
-        on D only: use "beta" or "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
+        ``"lyapunov"`` with q = 2 in the sound convention (its gamma_hat holds on D only: use "beta" or
+        "weighted"); ``"weighted"`` in the paper convention or with mu > 0.
+    CertificateError
+        A failing certificate in the sound convention.
+    NumericalRangeError
+        The precision overflows in floating point (extreme tau, eta or mu).
+
+    References
+    ----------
+    Corollary 5.4 (``theorem10``) (Equation (5.19) (``bisim_cond200``)) and Corollary 5.2 (``theorem1``)
+    (Equation (5.12) (``bisim_cond10``), Equation (5.13) (``bisim_cond0``)), the precisions quoted for Theorem 5.8
+    (``lemma5``) and Theorem 5.10 (``lemma6``); the sound constants: errata E1, E3, E4 (docs/errata.md).  The
+    weighted rule is not from the paper (docs/sound_theorems.md).
     """
     convention = _convention(convention)
     theorem = _choice("theorem", theorem, RULES)
