@@ -123,6 +123,17 @@ class Box:
     ----------
     lo, hi : array_like
         Lower and upper corners (same length ``n``).  A scalar gives a 1-D box.
+
+    Raises
+    ------
+    InputError
+        If ``lo`` or ``hi`` is not a non-empty 1-D sequence of finite real numbers, their lengths differ, a corner
+        exceeds :data:`MAX_CORNER` in magnitude, or ``lo_i >= hi_i`` in some dimension (an empty or flat box).
+
+    References
+    ----------
+    Section 2.1 (``II.A``): the paper's boxes ``prod_i [c_i, d_i]`` with ``c_i < d_i``, their span
+    ``min_i |d_i - c_i|`` and the infinity norm of the whole paper (errata E8 (docs/errata.md)).
     """
 
     lo: np.ndarray
@@ -391,6 +402,17 @@ class BoxUnion:
     ----------
     boxes : sequence of Box
         The members (at least one; all of the same dimension).
+
+    Raises
+    ------
+    InputError
+        If ``boxes`` is not a sequence, is empty, holds something that is neither a :class:`Box` nor a ``(lo, hi)``
+        pair (or a pair that is no valid box), or holds boxes of different dimensions.
+
+    References
+    ----------
+    Section 2.1 (``II.A``): finite unions of boxes ``A = U_j A_j`` with ``span(A) = min_j span(A_j)`` and
+    ``[A]_eta = U_j [A_j]_eta`` (the input set ``U`` and the domain ``D`` of Section 5 (``existence``)).
     """
 
     boxes: tuple
@@ -645,6 +667,17 @@ class FiniteSet:
     ----------
     points : (k, m) array_like
         The inputs (a 1-D array: ``k`` scalar inputs).
+
+    Raises
+    ------
+    InputError
+        If ``points`` is not a non-empty ``(k, m)`` (or 1-D) array of finite real numbers, or a point exceeds
+        :data:`MAX_CORNER` in magnitude.
+
+    References
+    ----------
+    Remark 5.6 (``remark5``): with a finite input set the results of Section 5 (``existence``) hold with
+    ``U_q = U`` and ``mu = 0``.
     """
 
     points: np.ndarray
@@ -783,8 +816,13 @@ def as_set(obj, name: str = "set") -> SetLike:
 
     Raises
     ------
-    ValueError
-        If ``obj`` is none of the accepted forms.
+    InputError
+        If ``obj`` is none of the accepted forms, or its corners make no valid box (``lo >= hi``, not finite, ...).
+
+    References
+    ----------
+    Section 2.1 (``II.A``): the boxes and finite unions of boxes the paper's sets ``U`` and ``D`` are made of, and
+    the finite input sets of Remark 5.6 (``remark5``); the accepted spellings are a design choice of the toolkit.
     """
     if isinstance(obj, (Box, BoxUnion, FiniteSet)):
         return obj

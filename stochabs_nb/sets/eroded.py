@@ -43,8 +43,17 @@ class ErodedSet:
 
     Raises
     ------
-    ValueError
-        If ``r`` is negative or not finite, or ``region`` is not a box or a union of boxes.
+    InputError
+        If ``r`` is negative or not a finite real number, ``region`` is not a box or a union of boxes, or the
+        lattice of the boxes' faces has more than :data:`MAX_CELLS` cells (refused before enumerating them).
+
+    References
+    ----------
+    Not from the paper: the paper's case studies (Section 6, after Liu et al.) inflate every atom of an LTL
+    formula by ``r``; the toolkit's sound reading of ``phi^r`` erodes the atoms under a negation instead
+    (docs/sound_guarantees.md), so that the closeness event ``sup_k ||xi(k tau) - X(k)|| <= r`` bounded by
+    Theorem 5.8 (``lemma5``) and Theorem 5.10 (``lemma6``) implies ``phi^r``.  The exact erosion on the lattice
+    of the faces is the toolkit's own method.
     """
 
     def __init__(self, region, r: float):

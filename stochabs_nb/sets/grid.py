@@ -50,6 +50,16 @@ def index_dtype(count: int):
     -------
     numpy integer type
         ``np.int32`` or ``np.int64``.
+
+    Raises
+    ------
+    InputError
+        If ``count`` is not a non-negative integer.
+
+    References
+    ----------
+    Not from the paper: a storage choice of the toolkit (32-bit indices, while they suffice, halve the memory of
+    the index arrays).
     """
     count = integer("count", count, low=0)
     return np.int32 if count < np.iinfo(np.int32).max else np.int64
@@ -98,8 +108,12 @@ def axis_range(lo: float, hi: float, eta: float) -> tuple[int, int]:
 
     Raises
     ------
-    ValueError
-        ``lo``, ``hi`` not finite numbers, ``eta`` not positive, or so small that the indices leave 64 bits.
+    InputError
+        ``lo``, ``hi`` not finite real numbers, ``eta`` not positive, or so small that the indices leave 64 bits.
+
+    References
+    ----------
+    Section 2.1 (``II.A``): the points ``k eta`` (``k`` integer) of ``[B]_eta`` along one axis of a box.
     """
     lo, hi = real("lo", lo), real("hi", hi)
     eta = real("eta", eta, positive=True)
@@ -221,8 +235,16 @@ def count_points(domain: SetLike, eta: float) -> int:
 
     Raises
     ------
-    ValueError
+    InputError
         A bad domain or ``eta`` (not positive, above the span, or so small that the indices leave 64 bits).
+    MemoryBudgetError
+        A union with too many boxes to count cell by cell whose dense bounding lattice does not fit the memory
+        budget (refused before allocating it).
+
+    References
+    ----------
+    Section 2.1 (``II.A``): the number of points of ``[D]_eta``, i.e. of the states ``X_q`` of the symbolic model
+    of Equation (5.1) (``T2``) inside ``D``.
     """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
@@ -262,9 +284,17 @@ class Grid:
 
     Raises
     ------
-    ValueError
-        A bad domain or spacing (not positive, above the span, or so small that the indices leave 64 bits),
-        or (:class:`~stochabs_nb.core.memory.MemoryBudgetError`) a union's lattice map over the budget.
+    InputError
+        A bad domain (not a box or union of boxes: a finite set needs no grid) or spacing (not positive, above
+        the span, or so small that the indices leave 64 bits, or a grid of more than 2**62 lattice points).
+    MemoryBudgetError
+        A union's lattice map over ``memory_budget`` (the message names the smallest spacing that fits).
+
+    References
+    ----------
+    Section 2.1 (``II.A``): ``[B]_eta = {b in B : b_i = k_i eta}`` and ``[A]_eta = U_j [A_j]_eta`` for a union
+    (``eta <= span``); it gives the states ``X_q = [R^n]_eta`` of Equation (5.1) (``T2``) inside ``D`` and the
+    inputs ``U_q = [U]_mu``.  The state numbering and the lattice maps are the toolkit's own.
 
     Attributes
     ----------

@@ -131,8 +131,16 @@ class Interval:
 
     Raises
     ------
-    ValueError
-        If an endpoint is NaN or ``lo > hi`` somewhere.
+    InputError
+        If ``lo`` and ``hi`` do not broadcast, or (with ``check``, the default) an endpoint is not real (a string,
+        complex, None) or is NaN, ``lo > hi`` somewhere, ``lo = +inf`` or ``hi = -inf``.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
 
     __slots__ = ("lo", "hi")
@@ -388,8 +396,16 @@ def as_interval(v) -> Interval:
 
     Raises
     ------
-    ValueError
-        If ``v`` cannot be read as intervals.
+    InputError
+        If ``v`` cannot be read as intervals (a string, None, NaN, an integer beyond the float range, or a pair
+        ``(lo, hi)`` that is not a valid :class:`Interval`).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     if isinstance(v, Interval):
         return v
@@ -472,6 +488,18 @@ def pow_int(x: Interval, k: int) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals, or ``k`` is not an integer in ``[-2**20, 2**20]``.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     x = as_interval(x)
     k = integer("k", k, low=-(1 << 20), high=1 << 20, hint="It is the integer exponent of x**k.")
@@ -529,8 +557,17 @@ def sqrt(x) -> Interval:
 
     Raises
     ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
     IntervalDomainError
         Where ``x`` lies entirely below 0.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     x = _domain_nonneg(as_interval(x), "sqrt", strict=False)
     return Interval(np.maximum(_dn(np.sqrt(x.lo)), 0.0), _up(np.sqrt(x.hi)), check=False)
@@ -547,6 +584,18 @@ def exp(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     return _mono(np.exp, as_interval(x), lo_clip=0.0)
 
@@ -565,8 +614,17 @@ def log(x) -> Interval:
 
     Raises
     ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
     IntervalDomainError
         Where ``x`` lies entirely at or below 0.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     x = _domain_nonneg(as_interval(x), "log", strict=True)
     return _mono(np.log, x)
@@ -583,6 +641,18 @@ def tanh(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     return _mono(np.tanh, as_interval(x), lo_clip=-1.0, hi_clip=1.0)
 
@@ -598,6 +668,18 @@ def arctan(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     b = _up(math.pi / 2)
     return _mono(np.arctan, as_interval(x), lo_clip=-b, hi_clip=b)
@@ -640,6 +722,18 @@ def sin(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     return _trig(as_interval(x), np.sin, 0.25, -0.25)
 
@@ -655,6 +749,18 @@ def cos(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     return _trig(as_interval(x), np.cos, 0.0, 0.5)
 
@@ -670,6 +776,18 @@ def tan(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     x = as_interval(x)
     lo, hi = x.lo, x.hi
@@ -694,6 +812,18 @@ def iabs(x) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     x = as_interval(x)
     return Interval(x.mig(), x.mag(), check=False)
@@ -709,6 +839,18 @@ def minimum(a, b) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``a`` or ``b`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     a, b = as_interval(a), as_interval(b)
     return Interval(np.minimum(a.lo, b.lo), np.minimum(a.hi, b.hi), check=False)
@@ -724,6 +866,18 @@ def maximum(a, b) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``a`` or ``b`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     a, b = as_interval(a), as_interval(b)
     return Interval(np.maximum(a.lo, b.lo), np.maximum(a.hi, b.hi), check=False)
@@ -745,8 +899,17 @@ def pow_real(x, c: float) -> Interval:
 
     Raises
     ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
     IntervalDomainError
         Where ``x`` lies entirely below 0.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966); the
+    endpoints come from NumPy's libm and are widened by :data:`TRANSCENDENTAL_ULPS` ulps (an assumption on its
+    accuracy, stated in the module docstring).  The toolkit uses it for the enclosures of the drift and its Jacobian
+    over ``D x U`` behind the contraction condition Equation (3.9) (``contraction``).
     """
     c = real("c", c, hint="It is the real exponent of x**c.")
     x = _domain_nonneg(as_interval(x), "x**c (non-integer c)", strict=False)
@@ -767,6 +930,18 @@ def hull(*xs) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If no argument is given, or one cannot be read as intervals.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     if not xs:
         raise InputError("hull needs at least one interval (xs is empty).")
@@ -790,8 +965,17 @@ def intersection(a, b) -> Interval:
 
     Raises
     ------
+    InputError
+        If ``a`` or ``b`` cannot be read as intervals.
     IntervalDomainError
         If the intersection is empty somewhere.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     a, b = as_interval(a), as_interval(b)
     lo, hi = np.maximum(a.lo, b.lo), np.minimum(a.hi, b.hi)
@@ -810,6 +994,18 @@ def width(x) -> np.ndarray:
     Returns
     -------
     ndarray
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     return as_interval(x).width()
 
@@ -824,6 +1020,18 @@ def midpoint(x) -> np.ndarray:
     Returns
     -------
     ndarray
+
+    Raises
+    ------
+    InputError
+        If ``x`` cannot be read as intervals (a string, None, NaN, or a pair ``(lo, hi)`` with ``lo > hi``).
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     return as_interval(x).mid()
 
@@ -840,6 +1048,19 @@ def stack(xs: Sequence, axis: int = -1) -> Interval:
     Returns
     -------
     Interval
+
+    Raises
+    ------
+    InputError
+        If ``xs`` is not a sequence or is empty, an entry cannot be read as intervals, the shapes do not broadcast,
+        or ``axis`` is not an integer within the stacked array's dimensions.
+
+    References
+    ----------
+    Not from the paper: interval arithmetic with outward rounding (R. E. Moore, *Interval Analysis*, 1966; IEEE 754
+    round-to-nearest endpoints moved outward with ``np.nextafter``, see the module docstring).  The toolkit uses it for
+    the enclosures of the drift and its Jacobian over ``D x U`` behind the contraction condition Equation (3.9)
+    (``contraction``) and the Lipschitz constants of Definition 2.1 (``Def_control_sys``).
     """
     if isinstance(xs, (str, bytes)) or not hasattr(xs, "__iter__"):
         raise InputError(f"xs must be a sequence of Intervals or numbers, got {type(xs).__name__}.")
@@ -930,8 +1151,17 @@ def apply(name: str, v):
 
     Raises
     ------
-    ValueError
-        Unknown function name.
+    InputError
+        If ``name`` is not one of the nine names, or ``v`` is none of the kinds above (e.g. a string).
+    IntervalDomainError
+        ``"sqrt"`` or ``"log"`` of an Interval (or of a Taylor series with Interval coefficients) lying entirely
+        outside the function's domain.
+
+    References
+    ----------
+    Not from the paper: one dispatch of the elementary functions over floats, outward-rounded intervals (Moore,
+    *Interval Analysis*), Taylor series (Griewank & Walther, *Evaluating Derivatives*, ch. 13) and mpmath numbers
+    (the 30-digit reference of the tests), so that one expression tree of the drift is evaluated in each.
     """
     if not isinstance(name, str) or name not in _IFUN:
         raise InputError(f"Unknown elementary function name {name!r}; known: {', '.join(sorted(_IFUN))}.")
@@ -1015,11 +1245,25 @@ class Taylor:
         series has the same batch shape or broadcasts), a float or an mpmath number; exact zeros may be
         given as ``0.0``.
 
+    Raises
+    ------
+    InputError
+        If ``coeffs`` is not a non-empty sequence, or a coefficient is not an Interval, a real number, a real
+        array or an mpmath real (e.g. a complex number, a string or None).
+
     Notes
     -----
     Operations between series need the same order; numbers and Intervals act as constants.  With
     interval coefficients every result coefficient ``c[k]`` encloses the k-th Taylor coefficient of
     the composed function for every point of the input coefficient boxes.
+
+    References
+    ----------
+    Not from the paper: Taylor-mode arithmetic by the standard recurrences (A. Griewank and A. Walther, *Evaluating
+    Derivatives*, 2nd ed., ch. 13; R. E. Moore, *Interval Analysis*) over outward-rounded intervals.  Order 1 is the
+    forward-mode derivative behind the Jacobian enclosure of the contraction condition Equation (3.9) (``contraction``);
+    higher orders give the validated Taylor steps of the noise-free flow that the transition relation of Equation (5.1)
+    (``T2``) integrates (docs/enclosures.md).
     """
 
     __slots__ = ("c",)

@@ -649,6 +649,13 @@ class DriftExpression:
         The drift's ``__qualname__``.
     nonsmooth : bool
         Whether ``abs``/``min``/``max`` occur (order-1 enclosures use Clarke hulls at kinks).
+
+    References
+    ----------
+    Not from the paper: the toolkit's SymPy-free expression reader (the drift's Python source parsed with ``ast``
+    into a tree of ``+ - * /``, powers and elementary functions, checked against ``f`` at seeded points;
+    docs/enclosures.md).  The tree is the drift ``f`` of Definition 2.1 (``Def_control_sys``), evaluated
+    over floats, outward-rounded intervals, Taylor series and mpmath numbers from one source.
     """
 
     components: tuple
@@ -675,8 +682,10 @@ class DriftExpression:
 
         Raises
         ------
-        ValueError
-            Wrong lengths or an unknown kind.
+        InputError
+            ``x`` or ``u`` is not a sequence of ``n`` / ``m`` entries, or ``kind`` is not one of the four.
+        IntervalDomainError
+            With interval entries, where the expression is undefined on the box (e.g. ``log`` of a box below 0).
         """
         for nm, v, k in (("x", x, self.n), ("u", u, self.m)):
             if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or not hasattr(v, "__getitem__"):
@@ -719,10 +728,18 @@ def drift_expression(
     Raises
     ------
     UnsupportedDrift
-        The source is unavailable, uses an unsupported construct (named in the message), or disagrees
-        with ``f`` (e.g. it reads mutable state).
-    ValueError
-        ``n``/``m`` missing for a bare callable.
+        ``f`` is not a plain Python function, its source is unavailable, uses an unsupported construct (named in
+        the message), is not finite at a check point, or disagrees with ``f`` (e.g. it reads mutable state).
+    InputError
+        ``n``/``m`` missing for a bare callable, ``f`` not callable, or ``n``, ``m``, ``check``, ``samples``,
+        ``seed`` not valid (``n >= 1``, ``m >= 0``, ``1 <= samples <= 100000``, ``seed >= 0``).
+
+    References
+    ----------
+    Not from the paper: the toolkit's SymPy-free expression reader (the drift's Python source parsed with ``ast``
+    into a tree of ``+ - * /``, powers and elementary functions, checked against ``f`` at seeded points;
+    docs/enclosures.md).  It reads the drift ``f`` of Definition 2.1 (``Def_control_sys``) for the interval
+    enclosures of its Jacobian behind Equation (3.9) (``contraction``).
     """
     system = None
     if hasattr(system_or_f, "f_user"):
@@ -773,7 +790,17 @@ def diffusion_expression(
     Raises
     ------
     UnsupportedDrift
-        As :func:`drift_expression`.
+        As :func:`drift_expression` (for ``sigma``).
+    InputError
+        ``sigma`` not callable, ``D`` not a Box (or None), or ``n``, ``p``, ``check``, ``samples``, ``seed`` not
+        valid (``n >= 1``, ``p >= 0``, ``1 <= samples <= 100000``, ``seed >= 0``).
+
+    References
+    ----------
+    Not from the paper: the toolkit's SymPy-free expression reader (the drift's Python source parsed with ``ast``
+    into a tree of ``+ - * /``, powers and elementary functions, checked against ``f`` at seeded points;
+    docs/enclosures.md).  It reads the diffusion ``sigma`` of Definition 2.1 (``Def_control_sys``), whose
+    interval Jacobian gives the Lipschitz constant ``Z`` there (docs/enclosures.md).
     """
     if not callable(sigma):
         raise InputError(f"sigma must be a callable sigma(x), got {type(sigma).__name__}.")
@@ -861,8 +888,14 @@ def as_boxes(box, dim: int, name: str = "box") -> Interval:
 
     Raises
     ------
-    ValueError
-        If the last axis is not ``dim`` long.
+    InputError
+        If ``dim`` is not a non-negative integer, ``box`` is None for ``dim > 0``, cannot be read as intervals,
+        or its last axis is not ``dim`` long.
+
+    References
+    ----------
+    Not from the paper: the one coercion of box arguments of this module (an :class:`Interval` of shape
+    ``(..., dim)`` from the toolkit's set and interval types).
     """
     if not isinstance(name, str):
         name = str(name)
@@ -887,6 +920,14 @@ def _expr(expr) -> None:
         raise InputError(f"expr must be a DriftExpression (from drift_expression(system)), got {type(expr).__name__}.")
 
 
+def _lead_shape(X: Interval, U: Interval) -> tuple:
+    """The broadcast leading shape of state boxes ``(..., n)`` and input boxes ``(..., m)``."""
+    try:
+        return np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    except ValueError:
+        raise InputError(f"xbox {X.shape} and ubox {U.shape} have leading axes that do not broadcast.") from None
+
+
 def _split(box: Interval, dim: int):
     return [box[..., i] for i in range(dim)]
 
@@ -907,18 +948,22 @@ def enclose_drift(expr: DriftExpression, xbox, ubox=None) -> Interval:
 
     Raises
     ------
-    ValueError
-        Wrong box shapes; :class:`~stochabs_nb.intervals.IntervalDomainError` where f is undefined.
+    InputError
+        ``expr`` is not a :class:`DriftExpression`, or the boxes have wrong shapes (last axis not ``n`` / ``m``,
+        leading axes that do not broadcast).
+    IntervalDomainError
+        Where ``f`` is undefined on a box (e.g. ``log`` or ``sqrt`` of a box below 0).
+
+    References
+    ----------
+    Not from the paper: the natural interval extension of the drift's expression (R. E. Moore, *Interval
+    Analysis*), with outward rounding; it encloses ``f(X, U)``, the right-hand side of the noise-free ODE whose
+    solution the transition relation of Equation (5.1) (``T2``) integrates.
     """
     _expr(expr)
     X, U = as_boxes(xbox, expr.n, "xbox"), as_boxes(ubox, expr.m, "ubox")
-    try:
-        shape0 = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
-    except ValueError:
-        raise InputError(f"xbox {X.shape} and ubox {U.shape} have leading axes that do not broadcast.") from None
-    del shape0
+    shape = _lead_shape(X, U)
     out = expr.evaluate(_split(X, expr.n), _split(U, expr.m), kind="interval")
-    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
     return iv.stack([iv.as_interval(c).broadcast_to(shape) for c in out], axis=-1)
 
 
@@ -933,6 +978,12 @@ class JacobianBounds(NamedTuple):
         ``(n, m)`` enclosure of ``df/du``.
     n_boxes : int
         Sub-boxes of ``D x U`` the enclosure was computed on.
+
+    References
+    ----------
+    Equation (3.9) (``contraction``): the contraction inequality of the Remark after Corollary 3.5 (``corollary``)
+    is asked for every ``df/dx(z, u)``, hence at the vertices of ``dfdx``; ``dfdx`` and ``dfdu`` also bound the
+    Lipschitz constants ``L_x``, ``L_u`` of Definition 2.1 (``Def_control_sys``) by the mean value theorem.
     """
 
     dfdx: Interval
@@ -976,8 +1027,21 @@ def enclose_jacobian(
 
     Raises
     ------
-    ValueError
-        Bad boxes or subdivisions, or too many sub-boxes (before allocating them).
+    InputError
+        ``expr`` is not a :class:`DriftExpression`; bad boxes (wrong length, not one box each) or
+        ``subdivisions``; ``max_boxes`` not a positive integer, ``hull`` not a bool; or more than
+        ``10 * max_boxes`` sub-boxes (refused before allocating them).
+    MemoryBudgetError
+        The sub-boxes and their series do not fit the memory budget.
+    IntervalDomainError
+        Where ``f`` is undefined on a sub-box (e.g. ``log`` or ``sqrt`` of a box below 0).
+
+    References
+    ----------
+    Equation (3.9) (``contraction``): ``certify`` imposes the contraction inequality (Remark after Corollary 3.5
+    (``corollary``)) at the vertices of this enclosure of ``df/dx`` over ``D x U``; the Lipschitz constants
+    ``L_x``, ``L_u`` of Definition 2.1 (``Def_control_sys``) follow from it.  The method (interval forward-mode
+    automatic differentiation over sub-boxes, Clarke hulls at kinks) is not from the paper (docs/enclosures.md).
     """
     _expr(expr)
     n, m = expr.n, expr.m
@@ -1056,6 +1120,23 @@ def evaluate_taylor(expr: DriftExpression, x_series: Sequence, u) -> list:
     -------
     list of Taylor
 
+    Raises
+    ------
+    InputError
+        ``expr`` is not a :class:`DriftExpression`, ``x_series`` / ``u`` are not sequences of ``n`` / ``m``
+        entries, or an entry is neither a Taylor series nor a valid coefficient (an Interval, a real number, an
+        mpmath real).
+    ValueError
+        Series of different orders are combined (a Taylor entry of lower order than another).
+    IntervalDomainError
+        With interval coefficients, where ``f`` is undefined on the coefficient boxes.
+
+    References
+    ----------
+    Not from the paper: Taylor-mode automatic differentiation (A. Griewank and A. Walther, *Evaluating
+    Derivatives*, ch. 13) of the drift's expression tree, e.g. for the stages of a Runge-Kutta map as series in
+    the step.
+
     Examples
     --------
     The second Runge-Kutta stage ``k2 = f(x0 + h k1, u)`` as a series in the step ``h`` (pendulum):
@@ -1074,6 +1155,10 @@ def evaluate_taylor(expr: DriftExpression, x_series: Sequence, u) -> list:
     bound over ``h in [0, H]`` seed ``h`` around an interval centre or use the coefficient on a box of
     states (Taylor's theorem needs the next coefficient over the whole step, as in :func:`taylor_step`).
     """
+    _expr(expr)
+    for nm, v, k in (("x_series", x_series, expr.n), ("u", u, expr.m)):
+        if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or not hasattr(v, "__getitem__"):
+            raise InputError(f"{nm} must be a sequence of {k} entries, got {type(v).__name__}.")
     order = max((s.order for s in list(x_series) + list(u) if isinstance(s, Taylor)), default=0)
     xs = [s if isinstance(s, Taylor) else Taylor.constant(s, order) for s in x_series]
     out = expr.evaluate(xs, list(u))
@@ -1104,14 +1189,24 @@ def taylor_coefficients(expr: DriftExpression, xbox, ubox=None, order: int = 5) 
 
     Raises
     ------
-    ValueError
-        Bad order or boxes.
+    InputError
+        ``order`` not an integer in ``0..12``, ``expr`` not a :class:`DriftExpression`, or bad boxes (last axis not
+        ``n`` / ``m``, leading axes that do not broadcast).
+    IntervalDomainError
+        Where ``f`` is undefined along the series (e.g. ``log`` of a box below 0).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of the symbolic model integrates the noise-free ODE
+    ``x' = f(x, u)`` (``u`` constant) for ``tau``; this function encloses the Taylor coefficients of its
+    solution.  The method (the Taylor recurrence of validated ODE integration, R. E. Moore, *Interval Analysis*)
+    is not from the paper.
     """
     order = integer("order", order, low=0, high=12)
     _expr(expr)
     n, m = expr.n, expr.m
     X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
-    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    shape = _lead_shape(X, U)
     coeffs = [[X[..., i].broadcast_to(shape)] + [0.0] * order for i in range(n)]
     us = _split(U, m)
     for k in range(order):
@@ -1147,15 +1242,23 @@ def apriori_enclosure(expr: DriftExpression, xbox, ubox, h: float, *, max_iter: 
 
     Raises
     ------
-    ValueError
-        ``h`` not positive and finite.
+    InputError
+        ``h`` not a positive finite number, ``max_iter`` not an integer in ``1..10000``, ``expr`` not a
+        :class:`DriftExpression`, or bad boxes (last axis not ``n`` / ``m``, leading axes that do not broadcast).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of the symbolic model integrates the noise-free ODE
+    ``x' = f(x, u)`` (``u`` constant) for ``tau``; this function encloses its solution over the whole step.
+    The method (the Picard a-priori test of validated ODE integration, docs/enclosures.md) is not from the
+    paper.
     """
     h = real("h", h, positive=True, hint="h is the step length, a finite number > 0.")
     max_iter = integer("max_iter", max_iter, low=1, high=10_000)
     _expr(expr)
     n, m = expr.n, expr.m
     X, U = as_boxes(xbox, n, "xbox"), as_boxes(ubox, m, "ubox")
-    shape = np.broadcast_shapes(X.shape[:-1], U.shape[:-1])
+    shape = _lead_shape(X, U)
     X = X.broadcast_to(shape + (n,))
     T = Interval(0.0, h, check=False)
 
@@ -1213,8 +1316,18 @@ def taylor_step(expr: DriftExpression, xbox, ubox, h: float, order: int = 7):
 
     Raises
     ------
-    ValueError
-        Bad ``h`` or ``order``.
+    InputError
+        ``h`` not a positive finite number, ``order`` not an integer in ``0..11``, ``expr`` not a
+        :class:`DriftExpression`, or bad boxes.
+    IntervalDomainError
+        Where ``f`` is undefined along the Taylor series of the initial boxes (e.g. ``log`` of a box below 0).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of the symbolic model integrates the noise-free ODE
+    ``x' = f(x, u)`` (``u`` constant) for ``tau``; this function encloses its solution at ``h`` for every
+    initial state in ``xbox``.  The method (Taylor polynomial plus Lagrange remainder over an a-priori box,
+    R. E. Moore, *Interval Analysis*) is not from the paper.
     """
     order = integer("order", order, low=0, high=11)
     B, ok = apriori_enclosure(expr, xbox, ubox, h)

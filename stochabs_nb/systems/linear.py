@@ -36,14 +36,32 @@ class LinearSystem(System):
     Parameters
     ----------
     A : (n, n) array_like
-    B : (n, m) array_like (a 1-D array is read as one input column)
-    sigmas : sequence of (n, n) arrays
-        ``sigma(x) = [sigma_1 x ... sigma_p x]`` (Corollary 3.5 (`corollary`)).
+        The drift matrix (``n >= 1``).
+    B : (n, m) array_like
+        The input matrix (a 1-D array of length ``n`` is read as one input column).
+    sigmas : sequence of (n, n) arrays, or None
+        ``sigma(x) = [sigma_1 x ... sigma_p x]`` (Corollary 3.5 (`corollary`)); ``[]`` or None: no noise.
     U : Box, BoxUnion, FiniteSet or [[lo, hi], ...]
-        Input set.
+        Input set (dimension ``m``).
     D : Box, BoxUnion or [[lo, hi], ...]
-        Domain of interest.
+        Domain of interest (dimension ``n``).
     name : str
+        A name for messages and reports.
+
+    Raises
+    ------
+    InputError
+        If ``A`` is not a non-empty square real matrix, ``B`` has not ``n`` rows, ``sigmas`` is not a list of ``(n, n)``
+        matrices, an entry is not finite or so large that a norm overflows, ``U`` or ``D`` cannot be read as a set of
+        dimension ``m`` / ``n`` (``D`` a box or a union of boxes, not a finite set), or ``name`` is not a string.
+
+    References
+    ----------
+    Corollary 3.5 (``corollary``): the linear drift ``f(x, u) = A x + B u`` and linear diffusion
+    ``sigma(x) = [sigma_1 x ... sigma_p x]`` for which the LMI Equation (3.8) (``LMI``) certifies the Lyapunov function
+    of Lemma 3.4 (``lem:lyapunov``); Corollary 3.10 (``corollary1``) bounds ``h`` for it.  The Lipschitz constants of
+    Definition 2.1 (``Def_control_sys``) are ``L_x = ||A||``, ``L_u = ||B||`` in the infinity norm (errata E8
+    (docs/errata.md)).
     """
 
     A: np.ndarray

@@ -60,6 +60,20 @@ class JacobianEnclosure(tuple):
         ``[lo, hi]`` of ``df/du`` when computed by interval arithmetic.
     message : str
         One sentence for users ("estimate" when it is one).
+
+    Raises
+    ------
+    InputError
+        If ``lo`` or ``hi`` is not a square real matrix (the two of one shape), contains NaN, has ``lo > hi``
+        somewhere, ``lo = +inf`` or ``hi = -inf``; ``rigorous`` is not a bool; ``source`` or ``scope`` is not one of
+        the values above; or ``dfdu`` is not a ``(2, n, m)`` array without NaN.
+
+    References
+    ----------
+    Equation (3.9) (``contraction``): the matrix inequality of the Remark after Corollary 3.5 (``corollary``) is asked
+    for every Jacobian ``df/dx(z, u)``; ``certify`` imposes it at the vertices of this entrywise enclosure, and the
+    Lipschitz constants ``L_x``, ``L_u`` of Definition 2.1 (``Def_control_sys``) follow from it by the mean value
+    theorem (docs/enclosures.md).
     """
 
     def __new__(cls, lo, hi, rigorous, source="estimate", scope="D", message="", dfdu=None):
@@ -107,6 +121,16 @@ def inf_norm(M) -> float:
     -------
     float
         ``max_i sum_j |M_ij|`` (a matrix), ``max_i |M_i|`` (a vector); 0 for an empty one.
+
+    Raises
+    ------
+    InputError
+        If ``M`` is not real (a string, complex, None), has more than two dimensions, or contains NaN.
+
+    References
+    ----------
+    Section 2.1 (``II.A``): the paper's norms, ``||x|| = max_i |x_i|`` and ``||M|| = max_i sum_j |m_ij|``, used
+    throughout (errata E8 (docs/errata.md)).
     """
     M = real_array("M", M, finite=False, allow_empty=True)
     if M.ndim > 2:
@@ -302,6 +326,17 @@ class System:
         Compact domain of interest (Section `existence`).
     sigmas : (p, n, n) array or None
         Linear diffusion ``sigma(x) = [sigma_1 x ... sigma_p x]`` when known.
+    name : str
+        A name for messages and reports.
+    is_linear : bool
+        Whether the drift is ``A x + B u``.
+
+    References
+    ----------
+    Definition 2.1 (``Def_control_sys``): a stochastic control system with input set ``U``, drift ``f`` and
+    diffusion ``sigma``, whose solution processes solve Equation (2.1) (``eq0``), and its Lipschitz constants
+    ``L_x``, ``L_u`` and ``Z``; the compact domain ``D`` and the assumptions ``f(0, 0) = 0``, ``sigma(0) = 0`` of
+    Lemma 3.7 (``lemma3``) and Lemma 3.9 (``lem:moment est``) (:meth:`check_origin`).
     """
 
     n: int
