@@ -10,6 +10,8 @@ from __future__ import annotations
 import textwrap
 from typing import Iterable, Optional, Sequence
 
+from stochabs_nb.core.coerce import InputError, integer
+
 __all__ = ["WIDTH", "wrap", "fit", "table", "legend"]
 
 #: the widest line the command line prints
@@ -32,7 +34,18 @@ def wrap(text: str, width: int = WIDTH, indent: str = "", hang: str = "    ") ->
     -------
     str
         The wrapped lines joined by newlines (``indent`` alone for an empty text).
+
+    Raises
+    ------
+    InputError
+        When ``width`` is not an integer of at least 1.
+
+    References
+    ----------
+    Not from the paper: plain-text layout of the command line's output with the standard library's
+    :mod:`textwrap`.
     """
+    width = integer("width", width, low=1)
     text = " ".join(str(text).split())
     if not text:
         return indent.rstrip()
@@ -63,8 +76,19 @@ def fit(text: str, width: int = WIDTH, hang: str = "    ") -> str:
     Returns
     -------
     str
-        The text, every line at most ``width`` columns.
+        The text, every line at most ``width`` columns (a line whose indent alone is wider keeps one word a line).
+
+    Raises
+    ------
+    InputError
+        When ``width`` is not an integer of at least 1.
+
+    References
+    ----------
+    Not from the paper: plain-text layout of the command line's output with the standard library's
+    :mod:`textwrap`.
     """
+    width = integer("width", width, low=1)
     out = []
     for line in str(text).splitlines():
         if len(line) <= width:
@@ -119,13 +143,30 @@ def table(
     -------
     str
         The title line, a rule, then the rows (and their notes).
+
+    Raises
+    ------
+    InputError
+        When ``width`` is not an integer of at least 1, ``head`` is empty, or ``wrap_col`` is not the index of a
+        column.
+    TypeError
+        When ``head`` or a row is not iterable.
+
+    References
+    ----------
+    Not from the paper: plain-text layout of the command line's output with the standard library's
+    :mod:`textwrap`.
     """
+    width = integer("width", width, low=1)
     head = [str(h) for h in head]
     n = len(head)
+    if n == 0:
+        raise InputError("table: head must name at least one column.")
+    wrap_col = integer("wrap_col", wrap_col, low=0, high=n - 1, hint="It is the index of the column that wraps.")
     body = [_cells(r, n) for r in rows]
     notes = list(notes or [""] * len(body))
     sep = "  "
-    w = [max([len(head[i])] + [len(b[i]) for b in body]) for i in range(n)]
+    w = [max([1, len(head[i])] + [len(b[i]) for b in body]) for i in range(n)]  # an empty column: 1 wide
     room = width - len(indent) - len(sep) * (n - 1)
     others = sum(w) - w[wrap_col]
     if others + w[wrap_col] > room:
@@ -173,12 +214,27 @@ def legend(items: Iterable, title: str = "Legend", width: int = WIDTH, indent: s
     -------
     str
         The legend.
+
+    Raises
+    ------
+    InputError
+        When ``width`` is not an integer of at least 1, or an item is neither a string nor a ``(key, meaning)``
+        pair.
+
+    References
+    ----------
+    Not from the paper: plain-text layout of the command line's output with the standard library's
+    :mod:`textwrap`.
     """
+    width = integer("width", width, low=1)
     out = [f"{title}:"]
     for it in items:
         if isinstance(it, str):
             out.append(wrap(it, width, indent, "  "))
         else:
-            k, v = it
+            try:
+                k, v = it
+            except (TypeError, ValueError):
+                raise InputError(f"legend items must be strings or (key, meaning) pairs, got {it!r}.") from None
             out.append(wrap(f"{k}: {v}", width, indent, "  "))
     return "\n".join(out)
