@@ -14,6 +14,8 @@ import threading
 import time
 from typing import Optional
 
+from stochabs_nb.core.coerce import integer
+
 __all__ = ["COMPILE_MESSAGE", "CompileWatch", "Stage", "stage_bar"]
 
 #: the line printed (once per process) when Numba compiles a kernel that it will cache
@@ -47,6 +49,11 @@ class CompileWatch:
         Number of outermost compilations.
     announced : bool
         Whether the message was printed.
+
+    References
+    ----------
+    Not from the paper: Numba's event API (``numba.core.event``, the ``numba:compile`` event) and its on-disk
+    cache (``cache=True`` kernels); the message is printed with ``tqdm.write``.
     """
 
     def __init__(self, stream=None, message: str = COMPILE_MESSAGE):
@@ -128,6 +135,11 @@ class Stage:
         Wall seconds of the stage; of them, compiling; the rest.
     first_run_s : float
         Of ``compile_s``, the compilations of cached kernels (first run only).
+
+    References
+    ----------
+    Not from the paper: wall-clock timing with :func:`time.perf_counter`, split by the compile seconds a
+    :class:`CompileWatch` counts.
     """
 
     def __init__(self, watch: Optional[CompileWatch] = None):
@@ -182,11 +194,21 @@ def stage_bar(desc: str, steps: int, enabled: bool = True):
     -------
     tqdm.tqdm or object
         With ``update(n)``, ``set_postfix_str(text)`` and ``close()``.
+
+    Raises
+    ------
+    InputError
+        When ``steps`` is not a non-negative integer.
+
+    References
+    ----------
+    Not from the paper: progress bars with tqdm (``tqdm.auto.tqdm``, written to stderr).
     """
+    steps = integer("steps", steps, low=0, hint="It is the number of steps of the stage's progress bar.")
     if enabled:
         from tqdm.auto import tqdm
 
-        return tqdm(total=int(steps), desc=desc, unit="step", leave=False, file=sys.stderr)
+        return tqdm(total=steps, desc=desc, unit="step", leave=False, file=sys.stderr)
 
     class _Quiet:
         def update(self, n=1):
