@@ -22,22 +22,22 @@ What is adapted, and why (the claims of the pipeline are about this adapted mode
 2. **Linear heater.**  The heater's heat flow ``gamma (T_h - T_i) u_i`` is taken at the reference
    ``T_ref = 20`` degC, ``gamma (T_h - T_ref) u_i = 1.5 u_i`` (the error is ``gamma |T_i - T_ref| u_i <= 0.05 *
    2.5 * 0.33 ~ 0.04`` degC per time unit on D), so that the drift is linear (the class of Corollary 3.5
-   (`corollary`)).
+   (``corollary``)).
 3. **Coordinates.**  The state is ``x_i = T_i - T_ref``; the constant loss ``beta (T_e - T_ref)`` is cancelled by the
    balance duty ``u_bal = beta (T_ref - T_e) / (gamma (T_h - T_ref)) = 0.308`` of every heater, and the input is
    the deviation ``v_i = u_i - u_bal``, so ``dx = (A x + B v) dt`` exactly, with ``A = eta_c L - beta I`` (``L``
    the ring's graph Laplacian, negated) and ``B = gamma (T_h - T_ref) I``.
 4. **Finite inputs.**  Each heater has two power levels, ``u_i in {u_bal - delta, u_bal + delta}`` with
-   ``delta = 0.015`` (duty 0.293 or 0.323): ``U = {-delta, +delta}^n``, 16 inputs for 4 rooms (Remark `remark5`).
-   The benchmark's full on/off (``u_i in {0, 1}``) moves a room by up to ~10 degC in one sampling period of
-   ``tau = 20``; the comfort band W is 1.5 degC wide (19.25 to 20.75 degC).
-5. **Multiplicative noise.**  The paper's class needs ``sigma(x)`` linear in ``x`` (Corollary `corollary`); the
-   benchmark's additive noise is replaced by ``sigma x_i dW_i`` in each room (``p = n`` Brownian motions,
-   ``sigma_i = sigma e_i e_i^T``, ``sigma = 0.005``): an uncertain exchange with the surroundings, proportional
-   to the deviation from the reference.  Its size is chosen so that the sound design is feasible on a grid that
-   fits in process: the smallest certifiable epsilon grows linearly with sigma (0.122, 0.244, 0.492 degC for
-   sigma = 0.005, 0.01, 0.02 at tau = 20) and the grid for epsilon = 0.75 has 23^4, 27^4, 55^4 states.  The
-   benchmark's noise, standard deviation 0.14 per step, is larger than ``sigma |x| <= 0.0125`` here.
+   ``delta = 0.015`` (duty 0.293 or 0.323): ``U = {-delta, +delta}^n``, 16 inputs for 4 rooms (Remark 5.6
+   (``remark5``)).  The benchmark's full on/off (``u_i in {0, 1}``) moves a room by up to ~10 degC in one
+   sampling period of ``tau = 20``; the comfort band W is 1.5 degC wide (19.25 to 20.75 degC).
+5. **Multiplicative noise.**  The paper's class needs ``sigma(x)`` linear in ``x`` (Corollary 3.5 (``corollary``));
+   the benchmark's additive noise is replaced by ``sigma x_i dW_i`` in each room (``p = n`` Brownian motions,
+   ``sigma_i = sigma e_i e_i^T``, ``sigma = 0.005``): an uncertain exchange with the surroundings, proportional to
+   the deviation from the reference.  Its size is chosen so that the sound design is feasible on a grid that fits
+   in process: the smallest certifiable epsilon grows linearly with sigma (0.122, 0.244, 0.492 degC for sigma =
+   0.005, 0.01, 0.02 at tau = 20) and the grid for epsilon = 0.75 has 23^4, 27^4, 55^4 states.  The benchmark's
+   noise, standard deviation 0.14 per step, is larger than ``sigma |x| <= 0.0125`` here.
 
 Specification: stay in the comfort region ``C`` (18--22 degC in every room) and reach and keep the band ``W``
 (19.25--20.75 degC): ``G C & F G W`` (Spot syntax).
@@ -50,7 +50,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from stochabs_nb.core.coerce import InputError, integer
+from stochabs_nb.core.coerce import integer, real
 from stochabs_nb.sets.boxes import Box, FiniteSet
 from stochabs_nb.systems import LinearSystem
 
@@ -108,10 +108,17 @@ def ring_drift(n_rooms: int, eta_c: float, beta: float) -> np.ndarray:
 
     Raises
     ------
-    ValueError
-        For fewer than 3 rooms.
+    InputError
+        When ``n_rooms`` is not an integer of at least 3, or ``eta_c`` / ``beta`` is not a finite real number.
+
+    References
+    ----------
+    Not from the paper: the ring of rooms of the circular building of Meyer, Girard and Witrant with the conduction
+    and loss of the ARCH-COMP room-temperature benchmark (AMYTISS; :data:`SOURCE`).
     """
     n = integer("n_rooms", n_rooms, low=3, hint="A ring needs at least 3 rooms (the case uses 4 or 5).")
+    eta_c = real("eta_c", eta_c, hint="It is the conduction between neighbouring rooms.")
+    beta = real("beta", beta, hint="It is the loss to the ambient.")
     A = -(2.0 * eta_c + beta) * np.eye(n)
     for i in range(n):
         A[i, (i + 1) % n] += eta_c
@@ -140,15 +147,21 @@ def room_temperature_system(n_rooms: int = 4, *, sigma: float = None, delta: flo
 
     Raises
     ------
-    ValueError
-        For fewer than 3 rooms or non-positive ``sigma``, ``delta`` or ``half_width``.
+    InputError
+        When ``n_rooms`` is not an integer from 3 to 8, ``sigma`` is not a finite real ``>= 0``, or ``delta`` or
+        ``half_width`` is not a finite real ``> 0``.
+
+    References
+    ----------
+    Not from the paper: the room-temperature network of the ARCH-COMP stochastic-models benchmark as shipped with
+    AMYTISS (:data:`SOURCE`), adapted as the module docstring says; the result belongs to the class of
+    Corollary 3.5 (``corollary``) (linear drift, diffusion linear in the state).
     """
     p = ROOM_PARAMETERS
     n = integer("n_rooms", n_rooms, low=3, high=8, hint="The ring has 3 to 8 rooms (the case uses 4 or 5).")
-    sigma = float(p["sigma"] if sigma is None else sigma)
-    delta = float(p["delta"] if delta is None else delta)
-    if not (np.isfinite(sigma) and sigma >= 0 and np.isfinite(delta) and delta > 0 and half_width > 0):
-        raise InputError(f"sigma >= 0, delta > 0 and half_width > 0 are needed, got {sigma}, {delta}, {half_width}.")
+    sigma = real("sigma", p["sigma"] if sigma is None else sigma, nonnegative=True, hint="It is the noise per room.")
+    delta = real("delta", p["delta"] if delta is None else delta, positive=True, hint="It is the heater's step.")
+    half_width = real("half_width", half_width, positive=True, hint="D is [-half_width, half_width]^n (degC).")
     A = ring_drift(n, p["eta_c"], p["beta"])
     B = p["gamma"] * (p["T_h"] - p["T_ref"]) * np.eye(n)
     sigmas = [sigma * np.diag(np.eye(n)[i]) for i in range(n)]
@@ -164,6 +177,11 @@ def balance_duty() -> float:
     -------
     float
         The duty of :data:`ROOM_PARAMETERS` (``0.462 / 1.5``).
+
+    References
+    ----------
+    Not from the paper: the steady state of the ARCH-COMP room-temperature benchmark's heat balance (AMYTISS;
+    :data:`SOURCE`) at ``T_ref``.
     """
     p = ROOM_PARAMETERS
     return p["beta"] * (p["T_ref"] - p["T_e"]) / (p["gamma"] * (p["T_h"] - p["T_ref"]))
@@ -174,7 +192,7 @@ def room_temperature(n_rooms: int = 4):
 
     Model, source and adaptations: the module docstring (:data:`SOURCE`).  Parameters: ``q = 2``,
     ``tau = 20`` (benchmark steps), ``epsilon = 0.75`` degC, the grid ``eta = 0.22`` (4 rooms: 23^4 = 279 841
-    states; the design's largest admissible eta is 0.2234), ``U_q = U`` (16 inputs), Theorem `lemma6` over 12
+    states; the design's largest admissible eta is 0.2234), ``U_q = U`` (16 inputs), Theorem 5.10 (``lemma6``) over 12
     sampling steps, the guarantees' inflation radius 2 degC.  No published numbers (``published = {}``).
 
     Parameters
@@ -190,8 +208,15 @@ def room_temperature(n_rooms: int = 4):
 
     Raises
     ------
-    ValueError
-        For a number of rooms other than 4 or 5.
+    InputError
+        When ``n_rooms`` is not the integer 4 or 5.
+
+    References
+    ----------
+    Not from the paper: the ARCH-COMP room-temperature benchmark as shipped with AMYTISS (:data:`SOURCE`; the
+    adaptations in the module docstring).  The pipeline then applies the paper's results to it in the sound
+    convention: the design of Theorem 5.1 (``main_theorem``) / Theorem 5.3 (``main_theorem2``) or the toolkit's
+    rules, and the guarantee of Theorem 5.10 (``lemma6``) over 12 sampling steps.
     """
     from stochabs_nb.studies.cases import Case
 
