@@ -72,6 +72,16 @@ def register_case_resolver(resolve, names=()) -> None:
     Returns
     -------
     None
+
+    Raises
+    ------
+    InputError
+        If ``resolve`` is not callable or ``names`` is not a sequence of strings.
+
+    References
+    ----------
+    Not from the paper: a registry of the toolkit, so that the pipeline layer resolves case names without knowing any
+    case (the layering of docs/architecture.md).
     """
     from stochabs_nb.core.coerce import InputError
 
@@ -91,6 +101,10 @@ def case_names() -> tuple:
     -------
     tuple of str
         In registration order.
+
+    References
+    ----------
+    Not from the paper: the registry of :func:`register_case_resolver`.
     """
     return tuple(_CASE_NAMES)
 
@@ -111,7 +125,12 @@ def resolve_case(case):
     Raises
     ------
     ValueError
-        When no resolver knows the name (the last resolver's message).
+        When no registered resolver knows the name (the last resolver's message; for the registered studies an
+        :class:`~stochabs_nb.core.coerce.InputError`).
+
+    References
+    ----------
+    Not from the paper: the registry of :func:`register_case_resolver`.
     """
     if case is None or not isinstance(case, str):
         return case
@@ -168,6 +187,10 @@ def fingerprint(*parts) -> str:
     -------
     str
         The fingerprint.
+
+    References
+    ----------
+    Not from the paper: SHA-256 (:mod:`hashlib`) of a canonical serialisation, the cache keys of the toolkit's pipeline.
     """
     h = hashlib.sha256()
     for p in parts:
@@ -188,6 +211,10 @@ class StageCache(dict):
     computed : dict
         ``{stage: number of times it was computed}`` (``"certificate"``, ``"design"``, ``"model"``,
         ``"controller"``, ``"simulation"``, ``"guarantees"``).
+
+    References
+    ----------
+    Not from the paper: a memo table of the toolkit's pipeline.
     """
 
     def __init__(self, *args, **kwargs):
@@ -210,13 +237,23 @@ def format_number(x, digits: int = 4) -> str:
     -------
     str
         The text.
+
+    Raises
+    ------
+    InputError
+        If ``x`` is neither None nor a real number, or ``digits`` is not an integer in ``[1, 30]``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's read-out format.
     """
+    from stochabs_nb.core import coerce as co
+
+    digits = co.integer("digits", digits, low=1, high=30, hint="digits is the number of significant digits, e.g. 4.")
     if x is None:
         return "—"
     if isinstance(x, (str, bytes, complex, np.complexfloating)) or not isinstance(x, (int, float, np.number)):
-        from stochabs_nb.core.coerce import InputError
-
-        raise InputError(f"format_number: x must be a real number or None, got {type(x).__name__}.")
+        raise co.InputError(f"format_number: x must be a real number or None, got {type(x).__name__}.")
     x = float(x)
     if math.isinf(x):
         return "∞"
@@ -244,7 +281,7 @@ def _atoms_line(spec, labels, r) -> str:
 def inflated_guarantees(
     system, cert, design_result, radius, horizon, convention="sound", target=None, spec=None, labels=None
 ) -> list:
-    """Probabilistic guarantees (Theorems `lemma2` and `lemma6`) of a formula inflated by one radius.
+    """The guarantees of Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``) for a formula inflated by ``radius``.
 
     Parameters
     ----------
@@ -257,7 +294,7 @@ def inflated_guarantees(
     radius : float
         The inflation radius ``epsilon'``.
     horizon : int
-        Number ``N`` of sampling steps for Theorem `lemma6`.
+        Number ``N`` of sampling steps for Theorem 5.10 (``lemma6``).
     convention : {"sound", "paper"}
         Which formulas.
     target : float, optional
@@ -271,9 +308,26 @@ def inflated_guarantees(
         One row per theorem: ``theorem`` (``"lemma2"``, ``"lemma6"``), ``what``, ``radius``, ``probability``
         (``None`` when the theorem does not apply, the reason in ``note``), ``note``, ``min_radius``, ``atoms``,
         ``conditional`` (and ``q`` for lemma2).
+
+    Raises
+    ------
+    InputError
+        If ``radius`` is not a finite number ``> 0``, ``horizon`` not an integer ``>= 1``, ``target`` neither None nor a
+        finite number, ``design_result`` has no ``epsilon`` and ``tau``, or ``convention`` is neither ``'sound'`` nor
+        ``'paper'``.
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``) (pointwise in time, :func:`~stochabs_nb.guarantees.lemmas.lemma2_probability`) and Theorem
+    5.10 (``lemma6``) (over the horizon, :func:`~stochabs_nb.guarantees.statements.lemma6_from_objects`) for one
+    inflation radius, with the design's precision from Theorem 5.1 (``main_theorem``) or Theorem 5.3
+    (``main_theorem2``); a theorem that does not apply gives a row without probability, not an exception.
     """
     from stochabs_nb.core import coerce as co
 
+    from stochabs_nb.core.conventions import check_convention
+
+    convention = check_convention(convention)
     r = co.real("radius", radius, positive=True, hint="The inflation radius epsilon' (> 0).")
     N = co.integer("horizon", horizon, low=1, hint="A positive number of sampling steps N.")
     target = co.real("target", target, allow_none=True, hint="A probability in (0, 1).")
@@ -407,11 +461,28 @@ class Problem:
     inflation : float, optional
         Inflation radius of the guarantees (default ``2 * epsilon``).
     horizon : int
-        Sampling steps ``N`` of Theorem `lemma6` and default simulation horizon.
+        Sampling steps ``N`` of Theorem 5.10 (``lemma6``) and default simulation horizon.
     target : float, optional
         Wanted probability of the guarantees' inverse query.
     cache : StageCache, optional
         The cache (shared by :meth:`with_` copies; a new one by default).
+
+    Raises
+    ------
+    InputError
+        If ``system`` is None or not a system (with ``n``, ``m`` and ``D``), ``tau`` is missing or not a finite number
+        ``> 0``, a number (``epsilon``, ``eta``, ``mu``, ``q``, ``inflation``, ``horizon``, ``target``) is out of its
+        range, ``target`` is not strictly between 0 and 1, a text field is not a string, ``successors`` is neither
+        ``'nearest'`` nor ``'all'``, ``finite_inputs`` is not a boolean, a mapping field is not a mapping with string
+        keys, ``x0`` is not ``system.n`` finite numbers, or ``cache`` is not a :class:`StageCache`.
+
+    References
+    ----------
+    The stages implement the paper's chain: the certificate of Definition 3.2 (``delta_PISS_Lya``), the design of
+    Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``), the symbolic model of Section 5 (``existence``),
+    the controller of a game on it, refined to the concrete system as in the proposition after Corollary 5.4
+    (``theorem10``) (the paper's reference [paulo], Proposition 11.10), and the guarantees of Theorem 5.12 (``lemma2``)
+    and Theorem 5.10 (``lemma6``). Staging and caching are the toolkit's design, not from the paper.
     """
 
     system: Any

@@ -12,6 +12,7 @@ import numpy as np
 
 from stochabs_nb.core import coerce
 from stochabs_nb.core.display import compact_repr, html_table
+from stochabs_nb.core.paper import cite, cite_if_label
 from stochabs_nb.guarantees._args import _nonneg, _prob
 from stochabs_nb.guarantees.formulas import formula_satisfied, inflate_formula
 from stochabs_nb.sets.boxes import as_set
@@ -42,6 +43,11 @@ class MCEstimate:
     lo, hi : float
         The Clopper--Pearson interval.
     confidence : float
+
+    References
+    ----------
+    Not from the paper: Monte Carlo estimation with the exact binomial (Clopper--Pearson) interval, computed from
+    quantiles of ``scipy.stats.beta``; the paper's case studies report empirical averages only.
     """
 
     k: int
@@ -110,6 +116,18 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     -------
     (float, float)
         ``(lo, hi)``.
+
+    Raises
+    ------
+    InputError
+        If ``k`` or ``n`` is not an integer, ``k < 0``, ``n > 2^53``, or ``confidence`` is not strictly between 0 and 1.
+    ValueError
+        If ``n <= 0`` or ``k > n``.
+
+    References
+    ----------
+    Not from the paper: C. J. Clopper and E. S. Pearson, "The use of confidence or fiducial limits illustrated in the
+    case of the binomial", Biometrika 26 (1934), the exact interval from quantiles of ``scipy.stats.beta``.
     """
     from scipy.stats import beta  # lazy: scipy.stats is slow to import and only the Monte Carlo check needs it
 
@@ -154,6 +172,17 @@ def mc_estimate(successes, confidence: float = 0.95) -> MCEstimate:
     Returns
     -------
     MCEstimate
+
+    Raises
+    ------
+    InputError
+        If ``successes`` is empty, None, a string, or holds values other than booleans (or 0/1), or ``confidence`` is
+        not strictly between 0 and 1.
+
+    References
+    ----------
+    Not from the paper: Monte Carlo estimation with the exact binomial (Clopper--Pearson) interval, computed from
+    quantiles of ``scipy.stats.beta``; the paper's case studies report empirical averages only.
     """
     s = _outcomes(successes, "successes")
     k, n = int(s.sum()), int(s.size)
@@ -165,7 +194,8 @@ def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> M
     """Monte Carlo estimate of ``P{sup_{0<=k<=N} ||xi(k tau) - X(k)||_inf <= r}``.
 
     ``reference`` defaults to the simulation's abstract run ``X(k)``; pass the noise-free run
-    ``xi-bar(k tau)`` (an ``(N+1, n)`` array) to check the stochastic part of Theorems `lemma5`/`lemma6` alone.
+    ``xi-bar(k tau)`` (an ``(N+1, n)`` array) to check the stochastic part of Theorem 5.8 (``lemma5``) / Theorem 5.10
+    (``lemma6``) alone.
 
     Parameters
     ----------
@@ -179,6 +209,17 @@ def empirical_tube(sim, r: float, reference=None, confidence: float = 0.95) -> M
     Returns
     -------
     MCEstimate
+
+    Raises
+    ------
+    InputError
+        If ``r`` is negative or not finite, ``confidence`` is not strictly between 0 and 1, or ``reference`` is not a
+        finite array of the simulation's ``(N+1, n)`` shape.
+
+    References
+    ----------
+    Not from the paper: a Monte Carlo estimate (Clopper--Pearson interval) of the event that Theorem 5.10 (``lemma6``)
+    and Theorem 5.8 (``lemma5``) bound, to check their numbers against simulated closed loops.
     """
     r = _nonneg(r, "r", "r is the tube's radius (a finite number >= 0).")
     _prob(confidence, "confidence")
@@ -216,6 +257,17 @@ def empirical_min_inflation(sim, p: float, reference=None) -> float:
     Returns
     -------
     float
+
+    Raises
+    ------
+    InputError
+        If ``p`` is not strictly between 0 and 1, or ``reference`` does not fit the simulation (as
+        :func:`empirical_tube`).
+
+    References
+    ----------
+    Not from the paper: the empirical quantile of ``sup_k ||xi(k tau) - X(k)||`` over simulated paths, the counterpart
+    of the radius that Theorem 5.10 (``lemma6``) and Theorem 5.8 (``lemma5``) guarantee.
     """
     p = _prob(p)
     d = np.sort(_distances(sim, reference))
@@ -238,6 +290,20 @@ def empirical_formula(sim, spec: str, labels, r: float, confidence: float = 0.95
     Returns
     -------
     MCEstimate
+
+    Raises
+    ------
+    InputError
+        If ``r`` is negative or not finite, ``confidence`` is not strictly between 0 and 1, ``spec`` is not a string,
+        ``labels`` is not a mapping of names to regions, or the traces do not fit the regions.
+    ValueError
+        If the formula cannot be parsed (a :class:`~stochabs_nb.synthesis.spec.SpecError`), uses an operator without a
+        finite-trace meaning, or a proposition without a region.
+
+    References
+    ----------
+    Not from the paper: a Monte Carlo estimate (Clopper--Pearson interval) of the probability of the inflated formula
+    ``phi^r`` (LTL on finite traces, :func:`~stochabs_nb.guarantees.formulas.formula_satisfied`).
     """
     r = _nonneg(r, "r", "r is the inflation radius (a finite number >= 0).")
     _prob(confidence, "confidence")
@@ -264,6 +330,18 @@ def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
     -------
     (MCEstimate, str)
         The estimate and ``"fine time"`` or ``"sampling times only"``.
+
+    Raises
+    ------
+    InputError
+        If ``confidence`` is not strictly between 0 and 1, ``exits`` is not an array of booleans, or ``region`` is not a
+        set of states.
+
+    References
+    ----------
+    Not from the paper: a Monte Carlo estimate (Clopper--Pearson interval) of leaving the set that a guarantee's
+    constants hold on; the paper qualifies its case studies' guarantees with "as long as we are interested in dynamics
+    of Sigma on D" without estimating it (docs/sound_guarantees.md, section 3).
     """
     _prob(confidence, "confidence")
     if exits is not None:
@@ -313,7 +391,7 @@ def empirical_check(
     conditional : bool
         Whether the bound is conditional on staying in ``region`` (the report words it so).
     theorem : str
-        ``"lemma6"``: the report also gives ``bound - P(exit)``, what Theorem `lemma6` gives without
+        ``"lemma6"``: the report also gives ``bound - P(exit)``, what Theorem 5.10 (``lemma6``) gives without
         the assumption (Kushner's inequality up to the exit time), with the upper Clopper--Pearson end
         of the exit probability.
 
@@ -324,7 +402,21 @@ def empirical_check(
         prefix satisfies ``spec`` (the theorem transfers ``phi`` from the abstract run; on a finite
         horizon ``F G W`` needs the run to be in ``W`` at the last sample), ``flagged``, ``consistent``
         (the bound is at most the upper Clopper--Pearson end), ``exit`` (:class:`MCEstimate` or absent),
-        ``unconditional_bound`` (Theorem `lemma6` only) and ``report`` (text).
+        ``unconditional_bound`` (Theorem 5.10 (``lemma6``) only) and ``report`` (text).
+
+    Raises
+    ------
+    InputError
+        If ``r`` is negative or not finite, ``bound`` is not in ``[0, 1]``, ``confidence`` is not strictly between 0 and
+        1, ``theorem`` is not a string or None, ``conditional`` is not a boolean, or the formula and regions are refused
+        as by :func:`empirical_formula`.
+    ValueError
+        If the formula cannot be parsed or uses a proposition without a region (as :func:`empirical_formula`).
+
+    References
+    ----------
+    Not from the paper: Monte Carlo estimates (Clopper--Pearson intervals) next to a stated bound, e.g. of Theorem 5.10
+    (``lemma6``); ``bound - P(exit)`` is Kushner's inequality up to the exit time (docs/sound_guarantees.md, section 3).
     """
     r = _nonneg(r, "r", "r is the inflation radius (a finite number >= 0).")
     bound = coerce.real("bound", bound, low=0.0, high=1.0, hint="bound is the stated probability lower bound.")
@@ -334,8 +426,9 @@ def empirical_check(
     conditional = coerce.boolean("conditional", conditional)
     formula = empirical_formula(sim, spec, labels, r, confidence)
     out = {"formula": formula, "bound": float(bound), "flagged": int(np.sum(sim.flagged))}
+    checked = cite_if_label(theorem) if theorem else "the bound"
     lines = [
-        f"Monte Carlo check of Theorem {theorem or 'the bound'} ({sim.n_paths} paths, {sim.refinement}, "
+        f"Monte Carlo check of {checked} ({sim.n_paths} paths, {sim.refinement}, "
         f"seed {sim.seed}), inflation radius r = {r:g}:"
     ]
     try:
@@ -394,7 +487,7 @@ def empirical_check(
             out["unconditional_bound"] = ub
             lines.append(
                 f"  without assuming the paths stay in {rname}: P >= bound - P(exit) >= {100 * ub:.1f}% "
-                f"(Theorem lemma6 up to the exit time; upper CP end of the exit probability"
+                f"({cite('lemma6')} up to the exit time; upper CP end of the exit probability"
                 + (", sampled exits only)" if how != "fine time" else ")")
             )
     if out["flagged"]:
@@ -427,8 +520,8 @@ def empirical_check(
 
 
 def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
-    """Monte Carlo check of Theorem `lemma2`: ``P{xi(k* tau) in W^e}`` at the first step ``k*`` the abstract run is in
-    ``W``.
+    """Monte Carlo check of Theorem 5.12 (``lemma2``): ``P{xi(k* tau) in W^e}`` at the first step ``k*`` the abstract
+    run is in ``W``.
 
     Needs the abstract-run refinement (one deterministic abstract run, so ``k*`` is not random).
 
@@ -450,10 +543,18 @@ def empirical_lemma2(sim, region, e: float, confidence: float = 0.95) -> dict:
     Raises
     ------
     ValueError
-        Without the abstract-run refinement.
+        If the simulation has no abstract run (``refinement`` other than ``'abstract-run'``).
+    InputError
+        If ``e`` is negative or not finite, ``confidence`` is not strictly between 0 and 1, or ``region`` is not a set
+        of states.
+
+    References
+    ----------
+    Not from the paper: a Monte Carlo estimate (Clopper--Pearson interval) of the event that Theorem 5.12 (``lemma2``)
+    bounds, at the first step the abstract run visits ``W``.
     """
     if sim.abstract_run is None:
-        raise ValueError("Theorem lemma2's check needs refinement='abstract-run' (a fixed visiting time k*).")
+        raise ValueError(f"The check of {cite('lemma2')} needs refinement='abstract-run' (a fixed visiting time k*).")
     e = _nonneg(e, "e", "e is the inflation of W (a finite number >= 0).")
     _prob(confidence, "confidence")
     reg = as_set(region, "region")

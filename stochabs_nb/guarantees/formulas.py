@@ -50,6 +50,13 @@ class InflatedFormula(tuple):
     renamed : dict
         ``{new name: (original name, "+" or "-")}`` for atoms that occur with both polarities.
     r : float
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``) and Theorem 5.8 (``lemma5``): the paper's case studies state their guarantees for the
+    inflated formula ``phi^r`` (the ``r``-inflation of its reference [liu]), e.g. ``phi^{0.31}`` for the pendulum; its
+    examples have no negated atom. Eroding negated atoms is the toolkit's sound reading for formulas that have them
+    (docs/sound_guarantees.md, section 1), not an erratum.
     """
 
     def __new__(cls, spec, labels, tree, inflated, eroded, renamed, r):
@@ -136,8 +143,15 @@ def negation_normal_form(tree, negated: bool = False):
 
     Raises
     ------
+    InputError
+        If ``tree`` (or a subtree) is not a non-empty tuple.
     ValueError
-        For an unknown operator.
+        For an operator it does not know.
+
+    References
+    ----------
+    Not from the paper: the standard negation normal form of LTL with the duals on finite traces (weak next, as in
+    Spot's negative normal form); docs/sound_guarantees.md, section 1, has the proof.
     """
     if not isinstance(tree, tuple) or not tree:
         raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
@@ -191,8 +205,15 @@ def formula_tree(spec: str, label_names):
 
     Raises
     ------
+    InputError
+        If ``spec`` is not a string or ``label_names`` is not an iterable of strings.
     ValueError
-        If Spot cannot parse the formula or it uses an operator without a finite-trace meaning here.
+        If Spot cannot parse the formula (a :class:`~stochabs_nb.synthesis.spec.SpecError`) or it uses an operator
+        without a finite-trace meaning here.
+
+    References
+    ----------
+    Not from the paper: Spot's LTL parser (spot.lre.epita.fr), through :func:`stochabs_nb.synthesis.spec.parse`.
     """
     _check_spec(spec)
     if isinstance(label_names, str) or not all(isinstance(k, str) for k in label_names):
@@ -217,6 +238,18 @@ def atom_polarity(tree) -> dict:
     -------
     dict
         ``{name: set of "+"/"-"}``.
+
+    Raises
+    ------
+    InputError
+        If ``tree`` (or a subtree) is not a non-empty tuple.
+    ValueError
+        For an operator :func:`negation_normal_form` does not know.
+
+    References
+    ----------
+    Not from the paper: the polarity of atoms in the negation normal form, which decides inflation or erosion in
+    ``phi^r`` (docs/sound_guarantees.md, section 1).
     """
     out: dict = {}
 
@@ -284,8 +317,19 @@ def inflate_formula(spec: str, labels: Mapping[str, object], r: float) -> Inflat
 
     Raises
     ------
+    InputError
+        If ``r`` is negative or not finite, ``spec`` is not a string, ``labels`` is not a mapping with string keys, a
+        label is not a region, or a region cannot take the radius ``r``.
     ValueError
-        ``r < 0``, an unparsable formula, or a proposition without a region.
+        If the formula cannot be parsed (a :class:`~stochabs_nb.synthesis.spec.SpecError`), uses an operator without a
+        finite-trace meaning, or a proposition without a region.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``) and Theorem 5.8 (``lemma5``): the paper's case studies state their guarantees for the
+    inflated formula ``phi^r`` (the ``r``-inflation of its reference [liu]), e.g. ``phi^{0.31}`` for the pendulum; its
+    examples have no negated atom. Eroding negated atoms is the toolkit's sound reading for formulas that have them
+    (docs/sound_guarantees.md, section 1), not an erratum.
     """
     r = coerce.real("r", r, nonnegative=True, hint="r is the inflation radius (a finite number >= 0).")
     _check_spec(spec)
@@ -399,8 +443,14 @@ def parse_ltl(spec: str):
 
     Raises
     ------
+    InputError
+        If ``spec`` is not a string.
     ValueError
-        A malformed formula.
+        If the formula is malformed (an unknown character, a missing operand or parenthesis, a trailing token).
+
+    References
+    ----------
+    Not from the paper: a recursive-descent parser of Spot's LTL syntax (spot.lre.epita.fr), for use without Spot.
     """
     _check_spec(spec)
     toks, pos = [], 0
@@ -511,8 +561,16 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
 
     Raises
     ------
+    InputError
+        If ``tree`` is not a formula tree (a non-empty tuple whose nodes have their operator's number of operands) or
+        ``atoms`` is not a mapping.
     ValueError
-        For a proposition without atoms or an unknown operator.
+        For an unknown operator, or a proposition that ``atoms`` does not hold.
+
+    References
+    ----------
+    Not from the paper: LTL on finite traces (G. De Giacomo and M. Y. Vardi, "Linear temporal logic and linear dynamic
+    logic on finite traces", IJCAI 2013), on the horizon ``{0, ..., N}`` of Theorem 5.10 (``lemma6``).
     """
     if not isinstance(tree, tuple) or not tree:
         raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
@@ -594,8 +652,17 @@ def formula_satisfied(
 
     Raises
     ------
+    InputError
+        If ``inflation`` is negative or not finite, ``traces`` is not an ``(n_traces, T, n)`` or ``(T, n)`` array of
+        reals with ``T >= 1`` or does not fit the regions, or the formula and labels are refused as by
+        :func:`inflate_formula`.
     ValueError
-        As :func:`inflate_formula`.
+        As :func:`inflate_formula` (an unparsable formula, a proposition without a region).
+
+    References
+    ----------
+    Not from the paper: the truth of ``phi^r`` (:func:`inflate_formula`) on sampled traces under LTL on finite traces
+    (:func:`eval_ltlf`), used by the Monte Carlo checks of Theorem 5.10 (``lemma6``).
     """
     inflation = coerce.real(
         "inflation", inflation, nonnegative=True, hint="inflation is the radius r of phi^r (a finite number >= 0)."

@@ -100,8 +100,16 @@ def markov_bound(moment_q: float, q: int, e: float, convention: str = "paper") -
 
     Raises
     ------
-    ValueError
-        Negative moment, ``q < 1``, ``e <= 0`` or an unknown convention.
+    InputError
+        If ``moment_q`` is negative or not a finite number, ``q`` is not an integer ``>= 1``, ``e`` is not a finite
+        number ``> 0``, or ``convention`` is neither ``'paper'`` nor ``'sound'``.
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``): the Markov step of its proof (the paper's reference [oksendal]), as printed with
+    ``convention='paper'`` (first moment, then Jensen). ``convention='sound'`` applies Markov to ``||Y||^q`` directly,
+    which is never weaker when the bound is informative; this is a choice, not an erratum (docs/sound_guarantees.md,
+    section 2).
     """
     check_convention(convention)
     e = _pos(e, "e")
@@ -153,8 +161,17 @@ def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str
 
     Raises
     ------
+    InputError
+        If ``eps`` is negative or not finite, ``inflation`` is not a finite number ``> 0``, ``q`` is not an integer
+        ``>= 1`` or ``convention`` is unknown.
     ValueError
-        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``), ``eps < 0`` or ``q < 1``.
+        If ``inflation < eps`` (``eps_hat = eps/e`` must lie in ``[0, 1]``).
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``) with Definition 5.11 (``NAPSR``): ``1 - eps_hat`` with ``eps_hat = eps/e`` (paper) or
+    ``(eps/e)^q`` (sound, Markov on the q-th moment; docs/sound_guarantees.md, section 2); ``eps`` is the precision of
+    Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``).
     """
     check_convention(convention)
     eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
@@ -188,8 +205,17 @@ def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "so
 
     Raises
     ------
-    ValueError
-        ``p`` outside ``(0, 1)`` or ``q < 1``.
+    InputError
+        If ``eps`` is negative or not finite, ``p`` is not strictly between 0 and 1, ``q`` is not an integer ``>= 1`` or
+        ``convention`` is unknown.
+    NumericalRangeError
+        If the radius overflows in floating point (``p`` too close to 1 for ``eps``).
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``), solved for the radius: the pendulum study's ``W_1^{0.28}`` with probability at least 70 %
+    is ``eps/(1 - p) = 0.085/0.3`` (paper convention); the q-th root is the sound convention's
+    (docs/sound_guarantees.md, section 2).
     """
     check_convention(convention)
     eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
@@ -231,6 +257,23 @@ def hessian_trace_sup(sigmas, H, region, method: str = "vertex") -> float:
     Returns
     -------
     float
+
+    Raises
+    ------
+    InputError
+        If ``sigmas`` is not a ``(p, n, n)`` array matching the ``(n, n)`` matrix ``H``, ``method`` is neither
+        ``'vertex'`` nor ``'eigen'``, ``region`` is not a box or union of boxes of dimension ``n``, or
+        ``method='vertex'`` would enumerate more than ``MAX_REGION_VERTICES`` vertices.
+    ValueError
+        If ``H`` is not positive semidefinite.
+    NumericalRangeError
+        If the supremum overflows in floating point.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``): the uniform bound ``alpha`` on the trace term of Equation (5.24) (``bias``), taken over a
+    set as the paper's case studies do ("as long as we are interested in dynamics of Sigma on D"); the ``'eigen'`` bound
+    reconstructs the DC motor's published ``alpha``, errata E7 (docs/errata.md).
     """
     method = _text(method, "method", ("vertex", "eigen"))
     S = coerce.real_array("sigmas", sigmas, allow_empty=True, hint="sigmas is a (p, n, n) array of matrices.")
@@ -282,6 +325,11 @@ class AlphaResult:
     convention : str
     method : {"vertex", "eigen"}
     note : str
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``): its constant ``alpha``; ``exists`` is False for ``q = 1``, errata E7 (docs/errata.md),
+    and ``hessian_factor`` records the scale of ``V``, errata E6 (docs/errata.md).
     """
 
     value: float
@@ -348,6 +396,22 @@ def lemma6_alpha(
     Returns
     -------
     AlphaResult
+
+    Raises
+    ------
+    InputError
+        If ``q`` is not an integer, ``V_scale``, ``convention`` or ``method`` is not one of its options, or (as
+        :func:`hessian_trace_sup`) the matrices or the region do not fit.
+    ValueError
+        If ``q`` is neither 1 nor 2, or ``P`` is not positive semidefinite.
+    NumericalRangeError
+        If the supremum overflows in floating point.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``) for ``V`` of Equation (3.5) (``V``) (Lemma 3.4 (``lem:lyapunov``)): the Hessian of one and
+    the same ``V``, errata E6 (docs/errata.md); no ``alpha`` for ``q = 1``, errata E7 (docs/errata.md).
+    ``convention='paper'`` takes the Hessian ``P``, as the published 0.0032 and 0.6917 do.
     """
     check_convention(convention)
     q = _int(q, "q", hint="q must be 1 or 2 (eq V).")
@@ -396,6 +460,11 @@ class Lemma6Bound:
         The threshold ``e`` of the stochastic part.
     horizon_time : float
         ``N tau``.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``): the bound of Equation (5.21) (``simultaneous1``) or Equation (5.22) (``simultaneous2``),
+    named in ``regime``.
     """
 
     violation: float
@@ -468,6 +537,21 @@ def lemma6_bound(
     Returns
     -------
     Lemma6Bound
+
+    Raises
+    ------
+    InputError
+        If ``alpha`` or ``V0`` is negative or not finite, ``kappa``, ``alpha_lo_coef``, ``eps`` or ``tau`` is not a
+        finite number ``> 0``, ``N`` is not an integer ``>= 0`` or ``q`` is not an integer ``>= 1``.
+    NumericalRangeError
+        If ``alpha_lo(e^q)`` or the bound cannot be computed in floating point (overflow).
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``): Equation (5.21) (``simultaneous1``) and Equation (5.22) (``simultaneous2``), from
+    Equation (5.23) (``final_probability``) and Equation (5.24) (``bias``) by Kushner's finite-time supermartingale
+    inequality (the paper's reference [kushner], Chapter III, Theorem 1); the term with ``V0 > 0`` is that inequality's
+    own, not printed in the paper (which starts the runs together, ``V0 = 0``).
     """
     alpha = coerce.real(
         "alpha",
@@ -517,11 +601,6 @@ def lemma6_probability_for_inflation(
 ) -> Lemma6Bound:
     """Best lower bound of Theorem 5.10 (`lemma6`) for ``phi^r`` with ``r = inflation``: ``e = r - eps``.
 
-    Raises
-    ------
-    ValueError
-        If ``r <= eps`` (Theorem 5.10 (`lemma6`) needs ``e = r - eps > 0``).
-
     Parameters
     ----------
     inflation : float
@@ -536,6 +615,22 @@ def lemma6_probability_for_inflation(
     Returns
     -------
     Lemma6Bound
+
+    Raises
+    ------
+    InputError
+        If ``inflation`` is not a finite number ``> 0``, ``precision`` is negative or not finite, or another argument is
+        refused as by :func:`lemma6_bound`.
+    ValueError
+        If ``inflation <= precision`` (Theorem 5.10 (``lemma6``) needs ``e = r - eps > 0``).
+    NumericalRangeError
+        As :func:`lemma6_bound` (an overflow).
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``), Equation (5.21) (``simultaneous1``) / Equation (5.22) (``simultaneous2``) with
+    ``epsilon = r - eps``: the event bounded is ``sup_k ||xi(k tau) - X(k)|| > epsilon + eps``, ``eps`` the precision of
+    Equation (5.19) (``bisim_cond200``) or of Equation (5.12) (``bisim_cond10``) and Equation (5.13) (``bisim_cond0``).
     """
     r = _pos(inflation, "inflation")
     precision = _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
@@ -574,6 +669,20 @@ def lemma6_min_inflation(
     -------
     float
         The smallest inflation radius.
+
+    Raises
+    ------
+    InputError
+        If ``p`` is not strictly between 0 and 1, ``alpha`` or ``precision`` is negative or not finite, ``kappa``,
+        ``alpha_lo_coef`` or ``tau`` is not a finite number ``> 0``, ``N`` is not an integer ``>= 0`` or ``q`` is not an
+        integer ``>= 1``.
+    NumericalRangeError
+        If the radius cannot be computed in floating point (overflow).
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``), Equation (5.21) (``simultaneous1``) and Equation (5.22) (``simultaneous2``) solved for
+    the radius (closed forms in each regime).
     """
     p = _prob(p)
     alpha = _nonneg(alpha, "alpha", "alpha must be a finite non-negative number (errata E7).")
@@ -612,11 +721,6 @@ def precision_bisim_cond200(
       ``(beta_coef e^{-kappa tau} eps^q + gamma_mu)^{1/q} + eta <= eps`` (solved by bisection; closed
       form for ``gamma_mu = 0``).
 
-    Raises
-    ------
-    ValueError
-        If the contraction factor is ``>= 1`` (no precision satisfies the condition).
-
     Parameters
     ----------
     eta : float
@@ -635,6 +739,24 @@ def precision_bisim_cond200(
     -------
     float
         The smallest precision.
+
+    Raises
+    ------
+    InputError
+        If ``eta``, ``beta_coef``, ``kappa`` or ``tau`` is not a finite number ``> 0``, ``q`` is not an integer
+        ``>= 1``, ``gamma_mu`` is negative or not finite, or ``convention`` is unknown.
+    ValueError
+        If the contraction factor ``beta_coef e^{-kappa tau}`` (its q-th root in the sound convention) is ``>= 1``: no
+        precision satisfies the condition.
+    NumericalRangeError
+        If the precision overflows in floating point.
+
+    References
+    ----------
+    Equation (5.19) (``bisim_cond200``) of Corollary 5.4 (``theorem10``), which Theorem 5.8 (``lemma5``) and Theorem
+    5.10 (``lemma6``) require. ``convention='paper'`` uses the q-th-moment ``beta`` as a delta-ISS ``beta`` (the
+    pendulum's published 0.005); ``convention='sound'`` takes the q-th root, Equation (5.14) (``bisim_cond2``) with
+    ``h = 0`` for the noise-free system (not an erratum: the noise-free q-th moment is ``||.||^q``).
     """
     check_convention(convention)
     eta = _pos(eta, "eta")
@@ -713,6 +835,21 @@ def precision_bisim_cond0(
     -------
     float
         The smallest precision.
+
+    Raises
+    ------
+    InputError
+        If ``eta``, ``kappa``, ``tau``, ``alpha_lo`` or ``alpha_hi`` is not a finite number ``> 0``, ``gamma_hat`` or
+        ``rho_mu`` is negative or not finite, ``convention`` is unknown, or (sound convention) ``q`` is not an integer
+        ``>= 1``.
+    NumericalRangeError
+        If the precision overflows in floating point.
+
+    References
+    ----------
+    Equation (5.12) (``bisim_cond10``) and Equation (5.13) (``bisim_cond0``) of Corollary 5.2 (``theorem1``) with linear
+    class-K functions; the input term ``rho(mu)(1 - e^{-kappa tau})/kappa`` of the sound convention is errata E1
+    (docs/errata.md), and ``gamma_hat`` with the dual norm (errata E3, docs/errata.md) is the caller's choice.
     """
     check_convention(convention)
     eta, k, tau = _pos(eta, "eta"), _pos(kappa, "kappa"), _pos(tau, "tau")
@@ -750,6 +887,11 @@ class BisimulationFunction:
     valid : bool
         Both residuals within the tolerance.
     note : str
+
+    References
+    ----------
+    Theorem 5.8 (``lemma5``): the stochastic bisimulation function ``phi`` of its hypothesis (defined in the paper's
+    reference [julius1]) and ``sqrt(phi(x0, x0))`` of Equation (5.20) (``simultaneous``).
     """
 
     M: np.ndarray
@@ -848,8 +990,17 @@ def lemma5_bisimulation_function(
 
     Raises
     ------
+    InputError
+        If ``tol`` is not a finite number ``> 0``, ``solver`` is not an installed cvxpy solver, ``region`` is not a box
+        or union of boxes, or it has more than ``MAX_REGION_VERTICES`` vertices.
     ValueError
-        A nonlinear system, or every solver failed.
+        If ``system`` is not linear, no SDP solver (Clarabel, SCS) is installed, or every solver tried failed.
+
+    References
+    ----------
+    Theorem 5.8 (``lemma5``): its stochastic bisimulation function for ``U = {0}``. The SDP itself is not printed in the
+    paper, which points to the LMIs of its reference [julius1] (equations (39), (40)); this quadratic search with a
+    floating-point re-check is the toolkit's (cvxpy, Clarabel or SCS).
     """
     import cvxpy as cp  # lazy: cvxpy takes seconds to import and only the SDP searches need it
 
@@ -933,11 +1084,6 @@ def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str
     * ``"paper"``: Equation (5.20) (`simultaneous`) as printed, ``(sqrt(phi0) + eps) / e``; it is weaker whenever it
       is non-trivial (``(a + eps)/e >= a/(e - eps)`` iff ``e >= a + eps``), hence also valid.
 
-    Raises
-    ------
-    ValueError
-        If ``e <= eps`` (sound convention; the theorem needs ``e > eps``).
-
     Parameters
     ----------
     sqrt_phi0 : float
@@ -952,6 +1098,20 @@ def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str
     -------
     float
         The probability lower bound (>= 0).
+
+    Raises
+    ------
+    InputError
+        If ``sqrt_phi0`` or ``eps`` is negative or not finite, ``inflation`` is not a finite number ``> 0`` or
+        ``convention`` is unknown.
+    ValueError
+        If ``inflation <= eps`` in the sound convention (the theorem needs ``e > eps``).
+
+    References
+    ----------
+    Theorem 5.8 (``lemma5``): Equation (5.20) (``simultaneous``) as printed (``convention='paper'``);
+    ``convention='sound'`` gives what the last step of its proof yields, ``sqrt(phi0)/(e - eps)``, which is never weaker
+    where the printed bound is informative (not an erratum: the printed bound is valid).
     """
     check_convention(convention)
     e = _pos(inflation, "inflation e")
@@ -978,6 +1138,19 @@ def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str
     Returns
     -------
     float
+
+    Raises
+    ------
+    InputError
+        If ``sqrt_phi0`` or ``eps`` is negative or not finite, ``p`` is not strictly between 0 and 1 or ``convention``
+        is unknown.
+    NumericalRangeError
+        If the radius overflows in floating point (``p`` too close to 1).
+
+    References
+    ----------
+    Theorem 5.8 (``lemma5``), Equation (5.20) (``simultaneous``) solved for the radius (see :func:`lemma5_bound` for the
+    two conventions).
     """
     check_convention(convention)
     p = _prob(p)
@@ -1008,8 +1181,16 @@ def bisect_monotone(pred: Callable[[float], bool], lo: float, hi: float, tol: fl
 
     Raises
     ------
+    InputError
+        If ``pred`` is not callable, ``lo`` or ``hi`` is not a finite number, ``hi < lo``, ``tol`` is not a finite
+        number ``> 0`` or ``it`` is not an integer in ``[1, 10^6]``.
     ValueError
-        If ``pred(hi)`` is false.
+        If ``pred(hi)`` is false (the bracket holds no answer).
+
+    References
+    ----------
+    Not from the paper: plain bisection, a numerical helper of the toolkit (it solves Equation (5.19)
+    (``bisim_cond200``) in the sound convention when ``gamma_mu > 0``).
     """
     if not callable(pred):
         raise coerce.InputError(f"pred must be a callable float -> bool, got {type(pred).__name__}.")

@@ -40,6 +40,11 @@ def enclosure_scope(system) -> str:
     -------
     str
         ``"global"`` or ``"D"``.
+
+    References
+    ----------
+    Not from the paper: the toolkit's record of where a system's enclosures hold; the paper's case studies qualify their
+    constants with "as long as we are interested in dynamics of Sigma on D" (docs/sound_guarantees.md, section 3).
     """
     return str(getattr(system, "enclosure_scope", "global" if getattr(system, "is_linear", False) else "D"))
 
@@ -67,6 +72,17 @@ def conditional_note(
     str
         ``""`` when the guarantee is unconditional, else e.g. ``"if the paths stay in D (constants on D;
         Monte Carlo exit 3.1%, CP upper 4.0%)"``.
+
+    Raises
+    ------
+    InputError
+        If ``region_name`` is not a string or ``sup_region`` is not a boolean.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``): the condition under which its ``alpha`` (a supremum over a set) and a rate that holds on
+    ``D`` only support the bound, worded as the paper's "as long as we are interested in dynamics of Sigma on D"; making
+    it explicit is the sound convention's choice (docs/sound_guarantees.md, section 3).
     """
     if not isinstance(region_name, str):
         raise coerce.InputError(f"region_name must be a string (the region's name), got {type(region_name).__name__}.")
@@ -125,8 +141,18 @@ def guarantee_statement(
 
     Raises
     ------
+    InputError
+        If ``spec`` or ``condition`` is not a string, ``r`` is negative or not finite, ``p`` is not in ``[0, 1]``,
+        ``theorem`` is not ``'lemma6'``, ``'lemma5'`` or ``'lemma2'``, ``convention`` is unknown, ``q`` is not an
+        integer ``>= 1``, ``N`` not an integer ``>= 0`` or ``tau`` not a finite number ``> 0``.
     ValueError
-        Unknown theorem, or Theorem 5.10 (`lemma6`) without ``N``/``tau``.
+        For Theorem 5.10 (``lemma6``) without ``N`` or ``tau``.
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``), Theorem 5.8 (``lemma5``) and Theorem 5.12 (``lemma2``): the sentence follows the paper's
+    wording of their case-study conclusions ("the refinement of a controller ... satisfies phi^{0.31} with probability
+    at least 70 % over ...").
     """
     if not isinstance(spec, str):
         raise coerce.InputError(f"spec must be a string (the formula or its name), got {type(spec).__name__}.")
@@ -304,13 +330,28 @@ def lemma6_from_objects(
     Returns
     -------
     dict
-        ``alpha`` (:class:`AlphaBound`), ``precision``, ``precision_rule`` (the rule that gave it), ``bound``,
-        ``q``, ``alpha_lo``, ``kappa``, ``valid``, ``conditional`` and ``statement``.
+        ``alpha`` (:class:`~stochabs_nb.guarantees.lemmas.AlphaResult`), ``precision``, ``precision_rule`` (the
+        rule that gave it), ``bound`` (:class:`~stochabs_nb.guarantees.lemmas.Lemma6Bound`), ``q``, ``alpha_lo``,
+        ``kappa``, ``valid``, ``conditional`` and ``statement``.
 
     Raises
     ------
+    InputError
+        If ``convention`` is unknown, ``system`` and ``cert`` do not belong together, ``design`` has no ``eta``/``tau``
+        or they are not finite numbers ``> 0``, ``inflation`` is not a finite number ``> 0``, ``N`` is not an integer
+        ``>= 0``, ``region_name`` is not a string or None, or the region and the diffusion matrices are refused as by
+        :func:`~stochabs_nb.guarantees.lemmas.lemma6_alpha`.
     ValueError
-        An unknown convention, or no rule gives a precision at this ``(tau, eta)``.
+        If no noise-free rule gives a precision at this ``(tau, eta)``, or ``inflation`` does not exceed that precision.
+    NumericalRangeError
+        If the bound cannot be computed in floating point (as :func:`~stochabs_nb.guarantees.lemmas.lemma6_bound`).
+
+    References
+    ----------
+    Theorem 5.10 (``lemma6``) with the precision of the noise-free abstraction from Equation (5.19) (``bisim_cond200``)
+    or Equation (5.12) (``bisim_cond10``) and Equation (5.13) (``bisim_cond0``); the Hessian of the certificate's own
+    ``V``, errata E6 (docs/errata.md); the ``q = 2`` form for ``q = 1``, errata E7 (docs/errata.md). The P-weighted rule
+    is not from the paper (docs/sound_theorems.md, section 5).
     """
     check_convention(convention)
     _check_cert_system(system, cert)  # the certificate must be this system's
