@@ -46,6 +46,12 @@ class ErratumRow:
         The value with this erratum corrected and nothing else changed (a text where no value exists).
     note : str
         How both were computed.
+
+    References
+    ----------
+    One row of the effect of errata E1-E8 (docs/errata.md) on the paper's case studies, Equation (6.1)
+    (``example``) and Equation (6.2) (``DCmotor``); :func:`errata_rows` says which result of the paper each row
+    evaluates.
     """
 
     erratum: str
@@ -89,6 +95,11 @@ class ErrataTable:
     ----------
     rows : tuple of ErratumRow
         One row per (erratum, case, quantity).
+
+    References
+    ----------
+    The table of errata E1-E8 (docs/errata.md) on the paper's case studies, Equation (6.1) (``example``) and
+    Equation (6.2) (``DCmotor``) (the rows: :func:`errata_rows`).
     """
 
     rows: tuple
@@ -346,7 +357,14 @@ def errata_rows() -> tuple:
 
     References
     ----------
-    ``docs/errata.md`` explains each erratum; the paper's numbers themselves are in ``stochabs-nb table <case>``.
+    The errata E1-E8 (docs/errata.md) of the paper's derivations, evaluated on its case studies Equation (6.1)
+    (``example``) and Equation (6.2) (``DCmotor``): ``h`` of Corollary 3.10 (``corollary1``) (E1, E8), the
+    precision lower bound Equation (5.5) (``lower_bound``) of Theorem 5.1 (``main_theorem``) (E1-E3), the
+    ``gamma_hat`` of Equation (5.2) (``supplement``) and the noise-free precision of Corollary 5.2 (``theorem1``)
+    (E3), the ``beta`` of Theorem 5.3 (``main_theorem2``) (E4), the certificate of Definition 3.2
+    (``delta_PISS_Lya``) (E5), the ``alpha`` and probability of Theorem 5.10 (``lemma6``), Equation (5.21)
+    (``simultaneous1``) (E6, E7).  ``docs/errata.md`` explains each erratum; the paper's numbers themselves are in
+    ``stochabs-nb table <case>``.
     """
     rows = _dc_rows() + _pendulum_rows()
     return tuple(sorted(rows, key=lambda r: (r.erratum, r.case)))
@@ -364,5 +382,10 @@ def errata_table() -> ErrataTable:
     ------
     stochabs_nb.analysis.certificates.SolverFailure
         As :func:`errata_rows`.
+
+    References
+    ----------
+    The errata E1-E8 (docs/errata.md) on the paper's case studies, Equation (6.1) (``example``) and
+    Equation (6.2) (``DCmotor``); the results of the paper each row evaluates: :func:`errata_rows`.
     """
     return ErrataTable(rows=errata_rows())
