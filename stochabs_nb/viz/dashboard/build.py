@@ -10,13 +10,22 @@ from __future__ import annotations
 import inspect
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from stochabs_nb.core.coerce import real
 from stochabs_nb.pipeline import Problem
+from stochabs_nb.sets.grid import axis_range
 
-__all__ = ["BuildResult", "winning_initial_mask", "build_problem", "build_and_synthesize", "BUILD_STAGES"]
+__all__ = [
+    "BuildResult",
+    "winning_initial_mask",
+    "build_problem",
+    "build_and_synthesize",
+    "label_problem",
+    "BUILD_STAGES",
+]
 
 #: the stages of a build and the part ``[start, end]`` of the one progress display each takes
 BUILD_STAGES = (("abstraction", 0.0, 0.6), ("synthesis", 0.6, 0.9), ("simulation", 0.9, 1.0))
@@ -50,6 +59,85 @@ def _controller(problem, say):
     except (TypeError, ValueError):  # pragma: no cover - a builtin
         takes = False
     return problem.controller(progress=say) if takes else problem.controller()
+
+
+# ------------------------------------------------------------------------------------------------ labels vs eta
+def _axis_name(i: int) -> str:
+    return "ξ" + "₀₁₂₃₄₅₆₇₈₉"[i + 1] if i < 9 else f"ξ_{i + 1}"
+
+
+def _has_grid_point(box, domain, eta: float) -> bool:
+    """Whether some point ``k * eta`` of ``[D]_eta`` (each member box of ``domain``) lies in ``box`` (with the grid's
+    tolerance, :func:`stochabs_nb.sets.grid.axis_range`); ``True`` when it cannot tell (no box structure)."""
+    dboxes = getattr(domain, "boxes", None)
+    if not dboxes:
+        return True
+    for d in dboxes:
+        lo = np.maximum(np.asarray(box.lo, float), np.asarray(d.lo, float))
+        hi = np.minimum(np.asarray(box.hi, float), np.asarray(d.hi, float))
+        if lo.shape != hi.shape:
+            return True
+        if all(k0 <= k1 for k0, k1 in (axis_range(float(a), float(b), eta) for a, b in zip(lo, hi))):
+            return True
+    return False
+
+
+def label_problem(labels: Optional[Mapping], eta, domain=None) -> Optional[str]:
+    """The first label (a region of the specification: ``W``, ``Z``, a target or an obstacle) that the grid at
+    ``eta`` cannot represent, as one line: what is thin, its width against ``eta``, and how to fix it.
+
+    The synthesis refuses such a label (:func:`stochabs_nb.synthesis.spec.label_letters`: span below ``eta``, or
+    no grid point) only after the abstraction is built; the dashboard says it in the read-outs before Build and
+    :func:`build_problem` refuses before building anything.
+
+    Parameters
+    ----------
+    labels : mapping or None
+        Proposition name -> region (``Box`` or ``BoxUnion``; other objects are left to the synthesis' checks).
+    eta : float or None
+        The state quantisation of the grid (``None``: nothing to check).
+    domain : Box or BoxUnion, optional
+        The state set ``D``: a label with no point of ``[D]_eta`` is reported too.
+
+    Returns
+    -------
+    str or None
+        ``"label 'W' is thinner than one grid cell: 0.05 wide along ξ₂ < η = 0.1; ..."`` or ``"label 'W' holds no
+        point of the grid [D]_η at η = ...; ..."``; ``None`` when every label has grid points.
+
+    Raises
+    ------
+    InputError
+        When ``eta`` is given but is not a positive number (:func:`stochabs_nb.sets.grid.axis_range`), or so
+        small that the lattice indices of ``domain`` leave 64 bits.
+
+    References
+    ----------
+    Section 2.1 (``II.A``): ``span`` of a box and the lattice ``[D]_eta``; Section 4 (``symbolic``): the states of
+    the abstraction are the points of ``[D]_eta``, so a region narrower than ``eta`` may hold none of them.
+    """
+    if not labels or eta is None:
+        return None
+    eta = real("eta", eta, positive=True, hint="eta is the state quantisation of the grid.")
+    for name, reg in labels.items():
+        boxes = getattr(reg, "boxes", None)
+        if not boxes:
+            continue
+        for b in boxes:
+            widths = np.asarray(b.hi, float) - np.asarray(b.lo, float)
+            i = int(np.argmin(widths))
+            if widths[i] < eta * (1 - 1e-9):
+                return (
+                    f"label {name!r} is thinner than one grid cell: {widths[i]:.4g} wide along {_axis_name(i)} "
+                    f"< η = {eta:.4g}; untick 'η = largest admissible' and type η ≤ {widths[i]:.4g}, or widen "
+                    f"{name!r} to at least η."
+                )
+        if domain is not None and not any(_has_grid_point(b, domain, eta) for b in boxes):
+            return (
+                f"label {name!r} holds no point of the grid [D]_η at η = {eta:.4g} (it lies outside D or between "
+                f"grid points); choose a smaller η or move {name!r} into D."
+            )
+    return None
 
 
 # ------------------------------------------------------------------------------------------------ build + synthesise
@@ -145,6 +233,12 @@ def build_problem(
                 f"|X_q| = {d.n_states:,} exceeds the dashboard's limit of {max_states:,} "
                 "states; increase epsilon or tau (or call stochabs_nb.abstract directly)."
             )
+        eta = d.eta
+    else:
+        eta = problem.eta
+    why = label_problem(problem.labels, eta, getattr(problem.system, "D", None)) if problem.spec else None
+    if why:  # the synthesis would refuse it after the abstraction: say it before building anything
+        raise ValueError(f"Nothing built: {why}")
     times = {}
     report = progress or (lambda fraction, stage: None)
     t = time.perf_counter()

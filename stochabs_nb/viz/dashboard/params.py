@@ -6,6 +6,7 @@ No widgets, no figures; :mod:`.state` computes the read-outs of a setting, :mod:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping, Optional
 
@@ -14,6 +15,7 @@ from stochabs_nb.analysis.certificates import certify
 from stochabs_nb.core.conventions import CONVENTIONS
 from stochabs_nb.core.paper import cite
 from stochabs_nb.sets.boxes import FiniteSet
+from stochabs_nb.viz.dashboard import certstore
 
 __all__ = [
     "Params",
@@ -180,20 +182,81 @@ class CertificateCache:
     **certify_kwargs
         Passed to :func:`stochabs_nb.certificates.certify` (e.g. ``P``, ``kappa_hat``, ``V_scale``).
 
+    printed : callable, optional
+        Makes the paper's printed certificate (e.g. a case's ``paper_certificate``) for ``source="printed"``.
+    disk_cache : bool or None
+        Keep the toolkit's own certificates on disk (:mod:`.certstore`): a fresh kernel re-verifies the stored
+        ``P`` (no SDP, no cvxpy import) instead of solving.  ``None`` (default): on unless the environment
+        variable ``STOCHABS_CACHE_DIR`` is ``off``; ``False``: never read or write.
+    cache_dir : str, optional
+        The directory of the files (default: :func:`.certstore.cache_dir`).
+
+    Attributes
+    ----------
+    n_certify_calls : int
+        How many certificates were made (solved, re-verified from disk or printed).
+    loaded_from_disk : dict
+        ``{q: path}`` of the certificates re-verified from a stored ``P``.
+
+    Raises
+    ------
+    TypeError
+        When ``disk_cache`` is neither a bool nor None.
+
     Notes
     -----
-    Certification solves an LMI (cvxpy), typically a fraction of a second to a few seconds; the dashboard never
-    repeats it when only ``epsilon``, ``tau``, ``eta`` or ``mu`` change.
+    Certification solves an LMI (cvxpy), typically a fraction of a second to a few seconds (about 2 s in a fresh
+    kernel, most of it importing cvxpy); the dashboard never repeats it when only ``epsilon``, ``tau``, ``eta``
+    or ``mu`` change, and a stored ``P`` is re-verified in a few tens of milliseconds.  A stored file is
+    untrusted: whatever it holds, the certificate's numbers come from the re-verification, and a file that does
+    not re-verify is ignored (the SDP is solved).
+
+    References
+    ----------
+    Corollary 3.5 (``corollary``) and Equation (3.8) (``LMI``): the quadratic certificate of Lemma 3.4
+    (``lem:lyapunov``) that :func:`stochabs_nb.analysis.certificates.certify` finds or re-verifies; the cache
+    itself is not from the paper (a design choice of the toolkit).
     """
 
-    def __init__(self, system, cert=None, *, printed: Optional[Callable[[], Any]] = None, **certify_kwargs):
+    def __init__(
+        self,
+        system,
+        cert=None,
+        *,
+        printed: Optional[Callable[[], Any]] = None,
+        disk_cache: Optional[bool] = None,
+        cache_dir: Optional[str] = None,
+        **certify_kwargs,
+    ):
+        if disk_cache is not None and not isinstance(disk_cache, bool):
+            raise TypeError(f"disk_cache must be True, False or None, got {type(disk_cache).__name__}.")
         self.system = system
         self.certify_kwargs = dict(certify_kwargs)
         self.printed = printed
+        self.disk_cache = disk_cache
+        self.cache_dir = cache_dir
         self._certs: dict = {}
         self.n_certify_calls = 0
+        self.loaded_from_disk: dict = {}
         if cert is not None:
             self._certs[(int(cert.q), "own")] = cert
+
+    def _own(self, q: int):
+        """The toolkit's own certificate: a stored ``P`` re-verified, else the SDP search (then stored)."""
+        if self.disk_cache is False:
+            return certify(self.system, q, **self.certify_kwargs)
+        directory = self.cache_dir if self.cache_dir is not None else certstore.cache_dir()
+        if directory is None:  # switched off by the environment, or no home
+            return certify(self.system, q, **self.certify_kwargs)
+        key = certstore.certificate_key(self.system, q, self.certify_kwargs)
+        if key is not None:
+            got = certstore.load_certificate(self.system, q, self.certify_kwargs, directory=directory)
+            if got is not None:
+                self.loaded_from_disk[q] = os.path.join(directory, f"cert-{key}.json")
+                return got
+        cert = certify(self.system, q, **self.certify_kwargs)
+        certstore.store_certificate(cert, key, directory=directory)
+        return cert
 
     def get(self, q: int, source: str = "own"):
         """The certificate for moment order ``q`` from ``source`` (computed on first use).
@@ -218,7 +281,7 @@ class CertificateCache:
         if key not in self._certs:
             if source == "own":
                 self.n_certify_calls += 1
-                self._certs[key] = certify(self.system, q, **self.certify_kwargs)
+                self._certs[key] = self._own(q)
             elif source == "printed":
                 if self.printed is None:
                     raise ValueError(

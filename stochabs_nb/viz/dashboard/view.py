@@ -18,6 +18,8 @@ import numpy as np
 
 from stochabs_nb.core.conventions import CONVENTIONS
 from stochabs_nb.pipeline import Problem, StageCache, case_names, resolve_case
+from stochabs_nb.simulation import show_progress
+from stochabs_nb.viz.dashboard.build import label_problem
 from stochabs_nb.viz.dashboard.render import (
     _fmt_int,
     _val,
@@ -616,8 +618,9 @@ class Dashboard(_VBox):
         Returns
         -------
         str or None
-            The reason and what to change: no specification, an empty input grid, no state, or more states than
-            the dashboard's ``max_states``.
+            The reason and what to change: no specification, an empty input grid, no state, a label thinner
+            than one grid cell or without a grid point (:func:`~.build.label_problem`), or more states than the
+            dashboard's ``max_states``.
         """
         r = self.state if r is None else r
         if not (r.get("ok") and r.get("feasible")):
@@ -629,6 +632,12 @@ class Dashboard(_VBox):
             return "the input grid U_q has no point for this mu; choose a positive mu below the span of U."
         if n_st is not None and n_st <= 0:
             return "the state grid [D]_eta has no point; choose a smaller eta."
+        try:
+            label = label_problem(self.labels, r.get("eta"), getattr(self.system, "D", None))
+        except ValueError as exc:  # a callback never raises into the front end: the message is the reason
+            label = str(exc)
+        if label:
+            return label
         if n_st is not None and n_st > self.max_states:
             return (
                 f"|X_q| = {n_st:,} states exceeds the dashboard's limit of {self.max_states:,}; choose a larger "
@@ -763,12 +772,16 @@ class Dashboard(_VBox):
         self.build_button.disabled = True
         self.build_out.value = f"Building {_fmt_int(r['n_states'])} states × {_fmt_int(r['n_inputs'])} inputs …"
         self.progress_label.value = "<span class='sab-progress-text'>starting …</span>"
-        self.build_log.clear_output()
+        # not Output.clear_output(): outside a kernel (a script, a test, IPython in a terminal) IPython's
+        # clear_output writes the terminal escape "\x1b[2K\r" to stdout and stderr; emptying the outputs is the same
+        self.build_log.outputs = ()
         res, error = None, None
         try:
             # The try sits *inside* the Output context: in a kernel, ``Output.__exit__`` shows any exception that
             # reaches it as a traceback and swallows it, so an ``except`` around the ``with`` would never run.
-            with self.build_log:  # the abstraction's own (tqdm) progress bar appears here
+            # no tqdm bar anywhere (abstraction: progress=False; simulation: show_progress(None), even inside a
+            # caller's show_progress()): self.progress is the one progress display
+            with self.build_log, show_progress(None):
                 try:
                     res = build_problem(
                         self.problem(),
