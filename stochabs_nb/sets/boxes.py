@@ -127,8 +127,9 @@ class Box:
     Raises
     ------
     InputError
-        If ``lo`` or ``hi`` is not a non-empty 1-D sequence of finite real numbers, their lengths differ, a corner
-        exceeds :data:`MAX_CORNER` in magnitude, or ``lo_i >= hi_i`` in some dimension (an empty or flat box).
+        If ``lo`` or ``hi`` is neither a finite real number nor a non-empty 1-D sequence of them, their lengths
+        differ, a corner exceeds :data:`MAX_CORNER` in magnitude, or ``lo_i >= hi_i`` in some dimension (an empty
+        or flat box).
 
     References
     ----------
