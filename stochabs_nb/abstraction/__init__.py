@@ -1,11 +1,11 @@
-"""The symbolic model ``S_q(Sigma)`` of eq `T2` (Section `existence`).
+"""The symbolic model ``S_q(Sigma)`` of Equation (5.1) (``T2``) (Section 5 (``existence``)).
 
 Given a stochastic control system ``Sigma`` and quantisation parameters
 ``q = (tau, eta, mu)``, the finite system ``S_q(Sigma)`` has
 
 * states ``X_q = [R^n]_eta``, restricted to the domain of interest: ``[D]_eta`` (the
   origin-aligned grid of :class:`~stochabs_nb.sets.grid.Grid`);
-* inputs ``U_q = [U]_mu`` (or ``U_q = U`` for a finite input set, Remark `remark5`);
+* inputs ``U_q = [U]_mu`` (or ``U_q = U`` for a finite input set, Remark 5.6 (``remark5``));
 * transitions ``x_q --u_q--> x'_q`` whenever ``||xi_bar_{x_q u_q}(tau) - x'_q|| <= eta``,
   where ``xi_bar`` solves the *noise-free* ODE ``d/dt xi_bar = f(xi_bar, u_q)`` under the
   constant input ``u_q``.

@@ -1,7 +1,7 @@
 """Controller synthesis on the symbolic model ``S_q(Sigma)`` for LTL specifications.
 
-The paper's case studies (Section `Case Studies`) synthesise controllers for
-``<>[]W1 & <>(W1 & <>W2)`` (pendulum) and ``<>[]W & []Z`` (DC motor) with Pessoa's fixpoint
+The paper's case studies (its Section 6, for Equations (6.1) (``example``) and (6.2) (``DCmotor``)) synthesise
+controllers for ``<>[]W1 & <>(W1 & <>W2)`` (pendulum) and ``<>[]W & []Z`` (DC motor) with Pessoa's fixpoint
 algorithms ("standard algorithms from game theory"), and the method serves any LTL formula.
 This module does that for any LTL formula in Spot's syntax:
 

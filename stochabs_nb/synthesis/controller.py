@@ -22,6 +22,7 @@ import numpy as np
 
 from stochabs_nb._kernels import games as K
 from stochabs_nb._kernels import games_boxes as _KB
+from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.display import compact_repr, html_table
 from stochabs_nb.io import as_path, load_npz, parse_json, save_npz
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
@@ -337,6 +338,19 @@ class Controller:
     info : dict
         Timings (``time_s``, ``translate_s``, ``prepare_s``, ``solve_s``), ``acceptance``,
         ``automaton_kind``, ``n_spot_states``, ``n_attractors``.
+
+    References
+    ----------
+    Not from the paper: the controller ``S_cont`` of a parity game on the product of Spot's automaton with
+    ``S_q(Sigma)`` of Equation (5.1) (``T2``), solved by Zielonka's algorithm
+    (:func:`~stochabs_nb.synthesis.synthesize`); the paper's case studies use Pessoa's fixpoint algorithms.  Its
+    refinements to ``Sigma`` (:func:`refine_abstract_run`, :func:`refine_feedback_tables`) rest on the paper's
+    Proposition 5.5 (quoted from Tabuada's book, it has no label): ``S'_cont = S_cont || S_q(Sigma)`` used as a
+    controller of ``S_tau(Sigma)`` gives ``S'_cont || S_tau(Sigma)`` epsilon-close to the specification when
+    ``S_tau(Sigma)`` and ``S_q(Sigma)`` are epsilon-approximately bisimilar (Definition 4.2 (``APSR``), Theorem 5.1
+    (``main_theorem``) or Theorem 5.3 (``main_theorem2``)); the probability that the refined closed loop satisfies
+    the inflated formula is that of Theorem 5.10 (``lemma6``), Theorem 5.8 (``lemma5``) or Theorem 5.12 (``lemma2``)
+    (:mod:`stochabs_nb.guarantees`).
     """
 
     model: Any
@@ -462,12 +476,12 @@ class Controller:
 
         Raises
         ------
+        InputError
+            ``steps`` is not a non-negative integer.
         ValueError
-            If ``x0`` is outside ``[D]_eta`` or not in the winning region.
+            If ``x0`` has the wrong number of coordinates, is outside ``[D]_eta`` or not in the winning region.
         """
-        steps = int(steps)
-        if steps < 0:
-            raise ValueError("steps must be >= 0.")
+        steps = _coerce.integer("steps", steps, low=0, hint="steps is a number of sampling steps (>= 0).")
         s0, q0 = self._start(x0)
         if s0 < 0:
             raise ValueError(f"x0 = {np.asarray(x0).tolist()} is outside the grid [D]_eta of the model.")
@@ -818,6 +832,15 @@ class AbstractRunRefinement(NamedTuple):
         Automaton states of the run.
     tau : float
         Sampling time (``nan`` if the model has none).
+
+    References
+    ----------
+    The input signal of a state run ``X_{x_q0 u}`` of ``S_q(Sigma)`` (Section 5 (``existence``)) under the
+    controller, applied open loop to ``S_tau(Sigma)``: the paper's "unique input signal" of Figure 1 (``fig1``), the
+    refinement of the paper's Proposition 5.5 (quoted from Tabuada's book, it has no label): ``S'_cont = S_cont ||
+    S_q(Sigma)`` used as a controller of ``S_tau(Sigma)`` gives ``S'_cont || S_tau(Sigma)`` epsilon-close to the
+    specification when ``S_tau(Sigma)`` and ``S_q(Sigma)`` are epsilon-approximately bisimilar (Definition 4.2
+    (``APSR``), Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``)).
     """
 
     x0: np.ndarray
@@ -850,7 +873,32 @@ def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRe
     Returns
     -------
     AbstractRunRefinement
+        The run's abstract states, grid points, automaton states and its input signal.
+
+    Raises
+    ------
+    InputError
+        ``controller`` has no ``abstract_run`` and ``model``, or ``steps`` is not a non-negative integer.
+    ValueError
+        ``x0`` has the wrong number of coordinates, lies outside ``[D]_eta``, or its nearest grid point is not in
+        the winning region (the message says why, :meth:`Controller.explain`).
+
+    References
+    ----------
+    Mode (a) of the refinement in the paper's Proposition 5.5 (quoted from Tabuada's book, it has no label):
+    ``S'_cont = S_cont || S_q(Sigma)`` used as a controller of ``S_tau(Sigma)`` gives ``S'_cont || S_tau(Sigma)``
+    epsilon-close to the specification when ``S_tau(Sigma)`` and ``S_q(Sigma)`` are epsilon-approximately bisimilar
+    (Definition 4.2 (``APSR``), Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``)): the abstract
+    closed loop ``S_cont || S_q(Sigma)`` run from the nearest grid point of ``x0`` gives one input signal (the
+    paper's Figure 1 (``fig1``)), held constant over each sampling interval of ``S_tau(Sigma)`` (Section 5
+    (``existence``)).  The guarantee on ``Sigma`` is that of Theorem 5.10 (``lemma6``) or Theorem 5.12 (``lemma2``),
+    for runs of ``S_q(Sigma)`` related to those of ``S_tau(Sigma)``.
     """
+    if not callable(getattr(controller, "abstract_run", None)) or getattr(controller, "model", None) is None:
+        raise _coerce.InputError(
+            f"controller must be a Controller from synthesize() (with abstract_run and model), got "
+            f"{type(controller).__name__}."
+        )
     st, us, qs = controller.abstract_run(x0, steps)
     model = controller.model
     inputs = np.asarray(model.inputs, float)
@@ -872,6 +920,50 @@ def _c(a, dtype):
     return np.array(a, dtype=dtype, order="C", copy=True)
 
 
+def _feedback_checked(controller):
+    """``(model, grid, inputs)`` of a controller whose arrays the feedback kernels may index (InputError if not)."""
+    try:
+        model = controller.model
+        g = model.grid
+        n_states = int(g.n_states)
+        inputs = np.asarray(model.inputs, dtype=np.float64)
+        arrays = {k: np.asarray(getattr(controller, k)) for k in ("strategy", "aut_delta", "letter_of_state")}
+        aut_init = controller.aut_init
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise _coerce.InputError(
+            "controller must be a Controller (with model.grid, model.inputs, strategy, aut_delta, letter_of_state "
+            f"and aut_init), got {type(controller).__name__} ({type(exc).__name__}: {exc})."
+        ) from None
+    inputs = inputs.reshape(len(inputs), -1) if inputs.ndim else inputs.reshape(1, 1)
+
+    def bad(msg):
+        raise _coerce.InputError(f"controller: {msg}; the feedback tables would index out of bounds.")
+
+    for k, a in arrays.items():
+        if a.dtype.kind not in "iu":
+            bad(f"{k} has dtype {a.dtype}, not an integer dtype")
+    delta, strat, letter = arrays["aut_delta"], arrays["strategy"], arrays["letter_of_state"]
+    if delta.ndim != 2 or delta.shape[0] < 1 or delta.shape[1] < 1:
+        bad(f"aut_delta has shape {delta.shape}, not (n_aut, n_letters)")
+    n_aut, n_letters = delta.shape
+    if strat.size != n_aut * n_states:
+        bad(f"strategy has {strat.size} entries, not n_aut x n_states = {n_aut} x {n_states}")
+    if letter.shape != (n_states,):
+        bad(f"letter_of_state has shape {letter.shape}, not ({n_states},)")
+    for k, a, lo, hi in (
+        ("letter_of_state", letter, 0, n_letters - 1),
+        ("aut_delta", delta, -1, n_aut - 1),
+        ("strategy", strat, -1, inputs.shape[0] - 1),
+    ):
+        if a.size and (int(a.min()) < lo or int(a.max()) > hi):
+            bad(f"{k} holds values in [{int(a.min())}, {int(a.max())}], outside [{lo}, {hi}]")
+    if isinstance(aut_init, (bool, np.bool_)) or not isinstance(aut_init, (int, np.integer)):
+        bad(f"aut_init is {aut_init!r:.60}, not an integer")
+    if not 0 <= int(aut_init) < n_aut:
+        bad(f"aut_init = {int(aut_init)} is not an automaton state (0..{n_aut - 1})")
+    return model, g, inputs
+
+
 def refine_feedback_tables(controller: Controller) -> FeedbackTables:
     """Refinement mode (b): arrays for state feedback by quantisation at every sampling time.
 
@@ -886,11 +978,27 @@ def refine_feedback_tables(controller: Controller) -> FeedbackTables:
     FeedbackTables
         Fresh C-contiguous int64/float64 arrays for :func:`feedback_step` and the simulation
         kernels.
+
+    Raises
+    ------
+    InputError
+        ``controller`` lacks one of those attributes, or its arrays do not fit each other and the grid (shapes,
+        integer dtypes, ``letter_of_state`` in ``[0, n_letters)``, ``aut_delta`` in ``[-1, n_aut)``,
+        ``strategy`` in ``[-1, n_inputs)``, ``aut_init`` in ``[0, n_aut)``): the kernels index with them
+        unchecked.
+
+    References
+    ----------
+    Mode (b) of the refinement, a state feedback: at every sampling time the concrete state is quantised to its nearest
+    grid point and the controller of ``S_q(Sigma)`` picks the input. Not from the paper: the paper refines a controller
+    by its Proposition 5.5 (quoted from Tabuada's book, it has no label): ``S'_cont = S_cont || S_q(Sigma)`` used as a
+    controller of ``S_tau(Sigma)`` gives ``S'_cont || S_tau(Sigma)`` epsilon-close to the specification when
+    ``S_tau(Sigma)`` and ``S_q(Sigma)`` are epsilon-approximately bisimilar (Definition 4.2 (``APSR``), Theorem 5.1
+    (``main_theorem``) or Theorem 5.3 (``main_theorem2``)), which mode (a) (:func:`refine_abstract_run`) implements;
+    quantising the concrete state at every step is a toolkit design choice whose guarantee the paper's theorems do not
+    state.
     """
-    model = controller.model
-    g = model.grid
-    inputs = np.asarray(model.inputs, dtype=np.float64)
-    inputs = inputs.reshape(len(inputs), -1)
+    model, g, inputs = _feedback_checked(controller)
     l2s = np.zeros(1, np.int64) if g.is_box else _c(g.lattice_to_state, np.int64)
     return FeedbackTables(
         strategy_flat=_c(np.asarray(controller.strategy).reshape(-1), np.int64),

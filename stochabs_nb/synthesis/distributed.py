@@ -352,11 +352,28 @@ def synthesize_distributed(
 
     Raises
     ------
-    SpecError (a ValueError)
-        As :func:`synthesize`; also a model that is not Zarr-backed.
-    MemoryBudgetError (a ValueError)
-        A block and a layer's buffers do not fit a worker's memory (from ``client.scheduler_info()``), the blocks
-        do not fit the workers together, or the product's sets do not fit the driver.
+    SpecError
+        As :func:`~stochabs_nb.synthesis.synthesize`; also a model that is not Zarr-backed.
+    InputError
+        A ``memory_budget`` that is not a positive number of bytes.
+    MemoryBudgetError
+        The automaton's table does not fit the memory budget, a block and a layer's buffers do not fit a worker's
+        memory (from ``client.scheduler_info()``), the blocks do not fit the workers together, or the product's
+        sets do not fit the driver.
+    ValueError
+        A cluster without workers.
+    StoreError
+        A block that fails its checks when a worker reads it, or a store rewritten while the synthesis runs
+        (raised on the worker, re-raised here).
+    ImportError
+        Spot, Zarr or Dask's distributed is not installed.
+
+    References
+    ----------
+    Not from the paper: the same algorithm as :func:`~stochabs_nb.synthesis.synthesize` (Spot's translation,
+    Zielonka's algorithm on the product with ``S_q(Sigma)`` of Equation (5.1) (``T2``)), its attractors computed
+    layer by layer over the blocks of a Zarr store on a Dask cluster (https://distributed.dask.org); the controller
+    is that of the in-process solver, bit for bit, and carries the same guarantees.
     """
     from stochabs_nb.abstraction.chunked import ChunkedModel
 

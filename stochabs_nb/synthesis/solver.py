@@ -18,7 +18,7 @@ import numpy as np
 from stochabs_nb._kernels import games as _K
 from stochabs_nb.abstraction.boxes import SuccessorBoxes
 from stochabs_nb.core import memory as _mem
-from stochabs_nb.core.coerce import integer
+from stochabs_nb.core.coerce import InputError, integer
 from stochabs_nb.sets.boxes import Box
 from stochabs_nb.sets.grid import Grid
 from stochabs_nb.synthesis import games as _games
@@ -46,7 +46,7 @@ def _progress_fn(progress) -> Callable[[str], None]:
     if progress is True:
         t0 = time.perf_counter()
         return lambda stage: print(f"[synthesize {time.perf_counter() - t0:7.3f}s] {stage}", file=sys.stderr)
-    raise ValueError("progress must be None, True or a callable taking a stage name.")
+    raise InputError(f"progress must be None, True, False or a callable taking a stage name, got {_short(progress)}.")
 
 
 def _int_array(name: str, a, *, ndim=None) -> np.ndarray:
@@ -213,12 +213,33 @@ def synthesize(
 
     Raises
     ------
-    SpecError (a ValueError)
-        Unparsable formula (Spot's message is shown), a proposition without a label or a label
-        without a proposition, a label outside D or thinner than one cell, a model built for
-        another system, a semantics the model cannot support, an empty or inconsistent model.
-    MemoryBudgetError (a ValueError)
-        The product game does not fit the memory budget (refused before allocating).
+    SpecError
+        An empty or unparsable formula (Spot's message is shown), ``labels`` that are not a mapping of
+        identifiers, a proposition without a label or a label without a proposition, more than 16 propositions,
+        a label outside D, thinner than one cell or holding no grid point, a ``system`` without
+        ``fingerprint()`` or one the model was not built for, an unknown semantics or one the model cannot
+        support, an empty or inconsistent model (array lengths, index ranges, CSR bounds).
+    InputError
+        A ``memory_budget`` that is not a positive number of bytes, a ``progress`` that is not None, a boolean
+        or a callable.
+    MemoryBudgetError
+        The automaton's table or the product game does not fit the memory budget (refused before allocating).
+    ImportError
+        Spot is not installed.
+
+    References
+    ----------
+    Not from the paper: the algorithm.  Spot translates the formula into a deterministic parity automaton
+    (https://spot.lre.epita.fr) and Zielonka's recursive algorithm (W. Zielonka, "Infinite games on finitely
+    coloured graphs with applications to automata on infinite trees", TCS 200, 1998) solves the product game with
+    ``S_q(Sigma)`` of Equation (5.1) (``T2``), in the deterministic semantics on the nearest-successor table, in the
+    game semantics against every related successor; the paper's case studies use Pessoa's fixpoint algorithms
+    ("standard algorithms from game theory").  What the controller gives the concrete system rests on the paper: the
+    paper's Proposition 5.5 (quoted from Tabuada's book, it has no label) uses ``S_cont || S_q(Sigma)`` as a
+    controller of ``S_tau(Sigma)`` when the two are epsilon-approximately bisimilar (Theorem 5.1 (``main_theorem``)
+    or Theorem 5.3 (``main_theorem2``)), and Theorem 5.10 (``lemma6``), Theorem 5.8 (``lemma5``) and Theorem 5.12
+    (``lemma2``) bound the probability that the refined closed loop satisfies the inflated formula
+    (:mod:`stochabs_nb.guarantees`; errata E7 (docs/errata.md) for Theorem 5.10 with q = 1).
     """
     if executor is not None:
         from stochabs_nb.synthesis.distributed import synthesize_distributed
@@ -374,6 +395,16 @@ def warm_up(semantics=("deterministic", "game")) -> float:
     -------
     float
         Seconds it took (0 when already loaded in this process).
+
+    Raises
+    ------
+    SpecError
+        ``semantics`` is not ``"deterministic"``, ``"game"`` or an iterable of them.
+
+    References
+    ----------
+    Not from the paper: a toolkit design choice (Numba's on-disk cache of the compiled kernels, loaded by a
+    synthesis on a three-state model, so that timings measure the synthesis).
     """
     t = time.perf_counter()
     if isinstance(semantics, str):
