@@ -1,7 +1,9 @@
-"""The case studies' guarantees: the rows of Theorems `lemma2`, `lemma5`, `lemma6` (published next to computed,
-per convention, :func:`case_rows`) and their Monte Carlo check on the refined closed loop (:func:`case_check`).
+"""The case studies' guarantees: the rows of Theorem 5.12 (``lemma2``), Theorem 5.8 (``lemma5``) and Theorem 5.10
+(``lemma6``) (published next to computed, per convention, :func:`case_rows`) and their Monte Carlo check on the
+refined closed loop (:func:`case_check`).
 
-This is case-specific (the pendulum's Theorem `lemma2` row, the DC motor's region ``Z`` and Theorem `lemma5`),
+This is case-specific (the pendulum's Theorem 5.12 (``lemma2``) row, the DC motor's region ``Z`` and Theorem 5.8
+(``lemma5``)),
 so it lives in :mod:`stochabs_nb.studies`; the old names ``stochabs_nb.guarantees.case_rows`` etc. still resolve
 (a compatibility hook in :mod:`stochabs_nb.guarantees`).
 """
@@ -29,6 +31,7 @@ from stochabs_nb.guarantees.lemmas import (
 )
 from stochabs_nb.guarantees.statements import conditional_note
 from stochabs_nb.simulation import domain_exits, simulate
+from stochabs_nb.simulation.result import Simulation
 from stochabs_nb.studies import cases as _cases
 
 #: the paper's printed numbers of the theorems the rows come from ("Theorem 5.10 (lemma6)")
@@ -38,39 +41,77 @@ __all__ = ["case_rows", "case_empirical_check", "CaseCheck", "case_check", "desi
 
 
 def _as_case(case):
-    return _cases.get_case(case) if isinstance(case, str) else case
+    case = _cases.get_case(case) if isinstance(case, str) else case
+    if not all(hasattr(case, a) for a in ("name", "system", "params", "published", "labels")):
+        raise InputError(f"case must be a Case or a case name, got {type(case).__name__}.")
+    return case
+
+
+def _published_case(case) -> None:
+    """Refuse a case without the paper's published guarantees (only the pendulum and the DC motor have them)."""
+    if case.name not in ("pendulum", "dc-motor"):
+        raise InputError(
+            f"no published guarantees for case {case.name!r} (only the paper's pendulum and dc-motor have them); "
+            "use design_check for a case of no paper."
+        )
 
 
 def _case_region(case):
-    """(region, name) the case's Theorem `lemma6` constants hold on: ``D`` (pendulum), ``Z`` (DC motor)."""
+    """(region, name) the case's Theorem 5.10 (``lemma6``) constants hold on: ``D`` (pendulum), ``Z`` (DC motor)."""
     return (case.labels["Z"], "Z") if case.name == "dc-motor" else (case.system.D, "D")
 
 
 def case_empirical_check(case, sim, convention: str = "sound", confidence: float = 0.95, exits=None) -> dict:
     """The case study's bounds (:func:`case_rows`) next to Monte Carlo estimates on a simulated closed loop.
 
-    Theorem `lemma6` (the case's inflation over the simulated horizon; the bound is for the paper's
+    Theorem 5.10 (``lemma6``) (the case's inflation over the simulated horizon; the bound is for the paper's
     horizon ``N`` and is only compared when ``sim.horizon <= N``, a shorter horizon having a larger
-    probability) and, for the pendulum, Theorem `lemma2` for ``<>W1^{0.28}``.  Theorem `lemma5` is
-    for ``U = {0}`` and is not compared with a controlled closed loop.  Both bounds hold if the paths
+    probability) and, for the pendulum, Theorem 5.12 (``lemma2``) for ``<>W1^{0.28}``.  Theorem 5.8 (``lemma5``)
+    is for ``U = {0}`` and is not compared with a controlled closed loop.  Both bounds hold if the paths
     stay in the region of their constants (``D`` for the pendulum, ``Z`` for ``alpha`` of the DC
     motor); the report puts the Monte Carlo exit probability next to them (``exits``: fine-time exit
     flags from :func:`stochabs_nb.simulation.domain_exits`; else from ``sim``).
 
     Parameters
     ----------
-    case : Case
+    case : Case or str
+        The pendulum or the DC motor (or its name).
     sim : Simulation
+        The refined closed loop, simulated from ``case.x0`` (:func:`stochabs_nb.simulation.simulate`;
+        ``refinement="abstract-run"`` for the pendulum's Theorem 5.12 (``lemma2``) row).
     convention : {"sound", "paper"}
+        Whose bounds are compared.
     confidence : float
+        Confidence level of the Monte Carlo intervals, strictly between 0 and 1.
     exits : bool array, optional
+        Fine-time exit flags of further paths (:func:`stochabs_nb.simulation.domain_exits`).
 
     Returns
     -------
     dict
-        ``{"rows": [...], "report": str}``.
+        ``{"rows": [...], "report": str}``: per theorem compared, the bound, the estimate and whether they are
+        consistent; the report's lines.
+
+    Raises
+    ------
+    InputError
+        When ``convention`` is neither ``"sound"`` nor ``"paper"``, ``case`` names no case or has no published
+        guarantees, ``sim`` is not a :class:`~stochabs_nb.simulation.Simulation`, or ``confidence`` is not strictly
+        between 0 and 1 (:func:`stochabs_nb.guarantees.check.empirical_check`).
+    ValueError
+        When the case's specification cannot be parsed into the simulated regions (as
+        :func:`stochabs_nb.guarantees.check.empirical_check`).
+
+    References
+    ----------
+    The Monte Carlo check of the bounds of Theorem 5.10 (``lemma6``) and Theorem 5.12 (``lemma2``) that the paper
+    derives for its case studies (the 70 % of Equation (6.1) (``example``) and Equation (6.2) (``DCmotor``)); the
+    estimates test the bounds, they prove nothing (errata E6, E7, docs/errata.md, for the sound bounds).
     """
     check_convention(convention)
+    case = _as_case(case)
+    if not isinstance(sim, Simulation):
+        raise InputError(f"sim must be a Simulation (stochabs_nb.simulate), got {type(sim).__name__}.")
     rows = case_rows(case, convention)
     p = case.params
     region, rname = _case_region(case)
@@ -126,7 +167,7 @@ def case_empirical_check(case, sim, convention: str = "sound", confidence: float
                 }
             )
             lines.append(
-                f"  Theorem lemma2 (one sampling time): xi(k* tau) in W1^{e2:g} at k* = {res['step']}, the first time "
+                f"  {_L2} (one sampling time): xi(k* tau) in W1^{e2:g} at k* = {res['step']}, the first time "
                 f"the abstract run is in W1: Monte Carlo {est}; compared with the bound >= {100 * b2:.1f}%"
                 f"{', ' + cond if cond else ''} -> "
                 f"{'consistent (the data do not contradict the bound)' if ok else 'VIOLATED'}"
@@ -158,6 +199,12 @@ class CaseCheck:
     checks : mapping
         Convention -> :func:`case_empirical_check` result.
     simulation : Simulation
+        The closed-loop simulation the estimates come from.
+
+    References
+    ----------
+    The Monte Carlo check of the bounds of Theorem 5.10 (``lemma6``) and Theorem 5.12 (``lemma2``) for a case
+    study; it tests the bounds, it proves nothing.
     """
 
     case: str
@@ -170,6 +217,7 @@ class CaseCheck:
         Returns
         -------
         str
+            The report of each convention (:func:`case_empirical_check`), in the order of ``checks``.
         """
         return "\n".join(c["report"] for c in self.checks.values())
 
@@ -190,7 +238,7 @@ def case_check(
     progress=None,
 ) -> CaseCheck:
     """Simulate the refined controller (abstract-run, the paper's unique input signal) and compare the case's
-    bounds (Theorems `lemma6`, `lemma2`) with Monte Carlo estimates, in each convention.
+    bounds (Theorem 5.10 (``lemma6``), Theorem 5.12 (``lemma2``)) with Monte Carlo estimates, in each convention.
 
     ``horizon`` defaults to the paper's ``N`` (pendulum 9: ``{0, 3, ..., 27}``; DC motor 100).  The
     bounds hold if the paths stay in the region of their constants; ``exit_paths`` further paths
@@ -200,19 +248,43 @@ def case_check(
 
     Parameters
     ----------
-    case : Case
+    case : Case or str
+        The pendulum or the DC motor (or its name).
     controller : Controller
+        Synthesised for the case's specification on a model of its system.
     seed, n_paths, horizon, conventions, confidence
-        Of the Monte Carlo check.
+        Of the Monte Carlo check: the seed, the number of paths (at least 1), the number of sampling steps (default
+        the paper's ``N``), the conventions compared and the confidence level (strictly between 0 and 1).
     exit_paths : int, optional
+        Paths of the fine-time exit estimate (default ``n_paths``; 0: none).
     progress : callable, optional
         Called with the name of each step when it is done (``"simulation"``, ``"exits"``, then each convention).
 
     Returns
     -------
     CaseCheck
+        One :func:`case_empirical_check` result per convention, and the simulation.
+
+    Raises
+    ------
+    InputError
+        When ``case`` names no case or has no published guarantees, ``n_paths`` / ``horizon`` is not an integer
+        of at least 1, ``exit_paths`` not one of at least 0, ``confidence`` not strictly between 0 and 1, or a
+        convention is neither ``"sound"`` nor ``"paper"``.
+    ValueError
+        From :func:`stochabs_nb.simulation.simulate`: ``x0`` outside ``D`` or outside the winning region, a
+        controller of another system, a bad seed, or more paths than the memory budget allows
+        (:class:`~stochabs_nb.core.memory.MemoryBudgetError`).
+
+    References
+    ----------
+    The paper's closed loop of its case studies (Equation (6.1) (``example``), Equation (6.2) (``DCmotor``): the
+    unique input signal of the abstract run, over ``{0, 3, ..., 27}`` s and ``{0, 0.01, ..., 1}`` s) against the
+    bounds of Theorem 5.10 (``lemma6``) and Theorem 5.12 (``lemma2``); a Monte Carlo test of the bounds, not a
+    proof.
     """
     case = _as_case(case)
+    _published_case(case)
     n_paths = integer("n_paths", n_paths, low=1)
     N = int(case.params["horizon_steps"]) if horizon is None else integer("horizon", horizon, low=1)
     confidence = real("confidence", confidence, low=0.0, high=1.0)
@@ -247,7 +319,7 @@ def design_check(
     exit_paths: Optional[int] = None,
     progress=None,
 ) -> CaseCheck:
-    """The Monte Carlo check of a case without published numbers: its sound design's Theorem `lemma6` bound.
+    """The Monte Carlo check of a case without published numbers: its sound design's Theorem 5.10 (``lemma6``) bound.
 
     The bound is the pipeline's (:meth:`stochabs_nb.pipeline.Problem.guarantees`, sound convention) for the
     problem's inflation radius over its horizon ``N``; the refined controller (abstract-run) is simulated from
@@ -276,9 +348,21 @@ def design_check(
 
     Raises
     ------
+    InputError
+        When ``n_paths`` is not an integer of at least 1, ``exit_paths`` not one of at least 0, ``confidence`` not
+        strictly between 0 and 1, or ``problem`` is not a pipeline problem.
     ValueError
-        For bad arguments, or when the problem has no guarantees (no ``epsilon``, an infeasible design).
+        When the problem has no guarantees (no ``epsilon``, an infeasible design), or from
+        :func:`stochabs_nb.simulation.simulate` (``x0`` outside the winning region, a controller of another system,
+        more paths than the memory budget allows).
+
+    References
+    ----------
+    The bound of Theorem 5.10 (``lemma6``) in the sound convention (errata E6, E7, docs/errata.md) for the
+    problem's inflated formula, tested by Monte Carlo on the refined closed loop (a test, not a proof).
     """
+    if not hasattr(problem, "guarantees") or not hasattr(problem, "horizon"):
+        raise InputError(f"problem must be a stochabs_nb.pipeline.Problem, got {type(problem).__name__}.")
     n_paths = integer("n_paths", n_paths, low=1)
     confidence = real("confidence", confidence, low=0.0, high=1.0)
     if not 0.0 < confidence < 1.0:
@@ -297,7 +381,7 @@ def design_check(
     lines = [f"{case.name}, sound convention: the design's bounds next to Monte Carlo estimates ({sim!r})"]
     out = []
     if b6 is None:
-        lines.append(f"  Theorem lemma6 gives no bound here: {rows[-1].get('note', '')}")
+        lines.append(f"  {_L6} gives no bound here: {rows[-1].get('note', '')}")
     else:
         cond = bool(next((g.get("conditional") for g in rows if g["theorem"] == "lemma6"), ""))
         chk = empirical_check(
@@ -509,35 +593,47 @@ def _lemma5_rows(case, convention, prec):
 
 
 def case_rows(case, convention: str = "sound") -> list[dict]:
-    """Rows (quantity, published, computed, convention, note) of Theorems `lemma2`, `lemma5`, `lemma6` for a case.
+    """Rows (quantity, published, computed, convention, note) of Theorems 5.12, 5.8 and 5.10 for a case.
 
     ``"paper"``: the printed certificate and constants (``cases.paper_certificate``; the reproduction
     table, ``stochabs-nb table``).
     ``"sound"``: the toolkit's own certificate (``cases.sound_certificate``), the corrected Hessian
-    factor and the ``q = 2`` form for ``alpha`` (errata E7), the delta-ISS reading of eq
-    `bisim_cond200` / the dual-norm ``gamma_hat`` (E3) for the precision, the maximal-inequality
-    form of eq `simultaneous`.  The same quantity names appear in both conventions (so the
+    factor and the ``q = 2`` form for ``alpha`` (errata E7), the delta-ISS reading of Equation (5.19)
+    (``bisim_cond200``) / the dual-norm ``gamma_hat`` (E3) for the precision, the maximal-inequality
+    form of Equation (5.20) (``simultaneous``).  The same quantity names appear in both conventions (so the
     reproduction table can put them side by side).
 
     Parameters
     ----------
-    case : Case
-        The pendulum or the DC motor (:mod:`stochabs_nb.studies.cases`).
+    case : Case or str
+        The pendulum or the DC motor (:mod:`stochabs_nb.studies.cases`), or its name.
     convention : {"sound", "paper"}
+        The paper's certificate and formulas as printed, or what the proofs support.
 
     Returns
     -------
     list of dict
-        ``{"quantity", "published", "computed", "convention", "note"}`` per row.
+        ``{"quantity", "published", "computed", "convention", "note"}`` per row (one row saying why when the
+        convention has no valid certificate).
 
     Raises
     ------
-    ValueError
-        A case without published guarantees, or an unknown convention.
+    InputError
+        A case without published guarantees (a case of no paper, e.g. ``"room-temperature"``), a name of no case,
+        or an unknown convention.
+
+    References
+    ----------
+    The guarantees the paper derives for its case studies Equation (6.1) (``example``) and Equation (6.2)
+    (``DCmotor``): the ``alpha`` and the probability of Theorem 5.10 (``lemma6``) (Equation (5.21)
+    (``simultaneous1``)), the probability of Theorem 5.12 (``lemma2``) for the pendulum and that of Theorem 5.8
+    (``lemma5``) for the DC motor, with the precision of Equation (5.19) (``bisim_cond200``) or Equation (5.12)
+    (``bisim_cond10``) / Equation (5.13) (``bisim_cond0``); the sound convention corrects errata E3, E6, E7
+    (docs/errata.md).
     """
     check_convention(convention)
-    if case.name not in ("pendulum", "dc-motor"):
-        raise ValueError(f"no published guarantees for case {case.name!r}")
+    case = _as_case(case)
+    _published_case(case)
     try:
         rows, prec = _lemma6_rows(case, convention)
     except Exception as exc:  # noqa: BLE001 - e.g. no valid certificate in this convention
