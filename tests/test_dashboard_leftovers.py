@@ -245,3 +245,24 @@ def test_a_fresh_dashboard_uses_the_stored_certificate(motor):
     for k in ("eta", "n_states", "h"):
         assert d2.state[k] == pytest.approx(d1.state[k], rel=1e-9), k
     assert d2.state["eps_lb"]["auto"] == pytest.approx(d1.state["eps_lb"]["auto"], rel=1e-9)
+
+
+# ------------------------------------------------------------------------------------------------ documented refusals
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"q": 3}, "q must be 1 or 2"),
+        ({"certificate": "nope"}, "certificate must be one of"),
+        ({"norm": "1"}, "norm must be"),
+        ({"h_method": "no-such-method"}, "does not apply to this system"),
+    ],
+)
+def test_dashboard_refuses_what_its_controls_cannot_show(kw, match):
+    with pytest.raises(ValueError, match=match):
+        widgets.dashboard(case="dc-motor", debounce_s=0, curve_points=2, **kw)
+
+
+def test_printed_certificate_needs_a_case_with_a_printed_P(motor):
+    case, cert = motor
+    with pytest.raises(ValueError, match="certificate='printed' needs a case study"):
+        widgets.dashboard(case.system, cert, certificate="printed", debounce_s=0, curve_points=2)

@@ -13,17 +13,19 @@ quantisation ``mu`` (plus ``q``, the theorem, the method for ``h(sigma, tau)`` a
 * the guarantees of the inflated formula (Theorems `lemma2` and `lemma6`) as a table and as a plot of probability
   against inflation radius, and a plot of the ``epsilon`` lower bound against ``tau`` for every rule.
 
-Five modules: :mod:`.params` (one setting of the controls, the names, the certificate cache), :mod:`.state` (every
-read-out as plain data, no widgets), :mod:`.build` (the "Build and synthesise" button as functions, one progress
-callback for the whole build), :mod:`.render` (HTML and figures of that data, a static snapshot) and :mod:`.view`
-(the widgets and their layout: a header with Build and the progress display above three tabs, Design, Guarantees
-and Build, that fit 1280 x 800).  How to use it and what each read-out means: docs/dashboard.md.
+Six modules: :mod:`.params` (one setting of the controls, the names, the certificate cache), :mod:`.certstore`
+(the certificates on disk: a fresh kernel re-verifies a stored ``P`` instead of solving the SDP), :mod:`.state`
+(every read-out as plain data, no widgets), :mod:`.build` (the "Build and synthesise" button as functions, one
+progress callback for the whole build, the labels a grid cannot represent), :mod:`.render` (HTML and figures of
+that data, a static snapshot) and :mod:`.view` (the widgets and their layout: a header with Build and the
+progress display above three tabs, Design, Guarantees and Build, that fit 1280 x 800).  How to use it and
+what each read-out means: docs/dashboard.md.
 The "Build and synthesise" button is a
 thin client of :class:`stochabs_nb.pipeline.Problem` (a rebuild after a change of the specification alone reuses
 the symbolic model).  Every number says which convention produced it ("sound", the default, or "paper").
 """
 
-from stochabs_nb.viz.dashboard.build import BUILD_STAGES
+from stochabs_nb.viz.dashboard.build import BUILD_STAGES, label_problem
 from stochabs_nb.viz.dashboard.render import (
     BUILD_PLOT_PX,
     PLOT_PX,
@@ -122,4 +124,5 @@ __all__ = [
     "BUILD_STAGES",
     "TAB_TITLES",
     "SLIDER_DECADES",
+    "label_problem",
 ]

@@ -156,6 +156,13 @@ class BuildResult:
     x0_winning : bool
     times : dict
         Seconds spent in ``abstract``, ``synthesize`` and ``simulate``.
+
+    References
+    ----------
+    Section 4 (``symbolic``): ``model`` is the symbolic model ``S_q(Sigma)`` on ``[D]_eta``, approximately
+    bisimilar to the system by Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``) for the design's
+    ``(tau, eta, mu)``; the controller (an automaton game on that model) and the realisations are the toolkit's
+    own (the paper synthesises with the symbolic model but prints no algorithm for it).
     """
 
     model: Any
@@ -177,6 +184,18 @@ def winning_initial_mask(controller) -> np.ndarray:
     Returns
     -------
     (n_states,) bool ndarray
+        ``True`` where the state is winning from the automaton's initial state.
+
+    Raises
+    ------
+    AttributeError
+        When ``controller`` has neither ``initial_winning`` nor the tables ``letter_of_state``, ``aut_delta``,
+        ``aut_init`` and ``winning`` of a :class:`~stochabs_nb.synthesis.controller.Controller`.
+
+    References
+    ----------
+    Not from the paper: the winning region of the toolkit's synthesis (the product of the symbolic model with the
+    specification's automaton), read at the automaton's initial state and each state's letter.
     """
     iw = getattr(controller, "initial_winning", None)
     if iw is not None:
@@ -223,6 +242,22 @@ def build_problem(
     BuildResult
         The model, the controller, the simulation (``None`` when ``x0`` is not winning), the winning count and the
         seconds spent in each stage.
+
+    Raises
+    ------
+    ValueError
+        Before anything is built: an infeasible design, more than ``max_states`` states, or a label the grid cannot
+        represent (:func:`label_problem`: thinner than one cell at the design's ``eta``, or without a grid point);
+        later, from the stages: no grid (neither ``epsilon`` nor ``eta``), no specification, or the synthesis'
+        :class:`~stochabs_nb.synthesis.spec.SpecError` (a ``ValueError``) for a formula or labels it refuses.
+    MemoryBudgetError
+        When the abstraction, the synthesis or the simulation would exceed the memory budget (a ``ValueError``).
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) and Theorem 5.3 (``main_theorem2``): the design's ``(tau, eta, mu)`` give the
+    symbolic model of Section 4 (``symbolic``) that is approximately bisimilar to the system; the synthesis on it
+    and the closed-loop realisations are the toolkit's (:class:`stochabs_nb.pipeline.Problem`).
     """
     if problem.epsilon is not None:
         d = problem.design()
@@ -311,6 +346,20 @@ def build_and_synthesize(
     -------
     BuildResult
         As :func:`build_problem` on the design's grid.
+
+    Raises
+    ------
+    ValueError
+        For an infeasible design or more than ``max_states`` states; an
+        :class:`~stochabs_nb.core.coerce.InputError` (a ``ValueError``) from :class:`~stochabs_nb.pipeline.Problem`
+        for a bad ``mu`` or ``x0``; and as :func:`build_problem` (thin labels, the synthesis' ``SpecError``).
+    MemoryBudgetError
+        As :func:`build_problem`.
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) and Theorem 5.3 (``main_theorem2``): the design's grid gives the approximately
+    bisimilar symbolic model of Section 4 (``symbolic``); synthesis and simulation as :func:`build_problem`.
     """
     if not design_result.feasible:
         raise ValueError(f"The design is infeasible; nothing to build. {design_result.message}")

@@ -110,6 +110,15 @@ class Params:
         Number ``N`` of sampling steps for Theorem `lemma6`.
     target : float
         Wanted probability for the inverse query (smallest inflation radius that guarantees it).
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) with Equation (5.3) (``bisim_cond1``) and Equation (5.4) (``bisim_cond``), and
+    Theorem 5.3 (``main_theorem2``) with Equation (5.14) (``bisim_cond2``): the precision ``epsilon``, the
+    sampling time ``tau`` and the quantisations ``eta``, ``mu`` of their conditions; Definition 3.1 (``dISS``):
+    the moment order ``q``; Remark 5.6 (``remark5``): finite inputs; Theorem 5.12 (``lemma2``) and Theorem 5.10
+    (``lemma6``): the inflation radius and the horizon ``N`` of the guarantees.  ``"weighted"`` and the sound
+    convention depart from the printed formulas (errata E1, E3 in docs/errata.md; docs/sound_theorems.md).
     """
 
     epsilon: float
@@ -160,6 +169,10 @@ def as_params(params) -> Params:
     ------
     TypeError
         For anything else.
+
+    References
+    ----------
+    Not from the paper: the conversion of the dashboard's setting (a frozen dataclass or a mapping of its fields).
     """
     if isinstance(params, Params):
         return params

@@ -62,6 +62,19 @@ def format_count(n) -> str:
     -------
     str
         The text.
+
+    Raises
+    ------
+    TypeError
+        When ``n`` is neither None nor a number (``int(n)``).
+    ValueError
+        When ``n`` is a string that is not an integer, or NaN.
+    OverflowError
+        When ``n`` is an infinite float.
+
+    References
+    ----------
+    Not from the paper: Python's ``format`` with the ``,`` thousands separator.
     """
     return "—" if n is None else f"{int(n):,}"
 
@@ -78,6 +91,17 @@ def format_bytes(b) -> str:
     -------
     str
         The text.
+
+    Raises
+    ------
+    TypeError
+        When ``b`` is neither None nor a number (``float(b)``).
+    ValueError
+        When ``b`` is a string that is not a number.
+
+    References
+    ----------
+    Not from the paper: binary (IEC) prefixes, 1 KiB = 1024 B.
     """
     if b is None:
         return "—"
@@ -120,6 +144,10 @@ def math_html(text) -> str:
     -------
     str
         The HTML.
+
+    References
+    ----------
+    Not from the paper: HTML ``<sup>``/``<sub>`` for the ``^``/``_`` of the toolkit's plain-text statements.
     """
     t = html.escape(str(text))
     t = _SUP.sub(lambda m: f"<sup>{m.group(1).strip('{}')}</sup>", t)
@@ -156,6 +184,22 @@ def render_readouts(r: dict) -> dict:
         ``{name: html}`` for every name of :data:`READOUT_NAMES`.  Numbers are wrapped in
         ``<span class="sab-val sab-NAME" data-value="...">`` carrying the exact value (``repr``), which the
         browser test reads.
+
+    Raises
+    ------
+    AttributeError
+        When ``r`` is not a mapping (it has no ``get``).
+    KeyError
+        When a feasible ``r`` lacks ``theorem``, or a condition lacks ``name``, ``lhs``, ``rhs`` or ``holds``
+        (:func:`compute_readouts` always gives them).
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) (Equation (5.5) (``lower_bound``): its lower bound on ``epsilon``; Equation
+    (5.3) (``bisim_cond1``), Equation (5.4) (``bisim_cond``): its conditions) and Theorem 5.3
+    (``main_theorem2``) (Equation (5.14) (``bisim_cond2``)); Theorem 5.12 (``lemma2``) and Theorem 5.10
+    (``lemma6``): the guarantee table.  The sound convention's bounds depart from the printed ones (errata E1,
+    E3 in docs/errata.md); the P-weighted rule is the toolkit's (docs/sound_theorems.md).
     """
     conv = html.escape(str(r.get("convention")))
     out = {}
@@ -334,6 +378,19 @@ def figure_bound_vs_tau(curve: dict, params, eps_lb: Optional[dict] = None, as_p
     -------
     bytes or matplotlib.figure.Figure
         The PNG image or the figure.
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`~.params.Params` nor a mapping (:func:`~.params.as_params`).
+    KeyError
+        When ``curve`` has a rule's values but no ``taus``.
+
+    References
+    ----------
+    Equation (5.5) (``lower_bound``): the lower bound on ``epsilon`` of Theorem 5.1 (``main_theorem``); Theorem 5.3
+    (``main_theorem2``): the smallest ``epsilon`` that Equation (5.14) (``bisim_cond2``) admits, both against
+    ``tau`` (in the sound convention the bounds of docs/sound_theorems.md, errata E1, E3 in docs/errata.md).
     """
     p = as_params(params)
     fig = _figure()
@@ -380,6 +437,17 @@ def figure_guarantees(curve: dict, as_png: bool = True):
     -------
     bytes or matplotlib.figure.Figure
         The PNG image or the figure.
+
+    Raises
+    ------
+    KeyError
+        When ``curve`` has no ``radii`` or no ``radius``.
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``): their lower bounds on the probability that the
+    concrete run satisfies the formula inflated by the radius (sound convention: ``1 - (eps/e)^q``, errata E3 in
+    docs/errata.md).
     """
     fig = _figure()
     ax = fig.add_subplot(111)
@@ -412,10 +480,21 @@ def figure_build(result: BuildResult, labels=None, as_png: bool = True):
     bytes or matplotlib.figure.Figure
         The PNG image or the figure.
 
+    Raises
+    ------
+    AttributeError
+        When ``result`` is not a :class:`BuildResult` (no ``model``, ``controller`` or ``simulation``; see
+        :func:`winning_initial_mask`).
+
     Notes
     -----
     A 2-D box grid is drawn as an image of the winning initial states; other grids as the first two coordinates of
     (at most 200 000) winning states.
+
+    References
+    ----------
+    Section 4 (``symbolic``): the states drawn are the points of ``[D]_eta`` of the symbolic model; the winning
+    region and the realisations are the toolkit's synthesis and simulation (a matplotlib figure).
     """
     model = result.model
     grid = model.grid
@@ -494,6 +573,16 @@ def snapshot_html(title: str, params, readouts: dict, images: Sequence[bytes] = 
     str
         The HTML fragment: a note that it is a snapshot (run the notebook for the live controls), the setting,
         the read-outs and the images.
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`~.params.Params` nor a mapping, or an image is not bytes.
+
+    References
+    ----------
+    Not from the paper: the ``text/html`` part of a Jupyter display bundle (saved with the notebook), PNGs inline
+    as ``data:`` URIs.
     """
     p = as_params(params)
     setting = ", ".join(

@@ -29,11 +29,11 @@ from stochabs_nb.viz.dashboard.params import (
     RULES,
     SHORT_NAMES,
     THEOREMS,
-    _NORM2,  # noqa: F401 - re-exported for the view
+    _NORM2,  # re-exported for the view
     CertificateCache,
     Params,
     _default_finite_inputs,
-    _h_method_options,  # noqa: F401
+    _h_method_options,
     _split_method,  # noqa: F401
     as_params,
 )
@@ -109,6 +109,15 @@ def refusal_line(message: str, limit: int = 140) -> str:
     -------
     str
         ``"refused: ..."`` (``"n/a"`` for an empty message).
+
+    Raises
+    ------
+    TypeError
+        When ``limit`` is not a number (any ``message`` is read as ``str(message)``).
+
+    References
+    ----------
+    Not from the paper: the first clause of the design module's refusal message, for one line of the read-outs.
     """
     text = " ".join(str(message or "").split())
     if not text:
@@ -177,6 +186,21 @@ def compute_readouts(system, cert, params, *, spec=None, labels=None) -> dict:
         ``eta_max``, ``eta``, ``n_states``, ``n_inputs``, ``memory_bytes``, ``guarantees``
         (:func:`guarantee_rows`) and ``design`` (the :class:`~stochabs_nb.bisimulation.Design`, or ``None``).
         Nothing here raises for bad settings: the message is returned instead.
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`Params` nor a mapping (:func:`as_params`).  A setting the design
+        module rejects (a ``ValueError``) is not raised: it is the ``error`` of the result.
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``): its conditions Equation (5.3) (``bisim_cond1``) and Equation (5.4)
+    (``bisim_cond``) and its lower bound Equation (5.5) (``lower_bound``); Theorem 5.3 (``main_theorem2``): its
+    condition Equation (5.14) (``bisim_cond2``); the largest admissible ``eta`` they allow, the sizes of
+    ``[D]_eta`` and ``[U]_mu`` (Section 4 (``symbolic``), Remark 5.6 (``remark5``)), and the guarantees of
+    Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``), in the sound convention by default (errata E1, E3
+    in docs/errata.md; the P-weighted rule: docs/sound_theorems.md).
     """
     p = as_params(params)
     out: dict[str, Any] = dict(
@@ -299,6 +323,19 @@ def eta_explanation(r: Mapping) -> Optional[str]:
     str or None
         One sentence: "no η works: ..." with the failing bound and what to change, or "η = ... is larger than the
         largest admissible η = ..." for a fixed ``eta`` above it.
+
+    Raises
+    ------
+    AttributeError
+        When ``r`` is not a mapping (it has no ``get``).
+    TypeError
+        When ``r``'s ``epsilon``, ``tau``, ``eta`` or a bound is not a number.
+
+    References
+    ----------
+    Equation (5.5) (``lower_bound``) (Theorem 5.1 (``main_theorem``)) and Equation (5.14) (``bisim_cond2``)
+    (Theorem 5.3 (``main_theorem2``)): below the lower bound on ``epsilon`` the conditions leave no room for a
+    positive ``eta``; the paper convention's formula then gives ``eta <= 0``, which is never shown as an ``eta``.
     """
     if not r.get("ok") or r.get("feasible"):
         return None
@@ -357,6 +394,20 @@ def guarantee_rows(system, cert, design_result, params, *, spec=None, labels=Non
         stay in D (...)"), ``atoms``, ``conditional`` and ``min_radius`` (the smallest inflation with probability
         ``>= params.target``: :func:`stochabs_nb.guarantees.lemma2_min_inflation`,
         :func:`stochabs_nb.guarantees.lemma6_min_inflation`; ``None`` when it does not apply).
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`Params` nor a mapping (:func:`as_params`).
+    InputError
+        When the inflation radius is not a finite number ``> 0``, the horizon not an integer ``>= 1``, the target
+        not a number, or the convention unknown (:func:`stochabs_nb.pipeline.inflated_guarantees`).
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``): the guarantee of the formula inflated by ``epsilon'`` (sound convention
+    ``1 - (eps/e)^q``, errata E3 in docs/errata.md); Theorem 5.10 (``lemma6``): the ``N``-step guarantee, its
+    bounds Equation (5.21) (``simultaneous1``) and Equation (5.22) (``simultaneous2``).
     """
     p = as_params(params)
     eps = float(design_result.epsilon)
@@ -382,6 +433,19 @@ def guarantee_curve(system, cert, design_result, params, radii=None, n: int = GU
     -------
     dict
         ``radii``, ``radius`` (the current one) and one array per theorem key (``nan`` where it does not apply).
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`Params` nor a mapping (:func:`as_params`).
+    InputError
+        When a radius is not a finite number ``> 0`` or the horizon not an integer ``>= 1``
+        (:func:`stochabs_nb.pipeline.inflated_guarantees`).
+
+    References
+    ----------
+    Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``): their probability lower bounds as functions of the
+    inflation radius (sound convention: errata E3 in docs/errata.md).
     """
     p = as_params(params)
     eps = float(design_result.epsilon)
@@ -420,6 +484,19 @@ def lower_bound_curve(system, cert, params, taus=None, n=40) -> dict:
     dict
         ``taus`` and, per key of :data:`THEOREMS`, an array of lower bounds (``inf`` where no ``epsilon`` works,
         ``nan`` where the rule does not apply; ``"auto"``: the smallest of the rules).
+
+    Raises
+    ------
+    TypeError
+        When ``params`` is neither a :class:`Params` nor a mapping (:func:`as_params`).  A ``tau`` the design
+        module rejects is a ``nan`` of the curve, not an exception.
+
+    References
+    ----------
+    Equation (5.5) (``lower_bound``): the lower bound on ``epsilon`` of Theorem 5.1 (``main_theorem``); Theorem 5.3
+    (``main_theorem2``): ``epsilon - beta(epsilon^q, tau)^{1/q} > h^{1/q}`` from Equation (5.14)
+    (``bisim_cond2``); both with ``h`` of Lemma 3.9 (``lem:moment est``) or Corollary 3.10 (``corollary1``), in the
+    sound convention by default (errata E1, E3 in docs/errata.md).
     """
     p = as_params(params)
     if taus is None:
@@ -459,6 +536,11 @@ class Setting:
         The initial setting of the controls.
     certificates : CertificateCache
         The certificate cache (with the case's printed certificate when it has one).
+
+    References
+    ----------
+    Not from the paper: the resolved arguments of the dashboard (a frozen dataclass); the parameters' meaning is
+    that of :class:`Params`.
     """
 
     system: Any
@@ -510,7 +592,16 @@ convention, finite_inputs, inflation, horizon, certify_kwargs
     Raises
     ------
     ValueError
-        Without a system or a case, for a non-positive ``epsilon`` or ``tau``, an unknown theorem or convention.
+        Without a system or a case, for a non-positive ``epsilon`` or ``tau``, an unknown theorem, convention,
+        certificate source or norm, ``q`` not 1 or 2, ``certificate="printed"`` without a case that has a printed
+        ``P``, an ``h_method`` that does not apply to the system, or an unknown case name
+        (:func:`stochabs_nb.pipeline.resolve_case`).
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) and Theorem 5.3 (``main_theorem2``): in the paper convention ``theorem=None``
+    picks the one with the smaller lower bound on ``epsilon`` at ``tau`` (Equation (5.5) (``lower_bound``) for
+    Theorem 5.1); Remark 5.6 (``remark5``): the case studies' finite inputs.
     """
     cs = resolve_case(case)
     if system is None:
@@ -569,6 +660,24 @@ convention, finite_inputs, inflation, horizon, certify_kwargs
         raise ValueError(f"theorem must be one of {tuple(THEOREMS)}, got {theorem!r}.")
     if convention not in CONVENTIONS:
         raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}.")
+    # what the controls cannot show is refused here, in words (a widget would raise a traitlets TraitError)
+    if int(q) not in (1, 2):
+        raise ValueError(f"q must be 1 or 2 (the moment order), got {q!r}.")
+    if certificate not in CERTIFICATE_SOURCES:
+        raise ValueError(f"certificate must be one of {tuple(CERTIFICATE_SOURCES)}, got {certificate!r}.")
+    if certificate == "printed" and printed is None:
+        raise ValueError(
+            "certificate='printed' needs a case study with a printed P (e.g. dashboard(case='pendulum', "
+            "certificate='printed')); use certificate='own' for this system."
+        )
+    if norm not in ("inf", "2"):
+        raise ValueError(f"norm must be 'inf' or '2', got {norm!r}.")
+    method = (h_method or "auto") + (_NORM2 if norm == "2" else "")
+    if method not in _h_method_options(system):
+        raise ValueError(
+            f"h_method={h_method!r} with norm={norm!r} does not apply to this system; choose one of "
+            f"{[m for m in _h_method_options(system) if m != 'auto']} or None (automatic)."
+        )
     params = Params(
         epsilon=float(epsilon),
         tau=float(tau),

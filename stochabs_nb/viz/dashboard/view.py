@@ -146,8 +146,24 @@ class Dashboard(_VBox):
     build_result : BuildResult or None
         The last result of the "Build and synthesise" button.
     certificates : CertificateCache
+        One certificate per ``q`` and source (re-verified from disk in a fresh kernel, :mod:`.certstore`).
     timings : dict
         Seconds spent in the last cheap update, plot update and build.
+
+    Notes
+    -----
+    The widget callbacks (a control change, a slider drag, the Build button) never raise into the front end: a
+    rejected setting, a failed plot or a failed build is shown as one line (the methods :meth:`refresh`,
+    :meth:`build` and :meth:`unbuildable_reason` return it instead of raising).
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) (Equation (5.3) (``bisim_cond1``), Equation (5.4) (``bisim_cond``), its lower
+    bound Equation (5.5) (``lower_bound``)) and Theorem 5.3 (``main_theorem2``) (Equation (5.14)
+    (``bisim_cond2``)): the read-outs of the Design tab; Theorem 5.12 (``lemma2``) and Theorem 5.10
+    (``lemma6``): the Guarantees tab; Section 4 (``symbolic``): the symbolic model the Build tab makes.  The sound
+    convention (default) departs from the printed formulas (errata E1, E3 in docs/errata.md); the widgets are
+    ipywidgets (not from the paper).
     """
 
     def __init__(
@@ -890,6 +906,22 @@ def dashboard(
     Dashboard
         An ``ipywidgets.VBox``; ``.controls`` and ``.readouts`` give the widgets by name, ``.state`` the last
         read-outs (:func:`compute_readouts`).
+
+    Raises
+    ------
+    ImportError
+        Without ipywidgets.
+    ValueError
+        As :func:`~.state.initial_setting`: no system and no case, an unknown case name, a non-positive ``epsilon``
+        or ``tau``, an unknown theorem, convention, certificate source or norm, ``q`` not 1 or 2,
+        ``certificate="printed"`` without a printed ``P``, or an ``h_method`` that does not apply.  A setting the
+        design module rejects is not raised: the read-outs say it.
+
+    References
+    ----------
+    Theorem 5.1 (``main_theorem``) and Theorem 5.3 (``main_theorem2``): the quantisation ``(tau, eta, mu)`` for a
+    precision ``epsilon`` (Equation (5.5) (``lower_bound``): the lower bound on ``epsilon``); Theorem 5.12
+    (``lemma2``) and Theorem 5.10 (``lemma6``): the guarantees of the inflated formula; see :class:`Dashboard`.
     """
     if _w is None:  # pragma: no cover
         raise ImportError("The dashboard needs ipywidgets >= 8 (pip install ipywidgets).")
@@ -946,6 +978,17 @@ def warm(cases=None) -> float:
     -------
     float
         Seconds it took.
+
+    Raises
+    ------
+    ValueError
+        For an unknown case name (:func:`stochabs_nb.pipeline.resolve_case`) or a case whose warm settings the
+        dashboard refuses (:func:`dashboard`); a failing build is shown in its dashboard, not raised.
+
+    References
+    ----------
+    Not from the paper: Numba's on-disk cache (``cache=True`` kernels, ``NUMBA_CACHE_DIR``) and the certificate
+    cache (:mod:`.certstore`), filled once so that a fresh kernel starts faster.
     """
     t0 = time.perf_counter()
     for c in case_names() if cases is None else cases:
