@@ -15,7 +15,8 @@ import numba
 import numpy as np
 
 from stochabs_nb.analysis.design import integration_error_allowance
-from stochabs_nb.core.coerce import InputError
+from stochabs_nb.core.coerce import InputError, real, real_array
+from stochabs_nb.core.paper import cite
 from stochabs_nb.studies.cases import Case, get_case, paper_grid, problem
 from stochabs_nb.studies.textfmt import fit
 from stochabs_nb.synthesis import normalize_semantics, synthesize, warm_up
@@ -53,6 +54,17 @@ def semantics_of(semantics, model) -> str:
     -------
     str
         The normalised semantics (for :func:`stochabs_nb.synthesis.warm_up`).
+
+    Raises
+    ------
+    SpecError
+        An unknown semantics name, or ``"game"`` on a model built without ``successors="all"``
+        (:func:`stochabs_nb.synthesis.normalize_semantics`).
+
+    References
+    ----------
+    Not from the paper: the toolkit's two synthesis semantics of a symbolic model (the deterministic successor
+    relation of ``successors="nearest"`` or the game of ``successors="all"``).
     """
     return normalize_semantics(semantics, model)
 
@@ -64,6 +76,13 @@ def _as_case(case):
             f"case must be a Case (or any object with name, spec and labels) or a case name, got {type(case).__name__}."
         )
     return case
+
+
+def _check_model(model) -> None:
+    if not all(hasattr(model, a) for a in ("successors", "n_states", "n_inputs", "grid")):
+        raise InputError(
+            f"model must be a SymbolicModel (stochabs_nb.abstraction.abstract), got {type(model).__name__}."
+        )
 
 
 def abstraction_report(case, model) -> dict:
@@ -80,7 +99,21 @@ def abstraction_report(case, model) -> dict:
     -------
     dict
         The fields listed in :func:`case_report` for the abstraction stage.
+
+    Raises
+    ------
+    InputError
+        When ``case`` is neither a case nor a case name (or names no case), or ``model`` is not a symbolic model
+        (no ``successors`` table).
+
+    References
+    ----------
+    The symbolic model of Equation (5.1) (``T2``) against the numbers the paper prints in its Section 6 for
+    Equation (6.1) (``example``) and Equation (6.2) (``DCmotor``): the state and input counts and Pessoa's
+    abstraction time (2 GHz Core i7; different hardware).
     """
+    case = _as_case(case)
+    _check_model(model)
     ood = int(np.count_nonzero(model.successors < 0))
     pub = case.published
     pt = pub.get("abstraction_time_s")
@@ -139,10 +172,18 @@ def x0_explanation(controller, x0, labels=None, domain=None) -> str:
 
     Raises
     ------
+    InputError
+        When ``x0`` is not a vector of finite real numbers.
     ValueError
         When ``x0`` does not have the state space's dimension.
+
+    References
+    ----------
+    Not from the paper: a diagnostic of the toolkit's synthesis (the cell of ``x0`` in the grid ``[D]_eta``, the
+    automaton state and losing cause the solver records, the nearest winning state); the grid is that of the
+    symbolic model of Equation (5.1) (``T2``).
     """
-    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    x0 = real_array("x0", x0, hint="It is the initial state.").reshape(-1)
     if controller.is_winning(x0):
         return ""
     grid = controller.model.grid
@@ -226,7 +267,28 @@ def synthesis_report(case, model, controller, *, kernel_load_s: float = 0.0) -> 
     -------
     dict
         The fields listed in :func:`case_report` for the synthesis stage.
+
+    Raises
+    ------
+    InputError
+        When ``controller`` is not a controller (no ``summary``), ``model`` not a symbolic model, ``case`` has no
+        ``name``, or ``kernel_load_s`` is not a finite real ``>= 0``.
+
+    References
+    ----------
+    The synthesis the paper runs with Pessoa on its case studies (Section 6: standard game algorithms; the
+    specifications of Equation (6.1) (``example``) and Equation (6.2) (``DCmotor``), 3.02 s and 3.88 s on a 2 GHz
+    Core i7), reported beside this machine's time.
     """
+    if not hasattr(controller, "summary"):
+        raise InputError(
+            f"controller must be a Controller (stochabs_nb.synthesis.synthesize), got {type(controller).__name__}."
+        )
+    if not hasattr(model, "grid"):
+        raise InputError(f"model must be a SymbolicModel, got {type(model).__name__}.")
+    if not hasattr(case, "name"):
+        raise InputError(f"case must be a Case (or an object with name and x0), got {type(case).__name__}.")
+    kernel_load_s = real("kernel_load_s", kernel_load_s, nonnegative=True, hint="Seconds spent loading kernels.")
     d = {"stage": "synthesis", "case": case.name, "kernel_load_s": kernel_load_s}
     d.update(controller.summary(x0=case.x0))
     d["published_synthesis_time_s"] = (getattr(case, "published", {}) or {}).get("synthesis_time_s")
@@ -281,8 +343,24 @@ def case_report(case, model=None, controller=None, **kw) -> dict:
 
     Raises
     ------
+    InputError
+        When ``case`` is neither a case nor a case name (or names no case), or a grid value (``tau``, ``eta``,
+        ``mu``) or an abstraction keyword is refused.
     ValueError
-        For an unknown case name, a controller without its model, or keywords the stage does not take.
+        For a controller without its model, or keywords the synthesis stage does not take.
+    TypeError
+        For a keyword the abstraction stage does not take.
+    MemoryBudgetError
+        When the abstraction or the synthesis does not fit the memory budget (refused before allocating).
+    SpecError
+        When the case's specification or labels are refused by the synthesis, or the semantics does not suit the
+        model.
+
+    References
+    ----------
+    The build stages of the paper's Section 6: the symbolic model of Equation (5.1) (``T2``) on the paper's grid
+    and the controller for the specification of Equation (6.1) (``example``) or Equation (6.2) (``DCmotor``),
+    with the state and input counts and Pessoa's times the paper prints beside this machine's.
     """
     if controller is not None and model is None:
         raise ValueError("case_report: a controller needs the model it was synthesised on (model=...).")
@@ -317,7 +395,7 @@ def _stage(d: Mapping[str, Any]) -> str:
 def _format_abstraction(d: Mapping[str, Any]) -> str:
     err, allow = d["max_integration_error"], d.get("integration_error_allowance", float("nan"))
     lines = [
-        f"Symbolic model S_q(Sigma) (eq T2) of the {d['case']} case study",
+        f"Symbolic model S_q(Sigma) ({cite('T2')}) of the {d['case']} case study",
         f"  grid           : tau = {d['tau']:g}, eta = {d['eta']:g}, mu = {d['mu']}",
         f"  states         : {d['n_states']:,}"
         + (f"   (paper: {d['published_n_states']:,})" if d.get("published_n_states") else ""),
@@ -378,5 +456,19 @@ def format_case_report(d: Mapping[str, Any]) -> str:
     -------
     str
         The report as printed by ``stochabs-nb case``.
+
+    Raises
+    ------
+    InputError
+        When ``d`` is not a mapping.
+    KeyError
+        When an abstraction report lacks one of its fields (``case``, ``tau``, ``eta``, ``n_states`` ...).
+
+    References
+    ----------
+    Not from the paper: plain-text layout (:mod:`stochabs_nb.studies.textfmt`) of a :func:`case_report` dict;
+    the symbolic model it describes is that of Equation (5.1) (``T2``).
     """
+    if not isinstance(d, Mapping):
+        raise InputError(f"format_case_report needs the dict of case_report, got {type(d).__name__}.")
     return _format_synthesis(d) if _stage(d) == "synthesis" else _format_abstraction(d)
