@@ -69,10 +69,10 @@ def covering_radius(domain, eta: float) -> float:
 
     References
     ----------
-    The grid ``[D]_eta`` and ``span`` of Section 2.1 (``II.A``), whose balls of radius eta cover ``D``; the sound
-    convention relates each initial state to a grid point within this exact radius in the initial condition of
-    Equation (5.3) (``bisim_cond1``) and Equation (5.14) (``bisim_cond2``), where the paper uses eta
-    (docs/sound_theorems.md).
+    The grid ``[D]_eta`` and ``span`` of Section 2.1 (``II.A``), whose balls of radius eta cover ``D``.  The sound
+    convention relates each initial state to a grid point within this exact radius: in the initial condition
+    Equation (5.3) (``bisim_cond1``) of Theorem 5.1 (``main_theorem``), where the paper uses eta, and in the initial
+    condition ``cover <= eps`` it adds to Theorem 5.3 (``main_theorem2``) (docs/sound_theorems.md).
     """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
@@ -124,9 +124,10 @@ def largest_eta_with_cover(domain, c: float, eta_hi: float) -> float:
 
     References
     ----------
-    The grid ``[D]_eta`` of Section 2.1 (``II.A``); the largest eta whose exact covering radius meets the initial
-    condition of the sound convention (Equation (5.3) (``bisim_cond1``), Equation (5.14) (``bisim_cond2``);
-    docs/sound_theorems.md).  The piecewise-linear search is a design choice of the toolkit.
+    The grid ``[D]_eta`` of Section 2.1 (``II.A``); the largest eta whose exact covering radius meets an initial
+    condition of the sound convention (Equation (5.3) (``bisim_cond1``) of Theorem 5.1 (``main_theorem``), or the
+    ``cover <= eps`` it adds to Theorem 5.3 (``main_theorem2``); docs/sound_theorems.md).  The piecewise-linear
+    search is a design choice of the toolkit.
     """
     dom = as_set(domain, "domain")
     if isinstance(dom, FiniteSet):
