@@ -318,8 +318,8 @@ def inflated_guarantees(
 
     References
     ----------
-    Theorem 5.12 (``lemma2``) (pointwise in time, :func:`~stochabs_nb.guarantees.lemmas.lemma2_probability`) and Theorem
-    5.10 (``lemma6``) (over the horizon, :func:`~stochabs_nb.guarantees.statements.lemma6_from_objects`) for one
+    Theorem 5.12 (``lemma2``) (pointwise in time, :func:`~stochabs_nb.guarantees.pointwise.lemma2_probability`) and
+    Theorem 5.10 (``lemma6``) (over the horizon, :func:`~stochabs_nb.guarantees.statements.lemma6_from_objects`) for one
     inflation radius, with the design's precision from Theorem 5.1 (``main_theorem``) or Theorem 5.3
     (``main_theorem2``); a theorem that does not apply gives a row without probability, not an exception.
     """

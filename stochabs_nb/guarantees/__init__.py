@@ -16,12 +16,14 @@ What a controller synthesised on ``S_q(Sigma)`` guarantees on the stochastic sys
   Monte Carlo estimates of the exit probability next to them;
 * Monte Carlo estimates with Clopper--Pearson intervals of the same events on simulated closed loops.
 
-Modules: :mod:`.lemmas` (the bounds of Theorem 5.12 (`lemma2`), Theorem 5.8 (`lemma5`), Theorem 5.10 (`lemma6`) and
-their inverse queries),
-:mod:`.formulas` (the inflated formula, LTL on finite traces), :mod:`.statements` (scope, conditional wording,
-sentences, Theorem 5.10 (`lemma6`) from certificate and design objects), :mod:`.check` (Monte Carlo).  The case
-studies' rows and checks (``case_rows``, ``case_check``, ...) are in :mod:`stochabs_nb.studies.guarantees_table`
-and still resolve here.  Layer: guarantees (above simulation and synthesis; knows no case by name).
+Modules: :mod:`.pointwise` (Theorem 5.12 (`lemma2`)), :mod:`.finite_horizon` (Theorem 5.10 (`lemma6`) and its
+``alpha``), :mod:`.infinite_horizon` (Theorem 5.8 (`lemma5`) and its SDP), :mod:`.precisions` (the noise-free
+precisions of Equation (5.19) (`bisim_cond200`) and Equations (5.12)/(5.13)), each with its inverse queries, all
+gathered in :mod:`.lemmas`; :mod:`.formulas` (the inflated formula, LTL on finite traces), :mod:`.statements`
+(scope, conditional wording, sentences, Theorem 5.10 (`lemma6`) from certificate and design objects),
+:mod:`.check` (Monte Carlo).  The case studies' rows and checks (``case_rows``, ``case_check``, ...) are in
+:mod:`stochabs_nb.studies.guarantees_table` and still resolve here.  Layer: guarantees (above simulation and
+synthesis; knows no case by name).
 
 Every function takes plain numbers; adapters take (system, cert, design) objects.  Two conventions:
 ``"sound"`` (default; what the proofs support, errata E1–E8 and the corrections noted in each

@@ -53,3 +53,36 @@ def _finite_result(value, what, hint):
     if isinstance(value, float) and np.isnan(value):
         raise coerce.NumericalRangeError(f"{what} is not a number (an overflow in floating point); {hint}.")
     return value
+
+
+#: most region vertices ``hessian_trace_sup`` / the SDP of Theorem 5.8 (`lemma5`) enumerate (counted before building)
+MAX_REGION_VERTICES = 1 << 18
+
+
+def _region_vertices(reg, what: str, alternative: str) -> np.ndarray:
+    """The vertices of a box / union of boxes, counted first (``sum 2^n``) and refused beyond the limit."""
+    count = sum(2 ** int(np.asarray(b.lo).size) for b in reg.boxes)
+    if count > MAX_REGION_VERTICES:
+        raise coerce.InputError(
+            f"region has {count:.3g} vertices (2^n for each box), more than the {MAX_REGION_VERTICES} that {what} "
+            f"enumerates; {alternative}"
+        )
+    return np.concatenate([b.vertices() for b in reg.boxes])
+
+
+def _q(q, name="q"):
+    q = _int(q, name, hint="The moment order q is an integer >= 1.")
+    if q < 1:
+        raise coerce.InputError(f"the moment order {name} must be >= 1, got {q}.")
+    return q
+
+
+def _finite_inflation(r, names: str) -> float:
+    """An inflation radius must be a finite number: an overflow is refused (naming the inputs), never returned."""
+    r = float(r)
+    if not np.isfinite(r):
+        raise coerce.NumericalRangeError(
+            f"the smallest inflation radius is {r} (an overflow in floating point): {names} are too extreme; use "
+            "a smaller precision or a probability further from 1."
+        )
+    return r

@@ -330,9 +330,9 @@ def lemma6_from_objects(
     Returns
     -------
     dict
-        ``alpha`` (:class:`~stochabs_nb.guarantees.lemmas.AlphaResult`), ``precision``, ``precision_rule`` (the
-        rule that gave it), ``bound`` (:class:`~stochabs_nb.guarantees.lemmas.Lemma6Bound`), ``q``, ``alpha_lo``,
-        ``kappa``, ``valid``, ``conditional`` and ``statement``.
+        ``alpha`` (:class:`~stochabs_nb.guarantees.finite_horizon.AlphaResult`), ``precision``, ``precision_rule``
+        (the rule that gave it), ``bound`` (:class:`~stochabs_nb.guarantees.finite_horizon.Lemma6Bound`), ``q``,
+        ``alpha_lo``, ``kappa``, ``valid``, ``conditional`` and ``statement``.
 
     Raises
     ------
@@ -340,11 +340,12 @@ def lemma6_from_objects(
         If ``convention`` is unknown, ``system`` and ``cert`` do not belong together, ``design`` has no ``eta``/``tau``
         or they are not finite numbers ``> 0``, ``inflation`` is not a finite number ``> 0``, ``N`` is not an integer
         ``>= 0``, ``region_name`` is not a string or None, or the region and the diffusion matrices are refused as by
-        :func:`~stochabs_nb.guarantees.lemmas.lemma6_alpha`.
+        :func:`~stochabs_nb.guarantees.finite_horizon.lemma6_alpha`.
     ValueError
         If no noise-free rule gives a precision at this ``(tau, eta)``, or ``inflation`` does not exceed that precision.
     NumericalRangeError
-        If the bound cannot be computed in floating point (as :func:`~stochabs_nb.guarantees.lemmas.lemma6_bound`).
+        If the bound cannot be computed in floating point (as
+        :func:`~stochabs_nb.guarantees.finite_horizon.lemma6_bound`).
 
     References
     ----------
