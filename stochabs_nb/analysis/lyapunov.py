@@ -252,6 +252,11 @@ class LyapunovConstants:
         Returns
         -------
         float or ndarray
+
+        Raises
+        ------
+        InputError
+            ``r`` is not a number or an array of real numbers.
         """
         return self.rho_coef * _num_array("r", r) ** self.rho_power
 
@@ -268,6 +273,11 @@ class LyapunovConstants:
         Returns
         -------
         float or ndarray
+
+        Raises
+        ------
+        InputError
+            ``r`` or ``s`` is not a number or an array of real numbers.
         """
         return self.beta_coef * _num_array("r", r) * np.exp(-self.kappa * _num_array("s", s))
 
@@ -285,6 +295,11 @@ class LyapunovConstants:
         Returns
         -------
         float or ndarray
+
+        Raises
+        ------
+        InputError
+            ``r`` is not a number or an array of real numbers, or ``t`` is not None or a number >= 0.
         """
         g = self.gamma_coef * self.rho(r)
         t = coerce.real("t", t, nonnegative=True, allow_none=True, hint="t is a time (>= 0), or None.")
@@ -306,6 +321,11 @@ class LyapunovConstants:
         Returns
         -------
         float
+
+        Raises
+        ------
+        InputError
+            ``mu`` is not a number >= 0 or ``tau`` not a positive number.
         """
         mu = coerce.real("mu", mu, nonnegative=True, hint="mu is the input quantisation (>= 0).")
         tau = coerce.real("tau", tau, positive=True, hint="tau is the sampling time (> 0).")
@@ -498,6 +518,11 @@ class Certificate:
         -------
         ndarray
             Shape ``(...)``.
+
+        Raises
+        ------
+        InputError
+            ``x`` or ``xp`` is not an array of real numbers whose last axis is ``n``.
         """
         x = coerce.real_array("x", x, finite=False, hint=f"x holds states of dimension n = {self.n}.")
         xp = coerce.real_array("xp", xp, finite=False, hint=f"xp holds states of dimension n = {self.n}.")
@@ -535,6 +560,11 @@ class Certificate:
         -------
         LyapunovConstants
             Memoised on the certificate (:meth:`memo`).
+
+        Raises
+        ------
+        InputError
+            ``convention`` is neither ``"sound"`` nor ``"paper"``, or ``finite_inputs`` is not None or a boolean.
         """
         convention = _convention(convention)
         if finite_inputs is None:
@@ -654,6 +684,11 @@ class Certificate:
         Returns
         -------
         str
+
+        Raises
+        ------
+        InputError
+            ``convention`` is neither ``"sound"`` nor ``"paper"``.
         """
         k = self.constants(_convention(convention))
         lines = [
