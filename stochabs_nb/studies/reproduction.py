@@ -22,6 +22,7 @@ import numpy as np
 from stochabs_nb.analysis.bounds import moment_bound
 from stochabs_nb.analysis.certificates import CertificateError, certify
 from stochabs_nb.analysis.design import design, noise_free_precision
+from stochabs_nb.core.coerce import InputError, real
 from stochabs_nb.core.display import compact_repr, html_table
 from stochabs_nb.core.paper import cite, number
 from stochabs_nb.core.tables import records_frame
@@ -75,6 +76,12 @@ class Row:
         The sound convention's status (:func:`sound_status_of`; computed when left empty).
     erratum : str
         The errata the published number rests on (``"E2"``, ``"E5"``), empty when none.
+
+    References
+    ----------
+    One number the paper prints in its Section 6 for Equation (6.1) (``example``) or Equation (6.2)
+    (``DCmotor``) (or an intermediate value of its computation), beside this toolkit's values; ``erratum`` names
+    the errata Ek (docs/errata.md) it rests on.
     """
 
     quantity: str
@@ -125,12 +132,27 @@ def status_of(published, value) -> str:
     -------
     str
         ``match``, ``close``, ``deviation`` or ``n/a`` (nothing to compare).
+
+    Raises
+    ------
+    InputError
+        When ``published`` is not a finite real number, a boolean or None, or ``value`` is not a real number, a
+        boolean, a string or None.
+
+    References
+    ----------
+    Not from the paper: the toolkit's comparison of a computed value with a number the paper prints (at the
+    printed digits), used by :func:`reproduce` for the numbers of its Section 6.
     """
     if published is None or value is None or isinstance(value, str):
         return "n/a"
-    if isinstance(published, bool) or isinstance(value, (bool, np.bool_)):
+    if isinstance(published, (bool, np.bool_)) or isinstance(value, (bool, np.bool_)):
         return "match" if bool(published) == bool(value) else "deviation"
-    p, v = float(published), float(value)
+    p = real("published", published, hint="It is the paper's printed number.")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"value must be a real number, a boolean, a string or None, got {value!r}.") from None
     if not math.isfinite(v):
         return "deviation"
     if float(published).is_integer() and abs(p) >= 100:
@@ -166,7 +188,20 @@ def sound_status_of(published, sound_printed, sound_own, erratum: str = "", pape
     -------
     str
         ``match``, ``close``, ``deviation``, ``corrected (Ek)``, ``derived``, ``sound only`` or ``n/a``.
+
+    Raises
+    ------
+    InputError
+        As :func:`status_of`, for a ``published`` or sound value it cannot compare; or when ``erratum`` is not a
+        string.
+
+    References
+    ----------
+    Not from the paper: the toolkit's status of a sound value against a number the paper prints; a number resting
+    on an erratum Ek (docs/errata.md) is never a match.
     """
+    if not isinstance(erratum, str):
+        raise InputError(f"erratum must be a string such as 'E5' (empty: none), got {type(erratum).__name__}.")
     value = sound_printed if _is_value(sound_printed) else sound_own
     if published is None:
         if not _is_value(value) and not _is_value(sound_own):
@@ -224,6 +259,12 @@ class ReproductionTable:
         The rows.
     notes : tuple of str
         Notes printed under the table.
+
+    References
+    ----------
+    The numbers the paper prints in its Section 6 for Equation (6.1) (``example``) or Equation (6.2)
+    (``DCmotor``), in the paper convention and the sound convention (errata E1-E8, docs/errata.md); the rows:
+    :func:`reproduce`.
     """
 
     case: str
@@ -764,8 +805,34 @@ def reproduce(name: str) -> ReproductionTable:
     -------
     ReproductionTable
         Certificates, moment bounds and both theorems in the paper and sound conventions, and the guarantees.
+
+    Raises
+    ------
+    InputError
+        When ``name`` is not a string, names no case, or names a case without published numbers (e.g.
+        ``"room-temperature"``: nothing to reproduce).
+    SolverFailure
+        When the SDP solver fails on the toolkit's certificate search (a numerical problem, not a proof that no
+        certificate exists).
+
+    References
+    ----------
+    Reproduces the numbers of the paper's Section 6: for Equation (6.1) (``example``) the certificate of
+    Definition 3.2 (``delta_PISS_Lya``) with ``beta``/``gamma`` of Theorem 3.3 (``the_Lya``), ``h`` of
+    Corollary 3.10 (``corollary1``), the precision lower bounds of Theorem 5.3 (``main_theorem2``) and Theorem 5.1
+    (``main_theorem``), ``eta``, the state and input counts and the precision of Equation (5.19)
+    (``bisim_cond200``); for Equation (6.2) (``DCmotor``) ``kappa_hat`` of Equation (3.8) (``LMI``), ``eta`` of
+    Theorem 5.1 (``main_theorem``), the ``tau`` bound of Theorem 5.3 (``main_theorem2``) and the precision of
+    Equation (5.20) (``simultaneous``); for both the guarantees of Theorem 5.8 (``lemma5``), Theorem 5.10
+    (``lemma6``) and Theorem 5.12 (``lemma2``).  Where a published number rests on an erratum the sound column
+    says ``corrected (Ek)`` (errata E1-E8, docs/errata.md).
     """
     case = _cases.get_case(name)
+    if case.name not in ("pendulum", "dc-motor") or not case.published:
+        raise InputError(
+            f"reproduce: case {case.name!r} has no published numbers (only the paper's pendulum and dc-motor); "
+            "its sound design is shown by stochabs_nb.studies.cases.problem(case)."
+        )
     cp = _cases.paper_certificate(case)
     co = _cases.sound_certificate(case)
     if case.name == "pendulum":
