@@ -135,6 +135,26 @@ def test_formula_refusals():
         G.eval_ltlf(("ap", "b"), {"a": np.ones((1, 2), bool)})
     with pytest.raises(InputError, match="operands"):
         G.eval_ltlf(("F",), {"a": np.ones((1, 2), bool)})
+    with pytest.raises(InputError, match="atoms is empty"):
+        G.eval_ltlf(("const", True), {})
+    assert G.eval_ltlf(("const", True), {"a": [[True, False]]}).tolist() == [[True, True]]  # a list, not only arrays
+
+
+def test_malformed_trees_are_input_errors_not_index_errors():
+    with pytest.raises(InputError, match="0 operands, operator 'F' takes 1"):
+        G.negation_normal_form(("F",))
+    with pytest.raises(InputError, match="operand that is not a formula tree"):
+        G.atom_polarity(("&", ("ap", "a"), "b"))
+    tree = G.parse_ltl("!(a U (b -> X c))")
+    assert G.negation_normal_form(tree) == ("R", ("!", ("ap", "a")), ("&", ("ap", "b"), ("WX", ("!", ("ap", "c")))))
+
+
+def test_formula_tree_label_names():
+    with pytest.raises(InputError, match="label_names must be an iterable"):
+        G.formula_tree("F a", 3)
+    with pytest.raises(InputError, match="label_names must be an iterable"):
+        G.formula_tree("F a", "a")
+    assert G.formula_tree("F a", (k for k in ["a"])) == ("F", ("ap", "a"))  # a generator is read once
 
 
 def test_inflate_formula_refusals():

@@ -144,7 +144,8 @@ def negation_normal_form(tree, negated: bool = False):
     Raises
     ------
     InputError
-        If ``tree`` (or a subtree) is not a non-empty tuple.
+        If ``tree`` (or a subtree) is not a non-empty tuple, or a node has the wrong number of operands for its
+        operator.
     ValueError
         For an operator it does not know.
 
@@ -155,6 +156,7 @@ def negation_normal_form(tree, negated: bool = False):
     """
     if not isinstance(tree, tuple) or not tree:
         raise coerce.InputError(f"tree must be a formula tree (a tuple from parse_ltl), got {type(tree).__name__}.")
+    _check_node(tree)
     op = tree[0]
     nnf = negation_normal_form
     if op == "ap":
@@ -216,11 +218,15 @@ def formula_tree(spec: str, label_names):
     Not from the paper: Spot's LTL parser (spot.lre.epita.fr), through :func:`stochabs_nb.synthesis.spec.parse`.
     """
     _check_spec(spec)
-    if isinstance(label_names, str) or not all(isinstance(k, str) for k in label_names):
+    try:
+        names = None if isinstance(label_names, (str, bytes)) else list(label_names)
+    except TypeError:
+        names = None
+    if names is None or not all(isinstance(k, str) for k in names):
         raise coerce.InputError("label_names must be an iterable of proposition names (strings).")
     from stochabs_nb.synthesis.spec import parse  # lazy: importing synthesis loads (and may compile) its kernels
 
-    return _spot_tree(parse(spec, list(label_names)))
+    return _spot_tree(parse(spec, names))
 
 
 def atom_polarity(tree) -> dict:
@@ -242,7 +248,7 @@ def atom_polarity(tree) -> dict:
     Raises
     ------
     InputError
-        If ``tree`` (or a subtree) is not a non-empty tuple.
+        If ``tree`` is not a formula tree (as :func:`negation_normal_form`).
     ValueError
         For an operator :func:`negation_normal_form` does not know.
 
@@ -562,8 +568,8 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
     Raises
     ------
     InputError
-        If ``tree`` is not a formula tree (a non-empty tuple whose nodes have their operator's number of operands) or
-        ``atoms`` is not a mapping.
+        If ``tree`` is not a formula tree (a non-empty tuple whose nodes have their operator's number of operands),
+        ``atoms`` is not a mapping, or ``atoms`` is empty where the formula has a constant.
     ValueError
         For an unknown operator, or a proposition that ``atoms`` does not hold.
 
@@ -583,7 +589,9 @@ def eval_ltlf(tree, atoms: Mapping[str, np.ndarray]) -> np.ndarray:
             raise ValueError(f"the formula uses the proposition {tree[1]!r}, which has no label region.")
         return np.asarray(atoms[tree[1]], dtype=bool)
     if op == "const":
-        shape = next(iter(atoms.values())).shape
+        if not atoms:
+            raise coerce.InputError("atoms is empty: a constant needs at least one proposition's array (its shape).")
+        shape = np.shape(next(iter(atoms.values())))
         return np.full(shape, tree[1])
     if op == "!":
         return ~eval_ltlf(tree[1], atoms)
