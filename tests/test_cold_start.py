@@ -108,9 +108,10 @@ def test_a_global_without_a_fingerprint_is_not_cached(tmp_path, monkeypatch, val
     assert not (tmp_path / "stochabs_nb_generated").exists()
 
 
-def test_a_fixed_step_build_compiles_no_adaptive_grid_kernel():
-    # the pendulum's build runs the lock-step kernel: the adaptive grid kernel (seconds of compiling on a cold
-    # start) is not even loaded; a build that needs it (no fixed steps) still gets it
+def test_a_nonlinear_build_compiles_no_grid_kernel():
+    # the pendulum's build runs the lock-step kernel over the grid's pairs through the explicit-points kernels that
+    # its set-up needs anyway (pilot, fallbacks): neither grid kernel (seconds of compiling each on a cold start)
+    # is loaded
     code = textwrap.dedent(
         """
         from stochabs_nb.abstraction import abstract
@@ -125,4 +126,4 @@ def test_a_fixed_step_build_compiles_no_adaptive_grid_kernel():
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     kernels = r.stdout.strip().splitlines()[-1]
-    assert "'fixed_grid'" in kernels and "'grid'" not in kernels, kernels
+    assert kernels == "['fixed_points', 'points']", kernels

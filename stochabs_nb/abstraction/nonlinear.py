@@ -117,7 +117,7 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     N, k, n = grid.n_states, U.shape[0], system.n
     idt = grid.index_dtype
     la = LatticeArgs(grid)
-    is_box, s2l, l2s, k_lo, shape, strides = la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides
+    is_box, l2s, k_lo, shape, strides = la.is_box, la.l2s, la.k_lo, la.shape, la.strides
     succ = np.empty((N, k), dtype=idt)
     chunks = _Chunks(N, cs, progress, f"S_q({getattr(system, 'name', 'system')})")
     R_base = eta * (1.0 + GRID_TOL)
@@ -126,9 +126,9 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     with _coerce.numeric(f"The validated integration of the drift over tau={tau:g}", _TAU_HINT):
         ctx = _nonlinear_setup(system, f_into, U, tau, eta, rtol, grid=grid)
     H_fixed, n_fixed = ctx["H"], (0 if ctx["H"] is None else int(ctx["H"].size))
-    # only the kernel this build runs is compiled (a cold start compiles each parallel kernel for seconds)
-    fkern = _k.get_fixed_grid_kernel() if n_fixed else None
-    kern = None if n_fixed else _k.get_dp45_grid_kernel()
+    # the grid's pairs go through the explicit-points kernels, which the set-up compiles anyway (the pilot, the
+    # fallbacks): a cold start compiles no grid kernel (each parallel kernel costs seconds of compiling)
+    fkern = _k.get_fixed_points_kernel() if n_fixed else None
     rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
     TS, EXPC = ctx["TS"], ctx["EXPC"]
     atol, escape, h0, f_lanes = ctx["atol"], ctx["escape"], ctx["h0"], ctx["f_lanes"]
@@ -153,34 +153,30 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     def work(a, b):
         p = (b - a) * k
         if n_fixed:
-            Sc[:p] = _ST_UNSET
-            _guarded_fixed(
-                fkern,
-                f_lanes,
-                a,
-                b,
-                is_box,
-                s2l,
-                k_lo,
-                shape,
-                eta,
-                U,
-                H_fixed,
-                atol,
-                escape,
-                Yc[:p],
-                Ec[:p],
-                Sc[:p],
-                Nc[:p],
-                Fc[:p],
-                rig,
-                rlo,
-                rhi,
-                TS,
-                EXPC,
-                INBOX,
-                flags=Fc[:p],
-            )
+            # what the grid kernel wrote for a finished pair (a flagged one is recomputed below)
+            Sc[:p] = _k.ST_OK
+            Nc[:p] = n_fixed
+            for off, Xp, Up, jp in _pair_blocks(grid, U, a, b):
+                q = off + Xp.shape[0]
+                _guarded_fixed(
+                    fkern,
+                    f_lanes,
+                    Xp,
+                    Up,
+                    H_fixed,
+                    atol,
+                    escape,
+                    Yc[off:q],
+                    Ec[off:q],
+                    Fc[off:q],
+                    rig,
+                    rlo,
+                    rhi,
+                    TS,
+                    EXPC,
+                    np.ascontiguousarray(INBOX[jp], dtype=np.int64),
+                    flags=Fc[off:q],
+                )
             fb = np.flatnonzero(Fc[:p])
             if fb.size:
                 stats["fallback"] += int(fb.size)
@@ -201,50 +197,12 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
                 Sc[fb] = Sf
                 Nc[fb] = Nf
         else:
-            Sc[:p] = _ST_UNSET
-            try:
-                kern(
-                    f_into,
-                    a,
-                    b,
-                    is_box,
-                    s2l,
-                    k_lo,
-                    shape,
-                    eta,
-                    U,
-                    tau,
-                    atol,
-                    h0,
-                    MAX_STEPS,
-                    escape,
-                    Yc[:p],
-                    Ec[:p],
-                    Sc[:p],
-                    Nc[:p],
-                    rig,
-                    rlo,
-                    rhi,
-                    TAB,
-                    INBOX,
+            for off, Xp, Up, jp in _pair_blocks(grid, U, a, b):
+                q = off + Xp.shape[0]
+                # a drift that raised is reported by _points (with the state where it happened)
+                Yc[off:q], Ec[off:q], Sc[off:q], Nc[off:q] = _points(
+                    f_into, Xp, Up, tau, atol, h0, MAX_STEPS, escape, ctx["rigargs"], jp
                 )
-            except Exception:  # noqa: BLE001 - a drift that raised (numba reports it as a SystemError)
-                pass  # its pairs keep _ST_UNSET: recomputed below, where the drift's error is reported
-            un = np.flatnonzero(Sc[:p] == _ST_UNSET)
-            if un.size:
-                Yf, Ef, Sf, Nf = _points(
-                    f_into,
-                    grid.points(a + un // k),
-                    U[un % k],
-                    tau,
-                    atol,
-                    h0,
-                    MAX_STEPS,
-                    escape,
-                    ctx["rigargs"],
-                    un % k,
-                )
-                Yc[un], Ec[un], Sc[un], Nc[un] = Yf, Ef, Sf, Nf
         st = Sc[:p]
         _refuse_failed(st, a, k, grid, U, atol, rtol, tau, f_into, ctx)
         rb = np.flatnonzero(st == _k.ST_BOUND)
@@ -392,6 +350,23 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     if keep_all:
         del Y_all, E_all
     return BuildResult(succ, indptr, indices, float(max_err), bool(rigorous), flow, flow_err, bstats, boxes)
+
+
+#: pairs per call of the explicit-points kernels in a build (their points and inputs are materialised per call)
+_SUB_PAIRS = 1 << 15
+
+
+def _pair_blocks(grid, U, a, b):
+    """``(offset, X, U_p, j)`` for the pairs ``p = r k + j`` of the states ``a..b``, in blocks of about
+    :data:`_SUB_PAIRS` pairs: ``X[p]`` the point of state ``a + r`` (``Grid.points``, the same operations as the
+    kernels' ``coords``), ``U_p[p] = U[j]``, ``offset`` the first pair's index within the chunk."""
+    k = U.shape[0]
+    step = max(1, _SUB_PAIRS // max(k, 1))
+    for s in range(a, b, step):
+        e = min(b, s + step)
+        X = np.ascontiguousarray(np.repeat(grid.points(np.arange(s, e)), k, axis=0), dtype=np.float64)
+        Up = np.ascontiguousarray(np.tile(U, (e - s, 1)), dtype=np.float64)
+        yield (s - a) * k, X, Up, np.tile(np.arange(k, dtype=np.int64), e - s)
 
 
 def _rig_off():
