@@ -1,14 +1,17 @@
-"""The paper's figures (Section `Case Studies`) from a :class:`~stochabs_nb.simulation.Simulation`.
+"""The paper's figures (its Section 6, Case Studies) from a :class:`~stochabs_nb.simulation.Simulation`.
 
 * :func:`plot_realizations` -- a few realisations of the closed-loop solution process and the
-  (unique) input signal: Figure `fig1` (pendulum: input on top, states below) and Figure `fig11`
+  (unique) input signal: Figure 1 (``fig1``) (pendulum: input on top, states below) and Figure 3 (``fig11``)
   (DC motor: states left, input right);
 * :func:`plot_rms_distance` -- the square root of the average squared distance ``||xi(t)||_W^2``
   to regions (pendulum ``W1``, ``W2``), over the simulated experiments, on two vertical scales:
-  Figure `fig3` (2 x 2 panels);
+  Figure 2 (``fig3``) (2 x 2 panels);
 * :func:`plot_mean_distance` -- the average distance ``||xi(t)||_W`` (DC motor ``W``, ``Z``),
-  Figure `fig22` (2 x 2 panels);
+  Figure 4 (``fig22``) (2 x 2 panels);
 * :func:`write_case_figures` -- the case's figures as PNG files.
+
+Given ``figure="fig1"`` (a figure label of the paper; :func:`case_figures` passes the tag of a paper's case), the
+figure's title names the paper's printed figure it reproduces: "... (as Figure 1 (fig1) of the paper)".
 
 Distances are the inf-norm point-to-set distances ``||x||_W = inf_{w in W} ||x - w||`` (errata E8).
 The top row shows the full vertical range, the bottom row zooms to ``[0, 1.05 eps]`` with the
@@ -24,6 +27,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from stochabs_nb.core import paper as _paper
 from stochabs_nb.core.coerce import InputError, choice, integer, real
 from stochabs_nb.simulation.result import Simulation
 
@@ -74,6 +78,18 @@ def _check_t_end(t_end, t) -> float:
     return float(t[-1]) if t_end is None else float(t_end)
 
 
+def _paper_figure(figure) -> str:
+    """The title's suffix for a figure label of the paper (``"fig1"`` -> `` (as Figure 1 (fig1) of the paper)``)."""
+    if figure is None:
+        return ""
+    if not isinstance(figure, str) or figure not in _paper.labels("figure"):
+        raise InputError(
+            f"figure must be a figure label of the paper ({', '.join(_paper.labels('figure'))}) or None, "
+            f"got {figure!r}."
+        )
+    return f" (as {_paper.cite(figure)} of the paper)"
+
+
 def _state_names(n):
     return [f"$\\xi_{i + 1}$" for i in range(n)]
 
@@ -88,8 +104,10 @@ def plot_realizations(
     title: Optional[str] = None,
     domain=None,
     t_end: Optional[float] = None,
+    *,
+    figure: Optional[str] = None,
 ):
-    """A few realisations of ``xi_{x0 upsilon}`` and the input signal (Figures `fig1` / `fig11`).
+    """A few realisations of ``xi_{x0 upsilon}`` and the input signal (Figure 1 (``fig1``) / Figure 3 (``fig11``)).
 
     Parameters
     ----------
@@ -98,8 +116,8 @@ def plot_realizations(
     n_show : int
         Number of realisations drawn.
     layout : {"vertical", "horizontal"}
-        ``"vertical"``: input on top, states below (Figure `fig1`); ``"horizontal"``: states left,
-        input right (Figure `fig11`).
+        ``"vertical"``: input on top, states below (Figure 1 (``fig1``)); ``"horizontal"``: states left,
+        input right (Figure 3 (``fig11``)).
     regions : mapping, optional
         ``{name: Box}`` whose per-coordinate bounds are shaded in the state panels (not where a region
         spans the whole ``domain`` in that coordinate).
@@ -113,14 +131,32 @@ def plot_realizations(
         The figure's title.
     t_end : float, optional
         End of the time axis (default: the simulation's last time, its horizon); the axis starts at 0.
+    figure : str, optional
+        The label of the paper's figure this one reproduces (``"fig1"``, ``"fig11"``): the default title ends with
+        "(as Figure 1 (fig1) of the paper)".
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure.  Every state panel has a legend naming the realisations, each shaded region band and the
         domain's bounds ``D`` (dotted); every axis is labelled.
+
+    Raises
+    ------
+    InputError
+        When ``sim`` is not a :class:`~stochabs_nb.simulation.Simulation`, ``layout`` is neither ``"vertical"``
+        nor ``"horizontal"``, ``n_show`` is not an integer of at least 1, ``state_names`` does not give one label
+        per state, a region is not a box (union) of the state's dimension, ``t_end`` is not a positive number, or
+        ``figure`` is not a figure label of the paper.
+
+    References
+    ----------
+    Figure 1 (``fig1``) and Figure 3 (``fig11``) of the paper: a few realisations of the closed-loop solution
+    process of Equation (6.1) (``example``) / Equation (6.2) (``DCmotor``) and the (unique) input signal; drawn
+    with matplotlib.
     """
     _check_sim(sim)
+    suffix = _paper_figure(figure)
     choice("layout", layout, ("vertical", "horizontal"))
     n_show = max(1, min(integer("n_show", n_show, low=1, hint="It is the number of realisations drawn."), sim.n_paths))
     t = sim.times(fine=True)
@@ -186,13 +222,17 @@ def plot_realizations(
     ax_u.legend(loc="best", fontsize="x-small", framealpha=0.85)
     ax_u.set_title("input signal" + (" (unique, abstract run)" if same else " (per path, feedback)"), fontsize="small")
     fig.suptitle(
-        title or f"{sim.system_name}: {n_show} realisations from x0 = {np.round(sim.x0, 4).tolist()}", fontsize="medium"
+        title or f"{sim.system_name}: {n_show} realisations from x0 = {np.round(sim.x0, 4).tolist()}{suffix}",
+        fontsize="medium",
     )
     return fig
 
 
-def _distance_panels(sim, regions: Mapping[str, object], stat: str, eps: Optional[float], title: str, t_end=None):
+def _distance_panels(
+    sim, regions: Mapping[str, object], stat: str, eps: Optional[float], title: str, t_end=None, figure=None
+):
     _check_sim(sim)
+    suffix = _paper_figure(figure)
     regions = _check_regions(regions, sim.samples.shape[2])
     if not regions:
         raise InputError("regions must name at least one region {name: Box} to measure the distance to.")
@@ -227,12 +267,19 @@ def _distance_panels(sim, regions: Mapping[str, object], stat: str, eps: Optiona
                 ax.set_title(f"distance to {nm}: {cap}", fontsize="small")
                 ax.set_xlabel("time [s]")
             ax.legend(loc="best", fontsize="x-small", framealpha=0.85)
-    fig.suptitle(f"{title} over {sim.n_paths} experiments", fontsize="medium")
+    fig.suptitle(f"{title} over {sim.n_paths} experiments{suffix}", fontsize="medium")
     return fig
 
 
-def plot_rms_distance(sim, regions: Mapping[str, object], eps: Optional[float] = None, t_end: Optional[float] = None):
-    """Square root of the average squared distance to each region, two vertical scales (Figure `fig3`).
+def plot_rms_distance(
+    sim,
+    regions: Mapping[str, object],
+    eps: Optional[float] = None,
+    t_end: Optional[float] = None,
+    *,
+    figure: Optional[str] = None,
+):
+    """Square root of the average squared distance to each region, two vertical scales (Figure 2 (``fig3``)).
 
     ``sqrt(mean_paths ||xi(t)||_W^2)`` against time; the top row autoscaled, the bottom row zoomed to
     ``[0, 1.05 eps]`` (``eps`` the precision, e.g. 0.085 for the pendulum).
@@ -247,18 +294,41 @@ def plot_rms_distance(sim, regions: Mapping[str, object], eps: Optional[float] =
         The precision (dashed line and zoom of the bottom row).
     t_end : float, optional
         End of the time axis (default: the simulation's horizon).
+    figure : str, optional
+        The label of the paper's figure this one reproduces (``"fig3"``): the title ends with
+        "(as Figure 2 (fig3) of the paper)".
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure: every panel has a y label, a legend (the distance, the precision) and a title saying which
         region and which scale (full range or zoom).
+
+    Raises
+    ------
+    InputError
+        When ``sim`` is not a :class:`~stochabs_nb.simulation.Simulation`, ``regions`` is not a non-empty mapping
+        of boxes (unions) of the state's dimension, ``eps`` or ``t_end`` is not a positive number, or ``figure`` is
+        not a figure label of the paper.
+
+    References
+    ----------
+    Figure 2 (``fig3``) of the paper: the square root of the average (over the experiments) squared distance of
+    the closed-loop solution process of Equation (6.1) (``example``) to ``W1`` and ``W2`` on two vertical scales;
+    the distances are in the inf-norm (errata E8, docs/errata.md); drawn with matplotlib.
     """
-    return _distance_panels(sim, regions, "rms", eps, "root mean squared distance", t_end)
+    return _distance_panels(sim, regions, "rms", eps, "root mean squared distance", t_end, figure)
 
 
-def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] = None, t_end: Optional[float] = None):
-    """Average distance to each region, two vertical scales (Figure `fig22`).
+def plot_mean_distance(
+    sim,
+    regions: Mapping[str, object],
+    eps: Optional[float] = None,
+    t_end: Optional[float] = None,
+    *,
+    figure: Optional[str] = None,
+):
+    """Average distance to each region, two vertical scales (Figure 4 (``fig22``)).
 
     Parameters
     ----------
@@ -270,14 +340,30 @@ def plot_mean_distance(sim, regions: Mapping[str, object], eps: Optional[float] 
         The precision (dashed line and zoom of the bottom row).
     t_end : float, optional
         End of the time axis (default: the simulation's horizon).
+    figure : str, optional
+        The label of the paper's figure this one reproduces (``"fig22"``): the title ends with
+        "(as Figure 4 (fig22) of the paper)".
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure: every panel has a y label, a legend (the distance, the precision) and a title saying which
         region and which scale (full range or zoom).
+
+    Raises
+    ------
+    InputError
+        When ``sim`` is not a :class:`~stochabs_nb.simulation.Simulation`, ``regions`` is not a non-empty mapping
+        of boxes (unions) of the state's dimension, ``eps`` or ``t_end`` is not a positive number, or ``figure`` is
+        not a figure label of the paper.
+
+    References
+    ----------
+    Figure 4 (``fig22``) of the paper: the average (over the experiments) distance of the closed-loop solution
+    process of Equation (6.2) (``DCmotor``) to ``W`` and ``Z`` on two vertical scales; the distances are in the
+    inf-norm (errata E8, docs/errata.md); drawn with matplotlib.
     """
-    return _distance_panels(sim, regions, "mean", eps, "mean distance", t_end)
+    return _distance_panels(sim, regions, "mean", eps, "mean distance", t_end, figure)
 
 
 #: figure kinds of :func:`write_figures` and the function drawing each
@@ -315,7 +401,20 @@ def case_figures(
     Returns
     -------
     list of (str, Figure)
-        The tags and figures.
+        The tags and figures (a tag that is a figure label of the paper, ``"fig1"`` ... ``"fig22"``, puts the
+        paper's printed figure number in the title: "as Figure 1 (fig1) of the paper").
+
+    Raises
+    ------
+    InputError
+        When an entry of ``figures`` is not a ``(tag, kind, options)`` triple, its kind is not one of
+        :data:`FIGURE_KINDS` or its options are not a mapping, or a plotting function refuses its arguments (as
+        :func:`plot_realizations`, :func:`plot_rms_distance`, :func:`plot_mean_distance`).
+
+    References
+    ----------
+    The figures of the paper's Section 6: Figure 1 (``fig1``), Figure 2 (``fig3``), Figure 3 (``fig11``) and
+    Figure 4 (``fig22``) for the case studies; for a case of no paper the same kinds of figure with its own tags.
     """
     out = []
     for entry in figures:
@@ -327,6 +426,7 @@ def case_figures(
         if opts is not None and not hasattr(opts, "items"):
             raise InputError(f"the options of figure {tag!r} must be a dict, got {type(opts).__name__}.")
         opts = dict(opts or {})
+        paper_fig = tag if isinstance(tag, str) and tag in _paper.labels("figure") else None
         if kind == "realizations":
             fig = plot_realizations(
                 sim,
@@ -335,9 +435,10 @@ def case_figures(
                 regions=regions if opts.get("regions") else None,
                 domain=domain if opts.get("domain") else None,
                 t_end=t_end,
+                figure=paper_fig,
             )
         else:
-            fig = FIGURE_KINDS[kind](sim, regions, eps, t_end=t_end)
+            fig = FIGURE_KINDS[kind](sim, regions, eps, t_end=t_end, figure=paper_fig)
         out.append((str(tag), fig))
     return out
 
@@ -357,6 +458,16 @@ def spec_horizon(case, sim) -> float:
     -------
     float
         Seconds.
+
+    Raises
+    ------
+    InputError
+        When ``sim`` is not a :class:`~stochabs_nb.simulation.Simulation`.
+
+    References
+    ----------
+    The horizons of the paper's figures and guarantees: ``{0, 3, ..., 27}`` s for Equation (6.1) (``example``),
+    ``{0, 0.01, ..., 1}`` s for Equation (6.2) (``DCmotor``) (the discrete horizon of Theorem 5.10 (``lemma6``)).
     """
     _check_sim(sim)
     t_last = float(np.asarray(sim.t_samples)[-1])
@@ -372,10 +483,10 @@ def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
     """Write the case study's figures as PNG files ``<case.name>_<tag>.png``; returns their paths.
 
     The figures are the case's data (``case.figures``, see :func:`case_figures`): for the pendulum
-    ``pendulum_fig1.png`` (realisations and input, Figure `fig1`) and ``pendulum_fig3.png`` (RMS distance to
-    ``W1``, ``W2``, Figure `fig3`); for the DC motor ``dc-motor_fig11.png`` and ``dc-motor_fig22.png`` (mean
-    distance to ``W``, ``Z``).  A case without figures: realisations and mean distances to all labels
-    (:data:`DEFAULT_FIGURES`).
+    ``pendulum_fig1.png`` (realisations and input, Figure 1 (``fig1``)) and ``pendulum_fig3.png`` (RMS distance
+    to ``W1``, ``W2``, Figure 2 (``fig3``)); for the DC motor ``dc-motor_fig11.png`` (Figure 3 (``fig11``)) and
+    ``dc-motor_fig22.png`` (mean distance to ``W``, ``Z``, Figure 4 (``fig22``)).  A case without figures:
+    realisations and mean distances to all labels (:data:`DEFAULT_FIGURES`).
 
     Parameters
     ----------
@@ -392,6 +503,19 @@ def write_case_figures(case, sim, out_dir, dpi: int = 120) -> list:
     -------
     list of str
         The paths written.
+
+    Raises
+    ------
+    InputError
+        When ``dpi`` is not an integer from 10 to 1200, ``out_dir`` is not a path or names a file, or
+        :func:`case_figures` refuses the case's figures or the simulation.
+    OSError
+        When the folder cannot be created or a file cannot be written.
+
+    References
+    ----------
+    Figure 1 (``fig1``), Figure 2 (``fig3``), Figure 3 (``fig11``) and Figure 4 (``fig22``) of the paper's
+    Section 6 as PNG files (matplotlib's Agg backend); a case of no paper gets the same kinds of figure.
     """
     dpi = integer("dpi", dpi, low=10, high=1200)
     if not isinstance(out_dir, (str, os.PathLike)):
