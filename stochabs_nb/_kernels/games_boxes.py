@@ -128,63 +128,10 @@ def _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, n_states,
 
 
 @njit(cache=True)
-def box_groups(
-    succ,
-    codes,
-    shapes,
-    side_pairs,
-    side_lo_all,
-    side_hi_all,
-    shape,
-    strides,
-    l2s,
-    s2l,
-    is_box,
-    n_states,
-    pair_proto,
-    used_x,
-):
-    """Group the pairs by their box: the pairs of one nearest successor ``m`` and one shape code share a box.
-
-    Only the pairs ``(x, u)`` with ``used_x[x] != 0`` are grouped (the states with a consistent automaton state:
-    no subgame ever holds another pair's environment vertex).
-
-    Returns ``(grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, kind, side_ptr, side_pred, nb_lo,
-    nb_hi, side_lo, side_hi, covered)``: the groups
-    of nearest successor ``m`` are ``grp_ptr[m] .. grp_ptr[m + 1]`` (``G_m = grp_ptr[-1]`` of them, nearest
-    ``grp_m[g]``, code ``grp_code[g]``), then one group per grouped side-table pair (``G_m + i``, its box
-    ``side_lo[i]``/``side_hi[i]``); the pairs of group ``g`` are ``grp_x[e] * M + grp_u[e]`` for ``e`` in
-    ``grp_start[g] .. grp_start[g + 1]`` (increasing; dtype of ``pair_proto``; the group of a pair:
-    :func:`_pair_group`); ``kind[g]`` is 0 (empty box: empty row), 1 (the row holds the sink) or 2 (every
-    point of the box is a state); ``side_ptr``/``side_pred``: for every state the side groups of kind 2 whose
-    box holds it; ``[nb_lo, nb_hi]``: per axis the least ``lo_off`` and greatest ``hi_off`` of the codes in use;
-    ``covered[t]``: some group of kind 2 holds state ``t``.
-    A pair with neither a nearest successor nor a side box (row ``[-1]``) is in no group.
-    """
-    N = n_states
-    P = succ.size
-    C = shapes.shape[0]
-    n = shape.size
-    # a stable counting sort by nearest successor, then each segment stably sorted by code (pairs increasing
-    # within a group)
-    M = P // N if N > 0 else 0
+def _group_by_sort(succ, codes, C, N, M, used_x, n_side, pair_proto):
+    """:func:`_group_by_mask` for many shape codes (``C > 64``): a stable counting sort of the pairs by nearest
+    successor, then each segment stably sorted by code (pairs increasing within a group)."""
     mcnt = np.zeros(N + 1, np.int64)
-    n_side = 0
-    for i in range(side_pairs.size):
-        if used_x[side_pairs[i] // M]:
-            n_side += 1
-    side_idx = np.empty(n_side, np.int64)
-    j = 0
-    for i in range(side_pairs.size):
-        if used_x[side_pairs[i] // M]:
-            side_idx[j] = i
-            j += 1
-    side_lo = side_lo_all.copy()[:n_side]
-    side_hi = side_hi_all.copy()[:n_side]
-    for i in range(n_side):
-        for a in range(n):
-            side_lo[i, a] = side_lo_all[side_idx[i], a]
-            side_hi[i, a] = side_hi_all[side_idx[i], a]
     for x in range(N):
         if not used_x[x]:
             continue
@@ -284,10 +231,9 @@ def box_groups(
                 prev = c
         grp_ptr[m + 1] = grp_ptr[m] + g
     G_m = grp_ptr[N]
-    G = G_m + n_side
     grp_code = np.empty(G_m, np.int64)
     grp_m = np.empty(G_m, np.int64)
-    grp_start = np.empty(G + 1, np.int64)
+    grp_start = np.empty(G_m + n_side + 1, np.int64)
     g = 0
     for m in range(N):
         prev = -1
@@ -299,6 +245,151 @@ def box_groups(
                 grp_start[g] = e
                 g += 1
                 prev = c
+    return grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near
+
+
+@njit(cache=True, inline="always")
+def _popcount(v):
+    """The number of set bits of a uint64."""
+    v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    v = (v & np.uint64(0x3333333333333333)) + ((v >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@njit(cache=True)
+def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
+    """The groups of the pairs with a nearest successor, at most 64 shape codes: ``(grp_ptr, grp_m, grp_code,
+    grp_start, grp_x, grp_u, n_near)`` of :func:`box_groups` (``grp_x``/``grp_u`` with ``n_side`` free entries at
+    the end, ``grp_start`` with ``n_side + 1``).
+
+    Three passes over the pairs in memory order: the codes in use by nearest successor (a bit mask per state), the
+    size of every group (its index from the mask: the groups of ``m`` by increasing code), the pairs written into
+    their group (increasing pair order within a group): a counting sort by group, without sorting any segment.
+    """
+    one = np.uint64(1)
+    mask = np.zeros(N + 1, np.uint64)
+    for x in range(N):
+        if not used_x[x]:
+            continue
+        for p in range(x * M, x * M + M):
+            m = succ[p]
+            if m >= 0:
+                mask[m] |= one << np.uint64(codes[p])
+    grp_ptr = np.zeros(N + 1, np.int64)
+    for m in range(N):
+        grp_ptr[m + 1] = grp_ptr[m] + _popcount(mask[m])
+    G_m = grp_ptr[N]
+    grp_code = np.empty(G_m, np.int64)
+    grp_m = np.empty(G_m, np.int64)
+    for m in range(N):
+        w = mask[m]
+        g = grp_ptr[m]
+        c = 0
+        while w != 0:
+            if w & one:
+                grp_code[g] = c
+                grp_m[g] = m
+                g += 1
+            w >>= one
+            c += 1
+    fill = np.zeros(G_m + n_side + 1, np.int64)
+    for x in range(N):
+        if not used_x[x]:
+            continue
+        for p in range(x * M, x * M + M):
+            m = succ[p]
+            if m >= 0:
+                below = (one << np.uint64(codes[p])) - one
+                fill[grp_ptr[m] + _popcount(mask[m] & below) + 1] += 1
+    for g in range(G_m):
+        fill[g + 1] += fill[g]
+    n_near = fill[G_m]
+    grp_start = fill.copy()
+    grp_x = np.empty(n_near + n_side, pair_proto.dtype)
+    grp_u = np.empty(n_near + n_side, pair_proto.dtype)
+    for x in range(N):
+        if not used_x[x]:
+            continue
+        for u in range(M):
+            p = x * M + u
+            m = succ[p]
+            if m >= 0:
+                below = (one << np.uint64(codes[p])) - one
+                g = grp_ptr[m] + _popcount(mask[m] & below)
+                f = fill[g]
+                grp_x[f] = x
+                grp_u[f] = u
+                fill[g] = f + 1
+    return grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near
+
+
+@njit(cache=True)
+def box_groups(
+    succ,
+    codes,
+    shapes,
+    side_pairs,
+    side_lo_all,
+    side_hi_all,
+    shape,
+    strides,
+    l2s,
+    s2l,
+    is_box,
+    n_states,
+    pair_proto,
+    used_x,
+):
+    """Group the pairs by their box: the pairs of one nearest successor ``m`` and one shape code share a box.
+
+    Only the pairs ``(x, u)`` with ``used_x[x] != 0`` are grouped (the states with a consistent automaton state:
+    no subgame ever holds another pair's environment vertex).
+
+    Returns ``(grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, kind, side_ptr, side_pred, nb_lo,
+    nb_hi, side_lo, side_hi, covered)``: the groups
+    of nearest successor ``m`` are ``grp_ptr[m] .. grp_ptr[m + 1]`` (``G_m = grp_ptr[-1]`` of them, nearest
+    ``grp_m[g]``, code ``grp_code[g]``), then one group per grouped side-table pair (``G_m + i``, its box
+    ``side_lo[i]``/``side_hi[i]``); the pairs of group ``g`` are ``grp_x[e] * M + grp_u[e]`` for ``e`` in
+    ``grp_start[g] .. grp_start[g + 1]`` (increasing; dtype of ``pair_proto``; the group of a pair:
+    :func:`_pair_group`); ``kind[g]`` is 0 (empty box: empty row), 1 (the row holds the sink) or 2 (every
+    point of the box is a state); ``side_ptr``/``side_pred``: for every state the side groups of kind 2 whose
+    box holds it; ``[nb_lo, nb_hi]``: per axis the least ``lo_off`` and greatest ``hi_off`` of the codes in use;
+    ``covered[t]``: some group of kind 2 holds state ``t``.
+    A pair with neither a nearest successor nor a side box (row ``[-1]``) is in no group.
+    """
+    N = n_states
+    P = succ.size
+    C = shapes.shape[0]
+    n = shape.size
+    M = P // N if N > 0 else 0
+    # the side-table pairs of the used states (one group each)
+    n_side = 0
+    for i in range(side_pairs.size):
+        if used_x[side_pairs[i] // M]:
+            n_side += 1
+    side_idx = np.empty(n_side, np.int64)
+    j = 0
+    for i in range(side_pairs.size):
+        if used_x[side_pairs[i] // M]:
+            side_idx[j] = i
+            j += 1
+    side_lo = side_lo_all.copy()[:n_side]
+    side_hi = side_hi_all.copy()[:n_side]
+    for i in range(n_side):
+        for a in range(n):
+            side_lo[i, a] = side_lo_all[side_idx[i], a]
+            side_hi[i, a] = side_hi_all[side_idx[i], a]
+    if C <= 64:
+        grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near = _group_by_mask(
+            succ, codes, N, M, used_x, n_side, pair_proto
+        )
+    else:
+        grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near = _group_by_sort(
+            succ, codes, C, N, M, used_x, n_side, pair_proto
+        )
+    G_m = grp_ptr[N]
+    G = G_m + n_side
     for i in range(n_side):
         sp = side_pairs[side_idx[i]]
         x = sp // M
@@ -738,39 +829,58 @@ def box_attr1_rest(
     D, dl = _nbhd(nb_lo, nb_hi, strides)
     attr0 = np.zeros(A * N, np.uint8)
     cnt0 = np.zeros(A * N, np.int32)
-    # the environment vertices of every controller vertex, counted state by state (the groups looked up from the
-    # nearest successor and code, the side groups met in pair order: reads and writes in memory order)
+    # the environment vertices of every controller vertex not in the target (the target's are never read): the
+    # live groups' pairs counted, or, when fewer pairs are in dead groups (h = 0), every grouped pair of the state
+    # less those (one pass over the pairs in memory order, no group looked up)
     G_m = grp_code.size
     M = n_inputs
-    sg = G_m
-    for x in range(N):
-        some = False
+    n_live = 0
+    n_dead = 0
+    for g in range(G):
+        sz = grp_start[g + 1] - grp_start[g]
         for q in range(A):
-            if alive0[q * N + x]:
-                some = True
-                break
-        if not some:
-            continue
-        for u in range(M):
-            p = x * M + u
-            m = succ[p]
-            g = -1
-            if m >= 0:
-                c = np.int64(codes[p])
-                for gg in range(grp_ptr[m], grp_ptr[m + 1]):
-                    if grp_code[gg] == c:
-                        g = gg
-                        break
+            if h[q * G + g]:
+                n_live += sz
             else:
-                while sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] < p:
-                    sg += 1
-                if sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] == p:
-                    g = sg
-            if g < 0:
-                continue
+                n_dead += sz
+    if n_dead < n_live:
+        sg = G_m
+        for x in range(N):
+            some = False
             for q in range(A):
-                if h[q * G + g] and alive0[q * N + x]:
-                    cnt0[q * N + x] += 1
+                v = q * N + x
+                if alive0[v] and not target[v]:
+                    some = True
+                    break
+            if not some:
+                continue
+            c = 0
+            for u in range(M):
+                p = x * M + u
+                if succ[p] >= 0:
+                    c += 1
+                else:
+                    while sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] < p:
+                        sg += 1
+                    if sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] == p:
+                        c += 1
+            for q in range(A):
+                v = q * N + x
+                if alive0[v] and not target[v]:
+                    cnt0[v] = c
+    for g in range(G):
+        for q in range(A):
+            live = h[q * G + g] != 0
+            if live == (n_dead < n_live):
+                continue
+            qN = q * N
+            for e in range(grp_start[g], grp_start[g + 1]):
+                v = qN + grp_x[e]
+                if alive0[v] and not target[v]:
+                    if live:
+                        cnt0[v] += 1
+                    else:
+                        cnt0[v] -= 1
     queue = np.empty(A * N, np.int64)
     head = 0
     tail = 0
