@@ -479,10 +479,10 @@ class Problem:
     References
     ----------
     The stages implement the paper's chain: the certificate of Definition 3.2 (``delta_PISS_Lya``), the design of
-    Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``), the symbolic model of Section 5 (``existence``),
-    the controller of a game on it, refined to the concrete system as in the proposition after Corollary 5.4
-    (``theorem10``) (the paper's reference [paulo], Proposition 11.10), and the guarantees of Theorem 5.12 (``lemma2``)
-    and Theorem 5.10 (``lemma6``). Staging and caching are the toolkit's design, not from the paper.
+    Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``), the symbolic model ``S_q(Sigma)`` of Equation
+    (5.1) (``T2``), the controller of a game on it, refined to the concrete system as in the proposition after Corollary
+    5.4 (``theorem10``) (the paper's reference [paulo], Proposition 11.10), and the guarantees of Theorem 5.12
+    (``lemma2``) and Theorem 5.10 (``lemma6``). Staging and caching are the toolkit's design, not from the paper.
     """
 
     system: Any

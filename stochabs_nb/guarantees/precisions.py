@@ -76,9 +76,10 @@ def precision_bisim_cond200(
     References
     ----------
     Equation (5.19) (``bisim_cond200``) of Corollary 5.4 (``theorem10``), which Theorem 5.8 (``lemma5``) and Theorem
-    5.10 (``lemma6``) require. ``convention='paper'`` uses the q-th-moment ``beta`` as a delta-ISS ``beta`` (the
-    pendulum's published 0.005); ``convention='sound'`` takes the q-th root, Equation (5.14) (``bisim_cond2``) with
-    ``h = 0`` for the noise-free system (not an erratum: the noise-free q-th moment is ``||.||^q``).
+    5.10 (``lemma6``) require. ``convention='paper'`` uses the q-th-moment ``beta`` as the delta-ISS ``beta`` of the
+    corollary (the pendulum's published 0.005); ``convention='sound'`` takes the delta-ISS ``beta`` implied by the
+    q-th-moment one, its q-th root (for the noise-free system the q-th moment is ``||.||^q``): Equation (5.14)
+    (``bisim_cond2``) with ``h = 0``.
     """
     check_convention(convention)
     eta = _pos(eta, "eta")
