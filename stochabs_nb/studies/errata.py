@@ -149,14 +149,14 @@ def _dc_rows() -> list:
     h_e1 = moment_bound(sys, cs, tau, "corollary1", "sound").value
     den = 1.0 - math.exp(-kp.kappa * tau)
 
-    def lb(gamma_hat, m):  # eq lower_bound, q = 1: gamma_hat m / (alpha_lo (1 - e^{-kappa tau}))
+    def lb(gamma_hat, m):  # Equation (5.5) (lower_bound), q = 1: gamma_hat m / (alpha_lo (1 - e^{-kappa tau}))
         return gamma_hat * m / (kp.alpha_lo * den)
 
     sq = math.sqrt(h_paper)
     prec_paper = noise_free_precision(cp, tau, eta, theorem="lyapunov", convention="paper")
     k_e3 = dataclasses.replace(kp, gamma_hat=ks.gamma_hat)
-    e2 = (k_e3.gamma_hat * eta) / (k_e3.alpha_lo * den)  # eq bisim_cond0 with the dual-norm gamma_hat
-    prec_e3 = max(eta * k_e3.alpha_hi / k_e3.alpha_lo, e2)  # eq bisim_cond10 unchanged
+    e2 = (k_e3.gamma_hat * eta) / (k_e3.alpha_lo * den)  # Equation (5.13) (bisim_cond0), dual-norm gamma_hat
+    prec_e3 = max(eta * k_e3.alpha_hi / k_e3.alpha_lo, e2)  # Equation (5.12) (bisim_cond10) unchanged
     a_paper = lemma6_alpha(sys.sigmas, cp.P, case.labels["Z"], 1, "lemma", "paper", "eigen").value
     return [
         ErratumRow(
@@ -241,7 +241,7 @@ def _pendulum_rows() -> list:
     kw = dict(mu=mu, theorem="beta", h_method="corollary1", convention="paper", finite_inputs=True)
     d2 = design(sys, cp, tau, eps, norm="2", **kw)
     dinf = design(sys, cp, tau, eps, norm="inf", **kw)
-    # E6: alpha of Thm lemma6 with the Hessian of the V actually used (V = d^T P d: 2P) instead of P
+    # E6: alpha of Theorem 5.10 (lemma6) with the Hessian of the V actually used (V = d^T P d: 2P) instead of P
     a_paper = lemma6_alpha(sys.sigmas, cp.P, sys.D, 2, "unscaled", "paper").value
     a_e6 = lemma6_alpha(sys.sigmas, cp.P, sys.D, 2, "unscaled", "sound").value
     r, N = float(p["inflation_lemma6"]), int(p["horizon_steps"])

@@ -1,4 +1,4 @@
-"""The quantisation grids of the paper's case studies (Section `Case Studies`).
+"""The quantisation grids of the paper's case studies (its Section 6, Case Studies).
 
 The pendulum's ``eta`` is the one its state count implies (the reproduction table, ``stochabs-nb table``:
 609^2 = 370881 states need ``eta`` in (1/305, 1/304]; the printed 0.0033 would give 607^2); the DC motor's is the
