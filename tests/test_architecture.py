@@ -303,6 +303,8 @@ def docstring_problems(obj) -> list[str]:
 NO_RAISES: dict[str, str] = {
     "stochabs_nb.core.display.format_value": "formats any value (falls back on str(value)); used inside reprs",
     "stochabs_nb.core.paper.cite_if_label": "returns any non-label text unchanged (str(text))",
+    "stochabs_nb.guarantees.statements.enclosure_scope": "reads system.enclosure_scope with a default for any object",
+    "stochabs_nb.pipeline.fingerprint": "accepts any object (unknown ones count by identity)",
 }
 
 NOT_FROM_PAPER = "Not from the paper:"
