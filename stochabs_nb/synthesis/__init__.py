@@ -37,13 +37,15 @@ not solved: ``winning`` is False and ``strategy`` is -1 there, ``losing_cause`` 
 The package's modules: :mod:`~stochabs_nb.synthesis.spec` (shortcut constructors, Spot parsing and
 translation, labels), :mod:`~stochabs_nb.synthesis.games` (the product game and Zielonka's
 algorithm, memory estimate), :mod:`~stochabs_nb.synthesis.controller` (:class:`Controller`, its
-persistence, the two refinements and the one :class:`FeedbackTables` type) and
-:mod:`~stochabs_nb.synthesis.solver` (:func:`synthesize`).
+queries, abstract run and persistence; the file checks in the private ``_controller_file``),
+:mod:`~stochabs_nb.synthesis.refinement` (the two refinements and the one :class:`FeedbackTables` type; re-exported
+by ``controller``), :mod:`~stochabs_nb.synthesis.solver` (:func:`synthesize`) and
+:mod:`~stochabs_nb.synthesis.distributed` (:func:`~stochabs_nb.synthesis.distributed.synthesize_distributed`).
 """
 
-from stochabs_nb.synthesis.controller import (
+from stochabs_nb.synthesis.controller import Controller
+from stochabs_nb.synthesis.refinement import (
     AbstractRunRefinement,
-    Controller,
     FeedbackTables,
     feedback_step,
     refine_abstract_run,
