@@ -13,13 +13,14 @@ quantisation ``mu`` (plus ``q``, the theorem, the method for ``h(sigma, tau)`` a
 * the guarantees of the inflated formula (Theorems `lemma2` and `lemma6`) as a table and as a plot of probability
   against inflation radius, and a plot of the ``epsilon`` lower bound against ``tau`` for every rule.
 
-Six modules: :mod:`.params` (one setting of the controls, the names, the certificate cache), :mod:`.certstore`
+Eight modules: :mod:`.params` (one setting of the controls, the names, the certificate cache), :mod:`.certstore`
 (the certificates on disk: a fresh kernel re-verifies a stored ``P`` instead of solving the SDP), :mod:`.state`
 (every read-out as plain data, no widgets), :mod:`.build` (the "Build and synthesise" button as functions, one
 progress callback for the whole build, the labels a grid cannot represent), :mod:`.render` (HTML and figures of
-that data, a static snapshot) and :mod:`.view` (the widgets and their layout: a header with Build and the
-progress display above three tabs, Design, Guarantees and Build, that fit 1280 x 800).  How to use it and
-what each read-out means: docs/dashboard.md.
+that data, a static snapshot), :mod:`.controls` (exact typed values beside fine log sliders, the debouncer),
+:mod:`.view` (the :class:`Dashboard` widget and its layout: a header with Build and the progress display above
+three tabs, Design, Guarantees and Build, that fit 1280 x 800) and :mod:`.app` (:func:`dashboard`, :func:`warm`).
+How to use it and what each read-out means: docs/dashboard.md.
 The "Build and synthesise" button is a
 thin client of :class:`stochabs_nb.pipeline.Problem` (a rebuild after a change of the specification alone reuses
 the symbolic model).  Every number says which convention produced it ("sound", the default, or "paper").
@@ -74,14 +75,9 @@ from stochabs_nb.viz.dashboard.state import (
     refusal_line,
     winning_initial_mask,
 )
-from stochabs_nb.viz.dashboard.view import (  # noqa: F401
-    SLIDER_DECADES,
-    TAB_TITLES,
-    Dashboard,
-    _Debouncer,
-    dashboard,
-    warm,
-)
+from stochabs_nb.viz.dashboard.controls import SLIDER_DECADES, _Debouncer  # noqa: F401
+from stochabs_nb.viz.dashboard.view import TAB_TITLES, Dashboard
+from stochabs_nb.viz.dashboard.app import dashboard, warm
 
 _params = as_params
 _SHORT = SHORT_NAMES

@@ -270,8 +270,9 @@ def build_problem(
             )
         eta = d.eta
     else:
-        eta = problem.eta
-    why = label_problem(problem.labels, eta, getattr(problem.system, "D", None)) if problem.spec else None
+        eta = getattr(problem, "eta", None)
+    labels, system = getattr(problem, "labels", None), getattr(problem, "system", None)
+    why = label_problem(labels, eta, getattr(system, "D", None)) if getattr(problem, "spec", None) else None
     if why:  # the synthesis would refuse it after the abstraction: say it before building anything
         raise ValueError(f"Nothing built: {why}")
     times = {}

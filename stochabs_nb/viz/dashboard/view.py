@@ -1,25 +1,24 @@
 """The dashboard's view: the ipywidgets controls, read-outs, plots and the build button, and their layout.
 
 :class:`Dashboard` reads :class:`~.state.Params` from its controls, asks :mod:`.state` for the read-outs and
-:mod:`.render` for their HTML and figures; :func:`dashboard` builds it from a system or a case study.
+:mod:`.render` for their HTML and figures; its exact-value controls with their log sliders are in
+:mod:`.controls`, and :func:`~.app.dashboard` (re-exported here) builds it from a system or a case study.
 """
 
 from __future__ import annotations
 
-import argparse
 import html
-import math
-import threading
 import time
 import traceback
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
 from stochabs_nb.core.conventions import CONVENTIONS
-from stochabs_nb.pipeline import Problem, StageCache, case_names, resolve_case
+from stochabs_nb.pipeline import Problem, StageCache
 from stochabs_nb.simulation import show_progress
 from stochabs_nb.viz.dashboard.build import label_problem
+from stochabs_nb.viz.dashboard.controls import SLIDER_DECADES, _Debouncer, _SliderControls
 from stochabs_nb.viz.dashboard.render import (
     _fmt_int,
     _val,
@@ -46,7 +45,6 @@ from stochabs_nb.viz.dashboard.state import (
     build_problem,
     compute_readouts,
     guarantee_curve,
-    initial_setting,
     lower_bound_curve,
 )
 
@@ -58,13 +56,12 @@ except ImportError:  # pragma: no cover
     _w = None
     _VBox = object
 
-__all__ = ["Dashboard", "dashboard", "warm", "PLOT_PX", "BUILD_PLOT_PX", "TAB_TITLES", "SLIDER_DECADES"]
+__all__ = ["Dashboard", "dashboard", "warm", "PLOT_PX", "BUILD_PLOT_PX", "TAB_TITLES", "SLIDER_DECADES"]  # noqa: F822
 
-#: decades spanned by the log slider beside epsilon, tau and eta (centred on the typed value; ~150 px of track, so a
-#: 25 px drag changes the value by a factor under 1.6, tests/test_browser.py)
-SLIDER_DECADES = 1.0
-#: seconds after the kernel moved a slider during which a different value from the front end is a stale echo
-_ECHO_S = 0.75
+#: names defined in :mod:`.app` (the entry points build a Dashboard, so they import this module) and
+#: re-exported here on first access, so that ``from stochabs_nb.viz.dashboard.view import dashboard`` keeps working
+_FROM_APP = ("dashboard", "warm", "main")
+
 #: compact type for the read-outs (the widgets' default line height is the 28 px of a control)
 _CSS = (
     ".sab-dashboard .widget-html-content{line-height:1.35;font-size:13px}"
@@ -77,9 +74,6 @@ _CSS = (
 TAB_TITLES = ("Design", "Guarantees", "Build")
 
 
-# ------------------------------------------------------------------------------------------------ debounce
-
-
 def _one_line_error(prefix: str, exc: BaseException) -> str:
     """An exception as one line of HTML: its message's lines joined (a ValueError's text says what to change)."""
     text = " ".join(str(exc).split()) or type(exc).__name__
@@ -90,49 +84,7 @@ def _one_line_error(prefix: str, exc: BaseException) -> str:
     )
 
 
-class _Debouncer:
-    """Call ``fn`` once, ``delay`` seconds after the last :meth:`__call__` (synchronously when ``delay <= 0``)."""
-
-    def __init__(self, fn: Callable[[], None], delay: float):
-        self.fn = fn
-        self.delay = float(delay)
-        self._timer: Optional[threading.Timer] = None
-        self._lock = threading.Lock()
-        self.pending = False
-
-    def __call__(self):
-        if self.delay <= 0:
-            self.fn()
-            return
-        with self._lock:
-            if self._timer is not None:
-                self._timer.cancel()
-            self.pending = True
-            self._timer = threading.Timer(self.delay, self._fire)
-            self._timer.daemon = True
-            self._timer.start()
-
-    def _fire(self):
-        with self._lock:
-            self.pending = False
-        self.fn()
-
-    def flush(self):
-        """Run a pending call now, or wait for a running one to finish (tests, notebooks and scripts use this
-        instead of sleeping; it also keeps a worker thread from being cut off at interpreter exit)."""
-        with self._lock:
-            pending, timer = self.pending, self._timer
-            if timer is not None:
-                timer.cancel()
-            self._timer = None
-            self.pending = False
-        if timer is not None and timer is not threading.current_thread():
-            timer.join()
-        if pending:
-            self.fn()
-
-
-class Dashboard(_VBox):
+class Dashboard(_SliderControls, _VBox):
     """The dashboard widget (an ``ipywidgets.VBox``); build it with :func:`dashboard`.
 
     Attributes
@@ -209,30 +161,7 @@ class Dashboard(_VBox):
         sty = {"description_width": "130px"}
         self.sliders = {}
 
-        def exact(name, desc, value, decades=SLIDER_DECADES / 2):
-            # the value used is the FloatText's, exactly as typed; the log slider beside it (no readout, its range
-            # SLIDER_DECADES around the typed value, 1000 steps) moves it in 4-significant-digit steps
-            value = float(value)
-            text = w.FloatText(value=value, layout=w.Layout(width="140px"), continuous_update=False)
-            lv = math.log10(value) if value > 0 else 0.0
-            sl = w.FloatLogSlider(
-                value=value,
-                base=10,
-                min=lv - decades,
-                max=lv + decades,
-                step=2 * decades / 1000,
-                description=desc,
-                readout=False,
-                continuous_update=True,
-                layout=w.Layout(width="260px"),
-                style={"description_width": "96px"},
-            )
-            sl.add_class(f"sab-slider-{name.replace('_', '-')}")
-            text.add_class(f"sab-text-{name.replace('_', '-')}")
-            self.sliders[name] = sl
-            sl.observe(lambda ch, n=name: self._on_slider(n, ch), names="value")
-            return text
-
+        exact = self._exact
         eta0 = p.eta if p.eta is not None else span / 100.0
         c = {
             "epsilon": exact("epsilon", "precision ε", p.epsilon),
@@ -476,55 +405,6 @@ class Dashboard(_VBox):
         return self.certificates.get(self.controls["q"].value, self.controls["certificate"].value)
 
     # -- updates
-    def _on_slider(self, name, change):
-        """A drag of the log slider beside ``name``: the exact value becomes the slider's, to 4 significant digits."""
-        if self._syncing:
-            return
-        sl, cur = self.sliders[name], self.controls[name].value
-        new = float(change["new"])
-        if sl.disabled or not (new > 0 and math.isfinite(new)):
-            return
-        if cur and cur > 0 and abs(math.log10(new) - math.log10(cur)) <= sl.step:
-            return  # the front end echoing (snapping) the value it was given: the typed value stays
-        if time.monotonic() - self._slider_set_at.get(name, -1e9) < _ECHO_S:
-            # a stale value the front end sent before it saw the one the kernel set: put the slider back
-            self._set_slider(name, cur)
-            return
-        v = float(f"{new:.4g}")
-        self._syncing = True
-        try:
-            self.controls[name].value = v
-        finally:
-            self._syncing = False
-        self._on_change({"owner": self.controls[name], "new": v, "name": "value"})
-
-    def _set_slider(self, name, value, recentre=False):
-        """Move the slider beside ``name`` to ``value`` (its range re-centred on it when asked or when outside)."""
-        sl = self.sliders[name]
-        value = float(value)
-        if not (value > 0 and math.isfinite(value)):
-            return
-        lv = math.log10(value)
-        self._slider_set_at[name] = time.monotonic()
-        self._syncing = True
-        try:
-            with sl.hold_sync():  # range and value in one message: the front end never clamps a stale value
-                self._move_slider(sl, lv, value, recentre)
-        finally:
-            self._syncing = False
-
-    @staticmethod
-    def _move_slider(sl, lv, value, recentre):
-        if recentre or not (sl.min <= lv <= sl.max):
-            half = (sl.max - sl.min) / 2
-            if lv - half < sl.min:  # lower min first, so that the current value is never clamped
-                sl.min = lv - half
-                sl.max = lv + half
-            else:
-                sl.max = lv + half
-                sl.min = lv - half
-        sl.value = value
-
     def _sync_q(self):
         """The printed certificate fixes q: the q control is set to its q and disabled while it is selected."""
         c = self.controls
@@ -838,185 +718,10 @@ class Dashboard(_VBox):
         return res
 
 
-def dashboard(
-    system=None,
-    cert=None,
-    *,
-    case=None,
-    spec=None,
-    labels=None,
-    x0=None,
-    epsilon=None,
-    tau=None,
-    eta=None,
-    mu=None,
-    q=None,
-    theorem=None,
-    h_method=None,
-    norm="inf",
-    certificate="own",
-    convention="sound",
-    finite_inputs=None,
-    inflation=None,
-    horizon=None,
-    debounce_s=0.3,
-    curve_points=40,
-    n_paths=20,
-    certify_kwargs=None,
-    max_states=5_000_000,
-    guarantee_points=GUARANTEE_POINTS,
-) -> Dashboard:
-    """The interactive design dashboard: tune ``epsilon, tau, eta, mu`` and see bounds, sizes and guarantees.
+def __getattr__(name):
+    """``dashboard``, ``warm`` and ``main`` live in :mod:`.app` (PEP 562: imported on first access)."""
+    if name in _FROM_APP:
+        from stochabs_nb.viz.dashboard import app
 
-    Parameters
-    ----------
-    system : LinearSystem or NonlinearSystem, optional
-        The system (default: ``case.system``).
-    cert : Certificate, optional
-        Its certificate; computed once per ``q`` with :func:`stochabs_nb.certificates.certify` when omitted.
-    case : Case or str, optional
-        A case study (``"dc-motor"``, ``"pendulum"`` or a :class:`~stochabs_nb.cases.Case`): supplies the
-        system, the specification, labels, ``x0`` and the paper's ``tau``, ``epsilon``, ``mu``, ``q``.
-    spec, labels, x0
-        Specification (Spot LTL), its regions and an initial state for the "Build and synthesise" button.
-    epsilon, tau, eta, mu, q, theorem, h_method, norm, certificate, convention, finite_inputs, inflation, horizon
-        Initial values of the controls (see :class:`Params`); ``certificate="printed"`` (with a case) starts
-        from the paper's printed P and published constants (the case's ``paper_certificate``).
-        ``eta=None`` selects "largest admissible";
-        ``theorem=None`` picks ``"auto"`` in the sound convention (the applicable rule with the largest eta;
-        Theorem `main_theorem` is refused there for q = 2) and, in the paper convention, the theorem with the
-        smaller lower bound on ``epsilon`` at ``tau``.  ``finite_inputs=None`` takes the case's value (True for
-        the case studies, Remark `remark5`), else the design module's default (the certificate's explicit
-        choice, else True for a FiniteSet U and False for a box).
-    debounce_s : float
-        Delay before the plots follow a control change (0: synchronously).
-    curve_points : int
-        Number of ``tau`` values of the lower-bound plot.
-    n_paths : int
-        Closed-loop realisations drawn after a build.
-    certify_kwargs : dict, optional
-        Passed to ``certify`` (e.g. ``{"P": case.params["P"]}`` to try the paper's printed matrix).
-    max_states : int
-        The button refuses to build larger abstractions.
-    guarantee_points : int
-        Number of radii of the guarantee plot (:func:`~.state.guarantee_curve`).
-
-    Returns
-    -------
-    Dashboard
-        An ``ipywidgets.VBox``; ``.controls`` and ``.readouts`` give the widgets by name, ``.state`` the last
-        read-outs (:func:`compute_readouts`).
-
-    Raises
-    ------
-    ImportError
-        Without ipywidgets.
-    ValueError
-        As :func:`~.state.initial_setting`: no system and no case, an unknown case name, a non-positive ``epsilon``
-        or ``tau``, an unknown theorem, convention, certificate source or norm, ``q`` not 1 or 2,
-        ``certificate="printed"`` without a printed ``P``, or an ``h_method`` that does not apply.  A setting the
-        design module rejects is not raised: the read-outs say it.
-
-    References
-    ----------
-    Theorem 5.1 (``main_theorem``) and Theorem 5.3 (``main_theorem2``): the quantisation ``(tau, eta, mu)`` for a
-    precision ``epsilon`` (Equation (5.5) (``lower_bound``): the lower bound on ``epsilon``); Theorem 5.12
-    (``lemma2``) and Theorem 5.10 (``lemma6``): the guarantees of the inflated formula; see :class:`Dashboard`.
-    """
-    if _w is None:  # pragma: no cover
-        raise ImportError("The dashboard needs ipywidgets >= 8 (pip install ipywidgets).")
-    st = initial_setting(
-        system,
-        cert,
-        case=case,
-        spec=spec,
-        labels=labels,
-        x0=x0,
-        epsilon=epsilon,
-        tau=tau,
-        eta=eta,
-        mu=mu,
-        q=q,
-        theorem=theorem,
-        h_method=h_method,
-        norm=norm,
-        certificate=certificate,
-        convention=convention,
-        finite_inputs=finite_inputs,
-        inflation=inflation,
-        horizon=horizon,
-        certify_kwargs=certify_kwargs,
-    )
-    return Dashboard(
-        st.system,
-        cert,
-        spec=st.spec,
-        labels=st.labels,
-        x0=st.x0,
-        params=st.params,
-        debounce_s=debounce_s,
-        curve_points=curve_points,
-        n_paths=n_paths,
-        certify_kwargs=certify_kwargs,
-        max_states=max_states,
-        certificates=st.certificates,
-        guarantee_points=guarantee_points,
-    )
-
-
-def warm(cases=None) -> float:
-    """Exercise the dashboard once per case study, including a small build (abstraction, synthesis, simulation),
-    so that Numba's on-disk cache holds the compiled kernels (binder/postBuild).
-
-    Parameters
-    ----------
-    cases : sequence of str or case objects, optional
-        The case studies (default: every registered one, :func:`stochabs_nb.pipeline.case_names`); each case's
-        ``warm_settings`` give its coarse setting.
-
-    Returns
-    -------
-    float
-        Seconds it took.
-
-    Raises
-    ------
-    ValueError
-        For an unknown case name (:func:`stochabs_nb.pipeline.resolve_case`) or a case whose warm settings the
-        dashboard refuses (:func:`dashboard`); a failing build is shown in its dashboard, not raised.
-
-    References
-    ----------
-    Not from the paper: Numba's on-disk cache (``cache=True`` kernels, ``NUMBA_CACHE_DIR``) and the certificate
-    cache (:mod:`.certstore`), filled once so that a fresh kernel starts faster.
-    """
-    t0 = time.perf_counter()
-    for c in case_names() if cases is None else cases:
-        cs = resolve_case(c)
-        d = dashboard(case=cs, debounce_s=0, curve_points=8, **dict(getattr(cs, "warm_settings", {}) or {}))
-        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
-            d.build(n_paths=2)
-    return time.perf_counter() - t0
-
-
-def main(argv=None) -> int:
-    """``python -m stochabs_nb.viz.dashboard --warm``: fill the Numba cache (binder/postBuild).
-
-    Parameters
-    ----------
-    argv : list of str, optional
-        The arguments (default: ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        The exit status.
-    """
-    ap = argparse.ArgumentParser(
-        prog="python -m stochabs_nb.viz.dashboard", description="stochabs_nb dashboard helpers"
-    )
-    ap.add_argument("--warm", action="store_true", help="fill the Numba cache by opening both case dashboards")
-    a = ap.parse_args(argv)
-    if a.warm:
-        print(f"dashboard warm-up done in {warm():.1f} s")
-    return 0
+        return getattr(app, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
