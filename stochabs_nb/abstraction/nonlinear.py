@@ -112,6 +112,13 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     ValueError
         A drift that is NaN along a trajectory, a tolerance that cannot be met, or a bound over what the design
         assumes.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transitions of S_q(Sigma) from the noise-free flow xi-bar(tau) at every pair (x_q,
+    u_q). Not from the paper: the integration, Dormand--Prince 5(4) (J. R. Dormand and P. J. Prince, J. Comput.
+    Appl. Math. 6, 1980), and its rigorous error bound (docs/integration_error.md); the paper takes xi-bar(tau) as
+    exact.
     """
     tau, eta, U, successors, rtol, cs = plan.tau, plan.eta, plan.inputs, plan.successors, plan.rtol, plan.chunk_states
     N, k, n = grid.n_states, U.shape[0], system.n

@@ -154,7 +154,7 @@ def simulate_inputs(
         ``"auto"``: Milstein when the ``sigma_i`` commute, else Euler--Maruyama.
     noise : bool
         ``False`` integrates the noise-free system ``Sigma-bar`` with the same scheme (the
-        trajectory ``xi-bar`` of Lemma `lemma3` and Theorem `lemma6`'s proof).
+        trajectory ``xi-bar`` of Lemma 3.7 (``lemma3``) and of the proof of Theorem 5.10 (``lemma6``)).
     memory_budget : int, optional
         Bytes (default :data:`DEFAULT_MEMORY_BUDGET`, capped at the available memory); checked before allocating.
     increments : (n_paths, N*n_sub, p) array, optional
@@ -174,6 +174,14 @@ def simulate_inputs(
     ValueError
         A bad argument (named), memory over budget (:class:`~stochabs_nb.core.memory.MemoryBudgetError`, with
         the number of paths that fit), a non-finite state (``nonfinite="raise"``).
+
+    References
+    ----------
+    Equation (2.1) (``eq0``): solution processes of the SDE of Definition 2.1 (``Def_control_sys``) under a
+    piecewise-constant input held over each sampling interval (the input curves of S_tau(Sigma), Section 5
+    (``existence``)); with ``noise=False`` the noise-free trajectory xi-bar of Lemma 3.7 (``lemma3``). Not from the
+    paper: the schemes, Euler--Maruyama and Milstein (P. E. Kloeden and E. Platen, Numerical Solution of Stochastic
+    Differential Equations, Springer 1992, Sections 9.1 and 10.3).
     """
     system = _check_system(system)
     n_paths = _count("n_paths", n_paths, hint="The number of simulated paths must be a positive integer.")
@@ -322,6 +330,15 @@ def simulate(
         the winning region, memory over budget (:class:`~stochabs_nb.core.memory.MemoryBudgetError`, with the
         number of paths that fit per batch), unknown refinement, a controller whose model was built for another
         system, a non-finite state.
+
+    References
+    ----------
+    Equation (2.1) (``eq0``): sample paths of the SDE of Definition 2.1 (``Def_control_sys``) under the controller
+    synthesized on S_q(Sigma) (Equation (5.1) (``T2``)), refined to S_tau(Sigma) as in Section 5 (``existence``):
+    ``"abstract-run"`` holds the inputs of the abstract run from x0's cell, ``"feedback"`` quantises the state at
+    every sampling time. Not from the paper: the numerical schemes, Euler--Maruyama and Milstein (P. E. Kloeden and
+    E. Platen, Numerical Solution of Stochastic Differential Equations, Springer 1992, Sections 9.1 and 10.3), and
+    the counter-based random streams.
     """
     _co.choice("refinement", refinement, REFINEMENTS)
     system = _check_system(system)
@@ -447,6 +464,13 @@ def domain_exits(
     ------
     ValueError
         A bad argument (named: ``n_paths <= 0``, a negative seed, ...), and everything :func:`simulate` raises.
+
+    References
+    ----------
+    Not from the paper: a Monte Carlo estimate of how often the closed-loop paths leave a region between or at
+    sampling times. The constants of Theorem 5.10 (``lemma6``) hold on D (the paper: "as long as we are interested
+    in dynamics of Sigma on D", with Equation (6.1) (``example``)), so a path that leaves D is outside that
+    theorem's assumption; this says how often that happens.
     """
     _co.choice("refinement", refinement, REFINEMENTS)
     system = _check_system(system)

@@ -49,6 +49,10 @@ def show_progress(desc: Optional[str] = "simulating"):
     ------
     InputError
         When ``desc`` is neither a string nor None.
+
+    References
+    ----------
+    Not from the paper: a tqdm progress bar (https://tqdm.github.io) over the simulated paths.
     """
     if desc is not None and not isinstance(desc, str):
         raise _co.InputError(f"desc must be a string or None, got {type(desc).__name__}.")
@@ -159,6 +163,17 @@ def estimate_memory(
     -------
     int
         Bytes.
+
+    Raises
+    ------
+    InputError
+        When a count (``n_paths``, ``horizon``, ``n_sub``, ``n``, ``m``, ``p``, ``threads``) is not an integer at least
+        its lower bound, or a flag is not a bool.
+
+    References
+    ----------
+    Not from the paper: the memory of the toolkit's simulation (its output arrays and the kernels' scratch buffers),
+    checked with :mod:`stochabs_nb.core.memory` before any allocation.
     """
     n_paths, horizon, n_sub = (
         _count(k, v, low=0) for k, v in (("n_paths", n_paths), ("horizon", horizon), ("n_sub", n_sub))
@@ -218,6 +233,12 @@ def choose_substeps(system, tau: float, dt: Optional[float] = None) -> tuple[int
     ------
     ValueError
         A non-positive ``tau`` or ``dt``, or ``dt > tau``.
+
+    References
+    ----------
+    Not from the paper: the fine step of the Euler--Maruyama / Milstein schemes (P. E. Kloeden and E. Platen,
+    Numerical Solution of Stochastic Differential Equations, Springer 1992), a design choice of the toolkit (at
+    least 100 steps per sampling interval and 10 per time constant 1 / lambda_max).
     """
     tau = _co.real("tau", tau, positive=True, hint="The sampling time must be a positive number of seconds.")
     if dt is None:
@@ -598,6 +619,12 @@ def gaussian_increments(
     ------
     ValueError
         A bad argument (named), or an array over the memory budget.
+
+    References
+    ----------
+    Not from the paper: the Brownian increments dW of the schemes, from the toolkit's per-path counter-based
+    generator (xoshiro256** seeded by splitmix64, D. Blackman and S. Vigna, "Scrambled linear pseudorandom number
+    generators", ACM TOMS 2021; Gaussian variates by Marsaglia's polar method).
     """
     seed = _seed(seed)
     n_paths = _count("n_paths", n_paths, low=0)

@@ -77,6 +77,12 @@ class Simulation:
     tau, dt : float
     n_sub : int
         Fine steps per sampling interval.
+
+    References
+    ----------
+    Equation (2.1) (``eq0``): sample paths of the SDE at the sampling times k tau (the states of S_tau(Sigma),
+    Section 5 (``existence``)) and, where kept, at the fine times of the numerical scheme (not from the paper: Euler
+    --Maruyama or Milstein).
     """
 
     t_fine: Optional[np.ndarray]

@@ -69,6 +69,10 @@ def numba_reason(exc: BaseException, limit: int = 700) -> str:
     str
         E.g. ``"Unknown attribute 'erf' of type Module(scipy.special); at line 5 of model.py:
         `return np.array([sp.erf(x[0]), x[1]])`"``.
+
+    References
+    ----------
+    Not from the paper: a summary of Numba's compilation error messages (https://numba.readthedocs.io).
     """
     text = _ANSI.sub("", str(exc))
     if not text.strip():
@@ -330,6 +334,16 @@ def drift_rows(system):
     -------
     numba dispatcher or None
         The row-wise drift, or ``None``.
+
+    Raises
+    ------
+    ValueError
+        When ``system`` is not a NonlinearSystem (no ``f_user``, ``drift_numba`` or ``D``).
+
+    References
+    ----------
+    Not from the paper: Numba code generation (https://numba.readthedocs.io) of the drift f of Equation (2.1)
+    (``eq0``), a row-wise variant for the simulation kernels.
     """
     _need_system(system)
     cache = getattr(system, "_cache", None)
@@ -378,6 +392,16 @@ def drift_lanes(system):
     -------
     numba dispatcher or None
         The lane-wise drift, or ``None``.
+
+    Raises
+    ------
+    ValueError
+        When ``system`` is not a NonlinearSystem (no ``f_user``, ``drift_numba`` or ``D``).
+
+    References
+    ----------
+    Not from the paper: Numba code generation (https://numba.readthedocs.io) of the drift f of Equation (2.1)
+    (``eq0``), a lane-wise (structure of arrays) variant for the lock-step Dormand--Prince kernel.
     """
     _need_system(system)
     cache = getattr(system, "_cache", None)
@@ -428,6 +452,11 @@ def drift_into(system):
     ------
     ValueError
         If Numba cannot compile the drift (message from ``drift_numba``).
+
+    References
+    ----------
+    Not from the paper: Numba code generation (numba.njit with an explicit signature, Numba's first-class function
+    types; https://numba.readthedocs.io) of the drift f of Equation (2.1) (``eq0``), an allocation-free variant.
     """
     _need_system(system)
     cache = getattr(system, "_cache", None)
@@ -517,6 +546,11 @@ def check_drift(system, inputs):
     ValueError
         The drift raises, returns the wrong shape or non-finite values, or its Numba compilation disagrees with
         the Python function.
+
+    References
+    ----------
+    Not from the paper: Numba code generation (numba.njit; https://numba.readthedocs.io) of the drift f of Equation
+    (2.1) (``eq0``).
     """
     _need_system(system)
     inputs = real_array("inputs", inputs, allow_empty=True, hint="inputs is U_q, a (k, m) array.")

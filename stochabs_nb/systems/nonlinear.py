@@ -85,6 +85,11 @@ class NonlinearSystem(System):
     ValueError
         Bad dimensions, sets or bounds; a drift that fails at the centre of D; ``enclosure="global"``
         when the global enclosure is unbounded or cannot be computed (the message says which).
+
+    References
+    ----------
+    Definition 2.1 (``Def_control_sys``) and Equation (2.1) (``eq0``): a stochastic control system with a nonlinear
+    drift f and a linear diffusion; the pendulum of Equation (6.1) (``example``) is one.
     """
 
     f_user: Callable
