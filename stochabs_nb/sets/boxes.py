@@ -413,7 +413,7 @@ class BoxUnion:
     References
     ----------
     Section 2.1 (``II.A``): finite unions of boxes ``A = U_j A_j`` with ``span(A) = min_j span(A_j)`` and
-    ``[A]_eta = U_j [A_j]_eta`` (the input set ``U`` and the domain ``D`` of Section 5 (``existence``)).
+    ``[A]_eta = U_j [A_j]_eta``; the toolkit describes the input set ``U`` and the domain ``D`` with them.
     """
 
     boxes: tuple
@@ -677,8 +677,8 @@ class FiniteSet:
 
     References
     ----------
-    Remark 5.6 (``remark5``): with a finite input set the results of Section 5 (``existence``) hold with
-    ``U_q = U`` and ``mu = 0``.
+    Remark 5.6 (``remark5``): with a finite input set, Theorem 5.1 (``main_theorem``) and Theorem 5.3
+    (``main_theorem2``) (and their corollaries) hold with ``U_q = U`` and ``mu = 0``.
     """
 
     points: np.ndarray
