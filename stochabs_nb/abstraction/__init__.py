@@ -187,7 +187,7 @@ def abstract(
         Build on a Dask cluster instead of in process
         (:func:`~stochabs_nb.abstraction.distributed.abstract_distributed`): blocks of ``chunk_size`` states are
         built by the same kernels on the workers and written straight to the Zarr store ``store``; the result is a
-        :class:`~stochabs_nb.abstraction.chunked.ChunkedModel`, bit for bit the model of the in-process build.
+        :class:`~stochabs_nb.abstraction.chunked_model.ChunkedModel`, bit for bit the model of the in-process build.
         ``None`` (default): in process.
     store : str or path, optional
         With ``executor``: the Zarr store (a path every worker reaches).

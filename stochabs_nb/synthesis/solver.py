@@ -203,7 +203,7 @@ def synthesize(
         Bytes the synthesis may use (capped at the available memory; default 90 % of it).
     executor : dask.distributed.Client, optional
         Solve on a Dask cluster (:func:`~stochabs_nb.synthesis.distributed.synthesize_distributed`): the fixpoints
-        iterate over blocks of a Zarr-backed model (:class:`~stochabs_nb.abstraction.chunked.ChunkedModel`) on the
+        iterate over blocks of a Zarr-backed model (:class:`~stochabs_nb.abstraction.chunked_model.ChunkedModel`) on the
         workers; the same winning set and strategy as in process.  ``None`` (default): in process.
 
     Returns
