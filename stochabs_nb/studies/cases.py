@@ -437,12 +437,12 @@ def paper_certificate(case: Case):
 
     _check_case(case, "paper_certificate")
     p = case.params
-    if "P" not in p or not getattr(case, "printed_constants", None):
+    if "P" not in p:
         raise InputError(
-            f"paper_certificate: case {getattr(case, 'name', '?')!r} has no printed P and constants (a case of no "
-            "paper); use sound_certificate(case) for the toolkit's own certificate."
+            f"paper_certificate: case {getattr(case, 'name', '?')!r} has no printed P (a case of no paper); use "
+            "sound_certificate(case) for the toolkit's own certificate."
         )
-    kw = dict(case.printed_constants)
+    kw = dict(getattr(case, "printed_constants", None) or {})
     return certify(case.system, p["q"], P=p["P"], V_scale=p["V_scale"], finite_inputs=p["finite_inputs"], **kw)
 
 
