@@ -76,25 +76,28 @@ def test_label_problem_agrees_with_the_synthesis_on_a_built_grid(motor):
 
 
 def test_thin_label_is_said_before_build_and_build_is_refused(motor, monkeypatch):
-    from stochabs_nb.viz.dashboard import view
+    from stochabs_nb.viz.dashboard import build as build_module
 
     d = _dash(motor)
-    assert not d.build_button.disabled
+    assert d.label_warning() is None and "Build will refuse" not in d.readouts["status"].value
     eta = d.state["eta"]
     d.labels = dict(d.labels, W=Box([4.5, -1.0], [4.5 + eta / 3, 1.0]))
     d.refresh()
     status = d.readouts["status"].value
-    assert "Cannot build: label &#x27;W&#x27; is thinner than one grid cell" in status
-    assert f"η = {eta:.4g}" in status and d.build_button.disabled
-    assert "thinner" in d.build_button.tooltip
-    calls = []
-    monkeypatch.setattr(view, "build_problem", lambda *a, **k: calls.append(a))
-    assert d.build() is None and "Cannot build: label" in d.build_out.value
-    assert calls == []  # nothing was built
-    # a finer grid (a typed eta under the width) makes it buildable again
+    assert "Build will refuse: label &#x27;W&#x27; is thinner than one grid cell" in status
+    assert f"η = {eta:.4g}" in status and "type η ≤" in status
+    assert "thinner" in d.build_button.tooltip and not d.build_button.disabled
+    # Build refuses at once with the same line, before the abstraction (the model is never asked for)
+    model = []
+    monkeypatch.setattr(build_module.Problem, "model", lambda self: model.append(1))
+    assert d.build() is None
+    out = d.build_out.value
+    assert "Build failed: Nothing built: label &#x27;W&#x27; is thinner than one grid cell" in out, out
+    assert model == [] and not d.build_button.disabled and "\n" not in out
+    # a finer grid (a typed eta under the width) removes the warning
     d.controls["eta_auto"].value = False
     d.controls["eta"].value = float(f"{eta / 4:.4g}")
-    assert d.unbuildable_reason() is None and not d.build_button.disabled
+    assert d.label_warning() is None and "Build will refuse" not in d.readouts["status"].value
 
 
 def test_case_labels_become_thin_at_a_coarse_eta(motor):
@@ -103,7 +106,7 @@ def test_case_labels_become_thin_at_a_coarse_eta(motor):
     assert d.state["feasible"] and d.state["eta"] > 0.5, d.state["message"]
     status = d.readouts["status"].value
     assert "label &#x27;W&#x27; is thinner than one grid cell: 0.5 wide along ξ₁ &lt; η = 0.5483" in status
-    assert d.build_button.disabled
+    assert d.unbuildable_reason() is None  # said, and refused by Build, but the button is not locked
 
 
 def test_build_problem_refuses_a_thin_label_before_the_abstraction(motor):

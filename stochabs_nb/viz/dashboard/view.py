@@ -498,8 +498,20 @@ class Dashboard(_SliderControls, _VBox):
                 f"<div class='sab-message sab-unbuildable' style='color:#b35900'>Cannot build: "
                 f"{html.escape(reason)}</div>"
             )
+        warning = None if reason else self.label_warning(r)
+        if warning:
+            self.readouts["status"].value += (
+                f"<div class='sab-message sab-label-warning' style='color:#b35900'>Build will refuse: "
+                f"{html.escape(warning)}</div>"
+            )
         self.build_button.disabled = not (r.get("ok") and r.get("feasible")) or bool(reason)
-        self.build_button.tooltip = f"Cannot build: {reason}" if reason else "Build, synthesise and simulate"
+        self.build_button.tooltip = (
+            f"Cannot build: {reason}"
+            if reason
+            else f"Build will refuse: {warning}"
+            if warning
+            else "Build, synthesise and simulate"
+        )
         self.timings["refresh"] = time.perf_counter() - t
         return r
 
@@ -514,9 +526,9 @@ class Dashboard(_SliderControls, _VBox):
         Returns
         -------
         str or None
-            The reason and what to change: no specification, an empty input grid, no state, a label thinner
-            than one grid cell or without a grid point (:func:`~.build.label_problem`), or more states than the
-            dashboard's ``max_states``.
+            The reason and what to change: no specification, an empty input grid, no state, or more states than
+            the dashboard's ``max_states``.  A label the grid cannot represent is :meth:`label_warning`'s (Build
+            stays enabled and refuses it at once, before the abstraction, with the same line).
         """
         r = self.state if r is None else r
         if not (r.get("ok") and r.get("feasible")):
@@ -528,18 +540,38 @@ class Dashboard(_SliderControls, _VBox):
             return "the input grid U_q has no point for this mu; choose a positive mu below the span of U."
         if n_st is not None and n_st <= 0:
             return "the state grid [D]_eta has no point; choose a smaller eta."
-        try:
-            label = label_problem(self.labels, r.get("eta"), getattr(self.system, "D", None))
-        except ValueError as exc:  # a callback never raises into the front end: the message is the reason
-            label = str(exc)
-        if label:
-            return label
         if n_st is not None and n_st > self.max_states:
             return (
                 f"|X_q| = {n_st:,} states exceeds the dashboard's limit of {self.max_states:,}; choose a larger "
                 "epsilon or tau (a larger eta), or pass a larger max_states."
             )
         return None
+
+    def label_warning(self, r: Optional[dict] = None) -> Optional[str]:
+        """A label of the specification that the grid at the design's ``eta`` cannot represent, or None.
+
+        Shown in the read-outs before Build ("Build will refuse: label 'W' is thinner than one grid cell: 0.5 wide
+        along ξ₁ < η = 0.548; ..."); a click on Build then fails at once, before the abstraction, with that line
+        (:func:`~.build.build_problem`), never with an empty label.
+
+        Parameters
+        ----------
+        r : dict, optional
+            Read-outs (default: the current :attr:`state`).
+
+        Returns
+        -------
+        str or None
+            :func:`~.build.label_problem`'s line for the labels at ``r["eta"]`` (``None`` for a setting that is
+            not feasible: the read-outs already say why).
+        """
+        r = self.state if r is None else r
+        if not (r.get("ok") and r.get("feasible")) or not self.spec:
+            return None
+        try:
+            return label_problem(self.labels, r.get("eta"), getattr(self.system, "D", None))
+        except ValueError as exc:  # a callback never raises into the front end: the message is the warning
+            return str(exc)
 
     def _curve(self, p: Params):
         key = (p.q, p.certificate, p.h_method, p.norm, p.convention, p.finite_inputs, p.mu)
