@@ -245,7 +245,27 @@ def _group_by_sort(succ, codes, C, N, M, used_x, n_side, pair_proto):
                 grp_start[g] = e
                 g += 1
                 prev = c
-    return grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near
+    sh = _ushift(M)
+    grp_xu = np.empty(n_near + n_side, pair_proto.dtype)
+    for e in range(n_near):
+        grp_xu[e] = (grp_x[e] << sh) | grp_u[e]
+    return grp_ptr, grp_m, grp_code, grp_start, grp_xu, n_near
+
+
+@njit(cache=True, inline="always")
+def _ushift(M):
+    """The bits of an input ``0 .. M - 1`` in a group entry ``x << sh | u`` (:func:`box_groups`)."""
+    sh = 0
+    while (1 << sh) < M:
+        sh += 1
+    return np.int64(sh)
+
+
+@njit(cache=True, inline="always")
+def _entry_pair(xu, sh, M):
+    """The pair index ``x * M + u`` of a group entry ``x << sh | u``."""
+    xu = np.int64(xu)
+    return (xu >> sh) * M + (xu & ((np.int64(1) << sh) - 1))
 
 
 @njit(cache=True, inline="always")
@@ -260,7 +280,7 @@ def _popcount(v):
 @njit(cache=True)
 def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
     """The groups of the pairs with a nearest successor, at most 64 shape codes: ``(grp_ptr, grp_m, grp_code,
-    grp_start, grp_x, grp_u, n_near)`` of :func:`box_groups` (``grp_x``/``grp_u`` with ``n_side`` free entries at
+    grp_start, grp_xu, n_near)`` of :func:`box_groups` (``grp_xu`` with ``n_side`` free entries at
     the end, ``grp_start`` with ``n_side + 1``).
 
     Three passes over the pairs in memory order: the codes in use by nearest successor (a bit mask per state), the
@@ -306,11 +326,12 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
         fill[g + 1] += fill[g]
     n_near = fill[G_m]
     grp_start = fill.copy()
-    grp_x = np.empty(n_near + n_side, pair_proto.dtype)
-    grp_u = np.empty(n_near + n_side, pair_proto.dtype)
+    sh = _ushift(M)
+    grp_xu = np.empty(n_near + n_side, pair_proto.dtype)
     for x in range(N):
         if not used_x[x]:
             continue
+        xs = np.int64(x) << sh
         for u in range(M):
             p = x * M + u
             m = succ[p]
@@ -318,10 +339,9 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
                 below = (one << np.uint64(codes[p])) - one
                 g = grp_ptr[m] + _popcount(mask[m] & below)
                 f = fill[g]
-                grp_x[f] = x
-                grp_u[f] = u
+                grp_xu[f] = xs | u
                 fill[g] = f + 1
-    return grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near
+    return grp_ptr, grp_m, grp_code, grp_start, grp_xu, n_near
 
 
 @njit(cache=True)
@@ -346,11 +366,12 @@ def box_groups(
     Only the pairs ``(x, u)`` with ``used_x[x] != 0`` are grouped (the states with a consistent automaton state:
     no subgame ever holds another pair's environment vertex).
 
-    Returns ``(grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, kind, side_ptr, side_pred, nb_lo,
+    Returns ``(grp_ptr, grp_m, grp_code, grp_start, grp_xu, kind, side_ptr, side_pred, nb_lo,
     nb_hi, side_lo, side_hi, covered)``: the groups
     of nearest successor ``m`` are ``grp_ptr[m] .. grp_ptr[m + 1]`` (``G_m = grp_ptr[-1]`` of them, nearest
     ``grp_m[g]``, code ``grp_code[g]``), then one group per grouped side-table pair (``G_m + i``, its box
-    ``side_lo[i]``/``side_hi[i]``); the pairs of group ``g`` are ``grp_x[e] * M + grp_u[e]`` for ``e`` in
+    ``side_lo[i]``/``side_hi[i]``); the pairs ``(x, u)`` of group ``g`` are ``grp_xu[e] = x << sh | u`` (``sh =
+    _ushift(M)`` bits for the input: one array, shifts instead of divisions) for ``e`` in
     ``grp_start[g] .. grp_start[g + 1]`` (increasing; dtype of ``pair_proto``; the group of a pair:
     :func:`_pair_group`); ``kind[g]`` is 0 (empty box: empty row), 1 (the row holds the sink) or 2 (every
     point of the box is a state); ``side_ptr``/``side_pred``: for every state the side groups of kind 2 whose
@@ -381,20 +402,20 @@ def box_groups(
             side_lo[i, a] = side_lo_all[side_idx[i], a]
             side_hi[i, a] = side_hi_all[side_idx[i], a]
     if C <= 64:
-        grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near = _group_by_mask(
+        grp_ptr, grp_m, grp_code, grp_start, grp_xu, n_near = _group_by_mask(
             succ, codes, N, M, used_x, n_side, pair_proto
         )
     else:
-        grp_ptr, grp_m, grp_code, grp_start, grp_x, grp_u, n_near = _group_by_sort(
+        grp_ptr, grp_m, grp_code, grp_start, grp_xu, n_near = _group_by_sort(
             succ, codes, C, N, M, used_x, n_side, pair_proto
         )
     G_m = grp_ptr[N]
     G = G_m + n_side
+    sh = _ushift(M)
     for i in range(n_side):
         sp = side_pairs[side_idx[i]]
         x = sp // M
-        grp_x[n_near + i] = x
-        grp_u[n_near + i] = sp - x * M
+        grp_xu[n_near + i] = (x << sh) | (sp - x * M)
         grp_start[G_m + i] = n_near + i
     grp_start[G] = n_near + n_side
     # kinds, the neighbourhood of the codes in use
@@ -485,8 +506,7 @@ def box_groups(
         grp_m,
         grp_code,
         grp_start,
-        grp_x,
-        grp_u,
+        grp_xu,
         kind,
         side_ptr,
         side_pred,
@@ -635,16 +655,6 @@ def _coords(xt, s2l, is_box, strides, kt):
         kt[i] = k
 
 
-@njit(cache=True, inline="always")
-def _push(ev, ne, key):
-    if ne == ev.size:
-        e2 = np.empty(2 * ev.size, np.int64)
-        e2[:ne] = ev[:ne]
-        ev = e2
-    ev[ne] = key
-    return ev
-
-
 @njit(cache=True)
 def box_attr0_rest(
     alive0,
@@ -655,8 +665,7 @@ def box_attr0_rest(
     grp_m,
     grp_code,
     grp_start,
-    grp_x,
-    grp_u,
+    grp_xu,
     kind,
     covered,
     side_ptr,
@@ -695,6 +704,8 @@ def box_attr0_rest(
     hi = np.empty(n, np.int64)
     idx = np.empty(n, np.int64)
     kt = np.empty(n, np.int64)
+    sh = _ushift(M)
+    um = (np.int64(1) << sh) - 1
     D, dl = _nbhd(nb_lo, nb_hi, strides)
     gcnt = np.zeros(A * G, np.int32)
     for g in range(G):
@@ -706,7 +717,7 @@ def box_attr0_rest(
                 continue
             part = False
             for e in range(grp_start[g], grp_start[g + 1]):
-                if alive0[q * N + grp_x[e]]:
+                if alive0[q * N + (grp_xu[e] >> sh)]:
                     part = True
                     break
             if not part:
@@ -726,7 +737,8 @@ def box_attr0_rest(
             queue[tail] = v
             tail += 1
     buf = np.empty(256, np.int64)
-    ev = np.empty(256, np.int64)
+    ev = np.empty(512, np.int64)  # the replay's keys and vertices
+    rs = np.empty(64, np.int64)  # where each run of the step starts among its candidates
     while head < tail:
         t = queue[head]
         head += 1
@@ -751,39 +763,73 @@ def box_attr0_rest(
                     c -= 1
                     gcnt[gi] = c
                     if c == 0:
+                        if runs == rs.size:
+                            r2 = np.empty(2 * rs.size, np.int64)
+                            r2[:runs] = rs[:runs]
+                            rs = r2
+                        rs[runs] = ne
                         runs += 1
                         rest[gi] = 0
                         qN = q * N
                         for e in range(grp_start[g], grp_start[g + 1]):
-                            v = qN + grp_x[e]
+                            xu = grp_xu[e]
+                            v = qN + (xu >> sh)
                             a = attr0[v]
                             if a == 0:
                                 if alive0[v]:  # a candidate of this step: its least input so far in strat
                                     attr0[v] = 2
-                                    strat[v] = grp_u[e]
-                                    ev = _push(ev, ne, v)
+                                    strat[v] = xu & um
+                                    queue[tail + ne] = v  # staged after the queue's tail (each vertex once)
                                     ne += 1
-                            elif a == 2 and grp_u[e] < strat[v]:
-                                strat[v] = grp_u[e]
+                            elif a == 2 and (xu & um) < strat[v]:
+                                strat[v] = xu & um
         # the CSR kernel attracts v at its first zero in (pair, automaton state) order: the pair of its least
         # input; one run came in that order already
         if runs > 1:
-            for e in range(ne):
-                v = ev[e]
-                q = v // N
-                x = v - q * N
-                ev[e] = (x * M + strat[v]) * A + q
-            ev[:ne].sort()
-            for e in range(ne):
-                key = ev[e]
-                q = key % A
-                ev[e] = q * N + (key // A) // M
-        for e in range(ne):
-            v = ev[e]
-            attr0[v] = 1
-            queue[tail] = v
-            tail += 1
+            ev = _replay(queue, tail, ne, rs, runs, strat, N, M, A, ev)
+        for e in range(tail, tail + ne):
+            attr0[queue[e]] = 1
+        tail += ne
     return attr0
+
+
+@njit(cache=True)
+def _replay(queue, tail, ne, rs, runs, strat, N, M, A, ev):
+    """Put the ``ne`` candidates ``queue[tail:tail + ne]`` of one step of :func:`box_attr0_rest` in the CSR order:
+    by key ``(x * M + strat[v]) * A + q``.  Each of the ``runs`` runs (starting at ``rs[r]``: the candidates one
+    group's counter brought, state increasing, one automaton state) is already in that order: merged when few,
+    sorted otherwise.  Returns the buffer ``ev`` (grown when needed)."""
+    if ev.size < 2 * ne:
+        ev = np.empty(4 * ne, np.int64)
+    for e in range(ne):
+        v = queue[tail + e]
+        q = v // N
+        ev[e] = ((v - q * N) * M + strat[v]) * A + q
+    if runs > 16:
+        ev[:ne].sort()
+        for e in range(ne):
+            key = ev[e]
+            q = key % A
+            queue[tail + e] = q * N + (key // A) // M
+        return ev
+    for e in range(ne):
+        ev[ne + e] = queue[tail + e]
+    heads = rs[:runs].copy()
+    ends = np.empty(runs, np.int64)
+    for r in range(runs - 1):
+        ends[r] = rs[r + 1]
+    ends[runs - 1] = ne
+    for o in range(ne):
+        best = -1
+        bk = np.int64(0)
+        for r in range(runs):
+            i = heads[r]
+            if i < ends[r] and (best < 0 or ev[i] < bk):
+                best = r
+                bk = ev[i]
+        queue[tail + o] = ev[ne + heads[best]]
+        heads[best] += 1
+    return ev
 
 
 @njit(cache=True)
@@ -797,8 +843,7 @@ def box_attr1_rest(
     grp_m,
     grp_code,
     grp_start,
-    grp_x,
-    grp_u,
+    grp_xu,
     kind,
     covered,
     side_ptr,
@@ -834,6 +879,7 @@ def box_attr1_rest(
     # less those (one pass over the pairs in memory order, no group looked up)
     G_m = grp_code.size
     M = n_inputs
+    sh = _ushift(M)
     n_live = 0
     n_dead = 0
     for g in range(G):
@@ -860,9 +906,9 @@ def box_attr1_rest(
                 if succ[p] >= 0:
                     c += 1
                 else:
-                    while sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] < p:
+                    while sg < G and _entry_pair(grp_xu[grp_start[sg]], sh, M) < p:
                         sg += 1
-                    if sg < G and np.int64(grp_x[grp_start[sg]]) * M + grp_u[grp_start[sg]] == p:
+                    if sg < G and _entry_pair(grp_xu[grp_start[sg]], sh, M) == p:
                         c += 1
             for q in range(A):
                 v = q * N + x
@@ -875,7 +921,7 @@ def box_attr1_rest(
                 continue
             qN = q * N
             for e in range(grp_start[g], grp_start[g + 1]):
-                v = qN + grp_x[e]
+                v = qN + (grp_xu[e] >> sh)
                 if alive0[v] and not target[v]:
                     if live:
                         cnt0[v] += 1
@@ -916,7 +962,7 @@ def box_attr1_rest(
                 rest[gi] = 0
                 qN = q * N
                 for e in range(grp_start[g], grp_start[g + 1]):
-                    v = qN + grp_x[e]
+                    v = qN + (grp_xu[e] >> sh)
                     if alive0[v] and not attr0[v]:
                         c = cnt0[v] - 1
                         cnt0[v] = c
@@ -928,7 +974,7 @@ def box_attr1_rest(
 
 
 @njit(cache=True, inline="always")
-def _pair_group(p, succ, codes, grp_ptr, grp_code, grp_start, grp_x, grp_u, M):
+def _pair_group(p, succ, codes, grp_ptr, grp_code, grp_start, grp_xu, M):
     """The group of a grouped pair ``p`` (:func:`box_groups`), ``-1`` for a pair in no group."""
     m = succ[p]
     if m >= 0:
@@ -937,6 +983,7 @@ def _pair_group(p, succ, codes, grp_ptr, grp_code, grp_start, grp_x, grp_u, M):
             if grp_code[g] == c:
                 return g
         return -1
+    sh = _ushift(M)
     # the side groups G_m .. G - 1 hold one pair each, in increasing pair order: a binary search
     G_m = grp_code.size
     lo = G_m
@@ -944,13 +991,13 @@ def _pair_group(p, succ, codes, grp_ptr, grp_code, grp_start, grp_x, grp_u, M):
     while lo < hi:
         mid = (lo + hi) // 2
         e = grp_start[mid]
-        if np.int64(grp_x[e]) * M + grp_u[e] < p:
+        if _entry_pair(grp_xu[e], sh, M) < p:
             lo = mid + 1
         else:
             hi = mid
     if lo < grp_start.size - 1:
         e = grp_start[lo]
-        if np.int64(grp_x[e]) * M + grp_u[e] == p:
+        if _entry_pair(grp_xu[e], sh, M) == p:
             return lo
     return -1
 
@@ -965,8 +1012,7 @@ def box_choose_stay(
     codes,
     grp_ptr,
     grp_start,
-    grp_x,
-    grp_u,
+    grp_xu,
     grp_m,
     grp_code,
     kind,
@@ -999,7 +1045,7 @@ def box_choose_stay(
         x = v - q * N
         first = -1
         for u in range(M):
-            g = _pair_group(x * M + u, succ, codes, grp_ptr, grp_code, grp_start, grp_x, grp_u, M)
+            g = _pair_group(x * M + u, succ, codes, grp_ptr, grp_code, grp_start, grp_xu, M)
             if g < 0 or not h[q * G + g]:
                 continue
             if first < 0:

@@ -283,14 +283,15 @@ class _BoxGame(_Game):
             raise SpecError(f"model.successors has {self.succ.size} entries, expected n_states*n_inputs = {N * M}.")
         self.bx = _box_arrays(boxes, N, M)
         b = self.bx
-        pdt = np.int32 if N * M < np.iinfo(np.int32).max else np.int64
+        # a group entry is ``x << sh | u`` (sh = the bits of an input; KB.box_groups)
+        self.ush = int(max(M - 1, 0)).bit_length()
+        pdt = np.int32 if (N << self.ush) < np.iinfo(np.int32).max else np.int64
         (
             self.grp_ptr,
             self.grp_m,
             self.grp_code,
             self.grp_start,
-            self.grp_x,
-            self.grp_u,
+            self.grp_xu,
             self.grp_kind,
             self.side_ptr,
             self.side_pred,
@@ -321,8 +322,7 @@ class _BoxGame(_Game):
             self.grp_m,
             self.grp_code,
             self.grp_start,
-            self.grp_x,
-            self.grp_u,
+            self.grp_xu,
             self.grp_kind,
             self.covered,
             self.side_ptr,
@@ -409,8 +409,7 @@ class _BoxGame(_Game):
             b["codes"],
             g.grp_ptr,
             g.grp_start,
-            g.grp_x,
-            g.grp_u,
+            g.grp_xu,
             g.grp_m,
             g.grp_code,
             g.grp_kind,
@@ -431,7 +430,8 @@ class _BoxGame(_Game):
         for the tests)."""
         A, N, M = self.A, self.N, self.M
         g = np.full(N * M, -1, np.int64)  # the group of every pair (-1: none)
-        g[self.grp_x.astype(np.int64) * M + self.grp_u] = np.repeat(
+        xu = self.grp_xu.astype(np.int64)
+        g[(xu >> self.ush) * M + (xu & ((1 << self.ush) - 1))] = np.repeat(
             np.arange(self.grp_start.size - 1), np.diff(self.grp_start)
         )
         g = g.reshape(N, M)
