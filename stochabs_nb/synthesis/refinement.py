@@ -86,6 +86,7 @@ def refine_abstract_run(controller: Controller, x0, steps: int) -> AbstractRunRe
     Parameters
     ----------
     controller : Controller
+        The controller (of :func:`~stochabs_nb.synthesis.synthesize` or :meth:`Controller.load`).
     x0 : (n,) array_like
         Concrete initial state (in the winning region).
     steps : int

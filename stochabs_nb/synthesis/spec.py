@@ -136,10 +136,9 @@ def safety(Z, name: str = "Z") -> tuple[str, dict]:
 
     References
     ----------
-    Not from the paper: an LTL shortcut of the toolkit (``G Z`` in Spot's syntax); the paper's DC-motor
-    specification has ``[]Z`` as its safety part. the guarantee a refined controller carries to ``Sigma`` is for the
-    inflated formula ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise
-    in time; :mod:`stochabs_nb.guarantees`).
+    Not from the paper: an LTL shortcut of the toolkit (``G Z``); ``[]Z`` is the safety part of the paper's DC-motor
+    specification. A refined controller's guarantee on ``Sigma`` is for the inflated formula (Theorem 5.10 (``lemma6``),
+    Theorem 5.12 (``lemma2``); :mod:`stochabs_nb.guarantees`).
     """
     name = _ap_name("name", name)
     return f"G {_q(name)}", {name: _region("Z", Z)}
@@ -158,6 +157,7 @@ def reach(W, name: str = "W") -> tuple[str, dict]:
     Returns
     -------
     (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *reach(W))``.
 
     Raises
     ------
@@ -166,9 +166,9 @@ def reach(W, name: str = "W") -> tuple[str, dict]:
 
     References
     ----------
-    Not from the paper: an LTL shortcut of the toolkit (``F W`` in Spot's syntax).  For ``<>W`` the paper states the
-    guarantee of Theorem 5.12 (``lemma2``): the refinement of a controller enforcing ``<>W`` on ``S_q(Sigma)``
-    satisfies ``<>W^e`` on ``S_tau(Sigma)`` with a probability that Markov's inequality bounds
+    Not from the paper: an LTL shortcut of the toolkit (``F W``). For ``<>W`` the paper states Theorem 5.12
+    (``lemma2``): the refinement of a controller enforcing ``<>W`` on ``S_q(Sigma)`` satisfies ``<>W^e`` on
+    ``S_tau(Sigma)`` with a probability bounded by Markov's inequality
     (:func:`stochabs_nb.guarantees.lemma2_probability`).
     """
     name = _ap_name("name", name)
@@ -198,6 +198,7 @@ def reach_avoid(W, A, names: tuple[str, str] = ("W", "A"), *, margin: float = 0.
     Returns
     -------
     (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *reach_avoid(W, A))``.
 
     Raises
     ------
@@ -244,11 +245,14 @@ def reach_and_stay(W, name: str = "W") -> tuple[str, dict]:
     Parameters
     ----------
     W : Box or BoxUnion
+        Region to reach and then stay in forever.
     name : str
+        Proposition name (an identifier).
 
     Returns
     -------
     (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *reach_and_stay(W))``.
 
     Raises
     ------
@@ -257,10 +261,9 @@ def reach_and_stay(W, name: str = "W") -> tuple[str, dict]:
 
     References
     ----------
-    Not from the paper: an LTL shortcut of the toolkit (``F G W``); the paper's DC-motor specification has ``<>[]W``
-    as its reach-and-stay part. the guarantee a refined controller carries to ``Sigma`` is for the inflated formula
-    ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise in time;
-    :mod:`stochabs_nb.guarantees`).
+    Not from the paper: an LTL shortcut of the toolkit (``F G W``); ``<>[]W`` is the reach-and-stay part of the paper's
+    DC-motor specification. A refined controller's guarantee on ``Sigma`` is for the inflated formula (Theorem 5.10
+    (``lemma6``), Theorem 5.12 (``lemma2``); :mod:`stochabs_nb.guarantees`).
     """
     name = _ap_name("name", name)
     return f"F G {_q(name)}", {name: _region("W", W)}
@@ -274,10 +277,12 @@ def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, di
     W, Z : Box or BoxUnion
         Region to reach and stay in, region to stay in throughout.
     names : (str, str)
+        Proposition names of ``W`` and ``Z`` (two different identifiers).
 
     Returns
     -------
     (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *reach_stay_while(W, Z))``.
 
     Raises
     ------
@@ -286,10 +291,10 @@ def reach_stay_while(W, Z, names: tuple[str, str] = ("W", "Z")) -> tuple[str, di
 
     References
     ----------
-    The paper's DC-motor specification ``<>[]W & []Z`` (the case study of Equation (6.2) (``DCmotor``), ``W = [4.5,
-    5] x [-0.25, 0.25]``, ``Z = [-5, 5] x [-0.25, 0.25]``), written in Spot's syntax; the guarantee a refined
-    controller carries to ``Sigma`` is for the inflated formula ``phi^r`` (Theorem 5.10 (``lemma6``) over a finite
-    horizon, Theorem 5.12 (``lemma2``) pointwise in time; :mod:`stochabs_nb.guarantees`).
+    The paper's DC-motor specification ``<>[]W & []Z`` (the case study of Equation (6.2) (``DCmotor``):
+    ``W = [4.5, 5] x [-0.25, 0.25]``, ``Z = [-5, 5] x [-0.25, 0.25]``) in Spot's syntax. A refined controller's
+    guarantee on ``Sigma`` is for the inflated formula (Theorem 5.10 (``lemma6``), Theorem 5.12 (``lemma2``);
+    :mod:`stochabs_nb.guarantees`).
     """
     if isinstance(names, (str, bytes)) or not isinstance(names, (Sequence, np.ndarray)) or len(names) != 2:
         raise SpecError(f"names must be a pair of proposition names (reach-and-stay, stay), got {_short(names)}.")
@@ -305,12 +310,14 @@ def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[
     Parameters
     ----------
     targets : sequence of Box or BoxUnion
+        The regions, in the order they are to be visited (at least one).
     names : sequence of str, optional
-        Default ``W1, W2, ...``.
+        One distinct proposition name per target; default ``W1, W2, ...``.
 
     Returns
     -------
     (spec, labels) : (str, dict)
+        Arguments for :func:`synthesize`: ``synthesize(model, *sequence([W1, W2]))``.
 
     Raises
     ------
@@ -319,10 +326,9 @@ def sequence(targets: Sequence, names: Optional[Sequence[str]] = None) -> tuple[
 
     References
     ----------
-    Not from the paper: an LTL shortcut of the toolkit.  The paper's pendulum specification ``<>[]W1 & <>(W1 &
-    <>W2)`` (the case study of Equation (6.1) (``example``)) holds the sequence ``<>(W1 & <>W2)`` as its second
-    part; the guarantee a refined controller carries to ``Sigma`` is for the inflated formula ``phi^r`` (Theorem
-    5.10 (``lemma6``) over a finite horizon, Theorem 5.12 (``lemma2``) pointwise in time;
+    Not from the paper: an LTL shortcut of the toolkit; ``<>(W1 & <>W2)`` is the second part of the paper's pendulum
+    specification ``<>[]W1 & <>(W1 & <>W2)`` (the case study of Equation (6.1) (``example``)). A refined controller's
+    guarantee on ``Sigma`` is for the inflated formula (Theorem 5.10 (``lemma6``), Theorem 5.12 (``lemma2``);
     :mod:`stochabs_nb.guarantees`).
     """
     bad = isinstance(targets, (Box, BoxUnion, FiniteSet, str, bytes, Mapping, np.ndarray))
@@ -380,9 +386,9 @@ class Automaton:
 
     References
     ----------
-    Not from the paper: the automaton is Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings)'s
-    translation of the formula (min-even parity acceptance, one priority per state); the paper synthesises with
-    Pessoa's fixpoint algorithms ("standard algorithms from game theory") and defines no automaton.
+    Not from the paper: the translation of the formula by Spot (https://spot.lre.epita.fr), min-even parity acceptance
+    with one priority per state; the paper synthesises with Pessoa's fixpoint algorithms ("standard algorithms from game
+    theory") and defines no automaton.
     """
 
     aps: tuple
@@ -463,8 +469,8 @@ def parse(spec: str, label_names):
 
     References
     ----------
-    Not from the paper: Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings) parses the formula
-    (``spot.formula``); the quoting of label names that Spot reads as operators is the toolkit's.
+    Not from the paper: Spot's parser (``spot.formula``, https://spot.lre.epita.fr); the quoting of label names that
+    Spot reads as operators is the toolkit's.
     """
     spot, _ = _import_spot()
     if not isinstance(spec, str) or not spec.strip():
@@ -603,6 +609,7 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
     Returns
     -------
     Automaton
+        The automaton's arrays (``delta`` over all letters, or over ``letters`` when given).
 
     Raises
     ------
@@ -620,11 +627,10 @@ def translate(spec: str, aps: Optional[Sequence[str]] = None, *, letters=None, m
 
     References
     ----------
-    Not from the paper: Spot (https://spot.lre.epita.fr, the ``spot`` Python bindings) translates the formula into a
-    deterministic, complete, state-based parity automaton (``spot.translate(f, 'parity min even', 'deterministic',
-    'complete', 'colored', 'state-based')``); the arrays, the removal of the rejecting sink and the compression of
-    the priorities are the toolkit's.  The paper synthesises with Pessoa's fixpoint algorithms and gives no
-    translation.
+    Not from the paper: Spot's translation (https://spot.lre.epita.fr) into a deterministic, complete, state-based
+    parity automaton (``spot.translate(f, 'parity min even', 'deterministic', 'complete', 'colored', 'state-based')``);
+    the arrays, the removal of the rejecting sink and the compression of the priorities are the toolkit's. The paper
+    gives no translation (it synthesises with Pessoa).
     """
     spot, buddy = _import_spot()
     if aps is not None:
@@ -788,6 +794,7 @@ def label_letters(model, aps, labels) -> np.ndarray:
     Returns
     -------
     (n_states,) int32 array
+        The letter of every state (int64 above 31 propositions).
 
     Raises
     ------
