@@ -51,7 +51,10 @@ rigorous bound's set-up, the CSR build), :mod:`._flow_enclosure` (the validated 
 :mod:`.boxes` (:class:`~.boxes.SuccessorBoxes`, the ``"all"`` relation as one box per pair) and :mod:`.ranges` (their
 per-state-range builder, the one implementation the in-process build and a distributed worker call), and
 :mod:`.model` (:class:`SymbolicModel`, its file format and the checks on load); :func:`abstract` runs them in that
-order.  The drift's code generation is :mod:`stochabs_nb.systems.codegen`.
+order.  The drift's code generation is :mod:`stochabs_nb.systems.codegen`.  Beyond one process:
+:mod:`.chunked` (the Zarr model store: write, open, check; its layout basics in the private ``_store``),
+:mod:`.chunked_model` (:class:`~.chunked_model.ChunkedModel`, the model read block by block from a store) and
+:mod:`.distributed` (the build on a Dask cluster, block by block into a store).
 """
 
 from __future__ import annotations
