@@ -415,6 +415,12 @@ class FeedbackTables(NamedTuple):
         States of the grid.
     tau : float
         Sampling time of the model (``nan`` if it has none).
+
+    References
+    ----------
+    Section 5 (``existence``): the tables of the refinement of an abstract controller to the concrete system (the
+    feedback composition of the proposition after Corollary 5.4 (``theorem10``), from Tabuada's book). Not from the
+    paper: the table layout and the product with the specification's automaton.
     """
 
     strategy_flat: np.ndarray
@@ -488,6 +494,12 @@ def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box
     -------
     (u, q, s) : (int, int, int)
         Input index, automaton state after the update, quantised state.
+
+    References
+    ----------
+    Section 5 (``existence``): one sampling instant of the refinement of an abstract controller to the concrete
+    system (the feedback composition of the proposition after Corollary 5.4 (``theorem10``)). Not from the paper:
+    the quantisation to the nearest grid state and the automaton update of the product.
     """
     s = nearest_state(x, eta, k_lo, shape, strides, lattice_to_state, is_box)
     if s < 0 or q_prev < 0:

@@ -53,6 +53,19 @@ class SuccessorBoxes:
         ``successors == -1`` has the row ``[-1]``.
     outside_lo, outside_hi : (n_out, n) int64 arrays
         Their boxes in lattice coordinates relative to ``grid.k_lo`` (may leave ``0 .. shape - 1``).
+
+    Raises
+    ------
+    InputError
+        Arrays of the wrong shape or dtype (``successors`` not ``(n_states, n_inputs)``, ``codes`` not an unsigned
+        array of that shape, ``shapes`` not ``(n_codes, 2, n)`` int16 or with ``lo_off > hi_off``, no shape while a
+        pair has a nearest successor, side arrays of mismatched shapes).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of ``S_q(Sigma)`` (Section 4 (``symbolic``)), every row the
+    lattice points within ``eta`` of the flow. Not from the paper: its storage as implicit boxes (a nearest successor
+    and a shape code per pair, a side table at the boundary) and the out-of-domain sink.
     """
 
     grid: Grid

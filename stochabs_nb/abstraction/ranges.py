@@ -63,6 +63,12 @@ class SideEntries(NamedTuple):
         Global flat pair indices ``s * n_inputs + j`` (sorted) with nearest point outside ``[D]_eta``.
     lo, hi : (m, n) int64 arrays
         Their boxes, lattice coordinates relative to ``grid.k_lo``.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): rows of the transition relation of ``S_q(Sigma)`` that leave ``[D]_eta``. Not from the
+    paper: the sink standing for the points outside the domain and this side table (a storage choice of the
+    toolkit; the paper's ``X_q = [R^n]_eta`` has no boundary).
     """
 
     pairs: np.ndarray
@@ -88,6 +94,16 @@ def offset_bound(eta: float, max_radius: Optional[float] = None) -> int:
     -------
     int
         The bound (>= 1).
+
+    Raises
+    ------
+    InputError
+        ``eta`` is not a positive real, or ``max_radius`` is not a positive finite number.
+
+    References
+    ----------
+    Not from the paper: the lattice geometry of the toolkit's implicit successor boxes (the radius is that of the
+    rows of Equation (5.1) (``T2``)).
     """
     eta = _c.real("eta", eta, positive=True)
     r = eta * (1.0 + GRID_TOL) + MAX_ERROR_FRACTION * eta if max_radius is None else float(max_radius)
@@ -114,8 +130,19 @@ def boxes_supported(n: int, bound: int = 1) -> bool:
     -------
     bool
         True up to 8 dimensions with the default bound.
+
+    Raises
+    ------
+    InputError
+        ``n`` or ``bound`` is not a non-negative integer.
+
+    References
+    ----------
+    Not from the paper: a limit of the toolkit's implicit successor boxes (beyond it the relation is a CSR).
     """
-    return _n_codes(int(n), int(bound)) <= MAX_CODES
+    n = _c.integer("n", n, low=0)
+    bound = _c.integer("bound", bound, low=0)
+    return _n_codes(n, bound) <= MAX_CODES
 
 
 def code_dtype(n: int, bound: int = 1):
@@ -132,8 +159,19 @@ def code_dtype(n: int, bound: int = 1):
     -------
     numpy.dtype
         ``uint8``, ``uint16`` or ``uint32``.
+
+    Raises
+    ------
+    InputError
+        ``n`` or ``bound`` is not a non-negative integer, or the codes do not fit a uint32.
+
+    References
+    ----------
+    Not from the paper: the storage of the toolkit's implicit successor boxes.
     """
-    c = _n_codes(int(n), int(bound))
+    n = _c.integer("n", n, low=0)
+    bound = _c.integer("bound", bound, low=0)
+    c = _n_codes(n, bound)
     for dt in (np.uint8, np.uint16, np.uint32):
         if c - 1 <= np.iinfo(dt).max:
             return np.dtype(dt)
@@ -157,8 +195,19 @@ def shape_table(n: int, bound: int = 1) -> np.ndarray:
     -------
     (n_codes, 2, n) int16 array
         The table (read-only).
+
+    Raises
+    ------
+    InputError
+        ``n`` or ``bound`` is not a non-negative integer, or the table would exceed :data:`MAX_CODES` shapes.
+
+    References
+    ----------
+    Not from the paper: the shapes of the toolkit's implicit successor boxes (each the set of lattice points of one
+    row of Equation (5.1) (``T2``) around its nearest point).
     """
-    n, bound = int(n), int(bound)
+    n = _c.integer("n", n, low=0)
+    bound = _c.integer("bound", bound, low=0)
     if not boxes_supported(n, bound):
         raise _c.InputError(f"{_n_codes(n, bound)} box shapes exceed MAX_CODES = {MAX_CODES}; use relation='csr'.")
     base = bound + 1
@@ -192,6 +241,11 @@ class RangeContext:
         exact flow is in the row); a nonlinear pair adds its own bound (:func:`build_range`).
     max_error, rigorous : float, bool
         A linear system's rounding bound and whether it is proved (nonlinear: NaN, False).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): what a build of the transition relation of ``S_q(Sigma)`` needs once per process (the
+    exact discretisation of a linear system and the bound of its rounding, added to the radius ``eta``).
     """
 
     def __init__(self, system, grid, plan):
@@ -239,6 +293,11 @@ def prepare_range(system, grid, plan) -> RangeContext:
     ValueError
         A plan that is not ``successors="all"``, a dimension without a box code table (above 8), or a linear
         discretisation whose rounding bound the design refuses.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): prepares the build of the transition relation of ``S_q(Sigma)``; the box form is not
+    from the paper (the toolkit's implicit successor boxes).
     """
     if plan.successors != "all":
         raise _c.InputError(f"build_range builds successors='all' boxes; the plan has successors={plan.successors!r}.")
@@ -302,6 +361,13 @@ def build_range(
     ValueError
         Bad outputs or range (an :class:`~stochabs_nb.core.coerce.InputError`), a non-finite error bound of a
         finite flow, or a box beyond the code's offset bound (an integration error over what the design allows).
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the rows of the transition relation of ``S_q(Sigma)`` for a range of states (every
+    lattice point within ``eta`` of the flow, the radius enlarged by the flow's error bound); Section 4
+    (``symbolic``) for the systems. Not from the paper: the rows stored as implicit boxes (a nearest successor and a
+    shape code) and the out-of-domain sink.
     """
     ctx = _context(system, grid, plan, context)
     la, n, k = ctx.lattice, ctx.n, ctx.n_inputs
@@ -416,6 +482,11 @@ def build_linear_boxes(system, grid, plan, successors, codes, chunks, context=No
     ------
     ValueError
         As :func:`build_range`, or a side table over the memory budget.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of ``S_q(Sigma)`` of a linear system, every state. Not from the
+    paper: its storage as implicit boxes.
     """
     ctx = _context(system, grid, plan, context)
     n = ctx.n
@@ -465,6 +536,11 @@ def assemble(grid, successors, codes, entries: Sequence[SideEntries], bound: Opt
     ------
     ValueError
         Side tables over the memory budget.
+
+    References
+    ----------
+    Not from the paper: joins the pieces of the toolkit's implicit successor boxes (the relation of Equation (5.1)
+    (``T2``) built range by range).
     """
     n = grid.dim
     bound = 1 if bound is None else int(bound)
@@ -506,6 +582,16 @@ def canonical_side_boxes(grid, lo, hi):
     -------
     (lo, hi)
         The clipped boxes (the inputs themselves when nothing needs clipping).
+
+    Raises
+    ------
+    ValueError
+        ``lo`` or ``hi`` whose last axis is not the grid's dimension (NumPy cannot broadcast them).
+
+    References
+    ----------
+    Not from the paper: a storage convention of the toolkit's implicit successor boxes (the same rows of Equation
+    (5.1) (``T2``), the sink standing for the points outside ``[D]_eta``).
     """
     shape = np.asarray(grid.shape, np.int64)
     if lo.size == 0 or not (bool(np.any(lo < -1)) or bool(np.any(hi > shape))):

@@ -515,6 +515,12 @@ def normalize_semantics(semantics, model) -> str:
     ------
     SpecError
         An unknown name, or the game semantics on a model with neither ``boxes`` nor ``post_indptr``/``post_indices``.
+
+    References
+    ----------
+    Equation (5.1) (``T2``): the transition relation of ``S_q(Sigma)``, read either through the nearest successor
+    (``"deterministic"``) or with every related successor chosen by an adversary (``"game"``). Not from the paper:
+    the two semantics and their names are the toolkit's.
     """
     mode = getattr(model, "successors_mode", "nearest")
     if semantics is None:
@@ -588,6 +594,11 @@ def estimate_memory(
     ------
     ValueError
         A size that is not a non-negative integer, or an unknown semantics.
+
+    References
+    ----------
+    Not from the paper: a bound on the arrays of the toolkit's game solver (Zielonka's algorithm on the product
+    with a parity automaton, attractors with counters).
     """
     n_states = integer("n_states", n_states, low=0)
     n_inputs = integer("n_inputs", n_inputs, low=0)
@@ -630,6 +641,14 @@ def check_memory(model, n_aut, sem, *, n_letters: int = 1, memory_budget=None):
     ------
     MemoryBudgetError
         Not enough memory (with what to change; a :class:`ValueError`).
+    ValueError
+        A ``memory_budget`` that is not a positive size, or sizes that are not non-negative integers
+        (:func:`estimate_memory`).
+
+    References
+    ----------
+    Not from the paper: a guard of the toolkit's game solver (Zielonka's algorithm, attractors) against running out
+    of memory.
     """
     n_post = None
     on_boxes = sem == "game" and getattr(model, "boxes", None) is not None
