@@ -442,10 +442,66 @@ def get_dp45_grid_kernel():
     return _KERNELS["grid"]
 
 
+class _RowSplit:
+    """A serial ``nogil`` kernel over explicit points, run in threads on contiguous ranges of the points.
+
+    Every output of the points kernels is per point (row ``p`` of ``X``, ``U``, ``INBOX`` gives row ``p`` of
+    ``Y``, ``ERR``, ...), so the ranges give the same values bit for bit as one call.  Compiling a kernel with
+    ``parallel=True`` costs about 3 s more on a cold start (the parfor passes), for no speed the threads do not
+    give: the kernels' work items are independent and large.  The threads are Numba's count
+    (``numba.get_num_threads()``, i.e. ``NUMBA_NUM_THREADS``); ranges are whole multiples of :data:`LANES` points.
+
+    ``kernel``: the serial dispatcher; ``rows``: the positions of the per-point arguments.
+    """
+
+    def __init__(self, kernel, rows):
+        self.kernel = kernel
+        self.rows = tuple(rows)
+
+    def __call__(self, *args):
+        import numba
+
+        P = args[self.rows[0]].shape[0]
+        t = max(1, min(int(numba.get_num_threads()), P // (4 * LANES)))
+        if t == 1:
+            return self.kernel(*args)
+        per = -(-P // t)
+        per = -(-per // LANES) * LANES
+        bounds = [(a, min(P, a + per)) for a in range(0, P, per)]
+
+        def part(a, b):
+            sub = list(args)
+            for i in self.rows:
+                sub[i] = args[i][a:b]
+            self.kernel(*sub)
+
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=len(bounds) - 1) as pool:
+            futs = [pool.submit(part, a, b) for a, b in bounds[1:]]
+            first = None
+            try:
+                part(*bounds[0])
+            except BaseException as exc:  # noqa: BLE001 - re-raised after the other ranges finished
+                first = exc
+            for f in futs:
+                try:
+                    f.result()
+                except BaseException as exc:  # noqa: BLE001
+                    first = first if first is not None else exc
+        if first is not None:
+            raise first
+
+
 def get_dp45_points_kernel():
-    """The explicit-points Dormand--Prince kernel, compiled (or loaded from cache) on first use."""
+    """The explicit-points Dormand--Prince kernel, compiled (or loaded from cache) on first use.
+
+    Serial and ``nogil``, run over ranges of the points in Numba's number of threads (:class:`_RowSplit`).
+    """
     if "points" not in _KERNELS:
-        _KERNELS["points"] = njit(_POINTS_SIG, parallel=True, cache=True)(_dp45_points_py)
+        k = njit(_POINTS_SIG, nogil=True, cache=True)(_dp45_points_py)
+        # X, U | Y, ERR, STATUS, NSTEPS | INBOX
+        _KERNELS["points"] = _RowSplit(k, (1, 2, 8, 9, 10, 11, 16))
     return _KERNELS["points"]
 
 
@@ -763,7 +819,12 @@ def get_fixed_grid_kernel():
 
 
 def get_fixed_points_kernel():
-    """The lock-step fixed-step explicit-points kernel (compiled or loaded from cache on first use)."""
+    """The lock-step fixed-step explicit-points kernel (compiled or loaded from cache on first use).
+
+    Serial and ``nogil``, run over ranges of the points in Numba's number of threads (:class:`_RowSplit`).
+    """
     if "fixed_points" not in _KERNELS:
-        _KERNELS["fixed_points"] = njit(_FIXED_POINTS_SIG, parallel=True, cache=True)(_fixed_points_py)
+        k = njit(_FIXED_POINTS_SIG, nogil=True, cache=True)(_fixed_points_py)
+        # X, U | Y, ERR, FALLBACK | INBOX
+        _KERNELS["fixed_points"] = _RowSplit(k, (1, 2, 6, 7, 8, 14))
     return _KERNELS["fixed_points"]

@@ -2,7 +2,7 @@
 
 * A per-path pseudo-random generator: xoshiro256** seeded by splitmix64 from ``(seed, path index)``,
   Gaussian variates by Marsaglia's polar method (in pairs, no trigonometric functions).  Each path owns
-  its stream, so results do not depend on how ``prange`` distributes paths over threads (reproducible
+  its stream, so results do not depend on how the paths are distributed over threads (reproducible
   across thread counts).
 * The simulation kernels for Euler--Maruyama and Milstein (commuting linear diffusion
   ``sigma(x) = [sigma_1 x ... sigma_p x]``) with inputs held over each sampling interval, one per
@@ -855,7 +855,10 @@ def _feedback_linear_kernel(A, B, dif, run, tb, out):
 
 
 # The kernels compiled (or loaded from Numba's cache) when first used, not at import (see ``__getattr__``):
-# name -> (function, argument types, return type, parallel)
+# name -> (function, argument types, return type, parallel).  The simulation kernels are serial and ``nogil``:
+# stochabs_nb.simulation.integrate runs them over ranges of blocks of paths in Numba's number of threads (every
+# path owns its stream and its outputs: the same values bit for bit); ``parallel=True`` cost seconds more of
+# compiling on a cold start (the parfor passes) for no speed the threads do not give.
 _KERNELS = {
     "normals_kernel": (_normals_kernel, (types.uint64, types.int64, _f3), types.void, True),
     "raw_output": (_raw_output, (types.uint64, types.int64, types.int64), types.uint64, False),
@@ -863,25 +866,25 @@ _KERNELS = {
         _open_loop_kernel,
         (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, _f2, OUTPUTS_TYPE),
         types.void,
-        True,
+        False,
     ),
     "open_loop_linear_kernel": (
         _open_loop_linear_kernel,
         (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, _f2, OUTPUTS_TYPE),
         types.void,
-        True,
+        False,
     ),
     "feedback_kernel": (
         _feedback_kernel,
         (DRIFT_TYPE, ROWS_TYPE, types.boolean, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE, OUTPUTS_TYPE),
         types.void,
-        True,
+        False,
     ),
     "feedback_linear_kernel": (
         _feedback_linear_kernel,
         (_f2, _f2, DIFFUSION_TYPE, PATHS_TYPE, TABLES_TYPE, OUTPUTS_TYPE),
         types.void,
-        True,
+        False,
     ),
 }
 
@@ -899,12 +902,12 @@ def __getattr__(name):
     Returns
     -------
     numba dispatcher
-        The kernel, compiled for its explicit signature (``cache=True``; the simulation and normals kernels
-        ``parallel=True``).
+        The kernel, compiled for its explicit signature (``cache=True``; the normals kernel ``parallel=True``, the
+        simulation kernels serial and ``nogil``, run in threads by :mod:`stochabs_nb.simulation.integrate`).
     """
     if name not in _KERNELS:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     fn, args, ret, parallel = _KERNELS[name]
-    k = nb.njit(ret(*args), parallel=parallel, cache=True)(fn)
+    k = nb.njit(ret(*args), parallel=parallel, nogil=not parallel, cache=True)(fn)
     globals()[name] = k
     return k

@@ -325,28 +325,61 @@ def _empty3():
     return np.zeros((0, 0, 0))
 
 
+def _part(run, out, gdw, a, b, n_paths):
+    """The bundles of the paths ``a..b`` (path ``i`` keeps stream ``i``: ``first_path = a``)."""
+    if a == 0 and b == n_paths:
+        return run, out
+    r = run._replace(x0s=run.x0s[a:b], first_path=a, given_dw=gdw[a:b] if gdw.shape[0] else gdw)
+    o = _k.Outputs(*(arr[a:b] if arr.shape[0] else arr for arr in out))
+    return r, o
+
+
+def _threaded(call, run, out, gdw, a, b, n_paths, threads, pool):
+    """The paths ``a..b`` in ``threads`` threads: the kernels are serial and ``nogil`` (compiling them with
+    ``parallel=True`` costs seconds more on a cold start), every path owns its outputs and its random stream, so
+    the ranges (whole blocks of ``run.block`` paths, about four per thread) give the same values bit for bit."""
+    bs = max(int(run.block), 1)
+    nb_ = -(-(b - a) // bs)
+    if threads <= 1 or pool is None or nb_ < 2:
+        call(*_part(run, out, gdw, a, b, n_paths))
+        return
+    per = max(1, -(-nb_ // (4 * threads))) * bs
+    futs = [pool.submit(call, *_part(run, out, gdw, s, min(b, s + per), n_paths)) for s in range(a, b, per)]
+    first = None
+    for f in futs:
+        try:
+            f.result()
+        except BaseException as exc:  # noqa: BLE001 - the first one, after every range has finished
+            first = first if first is not None else exc
+    if first is not None:
+        raise first
+
+
 def _chunks(call, run, out, gdw, n_paths, chunk, bar):
     """Run the kernel over the paths in chunks of ``chunk`` (path ``i`` keeps stream ``i``); the leaked exception."""
+    from concurrent.futures import ThreadPoolExecutor
+
     leaked = None
-    for a in range(0, n_paths, chunk):
-        b = min(a + chunk, n_paths)
-        if a == 0 and b == n_paths:
-            r, o = run, out
-        else:
-            r = run._replace(x0s=run.x0s[a:b], first_path=a, given_dw=gdw[a:b] if gdw.shape[0] else gdw)
-            o = _k.Outputs(*(arr[a:b] if arr.shape[0] else arr for arr in out))
-        try:
-            call(r, o)
-        except SystemError as exc:
-            # an exception raised in a Python callback of the drift (numba.objmode) stays set in the interpreter
-            # although the guard caught it: the kernel ends with this SystemError; its outputs (the non-finite
-            # state the guard made) still say where it happened
-            if "exception set" not in str(exc):
-                raise
-            leaked = exc.__cause__ or exc.__context__ or exc
-            break
-        if bar is not None:
-            bar.update(b - a)
+    threads = _threads()
+    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    try:
+        for a in range(0, n_paths, chunk):
+            b = min(a + chunk, n_paths)
+            try:
+                _threaded(call, run, out, gdw, a, b, n_paths, threads, pool)
+            except SystemError as exc:
+                # an exception raised in a Python callback of the drift (numba.objmode) stays set in the interpreter
+                # although the guard caught it: the kernel ends with this SystemError; its outputs (the non-finite
+                # state the guard made) still say where it happened
+                if "exception set" not in str(exc):
+                    raise
+                leaked = exc.__cause__ or exc.__context__ or exc
+                break
+            if bar is not None:
+                bar.update(b - a)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
     return leaked
 
 

@@ -311,6 +311,7 @@ def run_case(
     stream=None,
     mc_paths: int = 1000,
     progress: bool = True,
+    precompile: bool = False,
 ) -> dict:
     """Run the case study ``name`` end to end and print every number (every line at most 100 columns).
 
@@ -338,6 +339,10 @@ def run_case(
         Realisations of the Monte Carlo check of the guarantees (and as many again for its domain-exit estimate).
     progress : bool
         Show tqdm progress bars (stderr) for the abstraction, the synthesis, the simulation and the check.
+    precompile : bool
+        On a cold Numba cache, compile the kernels of the later stages (simulation, the flow kernels of a nonlinear
+        build) in a background process on the second core while this one works (the command's default; off when
+        ``STOCHABS_NB_NO_PRECOMPILE`` is set).  The results do not depend on it.
 
     Returns
     -------
@@ -351,6 +356,13 @@ def run_case(
     ------
     ValueError
         For an unknown case, a bad option (before any stage runs), or an error of a stage.
+
+    References
+    ----------
+    Equation (6.1) (``example``) and Equation (6.2) (``DCmotor``): the paper's case studies end to end, the symbolic
+    model of Equation (5.1) (``T2``) on the paper's grid, the controller for the case's specification refined to the
+    SDE (Section 5 (``existence``)), and the guarantees of Theorem 5.10 (``lemma6``) and Theorem 5.12 (``lemma2``)
+    with their Monte Carlo check (sound convention: errata E1-E8, docs/errata.md).
     """
     case = cases.get_case(name) if isinstance(name, str) else name
     if not all(hasattr(case, a) for a in ("name", "system", "params", "spec", "labels", "x0")):
@@ -373,16 +385,37 @@ def run_case(
     if abstraction and synthesis and simulation:
         _check_paths_fit(case, n_paths)
         _check_paths_fit(case, mc_paths, "mc_paths")
-    with CompileWatch() as watch:
-        return _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch)
+    precompile = _co.boolean("precompile", precompile)
+    bg = None
+    if precompile and abstraction:
+        from stochabs_nb.studies import precompile as _pre
+
+        bg = _pre.start(case, simulation=synthesis and simulation)
+    try:
+        with CompileWatch() as watch:
+            return _run_case(
+                case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch, bg
+            )
+    finally:
+        if bg is not None:
+            bg.stop()
 
 
-def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch) -> dict:
+def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch, bg=None):
     from stochabs_nb.simulation.integrate import show_progress
     from stochabs_nb.studies import report
 
     timings = {}
     results = {"case": case.name, "timings": timings}
+    waited = {}
+    if bg is not None:
+        results["_background"] = (bg, waited)
+
+    def wait_for(stage):
+        # a kernel of this stage that the background process is compiling right now: wait for it rather than
+        # compile it a second time here (a kernel it has not started is compiled here as usual)
+        if bg is not None:
+            waited[stage] = bg.enter(stage)
 
     def done(stage, st):
         timings[stage] = (st.run_s, st.compile_s, st.first_run_s)
@@ -409,6 +442,7 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     results["problem"] = prob
     _section("Symbolic model S_q(Sigma) on the paper's grid (eq T2)" if published else "Symbolic model S_q(Sigma)")
     with Stage(watch) as st:
+        wait_for("abstraction")
         rep = report.abstraction_report(case, prob.model())
     done("abstraction", st)
     _say(report.format_case_report(rep))
@@ -420,6 +454,7 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
 
     _section(f"Controller synthesis for {case.spec}")
     with Stage(watch) as st:
+        wait_for("synthesis")
         t_load = report.warm_up((report.semantics_of(prob.semantics, model),))
         bar = stage_bar("synthesis", len(_SYNTH_STEPS), progress)
 
@@ -450,6 +485,7 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     _section(f"Closed loop: {n_paths} Monte Carlo realisations of the SDE")
     horizon = _horizon(case)
     with Stage(watch) as st:
+        wait_for("simulation")
         with show_progress("simulating" if progress else None):
             sim = prob.simulate(n_paths=n_paths, horizon=horizon, refinement="abstract-run", seed=seed)
     done("simulation", st)
@@ -493,6 +529,7 @@ _SYNTH_STEPS = ("parse", "labels", "translate", "prepare", "solve")
 
 def _finish(results: dict) -> dict:
     t = results["timings"]
+    bg, waited = results.pop("_background", (None, {}))
     if t:
         run = sum(x[0] for x in t.values())
         comp = sum(x[1] for x in t.values())
@@ -515,6 +552,18 @@ def _finish(results: dict) -> dict:
             )
         else:
             _say("no kernel was compiled (all loaded from Numba's cache)")
+    if bg is not None:
+        done = bg.done()
+        results["precompile"] = {
+            "kernels": bg.labels,
+            "finished": tuple(x for x in bg.labels if x in done),
+            "waited_s": float(sum(waited.values())),
+        }
+        fin = ", ".join(results["precompile"]["finished"]) or "none"
+        _say(
+            f"compiled in a background process on the second core: {fin} (of {', '.join(bg.labels)}); this "
+            f"process waited {results['precompile']['waited_s']:.2f} s for it (--no-precompile: all compiled here)"
+        )
     return results
 
 
@@ -646,6 +695,12 @@ def _parser() -> argparse.ArgumentParser:
     pc.add_argument("--table-only", action="store_true", help="print only the reproduction table (or design)")
     pc.add_argument("--no-simulation", action="store_true", help="stop after the synthesis (no figures, no check)")
     pc.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    pc.add_argument(
+        "--no-precompile",
+        action="store_true",
+        help="compile every kernel in this process (by default, on a cold Numba cache, a background process "
+        "compiles the later stages' kernels on a second core; also STOCHABS_NB_NO_PRECOMPILE=1)",
+    )
     pc.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
     table_help = (
         "print the reproduction table of a case (published numbers beside the paper-convention and sound values, "
@@ -687,6 +742,18 @@ def main(argv=None) -> int:
     -------
     int
         The exit status: 0; 1 for an error of a stage; 2 for a refused option; 130 when interrupted (Ctrl-C).
+
+    Raises
+    ------
+    SystemExit
+        From argparse, for ``--help`` and ``--version`` (status 0) and for a refused option (status 2, one line on
+        stderr); every other error becomes the returned status.
+
+    References
+    ----------
+    Not from the paper: the command line (Python's argparse). The case studies it runs are those of the paper's
+    case-study section: the pendulum of Equation (6.1) (``example``) and the DC motor of Equation (6.2)
+    (``DCmotor``).
     """
     parser = _parser()
     args = parser.parse_args(argv)
@@ -720,6 +787,7 @@ def main(argv=None) -> int:
             seed=args.seed,
             mc_paths=args.mc_paths,
             progress=not args.no_progress,
+            precompile=not args.no_precompile,
         )
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
