@@ -305,6 +305,7 @@ NO_RAISES: dict[str, str] = {
     "stochabs_nb.core.paper.cite_if_label": "returns any non-label text unchanged (str(text))",
     "stochabs_nb.guarantees.statements.enclosure_scope": "reads system.enclosure_scope with a default for any object",
     "stochabs_nb.pipeline.fingerprint": "accepts any object (unknown ones count by identity)",
+    "stochabs_nb.viz.dashboard.render.math_html": "escapes str(text) of any value (html.escape)",
 }
 
 NOT_FROM_PAPER = "Not from the paper:"
