@@ -20,18 +20,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 
 import numpy as np
 
 from stochabs_nb.abstraction.model import (
     _CHUNK_PAIRS,
-    _MAX_BOXES,
-    _MAX_DIM,
     MAX_BOX_OFFSET,
     _canonical_bound,
+    _check_domain_boxes,
+    _check_inputs,
+    _check_lattice_map,
     _int_dtype,
     _lattice_extent,
+    _meta_number,
     _side_meets_outside,
 )
 from stochabs_nb.abstraction.ranges import canonical_side_boxes
@@ -61,19 +62,7 @@ def check_meta(at, boxes_a, inputs, n_states_stored, bad):
     """Check the metadata, ``domain_boxes``, ``eta`` (lattice extent) and ``inputs``; returns ``(eta, kind)``."""
 
     def num(key, positive=False, nonnegative=False, finite=True, optional=False):
-        v = at.get(key)
-        if v is None and optional:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise bad(f"attribute {key} is {v!r:.80}, not a number")
-        v = float(v)
-        if positive and not (math.isfinite(v) and v > 0):
-            raise bad(f"attribute {key} = {v} is not a positive number")
-        if finite and not math.isfinite(v):
-            raise bad(f"attribute {key} = {v} is not finite")
-        if nonnegative and not v >= 0:
-            raise bad(f"attribute {key} = {v} is not a non-negative number")
-        return v
+        return _meta_number(at.get(key), f"attribute {key}", bad, positive, nonnegative, finite, optional)
 
     for key in ("system_fingerprint", "grid_fingerprint", "domain_kind", "store_id"):
         if not isinstance(at.get(key), str):
@@ -93,45 +82,17 @@ def check_meta(at, boxes_a, inputs, n_states_stored, bad):
         v = at.get(key)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise bad(f"attribute {key} is {v!r:.80}, not a positive integer")
-    if (
-        boxes_a.dtype != np.float64
-        or not boxes_a.dtype.isnative
-        or boxes_a.ndim != 3
-        or not 1 <= boxes_a.shape[0] <= _MAX_BOXES
-        or boxes_a.shape[1] != 2
-        or not 1 <= boxes_a.shape[2] <= _MAX_DIM
-        or not np.all(np.isfinite(boxes_a))
-        or np.any(boxes_a[:, 0] > boxes_a[:, 1])
-    ):
-        raise bad(
-            f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of finite boxes "
-            f"lo <= hi (1 <= M <= {_MAX_BOXES}, 1 <= n <= {_MAX_DIM})"
-        )
+    _check_domain_boxes(boxes_a, bad)
     kind = at["domain_kind"]
     if kind not in ("Box", "BoxUnion") or (kind == "Box" and boxes_a.shape[0] != 1):
         raise bad(f"domain_kind {kind!r:.40} is neither 'Box' (one box) nor 'BoxUnion' ({boxes_a.shape[0]} boxes)")
-    if (
-        inputs.dtype != np.float64
-        or not inputs.dtype.isnative
-        or inputs.ndim != 2
-        or inputs.shape[0] < 1
-        or inputs.shape[1] < 1
-        or not np.all(np.isfinite(inputs))
-    ):
-        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k, m >= 1")
+    _check_inputs(inputs, bad)
     shape, total, work = _lattice_extent(boxes_a, eta, bad)
     N = int(n_states_stored)
     if total < 1 or (kind == "Box" and total != N) or N > total:
         raise bad(f"successors have {N} rows, but domain_boxes and eta give a lattice of {total} points")
     if kind == "BoxUnion":
-        from stochabs_nb.core.memory import budget, require
-
-        try:
-            require(17 * total, f"the lattice map of the grid ({total} cells)", budget())
-        except ValueError as exc:
-            raise bad(str(exc)) from None
-        if work > 64 * total + 2**20:
-            raise bad(f"its {boxes_a.shape[0]} domain boxes overlap {work / total:.3g} times over their lattice")
+        _check_lattice_map(boxes_a, total, work, f"the lattice map of the grid ({total} cells)", bad)
     return eta, kind
 
 

@@ -33,6 +33,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from stochabs_nb._version import __version__
+from stochabs_nb.abstraction._store import _META_KEYS
 from stochabs_nb.abstraction.boxes import SuccessorBoxes
 from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.display import compact_repr, html_table
@@ -392,19 +393,9 @@ class SymbolicModel:
 _NEED_ARRAYS = ("domain_boxes", "inputs", "successors")
 
 
-_NEED_META = (
-    "toolkit_version",
-    "system_fingerprint",
-    "grid_fingerprint",
-    "domain_kind",
-    "eta",
-    "tau",
-    "mu",
-    "successors_mode",
-    "max_integration_error",
-    "build_time_s",
-    "memory_bytes",
-)
+#: the metadata a saved model must hold: the store's keys (one list, :mod:`stochabs_nb.abstraction._store`) but
+#: ``integration_error_rigorous``, absent from files written before it (read as ``False``)
+_NEED_META = tuple(k for k in _META_KEYS if k != "integration_error_rigorous")
 
 
 #: most boxes of a saved domain, and most dimensions (a crafted file could hold millions, each a Python loop step)
@@ -450,6 +441,74 @@ def _lattice_extent(boxes_a, eta, bad):
     return shape, math.prod(shape), work
 
 
+def _meta_number(v, name, bad, positive=False, nonnegative=False, finite=True, optional=False):
+    """The metadata number ``v`` (called ``name`` in the messages) as a float, or ``None`` when ``optional``.
+
+    One check for a saved file (:func:`_model_from`) and a model store (``_storecheck.check_meta``): a bool, a
+    non-number or an int beyond float64 raises ``bad(...)``, as does one that is not positive / finite / ``>= 0``
+    where asked.
+    """
+    if v is None and optional:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise bad(f"{name} is {v!r:.80}, not a number")
+    try:
+        v = float(v)
+    except OverflowError:
+        raise bad(f"{name} = {v!r:.80} is not a float64 number") from None
+    if positive and not (math.isfinite(v) and v > 0):
+        raise bad(f"{name} = {v} is not a positive number")
+    if finite and not math.isfinite(v):
+        raise bad(f"{name} = {v} is not finite")
+    if nonnegative and not v >= 0:
+        raise bad(f"{name} = {v} is not a non-negative number")
+    return v
+
+
+def _check_domain_boxes(boxes_a, bad) -> None:
+    """``domain_boxes`` is a native float64 ``(M, 2, n)`` array of finite boxes ``lo <= hi`` within the caps."""
+    if (
+        boxes_a.dtype != np.float64
+        or not boxes_a.dtype.isnative
+        or boxes_a.ndim != 3
+        or not 1 <= boxes_a.shape[0] <= _MAX_BOXES
+        or boxes_a.shape[1] != 2
+        or not 1 <= boxes_a.shape[2] <= _MAX_DIM
+        or not np.all(np.isfinite(boxes_a))
+        or np.any(boxes_a[:, 0] > boxes_a[:, 1])
+    ):
+        raise bad(
+            f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
+            f"finite boxes lo <= hi (1 <= M <= {_MAX_BOXES}, 1 <= n <= {_MAX_DIM})"
+        )
+
+
+def _check_inputs(inputs, bad) -> None:
+    """``inputs`` is a native, finite float64 ``(k, m)`` array, ``k, m >= 1``."""
+    if (
+        inputs.dtype != np.float64
+        or not inputs.dtype.isnative
+        or inputs.ndim != 2
+        or inputs.shape[0] < 1
+        or inputs.shape[1] < 1
+        or not np.all(np.isfinite(inputs))
+    ):
+        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k, m >= 1")
+
+
+def _check_lattice_map(boxes_a, total, work, what, bad) -> None:
+    """A union domain: its lattice map (``17 * total`` bytes, named ``what``) fits the memory budget and its boxes
+    do not overlap more than 64 times over the lattice (the ``work`` of :func:`_lattice_extent`)."""
+    from stochabs_nb.core.memory import budget, require
+
+    try:
+        require(17 * total, what, budget())
+    except ValueError as exc:
+        raise bad(str(exc)) from None
+    if work > 64 * total + 2**20:
+        raise bad(f"its {boxes_a.shape[0]} domain boxes overlap {work / total:.3g} times over their lattice")
+
+
 def _model_from(cls, arrays, meta, path, system=None):
     """The model of a file's verified content, after the checks that keep every kernel index in bounds.
 
@@ -471,22 +530,7 @@ def _model_from(cls, arrays, meta, path, system=None):
         return ValueError(f"{path!r}: {msg}; the file is damaged or was crafted (rebuild the model with abstract()).")
 
     def num(key, positive=False, nonnegative=False, allow_none=False, finite=True):
-        v = meta[key]
-        if v is None and allow_none:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise bad(f"{key} is {v!r:.80}, not a number")
-        try:
-            v = float(v)
-        except OverflowError:
-            raise bad(f"{key} = {v!r:.80} is not a float64 number") from None
-        if positive and not (math.isfinite(v) and v > 0):
-            raise bad(f"{key} = {v} is not a positive number")
-        if finite and not math.isfinite(v):
-            raise bad(f"{key} = {v} is not finite")
-        if nonnegative and not v >= 0:
-            raise bad(f"{key} = {v} is not a non-negative number")
-        return v
+        return _meta_number(meta[key], key, bad, positive, nonnegative, finite, allow_none)
 
     def text(key):
         v = meta[key]
@@ -523,33 +567,12 @@ def _model_from(cls, arrays, meta, path, system=None):
     if not isinstance(rig, bool):
         raise bad(f"integration_error_rigorous is {rig!r:.80}, not true or false")
     boxes_a = arrays["domain_boxes"]
-    if (
-        boxes_a.dtype != np.float64
-        or not boxes_a.dtype.isnative
-        or boxes_a.ndim != 3
-        or not 1 <= boxes_a.shape[0] <= _MAX_BOXES
-        or boxes_a.shape[1] != 2
-        or not 1 <= boxes_a.shape[2] <= _MAX_DIM
-        or not np.all(np.isfinite(boxes_a))
-        or np.any(boxes_a[:, 0] > boxes_a[:, 1])
-    ):
-        raise bad(
-            f"domain_boxes ({boxes_a.dtype}, shape {boxes_a.shape}) is not a float64 (M, 2, n) array of "
-            f"finite boxes lo <= hi (1 <= M <= {_MAX_BOXES}, 1 <= n <= {_MAX_DIM})"
-        )
+    _check_domain_boxes(boxes_a, bad)
     kind = meta["domain_kind"]
     if kind not in ("Box", "BoxUnion") or (kind == "Box" and boxes_a.shape[0] != 1):
         raise bad(f"domain_kind {kind!r} is neither 'Box' (one box) nor 'BoxUnion' ({boxes_a.shape[0]} boxes)")
     inputs = arrays["inputs"]
-    if (
-        inputs.dtype != np.float64
-        or not inputs.dtype.isnative
-        or inputs.ndim != 2
-        or inputs.shape[0] < 1
-        or inputs.shape[1] < 1
-        or not np.all(np.isfinite(inputs))
-    ):
-        raise bad(f"inputs ({inputs.dtype}, shape {inputs.shape}) is not a finite float64 (k, m) array, k, m >= 1")
+    _check_inputs(inputs, bad)
     succ = arrays["successors"]
     if not _int_dtype(succ):
         raise bad(f"successors have dtype {succ.dtype}, not int32 or int64")
@@ -565,14 +588,7 @@ def _model_from(cls, arrays, meta, path, system=None):
             f"points ({' x '.join(map(str, shape))}); the file is damaged."
         )
     if kind == "BoxUnion":
-        from stochabs_nb.core.memory import budget, require
-
-        try:
-            require(17 * total, f"the lattice map of the grid of {path!r} ({total} cells)", budget())
-        except ValueError as exc:
-            raise bad(str(exc)) from None
-        if work > 64 * total + 2**20:
-            raise bad(f"its {boxes_a.shape[0]} domain boxes overlap {work / total:.3g} times over their lattice")
+        _check_lattice_map(boxes_a, total, work, f"the lattice map of the grid of {path!r} ({total} cells)", bad)
     try:
         boxes = [Box(b[0], b[1]) for b in boxes_a]
         dom = boxes[0] if kind == "Box" else BoxUnion(boxes)
