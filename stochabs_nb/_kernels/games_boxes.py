@@ -727,15 +727,19 @@ def box_attr0_rest(
                 have = True
             c, rej = _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, N, idx)
             gcnt[q * G + g] = c
-    attr0 = np.zeros(A * N, np.uint8)
+    # one state per vertex (one read per walked pair): 0 outside the subgame, 1 in it, 2 a candidate of this step,
+    # 3 attracted; the attractor's mask at the end
+    st = np.empty(A * N, np.uint8)
     queue = np.empty(A * N, np.int64)
     head = 0
     tail = 0
     for v in range(A * N):
         if alive0[v] and target[v]:
-            attr0[v] = 1
+            st[v] = 3
             queue[tail] = v
             tail += 1
+        else:
+            st[v] = 1 if alive0[v] else 0
     buf = np.empty(256, np.int64)
     ev = np.empty(512, np.int64)  # the replay's keys and vertices
     rs = np.empty(64, np.int64)  # where each run of the step starts among its candidates
@@ -774,13 +778,12 @@ def box_attr0_rest(
                         for e in range(grp_start[g], grp_start[g + 1]):
                             xu = grp_xu[e]
                             v = qN + (xu >> sh)
-                            a = attr0[v]
-                            if a == 0:
-                                if alive0[v]:  # a candidate of this step: its least input so far in strat
-                                    attr0[v] = 2
-                                    strat[v] = xu & um
-                                    queue[tail + ne] = v  # staged after the queue's tail (each vertex once)
-                                    ne += 1
+                            a = st[v]
+                            if a == 1:  # a candidate of this step: its least input so far in strat
+                                st[v] = 2
+                                strat[v] = xu & um
+                                queue[tail + ne] = v  # staged after the queue's tail (each vertex once)
+                                ne += 1
                             elif a == 2 and (xu & um) < strat[v]:
                                 strat[v] = xu & um
         # the CSR kernel attracts v at its first zero in (pair, automaton state) order: the pair of its least
@@ -788,9 +791,11 @@ def box_attr0_rest(
         if runs > 1:
             ev = _replay(queue, tail, ne, rs, runs, strat, N, M, A, ev)
         for e in range(tail, tail + ne):
-            attr0[queue[e]] = 1
+            st[queue[e]] = 3
         tail += ne
-    return attr0
+    for v in range(A * N):
+        st[v] = st[v] == 3
+    return st
 
 
 @njit(cache=True)
@@ -872,7 +877,6 @@ def box_attr1_rest(
     n = shape.size
     kt = np.empty(n, np.int64)
     D, dl = _nbhd(nb_lo, nb_hi, strides)
-    attr0 = np.zeros(A * N, np.uint8)
     cnt0 = np.zeros(A * N, np.int32)
     # the environment vertices of every controller vertex not in the target (the target's are never read): the
     # live groups' pairs counted, or, when fewer pairs are in dead groups (h = 0), every grouped pair of the state
@@ -930,13 +934,16 @@ def box_attr1_rest(
     queue = np.empty(A * N, np.int64)
     head = 0
     tail = 0
+    st = np.zeros(A * N, np.uint8)  # 0 outside the subgame, 1 in it, 3 attracted (one read per walked pair)
     for v in range(A * N):
         if not alive0[v]:
             continue
         if target[v] or cnt0[v] == 0:
-            attr0[v] = 1
+            st[v] = 3
             queue[tail] = v
             tail += 1
+        else:
+            st[v] = 1
     buf = np.empty(256, np.int64)
     while head < tail:
         t = queue[head]
@@ -963,14 +970,16 @@ def box_attr1_rest(
                 qN = q * N
                 for e in range(grp_start[g], grp_start[g + 1]):
                     v = qN + (grp_xu[e] >> sh)
-                    if alive0[v] and not attr0[v]:
+                    if st[v] == 1:
                         c = cnt0[v] - 1
                         cnt0[v] = c
                         if c == 0:
-                            attr0[v] = 1
+                            st[v] = 3
                             queue[tail] = v
                             tail += 1
-    return attr0
+    for v in range(A * N):
+        st[v] = st[v] == 3
+    return st
 
 
 @njit(cache=True, inline="always")
