@@ -18,6 +18,19 @@ __all__ = ["WIDTH", "wrap", "fit", "table", "legend"]
 WIDTH = 100
 
 
+def _wrap_lines(text: str, width: int, first: str, rest: str) -> list:
+    """The lines of ``text`` wrapped to ``width``: the first indented by ``first``, the others by ``rest`` (long words
+    broken, never at hyphens)."""
+    return textwrap.wrap(
+        text,
+        width=width,
+        initial_indent=first,
+        subsequent_indent=rest,
+        break_long_words=True,
+        break_on_hyphens=False,
+    )
+
+
 def wrap(text: str, width: int = WIDTH, indent: str = "", hang: str = "    ") -> str:
     """``text`` wrapped to ``width`` columns, the first line indented by ``indent``, the others by ``indent + hang``.
 
@@ -49,16 +62,7 @@ def wrap(text: str, width: int = WIDTH, indent: str = "", hang: str = "    ") ->
     text = " ".join(str(text).split())
     if not text:
         return indent.rstrip()
-    return "\n".join(
-        textwrap.wrap(
-            text,
-            width=width,
-            initial_indent=indent,
-            subsequent_indent=indent + hang,
-            break_long_words=True,
-            break_on_hyphens=False,
-        )
-    )
+    return "\n".join(_wrap_lines(text, width, indent, indent + hang))
 
 
 def fit(text: str, width: int = WIDTH, hang: str = "    ") -> str:
@@ -95,14 +99,7 @@ def fit(text: str, width: int = WIDTH, hang: str = "    ") -> str:
             out.append(line)
             continue
         ind = line[: len(line) - len(line.lstrip())]
-        out += textwrap.wrap(
-            line.strip(),
-            width=width,
-            initial_indent=ind,
-            subsequent_indent=ind + hang,
-            break_long_words=True,
-            break_on_hyphens=False,
-        )
+        out += _wrap_lines(line.strip(), width, ind, ind + hang)
     return "\n".join(out)
 
 
