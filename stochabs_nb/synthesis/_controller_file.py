@@ -15,6 +15,7 @@ import zlib
 import numpy as np
 
 from stochabs_nb._kernels import games_boxes as _KB
+from stochabs_nb.synthesis._box_args import box_args
 from stochabs_nb.io import parse_json
 from stochabs_nb.sets.boxes import Box, BoxUnion, as_set
 
@@ -264,16 +265,7 @@ def _check_strategy_boxes(arrays: dict, model, boxes, fail) -> None:
         np.ascontiguousarray(win).reshape(-1).view(np.uint8),
         np.ascontiguousarray(strat, dtype=np.int64).reshape(-1),
         succ,
-        b["codes"],
-        b["shapes"],
-        b["side_pairs"],
-        b["side_lo"],
-        b["side_hi"],
-        b["shape"],
-        b["strides"],
-        b["l2s"],
-        b["s2l"],
-        b["is_box"],
+        *box_args(b),
         np.ascontiguousarray(arrays["letter_of_state"], dtype=np.int64),
         np.ascontiguousarray(arrays["aut_delta"], dtype=np.int64),
     )
