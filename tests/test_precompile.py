@@ -35,9 +35,9 @@ def _plan_entries(tmp_path):
 
 def test_plan_lists_the_late_kernels_latest_needed_first():
     lin = [label for label, _, _ in precompile.plan(cases.get_case("dc-motor"))]
-    assert lin == ["simulation"]
+    assert lin == ["simulation", "synthesis"]
     nl = [label for label, _, _ in precompile.plan(cases.get_case("pendulum"))]
-    assert nl == ["simulation", "drift-guards", "flow-fixed-points", "flow-points"]
+    assert nl == ["simulation", "drift-guards", "flow-fixed-points", "synthesis", "flow-points"]
     assert [label for label, _, _ in precompile.plan(cases.get_case("pendulum"), simulation=False)] == [
         "flow-fixed-points",
         "flow-points",
@@ -114,10 +114,10 @@ def test_stop_terminates_the_child_and_removes_its_status(tmp_path, monkeypatch)
     monkeypatch.setattr(precompile, "_cached", lambda func: False)
     monkeypatch.setattr(precompile, "_cores", lambda: 2)
     bg = precompile.start(cases.get_case("dc-motor"))
-    assert bg is not None and bg.alive() and bg.labels == ("simulation",)
+    assert bg is not None and bg.alive() and bg.labels == ("simulation", "synthesis")
     # a stage whose kernels the child is not compiling does not wait
-    assert bg.enter("synthesis") < 1.0
-    assert (open(os.path.join(bg.status_dir, "main")).read()) == "synthesis"
+    assert bg.enter("abstraction") < 1.0
+    assert (open(os.path.join(bg.status_dir, "main")).read()) == "abstraction"
     bg.stop()
     assert not bg.alive()
     assert not os.path.exists(bg.status_dir)

@@ -153,10 +153,35 @@ def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
     if not (exact and out.flags.c_contiguous and C.flags.c_contiguous):
         _linear_nearest_chunk_ref(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
     else:
-        _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out)
+        _rows_in_threads(start, stop, (is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C), out)
 
 
-@njit(parallel=True, cache=True)
+def _rows_in_threads(start, stop, args, out):
+    """:func:`_linear_nearest_rows` over ranges of whole ``_NB``-state blocks in Numba's number of threads.
+
+    The kernel is serial and ``nogil`` (``parallel=True`` cost seconds more of compiling on a cold start); every
+    state's row of ``out`` depends only on the state, so the ranges give the same values bit for bit.
+    """
+    import numba
+
+    m = stop - start
+    t = max(1, min(int(numba.get_num_threads()), m // (4 * _NB)))
+    if t == 1:
+        _linear_nearest_rows(start, stop, *args, out)
+        return
+    per = -(-(-(-m // (2 * t))) // _NB) * _NB
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=t) as pool:
+        futs = [
+            pool.submit(_linear_nearest_rows, a, min(stop, a + per), *args, out[a - start : min(stop, a + per) - start])
+            for a in range(start, stop, per)
+        ]
+        for f in futs:
+            f.result()
+
+
+@njit(nogil=True, cache=True)
 def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, out):
     """The kernel of :func:`linear_nearest_chunk`: the same operations as the reference, shared work hoisted.
 
@@ -188,7 +213,7 @@ def _linear_nearest_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
         hif[i] = float(k_lo[i] + shape[i] - 1)
         stf[i] = float(strides[i])
     nblocks = (m + _NB - 1) // _NB
-    for blk in prange(nblocks):
+    for blk in range(nblocks):
         r0 = blk * _NB
         L = min(m, r0 + _NB) - r0
         x = np.empty(n)

@@ -42,14 +42,18 @@ ENV = "STOCHABS_NB_NO_PRECOMPILE"
 #: the kernels each stage of the command needs (labels of :func:`plan`), stages in the command's order
 STAGE_KERNELS = {
     "abstraction": ("flow-points", "flow-fixed-points"),
-    "synthesis": (),
+    "synthesis": ("synthesis",),
     "simulation": ("simulation", "drift-guards"),
 }
 _STAGE_OF = {label: stage for stage, labels in STAGE_KERNELS.items() for label in labels}
 #: the kernels a stage waits for when the background is compiling them as the stage starts: the one it needs first
 #: (the abstraction's pilot runs the adaptive kernel; the lock-step one, compiled by the background meanwhile, is
 #: needed only after it), or all of them when what comes first is small (the simulation's drift guards)
-STAGE_WAIT = {"abstraction": ("flow-points",), "synthesis": (), "simulation": ("simulation", "drift-guards")}
+STAGE_WAIT = {
+    "abstraction": ("flow-points",),
+    "synthesis": ("synthesis",),
+    "simulation": ("simulation", "drift-guards"),
+}
 _ORDER = tuple(STAGE_KERNELS)
 
 
@@ -68,7 +72,10 @@ def plan(case, simulation: bool = True) -> list:
     """``[(label, function, compile)]`` in the order the background compiles them (latest-needed first).
 
     ``function`` is the Python function whose cache index tells whether the kernel is already compiled (``None``
-    for generated code), ``compile`` a callable that compiles (or loads) it.
+    for generated code and for the synthesis kernels, which :func:`stochabs_nb.synthesis.warm_up` compiles by
+    solving a toy game), ``compile`` a callable that compiles (or loads) it.  The lock-step flow kernel comes
+    before the synthesis: a main process that starts the abstraction while the background compiles it compiles the
+    adaptive one (needed first, by the pilot) meanwhile.
     """
     from stochabs_nb._kernels import flow as _flow
     from stochabs_nb._kernels import sde as _sde
@@ -86,8 +93,21 @@ def plan(case, simulation: bool = True) -> list:
             out.append(("drift-guards", None, lambda: _integrate._drift(system)))
     if not linear:
         out.append(("flow-fixed-points", _flow._fixed_points_py, _flow.get_fixed_points_kernel))
+    if simulation:  # (the synthesis runs whenever the simulation does)
+        out.append(("synthesis", None, lambda: _warm_synthesis(case)))
+    if not linear:
         out.append(("flow-points", _flow._dp45_points_py, _flow.get_dp45_points_kernel))
     return out
+
+
+def _warm_synthesis(case) -> None:
+    """The synthesis kernels of the case's semantics (a nearest-successor model: the deterministic game)."""
+    from stochabs_nb.studies import cases
+    from stochabs_nb.synthesis import warm_up
+
+    prob = cases.problem(case)
+    sem = prob.semantics or ("deterministic" if getattr(prob, "successors", "nearest") == "nearest" else "game")
+    warm_up((sem,))
 
 
 def _cached(func) -> bool:
@@ -160,9 +180,12 @@ def start(case, simulation: bool = True):
     if _disabled() or _cores() < 2:
         return None
     try:
-        todo = [label for label, func, _ in plan(case, simulation) if func is None or not _cached(func)]
-        if not todo or todo == ["drift-guards"]:
+        items = plan(case, simulation)
+        # warm when every kernel with a cache index of its own is cached (the generated drift guards and the
+        # synthesis kernels, compiled with them on a cold start, are not looked up)
+        if all(_cached(func) for _, func, _ in items if func is not None):
             return None
+        todo = [label for label, func, _ in items if func is None or not _cached(func)]
         status = tempfile.mkdtemp(prefix="stochabs-nb-precompile-")
         env = dict(os.environ)
         env[ENV] = "1"  # never recursive
