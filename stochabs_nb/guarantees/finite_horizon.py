@@ -299,6 +299,16 @@ class Lemma6Bound:
         return html_table(f"Probability bound of {cite('lemma6')}", rows)
 
 
+def _precision(precision) -> float:
+    """The noise-free abstraction's precision ``eps``, a finite number ``>= 0`` (InputError otherwise)."""
+    return _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
+
+
+def _horizon(N) -> int:
+    """The horizon ``N`` in steps, an integer ``>= 0`` (InputError otherwise)."""
+    return _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).")
+
+
 def lemma6_bound(
     alpha: float, kappa: float, alpha_lo_coef: float, q: int, eps: float, N: int, tau: float, V0: float = 0.0
 ) -> Lemma6Bound:
@@ -369,7 +379,7 @@ def lemma6_bound(
     kappa = _pos(kappa, "kappa")
     a = _pos(alpha_lo_coef, "alpha_lo_coef")
     e = _pos(eps, "e")
-    N = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).")
+    N = _horizon(N)
     tau = _pos(tau, "tau")
     q = _q(q)
     V0 = _nonneg(V0, "V0", "V0 is V at the initial pair (a finite number >= 0).")
@@ -440,7 +450,7 @@ def lemma6_probability_for_inflation(
     Equation (5.19) (``bisim_cond200``) or of Equation (5.12) (``bisim_cond10``) and Equation (5.13) (``bisim_cond0``).
     """
     r = _pos(inflation, "inflation")
-    precision = _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
+    precision = _precision(precision)
     if r <= precision:
         raise ValueError(
             f"The inflation r={r:g} must exceed the precision eps={precision:g} (Theorem 5.10 (lemma6) bounds "
@@ -494,9 +504,9 @@ def lemma6_min_inflation(
     p = _prob(p)
     alpha = _nonneg(alpha, "alpha", "alpha must be a finite non-negative number (errata E7).")
     kappa, a = _pos(kappa, "kappa"), _pos(alpha_lo_coef, "alpha_lo_coef")
-    precision = _nonneg(precision, "precision", "precision is the noise-free abstraction's (a finite number >= 0).")
+    precision = _precision(precision)
     q = _q(q)
-    T = _int(N, "N", low=0, hint="N is the horizon in steps (an integer >= 0).") * _pos(tau, "tau")
+    T = _horizon(N) * _pos(tau, "tau")
     if alpha == 0 or T == 0:
         return precision
     with coerce.numeric(

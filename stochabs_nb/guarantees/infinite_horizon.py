@@ -238,6 +238,12 @@ def lemma5_bisimulation_function(
     )
 
 
+def _phi0_eps(sqrt_phi0, eps):
+    """``(sqrt_phi0, eps)`` of Theorem 5.8 (lemma5), each a finite number ``>= 0`` (InputError otherwise)."""
+    a = _nonneg(sqrt_phi0, "sqrt_phi0", "sqrt_phi0 = sqrt(phi(x0, x0)) (a finite number >= 0).")
+    return a, _nonneg(eps, "eps", "eps is the precision of the noise-free run (a finite number >= 0).")
+
+
 def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str = "sound") -> float:
     """Lower bound on ``P{sup_k ||xi(k tau) - X(k)|| <= e}`` over the infinite horizon (Theorem 5.8 (`lemma5`)).
 
@@ -281,8 +287,7 @@ def lemma5_bound(sqrt_phi0: float, eps: float, inflation: float, convention: str
     """
     check_convention(convention)
     e = _pos(inflation, "inflation e")
-    a = _nonneg(sqrt_phi0, "sqrt_phi0", "sqrt_phi0 = sqrt(phi(x0, x0)) (a finite number >= 0).")
-    eps = _nonneg(eps, "eps", "eps is the precision of the noise-free run (a finite number >= 0).")
+    a, eps = _phi0_eps(sqrt_phi0, eps)
     if convention == "paper":
         return max(0.0, 1.0 - (a + float(eps)) / e)
     if e <= eps:
@@ -320,7 +325,6 @@ def lemma5_min_inflation(sqrt_phi0: float, eps: float, p: float, convention: str
     """
     check_convention(convention)
     p = _prob(p)
-    a = _nonneg(sqrt_phi0, "sqrt_phi0", "sqrt_phi0 = sqrt(phi(x0, x0)) (a finite number >= 0).")
-    eps = _nonneg(eps, "eps", "eps is the precision of the noise-free run (a finite number >= 0).")
+    a, eps = _phi0_eps(sqrt_phi0, eps)
     r = (eps + a / (1 - p)) if convention == "sound" else (a + eps) / (1 - p)
     return _finite_inflation(r, "sqrt_phi0, eps and p")

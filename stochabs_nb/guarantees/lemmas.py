@@ -19,9 +19,12 @@ Every function takes plain numbers (the adapter over certificate and design obje
 
 from __future__ import annotations
 
+from stochabs_nb.guarantees import finite_horizon as _finite_horizon
+from stochabs_nb.guarantees import infinite_horizon as _infinite_horizon
+from stochabs_nb.guarantees import pointwise as _pointwise
 from stochabs_nb.guarantees._args import MAX_REGION_VERTICES  # noqa: F401 - importable from here as before the split
 from stochabs_nb.guarantees._args import _convention as check_convention  # noqa: F401 - as before the split
-from stochabs_nb.guarantees.finite_horizon import (
+from stochabs_nb.guarantees.finite_horizon import (  # noqa: F401 - re-exported: __all__ lists them by module
     AlphaResult,
     Lemma6Bound,
     hessian_trace_sup,
@@ -30,31 +33,20 @@ from stochabs_nb.guarantees.finite_horizon import (
     lemma6_min_inflation,
     lemma6_probability_for_inflation,
 )
-from stochabs_nb.guarantees.infinite_horizon import (
+from stochabs_nb.guarantees.infinite_horizon import (  # noqa: F401 - re-exported: __all__ lists them by module
     BisimulationFunction,
     lemma5_bisimulation_function,
     lemma5_bound,
     lemma5_min_inflation,
 )
-from stochabs_nb.guarantees.pointwise import lemma2_min_inflation, lemma2_probability, markov_bound
+from stochabs_nb.guarantees.pointwise import lemma2_min_inflation, lemma2_probability, markov_bound  # noqa: F401
 from stochabs_nb.guarantees.precisions import bisect_monotone, precision_bisim_cond0, precision_bisim_cond200
 
-__all__ = [
-    "markov_bound",
-    "lemma2_probability",
-    "lemma2_min_inflation",
-    "hessian_trace_sup",
-    "AlphaResult",
-    "lemma6_alpha",
-    "Lemma6Bound",
-    "lemma6_bound",
-    "lemma6_probability_for_inflation",
-    "lemma6_min_inflation",
+__all__ = [  # the names of the modules that define them, in this order (one list each: the module's)
+    *_pointwise.__all__,
+    *_finite_horizon.__all__,
     "precision_bisim_cond200",
     "precision_bisim_cond0",
-    "BisimulationFunction",
-    "lemma5_bisimulation_function",
-    "lemma5_bound",
-    "lemma5_min_inflation",
+    *_infinite_horizon.__all__,
     "bisect_monotone",
 ]

@@ -75,6 +75,11 @@ def _lemma2_q(q, convention):
     return 1 if convention == "paper" else q
 
 
+def _certified_eps(eps) -> float:
+    """The certified precision ``eps`` of Theorem 5.12 (lemma2), a finite number ``>= 0`` (InputError otherwise)."""
+    return _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
+
+
 def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str = "sound") -> float:
     """Lower bound of Theorem 5.12 (`lemma2`) for ``<>W^e`` (pointwise in time): ``1 - (eps/e)^q`` (sound), ``1 -
     eps/e``
@@ -123,7 +128,7 @@ def lemma2_probability(eps: float, inflation: float, q: int = 1, convention: str
     Theorem 5.1 (``main_theorem``) or Theorem 5.3 (``main_theorem2``).
     """
     check_convention(convention)
-    eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
+    eps = _certified_eps(eps)
     e = _pos(inflation, "inflation e")
     q = _lemma2_q(q, convention)
     if e < eps:
@@ -167,7 +172,7 @@ def lemma2_min_inflation(eps: float, p: float, q: int = 1, convention: str = "so
     (docs/sound_guarantees.md, section 2).
     """
     check_convention(convention)
-    eps = _nonneg(eps, "eps", "eps is the certified precision (a finite number >= 0).")
+    eps = _certified_eps(eps)
     p = _prob(p)
     q = _lemma2_q(q, convention)
     return _finite_inflation(eps / (1.0 - p) ** (1.0 / q), "eps, p")

@@ -31,14 +31,10 @@ whole argument is negative; ``tan`` of an interval that may contain a pole gives
 
 Taylor mode
 -----------
-:class:`Taylor` is a truncated series ``sum_{k=0}^{K} c_k t^k`` whose coefficients are Intervals (or
-floats, or ``mpmath.mpf``: the same recurrences serve a 30-digit reference), with ``+ - * /``, integer
-and real powers, ``sqrt, exp, log, sin, cos, tan, tanh, arctan, abs, minimum, maximum`` by the standard
-recurrences (Griewank & Walther, *Evaluating Derivatives*, ch. 13; Moore, *Interval Analysis*).  With
-interval coefficients ``c_k`` encloses ``(1/k!) d^k/dt^k g(t)`` at ``t = 0`` for every point of the
-coefficient boxes.  ``abs``, ``minimum`` and ``maximum`` have no derivative at their kink: where the kink
-may lie in the box, order-1 coefficients are the Clarke hull (``hull(a_1, b_1)``; this keeps the mean
-value inclusion ``g(x) - g(y) in hull(J) (x - y)``) and higher coefficients are the whole line.
+:class:`Taylor` is a truncated series ``sum_{k=0}^{K} c_k t^k`` with Interval (or float, or ``mpmath.mpf``)
+coefficients, enclosing the Taylor coefficients of an expression by the standard recurrences; its module
+:mod:`stochabs_nb.sets.taylor` states what they enclose and how ``abs``, ``minimum`` and ``maximum`` are treated
+at their kink.
 
 Public API
 ----------
@@ -127,18 +123,8 @@ __all__ = [
     "Interval",
     "Taylor",
     "IntervalDomainError",
-    "TRANSCENDENTAL_ULPS",
-    "sqrt",
-    "exp",
-    "log",
-    "sin",
-    "cos",
-    "tan",
-    "tanh",
-    "arctan",
-    "iabs",
-    "minimum",
-    "maximum",
+    # the elementary functions, in their module's order, with pow_int before pow_real (one list: the module's)
+    *(name for name in _functions.__all__ if name != "pow_real"),
     "pow_int",
     "pow_real",
     "hull",
