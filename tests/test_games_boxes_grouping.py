@@ -1,6 +1,6 @@
 """The grouping of the box game's pairs (issue 12) and the documented refusals of the box modules (issue 15).
 
-``_kernels.games_boxes`` groups the pairs by their box with a bit mask of the codes per nearest successor (up to 64
+``_kernels.box_groups`` groups the pairs by their box with a bit mask of the codes per nearest successor (up to 64
 codes) and with a sort beyond; both must give the same groups, and the game on either must be the CSR game
 (winning sets, strategies, losing causes) on models whose code tables take each path.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stochabs_nb._kernels import games_boxes as KB
+from stochabs_nb._kernels import box_groups as KB
 from stochabs_nb.abstraction import ranges as R
 from stochabs_nb.abstraction.boxes import SuccessorBoxes
 from stochabs_nb.core.coerce import InputError
