@@ -9,7 +9,8 @@ are built once (not timed): ``"nearest"``, ``"all"`` as implicit successor boxes
 (:func:`stochabs_nb.synthesis.warm_up`), then ``synthesize`` (the case's ``F G W & G Z`` and ``F G Z & G F W``,
 whose product is consistent on the whole grid, the case's labels) runs on the three models in interleaved rounds
 (nearest, boxes, csr, nearest, boxes, csr, ...).  Printed: the medians, the ratios boxes/nearest (target <= 1.5x)
-and csr/nearest, the transition counts, the load average, and a profile of the boxes synthesis per kernel (median
+and csr/nearest, the same for the process CPU time (the kernels are single-threaded: steadier under load), the
+transition counts, the load average, and a profile of the boxes synthesis per kernel (median
 over the rounds, wall time of each call of :mod:`stochabs_nb._kernels.games` / ``games_boxes`` made by the game;
 "glue" = everything else inside ``synthesize``).  The machine may be shared: quote medians and ratios, not single
 times.  The game's winning sets and strategies on the boxes and on the CSR are compared (identical), and the game's
@@ -98,13 +99,15 @@ def run(grid, rounds, cache, profile, spec=None, csr=True):
     n_near = int(np.count_nonzero(np.asarray(mn.successors) >= 0))
     n_all = int(mb.n_transitions)
     times = {k: [] for k, _ in models}
+    cpu = {k: [] for k, _ in models}
     prof = []
     ctrl = {}
     for _ in range(rounds):
         for mode, m in models:
-            t = time.perf_counter()
+            t, tc = time.perf_counter(), time.process_time()
             c = S.synthesize(m, spec, case.labels)
             times[mode].append(time.perf_counter() - t)
+            cpu[mode].append(time.process_time() - tc)
             ctrl[mode] = c
     if profile:
         for _ in range(rounds):
@@ -115,6 +118,7 @@ def run(grid, rounds, cache, profile, spec=None, csr=True):
             p.times["glue"] = total - sum(p.times.values())
             prof.append(p.times)
     med = {k: statistics.median(v) for k, v in times.items()}
+    mcpu = {k: statistics.median(v) for k, v in cpu.items()}
     print(
         f"dc-motor {grid} grid (eta = {eta}), {spec!r}: {mn.n_states} states x {mn.n_inputs} inputs; "
         f"transitions nearest {n_near / 1e6:.2f} M, all {n_all / 1e6:.2f} M; boxes {mb.boxes.memory_bytes / 2**20:.1f}"
@@ -128,6 +132,10 @@ def run(grid, rounds, cache, profile, spec=None, csr=True):
         line += f"; csr {med['csr']:.3f} s -> csr/nearest {med['csr'] / med['nearest']:.2f}x"
         line += f", csr/boxes {med['csr'] / med['boxes']:.2f}x"
     print(line)
+    print(
+        f"  CPU time (process, less sensitive to a shared machine) median: nearest {mcpu['nearest']:.3f} s, boxes "
+        f"{mcpu['boxes']:.3f} s -> boxes/nearest {mcpu['boxes'] / mcpu['nearest']:.2f}x"
+    )
     wa, wn = ctrl["boxes"].winning, ctrl["nearest"].winning
     print(
         f"  winning pairs: nearest {int(wn.sum())}, boxes {int(wa.sum())}; boxes within nearest: "
