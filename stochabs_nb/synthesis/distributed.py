@@ -23,7 +23,6 @@ environment vertices' mask (one byte per automaton state and pair) besides the c
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import replace
 from typing import Any, Mapping, Optional
@@ -36,15 +35,12 @@ from stochabs_nb._kernels import games as _K
 from stochabs_nb.core.memory import MemoryBudgetError, budget, format_bytes, require
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _Game, normalize_semantics
-from stochabs_nb.synthesis.solver import _game_outcome
+from stochabs_nb.synthesis.solver import _check_labels_spec, _controller, _formula_aps, _game_outcome
 from stochabs_nb.synthesis.spec import (
-    _MAX_APS,
     SpecError,
-    _import_spot,
     _short,
     label_letters,
     occurring_letters,
-    parse,
     translate,
 )
 
@@ -387,28 +383,9 @@ def synthesize_distributed(
         raise SpecError(
             f"The model was built for another system (model fingerprint {model.system_fingerprint}); rebuild it."
         )
-    if labels is None:
-        labels = {}
-    if not isinstance(labels, Mapping):
-        raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
-    for k in labels:
-        if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k):
-            raise SpecError(f"Label name {_short(k)} must be an identifier (letters, digits, underscore).")
-    if not isinstance(spec, str) or not spec.strip():
-        raise SpecError(f"spec must be a non-empty LTL formula (a string in Spot's syntax), got {_short(spec)}.")
+    labels = _check_labels_spec(labels, spec)
     sem = normalize_semantics(semantics, _ModeOf(model))
-    spot, _ = _import_spot()
-    f = parse(spec, labels.keys())
-    f_aps = {a.ap_name() for a in spot.atomic_prop_collect(f)}
-    missing = sorted(f_aps - set(labels))
-    extra = sorted(set(labels) - f_aps)
-    if missing:
-        raise SpecError(f"Proposition(s) {missing} of {spec!r} have no label; give a region for each in labels.")
-    if extra:
-        raise SpecError(f"Label(s) {extra} do not appear in {spec!r} (as Spot parsed it: {str(f)!r}).")
-    aps = tuple(k for k in labels if k in f_aps)
-    if len(aps) > _MAX_APS:
-        raise SpecError(f"{len(aps)} propositions: at most {_MAX_APS} are supported.")
+    f, aps = _formula_aps(spec, labels)
     letter = label_letters(model, aps, labels)
     occ, letter_idx = occurring_letters(letter, len(aps))
     t1 = time.perf_counter()
@@ -449,18 +426,4 @@ def synthesize_distributed(
         "distributed": True,
         **wk,
     }
-    return Controller(
-        model=model,
-        spec=spec,
-        aps=aps,
-        labels=dict(labels),
-        semantics=sem,
-        letter_of_state=letter,
-        aut_delta=aut.delta,
-        aut_init=aut.init,
-        priority=aut.priority,
-        strategy=strategy,
-        winning=winning,
-        losing_cause=cause,
-        info=info,
-    )
+    return _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info)

@@ -160,6 +160,64 @@ def _game_outcome(game, win, doomed, n_aut: int, n_states: int):
     return winning, cause, strategy
 
 
+def _check_labels_spec(labels, spec) -> Mapping:
+    """The labels (``{}`` for None) after the checks of :func:`synthesize` and ``synthesize_distributed``: a mapping
+    whose keys are identifiers, and ``spec`` a non-empty string (SpecError otherwise)."""
+    if labels is None:
+        labels = {}
+    if not isinstance(labels, Mapping):
+        raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
+    for k in labels:
+        if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k):
+            raise SpecError(f"Label name {_short(k)} must be an identifier (letters, digits, underscore).")
+    if not isinstance(spec, str) or not spec.strip():
+        raise SpecError(f"spec must be a non-empty LTL formula (a string in Spot's syntax), got {_short(spec)}.")
+    return labels
+
+
+def _formula_aps(spec: str, labels: Mapping):
+    """``(f, aps)``: the formula as Spot parsed it and its propositions in the order of ``labels``; SpecError when a
+    proposition has no label, a label is not in the formula, or there are more than ``_MAX_APS`` of them."""
+    spot, _ = _import_spot()
+    f = parse(spec, labels.keys())
+    f_aps = {a.ap_name() for a in spot.atomic_prop_collect(f)}
+    missing = sorted(f_aps - set(labels))
+    extra = sorted(set(labels) - f_aps)
+    if missing:
+        raise SpecError(f"Proposition(s) {missing} of {spec!r} have no label; give a region for each in labels.")
+    if extra:
+        raise SpecError(
+            f"Label(s) {extra} do not appear in {spec!r} (as Spot parsed it: {str(f)!r}); "
+            "remove them or use them in the formula."
+        )
+    aps = tuple(k for k in labels if k in f_aps)
+    if len(aps) > _MAX_APS:
+        raise SpecError(
+            f"{len(aps)} propositions: the controller's automaton table has a column per letter (2**{len(aps)}); "
+            f"at most {_MAX_APS} propositions are supported; merge labels that always occur together."
+        )
+    return f, aps
+
+
+def _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info) -> Controller:
+    """The :class:`Controller` of a solved game (the automaton's table, initial state and priorities from ``aut``)."""
+    return Controller(
+        model=model,
+        spec=spec,
+        aps=aps,
+        labels=dict(labels),
+        semantics=sem,
+        letter_of_state=letter,
+        aut_delta=aut.delta,
+        aut_init=aut.init,
+        priority=aut.priority,
+        strategy=strategy,
+        winning=winning,
+        losing_cause=cause,
+        info=info,
+    )
+
+
 def synthesize(
     model,
     spec: str,
@@ -262,15 +320,7 @@ def synthesize(
                 f"The model was built for another system (model fingerprint {mfp}, "
                 f"{getattr(system, 'name', 'system')} has {fp}); rebuild it with abstract(system, ...)."
             )
-    if labels is None:
-        labels = {}
-    if not isinstance(labels, Mapping):
-        raise SpecError(f"labels must be a mapping {{proposition: region}}, got {_short(labels)}.")
-    for k in labels:
-        if not isinstance(k, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k):
-            raise SpecError(f"Label name {_short(k)} must be an identifier (letters, digits, underscore).")
-    if not isinstance(spec, str) or not spec.strip():
-        raise SpecError(f"spec must be a non-empty LTL formula (a string in Spot's syntax), got {_short(spec)}.")
+    labels = _check_labels_spec(labels, spec)
     if model is None or getattr(model, "grid", None) is None:
         _check_model(model, "deterministic")  # the message
     sem = normalize_semantics(semantics, model)
@@ -278,24 +328,7 @@ def synthesize(
     if memory_budget is not None:
         memory_budget = _mem.budget(memory_budget)
     say("parse")
-    spot, _ = _import_spot()
-    f = parse(spec, labels.keys())
-    f_aps = {a.ap_name() for a in spot.atomic_prop_collect(f)}
-    missing = sorted(f_aps - set(labels))
-    extra = sorted(set(labels) - f_aps)
-    if missing:
-        raise SpecError(f"Proposition(s) {missing} of {spec!r} have no label; give a region for each in labels.")
-    if extra:
-        raise SpecError(
-            f"Label(s) {extra} do not appear in {spec!r} (as Spot parsed it: {str(f)!r}); "
-            "remove them or use them in the formula."
-        )
-    aps = tuple(k for k in labels if k in f_aps)
-    if len(aps) > _MAX_APS:
-        raise SpecError(
-            f"{len(aps)} propositions: the controller's automaton table has a column per letter (2**{len(aps)}); "
-            f"at most {_MAX_APS} propositions are supported; merge labels that always occur together."
-        )
+    f, aps = _formula_aps(spec, labels)
     say("labels")
     letter = label_letters(model, aps, labels)
     occ, letter_idx = occurring_letters(letter, len(aps))
@@ -331,21 +364,7 @@ def synthesize(
         "formula": aut.formula,
     }
     say("done")
-    return Controller(
-        model=model,
-        spec=spec,
-        aps=aps,
-        labels=dict(labels),
-        semantics=sem,
-        letter_of_state=letter,
-        aut_delta=aut.delta,
-        aut_init=aut.init,
-        priority=aut.priority,
-        strategy=strategy,
-        winning=winning,
-        losing_cause=cause,
-        info=info,
-    )
+    return _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info)
 
 
 _WARM = {}
