@@ -12,9 +12,13 @@ round runs every target cold then warm), medians over the rounds; the load avera
 since on a shared machine it moves the numbers more than anything else.  The command's own compile-time line
 (``compiling Numba kernels: ... s``) is quoted when it prints one.
 
+With ``--compare-precompile`` each round also runs every case command cold with ``--no-precompile`` (on its own
+empty cache, interleaved): the CLI's background compilation on the second core against none; the CPU seconds of a
+case command include its background process (reaped by the command).
+
 Run: ``python benchmarks/bench_cold_start.py [--rounds 3] [--only dc-motor,pendulum,notebook00] [--mc-paths 1000]
-[--installed]`` (by default the children import this checkout's source; ``--installed``: the installed copy)
-(one round of the three targets takes about 2-3 minutes on 2 idle cores).
+[--installed] [--compare-precompile]`` (by default the children import this checkout's source; ``--installed``: the
+installed copy) (one round of the three targets takes about 2-3 minutes on 2 idle cores).
 """
 
 from __future__ import annotations
@@ -79,6 +83,11 @@ def main() -> None:
     ap.add_argument(
         "--installed", action="store_true", help="measure the installed stochabs_nb, not this checkout's source"
     )
+    ap.add_argument(
+        "--compare-precompile",
+        action="store_true",
+        help="also run each case command cold with --no-precompile (no background compilation)",
+    )
     a = ap.parse_args()
     if a.installed:
         _PATH["value"] = ""
@@ -103,6 +112,8 @@ def main() -> None:
     cold_cpu = {n: [] for n in names}
     warm_cpu = {n: [] for n in names}
     base = []
+    nopre = {n: [] for n in names if a.compare_precompile and "case" in TARGETS[n][0]}
+    nopre_cpu = {n: [] for n in nopre}
     work = tempfile.mkdtemp(prefix="stochabs-cold-")
     try:
         for k in range(a.rounds):
@@ -126,6 +137,17 @@ def main() -> None:
                     + f"  load {os.getloadavg()[0]:.2f}",
                     flush=True,
                 )
+                if n in nopre:
+                    np_cache = os.path.join(work, f"cache-{n}-{k}-np")
+                    t_np, c_np, u_np = _run(args, np_cache, work, [*extra, "--no-precompile"])
+                    nopre[n].append(t_np)
+                    nopre_cpu[n].append(u_np)
+                    print(
+                        f"round {k + 1}: {n:<10} cold {t_np:6.1f} s ({u_np:5.1f} s CPU) with --no-precompile"
+                        + (f"  (the command reports {c_np} s compiling)" if c_np else "")
+                        + f"  load {os.getloadavg()[0]:.2f}",
+                        flush=True,
+                    )
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print()
@@ -141,6 +163,13 @@ def main() -> None:
         print(
             f"{n:<11} {c:9.1f} {w:9.1f} {c / w:9.2f} {uc:9.1f} {uw:9.1f} {goal:10.0f}"
             f"  {'met' if c <= goal else 'NOT met'}"
+        )
+    for n in nopre:
+        c, cn = statistics.median(cold[n]), statistics.median(nopre[n])
+        uc, un = statistics.median(cold_cpu[n]), statistics.median(nopre_cpu[n])
+        print(
+            f"{n:<11} cold with background compilation {c:.1f} s ({uc:.1f} s CPU), without {cn:.1f} s ({un:.1f} s "
+            f"CPU): wall ratio {c / cn:.2f}"
         )
     print(f"load average after: {os.getloadavg()}  (medians of {a.rounds} interleaved rounds)")
 

@@ -35,7 +35,7 @@ def _plan_entries(tmp_path):
 
 def test_plan_lists_the_late_kernels_latest_needed_first():
     lin = [label for label, _, _ in precompile.plan(cases.get_case("dc-motor"))]
-    assert lin == ["simulation", "synthesis"]
+    assert lin == ["synthesis", "simulation"]
     nl = [label for label, _, _ in precompile.plan(cases.get_case("pendulum"))]
     assert nl == ["simulation", "drift-guards", "flow-fixed-points", "synthesis", "flow-points"]
     assert [label for label, _, _ in precompile.plan(cases.get_case("pendulum"), simulation=False)] == [
@@ -114,7 +114,7 @@ def test_stop_terminates_the_child_and_removes_its_status(tmp_path, monkeypatch)
     monkeypatch.setattr(precompile, "_cached", lambda func: False)
     monkeypatch.setattr(precompile, "_cores", lambda: 2)
     bg = precompile.start(cases.get_case("dc-motor"))
-    assert bg is not None and bg.alive() and bg.labels == ("simulation", "synthesis")
+    assert bg is not None and bg.alive() and bg.labels == ("synthesis", "simulation")
     # a stage whose kernels the child is not compiling does not wait
     assert bg.enter("abstraction") < 1.0
     assert (open(os.path.join(bg.status_dir, "main")).read()) == "abstraction"

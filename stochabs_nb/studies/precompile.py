@@ -69,7 +69,7 @@ def _cores() -> int:
 
 
 def plan(case, simulation: bool = True) -> list:
-    """``[(label, function, compile)]`` in the order the background compiles them (latest-needed first).
+    """``[(label, function, compile)]`` in the order the background compiles them (about latest-needed first).
 
     ``function`` is the Python function whose cache index tells whether the kernel is already compiled (``None``
     for generated code and for the synthesis kernels, which :func:`stochabs_nb.synthesis.warm_up` compiles by
@@ -85,6 +85,9 @@ def plan(case, simulation: bool = True) -> list:
     out = []
     if simulation:
         if linear:
+            # a linear abstraction is quick: the main process reaches the synthesis early, and the synthesis
+            # kernels take less time to compile than the simulation kernel, so they come first
+            out.append(("synthesis", None, lambda: _warm_synthesis(case)))
             out.append(("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel))
         else:
             from stochabs_nb.simulation import integrate as _integrate
@@ -93,7 +96,7 @@ def plan(case, simulation: bool = True) -> list:
             out.append(("drift-guards", None, lambda: _integrate._drift(system)))
     if not linear:
         out.append(("flow-fixed-points", _flow._fixed_points_py, _flow.get_fixed_points_kernel))
-    if simulation:  # (the synthesis runs whenever the simulation does)
+    if simulation and not linear:  # (the synthesis runs whenever the simulation does)
         out.append(("synthesis", None, lambda: _warm_synthesis(case)))
     if not linear:
         out.append(("flow-points", _flow._dp45_points_py, _flow.get_dp45_points_kernel))
