@@ -25,17 +25,15 @@ import numpy as np
 
 from stochabs_nb.abstraction.model import (
     _CHUNK_PAIRS,
-    MAX_BOX_OFFSET,
-    _canonical_bound,
+    _check_box_shapes,
     _check_domain_boxes,
     _check_inputs,
     _check_lattice_map,
+    _check_side_tables,
     _int_dtype,
     _lattice_extent,
     _meta_number,
-    _side_meets_outside,
 )
-from stochabs_nb.abstraction.ranges import canonical_side_boxes
 
 #: the store attribute holding :func:`content_digest`
 DIGEST_KEY = "content_sha256"
@@ -103,59 +101,10 @@ def check_box_tables(tabs, codes_dtype, grid, N, k, bad):
     shapes, op, olo, ohi = (tabs[x] for x in ("shapes", "outside_pairs", "outside_lo", "outside_hi"))
     if np.dtype(codes_dtype) not in (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.uint32)):
         raise bad(f"codes have dtype {codes_dtype}, not uint8/uint16/uint32")
-    if (
-        shapes.dtype != np.int16
-        or not shapes.dtype.isnative
-        or shapes.ndim != 3
-        or shapes.shape[1:] != (2, n)
-        or not 1 <= shapes.shape[0] <= 1 << 16
-    ):
-        raise bad(f"shapes ({shapes.dtype}, shape {shapes.shape}) is not an int16 (C, 2, {n}) array, 1 <= C <= 65536")
-    s32 = shapes.astype(np.int32)
-    badc = np.any(s32[:, 0] > 0, axis=1) | np.any(s32[:, 1] < 0, axis=1) | np.any(np.abs(s32) > MAX_BOX_OFFSET, (1, 2))
-    if badc.any():
-        c = int(np.argmax(badc))
-        raise bad(
-            f"shapes[{c}] = {s32[c].tolist()} is outside -{MAX_BOX_OFFSET} <= lo_off <= 0 <= hi_off <= {MAX_BOX_OFFSET}"
-        )
-    bound = _canonical_bound(n, shapes, "shapes", bad)
-    m = op.shape[0] if op.ndim == 1 else -1
-    for name, arr, shp in (("outside_pairs", op, (m,)), ("outside_lo", olo, (m, n)), ("outside_hi", ohi, (m, n))):
-        if arr.dtype != np.int64 or not arr.dtype.isnative or arr.shape != shp or m < 0:
-            raise bad(f"{name} ({arr.dtype}, shape {arr.shape}) is not an int64 array of shape {shp}")
-    if m:
-        if int(op[0]) < 0 or int(op[-1]) >= P or np.any(op[1:] <= op[:-1]):
-            raise bad(f"outside_pairs are not strictly increasing pair indices in [0, {P})")
-        shape = np.asarray(grid.shape, np.int64)
-        badb = (
-            np.any(olo > ohi, axis=1)
-            | np.any(ohi - olo > 2 * MAX_BOX_OFFSET, axis=1)
-            | np.any(olo < -MAX_BOX_OFFSET, axis=1)
-            | np.any(ohi > shape - 1 + MAX_BOX_OFFSET, axis=1)
-        )
-        if badb.any():
-            t = int(np.argmax(badb))
-            raise bad(
-                f"outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, hi {ohi[t].tolist()}) is empty, wider "
-                f"than {2 * MAX_BOX_OFFSET} or farther than {MAX_BOX_OFFSET} from the lattice"
-            )
-        # the nearest point of an outside pair is the sink: its box must hold a point outside [D]_eta (the check of
-        # SymbolicModel.load), after the clipping of a build (the same rows), at most 2 bound + 1 wide
-        olo, ohi = canonical_side_boxes(grid, olo, ohi)
+    bound = _check_box_shapes(shapes, n, "shapes", bad)
+    olo, ohi = _check_side_tables(op, olo, ohi, grid, P, bound, "", bad)
+    if op.shape[0]:
         tabs["outside_lo"], tabs["outside_hi"] = olo, ohi
-        wide = np.any(ohi - olo > 2 * bound, axis=1)
-        if wide.any():
-            t = int(np.argmax(wide))
-            raise bad(
-                f"outside box {t} (pair {int(op[t])}) is wider than {2 * bound + 1} points, more than a build writes"
-            )
-        badm = ~_side_meets_outside(grid, olo, ohi)
-        if badm.any():
-            t = int(np.argmax(badm))
-            raise bad(
-                f"outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, hi {ohi[t].tolist()}) lies inside "
-                "[D]_eta, but the pair's nearest successor is the sink -1 (its row must hold -1)"
-            )
     for arr in (shapes, op, olo, ohi):
         arr.setflags(write=False)
 

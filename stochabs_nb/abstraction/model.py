@@ -688,60 +688,15 @@ def _boxes_from(arrays, grid, succ, bad):
     op, olo, ohi = arrays["box_outside_pairs"], arrays["box_outside_lo"], arrays["box_outside_hi"]
     if codes.dtype not in (np.uint8, np.uint16, np.uint32) or not codes.dtype.isnative or codes.shape != (N, k):
         raise bad(f"box_codes ({codes.dtype}, shape {codes.shape}) is not a uint8/uint16/uint32 ({N}, {k}) array")
-    if (
-        shapes.dtype != np.int16
-        or not shapes.dtype.isnative
-        or shapes.ndim != 3
-        or shapes.shape[1:] != (2, n)
-        or not 1 <= shapes.shape[0] <= 1 << 16
-    ):
-        raise bad(
-            f"box_shapes ({shapes.dtype}, shape {shapes.shape}) is not an int16 (C, 2, {n}) array, 1 <= C <= 65536"
-        )
-    if np.any(shapes[:, 0] > 0) or np.any(shapes[:, 1] < 0) or np.any(np.abs(shapes.astype(np.int32)) > MAX_BOX_OFFSET):
-        raise bad(f"box_shapes hold offsets outside -{MAX_BOX_OFFSET} <= lo_off <= 0 <= hi_off <= {MAX_BOX_OFFSET}")
+    bound = _check_box_shapes(shapes, n, "box_shapes", bad)
     C = shapes.shape[0]
-    bound = _canonical_bound(n, shapes, "box_shapes", bad)
     flat_s, flat_c = succ.reshape(-1), codes.reshape(-1)
     for a in range(0, P, _CHUNK_PAIRS):
         b = min(P, a + _CHUNK_PAIRS)
         cs = flat_c[a:b][flat_s[a:b] >= 0]
         if cs.size and int(cs.max()) >= C:
             raise bad(f"box_codes reach {int(cs.max())}, beyond the {C} box_shapes")
-    m = op.shape[0] if op.ndim == 1 else -1
-    for name, arr, shp in (
-        ("box_outside_pairs", op, (m,)),
-        ("box_outside_lo", olo, (m, n)),
-        ("box_outside_hi", ohi, (m, n)),
-    ):
-        if arr.dtype != np.int64 or not arr.dtype.isnative or arr.shape != shp or m < 0:
-            raise bad(f"{name} ({arr.dtype}, shape {arr.shape}) is not an int64 array of shape {shp}")
-    if m:
-        if int(op[0]) < 0 or int(op[-1]) >= P or np.any(op[1:] <= op[:-1]):
-            raise bad(f"box_outside_pairs are not strictly increasing pair indices in [0, {P})")
-        if np.any(flat_s[op] != -1):
-            raise bad("box_outside_pairs hold a pair whose successor is a state (only pairs with successor -1)")
-        shape = np.asarray(grid.shape, np.int64)
-        if (
-            np.any(olo > ohi)
-            or np.any(ohi - olo > 2 * MAX_BOX_OFFSET)
-            or np.any(olo < -MAX_BOX_OFFSET)
-            or np.any(ohi > shape - 1 + MAX_BOX_OFFSET)
-        ):
-            raise bad(
-                f"box_outside_lo/hi hold a box that is empty, wider than {2 * MAX_BOX_OFFSET} or farther than "
-                f"{MAX_BOX_OFFSET} from the lattice"
-            )
-        from stochabs_nb.abstraction import ranges as _ranges
-
-        olo, ohi = _ranges.canonical_side_boxes(grid, olo, ohi)  # the same rows, within one step of the lattice
-        if np.any(ohi - olo > 2 * bound):
-            raise bad(f"box_outside_lo/hi hold a box wider than {2 * bound + 1} points, more than a build writes")
-        if not bool(np.all(_side_meets_outside(grid, olo, ohi))):
-            raise bad(
-                "box_outside_lo/hi hold a box inside [D]_eta: a side box holds its pair's nearest point, which is "
-                "outside [D]_eta (its successor is -1), so every side row holds the sink"
-            )
+    olo, ohi = _check_side_tables(op, olo, ohi, grid, P, bound, "box_", bad, flat_s)
     codes, shapes = np.ascontiguousarray(codes), np.ascontiguousarray(shapes)
     op, olo, ohi = np.ascontiguousarray(op), np.ascontiguousarray(olo), np.ascontiguousarray(ohi)
     for arr in (codes, shapes, op, olo, ohi):
@@ -750,6 +705,88 @@ def _boxes_from(arrays, grid, succ, bad):
         return SuccessorBoxes(grid, succ, codes, shapes, op, olo, ohi)
     except ValueError as exc:
         raise bad(f"its successor boxes are inconsistent ({exc})") from None
+
+
+def _check_box_shapes(shapes, n, name, bad) -> int:
+    """``shapes`` (called ``name``): a native int16 ``(C, 2, n)`` array, ``1 <= C <= 65536``, every row
+    ``-MAX_BOX_OFFSET <= lo_off <= 0 <= hi_off <= MAX_BOX_OFFSET``; returns :func:`_canonical_bound` of it.
+
+    One check for a saved file (:func:`_boxes_from`) and a model store (``_storecheck.check_box_tables``).
+    """
+    if (
+        shapes.dtype != np.int16
+        or not shapes.dtype.isnative
+        or shapes.ndim != 3
+        or shapes.shape[1:] != (2, n)
+        or not 1 <= shapes.shape[0] <= 1 << 16
+    ):
+        raise bad(f"{name} ({shapes.dtype}, shape {shapes.shape}) is not an int16 (C, 2, {n}) array, 1 <= C <= 65536")
+    s32 = shapes.astype(np.int32)
+    badc = np.any(s32[:, 0] > 0, axis=1) | np.any(s32[:, 1] < 0, axis=1) | np.any(np.abs(s32) > MAX_BOX_OFFSET, (1, 2))
+    if badc.any():
+        c = int(np.argmax(badc))
+        raise bad(
+            f"{name}[{c}] = {s32[c].tolist()} is outside -{MAX_BOX_OFFSET} <= lo_off <= 0 <= hi_off <= {MAX_BOX_OFFSET}"
+        )
+    return _canonical_bound(n, shapes, name, bad)
+
+
+def _check_side_tables(op, olo, ohi, grid, P, bound, prefix, bad, flat_succ=None):
+    """The side tables ``outside_pairs`` / ``outside_lo`` / ``outside_hi`` (named with ``prefix``) of ``P`` pairs;
+    returns ``(olo, ohi)`` clipped as a build clips them (``ranges.canonical_side_boxes``: the same rows).
+
+    int64 arrays of shapes ``(m,)``, ``(m, n)``, ``(m, n)``; the pairs strictly increasing in ``[0, P)`` (and, with
+    ``flat_succ``, pairs whose nearest successor is ``-1``); every box non-empty, at most ``2 MAX_BOX_OFFSET`` wide,
+    within ``MAX_BOX_OFFSET`` of the lattice, after clipping at most ``2 bound + 1`` points wide, and meeting the
+    outside of ``[D]_eta`` (its pair's nearest point is the sink, so its row holds ``-1``).  One check for a saved
+    file (:func:`_boxes_from`) and a model store (``_storecheck.check_box_tables``).
+    """
+    n = grid.dim
+    m = op.shape[0] if op.ndim == 1 else -1
+    for name, arr, shp in (("outside_pairs", op, (m,)), ("outside_lo", olo, (m, n)), ("outside_hi", ohi, (m, n))):
+        if arr.dtype != np.int64 or not arr.dtype.isnative or arr.shape != shp or m < 0:
+            raise bad(f"{prefix}{name} ({arr.dtype}, shape {arr.shape}) is not an int64 array of shape {shp}")
+    if not m:
+        return olo, ohi
+    if int(op[0]) < 0 or int(op[-1]) >= P or np.any(op[1:] <= op[:-1]):
+        raise bad(f"{prefix}outside_pairs are not strictly increasing pair indices in [0, {P})")
+    if flat_succ is not None and np.any(flat_succ[op] != -1):
+        raise bad(f"{prefix}outside_pairs hold a pair whose successor is a state (only pairs with successor -1)")
+    shape = np.asarray(grid.shape, np.int64)
+    badb = (
+        np.any(olo > ohi, axis=1)
+        | np.any(ohi - olo > 2 * MAX_BOX_OFFSET, axis=1)
+        | np.any(olo < -MAX_BOX_OFFSET, axis=1)
+        | np.any(ohi > shape - 1 + MAX_BOX_OFFSET, axis=1)
+    )
+    if badb.any():
+        t = int(np.argmax(badb))
+        raise bad(
+            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, "
+            f"hi {ohi[t].tolist()}) is empty, wider than {2 * MAX_BOX_OFFSET} or farther than {MAX_BOX_OFFSET} "
+            "from the lattice"
+        )
+    from stochabs_nb.abstraction import ranges as _ranges
+
+    # the nearest point of an outside pair is the sink: its box must hold a point outside [D]_eta, after the
+    # clipping of a build (the same rows), at most 2 bound + 1 wide
+    olo, ohi = _ranges.canonical_side_boxes(grid, olo, ohi)
+    wide = np.any(ohi - olo > 2 * bound, axis=1)
+    if wide.any():
+        t = int(np.argmax(wide))
+        raise bad(
+            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}) is wider than {2 * bound + 1} points, "
+            "more than a build writes"
+        )
+    badm = ~_side_meets_outside(grid, olo, ohi)
+    if badm.any():
+        t = int(np.argmax(badm))
+        raise bad(
+            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, "
+            f"hi {ohi[t].tolist()}) lies inside [D]_eta, but the pair's nearest successor is the sink -1 "
+            "(its row must hold -1)"
+        )
+    return olo, ohi
 
 
 def _canonical_bound(n, shapes, name, bad) -> int:
