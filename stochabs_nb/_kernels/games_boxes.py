@@ -129,6 +129,7 @@ def box_attr0_rest(
     # one state per vertex (one read per walked pair): 0 outside the subgame, 1 in it, 2 a candidate of this step,
     # 3 attracted; the attractor's mask at the end
     st = np.empty(A * N, np.uint8)
+    pend = np.zeros(A, np.int64)  # per automaton state, the vertices still to attract (state 1)
     queue = np.empty(A * N, np.int64)
     head = 0
     tail = 0
@@ -137,8 +138,11 @@ def box_attr0_rest(
             st[v] = 3
             queue[tail] = v
             tail += 1
+        elif alive0[v]:
+            st[v] = 1
+            pend[v // N] += 1
         else:
-            st[v] = 1 if alive0[v] else 0
+            st[v] = 0
     buf = np.empty(256, np.int64)
     ev = np.empty(512, np.int64)  # the replay's keys and vertices
     rs = np.empty(64, np.int64)  # where each run of the step starts among its candidates
@@ -173,6 +177,8 @@ def box_attr0_rest(
                         rs[runs] = ne
                         runs += 1
                         rest[gi] = 0
+                        if pend[q] == 0 and ne == 0:  # every vertex of q attracted, no candidate in this step
+                            continue
                         qN = q * N
                         for e in range(grp_start[g], grp_start[g + 1]):
                             xu = grp_xu[e]
@@ -180,6 +186,7 @@ def box_attr0_rest(
                             a = st[v]
                             if a == 1:  # a candidate of this step: its least input so far in strat
                                 st[v] = 2
+                                pend[q] -= 1
                                 strat[v] = xu & um
                                 queue[tail + ne] = v  # staged after the queue's tail (each vertex once)
                                 ne += 1
@@ -334,6 +341,7 @@ def box_attr1_rest(
     head = 0
     tail = 0
     st = np.zeros(A * N, np.uint8)  # 0 outside the subgame, 1 in it, 3 attracted (one read per walked pair)
+    pend = np.zeros(A, np.int64)  # per automaton state, the vertices in state 1
     for v in range(A * N):
         if not alive0[v]:
             continue
@@ -343,6 +351,7 @@ def box_attr1_rest(
             tail += 1
         else:
             st[v] = 1
+            pend[v // N] += 1
     buf = np.empty(256, np.int64)
     while head < tail:
         t = queue[head]
@@ -366,6 +375,8 @@ def box_attr1_rest(
                 if not rest[gi]:
                     continue
                 rest[gi] = 0
+                if pend[q] == 0:  # no vertex of q left to count down
+                    continue
                 qN = q * N
                 for e in range(grp_start[g], grp_start[g + 1]):
                     v = qN + (grp_xu[e] >> sh)
@@ -374,6 +385,7 @@ def box_attr1_rest(
                         cnt0[v] = c
                         if c == 0:
                             st[v] = 3
+                            pend[q] -= 1
                             queue[tail] = v
                             tail += 1
     for v in range(A * N):
