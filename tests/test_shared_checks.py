@@ -22,19 +22,8 @@ def _bad(msg):
 
 def test_need_meta_is_the_store_keys_without_the_optional_flag():
     # the list a saved model must hold, written out independently of how model.py derives it
-    assert M._NEED_META == (
-        "toolkit_version",
-        "system_fingerprint",
-        "grid_fingerprint",
-        "domain_kind",
-        "eta",
-        "tau",
-        "mu",
-        "successors_mode",
-        "max_integration_error",
-        "build_time_s",
-        "memory_bytes",
-    )
+    need = "toolkit_version system_fingerprint grid_fingerprint domain_kind eta tau mu successors_mode"
+    assert M._NEED_META == tuple(f"{need} max_integration_error build_time_s memory_bytes".split())
     assert set(_META_KEYS) - set(M._NEED_META) == {"integration_error_rigorous"}
 
 
@@ -117,50 +106,14 @@ def test_reexport_lists_keep_their_names_and_order():
     from stochabs_nb.guarantees import lemmas
     from stochabs_nb.sets import intervals
 
-    assert lemmas.__all__ == [
-        "markov_bound",
-        "lemma2_probability",
-        "lemma2_min_inflation",
-        "hessian_trace_sup",
-        "AlphaResult",
-        "lemma6_alpha",
-        "Lemma6Bound",
-        "lemma6_bound",
-        "lemma6_probability_for_inflation",
-        "lemma6_min_inflation",
-        "precision_bisim_cond200",
-        "precision_bisim_cond0",
-        "BisimulationFunction",
-        "lemma5_bisimulation_function",
-        "lemma5_bound",
-        "lemma5_min_inflation",
-        "bisect_monotone",
-    ]
-    assert intervals.__all__ == [
-        "Interval",
-        "Taylor",
-        "IntervalDomainError",
-        "TRANSCENDENTAL_ULPS",
-        "sqrt",
-        "exp",
-        "log",
-        "sin",
-        "cos",
-        "tan",
-        "tanh",
-        "arctan",
-        "iabs",
-        "minimum",
-        "maximum",
-        "pow_int",
-        "pow_real",
-        "hull",
-        "intersection",
-        "width",
-        "midpoint",
-        "stack",
-        "apply",
-        "as_interval",
-    ]
+    lem = "markov_bound lemma2_probability lemma2_min_inflation hessian_trace_sup AlphaResult lemma6_alpha"
+    lem += " Lemma6Bound lemma6_bound lemma6_probability_for_inflation lemma6_min_inflation precision_bisim_cond200"
+    lem += " precision_bisim_cond0 BisimulationFunction lemma5_bisimulation_function lemma5_bound lemma5_min_inflation"
+    assert lemmas.__all__ == (lem + " bisect_monotone").split()
+    ivl = "Interval Taylor IntervalDomainError TRANSCENDENTAL_ULPS sqrt exp log sin cos tan tanh arctan iabs minimum"
+    assert (
+        intervals.__all__
+        == (ivl + " maximum pow_int pow_real hull intersection width midpoint stack apply as_interval").split()
+    )
     for mod in (lemmas, intervals):
         assert all(hasattr(mod, n) for n in mod.__all__)

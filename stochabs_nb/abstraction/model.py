@@ -752,6 +752,13 @@ def _check_side_tables(op, olo, ohi, grid, P, bound, prefix, bad, flat_succ=None
         raise bad(f"{prefix}outside_pairs are not strictly increasing pair indices in [0, {P})")
     if flat_succ is not None and np.any(flat_succ[op] != -1):
         raise bad(f"{prefix}outside_pairs hold a pair whose successor is a state (only pairs with successor -1)")
+
+    def refuse(mask, what, show=True):  # the first side box in ``mask`` (its bounds as they are now, when ``show``)
+        if mask.any():
+            t = int(np.argmax(mask))
+            box = f": lo {olo[t].tolist()}, hi {ohi[t].tolist()}" if show else ""
+            raise bad(f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}{box}) {what}")
+
     shape = np.asarray(grid.shape, np.int64)
     badb = (
         np.any(olo > ohi, axis=1)
@@ -759,33 +766,18 @@ def _check_side_tables(op, olo, ohi, grid, P, bound, prefix, bad, flat_succ=None
         | np.any(olo < -MAX_BOX_OFFSET, axis=1)
         | np.any(ohi > shape - 1 + MAX_BOX_OFFSET, axis=1)
     )
-    if badb.any():
-        t = int(np.argmax(badb))
-        raise bad(
-            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, "
-            f"hi {ohi[t].tolist()}) is empty, wider than {2 * MAX_BOX_OFFSET} or farther than {MAX_BOX_OFFSET} "
-            "from the lattice"
-        )
+    refuse(badb, f"is empty, wider than {2 * MAX_BOX_OFFSET} or farther than {MAX_BOX_OFFSET} from the lattice")
     from stochabs_nb.abstraction import ranges as _ranges
 
     # the nearest point of an outside pair is the sink: its box must hold a point outside [D]_eta, after the
     # clipping of a build (the same rows), at most 2 bound + 1 wide
     olo, ohi = _ranges.canonical_side_boxes(grid, olo, ohi)
     wide = np.any(ohi - olo > 2 * bound, axis=1)
-    if wide.any():
-        t = int(np.argmax(wide))
-        raise bad(
-            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}) is wider than {2 * bound + 1} points, "
-            "more than a build writes"
-        )
-    badm = ~_side_meets_outside(grid, olo, ohi)
-    if badm.any():
-        t = int(np.argmax(badm))
-        raise bad(
-            f"{prefix}outside_lo/hi: outside box {t} (pair {int(op[t])}: lo {olo[t].tolist()}, "
-            f"hi {ohi[t].tolist()}) lies inside [D]_eta, but the pair's nearest successor is the sink -1 "
-            "(its row must hold -1)"
-        )
+    refuse(wide, f"is wider than {2 * bound + 1} points, more than a build writes", show=False)
+    refuse(
+        ~_side_meets_outside(grid, olo, ohi),
+        "lies inside [D]_eta, but the pair's nearest successor is the sink -1 (its row must hold -1)",
+    )
     return olo, ohi
 
 
