@@ -214,11 +214,19 @@ class _Game:
     def zielonka(self, alive0, alive1, depth=0):
         """Winning region of the controller (uint8 mask over V0) in the subgame; writes strategies."""
         W0 = np.zeros_like(alive0)
+        N, A = self.N, self.A
+        pq = self.prio_node[0 : A * N : N] if N else np.zeros(A, np.int32)  # the priority of each automaton state
         while True:
-            if not alive0.any():
+            # the least priority in the subgame and its vertices, automaton state by automaton state (slices: no
+            # boolean index over the whole product)
+            occupied = [q for q in range(A) if alive0[q * N : (q + 1) * N].any()]
+            if not occupied:
                 return W0
-            p = int(self.prio_node[alive0.view(bool)].min())
-            U = (alive0.view(bool) & (self.prio_node == p)).view(np.uint8)
+            p = min(int(pq[q]) for q in occupied)
+            U = np.zeros_like(alive0)
+            for q in occupied:
+                if pq[q] == p:
+                    U[q * N : (q + 1) * N] = alive0[q * N : (q + 1) * N]
             if p % 2 == 0:
                 A0, A1 = self.attr(0, alive0, alive1, U)
                 s0, s1 = self._minus(alive0, A0, A1)
