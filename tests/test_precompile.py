@@ -29,19 +29,16 @@ def _env(tmp_path):
 
 def _plan_entries(tmp_path):
     """Numba cache entries of the plan's kernels (the simulation and flow-points kernels) under ``tmp_path``."""
-    names = ("_open_loop", "_fixed_points_py", "_dp45_points_py", "guarded")
+    names = ("_open_loop", "games", "guarded")
     return [p.name for p in (tmp_path / "cache").rglob("*.nbc") if any(n in p.name for n in names)]
 
 
-def test_plan_lists_the_late_kernels_latest_needed_first():
+def test_plan_lists_the_late_kernels():
     lin = [label for label, _, _ in precompile.plan(cases.get_case("dc-motor"))]
     assert lin == ["synthesis", "simulation"]
     nl = [label for label, _, _ in precompile.plan(cases.get_case("pendulum"))]
-    assert nl == ["simulation", "drift-guards", "flow-fixed-points", "synthesis", "flow-points"]
-    assert [label for label, _, _ in precompile.plan(cases.get_case("pendulum"), simulation=False)] == [
-        "flow-fixed-points",
-        "flow-points",
-    ]
+    assert nl == ["synthesis", "simulation", "drift-guards"]
+    assert precompile.plan(cases.get_case("pendulum"), simulation=False) == []
     # every label belongs to a stage of the command, and a stage waits only for its own kernels
     for stage, labels in precompile.STAGE_WAIT.items():
         assert set(labels) <= set(precompile.STAGE_KERNELS[stage])

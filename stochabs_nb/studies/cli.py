@@ -386,35 +386,52 @@ def run_case(
         _check_paths_fit(case, n_paths)
         _check_paths_fit(case, mc_paths, "mc_paths")
     precompile = _co.boolean("precompile", precompile)
-    bg = None
-    if precompile and abstraction:
-        from stochabs_nb.studies import precompile as _pre
-
-        bg = _pre.start(case, simulation=synthesis and simulation)
+    holder = []  # the background compilation, once started (after the analysis)
     try:
         with CompileWatch() as watch:
             return _run_case(
-                case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch, bg
+                case,
+                out_dir,
+                abstraction,
+                synthesis,
+                simulation,
+                n_paths,
+                seed,
+                mc_paths,
+                progress,
+                watch,
+                holder if precompile else None,
             )
     finally:
-        if bg is not None:
+        for bg in holder:
             bg.stop()
 
 
-def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch, bg=None):
+def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, mc_paths, progress, watch, holder=None):
     from stochabs_nb.simulation.integrate import show_progress
     from stochabs_nb.studies import report
 
     timings = {}
     results = {"case": case.name, "timings": timings}
     waited = {}
-    if bg is not None:
-        results["_background"] = (bg, waited)
+
+    def start_background():
+        # started after the analysis, not at the beginning: the analysis is NumPy/SciPy work whose BLAS threads
+        # slow down badly (2-3x measured) when another process holds a core; the stages after it are
+        # single-threaded compilation most of the time, which leaves the second core free
+        if holder is None:
+            return
+        from stochabs_nb.studies import precompile as _pre
+
+        bg = _pre.start(case, simulation=synthesis and simulation)
+        if bg is not None:
+            holder.append(bg)
+            results["_background"] = (bg, waited)
 
     def wait_for(stage):
         # a kernel of this stage that the background process is compiling right now: wait for it rather than
         # compile it a second time here (a kernel it has not started is compiled here as usual)
-        if bg is not None:
+        for bg in holder or ():
             waited[stage] = bg.enter(stage)
 
     def done(stage, st):
@@ -436,6 +453,7 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     results["table"] = table
     if not abstraction:
         return _finish(results)
+    start_background()
 
     if prob is None:
         prob = cases.problem(case, abstract_kwargs={"progress": progress})

@@ -1,11 +1,12 @@
 """Compile a case's later kernels in a background process on the second core (cold start, private).
 
 Numba compiles serially within a process (one compiler lock), and a cold ``stochabs-nb case NAME`` spends most of
-its time compiling.  :func:`start` launches, at the beginning of the command, ``python -m
-stochabs_nb.studies.precompile NAME`` (niced), which compiles, with ``cache=True``, the kernels the command needs
-*late* (the simulation kernel of the case's drift kind, the drift variants and guards the simulation uses, the
-explicit-points flow kernels of a nonlinear build), latest-needed first, while the main process reproduces the
-table and builds the abstraction; when the main process reaches a kernel it loads it from Numba's on-disk cache.
+its time compiling.  :func:`start` launches, once the command's analysis stage is done (its NumPy/SciPy
+work slows down 2-3x when another process holds a core), ``python -m stochabs_nb.studies.precompile NAME``, which
+compiles, with ``cache=True``, the kernels the command needs
+late (the synthesis kernels of the case's semantics, the simulation kernel of its drift kind and the drift guards
+the simulation uses) while the main process builds the abstraction; when the main process reaches a kernel it
+loads it from Numba's on-disk cache.
 It runs at the same priority as the main process (a niced one starves on a loaded machine, and the main process
 would wait for it).
 
@@ -41,16 +42,15 @@ __all__ = []
 ENV = "STOCHABS_NB_NO_PRECOMPILE"
 #: the kernels each stage of the command needs (labels of :func:`plan`), stages in the command's order
 STAGE_KERNELS = {
-    "abstraction": ("flow-points", "flow-fixed-points"),
+    "abstraction": (),
     "synthesis": ("synthesis",),
     "simulation": ("simulation", "drift-guards"),
 }
 _STAGE_OF = {label: stage for stage, labels in STAGE_KERNELS.items() for label in labels}
-#: the kernels a stage waits for when the background is compiling them as the stage starts: the one it needs first
-#: (the abstraction's pilot runs the adaptive kernel; the lock-step one, compiled by the background meanwhile, is
-#: needed only after it), or all of them when what comes first is small (the simulation's drift guards)
+#: the kernels a stage waits for when the background is compiling them as the stage starts (the simulation needs
+#: its small drift guards first, then the kernel: it waits for both)
 STAGE_WAIT = {
-    "abstraction": ("flow-points",),
+    "abstraction": (),
     "synthesis": ("synthesis",),
     "simulation": ("simulation", "drift-guards"),
 }
@@ -69,37 +69,28 @@ def _cores() -> int:
 
 
 def plan(case, simulation: bool = True) -> list:
-    """``[(label, function, compile)]`` in the order the background compiles them (about latest-needed first).
+    """``[(label, function, compile)]`` in the order the background compiles them.
 
     ``function`` is the Python function whose cache index tells whether the kernel is already compiled (``None``
     for generated code and for the synthesis kernels, which :func:`stochabs_nb.synthesis.warm_up` compiles by
-    solving a toy game), ``compile`` a callable that compiles (or loads) it.  The lock-step flow kernel comes
-    before the synthesis: a main process that starts the abstraction while the background compiles it compiles the
-    adaptive one (needed first, by the pilot) meanwhile.
+    solving a toy game), ``compile`` a callable that compiles (or loads) it.  The background starts with the
+    abstraction, whose kernels the main process needs at once (it compiles them itself); the synthesis kernels come
+    first (needed next, and quicker to compile than the simulation kernel).  Nothing without the simulation (the
+    command stops after the synthesis: the synthesis kernels alone are not worth a process).
     """
-    from stochabs_nb._kernels import flow as _flow
     from stochabs_nb._kernels import sde as _sde
 
+    if not simulation:
+        return []
     system = case.system
-    linear = bool(getattr(system, "is_linear", False))
-    out = []
-    if simulation:
-        if linear:
-            # a linear abstraction is quick: the main process reaches the synthesis early, and the synthesis
-            # kernels take less time to compile than the simulation kernel, so they come first
-            out.append(("synthesis", None, lambda: _warm_synthesis(case)))
-            out.append(("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel))
-        else:
-            from stochabs_nb.simulation import integrate as _integrate
+    out = [("synthesis", None, lambda: _warm_synthesis(case))]
+    if getattr(system, "is_linear", False):
+        out.append(("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel))
+    else:
+        from stochabs_nb.simulation import integrate as _integrate
 
-            out.append(("simulation", _sde._open_loop_kernel, lambda: _sde.open_loop_kernel))
-            out.append(("drift-guards", None, lambda: _integrate._drift(system)))
-    if not linear:
-        out.append(("flow-fixed-points", _flow._fixed_points_py, _flow.get_fixed_points_kernel))
-    if simulation and not linear:  # (the synthesis runs whenever the simulation does)
-        out.append(("synthesis", None, lambda: _warm_synthesis(case)))
-    if not linear:
-        out.append(("flow-points", _flow._dp45_points_py, _flow.get_dp45_points_kernel))
+        out.append(("simulation", _sde._open_loop_kernel, lambda: _sde.open_loop_kernel))
+        out.append(("drift-guards", None, lambda: _integrate._drift(system)))
     return out
 
 
@@ -202,6 +193,10 @@ def start(case, simulation: bool = True):
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             close_fds=True,
+            # its own session: where the kernel groups processes by session for fair scheduling (Linux
+            # autogroup), a child in the command's session would split the command's share instead of using the
+            # second core; it is stopped by pid (stop) and stops by itself when the command has gone
+            start_new_session=True,
         )
     except Exception:  # noqa: BLE001 - no background: the main process compiles everything itself
         return None
