@@ -229,7 +229,11 @@ def test_small_helpers_raise(stable):
         with pytest.raises(InputError, match="square"):
             f(np.ones((2, 3)))
     with pytest.raises(NumericalRangeError, match="d\\^T P d"):
-        vertex_max_quadratic(np.full((17, 17), np.inf))
+        vertex_max_quadratic(np.full((17, 17), 1e308))
+    for f in (psqrt, vertex_max_quadratic):  # a NaN would make the maximum -inf: not an upper bound
+        for bad in (np.nan, np.inf):
+            with pytest.raises(InputError, match="finite entries"):
+                f(np.array([[bad, 0.0], [0.0, 1.0]]))
 
 
 # --------------------------------------------------------------------------------------------------- abstraction

@@ -84,6 +84,16 @@ def _square(name: str, value) -> np.ndarray:
     return A
 
 
+def _finite_square(name: str, value, what: str) -> np.ndarray:
+    """A square real matrix with finite entries (a NaN would make a maximum ``-inf`` and a bound unsound)."""
+    A = _square(name, value)
+    if not np.all(np.isfinite(A)):
+        raise coerce.InputError(
+            f"{name} must have finite entries for {what}, got NaN or inf; pass the certificate's P (a finite matrix)."
+        )
+    return A
+
+
 def _num_array(name: str, value) -> np.ndarray:
     """Numbers (a scalar or an array, NaN/inf allowed as in NumPy) for the K-functions; junk refused by name."""
     return coerce.real_array(name, value, finite=False, allow_empty=True, hint=f"{name} is a number or an array.")
@@ -131,13 +141,13 @@ def vertex_max_quadratic(P: np.ndarray) -> float:
         For ``n <= MAX_EXACT_VERTEX_DIM``: the maximum over the ``2^(n-1)`` sign vectors with first entry 1 (``s``
         and ``-s`` give the same value).  Beyond (the enumeration would take ``2^(n-1)`` steps): the upper bound
         ``min(sum_ij |P_ij|, n lambda_max(P))`` (``s^T P s <= sum |P_ij|`` and ``<= lambda_max ||s||_2^2``), which is
-        what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).  ``-inf`` when
-        ``P`` holds NaN (as the comparisons of NumPy give).
+        what every use of this maximum needs (an upper bound on ``d^T P d`` over the unit inf-ball).
 
     Raises
     ------
     InputError
-        ``P`` is not a square real matrix, naming ``P``.
+        ``P`` is not a square real matrix, or holds NaN or inf (the maximum would not be an upper bound), naming
+        ``P``.
     NumericalRangeError
         ``n > MAX_EXACT_VERTEX_DIM`` and the eigenvalues of ``P`` cannot be computed in floating point (non-finite
         or extreme entries).
@@ -148,7 +158,7 @@ def vertex_max_quadratic(P: np.ndarray) -> float:
     ``c (n lambda_max(P))^{q/2}`` for the ``V`` of Equation (3.5) (``V``) in Lemma 3.4 (``lem:lyapunov``), and the
     exact ``gamma_hat`` of Equation (5.2) (``supplement``) for q = 1 with the dual norm: errata E3 (docs/errata.md).
     """
-    P = _square("P", P)
+    P = _finite_square("P", P, "the maximum of d^T P d over the unit inf-ball")
     n = P.shape[0]
     if n > MAX_EXACT_VERTEX_DIM:
         with coerce.numeric("the maximum of d^T P d over the unit inf-ball", "give a well-scaled P"):
@@ -174,13 +184,13 @@ def psqrt(P: np.ndarray) -> np.ndarray:
     Returns
     -------
     (n, n) ndarray
-        ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T`` (NaN where ``P`` holds
-        NaN or inf: NumPy's eigendecomposition then returns NaN).
+        ``U diag(sqrt(max(w, 0))) U^T`` for the eigendecomposition ``P = U diag(w) U^T`` (of the lower
+        triangle: ``P`` is taken as symmetric, as every certificate's is).
 
     Raises
     ------
     InputError
-        ``P`` is not a square real matrix, naming ``P``.
+        ``P`` is not a square real matrix, or holds NaN or inf, naming ``P``.
     NumericalRangeError
         The eigendecomposition fails in floating point (``numpy.linalg.LinAlgError``: it does not converge).
 
@@ -189,7 +199,7 @@ def psqrt(P: np.ndarray) -> np.ndarray:
     The principal square root ``sqrt P`` whose norm enters ``rho`` of Lemma 3.4 (``lem:lyapunov``) and the moment
     bounds of Lemma 3.9 (``lem:moment est``) (the induced inf-norm ``||sqrt P||``: errata E8 (docs/errata.md)).
     """
-    P = _square("P", P)
+    P = _finite_square("P", P, "its square root")
     with coerce.numeric("the square root of P", "give a finite, well-scaled symmetric matrix"):
         w, U = np.linalg.eigh(P)
     return (U * np.sqrt(np.maximum(w, 0))) @ U.T

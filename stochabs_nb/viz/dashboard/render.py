@@ -446,8 +446,8 @@ def figure_guarantees(curve: dict, as_png: bool = True):
     References
     ----------
     Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``): their lower bounds on the probability that the
-    concrete run satisfies the formula inflated by the radius (sound convention: ``1 - (eps/e)^q``, errata E3 in
-    docs/errata.md).
+    concrete run satisfies the formula inflated by the radius (sound convention: ``1 - (eps/e)^q``, Markov's inequality
+    on the q-th moment, docs/sound_guarantees.md section 2; a choice, not an erratum).
     """
     fig = _figure()
     ax = fig.add_subplot(111)

@@ -406,7 +406,7 @@ def guarantee_rows(system, cert, design_result, params, *, spec=None, labels=Non
     References
     ----------
     Theorem 5.12 (``lemma2``): the guarantee of the formula inflated by ``epsilon'`` (sound convention
-    ``1 - (eps/e)^q``, errata E3 in docs/errata.md); Theorem 5.10 (``lemma6``): the ``N``-step guarantee, its
+    ``1 - (eps/e)^q``, docs/sound_guarantees.md section 2); Theorem 5.10 (``lemma6``): the ``N``-step guarantee, its
     bounds Equation (5.21) (``simultaneous1``) and Equation (5.22) (``simultaneous2``).
     """
     p = as_params(params)
@@ -445,7 +445,7 @@ def guarantee_curve(system, cert, design_result, params, radii=None, n: int = GU
     References
     ----------
     Theorem 5.12 (``lemma2``) and Theorem 5.10 (``lemma6``): their probability lower bounds as functions of the
-    inflation radius (sound convention: errata E3 in docs/errata.md).
+    inflation radius (sound convention: docs/sound_guarantees.md section 2 for Theorem 5.12).
     """
     p = as_params(params)
     eps = float(design_result.epsilon)
