@@ -52,14 +52,20 @@ def _zarr():
     return zarr
 
 
+def _hash_array(h, a) -> None:
+    """Feed an array to the hash ``h``: its dtype, its shape and its bytes (C order).  The one array encoding of the
+    block markers (:func:`_digest`), the store's content digest and the layout-1 file checksum."""
+    a = np.ascontiguousarray(a)
+    h.update(str(a.dtype).encode())
+    h.update(repr(a.shape).encode())
+    h.update(a.tobytes())
+
+
 def _digest(*arrays) -> int:
     """The completion marker of a block: SHA-256 over dtype, shape and bytes of its arrays, top bit set (never 0)."""
     h = hashlib.sha256()
     for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(str(a.dtype).encode())
-        h.update(repr(a.shape).encode())
-        h.update(a.tobytes())
+        _hash_array(h, a)
     return int.from_bytes(h.digest()[:8], "little") | (1 << 63)
 
 

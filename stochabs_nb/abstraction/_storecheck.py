@@ -23,6 +23,7 @@ import json
 
 import numpy as np
 
+from stochabs_nb.abstraction._store import _hash_array
 from stochabs_nb.abstraction.model import (
     _CHUNK_PAIRS,
     _check_box_shapes,
@@ -48,11 +49,8 @@ def content_digest(attrs, arrays) -> str:
     h.update(json.dumps(at, sort_keys=True, default=str).encode())
     for name in DIGEST_ARRAYS:
         if name in arrays:
-            a = np.ascontiguousarray(arrays[name])
             h.update(name.encode())
-            h.update(str(a.dtype).encode())
-            h.update(repr(a.shape).encode())
-            h.update(a.tobytes())
+            _hash_array(h, arrays[name])
     return h.hexdigest()
 
 

@@ -33,7 +33,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from stochabs_nb._version import __version__
-from stochabs_nb.abstraction._store import _META_KEYS
+from stochabs_nb.abstraction._store import _META_KEYS, _hash_array
 from stochabs_nb.abstraction.boxes import SuccessorBoxes
 from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.display import compact_repr, html_table
@@ -819,11 +819,8 @@ def _checksum(d: dict) -> str:
     for k in sorted(d):
         if k == "checksum":
             continue
-        a = np.ascontiguousarray(d[k])
         h.update(k.encode())
-        h.update(str(a.dtype).encode())
-        h.update(repr(a.shape).encode())
-        h.update(a.tobytes())
+        _hash_array(h, d[k])
     return h.hexdigest()
 
 

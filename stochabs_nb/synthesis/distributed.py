@@ -35,7 +35,7 @@ from stochabs_nb._kernels import games as _K
 from stochabs_nb.core.memory import MemoryBudgetError, budget, format_bytes, require
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _Game, normalize_semantics
-from stochabs_nb.synthesis.solver import _check_labels_spec, _controller, _formula_aps, _game_outcome
+from stochabs_nb.synthesis.solver import _check_labels_spec, _controller, _formula_aps, _game_outcome, _solve_info
 from stochabs_nb.synthesis.spec import (
     SpecError,
     _short,
@@ -411,19 +411,5 @@ def synthesize_distributed(
         del blocks
     winning, cause, strategy = _game_outcome(game, win, doomed, A, N)
     letter.setflags(write=False)
-    info = {
-        "acceptance": aut.acceptance,
-        "automaton_kind": aut.kind,
-        "n_spot_states": aut.n_spot_states,
-        "n_letters": int(occ.size),
-        "translate_s": t2 - t1,
-        "prepare_s": t3 - t2,
-        "solve_s": t4 - t3,
-        "time_s": time.perf_counter() - t0,
-        "n_attractors": game.n_attractors,
-        "n_layers": game.n_layers,
-        "formula": aut.formula,
-        "distributed": True,
-        **wk,
-    }
+    info = {**_solve_info(aut, occ, (t0, t1, t2, t3, t4), game, n_layers=game.n_layers), "distributed": True, **wk}
     return _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info)

@@ -199,6 +199,26 @@ def _formula_aps(spec: str, labels: Mapping):
     return f, aps
 
 
+def _solve_info(aut, occ, times, game, **more) -> dict:
+    """The ``info`` of a :class:`Controller`: the automaton's facts, the letters that occur, the phases' seconds
+    (``times`` = start, parsed, translated, prepared, solved; ``time_s`` runs to now), the attractor count, then
+    ``more`` (before ``formula``)."""
+    t0, t1, t2, t3, t4 = times
+    return {
+        "acceptance": aut.acceptance,
+        "automaton_kind": aut.kind,
+        "n_spot_states": aut.n_spot_states,
+        "n_letters": int(occ.size),
+        "translate_s": t2 - t1,
+        "prepare_s": t3 - t2,
+        "solve_s": t4 - t3,
+        "time_s": time.perf_counter() - t0,
+        "n_attractors": game.n_attractors,
+        **more,
+        "formula": aut.formula,
+    }
+
+
 def _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info) -> Controller:
     """The :class:`Controller` of a solved game (the automaton's table, initial state and priorities from ``aut``)."""
     return Controller(
@@ -351,18 +371,7 @@ def synthesize(
     A, N = aut.n_aut, game.N
     winning, cause, strategy = _game_outcome(game, win, doomed, A, N)
     letter.setflags(write=False)
-    info = {
-        "acceptance": aut.acceptance,
-        "automaton_kind": aut.kind,
-        "n_spot_states": aut.n_spot_states,
-        "n_letters": int(occ.size),
-        "translate_s": t2 - t1,
-        "prepare_s": t3 - t2,
-        "solve_s": t4 - t3,
-        "time_s": time.perf_counter() - t0,
-        "n_attractors": game.n_attractors,
-        "formula": aut.formula,
-    }
+    info = _solve_info(aut, occ, (t0, t1, t2, t3, t4), game)
     say("done")
     return _controller(model, spec, aps, labels, sem, letter, aut, strategy, winning, cause, info)
 
