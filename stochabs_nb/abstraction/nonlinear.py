@@ -135,7 +135,7 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     H_fixed, n_fixed = ctx["H"], (0 if ctx["H"] is None else int(ctx["H"].size))
     # the grid's pairs go through the explicit-points kernels, which the set-up compiles anyway (the pilot, the
     # fallbacks): a cold start compiles no grid kernel (each parallel kernel costs seconds of compiling)
-    fkern = _k.get_fixed_points_kernel() if n_fixed else None
+    fkern = _grid_lock_step() if n_fixed else None
     rig, rlo, rhi, TAB, INBOX = ctx["rigargs"]
     TS, EXPC = ctx["TS"], ctx["EXPC"]
     atol, escape, h0, f_lanes = ctx["atol"], ctx["escape"], ctx["h0"], ctx["f_lanes"]
@@ -207,7 +207,7 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
             for off, Xp, Up, jp in _pair_blocks(grid, U, a, b):
                 q = off + Xp.shape[0]
                 # a drift that raised is reported by _points (with the state where it happened)
-                Yc[off:q], Ec[off:q], Sc[off:q], Nc[off:q] = _points(
+                Yc[off:q], Ec[off:q], Sc[off:q], Nc[off:q] = _grid_adaptive(
                     f_into, Xp, Up, tau, atol, h0, MAX_STEPS, escape, ctx["rigargs"], jp
                 )
         st = Sc[:p]
@@ -357,6 +357,16 @@ def build_nonlinear(system, grid, plan, f_into, progress=None, keep_flow=False) 
     if keep_all:
         del Y_all, E_all
     return BuildResult(succ, indptr, indices, float(max_err), bool(rigorous), flow, flow_err, bstats, boxes)
+
+
+def _grid_lock_step():
+    """The lock-step kernel a build runs over the grid's pairs: the explicit-points one (a test stops it)."""
+    return _k.get_fixed_points_kernel()
+
+
+def _grid_adaptive(*args):
+    """The adaptive pass over a block of the grid's pairs: :func:`_points` (a test stops it)."""
+    return _points(*args)
 
 
 #: pairs per call of the explicit-points kernels in a build (their points and inputs are materialised per call)
