@@ -22,6 +22,7 @@ from typing import Optional
 
 import numpy as np
 
+from stochabs_nb.synthesis._box_args import box_args
 from stochabs_nb._kernels import games as K
 from stochabs_nb._kernels import games_boxes as KB
 from stochabs_nb.core.coerce import boolean, choice, integer
@@ -310,16 +311,7 @@ class _BoxGame(_Game):
             self.covered,
         ) = KB.box_groups(
             self.succ,
-            b["codes"],
-            b["shapes"],
-            b["side_pairs"],
-            b["side_lo"],
-            b["side_hi"],
-            b["shape"],
-            b["strides"],
-            b["l2s"],
-            b["s2l"],
-            b["is_box"],
+            *box_args(b),
             N,
             np.empty(0, pdt),
             np.ascontiguousarray(self.alive_consistent.reshape(self.A, N).any(axis=0)).view(np.uint8),
