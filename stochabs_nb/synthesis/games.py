@@ -22,12 +22,12 @@ from typing import Optional
 
 import numpy as np
 
-from stochabs_nb.synthesis._box_args import box_args
 from stochabs_nb._kernels import games as K
 from stochabs_nb._kernels import games_boxes as KB
 from stochabs_nb.core.coerce import boolean, choice, integer
 from stochabs_nb.core.memory import available_memory, budget, require
 from stochabs_nb.synthesis.spec import Automaton, SpecError, _short
+from stochabs_nb.synthesis._box_args import box_args
 
 __all__ = ["estimate_memory", "check_memory", "normalize_semantics"]
 
