@@ -188,6 +188,12 @@ def fingerprint(*parts) -> str:
     str
         The fingerprint.
 
+    Raises
+    ------
+    RecursionError
+        A container that holds itself, or nesting deeper than Python's recursion limit (any other object is
+        accepted).
+
     References
     ----------
     Not from the paper: SHA-256 (:mod:`hashlib`) of a canonical serialisation, the cache keys of the toolkit's pipeline.

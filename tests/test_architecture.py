@@ -304,7 +304,6 @@ NO_RAISES: dict[str, str] = {
     "stochabs_nb.core.display.format_value": "formats any value (falls back on str(value)); used inside reprs",
     "stochabs_nb.core.paper.cite_if_label": "returns any non-label text unchanged (str(text))",
     "stochabs_nb.guarantees.statements.enclosure_scope": "reads system.enclosure_scope with a default for any object",
-    "stochabs_nb.pipeline.fingerprint": "accepts any object (unknown ones count by identity)",
     "stochabs_nb.viz.dashboard.render.math_html": "escapes str(text) of any value (html.escape)",
     "stochabs_nb._kernels.games.feedback_step": "a Numba kernel of the feedback loop: no checks (its tables come from refine_feedback_tables, which checks them)",
 }

@@ -221,3 +221,16 @@ def test_pipeline_refusals(objects):
         pipeline.Problem(s, tau=1.0, target=1.0)
     with pytest.raises(InputError, match="successors"):
         pipeline.Problem(s, tau=1.0, successors="some")
+
+
+def test_exit_estimate_refuses_a_non_simulation_and_fingerprint_a_cycle():
+    from stochabs_nb.guarantees.check import exit_estimate
+    from stochabs_nb.pipeline import fingerprint
+    from stochabs_nb.sets import Box
+
+    with pytest.raises(InputError, match="sim must be a Simulation"):
+        exit_estimate(object(), Box([0.0], [1.0]))
+    cyclic = []
+    cyclic.append(cyclic)
+    with pytest.raises(RecursionError):
+        fingerprint(cyclic)

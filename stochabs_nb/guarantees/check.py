@@ -334,8 +334,8 @@ def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
     Raises
     ------
     InputError
-        If ``confidence`` is not strictly between 0 and 1, ``exits`` is not an array of booleans, or ``region`` is not a
-        set of states.
+        If ``confidence`` is not strictly between 0 and 1, ``exits`` is not an array of booleans, ``region`` is not a
+        set of states, or (without ``exits``) ``sim`` is not a Simulation.
 
     References
     ----------
@@ -347,6 +347,10 @@ def exit_estimate(sim, region, confidence: float = 0.95, exits=None) -> tuple:
     if exits is not None:
         return mc_estimate(_outcomes(exits, "exits"), confidence), "fine time"
     reg = as_set(region, "region")
+    if not (hasattr(sim, "paths") and hasattr(sim, "samples")):
+        raise coerce.InputError(
+            f"sim must be a Simulation (from stochabs_nb.simulate), got {type(sim).__name__}; or pass exits=."
+        )
     if sim.paths is not None:
         return mc_estimate(sim.left_domain_between_samples(reg), confidence), "fine time"
     out = ~np.all(np.asarray(reg.contains(sim.samples, 1e-12)), axis=1)
