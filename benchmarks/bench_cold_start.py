@@ -61,6 +61,7 @@ _PATH = {"value": ROOT}
 
 def _run(args, cache: str, out_dir: str, extra=()) -> tuple[float, str, float]:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, NUMBA_NUM_THREADS="2", OMP_NUM_THREADS="2", MPLBACKEND="Agg")
+    env["STOCHABS_CACHE_DIR"] = os.path.join(cache, "stochabs")  # no certificate cached by an earlier run
     if _PATH["value"]:  # the children run in a temporary folder: without this they import the installed copy
         env["PYTHONPATH"] = _PATH["value"] + os.pathsep + os.environ.get("PYTHONPATH", "")
     cmd = [sys.executable, *args, *extra]

@@ -9,3 +9,7 @@ export NUMEXPR_NUM_THREADS="${NUMEXPR_NUM_THREADS:-2}"
 export NUMBA_NUM_THREADS="${NUMBA_NUM_THREADS:-2}"
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-${HOME:-/tmp}/.cache/numba}"
 mkdir -p "$NUMBA_CACHE_DIR"
+# the dashboard's certificates on disk (stochabs_nb.viz.dashboard.certstore): the same folder at build time and in
+# every session, so that the certificates of postBuild's warm-up are found (re-verified, never trusted)
+export STOCHABS_CACHE_DIR="${STOCHABS_CACHE_DIR:-${HOME:-/tmp}/.cache/stochabs_nb}"
+mkdir -p "$STOCHABS_CACHE_DIR"

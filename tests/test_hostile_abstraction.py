@@ -220,27 +220,33 @@ def test_nan_drift_names_the_state():
 
 def test_a_kernel_stopped_by_the_drift_never_leaves_garbage(pend, monkeypatch):
     # numba stops a thread's loop where the drift raised and reports it as a SystemError (main thread) or not at
-    # all (worker thread): the pairs it never wrote must be recomputed (or reported), never rounded from np.empty
+    # all (worker thread): the pairs it never wrote are reported, never rounded from np.empty
     from stochabs_nb.abstraction import nonlinear
 
     monkeypatch.setattr(nonlinear, "drift_lanes", lambda system: None)
-    ref = abstract(pend, 3.0, 0.2, 0.5, progress=False, chunk_size=40)
-    real = nonlinear._k.get_dp45_grid_kernel()
+    real = nonlinear._k.get_dp45_points_kernel()
+    state = {"grid": False}
 
-    def half_then_raise(f, a, b, *rest):
-        args = list(rest)
-        half = a + (b - a) // 2
-        k = args[5].shape[0]  # inputs
-        p = (half - a) * k
-        # Y, ERR, STATUS, NSTEPS are args[11..14]: the first half written, the rest left as the kernel left them
-        outs = [x[:p] for x in args[11:15]]
-        real(f, a, half, *args[:11], *outs, *args[15:])
+    def half_then_stop(f, X, U, *rest):
+        if not state["grid"]:
+            return real(f, X, U, *rest)
+        h = X.shape[0] // 2
+        # X, U | Y, ERR, STATUS, NSTEPS | INBOX: the first half written, the rest left as the kernel left them
+        outs = [x[:h] for x in rest[5:9]]
+        real(f, X[:h], U[:h], *rest[:5], *outs, *rest[9:13], rest[13][:h])
         raise SystemError("CPUDispatcher(...) returned a result with an exception set")
 
-    monkeypatch.setattr(nonlinear._k, "get_dp45_grid_kernel", lambda: half_then_raise)
-    m = abstract(pend, 3.0, 0.2, 0.5, progress=False, chunk_size=40)
-    np.testing.assert_array_equal(m.successors, ref.successors)
-    assert m.max_integration_error == ref.max_integration_error
+    def grid_pass(*args):
+        state["grid"] = True
+        try:
+            return nonlinear._points(*args)
+        finally:
+            state["grid"] = False
+
+    monkeypatch.setattr(nonlinear._k, "get_dp45_points_kernel", lambda: half_then_stop)
+    monkeypatch.setattr(nonlinear, "_grid_adaptive", grid_pass)
+    with pytest.raises(ValueError, match="inside the compiled integrator"):
+        abstract(pend, 3.0, 0.2, 0.5, progress=False, chunk_size=40)
 
 
 def test_a_lock_step_kernel_stopped_falls_back_to_the_adaptive_one(pend, monkeypatch):
@@ -249,7 +255,7 @@ def test_a_lock_step_kernel_stopped_falls_back_to_the_adaptive_one(pend, monkeyp
     def stopped(*args):
         raise SystemError("CPUDispatcher(...) returned a result with an exception set")
 
-    monkeypatch.setattr(nonlinear._k, "get_fixed_grid_kernel", lambda: stopped)
+    monkeypatch.setattr(nonlinear, "_grid_lock_step", lambda: stopped)
     m = abstract(pend, 3.0, 0.2, 0.5, progress=False)
     _sane(m, pend)
     if m.build_stats["fixed_steps"]:

@@ -334,9 +334,10 @@ def simulate(
     References
     ----------
     Equation (2.1) (``eq0``): sample paths of the SDE of Definition 2.1 (``Def_control_sys``) under the controller
-    synthesized on S_q(Sigma) (Equation (5.1) (``T2``)), refined to S_tau(Sigma) as in Section 5 (``existence``):
-    ``"abstract-run"`` holds the inputs of the abstract run from x0's cell, ``"feedback"`` quantises the state at
-    every sampling time. Not from the paper: the numerical schemes, Euler--Maruyama and Milstein (P. E. Kloeden and
+    synthesized on S_q(Sigma) (Equation (5.1) (``T2``)). ``"abstract-run"`` is the refinement of Section 5
+    (``existence``): it holds the inputs of the abstract run from x0's cell, and the paper's guarantees are stated for
+    it. ``"feedback"`` quantises the state at every sampling time; the paper states no guarantee for it. Not from
+    the paper: the numerical schemes, Euler--Maruyama and Milstein (P. E. Kloeden and
     E. Platen, Numerical Solution of Stochastic Differential Equations, Springer 1992, Sections 9.1 and 10.3), and
     the counter-based random streams.
     """

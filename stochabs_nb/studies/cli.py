@@ -21,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 from stochabs_nb.core import coerce as _co
+from stochabs_nb.core.paper import cite
 from stochabs_nb.studies import cases
 from stochabs_nb.studies.progress import CompileWatch, Stage, stage_bar
 from stochabs_nb.studies.textfmt import WIDTH, fit, legend, wrap
@@ -458,7 +459,9 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     if prob is None:
         prob = cases.problem(case, abstract_kwargs={"progress": progress})
     results["problem"] = prob
-    _section("Symbolic model S_q(Sigma) on the paper's grid (eq T2)" if published else "Symbolic model S_q(Sigma)")
+    _section(
+        f"Symbolic model S_q(Sigma) on the paper's grid ({cite('T2')})" if published else "Symbolic model S_q(Sigma)"
+    )
     with Stage(watch) as st:
         wait_for("abstraction")
         rep = report.abstraction_report(case, prob.model())
