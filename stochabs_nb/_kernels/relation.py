@@ -321,6 +321,15 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
         av = Ad[i, n - 1]
         for t in range(W):
             T[i, t] = av * (float(t + kl) * eta)
+    # bound 1 with 0.5 eta < r < 1.5 eta (every accepted build: r <= 1.25 eta): for a pair whose nearest point is
+    # on the lattice (|k| <= K) the computed |y - k eta| is within eta (0.5 + (2K + 3) 2^-53) of the exact one's
+    # bound, so the centre is always within r and the offsets +-2 never are (the float tests give the same
+    # booleans): only the offsets +-1 are tested and nothing is bad; the other pairs' codes are not stored
+    kmax = 0.0
+    for i in range(n):
+        kmax = max(kmax, abs(lof[i]), abs(hif[i]))
+    slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
+    fast = m == 2 and bound == 1 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
     nblocks = (M + _NB - 1) // _NB
     nbad = 0
     for blk in prange(nblocks):
@@ -370,6 +379,18 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
                 hi = hif[i]
                 sf = stf[i]
                 ai = acc[i]
+                if fast:
+                    for t in range(L):
+                        y = ai[t] + c
+                        q = y / eta
+                        a0 = np.floor(abs(q) + 0.5)
+                        kf = a0 if q >= 0 else -a0
+                        inside = (kf >= lo) & (kf <= hi)
+                        latf[t] += (kf - lo) * sf if inside else -1e300
+                        m1 = abs(y - (kf - 1.0) * eta) <= r
+                        p1 = abs(y - (kf + 1.0) * eta) <= r
+                        codef[t] = codef[t] * 4.0 + ((2.0 if m1 else 0.0) + (1.0 if p1 else 0.0))
+                    continue
                 if m == 2:
                     # bound 1 (every accepted build): the offsets -2 .. 2 in one pass, in registers
                     for t in range(L):
@@ -416,6 +437,17 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
                             codef[t] += cnt[t]
             sb = sbuf[j]
             cb = cbuf[j]
+            if fast and is_box:
+                # branch-free (vectorised): nothing is bad, a miss (negative or NaN) is the sink
+                ns_ = 0
+                for t in range(L):
+                    v = latf[t]
+                    ins = v >= 0.0
+                    sb[t] = np.int64(v if ins else -1.0)
+                    cb[t] = np.int64(codef[t] if ins else 0.0)
+                    ns_ += 0 if ins else 1
+                sink_blk += ns_
+                continue
             for t in range(L):
                 v = latf[t]
                 sv = np.int64(-1)
@@ -519,48 +551,83 @@ def sink_rows(succ):
     return out
 
 
+@njit(cache=True, inline="always")
+def _axis_ends(yi, r, eta):
+    """:func:`_axis_range`'s ends, searched outwards from the nearest lattice point when it is within ``r``.
+
+    The related ``k`` form an interval (see :func:`_reach`), so when the centre ``c`` belongs to it the counts of
+    :func:`_reach` (capped at ``m``, where :func:`_axis_range` starts) give the same ends with the same floating-point
+    tests; otherwise :func:`_axis_range` itself.
+    """
+    c = np.int64(round_half_away(yi / eta))
+    if not abs(yi - float(c) * eta) <= r:
+        return _axis_range(yi, r, eta)
+    m = int(r / eta) + 2
+    return c - _reach(yi, c, r, eta, m, -1), c + _reach(yi, c, r, eta, m, 1)
+
+
 @njit(parallel=True, cache=True)
 def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, C, r, rows, lo, hi, finite):
     """:func:`linear_side_boxes` of the pairs with successor -1, found block by block (``BOX_BLOCK`` states).
 
     ``offsets`` is the exclusive prefix sum of the ``sinks`` counts of :func:`linear_box_codes` (one more entry);
     ``succ`` the flat successors of the chunk; ``rows[t]`` receives the flat pair (relative to ``start``) of entry
-    ``t``, ``lo`` / ``hi`` / ``finite`` as for :func:`linear_side_boxes`.
+    ``t``, ``lo`` / ``hi`` / ``finite`` as for :func:`linear_side_boxes`, the boxes already clipped to ``-1 ..
+    shape`` per axis (the canonical side boxes of :func:`stochabs_nb.abstraction.ranges.canonical_side_boxes`).
+    Only the blocks with sinks are visited; their states' ``A_d x`` are summed as :func:`_linear_box_rows` sums
+    them (the same operations as ``linear_flow_chunk``: the bracket once per lattice row, the last product from the
+    column table), so a sink pair costs one addition per axis before its box ends.
     """
     n = Ad.shape[0]
     k = C.shape[0]
     P = succ.shape[0]
+    W = shape[n - 1]
+    kl = k_lo[n - 1]
+    T = np.empty((n, W))
+    for i in range(n):
+        av = Ad[i, n - 1]
+        for c in range(W):
+            T[i, c] = av * (float(c + kl) * eta)
     for blk in prange(offsets.shape[0] - 1):
         t = offsets[blk]
         if offsets[blk + 1] == t:
             continue
         x = np.empty(n)
-        acc = np.empty(n)
-        prev = np.int64(-1)
-        for p in range(blk * _NB * k, min(P, (blk + 1) * _NB * k)):
-            if succ[p] != -1:
-                continue
-            rows[t] = p
-            s, j = divmod(p, k)
-            if s != prev:
+        pre = np.empty(n)
+        prev = np.int64(-2)
+        col = np.int64(0)
+        s0 = blk * _NB
+        s1 = min(P // k, s0 + _NB)
+        for s in range(s0, s1):
+            lat = np.int64(start + s) if is_box else np.int64(s2l[start + s])
+            if lat == prev + 1 and col + 1 < W:
+                col += 1
+            else:
                 _coords(start + s, is_box, s2l, k_lo, shape, eta, x)
+                col = lat % W
                 for i in range(n):
                     v = 0.0
-                    for l in range(n):
+                    for l in range(n - 1):
                         v += Ad[i, l] * x[l]
-                    acc[i] = v
-                prev = s
-            fin = True
-            for i in range(n):
-                yi = acc[i] + C[j, i]
-                if not math.isfinite(yi / eta):
-                    fin = False
-                    break
-                a, b = _axis_range(yi, r, eta)
-                lo[t, i] = a - k_lo[i]
-                hi[t, i] = b - k_lo[i]
-            finite[t] = fin
-            t += 1
+                    pre[i] = v
+            prev = lat
+            for j in range(k):
+                p = s * k + j
+                if succ[p] != -1:
+                    continue
+                rows[t] = p
+                fin = True
+                for i in range(n):
+                    yi = (pre[i] + T[i, col]) + C[j, i]
+                    if not math.isfinite(yi / eta):
+                        fin = False
+                        break
+                    a, b = _axis_ends(yi, r, eta)
+                    # clipped to -1 .. shape (ranges.canonical_side_boxes: the same rows), written once
+                    lo[t, i] = min(max(a - k_lo[i], -1), shape[i])
+                    hi[t, i] = min(max(b - k_lo[i], -1), shape[i])
+                finite[t] = fin
+                t += 1
 
 
 @njit(parallel=True, cache=True)

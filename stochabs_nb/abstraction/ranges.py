@@ -98,7 +98,8 @@ def offset_bound(eta: float, max_radius: Optional[float] = None) -> int:
     Raises
     ------
     InputError
-        ``eta`` is not a positive real, or ``max_radius`` is not a positive finite number.
+        ``eta`` is not a positive real, ``max_radius`` is not a positive finite number, or ``max_radius / eta``
+        overflows the floating-point range (e.g. ``offset_bound(1e-300, 1e300)``: no finite number of lattice steps).
 
     References
     ----------
@@ -109,7 +110,13 @@ def offset_bound(eta: float, max_radius: Optional[float] = None) -> int:
     r = eta * (1.0 + GRID_TOL) + MAX_ERROR_FRACTION * eta if max_radius is None else float(max_radius)
     if not (math.isfinite(r) and r > 0):
         raise _c.InputError(f"max_radius must be a positive number, got {max_radius!r}.")
-    return max(1, int(math.floor(r / eta + 0.5 + 1e-6)))
+    q = r / eta + 0.5 + 1e-6
+    if not math.isfinite(q):
+        raise _c.InputError(
+            f"max_radius / eta overflows (max_radius = {r!r}, eta = {eta!r}): no box offset bound is a finite number "
+            "of lattice steps."
+        )
+    return max(1, int(math.floor(q)))
 
 
 def _n_codes(n: int, bound: int) -> int:
@@ -510,7 +517,8 @@ def build_linear_boxes(system, grid, plan, successors, codes, chunks, context=No
         t += ns
     if not fin.all():
         rows, lo, hi = rows[fin], lo[fin], hi[fin]
-    return assemble(grid, successors, codes, [SideEntries(rows, lo, hi)], ctx.bound)
+    # the kernel wrote the side boxes clipped already (canonical_side_boxes would find nothing to clip)
+    return _assemble(grid, successors, codes, [SideEntries(rows, lo, hi)], ctx.bound, canonical=True)
 
 
 def assemble(grid, successors, codes, entries: Sequence[SideEntries], bound: Optional[int] = None) -> SuccessorBoxes:
@@ -542,6 +550,11 @@ def assemble(grid, successors, codes, entries: Sequence[SideEntries], bound: Opt
     Not from the paper: joins the pieces of the toolkit's implicit successor boxes (the relation of Equation (5.1)
     (``T2``) built range by range).
     """
+    return _assemble(grid, successors, codes, entries, bound, canonical=False)
+
+
+def _assemble(grid, successors, codes, entries, bound, canonical):
+    """:func:`assemble`; ``canonical``: the side boxes are clipped already (a linear build's kernel clips them)."""
     n = grid.dim
     bound = 1 if bound is None else int(bound)
     m = sum(int(e.pairs.size) for e in entries)
@@ -557,7 +570,8 @@ def assemble(grid, successors, codes, entries: Sequence[SideEntries], bound: Opt
     if pairs.size > 1 and bool(np.any(pairs[1:] < pairs[:-1])):
         order = np.argsort(pairs, kind="stable")
         pairs, lo, hi = pairs[order], lo[order], hi[order]
-    lo, hi = canonical_side_boxes(grid, lo, hi)
+    if not canonical:
+        lo, hi = canonical_side_boxes(grid, lo, hi)
     for a in (pairs, lo, hi):
         a.setflags(write=False)
     return SuccessorBoxes(grid, successors, codes, shape_table(n, bound), pairs, lo, hi)

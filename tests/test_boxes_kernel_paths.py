@@ -1,0 +1,132 @@
+"""The fast paths of the linear successor-box kernels (issue 12) against their general forms; offset_bound's refusal.
+
+* ``_linear_box_rows``'s bound-1 path (only the offsets +-1 tested) against the per-pair integer kernel
+  ``_linear_box_pairs`` (every offset tested), for radii inside and outside its window, box grids and unions, flows on
+  the half-lattice points (rounding ties);
+* ``linear_side_blocks`` (block sums, ends searched outwards, clipped in the kernel) against ``linear_side_boxes``
+  (per-pair flows, ``_axis_range``) clipped with ``np.clip``;
+* ``_axis_ends`` against ``_axis_range`` on adversarial values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stochabs_nb._kernels import relation as KR
+from stochabs_nb.abstraction.plan import LatticeArgs
+from stochabs_nb.abstraction.ranges import offset_bound
+from stochabs_nb.core.coerce import InputError
+from stochabs_nb.sets import Box, BoxUnion
+from stochabs_nb.sets.grid import GRID_TOL, Grid
+
+
+def test_offset_bound_refuses_an_overflowing_ratio():
+    with pytest.raises(InputError, match="overflows"):
+        offset_bound(1e-300, 1e300)
+    assert offset_bound(0.01) == 1 and offset_bound(0.01, 0.03) == 3
+
+
+def _grid(union, eta):
+    D = Box([-1, -1], [1, 1.2])
+    if union:
+        D = BoxUnion([Box([-1, -1], [0, 1.2]), Box([0, -1], [1, 0.1])])
+    return Grid(D, eta)
+
+
+def _system(rng, eta, k, ties):
+    if ties:  # flows on the lattice and half-lattice points: every rounding a tie or exact
+        Ad = np.eye(2)
+        C = (rng.integers(-6, 7, size=(k, 2)) * 0.5) * eta
+    else:
+        Ad = np.eye(2) + 0.3 * rng.standard_normal((2, 2))
+        C = 0.3 * rng.standard_normal((k, 2))
+    return Ad, np.ascontiguousarray(C)
+
+
+@pytest.mark.parametrize("union", [False, True])
+@pytest.mark.parametrize("ties", [False, True])
+@pytest.mark.parametrize("frac", [0.0, 0.25, 0.45, 0.6])
+def test_box_rows_fast_path_equals_per_pair_kernel(union, ties, frac):
+    """Radius eta (1 + GRID_TOL) + frac eta: inside the fast window up to 0.45, the general bound-1 path at 0.6."""
+    eta, k = 0.05, 7
+    rng = np.random.default_rng(int(100 * frac) + 2 * union + ties)
+    g = _grid(union, eta)
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties)
+    r = eta * (1 + GRID_TOL) + frac * eta
+    N = g.n_states
+    outs = []
+    for fn in (KR._linear_box_rows, KR._linear_box_pairs):
+        succ = np.full((N - 5, k), -7, g.index_dtype)
+        codes = np.full((N - 5, k), 99, np.uint8)
+        sinks = np.empty(-(-(N - 5) // KR.BOX_BLOCK), np.int64)
+        args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+        nbad = fn(5, N, *args, succ, codes, sinks)
+        outs.append((nbad, succ, codes, sinks))
+    assert outs[0][0] == outs[1][0]
+    for a, b in zip(outs[0][1:], outs[1][1:]):
+        np.testing.assert_array_equal(a, b)
+    assert np.count_nonzero(outs[0][1] == -1) > 0  # some sinks
+    assert len(np.unique(outs[0][2])) > 1  # several shapes
+
+
+@pytest.mark.parametrize("union", [False, True])
+@pytest.mark.parametrize("far", [False, True])
+def test_side_blocks_equal_per_pair_side_boxes_clipped(union, far):
+    eta, k = 0.05, 6
+    rng = np.random.default_rng(11 + 2 * union + far)
+    g = _grid(union, eta)
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties=False)
+    if far:  # flows many lattice steps beyond the lattice, and non-finite ones
+        C[0] = [40.0, -3.0]
+        C[1] = [np.inf, 0.0]
+        C[2] = [0.0, np.nan]
+    r = eta * (1 + GRID_TOL) + 0.2 * eta
+    N = g.n_states
+    start = 3
+    succ = np.empty((N - start, k), g.index_dtype)
+    codes = np.empty((N - start, k), np.uint8)
+    sinks = np.empty(-(-(N - start) // KR.BOX_BLOCK), np.int64)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+    with np.errstate(invalid="ignore"):
+        assert KR.linear_box_codes(start, N, *args, succ, codes, sinks) == 0
+    offsets = np.zeros(sinks.size + 1, np.int64)
+    np.cumsum(sinks, out=offsets[1:])
+    ns = int(offsets[-1])
+    rows = np.empty(ns, np.int64)
+    lo, hi = np.empty((ns, 2), np.int64), np.empty((ns, 2), np.int64)
+    fin = np.ones(ns, np.bool_)
+    sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
+    KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin)
+    want_rows = np.flatnonzero(succ.reshape(-1) == -1)
+    np.testing.assert_array_equal(rows, want_rows)
+    lo2, hi2 = np.empty((ns, 2), np.int64), np.empty((ns, 2), np.int64)
+    fin2 = np.ones(ns, np.bool_)
+    KR.linear_side_boxes(want_rows, start, *sargs, lo2, hi2, fin2)
+    np.testing.assert_array_equal(fin, fin2)
+    assert (not far) or not fin.all()
+    shape = np.asarray(g.shape, np.int64)
+    np.testing.assert_array_equal(lo[fin], np.clip(lo2[fin], -1, shape))
+    np.testing.assert_array_equal(hi[fin], np.clip(hi2[fin], -1, shape))
+    assert np.all(lo[fin] <= hi[fin])
+
+
+def test_axis_ends_equal_axis_range():
+    rng = np.random.default_rng(5)
+    for eta in (0.1, 0.01, 1e-3, 0.3):
+        ks = rng.integers(-(10**6), 10**6, size=300).astype(np.float64)
+        ys = np.concatenate(
+            [
+                ks * eta,  # on the lattice
+                (ks + 0.5) * eta,  # ties
+                (ks + rng.uniform(-0.5, 0.5, ks.size)) * eta,
+                np.nextafter((ks + 0.5) * eta, np.inf),
+                [1e15 * eta, -3e17 * eta, 0.0, -0.0],
+            ]
+        )
+        for rf in (1.0 + GRID_TOL, 1.25, 0.4, 1.5, 2.0, 2.7):
+            r = rf * eta
+            for y in ys:
+                assert KR._axis_ends(y, r, eta) == KR._axis_range(y, r, eta), (y, r, eta)
