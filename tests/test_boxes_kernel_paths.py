@@ -130,3 +130,27 @@ def test_axis_ends_equal_axis_range():
             r = rf * eta
             for y in ys:
                 assert KR._axis_ends(y, r, eta) == KR._axis_range(y, r, eta), (y, r, eta)
+
+
+def test_side_box_of_an_astronomically_far_flow_is_the_sink_slab():
+    """A finite flow beyond 2^63 lattice steps: the side box is the slab beyond the lattice (its row: the sink only),
+    not an inverted box (the int64 conversion of the nearest point would overflow)."""
+    eta, k = 0.05, 2
+    g = _grid(False, eta)
+    la = LatticeArgs(g)
+    Ad = np.eye(2)
+    C = np.array([[1e30, 0.0], [-1e30, 0.0]])
+    r = eta * (1 + GRID_TOL)
+    N = g.n_states
+    succ = np.full((N, k), -1, g.index_dtype)
+    per_block = np.add.reduceat(np.ones(N * k, np.int64), np.arange(0, N * k, KR.BOX_BLOCK * k))
+    offsets = np.concatenate([[0], np.cumsum(per_block)])
+    rows = np.empty(N * k, np.int64)
+    lo, hi = np.empty((N * k, 2), np.int64), np.empty((N * k, 2), np.int64)
+    fin = np.ones(N * k, np.bool_)
+    sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
+    KR.linear_side_blocks(offsets, succ.reshape(-1), 0, *sargs, rows, lo, hi, fin)
+    assert fin.all()
+    assert np.all(lo[0::2, 0] == g.shape[0]) and np.all(hi[0::2, 0] == g.shape[0])
+    assert np.all(lo[1::2, 0] == -1) and np.all(hi[1::2, 0] == -1)
+    assert np.all(lo <= hi)

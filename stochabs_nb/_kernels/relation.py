@@ -576,7 +576,10 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
     shape`` per axis (the canonical side boxes of :func:`stochabs_nb.abstraction.ranges.canonical_side_boxes`).
     Only the blocks with sinks are visited; their states' ``A_d x`` are summed as :func:`_linear_box_rows` sums
     them (the same operations as ``linear_flow_chunk``: the bracket once per lattice row, the last product from the
-    column table), so a sink pair costs one addition per axis before its box ends.
+    column table), so a sink pair costs one addition per axis before its box ends.  Radii within ``0.5 .. 1.5``
+    lattice steps (every accepted build) take the fast ends (two tests per axis, a flow far beyond the lattice
+    straight to its clipped slab); others :func:`_axis_ends`.  A finite flow beyond ``2^63`` lattice steps gets
+    its slab beyond the lattice (the int64 nearest point of :func:`_axis_range` would overflow).
     """
     n = Ad.shape[0]
     k = C.shape[0]
@@ -588,6 +591,20 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
         av = Ad[i, n - 1]
         for c in range(W):
             T[i, c] = av * (float(c + kl) * eta)
+    # the fast ends (as _linear_box_rows's fast path): with 0.5 eta < r < 1.5 eta, a flow whose nearest point is
+    # within m + 1 steps of the lattice (|k| <= K) has its centre related and the offsets +-2 .. +-m not, so its
+    # ends are k - [k - 1 related], k + [k + 1 related]; one farther away has both ends beyond -1 (or shape) after
+    # the clip, whatever they are (they lie within k +- m)
+    m = int(r / eta) + 2
+    lof = np.empty(n)
+    hif = np.empty(n)
+    kmax = 0.0
+    for i in range(n):
+        lof[i] = float(k_lo[i])
+        hif[i] = float(k_lo[i] + shape[i] - 1)
+        kmax = max(kmax, abs(lof[i]) + m + 1, abs(hif[i]) + m + 1)
+    slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
+    fast = kmax < 2.0**50 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
     for blk in prange(offsets.shape[0] - 1):
         t = offsets[blk]
         if offsets[blk + 1] == t:
@@ -622,6 +639,25 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
                     if not math.isfinite(yi / eta):
                         fin = False
                         break
+                    if fast:
+                        q = yi / eta
+                        a0 = np.floor(abs(q) + 0.5)
+                        kf = a0 if q >= 0 else -a0
+                        if kf < lof[i] - (m + 1):
+                            lo[t, i] = -1
+                            hi[t, i] = -1
+                            continue
+                        if kf > hif[i] + (m + 1):
+                            lo[t, i] = shape[i]
+                            hi[t, i] = shape[i]
+                            continue
+                        if abs(kf) <= kmax:
+                            d = np.int64(kf - lof[i])
+                            a1 = d - (1 if abs(yi - (kf - 1.0) * eta) <= r else 0)
+                            b1 = d + (1 if abs(yi - (kf + 1.0) * eta) <= r else 0)
+                            lo[t, i] = min(max(a1, -1), shape[i])
+                            hi[t, i] = min(max(b1, -1), shape[i])
+                            continue
                     a, b = _axis_ends(yi, r, eta)
                     # clipped to -1 .. shape (ranges.canonical_side_boxes: the same rows), written once
                     lo[t, i] = min(max(a - k_lo[i], -1), shape[i])
