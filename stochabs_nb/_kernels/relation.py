@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from stochabs_nb._kernels.lattice import BLOCK_STATES as _NB
 from stochabs_nb._kernels.lattice import EXACT_LIMIT as _EXACT
@@ -605,10 +605,28 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
         kmax = max(kmax, abs(lof[i]) + m + 1, abs(hif[i]) + m + 1)
     slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
     fast = kmax < 2.0**50 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
-    for blk in prange(offsets.shape[0] - 1):
+    # the blocks with sinks (often all at one end of the states), dealt round-robin to the threads: prange gives
+    # each thread a contiguous range of its iterations, so iteration u takes block nz[perm[u]]
+    nb = offsets.shape[0] - 1
+    cnt = 0
+    for b_ in range(nb):
+        cnt += 1 if offsets[b_ + 1] > offsets[b_] else 0
+    nz = np.empty(cnt, np.int64)
+    cnt = 0
+    for b_ in range(nb):
+        if offsets[b_ + 1] > offsets[b_]:
+            nz[cnt] = b_
+            cnt += 1
+    nth = max(1, min(get_num_threads(), cnt))
+    perm = np.empty(cnt, np.int64)
+    u = 0
+    for r_ in range(nth):
+        for v in range(r_, cnt, nth):
+            perm[u] = nz[v]
+            u += 1
+    for u in prange(cnt):
+        blk = perm[u]
         t = offsets[blk]
-        if offsets[blk + 1] == t:
-            continue
         x = np.empty(n)
         pre = np.empty(n)
         prev = np.int64(-2)
