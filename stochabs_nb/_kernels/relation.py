@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 
 from stochabs_nb._kernels.lattice import BLOCK_STATES as _NB
 from stochabs_nb._kernels.lattice import EXACT_LIMIT as _EXACT
@@ -605,8 +605,9 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
         kmax = max(kmax, abs(lof[i]) + m + 1, abs(hif[i]) + m + 1)
     slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
     fast = kmax < 2.0**50 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
-    # the blocks with sinks (often all at one end of the states), dealt round-robin to the threads: prange gives
-    # each thread a contiguous range of its iterations, so iteration u takes block nz[perm[u]]
+    # the blocks with sinks (often all at one end of the states) dealt round-robin into 16 groups laid end to end:
+    # prange gives each thread a contiguous range of iterations, and every group samples the whole state range
+    # (no get_num_threads here: a kernel using it cannot be cached)
     nb = offsets.shape[0] - 1
     cnt = 0
     for b_ in range(nb):
@@ -617,7 +618,7 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
         if offsets[b_ + 1] > offsets[b_]:
             nz[cnt] = b_
             cnt += 1
-    nth = max(1, min(get_num_threads(), cnt))
+    nth = max(1, min(16, cnt))
     perm = np.empty(cnt, np.int64)
     u = 0
     for r_ in range(nth):
