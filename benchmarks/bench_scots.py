@@ -9,11 +9,12 @@ repository; ``SCOTS_SRC`` may name it instead).  Needs ``g++`` (C++11).  Options
 What is measured, in interleaved rounds (medians, load average printed; the machine may be shared):
 
 1. **Abstraction of the same grid.**  stochabs_nb's ``"nearest"`` and ``"all"`` builds against SCOTS's
-   ``Abstraction::compute_gb`` (growth bound ``r(tau) = e^{L tau} eta/2`` with ``L`` the Metzler matrix of ``A``,
-   the post computed exactly as ``e^{A tau} x + Gamma u`` in the driver, not by SCOTS's Runge-Kutta: that only
-   helps SCOTS), each in its own process for SCOTS (time inside the driver, ``std::chrono``; peak memory from
-   ``getrusage``).  The relations differ (SCOTS: every cell the growth-bound box meets; stochabs_nb ``"all"``:
-   every lattice point within ``eta`` plus the rounding bound of the exact post); their transition counts are printed.
+   ``Abstraction::compute_gb`` (growth bound ``r(tau) = e^{L tau} eta/2`` with ``L`` the Metzler matrix of ``A``;
+   the post computed exactly as ``e^{A tau} x + Gamma u`` in the driver, which can only make SCOTS faster than its
+   usual Runge-Kutta integration), each in its own process for SCOTS (time inside the driver, ``std::chrono``; peak
+   memory ``VmHWM`` of the driver).  The relations differ (SCOTS: every cell the growth-bound box meets; stochabs_nb
+   ``"all"``: every lattice point within ``eta`` plus the rounding bound of the exact post); their transition counts
+   are printed.
 2. **Game synthesis on one shared relation.**  stochabs_nb's ``"all"`` relation (and ``"nearest"``) is written in
    SCOTS's own layout (``m_no_post``, ``m_no_pre``, ``m_pre_ptr``, ``m_pre``; a pair whose row holds the
    out-of-domain sink gets no posts, which SCOTS's solvers treat as never usable, as stochabs_nb does) and solved by
@@ -63,6 +64,8 @@ _COMMON = r"""
 #include <cstdint>
 #include <fstream>
 #include <iostream>
+#include <string>
+#include <cstdlib>
 #include <vector>
 #include <sys/resource.h>
 #include "scots.hh"
@@ -70,7 +73,15 @@ using abs_type = scots::abs_type;
 static double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
-static long maxrss_kb() { struct rusage u; getrusage(RUSAGE_SELF, &u); return u.ru_maxrss; }
+/* peak resident memory of this process (VmHWM: reset by exec, unlike getrusage's ru_maxrss, which a child of a
+   large Python process inherits from it on Linux) */
+static long maxrss_kb() {
+  std::ifstream st("/proc/self/status");
+  std::string line;
+  while (std::getline(st, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::atol(line.c_str() + 6);
+  struct rusage u; getrusage(RUSAGE_SELF, &u); return u.ru_maxrss;
+}
 """
 
 _ABS = (
