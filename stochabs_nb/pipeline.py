@@ -22,6 +22,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from stochabs_nb.core.coerce import InputError
 from stochabs_nb.core.paper import cite_if_label
 
 __all__ = [
@@ -144,7 +145,11 @@ def resolve_case(case):
 
 
 # ------------------------------------------------------------------------------------------------ fingerprints
-def _canon(x) -> bytes:
+#: how deeply nested a stage input may be (a deeper one, or one that holds itself, is refused before Python's stack)
+MAX_NESTING = 64
+
+
+def _canon(x, _active=None, _depth=0) -> bytes:
     """A canonical byte serialisation of a stage input (arrays by dtype, shape and bytes; sets by their boxes)."""
     if x is None or isinstance(x, (bool, int, float, str)):
         return repr((type(x).__name__, x)).encode()
@@ -156,10 +161,28 @@ def _canon(x) -> bytes:
     fp = getattr(x, "fingerprint", None)
     if callable(fp):  # systems and grids
         return b"fp:" + str(fp()).encode()
-    if isinstance(x, Mapping):
-        return b"{" + b",".join(_canon(k) + b":" + _canon(x[k]) for k in sorted(x, key=str)) + b"}"
-    if isinstance(x, (list, tuple)):
-        return b"(" + b",".join(_canon(v) for v in x) + b")"
+    if isinstance(x, (Mapping, list, tuple)):
+        active = set() if _active is None else _active
+        if id(x) in active:
+            raise InputError(
+                "a stage input holds itself (a list, tuple or mapping that contains itself); pass plain data."
+            )
+        if _depth >= MAX_NESTING:
+            raise InputError(f"a stage input is nested more than {MAX_NESTING} levels deep; pass flatter data.")
+        active.add(id(x))
+        try:
+            if isinstance(x, Mapping):
+                return (
+                    b"{"
+                    + b",".join(
+                        _canon(k, active, _depth + 1) + b":" + _canon(x[k], active, _depth + 1)
+                        for k in sorted(x, key=str)
+                    )
+                    + b"}"
+                )
+            return b"(" + b",".join(_canon(v, active, _depth + 1) for v in x) + b")"
+        finally:
+            active.discard(id(x))
     boxes = getattr(x, "boxes", None)
     if boxes is not None:  # Box, BoxUnion
         return (
@@ -190,9 +213,9 @@ def fingerprint(*parts) -> str:
 
     Raises
     ------
-    RecursionError
-        A container that holds itself, or nesting deeper than Python's recursion limit (any other object is
-        accepted).
+    InputError
+        A list, tuple or mapping that holds itself, or nesting deeper than :data:`MAX_NESTING` levels (any other
+        object is accepted).
 
     References
     ----------

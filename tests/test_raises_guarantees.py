@@ -232,5 +232,16 @@ def test_exit_estimate_refuses_a_non_simulation_and_fingerprint_a_cycle():
         exit_estimate(object(), Box([0.0], [1.0]))
     cyclic = []
     cyclic.append(cyclic)
-    with pytest.raises(RecursionError):
+    with pytest.raises(InputError, match="holds itself"):
         fingerprint(cyclic)
+    cyclic_map = {"a": [1, 2]}
+    cyclic_map["a"].append(cyclic_map)
+    with pytest.raises(InputError, match="holds itself"):
+        fingerprint(cyclic_map)
+    deep = []
+    for _ in range(200):
+        deep = [deep]
+    with pytest.raises(InputError, match="nested more than"):
+        fingerprint(deep)
+    shared = [1.0, 2.0]  # the same list twice is not a cycle
+    assert fingerprint([shared, shared]) == fingerprint([[1.0, 2.0], [1.0, 2.0]])
