@@ -350,6 +350,9 @@ def test_worker_killed_mid_build(client, tmp_path, always):
     m = _model(2, "nearest")
     store = tmp_path / "k" / "m.zarr"
     store.parent.mkdir()
+    # both workers up before the build: the system and plan are broadcast to the workers present at submission, and
+    # scattered data on a killed worker cannot be recovered (a worker killed by an earlier test may still restart)
+    client.wait_for_workers(2, timeout=60)
     client.register_plugin(_KillPlugin(always), name="killer")
     try:
         if not always:  # the scheduler reschedules the block of the dead worker: the build finishes
