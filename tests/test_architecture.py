@@ -307,7 +307,8 @@ NO_RAISES: dict[str, str] = {
     "stochabs_nb.viz.dashboard.render.math_html": "escapes str(text) of any value (html.escape)",
     "stochabs_nb.systems.codegen.numba_reason": "turns any exception into a one-line reason",
     "stochabs_nb._kernels.games.feedback_step": (
-        "a Numba kernel of the feedback loop: no checks (its tables come from refine_feedback_tables, which checks them)"
+        "a Numba kernel of the feedback loop: no checks "
+        "(its tables come from refine_feedback_tables, which checks them)"
     ),
 }
 
