@@ -138,7 +138,8 @@ def create_store(path, grid, inputs, meta, *, chunk_states, index_dtype, boxes_c
     Raises
     ------
     StoreError
-        The path exists and ``overwrite`` is False.
+        The path exists and ``overwrite`` is False, or the store cannot be created there (an ``OSError``: a
+        directory that is not writable, a file in the way).
     InputError
         ``chunk_states`` is not a positive integer.
     ImportError
@@ -156,32 +157,38 @@ def create_store(path, grid, inputs, meta, *, chunk_states, index_dtype, boxes_c
     N, k = int(grid.n_states), int(inputs.shape[0])
     cs = integer("chunk_states", chunk_states, low=1)
     nch = -(-N // cs)
-    g = zarr.open_group(path, mode="w")
-    boxes, kind = _grid_meta(grid)
-    g.create_array("domain_boxes", data=boxes)
-    g.create_array("inputs", data=np.asarray(inputs, dtype=np.float64))
-    g.create_array("successors", shape=(N, k), chunks=(cs, k), dtype=np.dtype(index_dtype), fill_value=-1)
-    if boxes_codes_dtype is not None:
-        g.create_array("codes", shape=(N, k), chunks=(cs, k), dtype=np.dtype(boxes_codes_dtype), fill_value=0)
-    g.create_array("chunk_digest", shape=(nch,), chunks=(1,), dtype=np.uint64, fill_value=0)
-    attrs = {k_: meta[k_] for k_ in _META_KEYS if k_ in meta}
-    attrs.update(
-        format=STORE_FORMAT,
-        store_version=STORE_VERSION,
-        layout_version=LAYOUT_VERSION,
-        toolkit_version=__version__,
-        grid_fingerprint=grid.fingerprint(),
-        domain_kind=kind,
-        chunk_states=cs,
-        n_chunks=nch,
-        n_states=N,
-        n_inputs=k,
-        boxes=boxes_codes_dtype is not None,
-        csr=False,
-        complete=False,
-        store_id=uuid.uuid4().hex,
-    )
-    g.update_attributes(attrs)
+    try:
+        g = zarr.open_group(path, mode="w")
+        boxes, kind = _grid_meta(grid)
+        g.create_array("domain_boxes", data=boxes)
+        g.create_array("inputs", data=np.asarray(inputs, dtype=np.float64))
+        g.create_array("successors", shape=(N, k), chunks=(cs, k), dtype=np.dtype(index_dtype), fill_value=-1)
+        if boxes_codes_dtype is not None:
+            g.create_array("codes", shape=(N, k), chunks=(cs, k), dtype=np.dtype(boxes_codes_dtype), fill_value=0)
+        g.create_array("chunk_digest", shape=(nch,), chunks=(1,), dtype=np.uint64, fill_value=0)
+        attrs = {k_: meta[k_] for k_ in _META_KEYS if k_ in meta}
+        attrs.update(
+            format=STORE_FORMAT,
+            store_version=STORE_VERSION,
+            layout_version=LAYOUT_VERSION,
+            toolkit_version=__version__,
+            grid_fingerprint=grid.fingerprint(),
+            domain_kind=kind,
+            chunk_states=cs,
+            n_chunks=nch,
+            n_states=N,
+            n_inputs=k,
+            boxes=boxes_codes_dtype is not None,
+            csr=False,
+            complete=False,
+            store_id=uuid.uuid4().hex,
+        )
+        g.update_attributes(attrs)
+    except OSError as exc:  # a read-only directory, a file in the way, a full disk
+        raise StoreError(
+            f"{path!r}: cannot create the store ({type(exc).__name__}: {exc}); choose a writable directory (for a "
+            "cluster, one every worker can reach)."
+        ) from exc
     return path
 
 

@@ -15,8 +15,11 @@ runs on a worker the same code as :func:`~stochabs_nb.abstraction.abstract` on i
 Every output of a pair depends on that pair alone (the kernels and ``build_range`` say so), hence the blocks equal
 the rows of the in-process model bit for bit.  Each block is written, then its completion marker; a task that dies
 is retried by Dask (``retries``), and a build that fails leaves an incomplete store that :func:`open_zarr`
-refuses.  The side table of the boxes (pairs whose nearest point is outside the domain) comes back to the driver
-(it is small: a layer of the domain's boundary).
+refuses.  The system and the plan travel as the results of two tasks (:func:`ship`), not as scattered data: the
+scheduler holds them in its graph, so when the workers holding them die, or a new worker joins, Dask recomputes or
+copies them like any other dependency (scattered data lost with its last worker cannot be recovered, and the build
+failed; one copy per worker, as with a broadcast).  The side table of the boxes (pairs whose nearest point is
+outside the domain) comes back to the driver (it is small: a layer of the domain's boundary).
 
 ``max_integration_error`` is the largest of the blocks' bounds, which is the in-process value when the bound is
 rigorous.  For a drift whose error is an *estimate* (``integration_error_rigorous=False``: the interval arithmetic
@@ -33,6 +36,8 @@ import contextlib
 import math
 import threading
 import time
+import uuid
+import warnings
 
 import numpy as np
 
@@ -50,7 +55,14 @@ from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.memory import MemoryBudgetError, format_bytes, require
 from stochabs_nb.sets.grid import Grid
 
-__all__ = ["abstract_distributed", "block_memory", "worker_memory_limits", "MemoryBudgetError", "WORKER_FRACTION"]
+__all__ = [
+    "abstract_distributed",
+    "block_memory",
+    "worker_memory_limits",
+    "ship",
+    "MemoryBudgetError",
+    "WORKER_FRACTION",
+]
 
 #: share of a worker's memory limit one block's build may take (Dask pauses a worker at 80 % of it)
 WORKER_FRACTION = 0.5
@@ -90,6 +102,8 @@ def worker_memory_limits(client) -> dict:
     ------
     ValueError
         A cluster without workers.
+    RuntimeError
+        A client that is closed or has lost its scheduler (``client.status`` other than ``"running"``).
 
     References
     ----------
@@ -97,6 +111,7 @@ def worker_memory_limits(client) -> dict:
     """
     from stochabs_nb.core.memory import available_memory
 
+    _check_client(client)
     try:
         info = client.scheduler_info(n_workers=-1)
     except TypeError:  # older distributed
@@ -105,6 +120,71 @@ def worker_memory_limits(client) -> dict:
     if not ws:
         raise ValueError("The Dask cluster has no workers; start some (LocalCluster(n_workers=2)) and retry.")
     return {a: int(w.get("memory_limit") or 0) or available_memory() for a, w in ws.items()}
+
+
+def _check_client(client):
+    """Refuse a client that is closed or has lost its scheduler, before anything is created or submitted."""
+    status = getattr(client, "status", "running")
+    if status != "running":
+        raise RuntimeError(
+            f"The Dask client is {status!r} (closed, or its scheduler is gone); connect a new Client to a running "
+            "scheduler and retry."
+        )
+
+
+def _value(x):
+    """The identity: the task whose result is ``x`` (:func:`ship`)."""
+    return x
+
+
+def ship(client, value, name="value"):
+    """``value`` as a Dask future the scheduler can recompute: the result of a task holding it in the graph.
+
+    Unlike ``client.scatter`` (data the scheduler cannot recompute: lost with the last worker holding it), the
+    future survives the death of every worker holding its result, and a worker that joins later fetches or
+    recomputes it as any other dependency.  For small values (a system, a plan, a layer's bitsets): the value is
+    serialised into the task graph, and a copy lives on every worker that runs a task depending on it.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The cluster.
+    value : object
+        A picklable value.
+    name : str
+        The prefix of the task's key (shown on Dask's dashboard).
+
+    Returns
+    -------
+    distributed.Future
+        The future of ``value``; pass it to ``client.submit`` as an argument.
+
+    Raises
+    ------
+    RuntimeError
+        A client that is closed or has lost its scheduler.
+
+    References
+    ----------
+    Not from the paper: Dask's task graph (a task's result is recomputed from its spec when lost,
+    https://distributed.dask.org/en/stable/fault-tolerance.html).
+    """
+    _check_client(client)
+    with warnings.catch_warnings():  # a layer's bitsets of a large grid: a few MiB in the graph, on purpose
+        warnings.filterwarnings("ignore", message=".*[Ll]arge graph.*")
+        return client.submit(_value, value, key=f"{name}-{uuid.uuid4().hex}", pure=False)
+
+
+def _block_error(exc, what, hint=""):
+    """``exc`` with ``what`` (the block) in its message: the same class when it takes a message, else a note."""
+    msg = f"{what}: {type(exc).__name__}: {exc}{hint}"
+    try:
+        new = type(exc)(msg)
+    except Exception:  # noqa: BLE001 - an exception class whose constructor takes other arguments
+        exc.add_note(msg)
+        return exc
+    new.__cause__ = exc
+    return new
 
 
 def block_memory(n_states_block, n_inputs, n, linear, successors, index_itemsize=4) -> int:
@@ -298,6 +378,69 @@ def _build_block(path, i, a, b, system, plan):
 # ----------------------------------------------------------------------------------------------------------------
 # driver side
 # ----------------------------------------------------------------------------------------------------------------
+def _states(i, chunk_states, N):
+    return f"Block {i} (states {i * chunk_states}..{min(N, (i + 1) * chunk_states) - 1})"
+
+
+def _run_blocks(client, path, system, plan, N, chunk_states, nch, retries, timeout):
+    """Submit one task per block, the system and plan as recomputable dependencies; the blocks' summaries."""
+    from distributed import as_completed
+
+    sysf = ship(client, system, "stochabs-system")
+    planf = ship(client, plan, "stochabs-plan")
+    futs = [
+        client.submit(
+            _build_block,
+            path,
+            i,
+            i * chunk_states,
+            min(N, (i + 1) * chunk_states),
+            sysf,
+            planf,
+            retries=retries,
+            pure=False,
+        )
+        for i in range(nch)
+    ]
+    index = {f.key: n for n, f in enumerate(futs)}
+    results = []
+    incomplete = f"The store {path!r} is incomplete (open_zarr refuses it)"
+    ok = False
+    try:
+        try:
+            for fut in as_completed(futs, timeout=timeout):
+                try:
+                    results.append(fut.result())
+                except Exception as exc:  # noqa: BLE001 - a worker's error, a KilledWorker, a cancelled task
+                    i = index.get(fut.key, -1)
+                    what = _states(i, chunk_states, N)
+                    if isinstance(exc, ValueError):  # a refusal of the block's build: its class, the block named
+                        raise _block_error(exc, what, f"; the store {path!r} is incomplete") from exc
+                    hint = ""
+                    if isinstance(exc, OSError):
+                        hint = " (the store must be a path every worker can reach and write)"
+                    elif getattr(client, "status", "running") != "running":
+                        hint = f" (the client is {client.status!r}: the scheduler is gone)"
+                    raise RuntimeError(
+                        f"{what} of the distributed build failed after {retries} retries: {type(exc).__name__}: "
+                        f"{exc}{hint}. {incomplete}; run the build again."
+                    ) from exc
+        except TimeoutError as exc:
+            done = {r["block"] for r in results}
+            left = [i for i in range(nch) if i not in done]
+            raise TimeoutError(
+                f"The distributed build did not finish within timeout={timeout} s: {len(left)} of {nch} blocks "
+                f"left (first: {_states(left[0], chunk_states, N) if left else '-'}). {incomplete}; run it again "
+                "with a larger timeout or more workers."
+            ) from exc
+        ok = True
+    finally:
+        if not ok:
+            client.cancel(futs)
+        del futs, sysf, planf
+    return results
+
+
 def _plan_for(system, tau, eta, mu, successors, inputs, rtol, chunk_states, relation):
     with _no_whole_refusal():
         return _plan.plan_build(
@@ -320,6 +463,7 @@ def abstract_distributed(
     relation=None,
     retries=1,
     overwrite=False,
+    timeout=None,
 ) -> ChunkedModel:
     """Build ``S_q(Sigma)`` on a Dask cluster into a Zarr store; the same model as :func:`abstract`, bit for bit.
 
@@ -343,6 +487,9 @@ def abstract_distributed(
         Dask's retries of a failed task (a worker that died; default 1).
     overwrite : bool
         Replace an existing store.
+    timeout : float, optional
+        Seconds the blocks may take together (default: no limit); on expiry the tasks are cancelled and
+        ``TimeoutError`` is raised.
 
     Returns
     -------
@@ -354,7 +501,7 @@ def abstract_distributed(
     InputError
         As :func:`~stochabs_nb.abstraction.abstract` for bad arguments (before anything is submitted); also
         ``relation`` other than None / ``"boxes"``, a ``retries`` outside ``0..100``, a ``chunk_states`` that is
-        not a positive integer.
+        not a positive integer, a ``timeout`` that is not a positive number.
     NumericalRangeError
         As :func:`~stochabs_nb.abstraction.abstract`: a ``tau`` whose exact discretisation leaves the
         floating-point range (raised by the block's task, re-raised here).
@@ -362,14 +509,21 @@ def abstract_distributed(
         One block's build does not fit a worker's memory (``client.scheduler_info()``): use a smaller
         ``chunk_states``.
     StoreError
-        The store exists (without ``overwrite``), or a block reported a non-finite integration error bound.
+        The store exists (without ``overwrite``), cannot be created (a path that is not writable), or a block
+        reported a non-finite integration error bound.
     ValueError
         A cluster without workers; a refusal of a block's build on its worker (a drift that fails, an
         integration error bound over what the design assumes: as :func:`~stochabs_nb.abstraction.abstract`),
-        re-raised as it is.
+        re-raised with its class, the message naming the block and its states.
     RuntimeError
-        A block's task failed otherwise after its retries (the message names the block and the worker's
-        error); the store stays incomplete and is refused by :func:`open_zarr`.
+        A client that is closed or has lost its scheduler (before anything is created); a block's task failed
+        otherwise after its retries (the message names the block and the worker's error: a store the worker
+        cannot write, a scheduler gone, a worker killed on every try); the store stays incomplete and is refused
+        by :func:`open_zarr`.  A worker that dies, or joins, during the build is no failure: the system and plan
+        are recomputable dependencies (:func:`ship`), the block is rescheduled.
+    TimeoutError
+        The blocks did not finish within ``timeout`` seconds (the tasks are cancelled; the store is
+        incomplete).
     ImportError
         Zarr or Dask's distributed is not installed (the ``distributed`` extra).
 
@@ -388,6 +542,8 @@ def abstract_distributed(
             "build the CSR in-process (model.to_memory().with_csr()) if you need it."
         )
     chunk_states = _coerce.integer("chunk_states", chunk_states, low=1, allow_none=True)
+    if timeout is not None:
+        timeout = _coerce.real("timeout", timeout, positive=True)
     plan = _plan_for(system, tau, eta, mu, successors, inputs, rtol, None, relation)
     grid = Grid(system.D, plan.eta, memory_budget=None)
     N, k, n = grid.n_states, plan.inputs.shape[0], grid.dim
@@ -432,43 +588,7 @@ def abstract_distributed(
         overwrite=overwrite,
     )
     nch = -(-N // chunk_states)
-    sysf = client.scatter(system, broadcast=True, hash=False)
-    planf = client.scatter(plan, broadcast=True, hash=False)
-    futs = [
-        client.submit(
-            _build_block,
-            path,
-            i,
-            i * chunk_states,
-            min(N, (i + 1) * chunk_states),
-            sysf,
-            planf,
-            retries=retries,
-            pure=False,
-        )
-        for i in range(nch)
-    ]
-    results = []
-    try:
-        from distributed import as_completed
-
-        index = {f.key: n for n, f in enumerate(futs)}
-        for fut in as_completed(futs):
-            try:
-                results.append(fut.result())
-            except Exception as exc:  # noqa: BLE001 - a worker's error, a KilledWorker, a cancelled task
-                for f in futs:
-                    f.cancel()
-                if isinstance(exc, ValueError):
-                    raise
-                i = index.get(fut.key, -1)
-                raise RuntimeError(
-                    f"Block {i} (states {i * chunk_states}..{min(N, (i + 1) * chunk_states) - 1}) of the distributed "
-                    f"build failed after {retries} retries: {type(exc).__name__}: {exc}. The store {path!r} is "
-                    "incomplete (open_zarr refuses it); run the build again."
-                ) from exc
-    finally:
-        del futs
+    results = _run_blocks(client, path, system, plan, N, chunk_states, nch, retries, timeout)
     results.sort(key=lambda r: r["block"])
     rig = all(r["rigorous"] for r in results)
     max_err = max((r["max_error"] for r in results), default=0.0)

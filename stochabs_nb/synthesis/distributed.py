@@ -13,6 +13,11 @@ layers; within a layer a vertex comes in the order of ``(position of the vertex 
 state)`` and takes the input of the first pair that attracted it.  The layer kernels return exactly those keys, and
 the driver orders each new layer by them, so the strategies (not only the winning sets) equal the in-process ones.
 
+Every value a task needs travels as a recomputable dependency (:func:`~stochabs_nb.abstraction.distributed.ship`:
+the constants, each layer's bitsets), and the blocks are tasks reading the store: a worker that dies is replaced
+by Dask recomputing what it held, a worker that joins fetches or recomputes it (scattered data lost with its last
+worker could not be recovered).
+
 Both semantics: the deterministic one reads the blocks' successors; the game semantics of ``successors="all"``
 reads the blocks' explicit rows, which each worker expands from the block's successor boxes
 (:mod:`stochabs_nb.abstraction.boxes`, the Numba row kernels of the abstraction) or reads from a store holding the
@@ -30,8 +35,9 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from stochabs_nb._kernels import chunked as _KC
-from stochabs_nb.abstraction.distributed import worker_memory_limits
+from stochabs_nb.abstraction.distributed import _block_error, ship, worker_memory_limits
 from stochabs_nb._kernels import games as _K
+from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.memory import MemoryBudgetError, budget, format_bytes, require
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _Game, normalize_semantics
@@ -182,27 +188,32 @@ class _DistGame:
     solve = _Game.solve
     _minus = staticmethod(_Game._minus)
 
-    def __init__(self, client, blocks, letter, aut, N, M, semantics="deterministic"):
+    def __init__(self, client, blocks, letter, aut, N, M, semantics="deterministic", deadline=None, timeout=None):
         self.client = client
         self.blocks = blocks
         self.N, self.M, self.A = N, M, aut.n_aut
         self.letter = np.ascontiguousarray(letter, dtype=np.int32 if letter.dtype.itemsize <= 4 else np.int64)
         self.delta = np.ascontiguousarray(aut.delta, dtype=np.int32)
         self.semantics = semantics
+        self.deadline, self.timeout = deadline, timeout
         self.alive_consistent = _K.consistent_mask(self.letter, self.delta, N)
         self.strat = np.full(self.A * N, -1, np.int32)
         self.n_attractors = 0
         self.n_layers = 0
         self.prio_node = np.repeat(aut.priority.astype(np.int32), N)
-        (self.const,) = client.scatter([(self.letter, self.delta, N, M)], broadcast=True, hash=False)
+        self.const = ship(client, (self.letter, self.delta, N, M), "stochabs-game")
         if semantics == "game":
             self.alive1 = self._gather_pairs(self._map(_t_live, _bits(self.alive_consistent)))
 
     def _map(self, fn, *args):
         c = self.client
-        sc = c.scatter(list(args), broadcast=True, hash=False) if args else []
+        sc = [ship(c, a, "stochabs-layer") for a in args]
         futs = [c.submit(fn, b, self.const, *sc, pure=False) for b in self.blocks]
-        out = c.gather(futs)
+        try:
+            out = _gather(c, futs, fn.__name__[3:], self.deadline, self.timeout)
+        except BaseException:
+            c.cancel(futs)
+            raise
         del futs, sc
         self.n_layers += 1
         return out
@@ -276,6 +287,40 @@ class _DistGame:
             self.strat[v] = u
 
 
+def _gather(client, futs, what, deadline=None, timeout=None):
+    """The results of one layer's block tasks; a failure names its block, a deadline passed raises TimeoutError."""
+    from distributed import wait
+
+    left = None if deadline is None else deadline - time.perf_counter()
+    try:
+        if left is not None:
+            wait(futs, timeout=max(left, 1e-3))
+        return client.gather(futs)
+    except TimeoutError as exc:
+        if not any(f.status == "error" for f in futs):
+            raise TimeoutError(
+                f"The distributed synthesis did not finish within timeout={timeout} s (in a {what!r} layer, "
+                f"{sum(f.status != 'finished' for f in futs)} of {len(futs)} blocks left); the tasks are cancelled. "
+                "Run it again with a larger timeout or more workers."
+            ) from exc
+        raise _failed(client, futs, what, exc) from exc
+    except Exception as exc:  # noqa: BLE001 - a worker's error, a KilledWorker, a cancelled task
+        raise _failed(client, futs, what, exc) from exc
+
+
+def _failed(client, futs, what, exc):
+    """The error of a layer: the first failed block's own exception (its class kept), the block named."""
+    i = next((n for n, f in enumerate(futs) if f.status in ("error", "cancelled")), None)
+    where = f"Block {i} of the store" if i is not None else "A block of the store"
+    where += f" (a {what!r} layer of the distributed synthesis)"
+    if isinstance(exc, ValueError):
+        return _block_error(exc, where)
+    hint = ""
+    if getattr(client, "status", "running") != "running":
+        hint = f" (the client is {client.status!r}: the scheduler is gone)"
+    return RuntimeError(f"{where} failed: {type(exc).__name__}: {exc}{hint}; run the synthesis again.")
+
+
 def _check_workers(client, model, A, sem="deterministic"):
     """Refuse, before loading anything, blocks or layer buffers that do not fit the workers' memory."""
     limits = worker_memory_limits(client)
@@ -319,6 +364,7 @@ def synthesize_distributed(
     semantics: Optional[str] = None,
     system=None,
     memory_budget=None,
+    timeout=None,
 ) -> Controller:
     """Synthesise a controller on a Dask cluster; the same :class:`Controller` as :func:`synthesize`, bit for bit.
 
@@ -340,6 +386,9 @@ def synthesize_distributed(
         When given, the model's ``system_fingerprint`` must match ``system.fingerprint()``.
     memory_budget : int, optional
         Bytes the driver may use for the product's sets (default: half the available memory).
+    timeout : float, optional
+        Seconds the solve may take on the cluster (default: no limit); on expiry the layer's tasks are cancelled
+        and ``TimeoutError`` is raised.
 
     Returns
     -------
@@ -351,7 +400,7 @@ def synthesize_distributed(
     SpecError
         As :func:`~stochabs_nb.synthesis.synthesize`; also a model that is not Zarr-backed.
     InputError
-        A ``memory_budget`` that is not a positive number of bytes.
+        A ``memory_budget`` that is not a positive number of bytes, a ``timeout`` that is not a positive number.
     MemoryBudgetError
         The automaton's table does not fit the memory budget, a block and a layer's buffers do not fit a worker's
         memory (from ``client.scheduler_info()``), the blocks do not fit the workers together, or the product's
@@ -360,7 +409,13 @@ def synthesize_distributed(
         A cluster without workers.
     StoreError
         A block that fails its checks when a worker reads it, or a store rewritten while the synthesis runs
-        (raised on the worker, re-raised here).
+        (raised on the worker, re-raised here with the block named).
+    RuntimeError
+        A client that is closed or has lost its scheduler; a block's task that failed otherwise (the message
+        names the block and the worker's error).  A worker that dies or joins during the solve is no failure:
+        the blocks and the broadcast values are recomputable tasks (Dask reschedules them).
+    TimeoutError
+        The solve did not finish within ``timeout`` seconds.
     ImportError
         Spot, Zarr or Dask's distributed is not installed.
 
@@ -374,6 +429,8 @@ def synthesize_distributed(
     from stochabs_nb.abstraction.chunked import ChunkedModel
 
     t0 = time.perf_counter()
+    if timeout is not None:
+        timeout = _coerce.real("timeout", timeout, positive=True)
     if not isinstance(model, ChunkedModel):
         raise SpecError(
             f"synthesize_distributed needs a Zarr-backed model (to_zarr(model, path) or a distributed build), got "
@@ -403,7 +460,8 @@ def synthesize_distributed(
     loader = _load_block if sem == "deterministic" else _load_rows
     blocks = [client.submit(loader, model.path, model.store_id, i, pure=False) for i in range(model.n_chunks)]
     try:
-        game = _DistGame(client, blocks, letter_idx, game_aut, N, M, sem)
+        deadline = None if timeout is None else time.perf_counter() + timeout
+        game = _DistGame(client, blocks, letter_idx, game_aut, N, M, sem, deadline, timeout)
         t3 = time.perf_counter()
         win, doomed = game.solve()
         t4 = time.perf_counter()
