@@ -5,7 +5,9 @@
   the half-lattice points (rounding ties);
 * ``linear_side_blocks`` (block sums, ends searched outwards, clipped in the kernel) against ``linear_side_boxes``
   (per-pair flows, ``_axis_range``) clipped with ``np.clip``;
-* ``_axis_ends`` against ``_axis_range`` on adversarial values.
+* ``_axis_ends`` against ``_axis_range`` on adversarial values;
+* the sink marks of both box kernels (one bit per state with a pair of successor -1) against NumPy, and the side
+  boxes found through them equal to those of a full visit of the blocks.
 """
 
 from __future__ import annotations
@@ -154,3 +156,53 @@ def test_side_box_of_an_astronomically_far_flow_is_the_sink_slab():
     assert np.all(lo[0::2, 0] == g.shape[0]) and np.all(hi[0::2, 0] == g.shape[0])
     assert np.all(lo[1::2, 0] == -1) and np.all(hi[1::2, 0] == -1)
     assert np.all(lo <= hi)
+
+
+def _marks_reference(succ, nblocks):
+    """One bit per state with a successor -1, ``MARK_WORDS`` uint64 words per block (NumPy)."""
+    has = np.zeros(nblocks * KR.BOX_BLOCK, np.uint64)
+    has[: succ.shape[0]] = (succ == -1).any(axis=1)
+    bits = has.reshape(-1, 64) << np.arange(64, dtype=np.uint64)
+    return np.bitwise_or.reduce(bits, axis=1)
+
+
+@pytest.mark.parametrize("union", [False, True])
+@pytest.mark.parametrize("frac", [0.0, 0.6])
+def test_sink_marks_and_the_side_boxes_through_them(union, frac):
+    eta, k = 0.05, 6
+    rng = np.random.default_rng(31 + 2 * union + int(10 * frac))
+    g = _grid(union, eta)
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties=False)
+    r = eta * (1 + GRID_TOL) + frac * eta
+    N, start = g.n_states, 7
+    M = N - start
+    nb = -(-M // KR.BOX_BLOCK)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+    outs = []
+    for fn in (KR._linear_box_rows_k, KR._linear_box_pairs_k):
+        succ = np.empty((M, k), g.index_dtype)
+        codes = np.empty((M, k), np.uint8)
+        sinks = np.empty(nb, np.int64)
+        marks = np.full(nb * KR.MARK_WORDS, 12345, np.uint64)
+        nbad = fn(start, N, *args, succ, codes, sinks, marks)  # 0.6: some boxes beyond the bound (both agree)
+        np.testing.assert_array_equal(marks, _marks_reference(succ, nb))
+        outs.append((np.int64(nbad), succ, codes, sinks, marks))
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
+    _, succ, _, sinks, marks = outs[0]
+    assert 0 < np.count_nonzero(marks) and sinks.sum() > 0
+    offsets = np.zeros(nb + 1, np.int64)
+    np.cumsum(sinks, out=offsets[1:])
+    ns = int(offsets[-1])
+    sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
+    got = []
+    for mk in (marks, None):
+        rows = np.full(ns, -5, np.int64)
+        lo, hi = np.full((ns, 2), -9, np.int64), np.full((ns, 2), -9, np.int64)
+        fin = np.ones(ns, np.bool_)
+        KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, mk)
+        got.append((rows, lo, hi, fin))
+    for a, b in zip(*got):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(got[0][0], np.flatnonzero(succ.reshape(-1) == -1))

@@ -27,6 +27,7 @@ __all__ = [
     "linear_side_boxes",
     "linear_side_blocks",
     "BOX_BLOCK",
+    "MARK_WORDS",
     "sink_rows",
     "side_boxes",
     "box_row_counts",
@@ -259,7 +260,9 @@ def _count_within(yi, c, r, eta, m, sign):
     return t
 
 
-def linear_box_codes(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks):
+def linear_box_codes(
+    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks=None
+):
     """Fused ``linear_flow_chunk`` + :func:`box_codes` for a linear system (one radius ``r``), without the flows.
 
     The flow of pair ``(s, j)`` is computed with the operations of :func:`linear_flow_chunk` (``A_d x`` summed once
@@ -269,7 +272,9 @@ def linear_box_codes(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
     pair whose nearest point lies outside ``[D]_eta`` gets ``succ = -1`` and code 0 (its box:
     :func:`linear_side_boxes`).  A lattice whose integer multiples are not exact in float64 (``|k| >= 2^52``) takes
     the per-pair kernel (:func:`_linear_box_pairs`).  ``sinks[b]`` counts the pairs with successor -1 among the
-    states ``start + b * BOX_BLOCK ..`` (``sinks`` has ``ceil((stop - start) / BOX_BLOCK)`` entries).
+    states ``start + b * BOX_BLOCK ..`` (``sinks`` has ``ceil((stop - start) / BOX_BLOCK)`` entries).  ``marks``
+    (optional, ``MARK_WORDS`` uint64 words per block): bit ``t % 64`` of word ``t // 64`` of block ``b`` is set when
+    state ``start + b * BOX_BLOCK + t`` has a pair with successor -1 (:func:`linear_side_blocks` visits only those).
 
     Returns
     -------
@@ -281,18 +286,53 @@ def linear_box_codes(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
     total = int(np.prod(np.asarray(shape, dtype=np.float64)))
     m = int(r / eta) + 2
     exact = max(int(np.max(np.abs(lo))), int(np.max(np.abs(hi)))) + m < _EXACT and total < _EXACT
-    args = (start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks)
+    if marks is None:
+        marks = np.empty(sinks.shape[0] * MARK_WORDS, np.uint64)
+    args = (start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks)
     if exact and succ.flags.c_contiguous and codes.flags.c_contiguous and C.flags.c_contiguous:
-        return int(_linear_box_rows(*args))
-    return int(_linear_box_pairs(*args))
+        return int(_linear_box_rows_k(*args))
+    return int(_linear_box_pairs_k(*args))
 
 
 #: states per block of the linear box kernels (the unit of their ``sinks`` counts)
 BOX_BLOCK = _NB
+#: uint64 words of sink marks per block (one bit per state)
+MARK_WORDS = _NB // 64
+assert MARK_WORDS * 64 == _NB
+
+
+@njit(cache=True, inline="always")
+def _store_marks(sk, L, marks, w0):
+    """Bit ``t`` of the block's marks (words from ``w0``) set where ``sk[t] != 0``, ``t < L``."""
+    for w in range(MARK_WORDS):
+        word = np.uint64(0)
+        for b in range(64):
+            t = w * 64 + b
+            if t < L and sk[t] != 0:
+                word |= np.uint64(1) << np.uint64(b)
+        marks[w0 + w] = word
+
+
+def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks):
+    """:func:`_linear_box_rows_k` without the sink marks (the form the tests compare with :func:`_linear_box_pairs`)."""
+    marks = np.empty(sinks.shape[0] * MARK_WORDS, np.uint64)
+    return _linear_box_rows_k(
+        start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+    )
+
+
+def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks):
+    """:func:`_linear_box_pairs_k` without the sink marks."""
+    marks = np.empty(sinks.shape[0] * MARK_WORDS, np.uint64)
+    return _linear_box_pairs_k(
+        start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+    )
 
 
 @njit(parallel=True, cache=True)
-def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks):
+def _linear_box_rows_k(
+    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+):
     """The kernel of :func:`linear_box_codes`: per block of states, per input, per axis one pass over the lanes.
 
     The operations of :func:`_linear_box_pairs` on floats: the rounded ``kf`` is an exact integer (the lattice is
@@ -330,6 +370,9 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
         kmax = max(kmax, abs(lof[i]), abs(hif[i]))
     slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
     fast = m == 2 and bound == 1 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
+    # two axes in the fast window (the DC motor): both axes fused in one pass per input, the code and the lattice
+    # index as integers (the same values: the float sums of the per-axis passes are exact integers here)
+    fast2 = fast and n == 2
     nblocks = (M + _NB - 1) // _NB
     nbad = 0
     for blk in prange(nblocks):
@@ -345,6 +388,9 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
         ys = np.empty(_NB)
         sbuf = np.empty((k, _NB), succ.dtype)
         cbuf = np.empty((k, _NB), codes.dtype)
+        sk = np.zeros(_NB, np.int64)
+        lt = np.empty(_NB, np.int64)
+        cd = np.empty(_NB, np.int64)
         # A_d x as linear_flow_chunk sums it, ((0 + A[i,0] x_0) + ...) + A[i,n-1] x_{n-1}: the bracket once per
         # lattice row, the last product from the column table T (the nearest kernel's scheme, the same sums)
         pre = np.empty(n)
@@ -369,6 +415,48 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
         bad_blk = 0
         sink_blk = 0
         for j in range(k):
+            if fast2:
+                sb = sbuf[j]
+                cb = cbuf[j]
+                a0r = acc[0]
+                a1r = acc[1]
+                c0 = C[j, 0]
+                c1 = C[j, 1]
+                lo0, hi0, s0, lo1, hi1, s1 = lof[0], hif[0], stf[0], lof[1], hif[1], stf[1]
+                for t in range(L):
+                    y0 = a0r[t] + c0
+                    q0 = y0 / eta
+                    b0 = np.floor(abs(q0) + 0.5)
+                    k0 = b0 if q0 >= 0 else -b0
+                    y1 = a1r[t] + c1
+                    q1 = y1 / eta
+                    b1 = np.floor(abs(q1) + 0.5)
+                    k1 = b1 if q1 >= 0 else -b1
+                    ok = (k0 >= lo0) & (k0 <= hi0) & (k1 >= lo1) & (k1 <= hi1)
+                    lt[t] = np.int64((k0 - lo0) * s0 + (k1 - lo1) * s1) if ok else -1
+                    d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0)
+                    d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0)
+                    cd[t] = d0 * 4 + d1
+                ns_ = 0
+                if is_box:
+                    for t in range(L):
+                        v = lt[t]
+                        sb[t] = v
+                        cb[t] = cd[t] if v >= 0 else 0
+                        e = 1 if v < 0 else 0
+                        ns_ += e
+                        sk[t] |= e
+                else:
+                    for t in range(L):
+                        v = lt[t]
+                        sv = l2s[v] if v >= 0 else np.int64(-1)
+                        sb[t] = sv
+                        cb[t] = cd[t] if sv >= 0 else 0
+                        e = 1 if sv < 0 else 0
+                        ns_ += e
+                        sk[t] |= e
+                sink_blk += ns_
+                continue
             for t in range(L):
                 latf[t] = 0.0
                 codef[t] = 0.0
@@ -445,7 +533,9 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
                     ins = v >= 0.0
                     sb[t] = np.int64(v if ins else -1.0)
                     cb[t] = np.int64(codef[t] if ins else 0.0)
-                    ns_ += 0 if ins else 1
+                    e = 0 if ins else 1
+                    ns_ += e
+                    sk[t] |= e
                 sink_blk += ns_
                 continue
             for t in range(L):
@@ -458,10 +548,12 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
                     bad_blk += 1
                 if sv < 0:
                     sink_blk += 1
+                    sk[t] = 1
                 sb[t] = sv
                 cb[t] = np.int64(codef[t]) if (sv >= 0 and ok) else 0
         nbad += bad_blk
         sinks[blk] = sink_blk
+        _store_marks(sk, L, marks, blk * MARK_WORDS)
         sf_ = sbuf.reshape(-1)
         cf_ = cbuf.reshape(-1)
         so = succ[r0 : r0 + L].reshape(-1)
@@ -474,7 +566,9 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
 
 
 @njit(parallel=True, cache=True)
-def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks):
+def _linear_box_pairs_k(
+    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+):
     """Per-pair form of :func:`linear_box_codes` (integer lattice arithmetic; any lattice, any layout)."""
     n = Ad.shape[0]
     k = C.shape[0]
@@ -485,6 +579,7 @@ def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, 
     for blk in prange(nb):
         x = np.empty(n)
         acc = np.empty(n)
+        sk = np.zeros(_NB, np.int64)
         bad_blk = 0
         sink_blk = 0
         for rr in range(blk * _NB, min(stop - start, blk * _NB + _NB)):
@@ -520,10 +615,12 @@ def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, 
                     bad_blk += 1
                 if s < 0:
                     sink_blk += 1
+                    sk[rr - blk * _NB] = 1
                 succ[rr, j] = s
                 codes[rr, j] = code if (s >= 0 and ok) else 0
         nbad += bad_blk
         sinks[blk] = sink_blk
+        _store_marks(sk, min(stop - start, blk * _NB + _NB) - blk * _NB, marks, blk * MARK_WORDS)
     return nbad
 
 
@@ -566,21 +663,29 @@ def _axis_ends(yi, r, eta):
     return c - _reach(yi, c, r, eta, m, -1), c + _reach(yi, c, r, eta, m, 1)
 
 
-@njit(parallel=True, cache=True)
-def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, C, r, rows, lo, hi, finite):
+def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, C, r, rows, lo, hi, finite, marks=None):
     """:func:`linear_side_boxes` of the pairs with successor -1, found block by block (``BOX_BLOCK`` states).
 
     ``offsets`` is the exclusive prefix sum of the ``sinks`` counts of :func:`linear_box_codes` (one more entry);
     ``succ`` the flat successors of the chunk; ``rows[t]`` receives the flat pair (relative to ``start``) of entry
     ``t``, ``lo`` / ``hi`` / ``finite`` as for :func:`linear_side_boxes`, the boxes already clipped to ``-1 ..
     shape`` per axis (the canonical side boxes of :func:`stochabs_nb.abstraction.ranges.canonical_side_boxes`).
-    Only the blocks with sinks are visited; their states' ``A_d x`` are summed as :func:`_linear_box_rows` sums
+    Only the blocks with sinks are visited, and in them the states whose bit is set in ``marks``
+    (:func:`linear_box_codes`; default every state); their ``A_d x`` are summed as :func:`_linear_box_rows` sums
     them (the same operations as ``linear_flow_chunk``: the bracket once per lattice row, the last product from the
     column table), so a sink pair costs one addition per axis before its box ends.  Radii within ``0.5 .. 1.5``
     lattice steps (every accepted build) take the fast ends (two tests per axis, a flow far beyond the lattice
     straight to its clipped slab); others :func:`_axis_ends`.  A finite flow beyond ``2^63`` lattice steps gets
     its slab beyond the lattice (the int64 nearest point of :func:`_axis_range` would overflow).
     """
+    if marks is None:  # every state of a block with sinks visited
+        marks = np.full((offsets.shape[0] - 1) * MARK_WORDS, np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64)
+    _linear_side_k(offsets, marks, succ, start, is_box, s2l, k_lo, shape, eta, Ad, C, r, rows, lo, hi, finite)
+
+
+@njit(parallel=True, cache=True)
+def _linear_side_k(offsets, marks, succ, start, is_box, s2l, k_lo, shape, eta, Ad, C, r, rows, lo, hi, finite):
+    """The kernel of :func:`linear_side_blocks`: the marked states of the blocks with sinks."""
     n = Ad.shape[0]
     k = C.shape[0]
     P = succ.shape[0]
@@ -634,7 +739,10 @@ def linear_side_blocks(offsets, succ, start, is_box, s2l, k_lo, shape, eta, Ad, 
         col = np.int64(0)
         s0 = blk * _NB
         s1 = min(P // k, s0 + _NB)
-        for s in range(s0, s1):
+        for sw in range(s1 - s0):
+            if (marks[blk * MARK_WORDS + sw // 64] >> np.uint64(sw % 64)) & np.uint64(1) == np.uint64(0):
+                continue  # no sink pair at this state
+            s = s0 + sw
             lat = np.int64(start + s) if is_box else np.int64(s2l[start + s])
             if lat == prev + 1 and col + 1 < W:
                 col += 1

@@ -387,12 +387,12 @@ def build_range(
     P = m * k
     if ctx.linear is not None:
         # fused: the flows are computed in the kernel and never stored; the pairs outside [D]_eta again
-        offsets = _linear_codes(ctx, start, stop, successors_out, codes_out)
+        offsets, marks = _linear_codes(ctx, start, stop, successors_out, codes_out)
         ns = int(offsets[-1])
         rows = np.empty(ns, dtype=np.int64)
         lo = np.empty((ns, n), dtype=np.int64)
         hi = np.empty((ns, n), dtype=np.int64)
-        fin = _linear_side(ctx, start, successors_out, offsets, rows, lo, hi)
+        fin = _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi)
         if not fin.all():
             rows, lo, hi = rows[fin], lo[fin], hi[fin]
         return SideEntries(rows, *canonical_side_boxes(grid, lo, hi))
@@ -434,12 +434,14 @@ def build_range(
 
 
 def _linear_codes(ctx, start, stop, successors_out, codes_out):
-    """Phase 1 of a linear range: successors and codes; the exclusive prefix sums of its sink counts per block."""
+    """Phase 1 of a linear range: successors and codes; the exclusive prefix sums of its sink counts per block and
+    the marks of the states with sinks (``_kernels.relation.linear_box_codes``)."""
     la = ctx.lattice
     Ad, C = ctx.linear
     args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, ctx.eta, Ad, C, ctx.radius, ctx.bound)
     sinks = np.empty(-(-(stop - start) // _k.BOX_BLOCK), dtype=np.int64)
-    nbad = _k.linear_box_codes(start, stop, *args, successors_out, codes_out, sinks)
+    marks = np.empty(sinks.size * _k.MARK_WORDS, dtype=np.uint64)
+    nbad = _k.linear_box_codes(start, stop, *args, successors_out, codes_out, sinks, marks)
     if nbad:
         raise ValueError(
             f"{nbad} pair(s) of states {start}..{stop} relate states beyond {ctx.bound} lattice step(s) of their "
@@ -447,17 +449,17 @@ def _linear_codes(ctx, start, stop, successors_out, codes_out):
         )
     offsets = np.zeros(sinks.size + 1, dtype=np.int64)
     np.cumsum(sinks, out=offsets[1:])
-    return offsets
+    return offsets, marks
 
 
-def _linear_side(ctx, start, successors_out, offsets, rows, lo, hi):
+def _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi):
     """Phase 2: the side boxes of the range's sink pairs into ``rows`` (global pairs), ``lo``, ``hi``; finite mask."""
     la = ctx.lattice
     Ad, C = ctx.linear
     fin = np.ones(rows.shape[0], dtype=np.bool_)
     if rows.shape[0]:
         sargs = (la.is_box, la.s2l, la.k_lo, la.shape, ctx.eta, Ad, C, ctx.radius)
-        _k.linear_side_blocks(offsets, successors_out.reshape(-1), start, *sargs, rows, lo, hi, fin)
+        _k.linear_side_blocks(offsets, successors_out.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
         rows += start * ctx.n_inputs
     return fin
 
@@ -500,20 +502,20 @@ def build_linear_boxes(system, grid, plan, successors, codes, chunks, context=No
     parts = []
 
     def codes_of(a, b):
-        parts.append((a, b, _linear_codes(ctx, a, b, successors[a:b], codes[a:b])))
+        parts.append((a, b, *_linear_codes(ctx, a, b, successors[a:b], codes[a:b])))
 
     chunks(codes_of)
-    total = sum(int(o[-1]) for _, _, o in parts)
+    total = sum(int(o[-1]) for _, _, o, _ in parts)
     _mem.check(total * (8 + 16 * n + 1), f"the side table of {total} successor boxes outside [D]_eta", plan.budget)
     rows = np.empty(total, dtype=np.int64)
     lo = np.empty((total, n), dtype=np.int64)
     hi = np.empty((total, n), dtype=np.int64)
     fin = np.ones(total, dtype=np.bool_)
     t = 0
-    for a, b, off in parts:
+    for a, b, off, marks in parts:
         ns = int(off[-1])
         sl = slice(t, t + ns)
-        fin[sl] = _linear_side(ctx, a, successors[a:b], off, rows[sl], lo[sl], hi[sl])
+        fin[sl] = _linear_side(ctx, a, successors[a:b], off, marks, rows[sl], lo[sl], hi[sl])
         t += ns
     if not fin.all():
         rows, lo, hi = rows[fin], lo[fin], hi[fin]
