@@ -344,15 +344,18 @@ class _KillPlugin(distributed.WorkerPlugin):
         d.write_block = ch.write_block
 
 
+def _set_allowed_failures(n, dask_scheduler=None):
+    dask_scheduler.allowed_failures = n
+
+
 @pytest.mark.parametrize("always", [False, True])
 def test_worker_killed_mid_build(client, tmp_path, always):
     name, system, tau, eta, mu, specs, labels = SETUPS[2]
     m = _model(2, "nearest")
     store = tmp_path / "k" / "m.zarr"
     store.parent.mkdir()
-    # both workers up before the build: the system and plan are broadcast to the workers present at submission, and
-    # scattered data on a killed worker cannot be recovered (a worker killed by an earlier test may still restart)
-    client.wait_for_workers(2, timeout=60)
+    # no wait for both workers: a worker killed by the previous test may still be restarting, the system and plan
+    # are recomputable tasks (before: scattered data lost with the only worker holding it, test_distributed_faults)
     client.register_plugin(_KillPlugin(always), name="killer")
     try:
         if not always:  # the scheduler reschedules the block of the dead worker: the build finishes
@@ -362,15 +365,19 @@ def test_worker_killed_mid_build(client, tmp_path, always):
             assert np.array_equal(z.successors, m.successors)
             assert np.array_equal(open_zarr(store).successors, m.successors)
         else:  # every try dies: a clear error, and the half-written store is refused
-            with pytest.raises(RuntimeError, match="failed after .* retries.*incomplete"):
+            # a KilledWorker at the first death (the system and plan are recomputable now: with the module's one
+            # allowed failure every block would kill a worker twice before failing, restarts the load makes slow)
+            client.run_on_scheduler(_set_allowed_failures, 0)
+            with pytest.raises(RuntimeError, match="failed after .* retries.*KilledWorker.*incomplete"):
                 AD.abstract_distributed(
                     system, tau, eta, mu, client=client, store=store, chunk_states=m.n_states // 4 + 1, retries=0
                 )
             with pytest.raises(StoreError, match="incomplete"):
                 open_zarr(store)
     finally:
+        client.run_on_scheduler(_set_allowed_failures, 1)
         client.unregister_worker_plugin("killer")
-        client.wait_for_workers(2, timeout=60)
+        client.wait_for_workers(2, timeout=180)
     assert (tmp_path / "k" / "killed-once").exists()
 
 
@@ -596,3 +603,97 @@ def test_union_domain_side_boxes(tmp_path):
     _resign(p)
     with pytest.raises(StoreError, match=f"outside box {t} \\(pair {int(op[t])}"):
         open_zarr(p, verify=False)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# failure paths: a closed client, an unwritable store, a block's error, a timeout
+# --------------------------------------------------------------------------------------------------------------
+class _FailPlugin(distributed.WorkerPlugin):
+    """Block ``block``'s writer raises ``exc`` (or sleeps ``sleep`` seconds first) on every worker."""
+
+    def __init__(self, block, exc=None, sleep=0.0):
+        self.block, self.exc, self.sleep = block, exc, sleep
+
+    def setup(self, worker):
+        import time
+
+        import stochabs_nb.abstraction.chunked as ch
+        import stochabs_nb.abstraction.distributed as d
+
+        block, exc, sleep = self.block, self.exc, self.sleep
+
+        def write(path, i, successors, codes=None):
+            if i == block:
+                time.sleep(sleep)
+                if exc is not None:
+                    raise exc
+            return ch.write_block(path, i, successors, codes)
+
+        d.write_block = write
+
+    def teardown(self, worker):
+        import stochabs_nb.abstraction.chunked as ch
+        import stochabs_nb.abstraction.distributed as d
+
+        d.write_block = ch.write_block
+
+
+def test_distributed_failure_paths(client, tmp_path):
+    from stochabs_nb.core.coerce import InputError
+
+    name, system, tau, eta, mu, specs, labels = SETUPS[3]
+    m = _model(3, "nearest")
+    cs = m.n_states // 4 + 1
+    kw = dict(client=client, chunk_states=cs, retries=0)
+    # a store that cannot be created: StoreError before anything is submitted
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(StoreError, match="cannot create the store.*writable"):
+        AD.abstract_distributed(system, tau, eta, mu, store=tmp_path / "file" / "m.zarr", **kw)
+    with pytest.raises(InputError, match="timeout"):
+        AD.abstract_distributed(system, tau, eta, mu, store=tmp_path / "t0.zarr", timeout=0, **kw)
+    with pytest.raises(InputError, match="timeout"):
+        SD.synthesize_distributed(to_zarr(m, tmp_path / "s.zarr"), specs[0], labels, client=client, timeout=-1.0)
+    # a block's refusal keeps its class, names the block; an OSError on a worker says where the store must be
+    for exc, cls, msg in (
+        (ValueError("drift refused"), ValueError, r"Block 2 \(states %d\.\.%d\): ValueError: drift refused"),
+        (PermissionError(13, "denied"), RuntimeError, r"Block 2 \(states %d\.\.%d\).*every worker can reach"),
+    ):
+        client.register_plugin(_FailPlugin(2, exc), name="fail")
+        try:
+            with pytest.raises(cls, match=msg % (2 * cs, 3 * cs - 1)):
+                AD.abstract_distributed(system, tau, eta, mu, store=tmp_path / f"{cls.__name__}.zarr", **kw)
+        finally:
+            client.unregister_worker_plugin("fail")
+        with pytest.raises(StoreError, match="incomplete"):
+            open_zarr(tmp_path / f"{cls.__name__}.zarr")
+    # a timeout: the build is cancelled, TimeoutError names the blocks left, the store stays incomplete
+    client.register_plugin(_FailPlugin(1, sleep=2.0), name="slow")
+    try:
+        with pytest.raises(TimeoutError, match=r"within timeout=0.5 s: [1-4] of 4 blocks left"):
+            AD.abstract_distributed(system, tau, eta, mu, store=tmp_path / "slow.zarr", timeout=0.5, **kw)
+    finally:
+        client.unregister_worker_plugin("slow")
+    with pytest.raises(StoreError, match="incomplete"):
+        open_zarr(tmp_path / "slow.zarr")
+    z = AD.abstract_distributed(system, tau, eta, mu, store=tmp_path / "ok.zarr", timeout=600, **kw)
+    assert np.array_equal(z.successors, m.successors)
+    spec = specs[0]
+    lab = _labels(labels, spec)
+    with pytest.raises(TimeoutError, match="synthesis did not finish within timeout=1e-06 s"):
+        SD.synthesize_distributed(z, spec, lab, client=client, timeout=1e-6)
+    _same_controller(SD.synthesize_distributed(z, spec, lab, client=client, timeout=600), synthesize(m, spec, lab))
+    # a torn block read by a worker: StoreError naming the block of the store
+    import zarr
+
+    g = zarr.open_group(z.path, mode="r+")
+    g["successors"][cs + 3] = (np.asarray(g["successors"][cs + 3]) + 1) % m.n_states
+    with pytest.raises(StoreError, match=r"Block 1 of the store .*block 1"):
+        SD.synthesize_distributed(open_zarr(z.path, verify=False), spec, lab, client=client)
+    # a closed client: refused before the store is created
+    c2 = distributed.Client(client.cluster)
+    c2.close()
+    with pytest.raises(RuntimeError, match="client is 'closed'"):
+        AD.abstract_distributed(system, tau, eta, mu, client=c2, store=tmp_path / "closed.zarr")
+    assert not os.path.exists(tmp_path / "closed.zarr")
+    with pytest.raises(RuntimeError, match="client is 'closed'"):
+        SD.synthesize_distributed(z, spec, lab, client=c2)
