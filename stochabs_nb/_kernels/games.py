@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from stochabs_nb._kernels.games_reference import numpy_fixpoint_reach_stay  # re-exported (moved)
 from stochabs_nb._kernels.lattice import nearest_state as _lattice_nearest
 
 __all__ = [
@@ -196,33 +197,55 @@ def attr0_det(
 
     Newly attracted vertices get ``strat[v]`` = the input that moves one BFS layer closer to
     ``target`` (attractor rank decreasing).  Linear in the product transitions.
+
+    A queued vertex whose predecessors lie only in layers (automaton states) with nothing left to attract is not
+    expanded: the same attractor, order and strategy (reference: ``tests/reference_games_det.py``); a target
+    covering a layer (the accepting sink "true" of a reach specification) is not walked.
     """
     A = delta.shape[0]
     N = n_states
     M = n_inputs
     attr = np.zeros(A * N, np.uint8)
     queue = np.empty(A * N, np.int64)
+    pend = np.zeros(A, np.int64)  # per automaton state, the vertices of the subgame not attracted yet
     head = 0
     tail = 0
+    left = 0
     for v in range(A * N):
-        if alive0[v] and target[v]:
-            attr[v] = 1
-            queue[tail] = v
-            tail += 1
-    while head < tail:
+        if alive0[v]:
+            if target[v]:
+                attr[v] = 1
+                queue[tail] = v
+                tail += 1
+            else:
+                pend[v // N] += 1
+                left += 1
+    while head < tail and left > 0:
         t = queue[head]
         head += 1
         qt = t // N
         xt = t - qt * N
         base = letter[xt] * A + qt
+        j0 = inv_indptr[base]
+        j1 = inv_indptr[base + 1]
+        some = False
+        for j in range(j0, j1):
+            if pend[inv_q[j]] > 0:
+                some = True
+                break
+        if not some:
+            continue
         for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
             p = pred_pairs[k]
             x = p // M
-            for j in range(inv_indptr[base], inv_indptr[base + 1]):
-                v = inv_q[j] * N + x
+            for j in range(j0, j1):
+                q = inv_q[j]
+                v = q * N + x
                 if alive0[v] and not attr[v]:
                     attr[v] = 1
                     strat[v] = p - x * M
+                    pend[q] -= 1
+                    left -= 1
                     queue[tail] = v
                     tail += 1
     return attr
@@ -242,6 +265,7 @@ def attr1_det(alive0, target, succ, letter, delta, pred_indptr, pred_pairs, inv_
     attr = np.zeros(A * N, np.uint8)
     cnt = np.zeros(A * N, np.int32)
     queue = np.empty(A * N, np.int64)
+    pend = np.zeros(A, np.int64)  # per automaton state, the vertices of the subgame not attracted yet
     head = 0
     tail = 0
     for v in range(A * N):
@@ -269,21 +293,34 @@ def attr1_det(alive0, target, succ, letter, delta, pred_indptr, pred_pairs, inv_
             attr[v] = 1
             queue[tail] = v
             tail += 1
+        else:
+            pend[q] += 1
     while head < tail:
         t = queue[head]
         head += 1
         qt = t // N
         xt = t - qt * N
         base = letter[xt] * A + qt
+        j0 = inv_indptr[base]
+        j1 = inv_indptr[base + 1]
+        some = False
+        for j in range(j0, j1):
+            if pend[inv_q[j]] > 0:
+                some = True
+                break
+        if not some:
+            continue
         for k in range(pred_indptr[xt], pred_indptr[xt + 1]):
             p = pred_pairs[k]
             x = p // M
-            for j in range(inv_indptr[base], inv_indptr[base + 1]):
-                v = inv_q[j] * N + x
+            for j in range(j0, j1):
+                q = inv_q[j]
+                v = q * N + x
                 if alive0[v] and not attr[v]:
                     cnt[v] -= 1
                     if cnt[v] == 0:
                         attr[v] = 1
+                        pend[q] -= 1
                         queue[tail] = v
                         tail += 1
     return attr
@@ -513,58 +550,38 @@ def feedback_step(x, q_prev, eta, k_lo, shape, strides, lattice_to_state, is_box
 # ------------------------------------------------------------------------------------------
 # baseline for the benchmark: a straightforward NumPy fixpoint iteration
 # ------------------------------------------------------------------------------------------
-def numpy_fixpoint_reach_stay(succ, w_mask, z_mask):
-    """``<>[]W & []Z`` on a deterministic model by plain NumPy fixpoint iteration.
-
-    The textbook nested fixpoint: ``S = nu X. (W & Z & Pre(X))`` (stay in W∩Z forever), then
-    ``R = mu Y. S | (Z & Pre(Y))`` with ``Pre(X) = {x : exists u, succ[x, u] in X}``; every
-    iteration is one vectorised sweep over all transitions.  Used only as the baseline of
-    ``benchmarks/bench_synthesis.py`` and as an independent check in the tests.
-    """
-    succ = np.asarray(succ)
-    valid = succ >= 0
-    safe = np.where(valid, succ, 0)
-
-    def pre(X):
-        return np.any(X[safe] & valid, axis=1)
-
-    S = w_mask & z_mask
-    while True:
-        S2 = S & pre(S)
-        if np.array_equal(S2, S):
-            break
-        S = S2
-    R = S.copy()
-    while True:
-        R2 = R | (z_mask & pre(R))
-        if np.array_equal(R2, R):
-            break
-        R = R2
-    return R
-
-
 @njit(cache=True)
-def pred_count_det(succ, n_states):
-    """Indptr of the predecessor CSR of a deterministic successor array (``-1`` skipped)."""
+def pred_count_det(succ, n_states, used_x):
+    """Indptr of the predecessor CSR of a deterministic successor array (``-1`` skipped), over the pairs of the
+    states ``x`` with ``used_x[x] != 0`` (a consistent automaton state; no subgame holds another pair)."""
     cnt = np.zeros(n_states + 1, np.int64)
-    for p in range(succ.size):
-        s = succ[p]
-        if s >= 0:
-            cnt[s + 1] += 1
+    M = succ.size // n_states if n_states > 0 else 0
+    for x in range(n_states):
+        if not used_x[x]:
+            continue
+        for p in range(x * M, x * M + M):
+            s = succ[p]
+            if s >= 0:
+                cnt[s + 1] += 1
     for i in range(n_states):
         cnt[i + 1] += cnt[i]
     return cnt
 
 
 @njit(cache=True)
-def pred_fill_det(succ, pred_indptr, pred_pairs):
-    """Fill the predecessor pairs of a deterministic successor array."""
+def pred_fill_det(succ, used_x, pred_indptr, pred_pairs):
+    """Fill the predecessor pairs (increasing per successor) of the used states, as :func:`pred_count_det`."""
     fill = pred_indptr[:-1].copy()
-    for p in range(succ.size):
-        s = succ[p]
-        if s >= 0:
-            pred_pairs[fill[s]] = p
-            fill[s] += 1
+    n_states = pred_indptr.size - 1
+    M = succ.size // n_states if n_states > 0 else 0
+    for x in range(n_states):
+        if not used_x[x]:
+            continue
+        for p in range(x * M, x * M + M):
+            s = succ[p]
+            if s >= 0:
+                pred_pairs[fill[s]] = p
+                fill[s] += 1
 
 
 @njit(cache=True)

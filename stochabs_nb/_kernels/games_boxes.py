@@ -91,7 +91,9 @@ def box_attr0_rest(
     ``h`` is the subgame's environment part by group (:func:`box_live`) and ``rest`` a copy of it; on return
     ``rest`` is that of the complement subgame.  One counter per (automaton state, group): the pairs of a group
     have the same row, so their counters in the CSR kernel are equal at every step; a group's counter reaching
-    zero attracts its pairs at once.
+    zero attracts its pairs at once.  Layers (automaton states) with no vertex left to attract get no counter and
+    are not searched (pure pruning: the same attractor and strategy); on return their part of ``rest`` is cleared
+    (no controller vertex of theirs is in the complement subgame, which every kernel reads ``rest`` with).
     """
     A = delta.shape[0]
     N = letter.size
@@ -106,26 +108,6 @@ def box_attr0_rest(
     sh = _ushift(M)
     um = (np.int64(1) << sh) - 1
     D, dl = _nbhd(nb_lo, nb_hi, strides)
-    gcnt = np.zeros(A * G, np.int32)
-    for g in range(G):
-        if kind[g] != 2:  # an empty row counts 0 (never attracted); a sink row is in no subgame
-            continue
-        have = False
-        for q in range(A):
-            if not h[q * G + g]:
-                continue
-            part = False
-            for e in range(grp_start[g], grp_start[g + 1]):
-                if alive0[q * N + (grp_xu[e] >> sh)]:
-                    part = True
-                    break
-            if not part:
-                continue
-            if not have:
-                _group_box(g, G_m, grp_m, grp_code, shapes, side_lo, side_hi, s2l, is_box, strides, lo, hi)
-                have = True
-            c, rej = _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, N, idx)
-            gcnt[q * G + g] = c
     # one state per vertex (one read per walked pair): 0 outside the subgame, 1 in it, 2 a candidate of this step,
     # 3 attracted; the attractor's mask at the end
     st = np.empty(A * N, np.uint8)
@@ -143,6 +125,26 @@ def box_attr0_rest(
             pend[v // N] += 1
         else:
             st[v] = 0
+    gcnt = np.zeros(A * G, np.int32)
+    for g in range(G):
+        if kind[g] != 2:  # an empty row counts 0 (never attracted); a sink row is in no subgame
+            continue
+        have = False
+        for q in range(A):
+            if not h[q * G + g] or pend[q] == 0:  # a layer with nothing to attract needs no counter
+                continue
+            part = False
+            for e in range(grp_start[g], grp_start[g + 1]):
+                if alive0[q * N + (grp_xu[e] >> sh)]:
+                    part = True
+                    break
+            if not part:
+                continue
+            if not have:
+                _group_box(g, G_m, grp_m, grp_code, shapes, side_lo, side_hi, s2l, is_box, strides, lo, hi)
+                have = True
+            c, rej = _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, N, idx)
+            gcnt[q * G + g] = c
     buf = np.empty(256, np.int64)
     ev = np.empty(512, np.int64)  # the replay's keys and vertices
     rs = np.empty(64, np.int64)  # where each run of the step starts among its candidates
@@ -155,6 +157,13 @@ def box_attr0_rest(
         j0 = inv_indptr[base]
         j1 = inv_indptr[base + 1]
         if j0 == j1 or not covered[xt]:  # no automaton state moves to qt on this letter, or no box holds xt
+            continue
+        some = False  # some automaton state moving to qt still has a vertex to attract (else: nothing to do)
+        for j in range(j0, j1):
+            if pend[inv_q[j]] > 0:
+                some = True
+                break
+        if not some:
             continue
         _coords(xt, s2l, is_box, strides, kt)
         nb, buf = _cover(xt, kt, D, dl, shape, l2s, s2l, is_box, grp_ptr, grp_code, shapes, side_ptr, side_pred, buf)
@@ -199,6 +208,12 @@ def box_attr0_rest(
         for e in range(tail, tail + ne):
             st[queue[e]] = 3
         tail += ne
+    # a layer with every vertex attracted holds no controller vertex of the complement subgame, hence no
+    # environment vertex either (its counters were skipped above)
+    for q in range(A):
+        if pend[q] == 0:
+            for g in range(G):
+                rest[q * G + g] = 0
     for v in range(A * N):
         st[v] = st[v] == 3
     return st
@@ -419,7 +434,9 @@ def box_choose_stay(
     n_inputs,
 ):
     """:func:`stochabs_nb._kernels.games.choose_stay_all` on boxes (same results; the group of a pair is looked up
-    from its nearest successor and code, or among the grouped side pairs: :func:`_pair_group`)."""
+    from its nearest successor and code, or among the grouped side pairs: :func:`_pair_group`).  Whether a
+    group's box stays in the subgame from automaton state ``q`` is counted once per (``q``, group) and
+    remembered (many pairs share a group)."""
     A = delta.shape[0]
     N = letter.size
     M = n_inputs
@@ -429,6 +446,7 @@ def box_choose_stay(
     lo = np.empty(n, np.int64)
     hi = np.empty(n, np.int64)
     idx = np.empty(n, np.int64)
+    stays = np.zeros(A * G, np.uint8)  # 0 not known yet, 1 the box stays in the subgame, 2 it does not
     for v in range(A * N):
         if not (U[v] and alive0[v]):
             continue
@@ -443,12 +461,16 @@ def box_choose_stay(
                 first = u
             ok = True
             if kind[g] == 2:
-                _group_box(g, G_m, grp_m, grp_code, shapes, side_lo, side_hi, s2l, is_box, strides, lo, hi)
-                c, rej = _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, N, idx)
-                total = 1
-                for i in range(n):
-                    total *= hi[i] - lo[i] + 1
-                ok = (not rej) and c == total
+                known = stays[q * G + g]
+                if known == 0:
+                    _group_box(g, G_m, grp_m, grp_code, shapes, side_lo, side_hi, s2l, is_box, strides, lo, hi)
+                    c, rej = _box_count(q, lo, hi, strides, l2s, is_box, letter, delta, alive0, N, idx)
+                    total = 1
+                    for i in range(n):
+                        total *= hi[i] - lo[i] + 1
+                    known = 1 if (not rej) and c == total else 2
+                    stays[q * G + g] = known
+                ok = known == 1
             if ok:
                 first = u
                 break

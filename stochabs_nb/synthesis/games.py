@@ -86,9 +86,12 @@ class _Game:
             if succ.size != P:
                 raise SpecError(f"model.successors has {succ.size} entries, expected n_states*n_inputs = {P}.")
             self.succ = succ
-            pi = K.pred_count_det(succ, N)
+            # the predecessor lists of the pairs of states with a consistent automaton state only (no subgame holds
+            # another one's vertex)
+            used = np.ascontiguousarray(self.alive_consistent.reshape(A, N).any(axis=0)).view(np.uint8)
+            pi = K.pred_count_det(succ, N, used)
             pp = np.empty(pi[-1], idt)
-            K.pred_fill_det(succ, pi, pp)
+            K.pred_fill_det(succ, used, pi, pp)
             self.pred_indptr, self.pred_pairs = pi, pp
         else:
             indptr, indices = (model.post_indptr, model.post_indices) if post is None else post
@@ -212,6 +215,10 @@ class _Game:
             K.choose_stay_all(U, alive0, alive1, g.strat, g.post_indptr, g.post_indices, g.letter, g.delta, g.N, g.M)
 
     # -- Zielonka -----------------------------------------------------------------------
+    #: skip the attractors whose result is known without running them (a subgame of one priority); ``False`` runs
+    #: every attractor of the textbook recursion (the same winning sets and strategies: tests/test_games_shortcuts.py)
+    shortcuts = True
+
     def zielonka(self, alive0, alive1, depth=0):
         """Winning region of the controller (uint8 mask over V0) in the subgame; writes strategies."""
         W0 = np.zeros_like(alive0)
@@ -224,6 +231,13 @@ class _Game:
             if not occupied:
                 return W0
             p = min(int(pq[q]) for q in occupied)
+            if getattr(self, "shortcuts", True) and all(int(pq[q]) == p for q in occupied):
+                # one priority left: the attractor of the whole subgame is the subgame (no strategy written, the
+                # complement empty), so the loop below would return at once; the same result without the attractor
+                if p % 2 == 0:
+                    self.choose_stay(alive0, alive0, alive1)
+                    return W0 | alive0
+                return W0
             U = np.zeros_like(alive0)
             for q in occupied:
                 if pq[q] == p:
