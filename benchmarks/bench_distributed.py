@@ -8,6 +8,10 @@ Printed: transitions per second (pairs ``N x k`` per second of wall time) of the
 process (Numba kernels, all cores) and on the cluster (2 single-threaded workers on the same cores), their ratio,
 the peak resident memory of every worker process, and the exponent of time against states fitted over the three
 sizes.  ``os.getloadavg()`` before and after.
+
+``--transport``: the distributed build and synthesis with their inputs sent as recomputable tasks
+(``abstraction.distributed.ship``, the default since the fix of the lost-scattered-data failure) against the former
+``client.scatter(..., broadcast=True)``, interleaved on the same cluster, medians; in-process runs skipped.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ def main():
     ap.add_argument("--large", action="store_true", help="one run with >= 1e8 transitions (distributed only)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--no-baseline", action="store_true", help="--large without the in-process run")
+    ap.add_argument("--transport", action="store_true", help="ship (recomputable tasks) vs scatter(broadcast=True)")
     args = ap.parse_args()
     from distributed import Client, LocalCluster
 
@@ -102,6 +107,10 @@ def main():
             print("  worker peak RSS (GiB):", [round(v / 2**30, 3) for v in peaks.values()])
             print("loadavg after", os.getloadavg())
             return
+        if args.transport:
+            _transport(client, c, spec, labels, tmp, args.rounds)
+            print("loadavg after", os.getloadavg())
+            return
         etas = [0.30, 0.22, 0.17]
         rows = []
         for eta in etas:
@@ -146,6 +155,52 @@ def main():
         client.close()
         cluster.close()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _scatter(client, value, name="value"):
+    """The former transport: data scattered to the workers present, lost with the last worker holding it."""
+    return client.scatter(value, broadcast=True, hash=False)
+
+
+def _transport(client, c, spec, labels, tmp, rounds):
+    from stochabs_nb.abstraction import distributed as AD
+    from stochabs_nb.synthesis import distributed as SD
+
+    ship = AD.ship
+    ways = {"ship": ship, "scatter": _scatter}
+
+    def use(name):
+        AD.ship = SD.ship = ways[name]
+
+    try:
+        for eta in (0.30, 0.22, 0.17):
+            s = _setup(c, eta)
+            t = {(w, p): [] for w in ways for p in ("build", "synth")}
+            for r in range(rounds + 1):  # round 0: warm-up, not timed
+                for w in ways if r % 2 else reversed(list(ways)):  # interleaved, alternating order
+                    use(w)
+                    t0 = time.perf_counter()
+                    z = AD.abstract_distributed(**s, client=client, store=f"{tmp}/{w}.zarr", overwrite=True)
+                    tb = time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                    ctl = SD.synthesize_distributed(z, spec, labels, client=client)
+                    ts = time.perf_counter() - t0
+                    if r:
+                        t[(w, "build")].append(tb)
+                        t[(w, "synth")].append(ts)
+            P = z.n_states * z.n_inputs
+            med = {k: statistics.median(v) for k, v in t.items()}
+            print(
+                f"eta={eta:<5} N={z.n_states:>8} P={P:.3g} blocks={z.n_chunks} layers={ctl.info['n_layers']}: "
+                f"build ship {med[('ship', 'build')]:.3f} s / scatter {med[('scatter', 'build')]:.3f} s "
+                f"(ratio {med[('ship', 'build')] / med[('scatter', 'build')]:.2f}); synthesis ship "
+                f"{med[('ship', 'synth')]:.3f} s / scatter {med[('scatter', 'synth')]:.3f} s "
+                f"(ratio {med[('ship', 'synth')] / med[('scatter', 'synth')]:.2f}); load {os.getloadavg()[0]:.2f}"
+            )
+    finally:
+        AD.ship = SD.ship = ship
+    peaks = client.run(_peak_rss)
+    print("worker peak RSS (GiB):", [round(v / 2**30, 3) for v in peaks.values()])
 
 
 if __name__ == "__main__":
