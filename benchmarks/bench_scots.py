@@ -4,7 +4,8 @@ Run ``python benchmarks/bench_scots.py --scots PATH`` where ``PATH`` is the ``sr
 (Rungger and Zamani, HSCC 2016; https://gitlab.lrz.de/hcs/scots, BSD-3; not shipped here, its code stays out of this
 repository; ``SCOTS_SRC`` may name it instead).  Needs ``g++`` (C++11).  Options: ``--rounds K`` (default 3),
 ``--grid paper|coarse`` (the paper's ``eta = 0.01``: 1001^2 states x 11 inputs, or ``eta = 0.02``), ``--work DIR``
-(where the drivers are compiled and the relation is written; default a temporary folder).
+(where the drivers are compiled and the relation is written; default a temporary folder), ``--synthesis-only``
+(skip the abstraction rounds: the models are built once, untimed).
 
 What is measured, in interleaved rounds (medians, load average printed; the machine may be shared):
 
@@ -281,12 +282,36 @@ def _peak_rss_kb() -> int:
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
+def _print_abstraction(args, times, scots_info, n_near, n_all) -> None:
+    """The abstraction table: SCOTS's ``compute_gb`` against the ``"nearest"`` and ``"all"`` builds (medians)."""
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"\nAbstraction, medians of {args.rounds} interleaved rounds (load {os.getloadavg()[0]:.2f}):")
+    print(
+        f"  SCOTS compute_gb       {med['scots']:8.3f} s  {scots_info['transitions']:>12,} transitions  "
+        f"peak {scots_info['maxrss_kb'] / 2**20:.2f} GiB"
+    )
+    for mode, n_t in (("nearest", n_near), ("all", n_all)):
+        print(
+            f"  stochabs_nb {mode:<10s} {med[mode]:8.3f} s  {n_t:>12,} transitions  "
+            f"(SCOTS / this = {med['scots'] / med[mode]:.1f}x)"
+        )
+    print(
+        f"  SCOTS's own synthesis of Inv(W & Z) then reach avoiding not Z: {scots_info['syn_s']:.3f} s, "
+        f"{scots_info['winning']:,} winning states"
+    )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scots", default=os.environ.get("SCOTS_SRC"), help="SCOTS v0.2's src/ folder")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--grid", choices=sorted(GRIDS), default="paper")
     ap.add_argument("--work", default=None)
+    ap.add_argument(
+        "--synthesis-only",
+        action="store_true",
+        help="skip the abstraction rounds (each model built once, untimed) and time the game synthesis only",
+    )
     args = ap.parse_args(argv)
     if not args.scots or not os.path.isfile(os.path.join(args.scots, "scots.hh")):
         print(
@@ -313,7 +338,7 @@ def main(argv=None) -> int:
     build("nearest"), build("all")  # compile the kernels (not timed)
     times = {"nearest": [], "all": [], "scots": []}
     scots_info = None
-    for _ in range(args.rounds):
+    for _ in range(0 if args.synthesis_only else args.rounds):
         for mode in ("nearest", "all"):
             t0 = time.perf_counter()
             build(mode)
@@ -322,23 +347,12 @@ def main(argv=None) -> int:
         times["scots"].append(scots_info["abs_s"])
     models = {mode: build(mode) for mode in ("nearest", "all")}
     models["all"] = models["all"].with_csr()
-    med = {k: statistics.median(v) for k, v in times.items()}
     n_all = int(models["all"].post_indices.size)
     n_near = int((models["nearest"].successors >= 0).sum())
-    print(f"\nAbstraction, medians of {args.rounds} interleaved rounds (load {os.getloadavg()[0]:.2f}):")
-    print(
-        f"  SCOTS compute_gb       {med['scots']:8.3f} s  {scots_info['transitions']:>12,} transitions  "
-        f"peak {scots_info['maxrss_kb'] / 2**20:.2f} GiB"
-    )
-    for mode, n_t in (("nearest", n_near), ("all", n_all)):
-        print(
-            f"  stochabs_nb {mode:<10s} {med[mode]:8.3f} s  {n_t:>12,} transitions  "
-            f"(SCOTS / this = {med['scots'] / med[mode]:.1f}x)"
-        )
-    print(
-        f"  SCOTS's own synthesis of Inv(W & Z) then reach avoiding not Z: {scots_info['syn_s']:.3f} s, "
-        f"{scots_info['winning']:,} winning states"
-    )
+    if args.synthesis_only:
+        print(f"\nAbstraction not timed (--synthesis-only): {n_near:,} nearest and {n_all:,} 'all' transitions")
+    else:
+        _print_abstraction(args, times, scots_info, n_near, n_all)
 
     labels = case.labels
     W = models["nearest"].region(labels["W"])
