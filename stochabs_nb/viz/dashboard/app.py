@@ -4,6 +4,9 @@ once per case study) and :func:`main` (``python -m stochabs_nb.viz.dashboard --w
 from __future__ import annotations
 
 import argparse
+import html
+import re
+import sys
 import time
 
 from stochabs_nb.pipeline import case_names, resolve_case
@@ -12,6 +15,9 @@ from stochabs_nb.viz.dashboard.state import initial_setting
 from stochabs_nb.viz.dashboard.view import Dashboard, _w
 
 __all__ = ["dashboard", "warm"]
+
+#: The largest warm setting :func:`warm` builds (a case's ``warm_settings`` are chosen below it).
+WARM_MAX_STATES = 200_000
 
 
 def dashboard(
@@ -159,7 +165,12 @@ def warm(cases=None) -> float:
     ------
     ValueError
         For an unknown case name (:func:`stochabs_nb.pipeline.resolve_case`) or a case whose warm settings the
-        dashboard refuses (:func:`dashboard`); a failing build is shown in its dashboard, not raised.
+        dashboard refuses (:func:`dashboard`).
+    RuntimeError
+        When a case's warm setting is not feasible, cannot be built (more than ``WARM_MAX_STATES`` states, an
+        empty grid, no specification), its build fails or its ``x0`` is not winning (nothing simulated, so the
+        simulation kernels are not compiled): a warm-up that compiles only part of the kernels must fail
+        (binder/postBuild), not leave every session to compile the kernels.  The message names each case and why.
 
     References
     ----------
@@ -167,12 +178,43 @@ def warm(cases=None) -> float:
     cache (:mod:`.certstore`), filled once so that a fresh kernel starts faster.
     """
     t0 = time.perf_counter()
+    failures = []
     for c in case_names() if cases is None else cases:
         cs = resolve_case(c)
         d = dashboard(case=cs, debounce_s=0, curve_points=8, **dict(getattr(cs, "warm_settings", {}) or {}))
-        if d.state.get("feasible") and d.state.get("n_states", 0) <= 200_000:
-            d.build(n_paths=2)
+        name = getattr(cs, "name", str(c))
+        r = d.state
+        if not (r.get("ok") and r.get("feasible")):
+            why = r.get("error") or r.get("eta_explanation") or r.get("message") or "not feasible"
+            failures.append(f"{name}: the warm setting is not feasible ({_plain(why)})")
+            continue
+        n_states = int(r.get("n_states") or 0)
+        if n_states > WARM_MAX_STATES:
+            failures.append(
+                f"{name}: the warm setting has {n_states:,} states, more than the warm-up's {WARM_MAX_STATES:,} "
+                "(choose a coarser warm_settings)"
+            )
+            continue
+        reason = d.unbuildable_reason(r)
+        if reason:
+            failures.append(f"{name}: cannot build the warm setting ({reason})")
+            continue
+        res = d.build(n_paths=2)
+        if res is None:
+            failures.append(f"{name}: {_plain(d.build_out.value)}")
+        elif res.simulation is None:  # the simulation kernels (the longest compilation) would not be cached
+            failures.append(
+                f"{name}: x0 is not winning at the warm setting ({res.n_winning:,} of {n_states:,} states win), so "
+                "nothing was simulated (choose warm_settings whose winning region holds x0)"
+            )
+    if failures:
+        raise RuntimeError("dashboard warm-up failed: " + "; ".join(failures))
     return time.perf_counter() - t0
+
+
+def _plain(text) -> str:
+    """One line of plain text from a read-out's HTML (tags dropped, entities decoded, whitespace collapsed)."""
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", str(text))).split())
 
 
 def main(argv=None) -> int:
@@ -186,7 +228,7 @@ def main(argv=None) -> int:
     Returns
     -------
     int
-        The exit status.
+        The exit status: 0, or 1 when the warm-up failed (its message on stderr).
     """
     ap = argparse.ArgumentParser(
         prog="python -m stochabs_nb.viz.dashboard", description="stochabs_nb dashboard helpers"
@@ -194,5 +236,10 @@ def main(argv=None) -> int:
     ap.add_argument("--warm", action="store_true", help="fill the Numba cache by opening both case dashboards")
     a = ap.parse_args(argv)
     if a.warm:
-        print(f"dashboard warm-up done in {warm():.1f} s")
+        try:
+            dt = warm()
+        except RuntimeError as exc:  # one line on stderr and a non-zero status: binder/postBuild fails
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        print(f"dashboard warm-up done in {dt:.1f} s")
     return 0

@@ -307,10 +307,32 @@ def render_readouts(r: dict) -> dict:
             "<small>(no admissible design: nothing to build)</small>"
         )
     else:
+        n_st, n_in = r.get("n_states"), r.get("n_inputs")
+        empty = [
+            txt
+            for n, txt in (
+                (n_st, "the state grid [D]<sub>η</sub> has no point: choose a smaller η"),
+                (n_in, "the input grid U<sub>q</sub> has no point for this μ: choose a positive μ below the span of U"),
+            )
+            if n is not None and int(n) <= 0
+        ]
+        # an empty grid is said in words, never as a bare "0, memory 0 B" (nothing would be built)
+        mem = (
+            _val("memory", r.get("memory_bytes"), "—")
+            if empty
+            else _val("memory", r.get("memory_bytes"), _fmt_bytes(r.get("memory_bytes")))
+        )
         out["sizes"] = (
-            f"<b>|X<sub>q</sub>|</b> = {_val('n-states', r.get('n_states'), _fmt_int(r.get('n_states')))}, "
-            f"<b>|U<sub>q</sub>|</b> = {_val('n-inputs', r.get('n_inputs'), _fmt_int(r.get('n_inputs')))}, "
-            f"<b>memory</b> ≈ {_val('memory', r.get('memory_bytes'), _fmt_bytes(r.get('memory_bytes')))}"
+            f"<b>|X<sub>q</sub>|</b> = {_val('n-states', n_st, _fmt_int(n_st))}, "
+            f"<b>|U<sub>q</sub>|</b> = {_val('n-inputs', n_in, _fmt_int(n_in))}, "
+            f"<b>memory</b> {'' if empty else '≈ '}{mem}"
+            + (
+                "<div class='sab-message sab-empty-grid' style='color:#b35900'><small>nothing to build: "
+                + "; ".join(empty)
+                + ".</small></div>"
+                if empty
+                else ""
+            )
         )
     g = r.get("guarantees") or []
     if g:
@@ -452,7 +474,8 @@ def figure_guarantees(curve: dict, as_png: bool = True):
     fig = _figure()
     ax = fig.add_subplot(111)
     for i, (k, v) in enumerate((k, v) for k, v in curve.items() if k not in ("radii", "radius")):
-        ax.plot(curve["radii"], 100 * np.asarray(v, dtype=float), color=f"C{i}", label=str(k))
+        # the legend names the theorem as the table does ("Theorem 5.12 (lemma2)"), never a bare LaTeX label
+        ax.plot(curve["radii"], 100 * np.asarray(v, dtype=float), color=f"C{i}", label=cite_if_label(str(k)))
     ax.axvline(curve["radius"], color="k", ls="--", lw=1, label=f"ε′ = {_fmt(curve['radius'])}")
     ax.set_ylim(0, 100)
     ax.set_xlabel("inflation radius ε′")
@@ -463,7 +486,7 @@ def figure_guarantees(curve: dict, as_png: bool = True):
     return _png(fig) if as_png else fig
 
 
-def figure_build(result: BuildResult, labels=None, as_png: bool = True):
+def figure_build(result: BuildResult, labels=None, as_png: bool = True, *, x0=None):
     """Winning region and closed-loop realisations of a build.
 
     Parameters
@@ -474,6 +497,8 @@ def figure_build(result: BuildResult, labels=None, as_png: bool = True):
         Regions to outline (boxes; their first two coordinates).
     as_png : bool
         Return PNG bytes (default) or the matplotlib ``Figure``.
+    x0 : array_like, optional
+        The initial state, marked (and named in the legend) also when it is not winning and nothing was simulated.
 
     Returns
     -------
@@ -533,17 +558,27 @@ def figure_build(result: BuildResult, labels=None, as_png: bool = True):
                 )
                 ax.text(b.center[0], b.center[1], name, color=f"C{i + 1}", ha="center", va="center", fontsize=9)
     sim = result.simulation
+    paths = None
     if sim is not None:
         paths = np.asarray(sim.paths if sim.paths is not None else sim.samples)
+        if paths.ndim != 3 or paths.shape[0] == 0:
+            paths = None
+    if paths is not None:
         for path in paths[:20]:
             ax.plot(path[:, 0], path[:, 1], lw=0.7, alpha=0.7, color="C0")
         ax.plot(*paths[0, 0, :2], "ko", ms=4)
         handles.append(Line2D([], [], color="C0", lw=0.9, label=f"realisations ({min(len(paths), 20)})"))
         handles.append(Line2D([], [], color="k", marker="o", ls="", ms=4, label="x₀"))
+    elif x0 is not None and np.size(x0) >= 2:
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        tag = "winning" if result.x0_winning else "not winning: not simulated"
+        ax.plot(x0[0], x0[1], "kx", ms=7, mew=1.5, clip_on=False)
+        handles.append(Line2D([], [], color="k", marker="x", ls="", ms=6, mew=1.5, label=f"x₀ ({tag})"))
     ax.set_xlabel("ξ₁")
     ax.set_ylabel("ξ₂")
     ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
-    ax.set_title(f"winning region ({result.n_winning:,} of {grid.n_states:,} states) and realisations", fontsize=9)
+    what = " and realisations" if paths is not None else ""
+    ax.set_title(f"winning region ({result.n_winning:,} of {grid.n_states:,} states){what}", fontsize=9)
     return _png(fig) if as_png else fig
 
 

@@ -742,7 +742,7 @@ class Dashboard(_SliderControls, _VBox):
             f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
             f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>"
         )
-        self.build_plot.value = figure_build(res, self.labels)
+        self.build_plot.value = figure_build(res, self.labels, x0=self.x0)
         self.build_plot.layout.display = ""
         self.build_button.disabled = False
         self.tabs.selected_index = TAB_TITLES.index("Build")
