@@ -35,9 +35,9 @@ def _plan_entries(tmp_path):
 
 def test_plan_lists_the_late_kernels():
     lin = [label for label, _, _ in precompile.plan(cases.get_case("dc-motor"))]
-    assert lin == ["synthesis", "simulation"]
+    assert lin == ["simulation", "synthesis"]  # the longest and latest first: the main process compiles the synthesis
     nl = [label for label, _, _ in precompile.plan(cases.get_case("pendulum"))]
-    assert nl == ["synthesis", "simulation", "drift-guards"]
+    assert nl == ["simulation", "drift-guards", "synthesis"]
     assert precompile.plan(cases.get_case("pendulum"), simulation=False) == []
     # every label belongs to a stage of the command, and a stage waits only for its own kernels
     for stage, labels in precompile.STAGE_WAIT.items():
@@ -111,7 +111,7 @@ def test_stop_terminates_the_child_and_removes_its_status(tmp_path, monkeypatch)
     monkeypatch.setattr(precompile, "_cached", lambda func: False)
     monkeypatch.setattr(precompile, "_cores", lambda: 2)
     bg = precompile.start(cases.get_case("dc-motor"))
-    assert bg is not None and bg.alive() and bg.labels == ("synthesis", "simulation")
+    assert bg is not None and bg.alive() and bg.labels == ("simulation", "synthesis")
     # a stage whose kernels the child is not compiling does not wait
     assert bg.enter("abstraction") < 1.0
     assert (open(os.path.join(bg.status_dir, "main")).read()) == "abstraction"
@@ -125,3 +125,54 @@ def test_stop_terminates_the_child_and_removes_its_status(tmp_path, monkeypatch)
 def test_empty_or_zero_does_not_disable(monkeypatch, value):
     monkeypatch.setenv(precompile.ENV, value)
     assert not precompile._disabled()
+
+
+def test_the_child_gets_one_blas_thread_unless_the_user_chose(monkeypatch):
+    seen = {}
+
+    class _Proc:
+        def poll(self):
+            return 0
+
+    def fake_popen(cmd, env=None, **kw):
+        seen["env"] = env
+        return _Proc()
+
+    monkeypatch.setattr(precompile, "_cached", lambda func: False)
+    monkeypatch.setattr(precompile, "_cores", lambda: 2)
+    monkeypatch.setattr(precompile.subprocess, "Popen", fake_popen)
+    for k in precompile._blas.USER_ENV:
+        monkeypatch.delenv(k, raising=False)
+    bg = precompile.start(cases.get_case("dc-motor"))
+    assert seen["env"]["OPENBLAS_NUM_THREADS"] == "1" and seen["env"][precompile.ENV] == "1"
+    bg.stop()
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    bg = precompile.start(cases.get_case("dc-motor"))
+    assert "OPENBLAS_NUM_THREADS" not in seen["env"]
+    bg.stop()
+
+
+def test_single_thread_sets_and_restores_every_loaded_openblas(monkeypatch):
+    import numpy as np
+
+    from stochabs_nb.studies import _blas
+
+    np.ones((4, 4)) @ np.ones((4, 4))  # NumPy's OpenBLAS is loaded
+    for k in _blas.USER_ENV:
+        monkeypatch.delenv(k, raising=False)
+    apis = [a for a in map(_blas._api, _blas._libraries()) if a is not None]
+    if not apis:
+        pytest.skip("no OpenBLAS with a thread API loaded (another BLAS, or not Linux)")
+    before = [get() for get, _ in apis]
+    for _, put in apis:
+        put(2)
+    two = [get() for get, _ in apis]  # 2, or what the library allows
+    with _blas.single_thread() as changed:
+        assert [get() for get, _ in apis] == [1] * len(apis)
+        assert changed == sum(n != 1 for n in two)
+    assert [get() for get, _ in apis] == two
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    with _blas.single_thread() as changed:
+        assert changed == 0 and [get() for get, _ in apis] == two
+    for (_, put), n in zip(apis, before):
+        put(n)

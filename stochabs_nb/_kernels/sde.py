@@ -34,7 +34,16 @@ import numba as nb
 import numpy as np
 from numba import types
 
-from stochabs_nb._kernels import filecache as _filecache
+from stochabs_nb._kernels import filecache as _filecache  # noqa: F401 - kept: sde._filecache in older code
+
+# the drift guards, moved by concept to drift_guard (re-exported: old imports keep working)
+from stochabs_nb._kernels.drift_guard import (  # noqa: F401
+    _GUARD_DRIFT_SRC,
+    _GUARD_ROWS_SRC,
+    _cached_guard,
+    guard_drift,
+    guard_rows,
+)
 from stochabs_nb._kernels.abstraction import DRIFT_TYPE as _DRIFT_INTO_TYPE
 from stochabs_nb._kernels.games import FeedbackTables, nearest_state
 
@@ -67,7 +76,8 @@ def _mix64(z):
     return z ^ (z >> np.uint64(31))
 
 
-@nb.njit(types.UniTuple(types.uint64, 4)(types.uint64, types.int64), cache=True)
+# no explicit signature: compiled with its callers (every one calls it with (uint64, int64)), not at every import
+@nb.njit(cache=True)
 def _path_state(seed, path):
     """xoshiro256** state of path ``path`` for the run seed ``seed`` (splitmix64 seeding)."""
     key = _mix64(seed + _GAMMA)
@@ -152,149 +162,18 @@ def _raw_output(seed, path, k):
     return r
 
 
-@nb.njit(types.void(types.float64[::1], types.float64[::1], types.float64[::1]), cache=True)
-def zero_drift(x, u, out):
+# zero_drift and zero_rows: compiled (or loaded) on first use (``__getattr__``), not at every import
+def _zero_drift(x, u, out):
     """Placeholder drift for linear systems (the kernel uses ``A`` and ``B`` instead)."""
     for i in range(out.shape[0]):
         out[i] = 0.0
 
 
-@nb.njit(types.void(_a2, _a2, _a2, types.int64), cache=True)
-def zero_rows(X, U, out, k):
+def _zero_rows(X, U, out, k):
     """Placeholder row-wise drift (for linear systems and drifts without a row-wise form)."""
     for r in range(k):
         for i in range(out.shape[1]):
             out[r, i] = 0.0
-
-
-def guard_drift(fn):
-    """``fn`` (a jitted ``f_into(x, u, out)``) wrapped so that an exception it raises writes NaN into ``out``.
-
-    A first-class function called from a compiled kernel cannot pass an exception to it: the exception stays set in
-    the interpreter while the kernel goes on with stale values, and the kernel's return then fails with
-    ``SystemError ... returned a result with an exception set``.  The wrapper catches it in compiled code and makes
-    the state non-finite, which the kernels record (``bad_step`` / ``bad_x``, flag code 4) and the caller reports.
-
-    Parameters
-    ----------
-    fn : numba dispatcher
-        Compiled with the signature ``void(float64[::1], float64[::1], float64[::1])``.
-
-    Returns
-    -------
-    numba dispatcher
-        The guarded drift, same signature.
-    """
-
-    sig = types.void(_a1d, _a1d, _a1d)
-    cached = _cached_guard(fn, _GUARD_DRIFT_SRC, sig)
-    if cached is not None:
-        return cached
-
-    def guarded(x, u, out):
-        try:
-            fn(x, u, out)
-        except Exception:  # noqa: BLE001 - reported by the caller through the non-finite state
-            for i in range(out.shape[0]):
-                out[i] = np.nan
-
-    return nb.njit(sig, cache=False)(guarded)
-
-
-# the guards as source, for a drift cached on disk (stochabs_nb._kernels.filecache): the same code as the closures
-# of guard_drift / guard_rows, with the drift a global of the generated module, so that they are cached too
-_GUARD_DRIFT_SRC = """
-def guarded(x, u, out):
-    try:
-        _stochabs_inner(x, u, out)
-    except Exception:
-        for i in range(out.shape[0]):
-            out[i] = np.nan
-"""
-
-_GUARD_ROWS_SRC = """
-def guarded(X, U, OUT, k):
-    failed = False
-    try:
-        _stochabs_inner(X, U, OUT, k)
-    except Exception:
-        failed = True
-    if failed:
-        n = OUT.shape[1]
-        x1 = np.empty((1, X.shape[1]))
-        u1 = np.empty((1, U.shape[1]))
-        o1 = np.empty((1, n))
-        for r in range(k):
-            for j in range(X.shape[1]):
-                x1[0, j] = X[r, j]
-            for j in range(U.shape[1]):
-                u1[0, j] = U[r, j]
-            ok = True
-            try:
-                _stochabs_inner(x1, u1, o1, 1)
-            except Exception:
-                ok = False
-            for i in range(n):
-                OUT[r, i] = o1[0, i] if ok else np.nan
-"""
-
-
-def _cached_guard(fn, src, sig):
-    """The guard of ``fn`` from the on-disk cache when ``fn`` itself came from it (else ``None``)."""
-    if getattr(fn, _filecache.KEY_ATTR, None) is None:
-        return None
-    import ast
-
-    return _filecache.cached_njit(ast.parse(src), "guarded", {"_stochabs_inner": fn, "np": np}, sig)
-
-
-def guard_rows(fn):
-    """``fn`` (a jitted ``f_rows(X, U, OUT, k)``) wrapped like :func:`guard_drift`, row by row on an exception.
-
-    When the block call raises, every row is evaluated again on its own (scratch copies of one row), so that only
-    the rows whose evaluation raises get NaN.
-
-    Parameters
-    ----------
-    fn : numba dispatcher
-        Compiled with the signature ``void(float64[:, ::1], float64[:, ::1], float64[:, ::1], int64)``.
-
-    Returns
-    -------
-    numba dispatcher
-        The guarded row-wise drift, same signature.
-    """
-
-    sig = types.void(_a2, _a2, _a2, types.int64)
-    cached = _cached_guard(fn, _GUARD_ROWS_SRC, sig)
-    if cached is not None:
-        return cached
-
-    def guarded(X, U, OUT, k):
-        failed = False
-        try:
-            fn(X, U, OUT, k)
-        except Exception:  # noqa: BLE001 - retried row by row below
-            failed = True
-        if failed:
-            n = OUT.shape[1]
-            x1 = np.empty((1, X.shape[1]))
-            u1 = np.empty((1, U.shape[1]))
-            o1 = np.empty((1, n))
-            for r in range(k):
-                for j in range(X.shape[1]):
-                    x1[0, j] = X[r, j]
-                for j in range(U.shape[1]):
-                    u1[0, j] = U[r, j]
-                ok = True
-                try:
-                    fn(x1, u1, o1, 1)
-                except Exception:  # noqa: BLE001
-                    ok = False
-                for i in range(n):
-                    OUT[r, i] = o1[0, i] if ok else np.nan
-
-    return nb.njit(sig, cache=False)(guarded)
 
 
 class Diffusion(NamedTuple):
@@ -860,6 +739,8 @@ def _feedback_linear_kernel(A, B, dif, run, tb, out):
 # path owns its stream and its outputs: the same values bit for bit); ``parallel=True`` cost seconds more of
 # compiling on a cold start (the parfor passes) for no speed the threads do not give.
 _KERNELS = {
+    "zero_drift": (_zero_drift, (_a1d, _a1d, _a1d), types.void, False),
+    "zero_rows": (_zero_rows, (_a2, _a2, _a2, types.int64), types.void, False),
     "normals_kernel": (_normals_kernel, (types.uint64, types.int64, _f3), types.void, True),
     "raw_output": (_raw_output, (types.uint64, types.int64, types.int64), types.uint64, False),
     "open_loop_kernel": (
@@ -897,7 +778,8 @@ def __getattr__(name):
     name : str
         ``open_loop_kernel``, ``open_loop_linear_kernel``, ``feedback_kernel``, ``feedback_linear_kernel``,
         ``normals_kernel`` (the pre-drawn increments of :func:`stochabs_nb.simulation.gaussian_increments`) or
-        ``raw_output`` (the generator's raw outputs, for tests).
+        ``raw_output`` (the generator's raw outputs, for tests), ``zero_drift`` / ``zero_rows`` (the placeholder
+        drifts of the nonlinear kernels where the drift has no row-wise form).
 
     Returns
     -------

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from stochabs_nb.core import coerce as _co
 from stochabs_nb.core.paper import cite
-from stochabs_nb.studies import cases
+from stochabs_nb.studies import _blas, cases
 from stochabs_nb.studies.progress import CompileWatch, Stage, stage_bar
 from stochabs_nb.studies.textfmt import WIDTH, fit, legend, wrap
 from stochabs_nb.studies.textfmt import table as table_text
@@ -387,9 +387,9 @@ def run_case(
         _check_paths_fit(case, n_paths)
         _check_paths_fit(case, mc_paths, "mc_paths")
     precompile = _co.boolean("precompile", precompile)
-    holder = []  # the background compilation, once started (after the analysis)
+    holder = []  # the background compilation, once started
     try:
-        with CompileWatch() as watch:
+        with _blas.single_thread(), CompileWatch() as watch:
             return _run_case(
                 case,
                 out_dir,
@@ -417,10 +417,10 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     waited = {}
 
     def start_background():
-        # started after the analysis, not at the beginning: the analysis is NumPy/SciPy work whose BLAS threads
-        # slow down badly (2-3x measured) when another process holds a core; the stages after it are
-        # single-threaded compilation most of the time, which leaves the second core free
-        if holder is None:
+        # started at the beginning: the analysis runs meanwhile with one BLAS thread (run_case), whose busy-waiting
+        # workers had slowed it down 2-5x next to another process; the stages after it are single-threaded
+        # compilation most of the time, which leaves the second core free
+        if holder is None or not abstraction:
             return
         from stochabs_nb.studies import precompile as _pre
 
@@ -437,10 +437,15 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
 
     def done(stage, st):
         timings[stage] = (st.run_s, st.compile_s, st.first_run_s)
+        _trace(f"main done {stage}")
 
     _section(f"stochabs_nb — case study '{case.name}': {case.description}")
     published = bool(getattr(case, "published", None))
     prob = None
+    from stochabs_nb.studies.precompile import _trace
+
+    _trace("main start")
+    start_background()
     with Stage(watch) as st:
         if published:
             table = _reproduce(case.name)
@@ -454,7 +459,6 @@ def _run_case(case, out_dir, abstraction, synthesis, simulation, n_paths, seed, 
     results["table"] = table
     if not abstraction:
         return _finish(results)
-    start_background()
 
     if prob is None:
         prob = cases.problem(case, abstract_kwargs={"progress": progress})

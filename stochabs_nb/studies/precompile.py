@@ -1,8 +1,9 @@
 """Compile a case's later kernels in a background process on the second core (cold start, private).
 
 Numba compiles serially within a process (one compiler lock), and a cold ``stochabs-nb case NAME`` spends most of
-its time compiling.  :func:`start` launches, once the command's analysis stage is done (its NumPy/SciPy
-work slows down 2-3x when another process holds a core), ``python -m stochabs_nb.studies.precompile NAME``, which
+its time compiling.  :func:`start` launches, as the command starts (its analysis stage runs with one BLAS
+thread meanwhile, :mod:`stochabs_nb.studies._blas`: OpenBLAS's busy-waiting workers made it 2-5x slower next to
+another process), ``python -m stochabs_nb.studies.precompile NAME``, which
 compiles, with ``cache=True``, the kernels the command needs
 late (the synthesis kernels of the case's semantics, the simulation kernel of its drift kind and the drift guards
 the simulation uses) while the main process builds the abstraction; when the main process reaches a kernel it
@@ -36,12 +37,15 @@ import sys
 import tempfile
 import time
 
+from stochabs_nb.studies import _blas
+
 __all__ = []
 
 #: set to a non-empty value other than 0: no background compilation
 ENV = "STOCHABS_NB_NO_PRECOMPILE"
 #: the kernels each stage of the command needs (labels of :func:`plan`), stages in the command's order
 STAGE_KERNELS = {
+    "analysis": (),
     "abstraction": (),
     "synthesis": ("synthesis",),
     "simulation": ("simulation", "drift-guards"),
@@ -50,6 +54,7 @@ _STAGE_OF = {label: stage for stage, labels in STAGE_KERNELS.items() for label i
 #: the kernels a stage waits for when the background is compiling them as the stage starts (the simulation needs
 #: its small drift guards first, then the kernel: it waits for both)
 STAGE_WAIT = {
+    "analysis": (),
     "abstraction": (),
     "synthesis": ("synthesis",),
     "simulation": ("simulation", "drift-guards"),
@@ -74,23 +79,28 @@ def plan(case, simulation: bool = True) -> list:
     ``function`` is the Python function whose cache index tells whether the kernel is already compiled (``None``
     for generated code and for the synthesis kernels, which :func:`stochabs_nb.synthesis.warm_up` compiles by
     solving a toy game), ``compile`` a callable that compiles (or loads) it.  The background starts with the
-    abstraction, whose kernels the main process needs at once (it compiles them itself); the synthesis kernels come
-    first (needed next, and quicker to compile than the simulation kernel).  Nothing without the simulation (the
-    command stops after the synthesis: the synthesis kernels alone are not worth a process).
+    analysis and the abstraction, whose kernels the main process needs at once (it compiles them itself).  The
+    simulation kernel comes first: it is needed last and takes longest to compile (5-8 s CPU, more than the
+    abstraction's and the synthesis's kernels together), so the main process compiles the synthesis kernels itself
+    meanwhile instead of waiting for them; the synthesis kernels come last (compiled here only while the main
+    process has not reached the synthesis).  Nothing without the simulation (the command stops after the
+    synthesis: the synthesis kernels alone are not worth a process).
     """
     from stochabs_nb._kernels import sde as _sde
 
     if not simulation:
         return []
     system = case.system
-    out = [("synthesis", None, lambda: _warm_synthesis(case))]
     if getattr(system, "is_linear", False):
-        out.append(("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel))
+        out = [("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel)]
     else:
         from stochabs_nb.simulation import integrate as _integrate
 
-        out.append(("simulation", _sde._open_loop_kernel, lambda: _sde.open_loop_kernel))
-        out.append(("drift-guards", None, lambda: _integrate._drift(system)))
+        out = [
+            ("simulation", _sde._open_loop_kernel, lambda: _sde.open_loop_kernel),
+            ("drift-guards", None, lambda: _integrate._drift(system)),
+        ]
+    out.append(("synthesis", None, lambda: _warm_synthesis(case)))
     return out
 
 
@@ -183,6 +193,8 @@ def start(case, simulation: bool = True):
         status = tempfile.mkdtemp(prefix="stochabs-nb-precompile-")
         env = dict(os.environ)
         env[ENV] = "1"  # never recursive
+        if not _blas.user_chose():  # one BLAS thread: no busy-waiting workers on the main process's core
+            env["OPENBLAS_NUM_THREADS"] = "1"
         cmd = [sys.executable, "-m", "stochabs_nb.studies.precompile", case.name, status, str(os.getpid())]
         if not simulation:
             cmd.append("--no-simulation")
@@ -206,9 +218,11 @@ def start(case, simulation: bool = True):
 def _child(argv) -> int:
     name, status, parent = argv[0], argv[1], int(argv[2])
     simulation = "--no-simulation" not in argv[3:]
+    _trace("bg imported-start")
     from stochabs_nb.studies import cases
 
     case = cases.get_case(name)
+    _trace("bg imported")
     done = []
     for label, func, compile_ in plan(case, simulation):
         if os.getppid() != parent:  # the command has ended
@@ -219,14 +233,28 @@ def _child(argv) -> int:
         if main in _ORDER and _ORDER.index(main) >= _ORDER.index(_STAGE_OF.get(label, _ORDER[-1])):
             continue  # the main process is there already and compiles it itself
         _write(status, "current", label)
+        _trace(f"bg start {label}")
         try:
             compile_()
         except Exception:  # noqa: BLE001 - the main process compiles it itself
             pass
         done.append(label)
+        _trace(f"bg done {label}")
         _write(status, "done", " ".join(done))
     _write(status, "current", "")
     return 0
+
+
+#: a file name: the main and the background process append a line per stage / kernel there (time, pid, CPU seconds;
+#: a diagnostic for the cold-start benchmark)
+TRACE_ENV = "STOCHABS_NB_PRECOMPILE_TRACE"
+
+
+def _trace(msg: str) -> None:
+    p = os.environ.get(TRACE_ENV)
+    if p:
+        with open(p, "a") as fh:
+            fh.write(f"{time.time():.3f} {os.getpid()} {msg} cpu={sum(os.times()[:2]):.2f}\n")
 
 
 def _read(folder: str, name: str) -> str:
