@@ -15,6 +15,8 @@ Usage::
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import re
 import sys
@@ -107,6 +109,39 @@ def execute(nb: nbformat.NotebookNode, timeout: int = 1800) -> float:
     return time.perf_counter() - t
 
 
+_WIDGET_STATE = "application/vnd.jupyter.widget-state+json"
+_HEX32 = re.compile(r"(?<![0-9A-Za-z])[0-9a-f]{32}(?![0-9A-Za-z])")
+
+
+def stable_widget_ids(nb: nbformat.NotebookNode, name: str) -> nbformat.NotebookNode:
+    """Replace the random widget model ids of an executed notebook by ids derived from its name and their order.
+
+    ipywidgets gives every widget a fresh random id on each run; stored as they are, a re-run of an unchanged
+    notebook would rewrite thousands of lines of the ``.ipynb`` (its widget state and the outputs that name the
+    widgets).  The ``k``-th widget of the saved state (in creation order) gets the id
+    ``sha256(f"{name}:{k}")[:32]``, everywhere the old id appears: a re-run that creates the same widgets stores
+    the same bytes.
+
+    Parameters
+    ----------
+    nb : nbformat.NotebookNode
+        An executed notebook.
+    name : str
+        The notebook's name (``NN_name``), part of each id.
+
+    Returns
+    -------
+    nbformat.NotebookNode
+        The notebook with the new ids (``nb`` itself when it holds no widget state).
+    """
+    state = nb.metadata.get("widgets", {}).get(_WIDGET_STATE, {}).get("state", {})
+    if not state:
+        return nb
+    new = {old: hashlib.sha256(f"{name}:{k}".encode()).hexdigest()[:32] for k, old in enumerate(state)}
+    text = _HEX32.sub(lambda m: new.get(m.group(0), m.group(0)), json.dumps(nb))
+    return nbformat.from_dict(json.loads(text))
+
+
 def errors(nb: nbformat.NotebookNode) -> list:
     """Return the error outputs of a notebook.
 
@@ -161,6 +196,7 @@ def main(argv: list[str]) -> int:
             print(f"{src.stem}: executed in {dt:.1f} s", flush=True)
         for c in nb.cells:  # execution metadata holds timestamps: keep the stored files stable
             c.get("metadata", {}).pop("execution", None)
+        nb = stable_widget_ids(nb, src.stem)  # and the widgets' random ids
         nbformat.write(nb, src.with_suffix(".ipynb"))
     return status
 
