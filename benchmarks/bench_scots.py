@@ -29,7 +29,11 @@ What is measured, in interleaved rounds (medians, load average printed; the mach
      subset of the winning region of ``F G W & G Z``).
 
    SCOTS's reachability solver leaves the target's own states out of its winning domain (no input is needed there);
-   they are added back before the comparison.  The winning sets are compared state by state and printed as
+   they are added back before the comparison.  Its reachability stops at ``W``, while stochabs_nb's runs are
+   infinite (the out-of-domain sink loses after ``W`` too: its controller keeps the system in the domain forever and
+   holds a strategy for every state of the accepting layer), so ``Z U (W & Z)`` is also timed against SCOTS on that
+   same problem: ``solve_invariance_game`` of the whole domain, then reachability of ``W & Z`` inside it.
+   The winning sets are compared state by state and printed as
    "identical" or with the number of differing states.
    stochabs_nb's time is the whole ``synthesize`` call (specification translated by Spot, product, game, strategy);
    SCOTS's is its solver calls alone (the relation is read from disk before the clock starts).
@@ -159,7 +163,7 @@ int main(int argc, char** argv) {
   auto notz = [&](const abs_type& i) { return Z[i] == 0; };
   auto w = [&](const abs_type& i) { return W[i] != 0; };
   auto wz = [&](const abs_type& i) { return W[i] != 0 && Z[i] != 0; };
-  std::vector<uint8_t> out(3 * N);
+  std::vector<uint8_t> out(4 * N);
   double t0 = now();
   scots::WinningDomain a = scots::solve_invariance_game(tf, z);
   double t_inv = now() - t0;
@@ -171,21 +175,32 @@ int main(int argc, char** argv) {
   auto in_c0 = [&](const abs_type& i) { return c0.is_winning(i); };
   scots::WinningDomain c = scots::solve_reachability_game(tf, in_c0, notz);
   double t_rs = now() - t0;
+  /* the problem stochabs_nb solves for Z U (W & Z) on infinite runs: reach W & Z avoiding not Z, then stay in the
+     domain forever (the invariance of the whole domain D first, the target restricted to it) */
+  t0 = now();
+  auto anywhere = [](const abs_type&) { return true; };
+  scots::WinningDomain d = scots::solve_invariance_game(tf, anywhere);
+  auto wz_d = [&](const abs_type& i) { return wz(i) && d.is_winning(i); };
+  scots::WinningDomain e = scots::solve_reachability_game(tf, wz_d, notz);
+  double t_rd = now() - t0;
   for (uint64_t i = 0; i < N; i++) {
     /* SCOTS's reachability leaves the target's own states out of its domain (no input is needed there) */
     out[i] = a.is_winning(i); out[N + i] = b.is_winning(i) || wz(i);
     out[2 * N + i] = c.is_winning(i) || c0.is_winning(i);
+    out[3 * N + i] = e.is_winning(i) || wz_d(i);
   }
   std::ofstream o(argv[2], std::ios::binary);
   o.write(reinterpret_cast<const char*>(out.data()), out.size());
-  std::printf("{\"inv_s\": %%.6f, \"reach_s\": %%.6f, \"reach_stay_s\": %%.6f, \"maxrss_kb\": %%ld}\n",
-              t_inv, t_reach, t_rs, maxrss_kb());
+  std::printf("{\"inv_s\": %%.6f, \"reach_s\": %%.6f, \"reach_stay_s\": %%.6f, \"reach_dom_s\": %%.6f, "
+              "\"maxrss_kb\": %%ld}\n", t_inv, t_reach, t_rs, t_rd, maxrss_kb());
   return 0;
 }
 """
 )
 
 SPECS = (("G Z", "inv_s", 0), ("Z U (W & Z)", "reach_s", 1), ("F G W & G Z", "reach_stay_s", 2))
+#: SCOTS on the problem stochabs_nb solves for the until: Inv(D) first (stay in the domain after W), then reach
+SAME_PROBLEM = (("Z U (W & Z)", "reach_dom_s", 3),)
 
 
 def _fmt(values) -> str:
@@ -373,14 +388,16 @@ def main(argv=None) -> int:
                 ctrl[spec] = S.synthesize(model, spec, used)
                 ours[spec].append(time.perf_counter() - t0)
             info = _run_json([games_exe, rel, out])
-            for _, key, _ in SPECS:
-                theirs[key].append(info[key])
-        won = np.fromfile(out, np.uint8).reshape(3, -1).astype(bool)
+            for _, key, _ in SPECS + SAME_PROBLEM:
+                theirs.setdefault(key, []).append(info[key])
+        won = np.fromfile(out, np.uint8).reshape(4, -1).astype(bool)
         print(
             f"\nGame synthesis on the shared {mode!r} relation ({n_t:,} transitions; medians of {args.rounds} "
             f"interleaved rounds, load {os.getloadavg()[0]:.2f}; SCOTS peak {info['maxrss_kb'] / 2**20:.2f} GiB):"
         )
-        for spec, key, k in SPECS:
+        for row, (spec, key, k) in enumerate(SPECS + SAME_PROBLEM):
+            if row == len(SPECS):
+                print("  SCOTS on the same problem as stochabs_nb (invariance of the whole domain, then reach):")
             mine = np.asarray(ctrl[spec].initial_winning, bool)
             diff = int((mine != won[k]).sum())
             same = (
