@@ -82,36 +82,7 @@ def test_main_warm_failure_exits_non_zero_with_one_line(monkeypatch, capsys):
     assert err == "error: dashboard warm-up failed: x: y\n"
 
 
-def _stale(name, **old):
-    """A case whose warm_settings are still the ones the audit found unbuildable (studies/cases.py, not viz)."""
-    ws = dict(get_case(name).warm_settings)
-    return all(ws.get(k) == v for k, v in old.items())
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            "pendulum",
-            marks=pytest.mark.xfail(
-                _stale("pendulum", epsilon=0.3),
-                strict=True,
-                reason="studies/cases.py: epsilon = 0.3 gives eta = 0.304 > the 0.1 width of W1 (the build is "
-                "refused); epsilon = 0.15 gives eta = 0.095, 441 states, x0 winning",
-            ),
-        ),
-        pytest.param(
-            "dc-motor",
-            marks=pytest.mark.xfail(
-                _stale("dc-motor", epsilon=1.5, tau=0.02),
-                strict=True,
-                reason="studies/cases.py: epsilon = 1.5, tau = 0.02 leaves an empty winning region (nothing "
-                "simulated); epsilon = 0.6, tau = 0.01 gives 82,369 states with x0 winning",
-            ),
-        ),
-        "room-temperature",
-    ],
-)
+@pytest.mark.parametrize("name", ["pendulum", "dc-motor", "room-temperature"])
 def test_every_case_warms_up(name):
     """binder/postBuild's warm-up of each registered case builds, synthesises and simulates."""
     assert app.warm([name]) > 0

@@ -232,7 +232,7 @@ def pendulum() -> Case:
             ("fig3", "rms_distance", MappingProxyType({})),
         ),
         printed_constants=MappingProxyType({"kappa": params["kappa"], "rho": params["rho_coef"]}),
-        warm_settings=MappingProxyType({"epsilon": 0.3}),
+        warm_settings=MappingProxyType({"epsilon": 0.15}),
     )
 
 
@@ -314,7 +314,7 @@ def dc_motor() -> Case:
             ("fig22", "mean_distance", MappingProxyType({})),
         ),
         printed_constants=MappingProxyType({"kappa_hat": params["kappa_hat"]}),
-        warm_settings=MappingProxyType({"epsilon": 1.5, "tau": 0.02}),
+        warm_settings=MappingProxyType({"epsilon": 0.6, "tau": 0.01}),
     )
 
 
