@@ -9,6 +9,7 @@ itself is restarted bare by its nanny.  Every result is compared with the in-pro
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -201,3 +202,27 @@ def test_only_worker_killed_mid_synthesis(solo, model, tmp_path):
     assert (tmp_path / "killed-layer").exists()
     assert np.array_equal(got.winning, ref.winning) and np.array_equal(got.strategy, ref.strategy)
     assert np.array_equal(got.losing_cause, ref.losing_cause)
+
+
+def test_scheduler_gone_mid_build(tmp_path, model):
+    """The scheduler closes while a block runs: a RuntimeError naming the block and the lost scheduler, at once."""
+    import sys
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from test_distributed import _FailPlugin
+
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+    c = distributed.Client(cluster)
+    try:
+        c.register_plugin(_FailPlugin(1, sleep=2.0), name="slow")
+        timer = threading.Timer(1.0, lambda: cluster.sync(cluster.scheduler.close))
+        timer.start()
+        t0 = time.monotonic()
+        with pytest.raises(RuntimeError, match=r"(?s)Block \d+ \(states .*connection to the scheduler was lost"):
+            _build(c, tmp_path / "g.zarr", model)
+        assert time.monotonic() - t0 < 30
+        timer.join()
+    finally:
+        for close in (c.close, cluster.close):  # the scheduler is gone: do not wait for its reply
+            with contextlib.suppress(TimeoutError):
+                close(timeout=2)

@@ -132,6 +132,16 @@ def _check_client(client):
         )
 
 
+def _cluster_hint(client, exc):
+    """What a task's failure says about the cluster: the scheduler gone, or a worker killed on every try."""
+    text = f"{type(exc).__name__}: {exc}"
+    if "scheduler-connection-lost" in text or getattr(client, "status", "running") != "running":
+        return " (the connection to the scheduler was lost: the scheduler is gone or unreachable; start it again)"
+    if "KilledWorker" in text:
+        return " (the workers running it died each time: look at their logs, their memory limit)"
+    return ""
+
+
 def _value(x):
     """The identity: the task whose result is ``x`` (:func:`ship`)."""
     return x
@@ -416,11 +426,8 @@ def _run_blocks(client, path, system, plan, N, chunk_states, nch, retries, timeo
                     what = _states(i, chunk_states, N)
                     if isinstance(exc, ValueError):  # a refusal of the block's build: its class, the block named
                         raise _block_error(exc, what, f"; the store {path!r} is incomplete") from exc
-                    hint = ""
-                    if isinstance(exc, OSError):
-                        hint = " (the store must be a path every worker can reach and write)"
-                    elif getattr(client, "status", "running") != "running":
-                        hint = f" (the client is {client.status!r}: the scheduler is gone)"
+                    hint = " (the store must be a path every worker can reach and write)"
+                    hint = hint if isinstance(exc, OSError) else _cluster_hint(client, exc)
                     raise RuntimeError(
                         f"{what} of the distributed build failed after {retries} retries: {type(exc).__name__}: "
                         f"{exc}{hint}. {incomplete}; run the build again."

@@ -35,7 +35,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from stochabs_nb._kernels import chunked as _KC
-from stochabs_nb.abstraction.distributed import _block_error, ship, worker_memory_limits
+from stochabs_nb.abstraction.distributed import _block_error, _cluster_hint, ship, worker_memory_limits
 from stochabs_nb._kernels import games as _K
 from stochabs_nb.core import coerce as _coerce
 from stochabs_nb.core.memory import MemoryBudgetError, budget, format_bytes, require
@@ -315,9 +315,7 @@ def _failed(client, futs, what, exc):
     where += f" (a {what!r} layer of the distributed synthesis)"
     if isinstance(exc, ValueError):
         return _block_error(exc, where)
-    hint = ""
-    if getattr(client, "status", "running") != "running":
-        hint = f" (the client is {client.status!r}: the scheduler is gone)"
+    hint = _cluster_hint(client, exc)
     return RuntimeError(f"{where} failed: {type(exc).__name__}: {exc}{hint}; run the synthesis again.")
 
 
