@@ -1,6 +1,7 @@
 """Cold start (issue 14): the first run after install, with an empty Numba cache, in a fresh process on 2 cores.
 
-Measures, each in a fresh ``python`` process with ``NUMBA_NUM_THREADS=2`` and a new, empty ``NUMBA_CACHE_DIR``:
+Measures, each in a fresh ``python`` process with ``NUMBA_NUM_THREADS=2``, a new, empty ``NUMBA_CACHE_DIR`` and no BLAS
+thread count in the environment (the command then runs its NumPy/SciPy work on one BLAS thread):
 
 * ``stochabs-nb case dc-motor``   (target <= 20 s),
 * ``stochabs-nb case pendulum``   (target <= 25 s),
@@ -60,7 +61,10 @@ _PATH = {"value": ROOT}
 
 
 def _run(args, cache: str, out_dir: str, extra=()) -> tuple[float, str, float]:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache, NUMBA_NUM_THREADS="2", OMP_NUM_THREADS="2", MPLBACKEND="Agg")
+    # no BLAS thread count set (OMP_NUM_THREADS etc.): the command's own choice (one thread) is what a user gets
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache, NUMBA_NUM_THREADS="2", MPLBACKEND="Agg")
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "GOTO_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.pop(k, None)
     env["STOCHABS_CACHE_DIR"] = os.path.join(cache, "stochabs")  # no certificate cached by an earlier run
     if _PATH["value"]:  # the children run in a temporary folder: without this they import the installed copy
         env["PYTHONPATH"] = _PATH["value"] + os.pathsep + os.environ.get("PYTHONPATH", "")

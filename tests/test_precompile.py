@@ -29,7 +29,7 @@ def _env(tmp_path):
 
 def _plan_entries(tmp_path):
     """Numba cache entries of the plan's kernels (the simulation and flow-points kernels) under ``tmp_path``."""
-    names = ("_open_loop", "games", "guarded")
+    names = ("_open_loop", "games", "guarded", "_fixed_points")
     return [p.name for p in (tmp_path / "cache").rglob("*.nbc") if any(n in p.name for n in names)]
 
 
@@ -37,7 +37,8 @@ def test_plan_lists_the_late_kernels():
     lin = [label for label, _, _ in precompile.plan(cases.get_case("dc-motor"))]
     assert lin == ["simulation", "synthesis"]  # the longest and latest first: the main process compiles the synthesis
     nl = [label for label, _, _ in precompile.plan(cases.get_case("pendulum"))]
-    assert nl == ["simulation", "drift-guards", "synthesis"]
+    assert nl == ["flow", "simulation", "drift-guards", "synthesis"]
+    assert set(precompile.DURING) <= set(nl) and set(precompile.DURING.values()) <= set(precompile.STAGE_KERNELS)
     assert precompile.plan(cases.get_case("pendulum"), simulation=False) == []
     # every label belongs to a stage of the command, and a stage waits only for its own kernels
     for stage, labels in precompile.STAGE_WAIT.items():

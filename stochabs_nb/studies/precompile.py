@@ -6,7 +6,8 @@ thread meanwhile, :mod:`stochabs_nb.studies._blas`: OpenBLAS's busy-waiting work
 another process), ``python -m stochabs_nb.studies.precompile NAME``, which
 compiles, with ``cache=True``, the kernels the command needs
 late (the synthesis kernels of the case's semantics, the simulation kernel of its drift kind and the drift guards
-the simulation uses) while the main process builds the abstraction; when the main process reaches a kernel it
+the simulation uses; for a nonlinear drift also the abstraction's second flow kernel) while the main process builds
+the abstraction; when the main process reaches a kernel it
 loads it from Numba's on-disk cache.
 It runs at the same priority as the main process (a niced one starves on a loaded machine, and the main process
 would wait for it).
@@ -51,6 +52,9 @@ STAGE_KERNELS = {
     "simulation": ("simulation", "drift-guards"),
 }
 _STAGE_OF = {label: stage for stage, labels in STAGE_KERNELS.items() for label in labels}
+#: kernels the main process needs in the middle of a stage (not at its start): the background compiles them while
+#: the main process is in that stage, and skips them only once it has left it (the main process never waits for them)
+DURING = {"flow": "abstraction"}
 #: the kernels a stage waits for when the background is compiling them as the stage starts (the simulation needs
 #: its small drift guards first, then the kernel: it waits for both)
 STAGE_WAIT = {
@@ -79,8 +83,9 @@ def plan(case, simulation: bool = True) -> list:
     ``function`` is the Python function whose cache index tells whether the kernel is already compiled (``None``
     for generated code and for the synthesis kernels, which :func:`stochabs_nb.synthesis.warm_up` compiles by
     solving a toy game), ``compile`` a callable that compiles (or loads) it.  The background starts with the
-    analysis and the abstraction, whose kernels the main process needs at once (it compiles them itself).  The
-    simulation kernel comes first: it is needed last and takes longest to compile (5-8 s CPU, more than the
+    analysis and the abstraction, whose kernels the main process needs at once (it compiles them itself), but for a
+    nonlinear drift the abstraction's second flow kernel (fixed-step points, needed after the first) comes first.
+    Then the simulation kernel: it is needed last and takes longest to compile (5-8 s CPU, more than the
     abstraction's and the synthesis's kernels together), so the main process compiles the synthesis kernels itself
     meanwhile instead of waiting for them; the synthesis kernels come last (compiled here only while the main
     process has not reached the synthesis).  Nothing without the simulation (the command stops after the
@@ -94,9 +99,13 @@ def plan(case, simulation: bool = True) -> list:
     if getattr(system, "is_linear", False):
         out = [("simulation", _sde._open_loop_linear_kernel, lambda: _sde.open_loop_linear_kernel)]
     else:
+        from stochabs_nb._kernels import flow as _flow
         from stochabs_nb.simulation import integrate as _integrate
 
         out = [
+            # the abstraction compiles the flow kernel of its explicit points (dp45) first, then this one: here
+            # while the main process compiles that one (the drift is an argument: no drift needed to compile it)
+            ("flow", _flow._fixed_points_py, _flow.get_fixed_points_kernel),
             ("simulation", _sde._open_loop_kernel, lambda: _sde.open_loop_kernel),
             ("drift-guards", None, lambda: _integrate._drift(system)),
         ]
@@ -230,7 +239,10 @@ def _child(argv) -> int:
         if func is not None and _cached(func):
             continue
         main = _read(status, "main")
-        if main in _ORDER and _ORDER.index(main) >= _ORDER.index(_STAGE_OF.get(label, _ORDER[-1])):
+        if main in _ORDER and label in DURING:
+            if _ORDER.index(main) > _ORDER.index(DURING[label]):
+                continue  # the main process has left the stage that needs it
+        elif main in _ORDER and _ORDER.index(main) >= _ORDER.index(_STAGE_OF.get(label, _ORDER[-1])):
             continue  # the main process is there already and compiles it itself
         _write(status, "current", label)
         _trace(f"bg start {label}")
