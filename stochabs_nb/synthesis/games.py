@@ -4,9 +4,13 @@ The product with ``S_q`` is never built as objects: the Numba kernels of
 :mod:`stochabs_nb._kernels.games` walk (automaton state, abstract state) pairs and compute attractors
 in time linear in the product transitions (reverse CSR, counters).  Zielonka's algorithm (recursive
 over the priorities; each level a loop of attractors) solves the parity game; safety, reachability,
-Büchi and co-Büchi are its special cases and cost one to a few attractors per iteration.  Two
-semantics: ``"deterministic"`` (the model's ``successors="nearest"``: no adversary) and ``"game"``
-(``successors="all"``: the controller must win for every related successor).  The out-of-domain
+Büchi and co-Büchi are its special cases and cost one to a few attractors per iteration.
+A subgame of one priority is decided without an attractor (``_Game.shortcuts``), and the attractors do not
+search the automaton layers with nothing left to attract (a reach target's accepting sink layer), so safety costs
+the sink attractor alone and reachability one attractor more, with the winning sets and strategies of the full
+recursion (``tests/test_games_shortcuts.py``).  Two semantics: ``"deterministic"`` (the model's
+``successors="nearest"``: no adversary) and ``"game"`` (``successors="all"``: the controller must win for every
+related successor).  The out-of-domain
 sink ``-1`` loses.  :func:`estimate_memory` bounds the peak memory before anything is allocated.
 
 On a model whose ``"all"`` relation is implicit successor boxes (``model.boxes``), :class:`_BoxGame` runs the
