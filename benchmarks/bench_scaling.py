@@ -21,6 +21,15 @@ log peak RSS against log states per mode and stage (peak RSS includes the interp
 target (abstraction + synthesis <= 10 s and <= 3 GiB).  The largest cases run last; a case that the package refuses
 (``MemoryBudgetError``) is printed as refused; the 16x ``"all"`` case is skipped when less than 14 GiB is available.
 The load average is printed at start and end: other processes on this shared machine slow the timings down.
+
+Each child also reports the abstraction's page faults (``ru_minflt``), its system and process CPU time.  With
+``--in-process`` the same builds run once more in THIS interpreter, interleaved (every round: each factor, nearest
+then all), timed the same way (medians, ratios, exponents of time, and of ``model.memory_bytes``: the bytes the model
+holds; a process's peak RSS cannot be attributed to one of several builds).  The headline (the target) is the
+fresh-interpreter table: its peak RSS is the build's own, and each build starts from a fresh allocator as a
+user's script does; the in-process rows show the steady state of a process that has built (and freed) models
+before: glibc serves the smaller arrays (below its dynamic mmap threshold, at most 32 MiB) from heap pages that
+were touched already, the largest ones are fresh mappings in both settings.
 """
 
 from __future__ import annotations
@@ -59,9 +68,14 @@ del warm
 out["base_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 eta = 0.01 / factor ** 0.5
 try:
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
     t = time.perf_counter()
     model = stochabs_nb.abstract(case.system, tau=0.01, eta=eta, mu=0.1, successors=mode)
     out["abstraction_s"] = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    out["abstraction_minflt"] = r1.ru_minflt - r0.ru_minflt
+    out["abstraction_sys_s"] = r1.ru_stime - r0.ru_stime
+    out["abstraction_cpu_s"] = r1.ru_stime - r0.ru_stime + r1.ru_utime - r0.ru_utime
     out["abstraction_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out["states"] = int(model.n_states)
     out["transitions"] = int(model.n_transitions)
@@ -155,6 +169,9 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=1, help="rounds per case (medians printed)")
     ap.add_argument("--quick", action="store_true", help="factors 1,4 only")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per child")
+    ap.add_argument(
+        "--in-process", action="store_true", help="also the same builds interleaved in this interpreter (time only)"
+    )
     args = ap.parse_args(argv)
     factors = [1.0, 4.0] if args.quick else sorted(float(f) for f in args.factors.split(","))
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
@@ -209,6 +226,8 @@ def main(argv=None):
                     "base_rss",
                 )
             }
+            for key in ("abstraction_minflt", "abstraction_sys_s", "abstraction_cpu_s"):
+                row[key] = med(rs, key)
             rows[(f, m)] = row
             note = ""
             for r in rs:
@@ -237,6 +256,12 @@ def main(argv=None):
         ):
             e = _fit(xs, [rows[(f, m)][key] for f in factors])
             parts.append(f"{name} {_fmt(e, '.2f')}")
+            if key == "abstraction_rss":
+                inc = [
+                    (r["abstraction_rss"] - r["base_rss"]) if r["abstraction_rss"] and r["base_rss"] else None
+                    for r in (rows[(f, m)] for f in factors)
+                ]
+                parts.append(f"its increment over base {_fmt(_fit(xs, inc), '.2f')}")
         print(f"  {m:8} " + ", ".join(parts))
     if "nearest" in modes and "all" in modes:
         print()
@@ -251,7 +276,10 @@ def main(argv=None):
                 mem = f"{inc[0] / inc[1]:.2f}x" if inc[0] and inc[1] and inc[1] > 0 else "-"
                 print(
                     f"  F={f:g}: abstraction time {a['abstraction_s'] / b['abstraction_s']:.2f}x, abstraction "
-                    f"peak RSS {a['abstraction_rss'] / b['abstraction_rss']:.2f}x (increment over base {mem})"
+                    f"peak RSS {a['abstraction_rss'] / b['abstraction_rss']:.2f}x (increment over base {mem}); "
+                    f"process CPU {_ratio(a['abstraction_cpu_s'], b['abstraction_cpu_s'])}, page faults "
+                    f"{_fmt(a['abstraction_minflt'], '.0f')} vs {_fmt(b['abstraction_minflt'], '.0f')}, system time "
+                    f"{_fmt(a['abstraction_sys_s'], '.3f')} vs {_fmt(b['abstraction_sys_s'], '.3f')} s"
                 )
     print()
     if 16.0 in factors and "all" in modes:
@@ -272,8 +300,99 @@ def main(argv=None):
                 f" ({tot / 10:.1f}x); peak RSS {mem:.2f} GiB vs <= 3 GiB: {'met' if mem <= 3 else 'NOT met'}"
                 f" ({mem / 3:.1f}x)"
             )
+    if args.in_process:
+        in_process(factors, modes, rounds)
     print(f"load average at end: {_load()}")
     return 0
+
+
+def _ratio(a, b):
+    return f"{a / b:.2f}x" if a and b else "-"
+
+
+def in_process(factors, modes, rounds):
+    """The builds of :func:`main` in this interpreter, interleaved over rounds; medians, ratios and exponents.
+
+    Parameters
+    ----------
+    factors : list of float
+        Grid factors.
+    modes : list of str
+        Successor modes.
+    rounds : int
+        Rounds (each: every factor, every mode, smallest first).
+
+    Returns
+    -------
+    dict
+        ``{(factor, mode): {"abstraction_s": median, "memory_bytes": ..., "states": ...}}``.
+    """
+    import gc
+    import resource
+    import time
+
+    sys.path.insert(0, ROOT)
+    import stochabs_nb
+    from stochabs_nb.studies import cases
+
+    case = cases.dc_motor()
+    for m in modes:  # the kernels compiled or loaded (not timed)
+        stochabs_nb.abstract(case.system, tau=0.01, eta=0.1, mu=0.1, successors=m, progress=False)
+    print()
+    print(f"in one process, interleaved ({rounds} round(s); load average {_load()}):")
+    res = {(f, m): [] for f in factors for m in modes}
+    for _ in range(rounds):
+        for f in factors:
+            for m in modes:
+                if f >= 16 and m == "all":
+                    avail = _available()
+                    if avail is not None and avail < NEED_16_ALL:
+                        continue
+                gc.collect()
+                r0 = resource.getrusage(resource.RUSAGE_SELF)
+                t = time.perf_counter()
+                try:
+                    model = stochabs_nb.abstract(
+                        case.system, tau=0.01, eta=0.01 / f**0.5, mu=0.1, successors=m, progress=False
+                    )
+                except stochabs_nb.MemoryBudgetError:
+                    continue
+                dt = time.perf_counter() - t
+                r1 = resource.getrusage(resource.RUSAGE_SELF)
+                res[(f, m)].append(
+                    {
+                        "abstraction_s": dt,
+                        "minflt": r1.ru_minflt - r0.ru_minflt,
+                        "sys_s": r1.ru_stime - r0.ru_stime,
+                        "memory_bytes": int(model.memory_bytes),
+                        "states": int(model.n_states),
+                    }
+                )
+                del model
+    out = {}
+    for (f, m), rs in res.items():
+        if rs:
+            out[(f, m)] = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+            o = out[(f, m)]
+            print(
+                f"  {m:8} F={f:<4g} abstraction {o['abstraction_s']:.3f} s (median of {len(rs)}), model holds "
+                f"{o['memory_bytes'] / GIB:.3f} GiB, page faults {o['minflt']:.0f}, system time {o['sys_s']:.3f} s"
+            )
+    for m in modes:
+        fs = [f for f in factors if (f, m) in out]
+        xs = [out[(f, m)]["states"] for f in fs]
+        et = _fit(xs, [out[(f, m)]["abstraction_s"] for f in fs])
+        em = _fit(xs, [out[(f, m)]["memory_bytes"] for f in fs])
+        print(f"  fitted exponents, {m:8}: abstraction time {_fmt(et, '.2f')}, bytes held {_fmt(em, '.2f')}")
+    if "nearest" in modes and "all" in modes:
+        for f in factors:
+            if (f, "all") in out and (f, "nearest") in out:
+                a, b = out[(f, "all")], out[(f, "nearest")]
+                print(
+                    f"  F={f:g}: 'all' / 'nearest' abstraction time {a['abstraction_s'] / b['abstraction_s']:.2f}x, "
+                    f"bytes held {a['memory_bytes'] / b['memory_bytes']:.2f}x (in one process)"
+                )
+    return out
 
 
 if __name__ == "__main__":

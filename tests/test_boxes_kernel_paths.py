@@ -180,7 +180,8 @@ def test_sink_marks_and_the_side_boxes_through_them(union, frac):
     nb = -(-M // KR.BOX_BLOCK)
     args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
     outs = []
-    for fn in (KR._linear_box_rows_k, KR._linear_box_pairs_k):
+    rows_k = lambda *a: KR._linear_box_rows_k(*a, np.zeros(1, np.int64))  # noqa: E731 - not encoded
+    for fn in (rows_k, KR._linear_box_pairs_k):
         succ = np.empty((M, k), g.index_dtype)
         codes = np.empty((M, k), np.uint8)
         sinks = np.empty(nb, np.int64)
@@ -206,3 +207,50 @@ def test_sink_marks_and_the_side_boxes_through_them(union, frac):
     for a, b in zip(*got):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(got[0][0], np.flatnonzero(succ.reshape(-1) == -1))
+
+
+@pytest.mark.parametrize("union", [False, True])
+@pytest.mark.parametrize("far", [False, True])
+@pytest.mark.parametrize("frac", [0.0, 0.45, 0.6])
+def test_encoded_side_boxes_equal_the_side_pass(union, far, frac):
+    """Phase 1 leaving the side boxes encoded (``enc``) and ``side_decode``: the outputs of ``linear_side_blocks``
+    (flows far beyond the lattice, astronomically far, non-finite; radii in and out of the window: 0.6 not encoded)."""
+    eta, k = 0.05, 8
+    rng = np.random.default_rng(41 + 2 * union + far + int(100 * frac))
+    g = _grid(union, eta)
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties=False)
+    if far:
+        C[0], C[1], C[2], C[3], C[4] = [40.0, -3.0], [np.inf, 0.0], [0.0, np.nan], [1e30, 0.1], [-0.2, -1e300]
+    r = eta * (1 + GRID_TOL) + frac * eta
+    N, start = g.n_states, 4
+    M = N - start
+    nb = -(-M // KR.BOX_BLOCK)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+    sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
+    outs = []
+    for want_enc in (True, False):
+        succ = np.full((M, k), -7, g.index_dtype)
+        codes = np.full((M, k), 99, np.uint8)
+        sinks = np.empty(nb, np.int64)
+        marks = np.empty(nb * KR.MARK_WORDS, np.uint64)
+        enc = np.ones(1, np.int64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            nbad = KR.linear_box_codes(start, N, *args, succ, codes, sinks, marks, enc if want_enc else None)
+        encoded = want_enc and bool(enc[0])
+        assert encoded == (want_enc and frac < 0.5)
+        offsets = np.zeros(nb + 1, np.int64)
+        np.cumsum(sinks, out=offsets[1:])
+        ns = int(offsets[-1])
+        rows = np.full(ns, -5, np.int64)
+        lo, hi = np.full((ns, 2), -9, np.int64), np.full((ns, 2), -9, np.int64)
+        fin = np.ones(ns, np.bool_)
+        if encoded:
+            assert np.any(succ < -1)  # left encoded until the decode
+            KR.side_decode(offsets, marks, k, succ.reshape(-1), codes.reshape(-1), la.shape, rows, lo, hi, fin)
+        else:
+            KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
+        outs.append((np.int64(nbad), succ, codes, sinks, rows, fin, lo[fin], hi[fin]))
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
+    assert outs[0][4].size > 0 and ((not far) or not outs[0][5].all())

@@ -63,6 +63,7 @@ from stochabs_nb._kernels.relation import (  # the "all" relation, re-exported u
     linear_side_blocks,
     linear_side_boxes,
     side_boxes,
+    side_decode,
     sink_rows,
 )
 
@@ -78,6 +79,7 @@ __all__ = [
     "linear_box_codes",
     "linear_side_boxes",
     "linear_side_blocks",
+    "side_decode",
     "BOX_BLOCK",
     "MARK_WORDS",
     "sink_rows",

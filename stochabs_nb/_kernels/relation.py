@@ -26,6 +26,7 @@ __all__ = [
     "linear_box_codes",
     "linear_side_boxes",
     "linear_side_blocks",
+    "side_decode",
     "BOX_BLOCK",
     "MARK_WORDS",
     "sink_rows",
@@ -261,7 +262,7 @@ def _count_within(yi, c, r, eta, m, sign):
 
 
 def linear_box_codes(
-    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks=None
+    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks=None, enc=None
 ):
     """Fused ``linear_flow_chunk`` + :func:`box_codes` for a linear system (one radius ``r``), without the flows.
 
@@ -276,6 +277,16 @@ def linear_box_codes(
     (optional, ``MARK_WORDS`` uint64 words per block): bit ``t % 64`` of word ``t // 64`` of block ``b`` is set when
     state ``start + b * BOX_BLOCK + t`` has a pair with successor -1 (:func:`linear_side_blocks` visits only those).
 
+    ``enc`` (optional, a one-entry int64 array; on return 1 if the chunk was encoded, else 0): ask for the side boxes
+    of the two-axis fast path to be left *encoded* in the outputs (:func:`side_decode` then writes them and restores
+    ``succ = -1`` and code 0; nothing else may read the outputs in between).  A pair with a finite flow whose nearest
+    point lies outside ``[D]_eta`` gets ``succ = -(2 + (e_0 + 2) (shape_1 + 4) + (e_1 + 2))`` with ``e_i`` its
+    nearest point's offset ``k_i - k_lo_i`` clipped to ``-2 .. shape_i + 1`` and its code the usual digits of the
+    offsets +-1; its clipped side box is ``clip(e_i - a_i, -1, shape_i) .. clip(e_i + b_i, -1, shape_i)``: the
+    fast ends of :func:`linear_side_blocks`, from the same floating-point tests on the same flow, without computing
+    the flow again.  Used only where :func:`linear_side_blocks` would take its fast ends and the encoding fits
+    ``succ``'s dtype.
+
     Returns
     -------
     int
@@ -288,10 +299,20 @@ def linear_box_codes(
     exact = max(int(np.max(np.abs(lo))), int(np.max(np.abs(hi)))) + m < _EXACT and total < _EXACT
     if marks is None:
         marks = np.empty(sinks.shape[0] * MARK_WORDS, np.uint64)
-    args = (start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks)
+    e = np.zeros(1, np.int64)
+    if enc is not None and lo.size == 2:
+        # the largest code of the encoding must fit succ's dtype
+        span = float(shape[0] + 4) * float(shape[1] + 4) + 2.0
+        e[0] = 1 if span < float(np.iinfo(succ.dtype).max) else 0
+    args = (start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks, e)
     if exact and succ.flags.c_contiguous and codes.flags.c_contiguous and C.flags.c_contiguous:
-        return int(_linear_box_rows_k(*args))
-    return int(_linear_box_pairs_k(*args))
+        nbad = int(_linear_box_rows_k(*args))
+    else:
+        e[0] = 0
+        nbad = int(_linear_box_pairs_k(*args[:-1]))
+    if enc is not None:
+        enc[0] = e[0]
+    return nbad
 
 
 #: states per block of the linear box kernels (the unit of their ``sinks`` counts)
@@ -317,7 +338,24 @@ def _linear_box_rows(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, A
     """:func:`_linear_box_rows_k` without the sink marks (the form the tests compare with :func:`_linear_box_pairs`)."""
     marks = np.empty(sinks.shape[0] * MARK_WORDS, np.uint64)
     return _linear_box_rows_k(
-        start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+        start,
+        stop,
+        is_box,
+        s2l,
+        l2s,
+        k_lo,
+        shape,
+        strides,
+        eta,
+        Ad,
+        C,
+        r,
+        bound,
+        succ,
+        codes,
+        sinks,
+        marks,
+        np.zeros(1, np.int64),
     )
 
 
@@ -331,7 +369,7 @@ def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, 
 
 @njit(parallel=True, cache=True)
 def _linear_box_rows_k(
-    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks
+    start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks, enc
 ):
     """The kernel of :func:`linear_box_codes`: per block of states, per input, per axis one pass over the lanes.
 
@@ -373,6 +411,17 @@ def _linear_box_rows_k(
     # two axes in the fast window (the DC motor): both axes fused in one pass per input, the code and the lattice
     # index as integers (the same values: the float sums of the per-axis passes are exact integers here)
     fast2 = fast and n == 2
+    # the encoded side boxes (linear_box_codes's enc): only where linear_side_blocks takes its fast ends (its
+    # window, with its own kmax over the nearest points within m2 + 1 steps of the lattice)
+    m2 = int(r / eta) + 2
+    kmax2 = 0.0
+    for i in range(n):
+        kmax2 = max(kmax2, abs(lof[i]) + m2 + 1, abs(hif[i]) + m2 + 1)
+    slack2 = (2.0 * kmax2 + 8.0) * 2.0**-52 + 2.0**-30
+    side_fast = kmax2 < 2.0**50 and r > eta * (0.5 + slack2) and r < eta * (1.5 - slack2)
+    encode = fast2 and side_fast and enc[0] == 1
+    enc[0] = 1 if encode else 0
+    sw = float(shape[n - 1] + 4)
     nblocks = (M + _NB - 1) // _NB
     nbad = 0
     for blk in prange(nblocks):
@@ -391,6 +440,7 @@ def _linear_box_rows_k(
         sk = np.zeros(_NB, np.int64)
         lt = np.empty(_NB, np.int64)
         cd = np.empty(_NB, np.int64)
+        en = np.empty(_NB, np.int64)
         # A_d x as linear_flow_chunk sums it, ((0 + A[i,0] x_0) + ...) + A[i,n-1] x_{n-1}: the bracket once per
         # lattice row, the last product from the column table T (the nearest kernel's scheme, the same sums)
         pre = np.empty(n)
@@ -437,22 +487,30 @@ def _linear_box_rows_k(
                     d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0)
                     d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0)
                     cd[t] = d0 * 4 + d1
+                    if encode:
+                        fin = math.isfinite(q0) & math.isfinite(q1)
+                        e0 = min(max(k0 - lo0, -2.0), hi0 - lo0 + 2.0) + 2.0
+                        e1 = min(max(k1 - lo1, -2.0), hi1 - lo1 + 2.0) + 2.0
+                        en[t] = -np.int64(2.0 + e0 * sw + e1) if fin else -1
                 ns_ = 0
                 if is_box:
                     for t in range(L):
                         v = lt[t]
-                        sb[t] = v
-                        cb[t] = cd[t] if v >= 0 else 0
                         e = 1 if v < 0 else 0
+                        sv = en[t] if (encode and v < 0) else v
+                        sb[t] = sv
+                        cb[t] = cd[t] if sv != -1 else 0
                         ns_ += e
                         sk[t] |= e
                 else:
                     for t in range(L):
                         v = lt[t]
                         sv = l2s[v] if v >= 0 else np.int64(-1)
-                        sb[t] = sv
-                        cb[t] = cd[t] if sv >= 0 else 0
                         e = 1 if sv < 0 else 0
+                        if encode and sv < 0:
+                            sv = en[t]
+                        sb[t] = sv
+                        cb[t] = cd[t] if sv != -1 else 0
                         ns_ += e
                         sk[t] |= e
                 sink_blk += ns_
@@ -710,27 +768,8 @@ def _linear_side_k(offsets, marks, succ, start, is_box, s2l, k_lo, shape, eta, A
         kmax = max(kmax, abs(lof[i]) + m + 1, abs(hif[i]) + m + 1)
     slack = (2.0 * kmax + 8.0) * 2.0**-52 + 2.0**-30
     fast = kmax < 2.0**50 and r > eta * (0.5 + slack) and r < eta * (1.5 - slack)
-    # the blocks with sinks (often all at one end of the states) dealt round-robin into 16 groups laid end to end:
-    # prange gives each thread a contiguous range of iterations, and every group samples the whole state range
-    # (no get_num_threads here: a kernel using it cannot be cached)
-    nb = offsets.shape[0] - 1
-    cnt = 0
-    for b_ in range(nb):
-        cnt += 1 if offsets[b_ + 1] > offsets[b_] else 0
-    nz = np.empty(cnt, np.int64)
-    cnt = 0
-    for b_ in range(nb):
-        if offsets[b_ + 1] > offsets[b_]:
-            nz[cnt] = b_
-            cnt += 1
-    nth = max(1, min(16, cnt))
-    perm = np.empty(cnt, np.int64)
-    u = 0
-    for r_ in range(nth):
-        for v in range(r_, cnt, nth):
-            perm[u] = nz[v]
-            u += 1
-    for u in prange(cnt):
+    perm = _sink_blocks(offsets)
+    for u in prange(perm.shape[0]):
         blk = perm[u]
         t = offsets[blk]
         x = np.empty(n)
@@ -790,6 +829,79 @@ def _linear_side_k(offsets, marks, succ, start, is_box, s2l, k_lo, shape, eta, A
                     lo[t, i] = min(max(a - k_lo[i], -1), shape[i])
                     hi[t, i] = min(max(b - k_lo[i], -1), shape[i])
                 finite[t] = fin
+                t += 1
+
+
+@njit(cache=True)
+def _sink_blocks(offsets):
+    """The blocks with sinks (``offsets`` increasing there) dealt round-robin into 16 groups laid end to end.
+
+    ``prange`` gives each thread a contiguous range of iterations and the sinks often lie at the ends of the state
+    range: every group samples the whole range (no ``get_num_threads`` here: a kernel using it cannot be cached).
+    """
+    nb = offsets.shape[0] - 1
+    cnt = 0
+    for b_ in range(nb):
+        cnt += 1 if offsets[b_ + 1] > offsets[b_] else 0
+    nz = np.empty(cnt, np.int64)
+    cnt = 0
+    for b_ in range(nb):
+        if offsets[b_ + 1] > offsets[b_]:
+            nz[cnt] = b_
+            cnt += 1
+    nth = max(1, min(16, cnt))
+    perm = np.empty(cnt, np.int64)
+    u = 0
+    for r_ in range(nth):
+        for v in range(r_, cnt, nth):
+            perm[u] = nz[v]
+            u += 1
+    return perm
+
+
+@njit(parallel=True, cache=True)
+def side_decode(offsets, marks, k, succ, codes, shape, rows, lo, hi, finite):
+    """The side boxes a chunk's :func:`linear_box_codes` left encoded (``enc``): ``rows``, ``lo``, ``hi``, ``finite``.
+
+    The entries of :func:`linear_side_blocks` (``rows[t]`` the flat pair relative to the chunk, the two-axis boxes
+    clipped to ``-1 .. shape``, ``finite[t]`` False for a non-finite flow), decoded from the flat ``succ`` and
+    ``codes`` (``k`` inputs per state) of the marked states of the blocks with sinks; there ``succ`` is set back to
+    -1 and ``codes`` to 0.
+    """
+    P = succ.shape[0]
+    M = P // k
+    S0 = shape[0]
+    S1 = shape[1]
+    sw = S1 + 4
+    perm = _sink_blocks(offsets)
+    for u in prange(perm.shape[0]):
+        blk = perm[u]
+        t = offsets[blk]
+        s0 = blk * _NB
+        s1 = min(M, s0 + _NB)
+        for q in range(s1 - s0):
+            if (marks[blk * MARK_WORDS + q // 64] >> np.uint64(q % 64)) & np.uint64(1) == np.uint64(0):
+                continue
+            for j in range(k):
+                p = (s0 + q) * k + j
+                v = np.int64(succ[p])
+                if v >= 0:
+                    continue
+                rows[t] = p
+                if v == -1:
+                    finite[t] = False
+                else:
+                    e = -(v + 2)
+                    e0 = e // sw - 2
+                    e1 = e % sw - 2
+                    c = np.int64(codes[p])
+                    lo[t, 0] = min(max(e0 - ((c >> 3) & 1), -1), S0)
+                    hi[t, 0] = min(max(e0 + ((c >> 2) & 1), -1), S0)
+                    lo[t, 1] = min(max(e1 - ((c >> 1) & 1), -1), S1)
+                    hi[t, 1] = min(max(e1 + (c & 1), -1), S1)
+                    finite[t] = True
+                    succ[p] = -1
+                    codes[p] = 0
                 t += 1
 
 

@@ -387,12 +387,12 @@ def build_range(
     P = m * k
     if ctx.linear is not None:
         # fused: the flows are computed in the kernel and never stored; the pairs outside [D]_eta again
-        offsets, marks = _linear_codes(ctx, start, stop, successors_out, codes_out)
+        offsets, marks, encoded = _linear_codes(ctx, start, stop, successors_out, codes_out)
         ns = int(offsets[-1])
         rows = np.empty(ns, dtype=np.int64)
         lo = np.empty((ns, n), dtype=np.int64)
         hi = np.empty((ns, n), dtype=np.int64)
-        fin = _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi)
+        fin = _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi, None, codes_out, encoded)
         if not fin.all():
             rows, lo, hi = rows[fin], lo[fin], hi[fin]
         return SideEntries(rows, *canonical_side_boxes(grid, lo, hi))
@@ -441,7 +441,8 @@ def _linear_codes(ctx, start, stop, successors_out, codes_out):
     args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, ctx.eta, Ad, C, ctx.radius, ctx.bound)
     sinks = np.empty(-(-(stop - start) // _k.BOX_BLOCK), dtype=np.int64)
     marks = np.empty(sinks.size * _k.MARK_WORDS, dtype=np.uint64)
-    nbad = _k.linear_box_codes(start, stop, *args, successors_out, codes_out, sinks, marks)
+    enc = np.ones(1, dtype=np.int64)  # the side boxes left encoded where the kernel can (phase 2 decodes them)
+    nbad = _k.linear_box_codes(start, stop, *args, successors_out, codes_out, sinks, marks, enc)
     if nbad:
         raise ValueError(
             f"{nbad} pair(s) of states {start}..{stop} relate states beyond {ctx.bound} lattice step(s) of their "
@@ -449,17 +450,25 @@ def _linear_codes(ctx, start, stop, successors_out, codes_out):
         )
     offsets = np.zeros(sinks.size + 1, dtype=np.int64)
     np.cumsum(sinks, out=offsets[1:])
-    return offsets, marks
+    return offsets, marks, bool(enc[0])
 
 
-def _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi):
-    """Phase 2: the side boxes of the range's sink pairs into ``rows`` (global pairs), ``lo``, ``hi``; finite mask."""
+def _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi, fin=None, codes_out=None, encoded=False):
+    """Phase 2: the side boxes of the range's sink pairs into ``rows`` (global pairs), ``lo``, ``hi``; finite mask
+    (into ``fin`` when given).  ``encoded``: phase 1 left them in ``successors_out`` and ``codes_out``
+    (``_kernels.relation.side_decode`` writes them and restores the outputs)."""
     la = ctx.lattice
     Ad, C = ctx.linear
-    fin = np.ones(rows.shape[0], dtype=np.bool_)
+    if fin is None:
+        fin = np.empty(rows.shape[0], dtype=np.bool_)
+    fin[:] = True
     if rows.shape[0]:
-        sargs = (la.is_box, la.s2l, la.k_lo, la.shape, ctx.eta, Ad, C, ctx.radius)
-        _k.linear_side_blocks(offsets, successors_out.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
+        if encoded:
+            succ, codes = successors_out.reshape(-1), codes_out.reshape(-1)
+            _k.side_decode(offsets, marks, ctx.n_inputs, succ, codes, la.shape, rows, lo, hi, fin)
+        else:
+            sargs = (la.is_box, la.s2l, la.k_lo, la.shape, ctx.eta, Ad, C, ctx.radius)
+            _k.linear_side_blocks(offsets, successors_out.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
         rows += start * ctx.n_inputs
     return fin
 
@@ -505,17 +514,20 @@ def build_linear_boxes(system, grid, plan, successors, codes, chunks, context=No
         parts.append((a, b, *_linear_codes(ctx, a, b, successors[a:b], codes[a:b])))
 
     chunks(codes_of)
-    total = sum(int(o[-1]) for _, _, o, _ in parts)
+    total = sum(int(o[-1]) for _, _, o, _, _ in parts)
     _mem.check(total * (8 + 16 * n + 1), f"the side table of {total} successor boxes outside [D]_eta", plan.budget)
-    rows = np.empty(total, dtype=np.int64)
-    lo = np.empty((total, n), dtype=np.int64)
-    hi = np.empty((total, n), dtype=np.int64)
-    fin = np.ones(total, dtype=np.bool_)
+    # one allocation for the three arrays (contiguous views): large enough for transparent huge pages, where the
+    # three separate ones took ~4 KiB pages (thousands more page faults on the DC grid)
+    buf = np.empty(total * (1 + 2 * n), dtype=np.int64)
+    rows = buf[:total]
+    lo = buf[total : total * (1 + n)].reshape(total, n)
+    hi = buf[total * (1 + n) :].reshape(total, n)
+    fin = np.empty(total, dtype=np.bool_)
     t = 0
-    for a, b, off, marks in parts:
+    for a, b, off, marks, encoded in parts:
         ns = int(off[-1])
         sl = slice(t, t + ns)
-        fin[sl] = _linear_side(ctx, a, successors[a:b], off, marks, rows[sl], lo[sl], hi[sl])
+        _linear_side(ctx, a, successors[a:b], off, marks, rows[sl], lo[sl], hi[sl], fin[sl], codes[a:b], encoded)
         t += ns
     if not fin.all():
         rows, lo, hi = rows[fin], lo[fin], hi[fin]
