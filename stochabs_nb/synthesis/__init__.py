@@ -39,11 +39,13 @@ translation, labels), :mod:`~stochabs_nb.synthesis.games` (the product game and 
 algorithm, memory estimate), :mod:`~stochabs_nb.synthesis.controller` (:class:`Controller`, its
 queries, abstract run and persistence; the file checks in the private ``_controller_file``),
 :mod:`~stochabs_nb.synthesis.refinement` (the two refinements and the one :class:`FeedbackTables` type; re-exported
-by ``controller``), :mod:`~stochabs_nb.synthesis.solver` (:func:`synthesize`) and
+by ``controller``), :mod:`~stochabs_nb.synthesis.solver` (:func:`synthesize`),
+:mod:`~stochabs_nb.synthesis.explain` (:func:`x0_explanation`: why an initial state is not winning) and
 :mod:`~stochabs_nb.synthesis.distributed` (:func:`~stochabs_nb.synthesis.distributed.synthesize_distributed`).
 """
 
 from stochabs_nb.synthesis.controller import Controller
+from stochabs_nb.synthesis.explain import x0_explanation
 from stochabs_nb.synthesis.refinement import (
     AbstractRunRefinement,
     FeedbackTables,
@@ -94,6 +96,7 @@ __all__ = [
     "label_letters",
     "occurring_letters",
     "normalize_semantics",
+    "x0_explanation",
 ]
 
 # private names other modules import today (kept working)
