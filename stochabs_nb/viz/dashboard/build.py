@@ -17,6 +17,7 @@ import numpy as np
 from stochabs_nb.core.coerce import real
 from stochabs_nb.pipeline import Problem
 from stochabs_nb.sets.grid import axis_range
+from stochabs_nb.synthesis.explain import x0_explanation
 
 __all__ = [
     "BuildResult",
@@ -156,6 +157,11 @@ class BuildResult:
     x0_winning : bool
     times : dict
         Seconds spent in ``abstract``, ``synthesize`` and ``simulate``.
+    x0_explanation : str
+        Why ``x0`` is not winning (:func:`stochabs_nb.synthesis.x0_explanation`: its cell, whether it lies within
+        ``eta / 2`` of the boundary of ``D``, which part of the specification fails, the nearest winning state), one
+        line per fact; ``""`` when ``x0`` is winning or not given, one line ``"(no explanation: ...)"`` when the
+        diagnostic itself failed.
 
     References
     ----------
@@ -171,6 +177,7 @@ class BuildResult:
     n_winning: int
     x0_winning: bool
     times: dict = field(default_factory=dict)
+    x0_explanation: str = ""
 
 
 def winning_initial_mask(controller) -> np.ndarray:
@@ -288,17 +295,34 @@ def build_problem(
     report(_stage_span("simulation")[0], "simulation")
     win = winning_initial_mask(ctrl)
     sim = None
-    x0_win = False
+    x0_win, x0_why = False, ""
     if problem.x0 is not None:
         x0_win = bool(ctrl.is_winning(problem.x0))
         if x0_win and n_paths > 0:
             t = time.perf_counter()
             sim = problem.simulate(int(n_paths), int(horizon or 10), refinement=refinement, seed=seed)
             times["simulate"] = time.perf_counter() - t
+        if not x0_win:
+            x0_why = _explain_x0(ctrl, problem.x0, labels, getattr(system, "D", None))
     report(1.0, "done")
     return BuildResult(
-        model=model, controller=ctrl, simulation=sim, n_winning=int(win.sum()), x0_winning=x0_win, times=times
+        model=model,
+        controller=ctrl,
+        simulation=sim,
+        n_winning=int(win.sum()),
+        x0_winning=x0_win,
+        times=times,
+        x0_explanation=x0_why,
     )
+
+
+def _explain_x0(controller, x0, labels, domain) -> str:
+    """:func:`x0_explanation`, or one line saying why there is none (a read-out: the build stands without it)."""
+    try:
+        return x0_explanation(controller, x0, labels, domain)
+    except Exception as exc:  # noqa: BLE001 - a diagnostic of a finished build never fails the build
+        text = " ".join(str(exc).split()) or "no message"
+        return f"(no explanation: {type(exc).__name__}: {text})"
 
 
 def build_and_synthesize(

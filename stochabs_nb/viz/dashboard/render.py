@@ -170,6 +170,23 @@ def _details(full: str, short: str) -> str:
     return f"<details><summary>details</summary><small>{html.escape(full)}</small></details>"
 
 
+def _x0_reason_html(text: str) -> str:
+    """Why ``x0`` is not winning as HTML: its first line shown, the others folded under a "details" toggle."""
+    lines = [" ".join(ln.split()) for ln in str(text or "").splitlines()]
+    lines = [ln for ln in lines if ln]
+    if not lines:
+        return ""
+    out = f"<div class='sab-x0-why' style='color:#b35900'><small>{html.escape(lines[0])}</small></div>"
+    if len(lines) > 1:
+        items = "".join(f"<li>{html.escape(ln)}</li>" for ln in lines[1:])
+        out += (
+            f"<details class='sab-x0-why-details'><summary><small>why x0 is not winning ({len(lines) - 1} more "
+            f"line{'s' if len(lines) > 2 else ''})</small></summary>"
+            f"<ul style='margin:0;padding-left:18px;font-size:smaller'>{items}</ul></details>"
+        )
+    return out
+
+
 def render_readouts(r: dict) -> dict:
     """HTML for each read-out widget from :func:`compute_readouts`'s dict.
 

@@ -22,6 +22,7 @@ from stochabs_nb.viz.dashboard.controls import SLIDER_DECADES, _Debouncer, _Slid
 from stochabs_nb.viz.dashboard.render import (
     _fmt_int,
     _val,
+    _x0_reason_html,
     figure_bound_vs_tau,
     figure_build,
     figure_guarantees,
@@ -738,9 +739,10 @@ class Dashboard(_SliderControls, _VBox):
             if self.x0 is None
             else (f"; x0 = {np.array2string(self.x0, precision=3)} is {'winning' if res.x0_winning else 'not winning'}")
         )
+        why = "" if self.x0 is None or res.x0_winning else getattr(res, "x0_explanation", "")
         self.build_out.value = (
             f"winning region: {_val('n-winning', res.n_winning, _fmt_int(res.n_winning))} of "
-            f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>"
+            f"{_fmt_int(res.model.n_states)} states{x0txt} <small>({tt})</small>{_x0_reason_html(why)}"
         )
         self.build_plot.value = figure_build(res, self.labels, x0=self.x0)
         self.build_plot.layout.display = ""
