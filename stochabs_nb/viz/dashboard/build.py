@@ -158,10 +158,10 @@ class BuildResult:
     times : dict
         Seconds spent in ``abstract``, ``synthesize`` and ``simulate``.
     x0_explanation : str
-        Why ``x0`` is not winning (:func:`stochabs_nb.synthesis.x0_explanation`: its cell, whether it lies within
-        ``eta / 2`` of the boundary of ``D``, which part of the specification fails, the nearest winning state), one
-        line per fact; ``""`` when ``x0`` is winning or not given, one line ``"(no explanation: ...)"`` when the
-        diagnostic itself failed.
+        Why ``x0`` is not winning (:func:`stochabs_nb.synthesis.explain.x0_explanation`: its cell, whether it lies
+        within ``eta / 2`` of the boundary of ``D``, which part of the specification fails, the nearest winning
+        state), one line per fact; ``""`` when ``x0`` is winning or not given, one line ``"(no explanation: ...)"``
+        when the diagnostic itself failed.
 
     References
     ----------
