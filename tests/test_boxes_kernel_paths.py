@@ -254,3 +254,38 @@ def test_encoded_side_boxes_equal_the_side_pass(union, far, frac):
     for a, b in zip(*outs):
         np.testing.assert_array_equal(a, b)
     assert outs[0][4].size > 0 and ((not far) or not outs[0][5].all())
+
+
+@pytest.mark.parametrize("union", [False, True])
+def test_box_codes_in_thread_pieces_equal_one_call(union):
+    """``linear_box_codes`` runs its kernel over pieces of whole blocks in threads: the same outputs as one call."""
+    import numba
+
+    eta, k = 0.01, 3
+    rng = np.random.default_rng(53 + union)
+    g = _grid(union, eta)
+    assert g.n_states > 8 * KR.BOX_BLOCK  # at least two threads' pieces
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties=False)
+    r = eta * (1 + GRID_TOL) + 0.2 * eta
+    N, start = g.n_states, 3
+    M = N - start
+    nb = -(-M // KR.BOX_BLOCK)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+    outs = []
+    for threads in (2, 1):
+        old = numba.get_num_threads()
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        try:
+            succ = np.empty((M, k), g.index_dtype)
+            codes = np.empty((M, k), np.uint8)
+            sinks = np.empty(nb, np.int64)
+            marks = np.empty(nb * KR.MARK_WORDS, np.uint64)
+            enc = np.ones(1, np.int64)
+            nbad = KR.linear_box_codes(start, N, *args, succ, codes, sinks, marks, enc)
+        finally:
+            numba.set_num_threads(old)
+        outs.append((np.int64(nbad), enc, succ, codes, sinks, marks))
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
+    assert outs[0][1][0] == 1 and np.any(outs[0][2] < -1)

@@ -46,6 +46,7 @@ from stochabs_nb._kernels.lattice import coords as _coords
 from stochabs_nb._kernels.lattice import nearest_state as _nearest
 from stochabs_nb._kernels.lattice import BLOCK_STATES as _NB
 from stochabs_nb._kernels.lattice import EXACT_LIMIT as _EXACT
+from stochabs_nb._kernels.lattice import in_threads as _in_threads
 from stochabs_nb._kernels.lattice import round_half_away
 from stochabs_nb._kernels.relation import (  # the "all" relation, re-exported under its old home
     BOX_BAD,
@@ -163,26 +164,10 @@ def linear_nearest_chunk(start, stop, is_box, s2l, l2s, k_lo, shape, strides, et
 def _rows_in_threads(start, stop, args, out):
     """:func:`_linear_nearest_rows` over ranges of whole ``_NB``-state blocks in Numba's number of threads.
 
-    The kernel is serial and ``nogil`` (``parallel=True`` cost seconds more of compiling on a cold start); every
-    state's row of ``out`` depends only on the state, so the ranges give the same values bit for bit.
+    The kernel is serial and ``nogil`` (:func:`~stochabs_nb._kernels.lattice.in_threads`); every state's row of
+    ``out`` depends only on the state, so the ranges give the same values bit for bit.
     """
-    import numba
-
-    m = stop - start
-    t = max(1, min(int(numba.get_num_threads()), m // (4 * _NB)))
-    if t == 1:
-        _linear_nearest_rows(start, stop, *args, out)
-        return
-    per = -(-(-(-m // (2 * t))) // _NB) * _NB
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=t) as pool:
-        futs = [
-            pool.submit(_linear_nearest_rows, a, min(stop, a + per), *args, out[a - start : min(stop, a + per) - start])
-            for a in range(start, stop, per)
-        ]
-        for f in futs:
-            f.result()
+    _in_threads(start, stop, _NB, lambda a, b: _linear_nearest_rows(a, b, *args, out[a - start : b - start]))
 
 
 @njit(nogil=True, cache=True)

@@ -22,13 +22,49 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["coords", "round_half_away", "nearest_state", "BLOCK_STATES", "EXACT_LIMIT"]
+__all__ = ["coords", "round_half_away", "nearest_state", "BLOCK_STATES", "EXACT_LIMIT", "in_threads"]
 
 #: states per prange block of the linear kernels (the nearest rows and the successor boxes: their scratch
 #: ``n x BLOCK_STATES`` flows stay in L1/L2)
 BLOCK_STATES = 512
 #: the lattice (``|k|``, ``k_lo``, ``k_lo + shape``) must be exact in float64 for the float-domain bounds check
 EXACT_LIMIT = float(1 << 52)
+
+
+def in_threads(start, stop, block, work):
+    """``work(a, b)`` over pieces of ``start .. stop`` (whole ``block``-state blocks from ``start``) in threads.
+
+    Numba's number of threads (1: one call in this thread); two pieces per thread, so a thread whose core is busy
+    with another process holds up at most a quarter of the range.  The kernels called are serial and ``nogil``
+    (``parallel=True`` costs seconds more of compiling on a cold start, and its barrier spins on a loaded machine);
+    every state's outputs depend on the state alone, so the pieces give the same values bit for bit.
+
+    Parameters
+    ----------
+    start, stop : int
+        The range of states.
+    block : int
+        Piece boundaries are ``start`` plus multiples of ``block``.
+    work : callable
+        ``work(a, b)`` for a piece ``a .. b``.
+
+    Returns
+    -------
+    list
+        The results of ``work`` in the order of the pieces.
+    """
+    import numba
+
+    m = stop - start
+    t = max(1, min(int(numba.get_num_threads()), m // (4 * block)))
+    if t == 1:
+        return [work(start, stop)]
+    per = -(-(-(-m // (2 * t))) // block) * block
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=t) as pool:
+        futs = [pool.submit(work, a, min(stop, a + per)) for a in range(start, stop, per)]
+        return [f.result() for f in futs]
 
 
 @njit(cache=True, inline="always")

@@ -17,6 +17,7 @@ from numba import njit, prange
 from stochabs_nb._kernels.lattice import BLOCK_STATES as _NB
 from stochabs_nb._kernels.lattice import EXACT_LIMIT as _EXACT
 from stochabs_nb._kernels.lattice import coords as _coords
+from stochabs_nb._kernels.lattice import in_threads as _in_threads
 from stochabs_nb._kernels.lattice import round_half_away
 
 __all__ = [
@@ -306,7 +307,7 @@ def linear_box_codes(
         e[0] = 1 if span < float(np.iinfo(succ.dtype).max) else 0
     args = (start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks, e)
     if exact and succ.flags.c_contiguous and codes.flags.c_contiguous and C.flags.c_contiguous:
-        nbad = int(_linear_box_rows_k(*args))
+        nbad = _box_rows_in_threads(*args)
     else:
         e[0] = 0
         nbad = int(_linear_box_pairs_k(*args[:-1]))
@@ -367,7 +368,27 @@ def _linear_box_pairs(start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, 
     )
 
 
-@njit(parallel=True, cache=True)
+def _box_rows_in_threads(start, stop, *args):
+    """:func:`_linear_box_rows_k` over pieces of whole blocks in threads (:func:`~.lattice.in_threads`)."""
+    lead, (succ, codes, sinks, marks, enc) = args[:-5], args[-5:]
+
+    def work(a, b):
+        i0, i1 = (a - start) // _NB, -(-(b - start) // _NB)
+        e = enc.copy()
+        o = (
+            succ[a - start : b - start],
+            codes[a - start : b - start],
+            sinks[i0:i1],
+            marks[i0 * MARK_WORDS : i1 * MARK_WORDS],
+        )
+        return int(_linear_box_rows_k(a, b, *lead, *o, e)), int(e[0])
+
+    res = _in_threads(start, stop, _NB, work)
+    enc[0] = res[0][1]  # the same decision in every piece (it depends on the lattice and the radius alone)
+    return sum(r[0] for r in res)
+
+
+@njit(nogil=True, cache=True)
 def _linear_box_rows_k(
     start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks, enc
 ):
@@ -424,7 +445,7 @@ def _linear_box_rows_k(
     sw = float(shape[n - 1] + 4)
     nblocks = (M + _NB - 1) // _NB
     nbad = 0
-    for blk in prange(nblocks):
+    for blk in range(nblocks):
         r0 = blk * _NB
         L = min(M, r0 + _NB) - r0
         x = np.empty(n)
