@@ -19,17 +19,19 @@ With ``--rounds N`` every case runs N times
 log peak RSS against log states per mode and stage (peak RSS includes the interpreter and the warm-up, printed as
 "base", so its exponent is below the increment's at small sizes).  The 16x ``"all"`` row is compared with the issue's
 target (abstraction + synthesis <= 10 s and <= 3 GiB).  The largest cases run last; a case that the package refuses
-(``MemoryBudgetError``) is printed as refused; the 16x ``"all"`` case is skipped when less than 14 GiB is available.
+(``MemoryBudgetError``) is printed as refused; the 16x ``"all"`` case is skipped when less than 4 GiB is available.
 The load average is printed at start and end: other processes on this shared machine slow the timings down.
 
 Each child also reports the abstraction's page faults (``ru_minflt``), its system and process CPU time.  With
 ``--in-process`` the same builds run once more in THIS interpreter, interleaved (every round: each factor, nearest
 then all), timed the same way (medians, ratios, exponents of time, and of ``model.memory_bytes``: the bytes the model
 holds; a process's peak RSS cannot be attributed to one of several builds).  The headline (the target) is the
-fresh-interpreter table: its peak RSS is the build's own, and each build starts from a fresh allocator as a
-user's script does; the in-process rows show the steady state of a process that has built (and freed) models
-before: glibc serves the smaller arrays (below its dynamic mmap threshold, at most 32 MiB) from heap pages that
-were touched already, the largest ones are fresh mappings in both settings.
+fresh-interpreter table: its peak RSS is the build's own, and each build starts as a user's script does, with no
+memory freed by an earlier build of the process.  In one process the ratios depend on the order of the builds: a
+build after a larger one gets the transparent huge pages that one freed (measured at 16x: ``"nearest"`` after a
+freed ``"all"`` model 0.65 s with 0.08 s of system time, the first ``"nearest"`` of the process 1.42 s with 0.96 s;
+on this machine a huge page the kernel must first compact costs ~1.4 ms per MiB of first touch), so ``"nearest"``
+(built first in each round, after the previous round's larger ``"all"``) is favoured there.
 """
 
 from __future__ import annotations
