@@ -332,12 +332,13 @@ def test_linear_box_kernels_block_and_pair_forms_agree(union):
 def test_linear_rows_cover_the_exact_flow_far_from_the_origin():
     """A row holds every lattice point within eta of the EXACT flow: the radius adds the proved rounding bound.
 
-    An integrator x+ = x + u with u = eta on D = [1e7, 1e7 + 0.2], eta = 1e-3: the exact successor of k eta is
-    (k + 1) eta, so its row must hold the states s, s + 1, s + 2 (relative rounding near 1e7 is ~1e-9, larger than
-    the 1e-12 eta of GRID_TOL); the grid itself stays in D (no lattice point below 1e7 or above 1e7 + 0.2)."""
+    An integrator x+ = x + u with u = eta on D = [1e7, 1e7 + 0.2], eta = 1e-2: the exact successor of k eta is
+    (k + 1) eta, so its row must hold the states s, s + 1, s + 2 (the rounding near 1e7 is ~4e-9, far larger than
+    the 1e-12 eta of GRID_TOL, and within the design's allowance 1e-6 eta, which the build enforces); the grid
+    itself stays in D (no lattice point below 1e7 or above 1e7 + 0.2)."""
     from stochabs_nb.systems import LinearSystem
 
-    eta, x0 = 1e-3, 1e7
+    eta, x0 = 1e-2, 1e7
     sysm = LinearSystem(A=[[0.0]], B=[[1.0]], sigmas=[[[0.0]]], U=Box([-1], [1]), D=Box([x0], [x0 + 0.2]))
     for rel in ("boxes", "csr"):
         m = abstract(sysm, 1.0, eta, successors="all", inputs=np.array([[eta]]), relation=rel)

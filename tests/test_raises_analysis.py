@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stochabs_nb import Box, FiniteSet, LinearSystem
+from stochabs_nb import Box, FiniteSet, LinearSystem, abstract
 from stochabs_nb.abstraction.linear import build_linear, discretisation_checked
 from stochabs_nb.abstraction.plan import check_integration_error, estimate_memory, plan_build
 from stochabs_nb.abstraction.points import flow_points, validated_flow
@@ -258,8 +258,12 @@ def test_check_integration_error_raises():
     check_integration_error(s, 0.1, "nearest", 0.0, True, None, 1e-3)  # within the allowance: no refusal
     with pytest.raises(ValueError, match="exceeds what the design assumes"):
         check_integration_error(s, 0.1, "nearest", 1e-3, True, None, 1e-3)
-    with pytest.raises(ValueError, match="exceeds eta/4"):
+    # "all" is held to the same allowance: the design's transition radius eta + 2 e_int assumes it
+    with pytest.raises(ValueError, match="exceeds what the design assumes for successors='all'"):
         check_integration_error(s, 0.1, "all", 0.05, True, None, 1e-3)
+    with pytest.raises(ValueError, match="exceeds what the design assumes for successors='all'"):
+        check_integration_error(s, 0.1, "all", 1e-3, True, None, 1e-3)
+    check_integration_error(s, 0.1, "all", 0.0, True, None, 1e-3)
     with pytest.raises(ValueError, match="exceeds what the design assumes"):
         check_integration_error(s, 0.1, "nearest", float("nan"), True, None, 1e-3)
 
@@ -276,6 +280,22 @@ def test_build_linear_raises():
     plan = plan_build(s, 40.0, 0.5, mu=1.0)
     with pytest.raises(ValueError, match="exceeds what the design assumes"):
         build_linear(s, Grid(s.D, plan.eta), plan)
+
+
+@pytest.mark.parametrize("successors", ["nearest", "all"])
+def test_all_build_held_to_the_design_allowance(successors):
+    # e^{25} ~ 7e10: the rounding of A_d x is ~2.7e-3 eta, over the 1e-6 eta the design assumes for either mode
+    # (successors="all" used to accept it up to eta/4, so the design's epsilon did not cover the build)
+    s = LinearSystem(
+        np.array([[25.0, 0.0], [0.0, -1.0]]),
+        np.array([[1.0], [1.0]]),
+        [0.05 * np.eye(2)],
+        U=Box([-1.0], [1.0]),
+        D=Box([-1.0, -1.0], [1.0, 1.0]),
+        name="fast",
+    )
+    with pytest.raises(ValueError, match=f"exceeds what the design assumes for successors='{successors}'"):
+        abstract(s, 1.0, 0.1, 0.5, successors=successors, progress=False)
 
 
 def test_points_integrators_raise():

@@ -37,9 +37,10 @@ common P-norm (an LMI over the Jacobian's vertices), (c) the local error
 ``Psi_h(y) - Phi_h(y) = sum_j D_j(y) h^j + R_8`` and (d) the rounding of one step; the kernels
 accumulate ``E <- e^{-c_cell h} E + local(cell, h) + rounding`` from each pair's own states and
 steps.  The build is refused (``ValueError``) when the bound exceeds what the design assumes:
-``integration_error_allowance(system, eta)`` of :mod:`stochabs_nb.analysis.design` for
-``successors="nearest"`` (transition radius ``eta/2`` plus the allowance), ``eta/4`` for
-``successors="all"`` (radius ``eta`` plus the pair's bound).  A drift the arithmetic cannot
+``integration_error_allowance(system, eta)`` of :mod:`stochabs_nb.analysis.design`, in both
+successor modes (the design's transition radius is ``eta/2`` plus the allowance with
+``successors="nearest"``, ``eta`` plus twice the allowance with ``"all"``, whose boxes have radius
+``eta`` plus the pair's own bound).  A drift the arithmetic cannot
 follow (``math.sin``, branches on the state) keeps the former *estimate*: embedded error sums
 times a constant measured on a validation sample (``integration_error_rigorous=False``).
 
@@ -218,8 +219,8 @@ def abstract(
     ValueError
         A drift that raises, returns the wrong shape, complex or non-finite values along a trajectory (naming the
         state), or that Numba compiles to other values; an integration tolerance that cannot be met; an
-        integration error bound over what the design assumes (``successors="nearest"``: over
-        :func:`stochabs_nb.analysis.design.integration_error_allowance`; ``"all"``: over ``eta/4``).  With
+        integration error bound over what the design assumes (over
+        :func:`stochabs_nb.analysis.design.integration_error_allowance`, in both successor modes).  With
         ``executor``: every refusal of :func:`~stochabs_nb.abstraction.distributed.abstract_distributed`
         (a :class:`~stochabs_nb.abstraction.chunked.StoreError` for an existing store, a worker's
         ``MemoryBudgetError``).

@@ -41,7 +41,8 @@ _MODES = ("nearest", "all")
 #: default integration tolerance relative to eta (local error per step <= rtol * eta)
 DEFAULT_RTOL = 1e-3
 
-#: the build is refused when the estimated global integration error exceeds this fraction of eta
+#: the largest integration error, as a fraction of eta, that the successor boxes' offset bound provides for
+#: (the build itself refuses any error over the design's allowance, far below it)
 MAX_ERROR_FRACTION = 0.25
 
 #: per-trajectory step limit of the Dormand--Prince kernel
@@ -655,8 +656,10 @@ class LatticeArgs:
 def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rtol):
     """Refuse a build whose integration error breaks the design's assumption.
 
-    ``successors="nearest"``: at most :func:`stochabs_nb.analysis.design.integration_error_allowance`;
-    ``"all"``: at most ``MAX_ERROR_FRACTION * eta`` (see :func:`~stochabs_nb.abstraction.abstract`).
+    Both successor modes: at most :func:`stochabs_nb.analysis.design.integration_error_allowance`, the
+    ``e_int`` that :func:`stochabs_nb.analysis.design.design` assumes by default in the transition radius
+    (``eta/2 + e_int`` nearest, ``eta + 2 e_int`` all); ``"all"`` used to allow up to ``eta/4``, more than the
+    design assumed.
 
     Parameters
     ----------
@@ -684,7 +687,7 @@ def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rto
     ValueError
         When ``max_err`` exceeds what the design assumes (also when it is NaN).
     InputError
-        ``successors="nearest"`` and ``system`` is not a System, or ``eta`` not a number >= 0
+        When ``system`` is not a System, or ``eta`` not a number >= 0
         (:func:`~stochabs_nb.analysis.design.integration_error_allowance`).
 
     References
@@ -697,27 +700,21 @@ def check_integration_error(system, eta, successors, max_err, rigorous, ctx, rto
     what = ("rigorous rounding bound" if linear else "rigorous bound") if rigorous else "estimate"
     if not linear and not rigorous and ctx is not None and ctx.get("note"):
         what += f" ({ctx['note']})"
-    if successors == "nearest":
-        allow = _design.integration_error_allowance(system, eta)
-        frac = _design.LINEAR_INTEGRATION_FRACTION if linear else _design.NONLINEAR_INTEGRATION_FRACTION
-        if not (max_err <= allow):
-            fix = (
-                "Use a larger eta (the allowance scales with it), a shorter tau (the bound grows with the size of "
-                "A_d = e^(A tau) and of its flow) or successors='all' (radius eta plus the per-pair bound)."
-                if linear
-                else f"Use a shorter tau, a larger eta, a smaller rtol (now {rtol:g}) or successors='all' (radius eta "
-                "plus the per-pair bound)."
-            )
-            raise ValueError(
-                f"The integration error {what} {max_err:.3g} of xi_bar(tau) exceeds what the design assumes for "
-                f"successors='nearest': at most integration_error_allowance = {frac:g} x eta = {allow:.3g} (the "
-                f"transition radius is eta/2 plus this allowance; docs/integration_error.md). {fix}"
-            )
-    elif not (max_err <= MAX_ERROR_FRACTION * eta):
+    allow = _design.integration_error_allowance(system, eta)
+    frac = _design.LINEAR_INTEGRATION_FRACTION if linear else _design.NONLINEAR_INTEGRATION_FRACTION
+    if not (max_err <= allow):
+        radius = "eta/2 plus this allowance" if successors == "nearest" else "eta plus twice this allowance"
+        fix = (
+            "Use a larger eta (the allowance scales with it) or a shorter tau (the bound grows with the size of "
+            "A_d = e^(A tau) and of its flow)."
+            if linear
+            else f"Use a shorter tau, a larger eta or a smaller rtol (now {rtol:g})."
+        )
         raise ValueError(
-            f"The integration error {what} {max_err:.3g} exceeds eta/4 = {eta / 4:.3g} (successors='all' uses the "
-            f"radius eta plus the per-pair bound; above eta/4 the relation is too coarse): lower rtol (now {rtol:g}), "
-            "shorten tau or use a larger eta."
+            f"The integration error {what} {max_err:.3g} of xi_bar(tau) exceeds what the design assumes for "
+            f"successors={successors!r}: at most integration_error_allowance = {frac:g} x eta = {allow:.3g} (the "
+            f"transition radius the design's precision condition uses is {radius}; a larger error would make its "
+            f"epsilon unsound; docs/integration_error.md). {fix}"
         )
 
 
