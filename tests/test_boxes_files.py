@@ -138,14 +138,53 @@ def test_crafted_boxes_refused(setup, name, edit, word):
     assert f"{name}.npz" in msg and word in msg, msg
 
 
+def _shrunk_to_nearest(a, m):
+    """Every box of a pair whose successor is a state replaced by the zero shape (the nearest successor alone)."""
+    zero = int(np.flatnonzero((a["box_shapes"] == 0).all(axis=(1, 2)))[0])
+    a["box_codes"][a["successors"] >= 0] = zero
+
+
+def test_shrunk_boxes_refused(setup):
+    """A file whose boxes were shrunk to one point wide (a smaller relation: more states would win than the system
+    supports; the audit found such a file accepted) is refused, naming the pair and the shape."""
+    bad = _resign(setup["src"], setup["dir"] / "shrunk.npz", _shrunk_to_nearest)
+    with pytest.raises(
+        ValueError, match=r"shrunk\.npz.*box_codes\[\d+, \d+\] = \d+ names the box .* one lattice point"
+    ):
+        SymbolicModel.load(bad)
+
+
+def test_shrunk_boxes_refused_in_a_store(tmp_path):
+    """The same shrinking written into a Zarr store block: open_zarr refuses it."""
+    pytest.importorskip("zarr")
+    from stochabs_nb.abstraction.chunked import StoreError, open_zarr, to_zarr, write_block
+    from stochabs_nb.sets import Box
+    from stochabs_nb.systems import LinearSystem
+
+    s = LinearSystem(np.array([[0.5]]), np.array([[1.0]]), [0.05 * np.eye(1)], U=Box([-1], [1]), D=Box([-2], [2]))
+    m = abstract(s, 0.2, 0.1, 0.5, successors="all", progress=False)
+    p = str(tmp_path / "u1.zarr")
+    to_zarr(m, p, chunk_states=41)
+    open_zarr(p, s)  # the genuine store loads
+    zero = int(np.flatnonzero((np.asarray(m.boxes.shapes) == 0).all(axis=(1, 2)))[0])
+    codes = np.array(m.boxes.codes)
+    codes[np.asarray(m.successors) >= 0] = zero
+    write_block(p, 0, np.array(m.successors), codes)
+    with pytest.raises(StoreError, match="one lattice point wide"):
+        open_zarr(p, s)
+
+
 def test_valid_but_altered_boxes_are_harmless(setup):
-    """Codes changed to other valid codes and side boxes moved within the limits: the file loads, and every box
-    kernel stays in bounds and agrees with the NumPy definition of the rows."""
+    """Codes changed to other valid codes (boxes at least two points wide per axis) and side boxes moved within
+    the limits: the file loads, and every box kernel stays in bounds and agrees with the NumPy definition of the
+    rows."""
     rng = np.random.default_rng(5)
 
     def edit(a, m):
         c = a["box_codes"]
-        c[...] = rng.integers(0, a["box_shapes"].shape[0], size=c.shape)
+        sh = a["box_shapes"].astype(int)
+        wide = np.flatnonzero(np.all(sh[:, 1] - sh[:, 0] >= 1, axis=1))
+        c[...] = wide[rng.integers(0, wide.size, size=c.shape)]
         a["box_outside_lo"][:] = -64
         a["box_outside_hi"][:] = a["box_outside_lo"] + rng.integers(0, 3, size=a["box_outside_lo"].shape)
 

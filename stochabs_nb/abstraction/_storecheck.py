@@ -34,6 +34,8 @@ from stochabs_nb.abstraction.model import (
     _int_dtype,
     _lattice_extent,
     _meta_number,
+    _refuse_thin,
+    _thin_shapes,
 )
 
 #: the store attribute holding :func:`content_digest`
@@ -122,6 +124,10 @@ def check_block(i, a, b, k, N, out, tabs, bad):
         if badc.any():
             e = int(np.argmax(badc))
             raise bad(f"block {i}: codes[{a + e // k}, {e % k}] = {int(c[e])} is beyond the {C} shapes")
+        sf = s.reshape(-1)
+        thin = _thin_shapes(tabs["shapes"])
+        if thin[c[sf >= 0]].any():
+            _refuse_thin(a * k, k, sf, c, thin, tabs["shapes"], f"block {i}: codes", bad)
         op = tabs["outside_pairs"]
         i0, i1 = np.searchsorted(op, a * k), np.searchsorted(op, b * k)
         sel = op[i0:i1] - a * k

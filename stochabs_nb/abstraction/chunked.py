@@ -19,7 +19,10 @@ The markers and the ``content_sha256`` attribute (SHA-256 of the metadata and th
 :func:`finish_store`, checked on open) are unkeyed: they catch accidents, not a crafted store.  The boundary is the
 content validation of :mod:`stochabs_nb.abstraction._storecheck`, the checks of :meth:`SymbolicModel.load`: on
 every open the metadata, domain, lattice extent, inputs and box tables (every side box meeting the outside of
-``[D]_eta``), and on every block read, before any kernel sees it, its successors, codes, outside pairs and CSR rows.
+``[D]_eta``), and on every block read, before any kernel sees it, its successors, codes (no box one lattice
+point wide), outside pairs and CSR rows.  These keep every kernel in bounds and refuse what no build writes; they
+cannot show that the relation is the system's (a crafted store can hold another valid-looking one): the
+guarantees rest on a store written by a build.
 
 :class:`~stochabs_nb.abstraction.chunked_model.ChunkedModel` (in its own module, re-exported here) behaves as a
 :class:`~stochabs_nb.abstraction.model.SymbolicModel` to every consumer: its arrays are read (each block verified)

@@ -347,7 +347,13 @@ class SymbolicModel:
         The file's SHA-256 is unkeyed (anyone can recompute it): it catches accidents, it is not a security
         boundary.  What makes a crafted file harmless is the content validation, which runs on every load: every
         array a kernel indexes with is checked against the dimensions it is used with (see ``_model_from``), so no
-        file can make a kernel read or write out of bounds.
+        file can make a kernel read or write out of bounds.  It also refuses what no build produces (a successor
+        outside its pair's related states, a successor box one lattice point wide along an axis, a side box
+        inside ``[D]_eta``), but it cannot show that the relation is the one of ``system``: a crafted file can
+        still hold another valid-looking relation (a box two points wide where the build made three, other
+        nearest successors), and a smaller relation makes more states winning than the system supports.  The
+        guarantees rest on a model built by :func:`~stochabs_nb.abstraction.abstract`; for a file of unknown
+        origin, rebuild the model and compare (``np.array_equal`` of ``successors`` and of the boxes' codes).
         """
         path = as_path(path)
         if system is not None and not callable(getattr(system, "fingerprint", None)):
@@ -690,12 +696,15 @@ def _boxes_from(arrays, grid, succ, bad):
         raise bad(f"box_codes ({codes.dtype}, shape {codes.shape}) is not a uint8/uint16/uint32 ({N}, {k}) array")
     bound = _check_box_shapes(shapes, n, "box_shapes", bad)
     C = shapes.shape[0]
+    thin = _thin_shapes(shapes)
     flat_s, flat_c = succ.reshape(-1), codes.reshape(-1)
     for a in range(0, P, _CHUNK_PAIRS):
         b = min(P, a + _CHUNK_PAIRS)
         cs = flat_c[a:b][flat_s[a:b] >= 0]
         if cs.size and int(cs.max()) >= C:
             raise bad(f"box_codes reach {int(cs.max())}, beyond the {C} box_shapes")
+        if cs.size and thin[cs].any():
+            _refuse_thin(a, k, flat_s[a:b], flat_c[a:b], thin, shapes, "box_codes", bad)
     olo, ohi = _check_side_tables(op, olo, ohi, grid, P, bound, "box_", bad, flat_s)
     codes, shapes = np.ascontiguousarray(codes), np.ascontiguousarray(shapes)
     op, olo, ohi = np.ascontiguousarray(op), np.ascontiguousarray(olo), np.ascontiguousarray(ohi)
@@ -705,6 +714,29 @@ def _boxes_from(arrays, grid, succ, bad):
         return SuccessorBoxes(grid, succ, codes, shapes, op, olo, ohi)
     except ValueError as exc:
         raise bad(f"its successor boxes are inconsistent ({exc})") from None
+
+
+def _thin_shapes(shapes) -> np.ndarray:
+    """Per shape of ``shapes`` (C, 2, n): is it one lattice point wide along some axis?
+
+    A built box is the lattice points within ``eta (1 + GRID_TOL) + e_int >= eta`` of the computed flow, an
+    interval longer than two lattice steps along every axis, so it holds at least two points per axis; a box one
+    point wide (the nearest successor alone, say) can only come from a crafted file, whose smaller relation
+    would make more states winning than the system supports.
+    """
+    s32 = np.asarray(shapes).astype(np.int32)
+    return np.any(s32[:, 1] - s32[:, 0] < 1, axis=1)
+
+
+def _refuse_thin(a, k, succ_part, codes_part, thin, shapes, name, bad) -> None:
+    """Raise ``bad`` for the first pair (from pair ``a`` on) whose successor is a state and whose box is thin."""
+    e = int(np.argmax((succ_part >= 0) & thin[np.minimum(codes_part, thin.size - 1)]))
+    p, c = a + e, int(codes_part[e])
+    raise bad(
+        f"{name}[{p // k}, {p % k}] = {c} names the box {np.asarray(shapes)[c].astype(int).tolist()}, one lattice "
+        "point wide along an axis: a built successor box spans at least two points per axis (radius >= eta), so "
+        "this relation is not one the abstraction produces"
+    )
 
 
 def _check_box_shapes(shapes, n, name, bad) -> int:
