@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from stochabs_nb._kernels import relation as KR
+from stochabs_nb._kernels import side_boxes as KS
 from stochabs_nb.abstraction.plan import LatticeArgs
 from stochabs_nb.abstraction.ranges import offset_bound
 from stochabs_nb.core.coerce import InputError
@@ -101,12 +102,12 @@ def test_side_blocks_equal_per_pair_side_boxes_clipped(union, far):
     lo, hi = np.empty((ns, 2), np.int64), np.empty((ns, 2), np.int64)
     fin = np.ones(ns, np.bool_)
     sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
-    KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin)
+    KS.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin)
     want_rows = np.flatnonzero(succ.reshape(-1) == -1)
     np.testing.assert_array_equal(rows, want_rows)
     lo2, hi2 = np.empty((ns, 2), np.int64), np.empty((ns, 2), np.int64)
     fin2 = np.ones(ns, np.bool_)
-    KR.linear_side_boxes(want_rows, start, *sargs, lo2, hi2, fin2)
+    KS.linear_side_boxes(want_rows, start, *sargs, lo2, hi2, fin2)
     np.testing.assert_array_equal(fin, fin2)
     assert (not far) or not fin.all()
     shape = np.asarray(g.shape, np.int64)
@@ -131,7 +132,7 @@ def test_axis_ends_equal_axis_range():
         for rf in (1.0 + GRID_TOL, 1.25, 0.4, 1.5, 2.0, 2.7):
             r = rf * eta
             for y in ys:
-                assert KR._axis_ends(y, r, eta) == KR._axis_range(y, r, eta), (y, r, eta)
+                assert KS._axis_ends(y, r, eta) == KR._axis_range(y, r, eta), (y, r, eta)
 
 
 def test_side_box_of_an_astronomically_far_flow_is_the_sink_slab():
@@ -151,7 +152,7 @@ def test_side_box_of_an_astronomically_far_flow_is_the_sink_slab():
     lo, hi = np.empty((N * k, 2), np.int64), np.empty((N * k, 2), np.int64)
     fin = np.ones(N * k, np.bool_)
     sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
-    KR.linear_side_blocks(offsets, succ.reshape(-1), 0, *sargs, rows, lo, hi, fin)
+    KS.linear_side_blocks(offsets, succ.reshape(-1), 0, *sargs, rows, lo, hi, fin)
     assert fin.all()
     assert np.all(lo[0::2, 0] == g.shape[0]) and np.all(hi[0::2, 0] == g.shape[0])
     assert np.all(lo[1::2, 0] == -1) and np.all(hi[1::2, 0] == -1)
@@ -202,7 +203,7 @@ def test_sink_marks_and_the_side_boxes_through_them(union, frac):
         rows = np.full(ns, -5, np.int64)
         lo, hi = np.full((ns, 2), -9, np.int64), np.full((ns, 2), -9, np.int64)
         fin = np.ones(ns, np.bool_)
-        KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, mk)
+        KS.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, mk)
         got.append((rows, lo, hi, fin))
     for a, b in zip(*got):
         np.testing.assert_array_equal(a, b)
@@ -247,9 +248,9 @@ def test_encoded_side_boxes_equal_the_side_pass(union, far, frac):
         fin = np.ones(ns, np.bool_)
         if encoded:
             assert np.any(succ < -1)  # left encoded until the decode
-            KR.side_decode(offsets, marks, k, succ.reshape(-1), codes.reshape(-1), la.shape, rows, lo, hi, fin)
+            KS.side_decode(offsets, marks, k, succ.reshape(-1), codes.reshape(-1), la.shape, rows, lo, hi, fin)
         else:
-            KR.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
+            KS.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
         outs.append((np.int64(nbad), succ, codes, sinks, rows, fin, lo[fin], hi[fin]))
     for a, b in zip(*outs):
         np.testing.assert_array_equal(a, b)

@@ -11,7 +11,8 @@ from zero), so that the NumPy reference (``tests/reference_abstraction.py``) agr
 
 This module holds the linear-system kernels, the rounding of computed flows to states and the vectorisable ``vsin`` /
 ``vcos`` of the lane-wise drift; the ``"all"`` relation (its balls and successor boxes) lives in
-:mod:`stochabs_nb._kernels.relation` and is re-exported here.  The Dormand--Prince kernels live in
+:mod:`stochabs_nb._kernels.relation` (its side table: :mod:`stochabs_nb._kernels.side_boxes`) and is re-exported
+here.  The Dormand--Prince kernels live in
 :mod:`stochabs_nb._kernels.flow` and are re-exported here (``ST_*``, ``DRIFT_TYPE``, ``get_*_kernel``, ...).
 """
 
@@ -61,11 +62,13 @@ from stochabs_nb._kernels.relation import (  # the "all" relation, re-exported u
     box_row_counts,
     box_row_fill,
     linear_box_codes,
+    sink_rows,
+)
+from stochabs_nb._kernels.side_boxes import (  # the side boxes, re-exported with the rest of the "all" relation
     linear_side_blocks,
     linear_side_boxes,
     side_boxes,
     side_decode,
-    sink_rows,
 )
 
 __all__ = [

@@ -456,7 +456,7 @@ def _linear_codes(ctx, start, stop, successors_out, codes_out):
 def _linear_side(ctx, start, successors_out, offsets, marks, rows, lo, hi, fin=None, codes_out=None, encoded=False):
     """Phase 2: the side boxes of the range's sink pairs into ``rows`` (global pairs), ``lo``, ``hi``; finite mask
     (into ``fin`` when given).  ``encoded``: phase 1 left them in ``successors_out`` and ``codes_out``
-    (``_kernels.relation.side_decode`` writes them and restores the outputs)."""
+    (``_kernels.side_boxes.side_decode`` writes them and restores the outputs)."""
     la = ctx.lattice
     Ad, C = ctx.linear
     if fin is None:
