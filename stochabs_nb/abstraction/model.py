@@ -717,12 +717,8 @@ def _boxes_from(arrays, grid, succ, bad):
 
 
 def _thin_shapes(shapes) -> np.ndarray:
-    """Per shape of ``shapes`` (C, 2, n): is it one lattice point wide along some axis?
-
-    A built box is the lattice points within ``eta (1 + GRID_TOL) + e_int >= eta`` of the computed flow, an
-    interval longer than two lattice steps along every axis, so it holds at least two points per axis; a box one
-    point wide (the nearest successor alone, say) can only come from a crafted file, whose smaller relation
-    would make more states winning than the system supports.
+    """Per shape of ``shapes`` (C, 2, n): one lattice point wide along some axis?  A built box (radius >= eta
+    about the flow) spans >= 2 points per axis; a thinner one comes from a crafted file (a smaller relation wins more).
     """
     s32 = np.asarray(shapes).astype(np.int32)
     return np.any(s32[:, 1] - s32[:, 0] < 1, axis=1)
