@@ -275,10 +275,20 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
     their group (increasing pair order within a group): a counting sort by group, without sorting any segment.
     """
     one = np.uint64(1)
-    mask = np.zeros(N + 1, np.uint64)
+    # the used states, once (the three passes walk them only)
+    n_used = 0
     for x in range(N):
-        if not used_x[x]:
-            continue
+        if used_x[x]:
+            n_used += 1
+    ux = np.empty(n_used, np.int64)
+    j = 0
+    for x in range(N):
+        if used_x[x]:
+            ux[j] = x
+            j += 1
+    mask = np.zeros(N + 1, np.uint64)
+    for j in range(n_used):
+        x = ux[j]
         for p in range(x * M, x * M + M):
             m = succ[p]
             if m >= 0:
@@ -291,6 +301,8 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
     grp_m = np.empty(G_m, np.int64)
     for m in range(N):
         w = mask[m]
+        if w == 0:
+            continue
         g = grp_ptr[m]
         c = 0
         while w != 0:
@@ -300,31 +312,35 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
                 g += 1
             w >>= one
             c += 1
+    # the group of every used pair (-1: none), found once and read again by the writing pass
+    pg = np.empty(n_used * M, np.int64)
     fill = np.zeros(G_m + n_side + 1, np.int64)
-    for x in range(N):
-        if not used_x[x]:
-            continue
+    k = 0
+    for j in range(n_used):
+        x = ux[j]
         for p in range(x * M, x * M + M):
             m = succ[p]
+            g = -1
             if m >= 0:
                 below = (one << np.uint64(codes[p])) - one
-                fill[grp_ptr[m] + _popcount(mask[m] & below) + 1] += 1
+                g = grp_ptr[m] + _popcount(mask[m] & below)
+                fill[g + 1] += 1
+            pg[k] = g
+            k += 1
     for g in range(G_m):
         fill[g + 1] += fill[g]
     n_near = fill[G_m]
     grp_start = fill.copy()
     sh = _ushift(M)
     grp_xu = np.empty(n_near + n_side, pair_proto.dtype)
-    for x in range(N):
-        if not used_x[x]:
-            continue
+    k = 0
+    for j in range(n_used):
+        x = ux[j]
         xs = np.int64(x) << sh
         for u in range(M):
-            p = x * M + u
-            m = succ[p]
-            if m >= 0:
-                below = (one << np.uint64(codes[p])) - one
-                g = grp_ptr[m] + _popcount(mask[m] & below)
+            g = pg[k]
+            k += 1
+            if g >= 0:
                 f = fill[g]
                 grp_xu[f] = xs | u
                 fill[g] = f + 1
@@ -372,21 +388,26 @@ def box_groups(
     n = shape.size
     M = P // N if N > 0 else 0
     # the side-table pairs of the used states (one group each)
+    # (side_pairs increases: one division per state with side pairs, not per pair; only the rows kept are copied)
+    side_buf = np.empty(side_pairs.size, np.int64)
     n_side = 0
+    x = np.int64(-1)
+    xM = np.int64(0)
     for i in range(side_pairs.size):
-        if used_x[side_pairs[i] // M]:
+        sp = np.int64(side_pairs[i])
+        if x < 0 or sp < xM or sp >= xM + M:
+            x = sp // M
+            xM = x * M
+        if used_x[x]:
+            side_buf[n_side] = i
             n_side += 1
-    side_idx = np.empty(n_side, np.int64)
-    j = 0
-    for i in range(side_pairs.size):
-        if used_x[side_pairs[i] // M]:
-            side_idx[j] = i
-            j += 1
-    side_lo = side_lo_all.copy()[:n_side]
-    side_hi = side_hi_all.copy()[:n_side]
+    side_idx = side_buf[:n_side]
+    side_lo = np.empty((n_side, side_lo_all.shape[1]), side_lo_all.dtype)
+    side_hi = np.empty((n_side, side_hi_all.shape[1]), side_hi_all.dtype)
     for i in range(n_side):
-        for a in range(n):
+        for a in range(side_lo_all.shape[1]):
             side_lo[i, a] = side_lo_all[side_idx[i], a]
+        for a in range(side_hi_all.shape[1]):
             side_hi[i, a] = side_hi_all[side_idx[i], a]
     if C <= 64:
         grp_ptr, grp_m, grp_code, grp_start, grp_xu, n_near = _group_by_mask(
@@ -454,13 +475,14 @@ def box_groups(
     # the side groups of kind 2, listed by the states of their boxes (few)
     side_ptr = np.zeros(N + 1, np.int64)
     side_pred = np.empty(0, np.int64)
-    sfill = np.zeros(N, np.int64)
+    n_listed = 0
     for r in range(2):
         if r == 1:
+            if n_listed == 0:
+                break  # no side group of kind 2: side_ptr stays all zeros
             for i in range(N):
                 side_ptr[i + 1] += side_ptr[i]
             side_pred = np.empty(side_ptr[N], np.int64)
-            sfill = side_ptr[:-1].copy()
         for g in range(G_m, G):
             if kind[g] != 2:
                 continue
@@ -476,9 +498,10 @@ def box_groups(
                     xs = base + k if is_box else l2s[base + k]
                     if r == 0:
                         side_ptr[xs + 1] += 1
-                    else:
-                        side_pred[sfill[xs]] = g
-                        sfill[xs] += 1
+                        n_listed += 1
+                    else:  # side_ptr[xs] as the fill cursor of xs (shifted back below)
+                        side_pred[side_ptr[xs]] = g
+                        side_ptr[xs] += 1
                 i = last - 1
                 while i >= 0:
                     idx[i] += 1
@@ -488,6 +511,10 @@ def box_groups(
                     i -= 1
                 if i < 0:
                     break
+    if n_listed > 0:  # the cursors moved every state's start to its end: shift them back
+        for i in range(N - 1, 0, -1):
+            side_ptr[i] = side_ptr[i - 1]
+        side_ptr[0] = 0
     return (
         grp_ptr,
         grp_m,
