@@ -259,6 +259,24 @@ def _count_within(yi, c, r, eta, m, sign):
     return t
 
 
+@njit(cache=True, inline="always")
+def _side_code2(y0, y1, eta, lo0, hi0, lo1, hi1, sw):
+    """The encoded side box (``linear_box_codes``'s ``enc``) of a two-axis pair with flow ``(y0, y1)``: the nearest
+    point's offsets (the rounding of the fast pass, the same operations) clipped to ``-2 .. shape + 1``; -1 for a
+    non-finite flow."""
+    q0 = y0 / eta
+    b0 = np.floor(abs(q0) + 0.5)
+    k0 = b0 if q0 >= 0 else -b0
+    q1 = y1 / eta
+    b1 = np.floor(abs(q1) + 0.5)
+    k1 = b1 if q1 >= 0 else -b1
+    if not (math.isfinite(q0) & math.isfinite(q1)):
+        return np.int64(-1)
+    e0 = min(max(k0 - lo0, -2.0), hi0 - lo0 + 2.0) + 2.0
+    e1 = min(max(k1 - lo1, -2.0), hi1 - lo1 + 2.0) + 2.0
+    return -np.int64(2.0 + e0 * sw + e1)
+
+
 def linear_box_codes(
     start, stop, is_box, s2l, l2s, k_lo, shape, strides, eta, Ad, C, r, bound, succ, codes, sinks, marks=None, enc=None
 ):
@@ -442,26 +460,29 @@ def _linear_box_rows_k(
     sw = float(shape[n - 1] + 4)
     nblocks = (M + _NB - 1) // _NB
     nbad = 0
+    # the block scratch allocated once per call (every entry a block reads is written first in that block; the sink
+    # flags sk are cleared per block): no allocator calls and fresh pages per block
+    x = np.empty(n)
+    acc = np.empty((n, _NB))
+    latf = np.empty(_NB)
+    codef = np.empty(_NB)
+    badf = np.empty(_NB)
+    cnt = np.empty(_NB)
+    kfs = np.empty(_NB)
+    ys = np.empty(_NB)
+    sbuf = np.empty((k, _NB), succ.dtype)
+    cbuf = np.empty((k, _NB), codes.dtype)
+    sk = np.empty(_NB, np.int64)
+    lt = np.empty(_NB, np.int64)
+    cd = np.empty(_NB, np.int64)
+    pre = np.empty(n)
     for blk in range(nblocks):
         r0 = blk * _NB
         L = min(M, r0 + _NB) - r0
-        x = np.empty(n)
-        acc = np.empty((n, _NB))
-        latf = np.empty(_NB)
-        codef = np.empty(_NB)
-        badf = np.empty(_NB)
-        cnt = np.empty(_NB)
-        kfs = np.empty(_NB)
-        ys = np.empty(_NB)
-        sbuf = np.empty((k, _NB), succ.dtype)
-        cbuf = np.empty((k, _NB), codes.dtype)
-        sk = np.zeros(_NB, np.int64)
-        lt = np.empty(_NB, np.int64)
-        cd = np.empty(_NB, np.int64)
-        en = np.empty(_NB, np.int64)
+        for t in range(_NB):
+            sk[t] = 0
         # A_d x as linear_flow_chunk sums it, ((0 + A[i,0] x_0) + ...) + A[i,n-1] x_{n-1}: the bracket once per
         # lattice row, the last product from the column table T (the nearest kernel's scheme, the same sums)
-        pre = np.empty(n)
         prev = np.int64(-2)
         col = np.int64(0)
         for t in range(L):
@@ -505,17 +526,16 @@ def _linear_box_rows_k(
                     d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0)
                     d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0)
                     cd[t] = d0 * 4 + d1
-                    if encode:
-                        fin = math.isfinite(q0) & math.isfinite(q1)
-                        e0 = min(max(k0 - lo0, -2.0), hi0 - lo0 + 2.0) + 2.0
-                        e1 = min(max(k1 - lo1, -2.0), hi1 - lo1 + 2.0) + 2.0
-                        en[t] = -np.int64(2.0 + e0 * sw + e1) if fin else -1
+                # the encoded side boxes (encode) only for the sink pairs, their flows computed again with the same
+                # operations (the same values): the pass above stays free of them
                 ns_ = 0
                 if is_box:
                     for t in range(L):
                         v = lt[t]
                         e = 1 if v < 0 else 0
-                        sv = en[t] if (encode and v < 0) else v
+                        sv = v
+                        if encode and v < 0:
+                            sv = _side_code2(a0r[t] + c0, a1r[t] + c1, eta, lo0, hi0, lo1, hi1, sw)
                         sb[t] = sv
                         cb[t] = cd[t] if sv != -1 else 0
                         ns_ += e
@@ -526,7 +546,7 @@ def _linear_box_rows_k(
                         sv = l2s[v] if v >= 0 else np.int64(-1)
                         e = 1 if sv < 0 else 0
                         if encode and sv < 0:
-                            sv = en[t]
+                            sv = _side_code2(a0r[t] + c0, a1r[t] + c1, eta, lo0, hi0, lo1, hi1, sw)
                         sb[t] = sv
                         cb[t] = cd[t] if sv != -1 else 0
                         ns_ += e

@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from stochabs_nb._kernels.lattice import BLOCK_STATES as _NB
 from stochabs_nb._kernels.lattice import coords as _coords
+from stochabs_nb._kernels.lattice import in_threads as _in_threads
 from stochabs_nb._kernels.lattice import round_half_away
 from stochabs_nb._kernels.relation import MARK_WORDS, _axis_range, _reach
 
@@ -177,23 +178,51 @@ def _sink_blocks(offsets):
     return perm
 
 
-@njit(parallel=True, cache=True)
 def side_decode(offsets, marks, k, succ, codes, shape, rows, lo, hi, finite):
     """The side boxes a chunk's :func:`linear_box_codes` left encoded (``enc``): ``rows``, ``lo``, ``hi``, ``finite``.
 
     The entries of :func:`linear_side_blocks` (``rows[t]`` the flat pair relative to the chunk, the two-axis boxes
     clipped to ``-1 .. shape``, ``finite[t]`` False for a non-finite flow), decoded from the flat ``succ`` and
     ``codes`` (``k`` inputs per state) of the marked states of the blocks with sinks; there ``succ`` is set back to
-    -1 and ``codes`` to 0.
+    -1 and ``codes`` to 0.  The blocks with sinks in pieces over threads (:func:`~.lattice.in_threads`; a serial
+    ``nogil`` kernel: the barrier of a ``prange`` spins while a core serves another process); every block writes
+    its own entries, so the pieces give the same values bit for bit.
     """
+    blocks = _nonempty_blocks(offsets)
+
+    def work(a, b):
+        _side_decode_k(offsets, marks, k, succ, codes, shape, rows, lo, hi, finite, blocks[a:b])
+
+    if blocks.shape[0]:
+        _in_threads(0, blocks.shape[0], 1, work)
+
+
+@njit(cache=True)
+def _nonempty_blocks(offsets):
+    """The blocks ``b`` with ``offsets[b + 1] > offsets[b]`` (in order)."""
+    nb = offsets.shape[0] - 1
+    cnt = 0
+    for b_ in range(nb):
+        cnt += 1 if offsets[b_ + 1] > offsets[b_] else 0
+    nz = np.empty(cnt, np.int64)
+    cnt = 0
+    for b_ in range(nb):
+        if offsets[b_ + 1] > offsets[b_]:
+            nz[cnt] = b_
+            cnt += 1
+    return nz
+
+
+@njit(nogil=True, cache=True)
+def _side_decode_k(offsets, marks, k, succ, codes, shape, rows, lo, hi, finite, blocks):
+    """:func:`side_decode` over the sink blocks ``blocks`` (serial)."""
     P = succ.shape[0]
     M = P // k
     S0 = shape[0]
     S1 = shape[1]
     sw = S1 + 4
-    perm = _sink_blocks(offsets)
-    for u in prange(perm.shape[0]):
-        blk = perm[u]
+    for u in range(blocks.shape[0]):
+        blk = blocks[u]
         t = offsets[blk]
         s0 = blk * _NB
         s1 = min(M, s0 + _NB)
