@@ -290,3 +290,53 @@ def test_box_codes_in_thread_pieces_equal_one_call(union):
     for a, b in zip(*outs):
         np.testing.assert_array_equal(a, b)
     assert outs[0][1][0] == 1 and np.any(outs[0][2] < -1)
+
+
+@pytest.mark.parametrize("union", [False, True])
+def test_side_decode_in_thread_pieces_equal_one_call(union):
+    """``side_decode`` decodes the sink blocks in pieces over threads: the same side table and restored outputs as
+    one thread, and as ``linear_side_blocks`` (the side pass from the flows)."""
+    import numba
+
+    eta, k = 0.01, 3
+    rng = np.random.default_rng(61 + union)
+    g = _grid(union, eta)
+    la = LatticeArgs(g)
+    Ad, C = _system(rng, eta, k, ties=False)
+    r = eta * (1 + GRID_TOL) + 0.2 * eta
+    N, start = g.n_states, 3
+    M = N - start
+    nb = -(-M // KR.BOX_BLOCK)
+    args = (la.is_box, la.s2l, la.l2s, la.k_lo, la.shape, la.strides, eta, Ad, C, r, 1)
+    sargs = (la.is_box, la.s2l, la.k_lo, la.shape, eta, Ad, C, r)
+    outs = []
+    for mode in (2, 1, "side pass"):
+        succ = np.empty((M, k), g.index_dtype)
+        codes = np.empty((M, k), np.uint8)
+        sinks = np.empty(nb, np.int64)
+        marks = np.empty(nb * KR.MARK_WORDS, np.uint64)
+        enc = np.ones(1, np.int64) if mode != "side pass" else None
+        KR.linear_box_codes(start, N, *args, succ, codes, sinks, marks, enc)
+        offsets = np.zeros(nb + 1, np.int64)
+        np.cumsum(sinks, out=offsets[1:])
+        ns = int(offsets[-1])
+        rows = np.full(ns, -5, np.int64)
+        lo, hi = np.full((ns, 2), -9, np.int64), np.full((ns, 2), -9, np.int64)
+        fin = np.ones(ns, np.bool_)
+        if mode == "side pass":
+            KS.linear_side_blocks(offsets, succ.reshape(-1), start, *sargs, rows, lo, hi, fin, marks)
+        else:
+            assert enc[0] == 1 and np.any(succ < -1)
+            # enough sink blocks for several pieces
+            assert np.count_nonzero(np.diff(offsets)) >= 8
+            old = numba.get_num_threads()
+            numba.set_num_threads(min(mode, numba.config.NUMBA_NUM_THREADS))
+            try:
+                KS.side_decode(offsets, marks, k, succ.reshape(-1), codes.reshape(-1), la.shape, rows, lo, hi, fin)
+            finally:
+                numba.set_num_threads(old)
+        outs.append((succ, codes, rows, fin, lo, hi))
+    for other in outs[1:]:
+        for a, b in zip(outs[0], other):
+            np.testing.assert_array_equal(a, b)
+    assert outs[0][2].size > 0 and not np.any(outs[0][0] < -1)
