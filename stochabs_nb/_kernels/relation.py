@@ -512,35 +512,61 @@ def _linear_box_rows_k(
                 c0 = C[j, 0]
                 c1 = C[j, 1]
                 lo0, hi0, s0, lo1, hi1, s1 = lof[0], hif[0], stf[0], lof[1], hif[1], stf[1]
-                for t in range(L):
-                    y0 = a0r[t] + c0
-                    q0 = y0 / eta
-                    b0 = np.floor(abs(q0) + 0.5)
-                    k0 = b0 if q0 >= 0 else -b0
-                    y1 = a1r[t] + c1
-                    q1 = y1 / eta
-                    b1 = np.floor(abs(q1) + 0.5)
-                    k1 = b1 if q1 >= 0 else -b1
-                    ok = (k0 >= lo0) & (k0 <= hi0) & (k1 >= lo1) & (k1 <= hi1)
-                    lt[t] = np.int64((k0 - lo0) * s0 + (k1 - lo1) * s1) if ok else -1
-                    d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0)
-                    d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0)
-                    cd[t] = d0 * 4 + d1
-                # the encoded side boxes (encode) only for the sink pairs, their flows computed again with the same
-                # operations (the same values): the pass above stays free of them
                 ns_ = 0
                 if is_box:
+                    # one pass: the lattice index is the successor, a miss the sink (its code kept for the encoding)
                     for t in range(L):
-                        v = lt[t]
+                        y0 = a0r[t] + c0
+                        q0 = y0 / eta
+                        b0 = np.floor(abs(q0) + 0.5)
+                        k0 = b0 if q0 >= 0 else -b0
+                        y1 = a1r[t] + c1
+                        q1 = y1 / eta
+                        b1 = np.floor(abs(q1) + 0.5)
+                        k1 = b1 if q1 >= 0 else -b1
+                        ok = (k0 >= lo0) & (k0 <= hi0) & (k1 >= lo1) & (k1 <= hi1)
+                        v = np.int64((k0 - lo0) * s0 + (k1 - lo1) * s1) if ok else np.int64(-1)
+                        d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (
+                            1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0
+                        )
+                        d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (
+                            1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0
+                        )
                         e = 1 if v < 0 else 0
-                        sv = v
-                        if encode and v < 0:
-                            sv = _side_code2(a0r[t] + c0, a1r[t] + c1, eta, lo0, hi0, lo1, hi1, sw)
-                        sb[t] = sv
-                        cb[t] = cd[t] if sv != -1 else 0
+                        sb[t] = v
+                        cb[t] = d0 * 4 + d1
                         ns_ += e
                         sk[t] |= e
+                    # the sink pairs: the encoded side box (encode; the flow computed again with the same operations,
+                    # the same values) or -1 with code 0
+                    if ns_:
+                        for t in range(L):
+                            if sb[t] < 0:
+                                sv = np.int64(-1)
+                                if encode:
+                                    sv = _side_code2(a0r[t] + c0, a1r[t] + c1, eta, lo0, hi0, lo1, hi1, sw)
+                                sb[t] = sv
+                                if sv == -1:
+                                    cb[t] = 0
                 else:
+                    for t in range(L):
+                        y0 = a0r[t] + c0
+                        q0 = y0 / eta
+                        b0 = np.floor(abs(q0) + 0.5)
+                        k0 = b0 if q0 >= 0 else -b0
+                        y1 = a1r[t] + c1
+                        q1 = y1 / eta
+                        b1 = np.floor(abs(q1) + 0.5)
+                        k1 = b1 if q1 >= 0 else -b1
+                        ok = (k0 >= lo0) & (k0 <= hi0) & (k1 >= lo1) & (k1 <= hi1)
+                        lt[t] = np.int64((k0 - lo0) * s0 + (k1 - lo1) * s1) if ok else -1
+                        d0 = (2 if abs(y0 - (k0 - 1.0) * eta) <= r else 0) + (
+                            1 if abs(y0 - (k0 + 1.0) * eta) <= r else 0
+                        )
+                        d1 = (2 if abs(y1 - (k1 - 1.0) * eta) <= r else 0) + (
+                            1 if abs(y1 - (k1 + 1.0) * eta) <= r else 0
+                        )
+                        cd[t] = d0 * 4 + d1
                     for t in range(L):
                         v = lt[t]
                         sv = l2s[v] if v >= 0 else np.int64(-1)
