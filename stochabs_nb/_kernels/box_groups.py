@@ -275,20 +275,25 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
     their group (increasing pair order within a group): a counting sort by group, without sorting any segment.
     """
     one = np.uint64(1)
-    # the used states, once (the three passes walk them only)
+    # few used states: listed once, and the three passes walk them only; many: the passes test used_x (no list)
     n_used = 0
     for x in range(N):
         if used_x[x]:
             n_used += 1
-    ux = np.empty(n_used, np.int64)
-    j = 0
-    for x in range(N):
-        if used_x[x]:
-            ux[j] = x
-            j += 1
+    listed = 8 * n_used < N
+    ux = np.empty(n_used if listed else 0, np.int64)
+    n_walk = n_used if listed else N
+    if listed:
+        j = 0
+        for x in range(N):
+            if used_x[x]:
+                ux[j] = x
+                j += 1
     mask = np.zeros(N + 1, np.uint64)
-    for j in range(n_used):
-        x = ux[j]
+    for j in range(n_walk):
+        x = ux[j] if listed else j
+        if not listed and not used_x[x]:
+            continue
         for p in range(x * M, x * M + M):
             m = succ[p]
             if m >= 0:
@@ -312,35 +317,33 @@ def _group_by_mask(succ, codes, N, M, used_x, n_side, pair_proto):
                 g += 1
             w >>= one
             c += 1
-    # the group of every used pair (-1: none), found once and read again by the writing pass
-    pg = np.empty(n_used * M, np.int64)
     fill = np.zeros(G_m + n_side + 1, np.int64)
-    k = 0
-    for j in range(n_used):
-        x = ux[j]
+    for j in range(n_walk):
+        x = ux[j] if listed else j
+        if not listed and not used_x[x]:
+            continue
         for p in range(x * M, x * M + M):
             m = succ[p]
-            g = -1
             if m >= 0:
                 below = (one << np.uint64(codes[p])) - one
-                g = grp_ptr[m] + _popcount(mask[m] & below)
-                fill[g + 1] += 1
-            pg[k] = g
-            k += 1
+                fill[grp_ptr[m] + _popcount(mask[m] & below) + 1] += 1
     for g in range(G_m):
         fill[g + 1] += fill[g]
     n_near = fill[G_m]
     grp_start = fill.copy()
     sh = _ushift(M)
     grp_xu = np.empty(n_near + n_side, pair_proto.dtype)
-    k = 0
-    for j in range(n_used):
-        x = ux[j]
+    for j in range(n_walk):
+        x = ux[j] if listed else j
+        if not listed and not used_x[x]:
+            continue
         xs = np.int64(x) << sh
         for u in range(M):
-            g = pg[k]
-            k += 1
-            if g >= 0:
+            p = x * M + u
+            m = succ[p]
+            if m >= 0:
+                below = (one << np.uint64(codes[p])) - one
+                g = grp_ptr[m] + _popcount(mask[m] & below)
                 f = fill[g]
                 grp_xu[f] = xs | u
                 fill[g] = f + 1
