@@ -298,9 +298,7 @@ def box_attr1_rest(
     n = shape.size
     kt = np.empty(n, np.int64)
     D, dl = _nbhd(nb_lo, nb_hi, strides)
-    # the counters are read and written at the subgame's vertices outside the target only (set below: no pass over
-    # the whole buffer, whose other pages are never touched)
-    cnt0 = np.empty(A * N, np.int32)
+    cnt0 = np.zeros(A * N, np.int32)
     # the environment vertices of every controller vertex not in the target (the target's are never read): the
     # live groups' pairs counted, or, when fewer pairs are in dead groups (h = 0), every grouped pair of the state
     # less those (one pass over the pairs in memory order, no group looked up)
@@ -341,10 +339,6 @@ def box_attr1_rest(
                 v = q * N + x
                 if alive0[v] and not target[v]:
                     cnt0[v] = c
-    else:
-        for v in range(A * N):
-            if alive0[v] and not target[v]:
-                cnt0[v] = 0
     for g in range(G):
         for q in range(A):
             live = h[q * G + g] != 0
