@@ -415,9 +415,14 @@ def design(
     else:
         best = min(results, key=lambda d: (d.eps_lower_bound, -d.eta_max))
         why = "the smallest epsilon lower bound (none is feasible)"
-    summary = ", ".join(
-        f"{_RULE_NAME[d.theorem]}: eps > {d.eps_lower_bound:.4g}, eta_max {d.eta_max:.4g}" for d in results
-    )
+
+    def _rule(d) -> str:
+        if not math.isfinite(d.eps_lower_bound):
+            return f"{_RULE_NAME[d.theorem]}: no epsilon works at this tau"
+        eta = f"eta_max {d.eta_max:.4g}" if d.feasible else "no admissible eta"
+        return f"{_RULE_NAME[d.theorem]}: eps > {d.eps_lower_bound:.4g}, {eta}"
+
+    summary = ", ".join(_rule(d) for d in results)
     msg = (
         f"auto: {_RULE_NAME[best.theorem]} ({best.theorem!r}) gives {why} of the rules that apply "
         f"[{summary}]"
