@@ -186,7 +186,9 @@ def ship(client, value, name="value"):
 
 
 def _block_error(exc, what, hint=""):
-    """``exc`` with ``what`` (the block) in its message: the same class when it takes a message, else a note."""
+    """``exc`` with ``what`` (the block) in its message: the same class when it takes a message (its ``__cause__``
+    set to ``exc``), else ``exc`` itself with a note; raise the result without ``from exc`` (``exc`` would become
+    its own cause)."""
     msg = f"{what}: {type(exc).__name__}: {exc}{hint}"
     try:
         new = type(exc)(msg)
@@ -425,7 +427,7 @@ def _run_blocks(client, path, system, plan, N, chunk_states, nch, retries, timeo
                     i = index.get(fut.key, -1)
                     what = _states(i, chunk_states, N)
                     if isinstance(exc, ValueError):  # a refusal of the block's build: its class, the block named
-                        raise _block_error(exc, what, f"; the store {path!r} is incomplete") from exc
+                        raise _block_error(exc, what, f"; the store {path!r} is incomplete")  # its __cause__ is exc
                     hint = " (the store must be a path every worker can reach and write)"
                     hint = hint if isinstance(exc, OSError) else _cluster_hint(client, exc)
                     raise RuntimeError(

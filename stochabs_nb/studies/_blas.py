@@ -47,7 +47,9 @@ def _libraries() -> list:
 def _api(path):
     """``(get, set)`` of one loaded OpenBLAS, or ``None``."""
     try:
-        lib = ctypes.CDLL(path, mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+        # RTLD_NOLOAD only (local scope): RTLD_GLOBAL would promote the loaded BLAS to the global symbol scope for
+        # the rest of the process, where libraries loaded later could bind to its unprefixed BLAS symbols
+        lib = ctypes.CDLL(path, mode=getattr(os, "RTLD_NOLOAD", 0))
     except OSError:
         return None
     for pre in _PREFIXES:

@@ -181,7 +181,7 @@ class Background:
                 except subprocess.TimeoutExpired:
                     self.proc.kill()
                     self.proc.wait(timeout=2.0)
-        except OSError:  # pragma: no cover - already gone
+        except (OSError, subprocess.TimeoutExpired):  # pragma: no cover - already gone, or unkillable (D state)
             pass
         import shutil
 

@@ -303,9 +303,9 @@ def _gather(client, futs, what, deadline=None, timeout=None):
                 f"{sum(f.status != 'finished' for f in futs)} of {len(futs)} blocks left); the tasks are cancelled. "
                 "Run it again with a larger timeout or more workers."
             ) from exc
-        raise _failed(client, futs, what, exc) from exc
+        raise _failed(client, futs, what, exc)  # its __cause__ is exc (or it is exc, with a note)
     except Exception as exc:  # noqa: BLE001 - a worker's error, a KilledWorker, a cancelled task
-        raise _failed(client, futs, what, exc) from exc
+        raise _failed(client, futs, what, exc)
 
 
 def _failed(client, futs, what, exc):
@@ -316,7 +316,9 @@ def _failed(client, futs, what, exc):
     if isinstance(exc, ValueError):
         return _block_error(exc, where)
     hint = _cluster_hint(client, exc)
-    return RuntimeError(f"{where} failed: {type(exc).__name__}: {exc}{hint}; run the synthesis again.")
+    err = RuntimeError(f"{where} failed: {type(exc).__name__}: {exc}{hint}; run the synthesis again.")
+    err.__cause__ = exc
+    return err
 
 
 def _check_workers(client, model, A, sem="deterministic"):

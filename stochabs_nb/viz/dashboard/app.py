@@ -203,9 +203,13 @@ def warm(cases=None) -> float:
         if res is None:
             failures.append(f"{name}: {_plain(d.build_out.value)}")
         elif res.simulation is None:  # the simulation kernels (the longest compilation) would not be cached
+            why = (
+                "the case has no x0"
+                if getattr(cs, "x0", None) is None
+                else f"x0 is not winning at the warm setting ({res.n_winning:,} of {n_states:,} states win)"
+            )
             failures.append(
-                f"{name}: x0 is not winning at the warm setting ({res.n_winning:,} of {n_states:,} states win), so "
-                "nothing was simulated (choose warm_settings whose winning region holds x0)"
+                f"{name}: {why}, so nothing was simulated (choose warm_settings whose winning region holds x0)"
             )
     if failures:
         raise RuntimeError("dashboard warm-up failed: " + "; ".join(failures))
