@@ -124,10 +124,6 @@ def check_block(i, a, b, k, N, out, tabs, bad):
         if badc.any():
             e = int(np.argmax(badc))
             raise bad(f"block {i}: codes[{a + e // k}, {e % k}] = {int(c[e])} is beyond the {C} shapes")
-        sf = s.reshape(-1)
-        thin = _thin_shapes(tabs["shapes"])
-        if thin[c[sf >= 0]].any():
-            _refuse_thin(a * k, k, sf, c, thin, tabs["shapes"], f"block {i}: codes", bad)
         op = tabs["outside_pairs"]
         i0, i1 = np.searchsorted(op, a * k), np.searchsorted(op, b * k)
         sel = op[i0:i1] - a * k
@@ -137,6 +133,10 @@ def check_block(i, a, b, k, N, out, tabs, bad):
             raise bad(
                 f"block {i}: outside_pairs hold pair {p} (state {p // k}, input {p % k}) whose successor is a state"
             )
+        sf = s.reshape(-1)
+        thin = _thin_shapes(tabs["shapes"])
+        if thin[c[sf >= 0]].any():
+            _refuse_thin(a * k, k, sf, c, thin, tabs["shapes"], f"block {i}: codes", bad)
     if "post_indices" in out:
         ix = out["post_indices"]
         if ix.size and (int(ix.min()) < -1 or int(ix.max()) >= N):

@@ -703,9 +703,12 @@ def _boxes_from(arrays, grid, succ, bad):
         cs = flat_c[a:b][flat_s[a:b] >= 0]
         if cs.size and int(cs.max()) >= C:
             raise bad(f"box_codes reach {int(cs.max())}, beyond the {C} box_shapes")
+    olo, ohi = _check_side_tables(op, olo, ohi, grid, P, bound, "box_", bad, flat_s)
+    for a in range(0, P, _CHUNK_PAIRS):  # after the side tables: a pair wrongly taken out of them is named so
+        b = min(P, a + _CHUNK_PAIRS)
+        cs = flat_c[a:b][flat_s[a:b] >= 0]
         if cs.size and thin[cs].any():
             _refuse_thin(a, k, flat_s[a:b], flat_c[a:b], thin, shapes, "box_codes", bad)
-    olo, ohi = _check_side_tables(op, olo, ohi, grid, P, bound, "box_", bad, flat_s)
     codes, shapes = np.ascontiguousarray(codes), np.ascontiguousarray(shapes)
     op, olo, ohi = np.ascontiguousarray(op), np.ascontiguousarray(olo), np.ascontiguousarray(ohi)
     for arr in (codes, shapes, op, olo, ohi):
@@ -717,9 +720,7 @@ def _boxes_from(arrays, grid, succ, bad):
 
 
 def _thin_shapes(shapes) -> np.ndarray:
-    """Per shape of ``shapes`` (C, 2, n): one lattice point wide along some axis?  A built box (radius >= eta
-    about the flow) spans >= 2 points per axis; a thinner one comes from a crafted file (a smaller relation wins more).
-    """
+    """Per shape (C, 2, n): one point wide along an axis?  No build makes one (radius >= eta: >= 2 points)."""
     s32 = np.asarray(shapes).astype(np.int32)
     return np.any(s32[:, 1] - s32[:, 0] < 1, axis=1)
 
