@@ -35,7 +35,8 @@ Conventions (docs/architecture.md): after observing the abstract state ``x`` the
 not solved: ``winning`` is False and ``strategy`` is -1 there, ``losing_cause`` is -1.
 
 The package's modules: :mod:`~stochabs_nb.synthesis.spec` (shortcut constructors, Spot parsing and
-translation, labels), :mod:`~stochabs_nb.synthesis.games` (the product game and Zielonka's
+translation), :mod:`~stochabs_nb.synthesis.labels` (the letter of every grid state),
+:mod:`~stochabs_nb.synthesis.games` (the product game and Zielonka's
 algorithm, memory estimate), :mod:`~stochabs_nb.synthesis.controller` (:class:`Controller`, its
 queries, abstract run and persistence; the file checks in the private ``_controller_file``),
 :mod:`~stochabs_nb.synthesis.refinement` (the two refinements and the one :class:`FeedbackTables` type; re-exported
@@ -55,12 +56,11 @@ from stochabs_nb.synthesis.refinement import (
 )
 from stochabs_nb.synthesis.games import _available_memory, _norm_semantics, estimate_memory, normalize_semantics
 from stochabs_nb.synthesis.solver import synthesize, warm_up
+from stochabs_nb.synthesis.labels import label_letters, occurring_letters
 from stochabs_nb.synthesis.spec import (
     Automaton,
     SpecError,
     _parse,
-    label_letters,
-    occurring_letters,
     parse,
     reach,
     reach_and_stay,

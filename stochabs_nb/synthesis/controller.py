@@ -501,7 +501,7 @@ class Controller:
             aut_init=aut_init,
             fail=fail,
         )
-        from stochabs_nb.synthesis.spec import label_letters
+        from stochabs_nb.synthesis.labels import label_letters
 
         try:
             letters = label_letters(model, tuple(aps), labels)

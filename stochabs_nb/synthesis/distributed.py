@@ -42,11 +42,10 @@ from stochabs_nb.core.memory import MemoryBudgetError, budget, format_bytes, req
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _Game, normalize_semantics
 from stochabs_nb.synthesis.solver import _check_labels_spec, _controller, _formula_aps, _game_outcome, _solve_info
+from stochabs_nb.synthesis.labels import label_letters, occurring_letters
 from stochabs_nb.synthesis.spec import (
     SpecError,
     _short,
-    label_letters,
-    occurring_letters,
     translate,
 )
 

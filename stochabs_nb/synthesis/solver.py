@@ -24,13 +24,12 @@ from stochabs_nb.sets.grid import Grid
 from stochabs_nb.synthesis import games as _games
 from stochabs_nb.synthesis.controller import Controller
 from stochabs_nb.synthesis.games import _BoxGame, _Game, normalize_semantics
+from stochabs_nb.synthesis.labels import label_letters, occurring_letters
 from stochabs_nb.synthesis.spec import (
     _MAX_APS,
     SpecError,
     _import_spot,
     _short,
-    label_letters,
-    occurring_letters,
     parse,
     translate,
 )
